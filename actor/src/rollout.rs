@@ -1,0 +1,302 @@
+//! The actor process: K envs stepped in lockstep under the frozen weights of the current
+//! version, one batched forward per step, each finished segment published as one sample.
+//!
+//! Per epoch: wait for a weight version newer than the last, load it, step until the
+//! version's quota of env steps is produced, cut the open segments (an epoch cut is a
+//! truncation for the learner), publish the end-of-epoch marker, and wait again. Envs are
+//! never stepped with stale weights.
+
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use iceoryx2::node::NodeView;
+use iceoryx2::prelude::*;
+use praxis_learner::math::gaussian_log_prob;
+use praxis_learner::nets::InferencePolicy;
+use praxis_learner::norm::ObsNormaliser;
+use praxis_learner::rng::Rng;
+use praxis_learner::signals;
+use praxis_proto::config::RunConfig;
+use praxis_proto::frame::{self, EPOCH_CUT, MarkerPayload, SUCCESS, Segment, SegmentHeader, SegmentLayout, TERMINATED, TRUNCATED};
+use praxis_proto::ids::run_tag;
+use praxis_proto::services;
+use praxis_proto::weights::{self, Blob, WeightsHeader};
+use thiserror::Error;
+use tracing::{info, warn};
+
+use crate::env::Env;
+use crate::reach::ReachEnv;
+
+/// Random-stream roles of the actor.
+const ENV_STREAM: u64 = 0x454e_5653;
+const ACTION_STREAM: u64 = 0x4143_5453;
+
+/// How long an actor retries opening the learner's services at start-up.
+const OPEN_TIMEOUT: Duration = Duration::from_secs(20);
+
+#[derive(Debug, Error)]
+pub enum ActorError {
+    #[error("config: {0}")]
+    Config(String),
+    #[error("iceoryx2: {0}")]
+    Ipc(String),
+    #[error("weights version {version}: {reason}")]
+    Weights { version: u64, reason: String },
+    #[error("the learner's node is gone")]
+    LearnerGone,
+    #[error("env: {0}")]
+    Env(#[from] crate::env::ActionError),
+}
+
+fn ipc<E: std::fmt::Debug>(what: &'static str) -> impl Fn(E) -> ActorError {
+    move |e| ActorError::Ipc(format!("{what}: {e:?}"))
+}
+
+/// How an actor run ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ActorExit {
+    /// The learner published its final frame.
+    Finished,
+    /// SIGTERM or SIGINT.
+    Terminated,
+}
+
+/// Builds the env of `task`.
+pub fn make_env(task: &str, seed: u64) -> Result<Box<dyn Env>, ActorError> {
+    match task {
+        "reach" => Ok(Box::new(ReachEnv::new(seed))),
+        other => Err(ActorError::Config(format!("task {other:?} has no env"))),
+    }
+}
+
+/// One env's in-progress segment.
+struct Slot {
+    env: Box<dyn Env>,
+    obs: Vec<f32>,
+    episode_id: u64,
+    segment_index: u32,
+    segment: Segment,
+}
+
+impl Slot {
+    fn clear_segment(&mut self) {
+        self.segment.obs.clear();
+        self.segment.actions.clear();
+        self.segment.log_probs.clear();
+        self.segment.rewards.clear();
+        self.segment.flags = 0;
+    }
+}
+
+/// Whether the learner's node is alive (listed and not dead).
+fn learner_alive(config: &iceoryx2::config::Config) -> bool {
+    let mut alive = false;
+    let _ = Node::<ipc::Service>::list(config, |state| {
+        if let NodeState::Alive(view) = state
+            && view.details().as_ref().is_some_and(|d| d.name().as_str() == services::LEARNER_NODE)
+        {
+            alive = true;
+            return CallbackProgression::Stop;
+        }
+        CallbackProgression::Continue
+    });
+    alive
+}
+
+/// Runs actor `actor_id` of the run in `run_dir` until the run ends.
+pub fn run(config: &RunConfig, actor_id: u32) -> Result<ActorExit, ActorError> {
+    let task = config.task_info().ok_or_else(|| ActorError::Config(format!("unknown task {:?}", config.task)))?;
+    let layout = SegmentLayout { obs_dim: task.obs_dim, act_dim: task.act_dim };
+    let tag = run_tag(&config.run_id);
+    let ice_config = services::iceoryx2_config(&config.run_id).map_err(ActorError::Config)?;
+    let node = NodeBuilder::new()
+        .name(&NodeName::new(&services::actor_node(actor_id)).map_err(ipc("node name"))?)
+        .config(&ice_config)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .map_err(ipc("create node"))?;
+    let rollout_name = ServiceName::new(&services::rollouts_service(&config.run_id)).map_err(ipc("service name"))?;
+    let weights_name = ServiceName::new(&services::weights_service(&config.run_id)).map_err(ipc("service name"))?;
+    let started = Instant::now();
+    let (rollouts, weights_service) = loop {
+        let rollouts = node.service_builder(&rollout_name).publish_subscribe::<[u8]>().user_header::<SegmentHeader>().open();
+        let weights_service = node.service_builder(&weights_name).publish_subscribe::<[u8]>().user_header::<WeightsHeader>().open();
+        match (rollouts, weights_service) {
+            (Ok(r), Ok(w)) => break (r, w),
+            (r, w) => {
+                if started.elapsed() > OPEN_TIMEOUT {
+                    return Err(ActorError::Ipc(format!("services of run {} did not appear: {:?} {:?}", config.run_id, r.err(), w.err())));
+                }
+                if signals::terminate_requested() {
+                    return Ok(ActorExit::Terminated);
+                }
+                std::thread::sleep(Duration::from_millis(20));
+            }
+        }
+    };
+    let publisher = rollouts
+        .publisher_builder()
+        .initial_max_slice_len(layout.payload_bytes(config.segment_steps as usize))
+        .allocation_strategy(AllocationStrategy::PowerOfTwo)
+        .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
+        .create()
+        .map_err(ipc("create rollout publisher"))?;
+    let subscriber = weights_service.subscriber_builder().buffer_size(2).create().map_err(ipc("create weights subscriber"))?;
+
+    let envs = config.envs_per_actor as usize;
+    let mut slots: Vec<Slot> = (0..envs)
+        .map(|env_id| {
+            let seed = Rng::stream(config.seed, ENV_STREAM, u64::from(actor_id) << 20 | env_id as u64).next_u64();
+            let mut env = make_env(&config.task, seed)?;
+            let mut obs = vec![0.0; task.obs_dim];
+            env.reset(&mut obs);
+            let segment = Segment {
+                policy_version: 0,
+                actor_id,
+                env_id: env_id as u32,
+                episode_id: 0,
+                segment_index: 0,
+                flags: 0,
+                obs: Vec::new(),
+                actions: Vec::new(),
+                log_probs: Vec::new(),
+                rewards: Vec::new(),
+                next_obs: Vec::new(),
+            };
+            Ok(Slot { env, obs, episode_id: 0, segment_index: 0, segment })
+        })
+        .collect::<Result<_, ActorError>>()?;
+    let mut noise = Rng::stream(config.seed, ACTION_STREAM, u64::from(actor_id));
+    let mut policy = InferencePolicy::new(task.obs_dim, task.act_dim, config.ppo.hidden as usize);
+    let mut payload = Vec::new();
+    let mut current_version = 0u64;
+    let segment_steps = config.segment_steps as usize;
+
+    let publish = |segment: &Segment, payload: &mut Vec<u8>| -> Result<(), ActorError> {
+        let header = frame::encode_segment(segment, tag, layout, payload);
+        let mut sample = publisher.loan_slice_uninit(payload.len()).map_err(ipc("loan segment"))?;
+        *sample.user_header_mut() = header;
+        sample.write_from_slice(payload).send().map_err(ipc("send segment"))?;
+        Ok(())
+    };
+
+    info!(actor_id, envs, "actor ready");
+    loop {
+        // Wait for a newer version; never step with stale weights.
+        let mut last_liveness_check = Instant::now();
+        let (version, quota, normaliser) = loop {
+            if signals::terminate_requested() {
+                return Ok(ActorExit::Terminated);
+            }
+            let mut newest: Option<(WeightsHeader, Vec<u8>)> = None;
+            while let Some(sample) = subscriber.receive().map_err(ipc("receive weights"))? {
+                let header = *sample.user_header();
+                if header.policy_version > current_version {
+                    newest = Some((header, sample.payload().to_vec()));
+                }
+            }
+            if let Some((header, blob)) = newest {
+                let fail = |reason: String| ActorError::Weights { version: header.policy_version, reason };
+                weights::validate(&header, &blob, tag).map_err(|e| fail(e.to_string()))?;
+                if header.flags & weights::FINAL != 0 {
+                    info!(actor_id, "final weights received");
+                    return Ok(ActorExit::Finished);
+                }
+                let blob = Blob::parse(&blob).map_err(|e| fail(e.to_string()))?;
+                policy.load(blob.section("policy").map_err(|e| fail(e.to_string()))?).map_err(|e| fail(e.to_string()))?;
+                let normaliser = ObsNormaliser::from_bytes(blob.section("obs_norm").map_err(|e| fail(e.to_string()))?, task.obs_dim)
+                    .map_err(|e| fail(e.to_string()))?;
+                break (header.policy_version, header.quota_env_steps, normaliser);
+            }
+            if last_liveness_check.elapsed() > Duration::from_millis(500) {
+                if !learner_alive(&ice_config) {
+                    warn!(actor_id, "learner node is gone");
+                    return Err(ActorError::LearnerGone);
+                }
+                last_liveness_check = Instant::now();
+            }
+            std::thread::sleep(Duration::from_micros(200));
+        };
+        current_version = version;
+
+        let mut marker = MarkerPayload::default();
+        let mut batch_obs = vec![0.0f32; envs * task.obs_dim];
+        let mut action = vec![0.0f32; task.act_dim];
+        while marker.env_steps < quota {
+            if signals::terminate_requested() {
+                return Ok(ActorExit::Terminated);
+            }
+            for (i, slot) in slots.iter().enumerate() {
+                batch_obs[i * task.obs_dim..(i + 1) * task.obs_dim].copy_from_slice(&slot.obs);
+            }
+            normaliser.apply(&mut batch_obs);
+            let means = policy.mean(&batch_obs);
+            let log_std = policy.log_std();
+            for (i, slot) in slots.iter_mut().enumerate() {
+                let mean = &means[i * task.act_dim..(i + 1) * task.act_dim];
+                for d in 0..task.act_dim {
+                    action[d] = mean[d] + log_std[d].exp() * noise.normal() as f32;
+                }
+                let log_prob = gaussian_log_prob(&action, mean, log_std) as f32;
+                slot.segment.obs.extend_from_slice(&slot.obs);
+                let outcome = slot.env.step(&action, &mut slot.obs)?;
+                slot.segment.actions.extend_from_slice(&action);
+                slot.segment.log_probs.push(log_prob);
+                slot.segment.rewards.push(outcome.reward);
+                marker.env_steps += 1;
+                let ends = outcome.terminated || outcome.truncated;
+                if ends || slot.segment.rewards.len() == segment_steps {
+                    slot.segment.flags = if outcome.terminated {
+                        TERMINATED | SUCCESS
+                    } else if outcome.truncated {
+                        TRUNCATED
+                    } else {
+                        0
+                    };
+                    slot.segment.policy_version = version;
+                    slot.segment.episode_id = slot.episode_id;
+                    slot.segment.segment_index = slot.segment_index;
+                    slot.segment.next_obs.clone_from(&slot.obs);
+                    publish(&slot.segment, &mut payload)?;
+                    marker.segments += 1;
+                    slot.clear_segment();
+                    slot.segment_index += 1;
+                    if ends {
+                        slot.episode_id += 1;
+                        slot.segment_index = 0;
+                        slot.env.reset(&mut slot.obs);
+                    }
+                }
+            }
+        }
+        // Cut the open segments: the episodes go on under the next version.
+        for slot in slots.iter_mut().filter(|s| !s.segment.rewards.is_empty()) {
+            slot.segment.flags = EPOCH_CUT;
+            slot.segment.policy_version = version;
+            slot.segment.episode_id = slot.episode_id;
+            slot.segment.segment_index = slot.segment_index;
+            slot.segment.next_obs.clone_from(&slot.obs);
+            publish(&slot.segment, &mut payload)?;
+            marker.segments += 1;
+            slot.clear_segment();
+            slot.segment_index += 1;
+        }
+        let header = frame::marker_header(tag, actor_id, version);
+        let bytes = marker.encode();
+        let mut sample = publisher.loan_slice_uninit(bytes.len()).map_err(ipc("loan marker"))?;
+        *sample.user_header_mut() = header;
+        sample.write_from_slice(&bytes).send().map_err(ipc("send marker"))?;
+    }
+}
+
+/// Entry point of `praxis actor --run-dir DIR --actor-id N`.
+pub fn main(run_dir: &Path, actor_id: u32) -> Result<ActorExit, ActorError> {
+    signals::install();
+    let path = run_dir.join("config.toml");
+    let text = std::fs::read_to_string(&path).map_err(|e| ActorError::Config(format!("{}: {e}", path.display())))?;
+    let config = RunConfig::from_toml(&text).map_err(ActorError::Config)?;
+    if actor_id >= config.actors {
+        return Err(ActorError::Config(format!("actor_id {actor_id} is not below actors = {}", config.actors)));
+    }
+    run(&config, actor_id)
+}

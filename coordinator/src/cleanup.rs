@@ -1,0 +1,77 @@
+//! Removing the iceoryx2 resources of a run whose processes are gone.
+//!
+//! A SIGKILLed process leaves its shared-memory segments in /dev/shm and its node and
+//! service files under the iceoryx2 root until another node's dead-node cleanup runs.
+//! Every file of a run carries the run's prefix (`services::file_prefix`), so after the
+//! dead-node cleanup a sweep over the prefix catches anything the cleanup could not.
+//! These calls block: run them off the async worker threads.
+
+use std::path::{Path, PathBuf};
+
+use iceoryx2::prelude::*;
+use praxis_proto::services;
+use tracing::{debug, warn};
+
+/// Where iceoryx2 keeps node and service files (the default root path).
+pub const ICEORYX2_ROOT: &str = "/tmp/iceoryx2";
+/// Where POSIX shared memory lives on Linux.
+pub const SHM_ROOT: &str = "/dev/shm";
+
+/// Runs the dead-node cleanup of the run's iceoryx2 instance; returns the nodes removed.
+pub fn remove_dead_nodes(run_id: &str) -> usize {
+    let Ok(config) = services::iceoryx2_config(run_id) else { return 0 };
+    let mut dead = Vec::new();
+    let _ = Node::<ipc::Service>::list(&config, |state| {
+        if let NodeState::Dead(view) = state {
+            dead.push(view);
+        }
+        CallbackProgression::Continue
+    });
+    let mut removed = 0;
+    for view in dead {
+        match view.blocking_remove_stale_resources(std::time::Duration::from_secs(1)) {
+            Ok(()) => removed += 1,
+            Err(e) => warn!(run_id, error = ?e, "dead-node cleanup failed"),
+        }
+    }
+    removed
+}
+
+/// Every file under `roots` (recursively) whose name starts with the run's prefix.
+pub fn run_files(run_id: &str, roots: &[&Path]) -> Vec<PathBuf> {
+    let prefix = services::file_prefix(run_id);
+    let mut found = Vec::new();
+    let mut stack: Vec<PathBuf> = roots.iter().map(|r| r.to_path_buf()).collect();
+    while let Some(dir) = stack.pop() {
+        let Ok(entries) = std::fs::read_dir(&dir) else { continue };
+        for entry in entries.flatten() {
+            let path = entry.path();
+            if entry.file_type().is_ok_and(|t| t.is_dir()) {
+                stack.push(path);
+            } else if entry.file_name().to_string_lossy().starts_with(&prefix) {
+                found.push(path);
+            }
+        }
+    }
+    found.sort();
+    found
+}
+
+/// The run's files in the default iceoryx2 and shared-memory locations.
+pub fn leftover_files(run_id: &str) -> Vec<PathBuf> {
+    run_files(run_id, &[Path::new(SHM_ROOT), Path::new(ICEORYX2_ROOT)])
+}
+
+/// Cleans everything of a run none of whose processes is alive any more: dead-node
+/// cleanup, then a sweep of the run's remaining files. Returns the files swept.
+pub fn remove_run_resources(run_id: &str) -> Vec<PathBuf> {
+    let nodes = remove_dead_nodes(run_id);
+    let swept = leftover_files(run_id);
+    for path in &swept {
+        if let Err(e) = std::fs::remove_file(path) {
+            warn!(run_id, path = %path.display(), error = %e, "could not remove a leftover file");
+        }
+    }
+    debug!(run_id, nodes, swept = swept.len(), "run resources cleaned");
+    swept
+}

@@ -1,0 +1,139 @@
+//! The `praxis.v1.Control` gRPC service, and the one mapping from errors to `Status`.
+
+use std::path::PathBuf;
+use std::pin::Pin;
+use std::sync::Arc;
+
+use praxis_proto::grpc::control_server::Control;
+use praxis_proto::grpc::{
+    GetRunRequest, ListRunsRequest, ListRunsResponse, RunEvent, RunState, RunStatus, StartRunRequest, StopRunRequest,
+    WatchRunRequest, run_event,
+};
+use tokio::sync::{broadcast, mpsc};
+use tokio_stream::Stream;
+use tokio_stream::wrappers::ReceiverStream;
+use tonic::{Request, Response, Status};
+
+use crate::spec;
+use crate::supervisor::{self, LaunchConfig, Runs, SuperviseError};
+
+/// The coordinator: owns the runs of this machine.
+#[derive(Clone)]
+pub struct Coordinator {
+    runs: Arc<Runs>,
+    launch: LaunchConfig,
+    runs_root: PathBuf,
+}
+
+impl Coordinator {
+    /// `exe` is the praxis binary to launch learners and actors from; runs without a
+    /// `run_dir` go to `runs_root/<run-id>`.
+    pub fn new(exe: PathBuf, runs_root: PathBuf) -> Self {
+        Self { runs: Arc::new(Runs::default()), launch: LaunchConfig { exe }, runs_root }
+    }
+
+    /// Stops every run (for a clean shutdown of the server).
+    pub async fn stop_all(&self) {
+        for run in self.runs.all() {
+            run.stop().await;
+        }
+    }
+
+    fn run(&self, run_id: &str) -> Result<Arc<supervisor::RunHandle>, Status> {
+        if run_id.is_empty() {
+            return Err(Status::invalid_argument("run_id = \"\": must name a run"));
+        }
+        self.runs.get(run_id).ok_or_else(|| Status::not_found(format!("run_id = {run_id:?}: no such run")))
+    }
+}
+
+fn supervise_status(error: SuperviseError) -> Status {
+    match error {
+        SuperviseError::RunDirInUse(path) => Status::already_exists(format!("run_dir = {:?}: already holds a run", path.display().to_string())),
+        other => Status::internal(other.to_string()),
+    }
+}
+
+fn is_terminal(state: i32) -> bool {
+    state != RunState::Running as i32 && state != RunState::Unspecified as i32
+}
+
+type EventStream = Pin<Box<dyn Stream<Item = Result<RunEvent, Status>> + Send>>;
+
+#[tonic::async_trait]
+impl Control for Coordinator {
+    async fn start_run(&self, request: Request<StartRunRequest>) -> Result<Response<RunStatus>, Status> {
+        let spec = request.into_inner().spec.unwrap_or_default();
+        let config = spec::resolve(&spec, &self.runs_root).map_err(|e| Status::invalid_argument(e.to_string()))?;
+        if !self.runs.reserve(&config.run_id) {
+            return Err(Status::already_exists(format!("run_id = {:?}: a run with this id exists", config.run_id)));
+        }
+        let run_id = config.run_id.clone();
+        match supervisor::launch(config, &self.launch).await {
+            Ok(handle) => {
+                self.runs.fill(handle.clone());
+                Ok(Response::new(handle.status()))
+            }
+            Err(e) => {
+                self.runs.release(&run_id);
+                Err(supervise_status(e))
+            }
+        }
+    }
+
+    async fn get_run(&self, request: Request<GetRunRequest>) -> Result<Response<RunStatus>, Status> {
+        Ok(Response::new(self.run(&request.into_inner().run_id)?.status()))
+    }
+
+    async fn list_runs(&self, _request: Request<ListRunsRequest>) -> Result<Response<ListRunsResponse>, Status> {
+        Ok(Response::new(ListRunsResponse { runs: self.runs.all().iter().map(|r| r.status()).collect() }))
+    }
+
+    type WatchRunStream = EventStream;
+
+    async fn watch_run(&self, request: Request<WatchRunRequest>) -> Result<Response<Self::WatchRunStream>, Status> {
+        let run = self.run(&request.into_inner().run_id)?;
+        let (past, status, mut receiver) = run.watch();
+        let (sender, stream) = mpsc::channel(64);
+        tokio::spawn(async move {
+            let mut last_epoch = 0;
+            for epoch in past {
+                last_epoch = epoch.epoch;
+                if sender.send(Ok(RunEvent { event: Some(run_event::Event::Epoch(epoch)) })).await.is_err() {
+                    return;
+                }
+            }
+            if is_terminal(status.state) {
+                let _ = sender.send(Ok(RunEvent { event: Some(run_event::Event::State(status)) })).await;
+                return;
+            }
+            loop {
+                let event = match receiver.recv().await {
+                    Ok(event) => event,
+                    Err(broadcast::error::RecvError::Lagged(_)) => continue,
+                    Err(broadcast::error::RecvError::Closed) => return,
+                };
+                let terminal = match &event.event {
+                    Some(run_event::Event::Epoch(epoch)) if epoch.epoch <= last_epoch => continue,
+                    Some(run_event::Event::Epoch(epoch)) => {
+                        last_epoch = epoch.epoch;
+                        false
+                    }
+                    Some(run_event::Event::State(state)) => is_terminal(state.state),
+                    None => false,
+                };
+                // A closed channel is a client that went away.
+                if sender.send(Ok(event)).await.is_err() || terminal {
+                    return;
+                }
+            }
+        });
+        Ok(Response::new(Box::pin(ReceiverStream::new(stream))))
+    }
+
+    async fn stop_run(&self, request: Request<StopRunRequest>) -> Result<Response<RunStatus>, Status> {
+        let run = self.run(&request.into_inner().run_id)?;
+        run.stop().await;
+        Ok(Response::new(run.status()))
+    }
+}

@@ -1,0 +1,163 @@
+//! Resolving a gRPC `RunSpec` into a validated [`RunConfig`].
+
+use std::path::{Path, PathBuf};
+
+use praxis_proto::config::{PpoConfig, RunConfig, defaults};
+use praxis_proto::grpc::{PpoOverrides, RunSpec};
+
+/// Cores this process may use: the default actor count ("auto").
+pub fn available_cores() -> u32 {
+    std::thread::available_parallelism().map_or(1, |n| n.get() as u32)
+}
+
+/// Applies the built-in defaults to every field left at 0 / "" and validates the result.
+/// Every invalid field is named, with its value, in the error.
+pub fn resolve(spec: &RunSpec, runs_root: &Path) -> Result<RunConfig, praxis_proto::config::ConfigErrors> {
+    let or = |value: &str, default: &str| if value.is_empty() { default.to_string() } else { value.to_string() };
+    let task = or(&spec.task, defaults::TASK);
+    let run_id = if spec.run_id.is_empty() { generate_run_id(&task) } else { spec.run_id.clone() };
+    let nonzero = |value: u32, default: u32| if value == 0 { default } else { value };
+    let run_dir = if spec.run_dir.is_empty() { runs_root.join(&run_id) } else { PathBuf::from(&spec.run_dir) };
+    let config = RunConfig {
+        task,
+        algo: or(&spec.algo, defaults::ALGO),
+        actors: nonzero(spec.actors, available_cores()),
+        envs_per_actor: nonzero(spec.envs_per_actor, defaults::ENVS_PER_ACTOR),
+        epochs: nonzero(spec.epochs, defaults::EPOCHS),
+        steps_per_epoch: if spec.steps_per_epoch == 0 { defaults::STEPS_PER_EPOCH } else { spec.steps_per_epoch },
+        seed: spec.seed,
+        segment_steps: nonzero(spec.segment_steps, defaults::SEGMENT_STEPS),
+        run_dir,
+        ppo: apply_overrides(spec.ppo.as_ref()),
+        run_id,
+    };
+    config.validate()?;
+    Ok(config)
+}
+
+fn apply_overrides(overrides: Option<&PpoOverrides>) -> PpoConfig {
+    let mut ppo = PpoConfig::default();
+    let Some(o) = overrides else { return ppo };
+    let set = |target: &mut f64, value: Option<f64>| {
+        if let Some(v) = value {
+            *target = v;
+        }
+    };
+    set(&mut ppo.learning_rate, o.learning_rate);
+    set(&mut ppo.clip, o.clip);
+    set(&mut ppo.gamma, o.gamma);
+    set(&mut ppo.gae_lambda, o.gae_lambda);
+    set(&mut ppo.entropy_coef, o.entropy_coef);
+    set(&mut ppo.value_coef, o.value_coef);
+    set(&mut ppo.max_grad_norm, o.max_grad_norm);
+    set(&mut ppo.target_kl, o.target_kl);
+    if let Some(v) = o.update_epochs {
+        ppo.update_epochs = v;
+    }
+    if let Some(v) = o.minibatches {
+        ppo.minibatches = v;
+    }
+    ppo
+}
+
+/// The resolved config as a spec again, for `RunStatus.spec`.
+pub fn to_spec(config: &RunConfig) -> RunSpec {
+    let p = &config.ppo;
+    RunSpec {
+        task: config.task.clone(),
+        algo: config.algo.clone(),
+        actors: config.actors,
+        envs_per_actor: config.envs_per_actor,
+        epochs: config.epochs,
+        steps_per_epoch: config.steps_per_epoch,
+        seed: config.seed,
+        run_dir: config.run_dir.display().to_string(),
+        run_id: config.run_id.clone(),
+        segment_steps: config.segment_steps,
+        ppo: Some(PpoOverrides {
+            learning_rate: Some(p.learning_rate),
+            clip: Some(p.clip),
+            gamma: Some(p.gamma),
+            gae_lambda: Some(p.gae_lambda),
+            entropy_coef: Some(p.entropy_coef),
+            value_coef: Some(p.value_coef),
+            update_epochs: Some(p.update_epochs),
+            minibatches: Some(p.minibatches),
+            max_grad_norm: Some(p.max_grad_norm),
+            target_kl: Some(p.target_kl),
+        }),
+    }
+}
+
+/// `<task>-<yyyymmdd>-<hhmmss>-<4 hex>`: sortable by time, unique by its random suffix.
+pub fn generate_run_id(task: &str) -> String {
+    let now = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap_or_default();
+    let secs = now.as_secs();
+    let (year, month, day) = civil_from_days((secs / 86_400) as i64);
+    let time = secs % 86_400;
+    let mut random = [0u8; 2];
+    if std::fs::File::open("/dev/urandom").and_then(|mut f| std::io::Read::read_exact(&mut f, &mut random)).is_err() {
+        random = (now.subsec_nanos() as u16 ^ std::process::id() as u16).to_le_bytes();
+    }
+    let task: String = task.chars().filter(|c| c.is_ascii_lowercase() || c.is_ascii_digit()).take(16).collect();
+    format!(
+        "{task}-{year:04}{month:02}{day:02}-{:02}{:02}{:02}-{:02x}{:02x}",
+        time / 3600,
+        time / 60 % 60,
+        time % 60,
+        random[0],
+        random[1]
+    )
+}
+
+/// Days since 1970-01-01 to (year, month, day), Howard Hinnant's `civil_from_days`.
+fn civil_from_days(days: i64) -> (i64, u32, u32) {
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let day = (doy - (153 * mp + 2) / 5 + 1) as u32;
+    let month = if mp < 10 { mp + 3 } else { mp - 9 } as u32;
+    let year = yoe + era * 400 + i64::from(month <= 2);
+    (year, month, day)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn civil_dates_by_hand() {
+        assert_eq!(civil_from_days(0), (1970, 1, 1));
+        assert_eq!(civil_from_days(20_436), (2025, 12, 14));
+        assert_eq!(civil_from_days(11_016), (2000, 2, 29));
+    }
+
+    #[test]
+    fn an_empty_spec_resolves_to_the_defaults() {
+        let config = resolve(&RunSpec::default(), Path::new("runs")).unwrap();
+        assert_eq!(config.task, "reach");
+        assert_eq!(config.actors, available_cores());
+        assert_eq!(config.steps_per_epoch, defaults::STEPS_PER_EPOCH);
+        assert!(config.run_id.starts_with("reach-"), "{}", config.run_id);
+        assert_eq!(config.run_dir, Path::new("runs").join(&config.run_id));
+        praxis_proto::ids::validate_run_id(&config.run_id).unwrap();
+    }
+
+    #[test]
+    fn overrides_apply_and_bad_values_name_their_field() {
+        let spec = RunSpec {
+            ppo: Some(PpoOverrides { clip: Some(0.1), update_epochs: Some(0), ..Default::default() }),
+            ..Default::default()
+        };
+        let errors = resolve(&spec, Path::new("runs")).unwrap_err();
+        assert_eq!(errors.0.len(), 1);
+        assert_eq!(errors.0[0].field, "ppo.update_epochs");
+        let spec = RunSpec { ppo: Some(PpoOverrides { clip: Some(0.1), ..Default::default() }), ..Default::default() };
+        let config = resolve(&spec, Path::new("runs")).unwrap();
+        assert_eq!(config.ppo.clip, 0.1);
+        assert_eq!(resolve(&to_spec(&config), Path::new("elsewhere")).unwrap(), config);
+    }
+}

@@ -1,0 +1,422 @@
+//! Runs and their processes: launching the learner and the actors, watching them, telling
+//! the learner when an actor is gone, stopping a run cleanly.
+
+use std::collections::BTreeMap;
+use std::os::unix::fs::DirBuilderExt;
+use std::os::unix::process::ExitStatusExt;
+use std::path::{Path, PathBuf};
+use std::process::{ExitStatus, Stdio};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use praxis_proto::config::RunConfig;
+use praxis_proto::grpc::{EpochMetrics, ProcessStatus, RunEvent, RunState, RunStatus, run_event};
+use praxis_proto::report::{EpochReport, LearnerCommand, LearnerReport};
+use tokio::io::{AsyncBufReadExt, AsyncWriteExt, BufReader};
+use tokio::process::{Child, ChildStdin, Command};
+use tokio::sync::{broadcast, watch};
+use tracing::{info, warn};
+
+use crate::cleanup;
+
+/// How long processes get between SIGTERM and SIGKILL.
+pub const TERMINATE_GRACE: Duration = Duration::from_secs(5);
+
+#[derive(Debug, thiserror::Error)]
+pub enum SuperviseError {
+    #[error("run_dir {0} already holds a run")]
+    RunDirInUse(PathBuf),
+    #[error("io on {path}: {source}")]
+    Io { path: PathBuf, source: std::io::Error },
+    #[error("spawning {what}: {source}")]
+    Spawn { what: String, source: std::io::Error },
+}
+
+/// What the coordinator knows of one run; guarded by the run's mutex.
+#[derive(Debug)]
+struct Record {
+    state: RunState,
+    epochs: Vec<EpochMetrics>,
+    processes: Vec<ProcessStatus>,
+    events: Vec<String>,
+    error: String,
+    stopping: bool,
+    learner_finished: bool,
+}
+
+/// One run.
+pub struct RunHandle {
+    pub config: RunConfig,
+    record: Mutex<Record>,
+    events: broadcast::Sender<RunEvent>,
+    learner_stdin: tokio::sync::Mutex<Option<ChildStdin>>,
+    done: watch::Sender<bool>,
+}
+
+/// How a process ended, in words.
+pub fn describe_exit(status: &std::io::Result<ExitStatus>) -> String {
+    match status {
+        Ok(status) => match (status.code(), status.signal()) {
+            (Some(code), _) => format!("exit code {code}"),
+            (None, Some(signal)) => format!("killed by signal {signal}"),
+            _ => "ended".to_string(),
+        },
+        Err(e) => format!("wait failed: {e}"),
+    }
+}
+
+fn epoch_metrics(report: EpochReport) -> EpochMetrics {
+    EpochMetrics {
+        epoch: report.epoch,
+        policy_version: report.policy_version,
+        env_steps: report.env_steps,
+        actor_reported_steps: report.actor_reported_steps,
+        total_env_steps: report.total_env_steps,
+        segments_accepted: report.segments_accepted,
+        rejected_stale: report.rejected_stale,
+        rejected_malformed: report.rejected_malformed,
+        episodes: report.episodes,
+        success_rate: report.success_rate,
+        episodic_return: report.episodic_return,
+        episode_length: report.episode_length,
+        scalars: report.scalars.into_iter().collect(),
+        contributing_actors: report.contributing_actors,
+    }
+}
+
+fn is_terminal(state: RunState) -> bool {
+    matches!(state, RunState::Completed | RunState::Stopped | RunState::Failed)
+}
+
+/// Sends `signal` to `pid` if the record still lists it alive.
+fn signal_if_alive(record: &Record, index: usize, signal: libc::c_int) {
+    let process = &record.processes[index];
+    if process.alive && process.pid > 0 {
+        // SAFETY: kill(2) with a pid of a child we have not reaped yet.
+        unsafe {
+            libc::kill(process.pid as libc::pid_t, signal);
+        }
+    }
+}
+
+impl RunHandle {
+    /// A snapshot for `GetRun`.
+    pub fn status(&self) -> RunStatus {
+        let record = self.record.lock().expect("run record lock");
+        RunStatus {
+            run_id: self.config.run_id.clone(),
+            state: record.state as i32,
+            epoch: record.epochs.last().map_or(0, |e| e.epoch),
+            epochs_total: self.config.epochs,
+            run_dir: self.config.run_dir.display().to_string(),
+            processes: record.processes.clone(),
+            events: record.events.clone(),
+            last_epoch: record.epochs.last().cloned(),
+            error: record.error.clone(),
+            spec: Some(crate::spec::to_spec(&self.config)),
+        }
+    }
+
+    /// Every finished epoch so far, and a receiver of what comes next (subscribed before
+    /// the snapshot, so nothing falls between them).
+    pub fn watch(&self) -> (Vec<EpochMetrics>, RunStatus, broadcast::Receiver<RunEvent>) {
+        let receiver = self.events.subscribe();
+        let epochs = self.record.lock().expect("run record lock").epochs.clone();
+        (epochs, self.status(), receiver)
+    }
+
+    pub fn is_finished(&self) -> bool {
+        *self.done.borrow()
+    }
+
+    /// Waits until the run has ended and its resources are cleaned.
+    pub async fn wait_done(&self) {
+        let mut done = self.done.subscribe();
+        let _ = done.wait_for(|d| *d).await;
+    }
+
+    fn event(&self, text: String) {
+        info!(run_id = self.config.run_id, "{text}");
+        self.record.lock().expect("run record lock").events.push(text);
+    }
+
+    fn broadcast_state(&self) {
+        let _ = self.events.send(RunEvent { event: Some(run_event::Event::State(self.status())) });
+    }
+
+    async fn tell_learner(&self, command: &LearnerCommand) {
+        let mut stdin = self.learner_stdin.lock().await;
+        if let Some(pipe) = stdin.as_mut() {
+            let line = format!("{}\n", serde_json::to_string(command).expect("a command should serialise"));
+            if pipe.write_all(line.as_bytes()).await.is_err() || pipe.flush().await.is_err() {
+                *stdin = None;
+            }
+        }
+    }
+
+    /// Asks every process to stop, and waits for the run to end (SIGKILL after the grace).
+    pub async fn stop(&self) {
+        {
+            let mut record = self.record.lock().expect("run record lock");
+            if is_terminal(record.state) {
+                return;
+            }
+            record.stopping = true;
+        }
+        self.event("stop requested".into());
+        self.tell_learner(&LearnerCommand::Stop).await;
+        self.signal_all(libc::SIGTERM);
+        if tokio::time::timeout(TERMINATE_GRACE * 3, self.wait_done()).await.is_err() {
+            warn!(run_id = self.config.run_id, "run did not end in time; killing its processes");
+            self.signal_all(libc::SIGKILL);
+            self.wait_done().await;
+        }
+    }
+
+    fn signal_all(&self, signal: libc::c_int) {
+        let record = self.record.lock().expect("run record lock");
+        for index in 0..record.processes.len() {
+            signal_if_alive(&record, index, signal);
+        }
+    }
+
+    fn signal_actors(&self, signal: libc::c_int) {
+        let record = self.record.lock().expect("run record lock");
+        for index in 1..record.processes.len() {
+            signal_if_alive(&record, index, signal);
+        }
+    }
+
+    fn mark_exited(&self, index: usize, exit: String) {
+        let mut record = self.record.lock().expect("run record lock");
+        let process = &mut record.processes[index];
+        process.alive = false;
+        process.exit = exit;
+    }
+
+    fn actors_alive(&self) -> usize {
+        self.record.lock().expect("run record lock").processes[1..].iter().filter(|p| p.alive).count()
+    }
+}
+
+/// How the coordinator launches processes.
+#[derive(Debug, Clone)]
+pub struct LaunchConfig {
+    /// The `praxis` executable (it has the hidden `learner` and `actor` subcommands).
+    pub exe: PathBuf,
+}
+
+fn command(exe: &Path, args: &[String], log: &Path) -> Result<Command, SuperviseError> {
+    let log_file = std::fs::File::create(log).map_err(|source| SuperviseError::Io { path: log.to_path_buf(), source })?;
+    let mut command = Command::new(exe);
+    command.args(args).stderr(Stdio::from(log_file)).kill_on_drop(true);
+    // SAFETY: prctl is async-signal-safe; the child gets SIGTERM if the coordinator
+    // thread that spawned it dies, so a killed coordinator leaves no orphans.
+    unsafe {
+        command.pre_exec(|| {
+            libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
+            Ok(())
+        });
+    }
+    Ok(command)
+}
+
+fn spawn(mut command: Command, what: String) -> Result<Child, SuperviseError> {
+    command.spawn().map_err(|source| SuperviseError::Spawn { what, source })
+}
+
+/// Creates the run directory (owner-only), writes `config.toml`, cleans any leftovers of
+/// an earlier run with the same id, launches the learner and the actors, and supervises
+/// them until the run ends.
+pub async fn launch(config: RunConfig, launch: &LaunchConfig) -> Result<Arc<RunHandle>, SuperviseError> {
+    let run_dir = config.run_dir.clone();
+    let io = |path: &Path| {
+        let path = path.to_path_buf();
+        move |source| SuperviseError::Io { path, source }
+    };
+    if run_dir.join("config.toml").exists() {
+        return Err(SuperviseError::RunDirInUse(run_dir));
+    }
+    std::fs::DirBuilder::new().recursive(true).mode(0o700).create(run_dir.join("logs")).map_err(io(&run_dir))?;
+    std::fs::write(run_dir.join("config.toml"), config.to_toml()).map_err(io(&run_dir.join("config.toml")))?;
+    let run_id = config.run_id.clone();
+    tokio::task::spawn_blocking(move || cleanup::remove_run_resources(&run_id)).await.ok();
+
+    let run_dir_arg = run_dir.display().to_string();
+    let mut learner_cmd = command(&launch.exe, &["learner".into(), "--run-dir".into(), run_dir_arg.clone()], &run_dir.join("logs/learner.log"))?;
+    learner_cmd.stdin(Stdio::piped()).stdout(Stdio::piped());
+    let mut learner = spawn(learner_cmd, "learner".into())?;
+    let mut processes = vec![ProcessStatus {
+        role: "learner".into(),
+        actor_id: 0,
+        pid: learner.id().unwrap_or(0),
+        alive: true,
+        exit: String::new(),
+    }];
+    let mut actors = Vec::new();
+    for actor_id in 0..config.actors {
+        let args = ["actor".into(), "--run-dir".into(), run_dir_arg.clone(), "--actor-id".into(), actor_id.to_string()];
+        let mut cmd = command(&launch.exe, &args, &run_dir.join(format!("logs/actor-{actor_id}.log")))?;
+        cmd.stdin(Stdio::null()).stdout(Stdio::null());
+        let child = match spawn(cmd, format!("actor {actor_id}")) {
+            Ok(child) => child,
+            Err(e) => {
+                // Children are killed on drop; nothing of the run is left behind.
+                return Err(e);
+            }
+        };
+        processes.push(ProcessStatus { role: "actor".into(), actor_id, pid: child.id().unwrap_or(0), alive: true, exit: String::new() });
+        actors.push(child);
+    }
+    let (events, _) = broadcast::channel(1024);
+    let (done, _) = watch::channel(false);
+    let handle = Arc::new(RunHandle {
+        learner_stdin: tokio::sync::Mutex::new(learner.stdin.take()),
+        record: Mutex::new(Record {
+            state: RunState::Running,
+            epochs: Vec::new(),
+            processes,
+            events: vec![format!("started with {} actors", config.actors)],
+            error: String::new(),
+            stopping: false,
+            learner_finished: false,
+        }),
+        events,
+        done,
+        config,
+    });
+    let stdout = learner.stdout.take().expect("the learner's stdout should be piped");
+    tokio::spawn(read_reports(handle.clone(), BufReader::new(stdout)));
+    let actor_tasks: Vec<_> = actors.into_iter().enumerate().map(|(i, child)| tokio::spawn(watch_actor(handle.clone(), i + 1, child))).collect();
+    tokio::spawn(watch_learner(handle.clone(), learner, actor_tasks));
+    Ok(handle)
+}
+
+async fn read_reports(handle: Arc<RunHandle>, stdout: BufReader<tokio::process::ChildStdout>) {
+    let mut lines = stdout.lines();
+    while let Ok(Some(line)) = lines.next_line().await {
+        match LearnerReport::from_line(&line) {
+            None => {}
+            Some(Err(e)) => warn!(run_id = handle.config.run_id, error = %e, "unreadable learner report"),
+            Some(Ok(LearnerReport::Ready { policy_version })) => handle.event(format!("learner ready at version {policy_version}")),
+            Some(Ok(LearnerReport::Epoch(report))) => {
+                let metrics = epoch_metrics(report);
+                handle.record.lock().expect("run record lock").epochs.push(metrics.clone());
+                let _ = handle.events.send(RunEvent { event: Some(run_event::Event::Epoch(metrics)) });
+            }
+            Some(Ok(LearnerReport::Finished { epochs })) => {
+                handle.record.lock().expect("run record lock").learner_finished = true;
+                handle.event(format!("learner finished after {epochs} epochs"));
+            }
+            Some(Ok(LearnerReport::Failed { reason })) => {
+                handle.record.lock().expect("run record lock").error = reason.clone();
+                handle.event(format!("learner failed: {reason}"));
+            }
+        }
+    }
+}
+
+async fn watch_actor(handle: Arc<RunHandle>, index: usize, mut child: Child) {
+    let status = child.wait().await;
+    let exit = describe_exit(&status);
+    handle.mark_exited(index, exit.clone());
+    let actor_id = (index - 1) as u32;
+    let (stopping, terminal) = {
+        let record = handle.record.lock().expect("run record lock");
+        (record.stopping || record.learner_finished, is_terminal(record.state))
+    };
+    let clean = status.as_ref().is_ok_and(ExitStatus::success);
+    if !stopping && !terminal && !clean {
+        handle.event(format!("actor {actor_id} exited: {exit}"));
+        handle.tell_learner(&LearnerCommand::ActorExited { actor_id, reason: exit }).await;
+        // Free what the dead process held; live nodes are untouched.
+        let run_id = handle.config.run_id.clone();
+        tokio::task::spawn_blocking(move || cleanup::remove_dead_nodes(&run_id)).await.ok();
+        handle.broadcast_state();
+    }
+}
+
+async fn watch_learner(handle: Arc<RunHandle>, mut learner: Child, actor_tasks: Vec<tokio::task::JoinHandle<()>>) {
+    let status = learner.wait().await;
+    let exit = describe_exit(&status);
+    handle.mark_exited(0, exit.clone());
+    *handle.learner_stdin.lock().await = None;
+    // Actors exit on the final weights; anything still running after the grace is stopped.
+    let deadline = tokio::time::Instant::now() + TERMINATE_GRACE;
+    while handle.actors_alive() > 0 && tokio::time::Instant::now() < deadline {
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    if handle.actors_alive() > 0 {
+        handle.signal_actors(libc::SIGTERM);
+        let deadline = tokio::time::Instant::now() + TERMINATE_GRACE;
+        while handle.actors_alive() > 0 && tokio::time::Instant::now() < deadline {
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        }
+        handle.signal_actors(libc::SIGKILL);
+    }
+    for task in actor_tasks {
+        let _ = task.await;
+    }
+    let run_id = handle.config.run_id.clone();
+    let swept = tokio::task::spawn_blocking(move || cleanup::remove_run_resources(&run_id)).await.unwrap_or_default();
+    if !swept.is_empty() {
+        handle.event(format!("removed {} leftover shared-memory files", swept.len()));
+    }
+    {
+        let mut record = handle.record.lock().expect("run record lock");
+        let clean = status.as_ref().is_ok_and(ExitStatus::success);
+        record.state = if record.stopping {
+            RunState::Stopped
+        } else if clean && record.learner_finished {
+            RunState::Completed
+        } else {
+            if record.error.is_empty() {
+                record.error = format!("learner {exit}");
+            }
+            RunState::Failed
+        };
+        let text = format!("run {:?}; learner {exit}", record.state);
+        record.events.push(text);
+    }
+    handle.broadcast_state();
+    handle.done.send_replace(true);
+}
+
+/// Every run of this coordinator, by id; `None` marks an id reserved by a start in progress.
+#[derive(Default)]
+pub struct Runs {
+    runs: Mutex<BTreeMap<String, Option<Arc<RunHandle>>>>,
+}
+
+impl Runs {
+    pub fn get(&self, run_id: &str) -> Option<Arc<RunHandle>> {
+        self.runs.lock().expect("runs lock").get(run_id).cloned().flatten()
+    }
+
+    pub fn all(&self) -> Vec<Arc<RunHandle>> {
+        self.runs.lock().expect("runs lock").values().flatten().cloned().collect()
+    }
+
+    /// Reserves `run_id` for a start; false if the id is taken.
+    pub fn reserve(&self, run_id: &str) -> bool {
+        let mut runs = self.runs.lock().expect("runs lock");
+        if runs.contains_key(run_id) {
+            return false;
+        }
+        runs.insert(run_id.to_string(), None);
+        true
+    }
+
+    /// Fills a reservation with the launched run.
+    pub fn fill(&self, handle: Arc<RunHandle>) {
+        self.runs.lock().expect("runs lock").insert(handle.config.run_id.clone(), Some(handle));
+    }
+
+    /// Drops a reservation whose launch failed.
+    pub fn release(&self, run_id: &str) {
+        let mut runs = self.runs.lock().expect("runs lock");
+        if matches!(runs.get(run_id), Some(None)) {
+            runs.remove(run_id);
+        }
+    }
+}

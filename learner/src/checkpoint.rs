@@ -1,0 +1,89 @@
+//! Checkpoints: `<run_dir>/checkpoints/epoch-NNNNNN/` with the networks and the optimizer
+//! in burnpack, and the rest of the learner's state (epoch, step count, RNG state,
+//! normalisation statistics) in `state.json`. A checkpoint is written to a temporary
+//! folder and renamed into place, so a crash never leaves a half-written one.
+
+use std::path::{Path, PathBuf};
+
+use burn::optim::ModuleOptimizer;
+use serde::{Deserialize, Serialize};
+
+use crate::nets::{self, ActorCritic};
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct State {
+    pub epoch: u32,
+    pub policy_version: u64,
+    pub total_env_steps: u64,
+    pub rng_state: u64,
+    pub obs_norm_mean: Vec<f64>,
+    pub obs_norm_var: Vec<f64>,
+    pub obs_norm_count: f64,
+}
+
+fn other(e: impl std::fmt::Display) -> std::io::Error {
+    std::io::Error::other(e.to_string())
+}
+
+/// Folder of epoch `epoch`'s checkpoint.
+pub fn dir(run_dir: &Path, epoch: u32) -> PathBuf {
+    run_dir.join("checkpoints").join(format!("epoch-{epoch:06}"))
+}
+
+/// Writes the checkpoint of `state.epoch` and points `checkpoints/latest` at it.
+pub fn write(run_dir: &Path, model: &ActorCritic, optimizer: &ModuleOptimizer, state: &State) -> std::io::Result<PathBuf> {
+    let final_dir = dir(run_dir, state.epoch);
+    let tmp_dir = final_dir.with_extension("tmp");
+    if tmp_dir.exists() {
+        std::fs::remove_dir_all(&tmp_dir)?;
+    }
+    std::fs::create_dir_all(&tmp_dir)?;
+    std::fs::write(tmp_dir.join("model.bpk"), nets::to_bytes(model).map_err(other)?)?;
+    std::fs::write(tmp_dir.join("optimizer.bpk"), optimizer.into_bytes().map_err(|e| other(format!("{e:?}")))?.to_vec())?;
+    std::fs::write(tmp_dir.join("state.json"), serde_json::to_vec_pretty(state).map_err(other)?)?;
+    if final_dir.exists() {
+        std::fs::remove_dir_all(&final_dir)?;
+    }
+    std::fs::rename(&tmp_dir, &final_dir)?;
+    let latest = run_dir.join("checkpoints").join("latest");
+    std::fs::write(&latest, format!("epoch-{:06}\n", state.epoch))?;
+    Ok(final_dir)
+}
+
+/// Reads a checkpoint's state and loads its networks into `model`.
+pub fn read(checkpoint_dir: &Path, model: ActorCritic) -> std::io::Result<(ActorCritic, State)> {
+    let state: State = serde_json::from_slice(&std::fs::read(checkpoint_dir.join("state.json"))?).map_err(other)?;
+    let model = nets::load_bytes(model, &std::fs::read(checkpoint_dir.join("model.bpk"))?).map_err(other)?;
+    Ok((model, state))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use burn::optim::AdamConfig;
+    use burn::tensor::Device;
+
+    #[test]
+    fn a_checkpoint_reads_back_what_was_written() {
+        let run_dir = std::env::temp_dir().join(format!("praxis-ckpt-{}", std::process::id()));
+        let device = Device::flex().autodiff();
+        device.seed(9);
+        let model = ActorCritic::new(3, 2, 8, &device);
+        let state = State {
+            epoch: 2,
+            policy_version: 2,
+            total_env_steps: 100,
+            rng_state: 77,
+            obs_norm_mean: vec![0.0; 3],
+            obs_norm_var: vec![1.0; 3],
+            obs_norm_count: 5.0,
+        };
+        let written = write(&run_dir, &model, &AdamConfig::new().init(), &state).unwrap();
+        assert_eq!(written, dir(&run_dir, 2));
+        let (loaded, loaded_state) = read(&written, ActorCritic::new(3, 2, 8, &device)).unwrap();
+        assert_eq!(loaded_state, state);
+        assert_eq!(nets::to_bytes(&loaded).unwrap(), nets::to_bytes(&model).unwrap());
+        assert_eq!(std::fs::read_to_string(run_dir.join("checkpoints/latest")).unwrap(), "epoch-000002\n");
+        std::fs::remove_dir_all(&run_dir).unwrap();
+    }
+}

@@ -1,0 +1,219 @@
+//! The pure math of the learner on plain slices: the reference every tensor version is
+//! tested against, and what the epoch loop calls where no gradient is needed.
+
+/// ln(2π) / 2.
+pub const HALF_LN_2PI: f64 = 0.918_938_533_204_672_7;
+
+/// Generalised advantage estimation (Schulman et al. 2016, eq. 16) over one trajectory
+/// piece, by the backward recursion `A_t = δ_t + γλ A_{t+1}`.
+///
+/// `values[t] = V(s_t)`; `bootstrap` is `V(s_T)` after the last step, which the caller
+/// sets to 0 when the piece ends in a termination and to the critic's value when it ends
+/// in a truncation (time limit or epoch cut).
+///
+/// # Shapes
+/// `rewards`, `values`: `[T]`; returns `(advantages [T], returns [T])`.
+pub fn gae(rewards: &[f32], values: &[f32], bootstrap: f32, gamma: f32, lambda: f32) -> (Vec<f32>, Vec<f32>) {
+    assert_eq!(rewards.len(), values.len(), "rewards and values should have one entry per step");
+    let steps = rewards.len();
+    let mut advantages = vec![0.0f32; steps];
+    let mut next_advantage = 0.0f32;
+    let mut next_value = bootstrap;
+    for t in (0..steps).rev() {
+        let delta = rewards[t] + gamma * next_value - values[t];
+        next_advantage = delta + gamma * lambda * next_advantage;
+        advantages[t] = next_advantage;
+        next_value = values[t];
+    }
+    let returns = advantages.iter().zip(values).map(|(a, v)| a + v).collect();
+    (advantages, returns)
+}
+
+/// The plain definition of GAE, `A_t = Σ_l (γλ)^l δ_{t+l}`, in O(T²): the reference for [`gae`].
+pub fn gae_reference(rewards: &[f32], values: &[f32], bootstrap: f32, gamma: f64, lambda: f64) -> Vec<f64> {
+    let steps = rewards.len();
+    let value_at = |t: usize| if t == steps { f64::from(bootstrap) } else { f64::from(values[t]) };
+    let delta = |t: usize| f64::from(rewards[t]) + gamma * value_at(t + 1) - value_at(t);
+    (0..steps).map(|t| (t..steps).map(|l| (gamma * lambda).powi((l - t) as i32) * delta(l)).sum()).collect()
+}
+
+/// Discounted sum `Σ_i γ^i x_i`.
+pub fn discounted_sum(values: &[f32], gamma: f64) -> f64 {
+    values.iter().rev().fold(0.0, |acc, &x| f64::from(x) + gamma * acc)
+}
+
+/// Log-density of `action` under a diagonal Gaussian with mean `mean` and state-independent
+/// log standard deviation `log_std`: `Σ_i −½((a_i−μ_i)/σ_i)² − log σ_i − ½ln 2π`.
+///
+/// # Shapes
+/// `action`, `mean`, `log_std`: `[act_dim]`.
+pub fn gaussian_log_prob(action: &[f32], mean: &[f32], log_std: &[f32]) -> f64 {
+    action
+        .iter()
+        .zip(mean)
+        .zip(log_std)
+        .map(|((&a, &m), &ls)| {
+            let z = (f64::from(a) - f64::from(m)) / f64::from(ls).exp();
+            -0.5 * z * z - f64::from(ls) - HALF_LN_2PI
+        })
+        .sum()
+}
+
+/// Entropy of a diagonal Gaussian: `Σ_i ½ + ½ln 2π + log σ_i`.
+pub fn gaussian_entropy(log_std: &[f32]) -> f64 {
+    log_std.iter().map(|&ls| 0.5 + HALF_LN_2PI + f64::from(ls)).sum()
+}
+
+/// KL(N(μ₁, σ₁²) ‖ N(μ₂, σ₂²)) of two diagonal Gaussians.
+pub fn gaussian_kl(mean1: &[f32], log_std1: &[f32], mean2: &[f32], log_std2: &[f32]) -> f64 {
+    (0..mean1.len())
+        .map(|i| {
+            let (m1, s1, m2, s2) =
+                (f64::from(mean1[i]), f64::from(log_std1[i]), f64::from(mean2[i]), f64::from(log_std2[i]));
+            s2 - s1 + ((2.0 * s1).exp() + (m1 - m2).powi(2)) / (2.0 * (2.0 * s2).exp()) - 0.5
+        })
+        .sum()
+}
+
+/// PPO's clipped surrogate loss (Schulman et al. 2017, eq. 7), negated for minimisation:
+/// `−mean(min(ρ A, clip(ρ, 1−ε, 1+ε) A))` with `ρ = exp(logp_new − logp_old)`.
+pub fn clipped_surrogate_loss(log_prob_new: &[f32], log_prob_old: &[f32], advantages: &[f32], clip: f64) -> f64 {
+    let n = advantages.len() as f64;
+    -(0..advantages.len())
+        .map(|i| {
+            let ratio = (f64::from(log_prob_new[i]) - f64::from(log_prob_old[i])).exp();
+            let a = f64::from(advantages[i]);
+            (ratio * a).min(ratio.clamp(1.0 - clip, 1.0 + clip) * a)
+        })
+        .sum::<f64>()
+        / n
+}
+
+/// The low-variance approx-KL estimator `mean((ρ − 1) − log ρ)` (Schulman's "k3").
+pub fn approx_kl(log_prob_new: &[f32], log_prob_old: &[f32]) -> f64 {
+    let n = log_prob_new.len() as f64;
+    log_prob_new
+        .iter()
+        .zip(log_prob_old)
+        .map(|(&new, &old)| {
+            let log_ratio = f64::from(new) - f64::from(old);
+            log_ratio.exp() - 1.0 - log_ratio
+        })
+        .sum::<f64>()
+        / n
+}
+
+/// Fraction of samples whose ratio left `[1−ε, 1+ε]`.
+pub fn clip_fraction(log_prob_new: &[f32], log_prob_old: &[f32], clip: f64) -> f64 {
+    let clipped = log_prob_new
+        .iter()
+        .zip(log_prob_old)
+        .filter(|&(&new, &old)| ((f64::from(new) - f64::from(old)).exp() - 1.0).abs() > clip)
+        .count();
+    clipped as f64 / log_prob_new.len().max(1) as f64
+}
+
+/// Explained variance `1 − Var(y − ŷ) / Var(y)`; NaN when `y` is constant.
+pub fn explained_variance(predicted: &[f32], target: &[f32]) -> f64 {
+    let var = |xs: &mut dyn Iterator<Item = f64>| {
+        let xs: Vec<f64> = xs.collect();
+        let mean = xs.iter().sum::<f64>() / xs.len().max(1) as f64;
+        xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / xs.len().max(1) as f64
+    };
+    let var_target = var(&mut target.iter().map(|&y| f64::from(y)));
+    if var_target == 0.0 {
+        return f64::NAN;
+    }
+    let var_residual = var(&mut target.iter().zip(predicted).map(|(&y, &p)| f64::from(y) - f64::from(p)));
+    1.0 - var_residual / var_target
+}
+
+/// Normalises advantages to zero mean and unit standard deviation (population std + 1e-8).
+pub fn normalise(values: &mut [f32]) {
+    let n = values.len().max(1) as f64;
+    let mean = values.iter().map(|&v| f64::from(v)).sum::<f64>() / n;
+    let var = values.iter().map(|&v| (f64::from(v) - mean).powi(2)).sum::<f64>() / n;
+    let scale = 1.0 / (var.sqrt() + 1e-8);
+    for v in values.iter_mut() {
+        *v = ((f64::from(*v) - mean) * scale) as f32;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn close(a: f64, b: f64, tol: f64) -> bool {
+        (a - b).abs() <= tol * (1.0 + b.abs())
+    }
+
+    #[test]
+    fn gae_matches_hand_computed_values() {
+        // γ = 0.5, λ = 1: advantages are discounted returns minus values.
+        let (adv, ret) = gae(&[1.0, 0.0, 1.0], &[0.0, 0.0, 0.0], 0.0, 0.5, 1.0);
+        assert_eq!(adv, vec![1.25, 0.5, 1.0]);
+        assert_eq!(ret, adv);
+        // λ = 0: one-step TD errors, with a bootstrap of 2.
+        let (adv, _) = gae(&[0.0, 1.0], &[1.0, 1.0], 2.0, 0.5, 0.0);
+        assert_eq!(adv, vec![-0.5, 1.0]);
+    }
+
+    #[test]
+    fn gae_matches_the_reference_definition() {
+        let rewards: Vec<f32> = (0..37).map(|i| ((i * 7) % 5) as f32 * 0.25).collect();
+        let values: Vec<f32> = (0..37).map(|i| ((i * 3) % 11) as f32 * 0.1 - 0.4).collect();
+        for &(gamma, lambda, bootstrap) in &[(0.99f32, 0.95f32, 0.7f32), (0.9, 0.0, 0.0), (1.0, 1.0, -1.0)] {
+            let (fast, returns) = gae(&rewards, &values, bootstrap, gamma, lambda);
+            let reference = gae_reference(&rewards, &values, bootstrap, f64::from(gamma), f64::from(lambda));
+            for t in 0..rewards.len() {
+                assert!(close(f64::from(fast[t]), reference[t], 1e-4), "t {t}: {} vs {}", fast[t], reference[t]);
+                assert!(close(f64::from(returns[t]), reference[t] + f64::from(values[t]), 1e-4));
+            }
+        }
+    }
+
+    #[test]
+    fn discounted_sum_by_hand() {
+        assert!(close(discounted_sum(&[1.0, 2.0, 3.0], 0.5), 1.0 + 1.0 + 0.75, 1e-12));
+        assert_eq!(discounted_sum(&[], 0.9), 0.0);
+    }
+
+    #[test]
+    fn gaussian_formulas_by_hand() {
+        // Standard normal at 0: −½ ln 2π per dimension.
+        assert!(close(gaussian_log_prob(&[0.0, 0.0], &[0.0, 0.0], &[0.0, 0.0]), -2.0 * HALF_LN_2PI, 1e-12));
+        // σ = e, a − μ = e: −½ − 1 − ½ ln 2π.
+        let e = std::f32::consts::E;
+        assert!(close(gaussian_log_prob(&[e], &[0.0], &[1.0]), -1.5 - HALF_LN_2PI, 1e-6));
+        assert!(close(gaussian_entropy(&[0.0]), 0.5 + HALF_LN_2PI, 1e-12));
+        assert!(close(gaussian_kl(&[0.3], &[0.2], &[0.3], &[0.2]), 0.0, 1e-12));
+        // KL(N(1,1) ‖ N(0,1)) = ½.
+        assert!(close(gaussian_kl(&[1.0], &[0.0], &[0.0], &[0.0]), 0.5, 1e-12));
+    }
+
+    #[test]
+    fn clipped_surrogate_by_hand() {
+        let ln = |x: f64| x.ln() as f32;
+        // ratio 1.5 with A = 1 is clipped to 1.2; ratio 0.5 with A = −1 is clipped to 0.8.
+        let loss = clipped_surrogate_loss(&[ln(1.5), ln(0.5)], &[0.0, 0.0], &[1.0, -1.0], 0.2);
+        assert!(close(loss, -(1.2 - 0.8) / 2.0, 1e-6), "{loss}");
+        // ratio 0.5 with A = 1 is not clipped (min picks the unclipped 0.5).
+        let loss = clipped_surrogate_loss(&[ln(0.5)], &[0.0], &[1.0], 0.2);
+        assert!(close(loss, -0.5, 1e-6));
+        assert_eq!(clip_fraction(&[ln(1.5), ln(1.1)], &[0.0, 0.0], 0.2), 0.5);
+        assert!(close(approx_kl(&[0.0], &[0.0]), 0.0, 1e-12));
+        assert!(approx_kl(&[0.3], &[0.0]) > 0.0);
+    }
+
+    #[test]
+    fn explained_variance_and_normalise() {
+        assert!(close(explained_variance(&[1.0, 2.0, 3.0], &[1.0, 2.0, 3.0]), 1.0, 1e-12));
+        assert!(close(explained_variance(&[2.0, 2.0, 2.0], &[1.0, 2.0, 3.0]), 0.0, 1e-12));
+        assert!(explained_variance(&[0.0, 1.0], &[1.0, 1.0]).is_nan());
+        let mut v = vec![1.0, 2.0, 3.0, 4.0];
+        normalise(&mut v);
+        let mean: f32 = v.iter().sum::<f32>() / 4.0;
+        let var: f32 = v.iter().map(|x| (x - mean).powi(2)).sum::<f32>() / 4.0;
+        assert!(mean.abs() < 1e-6 && (var - 1.0).abs() < 1e-5);
+    }
+}

@@ -1,0 +1,202 @@
+//! Networks shared by the learner (autodiff device, training) and the actors (plain CPU
+//! device, inference). burn chooses the backend at run time through `Device`, so one
+//! definition serves both; records match by field path, so field names are part of the
+//! weight format.
+
+use burn::module::{Initializer, Module, Param};
+use burn::nn::{Linear, LinearConfig};
+use burn::store::ModuleRecord;
+use burn::tensor::{Bytes, Device, Tensor, TensorData};
+use thiserror::Error;
+
+use crate::math::HALF_LN_2PI;
+
+#[derive(Debug, Error)]
+pub enum NetError {
+    #[error("network record: {0}")]
+    Record(String),
+}
+
+/// A two-hidden-layer tanh MLP with orthogonal initialisation (CleanRL's `layer_init`):
+/// gain √2 on the hidden layers and `out_gain` on the output layer, zero biases.
+#[derive(Module, Debug)]
+pub struct Mlp {
+    pub l1: Linear,
+    pub l2: Linear,
+    pub out: Linear,
+}
+
+fn orthogonal_linear(input: usize, output: usize, gain: f64, device: &Device) -> Linear {
+    let mut linear = LinearConfig::new(input, output).with_initializer(Initializer::Orthogonal { gain }).init(device);
+    linear.bias = Some(Initializer::Zeros.init([output], device));
+    linear
+}
+
+impl Mlp {
+    pub fn new(input: usize, hidden: usize, output: usize, out_gain: f64, device: &Device) -> Self {
+        let hidden_gain = std::f64::consts::SQRT_2;
+        Self {
+            l1: orthogonal_linear(input, hidden, hidden_gain, device),
+            l2: orthogonal_linear(hidden, hidden, hidden_gain, device),
+            out: orthogonal_linear(hidden, output, out_gain, device),
+        }
+    }
+
+    /// # Shapes
+    /// `x`: `[batch, input]` → `[batch, output]`
+    pub fn forward(&self, x: Tensor<2>) -> Tensor<2> {
+        self.out.forward(self.l2.forward(self.l1.forward(x).tanh()).tanh())
+    }
+}
+
+/// A diagonal Gaussian policy with a state-independent log standard deviation.
+#[derive(Module, Debug)]
+pub struct GaussianPolicy {
+    pub mean: Mlp,
+    /// `[act_dim]`
+    pub log_std: Param<Tensor<1>>,
+}
+
+impl GaussianPolicy {
+    /// Output gain 0.01 so the initial mean is ≈ 0; log σ starts at 0.
+    pub fn new(obs_dim: usize, act_dim: usize, hidden: usize, device: &Device) -> Self {
+        Self { mean: Mlp::new(obs_dim, hidden, act_dim, 0.01, device), log_std: Initializer::Zeros.init([act_dim], device) }
+    }
+
+    /// Log-density of `actions` and the entropy per sample.
+    ///
+    /// # Shapes
+    /// `obs`: `[batch, obs_dim]`, `actions`: `[batch, act_dim]` → (`[batch]`, `[batch]`)
+    pub fn log_prob_and_entropy(&self, obs: Tensor<2>, actions: Tensor<2>) -> (Tensor<1>, Tensor<1>) {
+        let mean = self.mean.forward(obs);
+        let [batch, act_dim] = mean.dims();
+        let log_std: Tensor<2> = self.log_std.val().unsqueeze::<2>().expand([batch, act_dim]);
+        let z = (actions - mean) / log_std.clone().exp();
+        let log_prob = (z.square() * -0.5 - log_std.clone() - HALF_LN_2PI).sum_dim(1).squeeze_dim::<1>(1);
+        let entropy = (log_std + (0.5 + HALF_LN_2PI)).sum_dim(1).squeeze_dim::<1>(1);
+        (log_prob, entropy)
+    }
+}
+
+/// The flat actor–critic the `ppo` algorithm trains.
+#[derive(Module, Debug)]
+pub struct ActorCritic {
+    pub policy: GaussianPolicy,
+    /// `[batch, obs_dim]` → `[batch, 1]`
+    pub value: Mlp,
+}
+
+impl ActorCritic {
+    pub fn new(obs_dim: usize, act_dim: usize, hidden: usize, device: &Device) -> Self {
+        Self { policy: GaussianPolicy::new(obs_dim, act_dim, hidden, device), value: Mlp::new(obs_dim, hidden, 1, 1.0, device) }
+    }
+
+    /// # Shapes
+    /// `obs`: `[batch, obs_dim]` → `[batch]`
+    pub fn value(&self, obs: Tensor<2>) -> Tensor<1> {
+        self.value.forward(obs).squeeze_dim::<1>(1)
+    }
+}
+
+/// A module's parameters as burnpack bytes.
+pub fn to_bytes<M: Module>(module: &M) -> Result<Vec<u8>, NetError> {
+    let bytes = module.clone().into_record().into_bytes().map_err(|e| NetError::Record(format!("{e:?}")))?;
+    Ok(bytes.to_vec())
+}
+
+/// Loads burnpack bytes into `module` (built on any device); fails on a record of
+/// another shape or a corrupt one.
+pub fn load_bytes<M: Module>(module: M, bytes: &[u8]) -> Result<M, NetError> {
+    let record = ModuleRecord::from_bytes(Bytes::from_bytes_vec(bytes.to_vec())).map_err(|e| NetError::Record(format!("{e:?}")))?;
+    module.try_load_record(record).map_err(|e| NetError::Record(format!("{e:?}")))
+}
+
+/// Row-major `[rows, cols]` floats as a tensor on `device`.
+pub fn tensor2(values: Vec<f32>, rows: usize, cols: usize, device: &Device) -> Tensor<2> {
+    Tensor::from_data(TensorData::new(values, [rows, cols]), device)
+}
+
+/// A tensor's values as a `Vec<f32>`.
+pub fn to_vec<const D: usize>(tensor: Tensor<D>) -> Vec<f32> {
+    tensor.into_data().try_to_vec::<f32>().expect("a float tensor should convert to f32")
+}
+
+/// The policy the actors run: inference only, on a plain CPU device.
+pub struct InferencePolicy {
+    policy: GaussianPolicy,
+    device: Device,
+    obs_dim: usize,
+    /// `[act_dim]`, read once per weight version.
+    log_std: Vec<f32>,
+}
+
+impl InferencePolicy {
+    pub fn new(obs_dim: usize, act_dim: usize, hidden: usize) -> Self {
+        let device = Device::flex();
+        let policy = GaussianPolicy::new(obs_dim, act_dim, hidden, &device);
+        let log_std = to_vec(policy.log_std.val());
+        Self { policy, device, obs_dim, log_std }
+    }
+
+    /// Loads a new version's policy record.
+    pub fn load(&mut self, bytes: &[u8]) -> Result<(), NetError> {
+        let policy = std::mem::replace(&mut self.policy, GaussianPolicy::new(self.obs_dim, self.log_std.len(), 1, &self.device));
+        self.policy = load_bytes(policy, bytes)?;
+        self.log_std = to_vec(self.policy.log_std.val());
+        Ok(())
+    }
+
+    pub fn log_std(&self) -> &[f32] {
+        &self.log_std
+    }
+
+    /// The action means of a batch of (normalised) observations, in one forward.
+    ///
+    /// # Shapes
+    /// `obs`: `[batch, obs_dim]` row-major → `[batch, act_dim]` row-major.
+    pub fn mean(&self, obs: &[f32]) -> Vec<f32> {
+        let batch = obs.len() / self.obs_dim;
+        to_vec(self.policy.mean.forward(tensor2(obs.to_vec(), batch, self.obs_dim, &self.device)))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::math::{gaussian_entropy, gaussian_log_prob};
+
+    #[test]
+    fn tensor_log_prob_matches_the_reference() {
+        let device = Device::flex();
+        device.seed(3);
+        let policy = GaussianPolicy::new(3, 2, 8, &device);
+        let policy = GaussianPolicy { log_std: Param::from_tensor(Tensor::from_floats([0.3, -0.5], &device)), ..policy };
+        let obs = vec![0.1, -0.2, 0.3, 1.0, 0.5, -1.0];
+        let actions = vec![0.5, -0.25, -1.0, 2.0];
+        let (log_prob, entropy) =
+            policy.log_prob_and_entropy(tensor2(obs.clone(), 2, 3, &device), tensor2(actions.clone(), 2, 2, &device));
+        let means = to_vec(policy.mean.forward(tensor2(obs, 2, 3, &device)));
+        let log_prob = to_vec(log_prob);
+        for row in 0..2 {
+            let reference = gaussian_log_prob(&actions[row * 2..row * 2 + 2], &means[row * 2..row * 2 + 2], &[0.3, -0.5]);
+            assert!((f64::from(log_prob[row]) - reference).abs() < 1e-5, "{} vs {reference}", log_prob[row]);
+        }
+        assert!((f64::from(to_vec(entropy)[0]) - gaussian_entropy(&[0.3, -0.5])).abs() < 1e-5);
+    }
+
+    #[test]
+    fn weights_move_from_training_to_inference_device() {
+        let device = Device::flex().autodiff();
+        device.seed(5);
+        let trained = ActorCritic::new(4, 2, 16, &device);
+        let bytes = to_bytes(&trained.policy).unwrap();
+        let mut inference = InferencePolicy::new(4, 2, 16);
+        inference.load(&bytes).unwrap();
+        let obs = vec![0.5, -0.5, 1.0, 2.0];
+        let expected = to_vec(trained.policy.mean.forward(tensor2(obs.clone(), 1, 4, &device)));
+        assert_eq!(inference.mean(&obs), expected);
+        assert!(inference.load(&bytes[..bytes.len() / 2]).is_err(), "a torn record should be refused");
+        let mut other = InferencePolicy::new(5, 2, 16);
+        assert!(other.load(&bytes).is_err(), "a record of another shape should be refused");
+    }
+}

@@ -1,0 +1,235 @@
+//! The clipped-PPO update (Schulman et al. 2017) over one epoch's batch, read top to
+//! bottom as in CleanRL's `ppo_continuous_action.py`.
+
+use std::collections::BTreeMap;
+
+use burn::module::{Module, ModuleVisitor, Param};
+use burn::optim::{GradientsParams, ModuleOptimizer};
+use burn::tensor::{Device, Tensor};
+use praxis_proto::config::PpoConfig;
+
+use crate::math;
+use crate::nets::{ActorCritic, tensor2, to_vec};
+use crate::rng::Rng;
+
+/// One epoch's on-policy batch, flat over every env step.
+///
+/// # Shapes
+/// `obs`: `[n, obs_dim]` (normalised), `actions`: `[n, act_dim]`, the rest `[n]`.
+#[derive(Debug, Clone, Default)]
+pub struct Batch {
+    pub obs_dim: usize,
+    pub act_dim: usize,
+    pub obs: Vec<f32>,
+    pub actions: Vec<f32>,
+    pub log_probs: Vec<f32>,
+    pub advantages: Vec<f32>,
+    pub returns: Vec<f32>,
+    /// V(s) before the update, for explained variance.
+    pub values: Vec<f32>,
+}
+
+impl Batch {
+    pub fn len(&self) -> usize {
+        self.log_probs.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.log_probs.is_empty()
+    }
+}
+
+/// Sums the squares of every gradient of a module's float parameters.
+struct GradSquares<'a> {
+    grads: &'a GradientsParams,
+    sum: f64,
+}
+
+impl ModuleVisitor for GradSquares<'_> {
+    fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+        if let Some(grad) = self.grads.get::<D>(param.id) {
+            self.sum += f64::from(grad.square().sum().into_scalar::<f32>());
+        }
+    }
+}
+
+/// Multiplies every gradient of a module's float parameters by `scale`.
+struct GradScale<'a> {
+    grads: &'a mut GradientsParams,
+    scale: f32,
+}
+
+impl ModuleVisitor for GradScale<'_> {
+    fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+        if let Some(grad) = self.grads.remove::<D>(param.id) {
+            self.grads.register(param.id, grad.mul_scalar(self.scale));
+        }
+    }
+}
+
+/// Clips the global L2 norm of all gradients of `module` to `max_norm` (as
+/// `torch.nn.utils.clip_grad_norm_`; burn's own `Norm` clipping is per tensor).
+/// Returns the norm before clipping.
+pub fn clip_global_grad_norm<M: Module>(module: &M, grads: &mut GradientsParams, max_norm: f64) -> f64 {
+    let mut squares = GradSquares { grads, sum: 0.0 };
+    module.visit(&mut squares);
+    let norm = squares.sum.sqrt();
+    if norm > max_norm {
+        let mut scale = GradScale { grads, scale: (max_norm / (norm + 1e-6)) as f32 };
+        module.visit(&mut scale);
+    }
+    norm
+}
+
+/// What the update reports, averaged over minibatches.
+#[derive(Debug, Clone, Default)]
+pub struct UpdateStats {
+    pub policy_loss: f64,
+    pub value_loss: f64,
+    pub entropy: f64,
+    pub approx_kl: f64,
+    pub clip_fraction: f64,
+    pub grad_norm: f64,
+    pub explained_variance: f64,
+    pub passes: u32,
+}
+
+impl UpdateStats {
+    /// Namespaced scalars for metrics.csv and TensorBoard.
+    pub fn scalars(&self, out: &mut BTreeMap<String, f64>) {
+        out.insert("losses/policy_loss".into(), self.policy_loss);
+        out.insert("losses/value_loss".into(), self.value_loss);
+        out.insert("losses/entropy".into(), self.entropy);
+        out.insert("losses/approx_kl".into(), self.approx_kl);
+        out.insert("losses/clipfrac".into(), self.clip_fraction);
+        out.insert("losses/grad_norm".into(), self.grad_norm);
+        out.insert("losses/explained_variance".into(), self.explained_variance);
+        out.insert("losses/update_passes".into(), f64::from(self.passes));
+    }
+}
+
+/// Runs `update_epochs` passes of shuffled minibatches of clipped PPO over `batch`.
+/// Advantages are normalised per minibatch (CleanRL's `norm_adv`).
+pub fn update(
+    mut model: ActorCritic,
+    optimizer: &mut ModuleOptimizer,
+    batch: &Batch,
+    config: &PpoConfig,
+    rng: &mut Rng,
+    device: &Device,
+) -> (ActorCritic, UpdateStats) {
+    let n = batch.len();
+    let minibatch = n.div_ceil(config.minibatches as usize).max(1);
+    let mut order: Vec<usize> = (0..n).collect();
+    let mut stats = UpdateStats { explained_variance: math::explained_variance(&batch.values, &batch.returns), ..Default::default() };
+    let mut count = 0.0;
+    'passes: for _ in 0..config.update_epochs {
+        stats.passes += 1;
+        rng.shuffle(&mut order);
+        let mut pass_kl = 0.0;
+        let mut pass_minibatches = 0.0;
+        for chunk in order.chunks(minibatch) {
+            let m = chunk.len();
+            let gather = |source: &[f32], width: usize| -> Vec<f32> {
+                chunk.iter().flat_map(|&i| source[i * width..(i + 1) * width].iter().copied()).collect()
+            };
+            let mut advantages = gather(&batch.advantages, 1);
+            math::normalise(&mut advantages);
+            let old_log_probs = gather(&batch.log_probs, 1);
+            let obs = tensor2(gather(&batch.obs, batch.obs_dim), m, batch.obs_dim, device);
+            let actions = tensor2(gather(&batch.actions, batch.act_dim), m, batch.act_dim, device);
+            let old_log_probs_t = Tensor::<1>::from_floats(old_log_probs.as_slice(), device);
+            let advantages_t = Tensor::<1>::from_floats(advantages.as_slice(), device);
+            let returns_t = Tensor::<1>::from_floats(gather(&batch.returns, 1).as_slice(), device);
+
+            let (log_probs, entropy) = model.policy.log_prob_and_entropy(obs.clone(), actions);
+            let ratio = (log_probs.clone() - old_log_probs_t).exp();
+            let surrogate = ratio.clone() * advantages_t.clone();
+            let clipped = ratio.clamp(1.0 - config.clip, 1.0 + config.clip) * advantages_t;
+            let policy_loss = surrogate.min_pair(clipped).mean().neg();
+            let value_loss = (model.value(obs) - returns_t).square().mean() * 0.5;
+            let entropy_mean = entropy.mean();
+            let loss = policy_loss.clone() - entropy_mean.clone() * config.entropy_coef + value_loss.clone() * config.value_coef;
+
+            let new_log_probs = to_vec(log_probs.detach());
+            let kl = math::approx_kl(&new_log_probs, &old_log_probs);
+            stats.approx_kl += kl;
+            stats.clip_fraction += math::clip_fraction(&new_log_probs, &old_log_probs, config.clip);
+            stats.policy_loss += f64::from(policy_loss.into_scalar::<f32>());
+            stats.value_loss += f64::from(value_loss.into_scalar::<f32>());
+            stats.entropy += f64::from(entropy_mean.into_scalar::<f32>());
+            pass_kl += kl;
+            pass_minibatches += 1.0;
+            count += 1.0;
+
+            let mut grads = GradientsParams::from_grads(loss.backward(), &model);
+            stats.grad_norm += clip_global_grad_norm(&model, &mut grads, config.max_grad_norm);
+            model = optimizer.step(config.learning_rate, model, grads);
+        }
+        if config.target_kl > 0.0 && pass_kl / pass_minibatches > config.target_kl {
+            break 'passes;
+        }
+    }
+    if count > 0.0 {
+        for value in [
+            &mut stats.policy_loss,
+            &mut stats.value_loss,
+            &mut stats.entropy,
+            &mut stats.approx_kl,
+            &mut stats.clip_fraction,
+            &mut stats.grad_norm,
+        ] {
+            *value /= count;
+        }
+    }
+    (model, stats)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use burn::optim::AdamConfig;
+
+    fn grads_of(model: &ActorCritic, device: &Device) -> GradientsParams {
+        let obs = tensor2(vec![1.0, -2.0, 0.5, 3.0], 2, 2, device);
+        let loss = model.value(obs).square().sum() * 100.0;
+        GradientsParams::from_grads(loss.backward(), model)
+    }
+
+    #[test]
+    fn global_norm_clipping_matches_the_plain_norm() {
+        let device = Device::flex().autodiff();
+        device.seed(1);
+        let model = ActorCritic::new(2, 1, 8, &device);
+        let mut grads = grads_of(&model, &device);
+        let norm = clip_global_grad_norm(&model, &mut grads, 0.5);
+        assert!(norm > 0.5, "the test loss should have a large gradient, got {norm}");
+        // Every tensor scaled by one factor: the clipped global norm is 0.5.
+        let clipped = clip_global_grad_norm(&model, &mut grads, f64::INFINITY);
+        assert!((clipped - 0.5).abs() < 1e-3, "{clipped}");
+    }
+
+    #[test]
+    fn the_update_raises_the_probability_of_advantaged_actions() {
+        let device = Device::flex().autodiff();
+        device.seed(2);
+        let model = ActorCritic::new(2, 1, 16, &device);
+        let mut optimizer = AdamConfig::new().init();
+        // Action +1 is good, −1 bad, in the same state.
+        let batch = Batch {
+            obs_dim: 2,
+            act_dim: 1,
+            obs: vec![0.5, 0.5, 0.5, 0.5],
+            actions: vec![1.0, -1.0],
+            log_probs: vec![-1.4189, -1.4189],
+            advantages: vec![1.0, -1.0],
+            returns: vec![1.0, 0.0],
+            values: vec![0.0, 0.0],
+        };
+        let config = PpoConfig { minibatches: 1, update_epochs: 20, learning_rate: 1e-2, ..PpoConfig::default() };
+        let mean_before = to_vec(model.policy.mean.forward(tensor2(vec![0.5, 0.5], 1, 2, &device)))[0];
+        let (model, stats) = update(model, &mut optimizer, &batch, &config, &mut Rng::new(0), &device);
+        let mean_after = to_vec(model.policy.mean.forward(tensor2(vec![0.5, 0.5], 1, 2, &device)))[0];
+        assert!(mean_after > mean_before + 0.05, "mean {mean_before} → {mean_after}");
+        assert!(stats.approx_kl > 0.0 && stats.passes == 20);
+    }
+}

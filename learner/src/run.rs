@@ -1,0 +1,460 @@
+//! The learner process: creates the run's services, then for every epoch publishes the
+//! frozen weights, collects the epoch's segments, updates, checkpoints and reports.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::io::{BufRead, Write};
+use std::path::{Path, PathBuf};
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+use burn::module::Module;
+use burn::optim::{AdamConfig, ModuleOptimizer};
+use burn::tensor::Device;
+use iceoryx2::port::update_connections::UpdateConnections;
+use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::publish_subscribe::PortFactory;
+use praxis_proto::config::{RunConfig, TaskInfo};
+use praxis_proto::frame::{self, Expect, Frame, MarkerPayload, Segment, SegmentHeader, SegmentLayout};
+use praxis_proto::ids::run_tag;
+use praxis_proto::report::{EpochReport, LearnerCommand, LearnerReport};
+use praxis_proto::services::{self, RolloutLimits};
+use praxis_proto::weights::{self, WeightsHeader};
+use thiserror::Error;
+use tracing::{info, warn};
+
+use crate::checkpoint;
+use crate::math;
+use crate::metrics::MetricsCsv;
+use crate::nets::{self, ActorCritic, tensor2, to_vec};
+use crate::norm::ObsNormaliser;
+use crate::ppo::{self, Batch};
+use crate::rng::Rng;
+use crate::signals;
+
+/// Random-stream role of the learner's minibatch shuffling.
+const SHUFFLE_STREAM: u64 = 0x5348_5546;
+
+#[derive(Debug, Error)]
+pub enum LearnerError {
+    #[error("config: {0}")]
+    Config(String),
+    #[error("iceoryx2: {0}")]
+    Ipc(String),
+    #[error("network: {0}")]
+    Net(#[from] nets::NetError),
+    #[error("io on {path}: {source}")]
+    Io { path: PathBuf, source: std::io::Error },
+    #[error("no live actor is left to collect epoch {0}")]
+    NoActors(u32),
+    #[error("stopped by request")]
+    Stopped,
+}
+
+fn ipc<E: std::fmt::Debug>(what: &'static str) -> impl Fn(E) -> LearnerError {
+    move |e| LearnerError::Ipc(format!("{what}: {e:?}"))
+}
+
+/// Reads `<run_dir>/config.toml`.
+pub fn load_config(run_dir: &Path) -> Result<RunConfig, LearnerError> {
+    let path = run_dir.join("config.toml");
+    let text = std::fs::read_to_string(&path).map_err(|source| LearnerError::Io { path: path.clone(), source })?;
+    RunConfig::from_toml(&text).map_err(|e| LearnerError::Config(format!("{}: {e}", path.display())))
+}
+
+/// Writes a report line to stdout, where the coordinator reads it.
+fn report(report: &LearnerReport) {
+    let mut out = std::io::stdout().lock();
+    let _ = writeln!(out, "{}", report.to_line());
+    let _ = out.flush();
+}
+
+/// Commands from the coordinator arrive on stdin, read by a thread of their own.
+fn spawn_command_reader() -> mpsc::Receiver<LearnerCommand> {
+    let (sender, receiver) = mpsc::channel();
+    std::thread::Builder::new()
+        .name("learner-stdin".into())
+        .spawn(move || {
+            for line in std::io::stdin().lock().lines() {
+                let Ok(line) = line else { break };
+                match serde_json::from_str::<LearnerCommand>(&line) {
+                    Ok(command) => {
+                        if sender.send(command).is_err() {
+                            break;
+                        }
+                    }
+                    Err(e) => warn!(line, error = %e, "ignoring a malformed command line"),
+                }
+            }
+        })
+        .expect("the stdin reader thread should start");
+    receiver
+}
+
+/// What one epoch's collection produced.
+struct Collected {
+    segments: Vec<Segment>,
+    markers: BTreeMap<u32, MarkerPayload>,
+    env_steps: u64,
+    segments_accepted: u64,
+    rejected_stale: u64,
+    rejected_malformed: u64,
+    contributing: BTreeSet<u32>,
+    seconds: f64,
+}
+
+type Rollouts = PortFactory<ipc::Service, [u8], SegmentHeader>;
+type WeightsService = PortFactory<ipc::Service, [u8], WeightsHeader>;
+
+/// The learner's state across epochs.
+pub struct Learner {
+    config: RunConfig,
+    task: TaskInfo,
+    run_tag: u64,
+    device: Device,
+    model: Option<ActorCritic>,
+    optimizer: ModuleOptimizer,
+    normaliser: ObsNormaliser,
+    rng: Rng,
+    live_actors: BTreeSet<u32>,
+    tracker: crate::trajectory::EpisodeTracker,
+    total_env_steps: u64,
+    commands: mpsc::Receiver<LearnerCommand>,
+    stop_requested: bool,
+    metrics: MetricsCsv,
+    // Ports before services before the node: drop order is declaration order.
+    subscriber: iceoryx2::port::subscriber::Subscriber<ipc::Service, [u8], SegmentHeader>,
+    publisher: iceoryx2::port::publisher::Publisher<ipc::Service, [u8], WeightsHeader>,
+    _rollouts: Rollouts,
+    _weights: WeightsService,
+    _node: Node<ipc::Service>,
+}
+
+impl Learner {
+    /// Creates the run's services with limits derived from the run and the networks.
+    pub fn new(config: RunConfig) -> Result<Self, LearnerError> {
+        let task = config.task_info().ok_or_else(|| LearnerError::Config(format!("unknown task {:?}", config.task)))?;
+        let ice_config = services::iceoryx2_config(&config.run_id).map_err(LearnerError::Config)?;
+        let node = NodeBuilder::new()
+            .name(&NodeName::new(services::LEARNER_NODE).map_err(ipc("node name"))?)
+            .config(&ice_config)
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<ipc::Service>()
+            .map_err(ipc("create node"))?;
+        let actors = config.actors as usize;
+        let segments_per_actor = (config.quota_env_steps() as usize).div_ceil(config.segment_steps as usize) + config.envs_per_actor as usize;
+        let limits = RolloutLimits::for_run(actors, segments_per_actor);
+        let rollouts = node
+            .service_builder(&ServiceName::new(&services::rollouts_service(&config.run_id)).map_err(ipc("service name"))?)
+            .publish_subscribe::<[u8]>()
+            .user_header::<SegmentHeader>()
+            .max_publishers(limits.max_publishers)
+            .max_subscribers(limits.max_subscribers)
+            .max_nodes(limits.max_nodes)
+            .subscriber_max_buffer_size(limits.subscriber_buffer)
+            .subscriber_max_borrowed_samples(4)
+            .history_size(0)
+            .enable_safe_overflow(false)
+            .create()
+            .map_err(ipc("create rollout service"))?;
+        let subscriber =
+            rollouts.subscriber_builder().buffer_size(limits.subscriber_buffer).create().map_err(ipc("create rollout subscriber"))?;
+        let weights_service = node
+            .service_builder(&ServiceName::new(&services::weights_service(&config.run_id)).map_err(ipc("service name"))?)
+            .publish_subscribe::<[u8]>()
+            .user_header::<WeightsHeader>()
+            .max_publishers(1)
+            .max_subscribers(limits.max_publishers)
+            .max_nodes(limits.max_nodes)
+            .history_size(1)
+            .subscriber_max_buffer_size(2)
+            .enable_safe_overflow(true)
+            .create()
+            .map_err(ipc("create weights service"))?;
+
+        let device = Device::flex().autodiff();
+        device.seed(config.seed);
+        let model = ActorCritic::new(task.obs_dim, task.act_dim, config.ppo.hidden as usize, &device);
+        let blob_estimate = nets::to_bytes(&model.policy)?.len() + 4096;
+        let publisher = weights_service
+            .publisher_builder()
+            .initial_max_slice_len(blob_estimate)
+            .allocation_strategy(AllocationStrategy::PowerOfTwo)
+            .create()
+            .map_err(ipc("create weights publisher"))?;
+        let metrics = MetricsCsv::new(config.run_dir.join("metrics.csv"));
+        Ok(Self {
+            task,
+            run_tag: run_tag(&config.run_id),
+            device,
+            model: Some(model),
+            optimizer: AdamConfig::new().with_epsilon(1e-5).init(),
+            normaliser: ObsNormaliser::new(task.obs_dim),
+            rng: Rng::stream(config.seed, SHUFFLE_STREAM, 0),
+            live_actors: (0..config.actors).collect(),
+            tracker: Default::default(),
+            total_env_steps: 0,
+            commands: spawn_command_reader(),
+            stop_requested: false,
+            metrics,
+            subscriber,
+            publisher,
+            _rollouts: rollouts,
+            _weights: weights_service,
+            _node: node,
+            config,
+        })
+    }
+
+    fn model(&self) -> &ActorCritic {
+        self.model.as_ref().expect("the model should be present between updates")
+    }
+
+    /// Publishes version `policy_version` (FINAL: the run is over).
+    fn publish(&mut self, policy_version: u64, flags: u16) -> Result<(), LearnerError> {
+        let policy = nets::to_bytes(&self.model().policy)?;
+        let norm = self.normaliser.to_bytes();
+        let blob = weights::encode_blob(&[("policy", &policy), ("obs_norm", &norm)]);
+        let header = weights::weights_header(self.run_tag, policy_version, self.config.quota_env_steps(), flags, &blob);
+        let mut sample = self.publisher.loan_slice_uninit(blob.len()).map_err(ipc("loan weights sample"))?;
+        *sample.user_header_mut() = header;
+        sample.write_from_slice(&blob).send().map_err(ipc("send weights"))?;
+        Ok(())
+    }
+
+    fn handle_commands(&mut self) {
+        while let Ok(command) = self.commands.try_recv() {
+            match command {
+                LearnerCommand::ActorExited { actor_id, reason } => {
+                    warn!(actor_id, reason, "actor exited; not waiting for its marker");
+                    self.live_actors.remove(&actor_id);
+                    self.tracker.forget_actor(actor_id);
+                }
+                LearnerCommand::Stop => self.stop_requested = true,
+            }
+        }
+    }
+
+    /// Receives frames until every live actor has sent its marker for `policy_version`.
+    fn collect(&mut self, epoch: u32, policy_version: u64) -> Result<Collected, LearnerError> {
+        let started = Instant::now();
+        let expect = Expect {
+            run_tag: self.run_tag,
+            layout: SegmentLayout { obs_dim: self.task.obs_dim, act_dim: self.task.act_dim },
+            max_steps: self.config.segment_steps as usize,
+            max_actors: self.config.actors,
+        };
+        let mut collected = Collected {
+            segments: Vec::new(),
+            markers: BTreeMap::new(),
+            env_steps: 0,
+            segments_accepted: 0,
+            rejected_stale: 0,
+            rejected_malformed: 0,
+            contributing: BTreeSet::new(),
+            seconds: 0.0,
+        };
+        let mut last_connection_update = Instant::now();
+        loop {
+            let mut received = false;
+            while let Some(sample) = self.subscriber.receive().map_err(ipc("receive segment"))? {
+                received = true;
+                match frame::decode(sample.user_header(), sample.payload(), &expect) {
+                    Err(e) => {
+                        collected.rejected_malformed += 1;
+                        warn!(error = %e, "dropping a malformed frame");
+                    }
+                    Ok(Frame::Segment(segment)) if segment.policy_version == policy_version => {
+                        collected.env_steps += segment.steps() as u64;
+                        collected.segments_accepted += 1;
+                        collected.contributing.insert(segment.actor_id);
+                        collected.segments.push(segment);
+                    }
+                    Ok(Frame::EndOfEpoch { actor_id, policy_version: v, marker }) if v == policy_version => {
+                        collected.markers.insert(actor_id, marker);
+                    }
+                    Ok(_) => collected.rejected_stale += 1,
+                }
+            }
+            self.handle_commands();
+            if self.stop_requested || signals::terminate_requested() {
+                return Err(LearnerError::Stopped);
+            }
+            if self.live_actors.iter().all(|a| collected.markers.contains_key(a)) {
+                break;
+            }
+            if !received {
+                // Late subscribers receive the history (the current weights) only when the
+                // publisher updates its connections.
+                if last_connection_update.elapsed() > Duration::from_millis(20) {
+                    self.publisher.update_connections().map_err(ipc("update weight connections"))?;
+                    last_connection_update = Instant::now();
+                }
+                std::thread::sleep(Duration::from_micros(200));
+            }
+        }
+        if collected.segments.is_empty() && self.live_actors.is_empty() {
+            return Err(LearnerError::NoActors(epoch));
+        }
+        collected.seconds = started.elapsed().as_secs_f64();
+        Ok(collected)
+    }
+
+    /// Values of normalised observations `[n, obs_dim]`, without building a graph.
+    fn values(&self, obs: &[f32]) -> Vec<f32> {
+        if obs.is_empty() {
+            return Vec::new();
+        }
+        let inner = self.device.clone().inner();
+        let n = obs.len() / self.task.obs_dim;
+        to_vec(self.model().valid().value(tensor2(obs.to_vec(), n, self.task.obs_dim, &inner)))
+    }
+
+    /// Builds the PPO batch: rebuild trajectories, normalise with the epoch's frozen
+    /// statistics, GAE per piece (bootstrapping truncations and epoch cuts).
+    fn build_batch(&mut self, segments: Vec<Segment>) -> (Batch, crate::trajectory::EpisodeStats, Vec<f32>) {
+        let (pieces, ends) = crate::trajectory::rebuild(segments);
+        let stats = self.tracker.add_epoch(&pieces, &ends);
+        let obs_dim = self.task.obs_dim;
+        let mut raw_obs = Vec::new();
+        let mut bootstrap_obs = Vec::new();
+        for piece in &pieces {
+            raw_obs.extend_from_slice(&piece.obs);
+            if let Some(obs) = &piece.bootstrap_obs {
+                bootstrap_obs.extend_from_slice(obs);
+            }
+        }
+        let mut obs = raw_obs.clone();
+        self.normaliser.apply(&mut obs);
+        self.normaliser.apply(&mut bootstrap_obs);
+        let values = self.values(&obs);
+        let bootstrap_values = self.values(&bootstrap_obs);
+        let gamma = self.config.ppo.gamma as f32;
+        let lambda = self.config.ppo.gae_lambda as f32;
+        let mut batch = Batch { obs_dim, act_dim: self.task.act_dim, ..Default::default() };
+        let (mut offset, mut next_bootstrap) = (0, 0);
+        for piece in pieces {
+            let steps = piece.steps();
+            let piece_values = &values[offset..offset + steps];
+            let bootstrap = if piece.bootstrap_obs.is_some() {
+                next_bootstrap += 1;
+                bootstrap_values[next_bootstrap - 1]
+            } else {
+                0.0
+            };
+            let (advantages, returns) = math::gae(&piece.rewards, piece_values, bootstrap, gamma, lambda);
+            batch.advantages.extend(advantages);
+            batch.returns.extend(returns);
+            batch.values.extend_from_slice(piece_values);
+            batch.actions.extend(piece.actions);
+            batch.log_probs.extend(piece.log_probs);
+            offset += steps;
+        }
+        batch.obs = obs;
+        (batch, stats, raw_obs)
+    }
+
+    /// Runs every epoch; returns the number finished.
+    pub fn run(&mut self) -> Result<u32, LearnerError> {
+        std::fs::create_dir_all(&self.config.run_dir)
+            .map_err(|source| LearnerError::Io { path: self.config.run_dir.clone(), source })?;
+        let mut policy_version = 1;
+        self.publish(policy_version, 0)?;
+        report(&LearnerReport::Ready { policy_version });
+        info!(run_id = self.config.run_id, actors = self.config.actors, "learner ready");
+        let mut finished = 0;
+        for epoch in 1..=self.config.epochs {
+            let collected = match self.collect(epoch, policy_version) {
+                Ok(collected) => collected,
+                Err(LearnerError::Stopped) => break,
+                Err(e) => return Err(e),
+            };
+            let update_started = Instant::now();
+            let env_steps = collected.env_steps;
+            let (batch, episodes, raw_obs) = self.build_batch(collected.segments);
+            let model = self.model.take().expect("the model should be present before the update");
+            let (model, stats) = ppo::update(model, &mut self.optimizer, &batch, &self.config.ppo, &mut self.rng, &self.device);
+            self.model = Some(model);
+            self.normaliser.update(&raw_obs);
+            let update_s = update_started.elapsed().as_secs_f64();
+            self.total_env_steps += env_steps;
+
+            let checkpoint_started = Instant::now();
+            let state = checkpoint::State {
+                epoch,
+                policy_version,
+                total_env_steps: self.total_env_steps,
+                rng_state: self.rng.state(),
+                obs_norm_mean: self.normaliser.mean.clone(),
+                obs_norm_var: self.normaliser.var.clone(),
+                obs_norm_count: self.normaliser.count,
+            };
+            checkpoint::write(&self.config.run_dir, self.model(), &self.optimizer, &state)
+                .map_err(|source| LearnerError::Io { path: self.config.run_dir.join("checkpoints"), source })?;
+            let checkpoint_s = checkpoint_started.elapsed().as_secs_f64();
+
+            let mut scalars = BTreeMap::new();
+            stats.scalars(&mut scalars);
+            scalars.insert("charts/success_rate".into(), episodes.success_rate());
+            scalars.insert("charts/episodic_return".into(), episodes.mean_return());
+            scalars.insert("charts/episode_length".into(), episodes.mean_length());
+            scalars.insert("charts/sps".into(), env_steps as f64 / collected.seconds.max(1e-9));
+            scalars.insert("charts/total_env_steps".into(), self.total_env_steps as f64);
+            scalars.insert("wire/segments_accepted".into(), collected.segments_accepted as f64);
+            scalars.insert("wire/rejected_stale".into(), collected.rejected_stale as f64);
+            scalars.insert("wire/rejected_malformed".into(), collected.rejected_malformed as f64);
+            scalars.insert("actors/live".into(), self.live_actors.len() as f64);
+            scalars.insert("time/collect_s".into(), collected.seconds);
+            scalars.insert("time/update_s".into(), update_s);
+            scalars.insert("time/checkpoint_s".into(), checkpoint_s);
+            let log_std = to_vec(self.model().policy.log_std.val());
+            scalars.insert("policy/log_std_mean".into(), log_std.iter().map(|&v| f64::from(v)).sum::<f64>() / log_std.len() as f64);
+            let epoch_report = EpochReport {
+                epoch,
+                policy_version,
+                env_steps,
+                actor_reported_steps: collected.markers.values().map(|m| m.env_steps).sum(),
+                total_env_steps: self.total_env_steps,
+                segments_accepted: collected.segments_accepted,
+                rejected_stale: collected.rejected_stale,
+                rejected_malformed: collected.rejected_malformed,
+                episodes: episodes.episodes,
+                success_rate: episodes.success_rate(),
+                episodic_return: episodes.mean_return(),
+                episode_length: episodes.mean_length(),
+                contributing_actors: collected.contributing.iter().copied().collect(),
+                scalars,
+            };
+            self.metrics
+                .append(&epoch_report)
+                .map_err(|source| LearnerError::Io { path: self.config.run_dir.join("metrics.csv"), source })?;
+            info!(epoch, success_rate = epoch_report.success_rate, env_steps, "epoch finished");
+            report(&LearnerReport::Epoch(epoch_report));
+            finished = epoch;
+            policy_version += 1;
+            let flags = if epoch == self.config.epochs { weights::FINAL } else { 0 };
+            self.publish(policy_version, flags)?;
+        }
+        if finished < self.config.epochs {
+            self.publish(policy_version + 1, weights::FINAL)?;
+        }
+        // Give late actors a moment to read the final frame before the service goes.
+        let deadline = Instant::now() + Duration::from_millis(200);
+        while Instant::now() < deadline {
+            let _ = self.publisher.update_connections();
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        Ok(finished)
+    }
+}
+
+/// Entry point of `praxis learner --run-dir DIR`.
+pub fn main(run_dir: &Path) -> Result<(), LearnerError> {
+    signals::install();
+    let config = load_config(run_dir)?;
+    let result = Learner::new(config).and_then(|mut learner| learner.run());
+    match &result {
+        Ok(epochs) => report(&LearnerReport::Finished { epochs: *epochs }),
+        Err(e) => report(&LearnerReport::Failed { reason: e.to_string() }),
+    }
+    result.map(|_| ())
+}

@@ -1,0 +1,196 @@
+//! Rebuilding per-env trajectories from an epoch's segments.
+//!
+//! Segments are self-describing (actor, env, episode, segment index), so the learner
+//! orders them and joins consecutive segments of one episode into one piece. A missing
+//! segment (dropped as malformed) splits the piece: the part before the gap bootstraps
+//! from its own last `next_obs`, so nothing is joined across a hole.
+
+use std::collections::BTreeMap;
+
+use praxis_proto::frame::{Segment, SUCCESS};
+
+/// Consecutive steps of one episode of one env, under one policy version.
+///
+/// # Shapes
+/// `obs`: `[T, obs_dim]`, `actions`: `[T, act_dim]`, `log_probs`, `rewards`: `[T]`,
+/// `bootstrap_obs`: `[obs_dim]` when the piece ends in a truncation or an epoch cut,
+/// `None` when it ends in a termination (the value after it is 0).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Piece {
+    pub actor_id: u32,
+    pub env_id: u32,
+    pub episode_id: u64,
+    pub obs: Vec<f32>,
+    pub actions: Vec<f32>,
+    pub log_probs: Vec<f32>,
+    pub rewards: Vec<f32>,
+    pub bootstrap_obs: Option<Vec<f32>>,
+}
+
+impl Piece {
+    pub fn steps(&self) -> usize {
+        self.rewards.len()
+    }
+}
+
+/// An episode that ended within the epoch.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EpisodeEnd {
+    pub actor_id: u32,
+    pub env_id: u32,
+    pub episode_id: u64,
+    pub success: bool,
+}
+
+/// Orders `segments` by (actor, env, episode, segment index) and joins runs of
+/// consecutive indexes into pieces. Also returns the episodes that ended.
+pub fn rebuild(mut segments: Vec<Segment>) -> (Vec<Piece>, Vec<EpisodeEnd>) {
+    segments.sort_by_key(|s| (s.actor_id, s.env_id, s.episode_id, s.segment_index));
+    let mut pieces: Vec<Piece> = Vec::new();
+    let mut ends = Vec::new();
+    let mut previous: Option<(u32, u32, u64, u32, bool)> = None;
+    for segment in segments {
+        let key = (segment.actor_id, segment.env_id, segment.episode_id);
+        let continues = matches!(previous, Some((a, e, ep, index, open))
+            if (a, e, ep) == key && index + 1 == segment.segment_index && open);
+        if segment.ends_episode() {
+            ends.push(EpisodeEnd {
+                actor_id: segment.actor_id,
+                env_id: segment.env_id,
+                episode_id: segment.episode_id,
+                success: segment.flags & SUCCESS != 0,
+            });
+        }
+        let bootstrap_obs = if segment.terminated() { None } else { Some(segment.next_obs.clone()) };
+        previous = Some((key.0, key.1, key.2, segment.segment_index, !segment.ends_episode()));
+        match pieces.last_mut() {
+            Some(piece) if continues => {
+                piece.obs.extend_from_slice(&segment.obs);
+                piece.actions.extend_from_slice(&segment.actions);
+                piece.log_probs.extend_from_slice(&segment.log_probs);
+                piece.rewards.extend_from_slice(&segment.rewards);
+                piece.bootstrap_obs = bootstrap_obs;
+            }
+            _ => pieces.push(Piece {
+                actor_id: segment.actor_id,
+                env_id: segment.env_id,
+                episode_id: segment.episode_id,
+                obs: segment.obs,
+                actions: segment.actions,
+                log_probs: segment.log_probs,
+                rewards: segment.rewards,
+                bootstrap_obs,
+            }),
+        }
+    }
+    (pieces, ends)
+}
+
+/// Running return and length of episodes that span epochs, keyed by (actor, env, episode).
+#[derive(Debug, Default, Clone)]
+pub struct EpisodeTracker {
+    open: BTreeMap<(u32, u32, u64), (f64, u32)>,
+}
+
+/// Statistics of the episodes that ended in an epoch.
+#[derive(Debug, Default, Clone, PartialEq)]
+pub struct EpisodeStats {
+    pub episodes: u32,
+    pub successes: u32,
+    pub return_sum: f64,
+    pub length_sum: f64,
+}
+
+impl EpisodeStats {
+    pub fn success_rate(&self) -> f64 {
+        if self.episodes == 0 { 0.0 } else { f64::from(self.successes) / f64::from(self.episodes) }
+    }
+    pub fn mean_return(&self) -> f64 {
+        if self.episodes == 0 { 0.0 } else { self.return_sum / f64::from(self.episodes) }
+    }
+    pub fn mean_length(&self) -> f64 {
+        if self.episodes == 0 { 0.0 } else { self.length_sum / f64::from(self.episodes) }
+    }
+}
+
+impl EpisodeTracker {
+    /// Adds the epoch's pieces and closes the episodes that ended.
+    pub fn add_epoch(&mut self, pieces: &[Piece], ends: &[EpisodeEnd]) -> EpisodeStats {
+        for piece in pieces {
+            let entry = self.open.entry((piece.actor_id, piece.env_id, piece.episode_id)).or_insert((0.0, 0));
+            entry.0 += piece.rewards.iter().map(|&r| f64::from(r)).sum::<f64>();
+            entry.1 += piece.steps() as u32;
+        }
+        let mut stats = EpisodeStats::default();
+        for end in ends {
+            if let Some((ret, len)) = self.open.remove(&(end.actor_id, end.env_id, end.episode_id)) {
+                stats.episodes += 1;
+                stats.successes += u32::from(end.success);
+                stats.return_sum += ret;
+                stats.length_sum += f64::from(len);
+            }
+        }
+        stats
+    }
+
+    /// Forgets the open episodes of an actor that is gone.
+    pub fn forget_actor(&mut self, actor_id: u32) {
+        self.open.retain(|&(a, _, _), _| a != actor_id);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use praxis_proto::frame::{EPOCH_CUT, TERMINATED, TRUNCATED};
+
+    fn segment(env_id: u32, episode_id: u64, segment_index: u32, steps: usize, flags: u16) -> Segment {
+        let base = (episode_id * 100 + u64::from(segment_index) * 10) as f32;
+        Segment {
+            policy_version: 1,
+            actor_id: 0,
+            env_id,
+            episode_id,
+            segment_index,
+            flags,
+            obs: (0..steps).map(|i| base + i as f32).collect(),
+            actions: vec![0.0; steps],
+            log_probs: vec![0.0; steps],
+            rewards: (0..steps).map(|i| if flags & TERMINATED != 0 && i + 1 == steps { 1.0 } else { 0.0 }).collect(),
+            next_obs: vec![base + steps as f32],
+        }
+    }
+
+    #[test]
+    fn consecutive_segments_join_in_order_and_gaps_split() {
+        let segments = vec![
+            segment(0, 0, 1, 2, TERMINATED | SUCCESS),
+            segment(1, 3, 0, 3, 0),
+            segment(0, 0, 0, 2, 0),
+            segment(1, 3, 2, 1, EPOCH_CUT), // index 1 is missing
+            segment(0, 1, 0, 2, TRUNCATED),
+        ];
+        let (pieces, ends) = rebuild(segments);
+        assert_eq!(pieces.len(), 4);
+        assert_eq!(pieces[0].obs, vec![0.0, 1.0, 10.0, 11.0]);
+        assert_eq!(pieces[0].bootstrap_obs, None, "a termination does not bootstrap");
+        assert_eq!(pieces[1].obs, vec![100.0, 101.0]);
+        assert_eq!(pieces[1].bootstrap_obs, Some(vec![102.0]), "a time limit bootstraps");
+        assert_eq!(pieces[2].obs, vec![300.0, 301.0, 302.0]);
+        assert_eq!(pieces[2].bootstrap_obs, Some(vec![303.0]), "a gap bootstraps from the segment's own next_obs");
+        assert_eq!(pieces[3].obs, vec![320.0]);
+        assert_eq!(ends.len(), 2);
+        assert!(ends[0].success && !ends[1].success);
+    }
+
+    #[test]
+    fn episodes_spanning_epochs_are_counted_once() {
+        let mut tracker = EpisodeTracker::default();
+        let (pieces, ends) = rebuild(vec![segment(0, 0, 0, 4, EPOCH_CUT)]);
+        assert_eq!(tracker.add_epoch(&pieces, &ends).episodes, 0);
+        let (pieces, ends) = rebuild(vec![segment(0, 0, 1, 3, TERMINATED | SUCCESS)]);
+        let stats = tracker.add_epoch(&pieces, &ends);
+        assert_eq!(stats, EpisodeStats { episodes: 1, successes: 1, return_sum: 1.0, length_sum: 7.0 });
+        assert_eq!(stats.success_rate(), 1.0);
+    }
+}

@@ -1,0 +1,15 @@
+//! Compiles `praxis/v1/*.proto` with the vendored protoc, so no system protoc is needed,
+//! and writes the file-descriptor set that the reflection service serves.
+
+use std::path::PathBuf;
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let out = PathBuf::from(std::env::var("OUT_DIR")?);
+    let mut config = tonic_prost_build::Config::new();
+    config.protoc_executable(protoc_bin_vendored::protoc_bin_path()?);
+    tonic_prost_build::configure()
+        .file_descriptor_set_path(out.join("praxis_descriptor.bin"))
+        .compile_with_config(config, &["praxis/v1/control.proto"], &["."])?;
+    println!("cargo:rerun-if-changed=praxis/v1/control.proto");
+    Ok(())
+}

@@ -1,0 +1,291 @@
+//! The resolved run configuration: what every process of a run reads from
+//! `<run_dir>/config.toml`, and its validation.
+//!
+//! Validation reports every problem at once, each naming the field and its value.
+
+use std::fmt;
+use std::path::PathBuf;
+
+use serde::{Deserialize, Serialize};
+
+use crate::ids::validate_run_id;
+
+/// Dimensions of a task, fixed by its observation layout; the frame layout depends on them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TaskInfo {
+    pub name: &'static str,
+    pub obs_dim: usize,
+    pub act_dim: usize,
+    /// Steps after which an episode is truncated.
+    pub max_episode_steps: u32,
+}
+
+/// Every task the actors can simulate.
+pub const TASKS: &[TaskInfo] = &[TaskInfo { name: "reach", obs_dim: 12, act_dim: 4, max_episode_steps: 50 }];
+
+/// Looks a task up by name.
+pub fn task_info(name: &str) -> Option<TaskInfo> {
+    TASKS.iter().copied().find(|t| t.name == name)
+}
+
+/// Every learning algorithm the learner runs.
+pub const ALGOS: &[&str] = &["ppo"];
+
+/// PPO hyperparameters (CleanRL's continuous-control defaults unless noted).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PpoConfig {
+    /// Adam learning rate.
+    pub learning_rate: f64,
+    /// Clip range ε of the probability ratio.
+    pub clip: f64,
+    /// Discount γ per env step.
+    pub gamma: f64,
+    /// GAE λ.
+    pub gae_lambda: f64,
+    /// Entropy bonus coefficient.
+    pub entropy_coef: f64,
+    /// Value-loss coefficient.
+    pub value_coef: f64,
+    /// Passes over the epoch's data.
+    pub update_epochs: u32,
+    /// Minibatches per pass.
+    pub minibatches: u32,
+    /// Global gradient-norm clip.
+    pub max_grad_norm: f64,
+    /// Stop the passes early when approx-KL exceeds this; 0 = never.
+    pub target_kl: f64,
+    /// Width of the two hidden layers of the policy and value MLPs.
+    pub hidden: u32,
+}
+
+impl Default for PpoConfig {
+    fn default() -> Self {
+        Self {
+            learning_rate: 3e-4,
+            clip: 0.2,
+            gamma: 0.99,
+            gae_lambda: 0.95,
+            entropy_coef: 0.0,
+            value_coef: 0.5,
+            update_epochs: 10,
+            minibatches: 8,
+            max_grad_norm: 0.5,
+            target_kl: 0.0,
+            hidden: 64,
+        }
+    }
+}
+
+/// The fully resolved configuration of one run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunConfig {
+    pub run_id: String,
+    /// Task the actors simulate (see [`TASKS`]).
+    pub task: String,
+    /// Learning algorithm (see [`ALGOS`]).
+    pub algo: String,
+    /// Actor processes.
+    pub actors: u32,
+    /// Environments per actor, stepped in lockstep with one batched forward per step.
+    pub envs_per_actor: u32,
+    /// Epochs to train.
+    pub epochs: u32,
+    /// Environment steps collected per epoch over all actors.
+    pub steps_per_epoch: u64,
+    /// Seed of every random stream of the run.
+    pub seed: u64,
+    /// Environment steps per rollout segment.
+    pub segment_steps: u32,
+    /// The run's folder.
+    pub run_dir: PathBuf,
+    pub ppo: PpoConfig,
+}
+
+/// Built-in defaults of the fields a spec may leave at 0.
+pub mod defaults {
+    pub const TASK: &str = "reach";
+    pub const ALGO: &str = "ppo";
+    pub const ENVS_PER_ACTOR: u32 = 8;
+    pub const EPOCHS: u32 = 20;
+    pub const STEPS_PER_EPOCH: u64 = 4096;
+    pub const SEGMENT_STEPS: u32 = 16;
+}
+
+/// One invalid field.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct FieldError {
+    /// Dotted field path, e.g. `ppo.clip`.
+    pub field: String,
+    /// The offending value as written.
+    pub value: String,
+    pub reason: String,
+}
+
+impl fmt::Display for FieldError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{} = {}: {}", self.field, self.value, self.reason)
+    }
+}
+
+/// Every invalid field of a configuration.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ConfigErrors(pub Vec<FieldError>);
+
+impl fmt::Display for ConfigErrors {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let parts: Vec<String> = self.0.iter().map(ToString::to_string).collect();
+        write!(f, "invalid run spec: {}", parts.join("; "))
+    }
+}
+
+impl std::error::Error for ConfigErrors {}
+
+#[derive(Default)]
+struct Checker(Vec<FieldError>);
+
+impl Checker {
+    fn fail(&mut self, field: &str, value: impl fmt::Display, reason: impl Into<String>) {
+        self.0.push(FieldError { field: field.to_string(), value: value.to_string(), reason: reason.into() });
+    }
+
+    fn range_u64(&mut self, field: &str, value: u64, min: u64, max: u64) {
+        if value < min || value > max {
+            self.fail(field, value, format!("must be in {min}..={max}"));
+        }
+    }
+
+    /// `value` must be finite and in the interval; `open_low` excludes `min`.
+    fn range_f64(&mut self, field: &str, value: f64, min: f64, max: f64, open_low: bool) {
+        let low_ok = if open_low { value > min } else { value >= min };
+        if !value.is_finite() || !low_ok || value > max {
+            let low = if open_low { "(" } else { "[" };
+            self.fail(field, value, format!("must be a finite number in {low}{min}, {max}]"));
+        }
+    }
+}
+
+impl RunConfig {
+    /// The task's dimensions; call after [`RunConfig::validate`].
+    pub fn task_info(&self) -> Option<TaskInfo> {
+        task_info(&self.task)
+    }
+
+    /// Environment steps each actor collects per epoch (the quota): the epoch's steps
+    /// split evenly over the actors, rounded up so the epoch never falls short.
+    pub fn quota_env_steps(&self) -> u64 {
+        self.steps_per_epoch.div_ceil(u64::from(self.actors.max(1)))
+    }
+
+    /// Checks every field; all problems are reported together.
+    pub fn validate(&self) -> Result<(), ConfigErrors> {
+        let mut c = Checker::default();
+        if let Err(e) = validate_run_id(&self.run_id) {
+            c.fail("run_id", format!("{:?}", self.run_id), e.to_string());
+        }
+        if task_info(&self.task).is_none() {
+            let known: Vec<&str> = TASKS.iter().map(|t| t.name).collect();
+            c.fail("task", format!("{:?}", self.task), format!("unknown task; known: {}", known.join(", ")));
+        }
+        if !ALGOS.contains(&self.algo.as_str()) {
+            c.fail("algo", format!("{:?}", self.algo), format!("unknown algo; known: {}", ALGOS.join(", ")));
+        }
+        c.range_u64("actors", u64::from(self.actors), 1, 256);
+        c.range_u64("envs_per_actor", u64::from(self.envs_per_actor), 1, 1024);
+        c.range_u64("epochs", u64::from(self.epochs), 1, 1_000_000);
+        c.range_u64("segment_steps", u64::from(self.segment_steps), 1, 1024);
+        let min_steps = u64::from(self.actors) * u64::from(self.envs_per_actor);
+        if self.steps_per_epoch < min_steps.max(1) || self.steps_per_epoch > 100_000_000 {
+            c.fail(
+                "steps_per_epoch",
+                self.steps_per_epoch,
+                format!("must be in {}..=100000000 (at least one step per env)", min_steps.max(1)),
+            );
+        }
+        if self.run_dir.as_os_str().is_empty() {
+            c.fail("run_dir", "\"\"", "must not be empty");
+        }
+        let p = &self.ppo;
+        c.range_f64("ppo.learning_rate", p.learning_rate, 0.0, 1.0, true);
+        c.range_f64("ppo.clip", p.clip, 0.0, 1.0, true);
+        c.range_f64("ppo.gamma", p.gamma, 0.0, 1.0, true);
+        c.range_f64("ppo.gae_lambda", p.gae_lambda, 0.0, 1.0, false);
+        c.range_f64("ppo.entropy_coef", p.entropy_coef, 0.0, 1.0, false);
+        c.range_f64("ppo.value_coef", p.value_coef, 0.0, 100.0, false);
+        c.range_f64("ppo.max_grad_norm", p.max_grad_norm, 0.0, 1e6, true);
+        c.range_f64("ppo.target_kl", p.target_kl, 0.0, 10.0, false);
+        c.range_u64("ppo.update_epochs", u64::from(p.update_epochs), 1, 100);
+        c.range_u64("ppo.minibatches", u64::from(p.minibatches), 1, 4096);
+        if u64::from(p.minibatches) > self.steps_per_epoch {
+            c.fail("ppo.minibatches", p.minibatches, format!("must not exceed steps_per_epoch ({})", self.steps_per_epoch));
+        }
+        c.range_u64("ppo.hidden", u64::from(p.hidden), 1, 4096);
+        if c.0.is_empty() { Ok(()) } else { Err(ConfigErrors(c.0)) }
+    }
+
+    /// The config as TOML, as written to `<run_dir>/config.toml`.
+    pub fn to_toml(&self) -> String {
+        toml::to_string_pretty(self).expect("a run config should serialise to TOML")
+    }
+
+    /// Reads and validates a config written by [`RunConfig::to_toml`].
+    pub fn from_toml(text: &str) -> Result<Self, String> {
+        let config: Self = toml::from_str(text).map_err(|e| format!("config.toml: {e}"))?;
+        config.validate().map_err(|e| e.to_string())?;
+        Ok(config)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    pub fn valid() -> RunConfig {
+        RunConfig {
+            run_id: "reach-test".into(),
+            task: "reach".into(),
+            algo: "ppo".into(),
+            actors: 2,
+            envs_per_actor: 8,
+            epochs: 3,
+            steps_per_epoch: 4096,
+            seed: 1,
+            segment_steps: 16,
+            run_dir: "runs/reach-test".into(),
+            ppo: PpoConfig::default(),
+        }
+    }
+
+    #[test]
+    fn a_valid_config_round_trips_through_toml() {
+        let config = valid();
+        config.validate().unwrap();
+        assert_eq!(RunConfig::from_toml(&config.to_toml()).unwrap(), config);
+        assert_eq!(config.quota_env_steps(), 2048);
+        assert_eq!(RunConfig { steps_per_epoch: 4097, ..valid() }.quota_env_steps(), 2049);
+    }
+
+    #[test]
+    fn every_problem_is_reported_with_field_and_value() {
+        let mut config = valid();
+        config.task = "fly".into();
+        config.actors = 0;
+        config.ppo.clip = f64::NAN;
+        config.ppo.gamma = 1.5;
+        config.run_id = "Bad Id".into();
+        let errors = config.validate().unwrap_err();
+        let fields: Vec<&str> = errors.0.iter().map(|e| e.field.as_str()).collect();
+        assert_eq!(fields, ["run_id", "task", "actors", "ppo.clip", "ppo.gamma"]);
+        let text = errors.to_string();
+        assert!(text.contains("task = \"fly\""), "{text}");
+        assert!(text.contains("ppo.gamma = 1.5"), "{text}");
+    }
+
+    #[test]
+    fn unknown_fields_are_rejected() {
+        let text = valid().to_toml().replace("seed = 1", "seed = 1\nsede = 2");
+        let err = RunConfig::from_toml(&text).unwrap_err();
+        assert!(err.contains("sede"), "{err}");
+    }
+}

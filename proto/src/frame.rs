@@ -1,0 +1,459 @@
+//! Rollout-segment frames: what an actor publishes on `praxis/<run>/rollouts`.
+//!
+//! One iceoryx2 sample is one frame: a [`SegmentHeader`] user header and a `[u8]`
+//! payload. Two kinds of frame share the service:
+//!
+//! - a **segment**: up to `segment_steps` consecutive steps of one env under one policy
+//!   version. Its payload is little-endian `f32` arrays laid out by [`SegmentLayout`].
+//! - an **end-of-epoch marker** (`flags & END_OF_EPOCH`): the actor has produced its
+//!   quota for `policy_version`. Its payload is [`MarkerPayload`].
+//!
+//! [`decode`] validates everything (magic, wire version, run tag, dimensions, lengths,
+//! finiteness) before it reads a value, and returns an error, never a panic.
+
+use iceoryx2::prelude::ZeroCopySend;
+use thiserror::Error;
+
+use crate::WIRE_VERSION;
+
+/// `b"PXSG"` read as a little-endian u32.
+pub const SEGMENT_MAGIC: u32 = u32::from_le_bytes(*b"PXSG");
+
+/// The segment's last step ended its episode by the task's success/failure condition.
+pub const TERMINATED: u16 = 1 << 0;
+/// The segment's last step hit the episode time limit (bootstrap the value).
+pub const TRUNCATED: u16 = 1 << 1;
+/// The frame is an end-of-epoch marker, not a segment.
+pub const END_OF_EPOCH: u16 = 1 << 2;
+/// The segment was cut because the actor reached its epoch quota; the episode goes on
+/// under the next weights, so for this epoch it is a truncation.
+pub const EPOCH_CUT: u16 = 1 << 3;
+/// The episode the segment ends was a success (terminated with the success condition).
+pub const SUCCESS: u16 = 1 << 4;
+const KNOWN_FLAGS: u16 = TERMINATED | TRUNCATED | END_OF_EPOCH | EPOCH_CUT | SUCCESS;
+
+/// Header of every rollout frame; the iceoryx2 user header.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend)]
+#[repr(C)]
+pub struct SegmentHeader {
+    pub magic: u32,
+    pub wire_version: u16,
+    pub flags: u16,
+    /// [`crate::ids::run_tag`] of the run.
+    pub run_tag: u64,
+    /// Version of the weights that produced every step of the segment.
+    pub policy_version: u64,
+    /// Episode counter of this env, from 0.
+    pub episode_id: u64,
+    pub actor_id: u32,
+    pub env_id: u32,
+    /// Position of the segment in its episode, from 0.
+    pub segment_index: u32,
+    /// Steps in the segment (0 for a marker).
+    pub steps: u32,
+    pub obs_dim: u16,
+    pub act_dim: u16,
+    pub reserved: u32,
+}
+
+const _: () = assert!(std::mem::size_of::<SegmentHeader>() == 56);
+
+impl SegmentHeader {
+    /// A header with magic and wire version set and everything else zero.
+    pub fn new(run_tag: u64) -> Self {
+        Self {
+            magic: SEGMENT_MAGIC,
+            wire_version: WIRE_VERSION,
+            flags: 0,
+            run_tag,
+            policy_version: 0,
+            episode_id: 0,
+            actor_id: 0,
+            env_id: 0,
+            segment_index: 0,
+            steps: 0,
+            obs_dim: 0,
+            act_dim: 0,
+            reserved: 0,
+        }
+    }
+}
+
+/// Where each array of a segment's payload lies, for given dimensions.
+///
+/// ```text
+/// obs      [steps, obs_dim]   observations s_t (raw, not normalised)
+/// actions  [steps, act_dim]   sampled actions before the env clips them
+/// log_prob [steps]            log π(a_t | s_t) under the segment's policy version
+/// reward   [steps]            r_t
+/// next_obs [obs_dim]          the observation after the last step (for bootstrapping)
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SegmentLayout {
+    pub obs_dim: usize,
+    pub act_dim: usize,
+}
+
+impl SegmentLayout {
+    /// `f32` values per step.
+    pub const fn floats_per_step(&self) -> usize {
+        self.obs_dim + self.act_dim + 2
+    }
+
+    /// Payload length in bytes of a segment of `steps` steps.
+    pub const fn payload_bytes(&self, steps: usize) -> usize {
+        (steps * self.floats_per_step() + self.obs_dim) * 4
+    }
+}
+
+/// Payload of an end-of-epoch marker: what the actor produced for this version.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct MarkerPayload {
+    /// Environment steps in all segments the actor published for the version.
+    pub env_steps: u64,
+    /// Segments the actor published for the version.
+    pub segments: u64,
+}
+
+/// Bytes of an encoded [`MarkerPayload`].
+pub const MARKER_BYTES: usize = 16;
+
+impl MarkerPayload {
+    pub fn encode(&self) -> [u8; MARKER_BYTES] {
+        let mut out = [0u8; MARKER_BYTES];
+        out[..8].copy_from_slice(&self.env_steps.to_le_bytes());
+        out[8..].copy_from_slice(&self.segments.to_le_bytes());
+        out
+    }
+}
+
+/// A decoded, validated segment, owning its arrays.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Segment {
+    pub policy_version: u64,
+    pub actor_id: u32,
+    pub env_id: u32,
+    pub episode_id: u64,
+    pub segment_index: u32,
+    pub flags: u16,
+    /// `[steps, obs_dim]`
+    pub obs: Vec<f32>,
+    /// `[steps, act_dim]`
+    pub actions: Vec<f32>,
+    /// `[steps]`
+    pub log_probs: Vec<f32>,
+    /// `[steps]`
+    pub rewards: Vec<f32>,
+    /// `[obs_dim]`
+    pub next_obs: Vec<f32>,
+}
+
+impl Segment {
+    pub fn steps(&self) -> usize {
+        self.rewards.len()
+    }
+    pub fn terminated(&self) -> bool {
+        self.flags & TERMINATED != 0
+    }
+    /// Time-limit truncation or epoch cut: the value of `next_obs` is bootstrapped.
+    pub fn bootstraps(&self) -> bool {
+        !self.terminated()
+    }
+    /// The episode ended with this segment (terminated or hit the time limit).
+    pub fn ends_episode(&self) -> bool {
+        self.flags & (TERMINATED | TRUNCATED) != 0
+    }
+}
+
+/// A decoded frame.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Frame {
+    Segment(Segment),
+    EndOfEpoch { actor_id: u32, policy_version: u64, marker: MarkerPayload },
+}
+
+/// What the receiver expects of every frame of the run.
+#[derive(Debug, Clone, Copy)]
+pub struct Expect {
+    pub run_tag: u64,
+    pub layout: SegmentLayout,
+    pub max_steps: usize,
+    /// Actor ids must be below this.
+    pub max_actors: u32,
+}
+
+/// Why a frame was rejected as malformed.
+#[derive(Debug, Error, PartialEq)]
+pub enum FrameError {
+    #[error("bad magic {0:#010x}")]
+    BadMagic(u32),
+    #[error("wire version {got}, expected {WIRE_VERSION}")]
+    WireVersion { got: u16 },
+    #[error("run tag {got:#018x} is not this run's {expected:#018x}")]
+    RunTag { got: u64, expected: u64 },
+    #[error("unknown flags {0:#06x}")]
+    UnknownFlags(u16),
+    #[error("actor_id {actor_id} is not below {max_actors}")]
+    ActorId { actor_id: u32, max_actors: u32 },
+    #[error("dimensions obs {obs_dim} act {act_dim}, expected obs {expected_obs} act {expected_act}")]
+    Dimensions { obs_dim: u16, act_dim: u16, expected_obs: usize, expected_act: usize },
+    #[error("steps {steps} not in 1..={max_steps}")]
+    Steps { steps: u32, max_steps: usize },
+    #[error("payload is {got} bytes, expected {expected}")]
+    PayloadLength { got: usize, expected: usize },
+    #[error("non-finite value in {array} at index {index}")]
+    NonFinite { array: &'static str, index: usize },
+    #[error("marker carries steps {0}, must be 0")]
+    MarkerSteps(u32),
+    #[error("conflicting flags {0:#06x}")]
+    ConflictingFlags(u16),
+}
+
+/// Reads `n` little-endian f32 values starting at byte `offset`, failing on any
+/// non-finite value. The caller has checked the length.
+fn read_f32s(payload: &[u8], offset: usize, n: usize, array: &'static str) -> Result<Vec<f32>, FrameError> {
+    let bytes = &payload[offset..offset + 4 * n];
+    let mut out = Vec::with_capacity(n);
+    for (index, chunk) in bytes.chunks_exact(4).enumerate() {
+        let value = f32::from_le_bytes([chunk[0], chunk[1], chunk[2], chunk[3]]);
+        if !value.is_finite() {
+            return Err(FrameError::NonFinite { array, index });
+        }
+        out.push(value);
+    }
+    Ok(out)
+}
+
+/// Validates and decodes one frame.
+pub fn decode(header: &SegmentHeader, payload: &[u8], expect: &Expect) -> Result<Frame, FrameError> {
+    if header.magic != SEGMENT_MAGIC {
+        return Err(FrameError::BadMagic(header.magic));
+    }
+    if header.wire_version != WIRE_VERSION {
+        return Err(FrameError::WireVersion { got: header.wire_version });
+    }
+    if header.run_tag != expect.run_tag {
+        return Err(FrameError::RunTag { got: header.run_tag, expected: expect.run_tag });
+    }
+    if header.flags & !KNOWN_FLAGS != 0 {
+        return Err(FrameError::UnknownFlags(header.flags & !KNOWN_FLAGS));
+    }
+    if header.actor_id >= expect.max_actors {
+        return Err(FrameError::ActorId { actor_id: header.actor_id, max_actors: expect.max_actors });
+    }
+    if header.flags & END_OF_EPOCH != 0 {
+        if header.flags != END_OF_EPOCH {
+            return Err(FrameError::ConflictingFlags(header.flags));
+        }
+        if header.steps != 0 {
+            return Err(FrameError::MarkerSteps(header.steps));
+        }
+        if payload.len() != MARKER_BYTES {
+            return Err(FrameError::PayloadLength { got: payload.len(), expected: MARKER_BYTES });
+        }
+        let mut env_steps = [0u8; 8];
+        let mut segments = [0u8; 8];
+        env_steps.copy_from_slice(&payload[..8]);
+        segments.copy_from_slice(&payload[8..]);
+        return Ok(Frame::EndOfEpoch {
+            actor_id: header.actor_id,
+            policy_version: header.policy_version,
+            marker: MarkerPayload { env_steps: u64::from_le_bytes(env_steps), segments: u64::from_le_bytes(segments) },
+        });
+    }
+    let layout = expect.layout;
+    if usize::from(header.obs_dim) != layout.obs_dim || usize::from(header.act_dim) != layout.act_dim {
+        return Err(FrameError::Dimensions {
+            obs_dim: header.obs_dim,
+            act_dim: header.act_dim,
+            expected_obs: layout.obs_dim,
+            expected_act: layout.act_dim,
+        });
+    }
+    let steps = header.steps as usize;
+    if steps == 0 || steps > expect.max_steps {
+        return Err(FrameError::Steps { steps: header.steps, max_steps: expect.max_steps });
+    }
+    let ends = header.flags & (TERMINATED | TRUNCATED | EPOCH_CUT);
+    if ends.count_ones() > 1 || (header.flags & SUCCESS != 0 && header.flags & TERMINATED == 0) {
+        return Err(FrameError::ConflictingFlags(header.flags));
+    }
+    let expected = layout.payload_bytes(steps);
+    if payload.len() != expected {
+        return Err(FrameError::PayloadLength { got: payload.len(), expected });
+    }
+    let mut offset = 0;
+    let mut take = |n: usize, array: &'static str| {
+        let values = read_f32s(payload, offset, n, array);
+        offset += 4 * n;
+        values
+    };
+    let obs = take(steps * layout.obs_dim, "obs")?;
+    let actions = take(steps * layout.act_dim, "actions")?;
+    let log_probs = take(steps, "log_prob")?;
+    let rewards = take(steps, "reward")?;
+    let next_obs = take(layout.obs_dim, "next_obs")?;
+    Ok(Frame::Segment(Segment {
+        policy_version: header.policy_version,
+        actor_id: header.actor_id,
+        env_id: header.env_id,
+        episode_id: header.episode_id,
+        segment_index: header.segment_index,
+        flags: header.flags,
+        obs,
+        actions,
+        log_probs,
+        rewards,
+        next_obs,
+    }))
+}
+
+/// Encodes a segment's payload into `out` (cleared first); returns its header.
+///
+/// # Panics
+/// If the arrays do not have the lengths of `layout` — a bug in the caller, never input.
+pub fn encode_segment(segment: &Segment, run_tag: u64, layout: SegmentLayout, out: &mut Vec<u8>) -> SegmentHeader {
+    let steps = segment.steps();
+    assert_eq!(segment.obs.len(), steps * layout.obs_dim, "obs should be [steps, obs_dim]");
+    assert_eq!(segment.actions.len(), steps * layout.act_dim, "actions should be [steps, act_dim]");
+    assert_eq!(segment.log_probs.len(), steps, "log_probs should be [steps]");
+    assert_eq!(segment.next_obs.len(), layout.obs_dim, "next_obs should be [obs_dim]");
+    out.clear();
+    out.reserve(layout.payload_bytes(steps));
+    for array in [&segment.obs, &segment.actions, &segment.log_probs, &segment.rewards, &segment.next_obs] {
+        for value in array.iter() {
+            out.extend_from_slice(&value.to_le_bytes());
+        }
+    }
+    let mut header = SegmentHeader::new(run_tag);
+    header.flags = segment.flags;
+    header.policy_version = segment.policy_version;
+    header.episode_id = segment.episode_id;
+    header.actor_id = segment.actor_id;
+    header.env_id = segment.env_id;
+    header.segment_index = segment.segment_index;
+    header.steps = steps as u32;
+    header.obs_dim = layout.obs_dim as u16;
+    header.act_dim = layout.act_dim as u16;
+    header
+}
+
+/// The header of an end-of-epoch marker; its payload is `marker.encode()`.
+pub fn marker_header(run_tag: u64, actor_id: u32, policy_version: u64) -> SegmentHeader {
+    let mut header = SegmentHeader::new(run_tag);
+    header.flags = END_OF_EPOCH;
+    header.actor_id = actor_id;
+    header.policy_version = policy_version;
+    header
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const LAYOUT: SegmentLayout = SegmentLayout { obs_dim: 3, act_dim: 2 };
+    const EXPECT: Expect = Expect { run_tag: 42, layout: LAYOUT, max_steps: 8, max_actors: 4 };
+
+    fn segment(steps: usize) -> Segment {
+        Segment {
+            policy_version: 7,
+            actor_id: 1,
+            env_id: 5,
+            episode_id: 9,
+            segment_index: 2,
+            flags: TERMINATED | SUCCESS,
+            obs: (0..steps * 3).map(|i| i as f32 * 0.5).collect(),
+            actions: (0..steps * 2).map(|i| -(i as f32)).collect(),
+            log_probs: vec![-1.25; steps],
+            rewards: (0..steps).map(|i| if i + 1 == steps { 1.0 } else { 0.0 }).collect(),
+            next_obs: vec![0.1, 0.2, 0.3],
+        }
+    }
+
+    #[test]
+    fn layout_sizes_are_as_documented() {
+        assert_eq!(LAYOUT.floats_per_step(), 3 + 2 + 2);
+        assert_eq!(LAYOUT.payload_bytes(4), (4 * 7 + 3) * 4);
+    }
+
+    #[test]
+    fn segment_round_trips() {
+        let original = segment(4);
+        let mut bytes = Vec::new();
+        let header = encode_segment(&original, 42, LAYOUT, &mut bytes);
+        assert_eq!(bytes.len(), LAYOUT.payload_bytes(4));
+        assert_eq!(decode(&header, &bytes, &EXPECT), Ok(Frame::Segment(original)));
+    }
+
+    #[test]
+    fn marker_round_trips() {
+        let marker = MarkerPayload { env_steps: 1234, segments: 77 };
+        let header = marker_header(42, 3, 11);
+        assert_eq!(
+            decode(&header, &marker.encode(), &EXPECT),
+            Ok(Frame::EndOfEpoch { actor_id: 3, policy_version: 11, marker })
+        );
+    }
+
+    #[test]
+    fn every_malformed_input_is_an_error() {
+        let mut bytes = Vec::new();
+        let good = encode_segment(&segment(4), 42, LAYOUT, &mut bytes);
+        let cases: Vec<(SegmentHeader, Vec<u8>, &str)> = vec![
+            (SegmentHeader { magic: 0xdead_beef, ..good }, bytes.clone(), "magic"),
+            (SegmentHeader { wire_version: 99, ..good }, bytes.clone(), "wire version"),
+            (SegmentHeader { run_tag: 43, ..good }, bytes.clone(), "run tag"),
+            (SegmentHeader { flags: 1 << 12, ..good }, bytes.clone(), "unknown flags"),
+            (SegmentHeader { flags: TERMINATED | TRUNCATED, ..good }, bytes.clone(), "two endings"),
+            (SegmentHeader { flags: SUCCESS, ..good }, bytes.clone(), "success without termination"),
+            (SegmentHeader { actor_id: 4, ..good }, bytes.clone(), "actor id"),
+            (SegmentHeader { obs_dim: 4, ..good }, bytes.clone(), "obs dim"),
+            (SegmentHeader { act_dim: 1, ..good }, bytes.clone(), "act dim"),
+            (SegmentHeader { steps: 0, ..good }, bytes.clone(), "zero steps"),
+            (SegmentHeader { steps: 9, ..good }, bytes.clone(), "too many steps"),
+            (SegmentHeader { steps: 3, ..good }, bytes.clone(), "steps disagree with payload"),
+            (good, bytes[..bytes.len() - 1].to_vec(), "truncated payload"),
+            (good, [bytes.clone(), vec![0; 4]].concat(), "long payload"),
+            (good, vec![], "empty payload"),
+            (SegmentHeader { flags: END_OF_EPOCH, steps: 0, ..good }, vec![0; 3], "short marker"),
+            (SegmentHeader { flags: END_OF_EPOCH, steps: 2, ..good }, vec![0; 16], "marker with steps"),
+            (SegmentHeader { flags: END_OF_EPOCH | TERMINATED, steps: 0, ..good }, vec![0; 16], "marker flags"),
+        ];
+        for (header, payload, what) in cases {
+            assert!(decode(&header, &payload, &EXPECT).is_err(), "{what} should be rejected");
+        }
+        for (index, value) in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY].into_iter().enumerate() {
+            let mut poisoned = bytes.clone();
+            let at = 4 * (index * 9 + 1);
+            poisoned[at..at + 4].copy_from_slice(&value.to_le_bytes());
+            assert!(matches!(decode(&good, &poisoned, &EXPECT), Err(FrameError::NonFinite { .. })));
+        }
+    }
+
+    #[test]
+    fn decoder_never_panics_on_arbitrary_bytes() {
+        // A deterministic pseudo-random sweep over header fields and payload bytes.
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        for _ in 0..20_000 {
+            let r = next();
+            let mut header = SegmentHeader::new(42);
+            header.flags = (r & 0x3f) as u16;
+            header.steps = ((r >> 8) % 12) as u32;
+            header.obs_dim = ((r >> 16) % 5) as u16;
+            header.act_dim = ((r >> 20) % 4) as u16;
+            header.actor_id = ((r >> 24) % 6) as u32;
+            if r >> 60 == 0 {
+                header.magic = r as u32;
+            }
+            let len = ((r >> 32) % 200) as usize;
+            let payload: Vec<u8> = (0..len).map(|_| next() as u8).collect();
+            let _ = decode(&header, &payload, &EXPECT);
+        }
+    }
+}

@@ -1,0 +1,31 @@
+//! Everything that crosses a Praxis process boundary, defined once.
+//!
+//! - [`grpc`]: the `praxis.v1.Control` service (tonic + prost), generated from
+//!   `praxis/v1/control.proto`.
+//! - [`frame`]: the rollout-segment frames actors publish over iceoryx2, and their
+//!   validating decoder.
+//! - [`weights`]: the weight frames the learner broadcasts, and the blob container.
+//! - [`config`]: the resolved run configuration every process of a run reads, with its
+//!   validation.
+//! - [`services`]: iceoryx2 service names and the per-run iceoryx2 configuration.
+//! - [`report`]: the line protocol between the coordinator and its learner process.
+//! - [`ids`]: run-id validation and the 64-bit run tag carried in every frame.
+
+pub mod config;
+pub mod frame;
+pub mod ids;
+pub mod report;
+pub mod services;
+pub mod weights;
+
+/// Generated gRPC types and service stubs of `praxis.v1`.
+pub mod grpc {
+    #![allow(clippy::all, missing_docs)]
+    tonic::include_proto!("praxis.v1");
+
+    /// The encoded file-descriptor set of every Praxis proto, for the reflection service.
+    pub const FILE_DESCRIPTOR_SET: &[u8] = tonic::include_file_descriptor_set!("praxis_descriptor");
+}
+
+/// Version of the shared-memory frame layouts; bumped on any incompatible change.
+pub const WIRE_VERSION: u16 = 1;

@@ -1,0 +1,92 @@
+//! iceoryx2 service names and the per-run iceoryx2 configuration.
+//!
+//! Every file iceoryx2 creates for a run (shared-memory segments in /dev/shm, node and
+//! service files under /tmp/iceoryx2) starts with [`file_prefix`] of the run, so runs
+//! never collide and "no leftovers of the run" is a check over file names.
+
+use iceoryx2::config::Config;
+use iceoryx2::prelude::FileName;
+
+/// Segments from actors to the learner.
+pub fn rollouts_service(run_id: &str) -> String {
+    format!("praxis/{run_id}/rollouts")
+}
+
+/// Weights from the learner to the actors (history depth 1).
+pub fn weights_service(run_id: &str) -> String {
+    format!("praxis/{run_id}/weights")
+}
+
+/// Name of the learner's iceoryx2 node; actors watch it to notice a vanished learner.
+pub const LEARNER_NODE: &str = "praxis-learner";
+
+/// Name of actor `actor_id`'s iceoryx2 node.
+pub fn actor_node(actor_id: u32) -> String {
+    format!("praxis-actor-{actor_id}")
+}
+
+/// Prefix of every iceoryx2 file of the run.
+pub fn file_prefix(run_id: &str) -> String {
+    format!("px_{run_id}_")
+}
+
+/// The iceoryx2 configuration every process of the run uses: the defaults with the run's
+/// file prefix. Fails only for a run id that is not a valid file-name part, which
+/// [`crate::ids::validate_run_id`] already excludes.
+pub fn iceoryx2_config(run_id: &str) -> Result<Config, String> {
+    let mut config = Config::default();
+    let prefix = file_prefix(run_id);
+    config.global.prefix = FileName::try_from(prefix.as_str()).map_err(|e| format!("iceoryx2 prefix {prefix:?}: {e:?}"))?;
+    Ok(config)
+}
+
+/// Limits of the rollout service, derived from the run. iceoryx2's defaults (2 publishers,
+/// 20 nodes, subscriber buffer 2) would refuse a fleet or stall it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RolloutLimits {
+    pub max_publishers: usize,
+    pub max_subscribers: usize,
+    pub max_nodes: usize,
+    pub subscriber_buffer: usize,
+}
+
+/// Publishers beyond the actors: restarted actors whose old port is not yet cleaned up,
+/// and diagnostic tools (the wire tests inject frames through one).
+pub const SPARE_PUBLISHERS: usize = 4;
+
+impl RolloutLimits {
+    /// Limits for `actors` actors publishing `segments_per_actor` segments an epoch each.
+    /// The subscriber buffer holds a whole epoch of every actor, so actors never wait on
+    /// the learner within an epoch (capped at 8192; above that, back-pressure applies).
+    pub fn for_run(actors: usize, segments_per_actor: usize) -> Self {
+        let max_publishers = actors + SPARE_PUBLISHERS;
+        Self {
+            max_publishers,
+            max_subscribers: 2,
+            max_nodes: max_publishers + 4,
+            subscriber_buffer: (segments_per_actor + 8).clamp(64, 8192),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_carry_the_run_id() {
+        assert_eq!(rollouts_service("r1"), "praxis/r1/rollouts");
+        assert_eq!(weights_service("r1"), "praxis/r1/weights");
+        let config = iceoryx2_config("reach-20261214-abcd").unwrap();
+        assert_eq!(config.global.prefix.to_string(), "px_reach-20261214-abcd_");
+    }
+
+    #[test]
+    fn limits_grow_with_the_fleet() {
+        let limits = RolloutLimits::for_run(16, 300);
+        assert_eq!(limits.max_publishers, 20);
+        assert!(limits.max_nodes > limits.max_publishers);
+        assert_eq!(limits.subscriber_buffer, 308);
+        assert_eq!(RolloutLimits::for_run(1, 1).subscriber_buffer, 64);
+    }
+}

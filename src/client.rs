@@ -1,0 +1,259 @@
+//! The client side of the CLI: `train`, `serve`, `status`, `watch`, `stop`.
+
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, bail};
+use indicatif::{ProgressBar, ProgressStyle};
+use praxis_coordinator::Coordinator;
+use praxis_proto::grpc::control_client::ControlClient;
+use praxis_proto::grpc::{
+    EpochMetrics, GetRunRequest, ListRunsRequest, RunSpec, RunState, RunStatus, StartRunRequest, StopRunRequest, WatchRunRequest,
+    run_event,
+};
+use tokio::net::TcpListener;
+use tonic::transport::Channel;
+
+use crate::{ActorCount, RunRef, ServeArgs, TrainArgs};
+
+/// `host:port` or a URL, as a URL tonic connects to.
+pub fn endpoint(server: &str) -> String {
+    if server.contains("://") { server.to_string() } else { format!("http://{server}") }
+}
+
+pub async fn connect(server: &str) -> anyhow::Result<ControlClient<Channel>> {
+    let url = endpoint(server);
+    ControlClient::connect(url.clone()).await.with_context(|| format!("connecting to the coordinator at {url}"))
+}
+
+/// A coordinator serving on 127.0.0.1:0 inside this process, for `praxis train`.
+pub struct InProcessServer {
+    pub addr: std::net::SocketAddr,
+    shutdown: Option<tokio::sync::oneshot::Sender<()>>,
+    task: tokio::task::JoinHandle<()>,
+}
+
+impl InProcessServer {
+    pub async fn start(exe: PathBuf, runs_root: PathBuf) -> anyhow::Result<Self> {
+        let listener = TcpListener::bind("127.0.0.1:0").await.context("binding 127.0.0.1:0")?;
+        let addr = listener.local_addr()?;
+        let (shutdown, signal) = tokio::sync::oneshot::channel::<()>();
+        let coordinator = Coordinator::new(exe, runs_root);
+        let task = tokio::spawn(async move {
+            if let Err(e) = praxis_coordinator::serve(listener, coordinator, async {
+                let _ = signal.await;
+            })
+            .await
+            {
+                tracing::error!(error = %e, "in-process coordinator failed");
+            }
+        });
+        Ok(Self { addr, shutdown: Some(shutdown), task })
+    }
+
+    /// Stops the server and every run it still has.
+    pub async fn shutdown(mut self) {
+        if let Some(shutdown) = self.shutdown.take() {
+            let _ = shutdown.send(());
+        }
+        let _ = (&mut self.task).await;
+    }
+}
+
+fn state_name(state: i32) -> &'static str {
+    match RunState::try_from(state) {
+        Ok(RunState::Running) => "running",
+        Ok(RunState::Completed) => "completed",
+        Ok(RunState::Stopped) => "stopped",
+        Ok(RunState::Failed) => "failed",
+        _ => "unknown",
+    }
+}
+
+fn print_status(status: &RunStatus) {
+    println!("run {}  {}  epoch {}/{}  {}", status.run_id, state_name(status.state), status.epoch, status.epochs_total, status.run_dir);
+    if let Some(epoch) = &status.last_epoch {
+        println!(
+            "  last epoch: success {:.3}  return {:.3}  env steps {}  total {}",
+            epoch.success_rate, epoch.episodic_return, epoch.env_steps, epoch.total_env_steps
+        );
+    }
+    for process in &status.processes {
+        let what = if process.role == "actor" { format!("actor {}", process.actor_id) } else { process.role.clone() };
+        let state = if process.alive { "alive".to_string() } else { process.exit.clone() };
+        println!("  {what:<10} pid {:<8} {state}", process.pid);
+    }
+    for event in &status.events {
+        println!("  - {event}");
+    }
+    if !status.error.is_empty() {
+        println!("  error: {}", status.error);
+    }
+}
+
+fn epoch_line(epoch: &EpochMetrics) -> String {
+    let sps = epoch.scalars.get("charts/sps").copied().unwrap_or(0.0);
+    format!(
+        "epoch {:>4}  success {:>5.1}%  return {:>6.3}  episodes {:>4}  steps {:>8}  sps {:>8.0}",
+        epoch.epoch,
+        100.0 * epoch.success_rate,
+        epoch.episodic_return,
+        epoch.episodes,
+        epoch.total_env_steps,
+        sps
+    )
+}
+
+/// `praxis train`.
+pub async fn train(args: TrainArgs) -> anyhow::Result<()> {
+    let spec = RunSpec {
+        task: args.task,
+        algo: args.algo,
+        actors: match args.actors {
+            ActorCount::Auto => 0,
+            ActorCount::Count(n) => n,
+        },
+        envs_per_actor: args.envs_per_actor,
+        epochs: args.epochs,
+        steps_per_epoch: args.steps_per_epoch,
+        seed: args.seed,
+        run_dir: args.run_dir.map(|p| p.display().to_string()).unwrap_or_default(),
+        run_id: args.run_id.unwrap_or_default(),
+        segment_steps: args.segment_steps,
+        ppo: None,
+    };
+    let (server, address) = match &args.server {
+        Some(address) => (None, address.clone()),
+        None => {
+            let exe = std::env::current_exe().context("finding the praxis executable")?;
+            let server = InProcessServer::start(exe, PathBuf::from("runs")).await?;
+            let address = server.addr.to_string();
+            (Some(server), address)
+        }
+    };
+    let result = train_on(&address, spec).await;
+    if let Some(server) = server {
+        server.shutdown().await;
+    }
+    result
+}
+
+async fn train_on(address: &str, spec: RunSpec) -> anyhow::Result<()> {
+    let mut client = connect(address).await?;
+    let started = Instant::now();
+    let status = client.start_run(StartRunRequest { spec: Some(spec) }).await.map_err(|s| anyhow::anyhow!("{}", s.message()))?.into_inner();
+    let run_id = status.run_id.clone();
+    eprintln!("run {run_id}: {} actors, {} epochs, folder {}", status.processes.len().saturating_sub(1), status.epochs_total, status.run_dir);
+    let bar = ProgressBar::new(u64::from(status.epochs_total));
+    bar.set_style(
+        ProgressStyle::with_template("{spinner} epoch {pos}/{len} [{bar:30}] {elapsed_precise} {msg}")
+            .expect("the progress template should parse")
+            .progress_chars("=> "),
+    );
+    bar.enable_steady_tick(Duration::from_millis(200));
+    let mut stream = client.watch_run(WatchRunRequest { run_id: run_id.clone() }).await?.into_inner();
+    let mut epochs = Vec::new();
+    let mut final_status = None;
+    loop {
+        tokio::select! {
+            message = stream.message() => match message? {
+                Some(event) => match event.event {
+                    Some(run_event::Event::Epoch(epoch)) => {
+                        bar.set_position(u64::from(epoch.epoch));
+                        bar.set_message(format!("success {:.1}%", 100.0 * epoch.success_rate));
+                        bar.println(epoch_line(&epoch));
+                        epochs.push(epoch);
+                    }
+                    Some(run_event::Event::State(state)) if state.state != RunState::Running as i32 => {
+                        final_status = Some(state);
+                        break;
+                    }
+                    _ => {}
+                },
+                None => break,
+            },
+            _ = tokio::signal::ctrl_c() => {
+                bar.println("interrupted: stopping the run");
+                client.stop_run(StopRunRequest { run_id: run_id.clone() }).await?;
+            }
+        }
+    }
+    bar.finish_and_clear();
+    let status = match final_status {
+        Some(status) => status,
+        None => client.get_run(GetRunRequest { run_id: run_id.clone() }).await?.into_inner(),
+    };
+    println!("\nrun {run_id} {} in {:.1} s", state_name(status.state), started.elapsed().as_secs_f64());
+    if let (Some(first), Some(last)) = (epochs.first(), epochs.last()) {
+        let best = epochs.iter().map(|e| e.success_rate).fold(0.0, f64::max);
+        println!(
+            "success rate {:.1}% (epoch 1) -> {:.1}% (epoch {}), best {:.1}%; {} env steps",
+            100.0 * first.success_rate,
+            100.0 * last.success_rate,
+            last.epoch,
+            100.0 * best,
+            last.total_env_steps
+        );
+    }
+    println!("metrics: {}/metrics.csv  checkpoints: {}/checkpoints/", status.run_dir, status.run_dir);
+    if status.state == RunState::Failed as i32 {
+        bail!("run {run_id} failed: {}", status.error);
+    }
+    Ok(())
+}
+
+/// `praxis serve`.
+pub async fn serve(args: ServeArgs) -> anyhow::Result<()> {
+    if !args.bind.ip().is_loopback() {
+        bail!("--bind {}: only loopback addresses are served until authentication exists", args.bind);
+    }
+    let listener = TcpListener::bind(args.bind).await.with_context(|| format!("binding {}", args.bind))?;
+    let exe = std::env::current_exe().context("finding the praxis executable")?;
+    tracing::info!(addr = %listener.local_addr()?, "coordinator serving");
+    praxis_coordinator::serve(listener, Coordinator::new(exe, args.runs_root), async {
+        let _ = tokio::signal::ctrl_c().await;
+    })
+    .await?;
+    Ok(())
+}
+
+/// `praxis status`.
+pub async fn status(run: RunRef) -> anyhow::Result<()> {
+    let mut client = connect(&run.server).await?;
+    match run.run_id {
+        Some(run_id) => print_status(&client.get_run(GetRunRequest { run_id }).await.map_err(|s| anyhow::anyhow!("{}", s.message()))?.into_inner()),
+        None => {
+            let runs = client.list_runs(ListRunsRequest {}).await?.into_inner().runs;
+            if runs.is_empty() {
+                println!("no runs");
+            }
+            for status in runs {
+                println!("{:<40} {:<10} epoch {}/{}", status.run_id, state_name(status.state), status.epoch, status.epochs_total);
+            }
+        }
+    }
+    Ok(())
+}
+
+/// `praxis watch`.
+pub async fn watch(run: RunRef) -> anyhow::Result<()> {
+    let Some(run_id) = run.run_id else { bail!("watch needs a run id") };
+    let mut client = connect(&run.server).await?;
+    let mut stream = client.watch_run(WatchRunRequest { run_id }).await.map_err(|s| anyhow::anyhow!("{}", s.message()))?.into_inner();
+    while let Some(event) = stream.message().await? {
+        match event.event {
+            Some(run_event::Event::Epoch(epoch)) => println!("{}", epoch_line(&epoch)),
+            Some(run_event::Event::State(state)) => println!("state: {}", state_name(state.state)),
+            None => {}
+        }
+    }
+    Ok(())
+}
+
+/// `praxis stop`.
+pub async fn stop(run: RunRef) -> anyhow::Result<()> {
+    let Some(run_id) = run.run_id else { bail!("stop needs a run id") };
+    let mut client = connect(&run.server).await?;
+    print_status(&client.stop_run(StopRunRequest { run_id }).await.map_err(|s| anyhow::anyhow!("{}", s.message()))?.into_inner());
+    Ok(())
+}

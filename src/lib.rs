@@ -1,0 +1,195 @@
+//! The `praxis` command line: train, serve, inspect and stop runs, benchmark the system.
+//! The hidden `learner` and `actor` subcommands are what the coordinator launches.
+
+pub mod bench;
+pub mod client;
+
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Args, Parser, Subcommand, ValueEnum};
+
+/// Default address of `praxis serve` and of the client commands.
+pub const DEFAULT_SERVER: &str = "127.0.0.1:50051";
+
+#[derive(Debug, Parser)]
+#[command(name = "praxis", version, about = "Train hierarchical skill-based robot policies on an actor-learner runtime")]
+pub struct Cli {
+    /// Log format on stderr (the level comes from RUST_LOG).
+    #[arg(long, global = true, value_enum, default_value_t = LogFormat::Text)]
+    pub log_format: LogFormat,
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum, PartialEq, Eq)]
+pub enum LogFormat {
+    Text,
+    Json,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Train a policy: starts an in-process coordinator unless --server is given.
+    Train(TrainArgs),
+    /// Serve the coordinator's gRPC API.
+    Serve(ServeArgs),
+    /// Show one run, or list every run.
+    Status(RunRef),
+    /// Follow a run's epochs live.
+    Watch(RunRef),
+    /// Stop a run and clean up its processes and shared memory.
+    Stop(RunRef),
+    /// Measure the system (BENCHMARKS.md).
+    Bench(bench::BenchArgs),
+    /// The learner process of a run (launched by the coordinator).
+    #[command(hide = true)]
+    Learner {
+        #[arg(long)]
+        run_dir: PathBuf,
+    },
+    /// An actor process of a run (launched by the coordinator).
+    #[command(hide = true)]
+    Actor {
+        #[arg(long)]
+        run_dir: PathBuf,
+        #[arg(long)]
+        actor_id: u32,
+    },
+}
+
+/// The actor count: a number or `auto` (one per available core).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ActorCount {
+    Auto,
+    Count(u32),
+}
+
+impl std::str::FromStr for ActorCount {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "auto" => Ok(Self::Auto),
+            n => match n.parse::<u32>() {
+                Ok(0) | Err(_) => Err(format!("--actors {n:?}: expected a positive number or \"auto\"")),
+                Ok(n) => Ok(Self::Count(n)),
+            },
+        }
+    }
+}
+
+#[derive(Debug, Args)]
+pub struct TrainArgs {
+    /// Task the actors simulate.
+    #[arg(long, default_value = "reach")]
+    pub task: String,
+    /// Learning algorithm.
+    #[arg(long, default_value = "ppo")]
+    pub algo: String,
+    /// Actor processes: a number, or "auto" for one per available core.
+    #[arg(long, default_value = "auto")]
+    pub actors: ActorCount,
+    /// Environments each actor steps in lockstep.
+    #[arg(long, default_value_t = praxis_proto::config::defaults::ENVS_PER_ACTOR)]
+    pub envs_per_actor: u32,
+    /// Epochs to train.
+    #[arg(long, default_value_t = praxis_proto::config::defaults::EPOCHS)]
+    pub epochs: u32,
+    /// Environment steps per epoch, over all actors.
+    #[arg(long, default_value_t = praxis_proto::config::defaults::STEPS_PER_EPOCH)]
+    pub steps_per_epoch: u64,
+    /// Environment steps per rollout segment.
+    #[arg(long, default_value_t = praxis_proto::config::defaults::SEGMENT_STEPS)]
+    pub segment_steps: u32,
+    /// Seed of every random stream of the run.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// The run's folder (default runs/<run-id>/).
+    #[arg(long)]
+    pub run_dir: Option<PathBuf>,
+    /// The run's id (default <task>-<date>-<time>-<random>).
+    #[arg(long)]
+    pub run_id: Option<String>,
+    /// A running `praxis serve` to start the run on, instead of an in-process coordinator.
+    #[arg(long)]
+    pub server: Option<String>,
+}
+
+#[derive(Debug, Args)]
+pub struct ServeArgs {
+    /// Address to bind; only loopback is allowed until authentication exists.
+    #[arg(long, default_value = DEFAULT_SERVER)]
+    pub bind: SocketAddr,
+    /// Folder of runs that do not name a run_dir.
+    #[arg(long, default_value = "runs")]
+    pub runs_root: PathBuf,
+}
+
+#[derive(Debug, Args)]
+pub struct RunRef {
+    /// The run (for `status`: omit to list every run).
+    pub run_id: Option<String>,
+    /// The coordinator's address.
+    #[arg(long, default_value = DEFAULT_SERVER)]
+    pub server: String,
+}
+
+fn init_tracing(format: LogFormat, default_level: &str) {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default_level));
+    let builder = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr);
+    let _ = match format {
+        LogFormat::Text => builder.try_init(),
+        LogFormat::Json => builder.json().try_init(),
+    };
+}
+
+fn runtime() -> tokio::runtime::Runtime {
+    tokio::runtime::Builder::new_multi_thread().enable_all().build().expect("the tokio runtime should start")
+}
+
+/// Parses the command line and runs it.
+pub fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result: anyhow::Result<()> = match cli.command {
+        Command::Learner { run_dir } => {
+            init_tracing(cli.log_format, "info");
+            praxis_learner::run::main(&run_dir).map_err(Into::into)
+        }
+        Command::Actor { run_dir, actor_id } => {
+            init_tracing(cli.log_format, "info");
+            praxis_actor::rollout::main(&run_dir, actor_id).map(|_| ()).map_err(Into::into)
+        }
+        Command::Train(args) => {
+            init_tracing(cli.log_format, "warn");
+            runtime().block_on(client::train(args))
+        }
+        Command::Serve(args) => {
+            init_tracing(cli.log_format, "info");
+            runtime().block_on(client::serve(args))
+        }
+        Command::Status(run) => {
+            init_tracing(cli.log_format, "warn");
+            runtime().block_on(client::status(run))
+        }
+        Command::Watch(run) => {
+            init_tracing(cli.log_format, "warn");
+            runtime().block_on(client::watch(run))
+        }
+        Command::Stop(run) => {
+            init_tracing(cli.log_format, "warn");
+            runtime().block_on(client::stop(run))
+        }
+        Command::Bench(args) => {
+            init_tracing(cli.log_format, "warn");
+            bench::run(args)
+        }
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("praxis: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

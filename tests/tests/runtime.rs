@@ -1,0 +1,127 @@
+//! The actor–learner runtime end to end: a real coordinator on 127.0.0.1:0, a real learner
+//! and real actor processes, real iceoryx2 services, a generated gRPC client.
+
+mod common;
+
+use std::time::Duration;
+
+use common::*;
+use praxis_actor::env::Env;
+use praxis_actor::reach::ReachEnv;
+use praxis_proto::grpc::{GetRunRequest, RunState, StopRunRequest};
+
+/// Success rate of uniformly random actions on reach, over `episodes` episodes.
+fn random_policy_success_rate(episodes: usize) -> f64 {
+    let mut env = ReachEnv::new(12345);
+    let mut rng = praxis_learner_rng(99);
+    let mut obs = vec![0.0; 12];
+    let mut successes = 0;
+    for _ in 0..episodes {
+        env.reset(&mut obs);
+        loop {
+            let action: Vec<f32> = (0..4).map(|_| rng.range(-1.0, 1.0) as f32).collect();
+            let outcome = env.step(&action, &mut obs).unwrap();
+            if outcome.terminated {
+                successes += 1;
+            }
+            if outcome.terminated || outcome.truncated {
+                break;
+            }
+        }
+    }
+    successes as f64 / episodes as f64
+}
+
+fn praxis_learner_rng(seed: u64) -> praxis_learner::rng::Rng {
+    praxis_learner::rng::Rng::new(seed)
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn reach_learns_through_two_actor_processes_and_leaves_nothing_behind() {
+    let server = TestServer::start("learn").await;
+    let mut client = server.client().await;
+    let status = start(&mut client, reach_spec("learn", 2, 12, 4096)).await;
+    assert_eq!(status.state, RunState::Running as i32);
+    assert_eq!(status.processes.len(), 3, "one learner and two actors: {status:?}");
+
+    let (epochs, status) = watch_to_end(&mut client, &status.run_id, |_| {}).await;
+    assert_eq!(status.state, RunState::Completed as i32, "{status:?}");
+    assert_eq!(epochs.len(), 12);
+    for (index, epoch) in epochs.iter().enumerate() {
+        let version = index as u64 + 1;
+        assert_eq!(epoch.epoch as u64, version);
+        // The learner accepts only segments of the epoch's version; every step the actors
+        // report for that version was accepted, and nothing stale or malformed arrived.
+        assert_eq!(epoch.policy_version, version, "epoch {} ran under version {}", epoch.epoch, epoch.policy_version);
+        assert_eq!(epoch.env_steps, epoch.actor_reported_steps, "epoch {}: learner and actors disagree", epoch.epoch);
+        assert!(epoch.env_steps >= 4096, "epoch {} collected {} steps", epoch.epoch, epoch.env_steps);
+        assert_eq!(epoch.contributing_actors, vec![0, 1]);
+        assert_eq!((epoch.rejected_stale, epoch.rejected_malformed), (0, 0));
+    }
+    let total: u64 = epochs.iter().map(|e| e.env_steps).sum();
+    assert_eq!(epochs.last().unwrap().total_env_steps, total);
+
+    let random = random_policy_success_rate(400);
+    let final_rate = epochs[epochs.len() - 2..].iter().map(|e| e.success_rate).sum::<f64>() / 2.0;
+    println!("random policy success {random:.3}; first epoch {:.3}; last two epochs {final_rate:.3}", epochs[0].success_rate);
+    assert!(random < 0.5, "reach should not be solvable by chance: {random}");
+    assert!(final_rate > random + 0.3, "PPO should beat a random policy clearly: {final_rate} vs {random}");
+
+    let run_dir = std::path::PathBuf::from(&status.run_dir);
+    let csv = std::fs::read_to_string(run_dir.join("metrics.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 13, "a header and one row per epoch");
+    assert!(run_dir.join("checkpoints/epoch-000012/model.bpk").exists());
+    assert_nothing_left(&status);
+
+    // A finished run refuses a second start with the same id.
+    let again = client.start_run(praxis_proto::grpc::StartRunRequest { spec: Some(reach_spec("learn", 2, 12, 4096)) }).await;
+    assert_eq!(again.unwrap_err().code(), tonic::Code::AlreadyExists);
+    server.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn stop_run_ends_every_process_and_removes_shared_memory() {
+    let server = TestServer::start("stop").await;
+    let mut client = server.client().await;
+    let status = start(&mut client, reach_spec("stop", 2, 1000, 4096)).await;
+    let run_id = status.run_id.clone();
+    // Let it get going: wait for the first epoch.
+    let mut stream = client.watch_run(praxis_proto::grpc::WatchRunRequest { run_id: run_id.clone() }).await.unwrap().into_inner();
+    tokio::time::timeout(Duration::from_secs(120), stream.message()).await.expect("a first epoch").unwrap();
+    assert!(!files_mentioning(&run_id).is_empty(), "a live run should have iceoryx2 files carrying its id");
+
+    let stopped = client.stop_run(StopRunRequest { run_id: run_id.clone() }).await.unwrap().into_inner();
+    assert_eq!(stopped.state, RunState::Stopped as i32, "{stopped:?}");
+    assert_nothing_left(&stopped);
+    let again = client.get_run(GetRunRequest { run_id }).await.unwrap().into_inner();
+    assert_eq!(again.state, RunState::Stopped as i32);
+    server.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_sigkilled_actor_does_not_hang_the_run_and_is_reported() {
+    let server = TestServer::start("kill").await;
+    let mut client = server.client().await;
+    let status = start(&mut client, reach_spec("kill", 2, 4, 8192)).await;
+    let victim = status.processes.iter().find(|p| p.role == "actor" && p.actor_id == 1).unwrap().pid;
+    let mut killed = false;
+    let (epochs, status) = watch_to_end(&mut client, &status.run_id.clone(), |epoch| {
+        if epoch.epoch == 1 && !killed {
+            // SAFETY: kill(2) on a child process of this test's coordinator.
+            unsafe { libc::kill(victim as libc::pid_t, libc::SIGKILL) };
+            killed = true;
+        }
+    })
+    .await;
+    assert_eq!(status.state, RunState::Completed as i32, "the run should finish from the surviving actor: {status:?}");
+    assert_eq!(epochs.len(), 4);
+    let actor = status.processes.iter().find(|p| p.role == "actor" && p.actor_id == 1).unwrap();
+    assert_eq!(actor.exit, "killed by signal 9");
+    assert!(status.events.iter().any(|e| e == "actor 1 exited: killed by signal 9"), "{:?}", status.events);
+    for epoch in &epochs[2..] {
+        assert_eq!(epoch.contributing_actors, vec![0], "epoch {} after the kill", epoch.epoch);
+        assert_eq!(epoch.env_steps, epoch.actor_reported_steps);
+    }
+    assert_nothing_left(&status);
+    server.shutdown().await;
+}
