@@ -161,7 +161,11 @@ async fn train_on(address: &str, spec: RunSpec) -> anyhow::Result<()> {
                     Some(run_event::Event::Epoch(epoch)) => {
                         bar.set_position(u64::from(epoch.epoch));
                         bar.set_message(format!("success {:.1}%", 100.0 * epoch.success_rate));
-                        bar.println(epoch_line(&epoch));
+                        if bar.is_hidden() {
+                            println!("{}", epoch_line(&epoch));
+                        } else {
+                            bar.println(epoch_line(&epoch));
+                        }
                         epochs.push(epoch);
                     }
                     Some(run_event::Event::State(state)) if state.state != RunState::Running as i32 => {

@@ -71,6 +71,10 @@ pub fn remove_run_resources(run_id: &str) -> Vec<PathBuf> {
         if let Err(e) = std::fs::remove_file(path) {
             warn!(run_id, path = %path.display(), error = %e, "could not remove a leftover file");
         }
+        // A dead node's folder (named by node id) goes once empty; remove_dir refuses otherwise.
+        if let Some(parent) = path.parent().filter(|p| p.parent() == Some(&Path::new(ICEORYX2_ROOT).join("nodes"))) {
+            let _ = std::fs::remove_dir(parent);
+        }
     }
     debug!(run_id, nodes, swept = swept.len(), "run resources cleaned");
     swept
