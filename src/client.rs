@@ -213,6 +213,8 @@ pub async fn serve(args: ServeArgs) -> anyhow::Result<()> {
     }
     let listener = TcpListener::bind(args.bind).await.with_context(|| format!("binding {}", args.bind))?;
     let exe = std::env::current_exe().context("finding the praxis executable")?;
+    // The first stdout line says where it serves (useful with --bind 127.0.0.1:0).
+    println!("serving on {}", listener.local_addr()?);
     tracing::info!(addr = %listener.local_addr()?, "coordinator serving");
     praxis_coordinator::serve(listener, Coordinator::new(exe, args.runs_root), async {
         let _ = tokio::signal::ctrl_c().await;

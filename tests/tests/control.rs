@@ -1,0 +1,177 @@
+//! The control plane: spec validation over gRPC, health and reflection, a dead learner,
+//! and the CLI against a real `praxis serve`.
+
+mod common;
+
+use std::io::{BufRead, BufReader};
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+use common::*;
+use praxis_proto::grpc::{
+    GetRunRequest, ListRunsRequest, PpoOverrides, RunSpec, RunState, StartRunRequest, StopRunRequest, WatchRunRequest,
+};
+use tonic::Code;
+
+fn ppo(overrides: PpoOverrides) -> RunSpec {
+    RunSpec { ppo: Some(overrides), ..good_spec() }
+}
+
+fn good_spec() -> RunSpec {
+    RunSpec { actors: 2, epochs: 1, ..Default::default() }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn every_bad_spec_field_is_named_in_invalid_argument_and_the_server_keeps_serving() {
+    let server = TestServer::start("validate").await;
+    let mut client = server.client().await;
+    let cases: Vec<(&str, RunSpec)> = vec![
+        ("task", RunSpec { task: "fly".into(), ..good_spec() }),
+        ("algo", RunSpec { algo: "sac".into(), ..good_spec() }),
+        ("actors", RunSpec { actors: 257, ..good_spec() }),
+        ("envs_per_actor", RunSpec { envs_per_actor: 5000, ..good_spec() }),
+        ("epochs", RunSpec { epochs: 2_000_000, ..good_spec() }),
+        ("steps_per_epoch", RunSpec { steps_per_epoch: 3, ..good_spec() }),
+        ("steps_per_epoch", RunSpec { steps_per_epoch: 200_000_000, ..good_spec() }),
+        ("segment_steps", RunSpec { segment_steps: 2000, ..good_spec() }),
+        ("run_id", RunSpec { run_id: "Bad/Id".into(), ..good_spec() }),
+        ("run_id", RunSpec { run_id: "a".repeat(41), ..good_spec() }),
+        ("ppo.learning_rate", ppo(PpoOverrides { learning_rate: Some(f64::NAN), ..Default::default() })),
+        ("ppo.learning_rate", ppo(PpoOverrides { learning_rate: Some(0.0), ..Default::default() })),
+        ("ppo.clip", ppo(PpoOverrides { clip: Some(1.5), ..Default::default() })),
+        ("ppo.gamma", ppo(PpoOverrides { gamma: Some(-0.1), ..Default::default() })),
+        ("ppo.gae_lambda", ppo(PpoOverrides { gae_lambda: Some(2.0), ..Default::default() })),
+        ("ppo.entropy_coef", ppo(PpoOverrides { entropy_coef: Some(f64::INFINITY), ..Default::default() })),
+        ("ppo.value_coef", ppo(PpoOverrides { value_coef: Some(-1.0), ..Default::default() })),
+        ("ppo.update_epochs", ppo(PpoOverrides { update_epochs: Some(0), ..Default::default() })),
+        ("ppo.minibatches", ppo(PpoOverrides { minibatches: Some(0), ..Default::default() })),
+        ("ppo.max_grad_norm", ppo(PpoOverrides { max_grad_norm: Some(0.0), ..Default::default() })),
+        ("ppo.target_kl", ppo(PpoOverrides { target_kl: Some(-1.0), ..Default::default() })),
+    ];
+    for (field, spec) in cases {
+        let error = client.start_run(StartRunRequest { spec: Some(spec) }).await.unwrap_err();
+        assert_eq!(error.code(), Code::InvalidArgument, "{field}: {error:?}");
+        assert!(error.message().contains(&format!("{field} = ")), "the message should name {field}: {}", error.message());
+    }
+    // Several problems at once are all reported.
+    let error = client.start_run(StartRunRequest { spec: Some(RunSpec { task: "fly".into(), actors: 999, ..good_spec() }) }).await.unwrap_err();
+    assert!(error.message().contains("task = ") && error.message().contains("actors = "), "{}", error.message());
+
+    for code_and_id in [(Code::InvalidArgument, ""), (Code::NotFound, "no-such-run")] {
+        let (code, run_id) = code_and_id;
+        assert_eq!(client.get_run(GetRunRequest { run_id: run_id.into() }).await.unwrap_err().code(), code);
+        assert_eq!(client.stop_run(StopRunRequest { run_id: run_id.into() }).await.unwrap_err().code(), code);
+        assert_eq!(client.watch_run(WatchRunRequest { run_id: run_id.into() }).await.unwrap_err().code(), code);
+    }
+    assert!(client.list_runs(ListRunsRequest {}).await.unwrap().into_inner().runs.is_empty(), "no bad spec started a run");
+    server.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn health_and_reflection_are_served() {
+    use tonic_health::pb::health_check_response::ServingStatus;
+    use tonic_health::pb::{HealthCheckRequest, health_client::HealthClient};
+    use tonic_reflection::pb::v1::server_reflection_client::ServerReflectionClient;
+    use tonic_reflection::pb::v1::server_reflection_request::MessageRequest;
+    use tonic_reflection::pb::v1::server_reflection_response::MessageResponse;
+    use tonic_reflection::pb::v1::ServerReflectionRequest;
+
+    let server = TestServer::start("health").await;
+    let url = format!("http://{}", server.addr);
+    let channel = tonic::transport::Channel::from_shared(url).unwrap().connect().await.unwrap();
+    let mut health = HealthClient::new(channel.clone());
+    let response = health.check(HealthCheckRequest { service: "praxis.v1.Control".into() }).await.unwrap().into_inner();
+    assert_eq!(response.status, ServingStatus::Serving as i32);
+
+    let mut reflection = ServerReflectionClient::new(channel);
+    let request = ServerReflectionRequest { host: String::new(), message_request: Some(MessageRequest::ListServices(String::new())) };
+    let mut responses = reflection.server_reflection_info(tokio_stream::iter([request])).await.unwrap().into_inner();
+    let Some(MessageResponse::ListServicesResponse(list)) = responses.message().await.unwrap().unwrap().message_response else {
+        panic!("reflection should list services");
+    };
+    let names: Vec<String> = list.service.into_iter().map(|s| s.name).collect();
+    assert!(names.contains(&"praxis.v1.Control".to_string()), "{names:?}");
+    server.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_sigkilled_learner_fails_the_run_and_its_actors_exit_on_their_own() {
+    let server = TestServer::start("learner-death").await;
+    let mut client = server.client().await;
+    let status = start(&mut client, reach_spec("learner-death", 2, 1000, 4096)).await;
+    let learner = status.processes.iter().find(|p| p.role == "learner").unwrap().pid;
+    let mut killed = false;
+    let (_, status) = watch_to_end(&mut client, &status.run_id.clone(), |_| {
+        if !killed {
+            // SAFETY: kill(2) on a child process of this test's coordinator.
+            unsafe { libc::kill(learner as libc::pid_t, libc::SIGKILL) };
+            killed = true;
+        }
+    })
+    .await;
+    assert_eq!(status.state, RunState::Failed as i32, "{status:?}");
+    assert_eq!(status.error, "learner killed by signal 9");
+    for actor in status.processes.iter().filter(|p| p.role == "actor") {
+        // Exit code 1 is the actor's own "learner is gone", not the coordinator's SIGTERM.
+        assert_eq!(actor.exit, "exit code 1", "actor {}: {status:?}", actor.actor_id);
+    }
+    assert_nothing_left(&status);
+    server.shutdown().await;
+}
+
+/// Reads `praxis serve`'s first stdout line, "serving on ADDR".
+fn served_address(child: &mut std::process::Child) -> String {
+    let mut line = String::new();
+    BufReader::new(child.stdout.as_mut().unwrap()).read_line(&mut line).unwrap();
+    line.trim().strip_prefix("serving on ").unwrap_or_else(|| panic!("unexpected first line {line:?}")).to_string()
+}
+
+#[test]
+fn the_cli_trains_inspects_and_stops_runs_on_a_real_server() {
+    let runs = std::env::temp_dir().join(format!("praxis-cli-{}", std::process::id()));
+    let mut server = Command::new(PRAXIS)
+        .args(["serve", "--bind", "127.0.0.1:0", "--runs-root"])
+        .arg(&runs)
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let address = served_address(&mut server);
+    let run_id = format!("cli-{}", std::process::id());
+    let train = Command::new(PRAXIS)
+        .args(["train", "--server", &address, "--actors", "2", "--epochs", "2", "--steps-per-epoch", "2048", "--run-id", &run_id])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&train.stdout);
+    assert!(train.status.success(), "train failed: {stdout} {}", String::from_utf8_lossy(&train.stderr));
+    assert!(stdout.contains(&format!("run {run_id} completed")), "{stdout}");
+    assert!(stdout.contains("epoch    2"), "one line per epoch: {stdout}");
+
+    let status = Command::new(PRAXIS).args(["status", "--server", &address, &run_id]).output().unwrap();
+    let status = String::from_utf8_lossy(&status.stdout);
+    assert!(status.contains("completed") && status.contains("epoch 2/2"), "{status}");
+    let list = Command::new(PRAXIS).args(["status", "--server", &address]).output().unwrap();
+    assert!(String::from_utf8_lossy(&list.stdout).contains(&run_id));
+    let watch = Command::new(PRAXIS).args(["watch", "--server", &address, &run_id]).output().unwrap();
+    let watch = String::from_utf8_lossy(&watch.stdout);
+    assert!(watch.contains("epoch    1") && watch.contains("state: completed"), "{watch}");
+
+    let long_id = format!("cli-long-{}", std::process::id());
+    let mut long_run = Command::new(PRAXIS)
+        .args(["train", "--server", &address, "--actors", "1", "--epochs", "100000", "--run-id", &long_id])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_secs(2));
+    let stop = Command::new(PRAXIS).args(["stop", "--server", &address, &long_id]).output().unwrap();
+    assert!(String::from_utf8_lossy(&stop.stdout).contains("stopped"), "{}", String::from_utf8_lossy(&stop.stdout));
+    assert!(long_run.wait().unwrap().success(), "train exits cleanly when its run is stopped");
+    let unknown = Command::new(PRAXIS).args(["status", "--server", &address, "nope"]).output().unwrap();
+    assert!(!unknown.status.success());
+    assert!(String::from_utf8_lossy(&unknown.stderr).contains("no such run"));
+
+    // SAFETY: SIGINT to the server child: it stops its runs and exits.
+    unsafe { libc::kill(server.id() as libc::pid_t, libc::SIGINT) };
+    assert!(server.wait().unwrap().success());
+    let _ = std::fs::remove_dir_all(runs);
+}
