@@ -206,6 +206,28 @@ async fn train_on(address: &str, spec: RunSpec) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// Runs `spec` on an in-process coordinator and returns its epochs (for benchmarks).
+pub async fn run_to_end(exe: PathBuf, runs_root: PathBuf, spec: RunSpec) -> anyhow::Result<Vec<EpochMetrics>> {
+    let server = InProcessServer::start(exe, runs_root).await?;
+    let result = async {
+        let mut client = connect(&server.addr.to_string()).await?;
+        let status = client.start_run(StartRunRequest { spec: Some(spec) }).await.map_err(|s| anyhow::anyhow!("{}", s.message()))?.into_inner();
+        let mut stream = client.watch_run(WatchRunRequest { run_id: status.run_id.clone() }).await?.into_inner();
+        let mut epochs = Vec::new();
+        while let Some(event) = stream.message().await? {
+            match event.event {
+                Some(run_event::Event::Epoch(epoch)) => epochs.push(epoch),
+                Some(run_event::Event::State(state)) if state.state == RunState::Failed as i32 => bail!("run failed: {}", state.error),
+                _ => {}
+            }
+        }
+        Ok(epochs)
+    }
+    .await;
+    server.shutdown().await;
+    result
+}
+
 /// `praxis serve`.
 pub async fn serve(args: ServeArgs) -> anyhow::Result<()> {
     if !args.bind.ip().is_loopback() {
