@@ -7,9 +7,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let out = PathBuf::from(std::env::var("OUT_DIR")?);
     let mut config = tonic_prost_build::Config::new();
     config.protoc_executable(protoc_bin_vendored::protoc_bin_path()?);
-    tonic_prost_build::configure()
-        .file_descriptor_set_path(out.join("praxis_descriptor.bin"))
-        .compile_with_config(config, &["praxis/v1/control.proto", "praxis/v1/bench.proto"], &["."])?;
+    tonic_prost_build::configure().file_descriptor_set_path(out.join("praxis_descriptor.bin")).compile_with_config(
+        config,
+        &["praxis/v1/control.proto", "praxis/v1/bench.proto"],
+        &["."],
+    )?;
     println!("cargo:rerun-if-changed=praxis/v1");
     Ok(())
 }

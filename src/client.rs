@@ -8,8 +8,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use praxis_coordinator::Coordinator;
 use praxis_proto::grpc::control_client::ControlClient;
 use praxis_proto::grpc::{
-    EpochMetrics, GetRunRequest, ListRunsRequest, RunSpec, RunState, RunStatus, StartRunRequest, StopRunRequest, WatchRunRequest,
-    run_event,
+    EpochMetrics, GetRunRequest, ListRunsRequest, RunSpec, RunState, RunStatus, StartRunRequest, StopRunRequest, WatchRunRequest, run_event,
 };
 use tokio::net::TcpListener;
 use tonic::transport::Channel;
@@ -143,7 +142,12 @@ async fn train_on(address: &str, spec: RunSpec) -> anyhow::Result<()> {
     let started = Instant::now();
     let status = client.start_run(StartRunRequest { spec: Some(spec) }).await.map_err(|s| anyhow::anyhow!("{}", s.message()))?.into_inner();
     let run_id = status.run_id.clone();
-    eprintln!("run {run_id}: {} actors, {} epochs, folder {}", status.processes.len().saturating_sub(1), status.epochs_total, status.run_dir);
+    eprintln!(
+        "run {run_id}: {} actors, {} epochs, folder {}",
+        status.processes.len().saturating_sub(1),
+        status.epochs_total,
+        status.run_dir
+    );
     let bar = ProgressBar::new(u64::from(status.epochs_total));
     bar.set_style(
         ProgressStyle::with_template("{spinner} epoch {pos}/{len} [{bar:30}] {elapsed_precise} {msg}")
@@ -211,7 +215,8 @@ pub async fn run_to_end(exe: PathBuf, runs_root: PathBuf, spec: RunSpec) -> anyh
     let server = InProcessServer::start(exe, runs_root).await?;
     let result = async {
         let mut client = connect(&server.addr.to_string()).await?;
-        let status = client.start_run(StartRunRequest { spec: Some(spec) }).await.map_err(|s| anyhow::anyhow!("{}", s.message()))?.into_inner();
+        let status =
+            client.start_run(StartRunRequest { spec: Some(spec) }).await.map_err(|s| anyhow::anyhow!("{}", s.message()))?.into_inner();
         let mut stream = client.watch_run(WatchRunRequest { run_id: status.run_id.clone() }).await?.into_inner();
         let mut epochs = Vec::new();
         while let Some(event) = stream.message().await? {
@@ -249,7 +254,9 @@ pub async fn serve(args: ServeArgs) -> anyhow::Result<()> {
 pub async fn status(run: RunRef) -> anyhow::Result<()> {
     let mut client = connect(&run.server).await?;
     match run.run_id {
-        Some(run_id) => print_status(&client.get_run(GetRunRequest { run_id }).await.map_err(|s| anyhow::anyhow!("{}", s.message()))?.into_inner()),
+        Some(run_id) => {
+            print_status(&client.get_run(GetRunRequest { run_id }).await.map_err(|s| anyhow::anyhow!("{}", s.message()))?.into_inner())
+        }
         None => {
             let runs = client.list_runs(ListRunsRequest {}).await?.into_inner().runs;
             if runs.is_empty() {

@@ -48,14 +48,14 @@ pub struct ReachEnv {
 
 impl ReachEnv {
     pub fn new(seed: u64) -> Self {
-        let mut world = PhysicsWorld::default();
-        world.gravity = Vector::Z * -9.81;
+        let mut world = PhysicsWorld { gravity: Vector::Z * -9.81, ..Default::default() };
         world.integration_parameters.dt = STEP_S / SUBSTEPS as f32;
-        world.insert(RigidBodyBuilder::fixed().translation(Vector::new(0.0, 0.0, -TABLE_HALF.z)), ColliderBuilder::cuboid(TABLE_HALF.x, TABLE_HALF.y, TABLE_HALF.z));
-        let (gripper, _) = world.insert(
-            RigidBodyBuilder::kinematic_position_based().translation(HOME),
-            ColliderBuilder::cuboid(0.02, 0.02, 0.02).sensor(true),
+        world.insert(
+            RigidBodyBuilder::fixed().translation(Vector::new(0.0, 0.0, -TABLE_HALF.z)),
+            ColliderBuilder::cuboid(TABLE_HALF.x, TABLE_HALF.y, TABLE_HALF.z),
         );
+        let (gripper, _) = world
+            .insert(RigidBodyBuilder::kinematic_position_based().translation(HOME), ColliderBuilder::cuboid(0.02, 0.02, 0.02).sensor(true));
         Self { world, gripper, target: Vector::ZERO, previous: HOME, steps: 0, rng: Rng::new(seed) }
     }
 
@@ -93,11 +93,8 @@ impl Env for ReachEnv {
         body.set_linvel(Vector::ZERO, true);
         self.previous = start;
         self.target = loop {
-            let target = Vector::new(
-                self.rng.range(-0.15, 0.15) as f32,
-                self.rng.range(-0.15, 0.15) as f32,
-                self.rng.range(0.05, 0.25) as f32,
-            );
+            let target =
+                Vector::new(self.rng.range(-0.15, 0.15) as f32, self.rng.range(-0.15, 0.15) as f32, self.rng.range(0.05, 0.25) as f32);
             if target.distance(start) > 0.08 {
                 break target;
             }
@@ -120,11 +117,7 @@ impl Env for ReachEnv {
         self.steps += 1;
         self.write_obs(obs);
         let success = self.gripper_position().distance(self.target) < SUCCESS_DISTANCE;
-        Ok(StepOutcome {
-            reward: if success { 1.0 } else { 0.0 },
-            terminated: success,
-            truncated: !success && self.steps >= MAX_STEPS,
-        })
+        Ok(StepOutcome { reward: if success { 1.0 } else { 0.0 }, terminated: success, truncated: !success && self.steps >= MAX_STEPS })
     }
 }
 

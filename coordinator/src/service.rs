@@ -6,8 +6,8 @@ use std::sync::Arc;
 
 use praxis_proto::grpc::control_server::Control;
 use praxis_proto::grpc::{
-    GetRunRequest, ListRunsRequest, ListRunsResponse, RunEvent, RunState, RunStatus, StartRunRequest, StopRunRequest,
-    WatchRunRequest, run_event,
+    GetRunRequest, ListRunsRequest, ListRunsResponse, RunEvent, RunState, RunStatus, StartRunRequest, StopRunRequest, WatchRunRequest,
+    run_event,
 };
 use tokio::sync::{broadcast, mpsc};
 use tokio_stream::Stream;
@@ -49,7 +49,9 @@ impl Coordinator {
 
 fn supervise_status(error: SuperviseError) -> Status {
     match error {
-        SuperviseError::RunDirInUse(path) => Status::already_exists(format!("run_dir = {:?}: already holds a run", path.display().to_string())),
+        SuperviseError::RunDirInUse(path) => {
+            Status::already_exists(format!("run_dir = {:?}: already holds a run", path.display().to_string()))
+        }
         other => Status::internal(other.to_string()),
     }
 }

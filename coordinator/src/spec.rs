@@ -100,14 +100,7 @@ pub fn generate_run_id(task: &str) -> String {
         random = (now.subsec_nanos() as u16 ^ std::process::id() as u16).to_le_bytes();
     }
     let task: String = task.chars().filter(|c| c.is_ascii_lowercase() || c.is_ascii_digit()).take(16).collect();
-    format!(
-        "{task}-{year:04}{month:02}{day:02}-{:02}{:02}{:02}-{:02x}{:02x}",
-        time / 3600,
-        time / 60 % 60,
-        time % 60,
-        random[0],
-        random[1]
-    )
+    format!("{task}-{year:04}{month:02}{day:02}-{:02}{:02}{:02}-{:02x}{:02x}", time / 3600, time / 60 % 60, time % 60, random[0], random[1])
 }
 
 /// Days since 1970-01-01 to (year, month, day), Howard Hinnant's `civil_from_days`.
@@ -148,10 +141,8 @@ mod tests {
 
     #[test]
     fn overrides_apply_and_bad_values_name_their_field() {
-        let spec = RunSpec {
-            ppo: Some(PpoOverrides { clip: Some(0.1), update_epochs: Some(0), ..Default::default() }),
-            ..Default::default()
-        };
+        let spec =
+            RunSpec { ppo: Some(PpoOverrides { clip: Some(0.1), update_epochs: Some(0), ..Default::default() }), ..Default::default() };
         let errors = resolve(&spec, Path::new("runs")).unwrap_err();
         assert_eq!(errors.0.len(), 1);
         assert_eq!(errors.0[0].field, "ppo.update_epochs");

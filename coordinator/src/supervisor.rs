@@ -243,16 +243,12 @@ pub async fn launch(config: RunConfig, launch: &LaunchConfig) -> Result<Arc<RunH
     tokio::task::spawn_blocking(move || cleanup::remove_run_resources(&run_id)).await.ok();
 
     let run_dir_arg = run_dir.display().to_string();
-    let mut learner_cmd = command(&launch.exe, &["learner".into(), "--run-dir".into(), run_dir_arg.clone()], &run_dir.join("logs/learner.log"))?;
+    let mut learner_cmd =
+        command(&launch.exe, &["learner".into(), "--run-dir".into(), run_dir_arg.clone()], &run_dir.join("logs/learner.log"))?;
     learner_cmd.stdin(Stdio::piped()).stdout(Stdio::piped());
     let mut learner = spawn(learner_cmd, "learner".into())?;
-    let mut processes = vec![ProcessStatus {
-        role: "learner".into(),
-        actor_id: 0,
-        pid: learner.id().unwrap_or(0),
-        alive: true,
-        exit: String::new(),
-    }];
+    let mut processes =
+        vec![ProcessStatus { role: "learner".into(), actor_id: 0, pid: learner.id().unwrap_or(0), alive: true, exit: String::new() }];
     let mut actors = Vec::new();
     for actor_id in 0..config.actors {
         let args = ["actor".into(), "--run-dir".into(), run_dir_arg.clone(), "--actor-id".into(), actor_id.to_string()];
@@ -287,7 +283,8 @@ pub async fn launch(config: RunConfig, launch: &LaunchConfig) -> Result<Arc<RunH
     });
     let stdout = learner.stdout.take().expect("the learner's stdout should be piped");
     tokio::spawn(read_reports(handle.clone(), BufReader::new(stdout)));
-    let actor_tasks: Vec<_> = actors.into_iter().enumerate().map(|(i, child)| tokio::spawn(watch_actor(handle.clone(), i + 1, child))).collect();
+    let actor_tasks: Vec<_> =
+        actors.into_iter().enumerate().map(|(i, child)| tokio::spawn(watch_actor(handle.clone(), i + 1, child))).collect();
     tokio::spawn(watch_learner(handle.clone(), learner, actor_tasks));
     Ok(handle)
 }

@@ -68,8 +68,7 @@ pub fn gaussian_entropy(log_std: &[f32]) -> f64 {
 pub fn gaussian_kl(mean1: &[f32], log_std1: &[f32], mean2: &[f32], log_std2: &[f32]) -> f64 {
     (0..mean1.len())
         .map(|i| {
-            let (m1, s1, m2, s2) =
-                (f64::from(mean1[i]), f64::from(log_std1[i]), f64::from(mean2[i]), f64::from(log_std2[i]));
+            let (m1, s1, m2, s2) = (f64::from(mean1[i]), f64::from(log_std1[i]), f64::from(mean2[i]), f64::from(log_std2[i]));
             s2 - s1 + ((2.0 * s1).exp() + (m1 - m2).powi(2)) / (2.0 * (2.0 * s2).exp()) - 0.5
         })
         .sum()
@@ -105,11 +104,8 @@ pub fn approx_kl(log_prob_new: &[f32], log_prob_old: &[f32]) -> f64 {
 
 /// Fraction of samples whose ratio left `[1−ε, 1+ε]`.
 pub fn clip_fraction(log_prob_new: &[f32], log_prob_old: &[f32], clip: f64) -> f64 {
-    let clipped = log_prob_new
-        .iter()
-        .zip(log_prob_old)
-        .filter(|&(&new, &old)| ((f64::from(new) - f64::from(old)).exp() - 1.0).abs() > clip)
-        .count();
+    let clipped =
+        log_prob_new.iter().zip(log_prob_old).filter(|&(&new, &old)| ((f64::from(new) - f64::from(old)).exp() - 1.0).abs() > clip).count();
     clipped as f64 / log_prob_new.len().max(1) as f64
 }
 

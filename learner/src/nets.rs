@@ -173,8 +173,7 @@ mod tests {
         let policy = GaussianPolicy { log_std: Param::from_tensor(Tensor::from_floats([0.3, -0.5], &device)), ..policy };
         let obs = vec![0.1, -0.2, 0.3, 1.0, 0.5, -1.0];
         let actions = vec![0.5, -0.25, -1.0, 2.0];
-        let (log_prob, entropy) =
-            policy.log_prob_and_entropy(tensor2(obs.clone(), 2, 3, &device), tensor2(actions.clone(), 2, 2, &device));
+        let (log_prob, entropy) = policy.log_prob_and_entropy(tensor2(obs.clone(), 2, 3, &device), tensor2(actions.clone(), 2, 2, &device));
         let means = to_vec(policy.mean.forward(tensor2(obs, 2, 3, &device)));
         let log_prob = to_vec(log_prob);
         for row in 0..2 {

@@ -58,8 +58,7 @@ impl ObsNormaliser {
 
     /// `mean[dim] | var[dim] | count` as little-endian f32 (the weights' `obs_norm` section).
     pub fn to_bytes(&self) -> Vec<u8> {
-        let values: Vec<f32> =
-            self.mean.iter().chain(&self.var).map(|&v| v as f32).chain(std::iter::once(self.count as f32)).collect();
+        let values: Vec<f32> = self.mean.iter().chain(&self.var).map(|&v| v as f32).chain(std::iter::once(self.count as f32)).collect();
         f32s_to_bytes(&values)
     }
 

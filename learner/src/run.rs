@@ -141,7 +141,8 @@ impl Learner {
             .create::<ipc::Service>()
             .map_err(ipc("create node"))?;
         let actors = config.actors as usize;
-        let segments_per_actor = (config.quota_env_steps() as usize).div_ceil(config.segment_steps as usize) + config.envs_per_actor as usize;
+        let segments_per_actor =
+            (config.quota_env_steps() as usize).div_ceil(config.segment_steps as usize) + config.envs_per_actor as usize;
         let limits = RolloutLimits::for_run(actors, segments_per_actor);
         let rollouts = node
             .service_builder(&ServiceName::new(&services::rollouts_service(&config.run_id)).map_err(ipc("service name"))?)
@@ -355,8 +356,7 @@ impl Learner {
 
     /// Runs every epoch; returns the number finished.
     pub fn run(&mut self) -> Result<u32, LearnerError> {
-        std::fs::create_dir_all(&self.config.run_dir)
-            .map_err(|source| LearnerError::Io { path: self.config.run_dir.clone(), source })?;
+        std::fs::create_dir_all(&self.config.run_dir).map_err(|source| LearnerError::Io { path: self.config.run_dir.clone(), source })?;
         let mut policy_version = 1;
         self.publish(policy_version, 0)?;
         report(&LearnerReport::Ready { policy_version });

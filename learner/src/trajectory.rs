@@ -7,7 +7,7 @@
 
 use std::collections::BTreeMap;
 
-use praxis_proto::frame::{Segment, SUCCESS};
+use praxis_proto::frame::{SUCCESS, Segment};
 
 /// Consecutive steps of one episode of one env, under one policy version.
 ///

@@ -389,10 +389,7 @@ mod tests {
     fn marker_round_trips() {
         let marker = MarkerPayload { env_steps: 1234, segments: 77 };
         let header = marker_header(42, 3, 11);
-        assert_eq!(
-            decode(&header, &marker.encode(), &EXPECT),
-            Ok(Frame::EndOfEpoch { actor_id: 3, policy_version: 11, marker })
-        );
+        assert_eq!(decode(&header, &marker.encode(), &EXPECT), Ok(Frame::EndOfEpoch { actor_id: 3, policy_version: 11, marker }));
     }
 
     #[test]

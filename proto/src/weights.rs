@@ -152,11 +152,7 @@ impl<'a> Blob<'a> {
 
     /// The data of section `name`.
     pub fn section(&self, name: &str) -> Result<&'a [u8], WeightsError> {
-        self.sections
-            .iter()
-            .find(|(n, _)| *n == name)
-            .map(|(_, data)| *data)
-            .ok_or_else(|| WeightsError::MissingSection(name.to_string()))
+        self.sections.iter().find(|(n, _)| *n == name).map(|(_, data)| *data).ok_or_else(|| WeightsError::MissingSection(name.to_string()))
     }
 }
 
@@ -168,7 +164,7 @@ pub fn f32s_to_bytes(values: &[f32]) -> Vec<u8> {
 /// `values` from little-endian f32 bytes; fails on a length that is not a multiple of 4
 /// or on a non-finite value.
 pub fn f32s_from_bytes(bytes: &[u8]) -> Result<Vec<f32>, WeightsError> {
-    if bytes.len() % 4 != 0 {
+    if !bytes.len().is_multiple_of(4) {
         return Err(WeightsError::Blob("f32 section length is not a multiple of 4"));
     }
     let values: Vec<f32> = bytes.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();

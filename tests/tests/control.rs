@@ -54,7 +54,8 @@ async fn every_bad_spec_field_is_named_in_invalid_argument_and_the_server_keeps_
         assert!(error.message().contains(&format!("{field} = ")), "the message should name {field}: {}", error.message());
     }
     // Several problems at once are all reported.
-    let error = client.start_run(StartRunRequest { spec: Some(RunSpec { task: "fly".into(), actors: 999, ..good_spec() }) }).await.unwrap_err();
+    let error =
+        client.start_run(StartRunRequest { spec: Some(RunSpec { task: "fly".into(), actors: 999, ..good_spec() }) }).await.unwrap_err();
     assert!(error.message().contains("task = ") && error.message().contains("actors = "), "{}", error.message());
 
     for code_and_id in [(Code::InvalidArgument, ""), (Code::NotFound, "no-such-run")] {
@@ -71,10 +72,10 @@ async fn every_bad_spec_field_is_named_in_invalid_argument_and_the_server_keeps_
 async fn health_and_reflection_are_served() {
     use tonic_health::pb::health_check_response::ServingStatus;
     use tonic_health::pb::{HealthCheckRequest, health_client::HealthClient};
+    use tonic_reflection::pb::v1::ServerReflectionRequest;
     use tonic_reflection::pb::v1::server_reflection_client::ServerReflectionClient;
     use tonic_reflection::pb::v1::server_reflection_request::MessageRequest;
     use tonic_reflection::pb::v1::server_reflection_response::MessageResponse;
-    use tonic_reflection::pb::v1::ServerReflectionRequest;
 
     let server = TestServer::start("health").await;
     let url = format!("http://{}", server.addr);
@@ -129,12 +130,8 @@ fn served_address(child: &mut std::process::Child) -> String {
 #[test]
 fn the_cli_trains_inspects_and_stops_runs_on_a_real_server() {
     let runs = std::env::temp_dir().join(format!("praxis-cli-{}", std::process::id()));
-    let mut server = Command::new(PRAXIS)
-        .args(["serve", "--bind", "127.0.0.1:0", "--runs-root"])
-        .arg(&runs)
-        .stdout(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let mut server =
+        Command::new(PRAXIS).args(["serve", "--bind", "127.0.0.1:0", "--runs-root"]).arg(&runs).stdout(Stdio::piped()).spawn().unwrap();
     let address = served_address(&mut server);
     let run_id = format!("cli-{}", std::process::id());
     let train = Command::new(PRAXIS)

@@ -35,11 +35,7 @@ fn segment(policy_version: u64) -> Segment {
 /// returns (stale, malformed) sent.
 fn inject(run_id: &str, release: std::sync::mpsc::Receiver<()>) -> (u64, u64) {
     let config = services::iceoryx2_config(run_id).unwrap();
-    let node = NodeBuilder::new()
-        .config(&config)
-        .signal_handling_mode(SignalHandlingMode::Disabled)
-        .create::<ipc::Service>()
-        .unwrap();
+    let node = NodeBuilder::new().config(&config).signal_handling_mode(SignalHandlingMode::Disabled).create::<ipc::Service>().unwrap();
     let name = ServiceName::new(&services::rollouts_service(run_id)).unwrap();
     let service = node.service_builder(&name).publish_subscribe::<[u8]>().user_header::<SegmentHeader>().open().unwrap();
     let publisher = service.publisher_builder().initial_max_slice_len(4096).create().unwrap();
