@@ -2,13 +2,16 @@
 
 use thiserror::Error;
 
-/// A rejected action: nothing of it reached the physics.
+/// A rejected action (nothing of it reached the physics), or a simulation that broke.
 #[derive(Debug, Error, PartialEq)]
 pub enum ActionError {
     #[error("action has {got} values, the task takes {expected}")]
     Length { got: usize, expected: usize },
     #[error("action[{index}] = {value} is not finite")]
     NonFinite { index: usize, value: f32 },
+    /// rapier quarantined bodies that went non-finite; the episode cannot go on.
+    #[error("physics: {0}")]
+    Physics(String),
 }
 
 /// Checks length and finiteness; values outside [−1, 1] are valid and clipped by the task.

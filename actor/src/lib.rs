@@ -3,4 +3,7 @@
 
 pub mod env;
 pub mod reach;
+pub mod robot;
 pub mod rollout;
+pub mod scripted;
+pub mod tasks;

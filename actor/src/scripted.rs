@@ -1,0 +1,334 @@
+//! Scripted demonstration controllers: proportional control on (waypoint − gripper) with
+//! gain 10, phase machines, and smooth coloured noise on xyz so the demonstrations cover
+//! more than one path. They read the simulation's privileged [`State`]; the policies they
+//! teach see only observations.
+
+use rapier3d::prelude::Vector;
+
+use crate::tasks::{HOOK_TIP_CENTRE, HOOK_TIP_HALF, ManipulationEnv, State, TaskKind};
+use praxis_learner::rng::Rng;
+
+/// Proportional gain: action units per metre of position error.
+pub const GAIN: f32 = 10.0;
+/// Standard deviation of the coloured noise added to the xyz commands.
+pub const NOISE_STD: f32 = 0.2;
+/// AR(1) coefficient of the noise: consecutive steps are strongly correlated (smooth).
+const NOISE_CORRELATION: f32 = 0.9;
+
+const OPEN: f32 = 1.0;
+const CLOSE: f32 = -1.0;
+
+/// Smooth per-axis noise: x_{t+1} = ρ x_t + sqrt(1 − ρ²) σ ε.
+#[derive(Debug, Clone)]
+pub struct ColouredNoise {
+    state: [f32; 3],
+    rng: Rng,
+    std: f32,
+}
+
+impl ColouredNoise {
+    pub fn new(seed: u64, std: f32) -> Self {
+        let mut noise = Self { state: [0.0; 3], rng: Rng::new(seed), std };
+        for axis in 0..3 {
+            noise.state[axis] = noise.rng.normal() as f32 * std;
+        }
+        noise
+    }
+
+    pub fn next(&mut self) -> [f32; 3] {
+        let innovation = (1.0 - NOISE_CORRELATION * NOISE_CORRELATION).sqrt() * self.std;
+        for axis in 0..3 {
+            self.state[axis] = NOISE_CORRELATION * self.state[axis] + innovation * self.rng.normal() as f32;
+        }
+        self.state
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Phase {
+    Approach,
+    Descend,
+    Grasp,
+    Lift,
+    Carry,
+    Lower,
+    Release,
+    Push,
+    Retreat,
+    Position,
+    Pull,
+}
+
+/// A scripted controller for one task.
+#[derive(Debug, Clone)]
+pub struct Scripted {
+    kind: TaskKind,
+    phase: Phase,
+    phase_steps: u32,
+    noise: ColouredNoise,
+}
+
+impl Scripted {
+    pub fn new(kind: TaskKind, seed: u64) -> Self {
+        Self { kind, phase: Phase::Approach, phase_steps: 0, noise: ColouredNoise::new(seed, NOISE_STD) }
+    }
+
+    /// Call at every episode start.
+    pub fn reset(&mut self) {
+        self.phase = Phase::Approach;
+        self.phase_steps = 0;
+    }
+
+    fn enter(&mut self, phase: Phase) {
+        if self.phase != phase {
+            self.phase = phase;
+            self.phase_steps = 0;
+        }
+    }
+
+    /// The action for the env's current state.
+    pub fn act(&mut self, env: &ManipulationEnv) -> [f32; 4] {
+        let state = env.state();
+        self.phase_steps += 1;
+        let (target, grip, max_speed) = match self.kind {
+            TaskKind::SlipperyPush => self.push(&state),
+            TaskKind::TableCleanup => self.pick_and_place(&state, 0.07),
+            TaskKind::PyramidStack => self.pick_and_place(&state, state.goal.z + 0.035),
+            TaskKind::ComplexHook => self.hook(&state),
+        };
+        // Full noise on the gross motions, a tenth of it where millimetres matter.
+        let fine = matches!(self.phase, Phase::Descend | Phase::Grasp | Phase::Lower | Phase::Release | Phase::Retreat);
+        let noise_scale = if fine {
+            0.1
+        } else if matches!(self.phase, Phase::Push | Phase::Pull) {
+            0.2
+        } else {
+            1.0
+        };
+        let noise = self.noise.next().map(|n| n * noise_scale);
+        let mut action = [0.0; 4];
+        // The same gain in every variant: a controller tuned on the source task.
+        let command = (target - state.gripper) * GAIN;
+        let command = if command.length() > max_speed { command * (max_speed / command.length()) } else { command };
+        for axis in 0..3 {
+            action[axis] = (command[axis] + noise[axis]).clamp(-1.0, 1.0);
+        }
+        action[3] = grip;
+        action
+    }
+
+    fn push(&mut self, s: &State) -> (Vector, f32, f32) {
+        let to_goal = (s.goal - s.object).truncate();
+        let direction = if to_goal.length() > 1e-6 { to_goal.normalize() } else { rapier3d::prelude::Vec2::X };
+        let direction = Vector::new(direction.x, direction.y, 0.0);
+        let behind = s.object - direction * (crate::tasks::CUBE_HALF + 0.025);
+        let safe_z = 0.12;
+        let push_z = 0.025;
+        match self.phase {
+            Phase::Approach => {
+                let target = Vector::new(behind.x, behind.y, safe_z);
+                if (target - s.gripper).truncate().length() < 0.02 {
+                    self.enter(Phase::Descend);
+                }
+                (target, CLOSE, 1.0)
+            }
+            Phase::Descend => {
+                // Lower only once above the push point, so the fingers never land on the cube.
+                let aligned = (behind - s.gripper).truncate().length() < 0.012;
+                let target = Vector::new(behind.x, behind.y, if aligned { push_z } else { s.gripper.z.max(0.09) });
+                if s.gripper.z < push_z + 0.008 {
+                    self.enter(Phase::Push);
+                }
+                (target, CLOSE, 1.0)
+            }
+            Phase::Push => {
+                // Steer: stay behind the cube on the line cube → goal and advance along it.
+                let to_cube = (s.object - s.gripper).truncate();
+                let behind_line = to_cube.dot(direction.truncate());
+                let lateral = to_cube.perp_dot(direction.truncate()).abs();
+                if behind_line < 0.01 || lateral > 0.03 {
+                    self.enter(Phase::Retreat);
+                }
+                let advance = to_goal.length().min(0.03);
+                let target = s.object + direction * (advance - crate::tasks::CUBE_HALF - 0.012);
+                (Vector::new(target.x, target.y, push_z), CLOSE, 0.6)
+            }
+            _ => {
+                // Retreat: up before approaching again.
+                if s.gripper.z > safe_z - 0.02 {
+                    self.enter(Phase::Approach);
+                }
+                (Vector::new(s.gripper.x, s.gripper.y, safe_z), CLOSE, 1.0)
+            }
+        }
+    }
+
+    fn pick_and_place(&mut self, s: &State, lift_z: f32) -> (Vector, f32, f32) {
+        let above_object = Vector::new(s.object.x, s.object.y, s.object.z + 0.07);
+        match self.phase {
+            Phase::Approach => {
+                if (above_object - s.gripper).truncate().length() < 0.025 && (above_object.z - s.gripper.z).abs() < 0.03 {
+                    self.enter(Phase::Descend);
+                }
+                (above_object, OPEN, 1.0)
+            }
+            Phase::Descend => {
+                if (s.object - s.gripper).truncate().length() < 0.01 && s.gripper.z < s.object.z + 0.008 {
+                    self.enter(Phase::Grasp);
+                } else if (s.object - s.gripper).truncate().length() > 0.03 {
+                    self.enter(Phase::Approach);
+                }
+                (s.object, OPEN, 1.0)
+            }
+            Phase::Grasp => {
+                if s.held {
+                    self.enter(Phase::Lift);
+                } else if self.phase_steps > 6 {
+                    self.enter(Phase::Approach);
+                }
+                (s.object, CLOSE, 1.0)
+            }
+            Phase::Lift => {
+                if !s.held {
+                    self.enter(Phase::Approach);
+                } else if s.gripper.z > lift_z - 0.025 {
+                    self.enter(Phase::Carry);
+                }
+                (Vector::new(s.gripper.x, s.gripper.y, lift_z), CLOSE, 1.0)
+            }
+            Phase::Carry => {
+                let target = Vector::new(s.goal.x, s.goal.y, lift_z);
+                if !s.held {
+                    self.enter(Phase::Approach);
+                } else if (target - s.gripper).truncate().length() < 0.03 {
+                    self.enter(Phase::Lower);
+                }
+                (target, CLOSE, 1.0)
+            }
+            Phase::Lower => {
+                let target = Vector::new(s.goal.x, s.goal.y, s.goal.z + 0.004);
+                if !s.held {
+                    self.enter(Phase::Approach);
+                } else if (s.gripper.z - target.z).abs() < 0.006 && (target - s.gripper).truncate().length() < 0.006 {
+                    self.enter(Phase::Release);
+                }
+                (target, CLOSE, 1.0)
+            }
+            _ => {
+                if self.phase_steps > 8 && !s.held {
+                    self.enter(Phase::Approach);
+                }
+                (s.gripper, OPEN, 1.0)
+            }
+        }
+    }
+
+    fn hook(&mut self, s: &State) -> (Vector, f32, f32) {
+        // The grasp centre holds the handle 5 cm behind the hook's centre.
+        let grasp_point = s.hook - Vector::X * 0.05;
+        let tip_reach = 0.05 + HOOK_TIP_CENTRE.x;
+        let beyond_x = s.object.x + s.object_half_x + HOOK_TIP_HALF.x + 0.012 - tip_reach;
+        let line_y = s.object.y - HOOK_TIP_CENTRE.y;
+        let safe_z = 0.13;
+        let table_z = 0.022;
+        match self.phase {
+            Phase::Approach => {
+                let target = Vector::new(grasp_point.x, grasp_point.y, 0.08);
+                if (target - s.gripper).truncate().length() < 0.01 && (target.z - s.gripper.z).abs() < 0.03 {
+                    self.enter(Phase::Descend);
+                }
+                (target, OPEN, 1.0)
+            }
+            Phase::Descend => {
+                let target = Vector::new(grasp_point.x, grasp_point.y, grasp_point.z);
+                if (target - s.gripper).truncate().length() < 0.008 && s.gripper.z < table_z + 0.006 {
+                    self.enter(Phase::Grasp);
+                }
+                (target, OPEN, 1.0)
+            }
+            Phase::Grasp => {
+                if s.held {
+                    self.enter(Phase::Lift);
+                } else if self.phase_steps > 6 {
+                    self.enter(Phase::Approach);
+                }
+                (s.gripper, CLOSE, 1.0)
+            }
+            Phase::Lift => {
+                if s.gripper.z > safe_z - 0.02 {
+                    self.enter(Phase::Position);
+                }
+                (Vector::new(s.gripper.x, s.gripper.y, safe_z), CLOSE, 1.0)
+            }
+            Phase::Position => {
+                let target = Vector::new(beyond_x, line_y, safe_z);
+                if (target - s.gripper).truncate().length() < 0.02 {
+                    self.enter(Phase::Lower);
+                }
+                (target, CLOSE, 1.0)
+            }
+            Phase::Lower => {
+                let target = Vector::new(beyond_x, line_y, table_z);
+                if s.gripper.z < table_z + 0.008 && (target - s.gripper).truncate().length() < 0.01 {
+                    self.enter(Phase::Pull);
+                }
+                (target, CLOSE, 1.0)
+            }
+            _ => {
+                let target = Vector::new(s.goal.x + s.object_half_x + HOOK_TIP_HALF.x + 0.012 - tip_reach, line_y, table_z);
+                (target, CLOSE, 0.5)
+            }
+        }
+    }
+}
+
+/// Runs `episodes` scripted episodes and returns the success rate.
+pub fn success_rate(kind: TaskKind, variant: crate::tasks::Variant, seed: u64, episodes: usize) -> f64 {
+    use crate::env::Env;
+    let mut env = ManipulationEnv::new(kind, variant, seed);
+    let mut controller = Scripted::new(kind, seed ^ 0x5eed);
+    let mut obs = vec![0.0; kind.obs_dim()];
+    let mut successes = 0;
+    for _ in 0..episodes {
+        env.reset(&mut obs);
+        controller.reset();
+        loop {
+            let action = controller.act(&env);
+            let outcome = env.step(&action, &mut obs).expect("scripted actions are valid");
+            if outcome.terminated {
+                successes += 1;
+            }
+            if outcome.terminated || outcome.truncated {
+                break;
+            }
+        }
+    }
+    f64::from(successes) / episodes as f64
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::tasks::Variant;
+
+    #[test]
+    fn scripted_controllers_solve_the_source_tasks_and_do_worse_downstream() {
+        for kind in TaskKind::ALL {
+            let source = success_rate(kind, Variant::Source, 1, 100);
+            let downstream = success_rate(kind, Variant::Downstream, 1, 100);
+            println!("{}: source {source:.2}, downstream {downstream:.2}", kind.name());
+            assert!(source >= 0.9, "{}: the scripted controller should succeed in ≥ 90 % of source episodes, got {source}", kind.name());
+            assert!(downstream < source - 0.1, "{}: downstream should be measurably harder: {downstream} vs {source}", kind.name());
+        }
+    }
+
+    #[test]
+    fn coloured_noise_is_smooth_and_has_the_set_spread() {
+        let mut noise = ColouredNoise::new(3, 0.2);
+        let samples: Vec<[f32; 3]> = (0..20_000).map(|_| noise.next()).collect();
+        let std = (samples.iter().map(|s| s[0] * s[0]).sum::<f32>() / samples.len() as f32).sqrt();
+        let step = (samples.windows(2).map(|w| (w[1][0] - w[0][0]).powi(2)).sum::<f32>() / samples.len() as f32).sqrt();
+        assert!((std - 0.2).abs() < 0.02, "{std}");
+        assert!(step < 0.5 * std, "consecutive samples should be close: {step} vs {std}");
+    }
+}

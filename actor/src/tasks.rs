@@ -1,0 +1,673 @@
+//! The four manipulation tasks of ReSkill/DSR on the common robot, each in a source and a
+//! downstream variant (TASKS.md). A scene is a plain function of the episode's random
+//! draws that builds a fresh world; the same seed gives a bit-identical episode.
+//!
+//! Observation of the block tasks (25, the ReSkill layout):
+//!
+//! | index | meaning |
+//! |---|---|
+//! | 0–2 | gripper (grasp-centre) position |
+//! | 3–4 | finger positions relative to the grasp centre (each half the opening) |
+//! | 5–7 | gripper velocity · dt |
+//! | 8–9 | finger velocities · dt |
+//! | 10–12 | object position (the cube pushed / picked / stacked; the hook task's target object) |
+//! | 13–15 | object − gripper |
+//! | 16–18 | (object velocity − gripper velocity) · dt |
+//! | 19–21 | goal position |
+//! | 22–24 | zeros |
+//!
+//! `complex_hook` adds (43 in all): 25–27 hook position, 28–30 hook rotation (Euler
+//! XYZ, radians), 31–33 hook − gripper, 34–36 hook velocity · dt, 37–39 hook angular
+//! velocity · dt, 40–42 (hook velocity − gripper velocity) · dt.
+//!
+//! Action (4): dx, dy, dz ∈ [−1, 1] times `max_speed · step_s` (0.05 m at 25 Hz), clipped
+//! to the workspace; grip ∈ [−1, 1] sets the finger opening from closed to fully open.
+
+use rapier3d::prelude::*;
+
+use crate::env::{ActionError, Env, StepOutcome, validate_action};
+use crate::robot::{GraspRegion, Graspable, Gripper, MAX_OPENING, table_world};
+use praxis_learner::rng::Rng;
+
+/// The four tasks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum TaskKind {
+    SlipperyPush,
+    TableCleanup,
+    PyramidStack,
+    ComplexHook,
+}
+
+impl TaskKind {
+    pub const ALL: [TaskKind; 4] = [Self::SlipperyPush, Self::TableCleanup, Self::PyramidStack, Self::ComplexHook];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::SlipperyPush => "slippery_push",
+            Self::TableCleanup => "table_cleanup",
+            Self::PyramidStack => "pyramid_stack",
+            Self::ComplexHook => "complex_hook",
+        }
+    }
+
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|t| t.name() == name)
+    }
+
+    pub fn obs_dim(self) -> usize {
+        if self == Self::ComplexHook { 43 } else { 25 }
+    }
+}
+
+/// Where demonstrations come from, or where skills must be refined.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Variant {
+    Source,
+    Downstream,
+}
+
+impl Variant {
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Source => "source",
+            Self::Downstream => "downstream",
+        }
+    }
+
+    pub fn from_name(name: &str) -> Option<Self> {
+        match name {
+            "source" => Some(Self::Source),
+            "downstream" => Some(Self::Downstream),
+            _ => None,
+        }
+    }
+}
+
+/// The physical and control parameters of a task variant.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Params {
+    /// Simulated seconds per env step.
+    pub step_s: f32,
+    /// Physics substeps per env step.
+    pub substeps: usize,
+    /// Gripper speed at |action| = 1, m/s.
+    pub max_speed: f32,
+    pub workspace_min: Vector,
+    pub workspace_max: Vector,
+    pub max_steps: u32,
+    pub table_friction: f32,
+    pub object_friction: f32,
+    pub fingers_locked: bool,
+}
+
+/// Half-size of the cubes of slippery_push and table_cleanup, and of pyramid_stack's small cube.
+pub const CUBE_HALF: f32 = 0.025;
+/// Half-size of pyramid_stack's big cube.
+pub const BIG_CUBE_HALF: f32 = 0.035;
+/// The hook: a handle along x and a tip bar at its +x end reaching toward +y.
+pub const HOOK_HANDLE_HALF: Vector = Vector::new(0.15, 0.01, 0.02);
+pub const HOOK_TIP_HALF: Vector = Vector::new(0.01, 0.05, 0.02);
+/// Centre of the tip bar in the hook's frame.
+pub const HOOK_TIP_CENTRE: Vector = Vector::new(0.16, 0.04, 0.0);
+/// Tray of downstream table_cleanup: inner half-size, wall height, thickness, outward tilt.
+pub const TRAY_INNER_HALF: f32 = 0.06;
+pub const TRAY_WALL_HEIGHT: f32 = 0.07;
+const TRAY_WALL_HALF_THICKNESS: f32 = 0.005;
+const TRAY_TILT_RAD: f32 = 0.26;
+
+/// slippery_push counts a cube as at the target only below this speed (m/s).
+pub const PUSH_REST_SPEED: f32 = 0.05;
+
+const TABLE_HALF: Vector = Vector::new(0.7, 0.6, 0.02);
+const CUBE_DENSITY: f32 = 1000.0;
+
+impl Params {
+    pub fn of(kind: TaskKind, variant: Variant) -> Self {
+        let base = Params {
+            step_s: 0.04,
+            substeps: 4,
+            max_speed: 1.25,
+            workspace_min: Vector::new(-0.25, -0.25, 0.022),
+            workspace_max: Vector::new(0.25, 0.25, 0.30),
+            max_steps: 50,
+            table_friction: 1.0,
+            object_friction: 1.0,
+            fingers_locked: false,
+        };
+        match (kind, variant) {
+            (TaskKind::SlipperyPush, Variant::Source) => Params { max_steps: 100, ..base },
+            (TaskKind::SlipperyPush, Variant::Downstream) => {
+                Params { max_steps: 100, table_friction: 0.25, object_friction: 0.25, fingers_locked: true, ..base }
+            }
+            (TaskKind::TableCleanup, _) => base,
+            (TaskKind::PyramidStack, Variant::Source) => base,
+            // A raised ceiling and a 40 Hz control rate: the same command moves the gripper 5/8 as far.
+            (TaskKind::PyramidStack, Variant::Downstream) => {
+                Params { step_s: 0.025, substeps: 3, workspace_max: Vector::new(0.25, 0.25, 0.45), ..base }
+            }
+            (TaskKind::ComplexHook, _) => Params { max_steps: 100, ..base },
+        }
+    }
+
+    /// Metres the gripper moves per unit action per env step.
+    pub fn action_scale(&self) -> f32 {
+        self.max_speed * self.step_s
+    }
+}
+
+/// Shapes of the hook task's object: the source task's cube, and the unseen library of
+/// the downstream variant.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ObjectShape {
+    Cube,
+    Cylinder,
+    TallBox,
+    Ball,
+    WideBox,
+}
+
+impl ObjectShape {
+    const UNSEEN: [ObjectShape; 4] = [Self::Cylinder, Self::TallBox, Self::Ball, Self::WideBox];
+
+    fn collider(self) -> ColliderBuilder {
+        match self {
+            Self::Cube => ColliderBuilder::cuboid(CUBE_HALF, CUBE_HALF, CUBE_HALF),
+            // rapier's cylinder axis is y; the body is rotated to stand it on the table.
+            Self::Cylinder => ColliderBuilder::cylinder(0.025, 0.03),
+            Self::TallBox => ColliderBuilder::cuboid(0.02, 0.02, 0.04),
+            Self::Ball => ColliderBuilder::ball(0.03),
+            Self::WideBox => ColliderBuilder::cuboid(0.02, 0.045, 0.02),
+        }
+    }
+
+    /// Height of the centre above the table when resting.
+    fn rest_z(self) -> f32 {
+        match self {
+            Self::Cube => CUBE_HALF,
+            Self::Cylinder => 0.025,
+            Self::TallBox => 0.04,
+            Self::Ball => 0.03,
+            Self::WideBox => 0.02,
+        }
+    }
+
+    fn rotation(self) -> Vector {
+        if self == Self::Cylinder { Vector::new(std::f32::consts::FRAC_PI_2, 0.0, 0.0) } else { Vector::ZERO }
+    }
+}
+
+/// Positions a scripted controller needs, read from the simulation.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct State {
+    pub gripper: Vector,
+    pub opening: f32,
+    pub held: bool,
+    pub object: Vector,
+    pub goal: Vector,
+    /// The hook's position (complex_hook only).
+    pub hook: Vector,
+    /// The hook's target object's half-extent along x (complex_hook only).
+    pub object_half_x: f32,
+}
+
+/// One instance of a manipulation task.
+pub struct ManipulationEnv {
+    pub kind: TaskKind,
+    pub variant: Variant,
+    pub params: Params,
+    world: PhysicsWorld,
+    gripper: Gripper,
+    graspables: Vec<Graspable>,
+    object: RigidBodyHandle,
+    object_shape: ObjectShape,
+    big_cube: Option<RigidBodyHandle>,
+    hook: Option<RigidBodyHandle>,
+    goal: Vector,
+    previous_gripper: Vector,
+    previous_opening: f32,
+    previous_hook: Vector,
+    steps: u32,
+    rng: Rng,
+}
+
+fn dynamic_box(world: &mut PhysicsWorld, at: Vector, half: f32, friction: f32) -> RigidBodyHandle {
+    world
+        .insert(
+            RigidBodyBuilder::dynamic().translation(at).can_sleep(false),
+            ColliderBuilder::cuboid(half, half, half).friction(friction).density(CUBE_DENSITY),
+        )
+        .0
+}
+
+fn cube_graspable(body: RigidBodyHandle, half: f32) -> Graspable {
+    Graspable {
+        body,
+        region: GraspRegion { centre: Vector::ZERO, half: Vector::new(half * 0.8, half, half * 0.8) },
+        grip_half: Vector::splat(half),
+    }
+}
+
+impl ManipulationEnv {
+    pub fn new(kind: TaskKind, variant: Variant, seed: u64) -> Self {
+        let params = Params::of(kind, variant);
+        let mut world = table_world(params.step_s, params.substeps, TABLE_HALF, params.table_friction);
+        let gripper = Gripper::new(&mut world, Vector::new(0.0, 0.0, 0.15), MAX_OPENING);
+        let object = world.insert_body(RigidBodyBuilder::fixed());
+        let mut env = Self {
+            kind,
+            variant,
+            params,
+            world,
+            gripper,
+            graspables: Vec::new(),
+            object,
+            object_shape: ObjectShape::Cube,
+            big_cube: None,
+            hook: None,
+            goal: Vector::ZERO,
+            previous_gripper: Vector::ZERO,
+            previous_opening: 0.0,
+            previous_hook: Vector::ZERO,
+            steps: 0,
+            rng: Rng::new(seed),
+        };
+        env.build();
+        env
+    }
+
+    fn uniform(&mut self, low: f32, high: f32) -> f32 {
+        self.rng.range(f64::from(low), f64::from(high)) as f32
+    }
+
+    /// A point on the table at least `min_distance` (xy) from every point in `away`.
+    fn table_point(&mut self, half_x: f32, half_y: f32, away: &[Vector], min_distance: f32) -> Vector {
+        loop {
+            let p = Vector::new(self.uniform(-half_x, half_x), self.uniform(-half_y, half_y), 0.0);
+            if away.iter().all(|a| (a.truncate() - p.truncate()).length() >= min_distance) {
+                return p;
+            }
+        }
+    }
+
+    /// Builds a fresh world for a new episode from the next random draws.
+    fn build(&mut self) {
+        let p = self.params;
+        let mut world = table_world(p.step_s, p.substeps, TABLE_HALF, p.table_friction);
+        let home = Vector::new(self.uniform(-0.05, 0.05), self.uniform(-0.05, 0.05), 0.12);
+        let mut gripper = Gripper::new(&mut world, home, if p.fingers_locked { 0.0 } else { MAX_OPENING });
+        gripper.locked = p.fingers_locked;
+        let mut graspables = Vec::new();
+        self.big_cube = None;
+        self.hook = None;
+        self.object_shape = ObjectShape::Cube;
+        match self.kind {
+            TaskKind::SlipperyPush => {
+                let cube = self.table_point(0.12, 0.12, &[home], 0.06);
+                let goal = self.table_point(0.18, 0.18, &[cube], 0.12);
+                self.object = dynamic_box(&mut world, cube + Vector::Z * CUBE_HALF, CUBE_HALF, p.object_friction);
+                self.goal = goal + Vector::Z * CUBE_HALF;
+                graspables.push(cube_graspable(self.object, CUBE_HALF));
+            }
+            TaskKind::TableCleanup => {
+                let cube = self.table_point(0.15, 0.15, &[home], 0.05);
+                let goal = self.table_point(0.15, 0.15, &[cube], 0.15);
+                self.object = dynamic_box(&mut world, cube + Vector::Z * CUBE_HALF, CUBE_HALF, p.object_friction);
+                self.goal = goal + Vector::Z * CUBE_HALF;
+                graspables.push(cube_graspable(self.object, CUBE_HALF));
+                if self.variant == Variant::Downstream {
+                    add_tray(&mut world, goal);
+                }
+            }
+            TaskKind::PyramidStack => {
+                let small = self.table_point(0.15, 0.15, &[home], 0.05);
+                let big = self.table_point(0.15, 0.15, &[small], 0.13);
+                self.object = dynamic_box(&mut world, small + Vector::Z * CUBE_HALF, CUBE_HALF, p.object_friction);
+                let big_body = dynamic_box(&mut world, big + Vector::Z * BIG_CUBE_HALF, BIG_CUBE_HALF, p.object_friction);
+                self.big_cube = Some(big_body);
+                self.goal = big + Vector::Z * (2.0 * BIG_CUBE_HALF + CUBE_HALF);
+                graspables.push(cube_graspable(self.object, CUBE_HALF));
+            }
+            TaskKind::ComplexHook => {
+                let shape = match self.variant {
+                    Variant::Source => ObjectShape::Cube,
+                    Variant::Downstream => ObjectShape::UNSEEN[(self.rng.next_u64() % 4) as usize],
+                };
+                self.object_shape = shape;
+                let object = Vector::new(self.uniform(0.33, 0.40), self.uniform(-0.08, 0.08), 0.0);
+                let goal = Vector::new(self.uniform(0.12, 0.18), object.y + self.uniform(-0.015, 0.015), 0.0);
+                let hook_at = Vector::new(self.uniform(-0.05, 0.02), self.uniform(-0.2, -0.15), HOOK_HANDLE_HALF.z);
+                let body = RigidBodyBuilder::dynamic()
+                    .translation(object + Vector::Z * shape.rest_z())
+                    .rotation(shape.rotation())
+                    .can_sleep(false);
+                self.object = world.insert(body, shape.collider().friction(p.object_friction).density(CUBE_DENSITY)).0;
+                self.goal = goal + Vector::Z * shape.rest_z();
+                let hook = world.insert(
+                    RigidBodyBuilder::dynamic().translation(hook_at).can_sleep(false),
+                    ColliderBuilder::compound(vec![
+                        (Pose::IDENTITY, SharedShape::cuboid(HOOK_HANDLE_HALF.x, HOOK_HANDLE_HALF.y, HOOK_HANDLE_HALF.z)),
+                        (Pose::from_translation(HOOK_TIP_CENTRE), SharedShape::cuboid(HOOK_TIP_HALF.x, HOOK_TIP_HALF.y, HOOK_TIP_HALF.z)),
+                    ])
+                    .friction(1.0)
+                    .density(500.0),
+                );
+                self.hook = Some(hook.0);
+                graspables.push(Graspable {
+                    body: hook.0,
+                    region: GraspRegion { centre: Vector::new(-0.05, 0.0, 0.0), half: Vector::new(0.09, 0.01, 0.015) },
+                    grip_half: HOOK_HANDLE_HALF,
+                });
+                if self.variant == Variant::Downstream {
+                    // Rigid obstacles scattered over the sweep area, off the straight pull line.
+                    for _ in 0..3 {
+                        let side = if self.rng.next_u64() % 2 == 0 { 1.0 } else { -1.0 };
+                        let at = Vector::new(self.uniform(0.05, 0.35), object.y + side * self.uniform(0.055, 0.12), 0.015);
+                        world.insert(RigidBodyBuilder::fixed().translation(at), ColliderBuilder::cuboid(0.015, 0.015, 0.015));
+                    }
+                }
+            }
+        }
+        self.world = world;
+        self.gripper = gripper;
+        self.graspables = graspables;
+        self.previous_gripper = home;
+        self.previous_opening = self.gripper.opening;
+        self.previous_hook = self.hook.map_or(Vector::ZERO, |h| self.world.bodies[h].translation());
+        self.steps = 0;
+    }
+
+    fn object_position(&self) -> Vector {
+        self.world.bodies[self.object].translation()
+    }
+
+    /// Privileged state for the scripted controllers.
+    pub fn state(&self) -> State {
+        let (hook, object_half_x) = match self.hook {
+            Some(h) => (
+                self.world.bodies[h].translation(),
+                match self.object_shape {
+                    ObjectShape::Cube => CUBE_HALF,
+                    ObjectShape::Cylinder | ObjectShape::Ball => 0.03,
+                    ObjectShape::TallBox | ObjectShape::WideBox => 0.02,
+                },
+            ),
+            None => (Vector::ZERO, CUBE_HALF),
+        };
+        State {
+            gripper: self.gripper.position,
+            opening: self.gripper.opening,
+            held: self.gripper.held().is_some(),
+            object: self.object_position(),
+            goal: self.goal,
+            hook,
+            object_half_x,
+        }
+    }
+
+    /// Translations of the palm and the two fingers (diagnostics and rendering).
+    pub fn gripper_bodies(&self) -> [Vector; 3] {
+        let at = |h: RigidBodyHandle| self.world.bodies[h].translation();
+        [at(self.gripper.palm), at(self.gripper.fingers[0]), at(self.gripper.fingers[1])]
+    }
+
+    /// Bodies for rendering: every collider's world pose and shape.
+    pub fn world(&self) -> &PhysicsWorld {
+        &self.world
+    }
+
+    pub fn success(&self) -> bool {
+        let object = self.object_position();
+        let xy = (object.truncate() - self.goal.truncate()).length();
+        match self.kind {
+            // At the target means resting there, not sliding across it.
+            TaskKind::SlipperyPush => xy < 0.03 && self.world.bodies[self.object].linvel().length() < PUSH_REST_SPEED,
+            TaskKind::TableCleanup => {
+                let released = self.gripper.held().is_none();
+                match self.variant {
+                    Variant::Source => xy < 0.03 && object.z < CUBE_HALF + 0.01 && released,
+                    Variant::Downstream => {
+                        let inside = (object.x - self.goal.x).abs() < TRAY_INNER_HALF - 0.01
+                            && (object.y - self.goal.y).abs() < TRAY_INNER_HALF - 0.01;
+                        inside && object.z < CUBE_HALF + 0.015 && released
+                    }
+                }
+            }
+            TaskKind::PyramidStack => {
+                let big = self.world.bodies[self.big_cube.expect("pyramid_stack has a big cube")].translation();
+                let on_top =
+                    (object.truncate() - big.truncate()).length() < 0.02 && (object.z - (big.z + BIG_CUBE_HALF + CUBE_HALF)).abs() < 0.01;
+                on_top && self.gripper.held().is_none()
+            }
+            TaskKind::ComplexHook => xy < 0.05,
+        }
+    }
+
+    fn write_obs(&self, obs: &mut [f32]) {
+        let dt = self.params.step_s;
+        let gripper = self.gripper.position;
+        let gripper_velocity_dt = gripper - self.previous_gripper;
+        let half_opening = self.gripper.opening / 2.0;
+        let finger_velocity_dt = (self.gripper.opening - self.previous_opening) / 2.0;
+        let object = self.object_position();
+        let object_velocity_dt = self.world.bodies[self.object].linvel() * dt;
+        obs[..3].copy_from_slice(&gripper.to_array());
+        obs[3] = half_opening;
+        obs[4] = half_opening;
+        obs[5..8].copy_from_slice(&gripper_velocity_dt.to_array());
+        obs[8] = finger_velocity_dt;
+        obs[9] = finger_velocity_dt;
+        obs[10..13].copy_from_slice(&object.to_array());
+        obs[13..16].copy_from_slice(&(object - gripper).to_array());
+        obs[16..19].copy_from_slice(&(object_velocity_dt - gripper_velocity_dt).to_array());
+        obs[19..22].copy_from_slice(&self.goal.to_array());
+        obs[22..25].fill(0.0);
+        if let Some(hook) = self.hook {
+            let body = &self.world.bodies[hook];
+            let position = body.translation();
+            let (rx, ry, rz) = body.rotation().to_euler(rapier3d::glamx::EulerRot::XYZ);
+            let velocity_dt = body.linvel() * dt;
+            obs[25..28].copy_from_slice(&position.to_array());
+            obs[28..31].copy_from_slice(&[rx, ry, rz]);
+            obs[31..34].copy_from_slice(&(position - gripper).to_array());
+            obs[34..37].copy_from_slice(&velocity_dt.to_array());
+            obs[37..40].copy_from_slice(&(body.angvel() * dt).to_array());
+            obs[40..43].copy_from_slice(&(velocity_dt - gripper_velocity_dt).to_array());
+        }
+    }
+}
+
+/// A tray of four walls tilted outward around `centre` (on the table).
+fn add_tray(world: &mut PhysicsWorld, centre: Vector) {
+    let half_height = TRAY_WALL_HEIGHT / 2.0;
+    let half_length = TRAY_INNER_HALF + 2.0 * TRAY_WALL_HALF_THICKNESS;
+    for (offset, along_x) in [(Vector::X, false), (-Vector::X, false), (Vector::Y, true), (-Vector::Y, true)] {
+        // Tilt each wall outward about the axis along it.
+        let axis = if along_x { Vector::X } else { Vector::Y };
+        let sign = if along_x { -offset.y } else { offset.x };
+        let tilt = axis * sign * TRAY_TILT_RAD;
+        let lean = offset * (half_height * TRAY_TILT_RAD.sin());
+        let at = centre + offset * (TRAY_INNER_HALF + TRAY_WALL_HALF_THICKNESS) + lean + Vector::Z * half_height;
+        let (hx, hy) = if along_x { (half_length, TRAY_WALL_HALF_THICKNESS) } else { (TRAY_WALL_HALF_THICKNESS, half_length) };
+        world.insert(RigidBodyBuilder::fixed().translation(at).rotation(tilt), ColliderBuilder::cuboid(hx, hy, half_height));
+    }
+}
+
+impl Env for ManipulationEnv {
+    fn obs_dim(&self) -> usize {
+        self.kind.obs_dim()
+    }
+
+    fn act_dim(&self) -> usize {
+        4
+    }
+
+    fn reset(&mut self, obs: &mut [f32]) {
+        self.build();
+        self.write_obs(obs);
+    }
+
+    fn step(&mut self, action: &[f32], obs: &mut [f32]) -> Result<StepOutcome, ActionError> {
+        validate_action(action, 4)?;
+        let clipped: Vec<f32> = action.iter().map(|a| a.clamp(-1.0, 1.0)).collect();
+        let delta = Vector::new(clipped[0], clipped[1], clipped[2]) * self.params.action_scale();
+        let start = self.gripper.position;
+        let goal = (start + delta).clamp(self.params.workspace_min, self.params.workspace_max);
+        let target_opening = (clipped[3] + 1.0) / 2.0 * MAX_OPENING;
+        self.previous_gripper = start;
+        self.previous_opening = self.gripper.opening;
+        self.previous_hook = self.hook.map_or(Vector::ZERO, |h| self.world.bodies[h].translation());
+        self.gripper.step(&mut self.world, goal, target_opening, self.params.substeps, &self.graspables);
+        if !self.world.quarantine().is_empty() {
+            return Err(ActionError::Physics(format!("{} bodies went non-finite", self.world.quarantine().bodies().len())));
+        }
+        self.steps += 1;
+        self.write_obs(obs);
+        let success = self.success();
+        Ok(StepOutcome {
+            reward: if success { 1.0 } else { 0.0 },
+            terminated: success,
+            truncated: !success && self.steps >= self.params.max_steps,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn trace(kind: TaskKind, variant: Variant, seed: u64) -> Vec<u32> {
+        let mut env = ManipulationEnv::new(kind, variant, seed);
+        let mut obs = vec![0.0; kind.obs_dim()];
+        let mut actions = Rng::new(seed + 100);
+        let mut bits = Vec::new();
+        env.reset(&mut obs);
+        for _ in 0..60 {
+            let action: Vec<f32> = (0..4).map(|_| actions.range(-1.0, 1.0) as f32).collect();
+            let outcome = env.step(&action, &mut obs).unwrap();
+            bits.extend(obs.iter().map(|v| v.to_bits()));
+            bits.push(outcome.reward.to_bits());
+            if outcome.terminated || outcome.truncated {
+                env.reset(&mut obs);
+            }
+        }
+        bits
+    }
+
+    #[test]
+    fn same_seed_and_actions_give_bit_identical_observations_and_rewards() {
+        for kind in TaskKind::ALL {
+            for variant in [Variant::Source, Variant::Downstream] {
+                assert_eq!(trace(kind, variant, 5), trace(kind, variant, 5), "{} {}", kind.name(), variant.name());
+                assert_ne!(trace(kind, variant, 5), trace(kind, variant, 6), "{} {}: seeds should matter", kind.name(), variant.name());
+            }
+        }
+    }
+
+    #[test]
+    fn a_released_cube_falls_and_comes_to_rest_on_the_table() {
+        let mut world = table_world(0.04, 4, TABLE_HALF, 1.0);
+        let cube = dynamic_box(&mut world, Vector::new(0.0, 0.0, 0.2), CUBE_HALF, 1.0);
+        for _ in 0..200 {
+            world.step();
+        }
+        let body = &world.bodies[cube];
+        assert!((body.translation().z - CUBE_HALF).abs() < 0.002, "{:?}", body.translation());
+        assert!(body.linvel().length() < 1e-3);
+    }
+
+    #[test]
+    fn a_closed_gripper_lifts_the_cube_on_source_table_cleanup() {
+        let mut env = ManipulationEnv::new(TaskKind::TableCleanup, Variant::Source, 2);
+        let mut obs = vec![0.0; 25];
+        env.reset(&mut obs);
+        let cube = env.state().object;
+        env.gripper.teleport(&mut env.world, cube, MAX_OPENING);
+        for _ in 0..4 {
+            env.step(&[0.0, 0.0, 0.0, -1.0], &mut obs).unwrap();
+        }
+        assert!(env.state().held, "closing on the cube should grasp it");
+        for _ in 0..4 {
+            env.step(&[0.0, 0.0, 1.0, -1.0], &mut obs).unwrap();
+        }
+        let lifted = env.state();
+        assert!(lifted.object.z > CUBE_HALF + 0.09, "the cube should rise with the gripper: {:?}", lifted.object);
+        env.step(&[0.0, 0.0, 0.0, 1.0], &mut obs).unwrap();
+        for _ in 0..20 {
+            env.step(&[0.0, 0.0, 0.0, 1.0], &mut obs).unwrap();
+        }
+        assert!(!env.state().held && env.state().object.z < CUBE_HALF + 0.005, "opening releases the cube and it falls back");
+    }
+
+    /// How far a cube slides after a push of the given variant.
+    fn slide_after_push(variant: Variant) -> f32 {
+        let mut env = ManipulationEnv::new(TaskKind::SlipperyPush, variant, 4);
+        let mut obs = vec![0.0; 25];
+        env.reset(&mut obs);
+        let cube = env.state().object;
+        env.gripper.teleport(&mut env.world, cube - Vector::new(0.05, 0.0, 0.0), 0.0);
+        for _ in 0..3 {
+            env.step(&[0.8, 0.0, 0.0, -1.0], &mut obs).unwrap();
+        }
+        env.step(&[0.0, 0.0, 1.0, -1.0], &mut obs).unwrap();
+        for _ in 0..30 {
+            env.step(&[0.0, 0.0, 0.0, -1.0], &mut obs).unwrap();
+        }
+        env.state().object.x - cube.x
+    }
+
+    #[test]
+    fn a_pushed_cube_slides_farther_on_the_slippery_table() {
+        let source = slide_after_push(Variant::Source);
+        let downstream = slide_after_push(Variant::Downstream);
+        assert!(source > 0.02, "the push should move the cube: {source}");
+        assert!(downstream > source + 0.02, "low friction should let it slide farther: {downstream} vs {source}");
+    }
+
+    #[test]
+    fn a_gripper_passing_over_a_cube_leaves_it_alone() {
+        // Regression: with rapier's contact recycling, stale finger–cube contacts from a
+        // push dragged and lifted the cube while the fingers passed 3.5 cm above it.
+        let mut env = ManipulationEnv::new(TaskKind::SlipperyPush, Variant::Source, 1);
+        let mut obs = vec![0.0; 25];
+        env.reset(&mut obs);
+        let cube = env.state().object;
+        env.gripper.teleport(&mut env.world, cube + Vector::new(0.0, 0.04, 0.0), 0.0);
+        let plan = [[0.0, -0.4, 0.0], [0.0, -0.4, 0.0], [0.0, -0.4, 0.0], [0.0, 0.0, 1.0], [0.0, 0.0, 0.6], [0.0, 0.0, 0.0]];
+        for a in plan {
+            env.step(&[a[0], a[1], a[2], -1.0], &mut obs).unwrap();
+        }
+        let before = env.state().object;
+        for _ in 0..4 {
+            env.step(&[0.3, -0.6, 0.0, -1.0], &mut obs).unwrap();
+        }
+        assert!(env.state().object.distance(before) < 1e-3, "{:?} → {:?}", before, env.state().object);
+    }
+
+    #[test]
+    fn invalid_actions_are_rejected_before_the_physics() {
+        let mut env = ManipulationEnv::new(TaskKind::PyramidStack, Variant::Source, 1);
+        let mut obs = vec![0.0; 25];
+        env.reset(&mut obs);
+        let before = env.state();
+        assert!(matches!(env.step(&[0.0, f32::INFINITY, 0.0, 0.0], &mut obs), Err(ActionError::NonFinite { index: 1, .. })));
+        assert!(matches!(env.step(&[0.0; 5], &mut obs), Err(ActionError::Length { got: 5, expected: 4 })));
+        assert_eq!(env.state(), before);
+    }
+
+    #[test]
+    fn observations_follow_the_documented_layout() {
+        let mut env = ManipulationEnv::new(TaskKind::ComplexHook, Variant::Source, 3);
+        let mut obs = vec![f32::NAN; 43];
+        env.reset(&mut obs);
+        env.step(&[0.5, 0.0, 0.0, 1.0], &mut obs).unwrap();
+        let s = env.state();
+        assert!(obs.iter().all(|v| v.is_finite()));
+        assert_eq!(&obs[0..3], &s.gripper.to_array());
+        assert_eq!(&obs[10..13], &s.object.to_array());
+        assert_eq!(&obs[13..16], &(s.object - s.gripper).to_array());
+        assert_eq!(&obs[19..22], &s.goal.to_array());
+        assert_eq!(&obs[22..25], &[0.0; 3]);
+        assert_eq!(&obs[25..28], &s.hook.to_array());
+        assert!((obs[5] - 0.5 * env.params.action_scale()).abs() < 1e-5, "gripper velocity·dt is the step's displacement");
+    }
+}
