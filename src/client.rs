@@ -107,6 +107,7 @@ fn epoch_line(epoch: &EpochMetrics) -> String {
 pub async fn train(args: TrainArgs) -> anyhow::Result<()> {
     let spec = RunSpec {
         task: args.task,
+        variant: args.variant,
         algo: args.algo,
         actors: match args.actors {
             ActorCount::Auto => 0,

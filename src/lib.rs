@@ -84,6 +84,9 @@ pub struct TrainArgs {
     /// Task the actors simulate.
     #[arg(long, default_value = "reach")]
     pub task: String,
+    /// Task variant: source or downstream.
+    #[arg(long, default_value = "source")]
+    pub variant: String,
     /// Learning algorithm.
     #[arg(long, default_value = "ppo")]
     pub algo: String,

@@ -26,6 +26,7 @@ use tracing::{info, warn};
 
 use crate::env::Env;
 use crate::reach::ReachEnv;
+use crate::tasks::{ManipulationEnv, TaskKind, Variant};
 
 /// Random-stream roles of the actor.
 const ENV_STREAM: u64 = 0x454e_5653;
@@ -61,12 +62,14 @@ pub enum ActorExit {
     Terminated,
 }
 
-/// Builds the env of `task`.
-pub fn make_env(task: &str, seed: u64) -> Result<Box<dyn Env>, ActorError> {
-    match task {
-        "reach" => Ok(Box::new(ReachEnv::new(seed))),
-        other => Err(ActorError::Config(format!("task {other:?} has no env"))),
+/// Builds the env of `task` in `variant`.
+pub fn make_env(task: &str, variant: &str, seed: u64) -> Result<Box<dyn Env>, ActorError> {
+    if task == "reach" {
+        return Ok(Box::new(ReachEnv::new(seed)));
     }
+    let kind = TaskKind::from_name(task).ok_or_else(|| ActorError::Config(format!("task {task:?} has no env")))?;
+    let variant = Variant::from_name(variant).ok_or_else(|| ActorError::Config(format!("variant {variant:?} is unknown")))?;
+    Ok(Box::new(ManipulationEnv::new(kind, variant, seed)))
 }
 
 /// One env's in-progress segment.
@@ -147,7 +150,7 @@ pub fn run(config: &RunConfig, actor_id: u32) -> Result<ActorExit, ActorError> {
     let mut slots: Vec<Slot> = (0..envs)
         .map(|env_id| {
             let seed = Rng::stream(config.seed, ENV_STREAM, u64::from(actor_id) << 20 | env_id as u64).next_u64();
-            let mut env = make_env(&config.task, seed)?;
+            let mut env = make_env(&config.task, &config.variant, seed)?;
             let mut obs = vec![0.0; task.obs_dim];
             env.reset(&mut obs);
             let segment = Segment {

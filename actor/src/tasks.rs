@@ -671,3 +671,20 @@ mod tests {
         assert!((obs[5] - 0.5 * env.params.action_scale()).abs() < 1e-5, "gripper velocity·dt is the step's displacement");
     }
 }
+
+#[cfg(test)]
+mod wire_tests {
+    use super::*;
+
+    #[test]
+    fn the_wire_task_table_matches_the_simulated_tasks() {
+        for kind in TaskKind::ALL {
+            let info = praxis_proto::config::task_info(kind.name()).expect("every task is on the wire table");
+            assert_eq!(info.obs_dim, kind.obs_dim(), "{}", kind.name());
+            assert_eq!(info.act_dim, 4);
+            for variant in [Variant::Source, Variant::Downstream] {
+                assert_eq!(info.max_episode_steps, Params::of(kind, variant).max_steps, "{}", kind.name());
+            }
+        }
+    }
+}

@@ -20,6 +20,7 @@ pub fn resolve(spec: &RunSpec, runs_root: &Path) -> Result<RunConfig, praxis_pro
     let run_dir = if spec.run_dir.is_empty() { runs_root.join(&run_id) } else { PathBuf::from(&spec.run_dir) };
     let config = RunConfig {
         task,
+        variant: or(&spec.variant, defaults::VARIANT),
         algo: or(&spec.algo, defaults::ALGO),
         actors: nonzero(spec.actors, available_cores()),
         envs_per_actor: nonzero(spec.envs_per_actor, defaults::ENVS_PER_ACTOR),
@@ -65,6 +66,7 @@ pub fn to_spec(config: &RunConfig) -> RunSpec {
     let p = &config.ppo;
     RunSpec {
         task: config.task.clone(),
+        variant: config.variant.clone(),
         algo: config.algo.clone(),
         actors: config.actors,
         envs_per_actor: config.envs_per_actor,

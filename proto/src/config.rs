@@ -21,7 +21,16 @@ pub struct TaskInfo {
 }
 
 /// Every task the actors can simulate.
-pub const TASKS: &[TaskInfo] = &[TaskInfo { name: "reach", obs_dim: 12, act_dim: 4, max_episode_steps: 50 }];
+pub const TASKS: &[TaskInfo] = &[
+    TaskInfo { name: "reach", obs_dim: 12, act_dim: 4, max_episode_steps: 50 },
+    TaskInfo { name: "slippery_push", obs_dim: 25, act_dim: 4, max_episode_steps: 100 },
+    TaskInfo { name: "table_cleanup", obs_dim: 25, act_dim: 4, max_episode_steps: 50 },
+    TaskInfo { name: "pyramid_stack", obs_dim: 25, act_dim: 4, max_episode_steps: 50 },
+    TaskInfo { name: "complex_hook", obs_dim: 43, act_dim: 4, max_episode_steps: 100 },
+];
+
+/// Task variants: where demonstrations come from, and the physically modified one.
+pub const VARIANTS: &[&str] = &["source", "downstream"];
 
 /// Looks a task up by name.
 pub fn task_info(name: &str) -> Option<TaskInfo> {
@@ -84,6 +93,8 @@ pub struct RunConfig {
     pub run_id: String,
     /// Task the actors simulate (see [`TASKS`]).
     pub task: String,
+    /// Task variant (see [`VARIANTS`]); `reach` has only `source`.
+    pub variant: String,
     /// Learning algorithm (see [`ALGOS`]).
     pub algo: String,
     /// Actor processes.
@@ -106,6 +117,7 @@ pub struct RunConfig {
 /// Built-in defaults of the fields a spec may leave at 0.
 pub mod defaults {
     pub const TASK: &str = "reach";
+    pub const VARIANT: &str = "source";
     pub const ALGO: &str = "ppo";
     pub const ENVS_PER_ACTOR: u32 = 8;
     pub const EPOCHS: u32 = 20;
@@ -188,6 +200,9 @@ impl RunConfig {
             let known: Vec<&str> = TASKS.iter().map(|t| t.name).collect();
             c.fail("task", format!("{:?}", self.task), format!("unknown task; known: {}", known.join(", ")));
         }
+        if !VARIANTS.contains(&self.variant.as_str()) || (self.task == "reach" && self.variant != "source") {
+            c.fail("variant", format!("{:?}", self.variant), format!("must be one of {} (reach has only source)", VARIANTS.join(", ")));
+        }
         if !ALGOS.contains(&self.algo.as_str()) {
             c.fail("algo", format!("{:?}", self.algo), format!("unknown algo; known: {}", ALGOS.join(", ")));
         }
@@ -245,6 +260,7 @@ mod tests {
         RunConfig {
             run_id: "reach-test".into(),
             task: "reach".into(),
+            variant: "source".into(),
             algo: "ppo".into(),
             actors: 2,
             envs_per_actor: 8,
