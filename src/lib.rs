@@ -3,6 +3,7 @@
 
 pub mod bench;
 pub mod client;
+pub mod demos;
 
 use std::net::SocketAddr;
 use std::path::PathBuf;
@@ -41,8 +42,13 @@ pub enum Command {
     Watch(RunRef),
     /// Stop a run and clean up its processes and shared memory.
     Stop(RunRef),
+    /// Record scripted demonstrations into a cached safetensors dataset.
+    Demos(demos::DemosArgs),
     /// Measure the system (BENCHMARKS.md).
     Bench(bench::BenchArgs),
+    /// One worker of `praxis demos` (launched by it).
+    #[command(hide = true)]
+    DemosWorker(demos::WorkerArgs),
     /// The learner process of a run (launched by the coordinator).
     #[command(hide = true)]
     Learner {
@@ -184,6 +190,14 @@ pub fn main() -> ExitCode {
         Command::Stop(run) => {
             init_tracing(cli.log_format, "warn");
             runtime().block_on(client::stop(run))
+        }
+        Command::Demos(args) => {
+            init_tracing(cli.log_format, "warn");
+            demos::run(args).map(|_| ())
+        }
+        Command::DemosWorker(args) => {
+            init_tracing(cli.log_format, "warn");
+            demos::worker(args)
         }
         Command::Bench(args) => {
             init_tracing(cli.log_format, "warn");
