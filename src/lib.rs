@@ -4,6 +4,7 @@
 pub mod bench;
 pub mod client;
 pub mod demos;
+pub mod render;
 
 use std::net::SocketAddr;
 use std::path::PathBuf;
@@ -44,6 +45,8 @@ pub enum Command {
     Stop(RunRef),
     /// Record scripted demonstrations into a cached safetensors dataset.
     Demos(demos::DemosArgs),
+    /// Draw an episode (top and side views) into a PNG strip.
+    Render(render::RenderArgs),
     /// Measure the system (BENCHMARKS.md).
     Bench(bench::BenchArgs),
     /// One worker of `praxis demos` (launched by it).
@@ -198,6 +201,10 @@ pub fn main() -> ExitCode {
         Command::DemosWorker(args) => {
             init_tracing(cli.log_format, "warn");
             demos::worker(args)
+        }
+        Command::Render(args) => {
+            init_tracing(cli.log_format, "warn");
+            render::run(args)
         }
         Command::Bench(args) => {
             init_tracing(cli.log_format, "warn");

@@ -4,6 +4,7 @@
 pub mod demos;
 pub mod env;
 pub mod reach;
+pub mod render;
 pub mod robot;
 pub mod rollout;
 pub mod safetensors;

@@ -100,7 +100,7 @@ pub fn write(tensors: &BTreeMap<String, TensorBytes>, metadata: &BTreeMap<String
         offset = end;
     }
     let mut header_bytes = serde_json::to_vec(&Value::Object(header)).expect("a header should serialise");
-    while header_bytes.len() % 8 != 0 {
+    while !header_bytes.len().is_multiple_of(8) {
         header_bytes.push(b' ');
     }
     let mut out = Vec::with_capacity(8 + header_bytes.len() + offset);

@@ -35,7 +35,7 @@ impl ColouredNoise {
         noise
     }
 
-    pub fn next(&mut self) -> [f32; 3] {
+    pub fn sample(&mut self) -> [f32; 3] {
         let innovation = (1.0 - NOISE_CORRELATION * NOISE_CORRELATION).sqrt() * self.std;
         for axis in 0..3 {
             self.state[axis] = NOISE_CORRELATION * self.state[axis] + innovation * self.rng.normal() as f32;
@@ -105,7 +105,7 @@ impl Scripted {
         } else {
             1.0
         };
-        let noise = self.noise.next().map(|n| n * noise_scale);
+        let noise = self.noise.sample().map(|n| n * noise_scale);
         let mut action = [0.0; 4];
         // The same gain in every variant: a controller tuned on the source task.
         let command = (target - state.gripper) * GAIN;
@@ -325,7 +325,7 @@ mod tests {
     #[test]
     fn coloured_noise_is_smooth_and_has_the_set_spread() {
         let mut noise = ColouredNoise::new(3, 0.2);
-        let samples: Vec<[f32; 3]> = (0..20_000).map(|_| noise.next()).collect();
+        let samples: Vec<[f32; 3]> = (0..20_000).map(|_| noise.sample()).collect();
         let std = (samples.iter().map(|s| s[0] * s[0]).sum::<f32>() / samples.len() as f32).sqrt();
         let step = (samples.windows(2).map(|w| (w[1][0] - w[0][0]).powi(2)).sum::<f32>() / samples.len() as f32).sqrt();
         assert!((std - 0.2).abs() < 0.02, "{std}");

@@ -360,7 +360,7 @@ impl ManipulationEnv {
                 if self.variant == Variant::Downstream {
                     // Rigid obstacles scattered over the sweep area, off the straight pull line.
                     for _ in 0..3 {
-                        let side = if self.rng.next_u64() % 2 == 0 { 1.0 } else { -1.0 };
+                        let side = if self.rng.next_u64().is_multiple_of(2) { 1.0 } else { -1.0 };
                         let at = Vector::new(self.uniform(0.05, 0.35), object.y + side * self.uniform(0.055, 0.12), 0.015);
                         world.insert(RigidBodyBuilder::fixed().translation(at), ColliderBuilder::cuboid(0.015, 0.015, 0.015));
                     }
@@ -408,6 +408,24 @@ impl ManipulationEnv {
     pub fn gripper_bodies(&self) -> [Vector; 3] {
         let at = |h: RigidBodyHandle| self.world.bodies[h].translation();
         [at(self.gripper.palm), at(self.gripper.fingers[0]), at(self.gripper.fingers[1])]
+    }
+
+    /// A body → render role map.
+    pub fn render_roles(&self) -> impl Fn(RigidBodyHandle) -> crate::render::Role + '_ {
+        use crate::render::Role;
+        move |body| {
+            if body == self.object {
+                Role::Object
+            } else if Some(body) == self.big_cube || Some(body) == self.hook {
+                Role::Other
+            } else if body == self.gripper.palm || self.gripper.fingers.contains(&body) {
+                Role::Gripper
+            } else if self.world.bodies[body].is_fixed() && self.world.bodies[body].translation().z < 0.0 {
+                Role::Table
+            } else {
+                Role::Fixture
+            }
+        }
     }
 
     /// Bodies for rendering: every collider's world pose and shape.

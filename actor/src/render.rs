@@ -1,0 +1,285 @@
+//! Rendering a task for people: top (x–y) and side (x–z) orthographic views of every
+//! body, as a PNG strip of frames. A tiny software rasteriser (convex hulls of each
+//! shape's points, filled) and a PNG encoder with stored deflate blocks keep this free of
+//! image dependencies.
+
+use rapier3d::parry::shape::Shape;
+use rapier3d::prelude::*;
+
+use crate::tasks::ManipulationEnv;
+
+/// What a body is, for its colour.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Role {
+    Table,
+    Gripper,
+    Object,
+    Other,
+    Fixture,
+}
+
+impl Role {
+    fn colour(self) -> [u8; 3] {
+        match self {
+            Self::Table => [214, 204, 186],
+            Self::Gripper => [70, 70, 80],
+            Self::Object => [200, 50, 40],
+            Self::Other => [60, 90, 190],
+            Self::Fixture => [60, 140, 70],
+        }
+    }
+}
+
+/// World-space points outlining one collider (corners of boxes, rings of round shapes).
+fn shape_points(shape: &dyn Shape, pose: &Pose, out: &mut Vec<Vec<Vector>>) {
+    if let Some(compound) = shape.as_compound() {
+        for (part_pose, part) in compound.shapes() {
+            shape_points(part.as_ref(), &(*pose * *part_pose), out);
+        }
+        return;
+    }
+    let mut points = Vec::new();
+    if let Some(cuboid) = shape.as_cuboid() {
+        let h = cuboid.half_extents;
+        for corner in 0..8 {
+            let sign = |bit: u32| if corner & (1 << bit) == 0 { -1.0 } else { 1.0 };
+            points.push(pose.transform_point(Vector::new(sign(0) * h.x, sign(1) * h.y, sign(2) * h.z)));
+        }
+    } else if let Some(ball) = shape.as_ball() {
+        for i in 0..24 {
+            let a = i as f32 * std::f32::consts::TAU / 24.0;
+            for (u, v) in [(Vector::X, Vector::Y), (Vector::X, Vector::Z)] {
+                points.push(pose.translation + (u * a.cos() + v * a.sin()) * ball.radius);
+            }
+        }
+    } else if let Some(cylinder) = shape.as_cylinder() {
+        for i in 0..24 {
+            let a = i as f32 * std::f32::consts::TAU / 24.0;
+            for y in [-cylinder.half_height, cylinder.half_height] {
+                points.push(pose.transform_point(Vector::new(a.cos() * cylinder.radius, y, a.sin() * cylinder.radius)));
+            }
+        }
+    } else {
+        let aabb = shape.compute_aabb(pose);
+        for corner in 0..8 {
+            let pick = |bit: u32, lo: f32, hi: f32| if corner & (1 << bit) == 0 { lo } else { hi };
+            points.push(Vector::new(
+                pick(0, aabb.mins.x, aabb.maxs.x),
+                pick(1, aabb.mins.y, aabb.maxs.y),
+                pick(2, aabb.mins.z, aabb.maxs.z),
+            ));
+        }
+    }
+    out.push(points);
+}
+
+/// An RGB image.
+#[derive(Debug, Clone)]
+pub struct Image {
+    pub width: usize,
+    pub height: usize,
+    pub pixels: Vec<u8>,
+}
+
+impl Image {
+    pub fn new(width: usize, height: usize, background: [u8; 3]) -> Self {
+        Self { width, height, pixels: background.iter().copied().cycle().take(width * height * 3).collect() }
+    }
+
+    fn set(&mut self, x: i64, y: i64, colour: [u8; 3]) {
+        if x >= 0 && y >= 0 && (x as usize) < self.width && (y as usize) < self.height {
+            let i = (y as usize * self.width + x as usize) * 3;
+            self.pixels[i..i + 3].copy_from_slice(&colour);
+        }
+    }
+
+    /// Fills the convex hull of `points` (pixel coordinates).
+    fn fill_hull(&mut self, points: &[(f32, f32)], colour: [u8; 3]) {
+        let hull = convex_hull(points);
+        if hull.len() < 3 {
+            return;
+        }
+        let (min_x, max_x) = hull.iter().fold((f32::MAX, f32::MIN), |(lo, hi), p| (lo.min(p.0), hi.max(p.0)));
+        let (min_y, max_y) = hull.iter().fold((f32::MAX, f32::MIN), |(lo, hi), p| (lo.min(p.1), hi.max(p.1)));
+        for y in min_y.floor() as i64..=max_y.ceil() as i64 {
+            for x in min_x.floor() as i64..=max_x.ceil() as i64 {
+                let p = (x as f32 + 0.5, y as f32 + 0.5);
+                let inside = (0..hull.len()).all(|i| {
+                    let (a, b) = (hull[i], hull[(i + 1) % hull.len()]);
+                    (b.0 - a.0) * (p.1 - a.1) - (b.1 - a.1) * (p.0 - a.0) >= 0.0
+                });
+                if inside {
+                    self.set(x, y, colour);
+                }
+            }
+        }
+    }
+
+    /// Copies `other` into this image at (`x`, `y`).
+    pub fn blit(&mut self, other: &Image, x: usize, y: usize) {
+        for row in 0..other.height {
+            for col in 0..other.width {
+                let i = (row * other.width + col) * 3;
+                self.set((x + col) as i64, (y + row) as i64, [other.pixels[i], other.pixels[i + 1], other.pixels[i + 2]]);
+            }
+        }
+    }
+
+    /// The image as a PNG file (8-bit RGB, stored deflate blocks).
+    pub fn to_png(&self) -> Vec<u8> {
+        let mut raw = Vec::with_capacity((self.width * 3 + 1) * self.height);
+        for row in self.pixels.chunks(self.width * 3) {
+            raw.push(0);
+            raw.extend_from_slice(row);
+        }
+        let mut zlib = vec![0x78, 0x01];
+        let blocks: Vec<&[u8]> = raw.chunks(65_535).collect();
+        for (i, block) in blocks.iter().enumerate() {
+            zlib.push(u8::from(i + 1 == blocks.len()));
+            zlib.extend_from_slice(&(block.len() as u16).to_le_bytes());
+            zlib.extend_from_slice(&(!(block.len() as u16)).to_le_bytes());
+            zlib.extend_from_slice(block);
+        }
+        zlib.extend_from_slice(&adler32(&raw).to_be_bytes());
+        let mut png = b"\x89PNG\r\n\x1a\n".to_vec();
+        let mut ihdr = Vec::new();
+        ihdr.extend_from_slice(&(self.width as u32).to_be_bytes());
+        ihdr.extend_from_slice(&(self.height as u32).to_be_bytes());
+        ihdr.extend_from_slice(&[8, 2, 0, 0, 0]);
+        for (kind, data) in [(b"IHDR", ihdr), (b"IDAT", zlib), (b"IEND", Vec::new())] {
+            png.extend_from_slice(&(data.len() as u32).to_be_bytes());
+            let mut chunk = kind.to_vec();
+            chunk.extend_from_slice(&data);
+            png.extend_from_slice(&chunk);
+            png.extend_from_slice(&crc32fast::hash(&chunk).to_be_bytes());
+        }
+        png
+    }
+}
+
+fn adler32(data: &[u8]) -> u32 {
+    let (mut a, mut b) = (1u32, 0u32);
+    for &byte in data {
+        a = (a + u32::from(byte)) % 65_521;
+        b = (b + a) % 65_521;
+    }
+    (b << 16) | a
+}
+
+/// Andrew's monotone chain, counter-clockwise.
+fn convex_hull(points: &[(f32, f32)]) -> Vec<(f32, f32)> {
+    let mut points = points.to_vec();
+    points.sort_by(|a, b| a.partial_cmp(b).unwrap_or(std::cmp::Ordering::Equal));
+    points.dedup();
+    if points.len() < 3 {
+        return points;
+    }
+    let cross = |o: (f32, f32), a: (f32, f32), b: (f32, f32)| (a.0 - o.0) * (b.1 - o.1) - (a.1 - o.1) * (b.0 - o.0);
+    let mut hull: Vec<(f32, f32)> = Vec::new();
+    for pass in 0..2 {
+        let start = hull.len();
+        let iter: Box<dyn Iterator<Item = &(f32, f32)>> = if pass == 0 { Box::new(points.iter()) } else { Box::new(points.iter().rev()) };
+        for &p in iter {
+            while hull.len() >= start + 2 && cross(hull[hull.len() - 2], hull[hull.len() - 1], p) <= 0.0 {
+                hull.pop();
+            }
+            hull.push(p);
+        }
+        hull.pop();
+    }
+    hull
+}
+
+/// Pixels per metre and the world window of each view.
+const VIEW_PX: usize = 200;
+const WINDOW: (f32, f32) = (-0.3, 0.5);
+const SIDE_Z: (f32, f32) = (-0.05, 0.35);
+
+/// One frame: the top view above the side view.
+pub fn frame(env: &ManipulationEnv) -> Image {
+    let world = env.world();
+    let roles = env.render_roles();
+    let scale = VIEW_PX as f32 / (WINDOW.1 - WINDOW.0);
+    let mut shapes: Vec<(Role, Vec<Vector>)> = Vec::new();
+    for (_, collider) in world.colliders.iter() {
+        let role = collider.parent().map_or(Role::Fixture, &roles);
+        let mut parts = Vec::new();
+        shape_points(collider.shape(), collider.position(), &mut parts);
+        shapes.extend(parts.into_iter().map(|p| (role, p)));
+    }
+    let mut top = Image::new(VIEW_PX, VIEW_PX, [245, 245, 245]);
+    let mut side = Image::new(VIEW_PX, VIEW_PX / 2, [245, 245, 245]);
+    // Top view: lowest first, so what is on top stays visible.
+    shapes.sort_by(|a, b| {
+        let za = a.1.iter().map(|p| p.z).fold(f32::MIN, f32::max);
+        let zb = b.1.iter().map(|p| p.z).fold(f32::MIN, f32::max);
+        za.partial_cmp(&zb).unwrap_or(std::cmp::Ordering::Equal)
+    });
+    for (role, points) in &shapes {
+        let projected: Vec<(f32, f32)> = points.iter().map(|p| ((p.x - WINDOW.0) * scale, (WINDOW.1 - p.y) * scale)).collect();
+        top.fill_hull(&projected, role.colour());
+    }
+    // Side view (looking along +y): farthest first.
+    shapes.sort_by(|a, b| {
+        let ya = a.1.iter().map(|p| p.y).fold(f32::MIN, f32::max);
+        let yb = b.1.iter().map(|p| p.y).fold(f32::MIN, f32::max);
+        yb.partial_cmp(&ya).unwrap_or(std::cmp::Ordering::Equal)
+    });
+    let side_scale = (VIEW_PX / 2) as f32 / (SIDE_Z.1 - SIDE_Z.0);
+    for (role, points) in &shapes {
+        let projected: Vec<(f32, f32)> = points.iter().map(|p| ((p.x - WINDOW.0) * scale, (SIDE_Z.1 - p.z) * side_scale)).collect();
+        side.fill_hull(&projected, role.colour());
+    }
+    // The goal as a cross in both views.
+    let goal = env.state().goal;
+    for d in -4i64..=4 {
+        let (gx, gy) = (((goal.x - WINDOW.0) * scale) as i64, ((WINDOW.1 - goal.y) * scale) as i64);
+        top.set(gx + d, gy + d, [0, 160, 0]);
+        top.set(gx + d, gy - d, [0, 160, 0]);
+        let gz = ((SIDE_Z.1 - goal.z) * side_scale) as i64;
+        side.set(gx + d, gz + d, [0, 160, 0]);
+        side.set(gx + d, gz - d, [0, 160, 0]);
+    }
+    let mut image = Image::new(VIEW_PX, VIEW_PX + VIEW_PX / 2 + 2, [40, 40, 40]);
+    image.blit(&top, 0, 0);
+    image.blit(&side, 0, VIEW_PX + 2);
+    image
+}
+
+/// Frames side by side, separated by a thin dark line.
+pub fn strip(frames: &[Image]) -> Image {
+    let (w, h) = frames.first().map_or((1, 1), |f| (f.width, f.height));
+    let mut image = Image::new(frames.len().max(1) * (w + 2), h, [40, 40, 40]);
+    for (i, frame) in frames.iter().enumerate() {
+        image.blit(frame, i * (w + 2), 0);
+    }
+    image
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::tasks::{TaskKind, Variant};
+
+    #[test]
+    fn png_has_the_right_structure_and_checksums() {
+        let image = Image::new(3, 2, [1, 2, 3]);
+        let png = image.to_png();
+        assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+        assert_eq!(&png[12..16], b"IHDR");
+        assert_eq!(u32::from_be_bytes(png[16..20].try_into().unwrap()), 3);
+        assert_eq!(&png[png.len() - 8..png.len() - 4], b"IEND");
+        assert_eq!(adler32(b"Wikipedia"), 0x11E6_0398);
+    }
+
+    #[test]
+    fn a_frame_shows_the_object_and_the_gripper() {
+        let env = ManipulationEnv::new(TaskKind::PyramidStack, Variant::Source, 1);
+        let image = frame(&env);
+        let count = |colour: [u8; 3]| image.pixels.chunks(3).filter(|p| *p == colour).count();
+        assert!(count(Role::Object.colour()) > 20, "the small cube is drawn");
+        assert!(count(Role::Other.colour()) > 20, "the big cube is drawn");
+        assert!(count(Role::Gripper.colour()) > 10, "the gripper is drawn");
+        assert!(count(Role::Table.colour()) > 1000, "the table is drawn");
+    }
+}

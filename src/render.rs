@@ -1,0 +1,92 @@
+//! `praxis render`: a PNG strip of one episode (top and side views), scripted or from a
+//! checkpoint, so people can look before they read.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, bail};
+use clap::Args;
+use praxis_actor::env::Env;
+use praxis_actor::render::{frame, strip};
+use praxis_actor::scripted::Scripted;
+use praxis_actor::tasks::{ManipulationEnv, TaskKind, Variant};
+use praxis_learner::checkpoint::CheckpointPolicy;
+use praxis_proto::config::RunConfig;
+
+#[derive(Debug, Args)]
+pub struct RenderArgs {
+    #[arg(long, default_value = "slippery_push")]
+    pub task: String,
+    #[arg(long, default_value = "source")]
+    pub variant: String,
+    /// `scripted`, or a checkpoint folder (runs/<id>/checkpoints/epoch-NNNNNN).
+    #[arg(long, default_value = "scripted")]
+    pub policy: String,
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Frames in the strip, spread evenly over the episode.
+    #[arg(long, default_value_t = 8)]
+    pub frames: usize,
+    #[arg(long, default_value = "render.png")]
+    pub out: PathBuf,
+}
+
+enum Actor {
+    Scripted(Scripted),
+    Checkpoint(Box<CheckpointPolicy>),
+}
+
+pub fn run(args: RenderArgs) -> anyhow::Result<()> {
+    let kind = TaskKind::from_name(&args.task)
+        .with_context(|| format!("--task {:?}: one of slippery_push, table_cleanup, pyramid_stack, complex_hook", args.task))?;
+    let variant = Variant::from_name(&args.variant).with_context(|| format!("--variant {:?}: source or downstream", args.variant))?;
+    if args.frames == 0 {
+        bail!("--frames 0: at least one frame");
+    }
+    let mut actor = if args.policy == "scripted" {
+        Actor::Scripted(Scripted::new(kind, args.seed ^ 0x5eed))
+    } else {
+        let dir = PathBuf::from(&args.policy);
+        let config_path = dir.join("../../config.toml");
+        let config =
+            RunConfig::from_toml(&std::fs::read_to_string(&config_path).with_context(|| format!("reading {}", config_path.display()))?)
+                .map_err(anyhow::Error::msg)?;
+        if config.task != args.task {
+            bail!("--policy {}: trained on task {:?}, not {:?}", args.policy, config.task, args.task);
+        }
+        Actor::Checkpoint(
+            CheckpointPolicy::load(&dir, kind.obs_dim(), 4, config.ppo.hidden as usize)
+                .with_context(|| format!("loading {}", dir.display()))?,
+        )
+    };
+    let mut env = ManipulationEnv::new(kind, variant, args.seed);
+    let mut obs = vec![0.0; kind.obs_dim()];
+    env.reset(&mut obs);
+    let mut frames = vec![frame(&env)];
+    let mut snapshots = Vec::new();
+    let mut outcome_text = "time limit";
+    for _ in 0..env.params.max_steps {
+        let action = match &mut actor {
+            Actor::Scripted(controller) => controller.act(&env).to_vec(),
+            Actor::Checkpoint(policy) => policy.act(&obs),
+        };
+        let outcome = env.step(&action, &mut obs)?;
+        snapshots.push(frame(&env));
+        if outcome.terminated {
+            outcome_text = "success";
+            break;
+        }
+        if outcome.truncated {
+            break;
+        }
+    }
+    let wanted = args.frames.saturating_sub(1).max(1);
+    for i in 1..=wanted {
+        let index = (i * snapshots.len()).div_ceil(wanted).saturating_sub(1).min(snapshots.len().saturating_sub(1));
+        if let Some(snapshot) = snapshots.get(index) {
+            frames.push(snapshot.clone());
+        }
+    }
+    std::fs::write(&args.out, strip(&frames).to_png()).with_context(|| format!("writing {}", args.out.display()))?;
+    println!("wrote {} ({} frames, {} steps, {outcome_text})", args.out.display(), frames.len(), snapshots.len());
+    Ok(())
+}
