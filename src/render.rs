@@ -53,10 +53,9 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
         if config.task != args.task {
             bail!("--policy {}: trained on task {:?}, not {:?}", args.policy, config.task, args.task);
         }
-        Actor::Checkpoint(
-            CheckpointPolicy::load(&dir, kind.obs_dim(), 4, config.ppo.hidden as usize)
-                .with_context(|| format!("loading {}", dir.display()))?,
-        )
+        let policy = CheckpointPolicy::load(&dir, kind.obs_dim(), 4, config.ppo.hidden as usize)
+            .with_context(|| format!("loading {}", dir.display()))?;
+        Actor::Checkpoint(Box::new(policy))
     };
     let mut env = ManipulationEnv::new(kind, variant, args.seed);
     let mut obs = vec![0.0; kind.obs_dim()];
