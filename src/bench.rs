@@ -46,6 +46,18 @@ pub enum BenchWhat {
         #[arg(long, default_value_t = 3)]
         epochs: u32,
     },
+    /// Env steps/s on one core: physics only, physics + observation, and with batched
+    /// inference of a 4-network DSR-shaped policy at K envs; µs breakdown per step.
+    Sim {
+        /// One task, or all four when omitted.
+        #[arg(long)]
+        task: Option<String>,
+        #[arg(long, default_value = "source")]
+        variant: String,
+        /// Env steps per figure.
+        #[arg(long, default_value_t = 20_000)]
+        steps: usize,
+    },
     /// The subscriber side of the iceoryx2 transport benchmark (launched by it).
     #[command(hide = true)]
     TransportPeer {
@@ -59,6 +71,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         BenchWhat::Transport { latency_samples, throughput_mb } => transport(latency_samples, throughput_mb),
         BenchWhat::Scaling { task, max_actors, steps_per_actor, epochs } => scaling(&task, max_actors, steps_per_actor, epochs),
         BenchWhat::TransportPeer { instance } => transport_peer(&instance),
+        BenchWhat::Sim { task, variant, steps } => sim(task.as_deref(), &variant, steps),
     }
 }
 
@@ -403,5 +416,124 @@ fn scaling(task: &str, max_actors: Option<u32>, steps_per_actor: u64, epochs: u3
         );
     }
     let _ = std::fs::remove_dir_all(runs_root);
+    Ok(())
+}
+
+/// The four networks an actor runs per step under DSR, 64 wide: high-level policy
+/// (s → z), base decoder (s, z → a), residual (s, z, a → â) and RND predictor (s, z → 64).
+struct DsrShapedPolicy {
+    high: praxis_learner::nets::Mlp,
+    decoder: praxis_learner::nets::Mlp,
+    residual: praxis_learner::nets::Mlp,
+    rnd: praxis_learner::nets::Mlp,
+    device: burn::tensor::Device,
+    obs_dim: usize,
+}
+
+const LATENT: usize = 4;
+
+impl DsrShapedPolicy {
+    fn new(obs_dim: usize) -> Self {
+        use praxis_learner::nets::Mlp;
+        let device = burn::tensor::Device::flex();
+        Self {
+            high: Mlp::new(obs_dim, 64, 2 * LATENT, 0.01, &device),
+            decoder: Mlp::new(obs_dim + LATENT, 64, 4, 0.01, &device),
+            residual: Mlp::new(obs_dim + LATENT + 4, 64, 4, 0.01, &device),
+            rnd: Mlp::new(obs_dim + LATENT, 64, 64, 1.0, &device),
+            device,
+            obs_dim,
+        }
+    }
+
+    /// Actions for a batch of observations `[k, obs_dim]`, one forward per network.
+    fn act(&self, obs: &[f32]) -> Vec<f32> {
+        use praxis_learner::nets::{tensor2, to_vec};
+        let k = obs.len() / self.obs_dim;
+        let concat = |a: &[f32], a_width: usize, b: &[f32], b_width: usize| -> Vec<f32> {
+            (0..k).flat_map(|i| a[i * a_width..(i + 1) * a_width].iter().chain(&b[i * b_width..(i + 1) * b_width]).copied()).collect()
+        };
+        let z = to_vec(self.high.forward(tensor2(obs.to_vec(), k, self.obs_dim, &self.device)));
+        let z: Vec<f32> = (0..k).flat_map(|i| z[i * 2 * LATENT..i * 2 * LATENT + LATENT].to_vec()).collect();
+        let sz = concat(obs, self.obs_dim, &z, LATENT);
+        let decoded = to_vec(self.decoder.forward(tensor2(sz.clone(), k, self.obs_dim + LATENT, &self.device)));
+        let residual_in = concat(&sz, self.obs_dim + LATENT, &decoded, 4);
+        let residual = to_vec(self.residual.forward(tensor2(residual_in, k, self.obs_dim + LATENT + 4, &self.device)));
+        let _novelty = to_vec(self.rnd.forward(tensor2(sz, k, self.obs_dim + LATENT, &self.device)));
+        decoded.iter().zip(&residual).map(|(a, r)| (a + 0.5 * r).clamp(-1.0, 1.0)).collect()
+    }
+}
+
+fn sim(task: Option<&str>, variant: &str, steps: usize) -> anyhow::Result<()> {
+    use praxis_actor::env::Env;
+    use praxis_actor::tasks::{ManipulationEnv, TaskKind, Variant};
+    let variant = Variant::from_name(variant).with_context(|| format!("--variant {variant:?}: source or downstream"))?;
+    let kinds: Vec<TaskKind> = match task {
+        Some(name) => vec![TaskKind::from_name(name).with_context(|| format!("--task {name:?} is not a manipulation task"))?],
+        None => TaskKind::ALL.to_vec(),
+    };
+    let machine = machine();
+    println!("praxis bench sim ({}) on one core of {}, {} steps per figure", variant.name(), machine["cpu"].as_str().unwrap_or(""), steps);
+    println!("{:<14} {:<14} {:>12} {:>11} {:>9} {:>12}", "task", "mode", "steps/s", "physics µs", "obs µs", "inference µs");
+    for kind in kinds {
+        let mut rng = praxis_learner::rng::Rng::new(7);
+        let action = |rng: &mut praxis_learner::rng::Rng| -> [f32; 4] { std::array::from_fn(|_| rng.range(-1.0, 1.0) as f32) };
+        let mut env = ManipulationEnv::new(kind, variant, 1);
+        let mut obs = vec![0.0; kind.obs_dim()];
+        env.reset(&mut obs);
+        let started = Instant::now();
+        for _ in 0..steps {
+            let outcome = env.step_physics(&action(&mut rng))?;
+            if outcome.terminated || outcome.truncated {
+                env.reset(&mut obs);
+            }
+        }
+        let physics_us = started.elapsed().as_secs_f64() * 1e6 / steps as f64;
+        let started = Instant::now();
+        for _ in 0..steps {
+            let outcome = env.step(&action(&mut rng), &mut obs)?;
+            if outcome.terminated || outcome.truncated {
+                env.reset(&mut obs);
+            }
+        }
+        let with_obs_us = started.elapsed().as_secs_f64() * 1e6 / steps as f64;
+        let report = |mode: String, per_step_us: f64, physics: f64, obs_us: f64, inference: f64| {
+            println!("{:<14} {:<14} {:>12.0} {:>11.1} {:>9.1} {:>12.1}", kind.name(), mode, 1e6 / per_step_us, physics, obs_us, inference);
+            println!(
+                "{}",
+                json!({"bench": "sim", "task": kind.name(), "variant": variant.name(), "mode": mode, "steps_per_s": 1e6 / per_step_us,
+                       "physics_us": physics, "obs_us": obs_us, "inference_us": inference, "machine": machine})
+            );
+        };
+        report("physics".into(), physics_us, physics_us, 0.0, 0.0);
+        report("physics_obs".into(), with_obs_us, physics_us, (with_obs_us - physics_us).max(0.0), 0.0);
+        let policy = DsrShapedPolicy::new(kind.obs_dim());
+        for k in [1usize, 8, 16, 64] {
+            let mut envs: Vec<ManipulationEnv> = (0..k).map(|i| ManipulationEnv::new(kind, variant, 100 + i as u64)).collect();
+            let mut batch = vec![0.0f32; k * kind.obs_dim()];
+            for (i, env) in envs.iter_mut().enumerate() {
+                env.reset(&mut batch[i * kind.obs_dim()..(i + 1) * kind.obs_dim()]);
+            }
+            let rounds = (steps / k).max(20);
+            let mut inference = Duration::ZERO;
+            let started = Instant::now();
+            for _ in 0..rounds {
+                let t = Instant::now();
+                let actions = policy.act(&batch);
+                inference += t.elapsed();
+                for (i, env) in envs.iter_mut().enumerate() {
+                    let obs = &mut batch[i * kind.obs_dim()..(i + 1) * kind.obs_dim()];
+                    let outcome = env.step(&actions[i * 4..(i + 1) * 4], obs)?;
+                    if outcome.terminated || outcome.truncated {
+                        env.reset(obs);
+                    }
+                }
+            }
+            let total = (rounds * k) as f64;
+            let per_step = started.elapsed().as_secs_f64() * 1e6 / total;
+            let inference_us = inference.as_secs_f64() * 1e6 / total;
+            report(format!("inference_k{k}"), per_step, physics_us, (with_obs_us - physics_us).max(0.0), inference_us);
+        }
+    }
     Ok(())
 }

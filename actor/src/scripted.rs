@@ -149,7 +149,7 @@ impl Scripted {
                 if behind_line < 0.01 || lateral > 0.03 {
                     self.enter(Phase::Retreat);
                 }
-                let advance = to_goal.length().min(0.03);
+                let advance = to_goal.length().min(0.06);
                 let target = s.object + direction * (advance - crate::tasks::CUBE_HALF - 0.012);
                 (Vector::new(target.x, target.y, push_z), CLOSE, 0.6)
             }

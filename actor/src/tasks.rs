@@ -88,7 +88,8 @@ impl Variant {
 pub struct Params {
     /// Simulated seconds per env step.
     pub step_s: f32,
-    /// Physics substeps per env step.
+    /// Physics substeps per env step: 2 for the block tasks (the contact-gated grasp does
+    /// not depend on it, and it doubles the steps/s of 4), 4 for the hook.
     pub substeps: usize,
     /// Gripper speed at |action| = 1, m/s.
     pub max_speed: f32,
@@ -125,7 +126,7 @@ impl Params {
     pub fn of(kind: TaskKind, variant: Variant) -> Self {
         let base = Params {
             step_s: 0.04,
-            substeps: 4,
+            substeps: 2,
             max_speed: 1.25,
             workspace_min: Vector::new(-0.25, -0.25, 0.022),
             workspace_max: Vector::new(0.25, 0.25, 0.30),
@@ -143,9 +144,10 @@ impl Params {
             (TaskKind::PyramidStack, Variant::Source) => base,
             // A raised ceiling and a 40 Hz control rate: the same command moves the gripper 5/8 as far.
             (TaskKind::PyramidStack, Variant::Downstream) => {
-                Params { step_s: 0.025, substeps: 3, workspace_max: Vector::new(0.25, 0.25, 0.45), ..base }
+                Params { step_s: 0.025, substeps: 2, workspace_max: Vector::new(0.25, 0.25, 0.45), ..base }
             }
-            (TaskKind::ComplexHook, _) => Params { max_steps: 100, ..base },
+            // The hook's long lever needs finer contact resolution for a clean sweep.
+            (TaskKind::ComplexHook, _) => Params { max_steps: 100, substeps: 4, ..base },
         }
     }
 
@@ -525,6 +527,16 @@ impl Env for ManipulationEnv {
     }
 
     fn step(&mut self, action: &[f32], obs: &mut [f32]) -> Result<StepOutcome, ActionError> {
+        let outcome = self.step_physics(action)?;
+        self.write_obs(obs);
+        Ok(outcome)
+    }
+}
+
+impl ManipulationEnv {
+    /// One env step without writing the observation (what `praxis bench sim` calls
+    /// "physics only"); [`Env::step`] is this plus the observation.
+    pub fn step_physics(&mut self, action: &[f32]) -> Result<StepOutcome, ActionError> {
         validate_action(action, 4)?;
         let clipped: Vec<f32> = action.iter().map(|a| a.clamp(-1.0, 1.0)).collect();
         let delta = Vector::new(clipped[0], clipped[1], clipped[2]) * self.params.action_scale();
@@ -539,7 +551,6 @@ impl Env for ManipulationEnv {
             return Err(ActionError::Physics(format!("{} bodies went non-finite", self.world.quarantine().bodies().len())));
         }
         self.steps += 1;
-        self.write_obs(obs);
         let success = self.success();
         Ok(StepOutcome {
             reward: if success { 1.0 } else { 0.0 },
