@@ -125,3 +125,32 @@ async fn a_sigkilled_actor_does_not_hang_the_run_and_is_reported() {
     assert_nothing_left(&status);
     server.shutdown().await;
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn two_runs_from_the_same_spec_and_seed_have_identical_metrics() {
+    let server = TestServer::start("repro").await;
+    let mut client = server.client().await;
+    let mut runs = Vec::new();
+    for name in ["repro-a", "repro-b"] {
+        let status = start(&mut client, reach_spec(name, 2, 3, 4096)).await;
+        let (epochs, status) = watch_to_end(&mut client, &status.run_id, |_| {}).await;
+        assert_eq!(status.state, RunState::Completed as i32);
+        runs.push(epochs);
+    }
+    // Wall-clock figures differ between runs; everything computed from the data must not.
+    let comparable = |epoch: &praxis_proto::grpc::EpochMetrics| {
+        let mut scalars: Vec<(String, u64)> = epoch
+            .scalars
+            .iter()
+            .filter(|(name, _)| !name.starts_with("time/") && name.as_str() != "charts/sps")
+            .map(|(name, value)| (name.clone(), value.to_bits()))
+            .collect();
+        scalars.sort();
+        (epoch.epoch, epoch.env_steps, epoch.episodes, epoch.success_rate.to_bits(), epoch.episodic_return.to_bits(), scalars)
+    };
+    assert_eq!(runs[0].len(), 3);
+    for (a, b) in runs[0].iter().zip(&runs[1]) {
+        assert_eq!(comparable(a), comparable(b), "epoch {} differs between two runs of one seed", a.epoch);
+    }
+    server.shutdown().await;
+}
