@@ -105,23 +105,33 @@ fn epoch_line(epoch: &EpochMetrics) -> String {
 
 /// `praxis train`.
 pub async fn train(args: TrainArgs) -> anyhow::Result<()> {
-    let spec = RunSpec {
-        task: args.task,
-        variant: args.variant,
-        algo: args.algo,
-        actors: match args.actors {
+    let mut spec = crate::spec_file::load(args.config.as_deref(), &args.sets)?;
+    if let Some(task) = args.task {
+        spec.task = task;
+    }
+    if let Some(variant) = args.variant {
+        spec.variant = variant;
+    }
+    if let Some(algo) = args.algo {
+        spec.algo = algo;
+    }
+    if let Some(actors) = args.actors {
+        spec.actors = match actors {
             ActorCount::Auto => 0,
             ActorCount::Count(n) => n,
-        },
-        envs_per_actor: args.envs_per_actor,
-        epochs: args.epochs,
-        steps_per_epoch: args.steps_per_epoch,
-        seed: args.seed,
-        run_dir: args.run_dir.map(|p| p.display().to_string()).unwrap_or_default(),
-        run_id: args.run_id.unwrap_or_default(),
-        segment_steps: args.segment_steps,
-        ppo: None,
-    };
+        };
+    }
+    spec.envs_per_actor = args.envs_per_actor.unwrap_or(spec.envs_per_actor);
+    spec.epochs = args.epochs.unwrap_or(spec.epochs);
+    spec.steps_per_epoch = args.steps_per_epoch.unwrap_or(spec.steps_per_epoch);
+    spec.segment_steps = args.segment_steps.unwrap_or(spec.segment_steps);
+    spec.seed = args.seed.unwrap_or(spec.seed);
+    if let Some(run_dir) = args.run_dir {
+        spec.run_dir = run_dir.display().to_string();
+    }
+    if let Some(run_id) = args.run_id {
+        spec.run_id = run_id;
+    }
     let (server, address) = match &args.server {
         Some(address) => (None, address.clone()),
         None => {

@@ -5,6 +5,7 @@ pub mod bench;
 pub mod client;
 pub mod demos;
 pub mod render;
+pub mod spec_file;
 
 use std::net::SocketAddr;
 use std::path::PathBuf;
@@ -88,39 +89,47 @@ impl std::str::FromStr for ActorCount {
     }
 }
 
+/// Flags of `praxis train`; every one left out comes from `--config`, then `--set`, then
+/// the built-in defaults.
 #[derive(Debug, Args)]
 pub struct TrainArgs {
-    /// Task the actors simulate.
-    #[arg(long, default_value = "reach")]
-    pub task: String,
-    /// Task variant: source or downstream.
-    #[arg(long, default_value = "source")]
-    pub variant: String,
-    /// Learning algorithm.
-    #[arg(long, default_value = "ppo")]
-    pub algo: String,
-    /// Actor processes: a number, or "auto" for one per available core.
-    #[arg(long, default_value = "auto")]
-    pub actors: ActorCount,
-    /// Environments each actor steps in lockstep.
-    #[arg(long, default_value_t = praxis_proto::config::defaults::ENVS_PER_ACTOR)]
-    pub envs_per_actor: u32,
-    /// Epochs to train.
-    #[arg(long, default_value_t = praxis_proto::config::defaults::EPOCHS)]
-    pub epochs: u32,
-    /// Environment steps per epoch, over all actors.
-    #[arg(long, default_value_t = praxis_proto::config::defaults::STEPS_PER_EPOCH)]
-    pub steps_per_epoch: u64,
-    /// Environment steps per rollout segment.
-    #[arg(long, default_value_t = praxis_proto::config::defaults::SEGMENT_STEPS)]
-    pub segment_steps: u32,
-    /// Seed of every random stream of the run.
-    #[arg(long, default_value_t = 1)]
-    pub seed: u64,
-    /// The run's folder (default runs/<run-id>/).
+    /// A run spec in TOML (see `praxis_proto`'s `RunConfig` for the fields).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Override one field of the spec: `--set ppo.clip=0.1` (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub sets: Vec<String>,
+    /// Task the actors simulate [default: reach].
+    #[arg(long)]
+    pub task: Option<String>,
+    /// Task variant: source or downstream [default: source].
+    #[arg(long)]
+    pub variant: Option<String>,
+    /// Learning algorithm [default: ppo].
+    #[arg(long)]
+    pub algo: Option<String>,
+    /// Actor processes: a number, or "auto" for one per available core [default: auto].
+    #[arg(long)]
+    pub actors: Option<ActorCount>,
+    /// Environments each actor steps in lockstep [default: 8].
+    #[arg(long)]
+    pub envs_per_actor: Option<u32>,
+    /// Epochs to train [default: 20].
+    #[arg(long)]
+    pub epochs: Option<u32>,
+    /// Environment steps per epoch, over all actors [default: 4096].
+    #[arg(long)]
+    pub steps_per_epoch: Option<u64>,
+    /// Environment steps per rollout segment [default: 16].
+    #[arg(long)]
+    pub segment_steps: Option<u32>,
+    /// Seed of every random stream of the run [default: 1].
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// The run's folder [default: runs/<run-id>/].
     #[arg(long)]
     pub run_dir: Option<PathBuf>,
-    /// The run's id (default <task>-<date>-<time>-<random>).
+    /// The run's id [default: <task>-<date>-<time>-<random>].
     #[arg(long)]
     pub run_id: Option<String>,
     /// A running `praxis serve` to start the run on, instead of an in-process coordinator.

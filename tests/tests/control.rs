@@ -172,3 +172,34 @@ fn the_cli_trains_inspects_and_stops_runs_on_a_real_server() {
     assert!(server.wait().unwrap().success());
     let _ = std::fs::remove_dir_all(runs);
 }
+
+#[test]
+fn train_reads_a_toml_spec_with_overrides_and_writes_the_resolved_one() {
+    let root = std::env::temp_dir().join(format!("praxis-config-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    std::fs::create_dir_all(&root).unwrap();
+    let spec = root.join("run.toml");
+    std::fs::write(&spec, "task = \"reach\"\nactors = 1\nepochs = 5\nsteps_per_epoch = 512\n[ppo]\nclip = 0.3\n").unwrap();
+    let run_dir = root.join("run");
+    let output = Command::new(PRAXIS)
+        .args(["train", "--config"])
+        .arg(&spec)
+        .args(["--set", "ppo.clip=0.1", "--set", "epochs=1", "--run-dir"])
+        .arg(&run_dir)
+        .output()
+        .unwrap();
+    assert!(output.status.success(), "{}", String::from_utf8_lossy(&output.stderr));
+    let resolved = praxis_proto::config::RunConfig::from_toml(&std::fs::read_to_string(run_dir.join("config.toml")).unwrap()).unwrap();
+    assert_eq!((resolved.ppo.clip, resolved.epochs, resolved.actors, resolved.steps_per_epoch), (0.1, 1, 1, 512));
+
+    // Unknown fields are reported together; bad values are named by the coordinator.
+    std::fs::write(&spec, "sede = 3\nactors = 1\n[ppo]\nclpi = 0.1\n").unwrap();
+    let output = Command::new(PRAXIS).args(["train", "--config"]).arg(&spec).output().unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(!output.status.success() && stderr.contains("`sede`") && stderr.contains("`ppo.clpi`"), "{stderr}");
+    std::fs::write(&spec, "actors = 1\n").unwrap();
+    let output = Command::new(PRAXIS).args(["train", "--config"]).arg(&spec).args(["--set", "ppo.clip=5"]).output().unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(!output.status.success() && stderr.contains("ppo.clip = 5"), "{stderr}");
+    let _ = std::fs::remove_dir_all(root);
+}

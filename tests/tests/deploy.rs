@@ -5,7 +5,8 @@ use iceoryx2::prelude::*;
 #[test]
 fn the_deploy_iceoryx2_config_parses_with_iceoryx2() {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../deploy/iceoryx2/iceoryx2.toml");
-    let config = iceoryx2::config::Config::from_file(&FilePath::new(path.as_bytes()).unwrap()).expect("iceoryx2 should accept deploy/iceoryx2/iceoryx2.toml");
+    let config = iceoryx2::config::Config::from_file(&FilePath::new(path.as_bytes()).unwrap())
+        .expect("iceoryx2 should accept deploy/iceoryx2/iceoryx2.toml");
     assert_eq!(config.defaults.publish_subscribe.max_publishers, 20);
     assert_eq!(config.global.prefix.to_string(), "iox2_");
 }
