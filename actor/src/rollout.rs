@@ -82,12 +82,23 @@ struct Slot {
 }
 
 impl Slot {
-    fn clear_segment(&mut self) {
+    /// Stamps the open segment as finished with `flags` under `policy_version`.
+    fn seal(&mut self, flags: u16, policy_version: u64) {
+        self.segment.flags = flags;
+        self.segment.policy_version = policy_version;
+        self.segment.episode_id = self.episode_id;
+        self.segment.segment_index = self.segment_index;
+        self.segment.next_obs.clone_from(&self.obs);
+    }
+
+    /// After the sealed segment is published: start the next one of the episode.
+    fn advance(&mut self) {
         self.segment.obs.clear();
         self.segment.actions.clear();
         self.segment.log_probs.clear();
         self.segment.rewards.clear();
         self.segment.flags = 0;
+        self.segment_index += 1;
     }
 }
 
@@ -112,12 +123,7 @@ pub fn run(config: &RunConfig, actor_id: u32) -> Result<ActorExit, ActorError> {
     let layout = SegmentLayout { obs_dim: task.obs_dim, act_dim: task.act_dim };
     let tag = run_tag(&config.run_id);
     let ice_config = services::iceoryx2_config(&config.run_id).map_err(ActorError::Config)?;
-    let node = NodeBuilder::new()
-        .name(&NodeName::new(&services::actor_node(actor_id)).map_err(ipc("node name"))?)
-        .config(&ice_config)
-        .signal_handling_mode(SignalHandlingMode::Disabled)
-        .create::<ipc::Service>()
-        .map_err(ipc("create node"))?;
+    let node = services::create_node(&config.run_id, Some(&services::actor_node(actor_id))).map_err(ActorError::Ipc)?;
     let rollout_name = ServiceName::new(&services::rollouts_service(&config.run_id)).map_err(ipc("service name"))?;
     let weights_name = ServiceName::new(&services::weights_service(&config.run_id)).map_err(ipc("service name"))?;
     let started = Instant::now();
@@ -249,21 +255,17 @@ pub fn run(config: &RunConfig, actor_id: u32) -> Result<ActorExit, ActorError> {
                 marker.env_steps += 1;
                 let ends = outcome.terminated || outcome.truncated;
                 if ends || slot.segment.rewards.len() == segment_steps {
-                    slot.segment.flags = if outcome.terminated {
+                    let flags = if outcome.terminated {
                         TERMINATED | SUCCESS
                     } else if outcome.truncated {
                         TRUNCATED
                     } else {
                         0
                     };
-                    slot.segment.policy_version = version;
-                    slot.segment.episode_id = slot.episode_id;
-                    slot.segment.segment_index = slot.segment_index;
-                    slot.segment.next_obs.clone_from(&slot.obs);
+                    slot.seal(flags, version);
                     publish(&slot.segment, &mut payload)?;
                     marker.segments += 1;
-                    slot.clear_segment();
-                    slot.segment_index += 1;
+                    slot.advance();
                     if ends {
                         slot.episode_id += 1;
                         slot.segment_index = 0;
@@ -274,15 +276,10 @@ pub fn run(config: &RunConfig, actor_id: u32) -> Result<ActorExit, ActorError> {
         }
         // Cut the open segments: the episodes go on under the next version.
         for slot in slots.iter_mut().filter(|s| !s.segment.rewards.is_empty()) {
-            slot.segment.flags = EPOCH_CUT;
-            slot.segment.policy_version = version;
-            slot.segment.episode_id = slot.episode_id;
-            slot.segment.segment_index = slot.segment_index;
-            slot.segment.next_obs.clone_from(&slot.obs);
+            slot.seal(EPOCH_CUT, version);
             publish(&slot.segment, &mut payload)?;
             marker.segments += 1;
-            slot.clear_segment();
-            slot.segment_index += 1;
+            slot.advance();
         }
         let header = frame::marker_header(tag, actor_id, version);
         let bytes = marker.encode();

@@ -133,13 +133,7 @@ impl Learner {
     /// Creates the run's services with limits derived from the run and the networks.
     pub fn new(config: RunConfig) -> Result<Self, LearnerError> {
         let task = config.task_info().ok_or_else(|| LearnerError::Config(format!("unknown task {:?}", config.task)))?;
-        let ice_config = services::iceoryx2_config(&config.run_id).map_err(LearnerError::Config)?;
-        let node = NodeBuilder::new()
-            .name(&NodeName::new(services::LEARNER_NODE).map_err(ipc("node name"))?)
-            .config(&ice_config)
-            .signal_handling_mode(SignalHandlingMode::Disabled)
-            .create::<ipc::Service>()
-            .map_err(ipc("create node"))?;
+        let node = services::create_node(&config.run_id, Some(services::LEARNER_NODE)).map_err(LearnerError::Ipc)?;
         let actors = config.actors as usize;
         let segments_per_actor =
             (config.quota_env_steps() as usize).div_ceil(config.segment_steps as usize) + config.envs_per_actor as usize;

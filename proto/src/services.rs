@@ -5,7 +5,7 @@
 //! never collide and "no leftovers of the run" is a check over file names.
 
 use iceoryx2::config::Config;
-use iceoryx2::prelude::FileName;
+use iceoryx2::prelude::{FileName, Node, NodeBuilder, NodeName, SignalHandlingMode, ipc};
 
 /// Segments from actors to the learner.
 pub fn rollouts_service(run_id: &str) -> String {
@@ -38,6 +38,17 @@ pub fn iceoryx2_config(run_id: &str) -> Result<Config, String> {
     let prefix = file_prefix(run_id);
     config.global.prefix = FileName::try_from(prefix.as_str()).map_err(|e| format!("iceoryx2 prefix {prefix:?}: {e:?}"))?;
     Ok(config)
+}
+
+/// Creates an iceoryx2 node of the run's instance, named `name` if given. iceoryx2's
+/// signal handling is off: every Praxis process handles SIGTERM itself.
+pub fn create_node(run_id: &str, name: Option<&str>) -> Result<Node<ipc::Service>, String> {
+    let config = iceoryx2_config(run_id)?;
+    let mut builder = NodeBuilder::new().config(&config).signal_handling_mode(SignalHandlingMode::Disabled);
+    if let Some(name) = name {
+        builder = builder.name(&NodeName::new(name).map_err(|e| format!("node name {name:?}: {e:?}"))?);
+    }
+    builder.create::<ipc::Service>().map_err(|e| format!("create node: {e:?}"))
 }
 
 /// Limits of the rollout service, derived from the run. iceoryx2's defaults (2 publishers,
