@@ -3,6 +3,12 @@
 
 use std::path::PathBuf;
 
+fn prost_build_config() -> Result<tonic_prost_build::Config, Box<dyn std::error::Error>> {
+    let mut config = tonic_prost_build::Config::new();
+    config.protoc_executable(protoc_bin_vendored::protoc_bin_path()?);
+    Ok(config)
+}
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let out = PathBuf::from(std::env::var("OUT_DIR")?);
     let mut config = tonic_prost_build::Config::new();
@@ -12,6 +18,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         &["praxis/v1/control.proto", "praxis/v1/bench.proto"],
         &["."],
     )?;
+    // TensorBoard's event records: messages only, no service.
+    let mut config = prost_build_config()?;
+    config.compile_protos(&["tensorboard/event.proto"], &["."])?;
     println!("cargo:rerun-if-changed=praxis/v1");
+    println!("cargo:rerun-if-changed=tensorboard");
     Ok(())
 }

@@ -13,4 +13,5 @@ pub mod ppo;
 pub mod rng;
 pub mod run;
 pub mod signals;
+pub mod tensorboard;
 pub mod trajectory;

@@ -121,6 +121,7 @@ pub struct Learner {
     commands: mpsc::Receiver<LearnerCommand>,
     stop_requested: bool,
     metrics: MetricsCsv,
+    events: Option<crate::tensorboard::EventWriter>,
     // Ports before services before the node: drop order is declaration order.
     subscriber: iceoryx2::port::subscriber::Subscriber<ipc::Service, [u8], SegmentHeader>,
     publisher: iceoryx2::port::publisher::Publisher<ipc::Service, [u8], WeightsHeader>,
@@ -191,6 +192,7 @@ impl Learner {
             commands: spawn_command_reader(),
             stop_requested: false,
             metrics,
+            events: None,
             subscriber,
             publisher,
             _rollouts: rollouts,
@@ -351,6 +353,10 @@ impl Learner {
     /// Runs every epoch; returns the number finished.
     pub fn run(&mut self) -> Result<u32, LearnerError> {
         std::fs::create_dir_all(&self.config.run_dir).map_err(|source| LearnerError::Io { path: self.config.run_dir.clone(), source })?;
+        self.events = Some(
+            crate::tensorboard::EventWriter::create(&self.config.run_dir)
+                .map_err(|source| LearnerError::Io { path: self.config.run_dir.clone(), source })?,
+        );
         let mut policy_version = 1;
         self.publish(policy_version, 0)?;
         report(&LearnerReport::Ready { policy_version });
@@ -421,6 +427,12 @@ impl Learner {
             self.metrics
                 .append(&epoch_report)
                 .map_err(|source| LearnerError::Io { path: self.config.run_dir.join("metrics.csv"), source })?;
+            if let Some(events) = self.events.as_mut() {
+                let step = epoch_report.total_env_steps as i64;
+                events
+                    .scalars(step, epoch_report.scalars.iter().map(|(tag, value)| (tag.as_str(), *value)))
+                    .map_err(|source| LearnerError::Io { path: events.path.clone(), source })?;
+            }
             info!(epoch, success_rate = epoch_report.success_rate, env_steps, "epoch finished");
             report(&LearnerReport::Epoch(epoch_report));
             finished = epoch;

@@ -27,5 +27,11 @@ pub mod grpc {
     pub const FILE_DESCRIPTOR_SET: &[u8] = tonic::include_file_descriptor_set!("praxis_descriptor");
 }
 
+/// TensorBoard's event records (the scalar-summary subset), for `events.out.tfevents.*`.
+pub mod tensorboard {
+    #![allow(clippy::all, missing_docs)]
+    include!(concat!(env!("OUT_DIR"), "/tensorboard.rs"));
+}
+
 /// Version of the shared-memory frame layouts; bumped on any incompatible change.
 pub const WIRE_VERSION: u16 = 1;

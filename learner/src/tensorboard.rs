@@ -1,0 +1,94 @@
+//! TensorBoard event files (`events.out.tfevents.*`): TFRecord-framed `Event` protobufs
+//! holding scalar summaries, the format TensorBoard's `EventAccumulator` reads.
+//!
+//! A record is `length u64 | masked_crc32c(length) u32 | data | masked_crc32c(data) u32`,
+//! little-endian, where masked(c) = ((c >> 15) | (c << 17)) + 0xa282ead8.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use praxis_proto::tensorboard::{Event, Summary, event, summary};
+use prost::Message;
+
+/// CRC-32C (Castagnoli), the checksum of TFRecord framing.
+pub fn crc32c(data: &[u8]) -> u32 {
+    const POLY: u32 = 0x82f6_3b78;
+    let mut crc = !0u32;
+    for &byte in data {
+        crc ^= u32::from(byte);
+        for _ in 0..8 {
+            crc = if crc & 1 != 0 { (crc >> 1) ^ POLY } else { crc >> 1 };
+        }
+    }
+    !crc
+}
+
+fn masked_crc(data: &[u8]) -> u32 {
+    let crc = crc32c(data);
+    ((crc >> 15) | (crc << 17)).wrapping_add(0xa282_ead8)
+}
+
+/// Frames `data` as one TFRecord.
+pub fn record(data: &[u8]) -> Vec<u8> {
+    let length = (data.len() as u64).to_le_bytes();
+    let mut out = Vec::with_capacity(data.len() + 16);
+    out.extend_from_slice(&length);
+    out.extend_from_slice(&masked_crc(&length).to_le_bytes());
+    out.extend_from_slice(data);
+    out.extend_from_slice(&masked_crc(data).to_le_bytes());
+    out
+}
+
+fn wall_time() -> f64 {
+    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0.0, |d| d.as_secs_f64())
+}
+
+/// Appends scalar summaries to one event file of a run directory.
+pub struct EventWriter {
+    file: std::fs::File,
+    pub path: PathBuf,
+}
+
+impl EventWriter {
+    /// Creates `events.out.tfevents.<seconds>.<host>` in `dir` with the version record.
+    pub fn create(dir: &Path) -> std::io::Result<Self> {
+        let host = std::fs::read_to_string("/proc/sys/kernel/hostname").map_or_else(|_| "praxis".to_string(), |h| h.trim().to_string());
+        let path = dir.join(format!("events.out.tfevents.{}.{host}", wall_time() as u64));
+        let mut writer = Self { file: std::fs::File::create(&path)?, path };
+        let version = Event { wall_time: wall_time(), step: 0, what: Some(event::What::FileVersion("brain.Event:2".into())) };
+        writer.file.write_all(&record(&version.encode_to_vec()))?;
+        Ok(writer)
+    }
+
+    /// Writes every `(tag, value)` at `step` as one event, and flushes it.
+    pub fn scalars<'a>(&mut self, step: i64, scalars: impl IntoIterator<Item = (&'a str, f64)>) -> std::io::Result<()> {
+        let value = scalars
+            .into_iter()
+            .map(|(tag, v)| summary::Value { tag: tag.to_string(), value: Some(summary::value::Value::SimpleValue(v as f32)) })
+            .collect();
+        let event = Event { wall_time: wall_time(), step, what: Some(event::What::Summary(Summary { value })) };
+        self.file.write_all(&record(&event.encode_to_vec()))?;
+        self.file.flush()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn crc32c_matches_the_standard_check_value() {
+        assert_eq!(crc32c(b"123456789"), 0xe306_9283);
+        assert_eq!(crc32c(b""), 0);
+    }
+
+    #[test]
+    fn records_frame_their_data() {
+        let framed = record(b"abc");
+        assert_eq!(framed.len(), 8 + 4 + 3 + 4);
+        assert_eq!(u64::from_le_bytes(framed[..8].try_into().unwrap()), 3);
+        assert_eq!(&framed[12..15], b"abc");
+        let event = Event::decode(&Event { wall_time: 1.0, step: 7, what: None }.encode_to_vec()[..]).unwrap();
+        assert_eq!(event.step, 7);
+    }
+}
