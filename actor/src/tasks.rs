@@ -227,7 +227,6 @@ pub struct ManipulationEnv {
     goal: Vector,
     previous_gripper: Vector,
     previous_opening: f32,
-    previous_hook: Vector,
     steps: u32,
     rng: Rng,
 }
@@ -269,7 +268,6 @@ impl ManipulationEnv {
             goal: Vector::ZERO,
             previous_gripper: Vector::ZERO,
             previous_opening: 0.0,
-            previous_hook: Vector::ZERO,
             steps: 0,
             rng: Rng::new(seed),
         };
@@ -374,7 +372,6 @@ impl ManipulationEnv {
         self.graspables = graspables;
         self.previous_gripper = home;
         self.previous_opening = self.gripper.opening;
-        self.previous_hook = self.hook.map_or(Vector::ZERO, |h| self.world.bodies[h].translation());
         self.steps = 0;
     }
 
@@ -404,12 +401,6 @@ impl ManipulationEnv {
             hook,
             object_half_x,
         }
-    }
-
-    /// Translations of the palm and the two fingers (diagnostics and rendering).
-    pub fn gripper_bodies(&self) -> [Vector; 3] {
-        let at = |h: RigidBodyHandle| self.world.bodies[h].translation();
-        [at(self.gripper.palm), at(self.gripper.fingers[0]), at(self.gripper.fingers[1])]
     }
 
     /// A body → render role map.
@@ -545,7 +536,6 @@ impl ManipulationEnv {
         let target_opening = (clipped[3] + 1.0) / 2.0 * MAX_OPENING;
         self.previous_gripper = start;
         self.previous_opening = self.gripper.opening;
-        self.previous_hook = self.hook.map_or(Vector::ZERO, |h| self.world.bodies[h].translation());
         self.gripper.step(&mut self.world, goal, target_opening, self.params.substeps, &self.graspables);
         if !self.world.quarantine().is_empty() {
             return Err(ActionError::Physics(format!("{} bodies went non-finite", self.world.quarantine().bodies().len())));
