@@ -136,8 +136,10 @@ impl Learner {
         let task = config.task_info().ok_or_else(|| LearnerError::Config(format!("unknown task {:?}", config.task)))?;
         let node = services::create_node(&config.run_id, Some(services::LEARNER_NODE)).map_err(LearnerError::Ipc)?;
         let actors = config.actors as usize;
-        let segments_per_actor =
-            (config.quota_env_steps() as usize).div_ceil(config.segment_steps as usize) + config.envs_per_actor as usize;
+        // Frames one actor can send in an epoch, at worst: a segment per env step (every
+        // step ends an episode), the epoch cuts and the marker. A buffer this deep means a
+        // dead learner can never hold an actor's send in back-pressure mid-epoch.
+        let segments_per_actor = config.quota_env_steps() as usize + 2 * config.envs_per_actor as usize + 1;
         let limits = RolloutLimits::for_run(actors, segments_per_actor);
         let rollouts = node
             .service_builder(&ServiceName::new(&services::rollouts_service(&config.run_id)).map_err(ipc("service name"))?)
