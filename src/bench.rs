@@ -58,6 +58,11 @@ pub enum BenchWhat {
         #[arg(long, default_value_t = 20_000)]
         steps: usize,
     },
+    /// Success rate of several algos × seeds at equal env steps: a table (mean ± spread)
+    /// and one plot with every algo's curve.
+    Learn(crate::learn_bench::LearnArgs),
+    /// Samples/s of each phase of the epoch update (high-level PPO, residual PPO, RND).
+    Learner(crate::learn_bench::LearnerBenchArgs),
     /// The subscriber side of the iceoryx2 transport benchmark (launched by it).
     #[command(hide = true)]
     TransportPeer {
@@ -72,6 +77,8 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         BenchWhat::Scaling { task, max_actors, steps_per_actor, epochs } => scaling(&task, max_actors, steps_per_actor, epochs),
         BenchWhat::TransportPeer { instance } => transport_peer(&instance),
         BenchWhat::Sim { task, variant, steps } => sim(task.as_deref(), &variant, steps),
+        BenchWhat::Learn(args) => crate::learn_bench::learn(args),
+        BenchWhat::Learner(args) => crate::learn_bench::learner_bench(args),
     }
 }
 
@@ -339,7 +346,7 @@ fn tonic_figure(payload_bytes: usize, latency_samples: usize, throughput_samples
 fn transport(latency_samples: usize, throughput_mb: usize) -> anyhow::Result<()> {
     let machine = machine();
     println!("praxis bench transport on {} cores, {}", machine["cores"], machine["cpu"].as_str().unwrap_or(""));
-    let segment = SegmentLayout { obs_dim: 12, act_dim: 4 }.payload_bytes(16);
+    let segment = SegmentLayout { obs_dim: 12, act_dim: 4, aux_dim: 0 }.payload_bytes(16);
     println!("payloads: one reach segment of 16 steps ({segment} B) and 16 KiB; latency paced every {} µs", PACE.as_micros());
     println!("{:<10} {:>9} {:>10} {:>10} {:>10}", "transport", "bytes", "p50 µs", "p99 µs", "MB/s");
     let mut figures = Vec::new();

@@ -132,6 +132,10 @@ pub async fn train(args: TrainArgs) -> anyhow::Result<()> {
     if let Some(run_id) = args.run_id {
         spec.run_id = run_id;
     }
+    if let Some(skills) = args.skills {
+        spec.skills = std::path::absolute(&skills)?.display().to_string();
+    }
+    prepare_main_job(&mut spec, args.server.is_some())?;
     let (server, address) = match &args.server {
         Some(address) => (None, address.clone()),
         None => {
@@ -146,6 +150,45 @@ pub async fn train(args: TrainArgs) -> anyhow::Result<()> {
         server.shutdown().await;
     }
     result
+}
+
+/// Fills what `praxis train` decides beyond the coordinator's defaults: with no task and
+/// no algo it runs the main job (DSR on downstream slippery_push); with no algo a task with
+/// demonstrations gets `dsr`; a skill-based algo gets the downstream variant and, when no
+/// skills file is named, demonstrations and skills made here first (cached).
+pub fn prepare_main_job(spec: &mut RunSpec, remote: bool) -> anyhow::Result<()> {
+    if spec.task.is_empty() && spec.algo.is_empty() {
+        spec.task = "slippery_push".into();
+    }
+    let dataset = crate::pretrain::dataset_for_task(&spec.task);
+    if spec.algo.is_empty() {
+        spec.algo = if dataset.is_some() { "dsr" } else { "ppo" }.into();
+    }
+    if praxis_proto::config::is_hierarchical(&spec.algo) && spec.variant.is_empty() {
+        spec.variant = "downstream".into();
+    }
+    if praxis_proto::config::needs_skills(&spec.algo) && spec.skills.is_empty() {
+        let Some(dataset) = dataset else { bail!("algo {} needs demonstrations, and task {:?} has none", spec.algo, spec.task) };
+        if remote {
+            eprintln!("making skills here; the server must be able to read {}", ".praxis-cache/");
+        }
+        eprintln!("algo {} on {}: demonstrations and skills from the {dataset} dataset", spec.algo, spec.task);
+        let path = crate::pretrain::run(&crate::pretrain::PretrainArgs::defaults(dataset))?;
+        spec.skills = path.display().to_string();
+    }
+    Ok(())
+}
+
+/// Writes `learning_curve.png` of `epochs` into `run_dir`.
+fn write_curve(run_dir: &str, title: &str, epochs: &[EpochMetrics]) -> anyhow::Result<PathBuf> {
+    let series = crate::plot::Series {
+        label: title.to_string(),
+        points: epochs.iter().map(|e| (e.total_env_steps as f64, e.success_rate)).collect(),
+        band: Vec::new(),
+    };
+    let path = PathBuf::from(run_dir).join("learning_curve.png");
+    std::fs::write(&path, crate::plot::learning_curves(title, &[series])).with_context(|| format!("writing {}", path.display()))?;
+    Ok(path)
 }
 
 async fn train_on(address: &str, spec: RunSpec) -> anyhow::Result<()> {
@@ -215,6 +258,14 @@ async fn train_on(address: &str, spec: RunSpec) -> anyhow::Result<()> {
         );
     }
     println!("metrics: {}/metrics.csv  checkpoints: {}/checkpoints/", status.run_dir, status.run_dir);
+    if !epochs.is_empty() {
+        let spec = status.spec.clone().unwrap_or_default();
+        let title = format!("{} {} {}", spec.algo, spec.task, spec.variant);
+        match write_curve(&status.run_dir, &title, &epochs) {
+            Ok(path) => println!("learning curve: {}", path.display()),
+            Err(e) => eprintln!("learning curve: {e:#}"),
+        }
+    }
     if status.state == RunState::Failed as i32 {
         bail!("run {run_id} failed: {}", status.error);
     }

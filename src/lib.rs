@@ -4,6 +4,9 @@
 pub mod bench;
 pub mod client;
 pub mod demos;
+pub mod learn_bench;
+pub mod plot;
+pub mod pretrain;
 pub mod render;
 pub mod spec_file;
 
@@ -46,6 +49,13 @@ pub enum Command {
     Stop(RunRef),
     /// Record scripted demonstrations into a cached safetensors dataset.
     Demos(demos::DemosArgs),
+    /// Extract skills (VAE + prior) and BC policies from demonstrations, cached by content.
+    Pretrain(pretrain::PretrainArgs),
+    /// DSR appendix D.4: a short probing run, then suggested (k, c) of the RND weight from
+    /// the histogram of prediction errors.
+    ProbeRnd(learn_bench::ProbeArgs),
+    /// Draw the learning curves of one or several runs into a PNG.
+    Plot(PlotArgs),
     /// Draw an episode (top and side views) into a PNG strip.
     Render(render::RenderArgs),
     /// Measure the system (BENCHMARKS.md).
@@ -99,15 +109,19 @@ pub struct TrainArgs {
     /// Override one field of the spec: `--set ppo.clip=0.1` (repeatable).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub sets: Vec<String>,
-    /// Task the actors simulate [default: reach].
+    /// Task the actors simulate [default: slippery_push].
     #[arg(long)]
     pub task: Option<String>,
-    /// Task variant: source or downstream [default: source].
+    /// Task variant: source or downstream [default: downstream for skill-based algos, else source].
     #[arg(long)]
     pub variant: Option<String>,
-    /// Learning algorithm [default: ppo].
+    /// Learning algorithm: dsr, no_refinement, direct_refinement, reskill, spirl, ppo,
+    /// ppo_bc [default: dsr for tasks with demonstrations, ppo for reach].
     #[arg(long)]
     pub algo: Option<String>,
+    /// Skills file of `praxis pretrain` [default: made (or reused) from the task's dataset].
+    #[arg(long)]
+    pub skills: Option<PathBuf>,
     /// Actor processes: a number, or "auto" for one per available core [default: auto].
     #[arg(long)]
     pub actors: Option<ActorCount>,
@@ -145,6 +159,16 @@ pub struct ServeArgs {
     /// Folder of runs that do not name a run_dir.
     #[arg(long, default_value = "runs")]
     pub runs_root: PathBuf,
+}
+
+#[derive(Debug, Args)]
+pub struct PlotArgs {
+    /// Run directories (each with a metrics.csv).
+    #[arg(required = true)]
+    pub runs: Vec<PathBuf>,
+    /// The PNG to write.
+    #[arg(long, default_value = "learning_curves.png")]
+    pub out: PathBuf,
 }
 
 #[derive(Debug, Args)]
@@ -206,6 +230,18 @@ pub fn main() -> ExitCode {
         Command::Demos(args) => {
             init_tracing(cli.log_format, "warn");
             demos::run(args).map(|_| ())
+        }
+        Command::Pretrain(args) => {
+            init_tracing(cli.log_format, "warn");
+            pretrain::run(&args).map(|_| ())
+        }
+        Command::ProbeRnd(args) => {
+            init_tracing(cli.log_format, "warn");
+            learn_bench::probe_rnd(args)
+        }
+        Command::Plot(args) => {
+            init_tracing(cli.log_format, "warn");
+            learn_bench::plot_runs(&args.runs, &args.out)
         }
         Command::DemosWorker(args) => {
             init_tracing(cli.log_format, "warn");

@@ -5,7 +5,10 @@
 //! `envs_per_actor`, `epochs`, `steps_per_epoch`, `segment_steps`, `seed`, `run_dir`,
 //! `run_id`, and a `[ppo]` table of `learning_rate`, `clip`, `gamma`, `gae_lambda`,
 //! `entropy_coef`, `value_coef`, `update_epochs`, `minibatches`, `max_grad_norm`,
-//! `target_kl`). `--set key=value` overrides one (dotted for `ppo.*`), flags override
+//! `target_kl`), `skills` (a file of `praxis pretrain`) and a `[dsr]` table of
+//! `skill_objective`, `alpha_max`, `rnd_k`, `rnd_c`, `rnd_rounds`, `rnd_learning_rate`,
+//! `reskill_k`, `reskill_c`, `spirl_target_kl`, `spirl_kl_coef`, `high_minibatches`,
+//! `low_init_log_std` (ALGORITHMS.md §2–3). `--set key=value` overrides one (dotted for `ppo.*`), flags override
 //! both, and the built-in defaults fill the rest. Unknown fields are all reported
 //! together; the values are validated by the coordinator, which names every bad one.
 //! The fully resolved spec lands in the run directory as `config.toml`.
@@ -13,7 +16,7 @@
 use std::path::Path;
 
 use anyhow::{Context, bail};
-use praxis_proto::grpc::{PpoOverrides, RunSpec};
+use praxis_proto::grpc::{DsrOverrides, PpoOverrides, RunSpec};
 
 const TOP_LEVEL: &[&str] = &[
     "task",
@@ -27,7 +30,23 @@ const TOP_LEVEL: &[&str] = &[
     "seed",
     "run_dir",
     "run_id",
+    "skills",
     "ppo",
+    "dsr",
+];
+const DSR: &[&str] = &[
+    "skill_objective",
+    "alpha_max",
+    "rnd_k",
+    "rnd_c",
+    "rnd_rounds",
+    "rnd_learning_rate",
+    "reskill_k",
+    "reskill_c",
+    "spirl_target_kl",
+    "spirl_kl_coef",
+    "high_minibatches",
+    "low_init_log_std",
 ];
 const PPO: &[&str] = &[
     "learning_rate",
@@ -85,6 +104,16 @@ pub fn load(path: Option<&Path>, sets: &[String]) -> anyhow::Result<RunSpec> {
             None => problems.push(format!("{source}: `ppo` must be a table")),
         }
     }
+    if let Some(dsr) = table.get("dsr") {
+        match dsr.as_table() {
+            Some(dsr) => {
+                for key in dsr.keys().filter(|k| !DSR.contains(&k.as_str())) {
+                    problems.push(format!("{source}: unknown field `dsr.{key}` (known: {})", DSR.join(", ")));
+                }
+            }
+            None => problems.push(format!("{source}: `dsr` must be a table")),
+        }
+    }
     let mut spec = RunSpec::default();
     let text = |key: &str, problems: &mut Vec<String>| -> String {
         match table.get(key) {
@@ -101,6 +130,7 @@ pub fn load(path: Option<&Path>, sets: &[String]) -> anyhow::Result<RunSpec> {
     spec.algo = text("algo", &mut problems);
     spec.run_dir = text("run_dir", &mut problems);
     spec.run_id = text("run_id", &mut problems);
+    spec.skills = text("skills", &mut problems);
     let number = |table: &toml::Table, key: &str, prefix: &str, problems: &mut Vec<String>| -> Option<i64> {
         match table.get(key) {
             None => None,
@@ -156,6 +186,41 @@ pub fn load(path: Option<&Path>, sets: &[String]) -> anyhow::Result<RunSpec> {
         }
         spec.ppo = Some(overrides);
     }
+    if let Some(dsr) = table.get("dsr").and_then(toml::Value::as_table) {
+        let float = |key: &str, problems: &mut Vec<String>| match dsr.get(key) {
+            None => None,
+            Some(toml::Value::Float(f)) => Some(*f),
+            Some(toml::Value::Integer(n)) => Some(*n as f64),
+            Some(other) => {
+                problems.push(format!("dsr.{key} = {other}: expected a number"));
+                None
+            }
+        };
+        let skill_objective = match dsr.get("skill_objective") {
+            None => None,
+            Some(toml::Value::String(s)) => Some(s.clone()),
+            Some(other) => {
+                problems.push(format!("dsr.skill_objective = {other}: expected a string"));
+                None
+            }
+        };
+        let mut overrides = DsrOverrides {
+            skill_objective,
+            alpha_max: float("alpha_max", &mut problems),
+            rnd_k: float("rnd_k", &mut problems),
+            rnd_c: float("rnd_c", &mut problems),
+            rnd_learning_rate: float("rnd_learning_rate", &mut problems),
+            reskill_k: float("reskill_k", &mut problems),
+            reskill_c: float("reskill_c", &mut problems),
+            spirl_target_kl: float("spirl_target_kl", &mut problems),
+            spirl_kl_coef: float("spirl_kl_coef", &mut problems),
+            low_init_log_std: float("low_init_log_std", &mut problems),
+            ..Default::default()
+        };
+        overrides.rnd_rounds = number(dsr, "rnd_rounds", "dsr.", &mut problems).map(|n| n as u32);
+        overrides.high_minibatches = number(dsr, "high_minibatches", "dsr.", &mut problems).map(|n| n as u32);
+        spec.dsr = Some(overrides);
+    }
     if !problems.is_empty() {
         bail!("invalid run spec:\n  {}", problems.join("\n  "));
     }
@@ -187,7 +252,13 @@ mod tests {
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("run.toml");
         std::fs::write(&path, "task = \"slippery_push\"\nactors = \"auto\"\nepochs = 3\n[ppo]\nclip = 0.3\n").unwrap();
-        let spec = load(Some(&path), &["ppo.clip=0.1".into(), "epochs=5".into(), "variant=downstream".into()]).unwrap();
+        let spec = load(
+            Some(&path),
+            &["ppo.clip=0.1".into(), "epochs=5".into(), "variant=downstream".into(), "dsr.rnd_c=0.5".into(), "skills=s.bin".into()],
+        )
+        .unwrap();
+        assert_eq!(spec.dsr.unwrap().rnd_c, Some(0.5));
+        assert_eq!(spec.skills, "s.bin");
         assert_eq!(spec.task, "slippery_push");
         assert_eq!(spec.variant, "downstream");
         assert_eq!((spec.actors, spec.epochs), (0, 5));
@@ -197,10 +268,10 @@ mod tests {
 
     #[test]
     fn every_unknown_or_mistyped_field_is_reported_together() {
-        let error = load(None, &["sede=2".into(), "ppo.clpi=0.1".into(), "epochs=-1".into(), "task=3".into(), "oops".into()])
+        let error = load(None, &["sede=2".into(), "ppo.clpi=0.1".into(), "epochs=-1".into(), "task=3".into(), "oops".into(), "dsr.k=1".into()])
             .unwrap_err()
             .to_string();
-        for needle in ["`sede`", "`ppo.clpi`", "epochs = -1", "task = 3", "\"oops\""] {
+        for needle in ["`sede`", "`ppo.clpi`", "epochs = -1", "task = 3", "\"oops\"", "`dsr.k`"] {
             assert!(error.contains(needle), "{needle} missing from: {error}");
         }
     }

@@ -11,6 +11,7 @@ use std::time::{Duration, Instant};
 
 use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
+use praxis_learner::hier::{Aux, HierActor};
 use praxis_learner::math::gaussian_log_prob;
 use praxis_learner::nets::InferencePolicy;
 use praxis_learner::norm::ObsNormaliser;
@@ -79,6 +80,15 @@ struct Slot {
     episode_id: u64,
     segment_index: u32,
     segment: Segment,
+    /// The skill of the open segment and log π_h(z | s_0) (skill-based algos).
+    z: Vec<f32>,
+    log_prob_high: f32,
+}
+
+/// The frozen policy of the current version.
+enum Brain {
+    Flat(InferencePolicy),
+    Hier(Box<HierActor>),
 }
 
 impl Slot {
@@ -97,6 +107,7 @@ impl Slot {
         self.segment.actions.clear();
         self.segment.log_probs.clear();
         self.segment.rewards.clear();
+        self.segment.aux.clear();
         self.segment.flags = 0;
         self.segment_index += 1;
     }
@@ -120,7 +131,16 @@ fn learner_alive(config: &iceoryx2::config::Config) -> bool {
 /// Runs actor `actor_id` of the run in `run_dir` until the run ends.
 pub fn run(config: &RunConfig, actor_id: u32) -> Result<ActorExit, ActorError> {
     let task = config.task_info().ok_or_else(|| ActorError::Config(format!("unknown task {:?}", config.task)))?;
-    let layout = SegmentLayout { obs_dim: task.obs_dim, act_dim: task.act_dim };
+    let hierarchical = praxis_proto::config::is_hierarchical(&config.algo);
+    // The skill-based layout's latent size comes with the weights; the segment layout is
+    // fixed per run, so read it from the skills file here.
+    let aux = if hierarchical {
+        let file = praxis_proto::skills::SkillsFile::read(&config.skills).map_err(ActorError::Config)?;
+        Some(Aux { latent: file.meta.latent_dim, act: task.act_dim })
+    } else {
+        None
+    };
+    let layout = SegmentLayout { obs_dim: task.obs_dim, act_dim: task.act_dim, aux_dim: aux.map_or(0, |a| a.dim()) };
     let tag = run_tag(&config.run_id);
     let ice_config = services::iceoryx2_config(&config.run_id).map_err(ActorError::Config)?;
     let node = services::create_node(&config.run_id, Some(&services::actor_node(actor_id))).map_err(ActorError::Ipc)?;
@@ -170,13 +190,14 @@ pub fn run(config: &RunConfig, actor_id: u32) -> Result<ActorExit, ActorError> {
                 actions: Vec::new(),
                 log_probs: Vec::new(),
                 rewards: Vec::new(),
+                aux: Vec::new(),
                 next_obs: Vec::new(),
             };
-            Ok(Slot { env, obs, episode_id: 0, segment_index: 0, segment })
+            Ok(Slot { env, obs, episode_id: 0, segment_index: 0, segment, z: Vec::new(), log_prob_high: 0.0 })
         })
         .collect::<Result<_, ActorError>>()?;
     let mut noise = Rng::stream(config.seed, ACTION_STREAM, u64::from(actor_id));
-    let mut policy = InferencePolicy::new(task.obs_dim, task.act_dim, config.ppo.hidden as usize);
+    let mut brain = Brain::Flat(InferencePolicy::new(task.obs_dim, task.act_dim, config.ppo.hidden as usize));
     let mut payload = Vec::new();
     let mut current_version = 0u64;
     let segment_steps = config.segment_steps as usize;
@@ -212,7 +233,15 @@ pub fn run(config: &RunConfig, actor_id: u32) -> Result<ActorExit, ActorError> {
                     return Ok(ActorExit::Finished);
                 }
                 let blob = Blob::parse(&blob).map_err(|e| fail(e.to_string()))?;
-                policy.load(blob.section("policy").map_err(|e| fail(e.to_string()))?).map_err(|e| fail(e.to_string()))?;
+                if hierarchical {
+                    let actor = HierActor::from_blob(&blob, task.obs_dim, task.act_dim).map_err(fail)?;
+                    if Some(Aux { latent: actor.spec.latent, act: task.act_dim }) != aux {
+                        return Err(fail(format!("latent size {} differs from the skills file's", actor.spec.latent)));
+                    }
+                    brain = Brain::Hier(Box::new(actor));
+                } else if let Brain::Flat(policy) = &mut brain {
+                    policy.load(blob.section("policy").map_err(|e| fail(e.to_string()))?).map_err(|e| fail(e.to_string()))?;
+                }
                 let normaliser = ObsNormaliser::from_bytes(blob.section("obs_norm").map_err(|e| fail(e.to_string()))?, task.obs_dim)
                     .map_err(|e| fail(e.to_string()))?;
                 break (header.policy_version, header.quota_env_steps, normaliser);
@@ -239,18 +268,49 @@ pub fn run(config: &RunConfig, actor_id: u32) -> Result<ActorExit, ActorError> {
                 batch_obs[i * task.obs_dim..(i + 1) * task.obs_dim].copy_from_slice(&slot.obs);
             }
             normaliser.apply(&mut batch_obs);
-            let means = policy.mean(&batch_obs);
-            let log_std = policy.log_std();
-            for (i, slot) in slots.iter_mut().enumerate() {
-                let mean = &means[i * task.act_dim..(i + 1) * task.act_dim];
-                for d in 0..task.act_dim {
-                    action[d] = mean[d] + log_std[d].exp() * noise.normal() as f32;
+            let mut outcomes = Vec::with_capacity(envs);
+            match &brain {
+                Brain::Flat(policy) => {
+                    let means = policy.mean(&batch_obs);
+                    let log_std = policy.log_std();
+                    for (i, slot) in slots.iter_mut().enumerate() {
+                        let mean = &means[i * task.act_dim..(i + 1) * task.act_dim];
+                        for d in 0..task.act_dim {
+                            action[d] = mean[d] + log_std[d].exp() * noise.normal() as f32;
+                        }
+                        let log_prob = gaussian_log_prob(&action, mean, log_std) as f32;
+                        slot.segment.obs.extend_from_slice(&slot.obs);
+                        outcomes.push(slot.env.step(&action, &mut slot.obs)?);
+                        slot.segment.actions.extend_from_slice(&action);
+                        slot.segment.log_probs.push(log_prob);
+                    }
                 }
-                let log_prob = gaussian_log_prob(&action, mean, log_std) as f32;
-                slot.segment.obs.extend_from_slice(&slot.obs);
-                let outcome = slot.env.step(&action, &mut slot.obs)?;
-                slot.segment.actions.extend_from_slice(&action);
-                slot.segment.log_probs.push(log_prob);
+                Brain::Hier(actor) => {
+                    let aux = aux.expect("a skill-based run should have an aux layout");
+                    let (od, l) = (task.obs_dim, aux.latent);
+                    // A new skill at the first step of every segment (segment_steps = H).
+                    let starting: Vec<usize> = (0..envs).filter(|&i| slots[i].segment.rewards.is_empty()).collect();
+                    if !starting.is_empty() {
+                        let rows: Vec<f32> = starting.iter().flat_map(|&i| batch_obs[i * od..(i + 1) * od].iter().copied()).collect();
+                        let (z, log_probs) = actor.sample_skills(&rows, &mut noise);
+                        for (n, &i) in starting.iter().enumerate() {
+                            slots[i].z = z[n * l..(n + 1) * l].to_vec();
+                            slots[i].log_prob_high = log_probs[n];
+                        }
+                    }
+                    let z: Vec<f32> = slots.iter().flat_map(|s| s.z.iter().copied()).collect();
+                    let step = actor.step(&batch_obs, &z, &mut noise);
+                    let ad = task.act_dim;
+                    for (i, slot) in slots.iter_mut().enumerate() {
+                        slot.segment.obs.extend_from_slice(&slot.obs);
+                        outcomes.push(slot.env.step(&step.env_actions[i * ad..(i + 1) * ad], &mut slot.obs)?);
+                        slot.segment.actions.extend_from_slice(&step.recorded[i * ad..(i + 1) * ad]);
+                        slot.segment.log_probs.push(step.log_probs[i]);
+                        aux.write(&mut slot.segment.aux, &slot.z, &step.a_dec[i * ad..(i + 1) * ad], step.alpha[i], slot.log_prob_high, step.rnd_error[i]);
+                    }
+                }
+            }
+            for (slot, outcome) in slots.iter_mut().zip(outcomes) {
                 slot.segment.rewards.push(outcome.reward);
                 marker.env_steps += 1;
                 let ends = outcome.terminated || outcome.truncated;

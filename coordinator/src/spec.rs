@@ -2,38 +2,108 @@
 
 use std::path::{Path, PathBuf};
 
-use praxis_proto::config::{PpoConfig, RunConfig, defaults};
-use praxis_proto::grpc::{PpoOverrides, RunSpec};
+use praxis_proto::config::{ConfigErrors, DsrConfig, FieldError, PpoConfig, RunConfig, defaults, is_hierarchical, needs_skills};
+use praxis_proto::grpc::{DsrOverrides, PpoOverrides, RunSpec};
+use praxis_proto::skills::SkillsFile;
 
 /// Cores this process may use: the default actor count ("auto").
 pub fn available_cores() -> u32 {
     std::thread::available_parallelism().map_or(1, |n| n.get() as u32)
 }
 
-/// Applies the built-in defaults to every field left at 0 / "" and validates the result.
-/// Every invalid field is named, with its value, in the error.
-pub fn resolve(spec: &RunSpec, runs_root: &Path) -> Result<RunConfig, praxis_proto::config::ConfigErrors> {
+/// Applies the built-in defaults to every field left at 0 / "" and validates the result,
+/// including the skills file of a skill-based algo (readable, intact, made for the task's
+/// observations, and a horizon equal to `segment_steps`). Every invalid field is named,
+/// with its value, in the error.
+pub fn resolve(spec: &RunSpec, runs_root: &Path) -> Result<RunConfig, ConfigErrors> {
     let or = |value: &str, default: &str| if value.is_empty() { default.to_string() } else { value.to_string() };
     let task = or(&spec.task, defaults::TASK);
     let run_id = if spec.run_id.is_empty() { generate_run_id(&task) } else { spec.run_id.clone() };
     let nonzero = |value: u32, default: u32| if value == 0 { default } else { value };
     let run_dir = if spec.run_dir.is_empty() { runs_root.join(&run_id) } else { PathBuf::from(&spec.run_dir) };
-    let config = RunConfig {
+    let algo = or(&spec.algo, defaults::ALGO);
+    let mut skill_errors = Vec::new();
+    let skills_meta = if spec.skills.is_empty() || !needs_skills(&algo) {
+        None
+    } else {
+        match SkillsFile::read(Path::new(&spec.skills)) {
+            Ok(file) => Some(file.meta),
+            Err(e) => {
+                skill_errors.push(FieldError { field: "skills".into(), value: format!("{:?}", spec.skills), reason: e });
+                None
+            }
+        }
+    };
+    let default_segment = match &skills_meta {
+        Some(meta) if is_hierarchical(&algo) => meta.horizon as u32,
+        _ => defaults::SEGMENT_STEPS,
+    };
+    let skills = if needs_skills(&algo) { PathBuf::from(&spec.skills) } else { PathBuf::new() };
+    let mut config = RunConfig {
         task,
         variant: or(&spec.variant, defaults::VARIANT),
-        algo: or(&spec.algo, defaults::ALGO),
+        algo,
         actors: nonzero(spec.actors, available_cores()),
         envs_per_actor: nonzero(spec.envs_per_actor, defaults::ENVS_PER_ACTOR),
         epochs: nonzero(spec.epochs, defaults::EPOCHS),
         steps_per_epoch: if spec.steps_per_epoch == 0 { defaults::STEPS_PER_EPOCH } else { spec.steps_per_epoch },
         seed: spec.seed,
-        segment_steps: nonzero(spec.segment_steps, defaults::SEGMENT_STEPS),
+        segment_steps: nonzero(spec.segment_steps, default_segment),
         run_dir,
         ppo: apply_overrides(spec.ppo.as_ref()),
+        skills,
+        dsr: DsrConfig::default(),
         run_id,
     };
-    config.validate()?;
-    Ok(config)
+    config.dsr = apply_dsr_overrides(DsrConfig::for_task(&config.task), spec.dsr.as_ref());
+    if let (Some(meta), Some(task)) = (&skills_meta, config.task_info()) {
+        if meta.obs_dim != task.obs_dim {
+            skill_errors.push(FieldError {
+                field: "skills".into(),
+                value: format!("{:?}", spec.skills),
+                reason: format!("made for {}-dimensional observations ({} dataset), task {} has {}", meta.obs_dim, meta.dataset, task.name, task.obs_dim),
+            });
+        }
+        if is_hierarchical(&config.algo) && config.segment_steps as usize != meta.horizon {
+            skill_errors.push(FieldError {
+                field: "segment_steps".into(),
+                value: config.segment_steps.to_string(),
+                reason: format!("must equal the skill horizon H = {} of the skills file", meta.horizon),
+            });
+        }
+    }
+    let mut errors = config.validate().err().map(|e| e.0).unwrap_or_default();
+    errors.extend(skill_errors);
+    if errors.is_empty() { Ok(config) } else { Err(ConfigErrors(errors)) }
+}
+
+fn apply_dsr_overrides(mut dsr: DsrConfig, overrides: Option<&DsrOverrides>) -> DsrConfig {
+    let Some(o) = overrides else { return dsr };
+    if let Some(v) = &o.skill_objective {
+        dsr.skill_objective.clone_from(v);
+    }
+    for (target, value) in [
+        (&mut dsr.alpha_max, o.alpha_max),
+        (&mut dsr.rnd_k, o.rnd_k),
+        (&mut dsr.rnd_c, o.rnd_c),
+        (&mut dsr.rnd_learning_rate, o.rnd_learning_rate),
+        (&mut dsr.reskill_k, o.reskill_k),
+        (&mut dsr.reskill_c, o.reskill_c),
+        (&mut dsr.spirl_target_kl, o.spirl_target_kl),
+        (&mut dsr.spirl_kl_coef, o.spirl_kl_coef),
+        (&mut dsr.low_init_log_std, o.low_init_log_std),
+    ] {
+        if let Some(v) = value {
+            *target = v;
+        }
+    }
+    if let Some(v) = o.rnd_rounds {
+        dsr.rnd_rounds = v;
+    }
+    if let Some(v) = o.high_minibatches {
+        dsr.high_minibatches = v;
+    }
+    dsr
 }
 
 fn apply_overrides(overrides: Option<&PpoOverrides>) -> PpoConfig {
@@ -87,6 +157,21 @@ pub fn to_spec(config: &RunConfig) -> RunSpec {
             minibatches: Some(p.minibatches),
             max_grad_norm: Some(p.max_grad_norm),
             target_kl: Some(p.target_kl),
+        }),
+        skills: config.skills.display().to_string(),
+        dsr: Some(DsrOverrides {
+            skill_objective: Some(config.dsr.skill_objective.clone()),
+            alpha_max: Some(config.dsr.alpha_max),
+            rnd_k: Some(config.dsr.rnd_k),
+            rnd_c: Some(config.dsr.rnd_c),
+            rnd_rounds: Some(config.dsr.rnd_rounds),
+            rnd_learning_rate: Some(config.dsr.rnd_learning_rate),
+            reskill_k: Some(config.dsr.reskill_k),
+            reskill_c: Some(config.dsr.reskill_c),
+            spirl_target_kl: Some(config.dsr.spirl_target_kl),
+            spirl_kl_coef: Some(config.dsr.spirl_kl_coef),
+            high_minibatches: Some(config.dsr.high_minibatches),
+            low_init_log_std: Some(config.dsr.low_init_log_std),
         }),
     }
 }

@@ -32,14 +32,24 @@ pub fn dir(run_dir: &Path, epoch: u32) -> PathBuf {
 
 /// Writes the checkpoint of `state.epoch` and points `checkpoints/latest` at it.
 pub fn write(run_dir: &Path, model: &ActorCritic, optimizer: &ModuleOptimizer, state: &State) -> std::io::Result<PathBuf> {
+    let records = vec![
+        ("model".to_string(), nets::to_bytes(model).map_err(other)?),
+        ("optimizer".to_string(), optimizer.into_bytes().map_err(|e| other(format!("{e:?}")))?.to_vec()),
+    ];
+    write_records(run_dir, &records, state)
+}
+
+/// Writes named records (`<name>.bpk`) and the state as the checkpoint of `state.epoch`.
+pub fn write_records(run_dir: &Path, records: &[(String, Vec<u8>)], state: &State) -> std::io::Result<PathBuf> {
     let final_dir = dir(run_dir, state.epoch);
     let tmp_dir = final_dir.with_extension("tmp");
     if tmp_dir.exists() {
         std::fs::remove_dir_all(&tmp_dir)?;
     }
     std::fs::create_dir_all(&tmp_dir)?;
-    std::fs::write(tmp_dir.join("model.bpk"), nets::to_bytes(model).map_err(other)?)?;
-    std::fs::write(tmp_dir.join("optimizer.bpk"), optimizer.into_bytes().map_err(|e| other(format!("{e:?}")))?.to_vec())?;
+    for (name, bytes) in records {
+        std::fs::write(tmp_dir.join(format!("{name}.bpk")), bytes)?;
+    }
     std::fs::write(tmp_dir.join("state.json"), serde_json::to_vec_pretty(state).map_err(other)?)?;
     if final_dir.exists() {
         std::fs::remove_dir_all(&final_dir)?;

@@ -5,6 +5,7 @@
 //! device); the math in [`math`] is pure and tested against plain references.
 
 pub mod checkpoint;
+pub mod hier;
 pub mod math;
 pub mod metrics;
 pub mod nets;
@@ -13,5 +14,6 @@ pub mod ppo;
 pub mod rng;
 pub mod run;
 pub mod signals;
+pub mod skills;
 pub mod tensorboard;
 pub mod trajectory;

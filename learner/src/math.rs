@@ -135,6 +135,89 @@ pub fn normalise(values: &mut [f32]) {
     }
 }
 
+/// DSR's weight of the action increment (DSR eq. 35): `S(e) = α_max / (1 + exp(−k (e − c)))`.
+/// With `k < 0` a small RND error (a state–skill pair refined often) gives α → α_max and a
+/// large one (novel) gives α → 0. Computed without overflow for any finite input.
+pub fn rnd_weight(error: f64, alpha_max: f64, k: f64, c: f64) -> f64 {
+    let x = -k * (error - c);
+    // 1 / (1 + e^x), stable on both sides.
+    if x > 0.0 {
+        let e = (-x).exp();
+        alpha_max * e / (1.0 + e)
+    } else {
+        alpha_max / (1.0 + x.exp())
+    }
+}
+
+/// ReSkill's scheduled residual weight of the global env step: `w = 1 / (1 + exp(−k_s (step − C)))`.
+pub fn reskill_weight(step: f64, k_s: f64, c: f64) -> f64 {
+    rnd_weight(step, 1.0, k_s, c)
+}
+
+/// The reward sums R̃_k = Σ_{i<H} r_{kH+i} of consecutive skill segments of one piece.
+pub fn segment_returns(segment_rewards: &[&[f32]]) -> Vec<f32> {
+    segment_rewards.iter().map(|r| r.iter().sum()).collect()
+}
+
+/// DSR Fig. 3: the rewards of each H-step segment of a piece with its last reward raised by
+/// `γ̃ · G̃` where G̃ is the discounted sum of the TA-MDP rewards of the segments after it in
+/// the piece, `G̃_j = Σ_{m>j} γ̃^{m−j−1} R̃_m + γ̃^{J−j−1} · bootstrap` (J segments; `bootstrap`
+/// = V_h(s_end) when the piece ends in a truncation or an epoch cut, 0 after a termination).
+///
+/// # Shapes
+/// `segment_rewards[j]`: `[H_j]` → the same shapes, shaped.
+pub fn segment_shaped_rewards(segment_rewards: &[&[f32]], bootstrap: f32, gamma_ta: f32) -> Vec<Vec<f32>> {
+    let sums = segment_returns(segment_rewards);
+    let mut after = bootstrap;
+    let mut shaped: Vec<Vec<f32>> = vec![Vec::new(); segment_rewards.len()];
+    for j in (0..segment_rewards.len()).rev() {
+        let mut rewards = segment_rewards[j].to_vec();
+        if let Some(last) = rewards.last_mut() {
+            *last += gamma_ta * after;
+        }
+        shaped[j] = rewards;
+        after = sums[j] + gamma_ta * after;
+    }
+    shaped
+}
+
+/// The plain definition of [`segment_shaped_rewards`], as a double sum: the reference.
+pub fn segment_shaped_rewards_reference(segment_rewards: &[Vec<f32>], bootstrap: f32, gamma_ta: f64) -> Vec<Vec<f64>> {
+    let count = segment_rewards.len();
+    let sums: Vec<f64> = segment_rewards.iter().map(|r| r.iter().map(|&x| f64::from(x)).sum()).collect();
+    (0..count)
+        .map(|j| {
+            let future: f64 = (j + 1..count).map(|m| gamma_ta.powi((m - j - 1) as i32) * sums[m]).sum::<f64>()
+                + gamma_ta.powi((count - j - 1) as i32) * f64::from(bootstrap);
+            let mut rewards: Vec<f64> = segment_rewards[j].iter().map(|&x| f64::from(x)).collect();
+            if let Some(last) = rewards.last_mut() {
+                *last += gamma_ta * future;
+            }
+            rewards
+        })
+        .collect()
+}
+
+/// A TA-MDP transition (s_{kH}, z_k, R̃_k, s_{(k+1)H}) in index form: the step index of
+/// its first state in the piece, its reward sum, and whether it is the piece's last.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TaTransition {
+    pub first_step: usize,
+    pub steps: usize,
+    pub reward: f32,
+}
+
+/// Cuts a piece of per-step rewards into TA-MDP transitions at the given segment lengths.
+pub fn ta_transitions(rewards: &[f32], segment_lengths: &[usize]) -> Vec<TaTransition> {
+    let mut out = Vec::with_capacity(segment_lengths.len());
+    let mut first = 0;
+    for &steps in segment_lengths {
+        out.push(TaTransition { first_step: first, steps, reward: rewards[first..first + steps].iter().sum() });
+        first += steps;
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -211,5 +294,62 @@ mod tests {
         let mean: f32 = v.iter().sum::<f32>() / 4.0;
         let var: f32 = v.iter().map(|x| (x - mean).powi(2)).sum::<f32>() / 4.0;
         assert!(mean.abs() < 1e-6 && (var - 1.0).abs() < 1e-5);
+    }
+
+    #[test]
+    fn rnd_weight_by_hand_and_against_the_plain_formula() {
+        // At e = c the weight is α_max / 2.
+        assert!(close(rnd_weight(0.025, 1.0, -300.0, 0.025), 0.5, 1e-12));
+        assert!(close(rnd_weight(0.01, 0.6, -10.0, 0.01), 0.3, 1e-12));
+        // k < 0: small errors → α_max, large → 0.
+        assert!(rnd_weight(0.0, 1.0, -300.0, 0.025) > 0.999);
+        assert!(rnd_weight(0.1, 1.0, -300.0, 0.025) < 1e-9);
+        for &(e, a, k, c) in &[(0.03f64, 1.0f64, -300.0f64, 0.025f64), (0.5, 0.6, -10.0, 0.01), (1e6, 1.0, -20.0, 0.04), (-1e6, 1.0, -20.0, 0.04)] {
+            let plain = a / (1.0 + (-k * (e - c)).exp());
+            let stable = rnd_weight(e, a, k, c);
+            assert!(stable.is_finite() && close(stable, plain, 1e-12), "{e}: {stable} vs {plain}");
+        }
+        // ReSkill: 1/2 at C, → 1 long after it.
+        assert!(close(reskill_weight(18_000.0, 0.001, 18_000.0), 0.5, 1e-12));
+        assert!(close(reskill_weight(0.0, 0.001, 18_000.0), 1.0 / (1.0 + 18f64.exp()), 1e-9));
+        assert!(reskill_weight(1e6, 0.001, 18_000.0) > 0.999);
+    }
+
+    #[test]
+    fn segment_shaping_by_hand_and_against_the_reference() {
+        // Three segments of H = 2, a reward in the second and the third; γ̃ = 0.5; terminated.
+        let a = [0.0f32, 0.0];
+        let b = [0.0f32, 1.0];
+        let c = [1.0f32, 0.0];
+        let shaped = segment_shaped_rewards(&[&a, &b, &c], 0.0, 0.5);
+        // After segment 0 come R̃ = 1 then 1: G̃_0 = 1 + 0.5·1 = 1.5, last reward += 0.75.
+        assert_eq!(shaped, vec![vec![0.0, 0.75], vec![0.0, 1.5], vec![1.0, 0.0]]);
+        // A truncation bootstraps: the last segment gains γ̃ · V.
+        let shaped = segment_shaped_rewards(&[&a, &c], 2.0, 0.5);
+        assert_eq!(shaped, vec![vec![0.0, 0.5 * (1.0 + 0.5 * 2.0)], vec![1.0, 1.0]]);
+        let segments: Vec<Vec<f32>> = (0..6).map(|j| (0..(j % 3 + 1)).map(|i| ((i + j) % 2) as f32).collect()).collect();
+        let refs: Vec<&[f32]> = segments.iter().map(Vec::as_slice).collect();
+        let fast = segment_shaped_rewards(&refs, 0.7, 0.9);
+        let reference = segment_shaped_rewards_reference(&segments, 0.7, 0.9);
+        for (f, r) in fast.iter().zip(&reference) {
+            for (x, y) in f.iter().zip(r) {
+                assert!(close(f64::from(*x), *y, 1e-5), "{x} vs {y}");
+            }
+        }
+    }
+
+    #[test]
+    fn ta_transitions_sum_each_segment() {
+        let rewards = [0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 1.0];
+        let transitions = ta_transitions(&rewards, &[3, 3, 1]);
+        assert_eq!(
+            transitions,
+            vec![
+                TaTransition { first_step: 0, steps: 3, reward: 1.0 },
+                TaTransition { first_step: 3, steps: 3, reward: 1.0 },
+                TaTransition { first_step: 6, steps: 1, reward: 1.0 },
+            ]
+        );
+        assert_eq!(segment_returns(&[&rewards[..3], &rewards[3..]]), vec![1.0, 2.0]);
     }
 }

@@ -60,7 +60,15 @@ pub struct GaussianPolicy {
 impl GaussianPolicy {
     /// Output gain 0.01 so the initial mean is ≈ 0; log σ starts at 0.
     pub fn new(obs_dim: usize, act_dim: usize, hidden: usize, device: &Device) -> Self {
-        Self { mean: Mlp::new(obs_dim, hidden, act_dim, 0.01, device), log_std: Initializer::Zeros.init([act_dim], device) }
+        Self::with_log_std(obs_dim, act_dim, hidden, 0.0, device)
+    }
+
+    /// As [`GaussianPolicy::new`] with log σ starting at `log_std`.
+    pub fn with_log_std(obs_dim: usize, act_dim: usize, hidden: usize, log_std: f64, device: &Device) -> Self {
+        Self {
+            mean: Mlp::new(obs_dim, hidden, act_dim, 0.01, device),
+            log_std: Param::from_tensor(Tensor::<1>::ones([act_dim], device) * log_std),
+        }
     }
 
     /// Log-density of `actions` and the entropy per sample.
@@ -68,13 +76,79 @@ impl GaussianPolicy {
     /// # Shapes
     /// `obs`: `[batch, obs_dim]`, `actions`: `[batch, act_dim]` → (`[batch]`, `[batch]`)
     pub fn log_prob_and_entropy(&self, obs: Tensor<2>, actions: Tensor<2>) -> (Tensor<1>, Tensor<1>) {
-        let mean = self.mean.forward(obs);
-        let [batch, act_dim] = mean.dims();
-        let log_std: Tensor<2> = self.log_std.val().unsqueeze::<2>().expand([batch, act_dim]);
-        let z = (actions - mean) / log_std.clone().exp();
-        let log_prob = (z.square() * -0.5 - log_std.clone() - HALF_LN_2PI).sum_dim(1).squeeze_dim::<1>(1);
-        let entropy = (log_std + (0.5 + HALF_LN_2PI)).sum_dim(1).squeeze_dim::<1>(1);
-        (log_prob, entropy)
+        gaussian_log_prob_entropy(self.mean.forward(obs), self.log_std.val(), actions)
+    }
+}
+
+/// Log-density of `actions` under N(mean, diag(exp(log_std))²) and the entropy, per row.
+///
+/// # Shapes
+/// `mean`, `actions`: `[batch, dim]`, `log_std`: `[dim]` → (`[batch]`, `[batch]`)
+pub fn gaussian_log_prob_entropy(mean: Tensor<2>, log_std: Tensor<1>, actions: Tensor<2>) -> (Tensor<1>, Tensor<1>) {
+    let [batch, act_dim] = mean.dims();
+    let log_std: Tensor<2> = log_std.unsqueeze::<2>().expand([batch, act_dim]);
+    let z = (actions - mean) / log_std.clone().exp();
+    let log_prob = (z.square() * -0.5 - log_std.clone() - HALF_LN_2PI).sum_dim(1).squeeze_dim::<1>(1);
+    let entropy = (log_std + (0.5 + HALF_LN_2PI)).sum_dim(1).squeeze_dim::<1>(1);
+    (log_prob, entropy)
+}
+
+/// KL(N(μ₁, σ₁²) ‖ N(μ₂, σ₂²)) per row of two diagonal Gaussians with state-independent
+/// log σ (the tensor form of [`crate::math::gaussian_kl`]).
+///
+/// # Shapes
+/// `mean1`, `mean2`: `[batch, dim]`, `log_std1`, `log_std2`: `[dim]` → `[batch]`
+pub fn gaussian_kl_tensor(mean1: Tensor<2>, log_std1: Tensor<1>, mean2: Tensor<2>, log_std2: Tensor<1>) -> Tensor<1> {
+    let [batch, dim] = mean1.dims();
+    let s1: Tensor<2> = log_std1.unsqueeze::<2>().expand([batch, dim]);
+    let s2: Tensor<2> = log_std2.unsqueeze::<2>().expand([batch, dim]);
+    let var2 = (s2.clone() * 2.0).exp();
+    ((s2 - s1.clone()) + ((s1 * 2.0).exp() + (mean1 - mean2).square()) / (var2 * 2.0) - 0.5).sum_dim(1).squeeze_dim::<1>(1)
+}
+
+/// What the PPO update needs of an actor–critic: a Gaussian policy (mean and
+/// state-independent log σ) and a value, on the same input.
+pub trait PolicyValue: Module {
+    /// # Shapes
+    /// `x`: `[batch, in]` → `[batch, act]`
+    fn policy_mean(&self, x: Tensor<2>) -> Tensor<2>;
+    /// `[act]`
+    fn policy_log_std(&self) -> Tensor<1>;
+    /// # Shapes
+    /// `x`: `[batch, in]` → `[batch]`
+    fn state_value(&self, x: Tensor<2>) -> Tensor<1>;
+}
+
+impl PolicyValue for ActorCritic {
+    fn policy_mean(&self, x: Tensor<2>) -> Tensor<2> {
+        self.policy.mean.forward(x)
+    }
+    fn policy_log_std(&self) -> Tensor<1> {
+        self.policy.log_std.val()
+    }
+    fn state_value(&self, x: Tensor<2>) -> Tensor<1> {
+        self.value(x)
+    }
+}
+
+/// Direct refinement: PPO fine-tunes the skill decoder itself, as the mean of a Gaussian
+/// low-level policy N(tanh(decoder(s, z)), σ²), with a value V(s, z).
+#[derive(Module, Debug)]
+pub struct DecoderActorCritic {
+    pub decoder: Mlp,
+    pub log_std: Param<Tensor<1>>,
+    pub value: Mlp,
+}
+
+impl PolicyValue for DecoderActorCritic {
+    fn policy_mean(&self, x: Tensor<2>) -> Tensor<2> {
+        self.decoder.forward(x).tanh()
+    }
+    fn policy_log_std(&self) -> Tensor<1> {
+        self.log_std.val()
+    }
+    fn state_value(&self, x: Tensor<2>) -> Tensor<1> {
+        self.value.forward(x).squeeze_dim::<1>(1)
     }
 }
 
@@ -181,6 +255,22 @@ mod tests {
             assert!((f64::from(log_prob[row]) - reference).abs() < 1e-5, "{} vs {reference}", log_prob[row]);
         }
         assert!((f64::from(to_vec(entropy)[0]) - gaussian_entropy(&[0.3, -0.5])).abs() < 1e-5);
+    }
+
+    #[test]
+    fn tensor_kl_matches_the_reference() {
+        let device = Device::flex();
+        let (m1, s1, m2, s2) = (vec![0.5f32, -1.0, 0.0, 2.0], [0.2f32, -0.3], vec![0.0f32, 0.0, 1.0, 1.5], [0.0f32, 0.4]);
+        let kl = to_vec(gaussian_kl_tensor(
+            tensor2(m1.clone(), 2, 2, &device),
+            Tensor::from_floats(s1, &device),
+            tensor2(m2.clone(), 2, 2, &device),
+            Tensor::from_floats(s2, &device),
+        ));
+        for row in 0..2 {
+            let reference = crate::math::gaussian_kl(&m1[row * 2..row * 2 + 2], &s1, &m2[row * 2..row * 2 + 2], &s2);
+            assert!((f64::from(kl[row]) - reference).abs() < 1e-5, "{} vs {reference}", kl[row]);
+        }
     }
 
     #[test]

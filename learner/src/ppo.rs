@@ -9,7 +9,7 @@ use burn::tensor::{Device, Tensor};
 use praxis_proto::config::PpoConfig;
 
 use crate::math;
-use crate::nets::{ActorCritic, tensor2, to_vec};
+use crate::nets::{GaussianPolicy, PolicyValue, gaussian_kl_tensor, gaussian_log_prob_entropy, tensor2, to_vec};
 use crate::rng::Rng;
 
 /// One epoch's on-policy batch, flat over every env step.
@@ -91,6 +91,8 @@ pub struct UpdateStats {
     pub grad_norm: f64,
     pub explained_variance: f64,
     pub passes: u32,
+    /// Mean KL(π ‖ prior) when the update is regularised towards a prior (SPiRL).
+    pub prior_kl: f64,
 }
 
 impl UpdateStats {
@@ -105,20 +107,57 @@ impl UpdateStats {
         out.insert("losses/explained_variance".into(), self.explained_variance);
         out.insert("losses/update_passes".into(), f64::from(self.passes));
     }
+
+    /// The same scalars under `<prefix>/…` (e.g. `high`, `low`) for a multi-level update.
+    pub fn scalars_as(&self, prefix: &str, out: &mut BTreeMap<String, f64>) {
+        let mut own = BTreeMap::new();
+        self.scalars(&mut own);
+        for (key, value) in own {
+            out.insert(format!("{prefix}/{}", key.trim_start_matches("losses/")), value);
+        }
+        if self.prior_kl != 0.0 {
+            out.insert(format!("{prefix}/prior_kl"), self.prior_kl);
+        }
+    }
+}
+
+/// A KL penalty towards a fixed prior policy (SPiRL's regularisation): the loss gains
+/// `coef · mean KL(π(·|s) ‖ prior(·|s))`.
+pub struct PriorPenalty<'a> {
+    pub prior: &'a GaussianPolicy,
+    pub coef: f64,
 }
 
 /// Runs `update_epochs` passes of shuffled minibatches of clipped PPO over `batch`.
 /// Advantages are normalised per minibatch (CleanRL's `norm_adv`).
-pub fn update(
-    mut model: ActorCritic,
+pub fn update<M: PolicyValue>(
+    model: M,
     optimizer: &mut ModuleOptimizer,
     batch: &Batch,
     config: &PpoConfig,
     rng: &mut Rng,
     device: &Device,
-) -> (ActorCritic, UpdateStats) {
+) -> (M, UpdateStats) {
+    update_with(model, optimizer, batch, config, config.minibatches, None, rng, device)
+}
+
+/// [`update`] with an explicit minibatch count and an optional prior penalty.
+#[allow(clippy::too_many_arguments)]
+pub fn update_with<M: PolicyValue>(
+    mut model: M,
+    optimizer: &mut ModuleOptimizer,
+    batch: &Batch,
+    config: &PpoConfig,
+    minibatches: u32,
+    prior: Option<PriorPenalty<'_>>,
+    rng: &mut Rng,
+    device: &Device,
+) -> (M, UpdateStats) {
     let n = batch.len();
-    let minibatch = n.div_ceil(config.minibatches as usize).max(1);
+    if n == 0 {
+        return (model, UpdateStats::default());
+    }
+    let minibatch = n.div_ceil(minibatches.max(1) as usize).max(1);
     let mut order: Vec<usize> = (0..n).collect();
     let mut stats = UpdateStats { explained_variance: math::explained_variance(&batch.values, &batch.returns), ..Default::default() };
     let mut count = 0.0;
@@ -141,14 +180,21 @@ pub fn update(
             let advantages_t = Tensor::<1>::from_floats(advantages.as_slice(), device);
             let returns_t = Tensor::<1>::from_floats(gather(&batch.returns, 1).as_slice(), device);
 
-            let (log_probs, entropy) = model.policy.log_prob_and_entropy(obs.clone(), actions);
+            let mean = model.policy_mean(obs.clone());
+            let (log_probs, entropy) = gaussian_log_prob_entropy(mean.clone(), model.policy_log_std(), actions);
             let ratio = (log_probs.clone() - old_log_probs_t).exp();
             let surrogate = ratio.clone() * advantages_t.clone();
             let clipped = ratio.clamp(1.0 - config.clip, 1.0 + config.clip) * advantages_t;
             let policy_loss = surrogate.min_pair(clipped).mean().neg();
-            let value_loss = (model.value(obs) - returns_t).square().mean() * 0.5;
+            let value_loss = (model.state_value(obs.clone()) - returns_t).square().mean() * 0.5;
             let entropy_mean = entropy.mean();
-            let loss = policy_loss.clone() - entropy_mean.clone() * config.entropy_coef + value_loss.clone() * config.value_coef;
+            let mut loss = policy_loss.clone() - entropy_mean.clone() * config.entropy_coef + value_loss.clone() * config.value_coef;
+            if let Some(penalty) = &prior {
+                let prior_mean = penalty.prior.mean.forward(obs).detach();
+                let kl = gaussian_kl_tensor(mean, model.policy_log_std(), prior_mean, penalty.prior.log_std.val().detach()).mean();
+                stats.prior_kl += f64::from(kl.clone().detach().into_scalar::<f32>());
+                loss = loss + kl * penalty.coef;
+            }
 
             let new_log_probs = to_vec(log_probs.detach());
             let kl = math::approx_kl(&new_log_probs, &old_log_probs);
@@ -177,6 +223,7 @@ pub fn update(
             &mut stats.approx_kl,
             &mut stats.clip_fraction,
             &mut stats.grad_norm,
+            &mut stats.prior_kl,
         ] {
             *value /= count;
         }
@@ -187,6 +234,7 @@ pub fn update(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::nets::ActorCritic;
     use burn::optim::AdamConfig;
 
     fn grads_of(model: &ActorCritic, device: &Device) -> GradientsParams {

@@ -23,6 +23,7 @@ use thiserror::Error;
 use tracing::{info, warn};
 
 use crate::checkpoint;
+use crate::hier::HierLearner;
 use crate::math;
 use crate::metrics::MetricsCsv;
 use crate::nets::{self, ActorCritic, tensor2, to_vec};
@@ -111,8 +112,11 @@ pub struct Learner {
     task: TaskInfo,
     run_tag: u64,
     device: Device,
+    /// The flat actor–critic (`ppo`, `ppo_bc`); unused by the skill-based algos.
     model: Option<ActorCritic>,
     optimizer: ModuleOptimizer,
+    /// The skill-based algos' networks and updates.
+    hier: Option<HierLearner>,
     normaliser: ObsNormaliser,
     rng: Rng,
     live_actors: BTreeSet<u32>,
@@ -171,8 +175,28 @@ impl Learner {
 
         let device = Device::flex().autodiff();
         device.seed(config.seed);
-        let model = ActorCritic::new(task.obs_dim, task.act_dim, config.ppo.hidden as usize, &device);
-        let blob_estimate = nets::to_bytes(&model.policy)?.len() + 4096;
+        let mut model = ActorCritic::new(task.obs_dim, task.act_dim, config.ppo.hidden as usize, &device);
+        let mut normaliser = ObsNormaliser::new(task.obs_dim);
+        let hier = if praxis_proto::config::is_hierarchical(&config.algo) {
+            Some(HierLearner::new(&config, &device).map_err(LearnerError::Config)?)
+        } else {
+            None
+        };
+        if config.algo == "ppo_bc" {
+            // Behaviour cloning on the demonstrations, then PPO: start from the BC policy and
+            // from the dataset's observation statistics it was trained on.
+            let file = praxis_proto::skills::SkillsFile::read(&config.skills).map_err(LearnerError::Config)?;
+            let bc = crate::skills::load_bc(&file, &config.task, &device).map_err(LearnerError::Config)?;
+            if config.ppo.hidden as usize != crate::skills::BC_HIDDEN {
+                return Err(LearnerError::Config(format!("ppo.hidden = {}: ppo_bc continues a {}-wide BC policy", config.ppo.hidden, crate::skills::BC_HIDDEN)));
+            }
+            model.policy = bc;
+            normaliser = crate::skills::load(&file, &device).map_err(LearnerError::Config)?.normaliser;
+        }
+        let blob_estimate = match &hier {
+            Some(hier) => hier.sections(0)?.iter().map(|(_, b)| b.len() + 64).sum::<usize>() + 4096,
+            None => nets::to_bytes(&model.policy)?.len() + 4096,
+        };
         let publisher = weights_service
             .publisher_builder()
             .initial_max_slice_len(blob_estimate)
@@ -186,7 +210,8 @@ impl Learner {
             device,
             model: Some(model),
             optimizer: AdamConfig::new().with_epsilon(1e-5).init(),
-            normaliser: ObsNormaliser::new(task.obs_dim),
+            hier,
+            normaliser,
             rng: Rng::stream(config.seed, SHUFFLE_STREAM, 0),
             live_actors: (0..config.actors).collect(),
             tracker: Default::default(),
@@ -210,9 +235,19 @@ impl Learner {
 
     /// Publishes version `policy_version` (FINAL: the run is over).
     fn publish(&mut self, policy_version: u64, flags: u16) -> Result<(), LearnerError> {
-        let policy = nets::to_bytes(&self.model().policy)?;
-        let norm = self.normaliser.to_bytes();
-        let blob = weights::encode_blob(&[("policy", &policy), ("obs_norm", &norm)]);
+        let blob = match &self.hier {
+            Some(hier) => {
+                let mut sections = hier.sections(self.total_env_steps)?;
+                sections.push(("obs_norm".into(), hier.normaliser().to_bytes()));
+                let refs: Vec<(&str, &[u8])> = sections.iter().map(|(n, b)| (n.as_str(), b.as_slice())).collect();
+                weights::encode_blob(&refs)
+            }
+            None => {
+                let policy = nets::to_bytes(&self.model().policy)?;
+                let norm = self.normaliser.to_bytes();
+                weights::encode_blob(&[("policy", &policy), ("obs_norm", &norm)])
+            }
+        };
         let header = weights::weights_header(self.run_tag, policy_version, self.config.quota_env_steps(), flags, &blob);
         let mut sample = self.publisher.loan_slice_uninit(blob.len()).map_err(ipc("loan weights sample"))?;
         *sample.user_header_mut() = header;
@@ -238,7 +273,11 @@ impl Learner {
         let started = Instant::now();
         let expect = Expect {
             run_tag: self.run_tag,
-            layout: SegmentLayout { obs_dim: self.task.obs_dim, act_dim: self.task.act_dim },
+            layout: SegmentLayout {
+                obs_dim: self.task.obs_dim,
+                act_dim: self.task.act_dim,
+                aux_dim: self.hier.as_ref().map_or(0, |h| h.aux().dim()),
+            },
             max_steps: self.config.segment_steps as usize,
             max_actors: self.config.actors,
         };
@@ -372,11 +411,26 @@ impl Learner {
             };
             let update_started = Instant::now();
             let env_steps = collected.env_steps;
-            let (batch, episodes, raw_obs) = self.build_batch(collected.segments);
-            let model = self.model.take().expect("the model should be present before the update");
-            let (model, stats) = ppo::update(model, &mut self.optimizer, &batch, &self.config.ppo, &mut self.rng, &self.device);
-            self.model = Some(model);
-            self.normaliser.update(&raw_obs);
+            let mut scalars = BTreeMap::new();
+            let episodes = match self.hier.as_mut() {
+                Some(hier) => {
+                    let (groups, ends) = crate::trajectory::group(collected.segments);
+                    let episodes = self.tracker.add_groups(&groups, &ends);
+                    scalars = hier.update(&groups, &mut self.rng).scalars;
+                    episodes
+                }
+                None => {
+                    let (batch, episodes, raw_obs) = self.build_batch(collected.segments);
+                    let model = self.model.take().expect("the model should be present before the update");
+                    let (model, stats) = ppo::update(model, &mut self.optimizer, &batch, &self.config.ppo, &mut self.rng, &self.device);
+                    self.model = Some(model);
+                    self.normaliser.update(&raw_obs);
+                    stats.scalars(&mut scalars);
+                    let log_std = to_vec(self.model().policy.log_std.val());
+                    scalars.insert("policy/log_std_mean".into(), log_std.iter().map(|&v| f64::from(v)).sum::<f64>() / log_std.len() as f64);
+                    episodes
+                }
+            };
             let update_s = update_started.elapsed().as_secs_f64();
             self.total_env_steps += env_steps;
 
@@ -390,12 +444,13 @@ impl Learner {
                 obs_norm_var: self.normaliser.var.clone(),
                 obs_norm_count: self.normaliser.count,
             };
-            checkpoint::write(&self.config.run_dir, self.model(), &self.optimizer, &state)
-                .map_err(|source| LearnerError::Io { path: self.config.run_dir.join("checkpoints"), source })?;
+            let written = match &self.hier {
+                Some(hier) => checkpoint::write_records(&self.config.run_dir, &hier.records()?, &state),
+                None => checkpoint::write(&self.config.run_dir, self.model(), &self.optimizer, &state),
+            };
+            written.map_err(|source| LearnerError::Io { path: self.config.run_dir.join("checkpoints"), source })?;
             let checkpoint_s = checkpoint_started.elapsed().as_secs_f64();
 
-            let mut scalars = BTreeMap::new();
-            stats.scalars(&mut scalars);
             scalars.insert("charts/success_rate".into(), episodes.success_rate());
             scalars.insert("charts/episodic_return".into(), episodes.mean_return());
             scalars.insert("charts/episode_length".into(), episodes.mean_length());
@@ -408,8 +463,6 @@ impl Learner {
             scalars.insert("time/collect_s".into(), collected.seconds);
             scalars.insert("time/update_s".into(), update_s);
             scalars.insert("time/checkpoint_s".into(), checkpoint_s);
-            let log_std = to_vec(self.model().policy.log_std.val());
-            scalars.insert("policy/log_std_mean".into(), log_std.iter().map(|&v| f64::from(v)).sum::<f64>() / log_std.len() as f64);
             let epoch_report = EpochReport {
                 epoch,
                 policy_version,

@@ -42,11 +42,30 @@ pub struct EpisodeEnd {
     pub success: bool,
 }
 
-/// Orders `segments` by (actor, env, episode, segment index) and joins runs of
-/// consecutive indexes into pieces. Also returns the episodes that ended.
-pub fn rebuild(mut segments: Vec<Segment>) -> (Vec<Piece>, Vec<EpisodeEnd>) {
+/// Consecutive segments of one episode of one env (a piece kept in its segments: the
+/// skill-based algorithms need the skill boundaries).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SegmentGroup {
+    pub segments: Vec<Segment>,
+}
+
+impl SegmentGroup {
+    /// `next_obs` of the last segment when the group ends in a truncation, an epoch cut or
+    /// a gap; `None` after a termination.
+    pub fn bootstrap_obs(&self) -> Option<&[f32]> {
+        let last = self.segments.last()?;
+        if last.terminated() { None } else { Some(&last.next_obs) }
+    }
+    pub fn steps(&self) -> usize {
+        self.segments.iter().map(Segment::steps).sum()
+    }
+}
+
+/// Orders `segments` by (actor, env, episode, segment index) and groups runs of
+/// consecutive indexes. Also returns the episodes that ended.
+pub fn group(mut segments: Vec<Segment>) -> (Vec<SegmentGroup>, Vec<EpisodeEnd>) {
     segments.sort_by_key(|s| (s.actor_id, s.env_id, s.episode_id, s.segment_index));
-    let mut pieces: Vec<Piece> = Vec::new();
+    let mut groups: Vec<SegmentGroup> = Vec::new();
     let mut ends = Vec::new();
     let mut previous: Option<(u32, u32, u64, u32, bool)> = None;
     for segment in segments {
@@ -61,28 +80,44 @@ pub fn rebuild(mut segments: Vec<Segment>) -> (Vec<Piece>, Vec<EpisodeEnd>) {
                 success: segment.flags & SUCCESS != 0,
             });
         }
-        let bootstrap_obs = if segment.terminated() { None } else { Some(segment.next_obs.clone()) };
         previous = Some((key.0, key.1, key.2, segment.segment_index, !segment.ends_episode()));
-        match pieces.last_mut() {
-            Some(piece) if continues => {
+        match groups.last_mut() {
+            Some(group) if continues => group.segments.push(segment),
+            _ => groups.push(SegmentGroup { segments: vec![segment] }),
+        }
+    }
+    (groups, ends)
+}
+
+/// Orders `segments` by (actor, env, episode, segment index) and joins runs of
+/// consecutive indexes into pieces. Also returns the episodes that ended.
+pub fn rebuild(segments: Vec<Segment>) -> (Vec<Piece>, Vec<EpisodeEnd>) {
+    let (groups, ends) = group(segments);
+    let pieces = groups
+        .into_iter()
+        .map(|group| {
+            let bootstrap_obs = group.bootstrap_obs().map(<[f32]>::to_vec);
+            let mut segments = group.segments.into_iter();
+            let first = segments.next().expect("a group should hold a segment");
+            let mut piece = Piece {
+                actor_id: first.actor_id,
+                env_id: first.env_id,
+                episode_id: first.episode_id,
+                obs: first.obs,
+                actions: first.actions,
+                log_probs: first.log_probs,
+                rewards: first.rewards,
+                bootstrap_obs,
+            };
+            for segment in segments {
                 piece.obs.extend_from_slice(&segment.obs);
                 piece.actions.extend_from_slice(&segment.actions);
                 piece.log_probs.extend_from_slice(&segment.log_probs);
                 piece.rewards.extend_from_slice(&segment.rewards);
-                piece.bootstrap_obs = bootstrap_obs;
             }
-            _ => pieces.push(Piece {
-                actor_id: segment.actor_id,
-                env_id: segment.env_id,
-                episode_id: segment.episode_id,
-                obs: segment.obs,
-                actions: segment.actions,
-                log_probs: segment.log_probs,
-                rewards: segment.rewards,
-                bootstrap_obs,
-            }),
-        }
-    }
+            piece
+        })
+        .collect();
     (pieces, ends)
 }
 
@@ -121,6 +156,23 @@ impl EpisodeTracker {
             entry.0 += piece.rewards.iter().map(|&r| f64::from(r)).sum::<f64>();
             entry.1 += piece.steps() as u32;
         }
+        self.close(ends)
+    }
+
+    /// Adds the epoch's segment groups and closes the episodes that ended.
+    pub fn add_groups(&mut self, groups: &[SegmentGroup], ends: &[EpisodeEnd]) -> EpisodeStats {
+        for group in groups {
+            let first = &group.segments[0];
+            let entry = self.open.entry((first.actor_id, first.env_id, first.episode_id)).or_insert((0.0, 0));
+            for segment in &group.segments {
+                entry.0 += segment.rewards.iter().map(|&r| f64::from(r)).sum::<f64>();
+                entry.1 += segment.steps() as u32;
+            }
+        }
+        self.close(ends)
+    }
+
+    fn close(&mut self, ends: &[EpisodeEnd]) -> EpisodeStats {
         let mut stats = EpisodeStats::default();
         for end in ends {
             if let Some((ret, len)) = self.open.remove(&(end.actor_id, end.env_id, end.episode_id)) {
@@ -157,6 +209,7 @@ mod tests {
             actions: vec![0.0; steps],
             log_probs: vec![0.0; steps],
             rewards: (0..steps).map(|i| if flags & TERMINATED != 0 && i + 1 == steps { 1.0 } else { 0.0 }).collect(),
+            aux: Vec::new(),
             next_obs: vec![base + steps as f32],
         }
     }

@@ -37,8 +37,90 @@ pub fn task_info(name: &str) -> Option<TaskInfo> {
     TASKS.iter().copied().find(|t| t.name == name)
 }
 
-/// Every learning algorithm the learner runs.
-pub const ALGOS: &[&str] = &["ppo"];
+/// Every learning algorithm the learner runs (ALGORITHMS.md §2–3).
+pub const ALGOS: &[&str] = &["dsr", "no_refinement", "direct_refinement", "reskill", "spirl", "ppo", "ppo_bc"];
+
+/// Whether `algo` acts through skills (a high-level policy over z and a skill decoder):
+/// every algo but the flat `ppo` and `ppo_bc`.
+pub fn is_hierarchical(algo: &str) -> bool {
+    matches!(algo, "dsr" | "no_refinement" | "direct_refinement" | "reskill" | "spirl")
+}
+
+/// Whether `algo` needs a skills file of `praxis pretrain` (`ppo_bc` takes its
+/// behaviour-cloned policy from it).
+pub fn needs_skills(algo: &str) -> bool {
+    is_hierarchical(algo) || algo == "ppo_bc"
+}
+
+/// Skill objectives of the residual PPO (ALGORITHMS.md §2.2).
+pub const SKILL_OBJECTIVES: &[&str] = &["per_step", "segment"];
+
+/// Settings of the skill-based algorithms (DSR and its ablations and baselines).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DsrConfig {
+    /// `per_step` (DSR appendix D.1, γ = γ̃^(1/H)) or `segment` (DSR Fig. 3).
+    pub skill_objective: String,
+    /// α_max of S(e) = α_max / (1 + exp(−k (e − c))).
+    pub alpha_max: f64,
+    /// k of S(e); negative, so well-trained (low-error) pairs get α → α_max.
+    pub rnd_k: f64,
+    /// c of S(e): the RND error at which α = α_max / 2.
+    pub rnd_c: f64,
+    /// Predictor passes over the epoch's (s, z) pairs.
+    pub rnd_rounds: u32,
+    /// Adam learning rate of the RND predictor (DSR Table 2).
+    pub rnd_learning_rate: f64,
+    /// ReSkill's weight schedule w = 1 / (1 + exp(−k_s (step − C))): k_s.
+    pub reskill_k: f64,
+    /// ReSkill's C, in global env steps.
+    pub reskill_c: f64,
+    /// SPiRL: target KL(π_h ‖ prior) per decision; the penalty coefficient adapts to it.
+    pub spirl_target_kl: f64,
+    /// SPiRL: initial coefficient of the KL penalty.
+    pub spirl_kl_coef: f64,
+    /// Minibatches per pass of the high-level PPO (it sees 1/H as many samples).
+    pub high_minibatches: u32,
+    /// Initial log σ of the residual (and of the direct-refinement) Gaussian.
+    pub low_init_log_std: f64,
+}
+
+impl DsrConfig {
+    /// The defaults for `task`: (α_max, k, c) of DSR Table 1 re-derived for Praxis's RND
+    /// error scale (see `praxis probe-rnd`), ReSkill's schedule constants.
+    pub fn for_task(task: &str) -> Self {
+        let mut config = Self::default();
+        match task {
+            "pyramid_stack" => {
+                config.alpha_max = 0.6;
+                config.reskill_k = 0.000125;
+                config.reskill_c = 45_000.0;
+            }
+            "complex_hook" => config.alpha_max = 1.0,
+            _ => {}
+        }
+        config
+    }
+}
+
+impl Default for DsrConfig {
+    fn default() -> Self {
+        Self {
+            skill_objective: "per_step".into(),
+            alpha_max: 1.0,
+            rnd_k: defaults::RND_K,
+            rnd_c: defaults::RND_C,
+            rnd_rounds: 10,
+            rnd_learning_rate: 3e-4,
+            reskill_k: 0.001,
+            reskill_c: 18_000.0,
+            spirl_target_kl: 1.0,
+            spirl_kl_coef: 0.1,
+            high_minibatches: 4,
+            low_init_log_std: -1.6,
+        }
+    }
+}
 
 /// PPO hyperparameters (CleanRL's continuous-control defaults unless noted).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -112,6 +194,11 @@ pub struct RunConfig {
     /// The run's folder.
     pub run_dir: PathBuf,
     pub ppo: PpoConfig,
+    /// Skills file of `praxis pretrain`; required by every algo but `ppo`, empty otherwise.
+    #[serde(default)]
+    pub skills: PathBuf,
+    #[serde(default)]
+    pub dsr: DsrConfig,
 }
 
 /// Built-in defaults of the fields a spec may leave at 0.
@@ -123,6 +210,11 @@ pub mod defaults {
     pub const EPOCHS: u32 = 20;
     pub const STEPS_PER_EPOCH: u64 = 4096;
     pub const SEGMENT_STEPS: u32 = 16;
+    /// The skill horizon H of `praxis pretrain`.
+    pub const SKILL_HORIZON: u32 = 10;
+    /// k and c of the RND weight, measured with `praxis probe-rnd` (see `DsrConfig`).
+    pub const RND_K: f64 = -300.0;
+    pub const RND_C: f64 = 0.025;
 }
 
 /// One invalid field.
@@ -236,6 +328,27 @@ impl RunConfig {
             c.fail("ppo.minibatches", p.minibatches, format!("must not exceed steps_per_epoch ({})", self.steps_per_epoch));
         }
         c.range_u64("ppo.hidden", u64::from(p.hidden), 1, 4096);
+        if needs_skills(&self.algo) && self.task == "reach" {
+            c.fail("algo", format!("{:?}", self.algo), "reach has no demonstrations to extract skills from; use ppo");
+        }
+        if needs_skills(&self.algo) && self.skills.as_os_str().is_empty() {
+            c.fail("skills", "\"\"", format!("algo {} needs a skills file of `praxis pretrain`", self.algo));
+        }
+        let d = &self.dsr;
+        if !SKILL_OBJECTIVES.contains(&d.skill_objective.as_str()) {
+            c.fail("dsr.skill_objective", format!("{:?}", d.skill_objective), format!("must be one of {}", SKILL_OBJECTIVES.join(", ")));
+        }
+        c.range_f64("dsr.alpha_max", d.alpha_max, 0.0, 1.0, false);
+        c.range_f64("dsr.rnd_k", d.rnd_k, -1e9, 1e9, false);
+        c.range_f64("dsr.rnd_c", d.rnd_c, -1e9, 1e9, false);
+        c.range_u64("dsr.rnd_rounds", u64::from(d.rnd_rounds), 0, 1000);
+        c.range_f64("dsr.rnd_learning_rate", d.rnd_learning_rate, 0.0, 1.0, true);
+        c.range_f64("dsr.reskill_k", d.reskill_k, 0.0, 1e3, false);
+        c.range_f64("dsr.reskill_c", d.reskill_c, -1e12, 1e12, false);
+        c.range_f64("dsr.spirl_target_kl", d.spirl_target_kl, 0.0, 1e3, true);
+        c.range_f64("dsr.spirl_kl_coef", d.spirl_kl_coef, 0.0, 1e3, false);
+        c.range_u64("dsr.high_minibatches", u64::from(d.high_minibatches), 1, 4096);
+        c.range_f64("dsr.low_init_log_std", d.low_init_log_std, -10.0, 2.0, false);
         if c.0.is_empty() { Ok(()) } else { Err(ConfigErrors(c.0)) }
     }
 
@@ -270,6 +383,8 @@ mod tests {
             segment_steps: 16,
             run_dir: "runs/reach-test".into(),
             ppo: PpoConfig::default(),
+            skills: PathBuf::new(),
+            dsr: DsrConfig::default(),
         }
     }
 
@@ -296,6 +411,20 @@ mod tests {
         let text = errors.to_string();
         assert!(text.contains("task = \"fly\""), "{text}");
         assert!(text.contains("ppo.gamma = 1.5"), "{text}");
+    }
+
+    #[test]
+    fn skill_based_algos_need_skills_and_valid_dsr_settings() {
+        let mut config = RunConfig { algo: "dsr".into(), task: "slippery_push".into(), ..valid() };
+        config.dsr.skill_objective = "episode".into();
+        config.dsr.alpha_max = 2.0;
+        let errors = config.validate().unwrap_err();
+        let fields: Vec<&str> = errors.0.iter().map(|e| e.field.as_str()).collect();
+        assert_eq!(fields, ["skills", "dsr.skill_objective", "dsr.alpha_max"]);
+        config.skills = "skills.bin".into();
+        config.dsr = DsrConfig::for_task("slippery_push");
+        config.validate().unwrap();
+        assert!(is_hierarchical("dsr") && !is_hierarchical("ppo_bc") && needs_skills("ppo_bc") && !needs_skills("ppo"));
     }
 
     #[test]

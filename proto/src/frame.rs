@@ -53,7 +53,9 @@ pub struct SegmentHeader {
     pub steps: u32,
     pub obs_dim: u16,
     pub act_dim: u16,
-    pub reserved: u32,
+    /// Per-step auxiliary floats (the skill-based algorithms' z, a_dec, α, …; 0 for `ppo`).
+    pub aux_dim: u16,
+    pub reserved: u16,
 }
 
 const _: () = assert!(std::mem::size_of::<SegmentHeader>() == 56);
@@ -74,6 +76,7 @@ impl SegmentHeader {
             steps: 0,
             obs_dim: 0,
             act_dim: 0,
+            aux_dim: 0,
             reserved: 0,
         }
     }
@@ -86,18 +89,20 @@ impl SegmentHeader {
 /// actions  [steps, act_dim]   sampled actions before the env clips them
 /// log_prob [steps]            log π(a_t | s_t) under the segment's policy version
 /// reward   [steps]            r_t
+/// aux      [steps, aux_dim]   algorithm-defined per-step data (see `praxis_learner::hier::Aux`)
 /// next_obs [obs_dim]          the observation after the last step (for bootstrapping)
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct SegmentLayout {
     pub obs_dim: usize,
     pub act_dim: usize,
+    pub aux_dim: usize,
 }
 
 impl SegmentLayout {
     /// `f32` values per step.
     pub const fn floats_per_step(&self) -> usize {
-        self.obs_dim + self.act_dim + 2
+        self.obs_dim + self.act_dim + 2 + self.aux_dim
     }
 
     /// Payload length in bytes of a segment of `steps` steps.
@@ -144,6 +149,8 @@ pub struct Segment {
     pub log_probs: Vec<f32>,
     /// `[steps]`
     pub rewards: Vec<f32>,
+    /// `[steps, aux_dim]`
+    pub aux: Vec<f32>,
     /// `[obs_dim]`
     pub next_obs: Vec<f32>,
 }
@@ -195,8 +202,8 @@ pub enum FrameError {
     UnknownFlags(u16),
     #[error("actor_id {actor_id} is not below {max_actors}")]
     ActorId { actor_id: u32, max_actors: u32 },
-    #[error("dimensions obs {obs_dim} act {act_dim}, expected obs {expected_obs} act {expected_act}")]
-    Dimensions { obs_dim: u16, act_dim: u16, expected_obs: usize, expected_act: usize },
+    #[error("dimensions obs {obs_dim} act {act_dim} aux {aux_dim}, expected obs {expected_obs} act {expected_act} aux {expected_aux}")]
+    Dimensions { obs_dim: u16, act_dim: u16, aux_dim: u16, expected_obs: usize, expected_act: usize, expected_aux: usize },
     #[error("steps {steps} not in 1..={max_steps}")]
     Steps { steps: u32, max_steps: usize },
     #[error("payload is {got} bytes, expected {expected}")]
@@ -262,12 +269,17 @@ pub fn decode(header: &SegmentHeader, payload: &[u8], expect: &Expect) -> Result
         });
     }
     let layout = expect.layout;
-    if usize::from(header.obs_dim) != layout.obs_dim || usize::from(header.act_dim) != layout.act_dim {
+    if usize::from(header.obs_dim) != layout.obs_dim
+        || usize::from(header.act_dim) != layout.act_dim
+        || usize::from(header.aux_dim) != layout.aux_dim
+    {
         return Err(FrameError::Dimensions {
             obs_dim: header.obs_dim,
             act_dim: header.act_dim,
+            aux_dim: header.aux_dim,
             expected_obs: layout.obs_dim,
             expected_act: layout.act_dim,
+            expected_aux: layout.aux_dim,
         });
     }
     let steps = header.steps as usize;
@@ -292,6 +304,7 @@ pub fn decode(header: &SegmentHeader, payload: &[u8], expect: &Expect) -> Result
     let actions = take(steps * layout.act_dim, "actions")?;
     let log_probs = take(steps, "log_prob")?;
     let rewards = take(steps, "reward")?;
+    let aux = take(steps * layout.aux_dim, "aux")?;
     let next_obs = take(layout.obs_dim, "next_obs")?;
     Ok(Frame::Segment(Segment {
         policy_version: header.policy_version,
@@ -304,6 +317,7 @@ pub fn decode(header: &SegmentHeader, payload: &[u8], expect: &Expect) -> Result
         actions,
         log_probs,
         rewards,
+        aux,
         next_obs,
     }))
 }
@@ -317,10 +331,11 @@ pub fn encode_segment(segment: &Segment, run_tag: u64, layout: SegmentLayout, ou
     assert_eq!(segment.obs.len(), steps * layout.obs_dim, "obs should be [steps, obs_dim]");
     assert_eq!(segment.actions.len(), steps * layout.act_dim, "actions should be [steps, act_dim]");
     assert_eq!(segment.log_probs.len(), steps, "log_probs should be [steps]");
+    assert_eq!(segment.aux.len(), steps * layout.aux_dim, "aux should be [steps, aux_dim]");
     assert_eq!(segment.next_obs.len(), layout.obs_dim, "next_obs should be [obs_dim]");
     out.clear();
     out.reserve(layout.payload_bytes(steps));
-    for array in [&segment.obs, &segment.actions, &segment.log_probs, &segment.rewards, &segment.next_obs] {
+    for array in [&segment.obs, &segment.actions, &segment.log_probs, &segment.rewards, &segment.aux, &segment.next_obs] {
         for value in array.iter() {
             out.extend_from_slice(&value.to_le_bytes());
         }
@@ -335,6 +350,7 @@ pub fn encode_segment(segment: &Segment, run_tag: u64, layout: SegmentLayout, ou
     header.steps = steps as u32;
     header.obs_dim = layout.obs_dim as u16;
     header.act_dim = layout.act_dim as u16;
+    header.aux_dim = layout.aux_dim as u16;
     header
 }
 
@@ -351,7 +367,7 @@ pub fn marker_header(run_tag: u64, actor_id: u32, policy_version: u64) -> Segmen
 mod tests {
     use super::*;
 
-    const LAYOUT: SegmentLayout = SegmentLayout { obs_dim: 3, act_dim: 2 };
+    const LAYOUT: SegmentLayout = SegmentLayout { obs_dim: 3, act_dim: 2, aux_dim: 1 };
     const EXPECT: Expect = Expect { run_tag: 42, layout: LAYOUT, max_steps: 8, max_actors: 4 };
 
     fn segment(steps: usize) -> Segment {
@@ -366,14 +382,15 @@ mod tests {
             actions: (0..steps * 2).map(|i| -(i as f32)).collect(),
             log_probs: vec![-1.25; steps],
             rewards: (0..steps).map(|i| if i + 1 == steps { 1.0 } else { 0.0 }).collect(),
+            aux: (0..steps).map(|i| i as f32 * 0.25).collect(),
             next_obs: vec![0.1, 0.2, 0.3],
         }
     }
 
     #[test]
     fn layout_sizes_are_as_documented() {
-        assert_eq!(LAYOUT.floats_per_step(), 3 + 2 + 2);
-        assert_eq!(LAYOUT.payload_bytes(4), (4 * 7 + 3) * 4);
+        assert_eq!(LAYOUT.floats_per_step(), 3 + 2 + 2 + 1);
+        assert_eq!(LAYOUT.payload_bytes(4), (4 * 8 + 3) * 4);
     }
 
     #[test]
@@ -406,6 +423,7 @@ mod tests {
             (SegmentHeader { actor_id: 4, ..good }, bytes.clone(), "actor id"),
             (SegmentHeader { obs_dim: 4, ..good }, bytes.clone(), "obs dim"),
             (SegmentHeader { act_dim: 1, ..good }, bytes.clone(), "act dim"),
+            (SegmentHeader { aux_dim: 0, ..good }, bytes.clone(), "aux dim"),
             (SegmentHeader { steps: 0, ..good }, bytes.clone(), "zero steps"),
             (SegmentHeader { steps: 9, ..good }, bytes.clone(), "too many steps"),
             (SegmentHeader { steps: 3, ..good }, bytes.clone(), "steps disagree with payload"),
@@ -421,7 +439,7 @@ mod tests {
         }
         for (index, value) in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY].into_iter().enumerate() {
             let mut poisoned = bytes.clone();
-            let at = 4 * (index * 9 + 1);
+            let at = 4 * (index * 10 + 1);
             poisoned[at..at + 4].copy_from_slice(&value.to_le_bytes());
             assert!(matches!(decode(&good, &poisoned, &EXPECT), Err(FrameError::NonFinite { .. })));
         }

@@ -16,6 +16,7 @@ pub mod frame;
 pub mod ids;
 pub mod report;
 pub mod services;
+pub mod skills;
 pub mod weights;
 
 /// Generated gRPC types and service stubs of `praxis.v1`.
@@ -34,4 +35,4 @@ pub mod tensorboard {
 }
 
 /// Version of the shared-memory frame layouts; bumped on any incompatible change.
-pub const WIRE_VERSION: u16 = 1;
+pub const WIRE_VERSION: u16 = 2;

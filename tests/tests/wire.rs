@@ -12,7 +12,7 @@ use praxis_proto::grpc::RunState;
 use praxis_proto::ids::run_tag;
 use praxis_proto::services;
 
-const LAYOUT: SegmentLayout = SegmentLayout { obs_dim: 12, act_dim: 4 };
+const LAYOUT: SegmentLayout = SegmentLayout { obs_dim: 12, act_dim: 4, aux_dim: 0 };
 
 fn segment(policy_version: u64) -> Segment {
     Segment {
@@ -26,6 +26,7 @@ fn segment(policy_version: u64) -> Segment {
         actions: vec![0.0; 2 * 4],
         log_probs: vec![-1.0; 2],
         rewards: vec![0.0; 2],
+        aux: Vec::new(),
         next_obs: vec![0.2; 12],
     }
 }

@@ -1,0 +1,1002 @@
+//! The skill-based algorithms (ALGORITHMS.md §2–3): DSR and its ablations and baselines,
+//! on the actor/learner runtime.
+//!
+//! One rollout segment is one skill execution: the actor samples z ~ π_h(· | s) at the
+//! first step of every segment and the run's `segment_steps` equals the skill horizon H,
+//! so a segment shorter than H is a skill cut by the episode's end or by the epoch's (a
+//! truncation of the TA-MDP transition, bootstrapped with V_h). Per step the actor
+//! records, besides (s, recorded action, its log-prob, r), the auxiliary floats of
+//! [`Aux`]: z, the decoder's action a_dec, the weight α, log π_h(z | s_0), the RND error.
+//!
+//! | algo | low level | α |
+//! |---|---|---|
+//! | `dsr` | residual PPO on â, a = a_dec + α â | S(RND error) |
+//! | `reskill` | residual PPO | ReSkill's schedule of the global step |
+//! | `direct_refinement` | PPO on N(tanh(decoder(s, z)), σ²) itself | — |
+//! | `no_refinement` | fixed decoder | 0 |
+//! | `spirl` | fixed decoder; π_h penalised by KL to the prior | 0 |
+
+use std::collections::BTreeMap;
+
+use burn::module::{Module, Param};
+use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+use burn::tensor::{Device, Tensor};
+use praxis_proto::config::RunConfig;
+use praxis_proto::skills::SkillsFile;
+use praxis_proto::weights::{Blob, f32s_from_bytes, f32s_to_bytes};
+use serde::{Deserialize, Serialize};
+
+use crate::math::{self, gaussian_log_prob, rnd_weight};
+use crate::nets::{self, ActorCritic, DecoderActorCritic, GaussianPolicy, Mlp, tensor2, to_vec};
+use crate::norm::ObsNormaliser;
+use crate::ppo::{self, Batch, PriorPenalty};
+use crate::rng::Rng;
+use crate::skills::{self, LoadedSkills};
+use crate::trajectory::SegmentGroup;
+
+/// Output width of the RND target and predictor.
+pub const RND_OUT: usize = 16;
+/// Hidden width of the RND networks (DSR Table 2).
+pub const RND_HIDDEN: usize = 64;
+/// Minibatch of the RND predictor's passes.
+const RND_MINIBATCH: usize = 256;
+
+/// Layout of the per-step auxiliary floats of a skill-based segment.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Aux {
+    pub latent: usize,
+    pub act: usize,
+}
+
+impl Aux {
+    pub const fn dim(&self) -> usize {
+        self.latent + self.act + 3
+    }
+    /// `z` at `[0, latent)`.
+    pub fn z<'a>(&self, row: &'a [f32]) -> &'a [f32] {
+        &row[..self.latent]
+    }
+    /// `a_dec` at `[latent, latent + act)`.
+    pub fn a_dec<'a>(&self, row: &'a [f32]) -> &'a [f32] {
+        &row[self.latent..self.latent + self.act]
+    }
+    pub fn alpha(&self, row: &[f32]) -> f32 {
+        row[self.latent + self.act]
+    }
+    pub fn log_prob_high(&self, row: &[f32]) -> f32 {
+        row[self.latent + self.act + 1]
+    }
+    pub fn rnd_error(&self, row: &[f32]) -> f32 {
+        row[self.latent + self.act + 2]
+    }
+    /// Writes one step's row.
+    pub fn write(&self, out: &mut Vec<f32>, z: &[f32], a_dec: &[f32], alpha: f32, log_prob_high: f32, rnd_error: f32) {
+        out.extend_from_slice(z);
+        out.extend_from_slice(a_dec);
+        out.extend_from_slice(&[alpha, log_prob_high, rnd_error]);
+    }
+}
+
+/// What the low level does, per algo.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum LowMode {
+    /// a = a_dec + α â, â ~ π_res(· | s, z, a_dec).
+    Residual,
+    /// a ~ N(tanh(decoder(s, z)), σ²), the decoder trained.
+    Direct,
+    /// a = a_dec.
+    Fixed,
+}
+
+/// How α is chosen (for [`LowMode::Residual`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum Mix {
+    /// α = S(RND error) (DSR).
+    Rnd { alpha_max: f64, k: f64, c: f64 },
+    /// α fixed for the epoch (ReSkill's schedule, or 0).
+    Fixed { alpha: f64 },
+}
+
+/// The `hier` section of a skill-based weight blob: the shapes and modes of the rest.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct HierSpec {
+    pub latent: usize,
+    pub skill_hidden: usize,
+    pub low_hidden: usize,
+    pub low: LowMode,
+    pub mix: Mix,
+}
+
+/// Which skill-based algo a run trains.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum HierAlgo {
+    Dsr,
+    NoRefinement,
+    DirectRefinement,
+    Reskill,
+    Spirl,
+}
+
+impl HierAlgo {
+    pub fn from_name(name: &str) -> Option<Self> {
+        Some(match name {
+            "dsr" => Self::Dsr,
+            "no_refinement" => Self::NoRefinement,
+            "direct_refinement" => Self::DirectRefinement,
+            "reskill" => Self::Reskill,
+            "spirl" => Self::Spirl,
+            _ => return None,
+        })
+    }
+    pub fn low_mode(self) -> LowMode {
+        match self {
+            Self::Dsr | Self::Reskill => LowMode::Residual,
+            Self::DirectRefinement => LowMode::Direct,
+            Self::NoRefinement | Self::Spirl => LowMode::Fixed,
+        }
+    }
+}
+
+/// `[rows, a]` and `[rows, b]` row-major → `[rows, a + b]`.
+pub fn concat_rows(parts: &[(&[f32], usize)], rows: usize) -> Vec<f32> {
+    let width: usize = parts.iter().map(|(_, w)| w).sum();
+    let mut out = Vec::with_capacity(rows * width);
+    for r in 0..rows {
+        for (data, w) in parts {
+            out.extend_from_slice(&data[r * w..(r + 1) * w]);
+        }
+    }
+    out
+}
+
+/// RND error per row: mean over outputs of (f̂(x) − f(x))².
+fn rnd_errors(target: &Mlp, predictor: &Mlp, x: Tensor<2>) -> Vec<f32> {
+    to_vec((predictor.forward(x.clone()) - target.forward(x)).square().mean_dim(1).squeeze_dim::<1>(1))
+}
+
+/// The frozen hierarchical policy of one version, on a plain CPU device: what an actor runs.
+pub struct HierActor {
+    pub spec: HierSpec,
+    pub obs_dim: usize,
+    pub act_dim: usize,
+    device: Device,
+    high: GaussianPolicy,
+    high_log_std: Vec<f32>,
+    decoder: Mlp,
+    residual: Option<GaussianPolicy>,
+    low_log_std: Vec<f32>,
+    rnd: Option<(Mlp, Mlp)>,
+}
+
+/// One lockstep step of K envs.
+#[derive(Debug, Clone, Default)]
+pub struct HierStep {
+    /// `[K, act]`: what the env executes (it clips to [−1, 1]).
+    pub env_actions: Vec<f32>,
+    /// `[K, act]`: the sample PPO learns from (â, or the direct sample, or a_dec).
+    pub recorded: Vec<f32>,
+    /// `[K]`: its log-probability (0 when nothing is learnt at the low level).
+    pub log_probs: Vec<f32>,
+    /// `[K, aux]` rows without log π_h (filled by the caller, which holds it).
+    pub a_dec: Vec<f32>,
+    pub alpha: Vec<f32>,
+    pub rnd_error: Vec<f32>,
+}
+
+impl HierActor {
+    /// Builds the policy of a weight blob's sections.
+    pub fn from_blob(blob: &Blob<'_>, obs_dim: usize, act_dim: usize) -> Result<Self, String> {
+        let spec: HierSpec = serde_json::from_slice(blob.section("hier").map_err(|e| e.to_string())?).map_err(|e| format!("hier: {e}"))?;
+        if spec.latent == 0 || spec.latent > 256 || spec.skill_hidden == 0 || spec.skill_hidden > 4096 || spec.low_hidden == 0 || spec.low_hidden > 4096 {
+            return Err(format!("hier: sizes out of range: {spec:?}"));
+        }
+        let device = Device::flex();
+        let section = |name: &str| blob.section(name).map_err(|e| e.to_string());
+        let net = |what: &'static str| move |e: nets::NetError| format!("{what}: {e}");
+        let high = nets::load_bytes(GaussianPolicy::new(obs_dim, spec.latent, spec.skill_hidden, &device), section("high")?).map_err(net("high"))?;
+        let decoder = nets::load_bytes(Mlp::new(obs_dim + spec.latent, spec.skill_hidden, act_dim, 1.0, &device), section("decoder")?)
+            .map_err(net("decoder"))?;
+        let (residual, low_log_std) = match spec.low {
+            LowMode::Residual => {
+                let policy = nets::load_bytes(
+                    GaussianPolicy::new(obs_dim + spec.latent + act_dim, act_dim, spec.low_hidden, &device),
+                    section("low")?,
+                )
+                .map_err(net("low"))?;
+                let log_std = to_vec(policy.log_std.val());
+                (Some(policy), log_std)
+            }
+            LowMode::Direct => {
+                let log_std = f32s_from_bytes(section("low_log_std")?).map_err(|e| e.to_string())?;
+                if log_std.len() != act_dim {
+                    return Err(format!("low_log_std: {} values, expected {act_dim}", log_std.len()));
+                }
+                (None, log_std)
+            }
+            LowMode::Fixed => (None, Vec::new()),
+        };
+        let rnd = match spec.mix {
+            Mix::Rnd { .. } if spec.low == LowMode::Residual => {
+                let input = obs_dim + spec.latent;
+                let target = nets::load_bytes(Mlp::new(input, RND_HIDDEN, RND_OUT, 1.0, &device), section("rnd_target")?).map_err(net("rnd_target"))?;
+                let predictor =
+                    nets::load_bytes(Mlp::new(input, RND_HIDDEN, RND_OUT, 1.0, &device), section("rnd_predictor")?).map_err(net("rnd_predictor"))?;
+                Some((target, predictor))
+            }
+            _ => None,
+        };
+        let high_log_std = to_vec(high.log_std.val());
+        Ok(Self { spec, obs_dim, act_dim, device, high, high_log_std, decoder, residual, low_log_std, rnd })
+    }
+
+    /// Samples a skill for each row of normalised observations: (z `[n, latent]`, log π_h(z | s) `[n]`).
+    pub fn sample_skills(&self, obs: &[f32], rng: &mut Rng) -> (Vec<f32>, Vec<f32>) {
+        let n = obs.len() / self.obs_dim;
+        if n == 0 {
+            return (Vec::new(), Vec::new());
+        }
+        let means = to_vec(self.high.mean.forward(tensor2(obs.to_vec(), n, self.obs_dim, &self.device)));
+        let l = self.spec.latent;
+        let mut z = vec![0.0f32; n * l];
+        let mut log_probs = Vec::with_capacity(n);
+        for row in 0..n {
+            let mean = &means[row * l..(row + 1) * l];
+            for d in 0..l {
+                z[row * l + d] = mean[d] + self.high_log_std[d].exp() * rng.normal() as f32;
+            }
+            log_probs.push(gaussian_log_prob(&z[row * l..(row + 1) * l], mean, &self.high_log_std) as f32);
+        }
+        (z, log_probs)
+    }
+
+    /// RND error of each (s, z) row (0 when the algo has no RND).
+    pub fn rnd_error(&self, obs: &[f32], z: &[f32]) -> Vec<f32> {
+        let n = obs.len() / self.obs_dim;
+        match &self.rnd {
+            Some((target, predictor)) => {
+                let x = concat_rows(&[(obs, self.obs_dim), (z, self.spec.latent)], n);
+                rnd_errors(target, predictor, tensor2(x, n, self.obs_dim + self.spec.latent, &self.device))
+            }
+            None => vec![0.0; n],
+        }
+    }
+
+    /// One step of K envs: normalised observations `[K, obs]` and their current skills `[K, latent]`.
+    pub fn step(&self, obs: &[f32], z: &[f32], rng: &mut Rng) -> HierStep {
+        let k = obs.len() / self.obs_dim;
+        let (od, ad, l) = (self.obs_dim, self.act_dim, self.spec.latent);
+        let obs_z = concat_rows(&[(obs, od), (z, l)], k);
+        let a_dec = to_vec(skills::decode(&self.decoder, tensor2(obs_z, k, od + l, &self.device)));
+        let mut out = HierStep { a_dec: a_dec.clone(), ..Default::default() };
+        match self.spec.low {
+            LowMode::Fixed => {
+                out.env_actions.clone_from(&a_dec);
+                out.recorded = a_dec;
+                out.log_probs = vec![0.0; k];
+                out.alpha = vec![0.0; k];
+                out.rnd_error = vec![0.0; k];
+            }
+            LowMode::Direct => {
+                let mut sample = vec![0.0f32; k * ad];
+                for row in 0..k {
+                    for d in 0..ad {
+                        sample[row * ad + d] = a_dec[row * ad + d] + self.low_log_std[d].exp() * rng.normal() as f32;
+                    }
+                    out.log_probs.push(gaussian_log_prob(&sample[row * ad..(row + 1) * ad], &a_dec[row * ad..(row + 1) * ad], &self.low_log_std) as f32);
+                }
+                out.env_actions.clone_from(&sample);
+                out.recorded = sample;
+                out.alpha = vec![0.0; k];
+                out.rnd_error = vec![0.0; k];
+            }
+            LowMode::Residual => {
+                let residual = self.residual.as_ref().expect("a residual algo should carry a residual policy");
+                let x = concat_rows(&[(obs, od), (z, l), (&a_dec, ad)], k);
+                let means = to_vec(residual.mean.forward(tensor2(x, k, od + l + ad, &self.device)));
+                out.rnd_error = self.rnd_error(obs, z);
+                out.alpha = match self.spec.mix {
+                    Mix::Rnd { alpha_max, k: slope, c } => out.rnd_error.iter().map(|&e| rnd_weight(f64::from(e), alpha_max, slope, c) as f32).collect(),
+                    Mix::Fixed { alpha } => vec![alpha as f32; k],
+                };
+                for row in 0..k {
+                    let mean = &means[row * ad..(row + 1) * ad];
+                    let start = out.recorded.len();
+                    for d in 0..ad {
+                        out.recorded.push(mean[d] + self.low_log_std[d].exp() * rng.normal() as f32);
+                    }
+                    let increment = &out.recorded[start..start + ad];
+                    out.log_probs.push(gaussian_log_prob(increment, mean, &self.low_log_std) as f32);
+                    for d in 0..ad {
+                        out.env_actions.push(a_dec[row * ad + d] + out.alpha[row] * increment[d]);
+                    }
+                }
+            }
+        }
+        out
+    }
+}
+
+/// The low-level learner of an algo.
+enum Low {
+    Residual(ActorCritic),
+    Direct(DecoderActorCritic),
+    None,
+}
+
+/// The learner's side of a skill-based run.
+pub struct HierLearner {
+    pub algo: HierAlgo,
+    config: RunConfig,
+    aux: Aux,
+    obs_dim: usize,
+    skills: LoadedSkills,
+    /// The frozen decoder on the autodiff device's inner device (for bootstrap a_dec).
+    decoder: Mlp,
+    /// The prior on the training device (SPiRL's penalty target).
+    prior: GaussianPolicy,
+    high: Option<ActorCritic>,
+    high_optimizer: ModuleOptimizer,
+    low: Low,
+    low_optimizer: ModuleOptimizer,
+    rnd_target: Mlp,
+    rnd_predictor: Option<Mlp>,
+    rnd_optimizer: ModuleOptimizer,
+    spirl_coef: f64,
+    device: Device,
+}
+
+/// Everything an epoch's update reports.
+pub struct HierUpdate {
+    pub scalars: BTreeMap<String, f64>,
+}
+
+impl HierLearner {
+    /// Loads the skills of the run and builds every network.
+    pub fn new(config: &RunConfig, device: &Device) -> Result<Self, String> {
+        let algo = HierAlgo::from_name(&config.algo).ok_or_else(|| format!("algo {:?} is not skill-based", config.algo))?;
+        let file = SkillsFile::read(&config.skills)?;
+        let task = config.task_info().ok_or_else(|| format!("unknown task {:?}", config.task))?;
+        let m = &file.meta;
+        if m.obs_dim != task.obs_dim || m.act_dim != task.act_dim {
+            return Err(format!("skills: made for obs {} act {}, task {} has obs {} act {}", m.obs_dim, m.act_dim, task.name, task.obs_dim, task.act_dim));
+        }
+        if m.horizon != config.segment_steps as usize {
+            return Err(format!("segment_steps = {}: must equal the skill horizon H = {}", config.segment_steps, m.horizon));
+        }
+        let inner = device.clone().inner();
+        let skills = skills::load(&file, device)?;
+        let decoder = skills::load(&file, &inner)?.decoder;
+        let (od, ad, l) = (m.obs_dim, m.act_dim, m.latent_dim);
+        let hidden = config.ppo.hidden as usize;
+        let high = ActorCritic { policy: skills.prior.clone(), value: Mlp::new(od, hidden, 1, 1.0, device) };
+        let low = match algo.low_mode() {
+            LowMode::Residual => {
+                let policy = GaussianPolicy::with_log_std(od + l + ad, ad, hidden, config.dsr.low_init_log_std, device);
+                Low::Residual(ActorCritic { policy, value: Mlp::new(od + l + ad, hidden, 1, 1.0, device) })
+            }
+            LowMode::Direct => Low::Direct(DecoderActorCritic {
+                decoder: skills.decoder.clone(),
+                log_std: Param::from_tensor(Tensor::<1>::ones([ad], device) * config.dsr.low_init_log_std),
+                value: Mlp::new(od + l, hidden, 1, 1.0, device),
+            }),
+            LowMode::Fixed => Low::None,
+        };
+        let rnd_target = Mlp::new(od + l, RND_HIDDEN, RND_OUT, 1.0, &inner);
+        let rnd_predictor = (algo == HierAlgo::Dsr).then(|| Mlp::new(od + l, RND_HIDDEN, RND_OUT, 1.0, device));
+        let prior = skills.prior.clone();
+        Ok(Self {
+            algo,
+            aux: Aux { latent: l, act: ad },
+            obs_dim: od,
+            decoder,
+            prior,
+            high: Some(high),
+            high_optimizer: AdamConfig::new().with_epsilon(1e-5).init(),
+            low,
+            low_optimizer: AdamConfig::new().with_epsilon(1e-5).init(),
+            rnd_target,
+            rnd_predictor,
+            rnd_optimizer: AdamConfig::new().init(),
+            spirl_coef: config.dsr.spirl_kl_coef,
+            device: device.clone(),
+            config: config.clone(),
+            skills,
+        })
+    }
+
+    pub fn aux(&self) -> Aux {
+        self.aux
+    }
+
+    /// The frozen observation statistics of the skills (shipped as `obs_norm`).
+    pub fn normaliser(&self) -> &ObsNormaliser {
+        &self.skills.normaliser
+    }
+
+    /// α mixing of the version about to be published, at `total_env_steps`.
+    pub fn mix(&self, total_env_steps: u64) -> Mix {
+        let d = &self.config.dsr;
+        match self.algo {
+            HierAlgo::Dsr => Mix::Rnd { alpha_max: d.alpha_max, k: d.rnd_k, c: d.rnd_c },
+            HierAlgo::Reskill => Mix::Fixed { alpha: math::reskill_weight(total_env_steps as f64, d.reskill_k, d.reskill_c) },
+            _ => Mix::Fixed { alpha: 0.0 },
+        }
+    }
+
+    /// The sections of the weight blob of the next version (besides `obs_norm`).
+    pub fn sections(&self, total_env_steps: u64) -> Result<Vec<(String, Vec<u8>)>, nets::NetError> {
+        let high = self.high.as_ref().expect("the high-level model should be present between updates");
+        let spec = HierSpec {
+            latent: self.aux.latent,
+            skill_hidden: self.skills.meta.hidden,
+            low_hidden: self.config.ppo.hidden as usize,
+            low: self.algo.low_mode(),
+            mix: self.mix(total_env_steps),
+        };
+        let mut out = vec![
+            ("hier".to_string(), serde_json::to_vec(&spec).expect("the hier spec should serialise")),
+            ("high".to_string(), nets::to_bytes(&high.policy)?),
+        ];
+        match &self.low {
+            Low::Residual(low) => {
+                out.push(("decoder".into(), nets::to_bytes(&self.decoder)?));
+                out.push(("low".into(), nets::to_bytes(&low.policy)?));
+            }
+            Low::Direct(low) => {
+                out.push(("decoder".into(), nets::to_bytes(&low.decoder)?));
+                out.push(("low_log_std".into(), f32s_to_bytes(&to_vec(low.log_std.val()))));
+            }
+            Low::None => out.push(("decoder".into(), nets::to_bytes(&self.decoder)?)),
+        }
+        if let Some(predictor) = &self.rnd_predictor {
+            out.push(("rnd_target".into(), nets::to_bytes(&self.rnd_target)?));
+            out.push(("rnd_predictor".into(), nets::to_bytes(predictor)?));
+        }
+        Ok(out)
+    }
+
+    /// Records for a checkpoint (`<name>.bpk`).
+    pub fn records(&self) -> Result<Vec<(String, Vec<u8>)>, nets::NetError> {
+        let mut out = vec![("high".to_string(), nets::to_bytes(self.high.as_ref().expect("high-level model"))?)];
+        match &self.low {
+            Low::Residual(low) => out.push(("low".into(), nets::to_bytes(low)?)),
+            Low::Direct(low) => out.push(("low".into(), nets::to_bytes(low)?)),
+            Low::None => {}
+        }
+        if let Some(predictor) = &self.rnd_predictor {
+            out.push(("rnd_target".into(), nets::to_bytes(&self.rnd_target)?));
+            out.push(("rnd_predictor".into(), nets::to_bytes(predictor)?));
+        }
+        Ok(out)
+    }
+
+    fn normalised(&self, raw: &[f32]) -> Vec<f32> {
+        let mut obs = raw.to_vec();
+        self.skills.normaliser.apply(&mut obs);
+        obs
+    }
+
+    fn inner(&self) -> Device {
+        self.device.clone().inner()
+    }
+
+    /// V_h of normalised observations `[n, obs]`, without a graph.
+    fn high_values(&self, obs: &[f32]) -> Vec<f32> {
+        let n = obs.len() / self.obs_dim;
+        if n == 0 {
+            return Vec::new();
+        }
+        let high = self.high.as_ref().expect("high-level model").valid();
+        to_vec(high.value(tensor2(obs.to_vec(), n, self.obs_dim, &self.inner())))
+    }
+
+    /// V_l of low-level inputs `[n, width]`, without a graph.
+    fn low_values(&self, x: &[f32], width: usize) -> Vec<f32> {
+        let n = x.len() / width;
+        if n == 0 {
+            return Vec::new();
+        }
+        let x = tensor2(x.to_vec(), n, width, &self.inner());
+        match &self.low {
+            Low::Residual(low) => to_vec(low.valid().value(x)),
+            Low::Direct(low) => to_vec(low.valid().value.forward(x).squeeze_dim::<1>(1)),
+            Low::None => vec![0.0; n],
+        }
+    }
+
+    /// The low level's input per step: concat(s, z, a_dec) for a residual, concat(s, z) for direct.
+    fn low_input(&self, obs: &[f32], z: &[f32], a_dec: &[f32], rows: usize) -> (Vec<f32>, usize) {
+        let (od, l, ad) = (self.obs_dim, self.aux.latent, self.aux.act);
+        match self.low {
+            Low::Direct(_) => (concat_rows(&[(obs, od), (z, l)], rows), od + l),
+            _ => (concat_rows(&[(obs, od), (z, l), (a_dec, ad)], rows), od + l + ad),
+        }
+    }
+
+    /// Builds the TA-MDP batch and the low-level batch of the epoch's groups, runs the
+    /// updates (high-level PPO, low-level PPO, RND) and returns the epoch's scalars.
+    pub fn update(&mut self, groups: &[SegmentGroup], rng: &mut Rng) -> HierUpdate {
+        let started = std::time::Instant::now();
+        let built = self.build(groups);
+        let mut scalars = built.scalars;
+        scalars.insert("time/build_s".into(), started.elapsed().as_secs_f64());
+        let started = std::time::Instant::now();
+
+        let prior = (self.algo == HierAlgo::Spirl).then_some(PriorPenalty { prior: &self.prior, coef: self.spirl_coef });
+        let high = self.high.take().expect("high-level model");
+        let (high, high_stats) = ppo::update_with(
+            high,
+            &mut self.high_optimizer,
+            &built.high,
+            &self.config.ppo,
+            self.config.dsr.high_minibatches,
+            prior,
+            rng,
+            &self.device,
+        );
+        self.high = Some(high);
+        high_stats.scalars_as("high", &mut scalars);
+        scalars.insert("time/high_update_s".into(), started.elapsed().as_secs_f64());
+        scalars.insert("samples/high".into(), built.high.len() as f64);
+        let started = std::time::Instant::now();
+        if self.algo == HierAlgo::Spirl {
+            // PPO's adaptive KL coefficient, aimed at the target divergence.
+            let target = self.config.dsr.spirl_target_kl;
+            if high_stats.prior_kl > 1.5 * target {
+                self.spirl_coef = (self.spirl_coef * 2.0).min(100.0);
+            } else if high_stats.prior_kl < target / 1.5 {
+                self.spirl_coef = (self.spirl_coef / 2.0).max(1e-4);
+            }
+            scalars.insert("high/prior_kl_coef".into(), self.spirl_coef);
+        }
+
+        let low_stats = match std::mem::replace(&mut self.low, Low::None) {
+            Low::Residual(low) => {
+                let (low, stats) = ppo::update(low, &mut self.low_optimizer, &built.low, &self.config.ppo, rng, &self.device);
+                self.low = Low::Residual(low);
+                Some(stats)
+            }
+            Low::Direct(low) => {
+                let (low, stats) = ppo::update(low, &mut self.low_optimizer, &built.low, &self.config.ppo, rng, &self.device);
+                self.low = Low::Direct(low);
+                Some(stats)
+            }
+            Low::None => None,
+        };
+        if let Some(stats) = low_stats {
+            stats.scalars_as("low", &mut scalars);
+            scalars.insert("time/low_update_s".into(), started.elapsed().as_secs_f64());
+            scalars.insert("samples/low".into(), built.low.len() as f64);
+        }
+        let started = std::time::Instant::now();
+        if let Some(after) = self.update_rnd(&built.rnd_inputs, rng) {
+            scalars.insert("rnd/error_after".into(), after);
+            scalars.insert("time/rnd_update_s".into(), started.elapsed().as_secs_f64());
+            scalars.insert("samples/rnd".into(), (built.rnd_inputs.len() / (self.obs_dim + self.aux.latent)) as f64);
+        }
+        let high = self.high.as_ref().expect("high-level model");
+        let log_std = to_vec(high.policy.log_std.val());
+        scalars.insert("high/log_std_mean".into(), log_std.iter().map(|&v| f64::from(v)).sum::<f64>() / log_std.len() as f64);
+        HierUpdate { scalars }
+    }
+
+    /// `rnd_rounds` passes of the predictor over every (s, z) of the epoch; returns the
+    /// mean error after them.
+    fn update_rnd(&mut self, inputs: &[f32], rng: &mut Rng) -> Option<f64> {
+        let mut predictor = self.rnd_predictor.take()?;
+        let width = self.obs_dim + self.aux.latent;
+        let n = inputs.len() / width;
+        let mut order: Vec<usize> = (0..n).collect();
+        let target = self.rnd_target.clone();
+        for _ in 0..self.config.dsr.rnd_rounds {
+            rng.shuffle(&mut order);
+            for chunk in order.chunks(RND_MINIBATCH) {
+                let x: Vec<f32> = chunk.iter().flat_map(|&i| inputs[i * width..(i + 1) * width].iter().copied()).collect();
+                let x_inner = tensor2(x.clone(), chunk.len(), width, &self.inner());
+                let goal = Tensor::from_data(target.forward(x_inner).into_data(), &self.device);
+                let loss = (predictor.forward(tensor2(x, chunk.len(), width, &self.device)) - goal).square().mean();
+                let grads = GradientsParams::from_grads(loss.backward(), &predictor);
+                predictor = self.rnd_optimizer.step(self.config.dsr.rnd_learning_rate, predictor, grads);
+            }
+        }
+        let after = if n == 0 {
+            0.0
+        } else {
+            let errors = rnd_errors(&target, &predictor.valid(), tensor2(inputs.to_vec(), n, width, &self.inner()));
+            errors.iter().map(|&e| f64::from(e)).sum::<f64>() / n as f64
+        };
+        self.rnd_predictor = Some(predictor);
+        Some(after)
+    }
+
+    /// The batches of one epoch (see [`HierLearner::update`]).
+    fn build(&self, groups: &[SegmentGroup]) -> Built {
+        let aux = self.aux;
+        let (od, l) = (self.obs_dim, aux.latent);
+        let gamma_ta = self.config.ppo.gamma as f32;
+        let lambda = self.config.ppo.gae_lambda as f32;
+        let horizon = self.config.segment_steps as f32;
+        let gamma_step = gamma_ta.powf(1.0 / horizon);
+        let segment_objective = self.config.dsr.skill_objective == "segment";
+
+        // Every state, normalised, and the first state of every segment, in one pass.
+        let mut high_obs_raw = Vec::new();
+        let mut boot_obs_raw = Vec::new();
+        for group in groups {
+            for segment in &group.segments {
+                high_obs_raw.extend_from_slice(&segment.obs[..od]);
+            }
+            if let Some(obs) = group.bootstrap_obs() {
+                boot_obs_raw.extend_from_slice(obs);
+            }
+        }
+        let high_obs = self.normalised(&high_obs_raw);
+        let boot_obs = self.normalised(&boot_obs_raw);
+        let high_values = self.high_values(&high_obs);
+        let boot_high_values = self.high_values(&boot_obs);
+
+        let mut high = Batch { obs_dim: od, act_dim: l, ..Default::default() };
+        let low_width = match self.low {
+            Low::Direct(_) => od + l,
+            _ => od + l + aux.act,
+        };
+        let mut low = Batch { obs_dim: low_width, act_dim: aux.act, ..Default::default() };
+        let mut rnd_inputs = Vec::new();
+        let (mut alpha_sum, mut error_sum, mut steps) = (0.0f64, 0.0f64, 0usize);
+        let mut errors = Vec::new();
+        let mut alpha_hist = [0u64; 10];
+        let (mut seg_at, mut boot_at) = (0usize, 0usize);
+        let learn_low = !matches!(self.low, Low::None);
+
+        for group in groups {
+            let count = group.segments.len();
+            let values = &high_values[seg_at..seg_at + count];
+            let boot_high = if group.bootstrap_obs().is_some() {
+                boot_at += 1;
+                boot_high_values[boot_at - 1]
+            } else {
+                0.0
+            };
+            let boot_obs_row = group.bootstrap_obs().map(|_| &boot_obs[(boot_at - 1) * od..boot_at * od]);
+            let rewards: Vec<&[f32]> = group.segments.iter().map(|s| s.rewards.as_slice()).collect();
+            let sums = math::segment_returns(&rewards);
+            let (advantages, returns) = math::gae(&sums, values, boot_high, gamma_ta, lambda);
+            for (j, segment) in group.segments.iter().enumerate() {
+                let first = &segment.aux[..aux.dim()];
+                high.obs.extend_from_slice(&high_obs[(seg_at + j) * od..(seg_at + j + 1) * od]);
+                high.actions.extend_from_slice(aux.z(first));
+                high.log_probs.push(aux.log_prob_high(first));
+            }
+            high.advantages.extend(advantages);
+            high.returns.extend(returns);
+            high.values.extend_from_slice(values);
+            seg_at += count;
+
+            // Per-step data of the group, for the low level and RND.
+            let group_steps = group.steps();
+            let mut obs_raw = Vec::with_capacity(group_steps * od);
+            let mut z = Vec::with_capacity(group_steps * l);
+            let mut a_dec = Vec::with_capacity(group_steps * aux.act);
+            for segment in &group.segments {
+                obs_raw.extend_from_slice(&segment.obs);
+                for row in segment.aux.chunks_exact(aux.dim()) {
+                    z.extend_from_slice(aux.z(row));
+                    a_dec.extend_from_slice(aux.a_dec(row));
+                    let alpha = aux.alpha(row);
+                    alpha_sum += f64::from(alpha);
+                    error_sum += f64::from(aux.rnd_error(row));
+                    errors.push(aux.rnd_error(row));
+                    alpha_hist[((alpha.clamp(0.0, 1.0) * 10.0) as usize).min(9)] += 1;
+                    steps += 1;
+                }
+            }
+            let obs = self.normalised(&obs_raw);
+            if self.rnd_predictor.is_some() {
+                rnd_inputs.extend(concat_rows(&[(&obs, od), (&z, l)], group_steps));
+            }
+            if !learn_low {
+                continue;
+            }
+            let (x, width) = self.low_input(&obs, &z, &a_dec, group_steps);
+            let low_values = self.low_values(&x, width);
+            if segment_objective {
+                let shaped = math::segment_shaped_rewards(&rewards, boot_high, gamma_ta);
+                let mut at = 0;
+                for (segment, shaped) in group.segments.iter().zip(shaped) {
+                    let n = segment.steps();
+                    let (adv, ret) = math::gae(&shaped, &low_values[at..at + n], 0.0, 1.0, lambda);
+                    low.advantages.extend(adv);
+                    low.returns.extend(ret);
+                    at += n;
+                }
+            } else {
+                let boot_low = match boot_obs_row {
+                    Some(row) => {
+                        let last_z = &z[(group_steps - 1) * l..];
+                        let row_z = concat_rows(&[(row, od), (last_z, l)], 1);
+                        let dec = to_vec(skills::decode(&self.decoder, tensor2(row_z, 1, od + l, &self.inner())));
+                        let (xb, wb) = self.low_input(row, last_z, &dec, 1);
+                        self.low_values(&xb, wb)[0]
+                    }
+                    None => 0.0,
+                };
+                let all_rewards: Vec<f32> = rewards.iter().flat_map(|r| r.iter().copied()).collect();
+                let (adv, ret) = math::gae(&all_rewards, &low_values, boot_low, gamma_step, lambda);
+                low.advantages.extend(adv);
+                low.returns.extend(ret);
+            }
+            low.values.extend_from_slice(&low_values);
+            low.obs.extend(x);
+            for segment in &group.segments {
+                low.actions.extend_from_slice(&segment.actions);
+                low.log_probs.extend_from_slice(&segment.log_probs);
+            }
+        }
+        let mut scalars = BTreeMap::new();
+        if steps > 0 {
+            scalars.insert("alpha/mean".into(), alpha_sum / steps as f64);
+            scalars.insert("rnd/error_mean".into(), error_sum / steps as f64);
+            errors.sort_by(f32::total_cmp);
+            for (name, q) in [("p10", 0.1), ("p50", 0.5), ("p90", 0.9)] {
+                scalars.insert(format!("rnd/error_{name}"), f64::from(errors[((errors.len() - 1) as f64 * q).round() as usize]));
+            }
+            for (i, count) in alpha_hist.iter().enumerate() {
+                scalars.insert(format!("alpha/hist_{i}"), *count as f64 / steps as f64);
+            }
+        }
+        scalars.insert("high/transitions".into(), high.len() as f64);
+        Built { high, low, rnd_inputs, scalars }
+    }
+
+    /// RND errors of normalised (s, z) rows under the current predictor (for tests and the probe).
+    pub fn rnd_errors(&self, obs: &[f32], z: &[f32]) -> Vec<f32> {
+        let n = obs.len() / self.obs_dim;
+        let Some(predictor) = &self.rnd_predictor else { return vec![0.0; n] };
+        let x = concat_rows(&[(obs, self.obs_dim), (z, self.aux.latent)], n);
+        rnd_errors(&self.rnd_target, &predictor.valid(), tensor2(x, n, self.obs_dim + self.aux.latent, &self.inner()))
+    }
+
+    /// Trains the predictor on normalised (s, z) rows for the configured rounds (as an epoch would).
+    pub fn train_rnd(&mut self, obs: &[f32], z: &[f32], rng: &mut Rng) -> Option<f64> {
+        let n = obs.len() / self.obs_dim;
+        let x = concat_rows(&[(obs, self.obs_dim), (z, self.aux.latent)], n);
+        self.update_rnd(&x, rng)
+    }
+}
+
+struct Built {
+    high: Batch,
+    low: Batch,
+    rnd_inputs: Vec<f32>,
+    scalars: BTreeMap<String, f64>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::skills::{Demos, PretrainConfig, pretrain};
+    use praxis_proto::config::DsrConfig;
+    use praxis_proto::frame::{EPOCH_CUT, SUCCESS, Segment, TERMINATED};
+    use praxis_proto::weights::encode_blob;
+
+    const H: usize = 5;
+
+    /// A small skills file for slippery_push's 25-dimensional observations.
+    fn skills_file(dir: &std::path::Path) -> std::path::PathBuf {
+        let mut rng = Rng::new(3);
+        let (mut obs, mut actions, mut ends) = (Vec::new(), Vec::new(), Vec::new());
+        for _ in 0..20 {
+            for _ in 0..12 {
+                obs.extend((0..25).map(|_| rng.normal() as f32));
+                actions.extend((0..4).map(|_| rng.range(-1.0, 1.0) as f32));
+            }
+            ends.push(obs.len() as i64 / 25);
+        }
+        let tasks = vec![0; ends.len()];
+        let demos = Demos { obs: &obs, actions: &actions, episode_ends: &ends, task_id: &tasks, obs_dim: 25, act_dim: 4 };
+        let config = PretrainConfig { horizon: H, steps: 5, bc_steps: 2, hidden: 16, encoder_hidden: 16, batch: 8, ..Default::default() };
+        let out = pretrain(&demos, &["slippery_push".into()], "block", 1, &config, &mut |_, _, _, _| {}).unwrap();
+        let path = dir.join("skills.bin");
+        std::fs::write(&path, out.file).unwrap();
+        path
+    }
+
+    fn learner(algo: &str, objective: &str) -> (HierLearner, tempdir::Dir) {
+        let dir = tempdir::Dir::new(algo);
+        let skills = skills_file(&dir.0);
+        let config = RunConfig {
+            run_id: "hier-test".into(),
+            task: "slippery_push".into(),
+            variant: "downstream".into(),
+            algo: algo.into(),
+            actors: 1,
+            envs_per_actor: 1,
+            epochs: 1,
+            steps_per_epoch: 64,
+            seed: 1,
+            segment_steps: H as u32,
+            run_dir: dir.0.join("run"),
+            ppo: Default::default(),
+            skills,
+            dsr: DsrConfig { skill_objective: objective.into(), ..DsrConfig::for_task("slippery_push") },
+        };
+        config.validate().unwrap();
+        let device = Device::flex().autodiff();
+        device.seed(1);
+        (HierLearner::new(&config, &device).unwrap(), dir)
+    }
+
+    mod tempdir {
+        pub struct Dir(pub std::path::PathBuf);
+        impl Dir {
+            pub fn new(tag: &str) -> Self {
+                let path = std::env::temp_dir().join(format!("praxis-hier-{tag}-{}-{:?}", std::process::id(), std::thread::current().id()));
+                std::fs::create_dir_all(&path).unwrap();
+                Self(path)
+            }
+        }
+        impl Drop for Dir {
+            fn drop(&mut self) {
+                let _ = std::fs::remove_dir_all(&self.0);
+            }
+        }
+    }
+
+    /// A segment of `steps` steps with skill `skill` (every z component), reward 1 at `reward_at`.
+    fn segment(episode: u64, index: u32, steps: usize, flags: u16, skill: f32, reward_at: Option<usize>) -> Segment {
+        let aux = Aux { latent: 4, act: 4 };
+        let mut s = Segment {
+            policy_version: 1,
+            actor_id: 0,
+            env_id: 0,
+            episode_id: episode,
+            segment_index: index,
+            flags,
+            obs: (0..steps * 25).map(|i| ((i * 7 + index as usize) % 11) as f32 * 0.1).collect(),
+            actions: (0..steps * 4).map(|i| (i % 3) as f32 * 0.1).collect(),
+            log_probs: vec![-2.0; steps],
+            rewards: (0..steps).map(|t| if Some(t) == reward_at { 1.0 } else { 0.0 }).collect(),
+            aux: Vec::new(),
+            next_obs: vec![0.3; 25],
+        };
+        for _ in 0..steps {
+            aux.write(&mut s.aux, &[skill; 4], &[0.1, -0.1, 0.2, 0.0], 0.5, -1.0 - skill, 0.01);
+        }
+        s
+    }
+
+    #[test]
+    fn ta_mdp_transitions_are_built_from_segments_with_truncation_bootstraps() {
+        let (learner, _dir) = learner("dsr", "per_step");
+        // Episode 0: three skills, the last cut short by success. Episode 1: two skills,
+        // then the epoch ends (bootstrap from next_obs).
+        let groups = vec![
+            SegmentGroup {
+                segments: vec![
+                    segment(0, 0, H, 0, 0.1, None),
+                    segment(0, 1, H, 0, 0.2, Some(3)),
+                    segment(0, 2, 2, TERMINATED | SUCCESS, 0.3, Some(1)),
+                ],
+            },
+            SegmentGroup { segments: vec![segment(1, 0, H, 0, 0.4, None), segment(1, 1, H, EPOCH_CUT, 0.5, None)] },
+        ];
+        let built = learner.build(&groups);
+        assert_eq!(built.high.len(), 5, "one TA-MDP transition per segment");
+        assert_eq!(&built.high.actions[..4], &[0.1; 4], "the action of the TA-MDP is z");
+        assert_eq!(built.high.log_probs, vec![-1.1, -1.2, -1.3, -1.4, -1.5]);
+        // Reference: GAE over the segments' reward sums with γ̃, V_h of each first state,
+        // 0 after the termination and V_h(next_obs) after the epoch cut.
+        let gamma = learner.config.ppo.gamma as f32;
+        let lambda = learner.config.ppo.gae_lambda as f32;
+        let firsts: Vec<f32> = groups.iter().flat_map(|g| g.segments.iter().flat_map(|s| s.obs[..25].to_vec())).collect();
+        let values = learner.high_values(&learner.normalised(&firsts));
+        let boot = learner.high_values(&learner.normalised(&[0.3; 25]))[0];
+        let (adv0, _) = math::gae(&[0.0, 1.0, 1.0], &values[..3], 0.0, gamma, lambda);
+        let (adv1, _) = math::gae(&[0.0, 0.0], &values[3..], boot, gamma, lambda);
+        let reference: Vec<f32> = adv0.into_iter().chain(adv1).collect();
+        for (a, b) in built.high.advantages.iter().zip(&reference) {
+            assert!((a - b).abs() < 1e-5, "{:?} vs {reference:?}", built.high.advantages);
+        }
+        // The low level sees every step, with input (s, z, a_dec) and the recorded â.
+        assert_eq!(built.low.len(), 5 + 5 + 2 + 5 + 5);
+        assert_eq!(built.low.obs_dim, 25 + 4 + 4);
+        assert_eq!(built.rnd_inputs.len(), 22 * (25 + 4));
+    }
+
+    #[test]
+    fn the_segment_objective_shapes_each_skills_last_reward() {
+        let (learner, _dir) = learner("dsr", "segment");
+        let groups = vec![SegmentGroup {
+            segments: vec![segment(0, 0, H, 0, 0.1, None), segment(0, 1, 3, TERMINATED | SUCCESS, 0.2, Some(2))],
+        }];
+        let built = learner.build(&groups);
+        // Segment 0's last reward gains γ̃ · R̃_1 = γ̃ · 1; each segment is its own rollout.
+        let gamma = learner.config.ppo.gamma as f32;
+        let lambda = learner.config.ppo.gae_lambda as f32;
+        let shaped = math::segment_shaped_rewards(&[&[0.0; 5], &[0.0, 0.0, 1.0]], 0.0, gamma);
+        assert!((shaped[0][4] - gamma).abs() < 1e-6);
+        let values = &built.low.values;
+        let (a0, _) = math::gae(&shaped[0], &values[..5], 0.0, 1.0, lambda);
+        let (a1, _) = math::gae(&shaped[1], &values[5..], 0.0, 1.0, lambda);
+        let reference: Vec<f32> = a0.into_iter().chain(a1).collect();
+        for (a, b) in built.low.advantages.iter().zip(&reference) {
+            assert!((a - b).abs() < 1e-5);
+        }
+    }
+
+    #[test]
+    fn a_refined_state_skill_pair_gets_alpha_near_alpha_max_and_a_novel_one_near_zero() {
+        let (mut learner, _dir) = learner("dsr", "per_step");
+        let mut rng = Rng::new(11);
+        let n = 256;
+        let obs: Vec<f32> = (0..n * 25).map(|_| (0.5 * rng.normal()) as f32).collect();
+        let z: Vec<f32> = (0..n * 4).map(|_| (0.5 * rng.normal()) as f32).collect();
+        // Refined: the same pairs, seen epoch after epoch (rnd_rounds passes each).
+        for _ in 0..40 {
+            learner.train_rnd(&obs, &z, &mut rng);
+        }
+        // What the actors run: the published weights.
+        let sections = learner.sections(0).unwrap();
+        let refs: Vec<(&str, &[u8])> = sections.iter().map(|(n, b)| (n.as_str(), b.as_slice())).collect();
+        let blob = encode_blob(&refs);
+        let actor = HierActor::from_blob(&Blob::parse(&blob).unwrap(), 25, 4).unwrap();
+        let alpha_max = learner.config.dsr.alpha_max as f32;
+        let trained = actor.step(&obs[..32 * 25], &z[..32 * 4], &mut rng).alpha;
+        let novel_obs: Vec<f32> = (0..32 * 25).map(|_| (2.0 + rng.normal()) as f32).collect();
+        let novel_z: Vec<f32> = (0..32 * 4).map(|_| (3.0 + rng.normal()) as f32).collect();
+        let novel = actor.step(&novel_obs, &novel_z, &mut rng).alpha;
+        let mean = |v: &[f32]| v.iter().sum::<f32>() / v.len() as f32;
+        assert!(mean(&trained) > 0.9 * alpha_max, "trained α {trained:?}");
+        assert!(mean(&novel) < 0.1 * alpha_max, "novel α {novel:?}");
+        // And the executed action is a_dec + α â.
+        let step = actor.step(&obs[..25], &z[..4], &mut rng);
+        for d in 0..4 {
+            let expected = step.a_dec[d] + step.alpha[0] * step.recorded[d];
+            assert!((step.env_actions[d] - expected).abs() < 1e-6);
+        }
+    }
+
+    #[test]
+    fn every_algo_publishes_weights_its_actors_can_run() {
+        for (algo, low) in [
+            ("dsr", LowMode::Residual),
+            ("reskill", LowMode::Residual),
+            ("direct_refinement", LowMode::Direct),
+            ("no_refinement", LowMode::Fixed),
+            ("spirl", LowMode::Fixed),
+        ] {
+            let (mut learner, _dir) = learner(algo, "per_step");
+            let groups = vec![SegmentGroup { segments: vec![segment(0, 0, H, 0, 0.1, Some(2)), segment(0, 1, H, EPOCH_CUT, 0.2, None)] }];
+            let update = learner.update(&groups, &mut Rng::new(1));
+            assert!(update.scalars.contains_key("high/policy_loss"), "{algo}");
+            assert_eq!(update.scalars.contains_key("low/policy_loss"), low != LowMode::Fixed, "{algo}");
+            assert_eq!(update.scalars.contains_key("rnd/error_after"), algo == "dsr", "{algo}");
+            let sections = learner.sections(30_000).unwrap();
+            let refs: Vec<(&str, &[u8])> = sections.iter().map(|(n, b)| (n.as_str(), b.as_slice())).collect();
+            let blob = encode_blob(&refs);
+            let actor = HierActor::from_blob(&Blob::parse(&blob).unwrap(), 25, 4).unwrap();
+            assert_eq!(actor.spec.low, low, "{algo}");
+            let step = actor.step(&[0.1; 50], &[0.0; 8], &mut Rng::new(2));
+            assert_eq!((step.env_actions.len(), step.log_probs.len()), (8, 2), "{algo}");
+            if algo == "reskill" {
+                // ReSkill's weight at 30 000 steps with C = 18 000, k_s = 0.001.
+                let expected = math::reskill_weight(30_000.0, 0.001, 18_000.0) as f32;
+                assert!((step.alpha[0] - expected).abs() < 1e-6);
+            }
+            if low == LowMode::Fixed {
+                assert_eq!(step.env_actions, step.a_dec, "{algo} executes the skills unchanged");
+            }
+        }
+    }
+
+    #[test]
+    fn aux_rows_round_trip() {
+        let aux = Aux { latent: 2, act: 3 };
+        let mut row = Vec::new();
+        aux.write(&mut row, &[1.0, 2.0], &[3.0, 4.0, 5.0], 0.5, -1.5, 0.02);
+        assert_eq!(row.len(), aux.dim());
+        assert_eq!((aux.z(&row), aux.a_dec(&row)), (&[1.0, 2.0][..], &[3.0, 4.0, 5.0][..]));
+        assert_eq!((aux.alpha(&row), aux.log_prob_high(&row), aux.rnd_error(&row)), (0.5, -1.5, 0.02));
+        assert_eq!(concat_rows(&[(&[1.0, 2.0], 1), (&[3.0, 4.0, 5.0, 6.0], 2)], 2), vec![1.0, 3.0, 4.0, 2.0, 5.0, 6.0]);
+    }
+}

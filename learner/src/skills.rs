@@ -1,0 +1,482 @@
+//! Skill extraction (ALGORITHMS.md §1): a skill VAE over H-step demonstration segments
+//! with an LSTM posterior q(z | s_{0:H-1}, a_{0:H-1}), a closed-loop decoder π_off(a | s, z)
+//! (the base low-level policy), KL to N(0, I) weighted by β, and a skill prior p(z | s_0)
+//! trained on the gradient-stopped posterior sample. Also behaviour-cloned flat policies
+//! per task for `ppo_bc`. The result is a [`praxis_proto::skills::SkillsFile`].
+//!
+//! Observations are normalised with the dataset's statistics, which travel in the skills
+//! file and stay frozen for every network of a skill-based run (the decoder and the
+//! prior-initialised high-level policy were trained on them).
+
+use burn::module::Module;
+use burn::nn::{Linear, LinearConfig, Lstm, LstmConfig};
+use burn::optim::{AdamConfig, GradientsParams};
+use burn::tensor::{Device, Tensor};
+use praxis_proto::skills::{SKILLS_FORMAT, SkillsFile, SkillsMeta, SkillsValidation};
+
+use crate::math::HALF_LN_2PI;
+use crate::nets::{self, GaussianPolicy, Mlp, NetError, gaussian_log_prob_entropy, tensor2, to_vec};
+use crate::norm::ObsNormaliser;
+use crate::rng::Rng;
+
+/// Hidden width of the behaviour-cloned policies: the flat PPO policy's default width,
+/// so `ppo_bc` continues from them unchanged.
+pub const BC_HIDDEN: usize = 64;
+
+/// Demonstrations as flat arrays (the tensors of a `praxis demos` dataset).
+#[derive(Debug, Clone, Copy)]
+pub struct Demos<'a> {
+    /// `[steps, obs_dim]`
+    pub obs: &'a [f32],
+    /// `[steps, act_dim]`
+    pub actions: &'a [f32],
+    /// Exclusive end of each episode in the step arrays.
+    pub episode_ends: &'a [i64],
+    /// Index into `task_names` per episode.
+    pub task_id: &'a [i32],
+    pub obs_dim: usize,
+    pub act_dim: usize,
+}
+
+/// Settings of `praxis pretrain` (ReSkill/SPiRL-sized defaults, scaled to a CPU).
+#[derive(Debug, Clone, PartialEq)]
+pub struct PretrainConfig {
+    pub horizon: usize,
+    pub latent_dim: usize,
+    pub hidden: usize,
+    pub encoder_hidden: usize,
+    pub beta: f64,
+    pub steps: u64,
+    pub batch: usize,
+    pub learning_rate: f64,
+    /// Steps of behaviour cloning per task.
+    pub bc_steps: u64,
+    /// Every n-th episode is held out for validation.
+    pub holdout_every: usize,
+    pub seed: u64,
+}
+
+impl Default for PretrainConfig {
+    fn default() -> Self {
+        Self {
+            horizon: praxis_proto::config::defaults::SKILL_HORIZON as usize,
+            latent_dim: 4,
+            hidden: 128,
+            encoder_hidden: 128,
+            beta: 1e-4,
+            steps: 3000,
+            batch: 128,
+            learning_rate: 1e-3,
+            bc_steps: 1500,
+            holdout_every: 10,
+            seed: 1,
+        }
+    }
+}
+
+/// The skill VAE and the prior, trained together (the prior sees only detached samples).
+#[derive(Module, Debug)]
+pub struct SkillVae {
+    pub encoder: Lstm,
+    /// `[encoder_hidden]` → `[2 · latent]` (mean, log σ).
+    pub encoder_head: Linear,
+    /// concat(s, z) → a, tanh on the output.
+    pub decoder: Mlp,
+    /// p(z | s_0): a Gaussian over z with state-independent log σ, the shape of π_h.
+    pub prior: GaussianPolicy,
+}
+
+impl SkillVae {
+    pub fn new(obs_dim: usize, act_dim: usize, config: &PretrainConfig, device: &Device) -> Self {
+        Self {
+            encoder: LstmConfig::new(obs_dim + act_dim, config.encoder_hidden, true).init(device),
+            encoder_head: LinearConfig::new(config.encoder_hidden, 2 * config.latent_dim).init(device),
+            decoder: Mlp::new(obs_dim + config.latent_dim, config.hidden, act_dim, 1.0, device),
+            prior: GaussianPolicy::new(obs_dim, config.latent_dim, config.hidden, device),
+        }
+    }
+
+    /// Posterior mean and log σ of segments.
+    ///
+    /// # Shapes
+    /// `segments`: `[batch, H, obs_dim + act_dim]` → (`[batch, latent]`, `[batch, latent]`)
+    pub fn posterior(&self, segments: Tensor<3>) -> (Tensor<2>, Tensor<2>) {
+        let (_, state) = self.encoder.forward(segments, None);
+        let out = self.encoder_head.forward(state.hidden);
+        let latent = out.dims()[1] / 2;
+        let mean = out.clone().narrow(1, 0, latent);
+        let log_std = out.narrow(1, latent, latent).clamp(-10.0, 2.0);
+        (mean, log_std)
+    }
+}
+
+/// The decoder's action: `tanh(decoder(concat(s, z)))`.
+///
+/// # Shapes
+/// `obs_z`: `[batch, obs_dim + latent]` → `[batch, act_dim]`
+pub fn decode(decoder: &Mlp, obs_z: Tensor<2>) -> Tensor<2> {
+    decoder.forward(obs_z).tanh()
+}
+
+/// H-step windows of the demonstrations: (first step, episode index) of every window that
+/// fits inside its episode.
+fn windows(demos: &Demos<'_>, horizon: usize, episodes: &[usize]) -> Vec<(usize, usize)> {
+    let mut out = Vec::new();
+    for &episode in episodes {
+        let start = if episode == 0 { 0 } else { demos.episode_ends[episode - 1] as usize };
+        let end = demos.episode_ends[episode] as usize;
+        if end - start >= horizon {
+            out.extend((start..=end - horizon).map(|first| (first, episode)));
+        }
+    }
+    out
+}
+
+/// Checks the arrays' shapes; every problem names the array.
+fn check(demos: &Demos<'_>, task_names: &[String]) -> Result<usize, String> {
+    if demos.obs_dim == 0 || demos.act_dim == 0 {
+        return Err("obs_dim and act_dim must be positive".into());
+    }
+    if !demos.obs.len().is_multiple_of(demos.obs_dim) {
+        return Err(format!("obs: {} values is not a multiple of obs_dim {}", demos.obs.len(), demos.obs_dim));
+    }
+    let steps = demos.obs.len() / demos.obs_dim;
+    if demos.actions.len() != steps * demos.act_dim {
+        return Err(format!("actions: {} values, expected {steps} × {}", demos.actions.len(), demos.act_dim));
+    }
+    if demos.episode_ends.len() != demos.task_id.len() || demos.episode_ends.is_empty() {
+        return Err(format!("episode_ends ({}) and task_id ({}) must be non-empty and of one length", demos.episode_ends.len(), demos.task_id.len()));
+    }
+    let mut previous = 0i64;
+    for (i, &end) in demos.episode_ends.iter().enumerate() {
+        if end <= previous || end as usize > steps {
+            return Err(format!("episode_ends[{i}] = {end}: must increase and stay within {steps} steps"));
+        }
+        previous = end;
+    }
+    if let Some((i, id)) = demos.task_id.iter().enumerate().find(|&(_, &id)| id < 0 || id as usize >= task_names.len()) {
+        return Err(format!("task_id[{i}] = {id}: not an index into {} task names", task_names.len()));
+    }
+    if let Some(i) = demos.obs.iter().chain(demos.actions).position(|v| !v.is_finite()) {
+        return Err(format!("non-finite value at flat index {i} of obs/actions"));
+    }
+    Ok(steps)
+}
+
+/// A batch of windows as tensors: encoder input `[b, H, obs+act]` (normalised obs),
+/// decoder observations `[b·H, obs]` and target actions `[b·H, act]`, first obs `[b, obs]`.
+struct WindowBatch {
+    segments: Tensor<3>,
+    obs: Tensor<2>,
+    actions: Tensor<2>,
+    first_obs: Tensor<2>,
+    rows: usize,
+}
+
+fn window_batch(norm_obs: &[f32], demos: &Demos<'_>, picks: &[(usize, usize)], horizon: usize, device: &Device) -> WindowBatch {
+    let (od, ad) = (demos.obs_dim, demos.act_dim);
+    let b = picks.len();
+    let mut segments = Vec::with_capacity(b * horizon * (od + ad));
+    let mut obs = Vec::with_capacity(b * horizon * od);
+    let mut actions = Vec::with_capacity(b * horizon * ad);
+    let mut first_obs = Vec::with_capacity(b * od);
+    for &(first, _) in picks {
+        first_obs.extend_from_slice(&norm_obs[first * od..(first + 1) * od]);
+        for t in first..first + horizon {
+            let o = &norm_obs[t * od..(t + 1) * od];
+            let a = &demos.actions[t * ad..(t + 1) * ad];
+            segments.extend_from_slice(o);
+            segments.extend_from_slice(a);
+            obs.extend_from_slice(o);
+            actions.extend_from_slice(a);
+        }
+    }
+    WindowBatch {
+        segments: Tensor::from_data(burn::tensor::TensorData::new(segments, [b, horizon, od + ad]), device),
+        obs: tensor2(obs, b * horizon, od, device),
+        actions: tensor2(actions, b * horizon, ad, device),
+        first_obs: tensor2(first_obs, b, od, device),
+        rows: b,
+    }
+}
+
+/// Repeats each row of `z` `[b, n]` H times → `[b·H, n]`, matching the window layout.
+fn repeat_rows(z: Tensor<2>, horizon: usize) -> Tensor<2> {
+    let [b, n] = z.dims();
+    z.unsqueeze_dim::<3>(1).expand([b, horizon, n]).reshape([b * horizon, n])
+}
+
+/// The per-batch losses: (reconstruction MSE, KL per segment, prior NLL per segment).
+fn losses(vae: &SkillVae, batch: &WindowBatch, horizon: usize, noise: Option<Tensor<2>>) -> (Tensor<1>, Tensor<1>, Tensor<1>, Tensor<2>) {
+    let (mean, log_std) = vae.posterior(batch.segments.clone());
+    let z = match noise {
+        Some(eps) => mean.clone() + log_std.clone().exp() * eps,
+        None => mean.clone(),
+    };
+    let predicted = decode(&vae.decoder, Tensor::cat(vec![batch.obs.clone(), repeat_rows(z.clone(), horizon)], 1));
+    let mse = (predicted.clone() - batch.actions.clone()).square().mean();
+    let kl = ((log_std.clone() * 2.0).exp() + mean.square() - 1.0 - log_std * 2.0).sum_dim(1).mean() * 0.5;
+    let prior_mean = vae.prior.mean.forward(batch.first_obs.clone());
+    let (log_prob, _) = gaussian_log_prob_entropy(prior_mean, vae.prior.log_std.val(), z.detach());
+    let nll = log_prob.mean().neg();
+    (mse, kl.reshape([1]), nll, predicted)
+}
+
+/// What one pretraining produced.
+pub struct Pretrained {
+    pub meta: SkillsMeta,
+    /// The bytes of the skills file.
+    pub file: Vec<u8>,
+}
+
+/// Trains the skill VAE, the prior and one BC policy per task on `demos`; `progress` is
+/// called with (phase, step, total, loss).
+pub fn pretrain(
+    demos: &Demos<'_>,
+    task_names: &[String],
+    dataset: &str,
+    dataset_crc32: u32,
+    config: &PretrainConfig,
+    progress: &mut dyn FnMut(&str, u64, u64, f64),
+) -> Result<Pretrained, String> {
+    let steps = check(demos, task_names)?;
+    let (od, ad, h) = (demos.obs_dim, demos.act_dim, config.horizon);
+    if h == 0 || config.latent_dim == 0 || config.batch == 0 || config.holdout_every < 2 {
+        return Err(format!("pretrain settings out of range: {config:?}"));
+    }
+    let episodes = demos.episode_ends.len();
+    let (train_eps, val_eps): (Vec<usize>, Vec<usize>) = (0..episodes).partition(|e| e % config.holdout_every != config.holdout_every - 1);
+    let train = windows(demos, h, &train_eps);
+    let val = windows(demos, h, &val_eps);
+    if train.is_empty() || val.is_empty() {
+        return Err(format!("{episodes} episodes give no {h}-step windows for training and validation; record more episodes"));
+    }
+    let train_steps: Vec<usize> = train_eps
+        .iter()
+        .flat_map(|&e| (if e == 0 { 0 } else { demos.episode_ends[e - 1] as usize })..demos.episode_ends[e] as usize)
+        .collect();
+    let mut normaliser = ObsNormaliser::new(od);
+    let train_obs: Vec<f32> = train_steps.iter().flat_map(|&t| demos.obs[t * od..(t + 1) * od].iter().copied()).collect();
+    normaliser.update(&train_obs);
+    let mut norm_obs = demos.obs.to_vec();
+    normaliser.apply(&mut norm_obs);
+    debug_assert_eq!(norm_obs.len(), steps * od);
+
+    let device = Device::flex().autodiff();
+    device.seed(config.seed);
+    let mut rng = Rng::new(config.seed);
+    let mut vae = SkillVae::new(od, ad, config, &device);
+    let mut optimizer = AdamConfig::new().init();
+    let mut picks = Vec::with_capacity(config.batch);
+    for step in 0..config.steps {
+        picks.clear();
+        for _ in 0..config.batch {
+            picks.push(train[(rng.next_u64() % train.len() as u64) as usize]);
+        }
+        let batch = window_batch(&norm_obs, demos, &picks, h, &device);
+        let eps: Vec<f32> = (0..batch.rows * config.latent_dim).map(|_| rng.normal() as f32).collect();
+        let (mse, kl, nll, _) = losses(&vae, &batch, h, Some(tensor2(eps, batch.rows, config.latent_dim, &device)));
+        let loss = mse.clone() + kl * config.beta + nll;
+        let grads = GradientsParams::from_grads(loss.backward(), &vae);
+        vae = optimizer.step(config.learning_rate, vae, grads);
+        if step % 25 == 0 || step + 1 == config.steps {
+            progress("skills", step + 1, config.steps, f64::from(mse.into_scalar::<f32>()));
+        }
+    }
+
+    // Validation on the held-out episodes, with the posterior mean.
+    let inner = device.clone().inner();
+    let valid = vae.valid();
+    let mut validation = SkillsValidation { segments: val.len() as u64, ..Default::default() };
+    let mean_action: Vec<f64> =
+        (0..ad).map(|d| train_steps.iter().map(|&t| f64::from(demos.actions[t * ad + d])).sum::<f64>() / train_steps.len() as f64).collect();
+    let mut val_rows = 0usize;
+    for chunk in val.chunks(512) {
+        let batch = window_batch(&norm_obs, demos, chunk, h, &inner);
+        let (mse, kl, nll, _) = losses(&valid, &batch, h, None);
+        let rows = chunk.len();
+        validation.reconstruction_mse += f64::from(mse.into_scalar::<f32>()) * rows as f64;
+        validation.kl += f64::from(kl.into_scalar::<f32>()) * rows as f64;
+        validation.prior_nll += f64::from(nll.into_scalar::<f32>()) * rows as f64;
+        let actions = to_vec(batch.actions);
+        validation.mean_action_mse +=
+            actions.iter().enumerate().map(|(i, &a)| (f64::from(a) - mean_action[i % ad]).powi(2)).sum::<f64>() / (h * ad) as f64;
+        val_rows += rows;
+    }
+    for value in [&mut validation.reconstruction_mse, &mut validation.kl, &mut validation.prior_nll, &mut validation.mean_action_mse] {
+        *value /= val_rows as f64;
+    }
+
+    // Behaviour cloning per task (maximum likelihood of a Gaussian policy), for ppo_bc.
+    let mut bc_sections: Vec<(String, Vec<u8>)> = Vec::new();
+    for (task_index, task) in task_names.iter().enumerate() {
+        let of_task = |e: &usize| demos.task_id[*e] as usize == task_index;
+        let episode_steps = |eps: Vec<usize>| -> Vec<usize> {
+            eps.into_iter()
+                .flat_map(|e| (if e == 0 { 0 } else { demos.episode_ends[e - 1] as usize })..demos.episode_ends[e] as usize)
+                .collect()
+        };
+        let train_t = episode_steps(train_eps.iter().copied().filter(of_task).collect());
+        let val_t = episode_steps(val_eps.iter().copied().filter(of_task).collect());
+        if train_t.is_empty() {
+            continue;
+        }
+        let mut policy = GaussianPolicy::new(od, ad, BC_HIDDEN, &device);
+        let mut optimizer = AdamConfig::new().init();
+        let gather = |rows: &[usize], device: &Device| {
+            let obs: Vec<f32> = rows.iter().flat_map(|&t| norm_obs[t * od..(t + 1) * od].iter().copied()).collect();
+            let act: Vec<f32> = rows.iter().flat_map(|&t| demos.actions[t * ad..(t + 1) * ad].iter().copied()).collect();
+            (tensor2(obs, rows.len(), od, device), tensor2(act, rows.len(), ad, device))
+        };
+        let mut rows = Vec::with_capacity(256);
+        for step in 0..config.bc_steps {
+            rows.clear();
+            for _ in 0..256 {
+                rows.push(train_t[(rng.next_u64() % train_t.len() as u64) as usize]);
+            }
+            let (obs, act) = gather(&rows, &device);
+            let (log_prob, _) = policy.log_prob_and_entropy(obs, act);
+            let loss = log_prob.mean().neg();
+            let grads = GradientsParams::from_grads(loss.backward(), &policy);
+            policy = optimizer.step(config.learning_rate, policy, grads);
+            if step % 50 == 0 || step + 1 == config.bc_steps {
+                progress(&format!("bc {task}"), step + 1, config.bc_steps, f64::from(loss.into_scalar::<f32>()));
+            }
+        }
+        let eval_rows = if val_t.is_empty() { &train_t } else { &val_t };
+        let (obs, act) = gather(eval_rows, &inner);
+        let mse = f64::from((policy.valid().mean.forward(obs) - act).square().mean().into_scalar::<f32>());
+        validation.bc_mse.insert(task.clone(), mse);
+        bc_sections.push((format!("bc/{task}"), nets::to_bytes(&policy).map_err(|e| e.to_string())?));
+    }
+
+    let meta = SkillsMeta {
+        format: SKILLS_FORMAT.into(),
+        dataset: dataset.into(),
+        dataset_crc32,
+        obs_dim: od,
+        act_dim: ad,
+        horizon: h,
+        latent_dim: config.latent_dim,
+        hidden: config.hidden,
+        encoder_hidden: config.encoder_hidden,
+        tasks: task_names.to_vec(),
+        train_steps: config.steps,
+        beta: config.beta,
+        validation,
+    };
+    let net = |e: NetError| e.to_string();
+    let encoder = nets::to_bytes(&SkillEncoder { encoder: vae.encoder.clone(), encoder_head: vae.encoder_head.clone() }).map_err(net)?;
+    let decoder = nets::to_bytes(&vae.decoder).map_err(net)?;
+    let prior = nets::to_bytes(&vae.prior).map_err(net)?;
+    let norm = normaliser.to_bytes();
+    let mut sections: Vec<(&str, &[u8])> = vec![("encoder", &encoder), ("decoder", &decoder), ("prior", &prior), ("obs_norm", &norm)];
+    for (name, bytes) in &bc_sections {
+        sections.push((name, bytes));
+    }
+    let file = SkillsFile::encode(&meta, &sections);
+    Ok(Pretrained { meta, file })
+}
+
+/// The encoder half of the VAE, as stored in the `encoder` section.
+#[derive(Module, Debug)]
+pub struct SkillEncoder {
+    pub encoder: Lstm,
+    pub encoder_head: Linear,
+}
+
+/// The networks of a skills file, loaded onto `device`.
+pub struct LoadedSkills {
+    pub meta: SkillsMeta,
+    pub decoder: Mlp,
+    pub prior: GaussianPolicy,
+    pub normaliser: ObsNormaliser,
+}
+
+/// Loads the decoder, the prior and the dataset statistics of a skills file.
+pub fn load(file: &SkillsFile, device: &Device) -> Result<LoadedSkills, String> {
+    let m = &file.meta;
+    let decoder = nets::load_bytes(Mlp::new(m.obs_dim + m.latent_dim, m.hidden, m.act_dim, 1.0, device), file.section("decoder")?)
+        .map_err(|e| format!("decoder: {e}"))?;
+    let prior = nets::load_bytes(GaussianPolicy::new(m.obs_dim, m.latent_dim, m.hidden, device), file.section("prior")?)
+        .map_err(|e| format!("prior: {e}"))?;
+    let normaliser = ObsNormaliser::from_bytes(file.section("obs_norm")?, m.obs_dim).map_err(|e| format!("obs_norm: {e}"))?;
+    Ok(LoadedSkills { meta: m.clone(), decoder, prior, normaliser })
+}
+
+/// Loads the behaviour-cloned policy of `task` (for `ppo_bc`).
+pub fn load_bc(file: &SkillsFile, task: &str, device: &Device) -> Result<GaussianPolicy, String> {
+    let m = &file.meta;
+    nets::load_bytes(GaussianPolicy::new(m.obs_dim, m.act_dim, BC_HIDDEN, device), file.section(&format!("bc/{task}"))?)
+        .map_err(|e| format!("bc/{task}: {e}"))
+}
+
+/// −log N(z; μ, σ) summed over dimensions (reference for the prior's NLL).
+pub fn gaussian_nll(z: &[f32], mean: &[f32], log_std: &[f32]) -> f64 {
+    z.iter()
+        .zip(mean)
+        .zip(log_std)
+        .map(|((&x, &m), &s)| 0.5 * ((f64::from(x) - f64::from(m)) / f64::from(s).exp()).powi(2) + f64::from(s) + HALF_LN_2PI)
+        .sum()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Two "skills" in a toy dataset: the action is +0.5 or −0.5 on every dimension for a
+    /// whole episode, the observation does not tell which. Only z can.
+    fn toy() -> (Vec<f32>, Vec<f32>, Vec<i64>, Vec<i32>) {
+        let (mut obs, mut actions, mut ends, mut tasks) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        let mut rng = Rng::new(9);
+        for episode in 0..60 {
+            let sign = if episode % 2 == 0 { 0.5 } else { -0.5 };
+            for _ in 0..20 {
+                obs.extend((0..3).map(|_| rng.normal() as f32));
+                actions.extend((0..2).map(|_| sign + 0.05 * rng.normal() as f32));
+            }
+            ends.push(obs.len() as i64 / 3);
+            tasks.push(0);
+        }
+        (obs, actions, ends, tasks)
+    }
+
+    #[test]
+    fn the_decoder_reproduces_held_out_segments_better_than_the_mean_action() {
+        let (obs, actions, ends, tasks) = toy();
+        let demos = Demos { obs: &obs, actions: &actions, episode_ends: &ends, task_id: &tasks, obs_dim: 3, act_dim: 2 };
+        let config = PretrainConfig { steps: 300, bc_steps: 20, hidden: 32, encoder_hidden: 32, batch: 32, horizon: 5, ..Default::default() };
+        let out = pretrain(&demos, &["toy".into()], "toy", 0, &config, &mut |_, _, _, _| {}).unwrap();
+        let v = &out.meta.validation;
+        // The mean action is ≈ 0, so its error is ≈ 0.25; the skills must do much better.
+        assert!(v.mean_action_mse > 0.2, "{v:?}");
+        assert!(v.reconstruction_mse < 0.25 * v.mean_action_mse, "{v:?}");
+        let file = SkillsFile::parse(out.file).unwrap();
+        let loaded = load(&file, &Device::flex()).unwrap();
+        assert_eq!(loaded.meta.horizon, 5);
+        load_bc(&file, "toy", &Device::flex()).unwrap();
+    }
+
+    #[test]
+    fn malformed_demonstrations_are_refused_with_the_array_named() {
+        let (obs, actions, ends, tasks) = toy();
+        let base = Demos { obs: &obs, actions: &actions, episode_ends: &ends, task_id: &tasks, obs_dim: 3, act_dim: 2 };
+        let names = ["toy".to_string()];
+        let bad_ends = vec![5i64, 3];
+        let bad_tasks = vec![0, 1];
+        for (demos, needle) in [
+            (Demos { actions: &actions[1..], ..base }, "actions"),
+            (Demos { episode_ends: &bad_ends, task_id: &bad_tasks[..2], ..base }, "episode_ends[1]"),
+            (Demos { task_id: &bad_tasks, episode_ends: &ends[..2], ..base }, "task_id[1]"),
+        ] {
+            let err = pretrain(&demos, &names, "toy", 0, &PretrainConfig { steps: 1, ..Default::default() }, &mut |_, _, _, _| {}).err().unwrap();
+            assert!(err.contains(needle), "{needle}: {err}");
+        }
+    }
+
+    #[test]
+    fn gaussian_nll_by_hand() {
+        assert!((gaussian_nll(&[0.0], &[0.0], &[0.0]) - HALF_LN_2PI).abs() < 1e-12);
+        assert!((gaussian_nll(&[1.0], &[0.0], &[0.0]) - (0.5 + HALF_LN_2PI)).abs() < 1e-12);
+    }
+}

@@ -1,0 +1,159 @@
+//! The skills file written by `praxis pretrain` and read by the coordinator (to validate
+//! a run), the learner and the actors.
+//!
+//! Layout: a little-endian CRC32 of the rest, then a blob of named sections
+//! ([`crate::weights::encode_blob`]):
+//!
+//! | section | contents |
+//! |---|---|
+//! | `meta` | [`SkillsMeta`] as JSON |
+//! | `encoder` | burnpack of the LSTM posterior q(z \| s, a) |
+//! | `decoder` | burnpack of the closed-loop decoder π_off(a \| s, z) |
+//! | `prior` | burnpack of the skill prior p(z \| s_0) (a Gaussian policy over z) |
+//! | `obs_norm` | the dataset's observation statistics (mean, var, count) |
+//! | `bc/<task>` | burnpack of a behaviour-cloned flat Gaussian policy per task (for `ppo_bc`) |
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use crate::weights::{Blob, encode_blob};
+
+/// Bumped whenever the networks or the training change what a skills file holds.
+pub const SKILLS_FORMAT: &str = "praxis-skills-1";
+
+/// What `praxis pretrain` measured on the held-out episodes.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct SkillsValidation {
+    /// Mean squared error of the decoder's actions given the posterior mean z.
+    pub reconstruction_mse: f64,
+    /// The same error of always predicting the training set's mean action.
+    pub mean_action_mse: f64,
+    /// KL(q(z | segment) ‖ N(0, I)), per segment.
+    pub kl: f64,
+    /// −log p(z | s_0) of the posterior mean, per segment.
+    pub prior_nll: f64,
+    /// Behaviour-cloning action MSE per task.
+    pub bc_mse: BTreeMap<String, f64>,
+    pub segments: u64,
+}
+
+/// The `meta` section.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SkillsMeta {
+    pub format: String,
+    /// Dataset kind (`block` or `hook`) and the CRC32 of the dataset file it came from.
+    pub dataset: String,
+    pub dataset_crc32: u32,
+    pub obs_dim: usize,
+    pub act_dim: usize,
+    /// Skill horizon H: the segment length of every skill-based run on these skills.
+    pub horizon: usize,
+    pub latent_dim: usize,
+    /// Width of the decoder's and the prior's hidden layers.
+    pub hidden: usize,
+    pub encoder_hidden: usize,
+    /// Tasks of the dataset: the tasks the skills serve, with a `bc/<task>` section each.
+    pub tasks: Vec<String>,
+    pub train_steps: u64,
+    pub beta: f64,
+    pub validation: SkillsValidation,
+}
+
+/// A skills file held in memory, checked.
+pub struct SkillsFile {
+    pub meta: SkillsMeta,
+    bytes: Vec<u8>,
+}
+
+impl std::fmt::Debug for SkillsFile {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("SkillsFile").field("meta", &self.meta).field("bytes", &self.bytes.len()).finish()
+    }
+}
+
+impl SkillsFile {
+    /// Encodes meta and sections into the file's bytes.
+    pub fn encode(meta: &SkillsMeta, sections: &[(&str, &[u8])]) -> Vec<u8> {
+        let meta_json = serde_json::to_vec_pretty(meta).expect("skills meta should serialise");
+        let mut all: Vec<(&str, &[u8])> = vec![("meta", &meta_json)];
+        all.extend_from_slice(sections);
+        let blob = encode_blob(&all);
+        let mut out = crc32fast::hash(&blob).to_le_bytes().to_vec();
+        out.extend_from_slice(&blob);
+        out
+    }
+
+    /// Checks the checksum, the blob and the meta of `bytes`.
+    pub fn parse(bytes: Vec<u8>) -> Result<Self, String> {
+        if bytes.len() < 4 {
+            return Err("shorter than its checksum".into());
+        }
+        let crc = u32::from_le_bytes([bytes[0], bytes[1], bytes[2], bytes[3]]);
+        if crc32fast::hash(&bytes[4..]) != crc {
+            return Err("checksum mismatch (corrupt or truncated)".into());
+        }
+        let blob = Blob::parse(&bytes[4..]).map_err(|e| e.to_string())?;
+        let meta: SkillsMeta = serde_json::from_slice(blob.section("meta").map_err(|e| e.to_string())?).map_err(|e| format!("meta: {e}"))?;
+        if meta.format != SKILLS_FORMAT {
+            return Err(format!("format {:?}, expected {SKILLS_FORMAT:?} (re-run `praxis pretrain`)", meta.format));
+        }
+        if meta.horizon == 0 || meta.horizon > 1024 || meta.latent_dim == 0 || meta.latent_dim > 256 || meta.act_dim == 0 {
+            return Err(format!("meta: horizon {} latent_dim {} act_dim {} out of range", meta.horizon, meta.latent_dim, meta.act_dim));
+        }
+        Ok(Self { meta, bytes })
+    }
+
+    /// Reads and checks the file at `path`.
+    pub fn read(path: &Path) -> Result<Self, String> {
+        let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
+        Self::parse(bytes).map_err(|e| format!("{}: {e}", path.display()))
+    }
+
+    /// Section `name`'s bytes.
+    pub fn section(&self, name: &str) -> Result<&[u8], String> {
+        let blob = Blob::parse(&self.bytes[4..]).map_err(|e| e.to_string())?;
+        blob.section(name).map_err(|e| e.to_string())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn meta() -> SkillsMeta {
+        SkillsMeta {
+            format: SKILLS_FORMAT.into(),
+            dataset: "block".into(),
+            dataset_crc32: 7,
+            obs_dim: 25,
+            act_dim: 4,
+            horizon: 10,
+            latent_dim: 4,
+            hidden: 128,
+            encoder_hidden: 128,
+            tasks: vec!["slippery_push".into()],
+            train_steps: 1,
+            beta: 1e-4,
+            validation: SkillsValidation::default(),
+        }
+    }
+
+    #[test]
+    fn skills_files_round_trip_and_corruption_is_refused() {
+        let bytes = SkillsFile::encode(&meta(), &[("decoder", b"weights")]);
+        let file = SkillsFile::parse(bytes.clone()).unwrap();
+        assert_eq!(file.meta, meta());
+        assert_eq!(file.section("decoder").unwrap(), b"weights");
+        assert!(file.section("encoder").is_err());
+        for cut in [0, 3, 4, bytes.len() / 2, bytes.len() - 1] {
+            assert!(SkillsFile::parse(bytes[..cut].to_vec()).is_err(), "cut at {cut}");
+        }
+        let mut flipped = bytes.clone();
+        flipped[20] ^= 1;
+        assert!(SkillsFile::parse(flipped).unwrap_err().contains("checksum"));
+        let old = SkillsFile::encode(&SkillsMeta { format: "praxis-skills-0".into(), ..meta() }, &[]);
+        assert!(SkillsFile::parse(old).unwrap_err().contains("format"));
+    }
+}

@@ -1,0 +1,387 @@
+//! The learning benchmarks and tools of the skill-based algorithms: `praxis bench learn`
+//! (algos × seeds at one env-step budget, a table and one plot), `praxis bench learner`
+//! (samples/s of each update phase), `praxis probe-rnd` (DSR appendix D.4) and
+//! `praxis plot` (learning curves of finished runs).
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, bail};
+use clap::Args;
+use praxis_proto::grpc::{DsrOverrides, EpochMetrics, RunSpec};
+use serde_json::json;
+
+use crate::plot::{Series, learning_curves};
+
+#[derive(Debug, Args)]
+pub struct LearnArgs {
+    #[arg(long, default_value = "slippery_push")]
+    pub task: String,
+    #[arg(long, default_value = "downstream")]
+    pub variant: String,
+    /// Comma-separated algos.
+    #[arg(long, default_value = "dsr,no_refinement,ppo")]
+    pub algos: String,
+    /// Seeds per algo (1 … N).
+    #[arg(long, default_value_t = 3)]
+    pub seeds: u64,
+    /// Env steps per run.
+    #[arg(long, default_value_t = 200_000)]
+    pub budget: u64,
+    #[arg(long, default_value_t = 4096)]
+    pub steps_per_epoch: u64,
+    /// Actor processes per run (default: available cores).
+    #[arg(long)]
+    pub actors: Option<u32>,
+    /// Skills file (default: made or reused from the task's dataset).
+    #[arg(long)]
+    pub skills: Option<PathBuf>,
+    /// Folder of the runs, the table and the plot.
+    #[arg(long, default_value = "bench-learn")]
+    pub out: PathBuf,
+}
+
+#[derive(Debug, Args)]
+pub struct ProbeArgs {
+    #[arg(long, default_value = "slippery_push")]
+    pub task: String,
+    #[arg(long, default_value = "downstream")]
+    pub variant: String,
+    /// Epochs of the probing run.
+    #[arg(long, default_value_t = 10)]
+    pub epochs: u32,
+    #[arg(long, default_value_t = 4096)]
+    pub steps_per_epoch: u64,
+    #[arg(long)]
+    pub skills: Option<PathBuf>,
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    #[arg(long, default_value = "runs")]
+    pub runs_root: PathBuf,
+}
+
+#[derive(Debug, Args)]
+pub struct LearnerBenchArgs {
+    /// Env steps in the synthetic epoch.
+    #[arg(long, default_value_t = 4096)]
+    pub steps: usize,
+    /// Updates measured (after one warm-up).
+    #[arg(long, default_value_t = 3)]
+    pub repeats: usize,
+    #[arg(long)]
+    pub skills: Option<PathBuf>,
+}
+
+fn rt() -> tokio::runtime::Runtime {
+    tokio::runtime::Builder::new_multi_thread().enable_all().build().expect("the tokio runtime should start")
+}
+
+fn skills_for(task: &str, given: Option<&Path>) -> anyhow::Result<String> {
+    if let Some(path) = given {
+        return Ok(std::path::absolute(path)?.display().to_string());
+    }
+    let dataset = crate::pretrain::dataset_for_task(task).with_context(|| format!("task {task:?} has no demonstrations"))?;
+    Ok(crate::pretrain::run(&crate::pretrain::PretrainArgs::defaults(dataset))?.display().to_string())
+}
+
+/// Mean and (max − min) / 2 of `values`.
+fn mean_spread(values: &[f64]) -> (f64, f64) {
+    let n = values.len().max(1) as f64;
+    let mean = values.iter().sum::<f64>() / n;
+    let (lo, hi) = values.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| (lo.min(v), hi.max(v)));
+    (mean, if values.is_empty() { 0.0 } else { (hi - lo) / 2.0 })
+}
+
+/// Success rate smoothed over the last `window` epochs up to index `at`.
+fn smoothed(epochs: &[EpochMetrics], at: usize, window: usize) -> f64 {
+    let from = (at + 1).saturating_sub(window);
+    let slice = &epochs[from..=at];
+    slice.iter().map(|e| e.success_rate).sum::<f64>() / slice.len() as f64
+}
+
+/// `praxis bench learn`.
+pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
+    let algos: Vec<String> = args.algos.split(',').map(|a| a.trim().to_string()).filter(|a| !a.is_empty()).collect();
+    if algos.is_empty() || args.seeds == 0 || args.budget < args.steps_per_epoch {
+        bail!("need at least one algo, one seed and a budget of at least one epoch ({} steps)", args.steps_per_epoch);
+    }
+    for algo in &algos {
+        if !praxis_proto::config::ALGOS.contains(&algo.as_str()) {
+            bail!("--algos: unknown algo {algo:?} (known: {})", praxis_proto::config::ALGOS.join(", "));
+        }
+    }
+    let skills = if algos.iter().any(|a| praxis_proto::config::needs_skills(a)) { skills_for(&args.task, args.skills.as_deref())? } else { String::new() };
+    let epochs = args.budget.div_ceil(args.steps_per_epoch) as u32;
+    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
+    let exe = std::env::current_exe()?;
+    let runtime = rt();
+    let started = Instant::now();
+    let mut results: BTreeMap<String, Vec<Vec<EpochMetrics>>> = BTreeMap::new();
+    let mut walls: BTreeMap<String, Vec<f64>> = BTreeMap::new();
+    for algo in &algos {
+        for seed in 1..=args.seeds {
+            let run_dir = std::path::absolute(args.out.join(format!("{}-{algo}-s{seed}", args.task)))?;
+            if run_dir.exists() {
+                std::fs::remove_dir_all(&run_dir)?;
+            }
+            let spec = RunSpec {
+                task: args.task.clone(),
+                variant: args.variant.clone(),
+                algo: algo.clone(),
+                actors: args.actors.unwrap_or(0),
+                epochs,
+                steps_per_epoch: args.steps_per_epoch,
+                seed,
+                run_dir: run_dir.display().to_string(),
+                skills: if praxis_proto::config::needs_skills(algo) { skills.clone() } else { String::new() },
+                ..Default::default()
+            };
+            let run_started = Instant::now();
+            let run = runtime.block_on(crate::client::run_to_end(exe.clone(), args.out.clone(), spec))?;
+            let last = run.last().map_or(0.0, |e| e.success_rate);
+            eprintln!("{algo} seed {seed}: {} epochs, final success {:.1}% ({:.0} s)", run.len(), 100.0 * last, run_started.elapsed().as_secs_f64());
+            results.entry(algo.clone()).or_default().push(run);
+            walls.entry(algo.clone()).or_default().push(run_started.elapsed().as_secs_f64());
+        }
+    }
+
+    // The table: success at equal env steps (quarters of the budget), smoothed over 3 epochs.
+    let checkpoints: Vec<usize> = [0.25, 0.5, 0.75, 1.0].iter().map(|f| ((epochs as f64 * f).ceil() as usize).max(1) - 1).collect();
+    let mut table = format!(
+        "# bench learn: {} ({}), {} seeds, {} env steps per run\n\nsuccess rate (mean ± half-range over seeds, mean of 3 epochs) at env steps:\n\n| algo |",
+        args.task, args.variant, args.seeds, args.budget
+    );
+    for &c in &checkpoints {
+        table.push_str(&format!(" {} |", (c as u64 + 1) * args.steps_per_epoch));
+    }
+    table.push_str(" steps to 50 % | wall s/run |\n|---|");
+    table.push_str(&"---|".repeat(checkpoints.len() + 2));
+    table.push('\n');
+    let mut series = Vec::new();
+    for algo in &algos {
+        let runs = &results[algo];
+        table.push_str(&format!("| {algo} |"));
+        for &c in &checkpoints {
+            let values: Vec<f64> = runs.iter().filter(|r| r.len() > c).map(|r| smoothed(r, c, 3)).collect();
+            let (mean, spread) = mean_spread(&values);
+            table.push_str(&format!(" {:.1} ± {:.1} |", 100.0 * mean, 100.0 * spread));
+            println!(
+                "{}",
+                json!({"bench": "learn", "task": args.task, "variant": args.variant, "algo": algo, "env_steps": (c as u64 + 1) * args.steps_per_epoch,
+                       "success_mean": mean, "success_spread": spread, "seeds": values.len(), "machine": crate::bench::machine()})
+            );
+        }
+        let to_half: Vec<String> = runs
+            .iter()
+            .map(|r| r.iter().find(|e| e.success_rate >= 0.5).map_or("—".into(), |e| e.total_env_steps.to_string()))
+            .collect();
+        table.push_str(&format!(" {} |", to_half.join(" / ")));
+        table.push_str(&format!(" {:.0} |\n", mean_spread(&walls[algo]).0));
+        let length = runs.iter().map(Vec::len).min().unwrap_or(0);
+        let points: Vec<(f64, f64)> = (0..length)
+            .map(|i| (runs[0][i].total_env_steps as f64, runs.iter().map(|r| smoothed(r, i, 3)).sum::<f64>() / runs.len() as f64))
+            .collect();
+        let band = (0..length)
+            .map(|i| {
+                let values: Vec<f64> = runs.iter().map(|r| smoothed(r, i, 3)).collect();
+                let (lo, hi) = values.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| (lo.min(v), hi.max(v)));
+                (runs[0][i].total_env_steps as f64, lo, hi)
+            })
+            .collect();
+        series.push(Series { label: algo.clone(), points, band });
+    }
+    table.push_str(&format!("\nmachine: {}; total wall time {:.0} s\n", crate::bench::machine(), started.elapsed().as_secs_f64()));
+    let plot = args.out.join(format!("{}-{}.png", args.task, args.variant));
+    std::fs::write(&plot, learning_curves(&format!("{} {}", args.task, args.variant), &series))?;
+    let table_path = args.out.join(format!("{}-{}.md", args.task, args.variant));
+    std::fs::write(&table_path, &table)?;
+    println!("{table}\ntable: {}\nplot: {}", table_path.display(), plot.display());
+    Ok(())
+}
+
+/// `praxis probe-rnd`: a short DSR run; the RND errors of its epochs; suggested (k, c).
+pub fn probe_rnd(args: ProbeArgs) -> anyhow::Result<()> {
+    let skills = skills_for(&args.task, args.skills.as_deref())?;
+    let spec = RunSpec {
+        task: args.task.clone(),
+        variant: args.variant.clone(),
+        algo: "dsr".into(),
+        epochs: args.epochs,
+        steps_per_epoch: args.steps_per_epoch,
+        seed: args.seed,
+        skills,
+        dsr: Some(DsrOverrides::default()),
+        ..Default::default()
+    };
+    let exe = std::env::current_exe()?;
+    let epochs = rt().block_on(crate::client::run_to_end(exe, args.runs_root.clone(), spec))?;
+    let get = |e: &EpochMetrics, key: &str| e.scalars.get(key).copied().unwrap_or(f64::NAN);
+    println!("epoch  rnd error p10       p50       p90     mean α   success");
+    for e in &epochs {
+        println!(
+            "{:>5}  {:>13.5} {:>9.5} {:>9.5}  {:>8.3}  {:>7.1}%",
+            e.epoch,
+            get(e, "rnd/error_p10"),
+            get(e, "rnd/error_p50"),
+            get(e, "rnd/error_p90"),
+            get(e, "alpha/mean"),
+            100.0 * e.success_rate
+        );
+    }
+    let (Some(first), Some(last)) = (epochs.first(), epochs.last()) else { bail!("the probing run finished no epoch") };
+    // Novel pairs: the error of the untrained predictor (epoch 1's median). Refined pairs:
+    // the bulk of the last epoch's errors (its 90th percentile). S(e) rises from 5 % to 95 %
+    // of α_max between them: c at the midpoint, k = −2 ln 19 / (novel − refined).
+    let novel = get(first, "rnd/error_p50");
+    let refined = get(last, "rnd/error_p90");
+    if !(novel.is_finite() && refined.is_finite()) || novel <= refined {
+        bail!("the errors did not separate (novel {novel:.5}, refined {refined:.5}); probe longer (--epochs)");
+    }
+    let c = (novel + refined) / 2.0;
+    let k = -2.0 * 19f64.ln() / (novel - refined);
+    println!("\nnovel (epoch 1 median) {novel:.5}, refined (epoch {} p90) {refined:.5}", last.epoch);
+    println!("suggested: rnd_k = {k:.1}, rnd_c = {c:.5}   (--set dsr.rnd_k={k:.1} --set dsr.rnd_c={c:.5})");
+    println!("{}", json!({"probe": "rnd", "task": args.task, "novel": novel, "refined": refined, "rnd_k": k, "rnd_c": c}));
+    Ok(())
+}
+
+/// Reads (total_env_steps, success_rate) of a run's metrics.csv.
+pub fn read_curve(run_dir: &Path) -> anyhow::Result<Vec<(f64, f64)>> {
+    let path = run_dir.join("metrics.csv");
+    let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().with_context(|| format!("{}: empty", path.display()))?.split(',').collect();
+    let column = |name: &str| header.iter().position(|h| *h == name).with_context(|| format!("{}: no column {name}", path.display()));
+    let (steps, success) = (column("total_env_steps")?, column("success_rate")?);
+    let mut points = Vec::new();
+    for (i, line) in lines.enumerate() {
+        let fields: Vec<&str> = line.split(',').collect();
+        let parse = |at: usize| -> anyhow::Result<f64> {
+            fields.get(at).and_then(|f| f.parse::<f64>().ok()).with_context(|| format!("{}: row {}: bad value", path.display(), i + 2))
+        };
+        points.push((parse(steps)?, parse(success)?));
+    }
+    Ok(points)
+}
+
+/// `praxis plot`.
+pub fn plot_runs(runs: &[PathBuf], out: &Path) -> anyhow::Result<()> {
+    let mut series = Vec::new();
+    for run in runs {
+        let label = run.file_name().map_or_else(|| run.display().to_string(), |n| n.to_string_lossy().into_owned());
+        series.push(Series { label, points: read_curve(run)?, band: Vec::new() });
+    }
+    std::fs::write(out, learning_curves("success rate", &series)).with_context(|| format!("writing {}", out.display()))?;
+    println!("plot: {}", out.display());
+    Ok(())
+}
+
+/// `praxis bench learner`: samples/s of each update phase on a synthetic epoch of the
+/// real shapes (slippery_push, DSR), on the CPU device; the flat PPO update as reference.
+pub fn learner_bench(args: LearnerBenchArgs) -> anyhow::Result<()> {
+    use praxis_learner::rng::Rng;
+    let skills = skills_for("slippery_push", args.skills.as_deref())?;
+    let file = praxis_proto::skills::SkillsFile::read(Path::new(&skills)).map_err(anyhow::Error::msg)?;
+    let task = praxis_proto::config::task_info("slippery_push").expect("slippery_push is a task");
+    let config = praxis_proto::config::RunConfig {
+        run_id: "bench-learner".into(),
+        task: task.name.into(),
+        variant: "downstream".into(),
+        algo: "dsr".into(),
+        actors: 1,
+        envs_per_actor: 8,
+        epochs: 1,
+        steps_per_epoch: args.steps as u64,
+        seed: 1,
+        segment_steps: file.meta.horizon as u32,
+        run_dir: std::env::temp_dir().join("praxis-bench-learner"),
+        ppo: Default::default(),
+        skills: PathBuf::from(&skills),
+        dsr: praxis_proto::config::DsrConfig::for_task(task.name),
+    };
+    let device = burn::tensor::Device::flex().autodiff();
+    let mut learner = praxis_learner::hier::HierLearner::new(&config, &device).map_err(anyhow::Error::msg)?;
+    let aux = learner.aux();
+    let mut rng = Rng::new(7);
+    // Synthetic episodes of 100 steps cut into H-step segments, rewards at the end of some.
+    let h = file.meta.horizon;
+    let mut segments = Vec::new();
+    for (episode, start) in (0..args.steps).step_by(100).enumerate() {
+        let length = 100.min(args.steps - start);
+        for (index, first) in (0..length).step_by(h).enumerate() {
+            let steps = h.min(length - first);
+            let last = first + steps == length;
+            let mut segment = praxis_proto::frame::Segment {
+                policy_version: 1,
+                actor_id: 0,
+                env_id: 0,
+                episode_id: episode as u64,
+                segment_index: index as u32,
+                flags: if last { praxis_proto::frame::TRUNCATED } else { 0 },
+                obs: (0..steps * task.obs_dim).map(|_| rng.normal() as f32).collect(),
+                actions: (0..steps * 4).map(|_| 0.2 * rng.normal() as f32).collect(),
+                log_probs: vec![-2.0; steps],
+                rewards: (0..steps).map(|_| if rng.uniform() < 0.01 { 1.0 } else { 0.0 }).collect(),
+                aux: Vec::new(),
+                next_obs: (0..task.obs_dim).map(|_| rng.normal() as f32).collect(),
+            };
+            let z: Vec<f32> = (0..aux.latent).map(|_| rng.normal() as f32).collect();
+            for _ in 0..steps {
+                let a_dec: Vec<f32> = (0..4).map(|_| rng.range(-1.0, 1.0) as f32).collect();
+                aux.write(&mut segment.aux, &z, &a_dec, 0.5, -3.0, 0.02);
+            }
+            segments.push(segment);
+        }
+    }
+    let (groups, _) = praxis_learner::trajectory::group(segments);
+    let mut phases: BTreeMap<&str, Vec<f64>> = BTreeMap::new();
+    for repeat in 0..=args.repeats {
+        let update = learner.update(&groups, &mut rng);
+        if repeat == 0 {
+            continue;
+        }
+        for (phase, time, samples) in [
+            ("high-level PPO", "time/high_update_s", "samples/high"),
+            ("residual PPO", "time/low_update_s", "samples/low"),
+            ("RND", "time/rnd_update_s", "samples/rnd"),
+            ("batch building", "time/build_s", "samples/low"),
+        ] {
+            let (t, n) = (update.scalars[time], update.scalars[samples]);
+            phases.entry(phase).or_default().push(n / t);
+        }
+    }
+    // Reference: the flat PPO update on the same number of samples.
+    let mut flat_rates = Vec::new();
+    let mut model = praxis_learner::nets::ActorCritic::new(task.obs_dim, 4, 64, &device);
+    let mut optimizer: burn::optim::ModuleOptimizer = burn::optim::AdamConfig::new().init();
+    let batch = praxis_learner::ppo::Batch {
+        obs_dim: task.obs_dim,
+        act_dim: 4,
+        obs: (0..args.steps * task.obs_dim).map(|_| rng.normal() as f32).collect(),
+        actions: (0..args.steps * 4).map(|_| rng.normal() as f32).collect(),
+        log_probs: vec![-4.0; args.steps],
+        advantages: (0..args.steps).map(|_| rng.normal() as f32).collect(),
+        returns: (0..args.steps).map(|_| rng.normal() as f32).collect(),
+        values: vec![0.0; args.steps],
+    };
+    for repeat in 0..=args.repeats {
+        let started = Instant::now();
+        let (next, _) = praxis_learner::ppo::update(model, &mut optimizer, &batch, &config.ppo, &mut rng, &device);
+        model = next;
+        if repeat > 0 {
+            flat_rates.push(args.steps as f64 / started.elapsed().as_secs_f64());
+        }
+    }
+    phases.insert("flat PPO (reference)", flat_rates);
+    println!("learner update phases, CPU device (burn flex), {} env steps per epoch, {} repeats", args.steps, args.repeats);
+    println!("machine: {}", crate::bench::machine());
+    println!("{:<24} {:>14}", "phase", "samples/s");
+    for (phase, rates) in &phases {
+        let (mean, spread) = mean_spread(rates);
+        println!("{phase:<24} {mean:>14.0} ± {spread:.0}");
+        println!("{}", json!({"bench": "learner", "device": "cpu-flex", "phase": phase, "samples_per_s": mean, "machine": crate::bench::machine()}));
+    }
+    println!("(GPU: burn is built without the cuda/wgpu features; enable one to measure a GPU device)");
+    Ok(())
+}

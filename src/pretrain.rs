@@ -1,0 +1,165 @@
+//! `praxis pretrain`: demonstrations → skills. Records (or reuses) the dataset, trains
+//! the skill VAE, the prior and the BC policies, and caches the skills file by the content
+//! hash of its inputs (dataset bytes, settings, format), so a second call is instant.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, bail};
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+use praxis_actor::demos::DatasetKind;
+use praxis_actor::safetensors::Tensors;
+use praxis_learner::skills::{Demos, PretrainConfig, pretrain};
+use praxis_proto::skills::{SKILLS_FORMAT, SkillsFile};
+
+#[derive(Debug, Args, Clone)]
+pub struct PretrainArgs {
+    /// Which dataset: block (slippery_push, table_cleanup, pyramid_stack) or hook.
+    #[arg(long, default_value = "block")]
+    pub dataset: String,
+    /// Demonstration episodes (recorded by `praxis demos` unless cached).
+    #[arg(long, default_value_t = 600)]
+    pub episodes: u64,
+    /// Seed of the demonstrations and of the training.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Gradient steps of the skill VAE.
+    #[arg(long, default_value_t = 3000)]
+    pub steps: u64,
+    /// Gradient steps of each task's behaviour cloning (for ppo_bc).
+    #[arg(long, default_value_t = 1500)]
+    pub bc_steps: u64,
+    /// Skill horizon H.
+    #[arg(long, default_value_t = 10)]
+    pub horizon: usize,
+    /// Latent size n_z.
+    #[arg(long, default_value_t = 4)]
+    pub latent: usize,
+    /// β of the KL term.
+    #[arg(long, default_value_t = 1e-4)]
+    pub beta: f64,
+    /// Worker processes recording demonstrations (default: available cores).
+    #[arg(long)]
+    pub workers: Option<u32>,
+    /// Cache folder of datasets and skills.
+    #[arg(long, default_value = ".praxis-cache")]
+    pub cache_dir: PathBuf,
+}
+
+impl PretrainArgs {
+    /// The defaults of the command line, for `dataset`.
+    pub fn defaults(dataset: &str) -> Self {
+        Self {
+            dataset: dataset.into(),
+            episodes: 600,
+            seed: 1,
+            steps: 3000,
+            bc_steps: 1500,
+            horizon: 10,
+            latent: 4,
+            beta: 1e-4,
+            workers: None,
+            cache_dir: PathBuf::from(".praxis-cache"),
+        }
+    }
+
+    fn config(&self) -> PretrainConfig {
+        PretrainConfig {
+            horizon: self.horizon,
+            latent_dim: self.latent,
+            beta: self.beta,
+            steps: self.steps,
+            bc_steps: self.bc_steps,
+            seed: self.seed,
+            ..PretrainConfig::default()
+        }
+    }
+}
+
+/// The dataset of the tasks' skills: block for the block tasks, hook for complex_hook.
+pub fn dataset_for_task(task: &str) -> Option<&'static str> {
+    match task {
+        "slippery_push" | "table_cleanup" | "pyramid_stack" => Some("block"),
+        "complex_hook" => Some("hook"),
+        _ => None,
+    }
+}
+
+fn cached(path: &Path, dataset_crc32: u32) -> Option<SkillsFile> {
+    let file = SkillsFile::read(path).ok()?;
+    (file.meta.dataset_crc32 == dataset_crc32).then_some(file)
+}
+
+/// Runs `praxis pretrain`; returns the skills file's path.
+pub fn run(args: &PretrainArgs) -> anyhow::Result<PathBuf> {
+    let kind = DatasetKind::from_name(&args.dataset).with_context(|| format!("--dataset {:?}: expected block or hook", args.dataset))?;
+    if args.horizon == 0 || args.horizon > 1024 {
+        bail!("--horizon {}: must be in 1..=1024", args.horizon);
+    }
+    if args.latent == 0 || args.latent > 256 {
+        bail!("--latent {}: must be in 1..=256", args.latent);
+    }
+    if !(args.beta.is_finite() && args.beta >= 0.0) {
+        bail!("--beta {}: must be a finite number ≥ 0", args.beta);
+    }
+    let data_path = crate::demos::run(crate::demos::DemosArgs {
+        dataset: args.dataset.clone(),
+        episodes: args.episodes,
+        seed: args.seed,
+        workers: args.workers,
+        cache_dir: args.cache_dir.clone(),
+    })?;
+    let bytes = std::fs::read(&data_path).with_context(|| format!("reading {}", data_path.display()))?;
+    let dataset_crc32 = crc32fast::hash(&bytes);
+    let config = args.config();
+    let key = crc32fast::hash(format!("{SKILLS_FORMAT}|{}|{dataset_crc32:08x}|{config:?}", kind.name()).as_bytes());
+    let dir = args.cache_dir.join("skills").join(format!("{}-{key:08x}", kind.name()));
+    let path = dir.join("skills.bin");
+    if let Some(file) = cached(&path, dataset_crc32) {
+        println!("cached skills: {} (validation reconstruction MSE {:.4})", path.display(), file.meta.validation.reconstruction_mse);
+        return Ok(std::path::absolute(&path)?);
+    }
+    let tensors = Tensors::parse(&bytes).map_err(|e| anyhow::anyhow!("{}: {e}", data_path.display()))?;
+    let obs = tensors.f32("obs").map_err(|e| anyhow::anyhow!("obs: {e}"))?;
+    let actions = tensors.f32("actions").map_err(|e| anyhow::anyhow!("actions: {e}"))?;
+    let episode_ends = tensors.i64("episode_ends").map_err(|e| anyhow::anyhow!("episode_ends: {e}"))?;
+    let task_id = tensors.i32("task_id").map_err(|e| anyhow::anyhow!("task_id: {e}"))?;
+    let task_names: Vec<String> = praxis_proto::config::TASKS.iter().map(|t| t.name.to_string()).collect();
+    let demos = Demos { obs: &obs, actions: &actions, episode_ends: &episode_ends, task_id: &task_id, obs_dim: kind.obs_dim(), act_dim: 4 };
+
+    let bar = ProgressBar::new(config.steps);
+    bar.set_style(
+        ProgressStyle::with_template("{msg:>22} {pos}/{len} [{bar:30}] {elapsed_precise} eta {eta}").expect("template").progress_chars("=> "),
+    );
+    let started = std::time::Instant::now();
+    let mut phase = String::new();
+    let out = pretrain(&demos, &task_names, kind.name(), dataset_crc32, &config, &mut |name, step, total, loss| {
+        if name != phase {
+            phase = name.to_string();
+            bar.set_length(total);
+        }
+        bar.set_position(step);
+        bar.set_message(format!("{name} loss {loss:.4}"));
+    })
+    .map_err(|e| anyhow::anyhow!("{}: {e}", data_path.display()))?;
+    bar.finish_and_clear();
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    let tmp = dir.join("skills.bin.tmp");
+    std::fs::write(&tmp, &out.file).with_context(|| format!("writing {}", tmp.display()))?;
+    std::fs::rename(&tmp, &path).with_context(|| format!("writing {}", path.display()))?;
+    let v = &out.meta.validation;
+    println!(
+        "skills: {} ({} segments held out, {:.0} s)\n  reconstruction MSE {:.4} (mean-action baseline {:.4}), KL {:.3}, prior NLL {:.3}",
+        path.display(),
+        v.segments,
+        started.elapsed().as_secs_f64(),
+        v.reconstruction_mse,
+        v.mean_action_mse,
+        v.kl,
+        v.prior_nll
+    );
+    for (task, mse) in &v.bc_mse {
+        println!("  behaviour cloning {task}: action MSE {mse:.4}");
+    }
+    Ok(std::path::absolute(&path)?)
+}
