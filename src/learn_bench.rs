@@ -40,6 +40,9 @@ pub struct LearnArgs {
     /// Folder of the runs, the table and the plot.
     #[arg(long, default_value = "bench-learn")]
     pub out: PathBuf,
+    /// Override a spec field of every run: `--set dsr.rnd_c=0.02` (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub sets: Vec<String>,
 }
 
 #[derive(Debug, Args)]
@@ -113,6 +116,7 @@ pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
     }
     let skills = if algos.iter().any(|a| praxis_proto::config::needs_skills(a)) { skills_for(&args.task, args.skills.as_deref())? } else { String::new() };
     let epochs = args.budget.div_ceil(args.steps_per_epoch) as u32;
+    let base = crate::spec_file::load(None, &args.sets)?;
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     let exe = std::env::current_exe()?;
     let runtime = rt();
@@ -135,7 +139,7 @@ pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
                 seed,
                 run_dir: run_dir.display().to_string(),
                 skills: if praxis_proto::config::needs_skills(algo) { skills.clone() } else { String::new() },
-                ..Default::default()
+                ..base.clone()
             };
             let run_started = Instant::now();
             let run = runtime.block_on(crate::client::run_to_end(exe.clone(), args.out.clone(), spec))?;

@@ -92,6 +92,7 @@ fn apply_dsr_overrides(mut dsr: DsrConfig, overrides: Option<&DsrOverrides>) -> 
         (&mut dsr.spirl_target_kl, o.spirl_target_kl),
         (&mut dsr.spirl_kl_coef, o.spirl_kl_coef),
         (&mut dsr.low_init_log_std, o.low_init_log_std),
+        (&mut dsr.high_target_kl, o.high_target_kl),
     ] {
         if let Some(v) = value {
             *target = v;
@@ -172,6 +173,7 @@ pub fn to_spec(config: &RunConfig) -> RunSpec {
             spirl_kl_coef: Some(config.dsr.spirl_kl_coef),
             high_minibatches: Some(config.dsr.high_minibatches),
             low_init_log_std: Some(config.dsr.low_init_log_std),
+            high_target_kl: Some(config.dsr.high_target_kl),
         }),
     }
 }

@@ -524,11 +524,12 @@ impl HierLearner {
 
         let prior = (self.algo == HierAlgo::Spirl).then_some(PriorPenalty { prior: &self.prior, coef: self.spirl_coef });
         let high = self.high.take().expect("high-level model");
+        let high_config = praxis_proto::config::PpoConfig { target_kl: self.config.dsr.high_target_kl, ..self.config.ppo.clone() };
         let (high, high_stats) = ppo::update_with(
             high,
             &mut self.high_optimizer,
             &built.high,
-            &self.config.ppo,
+            &high_config,
             self.config.dsr.high_minibatches,
             prior,
             rng,

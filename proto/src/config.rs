@@ -81,6 +81,8 @@ pub struct DsrConfig {
     pub spirl_kl_coef: f64,
     /// Minibatches per pass of the high-level PPO (it sees 1/H as many samples).
     pub high_minibatches: u32,
+    /// Early stop of the high-level PPO passes on approx-KL (ALGORITHMS.md §2.1); 0 = never.
+    pub high_target_kl: f64,
     /// Initial log σ of the residual (and of the direct-refinement) Gaussian.
     pub low_init_log_std: f64,
 }
@@ -117,7 +119,13 @@ impl Default for DsrConfig {
             spirl_target_kl: 1.0,
             spirl_kl_coef: 0.1,
             high_minibatches: 4,
-            low_init_log_std: -1.6,
+            // Measured: without it the high-level update of a prior-initialised π_h clips
+            // 35–40 % of its samples every epoch (approx-KL 0.03–0.04 per minibatch).
+            high_target_kl: 0.02,
+            // Measured (bench learn, slippery_push downstream, seed 1, 163 840 steps): σ = 0.2
+            // (log σ = −1.6) ends at 24.6 % success, σ = 0.05 at 41.7 %: exploration noise of
+            // the residual on top of precise skills costs more than it finds.
+            low_init_log_std: -3.0,
         }
     }
 }
@@ -348,6 +356,7 @@ impl RunConfig {
         c.range_f64("dsr.spirl_target_kl", d.spirl_target_kl, 0.0, 1e3, true);
         c.range_f64("dsr.spirl_kl_coef", d.spirl_kl_coef, 0.0, 1e3, false);
         c.range_u64("dsr.high_minibatches", u64::from(d.high_minibatches), 1, 4096);
+        c.range_f64("dsr.high_target_kl", d.high_target_kl, 0.0, 10.0, false);
         c.range_f64("dsr.low_init_log_std", d.low_init_log_std, -10.0, 2.0, false);
         if c.0.is_empty() { Ok(()) } else { Err(ConfigErrors(c.0)) }
     }

@@ -1,0 +1,123 @@
+//! Skill extraction and the skill-based algorithms end to end: `praxis pretrain` as a real
+//! process on recorded demonstrations, then DSR on the real runtime (a coordinator on
+//! 127.0.0.1:0, a learner and actor processes over iceoryx2).
+
+mod common;
+
+use std::path::PathBuf;
+use std::process::Command;
+use std::sync::OnceLock;
+
+use common::*;
+use praxis_proto::grpc::{RunSpec, RunState};
+use praxis_proto::skills::SkillsFile;
+
+/// Settings of the CI-sized skills (the defaults of `praxis pretrain` are 600 episodes and
+/// 3000 steps; these keep the test to about a minute on 2 cores).
+const PRETRAIN: &[&str] = &["pretrain", "--dataset", "block", "--episodes", "300", "--steps", "1500", "--bc-steps", "300"];
+
+/// The skills file, made once per test binary (and cached under the target folder).
+fn skills() -> &'static PathBuf {
+    static SKILLS: OnceLock<PathBuf> = OnceLock::new();
+    SKILLS.get_or_init(|| {
+        let cache = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("praxis-cache");
+        let output = Command::new(PRAXIS).args(PRETRAIN).arg("--cache-dir").arg(&cache).output().expect("praxis pretrain should start");
+        let stdout = String::from_utf8_lossy(&output.stdout);
+        assert!(output.status.success(), "pretrain failed: {stdout}\n{}", String::from_utf8_lossy(&output.stderr));
+        let line = stdout.lines().find(|l| l.starts_with("skills: ") || l.starts_with("cached skills: ")).expect("pretrain names its file");
+        let path = line.split_once("skills: ").unwrap().1.split(" (").next().unwrap();
+        PathBuf::from(path)
+    })
+}
+
+#[test]
+fn pretrained_skills_reproduce_held_out_demonstrations_and_are_reused_by_content() {
+    let path = skills();
+    let file = SkillsFile::read(path).unwrap();
+    let v = &file.meta.validation;
+    println!("validation: {v:?}");
+    // The decoder, given the posterior of a held-out segment, reproduces its actions far
+    // better than the mean action does: the VAE learned something.
+    assert!(v.reconstruction_mse < 0.5 * v.mean_action_mse, "{v:?}");
+    assert!(v.segments > 100, "{v:?}");
+    assert_eq!((file.meta.horizon, file.meta.obs_dim, file.meta.latent_dim), (10, 25, 4));
+    for task in ["slippery_push", "table_cleanup", "pyramid_stack"] {
+        assert!(file.section(&format!("bc/{task}")).is_ok(), "a BC policy for {task}");
+    }
+    // A second call with the same inputs is answered from the cache.
+    let cache = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("praxis-cache");
+    let output = Command::new(PRAXIS).args(PRETRAIN).arg("--cache-dir").arg(&cache).output().unwrap();
+    assert!(String::from_utf8_lossy(&output.stdout).contains("cached skills"), "{}", String::from_utf8_lossy(&output.stdout));
+}
+
+#[test]
+fn bad_skills_files_are_refused_naming_the_field() {
+    let dir = std::env::temp_dir().join(format!("praxis-badskills-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let torn = dir.join("torn.bin");
+    let bytes = std::fs::read(skills()).unwrap();
+    std::fs::write(&torn, &bytes[..bytes.len() / 2]).unwrap();
+    let runtime = tokio::runtime::Runtime::new().unwrap();
+    runtime.block_on(async {
+        let server = TestServer::start("badskills").await;
+        let mut client = server.client().await;
+        for (skills, task, segment_steps, needle) in [
+            (String::new(), "slippery_push", 0, "skills"),
+            (torn.display().to_string(), "slippery_push", 0, "checksum"),
+            (dir.join("missing.bin").display().to_string(), "slippery_push", 0, "No such file"),
+            (skills().display().to_string(), "complex_hook", 0, "43"),
+            (skills().display().to_string(), "slippery_push", 16, "segment_steps"),
+        ] {
+            let spec = RunSpec { task: task.into(), algo: "dsr".into(), skills, segment_steps, actors: 1, ..Default::default() };
+            let status = client
+                .start_run(praxis_proto::grpc::StartRunRequest { spec: Some(spec) })
+                .await
+                .expect_err("a bad skills file should be refused");
+            assert_eq!(status.code(), tonic::Code::InvalidArgument);
+            assert!(status.message().contains(needle), "{needle}: {}", status.message());
+        }
+    });
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn dsr_improves_success_on_a_source_task_over_its_starting_policy() {
+    let skills = tokio::task::spawn_blocking(|| skills().clone()).await.unwrap();
+    let server = TestServer::start("dsrlearn").await;
+    let mut client = server.client().await;
+    let spec = RunSpec {
+        run_id: "dsrlearn".into(),
+        task: LEARN_TASK.into(),
+        variant: "source".into(),
+        algo: "dsr".into(),
+        actors: 2,
+        epochs: LEARN_EPOCHS,
+        steps_per_epoch: 4096,
+        seed: 1,
+        skills: skills.display().to_string(),
+        ..Default::default()
+    };
+    let status = start(&mut client, spec).await;
+    let (epochs, status) = watch_to_end(&mut client, &status.run_id, |_| {}).await;
+    assert_eq!(status.state, RunState::Completed as i32, "{status:?}");
+    let rates: Vec<f64> = epochs.iter().map(|e| e.success_rate).collect();
+    println!("success per epoch: {rates:?}");
+    for epoch in &epochs {
+        // Every epoch of a skill-based run is one weight version, with every step accounted for.
+        assert_eq!(epoch.env_steps, epoch.actor_reported_steps);
+        assert_eq!((epoch.rejected_stale, epoch.rejected_malformed), (0, 0));
+        assert!(epoch.scalars.contains_key("alpha/mean") && epoch.scalars.contains_key("low/policy_loss"));
+    }
+    let mean = |r: &[f64]| r.iter().sum::<f64>() / r.len() as f64;
+    let start_rate = mean(&rates[..2]);
+    let end_rate = mean(&rates[rates.len() - 3..]);
+    // α rises from ≈ 0 as the predictor learns the visited (s, z) pairs.
+    assert!(epochs[0].scalars["alpha/mean"] < 0.05, "{:?}", epochs[0].scalars);
+    assert!(epochs.last().unwrap().scalars["alpha/mean"] > 0.3);
+    assert!(end_rate > start_rate + LEARN_MARGIN, "success {start_rate:.3} (first 2 epochs) -> {end_rate:.3} (last 3): {rates:?}");
+    assert_nothing_left(&status);
+}
+
+const LEARN_TASK: &str = "table_cleanup";
+const LEARN_EPOCHS: u32 = 15;
+const LEARN_MARGIN: f64 = 0.1;
