@@ -8,7 +8,7 @@
 //! `target_kl`), `skills` (a file of `praxis pretrain`) and a `[dsr]` table of
 //! `skill_objective`, `alpha_max`, `rnd_k`, `rnd_c`, `rnd_rounds`, `rnd_learning_rate`,
 //! `reskill_k`, `reskill_c`, `spirl_target_kl`, `spirl_kl_coef`, `high_minibatches`,
-//! `low_init_log_std`, `high_target_kl` (ALGORITHMS.md §2–3). `--set key=value` overrides one (dotted for `ppo.*`), flags override
+//! `low_init_log_std`, `high_target_kl`, `critic_warmup_epochs` (ALGORITHMS.md §2–3). `--set key=value` overrides one (dotted for `ppo.*`), flags override
 //! both, and the built-in defaults fill the rest. Unknown fields are all reported
 //! together; the values are validated by the coordinator, which names every bad one.
 //! The fully resolved spec lands in the run directory as `config.toml`.
@@ -48,6 +48,7 @@ const DSR: &[&str] = &[
     "high_minibatches",
     "low_init_log_std",
     "high_target_kl",
+    "critic_warmup_epochs",
 ];
 const PPO: &[&str] = &[
     "learning_rate",
@@ -221,6 +222,7 @@ pub fn load(path: Option<&Path>, sets: &[String]) -> anyhow::Result<RunSpec> {
         };
         overrides.rnd_rounds = number(dsr, "rnd_rounds", "dsr.", &mut problems).map(|n| n as u32);
         overrides.high_minibatches = number(dsr, "high_minibatches", "dsr.", &mut problems).map(|n| n as u32);
+        overrides.critic_warmup_epochs = number(dsr, "critic_warmup_epochs", "dsr.", &mut problems).map(|n| n as u32);
         spec.dsr = Some(overrides);
     }
     if !problems.is_empty() {

@@ -104,6 +104,9 @@ fn apply_dsr_overrides(mut dsr: DsrConfig, overrides: Option<&DsrOverrides>) -> 
     if let Some(v) = o.high_minibatches {
         dsr.high_minibatches = v;
     }
+    if let Some(v) = o.critic_warmup_epochs {
+        dsr.critic_warmup_epochs = v;
+    }
     dsr
 }
 
@@ -174,6 +177,7 @@ pub fn to_spec(config: &RunConfig) -> RunSpec {
             high_minibatches: Some(config.dsr.high_minibatches),
             low_init_log_std: Some(config.dsr.low_init_log_std),
             high_target_kl: Some(config.dsr.high_target_kl),
+            critic_warmup_epochs: Some(config.dsr.critic_warmup_epochs),
         }),
     }
 }

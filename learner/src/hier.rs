@@ -342,6 +342,8 @@ pub struct HierLearner {
     rnd_predictor: Option<Mlp>,
     rnd_optimizer: ModuleOptimizer,
     spirl_coef: f64,
+    /// Epochs updated so far (for the critic warm-up).
+    epochs_done: u32,
     device: Device,
 }
 
@@ -398,6 +400,7 @@ impl HierLearner {
             rnd_predictor,
             rnd_optimizer: AdamConfig::new().init(),
             spirl_coef: config.dsr.spirl_kl_coef,
+            epochs_done: 0,
             device: device.clone(),
             config: config.clone(),
             skills,
@@ -532,9 +535,13 @@ impl HierLearner {
             &high_config,
             self.config.dsr.high_minibatches,
             prior,
+            // Critic warm-up: the prior-initialised π_h is already a policy; its first
+            // updates would follow the advantages of an untrained V_h.
+            if self.epochs_done < self.config.dsr.critic_warmup_epochs { 0.0 } else { 1.0 },
             rng,
             &self.device,
         );
+        self.epochs_done += 1;
         self.high = Some(high);
         high_stats.scalars_as("high", &mut scalars);
         scalars.insert("time/high_update_s".into(), started.elapsed().as_secs_f64());

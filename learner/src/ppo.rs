@@ -138,10 +138,11 @@ pub fn update<M: PolicyValue>(
     rng: &mut Rng,
     device: &Device,
 ) -> (M, UpdateStats) {
-    update_with(model, optimizer, batch, config, config.minibatches, None, rng, device)
+    update_with(model, optimizer, batch, config, config.minibatches, None, 1.0, rng, device)
 }
 
-/// [`update`] with an explicit minibatch count and an optional prior penalty.
+/// [`update`] with an explicit minibatch count, an optional prior penalty, and a weight
+/// of the policy terms (0 trains the value alone: a critic warm-up).
 #[allow(clippy::too_many_arguments)]
 pub fn update_with<M: PolicyValue>(
     mut model: M,
@@ -150,6 +151,7 @@ pub fn update_with<M: PolicyValue>(
     config: &PpoConfig,
     minibatches: u32,
     prior: Option<PriorPenalty<'_>>,
+    policy_coef: f64,
     rng: &mut Rng,
     device: &Device,
 ) -> (M, UpdateStats) {
@@ -188,12 +190,13 @@ pub fn update_with<M: PolicyValue>(
             let policy_loss = surrogate.min_pair(clipped).mean().neg();
             let value_loss = (model.state_value(obs.clone()) - returns_t).square().mean() * 0.5;
             let entropy_mean = entropy.mean();
-            let mut loss = policy_loss.clone() - entropy_mean.clone() * config.entropy_coef + value_loss.clone() * config.value_coef;
+            let mut loss =
+                (policy_loss.clone() - entropy_mean.clone() * config.entropy_coef) * policy_coef + value_loss.clone() * config.value_coef;
             if let Some(penalty) = &prior {
                 let prior_mean = penalty.prior.mean.forward(obs).detach();
                 let kl = gaussian_kl_tensor(mean, model.policy_log_std(), prior_mean, penalty.prior.log_std.val().detach()).mean();
                 stats.prior_kl += f64::from(kl.clone().detach().into_scalar::<f32>());
-                loss = loss + kl * penalty.coef;
+                loss = loss + kl * (penalty.coef * policy_coef);
             }
 
             let new_log_probs = to_vec(log_probs.detach());

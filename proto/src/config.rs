@@ -83,6 +83,8 @@ pub struct DsrConfig {
     pub high_minibatches: u32,
     /// Early stop of the high-level PPO passes on approx-KL (ALGORITHMS.md §2.1); 0 = never.
     pub high_target_kl: f64,
+    /// Epochs in which the high-level update trains V_h only (π_h starts as the prior).
+    pub critic_warmup_epochs: u32,
     /// Initial log σ of the residual (and of the direct-refinement) Gaussian.
     pub low_init_log_std: f64,
 }
@@ -122,6 +124,7 @@ impl Default for DsrConfig {
             // Measured: without it the high-level update of a prior-initialised π_h clips
             // 35–40 % of its samples every epoch (approx-KL 0.03–0.04 per minibatch).
             high_target_kl: 0.02,
+            critic_warmup_epochs: 2,
             // Measured (bench learn, slippery_push downstream, seed 1, 163 840 steps): σ = 0.2
             // (log σ = −1.6) ends at 24.6 % success, σ = 0.05 at 41.7 %: exploration noise of
             // the residual on top of precise skills costs more than it finds.
@@ -357,6 +360,7 @@ impl RunConfig {
         c.range_f64("dsr.spirl_kl_coef", d.spirl_kl_coef, 0.0, 1e3, false);
         c.range_u64("dsr.high_minibatches", u64::from(d.high_minibatches), 1, 4096);
         c.range_f64("dsr.high_target_kl", d.high_target_kl, 0.0, 10.0, false);
+        c.range_u64("dsr.critic_warmup_epochs", u64::from(d.critic_warmup_epochs), 0, 1_000_000);
         c.range_f64("dsr.low_init_log_std", d.low_init_log_std, -10.0, 2.0, false);
         if c.0.is_empty() { Ok(()) } else { Err(ConfigErrors(c.0)) }
     }
