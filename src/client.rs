@@ -170,7 +170,7 @@ pub fn prepare_main_job(spec: &mut RunSpec, remote: bool) -> anyhow::Result<()> 
     if praxis_proto::config::needs_skills(&spec.algo) && spec.skills.is_empty() {
         let Some(dataset) = dataset else { bail!("algo {} needs demonstrations, and task {:?} has none", spec.algo, spec.task) };
         if remote {
-            eprintln!("making skills here; the server must be able to read {}", ".praxis-cache/");
+            eprintln!("making skills here; the server must be able to read .praxis-cache/");
         }
         eprintln!("algo {} on {}: demonstrations and skills from the {dataset} dataset", spec.algo, spec.task);
         let path = crate::pretrain::run(&crate::pretrain::PretrainArgs::defaults(dataset))?;

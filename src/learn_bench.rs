@@ -114,7 +114,11 @@ pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
             bail!("--algos: unknown algo {algo:?} (known: {})", praxis_proto::config::ALGOS.join(", "));
         }
     }
-    let skills = if algos.iter().any(|a| praxis_proto::config::needs_skills(a)) { skills_for(&args.task, args.skills.as_deref())? } else { String::new() };
+    let skills = if algos.iter().any(|a| praxis_proto::config::needs_skills(a)) {
+        skills_for(&args.task, args.skills.as_deref())?
+    } else {
+        String::new()
+    };
     let epochs = args.budget.div_ceil(args.steps_per_epoch) as u32;
     let base = crate::spec_file::load(None, &args.sets)?;
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
@@ -144,7 +148,12 @@ pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
             let run_started = Instant::now();
             let run = runtime.block_on(crate::client::run_to_end(exe.clone(), args.out.clone(), spec))?;
             let last = run.last().map_or(0.0, |e| e.success_rate);
-            eprintln!("{algo} seed {seed}: {} epochs, final success {:.1}% ({:.0} s)", run.len(), 100.0 * last, run_started.elapsed().as_secs_f64());
+            eprintln!(
+                "{algo} seed {seed}: {} epochs, final success {:.1}% ({:.0} s)",
+                run.len(),
+                100.0 * last,
+                run_started.elapsed().as_secs_f64()
+            );
             results.entry(algo.clone()).or_default().push(run);
             walls.entry(algo.clone()).or_default().push(run_started.elapsed().as_secs_f64());
         }
@@ -176,10 +185,8 @@ pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
                        "success_mean": mean, "success_spread": spread, "seeds": values.len(), "machine": crate::bench::machine()})
             );
         }
-        let to_half: Vec<String> = runs
-            .iter()
-            .map(|r| r.iter().find(|e| e.success_rate >= 0.5).map_or("—".into(), |e| e.total_env_steps.to_string()))
-            .collect();
+        let to_half: Vec<String> =
+            runs.iter().map(|r| r.iter().find(|e| e.success_rate >= 0.5).map_or("—".into(), |e| e.total_env_steps.to_string())).collect();
         table.push_str(&format!(" {} |", to_half.join(" / ")));
         table.push_str(&format!(" {:.0} |\n", mean_spread(&walls[algo]).0));
         let length = runs.iter().map(Vec::len).min().unwrap_or(0);
@@ -384,7 +391,10 @@ pub fn learner_bench(args: LearnerBenchArgs) -> anyhow::Result<()> {
     for (phase, rates) in &phases {
         let (mean, spread) = mean_spread(rates);
         println!("{phase:<24} {mean:>14.0} ± {spread:.0}");
-        println!("{}", json!({"bench": "learner", "device": "cpu-flex", "phase": phase, "samples_per_s": mean, "machine": crate::bench::machine()}));
+        println!(
+            "{}",
+            json!({"bench": "learner", "device": "cpu-flex", "phase": phase, "samples_per_s": mean, "machine": crate::bench::machine()})
+        );
     }
     println!("(GPU: burn is built without the cuda/wgpu features; enable one to measure a GPU device)");
     Ok(())

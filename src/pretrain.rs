@@ -129,7 +129,9 @@ pub fn run(args: &PretrainArgs) -> anyhow::Result<PathBuf> {
 
     let bar = ProgressBar::new(config.steps);
     bar.set_style(
-        ProgressStyle::with_template("{msg:>22} {pos}/{len} [{bar:30}] {elapsed_precise} eta {eta}").expect("template").progress_chars("=> "),
+        ProgressStyle::with_template("{msg:>22} {pos}/{len} [{bar:30}] {elapsed_precise} eta {eta}")
+            .expect("template")
+            .progress_chars("=> "),
     );
     let started = std::time::Instant::now();
     let mut phase = String::new();

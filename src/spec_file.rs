@@ -272,9 +272,10 @@ mod tests {
 
     #[test]
     fn every_unknown_or_mistyped_field_is_reported_together() {
-        let error = load(None, &["sede=2".into(), "ppo.clpi=0.1".into(), "epochs=-1".into(), "task=3".into(), "oops".into(), "dsr.k=1".into()])
-            .unwrap_err()
-            .to_string();
+        let error =
+            load(None, &["sede=2".into(), "ppo.clpi=0.1".into(), "epochs=-1".into(), "task=3".into(), "oops".into(), "dsr.k=1".into()])
+                .unwrap_err()
+                .to_string();
         for needle in ["`sede`", "`ppo.clpi`", "epochs = -1", "task = 3", "\"oops\"", "`dsr.k`"] {
             assert!(error.contains(needle), "{needle} missing from: {error}");
         }

@@ -87,7 +87,7 @@ struct Slot {
 
 /// The frozen policy of the current version.
 enum Brain {
-    Flat(InferencePolicy),
+    Flat(Box<InferencePolicy>),
     Hier(Box<HierActor>),
 }
 
@@ -197,7 +197,7 @@ pub fn run(config: &RunConfig, actor_id: u32) -> Result<ActorExit, ActorError> {
         })
         .collect::<Result<_, ActorError>>()?;
     let mut noise = Rng::stream(config.seed, ACTION_STREAM, u64::from(actor_id));
-    let mut brain = Brain::Flat(InferencePolicy::new(task.obs_dim, task.act_dim, config.ppo.hidden as usize));
+    let mut brain = Brain::Flat(Box::new(InferencePolicy::new(task.obs_dim, task.act_dim, config.ppo.hidden as usize)));
     let mut payload = Vec::new();
     let mut current_version = 0u64;
     let segment_steps = config.segment_steps as usize;
@@ -306,7 +306,14 @@ pub fn run(config: &RunConfig, actor_id: u32) -> Result<ActorExit, ActorError> {
                         outcomes.push(slot.env.step(&step.env_actions[i * ad..(i + 1) * ad], &mut slot.obs)?);
                         slot.segment.actions.extend_from_slice(&step.recorded[i * ad..(i + 1) * ad]);
                         slot.segment.log_probs.push(step.log_probs[i]);
-                        aux.write(&mut slot.segment.aux, &slot.z, &step.a_dec[i * ad..(i + 1) * ad], step.alpha[i], slot.log_prob_high, step.rnd_error[i]);
+                        aux.write(
+                            &mut slot.segment.aux,
+                            &slot.z,
+                            &step.a_dec[i * ad..(i + 1) * ad],
+                            step.alpha[i],
+                            slot.log_prob_high,
+                            step.rnd_error[i],
+                        );
                     }
                 }
             }

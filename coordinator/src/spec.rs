@@ -61,7 +61,10 @@ pub fn resolve(spec: &RunSpec, runs_root: &Path) -> Result<RunConfig, ConfigErro
             skill_errors.push(FieldError {
                 field: "skills".into(),
                 value: format!("{:?}", spec.skills),
-                reason: format!("made for {}-dimensional observations ({} dataset), task {} has {}", meta.obs_dim, meta.dataset, task.name, task.obs_dim),
+                reason: format!(
+                    "made for {}-dimensional observations ({} dataset), task {} has {}",
+                    meta.obs_dim, meta.dataset, task.name, task.obs_dim
+                ),
             });
         }
         if is_hierarchical(&config.algo) && config.segment_steps as usize != meta.horizon {

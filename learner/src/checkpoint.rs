@@ -67,6 +67,35 @@ pub fn read(checkpoint_dir: &Path, model: ActorCritic) -> std::io::Result<(Actor
     Ok((model, state))
 }
 
+/// A checkpoint's policy acting deterministically (its mean), with the checkpoint's
+/// observation normalisation: for rendering and evaluation.
+pub struct CheckpointPolicy {
+    model: ActorCritic,
+    normaliser: crate::norm::ObsNormaliser,
+    device: burn::tensor::Device,
+    obs_dim: usize,
+}
+
+impl CheckpointPolicy {
+    /// Loads `checkpoint_dir` for a task of these dimensions and hidden width.
+    pub fn load(checkpoint_dir: &Path, obs_dim: usize, act_dim: usize, hidden: usize) -> std::io::Result<Self> {
+        let device = burn::tensor::Device::flex();
+        let (model, state) = read(checkpoint_dir, ActorCritic::new(obs_dim, act_dim, hidden, &device))?;
+        if state.obs_norm_mean.len() != obs_dim {
+            return Err(other(format!("checkpoint normalises {} observation values, the task has {obs_dim}", state.obs_norm_mean.len())));
+        }
+        let normaliser = crate::norm::ObsNormaliser { mean: state.obs_norm_mean, var: state.obs_norm_var, count: state.obs_norm_count };
+        Ok(Self { model, normaliser, device, obs_dim })
+    }
+
+    /// The mean action for one observation.
+    pub fn act(&self, obs: &[f32]) -> Vec<f32> {
+        let mut normalised = obs.to_vec();
+        self.normaliser.apply(&mut normalised);
+        nets::to_vec(self.model.policy.mean.forward(nets::tensor2(normalised, 1, self.obs_dim, &self.device)))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -95,34 +124,5 @@ mod tests {
         assert_eq!(nets::to_bytes(&loaded).unwrap(), nets::to_bytes(&model).unwrap());
         assert_eq!(std::fs::read_to_string(run_dir.join("checkpoints/latest")).unwrap(), "epoch-000002\n");
         std::fs::remove_dir_all(&run_dir).unwrap();
-    }
-}
-
-/// A checkpoint's policy acting deterministically (its mean), with the checkpoint's
-/// observation normalisation: for rendering and evaluation.
-pub struct CheckpointPolicy {
-    model: ActorCritic,
-    normaliser: crate::norm::ObsNormaliser,
-    device: burn::tensor::Device,
-    obs_dim: usize,
-}
-
-impl CheckpointPolicy {
-    /// Loads `checkpoint_dir` for a task of these dimensions and hidden width.
-    pub fn load(checkpoint_dir: &Path, obs_dim: usize, act_dim: usize, hidden: usize) -> std::io::Result<Self> {
-        let device = burn::tensor::Device::flex();
-        let (model, state) = read(checkpoint_dir, ActorCritic::new(obs_dim, act_dim, hidden, &device))?;
-        if state.obs_norm_mean.len() != obs_dim {
-            return Err(other(format!("checkpoint normalises {} observation values, the task has {obs_dim}", state.obs_norm_mean.len())));
-        }
-        let normaliser = crate::norm::ObsNormaliser { mean: state.obs_norm_mean, var: state.obs_norm_var, count: state.obs_norm_count };
-        Ok(Self { model, normaliser, device, obs_dim })
-    }
-
-    /// The mean action for one observation.
-    pub fn act(&self, obs: &[f32]) -> Vec<f32> {
-        let mut normalised = obs.to_vec();
-        self.normaliser.apply(&mut normalised);
-        nets::to_vec(self.model.policy.mean.forward(nets::tensor2(normalised, 1, self.obs_dim, &self.device)))
     }
 }

@@ -187,13 +187,20 @@ impl HierActor {
     /// Builds the policy of a weight blob's sections.
     pub fn from_blob(blob: &Blob<'_>, obs_dim: usize, act_dim: usize) -> Result<Self, String> {
         let spec: HierSpec = serde_json::from_slice(blob.section("hier").map_err(|e| e.to_string())?).map_err(|e| format!("hier: {e}"))?;
-        if spec.latent == 0 || spec.latent > 256 || spec.skill_hidden == 0 || spec.skill_hidden > 4096 || spec.low_hidden == 0 || spec.low_hidden > 4096 {
+        if spec.latent == 0
+            || spec.latent > 256
+            || spec.skill_hidden == 0
+            || spec.skill_hidden > 4096
+            || spec.low_hidden == 0
+            || spec.low_hidden > 4096
+        {
             return Err(format!("hier: sizes out of range: {spec:?}"));
         }
         let device = Device::flex();
         let section = |name: &str| blob.section(name).map_err(|e| e.to_string());
         let net = |what: &'static str| move |e: nets::NetError| format!("{what}: {e}");
-        let high = nets::load_bytes(GaussianPolicy::new(obs_dim, spec.latent, spec.skill_hidden, &device), section("high")?).map_err(net("high"))?;
+        let high = nets::load_bytes(GaussianPolicy::new(obs_dim, spec.latent, spec.skill_hidden, &device), section("high")?)
+            .map_err(net("high"))?;
         let decoder = nets::load_bytes(Mlp::new(obs_dim + spec.latent, spec.skill_hidden, act_dim, 1.0, &device), section("decoder")?)
             .map_err(net("decoder"))?;
         let (residual, low_log_std) = match spec.low {
@@ -218,9 +225,10 @@ impl HierActor {
         let rnd = match spec.mix {
             Mix::Rnd { .. } if spec.low == LowMode::Residual => {
                 let input = obs_dim + spec.latent;
-                let target = nets::load_bytes(Mlp::new(input, RND_HIDDEN, RND_OUT, 1.0, &device), section("rnd_target")?).map_err(net("rnd_target"))?;
-                let predictor =
-                    nets::load_bytes(Mlp::new(input, RND_HIDDEN, RND_OUT, 1.0, &device), section("rnd_predictor")?).map_err(net("rnd_predictor"))?;
+                let target = nets::load_bytes(Mlp::new(input, RND_HIDDEN, RND_OUT, 1.0, &device), section("rnd_target")?)
+                    .map_err(net("rnd_target"))?;
+                let predictor = nets::load_bytes(Mlp::new(input, RND_HIDDEN, RND_OUT, 1.0, &device), section("rnd_predictor")?)
+                    .map_err(net("rnd_predictor"))?;
                 Some((target, predictor))
             }
             _ => None,
@@ -282,7 +290,11 @@ impl HierActor {
                     for d in 0..ad {
                         sample[row * ad + d] = a_dec[row * ad + d] + self.low_log_std[d].exp() * rng.normal() as f32;
                     }
-                    out.log_probs.push(gaussian_log_prob(&sample[row * ad..(row + 1) * ad], &a_dec[row * ad..(row + 1) * ad], &self.low_log_std) as f32);
+                    out.log_probs.push(gaussian_log_prob(
+                        &sample[row * ad..(row + 1) * ad],
+                        &a_dec[row * ad..(row + 1) * ad],
+                        &self.low_log_std,
+                    ) as f32);
                 }
                 out.env_actions.clone_from(&sample);
                 out.recorded = sample;
@@ -295,14 +307,16 @@ impl HierActor {
                 let means = to_vec(residual.mean.forward(tensor2(x, k, od + l + ad, &self.device)));
                 out.rnd_error = self.rnd_error(obs, z);
                 out.alpha = match self.spec.mix {
-                    Mix::Rnd { alpha_max, k: slope, c } => out.rnd_error.iter().map(|&e| rnd_weight(f64::from(e), alpha_max, slope, c) as f32).collect(),
+                    Mix::Rnd { alpha_max, k: slope, c } => {
+                        out.rnd_error.iter().map(|&e| rnd_weight(f64::from(e), alpha_max, slope, c) as f32).collect()
+                    }
                     Mix::Fixed { alpha } => vec![alpha as f32; k],
                 };
                 for row in 0..k {
                     let mean = &means[row * ad..(row + 1) * ad];
                     let start = out.recorded.len();
-                    for d in 0..ad {
-                        out.recorded.push(mean[d] + self.low_log_std[d].exp() * rng.normal() as f32);
+                    for (m, log_std) in mean.iter().zip(&self.low_log_std) {
+                        out.recorded.push(m + log_std.exp() * rng.normal() as f32);
                     }
                     let increment = &out.recorded[start..start + ad];
                     out.log_probs.push(gaussian_log_prob(increment, mean, &self.low_log_std) as f32);
@@ -360,7 +374,10 @@ impl HierLearner {
         let task = config.task_info().ok_or_else(|| format!("unknown task {:?}", config.task))?;
         let m = &file.meta;
         if m.obs_dim != task.obs_dim || m.act_dim != task.act_dim {
-            return Err(format!("skills: made for obs {} act {}, task {} has obs {} act {}", m.obs_dim, m.act_dim, task.name, task.obs_dim, task.act_dim));
+            return Err(format!(
+                "skills: made for obs {} act {}, task {} has obs {} act {}",
+                m.obs_dim, m.act_dim, task.name, task.obs_dim, task.act_dim
+            ));
         }
         if m.horizon != config.segment_steps as usize {
             return Err(format!("segment_steps = {}: must equal the skill horizon H = {}", config.segment_steps, m.horizon));
@@ -914,9 +931,8 @@ mod tests {
     #[test]
     fn the_segment_objective_shapes_each_skills_last_reward() {
         let (learner, _dir) = learner("dsr", "segment");
-        let groups = vec![SegmentGroup {
-            segments: vec![segment(0, 0, H, 0, 0.1, None), segment(0, 1, 3, TERMINATED | SUCCESS, 0.2, Some(2))],
-        }];
+        let groups =
+            vec![SegmentGroup { segments: vec![segment(0, 0, H, 0, 0.1, None), segment(0, 1, 3, TERMINATED | SUCCESS, 0.2, Some(2))] }];
         let built = learner.build(&groups);
         // Segment 0's last reward gains γ̃ · R̃_1 = γ̃ · 1; each segment is its own rollout.
         let gamma = learner.config.ppo.gamma as f32;

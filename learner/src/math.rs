@@ -304,7 +304,9 @@ mod tests {
         // k < 0: small errors → α_max, large → 0.
         assert!(rnd_weight(0.0, 1.0, -300.0, 0.025) > 0.999);
         assert!(rnd_weight(0.1, 1.0, -300.0, 0.025) < 1e-9);
-        for &(e, a, k, c) in &[(0.03f64, 1.0f64, -300.0f64, 0.025f64), (0.5, 0.6, -10.0, 0.01), (1e6, 1.0, -20.0, 0.04), (-1e6, 1.0, -20.0, 0.04)] {
+        for &(e, a, k, c) in
+            &[(0.03f64, 1.0f64, -300.0f64, 0.025f64), (0.5, 0.6, -10.0, 0.01), (1e6, 1.0, -20.0, 0.04), (-1e6, 1.0, -20.0, 0.04)]
+        {
             let plain = a / (1.0 + (-k * (e - c)).exp());
             let stable = rnd_weight(e, a, k, c);
             assert!(stable.is_finite() && close(stable, plain, 1e-12), "{e}: {stable} vs {plain}");

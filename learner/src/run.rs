@@ -188,7 +188,11 @@ impl Learner {
             let file = praxis_proto::skills::SkillsFile::read(&config.skills).map_err(LearnerError::Config)?;
             let bc = crate::skills::load_bc(&file, &config.task, &device).map_err(LearnerError::Config)?;
             if config.ppo.hidden as usize != crate::skills::BC_HIDDEN {
-                return Err(LearnerError::Config(format!("ppo.hidden = {}: ppo_bc continues a {}-wide BC policy", config.ppo.hidden, crate::skills::BC_HIDDEN)));
+                return Err(LearnerError::Config(format!(
+                    "ppo.hidden = {}: ppo_bc continues a {}-wide BC policy",
+                    config.ppo.hidden,
+                    crate::skills::BC_HIDDEN
+                )));
             }
             model.policy = bc;
             normaliser = crate::skills::load(&file, &device).map_err(LearnerError::Config)?.normaliser;

@@ -145,7 +145,11 @@ fn check(demos: &Demos<'_>, task_names: &[String]) -> Result<usize, String> {
         return Err(format!("actions: {} values, expected {steps} × {}", demos.actions.len(), demos.act_dim));
     }
     if demos.episode_ends.len() != demos.task_id.len() || demos.episode_ends.is_empty() {
-        return Err(format!("episode_ends ({}) and task_id ({}) must be non-empty and of one length", demos.episode_ends.len(), demos.task_id.len()));
+        return Err(format!(
+            "episode_ends ({}) and task_id ({}) must be non-empty and of one length",
+            demos.episode_ends.len(),
+            demos.task_id.len()
+        ));
     }
     let mut previous = 0i64;
     for (i, &end) in demos.episode_ends.iter().enumerate() {
@@ -288,8 +292,9 @@ pub fn pretrain(
     let inner = device.clone().inner();
     let valid = vae.valid();
     let mut validation = SkillsValidation { segments: val.len() as u64, ..Default::default() };
-    let mean_action: Vec<f64> =
-        (0..ad).map(|d| train_steps.iter().map(|&t| f64::from(demos.actions[t * ad + d])).sum::<f64>() / train_steps.len() as f64).collect();
+    let mean_action: Vec<f64> = (0..ad)
+        .map(|d| train_steps.iter().map(|&t| f64::from(demos.actions[t * ad + d])).sum::<f64>() / train_steps.len() as f64)
+        .collect();
     let mut val_rows = 0usize;
     for chunk in val.chunks(512) {
         let batch = window_batch(&norm_obs, demos, chunk, h, &inner);
@@ -445,7 +450,8 @@ mod tests {
     fn the_decoder_reproduces_held_out_segments_better_than_the_mean_action() {
         let (obs, actions, ends, tasks) = toy();
         let demos = Demos { obs: &obs, actions: &actions, episode_ends: &ends, task_id: &tasks, obs_dim: 3, act_dim: 2 };
-        let config = PretrainConfig { steps: 300, bc_steps: 20, hidden: 32, encoder_hidden: 32, batch: 32, horizon: 5, ..Default::default() };
+        let config =
+            PretrainConfig { steps: 300, bc_steps: 20, hidden: 32, encoder_hidden: 32, batch: 32, horizon: 5, ..Default::default() };
         let out = pretrain(&demos, &["toy".into()], "toy", 0, &config, &mut |_, _, _, _| {}).unwrap();
         let v = &out.meta.validation;
         // The mean action is ≈ 0, so its error is ≈ 0.25; the skills must do much better.
@@ -469,7 +475,8 @@ mod tests {
             (Demos { episode_ends: &bad_ends, task_id: &bad_tasks[..2], ..base }, "episode_ends[1]"),
             (Demos { task_id: &bad_tasks, episode_ends: &ends[..2], ..base }, "task_id[1]"),
         ] {
-            let err = pretrain(&demos, &names, "toy", 0, &PretrainConfig { steps: 1, ..Default::default() }, &mut |_, _, _, _| {}).err().unwrap();
+            let err =
+                pretrain(&demos, &names, "toy", 0, &PretrainConfig { steps: 1, ..Default::default() }, &mut |_, _, _, _| {}).err().unwrap();
             assert!(err.contains(needle), "{needle}: {err}");
         }
     }

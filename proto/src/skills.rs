@@ -95,7 +95,8 @@ impl SkillsFile {
             return Err("checksum mismatch (corrupt or truncated)".into());
         }
         let blob = Blob::parse(&bytes[4..]).map_err(|e| e.to_string())?;
-        let meta: SkillsMeta = serde_json::from_slice(blob.section("meta").map_err(|e| e.to_string())?).map_err(|e| format!("meta: {e}"))?;
+        let meta: SkillsMeta =
+            serde_json::from_slice(blob.section("meta").map_err(|e| e.to_string())?).map_err(|e| format!("meta: {e}"))?;
         if meta.format != SKILLS_FORMAT {
             return Err(format!("format {:?}, expected {SKILLS_FORMAT:?} (re-run `praxis pretrain`)", meta.format));
         }

@@ -29,7 +29,20 @@ fn episodes_render_from_the_scripted_controller_and_from_a_checkpoint() {
 
     let run_dir = root.join("run");
     let train = Command::new(PRAXIS)
-        .args(["train", "--task", "slippery_push", "--algo", "ppo", "--actors", "1", "--epochs", "1", "--steps-per-epoch", "512", "--run-dir"])
+        .args([
+            "train",
+            "--task",
+            "slippery_push",
+            "--algo",
+            "ppo",
+            "--actors",
+            "1",
+            "--epochs",
+            "1",
+            "--steps-per-epoch",
+            "512",
+            "--run-dir",
+        ])
         .arg(&run_dir)
         .output()
         .unwrap();
