@@ -137,7 +137,21 @@ fn the_cli_trains_inspects_and_stops_runs_on_a_real_server() {
     let address = served_address(&mut server);
     let run_id = format!("cli-{}", std::process::id());
     let train = Command::new(PRAXIS)
-        .args(["train", "--server", &address, "--actors", "2", "--epochs", "2", "--steps-per-epoch", "2048", "--run-id", &run_id])
+        .args([
+            "train",
+            "--server",
+            &address,
+            "--task",
+            "reach",
+            "--actors",
+            "2",
+            "--epochs",
+            "2",
+            "--steps-per-epoch",
+            "2048",
+            "--run-id",
+            &run_id,
+        ])
         .output()
         .unwrap();
     let stdout = String::from_utf8_lossy(&train.stdout);
@@ -156,7 +170,7 @@ fn the_cli_trains_inspects_and_stops_runs_on_a_real_server() {
 
     let long_id = format!("cli-long-{}", std::process::id());
     let mut long_run = Command::new(PRAXIS)
-        .args(["train", "--server", &address, "--actors", "1", "--epochs", "100000", "--run-id", &long_id])
+        .args(["train", "--server", &address, "--task", "reach", "--actors", "1", "--epochs", "100000", "--run-id", &long_id])
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()
@@ -199,7 +213,7 @@ fn train_reads_a_toml_spec_with_overrides_and_writes_the_resolved_one() {
     let output = Command::new(PRAXIS).args(["train", "--config"]).arg(&spec).output().unwrap();
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(!output.status.success() && stderr.contains("`sede`") && stderr.contains("`ppo.clpi`"), "{stderr}");
-    std::fs::write(&spec, "actors = 1\n").unwrap();
+    std::fs::write(&spec, "task = \"reach\"\nactors = 1\n").unwrap();
     let output = Command::new(PRAXIS).args(["train", "--config"]).arg(&spec).args(["--set", "ppo.clip=5"]).output().unwrap();
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(!output.status.success() && stderr.contains("ppo.clip = 5"), "{stderr}");

@@ -35,7 +35,7 @@ fn tensorboard_reads_the_same_scalars_as_metrics_csv() {
     let run_dir = std::env::temp_dir().join(format!("praxis-tb-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&run_dir);
     let train = Command::new(PRAXIS)
-        .args(["train", "--actors", "1", "--epochs", "3", "--steps-per-epoch", "1024", "--run-dir"])
+        .args(["train", "--task", "reach", "--actors", "1", "--epochs", "3", "--steps-per-epoch", "1024", "--run-dir"])
         .arg(&run_dir)
         .output()
         .unwrap();
