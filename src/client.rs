@@ -153,11 +153,12 @@ pub async fn train(args: TrainArgs) -> anyhow::Result<()> {
 }
 
 /// Fills what `praxis train` decides beyond the coordinator's defaults: with no task and
-/// no algo it runs the main job (DSR on downstream slippery_push); with no algo a task with
+/// no algo it runs the main job (DSR on downstream slippery_push), and a skill-based algo
+/// without a task runs on slippery_push too; with no algo a task with
 /// demonstrations gets `dsr`; a skill-based algo gets the downstream variant and, when no
 /// skills file is named, demonstrations and skills made here first (cached).
 pub fn prepare_main_job(spec: &mut RunSpec, remote: bool) -> anyhow::Result<()> {
-    if spec.task.is_empty() && spec.algo.is_empty() {
+    if spec.task.is_empty() && (spec.algo.is_empty() || praxis_proto::config::needs_skills(&spec.algo)) {
         spec.task = "slippery_push".into();
     }
     let dataset = crate::pretrain::dataset_for_task(&spec.task);
