@@ -20,9 +20,33 @@ pub fn endpoint(server: &str) -> String {
     if server.contains("://") { server.to_string() } else { format!("http://{server}") }
 }
 
-pub async fn connect(server: &str) -> anyhow::Result<ControlClient<Channel>> {
+/// Adds `authorization: Bearer $PRAXIS_TOKEN` to every request when the variable is set.
+#[derive(Clone)]
+pub struct TokenFromEnv(Option<tonic::metadata::MetadataValue<tonic::metadata::Ascii>>);
+
+impl tonic::service::Interceptor for TokenFromEnv {
+    fn call(&mut self, mut request: tonic::Request<()>) -> Result<tonic::Request<()>, tonic::Status> {
+        if let Some(value) = &self.0 {
+            request.metadata_mut().insert("authorization", value.clone());
+        }
+        Ok(request)
+    }
+}
+
+/// A client of the coordinator (sends the bearer token of `PRAXIS_TOKEN`, if any).
+pub type Client = ControlClient<tonic::service::interceptor::InterceptedService<Channel, TokenFromEnv>>;
+
+pub async fn connect(server: &str) -> anyhow::Result<Client> {
     let url = endpoint(server);
-    ControlClient::connect(url.clone()).await.with_context(|| format!("connecting to the coordinator at {url}"))
+    let token = match std::env::var("PRAXIS_TOKEN") {
+        Ok(token) if !token.is_empty() => Some(format!("Bearer {token}").parse().context("PRAXIS_TOKEN: not a valid header value")?),
+        _ => None,
+    };
+    let channel = tonic::transport::Endpoint::from_shared(url.clone())?
+        .connect()
+        .await
+        .with_context(|| format!("connecting to the coordinator at {url}"))?;
+    Ok(ControlClient::with_interceptor(channel, TokenFromEnv(token)))
 }
 
 /// A coordinator serving on 127.0.0.1:0 inside this process, for `praxis train`.
@@ -296,17 +320,32 @@ pub async fn run_to_end(exe: PathBuf, runs_root: PathBuf, spec: RunSpec) -> anyh
     result
 }
 
+/// The server's bearer token: `--token-file`, else `PRAXIS_TOKEN`.
+fn server_token(args: &ServeArgs) -> anyhow::Result<Option<String>> {
+    let token = match &args.token_file {
+        Some(path) => Some(std::fs::read_to_string(path).with_context(|| format!("--token-file {}", path.display()))?.trim().to_string()),
+        None => std::env::var("PRAXIS_TOKEN").ok().filter(|t| !t.is_empty()),
+    };
+    if let Some(token) = &token
+        && (token.len() < 16 || !token.bytes().all(|b| b.is_ascii_graphic()))
+    {
+        bail!("the bearer token must be at least 16 printable ASCII characters without spaces");
+    }
+    Ok(token)
+}
+
 /// `praxis serve`.
 pub async fn serve(args: ServeArgs) -> anyhow::Result<()> {
-    if !args.bind.ip().is_loopback() {
-        bail!("--bind {}: only loopback addresses are served until authentication exists", args.bind);
+    let token = server_token(&args)?;
+    if !args.bind.ip().is_loopback() && token.is_none() {
+        bail!("--bind {}: a non-loopback address needs a bearer token (--token-file FILE or PRAXIS_TOKEN)", args.bind);
     }
     let listener = TcpListener::bind(args.bind).await.with_context(|| format!("binding {}", args.bind))?;
     let exe = std::env::current_exe().context("finding the praxis executable")?;
     // The first stdout line says where it serves (useful with --bind 127.0.0.1:0).
     println!("serving on {}", listener.local_addr()?);
     tracing::info!(addr = %listener.local_addr()?, "coordinator serving");
-    praxis_coordinator::serve(listener, Coordinator::new(exe, args.runs_root), async {
+    praxis_coordinator::server::serve_with_auth(listener, Coordinator::new(exe, args.runs_root), token.as_deref(), async {
         let _ = tokio::signal::ctrl_c().await;
     })
     .await?;

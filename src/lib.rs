@@ -153,9 +153,13 @@ pub struct TrainArgs {
 
 #[derive(Debug, Args)]
 pub struct ServeArgs {
-    /// Address to bind; only loopback is allowed until authentication exists.
+    /// Address to bind; a non-loopback address needs a bearer token.
     #[arg(long, default_value = DEFAULT_SERVER)]
     pub bind: SocketAddr,
+    /// File holding the bearer token every RPC must carry (`authorization: Bearer <token>`);
+    /// default: the `PRAXIS_TOKEN` variable. Clients send `PRAXIS_TOKEN`.
+    #[arg(long)]
+    pub token_file: Option<PathBuf>,
     /// Folder of runs that do not name a run_dir.
     #[arg(long, default_value = "runs")]
     pub runs_root: PathBuf,

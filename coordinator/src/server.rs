@@ -17,9 +17,47 @@ pub enum ServeError {
     Transport(#[from] tonic::transport::Error),
 }
 
+/// Checks `authorization: Bearer <token>` on every request when a token is set.
+#[derive(Clone)]
+pub struct BearerAuth {
+    expected: Option<Vec<u8>>,
+}
+
+impl BearerAuth {
+    pub fn new(token: Option<&str>) -> Self {
+        Self { expected: token.map(|t| format!("Bearer {t}").into_bytes()) }
+    }
+}
+
+/// Equal-length comparison that does not stop at the first differing byte.
+fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
+}
+
+impl tonic::service::Interceptor for BearerAuth {
+    fn call(&mut self, request: tonic::Request<()>) -> Result<tonic::Request<()>, tonic::Status> {
+        let Some(expected) = &self.expected else { return Ok(request) };
+        match request.metadata().get("authorization") {
+            Some(value) if constant_time_eq(value.as_bytes(), expected) => Ok(request),
+            Some(_) => Err(tonic::Status::unauthenticated("authorization: the bearer token does not match")),
+            None => Err(tonic::Status::unauthenticated("authorization: missing (send `authorization: Bearer <token>`)")),
+        }
+    }
+}
+
 /// Serves `coordinator` on `listener` until `shutdown` resolves, then stops every run.
 /// The caller binds the listener, so a test can serve on 127.0.0.1:0.
 pub async fn serve(listener: TcpListener, coordinator: Coordinator, shutdown: impl Future<Output = ()> + Send) -> Result<(), ServeError> {
+    serve_with_auth(listener, coordinator, None, shutdown).await
+}
+
+/// [`serve`] with every RPC (control, health, reflection) requiring `token` when one is given.
+pub async fn serve_with_auth(
+    listener: TcpListener,
+    coordinator: Coordinator,
+    token: Option<&str>,
+    shutdown: impl Future<Output = ()> + Send,
+) -> Result<(), ServeError> {
     let (health_reporter, health_service) = tonic_health::server::health_reporter();
     health_reporter.set_serving::<ControlServer<Coordinator>>().await;
     let reflection = tonic_reflection::server::Builder::configure()
@@ -27,6 +65,7 @@ pub async fn serve(listener: TcpListener, coordinator: Coordinator, shutdown: im
         .build_v1()
         .map_err(|e| ServeError::Reflection(e.to_string()))?;
     let result = tonic::transport::Server::builder()
+        .layer(tonic::service::InterceptorLayer::new(BearerAuth::new(token)))
         .add_service(health_service)
         .add_service(reflection)
         .add_service(ControlServer::new(coordinator.clone()))

@@ -219,3 +219,66 @@ fn train_reads_a_toml_spec_with_overrides_and_writes_the_resolved_one() {
     assert!(!output.status.success() && stderr.contains("ppo.clip = 5"), "{stderr}");
     let _ = std::fs::remove_dir_all(root);
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_non_loopback_bind_needs_a_bearer_token_checked_on_every_rpc() {
+    use tonic_health::pb::{HealthCheckRequest, health_client::HealthClient};
+    let runs = std::env::temp_dir().join(format!("praxis-auth-{}", std::process::id()));
+    // Without a token a non-loopback bind is refused outright.
+    let refused = Command::new(PRAXIS).args(["serve", "--bind", "0.0.0.0:0"]).env_remove("PRAXIS_TOKEN").output().unwrap();
+    assert!(!refused.status.success());
+    assert!(String::from_utf8_lossy(&refused.stderr).contains("needs a bearer token"), "{}", String::from_utf8_lossy(&refused.stderr));
+    let short = Command::new(PRAXIS).args(["serve", "--bind", "0.0.0.0:0"]).env("PRAXIS_TOKEN", "short").output().unwrap();
+    assert!(!short.status.success(), "a short token is refused");
+
+    let token = "praxis-test-token-0123456789";
+    let mut server = Command::new(PRAXIS)
+        .args(["serve", "--bind", "0.0.0.0:0", "--runs-root"])
+        .arg(&runs)
+        .env("PRAXIS_TOKEN", token)
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let bound = served_address(&mut server);
+    let port = bound.rsplit(':').next().unwrap().to_string();
+    let url = format!("http://127.0.0.1:{port}");
+    let channel = tonic::transport::Endpoint::from_shared(url).unwrap().connect().await.unwrap();
+
+    let with = |value: Option<&str>| {
+        let value = value.map(|v| v.parse::<tonic::metadata::MetadataValue<_>>().unwrap());
+        move |mut request: tonic::Request<()>| {
+            if let Some(v) = &value {
+                request.metadata_mut().insert("authorization", v.clone());
+            }
+            Ok(request)
+        }
+    };
+    for (header, ok) in [(None, false), (Some("Bearer wrong-token-0123456789"), false), (Some(token), false), (Some("Bearer praxis-test-token-0123456789"), true)] {
+        let mut control = praxis_proto::grpc::control_client::ControlClient::with_interceptor(channel.clone(), with(header));
+        let list = control.list_runs(ListRunsRequest {}).await;
+        let get = control.get_run(GetRunRequest { run_id: "nope".into() }).await;
+        let start = control.start_run(StartRunRequest { spec: Some(good_spec()) }).await;
+        let mut health = HealthClient::with_interceptor(channel.clone(), with(header));
+        let check = health.check(HealthCheckRequest { service: String::new() }).await;
+        if ok {
+            assert!(list.is_ok() && check.is_ok(), "{header:?}: {list:?} {check:?}");
+            assert_eq!(get.unwrap_err().code(), Code::NotFound);
+            let status = start.unwrap().into_inner();
+            control.stop_run(StopRunRequest { run_id: status.run_id }).await.unwrap();
+        } else {
+            for code in [list.unwrap_err().code(), get.unwrap_err().code(), start.unwrap_err().code(), check.unwrap_err().code()] {
+                assert_eq!(code, Code::Unauthenticated, "{header:?}");
+            }
+        }
+    }
+    // The CLI sends PRAXIS_TOKEN.
+    let address = format!("127.0.0.1:{port}");
+    let status = Command::new(PRAXIS).args(["status", "--server", &address]).env("PRAXIS_TOKEN", token).output().unwrap();
+    assert!(status.status.success(), "{}", String::from_utf8_lossy(&status.stderr));
+    let status = Command::new(PRAXIS).args(["status", "--server", &address]).env_remove("PRAXIS_TOKEN").output().unwrap();
+    assert!(!status.status.success() && String::from_utf8_lossy(&status.stderr).contains("authorization"));
+    // SAFETY: SIGINT to the server child: it stops its runs and exits.
+    unsafe { libc::kill(server.id() as libc::pid_t, libc::SIGINT) };
+    assert!(server.wait().unwrap().success());
+    let _ = std::fs::remove_dir_all(runs);
+}
