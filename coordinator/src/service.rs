@@ -43,6 +43,9 @@ impl Coordinator {
         if run_id.is_empty() {
             return Err(Status::invalid_argument("run_id = \"\": must name a run"));
         }
+        if let Err(e) = praxis_proto::ids::validate_run_id(run_id) {
+            return Err(Status::invalid_argument(format!("run_id = {run_id:?}: {e}")));
+        }
         self.runs.get(run_id).ok_or_else(|| Status::not_found(format!("run_id = {run_id:?}: no such run")))
     }
 }

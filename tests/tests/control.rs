@@ -9,12 +9,16 @@ use std::time::Duration;
 
 use common::*;
 use praxis_proto::grpc::{
-    GetRunRequest, ListRunsRequest, PpoOverrides, RunSpec, RunState, StartRunRequest, StopRunRequest, WatchRunRequest,
+    DsrOverrides, GetRunRequest, ListRunsRequest, PpoOverrides, RunSpec, RunState, StartRunRequest, StopRunRequest, WatchRunRequest,
 };
 use tonic::Code;
 
 fn ppo(overrides: PpoOverrides) -> RunSpec {
     RunSpec { ppo: Some(overrides), ..good_spec() }
+}
+
+fn dsr(overrides: DsrOverrides) -> RunSpec {
+    RunSpec { dsr: Some(overrides), ..good_spec() }
 }
 
 fn good_spec() -> RunSpec {
@@ -47,6 +51,27 @@ async fn every_bad_spec_field_is_named_in_invalid_argument_and_the_server_keeps_
         ("ppo.minibatches", ppo(PpoOverrides { minibatches: Some(0), ..Default::default() })),
         ("ppo.max_grad_norm", ppo(PpoOverrides { max_grad_norm: Some(0.0), ..Default::default() })),
         ("ppo.target_kl", ppo(PpoOverrides { target_kl: Some(-1.0), ..Default::default() })),
+        ("variant", RunSpec { variant: "upstream".into(), ..good_spec() }),
+        ("variant", RunSpec { task: "reach".into(), variant: "downstream".into(), ..good_spec() }),
+        ("algo", RunSpec { algo: "dsr".into(), task: "reach".into(), ..good_spec() }),
+        ("skills", RunSpec { algo: "dsr".into(), task: "slippery_push".into(), ..good_spec() }),
+        (
+            "skills",
+            RunSpec { algo: "ppo_bc".into(), task: "table_cleanup".into(), skills: "/nonexistent/skills.bin".into(), ..good_spec() },
+        ),
+        ("dsr.skill_objective", dsr(DsrOverrides { skill_objective: Some("episode".into()), ..Default::default() })),
+        ("dsr.alpha_max", dsr(DsrOverrides { alpha_max: Some(1.5), ..Default::default() })),
+        ("dsr.rnd_k", dsr(DsrOverrides { rnd_k: Some(f64::NAN), ..Default::default() })),
+        ("dsr.rnd_c", dsr(DsrOverrides { rnd_c: Some(f64::INFINITY), ..Default::default() })),
+        ("dsr.rnd_rounds", dsr(DsrOverrides { rnd_rounds: Some(5000), ..Default::default() })),
+        ("dsr.rnd_learning_rate", dsr(DsrOverrides { rnd_learning_rate: Some(0.0), ..Default::default() })),
+        ("dsr.reskill_k", dsr(DsrOverrides { reskill_k: Some(-1.0), ..Default::default() })),
+        ("dsr.reskill_c", dsr(DsrOverrides { reskill_c: Some(f64::NAN), ..Default::default() })),
+        ("dsr.spirl_target_kl", dsr(DsrOverrides { spirl_target_kl: Some(0.0), ..Default::default() })),
+        ("dsr.spirl_kl_coef", dsr(DsrOverrides { spirl_kl_coef: Some(-0.5), ..Default::default() })),
+        ("dsr.high_minibatches", dsr(DsrOverrides { high_minibatches: Some(0), ..Default::default() })),
+        ("dsr.high_target_kl", dsr(DsrOverrides { high_target_kl: Some(-0.1), ..Default::default() })),
+        ("dsr.low_init_log_std", dsr(DsrOverrides { low_init_log_std: Some(5.0), ..Default::default() })),
     ];
     for (field, spec) in cases {
         let error = client.start_run(StartRunRequest { spec: Some(spec) }).await.unwrap_err();
@@ -58,12 +83,28 @@ async fn every_bad_spec_field_is_named_in_invalid_argument_and_the_server_keeps_
         client.start_run(StartRunRequest { spec: Some(RunSpec { task: "fly".into(), actors: 999, ..good_spec() }) }).await.unwrap_err();
     assert!(error.message().contains("task = ") && error.message().contains("actors = "), "{}", error.message());
 
-    for code_and_id in [(Code::InvalidArgument, ""), (Code::NotFound, "no-such-run")] {
-        let (code, run_id) = code_and_id;
-        assert_eq!(client.get_run(GetRunRequest { run_id: run_id.into() }).await.unwrap_err().code(), code);
-        assert_eq!(client.stop_run(StopRunRequest { run_id: run_id.into() }).await.unwrap_err().code(), code);
-        assert_eq!(client.watch_run(WatchRunRequest { run_id: run_id.into() }).await.unwrap_err().code(), code);
+    // Every RPC that names a run: empty and malformed ids are INVALID_ARGUMENT naming
+    // run_id; a well-formed unknown id is NOT_FOUND.
+    let long = "a".repeat(41);
+    for (code, run_id) in [
+        (Code::InvalidArgument, ""),
+        (Code::InvalidArgument, "Bad/Id"),
+        (Code::InvalidArgument, long.as_str()),
+        (Code::NotFound, "no-such-run"),
+    ] {
+        let errors = [
+            client.get_run(GetRunRequest { run_id: run_id.into() }).await.unwrap_err(),
+            client.stop_run(StopRunRequest { run_id: run_id.into() }).await.unwrap_err(),
+            client.watch_run(WatchRunRequest { run_id: run_id.into() }).await.unwrap_err(),
+        ];
+        for error in errors {
+            assert_eq!(error.code(), code, "{run_id:?}: {error:?}");
+            assert!(error.message().contains("run_id = "), "{}", error.message());
+        }
     }
+    // A spec-less StartRun is a valid request for the defaults; a spec of every default
+    // but a bad field is refused: both leave the server serving.
+    assert!(client.list_runs(ListRunsRequest {}).await.is_ok());
     assert!(client.list_runs(ListRunsRequest {}).await.unwrap().into_inner().runs.is_empty(), "no bad spec started a run");
     server.shutdown().await;
 }
@@ -253,7 +294,12 @@ async fn a_non_loopback_bind_needs_a_bearer_token_checked_on_every_rpc() {
             Ok(request)
         }
     };
-    for (header, ok) in [(None, false), (Some("Bearer wrong-token-0123456789"), false), (Some(token), false), (Some("Bearer praxis-test-token-0123456789"), true)] {
+    for (header, ok) in [
+        (None, false),
+        (Some("Bearer wrong-token-0123456789"), false),
+        (Some(token), false),
+        (Some("Bearer praxis-test-token-0123456789"), true),
+    ] {
         let mut control = praxis_proto::grpc::control_client::ControlClient::with_interceptor(channel.clone(), with(header));
         let list = control.list_runs(ListRunsRequest {}).await;
         let get = control.get_run(GetRunRequest { run_id: "nope".into() }).await;

@@ -63,8 +63,12 @@ fn a_python_grpcio_client_starts_watches_and_stops_runs() {
         .expect("python3 should be installed (.ci/run installs grpcio and grpcio-tools)");
     assert!(generated.status.success(), "stub generation failed: {}", String::from_utf8_lossy(&generated.stderr));
 
-    let mut server =
-        Command::new(PRAXIS).args(["serve", "--bind", "127.0.0.1:0", "--runs-root"]).arg(root.join("runs")).stdout(Stdio::piped()).spawn().unwrap();
+    let mut server = Command::new(PRAXIS)
+        .args(["serve", "--bind", "127.0.0.1:0", "--runs-root"])
+        .arg(root.join("runs"))
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
     let mut line = String::new();
     BufReader::new(server.stdout.as_mut().unwrap()).read_line(&mut line).unwrap();
     let address = line.trim().strip_prefix("serving on ").unwrap().to_string();
