@@ -58,6 +58,16 @@ pub enum BenchWhat {
         #[arg(long, default_value_t = 20_000)]
         steps: usize,
     },
+    /// Epoch wall time of one run with N concurrent WatchRun streams against none
+    /// (A–B–A: baseline, watched, baseline again, one process each on the same machine).
+    Watchers {
+        #[arg(long, default_value_t = 100)]
+        watchers: usize,
+        #[arg(long, default_value_t = 25)]
+        epochs: u32,
+        #[arg(long, default_value_t = 4096)]
+        steps_per_epoch: u64,
+    },
     /// Success rate of several algos × seeds at equal env steps: a table (mean ± spread)
     /// and one plot with every algo's curve.
     Learn(crate::learn_bench::LearnArgs),
@@ -78,6 +88,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         BenchWhat::TransportPeer { instance } => transport_peer(&instance),
         BenchWhat::Sim { task, variant, steps } => sim(task.as_deref(), &variant, steps),
         BenchWhat::Learn(args) => crate::learn_bench::learn(args),
+        BenchWhat::Watchers { watchers: n, epochs, steps_per_epoch } => watchers(n, epochs, steps_per_epoch),
         BenchWhat::Learner(args) => crate::learn_bench::learner_bench(args),
     }
 }
@@ -412,6 +423,100 @@ fn scaling(task: &str, max_actors: Option<u32>, steps_per_actor: u64, epochs: u3
             json!({"bench": "scaling", "task": task, "actors": actors, "steps_per_s": throughput, "efficiency": efficiency, "machine": machine})
         );
     }
+    let _ = std::fs::remove_dir_all(runs_root);
+    Ok(())
+}
+
+/// One reach run on an in-process coordinator with `watchers` extra WatchRun streams;
+/// returns the mean wall time between epoch events (after the first, a warm-up).
+async fn watched_run(
+    exe: std::path::PathBuf,
+    runs_root: std::path::PathBuf,
+    watchers: usize,
+    epochs: u32,
+    steps: u64,
+    tag: &str,
+) -> anyhow::Result<f64> {
+    use praxis_proto::grpc::{RunSpec, StartRunRequest, WatchRunRequest, run_event};
+    let server = crate::client::InProcessServer::start(exe, runs_root).await?;
+    let result = async {
+        let address = server.addr.to_string();
+        let mut client = crate::client::connect(&address).await?;
+        let spec = RunSpec {
+            task: "reach".into(),
+            actors: 0,
+            epochs,
+            steps_per_epoch: steps,
+            run_id: format!("bench-watch-{tag}-{}", std::process::id()),
+            ..Default::default()
+        };
+        let status = client.start_run(StartRunRequest { spec: Some(spec) }).await?.into_inner();
+        let mut tasks = Vec::new();
+        for _ in 0..watchers {
+            let address = address.clone();
+            let run_id = status.run_id.clone();
+            tasks.push(tokio::spawn(async move {
+                let mut client = crate::client::connect(&address).await?;
+                let mut stream = client.watch_run(WatchRunRequest { run_id }).await?.into_inner();
+                let mut events = 0u64;
+                while stream.message().await?.is_some() {
+                    events += 1;
+                }
+                anyhow::Ok(events)
+            }));
+        }
+        let mut stream = client.watch_run(WatchRunRequest { run_id: status.run_id.clone() }).await?.into_inner();
+        let mut stamps = Vec::new();
+        while let Some(event) = stream.message().await? {
+            if let Some(run_event::Event::Epoch(_)) = event.event {
+                stamps.push(Instant::now());
+            }
+        }
+        for task in tasks {
+            let events = task.await??;
+            if events < u64::from(epochs) {
+                bail!("a watcher saw {events} events of {epochs} epochs");
+            }
+        }
+        if stamps.len() < 3 {
+            bail!("the run finished {} epochs", stamps.len());
+        }
+        let spans: Vec<f64> = stamps.windows(2).skip(1).map(|w| (w[1] - w[0]).as_secs_f64()).collect();
+        Ok(spans.iter().sum::<f64>() / spans.len() as f64)
+    }
+    .await;
+    server.shutdown().await;
+    result
+}
+
+fn watchers(n: usize, epochs: u32, steps: u64) -> anyhow::Result<()> {
+    if epochs < 3 {
+        bail!("--epochs {epochs}: at least 3");
+    }
+    let machine = machine();
+    let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
+    let exe = std::env::current_exe()?;
+    let runs_root = std::env::temp_dir().join(format!("praxis-bench-watchers-{}", std::process::id()));
+    let base1 = runtime.block_on(watched_run(exe.clone(), runs_root.clone(), 0, epochs, steps, "a"))?;
+    let watched = runtime.block_on(watched_run(exe.clone(), runs_root.clone(), n, epochs, steps, "b"))?;
+    let base2 = runtime.block_on(watched_run(exe, runs_root.clone(), 0, epochs, steps, "c"))?;
+    let baseline = (base1 + base2) / 2.0;
+    println!(
+        "praxis bench watchers: reach, {epochs} epochs of {steps} steps, on {} cores, {}",
+        machine["cores"],
+        machine["cpu"].as_str().unwrap_or("")
+    );
+    println!(
+        "epoch wall time: baseline {:.1} ms / {:.1} ms, with {n} watchers {:.1} ms: ratio {:.3}",
+        1e3 * base1,
+        1e3 * base2,
+        1e3 * watched,
+        watched / baseline
+    );
+    println!(
+        "{}",
+        json!({"bench": "watchers", "watchers": n, "epoch_s_baseline": baseline, "epoch_s_watched": watched, "ratio": watched / baseline, "machine": machine})
+    );
     let _ = std::fs::remove_dir_all(runs_root);
     Ok(())
 }

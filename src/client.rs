@@ -114,10 +114,23 @@ fn print_status(status: &RunStatus) {
     }
 }
 
+/// The header of the epoch table of `praxis train` and `praxis watch`.
+pub const TABLE_HEADER: &str =
+    "epoch    #  success   return  episodes     steps       sps  update s  mean α   policy loss (high/low)";
+
 fn epoch_line(epoch: &EpochMetrics) -> String {
-    let sps = epoch.scalars.get("charts/sps").copied().unwrap_or(0.0);
+    let get = |key: &str| epoch.scalars.get(key).copied();
+    let sps = get("charts/sps").unwrap_or(0.0);
+    let update = get("time/update_s").map_or_else(|| "-".into(), |v| format!("{v:.2}"));
+    let alpha = get("alpha/mean").map_or_else(|| "-".into(), |v| format!("{v:.2}"));
+    let loss = match (get("high/policy_loss"), get("low/policy_loss"), get("losses/policy_loss")) {
+        (Some(h), Some(l), _) => format!("{h:+.3}/{l:+.3}"),
+        (Some(h), None, _) => format!("{h:+.3}/-"),
+        (_, _, Some(p)) => format!("{p:+.3}"),
+        _ => "-".into(),
+    };
     format!(
-        "epoch {:>4}  success {:>5.1}%  return {:>6.3}  episodes {:>4}  steps {:>8}  sps {:>8.0}",
+        "epoch {:>4}  success {:>5.1}%  return {:>6.3}  episodes {:>4}  steps {:>8}  sps {:>8.0}  {update:>8}  {alpha:>6}  {loss}",
         epoch.epoch,
         100.0 * epoch.success_rate,
         epoch.episodic_return,
@@ -234,6 +247,11 @@ async fn train_on(address: &str, spec: RunSpec) -> anyhow::Result<()> {
             .progress_chars("=> "),
     );
     bar.enable_steady_tick(Duration::from_millis(200));
+    if bar.is_hidden() {
+        println!("{TABLE_HEADER}");
+    } else {
+        bar.println(TABLE_HEADER);
+    }
     let mut stream = client.watch_run(WatchRunRequest { run_id: run_id.clone() }).await?.into_inner();
     let mut epochs = Vec::new();
     let mut final_status = None;
@@ -377,9 +395,17 @@ pub async fn watch(run: RunRef) -> anyhow::Result<()> {
     let Some(run_id) = run.run_id else { bail!("watch needs a run id") };
     let mut client = connect(&run.server).await?;
     let mut stream = client.watch_run(WatchRunRequest { run_id }).await.map_err(|s| anyhow::anyhow!("{}", s.message()))?.into_inner();
+    let mut rows = 0;
     while let Some(event) = stream.message().await? {
         match event.event {
-            Some(run_event::Event::Epoch(epoch)) => println!("{}", epoch_line(&epoch)),
+            Some(run_event::Event::Epoch(epoch)) => {
+                // The header again every 25 rows, so a long live table stays readable.
+                if rows % 25 == 0 {
+                    println!("{TABLE_HEADER}");
+                }
+                rows += 1;
+                println!("{}", epoch_line(&epoch));
+            }
             Some(run_event::Event::State(state)) => println!("state: {}", state_name(state.state)),
             None => {}
         }
