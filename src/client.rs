@@ -115,8 +115,7 @@ fn print_status(status: &RunStatus) {
 }
 
 /// The header of the epoch table of `praxis train` and `praxis watch`.
-pub const TABLE_HEADER: &str =
-    "epoch    #  success   return  episodes     steps       sps  update s  mean α   policy loss (high/low)";
+pub const TABLE_HEADER: &str = "epoch    #  success   return  episodes     steps       sps  update_s   alpha  policy loss (high/low)";
 
 fn epoch_line(epoch: &EpochMetrics) -> String {
     let get = |key: &str| epoch.scalars.get(key).copied();
@@ -130,7 +129,7 @@ fn epoch_line(epoch: &EpochMetrics) -> String {
         _ => "-".into(),
     };
     format!(
-        "epoch {:>4}  success {:>5.1}%  return {:>6.3}  episodes {:>4}  steps {:>8}  sps {:>8.0}  {update:>8}  {alpha:>6}  {loss}",
+        "epoch {:>4}  {:>6.1}%  {:>7.3}  {:>8}  {:>8}  {:>8.0}  {update:>8}  {alpha:>6}  {loss}",
         epoch.epoch,
         100.0 * epoch.success_rate,
         epoch.episodic_return,
