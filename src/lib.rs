@@ -76,6 +76,9 @@ pub enum Command {
         run_dir: PathBuf,
         #[arg(long)]
         actor_id: u32,
+        /// Restarts so far (set by the coordinator when it restarts a dead actor).
+        #[arg(long, default_value_t = 0)]
+        incarnation: u32,
     },
 }
 
@@ -207,9 +210,9 @@ pub fn main() -> ExitCode {
             init_tracing(cli.log_format, "info");
             praxis_learner::run::main(&run_dir).map_err(Into::into)
         }
-        Command::Actor { run_dir, actor_id } => {
+        Command::Actor { run_dir, actor_id, incarnation } => {
             init_tracing(cli.log_format, "info");
-            praxis_actor::rollout::main(&run_dir, actor_id).map(|_| ()).map_err(Into::into)
+            praxis_actor::rollout::main(&run_dir, actor_id, incarnation).map(|_| ()).map_err(Into::into)
         }
         Command::Train(args) => {
             init_tracing(cli.log_format, "warn");

@@ -128,8 +128,11 @@ fn learner_alive(config: &iceoryx2::config::Config) -> bool {
     alive
 }
 
-/// Runs actor `actor_id` of the run in `run_dir` until the run ends.
-pub fn run(config: &RunConfig, actor_id: u32) -> Result<ActorExit, ActorError> {
+/// Runs actor `actor_id` of the run in `run_dir` until the run ends. `incarnation` counts
+/// restarts by the coordinator: a restarted actor numbers its episodes from
+/// `incarnation << 40` (so no episode id of an earlier incarnation recurs) and seeds its
+/// envs afresh.
+pub fn run(config: &RunConfig, actor_id: u32, incarnation: u32) -> Result<ActorExit, ActorError> {
     let task = config.task_info().ok_or_else(|| ActorError::Config(format!("unknown task {:?}", config.task)))?;
     let hierarchical = praxis_proto::config::is_hierarchical(&config.algo);
     // The skill-based layout's latent size comes with the weights; the segment layout is
@@ -175,7 +178,7 @@ pub fn run(config: &RunConfig, actor_id: u32) -> Result<ActorExit, ActorError> {
     let envs = config.envs_per_actor as usize;
     let mut slots: Vec<Slot> = (0..envs)
         .map(|env_id| {
-            let seed = Rng::stream(config.seed, ENV_STREAM, u64::from(actor_id) << 20 | env_id as u64).next_u64();
+            let seed = Rng::stream(config.seed, ENV_STREAM, u64::from(incarnation) << 40 | u64::from(actor_id) << 20 | env_id as u64).next_u64();
             let mut env = make_env(&config.task, &config.variant, seed)?;
             let mut obs = vec![0.0; task.obs_dim];
             env.reset(&mut obs);
@@ -193,10 +196,11 @@ pub fn run(config: &RunConfig, actor_id: u32) -> Result<ActorExit, ActorError> {
                 aux: Vec::new(),
                 next_obs: Vec::new(),
             };
-            Ok(Slot { env, obs, episode_id: 0, segment_index: 0, segment, z: Vec::new(), log_prob_high: 0.0 })
+            let episode_id = u64::from(incarnation) << 40;
+            Ok(Slot { env, obs, episode_id, segment_index: 0, segment, z: Vec::new(), log_prob_high: 0.0 })
         })
         .collect::<Result<_, ActorError>>()?;
-    let mut noise = Rng::stream(config.seed, ACTION_STREAM, u64::from(actor_id));
+    let mut noise = Rng::stream(config.seed, ACTION_STREAM, u64::from(incarnation) << 40 | u64::from(actor_id));
     let mut brain = Brain::Flat(Box::new(InferencePolicy::new(task.obs_dim, task.act_dim, config.ppo.hidden as usize)));
     let mut payload = Vec::new();
     let mut current_version = 0u64;
@@ -356,8 +360,8 @@ pub fn run(config: &RunConfig, actor_id: u32) -> Result<ActorExit, ActorError> {
     }
 }
 
-/// Entry point of `praxis actor --run-dir DIR --actor-id N`.
-pub fn main(run_dir: &Path, actor_id: u32) -> Result<ActorExit, ActorError> {
+/// Entry point of `praxis actor --run-dir DIR --actor-id N [--incarnation K]`.
+pub fn main(run_dir: &Path, actor_id: u32, incarnation: u32) -> Result<ActorExit, ActorError> {
     signals::install();
     let path = run_dir.join("config.toml");
     let text = std::fs::read_to_string(&path).map_err(|e| ActorError::Config(format!("{}: {e}", path.display())))?;
@@ -365,5 +369,5 @@ pub fn main(run_dir: &Path, actor_id: u32) -> Result<ActorExit, ActorError> {
     if actor_id >= config.actors {
         return Err(ActorError::Config(format!("actor_id {actor_id} is not below actors = {}", config.actors)));
     }
-    run(&config, actor_id)
+    run(&config, actor_id, incarnation)
 }

@@ -22,6 +22,14 @@ use crate::cleanup;
 /// How long processes get between SIGTERM and SIGKILL.
 pub const TERMINATE_GRACE: Duration = Duration::from_secs(5);
 
+/// Restarts of one actor before the coordinator gives up on it (the run goes on without it).
+pub const MAX_ACTOR_RESTARTS: u32 = 5;
+
+/// Wait before restart `n` (from 0): 250 ms, doubling, at most 8 s.
+pub fn restart_backoff(n: u32) -> Duration {
+    Duration::from_millis(250u64.saturating_mul(1 << n.min(5))).min(Duration::from_secs(8))
+}
+
 #[derive(Debug, thiserror::Error)]
 pub enum SuperviseError {
     #[error("run_dir {0} already holds a run")]
@@ -47,6 +55,7 @@ struct Record {
 /// One run.
 pub struct RunHandle {
     pub config: RunConfig,
+    launch: LaunchConfig,
     record: Mutex<Record>,
     events: broadcast::Sender<RunEvent>,
     learner_stdin: tokio::sync::Mutex<Option<ChildStdin>>,
@@ -225,6 +234,24 @@ fn spawn(mut command: Command, what: String) -> Result<Child, SuperviseError> {
     command.spawn().map_err(|source| SuperviseError::Spawn { what, source })
 }
 
+/// Starts incarnation `incarnation` of actor `actor_id` (its log is appended to).
+fn spawn_actor(exe: &Path, run_dir: &Path, actor_id: u32, incarnation: u32) -> Result<Child, SuperviseError> {
+    let args = [
+        "actor".into(),
+        "--run-dir".into(),
+        run_dir.display().to_string(),
+        "--actor-id".into(),
+        actor_id.to_string(),
+        "--incarnation".into(),
+        incarnation.to_string(),
+    ];
+    let log = run_dir.join(format!("logs/actor-{actor_id}.log"));
+    let log = if incarnation == 0 { log } else { run_dir.join(format!("logs/actor-{actor_id}.{incarnation}.log")) };
+    let mut cmd = command(exe, &args, &log)?;
+    cmd.stdin(Stdio::null()).stdout(Stdio::null());
+    spawn(cmd, format!("actor {actor_id}"))
+}
+
 /// Creates the run directory (owner-only), writes `config.toml`, cleans any leftovers of
 /// an earlier run with the same id, launches the learner and the actors, and supervises
 /// them until the run ends.
@@ -251,16 +278,8 @@ pub async fn launch(config: RunConfig, launch: &LaunchConfig) -> Result<Arc<RunH
         vec![ProcessStatus { role: "learner".into(), actor_id: 0, pid: learner.id().unwrap_or(0), alive: true, exit: String::new() }];
     let mut actors = Vec::new();
     for actor_id in 0..config.actors {
-        let args = ["actor".into(), "--run-dir".into(), run_dir_arg.clone(), "--actor-id".into(), actor_id.to_string()];
-        let mut cmd = command(&launch.exe, &args, &run_dir.join(format!("logs/actor-{actor_id}.log")))?;
-        cmd.stdin(Stdio::null()).stdout(Stdio::null());
-        let child = match spawn(cmd, format!("actor {actor_id}")) {
-            Ok(child) => child,
-            Err(e) => {
-                // Children are killed on drop; nothing of the run is left behind.
-                return Err(e);
-            }
-        };
+        // Children are killed on drop: a failed spawn leaves nothing of the run behind.
+        let child = spawn_actor(&launch.exe, &run_dir, actor_id, 0)?;
         processes.push(ProcessStatus { role: "actor".into(), actor_id, pid: child.id().unwrap_or(0), alive: true, exit: String::new() });
         actors.push(child);
     }
@@ -280,6 +299,7 @@ pub async fn launch(config: RunConfig, launch: &LaunchConfig) -> Result<Arc<RunH
         events,
         done,
         config,
+        launch: launch.clone(),
     });
     let stdout = learner.stdout.take().expect("the learner's stdout should be piped");
     tokio::spawn(read_reports(handle.clone(), BufReader::new(stdout)));
@@ -313,23 +333,59 @@ async fn read_reports(handle: Arc<RunHandle>, stdout: BufReader<tokio::process::
     }
 }
 
+/// Waits on an actor; a crash while the run goes on is reported to the learner and the
+/// actor is restarted after a backoff (it picks up the current weights from the weights
+/// service's history at once), up to [`MAX_ACTOR_RESTARTS`] times.
 async fn watch_actor(handle: Arc<RunHandle>, index: usize, mut child: Child) {
-    let status = child.wait().await;
-    let exit = describe_exit(&status);
-    handle.mark_exited(index, exit.clone());
     let actor_id = (index - 1) as u32;
-    let (stopping, terminal) = {
-        let record = handle.record.lock().expect("run record lock");
-        (record.stopping || record.learner_finished, is_terminal(record.state))
-    };
-    let clean = status.as_ref().is_ok_and(ExitStatus::success);
-    if !stopping && !terminal && !clean {
+    let mut restarts = 0u32;
+    loop {
+        let status = child.wait().await;
+        let exit = describe_exit(&status);
+        handle.mark_exited(index, exit.clone());
+        let running = |handle: &RunHandle| {
+            let record = handle.record.lock().expect("run record lock");
+            !(record.stopping || record.learner_finished || is_terminal(record.state) || !record.processes[0].alive)
+        };
+        let clean = status.as_ref().is_ok_and(ExitStatus::success);
+        if clean || !running(&handle) {
+            return;
+        }
         handle.event(format!("actor {actor_id} exited: {exit}"));
         handle.tell_learner(&LearnerCommand::ActorExited { actor_id, reason: exit }).await;
         // Free what the dead process held; live nodes are untouched.
         let run_id = handle.config.run_id.clone();
         tokio::task::spawn_blocking(move || cleanup::remove_dead_nodes(&run_id)).await.ok();
         handle.broadcast_state();
+        if restarts >= MAX_ACTOR_RESTARTS {
+            handle.event(format!("actor {actor_id} not restarted: it crashed {} times", restarts + 1));
+            return;
+        }
+        let backoff = restart_backoff(restarts);
+        tokio::time::sleep(backoff).await;
+        if !running(&handle) {
+            return;
+        }
+        restarts += 1;
+        match spawn_actor(&handle.launch.exe, &handle.config.run_dir, actor_id, restarts) {
+            Ok(new_child) => {
+                {
+                    let mut record = handle.record.lock().expect("run record lock");
+                    let process = &mut record.processes[index];
+                    process.pid = new_child.id().unwrap_or(0);
+                    process.alive = true;
+                    process.exit = String::new();
+                }
+                child = new_child;
+                handle.event(format!("actor {actor_id} restarted (incarnation {restarts}) after {} ms", backoff.as_millis()));
+                handle.tell_learner(&LearnerCommand::ActorStarted { actor_id }).await;
+                handle.broadcast_state();
+            }
+            Err(e) => {
+                handle.event(format!("actor {actor_id} not restarted: {e}"));
+                return;
+            }
+        }
     }
 }
 

@@ -267,6 +267,11 @@ impl Learner {
                     self.live_actors.remove(&actor_id);
                     self.tracker.forget_actor(actor_id);
                 }
+                LearnerCommand::ActorStarted { actor_id } if actor_id < self.config.actors => {
+                    info!(actor_id, "actor restarted; waiting for its marker again");
+                    self.live_actors.insert(actor_id);
+                }
+                LearnerCommand::ActorStarted { actor_id } => warn!(actor_id, "ignoring a restart of an actor id beyond the run's"),
                 LearnerCommand::Stop => self.stop_requested = true,
             }
         }

@@ -51,6 +51,8 @@ pub struct EpochReport {
 pub enum LearnerCommand {
     /// Actor `actor_id` is gone; do not wait for its marker.
     ActorExited { actor_id: u32, reason: String },
+    /// Actor `actor_id` was restarted; wait for its marker again.
+    ActorStarted { actor_id: u32 },
     /// Finish cleanly now: no further epoch.
     Stop,
 }

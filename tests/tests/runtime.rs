@@ -99,7 +99,7 @@ async fn stop_run_ends_every_process_and_removes_shared_memory() {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_sigkilled_actor_does_not_hang_the_run_and_is_reported() {
+async fn a_sigkilled_actor_is_reported_restarted_and_contributes_again() {
     let server = TestServer::start("kill").await;
     let mut client = server.client().await;
     let status = start(&mut client, reach_spec("kill", 2, 4, 8192)).await;
@@ -113,14 +113,19 @@ async fn a_sigkilled_actor_does_not_hang_the_run_and_is_reported() {
         }
     })
     .await;
-    assert_eq!(status.state, RunState::Completed as i32, "the run should finish from the surviving actor: {status:?}");
+    assert_eq!(status.state, RunState::Completed as i32, "the run should finish: {status:?}");
     assert_eq!(epochs.len(), 4);
-    let actor = status.processes.iter().find(|p| p.role == "actor" && p.actor_id == 1).unwrap();
-    assert_eq!(actor.exit, "killed by signal 9");
     assert!(status.events.iter().any(|e| e == "actor 1 exited: killed by signal 9"), "{:?}", status.events);
+    assert!(status.events.iter().any(|e| e.starts_with("actor 1 restarted (incarnation 1) after 250 ms")), "{:?}", status.events);
+    let actor = status.processes.iter().find(|p| p.role == "actor" && p.actor_id == 1).unwrap();
+    assert_ne!(actor.pid, victim, "a new process");
+    assert_eq!(actor.exit, "exit code 0", "the restarted actor ends with the run");
+    // The restarted actor takes the current weights at once and counts again: the last
+    // epochs are both actors' again, with every step accounted for.
     for epoch in &epochs[2..] {
-        assert_eq!(epoch.contributing_actors, vec![0], "epoch {} after the kill", epoch.epoch);
+        assert_eq!(epoch.contributing_actors, vec![0, 1], "epoch {} after the restart", epoch.epoch);
         assert_eq!(epoch.env_steps, epoch.actor_reported_steps);
+        assert_eq!(epoch.policy_version, u64::from(epoch.epoch));
     }
     assert_nothing_left(&status);
     server.shutdown().await;
