@@ -68,6 +68,9 @@ pub enum Command {
     Learner {
         #[arg(long)]
         run_dir: PathBuf,
+        /// Continue from the run directory's latest checkpoint.
+        #[arg(long)]
+        resume: bool,
     },
     /// An actor process of a run (launched by the coordinator).
     #[command(hide = true)]
@@ -206,9 +209,9 @@ fn runtime() -> tokio::runtime::Runtime {
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
     let result: anyhow::Result<()> = match cli.command {
-        Command::Learner { run_dir } => {
+        Command::Learner { run_dir, resume } => {
             init_tracing(cli.log_format, "info");
-            praxis_learner::run::main(&run_dir).map_err(Into::into)
+            praxis_learner::run::main(&run_dir, resume).map_err(Into::into)
         }
         Command::Actor { run_dir, actor_id, incarnation } => {
             init_tracing(cli.log_format, "info");

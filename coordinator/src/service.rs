@@ -6,8 +6,8 @@ use std::sync::Arc;
 
 use praxis_proto::grpc::control_server::Control;
 use praxis_proto::grpc::{
-    GetRunRequest, ListRunsRequest, ListRunsResponse, RunEvent, RunState, RunStatus, StartRunRequest, StopRunRequest, WatchRunRequest,
-    run_event,
+    GetRunRequest, ListRunsRequest, ListRunsResponse, ResumeRunRequest, RunEvent, RunState, RunStatus, StartRunRequest, StopRunRequest,
+    WatchRunRequest, run_event,
 };
 use tokio::sync::{broadcast, mpsc};
 use tokio_stream::Stream;
@@ -134,6 +134,55 @@ impl Control for Coordinator {
             }
         });
         Ok(Response::new(Box::pin(ReceiverStream::new(stream))))
+    }
+
+    async fn resume_run(&self, request: Request<ResumeRunRequest>) -> Result<Response<RunStatus>, Status> {
+        let request = request.into_inner();
+        if request.run_dir.is_empty() {
+            return Err(Status::invalid_argument("run_dir = \"\": must name a run directory"));
+        }
+        let run_dir = PathBuf::from(&request.run_dir);
+        let bad = |reason: String| Status::invalid_argument(format!("run_dir = {:?}: {reason}", request.run_dir));
+        let text = std::fs::read_to_string(run_dir.join("config.toml")).map_err(|e| bad(format!("config.toml: {e}")))?;
+        let mut config = praxis_proto::config::RunConfig::from_toml(&text).map_err(bad)?;
+        if config.run_dir != run_dir {
+            // The folder moved: the run lives where it is now.
+            config.run_dir = run_dir.clone();
+        }
+        if request.actors > 0 {
+            config.actors = request.actors;
+        }
+        config.validate().map_err(|e| Status::invalid_argument(e.to_string().replace("invalid run spec", "actors")))?;
+        let latest = std::fs::read_to_string(run_dir.join("checkpoints/latest"))
+            .map_err(|e| Status::failed_precondition(format!("run_dir = {:?}: no checkpoint to resume from ({e})", request.run_dir)))?;
+        let state_path = run_dir.join("checkpoints").join(latest.trim()).join("state.json");
+        let state: serde_json::Value = std::fs::read(&state_path)
+            .ok()
+            .and_then(|b| serde_json::from_slice(&b).ok())
+            .ok_or_else(|| Status::failed_precondition(format!("{}: unreadable checkpoint state", state_path.display())))?;
+        if state["epoch"].as_u64().unwrap_or(0) >= u64::from(config.epochs) {
+            return Err(Status::failed_precondition(format!("run {}: every one of its {} epochs is done", config.run_id, config.epochs)));
+        }
+        if let Some(existing) = self.runs.get(&config.run_id) {
+            if !existing.is_finished() {
+                return Err(Status::already_exists(format!("run_id = {:?}: the run is still running", config.run_id)));
+            }
+            self.runs.remove(&config.run_id);
+        }
+        if !self.runs.reserve(&config.run_id) {
+            return Err(Status::already_exists(format!("run_id = {:?}: the run is being started", config.run_id)));
+        }
+        let run_id = config.run_id.clone();
+        match supervisor::resume(config, &self.launch).await {
+            Ok(handle) => {
+                self.runs.fill(handle.clone());
+                Ok(Response::new(handle.status()))
+            }
+            Err(e) => {
+                self.runs.release(&run_id);
+                Err(supervise_status(e))
+            }
+        }
     }
 
     async fn stop_run(&self, request: Request<StopRunRequest>) -> Result<Response<RunStatus>, Status> {

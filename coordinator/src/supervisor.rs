@@ -230,6 +230,11 @@ fn command(exe: &Path, args: &[String], log: &Path) -> Result<Command, Supervise
     Ok(command)
 }
 
+/// A few bits that differ between resumes of one run (for log names).
+fn rand_suffix() -> u32 {
+    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.subsec_nanos())
+}
+
 fn spawn(mut command: Command, what: String) -> Result<Child, SuperviseError> {
     command.spawn().map_err(|source| SuperviseError::Spawn { what, source })
 }
@@ -256,12 +261,22 @@ fn spawn_actor(exe: &Path, run_dir: &Path, actor_id: u32, incarnation: u32) -> R
 /// an earlier run with the same id, launches the learner and the actors, and supervises
 /// them until the run ends.
 pub async fn launch(config: RunConfig, launch: &LaunchConfig) -> Result<Arc<RunHandle>, SuperviseError> {
+    start(config, launch, false).await
+}
+
+/// Launches a run again from its directory's latest checkpoint (`learner --resume`);
+/// `config` may differ from the stored one in its actor count.
+pub async fn resume(config: RunConfig, launch: &LaunchConfig) -> Result<Arc<RunHandle>, SuperviseError> {
+    start(config, launch, true).await
+}
+
+async fn start(config: RunConfig, launch: &LaunchConfig, resume: bool) -> Result<Arc<RunHandle>, SuperviseError> {
     let run_dir = config.run_dir.clone();
     let io = |path: &Path| {
         let path = path.to_path_buf();
         move |source| SuperviseError::Io { path, source }
     };
-    if run_dir.join("config.toml").exists() {
+    if !resume && run_dir.join("config.toml").exists() {
         return Err(SuperviseError::RunDirInUse(run_dir));
     }
     std::fs::DirBuilder::new().recursive(true).mode(0o700).create(run_dir.join("logs")).map_err(io(&run_dir))?;
@@ -270,8 +285,14 @@ pub async fn launch(config: RunConfig, launch: &LaunchConfig) -> Result<Arc<RunH
     tokio::task::spawn_blocking(move || cleanup::remove_run_resources(&run_id)).await.ok();
 
     let run_dir_arg = run_dir.display().to_string();
-    let mut learner_cmd =
-        command(&launch.exe, &["learner".into(), "--run-dir".into(), run_dir_arg.clone()], &run_dir.join("logs/learner.log"))?;
+    let mut learner_args = vec!["learner".to_string(), "--run-dir".into(), run_dir_arg.clone()];
+    let learner_log = if resume {
+        learner_args.push("--resume".into());
+        run_dir.join(format!("logs/learner-resumed-{}.log", std::process::id() ^ rand_suffix()))
+    } else {
+        run_dir.join("logs/learner.log")
+    };
+    let mut learner_cmd = command(&launch.exe, &learner_args, &learner_log)?;
     learner_cmd.stdin(Stdio::piped()).stdout(Stdio::piped());
     let mut learner = spawn(learner_cmd, "learner".into())?;
     let mut processes =
@@ -291,7 +312,7 @@ pub async fn launch(config: RunConfig, launch: &LaunchConfig) -> Result<Arc<RunH
             state: RunState::Running,
             epochs: Vec::new(),
             processes,
-            events: vec![format!("started with {} actors", config.actors)],
+            events: vec![if resume { format!("resumed with {} actors", config.actors) } else { format!("started with {} actors", config.actors) }],
             error: String::new(),
             stopping: false,
             learner_finished: false,
@@ -463,6 +484,11 @@ impl Runs {
     /// Fills a reservation with the launched run.
     pub fn fill(&self, handle: Arc<RunHandle>) {
         self.runs.lock().expect("runs lock").insert(handle.config.run_id.clone(), Some(handle));
+    }
+
+    /// Forgets a finished run (before it is resumed under the same id).
+    pub fn remove(&self, run_id: &str) {
+        self.runs.lock().expect("runs lock").remove(run_id);
     }
 
     /// Drops a reservation whose launch failed.

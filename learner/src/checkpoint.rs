@@ -19,6 +19,28 @@ pub struct State {
     pub obs_norm_mean: Vec<f64>,
     pub obs_norm_var: Vec<f64>,
     pub obs_norm_count: f64,
+    /// Epochs the skill-based learner has updated (its critic warm-up counts them).
+    #[serde(default)]
+    pub hier_epochs: u32,
+    /// SPiRL's adapted KL coefficient.
+    #[serde(default)]
+    pub spirl_coef: f64,
+}
+
+/// The folder `checkpoints/latest` points at, if any.
+pub fn latest(run_dir: &Path) -> std::io::Result<PathBuf> {
+    let pointer = run_dir.join("checkpoints").join("latest");
+    let name = std::fs::read_to_string(&pointer)?;
+    let name = name.trim();
+    if !name.starts_with("epoch-") || name.contains('/') {
+        return Err(other(format!("{}: {name:?} is not a checkpoint name", pointer.display())));
+    }
+    Ok(run_dir.join("checkpoints").join(name))
+}
+
+/// Reads a checkpoint's `state.json`.
+pub fn read_state(checkpoint_dir: &Path) -> std::io::Result<State> {
+    serde_json::from_slice(&std::fs::read(checkpoint_dir.join("state.json"))?).map_err(other)
 }
 
 fn other(e: impl std::fmt::Display) -> std::io::Error {
@@ -116,6 +138,8 @@ mod tests {
             obs_norm_mean: vec![0.0; 3],
             obs_norm_var: vec![1.0; 3],
             obs_norm_count: 5.0,
+            hier_epochs: 0,
+            spirl_coef: 0.0,
         };
         let written = write(&run_dir, &model, &AdamConfig::new().init(), &state).unwrap();
         assert_eq!(written, dir(&run_dir, 2));

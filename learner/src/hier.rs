@@ -475,9 +475,15 @@ impl HierLearner {
         Ok(out)
     }
 
-    /// Records for a checkpoint (`<name>.bpk`).
+    /// Records for a checkpoint (`<name>.bpk`): networks and optimizers.
     pub fn records(&self) -> Result<Vec<(String, Vec<u8>)>, nets::NetError> {
-        let mut out = vec![("high".to_string(), nets::to_bytes(self.high.as_ref().expect("high-level model"))?)];
+        let optimizer = |o: &ModuleOptimizer| o.into_bytes().map(|b| b.to_vec()).map_err(|e| nets::NetError::Record(format!("{e:?}")));
+        let mut out = vec![
+            ("high".to_string(), nets::to_bytes(self.high.as_ref().expect("high-level model"))?),
+            ("high_optimizer".to_string(), optimizer(&self.high_optimizer)?),
+            ("low_optimizer".to_string(), optimizer(&self.low_optimizer)?),
+            ("rnd_optimizer".to_string(), optimizer(&self.rnd_optimizer)?),
+        ];
         match &self.low {
             Low::Residual(low) => out.push(("low".into(), nets::to_bytes(low)?)),
             Low::Direct(low) => out.push(("low".into(), nets::to_bytes(low)?)),
@@ -488,6 +494,37 @@ impl HierLearner {
             out.push(("rnd_predictor".into(), nets::to_bytes(predictor)?));
         }
         Ok(out)
+    }
+
+    /// (epochs updated, SPiRL coefficient), for the checkpoint state.
+    pub fn progress(&self) -> (u32, f64) {
+        (self.epochs_done, self.spirl_coef)
+    }
+
+    /// Restores networks, optimizers and progress from a checkpoint folder of [`Self::records`].
+    pub fn restore(&mut self, dir: &std::path::Path, epochs_done: u32, spirl_coef: f64) -> Result<(), String> {
+        let read = |name: &str| std::fs::read(dir.join(format!("{name}.bpk"))).map_err(|e| format!("{name}.bpk: {e}"));
+        let net = |name: &'static str| move |e: nets::NetError| format!("{name}.bpk: {e}");
+        let optimizer = |o: ModuleOptimizer, name: &str| -> Result<ModuleOptimizer, String> {
+            o.from_bytes(burn::tensor::Bytes::from_bytes_vec(read(name)?)).map_err(|e| format!("{name}.bpk: {e:?}"))
+        };
+        let high = self.high.take().expect("high-level model");
+        self.high = Some(nets::load_bytes(high, &read("high")?).map_err(net("high"))?);
+        self.high_optimizer = optimizer(std::mem::replace(&mut self.high_optimizer, AdamConfig::new().init()), "high_optimizer")?;
+        self.low_optimizer = optimizer(std::mem::replace(&mut self.low_optimizer, AdamConfig::new().init()), "low_optimizer")?;
+        self.rnd_optimizer = optimizer(std::mem::replace(&mut self.rnd_optimizer, AdamConfig::new().init()), "rnd_optimizer")?;
+        self.low = match std::mem::replace(&mut self.low, Low::None) {
+            Low::Residual(low) => Low::Residual(nets::load_bytes(low, &read("low")?).map_err(net("low"))?),
+            Low::Direct(low) => Low::Direct(nets::load_bytes(low, &read("low")?).map_err(net("low"))?),
+            Low::None => Low::None,
+        };
+        if let Some(predictor) = self.rnd_predictor.take() {
+            self.rnd_predictor = Some(nets::load_bytes(predictor, &read("rnd_predictor")?).map_err(net("rnd_predictor"))?);
+            self.rnd_target = nets::load_bytes(self.rnd_target.clone(), &read("rnd_target")?).map_err(net("rnd_target"))?;
+        }
+        self.epochs_done = epochs_done;
+        self.spirl_coef = spirl_coef;
+        Ok(())
     }
 
     fn normalised(&self, raw: &[f32]) -> Vec<f32> {
@@ -1022,5 +1059,35 @@ mod tests {
         assert_eq!((aux.z(&row), aux.a_dec(&row)), (&[1.0, 2.0][..], &[3.0, 4.0, 5.0][..]));
         assert_eq!((aux.alpha(&row), aux.log_prob_high(&row), aux.rnd_error(&row)), (0.5, -1.5, 0.02));
         assert_eq!(concat_rows(&[(&[1.0, 2.0], 1), (&[3.0, 4.0, 5.0, 6.0], 2)], 2), vec![1.0, 3.0, 4.0, 2.0, 5.0, 6.0]);
+    }
+
+    #[test]
+    fn a_checkpoint_restores_every_network_and_optimizer() {
+        let (mut learner, dir) = learner("dsr", "per_step");
+        let groups = vec![SegmentGroup { segments: vec![segment(0, 0, H, 0, 0.1, Some(2)), segment(0, 1, H, EPOCH_CUT, 0.2, None)] }];
+        learner.update(&groups, &mut Rng::new(1));
+        let records = learner.records().unwrap();
+        let ckpt = dir.0.join("ckpt");
+        std::fs::create_dir_all(&ckpt).unwrap();
+        for (name, bytes) in &records {
+            std::fs::write(ckpt.join(format!("{name}.bpk")), bytes).unwrap();
+        }
+        let device = Device::flex().autodiff();
+        device.seed(77);
+        let mut fresh = HierLearner::new(&learner.config, &device).unwrap();
+        assert_ne!(fresh.sections(0).unwrap(), learner.sections(0).unwrap(), "an update changed the weights");
+        fresh.restore(&ckpt, 1, 0.1).unwrap();
+        let differing = |a: &HierLearner, b: &HierLearner| -> Vec<String> {
+            let (a, b) = (a.sections(0).unwrap(), b.sections(0).unwrap());
+            a.iter().zip(&b).filter(|(x, y)| x != y).map(|(x, _)| x.0.clone()).collect()
+        };
+        assert_eq!(differing(&fresh, &learner), Vec::<String>::new());
+        // The same next update from both: the optimizer state came back too.
+        let a = learner.update(&groups, &mut Rng::new(2));
+        let b = fresh.update(&groups, &mut Rng::new(2));
+        assert_eq!(a.scalars["low/policy_loss"], b.scalars["low/policy_loss"]);
+        assert_eq!(differing(&fresh, &learner), Vec::<String>::new());
+        std::fs::remove_file(ckpt.join("high_optimizer.bpk")).unwrap();
+        assert!(fresh.restore(&ckpt, 1, 0.1).unwrap_err().contains("high_optimizer.bpk"));
     }
 }

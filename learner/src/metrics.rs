@@ -31,6 +31,24 @@ impl MetricsCsv {
         Self { path, columns: None }
     }
 
+    /// Continues an existing file (a resumed run): keeps its header and drops any row of an
+    /// epoch after `last_epoch` (written after the checkpoint it resumes from).
+    pub fn resume(path: PathBuf, last_epoch: u32) -> std::io::Result<Self> {
+        let Ok(text) = std::fs::read_to_string(&path) else { return Ok(Self::new(path)) };
+        let mut lines = text.lines();
+        let Some(header) = lines.next() else { return Ok(Self::new(path)) };
+        let columns: Vec<String> = header.split(',').skip(FIXED.len()).map(str::to_string).collect();
+        let kept: Vec<&str> = lines.filter(|l| l.split(',').next().and_then(|e| e.parse::<u32>().ok()).is_some_and(|e| e <= last_epoch)).collect();
+        let mut out = String::from(header);
+        out.push('\n');
+        for line in kept {
+            out.push_str(line);
+            out.push('\n');
+        }
+        std::fs::write(&path, out)?;
+        Ok(Self { path, columns: Some(columns) })
+    }
+
     pub fn append(&mut self, report: &EpochReport) -> std::io::Result<()> {
         let mut file = std::fs::OpenOptions::new().create(true).append(true).open(&self.path)?;
         if self.columns.is_none() {

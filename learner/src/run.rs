@@ -124,6 +124,9 @@ pub struct Learner {
     total_env_steps: u64,
     commands: mpsc::Receiver<LearnerCommand>,
     stop_requested: bool,
+    /// The first epoch this process runs (after a resume: the checkpoint's + 1).
+    start_epoch: u32,
+    last_checkpoint_s: f64,
     metrics: MetricsCsv,
     events: Option<crate::tensorboard::EventWriter>,
     // Ports before services before the node: drop order is declaration order.
@@ -222,6 +225,8 @@ impl Learner {
             total_env_steps: 0,
             commands: spawn_command_reader(),
             stop_requested: false,
+            start_epoch: 1,
+            last_checkpoint_s: 0.0,
             metrics,
             events: None,
             subscriber,
@@ -231,6 +236,42 @@ impl Learner {
             _node: node,
             config,
         })
+    }
+
+    /// Continues from the run directory's latest checkpoint: networks, optimizers,
+    /// normalisation statistics, RNG state, step and epoch counters; metrics.csv keeps
+    /// its rows up to the checkpoint's epoch.
+    pub fn restore(&mut self) -> Result<u32, LearnerError> {
+        let run_dir = self.config.run_dir.clone();
+        let io = |path: PathBuf| move |source| LearnerError::Io { path, source };
+        let dir = checkpoint::latest(&run_dir).map_err(io(run_dir.join("checkpoints/latest")))?;
+        let state = checkpoint::read_state(&dir).map_err(io(dir.join("state.json")))?;
+        if state.epoch >= self.config.epochs {
+            return Err(LearnerError::Config(format!("the checkpoint is of epoch {}, the run has {} epochs: nothing to resume", state.epoch, self.config.epochs)));
+        }
+        match self.hier.as_mut() {
+            Some(hier) => hier.restore(&dir, state.hier_epochs, state.spirl_coef).map_err(LearnerError::Config)?,
+            None => {
+                let model = self.model.take().expect("the model should be present");
+                let model = nets::load_bytes(model, &std::fs::read(dir.join("model.bpk")).map_err(io(dir.join("model.bpk")))?)?;
+                self.model = Some(model);
+                let bytes = std::fs::read(dir.join("optimizer.bpk")).map_err(io(dir.join("optimizer.bpk")))?;
+                let optimizer = std::mem::replace(&mut self.optimizer, AdamConfig::new().init());
+                self.optimizer = optimizer
+                    .from_bytes(burn::tensor::Bytes::from_bytes_vec(bytes))
+                    .map_err(|e| LearnerError::Config(format!("optimizer.bpk: {e:?}")))?;
+                if state.obs_norm_mean.len() != self.task.obs_dim {
+                    return Err(LearnerError::Config(format!("state.json: {} normaliser values, the task has {}", state.obs_norm_mean.len(), self.task.obs_dim)));
+                }
+                self.normaliser = ObsNormaliser { mean: state.obs_norm_mean.clone(), var: state.obs_norm_var.clone(), count: state.obs_norm_count };
+            }
+        }
+        self.rng = Rng::new(state.rng_state);
+        self.total_env_steps = state.total_env_steps;
+        self.start_epoch = state.epoch + 1;
+        self.metrics = MetricsCsv::resume(run_dir.join("metrics.csv"), state.epoch).map_err(io(run_dir.join("metrics.csv")))?;
+        info!(epoch = state.epoch, total_env_steps = state.total_env_steps, "resumed from {}", dir.display());
+        Ok(state.epoch)
     }
 
     fn model(&self) -> &ActorCritic {
@@ -407,12 +448,12 @@ impl Learner {
             crate::tensorboard::EventWriter::create(&self.config.run_dir)
                 .map_err(|source| LearnerError::Io { path: self.config.run_dir.clone(), source })?,
         );
-        let mut policy_version = 1;
+        let mut policy_version = u64::from(self.start_epoch);
         self.publish(policy_version, 0)?;
         report(&LearnerReport::Ready { policy_version });
         info!(run_id = self.config.run_id, actors = self.config.actors, "learner ready");
-        let mut finished = 0;
-        for epoch in 1..=self.config.epochs {
+        let mut finished = self.start_epoch - 1;
+        for epoch in self.start_epoch..=self.config.epochs {
             let collected = match self.collect(epoch, policy_version) {
                 Ok(collected) => collected,
                 Err(LearnerError::Stopped) => break,
@@ -443,22 +484,6 @@ impl Learner {
             let update_s = update_started.elapsed().as_secs_f64();
             self.total_env_steps += env_steps;
 
-            let checkpoint_started = Instant::now();
-            let state = checkpoint::State {
-                epoch,
-                policy_version,
-                total_env_steps: self.total_env_steps,
-                rng_state: self.rng.state(),
-                obs_norm_mean: self.normaliser.mean.clone(),
-                obs_norm_var: self.normaliser.var.clone(),
-                obs_norm_count: self.normaliser.count,
-            };
-            let written = match &self.hier {
-                Some(hier) => checkpoint::write_records(&self.config.run_dir, &hier.records()?, &state),
-                None => checkpoint::write(&self.config.run_dir, self.model(), &self.optimizer, &state),
-            };
-            written.map_err(|source| LearnerError::Io { path: self.config.run_dir.join("checkpoints"), source })?;
-            let checkpoint_s = checkpoint_started.elapsed().as_secs_f64();
 
             scalars.insert("charts/success_rate".into(), episodes.success_rate());
             scalars.insert("charts/episodic_return".into(), episodes.mean_return());
@@ -471,7 +496,9 @@ impl Learner {
             scalars.insert("actors/live".into(), self.live_actors.len() as f64);
             scalars.insert("time/collect_s".into(), collected.seconds);
             scalars.insert("time/update_s".into(), update_s);
-            scalars.insert("time/checkpoint_s".into(), checkpoint_s);
+            // The checkpoint is written after the metrics row (it is the commit point a resume
+            // starts from), so this is the previous epoch's checkpoint time.
+            scalars.insert("time/prev_checkpoint_s".into(), self.last_checkpoint_s);
             let epoch_report = EpochReport {
                 epoch,
                 policy_version,
@@ -497,6 +524,24 @@ impl Learner {
                     .scalars(step, epoch_report.scalars.iter().map(|(tag, value)| (tag.as_str(), *value)))
                     .map_err(|source| LearnerError::Io { path: events.path.clone(), source })?;
             }
+            let checkpoint_started = Instant::now();
+            let state = checkpoint::State {
+                epoch,
+                policy_version,
+                total_env_steps: self.total_env_steps,
+                rng_state: self.rng.state(),
+                obs_norm_mean: self.normaliser.mean.clone(),
+                obs_norm_var: self.normaliser.var.clone(),
+                obs_norm_count: self.normaliser.count,
+                hier_epochs: self.hier.as_ref().map_or(0, |h| h.progress().0),
+                spirl_coef: self.hier.as_ref().map_or(0.0, |h| h.progress().1),
+            };
+            let written = match &self.hier {
+                Some(hier) => checkpoint::write_records(&self.config.run_dir, &hier.records()?, &state),
+                None => checkpoint::write(&self.config.run_dir, self.model(), &self.optimizer, &state),
+            };
+            written.map_err(|source| LearnerError::Io { path: self.config.run_dir.join("checkpoints"), source })?;
+            self.last_checkpoint_s = checkpoint_started.elapsed().as_secs_f64();
             info!(epoch, success_rate = epoch_report.success_rate, env_steps, "epoch finished");
             report(&LearnerReport::Epoch(epoch_report));
             finished = epoch;
@@ -517,11 +562,16 @@ impl Learner {
     }
 }
 
-/// Entry point of `praxis learner --run-dir DIR`.
-pub fn main(run_dir: &Path) -> Result<(), LearnerError> {
+/// Entry point of `praxis learner --run-dir DIR [--resume]`.
+pub fn main(run_dir: &Path, resume: bool) -> Result<(), LearnerError> {
     signals::install();
     let config = load_config(run_dir)?;
-    let result = Learner::new(config).and_then(|mut learner| learner.run());
+    let result = Learner::new(config).and_then(|mut learner| {
+        if resume {
+            learner.restore()?;
+        }
+        learner.run()
+    });
     match &result {
         Ok(epochs) => report(&LearnerReport::Finished { epochs: *epochs }),
         Err(e) => report(&LearnerReport::Failed { reason: e.to_string() }),

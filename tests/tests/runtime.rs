@@ -159,3 +159,63 @@ async fn two_runs_from_the_same_spec_and_seed_have_identical_metrics() {
     }
     server.shutdown().await;
 }
+
+/// The epoch column of a run's metrics.csv.
+fn metrics_epochs(run_dir: &str) -> Vec<u32> {
+    let text = std::fs::read_to_string(std::path::Path::new(run_dir).join("metrics.csv")).unwrap();
+    text.lines().skip(1).map(|l| l.split(',').next().unwrap().parse().unwrap()).collect()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_sigkilled_learner_resumes_from_its_last_checkpoint_with_a_different_actor_count() {
+    use praxis_proto::grpc::ResumeRunRequest;
+    let server = TestServer::start("resume").await;
+    let mut client = server.client().await;
+    let status = start(&mut client, reach_spec("resume", 2, 8, 4096)).await;
+    let learner = status.processes.iter().find(|p| p.role == "learner").unwrap().pid;
+    let mut killed = false;
+    let (first, status) = watch_to_end(&mut client, &status.run_id.clone(), |epoch| {
+        if epoch.epoch == 3 && !killed {
+            // SAFETY: kill(2) on a child process of this test's coordinator.
+            unsafe { libc::kill(learner as libc::pid_t, libc::SIGKILL) };
+            killed = true;
+        }
+    })
+    .await;
+    assert_eq!(status.state, RunState::Failed as i32, "{status:?}");
+    assert!(first.len() >= 3 && first.len() < 8, "{} epochs before the kill", first.len());
+    let checkpoint: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(std::path::Path::new(&status.run_dir).join("checkpoints").join(
+            std::fs::read_to_string(std::path::Path::new(&status.run_dir).join("checkpoints/latest")).unwrap().trim(),
+        )
+        .join("state.json"))
+        .unwrap(),
+    )
+    .unwrap();
+    let resumed_from = checkpoint["epoch"].as_u64().unwrap() as u32;
+
+    // A running run cannot be resumed; a bad folder is named.
+    let error = client.resume_run(ResumeRunRequest { run_dir: "/nonexistent".into(), actors: 0 }).await.unwrap_err();
+    assert!(error.message().contains("run_dir = "), "{error:?}");
+    let resumed = client.resume_run(ResumeRunRequest { run_dir: status.run_dir.clone(), actors: 1 }).await.unwrap().into_inner();
+    assert_eq!(resumed.run_id, status.run_id);
+    assert_eq!(resumed.processes.iter().filter(|p| p.role == "actor").count(), 1, "resumed with one actor");
+    let again = client.resume_run(ResumeRunRequest { run_dir: status.run_dir.clone(), actors: 0 }).await.unwrap_err();
+    assert_eq!(again.code(), tonic::Code::AlreadyExists);
+    let (rest, status) = watch_to_end(&mut client, &resumed.run_id, |_| {}).await;
+    assert_eq!(status.state, RunState::Completed as i32, "{status:?}");
+    assert_eq!(rest.first().unwrap().epoch, resumed_from + 1, "the resumed run continues after its checkpoint");
+    assert_eq!(rest.last().unwrap().epoch, 8);
+    for epoch in &rest {
+        assert_eq!(epoch.policy_version, u64::from(epoch.epoch));
+        assert_eq!(epoch.contributing_actors, vec![0]);
+        assert_eq!(epoch.env_steps, epoch.actor_reported_steps);
+    }
+    // No epoch lost or duplicated, and the step count goes on from the checkpoint's.
+    assert_eq!(metrics_epochs(&status.run_dir), (1..=8).collect::<Vec<_>>());
+    assert_eq!(rest[0].total_env_steps, checkpoint["total_env_steps"].as_u64().unwrap() + rest[0].env_steps);
+    let done = client.resume_run(ResumeRunRequest { run_dir: status.run_dir.clone(), actors: 0 }).await.unwrap_err();
+    assert_eq!(done.code(), tonic::Code::FailedPrecondition, "a finished run has nothing to resume");
+    assert_nothing_left(&status);
+    server.shutdown().await;
+}
