@@ -216,13 +216,12 @@ pub fn prepare_main_job(spec: &mut RunSpec, remote: bool) -> anyhow::Result<()> 
     Ok(())
 }
 
-/// Writes `learning_curve.png` of `epochs` into `run_dir`.
+/// Writes `learning_curve.png` of the run's metrics.csv (every epoch, also those before a
+/// resume) into `run_dir`, or of `epochs` when the file cannot be read.
 fn write_curve(run_dir: &str, title: &str, epochs: &[EpochMetrics]) -> anyhow::Result<PathBuf> {
-    let series = crate::plot::Series {
-        label: title.to_string(),
-        points: epochs.iter().map(|e| (e.total_env_steps as f64, e.success_rate)).collect(),
-        band: Vec::new(),
-    };
+    let points = crate::learn_bench::read_curve(std::path::Path::new(run_dir))
+        .unwrap_or_else(|_| epochs.iter().map(|e| (e.total_env_steps as f64, e.success_rate)).collect());
+    let series = crate::plot::Series { label: title.to_string(), points, band: Vec::new() };
     let path = PathBuf::from(run_dir).join("learning_curve.png");
     std::fs::write(&path, crate::plot::learning_curves(title, &[series])).with_context(|| format!("writing {}", path.display()))?;
     Ok(path)
@@ -230,8 +229,38 @@ fn write_curve(run_dir: &str, title: &str, epochs: &[EpochMetrics]) -> anyhow::R
 
 async fn train_on(address: &str, spec: RunSpec) -> anyhow::Result<()> {
     let mut client = connect(address).await?;
-    let started = Instant::now();
     let status = client.start_run(StartRunRequest { spec: Some(spec) }).await.map_err(|s| anyhow::anyhow!("{}", s.message()))?.into_inner();
+    follow(client, status).await
+}
+
+/// `praxis resume`.
+pub async fn resume(args: crate::ResumeArgs) -> anyhow::Result<()> {
+    let run_dir = std::path::absolute(&args.run_dir)?.display().to_string();
+    let (server, address) = match &args.server {
+        Some(address) => (None, address.clone()),
+        None => {
+            let exe = std::env::current_exe().context("finding the praxis executable")?;
+            let server = InProcessServer::start(exe, PathBuf::from("runs")).await?;
+            let address = server.addr.to_string();
+            (Some(server), address)
+        }
+    };
+    let result = async {
+        let mut client = connect(&address).await?;
+        let request = praxis_proto::grpc::ResumeRunRequest { run_dir, actors: args.actors.unwrap_or(0) };
+        let status = client.resume_run(request).await.map_err(|s| anyhow::anyhow!("{}", s.message()))?.into_inner();
+        follow(client, status).await
+    }
+    .await;
+    if let Some(server) = server {
+        server.shutdown().await;
+    }
+    result
+}
+
+/// Follows a started run to its end: the epoch table, a summary, the learning curve.
+async fn follow(mut client: Client, status: RunStatus) -> anyhow::Result<()> {
+    let started = Instant::now();
     let run_id = status.run_id.clone();
     eprintln!(
         "run {run_id}: {} actors, {} epochs, folder {}",
@@ -291,8 +320,9 @@ async fn train_on(address: &str, spec: RunSpec) -> anyhow::Result<()> {
     if let (Some(first), Some(last)) = (epochs.first(), epochs.last()) {
         let best = epochs.iter().map(|e| e.success_rate).fold(0.0, f64::max);
         println!(
-            "success rate {:.1}% (epoch 1) -> {:.1}% (epoch {}), best {:.1}%; {} env steps",
+            "success rate {:.1}% (epoch {}) -> {:.1}% (epoch {}), best {:.1}%; {} env steps",
             100.0 * first.success_rate,
+            first.epoch,
             100.0 * last.success_rate,
             last.epoch,
             100.0 * best,

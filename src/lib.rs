@@ -39,6 +39,8 @@ pub enum LogFormat {
 pub enum Command {
     /// Train a policy: starts an in-process coordinator unless --server is given.
     Train(TrainArgs),
+    /// Continue a failed or stopped run from its latest checkpoint.
+    Resume(ResumeArgs),
     /// Serve the coordinator's gRPC API.
     Serve(ServeArgs),
     /// Show one run, or list every run.
@@ -172,6 +174,18 @@ pub struct ServeArgs {
 }
 
 #[derive(Debug, Args)]
+pub struct ResumeArgs {
+    /// The run's folder.
+    pub run_dir: PathBuf,
+    /// Actor processes of the resumed run [default: as before].
+    #[arg(long)]
+    pub actors: Option<u32>,
+    /// A running `praxis serve` to resume the run on, instead of an in-process coordinator.
+    #[arg(long)]
+    pub server: Option<String>,
+}
+
+#[derive(Debug, Args)]
 pub struct PlotArgs {
     /// Run directories (each with a metrics.csv).
     #[arg(required = true)]
@@ -220,6 +234,10 @@ pub fn main() -> ExitCode {
         Command::Train(args) => {
             init_tracing(cli.log_format, "warn");
             runtime().block_on(client::train(args))
+        }
+        Command::Resume(args) => {
+            init_tracing(cli.log_format, "warn");
+            runtime().block_on(client::resume(args))
         }
         Command::Serve(args) => {
             init_tracing(cli.log_format, "info");
