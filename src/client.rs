@@ -392,7 +392,16 @@ pub async fn serve(args: ServeArgs) -> anyhow::Result<()> {
     // The first stdout line says where it serves (useful with --bind 127.0.0.1:0).
     println!("serving on {}", listener.local_addr()?);
     tracing::info!(addr = %listener.local_addr()?, "coordinator serving");
-    praxis_coordinator::server::serve_with_auth(listener, Coordinator::new(exe, args.runs_root), token.as_deref(), async {
+    let coordinator = Coordinator::new(exe, args.runs_root.clone());
+    let found = tokio::task::spawn_blocking({
+        let coordinator = coordinator.clone();
+        move || coordinator.rediscover()
+    })
+    .await?;
+    if found > 0 {
+        tracing::info!(runs = found, root = %args.runs_root.display(), "rediscovered runs of an earlier coordinator");
+    }
+    praxis_coordinator::server::serve_with_auth(listener, coordinator, token.as_deref(), async {
         let _ = tokio::signal::ctrl_c().await;
     })
     .await?;

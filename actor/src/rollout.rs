@@ -178,7 +178,8 @@ pub fn run(config: &RunConfig, actor_id: u32, incarnation: u32) -> Result<ActorE
     let envs = config.envs_per_actor as usize;
     let mut slots: Vec<Slot> = (0..envs)
         .map(|env_id| {
-            let seed = Rng::stream(config.seed, ENV_STREAM, u64::from(incarnation) << 40 | u64::from(actor_id) << 20 | env_id as u64).next_u64();
+            let seed =
+                Rng::stream(config.seed, ENV_STREAM, u64::from(incarnation) << 40 | u64::from(actor_id) << 20 | env_id as u64).next_u64();
             let mut env = make_env(&config.task, &config.variant, seed)?;
             let mut obs = vec![0.0; task.obs_dim];
             env.reset(&mut obs);

@@ -32,6 +32,32 @@ impl Coordinator {
         Self { runs: Arc::new(Runs::default()), launch: LaunchConfig { exe }, runs_root }
     }
 
+    /// Finds the runs of an earlier coordinator in `runs_root` (every folder with a
+    /// readable `config.toml`), lists them, and removes the shared-memory files their dead
+    /// processes left. Returns how many runs it found.
+    pub fn rediscover(&self) -> usize {
+        let Ok(entries) = std::fs::read_dir(&self.runs_root) else { return 0 };
+        let mut found = 0;
+        for entry in entries.flatten() {
+            let Ok(text) = std::fs::read_to_string(entry.path().join("config.toml")) else { continue };
+            let Ok(mut config) = praxis_proto::config::RunConfig::from_toml(&text) else {
+                tracing::warn!(path = %entry.path().display(), "skipping a run folder with an invalid config.toml");
+                continue;
+            };
+            config.run_dir = entry.path();
+            if !self.runs.reserve(&config.run_id) {
+                continue;
+            }
+            let removed = crate::cleanup::remove_run_resources(&config.run_id);
+            if !removed.is_empty() {
+                tracing::info!(run_id = config.run_id, files = removed.len(), "removed shared memory left by a dead run");
+            }
+            self.runs.fill(supervisor::discovered(config, &self.launch));
+            found += 1;
+        }
+        found
+    }
+
     /// Stops every run (for a clean shutdown of the server).
     pub async fn stop_all(&self) {
         for run in self.runs.all() {

@@ -208,6 +208,72 @@ impl RunHandle {
     }
 }
 
+/// Reads the epoch rows of a run's metrics.csv (the fixed columns) for a discovered run.
+fn read_metrics(run_dir: &Path) -> Vec<EpochMetrics> {
+    let Ok(text) = std::fs::read_to_string(run_dir.join("metrics.csv")) else { return Vec::new() };
+    let mut lines = text.lines();
+    let Some(header) = lines.next() else { return Vec::new() };
+    let names: Vec<&str> = header.split(',').collect();
+    let mut out = Vec::new();
+    for line in lines {
+        let fields: Vec<&str> = line.split(',').collect();
+        let get = |name: &str| names.iter().position(|n| *n == name).and_then(|i| fields.get(i)).copied().unwrap_or("");
+        let int = |name: &str| get(name).parse::<u64>().unwrap_or(0);
+        let float = |name: &str| get(name).parse::<f64>().unwrap_or(0.0);
+        let Ok(epoch) = get("epoch").parse::<u32>() else { continue };
+        out.push(EpochMetrics {
+            epoch,
+            policy_version: int("policy_version"),
+            env_steps: int("env_steps"),
+            actor_reported_steps: int("actor_reported_steps"),
+            total_env_steps: int("total_env_steps"),
+            segments_accepted: int("segments_accepted"),
+            rejected_stale: int("rejected_stale"),
+            rejected_malformed: int("rejected_malformed"),
+            episodes: int("episodes") as u32,
+            success_rate: float("success_rate"),
+            episodic_return: float("episodic_return"),
+            episode_length: float("episode_length"),
+            scalars: Default::default(),
+            contributing_actors: Vec::new(),
+        });
+    }
+    out
+}
+
+/// A run found in the run store by a coordinator that did not start it (the one that did
+/// is gone): finished if every epoch is in its metrics, otherwise failed and resumable.
+pub fn discovered(config: RunConfig, launch: &LaunchConfig) -> Arc<RunHandle> {
+    let epochs = read_metrics(&config.run_dir);
+    let last = epochs.last().map_or(0, |e| e.epoch);
+    let (state, error) = if last >= config.epochs {
+        (RunState::Completed, String::new())
+    } else {
+        (
+            RunState::Failed,
+            format!("interrupted after epoch {last} of {}: the coordinator that ran it is gone (ResumeRun continues it)", config.epochs),
+        )
+    };
+    let (events, _) = broadcast::channel(16);
+    let (done, _) = watch::channel(true);
+    Arc::new(RunHandle {
+        learner_stdin: tokio::sync::Mutex::new(None),
+        record: Mutex::new(Record {
+            state,
+            epochs,
+            processes: Vec::new(),
+            events: vec!["discovered in the run store".into()],
+            error,
+            stopping: false,
+            learner_finished: state == RunState::Completed,
+        }),
+        events,
+        done,
+        config,
+        launch: launch.clone(),
+    })
+}
+
 /// How the coordinator launches processes.
 #[derive(Debug, Clone)]
 pub struct LaunchConfig {
@@ -312,7 +378,11 @@ async fn start(config: RunConfig, launch: &LaunchConfig, resume: bool) -> Result
             state: RunState::Running,
             epochs: Vec::new(),
             processes,
-            events: vec![if resume { format!("resumed with {} actors", config.actors) } else { format!("started with {} actors", config.actors) }],
+            events: vec![if resume {
+                format!("resumed with {} actors", config.actors)
+            } else {
+                format!("started with {} actors", config.actors)
+            }],
             error: String::new(),
             stopping: false,
             learner_finished: false,

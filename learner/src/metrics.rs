@@ -38,7 +38,8 @@ impl MetricsCsv {
         let mut lines = text.lines();
         let Some(header) = lines.next() else { return Ok(Self::new(path)) };
         let columns: Vec<String> = header.split(',').skip(FIXED.len()).map(str::to_string).collect();
-        let kept: Vec<&str> = lines.filter(|l| l.split(',').next().and_then(|e| e.parse::<u32>().ok()).is_some_and(|e| e <= last_epoch)).collect();
+        let kept: Vec<&str> =
+            lines.filter(|l| l.split(',').next().and_then(|e| e.parse::<u32>().ok()).is_some_and(|e| e <= last_epoch)).collect();
         let mut out = String::from(header);
         out.push('\n');
         for line in kept {

@@ -247,7 +247,10 @@ impl Learner {
         let dir = checkpoint::latest(&run_dir).map_err(io(run_dir.join("checkpoints/latest")))?;
         let state = checkpoint::read_state(&dir).map_err(io(dir.join("state.json")))?;
         if state.epoch >= self.config.epochs {
-            return Err(LearnerError::Config(format!("the checkpoint is of epoch {}, the run has {} epochs: nothing to resume", state.epoch, self.config.epochs)));
+            return Err(LearnerError::Config(format!(
+                "the checkpoint is of epoch {}, the run has {} epochs: nothing to resume",
+                state.epoch, self.config.epochs
+            )));
         }
         match self.hier.as_mut() {
             Some(hier) => hier.restore(&dir, state.hier_epochs, state.spirl_coef).map_err(LearnerError::Config)?,
@@ -261,9 +264,14 @@ impl Learner {
                     .from_bytes(burn::tensor::Bytes::from_bytes_vec(bytes))
                     .map_err(|e| LearnerError::Config(format!("optimizer.bpk: {e:?}")))?;
                 if state.obs_norm_mean.len() != self.task.obs_dim {
-                    return Err(LearnerError::Config(format!("state.json: {} normaliser values, the task has {}", state.obs_norm_mean.len(), self.task.obs_dim)));
+                    return Err(LearnerError::Config(format!(
+                        "state.json: {} normaliser values, the task has {}",
+                        state.obs_norm_mean.len(),
+                        self.task.obs_dim
+                    )));
                 }
-                self.normaliser = ObsNormaliser { mean: state.obs_norm_mean.clone(), var: state.obs_norm_var.clone(), count: state.obs_norm_count };
+                self.normaliser =
+                    ObsNormaliser { mean: state.obs_norm_mean.clone(), var: state.obs_norm_var.clone(), count: state.obs_norm_count };
             }
         }
         self.rng = Rng::new(state.rng_state);
@@ -483,7 +491,6 @@ impl Learner {
             };
             let update_s = update_started.elapsed().as_secs_f64();
             self.total_env_steps += env_steps;
-
 
             scalars.insert("charts/success_rate".into(), episodes.success_rate());
             scalars.insert("charts/episodic_return".into(), episodes.mean_return());

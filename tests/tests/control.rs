@@ -328,3 +328,62 @@ async fn a_non_loopback_bind_needs_a_bearer_token_checked_on_every_rpc() {
     assert!(server.wait().unwrap().success());
     let _ = std::fs::remove_dir_all(runs);
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_restarted_coordinator_rediscovers_runs_and_cleans_what_dead_processes_left() {
+    use praxis_proto::grpc::ResumeRunRequest;
+    let runs = std::env::temp_dir().join(format!("praxis-rediscover-{}", std::process::id()));
+    let serve =
+        || Command::new(PRAXIS).args(["serve", "--bind", "127.0.0.1:0", "--runs-root"]).arg(&runs).stdout(Stdio::piped()).spawn().unwrap();
+    let mut first = serve();
+    let address = served_address(&mut first);
+    let mut client = praxis_proto::grpc::control_client::ControlClient::connect(format!("http://{address}")).await.unwrap();
+    let spec = RunSpec {
+        task: "reach".into(),
+        actors: 1,
+        epochs: 500,
+        steps_per_epoch: 2048,
+        run_id: format!("redisc-{}", std::process::id()),
+        ..Default::default()
+    };
+    let status = client.start_run(StartRunRequest { spec: Some(spec) }).await.unwrap().into_inner();
+    let mut stream = client.watch_run(WatchRunRequest { run_id: status.run_id.clone() }).await.unwrap().into_inner();
+    while let Some(event) = stream.message().await.unwrap() {
+        if matches!(event.event, Some(praxis_proto::grpc::run_event::Event::Epoch(ref e)) if e.epoch >= 2) {
+            break;
+        }
+    }
+    // The coordinator and every process of the run die at once, as in a power cut of the
+    // control plane: nothing gets to clean up.
+    for pid in status.processes.iter().map(|p| p.pid).chain([first.id()]) {
+        // SAFETY: kill(2) on processes this test started (directly or through the server).
+        unsafe { libc::kill(pid as libc::pid_t, libc::SIGKILL) };
+    }
+    let _ = first.wait();
+    for process in &status.processes {
+        while process_exists(process.pid)
+            && std::fs::read_to_string(format!("/proc/{}/stat", process.pid)).is_ok_and(|s| !s.contains(") Z "))
+        {
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+    assert!(!files_mentioning(&status.run_id).is_empty(), "the killed processes leave shared memory behind");
+
+    let mut second = serve();
+    let address = served_address(&mut second);
+    let mut client = praxis_proto::grpc::control_client::ControlClient::connect(format!("http://{address}")).await.unwrap();
+    let listed = client.list_runs(ListRunsRequest {}).await.unwrap().into_inner().runs;
+    let found = listed.iter().find(|r| r.run_id == status.run_id).expect("the run is rediscovered");
+    assert_eq!(found.state, RunState::Failed as i32, "{found:?}");
+    assert!(found.error.contains("interrupted") && found.epoch >= 2, "{found:?}");
+    assert!(files_mentioning(&status.run_id).is_empty(), "left: {:?}", files_mentioning(&status.run_id));
+    // And it is resumable.
+    let resumed = client.resume_run(ResumeRunRequest { run_dir: found.run_dir.clone(), actors: 0 }).await.unwrap().into_inner();
+    assert_eq!(resumed.state, RunState::Running as i32);
+    let stopped = client.stop_run(StopRunRequest { run_id: resumed.run_id.clone() }).await.unwrap().into_inner();
+    assert_eq!(stopped.state, RunState::Stopped as i32);
+    // SAFETY: SIGINT to the server child: it stops its runs and exits.
+    unsafe { libc::kill(second.id() as libc::pid_t, libc::SIGINT) };
+    assert!(second.wait().unwrap().success());
+    let _ = std::fs::remove_dir_all(runs);
+}

@@ -185,10 +185,12 @@ async fn a_sigkilled_learner_resumes_from_its_last_checkpoint_with_a_different_a
     assert_eq!(status.state, RunState::Failed as i32, "{status:?}");
     assert!(first.len() >= 3 && first.len() < 8, "{} epochs before the kill", first.len());
     let checkpoint: serde_json::Value = serde_json::from_slice(
-        &std::fs::read(std::path::Path::new(&status.run_dir).join("checkpoints").join(
-            std::fs::read_to_string(std::path::Path::new(&status.run_dir).join("checkpoints/latest")).unwrap().trim(),
+        &std::fs::read(
+            std::path::Path::new(&status.run_dir)
+                .join("checkpoints")
+                .join(std::fs::read_to_string(std::path::Path::new(&status.run_dir).join("checkpoints/latest")).unwrap().trim())
+                .join("state.json"),
         )
-        .join("state.json"))
         .unwrap(),
     )
     .unwrap();
