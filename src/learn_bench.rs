@@ -310,6 +310,7 @@ pub fn learner_bench(args: LearnerBenchArgs) -> anyhow::Result<()> {
         ppo: Default::default(),
         skills: PathBuf::from(&skills),
         dsr: praxis_proto::config::DsrConfig::for_task(task.name),
+        max_actors: 0,
     };
     let device = burn::tensor::Device::flex().autodiff();
     let mut learner = praxis_learner::hier::HierLearner::new(&config, &device).map_err(anyhow::Error::msg)?;

@@ -367,8 +367,8 @@ pub fn main(run_dir: &Path, actor_id: u32, incarnation: u32) -> Result<ActorExit
     let path = run_dir.join("config.toml");
     let text = std::fs::read_to_string(&path).map_err(|e| ActorError::Config(format!("{}: {e}", path.display())))?;
     let config = RunConfig::from_toml(&text).map_err(ActorError::Config)?;
-    if actor_id >= config.actors {
-        return Err(ActorError::Config(format!("actor_id {actor_id} is not below actors = {}", config.actors)));
+    if actor_id >= config.fleet_limit() {
+        return Err(ActorError::Config(format!("actor_id {actor_id} is not below max_actors = {}", config.fleet_limit())));
     }
     run(&config, actor_id, incarnation)
 }

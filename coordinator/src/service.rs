@@ -6,8 +6,8 @@ use std::sync::Arc;
 
 use praxis_proto::grpc::control_server::Control;
 use praxis_proto::grpc::{
-    GetRunRequest, ListRunsRequest, ListRunsResponse, ResumeRunRequest, RunEvent, RunState, RunStatus, StartRunRequest, StopRunRequest,
-    WatchRunRequest, run_event,
+    GetRunRequest, ListRunsRequest, ListRunsResponse, ResumeRunRequest, RunEvent, RunState, RunStatus, ScaleActorsRequest, StartRunRequest,
+    StopRunRequest, WatchRunRequest, run_event,
 };
 use tokio::sync::{broadcast, mpsc};
 use tokio_stream::Stream;
@@ -209,6 +209,20 @@ impl Control for Coordinator {
                 Err(supervise_status(e))
             }
         }
+    }
+
+    async fn scale_actors(&self, request: Request<ScaleActorsRequest>) -> Result<Response<RunStatus>, Status> {
+        let request = request.into_inner();
+        let run = self.run(&request.run_id)?;
+        let limit = run.config.fleet_limit();
+        if request.actors == 0 || request.actors > limit {
+            return Err(Status::invalid_argument(format!("actors = {}: must be in 1..={limit} (the run's max_actors)", request.actors)));
+        }
+        if run.is_finished() || run.status().state != RunState::Running as i32 {
+            return Err(Status::failed_precondition(format!("run {}: not running", request.run_id)));
+        }
+        run.request_scale(request.actors).await;
+        Ok(Response::new(run.status()))
     }
 
     async fn stop_run(&self, request: Request<StopRunRequest>) -> Result<Response<RunStatus>, Status> {

@@ -50,6 +50,10 @@ struct Record {
     error: String,
     stopping: bool,
     learner_finished: bool,
+    /// The current fleet: actors `0..fleet`.
+    fleet: u32,
+    /// Processes started so far per actor id (a restart or a scale-up starts a new one).
+    incarnations: Vec<u32>,
 }
 
 /// One run.
@@ -203,6 +207,69 @@ impl RunHandle {
         process.exit = exit;
     }
 
+    /// The incarnation number of the next process of `actor_id` (and counts it).
+    fn next_incarnation(&self, actor_id: u32) -> u32 {
+        let mut record = self.record.lock().expect("run record lock");
+        let index = actor_id as usize;
+        if record.incarnations.len() <= index {
+            record.incarnations.resize(index + 1, 0);
+        }
+        record.incarnations[index] += 1;
+        record.incarnations[index] - 1
+    }
+
+    /// Asks the learner for a fleet of `actors` from the next epoch boundary.
+    pub async fn request_scale(&self, actors: u32) {
+        self.event(format!("scale to {actors} actors requested (at the next epoch boundary)"));
+        self.tell_learner(&LearnerCommand::Scale { actors }).await;
+    }
+
+    /// The learner applied a scale: start the new actors, stop the ones beyond the fleet.
+    async fn apply_scale(self: &Arc<Self>, actors: u32, from_version: u64) {
+        let (old, running) = {
+            let mut record = self.record.lock().expect("run record lock");
+            let old = record.fleet;
+            record.fleet = actors;
+            (old, !(record.stopping || is_terminal(record.state)))
+        };
+        self.event(format!("fleet is {actors} actors from version {from_version} (was {old})"));
+        if !running {
+            return;
+        }
+        for actor_id in old..actors {
+            let incarnation = self.next_incarnation(actor_id);
+            match spawn_actor(&self.launch.exe, &self.config.run_dir, actor_id, incarnation) {
+                Ok(child) => {
+                    let index = actor_id as usize + 1;
+                    {
+                        let mut record = self.record.lock().expect("run record lock");
+                        let process = ProcessStatus {
+                            role: "actor".into(),
+                            actor_id,
+                            pid: child.id().unwrap_or(0),
+                            alive: true,
+                            exit: String::new(),
+                        };
+                        if record.processes.len() <= index {
+                            record.processes.resize(index, ProcessStatus::default());
+                            record.processes.push(process);
+                        } else {
+                            record.processes[index] = process;
+                        }
+                    }
+                    tokio::spawn(watch_actor(self.clone(), index, child));
+                }
+                Err(e) => self.event(format!("actor {actor_id} not started: {e}")),
+            }
+        }
+        let record = self.record.lock().expect("run record lock");
+        for actor_id in actors..old {
+            signal_if_alive(&record, actor_id as usize + 1, libc::SIGTERM);
+        }
+        drop(record);
+        self.broadcast_state();
+    }
+
     fn actors_alive(&self) -> usize {
         self.record.lock().expect("run record lock").processes[1..].iter().filter(|p| p.alive).count()
     }
@@ -266,6 +333,8 @@ pub fn discovered(config: RunConfig, launch: &LaunchConfig) -> Arc<RunHandle> {
             error,
             stopping: false,
             learner_finished: state == RunState::Completed,
+            fleet: 0,
+            incarnations: Vec::new(),
         }),
         events,
         done,
@@ -386,6 +455,8 @@ async fn start(config: RunConfig, launch: &LaunchConfig, resume: bool) -> Result
             error: String::new(),
             stopping: false,
             learner_finished: false,
+            fleet: config.actors,
+            incarnations: vec![1; config.actors as usize],
         }),
         events,
         done,
@@ -416,6 +487,7 @@ async fn read_reports(handle: Arc<RunHandle>, stdout: BufReader<tokio::process::
                 handle.record.lock().expect("run record lock").learner_finished = true;
                 handle.event(format!("learner finished after {epochs} epochs"));
             }
+            Some(Ok(LearnerReport::Scaled { actors, from_version })) => handle.apply_scale(actors, from_version).await,
             Some(Ok(LearnerReport::Failed { reason })) => {
                 handle.record.lock().expect("run record lock").error = reason.clone();
                 handle.event(format!("learner failed: {reason}"));
@@ -436,7 +508,11 @@ async fn watch_actor(handle: Arc<RunHandle>, index: usize, mut child: Child) {
         handle.mark_exited(index, exit.clone());
         let running = |handle: &RunHandle| {
             let record = handle.record.lock().expect("run record lock");
-            !(record.stopping || record.learner_finished || is_terminal(record.state) || !record.processes[0].alive)
+            !(record.stopping
+                || record.learner_finished
+                || is_terminal(record.state)
+                || !record.processes[0].alive
+                || actor_id >= record.fleet)
         };
         let clean = status.as_ref().is_ok_and(ExitStatus::success);
         if clean || !running(&handle) {
@@ -458,7 +534,8 @@ async fn watch_actor(handle: Arc<RunHandle>, index: usize, mut child: Child) {
             return;
         }
         restarts += 1;
-        match spawn_actor(&handle.launch.exe, &handle.config.run_dir, actor_id, restarts) {
+        let incarnation = handle.next_incarnation(actor_id);
+        match spawn_actor(&handle.launch.exe, &handle.config.run_dir, actor_id, incarnation) {
             Ok(new_child) => {
                 {
                     let mut record = handle.record.lock().expect("run record lock");
@@ -468,7 +545,7 @@ async fn watch_actor(handle: Arc<RunHandle>, index: usize, mut child: Child) {
                     process.exit = String::new();
                 }
                 child = new_child;
-                handle.event(format!("actor {actor_id} restarted (incarnation {restarts}) after {} ms", backoff.as_millis()));
+                handle.event(format!("actor {actor_id} restarted (incarnation {incarnation}) after {} ms", backoff.as_millis()));
                 handle.tell_learner(&LearnerCommand::ActorStarted { actor_id }).await;
                 handle.broadcast_state();
             }

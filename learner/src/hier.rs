@@ -881,6 +881,7 @@ mod tests {
             ppo: Default::default(),
             skills,
             dsr: DsrConfig { skill_objective: objective.into(), ..DsrConfig::for_task("slippery_push") },
+            max_actors: 0,
         };
         config.validate().unwrap();
         let device = Device::flex().autodiff();

@@ -126,6 +126,10 @@ pub struct Learner {
     stop_requested: bool,
     /// The first epoch this process runs (after a resume: the checkpoint's + 1).
     start_epoch: u32,
+    /// A fleet size to apply at the next epoch boundary.
+    pending_scale: Option<u32>,
+    /// Actors reported gone and not restarted (not waited for, even after a scale).
+    dead_actors: BTreeSet<u32>,
     last_checkpoint_s: f64,
     metrics: MetricsCsv,
     events: Option<crate::tensorboard::EventWriter>,
@@ -142,11 +146,12 @@ impl Learner {
     pub fn new(config: RunConfig) -> Result<Self, LearnerError> {
         let task = config.task_info().ok_or_else(|| LearnerError::Config(format!("unknown task {:?}", config.task)))?;
         let node = services::create_node(&config.run_id, Some(services::LEARNER_NODE)).map_err(LearnerError::Ipc)?;
-        let actors = config.actors as usize;
+        let actors = config.fleet_limit() as usize;
         // Frames one actor can send in an epoch, at worst: a segment per env step (every
-        // step ends an episode), the epoch cuts and the marker. A buffer this deep means a
-        // dead learner can never hold an actor's send in back-pressure mid-epoch.
-        let segments_per_actor = config.quota_env_steps() as usize + 2 * config.envs_per_actor as usize + 1;
+        // step ends an episode), the epoch cuts and the marker, with the whole epoch's quota
+        // (a run scaled down to one actor). A buffer this deep means a dead learner can
+        // never hold an actor's send in back-pressure mid-epoch.
+        let segments_per_actor = config.steps_per_epoch as usize + 2 * config.envs_per_actor as usize + 1;
         let limits = RolloutLimits::for_run(actors, segments_per_actor);
         let rollouts = node
             .service_builder(&ServiceName::new(&services::rollouts_service(&config.run_id)).map_err(ipc("service name"))?)
@@ -226,6 +231,8 @@ impl Learner {
             commands: spawn_command_reader(),
             stop_requested: false,
             start_epoch: 1,
+            pending_scale: None,
+            dead_actors: BTreeSet::new(),
             last_checkpoint_s: 0.0,
             metrics,
             events: None,
@@ -314,13 +321,22 @@ impl Learner {
                 LearnerCommand::ActorExited { actor_id, reason } => {
                     warn!(actor_id, reason, "actor exited; not waiting for its marker");
                     self.live_actors.remove(&actor_id);
+                    self.dead_actors.insert(actor_id);
                     self.tracker.forget_actor(actor_id);
                 }
                 LearnerCommand::ActorStarted { actor_id } if actor_id < self.config.actors => {
                     info!(actor_id, "actor restarted; waiting for its marker again");
+                    self.dead_actors.remove(&actor_id);
                     self.live_actors.insert(actor_id);
                 }
                 LearnerCommand::ActorStarted { actor_id } => warn!(actor_id, "ignoring a restart of an actor id beyond the run's"),
+                LearnerCommand::Scale { actors } if (1..=self.config.fleet_limit()).contains(&actors) => {
+                    info!(actors, "scaling the fleet at the next epoch boundary");
+                    self.pending_scale = Some(actors);
+                }
+                LearnerCommand::Scale { actors } => {
+                    warn!(actors, limit = self.config.fleet_limit(), "ignoring a scale beyond the run's limit")
+                }
                 LearnerCommand::Stop => self.stop_requested = true,
             }
         }
@@ -337,7 +353,7 @@ impl Learner {
                 aux_dim: self.hier.as_ref().map_or(0, |h| h.aux().dim()),
             },
             max_steps: self.config.segment_steps as usize,
-            max_actors: self.config.actors,
+            max_actors: self.config.fleet_limit(),
         };
         let mut collected = Collected {
             segments: Vec::new(),
@@ -359,7 +375,11 @@ impl Learner {
                         collected.rejected_malformed += 1;
                         warn!(error = %e, "dropping a malformed frame");
                     }
-                    Ok(Frame::Segment(segment)) if segment.policy_version == policy_version => {
+                    // Only the current fleet's segments of the current version count: an actor
+                    // scaled away may still send a few before it stops.
+                    Ok(Frame::Segment(segment))
+                        if segment.policy_version == policy_version && self.live_actors.contains(&segment.actor_id) =>
+                    {
                         collected.env_steps += segment.steps() as u64;
                         collected.segments_accepted += 1;
                         collected.contributing.insert(segment.actor_id);
@@ -510,7 +530,12 @@ impl Learner {
                 epoch,
                 policy_version,
                 env_steps,
-                actor_reported_steps: collected.markers.values().map(|m| m.env_steps).sum(),
+                actor_reported_steps: collected
+                    .markers
+                    .iter()
+                    .filter(|(a, _)| self.live_actors.contains(a))
+                    .map(|(_, m)| m.env_steps)
+                    .sum(),
                 total_env_steps: self.total_env_steps,
                 segments_accepted: collected.segments_accepted,
                 rejected_stale: collected.rejected_stale,
@@ -553,6 +578,17 @@ impl Learner {
             report(&LearnerReport::Epoch(epoch_report));
             finished = epoch;
             policy_version += 1;
+            self.handle_commands();
+            if let Some(actors) = self.pending_scale.take() {
+                // The boundary: the next version's quota is split over the new fleet, and
+                // only its actors' segments and markers count from that version on.
+                for gone in actors..self.config.actors {
+                    self.tracker.forget_actor(gone);
+                }
+                self.config.actors = actors;
+                self.live_actors = (0..actors).filter(|a| !self.dead_actors.contains(a)).collect();
+                report(&LearnerReport::Scaled { actors, from_version: policy_version });
+            }
             let flags = if epoch == self.config.epochs { weights::FINAL } else { 0 };
             self.publish(policy_version, flags)?;
         }

@@ -205,6 +205,9 @@ pub struct RunConfig {
     /// The run's folder.
     pub run_dir: PathBuf,
     pub ppo: PpoConfig,
+    /// The largest actor count `ScaleActors` may set (services are sized for it); 0 = `actors`.
+    #[serde(default)]
+    pub max_actors: u32,
     /// Skills file of `praxis pretrain`; required by every algo but `ppo`, empty otherwise.
     #[serde(default)]
     pub skills: PathBuf,
@@ -287,6 +290,11 @@ impl RunConfig {
         task_info(&self.task)
     }
 
+    /// The most actors the run's services admit ([`RunConfig::max_actors`], at least `actors`).
+    pub fn fleet_limit(&self) -> u32 {
+        self.max_actors.max(self.actors)
+    }
+
     /// Environment steps each actor collects per epoch (the quota): the epoch's steps
     /// split evenly over the actors, rounded up so the epoch never falls short.
     pub fn quota_env_steps(&self) -> u64 {
@@ -310,6 +318,9 @@ impl RunConfig {
             c.fail("algo", format!("{:?}", self.algo), format!("unknown algo; known: {}", ALGOS.join(", ")));
         }
         c.range_u64("actors", u64::from(self.actors), 1, 256);
+        if self.max_actors != 0 && (self.max_actors < self.actors || self.max_actors > 256) {
+            c.fail("max_actors", self.max_actors, format!("must be 0 or in {}..=256 (at least actors)", self.actors));
+        }
         c.range_u64("envs_per_actor", u64::from(self.envs_per_actor), 1, 1024);
         c.range_u64("epochs", u64::from(self.epochs), 1, 1_000_000);
         c.range_u64("segment_steps", u64::from(self.segment_steps), 1, 1024);
@@ -398,6 +409,7 @@ mod tests {
             ppo: PpoConfig::default(),
             skills: PathBuf::new(),
             dsr: DsrConfig::default(),
+            max_actors: 0,
         }
     }
 

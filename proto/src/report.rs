@@ -23,6 +23,9 @@ pub enum LearnerReport {
     Finished { epochs: u32 },
     /// The learner cannot go on; it exits non-zero next.
     Failed { reason: String },
+    /// From version `from_version` on, the fleet is actors `0..actors` (a `Scale` applied
+    /// at an epoch boundary).
+    Scaled { actors: u32, from_version: u64 },
 }
 
 /// Metrics of one finished epoch.
@@ -53,6 +56,8 @@ pub enum LearnerCommand {
     ActorExited { actor_id: u32, reason: String },
     /// Actor `actor_id` was restarted; wait for its marker again.
     ActorStarted { actor_id: u32 },
+    /// Use actors `0..actors` from the next epoch boundary on.
+    Scale { actors: u32 },
     /// Finish cleanly now: no further epoch.
     Stop,
 }

@@ -221,3 +221,64 @@ async fn a_sigkilled_learner_resumes_from_its_last_checkpoint_with_a_different_a
     assert_nothing_left(&status);
     server.shutdown().await;
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_live_run_scales_one_two_one_actors_at_epoch_boundaries() {
+    use praxis_proto::grpc::{RunStatus, ScaleActorsRequest, WatchRunRequest, run_event};
+    let server = TestServer::start("scale").await;
+    let mut client = server.client().await;
+    let status = start(&mut client, reach_spec("scale", 1, 14, 4096)).await;
+    let run_id = status.run_id.clone();
+    let bad = client.scale_actors(ScaleActorsRequest { run_id: run_id.clone(), actors: 0 }).await.unwrap_err();
+    assert_eq!(bad.code(), tonic::Code::InvalidArgument);
+    assert!(bad.message().contains("actors = 0"), "{}", bad.message());
+    let too_many = client.scale_actors(ScaleActorsRequest { run_id: run_id.clone(), actors: 257 }).await.unwrap_err();
+    assert_eq!(too_many.code(), tonic::Code::InvalidArgument);
+
+    let mut stream = client.watch_run(WatchRunRequest { run_id: run_id.clone() }).await.unwrap().into_inner();
+    let mut epochs = Vec::new();
+    let mut final_status: Option<RunStatus> = None;
+    let (mut scaled_up, mut scaled_down) = (false, false);
+    while let Some(event) = stream.message().await.unwrap() {
+        match event.event {
+            Some(run_event::Event::Epoch(epoch)) => {
+                if epoch.epoch == 2 && !scaled_up {
+                    client.scale_actors(ScaleActorsRequest { run_id: run_id.clone(), actors: 2 }).await.unwrap();
+                    scaled_up = true;
+                }
+                if epoch.contributing_actors == vec![0, 1] && !scaled_down && epoch.epoch >= 5 {
+                    client.scale_actors(ScaleActorsRequest { run_id: run_id.clone(), actors: 1 }).await.unwrap();
+                    scaled_down = true;
+                }
+                epochs.push(epoch);
+            }
+            Some(run_event::Event::State(state)) if state.state != RunState::Running as i32 => {
+                final_status = Some(state);
+                break;
+            }
+            _ => {}
+        }
+    }
+    let status = final_status.expect("the run ends");
+    assert_eq!(status.state, RunState::Completed as i32, "{status:?}");
+    assert_eq!(epochs.len(), 14);
+    let fleets: Vec<Vec<u32>> = epochs.iter().map(|e| e.contributing_actors.clone()).collect();
+    println!("fleet per epoch: {fleets:?}");
+    for epoch in &epochs {
+        // One version per epoch, and the step totals add up across every change.
+        assert_eq!(epoch.policy_version, u64::from(epoch.epoch));
+        assert_eq!(epoch.env_steps, epoch.actor_reported_steps, "epoch {}", epoch.epoch);
+        assert!(epoch.env_steps >= 4096, "epoch {}: {}", epoch.epoch, epoch.env_steps);
+        assert_eq!(epoch.rejected_malformed, 0);
+    }
+    // 1 → 2 → 1, each change at a boundary, in order.
+    let first_two = fleets.iter().position(|f| f == &vec![0, 1]).expect("the fleet grew to two");
+    let back_to_one = fleets.iter().rposition(|f| f == &vec![0]).unwrap();
+    assert!(fleets[..first_two].iter().all(|f| f == &vec![0]), "{fleets:?}");
+    assert!(first_two >= 2 && back_to_one > first_two, "{fleets:?}");
+    assert_eq!(fleets.last().unwrap(), &vec![0], "{fleets:?}");
+    assert!(status.events.iter().any(|e| e.starts_with("fleet is 2 actors")), "{:?}", status.events);
+    assert!(status.events.iter().any(|e| e.starts_with("fleet is 1 actors")), "{:?}", status.events);
+    assert_nothing_left(&status);
+    server.shutdown().await;
+}
