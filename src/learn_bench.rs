@@ -240,18 +240,23 @@ pub fn probe_rnd(args: ProbeArgs) -> anyhow::Result<()> {
             100.0 * e.success_rate
         );
     }
-    let (Some(first), Some(last)) = (epochs.first(), epochs.last()) else { bail!("the probing run finished no epoch") };
-    // Novel pairs: the error of the untrained predictor (epoch 1's median). Refined pairs:
-    // the bulk of the last epoch's errors (its 90th percentile). S(e) rises from 5 % to 95 %
-    // of α_max between them: c at the midpoint, k = −2 ln 19 / (novel − refined).
-    let novel = get(first, "rnd/error_p50");
-    let refined = get(last, "rnd/error_p90");
+    if epochs.len() < 3 {
+        bail!("the probing run needs at least 3 epochs (--epochs)");
+    }
+    let (second, last) = (&epochs[1], &epochs[epochs.len() - 1]);
+    // DSR D.4 reads the error histogram over training: errors of pairs refined often
+    // concentrate low late in training, pairs seen once hover above. Epoch 1 is the
+    // untrained predictor (every error is at its arbitrary initial scale), so "seen once"
+    // is epoch 2's median and "refined" the last epoch's median. S(e) rises from 5 % to
+    // 95 % of α_max between them: c at the midpoint, k = −2 ln 19 / (novel − refined).
+    let novel = get(second, "rnd/error_p50");
+    let refined = get(last, "rnd/error_p50");
     if !(novel.is_finite() && refined.is_finite()) || novel <= refined {
-        bail!("the errors did not separate (novel {novel:.5}, refined {refined:.5}); probe longer (--epochs)");
+        bail!("the errors did not separate (seen once {novel:.5}, refined {refined:.5}); probe longer (--epochs)");
     }
     let c = (novel + refined) / 2.0;
     let k = -2.0 * 19f64.ln() / (novel - refined);
-    println!("\nnovel (epoch 1 median) {novel:.5}, refined (epoch {} p90) {refined:.5}", last.epoch);
+    println!("\nseen once (epoch 2 median) {novel:.5}, refined (epoch {} median) {refined:.5}", last.epoch);
     println!("suggested: rnd_k = {k:.1}, rnd_c = {c:.5}   (--set dsr.rnd_k={k:.1} --set dsr.rnd_c={c:.5})");
     println!("{}", json!({"probe": "rnd", "task": args.task, "novel": novel, "refined": refined, "rnd_k": k, "rnd_c": c}));
     Ok(())
