@@ -58,6 +58,9 @@ pub enum Command {
     ProbeRnd(learn_bench::ProbeArgs),
     /// Draw the learning curves of one or several runs into a PNG.
     Plot(PlotArgs),
+    /// N deterministic episodes of a run's latest (or a given) checkpoint: success rate
+    /// and return, as a table line and one JSON line.
+    Evaluate(EvaluateArgs),
     /// Draw an episode (top and side views) into a PNG strip.
     Render(render::RenderArgs),
     /// Measure the system (BENCHMARKS.md).
@@ -186,6 +189,19 @@ pub struct ResumeArgs {
 }
 
 #[derive(Debug, Args)]
+pub struct EvaluateArgs {
+    /// The run's folder.
+    pub run_dir: PathBuf,
+    /// A checkpoint folder of the run [default: checkpoints/latest].
+    #[arg(long)]
+    pub checkpoint: Option<PathBuf>,
+    #[arg(long, default_value_t = 20)]
+    pub episodes: u32,
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+}
+
+#[derive(Debug, Args)]
 pub struct PlotArgs {
     /// Run directories (each with a metrics.csv).
     #[arg(required = true)]
@@ -217,6 +233,30 @@ fn init_tracing(format: LogFormat, default_level: &str) {
 
 fn runtime() -> tokio::runtime::Runtime {
     tokio::runtime::Builder::new_multi_thread().enable_all().build().expect("the tokio runtime should start")
+}
+
+fn evaluate(args: EvaluateArgs) -> anyhow::Result<()> {
+    use anyhow::Context;
+    if args.episodes == 0 || args.episodes > 100_000 {
+        anyhow::bail!("--episodes {}: must be in 1..=100000", args.episodes);
+    }
+    let path = args.run_dir.join("config.toml");
+    let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+    let mut config = praxis_proto::config::RunConfig::from_toml(&text).map_err(anyhow::Error::msg)?;
+    config.run_dir = args.run_dir.clone();
+    let result =
+        praxis_actor::evaluate::evaluate(&config, args.checkpoint.as_deref(), args.episodes, args.seed).map_err(anyhow::Error::msg)?;
+    println!(
+        "{} epoch {}: {} episodes, success {:.1}%, return {:.3}, length {:.1}",
+        result.checkpoint,
+        result.epoch,
+        result.episodes,
+        100.0 * result.success_rate,
+        result.mean_return,
+        result.mean_length
+    );
+    println!("{}", serde_json::to_string(&result)?);
+    Ok(())
 }
 
 /// Parses the command line and runs it.
@@ -266,6 +306,10 @@ pub fn main() -> ExitCode {
         Command::ProbeRnd(args) => {
             init_tracing(cli.log_format, "warn");
             learn_bench::probe_rnd(args)
+        }
+        Command::Evaluate(args) => {
+            init_tracing(cli.log_format, "warn");
+            evaluate(args)
         }
         Command::Plot(args) => {
             init_tracing(cli.log_format, "warn");

@@ -3,6 +3,7 @@
 
 pub mod demos;
 pub mod env;
+pub mod evaluate;
 pub mod reach;
 pub mod render;
 pub mod robot;

@@ -6,8 +6,8 @@ use std::sync::Arc;
 
 use praxis_proto::grpc::control_server::Control;
 use praxis_proto::grpc::{
-    GetRunRequest, ListRunsRequest, ListRunsResponse, ResumeRunRequest, RunEvent, RunState, RunStatus, ScaleActorsRequest, StartRunRequest,
-    StopRunRequest, WatchRunRequest, run_event,
+    CheckpointRequest, CheckpointResponse, EvaluateRequest, EvaluateResponse, GetRunRequest, ListRunsRequest, ListRunsResponse,
+    ResumeRunRequest, RunEvent, RunState, RunStatus, ScaleActorsRequest, StartRunRequest, StopRunRequest, WatchRunRequest, run_event,
 };
 use tokio::sync::{broadcast, mpsc};
 use tokio_stream::Stream;
@@ -209,6 +209,81 @@ impl Control for Coordinator {
                 Err(supervise_status(e))
             }
         }
+    }
+
+    async fn evaluate(&self, request: Request<EvaluateRequest>) -> Result<Response<EvaluateResponse>, Status> {
+        let request = request.into_inner();
+        let run = self.run(&request.run_id)?;
+        let episodes = if request.episodes == 0 { 20 } else { request.episodes };
+        if episodes > 10_000 {
+            return Err(Status::invalid_argument(format!("episodes = {}: must be in 1..=10000", request.episodes)));
+        }
+        let mut command = tokio::process::Command::new(&self.launch.exe);
+        command.arg("evaluate").arg(&run.config.run_dir).args(["--episodes", &episodes.to_string(), "--seed", &request.seed.to_string()]);
+        if !request.checkpoint.is_empty() {
+            let path = PathBuf::from(&request.checkpoint);
+            if !path.join("state.json").is_file() {
+                return Err(Status::invalid_argument(format!("checkpoint = {:?}: not a checkpoint folder", request.checkpoint)));
+            }
+            command.arg("--checkpoint").arg(path);
+        }
+        command.stdin(std::process::Stdio::null()).kill_on_drop(true);
+        let output = tokio::time::timeout(std::time::Duration::from_secs(600), command.output())
+            .await
+            .map_err(|_| Status::deadline_exceeded("evaluation took longer than 600 s"))?
+            .map_err(|e| Status::internal(format!("starting the evaluation: {e}")))?;
+        if !output.status.success() {
+            let stderr = String::from_utf8_lossy(&output.stderr);
+            return Err(Status::failed_precondition(format!("run {}: {}", request.run_id, stderr.trim().trim_start_matches("praxis: "))));
+        }
+        let stdout = String::from_utf8_lossy(&output.stdout);
+        let line = stdout.lines().last().unwrap_or("");
+        let value: serde_json::Value = serde_json::from_str(line).map_err(|e| Status::internal(format!("evaluation output: {e}")))?;
+        Ok(Response::new(EvaluateResponse {
+            checkpoint: value["checkpoint"].as_str().unwrap_or("").to_string(),
+            epoch: value["epoch"].as_u64().unwrap_or(0) as u32,
+            episodes: value["episodes"].as_u64().unwrap_or(0) as u32,
+            success_rate: value["success_rate"].as_f64().unwrap_or(0.0),
+            mean_return: value["mean_return"].as_f64().unwrap_or(0.0),
+            mean_length: value["mean_length"].as_f64().unwrap_or(0.0),
+        }))
+    }
+
+    async fn checkpoint(&self, request: Request<CheckpointRequest>) -> Result<Response<CheckpointResponse>, Status> {
+        let request = request.into_inner();
+        let run = self.run(&request.run_id)?;
+        if !request.name.is_empty()
+            && (request.name.len() > 40
+                || !request.name.bytes().all(|b| b.is_ascii_lowercase() || b.is_ascii_digit() || b == b'-' || b == b'_'))
+        {
+            return Err(Status::invalid_argument(format!("name = {:?}: [a-z0-9_-], at most 40 characters", request.name)));
+        }
+        let checkpoints = run.config.run_dir.join("checkpoints");
+        let latest = std::fs::read_to_string(checkpoints.join("latest")).map_err(|_| {
+            Status::failed_precondition(format!("run {}: no checkpoint yet (one is written after every epoch)", request.run_id))
+        })?;
+        let source = checkpoints.join(latest.trim());
+        let state: serde_json::Value = std::fs::read(source.join("state.json"))
+            .ok()
+            .and_then(|b| serde_json::from_slice(&b).ok())
+            .ok_or_else(|| Status::internal(format!("{}: unreadable state", source.display())))?;
+        let epoch = state["epoch"].as_u64().unwrap_or(0) as u32;
+        let name = if request.name.is_empty() { format!("snapshot-epoch-{epoch:06}") } else { request.name.clone() };
+        let target = checkpoints.join(&name);
+        if target.exists() {
+            return Err(Status::already_exists(format!("name = {name:?}: a snapshot of that name exists")));
+        }
+        let copy = || -> std::io::Result<()> {
+            let tmp = checkpoints.join(format!("{name}.tmp"));
+            std::fs::create_dir_all(&tmp)?;
+            for entry in std::fs::read_dir(&source)? {
+                let entry = entry?;
+                std::fs::copy(entry.path(), tmp.join(entry.file_name()))?;
+            }
+            std::fs::rename(&tmp, &target)
+        };
+        copy().map_err(|e| Status::internal(format!("copying {}: {e}", source.display())))?;
+        Ok(Response::new(CheckpointResponse { path: target.display().to_string(), epoch }))
     }
 
     async fn scale_actors(&self, request: Request<ScaleActorsRequest>) -> Result<Response<RunStatus>, Status> {

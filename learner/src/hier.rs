@@ -166,6 +166,8 @@ pub struct HierActor {
     residual: Option<GaussianPolicy>,
     low_log_std: Vec<f32>,
     rnd: Option<(Mlp, Mlp)>,
+    /// Act with the means (z = μ_h(s), â = μ_res(s, z, a_dec)): evaluation.
+    pub deterministic: bool,
 }
 
 /// One lockstep step of K envs.
@@ -234,7 +236,7 @@ impl HierActor {
             _ => None,
         };
         let high_log_std = to_vec(high.log_std.val());
-        Ok(Self { spec, obs_dim, act_dim, device, high, high_log_std, decoder, residual, low_log_std, rnd })
+        Ok(Self { spec, obs_dim, act_dim, device, high, high_log_std, decoder, residual, low_log_std, rnd, deterministic: false })
     }
 
     /// Samples a skill for each row of normalised observations: (z `[n, latent]`, log π_h(z | s) `[n]`).
@@ -250,7 +252,7 @@ impl HierActor {
         for row in 0..n {
             let mean = &means[row * l..(row + 1) * l];
             for d in 0..l {
-                z[row * l + d] = mean[d] + self.high_log_std[d].exp() * rng.normal() as f32;
+                z[row * l + d] = mean[d] + if self.deterministic { 0.0 } else { self.high_log_std[d].exp() * rng.normal() as f32 };
             }
             log_probs.push(gaussian_log_prob(&z[row * l..(row + 1) * l], mean, &self.high_log_std) as f32);
         }
@@ -288,7 +290,8 @@ impl HierActor {
                 let mut sample = vec![0.0f32; k * ad];
                 for row in 0..k {
                     for d in 0..ad {
-                        sample[row * ad + d] = a_dec[row * ad + d] + self.low_log_std[d].exp() * rng.normal() as f32;
+                        let noise = if self.deterministic { 0.0 } else { self.low_log_std[d].exp() * rng.normal() as f32 };
+                        sample[row * ad + d] = a_dec[row * ad + d] + noise;
                     }
                     out.log_probs.push(gaussian_log_prob(
                         &sample[row * ad..(row + 1) * ad],
@@ -316,7 +319,8 @@ impl HierActor {
                     let mean = &means[row * ad..(row + 1) * ad];
                     let start = out.recorded.len();
                     for (m, log_std) in mean.iter().zip(&self.low_log_std) {
-                        out.recorded.push(m + log_std.exp() * rng.normal() as f32);
+                        let noise = if self.deterministic { 0.0 } else { log_std.exp() * rng.normal() as f32 };
+                        out.recorded.push(m + noise);
                     }
                     let increment = &out.recorded[start..start + ad];
                     out.log_probs.push(gaussian_log_prob(increment, mean, &self.low_log_std) as f32);
@@ -503,16 +507,25 @@ impl HierLearner {
 
     /// Restores networks, optimizers and progress from a checkpoint folder of [`Self::records`].
     pub fn restore(&mut self, dir: &std::path::Path, epochs_done: u32, spirl_coef: f64) -> Result<(), String> {
+        self.restore_networks(dir)?;
         let read = |name: &str| std::fs::read(dir.join(format!("{name}.bpk"))).map_err(|e| format!("{name}.bpk: {e}"));
-        let net = |name: &'static str| move |e: nets::NetError| format!("{name}.bpk: {e}");
         let optimizer = |o: ModuleOptimizer, name: &str| -> Result<ModuleOptimizer, String> {
             o.from_bytes(burn::tensor::Bytes::from_bytes_vec(read(name)?)).map_err(|e| format!("{name}.bpk: {e:?}"))
         };
-        let high = self.high.take().expect("high-level model");
-        self.high = Some(nets::load_bytes(high, &read("high")?).map_err(net("high"))?);
         self.high_optimizer = optimizer(std::mem::replace(&mut self.high_optimizer, AdamConfig::new().init()), "high_optimizer")?;
         self.low_optimizer = optimizer(std::mem::replace(&mut self.low_optimizer, AdamConfig::new().init()), "low_optimizer")?;
         self.rnd_optimizer = optimizer(std::mem::replace(&mut self.rnd_optimizer, AdamConfig::new().init()), "rnd_optimizer")?;
+        self.epochs_done = epochs_done;
+        self.spirl_coef = spirl_coef;
+        Ok(())
+    }
+
+    /// Restores the networks alone (for evaluation: optimizers are not needed).
+    pub fn restore_networks(&mut self, dir: &std::path::Path) -> Result<(), String> {
+        let read = |name: &str| std::fs::read(dir.join(format!("{name}.bpk"))).map_err(|e| format!("{name}.bpk: {e}"));
+        let net = |name: &'static str| move |e: nets::NetError| format!("{name}.bpk: {e}");
+        let high = self.high.take().expect("high-level model");
+        self.high = Some(nets::load_bytes(high, &read("high")?).map_err(net("high"))?);
         self.low = match std::mem::replace(&mut self.low, Low::None) {
             Low::Residual(low) => Low::Residual(nets::load_bytes(low, &read("low")?).map_err(net("low"))?),
             Low::Direct(low) => Low::Direct(nets::load_bytes(low, &read("low")?).map_err(net("low"))?),
@@ -522,8 +535,6 @@ impl HierLearner {
             self.rnd_predictor = Some(nets::load_bytes(predictor, &read("rnd_predictor")?).map_err(net("rnd_predictor"))?);
             self.rnd_target = nets::load_bytes(self.rnd_target.clone(), &read("rnd_target")?).map_err(net("rnd_target"))?;
         }
-        self.epochs_done = epochs_done;
-        self.spirl_coef = spirl_coef;
         Ok(())
     }
 

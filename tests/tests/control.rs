@@ -387,3 +387,47 @@ async fn a_restarted_coordinator_rediscovers_runs_and_cleans_what_dead_processes
     assert!(second.wait().unwrap().success());
     let _ = std::fs::remove_dir_all(runs);
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn evaluate_and_checkpoint_snapshots_of_a_trained_run() {
+    use praxis_proto::grpc::{CheckpointRequest, EvaluateRequest};
+    let server = TestServer::start("evaluate").await;
+    let mut client = server.client().await;
+    let status = start(&mut client, reach_spec("evaluate", 2, 6, 4096)).await;
+    let (_, status) = watch_to_end(&mut client, &status.run_id, |_| {}).await;
+    assert_eq!(status.state, RunState::Completed as i32);
+    let run_id = status.run_id.clone();
+
+    let evaluation =
+        client.evaluate(EvaluateRequest { run_id: run_id.clone(), episodes: 20, ..Default::default() }).await.unwrap().into_inner();
+    assert_eq!((evaluation.episodes, evaluation.epoch), (20, 6), "{evaluation:?}");
+    assert!(evaluation.success_rate >= 0.5, "the trained reach policy, acting with its mean: {evaluation:?}");
+    assert!((evaluation.mean_return - evaluation.success_rate).abs() < 1e-9, "sparse reward: return = success");
+
+    let snapshot = client.checkpoint(CheckpointRequest { run_id: run_id.clone(), name: "best".into() }).await.unwrap().into_inner();
+    assert_eq!(snapshot.epoch, 6);
+    assert!(std::path::Path::new(&snapshot.path).join("state.json").is_file());
+    let again = client.checkpoint(CheckpointRequest { run_id: run_id.clone(), name: "best".into() }).await.unwrap_err();
+    assert_eq!(again.code(), Code::AlreadyExists);
+    let from_snapshot = client
+        .evaluate(EvaluateRequest { run_id: run_id.clone(), checkpoint: snapshot.path.clone(), episodes: 20, seed: 0 })
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(from_snapshot.success_rate, evaluation.success_rate, "deterministic: the same checkpoint, seed and episodes");
+
+    for (field, request) in [
+        ("episodes", EvaluateRequest { run_id: run_id.clone(), episodes: 20_000, ..Default::default() }),
+        ("checkpoint", EvaluateRequest { run_id: run_id.clone(), checkpoint: "/nonexistent".into(), ..Default::default() }),
+        ("run_id", EvaluateRequest { run_id: "Bad/Id".into(), ..Default::default() }),
+    ] {
+        let error = client.evaluate(request).await.unwrap_err();
+        assert_eq!(error.code(), Code::InvalidArgument, "{field}");
+        assert!(error.message().contains(&format!("{field} = ")), "{field}: {}", error.message());
+    }
+    let error = client.checkpoint(CheckpointRequest { run_id: run_id.clone(), name: "Bad Name".into() }).await.unwrap_err();
+    assert!(error.code() == Code::InvalidArgument && error.message().contains("name = "), "{error:?}");
+    let error = client.evaluate(EvaluateRequest { run_id: "no-such-run".into(), ..Default::default() }).await.unwrap_err();
+    assert_eq!(error.code(), Code::NotFound);
+    server.shutdown().await;
+}

@@ -127,6 +127,15 @@ async fn dsr_runs_on_the_runtime_and_alpha_rises_as_the_predictor_learns() {
     assert!(alphas[9] > 0.3 && alphas[9] > alphas[1], "α rises as pairs are refined: {alphas:?}");
     let errors: Vec<f64> = epochs.iter().map(|e| e.scalars["rnd/error_p50"]).collect();
     assert!(errors[9] < 0.2 * errors[0], "the predictor learns the visited pairs: {errors:?}");
+    // The hierarchical policy evaluates deterministically from its checkpoint.
+    let evaluation = client
+        .evaluate(praxis_proto::grpc::EvaluateRequest { run_id: status.run_id.clone(), episodes: 10, ..Default::default() })
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!((evaluation.episodes, evaluation.epoch), (10, 10), "{evaluation:?}");
+    assert!((0.0..=1.0).contains(&evaluation.success_rate) && evaluation.mean_length > 0.0, "{evaluation:?}");
+    println!("deterministic evaluation: {evaluation:?}");
     let mean = |r: &[f64]| r.iter().sum::<f64>() / r.len() as f64;
     assert!(mean(&rates) > 0.05, "the skills solve the source task sometimes: {rates:?}");
     assert_nothing_left(&status);
