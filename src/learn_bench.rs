@@ -316,6 +316,7 @@ pub fn learner_bench(args: LearnerBenchArgs) -> anyhow::Result<()> {
         skills: PathBuf::from(&skills),
         dsr: praxis_proto::config::DsrConfig::for_task(task.name),
         max_actors: 0,
+        instance: String::new(),
     };
     let device = burn::tensor::Device::flex().autodiff();
     let mut learner = praxis_learner::hier::HierLearner::new(&config, &device).map_err(anyhow::Error::msg)?;

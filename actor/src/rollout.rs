@@ -147,8 +147,8 @@ pub fn run(config: &RunConfig, actor_id: u32, incarnation: u32) -> Result<ActorE
     let tag = run_tag(&config.run_id);
     let ice_config = services::iceoryx2_config(&config.run_id).map_err(ActorError::Config)?;
     let node = services::create_node(&config.run_id, Some(&services::actor_node(actor_id))).map_err(ActorError::Ipc)?;
-    let rollout_name = ServiceName::new(&services::rollouts_service(&config.run_id)).map_err(ipc("service name"))?;
-    let weights_name = ServiceName::new(&services::weights_service(&config.run_id)).map_err(ipc("service name"))?;
+    let rollout_name = ServiceName::new(&services::rollouts_service(&config.run_id, &config.instance)).map_err(ipc("service name"))?;
+    let weights_name = ServiceName::new(&services::weights_service(&config.run_id, &config.instance)).map_err(ipc("service name"))?;
     let started = Instant::now();
     let (rollouts, weights_service) = loop {
         let rollouts = node.service_builder(&rollout_name).publish_subscribe::<[u8]>().user_header::<SegmentHeader>().open();

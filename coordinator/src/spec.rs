@@ -54,6 +54,7 @@ pub fn resolve(spec: &RunSpec, runs_root: &Path) -> Result<RunConfig, ConfigErro
         skills,
         dsr: DsrConfig::default(),
         max_actors: 0,
+        instance: String::new(),
         run_id,
     };
     config.dsr = apply_dsr_overrides(DsrConfig::for_task(&config.task), spec.dsr.as_ref());

@@ -354,15 +354,27 @@ fn command(exe: &Path, args: &[String], log: &Path) -> Result<Command, Supervise
     let log_file = std::fs::File::create(log).map_err(|source| SuperviseError::Io { path: log.to_path_buf(), source })?;
     let mut command = Command::new(exe);
     command.args(args).stderr(Stdio::from(log_file)).kill_on_drop(true);
-    // SAFETY: prctl is async-signal-safe; the child gets SIGTERM if the coordinator
-    // thread that spawned it dies, so a killed coordinator leaves no orphans.
+    // SAFETY: prctl and umask are async-signal-safe; the child gets SIGTERM if the
+    // coordinator thread that spawned it dies, so a killed coordinator leaves no orphans.
     unsafe {
         command.pre_exec(|| {
             libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
+            // Every file a run's process creates (iceoryx2's shared memory among them, some
+            // of which it creates 0666) is its owner's alone.
+            libc::umask(0o077);
             Ok(())
         });
     }
     Ok(command)
+}
+
+/// 8 random hex digits from /dev/urandom (the clock and the pid if it cannot be read).
+fn random_instance() -> String {
+    let mut bytes = [0u8; 4];
+    if std::fs::File::open("/dev/urandom").and_then(|mut f| std::io::Read::read_exact(&mut f, &mut bytes)).is_err() {
+        bytes = (rand_suffix() ^ std::process::id()).to_le_bytes();
+    }
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
 }
 
 /// A few bits that differ between resumes of one run (for log names).
@@ -405,7 +417,8 @@ pub async fn resume(config: RunConfig, launch: &LaunchConfig) -> Result<Arc<RunH
     start(config, launch, true).await
 }
 
-async fn start(config: RunConfig, launch: &LaunchConfig, resume: bool) -> Result<Arc<RunHandle>, SuperviseError> {
+async fn start(mut config: RunConfig, launch: &LaunchConfig, resume: bool) -> Result<Arc<RunHandle>, SuperviseError> {
+    config.instance = random_instance();
     let run_dir = config.run_dir.clone();
     let io = |path: &Path| {
         let path = path.to_path_buf();

@@ -893,6 +893,7 @@ mod tests {
             skills,
             dsr: DsrConfig { skill_objective: objective.into(), ..DsrConfig::for_task("slippery_push") },
             max_actors: 0,
+            instance: String::new(),
         };
         config.validate().unwrap();
         let device = Device::flex().autodiff();

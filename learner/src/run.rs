@@ -154,7 +154,7 @@ impl Learner {
         let segments_per_actor = config.steps_per_epoch as usize + 2 * config.envs_per_actor as usize + 1;
         let limits = RolloutLimits::for_run(actors, segments_per_actor);
         let rollouts = node
-            .service_builder(&ServiceName::new(&services::rollouts_service(&config.run_id)).map_err(ipc("service name"))?)
+            .service_builder(&ServiceName::new(&services::rollouts_service(&config.run_id, &config.instance)).map_err(ipc("service name"))?)
             .publish_subscribe::<[u8]>()
             .user_header::<SegmentHeader>()
             .max_publishers(limits.max_publishers)
@@ -169,7 +169,7 @@ impl Learner {
         let subscriber =
             rollouts.subscriber_builder().buffer_size(limits.subscriber_buffer).create().map_err(ipc("create rollout subscriber"))?;
         let weights_service = node
-            .service_builder(&ServiceName::new(&services::weights_service(&config.run_id)).map_err(ipc("service name"))?)
+            .service_builder(&ServiceName::new(&services::weights_service(&config.run_id, &config.instance)).map_err(ipc("service name"))?)
             .publish_subscribe::<[u8]>()
             .user_header::<WeightsHeader>()
             .max_publishers(1)

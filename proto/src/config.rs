@@ -205,6 +205,10 @@ pub struct RunConfig {
     /// The run's folder.
     pub run_dir: PathBuf,
     pub ppo: PpoConfig,
+    /// Random suffix of the run's iceoryx2 service names, drawn by the coordinator at every
+    /// launch (lowercase hex, at most 16 characters).
+    #[serde(default)]
+    pub instance: String,
     /// The largest actor count `ScaleActors` may set (services are sized for it); 0 = `actors`.
     #[serde(default)]
     pub max_actors: u32,
@@ -318,6 +322,9 @@ impl RunConfig {
             c.fail("algo", format!("{:?}", self.algo), format!("unknown algo; known: {}", ALGOS.join(", ")));
         }
         c.range_u64("actors", u64::from(self.actors), 1, 256);
+        if self.instance.len() > 16 || !self.instance.bytes().all(|b| b.is_ascii_digit() || (b'a'..=b'f').contains(&b)) {
+            c.fail("instance", format!("{:?}", self.instance), "must be at most 16 lowercase hex digits");
+        }
         if self.max_actors != 0 && (self.max_actors < self.actors || self.max_actors > 256) {
             c.fail("max_actors", self.max_actors, format!("must be 0 or in {}..=256 (at least actors)", self.actors));
         }
@@ -410,6 +417,7 @@ mod tests {
             skills: PathBuf::new(),
             dsr: DsrConfig::default(),
             max_actors: 0,
+            instance: String::new(),
         }
     }
 

@@ -7,14 +7,15 @@
 use iceoryx2::config::Config;
 use iceoryx2::prelude::{FileName, Node, NodeBuilder, NodeName, SignalHandlingMode, ipc};
 
-/// Segments from actors to the learner.
-pub fn rollouts_service(run_id: &str) -> String {
-    format!("praxis/{run_id}/rollouts")
+/// Segments from actors to the learner. `instance` is the random suffix the coordinator
+/// draws for every launch of a run (so its service names cannot be guessed from the id).
+pub fn rollouts_service(run_id: &str, instance: &str) -> String {
+    format!("praxis/{run_id}/{instance}/rollouts")
 }
 
 /// Weights from the learner to the actors (history depth 1).
-pub fn weights_service(run_id: &str) -> String {
-    format!("praxis/{run_id}/weights")
+pub fn weights_service(run_id: &str, instance: &str) -> String {
+    format!("praxis/{run_id}/{instance}/weights")
 }
 
 /// Name of the learner's iceoryx2 node; actors watch it to notice a vanished learner.
@@ -48,7 +49,37 @@ pub fn create_node(run_id: &str, name: Option<&str>) -> Result<Node<ipc::Service
     if let Some(name) = name {
         builder = builder.name(&NodeName::new(name).map_err(|e| format!("node name {name:?}: {e:?}"))?);
     }
-    builder.create::<ipc::Service>().map_err(|e| format!("create node: {e:?}"))
+    let node = builder.create::<ipc::Service>().map_err(|e| format!("create node: {e:?}"))?;
+    restrict_to_owner(run_id);
+    Ok(node)
+}
+
+/// Takes group and other access away from every shared-memory file of the run.
+/// iceoryx2 creates its node-management segment readable and writable by everyone (for
+/// monitoring across users) whatever the umask; a run's files are its owner's alone.
+/// Returns how many files it changed.
+pub fn restrict_to_owner(run_id: &str) -> usize {
+    use std::os::unix::fs::PermissionsExt;
+    let prefix = file_prefix(run_id);
+    let mut changed = 0;
+    for root in ["/dev/shm", "/tmp/iceoryx2"] {
+        let mut stack = vec![std::path::PathBuf::from(root)];
+        while let Some(dir) = stack.pop() {
+            let Ok(entries) = std::fs::read_dir(&dir) else { continue };
+            for entry in entries.flatten() {
+                let Ok(meta) = entry.metadata() else { continue };
+                if meta.is_dir() {
+                    stack.push(entry.path());
+                } else if entry.file_name().to_string_lossy().starts_with(&prefix) && meta.permissions().mode() & 0o077 != 0 {
+                    let mode = meta.permissions().mode() & 0o700;
+                    if std::fs::set_permissions(entry.path(), std::fs::Permissions::from_mode(mode)).is_ok() {
+                        changed += 1;
+                    }
+                }
+            }
+        }
+    }
+    changed
 }
 
 /// Limits of the rollout service, derived from the run. iceoryx2's defaults (2 publishers,
@@ -86,8 +117,8 @@ mod tests {
 
     #[test]
     fn names_carry_the_run_id() {
-        assert_eq!(rollouts_service("r1"), "praxis/r1/rollouts");
-        assert_eq!(weights_service("r1"), "praxis/r1/weights");
+        assert_eq!(rollouts_service("r1", "0a1b"), "praxis/r1/0a1b/rollouts");
+        assert_eq!(weights_service("r1", "0a1b"), "praxis/r1/0a1b/weights");
         let config = iceoryx2_config("reach-20261214-abcd").unwrap();
         assert_eq!(config.global.prefix.to_string(), "px_reach-20261214-abcd_");
     }

@@ -242,6 +242,16 @@ async fn a_live_run_scales_one_two_one_actors_at_epoch_boundaries() {
     while let Some(event) = stream.message().await.unwrap() {
         match event.event {
             Some(run_event::Event::Epoch(epoch)) => {
+                if epoch.epoch == 1 {
+                    // Everything of a live run is readable by its owner only.
+                    use std::os::unix::fs::PermissionsExt;
+                    let files = files_mentioning(&run_id);
+                    assert!(!files.is_empty());
+                    for file in files.iter().chain([&std::path::PathBuf::from(&status.run_dir)]) {
+                        let mode = std::fs::metadata(file).unwrap().permissions().mode();
+                        assert_eq!(mode & 0o077, 0, "{} is mode {mode:o}", file.display());
+                    }
+                }
                 if epoch.epoch == 2 && !scaled_up {
                     client.scale_actors(ScaleActorsRequest { run_id: run_id.clone(), actors: 2 }).await.unwrap();
                     scaled_up = true;

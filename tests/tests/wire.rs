@@ -34,10 +34,14 @@ fn segment(policy_version: u64) -> Segment {
 /// Publishes the bad frames on the run's rollout service and keeps the publisher alive
 /// until `release` fires (a sample of a publisher that is gone may never be read);
 /// returns (stale, malformed) sent.
-fn inject(run_id: &str, release: std::sync::mpsc::Receiver<()>) -> (u64, u64) {
+fn inject(run_id: &str, run_dir: &str, release: std::sync::mpsc::Receiver<()>) -> (u64, u64) {
+    let run =
+        praxis_proto::config::RunConfig::from_toml(&std::fs::read_to_string(std::path::Path::new(run_dir).join("config.toml")).unwrap())
+            .unwrap();
+    assert_eq!(run.instance.len(), 8, "the coordinator draws a random service suffix");
     let config = services::iceoryx2_config(run_id).unwrap();
     let node = NodeBuilder::new().config(&config).signal_handling_mode(SignalHandlingMode::Disabled).create::<ipc::Service>().unwrap();
-    let name = ServiceName::new(&services::rollouts_service(run_id)).unwrap();
+    let name = ServiceName::new(&services::rollouts_service(run_id, &run.instance)).unwrap();
     let service = node.service_builder(&name).publish_subscribe::<[u8]>().user_header::<SegmentHeader>().open().unwrap();
     let publisher = service.publisher_builder().initial_max_slice_len(4096).create().unwrap();
     let tag = run_tag(run_id);
@@ -83,14 +87,15 @@ async fn stale_and_malformed_frames_are_counted_and_dropped() {
     let mut client = server.client().await;
     let status = start(&mut client, reach_spec("wire", 2, 4, 8192)).await;
     let run_id = status.run_id.clone();
+    let run_dir = status.run_dir.clone();
     let mut injection = None;
     let (release, released) = std::sync::mpsc::channel();
     let mut released = Some(released);
     let (epochs, status) = watch_to_end(&mut client, &run_id, |epoch| {
         if epoch.epoch == 1 && injection.is_none() {
-            let run_id = run_id.clone();
+            let (run_id, run_dir) = (run_id.clone(), run_dir.clone());
             let released = released.take().expect("one injection");
-            injection = Some(std::thread::spawn(move || inject(&run_id, released)));
+            injection = Some(std::thread::spawn(move || inject(&run_id, &run_dir, released)));
         }
     })
     .await;
