@@ -90,17 +90,26 @@ pub struct DsrConfig {
 }
 
 impl DsrConfig {
-    /// The defaults for `task`: (α_max, k, c) of DSR Table 1 re-derived for Praxis's RND
-    /// error scale (see `praxis probe-rnd`), ReSkill's schedule constants.
+    /// The defaults for `task`: (α_max, k, c) of DSR Table 1 and ReSkill's schedule
+    /// constants.
+    ///
+    /// (k, c) were re-derived the way DSR appendix D.4 describes (`praxis probe-rnd`, 10
+    /// epochs, downstream variants): slippery_push (−138, 0.036), table_cleanup (−125,
+    /// 0.044), pyramid_stack (−144, 0.032), complex_hook (−64, 0.075). Measured with
+    /// `praxis bench learn` (3 seeds, 327 680 steps): slippery_push 58.7 ± 3.2 % with the
+    /// probe's values against 57.1 ± 7.4 % with Table 1's; table_cleanup 10.9 ± 4.4 %
+    /// against 28.6 ± 15.4 %: no better on one, worse on the other, so Table 1 stays the
+    /// default; the probe is there to re-derive them for a changed task or network.
     pub fn for_task(task: &str) -> Self {
         let mut config = Self::default();
         match task {
             "pyramid_stack" => {
-                config.alpha_max = 0.6;
+                (config.alpha_max, config.rnd_k, config.rnd_c) = (0.6, -10.0, 0.01);
                 config.reskill_k = 0.000125;
                 config.reskill_c = 45_000.0;
             }
-            "complex_hook" => config.alpha_max = 1.0,
+            "complex_hook" => (config.alpha_max, config.rnd_k, config.rnd_c) = (1.0, -20.0, 0.04),
+            // table_cleanup, slippery_push (and reach): (1, −300, 0.025).
             _ => {}
         }
         config
@@ -230,7 +239,8 @@ pub mod defaults {
     pub const SEGMENT_STEPS: u32 = 16;
     /// The skill horizon H of `praxis pretrain`.
     pub const SKILL_HORIZON: u32 = 10;
-    /// k and c of the RND weight, measured with `praxis probe-rnd` (see `DsrConfig`).
+    /// k and c of the RND weight: DSR Table 1's for table_cleanup and slippery_push (see
+    /// `DsrConfig::for_task` for the re-derivation and why these stay).
     pub const RND_K: f64 = -300.0;
     pub const RND_C: f64 = 0.025;
 }
