@@ -59,7 +59,7 @@ pub fn resolve(spec: &RunSpec, runs_root: &Path) -> Result<RunConfig, ConfigErro
     };
     config.dsr = apply_dsr_overrides(DsrConfig::for_task(&config.task), spec.dsr.as_ref());
     // Room for ScaleActors: twice the cores, at least 4, at most 256.
-    config.max_actors = config.actors.max(2 * available_cores()).max(4).min(256).max(config.actors);
+    config.max_actors = (2 * available_cores()).clamp(4, 256).max(config.actors);
     if let (Some(meta), Some(task)) = (&skills_meta, config.task_info()) {
         if meta.obs_dim != task.obs_dim {
             skill_errors.push(FieldError {

@@ -12,9 +12,11 @@ use common::*;
 use praxis_proto::grpc::{RunSpec, RunState};
 use praxis_proto::skills::SkillsFile;
 
-/// Settings of the CI-sized skills (the defaults of `praxis pretrain` are 600 episodes and
-/// 3000 steps; these keep the test to about a minute on 2 cores).
-const PRETRAIN: &[&str] = &["pretrain", "--dataset", "block", "--episodes", "300", "--steps", "1500", "--bc-steps", "300"];
+/// The skills of `praxis train`'s main job: `praxis pretrain`'s defaults (600 episodes,
+/// 3000 VAE steps; about 3 minutes on 2 cores, once: the file is cached under the target
+/// folder). Smaller skills (300 episodes, 1500 steps) learned nothing measurable in 40
+/// epochs of DSR on downstream slippery_push.
+const PRETRAIN: &[&str] = &["pretrain", "--dataset", "block"];
 
 /// The skills file, made once per test binary (and cached under the target folder).
 fn skills() -> &'static PathBuf {
@@ -80,25 +82,56 @@ fn bad_skills_files_are_refused_naming_the_field() {
     std::fs::remove_dir_all(dir).unwrap();
 }
 
-/// DSR on the real runtime for a CI-sized budget. What is asserted is what holds at this
-/// size on every seed tried: every epoch is one weight version with every step accounted
-/// for, α starts at ≈ 0 (every (s, z) is novel to the predictor) and rises as the
-/// predictor learns the visited pairs, and both PPO levels update. A success
-/// *improvement* is not asserted: at this budget it is not there (on source
-/// slippery_push success falls from ~0.35 to ~0.2 while α opens; see the issue note and
-/// `praxis bench learn`), and a test tuned to one seed's luck would prove nothing.
+/// DSR learns on the real runtime: 50 epochs (204 800 env steps, about a minute) on
+/// downstream slippery_push, the paper's setting (skills extracted on the unmodified task
+/// meet a slipperier table). Measured with `praxis bench learn` (3 seeds) at this budget:
+/// +15 to +24 points of success over the first five epochs. The test asserts +8.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn dsr_runs_on_the_runtime_and_alpha_rises_as_the_predictor_learns() {
+async fn dsr_improves_on_downstream_slippery_push_where_the_skills_fall_short() {
+    let skills = tokio::task::spawn_blocking(|| skills().clone()).await.unwrap();
+    let server = TestServer::start("dsrimprove").await;
+    let mut client = server.client().await;
+    let spec = RunSpec {
+        run_id: "dsrimprove".into(),
+        task: "slippery_push".into(),
+        variant: "downstream".into(),
+        algo: "dsr".into(),
+        actors: 2,
+        epochs: 50,
+        steps_per_epoch: 4096,
+        seed: 1,
+        skills: skills.display().to_string(),
+        ..Default::default()
+    };
+    let status = start(&mut client, spec).await;
+    let (epochs, status) = watch_to_end(&mut client, &status.run_id, |_| {}).await;
+    assert_eq!(status.state, RunState::Completed as i32, "{status:?}");
+    let rates: Vec<f64> = epochs.iter().map(|e| e.success_rate).collect();
+    println!("success per epoch: {rates:?}");
+    let mean = |r: &[f64]| r.iter().sum::<f64>() / r.len() as f64;
+    let (first, last) = (mean(&rates[..5]), mean(&rates[rates.len() - 5..]));
+    assert!(last > first + 0.08, "success {first:.3} (first 5 epochs) -> {last:.3} (last 5): {rates:?}");
+    assert_nothing_left(&status);
+}
+
+/// DSR on a source task, end to end: 30 epochs (122 880 env steps) of table_cleanup with
+/// skills extracted from its own demonstrations. Measured on seeds 1–3: success rises from
+/// 8–9 % (first five epochs) to 27–41 % (last five). Along the way: every epoch is one
+/// weight version with every step accounted for, α starts at ≈ 0 (every (s, z) is novel to
+/// the untrained predictor) and rises as the predictor learns the visited pairs, both PPO
+/// levels update, and the final checkpoint evaluates deterministically.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn dsr_improves_success_on_a_source_task_over_its_starting_policy() {
     let skills = tokio::task::spawn_blocking(|| skills().clone()).await.unwrap();
     let server = TestServer::start("dsrlearn").await;
     let mut client = server.client().await;
     let spec = RunSpec {
         run_id: "dsrlearn".into(),
-        task: "slippery_push".into(),
+        task: "table_cleanup".into(),
         variant: "source".into(),
         algo: "dsr".into(),
         actors: 2,
-        epochs: 10,
+        epochs: 30,
         steps_per_epoch: 4096,
         seed: 1,
         skills: skills.display().to_string(),
@@ -108,7 +141,7 @@ async fn dsr_runs_on_the_runtime_and_alpha_rises_as_the_predictor_learns() {
     assert_eq!(status.processes.len(), 3, "{status:?}");
     let (epochs, status) = watch_to_end(&mut client, &status.run_id, |_| {}).await;
     assert_eq!(status.state, RunState::Completed as i32, "{status:?}");
-    assert_eq!(epochs.len(), 10);
+    assert_eq!(epochs.len(), 30);
     let rates: Vec<f64> = epochs.iter().map(|e| e.success_rate).collect();
     let alphas: Vec<f64> = epochs.iter().map(|e| e.scalars["alpha/mean"]).collect();
     println!("success per epoch: {rates:?}\nmean alpha per epoch: {alphas:?}");
@@ -124,19 +157,20 @@ async fn dsr_runs_on_the_runtime_and_alpha_rises_as_the_predictor_learns() {
         assert!((4096.0 / 10.0..4096.0 / 10.0 * 1.5).contains(&transitions), "{transitions}");
     }
     assert!(alphas[0] < 0.05, "the untrained predictor finds every pair novel: {alphas:?}");
-    assert!(alphas[9] > 0.3 && alphas[9] > alphas[1], "α rises as pairs are refined: {alphas:?}");
+    assert!(alphas[29] > 0.3 && alphas[29] > alphas[1], "α rises as pairs are refined: {alphas:?}");
     let errors: Vec<f64> = epochs.iter().map(|e| e.scalars["rnd/error_p50"]).collect();
-    assert!(errors[9] < 0.2 * errors[0], "the predictor learns the visited pairs: {errors:?}");
+    assert!(errors[29] < 0.2 * errors[0], "the predictor learns the visited pairs: {errors:?}");
     // The hierarchical policy evaluates deterministically from its checkpoint.
     let evaluation = client
         .evaluate(praxis_proto::grpc::EvaluateRequest { run_id: status.run_id.clone(), episodes: 10, ..Default::default() })
         .await
         .unwrap()
         .into_inner();
-    assert_eq!((evaluation.episodes, evaluation.epoch), (10, 10), "{evaluation:?}");
+    assert_eq!((evaluation.episodes, evaluation.epoch), (10, 30), "{evaluation:?}");
     assert!((0.0..=1.0).contains(&evaluation.success_rate) && evaluation.mean_length > 0.0, "{evaluation:?}");
     println!("deterministic evaluation: {evaluation:?}");
     let mean = |r: &[f64]| r.iter().sum::<f64>() / r.len() as f64;
-    assert!(mean(&rates) > 0.05, "the skills solve the source task sometimes: {rates:?}");
+    let (first, last) = (mean(&rates[..5]), mean(&rates[rates.len() - 5..]));
+    assert!(last > first + 0.08, "success {first:.3} (first 5 epochs) -> {last:.3} (last 5): {rates:?}");
     assert_nothing_left(&status);
 }
