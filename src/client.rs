@@ -172,15 +172,7 @@ pub async fn train(args: TrainArgs) -> anyhow::Result<()> {
         spec.skills = std::path::absolute(&skills)?.display().to_string();
     }
     prepare_main_job(&mut spec, args.server.is_some())?;
-    let (server, address) = match &args.server {
-        Some(address) => (None, address.clone()),
-        None => {
-            let exe = std::env::current_exe().context("finding the praxis executable")?;
-            let server = InProcessServer::start(exe, PathBuf::from("runs")).await?;
-            let address = server.addr.to_string();
-            (Some(server), address)
-        }
-    };
+    let (server, address) = coordinator_for(args.server.as_deref()).await?;
     let result = train_on(&address, spec).await;
     if let Some(server) = server {
         server.shutdown().await;
@@ -233,18 +225,24 @@ async fn train_on(address: &str, spec: RunSpec) -> anyhow::Result<()> {
     follow(client, status).await
 }
 
-/// `praxis resume`.
-pub async fn resume(args: crate::ResumeArgs) -> anyhow::Result<()> {
-    let run_dir = std::path::absolute(&args.run_dir)?.display().to_string();
-    let (server, address) = match &args.server {
-        Some(address) => (None, address.clone()),
+/// The coordinator a client command talks to: `--server`, or one started in this process
+/// (serving runs under `runs/`), which the caller shuts down when done.
+async fn coordinator_for(server: Option<&str>) -> anyhow::Result<(Option<InProcessServer>, String)> {
+    match server {
+        Some(address) => Ok((None, address.to_string())),
         None => {
             let exe = std::env::current_exe().context("finding the praxis executable")?;
             let server = InProcessServer::start(exe, PathBuf::from("runs")).await?;
             let address = server.addr.to_string();
-            (Some(server), address)
+            Ok((Some(server), address))
         }
-    };
+    }
+}
+
+/// `praxis resume`.
+pub async fn resume(args: crate::ResumeArgs) -> anyhow::Result<()> {
+    let run_dir = std::path::absolute(&args.run_dir)?.display().to_string();
+    let (server, address) = coordinator_for(args.server.as_deref()).await?;
     let result = async {
         let mut client = connect(&address).await?;
         let request = praxis_proto::grpc::ResumeRunRequest { run_dir, actors: args.actors.unwrap_or(0) };

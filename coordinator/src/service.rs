@@ -65,6 +65,23 @@ impl Coordinator {
         }
     }
 
+    /// Launches (or resumes) a run whose id is reserved; the reservation is filled with
+    /// the run, or released when the launch fails.
+    async fn launch_reserved(&self, config: praxis_proto::config::RunConfig, resume: bool) -> Result<Response<RunStatus>, Status> {
+        let run_id = config.run_id.clone();
+        let launched = if resume { supervisor::resume(config, &self.launch).await } else { supervisor::launch(config, &self.launch).await };
+        match launched {
+            Ok(handle) => {
+                self.runs.fill(handle.clone());
+                Ok(Response::new(handle.status()))
+            }
+            Err(e) => {
+                self.runs.release(&run_id);
+                Err(supervise_status(e))
+            }
+        }
+    }
+
     fn run(&self, run_id: &str) -> Result<Arc<supervisor::RunHandle>, Status> {
         if run_id.is_empty() {
             return Err(Status::invalid_argument("run_id = \"\": must name a run"));
@@ -99,17 +116,7 @@ impl Control for Coordinator {
         if !self.runs.reserve(&config.run_id) {
             return Err(Status::already_exists(format!("run_id = {:?}: a run with this id exists", config.run_id)));
         }
-        let run_id = config.run_id.clone();
-        match supervisor::launch(config, &self.launch).await {
-            Ok(handle) => {
-                self.runs.fill(handle.clone());
-                Ok(Response::new(handle.status()))
-            }
-            Err(e) => {
-                self.runs.release(&run_id);
-                Err(supervise_status(e))
-            }
-        }
+        self.launch_reserved(config, false).await
     }
 
     async fn get_run(&self, request: Request<GetRunRequest>) -> Result<Response<RunStatus>, Status> {
@@ -198,17 +205,7 @@ impl Control for Coordinator {
         if !self.runs.reserve(&config.run_id) {
             return Err(Status::already_exists(format!("run_id = {:?}: the run is being started", config.run_id)));
         }
-        let run_id = config.run_id.clone();
-        match supervisor::resume(config, &self.launch).await {
-            Ok(handle) => {
-                self.runs.fill(handle.clone());
-                Ok(Response::new(handle.status()))
-            }
-            Err(e) => {
-                self.runs.release(&run_id);
-                Err(supervise_status(e))
-            }
-        }
+        self.launch_reserved(config, true).await
     }
 
     async fn evaluate(&self, request: Request<EvaluateRequest>) -> Result<Response<EvaluateResponse>, Status> {
