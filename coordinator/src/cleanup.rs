@@ -12,10 +12,7 @@ use iceoryx2::prelude::*;
 use praxis_proto::services;
 use tracing::{debug, warn};
 
-/// Where iceoryx2 keeps node and service files (the default root path).
-pub const ICEORYX2_ROOT: &str = "/tmp/iceoryx2";
-/// Where POSIX shared memory lives on Linux.
-pub const SHM_ROOT: &str = "/dev/shm";
+pub use praxis_proto::services::{ICEORYX2_ROOT, SHM_ROOT, run_files};
 
 /// Runs the dead-node cleanup of the run's iceoryx2 instance; returns the nodes removed.
 pub fn remove_dead_nodes(run_id: &str) -> usize {
@@ -37,29 +34,9 @@ pub fn remove_dead_nodes(run_id: &str) -> usize {
     removed
 }
 
-/// Every file under `roots` (recursively) whose name starts with the run's prefix.
-pub fn run_files(run_id: &str, roots: &[&Path]) -> Vec<PathBuf> {
-    let prefix = services::file_prefix(run_id);
-    let mut found = Vec::new();
-    let mut stack: Vec<PathBuf> = roots.iter().map(|r| r.to_path_buf()).collect();
-    while let Some(dir) = stack.pop() {
-        let Ok(entries) = std::fs::read_dir(&dir) else { continue };
-        for entry in entries.flatten() {
-            let path = entry.path();
-            if entry.file_type().is_ok_and(|t| t.is_dir()) {
-                stack.push(path);
-            } else if entry.file_name().to_string_lossy().starts_with(&prefix) {
-                found.push(path);
-            }
-        }
-    }
-    found.sort();
-    found
-}
-
 /// The run's files in the default iceoryx2 and shared-memory locations.
 pub fn leftover_files(run_id: &str) -> Vec<PathBuf> {
-    run_files(run_id, &[Path::new(SHM_ROOT), Path::new(ICEORYX2_ROOT)])
+    services::default_run_files(run_id)
 }
 
 /// Cleans everything of a run none of whose processes is alive any more: dead-node

@@ -4,6 +4,8 @@
 //! service files under /tmp/iceoryx2) starts with [`file_prefix`] of the run, so runs
 //! never collide and "no leftovers of the run" is a check over file names.
 
+use std::path::{Path, PathBuf};
+
 use iceoryx2::config::Config;
 use iceoryx2::prelude::{FileName, Node, NodeBuilder, NodeName, SignalHandlingMode, ipc};
 
@@ -54,29 +56,48 @@ pub fn create_node(run_id: &str, name: Option<&str>) -> Result<Node<ipc::Service
     Ok(node)
 }
 
+/// Where iceoryx2 keeps node and service files (the default root path).
+pub const ICEORYX2_ROOT: &str = "/tmp/iceoryx2";
+/// Where POSIX shared memory lives on Linux.
+pub const SHM_ROOT: &str = "/dev/shm";
+
+/// Every file under `roots` (recursively) whose name starts with the run's prefix, sorted.
+pub fn run_files(run_id: &str, roots: &[&Path]) -> Vec<PathBuf> {
+    let prefix = file_prefix(run_id);
+    let mut found = Vec::new();
+    let mut stack: Vec<PathBuf> = roots.iter().map(|r| r.to_path_buf()).collect();
+    while let Some(dir) = stack.pop() {
+        let Ok(entries) = std::fs::read_dir(&dir) else { continue };
+        for entry in entries.flatten() {
+            let path = entry.path();
+            if entry.file_type().is_ok_and(|t| t.is_dir()) {
+                stack.push(path);
+            } else if entry.file_name().to_string_lossy().starts_with(&prefix) {
+                found.push(path);
+            }
+        }
+    }
+    found.sort();
+    found
+}
+
+/// The run's files in the default iceoryx2 and shared-memory locations.
+pub fn default_run_files(run_id: &str) -> Vec<PathBuf> {
+    run_files(run_id, &[Path::new(SHM_ROOT), Path::new(ICEORYX2_ROOT)])
+}
+
 /// Takes group and other access away from every shared-memory file of the run.
 /// iceoryx2 creates its node-management segment readable and writable by everyone (for
 /// monitoring across users) whatever the umask; a run's files are its owner's alone.
 /// Returns how many files it changed.
 pub fn restrict_to_owner(run_id: &str) -> usize {
     use std::os::unix::fs::PermissionsExt;
-    let prefix = file_prefix(run_id);
     let mut changed = 0;
-    for root in ["/dev/shm", "/tmp/iceoryx2"] {
-        let mut stack = vec![std::path::PathBuf::from(root)];
-        while let Some(dir) = stack.pop() {
-            let Ok(entries) = std::fs::read_dir(&dir) else { continue };
-            for entry in entries.flatten() {
-                let Ok(meta) = entry.metadata() else { continue };
-                if meta.is_dir() {
-                    stack.push(entry.path());
-                } else if entry.file_name().to_string_lossy().starts_with(&prefix) && meta.permissions().mode() & 0o077 != 0 {
-                    let mode = meta.permissions().mode() & 0o700;
-                    if std::fs::set_permissions(entry.path(), std::fs::Permissions::from_mode(mode)).is_ok() {
-                        changed += 1;
-                    }
-                }
-            }
+    for path in default_run_files(run_id) {
+        let Ok(meta) = std::fs::metadata(&path) else { continue };
+        let mode = meta.permissions().mode();
+        if mode & 0o077 != 0 && std::fs::set_permissions(&path, std::fs::Permissions::from_mode(mode & 0o700)).is_ok() {
+            changed += 1;
         }
     }
     changed
