@@ -388,7 +388,7 @@ impl HierLearner {
         }
         let inner = device.clone().inner();
         let skills = skills::load(&file, device)?;
-        let decoder = skills::load(&file, &inner)?.decoder;
+        let decoder = skills.decoder.valid();
         let (od, ad, l) = (m.obs_dim, m.act_dim, m.latent_dim);
         let hidden = config.ppo.hidden as usize;
         let high = ActorCritic { policy: skills.prior.clone(), value: Mlp::new(od, hidden, 1, 1.0, device) };
@@ -819,14 +819,6 @@ impl HierLearner {
         }
         scalars.insert("high/transitions".into(), high.len() as f64);
         Built { high, low, rnd_inputs, scalars }
-    }
-
-    /// RND errors of normalised (s, z) rows under the current predictor (for tests and the probe).
-    pub fn rnd_errors(&self, obs: &[f32], z: &[f32]) -> Vec<f32> {
-        let n = obs.len() / self.obs_dim;
-        let Some(predictor) = &self.rnd_predictor else { return vec![0.0; n] };
-        let x = concat_rows(&[(obs, self.obs_dim), (z, self.aux.latent)], n);
-        rnd_errors(&self.rnd_target, &predictor.valid(), tensor2(x, n, self.obs_dim + self.aux.latent, &self.inner()))
     }
 
     /// Trains the predictor on normalised (s, z) rows for the configured rounds (as an epoch would).
