@@ -5,6 +5,7 @@ use std::path::Path;
 
 use praxis_learner::checkpoint::{self, CheckpointPolicy};
 use praxis_learner::hier::{HierActor, HierLearner};
+use praxis_learner::norm::ObsNormaliser;
 use praxis_learner::rng::Rng;
 use praxis_proto::config::{RunConfig, is_hierarchical};
 use praxis_proto::weights::{Blob, encode_blob};
@@ -28,7 +29,8 @@ pub struct Evaluation {
 
 enum Policy {
     Flat(Box<CheckpointPolicy>),
-    Hier(Box<HierActor>),
+    /// The skill-based policy and the skills' frozen observation statistics.
+    Hier(Box<HierActor>, ObsNormaliser),
 }
 
 /// Evaluates `checkpoint_dir` (default: the run's latest) for `episodes` episodes.
@@ -49,15 +51,11 @@ pub fn evaluate(config: &RunConfig, checkpoint_dir: Option<&Path>, episodes: u32
         let blob = encode_blob(&refs);
         let mut actor = HierActor::from_blob(&Blob::parse(&blob).map_err(|e| e.to_string())?, task.obs_dim, task.act_dim)?;
         actor.deterministic = true;
-        Policy::Hier(Box::new(actor))
+        Policy::Hier(Box::new(actor), learner.normaliser().clone())
     } else {
         let policy = CheckpointPolicy::load(&dir, task.obs_dim, task.act_dim, config.ppo.hidden as usize)
             .map_err(|e| format!("{}: {e}", dir.display()))?;
         Policy::Flat(Box::new(policy))
-    };
-    let normaliser = match &policy {
-        Policy::Hier(_) => Some(HierLearner::new(config, &burn::tensor::Device::flex().autodiff())?.normaliser().clone()),
-        Policy::Flat(_) => None,
     };
     let mut rng = Rng::stream(seed, EVAL_STREAM, 0);
     let (mut successes, mut return_sum, mut length_sum) = (0u32, 0.0f64, 0.0f64);
@@ -71,9 +69,9 @@ pub fn evaluate(config: &RunConfig, checkpoint_dir: Option<&Path>, episodes: u32
         loop {
             let action = match &policy {
                 Policy::Flat(policy) => policy.act(&obs),
-                Policy::Hier(actor) => {
+                Policy::Hier(actor, normaliser) => {
                     let mut normalised = obs.clone();
-                    normaliser.as_ref().expect("a skill-based policy has its statistics").apply(&mut normalised);
+                    normaliser.apply(&mut normalised);
                     if t.is_multiple_of(config.segment_steps as usize) {
                         z = actor.sample_skills(&normalised, &mut rng).0;
                     }
