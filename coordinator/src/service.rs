@@ -102,6 +102,25 @@ fn supervise_status(error: SuperviseError) -> Status {
     }
 }
 
+/// Why a run's newest checkpoint could not be read.
+enum LatestError {
+    /// `checkpoints/latest` is missing or unreadable.
+    NoPointer(std::io::Error),
+    /// The folder it names has no readable `state.json` (the folder is given).
+    BadState(PathBuf),
+}
+
+/// The folder `checkpoints/latest` of `run_dir` names, and the epoch its state holds.
+fn latest_checkpoint(run_dir: &std::path::Path) -> Result<(PathBuf, u32), LatestError> {
+    let latest = std::fs::read_to_string(run_dir.join("checkpoints/latest")).map_err(LatestError::NoPointer)?;
+    let dir = run_dir.join("checkpoints").join(latest.trim());
+    let state: serde_json::Value = std::fs::read(dir.join("state.json"))
+        .ok()
+        .and_then(|b| serde_json::from_slice(&b).ok())
+        .ok_or_else(|| LatestError::BadState(dir.clone()))?;
+    Ok((dir, state["epoch"].as_u64().unwrap_or(0) as u32))
+}
+
 fn is_terminal(state: i32) -> bool {
     state != RunState::Running as i32 && state != RunState::Unspecified as i32
 }
@@ -186,14 +205,15 @@ impl Control for Coordinator {
             config.actors = request.actors;
         }
         config.validate().map_err(|e| Status::invalid_argument(e.to_string().replace("invalid run spec", "actors")))?;
-        let latest = std::fs::read_to_string(run_dir.join("checkpoints/latest"))
-            .map_err(|e| Status::failed_precondition(format!("run_dir = {:?}: no checkpoint to resume from ({e})", request.run_dir)))?;
-        let state_path = run_dir.join("checkpoints").join(latest.trim()).join("state.json");
-        let state: serde_json::Value = std::fs::read(&state_path)
-            .ok()
-            .and_then(|b| serde_json::from_slice(&b).ok())
-            .ok_or_else(|| Status::failed_precondition(format!("{}: unreadable checkpoint state", state_path.display())))?;
-        if state["epoch"].as_u64().unwrap_or(0) >= u64::from(config.epochs) {
+        let (_, epoch) = latest_checkpoint(&run_dir).map_err(|e| match e {
+            LatestError::NoPointer(e) => {
+                Status::failed_precondition(format!("run_dir = {:?}: no checkpoint to resume from ({e})", request.run_dir))
+            }
+            LatestError::BadState(dir) => {
+                Status::failed_precondition(format!("{}: unreadable checkpoint state", dir.join("state.json").display()))
+            }
+        })?;
+        if epoch >= config.epochs {
             return Err(Status::failed_precondition(format!("run {}: every one of its {} epochs is done", config.run_id, config.epochs)));
         }
         if let Some(existing) = self.runs.get(&config.run_id) {
@@ -256,15 +276,12 @@ impl Control for Coordinator {
             return Err(Status::invalid_argument(format!("name = {:?}: [a-z0-9_-], at most 40 characters", request.name)));
         }
         let checkpoints = run.config.run_dir.join("checkpoints");
-        let latest = std::fs::read_to_string(checkpoints.join("latest")).map_err(|_| {
-            Status::failed_precondition(format!("run {}: no checkpoint yet (one is written after every epoch)", request.run_id))
+        let (source, epoch) = latest_checkpoint(&run.config.run_dir).map_err(|e| match e {
+            LatestError::NoPointer(_) => {
+                Status::failed_precondition(format!("run {}: no checkpoint yet (one is written after every epoch)", request.run_id))
+            }
+            LatestError::BadState(dir) => Status::internal(format!("{}: unreadable state", dir.display())),
         })?;
-        let source = checkpoints.join(latest.trim());
-        let state: serde_json::Value = std::fs::read(source.join("state.json"))
-            .ok()
-            .and_then(|b| serde_json::from_slice(&b).ok())
-            .ok_or_else(|| Status::internal(format!("{}: unreadable state", source.display())))?;
-        let epoch = state["epoch"].as_u64().unwrap_or(0) as u32;
         let name = if request.name.is_empty() { format!("snapshot-epoch-{epoch:06}") } else { request.name.clone() };
         let target = checkpoints.join(&name);
         if target.exists() {
