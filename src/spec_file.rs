@@ -96,24 +96,15 @@ pub fn load(path: Option<&Path>, sets: &[String]) -> anyhow::Result<RunSpec> {
             problems.push(format!("{source}: unknown field `{key}` (known: {})", TOP_LEVEL.join(", ")));
         }
     }
-    if let Some(ppo) = table.get("ppo") {
-        match ppo.as_table() {
-            Some(ppo) => {
-                for key in ppo.keys().filter(|k| !PPO.contains(&k.as_str())) {
-                    problems.push(format!("{source}: unknown field `ppo.{key}` (known: {})", PPO.join(", ")));
+    for (name, known) in [("ppo", PPO), ("dsr", DSR)] {
+        match table.get(name).map(toml::Value::as_table) {
+            None => {}
+            Some(Some(sub)) => {
+                for key in sub.keys().filter(|k| !known.contains(&k.as_str())) {
+                    problems.push(format!("{source}: unknown field `{name}.{key}` (known: {})", known.join(", ")));
                 }
             }
-            None => problems.push(format!("{source}: `ppo` must be a table")),
-        }
-    }
-    if let Some(dsr) = table.get("dsr") {
-        match dsr.as_table() {
-            Some(dsr) => {
-                for key in dsr.keys().filter(|k| !DSR.contains(&k.as_str())) {
-                    problems.push(format!("{source}: unknown field `dsr.{key}` (known: {})", DSR.join(", ")));
-                }
-            }
-            None => problems.push(format!("{source}: `dsr` must be a table")),
+            Some(None) => problems.push(format!("{source}: `{name}` must be a table")),
         }
     }
     let mut spec = RunSpec::default();
@@ -160,16 +151,18 @@ pub fn load(path: Option<&Path>, sets: &[String]) -> anyhow::Result<RunSpec> {
             1
         }
     };
+    // A number of a `[ppo]` / `[dsr]` table: a float, or an integer taken as one.
+    let number_f64 = |table: &toml::Table, key: &str, prefix: &str, problems: &mut Vec<String>| match table.get(key) {
+        None => None,
+        Some(toml::Value::Float(f)) => Some(*f),
+        Some(toml::Value::Integer(n)) => Some(*n as f64),
+        Some(other) => {
+            problems.push(format!("{prefix}{key} = {other}: expected a number"));
+            None
+        }
+    };
     if let Some(ppo) = table.get("ppo").and_then(toml::Value::as_table) {
-        let float = |key: &str, problems: &mut Vec<String>| match ppo.get(key) {
-            None => None,
-            Some(toml::Value::Float(f)) => Some(*f),
-            Some(toml::Value::Integer(n)) => Some(*n as f64),
-            Some(other) => {
-                problems.push(format!("ppo.{key} = {other}: expected a number"));
-                None
-            }
-        };
+        let float = |key: &str, problems: &mut Vec<String>| number_f64(ppo, key, "ppo.", problems);
         let mut overrides = PpoOverrides {
             learning_rate: float("learning_rate", &mut problems),
             clip: float("clip", &mut problems),
@@ -189,15 +182,7 @@ pub fn load(path: Option<&Path>, sets: &[String]) -> anyhow::Result<RunSpec> {
         spec.ppo = Some(overrides);
     }
     if let Some(dsr) = table.get("dsr").and_then(toml::Value::as_table) {
-        let float = |key: &str, problems: &mut Vec<String>| match dsr.get(key) {
-            None => None,
-            Some(toml::Value::Float(f)) => Some(*f),
-            Some(toml::Value::Integer(n)) => Some(*n as f64),
-            Some(other) => {
-                problems.push(format!("dsr.{key} = {other}: expected a number"));
-                None
-            }
-        };
+        let float = |key: &str, problems: &mut Vec<String>| number_f64(dsr, key, "dsr.", problems);
         let skill_objective = match dsr.get("skill_objective") {
             None => None,
             Some(toml::Value::String(s)) => Some(s.clone()),
