@@ -16,7 +16,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use praxis_actor::demos::{DEMO_FORMAT, Dataset, DatasetKind, Episode, episode_seed, record_episode, to_safetensors};
 use serde_json::json;
 
-#[derive(Debug, Args)]
+#[derive(Debug, Args, Clone)]
 pub struct DemosArgs {
     /// Which dataset: block (slippery_push, table_cleanup, pyramid_stack) or hook.
     #[arg(long, default_value = "block")]
@@ -24,6 +24,7 @@ pub struct DemosArgs {
     /// Episodes to record (the paper's scale is 40000).
     #[arg(long, default_value_t = 600)]
     pub episodes: u64,
+    /// Seed of the episodes' envs and noise (`praxis pretrain` also trains with it).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Worker processes (default: available cores).

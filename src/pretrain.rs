@@ -14,15 +14,10 @@ use praxis_proto::skills::{SKILLS_FORMAT, SkillsFile};
 
 #[derive(Debug, Args, Clone)]
 pub struct PretrainArgs {
-    /// Which dataset: block (slippery_push, table_cleanup, pyramid_stack) or hook.
-    #[arg(long, default_value = "block")]
-    pub dataset: String,
-    /// Demonstration episodes (recorded by `praxis demos` unless cached).
-    #[arg(long, default_value_t = 600)]
-    pub episodes: u64,
-    /// Seed of the demonstrations and of the training.
-    #[arg(long, default_value_t = 1)]
-    pub seed: u64,
+    /// The demonstrations (recorded by `praxis demos` unless cached); their seed also
+    /// seeds the training.
+    #[command(flatten)]
+    pub demos: crate::demos::DemosArgs,
     /// Gradient steps of the skill VAE.
     #[arg(long, default_value_t = 3000)]
     pub steps: u64,
@@ -38,28 +33,24 @@ pub struct PretrainArgs {
     /// β of the KL term.
     #[arg(long, default_value_t = 1e-4)]
     pub beta: f64,
-    /// Worker processes recording demonstrations (default: available cores).
-    #[arg(long)]
-    pub workers: Option<u32>,
-    /// Cache folder of datasets and skills.
-    #[arg(long, default_value = ".praxis-cache")]
-    pub cache_dir: PathBuf,
 }
 
 impl PretrainArgs {
     /// The defaults of the command line, for `dataset`.
     pub fn defaults(dataset: &str) -> Self {
         Self {
-            dataset: dataset.into(),
-            episodes: 600,
-            seed: 1,
+            demos: crate::demos::DemosArgs {
+                dataset: dataset.into(),
+                episodes: 600,
+                seed: 1,
+                workers: None,
+                cache_dir: PathBuf::from(".praxis-cache"),
+            },
             steps: 3000,
             bc_steps: 1500,
             horizon: 10,
             latent: 4,
             beta: 1e-4,
-            workers: None,
-            cache_dir: PathBuf::from(".praxis-cache"),
         }
     }
 
@@ -70,7 +61,7 @@ impl PretrainArgs {
             beta: self.beta,
             steps: self.steps,
             bc_steps: self.bc_steps,
-            seed: self.seed,
+            seed: self.demos.seed,
             ..PretrainConfig::default()
         }
     }
@@ -92,7 +83,8 @@ fn cached(path: &Path, dataset_crc32: u32) -> Option<SkillsFile> {
 
 /// Runs `praxis pretrain`; returns the skills file's path.
 pub fn run(args: &PretrainArgs) -> anyhow::Result<PathBuf> {
-    let kind = DatasetKind::from_name(&args.dataset).with_context(|| format!("--dataset {:?}: expected block or hook", args.dataset))?;
+    let kind = DatasetKind::from_name(&args.demos.dataset)
+        .with_context(|| format!("--dataset {:?}: expected block or hook", args.demos.dataset))?;
     if args.horizon == 0 || args.horizon > 1024 {
         bail!("--horizon {}: must be in 1..=1024", args.horizon);
     }
@@ -102,18 +94,12 @@ pub fn run(args: &PretrainArgs) -> anyhow::Result<PathBuf> {
     if !(args.beta.is_finite() && args.beta >= 0.0) {
         bail!("--beta {}: must be a finite number ≥ 0", args.beta);
     }
-    let data_path = crate::demos::run(crate::demos::DemosArgs {
-        dataset: args.dataset.clone(),
-        episodes: args.episodes,
-        seed: args.seed,
-        workers: args.workers,
-        cache_dir: args.cache_dir.clone(),
-    })?;
+    let data_path = crate::demos::run(args.demos.clone())?;
     let bytes = std::fs::read(&data_path).with_context(|| format!("reading {}", data_path.display()))?;
     let dataset_crc32 = crc32fast::hash(&bytes);
     let config = args.config();
     let key = crc32fast::hash(format!("{SKILLS_FORMAT}|{}|{dataset_crc32:08x}|{config:?}", kind.name()).as_bytes());
-    let dir = args.cache_dir.join("skills").join(format!("{}-{key:08x}", kind.name()));
+    let dir = args.demos.cache_dir.join("skills").join(format!("{}-{key:08x}", kind.name()));
     let path = dir.join("skills.bin");
     if let Some(file) = cached(&path, dataset_crc32) {
         println!("cached skills: {} (validation reconstruction MSE {:.4})", path.display(), file.meta.validation.reconstruction_mse);
