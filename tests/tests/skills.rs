@@ -82,35 +82,45 @@ fn bad_skills_files_are_refused_naming_the_field() {
     std::fs::remove_dir_all(dir).unwrap();
 }
 
+/// A DSR run of `epochs` × 4096 env steps on two actors, seed 1, with the test's skills.
+async fn dsr_spec(run_id: &str, task: &str, variant: &str, epochs: u32) -> RunSpec {
+    let skills = tokio::task::spawn_blocking(|| skills().clone()).await.unwrap();
+    RunSpec {
+        run_id: run_id.into(),
+        task: task.into(),
+        variant: variant.into(),
+        algo: "dsr".into(),
+        actors: 2,
+        epochs,
+        steps_per_epoch: 4096,
+        seed: 1,
+        skills: skills.display().to_string(),
+        ..Default::default()
+    }
+}
+
+/// The mean success of the last five epochs beats the first five's by more than `margin`.
+fn assert_success_gain(rates: &[f64], margin: f64) {
+    let mean = |r: &[f64]| r.iter().sum::<f64>() / r.len() as f64;
+    let (first, last) = (mean(&rates[..5]), mean(&rates[rates.len() - 5..]));
+    assert!(last > first + margin, "success {first:.3} (first 5 epochs) -> {last:.3} (last 5): {rates:?}");
+}
+
 /// DSR learns on the real runtime: 50 epochs (204 800 env steps, about a minute) on
 /// downstream slippery_push, the paper's setting (skills extracted on the unmodified task
 /// meet a slipperier table). Measured with `praxis bench learn` (3 seeds) at this budget:
 /// +15 to +24 points of success over the first five epochs. The test asserts +8.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn dsr_improves_on_downstream_slippery_push_where_the_skills_fall_short() {
-    let skills = tokio::task::spawn_blocking(|| skills().clone()).await.unwrap();
+    let spec = dsr_spec("dsrimprove", "slippery_push", "downstream", 50).await;
     let server = TestServer::start("dsrimprove").await;
     let mut client = server.client().await;
-    let spec = RunSpec {
-        run_id: "dsrimprove".into(),
-        task: "slippery_push".into(),
-        variant: "downstream".into(),
-        algo: "dsr".into(),
-        actors: 2,
-        epochs: 50,
-        steps_per_epoch: 4096,
-        seed: 1,
-        skills: skills.display().to_string(),
-        ..Default::default()
-    };
     let status = start(&mut client, spec).await;
     let (epochs, status) = watch_to_end(&mut client, &status.run_id, |_| {}).await;
     assert_eq!(status.state, RunState::Completed as i32, "{status:?}");
     let rates: Vec<f64> = epochs.iter().map(|e| e.success_rate).collect();
     println!("success per epoch: {rates:?}");
-    let mean = |r: &[f64]| r.iter().sum::<f64>() / r.len() as f64;
-    let (first, last) = (mean(&rates[..5]), mean(&rates[rates.len() - 5..]));
-    assert!(last > first + 0.08, "success {first:.3} (first 5 epochs) -> {last:.3} (last 5): {rates:?}");
+    assert_success_gain(&rates, 0.08);
     assert_nothing_left(&status);
 }
 
@@ -122,21 +132,9 @@ async fn dsr_improves_on_downstream_slippery_push_where_the_skills_fall_short() 
 /// levels update, and the final checkpoint evaluates deterministically.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn dsr_improves_success_on_a_source_task_over_its_starting_policy() {
-    let skills = tokio::task::spawn_blocking(|| skills().clone()).await.unwrap();
+    let spec = dsr_spec("dsrlearn", "table_cleanup", "source", 30).await;
     let server = TestServer::start("dsrlearn").await;
     let mut client = server.client().await;
-    let spec = RunSpec {
-        run_id: "dsrlearn".into(),
-        task: "table_cleanup".into(),
-        variant: "source".into(),
-        algo: "dsr".into(),
-        actors: 2,
-        epochs: 30,
-        steps_per_epoch: 4096,
-        seed: 1,
-        skills: skills.display().to_string(),
-        ..Default::default()
-    };
     let status = start(&mut client, spec).await;
     assert_eq!(status.processes.len(), 3, "{status:?}");
     let (epochs, status) = watch_to_end(&mut client, &status.run_id, |_| {}).await;
@@ -169,8 +167,6 @@ async fn dsr_improves_success_on_a_source_task_over_its_starting_policy() {
     assert_eq!((evaluation.episodes, evaluation.epoch), (10, 30), "{evaluation:?}");
     assert!((0.0..=1.0).contains(&evaluation.success_rate) && evaluation.mean_length > 0.0, "{evaluation:?}");
     println!("deterministic evaluation: {evaluation:?}");
-    let mean = |r: &[f64]| r.iter().sum::<f64>() / r.len() as f64;
-    let (first, last) = (mean(&rates[..5]), mean(&rates[rates.len() - 5..]));
-    assert!(last > first + 0.08, "success {first:.3} (first 5 epochs) -> {last:.3} (last 5): {rates:?}");
+    assert_success_gain(&rates, 0.08);
     assert_nothing_left(&status);
 }
