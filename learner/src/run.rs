@@ -203,7 +203,9 @@ impl Learner {
                 )));
             }
             model.policy = bc;
-            normaliser = crate::skills::load(&file, &device).map_err(LearnerError::Config)?.normaliser;
+            let stats = file.section("obs_norm").map_err(LearnerError::Config)?;
+            normaliser =
+                ObsNormaliser::from_bytes(stats, task.obs_dim).map_err(|e| LearnerError::Config(format!("skills obs_norm: {e}")))?;
         }
         let blob_estimate = match &hier {
             Some(hier) => hier.sections(0)?.iter().map(|(_, b)| b.len() + 64).sum::<usize>() + 4096,
