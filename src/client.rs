@@ -180,12 +180,21 @@ pub async fn train(args: TrainArgs) -> anyhow::Result<()> {
     result
 }
 
+/// Epochs of the main job (`praxis train` with no task, algo or epochs).
+pub const MAIN_JOB_EPOCHS: u32 = 80;
+
 /// Fills what `praxis train` decides beyond the coordinator's defaults: with no task and
 /// no algo it runs the main job (DSR on downstream slippery_push), and a skill-based algo
 /// without a task runs on slippery_push too; with no algo a task with
 /// demonstrations gets `dsr`; a skill-based algo gets the downstream variant and, when no
 /// skills file is named, demonstrations and skills made here first (cached).
 pub fn prepare_main_job(spec: &mut RunSpec, remote: bool) -> anyhow::Result<()> {
+    if spec.task.is_empty() && spec.algo.is_empty() && spec.epochs == 0 {
+        // The main job runs long enough to show refinement paying off: `bench learn` on
+        // downstream slippery_push moves from ~33 % (first 5 epochs) to 52–64 % (last 5)
+        // over 80 epochs on 3 seeds, while 20 epochs stay within the noise.
+        spec.epochs = MAIN_JOB_EPOCHS;
+    }
     if spec.task.is_empty() && (spec.algo.is_empty() || praxis_proto::config::needs_skills(&spec.algo)) {
         spec.task = "slippery_push".into();
     }
