@@ -125,6 +125,63 @@ fn is_terminal(state: i32) -> bool {
     state != RunState::Running as i32 && state != RunState::Unspecified as i32
 }
 
+/// What a `WatchRun` stream follows: a run's finished epochs so far, its status, and a
+/// receiver of what comes next, subscribed before the snapshot.
+pub trait EventSource: Send + Sync + 'static {
+    fn watch(&self) -> (Vec<praxis_proto::grpc::EpochMetrics>, RunStatus, broadcast::Receiver<RunEvent>);
+}
+
+impl EventSource for supervisor::RunHandle {
+    fn watch(&self) -> (Vec<praxis_proto::grpc::EpochMetrics>, RunStatus, broadcast::Receiver<RunEvent>) {
+        supervisor::RunHandle::watch(self)
+    }
+}
+
+/// Sends `source`'s epochs in order, each once, then its live events until the run ends
+/// (the terminal state is the last message) or the client goes away. A client that reads
+/// slower than the run produces falls behind the broadcast; it is then caught up from the
+/// run's record of finished epochs, so it still sees every epoch, in order.
+pub async fn forward_events<S: EventSource + ?Sized>(source: Arc<S>, sender: mpsc::Sender<Result<RunEvent, Status>>) {
+    let mut last_epoch = 0;
+    'snapshot: loop {
+        let (past, status, mut receiver) = source.watch();
+        let seen = last_epoch;
+        for epoch in past.into_iter().filter(|e| e.epoch > seen) {
+            last_epoch = epoch.epoch;
+            if sender.send(Ok(RunEvent { event: Some(run_event::Event::Epoch(epoch)) })).await.is_err() {
+                return;
+            }
+        }
+        if is_terminal(status.state) {
+            let _ = sender.send(Ok(RunEvent { event: Some(run_event::Event::State(status)) })).await;
+            return;
+        }
+        loop {
+            let event = match receiver.recv().await {
+                Ok(event) => event,
+                Err(broadcast::error::RecvError::Lagged(missed)) => {
+                    tracing::debug!(missed, "a WatchRun client fell behind; catching it up from the run's record");
+                    continue 'snapshot;
+                }
+                Err(broadcast::error::RecvError::Closed) => return,
+            };
+            let terminal = match &event.event {
+                Some(run_event::Event::Epoch(epoch)) if epoch.epoch <= last_epoch => continue,
+                Some(run_event::Event::Epoch(epoch)) => {
+                    last_epoch = epoch.epoch;
+                    false
+                }
+                Some(run_event::Event::State(state)) => is_terminal(state.state),
+                None => false,
+            };
+            // A closed channel is a client that went away.
+            if sender.send(Ok(event)).await.is_err() || terminal {
+                return;
+            }
+        }
+    }
+}
+
 type EventStream = Pin<Box<dyn Stream<Item = Result<RunEvent, Status>> + Send>>;
 
 #[tonic::async_trait]
@@ -150,41 +207,8 @@ impl Control for Coordinator {
 
     async fn watch_run(&self, request: Request<WatchRunRequest>) -> Result<Response<Self::WatchRunStream>, Status> {
         let run = self.run(&request.into_inner().run_id)?;
-        let (past, status, mut receiver) = run.watch();
         let (sender, stream) = mpsc::channel(64);
-        tokio::spawn(async move {
-            let mut last_epoch = 0;
-            for epoch in past {
-                last_epoch = epoch.epoch;
-                if sender.send(Ok(RunEvent { event: Some(run_event::Event::Epoch(epoch)) })).await.is_err() {
-                    return;
-                }
-            }
-            if is_terminal(status.state) {
-                let _ = sender.send(Ok(RunEvent { event: Some(run_event::Event::State(status)) })).await;
-                return;
-            }
-            loop {
-                let event = match receiver.recv().await {
-                    Ok(event) => event,
-                    Err(broadcast::error::RecvError::Lagged(_)) => continue,
-                    Err(broadcast::error::RecvError::Closed) => return,
-                };
-                let terminal = match &event.event {
-                    Some(run_event::Event::Epoch(epoch)) if epoch.epoch <= last_epoch => continue,
-                    Some(run_event::Event::Epoch(epoch)) => {
-                        last_epoch = epoch.epoch;
-                        false
-                    }
-                    Some(run_event::Event::State(state)) => is_terminal(state.state),
-                    None => false,
-                };
-                // A closed channel is a client that went away.
-                if sender.send(Ok(event)).await.is_err() || terminal {
-                    return;
-                }
-            }
-        });
+        tokio::spawn(forward_events(run, sender));
         Ok(Response::new(Box::pin(ReceiverStream::new(stream))))
     }
 
@@ -318,5 +342,72 @@ impl Control for Coordinator {
         let run = self.run(&request.into_inner().run_id)?;
         run.stop().await;
         Ok(Response::new(run.status()))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use praxis_proto::grpc::EpochMetrics;
+    use std::sync::Mutex;
+
+    /// A run whose epochs and state the test sets, with a broadcast of 4 events.
+    struct Scripted {
+        epochs: Mutex<Vec<EpochMetrics>>,
+        state: Mutex<RunState>,
+        events: broadcast::Sender<RunEvent>,
+    }
+
+    impl Scripted {
+        fn status(&self) -> RunStatus {
+            RunStatus { state: *self.state.lock().unwrap() as i32, ..Default::default() }
+        }
+
+        fn finish_epoch(&self, epoch: u32) {
+            let metrics = EpochMetrics { epoch, policy_version: u64::from(epoch), ..Default::default() };
+            self.epochs.lock().unwrap().push(metrics.clone());
+            let _ = self.events.send(RunEvent { event: Some(run_event::Event::Epoch(metrics)) });
+        }
+
+        fn end(&self) {
+            *self.state.lock().unwrap() = RunState::Completed;
+            let _ = self.events.send(RunEvent { event: Some(run_event::Event::State(self.status())) });
+        }
+    }
+
+    impl EventSource for Scripted {
+        fn watch(&self) -> (Vec<EpochMetrics>, RunStatus, broadcast::Receiver<RunEvent>) {
+            let receiver = self.events.subscribe();
+            (self.epochs.lock().unwrap().clone(), self.status(), receiver)
+        }
+    }
+
+    #[tokio::test]
+    async fn a_watcher_that_falls_behind_still_gets_every_epoch_in_order_then_the_end() {
+        let run =
+            Arc::new(Scripted { epochs: Mutex::new(Vec::new()), state: Mutex::new(RunState::Running), events: broadcast::channel(4).0 });
+        run.finish_epoch(1);
+        let (sender, mut receiver) = mpsc::channel(1);
+        let forwarder = tokio::spawn(forward_events(run.clone(), sender));
+        // The client reads nothing while 50 epochs pass: far more than the broadcast
+        // and the stream's buffer hold.
+        let first = receiver.recv().await.unwrap().unwrap();
+        assert!(matches!(first.event, Some(run_event::Event::Epoch(ref e)) if e.epoch == 1), "{first:?}");
+        for epoch in 2..=50 {
+            run.finish_epoch(epoch);
+        }
+        run.end();
+        let mut seen = vec![1];
+        let mut last = None;
+        while let Some(event) = receiver.recv().await {
+            match event.unwrap().event {
+                Some(run_event::Event::Epoch(e)) => seen.push(e.epoch),
+                Some(run_event::Event::State(s)) => last = Some(s.state),
+                None => panic!("an empty event"),
+            }
+        }
+        assert_eq!(seen, (1..=50).collect::<Vec<_>>(), "every epoch once, in order");
+        assert_eq!(last, Some(RunState::Completed as i32), "the stream ends with the run's end");
+        forwarder.await.unwrap();
     }
 }
