@@ -408,8 +408,15 @@ pub async fn serve(args: ServeArgs) -> anyhow::Result<()> {
     if found > 0 {
         tracing::info!(runs = found, root = %args.runs_root.display(), "rediscovered runs of an earlier coordinator");
     }
-    praxis_coordinator::server::serve_with_auth(listener, coordinator, token.as_deref(), async {
-        let _ = tokio::signal::ctrl_c().await;
+    // SIGINT (Ctrl-C) and SIGTERM (systemd, Kubernetes, kill) both stop every run first:
+    // SIGTERM's default action would end the server and orphan its runs' processes.
+    let mut terminate =
+        tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()).context("installing a SIGTERM handler")?;
+    praxis_coordinator::server::serve_with_auth(listener, coordinator, token.as_deref(), async move {
+        tokio::select! {
+            _ = tokio::signal::ctrl_c() => {}
+            _ = terminate.recv() => {}
+        }
     })
     .await?;
     Ok(())

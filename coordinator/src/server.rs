@@ -64,13 +64,21 @@ pub async fn serve_with_auth(
         .register_encoded_file_descriptor_set(FILE_DESCRIPTOR_SET)
         .build_v1()
         .map_err(|e| ServeError::Reflection(e.to_string()))?;
+    // On shutdown every run is stopped *before* tonic's graceful shutdown waits for open
+    // calls: a WatchRun stream ends only when its run does, so stopping the runs afterwards
+    // would wait forever on any connected watcher.
+    let stopping = coordinator.clone();
     let result = tonic::transport::Server::builder()
         .layer(tonic::service::InterceptorLayer::new(BearerAuth::new(token)))
         .add_service(health_service)
         .add_service(reflection)
         .add_service(ControlServer::new(coordinator.clone()))
-        .serve_with_incoming_shutdown(TcpListenerStream::new(listener), shutdown)
+        .serve_with_incoming_shutdown(TcpListenerStream::new(listener), async move {
+            shutdown.await;
+            stopping.stop_all().await;
+        })
         .await;
+    // Runs started while the shutdown was under way.
     coordinator.stop_all().await;
     Ok(result?)
 }
