@@ -119,10 +119,19 @@ fn si(value: f64) -> String {
     format!("{scaled:.digits$}{unit}")
 }
 
-/// Success rate against env steps for every series; `title` is drawn above.
+/// Success rate against env steps for every series, as a PNG; `title` is drawn above.
 pub fn learning_curves(title: &str, series: &[Series]) -> Vec<u8> {
-    let (width, height) = (900usize, 560usize);
-    let (left, right, top, bottom) = (70.0, 20.0, 50.0, 60.0);
+    learning_curves_image(title, series).to_png()
+}
+
+/// Plot size and margins (left, right, top, bottom), in pixels.
+const PLOT_SIZE: (usize, usize) = (900, 560);
+const MARGINS: (f64, f64, f64, f64) = (70.0, 20.0, 50.0, 60.0);
+
+/// [`learning_curves`] before encoding.
+fn learning_curves_image(title: &str, series: &[Series]) -> Image {
+    let (width, height) = PLOT_SIZE;
+    let (left, right, top, bottom) = MARGINS;
     let mut image = Image::new(width, height, [255, 255, 255]);
     let x_max = series.iter().flat_map(|s| s.points.iter().map(|p| p.0)).fold(1.0, f64::max);
     let plot_w = width as f64 - left - right;
@@ -169,7 +178,7 @@ pub fn learning_curves(title: &str, series: &[Series]) -> Vec<u8> {
         line(&mut image, (lx as f64, ly as f64 + 5.0), (lx as f64 + 24.0, ly as f64 + 5.0), 4, colour);
         text(&mut image, lx + 32, ly, &s.label, 2, ink);
     }
-    image.to_png()
+    image
 }
 
 #[cfg(test)]
@@ -182,6 +191,25 @@ mod tests {
             Series { label: "dsr".into(), points: vec![(0.0, 0.1), (5000.0, 0.9)], band: vec![(5000.0, 0.8, 1.0)] },
             Series { label: "ppo".into(), points: vec![(0.0, 0.0), (5000.0, 0.05)], band: vec![] },
         ];
+        let image = learning_curves_image("slippery_push", &series);
+        let at = |x: f64, y: f64| {
+            // The same mapping as the plot: x over [0, 5000], y over [0, 1].
+            let (left, right, top, bottom) = MARGINS;
+            let px = left + x / 5000.0 * (PLOT_SIZE.0 as f64 - left - right);
+            let py = top + (1.0 - y) * (PLOT_SIZE.1 as f64 - top - bottom);
+            let i = (py as usize * image.width + px as usize) * 3;
+            [image.pixels[i], image.pixels[i + 1], image.pixels[i + 2]]
+        };
+        // Each line passes through its own points' midpoint in its own colour, and the
+        // other line does not cross there.
+        assert_eq!(at(2500.0, 0.5), COLOURS[0], "dsr's line at its midpoint");
+        assert_eq!(at(2500.0, 0.025), COLOURS[1], "ppo's line at its midpoint");
+        assert_eq!(at(1500.0, 0.9), [255, 255, 255], "background away from every line");
+        // dsr's spread at 5000 steps is a lighter band between 80 % and 100 %.
+        assert_eq!(at(4999.0, 0.85), lighter(COLOURS[0]));
+        let count = |colour: [u8; 3]| image.pixels.chunks(3).filter(|p| *p == colour).count();
+        assert!(count(COLOURS[0]) > 500 && count(COLOURS[1]) > 500, "{} {}", count(COLOURS[0]), count(COLOURS[1]));
+        assert_eq!(count(COLOURS[2]), 0, "two series use two colours");
         let png = learning_curves("slippery_push", &series);
         assert_eq!(&png[1..4], b"PNG");
         assert_eq!(si(1200.0), "1.2k");

@@ -89,6 +89,14 @@ pub fn read(checkpoint_dir: &Path, model: ActorCritic) -> std::io::Result<(Actor
     Ok((model, state))
 }
 
+/// Loads the optimizer state a checkpoint holds as `<name>.bpk` into `optimizer` (one of
+/// the same kind, freshly initialised).
+pub fn read_optimizer(checkpoint_dir: &Path, name: &str, optimizer: ModuleOptimizer) -> std::io::Result<ModuleOptimizer> {
+    let path = checkpoint_dir.join(format!("{name}.bpk"));
+    let bytes = std::fs::read(&path)?;
+    optimizer.from_bytes(burn::tensor::Bytes::from_bytes_vec(bytes)).map_err(|e| other(format!("{}: {e:?}", path.display())))
+}
+
 /// A checkpoint's policy acting deterministically (its mean), with the checkpoint's
 /// observation normalisation: for rendering and evaluation.
 pub struct CheckpointPolicy {
@@ -130,6 +138,14 @@ mod tests {
         let device = Device::flex().autodiff();
         device.seed(9);
         let model = ActorCritic::new(3, 2, 8, &device);
+        // An optimizer that has taken a step: Adam's moments and step count are non-trivial.
+        let grads_of = |model: &ActorCritic| {
+            let obs = nets::tensor2(vec![1.0, -2.0, 0.5, 3.0, 0.0, 1.0], 2, 3, &device);
+            burn::optim::GradientsParams::from_grads(model.value(obs).square().sum().backward(), model)
+        };
+        let mut optimizer = AdamConfig::new().init();
+        let grads = grads_of(&model);
+        let model = optimizer.step(1e-2, model, grads);
         let state = State {
             epoch: 2,
             policy_version: 2,
@@ -141,11 +157,21 @@ mod tests {
             hier_epochs: 0,
             spirl_coef: 0.0,
         };
-        let written = write(&run_dir, &model, &AdamConfig::new().init(), &state).unwrap();
+        let written = write(&run_dir, &model, &optimizer, &state).unwrap();
         assert_eq!(written, dir(&run_dir, 2));
         let (loaded, loaded_state) = read(&written, ActorCritic::new(3, 2, 8, &device)).unwrap();
         assert_eq!(loaded_state, state);
         assert_eq!(nets::to_bytes(&loaded).unwrap(), nets::to_bytes(&model).unwrap());
+        // The optimizer reads back as written: its next step is the saved one's, bit for bit,
+        // and not a fresh optimizer's (whose first step would differ: no moments yet).
+        let mut loaded_optimizer = read_optimizer(&written, "optimizer", AdamConfig::new().init()).unwrap();
+        let next = |optimizer: &mut ModuleOptimizer| {
+            let grads = grads_of(&loaded);
+            nets::to_bytes(&optimizer.step(1e-2, loaded.clone(), grads)).unwrap()
+        };
+        let after_saved = next(&mut optimizer);
+        assert!(after_saved == next(&mut loaded_optimizer), "the restored optimizer steps like the saved one");
+        assert!(after_saved != next(&mut AdamConfig::new().init()), "a fresh optimizer steps differently");
         assert_eq!(std::fs::read_to_string(run_dir.join("checkpoints/latest")).unwrap(), "epoch-000002\n");
         std::fs::remove_dir_all(&run_dir).unwrap();
     }

@@ -508,9 +508,8 @@ impl HierLearner {
     /// Restores networks, optimizers and progress from a checkpoint folder of [`Self::records`].
     pub fn restore(&mut self, dir: &std::path::Path, epochs_done: u32, spirl_coef: f64) -> Result<(), String> {
         self.restore_networks(dir)?;
-        let read = |name: &str| std::fs::read(dir.join(format!("{name}.bpk"))).map_err(|e| format!("{name}.bpk: {e}"));
         let optimizer = |o: ModuleOptimizer, name: &str| -> Result<ModuleOptimizer, String> {
-            o.from_bytes(burn::tensor::Bytes::from_bytes_vec(read(name)?)).map_err(|e| format!("{name}.bpk: {e:?}"))
+            crate::checkpoint::read_optimizer(dir, name, o).map_err(|e| format!("{name}.bpk: {e}"))
         };
         self.high_optimizer = optimizer(std::mem::replace(&mut self.high_optimizer, AdamConfig::new().init()), "high_optimizer")?;
         self.low_optimizer = optimizer(std::mem::replace(&mut self.low_optimizer, AdamConfig::new().init()), "low_optimizer")?;
@@ -961,6 +960,7 @@ mod tests {
         let (adv0, _) = math::gae(&[0.0, 1.0, 1.0], &values[..3], 0.0, gamma, lambda);
         let (adv1, _) = math::gae(&[0.0, 0.0], &values[3..], boot, gamma, lambda);
         let reference: Vec<f32> = adv0.into_iter().chain(adv1).collect();
+        assert_eq!(built.high.advantages.len(), reference.len(), "one advantage per TA-MDP transition");
         for (a, b) in built.high.advantages.iter().zip(&reference) {
             assert!((a - b).abs() < 1e-5, "{:?} vs {reference:?}", built.high.advantages);
         }
@@ -985,8 +985,9 @@ mod tests {
         let (a0, _) = math::gae(&shaped[0], &values[..5], 0.0, 1.0, lambda);
         let (a1, _) = math::gae(&shaped[1], &values[5..], 0.0, 1.0, lambda);
         let reference: Vec<f32> = a0.into_iter().chain(a1).collect();
+        assert_eq!(built.low.advantages.len(), reference.len(), "one advantage per low-level step");
         for (a, b) in built.low.advantages.iter().zip(&reference) {
-            assert!((a - b).abs() < 1e-5);
+            assert!((a - b).abs() < 1e-5, "{:?} vs {reference:?}", built.low.advantages);
         }
     }
 

@@ -141,6 +141,55 @@ pub struct Learner {
     _node: Node<ipc::Service>,
 }
 
+/// The flat PPO batch of an epoch's pieces: observations normalised with the epoch's
+/// frozen statistics, values from `value` (normalised observations `[n, obs_dim]` → `[n]`),
+/// and GAE per piece. A piece that ends in a termination bootstraps with 0; one cut by a
+/// time limit, the end of the epoch or a gap bootstraps with V of its `bootstrap_obs`.
+/// Returns the batch and the raw (unnormalised) observations, for the statistics update.
+pub fn flat_batch(
+    pieces: Vec<crate::trajectory::Piece>,
+    task: TaskInfo,
+    normaliser: &ObsNormaliser,
+    value: impl Fn(&[f32]) -> Vec<f32>,
+    gamma: f32,
+    lambda: f32,
+) -> (Batch, Vec<f32>) {
+    let mut raw_obs = Vec::new();
+    let mut bootstrap_obs = Vec::new();
+    for piece in &pieces {
+        raw_obs.extend_from_slice(&piece.obs);
+        if let Some(obs) = &piece.bootstrap_obs {
+            bootstrap_obs.extend_from_slice(obs);
+        }
+    }
+    let mut obs = raw_obs.clone();
+    normaliser.apply(&mut obs);
+    normaliser.apply(&mut bootstrap_obs);
+    let values = value(&obs);
+    let bootstrap_values = value(&bootstrap_obs);
+    let mut batch = Batch { obs_dim: task.obs_dim, act_dim: task.act_dim, ..Default::default() };
+    let (mut offset, mut next_bootstrap) = (0, 0);
+    for piece in pieces {
+        let steps = piece.steps();
+        let piece_values = &values[offset..offset + steps];
+        let bootstrap = if piece.bootstrap_obs.is_some() {
+            next_bootstrap += 1;
+            bootstrap_values[next_bootstrap - 1]
+        } else {
+            0.0
+        };
+        let (advantages, returns) = math::gae(&piece.rewards, piece_values, bootstrap, gamma, lambda);
+        batch.advantages.extend(advantages);
+        batch.returns.extend(returns);
+        batch.values.extend_from_slice(piece_values);
+        batch.actions.extend(piece.actions);
+        batch.log_probs.extend(piece.log_probs);
+        offset += steps;
+    }
+    batch.obs = obs;
+    (batch, raw_obs)
+}
+
 impl Learner {
     /// Creates the run's services with limits derived from the run and the networks.
     pub fn new(config: RunConfig) -> Result<Self, LearnerError> {
@@ -267,11 +316,8 @@ impl Learner {
                 let model = self.model.take().expect("the model should be present");
                 let model = nets::load_bytes(model, &std::fs::read(dir.join("model.bpk")).map_err(io(dir.join("model.bpk")))?)?;
                 self.model = Some(model);
-                let bytes = std::fs::read(dir.join("optimizer.bpk")).map_err(io(dir.join("optimizer.bpk")))?;
                 let optimizer = std::mem::replace(&mut self.optimizer, AdamConfig::new().init());
-                self.optimizer = optimizer
-                    .from_bytes(burn::tensor::Bytes::from_bytes_vec(bytes))
-                    .map_err(|e| LearnerError::Config(format!("optimizer.bpk: {e:?}")))?;
+                self.optimizer = checkpoint::read_optimizer(&dir, "optimizer", optimizer).map_err(io(dir.join("optimizer.bpk")))?;
                 if state.obs_norm_mean.len() != self.task.obs_dim {
                     return Err(LearnerError::Config(format!(
                         "state.json: {} normaliser values, the task has {}",
@@ -432,42 +478,8 @@ impl Learner {
     fn build_batch(&mut self, segments: Vec<Segment>) -> (Batch, crate::trajectory::EpisodeStats, Vec<f32>) {
         let (pieces, ends) = crate::trajectory::rebuild(segments);
         let stats = self.tracker.add_epoch(&pieces, &ends);
-        let obs_dim = self.task.obs_dim;
-        let mut raw_obs = Vec::new();
-        let mut bootstrap_obs = Vec::new();
-        for piece in &pieces {
-            raw_obs.extend_from_slice(&piece.obs);
-            if let Some(obs) = &piece.bootstrap_obs {
-                bootstrap_obs.extend_from_slice(obs);
-            }
-        }
-        let mut obs = raw_obs.clone();
-        self.normaliser.apply(&mut obs);
-        self.normaliser.apply(&mut bootstrap_obs);
-        let values = self.values(&obs);
-        let bootstrap_values = self.values(&bootstrap_obs);
-        let gamma = self.config.ppo.gamma as f32;
-        let lambda = self.config.ppo.gae_lambda as f32;
-        let mut batch = Batch { obs_dim, act_dim: self.task.act_dim, ..Default::default() };
-        let (mut offset, mut next_bootstrap) = (0, 0);
-        for piece in pieces {
-            let steps = piece.steps();
-            let piece_values = &values[offset..offset + steps];
-            let bootstrap = if piece.bootstrap_obs.is_some() {
-                next_bootstrap += 1;
-                bootstrap_values[next_bootstrap - 1]
-            } else {
-                0.0
-            };
-            let (advantages, returns) = math::gae(&piece.rewards, piece_values, bootstrap, gamma, lambda);
-            batch.advantages.extend(advantages);
-            batch.returns.extend(returns);
-            batch.values.extend_from_slice(piece_values);
-            batch.actions.extend(piece.actions);
-            batch.log_probs.extend(piece.log_probs);
-            offset += steps;
-        }
-        batch.obs = obs;
+        let (gamma, lambda) = (self.config.ppo.gamma as f32, self.config.ppo.gae_lambda as f32);
+        let (batch, raw_obs) = flat_batch(pieces, self.task, &self.normaliser, |obs| self.values(obs), gamma, lambda);
         (batch, stats, raw_obs)
     }
 
@@ -622,4 +634,81 @@ pub fn main(run_dir: &Path, resume: bool) -> Result<(), LearnerError> {
         Err(e) => report(&LearnerReport::Failed { reason: e.to_string() }),
     }
     result.map(|_| ())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use praxis_proto::frame::{EPOCH_CUT, SUCCESS, TERMINATED};
+
+    /// A segment of `steps` steps of a 2-dimensional task whose observations start at `base`.
+    fn segment(env_id: u32, episode_id: u64, steps: usize, flags: u16, base: f32) -> Segment {
+        Segment {
+            policy_version: 1,
+            actor_id: 0,
+            env_id,
+            episode_id,
+            segment_index: 0,
+            flags,
+            obs: (0..2 * steps).map(|i| base + i as f32 * 0.25).collect(),
+            actions: vec![0.5; steps],
+            log_probs: vec![-0.7; steps],
+            rewards: (0..steps).map(|i| if flags & TERMINATED != 0 && i + 1 == steps { 1.0 } else { 0.0 }).collect(),
+            aux: Vec::new(),
+            next_obs: vec![base + 3.0, base - 1.0],
+        }
+    }
+
+    /// Plain GAE: δ_t = r_t + γ V_{t+1} − V_t, A_t = δ_t + γλ A_{t+1}, V_T = `bootstrap`.
+    fn reference_gae(rewards: &[f32], values: &[f32], bootstrap: f32, gamma: f32, lambda: f32) -> Vec<f32> {
+        let mut advantages = vec![0.0; rewards.len()];
+        let mut next = 0.0;
+        for t in (0..rewards.len()).rev() {
+            let next_value = if t + 1 == rewards.len() { bootstrap } else { values[t + 1] };
+            next = rewards[t] + gamma * next_value - values[t] + gamma * lambda * next;
+            advantages[t] = next;
+        }
+        advantages
+    }
+
+    #[test]
+    fn the_flat_batch_bootstraps_an_epoch_cut_from_its_next_observation_and_a_termination_with_zero() {
+        let task = TaskInfo { name: "test", obs_dim: 2, act_dim: 1, max_episode_steps: 10 };
+        let normaliser = ObsNormaliser { mean: vec![1.0, 0.0], var: vec![4.0, 1.0], count: 10.0 };
+        // Env 0: an episode that succeeds after 3 steps. Env 1: one the epoch cuts after 2.
+        let segments = vec![segment(1, 5, 2, EPOCH_CUT, 2.0), segment(0, 4, 3, TERMINATED | SUCCESS, 0.0)];
+        let (pieces, _) = crate::trajectory::rebuild(segments.clone());
+        let value = |obs: &[f32]| -> Vec<f32> { obs.chunks(2).map(|o| o[0] + 2.0 * o[1] + 0.5).collect() };
+        let (gamma, lambda) = (0.9, 0.8);
+        let (batch, raw_obs) = flat_batch(pieces, task, &normaliser, value, gamma, lambda);
+
+        // The reference, piece by piece in the rebuilt order (env 0 first).
+        let normalised = |obs: &[f32]| {
+            let mut out = obs.to_vec();
+            normaliser.apply(&mut out);
+            out
+        };
+        let (done, cut) = (&segments[1], &segments[0]);
+        let done_values = value(&normalised(&done.obs));
+        let cut_values = value(&normalised(&cut.obs));
+        let cut_bootstrap = value(&normalised(&cut.next_obs))[0];
+        assert!(cut_bootstrap.abs() > 0.1, "the test needs a bootstrap value that is not 0: {cut_bootstrap}");
+        let expected: Vec<f32> = reference_gae(&done.rewards, &done_values, 0.0, gamma, lambda)
+            .into_iter()
+            .chain(reference_gae(&cut.rewards, &cut_values, cut_bootstrap, gamma, lambda))
+            .collect();
+        assert_eq!(batch.len(), 5);
+        assert_eq!(batch.advantages.len(), expected.len());
+        for (got, want) in batch.advantages.iter().zip(&expected) {
+            assert!((got - want).abs() < 1e-5, "{:?} vs {expected:?}", batch.advantages);
+        }
+        let values: Vec<f32> = done_values.iter().chain(&cut_values).copied().collect();
+        for ((ret, adv), v) in batch.returns.iter().zip(&batch.advantages).zip(&values) {
+            assert!((ret - (adv + v)).abs() < 1e-5, "returns are advantages plus values");
+        }
+        assert_eq!(batch.values, values);
+        assert_eq!(raw_obs, [done.obs.clone(), cut.obs.clone()].concat(), "raw observations, for the statistics");
+        assert_eq!(batch.obs, normalised(&raw_obs));
+        assert_eq!((batch.obs_dim, batch.act_dim), (2, 1));
+    }
 }

@@ -232,6 +232,7 @@ mod tests {
         assert_eq!(pieces[2].obs, vec![300.0, 301.0, 302.0]);
         assert_eq!(pieces[2].bootstrap_obs, Some(vec![303.0]), "a gap bootstraps from the segment's own next_obs");
         assert_eq!(pieces[3].obs, vec![320.0]);
+        assert_eq!(pieces[3].bootstrap_obs, Some(vec![321.0]), "an epoch cut bootstraps from the observation after its last step");
         assert_eq!(ends.len(), 2);
         assert!(ends[0].success && !ends[1].success);
     }

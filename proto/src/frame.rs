@@ -413,29 +413,49 @@ mod tests {
     fn every_malformed_input_is_an_error() {
         let mut bytes = Vec::new();
         let good = encode_segment(&segment(4), 42, LAYOUT, &mut bytes);
-        let cases: Vec<(SegmentHeader, Vec<u8>, &str)> = vec![
-            (SegmentHeader { magic: 0xdead_beef, ..good }, bytes.clone(), "magic"),
-            (SegmentHeader { wire_version: 99, ..good }, bytes.clone(), "wire version"),
-            (SegmentHeader { run_tag: 43, ..good }, bytes.clone(), "run tag"),
-            (SegmentHeader { flags: 1 << 12, ..good }, bytes.clone(), "unknown flags"),
-            (SegmentHeader { flags: TERMINATED | TRUNCATED, ..good }, bytes.clone(), "two endings"),
-            (SegmentHeader { flags: SUCCESS, ..good }, bytes.clone(), "success without termination"),
-            (SegmentHeader { actor_id: 4, ..good }, bytes.clone(), "actor id"),
-            (SegmentHeader { obs_dim: 4, ..good }, bytes.clone(), "obs dim"),
-            (SegmentHeader { act_dim: 1, ..good }, bytes.clone(), "act dim"),
-            (SegmentHeader { aux_dim: 0, ..good }, bytes.clone(), "aux dim"),
-            (SegmentHeader { steps: 0, ..good }, bytes.clone(), "zero steps"),
-            (SegmentHeader { steps: 9, ..good }, bytes.clone(), "too many steps"),
-            (SegmentHeader { steps: 3, ..good }, bytes.clone(), "steps disagree with payload"),
-            (good, bytes[..bytes.len() - 1].to_vec(), "truncated payload"),
-            (good, [bytes.clone(), vec![0; 4]].concat(), "long payload"),
-            (good, vec![], "empty payload"),
-            (SegmentHeader { flags: END_OF_EPOCH, steps: 0, ..good }, vec![0; 3], "short marker"),
-            (SegmentHeader { flags: END_OF_EPOCH, steps: 2, ..good }, vec![0; 16], "marker with steps"),
-            (SegmentHeader { flags: END_OF_EPOCH | TERMINATED, steps: 0, ..good }, vec![0; 16], "marker flags"),
+        type Kind = fn(&FrameError) -> bool;
+        let cases: Vec<(SegmentHeader, Vec<u8>, &str, Kind)> = vec![
+            (SegmentHeader { magic: 0xdead_beef, ..good }, bytes.clone(), "magic", |e| matches!(e, FrameError::BadMagic(0xdead_beef))),
+            (SegmentHeader { wire_version: 99, ..good }, bytes.clone(), "wire version", |e| {
+                matches!(e, FrameError::WireVersion { got: 99 })
+            }),
+            (SegmentHeader { run_tag: 43, ..good }, bytes.clone(), "run tag", |e| {
+                matches!(e, FrameError::RunTag { got: 43, expected: 42 })
+            }),
+            (SegmentHeader { flags: 1 << 12, ..good }, bytes.clone(), "unknown flags", |e| matches!(e, FrameError::UnknownFlags(_))),
+            (SegmentHeader { flags: TERMINATED | TRUNCATED, ..good }, bytes.clone(), "two endings", |e| {
+                matches!(e, FrameError::ConflictingFlags(_))
+            }),
+            (SegmentHeader { flags: SUCCESS, ..good }, bytes.clone(), "success without termination", |e| {
+                matches!(e, FrameError::ConflictingFlags(_))
+            }),
+            (SegmentHeader { actor_id: 4, ..good }, bytes.clone(), "actor id", |e| matches!(e, FrameError::ActorId { actor_id: 4, .. })),
+            (SegmentHeader { obs_dim: 4, ..good }, bytes.clone(), "obs dim", |e| matches!(e, FrameError::Dimensions { obs_dim: 4, .. })),
+            (SegmentHeader { act_dim: 1, ..good }, bytes.clone(), "act dim", |e| matches!(e, FrameError::Dimensions { act_dim: 1, .. })),
+            (SegmentHeader { aux_dim: 0, ..good }, bytes.clone(), "aux dim", |e| matches!(e, FrameError::Dimensions { aux_dim: 0, .. })),
+            (SegmentHeader { steps: 0, ..good }, bytes.clone(), "zero steps", |e| matches!(e, FrameError::Steps { steps: 0, .. })),
+            (SegmentHeader { steps: 9, ..good }, bytes.clone(), "too many steps", |e| matches!(e, FrameError::Steps { steps: 9, .. })),
+            (SegmentHeader { steps: 3, ..good }, bytes.clone(), "steps disagree with payload", |e| {
+                matches!(e, FrameError::PayloadLength { .. })
+            }),
+            (good, bytes[..bytes.len() - 1].to_vec(), "truncated payload", |e| matches!(e, FrameError::PayloadLength { .. })),
+            (good, [bytes.clone(), vec![0; 4]].concat(), "long payload", |e| matches!(e, FrameError::PayloadLength { .. })),
+            (good, vec![], "empty payload", |e| matches!(e, FrameError::PayloadLength { got: 0, .. })),
+            (SegmentHeader { flags: END_OF_EPOCH, steps: 0, ..good }, vec![0; 3], "short marker", |e| {
+                matches!(e, FrameError::PayloadLength { got: 3, .. })
+            }),
+            (SegmentHeader { flags: END_OF_EPOCH, steps: 2, ..good }, vec![0; 16], "marker with steps", |e| {
+                matches!(e, FrameError::MarkerSteps(2))
+            }),
+            (SegmentHeader { flags: END_OF_EPOCH | TERMINATED, steps: 0, ..good }, vec![0; 16], "marker flags", |e| {
+                matches!(e, FrameError::ConflictingFlags(_))
+            }),
         ];
-        for (header, payload, what) in cases {
-            assert!(decode(&header, &payload, &EXPECT).is_err(), "{what} should be rejected");
+        for (header, payload, what, kind) in cases {
+            match decode(&header, &payload, &EXPECT) {
+                Err(error) => assert!(kind(&error), "{what} should be rejected for its own reason, not: {error}"),
+                Ok(frame) => panic!("{what} should be rejected: {frame:?}"),
+            }
         }
         for (index, value) in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY].into_iter().enumerate() {
             let mut poisoned = bytes.clone();
