@@ -102,10 +102,19 @@ async fn every_bad_spec_field_is_named_in_invalid_argument_and_the_server_keeps_
             assert!(error.message().contains("run_id = "), "{}", error.message());
         }
     }
-    // A spec-less StartRun is a valid request for the defaults; a spec of every default
-    // but a bad field is refused: both leave the server serving.
-    assert!(client.list_runs(ListRunsRequest {}).await.is_ok());
+    // No bad spec started a run, and the server still serves.
     assert!(client.list_runs(ListRunsRequest {}).await.unwrap().into_inner().runs.is_empty(), "no bad spec started a run");
+
+    // A spec-less StartRun is a valid request for the built-in defaults.
+    let started = client.start_run(StartRunRequest { spec: None }).await.expect("a spec-less StartRun runs the defaults").into_inner();
+    assert_eq!(started.state, RunState::Running as i32, "{started:?}");
+    let resolved = started.spec.clone().expect("the status carries the resolved spec");
+    assert_eq!((resolved.task.as_str(), resolved.algo.as_str()), ("reach", "ppo"), "{resolved:?}");
+    assert_eq!(started.epochs_total, 20, "{started:?}");
+    assert!(started.run_id.starts_with("reach-"), "a generated id: {}", started.run_id);
+    let stopped = client.stop_run(StopRunRequest { run_id: started.run_id.clone() }).await.unwrap().into_inner();
+    assert_eq!(stopped.state, RunState::Stopped as i32);
+    assert_nothing_left(&stopped);
     server.shutdown().await;
 }
 
@@ -193,19 +202,18 @@ fn the_cli_trains_inspects_and_stops_runs_on_a_real_server() {
             "--run-id",
             &run_id,
         ])
-        .output()
-        .unwrap();
+        .output_within(COMMAND_TIMEOUT);
     let stdout = String::from_utf8_lossy(&train.stdout);
     assert!(train.status.success(), "train failed: {stdout} {}", String::from_utf8_lossy(&train.stderr));
     assert!(stdout.contains(&format!("run {run_id} completed")), "{stdout}");
     assert!(stdout.contains("epoch    2"), "one line per epoch: {stdout}");
 
-    let status = Command::new(PRAXIS).args(["status", "--server", &address, &run_id]).output().unwrap();
+    let status = Command::new(PRAXIS).args(["status", "--server", &address, &run_id]).output_within(COMMAND_TIMEOUT);
     let status = String::from_utf8_lossy(&status.stdout);
     assert!(status.contains("completed") && status.contains("epoch 2/2"), "{status}");
-    let list = Command::new(PRAXIS).args(["status", "--server", &address]).output().unwrap();
+    let list = Command::new(PRAXIS).args(["status", "--server", &address]).output_within(COMMAND_TIMEOUT);
     assert!(String::from_utf8_lossy(&list.stdout).contains(&run_id));
-    let watch = Command::new(PRAXIS).args(["watch", "--server", &address, &run_id]).output().unwrap();
+    let watch = Command::new(PRAXIS).args(["watch", "--server", &address, &run_id]).output_within(COMMAND_TIMEOUT);
     let watch = String::from_utf8_lossy(&watch.stdout);
     assert!(watch.contains("epoch    1") && watch.contains("state: completed"), "{watch}");
 
@@ -216,17 +224,22 @@ fn the_cli_trains_inspects_and_stops_runs_on_a_real_server() {
         .stderr(Stdio::null())
         .spawn()
         .unwrap();
-    std::thread::sleep(Duration::from_secs(2));
-    let stop = Command::new(PRAXIS).args(["stop", "--server", &address, &long_id]).output().unwrap();
+    // The run exists and is running before it is stopped (StopRun of an id not yet
+    // registered would be NOT_FOUND, not a stop).
+    wait_until("the long run to be listed as running", Duration::from_secs(60), || {
+        let listed = Command::new(PRAXIS).args(["status", "--server", &address, &long_id]).output_within(COMMAND_TIMEOUT);
+        listed.status.success() && String::from_utf8_lossy(&listed.stdout).contains("running")
+    });
+    let stop = Command::new(PRAXIS).args(["stop", "--server", &address, &long_id]).output_within(COMMAND_TIMEOUT);
     assert!(String::from_utf8_lossy(&stop.stdout).contains("stopped"), "{}", String::from_utf8_lossy(&stop.stdout));
-    assert!(long_run.wait().unwrap().success(), "train exits cleanly when its run is stopped");
-    let unknown = Command::new(PRAXIS).args(["status", "--server", &address, "nope"]).output().unwrap();
+    assert!(wait_child(&mut long_run, "praxis train", Duration::from_secs(60)).success(), "train exits cleanly when its run is stopped");
+    let unknown = Command::new(PRAXIS).args(["status", "--server", &address, "nope"]).output_within(COMMAND_TIMEOUT);
     assert!(!unknown.status.success());
     assert!(String::from_utf8_lossy(&unknown.stderr).contains("no such run"));
 
     // SAFETY: SIGINT to the server child: it stops its runs and exits.
     unsafe { libc::kill(server.id() as libc::pid_t, libc::SIGINT) };
-    assert!(server.wait().unwrap().success());
+    assert!(wait_child(&mut server, "praxis serve", Duration::from_secs(60)).success());
     let _ = std::fs::remove_dir_all(runs);
 }
 
@@ -243,40 +256,101 @@ fn train_reads_a_toml_spec_with_overrides_and_writes_the_resolved_one() {
         .arg(&spec)
         .args(["--set", "ppo.clip=0.1", "--set", "epochs=1", "--run-dir"])
         .arg(&run_dir)
-        .output()
-        .unwrap();
+        .output_within(COMMAND_TIMEOUT);
     assert!(output.status.success(), "{}", String::from_utf8_lossy(&output.stderr));
     let resolved = praxis_proto::config::RunConfig::from_toml(&std::fs::read_to_string(run_dir.join("config.toml")).unwrap()).unwrap();
     assert_eq!((resolved.ppo.clip, resolved.epochs, resolved.actors, resolved.steps_per_epoch), (0.1, 1, 1, 512));
 
     // Unknown fields are reported together; bad values are named by the coordinator.
     std::fs::write(&spec, "sede = 3\nactors = 1\n[ppo]\nclpi = 0.1\n").unwrap();
-    let output = Command::new(PRAXIS).args(["train", "--config"]).arg(&spec).output().unwrap();
+    let output = Command::new(PRAXIS).args(["train", "--config"]).arg(&spec).output_within(COMMAND_TIMEOUT);
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(!output.status.success() && stderr.contains("`sede`") && stderr.contains("`ppo.clpi`"), "{stderr}");
     std::fs::write(&spec, "task = \"reach\"\nactors = 1\n").unwrap();
-    let output = Command::new(PRAXIS).args(["train", "--config"]).arg(&spec).args(["--set", "ppo.clip=5"]).output().unwrap();
+    let output = Command::new(PRAXIS).args(["train", "--config"]).arg(&spec).args(["--set", "ppo.clip=5"]).output_within(COMMAND_TIMEOUT);
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(!output.status.success() && stderr.contains("ppo.clip = 5"), "{stderr}");
     let _ = std::fs::remove_dir_all(root);
 }
 
+/// The status code of every RPC of the server (control, health, reflection) called through
+/// `channel` with the `authorization` header `header`, by RPC name. The control RPCs name
+/// an unknown run, so a server that lets them through answers NOT_FOUND (or
+/// INVALID_ARGUMENT for the missing run folder), except StartRun, which starts a run that
+/// is stopped again at once.
+async fn codes_of_every_rpc(channel: &tonic::transport::Channel, header: Option<&str>) -> Vec<(&'static str, Code)> {
+    use praxis_proto::grpc::{CheckpointRequest, EvaluateRequest, ResumeRunRequest, ScaleActorsRequest};
+    use tonic_health::pb::{HealthCheckRequest, health_client::HealthClient};
+    use tonic_reflection::pb::v1::server_reflection_client::ServerReflectionClient;
+    use tonic_reflection::pb::v1::server_reflection_request::MessageRequest;
+    use tonic_reflection::pb::v1::{ServerReflectionRequest, ServerReflectionResponse};
+
+    let value = header.map(|v| v.parse::<tonic::metadata::MetadataValue<_>>().unwrap());
+    let with = move |mut request: tonic::Request<()>| {
+        if let Some(v) = &value {
+            request.metadata_mut().insert("authorization", v.clone());
+        }
+        Ok(request)
+    };
+    fn code<T>(result: Result<T, tonic::Status>) -> Code {
+        result.map_or_else(|s| s.code(), |_| Code::Ok)
+    }
+    let mut control = praxis_proto::grpc::control_client::ControlClient::with_interceptor(channel.clone(), with.clone());
+    let unknown = || "no-such-run".to_string();
+    let started = control.start_run(StartRunRequest { spec: Some(good_spec()) }).await;
+    if let Ok(status) = &started {
+        control.stop_run(StopRunRequest { run_id: status.get_ref().run_id.clone() }).await.unwrap();
+    }
+    let mut health = HealthClient::with_interceptor(channel.clone(), with.clone());
+    let mut reflection = ServerReflectionClient::with_interceptor(channel.clone(), with);
+    let request = ServerReflectionRequest { host: String::new(), message_request: Some(MessageRequest::ListServices(String::new())) };
+    // A streaming RPC may be refused at the call or on its first message.
+    let reflected: Result<Option<ServerReflectionResponse>, tonic::Status> =
+        match reflection.server_reflection_info(tokio_stream::iter([request])).await {
+            Ok(response) => response.into_inner().message().await,
+            Err(status) => Err(status),
+        };
+    let watched = match control.watch_run(WatchRunRequest { run_id: unknown() }).await {
+        Ok(response) => response.into_inner().message().await.map(|_| ()),
+        Err(status) => Err(status),
+    };
+    vec![
+        ("StartRun", code(started)),
+        ("ListRuns", code(control.list_runs(ListRunsRequest {}).await)),
+        ("GetRun", code(control.get_run(GetRunRequest { run_id: unknown() }).await)),
+        ("WatchRun", code(watched)),
+        ("StopRun", code(control.stop_run(StopRunRequest { run_id: unknown() }).await)),
+        ("ResumeRun", code(control.resume_run(ResumeRunRequest { run_dir: "/nonexistent".into(), actors: 0 }).await)),
+        ("ScaleActors", code(control.scale_actors(ScaleActorsRequest { run_id: unknown(), actors: 1 }).await)),
+        ("Evaluate", code(control.evaluate(EvaluateRequest { run_id: unknown(), ..Default::default() }).await)),
+        ("Checkpoint", code(control.checkpoint(CheckpointRequest { run_id: unknown(), name: "best".into() }).await)),
+        ("Health", code(health.check(HealthCheckRequest { service: String::new() }).await)),
+        ("Reflection", code(reflected)),
+    ]
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_non_loopback_bind_needs_a_bearer_token_checked_on_every_rpc() {
-    use tonic_health::pb::{HealthCheckRequest, health_client::HealthClient};
     let runs = std::env::temp_dir().join(format!("praxis-auth-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&runs);
+    std::fs::create_dir_all(&runs).unwrap();
     // Without a token a non-loopback bind is refused outright.
-    let refused = Command::new(PRAXIS).args(["serve", "--bind", "0.0.0.0:0"]).env_remove("PRAXIS_TOKEN").output().unwrap();
+    let refused = Command::new(PRAXIS).args(["serve", "--bind", "0.0.0.0:0"]).env_remove("PRAXIS_TOKEN").output_within(COMMAND_TIMEOUT);
     assert!(!refused.status.success());
     assert!(String::from_utf8_lossy(&refused.stderr).contains("needs a bearer token"), "{}", String::from_utf8_lossy(&refused.stderr));
-    let short = Command::new(PRAXIS).args(["serve", "--bind", "0.0.0.0:0"]).env("PRAXIS_TOKEN", "short").output().unwrap();
+    let short = Command::new(PRAXIS).args(["serve", "--bind", "0.0.0.0:0"]).env("PRAXIS_TOKEN", "short").output_within(COMMAND_TIMEOUT);
     assert!(!short.status.success(), "a short token is refused");
 
+    // The token comes from --token-file here (PRAXIS_TOKEN is the other way, used by the CLI below).
     let token = "praxis-test-token-0123456789";
+    let token_file = runs.join("token");
+    std::fs::write(&token_file, format!("{token}\n")).unwrap();
     let mut server = Command::new(PRAXIS)
         .args(["serve", "--bind", "0.0.0.0:0", "--runs-root"])
         .arg(&runs)
-        .env("PRAXIS_TOKEN", token)
+        .arg("--token-file")
+        .arg(&token_file)
+        .env_remove("PRAXIS_TOKEN")
         .stdout(Stdio::piped())
         .spawn()
         .unwrap();
@@ -285,47 +359,34 @@ async fn a_non_loopback_bind_needs_a_bearer_token_checked_on_every_rpc() {
     let url = format!("http://127.0.0.1:{port}");
     let channel = tonic::transport::Endpoint::from_shared(url).unwrap().connect().await.unwrap();
 
-    let with = |value: Option<&str>| {
-        let value = value.map(|v| v.parse::<tonic::metadata::MetadataValue<_>>().unwrap());
-        move |mut request: tonic::Request<()>| {
-            if let Some(v) = &value {
-                request.metadata_mut().insert("authorization", v.clone());
-            }
-            Ok(request)
-        }
-    };
-    for (header, ok) in [
-        (None, false),
-        (Some("Bearer wrong-token-0123456789"), false),
-        (Some(token), false),
-        (Some("Bearer praxis-test-token-0123456789"), true),
-    ] {
-        let mut control = praxis_proto::grpc::control_client::ControlClient::with_interceptor(channel.clone(), with(header));
-        let list = control.list_runs(ListRunsRequest {}).await;
-        let get = control.get_run(GetRunRequest { run_id: "nope".into() }).await;
-        let start = control.start_run(StartRunRequest { spec: Some(good_spec()) }).await;
-        let mut health = HealthClient::with_interceptor(channel.clone(), with(header));
-        let check = health.check(HealthCheckRequest { service: String::new() }).await;
-        if ok {
-            assert!(list.is_ok() && check.is_ok(), "{header:?}: {list:?} {check:?}");
-            assert_eq!(get.unwrap_err().code(), Code::NotFound);
-            let status = start.unwrap().into_inner();
-            control.stop_run(StopRunRequest { run_id: status.run_id }).await.unwrap();
-        } else {
-            for code in [list.unwrap_err().code(), get.unwrap_err().code(), start.unwrap_err().code(), check.unwrap_err().code()] {
-                assert_eq!(code, Code::Unauthenticated, "{header:?}");
-            }
+    for header in [None, Some("Bearer wrong-token-0123456789"), Some(token)] {
+        for (rpc, code) in codes_of_every_rpc(&channel, header).await {
+            assert_eq!(code, Code::Unauthenticated, "{rpc} with {header:?}");
         }
     }
+    let expected = [
+        ("StartRun", Code::Ok),
+        ("ListRuns", Code::Ok),
+        ("GetRun", Code::NotFound),
+        ("WatchRun", Code::NotFound),
+        ("StopRun", Code::NotFound),
+        ("ResumeRun", Code::InvalidArgument),
+        ("ScaleActors", Code::NotFound),
+        ("Evaluate", Code::NotFound),
+        ("Checkpoint", Code::NotFound),
+        ("Health", Code::Ok),
+        ("Reflection", Code::Ok),
+    ];
+    assert_eq!(codes_of_every_rpc(&channel, Some("Bearer praxis-test-token-0123456789")).await, expected);
     // The CLI sends PRAXIS_TOKEN.
     let address = format!("127.0.0.1:{port}");
-    let status = Command::new(PRAXIS).args(["status", "--server", &address]).env("PRAXIS_TOKEN", token).output().unwrap();
+    let status = Command::new(PRAXIS).args(["status", "--server", &address]).env("PRAXIS_TOKEN", token).output_within(COMMAND_TIMEOUT);
     assert!(status.status.success(), "{}", String::from_utf8_lossy(&status.stderr));
-    let status = Command::new(PRAXIS).args(["status", "--server", &address]).env_remove("PRAXIS_TOKEN").output().unwrap();
+    let status = Command::new(PRAXIS).args(["status", "--server", &address]).env_remove("PRAXIS_TOKEN").output_within(COMMAND_TIMEOUT);
     assert!(!status.status.success() && String::from_utf8_lossy(&status.stderr).contains("authorization"));
     // SAFETY: SIGINT to the server child: it stops its runs and exits.
     unsafe { libc::kill(server.id() as libc::pid_t, libc::SIGINT) };
-    assert!(server.wait().unwrap().success());
+    assert!(wait_child(&mut server, "praxis serve", Duration::from_secs(60)).success());
     let _ = std::fs::remove_dir_all(runs);
 }
 
@@ -348,24 +409,19 @@ async fn a_restarted_coordinator_rediscovers_runs_and_cleans_what_dead_processes
     };
     let status = client.start_run(StartRunRequest { spec: Some(spec) }).await.unwrap().into_inner();
     let mut stream = client.watch_run(WatchRunRequest { run_id: status.run_id.clone() }).await.unwrap().into_inner();
-    while let Some(event) = stream.message().await.unwrap() {
-        if matches!(event.event, Some(praxis_proto::grpc::run_event::Event::Epoch(ref e)) if e.epoch >= 2) {
-            break;
-        }
-    }
+    watch_until(&mut stream, "epoch 2", Duration::from_secs(300), |e| e.epoch >= 2).await;
     // The coordinator and every process of the run die at once, as in a power cut of the
     // control plane: nothing gets to clean up.
     for pid in status.processes.iter().map(|p| p.pid).chain([first.id()]) {
         // SAFETY: kill(2) on processes this test started (directly or through the server).
         unsafe { libc::kill(pid as libc::pid_t, libc::SIGKILL) };
     }
-    let _ = first.wait();
+    wait_child(&mut first, "the SIGKILLed praxis serve", Duration::from_secs(30));
     for process in &status.processes {
-        while process_exists(process.pid)
-            && std::fs::read_to_string(format!("/proc/{}/stat", process.pid)).is_ok_and(|s| !s.contains(") Z "))
-        {
-            std::thread::sleep(Duration::from_millis(20));
-        }
+        wait_until(&format!("{} {} (pid {}) to die", process.role, process.actor_id, process.pid), Duration::from_secs(30), || {
+            !process_exists(process.pid)
+                || std::fs::read_to_string(format!("/proc/{}/stat", process.pid)).map_or(true, |s| s.contains(") Z "))
+        });
     }
     assert!(!files_mentioning(&status.run_id).is_empty(), "the killed processes leave shared memory behind");
 
@@ -377,14 +433,23 @@ async fn a_restarted_coordinator_rediscovers_runs_and_cleans_what_dead_processes
     assert_eq!(found.state, RunState::Failed as i32, "{found:?}");
     assert!(found.error.contains("interrupted") && found.epoch >= 2, "{found:?}");
     assert!(files_mentioning(&status.run_id).is_empty(), "left: {:?}", files_mentioning(&status.run_id));
-    // And it is resumable.
+    // And it is resumable: the resumed run trains on from the epoch after its checkpoint.
+    let checkpoint = praxis_learner::checkpoint::read_state(
+        &praxis_learner::checkpoint::latest(std::path::Path::new(&found.run_dir)).expect("the run left a checkpoint"),
+    )
+    .unwrap();
     let resumed = client.resume_run(ResumeRunRequest { run_dir: found.run_dir.clone(), actors: 0 }).await.unwrap().into_inner();
     assert_eq!(resumed.state, RunState::Running as i32);
+    let mut stream = client.watch_run(WatchRunRequest { run_id: resumed.run_id.clone() }).await.unwrap().into_inner();
+    let next = watch_until(&mut stream, "an epoch of the resumed run", Duration::from_secs(300), |_| true).await.remove(0);
+    assert_eq!(next.epoch, checkpoint.epoch + 1, "the resumed run continues at the epoch after its checkpoint");
+    assert_eq!(next.policy_version, u64::from(next.epoch));
+    assert_eq!(next.total_env_steps, checkpoint.total_env_steps + next.env_steps, "steps go on from the checkpoint's");
     let stopped = client.stop_run(StopRunRequest { run_id: resumed.run_id.clone() }).await.unwrap().into_inner();
     assert_eq!(stopped.state, RunState::Stopped as i32);
     // SAFETY: SIGINT to the server child: it stops its runs and exits.
     unsafe { libc::kill(second.id() as libc::pid_t, libc::SIGINT) };
-    assert!(second.wait().unwrap().success());
+    assert!(wait_child(&mut second, "praxis serve", Duration::from_secs(60)).success());
     let _ = std::fs::remove_dir_all(runs);
 }
 
@@ -430,4 +495,36 @@ async fn evaluate_and_checkpoint_snapshots_of_a_trained_run() {
     let error = client.evaluate(EvaluateRequest { run_id: "no-such-run".into(), ..Default::default() }).await.unwrap_err();
     assert_eq!(error.code(), Code::NotFound);
     server.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn sigterm_or_sigint_of_praxis_serve_ends_every_run_process_and_leaves_no_shared_memory() {
+    for (signal, name) in [(libc::SIGTERM, "term"), (libc::SIGINT, "int")] {
+        let runs = std::env::temp_dir().join(format!("praxis-signal-{name}-{}", std::process::id()));
+        let mut server =
+            Command::new(PRAXIS).args(["serve", "--bind", "127.0.0.1:0", "--runs-root"]).arg(&runs).stdout(Stdio::piped()).spawn().unwrap();
+        let address = served_address(&mut server);
+        let mut client = praxis_proto::grpc::control_client::ControlClient::connect(format!("http://{address}")).await.unwrap();
+        let spec = RunSpec { run_id: format!("sig{name}-{}", std::process::id()), ..reach_spec("unused", 2, 1000, 4096) };
+        let status = client.start_run(StartRunRequest { spec: Some(spec) }).await.unwrap().into_inner();
+        let mut stream = client.watch_run(WatchRunRequest { run_id: status.run_id.clone() }).await.unwrap().into_inner();
+        watch_until(&mut stream, "a first epoch", Duration::from_secs(300), |_| true).await;
+        assert!(!files_mentioning(&status.run_id).is_empty());
+        // SAFETY: a signal to the server child this test started.
+        unsafe { libc::kill(server.id() as libc::pid_t, signal) };
+        let exit = wait_child(&mut server, "praxis serve", Duration::from_secs(60));
+        assert!(exit.success(), "{name}: the server stops its runs and exits cleanly: {exit:?}");
+        // It waited for its runs' processes (its children), so none of them exists now.
+        for process in &status.processes {
+            assert!(
+                !process_exists(process.pid),
+                "{name}: {} {} (pid {}) outlived the server",
+                process.role,
+                process.actor_id,
+                process.pid
+            );
+        }
+        assert!(files_mentioning(&status.run_id).is_empty(), "{name}: left {:?}", files_mentioning(&status.run_id));
+        let _ = std::fs::remove_dir_all(runs);
+    }
 }

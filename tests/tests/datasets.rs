@@ -6,14 +6,13 @@ mod common;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use common::PRAXIS;
+use common::{COMMAND_TIMEOUT, OutputWithin, PRAXIS};
 
 fn demos(cache: &Path, dataset: &str, episodes: u32, workers: u32) -> String {
     let output = Command::new(PRAXIS)
         .args(["demos", "--dataset", dataset, "--episodes", &episodes.to_string(), "--workers", &workers.to_string(), "--cache-dir"])
         .arg(cache)
-        .output()
-        .unwrap();
+        .output_within(COMMAND_TIMEOUT);
     let text = format!("{}{}", String::from_utf8_lossy(&output.stdout), String::from_utf8_lossy(&output.stderr));
     assert!(output.status.success(), "praxis demos failed: {text}");
     text
@@ -50,8 +49,7 @@ fn python_check(path: &Path, obs_dim: usize, episodes: u32, tasks: &str) {
         .args(["-c", PYTHON_CHECK])
         .arg(path)
         .args([obs_dim.to_string(), episodes.to_string(), tasks.to_string()])
-        .output()
-        .expect("python3 should be installed (.ci/run installs safetensors and numpy)");
+        .output_within(COMMAND_TIMEOUT);
     let text = format!("{}{}", String::from_utf8_lossy(&output.stdout), String::from_utf8_lossy(&output.stderr));
     assert!(output.status.success() && text.contains("python ok"), "the Python reader disagrees: {text}");
 }
@@ -71,10 +69,16 @@ fn block_and_hook_datasets_are_generated_cached_and_read_by_python() {
     assert!(manifest["success_rate"].as_f64().unwrap() > 0.7, "{manifest}");
     python_check(&file, 25, 30, "[1, 2, 3]");
 
-    // The same request again is served from the cache.
-    let started = std::time::Instant::now();
-    assert!(demos(&block, "block", 30, 2).contains("cached"));
-    assert!(started.elapsed().as_secs_f64() < 5.0);
+    // The same request again is served from the cache: reported as such, and the file is
+    // neither regenerated nor rewritten (same inode, same modification time, same bytes).
+    use std::os::unix::fs::MetadataExt;
+    let before = std::fs::metadata(&file).unwrap();
+    let original = std::fs::read(&file).unwrap();
+    let again = demos(&block, "block", 30, 2);
+    assert!(again.contains("cached") && !again.contains("wrote"), "{again}");
+    let after = std::fs::metadata(&file).unwrap();
+    assert_eq!((after.ino(), after.modified().unwrap()), (before.ino(), before.modified().unwrap()), "the cached file was rewritten");
+    assert_eq!(std::fs::read(&file).unwrap(), original);
 
     // The dataset does not depend on how many workers made it.
     let single = root.join("single");

@@ -5,7 +5,7 @@ mod common;
 
 use std::process::Command;
 
-use common::PRAXIS;
+use common::{COMMAND_TIMEOUT, OutputWithin, PRAXIS};
 
 const PYTHON_CHECK: &str = r#"
 import csv, glob, sys
@@ -37,14 +37,9 @@ fn tensorboard_reads_the_same_scalars_as_metrics_csv() {
     let train = Command::new(PRAXIS)
         .args(["train", "--task", "reach", "--actors", "1", "--epochs", "3", "--steps-per-epoch", "1024", "--run-dir"])
         .arg(&run_dir)
-        .output()
-        .unwrap();
+        .output_within(COMMAND_TIMEOUT);
     assert!(train.status.success(), "{}", String::from_utf8_lossy(&train.stderr));
-    let output = Command::new("python3")
-        .args(["-c", PYTHON_CHECK])
-        .arg(&run_dir)
-        .output()
-        .expect("python3 should be installed (.ci/run installs tensorboard)");
+    let output = Command::new("python3").args(["-c", PYTHON_CHECK]).arg(&run_dir).output_within(COMMAND_TIMEOUT);
     let text = format!("{}{}", String::from_utf8_lossy(&output.stdout), String::from_utf8_lossy(&output.stderr));
     assert!(output.status.success() && text.contains("tensorboard ok 15"), "TensorBoard disagrees with metrics.csv: {text}");
     let _ = std::fs::remove_dir_all(&run_dir);

@@ -8,7 +8,7 @@ use std::io::{BufRead, BufReader};
 use std::path::PathBuf;
 use std::process::{Command, Stdio};
 
-use common::PRAXIS;
+use common::{COMMAND_TIMEOUT, OutputWithin, PRAXIS, wait_child};
 
 const CLIENT: &str = r#"
 import sys
@@ -59,8 +59,7 @@ fn a_python_grpcio_client_starts_watches_and_stops_runs() {
         .arg(format!("--python_out={}", stubs.display()))
         .arg(format!("--grpc_python_out={}", stubs.display()))
         .arg(proto.join("praxis/v1/control.proto"))
-        .output()
-        .expect("python3 should be installed (.ci/run installs grpcio and grpcio-tools)");
+        .output_within(COMMAND_TIMEOUT);
     assert!(generated.status.success(), "stub generation failed: {}", String::from_utf8_lossy(&generated.stderr));
 
     let mut server = Command::new(PRAXIS)
@@ -72,12 +71,16 @@ fn a_python_grpcio_client_starts_watches_and_stops_runs() {
     let mut line = String::new();
     BufReader::new(server.stdout.as_mut().unwrap()).read_line(&mut line).unwrap();
     let address = line.trim().strip_prefix("serving on ").unwrap().to_string();
-    let output =
-        Command::new("python3").args(["-c", CLIENT]).arg(&stubs).arg(&address).arg(std::process::id().to_string()).output().unwrap();
+    let output = Command::new("python3")
+        .args(["-c", CLIENT])
+        .arg(&stubs)
+        .arg(&address)
+        .arg(std::process::id().to_string())
+        .output_within(COMMAND_TIMEOUT);
     let text = format!("{}{}", String::from_utf8_lossy(&output.stdout), String::from_utf8_lossy(&output.stderr));
     // SAFETY: SIGINT to the server child: it stops its runs and exits.
     unsafe { libc::kill(server.id() as libc::pid_t, libc::SIGINT) };
-    assert!(server.wait().unwrap().success());
+    assert!(wait_child(&mut server, "praxis serve", std::time::Duration::from_secs(60)).success());
     assert!(output.status.success() && text.contains("python client ok"), "{text}");
     let _ = std::fs::remove_dir_all(root);
 }

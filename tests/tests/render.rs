@@ -4,13 +4,51 @@ mod common;
 
 use std::process::Command;
 
-use common::PRAXIS;
+use common::{COMMAND_TIMEOUT, OutputWithin, PRAXIS};
 
-fn assert_png(path: &std::path::Path) {
+/// Role colours of `praxis_actor::render` (table, gripper, object) and the goal cross.
+const TABLE: [u8; 3] = [214, 204, 186];
+const GRIPPER: [u8; 3] = [70, 70, 80];
+const OBJECT: [u8; 3] = [200, 50, 40];
+const GOAL: [u8; 3] = [0, 160, 0];
+/// One frame of the strip: 200 px wide, then a 2 px separator.
+const FRAME_W: usize = 202;
+
+/// Decodes a strip with a real PNG decoder and returns each frame's RGB pixels.
+fn frames_of(path: &std::path::Path) -> Vec<Vec<[u8; 3]>> {
     let bytes = std::fs::read(path).unwrap();
-    assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "{} is not a PNG", path.display());
-    let width = u32::from_be_bytes(bytes[16..20].try_into().unwrap());
-    assert!(width > 400, "a strip of frames is wide: {width}");
+    let mut reader = png::Decoder::new(std::io::Cursor::new(bytes)).read_info().unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let (width, height) = (reader.info().width as usize, reader.info().height as usize);
+    let mut pixels = vec![0; width * height * 3];
+    let info = reader.next_frame(&mut pixels).unwrap();
+    assert_eq!((info.color_type, info.bit_depth), (png::ColorType::Rgb, png::BitDepth::Eight));
+    assert_eq!(width % FRAME_W, 0, "a strip of whole frames: {width}");
+    (0..width / FRAME_W)
+        .map(|f| {
+            let mut frame = Vec::new();
+            for y in 0..height {
+                for x in f * FRAME_W..f * FRAME_W + 200 {
+                    let i = (y * width + x) * 3;
+                    frame.push([pixels[i], pixels[i + 1], pixels[i + 2]]);
+                }
+            }
+            frame
+        })
+        .collect()
+}
+
+/// Every frame of the strip at `path` shows the table, the gripper, the object and the
+/// goal; returns the frames.
+fn assert_scene(path: &std::path::Path, frames: usize) -> Vec<Vec<[u8; 3]>> {
+    let decoded = frames_of(path);
+    assert_eq!(decoded.len(), frames, "{}", path.display());
+    for (index, frame) in decoded.iter().enumerate() {
+        let count = |colour: [u8; 3]| frame.iter().filter(|p| **p == colour).count();
+        for (what, colour, at_least) in [("table", TABLE, 1000), ("gripper", GRIPPER, 10), ("object", OBJECT, 10), ("goal", GOAL, 5)] {
+            assert!(count(colour) >= at_least, "frame {index} of {}: {what} has {} pixels", path.display(), count(colour));
+        }
+    }
+    decoded
 }
 
 #[test]
@@ -22,10 +60,11 @@ fn episodes_render_from_the_scripted_controller_and_from_a_checkpoint() {
     let output = Command::new(PRAXIS)
         .args(["render", "--task", "pyramid_stack", "--variant", "downstream", "--out"])
         .arg(&scripted)
-        .output()
-        .unwrap();
+        .output_within(COMMAND_TIMEOUT);
     assert!(output.status.success(), "{}", String::from_utf8_lossy(&output.stderr));
-    assert_png(&scripted);
+    let frames = assert_scene(&scripted, 8);
+    // The scripted controller moves the scene: the episode's frames are not all alike.
+    assert!(frames.windows(2).any(|pair| pair[0] != pair[1]), "every frame of the scripted episode is the same");
 
     let run_dir = root.join("run");
     let train = Command::new(PRAXIS)
@@ -44,8 +83,7 @@ fn episodes_render_from_the_scripted_controller_and_from_a_checkpoint() {
             "--run-dir",
         ])
         .arg(&run_dir)
-        .output()
-        .unwrap();
+        .output_within(COMMAND_TIMEOUT);
     assert!(train.status.success(), "{}", String::from_utf8_lossy(&train.stderr));
     let learned = root.join("learned.png");
     let checkpoint = run_dir.join("checkpoints/epoch-000001");
@@ -54,13 +92,13 @@ fn episodes_render_from_the_scripted_controller_and_from_a_checkpoint() {
         .arg(&checkpoint)
         .arg("--out")
         .arg(&learned)
-        .output()
-        .unwrap();
+        .output_within(COMMAND_TIMEOUT);
     assert!(output.status.success(), "{}", String::from_utf8_lossy(&output.stderr));
-    assert_png(&learned);
+    assert_scene(&learned, 8);
 
     // A checkpoint of another task is refused with a reason.
-    let output = Command::new(PRAXIS).args(["render", "--task", "complex_hook", "--policy"]).arg(&checkpoint).output().unwrap();
+    let output =
+        Command::new(PRAXIS).args(["render", "--task", "complex_hook", "--policy"]).arg(&checkpoint).output_within(COMMAND_TIMEOUT);
     assert!(!output.status.success());
     assert!(String::from_utf8_lossy(&output.stderr).contains("trained on task \"slippery_push\""));
     let _ = std::fs::remove_dir_all(&root);

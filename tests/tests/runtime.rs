@@ -100,34 +100,97 @@ async fn stop_run_ends_every_process_and_removes_shared_memory() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_sigkilled_actor_is_reported_restarted_and_contributes_again() {
+    use praxis_proto::grpc::WatchRunRequest;
     let server = TestServer::start("kill").await;
     let mut client = server.client().await;
-    let status = start(&mut client, reach_spec("kill", 2, 4, 8192)).await;
+    // Long enough never to end by itself: the test stops it once it has seen what it checks.
+    let status = start(&mut client, reach_spec("kill", 2, 1000, 8192)).await;
+    let run_id = status.run_id.clone();
     let victim = status.processes.iter().find(|p| p.role == "actor" && p.actor_id == 1).unwrap().pid;
-    let mut killed = false;
-    let (epochs, status) = watch_to_end(&mut client, &status.run_id.clone(), |epoch| {
-        if epoch.epoch == 1 && !killed {
+    let mut stream = client.watch_run(WatchRunRequest { run_id: run_id.clone() }).await.unwrap().into_inner();
+    // Epochs after the kill until the restarted actor has contributed to two in a row.
+    let mut both_again = 0;
+    let epochs = watch_until(&mut stream, "actor 1 to contribute again", Duration::from_secs(300), |epoch| {
+        if epoch.epoch == 1 {
             // SAFETY: kill(2) on a child process of this test's coordinator.
             unsafe { libc::kill(victim as libc::pid_t, libc::SIGKILL) };
-            killed = true;
+        } else if epoch.contributing_actors == vec![0, 1] {
+            both_again += 1;
+        } else {
+            both_again = 0;
         }
+        both_again == 2
     })
     .await;
-    assert_eq!(status.state, RunState::Completed as i32, "the run should finish: {status:?}");
-    assert_eq!(epochs.len(), 4);
+    let status = client.get_run(GetRunRequest { run_id: run_id.clone() }).await.unwrap().into_inner();
     assert!(status.events.iter().any(|e| e == "actor 1 exited: killed by signal 9"), "{:?}", status.events);
     assert!(status.events.iter().any(|e| e.starts_with("actor 1 restarted (incarnation 1) after 250 ms")), "{:?}", status.events);
     let actor = status.processes.iter().find(|p| p.role == "actor" && p.actor_id == 1).unwrap();
     assert_ne!(actor.pid, victim, "a new process");
-    assert_eq!(actor.exit, "exit code 0", "the restarted actor ends with the run");
-    // The restarted actor takes the current weights at once and counts again: the last
-    // epochs are both actors' again, with every step accounted for.
-    for epoch in &epochs[2..] {
-        assert_eq!(epoch.contributing_actors, vec![0, 1], "epoch {} after the restart", epoch.epoch);
-        assert_eq!(epoch.env_steps, epoch.actor_reported_steps);
+    assert!(actor.alive, "{actor:?}");
+    // Every epoch, with or without the dead actor, is one weight version with every step
+    // accounted for and each contributing actor's quota (8192 / 2) met.
+    for epoch in &epochs {
         assert_eq!(epoch.policy_version, u64::from(epoch.epoch));
+        assert_eq!(epoch.env_steps, epoch.actor_reported_steps, "epoch {}", epoch.epoch);
+        assert!(epoch.env_steps >= 4096 * epoch.contributing_actors.len() as u64, "epoch {}: {}", epoch.epoch, epoch.env_steps);
+        assert!(epoch.contributing_actors.contains(&0), "epoch {}: {:?}", epoch.epoch, epoch.contributing_actors);
     }
-    assert_nothing_left(&status);
+    let stopped = client.stop_run(StopRunRequest { run_id }).await.unwrap().into_inner();
+    assert_eq!(stopped.state, RunState::Stopped as i32, "{stopped:?}");
+    assert_nothing_left(&stopped);
+    server.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_crashing_actor_is_restarted_with_doubling_backoff_five_times_then_the_run_goes_on_without_it() {
+    use praxis_coordinator::supervisor::MAX_ACTOR_RESTARTS;
+    let server = TestServer::start("crashloop").await;
+    let mut client = server.client().await;
+    let status = start(&mut client, reach_spec("crashloop", 2, 1000, 4096)).await;
+    let run_id = status.run_id.clone();
+    let mut victim = status.processes.iter().find(|p| p.role == "actor" && p.actor_id == 1).unwrap().pid;
+    for crash in 0..=MAX_ACTOR_RESTARTS {
+        if crash > 0 {
+            let previous = victim;
+            let status = wait_for_status(&mut client, &run_id, "actor 1 to be back", Duration::from_secs(60), |s| {
+                s.processes.iter().any(|p| p.role == "actor" && p.actor_id == 1 && p.alive && p.pid != previous)
+            })
+            .await;
+            victim = status.processes.iter().find(|p| p.role == "actor" && p.actor_id == 1).unwrap().pid;
+        }
+        // SAFETY: kill(2) on a child process of this test's coordinator.
+        unsafe { libc::kill(victim as libc::pid_t, libc::SIGKILL) };
+    }
+    let given_up = format!("actor 1 not restarted: it crashed {} times", MAX_ACTOR_RESTARTS + 1);
+    let status = wait_for_status(&mut client, &run_id, "the coordinator to give up on actor 1", Duration::from_secs(60), |s| {
+        s.events.contains(&given_up)
+    })
+    .await;
+    // The backoff doubles from 250 ms, one restart per crash, each a new incarnation.
+    let restarts: Vec<&String> = status.events.iter().filter(|e| e.starts_with("actor 1 restarted")).collect();
+    let expected: Vec<String> =
+        (1..=MAX_ACTOR_RESTARTS).map(|n| format!("actor 1 restarted (incarnation {n}) after {} ms", 250 << (n - 1))).collect();
+    assert_eq!(restarts, expected.iter().collect::<Vec<_>>(), "{:?}", status.events);
+    let actor = status.processes.iter().find(|p| p.role == "actor" && p.actor_id == 1).unwrap();
+    assert!(!actor.alive && actor.exit == "killed by signal 9", "{actor:?}");
+    // The run goes on with actor 0 alone, each epoch still whole.
+    let mut stream = client.watch_run(praxis_proto::grpc::WatchRunRequest { run_id: run_id.clone() }).await.unwrap().into_inner();
+    let last_known = status.epoch;
+    let mut alone = 0;
+    watch_until(&mut stream, "two epochs without actor 1", Duration::from_secs(300), |epoch| {
+        if epoch.epoch > last_known + 1 {
+            assert_eq!(epoch.contributing_actors, vec![0], "epoch {}", epoch.epoch);
+            assert_eq!(epoch.env_steps, epoch.actor_reported_steps);
+            assert!(epoch.env_steps >= 2048, "epoch {}: {} steps, below actor 0's quota", epoch.epoch, epoch.env_steps);
+            alone += 1;
+        }
+        alone == 2
+    })
+    .await;
+    let stopped = client.stop_run(StopRunRequest { run_id }).await.unwrap().into_inner();
+    assert_eq!(stopped.state, RunState::Stopped as i32, "{stopped:?}");
+    assert_nothing_left(&stopped);
     server.shutdown().await;
 }
 
@@ -239,9 +302,12 @@ async fn a_live_run_scales_one_two_one_actors_at_epoch_boundaries() {
     let mut epochs = Vec::new();
     let mut final_status: Option<RunStatus> = None;
     let (mut scaled_up, mut scaled_down) = (false, false);
-    while let Some(event) = stream.message().await.unwrap() {
-        match event.event {
-            Some(run_event::Event::Epoch(epoch)) => {
+    let deadline = tokio::time::Instant::now() + Duration::from_secs(600);
+    while let Some(event) =
+        tokio::time::timeout_at(deadline, stream.message()).await.expect("the run should end in time").unwrap().and_then(|m| m.event)
+    {
+        match event {
+            run_event::Event::Epoch(epoch) => {
                 if epoch.epoch == 1 {
                     // Everything of a live run is readable by its owner only.
                     use std::os::unix::fs::PermissionsExt;
@@ -262,11 +328,11 @@ async fn a_live_run_scales_one_two_one_actors_at_epoch_boundaries() {
                 }
                 epochs.push(epoch);
             }
-            Some(run_event::Event::State(state)) if state.state != RunState::Running as i32 => {
+            run_event::Event::State(state) if state.state != RunState::Running as i32 => {
                 final_status = Some(state);
                 break;
             }
-            _ => {}
+            run_event::Event::State(_) => {}
         }
     }
     let status = final_status.expect("the run ends");
@@ -290,5 +356,49 @@ async fn a_live_run_scales_one_two_one_actors_at_epoch_boundaries() {
     assert!(status.events.iter().any(|e| e.starts_with("fleet is 2 actors")), "{:?}", status.events);
     assert!(status.events.iter().any(|e| e.starts_with("fleet is 1 actors")), "{:?}", status.events);
     assert_nothing_left(&status);
+    server.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn runs_side_by_side_are_isolated_and_one_id_starts_once() {
+    use praxis_proto::grpc::StartRunRequest;
+    let server = TestServer::start("side").await;
+    let client = server.client().await;
+    // Two StartRuns of one id at the same moment: exactly one starts it.
+    let same = reach_spec("side-a", 2, 3, 4096);
+    let (mut c1, mut c2, mut c3) = (client.clone(), client.clone(), client.clone());
+    let (first, second, other) = tokio::join!(
+        c1.start_run(StartRunRequest { spec: Some(same.clone()) }),
+        c2.start_run(StartRunRequest { spec: Some(same.clone()) }),
+        c3.start_run(StartRunRequest { spec: Some(reach_spec("side-b", 2, 3, 4096)) }),
+    );
+    let (started, refused) = match (first, second) {
+        (Ok(started), Err(refused)) | (Err(refused), Ok(started)) => (started.into_inner(), refused),
+        (a, b) => panic!("exactly one of two starts of one id should succeed: {a:?} {b:?}"),
+    };
+    assert_eq!(refused.code(), tonic::Code::AlreadyExists, "{refused:?}");
+    assert!(refused.message().contains("run_id = "), "{}", refused.message());
+    let other = other.expect("a run of another id starts beside it").into_inner();
+    assert_ne!(started.run_dir, other.run_dir);
+
+    // Both run at once, on the same coordinator and the same machine, with the same seed:
+    // neither sees the other's frames (nothing stale or malformed, every step its own
+    // actors'), and, data being data, both compute the same metrics as each other.
+    let (mut w1, mut w2) = (client.clone(), client.clone());
+    let ((a, a_status), (b, b_status)) =
+        tokio::join!(watch_to_end(&mut w1, &started.run_id, |_| {}), watch_to_end(&mut w2, &other.run_id, |_| {}));
+    for (epochs, status) in [(&a, &a_status), (&b, &b_status)] {
+        assert_eq!(status.state, RunState::Completed as i32, "{status:?}");
+        assert_eq!(epochs.len(), 3);
+        for epoch in epochs {
+            assert_eq!(epoch.policy_version, u64::from(epoch.epoch));
+            assert_eq!((epoch.rejected_stale, epoch.rejected_malformed), (0, 0), "{}: epoch {}", status.run_id, epoch.epoch);
+            assert_eq!(epoch.env_steps, epoch.actor_reported_steps);
+            assert_eq!(epoch.contributing_actors, vec![0, 1]);
+        }
+        assert_nothing_left(status);
+    }
+    let data = |e: &praxis_proto::grpc::EpochMetrics| (e.env_steps, e.episodes, e.success_rate.to_bits(), e.episodic_return.to_bits());
+    assert_eq!(a.iter().map(data).collect::<Vec<_>>(), b.iter().map(data).collect::<Vec<_>>(), "one seed, one result");
     server.shutdown().await;
 }

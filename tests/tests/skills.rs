@@ -23,7 +23,7 @@ fn skills() -> &'static PathBuf {
     static SKILLS: OnceLock<PathBuf> = OnceLock::new();
     SKILLS.get_or_init(|| {
         let cache = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("praxis-cache");
-        let output = Command::new(PRAXIS).args(PRETRAIN).arg("--cache-dir").arg(&cache).output().expect("praxis pretrain should start");
+        let output = Command::new(PRAXIS).args(PRETRAIN).arg("--cache-dir").arg(&cache).output_within(COMMAND_TIMEOUT);
         let stdout = String::from_utf8_lossy(&output.stdout);
         assert!(output.status.success(), "pretrain failed: {stdout}\n{}", String::from_utf8_lossy(&output.stderr));
         let line = stdout.lines().find(|l| l.starts_with("skills: ") || l.starts_with("cached skills: ")).expect("pretrain names its file");
@@ -48,7 +48,7 @@ fn pretrained_skills_reproduce_held_out_demonstrations_and_are_reused_by_content
     }
     // A second call with the same inputs is answered from the cache.
     let cache = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("praxis-cache");
-    let output = Command::new(PRAXIS).args(PRETRAIN).arg("--cache-dir").arg(&cache).output().unwrap();
+    let output = Command::new(PRAXIS).args(PRETRAIN).arg("--cache-dir").arg(&cache).output_within(COMMAND_TIMEOUT);
     assert!(String::from_utf8_lossy(&output.stdout).contains("cached skills"), "{}", String::from_utf8_lossy(&output.stdout));
 }
 
@@ -67,7 +67,12 @@ fn bad_skills_files_are_refused_naming_the_field() {
             (String::new(), "slippery_push", 0, "skills"),
             (torn.display().to_string(), "slippery_push", 0, "checksum"),
             (dir.join("missing.bin").display().to_string(), "slippery_push", 0, "No such file"),
-            (skills().display().to_string(), "complex_hook", 0, "43"),
+            (
+                skills().display().to_string(),
+                "complex_hook",
+                0,
+                "made for 25-dimensional observations (block dataset), task complex_hook has 43",
+            ),
             (skills().display().to_string(), "slippery_push", 16, "segment_steps"),
         ] {
             let spec = RunSpec { task: task.into(), algo: "dsr".into(), skills, segment_steps, actors: 1, ..Default::default() };
@@ -158,14 +163,27 @@ async fn dsr_improves_success_on_a_source_task_over_its_starting_policy() {
     assert!(alphas[29] > 0.3 && alphas[29] > alphas[1], "α rises as pairs are refined: {alphas:?}");
     let errors: Vec<f64> = epochs.iter().map(|e| e.scalars["rnd/error_p50"]).collect();
     assert!(errors[29] < 0.2 * errors[0], "the predictor learns the visited pairs: {errors:?}");
-    // The hierarchical policy evaluates deterministically from its checkpoint.
-    let evaluation = client
-        .evaluate(praxis_proto::grpc::EvaluateRequest { run_id: status.run_id.clone(), episodes: 10, ..Default::default() })
-        .await
-        .unwrap()
-        .into_inner();
+    // The hierarchical policy evaluates deterministically from its checkpoint: the same
+    // checkpoint, seed and episode count give the same figures, bit for bit.
+    let evaluate = |seed: u64| {
+        let mut client = client.clone();
+        let run_id = status.run_id.clone();
+        async move {
+            client
+                .evaluate(praxis_proto::grpc::EvaluateRequest { run_id, episodes: 10, seed, ..Default::default() })
+                .await
+                .unwrap()
+                .into_inner()
+        }
+    };
+    let evaluation = evaluate(3).await;
     assert_eq!((evaluation.episodes, evaluation.epoch), (10, 30), "{evaluation:?}");
-    assert!((0.0..=1.0).contains(&evaluation.success_rate) && evaluation.mean_length > 0.0, "{evaluation:?}");
+    let again = evaluate(3).await;
+    let figures = |e: &praxis_proto::grpc::EvaluateResponse| (e.success_rate.to_bits(), e.mean_return.to_bits(), e.mean_length.to_bits());
+    assert_eq!(figures(&again), figures(&evaluation), "{again:?} vs {evaluation:?}");
+    // Episodes end at success or at table_cleanup's time limit, never past it.
+    let limit = f64::from(praxis_proto::config::task_info("table_cleanup").unwrap().max_episode_steps);
+    assert!(evaluation.mean_length > 0.0 && evaluation.mean_length <= limit, "{evaluation:?}");
     println!("deterministic evaluation: {evaluation:?}");
     assert_success_gain(&rates, 0.08);
     assert_nothing_left(&status);

@@ -3,8 +3,6 @@
 
 mod common;
 
-use std::time::Duration;
-
 use common::*;
 use iceoryx2::prelude::*;
 use praxis_proto::frame::{self, MarkerPayload, Segment, SegmentHeader, SegmentLayout};
@@ -110,7 +108,6 @@ async fn stale_and_malformed_frames_are_counted_and_dropped() {
         assert_eq!(epoch.env_steps, epoch.actor_reported_steps, "epoch {}: only the actors' own steps count", epoch.epoch);
         assert_eq!(epoch.contributing_actors, vec![0, 1]);
     }
-    tokio::time::sleep(Duration::from_millis(50)).await;
     assert_nothing_left(&status);
     server.shutdown().await;
 }

@@ -5,7 +5,7 @@
 
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use praxis_coordinator::Coordinator;
 use praxis_proto::grpc::control_client::ControlClient;
@@ -44,13 +44,14 @@ impl TestServer {
     }
 
     pub async fn client(&self) -> ControlClient<Channel> {
-        for _ in 0..50 {
-            if let Ok(client) = ControlClient::connect(format!("http://{}", self.addr)).await {
-                return client;
+        let deadline = Instant::now() + Duration::from_secs(10);
+        loop {
+            match ControlClient::connect(format!("http://{}", self.addr)).await {
+                Ok(client) => return client,
+                Err(e) if Instant::now() > deadline => panic!("the coordinator at {} did not accept connections: {e}", self.addr),
+                Err(_) => tokio::time::sleep(Duration::from_millis(20)).await,
             }
-            tokio::time::sleep(Duration::from_millis(20)).await;
         }
-        panic!("the coordinator at {} did not accept connections", self.addr);
     }
 
     pub async fn shutdown(mut self) {
@@ -61,6 +62,114 @@ impl TestServer {
             task.await.unwrap();
         }
         let _ = std::fs::remove_dir_all(&self.runs_root);
+    }
+}
+
+/// Polls `condition` every 20 ms until it holds; fails the test, naming `what`, once
+/// `timeout` has passed without it. The one way a test here waits for something.
+pub fn wait_until(what: &str, timeout: Duration, mut condition: impl FnMut() -> bool) {
+    let deadline = Instant::now() + timeout;
+    while !condition() {
+        assert!(Instant::now() < deadline, "timed out after {timeout:?} waiting for {what}");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// Polls `GetRun` until the run's status satisfies `condition` and returns that status;
+/// fails the test, naming `what`, once `timeout` has passed without it.
+pub async fn wait_for_status(
+    client: &mut ControlClient<Channel>,
+    run_id: &str,
+    what: &str,
+    timeout: Duration,
+    condition: impl Fn(&RunStatus) -> bool,
+) -> RunStatus {
+    let deadline = Instant::now() + timeout;
+    loop {
+        let status = client.get_run(praxis_proto::grpc::GetRunRequest { run_id: run_id.into() }).await.expect("GetRun").into_inner();
+        if condition(&status) {
+            return status;
+        }
+        assert!(Instant::now() < deadline, "timed out after {timeout:?} waiting for {what}: {status:?}");
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+}
+
+/// How long a test lets one CLI command run (the longest, `praxis pretrain` of the main
+/// job's skills, takes about 4 minutes on a loaded 2-core machine).
+pub const COMMAND_TIMEOUT: Duration = Duration::from_secs(900);
+
+/// `Command::output` with a deadline: a command that hangs fails the test (and is killed)
+/// instead of hanging it.
+pub trait OutputWithin {
+    fn output_within(&mut self, timeout: Duration) -> std::process::Output;
+}
+
+impl OutputWithin for std::process::Command {
+    fn output_within(&mut self, timeout: Duration) -> std::process::Output {
+        use std::io::Read;
+        use std::process::Stdio;
+        let mut child = self.stdin(Stdio::null()).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().expect("the command should start");
+        let read = |mut pipe: Box<dyn Read + Send>| {
+            std::thread::spawn(move || {
+                let mut bytes = Vec::new();
+                let _ = pipe.read_to_end(&mut bytes);
+                bytes
+            })
+        };
+        let stdout = read(Box::new(child.stdout.take().unwrap()));
+        let stderr = read(Box::new(child.stderr.take().unwrap()));
+        let status = wait_child(&mut child, &format!("{self:?}"), timeout);
+        std::process::Output { status, stdout: stdout.join().unwrap(), stderr: stderr.join().unwrap() }
+    }
+}
+
+/// Waits for `child` to exit, polling; fails the test, naming `what`, after `timeout`
+/// (and kills the child, so a hung process does not outlive the test).
+pub fn wait_child(child: &mut std::process::Child, what: &str, timeout: Duration) -> std::process::ExitStatus {
+    let deadline = Instant::now() + timeout;
+    loop {
+        if let Some(status) = child.try_wait().expect("try_wait") {
+            return status;
+        }
+        if Instant::now() > deadline {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("timed out after {timeout:?} waiting for {what} to exit");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// Follows a `WatchRun` stream, calling `on_epoch` for each epoch, until it returns true;
+/// returns every epoch seen. Fails the test when that takes longer than `timeout` or the
+/// run ends first.
+pub async fn watch_until(
+    stream: &mut tonic::Streaming<praxis_proto::grpc::RunEvent>,
+    what: &str,
+    timeout: Duration,
+    mut on_epoch: impl FnMut(&EpochMetrics) -> bool,
+) -> Vec<EpochMetrics> {
+    let deadline = tokio::time::Instant::now() + timeout;
+    let mut epochs = Vec::new();
+    loop {
+        let message = tokio::time::timeout_at(deadline, stream.message())
+            .await
+            .unwrap_or_else(|_| panic!("timed out after {timeout:?} waiting for {what}; epochs seen: {epochs:?}"));
+        match message.expect("the watch stream should not fail").and_then(|m| m.event) {
+            Some(run_event::Event::Epoch(epoch)) => {
+                let done = on_epoch(&epoch);
+                epochs.push(epoch);
+                if done {
+                    return epochs;
+                }
+            }
+            Some(run_event::Event::State(status)) if status.state != RunState::Running as i32 => {
+                panic!("the run ended before {what}: {status:?}")
+            }
+            Some(_) => {}
+            None => panic!("the watch stream ended before {what}"),
+        }
     }
 }
 
