@@ -1,0 +1,142 @@
+//! Golden determinism: three short fixed-seed runs through the real runtime (`praxis
+//! train`: an in-process coordinator, a learner and two actor processes over iceoryx2)
+//! reproduce their recorded metrics bit for bit — every column of metrics.csv except the
+//! wall-clock ones. A change that should not change numbers keeps these files as they
+//! are; a change that deliberately does re-blesses them with
+//!
+//! ```text
+//! PRAXIS_BLESS=1 cargo test -p praxis-tests --test golden
+//! ```
+//!
+//! and says why in its commit message.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use common::{COMMAND_TIMEOUT, OutputWithin, PRAXIS};
+
+/// The skills of the main job (`praxis pretrain`'s defaults), made once and cached by
+/// content under the target folder, shared with the skills tests; once per test binary.
+fn skills() -> PathBuf {
+    static SKILLS: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    SKILLS.get_or_init(make_skills).clone()
+}
+
+fn make_skills() -> PathBuf {
+    let cache = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("praxis-cache");
+    let output = Command::new(PRAXIS).args(["pretrain", "--dataset", "block", "--cache-dir"]).arg(&cache).output_within(COMMAND_TIMEOUT);
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(output.status.success(), "pretrain failed: {stdout}\n{}", String::from_utf8_lossy(&output.stderr));
+    let line = stdout.lines().find(|l| l.starts_with("skills: ") || l.starts_with("cached skills: ")).expect("pretrain names its file");
+    PathBuf::from(line.split_once("skills: ").unwrap().1.split(" (").next().unwrap())
+}
+
+/// Columns that measure time, not data.
+fn is_timing(column: &str) -> bool {
+    column.starts_with("time/") || column == "charts/sps"
+}
+
+/// metrics.csv without its timing columns, as text.
+fn comparable_metrics(run_dir: &Path) -> String {
+    let text = std::fs::read_to_string(run_dir.join("metrics.csv")).unwrap();
+    let rows: Vec<Vec<&str>> = text.lines().map(|l| l.split(',').collect()).collect();
+    let keep: Vec<usize> = (0..rows[0].len()).filter(|&i| !is_timing(rows[0][i])).collect();
+    assert!(keep.len() > 10, "metrics.csv has its data columns: {:?}", rows[0]);
+    rows.iter().map(|row| keep.iter().map(|&i| row[i]).collect::<Vec<_>>().join(",") + "\n").collect()
+}
+
+fn fixture(name: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("fixtures/golden").join(format!("{name}.csv"))
+}
+
+/// Trains `args` into a fresh folder and compares its metrics with the fixture `name`
+/// (or writes the fixture, with PRAXIS_BLESS=1).
+fn golden(name: &str, args: &[&str]) {
+    let run_dir = std::env::temp_dir().join(format!("praxis-golden-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&run_dir);
+    let output = Command::new(PRAXIS)
+        .arg("train")
+        .args(args)
+        .args(["--actors", "2", "--seed", "1", "--run-dir"])
+        .arg(&run_dir)
+        .output_within(COMMAND_TIMEOUT);
+    assert!(output.status.success(), "{name}: {}", String::from_utf8_lossy(&output.stderr));
+    let got = comparable_metrics(&run_dir);
+    let path = fixture(name);
+    if std::env::var_os("PRAXIS_BLESS").is_some() {
+        std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+        std::fs::write(&path, &got).unwrap();
+        println!("blessed {}", path.display());
+    } else {
+        let want = std::fs::read_to_string(&path)
+            .unwrap_or_else(|e| panic!("{}: {e} (record it with PRAXIS_BLESS=1 cargo test -p praxis-tests --test golden)", path.display()));
+        if got != want {
+            let header: Vec<&str> = want.lines().next().unwrap_or_default().split(',').collect();
+            let first_difference = want
+                .lines()
+                .zip(got.lines())
+                .enumerate()
+                .find_map(|(row, (w, g))| {
+                    w.split(',')
+                        .zip(g.split(','))
+                        .enumerate()
+                        .find(|(_, (a, b))| a != b)
+                        .map(|(col, (a, b))| format!("row {row}, column {}: recorded {a}, now {b}", header.get(col).unwrap_or(&"?")))
+                })
+                .unwrap_or_else(|| "a different number of rows or columns".into());
+            panic!("{name}: metrics differ from {} ({first_difference})\nrecorded:\n{want}\nnow:\n{got}", path.display());
+        }
+    }
+    let _ = std::fs::remove_dir_all(&run_dir);
+}
+
+#[test]
+fn reach_ppo_reproduces_its_recorded_metrics() {
+    golden("reach-ppo", &["--task", "reach", "--algo", "ppo", "--epochs", "3", "--steps-per-epoch", "2048"]);
+}
+
+#[test]
+fn downstream_slippery_push_dsr_reproduces_its_recorded_metrics() {
+    let skills = skills();
+    golden(
+        "slippery_push-downstream-dsr",
+        &[
+            "--task",
+            "slippery_push",
+            "--variant",
+            "downstream",
+            "--algo",
+            "dsr",
+            "--epochs",
+            "3",
+            "--steps-per-epoch",
+            "4096",
+            "--skills",
+            skills.to_str().unwrap(),
+        ],
+    );
+}
+
+#[test]
+fn table_cleanup_reskill_reproduces_its_recorded_metrics() {
+    let skills = skills();
+    golden(
+        "table_cleanup-source-reskill",
+        &[
+            "--task",
+            "table_cleanup",
+            "--variant",
+            "source",
+            "--algo",
+            "reskill",
+            "--epochs",
+            "3",
+            "--steps-per-epoch",
+            "4096",
+            "--skills",
+            skills.to_str().unwrap(),
+        ],
+    );
+}
