@@ -9,7 +9,7 @@ use praxis_actor::env::Env;
 use praxis_actor::render::{frame, strip};
 use praxis_actor::scripted::Scripted;
 use praxis_actor::tasks::{ManipulationEnv, TaskKind, Variant};
-use praxis_learner::checkpoint::CheckpointPolicy;
+use praxis_policy::checkpoint::CheckpointPolicy;
 use praxis_proto::config::RunConfig;
 
 #[derive(Debug, Args)]
@@ -53,7 +53,9 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
         if config.task != args.task {
             bail!("--policy {}: trained on task {:?}, not {:?}", args.policy, config.task, args.task);
         }
-        let policy = CheckpointPolicy::load(&dir, kind.obs_dim(), 4, config.ppo.hidden as usize)
+        // Flat or skill-based alike: the checkpoint's policy.blob is what its actors ran.
+        let policy = CheckpointPolicy::load(&dir, kind.obs_dim(), 4, config.ppo.hidden as usize, config.segment_steps as usize)
+            .map_err(anyhow::Error::msg)
             .with_context(|| format!("loading {}", dir.display()))?;
         Actor::Checkpoint(Box::new(policy))
     };

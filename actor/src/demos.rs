@@ -24,7 +24,7 @@ use crate::env::Env;
 use crate::safetensors::{SafetensorsError, TensorBytes, Tensors, write};
 use crate::scripted::Scripted;
 use crate::tasks::{ManipulationEnv, TaskKind, Variant};
-use praxis_learner::rng::Rng;
+use praxis_policy::rng::Rng;
 
 /// Bumped whenever tasks or controllers change what a dataset holds (it is part of the cache key).
 pub const DEMO_FORMAT: &str = "praxis-demos-1";

@@ -18,7 +18,7 @@
 use rapier3d::prelude::*;
 
 use crate::env::{ActionError, Env, StepOutcome, validate_action};
-use praxis_learner::rng::Rng;
+use praxis_policy::rng::Rng;
 
 /// Simulated seconds per env step (25 Hz).
 pub const STEP_S: f32 = 0.04;

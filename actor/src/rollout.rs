@@ -11,16 +11,14 @@ use std::time::{Duration, Instant};
 
 use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
-use praxis_learner::hier::{Aux, HierActor};
-use praxis_learner::math::gaussian_log_prob;
-use praxis_learner::nets::InferencePolicy;
-use praxis_learner::norm::ObsNormaliser;
-use praxis_learner::rng::Rng;
-use praxis_learner::signals;
+use praxis_policy::checkpoint::Policy;
+use praxis_policy::math::gaussian_log_prob;
+use praxis_policy::rng::Rng;
 use praxis_proto::config::RunConfig;
-use praxis_proto::frame::{self, EPOCH_CUT, MarkerPayload, SUCCESS, Segment, SegmentHeader, SegmentLayout, TERMINATED, TRUNCATED};
+use praxis_proto::frame::{self, Aux, EPOCH_CUT, MarkerPayload, SUCCESS, Segment, SegmentHeader, SegmentLayout, TERMINATED, TRUNCATED};
 use praxis_proto::ids::run_tag;
 use praxis_proto::services;
+use praxis_proto::signals;
 use praxis_proto::weights::{self, Blob, WeightsHeader};
 use thiserror::Error;
 use tracing::{info, warn};
@@ -83,12 +81,6 @@ struct Slot {
     /// The skill of the open segment and log π_h(z | s_0) (skill-based algos).
     z: Vec<f32>,
     log_prob_high: f32,
-}
-
-/// The frozen policy of the current version.
-enum Brain {
-    Flat(Box<InferencePolicy>),
-    Hier(Box<HierActor>),
 }
 
 impl Slot {
@@ -202,7 +194,6 @@ pub fn run(config: &RunConfig, actor_id: u32, incarnation: u32) -> Result<ActorE
         })
         .collect::<Result<_, ActorError>>()?;
     let mut noise = Rng::stream(config.seed, ACTION_STREAM, u64::from(incarnation) << 40 | u64::from(actor_id));
-    let mut brain = Brain::Flat(Box::new(InferencePolicy::new(task.obs_dim, task.act_dim, config.ppo.hidden as usize)));
     let mut payload = Vec::new();
     let mut current_version = 0u64;
     let segment_steps = config.segment_steps as usize;
@@ -219,7 +210,7 @@ pub fn run(config: &RunConfig, actor_id: u32, incarnation: u32) -> Result<ActorE
     loop {
         // Wait for a newer version; never step with stale weights.
         let mut last_liveness_check = Instant::now();
-        let (version, quota, normaliser) = loop {
+        let (version, quota, normaliser, brain) = loop {
             if signals::terminate_requested() {
                 return Ok(ActorExit::Terminated);
             }
@@ -238,18 +229,17 @@ pub fn run(config: &RunConfig, actor_id: u32, incarnation: u32) -> Result<ActorE
                     return Ok(ActorExit::Finished);
                 }
                 let blob = Blob::parse(&blob).map_err(|e| fail(e.to_string()))?;
-                if hierarchical {
-                    let actor = HierActor::from_blob(&blob, task.obs_dim, task.act_dim).map_err(fail)?;
-                    if Some(Aux { latent: actor.spec.latent, act: task.act_dim }) != aux {
+                let (policy, normaliser) =
+                    Policy::from_blob(&blob, task.obs_dim, task.act_dim, config.ppo.hidden as usize).map_err(fail)?;
+                match &policy {
+                    Policy::Hier(actor) if Some(Aux { latent: actor.spec.latent, act: task.act_dim }) != aux => {
                         return Err(fail(format!("latent size {} differs from the skills file's", actor.spec.latent)));
                     }
-                    brain = Brain::Hier(Box::new(actor));
-                } else if let Brain::Flat(policy) = &mut brain {
-                    policy.load(blob.section("policy").map_err(|e| fail(e.to_string()))?).map_err(|e| fail(e.to_string()))?;
+                    Policy::Hier(_) if !hierarchical => return Err(fail("skill-based weights for a flat run".into())),
+                    Policy::Flat(_) if hierarchical => return Err(fail("flat weights for a skill-based run".into())),
+                    _ => {}
                 }
-                let normaliser = ObsNormaliser::from_bytes(blob.section("obs_norm").map_err(|e| fail(e.to_string()))?, task.obs_dim)
-                    .map_err(|e| fail(e.to_string()))?;
-                break (header.policy_version, header.quota_env_steps, normaliser);
+                break (header.policy_version, header.quota_env_steps, normaliser, policy);
             }
             if last_liveness_check.elapsed() > Duration::from_millis(500) {
                 if !learner_alive(&ice_config) {
@@ -275,7 +265,7 @@ pub fn run(config: &RunConfig, actor_id: u32, incarnation: u32) -> Result<ActorE
             normaliser.apply(&mut batch_obs);
             let mut outcomes = Vec::with_capacity(envs);
             match &brain {
-                Brain::Flat(policy) => {
+                Policy::Flat(policy) => {
                     let means = policy.mean(&batch_obs);
                     let log_std = policy.log_std();
                     for (i, slot) in slots.iter_mut().enumerate() {
@@ -290,7 +280,7 @@ pub fn run(config: &RunConfig, actor_id: u32, incarnation: u32) -> Result<ActorE
                         slot.segment.log_probs.push(log_prob);
                     }
                 }
-                Brain::Hier(actor) => {
+                Policy::Hier(actor) => {
                     let aux = aux.expect("a skill-based run should have an aux layout");
                     let (od, l) = (task.obs_dim, aux.latent);
                     // A new skill at the first step of every segment (segment_steps = H).

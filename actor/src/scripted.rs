@@ -6,7 +6,7 @@
 use rapier3d::prelude::Vector;
 
 use crate::tasks::{HOOK_TIP_CENTRE, HOOK_TIP_HALF, ManipulationEnv, State, TaskKind};
-use praxis_learner::rng::Rng;
+use praxis_policy::rng::Rng;
 
 /// Proportional gain: action units per metre of position error.
 pub const GAIN: f32 = 10.0;

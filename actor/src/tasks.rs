@@ -27,7 +27,7 @@ use rapier3d::prelude::*;
 
 use crate::env::{ActionError, Env, StepOutcome, validate_action};
 use crate::robot::{GraspRegion, Graspable, Gripper, MAX_OPENING, table_world};
-use praxis_learner::rng::Rng;
+use praxis_policy::rng::Rng;
 
 /// The four tasks.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]

@@ -1,47 +1,17 @@
 //! Checkpoints: `<run_dir>/checkpoints/epoch-NNNNNN/` with the networks and the optimizer
-//! in burnpack, and the rest of the learner's state (epoch, step count, RNG state,
-//! normalisation statistics) in `state.json`. A checkpoint is written to a temporary
-//! folder and renamed into place, so a crash never leaves a half-written one.
+//! in burnpack, the rest of the learner's state (epoch, step count, RNG state,
+//! normalisation statistics) in `state.json`, and the weight blob its actors run next in
+//! `policy.blob` (read by `praxis_policy::checkpoint` for evaluation and rendering). A
+//! checkpoint is written to a temporary folder and renamed into place, so a crash never
+//! leaves a half-written one.
 
 use std::path::{Path, PathBuf};
 
 use burn::optim::ModuleOptimizer;
-use serde::{Deserialize, Serialize};
 
 use crate::nets::{self, ActorCritic};
 
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct State {
-    pub epoch: u32,
-    pub policy_version: u64,
-    pub total_env_steps: u64,
-    pub rng_state: u64,
-    pub obs_norm_mean: Vec<f64>,
-    pub obs_norm_var: Vec<f64>,
-    pub obs_norm_count: f64,
-    /// Epochs the skill-based learner has updated (its critic warm-up counts them).
-    #[serde(default)]
-    pub hier_epochs: u32,
-    /// SPiRL's adapted KL coefficient.
-    #[serde(default)]
-    pub spirl_coef: f64,
-}
-
-/// The folder `checkpoints/latest` points at, if any.
-pub fn latest(run_dir: &Path) -> std::io::Result<PathBuf> {
-    let pointer = run_dir.join("checkpoints").join("latest");
-    let name = std::fs::read_to_string(&pointer)?;
-    let name = name.trim();
-    if !name.starts_with("epoch-") || name.contains('/') {
-        return Err(other(format!("{}: {name:?} is not a checkpoint name", pointer.display())));
-    }
-    Ok(run_dir.join("checkpoints").join(name))
-}
-
-/// Reads a checkpoint's `state.json`.
-pub fn read_state(checkpoint_dir: &Path) -> std::io::Result<State> {
-    serde_json::from_slice(&std::fs::read(checkpoint_dir.join("state.json"))?).map_err(other)
-}
+pub use praxis_policy::checkpoint::{POLICY_FILE, State, latest, read_state};
 
 fn other(e: impl std::fmt::Display) -> std::io::Error {
     std::io::Error::other(e.to_string())
@@ -53,16 +23,23 @@ pub fn dir(run_dir: &Path, epoch: u32) -> PathBuf {
 }
 
 /// Writes the checkpoint of `state.epoch` and points `checkpoints/latest` at it.
-pub fn write(run_dir: &Path, model: &ActorCritic, optimizer: &ModuleOptimizer, state: &State) -> std::io::Result<PathBuf> {
+pub fn write(
+    run_dir: &Path,
+    model: &ActorCritic,
+    optimizer: &ModuleOptimizer,
+    state: &State,
+    policy_blob: &[u8],
+) -> std::io::Result<PathBuf> {
     let records = vec![
         ("model".to_string(), nets::to_bytes(model).map_err(other)?),
         ("optimizer".to_string(), optimizer.into_bytes().map_err(|e| other(format!("{e:?}")))?.to_vec()),
     ];
-    write_records(run_dir, &records, state)
+    write_records(run_dir, &records, state, policy_blob)
 }
 
-/// Writes named records (`<name>.bpk`) and the state as the checkpoint of `state.epoch`.
-pub fn write_records(run_dir: &Path, records: &[(String, Vec<u8>)], state: &State) -> std::io::Result<PathBuf> {
+/// Writes named records (`<name>.bpk`), the state and the actors' weight blob as the
+/// checkpoint of `state.epoch`.
+pub fn write_records(run_dir: &Path, records: &[(String, Vec<u8>)], state: &State, policy_blob: &[u8]) -> std::io::Result<PathBuf> {
     let final_dir = dir(run_dir, state.epoch);
     let tmp_dir = final_dir.with_extension("tmp");
     if tmp_dir.exists() {
@@ -73,6 +50,7 @@ pub fn write_records(run_dir: &Path, records: &[(String, Vec<u8>)], state: &Stat
         std::fs::write(tmp_dir.join(format!("{name}.bpk")), bytes)?;
     }
     std::fs::write(tmp_dir.join("state.json"), serde_json::to_vec_pretty(state).map_err(other)?)?;
+    std::fs::write(tmp_dir.join(POLICY_FILE), policy_blob)?;
     if final_dir.exists() {
         std::fs::remove_dir_all(&final_dir)?;
     }
@@ -95,35 +73,6 @@ pub fn read_optimizer(checkpoint_dir: &Path, name: &str, optimizer: ModuleOptimi
     let path = checkpoint_dir.join(format!("{name}.bpk"));
     let bytes = std::fs::read(&path)?;
     optimizer.from_bytes(burn::tensor::Bytes::from_bytes_vec(bytes)).map_err(|e| other(format!("{}: {e:?}", path.display())))
-}
-
-/// A checkpoint's policy acting deterministically (its mean), with the checkpoint's
-/// observation normalisation: for rendering and evaluation.
-pub struct CheckpointPolicy {
-    model: ActorCritic,
-    normaliser: crate::norm::ObsNormaliser,
-    device: burn::tensor::Device,
-    obs_dim: usize,
-}
-
-impl CheckpointPolicy {
-    /// Loads `checkpoint_dir` for a task of these dimensions and hidden width.
-    pub fn load(checkpoint_dir: &Path, obs_dim: usize, act_dim: usize, hidden: usize) -> std::io::Result<Self> {
-        let device = burn::tensor::Device::flex();
-        let (model, state) = read(checkpoint_dir, ActorCritic::new(obs_dim, act_dim, hidden, &device))?;
-        if state.obs_norm_mean.len() != obs_dim {
-            return Err(other(format!("checkpoint normalises {} observation values, the task has {obs_dim}", state.obs_norm_mean.len())));
-        }
-        let normaliser = crate::norm::ObsNormaliser { mean: state.obs_norm_mean, var: state.obs_norm_var, count: state.obs_norm_count };
-        Ok(Self { model, normaliser, device, obs_dim })
-    }
-
-    /// The mean action for one observation.
-    pub fn act(&self, obs: &[f32]) -> Vec<f32> {
-        let mut normalised = obs.to_vec();
-        self.normaliser.apply(&mut normalised);
-        nets::to_vec(self.model.policy.mean.forward(nets::tensor2(normalised, 1, self.obs_dim, &self.device)))
-    }
 }
 
 #[cfg(test)]
@@ -157,10 +106,11 @@ mod tests {
             hier_epochs: 0,
             spirl_coef: 0.0,
         };
-        let written = write(&run_dir, &model, &optimizer, &state).unwrap();
+        let written = write(&run_dir, &model, &optimizer, &state, b"blob").unwrap();
         assert_eq!(written, dir(&run_dir, 2));
         let (loaded, loaded_state) = read(&written, ActorCritic::new(3, 2, 8, &device)).unwrap();
         assert_eq!(loaded_state, state);
+        assert_eq!(std::fs::read(written.join(POLICY_FILE)).unwrap(), b"blob");
         assert_eq!(nets::to_bytes(&loaded).unwrap(), nets::to_bytes(&model).unwrap());
         // The optimizer reads back as written: its next step is the saved one's, bit for bit,
         // and not a fresh optimizer's (whose first step would differ: no moments yet).

@@ -342,8 +342,10 @@ impl Learner {
     }
 
     /// Publishes version `policy_version` (FINAL: the run is over).
-    fn publish(&mut self, policy_version: u64, flags: u16) -> Result<(), LearnerError> {
-        let blob = match &self.hier {
+    /// The weight blob of the current networks and statistics: what the actors run next,
+    /// and what the epoch's checkpoint keeps as its `policy.blob`.
+    fn blob(&self) -> Result<Vec<u8>, LearnerError> {
+        Ok(match &self.hier {
             Some(hier) => {
                 let mut sections = hier.sections(self.total_env_steps)?;
                 sections.push(("obs_norm".into(), hier.normaliser().to_bytes()));
@@ -355,11 +357,15 @@ impl Learner {
                 let norm = self.normaliser.to_bytes();
                 weights::encode_blob(&[("policy", &policy), ("obs_norm", &norm)])
             }
-        };
-        let header = weights::weights_header(self.run_tag, policy_version, self.config.quota_env_steps(), flags, &blob);
+        })
+    }
+
+    /// Publishes `blob` as version `policy_version` (FINAL: the run is over).
+    fn publish(&mut self, policy_version: u64, flags: u16, blob: &[u8]) -> Result<(), LearnerError> {
+        let header = weights::weights_header(self.run_tag, policy_version, self.config.quota_env_steps(), flags, blob);
         let mut sample = self.publisher.loan_slice_uninit(blob.len()).map_err(ipc("loan weights sample"))?;
         *sample.user_header_mut() = header;
-        sample.write_from_slice(&blob).send().map_err(ipc("send weights"))?;
+        sample.write_from_slice(blob).send().map_err(ipc("send weights"))?;
         Ok(())
     }
 
@@ -491,7 +497,8 @@ impl Learner {
                 .map_err(|source| LearnerError::Io { path: self.config.run_dir.clone(), source })?,
         );
         let mut policy_version = u64::from(self.start_epoch);
-        self.publish(policy_version, 0)?;
+        let blob = self.blob()?;
+        self.publish(policy_version, 0, &blob)?;
         report(&LearnerReport::Ready { policy_version });
         info!(run_id = self.config.run_id, actors = self.config.actors, "learner ready");
         let mut finished = self.start_epoch - 1;
@@ -582,9 +589,10 @@ impl Learner {
                 hier_epochs: self.hier.as_ref().map_or(0, |h| h.progress().0),
                 spirl_coef: self.hier.as_ref().map_or(0.0, |h| h.progress().1),
             };
+            let blob = self.blob()?;
             let written = match &self.hier {
-                Some(hier) => checkpoint::write_records(&self.config.run_dir, &hier.records()?, &state),
-                None => checkpoint::write(&self.config.run_dir, self.model(), &self.optimizer, &state),
+                Some(hier) => checkpoint::write_records(&self.config.run_dir, &hier.records()?, &state, &blob),
+                None => checkpoint::write(&self.config.run_dir, self.model(), &self.optimizer, &state, &blob),
             };
             written.map_err(|source| LearnerError::Io { path: self.config.run_dir.join("checkpoints"), source })?;
             self.last_checkpoint_s = checkpoint_started.elapsed().as_secs_f64();
@@ -604,10 +612,11 @@ impl Learner {
                 report(&LearnerReport::Scaled { actors, from_version: policy_version });
             }
             let flags = if epoch == self.config.epochs { weights::FINAL } else { 0 };
-            self.publish(policy_version, flags)?;
+            self.publish(policy_version, flags, &blob)?;
         }
         if finished < self.config.epochs {
-            self.publish(policy_version + 1, weights::FINAL)?;
+            let blob = self.blob()?;
+            self.publish(policy_version + 1, weights::FINAL, &blob)?;
         }
         // Give late actors a moment to read the final frame before the service goes.
         let deadline = Instant::now() + Duration::from_millis(200);

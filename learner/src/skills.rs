@@ -110,13 +110,7 @@ impl SkillVae {
     }
 }
 
-/// The decoder's action: `tanh(decoder(concat(s, z)))`.
-///
-/// # Shapes
-/// `obs_z`: `[batch, obs_dim + latent]` → `[batch, act_dim]`
-pub fn decode(decoder: &Mlp, obs_z: Tensor<2>) -> Tensor<2> {
-    decoder.forward(obs_z).tanh()
-}
+pub use praxis_policy::hier::decode;
 
 /// H-step windows of the demonstrations: (first step, episode index) of every window that
 /// fits inside its episode.

@@ -231,6 +231,42 @@ fn read_f32s(payload: &[u8], offset: usize, n: usize, array: &'static str) -> Re
     Ok(out)
 }
 
+/// Layout of the per-step auxiliary floats of a skill-based segment.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Aux {
+    pub latent: usize,
+    pub act: usize,
+}
+
+impl Aux {
+    pub const fn dim(&self) -> usize {
+        self.latent + self.act + 3
+    }
+    /// `z` at `[0, latent)`.
+    pub fn z<'a>(&self, row: &'a [f32]) -> &'a [f32] {
+        &row[..self.latent]
+    }
+    /// `a_dec` at `[latent, latent + act)`.
+    pub fn a_dec<'a>(&self, row: &'a [f32]) -> &'a [f32] {
+        &row[self.latent..self.latent + self.act]
+    }
+    pub fn alpha(&self, row: &[f32]) -> f32 {
+        row[self.latent + self.act]
+    }
+    pub fn log_prob_high(&self, row: &[f32]) -> f32 {
+        row[self.latent + self.act + 1]
+    }
+    pub fn rnd_error(&self, row: &[f32]) -> f32 {
+        row[self.latent + self.act + 2]
+    }
+    /// Writes one step's row.
+    pub fn write(&self, out: &mut Vec<f32>, z: &[f32], a_dec: &[f32], alpha: f32, log_prob_high: f32, rnd_error: f32) {
+        out.extend_from_slice(z);
+        out.extend_from_slice(a_dec);
+        out.extend_from_slice(&[alpha, log_prob_high, rnd_error]);
+    }
+}
+
 /// Validates and decodes one frame.
 pub fn decode(header: &SegmentHeader, payload: &[u8], expect: &Expect) -> Result<Frame, FrameError> {
     if header.magic != SEGMENT_MAGIC {

@@ -10,12 +10,14 @@
 //! - [`services`]: iceoryx2 service names and the per-run iceoryx2 configuration.
 //! - [`report`]: the line protocol between the coordinator and its learner process.
 //! - [`ids`]: run-id validation and the 64-bit run tag carried in every frame.
+//! - [`signals`]: SIGTERM/SIGINT as a request to stop, for the learner and actor processes.
 
 pub mod config;
 pub mod frame;
 pub mod ids;
 pub mod report;
 pub mod services;
+pub mod signals;
 pub mod skills;
 pub mod weights;
 

@@ -1,0 +1,135 @@
+//! Reading a checkpoint for what it acts: `<run_dir>/checkpoints/epoch-NNNNNN/` holds, next
+//! to the learner's networks and optimizers, `state.json` (epoch, step count, RNG and
+//! normalisation state) and `policy.blob` — the weight blob the learner broadcast after
+//! that epoch's update, exactly what its actors ran next. Evaluation and rendering build
+//! the policy from that blob, with no learner, optimizer or autodiff device.
+
+use std::path::{Path, PathBuf};
+
+use praxis_proto::weights::Blob;
+use serde::{Deserialize, Serialize};
+
+use crate::hier::HierActor;
+use crate::nets::InferencePolicy;
+use crate::norm::ObsNormaliser;
+use crate::rng::Rng;
+
+/// The file of a checkpoint holding the actors' weight blob of its version.
+pub const POLICY_FILE: &str = "policy.blob";
+
+/// The learner's state besides its networks (`state.json`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct State {
+    pub epoch: u32,
+    pub policy_version: u64,
+    pub total_env_steps: u64,
+    pub rng_state: u64,
+    pub obs_norm_mean: Vec<f64>,
+    pub obs_norm_var: Vec<f64>,
+    pub obs_norm_count: f64,
+    /// Epochs the skill-based learner has updated (its critic warm-up counts them).
+    #[serde(default)]
+    pub hier_epochs: u32,
+    /// SPiRL's adapted KL coefficient.
+    #[serde(default)]
+    pub spirl_coef: f64,
+}
+
+/// The folder `checkpoints/latest` points at, if any.
+pub fn latest(run_dir: &Path) -> std::io::Result<PathBuf> {
+    let pointer = run_dir.join("checkpoints").join("latest");
+    let name = std::fs::read_to_string(&pointer)?;
+    let name = name.trim();
+    if !name.starts_with("epoch-") || name.contains('/') {
+        return Err(other(format!("{}: {name:?} is not a checkpoint name", pointer.display())));
+    }
+    Ok(run_dir.join("checkpoints").join(name))
+}
+
+/// Reads a checkpoint's `state.json`.
+pub fn read_state(checkpoint_dir: &Path) -> std::io::Result<State> {
+    serde_json::from_slice(&std::fs::read(checkpoint_dir.join("state.json"))?).map_err(other)
+}
+
+fn other(e: impl std::fmt::Display) -> std::io::Error {
+    std::io::Error::other(e.to_string())
+}
+
+/// The frozen policy of one weight blob: flat, or skill-based.
+pub enum Policy {
+    Flat(InferencePolicy),
+    Hier(Box<HierActor>),
+}
+
+impl Policy {
+    /// Builds the policy of a blob's sections, with the observation statistics it was
+    /// published with; a blob with a `hier` section is skill-based. `hidden` is the width
+    /// of a flat policy (`ppo.hidden`).
+    pub fn from_blob(blob: &Blob<'_>, obs_dim: usize, act_dim: usize, hidden: usize) -> Result<(Self, ObsNormaliser), String> {
+        let normaliser = ObsNormaliser::from_bytes(blob.section("obs_norm").map_err(|e| e.to_string())?, obs_dim)
+            .map_err(|e| format!("obs_norm: {e}"))?;
+        let policy = if blob.section("hier").is_ok() {
+            Self::Hier(Box::new(HierActor::from_blob(blob, obs_dim, act_dim)?))
+        } else {
+            let mut policy = InferencePolicy::new(obs_dim, act_dim, hidden);
+            policy.load(blob.section("policy").map_err(|e| e.to_string())?).map_err(|e| format!("policy: {e}"))?;
+            Self::Flat(policy)
+        };
+        Ok((policy, normaliser))
+    }
+}
+
+/// A checkpoint's policy acting deterministically — the flat policy's mean, or the
+/// hierarchical policy with z = μ_h(s) every `horizon` steps and its low level's mean —
+/// on raw observations, normalised with the statistics the policy was published with.
+pub struct CheckpointPolicy {
+    policy: Policy,
+    normaliser: ObsNormaliser,
+    pub state: State,
+    obs_dim: usize,
+    horizon: usize,
+    /// The current skill and the steps of the episode so far (skill-based).
+    z: Vec<f32>,
+    t: usize,
+    rng: Rng,
+}
+
+impl CheckpointPolicy {
+    /// Loads `checkpoint_dir` for a task of these dimensions; `hidden` is the run's
+    /// `ppo.hidden`, `horizon` its `segment_steps` (the skill horizon of skill-based runs).
+    pub fn load(checkpoint_dir: &Path, obs_dim: usize, act_dim: usize, hidden: usize, horizon: usize) -> Result<Self, String> {
+        let state = read_state(checkpoint_dir).map_err(|e| format!("{}: {e}", checkpoint_dir.join("state.json").display()))?;
+        let path = checkpoint_dir.join(POLICY_FILE);
+        let bytes = std::fs::read(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+        let blob = Blob::parse(&bytes).map_err(|e| format!("{}: {e}", path.display()))?;
+        let (mut policy, normaliser) =
+            Policy::from_blob(&blob, obs_dim, act_dim, hidden).map_err(|e| format!("{}: {e}", path.display()))?;
+        if let Policy::Hier(actor) = &mut policy {
+            actor.deterministic = true;
+        }
+        Ok(Self { policy, normaliser, state, obs_dim, horizon: horizon.max(1), z: Vec::new(), t: 0, rng: Rng::new(0) })
+    }
+
+    /// Starts a new episode (the next step picks a new skill).
+    pub fn reset(&mut self) {
+        self.t = 0;
+    }
+
+    /// The action for one raw observation `[obs_dim]`.
+    pub fn act(&mut self, obs: &[f32]) -> Vec<f32> {
+        debug_assert_eq!(obs.len(), self.obs_dim);
+        let mut normalised = obs.to_vec();
+        self.normaliser.apply(&mut normalised);
+        let action = match &self.policy {
+            Policy::Flat(policy) => policy.mean(&normalised),
+            Policy::Hier(actor) => {
+                if self.t.is_multiple_of(self.horizon) {
+                    self.z = actor.sample_skills(&normalised, &mut self.rng).0;
+                }
+                actor.step(&normalised, &self.z, &mut self.rng).env_actions
+            }
+        };
+        self.t += 1;
+        action
+    }
+}

@@ -1,0 +1,253 @@
+//! The frozen hierarchical policy an actor runs for one weight version (ALGORITHMS.md
+//! §2–3): π_h picks a skill z at the first step of every segment, the decoder maps (s, z)
+//! to a_dec, and the low level refines it per algo — a = a_dec + α·â with α = S(RND error)
+//! or a scheduled α (residual), a Gaussian around the decoder itself (direct), or a_dec
+//! (fixed). Built from the sections of a weight blob, on a plain CPU device; training
+//! lives in `praxis_learner::hier`.
+
+use burn::tensor::{Device, Tensor};
+use praxis_proto::weights::{Blob, f32s_from_bytes};
+use serde::{Deserialize, Serialize};
+
+use crate::math::{gaussian_log_prob, rnd_weight};
+use crate::nets::{self, GaussianPolicy, Mlp, tensor2, to_vec};
+use crate::rng::Rng;
+
+/// Output width of the RND target and predictor.
+pub const RND_OUT: usize = 16;
+/// Hidden width of the RND networks (DSR Table 2).
+pub const RND_HIDDEN: usize = 64;
+/// The skill decoder's action: tanh of the MLP's output, so a_dec ∈ (−1, 1).
+///
+/// # Shapes
+/// `obs_z`: `[batch, obs_dim + latent]` → `[batch, act_dim]`
+pub fn decode(decoder: &Mlp, obs_z: Tensor<2>) -> Tensor<2> {
+    decoder.forward(obs_z).tanh()
+}
+
+/// What the low level does, per algo.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum LowMode {
+    /// a = a_dec + α â, â ~ π_res(· | s, z, a_dec).
+    Residual,
+    /// a ~ N(tanh(decoder(s, z)), σ²), the decoder trained.
+    Direct,
+    /// a = a_dec.
+    Fixed,
+}
+
+/// How α is chosen (for [`LowMode::Residual`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum Mix {
+    /// α = S(RND error) (DSR).
+    Rnd { alpha_max: f64, k: f64, c: f64 },
+    /// α fixed for the epoch (ReSkill's schedule, or 0).
+    Fixed { alpha: f64 },
+}
+
+/// The `hier` section of a skill-based weight blob: the shapes and modes of the rest.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct HierSpec {
+    pub latent: usize,
+    pub skill_hidden: usize,
+    pub low_hidden: usize,
+    pub low: LowMode,
+    pub mix: Mix,
+}
+
+/// `[rows, a]` and `[rows, b]` row-major → `[rows, a + b]`.
+pub fn concat_rows(parts: &[(&[f32], usize)], rows: usize) -> Vec<f32> {
+    let width: usize = parts.iter().map(|(_, w)| w).sum();
+    let mut out = Vec::with_capacity(rows * width);
+    for r in 0..rows {
+        for (data, w) in parts {
+            out.extend_from_slice(&data[r * w..(r + 1) * w]);
+        }
+    }
+    out
+}
+
+/// RND error per row: mean over outputs of (f̂(x) − f(x))².
+pub fn rnd_errors(target: &Mlp, predictor: &Mlp, x: Tensor<2>) -> Vec<f32> {
+    to_vec((predictor.forward(x.clone()) - target.forward(x)).square().mean_dim(1).squeeze_dim::<1>(1))
+}
+
+/// The frozen hierarchical policy of one version, on a plain CPU device: what an actor runs.
+pub struct HierActor {
+    pub spec: HierSpec,
+    pub obs_dim: usize,
+    pub act_dim: usize,
+    device: Device,
+    high: GaussianPolicy,
+    high_log_std: Vec<f32>,
+    decoder: Mlp,
+    residual: Option<GaussianPolicy>,
+    low_log_std: Vec<f32>,
+    rnd: Option<(Mlp, Mlp)>,
+    /// Act with the means (z = μ_h(s), â = μ_res(s, z, a_dec)): evaluation.
+    pub deterministic: bool,
+}
+
+/// One lockstep step of K envs.
+#[derive(Debug, Clone, Default)]
+pub struct HierStep {
+    /// `[K, act]`: what the env executes (it clips to [−1, 1]).
+    pub env_actions: Vec<f32>,
+    /// `[K, act]`: the sample PPO learns from (â, or the direct sample, or a_dec).
+    pub recorded: Vec<f32>,
+    /// `[K]`: its log-probability (0 when nothing is learnt at the low level).
+    pub log_probs: Vec<f32>,
+    /// `[K, aux]` rows without log π_h (filled by the caller, which holds it).
+    pub a_dec: Vec<f32>,
+    pub alpha: Vec<f32>,
+    pub rnd_error: Vec<f32>,
+}
+
+impl HierActor {
+    /// Builds the policy of a weight blob's sections.
+    pub fn from_blob(blob: &Blob<'_>, obs_dim: usize, act_dim: usize) -> Result<Self, String> {
+        let spec: HierSpec = serde_json::from_slice(blob.section("hier").map_err(|e| e.to_string())?).map_err(|e| format!("hier: {e}"))?;
+        if spec.latent == 0
+            || spec.latent > 256
+            || spec.skill_hidden == 0
+            || spec.skill_hidden > 4096
+            || spec.low_hidden == 0
+            || spec.low_hidden > 4096
+        {
+            return Err(format!("hier: sizes out of range: {spec:?}"));
+        }
+        let device = Device::flex();
+        let section = |name: &str| blob.section(name).map_err(|e| e.to_string());
+        let net = |what: &'static str| move |e: nets::NetError| format!("{what}: {e}");
+        let high = nets::load_bytes(GaussianPolicy::new(obs_dim, spec.latent, spec.skill_hidden, &device), section("high")?)
+            .map_err(net("high"))?;
+        let decoder = nets::load_bytes(Mlp::new(obs_dim + spec.latent, spec.skill_hidden, act_dim, 1.0, &device), section("decoder")?)
+            .map_err(net("decoder"))?;
+        let (residual, low_log_std) = match spec.low {
+            LowMode::Residual => {
+                let policy = nets::load_bytes(
+                    GaussianPolicy::new(obs_dim + spec.latent + act_dim, act_dim, spec.low_hidden, &device),
+                    section("low")?,
+                )
+                .map_err(net("low"))?;
+                let log_std = to_vec(policy.log_std.val());
+                (Some(policy), log_std)
+            }
+            LowMode::Direct => {
+                let log_std = f32s_from_bytes(section("low_log_std")?).map_err(|e| e.to_string())?;
+                if log_std.len() != act_dim {
+                    return Err(format!("low_log_std: {} values, expected {act_dim}", log_std.len()));
+                }
+                (None, log_std)
+            }
+            LowMode::Fixed => (None, Vec::new()),
+        };
+        let rnd = match spec.mix {
+            Mix::Rnd { .. } if spec.low == LowMode::Residual => {
+                let input = obs_dim + spec.latent;
+                let target = nets::load_bytes(Mlp::new(input, RND_HIDDEN, RND_OUT, 1.0, &device), section("rnd_target")?)
+                    .map_err(net("rnd_target"))?;
+                let predictor = nets::load_bytes(Mlp::new(input, RND_HIDDEN, RND_OUT, 1.0, &device), section("rnd_predictor")?)
+                    .map_err(net("rnd_predictor"))?;
+                Some((target, predictor))
+            }
+            _ => None,
+        };
+        let high_log_std = to_vec(high.log_std.val());
+        Ok(Self { spec, obs_dim, act_dim, device, high, high_log_std, decoder, residual, low_log_std, rnd, deterministic: false })
+    }
+
+    /// Samples a skill for each row of normalised observations: (z `[n, latent]`, log π_h(z | s) `[n]`).
+    pub fn sample_skills(&self, obs: &[f32], rng: &mut Rng) -> (Vec<f32>, Vec<f32>) {
+        let n = obs.len() / self.obs_dim;
+        if n == 0 {
+            return (Vec::new(), Vec::new());
+        }
+        let means = to_vec(self.high.mean.forward(tensor2(obs.to_vec(), n, self.obs_dim, &self.device)));
+        let l = self.spec.latent;
+        let mut z = vec![0.0f32; n * l];
+        let mut log_probs = Vec::with_capacity(n);
+        for row in 0..n {
+            let mean = &means[row * l..(row + 1) * l];
+            for d in 0..l {
+                z[row * l + d] = mean[d] + if self.deterministic { 0.0 } else { self.high_log_std[d].exp() * rng.normal() as f32 };
+            }
+            log_probs.push(gaussian_log_prob(&z[row * l..(row + 1) * l], mean, &self.high_log_std) as f32);
+        }
+        (z, log_probs)
+    }
+
+    /// RND error of each (s, z) row (0 when the algo has no RND).
+    pub fn rnd_error(&self, obs: &[f32], z: &[f32]) -> Vec<f32> {
+        let n = obs.len() / self.obs_dim;
+        match &self.rnd {
+            Some((target, predictor)) => {
+                let x = concat_rows(&[(obs, self.obs_dim), (z, self.spec.latent)], n);
+                rnd_errors(target, predictor, tensor2(x, n, self.obs_dim + self.spec.latent, &self.device))
+            }
+            None => vec![0.0; n],
+        }
+    }
+
+    /// One step of K envs: normalised observations `[K, obs]` and their current skills `[K, latent]`.
+    pub fn step(&self, obs: &[f32], z: &[f32], rng: &mut Rng) -> HierStep {
+        let k = obs.len() / self.obs_dim;
+        let (od, ad, l) = (self.obs_dim, self.act_dim, self.spec.latent);
+        let obs_z = concat_rows(&[(obs, od), (z, l)], k);
+        let a_dec = to_vec(decode(&self.decoder, tensor2(obs_z, k, od + l, &self.device)));
+        let mut out = HierStep { a_dec: a_dec.clone(), ..Default::default() };
+        match self.spec.low {
+            LowMode::Fixed => {
+                out.env_actions.clone_from(&a_dec);
+                out.recorded = a_dec;
+                out.log_probs = vec![0.0; k];
+                out.alpha = vec![0.0; k];
+                out.rnd_error = vec![0.0; k];
+            }
+            LowMode::Direct => {
+                let mut sample = vec![0.0f32; k * ad];
+                for row in 0..k {
+                    for d in 0..ad {
+                        let noise = if self.deterministic { 0.0 } else { self.low_log_std[d].exp() * rng.normal() as f32 };
+                        sample[row * ad + d] = a_dec[row * ad + d] + noise;
+                    }
+                    out.log_probs.push(gaussian_log_prob(
+                        &sample[row * ad..(row + 1) * ad],
+                        &a_dec[row * ad..(row + 1) * ad],
+                        &self.low_log_std,
+                    ) as f32);
+                }
+                out.env_actions.clone_from(&sample);
+                out.recorded = sample;
+                out.alpha = vec![0.0; k];
+                out.rnd_error = vec![0.0; k];
+            }
+            LowMode::Residual => {
+                let residual = self.residual.as_ref().expect("a residual algo should carry a residual policy");
+                let x = concat_rows(&[(obs, od), (z, l), (&a_dec, ad)], k);
+                let means = to_vec(residual.mean.forward(tensor2(x, k, od + l + ad, &self.device)));
+                out.rnd_error = self.rnd_error(obs, z);
+                out.alpha = match self.spec.mix {
+                    Mix::Rnd { alpha_max, k: slope, c } => {
+                        out.rnd_error.iter().map(|&e| rnd_weight(f64::from(e), alpha_max, slope, c) as f32).collect()
+                    }
+                    Mix::Fixed { alpha } => vec![alpha as f32; k],
+                };
+                for row in 0..k {
+                    let mean = &means[row * ad..(row + 1) * ad];
+                    let start = out.recorded.len();
+                    for (m, log_std) in mean.iter().zip(&self.low_log_std) {
+                        let noise = if self.deterministic { 0.0 } else { log_std.exp() * rng.normal() as f32 };
+                        out.recorded.push(m + noise);
+                    }
+                    let increment = &out.recorded[start..start + ad];
+                    out.log_probs.push(gaussian_log_prob(increment, mean, &self.low_log_std) as f32);
+                    for d in 0..ad {
+                        out.env_actions.push(a_dec[row * ad + d] + out.alpha[row] * increment[d]);
+                    }
+                }
+            }
+        }
+        out
+    }
+}
