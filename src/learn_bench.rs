@@ -264,21 +264,8 @@ pub fn probe_rnd(args: ProbeArgs) -> anyhow::Result<()> {
 
 /// Reads (total_env_steps, success_rate) of a run's metrics.csv.
 pub fn read_curve(run_dir: &Path) -> anyhow::Result<Vec<(f64, f64)>> {
-    let path = run_dir.join("metrics.csv");
-    let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().with_context(|| format!("{}: empty", path.display()))?.split(',').collect();
-    let column = |name: &str| header.iter().position(|h| *h == name).with_context(|| format!("{}: no column {name}", path.display()));
-    let (steps, success) = (column("total_env_steps")?, column("success_rate")?);
-    let mut points = Vec::new();
-    for (i, line) in lines.enumerate() {
-        let fields: Vec<&str> = line.split(',').collect();
-        let parse = |at: usize| -> anyhow::Result<f64> {
-            fields.get(at).and_then(|f| f.parse::<f64>().ok()).with_context(|| format!("{}: row {}: bad value", path.display(), i + 2))
-        };
-        points.push((parse(steps)?, parse(success)?));
-    }
-    Ok(points)
+    let rows = praxis_proto::metrics::read(&run_dir.join("metrics.csv")).map_err(anyhow::Error::msg)?;
+    Ok(rows.iter().map(|row| (row.total_env_steps as f64, row.success_rate)).collect())
 }
 
 /// `praxis plot`.

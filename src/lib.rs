@@ -236,14 +236,10 @@ fn runtime() -> tokio::runtime::Runtime {
 }
 
 fn evaluate(args: EvaluateArgs) -> anyhow::Result<()> {
-    use anyhow::Context;
     if args.episodes == 0 || args.episodes > 100_000 {
         anyhow::bail!("--episodes {}: must be in 1..=100000", args.episodes);
     }
-    let path = args.run_dir.join("config.toml");
-    let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
-    let mut config = praxis_proto::config::RunConfig::from_toml(&text).map_err(anyhow::Error::msg)?;
-    config.run_dir = args.run_dir.clone();
+    let config = praxis_proto::config::RunConfig::load(&args.run_dir).map_err(anyhow::Error::msg)?;
     let result =
         praxis_actor::evaluate::evaluate(&config, args.checkpoint.as_deref(), args.episodes, args.seed).map_err(anyhow::Error::msg)?;
     println!(

@@ -46,10 +46,7 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
         Actor::Scripted(Scripted::new(kind, args.seed ^ 0x5eed))
     } else {
         let dir = PathBuf::from(&args.policy);
-        let config_path = dir.join("../../config.toml");
-        let config =
-            RunConfig::from_toml(&std::fs::read_to_string(&config_path).with_context(|| format!("reading {}", config_path.display()))?)
-                .map_err(anyhow::Error::msg)?;
+        let config = RunConfig::load(&dir.join("../..")).map_err(anyhow::Error::msg)?;
         if config.task != args.task {
             bail!("--policy {}: trained on task {:?}, not {:?}", args.policy, config.task, args.task);
         }

@@ -6,23 +6,12 @@ use std::path::Path;
 use praxis_policy::checkpoint::{self, CheckpointPolicy};
 use praxis_policy::rng::Rng;
 use praxis_proto::config::RunConfig;
-use serde::Serialize;
+pub use praxis_proto::report::Evaluation;
 
 use crate::rollout::make_env;
 
 /// Random-stream role of evaluation episodes.
 const EVAL_STREAM: u64 = 0x4556_414c;
-
-/// What an evaluation measured.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct Evaluation {
-    pub checkpoint: String,
-    pub epoch: u32,
-    pub episodes: u32,
-    pub success_rate: f64,
-    pub mean_return: f64,
-    pub mean_length: f64,
-}
 
 /// Evaluates `checkpoint_dir` (default: the run's latest) for `episodes` episodes.
 pub fn evaluate(config: &RunConfig, checkpoint_dir: Option<&Path>, episodes: u32, seed: u64) -> Result<Evaluation, String> {

@@ -354,9 +354,7 @@ pub fn run(config: &RunConfig, actor_id: u32, incarnation: u32) -> Result<ActorE
 /// Entry point of `praxis actor --run-dir DIR --actor-id N [--incarnation K]`.
 pub fn main(run_dir: &Path, actor_id: u32, incarnation: u32) -> Result<ActorExit, ActorError> {
     signals::install();
-    let path = run_dir.join("config.toml");
-    let text = std::fs::read_to_string(&path).map_err(|e| ActorError::Config(format!("{}: {e}", path.display())))?;
-    let config = RunConfig::from_toml(&text).map_err(ActorError::Config)?;
+    let config = RunConfig::load(run_dir).map_err(ActorError::Config)?;
     if actor_id >= config.fleet_limit() {
         return Err(ActorError::Config(format!("actor_id {actor_id} is not below max_actors = {}", config.fleet_limit())));
     }

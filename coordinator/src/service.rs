@@ -39,12 +39,16 @@ impl Coordinator {
         let Ok(entries) = std::fs::read_dir(&self.runs_root) else { return 0 };
         let mut found = 0;
         for entry in entries.flatten() {
-            let Ok(text) = std::fs::read_to_string(entry.path().join("config.toml")) else { continue };
-            let Ok(mut config) = praxis_proto::config::RunConfig::from_toml(&text) else {
-                tracing::warn!(path = %entry.path().display(), "skipping a run folder with an invalid config.toml");
+            if !entry.path().join("config.toml").is_file() {
                 continue;
+            }
+            let config = match praxis_proto::config::RunConfig::load(&entry.path()) {
+                Ok(config) => config,
+                Err(error) => {
+                    tracing::warn!(%error, "skipping a run folder with an invalid config.toml");
+                    continue;
+                }
             };
-            config.run_dir = entry.path();
             if !self.runs.reserve(&config.run_id) {
                 continue;
             }
@@ -104,21 +108,18 @@ fn supervise_status(error: SuperviseError) -> Status {
 
 /// Why a run's newest checkpoint could not be read.
 enum LatestError {
-    /// `checkpoints/latest` is missing or unreadable.
+    /// `checkpoints/latest` is missing, unreadable or names no checkpoint.
     NoPointer(std::io::Error),
-    /// The folder it names has no readable `state.json` (the folder is given).
-    BadState(PathBuf),
+    /// The folder it names has no readable `state.json` (the folder and the reason).
+    BadState(PathBuf, std::io::Error),
 }
 
 /// The folder `checkpoints/latest` of `run_dir` names, and the epoch its state holds.
 fn latest_checkpoint(run_dir: &std::path::Path) -> Result<(PathBuf, u32), LatestError> {
-    let latest = std::fs::read_to_string(run_dir.join("checkpoints/latest")).map_err(LatestError::NoPointer)?;
-    let dir = run_dir.join("checkpoints").join(latest.trim());
-    let state: serde_json::Value = std::fs::read(dir.join("state.json"))
-        .ok()
-        .and_then(|b| serde_json::from_slice(&b).ok())
-        .ok_or_else(|| LatestError::BadState(dir.clone()))?;
-    Ok((dir, state["epoch"].as_u64().unwrap_or(0) as u32))
+    use praxis_proto::checkpoint;
+    let dir = checkpoint::latest(run_dir).map_err(LatestError::NoPointer)?;
+    let state = checkpoint::read_state(&dir).map_err(|e| LatestError::BadState(dir.clone(), e))?;
+    Ok((dir, state.epoch))
 }
 
 fn is_terminal(state: i32) -> bool {
@@ -219,12 +220,8 @@ impl Control for Coordinator {
         }
         let run_dir = PathBuf::from(&request.run_dir);
         let bad = |reason: String| Status::invalid_argument(format!("run_dir = {:?}: {reason}", request.run_dir));
-        let text = std::fs::read_to_string(run_dir.join("config.toml")).map_err(|e| bad(format!("config.toml: {e}")))?;
-        let mut config = praxis_proto::config::RunConfig::from_toml(&text).map_err(bad)?;
-        if config.run_dir != run_dir {
-            // The folder moved: the run lives where it is now.
-            config.run_dir = run_dir.clone();
-        }
+        // The run lives where its folder is now, also when the folder moved.
+        let mut config = praxis_proto::config::RunConfig::load(&run_dir).map_err(bad)?;
         if request.actors > 0 {
             config.actors = request.actors;
         }
@@ -233,8 +230,8 @@ impl Control for Coordinator {
             LatestError::NoPointer(e) => {
                 Status::failed_precondition(format!("run_dir = {:?}: no checkpoint to resume from ({e})", request.run_dir))
             }
-            LatestError::BadState(dir) => {
-                Status::failed_precondition(format!("{}: unreadable checkpoint state", dir.join("state.json").display()))
+            LatestError::BadState(dir, e) => {
+                Status::failed_precondition(format!("{}: unreadable checkpoint state ({e})", dir.join("state.json").display()))
             }
         })?;
         if epoch >= config.epochs {
@@ -279,14 +276,15 @@ impl Control for Coordinator {
         }
         let stdout = String::from_utf8_lossy(&output.stdout);
         let line = stdout.lines().last().unwrap_or("");
-        let value: serde_json::Value = serde_json::from_str(line).map_err(|e| Status::internal(format!("evaluation output: {e}")))?;
+        let result: praxis_proto::report::Evaluation =
+            serde_json::from_str(line).map_err(|e| Status::internal(format!("evaluation output {line:?}: {e}")))?;
         Ok(Response::new(EvaluateResponse {
-            checkpoint: value["checkpoint"].as_str().unwrap_or("").to_string(),
-            epoch: value["epoch"].as_u64().unwrap_or(0) as u32,
-            episodes: value["episodes"].as_u64().unwrap_or(0) as u32,
-            success_rate: value["success_rate"].as_f64().unwrap_or(0.0),
-            mean_return: value["mean_return"].as_f64().unwrap_or(0.0),
-            mean_length: value["mean_length"].as_f64().unwrap_or(0.0),
+            checkpoint: result.checkpoint,
+            epoch: result.epoch,
+            episodes: result.episodes,
+            success_rate: result.success_rate,
+            mean_return: result.mean_return,
+            mean_length: result.mean_length,
         }))
     }
 
@@ -304,7 +302,7 @@ impl Control for Coordinator {
             LatestError::NoPointer(_) => {
                 Status::failed_precondition(format!("run {}: no checkpoint yet (one is written after every epoch)", request.run_id))
             }
-            LatestError::BadState(dir) => Status::internal(format!("{}: unreadable state", dir.display())),
+            LatestError::BadState(dir, e) => Status::internal(format!("{}: unreadable state ({e})", dir.join("state.json").display())),
         })?;
         let name = if request.name.is_empty() { format!("snapshot-epoch-{epoch:06}") } else { request.name.clone() };
         let target = checkpoints.join(&name);

@@ -277,35 +277,17 @@ impl RunHandle {
 
 /// Reads the epoch rows of a run's metrics.csv (the fixed columns) for a discovered run.
 fn read_metrics(run_dir: &Path) -> Vec<EpochMetrics> {
-    let Ok(text) = std::fs::read_to_string(run_dir.join("metrics.csv")) else { return Vec::new() };
-    let mut lines = text.lines();
-    let Some(header) = lines.next() else { return Vec::new() };
-    let names: Vec<&str> = header.split(',').collect();
-    let mut out = Vec::new();
-    for line in lines {
-        let fields: Vec<&str> = line.split(',').collect();
-        let get = |name: &str| names.iter().position(|n| *n == name).and_then(|i| fields.get(i)).copied().unwrap_or("");
-        let int = |name: &str| get(name).parse::<u64>().unwrap_or(0);
-        let float = |name: &str| get(name).parse::<f64>().unwrap_or(0.0);
-        let Ok(epoch) = get("epoch").parse::<u32>() else { continue };
-        out.push(EpochMetrics {
-            epoch,
-            policy_version: int("policy_version"),
-            env_steps: int("env_steps"),
-            actor_reported_steps: int("actor_reported_steps"),
-            total_env_steps: int("total_env_steps"),
-            segments_accepted: int("segments_accepted"),
-            rejected_stale: int("rejected_stale"),
-            rejected_malformed: int("rejected_malformed"),
-            episodes: int("episodes") as u32,
-            success_rate: float("success_rate"),
-            episodic_return: float("episodic_return"),
-            episode_length: float("episode_length"),
-            scalars: Default::default(),
-            contributing_actors: Vec::new(),
-        });
+    let path = run_dir.join("metrics.csv");
+    if !path.exists() {
+        return Vec::new();
     }
-    out
+    match praxis_proto::metrics::read(&path) {
+        Ok(rows) => rows.into_iter().map(epoch_metrics).collect(),
+        Err(error) => {
+            warn!(%error, "a rediscovered run's metrics are unreadable; listing it without epochs");
+            Vec::new()
+        }
+    }
 }
 
 /// A run found in the run store by a coordinator that did not start it (the one that did

@@ -8,7 +8,6 @@
 pub mod checkpoint;
 pub mod hier;
 pub mod math;
-pub mod metrics;
 pub mod ppo;
 pub mod run;
 pub mod skills;
@@ -16,4 +15,4 @@ pub mod tensorboard;
 pub mod trajectory;
 
 pub use praxis_policy::{nets, norm, rng};
-pub use praxis_proto::signals;
+pub use praxis_proto::{metrics, signals};

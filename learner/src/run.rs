@@ -25,12 +25,12 @@ use tracing::{info, warn};
 use crate::checkpoint;
 use crate::hier::HierLearner;
 use crate::math;
-use crate::metrics::MetricsCsv;
 use crate::nets::{self, ActorCritic, tensor2, to_vec};
 use crate::norm::ObsNormaliser;
 use crate::ppo::{self, Batch};
 use crate::rng::Rng;
 use crate::signals;
+use praxis_proto::metrics::MetricsCsv;
 
 /// Random-stream role of the learner's minibatch shuffling.
 const SHUFFLE_STREAM: u64 = 0x5348_5546;
@@ -53,13 +53,6 @@ pub enum LearnerError {
 
 fn ipc<E: std::fmt::Debug>(what: &'static str) -> impl Fn(E) -> LearnerError {
     move |e| LearnerError::Ipc(format!("{what}: {e:?}"))
-}
-
-/// Reads `<run_dir>/config.toml`.
-pub fn load_config(run_dir: &Path) -> Result<RunConfig, LearnerError> {
-    let path = run_dir.join("config.toml");
-    let text = std::fs::read_to_string(&path).map_err(|source| LearnerError::Io { path: path.clone(), source })?;
-    RunConfig::from_toml(&text).map_err(|e| LearnerError::Config(format!("{}: {e}", path.display())))
 }
 
 /// Writes a report line to stdout, where the coordinator reads it.
@@ -631,7 +624,7 @@ impl Learner {
 /// Entry point of `praxis learner --run-dir DIR [--resume]`.
 pub fn main(run_dir: &Path, resume: bool) -> Result<(), LearnerError> {
     signals::install();
-    let config = load_config(run_dir)?;
+    let config = RunConfig::load(run_dir).map_err(LearnerError::Config)?;
     let result = Learner::new(config).and_then(|mut learner| {
         if resume {
             learner.restore()?;

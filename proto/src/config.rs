@@ -398,6 +398,17 @@ impl RunConfig {
         toml::to_string_pretty(self).expect("a run config should serialise to TOML")
     }
 
+    /// Reads and validates `<run_dir>/config.toml`: the one reader of that file. The run
+    /// lives where its folder is now, so `run_dir` is set to the folder it was read from
+    /// (a moved run folder stays usable). Errors name the file.
+    pub fn load(run_dir: &std::path::Path) -> Result<Self, String> {
+        let path = run_dir.join("config.toml");
+        let text = std::fs::read_to_string(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+        let mut config = Self::from_toml(&text).map_err(|e| format!("{}: {}", path.display(), e.trim_start_matches("config.toml: ")))?;
+        config.run_dir = run_dir.to_path_buf();
+        Ok(config)
+    }
+
     /// Reads and validates a config written by [`RunConfig::to_toml`].
     pub fn from_toml(text: &str) -> Result<Self, String> {
         let config: Self = toml::from_str(text).map_err(|e| format!("config.toml: {e}"))?;

@@ -5,16 +5,20 @@
 //! - [`frame`]: the rollout-segment frames actors publish over iceoryx2, and their
 //!   validating decoder.
 //! - [`weights`]: the weight frames the learner broadcasts, and the blob container.
+//! - [`checkpoint`]: a checkpoint's `state.json` and the `latest` pointer.
 //! - [`config`]: the resolved run configuration every process of a run reads, with its
 //!   validation.
 //! - [`services`]: iceoryx2 service names and the per-run iceoryx2 configuration.
+//! - [`metrics`]: the `metrics.csv` of a run, its writer and its one reader.
 //! - [`report`]: the line protocol between the coordinator and its learner process.
 //! - [`ids`]: run-id validation and the 64-bit run tag carried in every frame.
 //! - [`signals`]: SIGTERM/SIGINT as a request to stop, for the learner and actor processes.
 
+pub mod checkpoint;
 pub mod config;
 pub mod frame;
 pub mod ids;
+pub mod metrics;
 pub mod report;
 pub mod services;
 pub mod signals;

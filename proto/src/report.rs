@@ -48,6 +48,19 @@ pub struct EpochReport {
     pub scalars: BTreeMap<String, f64>,
 }
 
+/// What an evaluation of a checkpoint measured: the last stdout line of `praxis evaluate`
+/// (JSON), which the coordinator's `Evaluate` reads.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Evaluation {
+    pub checkpoint: String,
+    pub epoch: u32,
+    pub episodes: u32,
+    pub success_rate: f64,
+    pub mean_return: f64,
+    pub mean_length: f64,
+}
+
 /// What the coordinator tells the learner.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "type", rename_all = "snake_case")]

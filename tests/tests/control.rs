@@ -258,7 +258,7 @@ fn train_reads_a_toml_spec_with_overrides_and_writes_the_resolved_one() {
         .arg(&run_dir)
         .output_within(COMMAND_TIMEOUT);
     assert!(output.status.success(), "{}", String::from_utf8_lossy(&output.stderr));
-    let resolved = praxis_proto::config::RunConfig::from_toml(&std::fs::read_to_string(run_dir.join("config.toml")).unwrap()).unwrap();
+    let resolved = praxis_proto::config::RunConfig::load(&run_dir).unwrap();
     assert_eq!((resolved.ppo.clip, resolved.epochs, resolved.actors, resolved.steps_per_epoch), (0.1, 1, 1, 512));
 
     // Unknown fields are reported together; bad values are named by the coordinator.

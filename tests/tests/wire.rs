@@ -33,9 +33,7 @@ fn segment(policy_version: u64) -> Segment {
 /// until `release` fires (a sample of a publisher that is gone may never be read);
 /// returns (stale, malformed) sent.
 fn inject(run_id: &str, run_dir: &str, release: std::sync::mpsc::Receiver<()>) -> (u64, u64) {
-    let run =
-        praxis_proto::config::RunConfig::from_toml(&std::fs::read_to_string(std::path::Path::new(run_dir).join("config.toml")).unwrap())
-            .unwrap();
+    let run = praxis_proto::config::RunConfig::load(std::path::Path::new(run_dir)).unwrap();
     assert_eq!(run.instance.len(), 8, "the coordinator draws a random service suffix");
     let config = services::iceoryx2_config(run_id).unwrap();
     let node = NodeBuilder::new().config(&config).signal_handling_mode(SignalHandlingMode::Disabled).create::<ipc::Service>().unwrap();

@@ -1,0 +1,204 @@
+//! `metrics.csv`: one row per epoch, fixed columns then every namespaced scalar in name
+//! order. The learner writes it ([`MetricsCsv`]); the coordinator (rediscovered runs), the
+//! learning-curve plots and a resumed learner read it ([`read`]) — one format, one reader.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use crate::report::EpochReport;
+
+/// The columns every row starts with, in order; the scalars follow.
+pub const FIXED: &[&str] = &[
+    "epoch",
+    "policy_version",
+    "total_env_steps",
+    "env_steps",
+    "actor_reported_steps",
+    "segments_accepted",
+    "rejected_stale",
+    "rejected_malformed",
+    "episodes",
+    "success_rate",
+    "episodic_return",
+    "episode_length",
+];
+
+/// Appends epoch rows; writes the header with the first row.
+pub struct MetricsCsv {
+    path: PathBuf,
+    columns: Option<Vec<String>>,
+}
+
+impl MetricsCsv {
+    pub fn new(path: PathBuf) -> Self {
+        Self { path, columns: None }
+    }
+
+    /// Continues an existing file (a resumed run): keeps its header and drops any row of an
+    /// epoch after `last_epoch` (written after the checkpoint it resumes from).
+    pub fn resume(path: PathBuf, last_epoch: u32) -> std::io::Result<Self> {
+        let Ok(text) = std::fs::read_to_string(&path) else { return Ok(Self::new(path)) };
+        let mut lines = text.lines();
+        let Some(header) = lines.next() else { return Ok(Self::new(path)) };
+        if !header.split(',').take(FIXED.len()).eq(FIXED.iter().copied()) {
+            return Err(std::io::Error::other(format!("{}: the header does not start with {}", path.display(), FIXED.join(","))));
+        }
+        let columns: Vec<String> = header.split(',').skip(FIXED.len()).map(str::to_string).collect();
+        let kept: Vec<&str> =
+            lines.filter(|l| l.split(',').next().and_then(|e| e.parse::<u32>().ok()).is_some_and(|e| e <= last_epoch)).collect();
+        let mut out = String::from(header);
+        out.push('\n');
+        for line in kept {
+            out.push_str(line);
+            out.push('\n');
+        }
+        std::fs::write(&path, out)?;
+        Ok(Self { path, columns: Some(columns) })
+    }
+
+    pub fn append(&mut self, report: &EpochReport) -> std::io::Result<()> {
+        let mut file = std::fs::OpenOptions::new().create(true).append(true).open(&self.path)?;
+        if self.columns.is_none() {
+            let columns: Vec<String> = report.scalars.keys().cloned().collect();
+            let header: Vec<String> = FIXED.iter().map(|s| s.to_string()).chain(columns.iter().cloned()).collect();
+            writeln!(file, "{}", header.join(","))?;
+            self.columns = Some(columns);
+        }
+        let fixed = [
+            report.epoch.to_string(),
+            report.policy_version.to_string(),
+            report.total_env_steps.to_string(),
+            report.env_steps.to_string(),
+            report.actor_reported_steps.to_string(),
+            report.segments_accepted.to_string(),
+            report.rejected_stale.to_string(),
+            report.rejected_malformed.to_string(),
+            report.episodes.to_string(),
+            report.success_rate.to_string(),
+            report.episodic_return.to_string(),
+            report.episode_length.to_string(),
+        ];
+        let columns = self.columns.as_ref().expect("columns should be set with the header");
+        let scalars = columns.iter().map(|c| report.scalars.get(c).map_or_else(String::new, |v| v.to_string()));
+        let row: Vec<String> = fixed.into_iter().chain(scalars).collect();
+        writeln!(file, "{}", row.join(","))
+    }
+}
+
+/// Reads every row of a metrics.csv written by [`MetricsCsv`]. Nothing is guessed: a
+/// header that is not this format's, a row with another number of fields, or a value that
+/// does not parse is an error naming the file, the row and the column. An empty scalar
+/// cell (a scalar some epochs do not have) is left out of that row's `scalars`. A last
+/// line without its newline is a row whose write was cut short (a killed learner) and is
+/// not read. `contributing_actors` is not a column, so it comes back empty.
+pub fn read(path: &Path) -> Result<Vec<EpochReport>, String> {
+    let mut text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    if !text.ends_with('\n') {
+        text.truncate(text.rfind('\n').map_or(0, |i| i + 1));
+    }
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().ok_or_else(|| format!("{}: empty", path.display()))?.split(',').collect();
+    if header.len() < FIXED.len() || header[..FIXED.len()] != *FIXED {
+        return Err(format!("{}: the header does not start with {}", path.display(), FIXED.join(",")));
+    }
+    let mut rows = Vec::new();
+    for (index, line) in lines.enumerate() {
+        let row = index + 2;
+        let fields: Vec<&str> = line.split(',').collect();
+        if fields.len() != header.len() {
+            return Err(format!("{}: row {row} has {} fields, the header {}", path.display(), fields.len(), header.len()));
+        }
+        let bad = |column: usize| format!("{}: row {row}, column {} = {:?}: not a number", path.display(), header[column], fields[column]);
+        let int = |column: usize| fields[column].parse::<u64>().map_err(|_| bad(column));
+        let float = |column: usize| fields[column].parse::<f64>().map_err(|_| bad(column));
+        let small = |column: usize| fields[column].parse::<u32>().map_err(|_| bad(column));
+        let mut scalars = std::collections::BTreeMap::new();
+        for column in FIXED.len()..header.len() {
+            if !fields[column].is_empty() {
+                scalars.insert(header[column].to_string(), float(column)?);
+            }
+        }
+        rows.push(EpochReport {
+            epoch: small(0)?,
+            policy_version: int(1)?,
+            total_env_steps: int(2)?,
+            env_steps: int(3)?,
+            actor_reported_steps: int(4)?,
+            segments_accepted: int(5)?,
+            rejected_stale: int(6)?,
+            rejected_malformed: int(7)?,
+            episodes: small(8)?,
+            success_rate: float(9)?,
+            episodic_return: float(10)?,
+            episode_length: float(11)?,
+            contributing_actors: Vec::new(),
+            scalars,
+        });
+    }
+    Ok(rows)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn report(epoch: u32, scalars: &[(&str, f64)]) -> EpochReport {
+        EpochReport {
+            epoch,
+            policy_version: u64::from(epoch),
+            env_steps: 4096,
+            actor_reported_steps: 4096,
+            total_env_steps: 4096 * u64::from(epoch),
+            segments_accepted: 300,
+            rejected_stale: 1,
+            rejected_malformed: 2,
+            episodes: 40,
+            success_rate: 0.1 * f64::from(epoch),
+            episodic_return: 1.0 / 3.0,
+            episode_length: 42.5,
+            contributing_actors: Vec::new(),
+            scalars: scalars.iter().map(|(k, v)| (k.to_string(), *v)).collect(),
+        }
+    }
+
+    #[test]
+    fn rows_read_back_as_written_and_a_resume_drops_later_epochs() {
+        let path = std::env::temp_dir().join(format!("praxis-metrics-{}.csv", std::process::id()));
+        let _ = std::fs::remove_file(&path);
+        let mut writer = MetricsCsv::new(path.clone());
+        let written: Vec<EpochReport> = (1..=3).map(|e| report(e, &[("charts/sps", 1e5 / 3.0), ("losses/kl", -0.0)])).collect();
+        for row in &written {
+            writer.append(row).unwrap();
+        }
+        assert_eq!(read(&path).unwrap(), written, "every value, bit for bit");
+        MetricsCsv::resume(path.clone(), 2).unwrap().append(&report(3, &[("charts/sps", 7.0), ("losses/kl", 0.5)])).unwrap();
+        let rows = read(&path).unwrap();
+        assert_eq!(rows.iter().map(|r| r.epoch).collect::<Vec<_>>(), vec![1, 2, 3]);
+        assert_eq!(rows[2].scalars["charts/sps"], 7.0);
+        // A row cut short by a killed writer (no newline yet) is not a row.
+        let mut text = std::fs::read_to_string(&path).unwrap();
+        text.push_str("4,4,16384,40");
+        std::fs::write(&path, text).unwrap();
+        assert_eq!(read(&path).unwrap().len(), 3);
+        std::fs::remove_file(&path).unwrap();
+    }
+
+    #[test]
+    fn a_malformed_file_is_refused_naming_the_row_and_column() {
+        let path = std::env::temp_dir().join(format!("praxis-metrics-bad-{}.csv", std::process::id()));
+        let header = format!("{},charts/sps", FIXED.join(","));
+        for (body, needle) in [
+            (format!("{header}\n1,1,2,2,2,1,0,0,1,0.5,0.5,10,x\n"), "row 2, column charts/sps = \"x\""),
+            (format!("{header}\n1,1,2,2,2,1,0,0,1,0.5,0.5\n"), "row 2 has 11 fields, the header 13"),
+            (format!("{header}\n-1,1,2,2,2,1,0,0,1,0.5,0.5,10,3\n"), "column epoch"),
+            ("epoch,steps\n1,2\n".to_string(), "the header does not start with"),
+            (String::new(), "empty"),
+            (header.clone(), "empty"),
+        ] {
+            std::fs::write(&path, &body).unwrap();
+            let error = read(&path).unwrap_err();
+            assert!(error.contains(needle) && error.contains(&path.display().to_string()), "{needle}: {error}");
+        }
+        std::fs::remove_file(&path).unwrap();
+    }
+}
