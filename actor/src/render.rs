@@ -1,7 +1,6 @@
 //! Rendering a task for people: top (x–y) and side (x–z) orthographic views of every
-//! body, as a PNG strip of frames. A tiny software rasteriser (convex hulls of each
-//! shape's points, filled) and a PNG encoder with stored deflate blocks keep this free of
-//! image dependencies.
+//! body, as a PNG strip of frames: a tiny software rasteriser (convex hulls of each
+//! shape's points, filled), encoded by the `png` crate.
 
 use rapier3d::parry::shape::Shape;
 use rapier3d::prelude::*;
@@ -125,45 +124,18 @@ impl Image {
         }
     }
 
-    /// The image as a PNG file (8-bit RGB, stored deflate blocks).
+    /// The image as a PNG file (8-bit RGB, deflate-compressed by the `png` crate).
     pub fn to_png(&self) -> Vec<u8> {
-        let mut raw = Vec::with_capacity((self.width * 3 + 1) * self.height);
-        for row in self.pixels.chunks(self.width * 3) {
-            raw.push(0);
-            raw.extend_from_slice(row);
-        }
-        let mut zlib = vec![0x78, 0x01];
-        let blocks: Vec<&[u8]> = raw.chunks(65_535).collect();
-        for (i, block) in blocks.iter().enumerate() {
-            zlib.push(u8::from(i + 1 == blocks.len()));
-            zlib.extend_from_slice(&(block.len() as u16).to_le_bytes());
-            zlib.extend_from_slice(&(!(block.len() as u16)).to_le_bytes());
-            zlib.extend_from_slice(block);
-        }
-        zlib.extend_from_slice(&adler32(&raw).to_be_bytes());
-        let mut png = b"\x89PNG\r\n\x1a\n".to_vec();
-        let mut ihdr = Vec::new();
-        ihdr.extend_from_slice(&(self.width as u32).to_be_bytes());
-        ihdr.extend_from_slice(&(self.height as u32).to_be_bytes());
-        ihdr.extend_from_slice(&[8, 2, 0, 0, 0]);
-        for (kind, data) in [(b"IHDR", ihdr), (b"IDAT", zlib), (b"IEND", Vec::new())] {
-            png.extend_from_slice(&(data.len() as u32).to_be_bytes());
-            let mut chunk = kind.to_vec();
-            chunk.extend_from_slice(&data);
-            png.extend_from_slice(&chunk);
-            png.extend_from_slice(&crc32fast::hash(&chunk).to_be_bytes());
-        }
+        let mut png = Vec::new();
+        let mut encoder = png::Encoder::new(&mut png, self.width as u32, self.height as u32);
+        encoder.set_color(png::ColorType::Rgb);
+        encoder.set_depth(png::BitDepth::Eight);
+        encoder.set_compression(png::Compression::Balanced);
+        let mut writer = encoder.write_header().expect("a PNG header should encode into memory");
+        writer.write_image_data(&self.pixels).expect("the pixels should match the image size");
+        writer.finish().expect("a PNG should finish into memory");
         png
     }
-}
-
-fn adler32(data: &[u8]) -> u32 {
-    let (mut a, mut b) = (1u32, 0u32);
-    for &byte in data {
-        a = (a + u32::from(byte)) % 65_521;
-        b = (b + a) % 65_521;
-    }
-    (b << 16) | a
 }
 
 /// Andrew's monotone chain, counter-clockwise.
@@ -262,14 +234,16 @@ mod tests {
     use crate::tasks::{TaskKind, Variant};
 
     #[test]
-    fn png_has_the_right_structure_and_checksums() {
-        let image = Image::new(3, 2, [1, 2, 3]);
+    fn an_image_round_trips_through_a_png_decoder_and_compresses() {
+        let mut image = Image::new(300, 200, [1, 2, 3]);
+        image.fill_hull(&[(10.0, 10.0), (120.0, 15.0), (60.0, 150.0)], [200, 50, 40]);
         let png = image.to_png();
-        assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
-        assert_eq!(&png[12..16], b"IHDR");
-        assert_eq!(u32::from_be_bytes(png[16..20].try_into().unwrap()), 3);
-        assert_eq!(&png[png.len() - 8..png.len() - 4], b"IEND");
-        assert_eq!(adler32(b"Wikipedia"), 0x11E6_0398);
+        let mut reader = png::Decoder::new(std::io::Cursor::new(&png)).read_info().unwrap();
+        let mut pixels = vec![0; 300 * 200 * 3];
+        let info = reader.next_frame(&mut pixels).unwrap();
+        assert_eq!((info.width, info.height, info.color_type), (300, 200, png::ColorType::Rgb));
+        assert_eq!(pixels, image.pixels, "every pixel as drawn");
+        assert!(png.len() < pixels.len() / 20, "a flat image compresses: {} bytes", png.len());
     }
 
     #[test]
