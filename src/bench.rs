@@ -47,7 +47,8 @@ pub enum BenchWhat {
         epochs: u32,
     },
     /// Env steps/s on one core: physics only, physics + observation, and with batched
-    /// inference of a 4-network DSR-shaped policy at K envs; µs breakdown per step.
+    /// inference of the policy a `dsr` actor runs (built from a real skills file) at K
+    /// envs; µs breakdown per step.
     Sim {
         /// One task, or all four when omitted.
         #[arg(long)]
@@ -521,49 +522,62 @@ fn watchers(n: usize, epochs: u32, steps: u64) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The four networks an actor runs per step under DSR, 64 wide: high-level policy
-/// (s → z), base decoder (s, z → a), residual (s, z, a → â) and RND predictor (s, z → 64).
-struct DsrShapedPolicy {
-    high: praxis_learner::nets::Mlp,
-    decoder: praxis_learner::nets::Mlp,
-    residual: praxis_learner::nets::Mlp,
-    rnd: praxis_learner::nets::Mlp,
-    device: burn::tensor::Device,
-    obs_dim: usize,
+/// The policy an actor of a `dsr` run of `kind` runs at its first version: the real
+/// learner builds it from a real skills file (made or reused by `praxis pretrain`'s cache)
+/// and it is loaded from the weight blob exactly as an actor loads it.
+fn dsr_actor_policy(
+    kind: praxis_actor::tasks::TaskKind,
+    variant: &str,
+) -> anyhow::Result<(praxis_policy::hier::HierActor, praxis_policy::norm::ObsNormaliser, usize)> {
+    use praxis_policy::checkpoint::Policy;
+    let skills = crate::pretrain::skills_for(kind.name(), None)?;
+    let file = praxis_proto::skills::SkillsFile::read(std::path::Path::new(&skills)).map_err(anyhow::Error::msg)?;
+    let config = praxis_proto::config::RunConfig {
+        run_id: "bench-sim".into(),
+        task: kind.name().into(),
+        variant: variant.into(),
+        algo: "dsr".into(),
+        actors: 1,
+        envs_per_actor: 1,
+        epochs: 1,
+        steps_per_epoch: 4096,
+        seed: 1,
+        segment_steps: file.meta.horizon as u32,
+        run_dir: std::env::temp_dir().join("praxis-bench-sim"),
+        ppo: Default::default(),
+        skills: skills.into(),
+        dsr: praxis_proto::config::DsrConfig::for_task(kind.name()),
+        max_actors: 0,
+        instance: String::new(),
+    };
+    let learner = praxis_learner::hier::HierLearner::new(&config, &burn::tensor::Device::flex().autodiff()).map_err(anyhow::Error::msg)?;
+    let mut sections = learner.sections(0)?;
+    sections.push(("obs_norm".into(), learner.normaliser().to_bytes()));
+    let refs: Vec<(&str, &[u8])> = sections.iter().map(|(n, b)| (n.as_str(), b.as_slice())).collect();
+    let blob = praxis_proto::weights::encode_blob(&refs);
+    let blob = praxis_proto::weights::Blob::parse(&blob).map_err(|e| anyhow::anyhow!("{e}"))?;
+    match Policy::from_blob(&blob, kind.obs_dim(), 4, config.ppo.hidden as usize).map_err(anyhow::Error::msg)? {
+        (Policy::Hier(actor), normaliser) => Ok((*actor, normaliser, file.meta.horizon)),
+        (Policy::Flat(_), _) => anyhow::bail!("a dsr blob should hold a skill-based policy"),
+    }
 }
 
-const LATENT: usize = 4;
-
-impl DsrShapedPolicy {
-    fn new(obs_dim: usize) -> Self {
-        use praxis_learner::nets::Mlp;
-        let device = burn::tensor::Device::flex();
-        Self {
-            high: Mlp::new(obs_dim, 64, 2 * LATENT, 0.01, &device),
-            decoder: Mlp::new(obs_dim + LATENT, 64, 4, 0.01, &device),
-            residual: Mlp::new(obs_dim + LATENT + 4, 64, 4, 0.01, &device),
-            rnd: Mlp::new(obs_dim + LATENT, 64, 64, 1.0, &device),
-            device,
-            obs_dim,
+/// µs per env step of `steps` random-action steps of `env`, physics only or with the
+/// observation written.
+fn step_us(env: &mut praxis_actor::tasks::ManipulationEnv, steps: usize, with_obs: bool) -> anyhow::Result<f64> {
+    use praxis_actor::env::Env;
+    let mut rng = praxis_policy::rng::Rng::new(7);
+    let mut obs = vec![0.0; env.kind.obs_dim()];
+    env.reset(&mut obs);
+    let started = Instant::now();
+    for _ in 0..steps {
+        let action: [f32; 4] = std::array::from_fn(|_| rng.range(-1.0, 1.0) as f32);
+        let outcome = if with_obs { env.step(&action, &mut obs)? } else { env.step_physics(&action)? };
+        if outcome.terminated || outcome.truncated {
+            env.reset(&mut obs);
         }
     }
-
-    /// Actions for a batch of observations `[k, obs_dim]`, one forward per network.
-    fn act(&self, obs: &[f32]) -> Vec<f32> {
-        use praxis_learner::nets::{tensor2, to_vec};
-        let k = obs.len() / self.obs_dim;
-        let concat = |a: &[f32], a_width: usize, b: &[f32], b_width: usize| -> Vec<f32> {
-            (0..k).flat_map(|i| a[i * a_width..(i + 1) * a_width].iter().chain(&b[i * b_width..(i + 1) * b_width]).copied()).collect()
-        };
-        let z = to_vec(self.high.forward(tensor2(obs.to_vec(), k, self.obs_dim, &self.device)));
-        let z: Vec<f32> = (0..k).flat_map(|i| z[i * 2 * LATENT..i * 2 * LATENT + LATENT].to_vec()).collect();
-        let sz = concat(obs, self.obs_dim, &z, LATENT);
-        let decoded = to_vec(self.decoder.forward(tensor2(sz.clone(), k, self.obs_dim + LATENT, &self.device)));
-        let residual_in = concat(&sz, self.obs_dim + LATENT, &decoded, 4);
-        let residual = to_vec(self.residual.forward(tensor2(residual_in, k, self.obs_dim + LATENT + 4, &self.device)));
-        let _novelty = to_vec(self.rnd.forward(tensor2(sz, k, self.obs_dim + LATENT, &self.device)));
-        decoded.iter().zip(&residual).map(|(a, r)| (a + 0.5 * r).clamp(-1.0, 1.0)).collect()
-    }
+    Ok(started.elapsed().as_secs_f64() * 1e6 / steps as f64)
 }
 
 fn sim(task: Option<&str>, variant: &str, steps: usize) -> anyhow::Result<()> {
@@ -578,27 +592,14 @@ fn sim(task: Option<&str>, variant: &str, steps: usize) -> anyhow::Result<()> {
     println!("praxis bench sim ({}) on one core of {}, {} steps per figure", variant.name(), machine["cpu"].as_str().unwrap_or(""), steps);
     println!("{:<14} {:<14} {:>12} {:>11} {:>9} {:>12}", "task", "mode", "steps/s", "physics µs", "obs µs", "inference µs");
     for kind in kinds {
-        let mut rng = praxis_learner::rng::Rng::new(7);
-        let action = |rng: &mut praxis_learner::rng::Rng| -> [f32; 4] { std::array::from_fn(|_| rng.range(-1.0, 1.0) as f32) };
+        // Physics alone and with the observation, interleaved A-B-A-B-A-B and the fastest of
+        // each kept: measured once each, noise made "physics + obs" faster than physics.
         let mut env = ManipulationEnv::new(kind, variant, 1);
-        let mut obs = vec![0.0; kind.obs_dim()];
-        env.reset(&mut obs);
-        let started = Instant::now();
-        for _ in 0..steps {
-            let outcome = env.step_physics(&action(&mut rng))?;
-            if outcome.terminated || outcome.truncated {
-                env.reset(&mut obs);
-            }
+        let (mut physics_us, mut with_obs_us) = (f64::INFINITY, f64::INFINITY);
+        for _ in 0..3 {
+            physics_us = physics_us.min(step_us(&mut env, steps / 3, false)?);
+            with_obs_us = with_obs_us.min(step_us(&mut env, steps / 3, true)?);
         }
-        let physics_us = started.elapsed().as_secs_f64() * 1e6 / steps as f64;
-        let started = Instant::now();
-        for _ in 0..steps {
-            let outcome = env.step(&action(&mut rng), &mut obs)?;
-            if outcome.terminated || outcome.truncated {
-                env.reset(&mut obs);
-            }
-        }
-        let with_obs_us = started.elapsed().as_secs_f64() * 1e6 / steps as f64;
         let report = |mode: String, per_step_us: f64, physics: f64, obs_us: f64, inference: f64| {
             println!("{:<14} {:<14} {:>12.0} {:>11.1} {:>9.1} {:>12.1}", kind.name(), mode, 1e6 / per_step_us, physics, obs_us, inference);
             println!(
@@ -609,23 +610,34 @@ fn sim(task: Option<&str>, variant: &str, steps: usize) -> anyhow::Result<()> {
         };
         report("physics".into(), physics_us, physics_us, 0.0, 0.0);
         report("physics_obs".into(), with_obs_us, physics_us, (with_obs_us - physics_us).max(0.0), 0.0);
-        let policy = DsrShapedPolicy::new(kind.obs_dim());
+        let (policy, normaliser, horizon) = dsr_actor_policy(kind, variant.name())?;
+        let (od, ad, latent) = (kind.obs_dim(), 4, policy.spec.latent);
         for k in [1usize, 8, 16, 64] {
             let mut envs: Vec<ManipulationEnv> = (0..k).map(|i| ManipulationEnv::new(kind, variant, 100 + i as u64)).collect();
-            let mut batch = vec![0.0f32; k * kind.obs_dim()];
+            let mut raw = vec![0.0f32; k * od];
             for (i, env) in envs.iter_mut().enumerate() {
-                env.reset(&mut batch[i * kind.obs_dim()..(i + 1) * kind.obs_dim()]);
+                env.reset(&mut raw[i * od..(i + 1) * od]);
             }
+            let mut noise = praxis_policy::rng::Rng::new(11);
+            let mut z = vec![0.0f32; k * latent];
             let rounds = (steps / k).max(20);
             let mut inference = Duration::ZERO;
             let started = Instant::now();
-            for _ in 0..rounds {
+            for round in 0..rounds {
+                // What an actor does per lockstep step: normalise, a new skill for every env
+                // at the start of its segment (here all at once, every H steps), one batched
+                // forward of each network, then step every env.
                 let t = Instant::now();
-                let actions = policy.act(&batch);
+                let mut batch = raw.clone();
+                normaliser.apply(&mut batch);
+                if round % horizon == 0 {
+                    z = policy.sample_skills(&batch, &mut noise).0;
+                }
+                let actions = policy.step(&batch, &z, &mut noise).env_actions;
                 inference += t.elapsed();
                 for (i, env) in envs.iter_mut().enumerate() {
-                    let obs = &mut batch[i * kind.obs_dim()..(i + 1) * kind.obs_dim()];
-                    let outcome = env.step(&actions[i * 4..(i + 1) * 4], obs)?;
+                    let obs = &mut raw[i * od..(i + 1) * od];
+                    let outcome = env.step(&actions[i * ad..(i + 1) * ad], obs)?;
                     if outcome.terminated || outcome.truncated {
                         env.reset(obs);
                     }

@@ -80,14 +80,6 @@ fn rt() -> tokio::runtime::Runtime {
     tokio::runtime::Builder::new_multi_thread().enable_all().build().expect("the tokio runtime should start")
 }
 
-fn skills_for(task: &str, given: Option<&Path>) -> anyhow::Result<String> {
-    if let Some(path) = given {
-        return Ok(std::path::absolute(path)?.display().to_string());
-    }
-    let dataset = crate::pretrain::dataset_for_task(task).with_context(|| format!("task {task:?} has no demonstrations"))?;
-    Ok(crate::pretrain::run(&crate::pretrain::PretrainArgs::defaults(dataset))?.display().to_string())
-}
-
 /// Mean and (max − min) / 2 of `values`.
 fn mean_spread(values: &[f64]) -> (f64, f64) {
     let n = values.len().max(1) as f64;
@@ -115,7 +107,7 @@ pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
         }
     }
     let skills = if algos.iter().any(|a| praxis_proto::config::needs_skills(a)) {
-        skills_for(&args.task, args.skills.as_deref())?
+        crate::pretrain::skills_for(&args.task, args.skills.as_deref())?
     } else {
         String::new()
     };
@@ -213,7 +205,7 @@ pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
 
 /// `praxis probe-rnd`: a short DSR run; the RND errors of its epochs; suggested (k, c).
 pub fn probe_rnd(args: ProbeArgs) -> anyhow::Result<()> {
-    let skills = skills_for(&args.task, args.skills.as_deref())?;
+    let skills = crate::pretrain::skills_for(&args.task, args.skills.as_deref())?;
     let spec = RunSpec {
         task: args.task.clone(),
         variant: args.variant.clone(),
@@ -284,7 +276,7 @@ pub fn plot_runs(runs: &[PathBuf], out: &Path) -> anyhow::Result<()> {
 /// real shapes (slippery_push, DSR), on the CPU device; the flat PPO update as reference.
 pub fn learner_bench(args: LearnerBenchArgs) -> anyhow::Result<()> {
     use praxis_learner::rng::Rng;
-    let skills = skills_for("slippery_push", args.skills.as_deref())?;
+    let skills = crate::pretrain::skills_for("slippery_push", args.skills.as_deref())?;
     let file = praxis_proto::skills::SkillsFile::read(Path::new(&skills)).map_err(anyhow::Error::msg)?;
     let task = praxis_proto::config::task_info("slippery_push").expect("slippery_push is a task");
     let config = praxis_proto::config::RunConfig {

@@ -76,6 +76,16 @@ pub fn dataset_for_task(task: &str) -> Option<&'static str> {
     }
 }
 
+/// The skills file for `task`: `given`, or the one `praxis pretrain` makes (or reuses) with
+/// its defaults from the task's dataset.
+pub fn skills_for(task: &str, given: Option<&Path>) -> anyhow::Result<String> {
+    if let Some(path) = given {
+        return Ok(std::path::absolute(path)?.display().to_string());
+    }
+    let dataset = dataset_for_task(task).with_context(|| format!("task {task:?} has no demonstrations"))?;
+    Ok(run(&PretrainArgs::defaults(dataset))?.display().to_string())
+}
+
 fn cached(path: &Path, dataset_crc32: u32) -> Option<SkillsFile> {
     let file = SkillsFile::read(path).ok()?;
     (file.meta.dataset_crc32 == dataset_crc32).then_some(file)
