@@ -12,12 +12,11 @@ use burn::optim::{AdamConfig, ModuleOptimizer};
 use burn::tensor::Device;
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
-use iceoryx2::service::port_factory::publish_subscribe::PortFactory;
 use praxis_proto::config::{RunConfig, TaskInfo};
 use praxis_proto::frame::{self, Expect, Frame, MarkerPayload, Segment, SegmentHeader, SegmentLayout};
 use praxis_proto::ids::run_tag;
 use praxis_proto::report::{EpochReport, LearnerCommand, LearnerReport};
-use praxis_proto::services::{self, RolloutLimits};
+use praxis_proto::services;
 use praxis_proto::weights::{self, WeightsHeader};
 use thiserror::Error;
 use tracing::{info, warn};
@@ -96,8 +95,8 @@ struct Collected {
     seconds: f64,
 }
 
-type Rollouts = PortFactory<ipc::Service, [u8], SegmentHeader>;
-type WeightsService = PortFactory<ipc::Service, [u8], WeightsHeader>;
+type Rollouts = services::Rollouts;
+type WeightsService = services::Weights;
 
 /// The learner's state across epochs.
 pub struct Learner {
@@ -188,40 +187,9 @@ impl Learner {
     pub fn new(config: RunConfig) -> Result<Self, LearnerError> {
         let task = config.task_info().ok_or_else(|| LearnerError::Config(format!("unknown task {:?}", config.task)))?;
         let node = services::create_node(&config.run_id, Some(services::LEARNER_NODE)).map_err(LearnerError::Ipc)?;
-        let actors = config.fleet_limit() as usize;
-        // Frames one actor can send in an epoch, at worst: a segment per env step (every
-        // step ends an episode), the epoch cuts and the marker, with the whole epoch's quota
-        // (a run scaled down to one actor). A buffer this deep means a dead learner can
-        // never hold an actor's send in back-pressure mid-epoch.
-        let segments_per_actor = config.steps_per_epoch as usize + 2 * config.envs_per_actor as usize + 1;
-        let limits = RolloutLimits::for_run(actors, segments_per_actor);
-        let rollouts = node
-            .service_builder(&ServiceName::new(&services::rollouts_service(&config.run_id, &config.instance)).map_err(ipc("service name"))?)
-            .publish_subscribe::<[u8]>()
-            .user_header::<SegmentHeader>()
-            .max_publishers(limits.max_publishers)
-            .max_subscribers(limits.max_subscribers)
-            .max_nodes(limits.max_nodes)
-            .subscriber_max_buffer_size(limits.subscriber_buffer)
-            .subscriber_max_borrowed_samples(4)
-            .history_size(0)
-            .enable_safe_overflow(false)
-            .create()
-            .map_err(ipc("create rollout service"))?;
+        let (rollouts, weights_service, limits) = services::create_run_services(&node, &config).map_err(LearnerError::Ipc)?;
         let subscriber =
             rollouts.subscriber_builder().buffer_size(limits.subscriber_buffer).create().map_err(ipc("create rollout subscriber"))?;
-        let weights_service = node
-            .service_builder(&ServiceName::new(&services::weights_service(&config.run_id, &config.instance)).map_err(ipc("service name"))?)
-            .publish_subscribe::<[u8]>()
-            .user_header::<WeightsHeader>()
-            .max_publishers(1)
-            .max_subscribers(limits.max_publishers)
-            .max_nodes(limits.max_nodes)
-            .history_size(1)
-            .subscriber_max_buffer_size(2)
-            .enable_safe_overflow(true)
-            .create()
-            .map_err(ipc("create weights service"))?;
 
         let device = Device::flex().autodiff();
         device.seed(config.seed);

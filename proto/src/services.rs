@@ -7,7 +7,12 @@
 use std::path::{Path, PathBuf};
 
 use iceoryx2::config::Config;
-use iceoryx2::prelude::{FileName, Node, NodeBuilder, NodeName, SignalHandlingMode, ipc};
+use iceoryx2::prelude::{FileName, Node, NodeBuilder, NodeName, ServiceName, SignalHandlingMode, ipc};
+use iceoryx2::service::port_factory::publish_subscribe::PortFactory;
+
+use crate::config::RunConfig;
+use crate::frame::SegmentHeader;
+use crate::weights::WeightsHeader;
 
 /// Segments from actors to the learner. `instance` is the random suffix the coordinator
 /// draws for every launch of a run (so its service names cannot be guessed from the id).
@@ -130,6 +135,51 @@ impl RolloutLimits {
             subscriber_buffer: (segments_per_actor + 8).clamp(64, 8192),
         }
     }
+}
+
+/// A run's rollout service: segments and markers from the actors to the learner.
+pub type Rollouts = PortFactory<ipc::Service, [u8], SegmentHeader>;
+/// A run's weights service: versions from the learner to the actors.
+pub type Weights = PortFactory<ipc::Service, [u8], WeightsHeader>;
+
+/// Creates a run's two services on the learner's `node`, as the learner does: rollouts
+/// sized so every actor's worst-case epoch fits in the subscriber's buffer, and weights
+/// with a history of 1, so a late or restarted actor receives the current version at once.
+/// Returns the services and the limits they were made with.
+pub fn create_run_services(node: &Node<ipc::Service>, config: &RunConfig) -> Result<(Rollouts, Weights, RolloutLimits), String> {
+    let name = |name: String| ServiceName::new(&name).map_err(|e| format!("service name {name:?}: {e:?}"));
+    // Frames one actor can send in an epoch, at worst: a segment per env step (every step
+    // ends an episode), the epoch cuts and the marker, with the whole epoch's quota (a run
+    // scaled down to one actor). A buffer this deep means a dead learner can never hold an
+    // actor's send in back-pressure mid-epoch.
+    let segments_per_actor = config.steps_per_epoch as usize + 2 * config.envs_per_actor as usize + 1;
+    let limits = RolloutLimits::for_run(config.fleet_limit() as usize, segments_per_actor);
+    let rollouts = node
+        .service_builder(&name(rollouts_service(&config.run_id, &config.instance))?)
+        .publish_subscribe::<[u8]>()
+        .user_header::<SegmentHeader>()
+        .max_publishers(limits.max_publishers)
+        .max_subscribers(limits.max_subscribers)
+        .max_nodes(limits.max_nodes)
+        .subscriber_max_buffer_size(limits.subscriber_buffer)
+        .subscriber_max_borrowed_samples(4)
+        .history_size(0)
+        .enable_safe_overflow(false)
+        .create()
+        .map_err(|e| format!("create rollout service: {e:?}"))?;
+    let weights = node
+        .service_builder(&name(weights_service(&config.run_id, &config.instance))?)
+        .publish_subscribe::<[u8]>()
+        .user_header::<WeightsHeader>()
+        .max_publishers(1)
+        .max_subscribers(limits.max_publishers)
+        .max_nodes(limits.max_nodes)
+        .history_size(1)
+        .subscriber_max_buffer_size(2)
+        .enable_safe_overflow(true)
+        .create()
+        .map_err(|e| format!("create weights service: {e:?}"))?;
+    Ok((rollouts, weights, limits))
 }
 
 #[cfg(test)]

@@ -11,15 +11,14 @@ use std::time::{Duration, Instant};
 
 use common::*;
 use iceoryx2::port::update_connections::UpdateConnections;
-use iceoryx2::prelude::*;
 use praxis_learner::math::gaussian_log_prob;
 use praxis_learner::nets::{self, GaussianPolicy, InferencePolicy};
 use praxis_learner::norm::ObsNormaliser;
-use praxis_proto::frame::{self, EPOCH_CUT, Expect, Frame, MarkerPayload, Segment, SegmentHeader, SegmentLayout};
+use praxis_proto::frame::{self, EPOCH_CUT, Expect, Frame, MarkerPayload, Segment, SegmentLayout};
 use praxis_proto::grpc::RunSpec;
 use praxis_proto::ids::run_tag;
-use praxis_proto::services::{self, RolloutLimits};
-use praxis_proto::weights::{self, WeightsHeader};
+use praxis_proto::services;
+use praxis_proto::weights;
 
 const OBS: usize = 12;
 const ACT: usize = 4;
@@ -84,31 +83,8 @@ fn an_actor_steps_only_under_the_newest_weights_and_never_between_versions() {
 
     // The learner's side of the run, as the learner creates it.
     let node = services::create_node(&config.run_id, Some(services::LEARNER_NODE)).unwrap();
-    let limits = RolloutLimits::for_run(config.fleet_limit() as usize, 1024);
-    let rollouts = node
-        .service_builder(&ServiceName::new(&services::rollouts_service(&config.run_id, &config.instance)).unwrap())
-        .publish_subscribe::<[u8]>()
-        .user_header::<SegmentHeader>()
-        .max_publishers(limits.max_publishers)
-        .max_nodes(limits.max_nodes)
-        .subscriber_max_buffer_size(limits.subscriber_buffer)
-        .history_size(0)
-        .enable_safe_overflow(false)
-        .create()
-        .unwrap();
+    let (rollouts, weights_service, limits) = services::create_run_services(&node, &config).unwrap();
     let subscriber = rollouts.subscriber_builder().buffer_size(limits.subscriber_buffer).create().unwrap();
-    let weights_service = node
-        .service_builder(&ServiceName::new(&services::weights_service(&config.run_id, &config.instance)).unwrap())
-        .publish_subscribe::<[u8]>()
-        .user_header::<WeightsHeader>()
-        .max_publishers(1)
-        .max_subscribers(limits.max_publishers)
-        .max_nodes(limits.max_nodes)
-        .history_size(1)
-        .subscriber_max_buffer_size(2)
-        .enable_safe_overflow(true)
-        .create()
-        .unwrap();
     let publisher = weights_service.publisher_builder().initial_max_slice_len(1 << 16).create().unwrap();
     let tag = run_tag(&config.run_id);
     let publish = |version: u64, flags: u16, blob: &[u8]| {
