@@ -62,7 +62,7 @@ pub fn write_records(run_dir: &Path, records: &[(String, Vec<u8>)], state: &Stat
 
 /// Reads a checkpoint's state and loads its networks into `model`.
 pub fn read(checkpoint_dir: &Path, model: ActorCritic) -> std::io::Result<(ActorCritic, State)> {
-    let state: State = serde_json::from_slice(&std::fs::read(checkpoint_dir.join("state.json"))?).map_err(other)?;
+    let state = read_state(checkpoint_dir)?;
     let model = nets::load_bytes(model, &std::fs::read(checkpoint_dir.join("model.bpk"))?).map_err(other)?;
     Ok((model, state))
 }
