@@ -97,46 +97,19 @@ fn reach_ppo_reproduces_its_recorded_metrics() {
     golden("reach-ppo", &["--task", "reach", "--algo", "ppo", "--epochs", "3", "--steps-per-epoch", "2048"]);
 }
 
+/// A 3-epoch skill-based run of `algo` on `task`/`variant` with the main job's skills.
+fn golden_skill_run(name: &str, task: &str, variant: &str, algo: &str) {
+    let skills = skills();
+    let args = ["--task", task, "--variant", variant, "--algo", algo, "--epochs", "3", "--steps-per-epoch", "4096", "--skills"];
+    golden(name, &[&args[..], &[skills.to_str().unwrap()]].concat());
+}
+
 #[test]
 fn downstream_slippery_push_dsr_reproduces_its_recorded_metrics() {
-    let skills = skills();
-    golden(
-        "slippery_push-downstream-dsr",
-        &[
-            "--task",
-            "slippery_push",
-            "--variant",
-            "downstream",
-            "--algo",
-            "dsr",
-            "--epochs",
-            "3",
-            "--steps-per-epoch",
-            "4096",
-            "--skills",
-            skills.to_str().unwrap(),
-        ],
-    );
+    golden_skill_run("slippery_push-downstream-dsr", "slippery_push", "downstream", "dsr");
 }
 
 #[test]
 fn table_cleanup_reskill_reproduces_its_recorded_metrics() {
-    let skills = skills();
-    golden(
-        "table_cleanup-source-reskill",
-        &[
-            "--task",
-            "table_cleanup",
-            "--variant",
-            "source",
-            "--algo",
-            "reskill",
-            "--epochs",
-            "3",
-            "--steps-per-epoch",
-            "4096",
-            "--skills",
-            skills.to_str().unwrap(),
-        ],
-    );
+    golden_skill_run("table_cleanup-source-reskill", "table_cleanup", "source", "reskill");
 }
