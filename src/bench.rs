@@ -50,11 +50,11 @@ pub enum BenchWhat {
     /// inference of the policy a `dsr` actor runs (built from a real skills file) at K
     /// envs; µs breakdown per step.
     Sim {
-        /// One task, or all four when omitted.
+        /// One manipulation task, or all four when omitted.
         #[arg(long)]
-        task: Option<String>,
+        task: Option<praxis_proto::config::Task>,
         #[arg(long, default_value = "source")]
-        variant: String,
+        variant: praxis_proto::config::Variant,
         /// Env steps per figure.
         #[arg(long, default_value_t = 20_000)]
         steps: usize,
@@ -87,7 +87,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         BenchWhat::Transport { latency_samples, throughput_mb } => transport(latency_samples, throughput_mb),
         BenchWhat::Scaling { task, max_actors, steps_per_actor, epochs } => scaling(&task, max_actors, steps_per_actor, epochs),
         BenchWhat::TransportPeer { instance } => transport_peer(&instance),
-        BenchWhat::Sim { task, variant, steps } => sim(task.as_deref(), &variant, steps),
+        BenchWhat::Sim { task, variant, steps } => sim(task, variant, steps),
         BenchWhat::Learn(args) => crate::learn_bench::learn(args),
         BenchWhat::Watchers { watchers: n, epochs, steps_per_epoch } => watchers(n, epochs, steps_per_epoch),
         BenchWhat::Learner(args) => crate::learn_bench::learner_bench(args),
@@ -100,15 +100,6 @@ fn monotonic_ns() -> u64 {
     // SAFETY: clock_gettime writes into the timespec we own.
     unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
     ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
-}
-
-/// One line naming the machine, printed with every benchmark.
-pub fn machine() -> serde_json::Value {
-    let cpu = std::fs::read_to_string("/proc/cpuinfo")
-        .ok()
-        .and_then(|info| info.lines().find(|l| l.starts_with("model name")).map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string()))
-        .unwrap_or_else(|| "unknown".into());
-    json!({"cores": praxis_coordinator::spec::available_cores(), "cpu": cpu})
 }
 
 fn percentile(sorted: &[u64], p: f64) -> f64 {
@@ -356,7 +347,7 @@ fn tonic_figure(payload_bytes: usize, latency_samples: usize, throughput_samples
 }
 
 fn transport(latency_samples: usize, throughput_mb: usize) -> anyhow::Result<()> {
-    let machine = machine();
+    let machine = crate::machine::machine();
     println!("praxis bench transport on {} cores, {}", machine["cores"], machine["cpu"].as_str().unwrap_or(""));
     let segment = SegmentLayout { obs_dim: 12, act_dim: 4, aux_dim: 0 }.payload_bytes(16);
     println!("payloads: one reach segment of 16 steps ({segment} B) and 16 KiB; latency paced every {} µs", PACE.as_micros());
@@ -393,7 +384,7 @@ fn scaling(task: &str, max_actors: Option<u32>, steps_per_actor: u64, epochs: u3
     if epochs < 2 {
         bail!("--epochs {epochs}: at least 2 (the first is warm-up)");
     }
-    let machine = machine();
+    let machine = crate::machine::machine();
     let max_actors = max_actors.unwrap_or_else(praxis_coordinator::spec::available_cores).max(1);
     println!("praxis bench scaling --task {task} on {} cores, {}", machine["cores"], machine["cpu"].as_str().unwrap_or(""));
     println!("{:<7} {:>14} {:>11}", "actors", "steps/s", "efficiency");
@@ -494,7 +485,7 @@ fn watchers(n: usize, epochs: u32, steps: u64) -> anyhow::Result<()> {
     if epochs < 3 {
         bail!("--epochs {epochs}: at least 3");
     }
-    let machine = machine();
+    let machine = crate::machine::machine();
     let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
     let exe = std::env::current_exe()?;
     let runs_root = std::env::temp_dir().join(format!("praxis-bench-watchers-{}", std::process::id()));
@@ -527,16 +518,17 @@ fn watchers(n: usize, epochs: u32, steps: u64) -> anyhow::Result<()> {
 /// and it is loaded from the weight blob exactly as an actor loads it.
 fn dsr_actor_policy(
     kind: praxis_actor::tasks::TaskKind,
-    variant: &str,
+    variant: praxis_proto::config::Variant,
 ) -> anyhow::Result<(praxis_policy::hier::HierActor, praxis_policy::norm::ObsNormaliser, usize)> {
+    use praxis_learner::algo::Algorithm;
     use praxis_policy::checkpoint::Policy;
-    let skills = crate::pretrain::skills_for(kind.name(), None)?;
+    let skills = crate::pretrain::skills_for(kind.task(), None)?;
     let file = praxis_proto::skills::SkillsFile::read(std::path::Path::new(&skills)).map_err(anyhow::Error::msg)?;
     let config = praxis_proto::config::RunConfig {
         run_id: "bench-sim".into(),
-        task: kind.name().into(),
-        variant: variant.into(),
-        algo: "dsr".into(),
+        task: kind.task(),
+        variant,
+        algo: praxis_proto::config::Algo::Dsr,
         actors: 1,
         envs_per_actor: 1,
         epochs: 1,
@@ -546,13 +538,13 @@ fn dsr_actor_policy(
         run_dir: std::env::temp_dir().join("praxis-bench-sim"),
         ppo: Default::default(),
         skills: skills.into(),
-        dsr: praxis_proto::config::DsrConfig::for_task(kind.name()),
+        dsr: praxis_proto::config::DsrConfig::for_task(kind.task()),
         max_actors: 0,
         instance: String::new(),
     };
-    let learner = praxis_learner::hier::HierLearner::new(&config, &burn::tensor::Device::flex().autodiff()).map_err(anyhow::Error::msg)?;
-    let mut sections = learner.sections(0)?;
-    sections.push(("obs_norm".into(), learner.normaliser().to_bytes()));
+    let learner =
+        praxis_learner::algo::skill::SkillLearner::new(&config, &burn::tensor::Device::flex().autodiff()).map_err(anyhow::Error::msg)?;
+    let sections = learner.sections(0)?;
     let refs: Vec<(&str, &[u8])> = sections.iter().map(|(n, b)| (n.as_str(), b.as_slice())).collect();
     let blob = praxis_proto::weights::encode_blob(&refs);
     let blob = praxis_proto::weights::Blob::parse(&blob).map_err(|e| anyhow::anyhow!("{e}"))?;
@@ -580,15 +572,14 @@ fn step_us(env: &mut praxis_actor::tasks::ManipulationEnv, steps: usize, with_ob
     Ok(started.elapsed().as_secs_f64() * 1e6 / steps as f64)
 }
 
-fn sim(task: Option<&str>, variant: &str, steps: usize) -> anyhow::Result<()> {
+fn sim(task: Option<praxis_proto::config::Task>, variant: praxis_proto::config::Variant, steps: usize) -> anyhow::Result<()> {
     use praxis_actor::env::Env;
-    use praxis_actor::tasks::{ManipulationEnv, TaskKind, Variant};
-    let variant = Variant::from_name(variant).with_context(|| format!("--variant {variant:?}: source or downstream"))?;
+    use praxis_actor::tasks::{ManipulationEnv, TaskKind};
     let kinds: Vec<TaskKind> = match task {
-        Some(name) => vec![TaskKind::from_name(name).with_context(|| format!("--task {name:?} is not a manipulation task"))?],
+        Some(task) => vec![TaskKind::of(task).with_context(|| format!("--task {task}: not a manipulation task"))?],
         None => TaskKind::ALL.to_vec(),
     };
-    let machine = machine();
+    let machine = crate::machine::machine();
     println!("praxis bench sim ({}) on one core of {}, {} steps per figure", variant.name(), machine["cpu"].as_str().unwrap_or(""), steps);
     println!("{:<14} {:<14} {:>12} {:>11} {:>9} {:>12}", "task", "mode", "steps/s", "physics µs", "obs µs", "inference µs");
     for kind in kinds {
@@ -610,7 +601,7 @@ fn sim(task: Option<&str>, variant: &str, steps: usize) -> anyhow::Result<()> {
         };
         report("physics".into(), physics_us, physics_us, 0.0, 0.0);
         report("physics_obs".into(), with_obs_us, physics_us, (with_obs_us - physics_us).max(0.0), 0.0);
-        let (policy, normaliser, horizon) = dsr_actor_policy(kind, variant.name())?;
+        let (policy, normaliser, horizon) = dsr_actor_policy(kind, variant)?;
         let (od, ad, latent) = (kind.obs_dim(), 4, policy.spec.latent);
         for k in [1usize, 8, 16, 64] {
             let mut envs: Vec<ManipulationEnv> = (0..k).map(|i| ManipulationEnv::new(kind, variant, 100 + i as u64)).collect();

@@ -1,5 +1,6 @@
 //! The client side of the CLI: `train`, `serve`, `status`, `watch`, `stop`.
 
+use praxis_proto::config::{Algo, Task, Variant};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
@@ -143,13 +144,13 @@ fn epoch_line(epoch: &EpochMetrics) -> String {
 pub async fn train(args: TrainArgs) -> anyhow::Result<()> {
     let mut spec = crate::spec_file::load(args.config.as_deref(), &args.sets)?;
     if let Some(task) = args.task {
-        spec.task = task;
+        spec.task = task.to_string();
     }
     if let Some(variant) = args.variant {
-        spec.variant = variant;
+        spec.variant = variant.to_string();
     }
     if let Some(algo) = args.algo {
-        spec.algo = algo;
+        spec.algo = algo.to_string();
     }
     if let Some(actors) = args.actors {
         spec.actors = match actors {
@@ -195,17 +196,22 @@ pub fn prepare_main_job(spec: &mut RunSpec, remote: bool) -> anyhow::Result<()> 
         // over 80 epochs on 3 seeds, while 20 epochs stay within the noise.
         spec.epochs = MAIN_JOB_EPOCHS;
     }
-    if spec.task.is_empty() && (spec.algo.is_empty() || praxis_proto::config::needs_skills(&spec.algo)) {
-        spec.task = "slippery_push".into();
+    // The names are the spec's own strings (from --config and --set too); an unknown one is
+    // left for the coordinator, which answers it with every known name.
+    let algo = spec.algo.parse::<Algo>().ok();
+    let task = spec.task.parse::<Task>().ok();
+    if spec.task.is_empty() && algo.is_none_or(Algo::needs_skills) {
+        spec.task = Task::SlipperyPush.to_string();
     }
-    let dataset = crate::pretrain::dataset_for_task(&spec.task);
+    let dataset = spec.task.parse::<Task>().ok().or(task).and_then(|t| t.info().dataset);
     if spec.algo.is_empty() {
-        spec.algo = if dataset.is_some() { "dsr" } else { "ppo" }.into();
+        spec.algo = if dataset.is_some() { Algo::Dsr } else { Algo::Ppo }.to_string();
     }
-    if praxis_proto::config::is_hierarchical(&spec.algo) && spec.variant.is_empty() {
-        spec.variant = "downstream".into();
+    let Ok(algo) = spec.algo.parse::<Algo>() else { return Ok(()) };
+    if algo.is_hierarchical() && spec.variant.is_empty() {
+        spec.variant = Variant::Downstream.to_string();
     }
-    if praxis_proto::config::needs_skills(&spec.algo) && spec.skills.is_empty() {
+    if algo.needs_skills() && spec.skills.is_empty() {
         let Some(dataset) = dataset else { bail!("algo {} needs demonstrations, and task {:?} has none", spec.algo, spec.task) };
         if remote {
             eprintln!("making skills here; the server must be able to read .praxis-cache/");
@@ -220,7 +226,7 @@ pub fn prepare_main_job(spec: &mut RunSpec, remote: bool) -> anyhow::Result<()> 
 /// Writes `learning_curve.png` of the run's metrics.csv (every epoch, also those before a
 /// resume) into `run_dir`, or of `epochs` when the file cannot be read.
 fn write_curve(run_dir: &str, title: &str, epochs: &[EpochMetrics]) -> anyhow::Result<PathBuf> {
-    let points = crate::learn_bench::read_curve(std::path::Path::new(run_dir))
+    let points = crate::plot::read_curve(std::path::Path::new(run_dir))
         .unwrap_or_else(|_| epochs.iter().map(|e| (e.total_env_steps as f64, e.success_rate)).collect());
     let series = crate::plot::Series { label: title.to_string(), points, band: Vec::new() };
     let path = PathBuf::from(run_dir).join("learning_curve.png");

@@ -13,14 +13,15 @@ use std::process::{Command, Stdio};
 use anyhow::{Context, bail};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
-use praxis_actor::demos::{DEMO_FORMAT, Dataset, DatasetKind, Episode, episode_seed, record_episode, to_safetensors};
+use praxis_actor::demos::{DEMO_FORMAT, DemoFile, Episode, episode_seed, record_episode, scene_of, to_safetensors};
+use praxis_proto::config::Dataset;
 use serde_json::json;
 
 #[derive(Debug, Args, Clone)]
 pub struct DemosArgs {
     /// Which dataset: block (slippery_push, table_cleanup, pyramid_stack) or hook.
     #[arg(long, default_value = "block")]
-    pub dataset: String,
+    pub dataset: Dataset,
     /// Episodes to record (the paper's scale is 40000).
     #[arg(long, default_value_t = 600)]
     pub episodes: u64,
@@ -38,7 +39,7 @@ pub struct DemosArgs {
 #[derive(Debug, Args)]
 pub struct WorkerArgs {
     #[arg(long)]
-    pub dataset: String,
+    pub dataset: Dataset,
     #[arg(long)]
     pub seed: u64,
     /// First episode index of this worker's share; it records every `stride`-th after it.
@@ -52,12 +53,8 @@ pub struct WorkerArgs {
     pub out: PathBuf,
 }
 
-fn dataset_kind(name: &str) -> anyhow::Result<DatasetKind> {
-    DatasetKind::from_name(name).with_context(|| format!("--dataset {name:?}: expected block or hook"))
-}
-
 /// Where a dataset of these parameters is cached.
-pub fn dataset_dir(cache_dir: &Path, dataset: DatasetKind, episodes: u64, seed: u64) -> PathBuf {
+pub fn dataset_dir(cache_dir: &Path, dataset: Dataset, episodes: u64, seed: u64) -> PathBuf {
     let key = crc32fast::hash(format!("{DEMO_FORMAT}|{}|{episodes}|{seed}", dataset.name()).as_bytes());
     cache_dir.join("datasets").join(format!("{}-{episodes}-{seed}-{key:08x}", dataset.name()))
 }
@@ -89,7 +86,7 @@ fn cached(dir: &Path) -> anyhow::Result<Option<serde_json::Value>> {
 
 /// `praxis demos`: returns the dataset file.
 pub fn run(args: DemosArgs) -> anyhow::Result<PathBuf> {
-    let dataset = dataset_kind(&args.dataset)?;
+    let dataset = args.dataset;
     if args.episodes == 0 {
         bail!("--episodes 0: at least one episode");
     }
@@ -143,7 +140,7 @@ pub fn run(args: DemosArgs) -> anyhow::Result<PathBuf> {
         if !status.success() {
             bail!("a demos worker failed ({status})");
         }
-        parts.push(Dataset::load(&part)?);
+        parts.push(DemoFile::load(&part)?);
     }
     bar.finish_and_clear();
     // Interleave the workers' shares back into episode order: worker w holds w, w + W, ...
@@ -154,7 +151,7 @@ pub fn run(args: DemosArgs) -> anyhow::Result<PathBuf> {
         let start = if local == 0 { 0 } else { part.episode_ends[local - 1] as usize };
         let end = part.episode_ends[local] as usize;
         episodes.push(Episode {
-            task: dataset.task_of(index),
+            task: scene_of(dataset, index),
             seed: part.seed[local],
             success: part.success[local] == 1,
             obs: part.obs[start * part.obs_dim..end * part.obs_dim].to_vec(),
@@ -169,7 +166,7 @@ pub fn run(args: DemosArgs) -> anyhow::Result<PathBuf> {
     let successes = episodes.iter().filter(|e| e.success).count();
     let mut per_task = serde_json::Map::new();
     for task in dataset.tasks() {
-        let of_task: Vec<&Episode> = episodes.iter().filter(|e| e.task == *task).collect();
+        let of_task: Vec<&Episode> = episodes.iter().filter(|e| e.task.task() == task).collect();
         let rate = of_task.iter().filter(|e| e.success).count() as f64 / of_task.len().max(1) as f64;
         per_task.insert(task.name().into(), json!({"episodes": of_task.len(), "success_rate": rate}));
     }
@@ -202,7 +199,7 @@ pub fn run(args: DemosArgs) -> anyhow::Result<PathBuf> {
 
 /// `praxis demos-worker`: records its share of episodes into a part file.
 pub fn worker(args: WorkerArgs) -> anyhow::Result<()> {
-    let dataset = dataset_kind(&args.dataset)?;
+    let dataset = args.dataset;
     if args.stride == 0 {
         bail!("--stride 0: at least 1");
     }
@@ -210,7 +207,7 @@ pub fn worker(args: WorkerArgs) -> anyhow::Result<()> {
     let mut stdout = std::io::stdout().lock();
     let mut index = args.first;
     while index < args.episodes {
-        let episode = record_episode(dataset.task_of(index), episode_seed(args.seed, index));
+        let episode = record_episode(scene_of(dataset, index), episode_seed(args.seed, index));
         writeln!(stdout, "episode {index} {}", u8::from(episode.success))?;
         stdout.flush()?;
         episodes.push(episode);

@@ -3,6 +3,7 @@
 //! (samples/s of each update phase), `praxis probe-rnd` (DSR appendix D.4) and
 //! `praxis plot` (learning curves of finished runs).
 
+use praxis_proto::config::{Algo, Task, Variant};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -17,12 +18,12 @@ use crate::plot::{Series, learning_curves};
 #[derive(Debug, Args)]
 pub struct LearnArgs {
     #[arg(long, default_value = "slippery_push")]
-    pub task: String,
+    pub task: Task,
     #[arg(long, default_value = "downstream")]
-    pub variant: String,
+    pub variant: Variant,
     /// Comma-separated algos.
-    #[arg(long, default_value = "dsr,no_refinement,ppo")]
-    pub algos: String,
+    #[arg(long, default_value = "dsr,no_refinement,ppo", value_delimiter = ',')]
+    pub algos: Vec<Algo>,
     /// Seeds per algo (1 … N).
     #[arg(long, default_value_t = 3)]
     pub seeds: u64,
@@ -48,9 +49,9 @@ pub struct LearnArgs {
 #[derive(Debug, Args)]
 pub struct ProbeArgs {
     #[arg(long, default_value = "slippery_push")]
-    pub task: String,
+    pub task: Task,
     #[arg(long, default_value = "downstream")]
-    pub variant: String,
+    pub variant: Variant,
     /// Epochs of the probing run.
     #[arg(long, default_value_t = 10)]
     pub epochs: u32,
@@ -97,17 +98,12 @@ fn smoothed(epochs: &[EpochMetrics], at: usize, window: usize) -> f64 {
 
 /// `praxis bench learn`.
 pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
-    let algos: Vec<String> = args.algos.split(',').map(|a| a.trim().to_string()).filter(|a| !a.is_empty()).collect();
+    let algos = args.algos.clone();
     if algos.is_empty() || args.seeds == 0 || args.budget < args.steps_per_epoch {
         bail!("need at least one algo, one seed and a budget of at least one epoch ({} steps)", args.steps_per_epoch);
     }
-    for algo in &algos {
-        if !praxis_proto::config::ALGOS.contains(&algo.as_str()) {
-            bail!("--algos: unknown algo {algo:?} (known: {})", praxis_proto::config::ALGOS.join(", "));
-        }
-    }
-    let skills = if algos.iter().any(|a| praxis_proto::config::needs_skills(a)) {
-        crate::pretrain::skills_for(&args.task, args.skills.as_deref())?
+    let skills = if algos.iter().any(|a| a.needs_skills()) {
+        crate::pretrain::skills_for(args.task, args.skills.as_deref())?
     } else {
         String::new()
     };
@@ -117,8 +113,8 @@ pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
     let exe = std::env::current_exe()?;
     let runtime = rt();
     let started = Instant::now();
-    let mut results: BTreeMap<String, Vec<Vec<EpochMetrics>>> = BTreeMap::new();
-    let mut walls: BTreeMap<String, Vec<f64>> = BTreeMap::new();
+    let mut results: BTreeMap<Algo, Vec<Vec<EpochMetrics>>> = BTreeMap::new();
+    let mut walls: BTreeMap<Algo, Vec<f64>> = BTreeMap::new();
     for algo in &algos {
         for seed in 1..=args.seeds {
             let run_dir = std::path::absolute(args.out.join(format!("{}-{algo}-s{seed}", args.task)))?;
@@ -126,15 +122,15 @@ pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
                 std::fs::remove_dir_all(&run_dir)?;
             }
             let spec = RunSpec {
-                task: args.task.clone(),
-                variant: args.variant.clone(),
-                algo: algo.clone(),
+                task: args.task.to_string(),
+                variant: args.variant.to_string(),
+                algo: algo.to_string(),
                 actors: args.actors.unwrap_or(0),
                 epochs,
                 steps_per_epoch: args.steps_per_epoch,
                 seed,
                 run_dir: run_dir.display().to_string(),
-                skills: if praxis_proto::config::needs_skills(algo) { skills.clone() } else { String::new() },
+                skills: if algo.needs_skills() { skills.clone() } else { String::new() },
                 ..base.clone()
             };
             let run_started = Instant::now();
@@ -146,8 +142,8 @@ pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
                 100.0 * last,
                 run_started.elapsed().as_secs_f64()
             );
-            results.entry(algo.clone()).or_default().push(run);
-            walls.entry(algo.clone()).or_default().push(run_started.elapsed().as_secs_f64());
+            results.entry(*algo).or_default().push(run);
+            walls.entry(*algo).or_default().push(run_started.elapsed().as_secs_f64());
         }
     }
 
@@ -174,7 +170,7 @@ pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
             println!(
                 "{}",
                 json!({"bench": "learn", "task": args.task, "variant": args.variant, "algo": algo, "env_steps": (c as u64 + 1) * args.steps_per_epoch,
-                       "success_mean": mean, "success_spread": spread, "seeds": values.len(), "machine": crate::bench::machine()})
+                       "success_mean": mean, "success_spread": spread, "seeds": values.len(), "machine": crate::machine::machine()})
             );
         }
         let to_half: Vec<String> =
@@ -192,9 +188,9 @@ pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
                 (runs[0][i].total_env_steps as f64, lo, hi)
             })
             .collect();
-        series.push(Series { label: algo.clone(), points, band });
+        series.push(Series { label: algo.to_string(), points, band });
     }
-    table.push_str(&format!("\nmachine: {}; total wall time {:.0} s\n", crate::bench::machine(), started.elapsed().as_secs_f64()));
+    table.push_str(&format!("\nmachine: {}; total wall time {:.0} s\n", crate::machine::machine(), started.elapsed().as_secs_f64()));
     let plot = args.out.join(format!("{}-{}.png", args.task, args.variant));
     std::fs::write(&plot, learning_curves(&format!("{} {}", args.task, args.variant), &series))?;
     let table_path = args.out.join(format!("{}-{}.md", args.task, args.variant));
@@ -205,11 +201,11 @@ pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
 
 /// `praxis probe-rnd`: a short DSR run; the RND errors of its epochs; suggested (k, c).
 pub fn probe_rnd(args: ProbeArgs) -> anyhow::Result<()> {
-    let skills = crate::pretrain::skills_for(&args.task, args.skills.as_deref())?;
+    let skills = crate::pretrain::skills_for(args.task, args.skills.as_deref())?;
     let spec = RunSpec {
-        task: args.task.clone(),
-        variant: args.variant.clone(),
-        algo: "dsr".into(),
+        task: args.task.to_string(),
+        variant: args.variant.to_string(),
+        algo: Algo::Dsr.to_string(),
         epochs: args.epochs,
         steps_per_epoch: args.steps_per_epoch,
         seed: args.seed,
@@ -254,18 +250,12 @@ pub fn probe_rnd(args: ProbeArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Reads (total_env_steps, success_rate) of a run's metrics.csv.
-pub fn read_curve(run_dir: &Path) -> anyhow::Result<Vec<(f64, f64)>> {
-    let rows = praxis_proto::metrics::read(&run_dir.join("metrics.csv")).map_err(anyhow::Error::msg)?;
-    Ok(rows.iter().map(|row| (row.total_env_steps as f64, row.success_rate)).collect())
-}
-
 /// `praxis plot`.
 pub fn plot_runs(runs: &[PathBuf], out: &Path) -> anyhow::Result<()> {
     let mut series = Vec::new();
     for run in runs {
         let label = run.file_name().map_or_else(|| run.display().to_string(), |n| n.to_string_lossy().into_owned());
-        series.push(Series { label, points: read_curve(run)?, band: Vec::new() });
+        series.push(Series { label, points: crate::plot::read_curve(run)?, band: Vec::new() });
     }
     std::fs::write(out, learning_curves("success rate", &series)).with_context(|| format!("writing {}", out.display()))?;
     println!("plot: {}", out.display());
@@ -276,14 +266,14 @@ pub fn plot_runs(runs: &[PathBuf], out: &Path) -> anyhow::Result<()> {
 /// real shapes (slippery_push, DSR), on the CPU device; the flat PPO update as reference.
 pub fn learner_bench(args: LearnerBenchArgs) -> anyhow::Result<()> {
     use praxis_learner::rng::Rng;
-    let skills = crate::pretrain::skills_for("slippery_push", args.skills.as_deref())?;
+    let skills = crate::pretrain::skills_for(Task::SlipperyPush, args.skills.as_deref())?;
     let file = praxis_proto::skills::SkillsFile::read(Path::new(&skills)).map_err(anyhow::Error::msg)?;
-    let task = praxis_proto::config::task_info("slippery_push").expect("slippery_push is a task");
+    let task = Task::SlipperyPush.info();
     let config = praxis_proto::config::RunConfig {
         run_id: "bench-learner".into(),
-        task: task.name.into(),
-        variant: "downstream".into(),
-        algo: "dsr".into(),
+        task: task.task,
+        variant: Variant::Downstream,
+        algo: Algo::Dsr,
         actors: 1,
         envs_per_actor: 8,
         epochs: 1,
@@ -293,12 +283,12 @@ pub fn learner_bench(args: LearnerBenchArgs) -> anyhow::Result<()> {
         run_dir: std::env::temp_dir().join("praxis-bench-learner"),
         ppo: Default::default(),
         skills: PathBuf::from(&skills),
-        dsr: praxis_proto::config::DsrConfig::for_task(task.name),
+        dsr: praxis_proto::config::DsrConfig::for_task(task.task),
         max_actors: 0,
         instance: String::new(),
     };
     let device = burn::tensor::Device::flex().autodiff();
-    let mut learner = praxis_learner::hier::HierLearner::new(&config, &device).map_err(anyhow::Error::msg)?;
+    let mut learner = praxis_learner::algo::skill::SkillLearner::new(&config, &device).map_err(anyhow::Error::msg)?;
     let aux = learner.aux();
     let mut rng = Rng::new(7);
     // Synthetic episodes of 100 steps cut into H-step segments, rewards at the end of some.
@@ -334,7 +324,7 @@ pub fn learner_bench(args: LearnerBenchArgs) -> anyhow::Result<()> {
     let (groups, _) = praxis_learner::trajectory::group(segments);
     let mut phases: BTreeMap<&str, Vec<f64>> = BTreeMap::new();
     for repeat in 0..=args.repeats {
-        let update = learner.update(&groups, &mut rng);
+        let update = learner.update_groups(&groups, &mut rng);
         if repeat == 0 {
             continue;
         }
@@ -372,14 +362,14 @@ pub fn learner_bench(args: LearnerBenchArgs) -> anyhow::Result<()> {
     }
     phases.insert("flat PPO (reference)", flat_rates);
     println!("learner update phases, CPU device (burn flex), {} env steps per epoch, {} repeats", args.steps, args.repeats);
-    println!("machine: {}", crate::bench::machine());
+    println!("machine: {}", crate::machine::machine());
     println!("{:<24} {:>14}", "phase", "samples/s");
     for (phase, rates) in &phases {
         let (mean, spread) = mean_spread(rates);
         println!("{phase:<24} {mean:>14.0} ± {spread:.0}");
         println!(
             "{}",
-            json!({"bench": "learner", "device": "cpu-flex", "phase": phase, "samples_per_s": mean, "machine": crate::bench::machine()})
+            json!({"bench": "learner", "device": "cpu-flex", "phase": phase, "samples_per_s": mean, "machine": crate::machine::machine()})
         );
     }
     println!("(GPU: burn is built without the cuda/wgpu features; enable one to measure a GPU device)");

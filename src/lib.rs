@@ -1,10 +1,20 @@
 //! The `praxis` command line: train, serve, inspect and stop runs, benchmark the system.
 //! The hidden `learner` and `actor` subcommands are what the coordinator launches.
+//!
+//! The modules read as a tree, each using only those below it:
+//!
+//! - commands: [`bench`] (`praxis bench …`) → [`learn_bench`] (`bench learn`, `bench
+//!   learner`, `probe-rnd`, `plot`) → [`client`] (`train`, `serve`, the control
+//!   commands, and the in-process coordinator the others start) → [`pretrain`] →
+//!   [`demos`]; [`render`] on its own;
+//! - shared helpers: [`spec_file`] (run specs in TOML), [`plot`] (learning curves),
+//!   [`machine`] (what a figure was measured on).
 
 pub mod bench;
 pub mod client;
 pub mod demos;
 pub mod learn_bench;
+pub mod machine;
 pub mod plot;
 pub mod pretrain;
 pub mod render;
@@ -120,16 +130,17 @@ pub struct TrainArgs {
     /// Override one field of the spec: `--set ppo.clip=0.1` (repeatable).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub sets: Vec<String>,
-    /// Task the actors simulate [default: slippery_push].
+    /// Task the actors simulate: reach, slippery_push, table_cleanup, pyramid_stack,
+    /// complex_hook [default: slippery_push].
     #[arg(long)]
-    pub task: Option<String>,
+    pub task: Option<praxis_proto::config::Task>,
     /// Task variant: source or downstream [default: downstream for skill-based algos, else source].
     #[arg(long)]
-    pub variant: Option<String>,
+    pub variant: Option<praxis_proto::config::Variant>,
     /// Learning algorithm: dsr, no_refinement, direct_refinement, reskill, spirl, ppo,
     /// ppo_bc [default: dsr for tasks with demonstrations, ppo for reach].
     #[arg(long)]
-    pub algo: Option<String>,
+    pub algo: Option<praxis_proto::config::Algo>,
     /// Skills file of `praxis pretrain` [default: made (or reused) from the task's dataset].
     #[arg(long)]
     pub skills: Option<PathBuf>,

@@ -1,6 +1,8 @@
 //! Learning curves as PNG: success rate (y, 0–100 %) against env steps (x), one coloured
 //! line per series, with axis ticks and a legend in a small built-in pixel font.
 
+use std::path::Path;
+
 use praxis_actor::render::Image;
 
 /// One curve: a label and (env steps, success rate in [0, 1]) points.
@@ -179,6 +181,12 @@ fn learning_curves_image(title: &str, series: &[Series]) -> Image {
         text(&mut image, lx + 32, ly, &s.label, 2, ink);
     }
     image
+}
+
+/// Reads (total_env_steps, success_rate) of a run's metrics.csv.
+pub fn read_curve(run_dir: &Path) -> anyhow::Result<Vec<(f64, f64)>> {
+    let rows = praxis_proto::metrics::read(&run_dir.join("metrics.csv")).map_err(anyhow::Error::msg)?;
+    Ok(rows.iter().map(|row| (row.total_env_steps as f64, row.success_rate)).collect())
 }
 
 #[cfg(test)]

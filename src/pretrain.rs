@@ -7,9 +7,9 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, bail};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
-use praxis_actor::demos::DatasetKind;
 use praxis_actor::safetensors::Tensors;
 use praxis_learner::skills::{Demos, PretrainConfig, pretrain};
+use praxis_proto::config::{Dataset, Task};
 use praxis_proto::skills::{SKILLS_FORMAT, SkillsFile};
 
 #[derive(Debug, Args, Clone)]
@@ -37,15 +37,9 @@ pub struct PretrainArgs {
 
 impl PretrainArgs {
     /// The defaults of the command line, for `dataset`.
-    pub fn defaults(dataset: &str) -> Self {
+    pub fn defaults(dataset: Dataset) -> Self {
         Self {
-            demos: crate::demos::DemosArgs {
-                dataset: dataset.into(),
-                episodes: 600,
-                seed: 1,
-                workers: None,
-                cache_dir: PathBuf::from(".praxis-cache"),
-            },
+            demos: crate::demos::DemosArgs { dataset, episodes: 600, seed: 1, workers: None, cache_dir: PathBuf::from(".praxis-cache") },
             steps: 3000,
             bc_steps: 1500,
             horizon: 10,
@@ -67,22 +61,13 @@ impl PretrainArgs {
     }
 }
 
-/// The dataset of the tasks' skills: block for the block tasks, hook for complex_hook.
-pub fn dataset_for_task(task: &str) -> Option<&'static str> {
-    match task {
-        "slippery_push" | "table_cleanup" | "pyramid_stack" => Some("block"),
-        "complex_hook" => Some("hook"),
-        _ => None,
-    }
-}
-
 /// The skills file for `task`: `given`, or the one `praxis pretrain` makes (or reuses) with
 /// its defaults from the task's dataset.
-pub fn skills_for(task: &str, given: Option<&Path>) -> anyhow::Result<String> {
+pub fn skills_for(task: Task, given: Option<&Path>) -> anyhow::Result<String> {
     if let Some(path) = given {
         return Ok(std::path::absolute(path)?.display().to_string());
     }
-    let dataset = dataset_for_task(task).with_context(|| format!("task {task:?} has no demonstrations"))?;
+    let dataset = task.info().dataset.with_context(|| format!("task {task} has no demonstrations"))?;
     Ok(run(&PretrainArgs::defaults(dataset))?.display().to_string())
 }
 
@@ -93,8 +78,7 @@ fn cached(path: &Path, dataset_crc32: u32) -> Option<SkillsFile> {
 
 /// Runs `praxis pretrain`; returns the skills file's path.
 pub fn run(args: &PretrainArgs) -> anyhow::Result<PathBuf> {
-    let kind = DatasetKind::from_name(&args.demos.dataset)
-        .with_context(|| format!("--dataset {:?}: expected block or hook", args.demos.dataset))?;
+    let kind = args.demos.dataset;
     if args.horizon == 0 || args.horizon > 1024 {
         bail!("--horizon {}: must be in 1..=1024", args.horizon);
     }
@@ -120,7 +104,7 @@ pub fn run(args: &PretrainArgs) -> anyhow::Result<PathBuf> {
     let actions = tensors.f32("actions").map_err(|e| anyhow::anyhow!("actions: {e}"))?;
     let episode_ends = tensors.i64("episode_ends").map_err(|e| anyhow::anyhow!("episode_ends: {e}"))?;
     let task_id = tensors.i32("task_id").map_err(|e| anyhow::anyhow!("task_id: {e}"))?;
-    let task_names: Vec<String> = praxis_proto::config::TASKS.iter().map(|t| t.name.to_string()).collect();
+    let task_names: Vec<String> = Task::ALL.iter().map(|t| t.to_string()).collect();
     let demos = Demos { obs: &obs, actions: &actions, episode_ends: &episode_ends, task_id: &task_id, obs_dim: kind.obs_dim(), act_dim: 4 };
 
     let bar = ProgressBar::new(config.steps);

@@ -8,16 +8,17 @@ use clap::Args;
 use praxis_actor::env::Env;
 use praxis_actor::render::{frame, strip};
 use praxis_actor::scripted::Scripted;
-use praxis_actor::tasks::{ManipulationEnv, TaskKind, Variant};
+use praxis_actor::tasks::{ManipulationEnv, TaskKind};
 use praxis_policy::checkpoint::CheckpointPolicy;
-use praxis_proto::config::RunConfig;
+use praxis_proto::config::{RunConfig, Task, Variant};
 
 #[derive(Debug, Args)]
 pub struct RenderArgs {
+    /// A manipulation task: slippery_push, table_cleanup, pyramid_stack, complex_hook.
     #[arg(long, default_value = "slippery_push")]
-    pub task: String,
+    pub task: Task,
     #[arg(long, default_value = "source")]
-    pub variant: String,
+    pub variant: Variant,
     /// `scripted`, or a checkpoint folder (runs/<id>/checkpoints/epoch-NNNNNN).
     #[arg(long, default_value = "scripted")]
     pub policy: String,
@@ -36,9 +37,8 @@ enum Actor {
 }
 
 pub fn run(args: RenderArgs) -> anyhow::Result<()> {
-    let kind = TaskKind::from_name(&args.task)
-        .with_context(|| format!("--task {:?}: one of slippery_push, table_cleanup, pyramid_stack, complex_hook", args.task))?;
-    let variant = Variant::from_name(&args.variant).with_context(|| format!("--variant {:?}: source or downstream", args.variant))?;
+    let kind = TaskKind::of(args.task).with_context(|| format!("--task {}: not a manipulation task (reach is not rendered)", args.task))?;
+    let variant = args.variant;
     if args.frames == 0 {
         bail!("--frames 0: at least one frame");
     }
@@ -48,7 +48,7 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
         let dir = PathBuf::from(&args.policy);
         let config = RunConfig::load(&dir.join("../..")).map_err(anyhow::Error::msg)?;
         if config.task != args.task {
-            bail!("--policy {}: trained on task {:?}, not {:?}", args.policy, config.task, args.task);
+            bail!("--policy {}: trained on task {}, not {}", args.policy, config.task, args.task);
         }
         // Flat or skill-based alike: the checkpoint's policy.blob is what its actors ran.
         let policy = CheckpointPolicy::load(&dir, kind.obs_dim(), 4, config.ppo.hidden as usize, config.segment_steps as usize)

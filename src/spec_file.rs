@@ -13,67 +13,96 @@
 //! together; the values are validated by the coordinator, which names every bad one.
 //! The fully resolved spec lands in the run directory as `config.toml`.
 
+use std::num::{NonZeroU32, NonZeroU64};
 use std::path::Path;
 
 use anyhow::{Context, bail};
+use praxis_proto::config::{Algo, SkillObjective, Task, Variant};
 use praxis_proto::grpc::{DsrOverrides, PpoOverrides, RunSpec};
+use serde::Deserialize;
 
-const TOP_LEVEL: &[&str] = &[
-    "task",
-    "variant",
-    "algo",
-    "actors",
-    "envs_per_actor",
-    "epochs",
-    "steps_per_epoch",
-    "segment_steps",
-    "seed",
-    "run_dir",
-    "run_id",
-    "skills",
-    "ppo",
-    "dsr",
-];
-const DSR: &[&str] = &[
-    "skill_objective",
-    "alpha_max",
-    "rnd_k",
-    "rnd_c",
-    "rnd_rounds",
-    "rnd_learning_rate",
-    "reskill_k",
-    "reskill_c",
-    "spirl_target_kl",
-    "spirl_kl_coef",
-    "high_minibatches",
-    "low_init_log_std",
-    "high_target_kl",
-    "critic_warmup_epochs",
-];
-const PPO: &[&str] = &[
-    "learning_rate",
-    "clip",
-    "gamma",
-    "gae_lambda",
-    "entropy_coef",
-    "value_coef",
-    "update_epochs",
-    "minibatches",
-    "max_grad_norm",
-    "target_kl",
-    "hidden",
-];
+/// A spec file: every field optional (the built-in defaults fill the rest).
+#[derive(Debug, Default, Deserialize)]
+struct SpecFile {
+    task: Option<Task>,
+    variant: Option<Variant>,
+    algo: Option<Algo>,
+    actors: Option<Actors>,
+    envs_per_actor: Option<NonZeroU32>,
+    epochs: Option<NonZeroU32>,
+    steps_per_epoch: Option<NonZeroU64>,
+    segment_steps: Option<NonZeroU32>,
+    seed: Option<u64>,
+    run_dir: Option<String>,
+    run_id: Option<String>,
+    skills: Option<String>,
+    ppo: Option<PpoSection>,
+    dsr: Option<DsrSection>,
+}
+
+/// `actors`: a positive count or `"auto"` (the cores available).
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(try_from = "toml::Value")]
+enum Actors {
+    Auto,
+    Count(u32),
+}
+
+impl TryFrom<toml::Value> for Actors {
+    type Error = String;
+    fn try_from(value: toml::Value) -> Result<Self, String> {
+        match value {
+            toml::Value::String(s) if s == "auto" => Ok(Self::Auto),
+            toml::Value::Integer(n) if n > 0 => Ok(Self::Count(n.min(i64::from(u32::MAX)) as u32)),
+            other => Err(format!("actors = {other}: expected a positive integer or \"auto\"")),
+        }
+    }
+}
+
+#[derive(Debug, Default, Deserialize)]
+struct PpoSection {
+    learning_rate: Option<f64>,
+    clip: Option<f64>,
+    gamma: Option<f64>,
+    gae_lambda: Option<f64>,
+    entropy_coef: Option<f64>,
+    value_coef: Option<f64>,
+    update_epochs: Option<NonZeroU32>,
+    minibatches: Option<NonZeroU32>,
+    max_grad_norm: Option<f64>,
+    target_kl: Option<f64>,
+    /// Refused: the network width is fixed by the algorithm's defaults in this version.
+    hidden: Option<toml::Value>,
+}
+
+#[derive(Debug, Default, Deserialize)]
+struct DsrSection {
+    skill_objective: Option<SkillObjective>,
+    alpha_max: Option<f64>,
+    rnd_k: Option<f64>,
+    rnd_c: Option<f64>,
+    rnd_rounds: Option<u32>,
+    rnd_learning_rate: Option<f64>,
+    reskill_k: Option<f64>,
+    reskill_c: Option<f64>,
+    spirl_target_kl: Option<f64>,
+    spirl_kl_coef: Option<f64>,
+    high_minibatches: Option<NonZeroU32>,
+    low_init_log_std: Option<f64>,
+    high_target_kl: Option<f64>,
+    critic_warmup_epochs: Option<u32>,
+}
 
 /// Reads `path` (if any), applies the `--set` overrides, and returns the spec, with every
-/// unknown field and every malformed override reported together.
+/// unknown field, every value of a wrong type and every malformed override reported
+/// together.
 pub fn load(path: Option<&Path>, sets: &[String]) -> anyhow::Result<RunSpec> {
-    let mut table = match path {
-        Some(path) => {
-            let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-            text.parse::<toml::Table>().with_context(|| format!("{}: not valid TOML", path.display()))?
-        }
-        None => toml::Table::new(),
+    let file_text = match path {
+        Some(path) => std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?,
+        None => String::new(),
     };
+    let source = path.map_or("--set".to_string(), |p| p.display().to_string());
+    let mut table = file_text.parse::<toml::Table>().with_context(|| format!("{source}: not valid TOML"))?;
     let mut problems = Vec::new();
     for set in sets {
         let Some((key, value)) = set.split_once('=') else {
@@ -90,130 +119,125 @@ pub fn load(path: Option<&Path>, sets: &[String]) -> anyhow::Result<RunSpec> {
             problems.push(format!("--set {key}: {problem}"));
         }
     }
-    let source = path.map_or("--set".to_string(), |p| p.display().to_string());
-    for key in table.keys() {
-        if !TOP_LEVEL.contains(&key.as_str()) {
-            problems.push(format!("{source}: unknown field `{key}` (known: {})", TOP_LEVEL.join(", ")));
+    // Every unknown field (serde_ignored) and every mistyped value at once: a value the
+    // typed parse refuses is reported, taken out, and the parse runs again.
+    let mut unknown = std::collections::BTreeSet::new();
+    let mut file = None;
+    for _ in 0..=64 {
+        let text = toml::to_string(&table).context("the merged spec as TOML")?;
+        let parsed = toml::de::Deserializer::parse(&text)
+            .and_then(|deserializer| serde_ignored::deserialize(deserializer, |path| _ = unknown.insert(dotted(&path))));
+        match parsed {
+            Ok(parsed) => {
+                file = Some(parsed);
+                break;
+            }
+            Err(e) => {
+                let Some(key) = e.span().and_then(|span| key_at(&text, span.start)) else {
+                    problems.push(format!("{source}: {}", e.to_string().trim_end()));
+                    break;
+                };
+                let value = remove_path(&mut table, &key).map_or_else(String::new, |v| v.to_string());
+                problems.push(format!("{source}: {} = {value}: {}", key.join("."), e.message()));
+            }
         }
     }
-    for (name, known) in [("ppo", PPO), ("dsr", DSR)] {
-        match table.get(name).map(toml::Value::as_table) {
-            None => {}
-            Some(Some(sub)) => {
-                for key in sub.keys().filter(|k| !known.contains(&k.as_str())) {
-                    problems.push(format!("{source}: unknown field `{name}.{key}` (known: {})", known.join(", ")));
-                }
-            }
-            Some(None) => problems.push(format!("{source}: `{name}` must be a table")),
-        }
+    for field in &unknown {
+        problems.push(format!("{source}: unknown field `{field}`"));
     }
-    let mut spec = RunSpec::default();
-    let text = |key: &str, problems: &mut Vec<String>| -> String {
-        match table.get(key) {
-            None => String::new(),
-            Some(toml::Value::String(s)) => s.clone(),
-            Some(other) => {
-                problems.push(format!("{key} = {other}: expected a string"));
-                String::new()
-            }
-        }
-    };
-    spec.task = text("task", &mut problems);
-    spec.variant = text("variant", &mut problems);
-    spec.algo = text("algo", &mut problems);
-    spec.run_dir = text("run_dir", &mut problems);
-    spec.run_id = text("run_id", &mut problems);
-    spec.skills = text("skills", &mut problems);
-    let number = |table: &toml::Table, key: &str, prefix: &str, problems: &mut Vec<String>| -> Option<i64> {
-        match table.get(key) {
-            None => None,
-            Some(toml::Value::Integer(n)) if *n > 0 => Some(*n),
-            Some(other) => {
-                problems.push(format!("{prefix}{key} = {other}: expected a positive integer"));
-                None
-            }
-        }
-    };
-    spec.actors = match table.get("actors") {
-        Some(toml::Value::String(s)) if s == "auto" => 0,
-        _ => number(&table, "actors", "", &mut problems).map_or(0, |n| n.min(u32::MAX as i64) as u32),
-    };
-    let small = |n: Option<i64>| n.map_or(0, |n| n.min(u32::MAX as i64) as u32);
-    spec.envs_per_actor = small(number(&table, "envs_per_actor", "", &mut problems));
-    spec.epochs = small(number(&table, "epochs", "", &mut problems));
-    spec.segment_steps = small(number(&table, "segment_steps", "", &mut problems));
-    spec.steps_per_epoch = number(&table, "steps_per_epoch", "", &mut problems).map_or(0, |n| n as u64);
-    spec.seed = match table.get("seed") {
-        None => 1,
-        Some(toml::Value::Integer(n)) if *n >= 0 => *n as u64,
-        Some(other) => {
-            problems.push(format!("seed = {other}: expected a non-negative integer"));
-            1
-        }
-    };
-    // A number of a `[ppo]` / `[dsr]` table: a float, or an integer taken as one.
-    let number_f64 = |table: &toml::Table, key: &str, prefix: &str, problems: &mut Vec<String>| match table.get(key) {
-        None => None,
-        Some(toml::Value::Float(f)) => Some(*f),
-        Some(toml::Value::Integer(n)) => Some(*n as f64),
-        Some(other) => {
-            problems.push(format!("{prefix}{key} = {other}: expected a number"));
-            None
-        }
-    };
-    if let Some(ppo) = table.get("ppo").and_then(toml::Value::as_table) {
-        let float = |key: &str, problems: &mut Vec<String>| number_f64(ppo, key, "ppo.", problems);
-        let mut overrides = PpoOverrides {
-            learning_rate: float("learning_rate", &mut problems),
-            clip: float("clip", &mut problems),
-            gamma: float("gamma", &mut problems),
-            gae_lambda: float("gae_lambda", &mut problems),
-            entropy_coef: float("entropy_coef", &mut problems),
-            value_coef: float("value_coef", &mut problems),
-            max_grad_norm: float("max_grad_norm", &mut problems),
-            target_kl: float("target_kl", &mut problems),
-            ..Default::default()
-        };
-        overrides.update_epochs = number(ppo, "update_epochs", "ppo.", &mut problems).map(|n| n as u32);
-        overrides.minibatches = number(ppo, "minibatches", "ppo.", &mut problems).map(|n| n as u32);
-        if ppo.contains_key("hidden") {
-            problems.push("ppo.hidden: the network width is fixed by the algorithm's defaults in this version".into());
-        }
-        spec.ppo = Some(overrides);
-    }
-    if let Some(dsr) = table.get("dsr").and_then(toml::Value::as_table) {
-        let float = |key: &str, problems: &mut Vec<String>| number_f64(dsr, key, "dsr.", problems);
-        let skill_objective = match dsr.get("skill_objective") {
-            None => None,
-            Some(toml::Value::String(s)) => Some(s.clone()),
-            Some(other) => {
-                problems.push(format!("dsr.skill_objective = {other}: expected a string"));
-                None
-            }
-        };
-        let mut overrides = DsrOverrides {
-            skill_objective,
-            alpha_max: float("alpha_max", &mut problems),
-            rnd_k: float("rnd_k", &mut problems),
-            rnd_c: float("rnd_c", &mut problems),
-            rnd_learning_rate: float("rnd_learning_rate", &mut problems),
-            reskill_k: float("reskill_k", &mut problems),
-            reskill_c: float("reskill_c", &mut problems),
-            spirl_target_kl: float("spirl_target_kl", &mut problems),
-            spirl_kl_coef: float("spirl_kl_coef", &mut problems),
-            low_init_log_std: float("low_init_log_std", &mut problems),
-            high_target_kl: float("high_target_kl", &mut problems),
-            ..Default::default()
-        };
-        overrides.rnd_rounds = number(dsr, "rnd_rounds", "dsr.", &mut problems).map(|n| n as u32);
-        overrides.high_minibatches = number(dsr, "high_minibatches", "dsr.", &mut problems).map(|n| n as u32);
-        overrides.critic_warmup_epochs = number(dsr, "critic_warmup_epochs", "dsr.", &mut problems).map(|n| n as u32);
-        spec.dsr = Some(overrides);
+    let file: SpecFile = file.unwrap_or_default();
+    if file.ppo.as_ref().is_some_and(|ppo| ppo.hidden.is_some()) {
+        problems.push("ppo.hidden: the network width is fixed by the algorithm's defaults in this version".into());
     }
     if !problems.is_empty() {
         bail!("invalid run spec:\n  {}", problems.join("\n  "));
     }
-    Ok(spec)
+    Ok(file.into_spec())
+}
+
+impl SpecFile {
+    fn into_spec(self) -> RunSpec {
+        let name = |n: Option<String>| n.unwrap_or_default();
+        RunSpec {
+            task: self.task.map(|t| t.to_string()).unwrap_or_default(),
+            variant: self.variant.map(|v| v.to_string()).unwrap_or_default(),
+            algo: self.algo.map(|a| a.to_string()).unwrap_or_default(),
+            actors: match self.actors {
+                None | Some(Actors::Auto) => 0,
+                Some(Actors::Count(n)) => n,
+            },
+            envs_per_actor: self.envs_per_actor.map_or(0, NonZeroU32::get),
+            epochs: self.epochs.map_or(0, NonZeroU32::get),
+            steps_per_epoch: self.steps_per_epoch.map_or(0, NonZeroU64::get),
+            segment_steps: self.segment_steps.map_or(0, NonZeroU32::get),
+            seed: self.seed.unwrap_or(1),
+            run_dir: name(self.run_dir),
+            run_id: name(self.run_id),
+            skills: name(self.skills),
+            ppo: self.ppo.map(|p| PpoOverrides {
+                learning_rate: p.learning_rate,
+                clip: p.clip,
+                gamma: p.gamma,
+                gae_lambda: p.gae_lambda,
+                entropy_coef: p.entropy_coef,
+                value_coef: p.value_coef,
+                update_epochs: p.update_epochs.map(NonZeroU32::get),
+                minibatches: p.minibatches.map(NonZeroU32::get),
+                max_grad_norm: p.max_grad_norm,
+                target_kl: p.target_kl,
+            }),
+            dsr: self.dsr.map(|d| DsrOverrides {
+                skill_objective: d.skill_objective.map(|o| o.to_string()),
+                alpha_max: d.alpha_max,
+                rnd_k: d.rnd_k,
+                rnd_c: d.rnd_c,
+                rnd_rounds: d.rnd_rounds,
+                rnd_learning_rate: d.rnd_learning_rate,
+                reskill_k: d.reskill_k,
+                reskill_c: d.reskill_c,
+                spirl_target_kl: d.spirl_target_kl,
+                spirl_kl_coef: d.spirl_kl_coef,
+                high_minibatches: d.high_minibatches.map(NonZeroU32::get),
+                low_init_log_std: d.low_init_log_std,
+                high_target_kl: d.high_target_kl,
+                critic_warmup_epochs: d.critic_warmup_epochs,
+            }),
+        }
+    }
+}
+
+/// A serde_ignored path as the dotted key a user writes (`dsr.k`).
+fn dotted(path: &serde_ignored::Path<'_>) -> String {
+    use serde_ignored::Path;
+    match path {
+        Path::Root => String::new(),
+        Path::Map { parent, key } => match dotted(parent) {
+            p if p.is_empty() => key.clone(),
+            p => format!("{p}.{key}"),
+        },
+        Path::Seq { parent, index } => format!("{}[{index}]", dotted(parent)),
+        Path::Some { parent } | Path::NewtypeStruct { parent } | Path::NewtypeVariant { parent } => dotted(parent),
+    }
+}
+
+/// The dotted key of the `key = value` line of `text` (TOML as `toml::to_string` writes
+/// it) that holds byte `offset`, with the `[section]` above it.
+fn key_at(text: &str, offset: usize) -> Option<Vec<String>> {
+    let before = text.get(..offset)?;
+    let line_start = before.rfind('\n').map_or(0, |i| i + 1);
+    let line = &text[line_start..];
+    let key = line.split_once('=')?.0.trim().trim_matches('"').to_string();
+    let section = before[..line_start].lines().rev().find_map(|l| l.trim().strip_prefix('[')?.strip_suffix(']').map(str::to_string));
+    Some(section.into_iter().chain([key]).collect())
+}
+
+/// Takes the value at the dotted `path` out of `table`.
+fn remove_path(table: &mut toml::Table, path: &[String]) -> Option<toml::Value> {
+    match path {
+        [] => None,
+        [last] => table.remove(last),
+        [first, rest @ ..] => remove_path(table.get_mut(first)?.as_table_mut()?, rest),
+    }
 }
 
 /// Sets `parts` (a dotted path) in `table` to `value`, creating tables on the way.
@@ -256,13 +280,23 @@ mod tests {
     }
 
     #[test]
-    fn every_unknown_or_mistyped_field_is_reported_together() {
-        let error =
-            load(None, &["sede=2".into(), "ppo.clpi=0.1".into(), "epochs=-1".into(), "task=3".into(), "oops".into(), "dsr.k=1".into()])
-                .unwrap_err()
-                .to_string();
-        for needle in ["`sede`", "`ppo.clpi`", "epochs = -1", "task = 3", "\"oops\"", "`dsr.k`"] {
+    fn every_unknown_field_mistyped_value_and_bad_override_is_reported_together() {
+        let sets = ["sede=2", "ppo.clpi=0.1", "epochs=-1", "task=3", "oops", "dsr.k=1", "zz=1"].map(String::from);
+        let error = load(None, &sets).unwrap_err().to_string();
+        for needle in ["`sede`", "`ppo.clpi`", "epochs = -1", "nonzero", "task = 3", "\"oops\"", "`dsr.k`", "`zz`"] {
             assert!(error.contains(needle), "{needle} missing from: {error}");
+        }
+        for (set, needles) in [
+            ("task=3", &["task = 3", "string"][..]),
+            ("algo=ppo2", &["ppo2", "ppo_bc"]),
+            ("dsr.skill_objective=episode", &["episode", "per_step"]),
+            ("actors=0", &["actors = 0", "\"auto\""]),
+            ("ppo.hidden=32", &["ppo.hidden"]),
+        ] {
+            let error = load(None, &[set.into()]).unwrap_err().to_string();
+            for needle in needles {
+                assert!(error.contains(needle), "{set}: {needle} missing from: {error}");
+            }
         }
     }
 }

@@ -27,47 +27,14 @@ use crate::tasks::{ManipulationEnv, TaskKind, Variant};
 use praxis_policy::rng::Rng;
 
 /// Bumped whenever tasks or controllers change what a dataset holds (it is part of the cache key).
-pub const DEMO_FORMAT: &str = "praxis-demos-1";
+pub const DEMO_FORMAT: &str = "praxis-demos-2";
 const DEMO_STREAM: u64 = 0x4445_4d4f;
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum DatasetKind {
-    Block,
-    Hook,
-}
+pub use praxis_proto::config::Dataset;
 
-impl DatasetKind {
-    pub fn from_name(name: &str) -> Option<Self> {
-        match name {
-            "block" => Some(Self::Block),
-            "hook" => Some(Self::Hook),
-            _ => None,
-        }
-    }
-
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::Block => "block",
-            Self::Hook => "hook",
-        }
-    }
-
-    pub fn tasks(self) -> &'static [TaskKind] {
-        match self {
-            Self::Block => &[TaskKind::SlipperyPush, TaskKind::TableCleanup, TaskKind::PyramidStack],
-            Self::Hook => &[TaskKind::ComplexHook],
-        }
-    }
-
-    pub fn obs_dim(self) -> usize {
-        self.tasks()[0].obs_dim()
-    }
-
-    /// The task of episode `index`.
-    pub fn task_of(self, index: u64) -> TaskKind {
-        let tasks = self.tasks();
-        tasks[(index % tasks.len() as u64) as usize]
-    }
+/// The scene of episode `index` of `dataset`.
+pub fn scene_of(dataset: Dataset, index: u64) -> TaskKind {
+    TaskKind::of(dataset.task_of(index)).expect("datasets hold manipulation tasks only")
 }
 
 /// One recorded episode.
@@ -105,11 +72,11 @@ pub fn record_episode(task: TaskKind, seed: u64) -> Episode {
 }
 
 fn task_id(task: TaskKind) -> i32 {
-    praxis_proto::config::TASKS.iter().position(|t| t.name == task.name()).expect("every task is on the wire table") as i32
+    task.task().index() as i32
 }
 
 /// Episodes as a safetensors file.
-pub fn to_safetensors(dataset: DatasetKind, episodes: &[Episode]) -> Vec<u8> {
+pub fn to_safetensors(dataset: Dataset, episodes: &[Episode]) -> Vec<u8> {
     let obs_dim = dataset.obs_dim();
     let mut obs = Vec::new();
     let mut actions = Vec::new();
@@ -128,7 +95,7 @@ pub fn to_safetensors(dataset: DatasetKind, episodes: &[Episode]) -> Vec<u8> {
     tensors.insert("seed".to_string(), TensorBytes::u64(&episodes.iter().map(|e| e.seed).collect::<Vec<_>>()));
     tensors.insert("success".to_string(), TensorBytes::u8(&episodes.iter().map(|e| u8::from(e.success)).collect::<Vec<_>>()));
     let metadata = BTreeMap::from([("dataset".to_string(), dataset.name().to_string()), ("format".to_string(), DEMO_FORMAT.to_string())]);
-    write(&tensors, &metadata)
+    write(&tensors, &metadata).expect("every tensor's shape matches its data")
 }
 
 #[derive(Debug, Error)]
@@ -143,7 +110,7 @@ pub enum DatasetError {
 
 /// A dataset read back and checked.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Dataset {
+pub struct DemoFile {
     pub obs_dim: usize,
     /// `[steps, obs_dim]`
     pub obs: Vec<f32>,
@@ -155,13 +122,13 @@ pub struct Dataset {
     pub success: Vec<u8>,
 }
 
-impl Dataset {
+impl DemoFile {
     /// Parses and validates the bytes of a dataset file (`path` is for messages).
     pub fn from_bytes(bytes: &[u8], path: &str) -> Result<Self, DatasetError> {
         let format = |source| DatasetError::Format { path: path.to_string(), source };
         let inconsistent = |reason: String| DatasetError::Inconsistent { path: path.to_string(), reason };
         let tensors = Tensors::parse(bytes).map_err(format)?;
-        let obs_shape = tensors.shape("obs").ok_or_else(|| format(SafetensorsError::Missing("obs".into())))?.to_vec();
+        let obs_shape = tensors.shape("obs").ok_or_else(|| format(SafetensorsError::Missing("obs".into())))?;
         if obs_shape.len() != 2 {
             return Err(inconsistent(format!("obs has shape {obs_shape:?}, expected [steps, obs_dim]")));
         }
@@ -219,9 +186,9 @@ mod tests {
 
     #[test]
     fn episodes_round_trip_through_a_dataset_file() {
-        let episodes: Vec<Episode> = (0..4).map(|i| record_episode(DatasetKind::Block.task_of(i), episode_seed(9, i))).collect();
-        let bytes = to_safetensors(DatasetKind::Block, &episodes);
-        let dataset = Dataset::from_bytes(&bytes, "memory").unwrap();
+        let episodes: Vec<Episode> = (0..4).map(|i| record_episode(scene_of(Dataset::Block, i), episode_seed(9, i))).collect();
+        let bytes = to_safetensors(Dataset::Block, &episodes);
+        let dataset = DemoFile::from_bytes(&bytes, "memory").unwrap();
         assert_eq!(dataset.episodes(), 4);
         assert_eq!(dataset.obs_dim, 25);
         assert_eq!(dataset.steps(), episodes.iter().map(|e| e.actions.len() / 4).sum::<usize>());
@@ -234,10 +201,10 @@ mod tests {
     #[test]
     fn corrupt_and_truncated_datasets_are_refused_with_a_reason() {
         let episodes = vec![record_episode(TaskKind::SlipperyPush, 1)];
-        let bytes = to_safetensors(DatasetKind::Block, &episodes);
-        let truncated = Dataset::from_bytes(&bytes[..bytes.len() - 10], "demos.safetensors").unwrap_err().to_string();
+        let bytes = to_safetensors(Dataset::Block, &episodes);
+        let truncated = DemoFile::from_bytes(&bytes[..bytes.len() - 10], "demos.safetensors").unwrap_err().to_string();
         assert!(truncated.contains("demos.safetensors") && truncated.contains("truncated"), "{truncated}");
-        assert!(Dataset::from_bytes(b"nonsense", "x").is_err());
-        assert!(matches!(Dataset::load(Path::new("/no/such/file")), Err(DatasetError::Io { .. })));
+        assert!(DemoFile::from_bytes(b"nonsense", "x").is_err());
+        assert!(matches!(DemoFile::load(Path::new("/no/such/file")), Err(DatasetError::Io { .. })));
     }
 }

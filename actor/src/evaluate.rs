@@ -8,14 +8,14 @@ use praxis_policy::rng::Rng;
 use praxis_proto::config::RunConfig;
 pub use praxis_proto::report::Evaluation;
 
-use crate::rollout::make_env;
+use crate::tasks::make_env;
 
 /// Random-stream role of evaluation episodes.
 const EVAL_STREAM: u64 = 0x4556_414c;
 
 /// Evaluates `checkpoint_dir` (default: the run's latest) for `episodes` episodes.
 pub fn evaluate(config: &RunConfig, checkpoint_dir: Option<&Path>, episodes: u32, seed: u64) -> Result<Evaluation, String> {
-    let task = config.task_info().ok_or_else(|| format!("task {:?} is unknown", config.task))?;
+    let task = config.task_info();
     let dir = match checkpoint_dir {
         Some(dir) => dir.to_path_buf(),
         None => checkpoint::latest(&config.run_dir).map_err(|e| format!("run {}: no checkpoint ({e})", config.run_id))?,
@@ -24,7 +24,7 @@ pub fn evaluate(config: &RunConfig, checkpoint_dir: Option<&Path>, episodes: u32
     let (mut successes, mut return_sum, mut length_sum) = (0u32, 0.0f64, 0.0f64);
     for episode in 0..episodes {
         let env_seed = Rng::stream(seed, EVAL_STREAM, u64::from(episode) + 1).next_u64();
-        let mut env = make_env(&config.task, &config.variant, env_seed).map_err(|e| e.to_string())?;
+        let mut env = make_env(config.task, config.variant, env_seed);
         let mut obs = vec![0.0; task.obs_dim];
         env.reset(&mut obs);
         policy.reset();

@@ -6,16 +6,7 @@ use rapier3d::parry::shape::Shape;
 use rapier3d::prelude::*;
 
 use crate::tasks::ManipulationEnv;
-
-/// What a body is, for its colour.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Role {
-    Table,
-    Gripper,
-    Object,
-    Other,
-    Fixture,
-}
+pub use crate::tasks::Role;
 
 impl Role {
     fn colour(self) -> [u8; 3] {
@@ -170,7 +161,7 @@ const SIDE_Z: (f32, f32) = (-0.05, 0.35);
 /// One frame: the top view above the side view.
 pub fn frame(env: &ManipulationEnv) -> Image {
     let world = env.world();
-    let roles = env.render_roles();
+    let roles = env.roles();
     let scale = VIEW_PX as f32 / (WINDOW.1 - WINDOW.0);
     let mut shapes: Vec<(Role, Vec<Vector>)> = Vec::new();
     for (_, collider) in world.colliders.iter() {

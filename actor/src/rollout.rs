@@ -24,8 +24,7 @@ use thiserror::Error;
 use tracing::{info, warn};
 
 use crate::env::Env;
-use crate::reach::ReachEnv;
-use crate::tasks::{ManipulationEnv, TaskKind, Variant};
+use crate::tasks::make_env;
 
 /// Random-stream roles of the actor.
 const ENV_STREAM: u64 = 0x454e_5653;
@@ -59,16 +58,6 @@ pub enum ActorExit {
     Finished,
     /// SIGTERM or SIGINT.
     Terminated,
-}
-
-/// Builds the env of `task` in `variant`.
-pub fn make_env(task: &str, variant: &str, seed: u64) -> Result<Box<dyn Env>, ActorError> {
-    if task == "reach" {
-        return Ok(Box::new(ReachEnv::new(seed)));
-    }
-    let kind = TaskKind::from_name(task).ok_or_else(|| ActorError::Config(format!("task {task:?} has no env")))?;
-    let variant = Variant::from_name(variant).ok_or_else(|| ActorError::Config(format!("variant {variant:?} is unknown")))?;
-    Ok(Box::new(ManipulationEnv::new(kind, variant, seed)))
 }
 
 /// One env's in-progress segment.
@@ -125,8 +114,8 @@ fn learner_alive(config: &iceoryx2::config::Config) -> bool {
 /// `incarnation << 40` (so no episode id of an earlier incarnation recurs) and seeds its
 /// envs afresh.
 pub fn run(config: &RunConfig, actor_id: u32, incarnation: u32) -> Result<ActorExit, ActorError> {
-    let task = config.task_info().ok_or_else(|| ActorError::Config(format!("unknown task {:?}", config.task)))?;
-    let hierarchical = praxis_proto::config::is_hierarchical(&config.algo);
+    let task = config.task_info();
+    let hierarchical = config.algo.is_hierarchical();
     // The skill-based layout's latent size comes with the weights; the segment layout is
     // fixed per run, so read it from the skills file here.
     let aux = if hierarchical {
@@ -172,7 +161,7 @@ pub fn run(config: &RunConfig, actor_id: u32, incarnation: u32) -> Result<ActorE
         .map(|env_id| {
             let seed =
                 Rng::stream(config.seed, ENV_STREAM, u64::from(incarnation) << 40 | u64::from(actor_id) << 20 | env_id as u64).next_u64();
-            let mut env = make_env(&config.task, &config.variant, seed)?;
+            let mut env = make_env(config.task, config.variant, seed);
             let mut obs = vec![0.0; task.obs_dim];
             env.reset(&mut obs);
             let segment = Segment {

@@ -29,7 +29,29 @@ use crate::env::{ActionError, Env, StepOutcome, validate_action};
 use crate::robot::{GraspRegion, Graspable, Gripper, MAX_OPENING, table_world};
 use praxis_policy::rng::Rng;
 
-/// The four tasks.
+pub use praxis_proto::config::{Task, Variant};
+
+/// Builds the env of `task` in `variant` for the episode seed `seed`: the one place a
+/// task's name becomes a scene.
+pub fn make_env(task: Task, variant: Variant, seed: u64) -> Box<dyn Env> {
+    match TaskKind::of(task) {
+        Some(kind) => Box::new(ManipulationEnv::new(kind, variant, seed)),
+        None => Box::new(crate::reach::ReachEnv::new(seed)),
+    }
+}
+
+/// What a body of a scene is: the table, the robot, the task's object, a second object
+/// (big cube, hook), or a fixture (tray, walls, goal marker).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Role {
+    Table,
+    Gripper,
+    Object,
+    Other,
+    Fixture,
+}
+
+/// The four manipulation tasks (every [`Task`] but `reach`, which is kinematic).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum TaskKind {
     SlipperyPush,
@@ -41,45 +63,32 @@ pub enum TaskKind {
 impl TaskKind {
     pub const ALL: [TaskKind; 4] = [Self::SlipperyPush, Self::TableCleanup, Self::PyramidStack, Self::ComplexHook];
 
-    pub fn name(self) -> &'static str {
+    /// The manipulation scene of `task`; `None` for `reach`.
+    pub fn of(task: Task) -> Option<Self> {
+        Some(match task {
+            Task::Reach => return None,
+            Task::SlipperyPush => Self::SlipperyPush,
+            Task::TableCleanup => Self::TableCleanup,
+            Task::PyramidStack => Self::PyramidStack,
+            Task::ComplexHook => Self::ComplexHook,
+        })
+    }
+
+    pub fn task(self) -> Task {
         match self {
-            Self::SlipperyPush => "slippery_push",
-            Self::TableCleanup => "table_cleanup",
-            Self::PyramidStack => "pyramid_stack",
-            Self::ComplexHook => "complex_hook",
+            Self::SlipperyPush => Task::SlipperyPush,
+            Self::TableCleanup => Task::TableCleanup,
+            Self::PyramidStack => Task::PyramidStack,
+            Self::ComplexHook => Task::ComplexHook,
         }
     }
 
-    pub fn from_name(name: &str) -> Option<Self> {
-        Self::ALL.into_iter().find(|t| t.name() == name)
+    pub fn name(self) -> &'static str {
+        self.task().name()
     }
 
     pub fn obs_dim(self) -> usize {
-        if self == Self::ComplexHook { 43 } else { 25 }
-    }
-}
-
-/// Where demonstrations come from, or where skills must be refined.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum Variant {
-    Source,
-    Downstream,
-}
-
-impl Variant {
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::Source => "source",
-            Self::Downstream => "downstream",
-        }
-    }
-
-    pub fn from_name(name: &str) -> Option<Self> {
-        match name {
-            "source" => Some(Self::Source),
-            "downstream" => Some(Self::Downstream),
-            _ => None,
-        }
+        self.task().info().obs_dim
     }
 }
 
@@ -403,9 +412,8 @@ impl ManipulationEnv {
         }
     }
 
-    /// A body → render role map.
-    pub fn render_roles(&self) -> impl Fn(RigidBodyHandle) -> crate::render::Role + '_ {
-        use crate::render::Role;
+    /// What each body of the scene is (`crate::render` colours by it).
+    pub fn roles(&self) -> impl Fn(RigidBodyHandle) -> Role + '_ {
         move |body| {
             if body == self.object {
                 Role::Object
@@ -697,12 +705,19 @@ mod wire_tests {
 
     #[test]
     fn the_wire_task_table_matches_the_simulated_tasks() {
-        for kind in TaskKind::ALL {
-            let info = praxis_proto::config::task_info(kind.name()).expect("every task is on the wire table");
-            assert_eq!(info.obs_dim, kind.obs_dim(), "{}", kind.name());
-            assert_eq!(info.act_dim, 4);
-            for variant in [Variant::Source, Variant::Downstream] {
-                assert_eq!(info.max_episode_steps, Params::of(kind, variant).max_steps, "{}", kind.name());
+        for &task in Task::ALL {
+            let info = task.info();
+            for &variant in task.variants() {
+                let mut env = make_env(task, variant, 1);
+                assert_eq!((env.obs_dim(), env.act_dim()), (info.obs_dim, info.act_dim), "{task} {variant}");
+                // The scene writes every observation entry of the table's width.
+                let mut obs = vec![f32::NAN; info.obs_dim];
+                env.reset(&mut obs);
+                assert!(obs.iter().all(|v| v.is_finite()), "{task} {variant}: {obs:?}");
+                if let Some(kind) = TaskKind::of(task) {
+                    assert_eq!(kind.task(), task);
+                    assert_eq!(info.max_episode_steps, Params::of(kind, variant).max_steps, "{task} {variant}");
+                }
             }
         }
     }

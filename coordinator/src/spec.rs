@@ -2,7 +2,7 @@
 
 use std::path::{Path, PathBuf};
 
-use praxis_proto::config::{ConfigErrors, DsrConfig, FieldError, PpoConfig, RunConfig, defaults, is_hierarchical, needs_skills};
+use praxis_proto::config::{ConfigErrors, DsrConfig, FieldError, PpoConfig, RunConfig, defaults};
 use praxis_proto::grpc::{DsrOverrides, PpoOverrides, RunSpec};
 use praxis_proto::skills::SkillsFile;
 
@@ -16,14 +16,18 @@ pub fn available_cores() -> u32 {
 /// observations, and a horizon equal to `segment_steps`). Every invalid field is named,
 /// with its value, in the error.
 pub fn resolve(spec: &RunSpec, runs_root: &Path) -> Result<RunConfig, ConfigErrors> {
-    let or = |value: &str, default: &str| if value.is_empty() { default.to_string() } else { value.to_string() };
-    let task = or(&spec.task, defaults::TASK);
-    let run_id = if spec.run_id.is_empty() { generate_run_id(&task) } else { spec.run_id.clone() };
+    // The names first: a field that names nothing known is answered with the known names.
+    let mut name_errors = Vec::new();
+    let task = parse_name("task", &spec.task, defaults::TASK, &mut name_errors);
+    let variant = parse_name("variant", &spec.variant, defaults::VARIANT, &mut name_errors);
+    let algo = parse_name("algo", &spec.algo, defaults::ALGO, &mut name_errors);
+    let skill_objective = spec.dsr.as_ref().and_then(|d| d.skill_objective.as_deref());
+    let skill_objective = skill_objective.map(|name| parse_name("dsr.skill_objective", name, Default::default(), &mut name_errors));
+    let run_id = if spec.run_id.is_empty() { generate_run_id(task.name()) } else { spec.run_id.clone() };
     let nonzero = |value: u32, default: u32| if value == 0 { default } else { value };
     let run_dir = if spec.run_dir.is_empty() { runs_root.join(&run_id) } else { PathBuf::from(&spec.run_dir) };
-    let algo = or(&spec.algo, defaults::ALGO);
     let mut skill_errors = Vec::new();
-    let skills_meta = if spec.skills.is_empty() || !needs_skills(&algo) {
+    let skills_meta = if spec.skills.is_empty() || !algo.needs_skills() {
         None
     } else {
         match SkillsFile::read(Path::new(&spec.skills)) {
@@ -35,13 +39,13 @@ pub fn resolve(spec: &RunSpec, runs_root: &Path) -> Result<RunConfig, ConfigErro
         }
     };
     let default_segment = match &skills_meta {
-        Some(meta) if is_hierarchical(&algo) => meta.horizon as u32,
+        Some(meta) if algo.is_hierarchical() => meta.horizon as u32,
         _ => defaults::SEGMENT_STEPS,
     };
-    let skills = if needs_skills(&algo) { PathBuf::from(&spec.skills) } else { PathBuf::new() };
+    let skills = if algo.needs_skills() { PathBuf::from(&spec.skills) } else { PathBuf::new() };
     let mut config = RunConfig {
         task,
-        variant: or(&spec.variant, defaults::VARIANT),
+        variant,
         algo,
         actors: nonzero(spec.actors, available_cores()),
         envs_per_actor: nonzero(spec.envs_per_actor, defaults::ENVS_PER_ACTOR),
@@ -57,10 +61,14 @@ pub fn resolve(spec: &RunSpec, runs_root: &Path) -> Result<RunConfig, ConfigErro
         instance: String::new(),
         run_id,
     };
-    config.dsr = apply_dsr_overrides(DsrConfig::for_task(&config.task), spec.dsr.as_ref());
+    config.dsr = apply_dsr_overrides(DsrConfig::for_task(config.task), spec.dsr.as_ref());
+    if let Some(objective) = skill_objective {
+        config.dsr.skill_objective = objective;
+    }
     // Room for ScaleActors: twice the cores, at least 4, at most 256.
     config.max_actors = (2 * available_cores()).clamp(4, 256).max(config.actors);
-    if let (Some(meta), Some(task)) = (&skills_meta, config.task_info()) {
+    if let Some(meta) = &skills_meta {
+        let task = config.task_info();
         if meta.obs_dim != task.obs_dim {
             skill_errors.push(FieldError {
                 field: "skills".into(),
@@ -71,7 +79,7 @@ pub fn resolve(spec: &RunSpec, runs_root: &Path) -> Result<RunConfig, ConfigErro
                 ),
             });
         }
-        if is_hierarchical(&config.algo) && config.segment_steps as usize != meta.horizon {
+        if config.algo.is_hierarchical() && config.segment_steps as usize != meta.horizon {
             skill_errors.push(FieldError {
                 field: "segment_steps".into(),
                 value: config.segment_steps.to_string(),
@@ -79,16 +87,40 @@ pub fn resolve(spec: &RunSpec, runs_root: &Path) -> Result<RunConfig, ConfigErro
             });
         }
     }
-    let mut errors = config.validate().err().map(|e| e.0).unwrap_or_default();
-    errors.extend(skill_errors);
+    let mut errors = name_errors;
+    let checked = config.validate().err().map(|e| e.0).unwrap_or_default();
+    if errors.is_empty() {
+        errors.extend(checked);
+        errors.extend(skill_errors);
+    } else {
+        // With a name unknown, the checks that combine names would judge a default in its
+        // place: only the fields that stand alone are reported with it.
+        errors.extend(checked.into_iter().filter(|e| !COMBINED.contains(&e.field.as_str())));
+    }
     if errors.is_empty() { Ok(config) } else { Err(ConfigErrors(errors)) }
+}
+
+/// Fields whose checks combine the task, the variant and the algo.
+const COMBINED: &[&str] = &["variant", "algo", "skills", "segment_steps"];
+
+/// `value` as a `T` (`default` when empty); an unknown name is a field error listing the known ones.
+fn parse_name<T: std::str::FromStr<Err = praxis_proto::config::UnknownName>>(
+    field: &str,
+    value: &str,
+    default: T,
+    errors: &mut Vec<FieldError>,
+) -> T {
+    if value.is_empty() {
+        return default;
+    }
+    value.parse().unwrap_or_else(|e: praxis_proto::config::UnknownName| {
+        errors.push(FieldError { field: field.into(), value: format!("{value:?}"), reason: format!("unknown; known: {}", e.known) });
+        default
+    })
 }
 
 fn apply_dsr_overrides(mut dsr: DsrConfig, overrides: Option<&DsrOverrides>) -> DsrConfig {
     let Some(o) = overrides else { return dsr };
-    if let Some(v) = &o.skill_objective {
-        dsr.skill_objective.clone_from(v);
-    }
     for (target, value) in [
         (&mut dsr.alpha_max, o.alpha_max),
         (&mut dsr.rnd_k, o.rnd_k),
@@ -146,9 +178,9 @@ fn apply_overrides(overrides: Option<&PpoOverrides>) -> PpoConfig {
 pub fn to_spec(config: &RunConfig) -> RunSpec {
     let p = &config.ppo;
     RunSpec {
-        task: config.task.clone(),
-        variant: config.variant.clone(),
-        algo: config.algo.clone(),
+        task: config.task.to_string(),
+        variant: config.variant.to_string(),
+        algo: config.algo.to_string(),
         actors: config.actors,
         envs_per_actor: config.envs_per_actor,
         epochs: config.epochs,
@@ -171,7 +203,7 @@ pub fn to_spec(config: &RunConfig) -> RunSpec {
         }),
         skills: config.skills.display().to_string(),
         dsr: Some(DsrOverrides {
-            skill_objective: Some(config.dsr.skill_objective.clone()),
+            skill_objective: Some(config.dsr.skill_objective.to_string()),
             alpha_max: Some(config.dsr.alpha_max),
             rnd_k: Some(config.dsr.rnd_k),
             rnd_c: Some(config.dsr.rnd_c),
@@ -231,7 +263,7 @@ mod tests {
     #[test]
     fn an_empty_spec_resolves_to_the_defaults() {
         let config = resolve(&RunSpec::default(), Path::new("runs")).unwrap();
-        assert_eq!(config.task, "reach");
+        assert_eq!(config.task, praxis_proto::config::Task::Reach);
         assert_eq!(config.actors, available_cores());
         assert_eq!(config.steps_per_epoch, defaults::STEPS_PER_EPOCH);
         assert!(config.run_id.starts_with("reach-"), "{}", config.run_id);
@@ -250,5 +282,25 @@ mod tests {
         let config = resolve(&spec, Path::new("runs")).unwrap();
         assert_eq!(config.ppo.clip, 0.1);
         assert_eq!(resolve(&to_spec(&config), Path::new("elsewhere")).unwrap(), config);
+    }
+
+    #[test]
+    fn unknown_names_are_answered_with_the_known_ones_beside_the_other_problems() {
+        let spec = RunSpec {
+            task: "fly".into(),
+            algo: "ppo2".into(),
+            variant: "downstream".into(),
+            epochs: 2_000_000,
+            dsr: Some(DsrOverrides { skill_objective: Some("episode".into()), ..Default::default() }),
+            ..Default::default()
+        };
+        let errors = resolve(&spec, Path::new("runs")).unwrap_err();
+        let fields: Vec<&str> = errors.0.iter().map(|e| e.field.as_str()).collect();
+        // Not "variant": reach, put in fly's place, has no downstream variant, but fly was not reach.
+        assert_eq!(fields, ["task", "algo", "dsr.skill_objective", "epochs"]);
+        let text = errors.to_string();
+        assert!(text.contains("task = \"fly\": unknown; known: reach, slippery_push"), "{text}");
+        assert!(text.contains("algo = \"ppo2\": unknown; known: dsr,"), "{text}");
+        assert!(text.contains("dsr.skill_objective = \"episode\": unknown; known: per_step, segment"), "{text}");
     }
 }

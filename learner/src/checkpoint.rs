@@ -1,15 +1,13 @@
-//! Checkpoints: `<run_dir>/checkpoints/epoch-NNNNNN/` with the networks and the optimizer
-//! in burnpack, the rest of the learner's state (epoch, step count, RNG state,
-//! normalisation statistics) in `state.json`, and the weight blob its actors run next in
-//! `policy.blob` (read by `praxis_policy::checkpoint` for evaluation and rendering). A
+//! Checkpoints: `<run_dir>/checkpoints/epoch-NNNNNN/` with the algorithm's records (its
+//! networks and optimizers in burnpack, its own state as JSON: `praxis_learner::algo`),
+//! the epoch loop's state (epoch, policy version, step count, RNG state) in `state.json`,
+//! and the weight blob its actors run next in `policy.blob` (read by `praxis_policy::checkpoint` for evaluation and rendering). A
 //! checkpoint is written to a temporary folder and renamed into place, so a crash never
 //! leaves a half-written one.
 
 use std::path::{Path, PathBuf};
 
 use burn::optim::ModuleOptimizer;
-
-use crate::nets::{self, ActorCritic};
 
 pub use praxis_policy::checkpoint::{POLICY_FILE, State, latest, read_state};
 
@@ -22,24 +20,10 @@ pub fn dir(run_dir: &Path, epoch: u32) -> PathBuf {
     run_dir.join("checkpoints").join(format!("epoch-{epoch:06}"))
 }
 
-/// Writes the checkpoint of `state.epoch` and points `checkpoints/latest` at it.
-pub fn write(
-    run_dir: &Path,
-    model: &ActorCritic,
-    optimizer: &ModuleOptimizer,
-    state: &State,
-    policy_blob: &[u8],
-) -> std::io::Result<PathBuf> {
-    let records = vec![
-        ("model".to_string(), nets::to_bytes(model).map_err(other)?),
-        ("optimizer".to_string(), optimizer.into_bytes().map_err(|e| other(format!("{e:?}")))?.to_vec()),
-    ];
-    write_records(run_dir, &records, state, policy_blob)
-}
-
-/// Writes named records (`<name>.bpk`), the state and the actors' weight blob as the
-/// checkpoint of `state.epoch`.
-pub fn write_records(run_dir: &Path, records: &[(String, Vec<u8>)], state: &State, policy_blob: &[u8]) -> std::io::Result<PathBuf> {
+/// Writes the records of the run's algorithm (named files: networks, optimizers, its
+/// state), the learner's `state.json` and the actors' weight blob as the checkpoint of
+/// `state.epoch`, then points `checkpoints/latest` at it.
+pub fn write(run_dir: &Path, records: &[(String, Vec<u8>)], state: &State, policy_blob: &[u8]) -> std::io::Result<PathBuf> {
     let final_dir = dir(run_dir, state.epoch);
     let tmp_dir = final_dir.with_extension("tmp");
     if tmp_dir.exists() {
@@ -47,7 +31,10 @@ pub fn write_records(run_dir: &Path, records: &[(String, Vec<u8>)], state: &Stat
     }
     std::fs::create_dir_all(&tmp_dir)?;
     for (name, bytes) in records {
-        std::fs::write(tmp_dir.join(format!("{name}.bpk")), bytes)?;
+        if name.is_empty() || name.contains('/') || name == "state.json" || name == POLICY_FILE {
+            return Err(other(format!("record name {name:?} is not a file of its own")));
+        }
+        std::fs::write(tmp_dir.join(name), bytes)?;
     }
     std::fs::write(tmp_dir.join("state.json"), serde_json::to_vec_pretty(state).map_err(other)?)?;
     std::fs::write(tmp_dir.join(POLICY_FILE), policy_blob)?;
@@ -60,24 +47,18 @@ pub fn write_records(run_dir: &Path, records: &[(String, Vec<u8>)], state: &Stat
     Ok(final_dir)
 }
 
-/// Reads a checkpoint's state and loads its networks into `model`.
-pub fn read(checkpoint_dir: &Path, model: ActorCritic) -> std::io::Result<(ActorCritic, State)> {
-    let state = read_state(checkpoint_dir)?;
-    let model = nets::load_bytes(model, &std::fs::read(checkpoint_dir.join("model.bpk"))?).map_err(other)?;
-    Ok((model, state))
-}
-
 /// Loads the optimizer state a checkpoint holds as `<name>.bpk` into `optimizer` (one of
 /// the same kind, freshly initialised).
 pub fn read_optimizer(checkpoint_dir: &Path, name: &str, optimizer: ModuleOptimizer) -> std::io::Result<ModuleOptimizer> {
     let path = checkpoint_dir.join(format!("{name}.bpk"));
-    let bytes = std::fs::read(&path)?;
+    let bytes = std::fs::read(&path).map_err(|e| std::io::Error::new(e.kind(), format!("{}: {e}", path.display())))?;
     optimizer.from_bytes(burn::tensor::Bytes::from_bytes_vec(bytes)).map_err(|e| other(format!("{}: {e:?}", path.display())))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::nets::{self, ActorCritic};
     use burn::optim::AdamConfig;
     use burn::tensor::Device;
 
@@ -95,21 +76,15 @@ mod tests {
         let mut optimizer = AdamConfig::new().init();
         let grads = grads_of(&model);
         let model = optimizer.step(1e-2, model, grads);
-        let state = State {
-            epoch: 2,
-            policy_version: 2,
-            total_env_steps: 100,
-            rng_state: 77,
-            obs_norm_mean: vec![0.0; 3],
-            obs_norm_var: vec![1.0; 3],
-            obs_norm_count: 5.0,
-            hier_epochs: 0,
-            spirl_coef: 0.0,
-        };
-        let written = write(&run_dir, &model, &optimizer, &state, b"blob").unwrap();
+        let state = State { epoch: 2, policy_version: 2, total_env_steps: 100, rng_state: 77 };
+        let records = vec![
+            ("model.bpk".to_string(), nets::to_bytes(&model).unwrap()),
+            ("optimizer.bpk".to_string(), crate::algo::optimizer_bytes(&optimizer).unwrap()),
+        ];
+        let written = write(&run_dir, &records, &state, b"blob").unwrap();
         assert_eq!(written, dir(&run_dir, 2));
-        let (loaded, loaded_state) = read(&written, ActorCritic::new(3, 2, 8, &device)).unwrap();
-        assert_eq!(loaded_state, state);
+        assert_eq!(read_state(&written).unwrap(), state);
+        let loaded = nets::load_bytes(ActorCritic::new(3, 2, 8, &device), &std::fs::read(written.join("model.bpk")).unwrap()).unwrap();
         assert_eq!(std::fs::read(written.join(POLICY_FILE)).unwrap(), b"blob");
         assert_eq!(nets::to_bytes(&loaded).unwrap(), nets::to_bytes(&model).unwrap());
         // The optimizer reads back as written: its next step is the saved one's, bit for bit,
@@ -123,6 +98,8 @@ mod tests {
         assert!(after_saved == next(&mut loaded_optimizer), "the restored optimizer steps like the saved one");
         assert!(after_saved != next(&mut AdamConfig::new().init()), "a fresh optimizer steps differently");
         assert_eq!(std::fs::read_to_string(run_dir.join("checkpoints/latest")).unwrap(), "epoch-000002\n");
+        let clash = vec![("state.json".to_string(), b"{}".to_vec())];
+        assert!(write(&run_dir, &clash, &State { epoch: 3, ..state }, b"blob").is_err(), "a record may not replace state.json");
         std::fs::remove_dir_all(&run_dir).unwrap();
     }
 }

@@ -404,7 +404,7 @@ pub fn load(file: &SkillsFile, device: &Device) -> Result<LoadedSkills, String> 
 }
 
 /// Loads the behaviour-cloned policy of `task` (for `ppo_bc`).
-pub fn load_bc(file: &SkillsFile, task: &str, device: &Device) -> Result<GaussianPolicy, String> {
+pub fn load_bc(file: &SkillsFile, task: praxis_proto::config::Task, device: &Device) -> Result<GaussianPolicy, String> {
     let m = &file.meta;
     nets::load_bytes(GaussianPolicy::new(m.obs_dim, m.act_dim, BC_HIDDEN, device), file.section(&format!("bc/{task}"))?)
         .map_err(|e| format!("bc/{task}: {e}"))
@@ -446,7 +446,8 @@ mod tests {
         let demos = Demos { obs: &obs, actions: &actions, episode_ends: &ends, task_id: &tasks, obs_dim: 3, act_dim: 2 };
         let config =
             PretrainConfig { steps: 300, bc_steps: 20, hidden: 32, encoder_hidden: 32, batch: 32, horizon: 5, ..Default::default() };
-        let out = pretrain(&demos, &["toy".into()], "toy", 0, &config, &mut |_, _, _, _| {}).unwrap();
+        // The toy's one task is named reach (any task the BC policies are looked up by).
+        let out = pretrain(&demos, &["reach".into()], "toy", 0, &config, &mut |_, _, _, _| {}).unwrap();
         let v = &out.meta.validation;
         // The mean action is ≈ 0, so its error is ≈ 0.25; the skills must do much better.
         assert!(v.mean_action_mse > 0.2, "{v:?}");
@@ -454,7 +455,8 @@ mod tests {
         let file = SkillsFile::parse(out.file).unwrap();
         let loaded = load(&file, &Device::flex()).unwrap();
         assert_eq!(loaded.meta.horizon, 5);
-        load_bc(&file, "toy", &Device::flex()).unwrap();
+        load_bc(&file, praxis_proto::config::Task::Reach, &Device::flex()).unwrap();
+        assert!(load_bc(&file, praxis_proto::config::Task::SlipperyPush, &Device::flex()).unwrap_err().contains("bc/slippery_push"));
     }
 
     #[test]

@@ -10,22 +10,14 @@ use serde::{Deserialize, Serialize};
 /// The file of a checkpoint holding the actors' weight blob of its version.
 pub const POLICY_FILE: &str = "policy.blob";
 
-/// The learner's state besides its networks (`state.json`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// The epoch loop's state (`state.json`); the algorithm's own state is in its records.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct State {
     pub epoch: u32,
     pub policy_version: u64,
     pub total_env_steps: u64,
+    /// The learner's minibatch stream.
     pub rng_state: u64,
-    pub obs_norm_mean: Vec<f64>,
-    pub obs_norm_var: Vec<f64>,
-    pub obs_norm_count: f64,
-    /// Epochs the skill-based learner has updated (its critic warm-up counts them).
-    #[serde(default)]
-    pub hier_epochs: u32,
-    /// SPiRL's adapted KL coefficient.
-    #[serde(default)]
-    pub spirl_coef: f64,
 }
 
 /// The folder `checkpoints/latest` points at, if any.

@@ -10,57 +10,14 @@ use serde::{Deserialize, Serialize};
 
 use crate::ids::validate_run_id;
 
-/// Dimensions of a task, fixed by its observation layout; the frame layout depends on them.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct TaskInfo {
-    pub name: &'static str,
-    pub obs_dim: usize,
-    pub act_dim: usize,
-    /// Steps after which an episode is truncated.
-    pub max_episode_steps: u32,
-}
-
-/// Every task the actors can simulate.
-pub const TASKS: &[TaskInfo] = &[
-    TaskInfo { name: "reach", obs_dim: 12, act_dim: 4, max_episode_steps: 50 },
-    TaskInfo { name: "slippery_push", obs_dim: 25, act_dim: 4, max_episode_steps: 100 },
-    TaskInfo { name: "table_cleanup", obs_dim: 25, act_dim: 4, max_episode_steps: 50 },
-    TaskInfo { name: "pyramid_stack", obs_dim: 25, act_dim: 4, max_episode_steps: 50 },
-    TaskInfo { name: "complex_hook", obs_dim: 43, act_dim: 4, max_episode_steps: 100 },
-];
-
-/// Task variants: where demonstrations come from, and the physically modified one.
-pub const VARIANTS: &[&str] = &["source", "downstream"];
-
-/// Looks a task up by name.
-pub fn task_info(name: &str) -> Option<TaskInfo> {
-    TASKS.iter().copied().find(|t| t.name == name)
-}
-
-/// Every learning algorithm the learner runs (ALGORITHMS.md §2–3).
-pub const ALGOS: &[&str] = &["dsr", "no_refinement", "direct_refinement", "reskill", "spirl", "ppo", "ppo_bc"];
-
-/// Whether `algo` acts through skills (a high-level policy over z and a skill decoder):
-/// every algo but the flat `ppo` and `ppo_bc`.
-pub fn is_hierarchical(algo: &str) -> bool {
-    matches!(algo, "dsr" | "no_refinement" | "direct_refinement" | "reskill" | "spirl")
-}
-
-/// Whether `algo` needs a skills file of `praxis pretrain` (`ppo_bc` takes its
-/// behaviour-cloned policy from it).
-pub fn needs_skills(algo: &str) -> bool {
-    is_hierarchical(algo) || algo == "ppo_bc"
-}
-
-/// Skill objectives of the residual PPO (ALGORITHMS.md §2.2).
-pub const SKILL_OBJECTIVES: &[&str] = &["per_step", "segment"];
+pub use crate::registry::{Algo, Dataset, SkillObjective, TASKS, Task, TaskInfo, UnknownName, Variant};
 
 /// Settings of the skill-based algorithms (DSR and its ablations and baselines).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct DsrConfig {
     /// `per_step` (DSR appendix D.1, γ = γ̃^(1/H)) or `segment` (DSR Fig. 3).
-    pub skill_objective: String,
+    pub skill_objective: SkillObjective,
     /// α_max of S(e) = α_max / (1 + exp(−k (e − c))).
     pub alpha_max: f64,
     /// k of S(e); negative, so well-trained (low-error) pairs get α → α_max.
@@ -100,17 +57,17 @@ impl DsrConfig {
     /// probe's values against 57.1 ± 7.4 % with Table 1's; table_cleanup 10.9 ± 4.4 %
     /// against 28.6 ± 15.4 %: no better on one, worse on the other, so Table 1 stays the
     /// default; the probe is there to re-derive them for a changed task or network.
-    pub fn for_task(task: &str) -> Self {
+    pub fn for_task(task: Task) -> Self {
         let mut config = Self::default();
         match task {
-            "pyramid_stack" => {
+            Task::PyramidStack => {
                 (config.alpha_max, config.rnd_k, config.rnd_c) = (0.6, -10.0, 0.01);
                 config.reskill_k = 0.000125;
                 config.reskill_c = 45_000.0;
             }
-            "complex_hook" => (config.alpha_max, config.rnd_k, config.rnd_c) = (1.0, -20.0, 0.04),
-            // table_cleanup, slippery_push (and reach): (1, −300, 0.025).
-            _ => {}
+            Task::ComplexHook => (config.alpha_max, config.rnd_k, config.rnd_c) = (1.0, -20.0, 0.04),
+            // (1, −300, 0.025).
+            Task::TableCleanup | Task::SlipperyPush | Task::Reach => {}
         }
         config
     }
@@ -119,7 +76,7 @@ impl DsrConfig {
 impl Default for DsrConfig {
     fn default() -> Self {
         Self {
-            skill_objective: "per_step".into(),
+            skill_objective: SkillObjective::PerStep,
             alpha_max: 1.0,
             rnd_k: defaults::RND_K,
             rnd_c: defaults::RND_C,
@@ -193,12 +150,12 @@ impl Default for PpoConfig {
 #[serde(deny_unknown_fields)]
 pub struct RunConfig {
     pub run_id: String,
-    /// Task the actors simulate (see [`TASKS`]).
-    pub task: String,
-    /// Task variant (see [`VARIANTS`]); `reach` has only `source`.
-    pub variant: String,
-    /// Learning algorithm (see [`ALGOS`]).
-    pub algo: String,
+    /// Task the actors simulate.
+    pub task: Task,
+    /// Task variant; `reach` has only `source`.
+    pub variant: Variant,
+    /// Learning algorithm.
+    pub algo: Algo,
     /// Actor processes.
     pub actors: u32,
     /// Environments per actor, stepped in lockstep with one batched forward per step.
@@ -230,9 +187,10 @@ pub struct RunConfig {
 
 /// Built-in defaults of the fields a spec may leave at 0.
 pub mod defaults {
-    pub const TASK: &str = "reach";
-    pub const VARIANT: &str = "source";
-    pub const ALGO: &str = "ppo";
+    use super::{Algo, Task, Variant};
+    pub const TASK: Task = Task::Reach;
+    pub const VARIANT: Variant = Variant::Source;
+    pub const ALGO: Algo = Algo::Ppo;
     pub const ENVS_PER_ACTOR: u32 = 8;
     pub const EPOCHS: u32 = 20;
     pub const STEPS_PER_EPOCH: u64 = 4096;
@@ -299,9 +257,9 @@ impl Checker {
 }
 
 impl RunConfig {
-    /// The task's dimensions; call after [`RunConfig::validate`].
-    pub fn task_info(&self) -> Option<TaskInfo> {
-        task_info(&self.task)
+    /// The task's dimensions.
+    pub fn task_info(&self) -> TaskInfo {
+        self.task.info()
     }
 
     /// The most actors the run's services admit ([`RunConfig::max_actors`], at least `actors`).
@@ -321,15 +279,9 @@ impl RunConfig {
         if let Err(e) = validate_run_id(&self.run_id) {
             c.fail("run_id", format!("{:?}", self.run_id), e.to_string());
         }
-        if task_info(&self.task).is_none() {
-            let known: Vec<&str> = TASKS.iter().map(|t| t.name).collect();
-            c.fail("task", format!("{:?}", self.task), format!("unknown task; known: {}", known.join(", ")));
-        }
-        if !VARIANTS.contains(&self.variant.as_str()) || (self.task == "reach" && self.variant != "source") {
-            c.fail("variant", format!("{:?}", self.variant), format!("must be one of {} (reach has only source)", VARIANTS.join(", ")));
-        }
-        if !ALGOS.contains(&self.algo.as_str()) {
-            c.fail("algo", format!("{:?}", self.algo), format!("unknown algo; known: {}", ALGOS.join(", ")));
+        if !self.task.variants().contains(&self.variant) {
+            let known: Vec<&str> = self.task.variants().iter().map(|v| v.name()).collect();
+            c.fail("variant", format!("{:?}", self.variant.name()), format!("task {} has only {}", self.task, known.join(", ")));
         }
         c.range_u64("actors", u64::from(self.actors), 1, 256);
         if self.instance.len() > 16 || !self.instance.bytes().all(|b| b.is_ascii_digit() || (b'a'..=b'f').contains(&b)) {
@@ -367,16 +319,17 @@ impl RunConfig {
             c.fail("ppo.minibatches", p.minibatches, format!("must not exceed steps_per_epoch ({})", self.steps_per_epoch));
         }
         c.range_u64("ppo.hidden", u64::from(p.hidden), 1, 4096);
-        if needs_skills(&self.algo) && self.task == "reach" {
-            c.fail("algo", format!("{:?}", self.algo), "reach has no demonstrations to extract skills from; use ppo");
+        if self.algo.needs_skills() && self.task.info().dataset.is_none() {
+            c.fail(
+                "algo",
+                format!("{:?}", self.algo.name()),
+                format!("{} has no demonstrations to extract skills from; use ppo", self.task),
+            );
         }
-        if needs_skills(&self.algo) && self.skills.as_os_str().is_empty() {
+        if self.algo.needs_skills() && self.skills.as_os_str().is_empty() {
             c.fail("skills", "\"\"", format!("algo {} needs a skills file of `praxis pretrain`", self.algo));
         }
         let d = &self.dsr;
-        if !SKILL_OBJECTIVES.contains(&d.skill_objective.as_str()) {
-            c.fail("dsr.skill_objective", format!("{:?}", d.skill_objective), format!("must be one of {}", SKILL_OBJECTIVES.join(", ")));
-        }
         c.range_f64("dsr.alpha_max", d.alpha_max, 0.0, 1.0, false);
         c.range_f64("dsr.rnd_k", d.rnd_k, -1e9, 1e9, false);
         c.range_f64("dsr.rnd_c", d.rnd_c, -1e9, 1e9, false);
@@ -424,9 +377,9 @@ mod tests {
     pub fn valid() -> RunConfig {
         RunConfig {
             run_id: "reach-test".into(),
-            task: "reach".into(),
-            variant: "source".into(),
-            algo: "ppo".into(),
+            task: Task::Reach,
+            variant: Variant::Source,
+            algo: Algo::Ppo,
             actors: 2,
             envs_per_actor: 8,
             epochs: 3,
@@ -454,31 +407,41 @@ mod tests {
     #[test]
     fn every_problem_is_reported_with_field_and_value() {
         let mut config = valid();
-        config.task = "fly".into();
+        config.variant = Variant::Downstream;
         config.actors = 0;
         config.ppo.clip = f64::NAN;
         config.ppo.gamma = 1.5;
         config.run_id = "Bad Id".into();
         let errors = config.validate().unwrap_err();
         let fields: Vec<&str> = errors.0.iter().map(|e| e.field.as_str()).collect();
-        assert_eq!(fields, ["run_id", "task", "actors", "ppo.clip", "ppo.gamma"]);
+        assert_eq!(fields, ["run_id", "variant", "actors", "ppo.clip", "ppo.gamma"]);
         let text = errors.to_string();
-        assert!(text.contains("task = \"fly\""), "{text}");
+        assert!(text.contains("variant = \"downstream\": task reach has only source"), "{text}");
         assert!(text.contains("ppo.gamma = 1.5"), "{text}");
     }
 
     #[test]
     fn skill_based_algos_need_skills_and_valid_dsr_settings() {
-        let mut config = RunConfig { algo: "dsr".into(), task: "slippery_push".into(), ..valid() };
-        config.dsr.skill_objective = "episode".into();
+        let mut config = RunConfig { algo: Algo::Dsr, task: Task::SlipperyPush, ..valid() };
         config.dsr.alpha_max = 2.0;
         let errors = config.validate().unwrap_err();
         let fields: Vec<&str> = errors.0.iter().map(|e| e.field.as_str()).collect();
-        assert_eq!(fields, ["skills", "dsr.skill_objective", "dsr.alpha_max"]);
+        assert_eq!(fields, ["skills", "dsr.alpha_max"]);
         config.skills = "skills.bin".into();
-        config.dsr = DsrConfig::for_task("slippery_push");
+        config.dsr = DsrConfig::for_task(Task::SlipperyPush);
         config.validate().unwrap();
-        assert!(is_hierarchical("dsr") && !is_hierarchical("ppo_bc") && needs_skills("ppo_bc") && !needs_skills("ppo"));
+        let errors = RunConfig { algo: Algo::PpoBc, skills: "skills.bin".into(), ..valid() }.validate().unwrap_err();
+        assert_eq!(errors.to_string(), "invalid run spec: algo = \"ppo_bc\": reach has no demonstrations to extract skills from; use ppo");
+    }
+
+    #[test]
+    fn an_unknown_name_in_config_toml_is_named_with_the_known_ones() {
+        let text = valid().to_toml().replace("algo = \"ppo\"", "algo = \"ppo2\"");
+        let err = RunConfig::from_toml(&text).unwrap_err();
+        assert!(err.contains("ppo2") && err.contains("ppo_bc"), "{err}");
+        let text = valid().to_toml().replace("skill_objective = \"per_step\"", "skill_objective = \"episode\"");
+        let err = RunConfig::from_toml(&text).unwrap_err();
+        assert!(err.contains("episode") && err.contains("per_step"), "{err}");
     }
 
     #[test]

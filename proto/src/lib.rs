@@ -8,6 +8,7 @@
 //! - [`checkpoint`]: a checkpoint's `state.json` and the `latest` pointer.
 //! - [`config`]: the resolved run configuration every process of a run reads, with its
 //!   validation.
+//! - [`registry`]: the tasks, variants, datasets, algorithms and skill objectives as types.
 //! - [`services`]: iceoryx2 service names and the per-run iceoryx2 configuration.
 //! - [`metrics`]: the `metrics.csv` of a run, its writer and its one reader.
 //! - [`report`]: the line protocol between the coordinator and its learner process.
@@ -19,6 +20,7 @@ pub mod config;
 pub mod frame;
 pub mod ids;
 pub mod metrics;
+pub mod registry;
 pub mod report;
 pub mod services;
 pub mod signals;

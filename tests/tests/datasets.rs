@@ -88,7 +88,7 @@ fn block_and_hook_datasets_are_generated_cached_and_read_by_python() {
     // A truncated cache entry is reported and regenerated; the reader refuses it meanwhile.
     let bytes = std::fs::read(&file).unwrap();
     std::fs::write(&file, &bytes[..bytes.len() / 2]).unwrap();
-    let error = praxis_actor::demos::Dataset::load(&file).unwrap_err().to_string();
+    let error = praxis_actor::demos::DemoFile::load(&file).unwrap_err().to_string();
     assert!(error.contains("demos.safetensors"), "{error}");
     let again = demos(&block, "block", 30, 2);
     assert!(again.contains("corrupt or truncated") && again.contains("wrote"), "{again}");

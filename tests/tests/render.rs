@@ -100,6 +100,6 @@ fn episodes_render_from_the_scripted_controller_and_from_a_checkpoint() {
     let output =
         Command::new(PRAXIS).args(["render", "--task", "complex_hook", "--policy"]).arg(&checkpoint).output_within(COMMAND_TIMEOUT);
     assert!(!output.status.success());
-    assert!(String::from_utf8_lossy(&output.stderr).contains("trained on task \"slippery_push\""));
+    assert!(String::from_utf8_lossy(&output.stderr).contains("trained on task slippery_push, not complex_hook"));
     let _ = std::fs::remove_dir_all(&root);
 }

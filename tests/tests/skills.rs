@@ -182,7 +182,7 @@ async fn dsr_improves_success_on_a_source_task_over_its_starting_policy() {
     let figures = |e: &praxis_proto::grpc::EvaluateResponse| (e.success_rate.to_bits(), e.mean_return.to_bits(), e.mean_length.to_bits());
     assert_eq!(figures(&again), figures(&evaluation), "{again:?} vs {evaluation:?}");
     // Episodes end at success or at table_cleanup's time limit, never past it.
-    let limit = f64::from(praxis_proto::config::task_info("table_cleanup").unwrap().max_episode_steps);
+    let limit = f64::from(praxis_proto::config::Task::TableCleanup.info().max_episode_steps);
     assert!(evaluation.mean_length > 0.0 && evaluation.mean_length <= limit, "{evaluation:?}");
     println!("deterministic evaluation: {evaluation:?}");
     assert_success_gain(&rates, 0.08);

@@ -16,22 +16,31 @@
 //! | `no_refinement` | fixed decoder | 0 |
 //! | `spirl` | fixed decoder; π_h penalised by KL to the prior | 0 |
 
+//!
+//! Checkpoint records: `high.bpk`, `low.bpk` (residual and direct), `rnd_target.bpk` and
+//! `rnd_predictor.bpk` (dsr), the three optimizers' `*_optimizer.bpk`, and `skill.json`
+//! (epochs updated, SPiRL's adapted coefficient).
+
 use std::collections::BTreeMap;
+use std::path::Path;
 
 use burn::module::{Module, Param};
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::tensor::{Device, Tensor};
-use praxis_proto::config::RunConfig;
+use praxis_proto::config::{Algo, RunConfig, SkillObjective};
+use praxis_proto::frame::Segment;
 use praxis_proto::skills::SkillsFile;
 use praxis_proto::weights::f32s_to_bytes;
+use serde::{Deserialize, Serialize};
 
+use super::{Algorithm, EpochUpdate, Record, optimizer_bytes, read_json, read_record};
 use crate::math;
-use crate::nets::{self, ActorCritic, DecoderActorCritic, GaussianPolicy, Mlp, tensor2, to_vec};
+use crate::nets::{self, ActorCritic, DecoderActorCritic, GaussianPolicy, Mlp, NetError, tensor2, to_vec};
 use crate::norm::ObsNormaliser;
 use crate::ppo::{self, Batch, PriorPenalty};
 use crate::rng::Rng;
 use crate::skills::{self, LoadedSkills};
-use crate::trajectory::SegmentGroup;
+use crate::trajectory::{self, EpisodeTracker, SegmentGroup};
 
 pub use praxis_policy::hier::{HierActor, HierSpec, HierStep, LowMode, Mix, RND_HIDDEN, RND_OUT, concat_rows, rnd_errors};
 pub use praxis_proto::frame::Aux;
@@ -39,34 +48,32 @@ pub use praxis_proto::frame::Aux;
 /// Minibatch of the RND predictor's passes.
 const RND_MINIBATCH: usize = 256;
 
-/// Which skill-based algo a run trains.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum HierAlgo {
-    Dsr,
-    NoRefinement,
-    DirectRefinement,
-    Reskill,
-    Spirl,
+/// How an algo's low level acts: residual, direct, or the fixed decoder.
+pub fn low_mode(algo: Algo) -> LowMode {
+    match algo {
+        Algo::Dsr | Algo::Reskill => LowMode::Residual,
+        Algo::DirectRefinement => LowMode::Direct,
+        Algo::NoRefinement | Algo::Spirl | Algo::Ppo | Algo::PpoBc => LowMode::Fixed,
+    }
 }
 
-impl HierAlgo {
-    pub fn from_name(name: &str) -> Option<Self> {
-        Some(match name {
-            "dsr" => Self::Dsr,
-            "no_refinement" => Self::NoRefinement,
-            "direct_refinement" => Self::DirectRefinement,
-            "reskill" => Self::Reskill,
-            "spirl" => Self::Spirl,
-            _ => return None,
-        })
-    }
-    pub fn low_mode(self) -> LowMode {
-        match self {
-            Self::Dsr | Self::Reskill => LowMode::Residual,
-            Self::DirectRefinement => LowMode::Direct,
-            Self::NoRefinement | Self::Spirl => LowMode::Fixed,
-        }
-    }
+/// Adam of the two PPO levels (CleanRL's ε = 1e-5).
+fn ppo_optimizer() -> ModuleOptimizer {
+    AdamConfig::new().with_epsilon(1e-5).init()
+}
+
+/// Adam of the RND predictor (burn's defaults).
+fn rnd_optimizer() -> ModuleOptimizer {
+    AdamConfig::new().init()
+}
+
+/// The skill learner's own checkpoint state (`skill.json`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+struct SkillState {
+    /// Epochs updated (the critic warm-up counts them).
+    epochs_done: u32,
+    /// SPiRL's adapted KL coefficient.
+    spirl_coef: f64,
 }
 
 /// The low-level learner of an algo.
@@ -77,8 +84,8 @@ enum Low {
 }
 
 /// The learner's side of a skill-based run.
-pub struct HierLearner {
-    pub algo: HierAlgo,
+pub struct SkillLearner {
+    pub algo: Algo,
     config: RunConfig,
     aux: Aux,
     obs_dim: usize,
@@ -105,12 +112,15 @@ pub struct HierUpdate {
     pub scalars: BTreeMap<String, f64>,
 }
 
-impl HierLearner {
+impl SkillLearner {
     /// Loads the skills of the run and builds every network.
     pub fn new(config: &RunConfig, device: &Device) -> Result<Self, String> {
-        let algo = HierAlgo::from_name(&config.algo).ok_or_else(|| format!("algo {:?} is not skill-based", config.algo))?;
+        let algo = config.algo;
+        if !algo.is_hierarchical() {
+            return Err(format!("algo {algo} is not skill-based"));
+        }
         let file = SkillsFile::read(&config.skills)?;
-        let task = config.task_info().ok_or_else(|| format!("unknown task {:?}", config.task))?;
+        let task = config.task_info();
         let m = &file.meta;
         if m.obs_dim != task.obs_dim || m.act_dim != task.act_dim {
             return Err(format!(
@@ -127,7 +137,7 @@ impl HierLearner {
         let (od, ad, l) = (m.obs_dim, m.act_dim, m.latent_dim);
         let hidden = config.ppo.hidden as usize;
         let high = ActorCritic { policy: skills.prior.clone(), value: Mlp::new(od, hidden, 1, 1.0, device) };
-        let low = match algo.low_mode() {
+        let low = match low_mode(algo) {
             LowMode::Residual => {
                 let policy = GaussianPolicy::with_log_std(od + l + ad, ad, hidden, config.dsr.low_init_log_std, device);
                 Low::Residual(ActorCritic { policy, value: Mlp::new(od + l + ad, hidden, 1, 1.0, device) })
@@ -140,7 +150,7 @@ impl HierLearner {
             LowMode::Fixed => Low::None,
         };
         let rnd_target = Mlp::new(od + l, RND_HIDDEN, RND_OUT, 1.0, &inner);
-        let rnd_predictor = (algo == HierAlgo::Dsr).then(|| Mlp::new(od + l, RND_HIDDEN, RND_OUT, 1.0, device));
+        let rnd_predictor = (algo == Algo::Dsr).then(|| Mlp::new(od + l, RND_HIDDEN, RND_OUT, 1.0, device));
         let prior = skills.prior.clone();
         Ok(Self {
             algo,
@@ -149,12 +159,12 @@ impl HierLearner {
             decoder,
             prior,
             high: Some(high),
-            high_optimizer: AdamConfig::new().with_epsilon(1e-5).init(),
+            high_optimizer: ppo_optimizer(),
             low,
-            low_optimizer: AdamConfig::new().with_epsilon(1e-5).init(),
+            low_optimizer: ppo_optimizer(),
             rnd_target,
             rnd_predictor,
-            rnd_optimizer: AdamConfig::new().init(),
+            rnd_optimizer: rnd_optimizer(),
             spirl_coef: config.dsr.spirl_kl_coef,
             epochs_done: 0,
             device: device.clone(),
@@ -176,20 +186,20 @@ impl HierLearner {
     pub fn mix(&self, total_env_steps: u64) -> Mix {
         let d = &self.config.dsr;
         match self.algo {
-            HierAlgo::Dsr => Mix::Rnd { alpha_max: d.alpha_max, k: d.rnd_k, c: d.rnd_c },
-            HierAlgo::Reskill => Mix::Fixed { alpha: math::reskill_weight(total_env_steps as f64, d.reskill_k, d.reskill_c) },
+            Algo::Dsr => Mix::Rnd { alpha_max: d.alpha_max, k: d.rnd_k, c: d.rnd_c },
+            Algo::Reskill => Mix::Fixed { alpha: math::reskill_weight(total_env_steps as f64, d.reskill_k, d.reskill_c) },
             _ => Mix::Fixed { alpha: 0.0 },
         }
     }
 
-    /// The sections of the weight blob of the next version (besides `obs_norm`).
-    pub fn sections(&self, total_env_steps: u64) -> Result<Vec<(String, Vec<u8>)>, nets::NetError> {
+    /// The sections of the weight blob of the next version (see [`Algorithm::sections`]).
+    fn blob_sections(&self, total_env_steps: u64) -> Result<Vec<(String, Vec<u8>)>, NetError> {
         let high = self.high.as_ref().expect("the high-level model should be present between updates");
         let spec = HierSpec {
             latent: self.aux.latent,
             skill_hidden: self.skills.meta.hidden,
             low_hidden: self.config.ppo.hidden as usize,
-            low: self.algo.low_mode(),
+            low: low_mode(self.algo),
             mix: self.mix(total_env_steps),
         };
         let mut out = vec![
@@ -211,65 +221,8 @@ impl HierLearner {
             out.push(("rnd_target".into(), nets::to_bytes(&self.rnd_target)?));
             out.push(("rnd_predictor".into(), nets::to_bytes(predictor)?));
         }
+        out.push(("obs_norm".into(), self.skills.normaliser.to_bytes()));
         Ok(out)
-    }
-
-    /// Records for a checkpoint (`<name>.bpk`): networks and optimizers.
-    pub fn records(&self) -> Result<Vec<(String, Vec<u8>)>, nets::NetError> {
-        let optimizer = |o: &ModuleOptimizer| o.into_bytes().map(|b| b.to_vec()).map_err(|e| nets::NetError::Record(format!("{e:?}")));
-        let mut out = vec![
-            ("high".to_string(), nets::to_bytes(self.high.as_ref().expect("high-level model"))?),
-            ("high_optimizer".to_string(), optimizer(&self.high_optimizer)?),
-            ("low_optimizer".to_string(), optimizer(&self.low_optimizer)?),
-            ("rnd_optimizer".to_string(), optimizer(&self.rnd_optimizer)?),
-        ];
-        match &self.low {
-            Low::Residual(low) => out.push(("low".into(), nets::to_bytes(low)?)),
-            Low::Direct(low) => out.push(("low".into(), nets::to_bytes(low)?)),
-            Low::None => {}
-        }
-        if let Some(predictor) = &self.rnd_predictor {
-            out.push(("rnd_target".into(), nets::to_bytes(&self.rnd_target)?));
-            out.push(("rnd_predictor".into(), nets::to_bytes(predictor)?));
-        }
-        Ok(out)
-    }
-
-    /// (epochs updated, SPiRL coefficient), for the checkpoint state.
-    pub fn progress(&self) -> (u32, f64) {
-        (self.epochs_done, self.spirl_coef)
-    }
-
-    /// Restores networks, optimizers and progress from a checkpoint folder of [`Self::records`].
-    pub fn restore(&mut self, dir: &std::path::Path, epochs_done: u32, spirl_coef: f64) -> Result<(), String> {
-        self.restore_networks(dir)?;
-        let optimizer = |o: ModuleOptimizer, name: &str| -> Result<ModuleOptimizer, String> {
-            crate::checkpoint::read_optimizer(dir, name, o).map_err(|e| format!("{name}.bpk: {e}"))
-        };
-        self.high_optimizer = optimizer(std::mem::replace(&mut self.high_optimizer, AdamConfig::new().init()), "high_optimizer")?;
-        self.low_optimizer = optimizer(std::mem::replace(&mut self.low_optimizer, AdamConfig::new().init()), "low_optimizer")?;
-        self.rnd_optimizer = optimizer(std::mem::replace(&mut self.rnd_optimizer, AdamConfig::new().init()), "rnd_optimizer")?;
-        self.epochs_done = epochs_done;
-        self.spirl_coef = spirl_coef;
-        Ok(())
-    }
-
-    /// Restores the networks alone (for evaluation: optimizers are not needed).
-    pub fn restore_networks(&mut self, dir: &std::path::Path) -> Result<(), String> {
-        let read = |name: &str| std::fs::read(dir.join(format!("{name}.bpk"))).map_err(|e| format!("{name}.bpk: {e}"));
-        let net = |name: &'static str| move |e: nets::NetError| format!("{name}.bpk: {e}");
-        let high = self.high.take().expect("high-level model");
-        self.high = Some(nets::load_bytes(high, &read("high")?).map_err(net("high"))?);
-        self.low = match std::mem::replace(&mut self.low, Low::None) {
-            Low::Residual(low) => Low::Residual(nets::load_bytes(low, &read("low")?).map_err(net("low"))?),
-            Low::Direct(low) => Low::Direct(nets::load_bytes(low, &read("low")?).map_err(net("low"))?),
-            Low::None => Low::None,
-        };
-        if let Some(predictor) = self.rnd_predictor.take() {
-            self.rnd_predictor = Some(nets::load_bytes(predictor, &read("rnd_predictor")?).map_err(net("rnd_predictor"))?);
-            self.rnd_target = nets::load_bytes(self.rnd_target.clone(), &read("rnd_target")?).map_err(net("rnd_target"))?;
-        }
-        Ok(())
     }
 
     fn normalised(&self, raw: &[f32]) -> Vec<f32> {
@@ -317,14 +270,14 @@ impl HierLearner {
 
     /// Builds the TA-MDP batch and the low-level batch of the epoch's groups, runs the
     /// updates (high-level PPO, low-level PPO, RND) and returns the epoch's scalars.
-    pub fn update(&mut self, groups: &[SegmentGroup], rng: &mut Rng) -> HierUpdate {
+    pub fn update_groups(&mut self, groups: &[SegmentGroup], rng: &mut Rng) -> HierUpdate {
         let started = std::time::Instant::now();
         let built = self.build(groups);
         let mut scalars = built.scalars;
         scalars.insert("time/build_s".into(), started.elapsed().as_secs_f64());
         let started = std::time::Instant::now();
 
-        let prior = (self.algo == HierAlgo::Spirl).then_some(PriorPenalty { prior: &self.prior, coef: self.spirl_coef });
+        let prior = (self.algo == Algo::Spirl).then_some(PriorPenalty { prior: &self.prior, coef: self.spirl_coef });
         let high = self.high.take().expect("high-level model");
         let high_config = praxis_proto::config::PpoConfig { target_kl: self.config.dsr.high_target_kl, ..self.config.ppo.clone() };
         let (high, high_stats) = ppo::update_with(
@@ -346,7 +299,7 @@ impl HierLearner {
         scalars.insert("time/high_update_s".into(), started.elapsed().as_secs_f64());
         scalars.insert("samples/high".into(), built.high.len() as f64);
         let started = std::time::Instant::now();
-        if self.algo == HierAlgo::Spirl {
+        if self.algo == Algo::Spirl {
             // PPO's adaptive KL coefficient, aimed at the target divergence.
             let target = self.config.dsr.spirl_target_kl;
             if high_stats.prior_kl > 1.5 * target {
@@ -424,7 +377,7 @@ impl HierLearner {
         let lambda = self.config.ppo.gae_lambda as f32;
         let horizon = self.config.segment_steps as f32;
         let gamma_step = gamma_ta.powf(1.0 / horizon);
-        let segment_objective = self.config.dsr.skill_objective == "segment";
+        let segment_objective = self.config.dsr.skill_objective == SkillObjective::Segment;
 
         // Every state, normalised, and the first state of every segment, in one pass.
         let mut high_obs_raw = Vec::new();
@@ -563,6 +516,80 @@ impl HierLearner {
     }
 }
 
+impl Algorithm for SkillLearner {
+    fn aux_dim(&self) -> usize {
+        self.aux.dim()
+    }
+
+    fn sections(&self, total_env_steps: u64) -> Result<Vec<(String, Vec<u8>)>, NetError> {
+        self.blob_sections(total_env_steps)
+    }
+
+    fn update(&mut self, segments: Vec<Segment>, tracker: &mut EpisodeTracker, rng: &mut Rng) -> EpochUpdate {
+        let (groups, ends) = trajectory::group(segments);
+        let episodes = tracker.add_groups(&groups, &ends);
+        EpochUpdate { scalars: self.update_groups(&groups, rng).scalars, episodes }
+    }
+
+    fn records(&self) -> Result<Vec<Record>, NetError> {
+        let high = self.high.as_ref().expect("the high-level model should be present between updates");
+        let mut out = vec![
+            ("high.bpk".to_string(), nets::to_bytes(high)?),
+            ("high_optimizer.bpk".to_string(), optimizer_bytes(&self.high_optimizer)?),
+            ("low_optimizer.bpk".to_string(), optimizer_bytes(&self.low_optimizer)?),
+            ("rnd_optimizer.bpk".to_string(), optimizer_bytes(&self.rnd_optimizer)?),
+        ];
+        match &self.low {
+            Low::Residual(low) => out.push(("low.bpk".into(), nets::to_bytes(low)?)),
+            Low::Direct(low) => out.push(("low.bpk".into(), nets::to_bytes(low)?)),
+            Low::None => {}
+        }
+        if let Some(predictor) = &self.rnd_predictor {
+            out.push(("rnd_target.bpk".into(), nets::to_bytes(&self.rnd_target)?));
+            out.push(("rnd_predictor.bpk".into(), nets::to_bytes(predictor)?));
+        }
+        let state = SkillState { epochs_done: self.epochs_done, spirl_coef: self.spirl_coef };
+        out.push(("skill.json".into(), serde_json::to_vec_pretty(&state).expect("the skill state should serialise")));
+        Ok(out)
+    }
+
+    /// Networks, optimizers and progress; nothing changes unless every record reads.
+    fn restore(&mut self, dir: &Path) -> Result<(), String> {
+        let state: SkillState = read_json(dir, "skill.json")?;
+        let net = |name: &'static str| move |e: NetError| format!("{}: {e}", dir.join(format!("{name}.bpk")).display());
+        let high = nets::load_bytes(self.high.clone().expect("high-level model"), &read_record(dir, "high")?).map_err(net("high"))?;
+        let low = match &self.low {
+            Low::Residual(low) => Low::Residual(nets::load_bytes(low.clone(), &read_record(dir, "low")?).map_err(net("low"))?),
+            Low::Direct(low) => Low::Direct(nets::load_bytes(low.clone(), &read_record(dir, "low")?).map_err(net("low"))?),
+            Low::None => Low::None,
+        };
+        let rnd = match &self.rnd_predictor {
+            Some(predictor) => Some((
+                nets::load_bytes(predictor.clone(), &read_record(dir, "rnd_predictor")?).map_err(net("rnd_predictor"))?,
+                nets::load_bytes(self.rnd_target.clone(), &read_record(dir, "rnd_target")?).map_err(net("rnd_target"))?,
+            )),
+            None => None,
+        };
+        let optimizer = |name: &str, fresh: ModuleOptimizer| -> Result<ModuleOptimizer, String> {
+            crate::checkpoint::read_optimizer(dir, name, fresh).map_err(|e| e.to_string())
+        };
+        let (high_optimizer, low_optimizer, rnd_optimizer) = (
+            optimizer("high_optimizer", ppo_optimizer())?,
+            optimizer("low_optimizer", ppo_optimizer())?,
+            optimizer("rnd_optimizer", rnd_optimizer())?,
+        );
+        self.high = Some(high);
+        self.low = low;
+        if let Some((predictor, target)) = rnd {
+            self.rnd_predictor = Some(predictor);
+            self.rnd_target = target;
+        }
+        (self.high_optimizer, self.low_optimizer, self.rnd_optimizer) = (high_optimizer, low_optimizer, rnd_optimizer);
+        (self.epochs_done, self.spirl_coef) = (state.epochs_done, state.spirl_coef);
+        Ok(())
+    }
+}
+
 struct Built {
     high: Batch,
     low: Batch,
@@ -601,14 +628,14 @@ mod tests {
         path
     }
 
-    fn learner(algo: &str, objective: &str) -> (HierLearner, tempdir::Dir) {
-        let dir = tempdir::Dir::new(algo);
+    fn learner(algo: Algo, objective: SkillObjective) -> (SkillLearner, tempdir::Dir) {
+        let dir = tempdir::Dir::new(algo.name());
         let skills = skills_file(&dir.0);
         let config = RunConfig {
             run_id: "hier-test".into(),
-            task: "slippery_push".into(),
-            variant: "downstream".into(),
-            algo: algo.into(),
+            task: praxis_proto::config::Task::SlipperyPush,
+            variant: praxis_proto::config::Variant::Downstream,
+            algo,
             actors: 1,
             envs_per_actor: 1,
             epochs: 1,
@@ -618,14 +645,14 @@ mod tests {
             run_dir: dir.0.join("run"),
             ppo: Default::default(),
             skills,
-            dsr: DsrConfig { skill_objective: objective.into(), ..DsrConfig::for_task("slippery_push") },
+            dsr: DsrConfig { skill_objective: objective, ..DsrConfig::for_task(praxis_proto::config::Task::SlipperyPush) },
             max_actors: 0,
             instance: String::new(),
         };
         config.validate().unwrap();
         let device = Device::flex().autodiff();
         device.seed(1);
-        (HierLearner::new(&config, &device).unwrap(), dir)
+        (SkillLearner::new(&config, &device).unwrap(), dir)
     }
 
     mod tempdir {
@@ -669,7 +696,7 @@ mod tests {
 
     #[test]
     fn ta_mdp_transitions_are_built_from_segments_with_truncation_bootstraps() {
-        let (learner, _dir) = learner("dsr", "per_step");
+        let (learner, _dir) = learner(Algo::Dsr, SkillObjective::PerStep);
         // Episode 0: three skills, the last cut short by success. Episode 1: two skills,
         // then the epoch ends (bootstrap from next_obs).
         let groups = vec![
@@ -708,7 +735,7 @@ mod tests {
 
     #[test]
     fn the_segment_objective_shapes_each_skills_last_reward() {
-        let (learner, _dir) = learner("dsr", "segment");
+        let (learner, _dir) = learner(Algo::Dsr, SkillObjective::Segment);
         let groups =
             vec![SegmentGroup { segments: vec![segment(0, 0, H, 0, 0.1, None), segment(0, 1, 3, TERMINATED | SUCCESS, 0.2, Some(2))] }];
         let built = learner.build(&groups);
@@ -729,7 +756,7 @@ mod tests {
 
     #[test]
     fn a_refined_state_skill_pair_gets_alpha_near_alpha_max_and_a_novel_one_near_zero() {
-        let (mut learner, _dir) = learner("dsr", "per_step");
+        let (mut learner, _dir) = learner(Algo::Dsr, SkillObjective::PerStep);
         let mut rng = Rng::new(11);
         let n = 256;
         let obs: Vec<f32> = (0..n * 25).map(|_| (0.5 * rng.normal()) as f32).collect();
@@ -762,18 +789,18 @@ mod tests {
     #[test]
     fn every_algo_publishes_weights_its_actors_can_run() {
         for (algo, low) in [
-            ("dsr", LowMode::Residual),
-            ("reskill", LowMode::Residual),
-            ("direct_refinement", LowMode::Direct),
-            ("no_refinement", LowMode::Fixed),
-            ("spirl", LowMode::Fixed),
+            (Algo::Dsr, LowMode::Residual),
+            (Algo::Reskill, LowMode::Residual),
+            (Algo::DirectRefinement, LowMode::Direct),
+            (Algo::NoRefinement, LowMode::Fixed),
+            (Algo::Spirl, LowMode::Fixed),
         ] {
-            let (mut learner, _dir) = learner(algo, "per_step");
+            let (mut learner, _dir) = learner(algo, SkillObjective::PerStep);
             let groups = vec![SegmentGroup { segments: vec![segment(0, 0, H, 0, 0.1, Some(2)), segment(0, 1, H, EPOCH_CUT, 0.2, None)] }];
-            let update = learner.update(&groups, &mut Rng::new(1));
+            let update = learner.update_groups(&groups, &mut Rng::new(1));
             assert!(update.scalars.contains_key("high/policy_loss"), "{algo}");
             assert_eq!(update.scalars.contains_key("low/policy_loss"), low != LowMode::Fixed, "{algo}");
-            assert_eq!(update.scalars.contains_key("rnd/error_after"), algo == "dsr", "{algo}");
+            assert_eq!(update.scalars.contains_key("rnd/error_after"), algo == Algo::Dsr, "{algo}");
             let sections = learner.sections(30_000).unwrap();
             let refs: Vec<(&str, &[u8])> = sections.iter().map(|(n, b)| (n.as_str(), b.as_slice())).collect();
             let blob = encode_blob(&refs);
@@ -781,7 +808,7 @@ mod tests {
             assert_eq!(actor.spec.low, low, "{algo}");
             let step = actor.step(&[0.1; 50], &[0.0; 8], &mut Rng::new(2));
             assert_eq!((step.env_actions.len(), step.log_probs.len()), (8, 2), "{algo}");
-            if algo == "reskill" {
+            if algo == Algo::Reskill {
                 // ReSkill's weight at 30 000 steps with C = 18 000, k_s = 0.001.
                 let expected = math::reskill_weight(30_000.0, 0.001, 18_000.0) as f32;
                 assert!((step.alpha[0] - expected).abs() < 1e-6);
@@ -805,31 +832,34 @@ mod tests {
 
     #[test]
     fn a_checkpoint_restores_every_network_and_optimizer() {
-        let (mut learner, dir) = learner("dsr", "per_step");
+        let (mut learner, dir) = learner(Algo::Dsr, SkillObjective::PerStep);
         let groups = vec![SegmentGroup { segments: vec![segment(0, 0, H, 0, 0.1, Some(2)), segment(0, 1, H, EPOCH_CUT, 0.2, None)] }];
-        learner.update(&groups, &mut Rng::new(1));
+        learner.update_groups(&groups, &mut Rng::new(1));
         let records = learner.records().unwrap();
         let ckpt = dir.0.join("ckpt");
         std::fs::create_dir_all(&ckpt).unwrap();
         for (name, bytes) in &records {
-            std::fs::write(ckpt.join(format!("{name}.bpk")), bytes).unwrap();
+            std::fs::write(ckpt.join(name), bytes).unwrap();
         }
         let device = Device::flex().autodiff();
         device.seed(77);
-        let mut fresh = HierLearner::new(&learner.config, &device).unwrap();
+        let mut fresh = SkillLearner::new(&learner.config, &device).unwrap();
         assert_ne!(fresh.sections(0).unwrap(), learner.sections(0).unwrap(), "an update changed the weights");
-        fresh.restore(&ckpt, 1, 0.1).unwrap();
-        let differing = |a: &HierLearner, b: &HierLearner| -> Vec<String> {
+        fresh.restore(&ckpt).unwrap();
+        assert_eq!((fresh.epochs_done, fresh.spirl_coef), (learner.epochs_done, learner.spirl_coef), "skill.json came back");
+        let differing = |a: &SkillLearner, b: &SkillLearner| -> Vec<String> {
             let (a, b) = (a.sections(0).unwrap(), b.sections(0).unwrap());
             a.iter().zip(&b).filter(|(x, y)| x != y).map(|(x, _)| x.0.clone()).collect()
         };
         assert_eq!(differing(&fresh, &learner), Vec::<String>::new());
         // The same next update from both: the optimizer state came back too.
-        let a = learner.update(&groups, &mut Rng::new(2));
-        let b = fresh.update(&groups, &mut Rng::new(2));
+        let a = learner.update_groups(&groups, &mut Rng::new(2));
+        let b = fresh.update_groups(&groups, &mut Rng::new(2));
         assert_eq!(a.scalars["low/policy_loss"], b.scalars["low/policy_loss"]);
         assert_eq!(differing(&fresh, &learner), Vec::<String>::new());
         std::fs::remove_file(ckpt.join("high_optimizer.bpk")).unwrap();
-        assert!(fresh.restore(&ckpt, 1, 0.1).unwrap_err().contains("high_optimizer.bpk"));
+        let before = fresh.sections(0).unwrap();
+        assert!(fresh.restore(&ckpt).unwrap_err().contains("high_optimizer.bpk"));
+        assert_eq!(fresh.sections(0).unwrap(), before, "a failed restore changes nothing");
     }
 }

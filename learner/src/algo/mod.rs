@@ -1,0 +1,85 @@
+//! The algorithm seam: the epoch loop (`run.rs`: publish → collect → update → metrics →
+//! checkpoint) knows no algorithm by name. Each algorithm is one module implementing
+//! [`Algorithm`] — its segment layout, its update, the weight sections its actors run, its
+//! checkpoint records and their restore — and reads its own config section; [`build`] is
+//! the registry that maps every [`Algo`] to its constructor.
+//!
+//! | module | algos | config sections |
+//! |---|---|---|
+//! | [`flat`] | `ppo`, `ppo_bc` | `[ppo]` |
+//! | [`skill`] | `dsr`, `no_refinement`, `direct_refinement`, `reskill`, `spirl` | `[ppo]`, `[dsr]` |
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use burn::tensor::Device;
+use praxis_proto::config::{Algo, RunConfig};
+use praxis_proto::frame::Segment;
+
+use crate::nets::NetError;
+use crate::rng::Rng;
+use crate::trajectory::{EpisodeStats, EpisodeTracker};
+
+pub mod flat;
+pub mod skill;
+
+/// A named file of a checkpoint folder (`model.bpk`, `skill.json`, …).
+pub type Record = (String, Vec<u8>);
+
+/// What one epoch's update reports.
+pub struct EpochUpdate {
+    /// Scalars for metrics.csv and TensorBoard (`high/policy_loss`, `time/build_s`, …).
+    pub scalars: BTreeMap<String, f64>,
+    /// The episodes that ended in the epoch.
+    pub episodes: EpisodeStats,
+}
+
+/// One learning algorithm on the runtime.
+pub trait Algorithm {
+    /// Auxiliary floats per step its actors record (the segment layout's `aux_dim`).
+    fn aux_dim(&self) -> usize;
+
+    /// The sections of the weight blob its actors run next, `obs_norm` included, for the
+    /// version published after `total_env_steps` env steps.
+    fn sections(&self, total_env_steps: u64) -> Result<Vec<(String, Vec<u8>)>, NetError>;
+
+    /// Updates on one epoch's accepted segments (every one of the epoch's policy
+    /// version); `tracker` follows episodes across epochs, `rng` is the learner's
+    /// minibatch stream.
+    fn update(&mut self, segments: Vec<Segment>, tracker: &mut EpisodeTracker, rng: &mut Rng) -> EpochUpdate;
+
+    /// The files of a checkpoint: networks, optimizers and the algorithm's own state.
+    fn records(&self) -> Result<Vec<Record>, NetError>;
+
+    /// Restores what [`Algorithm::records`] wrote to `dir`; errors name the file.
+    fn restore(&mut self, dir: &Path) -> Result<(), String>;
+}
+
+/// The registry: the algorithm of `config.algo`, its networks initialised from `device`'s
+/// seeded stream.
+pub fn build(config: &RunConfig, device: &Device) -> Result<Box<dyn Algorithm>, String> {
+    Ok(match config.algo {
+        Algo::Ppo | Algo::PpoBc => Box::new(flat::Flat::new(config, device)?),
+        Algo::Dsr | Algo::NoRefinement | Algo::DirectRefinement | Algo::Reskill | Algo::Spirl => {
+            Box::new(skill::SkillLearner::new(config, device)?)
+        }
+    })
+}
+
+/// An optimizer's state as bytes, for a record.
+pub(crate) fn optimizer_bytes(optimizer: &burn::optim::ModuleOptimizer) -> Result<Vec<u8>, NetError> {
+    optimizer.into_bytes().map(|b| b.to_vec()).map_err(|e| NetError::Record(format!("{e:?}")))
+}
+
+/// Reads the JSON record `name` of a checkpoint folder.
+pub(crate) fn read_json<T: serde::de::DeserializeOwned>(dir: &Path, name: &str) -> Result<T, String> {
+    let path = dir.join(name);
+    let bytes = std::fs::read(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+    serde_json::from_slice(&bytes).map_err(|e| format!("{}: {e}", path.display()))
+}
+
+/// Reads the burnpack record `name` (`<name>.bpk`) of a checkpoint folder.
+pub(crate) fn read_record(dir: &Path, name: &str) -> Result<Vec<u8>, String> {
+    let path = dir.join(format!("{name}.bpk"));
+    std::fs::read(&path).map_err(|e| format!("{}: {e}", path.display()))
+}

@@ -1,0 +1,155 @@
+//! The learner's end of a run's iceoryx2 services: the rollout subscriber every actor
+//! publishes segments and end-of-epoch markers to, and the weights publisher (history
+//! depth 1) every actor reads its next policy from. The services are made by
+//! `praxis_proto::services::create_run_services`, the one constructor the actors' side
+//! opens too. [`Transport::collect`] gathers one epoch: it validates every frame and
+//! keeps only the live fleet's frames of the epoch's version.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::time::{Duration, Instant};
+
+use iceoryx2::port::update_connections::UpdateConnections;
+use iceoryx2::prelude::*;
+use praxis_proto::config::RunConfig;
+use praxis_proto::frame::{self, Expect, Frame, MarkerPayload, Segment, SegmentHeader};
+use praxis_proto::services;
+use praxis_proto::weights::{self, WeightsHeader};
+use tracing::warn;
+
+/// What one epoch's collection produced.
+#[derive(Default)]
+pub struct Collected {
+    pub segments: Vec<Segment>,
+    pub markers: BTreeMap<u32, MarkerPayload>,
+    pub env_steps: u64,
+    pub segments_accepted: u64,
+    pub rejected_stale: u64,
+    pub rejected_malformed: u64,
+    pub contributing: BTreeSet<u32>,
+    pub seconds: f64,
+}
+
+/// Between two drains of the subscriber: what the epoch loop says.
+pub enum Poll {
+    /// Go on, counting frames of these actors (the live fleet).
+    Continue(BTreeSet<u32>),
+    /// Stop collecting: the run was asked to stop.
+    Stop,
+}
+
+pub struct Transport {
+    run_tag: u64,
+    // Ports before services before the node: drop order is declaration order.
+    subscriber: iceoryx2::port::subscriber::Subscriber<ipc::Service, [u8], SegmentHeader>,
+    publisher: iceoryx2::port::publisher::Publisher<ipc::Service, [u8], WeightsHeader>,
+    _rollouts: services::Rollouts,
+    _weights: services::Weights,
+    _node: Node<ipc::Service>,
+}
+
+fn ipc<E: std::fmt::Debug>(what: &'static str) -> impl Fn(E) -> String {
+    move |e| format!("{what}: {e:?}")
+}
+
+impl Transport {
+    /// Creates the run's services (sized for its fleet limit) and the learner's ports;
+    /// `blob_estimate` is the weight blob's expected size (the publisher grows past it).
+    pub fn open(config: &RunConfig, blob_estimate: usize) -> Result<Self, String> {
+        let node = services::create_node(&config.run_id, Some(services::LEARNER_NODE))?;
+        let (rollouts, weights_service, limits) = services::create_run_services(&node, config)?;
+        let subscriber =
+            rollouts.subscriber_builder().buffer_size(limits.subscriber_buffer).create().map_err(ipc("create rollout subscriber"))?;
+        let publisher = weights_service
+            .publisher_builder()
+            .initial_max_slice_len(blob_estimate)
+            .allocation_strategy(AllocationStrategy::PowerOfTwo)
+            .create()
+            .map_err(ipc("create weights publisher"))?;
+        Ok(Self {
+            run_tag: praxis_proto::ids::run_tag(&config.run_id),
+            subscriber,
+            publisher,
+            _rollouts: rollouts,
+            _weights: weights_service,
+            _node: node,
+        })
+    }
+
+    /// Publishes `blob` as version `policy_version` with `quota` steps per actor
+    /// (`flags`: [`weights::FINAL`] when the run is over).
+    pub fn publish(&mut self, policy_version: u64, quota: u64, flags: u16, blob: &[u8]) -> Result<(), String> {
+        let header = weights::weights_header(self.run_tag, policy_version, quota, flags, blob);
+        let mut sample = self.publisher.loan_slice_uninit(blob.len()).map_err(ipc("loan weights sample"))?;
+        *sample.user_header_mut() = header;
+        sample.write_from_slice(blob).send().map_err(ipc("send weights"))?;
+        Ok(())
+    }
+
+    /// Receives frames until every actor of the live fleet has sent its marker for
+    /// `policy_version`. `poll` runs after every drain of the subscriber (commands,
+    /// stop requests) and gives the live fleet; `live` is the fleet at the start.
+    /// Returns `None` when `poll` stopped the collection.
+    pub fn collect(
+        &mut self,
+        expect: &Expect,
+        policy_version: u64,
+        mut live: BTreeSet<u32>,
+        poll: &mut dyn FnMut() -> Poll,
+    ) -> Result<Option<Collected>, String> {
+        let started = Instant::now();
+        let mut collected = Collected::default();
+        let mut last_connection_update = Instant::now();
+        loop {
+            let mut received = false;
+            while let Some(sample) = self.subscriber.receive().map_err(ipc("receive segment"))? {
+                received = true;
+                match frame::decode(sample.user_header(), sample.payload(), expect) {
+                    Err(e) => {
+                        collected.rejected_malformed += 1;
+                        warn!(error = %e, "dropping a malformed frame");
+                    }
+                    // Only the current fleet's segments of the current version count: an actor
+                    // scaled away may still send a few before it stops.
+                    Ok(Frame::Segment(segment)) if segment.policy_version == policy_version && live.contains(&segment.actor_id) => {
+                        collected.env_steps += segment.steps() as u64;
+                        collected.segments_accepted += 1;
+                        collected.contributing.insert(segment.actor_id);
+                        collected.segments.push(segment);
+                    }
+                    Ok(Frame::EndOfEpoch { actor_id, policy_version: v, marker }) if v == policy_version => {
+                        collected.markers.insert(actor_id, marker);
+                    }
+                    Ok(_) => collected.rejected_stale += 1,
+                }
+            }
+            match poll() {
+                Poll::Stop => return Ok(None),
+                Poll::Continue(fleet) => live = fleet,
+            }
+            if live.iter().all(|a| collected.markers.contains_key(a)) {
+                break;
+            }
+            if !received {
+                // Late subscribers receive the history (the current weights) only when the
+                // publisher updates its connections.
+                if last_connection_update.elapsed() > Duration::from_millis(20) {
+                    self.publisher.update_connections().map_err(ipc("update weight connections"))?;
+                    last_connection_update = Instant::now();
+                }
+                std::thread::sleep(Duration::from_micros(200));
+            }
+        }
+        collected.seconds = started.elapsed().as_secs_f64();
+        Ok(Some(collected))
+    }
+
+    /// Keeps the weights' history reachable for late subscribers for `how_long` (at the
+    /// end of a run, so actors read the final frame before the service goes).
+    pub fn linger(&mut self, how_long: Duration) {
+        let deadline = Instant::now() + how_long;
+        while Instant::now() < deadline {
+            let _ = self.publisher.update_connections();
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+}

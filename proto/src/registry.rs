@@ -1,0 +1,274 @@
+//! The names a run is made of, as types: tasks, task variants, demonstration datasets,
+//! algorithms and skill objectives, with what every process must know about each (a
+//! task's dimensions, an algorithm's needs). One table per concept; every other crate
+//! matches on these enums, never on their names, so adding a task or an algorithm is a
+//! compile error everywhere it must be handled.
+//!
+//! Each enum reads and writes its snake_case name (serde, [`std::str::FromStr`],
+//! [`std::fmt::Display`]); a name that is not known is answered with the kind of name,
+//! the value and every known one ([`UnknownName`]).
+
+use std::fmt;
+
+/// A name that is none of its kind's known names.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct UnknownName {
+    /// What was named: `task`, `algo`, …
+    pub what: &'static str,
+    pub value: String,
+    /// Every known name, comma-separated.
+    pub known: String,
+}
+
+impl fmt::Display for UnknownName {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "unknown {} {:?}; known: {}", self.what, self.value, self.known)
+    }
+}
+
+impl std::error::Error for UnknownName {}
+
+/// An enum of names: variants with their snake_case names, `ALL`, `name()`, `FromStr`,
+/// `Display` and serde by name.
+macro_rules! names {
+    ($(#[$meta:meta])* $vis:vis enum $ty:ident ($what:literal) { $($(#[$vmeta:meta])* $variant:ident = $name:literal,)+ }) => {
+        $(#[$meta])*
+        #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize, serde::Deserialize)]
+        $vis enum $ty {
+            $($(#[$vmeta])* #[serde(rename = $name)] $variant,)+
+        }
+
+        impl $ty {
+            /// Every one, in table order.
+            pub const ALL: &'static [Self] = &[$(Self::$variant),+];
+
+            /// The snake_case name, as in config files, specs and on the command line.
+            pub fn name(self) -> &'static str {
+                match self {
+                    $(Self::$variant => $name,)+
+                }
+            }
+
+            /// Every name, comma-separated (for help and error texts).
+            pub fn names() -> String {
+                Self::ALL.iter().map(|v| v.name()).collect::<Vec<_>>().join(", ")
+            }
+        }
+
+        impl std::str::FromStr for $ty {
+            type Err = UnknownName;
+            fn from_str(value: &str) -> Result<Self, UnknownName> {
+                Self::ALL
+                    .iter()
+                    .copied()
+                    .find(|v| v.name() == value)
+                    .ok_or_else(|| UnknownName { what: $what, value: value.to_string(), known: Self::names() })
+            }
+        }
+
+        impl fmt::Display for $ty {
+            fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+                f.write_str(self.name())
+            }
+        }
+    };
+}
+
+names! {
+    /// The tasks the actors simulate (TASKS.md). Their scenes, success tests and scripted
+    /// controllers are the actor's (`praxis_actor::tasks`); what crosses process
+    /// boundaries is [`Task::info`].
+    pub enum Task("task") {
+        Reach = "reach",
+        SlipperyPush = "slippery_push",
+        TableCleanup = "table_cleanup",
+        PyramidStack = "pyramid_stack",
+        ComplexHook = "complex_hook",
+    }
+}
+
+names! {
+    /// Task variants: where demonstrations come from, and the physically modified one
+    /// skills must be refined on.
+    pub enum Variant("variant") {
+        Source = "source",
+        Downstream = "downstream",
+    }
+}
+
+names! {
+    /// The demonstration datasets of the scripted controllers (one per robot setup).
+    pub enum Dataset("dataset") {
+        /// Block manipulation: the source variants of slippery_push, table_cleanup, pyramid_stack.
+        Block = "block",
+        /// Hook use: complex_hook's source variant.
+        Hook = "hook",
+    }
+}
+
+names! {
+    /// The learning algorithms (ALGORITHMS.md §2–3). The learner's `algo` module maps each
+    /// to its implementation.
+    pub enum Algo("algo") {
+        Dsr = "dsr",
+        NoRefinement = "no_refinement",
+        DirectRefinement = "direct_refinement",
+        Reskill = "reskill",
+        Spirl = "spirl",
+        Ppo = "ppo",
+        PpoBc = "ppo_bc",
+    }
+}
+
+names! {
+    /// Objectives of the residual PPO (ALGORITHMS.md §2.2).
+    pub enum SkillObjective("skill objective") {
+        /// Per-step rewards with γ = γ̃^(1/H) (DSR appendix D.1).
+        PerStep = "per_step",
+        /// Each skill its own rollout, its last reward shaped with γ̃ R̃ (DSR Fig. 3).
+        Segment = "segment",
+    }
+}
+
+impl Default for SkillObjective {
+    fn default() -> Self {
+        SkillObjective::PerStep
+    }
+}
+
+/// What every process knows of a task: the dimensions fixed by its observation layout
+/// (the frame layout depends on them), its time limit and its demonstrations.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TaskInfo {
+    pub task: Task,
+    pub name: &'static str,
+    pub obs_dim: usize,
+    pub act_dim: usize,
+    /// Steps after which an episode is truncated.
+    pub max_episode_steps: u32,
+    /// The dataset of the task's source variant, if it has demonstrations.
+    pub dataset: Option<Dataset>,
+}
+
+/// The task table, in [`Task::ALL`] order (a demonstration's `task_id` indexes it).
+pub const TASKS: &[TaskInfo] = &[
+    TaskInfo { task: Task::Reach, name: "reach", obs_dim: 12, act_dim: 4, max_episode_steps: 50, dataset: None },
+    TaskInfo {
+        task: Task::SlipperyPush,
+        name: "slippery_push",
+        obs_dim: 25,
+        act_dim: 4,
+        max_episode_steps: 100,
+        dataset: Some(Dataset::Block),
+    },
+    TaskInfo {
+        task: Task::TableCleanup,
+        name: "table_cleanup",
+        obs_dim: 25,
+        act_dim: 4,
+        max_episode_steps: 50,
+        dataset: Some(Dataset::Block),
+    },
+    TaskInfo {
+        task: Task::PyramidStack,
+        name: "pyramid_stack",
+        obs_dim: 25,
+        act_dim: 4,
+        max_episode_steps: 50,
+        dataset: Some(Dataset::Block),
+    },
+    TaskInfo {
+        task: Task::ComplexHook,
+        name: "complex_hook",
+        obs_dim: 43,
+        act_dim: 4,
+        max_episode_steps: 100,
+        dataset: Some(Dataset::Hook),
+    },
+];
+
+impl Task {
+    pub fn info(self) -> TaskInfo {
+        TASKS[self.index()]
+    }
+
+    /// Position in the task table (a demonstration's `task_id`).
+    pub fn index(self) -> usize {
+        self as usize
+    }
+
+    /// The variants the task has: `reach` has only `source`.
+    pub fn variants(self) -> &'static [Variant] {
+        match self {
+            Task::Reach => &[Variant::Source],
+            _ => Variant::ALL,
+        }
+    }
+}
+
+impl Dataset {
+    /// The tasks whose source-variant demonstrations it holds, in episode order.
+    pub fn tasks(self) -> Vec<Task> {
+        Task::ALL.iter().copied().filter(|t| t.info().dataset == Some(self)).collect()
+    }
+
+    /// The task of episode `index` (episodes cycle through [`Dataset::tasks`]).
+    pub fn task_of(self, index: u64) -> Task {
+        let tasks = self.tasks();
+        tasks[(index % tasks.len() as u64) as usize]
+    }
+
+    /// The observation width every task of the dataset shares.
+    pub fn obs_dim(self) -> usize {
+        self.tasks()[0].info().obs_dim
+    }
+}
+
+impl Algo {
+    /// Whether it acts through skills (a high-level policy over z and a skill decoder):
+    /// every algo but the flat `ppo` and `ppo_bc`.
+    pub fn is_hierarchical(self) -> bool {
+        !matches!(self, Algo::Ppo | Algo::PpoBc)
+    }
+
+    /// Whether it needs a skills file of `praxis pretrain` (`ppo_bc` takes its
+    /// behaviour-cloned policy from it).
+    pub fn needs_skills(self) -> bool {
+        self != Algo::Ppo
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_round_trip_and_unknown_ones_list_the_known() {
+        for &task in Task::ALL {
+            assert_eq!(task.name().parse::<Task>(), Ok(task));
+            assert_eq!(task.info().task, task, "the table is in Task::ALL order");
+            assert_eq!(task.info().name, task.name());
+        }
+        for &algo in Algo::ALL {
+            assert_eq!(algo.to_string().parse::<Algo>(), Ok(algo));
+        }
+        let err = "fly".parse::<Task>().unwrap_err();
+        assert_eq!(err.to_string(), "unknown task \"fly\"; known: reach, slippery_push, table_cleanup, pyramid_stack, complex_hook");
+        assert_eq!(serde_json::to_string(&SkillObjective::PerStep).unwrap(), "\"per_step\"");
+        assert_eq!(serde_json::from_str::<Algo>("\"ppo_bc\"").unwrap(), Algo::PpoBc);
+        let err = serde_json::from_str::<Variant>("\"upstream\"").unwrap_err().to_string();
+        assert!(err.contains("upstream") && err.contains("downstream"), "{err}");
+    }
+
+    #[test]
+    fn datasets_hold_their_tasks_and_algos_their_needs() {
+        assert_eq!(Dataset::Block.tasks(), [Task::SlipperyPush, Task::TableCleanup, Task::PyramidStack]);
+        assert_eq!(Dataset::Hook.tasks(), [Task::ComplexHook]);
+        assert_eq!(Dataset::Block.task_of(4), Task::TableCleanup);
+        assert_eq!((Dataset::Block.obs_dim(), Dataset::Hook.obs_dim()), (25, 43));
+        assert_eq!(Task::Reach.info().dataset, None);
+        assert!(Algo::Dsr.is_hierarchical() && !Algo::PpoBc.is_hierarchical());
+        assert!(Algo::PpoBc.needs_skills() && !Algo::Ppo.needs_skills());
+        assert_eq!(Task::Reach.variants(), [Variant::Source]);
+    }
+}
