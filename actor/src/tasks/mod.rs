@@ -29,7 +29,25 @@ use crate::env::{ActionError, Env, StepOutcome, validate_action};
 use crate::robot::{GraspRegion, Graspable, Gripper, MAX_OPENING, table_world};
 use praxis_policy::rng::Rng;
 
+mod complex_hook;
+mod pyramid_stack;
+mod slippery_push;
+mod table_cleanup;
+
+pub use complex_hook::{HOOK_HANDLE_HALF, HOOK_TIP_CENTRE, HOOK_TIP_HALF, ObjectShape};
 pub use praxis_proto::config::{Task, Variant};
+pub use pyramid_stack::BIG_CUBE_HALF;
+pub use slippery_push::PUSH_REST_SPEED;
+pub use table_cleanup::{TRAY_INNER_HALF, TRAY_WALL_HEIGHT};
+
+/// One manipulation task, in its own file: its physics and control parameters per
+/// variant, its scene (built from the episode's random draws into a fresh world) and its
+/// success test. [`TaskKind::scene`] is the registry.
+pub(crate) struct Scene {
+    params: fn(Params, Variant) -> Params,
+    build: fn(&mut ManipulationEnv, &mut PhysicsWorld, &mut Vec<Graspable>, Vector),
+    success: fn(&ManipulationEnv) -> bool,
+}
 
 /// Builds the env of `task` in `variant` for the episode seed `seed`: the one place a
 /// task's name becomes a scene.
@@ -87,6 +105,16 @@ impl TaskKind {
         self.task().name()
     }
 
+    /// The task's scene: the one line per task of the registry.
+    pub(crate) fn scene(self) -> &'static Scene {
+        match self {
+            Self::SlipperyPush => &slippery_push::SCENE,
+            Self::TableCleanup => &table_cleanup::SCENE,
+            Self::PyramidStack => &pyramid_stack::SCENE,
+            Self::ComplexHook => &complex_hook::SCENE,
+        }
+    }
+
     pub fn obs_dim(self) -> usize {
         self.task().info().obs_dim
     }
@@ -112,21 +140,6 @@ pub struct Params {
 
 /// Half-size of the cubes of slippery_push and table_cleanup, and of pyramid_stack's small cube.
 pub const CUBE_HALF: f32 = 0.025;
-/// Half-size of pyramid_stack's big cube.
-pub const BIG_CUBE_HALF: f32 = 0.035;
-/// The hook: a handle along x and a tip bar at its +x end reaching toward +y.
-pub const HOOK_HANDLE_HALF: Vector = Vector::new(0.15, 0.01, 0.02);
-pub const HOOK_TIP_HALF: Vector = Vector::new(0.01, 0.05, 0.02);
-/// Centre of the tip bar in the hook's frame.
-pub const HOOK_TIP_CENTRE: Vector = Vector::new(0.16, 0.04, 0.0);
-/// Tray of downstream table_cleanup: inner half-size, wall height, thickness, outward tilt.
-pub const TRAY_INNER_HALF: f32 = 0.06;
-pub const TRAY_WALL_HEIGHT: f32 = 0.07;
-const TRAY_WALL_HALF_THICKNESS: f32 = 0.005;
-const TRAY_TILT_RAD: f32 = 0.26;
-
-/// slippery_push counts a cube as at the target only below this speed (m/s).
-pub const PUSH_REST_SPEED: f32 = 0.05;
 
 const TABLE_HALF: Vector = Vector::new(0.7, 0.6, 0.02);
 const CUBE_DENSITY: f32 = 1000.0;
@@ -144,66 +157,12 @@ impl Params {
             object_friction: 1.0,
             fingers_locked: false,
         };
-        match (kind, variant) {
-            (TaskKind::SlipperyPush, Variant::Source) => Params { max_steps: 100, ..base },
-            (TaskKind::SlipperyPush, Variant::Downstream) => {
-                Params { max_steps: 100, table_friction: 0.25, object_friction: 0.25, fingers_locked: true, ..base }
-            }
-            (TaskKind::TableCleanup, _) => base,
-            (TaskKind::PyramidStack, Variant::Source) => base,
-            // A raised ceiling and a 40 Hz control rate: the same command moves the gripper 5/8 as far.
-            (TaskKind::PyramidStack, Variant::Downstream) => {
-                Params { step_s: 0.025, substeps: 2, workspace_max: Vector::new(0.25, 0.25, 0.45), ..base }
-            }
-            // The hook's long lever needs finer contact resolution for a clean sweep.
-            (TaskKind::ComplexHook, _) => Params { max_steps: 100, substeps: 4, ..base },
-        }
+        (kind.scene().params)(base, variant)
     }
 
     /// Metres the gripper moves per unit action per env step.
     pub fn action_scale(&self) -> f32 {
         self.max_speed * self.step_s
-    }
-}
-
-/// Shapes of the hook task's object: the source task's cube, and the unseen library of
-/// the downstream variant.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum ObjectShape {
-    Cube,
-    Cylinder,
-    TallBox,
-    Ball,
-    WideBox,
-}
-
-impl ObjectShape {
-    const UNSEEN: [ObjectShape; 4] = [Self::Cylinder, Self::TallBox, Self::Ball, Self::WideBox];
-
-    fn collider(self) -> ColliderBuilder {
-        match self {
-            Self::Cube => ColliderBuilder::cuboid(CUBE_HALF, CUBE_HALF, CUBE_HALF),
-            // rapier's cylinder axis is y; the body is rotated to stand it on the table.
-            Self::Cylinder => ColliderBuilder::cylinder(0.025, 0.03),
-            Self::TallBox => ColliderBuilder::cuboid(0.02, 0.02, 0.04),
-            Self::Ball => ColliderBuilder::ball(0.03),
-            Self::WideBox => ColliderBuilder::cuboid(0.02, 0.045, 0.02),
-        }
-    }
-
-    /// Height of the centre above the table when resting.
-    fn rest_z(self) -> f32 {
-        match self {
-            Self::Cube => CUBE_HALF,
-            Self::Cylinder => 0.025,
-            Self::TallBox => 0.04,
-            Self::Ball => 0.03,
-            Self::WideBox => 0.02,
-        }
-    }
-
-    fn rotation(self) -> Vector {
-        if self == Self::Cylinder { Vector::new(std::f32::consts::FRAC_PI_2, 0.0, 0.0) } else { Vector::ZERO }
     }
 }
 
@@ -309,73 +268,7 @@ impl ManipulationEnv {
         self.big_cube = None;
         self.hook = None;
         self.object_shape = ObjectShape::Cube;
-        match self.kind {
-            TaskKind::SlipperyPush => {
-                let cube = self.table_point(0.12, 0.12, &[home], 0.06);
-                let goal = self.table_point(0.18, 0.18, &[cube], 0.12);
-                self.object = dynamic_box(&mut world, cube + Vector::Z * CUBE_HALF, CUBE_HALF, p.object_friction);
-                self.goal = goal + Vector::Z * CUBE_HALF;
-                graspables.push(cube_graspable(self.object, CUBE_HALF));
-            }
-            TaskKind::TableCleanup => {
-                let cube = self.table_point(0.15, 0.15, &[home], 0.05);
-                let goal = self.table_point(0.15, 0.15, &[cube], 0.15);
-                self.object = dynamic_box(&mut world, cube + Vector::Z * CUBE_HALF, CUBE_HALF, p.object_friction);
-                self.goal = goal + Vector::Z * CUBE_HALF;
-                graspables.push(cube_graspable(self.object, CUBE_HALF));
-                if self.variant == Variant::Downstream {
-                    add_tray(&mut world, goal);
-                }
-            }
-            TaskKind::PyramidStack => {
-                let small = self.table_point(0.15, 0.15, &[home], 0.05);
-                let big = self.table_point(0.15, 0.15, &[small], 0.13);
-                self.object = dynamic_box(&mut world, small + Vector::Z * CUBE_HALF, CUBE_HALF, p.object_friction);
-                let big_body = dynamic_box(&mut world, big + Vector::Z * BIG_CUBE_HALF, BIG_CUBE_HALF, p.object_friction);
-                self.big_cube = Some(big_body);
-                self.goal = big + Vector::Z * (2.0 * BIG_CUBE_HALF + CUBE_HALF);
-                graspables.push(cube_graspable(self.object, CUBE_HALF));
-            }
-            TaskKind::ComplexHook => {
-                let shape = match self.variant {
-                    Variant::Source => ObjectShape::Cube,
-                    Variant::Downstream => ObjectShape::UNSEEN[(self.rng.next_u64() % 4) as usize],
-                };
-                self.object_shape = shape;
-                let object = Vector::new(self.uniform(0.33, 0.40), self.uniform(-0.08, 0.08), 0.0);
-                let goal = Vector::new(self.uniform(0.12, 0.18), object.y + self.uniform(-0.015, 0.015), 0.0);
-                let hook_at = Vector::new(self.uniform(-0.05, 0.02), self.uniform(-0.2, -0.15), HOOK_HANDLE_HALF.z);
-                let body = RigidBodyBuilder::dynamic()
-                    .translation(object + Vector::Z * shape.rest_z())
-                    .rotation(shape.rotation())
-                    .can_sleep(false);
-                self.object = world.insert(body, shape.collider().friction(p.object_friction).density(CUBE_DENSITY)).0;
-                self.goal = goal + Vector::Z * shape.rest_z();
-                let hook = world.insert(
-                    RigidBodyBuilder::dynamic().translation(hook_at).can_sleep(false),
-                    ColliderBuilder::compound(vec![
-                        (Pose::IDENTITY, SharedShape::cuboid(HOOK_HANDLE_HALF.x, HOOK_HANDLE_HALF.y, HOOK_HANDLE_HALF.z)),
-                        (Pose::from_translation(HOOK_TIP_CENTRE), SharedShape::cuboid(HOOK_TIP_HALF.x, HOOK_TIP_HALF.y, HOOK_TIP_HALF.z)),
-                    ])
-                    .friction(1.0)
-                    .density(500.0),
-                );
-                self.hook = Some(hook.0);
-                graspables.push(Graspable {
-                    body: hook.0,
-                    region: GraspRegion { centre: Vector::new(-0.05, 0.0, 0.0), half: Vector::new(0.09, 0.01, 0.015) },
-                    grip_half: HOOK_HANDLE_HALF,
-                });
-                if self.variant == Variant::Downstream {
-                    // Rigid obstacles scattered over the sweep area, off the straight pull line.
-                    for _ in 0..3 {
-                        let side = if self.rng.next_u64().is_multiple_of(2) { 1.0 } else { -1.0 };
-                        let at = Vector::new(self.uniform(0.05, 0.35), object.y + side * self.uniform(0.055, 0.12), 0.015);
-                        world.insert(RigidBodyBuilder::fixed().translation(at), ColliderBuilder::cuboid(0.015, 0.015, 0.015));
-                    }
-                }
-            }
-        }
+        (self.kind.scene().build)(self, &mut world, &mut graspables, home);
         self.world = world;
         self.gripper = gripper;
         self.graspables = graspables;
@@ -434,31 +327,9 @@ impl ManipulationEnv {
         &self.world
     }
 
+    /// The task's success condition holds (the episode terminates).
     pub fn success(&self) -> bool {
-        let object = self.object_position();
-        let xy = (object.truncate() - self.goal.truncate()).length();
-        match self.kind {
-            // At the target means resting there, not sliding across it.
-            TaskKind::SlipperyPush => xy < 0.03 && self.world.bodies[self.object].linvel().length() < PUSH_REST_SPEED,
-            TaskKind::TableCleanup => {
-                let released = self.gripper.held().is_none();
-                match self.variant {
-                    Variant::Source => xy < 0.03 && object.z < CUBE_HALF + 0.01 && released,
-                    Variant::Downstream => {
-                        let inside = (object.x - self.goal.x).abs() < TRAY_INNER_HALF - 0.01
-                            && (object.y - self.goal.y).abs() < TRAY_INNER_HALF - 0.01;
-                        inside && object.z < CUBE_HALF + 0.015 && released
-                    }
-                }
-            }
-            TaskKind::PyramidStack => {
-                let big = self.world.bodies[self.big_cube.expect("pyramid_stack has a big cube")].translation();
-                let on_top =
-                    (object.truncate() - big.truncate()).length() < 0.02 && (object.z - (big.z + BIG_CUBE_HALF + CUBE_HALF)).abs() < 0.01;
-                on_top && self.gripper.held().is_none()
-            }
-            TaskKind::ComplexHook => xy < 0.05,
-        }
+        (self.kind.scene().success)(self)
     }
 
     fn write_obs(&self, obs: &mut [f32]) {
@@ -492,22 +363,6 @@ impl ManipulationEnv {
             obs[37..40].copy_from_slice(&(body.angvel() * dt).to_array());
             obs[40..43].copy_from_slice(&(velocity_dt - gripper_velocity_dt).to_array());
         }
-    }
-}
-
-/// A tray of four walls tilted outward around `centre` (on the table).
-fn add_tray(world: &mut PhysicsWorld, centre: Vector) {
-    let half_height = TRAY_WALL_HEIGHT / 2.0;
-    let half_length = TRAY_INNER_HALF + 2.0 * TRAY_WALL_HALF_THICKNESS;
-    for (offset, along_x) in [(Vector::X, false), (-Vector::X, false), (Vector::Y, true), (-Vector::Y, true)] {
-        // Tilt each wall outward about the axis along it.
-        let axis = if along_x { Vector::X } else { Vector::Y };
-        let sign = if along_x { -offset.y } else { offset.x };
-        let tilt = axis * sign * TRAY_TILT_RAD;
-        let lean = offset * (half_height * TRAY_TILT_RAD.sin());
-        let at = centre + offset * (TRAY_INNER_HALF + TRAY_WALL_HALF_THICKNESS) + lean + Vector::Z * half_height;
-        let (hx, hy) = if along_x { (half_length, TRAY_WALL_HALF_THICKNESS) } else { (TRAY_WALL_HALF_THICKNESS, half_length) };
-        world.insert(RigidBodyBuilder::fixed().translation(at).rotation(tilt), ColliderBuilder::cuboid(hx, hy, half_height));
     }
 }
 

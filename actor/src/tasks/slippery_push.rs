@@ -1,0 +1,35 @@
+//! slippery_push (TASKS.md): push a cube to a target on the table. Downstream: table and
+//! cube at friction 0.25 and the fingers locked closed, so the cube slides past a
+//! target a push tuned on normal friction stops at.
+
+use rapier3d::prelude::*;
+
+use super::{CUBE_HALF, ManipulationEnv, Params, Scene, Variant, cube_graspable, dynamic_box};
+use crate::robot::Graspable;
+
+/// slippery_push counts a cube as at the target only below this speed (m/s).
+pub const PUSH_REST_SPEED: f32 = 0.05;
+
+pub(super) const SCENE: Scene = Scene { params, build, success };
+
+fn params(base: Params, variant: Variant) -> Params {
+    match variant {
+        Variant::Source => Params { max_steps: 100, ..base },
+        Variant::Downstream => Params { max_steps: 100, table_friction: 0.25, object_friction: 0.25, fingers_locked: true, ..base },
+    }
+}
+
+fn build(env: &mut ManipulationEnv, world: &mut PhysicsWorld, graspables: &mut Vec<Graspable>, home: Vector) {
+    let p = env.params;
+    let cube = env.table_point(0.12, 0.12, &[home], 0.06);
+    let goal = env.table_point(0.18, 0.18, &[cube], 0.12);
+    env.object = dynamic_box(world, cube + Vector::Z * CUBE_HALF, CUBE_HALF, p.object_friction);
+    env.goal = goal + Vector::Z * CUBE_HALF;
+    graspables.push(cube_graspable(env.object, CUBE_HALF));
+}
+
+/// At the target means resting there, not sliding across it.
+fn success(env: &ManipulationEnv) -> bool {
+    let xy = (env.object_position().truncate() - env.goal.truncate()).length();
+    xy < 0.03 && env.world.bodies[env.object].linvel().length() < PUSH_REST_SPEED
+}
