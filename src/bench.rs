@@ -554,9 +554,8 @@ fn dsr_actor_policy(
     }
 }
 
-/// µs per env step of `steps` random-action steps of `env`, physics only or with the
-/// observation written.
-fn step_us(env: &mut praxis_actor::tasks::ManipulationEnv, steps: usize, with_obs: bool) -> anyhow::Result<f64> {
+/// µs per env step of `steps` random-action steps of `env`, physics only.
+fn step_us(env: &mut praxis_actor::tasks::ManipulationEnv, steps: usize) -> anyhow::Result<f64> {
     use praxis_actor::env::Env;
     let mut rng = praxis_policy::rng::Rng::new(7);
     let mut obs = vec![0.0; env.kind.obs_dim()];
@@ -564,7 +563,7 @@ fn step_us(env: &mut praxis_actor::tasks::ManipulationEnv, steps: usize, with_ob
     let started = Instant::now();
     for _ in 0..steps {
         let action: [f32; 4] = std::array::from_fn(|_| rng.range(-1.0, 1.0) as f32);
-        let outcome = if with_obs { env.step(&action, &mut obs)? } else { env.step_physics(&action)? };
+        let outcome = env.step_physics(&action)?;
         if outcome.terminated || outcome.truncated {
             env.reset(&mut obs);
         }
@@ -583,16 +582,23 @@ fn sim(task: Option<praxis_proto::config::Task>, variant: praxis_proto::config::
     println!("praxis bench sim ({}) on one core of {}, {} steps per figure", variant.name(), machine["cpu"].as_str().unwrap_or(""), steps);
     println!("{:<14} {:<14} {:>12} {:>11} {:>9} {:>12}", "task", "mode", "steps/s", "physics µs", "obs µs", "inference µs");
     for kind in kinds {
-        // Physics alone and with the observation, interleaved A-B-A-B-A-B and the fastest of
-        // each kept: measured once each, noise made "physics + obs" faster than physics.
+        // Physics alone (random actions, fastest of 3), and the observation on its own
+        // (fastest of 3 runs of the same count): the observation costs well under the noise
+        // of a physics measurement, so "physics + obs" is their sum, never a noisy
+        // difference of two runs (which once made it faster than physics alone).
         let mut env = ManipulationEnv::new(kind, variant, 1);
-        let (mut physics_us, mut with_obs_us) = (f64::INFINITY, f64::INFINITY);
+        let (mut physics_us, mut obs_us) = (f64::INFINITY, f64::INFINITY);
+        let mut obs = vec![0.0; kind.obs_dim()];
         for _ in 0..3 {
-            physics_us = physics_us.min(step_us(&mut env, steps / 3, false)?);
-            with_obs_us = with_obs_us.min(step_us(&mut env, steps / 3, true)?);
+            physics_us = physics_us.min(step_us(&mut env, steps / 3)?);
+            let started = Instant::now();
+            for _ in 0..steps / 3 {
+                env.observe(std::hint::black_box(&mut obs));
+            }
+            obs_us = obs_us.min(started.elapsed().as_secs_f64() * 1e6 / (steps / 3) as f64);
         }
         let report = |mode: String, per_step_us: f64, physics: f64, obs_us: f64, inference: f64| {
-            println!("{:<14} {:<14} {:>12.0} {:>11.1} {:>9.1} {:>12.1}", kind.name(), mode, 1e6 / per_step_us, physics, obs_us, inference);
+            println!("{:<14} {:<14} {:>12.0} {:>11.1} {:>9.2} {:>12.1}", kind.name(), mode, 1e6 / per_step_us, physics, obs_us, inference);
             println!(
                 "{}",
                 json!({"bench": "sim", "task": kind.name(), "variant": variant.name(), "mode": mode, "steps_per_s": 1e6 / per_step_us,
@@ -600,7 +606,7 @@ fn sim(task: Option<praxis_proto::config::Task>, variant: praxis_proto::config::
             );
         };
         report("physics".into(), physics_us, physics_us, 0.0, 0.0);
-        report("physics_obs".into(), with_obs_us, physics_us, (with_obs_us - physics_us).max(0.0), 0.0);
+        report("physics_obs".into(), physics_us + obs_us, physics_us, obs_us, 0.0);
         let (policy, normaliser, horizon) = dsr_actor_policy(kind, variant)?;
         let (od, ad, latent) = (kind.obs_dim(), 4, policy.spec.latent);
         for k in [1usize, 8, 16, 64] {
@@ -612,7 +618,7 @@ fn sim(task: Option<praxis_proto::config::Task>, variant: praxis_proto::config::
             let mut noise = praxis_policy::rng::Rng::new(11);
             let mut z = vec![0.0f32; k * latent];
             let rounds = (steps / k).max(20);
-            let mut inference = Duration::ZERO;
+            let (mut inference, mut stepping) = (Duration::ZERO, Duration::ZERO);
             let started = Instant::now();
             for round in 0..rounds {
                 // What an actor does per lockstep step: normalise, a new skill for every env
@@ -626,6 +632,7 @@ fn sim(task: Option<praxis_proto::config::Task>, variant: praxis_proto::config::
                 }
                 let actions = policy.step(&batch, &z, &mut noise).env_actions;
                 inference += t.elapsed();
+                let t = Instant::now();
                 for (i, env) in envs.iter_mut().enumerate() {
                     let obs = &mut raw[i * od..(i + 1) * od];
                     let outcome = env.step(&actions[i * ad..(i + 1) * ad], obs)?;
@@ -633,11 +640,17 @@ fn sim(task: Option<praxis_proto::config::Task>, variant: praxis_proto::config::
                         env.reset(obs);
                     }
                 }
+                stepping += t.elapsed();
             }
+            // Per env step, measured in this loop: the envs' steps under the policy's actions
+            // (its contacts cost more physics than random actions do), split into physics and
+            // the observation measured above, and the inference; the row's steps/s is the
+            // loop's whole wall time.
             let total = (rounds * k) as f64;
             let per_step = started.elapsed().as_secs_f64() * 1e6 / total;
             let inference_us = inference.as_secs_f64() * 1e6 / total;
-            report(format!("inference_k{k}"), per_step, physics_us, (with_obs_us - physics_us).max(0.0), inference_us);
+            let env_us = stepping.as_secs_f64() * 1e6 / total;
+            report(format!("inference_k{k}"), per_step, (env_us - obs_us).max(0.0), obs_us, inference_us);
         }
     }
     Ok(())

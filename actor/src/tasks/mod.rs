@@ -332,6 +332,11 @@ impl ManipulationEnv {
         (self.kind.scene().success)(self)
     }
 
+    /// Writes the current observation (`[obs_dim]`), as a step does after its physics.
+    pub fn observe(&self, obs: &mut [f32]) {
+        self.write_obs(obs);
+    }
+
     fn write_obs(&self, obs: &mut [f32]) {
         let dt = self.params.step_s;
         let gripper = self.gripper.position;
