@@ -63,7 +63,25 @@ pub fn write(tensors: &BTreeMap<String, TensorBytes>, metadata: &BTreeMap<String
         views.push((name.as_str(), view));
     }
     let metadata: HashMap<String, String> = metadata.iter().map(|(k, v)| (k.clone(), v.clone())).collect();
-    Ok(safetensors::serialize(views, (!metadata.is_empty()).then_some(metadata))?)
+    let bytes = safetensors::serialize(views, (!metadata.is_empty()).then_some(metadata))?;
+    Ok(canonical_header(bytes))
+}
+
+/// The file with its JSON header re-written with sorted keys: the crate serialises the
+/// metadata from a `HashMap`, whose order changes from one call to the next, and a
+/// dataset's bytes must not (they are compared and content-hashed). The header stays
+/// padded with spaces to keep the data 8-byte aligned.
+fn canonical_header(bytes: Vec<u8>) -> Vec<u8> {
+    let n = u64::from_le_bytes(bytes[..8].try_into().expect("the crate writes an 8-byte length")) as usize;
+    let header: serde_json::Value = serde_json::from_slice(&bytes[8..8 + n]).expect("the crate writes a JSON header");
+    // serde_json's map is a BTreeMap (no `preserve_order` in this build): keys come out sorted.
+    let mut text = serde_json::to_vec(&header).expect("a JSON value serialises");
+    text.resize(text.len().next_multiple_of(8), b' ');
+    let mut out = Vec::with_capacity(8 + text.len() + bytes.len() - 8 - n);
+    out.extend_from_slice(&(text.len() as u64).to_le_bytes());
+    out.extend_from_slice(&text);
+    out.extend_from_slice(&bytes[8 + n..]);
+    out
 }
 
 /// A parsed, validated file: tensors borrow from its bytes.
@@ -122,7 +140,7 @@ mod tests {
         tensors.insert("a".to_string(), TensorBytes::f32(vec![2, 3], &[1.0, 2.0, 3.0, 4.0, 5.0, 6.0]));
         tensors.insert("b".to_string(), TensorBytes::i64(&[7, -8]));
         tensors.insert("c".to_string(), TensorBytes::u8(&[1, 0, 1]));
-        let metadata = BTreeMap::from([("dataset".to_string(), "block".to_string())]);
+        let metadata = BTreeMap::from([("dataset".to_string(), "block".to_string()), ("format".to_string(), "test-1".to_string())]);
         write(&tensors, &metadata).unwrap()
     }
 
@@ -139,6 +157,18 @@ mod tests {
         assert!(matches!(parsed.f32("zz"), Err(SafetensorsError::Missing(_))));
         let header_len = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
         assert_eq!((8 + header_len) % 8, 0, "data starts 8-byte aligned");
+    }
+
+    #[test]
+    fn the_same_tensors_make_the_same_bytes_every_time() {
+        // Two metadata keys: a HashMap's order differs between instances, the file must not.
+        let first = sample();
+        for _ in 0..32 {
+            assert!(sample() == first, "a write differed from the first");
+        }
+        let header_len = u64::from_le_bytes(first[..8].try_into().unwrap()) as usize;
+        let header = std::str::from_utf8(&first[8..8 + header_len]).unwrap();
+        assert!(header.starts_with("{\"__metadata__\":{\"dataset\":\"block\",\"format\":"), "{header}");
     }
 
     #[test]
