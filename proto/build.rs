@@ -13,7 +13,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let out = PathBuf::from(std::env::var("OUT_DIR")?);
     let mut config = tonic_prost_build::Config::new();
     config.protoc_executable(protoc_bin_vendored::protoc_bin_path()?);
-    tonic_prost_build::configure().file_descriptor_set_path(out.join("praxis_descriptor.bin")).compile_with_config(
+    // The override messages are also the `[ppo]` / `[dsr]` tables of spec files (one list of
+    // their keys: the .proto), so they deserialise from TOML.
+    tonic_prost_build::configure()
+        .type_attribute("praxis.v1.PpoOverrides", "#[derive(serde::Deserialize)]")
+        .type_attribute("praxis.v1.DsrOverrides", "#[derive(serde::Deserialize)]")
+        .file_descriptor_set_path(out.join("praxis_descriptor.bin"))
+        .compile_with_config(
         config,
         &["praxis/v1/control.proto", "praxis/v1/bench.proto"],
         &["."],

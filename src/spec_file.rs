@@ -1,23 +1,22 @@
 //! Run specs as TOML files: `praxis train --config run.toml --set ppo.clip=0.1`.
 //!
 //! A file holds any subset of the run spec's fields (the names of `config.toml` in a run
-//! directory: `task`, `variant`, `algo`, `actors` (a number or "auto"),
+//! directory): `task`, `variant`, `algo`, `actors` (a number or "auto"),
 //! `envs_per_actor`, `epochs`, `steps_per_epoch`, `segment_steps`, `seed`, `run_dir`,
-//! `run_id`, and a `[ppo]` table of `learning_rate`, `clip`, `gamma`, `gae_lambda`,
-//! `entropy_coef`, `value_coef`, `update_epochs`, `minibatches`, `max_grad_norm`,
-//! `target_kl`), `skills` (a file of `praxis pretrain`) and a `[dsr]` table of
-//! `skill_objective`, `alpha_max`, `rnd_k`, `rnd_c`, `rnd_rounds`, `rnd_learning_rate`,
-//! `reskill_k`, `reskill_c`, `spirl_target_kl`, `spirl_kl_coef`, `high_minibatches`,
-//! `low_init_log_std`, `high_target_kl`, `critic_warmup_epochs` (ALGORITHMS.md §2–3). `--set key=value` overrides one (dotted for `ppo.*`), flags override
-//! both, and the built-in defaults fill the rest. Unknown fields are all reported
-//! together; the values are validated by the coordinator, which names every bad one.
-//! The fully resolved spec lands in the run directory as `config.toml`.
+//! `run_id`, `skills` (a file of `praxis pretrain`), and the `[ppo]` and `[dsr]` tables,
+//! whose keys are the fields of the gRPC `PpoOverrides` / `DsrOverrides` messages
+//! (`proto/praxis/v1/control.proto`, ALGORITHMS.md §2–3) — one list of them, not a copy.
+//! `--set key=value` overrides one (dotted for tables), flags override both, and the
+//! built-in defaults fill the rest. Every unknown field, every value of a wrong type and
+//! every malformed override is reported together; the values are validated by the
+//! coordinator, which names every bad one. The fully resolved spec lands in the run
+//! directory as `config.toml`.
 
 use std::num::{NonZeroU32, NonZeroU64};
 use std::path::Path;
 
 use anyhow::{Context, bail};
-use praxis_proto::config::{Algo, SkillObjective, Task, Variant};
+use praxis_proto::config::{Algo, Task, Variant};
 use praxis_proto::grpc::{DsrOverrides, PpoOverrides, RunSpec};
 use serde::Deserialize;
 
@@ -36,8 +35,9 @@ struct SpecFile {
     run_dir: Option<String>,
     run_id: Option<String>,
     skills: Option<String>,
-    ppo: Option<PpoSection>,
-    dsr: Option<DsrSection>,
+    /// The gRPC override messages themselves: their fields are the `[ppo]` / `[dsr]` keys.
+    ppo: Option<PpoOverrides>,
+    dsr: Option<DsrOverrides>,
 }
 
 /// `actors`: a positive count or `"auto"` (the cores available).
@@ -57,40 +57,6 @@ impl TryFrom<toml::Value> for Actors {
             other => Err(format!("actors = {other}: expected a positive integer or \"auto\"")),
         }
     }
-}
-
-#[derive(Debug, Default, Deserialize)]
-struct PpoSection {
-    learning_rate: Option<f64>,
-    clip: Option<f64>,
-    gamma: Option<f64>,
-    gae_lambda: Option<f64>,
-    entropy_coef: Option<f64>,
-    value_coef: Option<f64>,
-    update_epochs: Option<NonZeroU32>,
-    minibatches: Option<NonZeroU32>,
-    max_grad_norm: Option<f64>,
-    target_kl: Option<f64>,
-    /// Refused: the network width is fixed by the algorithm's defaults in this version.
-    hidden: Option<toml::Value>,
-}
-
-#[derive(Debug, Default, Deserialize)]
-struct DsrSection {
-    skill_objective: Option<SkillObjective>,
-    alpha_max: Option<f64>,
-    rnd_k: Option<f64>,
-    rnd_c: Option<f64>,
-    rnd_rounds: Option<u32>,
-    rnd_learning_rate: Option<f64>,
-    reskill_k: Option<f64>,
-    reskill_c: Option<f64>,
-    spirl_target_kl: Option<f64>,
-    spirl_kl_coef: Option<f64>,
-    high_minibatches: Option<NonZeroU32>,
-    low_init_log_std: Option<f64>,
-    high_target_kl: Option<f64>,
-    critic_warmup_epochs: Option<u32>,
 }
 
 /// Reads `path` (if any), applies the `--set` overrides, and returns the spec, with every
@@ -146,9 +112,6 @@ pub fn load(path: Option<&Path>, sets: &[String]) -> anyhow::Result<RunSpec> {
         problems.push(format!("{source}: unknown field `{field}`"));
     }
     let file: SpecFile = file.unwrap_or_default();
-    if file.ppo.as_ref().is_some_and(|ppo| ppo.hidden.is_some()) {
-        problems.push("ppo.hidden: the network width is fixed by the algorithm's defaults in this version".into());
-    }
     if !problems.is_empty() {
         bail!("invalid run spec:\n  {}", problems.join("\n  "));
     }
@@ -174,34 +137,8 @@ impl SpecFile {
             run_dir: name(self.run_dir),
             run_id: name(self.run_id),
             skills: name(self.skills),
-            ppo: self.ppo.map(|p| PpoOverrides {
-                learning_rate: p.learning_rate,
-                clip: p.clip,
-                gamma: p.gamma,
-                gae_lambda: p.gae_lambda,
-                entropy_coef: p.entropy_coef,
-                value_coef: p.value_coef,
-                update_epochs: p.update_epochs.map(NonZeroU32::get),
-                minibatches: p.minibatches.map(NonZeroU32::get),
-                max_grad_norm: p.max_grad_norm,
-                target_kl: p.target_kl,
-            }),
-            dsr: self.dsr.map(|d| DsrOverrides {
-                skill_objective: d.skill_objective.map(|o| o.to_string()),
-                alpha_max: d.alpha_max,
-                rnd_k: d.rnd_k,
-                rnd_c: d.rnd_c,
-                rnd_rounds: d.rnd_rounds,
-                rnd_learning_rate: d.rnd_learning_rate,
-                reskill_k: d.reskill_k,
-                reskill_c: d.reskill_c,
-                spirl_target_kl: d.spirl_target_kl,
-                spirl_kl_coef: d.spirl_kl_coef,
-                high_minibatches: d.high_minibatches.map(NonZeroU32::get),
-                low_init_log_std: d.low_init_log_std,
-                high_target_kl: d.high_target_kl,
-                critic_warmup_epochs: d.critic_warmup_epochs,
-            }),
+            ppo: self.ppo,
+            dsr: self.dsr,
         }
     }
 }
@@ -289,9 +226,9 @@ mod tests {
         for (set, needles) in [
             ("task=3", &["task = 3", "string"][..]),
             ("algo=ppo2", &["ppo2", "ppo_bc"]),
-            ("dsr.skill_objective=episode", &["episode", "per_step"]),
             ("actors=0", &["actors = 0", "\"auto\""]),
-            ("ppo.hidden=32", &["ppo.hidden"]),
+            ("ppo.hidden=32", &["unknown field `ppo.hidden`"]),
+            ("dsr.rnd_rounds=-1", &["dsr.rnd_rounds = -1"]),
         ] {
             let error = load(None, &[set.into()]).unwrap_err().to_string();
             for needle in needles {
