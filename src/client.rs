@@ -116,11 +116,18 @@ fn print_status(status: &RunStatus) {
 }
 
 /// The header of the epoch table of `praxis train` and `praxis watch`.
-pub const TABLE_HEADER: &str = "epoch    #  success   return  episodes     steps       sps  update_s   alpha  policy loss (high/low)";
+///
+/// `sps` is collection (env steps per second while the actors step), `train sps` the
+/// whole cycle (collection, update, checkpoint), `idle` the share of the epoch the actors
+/// wait for the next weights.
+pub const TABLE_HEADER: &str =
+    "epoch    #  success   return  episodes     steps       sps  train sps  update_s  idle   alpha  policy loss (high/low)";
 
 fn epoch_line(epoch: &EpochMetrics) -> String {
     let get = |key: &str| epoch.scalars.get(key).copied();
     let sps = get("charts/sps").unwrap_or(0.0);
+    let train_sps = get("charts/sps_train").map_or_else(|| "-".into(), |v| format!("{v:.0}"));
+    let idle = get("time/actor_idle_frac").map_or_else(|| "-".into(), |v| format!("{v:.2}"));
     let update = get("time/update_s").map_or_else(|| "-".into(), |v| format!("{v:.2}"));
     let alpha = get("alpha/mean").map_or_else(|| "-".into(), |v| format!("{v:.2}"));
     let loss = match (get("high/policy_loss"), get("low/policy_loss"), get("losses/policy_loss")) {
@@ -130,7 +137,7 @@ fn epoch_line(epoch: &EpochMetrics) -> String {
         _ => "-".into(),
     };
     format!(
-        "epoch {:>4}  {:>6.1}%  {:>7.3}  {:>8}  {:>8}  {:>8.0}  {update:>8}  {alpha:>6}  {loss}",
+        "epoch {:>4}  {:>6.1}%  {:>7.3}  {:>8}  {:>8}  {:>8.0}  {train_sps:>9}  {update:>8}  {idle:>4}  {alpha:>6}  {loss}",
         epoch.epoch,
         100.0 * epoch.success_rate,
         epoch.episodic_return,

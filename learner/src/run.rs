@@ -233,6 +233,7 @@ impl Learner {
             crate::tensorboard::EventWriter::create(&self.config.run_dir)
                 .map_err(|source| LearnerError::Io { path: self.config.run_dir.clone(), source })?,
         );
+        let mut last_row_at = Instant::now();
         let mut policy_version = u64::from(self.start_epoch);
         let blob = self.blob()?;
         self.publish(policy_version, 0, &blob)?;
@@ -240,6 +241,7 @@ impl Learner {
         info!(run_id = self.config.run_id, actors = self.config.actors, "learner ready");
         let mut finished = self.start_epoch - 1;
         for epoch in self.start_epoch..=self.config.epochs {
+            let epoch_started = Instant::now();
             let collected = match self.collect(epoch, policy_version) {
                 Ok(collected) => collected,
                 Err(LearnerError::Stopped) => break,
@@ -262,6 +264,23 @@ impl Learner {
             scalars.insert("actors/live".into(), self.fleet.live.len() as f64);
             scalars.insert("time/collect_s".into(), collected.seconds);
             scalars.insert("time/update_s".into(), update_s);
+            // The share of the epoch the actors wait: from each live actor's marker to this
+            // row (the update; the checkpoint after the row is `time/prev_checkpoint_s`).
+            let epoch_s = epoch_started.elapsed().as_secs_f64().max(1e-9);
+            let waits: Vec<f64> = self
+                .fleet
+                .live
+                .iter()
+                .filter_map(|a| collected.marker_s.get(a))
+                .map(|&at| ((epoch_s - at) / epoch_s).clamp(0.0, 1.0))
+                .collect();
+            if !waits.is_empty() {
+                scalars.insert("time/actor_idle_frac".into(), waits.iter().sum::<f64>() / waits.len() as f64);
+            }
+            // End to end: env steps over the whole cycle since the previous row (collection,
+            // update, the previous checkpoint and publish), not collection alone.
+            scalars.insert("charts/sps_train".into(), env_steps as f64 / last_row_at.elapsed().as_secs_f64().max(1e-9));
+            last_row_at = Instant::now();
             // The checkpoint is written after the metrics row (it is the commit point a resume
             // starts from), so this is the previous epoch's checkpoint time.
             scalars.insert("time/prev_checkpoint_s".into(), self.last_checkpoint_s);

@@ -21,6 +21,9 @@ use tracing::warn;
 pub struct Collected {
     pub segments: Vec<Segment>,
     pub markers: BTreeMap<u32, MarkerPayload>,
+    /// Seconds after the collection started at which each actor's marker arrived (from
+    /// then on the actor waits for the next version).
+    pub marker_s: BTreeMap<u32, f64>,
     pub env_steps: u64,
     pub segments_accepted: u64,
     pub rejected_stale: u64,
@@ -118,6 +121,7 @@ impl Transport {
                     }
                     Ok(Frame::EndOfEpoch { actor_id, policy_version: v, marker }) if v == policy_version => {
                         collected.markers.insert(actor_id, marker);
+                        collected.marker_s.entry(actor_id).or_insert_with(|| started.elapsed().as_secs_f64());
                     }
                     Ok(_) => collected.rejected_stale += 1,
                 }

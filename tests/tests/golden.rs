@@ -35,7 +35,7 @@ fn make_skills() -> PathBuf {
 
 /// Columns that measure time, not data.
 fn is_timing(column: &str) -> bool {
-    column.starts_with("time/") || column == "charts/sps"
+    column.starts_with("time/") || column.starts_with("charts/sps")
 }
 
 /// metrics.csv without its timing columns, as text.
