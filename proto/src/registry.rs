@@ -122,17 +122,13 @@ names! {
 
 names! {
     /// Objectives of the residual PPO (ALGORITHMS.md §2.2).
+    #[derive(Default)]
     pub enum SkillObjective("skill objective") {
         /// Per-step rewards with γ = γ̃^(1/H) (DSR appendix D.1).
+        #[default]
         PerStep = "per_step",
         /// Each skill its own rollout, its last reward shaped with γ̃ R̃ (DSR Fig. 3).
         Segment = "segment",
-    }
-}
-
-impl Default for SkillObjective {
-    fn default() -> Self {
-        SkillObjective::PerStep
     }
 }
 

@@ -17,7 +17,7 @@ pub use praxis_proto::checkpoint::{POLICY_FILE, State, latest, read_state};
 
 /// The frozen policy of one weight blob: flat, or skill-based.
 pub enum Policy {
-    Flat(InferencePolicy),
+    Flat(Box<InferencePolicy>),
     Hier(Box<HierActor>),
 }
 
@@ -33,7 +33,7 @@ impl Policy {
         } else {
             let mut policy = InferencePolicy::new(obs_dim, act_dim, hidden);
             policy.load(blob.section("policy").map_err(|e| e.to_string())?).map_err(|e| format!("policy: {e}"))?;
-            Self::Flat(policy)
+            Self::Flat(Box::new(policy))
         };
         Ok((policy, normaliser))
     }
