@@ -216,7 +216,7 @@ async fn two_runs_from_the_same_spec_and_seed_have_identical_metrics() {
         let mut scalars: Vec<(String, u64)> = epoch
             .scalars
             .iter()
-            .filter(|(name, _)| !name.starts_with("time/") && name.as_str() != "charts/sps")
+            .filter(|(name, _)| !name.starts_with("time/") && !name.starts_with("charts/sps"))
             .map(|(name, value)| (name.clone(), value.to_bits()))
             .collect();
         scalars.sort();
