@@ -275,83 +275,33 @@ impl SkillLearner {
         let built = self.build(groups);
         let mut scalars = built.scalars;
         scalars.insert("time/build_s".into(), started.elapsed().as_secs_f64());
+        let started = std::time::Instant::now();
 
-        // The three updates are independent given the epoch's batches (ALGORITHMS.md: each
-        // level and RND learn from the frozen version's data alone), so they run at once:
-        // the high level then RND on a second thread, the low level on this one (on a
-        // 4096-step slippery_push epoch ~0.43 s against ~0.45 s, so the two threads end
-        // together). Each draws from a stream of its own, split off the learner's stream in
-        // a fixed order, so the result does not depend on the threads' timing.
-        let (mut high_rng, mut low_rng, mut rnd_rng) = (Rng::new(rng.next_u64()), Rng::new(rng.next_u64()), Rng::new(rng.next_u64()));
-        let algo = self.algo;
-        let config = &self.config;
-        let device = &self.device;
-        let (obs_dim, latent) = (self.obs_dim, self.aux.latent);
-        let prior = (algo == Algo::Spirl).then_some(PriorPenalty { prior: &self.prior, coef: self.spirl_coef });
-        let policy_coef = if self.epochs_done < config.dsr.critic_warmup_epochs { 0.0 } else { 1.0 };
+        let prior = (self.algo == Algo::Spirl).then_some(PriorPenalty { prior: &self.prior, coef: self.spirl_coef });
         let high = self.high.take().expect("high-level model");
-        let low = std::mem::replace(&mut self.low, Low::None);
-        let predictor = self.rnd_predictor.take();
-        let (high_optimizer, low_optimizer, rnd_optimizer) = (&mut self.high_optimizer, &mut self.low_optimizer, &mut self.rnd_optimizer);
-        let rnd_target = &self.rnd_target;
-        let ((high, high_stats, high_s, rnd), (low, low_stats, low_s)) = std::thread::scope(|scope| {
-            let side = scope.spawn(|| {
-                let started = std::time::Instant::now();
-                let high_config = praxis_proto::config::PpoConfig { target_kl: config.dsr.high_target_kl, ..config.ppo.clone() };
-                let (high, stats) = ppo::update_with(
-                    high,
-                    high_optimizer,
-                    &built.high,
-                    &high_config,
-                    config.dsr.high_minibatches,
-                    prior,
-                    // Critic warm-up: the prior-initialised π_h is already a policy; its first
-                    // updates would follow the advantages of an untrained V_h.
-                    policy_coef,
-                    &mut high_rng,
-                    device,
-                );
-                let high_s = started.elapsed().as_secs_f64();
-                let started = std::time::Instant::now();
-                let rnd = predictor.map(|predictor| {
-                    let (predictor, after) = train_predictor(
-                        predictor,
-                        rnd_target,
-                        rnd_optimizer,
-                        &built.rnd_inputs,
-                        obs_dim + latent,
-                        &config.dsr,
-                        &mut rnd_rng,
-                        device,
-                    );
-                    (predictor, after, started.elapsed().as_secs_f64())
-                });
-                (high, stats, high_s, rnd)
-            });
-            let started = std::time::Instant::now();
-            let low = match low {
-                Low::Residual(low) => {
-                    let (low, stats) = ppo::update(low, low_optimizer, &built.low, &config.ppo, &mut low_rng, device);
-                    (Low::Residual(low), Some(stats))
-                }
-                Low::Direct(low) => {
-                    let (low, stats) = ppo::update(low, low_optimizer, &built.low, &config.ppo, &mut low_rng, device);
-                    (Low::Direct(low), Some(stats))
-                }
-                Low::None => (Low::None, None),
-            };
-            let side = side.join().expect("the high-level and RND update thread should not panic");
-            (side, (low.0, low.1, started.elapsed().as_secs_f64()))
-        });
+        let high_config = praxis_proto::config::PpoConfig { target_kl: self.config.dsr.high_target_kl, ..self.config.ppo.clone() };
+        let (high, high_stats) = ppo::update_with(
+            high,
+            &mut self.high_optimizer,
+            &built.high,
+            &high_config,
+            self.config.dsr.high_minibatches,
+            prior,
+            // Critic warm-up: the prior-initialised π_h is already a policy; its first
+            // updates would follow the advantages of an untrained V_h.
+            if self.epochs_done < self.config.dsr.critic_warmup_epochs { 0.0 } else { 1.0 },
+            rng,
+            &self.device,
+        );
         self.epochs_done += 1;
         self.high = Some(high);
-        self.low = low;
         high_stats.scalars_as("high", &mut scalars);
-        scalars.insert("time/high_update_s".into(), high_s);
+        scalars.insert("time/high_update_s".into(), started.elapsed().as_secs_f64());
         scalars.insert("samples/high".into(), built.high.len() as f64);
-        if algo == Algo::Spirl {
+        let started = std::time::Instant::now();
+        if self.algo == Algo::Spirl {
             // PPO's adaptive KL coefficient, aimed at the target divergence.
-            let target = config.dsr.spirl_target_kl;
+            let target = self.config.dsr.spirl_target_kl;
             if high_stats.prior_kl > 1.5 * target {
                 self.spirl_coef = (self.spirl_coef * 2.0).min(100.0);
             } else if high_stats.prior_kl < target / 1.5 {
@@ -359,21 +309,64 @@ impl SkillLearner {
             }
             scalars.insert("high/prior_kl_coef".into(), self.spirl_coef);
         }
+
+        let low_stats = match std::mem::replace(&mut self.low, Low::None) {
+            Low::Residual(low) => {
+                let (low, stats) = ppo::update(low, &mut self.low_optimizer, &built.low, &self.config.ppo, rng, &self.device);
+                self.low = Low::Residual(low);
+                Some(stats)
+            }
+            Low::Direct(low) => {
+                let (low, stats) = ppo::update(low, &mut self.low_optimizer, &built.low, &self.config.ppo, rng, &self.device);
+                self.low = Low::Direct(low);
+                Some(stats)
+            }
+            Low::None => None,
+        };
         if let Some(stats) = low_stats {
             stats.scalars_as("low", &mut scalars);
-            scalars.insert("time/low_update_s".into(), low_s);
+            scalars.insert("time/low_update_s".into(), started.elapsed().as_secs_f64());
             scalars.insert("samples/low".into(), built.low.len() as f64);
         }
-        if let Some((predictor, after, rnd_s)) = rnd {
-            self.rnd_predictor = Some(predictor);
+        let started = std::time::Instant::now();
+        if let Some(after) = self.update_rnd(&built.rnd_inputs, rng) {
             scalars.insert("rnd/error_after".into(), after);
-            scalars.insert("time/rnd_update_s".into(), rnd_s);
-            scalars.insert("samples/rnd".into(), (built.rnd_inputs.len() / (obs_dim + latent)) as f64);
+            scalars.insert("time/rnd_update_s".into(), started.elapsed().as_secs_f64());
+            scalars.insert("samples/rnd".into(), (built.rnd_inputs.len() / (self.obs_dim + self.aux.latent)) as f64);
         }
         let high = self.high.as_ref().expect("high-level model");
         let log_std = to_vec(high.policy.log_std.val());
         scalars.insert("high/log_std_mean".into(), log_std.iter().map(|&v| f64::from(v)).sum::<f64>() / log_std.len() as f64);
         HierUpdate { scalars }
+    }
+
+    /// `rnd_rounds` passes of the predictor over every (s, z) of the epoch; returns the
+    /// mean error after them.
+    fn update_rnd(&mut self, inputs: &[f32], rng: &mut Rng) -> Option<f64> {
+        let mut predictor = self.rnd_predictor.take()?;
+        let width = self.obs_dim + self.aux.latent;
+        let n = inputs.len() / width;
+        let mut order: Vec<usize> = (0..n).collect();
+        let target = self.rnd_target.clone();
+        for _ in 0..self.config.dsr.rnd_rounds {
+            rng.shuffle(&mut order);
+            for chunk in order.chunks(RND_MINIBATCH) {
+                let x: Vec<f32> = chunk.iter().flat_map(|&i| inputs[i * width..(i + 1) * width].iter().copied()).collect();
+                let x_inner = tensor2(x.clone(), chunk.len(), width, &self.inner());
+                let goal = Tensor::from_data(target.forward(x_inner).into_data(), &self.device);
+                let loss = (predictor.forward(tensor2(x, chunk.len(), width, &self.device)) - goal).square().mean();
+                let grads = GradientsParams::from_grads(loss.backward(), &predictor);
+                predictor = self.rnd_optimizer.step(self.config.dsr.rnd_learning_rate, predictor, grads);
+            }
+        }
+        let after = if n == 0 {
+            0.0
+        } else {
+            let errors = rnd_errors(&target, &predictor.valid(), tensor2(inputs.to_vec(), n, width, &self.inner()));
+            errors.iter().map(|&e| f64::from(e)).sum::<f64>() / n as f64
+        };
+        self.rnd_predictor = Some(predictor);
+        Some(after)
     }
 
     /// The batches of one epoch (see [`HierLearner::update`]).
@@ -519,50 +512,8 @@ impl SkillLearner {
     pub fn train_rnd(&mut self, obs: &[f32], z: &[f32], rng: &mut Rng) -> Option<f64> {
         let n = obs.len() / self.obs_dim;
         let x = concat_rows(&[(obs, self.obs_dim), (z, self.aux.latent)], n);
-        let predictor = self.rnd_predictor.take()?;
-        let width = self.obs_dim + self.aux.latent;
-        let (predictor, after) =
-            train_predictor(predictor, &self.rnd_target, &mut self.rnd_optimizer, &x, width, &self.config.dsr, rng, &self.device);
-        self.rnd_predictor = Some(predictor);
-        Some(after)
+        self.update_rnd(&x, rng)
     }
-}
-
-/// `dsr.rnd_rounds` passes of the RND predictor over every (s, z) row of `inputs`
-/// (`[n, width]`, minibatches of 256, Adam at `dsr.rnd_learning_rate`) towards the frozen
-/// target; returns the predictor and the mean error after the passes.
-#[allow(clippy::too_many_arguments)]
-fn train_predictor(
-    mut predictor: Mlp,
-    target: &Mlp,
-    optimizer: &mut ModuleOptimizer,
-    inputs: &[f32],
-    width: usize,
-    dsr: &praxis_proto::config::DsrConfig,
-    rng: &mut Rng,
-    device: &Device,
-) -> (Mlp, f64) {
-    let inner = device.clone().inner();
-    let n = inputs.len() / width;
-    let mut order: Vec<usize> = (0..n).collect();
-    for _ in 0..dsr.rnd_rounds {
-        rng.shuffle(&mut order);
-        for chunk in order.chunks(RND_MINIBATCH) {
-            let x: Vec<f32> = chunk.iter().flat_map(|&i| inputs[i * width..(i + 1) * width].iter().copied()).collect();
-            let x_inner = tensor2(x.clone(), chunk.len(), width, &inner);
-            let goal = Tensor::from_data(target.forward(x_inner).into_data(), device);
-            let loss = (predictor.forward(tensor2(x, chunk.len(), width, device)) - goal).square().mean();
-            let grads = GradientsParams::from_grads(loss.backward(), &predictor);
-            predictor = optimizer.step(dsr.rnd_learning_rate, predictor, grads);
-        }
-    }
-    let after = if n == 0 {
-        0.0
-    } else {
-        let errors = rnd_errors(target, &predictor.valid(), tensor2(inputs.to_vec(), n, width, &inner));
-        errors.iter().map(|&e| f64::from(e)).sum::<f64>() / n as f64
-    };
-    (predictor, after)
 }
 
 impl Algorithm for SkillLearner {
