@@ -19,11 +19,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .type_attribute("praxis.v1.PpoOverrides", "#[derive(serde::Deserialize)]")
         .type_attribute("praxis.v1.DsrOverrides", "#[derive(serde::Deserialize)]")
         .file_descriptor_set_path(out.join("praxis_descriptor.bin"))
-        .compile_with_config(
-        config,
-        &["praxis/v1/control.proto", "praxis/v1/bench.proto"],
-        &["."],
-    )?;
+        .compile_with_config(config, &["praxis/v1/control.proto", "praxis/v1/bench.proto"], &["."])?;
     // TensorBoard's event records: messages only, no service.
     let mut config = prost_build_config()?;
     config.compile_protos(&["tensorboard/event.proto"], &["."])?;

@@ -243,6 +243,13 @@ impl ManipulationEnv {
         env
     }
 
+    /// Puts the task's cube (its object) on the table at `at` (xy), graspable: the block
+    /// scenes' common first body.
+    fn place_cube(&mut self, world: &mut PhysicsWorld, graspables: &mut Vec<Graspable>, at: Vector) {
+        self.object = dynamic_box(world, at + Vector::Z * CUBE_HALF, CUBE_HALF, self.params.object_friction);
+        graspables.push(cube_graspable(self.object, CUBE_HALF));
+    }
+
     fn uniform(&mut self, low: f32, high: f32) -> f32 {
         self.rng.range(f64::from(low), f64::from(high)) as f32
     }

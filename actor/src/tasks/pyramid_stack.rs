@@ -3,7 +3,7 @@
 
 use rapier3d::prelude::*;
 
-use super::{CUBE_HALF, ManipulationEnv, Params, Scene, Variant, cube_graspable, dynamic_box};
+use super::{CUBE_HALF, ManipulationEnv, Params, Scene, Variant, dynamic_box};
 use crate::robot::Graspable;
 
 /// Half-size of pyramid_stack's big cube.
@@ -22,11 +22,10 @@ fn build(env: &mut ManipulationEnv, world: &mut PhysicsWorld, graspables: &mut V
     let p = env.params;
     let small = env.table_point(0.15, 0.15, &[home], 0.05);
     let big = env.table_point(0.15, 0.15, &[small], 0.13);
-    env.object = dynamic_box(world, small + Vector::Z * CUBE_HALF, CUBE_HALF, p.object_friction);
+    env.place_cube(world, graspables, small);
     let big_body = dynamic_box(world, big + Vector::Z * BIG_CUBE_HALF, BIG_CUBE_HALF, p.object_friction);
     env.big_cube = Some(big_body);
     env.goal = big + Vector::Z * (2.0 * BIG_CUBE_HALF + CUBE_HALF);
-    graspables.push(cube_graspable(env.object, CUBE_HALF));
 }
 
 /// The small cube rests on the big one's top, released.

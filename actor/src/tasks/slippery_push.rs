@@ -4,7 +4,7 @@
 
 use rapier3d::prelude::*;
 
-use super::{CUBE_HALF, ManipulationEnv, Params, Scene, Variant, cube_graspable, dynamic_box};
+use super::{CUBE_HALF, ManipulationEnv, Params, Scene, Variant};
 use crate::robot::Graspable;
 
 /// slippery_push counts a cube as at the target only below this speed (m/s).
@@ -20,12 +20,10 @@ fn params(base: Params, variant: Variant) -> Params {
 }
 
 fn build(env: &mut ManipulationEnv, world: &mut PhysicsWorld, graspables: &mut Vec<Graspable>, home: Vector) {
-    let p = env.params;
     let cube = env.table_point(0.12, 0.12, &[home], 0.06);
     let goal = env.table_point(0.18, 0.18, &[cube], 0.12);
-    env.object = dynamic_box(world, cube + Vector::Z * CUBE_HALF, CUBE_HALF, p.object_friction);
+    env.place_cube(world, graspables, cube);
     env.goal = goal + Vector::Z * CUBE_HALF;
-    graspables.push(cube_graspable(env.object, CUBE_HALF));
 }
 
 /// At the target means resting there, not sliding across it.

@@ -3,7 +3,7 @@
 
 use rapier3d::prelude::*;
 
-use super::{CUBE_HALF, ManipulationEnv, Params, Scene, Variant, cube_graspable, dynamic_box};
+use super::{CUBE_HALF, ManipulationEnv, Params, Scene, Variant};
 use crate::robot::Graspable;
 
 /// Tray of downstream table_cleanup: inner half-size, wall height, thickness, outward tilt.
@@ -19,12 +19,10 @@ fn params(base: Params, _variant: Variant) -> Params {
 }
 
 fn build(env: &mut ManipulationEnv, world: &mut PhysicsWorld, graspables: &mut Vec<Graspable>, home: Vector) {
-    let p = env.params;
     let cube = env.table_point(0.15, 0.15, &[home], 0.05);
     let goal = env.table_point(0.15, 0.15, &[cube], 0.15);
-    env.object = dynamic_box(world, cube + Vector::Z * CUBE_HALF, CUBE_HALF, p.object_friction);
+    env.place_cube(world, graspables, cube);
     env.goal = goal + Vector::Z * CUBE_HALF;
-    graspables.push(cube_graspable(env.object, CUBE_HALF));
     if env.variant == Variant::Downstream {
         add_tray(world, goal);
     }
