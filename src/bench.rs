@@ -541,6 +541,7 @@ fn dsr_actor_policy(
         dsr: praxis_proto::config::DsrConfig::for_task(kind.task()),
         max_actors: 0,
         instance: String::new(),
+        learner_threads: 1,
     };
     let learner =
         praxis_learner::algo::skill::SkillLearner::new(&config, &burn::tensor::Device::flex().autodiff()).map_err(anyhow::Error::msg)?;

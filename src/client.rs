@@ -170,6 +170,12 @@ pub async fn train(args: TrainArgs) -> anyhow::Result<()> {
     spec.steps_per_epoch = args.steps_per_epoch.unwrap_or(spec.steps_per_epoch);
     spec.segment_steps = args.segment_steps.unwrap_or(spec.segment_steps);
     spec.seed = args.seed.unwrap_or(spec.seed);
+    if let Some(threads) = args.learner_threads {
+        spec.learner_threads = match threads {
+            ActorCount::Auto => 0,
+            ActorCount::Count(n) => n,
+        };
+    }
     if let Some(run_dir) = args.run_dir {
         spec.run_dir = run_dir.display().to_string();
     }

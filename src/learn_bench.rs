@@ -75,6 +75,15 @@ pub struct LearnerBenchArgs {
     pub repeats: usize,
     #[arg(long)]
     pub skills: Option<PathBuf>,
+    /// Threads of the update (the spec's `learner_threads`) [default: available cores].
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Also run the same updates in PyTorch (`bench/torch_reference.py`, same shapes,
+    /// batch, minibatches, passes and threads) and print the ratio per phase. PyTorch is
+    /// installed on first use into a virtual environment (`$PRAXIS_BENCH_VENV`, default
+    /// `~/.cache/praxis/bench-venv`), never by the tests.
+    #[arg(long)]
+    pub against_torch: bool,
 }
 
 fn rt() -> tokio::runtime::Runtime {
@@ -267,6 +276,7 @@ pub fn plot_runs(runs: &[PathBuf], out: &Path) -> anyhow::Result<()> {
 pub fn learner_bench(args: LearnerBenchArgs) -> anyhow::Result<()> {
     use praxis_learner::rng::Rng;
     let skills = crate::pretrain::skills_for(Task::SlipperyPush, args.skills.as_deref())?;
+    let threads = args.threads.unwrap_or_else(|| praxis_coordinator::spec::available_cores() as usize).clamp(1, 256);
     let file = praxis_proto::skills::SkillsFile::read(Path::new(&skills)).map_err(anyhow::Error::msg)?;
     let task = Task::SlipperyPush.info();
     let config = praxis_proto::config::RunConfig {
@@ -286,6 +296,7 @@ pub fn learner_bench(args: LearnerBenchArgs) -> anyhow::Result<()> {
         dsr: praxis_proto::config::DsrConfig::for_task(task.task),
         max_actors: 0,
         instance: String::new(),
+        learner_threads: threads as u32,
     };
     let device = burn::tensor::Device::flex().autodiff();
     let mut learner = praxis_learner::algo::skill::SkillLearner::new(&config, &device).map_err(anyhow::Error::msg)?;
@@ -354,24 +365,121 @@ pub fn learner_bench(args: LearnerBenchArgs) -> anyhow::Result<()> {
     };
     for repeat in 0..=args.repeats {
         let started = Instant::now();
-        let (next, _) = praxis_learner::ppo::update(model, &mut optimizer, &batch, &config.ppo, &mut rng, &device);
+        let options = praxis_learner::ppo::Options::of(&config.ppo, threads);
+        let (next, _) = praxis_learner::ppo::update_with(model, &mut optimizer, &batch, &config.ppo, options, &mut rng, &device);
         model = next;
         if repeat > 0 {
             flat_rates.push(args.steps as f64 / started.elapsed().as_secs_f64());
         }
     }
     phases.insert("flat PPO (reference)", flat_rates);
-    println!("learner update phases, CPU device (burn flex), {} env steps per epoch, {} repeats", args.steps, args.repeats);
-    println!("machine: {}", crate::machine::machine());
-    println!("{:<24} {:>14}", "phase", "samples/s");
+    let machine = crate::machine::machine();
+    println!("learner update phases, CPU device (burn flex), {} env steps per epoch, {threads} threads, {} repeats", args.steps, args.repeats);
+    println!("machine: {machine}");
+    let torch = if args.against_torch {
+        let shapes = TorchShapes { steps: args.steps, obs_dim: task.obs_dim, act_dim: 4, latent_dim: aux.latent, config: &config };
+        Some(torch_reference(&shapes, threads, args.repeats)?)
+    } else {
+        None
+    };
+    let torch_phase = |phase: &str| match phase {
+        "flat PPO (reference)" => Some("flat"),
+        "residual PPO" => Some("residual"),
+        "RND" => Some("rnd"),
+        _ => None,
+    };
+    println!("{:<24} {:>14}{}", "phase", "samples/s", if torch.is_some() { "    PyTorch samples/s   ratio" } else { "" });
     for (phase, rates) in &phases {
         let (mean, spread) = mean_spread(rates);
-        println!("{phase:<24} {mean:>14.0} ± {spread:.0}");
+        let reference = torch.as_ref().zip(torch_phase(phase)).and_then(|(t, p)| t.get(p).copied());
+        match reference {
+            Some(reference) => println!("{phase:<24} {mean:>14.0} ± {spread:<6.0} {reference:>14.0}   {:>5.2}x", mean / reference),
+            None => println!("{phase:<24} {mean:>14.0} ± {spread:.0}"),
+        }
         println!(
             "{}",
-            json!({"bench": "learner", "device": "cpu-flex", "phase": phase, "samples_per_s": mean, "machine": crate::machine::machine()})
+            json!({"bench": "learner", "device": "cpu-flex", "phase": phase, "threads": threads, "samples_per_s": mean,
+                   "torch_samples_per_s": reference, "ratio_to_torch": reference.map(|r| mean / r), "machine": machine})
         );
     }
     println!("(GPU: burn is built without the cuda/wgpu features; enable one to measure a GPU device)");
     Ok(())
+}
+
+/// What the PyTorch reference must match of the Praxis phases.
+struct TorchShapes<'a> {
+    steps: usize,
+    obs_dim: usize,
+    act_dim: usize,
+    latent_dim: usize,
+    config: &'a praxis_proto::config::RunConfig,
+}
+
+/// A Python with torch and numpy: the benchmark's own virtual environment, made and filled
+/// on first use (`$PRAXIS_BENCH_VENV`, default `~/.cache/praxis/bench-venv`).
+fn torch_python() -> anyhow::Result<PathBuf> {
+    let venv = match std::env::var_os("PRAXIS_BENCH_VENV") {
+        Some(dir) => PathBuf::from(dir),
+        None => PathBuf::from(std::env::var_os("HOME").context("HOME is not set; set PRAXIS_BENCH_VENV")?).join(".cache/praxis/bench-venv"),
+    };
+    let python = venv.join("bin/python");
+    let has_torch = |python: &Path| {
+        std::process::Command::new(python).args(["-c", "import torch, numpy"]).output().is_ok_and(|out| out.status.success())
+    };
+    if python.exists() && has_torch(&python) {
+        return Ok(python);
+    }
+    eprintln!("installing PyTorch into {} (once; a few GB)", venv.display());
+    let status = std::process::Command::new("python3").arg("-m").arg("venv").arg(&venv).status().context("python3 -m venv")?;
+    if !status.success() {
+        bail!("python3 -m venv {} failed ({status})", venv.display());
+    }
+    let status = std::process::Command::new(&python)
+        .args(["-m", "pip", "install", "--quiet", "--disable-pip-version-check", "torch", "numpy"])
+        .status()
+        .context("pip install torch numpy")?;
+    if !status.success() || !has_torch(&python) {
+        bail!("pip install torch numpy into {} failed ({status})", venv.display());
+    }
+    Ok(python)
+}
+
+/// Runs `bench/torch_reference.py` on the shapes of the Praxis phases; samples/s by its
+/// phase name (`flat`, `residual`, `rnd`).
+fn torch_reference(shapes: &TorchShapes<'_>, threads: usize, repeats: usize) -> anyhow::Result<BTreeMap<String, f64>> {
+    let python = torch_python()?;
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("bench/torch_reference.py");
+    let (ppo, dsr) = (&shapes.config.ppo, &shapes.config.dsr);
+    let args: Vec<String> = [
+        ("--steps", shapes.steps.to_string()),
+        ("--obs-dim", shapes.obs_dim.to_string()),
+        ("--act-dim", shapes.act_dim.to_string()),
+        ("--latent-dim", shapes.latent_dim.to_string()),
+        ("--hidden", ppo.hidden.to_string()),
+        ("--minibatches", ppo.minibatches.to_string()),
+        ("--update-epochs", ppo.update_epochs.to_string()),
+        ("--clip", ppo.clip.to_string()),
+        ("--rnd-rounds", dsr.rnd_rounds.to_string()),
+        ("--rnd-minibatch", praxis_learner::algo::skill::RND_MINIBATCH.to_string()),
+        ("--rnd-hidden", praxis_learner::algo::skill::RND_HIDDEN.to_string()),
+        ("--rnd-out", praxis_learner::algo::skill::RND_OUT.to_string()),
+        ("--threads", threads.to_string()),
+        ("--repeats", repeats.to_string()),
+    ]
+    .into_iter()
+    .flat_map(|(flag, value)| [flag.to_string(), value])
+    .collect();
+    let out = std::process::Command::new(&python).arg(&script).args(&args).output().with_context(|| format!("{}", script.display()))?;
+    if !out.status.success() {
+        bail!("{} failed ({}): {}", script.display(), out.status, String::from_utf8_lossy(&out.stderr));
+    }
+    let mut rates = BTreeMap::new();
+    for line in String::from_utf8_lossy(&out.stdout).lines() {
+        let row: serde_json::Value = serde_json::from_str(line).with_context(|| format!("torch reference printed {line:?}"))?;
+        if let (Some(phase), Some(rate)) = (row["phase"].as_str(), row["samples_per_s"].as_f64()) {
+            rates.insert(phase.to_string(), rate);
+        }
+    }
+    println!("PyTorch {} ({} threads) on the same work: {}", python.display(), threads, script.display());
+    Ok(rates)
 }

@@ -162,6 +162,10 @@ pub struct TrainArgs {
     /// Seed of every random stream of the run [default: 1].
     #[arg(long)]
     pub seed: Option<u64>,
+    /// Threads of the learner's update: a number, or "auto" for one per available core
+    /// [default: auto].
+    #[arg(long)]
+    pub learner_threads: Option<ActorCount>,
     /// The run's folder [default: runs/<run-id>/].
     #[arg(long)]
     pub run_dir: Option<PathBuf>,

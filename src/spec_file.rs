@@ -3,7 +3,8 @@
 //! A file holds any subset of the run spec's fields (the names of `config.toml` in a run
 //! directory): `task`, `variant`, `algo`, `actors` (a number or "auto"),
 //! `envs_per_actor`, `epochs`, `steps_per_epoch`, `segment_steps`, `seed`, `run_dir`,
-//! `run_id`, `skills` (a file of `praxis pretrain`), and the `[ppo]` and `[dsr]` tables,
+//! `run_id`, `skills` (a file of `praxis pretrain`), `learner_threads` (a number or
+//! "auto"), and the `[ppo]` and `[dsr]` tables,
 //! whose keys are the fields of the gRPC `PpoOverrides` / `DsrOverrides` messages
 //! (`proto/praxis/v1/control.proto`, ALGORITHMS.md §2–3) — one list of them, not a copy.
 //! `--set key=value` overrides one (dotted for tables), flags override both, and the
@@ -35,12 +36,14 @@ struct SpecFile {
     run_dir: Option<String>,
     run_id: Option<String>,
     skills: Option<String>,
+    /// Threads of the learner's update: a positive count or `"auto"` (the cores available).
+    learner_threads: Option<Actors>,
     /// The gRPC override messages themselves: their fields are the `[ppo]` / `[dsr]` keys.
     ppo: Option<PpoOverrides>,
     dsr: Option<DsrOverrides>,
 }
 
-/// `actors`: a positive count or `"auto"` (the cores available).
+/// `actors` and `learner_threads`: a positive count or `"auto"` (the cores available).
 #[derive(Debug, Clone, Copy, Deserialize)]
 #[serde(try_from = "toml::Value")]
 enum Actors {
@@ -54,7 +57,7 @@ impl TryFrom<toml::Value> for Actors {
         match value {
             toml::Value::String(s) if s == "auto" => Ok(Self::Auto),
             toml::Value::Integer(n) if n > 0 => Ok(Self::Count(n.min(i64::from(u32::MAX)) as u32)),
-            other => Err(format!("actors = {other}: expected a positive integer or \"auto\"")),
+            other => Err(format!("{other}: expected a positive integer or \"auto\"")),
         }
     }
 }
@@ -137,6 +140,10 @@ impl SpecFile {
             run_dir: name(self.run_dir),
             run_id: name(self.run_id),
             skills: name(self.skills),
+            learner_threads: match self.learner_threads {
+                None | Some(Actors::Auto) => 0,
+                Some(Actors::Count(n)) => n,
+            },
             ppo: self.ppo,
             dsr: self.dsr,
         }
@@ -227,6 +234,7 @@ mod tests {
             ("task=3", &["task = 3", "string"][..]),
             ("algo=ppo2", &["ppo2", "ppo_bc"]),
             ("actors=0", &["actors = 0", "\"auto\""]),
+            ("learner_threads=-2", &["learner_threads = -2", "\"auto\""]),
             ("ppo.hidden=32", &["unknown field `ppo.hidden`"]),
             ("dsr.rnd_rounds=-1", &["dsr.rnd_rounds = -1"]),
         ] {

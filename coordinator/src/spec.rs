@@ -60,6 +60,7 @@ pub fn resolve(spec: &RunSpec, runs_root: &Path) -> Result<RunConfig, ConfigErro
         max_actors: 0,
         instance: String::new(),
         run_id,
+        learner_threads: nonzero(spec.learner_threads, available_cores()),
     };
     config.dsr = apply_dsr_overrides(DsrConfig::for_task(config.task), spec.dsr.as_ref());
     if let Some(objective) = skill_objective {
@@ -189,6 +190,7 @@ pub fn to_spec(config: &RunConfig) -> RunSpec {
         run_dir: config.run_dir.display().to_string(),
         run_id: config.run_id.clone(),
         segment_steps: config.segment_steps,
+        learner_threads: config.learner_threads,
         ppo: Some(PpoOverrides {
             learning_rate: Some(p.learning_rate),
             clip: Some(p.clip),

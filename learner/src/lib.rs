@@ -9,6 +9,7 @@
 pub mod algo;
 pub mod checkpoint;
 pub mod math;
+pub mod parallel;
 pub mod ppo;
 pub mod run;
 pub mod skills;

@@ -104,6 +104,17 @@ pub fn normalise(values: &mut [f32]) {
     }
 }
 
+/// The mean RND error of an epoch: the mean over rows of the mean over `width` outputs of
+/// (f̂(x) − f(x))², from the predictor's and the target's outputs, row-major `[n, width]`
+/// (the per-row error is [`praxis_policy::hier::rnd_errors`]).
+pub fn rnd_error_mean(predicted: &[f32], target: &[f32], width: usize) -> f64 {
+    if predicted.is_empty() || width == 0 {
+        return 0.0;
+    }
+    let squares: f64 = predicted.iter().zip(target).map(|(&p, &t)| (f64::from(p) - f64::from(t)).powi(2)).sum();
+    squares / predicted.len() as f64
+}
+
 /// The reward sums R̃_k = Σ_{i<H} r_{kH+i} of consecutive skill segments of one piece.
 pub fn segment_returns(segment_rewards: &[&[f32]]) -> Vec<f32> {
     segment_rewards.iter().map(|r| r.iter().sum()).collect()
@@ -174,6 +185,23 @@ mod tests {
 
     fn close(a: f64, b: f64, tol: f64) -> bool {
         (a - b).abs() <= tol * (1.0 + b.abs())
+    }
+
+    #[test]
+    fn the_epoch_rnd_error_is_the_mean_of_the_row_errors() {
+        use burn::tensor::Device;
+        use praxis_policy::hier::rnd_errors;
+        use praxis_policy::nets::{Mlp, tensor2, to_vec};
+        let device = Device::flex();
+        device.seed(4);
+        let (target, predictor) = (Mlp::new(3, 8, 2, 1.0, &device), Mlp::new(3, 8, 2, 1.0, &device));
+        let x = vec![0.1, -0.4, 2.0, 1.5, 0.0, -1.0, -0.3, 0.8, 0.2];
+        let rows = rnd_errors(&target, &predictor, tensor2(x.clone(), 3, 3, &device));
+        let reference = rows.iter().map(|&e| f64::from(e)).sum::<f64>() / 3.0;
+        let (p, t) = (to_vec(predictor.forward(tensor2(x.clone(), 3, 3, &device))), to_vec(target.forward(tensor2(x, 3, 3, &device))));
+        assert_eq!(p.len(), 6);
+        assert!(reference > 0.0 && (rnd_error_mean(&p, &t, 2) - reference).abs() < 1e-6 * reference, "{reference}");
+        assert_eq!(rnd_error_mean(&[], &[], 2), 0.0);
     }
 
     #[test]

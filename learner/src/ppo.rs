@@ -9,6 +9,7 @@ use burn::tensor::{Device, Tensor};
 use praxis_proto::config::PpoConfig;
 
 use crate::math;
+use crate::parallel;
 use crate::nets::{GaussianPolicy, PolicyValue, gaussian_kl_tensor, gaussian_log_prob_entropy, tensor2, to_vec};
 use crate::rng::Rng;
 
@@ -128,6 +129,94 @@ pub struct PriorPenalty<'a> {
     pub coef: f64,
 }
 
+/// How one PPO update runs, beyond its hyperparameters.
+pub struct Options<'a> {
+    /// Minibatches per pass.
+    pub minibatches: u32,
+    /// A KL penalty towards a prior (SPiRL), or none.
+    pub prior: Option<PriorPenalty<'a>>,
+    /// Weight of the policy terms: 0 trains the value alone (a critic warm-up).
+    pub policy_coef: f64,
+    /// Threads of the data-parallel minibatch (see [`shard_rows`]); 1 runs each minibatch
+    /// on the calling thread.
+    pub threads: usize,
+}
+
+impl Options<'_> {
+    /// The update `config` describes, on `threads` threads.
+    pub fn of(config: &PpoConfig, threads: usize) -> Self {
+        Self { minibatches: config.minibatches, prior: None, policy_coef: 1.0, threads }
+    }
+}
+
+/// One minibatch's rows, gathered from the epoch's batch; advantages normalised over the
+/// whole minibatch (CleanRL's `norm_adv`) before it is sharded.
+struct Minibatch {
+    rows: usize,
+    obs: Vec<f32>,
+    actions: Vec<f32>,
+    old_log_probs: Vec<f32>,
+    advantages: Vec<f32>,
+    returns: Vec<f32>,
+}
+
+/// What a shard's loss terms contribute to the minibatch's: each is a sum over the
+/// shard's rows divided by the minibatch's row count, so the shards add up to the means.
+struct ShardOut {
+    new_log_probs: Vec<f32>,
+    policy_loss: f64,
+    value_loss: f64,
+    entropy: f64,
+    prior_kl: f64,
+}
+
+/// The loss of rows `range` of `mb` and its gradients, on `model`'s own graph.
+#[allow(clippy::too_many_arguments)]
+fn shard_loss<M: PolicyValue>(
+    model: &M,
+    mb: &Minibatch,
+    range: std::ops::Range<usize>,
+    batch: &Batch,
+    config: &PpoConfig,
+    prior: Option<&PriorPenalty<'_>>,
+    policy_coef: f64,
+    device: &Device,
+) -> (GradientsParams, ShardOut) {
+    let m = range.len();
+    let scale = 1.0 / mb.rows as f64;
+    let (od, ad) = (batch.obs_dim, batch.act_dim);
+    let obs = tensor2(mb.obs[range.start * od..range.end * od].to_vec(), m, od, device);
+    let actions = tensor2(mb.actions[range.start * ad..range.end * ad].to_vec(), m, ad, device);
+    let old_log_probs = Tensor::<1>::from_floats(&mb.old_log_probs[range.clone()], device);
+    let advantages = Tensor::<1>::from_floats(&mb.advantages[range.clone()], device);
+    let returns = Tensor::<1>::from_floats(&mb.returns[range], device);
+
+    let mean = model.policy_mean(obs.clone());
+    let (log_probs, entropy) = gaussian_log_prob_entropy(mean.clone(), model.policy_log_std(), actions);
+    let ratio = (log_probs.clone() - old_log_probs).exp();
+    let surrogate = ratio.clone() * advantages.clone();
+    let clipped = ratio.clamp(1.0 - config.clip, 1.0 + config.clip) * advantages;
+    let policy_loss = surrogate.min_pair(clipped).sum().neg() * scale;
+    let value_loss = (model.state_value(obs.clone()) - returns).square().sum() * (0.5 * scale);
+    let entropy_sum = entropy.sum() * scale;
+    let mut loss = (policy_loss.clone() - entropy_sum.clone() * config.entropy_coef) * policy_coef + value_loss.clone() * config.value_coef;
+    let mut prior_kl = 0.0;
+    if let Some(penalty) = prior {
+        let prior_mean = penalty.prior.mean.forward(obs).detach();
+        let kl = gaussian_kl_tensor(mean, model.policy_log_std(), prior_mean, penalty.prior.log_std.val().detach()).sum() * scale;
+        prior_kl = f64::from(kl.clone().detach().into_scalar::<f32>());
+        loss = loss + kl * (penalty.coef * policy_coef);
+    }
+    let out = ShardOut {
+        new_log_probs: to_vec(log_probs.detach()),
+        policy_loss: f64::from(policy_loss.into_scalar::<f32>()),
+        value_loss: f64::from(value_loss.into_scalar::<f32>()),
+        entropy: f64::from(entropy_sum.into_scalar::<f32>()),
+        prior_kl,
+    };
+    (GradientsParams::from_grads(loss.backward(), model), out)
+}
+
 /// Runs `update_epochs` passes of shuffled minibatches of clipped PPO over `batch`.
 /// Advantages are normalised per minibatch (CleanRL's `norm_adv`).
 pub fn update<M: PolicyValue>(
@@ -138,20 +227,24 @@ pub fn update<M: PolicyValue>(
     rng: &mut Rng,
     device: &Device,
 ) -> (M, UpdateStats) {
-    update_with(model, optimizer, batch, config, config.minibatches, None, 1.0, rng, device)
+    update_with(model, optimizer, batch, config, Options::of(config, 1), rng, device)
 }
 
-/// [`update`] with an explicit minibatch count, an optional prior penalty, and a weight
-/// of the policy terms (0 trains the value alone: a critic warm-up).
-#[allow(clippy::too_many_arguments)]
+/// [`update`] with explicit [`Options`]: minibatch count, prior penalty, policy weight and
+/// data-parallel threads.
+///
+/// Data parallelism ([`parallel::gradients`]): each minibatch is split into shards; every shard computes
+/// its part of the loss (sums over its rows divided by the minibatch's size) and its
+/// gradients on its own thread, on a copy of the model with fresh autodiff leaves; the
+/// gradients are summed in shard order — the minibatch's gradient, whatever the timing —
+/// then clipped and applied in one optimizer step. The random stream (one shuffle per
+/// pass) is the same for every thread count; only float summation order differs.
 pub fn update_with<M: PolicyValue>(
     mut model: M,
     optimizer: &mut ModuleOptimizer,
     batch: &Batch,
     config: &PpoConfig,
-    minibatches: u32,
-    prior: Option<PriorPenalty<'_>>,
-    policy_coef: f64,
+    options: Options<'_>,
     rng: &mut Rng,
     device: &Device,
 ) -> (M, UpdateStats) {
@@ -159,58 +252,47 @@ pub fn update_with<M: PolicyValue>(
     if n == 0 {
         return (model, UpdateStats::default());
     }
-    let minibatch = n.div_ceil(minibatches.max(1) as usize).max(1);
+    let minibatch = n.div_ceil(options.minibatches.max(1) as usize).max(1);
     let mut order: Vec<usize> = (0..n).collect();
     let mut stats = UpdateStats { explained_variance: math::explained_variance(&batch.values, &batch.returns), ..Default::default() };
     let mut count = 0.0;
+    let prior = options.prior.as_ref();
     'passes: for _ in 0..config.update_epochs {
         stats.passes += 1;
         rng.shuffle(&mut order);
         let mut pass_kl = 0.0;
         let mut pass_minibatches = 0.0;
         for chunk in order.chunks(minibatch) {
-            let m = chunk.len();
             let gather = |source: &[f32], width: usize| -> Vec<f32> {
                 chunk.iter().flat_map(|&i| source[i * width..(i + 1) * width].iter().copied()).collect()
             };
             let mut advantages = gather(&batch.advantages, 1);
             math::normalise(&mut advantages);
-            let old_log_probs = gather(&batch.log_probs, 1);
-            let obs = tensor2(gather(&batch.obs, batch.obs_dim), m, batch.obs_dim, device);
-            let actions = tensor2(gather(&batch.actions, batch.act_dim), m, batch.act_dim, device);
-            let old_log_probs_t = Tensor::<1>::from_floats(old_log_probs.as_slice(), device);
-            let advantages_t = Tensor::<1>::from_floats(advantages.as_slice(), device);
-            let returns_t = Tensor::<1>::from_floats(gather(&batch.returns, 1).as_slice(), device);
-
-            let mean = model.policy_mean(obs.clone());
-            let (log_probs, entropy) = gaussian_log_prob_entropy(mean.clone(), model.policy_log_std(), actions);
-            let ratio = (log_probs.clone() - old_log_probs_t).exp();
-            let surrogate = ratio.clone() * advantages_t.clone();
-            let clipped = ratio.clamp(1.0 - config.clip, 1.0 + config.clip) * advantages_t;
-            let policy_loss = surrogate.min_pair(clipped).mean().neg();
-            let value_loss = (model.state_value(obs.clone()) - returns_t).square().mean() * 0.5;
-            let entropy_mean = entropy.mean();
-            let mut loss =
-                (policy_loss.clone() - entropy_mean.clone() * config.entropy_coef) * policy_coef + value_loss.clone() * config.value_coef;
-            if let Some(penalty) = &prior {
-                let prior_mean = penalty.prior.mean.forward(obs).detach();
-                let kl = gaussian_kl_tensor(mean, model.policy_log_std(), prior_mean, penalty.prior.log_std.val().detach()).mean();
-                stats.prior_kl += f64::from(kl.clone().detach().into_scalar::<f32>());
-                loss = loss + kl * (penalty.coef * policy_coef);
-            }
-
-            let new_log_probs = to_vec(log_probs.detach());
-            let kl = math::approx_kl(&new_log_probs, &old_log_probs);
+            let mb = Minibatch {
+                rows: chunk.len(),
+                obs: gather(&batch.obs, batch.obs_dim),
+                actions: gather(&batch.actions, batch.act_dim),
+                old_log_probs: gather(&batch.log_probs, 1),
+                advantages,
+                returns: gather(&batch.returns, 1),
+            };
+            let (mut grads, outs) = parallel::gradients(&model, mb.rows, options.threads, |model, range| {
+                shard_loss(model, &mb, range, batch, config, prior, options.policy_coef, device)
+            });
+            let new_log_probs: Vec<f32> = outs.iter().flat_map(|out| out.new_log_probs.iter().copied()).collect();
+            let kl = math::approx_kl(&new_log_probs, &mb.old_log_probs);
             stats.approx_kl += kl;
-            stats.clip_fraction += math::clip_fraction(&new_log_probs, &old_log_probs, config.clip);
-            stats.policy_loss += f64::from(policy_loss.into_scalar::<f32>());
-            stats.value_loss += f64::from(value_loss.into_scalar::<f32>());
-            stats.entropy += f64::from(entropy_mean.into_scalar::<f32>());
+            stats.clip_fraction += math::clip_fraction(&new_log_probs, &mb.old_log_probs, config.clip);
+            for out in &outs {
+                stats.policy_loss += out.policy_loss;
+                stats.value_loss += out.value_loss;
+                stats.entropy += out.entropy;
+                stats.prior_kl += out.prior_kl;
+            }
             pass_kl += kl;
             pass_minibatches += 1.0;
             count += 1.0;
 
-            let mut grads = GradientsParams::from_grads(loss.backward(), &model);
             stats.grad_norm += clip_global_grad_norm(&model, &mut grads, config.max_grad_norm);
             model = optimizer.step(config.learning_rate, model, grads);
         }

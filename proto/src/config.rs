@@ -183,6 +183,11 @@ pub struct RunConfig {
     pub skills: PathBuf,
     #[serde(default)]
     pub dsr: DsrConfig,
+    /// Threads of the learner's update (data-parallel minibatches); the coordinator
+    /// resolves a spec's 0 to the available cores, so config.toml records the count
+    /// (a result depends on it through float summation order). 0 here = 1.
+    #[serde(default)]
+    pub learner_threads: u32,
 }
 
 /// Built-in defaults of the fields a spec may leave at 0.
@@ -267,6 +272,11 @@ impl RunConfig {
         self.max_actors.max(self.actors)
     }
 
+    /// Threads of the learner's update: [`RunConfig::learner_threads`], at least 1.
+    pub fn update_threads(&self) -> usize {
+        self.learner_threads.max(1) as usize
+    }
+
     /// Environment steps each actor collects per epoch (the quota): the epoch's steps
     /// split evenly over the actors, rounded up so the epoch never falls short.
     pub fn quota_env_steps(&self) -> u64 {
@@ -291,6 +301,7 @@ impl RunConfig {
             c.fail("max_actors", self.max_actors, format!("must be 0 or in {}..=256 (at least actors)", self.actors));
         }
         c.range_u64("envs_per_actor", u64::from(self.envs_per_actor), 1, 1024);
+        c.range_u64("learner_threads", u64::from(self.learner_threads), 0, 256);
         c.range_u64("epochs", u64::from(self.epochs), 1, 1_000_000);
         c.range_u64("segment_steps", u64::from(self.segment_steps), 1, 1024);
         let min_steps = u64::from(self.actors) * u64::from(self.envs_per_actor);
@@ -392,6 +403,7 @@ mod tests {
             dsr: DsrConfig::default(),
             max_actors: 0,
             instance: String::new(),
+            learner_threads: 1,
         }
     }
 

@@ -59,7 +59,9 @@ fn golden(name: &str, args: &[&str]) {
     let output = Command::new(PRAXIS)
         .arg("train")
         .args(args)
-        .args(["--actors", "2", "--seed", "1", "--run-dir"])
+        // Two update threads whatever the machine: the data-parallel and concurrent update
+        // paths run, and the result does not depend on the cores CI has.
+        .args(["--actors", "2", "--learner-threads", "2", "--seed", "1", "--run-dir"])
         .arg(&run_dir)
         .output_within(COMMAND_TIMEOUT);
     assert!(output.status.success(), "{name}: {}", String::from_utf8_lossy(&output.stderr));

@@ -22,7 +22,7 @@ pub const RND_HIDDEN: usize = 64;
 /// # Shapes
 /// `obs_z`: `[batch, obs_dim + latent]` → `[batch, act_dim]`
 pub fn decode(decoder: &Mlp, obs_z: Tensor<2>) -> Tensor<2> {
-    decoder.forward(obs_z).tanh()
+    crate::nets::tanh(decoder.forward(obs_z))
 }
 
 /// What the low level does, per algo.

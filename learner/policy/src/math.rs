@@ -55,6 +55,53 @@ pub fn reskill_weight(step: f64, k_s: f64, c: f64) -> f64 {
     rnd_weight(step, 1.0, k_s, c)
 }
 
+/// tanh of every value in place, by Eigen's rational approximation (`generic_fast_tanh_float`,
+/// a degree 13/6 minimax fit), evaluated in f64 — where it stays within 3e-8 of tanh up to
+/// |x| = 9, beyond which tanh rounds to ±1 in f32 — and rounded once: within 1e-7 of tanh
+/// everywhere. A plain loop of
+/// multiplies and one divide that the compiler vectorises, where libm's scalar `tanhf`
+/// costs ≈ 13 ns an element here. NaN stays NaN.
+pub fn tanh_in_place(values: &mut [f32]) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2 (checked just above). The loop is the same code, and
+        // Rust neither contracts nor reassociates float operations, so both paths return
+        // the same bits.
+        unsafe { tanh_avx2(values) };
+        return;
+    }
+    tanh_loop(values);
+}
+
+/// [`tanh_loop`] compiled for AVX2 (four f64 lanes instead of SSE2's two).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn tanh_avx2(values: &mut [f32]) {
+    tanh_loop(values);
+}
+
+#[inline(always)]
+fn tanh_loop(values: &mut [f32]) {
+    const CLAMP: f64 = 9.0;
+    const A: [f64; 7] = [
+        4.893_524_558_917_86e-3,
+        6.372_619_288_754_36e-4,
+        1.485_722_357_179_79e-5,
+        5.122_297_090_371_14e-8,
+        -8.604_671_522_137_35e-11,
+        2.000_187_904_824_77e-13,
+        -2.760_768_477_423_55e-16,
+    ];
+    const B: [f64; 4] = [4.893_525_185_543_85e-3, 2.268_434_632_439e-3, 1.185_347_056_866_54e-4, 1.198_258_394_667_02e-6];
+    for v in values.iter_mut() {
+        let x = f64::from(*v).clamp(-CLAMP, CLAMP);
+        let x2 = x * x;
+        let p = x * (A[0] + x2 * (A[1] + x2 * (A[2] + x2 * (A[3] + x2 * (A[4] + x2 * (A[5] + x2 * A[6]))))));
+        let q = B[0] + x2 * (B[1] + x2 * (B[2] + x2 * B[3]));
+        *v = (p / q) as f32;
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -95,5 +142,28 @@ mod tests {
         assert!(close(reskill_weight(18_000.0, 0.001, 18_000.0), 0.5, 1e-12));
         assert!(close(reskill_weight(0.0, 0.001, 18_000.0), 1.0 / (1.0 + 18f64.exp()), 1e-9));
         assert!(reskill_weight(1e6, 0.001, 18_000.0) > 0.999);
+    }
+
+    #[test]
+    fn fast_tanh_matches_the_reference() {
+        let mut xs: Vec<f32> = (-200_000..=200_000).map(|i| i as f32 * 5e-5).collect();
+        xs.extend([-1e-30, 1e-30, 0.0, -0.0, 3.9e-4, 4.1e-4, -7.9, 7.9, 8.0, -8.0, 20.0, -20.0, 1e30, -1e30, f32::INFINITY, f32::NEG_INFINITY]);
+        let mut values = xs.clone();
+        tanh_in_place(&mut values);
+        let mut worst = 0.0f64;
+        for (&x, &t) in xs.iter().zip(&values) {
+            let error = (f64::from(t) - f64::from(x).tanh()).abs();
+            worst = worst.max(error);
+            assert!(error < 1e-7, "tanh({x}) = {t}, reference {}", f64::from(x).tanh());
+            assert!(t.abs() <= 1.0, "tanh({x}) = {t} is outside [-1, 1]");
+        }
+        assert!(worst > 0.0, "the approximation should differ from tanh somewhere");
+        // The portable loop gives the same bits as the dispatched one.
+        let mut portable = xs.clone();
+        tanh_loop(&mut portable);
+        assert!(portable.iter().zip(&values).all(|(a, b)| a.to_bits() == b.to_bits()));
+        let mut nan = [f32::NAN];
+        tanh_in_place(&mut nan);
+        assert!(nan[0].is_nan());
     }
 }

@@ -9,7 +9,7 @@ use burn::store::ModuleRecord;
 use burn::tensor::{Bytes, Device, Tensor, TensorData};
 use thiserror::Error;
 
-use crate::math::HALF_LN_2PI;
+use crate::math::{self, HALF_LN_2PI};
 
 #[derive(Debug, Error)]
 pub enum NetError {
@@ -45,8 +45,31 @@ impl Mlp {
     /// # Shapes
     /// `x`: `[batch, input]` → `[batch, output]`
     pub fn forward(&self, x: Tensor<2>) -> Tensor<2> {
-        self.out.forward(self.l2.forward(self.l1.forward(x).tanh()).tanh())
+        self.out.forward(tanh(self.l2.forward(tanh(self.l1.forward(x)))))
     }
+}
+
+/// tanh(x), element-wise, with its gradient 1 − tanh².
+///
+/// burn-flex maps `Tensor::tanh` to libm's scalar `tanhf` (≈ 13 ns an element here, and
+/// its autodiff backward computes it a second time): it was two thirds of every PPO
+/// update's time (`perf record` of `praxis bench learner`). Here the values come from
+/// [`math::tanh_in_place`] (within 1e-7 of tanh, vectorised) and, on an autodiff device,
+/// the graph gets `t + (x − detach(x))·(1 − t²)`: the value is `t` exactly (the bracket is
+/// 0) and the gradient with respect to `x` is `1 − t²`, one multiply in the backward pass.
+/// Every network of the learner and the actors uses it, so both compute one function.
+pub fn tanh<const D: usize>(x: Tensor<D>) -> Tensor<D> {
+    let device = x.device();
+    let dims = x.dims();
+    let mut values = to_vec(x.clone().detach());
+    math::tanh_in_place(&mut values);
+    if !device.is_autodiff() {
+        return Tensor::from_data(TensorData::new(values, dims), &device);
+    }
+    let slopes: Vec<f32> = values.iter().map(|&t| 1.0 - t * t).collect();
+    let t = Tensor::from_data(TensorData::new(values, dims), &device);
+    let slope = Tensor::from_data(TensorData::new(slopes, dims), &device);
+    t + (x.clone() - x.detach()) * slope
 }
 
 /// A diagonal Gaussian policy with a state-independent log standard deviation.
@@ -142,7 +165,7 @@ pub struct DecoderActorCritic {
 
 impl PolicyValue for DecoderActorCritic {
     fn policy_mean(&self, x: Tensor<2>) -> Tensor<2> {
-        self.decoder.forward(x).tanh()
+        tanh(self.decoder.forward(x))
     }
     fn policy_log_std(&self) -> Tensor<1> {
         self.log_std.val()
@@ -170,6 +193,22 @@ impl ActorCritic {
     pub fn value(&self, obs: Tensor<2>) -> Tensor<1> {
         self.value.forward(obs).squeeze_dim::<1>(1)
     }
+}
+
+/// Draws every lazily initialised parameter of `module` now, in field order.
+///
+/// burn initialises a parameter on its first use, from the device's random stream. A
+/// learner whose networks are first used on several threads at once (the concurrent
+/// updates) would draw them in a racy order; materialising them at construction keeps
+/// the weights a function of the seed alone.
+pub fn materialize<M: Module>(module: &M) {
+    struct Touch;
+    impl burn::module::ModuleVisitor for Touch {
+        fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+            let _ = param.val();
+        }
+    }
+    module.visit(&mut Touch);
 }
 
 /// A module's parameters as burnpack bytes.
@@ -255,6 +294,35 @@ mod tests {
             assert!((f64::from(log_prob[row]) - reference).abs() < 1e-5, "{} vs {reference}", log_prob[row]);
         }
         assert!((f64::from(to_vec(entropy)[0]) - gaussian_entropy(&[0.3, -0.5])).abs() < 1e-5);
+    }
+
+    #[test]
+    fn tanh_and_its_gradient_match_the_reference() {
+        let device = Device::flex().autodiff();
+        let xs: Vec<f32> = (-400..=400).map(|i| i as f32 * 0.025).chain([-30.0, -1e-6, 0.0, 1e-6, 30.0, 90.0, -90.0]).collect();
+        let x = Tensor::<1>::from_floats(xs.as_slice(), &device).require_grad();
+        let y = tanh(x.clone());
+        let grads = y.clone().sum().backward();
+        let (values, slopes) = (to_vec(y), to_vec(x.grad(&grads).expect("a gradient")));
+        assert_eq!(values.len(), xs.len());
+        for ((&x, &value), &slope) in xs.iter().zip(&values).zip(&slopes) {
+            let reference = f64::from(x).tanh();
+            assert!((f64::from(value) - reference).abs() < 1e-7, "tanh({x}) = {value}, reference {reference}");
+            let slope_reference = 1.0 - reference * reference;
+            assert!((f64::from(slope) - slope_reference).abs() < 1e-6, "tanh'({x}) = {slope}, reference {slope_reference}");
+        }
+        // The actors' plain device computes the very same values.
+        let plain = to_vec(tanh(Tensor::<1>::from_floats(xs.as_slice(), &Device::flex())));
+        assert_eq!(plain, values);
+        // Through a layer: the chain rule reaches the weights as with `Tensor::tanh`.
+        device.seed(5);
+        let layer = LinearConfig::new(3, 4).init(&device);
+        let input = tensor2(vec![0.3, -1.2, 2.0, 0.7, 0.1, -0.4], 2, 3, &device);
+        let grad_of = |y: Tensor<2>| to_vec(layer.weight.val().grad(&(y * tensor2((1..=8).map(|i| i as f32).collect(), 2, 4, &device)).sum().backward()).expect("a weight gradient"));
+        let (ours, burns) = (grad_of(tanh(layer.forward(input.clone()))), grad_of(layer.forward(input).tanh()));
+        for (a, b) in ours.iter().zip(&burns) {
+            assert!((a - b).abs() < 1e-5 * (1.0 + b.abs()), "{ours:?} vs {burns:?}");
+        }
     }
 
     #[test]

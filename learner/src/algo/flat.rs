@@ -106,6 +106,8 @@ impl Flat {
             let stats = file.section("obs_norm")?;
             normaliser = ObsNormaliser::from_bytes(stats, task.obs_dim).map_err(|e| format!("skills obs_norm: {e}"))?;
         }
+        // Every weight drawn now, in one order (the data-parallel update copies the model).
+        nets::materialize(&model);
         Ok(Self {
             config: config.clone(),
             task,
@@ -148,7 +150,7 @@ impl Algorithm for Flat {
         let (gamma, lambda) = (self.config.ppo.gamma as f32, self.config.ppo.gae_lambda as f32);
         let (batch, raw_obs) = flat_batch(pieces, self.task, &self.normaliser, |obs| self.values(obs), gamma, lambda);
         let model = self.model.take().expect("the model should be present before the update");
-        let (model, stats) = ppo::update(model, &mut self.optimizer, &batch, &self.config.ppo, rng, &self.device);
+        let (model, stats) = ppo::update_with(model, &mut self.optimizer, &batch, &self.config.ppo, ppo::Options::of(&self.config.ppo, self.config.update_threads()), rng, &self.device);
         self.model = Some(model);
         self.normaliser.update(&raw_obs);
         let mut scalars = BTreeMap::new();

@@ -37,6 +37,7 @@ use super::{Algorithm, EpochUpdate, Record, optimizer_bytes, read_json, read_rec
 use crate::math;
 use crate::nets::{self, ActorCritic, DecoderActorCritic, GaussianPolicy, Mlp, NetError, tensor2, to_vec};
 use crate::norm::ObsNormaliser;
+use crate::parallel;
 use crate::ppo::{self, Batch, PriorPenalty};
 use crate::rng::Rng;
 use crate::skills::{self, LoadedSkills};
@@ -46,7 +47,7 @@ pub use praxis_policy::hier::{HierActor, HierSpec, HierStep, LowMode, Mix, RND_H
 pub use praxis_proto::frame::Aux;
 
 /// Minibatch of the RND predictor's passes.
-const RND_MINIBATCH: usize = 256;
+pub const RND_MINIBATCH: usize = 256;
 
 /// How an algo's low level acts: residual, direct, or the fixed decoder.
 pub fn low_mode(algo: Algo) -> LowMode {
@@ -152,6 +153,18 @@ impl SkillLearner {
         let rnd_target = Mlp::new(od + l, RND_HIDDEN, RND_OUT, 1.0, &inner);
         let rnd_predictor = (algo == Algo::Dsr).then(|| Mlp::new(od + l, RND_HIDDEN, RND_OUT, 1.0, device));
         let prior = skills.prior.clone();
+        // Every weight drawn now, in one order: the updates may first touch them on
+        // several threads at once.
+        nets::materialize(&high);
+        match &low {
+            Low::Residual(low) => nets::materialize(low),
+            Low::Direct(low) => nets::materialize(low),
+            Low::None => {}
+        }
+        nets::materialize(&rnd_target);
+        if let Some(predictor) = &rnd_predictor {
+            nets::materialize(predictor);
+        }
         Ok(Self {
             algo,
             aux: Aux { latent: l, act: ad },
@@ -270,35 +283,83 @@ impl SkillLearner {
 
     /// Builds the TA-MDP batch and the low-level batch of the epoch's groups, runs the
     /// updates (high-level PPO, low-level PPO, RND) and returns the epoch's scalars.
+    ///
+    /// The three updates are independent given the epoch's batches (each learns from the
+    /// frozen version's data alone), so with two or more threads they run at once: the
+    /// high level then RND on one thread, the low level on the others (its data-parallel
+    /// minibatches). Each draws from a stream of its own, split off the learner's in a fixed
+    /// order whatever the thread count, so the result does not depend on the threads'
+    /// timing, and one and two threads give the same bits.
     pub fn update_groups(&mut self, groups: &[SegmentGroup], rng: &mut Rng) -> HierUpdate {
         let started = std::time::Instant::now();
-        let built = self.build(groups);
-        let mut scalars = built.scalars;
+        let mut built = self.build(groups);
+        let mut scalars = std::mem::take(&mut built.scalars);
         scalars.insert("time/build_s".into(), started.elapsed().as_secs_f64());
-        let started = std::time::Instant::now();
 
-        let prior = (self.algo == Algo::Spirl).then_some(PriorPenalty { prior: &self.prior, coef: self.spirl_coef });
+        let (mut high_rng, mut low_rng, mut rnd_rng) = (Rng::new(rng.next_u64()), Rng::new(rng.next_u64()), Rng::new(rng.next_u64()));
+        let threads = self.config.update_threads();
+        // The side thread's share; the low level, the largest update, gets the rest.
+        let side_threads = (threads / 3).max(1);
+        let low_threads = threads.saturating_sub(side_threads).max(1);
+        let (config, device, algo) = (&self.config, &self.device, self.algo);
+        let prior = (algo == Algo::Spirl).then_some(PriorPenalty { prior: &self.prior, coef: self.spirl_coef });
+        // Critic warm-up: the prior-initialised π_h is already a policy; its first updates
+        // would follow the advantages of an untrained V_h.
+        let policy_coef = if self.epochs_done < config.dsr.critic_warmup_epochs { 0.0 } else { 1.0 };
         let high = self.high.take().expect("high-level model");
-        let high_config = praxis_proto::config::PpoConfig { target_kl: self.config.dsr.high_target_kl, ..self.config.ppo.clone() };
-        let (high, high_stats) = ppo::update_with(
-            high,
-            &mut self.high_optimizer,
-            &built.high,
-            &high_config,
-            self.config.dsr.high_minibatches,
-            prior,
-            // Critic warm-up: the prior-initialised π_h is already a policy; its first
-            // updates would follow the advantages of an untrained V_h.
-            if self.epochs_done < self.config.dsr.critic_warmup_epochs { 0.0 } else { 1.0 },
-            rng,
-            &self.device,
-        );
+        let low = std::mem::replace(&mut self.low, Low::None);
+        let predictor = self.rnd_predictor.take();
+        let (high_optimizer, low_optimizer, rnd_optimizer) = (&mut self.high_optimizer, &mut self.low_optimizer, &mut self.rnd_optimizer);
+        let rnd_target = &self.rnd_target;
+        let rnd_width = self.obs_dim + self.aux.latent;
+        let built_ref = &built;
+
+        let side = move || {
+            let started = std::time::Instant::now();
+            let high_config = praxis_proto::config::PpoConfig { target_kl: config.dsr.high_target_kl, ..config.ppo.clone() };
+            let options = ppo::Options { minibatches: config.dsr.high_minibatches, prior, policy_coef, threads: side_threads };
+            let (high, stats) = ppo::update_with(high, high_optimizer, &built_ref.high, &high_config, options, &mut high_rng, device);
+            let high_s = started.elapsed().as_secs_f64();
+            let started = std::time::Instant::now();
+            let rnd = predictor.map(|predictor| {
+                let training = RndTraining { inputs: &built_ref.rnd_inputs, width: rnd_width, dsr: &config.dsr, threads: side_threads, device };
+                let (predictor, after) = train_predictor(predictor, rnd_target, rnd_optimizer, &training, &mut rnd_rng);
+                (predictor, after, started.elapsed().as_secs_f64())
+            });
+            (high, stats, high_s, rnd)
+        };
+        let low_update = move || {
+            let started = std::time::Instant::now();
+            let options = ppo::Options::of(&config.ppo, low_threads);
+            let (low, stats) = match low {
+                Low::Residual(low) => {
+                    let (low, stats) = ppo::update_with(low, low_optimizer, &built_ref.low, &config.ppo, options, &mut low_rng, device);
+                    (Low::Residual(low), Some(stats))
+                }
+                Low::Direct(low) => {
+                    let (low, stats) = ppo::update_with(low, low_optimizer, &built_ref.low, &config.ppo, options, &mut low_rng, device);
+                    (Low::Direct(low), Some(stats))
+                }
+                Low::None => (Low::None, None),
+            };
+            (low, stats, started.elapsed().as_secs_f64())
+        };
+        let ((high, high_stats, high_s, rnd), (low, low_stats, low_s)) = if threads >= 2 {
+            std::thread::scope(|scope| {
+                let side = scope.spawn(side);
+                let low = low_update();
+                (side.join().expect("the high-level and RND update thread panicked"), low)
+            })
+        } else {
+            (side(), low_update())
+        };
+
         self.epochs_done += 1;
         self.high = Some(high);
+        self.low = low;
         high_stats.scalars_as("high", &mut scalars);
-        scalars.insert("time/high_update_s".into(), started.elapsed().as_secs_f64());
+        scalars.insert("time/high_update_s".into(), high_s);
         scalars.insert("samples/high".into(), built.high.len() as f64);
-        let started = std::time::Instant::now();
         if self.algo == Algo::Spirl {
             // PPO's adaptive KL coefficient, aimed at the target divergence.
             let target = self.config.dsr.spirl_target_kl;
@@ -309,64 +370,21 @@ impl SkillLearner {
             }
             scalars.insert("high/prior_kl_coef".into(), self.spirl_coef);
         }
-
-        let low_stats = match std::mem::replace(&mut self.low, Low::None) {
-            Low::Residual(low) => {
-                let (low, stats) = ppo::update(low, &mut self.low_optimizer, &built.low, &self.config.ppo, rng, &self.device);
-                self.low = Low::Residual(low);
-                Some(stats)
-            }
-            Low::Direct(low) => {
-                let (low, stats) = ppo::update(low, &mut self.low_optimizer, &built.low, &self.config.ppo, rng, &self.device);
-                self.low = Low::Direct(low);
-                Some(stats)
-            }
-            Low::None => None,
-        };
         if let Some(stats) = low_stats {
             stats.scalars_as("low", &mut scalars);
-            scalars.insert("time/low_update_s".into(), started.elapsed().as_secs_f64());
+            scalars.insert("time/low_update_s".into(), low_s);
             scalars.insert("samples/low".into(), built.low.len() as f64);
         }
-        let started = std::time::Instant::now();
-        if let Some(after) = self.update_rnd(&built.rnd_inputs, rng) {
+        if let Some((predictor, after, rnd_s)) = rnd {
+            self.rnd_predictor = Some(predictor);
             scalars.insert("rnd/error_after".into(), after);
-            scalars.insert("time/rnd_update_s".into(), started.elapsed().as_secs_f64());
-            scalars.insert("samples/rnd".into(), (built.rnd_inputs.len() / (self.obs_dim + self.aux.latent)) as f64);
+            scalars.insert("time/rnd_update_s".into(), rnd_s);
+            scalars.insert("samples/rnd".into(), (built.rnd_inputs.len() / rnd_width) as f64);
         }
         let high = self.high.as_ref().expect("high-level model");
         let log_std = to_vec(high.policy.log_std.val());
         scalars.insert("high/log_std_mean".into(), log_std.iter().map(|&v| f64::from(v)).sum::<f64>() / log_std.len() as f64);
         HierUpdate { scalars }
-    }
-
-    /// `rnd_rounds` passes of the predictor over every (s, z) of the epoch; returns the
-    /// mean error after them.
-    fn update_rnd(&mut self, inputs: &[f32], rng: &mut Rng) -> Option<f64> {
-        let mut predictor = self.rnd_predictor.take()?;
-        let width = self.obs_dim + self.aux.latent;
-        let n = inputs.len() / width;
-        let mut order: Vec<usize> = (0..n).collect();
-        let target = self.rnd_target.clone();
-        for _ in 0..self.config.dsr.rnd_rounds {
-            rng.shuffle(&mut order);
-            for chunk in order.chunks(RND_MINIBATCH) {
-                let x: Vec<f32> = chunk.iter().flat_map(|&i| inputs[i * width..(i + 1) * width].iter().copied()).collect();
-                let x_inner = tensor2(x.clone(), chunk.len(), width, &self.inner());
-                let goal = Tensor::from_data(target.forward(x_inner).into_data(), &self.device);
-                let loss = (predictor.forward(tensor2(x, chunk.len(), width, &self.device)) - goal).square().mean();
-                let grads = GradientsParams::from_grads(loss.backward(), &predictor);
-                predictor = self.rnd_optimizer.step(self.config.dsr.rnd_learning_rate, predictor, grads);
-            }
-        }
-        let after = if n == 0 {
-            0.0
-        } else {
-            let errors = rnd_errors(&target, &predictor.valid(), tensor2(inputs.to_vec(), n, width, &self.inner()));
-            errors.iter().map(|&e| f64::from(e)).sum::<f64>() / n as f64
-        };
-        self.rnd_predictor = Some(predictor);
-        Some(after)
     }
 
     /// The batches of one epoch (see [`HierLearner::update`]).
@@ -512,7 +530,12 @@ impl SkillLearner {
     pub fn train_rnd(&mut self, obs: &[f32], z: &[f32], rng: &mut Rng) -> Option<f64> {
         let n = obs.len() / self.obs_dim;
         let x = concat_rows(&[(obs, self.obs_dim), (z, self.aux.latent)], n);
-        self.update_rnd(&x, rng)
+        let predictor = self.rnd_predictor.take()?;
+        let training =
+            RndTraining { inputs: &x, width: self.obs_dim + self.aux.latent, dsr: &self.config.dsr, threads: self.config.update_threads(), device: &self.device };
+        let (predictor, after) = train_predictor(predictor, &self.rnd_target, &mut self.rnd_optimizer, &training, rng);
+        self.rnd_predictor = Some(predictor);
+        Some(after)
     }
 }
 
@@ -590,6 +613,51 @@ impl Algorithm for SkillLearner {
     }
 }
 
+/// What one RND training needs besides the networks: the epoch's (s, z) rows
+/// (`[n, width]`, row-major), the settings and the update's threads.
+struct RndTraining<'a> {
+    inputs: &'a [f32],
+    width: usize,
+    dsr: &'a praxis_proto::config::DsrConfig,
+    threads: usize,
+    device: &'a Device,
+}
+
+/// `rnd_rounds` passes of the predictor over every (s, z) of the epoch, minibatches of
+/// [`RND_MINIBATCH`] data-parallel over the threads; returns the predictor and the mean
+/// error after them. The target is frozen, so its outputs are computed once for the epoch's
+/// inputs (one pass on the plain device) and read per minibatch.
+fn train_predictor(mut predictor: Mlp, target: &Mlp, optimizer: &mut ModuleOptimizer, training: &RndTraining<'_>, rng: &mut Rng) -> (Mlp, f64) {
+    let (inputs, width, device) = (training.inputs, training.width, training.device);
+    let n = inputs.len() / width;
+    if n == 0 {
+        return (predictor, 0.0);
+    }
+    let inner = device.clone().inner();
+    let goals = to_vec(target.forward(tensor2(inputs.to_vec(), n, width, &inner)));
+    let mut order: Vec<usize> = (0..n).collect();
+    for _ in 0..training.dsr.rnd_rounds {
+        rng.shuffle(&mut order);
+        for chunk in order.chunks(RND_MINIBATCH) {
+            let rows = |source: &[f32], w: usize| -> Vec<f32> { chunk.iter().flat_map(|&i| source[i * w..(i + 1) * w].iter().copied()).collect() };
+            let (x, goal) = (rows(inputs, width), rows(&goals, RND_OUT));
+            let scale = 1.0 / (chunk.len() * RND_OUT) as f64;
+            // The MSE over the minibatch, as the sum of its shards' parts.
+            let (grads, _) = parallel::gradients(&predictor, chunk.len(), training.threads, |predictor, range| {
+                let m = range.len();
+                let x = tensor2(x[range.start * width..range.end * width].to_vec(), m, width, device);
+                let goal = tensor2(goal[range.start * RND_OUT..range.end * RND_OUT].to_vec(), m, RND_OUT, device);
+                let loss = (predictor.forward(x) - goal).square().sum() * scale;
+                (GradientsParams::from_grads(loss.backward(), predictor), ())
+            });
+            predictor = optimizer.step(training.dsr.rnd_learning_rate, predictor, grads);
+        }
+    }
+    let predicted = to_vec(predictor.valid().forward(tensor2(inputs.to_vec(), n, width, &inner)));
+    (predictor, math::rnd_error_mean(&predicted, &goals, RND_OUT))
+}
+
+
 struct Built {
     high: Batch,
     low: Batch,
@@ -648,6 +716,7 @@ mod tests {
             dsr: DsrConfig { skill_objective: objective, ..DsrConfig::for_task(praxis_proto::config::Task::SlipperyPush) },
             max_actors: 0,
             instance: String::new(),
+            learner_threads: 1,
         };
         config.validate().unwrap();
         let device = Device::flex().autodiff();
@@ -784,6 +853,58 @@ mod tests {
             let expected = step.a_dec[d] + step.alpha[0] * step.recorded[d];
             assert!((step.env_actions[d] - expected).abs() < 1e-6);
         }
+    }
+
+    /// The three updates run at once on two threads, in turn on one; each has its own
+    /// random stream either way, so the epoch's numbers are the same bits.
+    #[test]
+    fn one_and_two_update_threads_give_the_same_update() {
+        let groups: Vec<SegmentGroup> = (0..40)
+            .map(|e| SegmentGroup {
+                segments: vec![segment(e, 0, H, 0, 0.1 * e as f32, Some(e as usize % H)), segment(e, 1, H, EPOCH_CUT, 0.2, None)],
+            })
+            .collect();
+        // One skills file and one set of starting weights for both (tests on other threads
+        // draw from the same device stream, so two constructions need not agree).
+        let (source, _source_dir) = learner(Algo::Dsr, SkillObjective::PerStep);
+        let records_dir = tempdir::Dir::new("dsr-records");
+        let records = records_dir.0.clone();
+        std::fs::create_dir_all(&records).unwrap();
+        for (name, bytes) in source.records().unwrap() {
+            std::fs::write(records.join(name), bytes).unwrap();
+        }
+        let run = |threads: u32| {
+            // The same skills file (decoder, prior) and the same weights.
+            let config = RunConfig { learner_threads: threads, ..source.config.clone() };
+            let mut learner = SkillLearner::new(&config, &Device::flex().autodiff()).unwrap();
+            learner.restore(&records).unwrap();
+            let mut rng = Rng::new(3);
+            let first = learner.update_groups(&groups, &mut rng);
+            let second = learner.update_groups(&groups, &mut rng);
+            let data = |u: HierUpdate| u.scalars.into_iter().filter(|(k, _)| !k.starts_with("time/")).map(|(k, v)| (k, v.to_bits())).collect::<Vec<_>>();
+            // Every weight of the three networks (records would differ by their random
+            // parameter ids).
+            let mut weights = Weights(Vec::new());
+            learner.high.as_ref().unwrap().visit(&mut weights);
+            if let Low::Residual(low) = &learner.low {
+                low.visit(&mut weights);
+            }
+            learner.rnd_predictor.as_ref().unwrap().visit(&mut weights);
+            (data(first), data(second), weights.0, rng.state())
+        };
+        struct Weights(Vec<u32>);
+        impl burn::module::ModuleVisitor for Weights {
+            fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+                self.0.extend(to_vec(param.val()).iter().map(|v| v.to_bits()));
+            }
+        }
+        let (one, two) = (run(1), run(2));
+        assert!(one.0.iter().any(|(k, _)| k == "low/policy_loss") && one.0.iter().any(|(k, _)| k == "rnd/error_after"));
+        for (a, b) in one.0.iter().zip(&two.0).chain(one.1.iter().zip(&two.1)) {
+            assert_eq!(a, b, "one thread and two threads differ: {} = {} vs {}", a.0, f64::from_bits(a.1), f64::from_bits(b.1));
+        }
+        assert!(!one.2.is_empty());
+        assert!(one == two, "one thread and two threads differ");
     }
 
     #[test]
