@@ -199,6 +199,9 @@ pub fn run(config: &RunConfig, actor_id: u32, incarnation: u32) -> Result<ActorE
     loop {
         // Wait for a newer version; never step with stale weights.
         let mut last_liveness_check = Instant::now();
+        // The learner's update uses every core while the actors wait: poll often at first
+        // (the weights follow the marker by the update's time), then back off to 2 ms.
+        let mut pause = Duration::from_micros(100);
         let (version, quota, normaliser, brain) = loop {
             if signals::terminate_requested() {
                 return Ok(ActorExit::Terminated);
@@ -237,7 +240,8 @@ pub fn run(config: &RunConfig, actor_id: u32, incarnation: u32) -> Result<ActorE
                 }
                 last_liveness_check = Instant::now();
             }
-            std::thread::sleep(Duration::from_micros(200));
+            std::thread::sleep(pause);
+            pause = (pause * 2).min(Duration::from_millis(2));
         };
         current_version = version;
 
