@@ -31,11 +31,16 @@ pub enum BenchWhat {
         #[arg(long, default_value_t = 200)]
         throughput_mb: usize,
     },
-    /// Collection steps/s with 1 … N actors through the real runtime, and the efficiency
-    /// E(N) = thr(N) / (N · thr(1)).
+    /// Collection steps/s with 1 … N actors through the real runtime, the efficiency
+    /// E(N) = thr(N) / (N · thr(1)), and the end-to-end training rate (env steps/s over
+    /// whole epochs, the update included) with the share of the epoch actors wait.
     Scaling {
         #[arg(long, default_value = "reach")]
-        task: String,
+        task: praxis_proto::config::Task,
+        /// Algorithm [default: dsr for tasks with demonstrations (skills made or reused from
+        /// the task's dataset), ppo for reach].
+        #[arg(long)]
+        algo: Option<praxis_proto::config::Algo>,
         /// Largest actor count (default: available cores).
         #[arg(long)]
         max_actors: Option<u32>,
@@ -85,7 +90,7 @@ pub enum BenchWhat {
 pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     match args.what {
         BenchWhat::Transport { latency_samples, throughput_mb } => transport(latency_samples, throughput_mb),
-        BenchWhat::Scaling { task, max_actors, steps_per_actor, epochs } => scaling(&task, max_actors, steps_per_actor, epochs),
+        BenchWhat::Scaling { task, algo, max_actors, steps_per_actor, epochs } => scaling(task, algo, max_actors, steps_per_actor, epochs),
         BenchWhat::TransportPeer { instance } => transport_peer(&instance),
         BenchWhat::Sim { task, variant, steps } => sim(task, variant, steps),
         BenchWhat::Learn(args) => crate::learn_bench::learn(args),
@@ -380,14 +385,24 @@ fn transport(latency_samples: usize, throughput_mb: usize) -> anyhow::Result<()>
     Ok(())
 }
 
-fn scaling(task: &str, max_actors: Option<u32>, steps_per_actor: u64, epochs: u32) -> anyhow::Result<()> {
+fn scaling(
+    task: praxis_proto::config::Task,
+    algo: Option<praxis_proto::config::Algo>,
+    max_actors: Option<u32>,
+    steps_per_actor: u64,
+    epochs: u32,
+) -> anyhow::Result<()> {
+    use praxis_proto::config::Algo;
     if epochs < 2 {
         bail!("--epochs {epochs}: at least 2 (the first is warm-up)");
     }
+    let algo = algo.unwrap_or(if task.info().dataset.is_some() { Algo::Dsr } else { Algo::Ppo });
+    let skills = if algo.needs_skills() { crate::pretrain::skills_for(task, None)? } else { String::new() };
+    let variant = if algo.is_hierarchical() { "downstream" } else { "" };
     let machine = crate::machine::machine();
     let max_actors = max_actors.unwrap_or_else(praxis_coordinator::spec::available_cores).max(1);
-    println!("praxis bench scaling --task {task} on {} cores, {}", machine["cores"], machine["cpu"].as_str().unwrap_or(""));
-    println!("{:<7} {:>14} {:>11}", "actors", "steps/s", "efficiency");
+    println!("praxis bench scaling --task {task} --algo {algo} on {} cores, {}", machine["cores"], machine["cpu"].as_str().unwrap_or(""));
+    println!("{:<7} {:>14} {:>11} {:>15} {:>6} {:>9}", "actors", "collect st/s", "efficiency", "train steps/s", "idle", "update_s");
     let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
     let exe = std::env::current_exe()?;
     let runs_root = std::env::temp_dir().join(format!("praxis-bench-scaling-{}", std::process::id()));
@@ -395,6 +410,9 @@ fn scaling(task: &str, max_actors: Option<u32>, steps_per_actor: u64, epochs: u3
     for actors in 1..=max_actors {
         let spec = praxis_proto::grpc::RunSpec {
             task: task.to_string(),
+            algo: algo.to_string(),
+            variant: variant.into(),
+            skills: skills.clone(),
             actors,
             epochs,
             steps_per_epoch: steps_per_actor * u64::from(actors),
@@ -406,13 +424,19 @@ fn scaling(task: &str, max_actors: Option<u32>, steps_per_actor: u64, epochs: u3
         if measured.is_empty() {
             bail!("the scaling run with {actors} actors reported no epochs");
         }
+        let mean_of = |key: &str| {
+            let values: Vec<f64> = epochs_seen.iter().skip(1).filter_map(|e| e.scalars.get(key).copied()).collect();
+            values.iter().sum::<f64>() / values.len().max(1) as f64
+        };
         let throughput = measured.iter().sum::<f64>() / measured.len() as f64;
         let single_throughput = *single.get_or_insert(throughput);
         let efficiency = throughput / (f64::from(actors) * single_throughput);
-        println!("{actors:<7} {throughput:>14.0} {efficiency:>11.2}");
+        let (train, idle, update) = (mean_of("charts/sps_train"), mean_of("time/actor_idle_frac"), mean_of("time/update_s"));
+        println!("{actors:<7} {throughput:>14.0} {efficiency:>11.2} {train:>15.0} {idle:>6.2} {update:>9.3}");
         println!(
             "{}",
-            json!({"bench": "scaling", "task": task, "actors": actors, "steps_per_s": throughput, "efficiency": efficiency, "machine": machine})
+            json!({"bench": "scaling", "task": task.to_string(), "algo": algo.to_string(), "actors": actors, "steps_per_s": throughput,
+                   "efficiency": efficiency, "train_steps_per_s": train, "actor_idle_frac": idle, "update_s": update, "machine": machine})
         );
     }
     let _ = std::fs::remove_dir_all(runs_root);
