@@ -9,10 +9,13 @@ as CleanRL's `ppo_continuous_action.py` writes it:
 - flat:     clipped PPO on a 2x64 tanh Gaussian actor + 2x64 critic (orthogonal init),
             advantages normalised per minibatch, value loss 0.5*(V-R)^2, entropy coef 0,
             global grad-norm clip 0.5, Adam(lr 3e-4, eps 1e-5);
-- residual: the same update on DSR's residual policy input (obs + latent + decoder action);
+- residual: the same update on DSR's residual policy input (obs + latent + decoder action),
+            log sigma starting where the residual's does (--residual-log-std);
 - rnd:      the RND predictor (2x64 -> 16) regressed on a frozen target by MSE, minibatch
             256, Adam(lr 3e-4); the frozen target's outputs computed once per update and the
             error after it in one pass, as Praxis does.
+
+Subnormal floats are flushed to zero (torch.set_flush_denormal), as the Praxis learner does.
 
 Prints one JSON line per phase: {"phase", "samples_per_s", "seconds_per_update", ...}.
 """
@@ -41,11 +44,11 @@ def mlp(inp, hidden, out, out_std):
 
 
 class Agent(nn.Module):
-    def __init__(self, obs_dim, act_dim, hidden):
+    def __init__(self, obs_dim, act_dim, hidden, log_std=0.0):
         super().__init__()
         self.critic = mlp(obs_dim, hidden, 1, 1.0)
         self.actor_mean = mlp(obs_dim, hidden, act_dim, 0.01)
-        self.actor_logstd = nn.Parameter(torch.zeros(1, act_dim))
+        self.actor_logstd = nn.Parameter(torch.full((1, act_dim), log_std))
 
     def get_value(self, x):
         return self.critic(x)
@@ -85,11 +88,11 @@ def ppo_update(agent, optimizer, b, args):
             approx_kl.item(), pg_loss.item(), v_loss.item(), entropy_loss.item(), clipfrac
 
 
-def ppo_batch(n, obs_dim, act_dim):
+def ppo_batch(n, obs_dim, act_dim, action_scale):
     g = torch.Generator().manual_seed(7)
     return {
         "obs": torch.randn(n, obs_dim, generator=g),
-        "actions": torch.randn(n, act_dim, generator=g),
+        "actions": action_scale * torch.randn(n, act_dim, generator=g),
         "logprobs": torch.full((n,), -4.0),
         "advantages": torch.randn(n, generator=g),
         "returns": torch.randn(n, generator=g),
@@ -133,6 +136,7 @@ def main():
     p.add_argument("--minibatches", type=int, default=8)
     p.add_argument("--update-epochs", type=int, default=10)
     p.add_argument("--clip", type=float, default=0.2)
+    p.add_argument("--residual-log-std", type=float, default=-3.0)
     p.add_argument("--rnd-rounds", type=int, default=10)
     p.add_argument("--rnd-minibatch", type=int, default=256)
     p.add_argument("--rnd-hidden", type=int, default=64)
@@ -142,6 +146,7 @@ def main():
     p.add_argument("--phases", default="flat,residual,rnd")
     args = p.parse_args()
     torch.set_num_threads(args.threads)
+    torch.set_flush_denormal(True)
     torch.manual_seed(1)
     np.random.seed(1)
     n = args.steps
@@ -149,9 +154,10 @@ def main():
     for phase in args.phases.split(","):
         if phase in ("flat", "residual"):
             width = args.obs_dim if phase == "flat" else args.obs_dim + args.latent_dim + args.act_dim
-            agent = Agent(width, args.act_dim, args.hidden)
+            agent = Agent(width, args.act_dim, args.hidden, 0.0 if phase == "flat" else args.residual_log_std)
             optimizer = torch.optim.Adam(agent.parameters(), lr=3e-4, eps=1e-5)
-            batch = ppo_batch(n, width, args.act_dim)
+            # As `praxis bench learner`'s synthetic epoch: N(0, 1) flat actions, 0.2 N(0, 1) residuals.
+            batch = ppo_batch(n, width, args.act_dim, 1.0 if phase == "flat" else 0.2)
             seconds = timed(lambda: ppo_update(agent, optimizer, batch, args), args.repeats)
         elif phase == "rnd":
             width = args.obs_dim + args.latent_dim

@@ -276,6 +276,8 @@ pub fn plot_runs(runs: &[PathBuf], out: &Path) -> anyhow::Result<()> {
 pub fn learner_bench(args: LearnerBenchArgs) -> anyhow::Result<()> {
     use praxis_learner::rng::Rng;
     let skills = crate::pretrain::skills_for(Task::SlipperyPush, args.skills.as_deref())?;
+    // As the learner process does (and the PyTorch reference, with torch.set_flush_denormal).
+    praxis_policy::flush_denormals();
     let threads = args.threads.unwrap_or_else(|| praxis_coordinator::spec::available_cores() as usize).clamp(1, 256);
     let file = praxis_proto::skills::SkillsFile::read(Path::new(&skills)).map_err(anyhow::Error::msg)?;
     let task = Task::SlipperyPush.info();
@@ -459,6 +461,7 @@ fn torch_reference(shapes: &TorchShapes<'_>, threads: usize, repeats: usize) -> 
         ("--minibatches", ppo.minibatches.to_string()),
         ("--update-epochs", ppo.update_epochs.to_string()),
         ("--clip", ppo.clip.to_string()),
+        ("--residual-log-std", dsr.low_init_log_std.to_string()),
         ("--rnd-rounds", dsr.rnd_rounds.to_string()),
         ("--rnd-minibatch", praxis_learner::algo::skill::RND_MINIBATCH.to_string()),
         ("--rnd-hidden", praxis_learner::algo::skill::RND_HIDDEN.to_string()),

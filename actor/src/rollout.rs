@@ -347,6 +347,7 @@ pub fn run(config: &RunConfig, actor_id: u32, incarnation: u32) -> Result<ActorE
 /// Entry point of `praxis actor --run-dir DIR --actor-id N [--incarnation K]`.
 pub fn main(run_dir: &Path, actor_id: u32, incarnation: u32) -> Result<ActorExit, ActorError> {
     signals::install();
+    praxis_policy::flush_denormals();
     let config = RunConfig::load(run_dir).map_err(ActorError::Config)?;
     if actor_id >= config.fleet_limit() {
         return Err(ActorError::Config(format!("actor_id {actor_id} is not below max_actors = {}", config.fleet_limit())));

@@ -346,6 +346,7 @@ impl Learner {
 /// Entry point of `praxis learner --run-dir DIR [--resume]`.
 pub fn main(run_dir: &Path, resume: bool) -> Result<(), LearnerError> {
     signals::install();
+    praxis_policy::flush_denormals();
     let config = RunConfig::load(run_dir).map_err(LearnerError::Config)?;
     let result = Learner::new(config).and_then(|mut learner| {
         if resume {
