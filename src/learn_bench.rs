@@ -376,7 +376,10 @@ pub fn learner_bench(args: LearnerBenchArgs) -> anyhow::Result<()> {
     }
     phases.insert("flat PPO (reference)", flat_rates);
     let machine = crate::machine::machine();
-    println!("learner update phases, CPU device (burn flex), {} env steps per epoch, {threads} threads, {} repeats", args.steps, args.repeats);
+    println!(
+        "learner update phases, CPU device (burn flex), {} env steps per epoch, {threads} threads, {} repeats",
+        args.steps, args.repeats
+    );
     println!("machine: {machine}");
     let torch = if args.against_torch {
         let shapes = TorchShapes { steps: args.steps, obs_dim: task.obs_dim, act_dim: 4, latent_dim: aux.latent, config: &config };

@@ -89,12 +89,8 @@ where
     let first_copy = copies.remove(0);
     let shard = &shard;
     let results: Vec<(GradientsParams, T)> = std::thread::scope(|scope| {
-        let handles: Vec<_> = ranges[1..]
-            .iter()
-            .cloned()
-            .zip(copies)
-            .map(|(range, copy)| scope.spawn(move || shard(&copy, range)))
-            .collect();
+        let handles: Vec<_> =
+            ranges[1..].iter().cloned().zip(copies).map(|(range, copy)| scope.spawn(move || shard(&copy, range))).collect();
         let first = shard(&first_copy, ranges[0].clone());
         std::iter::once(first).chain(handles.into_iter().map(|h| h.join().expect("a data-parallel shard thread panicked"))).collect()
     });

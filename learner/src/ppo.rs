@@ -9,8 +9,8 @@ use burn::tensor::{Device, Tensor};
 use praxis_proto::config::PpoConfig;
 
 use crate::math;
-use crate::parallel;
 use crate::nets::{GaussianPolicy, PolicyValue, gaussian_kl_tensor, gaussian_log_prob_entropy, tensor2, to_vec};
+use crate::parallel;
 use crate::rng::Rng;
 
 /// One epoch's on-policy batch, flat over every env step.

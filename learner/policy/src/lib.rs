@@ -16,12 +16,12 @@ pub mod rng;
 
 /// Flushes subnormal floats to zero on the calling thread and on every thread it starts
 /// afterwards (threads inherit the floating-point environment): the FTZ and DAZ bits of
-/// x86's MXCSR, as TensorFlow's CPU kernels do by default and `torch.set_flush_denormal(True)`
-/// does on request. Subnormals (|x| < 1.2e-38) carry
-/// nothing a policy learns from, but every operation on them takes a slow microcode path:
-/// with the residual's σ = 0.05 they cost the low-level PPO update 25–30 % of its time
-/// (`praxis bench learner`). The learner and the actor processes call it first thing, so
-/// both compute with the same rounding. A no-op on other architectures.
+/// x86's MXCSR, as TensorFlow's CPU kernels do by default and `torch.set_flush_denormal`
+/// does on request. Subnormals (|x| < 1.2e-38) carry nothing a policy learns from, but
+/// every operation on them takes a slow microcode path: on `praxis bench learner`'s
+/// synthetic epoch (residual σ = 0.05) they cost the low-level PPO update a quarter of its
+/// time; in real runs they are rarer. The learner and the actor processes call it first
+/// thing, so both compute with the same rounding. A no-op on other architectures.
 pub fn flush_denormals() {
     #[cfg(target_arch = "x86_64")]
     // SAFETY: writing MXCSR's FTZ (bit 15) and DAZ (bit 6) changes only how this thread

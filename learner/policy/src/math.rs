@@ -147,7 +147,24 @@ mod tests {
     #[test]
     fn fast_tanh_matches_the_reference() {
         let mut xs: Vec<f32> = (-200_000..=200_000).map(|i| i as f32 * 5e-5).collect();
-        xs.extend([-1e-30, 1e-30, 0.0, -0.0, 3.9e-4, 4.1e-4, -7.9, 7.9, 8.0, -8.0, 20.0, -20.0, 1e30, -1e30, f32::INFINITY, f32::NEG_INFINITY]);
+        xs.extend([
+            -1e-30,
+            1e-30,
+            0.0,
+            -0.0,
+            3.9e-4,
+            4.1e-4,
+            -7.9,
+            7.9,
+            8.0,
+            -8.0,
+            20.0,
+            -20.0,
+            1e30,
+            -1e30,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+        ]);
         let mut values = xs.clone();
         tanh_in_place(&mut values);
         let mut worst = 0.0f64;

@@ -318,7 +318,15 @@ mod tests {
         device.seed(5);
         let layer = LinearConfig::new(3, 4).init(&device);
         let input = tensor2(vec![0.3, -1.2, 2.0, 0.7, 0.1, -0.4], 2, 3, &device);
-        let grad_of = |y: Tensor<2>| to_vec(layer.weight.val().grad(&(y * tensor2((1..=8).map(|i| i as f32).collect(), 2, 4, &device)).sum().backward()).expect("a weight gradient"));
+        let grad_of = |y: Tensor<2>| {
+            to_vec(
+                layer
+                    .weight
+                    .val()
+                    .grad(&(y * tensor2((1..=8).map(|i| i as f32).collect(), 2, 4, &device)).sum().backward())
+                    .expect("a weight gradient"),
+            )
+        };
         let (ours, burns) = (grad_of(tanh(layer.forward(input.clone()))), grad_of(layer.forward(input).tanh()));
         for (a, b) in ours.iter().zip(&burns) {
             assert!((a - b).abs() < 1e-5 * (1.0 + b.abs()), "{ours:?} vs {burns:?}");

@@ -150,7 +150,15 @@ impl Algorithm for Flat {
         let (gamma, lambda) = (self.config.ppo.gamma as f32, self.config.ppo.gae_lambda as f32);
         let (batch, raw_obs) = flat_batch(pieces, self.task, &self.normaliser, |obs| self.values(obs), gamma, lambda);
         let model = self.model.take().expect("the model should be present before the update");
-        let (model, stats) = ppo::update_with(model, &mut self.optimizer, &batch, &self.config.ppo, ppo::Options::of(&self.config.ppo, self.config.update_threads()), rng, &self.device);
+        let (model, stats) = ppo::update_with(
+            model,
+            &mut self.optimizer,
+            &batch,
+            &self.config.ppo,
+            ppo::Options::of(&self.config.ppo, self.config.update_threads()),
+            rng,
+            &self.device,
+        );
         self.model = Some(model);
         self.normaliser.update(&raw_obs);
         let mut scalars = BTreeMap::new();

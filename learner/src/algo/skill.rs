@@ -322,7 +322,8 @@ impl SkillLearner {
             let high_s = started.elapsed().as_secs_f64();
             let started = std::time::Instant::now();
             let rnd = predictor.map(|predictor| {
-                let training = RndTraining { inputs: &built_ref.rnd_inputs, width: rnd_width, dsr: &config.dsr, threads: side_threads, device };
+                let training =
+                    RndTraining { inputs: &built_ref.rnd_inputs, width: rnd_width, dsr: &config.dsr, threads: side_threads, device };
                 let (predictor, after) = train_predictor(predictor, rnd_target, rnd_optimizer, &training, &mut rnd_rng);
                 (predictor, after, started.elapsed().as_secs_f64())
             });
@@ -531,8 +532,13 @@ impl SkillLearner {
         let n = obs.len() / self.obs_dim;
         let x = concat_rows(&[(obs, self.obs_dim), (z, self.aux.latent)], n);
         let predictor = self.rnd_predictor.take()?;
-        let training =
-            RndTraining { inputs: &x, width: self.obs_dim + self.aux.latent, dsr: &self.config.dsr, threads: self.config.update_threads(), device: &self.device };
+        let training = RndTraining {
+            inputs: &x,
+            width: self.obs_dim + self.aux.latent,
+            dsr: &self.config.dsr,
+            threads: self.config.update_threads(),
+            device: &self.device,
+        };
         let (predictor, after) = train_predictor(predictor, &self.rnd_target, &mut self.rnd_optimizer, &training, rng);
         self.rnd_predictor = Some(predictor);
         Some(after)
@@ -627,7 +633,13 @@ struct RndTraining<'a> {
 /// [`RND_MINIBATCH`] data-parallel over the threads; returns the predictor and the mean
 /// error after them. The target is frozen, so its outputs are computed once for the epoch's
 /// inputs (one pass on the plain device) and read per minibatch.
-fn train_predictor(mut predictor: Mlp, target: &Mlp, optimizer: &mut ModuleOptimizer, training: &RndTraining<'_>, rng: &mut Rng) -> (Mlp, f64) {
+fn train_predictor(
+    mut predictor: Mlp,
+    target: &Mlp,
+    optimizer: &mut ModuleOptimizer,
+    training: &RndTraining<'_>,
+    rng: &mut Rng,
+) -> (Mlp, f64) {
     let (inputs, width, device) = (training.inputs, training.width, training.device);
     let n = inputs.len() / width;
     if n == 0 {
@@ -639,7 +651,8 @@ fn train_predictor(mut predictor: Mlp, target: &Mlp, optimizer: &mut ModuleOptim
     for _ in 0..training.dsr.rnd_rounds {
         rng.shuffle(&mut order);
         for chunk in order.chunks(RND_MINIBATCH) {
-            let rows = |source: &[f32], w: usize| -> Vec<f32> { chunk.iter().flat_map(|&i| source[i * w..(i + 1) * w].iter().copied()).collect() };
+            let rows =
+                |source: &[f32], w: usize| -> Vec<f32> { chunk.iter().flat_map(|&i| source[i * w..(i + 1) * w].iter().copied()).collect() };
             let (x, goal) = (rows(inputs, width), rows(&goals, RND_OUT));
             let scale = 1.0 / (chunk.len() * RND_OUT) as f64;
             // The MSE over the minibatch, as the sum of its shards' parts.
@@ -656,7 +669,6 @@ fn train_predictor(mut predictor: Mlp, target: &Mlp, optimizer: &mut ModuleOptim
     let predicted = to_vec(predictor.valid().forward(tensor2(inputs.to_vec(), n, width, &inner)));
     (predictor, math::rnd_error_mean(&predicted, &goals, RND_OUT))
 }
-
 
 struct Built {
     high: Batch,
@@ -881,7 +893,9 @@ mod tests {
             let mut rng = Rng::new(3);
             let first = learner.update_groups(&groups, &mut rng);
             let second = learner.update_groups(&groups, &mut rng);
-            let data = |u: HierUpdate| u.scalars.into_iter().filter(|(k, _)| !k.starts_with("time/")).map(|(k, v)| (k, v.to_bits())).collect::<Vec<_>>();
+            let data = |u: HierUpdate| {
+                u.scalars.into_iter().filter(|(k, _)| !k.starts_with("time/")).map(|(k, v)| (k, v.to_bits())).collect::<Vec<_>>()
+            };
             // Every weight of the three networks (records would differ by their random
             // parameter ids).
             let mut weights = Weights(Vec::new());
