@@ -4,7 +4,7 @@
 //! directory): `task`, `variant`, `algo`, `actors` (a number or "auto"),
 //! `envs_per_actor`, `epochs`, `steps_per_epoch`, `segment_steps`, `seed`, `run_dir`,
 //! `run_id`, `skills` (a file of `praxis pretrain`), `learner_threads` (a number or
-//! "auto"), and the `[ppo]` and `[dsr]` tables,
+//! "auto"), `actor_patience_s`, and the `[ppo]` and `[dsr]` tables,
 //! whose keys are the fields of the gRPC `PpoOverrides` / `DsrOverrides` messages
 //! (`proto/praxis/v1/control.proto`, ALGORITHMS.md §2–3) — one list of them, not a copy.
 //! `--set key=value` overrides one (dotted for tables), flags override both, and the
@@ -38,6 +38,8 @@ struct SpecFile {
     skills: Option<String>,
     /// Threads of the learner's update: a positive count or `"auto"` (the cores available).
     learner_threads: Option<Actors>,
+    /// Seconds the learner waits on an actor without progress, at least (see RunSpec).
+    actor_patience_s: Option<f64>,
     /// The gRPC override messages themselves: their fields are the `[ppo]` / `[dsr]` keys.
     ppo: Option<PpoOverrides>,
     dsr: Option<DsrOverrides>,
@@ -144,6 +146,7 @@ impl SpecFile {
                 None | Some(Actors::Auto) => 0,
                 Some(Actors::Count(n)) => n,
             },
+            actor_patience_s: self.actor_patience_s.unwrap_or(0.0),
             ppo: self.ppo,
             dsr: self.dsr,
         }

@@ -61,6 +61,7 @@ pub fn resolve(spec: &RunSpec, runs_root: &Path) -> Result<RunConfig, ConfigErro
         instance: String::new(),
         run_id,
         learner_threads: nonzero(spec.learner_threads, available_cores()),
+        actor_patience_s: spec.actor_patience_s,
     };
     config.dsr = apply_dsr_overrides(DsrConfig::for_task(config.task), spec.dsr.as_ref());
     if let Some(objective) = skill_objective {
@@ -191,6 +192,7 @@ pub fn to_spec(config: &RunConfig) -> RunSpec {
         run_id: config.run_id.clone(),
         segment_steps: config.segment_steps,
         learner_threads: config.learner_threads,
+        actor_patience_s: config.actor_patience_s,
         ppo: Some(PpoOverrides {
             learning_rate: Some(p.learning_rate),
             clip: Some(p.clip),

@@ -483,6 +483,16 @@ async fn read_reports(handle: Arc<RunHandle>, stdout: BufReader<tokio::process::
                 handle.event(format!("learner finished after {epochs} epochs"));
             }
             Some(Ok(LearnerReport::Scaled { actors, from_version })) => handle.apply_scale(actors, from_version).await,
+            Some(Ok(LearnerReport::Stalled { actor_id, policy_version, waited_s })) => {
+                // Alive but stuck (stopped, a step that never returns, a deadlock): kill it;
+                // its watcher reports the exit and restarts it as a new incarnation.
+                handle.event(format!("waiting on actor {actor_id} for {waited_s:.0} s at version {policy_version}: stalled, killing it"));
+                let record = handle.record.lock().expect("run record lock");
+                let index = actor_id as usize + 1;
+                if index < record.processes.len() {
+                    signal_if_alive(&record, index, libc::SIGKILL);
+                }
+            }
             Some(Ok(LearnerReport::Failed { reason })) => {
                 handle.record.lock().expect("run record lock").error = reason.clone();
                 handle.event(format!("learner failed: {reason}"));

@@ -107,6 +107,7 @@ mod tests {
     use burn::tensor::Device;
 
     #[test]
+    #[allow(clippy::single_range_in_vec_init)] // one shard is a list of one range
     fn shards_cover_the_rows_evenly_and_never_get_too_small() {
         for (rows, threads, want) in [
             (512, 2, vec![0..256, 256..512]),

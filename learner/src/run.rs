@@ -21,7 +21,7 @@ use crate::checkpoint;
 use crate::nets;
 use crate::rng::Rng;
 use crate::signals;
-use crate::transport::{Poll, Transport};
+use crate::transport::{Patience, Poll, Transport};
 
 /// Random-stream role of the learner's minibatch shuffling.
 const SHUFFLE_STREAM: u64 = 0x5348_5546;
@@ -125,6 +125,8 @@ pub struct Learner {
     /// The first epoch this process runs (after a resume: the checkpoint's + 1).
     start_epoch: u32,
     last_checkpoint_s: f64,
+    /// The last epoch's collection time (the learner's patience with a stalled actor grows with it).
+    last_collect_s: f64,
     metrics: MetricsCsv,
     events: Option<crate::tensorboard::EventWriter>,
     transport: Transport,
@@ -156,6 +158,7 @@ impl Learner {
             total_env_steps: 0,
             start_epoch: 1,
             last_checkpoint_s: 0.0,
+            last_collect_s: 0.0,
             metrics,
             events: None,
             transport,
@@ -212,13 +215,32 @@ impl Learner {
             max_steps: self.config.segment_steps as usize,
             max_actors: self.config.fleet_limit(),
         };
-        let (fleet, tracker) = (&mut self.fleet, &mut self.tracker);
+        let (steady, first_frame) = self.config.patience(self.last_collect_s);
+        let patience = Patience { steady, first_frame };
+        let fleet = std::cell::RefCell::new(&mut self.fleet);
+        let tracker = std::cell::RefCell::new(&mut self.tracker);
         let (actors, limit) = (self.config.actors, self.config.fleet_limit());
-        let live = fleet.live.clone();
-        let collected = self.transport.collect(&expect, policy_version, live, &mut || {
-            fleet.handle_commands(tracker, actors, limit);
-            if fleet.stop_requested || signals::terminate_requested() { Poll::Stop } else { Poll::Continue(fleet.live.clone()) }
-        });
+        let live = fleet.borrow().live.clone();
+        let collected = self.transport.collect(
+            &expect,
+            policy_version,
+            live,
+            patience,
+            &mut || {
+                let mut fleet = fleet.borrow_mut();
+                fleet.handle_commands(&mut tracker.borrow_mut(), actors, limit);
+                if fleet.stop_requested || signals::terminate_requested() { Poll::Stop } else { Poll::Continue(fleet.live.clone()) }
+            },
+            &mut |actor_id, waited| {
+                // As for a dead actor: not waited for, its episodes in progress forgotten;
+                // the coordinator kills the process and restarts the actor.
+                let mut fleet = fleet.borrow_mut();
+                fleet.live.remove(&actor_id);
+                fleet.dead.insert(actor_id);
+                tracker.borrow_mut().forget_actor(actor_id);
+                report(&LearnerReport::Stalled { actor_id, policy_version, waited_s: waited.as_secs_f64() });
+            },
+        );
         let Some(collected) = collected.map_err(LearnerError::Ipc)? else { return Err(LearnerError::Stopped) };
         if collected.segments.is_empty() && self.fleet.live.is_empty() {
             return Err(LearnerError::NoActors(epoch));
@@ -262,6 +284,8 @@ impl Learner {
             scalars.insert("wire/rejected_stale".into(), collected.rejected_stale as f64);
             scalars.insert("wire/rejected_malformed".into(), collected.rejected_malformed as f64);
             scalars.insert("actors/live".into(), self.fleet.live.len() as f64);
+            scalars.insert("actors/stalled".into(), collected.stalled.len() as f64);
+            self.last_collect_s = collected.seconds;
             scalars.insert("time/collect_s".into(), collected.seconds);
             scalars.insert("time/update_s".into(), update_s);
             // The share of the epoch the actors wait: from each live actor's marker to this

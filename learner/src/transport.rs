@@ -29,7 +29,18 @@ pub struct Collected {
     pub rejected_stale: u64,
     pub rejected_malformed: u64,
     pub contributing: BTreeSet<u32>,
+    /// Actors reported stalled during the collection.
+    pub stalled: BTreeSet<u32>,
     pub seconds: f64,
+}
+
+/// How long [`Transport::collect`] waits on an actor that makes no progress: `steady`
+/// after its last frame of the epoch, `first_frame` before its first (a process starting,
+/// or an actor between versions); see `RunConfig::patience`.
+#[derive(Debug, Clone, Copy)]
+pub struct Patience {
+    pub steady: Duration,
+    pub first_frame: Duration,
 }
 
 /// Between two drains of the subscriber: what the epoch loop says.
@@ -42,6 +53,12 @@ pub enum Poll {
 
 pub struct Transport {
     run_tag: u64,
+    /// Per actor id, the newest incarnation seen in its segments' episode ids (an actor's
+    /// episode ids start at `incarnation << 40`).
+    incarnation_seen: BTreeMap<u32, u64>,
+    /// Per actor id, the oldest incarnation whose segments still count: an actor reported
+    /// stalled is killed, and nothing its process sent (had it resumed) may count.
+    incarnation_floor: BTreeMap<u32, u64>,
     // Ports before services before the node: drop order is declaration order.
     subscriber: iceoryx2::port::subscriber::Subscriber<ipc::Service, [u8], SegmentHeader>,
     publisher: iceoryx2::port::publisher::Publisher<ipc::Service, [u8], WeightsHeader>,
@@ -70,6 +87,8 @@ impl Transport {
             .map_err(ipc("create weights publisher"))?;
         Ok(Self {
             run_tag: praxis_proto::ids::run_tag(&config.run_id),
+            incarnation_seen: BTreeMap::new(),
+            incarnation_floor: BTreeMap::new(),
             subscriber,
             publisher,
             _rollouts: rollouts,
@@ -91,17 +110,26 @@ impl Transport {
     /// Receives frames until every actor of the live fleet has sent its marker for
     /// `policy_version`. `poll` runs after every drain of the subscriber (commands,
     /// stop requests) and gives the live fleet; `live` is the fleet at the start.
-    /// Returns `None` when `poll` stopped the collection.
+    ///
+    /// Progress, not liveness: a live actor without its marker that sends nothing for
+    /// longer than `patience` is declared stalled — `on_stall(actor, waited)` tells the
+    /// epoch loop (which drops it from the fleet and reports it), and segments of that
+    /// process's incarnation never count again. Returns `None` when `poll` stopped the
+    /// collection.
     pub fn collect(
         &mut self,
         expect: &Expect,
         policy_version: u64,
         mut live: BTreeSet<u32>,
+        patience: Patience,
         poll: &mut dyn FnMut() -> Poll,
+        on_stall: &mut dyn FnMut(u32, Duration),
     ) -> Result<Option<Collected>, String> {
         let started = Instant::now();
         let mut collected = Collected::default();
         let mut last_connection_update = Instant::now();
+        // Per live actor: since when it is waited on, and whether it sent a frame yet.
+        let mut progress: BTreeMap<u32, (Instant, bool)> = live.iter().map(|&a| (a, (started, false))).collect();
         loop {
             let mut received = false;
             while let Some(sample) = self.subscriber.receive().map_err(ipc("receive segment"))? {
@@ -113,13 +141,20 @@ impl Transport {
                     }
                     // Only the current fleet's segments of the current version count: an actor
                     // scaled away may still send a few before it stops.
-                    Ok(Frame::Segment(segment)) if segment.policy_version == policy_version && live.contains(&segment.actor_id) => {
+                    Ok(Frame::Segment(segment))
+                        if segment.policy_version == policy_version
+                            && live.contains(&segment.actor_id)
+                            && segment.episode_id >> 40 >= self.incarnation_floor.get(&segment.actor_id).copied().unwrap_or(0) =>
+                    {
+                        let seen = self.incarnation_seen.entry(segment.actor_id).or_insert(0);
+                        *seen = (*seen).max(segment.episode_id >> 40);
+                        progress.insert(segment.actor_id, (Instant::now(), true));
                         collected.env_steps += segment.steps() as u64;
                         collected.segments_accepted += 1;
                         collected.contributing.insert(segment.actor_id);
                         collected.segments.push(segment);
                     }
-                    Ok(Frame::EndOfEpoch { actor_id, policy_version: v, marker }) if v == policy_version => {
+                    Ok(Frame::EndOfEpoch { actor_id, policy_version: v, marker }) if v == policy_version && live.contains(&actor_id) => {
                         collected.markers.insert(actor_id, marker);
                         collected.marker_s.entry(actor_id).or_insert_with(|| started.elapsed().as_secs_f64());
                     }
@@ -129,6 +164,31 @@ impl Transport {
             match poll() {
                 Poll::Stop => return Ok(None),
                 Poll::Continue(fleet) => live = fleet,
+            }
+            // Actors that joined (a restart) are waited on from now; gone ones not at all.
+            let now = Instant::now();
+            progress.retain(|a, _| live.contains(a));
+            for &a in &live {
+                progress.entry(a).or_insert((now, false));
+            }
+            let stalled: Vec<(u32, Duration)> = progress
+                .iter()
+                .filter(|(a, _)| !collected.markers.contains_key(a))
+                .map(|(&a, &(since, heard))| (a, now - since, if heard { patience.steady } else { patience.first_frame }))
+                .filter(|&(_, waited, limit)| waited > limit)
+                .map(|(a, waited, _)| (a, waited))
+                .collect();
+            for (actor, waited) in stalled {
+                warn!(actor, waited_s = waited.as_secs_f64(), policy_version, "actor stalled: no progress; not counting it any more");
+                // Its current process (the newest incarnation seen, or the first one when it
+                // never sent a segment) is dead to the run from now on.
+                let floor = self.incarnation_seen.get(&actor).map_or(0, |&seen| seen + 1);
+                let entry = self.incarnation_floor.entry(actor).or_insert(0);
+                *entry = (*entry).max(floor);
+                progress.remove(&actor);
+                live.remove(&actor);
+                collected.stalled.insert(actor);
+                on_stall(actor, waited);
             }
             if live.iter().all(|a| collected.markers.contains_key(a)) {
                 break;

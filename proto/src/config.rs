@@ -188,6 +188,10 @@ pub struct RunConfig {
     /// (a result depends on it through float summation order). 0 here = 1.
     #[serde(default)]
     pub learner_threads: u32,
+    /// The least time the learner waits on an actor that makes no progress before it
+    /// reports it stalled ([`RunConfig::patience`]); 0 = [`defaults::ACTOR_PATIENCE_S`].
+    #[serde(default)]
+    pub actor_patience_s: f64,
 }
 
 /// Built-in defaults of the fields a spec may leave at 0.
@@ -200,6 +204,8 @@ pub mod defaults {
     pub const EPOCHS: u32 = 20;
     pub const STEPS_PER_EPOCH: u64 = 4096;
     pub const SEGMENT_STEPS: u32 = 16;
+    /// The floor of the learner's patience with an actor that makes no progress.
+    pub const ACTOR_PATIENCE_S: f64 = 10.0;
     /// The skill horizon H of `praxis pretrain`.
     pub const SKILL_HORIZON: u32 = 10;
     /// k and c of the RND weight: DSR Table 1's for table_cleanup and slippery_push (see
@@ -272,6 +278,17 @@ impl RunConfig {
         self.max_actors.max(self.actors)
     }
 
+    /// How long the learner waits on an actor without progress before it reports it
+    /// stalled: the floor ([`RunConfig::actor_patience_s`]) or 4x the last epoch's
+    /// collection time, whichever is longer, and 3x that before the actor's first frame of
+    /// an epoch (a new process starting, or an actor between versions). Returns (steady,
+    /// before the first frame).
+    pub fn patience(&self, last_collect_s: f64) -> (std::time::Duration, std::time::Duration) {
+        let floor = if self.actor_patience_s > 0.0 { self.actor_patience_s } else { defaults::ACTOR_PATIENCE_S };
+        let steady = floor.max(4.0 * last_collect_s);
+        (std::time::Duration::from_secs_f64(steady), std::time::Duration::from_secs_f64(3.0 * steady))
+    }
+
     /// Threads of the learner's update: [`RunConfig::learner_threads`], at least 1.
     pub fn update_threads(&self) -> usize {
         self.learner_threads.max(1) as usize
@@ -302,6 +319,9 @@ impl RunConfig {
         }
         c.range_u64("envs_per_actor", u64::from(self.envs_per_actor), 1, 1024);
         c.range_u64("learner_threads", u64::from(self.learner_threads), 0, 256);
+        if self.actor_patience_s != 0.0 {
+            c.range_f64("actor_patience_s", self.actor_patience_s, 0.1, 86_400.0, false);
+        }
         c.range_u64("epochs", u64::from(self.epochs), 1, 1_000_000);
         c.range_u64("segment_steps", u64::from(self.segment_steps), 1, 1024);
         let min_steps = u64::from(self.actors) * u64::from(self.envs_per_actor);
@@ -404,6 +424,7 @@ mod tests {
             max_actors: 0,
             instance: String::new(),
             learner_threads: 1,
+            actor_patience_s: 0.0,
         }
     }
 
@@ -414,6 +435,23 @@ mod tests {
         assert_eq!(RunConfig::from_toml(&config.to_toml()).unwrap(), config);
         assert_eq!(config.quota_env_steps(), 2048);
         assert_eq!(RunConfig { steps_per_epoch: 4097, ..valid() }.quota_env_steps(), 2049);
+    }
+
+    #[test]
+    fn patience_has_a_floor_grows_with_collection_and_is_longer_before_a_first_frame() {
+        use std::time::Duration;
+        let secs = |d: Duration| d.as_secs_f64();
+        let (steady, first) = valid().patience(0.5);
+        assert_eq!((secs(steady), secs(first)), (defaults::ACTOR_PATIENCE_S, 3.0 * defaults::ACTOR_PATIENCE_S));
+        let quick = RunConfig { actor_patience_s: 2.0, ..valid() };
+        assert_eq!(secs(quick.patience(0.1).0), 2.0);
+        assert_eq!(secs(quick.patience(3.0).0), 12.0, "4x a slow epoch's collection");
+        assert_eq!(secs(quick.patience(3.0).1), 36.0);
+        for bad in [-1.0, 0.05, f64::NAN, 1e9] {
+            let errors = RunConfig { actor_patience_s: bad, ..valid() }.validate().unwrap_err();
+            assert_eq!(errors.0.len(), 1, "{bad}: {errors}");
+            assert_eq!(errors.0[0].field, "actor_patience_s");
+        }
     }
 
     #[test]

@@ -26,6 +26,9 @@ pub enum LearnerReport {
     /// From version `from_version` on, the fleet is actors `0..actors` (a `Scale` applied
     /// at an epoch boundary).
     Scaled { actors: u32, from_version: u64 },
+    /// Actor `actor_id` made no progress on version `policy_version` for `waited_s`: the
+    /// learner no longer counts its frames; the coordinator kills it (a restart follows).
+    Stalled { actor_id: u32, policy_version: u64, waited_s: f64 },
 }
 
 /// Metrics of one finished epoch.

@@ -148,6 +148,65 @@ async fn a_sigkilled_actor_is_reported_restarted_and_contributes_again() {
     server.shutdown().await;
 }
 
+/// Progress, not liveness: an actor that is alive but stuck (SIGSTOP) must not hang the
+/// run. The learner waits on it for its patience, reports it stalled, the coordinator
+/// kills it and restarts it, and the epochs go on from one weight version each.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_stopped_actor_is_reported_stalled_killed_and_replaced_and_the_run_goes_on() {
+    use praxis_proto::grpc::WatchRunRequest;
+    let server = TestServer::start("stall").await;
+    let mut client = server.client().await;
+    let spec = praxis_proto::grpc::RunSpec { actor_patience_s: 3.0, ..reach_spec("stall", 2, 1000, 8192) };
+    let status = start(&mut client, spec).await;
+    let run_id = status.run_id.clone();
+    let victim = status.processes.iter().find(|p| p.role == "actor" && p.actor_id == 1).unwrap().pid;
+    let mut stream = client.watch_run(WatchRunRequest { run_id: run_id.clone() }).await.unwrap().into_inner();
+    let mut stopped_at = None;
+    let mut both_again = 0;
+    let epochs = watch_until(&mut stream, "actor 1 to be replaced and contribute again", Duration::from_secs(300), |epoch| {
+        if epoch.epoch == 1 {
+            // SAFETY: kill(2) on a child process of this test's coordinator.
+            unsafe { libc::kill(victim as libc::pid_t, libc::SIGSTOP) };
+            stopped_at = Some(epoch.epoch);
+        } else if epoch.contributing_actors == vec![0, 1] {
+            both_again += 1;
+        } else {
+            both_again = 0;
+        }
+        both_again == 2
+    })
+    .await;
+    assert!(stopped_at.is_some());
+    let status = client.get_run(GetRunRequest { run_id: run_id.clone() }).await.unwrap().into_inner();
+    // GetRun names the stalled actor and how long the learner waited on it.
+    let stall = status.events.iter().find(|e| e.starts_with("waiting on actor 1 for ")).unwrap_or_else(|| panic!("{:?}", status.events));
+    assert!(stall.ends_with("stalled, killing it"), "{stall}");
+    assert!(status.events.iter().any(|e| e == "actor 1 exited: killed by signal 9"), "{:?}", status.events);
+    assert!(status.events.iter().any(|e| e.starts_with("actor 1 restarted (incarnation 1)")), "{:?}", status.events);
+    let actor = status.processes.iter().find(|p| p.role == "actor" && p.actor_id == 1).unwrap();
+    assert!(actor.alive && actor.pid != victim, "a new process: {actor:?}");
+    // The stopped process is gone: a SIGCONT finds nothing to continue, so nothing of the
+    // old incarnation can arrive.
+    // SAFETY: kill(2) with a pid this test saw; the process has been reaped.
+    unsafe { libc::kill(victim as libc::pid_t, libc::SIGCONT) };
+    assert!(!process_exists(victim), "the stalled actor (pid {victim}) should have been killed");
+    // The run never hung: every epoch is one weight version, actor 0 contributed to each,
+    // one epoch reports the stall, and apart from that one every step is accounted for.
+    let stalled: Vec<u32> = epochs.iter().filter(|e| e.scalars.get("actors/stalled").copied() == Some(1.0)).map(|e| e.epoch).collect();
+    assert_eq!(stalled.len(), 1, "one epoch reports the stall: {stalled:?}");
+    for epoch in &epochs {
+        assert_eq!(epoch.policy_version, u64::from(epoch.epoch));
+        assert!(epoch.contributing_actors.contains(&0), "epoch {}: {:?}", epoch.epoch, epoch.contributing_actors);
+        if epoch.epoch != stalled[0] {
+            assert_eq!(epoch.env_steps, epoch.actor_reported_steps, "epoch {}", epoch.epoch);
+        }
+    }
+    let stopped = client.stop_run(StopRunRequest { run_id }).await.unwrap().into_inner();
+    assert_eq!(stopped.state, RunState::Stopped as i32, "{stopped:?}");
+    assert_nothing_left(&stopped);
+    server.shutdown().await;
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_crashing_actor_is_restarted_with_doubling_backoff_five_times_then_the_run_goes_on_without_it() {
     use praxis_coordinator::supervisor::MAX_ACTOR_RESTARTS;

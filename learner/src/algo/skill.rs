@@ -729,6 +729,7 @@ mod tests {
             max_actors: 0,
             instance: String::new(),
             learner_threads: 1,
+            actor_patience_s: 0.0,
         };
         config.validate().unwrap();
         let device = Device::flex().autodiff();
