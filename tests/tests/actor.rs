@@ -174,5 +174,11 @@ fn an_actor_steps_only_under_the_newest_weights_and_never_between_versions() {
         assert_eq!(next.obs[..OBS], cut.next_obs[..], "env {env_id} was stepped between the versions");
     }
     drop((subscriber, publisher));
+    drop((rollouts, weights_service, node));
+    // As the coordinator does after a run: nothing of the run's prefix stays in /dev/shm
+    // or /tmp/iceoryx2 (iceoryx2 keeps one `*.global_mgmt` file per prefix otherwise).
+    praxis_coordinator::cleanup::remove_run_resources(&config.run_id);
+    let left = praxis_coordinator::cleanup::leftover_files(&config.run_id);
+    assert!(left.is_empty(), "files of the run left: {left:?}");
     let _ = std::fs::remove_dir_all(&root);
 }

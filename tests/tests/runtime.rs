@@ -135,11 +135,14 @@ async fn a_sigkilled_actor_is_reported_restarted_and_contributes_again() {
     for epoch in &epochs {
         assert_eq!(epoch.policy_version, u64::from(epoch.epoch));
         if epoch.epoch == 2 {
+            // Actor 0's quota at least; actor 1's new incarnation may or may not have been
+            // back before the epoch ended (a restart takes 250 ms and a spawn).
             assert!(epoch.env_steps >= epoch.actor_reported_steps, "epoch 2: {} < {}", epoch.env_steps, epoch.actor_reported_steps);
+            assert!(epoch.env_steps >= 4096, "epoch 2: {}", epoch.env_steps);
         } else {
             assert_eq!(epoch.env_steps, epoch.actor_reported_steps, "epoch {}", epoch.epoch);
+            assert!(epoch.env_steps >= 4096 * epoch.contributing_actors.len() as u64, "epoch {}: {}", epoch.epoch, epoch.env_steps);
         }
-        assert!(epoch.env_steps >= 4096 * epoch.contributing_actors.len() as u64, "epoch {}: {}", epoch.epoch, epoch.env_steps);
         assert!(epoch.contributing_actors.contains(&0), "epoch {}: {:?}", epoch.epoch, epoch.contributing_actors);
     }
     let stopped = client.stop_run(StopRunRequest { run_id }).await.unwrap().into_inner();
