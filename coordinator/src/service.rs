@@ -109,7 +109,7 @@ fn supervise_status(error: SuperviseError) -> Status {
 /// Why a run's newest checkpoint could not be read.
 enum LatestError {
     /// `checkpoints/latest` is missing, unreadable or names no checkpoint.
-    NoPointer(std::io::Error),
+    NoPointer,
     /// The folder it names has no readable `state.json` (the folder and the reason).
     BadState(PathBuf, std::io::Error),
 }
@@ -117,7 +117,7 @@ enum LatestError {
 /// The folder `checkpoints/latest` of `run_dir` names, and the epoch its state holds.
 fn latest_checkpoint(run_dir: &std::path::Path) -> Result<(PathBuf, u32), LatestError> {
     use praxis_proto::checkpoint;
-    let dir = checkpoint::latest(run_dir).map_err(LatestError::NoPointer)?;
+    let dir = checkpoint::latest(run_dir).map_err(|_| LatestError::NoPointer)?;
     let state = checkpoint::read_state(&dir).map_err(|e| LatestError::BadState(dir.clone(), e))?;
     Ok((dir, state.epoch))
 }
@@ -226,14 +226,13 @@ impl Control for Coordinator {
             config.actors = request.actors;
         }
         config.validate().map_err(|e| Status::invalid_argument(e.to_string().replace("invalid run spec", "actors")))?;
-        let (_, epoch) = latest_checkpoint(&run_dir).map_err(|e| match e {
-            LatestError::NoPointer(e) => {
-                Status::failed_precondition(format!("run_dir = {:?}: no checkpoint to resume from ({e})", request.run_dir))
-            }
-            LatestError::BadState(dir, e) => {
-                Status::failed_precondition(format!("{}: unreadable checkpoint state ({e})", dir.join("state.json").display()))
-            }
-        })?;
+        // The checkpoint the learner will resume from: the newest that verifies (a corrupt
+        // newest one is passed over, and the learner says so in the run's events).
+        let (dir, _) = praxis_proto::checkpoint::resumable(&run_dir)
+            .map_err(|e| Status::failed_precondition(format!("run_dir = {:?}: no checkpoint to resume from ({e})", request.run_dir)))?;
+        let epoch = praxis_proto::checkpoint::read_state(&dir)
+            .map_err(|e| Status::failed_precondition(format!("{}: unreadable checkpoint state ({e})", dir.join("state.json").display())))?
+            .epoch;
         if epoch >= config.epochs {
             return Err(Status::failed_precondition(format!("run {}: every one of its {} epochs is done", config.run_id, config.epochs)));
         }
@@ -299,7 +298,7 @@ impl Control for Coordinator {
         }
         let checkpoints = run.config.run_dir.join("checkpoints");
         let (source, epoch) = latest_checkpoint(&run.config.run_dir).map_err(|e| match e {
-            LatestError::NoPointer(_) => {
+            LatestError::NoPointer => {
                 Status::failed_precondition(format!("run {}: no checkpoint yet (one is written after every epoch)", request.run_id))
             }
             LatestError::BadState(dir, e) => Status::internal(format!("{}: unreadable state ({e})", dir.join("state.json").display())),

@@ -472,7 +472,12 @@ async fn read_reports(handle: Arc<RunHandle>, stdout: BufReader<tokio::process::
         match LearnerReport::from_line(&line) {
             None => {}
             Some(Err(e)) => warn!(run_id = handle.config.run_id, error = %e, "unreadable learner report"),
-            Some(Ok(LearnerReport::Ready { policy_version })) => handle.event(format!("learner ready at version {policy_version}")),
+            Some(Ok(LearnerReport::Ready { policy_version, notes })) => {
+                for note in notes {
+                    handle.event(note);
+                }
+                handle.event(format!("learner ready at version {policy_version}"));
+            }
             Some(Ok(LearnerReport::Epoch(report))) => {
                 let metrics = epoch_metrics(report);
                 handle.record.lock().expect("run record lock").epochs.push(metrics.clone());

@@ -10,6 +10,7 @@ use std::path::{Path, PathBuf};
 use burn::optim::ModuleOptimizer;
 
 pub use praxis_policy::checkpoint::{POLICY_FILE, State, latest, read_state};
+pub use praxis_proto::checkpoint::{MANIFEST_FILE, Manifest, resumable, verify};
 
 fn other(e: impl std::fmt::Display) -> std::io::Error {
     std::io::Error::other(e.to_string())
@@ -31,19 +32,29 @@ pub fn write(run_dir: &Path, records: &[(String, Vec<u8>)], state: &State, polic
     }
     std::fs::create_dir_all(&tmp_dir)?;
     for (name, bytes) in records {
-        if name.is_empty() || name.contains('/') || name == "state.json" || name == POLICY_FILE {
+        if name.is_empty() || name.contains('/') || name == "state.json" || name == POLICY_FILE || name == MANIFEST_FILE {
             return Err(other(format!("record name {name:?} is not a file of its own")));
         }
         std::fs::write(tmp_dir.join(name), bytes)?;
     }
-    std::fs::write(tmp_dir.join("state.json"), serde_json::to_vec_pretty(state).map_err(other)?)?;
+    let state_json = serde_json::to_vec_pretty(state).map_err(other)?;
+    std::fs::write(tmp_dir.join("state.json"), &state_json)?;
     std::fs::write(tmp_dir.join(POLICY_FILE), policy_blob)?;
+    // Last: the sums of everything above, checked by a resume (`resumable`).
+    let files = records
+        .iter()
+        .map(|(name, bytes)| (name.as_str(), bytes.as_slice()))
+        .chain([("state.json", state_json.as_slice()), (POLICY_FILE, policy_blob)]);
+    std::fs::write(tmp_dir.join(MANIFEST_FILE), serde_json::to_vec_pretty(&Manifest::of(files)).map_err(other)?)?;
     if final_dir.exists() {
         std::fs::remove_dir_all(&final_dir)?;
     }
     std::fs::rename(&tmp_dir, &final_dir)?;
+    // The pointer by rename too: a full disk or a crash leaves the old one whole.
     let latest = run_dir.join("checkpoints").join("latest");
-    std::fs::write(&latest, format!("epoch-{:06}\n", state.epoch))?;
+    let latest_tmp = latest.with_extension("tmp");
+    std::fs::write(&latest_tmp, format!("epoch-{:06}\n", state.epoch))?;
+    std::fs::rename(&latest_tmp, &latest)?;
     Ok(final_dir)
 }
 

@@ -127,6 +127,8 @@ pub struct Learner {
     last_checkpoint_s: f64,
     /// The last epoch's collection time (the learner's patience with a stalled actor grows with it).
     last_collect_s: f64,
+    /// What a resume passed over, for the Ready report.
+    resume_notes: Vec<String>,
     metrics: MetricsCsv,
     events: Option<crate::tensorboard::EventWriter>,
     transport: Transport,
@@ -159,6 +161,7 @@ impl Learner {
             start_epoch: 1,
             last_checkpoint_s: 0.0,
             last_collect_s: 0.0,
+            resume_notes: Vec::new(),
             metrics,
             events: None,
             transport,
@@ -172,7 +175,13 @@ impl Learner {
     pub fn restore(&mut self) -> Result<u32, LearnerError> {
         let run_dir = self.config.run_dir.clone();
         let io = |path: PathBuf| move |source| LearnerError::Io { path, source };
-        let dir = checkpoint::latest(&run_dir).map_err(io(run_dir.join("checkpoints/latest")))?;
+        // The newest checkpoint that verifies against its manifest; newer ones that do not
+        // (a corrupt or truncated file) are passed over, and the Ready report says so.
+        let (dir, notes) = checkpoint::resumable(&run_dir).map_err(io(run_dir.join("checkpoints")))?;
+        for note in &notes {
+            warn!(note, "checkpoint passed over");
+        }
+        self.resume_notes = notes.iter().map(|n| format!("checkpoint passed over: {n}; resuming from {}", dir.display())).collect();
         let state = checkpoint::read_state(&dir).map_err(io(dir.join("state.json")))?;
         if state.epoch >= self.config.epochs {
             return Err(LearnerError::Config(format!(
@@ -259,7 +268,7 @@ impl Learner {
         let mut policy_version = u64::from(self.start_epoch);
         let blob = self.blob()?;
         self.publish(policy_version, 0, &blob)?;
-        report(&LearnerReport::Ready { policy_version });
+        report(&LearnerReport::Ready { policy_version, notes: std::mem::take(&mut self.resume_notes) });
         info!(run_id = self.config.run_id, actors = self.config.actors, "learner ready");
         let mut finished = self.start_epoch - 1;
         for epoch in self.start_epoch..=self.config.epochs {

@@ -44,15 +44,23 @@ impl MetricsCsv {
             return Err(std::io::Error::other(format!("{}: the header does not start with {}", path.display(), FIXED.join(","))));
         }
         let columns: Vec<String> = header.split(',').skip(FIXED.len()).map(str::to_string).collect();
-        let kept: Vec<&str> =
-            lines.filter(|l| l.split(',').next().and_then(|e| e.parse::<u32>().ok()).is_some_and(|e| e <= last_epoch)).collect();
+        // Rows of the checkpoint's epochs, whole: a row cut short by a crash or a full disk
+        // (fewer fields than the header) is dropped with the rows after the checkpoint.
+        let width = header.split(',').count();
+        let kept: Vec<&str> = lines
+            .filter(|l| l.split(',').count() == width)
+            .filter(|l| l.split(',').next().and_then(|e| e.parse::<u32>().ok()).is_some_and(|e| e <= last_epoch))
+            .collect();
         let mut out = String::from(header);
         out.push('\n');
         for line in kept {
             out.push_str(line);
             out.push('\n');
         }
-        std::fs::write(&path, out)?;
+        // Rewritten by rename, so a failure here leaves the old file whole.
+        let tmp = path.with_extension("csv.tmp");
+        std::fs::write(&tmp, out)?;
+        std::fs::rename(&tmp, &path)?;
         Ok(Self { path, columns: Some(columns) })
     }
 
@@ -180,6 +188,28 @@ mod tests {
         text.push_str("4,4,16384,40");
         std::fs::write(&path, text).unwrap();
         assert_eq!(read(&path).unwrap().len(), 3);
+        std::fs::remove_file(&path).unwrap();
+    }
+
+    /// A resume repairs a row cut short by a crash or a full disk — even one of an epoch
+    /// the checkpoint covers, and even with a newline after it — by dropping it.
+    #[test]
+    fn a_resume_drops_a_truncated_row() {
+        let path = std::env::temp_dir().join(format!("praxis-metrics-cut-{}.csv", std::process::id()));
+        let _ = std::fs::remove_file(&path);
+        let mut writer = MetricsCsv::new(path.clone());
+        for epoch in 1..=2 {
+            writer.append(&report(epoch, &[("charts/sps", 5.0)])).unwrap();
+        }
+        let mut text = std::fs::read_to_string(&path).unwrap();
+        text.push_str("3,3,12288,4096,4096\n");
+        std::fs::write(&path, text).unwrap();
+        assert!(read(&path).is_err(), "the cut row is refused as it stands");
+        MetricsCsv::resume(path.clone(), 3).unwrap().append(&report(3, &[("charts/sps", 6.0)])).unwrap();
+        let rows = read(&path).unwrap();
+        assert_eq!(rows.iter().map(|r| r.epoch).collect::<Vec<_>>(), vec![1, 2, 3]);
+        assert_eq!(rows[2].scalars["charts/sps"], 6.0);
+        assert!(!path.with_extension("csv.tmp").exists());
         std::fs::remove_file(&path).unwrap();
     }
 

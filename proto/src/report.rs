@@ -15,8 +15,13 @@ pub const REPORT_PREFIX: &str = "PRAXIS ";
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "type", rename_all = "snake_case")]
 pub enum LearnerReport {
-    /// The services exist and version `policy_version` is published.
-    Ready { policy_version: u64 },
+    /// The services exist and version `policy_version` is published; `notes`: what the
+    /// start had to say (a resume that passed over a corrupt checkpoint).
+    Ready {
+        policy_version: u64,
+        #[serde(default, skip_serializing_if = "Vec::is_empty")]
+        notes: Vec<String>,
+    },
     /// An epoch finished.
     Epoch(EpochReport),
     /// Every epoch is done; the learner exits 0 next.
@@ -99,7 +104,11 @@ mod tests {
     fn reports_round_trip_through_lines() {
         let mut epoch = EpochReport { epoch: 3, success_rate: 0.5, ..Default::default() };
         epoch.scalars.insert("charts/sps".into(), 1234.0);
-        for report in [LearnerReport::Ready { policy_version: 1 }, LearnerReport::Epoch(epoch), LearnerReport::Finished { epochs: 3 }] {
+        for report in [
+            LearnerReport::Ready { policy_version: 1, notes: vec!["checkpoint passed over: epoch-000002: model.bpk: corrupt".into()] },
+            LearnerReport::Epoch(epoch),
+            LearnerReport::Finished { epochs: 3 },
+        ] {
             let line = report.to_line();
             assert_eq!(LearnerReport::from_line(&line).unwrap().unwrap(), report);
         }

@@ -353,6 +353,110 @@ async fn a_sigkilled_learner_resumes_from_its_last_checkpoint_with_a_different_a
     server.shutdown().await;
 }
 
+/// A finished run whose newest checkpoint has a flipped byte and whose metrics.csv ends in
+/// a row cut short (as a crash or a full disk leaves them): the resume detects the corrupt
+/// checkpoint by its manifest, says so in the run's events, starts from the previous good
+/// one, repairs metrics.csv and runs the last epoch again.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_resume_passes_over_a_corrupt_checkpoint_and_repairs_a_cut_metrics_row() {
+    use praxis_proto::grpc::ResumeRunRequest;
+    let server = TestServer::start("corrupt").await;
+    let mut client = server.client().await;
+    let status = start(&mut client, reach_spec("corrupt", 1, 3, 2048)).await;
+    let (first, status) = watch_to_end(&mut client, &status.run_id, |_| {}).await;
+    assert_eq!((status.state, first.len()), (RunState::Completed as i32, 3), "{status:?}");
+    let run_dir = std::path::Path::new(&status.run_dir);
+    let newest = run_dir.join("checkpoints/epoch-000003");
+    assert!(newest.join("manifest.json").exists(), "every checkpoint has its manifest");
+    let model = std::fs::read_dir(&newest).unwrap().map(|e| e.unwrap().path()).find(|p| p.extension().is_some_and(|x| x == "bpk")).unwrap();
+    let mut bytes = std::fs::read(&model).unwrap();
+    let middle = bytes.len() / 2;
+    bytes[middle] ^= 0x01;
+    std::fs::write(&model, &bytes).unwrap();
+    let metrics = run_dir.join("metrics.csv");
+    let text = std::fs::read_to_string(&metrics).unwrap();
+    let cut = text.trim_end().rfind(',').unwrap();
+    std::fs::write(&metrics, &text[..cut]).unwrap();
+
+    let resumed = client.resume_run(ResumeRunRequest { run_dir: status.run_dir.clone(), actors: 0 }).await.unwrap().into_inner();
+    let (rest, status) = watch_to_end(&mut client, &resumed.run_id, |_| {}).await;
+    assert_eq!(status.state, RunState::Completed as i32, "{status:?}");
+    let note = status
+        .events
+        .iter()
+        .find(|e| e.starts_with("checkpoint passed over: epoch-000003: "))
+        .unwrap_or_else(|| panic!("{:?}", status.events));
+    assert!(
+        note.contains("CRC-32") && note.contains("(corrupt)") && note.contains("resuming from") && note.ends_with("epoch-000002"),
+        "{note}"
+    );
+    assert_eq!(rest.iter().map(|e| e.epoch).collect::<Vec<_>>(), vec![3], "epoch 3 again, from epoch 2's checkpoint");
+    assert_eq!(rest[0].total_env_steps, first[1].total_env_steps + rest[0].env_steps);
+    // metrics.csv: whole rows of epochs 1, 2 and the new 3; the new checkpoint verifies.
+    assert_eq!(metrics_epochs(&status.run_dir), vec![1, 2, 3]);
+    let header_fields = std::fs::read_to_string(&metrics).unwrap().lines().next().unwrap().split(',').count();
+    assert!(std::fs::read_to_string(&metrics).unwrap().lines().all(|l| l.split(',').count() == header_fields));
+    assert_eq!(praxis_proto::checkpoint::verify(&newest), Ok(()));
+    assert_nothing_left(&status);
+    server.shutdown().await;
+}
+
+/// A size-limited tmpfs, unmounted when dropped.
+struct SmallDisk(std::path::PathBuf);
+
+impl SmallDisk {
+    fn mount(tag: &str, size: &str) -> Self {
+        let dir = std::env::temp_dir().join(format!("praxis-disk-{tag}-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let status = std::process::Command::new("mount").args(["-t", "tmpfs", "-o", &format!("size={size}"), "tmpfs"]).arg(&dir).status();
+        assert!(status.is_ok_and(|s| s.success()), "mounting a {size} tmpfs at {} (the test needs root)", dir.display());
+        Self(dir)
+    }
+
+    fn resize(&self, size: &str) {
+        let status = std::process::Command::new("mount").args(["-o", &format!("remount,size={size}")]).arg(&self.0).status();
+        assert!(status.is_ok_and(|s| s.success()), "remounting {} at {size}", self.0.display());
+    }
+}
+
+impl Drop for SmallDisk {
+    fn drop(&mut self) {
+        let _ = std::process::Command::new("umount").arg(&self.0).status();
+        let _ = std::fs::remove_dir(&self.0);
+    }
+}
+
+/// The run store fills up mid-run: the run fails naming the full disk, the checkpoint it
+/// points at is whole (it verifies), and once there is space again the run resumes from it
+/// and completes with every epoch in metrics.csv once.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_full_disk_fails_the_run_cleanly_and_it_resumes_once_there_is_space() {
+    use praxis_proto::grpc::ResumeRunRequest;
+    let disk = SmallDisk::mount("full", "600k");
+    let server = TestServer::start("full").await;
+    let mut client = server.client().await;
+    let spec = praxis_proto::grpc::RunSpec { run_dir: disk.0.join("run").display().to_string(), ..reach_spec("full", 1, 8, 2048) };
+    let status = start(&mut client, spec).await;
+    let (first, status) = watch_to_end(&mut client, &status.run_id, |_| {}).await;
+    assert_eq!(status.state, RunState::Failed as i32, "{status:?}");
+    assert!(status.error.contains("No space left on device"), "the reason names the full disk: {:?}", status.error);
+    assert!(!first.is_empty() && first.len() < 8, "{} epochs before the disk filled", first.len());
+    let run_dir = std::path::Path::new(&status.run_dir);
+    let (good, notes) = praxis_proto::checkpoint::resumable(run_dir).unwrap();
+    assert!(notes.is_empty(), "the checkpoint the pointer names is whole: {notes:?}");
+    assert_eq!(good, praxis_proto::checkpoint::latest(run_dir).unwrap());
+    let resumed_from = praxis_proto::checkpoint::read_state(&good).unwrap().epoch;
+
+    disk.resize("16m");
+    let resumed = client.resume_run(ResumeRunRequest { run_dir: status.run_dir.clone(), actors: 0 }).await.unwrap().into_inner();
+    let (rest, status) = watch_to_end(&mut client, &resumed.run_id, |_| {}).await;
+    assert_eq!(status.state, RunState::Completed as i32, "{status:?}");
+    assert_eq!(rest.first().unwrap().epoch, resumed_from + 1);
+    assert_eq!(metrics_epochs(&status.run_dir), (1..=8).collect::<Vec<_>>());
+    assert_nothing_left(&status);
+    server.shutdown().await;
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_live_run_scales_one_two_one_actors_at_epoch_boundaries() {
     use praxis_proto::grpc::{RunStatus, ScaleActorsRequest, WatchRunRequest, run_event};
