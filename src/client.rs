@@ -418,7 +418,13 @@ pub async fn serve(args: ServeArgs) -> anyhow::Result<()> {
     // The first stdout line says where it serves (useful with --bind 127.0.0.1:0).
     println!("serving on {}", listener.local_addr()?);
     tracing::info!(addr = %listener.local_addr()?, "coordinator serving");
-    let coordinator = Coordinator::new(exe, args.runs_root.clone());
+    let limits = praxis_coordinator::Limits {
+        max_runs: args.max_runs.max(1),
+        max_watchers_per_run: args.max_watchers_per_run.max(1),
+        min_free_bytes: args.min_free_mb << 20,
+        max_message_bytes: (args.max_message_kb << 10).max(4096),
+    };
+    let coordinator = Coordinator::with_limits(exe, args.runs_root.clone(), limits);
     let found = tokio::task::spawn_blocking({
         let coordinator = coordinator.clone();
         move || coordinator.rediscover()

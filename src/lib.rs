@@ -189,6 +189,19 @@ pub struct ServeArgs {
     /// Folder of runs that do not name a run_dir.
     #[arg(long, default_value = "runs")]
     pub runs_root: PathBuf,
+    /// Runs running or starting at once; past it StartRun and ResumeRun are refused
+    /// (RESOURCE_EXHAUSTED).
+    #[arg(long, default_value_t = praxis_coordinator::Limits::default().max_runs)]
+    pub max_runs: usize,
+    /// Open WatchRun streams per run.
+    #[arg(long, default_value_t = praxis_coordinator::Limits::default().max_watchers_per_run)]
+    pub max_watchers_per_run: usize,
+    /// MiB the run store must have free for a run to start or resume.
+    #[arg(long, default_value_t = praxis_coordinator::Limits::default().min_free_bytes >> 20)]
+    pub min_free_mb: u64,
+    /// The largest request the control service decodes, in KiB.
+    #[arg(long, default_value_t = praxis_coordinator::Limits::default().max_message_bytes >> 10)]
+    pub max_message_kb: usize,
 }
 
 #[derive(Debug, Args)]

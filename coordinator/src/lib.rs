@@ -9,4 +9,4 @@ pub mod spec;
 pub mod supervisor;
 
 pub use server::serve;
-pub use service::Coordinator;
+pub use service::{Coordinator, Limits};

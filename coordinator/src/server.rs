@@ -72,7 +72,7 @@ pub async fn serve_with_auth(
         .layer(tonic::service::InterceptorLayer::new(BearerAuth::new(token)))
         .add_service(health_service)
         .add_service(reflection)
-        .add_service(ControlServer::new(coordinator.clone()))
+        .add_service(ControlServer::new(coordinator.clone()).max_decoding_message_size(coordinator.limits().max_message_bytes))
         .serve_with_incoming_shutdown(TcpListenerStream::new(listener), async move {
             shutdown.await;
             stopping.stop_all().await;

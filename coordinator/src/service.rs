@@ -17,19 +17,86 @@ use tonic::{Request, Response, Status};
 use crate::spec;
 use crate::supervisor::{self, LaunchConfig, Runs, SuperviseError};
 
+/// What one coordinator admits; past a limit a request is refused with RESOURCE_EXHAUSTED
+/// naming it (`praxis serve --max-runs …`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Limits {
+    /// Runs running or being started at once.
+    pub max_runs: usize,
+    /// Open `WatchRun` streams per run.
+    pub max_watchers_per_run: usize,
+    /// Free bytes the run store must have for a run to start or resume.
+    pub min_free_bytes: u64,
+    /// The largest request message the control service decodes.
+    pub max_message_bytes: usize,
+}
+
+impl Default for Limits {
+    fn default() -> Self {
+        Self { max_runs: 16, max_watchers_per_run: 256, min_free_bytes: 64 << 20, max_message_bytes: 1 << 20 }
+    }
+}
+
 /// The coordinator: owns the runs of this machine.
 #[derive(Clone)]
 pub struct Coordinator {
     runs: Arc<Runs>,
     launch: LaunchConfig,
     runs_root: PathBuf,
+    pub(crate) limits: Limits,
+}
+
+/// Free bytes of the file system holding `path` (its nearest existing ancestor).
+fn free_bytes(path: &std::path::Path) -> std::io::Result<u64> {
+    let mut probe = std::path::absolute(path)?;
+    while !probe.exists() {
+        if !probe.pop() {
+            break;
+        }
+    }
+    let c_path = std::ffi::CString::new(probe.as_os_str().as_encoded_bytes()).map_err(std::io::Error::other)?;
+    let mut stats: libc::statvfs = unsafe { std::mem::zeroed() };
+    // SAFETY: statvfs(3) with a NUL-terminated path and a zeroed struct it fills in.
+    if unsafe { libc::statvfs(c_path.as_ptr(), &mut stats) } != 0 {
+        return Err(std::io::Error::last_os_error());
+    }
+    Ok(stats.f_bavail as u64 * stats.f_frsize as u64)
 }
 
 impl Coordinator {
     /// `exe` is the praxis binary to launch learners and actors from; runs without a
     /// `run_dir` go to `runs_root/<run-id>`.
     pub fn new(exe: PathBuf, runs_root: PathBuf) -> Self {
-        Self { runs: Arc::new(Runs::default()), launch: LaunchConfig { exe }, runs_root }
+        Self::with_limits(exe, runs_root, Limits::default())
+    }
+
+    /// [`Coordinator::new`] with other [`Limits`].
+    pub fn with_limits(exe: PathBuf, runs_root: PathBuf, limits: Limits) -> Self {
+        Self { runs: Arc::new(Runs::default()), launch: LaunchConfig { exe }, runs_root, limits }
+    }
+
+    pub fn limits(&self) -> Limits {
+        self.limits
+    }
+
+    /// Refuses a start or resume past [`Limits::max_runs`] or without
+    /// [`Limits::min_free_bytes`] free under `run_dir`.
+    fn admit(&self, run_dir: &std::path::Path) -> Result<(), Status> {
+        let active = self.runs.active();
+        if active >= self.limits.max_runs {
+            return Err(Status::resource_exhausted(format!(
+                "max_runs = {}: {active} runs are running or starting; stop one or wait for one to end",
+                self.limits.max_runs
+            )));
+        }
+        match free_bytes(run_dir) {
+            Ok(free) if free < self.limits.min_free_bytes => Err(Status::resource_exhausted(format!(
+                "min_free_bytes = {}: the run store {} has {free} bytes free",
+                self.limits.min_free_bytes,
+                run_dir.display()
+            ))),
+            _ => Ok(()),
+        }
     }
 
     /// Finds the runs of an earlier coordinator in `runs_root` (every folder with a
@@ -190,6 +257,7 @@ impl Control for Coordinator {
     async fn start_run(&self, request: Request<StartRunRequest>) -> Result<Response<RunStatus>, Status> {
         let spec = request.into_inner().spec.unwrap_or_default();
         let config = spec::resolve(&spec, &self.runs_root).map_err(|e| Status::invalid_argument(e.to_string()))?;
+        self.admit(&config.run_dir)?;
         if !self.runs.reserve(&config.run_id) {
             return Err(Status::already_exists(format!("run_id = {:?}: a run with this id exists", config.run_id)));
         }
@@ -208,8 +276,17 @@ impl Control for Coordinator {
 
     async fn watch_run(&self, request: Request<WatchRunRequest>) -> Result<Response<Self::WatchRunStream>, Status> {
         let run = self.run(&request.into_inner().run_id)?;
+        let Some(watcher) = run.add_watcher(self.limits.max_watchers_per_run) else {
+            return Err(Status::resource_exhausted(format!(
+                "max_watchers_per_run = {}: run {} has that many WatchRun streams open",
+                self.limits.max_watchers_per_run, run.config.run_id
+            )));
+        };
         let (sender, stream) = mpsc::channel(64);
-        tokio::spawn(forward_events(run, sender));
+        tokio::spawn(async move {
+            forward_events(run, sender).await;
+            drop(watcher);
+        });
         Ok(Response::new(Box::pin(ReceiverStream::new(stream))))
     }
 
@@ -236,6 +313,7 @@ impl Control for Coordinator {
         if epoch >= config.epochs {
             return Err(Status::failed_precondition(format!("run {}: every one of its {} epochs is done", config.run_id, config.epochs)));
         }
+        self.admit(&run_dir)?;
         if let Some(existing) = self.runs.get(&config.run_id) {
             if !existing.is_finished() {
                 return Err(Status::already_exists(format!("run_id = {:?}: the run is still running", config.run_id)));

@@ -64,6 +64,17 @@ pub struct RunHandle {
     events: broadcast::Sender<RunEvent>,
     learner_stdin: tokio::sync::Mutex<Option<ChildStdin>>,
     done: watch::Sender<bool>,
+    /// Open WatchRun streams.
+    watchers: Arc<std::sync::atomic::AtomicUsize>,
+}
+
+/// One open WatchRun stream of a run; dropping it frees its place.
+pub struct Watcher(Arc<std::sync::atomic::AtomicUsize>);
+
+impl Drop for Watcher {
+    fn drop(&mut self) {
+        self.0.fetch_sub(1, std::sync::atomic::Ordering::SeqCst);
+    }
 }
 
 /// How a process ended, in words.
@@ -113,6 +124,13 @@ fn signal_if_alive(record: &Record, index: usize, signal: libc::c_int) {
 }
 
 impl RunHandle {
+    /// A place for one more WatchRun stream, if fewer than `limit` are open.
+    pub fn add_watcher(&self, limit: usize) -> Option<Watcher> {
+        use std::sync::atomic::Ordering;
+        self.watchers.fetch_update(Ordering::SeqCst, Ordering::SeqCst, |open| (open < limit).then_some(open + 1)).ok()?;
+        Some(Watcher(self.watchers.clone()))
+    }
+
     /// A snapshot for `GetRun`.
     pub fn status(&self) -> RunStatus {
         let record = self.record.lock().expect("run record lock");
@@ -322,6 +340,7 @@ pub fn discovered(config: RunConfig, launch: &LaunchConfig) -> Arc<RunHandle> {
         done,
         config,
         launch: launch.clone(),
+        watchers: Arc::default(),
     })
 }
 
@@ -457,6 +476,7 @@ async fn start(mut config: RunConfig, launch: &LaunchConfig, resume: bool) -> Re
         done,
         config,
         launch: launch.clone(),
+        watchers: Arc::default(),
     });
     let stdout = learner.stdout.take().expect("the learner's stdout should be piped");
     tokio::spawn(read_reports(handle.clone(), BufReader::new(stdout)));
@@ -646,6 +666,11 @@ impl Runs {
     /// Forgets a finished run (before it is resumed under the same id).
     pub fn remove(&self, run_id: &str) {
         self.runs.lock().expect("runs lock").remove(run_id);
+    }
+
+    /// Runs running or being started (a reservation not yet filled counts).
+    pub fn active(&self) -> usize {
+        self.runs.lock().expect("runs lock").values().filter(|run| run.as_ref().is_none_or(|run| !run.is_finished())).count()
     }
 
     /// Drops a reservation whose launch failed.

@@ -528,3 +528,67 @@ async fn sigterm_or_sigint_of_praxis_serve_ends_every_run_process_and_leaves_no_
         let _ = std::fs::remove_dir_all(runs);
     }
 }
+
+/// Every stated bound of one coordinator is enforced, refused with RESOURCE_EXHAUSTED
+/// naming the limit, and frees its place again: concurrent runs, WatchRun streams per run,
+/// free space of the run store; an oversized request is refused by the decoder's limit.
+/// The server keeps serving through all of it.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn each_resource_limit_is_refused_with_resource_exhausted_naming_it() {
+    let limits = praxis_coordinator::Limits { max_runs: 1, max_watchers_per_run: 2, ..Default::default() };
+    let server = TestServer::start_with_limits("limits", limits).await;
+    let mut client = server.client().await;
+    let status = start(&mut client, reach_spec("limits", 1, 1000, 2048)).await;
+
+    let second = client.start_run(StartRunRequest { spec: Some(reach_spec("limits-2", 1, 1, 2048)) }).await.unwrap_err();
+    assert_eq!(second.code(), Code::ResourceExhausted, "{second:?}");
+    assert!(second.message().starts_with("max_runs = 1: 1 runs are running or starting"), "{}", second.message());
+
+    let watch = |client: &mut praxis_proto::grpc::control_client::ControlClient<tonic::transport::Channel>| {
+        let mut client = client.clone();
+        let run_id = status.run_id.clone();
+        async move { client.watch_run(WatchRunRequest { run_id }).await }
+    };
+    let first = watch(&mut client).await.unwrap().into_inner();
+    let _kept = watch(&mut client).await.unwrap().into_inner();
+    let third = watch(&mut client).await.unwrap_err();
+    assert_eq!(third.code(), Code::ResourceExhausted);
+    assert!(third.message().starts_with("max_watchers_per_run = 2: run "), "{}", third.message());
+    // A closed stream frees its place (once the server notices the client has gone).
+    drop(first);
+    let deadline = std::time::Instant::now() + Duration::from_secs(60);
+    let _again = loop {
+        match watch(&mut client).await {
+            Ok(stream) => break stream.into_inner(),
+            Err(e) if e.code() == Code::ResourceExhausted && std::time::Instant::now() < deadline => {
+                tokio::time::sleep(Duration::from_millis(50)).await
+            }
+            Err(e) => panic!("a watcher's place was not freed: {e:?}"),
+        }
+    };
+
+    // A request past the decoder's limit (1 MiB) is refused before it is decoded — tonic's
+    // decoder answers OUT_OF_RANGE with the limit in its message — and the server goes on.
+    let huge = RunSpec { run_id: "x".repeat(2 << 20), ..reach_spec("huge", 1, 1, 2048) };
+    let refused = client.start_run(StartRunRequest { spec: Some(huge) }).await.unwrap_err();
+    assert_eq!(refused.code(), Code::OutOfRange, "{refused:?}");
+    assert!(refused.message().contains("the limit is: 1048576 bytes"), "{}", refused.message());
+    client.list_runs(ListRunsRequest {}).await.expect("the server keeps serving");
+
+    // Once the run is stopped another may start.
+    client.stop_run(StopRunRequest { run_id: status.run_id.clone() }).await.unwrap();
+    let next = client.start_run(StartRunRequest { spec: Some(reach_spec("limits-3", 1, 1, 2048)) }).await.expect("a place is free again");
+    let (_, done) = watch_to_end(&mut client, &next.into_inner().run_id, |_| {}).await;
+    assert_eq!(done.state, RunState::Completed as i32);
+    server.shutdown().await;
+
+    // A run store with less free space than the coordinator asks for.
+    let limits = praxis_coordinator::Limits { min_free_bytes: u64::MAX, ..Default::default() };
+    let server = TestServer::start_with_limits("nospace", limits).await;
+    let mut client = server.client().await;
+    let refused = client.start_run(StartRunRequest { spec: Some(reach_spec("nospace", 1, 1, 2048)) }).await.unwrap_err();
+    assert_eq!(refused.code(), Code::ResourceExhausted);
+    assert!(refused.message().starts_with(&format!("min_free_bytes = {}: the run store ", u64::MAX)), "{}", refused.message());
+    assert!(client.list_runs(ListRunsRequest {}).await.unwrap().into_inner().runs.is_empty(), "nothing was started");
+    server.shutdown().await;
+}

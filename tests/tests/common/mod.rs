@@ -26,12 +26,17 @@ pub struct TestServer {
 impl TestServer {
     /// Serves a fresh coordinator on 127.0.0.1:0 with its own runs folder.
     pub async fn start(name: &str) -> Self {
+        Self::start_with_limits(name, praxis_coordinator::Limits::default()).await
+    }
+
+    /// [`TestServer::start`] with other resource limits.
+    pub async fn start_with_limits(name: &str, limits: praxis_coordinator::Limits) -> Self {
         let runs_root = std::env::temp_dir().join(format!("praxis-e2e-{name}-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&runs_root);
         std::fs::create_dir_all(&runs_root).unwrap();
         let listener = TcpListener::bind("127.0.0.1:0").await.unwrap();
         let addr = listener.local_addr().unwrap();
-        let coordinator = Coordinator::new(PathBuf::from(PRAXIS), runs_root.clone());
+        let coordinator = Coordinator::with_limits(PathBuf::from(PRAXIS), runs_root.clone(), limits);
         let (shutdown, signal) = tokio::sync::oneshot::channel::<()>();
         let task = tokio::spawn(async move {
             praxis_coordinator::serve(listener, coordinator, async {
