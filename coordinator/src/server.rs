@@ -64,6 +64,12 @@ pub async fn serve_with_auth(
         .register_encoded_file_descriptor_set(FILE_DESCRIPTOR_SET)
         .build_v1()
         .map_err(|e| ServeError::Reflection(e.to_string()))?;
+    // v1alpha too: Python's grpcio-reflection, older grpcurl builds and GUI clients speak
+    // only that one.
+    let reflection_v1alpha = tonic_reflection::server::Builder::configure()
+        .register_encoded_file_descriptor_set(FILE_DESCRIPTOR_SET)
+        .build_v1alpha()
+        .map_err(|e| ServeError::Reflection(e.to_string()))?;
     // On shutdown every run is stopped *before* tonic's graceful shutdown waits for open
     // calls: a WatchRun stream ends only when its run does, so stopping the runs afterwards
     // would wait forever on any connected watcher.
@@ -72,6 +78,7 @@ pub async fn serve_with_auth(
         .layer(tonic::service::InterceptorLayer::new(BearerAuth::new(token)))
         .add_service(health_service)
         .add_service(reflection)
+        .add_service(reflection_v1alpha)
         .add_service(ControlServer::new(coordinator.clone()).max_decoding_message_size(coordinator.limits().max_message_bytes))
         .serve_with_incoming_shutdown(TcpListenerStream::new(listener), async move {
             shutdown.await;

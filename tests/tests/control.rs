@@ -302,7 +302,17 @@ async fn codes_of_every_rpc(channel: &tonic::transport::Channel, header: Option<
         control.stop_run(StopRunRequest { run_id: status.get_ref().run_id.clone() }).await.unwrap();
     }
     let mut health = HealthClient::with_interceptor(channel.clone(), with.clone());
-    let mut reflection = ServerReflectionClient::with_interceptor(channel.clone(), with);
+    let mut reflection = ServerReflectionClient::with_interceptor(channel.clone(), with.clone());
+    let mut reflection_v1alpha =
+        tonic_reflection::pb::v1alpha::server_reflection_client::ServerReflectionClient::with_interceptor(channel.clone(), with);
+    let request_v1alpha = tonic_reflection::pb::v1alpha::ServerReflectionRequest {
+        host: String::new(),
+        message_request: Some(tonic_reflection::pb::v1alpha::server_reflection_request::MessageRequest::ListServices(String::new())),
+    };
+    let reflected_v1alpha = match reflection_v1alpha.server_reflection_info(tokio_stream::iter([request_v1alpha])).await {
+        Ok(response) => response.into_inner().message().await.map(|_| ()),
+        Err(status) => Err(status),
+    };
     let request = ServerReflectionRequest { host: String::new(), message_request: Some(MessageRequest::ListServices(String::new())) };
     // A streaming RPC may be refused at the call or on its first message.
     let reflected: Result<Option<ServerReflectionResponse>, tonic::Status> =
@@ -326,6 +336,7 @@ async fn codes_of_every_rpc(channel: &tonic::transport::Channel, header: Option<
         ("Checkpoint", code(control.checkpoint(CheckpointRequest { run_id: unknown(), name: "best".into() }).await)),
         ("Health", code(health.check(HealthCheckRequest { service: String::new() }).await)),
         ("Reflection", code(reflected)),
+        ("Reflection v1alpha", code(reflected_v1alpha)),
     ]
 }
 
@@ -376,6 +387,7 @@ async fn a_non_loopback_bind_needs_a_bearer_token_checked_on_every_rpc() {
         ("Checkpoint", Code::NotFound),
         ("Health", Code::Ok),
         ("Reflection", Code::Ok),
+        ("Reflection v1alpha", Code::Ok),
     ];
     assert_eq!(codes_of_every_rpc(&channel, Some("Bearer praxis-test-token-0123456789")).await, expected);
     // The CLI sends PRAXIS_TOKEN.

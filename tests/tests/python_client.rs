@@ -1,6 +1,7 @@
 //! A client nobody here wrote: Python `grpcio`, with stubs generated from `proto/` by
 //! `grpc_tools.protoc` (both installed by `.ci/run`), starts, watches and stops runs on a
-//! real `praxis serve`.
+//! real `praxis serve`; Python's official reflection client (`grpcio-reflection`, which
+//! speaks `grpc.reflection.v1alpha` only) discovers the API.
 
 mod common;
 
@@ -82,5 +83,45 @@ fn a_python_grpcio_client_starts_watches_and_stops_runs() {
     unsafe { libc::kill(server.id() as libc::pid_t, libc::SIGINT) };
     assert!(wait_child(&mut server, "praxis serve", std::time::Duration::from_secs(60)).success());
     assert!(output.status.success() && text.contains("python client ok"), "{text}");
+    let _ = std::fs::remove_dir_all(root);
+}
+
+const REFLECTION_CLIENT: &str = r#"
+import sys
+import grpc
+from grpc_reflection.v1alpha.proto_reflection_descriptor_database import ProtoReflectionDescriptorDatabase
+from google.protobuf.descriptor_pool import DescriptorPool
+
+channel = grpc.insecure_channel(sys.argv[1])
+database = ProtoReflectionDescriptorDatabase(channel)
+services = set(database.get_services())
+assert "praxis.v1.Control" in services, services
+control = DescriptorPool(database).FindServiceByName("praxis.v1.Control")
+methods = {m.name for m in control.methods}
+assert {"StartRun", "WatchRun", "StopRun", "ResumeRun", "ScaleActors", "Evaluate", "Checkpoint"} <= methods, methods
+start = control.FindMethodByName("StartRun")
+assert start.input_type.full_name == "praxis.v1.StartRunRequest", start.input_type.full_name
+assert "learner_threads" in start.input_type.fields_by_name["spec"].message_type.fields_by_name, "RunSpec resolved field by field"
+print("reflection v1alpha ok:", sorted(services))
+"#;
+
+#[test]
+fn pythons_grpcio_reflection_client_discovers_the_api_over_v1alpha() {
+    let root = std::env::temp_dir().join(format!("praxis-py-reflection-{}", std::process::id()));
+    let mut server = Command::new(PRAXIS)
+        .args(["serve", "--bind", "127.0.0.1:0", "--runs-root"])
+        .arg(root.join("runs"))
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut line = String::new();
+    BufReader::new(server.stdout.as_mut().unwrap()).read_line(&mut line).unwrap();
+    let address = line.trim().strip_prefix("serving on ").unwrap().to_string();
+    let output = Command::new("python3").args(["-c", REFLECTION_CLIENT]).arg(&address).output_within(COMMAND_TIMEOUT);
+    let text = format!("{}{}", String::from_utf8_lossy(&output.stdout), String::from_utf8_lossy(&output.stderr));
+    // SAFETY: SIGINT to the server child: it stops and exits.
+    unsafe { libc::kill(server.id() as libc::pid_t, libc::SIGINT) };
+    assert!(wait_child(&mut server, "praxis serve", std::time::Duration::from_secs(60)).success());
+    assert!(output.status.success() && text.contains("reflection v1alpha ok"), "{text}");
     let _ = std::fs::remove_dir_all(root);
 }
