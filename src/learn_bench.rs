@@ -336,6 +336,10 @@ pub fn learner_bench(args: LearnerBenchArgs) -> anyhow::Result<()> {
         }
     }
     let (groups, _) = praxis_learner::trajectory::group(segments);
+    // A-B-A: PyTorch before and after the Praxis phases, so a drift of the machine's speed
+    // during the window shows as the spread of the two references, not as a ratio.
+    let shapes = TorchShapes { steps: args.steps, obs_dim: task.obs_dim, act_dim: 4, latent_dim: aux.latent, config: &config };
+    let torch_before = if args.against_torch { Some(torch_reference(&shapes, threads, args.repeats)?) } else { None };
     let mut phases: BTreeMap<&str, Vec<f64>> = BTreeMap::new();
     for repeat in 0..=args.repeats {
         let update = learner.update_groups(&groups, &mut rng);
@@ -382,11 +386,16 @@ pub fn learner_bench(args: LearnerBenchArgs) -> anyhow::Result<()> {
         args.steps, args.repeats
     );
     println!("machine: {machine}");
-    let torch = if args.against_torch {
-        let shapes = TorchShapes { steps: args.steps, obs_dim: task.obs_dim, act_dim: 4, latent_dim: aux.latent, config: &config };
-        Some(torch_reference(&shapes, threads, args.repeats)?)
-    } else {
-        None
+    let torch = match torch_before {
+        Some(before) => {
+            let after = torch_reference(&shapes, threads, args.repeats)?;
+            let both: BTreeMap<String, (f64, f64)> = before.iter().filter_map(|(k, a)| after.get(k).map(|b| (k.clone(), (*a, *b)))).collect();
+            for (phase, (a, b)) in &both {
+                println!("PyTorch {phase}: {a:.0} samples/s before, {b:.0} after the Praxis phases");
+            }
+            Some(both.into_iter().map(|(k, (a, b))| (k, 0.5 * (a + b))).collect::<BTreeMap<String, f64>>())
+        }
+        None => None,
     };
     let torch_phase = |phase: &str| match phase {
         "flat PPO (reference)" => Some("flat"),
