@@ -137,7 +137,7 @@ pub struct Options<'a> {
     pub prior: Option<PriorPenalty<'a>>,
     /// Weight of the policy terms: 0 trains the value alone (a critic warm-up).
     pub policy_coef: f64,
-    /// Threads of the data-parallel minibatch (see [`shard_rows`]); 1 runs each minibatch
+    /// Threads of the data-parallel minibatch (see [`parallel::shard_rows`]); 1 runs each minibatch
     /// on the calling thread.
     pub threads: usize,
 }

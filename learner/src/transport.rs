@@ -180,8 +180,8 @@ impl Transport {
                 .collect();
             for (actor, waited) in stalled {
                 warn!(actor, waited_s = waited.as_secs_f64(), policy_version, "actor stalled: no progress; not counting it any more");
-                // Its current process (the newest incarnation seen, or the first one when it
-                // never sent a segment) is dead to the run from now on.
+                // Its current process (the newest incarnation seen) is dead to the run from now
+                // on; one that never sent a segment has nothing to ban (the kill stops it).
                 let floor = self.incarnation_seen.get(&actor).map_or(0, |&seen| seen + 1);
                 let entry = self.incarnation_floor.entry(actor).or_insert(0);
                 *entry = (*entry).max(floor);
