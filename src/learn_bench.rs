@@ -389,7 +389,8 @@ pub fn learner_bench(args: LearnerBenchArgs) -> anyhow::Result<()> {
     let torch = match torch_before {
         Some(before) => {
             let after = torch_reference(&shapes, threads, args.repeats)?;
-            let both: BTreeMap<String, (f64, f64)> = before.iter().filter_map(|(k, a)| after.get(k).map(|b| (k.clone(), (*a, *b)))).collect();
+            let both: BTreeMap<String, (f64, f64)> =
+                before.iter().filter_map(|(k, a)| after.get(k).map(|b| (k.clone(), (*a, *b)))).collect();
             for (phase, (a, b)) in &both {
                 println!("PyTorch {phase}: {a:.0} samples/s before, {b:.0} after the Praxis phases");
             }
