@@ -71,6 +71,12 @@ pub fn skills_for(task: Task, given: Option<&Path>) -> anyhow::Result<String> {
     Ok(run(&PretrainArgs::defaults(dataset))?.display().to_string())
 }
 
+/// Part of the cache key: bumped whenever pretraining computes other numbers from the same
+/// dataset and settings, so skills cached by an older build are made again rather than
+/// reused (a fresh clone and a warm cache would train on different skills). 2: the
+/// networks' own tanh (`praxis_policy::nets::tanh`, issue 10).
+const NUMERICS: u32 = 2;
+
 fn cached(path: &Path, dataset_crc32: u32) -> Option<SkillsFile> {
     let file = SkillsFile::read(path).ok()?;
     (file.meta.dataset_crc32 == dataset_crc32).then_some(file)
@@ -92,7 +98,7 @@ pub fn run(args: &PretrainArgs) -> anyhow::Result<PathBuf> {
     let bytes = std::fs::read(&data_path).with_context(|| format!("reading {}", data_path.display()))?;
     let dataset_crc32 = crc32fast::hash(&bytes);
     let config = args.config();
-    let key = crc32fast::hash(format!("{SKILLS_FORMAT}|{}|{dataset_crc32:08x}|{config:?}", kind.name()).as_bytes());
+    let key = crc32fast::hash(format!("{SKILLS_FORMAT}|{NUMERICS}|{}|{dataset_crc32:08x}|{config:?}", kind.name()).as_bytes());
     let dir = args.demos.cache_dir.join("skills").join(format!("{}-{key:08x}", kind.name()));
     let path = dir.join("skills.bin");
     if let Some(file) = cached(&path, dataset_crc32) {
