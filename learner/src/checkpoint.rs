@@ -77,7 +77,7 @@ mod tests {
     fn a_checkpoint_reads_back_what_was_written() {
         let run_dir = std::env::temp_dir().join(format!("praxis-ckpt-{}", std::process::id()));
         let device = Device::flex().autodiff();
-        device.seed(9);
+        let _seeded = praxis_policy::nets::seed(&device, 9);
         let model = ActorCritic::new(3, 2, 8, &device);
         // An optimizer that has taken a step: Adam's moments and step count are non-trivial.
         let grads_of = |model: &ActorCritic| {

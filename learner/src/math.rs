@@ -193,7 +193,7 @@ mod tests {
         use praxis_policy::hier::rnd_errors;
         use praxis_policy::nets::{Mlp, tensor2, to_vec};
         let device = Device::flex();
-        device.seed(4);
+        let _seeded = praxis_policy::nets::seed(&device, 4);
         let (target, predictor) = (Mlp::new(3, 8, 2, 1.0, &device), Mlp::new(3, 8, 2, 1.0, &device));
         let x = vec![0.1, -0.4, 2.0, 1.5, 0.0, -1.0, -0.3, 0.8, 0.2];
         let rows = rnd_errors(&target, &predictor, tensor2(x.clone(), 3, 3, &device));

@@ -126,7 +126,7 @@ mod tests {
     #[test]
     fn sharded_gradients_equal_the_whole_minibatchs() {
         let device = Device::flex().autodiff();
-        device.seed(9);
+        let _seeded = praxis_policy::nets::seed(&device, 9);
         let model = Mlp::new(3, 16, 2, 1.0, &device);
         let rows = 512;
         let x: Vec<f32> = (0..rows * 3).map(|i| ((i * 37 % 101) as f32 / 50.0) - 1.0).collect();

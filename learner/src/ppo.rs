@@ -331,7 +331,7 @@ mod tests {
     #[test]
     fn global_norm_clipping_matches_the_plain_norm() {
         let device = Device::flex().autodiff();
-        device.seed(1);
+        let _seeded = praxis_policy::nets::seed(&device, 1);
         let model = ActorCritic::new(2, 1, 8, &device);
         let mut grads = grads_of(&model, &device);
         let norm = clip_global_grad_norm(&model, &mut grads, 0.5);
@@ -344,7 +344,7 @@ mod tests {
     #[test]
     fn the_update_raises_the_probability_of_advantaged_actions() {
         let device = Device::flex().autodiff();
-        device.seed(2);
+        let _seeded = praxis_policy::nets::seed(&device, 2);
         let model = ActorCritic::new(2, 1, 16, &device);
         let mut optimizer = AdamConfig::new().init();
         // Action +1 is good, −1 bad, in the same state.

@@ -261,7 +261,7 @@ pub fn pretrain(
     debug_assert_eq!(norm_obs.len(), steps * od);
 
     let device = Device::flex().autodiff();
-    device.seed(config.seed);
+    let _seeded = praxis_policy::nets::seed(&device, config.seed);
     let mut rng = Rng::new(config.seed);
     let mut vae = SkillVae::new(od, ad, config, &device);
     let mut optimizer = AdamConfig::new().init();

@@ -211,6 +211,20 @@ pub fn materialize<M: Module>(module: &M) {
     module.visit(&mut Touch);
 }
 
+/// burn's parameter initialisation draws from one random stream per backend, shared by
+/// every thread of the process.
+static DEVICE_STREAM: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+/// Seeds the device's random stream and holds it: until the guard drops, no other caller
+/// of `seed` draws from it, so what is built meanwhile is a function of the seed alone —
+/// also where several threads build networks at once (the tests of one binary do).
+#[must_use = "the stream is this caller's only while the guard lives"]
+pub fn seed(device: &Device, seed: u64) -> std::sync::MutexGuard<'static, ()> {
+    let guard = DEVICE_STREAM.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+    device.seed(seed);
+    guard
+}
+
 /// A module's parameters as burnpack bytes.
 pub fn to_bytes<M: Module>(module: &M) -> Result<Vec<u8>, NetError> {
     let bytes = module.clone().into_record().into_bytes().map_err(|e| NetError::Record(format!("{e:?}")))?;
@@ -281,7 +295,7 @@ mod tests {
     #[test]
     fn tensor_log_prob_matches_the_reference() {
         let device = Device::flex();
-        device.seed(3);
+        let _seeded = crate::nets::seed(&device, 3);
         let policy = GaussianPolicy::new(3, 2, 8, &device);
         let policy = GaussianPolicy { log_std: Param::from_tensor(Tensor::from_floats([0.3, -0.5], &device)), ..policy };
         let obs = vec![0.1, -0.2, 0.3, 1.0, 0.5, -1.0];
@@ -315,7 +329,7 @@ mod tests {
         let plain = to_vec(tanh(Tensor::<1>::from_floats(xs.as_slice(), &Device::flex())));
         assert_eq!(plain, values);
         // Through a layer: the chain rule reaches the weights as with `Tensor::tanh`.
-        device.seed(5);
+        let _seeded = crate::nets::seed(&device, 5);
         let layer = LinearConfig::new(3, 4).init(&device);
         let input = tensor2(vec![0.3, -1.2, 2.0, 0.7, 0.1, -0.4], 2, 3, &device);
         let grad_of = |y: Tensor<2>| {
@@ -352,7 +366,7 @@ mod tests {
     #[test]
     fn weights_move_from_training_to_inference_device() {
         let device = Device::flex().autodiff();
-        device.seed(5);
+        let _seeded = crate::nets::seed(&device, 5);
         let trained = ActorCritic::new(4, 2, 16, &device);
         let bytes = to_bytes(&trained.policy).unwrap();
         let mut inference = InferencePolicy::new(4, 2, 16);

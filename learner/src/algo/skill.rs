@@ -733,7 +733,7 @@ mod tests {
         };
         config.validate().unwrap();
         let device = Device::flex().autodiff();
-        device.seed(1);
+        let _seeded = praxis_policy::nets::seed(&device, 1);
         (SkillLearner::new(&config, &device).unwrap(), dir)
     }
 
@@ -889,7 +889,12 @@ mod tests {
         let run = |threads: u32| {
             // The same skills file (decoder, prior) and the same weights.
             let config = RunConfig { learner_threads: threads, ..source.config.clone() };
-            let mut learner = SkillLearner::new(&config, &Device::flex().autodiff()).unwrap();
+            let device = Device::flex().autodiff();
+            // Construction draws weights (then replaced): from the stream held, not racing
+            // the other tests' seeded constructions.
+            let seeded = praxis_policy::nets::seed(&device, 0);
+            let mut learner = SkillLearner::new(&config, &device).unwrap();
+            drop(seeded);
             learner.restore(&records).unwrap();
             let mut rng = Rng::new(3);
             let first = learner.update_groups(&groups, &mut rng);
@@ -978,7 +983,7 @@ mod tests {
             std::fs::write(ckpt.join(name), bytes).unwrap();
         }
         let device = Device::flex().autodiff();
-        device.seed(77);
+        let _seeded = praxis_policy::nets::seed(&device, 77);
         let mut fresh = SkillLearner::new(&learner.config, &device).unwrap();
         assert_ne!(fresh.sections(0).unwrap(), learner.sections(0).unwrap(), "an update changed the weights");
         fresh.restore(&ckpt).unwrap();
