@@ -5,7 +5,7 @@
 set -euo pipefail
 run_dir=$1 skills=$2
 here=$(cd "$(dirname "$0")" && pwd)
-mkdir -p "$here"/corpus/{run_config,weight_blob,skills_file,checkpoint_manifest,policy_blob}
+mkdir -p "$here"/corpus/{run_config,weight_blob,skills_file,checkpoint_manifest,policy_blob,actor_state}
 cp "$run_dir/config.toml" "$here/corpus/run_config/config.toml"
 latest=$run_dir/checkpoints/$(tr -d '\n' < "$run_dir/checkpoints/latest")
 cp "$latest/policy.blob" "$here/corpus/weight_blob/policy.blob"

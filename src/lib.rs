@@ -97,6 +97,9 @@ pub enum Command {
         /// Restarts so far (set by the coordinator when it restarts a dead actor).
         #[arg(long, default_value_t = 0)]
         incarnation: u32,
+        /// Continue from the actor state in the checkpoint a resumed learner starts from.
+        #[arg(long)]
+        resume: bool,
     },
 }
 
@@ -291,9 +294,9 @@ pub fn main() -> ExitCode {
             init_tracing(cli.log_format, "info");
             praxis_learner::run::main(&run_dir, resume).map_err(Into::into)
         }
-        Command::Actor { run_dir, actor_id, incarnation } => {
+        Command::Actor { run_dir, actor_id, incarnation, resume } => {
             init_tracing(cli.log_format, "info");
-            praxis_actor::rollout::main(&run_dir, actor_id, incarnation).map(|_| ()).map_err(Into::into)
+            praxis_actor::rollout::main(&run_dir, actor_id, incarnation, resume).map(|_| ()).map_err(Into::into)
         }
         Command::Train(args) => {
             init_tracing(cli.log_format, "warn");

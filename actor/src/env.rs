@@ -44,6 +44,12 @@ pub trait Env {
     fn reset(&mut self, obs: &mut [f32]);
     /// Applies `action` for one env step; the next observation is written to `obs`.
     fn step(&mut self, action: &[f32], obs: &mut [f32]) -> Result<StepOutcome, ActionError>;
+    /// The state of the env's random stream. Read just before a `reset`, it is all a
+    /// resume needs: a fresh env of the same task, variant and seed given it by
+    /// [`Env::set_random_state`], reset and given the same actions, is the same env bit for
+    /// bit (every reset builds the episode from the random draws alone).
+    fn random_state(&self) -> u64;
+    fn set_random_state(&mut self, state: u64);
 }
 
 #[cfg(test)]

@@ -78,6 +78,14 @@ impl ReachEnv {
 }
 
 impl Env for ReachEnv {
+    fn random_state(&self) -> u64 {
+        self.rng.state()
+    }
+
+    fn set_random_state(&mut self, state: u64) {
+        self.rng = Rng::new(state);
+    }
+
     fn obs_dim(&self) -> usize {
         12
     }

@@ -3,8 +3,12 @@
 //!
 //! Per epoch: wait for a weight version newer than the last, load it, step until the
 //! version's quota of env steps is produced, cut the open segments (an epoch cut is a
-//! truncation for the learner), publish the end-of-epoch marker, and wait again. Envs are
-//! never stepped with stale weights.
+//! truncation for the learner), publish the end-of-epoch marker with the actor's state
+//! ([`praxis_proto::actor_state`]), and wait again. Envs are never stepped with stale
+//! weights.
+//!
+//! Started with `--resume`, an actor rebuilds that state from the checkpoint a resumed
+//! learner continues from, so the resumed run goes on as the uninterrupted one would have.
 
 use std::path::Path;
 use std::time::{Duration, Instant};
@@ -14,8 +18,11 @@ use iceoryx2::prelude::*;
 use praxis_policy::checkpoint::Policy;
 use praxis_policy::math::gaussian_log_prob;
 use praxis_policy::rng::Rng;
+use praxis_proto::actor_state::{self, ActorState, EnvState};
 use praxis_proto::config::RunConfig;
-use praxis_proto::frame::{self, Aux, EPOCH_CUT, MarkerPayload, SUCCESS, Segment, SegmentHeader, SegmentLayout, TERMINATED, TRUNCATED};
+use praxis_proto::frame::{
+    self, Aux, EPOCH_CUT, MARKER_BYTES, MarkerPayload, SUCCESS, Segment, SegmentHeader, SegmentLayout, TERMINATED, TRUNCATED,
+};
 use praxis_proto::ids::run_tag;
 use praxis_proto::services;
 use praxis_proto::signals;
@@ -70,6 +77,10 @@ struct Slot {
     /// The skill of the open segment and log π_h(z | s_0) (skill-based algos).
     z: Vec<f32>,
     log_prob_high: f32,
+    /// The env's random state just before the episode's reset, and every action the env
+    /// was given since: what a resume replays.
+    reset_state: u64,
+    episode_actions: Vec<f32>,
 }
 
 impl Slot {
@@ -82,6 +93,13 @@ impl Slot {
         self.segment.next_obs.clone_from(&self.obs);
     }
 
+    /// Starts the next episode.
+    fn reset(&mut self) {
+        self.reset_state = self.env.random_state();
+        self.episode_actions.clear();
+        self.env.reset(&mut self.obs);
+    }
+
     /// After the sealed segment is published: start the next one of the episode.
     fn advance(&mut self) {
         self.segment.obs.clear();
@@ -91,6 +109,63 @@ impl Slot {
         self.segment.aux.clear();
         self.segment.flags = 0;
         self.segment_index += 1;
+    }
+}
+
+/// Episode ids: a counter in the low bits, the process's incarnation above.
+const INCARNATION_SHIFT: u32 = 40;
+const EPISODE_COUNTER: u64 = (1 << INCARNATION_SHIFT) - 1;
+
+/// The actor state of the checkpoint a resumed learner continues from
+/// ([`praxis_proto::checkpoint::resumable`], the learner's own choice), with the policy
+/// version that checkpoint's epoch ran.
+fn load_state(config: &RunConfig, actor_id: u32) -> Result<(ActorState, u64), String> {
+    let (dir, _) = praxis_proto::checkpoint::resumable(&config.run_dir).map_err(|e| format!("no checkpoint to resume from: {e}"))?;
+    let version =
+        praxis_proto::checkpoint::read_state(&dir).map_err(|e| format!("{}: {e}", dir.join("state.json").display()))?.policy_version;
+    let path = dir.join(actor_state::file_name(actor_id));
+    let bytes = std::fs::read(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let state = ActorState::decode(&bytes, config.actor_state_shape()).map_err(|e| format!("{}: {e}", path.display()))?;
+    Ok((state, version))
+}
+
+/// Replays `saved` on `slot`'s env: its reset from the saved random state, then every saved
+/// action. The replay must arrive at the saved observation without ending the episode,
+/// bit for bit, or the env is not what it was.
+fn replay(slot: &mut Slot, saved: &EnvState, act_dim: usize) -> Result<(), String> {
+    slot.env.set_random_state(saved.reset_state);
+    slot.reset();
+    slot.reset_state = saved.reset_state;
+    let steps = saved.actions.len() / act_dim;
+    for (t, action) in saved.actions.chunks_exact(act_dim).enumerate() {
+        let outcome = slot.env.step(action, &mut slot.obs).map_err(|e| format!("step {t}: {e}"))?;
+        slot.episode_actions.extend_from_slice(action);
+        if (outcome.terminated || outcome.truncated) && t + 1 < steps {
+            return Err(format!("the episode ended at step {t} of {steps}"));
+        }
+    }
+    if slot.obs.iter().map(|v| v.to_bits()).ne(saved.obs.iter().map(|v| v.to_bits())) {
+        return Err(format!("{steps} replayed steps arrive at another observation"));
+    }
+    Ok(())
+}
+
+/// Rebuilds the actor's envs and noise stream from a checkpoint's state. Episode ids keep
+/// their counters and take this process's incarnation (a resumed learner re-keys its open
+/// episodes the same way). An env whose replay fails starts a fresh episode with the next
+/// id, and the failure is logged.
+fn restore(slots: &mut [Slot], noise: &mut Rng, state: &ActorState, actor_id: u32, incarnation: u32) {
+    *noise = Rng::new(state.noise_state);
+    for (env_id, (slot, saved)) in slots.iter_mut().zip(&state.envs).enumerate() {
+        let counter = saved.episode_id & EPISODE_COUNTER;
+        slot.episode_id = u64::from(incarnation) << INCARNATION_SHIFT | counter;
+        slot.segment_index = saved.segment_index;
+        if let Err(e) = replay(slot, saved, state.act_dim) {
+            warn!(actor_id, env_id, error = %e, "cannot restore the env's episode; starting a fresh one");
+            slot.episode_id += 1;
+            slot.segment_index = 0;
+            slot.reset();
+        }
     }
 }
 
@@ -112,8 +187,9 @@ fn learner_alive(config: &iceoryx2::config::Config) -> bool {
 /// Runs actor `actor_id` of the run in `run_dir` until the run ends. `incarnation` counts
 /// restarts by the coordinator: a restarted actor numbers its episodes from
 /// `incarnation << 40` (so no episode id of an earlier incarnation recurs) and seeds its
-/// envs afresh.
-pub fn run(config: &RunConfig, actor_id: u32, incarnation: u32) -> Result<ActorExit, ActorError> {
+/// envs afresh. With `resume`, the actor continues from the state it had at the checkpoint
+/// a resumed learner starts from (fresh, with a warning, where that state cannot be read).
+pub fn run(config: &RunConfig, actor_id: u32, incarnation: u32, resume: bool) -> Result<ActorExit, ActorError> {
     let task = config.task_info();
     let hierarchical = config.algo.is_hierarchical();
     // The skill-based layout's latent size comes with the weights; the segment layout is
@@ -147,9 +223,10 @@ pub fn run(config: &RunConfig, actor_id: u32, incarnation: u32) -> Result<ActorE
             }
         }
     };
+    let state_shape = config.actor_state_shape();
     let publisher = rollouts
         .publisher_builder()
-        .initial_max_slice_len(layout.payload_bytes(config.segment_steps as usize))
+        .initial_max_slice_len(layout.payload_bytes(config.segment_steps as usize).max(MARKER_BYTES + state_shape.max_bytes()))
         .allocation_strategy(AllocationStrategy::PowerOfTwo)
         .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
         .create()
@@ -161,9 +238,7 @@ pub fn run(config: &RunConfig, actor_id: u32, incarnation: u32) -> Result<ActorE
         .map(|env_id| {
             let seed =
                 Rng::stream(config.seed, ENV_STREAM, u64::from(incarnation) << 40 | u64::from(actor_id) << 20 | env_id as u64).next_u64();
-            let mut env = make_env(config.task, config.variant, seed);
-            let mut obs = vec![0.0; task.obs_dim];
-            env.reset(&mut obs);
+            let env = make_env(config.task, config.variant, seed);
             let segment = Segment {
                 policy_version: 0,
                 actor_id,
@@ -178,11 +253,33 @@ pub fn run(config: &RunConfig, actor_id: u32, incarnation: u32) -> Result<ActorE
                 aux: Vec::new(),
                 next_obs: Vec::new(),
             };
-            let episode_id = u64::from(incarnation) << 40;
-            Ok(Slot { env, obs, episode_id, segment_index: 0, segment, z: Vec::new(), log_prob_high: 0.0 })
+            let episode_id = u64::from(incarnation) << INCARNATION_SHIFT;
+            let obs = vec![0.0; task.obs_dim];
+            let mut slot = Slot {
+                env,
+                obs,
+                episode_id,
+                segment_index: 0,
+                segment,
+                z: Vec::new(),
+                log_prob_high: 0.0,
+                reset_state: 0,
+                episode_actions: Vec::new(),
+            };
+            slot.reset();
+            Ok(slot)
         })
         .collect::<Result<_, ActorError>>()?;
-    let mut noise = Rng::stream(config.seed, ACTION_STREAM, u64::from(incarnation) << 40 | u64::from(actor_id));
+    let mut noise = Rng::stream(config.seed, ACTION_STREAM, u64::from(incarnation) << INCARNATION_SHIFT | u64::from(actor_id));
+    if resume {
+        match load_state(config, actor_id) {
+            Ok((state, version)) => {
+                restore(&mut slots, &mut noise, &state, actor_id, incarnation);
+                info!(actor_id, version, "restored the envs of the checkpoint of version {version}");
+            }
+            Err(e) => warn!(actor_id, error = %e, "resuming with fresh envs: the checkpoint's actor state cannot be read"),
+        }
+    }
     let mut payload = Vec::new();
     let mut current_version = 0u64;
     let segment_steps = config.segment_steps as usize;
@@ -269,6 +366,7 @@ pub fn run(config: &RunConfig, actor_id: u32, incarnation: u32) -> Result<ActorE
                         let log_prob = gaussian_log_prob(&action, mean, log_std) as f32;
                         slot.segment.obs.extend_from_slice(&slot.obs);
                         outcomes.push(slot.env.step(&action, &mut slot.obs)?);
+                        slot.episode_actions.extend_from_slice(&action);
                         slot.segment.actions.extend_from_slice(&action);
                         slot.segment.log_probs.push(log_prob);
                     }
@@ -291,7 +389,9 @@ pub fn run(config: &RunConfig, actor_id: u32, incarnation: u32) -> Result<ActorE
                     let ad = task.act_dim;
                     for (i, slot) in slots.iter_mut().enumerate() {
                         slot.segment.obs.extend_from_slice(&slot.obs);
-                        outcomes.push(slot.env.step(&step.env_actions[i * ad..(i + 1) * ad], &mut slot.obs)?);
+                        let env_action = &step.env_actions[i * ad..(i + 1) * ad];
+                        outcomes.push(slot.env.step(env_action, &mut slot.obs)?);
+                        slot.episode_actions.extend_from_slice(env_action);
                         slot.segment.actions.extend_from_slice(&step.recorded[i * ad..(i + 1) * ad]);
                         slot.segment.log_probs.push(step.log_probs[i]);
                         aux.write(
@@ -324,7 +424,7 @@ pub fn run(config: &RunConfig, actor_id: u32, incarnation: u32) -> Result<ActorE
                     if ends {
                         slot.episode_id += 1;
                         slot.segment_index = 0;
-                        slot.env.reset(&mut slot.obs);
+                        slot.reset();
                     }
                 }
             }
@@ -336,21 +436,37 @@ pub fn run(config: &RunConfig, actor_id: u32, incarnation: u32) -> Result<ActorE
             marker.segments += 1;
             slot.advance();
         }
+        // The marker carries what a resume from this epoch's checkpoint needs.
+        let state = ActorState {
+            noise_state: noise.state(),
+            obs_dim: task.obs_dim,
+            act_dim: task.act_dim,
+            envs: slots
+                .iter()
+                .map(|s| EnvState {
+                    reset_state: s.reset_state,
+                    episode_id: s.episode_id,
+                    segment_index: s.segment_index,
+                    obs: s.obs.clone(),
+                    actions: s.episode_actions.clone(),
+                })
+                .collect(),
+        };
         let header = frame::marker_header(tag, actor_id, version);
-        let bytes = marker.encode();
+        let bytes = [marker.encode().as_slice(), &state.encode()].concat();
         let mut sample = publisher.loan_slice_uninit(bytes.len()).map_err(ipc("loan marker"))?;
         *sample.user_header_mut() = header;
         sample.write_from_slice(&bytes).send().map_err(ipc("send marker"))?;
     }
 }
 
-/// Entry point of `praxis actor --run-dir DIR --actor-id N [--incarnation K]`.
-pub fn main(run_dir: &Path, actor_id: u32, incarnation: u32) -> Result<ActorExit, ActorError> {
+/// Entry point of `praxis actor --run-dir DIR --actor-id N [--incarnation K] [--resume]`.
+pub fn main(run_dir: &Path, actor_id: u32, incarnation: u32, resume: bool) -> Result<ActorExit, ActorError> {
     signals::install();
     praxis_policy::flush_denormals();
     let config = RunConfig::load(run_dir).map_err(ActorError::Config)?;
     if actor_id >= config.fleet_limit() {
         return Err(ActorError::Config(format!("actor_id {actor_id} is not below max_actors = {}", config.fleet_limit())));
     }
-    run(&config, actor_id, incarnation)
+    run(&config, actor_id, incarnation, resume)
 }

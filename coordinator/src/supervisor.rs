@@ -256,7 +256,7 @@ impl RunHandle {
         }
         for actor_id in old..actors {
             let incarnation = self.next_incarnation(actor_id);
-            match spawn_actor(&self.launch.exe, &self.config.run_dir, actor_id, incarnation) {
+            match spawn_actor(&self.launch.exe, &self.config.run_dir, actor_id, incarnation, false) {
                 Ok(child) => {
                     let index = actor_id as usize + 1;
                     {
@@ -387,9 +387,10 @@ fn spawn(mut command: Command, what: String) -> Result<Child, SuperviseError> {
     command.spawn().map_err(|source| SuperviseError::Spawn { what, source })
 }
 
-/// Starts incarnation `incarnation` of actor `actor_id` (its log is appended to).
-fn spawn_actor(exe: &Path, run_dir: &Path, actor_id: u32, incarnation: u32) -> Result<Child, SuperviseError> {
-    let args = [
+/// Starts incarnation `incarnation` of actor `actor_id` (its log is appended to); `resume`:
+/// the actor continues from its state in the checkpoint the resumed learner starts from.
+fn spawn_actor(exe: &Path, run_dir: &Path, actor_id: u32, incarnation: u32, resume: bool) -> Result<Child, SuperviseError> {
+    let mut args = vec![
         "actor".into(),
         "--run-dir".into(),
         run_dir.display().to_string(),
@@ -398,6 +399,9 @@ fn spawn_actor(exe: &Path, run_dir: &Path, actor_id: u32, incarnation: u32) -> R
         "--incarnation".into(),
         incarnation.to_string(),
     ];
+    if resume {
+        args.push("--resume".into());
+    }
     let log = run_dir.join(format!("logs/actor-{actor_id}.log"));
     let log = if incarnation == 0 { log } else { run_dir.join(format!("logs/actor-{actor_id}.{incarnation}.log")) };
     let mut cmd = command(exe, &args, &log)?;
@@ -449,7 +453,7 @@ async fn start(mut config: RunConfig, launch: &LaunchConfig, resume: bool) -> Re
     let mut actors = Vec::new();
     for actor_id in 0..config.actors {
         // Children are killed on drop: a failed spawn leaves nothing of the run behind.
-        let child = spawn_actor(&launch.exe, &run_dir, actor_id, 0)?;
+        let child = spawn_actor(&launch.exe, &run_dir, actor_id, 0, resume)?;
         processes.push(ProcessStatus { role: "actor".into(), actor_id, pid: child.id().unwrap_or(0), alive: true, exit: String::new() });
         actors.push(child);
     }
@@ -565,7 +569,7 @@ async fn watch_actor(handle: Arc<RunHandle>, index: usize, mut child: Child) {
         }
         restarts += 1;
         let incarnation = handle.next_incarnation(actor_id);
-        match spawn_actor(&handle.launch.exe, &handle.config.run_dir, actor_id, incarnation) {
+        match spawn_actor(&handle.launch.exe, &handle.config.run_dir, actor_id, incarnation, false) {
             Ok(new_child) => {
                 {
                     let mut record = handle.record.lock().expect("run record lock");

@@ -23,6 +23,9 @@ use crate::rng::Rng;
 use crate::signals;
 use crate::transport::{Patience, Poll, Transport};
 
+/// The checkpoint's record of the episodes in progress (`EpisodeTracker::to_json`).
+const EPISODES_FILE: &str = "episodes.json";
+
 /// Random-stream role of the learner's minibatch shuffling.
 const SHUFFLE_STREAM: u64 = 0x5348_5546;
 
@@ -140,8 +143,9 @@ impl Learner {
     pub fn new(config: RunConfig) -> Result<Self, LearnerError> {
         let task = config.task_info();
         let device = Device::flex().autodiff();
-        device.seed(config.seed);
+        let seeded = praxis_policy::nets::seed(&device, config.seed);
         let algo = algo::build(&config, &device).map_err(LearnerError::Config)?;
+        drop(seeded);
         let blob_estimate = algo.sections(0)?.iter().map(|(_, b)| b.len() + 64).sum::<usize>() + 4096;
         let transport = Transport::open(&config, blob_estimate).map_err(LearnerError::Ipc)?;
         let metrics = MetricsCsv::new(config.run_dir.join("metrics.csv"));
@@ -190,6 +194,16 @@ impl Learner {
             )));
         }
         self.algo.restore(&dir).map_err(LearnerError::Config)?;
+        // The episodes in progress at the checkpoint, which the resumed actors continue (a
+        // checkpoint without them, from before they were kept: episodes start afresh).
+        let episodes = dir.join(EPISODES_FILE);
+        match std::fs::read(&episodes) {
+            Ok(bytes) => {
+                self.tracker = crate::trajectory::EpisodeTracker::from_json(&bytes, self.config.actors).map_err(LearnerError::Config)?
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+            Err(source) => return Err(LearnerError::Io { path: episodes, source }),
+        }
         self.rng = Rng::new(state.rng_state);
         self.total_env_steps = state.total_env_steps;
         self.start_epoch = state.epoch + 1;
@@ -223,6 +237,7 @@ impl Learner {
             layout: SegmentLayout { obs_dim: self.task.obs_dim, act_dim: self.task.act_dim, aux_dim: self.algo.aux_dim() },
             max_steps: self.config.segment_steps as usize,
             max_actors: self.config.fleet_limit(),
+            max_state_bytes: self.config.actor_state_shape().max_bytes(),
         };
         let (steady, first_frame) = self.config.patience(self.last_collect_s);
         let patience = Patience { steady, first_frame };
@@ -345,7 +360,16 @@ impl Learner {
             let checkpoint_started = Instant::now();
             let state = checkpoint::State { epoch, policy_version, total_env_steps: self.total_env_steps, rng_state: self.rng.state() };
             let blob = self.blob()?;
-            checkpoint::write(&self.config.run_dir, &self.algo.records()?, &state, &blob)
+            // The algorithm's records, the episodes in progress and the state of every live
+            // actor: what a resume needs to go on as this run would.
+            let mut records = self.algo.records()?;
+            records.push((EPISODES_FILE.into(), self.tracker.to_json()));
+            for (&actor_id, state) in &collected.states {
+                if self.fleet.live.contains(&actor_id) && !state.is_empty() {
+                    records.push((praxis_proto::actor_state::file_name(actor_id), state.clone()));
+                }
+            }
+            checkpoint::write(&self.config.run_dir, &records, &state, &blob)
                 .map_err(|source| LearnerError::Io { path: self.config.run_dir.join("checkpoints"), source })?;
             self.last_checkpoint_s = checkpoint_started.elapsed().as_secs_f64();
             info!(epoch, success_rate = epoch_report.success_rate, env_steps, "epoch finished");

@@ -189,6 +189,54 @@ impl EpisodeTracker {
     pub fn forget_actor(&mut self, actor_id: u32) {
         self.open.retain(|&(a, _, _), _| a != actor_id);
     }
+
+    /// The open episodes, for a checkpoint (`episodes.json`).
+    pub fn to_json(&self) -> Vec<u8> {
+        let open: Vec<OpenEpisode> = self
+            .open
+            .iter()
+            .map(|(&(actor_id, env_id, episode_id), &(return_sum, length))| OpenEpisode {
+                actor_id,
+                env_id,
+                episode_id,
+                return_sum,
+                length,
+            })
+            .collect();
+        serde_json::to_vec_pretty(&open).expect("open episodes serialise")
+    }
+
+    /// The open episodes a checkpoint kept, for a resumed fleet of `actors`: their ids keep
+    /// the counter and lose the incarnation (resumed actors start at incarnation 0 and
+    /// number their restored episodes the same way), episodes of actors beyond the fleet
+    /// are dropped. Every value is checked; an error names the entry and the field.
+    pub fn from_json(bytes: &[u8], actors: u32) -> Result<Self, String> {
+        let open: Vec<OpenEpisode> = serde_json::from_slice(bytes).map_err(|e| format!("episodes.json: {e}"))?;
+        let mut tracker = Self::default();
+        for (i, e) in open.into_iter().enumerate() {
+            if !e.return_sum.is_finite() {
+                return Err(format!("episodes.json[{i}].return_sum = {} is not finite", e.return_sum));
+            }
+            if e.actor_id < actors {
+                tracker.open.insert((e.actor_id, e.env_id, e.episode_id & EPISODE_COUNTER), (e.return_sum, e.length));
+            }
+        }
+        Ok(tracker)
+    }
+}
+
+/// Episode ids: a counter below bit 40, the actor process's incarnation above.
+const EPISODE_COUNTER: u64 = (1 << 40) - 1;
+
+/// An open episode as `episodes.json` keeps it.
+#[derive(Debug, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct OpenEpisode {
+    actor_id: u32,
+    env_id: u32,
+    episode_id: u64,
+    return_sum: f64,
+    length: u32,
 }
 
 #[cfg(test)]
@@ -212,6 +260,22 @@ mod tests {
             aux: Vec::new(),
             next_obs: vec![base + steps as f32],
         }
+    }
+
+    #[test]
+    fn open_episodes_survive_a_checkpoint_rebased_to_incarnation_zero() {
+        let mut tracker = EpisodeTracker::default();
+        tracker.open.insert((0, 1, 5), (0.0, 17));
+        tracker.open.insert((1, 0, 2 << 40 | 9), (1.5, 3));
+        tracker.open.insert((3, 0, 4), (0.0, 8));
+        let back = EpisodeTracker::from_json(&tracker.to_json(), 2).unwrap();
+        let expected: BTreeMap<_, _> = [((0, 1, 5), (0.0, 17)), ((1, 0, 9), (1.5, 3))].into_iter().collect();
+        assert_eq!(back.open, expected, "ids lose their incarnation; actor 3 is beyond a fleet of 2");
+        let bad = br#"[{"actor_id":0,"env_id":0,"episode_id":1,"return_sum":1e999,"length":2}]"#;
+        assert!(EpisodeTracker::from_json(bad, 2).is_err());
+        let negative = br#"[{"actor_id":0,"env_id":0,"episode_id":1,"return_sum":0,"length":-2}]"#;
+        let error = EpisodeTracker::from_json(negative, 2).unwrap_err();
+        assert!(error.contains("episodes.json") && error.contains("-2"), "{error}");
     }
 
     #[test]

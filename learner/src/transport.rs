@@ -21,6 +21,9 @@ use tracing::warn;
 pub struct Collected {
     pub segments: Vec<Segment>,
     pub markers: BTreeMap<u32, MarkerPayload>,
+    /// The state each actor sent with its marker (`praxis_proto::actor_state`, unread
+    /// here), for the epoch's checkpoint.
+    pub states: BTreeMap<u32, Vec<u8>>,
     /// Seconds after the collection started at which each actor's marker arrived (from
     /// then on the actor waits for the next version).
     pub marker_s: BTreeMap<u32, f64>,
@@ -154,8 +157,11 @@ impl Transport {
                         collected.contributing.insert(segment.actor_id);
                         collected.segments.push(segment);
                     }
-                    Ok(Frame::EndOfEpoch { actor_id, policy_version: v, marker }) if v == policy_version && live.contains(&actor_id) => {
+                    Ok(Frame::EndOfEpoch { actor_id, policy_version: v, marker, state })
+                        if v == policy_version && live.contains(&actor_id) =>
+                    {
                         collected.markers.insert(actor_id, marker);
+                        collected.states.insert(actor_id, state);
                         collected.marker_s.entry(actor_id).or_insert_with(|| started.elapsed().as_secs_f64());
                     }
                     Ok(_) => collected.rejected_stale += 1,

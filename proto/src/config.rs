@@ -273,6 +273,17 @@ impl RunConfig {
         self.task.info()
     }
 
+    /// What every actor state of the run must be (its envs, dimensions and episode limit).
+    pub fn actor_state_shape(&self) -> crate::actor_state::Shape {
+        let task = self.task_info();
+        crate::actor_state::Shape {
+            envs: self.envs_per_actor as usize,
+            obs_dim: task.obs_dim,
+            act_dim: task.act_dim,
+            max_episode_steps: task.max_episode_steps as usize,
+        }
+    }
+
     /// The most actors the run's services admit ([`RunConfig::max_actors`], at least `actors`).
     pub fn fleet_limit(&self) -> u32 {
         self.max_actors.max(self.actors)

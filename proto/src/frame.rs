@@ -6,7 +6,9 @@
 //! - a **segment**: up to `segment_steps` consecutive steps of one env under one policy
 //!   version. Its payload is little-endian `f32` arrays laid out by [`SegmentLayout`].
 //! - an **end-of-epoch marker** (`flags & END_OF_EPOCH`): the actor has produced its
-//!   quota for `policy_version`. Its payload is [`MarkerPayload`].
+//!   quota for `policy_version`. Its payload is [`MarkerPayload`], then the actor's
+//!   resumable state ([`crate::actor_state`], opaque here, at most
+//!   [`Expect::max_state_bytes`]; empty when the actor sends none).
 //!
 //! [`decode`] validates everything (magic, wire version, run tag, dimensions, lengths,
 //! finiteness) before it reads a value, and returns an error, never a panic.
@@ -176,7 +178,7 @@ impl Segment {
 #[derive(Debug, Clone, PartialEq)]
 pub enum Frame {
     Segment(Segment),
-    EndOfEpoch { actor_id: u32, policy_version: u64, marker: MarkerPayload },
+    EndOfEpoch { actor_id: u32, policy_version: u64, marker: MarkerPayload, state: Vec<u8> },
 }
 
 /// What the receiver expects of every frame of the run.
@@ -187,6 +189,8 @@ pub struct Expect {
     pub max_steps: usize,
     /// Actor ids must be below this.
     pub max_actors: u32,
+    /// The longest actor state a marker may carry ([`crate::actor_state::Shape::max_bytes`]).
+    pub max_state_bytes: usize,
 }
 
 /// Why a frame was rejected as malformed.
@@ -212,6 +216,8 @@ pub enum FrameError {
     NonFinite { array: &'static str, index: usize },
     #[error("marker carries steps {0}, must be 0")]
     MarkerSteps(u32),
+    #[error("marker carries {got} bytes of actor state, at most {max}")]
+    MarkerState { got: usize, max: usize },
     #[error("conflicting flags {0:#06x}")]
     ConflictingFlags(u16),
 }
@@ -291,17 +297,21 @@ pub fn decode(header: &SegmentHeader, payload: &[u8], expect: &Expect) -> Result
         if header.steps != 0 {
             return Err(FrameError::MarkerSteps(header.steps));
         }
-        if payload.len() != MARKER_BYTES {
+        if payload.len() < MARKER_BYTES {
             return Err(FrameError::PayloadLength { got: payload.len(), expected: MARKER_BYTES });
+        }
+        if payload.len() - MARKER_BYTES > expect.max_state_bytes {
+            return Err(FrameError::MarkerState { got: payload.len() - MARKER_BYTES, max: expect.max_state_bytes });
         }
         let mut env_steps = [0u8; 8];
         let mut segments = [0u8; 8];
         env_steps.copy_from_slice(&payload[..8]);
-        segments.copy_from_slice(&payload[8..]);
+        segments.copy_from_slice(&payload[8..MARKER_BYTES]);
         return Ok(Frame::EndOfEpoch {
             actor_id: header.actor_id,
             policy_version: header.policy_version,
             marker: MarkerPayload { env_steps: u64::from_le_bytes(env_steps), segments: u64::from_le_bytes(segments) },
+            state: payload[MARKER_BYTES..].to_vec(),
         });
     }
     let layout = expect.layout;
@@ -390,7 +400,8 @@ pub fn encode_segment(segment: &Segment, run_tag: u64, layout: SegmentLayout, ou
     header
 }
 
-/// The header of an end-of-epoch marker; its payload is `marker.encode()`.
+/// The header of an end-of-epoch marker; its payload is `marker.encode()` and then the
+/// actor's state, if any.
 pub fn marker_header(run_tag: u64, actor_id: u32, policy_version: u64) -> SegmentHeader {
     let mut header = SegmentHeader::new(run_tag);
     header.flags = END_OF_EPOCH;
@@ -404,7 +415,7 @@ mod tests {
     use super::*;
 
     const LAYOUT: SegmentLayout = SegmentLayout { obs_dim: 3, act_dim: 2, aux_dim: 1 };
-    const EXPECT: Expect = Expect { run_tag: 42, layout: LAYOUT, max_steps: 8, max_actors: 4 };
+    const EXPECT: Expect = Expect { run_tag: 42, layout: LAYOUT, max_steps: 8, max_actors: 4, max_state_bytes: 8 };
 
     fn segment(steps: usize) -> Segment {
         Segment {
@@ -442,7 +453,16 @@ mod tests {
     fn marker_round_trips() {
         let marker = MarkerPayload { env_steps: 1234, segments: 77 };
         let header = marker_header(42, 3, 11);
-        assert_eq!(decode(&header, &marker.encode(), &EXPECT), Ok(Frame::EndOfEpoch { actor_id: 3, policy_version: 11, marker }));
+        assert_eq!(
+            decode(&header, &marker.encode(), &EXPECT),
+            Ok(Frame::EndOfEpoch { actor_id: 3, policy_version: 11, marker, state: vec![] })
+        );
+        // The actor's state rides after the marker's 16 bytes, unread by the frame layer.
+        let with_state = [marker.encode().as_slice(), b"PXAS-abc"].concat();
+        assert_eq!(
+            decode(&header, &with_state, &EXPECT),
+            Ok(Frame::EndOfEpoch { actor_id: 3, policy_version: 11, marker, state: b"PXAS-abc".to_vec() })
+        );
     }
 
     #[test]
@@ -479,6 +499,9 @@ mod tests {
             (good, vec![], "empty payload", |e| matches!(e, FrameError::PayloadLength { got: 0, .. })),
             (SegmentHeader { flags: END_OF_EPOCH, steps: 0, ..good }, vec![0; 3], "short marker", |e| {
                 matches!(e, FrameError::PayloadLength { got: 3, .. })
+            }),
+            (SegmentHeader { flags: END_OF_EPOCH, steps: 0, ..good }, vec![0; 25], "marker with too much state", |e| {
+                matches!(e, FrameError::MarkerState { got: 9, max: 8 })
             }),
             (SegmentHeader { flags: END_OF_EPOCH, steps: 2, ..good }, vec![0; 16], "marker with steps", |e| {
                 matches!(e, FrameError::MarkerSteps(2))

@@ -4,6 +4,7 @@
 //!   `praxis/v1/control.proto`.
 //! - [`frame`]: the rollout-segment frames actors publish over iceoryx2, and their
 //!   validating decoder.
+//! - [`actor_state`]: an actor's resumable state at an epoch boundary (rides on its marker).
 //! - [`weights`]: the weight frames the learner broadcasts, and the blob container.
 //! - [`checkpoint`]: a checkpoint's `state.json` and the `latest` pointer.
 //! - [`config`]: the resolved run configuration every process of a run reads, with its
@@ -15,6 +16,7 @@
 //! - [`ids`]: run-id validation and the 64-bit run tag carried in every frame.
 //! - [`signals`]: SIGTERM/SIGINT as a request to stop, for the learner and actor processes.
 
+pub mod actor_state;
 pub mod checkpoint;
 pub mod config;
 pub mod frame;
@@ -43,4 +45,4 @@ pub mod tensorboard {
 }
 
 /// Version of the shared-memory frame layouts; bumped on any incompatible change.
-pub const WIRE_VERSION: u16 = 2;
+pub const WIRE_VERSION: u16 = 3;

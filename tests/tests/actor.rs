@@ -28,7 +28,7 @@ const HIDDEN: usize = 64;
 /// learner would publish, and the same policy as the actor runs it.
 fn policy(seed: u64, log_std: f64) -> (Vec<u8>, InferencePolicy) {
     let device = burn::tensor::Device::flex();
-    device.seed(seed);
+    let _seeded = nets::seed(&device, seed);
     let policy = GaussianPolicy::with_log_std(OBS, ACT, HIDDEN, log_std, &device);
     let bytes = nets::to_bytes(&policy).unwrap();
     let blob = weights::encode_blob(&[("policy", &bytes), ("obs_norm", &ObsNormaliser::new(OBS).to_bytes())]);
@@ -98,9 +98,10 @@ fn an_actor_steps_only_under_the_newest_weights_and_never_between_versions() {
         max_actors: config.fleet_limit(),
         layout: SegmentLayout { obs_dim: OBS, act_dim: ACT, aux_dim: 0 },
         max_steps: config.segment_steps as usize,
+        max_state_bytes: config.actor_state_shape().max_bytes(),
     };
     // Frames until the marker of `version`, failing the test if it does not come in time.
-    let until_marker = |version: u64| -> (Vec<Segment>, MarkerPayload) {
+    let until_marker = |version: u64| -> (Vec<Segment>, MarkerPayload, Vec<u8>) {
         let deadline = Instant::now() + Duration::from_secs(120);
         let mut segments = Vec::new();
         loop {
@@ -114,9 +115,9 @@ fn an_actor_steps_only_under_the_newest_weights_and_never_between_versions() {
             };
             match frame::decode(sample.user_header(), sample.payload(), &expect).expect("the actor's frames are well formed") {
                 Frame::Segment(segment) => segments.push(segment),
-                Frame::EndOfEpoch { policy_version, marker, .. } => {
+                Frame::EndOfEpoch { policy_version, marker, state, .. } => {
                     assert_eq!(policy_version, version, "a marker of another version");
-                    return (segments, marker);
+                    return (segments, marker, state);
                 }
             }
         }
@@ -136,11 +137,11 @@ fn an_actor_steps_only_under_the_newest_weights_and_never_between_versions() {
     let (blob_c, policy_c) = policy(13, -1.2);
 
     publish(1, 0, &blob_a);
-    let (first, first_marker) = until_marker(1);
+    let (first, first_marker, first_state) = until_marker(1);
     // Version 1 again, with other weights: not newer, so never loaded or stepped. Then 2.
     publish(1, 0, &blob_c);
     publish(2, 0, &blob_b);
-    let (second, second_marker) = until_marker(2);
+    let (second, second_marker, _) = until_marker(2);
     publish(3, weights::FINAL, &blob_b);
     let deadline = Instant::now() + Duration::from_secs(60);
     let exit = loop {
@@ -172,6 +173,21 @@ fn an_actor_steps_only_under_the_newest_weights_and_never_between_versions() {
         let next = second.iter().find(|s| s.env_id == env_id).expect("each env steps under version 2");
         assert_eq!((next.episode_id, next.segment_index), (cut.episode_id, cut.segment_index + 1), "env {env_id}");
         assert_eq!(next.obs[..OBS], cut.next_obs[..], "env {env_id} was stepped between the versions");
+    }
+    // The state the first marker carried (what a resume from its checkpoint rebuilds) is
+    // where every env's next segment starts.
+    let state =
+        praxis_proto::actor_state::ActorState::decode(&first_state, config.actor_state_shape()).expect("the marker's state decodes");
+    assert_eq!(state.envs.len(), 4);
+    for (env_id, env) in state.envs.iter().enumerate() {
+        let next = second.iter().find(|s| s.env_id == env_id as u32).unwrap();
+        assert_eq!((env.episode_id, env.segment_index), (next.episode_id, next.segment_index), "env {env_id}");
+        assert_eq!(env.obs[..], next.obs[..OBS], "env {env_id}: the state's observation is the next step's");
+        // The episode's actions so far: every step of its segments under version 1 (the
+        // env's actions; `ppo` gives the env what it records).
+        let episode: Vec<f32> =
+            first.iter().filter(|s| s.env_id == env_id as u32 && s.episode_id == env.episode_id).flat_map(|s| s.actions.clone()).collect();
+        assert_eq!(env.actions, episode, "env {env_id}: the state holds the episode's actions");
     }
     drop((subscriber, publisher));
     drop((rollouts, weights_service, node));

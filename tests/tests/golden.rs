@@ -111,6 +111,58 @@ fn downstream_slippery_push_dsr_reproduces_its_recorded_metrics() {
     golden_skill_run("slippery_push-downstream-dsr", "slippery_push", "downstream", "dsr");
 }
 
+/// Processes whose command line names `path` (the processes of a run).
+fn processes_naming(path: &Path) -> Vec<u32> {
+    let needle = path.to_str().unwrap().as_bytes();
+    std::fs::read_dir("/proc")
+        .unwrap()
+        .filter_map(|e| e.ok()?.file_name().to_str()?.parse::<u32>().ok())
+        .filter(|pid| std::fs::read(format!("/proc/{pid}/cmdline")).is_ok_and(|c| c.windows(needle.len()).any(|w| w == needle)))
+        .collect()
+}
+
+/// The dsr golden run killed after its first checkpoint (SIGKILL of `praxis train`: its
+/// coordinator dies, the learner and the actors get SIGTERM) and continued with `praxis
+/// resume`: the resumed actors rebuild their envs' episodes in progress — the skill-based
+/// path, whose actors sample skills — and the learner its networks, optimizers, RND and
+/// open episodes, so metrics.csv is the uninterrupted run's fixture, bit for bit.
+#[test]
+fn downstream_slippery_push_dsr_killed_and_resumed_reproduces_its_recorded_metrics() {
+    if std::env::var_os("PRAXIS_BLESS").is_some() {
+        return; // the uninterrupted run blesses the fixture; this one only compares with it
+    }
+    let skills = skills();
+    let run_dir = std::env::temp_dir().join(format!("praxis-golden-resumed-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&run_dir);
+    let mut train = Command::new(PRAXIS)
+        .arg("train")
+        .args(["--task", "slippery_push", "--variant", "downstream", "--algo", "dsr", "--epochs", "3", "--steps-per-epoch", "4096"])
+        .args(["--skills", skills.to_str().unwrap(), "--actors", "2", "--learner-threads", "2", "--seed", "1", "--run-dir"])
+        .arg(&run_dir)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    // A checkpoint's manifest is its last file, renamed into place with it.
+    let first = run_dir.join("checkpoints/epoch-000001/manifest.json");
+    common::wait_until("the first checkpoint", COMMAND_TIMEOUT, || first.exists());
+    train.kill().unwrap();
+    common::wait_child(&mut train, "the killed praxis train", std::time::Duration::from_secs(10));
+    // The learner finishes what it was writing and exits on its SIGTERM; then nothing of
+    // the run may still touch the folder.
+    common::wait_until("the run's processes to exit", std::time::Duration::from_secs(60), || processes_naming(&run_dir).is_empty());
+    let rows = std::fs::read_to_string(run_dir.join("metrics.csv")).unwrap().lines().count() - 1;
+    assert!(rows < 3, "the kill came after the last epoch ({rows} rows): nothing was resumed");
+    let output = Command::new(PRAXIS).arg("resume").arg(&run_dir).output_within(COMMAND_TIMEOUT);
+    assert!(output.status.success(), "praxis resume: {}", String::from_utf8_lossy(&output.stderr));
+    let logs: String =
+        ["actor-0", "actor-1"].iter().map(|a| std::fs::read_to_string(run_dir.join(format!("logs/{a}.log"))).unwrap()).collect();
+    assert_eq!(logs.matches("restored the envs of the checkpoint").count(), 2, "both actors restored their envs:\n{logs}");
+    let want = std::fs::read_to_string(fixture("slippery_push-downstream-dsr")).unwrap();
+    assert_eq!(comparable_metrics(&run_dir), want, "the resumed run's metrics differ from the uninterrupted run's fixture");
+    let _ = std::fs::remove_dir_all(&run_dir);
+}
+
 #[test]
 fn table_cleanup_reskill_reproduces_its_recorded_metrics() {
     golden_skill_run("table_cleanup-source-reskill", "table_cleanup", "source", "reskill");

@@ -273,21 +273,92 @@ async fn two_runs_from_the_same_spec_and_seed_have_identical_metrics() {
         assert_eq!(status.state, RunState::Completed as i32);
         runs.push(epochs);
     }
-    // Wall-clock figures differ between runs; everything computed from the data must not.
-    let comparable = |epoch: &praxis_proto::grpc::EpochMetrics| {
-        let mut scalars: Vec<(String, u64)> = epoch
-            .scalars
-            .iter()
-            .filter(|(name, _)| !name.starts_with("time/") && !name.starts_with("charts/sps"))
-            .map(|(name, value)| (name.clone(), value.to_bits()))
-            .collect();
-        scalars.sort();
-        (epoch.epoch, epoch.env_steps, epoch.episodes, epoch.success_rate.to_bits(), epoch.episodic_return.to_bits(), scalars)
-    };
     assert_eq!(runs[0].len(), 3);
     for (a, b) in runs[0].iter().zip(&runs[1]) {
         assert_eq!(comparable(a), comparable(b), "epoch {} differs between two runs of one seed", a.epoch);
     }
+    server.shutdown().await;
+}
+
+/// What an epoch computed from its data, bit for bit: every figure but the wall-clock ones
+/// (`time/*`, the step rates).
+type Comparable = (u32, u64, u64, u32, u64, u64, u64, Vec<(String, u64)>);
+
+fn comparable(epoch: &praxis_proto::grpc::EpochMetrics) -> Comparable {
+    let mut scalars: Vec<(String, u64)> = epoch
+        .scalars
+        .iter()
+        .filter(|(name, _)| !name.starts_with("time/") && !name.starts_with("charts/sps"))
+        .map(|(name, value)| (name.clone(), value.to_bits()))
+        .collect();
+    scalars.sort();
+    (
+        epoch.epoch,
+        epoch.env_steps,
+        epoch.total_env_steps,
+        epoch.episodes,
+        epoch.success_rate.to_bits(),
+        epoch.episodic_return.to_bits(),
+        epoch.episode_length.to_bits(),
+        scalars,
+    )
+}
+
+/// A run killed (learner SIGKILLed, its actors then gone) and resumed goes on exactly as
+/// the same run uninterrupted: the resumed actors rebuild their envs' episodes in progress
+/// and their noise streams from the checkpoint, the learner its open episodes, so every
+/// epoch after the resume — episode lengths, returns, losses, weights — is the
+/// uninterrupted run's, bit for bit.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_killed_and_resumed_run_computes_what_the_uninterrupted_run_does_bit_for_bit() {
+    use praxis_proto::grpc::ResumeRunRequest;
+    let server = TestServer::start("exact-resume").await;
+    let mut client = server.client().await;
+    const EPOCHS: u32 = 6;
+    let status = start(&mut client, reach_spec("uninterrupted", 2, EPOCHS, 4096)).await;
+    let (uninterrupted, status) = watch_to_end(&mut client, &status.run_id, |_| {}).await;
+    assert_eq!(status.state, RunState::Completed as i32, "{status:?}");
+    assert_eq!(uninterrupted.len(), EPOCHS as usize);
+    // Episodes (50 steps) span the epochs (256 steps per env): a resume from fresh envs
+    // would change the lengths of the episodes that end after it.
+    assert!(uninterrupted.iter().skip(1).all(|e| e.episodes > 0));
+
+    let status = start(&mut client, reach_spec("killed", 2, EPOCHS, 4096)).await;
+    let learner = status.processes.iter().find(|p| p.role == "learner").unwrap().pid;
+    let mut killed = false;
+    let (before, status) = watch_to_end(&mut client, &status.run_id.clone(), |epoch| {
+        if epoch.epoch == 3 && !killed {
+            // SAFETY: kill(2) on a child process of this test's coordinator.
+            unsafe { libc::kill(learner as libc::pid_t, libc::SIGKILL) };
+            killed = true;
+        }
+    })
+    .await;
+    assert_eq!(status.state, RunState::Failed as i32, "{status:?}");
+    assert!(before.len() >= 3 && before.len() < EPOCHS as usize, "{} epochs before the kill", before.len());
+    let checkpoint = std::path::Path::new(&status.run_dir).join("checkpoints");
+    let latest = checkpoint.join(std::fs::read_to_string(checkpoint.join("latest")).unwrap().trim());
+    for file in ["actor-0.state", "actor-1.state", "episodes.json"] {
+        assert!(latest.join(file).is_file(), "the checkpoint keeps {file}");
+    }
+    let resumed = client.resume_run(ResumeRunRequest { run_dir: status.run_dir.clone(), actors: 0 }).await.unwrap().into_inner();
+    let (after, status) = watch_to_end(&mut client, &resumed.run_id, |_| {}).await;
+    assert_eq!(status.state, RunState::Completed as i32, "{status:?}");
+    let resumed_from = after.first().unwrap().epoch - 1;
+    assert!(resumed_from >= 3, "resumed after epoch {resumed_from}");
+    let logs: String = (0..2)
+        .map(|a| std::fs::read_to_string(std::path::Path::new(&status.run_dir).join(format!("logs/actor-{a}.log"))).unwrap())
+        .collect();
+    assert_eq!(logs.matches("restored the envs of the checkpoint").count(), 2, "both actors restored their envs:\n{logs}");
+    assert!(!logs.contains("cannot restore"), "{logs}");
+    // Epochs up to the checkpoint from the first process, the rest from the resumed one.
+    let killed_run: Vec<_> = before.iter().filter(|e| e.epoch <= resumed_from).chain(&after).map(comparable).collect();
+    let expected: Vec<_> = uninterrupted.iter().map(comparable).collect();
+    assert_eq!(killed_run.len(), expected.len());
+    for (got, want) in killed_run.iter().zip(&expected) {
+        assert_eq!(got, want, "epoch {} of the resumed run differs from the uninterrupted run's", want.0);
+    }
+    assert_nothing_left(&status);
     server.shutdown().await;
 }
 

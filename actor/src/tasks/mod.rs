@@ -379,6 +379,14 @@ impl ManipulationEnv {
 }
 
 impl Env for ManipulationEnv {
+    fn random_state(&self) -> u64 {
+        self.rng.state()
+    }
+
+    fn set_random_state(&mut self, state: u64) {
+        self.rng = Rng::new(state);
+    }
+
     fn obs_dim(&self) -> usize {
         self.kind.obs_dim()
     }
@@ -445,6 +453,63 @@ mod tests {
             }
         }
         bits
+    }
+
+    /// What `actor --resume` relies on: an episode replayed on a fresh env (any seed) from
+    /// the random state read before its reset, with the same actions, is the same env from
+    /// then on — observations, outcomes and the next episodes' resets, bit for bit.
+    #[test]
+    fn an_episode_replayed_from_its_reset_state_on_a_fresh_env_goes_on_bit_identically() {
+        let bits = |obs: &[f32]| obs.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+        let draw = |rng: &mut Rng| (0..4).map(|_| rng.range(-1.0, 1.0) as f32).collect::<Vec<f32>>();
+        for &task in Task::ALL {
+            for variant in [Variant::Source, Variant::Downstream] {
+                let info = task.info();
+                let mut env = make_env(task, variant, 11);
+                let mut obs = vec![0.0; info.obs_dim];
+                let mut actions = Rng::new(3);
+                let mut reset_state = env.random_state();
+                env.reset(&mut obs);
+                let mut since_reset = Vec::new();
+                let mut resets = 0;
+                // Into the third episode or later: the env has a history the replay lacks.
+                for _ in 0..20 * info.max_episode_steps {
+                    if resets >= 2 && since_reset.len() >= 5 * 4 {
+                        break;
+                    }
+                    let action = draw(&mut actions);
+                    let outcome = env.step(&action, &mut obs).unwrap();
+                    since_reset.extend_from_slice(&action);
+                    if outcome.terminated || outcome.truncated {
+                        reset_state = env.random_state();
+                        since_reset.clear();
+                        env.reset(&mut obs);
+                        resets += 1;
+                    }
+                }
+                let what = format!("{} {}", info.name, variant.name());
+                assert!(resets >= 2 && !since_reset.is_empty(), "{what}: {resets} resets, {} actions", since_reset.len());
+                let mut replayed = make_env(task, variant, 999);
+                let mut replayed_obs = vec![0.0; info.obs_dim];
+                replayed.set_random_state(reset_state);
+                replayed.reset(&mut replayed_obs);
+                for action in since_reset.chunks_exact(4) {
+                    replayed.step(action, &mut replayed_obs).unwrap();
+                }
+                assert_eq!(bits(&replayed_obs), bits(&obs), "{what}: the replay arrives at the observation");
+                for t in 0..info.max_episode_steps as usize + 5 {
+                    let action = draw(&mut actions);
+                    let outcome = env.step(&action, &mut obs).unwrap();
+                    assert_eq!(replayed.step(&action, &mut replayed_obs).unwrap(), outcome, "{what}: step {t} after the replay");
+                    assert_eq!(bits(&replayed_obs), bits(&obs), "{what}: step {t} after the replay");
+                    if outcome.terminated || outcome.truncated {
+                        env.reset(&mut obs);
+                        replayed.reset(&mut replayed_obs);
+                        assert_eq!(bits(&replayed_obs), bits(&obs), "{what}: the next episode's reset");
+                    }
+                }
+            }
+        }
     }
 
     #[test]
