@@ -83,6 +83,8 @@ pub enum StateError {
     Magic(u32),
     #[error("actor state version {got}, expected {VERSION}")]
     Version { got: u16 },
+    #[error("actor state reserved field = {0}, must be 0")]
+    Reserved(u16),
     #[error("actor state field {field} = {got}, the run has {expected}")]
     Shape { field: &'static str, got: usize, expected: usize },
     #[error("actor state env {env}: steps = {steps} exceeds the episode limit {max}")]
@@ -163,7 +165,10 @@ impl ActorState {
         if version != VERSION {
             return Err(StateError::Version { got: version });
         }
-        r.u16("the header")?;
+        let reserved = r.u16("the header")?;
+        if reserved != 0 {
+            return Err(StateError::Reserved(reserved));
+        }
         let noise_state = r.u64("the header")?;
         let fields = [("envs", shape.envs), ("obs_dim", shape.obs_dim), ("act_dim", shape.act_dim)];
         for (field, expected) in fields {
@@ -240,6 +245,8 @@ mod tests {
             ([good.clone(), vec![0]].concat(), StateError::Trailing { extra: 1 }),
             (with(0, b"PXSG"), StateError::Magic(u32::from_le_bytes(*b"PXSG"))),
             (with(4, &9u16.to_le_bytes()), StateError::Version { got: 9 }),
+            // Found by the fuzz target (a state that decoded but re-encoded otherwise).
+            (with(6, &0x8e31u16.to_le_bytes()), StateError::Reserved(0x8e31)),
             (with(16, &3u32.to_le_bytes()), StateError::Shape { field: "envs", got: 3, expected: 2 }),
             (with(24, &5u32.to_le_bytes()), StateError::Shape { field: "act_dim", got: 5, expected: 2 }),
             (with(48, &5u32.to_le_bytes()), StateError::Steps { env: 0, steps: 5, max: 4 }),
