@@ -79,6 +79,9 @@ pub enum BenchWhat {
     Learn(crate::learn_bench::LearnArgs),
     /// Samples/s of each phase of the epoch update (high-level PPO, residual PPO, RND).
     Learner(crate::learn_bench::LearnerBenchArgs),
+    /// One run under a seeded fault schedule (actors killed and stopped, the learner and
+    /// the coordinator killed and the run resumed, scaling), then what it lost: one JSON line.
+    Chaos(crate::chaos::ChaosArgs),
     /// The subscriber side of the iceoryx2 transport benchmark (launched by it).
     #[command(hide = true)]
     TransportPeer {
@@ -96,6 +99,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         BenchWhat::Learn(args) => crate::learn_bench::learn(args),
         BenchWhat::Watchers { watchers: n, epochs, steps_per_epoch } => watchers(n, epochs, steps_per_epoch),
         BenchWhat::Learner(args) => crate::learn_bench::learner_bench(args),
+        BenchWhat::Chaos(args) => crate::chaos::chaos(args),
     }
 }
 

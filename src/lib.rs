@@ -11,6 +11,7 @@
 //!   [`machine`] (what a figure was measured on).
 
 pub mod bench;
+pub mod chaos;
 pub mod client;
 pub mod demos;
 pub mod learn_bench;

@@ -25,6 +25,11 @@ pub const TERMINATE_GRACE: Duration = Duration::from_secs(5);
 /// Restarts of one actor before the coordinator gives up on it (the run goes on without it).
 pub const MAX_ACTOR_RESTARTS: u32 = 5;
 
+/// An actor process that lived this long before it died starts the restart count and the
+/// backoff afresh: the cap stops a crash loop, not a fleet whose actors die now and then
+/// (a machine's OOM killer, an operator, `praxis bench chaos`).
+pub const RESTART_COUNT_RESET: Duration = Duration::from_secs(10);
+
 /// Wait before restart `n` (from 0): 250 ms, doubling, at most 8 s.
 pub fn restart_backoff(n: u32) -> Duration {
     Duration::from_millis(250u64.saturating_mul(1 << n.min(5))).min(Duration::from_secs(8))
@@ -532,12 +537,17 @@ async fn read_reports(handle: Arc<RunHandle>, stdout: BufReader<tokio::process::
 
 /// Waits on an actor; a crash while the run goes on is reported to the learner and the
 /// actor is restarted after a backoff (it picks up the current weights from the weights
-/// service's history at once), up to [`MAX_ACTOR_RESTARTS`] times.
+/// service's history at once), up to [`MAX_ACTOR_RESTARTS`] times in a row (a process that
+/// lived [`RESTART_COUNT_RESET`] resets the count).
 async fn watch_actor(handle: Arc<RunHandle>, index: usize, mut child: Child) {
     let actor_id = (index - 1) as u32;
     let mut restarts = 0u32;
+    let mut started = tokio::time::Instant::now();
     loop {
         let status = child.wait().await;
+        if started.elapsed() >= RESTART_COUNT_RESET {
+            restarts = 0;
+        }
         let exit = describe_exit(&status);
         handle.mark_exited(index, exit.clone());
         let running = |handle: &RunHandle| {
@@ -560,6 +570,7 @@ async fn watch_actor(handle: Arc<RunHandle>, index: usize, mut child: Child) {
         handle.broadcast_state();
         if restarts >= MAX_ACTOR_RESTARTS {
             handle.event(format!("actor {actor_id} not restarted: it crashed {} times", restarts + 1));
+            handle.tell_learner(&LearnerCommand::ActorAbandoned { actor_id }).await;
             return;
         }
         let backoff = restart_backoff(restarts);
@@ -579,12 +590,14 @@ async fn watch_actor(handle: Arc<RunHandle>, index: usize, mut child: Child) {
                     process.exit = String::new();
                 }
                 child = new_child;
+                started = tokio::time::Instant::now();
                 handle.event(format!("actor {actor_id} restarted (incarnation {incarnation}) after {} ms", backoff.as_millis()));
                 handle.tell_learner(&LearnerCommand::ActorStarted { actor_id }).await;
                 handle.broadcast_state();
             }
             Err(e) => {
                 handle.event(format!("actor {actor_id} not restarted: {e}"));
+                handle.tell_learner(&LearnerCommand::ActorAbandoned { actor_id }).await;
                 return;
             }
         }

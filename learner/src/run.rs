@@ -81,12 +81,19 @@ struct Fleet {
     live: BTreeSet<u32>,
     /// Actors reported gone and not restarted (not waited for, even after a scale).
     dead: BTreeSet<u32>,
+    /// Dead actors the coordinator will not restart.
+    abandoned: BTreeSet<u32>,
     /// A fleet size to apply at the next epoch boundary.
     pending_scale: Option<u32>,
     stop_requested: bool,
 }
 
 impl Fleet {
+    /// Whether a dead actor of the fleet `0..actors` is being restarted.
+    fn restarting(&self, actors: u32) -> bool {
+        self.dead.iter().any(|a| *a < actors && !self.abandoned.contains(a))
+    }
+
     /// Applies every command that arrived; `actors` is the run's fleet size, `limit` the
     /// most a scale may set.
     fn handle_commands(&mut self, tracker: &mut crate::trajectory::EpisodeTracker, actors: u32, limit: u32) {
@@ -101,9 +108,14 @@ impl Fleet {
                 LearnerCommand::ActorStarted { actor_id } if actor_id < actors => {
                     info!(actor_id, "actor restarted; waiting for its marker again");
                     self.dead.remove(&actor_id);
+                    self.abandoned.remove(&actor_id);
                     self.live.insert(actor_id);
                 }
                 LearnerCommand::ActorStarted { actor_id } => warn!(actor_id, "ignoring a restart of an actor id beyond the run's"),
+                LearnerCommand::ActorAbandoned { actor_id } => {
+                    warn!(actor_id, "actor abandoned by the coordinator");
+                    self.abandoned.insert(actor_id);
+                }
                 LearnerCommand::Scale { actors } if (1..=limit).contains(&actors) => {
                     info!(actors, "scaling the fleet at the next epoch boundary");
                     self.pending_scale = Some(actors);
@@ -157,6 +169,7 @@ impl Learner {
                 commands: spawn_command_reader(),
                 live: (0..config.actors).collect(),
                 dead: BTreeSet::new(),
+                abandoned: BTreeSet::new(),
                 pending_scale: None,
                 stop_requested: false,
             },
@@ -253,7 +266,11 @@ impl Learner {
             &mut || {
                 let mut fleet = fleet.borrow_mut();
                 fleet.handle_commands(&mut tracker.borrow_mut(), actors, limit);
-                if fleet.stop_requested || signals::terminate_requested() { Poll::Stop } else { Poll::Continue(fleet.live.clone()) }
+                if fleet.stop_requested || signals::terminate_requested() {
+                    Poll::Stop
+                } else {
+                    Poll::Continue { live: fleet.live.clone(), restarting: fleet.restarting(actors) }
+                }
             },
             &mut |actor_id, waited| {
                 // As for a dead actor: not waited for, its episodes in progress forgotten;
@@ -293,6 +310,9 @@ impl Learner {
                 Err(LearnerError::Stopped) => break,
                 Err(e) => return Err(e),
             };
+            // What the batch holds of another version than the epoch's: none, by the
+            // transport's filter; counted here, on what the update gets, as a check.
+            let wrong_version = collected.segments.iter().filter(|s| s.policy_version != policy_version).count();
             let update_started = Instant::now();
             let env_steps = collected.env_steps;
             let algo::EpochUpdate { mut scalars, episodes } = self.algo.update(collected.segments, &mut self.tracker, &mut self.rng);
@@ -307,6 +327,7 @@ impl Learner {
             scalars.insert("wire/segments_accepted".into(), collected.segments_accepted as f64);
             scalars.insert("wire/rejected_stale".into(), collected.rejected_stale as f64);
             scalars.insert("wire/rejected_malformed".into(), collected.rejected_malformed as f64);
+            scalars.insert("wire/wrong_version_accepted".into(), wrong_version as f64);
             scalars.insert("actors/live".into(), self.fleet.live.len() as f64);
             scalars.insert("actors/stalled".into(), collected.stalled.len() as f64);
             self.last_collect_s = collected.seconds;

@@ -37,6 +37,10 @@ pub struct Collected {
     pub seconds: f64,
 }
 
+/// How long an epoch with no live actor waits for one being restarted (the coordinator's
+/// backoff is at most 8 s) before it gives up.
+const NO_FLEET_WAIT: Duration = Duration::from_secs(60);
+
 /// How long [`Transport::collect`] waits on an actor that makes no progress: `steady`
 /// after its last frame of the epoch, `first_frame` before its first (a process starting,
 /// or an actor between versions); see `RunConfig::patience`.
@@ -48,8 +52,9 @@ pub struct Patience {
 
 /// Between two drains of the subscriber: what the epoch loop says.
 pub enum Poll {
-    /// Go on, counting frames of these actors (the live fleet).
-    Continue(BTreeSet<u32>),
+    /// Go on, counting frames of `live` (the live fleet); `restarting`: a dead actor of the
+    /// fleet is being restarted (a fleet with no live actor waits for it).
+    Continue { live: BTreeSet<u32>, restarting: bool },
     /// Stop collecting: the run was asked to stop.
     Stop,
 }
@@ -133,6 +138,7 @@ impl Transport {
         let mut last_connection_update = Instant::now();
         // Per live actor: since when it is waited on, and whether it sent a frame yet.
         let mut progress: BTreeMap<u32, (Instant, bool)> = live.iter().map(|&a| (a, (started, false))).collect();
+        let mut no_fleet_since: Option<Instant> = None;
         loop {
             let mut received = false;
             while let Some(sample) = self.subscriber.receive().map_err(ipc("receive segment"))? {
@@ -167,10 +173,13 @@ impl Transport {
                     Ok(_) => collected.rejected_stale += 1,
                 }
             }
-            match poll() {
+            let restart_pending = match poll() {
                 Poll::Stop => return Ok(None),
-                Poll::Continue(fleet) => live = fleet,
-            }
+                Poll::Continue { live: fleet, restarting } => {
+                    live = fleet;
+                    restarting
+                }
+            };
             // Actors that joined (a restart) are waited on from now; gone ones not at all.
             let now = Instant::now();
             progress.retain(|a, _| live.contains(a));
@@ -196,7 +205,15 @@ impl Transport {
                 collected.stalled.insert(actor);
                 on_stall(actor, waited);
             }
-            if live.iter().all(|a| collected.markers.contains_key(a)) {
+            // Every live actor has sent its marker — unless none is live and one is being
+            // restarted (a one-actor fleet whose actor crashed), which the epoch waits for,
+            // at most NO_FLEET_WAIT.
+            let empty_since = *no_fleet_since.get_or_insert(now);
+            if !live.is_empty() {
+                no_fleet_since = None;
+            }
+            let wait_for_restart = live.is_empty() && restart_pending && empty_since.elapsed() < NO_FLEET_WAIT;
+            if live.iter().all(|a| collected.markers.contains_key(a)) && !wait_for_restart {
                 break;
             }
             if !received {

@@ -77,6 +77,9 @@ pub enum LearnerCommand {
     ActorExited { actor_id: u32, reason: String },
     /// Actor `actor_id` was restarted; wait for its marker again.
     ActorStarted { actor_id: u32 },
+    /// Actor `actor_id` will not be restarted (it crashed too often in a row, or could not
+    /// be started): a fleet without a live actor has nothing to wait for.
+    ActorAbandoned { actor_id: u32 },
     /// Use actors `0..actors` from the next epoch boundary on.
     Scale { actors: u32 },
     /// Finish cleanly now: no further epoch.

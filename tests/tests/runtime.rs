@@ -151,6 +151,35 @@ async fn a_sigkilled_actor_is_reported_restarted_and_contributes_again() {
     server.shutdown().await;
 }
 
+/// A run of one actor whose actor is SIGKILLed: the epoch it died in waits for the
+/// restarted actor (no live actor is no reason to fail while one is being restarted) and
+/// the run completes every epoch. Found by `praxis bench chaos`: the learner failed with
+/// "no live actor is left" 250 ms before the restart.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_only_actor_killed_is_waited_for_and_the_run_completes() {
+    let server = TestServer::start("only").await;
+    let mut client = server.client().await;
+    let status = start(&mut client, reach_spec("only", 1, 5, 2048)).await;
+    let victim = status.processes.iter().find(|p| p.role == "actor").unwrap().pid;
+    let (epochs, status) = watch_to_end(&mut client, &status.run_id.clone(), |epoch| {
+        if epoch.epoch == 2 {
+            // SAFETY: kill(2) on a child process of this test's coordinator.
+            unsafe { libc::kill(victim as libc::pid_t, libc::SIGKILL) };
+        }
+    })
+    .await;
+    assert_eq!(status.state, RunState::Completed as i32, "{status:?}");
+    assert_eq!(epochs.iter().map(|e| e.epoch).collect::<Vec<_>>(), vec![1, 2, 3, 4, 5]);
+    assert!(status.events.iter().any(|e| e.starts_with("actor 0 restarted (incarnation 1)")), "{:?}", status.events);
+    // The epoch the kill cut short got the restarted actor's whole quota.
+    for epoch in &epochs {
+        assert_eq!(epoch.contributing_actors, vec![0], "epoch {}", epoch.epoch);
+        assert!(epoch.actor_reported_steps >= 2048, "epoch {}: {}", epoch.epoch, epoch.actor_reported_steps);
+    }
+    assert_nothing_left(&status);
+    server.shutdown().await;
+}
+
 /// Progress, not liveness: an actor that is alive but stuck (SIGSTOP) must not hang the
 /// run. The learner waits on it for its patience, reports it stalled, the coordinator
 /// kills it and restarts it, and the epochs go on from one weight version each.
