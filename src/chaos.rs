@@ -95,6 +95,26 @@ impl Server {
     }
 }
 
+impl Drop for Server {
+    /// However the bench ends (a verdict or an error), the server stops its runs and exits:
+    /// SIGINT, then SIGKILL after 30 s.
+    fn drop(&mut self) {
+        if self.child.try_wait().ok().flatten().is_some() {
+            return;
+        }
+        signal(self.child.id(), libc::SIGINT);
+        let deadline = Instant::now() + Duration::from_secs(30);
+        while self.child.try_wait().ok().flatten().is_none() {
+            if Instant::now() > deadline {
+                let _ = self.child.kill();
+                let _ = self.child.wait();
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+}
+
 fn signal(pid: u32, signal: libc::c_int) {
     // SAFETY: kill(2) on a process of the bench's own run; a pid that is gone is ESRCH.
     unsafe { libc::kill(pid as libc::pid_t, signal) };
@@ -333,7 +353,8 @@ async fn run(args: ChaosArgs, algo: Algo, skills: String) -> anyhow::Result<()> 
                 signal(server.child.id(), libc::SIGKILL);
                 let _ = server.child.wait();
                 wait_for_no_processes(&run_dir, &mut orphans).await?;
-                server = Server::start(&runs_root)?;
+                let killed = std::mem::replace(&mut server, Server::start(&runs_root)?);
+                drop(killed);
                 client = connect(&server.address).await?;
                 resume(&mut client, &status.run_dir).await?;
             }
@@ -350,8 +371,7 @@ async fn run(args: ChaosArgs, algo: Algo, skills: String) -> anyhow::Result<()> 
         get(&mut client, &run_id).await.ok().filter(|s| s.state != RunState::Running as i32).map(|_| ())
     })
     .await?;
-    signal(server.child.id(), libc::SIGINT);
-    let _ = server.child.wait();
+    drop(server);
     tokio::time::sleep(Duration::from_millis(200)).await;
     let orphans = orphans + processes_naming(&run_dir).len() as u64;
     let shm_left = praxis_coordinator::cleanup::leftover_files(&run_id).len() as u64;

@@ -193,6 +193,9 @@ impl Transport {
                 .filter(|&(_, waited, limit)| waited > limit)
                 .map(|(a, waited, _)| (a, waited))
                 .collect();
+            // An actor declared stalled now is killed and restarted by the coordinator: a
+            // restart is pending even though this iteration's poll came before it.
+            let stalled_now = !stalled.is_empty();
             for (actor, waited) in stalled {
                 warn!(actor, waited_s = waited.as_secs_f64(), policy_version, "actor stalled: no progress; not counting it any more");
                 // Its current process (the newest incarnation seen) is dead to the run from now
@@ -212,7 +215,7 @@ impl Transport {
             if !live.is_empty() {
                 no_fleet_since = None;
             }
-            let wait_for_restart = live.is_empty() && restart_pending && empty_since.elapsed() < NO_FLEET_WAIT;
+            let wait_for_restart = live.is_empty() && (restart_pending || stalled_now) && empty_since.elapsed() < NO_FLEET_WAIT;
             if live.iter().all(|a| collected.markers.contains_key(a)) && !wait_for_restart {
                 break;
             }
