@@ -571,6 +571,7 @@ fn dsr_actor_policy(
         instance: String::new(),
         learner_threads: 1,
         actor_patience_s: 0.0,
+        keep_checkpoints: 0,
     };
     let learner =
         praxis_learner::algo::skill::SkillLearner::new(&config, &burn::tensor::Device::flex().autodiff()).map_err(anyhow::Error::msg)?;

@@ -176,6 +176,7 @@ pub async fn train(args: TrainArgs) -> anyhow::Result<()> {
             ActorCount::Count(n) => n,
         };
     }
+    spec.keep_checkpoints = args.keep_checkpoints.unwrap_or(spec.keep_checkpoints);
     if let Some(run_dir) = args.run_dir {
         spec.run_dir = run_dir.display().to_string();
     }
@@ -423,6 +424,7 @@ pub async fn serve(args: ServeArgs) -> anyhow::Result<()> {
         max_watchers_per_run: args.max_watchers_per_run.max(1),
         min_free_bytes: args.min_free_mb << 20,
         max_message_bytes: (args.max_message_kb << 10).max(4096),
+        max_store_bytes: args.max_store_mb << 20,
     };
     let coordinator = Coordinator::with_limits(exe, args.runs_root.clone(), limits);
     let found = tokio::task::spawn_blocking({

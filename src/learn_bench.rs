@@ -300,6 +300,7 @@ pub fn learner_bench(args: LearnerBenchArgs) -> anyhow::Result<()> {
         instance: String::new(),
         learner_threads: threads as u32,
         actor_patience_s: 0.0,
+        keep_checkpoints: 0,
     };
     let device = burn::tensor::Device::flex().autodiff();
     let mut learner = praxis_learner::algo::skill::SkillLearner::new(&config, &device).map_err(anyhow::Error::msg)?;

@@ -170,6 +170,10 @@ pub struct TrainArgs {
     /// [default: auto].
     #[arg(long)]
     pub learner_threads: Option<ActorCount>,
+    /// The newest checkpoints the run keeps (older `epoch-*` folders are deleted)
+    /// [default: 5].
+    #[arg(long)]
+    pub keep_checkpoints: Option<u32>,
     /// The run's folder [default: runs/<run-id>/].
     #[arg(long)]
     pub run_dir: Option<PathBuf>,
@@ -206,6 +210,9 @@ pub struct ServeArgs {
     /// The largest request the control service decodes, in KiB.
     #[arg(long, default_value_t = praxis_coordinator::Limits::default().max_message_bytes >> 10)]
     pub max_message_kb: usize,
+    /// MiB the runs root may hold for a run to start or resume there; 0 = no cap.
+    #[arg(long, default_value_t = praxis_coordinator::Limits::default().max_store_bytes >> 20)]
+    pub max_store_mb: u64,
 }
 
 #[derive(Debug, Args)]

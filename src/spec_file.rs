@@ -4,7 +4,7 @@
 //! directory): `task`, `variant`, `algo`, `actors` (a number or "auto"),
 //! `envs_per_actor`, `epochs`, `steps_per_epoch`, `segment_steps`, `seed`, `run_dir`,
 //! `run_id`, `skills` (a file of `praxis pretrain`), `learner_threads` (a number or
-//! "auto"), `actor_patience_s`, and the `[ppo]` and `[dsr]` tables,
+//! "auto"), `actor_patience_s`, `keep_checkpoints`, and the `[ppo]` and `[dsr]` tables,
 //! whose keys are the fields of the gRPC `PpoOverrides` / `DsrOverrides` messages
 //! (`proto/praxis/v1/control.proto`, ALGORITHMS.md §2–3) — one list of them, not a copy.
 //! `--set key=value` overrides one (dotted for tables), flags override both, and the
@@ -40,6 +40,8 @@ struct SpecFile {
     learner_threads: Option<Actors>,
     /// Seconds the learner waits on an actor without progress, at least (see RunSpec).
     actor_patience_s: Option<f64>,
+    /// The newest checkpoints kept (see RunSpec).
+    keep_checkpoints: Option<u32>,
     /// The gRPC override messages themselves: their fields are the `[ppo]` / `[dsr]` keys.
     ppo: Option<PpoOverrides>,
     dsr: Option<DsrOverrides>,
@@ -147,6 +149,7 @@ impl SpecFile {
                 Some(Actors::Count(n)) => n,
             },
             actor_patience_s: self.actor_patience_s.unwrap_or(0.0),
+            keep_checkpoints: self.keep_checkpoints.unwrap_or(0),
             ppo: self.ppo,
             dsr: self.dsr,
         }

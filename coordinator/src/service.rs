@@ -29,12 +29,28 @@ pub struct Limits {
     pub min_free_bytes: u64,
     /// The largest request message the control service decodes.
     pub max_message_bytes: usize,
+    /// Bytes the runs root may hold for a run to start or resume there (its runs'
+    /// checkpoints, metrics, logs); 0 = no cap.
+    pub max_store_bytes: u64,
 }
 
 impl Default for Limits {
     fn default() -> Self {
-        Self { max_runs: 16, max_watchers_per_run: 256, min_free_bytes: 64 << 20, max_message_bytes: 1 << 20 }
+        Self { max_runs: 16, max_watchers_per_run: 256, min_free_bytes: 64 << 20, max_message_bytes: 1 << 20, max_store_bytes: 50 << 30 }
     }
+}
+
+/// Bytes of the files under `path` (0 when it does not exist; unreadable entries skipped).
+fn tree_bytes(path: &std::path::Path) -> u64 {
+    let Ok(entries) = std::fs::read_dir(path) else { return 0 };
+    entries
+        .flatten()
+        .map(|e| match e.file_type() {
+            Ok(t) if t.is_dir() => tree_bytes(&e.path()),
+            Ok(t) if t.is_file() => e.metadata().map_or(0, |m| m.len()),
+            _ => 0,
+        })
+        .sum()
 }
 
 /// The coordinator: owns the runs of this machine.
@@ -79,8 +95,9 @@ impl Coordinator {
         self.limits
     }
 
-    /// Refuses a start or resume past [`Limits::max_runs`] or without
-    /// [`Limits::min_free_bytes`] free under `run_dir`.
+    /// Refuses a start or resume past [`Limits::max_runs`], without
+    /// [`Limits::min_free_bytes`] free under `run_dir`, or with a runs root past
+    /// [`Limits::max_store_bytes`].
     fn admit(&self, run_dir: &std::path::Path) -> Result<(), Status> {
         let active = self.runs.active();
         if active >= self.limits.max_runs {
@@ -88,6 +105,16 @@ impl Coordinator {
                 "max_runs = {}: {active} runs are running or starting; stop one or wait for one to end",
                 self.limits.max_runs
             )));
+        }
+        if self.limits.max_store_bytes > 0 {
+            let held = tree_bytes(&self.runs_root);
+            if held >= self.limits.max_store_bytes {
+                return Err(Status::resource_exhausted(format!(
+                    "max_store_bytes = {}: the runs root {} holds {held} bytes; delete finished runs or raise --max-store-mb",
+                    self.limits.max_store_bytes,
+                    self.runs_root.display()
+                )));
+            }
         }
         match free_bytes(run_dir) {
             Ok(free) if free < self.limits.min_free_bytes => Err(Status::resource_exhausted(format!(
@@ -373,6 +400,10 @@ impl Control for Coordinator {
                 || !request.name.bytes().all(|b| b.is_ascii_lowercase() || b.is_ascii_digit() || b == b'-' || b == b'_'))
         {
             return Err(Status::invalid_argument(format!("name = {:?}: [a-z0-9_-], at most 40 characters", request.name)));
+        }
+        if request.name.starts_with("epoch-") {
+            // The learner's own checkpoints are named so (and pruned by their number).
+            return Err(Status::invalid_argument(format!("name = {:?}: \"epoch-\" names are the learner's own checkpoints", request.name)));
         }
         let checkpoints = run.config.run_dir.join("checkpoints");
         let (source, epoch) = latest_checkpoint(&run.config.run_dir).map_err(|e| match e {

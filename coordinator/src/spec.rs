@@ -62,6 +62,7 @@ pub fn resolve(spec: &RunSpec, runs_root: &Path) -> Result<RunConfig, ConfigErro
         run_id,
         learner_threads: nonzero(spec.learner_threads, available_cores()),
         actor_patience_s: spec.actor_patience_s,
+        keep_checkpoints: nonzero(spec.keep_checkpoints, defaults::KEEP_CHECKPOINTS),
     };
     config.dsr = apply_dsr_overrides(DsrConfig::for_task(config.task), spec.dsr.as_ref());
     if let Some(objective) = skill_objective {
@@ -193,6 +194,7 @@ pub fn to_spec(config: &RunConfig) -> RunSpec {
         segment_steps: config.segment_steps,
         learner_threads: config.learner_threads,
         actor_patience_s: config.actor_patience_s,
+        keep_checkpoints: config.keep_checkpoints,
         ppo: Some(PpoOverrides {
             learning_rate: Some(p.learning_rate),
             clip: Some(p.clip),

@@ -58,6 +58,38 @@ pub fn write(run_dir: &Path, records: &[(String, Vec<u8>)], state: &State, polic
     Ok(final_dir)
 }
 
+/// Deletes the `epoch-*` checkpoints of `run_dir` older than the newest `keep` (0: none),
+/// never the one `latest` points to; named snapshots and unfinished `.tmp` folders are
+/// not touched. Returns the folders deleted.
+pub fn prune(run_dir: &Path, keep: u32) -> std::io::Result<Vec<PathBuf>> {
+    if keep == 0 {
+        return Ok(Vec::new());
+    }
+    let root = run_dir.join("checkpoints");
+    let pointed = std::fs::read_to_string(root.join("latest")).unwrap_or_default().trim().to_string();
+    let mut epochs: Vec<(u32, PathBuf)> = std::fs::read_dir(&root)?
+        .filter_map(Result::ok)
+        .filter_map(|e| {
+            let name = e.file_name().into_string().ok()?;
+            let digits = name.strip_prefix("epoch-")?;
+            (digits.len() == 6 && digits.bytes().all(|b| b.is_ascii_digit()) && e.path().is_dir())
+                .then(|| (digits.parse().ok(), e.path()))
+                .and_then(|(n, p)| Some((n?, p)))
+        })
+        .collect();
+    epochs.sort();
+    let excess = epochs.len().saturating_sub(keep as usize);
+    let mut removed = Vec::new();
+    for (_, path) in epochs.into_iter().take(excess) {
+        if path.file_name().is_some_and(|n| n.to_str() == Some(pointed.as_str())) {
+            continue;
+        }
+        std::fs::remove_dir_all(&path)?;
+        removed.push(path);
+    }
+    Ok(removed)
+}
+
 /// Loads the optimizer state a checkpoint holds as `<name>.bpk` into `optimizer` (one of
 /// the same kind, freshly initialised).
 pub fn read_optimizer(checkpoint_dir: &Path, name: &str, optimizer: ModuleOptimizer) -> std::io::Result<ModuleOptimizer> {
@@ -111,6 +143,35 @@ mod tests {
         assert_eq!(std::fs::read_to_string(run_dir.join("checkpoints/latest")).unwrap(), "epoch-000002\n");
         let clash = vec![("state.json".to_string(), b"{}".to_vec())];
         assert!(write(&run_dir, &clash, &State { epoch: 3, ..state }, b"blob").is_err(), "a record may not replace state.json");
+        std::fs::remove_dir_all(&run_dir).unwrap();
+    }
+
+    #[test]
+    fn pruning_keeps_the_newest_checkpoints_the_pointed_one_and_snapshots() {
+        let run_dir = std::env::temp_dir().join(format!("praxis-prune-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&run_dir);
+        for epoch in 1..=7 {
+            let state = State { epoch, policy_version: u64::from(epoch), total_env_steps: 0, rng_state: 0 };
+            write(&run_dir, &[], &state, b"blob").unwrap();
+        }
+        let root = run_dir.join("checkpoints");
+        std::fs::create_dir_all(root.join("snapshot-epoch-000001")).unwrap();
+        std::fs::create_dir_all(root.join("epoch-000009.tmp")).unwrap();
+        // The pointer names an older one (a resume passed over corrupt newer ones).
+        std::fs::write(root.join("latest"), "epoch-000002\n").unwrap();
+        let removed = prune(&run_dir, 3).unwrap();
+        let names = |paths: Vec<PathBuf>| {
+            let mut names: Vec<String> = paths.iter().map(|p| p.file_name().unwrap().to_string_lossy().into_owned()).collect();
+            names.sort();
+            names
+        };
+        assert_eq!(names(removed), ["epoch-000001", "epoch-000003", "epoch-000004"]);
+        let left = names(std::fs::read_dir(&root).unwrap().map(|e| e.unwrap().path()).collect());
+        assert_eq!(
+            left,
+            ["epoch-000002", "epoch-000005", "epoch-000006", "epoch-000007", "epoch-000009.tmp", "latest", "snapshot-epoch-000001"]
+        );
+        assert!(prune(&run_dir, 0).unwrap().is_empty(), "0 keeps every checkpoint");
         std::fs::remove_dir_all(&run_dir).unwrap();
     }
 }

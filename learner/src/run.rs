@@ -392,6 +392,9 @@ impl Learner {
             }
             checkpoint::write(&self.config.run_dir, &records, &state, &blob)
                 .map_err(|source| LearnerError::Io { path: self.config.run_dir.join("checkpoints"), source })?;
+            // Only after the new one is whole: older checkpoints beyond the run's keep.
+            checkpoint::prune(&self.config.run_dir, self.config.keep_checkpoints)
+                .map_err(|source| LearnerError::Io { path: self.config.run_dir.join("checkpoints"), source })?;
             self.last_checkpoint_s = checkpoint_started.elapsed().as_secs_f64();
             info!(epoch, success_rate = epoch_report.success_rate, env_steps, "epoch finished");
             report(&LearnerReport::Epoch(epoch_report));

@@ -192,6 +192,12 @@ pub struct RunConfig {
     /// reports it stalled ([`RunConfig::patience`]); 0 = [`defaults::ACTOR_PATIENCE_S`].
     #[serde(default)]
     pub actor_patience_s: f64,
+    /// The newest `epoch-*` checkpoints kept (older ones are deleted after each epoch's
+    /// checkpoint; named snapshots stay); a spec's 0 resolves to
+    /// [`defaults::KEEP_CHECKPOINTS`]; 0 here (a config.toml from before the field) keeps
+    /// every one.
+    #[serde(default)]
+    pub keep_checkpoints: u32,
 }
 
 /// Built-in defaults of the fields a spec may leave at 0.
@@ -206,6 +212,8 @@ pub mod defaults {
     pub const SEGMENT_STEPS: u32 = 16;
     /// The floor of the learner's patience with an actor that makes no progress.
     pub const ACTOR_PATIENCE_S: f64 = 10.0;
+    /// Checkpoints a run keeps (a resume can pass over a corrupt newest one).
+    pub const KEEP_CHECKPOINTS: u32 = 5;
     /// The skill horizon H of `praxis pretrain`.
     pub const SKILL_HORIZON: u32 = 10;
     /// k and c of the RND weight: DSR Table 1's for table_cleanup and slippery_push (see
@@ -436,6 +444,7 @@ mod tests {
             instance: String::new(),
             learner_threads: 1,
             actor_patience_s: 0.0,
+            keep_checkpoints: 0,
         }
     }
 

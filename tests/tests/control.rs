@@ -9,7 +9,8 @@ use std::time::Duration;
 
 use common::*;
 use praxis_proto::grpc::{
-    DsrOverrides, GetRunRequest, ListRunsRequest, PpoOverrides, RunSpec, RunState, StartRunRequest, StopRunRequest, WatchRunRequest,
+    DsrOverrides, GetRunRequest, ListRunsRequest, PpoOverrides, ResumeRunRequest, RunSpec, RunState, StartRunRequest, StopRunRequest,
+    WatchRunRequest,
 };
 use tonic::Code;
 
@@ -504,6 +505,10 @@ async fn evaluate_and_checkpoint_snapshots_of_a_trained_run() {
     }
     let error = client.checkpoint(CheckpointRequest { run_id: run_id.clone(), name: "Bad Name".into() }).await.unwrap_err();
     assert!(error.code() == Code::InvalidArgument && error.message().contains("name = "), "{error:?}");
+    // The learner's own checkpoints are epoch-NNNNNN (written, pruned): a snapshot may not
+    // take such a name.
+    let error = client.checkpoint(CheckpointRequest { run_id: run_id.clone(), name: "epoch-000099".into() }).await.unwrap_err();
+    assert!(error.code() == Code::InvalidArgument && error.message().contains("\"epoch-\""), "{error:?}");
     let error = client.evaluate(EvaluateRequest { run_id: "no-such-run".into(), ..Default::default() }).await.unwrap_err();
     assert_eq!(error.code(), Code::NotFound);
     server.shutdown().await;
@@ -602,5 +607,25 @@ async fn each_resource_limit_is_refused_with_resource_exhausted_naming_it() {
     assert_eq!(refused.code(), Code::ResourceExhausted);
     assert!(refused.message().starts_with(&format!("min_free_bytes = {}: the run store ", u64::MAX)), "{}", refused.message());
     assert!(client.list_runs(ListRunsRequest {}).await.unwrap().into_inner().runs.is_empty(), "nothing was started");
+    server.shutdown().await;
+
+    // A run store past its size cap: one run fits, the next is refused until it is freed.
+    let limits = praxis_coordinator::Limits { max_store_bytes: 64 << 10, ..Default::default() };
+    let server = TestServer::start_with_limits("storecap", limits).await;
+    let mut client = server.client().await;
+    let first = client.start_run(StartRunRequest { spec: Some(reach_spec("storecap-1", 1, 1000, 2048)) }).await.unwrap().into_inner();
+    let mut stream = client.watch_run(WatchRunRequest { run_id: first.run_id.clone() }).await.unwrap().into_inner();
+    watch_until(&mut stream, "epoch 2", Duration::from_secs(300), |e| e.epoch >= 2).await;
+    let done = client.stop_run(StopRunRequest { run_id: first.run_id.clone() }).await.unwrap().into_inner();
+    assert_eq!(done.state, RunState::Stopped as i32, "stopped, so resumable");
+    let refused = client.start_run(StartRunRequest { spec: Some(reach_spec("storecap-2", 1, 1, 2048)) }).await.unwrap_err();
+    assert_eq!(refused.code(), Code::ResourceExhausted);
+    assert!(refused.message().starts_with(&format!("max_store_bytes = {}: the runs root ", 64 << 10)), "{}", refused.message());
+    let resumed = client.resume_run(ResumeRunRequest { run_dir: done.run_dir.clone(), actors: 0 }).await.unwrap_err();
+    assert_eq!(resumed.code(), Code::ResourceExhausted, "ResumeRun is admitted the same way: {resumed:?}");
+    std::fs::remove_dir_all(&done.run_dir).unwrap();
+    let next = client.start_run(StartRunRequest { spec: Some(reach_spec("storecap-3", 1, 1, 2048)) }).await.expect("room again");
+    let (_, done) = watch_to_end(&mut client, &next.into_inner().run_id, |_| {}).await;
+    assert_eq!(done.state, RunState::Completed as i32);
     server.shutdown().await;
 }

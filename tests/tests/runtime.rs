@@ -446,6 +446,14 @@ async fn a_sigkilled_learner_resumes_from_its_last_checkpoint_with_a_different_a
     }
     // No epoch lost or duplicated, and the step count goes on from the checkpoint's.
     assert_eq!(metrics_epochs(&status.run_dir), (1..=8).collect::<Vec<_>>());
+    // The run keeps its newest 5 checkpoints (the default), across the resume too.
+    let mut kept: Vec<String> = std::fs::read_dir(std::path::Path::new(&status.run_dir).join("checkpoints"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .filter(|n| n.starts_with("epoch-"))
+        .collect();
+    kept.sort();
+    assert_eq!(kept, (4..=8).map(|e| format!("epoch-{e:06}")).collect::<Vec<_>>());
     assert_eq!(rest[0].total_env_steps, checkpoint["total_env_steps"].as_u64().unwrap() + rest[0].env_steps);
     let done = client.resume_run(ResumeRunRequest { run_dir: status.run_dir.clone(), actors: 0 }).await.unwrap_err();
     assert_eq!(done.code(), tonic::Code::FailedPrecondition, "a finished run has nothing to resume");

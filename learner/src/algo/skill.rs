@@ -730,6 +730,7 @@ mod tests {
             instance: String::new(),
             learner_threads: 1,
             actor_patience_s: 0.0,
+            keep_checkpoints: 0,
         };
         config.validate().unwrap();
         let device = Device::flex().autodiff();
