@@ -77,6 +77,9 @@ pub enum BenchWhat {
     /// Success rate of several algos × seeds at equal env steps: a table (mean ± spread)
     /// and one plot with every algo's curve.
     Learn(crate::learn_bench::LearnArgs),
+    /// Arms trained on each task's source variant, evaluated there and zero-shot on the
+    /// downstream variant (the HiPPO paper's Table 1).
+    Transfer(crate::learn_bench::TransferArgs),
     /// Samples/s of each phase of the epoch update (high-level PPO, residual PPO, RND).
     Learner(crate::learn_bench::LearnerBenchArgs),
     /// One run under a seeded fault schedule (actors killed and stopped, the learner and
@@ -97,6 +100,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         BenchWhat::TransportPeer { instance } => transport_peer(&instance),
         BenchWhat::Sim { task, variant, steps } => sim(task, variant, steps),
         BenchWhat::Learn(args) => crate::learn_bench::learn(args),
+        BenchWhat::Transfer(args) => crate::learn_bench::transfer(args),
         BenchWhat::Watchers { watchers: n, epochs, steps_per_epoch } => watchers(n, epochs, steps_per_epoch),
         BenchWhat::Learner(args) => crate::learn_bench::learner_bench(args),
         BenchWhat::Chaos(args) => crate::chaos::chaos(args),
@@ -567,6 +571,7 @@ fn dsr_actor_policy(
         ppo: Default::default(),
         skills: skills.into(),
         dsr: praxis_proto::config::DsrConfig::for_task(kind.task()),
+        hippo: Default::default(),
         max_actors: 0,
         instance: String::new(),
         learner_threads: 1,
@@ -581,7 +586,7 @@ fn dsr_actor_policy(
     let blob = praxis_proto::weights::Blob::parse(&blob).map_err(|e| anyhow::anyhow!("{e}"))?;
     match Policy::from_blob(&blob, kind.obs_dim(), 4, config.ppo.hidden as usize).map_err(anyhow::Error::msg)? {
         (Policy::Hier(actor), normaliser) => Ok((*actor, normaliser, file.meta.horizon)),
-        (Policy::Flat(_), _) => anyhow::bail!("a dsr blob should hold a skill-based policy"),
+        (Policy::Flat(_) | Policy::Hippo(_), _) => anyhow::bail!("a dsr blob should hold a skill-based policy"),
     }
 }
 

@@ -119,7 +119,8 @@ fn print_status(status: &RunStatus) {
 ///
 /// `sps` is collection (env steps per second while the actors step), `train sps` the
 /// whole cycle (collection, update, checkpoint), `idle` the share of the epoch the actors
-/// wait for the next weights.
+/// wait for the next weights; the losses are the high level's and the low level's (hippo:
+/// the manager's and the skills').
 pub const TABLE_HEADER: &str =
     "epoch    #  success   return  episodes     steps       sps  train sps  update_s  idle   alpha  policy loss (high/low)";
 
@@ -130,7 +131,9 @@ fn epoch_line(epoch: &EpochMetrics) -> String {
     let idle = get("time/actor_idle_frac").map_or_else(|| "-".into(), |v| format!("{v:.2}"));
     let update = get("time/update_s").map_or_else(|| "-".into(), |v| format!("{v:.2}"));
     let alpha = get("alpha/mean").map_or_else(|| "-".into(), |v| format!("{v:.2}"));
-    let loss = match (get("high/policy_loss"), get("low/policy_loss"), get("losses/policy_loss")) {
+    let high = get("high/policy_loss").or(get("manager/policy_loss"));
+    let low = get("low/policy_loss").or(get("skill/policy_loss"));
+    let loss = match (high, low, get("losses/policy_loss")) {
         (Some(h), Some(l), _) => format!("{h:+.3}/{l:+.3}"),
         (Some(h), None, _) => format!("{h:+.3}/-"),
         (_, _, Some(p)) => format!("{p:+.3}"),
@@ -222,10 +225,13 @@ pub fn prepare_main_job(spec: &mut RunSpec, remote: bool) -> anyhow::Result<()> 
         spec.algo = if dataset.is_some() { Algo::Dsr } else { Algo::Ppo }.to_string();
     }
     let Ok(algo) = spec.algo.parse::<Algo>() else { return Ok(()) };
-    if algo.is_hierarchical() && spec.variant.is_empty() {
+    let has_downstream = spec.task.parse::<Task>().is_ok_and(|t| t.variants().contains(&Variant::Downstream));
+    if algo.is_hierarchical() && spec.variant.is_empty() && has_downstream {
         spec.variant = Variant::Downstream.to_string();
     }
-    if algo.needs_skills() && spec.skills.is_empty() {
+    // hippo adapts extracted skills only with hippo.latents = 0.
+    let needs_skills = algo.needs_skills() || (algo == Algo::Hippo && spec.hippo.as_ref().and_then(|h| h.latents) == Some(0));
+    if needs_skills && spec.skills.is_empty() {
         let Some(dataset) = dataset else { bail!("algo {} needs demonstrations, and task {:?} has none", spec.algo, spec.task) };
         if remote {
             eprintln!("making skills here; the server must be able to read .praxis-cache/");

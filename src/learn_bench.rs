@@ -1,5 +1,7 @@
 //! The learning benchmarks and tools of the skill-based algorithms: `praxis bench learn`
-//! (algos × seeds at one env-step budget, a table and one plot), `praxis bench learner`
+//! (algos × seeds at one env-step budget, a table and one plot), `praxis bench transfer`
+//! (policies trained on a source variant evaluated zero-shot on its downstream variant,
+//! the HiPPO paper's Table 1), `praxis bench learner`
 //! (samples/s of each update phase), `praxis probe-rnd` (DSR appendix D.4) and
 //! `praxis plot` (learning curves of finished runs).
 
@@ -21,9 +23,11 @@ pub struct LearnArgs {
     pub task: Task,
     #[arg(long, default_value = "downstream")]
     pub variant: Variant,
-    /// Comma-separated algos.
+    /// Comma-separated arms: an algo, or an arm with overrides of its own
+    /// (`hippo+hippo.latents=0`), or an alias (`hippo_fixed_p` = hippo with a fixed period
+    /// of 10; `hippo_adapt` = hippo adapting the skills file's skills). See [`Arm`].
     #[arg(long, default_value = "dsr,no_refinement,ppo", value_delimiter = ',')]
-    pub algos: Vec<Algo>,
+    pub algos: Vec<Arm>,
     /// Seeds per algo (1 … N).
     #[arg(long, default_value_t = 3)]
     pub seeds: u64,
@@ -86,6 +90,57 @@ pub struct LearnerBenchArgs {
     pub against_torch: bool,
 }
 
+/// One arm of a benchmark: an algo and spec overrides of its own, named by how it was
+/// written. `algo[+key=value…]`, or an alias: `hippo_fixed_p` (hippo, `random_period =
+/// false`: the paper's p = 10 ablation), `hippo_adapt` (hippo, `latents = 0`),
+/// `hippo_adapt_fixed_p` (both).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Arm {
+    pub label: String,
+    pub algo: Algo,
+    pub sets: Vec<String>,
+}
+
+impl std::str::FromStr for Arm {
+    type Err = String;
+    fn from_str(text: &str) -> Result<Self, String> {
+        let mut parts = text.split('+');
+        let head = parts.next().unwrap_or_default();
+        let (algo, mut sets) = match head {
+            "hippo_fixed_p" => (Algo::Hippo, vec!["hippo.random_period=false".to_string()]),
+            "hippo_adapt" => (Algo::Hippo, vec!["hippo.latents=0".to_string()]),
+            "hippo_adapt_fixed_p" => (Algo::Hippo, vec!["hippo.latents=0".to_string(), "hippo.random_period=false".to_string()]),
+            name => (
+                name.parse::<Algo>().map_err(|e| format!("{e}; or an alias: hippo_fixed_p, hippo_adapt, hippo_adapt_fixed_p"))?,
+                Vec::new(),
+            ),
+        };
+        for set in parts {
+            if !set.contains('=') {
+                return Err(format!("arm {text:?}: {set:?} is not key=value"));
+            }
+            sets.push(set.to_string());
+        }
+        Ok(Self { label: text.to_string(), algo, sets })
+    }
+}
+
+impl Arm {
+    /// The arm's spec: `base` with the algo, the overrides of `--set`, then the arm's own.
+    fn spec(&self, global_sets: &[String]) -> anyhow::Result<RunSpec> {
+        let sets: Vec<String> = global_sets.iter().chain(&self.sets).cloned().collect();
+        let mut spec = crate::spec_file::load(None, &sets)?;
+        spec.algo = self.algo.to_string();
+        Ok(spec)
+    }
+
+    /// Whether its runs need a skills file.
+    fn needs_skills(&self, global_sets: &[String]) -> anyhow::Result<bool> {
+        let spec = self.spec(global_sets)?;
+        Ok(self.algo.needs_skills() || (self.algo == Algo::Hippo && spec.hippo.and_then(|h| h.latents) == Some(0)))
+    }
+}
+
 fn rt() -> tokio::runtime::Runtime {
     tokio::runtime::Builder::new_multi_thread().enable_all().build().expect("the tokio runtime should start")
 }
@@ -111,22 +166,23 @@ pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
     if algos.is_empty() || args.seeds == 0 || args.budget < args.steps_per_epoch {
         bail!("need at least one algo, one seed and a budget of at least one epoch ({} steps)", args.steps_per_epoch);
     }
-    let skills = if algos.iter().any(|a| a.needs_skills()) {
-        crate::pretrain::skills_for(args.task, args.skills.as_deref())?
-    } else {
-        String::new()
-    };
+    let mut needs_skills = false;
+    for arm in &algos {
+        needs_skills |= arm.needs_skills(&args.sets)?;
+    }
+    let skills = if needs_skills { crate::pretrain::skills_for(args.task, args.skills.as_deref())? } else { String::new() };
     let epochs = args.budget.div_ceil(args.steps_per_epoch) as u32;
-    let base = crate::spec_file::load(None, &args.sets)?;
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     let exe = std::env::current_exe()?;
     let runtime = rt();
     let started = Instant::now();
-    let mut results: BTreeMap<Algo, Vec<Vec<EpochMetrics>>> = BTreeMap::new();
-    let mut walls: BTreeMap<Algo, Vec<f64>> = BTreeMap::new();
-    for algo in &algos {
+    let mut results: BTreeMap<String, Vec<Vec<EpochMetrics>>> = BTreeMap::new();
+    let mut walls: BTreeMap<String, Vec<f64>> = BTreeMap::new();
+    for arm in &algos {
+        let base = arm.spec(&args.sets)?;
+        let (algo, label) = (arm.algo, arm.label.clone());
         for seed in 1..=args.seeds {
-            let run_dir = std::path::absolute(args.out.join(format!("{}-{algo}-s{seed}", args.task)))?;
+            let run_dir = std::path::absolute(args.out.join(format!("{}-{}-s{seed}", args.task, run_name(&label))))?;
             if run_dir.exists() {
                 std::fs::remove_dir_all(&run_dir)?;
             }
@@ -139,20 +195,20 @@ pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
                 steps_per_epoch: args.steps_per_epoch,
                 seed,
                 run_dir: run_dir.display().to_string(),
-                skills: if algo.needs_skills() { skills.clone() } else { String::new() },
+                skills: if arm.needs_skills(&args.sets)? { skills.clone() } else { String::new() },
                 ..base.clone()
             };
             let run_started = Instant::now();
             let run = runtime.block_on(crate::client::run_to_end(exe.clone(), args.out.clone(), spec))?;
             let last = run.last().map_or(0.0, |e| e.success_rate);
             eprintln!(
-                "{algo} seed {seed}: {} epochs, final success {:.1}% ({:.0} s)",
+                "{label} seed {seed}: {} epochs, final success {:.1}% ({:.0} s)",
                 run.len(),
                 100.0 * last,
                 run_started.elapsed().as_secs_f64()
             );
-            results.entry(*algo).or_default().push(run);
-            walls.entry(*algo).or_default().push(run_started.elapsed().as_secs_f64());
+            results.entry(label.clone()).or_default().push(run);
+            walls.entry(label.clone()).or_default().push(run_started.elapsed().as_secs_f64());
         }
     }
 
@@ -169,7 +225,8 @@ pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
     table.push_str(&"---|".repeat(checkpoints.len() + 2));
     table.push('\n');
     let mut series = Vec::new();
-    for algo in &algos {
+    for arm in &algos {
+        let algo = &arm.label;
         let runs = &results[algo];
         table.push_str(&format!("| {algo} |"));
         for &c in &checkpoints {
@@ -205,6 +262,134 @@ pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
     let table_path = args.out.join(format!("{}-{}.md", args.task, args.variant));
     std::fs::write(&table_path, &table)?;
     println!("{table}\ntable: {}\nplot: {}", table_path.display(), plot.display());
+    Ok(())
+}
+
+/// A run folder's name for an arm's label (`+`, `=` and `.` become `-`).
+fn run_name(label: &str) -> String {
+    label.chars().map(|c| if c.is_ascii_alphanumeric() || c == '_' { c } else { '-' }).collect()
+}
+
+#[derive(Debug, Args)]
+pub struct TransferArgs {
+    /// Comma-separated tasks with a downstream variant.
+    #[arg(long, default_value = "slippery_push,table_cleanup", value_delimiter = ',')]
+    pub tasks: Vec<Task>,
+    /// Comma-separated arms (see `bench learn --algos`), trained on the source variant.
+    #[arg(long, default_value = "ppo,hippo_fixed_p,hippo", value_delimiter = ',')]
+    pub algos: Vec<Arm>,
+    /// Seeds per arm (1 … N).
+    #[arg(long, default_value_t = 1)]
+    pub seeds: u64,
+    /// Epochs of training on the source variant.
+    #[arg(long, default_value_t = 30)]
+    pub epochs: u32,
+    #[arg(long, default_value_t = 4096)]
+    pub steps_per_epoch: u64,
+    /// Evaluation episodes per variant.
+    #[arg(long, default_value_t = 100)]
+    pub episodes: u32,
+    /// Actor processes per run (default: available cores).
+    #[arg(long)]
+    pub actors: Option<u32>,
+    /// Folder of the runs and the table.
+    #[arg(long, default_value = "bench-transfer")]
+    pub out: PathBuf,
+    /// Override a spec field of every run (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub sets: Vec<String>,
+}
+
+/// `praxis bench transfer`: every arm trained on each task's source variant, its final
+/// checkpoint evaluated deterministically on the source and (zero-shot) on the downstream
+/// variant — the HiPPO paper's Table 1 on Praxis's tasks.
+pub fn transfer(args: TransferArgs) -> anyhow::Result<()> {
+    if args.tasks.is_empty() || args.algos.is_empty() || args.seeds == 0 || args.episodes == 0 {
+        bail!("need at least one task, one arm, one seed and one evaluation episode");
+    }
+    for task in &args.tasks {
+        if !task.variants().contains(&Variant::Downstream) {
+            bail!("task {task} has no downstream variant to transfer to");
+        }
+    }
+    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
+    let exe = std::env::current_exe()?;
+    let runtime = rt();
+    let started = Instant::now();
+    let mut table = format!(
+        "# bench transfer: trained {} epochs × {} env steps on the source variant, evaluated on both ({} episodes each, deterministic), {} seed(s)\n\n\
+         | task | arm | source success | downstream success | change | source return | downstream return |\n|---|---|---|---|---|---|---|\n",
+        args.epochs, args.steps_per_epoch, args.episodes, args.seeds
+    );
+    for &task in &args.tasks {
+        let mut skills = None;
+        for arm in &args.algos {
+            let base = arm.spec(&args.sets)?;
+            let (mut source, mut downstream) = (Vec::new(), Vec::new());
+            for seed in 1..=args.seeds {
+                let run_dir = std::path::absolute(args.out.join(format!("{task}-{}-s{seed}", run_name(&arm.label))))?;
+                if run_dir.exists() {
+                    std::fs::remove_dir_all(&run_dir)?;
+                }
+                let skills_file = if arm.needs_skills(&args.sets)? {
+                    if skills.is_none() {
+                        skills = Some(crate::pretrain::skills_for(task, None)?);
+                    }
+                    skills.clone().unwrap_or_default()
+                } else {
+                    String::new()
+                };
+                let spec = RunSpec {
+                    task: task.to_string(),
+                    variant: Variant::Source.to_string(),
+                    actors: args.actors.unwrap_or(0),
+                    epochs: args.epochs,
+                    steps_per_epoch: args.steps_per_epoch,
+                    seed,
+                    run_dir: run_dir.display().to_string(),
+                    skills: skills_file,
+                    ..base.clone()
+                };
+                let run_started = Instant::now();
+                runtime.block_on(crate::client::run_to_end(exe.clone(), args.out.clone(), spec))?;
+                let config = praxis_proto::config::RunConfig::load(&run_dir).map_err(anyhow::Error::msg)?;
+                let eval = |variant| praxis_actor::evaluate::evaluate(&config, None, args.episodes, 1000 + seed, Some(variant));
+                let (s, d) = (eval(Variant::Source).map_err(anyhow::Error::msg)?, eval(Variant::Downstream).map_err(anyhow::Error::msg)?);
+                eprintln!(
+                    "{task} {} seed {seed}: source {:.1}%, downstream {:.1}% ({:.0} s)",
+                    arm.label,
+                    100.0 * s.success_rate,
+                    100.0 * d.success_rate,
+                    run_started.elapsed().as_secs_f64()
+                );
+                println!(
+                    "{}",
+                    json!({"bench": "transfer", "task": task, "arm": arm.label, "seed": seed, "epochs": args.epochs,
+                           "source_success": s.success_rate, "downstream_success": d.success_rate,
+                           "source_return": s.mean_return, "downstream_return": d.mean_return, "machine": crate::machine::machine()})
+                );
+                source.push(s);
+                downstream.push(d);
+            }
+            let mean = |v: &[praxis_actor::evaluate::Evaluation], f: fn(&praxis_actor::evaluate::Evaluation) -> f64| {
+                v.iter().map(f).sum::<f64>() / v.len() as f64
+            };
+            let (ss, ds) = (mean(&source, |e| e.success_rate), mean(&downstream, |e| e.success_rate));
+            let change = if ss > 0.0 { format!("{:+.0} %", 100.0 * (ds - ss) / ss) } else { "—".into() };
+            table.push_str(&format!(
+                "| {task} | {} | {:.1} % | {:.1} % | {change} | {:.3} | {:.3} |\n",
+                arm.label,
+                100.0 * ss,
+                100.0 * ds,
+                mean(&source, |e| e.mean_return),
+                mean(&downstream, |e| e.mean_return)
+            ));
+        }
+    }
+    table.push_str(&format!("\nmachine: {}; total wall time {:.0} s\n", crate::machine::machine(), started.elapsed().as_secs_f64()));
+    let path = args.out.join("transfer.md");
+    std::fs::write(&path, &table)?;
+    println!("{table}\ntable: {}", path.display());
     Ok(())
 }
 
@@ -296,6 +481,7 @@ pub fn learner_bench(args: LearnerBenchArgs) -> anyhow::Result<()> {
         ppo: Default::default(),
         skills: PathBuf::from(&skills),
         dsr: praxis_proto::config::DsrConfig::for_task(task.task),
+        hippo: Default::default(),
         max_actors: 0,
         instance: String::new(),
         learner_threads: threads as u32,
@@ -500,4 +686,25 @@ fn torch_reference(shapes: &TorchShapes<'_>, threads: usize, repeats: usize) -> 
     }
     println!("PyTorch {} ({} threads) on the same work: {}", python.display(), threads, script.display());
     Ok(rates)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn arms_parse_algos_aliases_and_their_own_overrides() {
+        let arm: Arm = "hippo_fixed_p".parse().unwrap();
+        assert_eq!((arm.algo, arm.sets.as_slice()), (Algo::Hippo, ["hippo.random_period=false".to_string()].as_slice()));
+        let arm: Arm = "hippo+hippo.latents=0+hippo.clip=0.2".parse().unwrap();
+        assert_eq!(arm.sets, ["hippo.latents=0", "hippo.clip=0.2"]);
+        assert!(arm.needs_skills(&[]).unwrap());
+        assert!(!"hippo".parse::<Arm>().unwrap().needs_skills(&[]).unwrap());
+        assert!("dsr".parse::<Arm>().unwrap().needs_skills(&[]).unwrap());
+        let spec = arm.spec(&["epochs=3".into()]).unwrap();
+        assert_eq!((spec.algo.as_str(), spec.epochs, spec.hippo.unwrap().clip), ("hippo", 3, Some(0.2)));
+        assert!("sac".parse::<Arm>().unwrap_err().contains("hippo_fixed_p"));
+        assert!("hippo+latents".parse::<Arm>().unwrap_err().contains("key=value"));
+        assert_eq!(run_name("hippo+hippo.latents=0"), "hippo-hippo-latents-0");
+    }
 }

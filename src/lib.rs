@@ -142,7 +142,7 @@ pub struct TrainArgs {
     #[arg(long)]
     pub variant: Option<praxis_proto::config::Variant>,
     /// Learning algorithm: dsr, no_refinement, direct_refinement, reskill, spirl, ppo,
-    /// ppo_bc [default: dsr for tasks with demonstrations, ppo for reach].
+    /// ppo_bc, hippo [default: dsr for tasks with demonstrations, ppo for reach].
     #[arg(long)]
     pub algo: Option<praxis_proto::config::Algo>,
     /// Skills file of `praxis pretrain` [default: made (or reused) from the task's dataset].
@@ -160,7 +160,7 @@ pub struct TrainArgs {
     /// Environment steps per epoch, over all actors [default: 4096].
     #[arg(long)]
     pub steps_per_epoch: Option<u64>,
-    /// Environment steps per rollout segment [default: 16].
+    /// Environment steps per rollout segment [default: 16; the skill horizon H for skill-based algos; hippo's longest period for hippo].
     #[arg(long)]
     pub segment_steps: Option<u32>,
     /// Seed of every random stream of the run [default: 1].
@@ -238,6 +238,10 @@ pub struct EvaluateArgs {
     pub episodes: u32,
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// The task variant to evaluate on [default: the run's]; another one is zero-shot
+    /// transfer (a policy trained on `source` evaluated on `downstream`).
+    #[arg(long)]
+    pub variant: Option<praxis_proto::config::Variant>,
 }
 
 #[derive(Debug, Args)]
@@ -279,12 +283,14 @@ fn evaluate(args: EvaluateArgs) -> anyhow::Result<()> {
         anyhow::bail!("--episodes {}: must be in 1..=100000", args.episodes);
     }
     let config = praxis_proto::config::RunConfig::load(&args.run_dir).map_err(anyhow::Error::msg)?;
-    let result =
-        praxis_actor::evaluate::evaluate(&config, args.checkpoint.as_deref(), args.episodes, args.seed).map_err(anyhow::Error::msg)?;
+    let result = praxis_actor::evaluate::evaluate(&config, args.checkpoint.as_deref(), args.episodes, args.seed, args.variant)
+        .map_err(anyhow::Error::msg)?;
     println!(
-        "{} epoch {}: {} episodes, success {:.1}%, return {:.3}, length {:.1}",
+        "{} epoch {} on {} {}: {} episodes, success {:.1}%, return {:.3}, length {:.1}",
         result.checkpoint,
         result.epoch,
+        config.task,
+        result.variant,
         result.episodes,
         100.0 * result.success_rate,
         result.mean_return,

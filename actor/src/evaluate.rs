@@ -1,11 +1,13 @@
 //! Deterministic evaluation of a run's checkpoint: N episodes of the run's task and
-//! variant, acting with the policy means, with seeds that never collide with training's.
+//! variant — or of another variant of the task, untrained on (zero-shot transfer, the HiPPO
+//! paper's Table 1) — acting with the policy means, with seeds that never collide with
+//! training's.
 
 use std::path::Path;
 
 use praxis_policy::checkpoint::{self, CheckpointPolicy};
 use praxis_policy::rng::Rng;
-use praxis_proto::config::RunConfig;
+use praxis_proto::config::{RunConfig, Variant};
 pub use praxis_proto::report::Evaluation;
 
 use crate::tasks::make_env;
@@ -13,9 +15,20 @@ use crate::tasks::make_env;
 /// Random-stream role of evaluation episodes.
 const EVAL_STREAM: u64 = 0x4556_414c;
 
-/// Evaluates `checkpoint_dir` (default: the run's latest) for `episodes` episodes.
-pub fn evaluate(config: &RunConfig, checkpoint_dir: Option<&Path>, episodes: u32, seed: u64) -> Result<Evaluation, String> {
+/// Evaluates `checkpoint_dir` (default: the run's latest) for `episodes` episodes on
+/// `variant` (default: the run's).
+pub fn evaluate(
+    config: &RunConfig,
+    checkpoint_dir: Option<&Path>,
+    episodes: u32,
+    seed: u64,
+    variant: Option<Variant>,
+) -> Result<Evaluation, String> {
     let task = config.task_info();
+    let variant = variant.unwrap_or(config.variant);
+    if !config.task.variants().contains(&variant) {
+        return Err(format!("variant = {:?}: task {} has no such variant", variant.name(), config.task));
+    }
     let dir = match checkpoint_dir {
         Some(dir) => dir.to_path_buf(),
         None => checkpoint::latest(&config.run_dir).map_err(|e| format!("run {}: no checkpoint ({e})", config.run_id))?,
@@ -24,7 +37,7 @@ pub fn evaluate(config: &RunConfig, checkpoint_dir: Option<&Path>, episodes: u32
     let (mut successes, mut return_sum, mut length_sum) = (0u32, 0.0f64, 0.0f64);
     for episode in 0..episodes {
         let env_seed = Rng::stream(seed, EVAL_STREAM, u64::from(episode) + 1).next_u64();
-        let mut env = make_env(config.task, config.variant, env_seed);
+        let mut env = make_env(config.task, variant, env_seed);
         let mut obs = vec![0.0; task.obs_dim];
         env.reset(&mut obs);
         policy.reset();
@@ -45,6 +58,7 @@ pub fn evaluate(config: &RunConfig, checkpoint_dir: Option<&Path>, episodes: u32
     Ok(Evaluation {
         checkpoint: dir.display().to_string(),
         epoch: policy.state.epoch,
+        variant,
         episodes,
         success_rate: f64::from(successes) / n,
         mean_return: return_sum / n,

@@ -19,9 +19,9 @@ use praxis_policy::checkpoint::Policy;
 use praxis_policy::math::gaussian_log_prob;
 use praxis_policy::rng::Rng;
 use praxis_proto::actor_state::{self, ActorState, EnvState};
-use praxis_proto::config::RunConfig;
+use praxis_proto::config::{Family, RunConfig};
 use praxis_proto::frame::{
-    self, Aux, EPOCH_CUT, MARKER_BYTES, MarkerPayload, SUCCESS, Segment, SegmentHeader, SegmentLayout, TERMINATED, TRUNCATED,
+    self, Aux, EPOCH_CUT, HippoAux, MARKER_BYTES, MarkerPayload, SUCCESS, Segment, SegmentHeader, SegmentLayout, TERMINATED, TRUNCATED,
 };
 use praxis_proto::ids::run_tag;
 use praxis_proto::services;
@@ -74,9 +74,11 @@ struct Slot {
     episode_id: u64,
     segment_index: u32,
     segment: Segment,
-    /// The skill of the open segment and log π_h(z | s_0) (skill-based algos).
+    /// The skill of the open segment and log π_h(z | s_0) (skill-based algos and hippo).
     z: Vec<f32>,
     log_prob_high: f32,
+    /// HiPPO: the period of the open segment's commitment.
+    period: u32,
     /// The env's random state just before the episode's reset, and every action the env
     /// was given since: what a resume replays.
     reset_state: u64,
@@ -191,16 +193,23 @@ fn learner_alive(config: &iceoryx2::config::Config) -> bool {
 /// a resumed learner starts from (fresh, with a warning, where that state cannot be read).
 pub fn run(config: &RunConfig, actor_id: u32, incarnation: u32, resume: bool) -> Result<ActorExit, ActorError> {
     let task = config.task_info();
-    let hierarchical = config.algo.is_hierarchical();
-    // The skill-based layout's latent size comes with the weights; the segment layout is
-    // fixed per run, so read it from the skills file here.
-    let aux = if hierarchical {
-        let file = praxis_proto::skills::SkillsFile::read(&config.skills).map_err(ActorError::Config)?;
-        Some(Aux { latent: file.meta.latent_dim, act: task.act_dim })
-    } else {
-        None
+    let family = config.algo.family();
+    // The latent size comes with the weights; the segment layout is fixed per run, so read
+    // it from the skills file (or hippo's discrete latents) here.
+    let skills_latent = || -> Result<usize, ActorError> {
+        Ok(praxis_proto::skills::SkillsFile::read(&config.skills).map_err(ActorError::Config)?.meta.latent_dim)
     };
-    let layout = SegmentLayout { obs_dim: task.obs_dim, act_dim: task.act_dim, aux_dim: aux.map_or(0, |a| a.dim()) };
+    let aux = match family {
+        Family::Skill => Some(Aux { latent: skills_latent()?, act: task.act_dim }),
+        _ => None,
+    };
+    let hippo_aux = match family {
+        Family::Hippo if config.hippo.latents > 0 => Some(HippoAux { latent: config.hippo.latents as usize }),
+        Family::Hippo => Some(HippoAux { latent: skills_latent()? }),
+        _ => None,
+    };
+    let aux_dim = aux.map_or(0, |a| a.dim()) + hippo_aux.map_or(0, |a| a.dim());
+    let layout = SegmentLayout { obs_dim: task.obs_dim, act_dim: task.act_dim, aux_dim };
     let tag = run_tag(&config.run_id);
     let ice_config = services::iceoryx2_config(&config.run_id).map_err(ActorError::Config)?;
     let node = services::create_node(&config.run_id, Some(&services::actor_node(actor_id))).map_err(ActorError::Ipc)?;
@@ -263,6 +272,7 @@ pub fn run(config: &RunConfig, actor_id: u32, incarnation: u32, resume: bool) ->
                 segment,
                 z: Vec::new(),
                 log_prob_high: 0.0,
+                period: 0,
                 reset_state: 0,
                 episode_actions: Vec::new(),
             };
@@ -320,12 +330,24 @@ pub fn run(config: &RunConfig, actor_id: u32, incarnation: u32, resume: bool) ->
                 let blob = Blob::parse(&blob).map_err(|e| fail(e.to_string()))?;
                 let (policy, normaliser) =
                     Policy::from_blob(&blob, task.obs_dim, task.act_dim, config.ppo.hidden as usize).map_err(fail)?;
+                let weights_family = match &policy {
+                    Policy::Flat(_) => Family::Flat,
+                    Policy::Hier(_) => Family::Skill,
+                    Policy::Hippo(_) => Family::Hippo,
+                };
+                if weights_family != family {
+                    return Err(fail(format!("{weights_family:?} weights for a {family:?} run ({})", config.algo)));
+                }
                 match &policy {
                     Policy::Hier(actor) if Some(Aux { latent: actor.spec.latent, act: task.act_dim }) != aux => {
                         return Err(fail(format!("latent size {} differs from the skills file's", actor.spec.latent)));
                     }
-                    Policy::Hier(_) if !hierarchical => return Err(fail("skill-based weights for a flat run".into())),
-                    Policy::Flat(_) if hierarchical => return Err(fail("flat weights for a skill-based run".into())),
+                    Policy::Hippo(actor) if Some(HippoAux { latent: actor.spec.latent }) != hippo_aux => {
+                        return Err(fail(format!("latent size {} differs from the run's", actor.spec.latent)));
+                    }
+                    Policy::Hippo(actor) if actor.spec.longest_period() as usize != config.segment_steps as usize => {
+                        return Err(fail(format!("longest period {} is not segment_steps", actor.spec.longest_period())));
+                    }
                     _ => {}
                 }
                 break (header.policy_version, header.quota_env_steps, normaliser, policy);
@@ -404,12 +426,44 @@ pub fn run(config: &RunConfig, actor_id: u32, incarnation: u32, resume: bool) ->
                         );
                     }
                 }
+                Policy::Hippo(actor) => {
+                    let aux = hippo_aux.expect("a hippo run should have a hippo aux layout");
+                    let (od, l, longest) = (task.obs_dim, aux.latent, actor.spec.longest_period());
+                    // A new commitment at the first step of every segment: p first, then z.
+                    let starting: Vec<usize> = (0..envs).filter(|&i| slots[i].segment.rewards.is_empty()).collect();
+                    if !starting.is_empty() {
+                        let periods: Vec<u32> = starting.iter().map(|_| actor.spec.draw_period(&mut noise)).collect();
+                        let rows: Vec<f32> = starting.iter().flat_map(|&i| batch_obs[i * od..(i + 1) * od].iter().copied()).collect();
+                        let decisions = actor.decide(&rows, &periods, &mut noise);
+                        for (n, &i) in starting.iter().enumerate() {
+                            slots[i].z = decisions.z[n * l..(n + 1) * l].to_vec();
+                            slots[i].log_prob_high = decisions.log_probs[n];
+                            slots[i].period = periods[n];
+                        }
+                    }
+                    let z: Vec<f32> = slots.iter().flat_map(|s| s.z.iter().copied()).collect();
+                    let t_rem: Vec<f32> =
+                        slots.iter().map(|s| praxis_policy::hippo::time_remaining(s.period, s.segment.rewards.len(), longest)).collect();
+                    let (actions, log_probs) = actor.step(&batch_obs, &z, &t_rem, &mut noise);
+                    let ad = task.act_dim;
+                    for (i, slot) in slots.iter_mut().enumerate() {
+                        slot.segment.obs.extend_from_slice(&slot.obs);
+                        let action = &actions[i * ad..(i + 1) * ad];
+                        outcomes.push(slot.env.step(action, &mut slot.obs)?);
+                        slot.episode_actions.extend_from_slice(action);
+                        slot.segment.actions.extend_from_slice(action);
+                        slot.segment.log_probs.push(log_probs[i]);
+                        aux.write(&mut slot.segment.aux, &slot.z, slot.log_prob_high, slot.period);
+                    }
+                }
             }
             for (slot, outcome) in slots.iter_mut().zip(outcomes) {
                 slot.segment.rewards.push(outcome.reward);
                 marker.env_steps += 1;
                 let ends = outcome.terminated || outcome.truncated;
-                if ends || slot.segment.rewards.len() == segment_steps {
+                // A segment is H steps (skills), one commitment (hippo), or segment_steps.
+                let length = if family == Family::Hippo { slot.period as usize } else { segment_steps };
+                if ends || slot.segment.rewards.len() == length {
                     let flags = if outcome.terminated {
                         TERMINATED | SUCCESS
                     } else if outcome.truncated {

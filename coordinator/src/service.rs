@@ -362,6 +362,18 @@ impl Control for Coordinator {
         }
         let mut command = tokio::process::Command::new(&self.launch.exe);
         command.arg("evaluate").arg(&run.config.run_dir).args(["--episodes", &episodes.to_string(), "--seed", &request.seed.to_string()]);
+        if !request.variant.is_empty() {
+            let variant: praxis_proto::config::Variant = request.variant.parse().map_err(|e: praxis_proto::config::UnknownName| {
+                Status::invalid_argument(format!("variant = {:?}: unknown; known: {}", request.variant, e.known))
+            })?;
+            if !run.config.task.variants().contains(&variant) {
+                return Err(Status::invalid_argument(format!(
+                    "variant = {:?}: task {} has no such variant",
+                    request.variant, run.config.task
+                )));
+            }
+            command.args(["--variant", variant.name()]);
+        }
         if !request.checkpoint.is_empty() {
             let path = PathBuf::from(&request.checkpoint);
             if !path.join("state.json").is_file() {
@@ -389,6 +401,7 @@ impl Control for Coordinator {
             success_rate: result.success_rate,
             mean_return: result.mean_return,
             mean_length: result.mean_length,
+            variant: result.variant.to_string(),
         }))
     }
 

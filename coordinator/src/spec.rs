@@ -2,8 +2,8 @@
 
 use std::path::{Path, PathBuf};
 
-use praxis_proto::config::{ConfigErrors, DsrConfig, FieldError, PpoConfig, RunConfig, defaults};
-use praxis_proto::grpc::{DsrOverrides, PpoOverrides, RunSpec};
+use praxis_proto::config::{Algo, ConfigErrors, DsrConfig, Family, FieldError, HippoConfig, PpoConfig, RunConfig, defaults};
+use praxis_proto::grpc::{DsrOverrides, HippoOverrides, PpoOverrides, RunSpec};
 use praxis_proto::skills::SkillsFile;
 
 /// Cores this process may use: the default actor count ("auto").
@@ -27,7 +27,9 @@ pub fn resolve(spec: &RunSpec, runs_root: &Path) -> Result<RunConfig, ConfigErro
     let nonzero = |value: u32, default: u32| if value == 0 { default } else { value };
     let run_dir = if spec.run_dir.is_empty() { runs_root.join(&run_id) } else { PathBuf::from(&spec.run_dir) };
     let mut skill_errors = Vec::new();
-    let skills_meta = if spec.skills.is_empty() || !algo.needs_skills() {
+    let hippo = apply_hippo_overrides(spec.hippo.as_ref());
+    let needs_skills = if algo == Algo::Hippo { hippo.latents == 0 } else { algo.needs_skills() };
+    let skills_meta = if spec.skills.is_empty() || !needs_skills {
         None
     } else {
         match SkillsFile::read(Path::new(&spec.skills)) {
@@ -38,11 +40,12 @@ pub fn resolve(spec: &RunSpec, runs_root: &Path) -> Result<RunConfig, ConfigErro
             }
         }
     };
-    let default_segment = match &skills_meta {
-        Some(meta) if algo.is_hierarchical() => meta.horizon as u32,
+    let default_segment = match (&skills_meta, algo.family()) {
+        (_, Family::Hippo) => hippo.longest_period(),
+        (Some(meta), Family::Skill) => meta.horizon as u32,
         _ => defaults::SEGMENT_STEPS,
     };
-    let skills = if algo.needs_skills() { PathBuf::from(&spec.skills) } else { PathBuf::new() };
+    let skills = if needs_skills { PathBuf::from(&spec.skills) } else { PathBuf::new() };
     let mut config = RunConfig {
         task,
         variant,
@@ -57,6 +60,7 @@ pub fn resolve(spec: &RunSpec, runs_root: &Path) -> Result<RunConfig, ConfigErro
         ppo: apply_overrides(spec.ppo.as_ref()),
         skills,
         dsr: DsrConfig::default(),
+        hippo,
         max_actors: 0,
         instance: String::new(),
         run_id,
@@ -82,7 +86,7 @@ pub fn resolve(spec: &RunSpec, runs_root: &Path) -> Result<RunConfig, ConfigErro
                 ),
             });
         }
-        if config.algo.is_hierarchical() && config.segment_steps as usize != meta.horizon {
+        if config.algo.family() == Family::Skill && config.segment_steps as usize != meta.horizon {
             skill_errors.push(FieldError {
                 field: "segment_steps".into(),
                 value: config.segment_steps.to_string(),
@@ -150,6 +154,41 @@ fn apply_dsr_overrides(mut dsr: DsrConfig, overrides: Option<&DsrOverrides>) -> 
         dsr.critic_warmup_epochs = v;
     }
     dsr
+}
+
+/// HiPPO's settings: the defaults of the mode `latents` picks, then the overrides.
+fn apply_hippo_overrides(overrides: Option<&HippoOverrides>) -> HippoConfig {
+    let Some(o) = overrides else { return HippoConfig::default() };
+    let mut hippo = HippoConfig::for_latents(o.latents.unwrap_or(HippoConfig::default().latents));
+    for (target, value) in [
+        (&mut hippo.clip, o.clip),
+        (&mut hippo.learning_rate, o.learning_rate),
+        (&mut hippo.skill_learning_rate, o.skill_learning_rate),
+        (&mut hippo.gamma, o.gamma),
+        (&mut hippo.skill_init_log_std, o.skill_init_log_std),
+    ] {
+        if let Some(v) = value {
+            *target = v;
+        }
+    }
+    for (target, value) in [
+        (&mut hippo.min_period, o.min_period),
+        (&mut hippo.max_period, o.max_period),
+        (&mut hippo.period, o.period),
+        (&mut hippo.update_epochs, o.update_epochs),
+        (&mut hippo.minibatches, o.minibatches),
+        (&mut hippo.manager_hidden, o.manager_hidden),
+        (&mut hippo.skill_hidden, o.skill_hidden),
+        (&mut hippo.baseline_hidden, o.baseline_hidden),
+    ] {
+        if let Some(v) = value {
+            *target = v;
+        }
+    }
+    if let Some(v) = o.random_period {
+        hippo.random_period = v;
+    }
+    hippo
 }
 
 fn apply_overrides(overrides: Option<&PpoOverrides>) -> PpoConfig {
@@ -224,6 +263,23 @@ pub fn to_spec(config: &RunConfig) -> RunSpec {
             high_target_kl: Some(config.dsr.high_target_kl),
             critic_warmup_epochs: Some(config.dsr.critic_warmup_epochs),
         }),
+        hippo: Some(HippoOverrides {
+            latents: Some(config.hippo.latents),
+            random_period: Some(config.hippo.random_period),
+            min_period: Some(config.hippo.min_period),
+            max_period: Some(config.hippo.max_period),
+            period: Some(config.hippo.period),
+            clip: Some(config.hippo.clip),
+            learning_rate: Some(config.hippo.learning_rate),
+            skill_learning_rate: Some(config.hippo.skill_learning_rate),
+            update_epochs: Some(config.hippo.update_epochs),
+            minibatches: Some(config.hippo.minibatches),
+            gamma: Some(config.hippo.gamma),
+            manager_hidden: Some(config.hippo.manager_hidden),
+            skill_hidden: Some(config.hippo.skill_hidden),
+            baseline_hidden: Some(config.hippo.baseline_hidden),
+            skill_init_log_std: Some(config.hippo.skill_init_log_std),
+        }),
     }
 }
 
@@ -264,6 +320,26 @@ mod tests {
         assert_eq!(civil_from_days(0), (1970, 1, 1));
         assert_eq!(civil_from_days(20_436), (2025, 12, 14));
         assert_eq!(civil_from_days(11_016), (2000, 2, 29));
+    }
+
+    #[test]
+    fn a_hippo_spec_resolves_segments_to_its_longest_period_and_the_mode_defaults() {
+        let hippo = |overrides: HippoOverrides| RunSpec { algo: "hippo".into(), hippo: Some(overrides), ..Default::default() };
+        let config = resolve(&hippo(HippoOverrides::default()), Path::new("runs")).unwrap();
+        assert_eq!((config.segment_steps, config.hippo.latents, config.skills.as_os_str().is_empty()), (15, 6, true));
+        assert_eq!(config.hippo.skill_init_log_std, 0.0);
+        let fixed =
+            resolve(&hippo(HippoOverrides { random_period: Some(false), period: Some(8), ..Default::default() }), Path::new("runs"));
+        assert_eq!(fixed.unwrap().segment_steps, 8);
+        // Adapting skills: its own σ default, and the skills file is required and read.
+        let adapting = HippoOverrides { latents: Some(0), ..Default::default() };
+        let spec = RunSpec { task: "slippery_push".into(), skills: "/nonexistent/s.bin".into(), ..hippo(adapting) };
+        let errors = resolve(&spec, Path::new("runs")).unwrap_err();
+        assert_eq!(errors.0.iter().map(|e| e.field.as_str()).collect::<Vec<_>>(), ["skills"], "{errors}");
+        assert_eq!(HippoConfig::for_latents(0).skill_init_log_std, -3.0);
+        // The resolved spec round-trips.
+        let again = resolve(&to_spec(&config), Path::new("runs")).unwrap();
+        assert_eq!(again.hippo, config.hippo);
     }
 
     #[test]

@@ -179,9 +179,185 @@ pub fn ta_transitions(rewards: &[f32], segment_lengths: &[usize]) -> Vec<TaTrans
     out
 }
 
+/// HiPPO's manager transitions in the semi-MDP of commitments: for commitment k of
+/// `durations[k]` steps, the reward `R_k = Σ_{i<d_k} γ^i r_{t_k+i}` and the discount to the
+/// next decision `γ^{d_k}`.
+///
+/// # Shapes
+/// `rewards`: `[T]` per step, `durations`: `[K]` summing to T → (`[K]`, `[K]`).
+pub fn commitment_returns(rewards: &[f32], durations: &[usize], gamma: f64) -> (Vec<f32>, Vec<f32>) {
+    let mut first = 0;
+    let mut returns = Vec::with_capacity(durations.len());
+    let mut discounts = Vec::with_capacity(durations.len());
+    for &d in durations {
+        returns.push(discounted_sum(&rewards[first..first + d], gamma) as f32);
+        discounts.push(gamma.powi(d as i32) as f32);
+        first += d;
+    }
+    (returns, discounts)
+}
+
+/// GAE over transitions with their own discounts (a semi-MDP's decisions): δ_k = R_k +
+/// γ_k V_{k+1} − V_k and A_k = δ_k + γ_k λ A_{k+1}, V_K = `bootstrap`.
+///
+/// # Shapes
+/// `rewards`, `discounts`, `values`: `[K]` → (advantages `[K]`, returns `[K]`).
+pub fn gae_discounted(rewards: &[f32], discounts: &[f32], values: &[f32], bootstrap: f32, lambda: f32) -> (Vec<f32>, Vec<f32>) {
+    let k = rewards.len();
+    let mut advantages = vec![0.0f32; k];
+    let (mut next_advantage, mut next_value) = (0.0f32, bootstrap);
+    for t in (0..k).rev() {
+        let delta = rewards[t] + discounts[t] * next_value - values[t];
+        next_advantage = delta + discounts[t] * lambda * next_advantage;
+        advantages[t] = next_advantage;
+        next_value = values[t];
+    }
+    let returns = advantages.iter().zip(values).map(|(a, v)| a + v).collect();
+    (advantages, returns)
+}
+
+/// The plain definition of [`gae_discounted`]: A_k = Σ_l (Π_{k≤j<l} γ_j λ) δ_l, in O(K²).
+pub fn gae_discounted_reference(rewards: &[f32], discounts: &[f32], values: &[f32], bootstrap: f32, lambda: f64) -> Vec<f64> {
+    let k = rewards.len();
+    let value_at = |t: usize| if t == k { f64::from(bootstrap) } else { f64::from(values[t]) };
+    let delta = |t: usize| f64::from(rewards[t]) + f64::from(discounts[t]) * value_at(t + 1) - value_at(t);
+    (0..k)
+        .map(|t| {
+            let mut weight = 1.0;
+            let mut sum = 0.0;
+            for (l, &discount) in discounts.iter().enumerate().skip(t) {
+                sum += weight * delta(l);
+                weight *= f64::from(discount) * lambda;
+            }
+            sum
+        })
+        .collect()
+}
+
+/// The features of HiPPO's latent-dependent baseline V(s, z, t_rem) per row. Discrete
+/// latents (z one-hot of n): the outer product of (s ⊕ t_rem) and z, flattened z-major,
+/// so each latent has a block of its own (the reference code's features,
+/// rllab-finetuning's `hippo2.py`); continuous latents: s ⊕ z ⊕ t_rem (the paper's
+/// appendix F: the observation, the active latent and the time remaining).
+///
+/// # Shapes
+/// `obs`: `[rows, obs_dim]`, `z`: `[rows, latent]`, `t_rem`: `[rows]` → `[rows, width]`,
+/// width = latent · (obs_dim + 1) (discrete) or obs_dim + latent + 1.
+pub fn baseline_features(obs: &[f32], z: &[f32], t_rem: &[f32], obs_dim: usize, latent: usize, discrete: bool) -> Vec<f32> {
+    let rows = t_rem.len();
+    let width = baseline_width(obs_dim, latent, discrete);
+    let mut out = Vec::with_capacity(rows * width);
+    for r in 0..rows {
+        let (s, zr) = (&obs[r * obs_dim..(r + 1) * obs_dim], &z[r * latent..(r + 1) * latent]);
+        if discrete {
+            for &zj in zr {
+                out.extend(s.iter().map(|&v| v * zj));
+                out.push(t_rem[r] * zj);
+            }
+        } else {
+            out.extend_from_slice(s);
+            out.extend_from_slice(zr);
+            out.push(t_rem[r]);
+        }
+    }
+    out
+}
+
+/// Width of [`baseline_features`].
+pub const fn baseline_width(obs_dim: usize, latent: usize, discrete: bool) -> usize {
+    if discrete { latent * (obs_dim + 1) } else { obs_dim + latent + 1 }
+}
+
+/// HiPPO's joint clipped objective (the paper's L^CLIP_HiPPO, negated for minimisation) as
+/// Praxis weighs it: the manager's surrogate over its decisions divided by the mean
+/// period, plus the skills' surrogate over every step — each a mean, so a decision
+/// weighs as much as the steps it commits to — plus the value losses of both baselines.
+/// The plain reference of the learner's tensor loss.
+pub struct HippoTerms<'a> {
+    pub manager_new: &'a [f32],
+    pub manager_old: &'a [f32],
+    pub manager_advantages: &'a [f32],
+    pub skill_new: &'a [f32],
+    pub skill_old: &'a [f32],
+    pub skill_advantages: &'a [f32],
+    pub mean_period: f64,
+    pub clip: f64,
+}
+
+impl HippoTerms<'_> {
+    /// L_manager / mean period + L_skill (clipped surrogates, no entropy term).
+    pub fn policy_loss(&self) -> f64 {
+        clipped_surrogate_loss(self.manager_new, self.manager_old, self.manager_advantages, self.clip) / self.mean_period
+            + clipped_surrogate_loss(self.skill_new, self.skill_old, self.skill_advantages, self.clip)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn commitment_returns_and_their_gae_match_the_plain_definitions() {
+        let rewards = [0.0f32, 0.0, 1.0, 0.0, 0.5, 0.0, 0.0, 2.0];
+        let durations = [3, 1, 4];
+        let gamma = 0.9;
+        let (returns, discounts) = commitment_returns(&rewards, &durations, gamma);
+        // By hand: 0.81 · 1; 0; 0.5 + 0.729 · 2.
+        assert!(close(f64::from(returns[0]), 0.81, 1e-6) && returns[1] == 0.0, "{returns:?}");
+        assert!(close(f64::from(returns[2]), 0.5 + 0.729 * 2.0, 1e-6), "{returns:?}");
+        assert!(close(f64::from(discounts[0]), 0.729, 1e-6) && close(f64::from(discounts[1]), 0.9, 1e-6));
+        assert!(close(f64::from(discounts[2]), 0.6561, 1e-6));
+        let values = [0.3f32, -0.2, 0.7];
+        for bootstrap in [0.0f32, 1.5] {
+            let (adv, ret) = gae_discounted(&returns, &discounts, &values, bootstrap, 0.8);
+            let reference = gae_discounted_reference(&returns, &discounts, &values, bootstrap, 0.8);
+            for ((a, r), (want, v)) in adv.iter().zip(&ret).zip(reference.iter().zip(&values)) {
+                assert!(close(f64::from(*a), *want, 1e-5), "{adv:?} vs {reference:?}");
+                assert!(close(f64::from(*r), want + f64::from(*v), 1e-5));
+            }
+        }
+        // Equal durations reduce it to GAE with γ^d.
+        let (adv, _) = gae_discounted(&[1.0, 0.0], &[0.5, 0.5], &[0.2, 0.1], 0.4, 0.9);
+        let (plain, _) = gae(&[1.0, 0.0], &[0.2, 0.1], 0.4, 0.5, 0.9);
+        assert_eq!(adv, plain);
+    }
+
+    #[test]
+    fn the_latent_dependent_baseline_features_are_the_outer_product_for_discrete_latents() {
+        let obs = [1.0f32, 2.0, -3.0, 4.0];
+        let z = [0.0f32, 1.0, 0.0, 1.0, 0.0, 0.0];
+        let t_rem = [0.5f32, 0.25];
+        let f = baseline_features(&obs, &z, &t_rem, 2, 3, true);
+        assert_eq!(baseline_width(2, 3, true), 9);
+        #[rustfmt::skip]
+        assert_eq!(f, [
+            0.0, 0.0, 0.0,   1.0, 2.0, 0.5,    0.0, 0.0, 0.0,
+            -3.0, 4.0, 0.25, 0.0, 0.0, 0.0,    0.0, 0.0, 0.0,
+        ]);
+        let zc = [0.3f32, -0.1, 0.0, 0.9, 0.2, 0.4];
+        let f = baseline_features(&obs, &zc, &t_rem, 2, 3, false);
+        assert_eq!(f, [1.0, 2.0, 0.3, -0.1, 0.0, 0.5, -3.0, 4.0, 0.9, 0.2, 0.4, 0.25]);
+    }
+
+    #[test]
+    fn the_hippo_objective_by_hand() {
+        // Two decisions, four steps, ε = 0.1, mean period 2.
+        let ln = |x: f64| x.ln() as f32;
+        let terms = HippoTerms {
+            manager_new: &[ln(1.2), ln(0.95)],
+            manager_old: &[0.0, 0.0],
+            manager_advantages: &[1.0, -2.0],
+            skill_new: &[ln(1.05), ln(0.8), ln(1.0), ln(1.3)],
+            skill_old: &[0.0; 4],
+            skill_advantages: &[2.0, 1.0, -1.0, -1.0],
+            mean_period: 2.0,
+            clip: 0.1,
+        };
+        // Manager: min(1.2·1, 1.1·1) = 1.1 and min(0.95·−2, 0.95·−2) = −1.9: mean −0.4,
+        // loss 0.4, over the mean period 0.2.
+        // Skills: 2.1, min(0.8, 0.9) = 0.8, −1 and min(−1.3, −1.1) = −1.3: mean 0.15, loss −0.15.
+        assert!(close(terms.policy_loss(), 0.2 - 0.15, 1e-6), "{}", terms.policy_loss());
+    }
 
     fn close(a: f64, b: f64, tol: f64) -> bool {
         (a - b).abs() <= tol * (1.0 + b.abs())

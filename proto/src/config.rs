@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::ids::validate_run_id;
 
-pub use crate::registry::{Algo, Dataset, SkillObjective, TASKS, Task, TaskInfo, UnknownName, Variant};
+pub use crate::registry::{Algo, Dataset, Family, SkillObjective, TASKS, Task, TaskInfo, UnknownName, Variant};
 
 /// Settings of the skill-based algorithms (DSR and its ablations and baselines).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -99,6 +99,108 @@ impl Default for DsrConfig {
     }
 }
 
+/// Settings of HiPPO (ALGORITHMS.md §4; the paper's appendix F unless noted).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct HippoConfig {
+    /// N > 0: a categorical manager over N discrete latents, skills trained from scratch
+    /// (the paper's n = 6). 0: a Gaussian manager over the skills file's latent space,
+    /// initialised from its prior, and the extracted decoder adapted as the skill policy.
+    pub latents: u32,
+    /// p ~ Uniform{min_period … max_period} redrawn at every manager decision; false gives
+    /// the fixed `period` (the paper's ablation).
+    pub random_period: bool,
+    pub min_period: u32,
+    pub max_period: u32,
+    /// The period when `random_period` is false.
+    pub period: u32,
+    /// Clip range ε of both surrogates.
+    pub clip: f64,
+    /// Adam learning rate of the manager and its baseline.
+    pub learning_rate: f64,
+    /// Adam learning rate of the skill policy and its baseline; 0 = `learning_rate`.
+    pub skill_learning_rate: f64,
+    /// Gradient passes over the epoch's data.
+    pub update_epochs: u32,
+    /// Minibatches per pass (1: each pass is one full-batch step, as the paper's).
+    pub minibatches: u32,
+    /// Discount per env step.
+    pub gamma: f64,
+    /// Hidden width of the manager (2 layers).
+    pub manager_hidden: u32,
+    /// Hidden width of the skill policy (2 layers) when trained from scratch; an adapted
+    /// decoder keeps the skills file's.
+    pub skill_hidden: u32,
+    /// Hidden width of both baselines (2 layers).
+    pub baseline_hidden: u32,
+    /// Initial log σ of the skill policy's Gaussian.
+    pub skill_init_log_std: f64,
+}
+
+impl HippoConfig {
+    /// The defaults for a mode. From scratch (`latents` > 0): the paper's appendix F, the
+    /// skill policy exploring with σ = 1 as flat PPO does. Adapting extracted skills
+    /// (`latents` = 0) in DSR's setting, measured on source table_cleanup (30 epochs × 4096
+    /// steps, seeds 1–3, success of the first 3 epochs → the last 5): the paper's settings
+    /// (lr 3e-3, one full-batch step per pass, ε = 0.1, σ = e^−2) fall from 2.8 % to 1.4 %;
+    /// lr 3e-4 for the manager and 3e-5 for the decoder, 4 minibatches, σ = e^−3 rise from
+    /// 8.2 % to 8.2 % with ε = 0.1 and from 8.7 % to 16.5 % with ε = 0.2 (no_refinement,
+    /// the high level alone: 7.7 % → 18.8 %). A decoder fine-tuned as fast as the manager
+    /// loses its skills (DSR's argument against direct refinement); the manager needs
+    /// DSR's high-level step sizes.
+    pub fn for_latents(latents: u32) -> Self {
+        if latents > 0 {
+            return Self { latents, ..Self::default() };
+        }
+        Self {
+            latents,
+            learning_rate: 3e-4,
+            skill_learning_rate: 3e-5,
+            minibatches: 4,
+            clip: 0.2,
+            skill_init_log_std: -3.0,
+            ..Self::default()
+        }
+    }
+
+    /// The longest commitment: a segment's most steps.
+    pub fn longest_period(&self) -> u32 {
+        if self.random_period { self.max_period } else { self.period }
+    }
+
+    /// The skill level's learning rate.
+    pub fn skill_learning_rate(&self) -> f64 {
+        if self.skill_learning_rate > 0.0 { self.skill_learning_rate } else { self.learning_rate }
+    }
+
+    /// The mean period E[p] of the distribution.
+    pub fn mean_period(&self) -> f64 {
+        if self.random_period { f64::from(self.min_period + self.max_period) / 2.0 } else { f64::from(self.period) }
+    }
+}
+
+impl Default for HippoConfig {
+    fn default() -> Self {
+        Self {
+            latents: 6,
+            random_period: true,
+            min_period: 5,
+            max_period: 15,
+            period: 10,
+            clip: 0.1,
+            learning_rate: 3e-3,
+            skill_learning_rate: 0.0,
+            update_epochs: 10,
+            minibatches: 1,
+            gamma: 0.999,
+            manager_hidden: 32,
+            skill_hidden: 64,
+            baseline_hidden: 32,
+            skill_init_log_std: 0.0,
+        }
+    }
+}
+
 /// PPO hyperparameters (CleanRL's continuous-control defaults unless noted).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -183,6 +285,8 @@ pub struct RunConfig {
     pub skills: PathBuf,
     #[serde(default)]
     pub dsr: DsrConfig,
+    #[serde(default)]
+    pub hippo: HippoConfig,
     /// Threads of the learner's update (data-parallel minibatches); the coordinator
     /// resolves a spec's 0 to the available cores, so config.toml records the count
     /// (a result depends on it through float summation order). 0 here = 1.
@@ -308,6 +412,15 @@ impl RunConfig {
         (std::time::Duration::from_secs_f64(steady), std::time::Duration::from_secs_f64(3.0 * steady))
     }
 
+    /// Whether the run needs a skills file: every skill-based algo and `ppo_bc`, and
+    /// `hippo` adapting extracted skills (`hippo.latents = 0`).
+    pub fn needs_skills(&self) -> bool {
+        match self.algo {
+            Algo::Hippo => self.hippo.latents == 0,
+            algo => algo.needs_skills(),
+        }
+    }
+
     /// Threads of the learner's update: [`RunConfig::learner_threads`], at least 1.
     pub fn update_threads(&self) -> usize {
         self.learner_threads.max(1) as usize
@@ -369,15 +482,20 @@ impl RunConfig {
             c.fail("ppo.minibatches", p.minibatches, format!("must not exceed steps_per_epoch ({})", self.steps_per_epoch));
         }
         c.range_u64("ppo.hidden", u64::from(p.hidden), 1, 4096);
-        if self.algo.needs_skills() && self.task.info().dataset.is_none() {
+        if self.needs_skills() && self.task.info().dataset.is_none() {
             c.fail(
                 "algo",
                 format!("{:?}", self.algo.name()),
                 format!("{} has no demonstrations to extract skills from; use ppo", self.task),
             );
         }
-        if self.algo.needs_skills() && self.skills.as_os_str().is_empty() {
-            c.fail("skills", "\"\"", format!("algo {} needs a skills file of `praxis pretrain`", self.algo));
+        if self.needs_skills() && self.skills.as_os_str().is_empty() {
+            let what = if self.algo == Algo::Hippo {
+                "hippo adapting extracted skills (hippo.latents = 0)".to_string()
+            } else {
+                format!("algo {}", self.algo)
+            };
+            c.fail("skills", "\"\"", format!("{what} needs a skills file of `praxis pretrain`"));
         }
         let d = &self.dsr;
         c.range_f64("dsr.alpha_max", d.alpha_max, 0.0, 1.0, false);
@@ -393,6 +511,29 @@ impl RunConfig {
         c.range_f64("dsr.high_target_kl", d.high_target_kl, 0.0, 10.0, false);
         c.range_u64("dsr.critic_warmup_epochs", u64::from(d.critic_warmup_epochs), 0, 1_000_000);
         c.range_f64("dsr.low_init_log_std", d.low_init_log_std, -10.0, 2.0, false);
+        let h = &self.hippo;
+        c.range_u64("hippo.latents", u64::from(h.latents), 0, 64);
+        c.range_u64("hippo.max_period", u64::from(h.max_period), 1, 1024);
+        c.range_u64("hippo.min_period", u64::from(h.min_period), 1, u64::from(h.max_period.max(1)));
+        c.range_u64("hippo.period", u64::from(h.period), 1, 1024);
+        c.range_f64("hippo.clip", h.clip, 0.0, 1.0, true);
+        c.range_f64("hippo.learning_rate", h.learning_rate, 0.0, 1.0, true);
+        c.range_f64("hippo.skill_learning_rate", h.skill_learning_rate, 0.0, 1.0, false);
+        c.range_u64("hippo.update_epochs", u64::from(h.update_epochs), 1, 100);
+        c.range_u64("hippo.minibatches", u64::from(h.minibatches), 1, 4096);
+        c.range_f64("hippo.gamma", h.gamma, 0.0, 1.0, true);
+        c.range_u64("hippo.manager_hidden", u64::from(h.manager_hidden), 1, 4096);
+        c.range_u64("hippo.skill_hidden", u64::from(h.skill_hidden), 1, 4096);
+        c.range_u64("hippo.baseline_hidden", u64::from(h.baseline_hidden), 1, 4096);
+        c.range_f64("hippo.skill_init_log_std", h.skill_init_log_std, -10.0, 2.0, false);
+        if self.algo == Algo::Hippo && self.segment_steps != h.longest_period() {
+            let which = if h.random_period { "hippo.max_period" } else { "hippo.period" };
+            c.fail(
+                "segment_steps",
+                self.segment_steps,
+                format!("a hippo segment is one commitment of at most {which} = {} steps: segment_steps must equal it", h.longest_period()),
+            );
+        }
         if c.0.is_empty() { Ok(()) } else { Err(ConfigErrors(c.0)) }
     }
 
@@ -440,6 +581,7 @@ mod tests {
             ppo: PpoConfig::default(),
             skills: PathBuf::new(),
             dsr: DsrConfig::default(),
+            hippo: HippoConfig::default(),
             max_actors: 0,
             instance: String::new(),
             learner_threads: 1,
@@ -502,6 +644,32 @@ mod tests {
         config.validate().unwrap();
         let errors = RunConfig { algo: Algo::PpoBc, skills: "skills.bin".into(), ..valid() }.validate().unwrap_err();
         assert_eq!(errors.to_string(), "invalid run spec: algo = \"ppo_bc\": reach has no demonstrations to extract skills from; use ppo");
+    }
+
+    #[test]
+    fn hippo_needs_skills_only_to_adapt_them_and_segments_as_long_as_its_longest_period() {
+        let scratch = RunConfig { algo: Algo::Hippo, segment_steps: 15, ..valid() };
+        scratch.validate().unwrap();
+        assert!(!scratch.needs_skills());
+        assert_eq!(RunConfig::from_toml(&scratch.to_toml()).unwrap(), scratch);
+        let errors = RunConfig { segment_steps: 10, ..scratch.clone() }.validate().unwrap_err();
+        assert_eq!(
+            errors.to_string(),
+            "invalid run spec: segment_steps = 10: a hippo segment is one commitment of at most hippo.max_period = 15 steps: segment_steps must equal it"
+        );
+        let fixed =
+            RunConfig { segment_steps: 10, hippo: HippoConfig { random_period: false, ..HippoConfig::default() }, ..scratch.clone() };
+        fixed.validate().unwrap();
+        assert_eq!((fixed.hippo.longest_period(), fixed.hippo.mean_period()), (10, 10.0));
+        assert_eq!(HippoConfig::default().mean_period(), 10.0);
+        let adapting = RunConfig { hippo: HippoConfig::for_latents(0), ..scratch.clone() };
+        assert!(adapting.needs_skills());
+        let fields: Vec<String> = adapting.validate().unwrap_err().0.into_iter().map(|e| e.field).collect();
+        assert_eq!(fields, ["algo", "skills"], "reach has no demonstrations, and no skills file is named");
+        let mut bad = scratch;
+        (bad.hippo.min_period, bad.hippo.clip, bad.hippo.latents) = (16, 0.0, 65);
+        let fields: Vec<String> = bad.validate().unwrap_err().0.into_iter().map(|e| e.field).collect();
+        assert_eq!(fields, ["hippo.latents", "hippo.min_period", "hippo.clip"]);
     }
 
     #[test]

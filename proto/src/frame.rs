@@ -273,6 +273,36 @@ impl Aux {
     }
 }
 
+/// HiPPO's per-step auxiliary floats: the commitment's latent z (one-hot of the discrete
+/// latent, or the continuous z), log π_h(z | s_0, p) of the manager's decision and the
+/// period p. A segment is one commitment, so all three are constant over its steps, and
+/// step i of it ran with time remaining (p − i) / p_max.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct HippoAux {
+    pub latent: usize,
+}
+
+impl HippoAux {
+    pub const fn dim(&self) -> usize {
+        self.latent + 2
+    }
+    /// `z` at `[0, latent)`.
+    pub fn z<'a>(&self, row: &'a [f32]) -> &'a [f32] {
+        &row[..self.latent]
+    }
+    pub fn log_prob_high(&self, row: &[f32]) -> f32 {
+        row[self.latent]
+    }
+    pub fn period(&self, row: &[f32]) -> f32 {
+        row[self.latent + 1]
+    }
+    /// Writes one step's row.
+    pub fn write(&self, out: &mut Vec<f32>, z: &[f32], log_prob_high: f32, period: u32) {
+        out.extend_from_slice(z);
+        out.extend_from_slice(&[log_prob_high, period as f32]);
+    }
+}
+
 /// Validates and decodes one frame.
 pub fn decode(header: &SegmentHeader, payload: &[u8], expect: &Expect) -> Result<Frame, FrameError> {
     if header.magic != SEGMENT_MAGIC {

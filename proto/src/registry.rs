@@ -117,7 +117,22 @@ names! {
         Spirl = "spirl",
         Ppo = "ppo",
         PpoBc = "ppo_bc",
+        Hippo = "hippo",
     }
+}
+
+/// How an algorithm acts, which decides the actor's loop and the segment layout.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Family {
+    /// A flat Gaussian policy on primitive actions (`ppo`, `ppo_bc`).
+    Flat,
+    /// A high-level policy over the skills file's latents, its decoder and a refinement
+    /// per algo; one segment is one skill of H = `segment_steps` steps (DSR and its
+    /// baselines).
+    Skill,
+    /// HiPPO: a manager over latents and a trained skill policy; one segment is one
+    /// commitment of a (random) period of at most `segment_steps` steps.
+    Hippo,
 }
 
 names! {
@@ -221,16 +236,26 @@ impl Dataset {
 }
 
 impl Algo {
-    /// Whether it acts through skills (a high-level policy over z and a skill decoder):
-    /// every algo but the flat `ppo` and `ppo_bc`.
-    pub fn is_hierarchical(self) -> bool {
-        !matches!(self, Algo::Ppo | Algo::PpoBc)
+    /// How it acts (see [`Family`]).
+    pub fn family(self) -> Family {
+        match self {
+            Algo::Ppo | Algo::PpoBc => Family::Flat,
+            Algo::Dsr | Algo::NoRefinement | Algo::DirectRefinement | Algo::Reskill | Algo::Spirl => Family::Skill,
+            Algo::Hippo => Family::Hippo,
+        }
     }
 
-    /// Whether it needs a skills file of `praxis pretrain` (`ppo_bc` takes its
-    /// behaviour-cloned policy from it).
+    /// Whether it acts through a hierarchy (a high level choosing latents that a low level
+    /// executes): every algo but the flat `ppo` and `ppo_bc`.
+    pub fn is_hierarchical(self) -> bool {
+        self.family() != Family::Flat
+    }
+
+    /// Whether it always needs a skills file of `praxis pretrain` (`ppo_bc` takes its
+    /// behaviour-cloned policy from it). `hippo` needs one only to adapt extracted skills
+    /// (`hippo.latents = 0`): see `RunConfig::needs_skills`.
     pub fn needs_skills(self) -> bool {
-        self != Algo::Ppo
+        !matches!(self, Algo::Ppo | Algo::Hippo)
     }
 }
 
@@ -264,7 +289,9 @@ mod tests {
         assert_eq!((Dataset::Block.obs_dim(), Dataset::Hook.obs_dim()), (25, 43));
         assert_eq!(Task::Reach.info().dataset, None);
         assert!(Algo::Dsr.is_hierarchical() && !Algo::PpoBc.is_hierarchical());
-        assert!(Algo::PpoBc.needs_skills() && !Algo::Ppo.needs_skills());
+        assert!(Algo::PpoBc.needs_skills() && !Algo::Ppo.needs_skills() && !Algo::Hippo.needs_skills());
+        assert_eq!([Algo::Ppo.family(), Algo::Spirl.family(), Algo::Hippo.family()], [Family::Flat, Family::Skill, Family::Hippo]);
+        assert!(Algo::Hippo.is_hierarchical());
         assert_eq!(Task::Reach.variants(), [Variant::Source]);
     }
 }

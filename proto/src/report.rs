@@ -63,6 +63,8 @@ pub struct EpochReport {
 pub struct Evaluation {
     pub checkpoint: String,
     pub epoch: u32,
+    /// The task variant the episodes ran on (the run's own, or another: zero-shot transfer).
+    pub variant: crate::config::Variant,
     pub episodes: u32,
     pub success_rate: f64,
     pub mean_return: f64,

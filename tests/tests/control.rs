@@ -9,8 +9,8 @@ use std::time::Duration;
 
 use common::*;
 use praxis_proto::grpc::{
-    DsrOverrides, GetRunRequest, ListRunsRequest, PpoOverrides, ResumeRunRequest, RunSpec, RunState, StartRunRequest, StopRunRequest,
-    WatchRunRequest,
+    DsrOverrides, GetRunRequest, HippoOverrides, ListRunsRequest, PpoOverrides, ResumeRunRequest, RunSpec, RunState, StartRunRequest,
+    StopRunRequest, WatchRunRequest,
 };
 use tonic::Code;
 
@@ -20,6 +20,10 @@ fn ppo(overrides: PpoOverrides) -> RunSpec {
 
 fn dsr(overrides: DsrOverrides) -> RunSpec {
     RunSpec { dsr: Some(overrides), ..good_spec() }
+}
+
+fn hippo(overrides: HippoOverrides) -> RunSpec {
+    RunSpec { algo: "hippo".into(), hippo: Some(overrides), ..good_spec() }
 }
 
 fn good_spec() -> RunSpec {
@@ -73,6 +77,21 @@ async fn every_bad_spec_field_is_named_in_invalid_argument_and_the_server_keeps_
         ("dsr.high_minibatches", dsr(DsrOverrides { high_minibatches: Some(0), ..Default::default() })),
         ("dsr.high_target_kl", dsr(DsrOverrides { high_target_kl: Some(-0.1), ..Default::default() })),
         ("dsr.low_init_log_std", dsr(DsrOverrides { low_init_log_std: Some(5.0), ..Default::default() })),
+        ("hippo.latents", hippo(HippoOverrides { latents: Some(65), ..Default::default() })),
+        ("hippo.min_period", hippo(HippoOverrides { min_period: Some(16), ..Default::default() })),
+        ("hippo.max_period", hippo(HippoOverrides { max_period: Some(0), ..Default::default() })),
+        ("hippo.clip", hippo(HippoOverrides { clip: Some(0.0), ..Default::default() })),
+        ("hippo.learning_rate", hippo(HippoOverrides { learning_rate: Some(f64::NAN), ..Default::default() })),
+        ("hippo.skill_learning_rate", hippo(HippoOverrides { skill_learning_rate: Some(-1.0), ..Default::default() })),
+        ("hippo.gamma", hippo(HippoOverrides { gamma: Some(1.5), ..Default::default() })),
+        ("hippo.update_epochs", hippo(HippoOverrides { update_epochs: Some(0), ..Default::default() })),
+        ("hippo.skill_init_log_std", hippo(HippoOverrides { skill_init_log_std: Some(3.0), ..Default::default() })),
+        // A hippo segment is one commitment: segment_steps must be the longest period.
+        ("segment_steps", RunSpec { segment_steps: 10, ..hippo(HippoOverrides::default()) }),
+        ("segment_steps", RunSpec { segment_steps: 15, ..hippo(HippoOverrides { random_period: Some(false), ..Default::default() }) }),
+        // Adapting extracted skills needs a skills file, and demonstrations for the task.
+        ("algo", hippo(HippoOverrides { latents: Some(0), ..Default::default() })),
+        ("skills", RunSpec { task: "slippery_push".into(), ..hippo(HippoOverrides { latents: Some(0), ..Default::default() }) }),
     ];
     for (field, spec) in cases {
         let error = client.start_run(StartRunRequest { spec: Some(spec) }).await.unwrap_err();
@@ -488,7 +507,13 @@ async fn evaluate_and_checkpoint_snapshots_of_a_trained_run() {
     let again = client.checkpoint(CheckpointRequest { run_id: run_id.clone(), name: "best".into() }).await.unwrap_err();
     assert_eq!(again.code(), Code::AlreadyExists);
     let from_snapshot = client
-        .evaluate(EvaluateRequest { run_id: run_id.clone(), checkpoint: snapshot.path.clone(), episodes: 20, seed: 0 })
+        .evaluate(EvaluateRequest {
+            run_id: run_id.clone(),
+            checkpoint: snapshot.path.clone(),
+            episodes: 20,
+            seed: 0,
+            ..Default::default()
+        })
         .await
         .unwrap()
         .into_inner();

@@ -340,11 +340,27 @@ fn comparable(epoch: &praxis_proto::grpc::EpochMetrics) -> Comparable {
 /// uninterrupted run's, bit for bit.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_killed_and_resumed_run_computes_what_the_uninterrupted_run_does_bit_for_bit() {
+    assert_exact_resume("exact-resume", |id| reach_spec(id, 2, 6, 4096)).await;
+}
+
+/// The same for hippo: its actors' open commitments are cut at the checkpoint's epoch end,
+/// so the resumed actors draw the next periods and latents from the restored streams.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_killed_and_resumed_hippo_run_computes_what_the_uninterrupted_run_does_bit_for_bit() {
+    assert_exact_resume("exact-resume-hippo", |id| praxis_proto::grpc::RunSpec { algo: "hippo".into(), ..reach_spec(id, 2, 6, 4096) })
+        .await;
+}
+
+/// Runs `spec("uninterrupted")` to its end, then `spec("killed")` SIGKILLed at epoch 3 and
+/// resumed, and compares every data column of every epoch.
+async fn assert_exact_resume(tag: &str, spec: impl Fn(&str) -> praxis_proto::grpc::RunSpec) {
     use praxis_proto::grpc::ResumeRunRequest;
-    let server = TestServer::start("exact-resume").await;
+    let server = TestServer::start(tag).await;
     let mut client = server.client().await;
+    let uninterrupted_spec = spec("uninterrupted");
     const EPOCHS: u32 = 6;
-    let status = start(&mut client, reach_spec("uninterrupted", 2, EPOCHS, 4096)).await;
+    assert_eq!(uninterrupted_spec.epochs, EPOCHS);
+    let status = start(&mut client, uninterrupted_spec).await;
     let (uninterrupted, status) = watch_to_end(&mut client, &status.run_id, |_| {}).await;
     assert_eq!(status.state, RunState::Completed as i32, "{status:?}");
     assert_eq!(uninterrupted.len(), EPOCHS as usize);
@@ -352,7 +368,7 @@ async fn a_killed_and_resumed_run_computes_what_the_uninterrupted_run_does_bit_f
     // would change the lengths of the episodes that end after it.
     assert!(uninterrupted.iter().skip(1).all(|e| e.episodes > 0));
 
-    let status = start(&mut client, reach_spec("killed", 2, EPOCHS, 4096)).await;
+    let status = start(&mut client, spec("killed")).await;
     let learner = status.processes.iter().find(|p| p.role == "learner").unwrap().pid;
     let mut killed = false;
     let (before, status) = watch_to_end(&mut client, &status.run_id.clone(), |epoch| {
@@ -568,10 +584,20 @@ async fn a_full_disk_fails_the_run_cleanly_and_it_resumes_once_there_is_space() 
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_live_run_scales_one_two_one_actors_at_epoch_boundaries() {
+    assert_scales_one_two_one("scale", reach_spec("scale", 1, 14, 4096)).await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_live_hippo_run_scales_one_two_one_actors_at_epoch_boundaries() {
+    let spec = praxis_proto::grpc::RunSpec { algo: "hippo".into(), ..reach_spec("scale-hippo", 1, 14, 4096) };
+    assert_scales_one_two_one("scale-hippo", spec).await;
+}
+
+async fn assert_scales_one_two_one(tag: &str, spec: praxis_proto::grpc::RunSpec) {
     use praxis_proto::grpc::{RunStatus, ScaleActorsRequest, WatchRunRequest, run_event};
-    let server = TestServer::start("scale").await;
+    let server = TestServer::start(tag).await;
     let mut client = server.client().await;
-    let status = start(&mut client, reach_spec("scale", 1, 14, 4096)).await;
+    let status = start(&mut client, spec).await;
     let run_id = status.run_id.clone();
     let bad = client.scale_actors(ScaleActorsRequest { run_id: run_id.clone(), actors: 0 }).await.unwrap_err();
     assert_eq!(bad.code(), tonic::Code::InvalidArgument);

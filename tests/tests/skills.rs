@@ -6,35 +6,14 @@ mod common;
 
 use std::path::PathBuf;
 use std::process::Command;
-use std::sync::OnceLock;
 
 use common::*;
 use praxis_proto::grpc::{RunSpec, RunState};
 use praxis_proto::skills::SkillsFile;
 
-/// The skills of `praxis train`'s main job: `praxis pretrain`'s defaults (600 episodes,
-/// 3000 VAE steps; about 3 minutes on 2 cores, once: the file is cached under the target
-/// folder). Smaller skills (300 episodes, 1500 steps) learned nothing measurable in 40
-/// epochs of DSR on downstream slippery_push.
-const PRETRAIN: &[&str] = &["pretrain", "--dataset", "block"];
-
-/// The skills file, made once per test binary (and cached under the target folder).
-fn skills() -> &'static PathBuf {
-    static SKILLS: OnceLock<PathBuf> = OnceLock::new();
-    SKILLS.get_or_init(|| {
-        let cache = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("praxis-cache");
-        let output = Command::new(PRAXIS).args(PRETRAIN).arg("--cache-dir").arg(&cache).output_within(COMMAND_TIMEOUT);
-        let stdout = String::from_utf8_lossy(&output.stdout);
-        assert!(output.status.success(), "pretrain failed: {stdout}\n{}", String::from_utf8_lossy(&output.stderr));
-        let line = stdout.lines().find(|l| l.starts_with("skills: ") || l.starts_with("cached skills: ")).expect("pretrain names its file");
-        let path = line.split_once("skills: ").unwrap().1.split(" (").next().unwrap();
-        PathBuf::from(path)
-    })
-}
-
 #[test]
 fn pretrained_skills_reproduce_held_out_demonstrations_and_are_reused_by_content() {
-    let path = skills();
+    let path = block_skills();
     let file = SkillsFile::read(path).unwrap();
     let v = &file.meta.validation;
     println!("validation: {v:?}");
@@ -57,7 +36,7 @@ fn bad_skills_files_are_refused_naming_the_field() {
     let dir = std::env::temp_dir().join(format!("praxis-badskills-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let torn = dir.join("torn.bin");
-    let bytes = std::fs::read(skills()).unwrap();
+    let bytes = std::fs::read(block_skills()).unwrap();
     std::fs::write(&torn, &bytes[..bytes.len() / 2]).unwrap();
     let runtime = tokio::runtime::Runtime::new().unwrap();
     runtime.block_on(async {
@@ -68,12 +47,12 @@ fn bad_skills_files_are_refused_naming_the_field() {
             (torn.display().to_string(), "slippery_push", 0, "checksum"),
             (dir.join("missing.bin").display().to_string(), "slippery_push", 0, "No such file"),
             (
-                skills().display().to_string(),
+                block_skills().display().to_string(),
                 "complex_hook",
                 0,
                 "made for 25-dimensional observations (block dataset), task complex_hook has 43",
             ),
-            (skills().display().to_string(), "slippery_push", 16, "segment_steps"),
+            (block_skills().display().to_string(), "slippery_push", 16, "segment_steps"),
         ] {
             let spec = RunSpec { task: task.into(), algo: "dsr".into(), skills, segment_steps, actors: 1, ..Default::default() };
             let status = client
@@ -89,7 +68,7 @@ fn bad_skills_files_are_refused_naming_the_field() {
 
 /// A DSR run of `epochs` × 4096 env steps on two actors, seed 1, with the test's skills.
 async fn dsr_spec(run_id: &str, task: &str, variant: &str, epochs: u32) -> RunSpec {
-    let skills = tokio::task::spawn_blocking(|| skills().clone()).await.unwrap();
+    let skills = tokio::task::spawn_blocking(|| block_skills().clone()).await.unwrap();
     RunSpec {
         run_id: run_id.into(),
         task: task.into(),

@@ -9,27 +9,32 @@ use std::path::Path;
 use praxis_proto::weights::Blob;
 
 use crate::hier::HierActor;
+use crate::hippo::HippoActor;
 use crate::nets::InferencePolicy;
 use crate::norm::ObsNormaliser;
 use crate::rng::Rng;
 
 pub use praxis_proto::checkpoint::{POLICY_FILE, State, latest, read_state};
 
-/// The frozen policy of one weight blob: flat, or skill-based.
+/// The frozen policy of one weight blob: flat, skill-based, or HiPPO's.
 pub enum Policy {
     Flat(Box<InferencePolicy>),
     Hier(Box<HierActor>),
+    Hippo(Box<HippoActor>),
 }
 
 impl Policy {
     /// Builds the policy of a blob's sections, with the observation statistics it was
-    /// published with; a blob with a `hier` section is skill-based. `hidden` is the width
+    /// published with; a blob with a `hier` section is skill-based, one with a `hippo`
+    /// section HiPPO's. `hidden` is the width
     /// of a flat policy (`ppo.hidden`).
     pub fn from_blob(blob: &Blob<'_>, obs_dim: usize, act_dim: usize, hidden: usize) -> Result<(Self, ObsNormaliser), String> {
         let normaliser = ObsNormaliser::from_bytes(blob.section("obs_norm").map_err(|e| e.to_string())?, obs_dim)
             .map_err(|e| format!("obs_norm: {e}"))?;
         let policy = if blob.section("hier").is_ok() {
             Self::Hier(Box::new(HierActor::from_blob(blob, obs_dim, act_dim)?))
+        } else if blob.section("hippo").is_ok() {
+            Self::Hippo(Box::new(HippoActor::from_blob(blob, obs_dim, act_dim)?))
         } else {
             let mut policy = InferencePolicy::new(obs_dim, act_dim, hidden);
             policy.load(blob.section("policy").map_err(|e| e.to_string())?).map_err(|e| format!("policy: {e}"))?;
@@ -39,8 +44,10 @@ impl Policy {
     }
 }
 
-/// A checkpoint's policy acting deterministically — the flat policy's mean, or the
-/// hierarchical policy with z = μ_h(s) every `horizon` steps and its low level's mean —
+/// A checkpoint's policy acting deterministically — the flat policy's mean, the
+/// hierarchical policy with z = μ_h(s) every `horizon` steps and its low level's mean, or
+/// HiPPO's with the manager's mode and the skill's mean over periods drawn from a stream
+/// seeded 0 (the period is the policy's structure, not its exploration) —
 /// on raw observations, normalised with the statistics the policy was published with.
 pub struct CheckpointPolicy {
     policy: Policy,
@@ -51,6 +58,9 @@ pub struct CheckpointPolicy {
     /// The current skill and the steps of the episode so far (skill-based).
     z: Vec<f32>,
     t: usize,
+    /// HiPPO: the commitment's period and the steps of it done.
+    period: u32,
+    count: usize,
     rng: Rng,
 }
 
@@ -64,15 +74,19 @@ impl CheckpointPolicy {
         let blob = Blob::parse(&bytes).map_err(|e| format!("{}: {e}", path.display()))?;
         let (mut policy, normaliser) =
             Policy::from_blob(&blob, obs_dim, act_dim, hidden).map_err(|e| format!("{}: {e}", path.display()))?;
-        if let Policy::Hier(actor) = &mut policy {
-            actor.deterministic = true;
+        match &mut policy {
+            Policy::Hier(actor) => actor.deterministic = true,
+            Policy::Hippo(actor) => actor.deterministic = true,
+            Policy::Flat(_) => {}
         }
-        Ok(Self { policy, normaliser, state, obs_dim, horizon: horizon.max(1), z: Vec::new(), t: 0, rng: Rng::new(0) })
+        let horizon = horizon.max(1);
+        Ok(Self { policy, normaliser, state, obs_dim, horizon, z: Vec::new(), t: 0, period: 0, count: 0, rng: Rng::new(0) })
     }
 
     /// Starts a new episode (the next step picks a new skill).
     pub fn reset(&mut self) {
         self.t = 0;
+        (self.period, self.count) = (0, 0);
     }
 
     /// The action for one raw observation `[obs_dim]`.
@@ -87,6 +101,16 @@ impl CheckpointPolicy {
                     self.z = actor.sample_skills(&normalised, &mut self.rng).0;
                 }
                 actor.step(&normalised, &self.z, &mut self.rng).env_actions
+            }
+            Policy::Hippo(actor) => {
+                if self.count as u32 >= self.period {
+                    self.period = actor.spec.draw_period(&mut self.rng);
+                    self.count = 0;
+                    self.z = actor.decide(&normalised, &[self.period], &mut self.rng).z;
+                }
+                let t_rem = crate::hippo::time_remaining(self.period, self.count, actor.spec.longest_period());
+                self.count += 1;
+                actor.step(&normalised, &self.z, &[t_rem], &mut self.rng).0
             }
         };
         self.t += 1;

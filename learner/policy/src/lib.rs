@@ -1,6 +1,6 @@
 //! What a Praxis actor runs, apart from how it is trained: the network definitions and
 //! their inference on a plain CPU device ([`nets`]), the frozen hierarchical policy of a
-//! weight version ([`hier`]), observation normalisation ([`norm`]), the portable random
+//! weight version ([`hier`], HiPPO's in [`hippo`]), observation normalisation ([`norm`]), the portable random
 //! streams ([`rng`]), the densities and weights the actors compute ([`math`]), and a
 //! checkpoint's policy built from the weight blob it holds ([`checkpoint`]).
 //!
@@ -9,6 +9,7 @@
 
 pub mod checkpoint;
 pub mod hier;
+pub mod hippo;
 pub mod math;
 pub mod nets;
 pub mod norm;

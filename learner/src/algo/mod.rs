@@ -8,6 +8,7 @@
 //! |---|---|---|
 //! | [`flat`] | `ppo`, `ppo_bc` | `[ppo]` |
 //! | [`skill`] | `dsr`, `no_refinement`, `direct_refinement`, `reskill`, `spirl` | `[ppo]`, `[dsr]` |
+//! | [`hippo`] | `hippo` | `[hippo]`, `[ppo]` (`gae_lambda`, `value_coef`, `max_grad_norm`) |
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -21,6 +22,7 @@ use crate::rng::Rng;
 use crate::trajectory::{EpisodeStats, EpisodeTracker};
 
 pub mod flat;
+pub mod hippo;
 pub mod skill;
 
 /// A named file of a checkpoint folder (`model.bpk`, `skill.json`, …).
@@ -63,6 +65,7 @@ pub fn build(config: &RunConfig, device: &Device) -> Result<Box<dyn Algorithm>, 
         Algo::Dsr | Algo::NoRefinement | Algo::DirectRefinement | Algo::Reskill | Algo::Spirl => {
             Box::new(skill::SkillLearner::new(config, device)?)
         }
+        Algo::Hippo => Box::new(hippo::Hippo::new(config, device)?),
     })
 }
 

@@ -54,7 +54,7 @@ pub fn low_mode(algo: Algo) -> LowMode {
     match algo {
         Algo::Dsr | Algo::Reskill => LowMode::Residual,
         Algo::DirectRefinement => LowMode::Direct,
-        Algo::NoRefinement | Algo::Spirl | Algo::Ppo | Algo::PpoBc => LowMode::Fixed,
+        Algo::NoRefinement | Algo::Spirl | Algo::Ppo | Algo::PpoBc | Algo::Hippo => LowMode::Fixed,
     }
 }
 
@@ -117,7 +117,7 @@ impl SkillLearner {
     /// Loads the skills of the run and builds every network.
     pub fn new(config: &RunConfig, device: &Device) -> Result<Self, String> {
         let algo = config.algo;
-        if !algo.is_hierarchical() {
+        if algo.family() != praxis_proto::config::Family::Skill {
             return Err(format!("algo {algo} is not skill-based"));
         }
         let file = SkillsFile::read(&config.skills)?;
@@ -678,7 +678,7 @@ struct Built {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::skills::{Demos, PretrainConfig, pretrain};
     use praxis_proto::config::DsrConfig;
@@ -689,7 +689,7 @@ mod tests {
     const H: usize = 5;
 
     /// A small skills file for slippery_push's 25-dimensional observations.
-    fn skills_file(dir: &std::path::Path) -> std::path::PathBuf {
+    pub(crate) fn skills_file(dir: &std::path::Path) -> std::path::PathBuf {
         let mut rng = Rng::new(3);
         let (mut obs, mut actions, mut ends) = (Vec::new(), Vec::new(), Vec::new());
         for _ in 0..20 {
@@ -726,6 +726,7 @@ mod tests {
             ppo: Default::default(),
             skills,
             dsr: DsrConfig { skill_objective: objective, ..DsrConfig::for_task(praxis_proto::config::Task::SlipperyPush) },
+            hippo: Default::default(),
             max_actors: 0,
             instance: String::new(),
             learner_threads: 1,
@@ -738,7 +739,7 @@ mod tests {
         (SkillLearner::new(&config, &device).unwrap(), dir)
     }
 
-    mod tempdir {
+    pub(crate) mod tempdir {
         pub struct Dir(pub std::path::PathBuf);
         impl Dir {
             pub fn new(tag: &str) -> Self {

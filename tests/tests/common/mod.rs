@@ -251,3 +251,23 @@ pub fn assert_nothing_left(status: &RunStatus) {
     let files = files_mentioning(&status.run_id);
     assert!(files.is_empty(), "files of run {} are left: {files:?}", status.run_id);
 }
+
+/// The skills of `praxis train`'s main job: `praxis pretrain`'s defaults (600 episodes,
+/// 3000 VAE steps; about 3 minutes on 2 cores, once: the file is cached under the target
+/// folder). Smaller skills (300 episodes, 1500 steps) learned nothing measurable in 40
+/// epochs of DSR on downstream slippery_push.
+pub const PRETRAIN: &[&str] = &["pretrain", "--dataset", "block"];
+
+/// The skills file, made once per test binary (and cached under the target folder).
+pub fn block_skills() -> &'static PathBuf {
+    static SKILLS: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    SKILLS.get_or_init(|| {
+        let cache = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("praxis-cache");
+        let output = std::process::Command::new(PRAXIS).args(PRETRAIN).arg("--cache-dir").arg(&cache).output_within(COMMAND_TIMEOUT);
+        let stdout = String::from_utf8_lossy(&output.stdout);
+        assert!(output.status.success(), "pretrain failed: {stdout}\n{}", String::from_utf8_lossy(&output.stderr));
+        let line = stdout.lines().find(|l| l.starts_with("skills: ") || l.starts_with("cached skills: ")).expect("pretrain names its file");
+        let path = line.split_once("skills: ").unwrap().1.split(" (").next().unwrap();
+        PathBuf::from(path)
+    })
+}

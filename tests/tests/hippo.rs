@@ -1,0 +1,133 @@
+//! HiPPO end to end: a coordinator on 127.0.0.1:0, a learner and actor processes over
+//! iceoryx2, in both modes — discrete latents from scratch on reach, and the extracted
+//! skills adapted on a source block task — and zero-shot evaluation on another variant.
+
+mod common;
+
+use common::*;
+use praxis_proto::grpc::{EpochMetrics, EvaluateRequest, EvaluateResponse, HippoOverrides, RunSpec, RunState};
+
+/// A hippo run of `epochs` × 4096 env steps on two actors.
+fn hippo_spec(run_id: &str, task: &str, variant: &str, epochs: u32, seed: u64, hippo: HippoOverrides) -> RunSpec {
+    RunSpec {
+        run_id: format!("{run_id}-{}", std::process::id()),
+        task: task.into(),
+        variant: variant.into(),
+        algo: "hippo".into(),
+        actors: 2,
+        epochs,
+        steps_per_epoch: 4096,
+        seed,
+        hippo: Some(hippo),
+        ..Default::default()
+    }
+}
+
+fn mean(values: &[f64]) -> f64 {
+    values.iter().sum::<f64>() / values.len() as f64
+}
+
+/// What every epoch of a hippo run must show: one version, every step accounted for,
+/// commitments of the drawn periods (5 … 15) that the segments respect, and the
+/// diagnostics of both levels.
+fn check_epochs(epochs: &[EpochMetrics]) {
+    for (index, epoch) in epochs.iter().enumerate() {
+        assert_eq!(epoch.policy_version, index as u64 + 1);
+        assert_eq!(epoch.env_steps, epoch.actor_reported_steps);
+        assert_eq!((epoch.rejected_stale, epoch.rejected_malformed), (0, 0));
+        let s = &epoch.scalars;
+        for key in ["manager/policy_loss", "skill/policy_loss", "manager/approx_kl", "skill/approx_kl", "hippo/other_latent_prob_max"] {
+            assert!(s.get(key).is_some_and(|v| v.is_finite()), "epoch {}: {key} = {:?}", epoch.epoch, s.get(key));
+        }
+        let hist: f64 = (5..=15).map(|p| s[&format!("hippo/period_hist_{p:02}")]).sum();
+        assert!((hist - 1.0).abs() < 1e-9, "epoch {}: the period histogram sums to {hist}", epoch.epoch);
+        let (period, duration) = (s["hippo/period_mean"], s["hippo/duration_mean"]);
+        assert!((8.5..11.5).contains(&period), "epoch {}: mean period {period} of Uniform{{5..15}}", epoch.epoch);
+        assert!(duration <= period && duration > 0.5 * period, "epoch {}: segments of {duration} steps, periods {period}", epoch.epoch);
+        // One segment per commitment: the decisions are the accepted segments.
+        assert_eq!(s["samples/decisions"], epoch.segments_accepted as f64, "epoch {}", epoch.epoch);
+    }
+}
+
+async fn evaluate(client: &mut ControlClient, run_id: &str, variant: &str) -> Result<EvaluateResponse, tonic::Status> {
+    let request = EvaluateRequest { run_id: run_id.into(), episodes: 20, seed: 3, variant: variant.into(), ..Default::default() };
+    client.evaluate(request).await.map(tonic::Response::into_inner)
+}
+
+type ControlClient = praxis_proto::grpc::control_client::ControlClient<tonic::transport::Channel>;
+
+/// From scratch: six discrete latents, random periods, on reach. Measured on seeds 1–3
+/// (`praxis train --task reach --algo hippo --epochs 12 --actors 2 --seed N`): success
+/// rises from 24–28 % in the first three epochs to 80–89 % in the last three (flat `ppo`:
+/// 36–44 % → 100 %; reach is short and dense enough that the hierarchy buys nothing). The
+/// test asserts +30 points.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn hippo_from_scratch_learns_reach_and_evaluates_deterministically() {
+    let server = TestServer::start("hippo-reach").await;
+    let mut client = server.client().await;
+    let spec = hippo_spec("hipporeach", "reach", "", 12, 1, HippoOverrides::default());
+    let status = start(&mut client, spec).await;
+    assert_eq!(status.processes.len(), 3, "{status:?}");
+    let (epochs, status) = watch_to_end(&mut client, &status.run_id, |_| {}).await;
+    assert_eq!(status.state, RunState::Completed as i32, "{status:?}");
+    assert_eq!(epochs.len(), 12);
+    check_epochs(&epochs);
+    let rates: Vec<f64> = epochs.iter().map(|e| e.success_rate).collect();
+    println!("success per epoch: {rates:?}");
+    let (first, last) = (mean(&rates[..3]), mean(&rates[9..]));
+    assert!(last > first + 0.30, "success {first:.3} (first 3 epochs) -> {last:.3} (last 3): {rates:?}");
+    for j in 0..6 {
+        assert!(epochs[0].scalars[&format!("hippo/latent_frac_{j}")] > 0.05, "every latent is drawn at first: {:?}", epochs[0].scalars);
+    }
+
+    // The checkpoint evaluates deterministically; reach has no other variant to transfer to.
+    let evaluation = evaluate(&mut client, &status.run_id, "").await.unwrap();
+    assert_eq!((evaluation.episodes, evaluation.epoch, evaluation.variant.as_str()), (20, 12, "source"), "{evaluation:?}");
+    let again = evaluate(&mut client, &status.run_id, "source").await.unwrap();
+    assert_eq!(again.success_rate.to_bits(), evaluation.success_rate.to_bits());
+    assert_eq!(again.mean_length.to_bits(), evaluation.mean_length.to_bits());
+    assert!(evaluation.success_rate > 0.5, "the deterministic policy reaches: {evaluation:?}");
+    let refused = evaluate(&mut client, &status.run_id, "downstream").await.unwrap_err();
+    assert_eq!(refused.code(), tonic::Code::InvalidArgument);
+    assert!(refused.message().contains("variant = \"downstream\""), "{}", refused.message());
+    let refused = evaluate(&mut client, &status.run_id, "upstream").await.unwrap_err();
+    assert!(refused.message().contains("known: source, downstream"), "{}", refused.message());
+    assert_nothing_left(&status);
+    server.shutdown().await;
+}
+
+/// Adapting extracted skills (the paper's adaptation experiment in DSR's setting): the
+/// manager starts as the skills file's prior, the skill policy as its decoder, both
+/// trained jointly on source table_cleanup; then the policy is evaluated zero-shot on the
+/// downstream variant. Measured on seeds 1–3 (the adapting defaults, `HippoConfig::for_latents`):
+/// success of the first five epochs 9.0 / 9.4 / 10.1 % → last five 22.6 / 12.8 / 14.1 %.
+/// The test (seed 1) asserts +5 points.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn hippo_adapting_extracted_skills_improves_on_a_source_block_task_and_transfers() {
+    let skills = tokio::task::spawn_blocking(|| block_skills().clone()).await.unwrap();
+    let server = TestServer::start("hippo-adapt").await;
+    let mut client = server.client().await;
+    let spec = RunSpec {
+        skills: skills.display().to_string(),
+        ..hippo_spec("hippoadapt", "table_cleanup", "source", ADAPT_EPOCHS, 1, HippoOverrides { latents: Some(0), ..Default::default() })
+    };
+    let status = start(&mut client, spec).await;
+    let (epochs, status) = watch_to_end(&mut client, &status.run_id, |_| {}).await;
+    assert_eq!(status.state, RunState::Completed as i32, "{status:?}");
+    check_epochs(&epochs);
+    let rates: Vec<f64> = epochs.iter().map(|e| e.success_rate).collect();
+    println!("success per epoch: {rates:?}");
+    let (first, last) = (mean(&rates[..5]), mean(&rates[rates.len() - 5..]));
+    assert!(last > first + ADAPT_MARGIN, "success {first:.3} (first 5 epochs) -> {last:.3} (last 5): {rates:?}");
+    let transfer = evaluate(&mut client, &status.run_id, "downstream").await.unwrap();
+    assert_eq!(transfer.variant, "downstream");
+    let source = evaluate(&mut client, &status.run_id, "").await.unwrap();
+    assert_eq!(source.variant, "source");
+    println!("zero-shot: source {source:?}, downstream {transfer:?}");
+    assert_nothing_left(&status);
+    server.shutdown().await;
+}
+
+/// The adapting run's length and the gain it must show over its first five epochs.
+const ADAPT_EPOCHS: u32 = 30;
+const ADAPT_MARGIN: f64 = 0.05;
