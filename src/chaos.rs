@@ -39,6 +39,7 @@ use praxis_proto::grpc::{
 use serde_json::json;
 
 use crate::client::{Client, connect};
+use praxis_coordinator::cleanup::processes_naming;
 
 #[derive(Debug, Args)]
 pub struct ChaosArgs {
@@ -118,20 +119,6 @@ impl Drop for Server {
 fn signal(pid: u32, signal: libc::c_int) {
     // SAFETY: kill(2) on a process of the bench's own run; a pid that is gone is ESRCH.
     unsafe { libc::kill(pid as libc::pid_t, signal) };
-}
-
-/// Processes whose command line names `path` (the processes of a run: learner and actors
-/// get `--run-dir`).
-fn processes_naming(path: &Path) -> Vec<u32> {
-    let needle = path.as_os_str().as_encoded_bytes();
-    let Ok(entries) = std::fs::read_dir("/proc") else { return Vec::new() };
-    entries
-        .filter_map(|e| e.ok()?.file_name().to_str()?.parse::<u32>().ok())
-        .filter(|pid| {
-            let alive = std::fs::read_to_string(format!("/proc/{pid}/stat")).is_ok_and(|s| !s.contains(") Z "));
-            alive && std::fs::read(format!("/proc/{pid}/cmdline")).is_ok_and(|c| c.windows(needle.len()).any(|w| w == needle))
-        })
-        .collect()
 }
 
 /// Polls `condition` every 50 ms until it gives a value or `timeout` passes.

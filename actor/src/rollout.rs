@@ -23,7 +23,7 @@ use praxis_proto::config::{Family, RunConfig};
 use praxis_proto::frame::{
     self, Aux, EPOCH_CUT, HippoAux, MARKER_BYTES, MarkerPayload, SUCCESS, Segment, SegmentHeader, SegmentLayout, TERMINATED, TRUNCATED,
 };
-use praxis_proto::ids::run_tag;
+use praxis_proto::ids::{episode, run_tag};
 use praxis_proto::services;
 use praxis_proto::signals;
 use praxis_proto::weights::{self, Blob, WeightsHeader};
@@ -114,10 +114,6 @@ impl Slot {
     }
 }
 
-/// Episode ids: a counter in the low bits, the process's incarnation above.
-const INCARNATION_SHIFT: u32 = 40;
-const EPISODE_COUNTER: u64 = (1 << INCARNATION_SHIFT) - 1;
-
 /// The actor state of the checkpoint a resumed learner continues from
 /// ([`praxis_proto::checkpoint::resumable`], the learner's own choice), with the policy
 /// version that checkpoint's epoch ran.
@@ -159,8 +155,7 @@ fn replay(slot: &mut Slot, saved: &EnvState, act_dim: usize) -> Result<(), Strin
 fn restore(slots: &mut [Slot], noise: &mut Rng, state: &ActorState, actor_id: u32, incarnation: u32) {
     *noise = Rng::new(state.noise_state);
     for (env_id, (slot, saved)) in slots.iter_mut().zip(&state.envs).enumerate() {
-        let counter = saved.episode_id & EPISODE_COUNTER;
-        slot.episode_id = u64::from(incarnation) << INCARNATION_SHIFT | counter;
+        slot.episode_id = episode::id(incarnation, episode::counter(saved.episode_id));
         slot.segment_index = saved.segment_index;
         if let Err(e) = replay(slot, saved, state.act_dim) {
             warn!(actor_id, env_id, error = %e, "cannot restore the env's episode; starting a fresh one");
@@ -245,8 +240,7 @@ pub fn run(config: &RunConfig, actor_id: u32, incarnation: u32, resume: bool) ->
     let envs = config.envs_per_actor as usize;
     let mut slots: Vec<Slot> = (0..envs)
         .map(|env_id| {
-            let seed =
-                Rng::stream(config.seed, ENV_STREAM, u64::from(incarnation) << 40 | u64::from(actor_id) << 20 | env_id as u64).next_u64();
+            let seed = Rng::stream(config.seed, ENV_STREAM, episode::id(incarnation, u64::from(actor_id) << 20 | env_id as u64)).next_u64();
             let env = make_env(config.task, config.variant, seed);
             let segment = Segment {
                 policy_version: 0,
@@ -262,7 +256,7 @@ pub fn run(config: &RunConfig, actor_id: u32, incarnation: u32, resume: bool) ->
                 aux: Vec::new(),
                 next_obs: Vec::new(),
             };
-            let episode_id = u64::from(incarnation) << INCARNATION_SHIFT;
+            let episode_id = episode::id(incarnation, 0);
             let obs = vec![0.0; task.obs_dim];
             let mut slot = Slot {
                 env,
@@ -280,7 +274,7 @@ pub fn run(config: &RunConfig, actor_id: u32, incarnation: u32, resume: bool) ->
             Ok(slot)
         })
         .collect::<Result<_, ActorError>>()?;
-    let mut noise = Rng::stream(config.seed, ACTION_STREAM, u64::from(incarnation) << INCARNATION_SHIFT | u64::from(actor_id));
+    let mut noise = Rng::stream(config.seed, ACTION_STREAM, episode::id(incarnation, u64::from(actor_id)));
     if resume {
         match load_state(config, actor_id) {
             Ok((state, version)) => {

@@ -56,3 +56,18 @@ pub fn remove_run_resources(run_id: &str) -> Vec<PathBuf> {
     debug!(run_id, nodes, swept = swept.len(), "run resources cleaned");
     swept
 }
+
+/// Live (not zombie) processes whose command line names `path`: a run's learner and actors
+/// get `--run-dir`, so these are the processes of the run in that folder. Reads /proc; an
+/// empty list where it cannot.
+pub fn processes_naming(path: &Path) -> Vec<u32> {
+    let needle = path.as_os_str().as_encoded_bytes();
+    let Ok(entries) = std::fs::read_dir("/proc") else { return Vec::new() };
+    entries
+        .filter_map(|e| e.ok()?.file_name().to_str()?.parse::<u32>().ok())
+        .filter(|pid| {
+            let alive = std::fs::read_to_string(format!("/proc/{pid}/stat")).is_ok_and(|s| !s.contains(") Z "));
+            alive && std::fs::read(format!("/proc/{pid}/cmdline")).is_ok_and(|c| c.windows(needle.len()).any(|w| w == needle))
+        })
+        .collect()
+}

@@ -218,15 +218,12 @@ impl EpisodeTracker {
                 return Err(format!("episodes.json[{i}].return_sum = {} is not finite", e.return_sum));
             }
             if e.actor_id < actors {
-                tracker.open.insert((e.actor_id, e.env_id, e.episode_id & EPISODE_COUNTER), (e.return_sum, e.length));
+                tracker.open.insert((e.actor_id, e.env_id, praxis_proto::ids::episode::counter(e.episode_id)), (e.return_sum, e.length));
             }
         }
         Ok(tracker)
     }
 }
-
-/// Episode ids: a counter below bit 40, the actor process's incarnation above.
-const EPISODE_COUNTER: u64 = (1 << 40) - 1;
 
 /// An open episode as `episodes.json` keeps it.
 #[derive(Debug, serde::Serialize, serde::Deserialize)]

@@ -153,10 +153,11 @@ impl Transport {
                     Ok(Frame::Segment(segment))
                         if segment.policy_version == policy_version
                             && live.contains(&segment.actor_id)
-                            && segment.episode_id >> 40 >= self.incarnation_floor.get(&segment.actor_id).copied().unwrap_or(0) =>
+                            && praxis_proto::ids::episode::incarnation(segment.episode_id)
+                                >= self.incarnation_floor.get(&segment.actor_id).copied().unwrap_or(0) =>
                     {
                         let seen = self.incarnation_seen.entry(segment.actor_id).or_insert(0);
-                        *seen = (*seen).max(segment.episode_id >> 40);
+                        *seen = (*seen).max(praxis_proto::ids::episode::incarnation(segment.episode_id));
                         progress.insert(segment.actor_id, (Instant::now(), true));
                         collected.env_steps += segment.steps() as u64;
                         collected.segments_accepted += 1;

@@ -44,9 +44,42 @@ pub fn run_tag(run_id: &str) -> u64 {
     hash
 }
 
+/// Episode ids: a counter in the low 40 bits, the actor process's incarnation (its
+/// restarts by the coordinator) above, so no id of an earlier incarnation recurs. The one
+/// definition of that split, for the actors that mint ids and the learner that reads them.
+pub mod episode {
+    /// Bits of the counter.
+    pub const INCARNATION_SHIFT: u32 = 40;
+    /// Mask of the counter.
+    pub const COUNTER: u64 = (1 << INCARNATION_SHIFT) - 1;
+
+    /// The first id of `incarnation`, with counter `counter` (masked to its bits).
+    pub const fn id(incarnation: u32, counter: u64) -> u64 {
+        (incarnation as u64) << INCARNATION_SHIFT | (counter & COUNTER)
+    }
+
+    /// The incarnation that minted `id`.
+    pub const fn incarnation(id: u64) -> u64 {
+        id >> INCARNATION_SHIFT
+    }
+
+    /// The counter part of `id`.
+    pub const fn counter(id: u64) -> u64 {
+        id & COUNTER
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn episode_ids_split_into_incarnation_and_counter() {
+        let id = episode::id(3, 17);
+        assert_eq!((episode::incarnation(id), episode::counter(id)), (3, 17));
+        assert_eq!(id, 3 << 40 | 17);
+        assert_eq!(episode::id(0, episode::COUNTER + 5), 4, "the counter is masked to its bits");
+    }
 
     #[test]
     fn run_ids_are_validated() {

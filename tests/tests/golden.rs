@@ -16,6 +16,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use common::{COMMAND_TIMEOUT, OutputWithin, PRAXIS};
+use praxis_coordinator::cleanup::processes_naming;
 
 /// The skills of the main job (`praxis pretrain`'s defaults), made once and cached by
 /// content under the target folder, shared with the skills tests; once per test binary.
@@ -109,16 +110,6 @@ fn golden_skill_run(name: &str, task: &str, variant: &str, algo: &str) {
 #[test]
 fn downstream_slippery_push_dsr_reproduces_its_recorded_metrics() {
     golden_skill_run("slippery_push-downstream-dsr", "slippery_push", "downstream", "dsr");
-}
-
-/// Processes whose command line names `path` (the processes of a run).
-fn processes_naming(path: &Path) -> Vec<u32> {
-    let needle = path.to_str().unwrap().as_bytes();
-    std::fs::read_dir("/proc")
-        .unwrap()
-        .filter_map(|e| e.ok()?.file_name().to_str()?.parse::<u32>().ok())
-        .filter(|pid| std::fs::read(format!("/proc/{pid}/cmdline")).is_ok_and(|c| c.windows(needle.len()).any(|w| w == needle)))
-        .collect()
 }
 
 /// The dsr golden run killed after its first checkpoint (SIGKILL of `praxis train`: its
