@@ -368,19 +368,7 @@ async fn assert_exact_resume(tag: &str, spec: impl Fn(&str) -> praxis_proto::grp
     // would change the lengths of the episodes that end after it.
     assert!(uninterrupted.iter().skip(1).all(|e| e.episodes > 0));
 
-    let status = start(&mut client, spec("killed")).await;
-    let learner = status.processes.iter().find(|p| p.role == "learner").unwrap().pid;
-    let mut killed = false;
-    let (before, status) = watch_to_end(&mut client, &status.run_id.clone(), |epoch| {
-        if epoch.epoch == 3 && !killed {
-            // SAFETY: kill(2) on a child process of this test's coordinator.
-            unsafe { libc::kill(learner as libc::pid_t, libc::SIGKILL) };
-            killed = true;
-        }
-    })
-    .await;
-    assert_eq!(status.state, RunState::Failed as i32, "{status:?}");
-    assert!(before.len() >= 3 && before.len() < EPOCHS as usize, "{} epochs before the kill", before.len());
+    let (before, status) = start_and_kill_learner_after_epoch_3(&mut client, spec("killed")).await;
     let checkpoint = std::path::Path::new(&status.run_dir).join("checkpoints");
     let latest = checkpoint.join(std::fs::read_to_string(checkpoint.join("latest")).unwrap().trim());
     for file in ["actor-0.state", "actor-1.state", "episodes.json"] {
@@ -407,6 +395,29 @@ async fn assert_exact_resume(tag: &str, spec: impl Fn(&str) -> praxis_proto::grp
     server.shutdown().await;
 }
 
+/// Starts `spec`, SIGKILLs its learner once epoch 3 is reported and follows the run to its
+/// end, which must be Failed with at least 3 and fewer than `spec.epochs` epochs done.
+async fn start_and_kill_learner_after_epoch_3(
+    client: &mut praxis_proto::grpc::control_client::ControlClient<tonic::transport::Channel>,
+    spec: praxis_proto::grpc::RunSpec,
+) -> (Vec<praxis_proto::grpc::EpochMetrics>, praxis_proto::grpc::RunStatus) {
+    let epochs = spec.epochs as usize;
+    let status = start(client, spec).await;
+    let learner = status.processes.iter().find(|p| p.role == "learner").unwrap().pid;
+    let mut killed = false;
+    let (before, status) = watch_to_end(client, &status.run_id.clone(), |epoch| {
+        if epoch.epoch == 3 && !killed {
+            // SAFETY: kill(2) on a child process of this test's coordinator.
+            unsafe { libc::kill(learner as libc::pid_t, libc::SIGKILL) };
+            killed = true;
+        }
+    })
+    .await;
+    assert_eq!(status.state, RunState::Failed as i32, "{status:?}");
+    assert!(before.len() >= 3 && before.len() < epochs, "{} epochs before the kill", before.len());
+    (before, status)
+}
+
 /// The epoch column of a run's metrics.csv.
 fn metrics_epochs(run_dir: &str) -> Vec<u32> {
     let text = std::fs::read_to_string(std::path::Path::new(run_dir).join("metrics.csv")).unwrap();
@@ -418,19 +429,7 @@ async fn a_sigkilled_learner_resumes_from_its_last_checkpoint_with_a_different_a
     use praxis_proto::grpc::ResumeRunRequest;
     let server = TestServer::start("resume").await;
     let mut client = server.client().await;
-    let status = start(&mut client, reach_spec("resume", 2, 8, 4096)).await;
-    let learner = status.processes.iter().find(|p| p.role == "learner").unwrap().pid;
-    let mut killed = false;
-    let (first, status) = watch_to_end(&mut client, &status.run_id.clone(), |epoch| {
-        if epoch.epoch == 3 && !killed {
-            // SAFETY: kill(2) on a child process of this test's coordinator.
-            unsafe { libc::kill(learner as libc::pid_t, libc::SIGKILL) };
-            killed = true;
-        }
-    })
-    .await;
-    assert_eq!(status.state, RunState::Failed as i32, "{status:?}");
-    assert!(first.len() >= 3 && first.len() < 8, "{} epochs before the kill", first.len());
+    let (_, status) = start_and_kill_learner_after_epoch_3(&mut client, reach_spec("resume", 2, 8, 4096)).await;
     let checkpoint: serde_json::Value = serde_json::from_slice(
         &std::fs::read(
             std::path::Path::new(&status.run_dir)
