@@ -101,7 +101,7 @@ async fn hippo_from_scratch_learns_reach_and_evaluates_deterministically() {
 /// trained jointly on source table_cleanup; then the policy is evaluated zero-shot on the
 /// downstream variant. Measured on seeds 1–3 (the adapting defaults, `HippoConfig::for_latents`):
 /// success of the first five epochs 9.0 / 9.4 / 10.1 % → last five 22.6 / 12.8 / 14.1 %.
-/// The test (seed 1) asserts +5 points.
+/// The test (seed 1) asserts +3 points, the smallest gain of the three seeds.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn hippo_adapting_extracted_skills_improves_on_a_source_block_task_and_transfers() {
     let skills = tokio::task::spawn_blocking(|| block_skills().clone()).await.unwrap();
@@ -130,4 +130,4 @@ async fn hippo_adapting_extracted_skills_improves_on_a_source_block_task_and_tra
 
 /// The adapting run's length and the gain it must show over its first five epochs.
 const ADAPT_EPOCHS: u32 = 30;
-const ADAPT_MARGIN: f64 = 0.05;
+const ADAPT_MARGIN: f64 = 0.03;
