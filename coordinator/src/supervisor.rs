@@ -488,10 +488,10 @@ async fn start(mut config: RunConfig, launch: &LaunchConfig, resume: bool) -> Re
         watchers: Arc::default(),
     });
     let stdout = learner.stdout.take().expect("the learner's stdout should be piped");
-    tokio::spawn(read_reports(handle.clone(), BufReader::new(stdout)));
+    let reports = tokio::spawn(read_reports(handle.clone(), BufReader::new(stdout)));
     let actor_tasks: Vec<_> =
         actors.into_iter().enumerate().map(|(i, child)| tokio::spawn(watch_actor(handle.clone(), i + 1, child))).collect();
-    tokio::spawn(watch_learner(handle.clone(), learner, actor_tasks));
+    tokio::spawn(watch_learner(handle.clone(), learner, reports, actor_tasks));
     Ok(handle)
 }
 
@@ -604,8 +604,21 @@ async fn watch_actor(handle: Arc<RunHandle>, index: usize, mut child: Child) {
     }
 }
 
-async fn watch_learner(handle: Arc<RunHandle>, mut learner: Child, actor_tasks: Vec<tokio::task::JoinHandle<()>>) {
+/// How long the end of a run waits for the learner's last report lines after its exit
+/// (its stdout closes with it; only a process it left behind could hold the pipe open).
+const REPORTS_DRAIN: Duration = Duration::from_secs(5);
+
+async fn watch_learner(
+    handle: Arc<RunHandle>,
+    mut learner: Child,
+    reports: tokio::task::JoinHandle<()>,
+    actor_tasks: Vec<tokio::task::JoinHandle<()>>,
+) {
     let status = learner.wait().await;
+    // The report reader is its own task: under load it can still be behind the exit. The
+    // run's end state depends on the `Finished` line, so read every line the learner wrote
+    // before judging it (a learner that exits 0 was otherwise once judged Failed).
+    let _ = tokio::time::timeout(REPORTS_DRAIN, reports).await;
     let exit = describe_exit(&status);
     handle.mark_exited(0, exit.clone());
     *handle.learner_stdin.lock().await = None;
