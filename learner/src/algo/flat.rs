@@ -12,23 +12,14 @@ use burn::optim::{AdamConfig, ModuleOptimizer};
 use burn::tensor::Device;
 use praxis_proto::config::{Algo, RunConfig, TaskInfo};
 use praxis_proto::frame::Segment;
-use serde::{Deserialize, Serialize};
 
-use super::{Algorithm, EpochUpdate, Record, optimizer_bytes, read_json, read_record};
+use super::{Algorithm, EpochUpdate, NormaliserRecord, Record, optimizer_bytes, read_json, read_record};
 use crate::math;
 use crate::nets::{self, ActorCritic, NetError, tensor2, to_vec};
 use crate::norm::ObsNormaliser;
 use crate::ppo::{self, Batch};
 use crate::rng::Rng;
 use crate::trajectory::{self, EpisodeTracker, Piece};
-
-/// The flat learner's own checkpoint state (`flat.json`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-struct FlatState {
-    obs_norm_mean: Vec<f64>,
-    obs_norm_var: Vec<f64>,
-    obs_norm_count: f64,
-}
 
 pub struct Flat {
     config: RunConfig,
@@ -169,11 +160,8 @@ impl Algorithm for Flat {
     }
 
     fn records(&self) -> Result<Vec<Record>, NetError> {
-        let state = FlatState {
-            obs_norm_mean: self.normaliser.mean.clone(),
-            obs_norm_var: self.normaliser.var.clone(),
-            obs_norm_count: self.normaliser.count,
-        };
+        // The flat learner's own state is its normaliser.
+        let state = NormaliserRecord::of(&self.normaliser);
         Ok(vec![
             ("model.bpk".into(), nets::to_bytes(self.model())?),
             ("optimizer.bpk".into(), optimizer_bytes(&self.optimizer)?),
@@ -182,21 +170,14 @@ impl Algorithm for Flat {
     }
 
     fn restore(&mut self, dir: &Path) -> Result<(), String> {
-        let state: FlatState = read_json(dir, "flat.json")?;
-        if state.obs_norm_mean.len() != self.task.obs_dim || state.obs_norm_var.len() != self.task.obs_dim {
-            return Err(format!(
-                "{}: {} normaliser values, the task has {}",
-                dir.join("flat.json").display(),
-                state.obs_norm_mean.len(),
-                self.task.obs_dim
-            ));
-        }
+        let state: NormaliserRecord = read_json(dir, "flat.json")?;
+        let normaliser = state.restore(dir, "flat.json", self.task.obs_dim)?;
         let model = self.model.take().expect("the model should be present between updates");
         let model = nets::load_bytes(model, &read_record(dir, "model")?).map_err(|e| format!("model.bpk: {e}"))?;
         self.model = Some(model);
         let optimizer = std::mem::replace(&mut self.optimizer, AdamConfig::new().init());
         self.optimizer = crate::checkpoint::read_optimizer(dir, "optimizer", optimizer).map_err(|e| e.to_string())?;
-        self.normaliser = ObsNormaliser { mean: state.obs_norm_mean, var: state.obs_norm_var, count: state.obs_norm_count };
+        self.normaliser = normaliser;
         Ok(())
     }
 }

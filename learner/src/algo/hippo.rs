@@ -45,7 +45,7 @@ use praxis_proto::frame::{HippoAux, Segment};
 use praxis_proto::skills::SkillsFile;
 use serde::{Deserialize, Serialize};
 
-use super::{Algorithm, EpochUpdate, Record, optimizer_bytes, read_json, read_record};
+use super::{Algorithm, EpochUpdate, NormaliserRecord, Record, optimizer_bytes, read_json, read_record};
 use crate::math;
 use crate::nets::{self, GaussianPolicy, Mlp, NetError, gaussian_log_prob_entropy, tensor2, to_vec};
 use crate::norm::ObsNormaliser;
@@ -79,9 +79,8 @@ pub struct HippoModel {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 struct HippoState {
     epochs_done: u32,
-    obs_norm_mean: Vec<f64>,
-    obs_norm_var: Vec<f64>,
-    obs_norm_count: f64,
+    #[serde(flatten)]
+    normaliser: NormaliserRecord,
 }
 
 /// The manager's rows of an epoch: one per commitment.
@@ -397,12 +396,13 @@ impl Hippo {
         let mut boot_raw = Vec::new();
         let mut step_z = Vec::new();
         let mut t_rem = Vec::new();
-        let mut decision_raw = Vec::new();
+        // Each decision's state is its segment's first step.
+        let mut first_steps = Vec::new();
         for group in groups {
             for segment in &group.segments {
                 let row = &segment.aux[..aux.dim()];
                 let period = aux.period(row) as u32;
-                decision_raw.extend_from_slice(&segment.obs[..od]);
+                first_steps.push(raw_obs.len() / od);
                 batch.decisions.z.extend_from_slice(aux.z(row));
                 batch.decisions.old_log_probs.push(aux.log_prob_high(row));
                 batch.decisions.periods.push(period);
@@ -419,8 +419,8 @@ impl Hippo {
                 boot_raw.extend_from_slice(obs);
             }
         }
-        let decision_obs = self.normalised(&decision_raw);
         let step_obs = self.normalised(&raw_obs);
+        let decision_obs: Vec<f32> = first_steps.iter().flat_map(|&t| step_obs[t * od..(t + 1) * od].iter().copied()).collect();
         let boot_obs = self.normalised(&boot_raw);
         batch.decisions.input = manager_input(&decision_obs, &batch.decisions.periods, od, longest);
         batch.steps.input = skill_input(&step_obs, &step_z, &t_rem, od, l);
@@ -684,12 +684,7 @@ impl Algorithm for Hippo {
     }
 
     fn records(&self) -> Result<Vec<Record>, NetError> {
-        let state = HippoState {
-            epochs_done: self.epochs_done,
-            obs_norm_mean: self.normaliser.mean.clone(),
-            obs_norm_var: self.normaliser.var.clone(),
-            obs_norm_count: self.normaliser.count,
-        };
+        let state = HippoState { epochs_done: self.epochs_done, normaliser: NormaliserRecord::of(&self.normaliser) };
         Ok(vec![
             ("model.bpk".into(), nets::to_bytes(self.model())?),
             ("manager_optimizer.bpk".into(), optimizer_bytes(&self.manager_optimizer)?),
@@ -701,20 +696,13 @@ impl Algorithm for Hippo {
     /// Networks, optimizer and state; nothing changes unless every record reads.
     fn restore(&mut self, dir: &Path) -> Result<(), String> {
         let state: HippoState = read_json(dir, "hippo.json")?;
-        if state.obs_norm_mean.len() != self.task.obs_dim || state.obs_norm_var.len() != self.task.obs_dim {
-            return Err(format!(
-                "{}: {} normaliser values, the task has {}",
-                dir.join("hippo.json").display(),
-                state.obs_norm_mean.len(),
-                self.task.obs_dim
-            ));
-        }
+        let normaliser = state.normaliser.restore(dir, "hippo.json", self.task.obs_dim)?;
         let model = nets::load_bytes(self.model().clone(), &read_record(dir, "model")?).map_err(|e| format!("model.bpk: {e}"))?;
         let optimizer = |name: &str| crate::checkpoint::read_optimizer(dir, name, adam()).map_err(|e| e.to_string());
         let (manager_optimizer, skill_optimizer) = (optimizer("manager_optimizer")?, optimizer("skill_optimizer")?);
         self.model = Some(model);
         (self.manager_optimizer, self.skill_optimizer) = (manager_optimizer, skill_optimizer);
-        self.normaliser = ObsNormaliser { mean: state.obs_norm_mean, var: state.obs_norm_var, count: state.obs_norm_count };
+        self.normaliser = normaliser;
         self.epochs_done = state.epochs_done;
         Ok(())
     }

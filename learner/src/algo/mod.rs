@@ -69,6 +69,30 @@ pub fn build(config: &RunConfig, device: &Device) -> Result<Box<dyn Algorithm>, 
     })
 }
 
+/// A running observation normaliser as an algorithm's JSON record holds it (`flat.json`,
+/// and flattened into `hippo.json`): the fields `obs_norm_mean`, `obs_norm_var`,
+/// `obs_norm_count`.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub(crate) struct NormaliserRecord {
+    obs_norm_mean: Vec<f64>,
+    obs_norm_var: Vec<f64>,
+    obs_norm_count: f64,
+}
+
+impl NormaliserRecord {
+    pub(crate) fn of(normaliser: &crate::norm::ObsNormaliser) -> Self {
+        Self { obs_norm_mean: normaliser.mean.clone(), obs_norm_var: normaliser.var.clone(), obs_norm_count: normaliser.count }
+    }
+
+    /// The normaliser, if it has the task's `obs_dim` values; the error names `file` of `dir`.
+    pub(crate) fn restore(self, dir: &Path, file: &str, obs_dim: usize) -> Result<crate::norm::ObsNormaliser, String> {
+        if self.obs_norm_mean.len() != obs_dim || self.obs_norm_var.len() != obs_dim {
+            return Err(format!("{}: {} normaliser values, the task has {obs_dim}", dir.join(file).display(), self.obs_norm_mean.len()));
+        }
+        Ok(crate::norm::ObsNormaliser { mean: self.obs_norm_mean, var: self.obs_norm_var, count: self.obs_norm_count })
+    }
+}
+
 /// An optimizer's state as bytes, for a record.
 pub(crate) fn optimizer_bytes(optimizer: &burn::optim::ModuleOptimizer) -> Result<Vec<u8>, NetError> {
     optimizer.into_bytes().map(|b| b.to_vec()).map_err(|e| NetError::Record(format!("{e:?}")))
