@@ -405,7 +405,7 @@ fn scaling(
         bail!("--epochs {epochs}: at least 2 (the first is warm-up)");
     }
     let algo = algo.unwrap_or(if task.info().dataset.is_some() { Algo::Dsr } else { Algo::Ppo });
-    let skills = if algo.needs_skills() { crate::pretrain::skills_for(task, None)? } else { String::new() };
+    let skills = if algo.needs_skills() { crate::pretrain::skills_for(task, None, algo)? } else { String::new() };
     let variant = if algo.is_hierarchical() { "downstream" } else { "" };
     let machine = crate::machine::machine();
     let max_actors = max_actors.unwrap_or_else(praxis_coordinator::spec::available_cores).max(1);
@@ -554,7 +554,7 @@ fn dsr_actor_policy(
 ) -> anyhow::Result<(praxis_policy::hier::HierActor, praxis_policy::norm::ObsNormaliser, usize)> {
     use praxis_learner::algo::Algorithm;
     use praxis_policy::checkpoint::Policy;
-    let skills = crate::pretrain::skills_for(kind.task(), None)?;
+    let skills = crate::pretrain::skills_for(kind.task(), None, praxis_proto::config::Algo::Dsr)?;
     let file = praxis_proto::skills::SkillsFile::read(std::path::Path::new(&skills)).map_err(anyhow::Error::msg)?;
     let config = praxis_proto::config::RunConfig {
         run_id: "bench-sim".into(),

@@ -224,7 +224,7 @@ pub fn chaos(args: ChaosArgs) -> anyhow::Result<()> {
     if !(args.minutes > 0.0 && args.minutes.is_finite()) {
         bail!("--minutes {}: must be positive", args.minutes);
     }
-    let skills = if algo.needs_skills() { crate::pretrain::skills_for(args.task, args.skills.as_deref())? } else { String::new() };
+    let skills = if algo.needs_skills() { crate::pretrain::skills_for(args.task, args.skills.as_deref(), algo)? } else { String::new() };
     let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
     runtime.block_on(run(args, algo, skills))
 }

@@ -237,7 +237,8 @@ pub fn prepare_main_job(spec: &mut RunSpec, remote: bool) -> anyhow::Result<()> 
             eprintln!("making skills here; the server must be able to read .praxis-cache/");
         }
         eprintln!("algo {} on {}: demonstrations and skills from the {dataset} dataset", spec.algo, spec.task);
-        let path = crate::pretrain::run(&crate::pretrain::PretrainArgs::defaults(dataset))?;
+        let horizons = crate::pretrain::default_horizons(algo);
+        let path = crate::pretrain::run(&crate::pretrain::PretrainArgs::with_horizons(dataset, &horizons))?;
         spec.skills = path.display().to_string();
     }
     Ok(())

@@ -99,6 +99,9 @@ pub struct Arm {
     pub label: String,
     pub algo: Algo,
     pub sets: Vec<String>,
+    /// The horizons of its skills (`<algo>_h<N>`: one of N steps); `None` = the algo's
+    /// defaults ([`crate::pretrain::default_horizons`]).
+    pub horizons: Option<Vec<usize>>,
 }
 
 impl std::str::FromStr for Arm {
@@ -106,12 +109,24 @@ impl std::str::FromStr for Arm {
     fn from_str(text: &str) -> Result<Self, String> {
         let mut parts = text.split('+');
         let head = parts.next().unwrap_or_default();
+        // `<algo>_h<N>`: the algo on one-resolution skills of horizon N (e.g. dsr_h5).
+        let with_horizon = head.rsplit_once("_h").and_then(|(algo, h)| Some((algo.parse::<Algo>().ok()?, h.parse::<usize>().ok()?)));
+        let mut horizons = None;
         let (algo, mut sets) = match head {
             "hippo_fixed_p" => (Algo::Hippo, vec!["hippo.random_period=false".to_string()]),
             "hippo_adapt" => (Algo::Hippo, vec!["hippo.latents=0".to_string()]),
             "hippo_adapt_fixed_p" => (Algo::Hippo, vec!["hippo.latents=0".to_string(), "hippo.random_period=false".to_string()]),
+            _ if with_horizon.is_some() => {
+                let (algo, h) = with_horizon.expect("checked");
+                if algo.family() != praxis_proto::config::Family::Skill || algo.is_multires() || !(1..=1024).contains(&h) {
+                    return Err(format!("arm {text:?}: _h<N> takes a one-resolution skill algo and a horizon in 1..=1024"));
+                }
+                horizons = Some(vec![h]);
+                (algo, Vec::new())
+            }
             name => (
-                name.parse::<Algo>().map_err(|e| format!("{e}; or an alias: hippo_fixed_p, hippo_adapt, hippo_adapt_fixed_p"))?,
+                name.parse::<Algo>()
+                    .map_err(|e| format!("{e}; or an alias: hippo_fixed_p, hippo_adapt, hippo_adapt_fixed_p, <algo>_h<N> (e.g. dsr_h5)"))?,
                 Vec::new(),
             ),
         };
@@ -121,7 +136,7 @@ impl std::str::FromStr for Arm {
             }
             sets.push(set.to_string());
         }
-        Ok(Self { label: text.to_string(), algo, sets })
+        Ok(Self { label: text.to_string(), algo, sets, horizons })
     }
 }
 
@@ -132,6 +147,21 @@ impl Arm {
         let mut spec = crate::spec_file::load(None, &sets)?;
         spec.algo = self.algo.to_string();
         Ok(spec)
+    }
+
+    /// Its skills file for `task`: `given` (for arms without horizons of their own), or the
+    /// one `praxis pretrain` makes for its horizons, made once per horizons in `made`.
+    fn skills(&self, task: Task, given: Option<&std::path::Path>, made: &mut BTreeMap<Vec<usize>, String>) -> anyhow::Result<String> {
+        let horizons = self.horizons.clone().unwrap_or_else(|| crate::pretrain::default_horizons(self.algo));
+        if let (Some(given), None) = (given, &self.horizons) {
+            return crate::pretrain::skills_with_horizons(task, Some(given), &horizons);
+        }
+        if let Some(path) = made.get(&horizons) {
+            return Ok(path.clone());
+        }
+        let path = crate::pretrain::skills_with_horizons(task, None, &horizons)?;
+        made.insert(horizons, path.clone());
+        Ok(path)
     }
 
     /// Whether its runs need a skills file.
@@ -166,11 +196,14 @@ pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
     if algos.is_empty() || args.seeds == 0 || args.budget < args.steps_per_epoch {
         bail!("need at least one algo, one seed and a budget of at least one epoch ({} steps)", args.steps_per_epoch);
     }
-    let mut needs_skills = false;
+    // Every arm's skills first, so a bad horizon or dataset fails before any run.
+    let mut made = BTreeMap::new();
+    let mut skills = BTreeMap::new();
     for arm in &algos {
-        needs_skills |= arm.needs_skills(&args.sets)?;
+        if arm.needs_skills(&args.sets)? {
+            skills.insert(arm.label.clone(), arm.skills(args.task, args.skills.as_deref(), &mut made)?);
+        }
     }
-    let skills = if needs_skills { crate::pretrain::skills_for(args.task, args.skills.as_deref())? } else { String::new() };
     let epochs = args.budget.div_ceil(args.steps_per_epoch) as u32;
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     let exe = std::env::current_exe()?;
@@ -195,7 +228,7 @@ pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
                 steps_per_epoch: args.steps_per_epoch,
                 seed,
                 run_dir: run_dir.display().to_string(),
-                skills: if arm.needs_skills(&args.sets)? { skills.clone() } else { String::new() },
+                skills: skills.get(&label).cloned().unwrap_or_default(),
                 ..base.clone()
             };
             let run_started = Instant::now();
@@ -322,7 +355,7 @@ pub fn transfer(args: TransferArgs) -> anyhow::Result<()> {
         args.epochs, args.steps_per_epoch, args.episodes, args.seeds
     );
     for &task in &args.tasks {
-        let mut skills = None;
+        let mut made = BTreeMap::new();
         for arm in &args.algos {
             let base = arm.spec(&args.sets)?;
             let (mut source, mut downstream) = (Vec::new(), Vec::new());
@@ -331,14 +364,7 @@ pub fn transfer(args: TransferArgs) -> anyhow::Result<()> {
                 if run_dir.exists() {
                     std::fs::remove_dir_all(&run_dir)?;
                 }
-                let skills_file = if arm.needs_skills(&args.sets)? {
-                    if skills.is_none() {
-                        skills = Some(crate::pretrain::skills_for(task, None)?);
-                    }
-                    skills.clone().unwrap_or_default()
-                } else {
-                    String::new()
-                };
+                let skills_file = if arm.needs_skills(&args.sets)? { arm.skills(task, None, &mut made)? } else { String::new() };
                 let spec = RunSpec {
                     task: task.to_string(),
                     variant: Variant::Source.to_string(),
@@ -395,7 +421,7 @@ pub fn transfer(args: TransferArgs) -> anyhow::Result<()> {
 
 /// `praxis probe-rnd`: a short DSR run; the RND errors of its epochs; suggested (k, c).
 pub fn probe_rnd(args: ProbeArgs) -> anyhow::Result<()> {
-    let skills = crate::pretrain::skills_for(args.task, args.skills.as_deref())?;
+    let skills = crate::pretrain::skills_for(args.task, args.skills.as_deref(), Algo::Dsr)?;
     let spec = RunSpec {
         task: args.task.to_string(),
         variant: args.variant.to_string(),
@@ -460,7 +486,7 @@ pub fn plot_runs(runs: &[PathBuf], out: &Path) -> anyhow::Result<()> {
 /// real shapes (slippery_push, DSR), on the CPU device; the flat PPO update as reference.
 pub fn learner_bench(args: LearnerBenchArgs) -> anyhow::Result<()> {
     use praxis_learner::rng::Rng;
-    let skills = crate::pretrain::skills_for(Task::SlipperyPush, args.skills.as_deref())?;
+    let skills = crate::pretrain::skills_for(Task::SlipperyPush, args.skills.as_deref(), Algo::Dsr)?;
     // As the learner process does (and the PyTorch reference, with torch.set_flush_denormal).
     praxis_policy::flush_denormals();
     let threads = args.threads.unwrap_or_else(|| praxis_coordinator::spec::available_cores() as usize).clamp(1, 256);

@@ -8,8 +8,8 @@ use anyhow::{Context, bail};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use praxis_actor::safetensors::Tensors;
-use praxis_learner::skills::{Demos, PretrainConfig, pretrain};
-use praxis_proto::config::{Dataset, Task};
+use praxis_learner::skills::{Demos, PretrainConfig, pretrain, pretrain_multires};
+use praxis_proto::config::{Algo, Dataset, Task};
 use praxis_proto::skills::{SKILLS_FORMAT, SkillsFile};
 
 #[derive(Debug, Args, Clone)]
@@ -27,6 +27,11 @@ pub struct PretrainArgs {
     /// Skill horizon H.
     #[arg(long, default_value_t = 10)]
     pub horizon: usize,
+    /// Skill libraries at several horizons, ascending (e.g. 5,10,20): L VAEs with shared
+    /// trunks trained in one pass, for `multires` and `multires_dsr`. One horizon is the
+    /// same as --horizon.
+    #[arg(long, value_delimiter = ',', num_args = 1..)]
+    pub horizons: Option<Vec<usize>>,
     /// Latent size n_z.
     #[arg(long, default_value_t = 4)]
     pub latent: usize,
@@ -43,14 +48,32 @@ impl PretrainArgs {
             steps: 3000,
             bc_steps: 1500,
             horizon: 10,
+            horizons: None,
             latent: 4,
             beta: 1e-4,
         }
     }
 
+    /// The defaults of the command line for skills of `horizons` (several: a
+    /// multi-resolution file).
+    pub fn with_horizons(dataset: Dataset, horizons: &[usize]) -> Self {
+        match horizons {
+            [h] => Self { horizon: *h, ..Self::defaults(dataset) },
+            _ => Self { horizons: Some(horizons.to_vec()), ..Self::defaults(dataset) },
+        }
+    }
+
+    /// The horizons of a multi-resolution pretraining, if it is one.
+    fn multires(&self) -> Option<&[usize]> {
+        self.horizons.as_deref().filter(|h| h.len() > 1)
+    }
+
     fn config(&self) -> PretrainConfig {
         PretrainConfig {
-            horizon: self.horizon,
+            horizon: match self.horizons.as_deref() {
+                Some([h]) => *h,
+                _ => self.horizon,
+            },
             latent_dim: self.latent,
             beta: self.beta,
             steps: self.steps,
@@ -61,14 +84,29 @@ impl PretrainArgs {
     }
 }
 
+/// The horizons of the multi-resolution skills `praxis pretrain` makes for the
+/// multi-resolution algos unless told otherwise (ALGORITHMS.md §5).
+pub const MULTIRES_HORIZONS: [usize; 3] = [5, 10, 20];
+
+/// The default skill horizons of `algo`: [`MULTIRES_HORIZONS`] for the multi-resolution
+/// algos, DSR's H = 10 for the others.
+pub fn default_horizons(algo: Algo) -> Vec<usize> {
+    if algo.is_multires() { MULTIRES_HORIZONS.to_vec() } else { vec![praxis_proto::config::defaults::SKILL_HORIZON as usize] }
+}
+
 /// The skills file for `task`: `given`, or the one `praxis pretrain` makes (or reuses) with
-/// its defaults from the task's dataset.
-pub fn skills_for(task: Task, given: Option<&Path>) -> anyhow::Result<String> {
+/// its defaults from the task's dataset for `algo`'s horizons.
+pub fn skills_for(task: Task, given: Option<&Path>, algo: Algo) -> anyhow::Result<String> {
+    skills_with_horizons(task, given, &default_horizons(algo))
+}
+
+/// As [`skills_for`], for skills of `horizons`.
+pub fn skills_with_horizons(task: Task, given: Option<&Path>, horizons: &[usize]) -> anyhow::Result<String> {
     if let Some(path) = given {
         return Ok(std::path::absolute(path)?.display().to_string());
     }
     let dataset = task.info().dataset.with_context(|| format!("task {task} has no demonstrations"))?;
-    Ok(run(&PretrainArgs::defaults(dataset))?.display().to_string())
+    Ok(run(&PretrainArgs::with_horizons(dataset, horizons))?.display().to_string())
 }
 
 /// Part of the cache key: bumped whenever pretraining computes other numbers from the same
@@ -88,6 +126,12 @@ pub fn run(args: &PretrainArgs) -> anyhow::Result<PathBuf> {
     if args.horizon == 0 || args.horizon > 1024 {
         bail!("--horizon {}: must be in 1..=1024", args.horizon);
     }
+    if let Some(horizons) = &args.horizons {
+        let ascending = horizons.windows(2).all(|w| w[0] < w[1]);
+        if horizons.is_empty() || horizons.len() > 8 || !ascending || horizons.iter().any(|&h| h == 0 || h > 1024) {
+            bail!("--horizons {horizons:?}: must be 1 to 8 ascending horizons in 1..=1024");
+        }
+    }
     if args.latent == 0 || args.latent > 256 {
         bail!("--latent {}: must be in 1..=256", args.latent);
     }
@@ -98,7 +142,9 @@ pub fn run(args: &PretrainArgs) -> anyhow::Result<PathBuf> {
     let bytes = std::fs::read(&data_path).with_context(|| format!("reading {}", data_path.display()))?;
     let dataset_crc32 = crc32fast::hash(&bytes);
     let config = args.config();
-    let key = crc32fast::hash(format!("{SKILLS_FORMAT}|{NUMERICS}|{}|{dataset_crc32:08x}|{config:?}", kind.name()).as_bytes());
+    // A one-resolution key is what it was before multi-resolution files existed.
+    let resolutions = args.multires().map_or(String::new(), |h| format!("|horizons {h:?}"));
+    let key = crc32fast::hash(format!("{SKILLS_FORMAT}|{NUMERICS}|{}|{dataset_crc32:08x}|{config:?}{resolutions}", kind.name()).as_bytes());
     let dir = args.demos.cache_dir.join("skills").join(format!("{}-{key:08x}", kind.name()));
     let path = dir.join("skills.bin");
     if let Some(file) = cached(&path, dataset_crc32) {
@@ -121,14 +167,18 @@ pub fn run(args: &PretrainArgs) -> anyhow::Result<PathBuf> {
     );
     let started = std::time::Instant::now();
     let mut phase = String::new();
-    let out = pretrain(&demos, &task_names, kind.name(), dataset_crc32, &config, &mut |name, step, total, loss| {
+    let mut progress = |name: &str, step, total, loss| {
         if name != phase {
             phase = name.to_string();
             bar.set_length(total);
         }
         bar.set_position(step);
         bar.set_message(format!("{name} loss {loss:.4}"));
-    })
+    };
+    let out = match args.multires() {
+        Some(horizons) => pretrain_multires(&demos, &task_names, kind.name(), dataset_crc32, &config, horizons, &mut progress),
+        None => pretrain(&demos, &task_names, kind.name(), dataset_crc32, &config, &mut progress),
+    }
     .map_err(|e| anyhow::anyhow!("{}: {e}", data_path.display()))?;
     bar.finish_and_clear();
     std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
@@ -146,6 +196,17 @@ pub fn run(args: &PretrainArgs) -> anyhow::Result<PathBuf> {
         v.kl,
         v.prior_nll
     );
+    for (h, r) in out.meta.horizons.iter().zip(&out.meta.resolutions) {
+        println!(
+            "  H = {h:>3}: reconstruction MSE {:.4} (mean-action baseline {:.4}, {:.0} % of it), KL {:.3}, prior NLL {:.3}, {} segments",
+            r.reconstruction_mse,
+            r.mean_action_mse,
+            100.0 * r.reconstruction_mse / r.mean_action_mse.max(f64::MIN_POSITIVE),
+            r.kl,
+            r.prior_nll,
+            r.segments
+        );
+    }
     for (task, mse) in &v.bc_mse {
         println!("  behaviour cloning {task}: action MSE {mse:.4}");
     }

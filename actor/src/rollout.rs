@@ -77,7 +77,8 @@ struct Slot {
     /// The skill of the open segment and log π_h(z | s_0) (skill-based algos and hippo).
     z: Vec<f32>,
     log_prob_high: f32,
-    /// HiPPO: the period of the open segment's commitment.
+    /// The length of the open segment's skill (H, or the chosen resolution's H_c) or,
+    /// HiPPO, of its commitment.
     period: u32,
     /// The env's random state just before the episode's reset, and every action the env
     /// was given since: what a resume replays.
@@ -191,12 +192,17 @@ pub fn run(config: &RunConfig, actor_id: u32, incarnation: u32, resume: bool) ->
     let family = config.algo.family();
     // The latent size comes with the weights; the segment layout is fixed per run, so read
     // it from the skills file (or hippo's discrete latents) here.
-    let skills_latent = || -> Result<usize, ActorError> {
-        Ok(praxis_proto::skills::SkillsFile::read(&config.skills).map_err(ActorError::Config)?.meta.latent_dim)
+    let skills_meta = || -> Result<praxis_proto::skills::SkillsMeta, ActorError> {
+        Ok(praxis_proto::skills::SkillsFile::read(&config.skills).map_err(ActorError::Config)?.meta)
     };
-    let aux = match family {
-        Family::Skill => Some(Aux { latent: skills_latent()?, act: task.act_dim }),
-        _ => None,
+    let skills_latent = || -> Result<usize, ActorError> { Ok(skills_meta()?.latent_dim) };
+    // Skill-based: the skill code is z, or z ⊕ one-hot(c) over several resolutions.
+    let (aux, horizons) = match family {
+        Family::Skill => {
+            let meta = skills_meta()?;
+            (Some(Aux { latent: meta.latent_dim + meta.horizons.len(), act: task.act_dim }), meta.horizons)
+        }
+        _ => (None, Vec::new()),
     };
     let hippo_aux = match family {
         Family::Hippo if config.hippo.latents > 0 => Some(HippoAux { latent: config.hippo.latents as usize }),
@@ -333,8 +339,11 @@ pub fn run(config: &RunConfig, actor_id: u32, incarnation: u32, resume: bool) ->
                     return Err(fail(format!("{weights_family:?} weights for a {family:?} run ({})", config.algo)));
                 }
                 match &policy {
-                    Policy::Hier(actor) if Some(Aux { latent: actor.spec.latent, act: task.act_dim }) != aux => {
-                        return Err(fail(format!("latent size {} differs from the skills file's", actor.spec.latent)));
+                    Policy::Hier(actor) if Some(Aux { latent: actor.spec.code_dim(), act: task.act_dim }) != aux => {
+                        return Err(fail(format!("skill code width {} differs from the skills file's", actor.spec.code_dim())));
+                    }
+                    Policy::Hier(actor) if actor.spec.horizons != horizons => {
+                        return Err(fail(format!("skill horizons {:?} differ from the skills file's {horizons:?}", actor.spec.horizons)));
                     }
                     Policy::Hippo(actor) if Some(HippoAux { latent: actor.spec.latent }) != hippo_aux => {
                         return Err(fail(format!("latent size {} differs from the run's", actor.spec.latent)));
@@ -390,7 +399,8 @@ pub fn run(config: &RunConfig, actor_id: u32, incarnation: u32, resume: bool) ->
                 Policy::Hier(actor) => {
                     let aux = aux.expect("a skill-based run should have an aux layout");
                     let (od, l) = (task.obs_dim, aux.latent);
-                    // A new skill at the first step of every segment (segment_steps = H).
+                    // A new skill at the first step of every segment: it runs for H =
+                    // segment_steps steps, or for the chosen resolution's H_c.
                     let starting: Vec<usize> = (0..envs).filter(|&i| slots[i].segment.rewards.is_empty()).collect();
                     if !starting.is_empty() {
                         let rows: Vec<f32> = starting.iter().flat_map(|&i| batch_obs[i * od..(i + 1) * od].iter().copied()).collect();
@@ -398,6 +408,7 @@ pub fn run(config: &RunConfig, actor_id: u32, incarnation: u32, resume: bool) ->
                         for (n, &i) in starting.iter().enumerate() {
                             slots[i].z = z[n * l..(n + 1) * l].to_vec();
                             slots[i].log_prob_high = log_probs[n];
+                            slots[i].period = actor.spec.horizon_of(&slots[i].z).unwrap_or(segment_steps) as u32;
                         }
                     }
                     let z: Vec<f32> = slots.iter().flat_map(|s| s.z.iter().copied()).collect();
@@ -455,8 +466,9 @@ pub fn run(config: &RunConfig, actor_id: u32, incarnation: u32, resume: bool) ->
                 slot.segment.rewards.push(outcome.reward);
                 marker.env_steps += 1;
                 let ends = outcome.terminated || outcome.truncated;
-                // A segment is H steps (skills), one commitment (hippo), or segment_steps.
-                let length = if family == Family::Hippo { slot.period as usize } else { segment_steps };
+                // A segment is one skill (H or H_c steps), one commitment (hippo), or
+                // segment_steps (flat).
+                let length = if family == Family::Flat { segment_steps } else { slot.period as usize };
                 if ends || slot.segment.rewards.len() == length {
                     let flags = if outcome.terminated {
                         TERMINATED | SUCCESS

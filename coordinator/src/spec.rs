@@ -87,11 +87,15 @@ pub fn resolve(spec: &RunSpec, runs_root: &Path) -> Result<RunConfig, ConfigErro
             });
         }
         if config.algo.family() == Family::Skill && config.segment_steps as usize != meta.horizon {
+            let what = if meta.is_multires() { "the longest horizon" } else { "the skill horizon H" };
             skill_errors.push(FieldError {
                 field: "segment_steps".into(),
                 value: config.segment_steps.to_string(),
-                reason: format!("must equal the skill horizon H = {} of the skills file", meta.horizon),
+                reason: format!("must equal {what} = {} of the skills file", meta.horizon),
             });
+        }
+        if let Err(reason) = meta.serves(config.algo) {
+            skill_errors.push(FieldError { field: "skills".into(), value: format!("{:?}", spec.skills), reason });
         }
     }
     let mut errors = name_errors;
@@ -152,6 +156,9 @@ fn apply_dsr_overrides(mut dsr: DsrConfig, overrides: Option<&DsrOverrides>) -> 
     }
     if let Some(v) = o.critic_warmup_epochs {
         dsr.critic_warmup_epochs = v;
+    }
+    if let Some(v) = o.reference_horizon {
+        dsr.reference_horizon = v;
     }
     dsr
 }
@@ -262,6 +269,7 @@ pub fn to_spec(config: &RunConfig) -> RunSpec {
             low_init_log_std: Some(config.dsr.low_init_log_std),
             high_target_kl: Some(config.dsr.high_target_kl),
             critic_warmup_epochs: Some(config.dsr.critic_warmup_epochs),
+            reference_horizon: Some(config.dsr.reference_horizon),
         }),
         hippo: Some(HippoOverrides {
             latents: Some(config.hippo.latents),

@@ -197,6 +197,17 @@ pub fn commitment_returns(rewards: &[f32], durations: &[usize], gamma: f64) -> (
     (returns, discounts)
 }
 
+/// The discount of each TA-MDP transition of a run whose skills have several horizons:
+/// γ̃^(d_k / H_ref) for a transition of d_k env steps, so γ̃ is the discount of one skill of
+/// the reference horizon H_ref and time is discounted alike whichever skill runs (per env
+/// step γ̃^(1 / H_ref)). With every d_k = H_ref it is DSR's γ̃ per transition.
+///
+/// # Shapes
+/// `durations`: `[K]` → `[K]`
+pub fn ta_discounts(durations: &[usize], gamma_ta: f32, reference_horizon: f32) -> Vec<f32> {
+    durations.iter().map(|&d| gamma_ta.powf(d as f32 / reference_horizon)).collect()
+}
+
 /// GAE over transitions with their own discounts (a semi-MDP's decisions): δ_k = R_k +
 /// γ_k V_{k+1} − V_k and A_k = δ_k + γ_k λ A_{k+1}, V_K = `bootstrap`.
 ///
@@ -294,6 +305,42 @@ impl HippoTerms<'_> {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn ta_discounts_are_the_per_step_discount_to_the_duration() {
+        let (gamma, h_ref) = (0.99f32, 10.0f32);
+        let discounts = ta_discounts(&[5, 10, 20, 3], gamma, h_ref);
+        // Reference: the per-step discount γ̃^(1/H_ref), multiplied d times.
+        let per_step = f64::from(gamma).powf(1.0 / f64::from(h_ref));
+        for (&d, &got) in [5usize, 10, 20, 3].iter().zip(&discounts) {
+            let expected: f64 = (0..d).map(|_| per_step).product();
+            assert!((f64::from(got) - expected).abs() < 1e-6, "d = {d}: {got} vs {expected}");
+        }
+        assert_eq!(discounts[1], gamma, "a skill of the reference horizon is discounted by γ̃");
+    }
+
+    /// Mixed durations with truncation bootstraps: the multi-resolution TA-MDP's advantages
+    /// are the plain semi-MDP definition with γ̃^(d/H_ref) per transition.
+    #[test]
+    fn mixed_duration_transitions_with_a_truncation_bootstrap_match_the_definition() {
+        let rewards: [&[f32]; 3] = [&[0.0; 5], &[0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], &[0.5; 3]];
+        let sums = segment_returns(&rewards);
+        let discounts = ta_discounts(&[5, 10, 3], 0.9, 10.0);
+        let values = [0.2f32, 0.4, -0.1];
+        for bootstrap in [0.0f32, 0.7] {
+            let (advantages, returns) = gae_discounted(&sums, &discounts, &values, bootstrap, 0.95);
+            // By hand: δ_k = R_k + γ̃^(d_k/10) V_{k+1} − V_k, with V_3 the bootstrap (0 after a
+            // termination, V_h(next_obs) after a truncation), A_k = δ_k + γ_k λ A_{k+1}.
+            let d = |k: usize, next: f64| f64::from(sums[k]) + 0.9f64.powf([5.0, 10.0, 3.0][k] / 10.0) * next - f64::from(values[k]);
+            let a2 = d(2, f64::from(bootstrap));
+            let a1 = d(1, f64::from(values[2])) + 0.9 * 0.95 * a2;
+            let a0 = d(0, f64::from(values[1])) + 0.9f64.powf(0.5) * 0.95 * a1;
+            for (got, want) in advantages.iter().zip([a0, a1, a2]) {
+                assert!((f64::from(*got) - want).abs() < 1e-5, "bootstrap {bootstrap}: {advantages:?} vs {want}");
+            }
+            assert!((returns[0] - (advantages[0] + values[0])).abs() < 1e-6);
+        }
+    }
+
     use super::*;
 
     #[test]

@@ -9,7 +9,7 @@ use burn::tensor::{Device, Tensor};
 use praxis_proto::config::PpoConfig;
 
 use crate::math;
-use crate::nets::{GaussianPolicy, PolicyValue, gaussian_kl_tensor, gaussian_log_prob_entropy, tensor2, to_vec};
+use crate::nets::{GaussianPolicy, PolicyValue, gaussian_kl_tensor, tensor2, to_vec};
 use crate::parallel;
 use crate::rng::Rng;
 
@@ -191,8 +191,8 @@ fn shard_loss<M: PolicyValue>(
     let advantages = Tensor::<1>::from_floats(&mb.advantages[range.clone()], device);
     let returns = Tensor::<1>::from_floats(&mb.returns[range], device);
 
-    let mean = model.policy_mean(obs.clone());
-    let (log_probs, entropy) = gaussian_log_prob_entropy(mean.clone(), model.policy_log_std(), actions);
+    let terms = model.policy_terms(obs.clone(), actions);
+    let (log_probs, entropy) = (terms.log_prob, terms.entropy);
     let ratio = (log_probs.clone() - old_log_probs).exp();
     let surrogate = ratio.clone() * advantages.clone();
     let clipped = ratio.clamp(1.0 - config.clip, 1.0 + config.clip) * advantages;
@@ -202,8 +202,9 @@ fn shard_loss<M: PolicyValue>(
     let mut loss = (policy_loss.clone() - entropy_sum.clone() * config.entropy_coef) * policy_coef + value_loss.clone() * config.value_coef;
     let mut prior_kl = 0.0;
     if let Some(penalty) = prior {
+        let (mean, log_std) = terms.gaussian.expect("a prior penalty needs a Gaussian policy");
         let prior_mean = penalty.prior.mean.forward(obs).detach();
-        let kl = gaussian_kl_tensor(mean, model.policy_log_std(), prior_mean, penalty.prior.log_std.val().detach()).sum() * scale;
+        let kl = gaussian_kl_tensor(mean, log_std, prior_mean, penalty.prior.log_std.val().detach()).sum() * scale;
         prior_kl = f64::from(kl.clone().detach().into_scalar::<f32>());
         loss = loss + kl * (penalty.coef * policy_coef);
     }

@@ -11,6 +11,8 @@
 use burn::module::Module;
 use burn::nn::{Linear, LinearConfig, Lstm, LstmConfig};
 use burn::optim::{AdamConfig, GradientsParams};
+use std::collections::BTreeMap;
+
 use burn::tensor::{Device, Tensor};
 use praxis_proto::skills::{SKILLS_FORMAT, SkillsFile, SkillsMeta, SkillsValidation};
 
@@ -101,13 +103,97 @@ impl SkillVae {
     /// # Shapes
     /// `segments`: `[batch, H, obs_dim + act_dim]` → (`[batch, latent]`, `[batch, latent]`)
     pub fn posterior(&self, segments: Tensor<3>) -> (Tensor<2>, Tensor<2>) {
-        let (_, state) = self.encoder.forward(segments, None);
-        let out = self.encoder_head.forward(state.hidden);
-        let latent = out.dims()[1] / 2;
-        let mean = out.clone().narrow(1, 0, latent);
-        let log_std = out.narrow(1, latent, latent).clamp(-10.0, 2.0);
-        (mean, log_std)
+        posterior(&self.encoder, &self.encoder_head, segments)
     }
+
+    fn view(&self) -> VaeView<'_> {
+        VaeView { encoder: &self.encoder, head: &self.encoder_head, decoder: Decoder::Whole(&self.decoder), prior: &self.prior }
+    }
+}
+
+/// The posterior of an LSTM encoder and its last layer (see [`SkillVae::posterior`]).
+fn posterior(encoder: &Lstm, head: &Linear, segments: Tensor<3>) -> (Tensor<2>, Tensor<2>) {
+    let (_, state) = encoder.forward(segments, None);
+    let out = head.forward(state.hidden);
+    let latent = out.dims()[1] / 2;
+    let mean = out.clone().narrow(1, 0, latent);
+    let log_std = out.narrow(1, latent, latent).clamp(-10.0, 2.0);
+    (mean, log_std)
+}
+
+/// L skill VAEs, one per horizon, trained in one pass (ALGORITHMS.md §5; the
+/// multi-resolution paper §3.2): every layer is shared but the last encoder layer and the
+/// first decoder layer, so resolution l's VAE is the LSTM `encoder` with `encoder_heads[l]`
+/// and the decoder `decoder_out ∘ tanh ∘ decoder_mid ∘ tanh ∘ decoder_firsts[l]` — the
+/// shape of [`SkillVae`]'s. Each resolution has its own prior p_l(z | s_0).
+#[derive(Module, Debug)]
+pub struct MultiSkillVae {
+    pub encoder: Lstm,
+    pub encoder_heads: Vec<Linear>,
+    pub decoder_firsts: Vec<Linear>,
+    pub decoder_mid: Linear,
+    pub decoder_out: Linear,
+    pub priors: Vec<GaussianPolicy>,
+}
+
+impl MultiSkillVae {
+    pub fn new(obs_dim: usize, act_dim: usize, resolutions: usize, config: &PretrainConfig, device: &Device) -> Self {
+        let encoder = LstmConfig::new(obs_dim + act_dim, config.encoder_hidden, true).init(device);
+        let encoder_heads =
+            (0..resolutions).map(|_| LinearConfig::new(config.encoder_hidden, 2 * config.latent_dim).init(device)).collect();
+        let mut decoders: Vec<Mlp> =
+            (0..resolutions).map(|_| Mlp::new(obs_dim + config.latent_dim, config.hidden, act_dim, 1.0, device)).collect();
+        let first = decoders.remove(0);
+        let decoder_firsts = std::iter::once(first.l1).chain(decoders.into_iter().map(|d| d.l1)).collect();
+        let priors = (0..resolutions).map(|_| GaussianPolicy::new(obs_dim, config.latent_dim, config.hidden, device)).collect();
+        Self { encoder, encoder_heads, decoder_firsts, decoder_mid: first.l2, decoder_out: first.out, priors }
+    }
+
+    /// Resolution `l`'s decoder as a one-resolution decoder (its shared layers copied).
+    pub fn decoder(&self, l: usize) -> Mlp {
+        Mlp { l1: self.decoder_firsts[l].clone(), l2: self.decoder_mid.clone(), out: self.decoder_out.clone() }
+    }
+
+    fn view(&self, l: usize) -> VaeView<'_> {
+        VaeView {
+            encoder: &self.encoder,
+            head: &self.encoder_heads[l],
+            decoder: Decoder::Shared { first: &self.decoder_firsts[l], mid: &self.decoder_mid, out: &self.decoder_out },
+            prior: &self.priors[l],
+        }
+    }
+}
+
+/// The encoder of a multi-resolution file (`encoder` section): the shared LSTM and one
+/// last layer per horizon.
+#[derive(Module, Debug)]
+pub struct MultiSkillEncoder {
+    pub encoder: Lstm,
+    pub encoder_heads: Vec<Linear>,
+}
+
+/// A decoder, whole or as shared layers behind a resolution's own first layer.
+enum Decoder<'a> {
+    Whole(&'a Mlp),
+    Shared { first: &'a Linear, mid: &'a Linear, out: &'a Linear },
+}
+
+impl Decoder<'_> {
+    /// a = tanh(decoder(s, z)), as [`decode`].
+    fn decode(&self, obs_z: Tensor<2>) -> Tensor<2> {
+        match self {
+            Decoder::Whole(mlp) => decode(mlp, obs_z),
+            Decoder::Shared { first, mid, out } => nets::tanh(out.forward(nets::tanh(mid.forward(nets::tanh(first.forward(obs_z)))))),
+        }
+    }
+}
+
+/// One resolution's VAE: what [`losses`] needs.
+struct VaeView<'a> {
+    encoder: &'a Lstm,
+    head: &'a Linear,
+    decoder: Decoder<'a>,
+    prior: &'a GaussianPolicy,
 }
 
 pub use praxis_policy::hier::decode;
@@ -204,14 +290,20 @@ fn repeat_rows(z: Tensor<2>, horizon: usize) -> Tensor<2> {
     z.unsqueeze_dim::<3>(1).expand([b, horizon, n]).reshape([b * horizon, n])
 }
 
-/// The per-batch losses: (reconstruction MSE, KL per segment, prior NLL per segment).
-fn losses(vae: &SkillVae, batch: &WindowBatch, horizon: usize, noise: Option<Tensor<2>>) -> (Tensor<1>, Tensor<1>, Tensor<1>, Tensor<2>) {
-    let (mean, log_std) = vae.posterior(batch.segments.clone());
+/// The per-batch losses: (reconstruction MSE, KL per segment, prior NLL per segment), and
+/// the decoded actions.
+fn losses(
+    vae: &VaeView<'_>,
+    batch: &WindowBatch,
+    horizon: usize,
+    noise: Option<Tensor<2>>,
+) -> (Tensor<1>, Tensor<1>, Tensor<1>, Tensor<2>) {
+    let (mean, log_std) = posterior(vae.encoder, vae.head, batch.segments.clone());
     let z = match noise {
         Some(eps) => mean.clone() + log_std.clone().exp() * eps,
         None => mean.clone(),
     };
-    let predicted = decode(&vae.decoder, Tensor::cat(vec![batch.obs.clone(), repeat_rows(z.clone(), horizon)], 1));
+    let predicted = vae.decoder.decode(Tensor::cat(vec![batch.obs.clone(), repeat_rows(z.clone(), horizon)], 1));
     let mse = (predicted.clone() - batch.actions.clone()).square().mean();
     let kl = ((log_std.clone() * 2.0).exp() + mean.square() - 1.0 - log_std * 2.0).sum_dim(1).mean() * 0.5;
     let prior_mean = vae.prior.mean.forward(batch.first_obs.clone());
@@ -227,100 +319,140 @@ pub struct Pretrained {
     pub file: Vec<u8>,
 }
 
-/// Trains the skill VAE, the prior and one BC policy per task on `demos`; `progress` is
-/// called with (phase, step, total, loss).
-pub fn pretrain(
+/// The demonstrations split and normalised for pretraining.
+struct Prepared {
+    train_eps: Vec<usize>,
+    val_eps: Vec<usize>,
+    /// Every step of the training episodes.
+    train_steps: Vec<usize>,
+    normaliser: ObsNormaliser,
+    /// Every observation, normalised with the training episodes' statistics.
+    norm_obs: Vec<f32>,
+}
+
+impl Prepared {
+    /// Checks the demonstrations and the settings for `horizons`, holds out every
+    /// `holdout_every`-th episode and normalises with the rest's statistics.
+    fn new(demos: &Demos<'_>, task_names: &[String], config: &PretrainConfig, horizons: &[usize]) -> Result<Self, String> {
+        let steps = check(demos, task_names)?;
+        let od = demos.obs_dim;
+        if horizons.contains(&0) || config.latent_dim == 0 || config.batch == 0 || config.holdout_every < 2 {
+            return Err(format!("pretrain settings out of range: {config:?}"));
+        }
+        let episodes = demos.episode_ends.len();
+        let (train_eps, val_eps): (Vec<usize>, Vec<usize>) =
+            (0..episodes).partition(|e| e % config.holdout_every != config.holdout_every - 1);
+        let train_steps: Vec<usize> = train_eps.iter().flat_map(|&e| episode_range(demos, e)).collect();
+        let mut normaliser = ObsNormaliser::new(od);
+        let train_obs: Vec<f32> = train_steps.iter().flat_map(|&t| demos.obs[t * od..(t + 1) * od].iter().copied()).collect();
+        normaliser.update(&train_obs);
+        let mut norm_obs = demos.obs.to_vec();
+        normaliser.apply(&mut norm_obs);
+        debug_assert_eq!(norm_obs.len(), steps * od);
+        Ok(Self { train_eps, val_eps, train_steps, normaliser, norm_obs })
+    }
+
+    /// The training and the validation windows of `horizon` steps.
+    fn windows(&self, demos: &Demos<'_>, horizon: usize) -> Result<(Vec<(usize, usize)>, Vec<(usize, usize)>), String> {
+        let train = windows(demos, horizon, &self.train_eps);
+        let val = windows(demos, horizon, &self.val_eps);
+        if train.is_empty() || val.is_empty() {
+            return Err(format!(
+                "{} episodes give no {horizon}-step windows for training and validation; record more episodes",
+                demos.episode_ends.len()
+            ));
+        }
+        Ok((train, val))
+    }
+
+    /// The training steps' mean action per dimension (the reconstruction baseline).
+    fn mean_action(&self, demos: &Demos<'_>) -> Vec<f64> {
+        let ad = demos.act_dim;
+        (0..ad)
+            .map(|d| self.train_steps.iter().map(|&t| f64::from(demos.actions[t * ad + d])).sum::<f64>() / self.train_steps.len() as f64)
+            .collect()
+    }
+}
+
+/// The steps of episode `episode`.
+fn episode_range(demos: &Demos<'_>, episode: usize) -> std::ops::Range<usize> {
+    (if episode == 0 { 0 } else { demos.episode_ends[episode - 1] as usize })..demos.episode_ends[episode] as usize
+}
+
+/// `config.batch` training windows drawn with `rng`, as tensors, and the posterior noise.
+fn training_batch(
+    prepared: &Prepared,
     demos: &Demos<'_>,
-    task_names: &[String],
-    dataset: &str,
-    dataset_crc32: u32,
+    train: &[(usize, usize)],
+    horizon: usize,
     config: &PretrainConfig,
-    progress: &mut dyn FnMut(&str, u64, u64, f64),
-) -> Result<Pretrained, String> {
-    let steps = check(demos, task_names)?;
-    let (od, ad, h) = (demos.obs_dim, demos.act_dim, config.horizon);
-    if h == 0 || config.latent_dim == 0 || config.batch == 0 || config.holdout_every < 2 {
-        return Err(format!("pretrain settings out of range: {config:?}"));
-    }
-    let episodes = demos.episode_ends.len();
-    let (train_eps, val_eps): (Vec<usize>, Vec<usize>) = (0..episodes).partition(|e| e % config.holdout_every != config.holdout_every - 1);
-    let train = windows(demos, h, &train_eps);
-    let val = windows(demos, h, &val_eps);
-    if train.is_empty() || val.is_empty() {
-        return Err(format!("{episodes} episodes give no {h}-step windows for training and validation; record more episodes"));
-    }
-    let train_steps: Vec<usize> = train_eps
-        .iter()
-        .flat_map(|&e| (if e == 0 { 0 } else { demos.episode_ends[e - 1] as usize })..demos.episode_ends[e] as usize)
-        .collect();
-    let mut normaliser = ObsNormaliser::new(od);
-    let train_obs: Vec<f32> = train_steps.iter().flat_map(|&t| demos.obs[t * od..(t + 1) * od].iter().copied()).collect();
-    normaliser.update(&train_obs);
-    let mut norm_obs = demos.obs.to_vec();
-    normaliser.apply(&mut norm_obs);
-    debug_assert_eq!(norm_obs.len(), steps * od);
+    rng: &mut Rng,
+    device: &Device,
+) -> (WindowBatch, Tensor<2>) {
+    let picks: Vec<(usize, usize)> = (0..config.batch).map(|_| train[(rng.next_u64() % train.len() as u64) as usize]).collect();
+    let batch = window_batch(&prepared.norm_obs, demos, &picks, horizon, device);
+    let eps: Vec<f32> = (0..batch.rows * config.latent_dim).map(|_| rng.normal() as f32).collect();
+    let noise = tensor2(eps, batch.rows, config.latent_dim, device);
+    (batch, noise)
+}
 
-    let device = Device::flex().autodiff();
-    let _seeded = praxis_policy::nets::seed(&device, config.seed);
-    let mut rng = Rng::new(config.seed);
-    let mut vae = SkillVae::new(od, ad, config, &device);
-    let mut optimizer = AdamConfig::new().init();
-    let mut picks = Vec::with_capacity(config.batch);
-    for step in 0..config.steps {
-        picks.clear();
-        for _ in 0..config.batch {
-            picks.push(train[(rng.next_u64() % train.len() as u64) as usize]);
-        }
-        let batch = window_batch(&norm_obs, demos, &picks, h, &device);
-        let eps: Vec<f32> = (0..batch.rows * config.latent_dim).map(|_| rng.normal() as f32).collect();
-        let (mse, kl, nll, _) = losses(&vae, &batch, h, Some(tensor2(eps, batch.rows, config.latent_dim, &device)));
-        let loss = mse.clone() + kl * config.beta + nll;
-        let grads = GradientsParams::from_grads(loss.backward(), &vae);
-        vae = optimizer.step(config.learning_rate, vae, grads);
-        if step % 25 == 0 || step + 1 == config.steps {
-            progress("skills", step + 1, config.steps, f64::from(mse.into_scalar::<f32>()));
-        }
-    }
-
-    // Validation on the held-out episodes, with the posterior mean.
-    let inner = device.clone().inner();
-    let valid = vae.valid();
+/// One resolution's held-out errors, with the posterior mean (`bc_mse` left empty).
+fn validate(
+    vae: &VaeView<'_>,
+    prepared: &Prepared,
+    demos: &Demos<'_>,
+    val: &[(usize, usize)],
+    horizon: usize,
+    mean_action: &[f64],
+    device: &Device,
+) -> SkillsValidation {
+    let ad = demos.act_dim;
     let mut validation = SkillsValidation { segments: val.len() as u64, ..Default::default() };
-    let mean_action: Vec<f64> = (0..ad)
-        .map(|d| train_steps.iter().map(|&t| f64::from(demos.actions[t * ad + d])).sum::<f64>() / train_steps.len() as f64)
-        .collect();
     let mut val_rows = 0usize;
     for chunk in val.chunks(512) {
-        let batch = window_batch(&norm_obs, demos, chunk, h, &inner);
-        let (mse, kl, nll, _) = losses(&valid, &batch, h, None);
+        let batch = window_batch(&prepared.norm_obs, demos, chunk, horizon, device);
+        let (mse, kl, nll, _) = losses(vae, &batch, horizon, None);
         let rows = chunk.len();
         validation.reconstruction_mse += f64::from(mse.into_scalar::<f32>()) * rows as f64;
         validation.kl += f64::from(kl.into_scalar::<f32>()) * rows as f64;
         validation.prior_nll += f64::from(nll.into_scalar::<f32>()) * rows as f64;
         let actions = to_vec(batch.actions);
         validation.mean_action_mse +=
-            actions.iter().enumerate().map(|(i, &a)| (f64::from(a) - mean_action[i % ad]).powi(2)).sum::<f64>() / (h * ad) as f64;
+            actions.iter().enumerate().map(|(i, &a)| (f64::from(a) - mean_action[i % ad]).powi(2)).sum::<f64>() / (horizon * ad) as f64;
         val_rows += rows;
     }
     for value in [&mut validation.reconstruction_mse, &mut validation.kl, &mut validation.prior_nll, &mut validation.mean_action_mse] {
         *value /= val_rows as f64;
     }
+    validation
+}
 
-    // Behaviour cloning per task (maximum likelihood of a Gaussian policy), for ppo_bc.
+/// Behaviour cloning per task (maximum likelihood of a Gaussian policy), for `ppo_bc`:
+/// the `bc/<task>` sections and each one's held-out action MSE.
+#[allow(clippy::type_complexity)]
+fn behaviour_cloning(
+    demos: &Demos<'_>,
+    task_names: &[String],
+    prepared: &Prepared,
+    config: &PretrainConfig,
+    rng: &mut Rng,
+    device: &Device,
+    progress: &mut dyn FnMut(&str, u64, u64, f64),
+) -> Result<(Vec<(String, Vec<u8>)>, BTreeMap<String, f64>), String> {
+    let (od, ad) = (demos.obs_dim, demos.act_dim);
+    let inner = device.clone().inner();
+    let norm_obs = &prepared.norm_obs;
     let mut bc_sections: Vec<(String, Vec<u8>)> = Vec::new();
+    let mut bc_mse = BTreeMap::new();
     for (task_index, task) in task_names.iter().enumerate() {
         let of_task = |e: &usize| demos.task_id[*e] as usize == task_index;
-        let episode_steps = |eps: Vec<usize>| -> Vec<usize> {
-            eps.into_iter()
-                .flat_map(|e| (if e == 0 { 0 } else { demos.episode_ends[e - 1] as usize })..demos.episode_ends[e] as usize)
-                .collect()
-        };
-        let train_t = episode_steps(train_eps.iter().copied().filter(of_task).collect());
-        let val_t = episode_steps(val_eps.iter().copied().filter(of_task).collect());
+        let episode_steps = |eps: Vec<usize>| -> Vec<usize> { eps.into_iter().flat_map(|e| episode_range(demos, e)).collect() };
+        let train_t = episode_steps(prepared.train_eps.iter().copied().filter(of_task).collect());
+        let val_t = episode_steps(prepared.val_eps.iter().copied().filter(of_task).collect());
         if train_t.is_empty() {
             continue;
         }
-        let mut policy = GaussianPolicy::new(od, ad, BC_HIDDEN, &device);
+        let mut policy = GaussianPolicy::new(od, ad, BC_HIDDEN, device);
         let mut optimizer = AdamConfig::new().init();
         let gather = |rows: &[usize], device: &Device| {
             let obs: Vec<f32> = rows.iter().flat_map(|&t| norm_obs[t * od..(t + 1) * od].iter().copied()).collect();
@@ -333,7 +465,7 @@ pub fn pretrain(
             for _ in 0..256 {
                 rows.push(train_t[(rng.next_u64() % train_t.len() as u64) as usize]);
             }
-            let (obs, act) = gather(&rows, &device);
+            let (obs, act) = gather(&rows, device);
             let (log_prob, _) = policy.log_prob_and_entropy(obs, act);
             let loss = log_prob.mean().neg();
             let grads = GradientsParams::from_grads(loss.backward(), &policy);
@@ -345,34 +477,172 @@ pub fn pretrain(
         let eval_rows = if val_t.is_empty() { &train_t } else { &val_t };
         let (obs, act) = gather(eval_rows, &inner);
         let mse = f64::from((policy.valid().mean.forward(obs) - act).square().mean().into_scalar::<f32>());
-        validation.bc_mse.insert(task.clone(), mse);
+        bc_mse.insert(task.clone(), mse);
         bc_sections.push((format!("bc/{task}"), nets::to_bytes(&policy).map_err(|e| e.to_string())?));
     }
+    Ok((bc_sections, bc_mse))
+}
 
-    let meta = SkillsMeta {
+/// The meta of a skills file of these settings (one resolution: `horizons` empty).
+fn skills_meta(demos: &Demos<'_>, task_names: &[String], dataset: &str, dataset_crc32: u32, config: &PretrainConfig) -> SkillsMeta {
+    SkillsMeta {
         format: SKILLS_FORMAT.into(),
         dataset: dataset.into(),
         dataset_crc32,
-        obs_dim: od,
-        act_dim: ad,
-        horizon: h,
+        obs_dim: demos.obs_dim,
+        act_dim: demos.act_dim,
+        horizon: config.horizon,
         latent_dim: config.latent_dim,
         hidden: config.hidden,
         encoder_hidden: config.encoder_hidden,
         tasks: task_names.to_vec(),
         train_steps: config.steps,
         beta: config.beta,
-        validation,
-    };
+        validation: SkillsValidation::default(),
+        horizons: Vec::new(),
+        resolutions: Vec::new(),
+    }
+}
+
+/// Trains the skill VAE, the prior and one BC policy per task on `demos`; `progress` is
+/// called with (phase, step, total, loss).
+pub fn pretrain(
+    demos: &Demos<'_>,
+    task_names: &[String],
+    dataset: &str,
+    dataset_crc32: u32,
+    config: &PretrainConfig,
+    progress: &mut dyn FnMut(&str, u64, u64, f64),
+) -> Result<Pretrained, String> {
+    let h = config.horizon;
+    let prepared = Prepared::new(demos, task_names, config, &[h])?;
+    let (train, val) = prepared.windows(demos, h)?;
+    let (od, ad) = (demos.obs_dim, demos.act_dim);
+
+    let device = Device::flex().autodiff();
+    let _seeded = praxis_policy::nets::seed(&device, config.seed);
+    let mut rng = Rng::new(config.seed);
+    let mut vae = SkillVae::new(od, ad, config, &device);
+    let mut optimizer = AdamConfig::new().init();
+    for step in 0..config.steps {
+        let (batch, noise) = training_batch(&prepared, demos, &train, h, config, &mut rng, &device);
+        let (mse, kl, nll, _) = losses(&vae.view(), &batch, h, Some(noise));
+        let loss = mse.clone() + kl * config.beta + nll;
+        let grads = GradientsParams::from_grads(loss.backward(), &vae);
+        vae = optimizer.step(config.learning_rate, vae, grads);
+        if step % 25 == 0 || step + 1 == config.steps {
+            progress("skills", step + 1, config.steps, f64::from(mse.into_scalar::<f32>()));
+        }
+    }
+
+    // Validation on the held-out episodes, with the posterior mean.
+    let inner = device.clone().inner();
+    let valid = vae.valid();
+    let mut validation = validate(&valid.view(), &prepared, demos, &val, h, &prepared.mean_action(demos), &inner);
+    let (bc_sections, bc_mse) = behaviour_cloning(demos, task_names, &prepared, config, &mut rng, &device, progress)?;
+    validation.bc_mse = bc_mse;
+
+    let meta = SkillsMeta { validation, ..skills_meta(demos, task_names, dataset, dataset_crc32, config) };
     let net = |e: NetError| e.to_string();
     let encoder = nets::to_bytes(&SkillEncoder { encoder: vae.encoder.clone(), encoder_head: vae.encoder_head.clone() }).map_err(net)?;
     let decoder = nets::to_bytes(&vae.decoder).map_err(net)?;
     let prior = nets::to_bytes(&vae.prior).map_err(net)?;
-    let norm = normaliser.to_bytes();
+    let norm = prepared.normaliser.to_bytes();
     let mut sections: Vec<(&str, &[u8])> = vec![("encoder", &encoder), ("decoder", &decoder), ("prior", &prior), ("obs_norm", &norm)];
     for (name, bytes) in &bc_sections {
         sections.push((name, bytes));
     }
+    let file = SkillsFile::encode(&meta, &sections);
+    Ok(Pretrained { meta, file })
+}
+
+/// Multi-resolution pretraining (`praxis pretrain --horizons`): the L skill VAEs of
+/// [`MultiSkillVae`] trained in one pass on the sum of their losses (the paper's
+/// L = Σ_l L^l, Eq. 3, with each resolution's windows drawn separately), their priors, and
+/// the BC policies. `horizons` ascending, at least two; `config.horizon` is ignored (the
+/// file's `horizon` is the longest). The validation is reported per resolution against
+/// the mean-action baseline (the paper's Fig. 9 compares reconstruction across resolutions).
+pub fn pretrain_multires(
+    demos: &Demos<'_>,
+    task_names: &[String],
+    dataset: &str,
+    dataset_crc32: u32,
+    config: &PretrainConfig,
+    horizons: &[usize],
+    progress: &mut dyn FnMut(&str, u64, u64, f64),
+) -> Result<Pretrained, String> {
+    if horizons.len() < 2 || horizons.len() > 8 || !horizons.windows(2).all(|w| w[0] < w[1]) {
+        return Err(format!("horizons {horizons:?}: must be 2 to 8 ascending horizons"));
+    }
+    let prepared = Prepared::new(demos, task_names, config, horizons)?;
+    let windows = horizons.iter().map(|&h| prepared.windows(demos, h)).collect::<Result<Vec<_>, _>>()?;
+    let (od, ad) = (demos.obs_dim, demos.act_dim);
+
+    let device = Device::flex().autodiff();
+    let _seeded = praxis_policy::nets::seed(&device, config.seed);
+    let mut rng = Rng::new(config.seed);
+    let mut vae = MultiSkillVae::new(od, ad, horizons.len(), config, &device);
+    let mut optimizer = AdamConfig::new().init();
+    for step in 0..config.steps {
+        let mut total: Option<Tensor<1>> = None;
+        let mut mse_sum = 0.0;
+        for (l, (&h, (train, _))) in horizons.iter().zip(&windows).enumerate() {
+            let (batch, noise) = training_batch(&prepared, demos, train, h, config, &mut rng, &device);
+            let (mse, kl, nll, _) = losses(&vae.view(l), &batch, h, Some(noise));
+            mse_sum += f64::from(mse.clone().into_scalar::<f32>());
+            let elbo = mse + kl * config.beta + nll;
+            total = Some(match total {
+                Some(sum) => sum + elbo,
+                None => elbo,
+            });
+        }
+        let grads = GradientsParams::from_grads(total.expect("at least two resolutions").backward(), &vae);
+        vae = optimizer.step(config.learning_rate, vae, grads);
+        if step % 25 == 0 || step + 1 == config.steps {
+            progress("skills", step + 1, config.steps, mse_sum / horizons.len() as f64);
+        }
+    }
+
+    let inner = device.clone().inner();
+    let valid = vae.valid();
+    let mean_action = prepared.mean_action(demos);
+    let resolutions: Vec<SkillsValidation> = horizons
+        .iter()
+        .zip(&windows)
+        .enumerate()
+        .map(|(l, (&h, (_, val)))| validate(&valid.view(l), &prepared, demos, val, h, &mean_action, &inner))
+        .collect();
+    let (bc_sections, bc_mse) = behaviour_cloning(demos, task_names, &prepared, config, &mut rng, &device, progress)?;
+    // The summary: the mean over resolutions, and every held-out segment.
+    let mean = |f: fn(&SkillsValidation) -> f64| resolutions.iter().map(f).sum::<f64>() / resolutions.len() as f64;
+    let validation = SkillsValidation {
+        reconstruction_mse: mean(|v| v.reconstruction_mse),
+        mean_action_mse: mean(|v| v.mean_action_mse),
+        kl: mean(|v| v.kl),
+        prior_nll: mean(|v| v.prior_nll),
+        bc_mse,
+        segments: resolutions.iter().map(|v| v.segments).sum(),
+    };
+    let longest = *horizons.last().expect("at least two resolutions");
+    let meta = SkillsMeta {
+        validation,
+        horizons: horizons.to_vec(),
+        resolutions,
+        ..skills_meta(demos, task_names, dataset, dataset_crc32, &PretrainConfig { horizon: longest, ..config.clone() })
+    };
+    let net = |e: NetError| e.to_string();
+    let mut owned: Vec<(String, Vec<u8>)> = vec![(
+        "encoder".into(),
+        nets::to_bytes(&MultiSkillEncoder { encoder: vae.encoder.clone(), encoder_heads: vae.encoder_heads.clone() }).map_err(net)?,
+    )];
+    for (l, _) in horizons.iter().enumerate() {
+        let (decoder, prior) = meta.sections_of(l);
+        owned.push((decoder, nets::to_bytes(&vae.decoder(l)).map_err(net)?));
+        owned.push((prior, nets::to_bytes(&vae.priors[l]).map_err(net)?));
+    }
+    owned.push(("obs_norm".into(), prepared.normaliser.to_bytes()));
+    owned.extend(bc_sections);
+    let sections: Vec<(&str, &[u8])> = owned.iter().map(|(n, b)| (n.as_str(), b.as_slice())).collect();
     let file = SkillsFile::encode(&meta, &sections);
     Ok(Pretrained { meta, file })
 }
@@ -384,23 +654,40 @@ pub struct SkillEncoder {
     pub encoder_head: Linear,
 }
 
-/// The networks of a skills file, loaded onto `device`.
+/// The networks of a skills file, loaded onto `device`: one decoder and one prior per
+/// resolution ([`SkillsMeta::skill_horizons`] order; one for a one-resolution file).
 pub struct LoadedSkills {
     pub meta: SkillsMeta,
-    pub decoder: Mlp,
-    pub prior: GaussianPolicy,
+    pub decoders: Vec<Mlp>,
+    pub priors: Vec<GaussianPolicy>,
     pub normaliser: ObsNormaliser,
 }
 
-/// Loads the decoder, the prior and the dataset statistics of a skills file.
+impl LoadedSkills {
+    /// The decoder of a one-resolution file (the first resolution's otherwise).
+    pub fn decoder(&self) -> &Mlp {
+        &self.decoders[0]
+    }
+
+    /// The prior of a one-resolution file (the first resolution's otherwise).
+    pub fn prior(&self) -> &GaussianPolicy {
+        &self.priors[0]
+    }
+}
+
+/// Loads the decoders, the priors and the dataset statistics of a skills file.
 pub fn load(file: &SkillsFile, device: &Device) -> Result<LoadedSkills, String> {
     let m = &file.meta;
-    let decoder = nets::load_bytes(Mlp::new(m.obs_dim + m.latent_dim, m.hidden, m.act_dim, 1.0, device), file.section("decoder")?)
-        .map_err(|e| format!("decoder: {e}"))?;
-    let prior = nets::load_bytes(GaussianPolicy::new(m.obs_dim, m.latent_dim, m.hidden, device), file.section("prior")?)
-        .map_err(|e| format!("prior: {e}"))?;
+    let (mut decoders, mut priors) = (Vec::new(), Vec::new());
+    for l in 0..m.skill_horizons().len() {
+        let (decoder, prior) = m.sections_of(l);
+        let blank = Mlp::new(m.obs_dim + m.latent_dim, m.hidden, m.act_dim, 1.0, device);
+        decoders.push(nets::load_bytes(blank, file.section(&decoder)?).map_err(|e| format!("{decoder}: {e}"))?);
+        let blank = GaussianPolicy::new(m.obs_dim, m.latent_dim, m.hidden, device);
+        priors.push(nets::load_bytes(blank, file.section(&prior)?).map_err(|e| format!("{prior}: {e}"))?);
+    }
     let normaliser = ObsNormaliser::from_bytes(file.section("obs_norm")?, m.obs_dim).map_err(|e| format!("obs_norm: {e}"))?;
-    Ok(LoadedSkills { meta: m.clone(), decoder, prior, normaliser })
+    Ok(LoadedSkills { meta: m.clone(), decoders, priors, normaliser })
 }
 
 /// Loads the behaviour-cloned policy of `task` (for `ppo_bc`).
@@ -475,6 +762,71 @@ mod tests {
                 pretrain(&demos, &names, "toy", 0, &PretrainConfig { steps: 1, ..Default::default() }, &mut |_, _, _, _| {}).err().unwrap();
             assert!(err.contains(needle), "{needle}: {err}");
         }
+    }
+
+    #[test]
+    fn the_multi_resolution_vae_shares_its_trunks_and_sums_the_elbos() {
+        let (obs, actions, ends, tasks) = toy();
+        let demos = Demos { obs: &obs, actions: &actions, episode_ends: &ends, task_id: &tasks, obs_dim: 3, act_dim: 2 };
+        let config = PretrainConfig { hidden: 8, encoder_hidden: 8, latent_dim: 2, batch: 4, ..Default::default() };
+        let device = Device::flex();
+        let _seeded = praxis_policy::nets::seed(&device, 5);
+        let vae = MultiSkillVae::new(3, 2, 2, &config, &device);
+        // Shapes: per resolution a last encoder layer and a first decoder layer; the rest once.
+        assert_eq!((vae.encoder_heads.len(), vae.decoder_firsts.len(), vae.priors.len()), (2, 2, 2));
+        assert_eq!(vae.decoder_firsts[1].weight.dims(), [3 + 2, 8]);
+        assert_eq!((vae.decoder_mid.weight.dims(), vae.decoder_out.weight.dims()), ([8, 8], [8, 2]));
+        assert_ne!(to_vec(vae.decoder_firsts[0].weight.val()), to_vec(vae.decoder_firsts[1].weight.val()));
+        assert_eq!(
+            to_vec(vae.decoder(0).l2.weight.val()),
+            to_vec(vae.decoder(1).l2.weight.val()),
+            "the decoders share their deeper layers"
+        );
+        // Reference: resolution l's VAE assembled as a one-resolution VAE from its parts; the
+        // multi-resolution loss of each resolution is that VAE's, and the total their sum.
+        let prepared = Prepared::new(&demos, &["reach".into()], &config, &[2, 4]).unwrap();
+        let mut total = 0.0f64;
+        let mut reference_total = 0.0f64;
+        for (l, h) in [2usize, 4].into_iter().enumerate() {
+            let (train, _) = prepared.windows(&demos, h).unwrap();
+            let batch = window_batch(&prepared.norm_obs, &demos, &train[..4], h, &device);
+            let (mean, log_std) = posterior(&vae.encoder, &vae.encoder_heads[l], batch.segments.clone());
+            assert_eq!((mean.dims(), log_std.dims()), ([4, 2], [4, 2]));
+            let (mse, kl, nll, decoded) = losses(&vae.view(l), &batch, h, None);
+            assert_eq!(decoded.dims(), [4 * h, 2]);
+            let one = SkillVae {
+                encoder: vae.encoder.clone(),
+                encoder_head: vae.encoder_heads[l].clone(),
+                decoder: vae.decoder(l),
+                prior: vae.priors[l].clone(),
+            };
+            let (r_mse, r_kl, r_nll, _) = losses(&one.view(), &batch, h, None);
+            let elbo = |m: Tensor<1>, k: Tensor<1>, n: Tensor<1>| f64::from((m + k * config.beta + n).into_scalar::<f32>());
+            total += elbo(mse, kl, nll);
+            reference_total += elbo(r_mse, r_kl, r_nll);
+        }
+        assert!((total - reference_total).abs() < 1e-5, "{total} vs {reference_total}");
+    }
+
+    #[test]
+    fn multi_resolution_pretraining_reports_each_horizon_and_loads_every_decoder() {
+        let (obs, actions, ends, tasks) = toy();
+        let demos = Demos { obs: &obs, actions: &actions, episode_ends: &ends, task_id: &tasks, obs_dim: 3, act_dim: 2 };
+        let config = PretrainConfig { steps: 300, bc_steps: 20, hidden: 32, encoder_hidden: 32, batch: 32, ..Default::default() };
+        let out = pretrain_multires(&demos, &["reach".into()], "toy", 0, &config, &[3, 6], &mut |_, _, _, _| {}).unwrap();
+        let m = &out.meta;
+        assert_eq!((m.horizon, m.horizons.clone(), m.resolutions.len()), (6, vec![3, 6], 2));
+        for (h, v) in m.horizons.iter().zip(&m.resolutions) {
+            assert!(v.reconstruction_mse < 0.25 * v.mean_action_mse, "H = {h}: {v:?}");
+        }
+        let file = SkillsFile::parse(out.file).unwrap();
+        let loaded = load(&file, &Device::flex()).unwrap();
+        assert_eq!((loaded.decoders.len(), loaded.priors.len()), (2, 2));
+        load_bc(&file, praxis_proto::config::Task::Reach, &Device::flex()).unwrap();
+        let err = pretrain_multires(&demos, &["reach".into()], "toy", 0, &config, &[6, 3], &mut |_, _, _, _| {}).err().unwrap();
+        assert!(err.contains("ascending"), "{err}");
+        let err = pretrain_multires(&demos, &["reach".into()], "toy", 0, &config, &[3, 40], &mut |_, _, _, _| {}).err().unwrap();
+        assert!(err.contains("40-step windows"), "{err}");
     }
 
     #[test]

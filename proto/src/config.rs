@@ -44,6 +44,12 @@ pub struct DsrConfig {
     pub critic_warmup_epochs: u32,
     /// Initial log σ of the residual (and of the direct-refinement) Gaussian.
     pub low_init_log_std: f64,
+    /// Multi-resolution algos (`multires`, `multires_dsr`): the horizon H_ref that `ppo.gamma`
+    /// (γ̃) discounts, so a transition of d steps is discounted by γ̃^(d / H_ref) and an env
+    /// step by γ̃^(1 / H_ref). The default is DSR's H = 10, so a multi-resolution run
+    /// discounts time exactly as `dsr` with 10-step skills. One-resolution algos use their
+    /// skills file's H and ignore it.
+    pub reference_horizon: u32,
 }
 
 impl DsrConfig {
@@ -95,6 +101,7 @@ impl Default for DsrConfig {
             // (log σ = −1.6) ends at 24.6 % success, σ = 0.05 at 41.7 %: exploration noise of
             // the residual on top of precise skills costs more than it finds.
             low_init_log_std: -3.0,
+            reference_horizon: defaults::SKILL_HORIZON,
         }
     }
 }
@@ -511,6 +518,14 @@ impl RunConfig {
         c.range_f64("dsr.high_target_kl", d.high_target_kl, 0.0, 10.0, false);
         c.range_u64("dsr.critic_warmup_epochs", u64::from(d.critic_warmup_epochs), 0, 1_000_000);
         c.range_f64("dsr.low_init_log_std", d.low_init_log_std, -10.0, 2.0, false);
+        c.range_u64("dsr.reference_horizon", u64::from(d.reference_horizon), 1, 1024);
+        if self.algo.is_multires() && d.skill_objective == SkillObjective::Segment {
+            c.fail(
+                "dsr.skill_objective",
+                "\"segment\"",
+                format!("algo {} chooses skills of several horizons; it learns with the per_step objective", self.algo),
+            );
+        }
         let h = &self.hippo;
         c.range_u64("hippo.latents", u64::from(h.latents), 0, 64);
         c.range_u64("hippo.max_period", u64::from(h.max_period), 1, 1024);

@@ -118,6 +118,8 @@ names! {
         Ppo = "ppo",
         PpoBc = "ppo_bc",
         Hippo = "hippo",
+        Multires = "multires",
+        MultiresDsr = "multires_dsr",
     }
 }
 
@@ -128,7 +130,8 @@ pub enum Family {
     Flat,
     /// A high-level policy over the skills file's latents, its decoder and a refinement
     /// per algo; one segment is one skill of H = `segment_steps` steps (DSR and its
-    /// baselines).
+    /// baselines), or, choosing among several resolutions, one chosen skill of its own
+    /// horizon H_c ≤ `segment_steps` (`multires`, `multires_dsr`).
     Skill,
     /// HiPPO: a manager over latents and a trained skill policy; one segment is one
     /// commitment of a (random) period of at most `segment_steps` steps.
@@ -241,8 +244,16 @@ impl Algo {
         match self {
             Algo::Ppo | Algo::PpoBc => Family::Flat,
             Algo::Dsr | Algo::NoRefinement | Algo::DirectRefinement | Algo::Reskill | Algo::Spirl => Family::Skill,
+            Algo::Multires | Algo::MultiresDsr => Family::Skill,
             Algo::Hippo => Family::Hippo,
         }
+    }
+
+    /// Whether it chooses among the skills of several temporal resolutions (ALGORITHMS.md
+    /// §5): it needs a multi-resolution skills file (`praxis pretrain --horizons`), and
+    /// every other skill-based algo a one-resolution one.
+    pub fn is_multires(self) -> bool {
+        matches!(self, Algo::Multires | Algo::MultiresDsr)
     }
 
     /// Whether it acts through a hierarchy (a high level choosing latents that a low level
@@ -292,6 +303,8 @@ mod tests {
         assert!(Algo::PpoBc.needs_skills() && !Algo::Ppo.needs_skills() && !Algo::Hippo.needs_skills());
         assert_eq!([Algo::Ppo.family(), Algo::Spirl.family(), Algo::Hippo.family()], [Family::Flat, Family::Skill, Family::Hippo]);
         assert!(Algo::Hippo.is_hierarchical());
+        assert!(Algo::MultiresDsr.needs_skills() && Algo::Multires.family() == Family::Skill);
+        assert!(Algo::Multires.is_multires() && !Algo::Dsr.is_multires());
         assert_eq!(Task::Reach.variants(), [Variant::Source]);
     }
 }

@@ -12,6 +12,12 @@
 //! | `prior` | burnpack of the skill prior p(z \| s_0) (a Gaussian policy over z) |
 //! | `obs_norm` | the dataset's observation statistics (mean, var, count) |
 //! | `bc/<task>` | burnpack of a behaviour-cloned flat Gaussian policy per task (for `ppo_bc`) |
+//!
+//! A multi-resolution file (`praxis pretrain --horizons 5,10,20`, ALGORITHMS.md §5) lists
+//! its horizons in `meta.horizons` and holds, instead of `decoder` and `prior`, one
+//! `decoder/h<H>` and one `prior/h<H>` per horizon. Its VAEs were trained with shared
+//! trunks (the LSTM encoder and the decoder's deeper layers); each `decoder/h<H>` is a
+//! complete decoder of the one-resolution shape, so the shared layers appear in each.
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -59,6 +65,56 @@ pub struct SkillsMeta {
     pub train_steps: u64,
     pub beta: f64,
     pub validation: SkillsValidation,
+    /// A multi-resolution file's horizons, ascending (`horizon` is the longest); empty for
+    /// a one-resolution file.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub horizons: Vec<usize>,
+    /// A multi-resolution file's held-out validation per horizon, in `horizons` order
+    /// (`validation` then holds the behaviour cloning's and the sums' segment count).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub resolutions: Vec<SkillsValidation>,
+}
+
+impl SkillsMeta {
+    /// Whether the file holds skills of several horizons.
+    pub fn is_multires(&self) -> bool {
+        !self.horizons.is_empty()
+    }
+
+    /// The horizons of the file's skill libraries: `horizons`, or `[horizon]`.
+    pub fn skill_horizons(&self) -> Vec<usize> {
+        if self.is_multires() { self.horizons.clone() } else { vec![self.horizon] }
+    }
+
+    /// The decoder and prior sections of resolution `index` (of [`SkillsMeta::skill_horizons`]).
+    pub fn sections_of(&self, index: usize) -> (String, String) {
+        if self.is_multires() {
+            let h = self.horizons[index];
+            (format!("decoder/h{h}"), format!("prior/h{h}"))
+        } else {
+            ("decoder".into(), "prior".into())
+        }
+    }
+
+    /// Whether a run of `algo` can use these skills: the multi-resolution algos need
+    /// several horizons, every other skill-based algo one.
+    /// (`ppo_bc` reads only its behaviour-cloned policy, which every file holds.)
+    pub fn serves(&self, algo: crate::config::Algo) -> Result<(), String> {
+        if algo.family() == crate::config::Family::Flat {
+            return Ok(());
+        }
+        match (algo.is_multires(), self.is_multires()) {
+            (true, false) => Err(format!(
+                "algo {algo} chooses among skills of several horizons; this file has one (H = {}): make one with `praxis pretrain --horizons 5,10,20`",
+                self.horizon
+            )),
+            (false, true) => Err(format!(
+                "algo {algo} runs skills of one horizon; this file has {:?}: make one with `praxis pretrain --horizons 10`",
+                self.horizons
+            )),
+            _ => Ok(()),
+        }
+    }
 }
 
 /// A skills file held in memory, checked.
@@ -103,6 +159,23 @@ impl SkillsFile {
         if meta.horizon == 0 || meta.horizon > 1024 || meta.latent_dim == 0 || meta.latent_dim > 256 || meta.act_dim == 0 {
             return Err(format!("meta: horizon {} latent_dim {} act_dim {} out of range", meta.horizon, meta.latent_dim, meta.act_dim));
         }
+        if meta.is_multires() {
+            let ascending = meta.horizons.windows(2).all(|w| w[0] < w[1]);
+            if meta.horizons.len() < 2
+                || meta.horizons.len() > 8
+                || !ascending
+                || meta.horizons[0] == 0
+                || meta.horizons.last() != Some(&meta.horizon)
+                || meta.resolutions.len() != meta.horizons.len()
+            {
+                return Err(format!(
+                    "meta: horizons {:?} (with {} validations) must be 2 to 8 ascending horizons ending at horizon {}",
+                    meta.horizons,
+                    meta.resolutions.len(),
+                    meta.horizon
+                ));
+            }
+        }
         Ok(Self { meta, bytes })
     }
 
@@ -138,6 +211,8 @@ mod tests {
             train_steps: 1,
             beta: 1e-4,
             validation: SkillsValidation::default(),
+            horizons: Vec::new(),
+            resolutions: Vec::new(),
         }
     }
 
@@ -156,5 +231,30 @@ mod tests {
         assert!(SkillsFile::parse(flipped).unwrap_err().contains("checksum"));
         let old = SkillsFile::encode(&SkillsMeta { format: "praxis-skills-0".into(), ..meta() }, &[]);
         assert!(SkillsFile::parse(old).unwrap_err().contains("format"));
+    }
+
+    #[test]
+    fn multi_resolution_meta_is_checked_and_serves_only_the_multires_algos() {
+        use crate::config::Algo;
+        let one = meta();
+        assert!(!serde_json::to_string(&one).unwrap().contains("horizons"), "one-resolution meta is written as before");
+        let multi = SkillsMeta { horizon: 20, horizons: vec![5, 10, 20], resolutions: vec![SkillsValidation::default(); 3], ..meta() };
+        let file = SkillsFile::parse(SkillsFile::encode(&multi, &[])).unwrap();
+        assert_eq!(file.meta.skill_horizons(), [5, 10, 20]);
+        assert_eq!(file.meta.sections_of(1), ("decoder/h10".to_string(), "prior/h10".to_string()));
+        assert_eq!(one.skill_horizons(), [10]);
+        assert_eq!(one.sections_of(0).0, "decoder");
+        assert!(multi.serves(Algo::Multires).is_ok() && one.serves(Algo::Dsr).is_ok());
+        assert!(multi.serves(Algo::Dsr).unwrap_err().contains("--horizons 10"));
+        assert!(multi.serves(Algo::Hippo).is_err() && multi.serves(Algo::PpoBc).is_ok());
+        assert!(one.serves(Algo::MultiresDsr).unwrap_err().contains("--horizons 5,10,20"));
+        for bad in [
+            SkillsMeta { horizons: vec![5, 20, 10], ..multi.clone() },
+            SkillsMeta { horizons: vec![20], resolutions: vec![SkillsValidation::default()], ..multi.clone() },
+            SkillsMeta { horizons: vec![5, 10], ..multi.clone() },
+            SkillsMeta { resolutions: Vec::new(), ..multi.clone() },
+        ] {
+            assert!(SkillsFile::parse(SkillsFile::encode(&bad, &[])).unwrap_err().contains("horizons"), "{:?}", bad.horizons);
+        }
     }
 }

@@ -45,7 +45,8 @@ impl Policy {
 }
 
 /// A checkpoint's policy acting deterministically — the flat policy's mean, the
-/// hierarchical policy with z = μ_h(s) every `horizon` steps and its low level's mean, or
+/// hierarchical policy with z = μ_h(s) (and the most probable resolution) at every skill's
+/// start and its low level's mean, or
 /// HiPPO's with the manager's mode and the skill's mean over periods drawn from a stream
 /// seeded 0 (the period is the policy's structure, not its exploration) —
 /// on raw observations, normalised with the statistics the policy was published with.
@@ -55,10 +56,9 @@ pub struct CheckpointPolicy {
     pub state: State,
     obs_dim: usize,
     horizon: usize,
-    /// The current skill and the steps of the episode so far (skill-based).
+    /// The current skill (code) or latent.
     z: Vec<f32>,
-    t: usize,
-    /// HiPPO: the commitment's period and the steps of it done.
+    /// The current skill's horizon (hippo: the commitment's period) and the steps of it done.
     period: u32,
     count: usize,
     rng: Rng,
@@ -80,12 +80,11 @@ impl CheckpointPolicy {
             Policy::Flat(_) => {}
         }
         let horizon = horizon.max(1);
-        Ok(Self { policy, normaliser, state, obs_dim, horizon, z: Vec::new(), t: 0, period: 0, count: 0, rng: Rng::new(0) })
+        Ok(Self { policy, normaliser, state, obs_dim, horizon, z: Vec::new(), period: 0, count: 0, rng: Rng::new(0) })
     }
 
     /// Starts a new episode (the next step picks a new skill).
     pub fn reset(&mut self) {
-        self.t = 0;
         (self.period, self.count) = (0, 0);
     }
 
@@ -97,9 +96,14 @@ impl CheckpointPolicy {
         let action = match &self.policy {
             Policy::Flat(policy) => policy.mean(&normalised),
             Policy::Hier(actor) => {
-                if self.t.is_multiple_of(self.horizon) {
+                // A new skill when the current one has run its horizon (the chosen
+                // resolution's, with several).
+                if self.count as u32 >= self.period {
                     self.z = actor.sample_skills(&normalised, &mut self.rng).0;
+                    self.period = actor.spec.horizon_of(&self.z).unwrap_or(self.horizon) as u32;
+                    self.count = 0;
                 }
+                self.count += 1;
                 actor.step(&normalised, &self.z, &mut self.rng).env_actions
             }
             Policy::Hippo(actor) => {
@@ -113,7 +117,6 @@ impl CheckpointPolicy {
                 actor.step(&normalised, &self.z, &[t_rem], &mut self.rng).0
             }
         };
-        self.t += 1;
         action
     }
 }

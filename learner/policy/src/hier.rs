@@ -3,7 +3,14 @@
 //! to a_dec, and the low level refines it per algo — a = a_dec + α·â with α = S(RND error)
 //! or a scheduled α (residual), a Gaussian around the decoder itself (direct), or a_dec
 //! (fixed). Built from the sections of a weight blob, on a plain CPU device; training
-//! lives in `praxis_learner::hier`.
+//! lives in `praxis_learner::algo::skill`.
+//!
+//! With several skill resolutions (`multires`, `multires_dsr`, ALGORITHMS.md §5) π_h is
+//! factorised: a categorical choice c over the resolutions and one Gaussian head per
+//! resolution; a decision samples c, then z from head c, and the chosen decoder runs for
+//! its own horizon H_c. The high level's action is then the *skill code* z ⊕ one-hot(c),
+//! which is what the residual and RND read in place of z, and
+//! log π_h = log π(c | s) + log π_c(z | s).
 
 use burn::tensor::{Device, Tensor};
 use praxis_proto::weights::{Blob, f32s_from_bytes};
@@ -53,6 +60,45 @@ pub struct HierSpec {
     pub low_hidden: usize,
     pub low: LowMode,
     pub mix: Mix,
+    /// The horizon of each skill resolution, ascending, when π_h chooses among several;
+    /// empty for one (sections `high` and `decoder`; otherwise `choice`, `high/h<H>` and
+    /// `decoder/h<H>`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub horizons: Vec<usize>,
+}
+
+impl HierSpec {
+    /// Width of the skill code: z, then a one-hot of the chosen resolution when π_h
+    /// chooses among several.
+    pub fn code_dim(&self) -> usize {
+        self.latent + self.horizons.len()
+    }
+
+    /// The weight-blob sections of resolution `index`'s head and decoder.
+    pub fn sections_of(&self, index: usize) -> (String, String) {
+        match self.horizons.get(index) {
+            Some(h) => (format!("high/h{h}"), format!("decoder/h{h}")),
+            None => ("high".into(), "decoder".into()),
+        }
+    }
+
+    /// The resolution a skill code chose (0 with one resolution).
+    pub fn choice_of(&self, code: &[f32]) -> usize {
+        choice_of(code, self.latent, self.horizons.len())
+    }
+
+    /// The horizon of the skill a code chose; `None` with one resolution (the run's H).
+    pub fn horizon_of(&self, code: &[f32]) -> Option<usize> {
+        self.horizons.get(self.choice_of(code)).copied()
+    }
+}
+
+/// The resolution index of a skill code `z ⊕ one-hot(c)` of `resolutions` (0 for 0 or 1).
+pub fn choice_of(code: &[f32], latent: usize, resolutions: usize) -> usize {
+    if resolutions < 2 {
+        return 0;
+    }
+    code[latent..latent + resolutions].iter().position(|&v| v > 0.5).unwrap_or(0)
 }
 
 /// `[rows, a]` and `[rows, b]` row-major → `[rows, a + b]`.
@@ -78,9 +124,11 @@ pub struct HierActor {
     pub obs_dim: usize,
     pub act_dim: usize,
     device: Device,
-    high: GaussianPolicy,
-    high_log_std: Vec<f32>,
-    decoder: Mlp,
+    /// π_h's head per resolution (one with one resolution) and its log σ.
+    highs: Vec<(GaussianPolicy, Vec<f32>)>,
+    /// π(c | s)'s logits, with several resolutions.
+    choice: Option<Mlp>,
+    decoders: Vec<Mlp>,
     residual: Option<GaussianPolicy>,
     low_log_std: Vec<f32>,
     rnd: Option<(Mlp, Mlp)>,
@@ -109,6 +157,9 @@ impl HierActor {
         let spec: HierSpec = serde_json::from_slice(blob.section("hier").map_err(|e| e.to_string())?).map_err(|e| format!("hier: {e}"))?;
         if spec.latent == 0
             || spec.latent > 256
+            || spec.horizons.len() == 1
+            || spec.horizons.len() > 8
+            || spec.horizons.contains(&0)
             || spec.skill_hidden == 0
             || spec.skill_hidden > 4096
             || spec.low_hidden == 0
@@ -119,17 +170,35 @@ impl HierActor {
         let device = Device::flex();
         let section = |name: &str| blob.section(name).map_err(|e| e.to_string());
         let net = |what: &'static str| move |e: nets::NetError| format!("{what}: {e}");
-        let high = nets::load_bytes(GaussianPolicy::new(obs_dim, spec.latent, spec.skill_hidden, &device), section("high")?)
-            .map_err(net("high"))?;
-        let decoder = nets::load_bytes(Mlp::new(obs_dim + spec.latent, spec.skill_hidden, act_dim, 1.0, &device), section("decoder")?)
-            .map_err(net("decoder"))?;
+        let named = |name: &str| {
+            let name = name.to_string();
+            move |e: nets::NetError| format!("{name}: {e}")
+        };
+        let (mut highs, mut decoders) = (Vec::new(), Vec::new());
+        for l in 0..spec.horizons.len().max(1) {
+            let (high, decoder) = spec.sections_of(l);
+            let policy = nets::load_bytes(GaussianPolicy::new(obs_dim, spec.latent, spec.skill_hidden, &device), section(&high)?)
+                .map_err(named(&high))?;
+            let log_std = to_vec(policy.log_std.val());
+            highs.push((policy, log_std));
+            let blank = Mlp::new(obs_dim + spec.latent, spec.skill_hidden, act_dim, 1.0, &device);
+            decoders.push(nets::load_bytes(blank, section(&decoder)?).map_err(named(&decoder))?);
+        }
+        let choice = if spec.horizons.is_empty() {
+            None
+        } else {
+            let blank = Mlp::new(obs_dim, spec.skill_hidden, spec.horizons.len(), 0.01, &device);
+            Some(nets::load_bytes(blank, section("choice")?).map_err(net("choice"))?)
+        };
+        let code = spec.code_dim();
+        if spec.low == LowMode::Direct && choice.is_some() {
+            return Err("hier: direct refinement of several skill resolutions is not built".into());
+        }
         let (residual, low_log_std) = match spec.low {
             LowMode::Residual => {
-                let policy = nets::load_bytes(
-                    GaussianPolicy::new(obs_dim + spec.latent + act_dim, act_dim, spec.low_hidden, &device),
-                    section("low")?,
-                )
-                .map_err(net("low"))?;
+                let policy =
+                    nets::load_bytes(GaussianPolicy::new(obs_dim + code + act_dim, act_dim, spec.low_hidden, &device), section("low")?)
+                        .map_err(net("low"))?;
                 let log_std = to_vec(policy.log_std.val());
                 (Some(policy), log_std)
             }
@@ -144,7 +213,7 @@ impl HierActor {
         };
         let rnd = match spec.mix {
             Mix::Rnd { .. } if spec.low == LowMode::Residual => {
-                let input = obs_dim + spec.latent;
+                let input = obs_dim + code;
                 let target = nets::load_bytes(Mlp::new(input, RND_HIDDEN, RND_OUT, 1.0, &device), section("rnd_target")?)
                     .map_err(net("rnd_target"))?;
                 let predictor = nets::load_bytes(Mlp::new(input, RND_HIDDEN, RND_OUT, 1.0, &device), section("rnd_predictor")?)
@@ -153,48 +222,98 @@ impl HierActor {
             }
             _ => None,
         };
-        let high_log_std = to_vec(high.log_std.val());
-        Ok(Self { spec, obs_dim, act_dim, device, high, high_log_std, decoder, residual, low_log_std, rnd, deterministic: false })
+        Ok(Self { spec, obs_dim, act_dim, device, highs, choice, decoders, residual, low_log_std, rnd, deterministic: false })
     }
 
-    /// Samples a skill for each row of normalised observations: (z `[n, latent]`, log π_h(z | s) `[n]`).
+    /// Samples a skill for each row of normalised observations: (skill codes `[n, code]`,
+    /// log π_h `[n]`). With one resolution the code is z ~ π_h(· | s); with several, c ~
+    /// π(· | s), then z ~ π_c(· | s), and the code z ⊕ one-hot(c) with log π(c | s) +
+    /// log π_c(z | s). Deterministic: the most probable c and the head's mean.
     pub fn sample_skills(&self, obs: &[f32], rng: &mut Rng) -> (Vec<f32>, Vec<f32>) {
         let n = obs.len() / self.obs_dim;
         if n == 0 {
             return (Vec::new(), Vec::new());
         }
-        let means = to_vec(self.high.mean.forward(tensor2(obs.to_vec(), n, self.obs_dim, &self.device)));
-        let l = self.spec.latent;
-        let mut z = vec![0.0f32; n * l];
+        let x = || tensor2(obs.to_vec(), n, self.obs_dim, &self.device);
+        let means: Vec<Vec<f32>> = self.highs.iter().map(|(head, _)| to_vec(head.mean.forward(x()))).collect();
+        let resolutions = self.spec.horizons.len();
+        let choice_log_probs = self.choice.as_ref().map(|choice| crate::hippo::log_softmax_rows(&to_vec(choice.forward(x())), resolutions));
+        let (l, code_dim) = (self.spec.latent, self.spec.code_dim());
+        let mut codes = vec![0.0f32; n * code_dim];
         let mut log_probs = Vec::with_capacity(n);
         for row in 0..n {
-            let mean = &means[row * l..(row + 1) * l];
+            let (c, log_prob_c) = match &choice_log_probs {
+                Some(all) => {
+                    let row_log_probs = &all[row * resolutions..(row + 1) * resolutions];
+                    let c = if self.deterministic {
+                        (0..resolutions).max_by(|&a, &b| row_log_probs[a].total_cmp(&row_log_probs[b])).unwrap_or(0)
+                    } else {
+                        crate::hippo::sample_categorical(row_log_probs, rng.uniform())
+                    };
+                    (c, row_log_probs[c])
+                }
+                None => (0, 0.0),
+            };
+            let (mean, log_std) = (&means[c][row * l..(row + 1) * l], &self.highs[c].1);
+            let code = &mut codes[row * code_dim..(row + 1) * code_dim];
             for d in 0..l {
-                z[row * l + d] = mean[d] + if self.deterministic { 0.0 } else { self.high_log_std[d].exp() * rng.normal() as f32 };
+                code[d] = mean[d] + if self.deterministic { 0.0 } else { log_std[d].exp() * rng.normal() as f32 };
             }
-            log_probs.push(gaussian_log_prob(&z[row * l..(row + 1) * l], mean, &self.high_log_std) as f32);
+            let log_prob_z = gaussian_log_prob(&code[..l], mean, log_std);
+            if resolutions > 0 {
+                code[l + c] = 1.0;
+                log_probs.push((log_prob_c + log_prob_z) as f32);
+            } else {
+                log_probs.push(log_prob_z as f32);
+            }
         }
-        (z, log_probs)
+        (codes, log_probs)
     }
 
-    /// RND error of each (s, z) row (0 when the algo has no RND).
-    pub fn rnd_error(&self, obs: &[f32], z: &[f32]) -> Vec<f32> {
+    /// RND error of each (s, skill code) row (0 when the algo has no RND).
+    pub fn rnd_error(&self, obs: &[f32], code: &[f32]) -> Vec<f32> {
         let n = obs.len() / self.obs_dim;
+        let width = self.spec.code_dim();
         match &self.rnd {
             Some((target, predictor)) => {
-                let x = concat_rows(&[(obs, self.obs_dim), (z, self.spec.latent)], n);
-                rnd_errors(target, predictor, tensor2(x, n, self.obs_dim + self.spec.latent, &self.device))
+                let x = concat_rows(&[(obs, self.obs_dim), (code, width)], n);
+                rnd_errors(target, predictor, tensor2(x, n, self.obs_dim + width, &self.device))
             }
             None => vec![0.0; n],
         }
     }
 
-    /// One step of K envs: normalised observations `[K, obs]` and their current skills `[K, latent]`.
+    /// a_dec of each row: the decoder of the row's chosen resolution on (s, z).
+    fn decode_rows(&self, obs: &[f32], codes: &[f32], k: usize) -> Vec<f32> {
+        let (od, ad, l, code_dim) = (self.obs_dim, self.act_dim, self.spec.latent, self.spec.code_dim());
+        if self.decoders.len() == 1 {
+            let obs_z = concat_rows(&[(obs, od), (codes, l)], k);
+            return to_vec(decode(&self.decoders[0], tensor2(obs_z, k, od + l, &self.device)));
+        }
+        let mut a_dec = vec![0.0f32; k * ad];
+        for (c, decoder) in self.decoders.iter().enumerate() {
+            let rows: Vec<usize> = (0..k).filter(|&r| self.spec.choice_of(&codes[r * code_dim..(r + 1) * code_dim]) == c).collect();
+            if rows.is_empty() {
+                continue;
+            }
+            let mut obs_z = Vec::with_capacity(rows.len() * (od + l));
+            for &r in &rows {
+                obs_z.extend_from_slice(&obs[r * od..(r + 1) * od]);
+                obs_z.extend_from_slice(&codes[r * code_dim..r * code_dim + l]);
+            }
+            let out = to_vec(decode(decoder, tensor2(obs_z, rows.len(), od + l, &self.device)));
+            for (i, &r) in rows.iter().enumerate() {
+                a_dec[r * ad..(r + 1) * ad].copy_from_slice(&out[i * ad..(i + 1) * ad]);
+            }
+        }
+        a_dec
+    }
+
+    /// One step of K envs: normalised observations `[K, obs]` and their current skill codes `[K, code]`.
     pub fn step(&self, obs: &[f32], z: &[f32], rng: &mut Rng) -> HierStep {
         let k = obs.len() / self.obs_dim;
-        let (od, ad, l) = (self.obs_dim, self.act_dim, self.spec.latent);
-        let obs_z = concat_rows(&[(obs, od), (z, l)], k);
-        let a_dec = to_vec(decode(&self.decoder, tensor2(obs_z, k, od + l, &self.device)));
+        let (od, ad, l) = (self.obs_dim, self.act_dim, self.spec.code_dim());
+        let a_dec = self.decode_rows(obs, z, k);
         let mut out = HierStep { a_dec: a_dec.clone(), ..Default::default() };
         match self.spec.low {
             LowMode::Fixed => {

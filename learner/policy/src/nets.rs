@@ -129,25 +129,37 @@ pub fn gaussian_kl_tensor(mean1: Tensor<2>, log_std1: Tensor<1>, mean2: Tensor<2
     ((s2 - s1.clone()) + ((s1 * 2.0).exp() + (mean1 - mean2).square()) / (var2 * 2.0) - 0.5).sum_dim(1).squeeze_dim::<1>(1)
 }
 
-/// What the PPO update needs of an actor–critic: a Gaussian policy (mean and
-/// state-independent log σ) and a value, on the same input.
+/// A policy's terms in the PPO loss, per row: log π(a | x), the entropy, and, when the
+/// policy is one Gaussian, its (mean `[batch, act]`, log σ `[act]`), which a prior penalty
+/// (SPiRL) compares.
+pub struct PolicyTerms {
+    pub log_prob: Tensor<1>,
+    pub entropy: Tensor<1>,
+    pub gaussian: Option<(Tensor<2>, Tensor<1>)>,
+}
+
+impl PolicyTerms {
+    /// The terms of N(mean, diag(exp(log_std))²).
+    pub fn gaussian(mean: Tensor<2>, log_std: Tensor<1>, actions: Tensor<2>) -> Self {
+        let (log_prob, entropy) = gaussian_log_prob_entropy(mean.clone(), log_std.clone(), actions);
+        Self { log_prob, entropy, gaussian: Some((mean, log_std)) }
+    }
+}
+
+/// What the PPO update needs of an actor–critic: a policy's log-density and entropy, and
+/// a value, on the same input.
 pub trait PolicyValue: Module {
     /// # Shapes
-    /// `x`: `[batch, in]` → `[batch, act]`
-    fn policy_mean(&self, x: Tensor<2>) -> Tensor<2>;
-    /// `[act]`
-    fn policy_log_std(&self) -> Tensor<1>;
+    /// `x`: `[batch, in]`, `actions`: `[batch, act]`
+    fn policy_terms(&self, x: Tensor<2>, actions: Tensor<2>) -> PolicyTerms;
     /// # Shapes
     /// `x`: `[batch, in]` → `[batch]`
     fn state_value(&self, x: Tensor<2>) -> Tensor<1>;
 }
 
 impl PolicyValue for ActorCritic {
-    fn policy_mean(&self, x: Tensor<2>) -> Tensor<2> {
-        self.policy.mean.forward(x)
-    }
-    fn policy_log_std(&self) -> Tensor<1> {
-        self.policy.log_std.val()
+    fn policy_terms(&self, x: Tensor<2>, actions: Tensor<2>) -> PolicyTerms {
+        PolicyTerms::gaussian(self.policy.mean.forward(x), self.policy.log_std.val(), actions)
     }
     fn state_value(&self, x: Tensor<2>) -> Tensor<1> {
         self.value(x)
@@ -164,11 +176,8 @@ pub struct DecoderActorCritic {
 }
 
 impl PolicyValue for DecoderActorCritic {
-    fn policy_mean(&self, x: Tensor<2>) -> Tensor<2> {
-        tanh(self.decoder.forward(x))
-    }
-    fn policy_log_std(&self) -> Tensor<1> {
-        self.log_std.val()
+    fn policy_terms(&self, x: Tensor<2>, actions: Tensor<2>) -> PolicyTerms {
+        PolicyTerms::gaussian(tanh(self.decoder.forward(x)), self.log_std.val(), actions)
     }
     fn state_value(&self, x: Tensor<2>) -> Tensor<1> {
         self.value.forward(x).squeeze_dim::<1>(1)

@@ -329,11 +329,12 @@ impl Hippo {
             if m.obs_dim != od || m.act_dim != ad {
                 return Err(format!("skills: made for obs {} act {}, task {} has obs {od} act {ad}", m.obs_dim, m.act_dim, task.name));
             }
-            let skills = crate::skills::load(&file, device)?;
+            m.serves(config.algo)?;
+            let mut skills = crate::skills::load(&file, device)?;
+            let (prior, decoder) = (skills.priors.remove(0), skills.decoders.remove(0));
             let spec = HippoSpec { latents: 0, latent: m.latent_dim, manager_hidden: m.hidden, skill_hidden: m.hidden, ..base };
-            let manager = GaussianPolicy { mean: widen_input(skills.prior.mean, 1), log_std: skills.prior.log_std };
-            let mut skill =
-                GaussianPolicy { mean: widen_input(skills.decoder, 1), log_std: Param::from_tensor(Tensor::<1>::zeros([ad], device)) };
+            let manager = GaussianPolicy { mean: widen_input(prior.mean, 1), log_std: prior.log_std };
+            let mut skill = GaussianPolicy { mean: widen_input(decoder, 1), log_std: Param::from_tensor(Tensor::<1>::zeros([ad], device)) };
             skill_log_std(&mut skill);
             (spec, manager, skill, skills.normaliser, false)
         };
@@ -830,15 +831,15 @@ mod tests {
         let obs: Vec<f32> = (0..2 * 25).map(|i| (i % 7) as f32 * 0.2 - 0.5).collect();
         let l = file.meta.latent_dim;
         let z: Vec<f32> = (0..2 * l).map(|i| i as f32 * 0.3 - 0.4).collect();
-        let decoded = to_vec(crate::skills::decode(&skills.decoder, tensor2(concat(&obs, &z, l), 2, 25 + l, &inner)));
-        let prior = to_vec(skills.prior.mean.forward(tensor2(obs.clone(), 2, 25, &inner)));
+        let decoded = to_vec(crate::skills::decode(skills.decoder(), tensor2(concat(&obs, &z, l), 2, 25 + l, &inner)));
+        let prior = to_vec(skills.prior().mean.forward(tensor2(obs.clone(), 2, 25, &inner)));
         for t in [1.0f32, 0.2] {
             let x = skill_input(&obs, &z, &[t, t], 25, l);
             assert_eq!(to_vec(skill_mean(&model.skill.policy, tensor2(x, 2, 25 + l + 1, &inner))), decoded, "t_rem {t}");
             let input = manager_input(&obs, &[15, 3], 25, 15);
             assert_eq!(to_vec(model.manager.policy.mean.forward(tensor2(input, 2, 26, &inner))), prior);
         }
-        assert_eq!(to_vec(model.manager.policy.log_std.val()), to_vec(skills.prior.log_std.val()));
+        assert_eq!(to_vec(model.manager.policy.log_std.val()), to_vec(skills.prior().log_std.val()));
         assert_eq!(to_vec(model.skill.policy.log_std.val()), vec![-3.0; 4]);
     }
 

@@ -7,7 +7,7 @@
 //! | module | algos | config sections |
 //! |---|---|---|
 //! | [`flat`] | `ppo`, `ppo_bc` | `[ppo]` |
-//! | [`skill`] | `dsr`, `no_refinement`, `direct_refinement`, `reskill`, `spirl` | `[ppo]`, `[dsr]` |
+//! | [`skill`] | `dsr`, `no_refinement`, `direct_refinement`, `reskill`, `spirl`, `multires`, `multires_dsr` | `[ppo]`, `[dsr]` |
 //! | [`hippo`] | `hippo` | `[hippo]`, `[ppo]` (`gae_lambda`, `value_coef`, `max_grad_norm`) |
 
 use std::collections::BTreeMap;
@@ -62,7 +62,7 @@ pub trait Algorithm {
 pub fn build(config: &RunConfig, device: &Device) -> Result<Box<dyn Algorithm>, String> {
     Ok(match config.algo {
         Algo::Ppo | Algo::PpoBc => Box::new(flat::Flat::new(config, device)?),
-        Algo::Dsr | Algo::NoRefinement | Algo::DirectRefinement | Algo::Reskill | Algo::Spirl => {
+        Algo::Dsr | Algo::NoRefinement | Algo::DirectRefinement | Algo::Reskill | Algo::Spirl | Algo::Multires | Algo::MultiresDsr => {
             Box::new(skill::SkillLearner::new(config, device)?)
         }
         Algo::Hippo => Box::new(hippo::Hippo::new(config, device)?),

@@ -15,6 +15,17 @@
 //! | `direct_refinement` | PPO on N(tanh(decoder(s, z)), σ²) itself | — |
 //! | `no_refinement` | fixed decoder | 0 |
 //! | `spirl` | fixed decoder; π_h penalised by KL to the prior | 0 |
+//! | `multires` | fixed decoders of several horizons, π_h chooses one per decision | 0 |
+//! | `multires_dsr` | as `multires`, with DSR's residual PPO on whichever decoder runs | S(RND error) |
+//!
+//! The multi-resolution algos (ALGORITHMS.md §5) take a skills file of several horizons
+//! (`praxis pretrain --horizons`). π_h is then [`MultiHigh`]: a choice c over the
+//! resolutions and a Gaussian head per resolution, each head initialised from its
+//! resolution's prior. Its action is the skill code z ⊕ one-hot(c) (which the residual and
+//! RND also read in place of z). A segment is one chosen skill of its own horizon H_c,
+//! `segment_steps` the longest; the TA-MDP transition of d steps is discounted by
+//! γ̃^(d / H_ref) ([`math::ta_discounts`], H_ref = `dsr.reference_horizon`), and the
+//! residual's env steps by γ̃^(1 / H_ref).
 
 //!
 //! Checkpoint records: `high.bpk`, `low.bpk` (residual and direct), `rnd_target.bpk` and
@@ -52,9 +63,9 @@ pub const RND_MINIBATCH: usize = 256;
 /// How an algo's low level acts: residual, direct, or the fixed decoder.
 pub fn low_mode(algo: Algo) -> LowMode {
     match algo {
-        Algo::Dsr | Algo::Reskill => LowMode::Residual,
+        Algo::Dsr | Algo::Reskill | Algo::MultiresDsr => LowMode::Residual,
         Algo::DirectRefinement => LowMode::Direct,
-        Algo::NoRefinement | Algo::Spirl | Algo::Ppo | Algo::PpoBc | Algo::Hippo => LowMode::Fixed,
+        Algo::NoRefinement | Algo::Spirl | Algo::Multires | Algo::Ppo | Algo::PpoBc | Algo::Hippo => LowMode::Fixed,
     }
 }
 
@@ -77,6 +88,87 @@ struct SkillState {
     spirl_coef: f64,
 }
 
+/// π_h of a multi-resolution run (ALGORITHMS.md §5): a categorical choice π(c | s) over
+/// L resolutions (logits from `choice`, its output layer scaled by 0.01 so the choice
+/// starts uniform), one Gaussian head π_l(z | s) per resolution, and V_h(s).
+///
+/// Its action is the code z ⊕ one-hot(c), its log-density factorised, log π(c | s) +
+/// Σ_l c_l log π_l(z | s): the multi-resolution paper's Eq. 4–5, so a decision's policy
+/// gradient reaches the choice and the chosen head only. Its entropy is Σ_l H[π_l], every
+/// head's (Eq. 5's η H[π_z^l] is not gated), and none of the choice (Eq. 4 has no entropy
+/// term: "we removed the entropic loss for the choice").
+#[derive(Module, Debug)]
+pub struct MultiHigh {
+    pub heads: Vec<GaussianPolicy>,
+    pub choice: Mlp,
+    pub value: Mlp,
+}
+
+impl MultiHigh {
+    /// log π(c | s) `[n, L]` of observations `[n, obs]` (max-shifted log-softmax).
+    pub fn choice_log_probs(&self, x: Tensor<2>) -> Tensor<2> {
+        let logits = self.choice.forward(x);
+        let max = logits.clone().detach().max_dim(1);
+        let log_sum = (logits.clone() - max.clone()).exp().sum_dim(1).log() + max;
+        logits - log_sum
+    }
+}
+
+impl nets::PolicyValue for MultiHigh {
+    fn policy_terms(&self, x: Tensor<2>, actions: Tensor<2>) -> nets::PolicyTerms {
+        let [_, width] = actions.dims();
+        let resolutions = self.heads.len();
+        let latent = width - resolutions;
+        let z = actions.clone().narrow(1, 0, latent);
+        let one_hot = actions.narrow(1, latent, resolutions);
+        let log_prob_c = (self.choice_log_probs(x.clone()) * one_hot.clone()).sum_dim(1);
+        let (mut per_head, mut entropy) = (Vec::with_capacity(resolutions), None);
+        for head in &self.heads {
+            let (log_prob, head_entropy) = nets::gaussian_log_prob_entropy(head.mean.forward(x.clone()), head.log_std.val(), z.clone());
+            per_head.push(log_prob.unsqueeze_dim::<2>(1));
+            entropy = Some(match entropy {
+                Some(sum) => sum + head_entropy,
+                None => head_entropy,
+            });
+        }
+        let log_prob_z = (Tensor::cat(per_head, 1) * one_hot).sum_dim(1);
+        nets::PolicyTerms {
+            log_prob: (log_prob_c + log_prob_z).squeeze_dim::<1>(1),
+            entropy: entropy.expect("at least two resolutions"),
+            gaussian: None,
+        }
+    }
+    fn state_value(&self, x: Tensor<2>) -> Tensor<1> {
+        self.value.forward(x).squeeze_dim::<1>(1)
+    }
+}
+
+/// The high-level learner: one Gaussian π_h, or the multi-resolution one.
+#[derive(Clone)]
+enum High {
+    Single(ActorCritic),
+    Multi(MultiHigh),
+}
+
+impl High {
+    /// V_h of normalised observations, without a graph.
+    fn values(&self, x: Tensor<2>) -> Vec<f32> {
+        match self {
+            High::Single(high) => to_vec(high.valid().value(x)),
+            High::Multi(high) => to_vec(nets::PolicyValue::state_value(&high.valid(), x)),
+        }
+    }
+
+    /// The mean log σ over every head.
+    fn log_std_mean(&self) -> f64 {
+        let log_std: Vec<f32> = match self {
+            High::Single(high) => to_vec(high.policy.log_std.val()),
+            High::Multi(high) => high.heads.iter().flat_map(|h| to_vec(h.log_std.val())).collect(),
+        };
+        log_std.iter().map(|&v| f64::from(v)).sum::<f64>() / log_std.len() as f64
+    }
+}
+
 /// The low-level learner of an algo.
 enum Low {
     Residual(ActorCritic),
@@ -91,11 +183,14 @@ pub struct SkillLearner {
     aux: Aux,
     obs_dim: usize,
     skills: LoadedSkills,
-    /// The frozen decoder on the autodiff device's inner device (for bootstrap a_dec).
-    decoder: Mlp,
+    /// The frozen decoders, one per resolution, on the autodiff device's inner device (for
+    /// bootstrap a_dec and the weights of the fixed and residual algos).
+    decoders: Vec<Mlp>,
+    /// The skills' horizons with several resolutions; empty with one.
+    horizons: Vec<usize>,
     /// The prior on the training device (SPiRL's penalty target).
     prior: GaussianPolicy,
-    high: Option<ActorCritic>,
+    high: Option<High>,
     high_optimizer: ModuleOptimizer,
     low: Low,
     low_optimizer: ModuleOptimizer,
@@ -132,30 +227,44 @@ impl SkillLearner {
         if m.horizon != config.segment_steps as usize {
             return Err(format!("segment_steps = {}: must equal the skill horizon H = {}", config.segment_steps, m.horizon));
         }
+        m.serves(algo).map_err(|e| format!("skills: {e}"))?;
         let inner = device.clone().inner();
         let skills = skills::load(&file, device)?;
-        let decoder = skills.decoder.valid();
-        let (od, ad, l) = (m.obs_dim, m.act_dim, m.latent_dim);
+        let decoders: Vec<Mlp> = skills.decoders.iter().map(|d| d.valid()).collect();
+        let horizons = m.horizons.clone();
+        // l is the width of the skill code the levels below π_h read: z, or z ⊕ one-hot(c).
+        let (od, ad, l) = (m.obs_dim, m.act_dim, m.latent_dim + horizons.len());
         let hidden = config.ppo.hidden as usize;
-        let high = ActorCritic { policy: skills.prior.clone(), value: Mlp::new(od, hidden, 1, 1.0, device) };
+        let high = if horizons.is_empty() {
+            High::Single(ActorCritic { policy: skills.prior().clone(), value: Mlp::new(od, hidden, 1, 1.0, device) })
+        } else {
+            High::Multi(MultiHigh {
+                heads: skills.priors.clone(),
+                choice: Mlp::new(od, m.hidden, horizons.len(), 0.01, device),
+                value: Mlp::new(od, hidden, 1, 1.0, device),
+            })
+        };
         let low = match low_mode(algo) {
             LowMode::Residual => {
                 let policy = GaussianPolicy::with_log_std(od + l + ad, ad, hidden, config.dsr.low_init_log_std, device);
                 Low::Residual(ActorCritic { policy, value: Mlp::new(od + l + ad, hidden, 1, 1.0, device) })
             }
             LowMode::Direct => Low::Direct(DecoderActorCritic {
-                decoder: skills.decoder.clone(),
+                decoder: skills.decoder().clone(),
                 log_std: Param::from_tensor(Tensor::<1>::ones([ad], device) * config.dsr.low_init_log_std),
                 value: Mlp::new(od + l, hidden, 1, 1.0, device),
             }),
             LowMode::Fixed => Low::None,
         };
         let rnd_target = Mlp::new(od + l, RND_HIDDEN, RND_OUT, 1.0, &inner);
-        let rnd_predictor = (algo == Algo::Dsr).then(|| Mlp::new(od + l, RND_HIDDEN, RND_OUT, 1.0, device));
-        let prior = skills.prior.clone();
+        let rnd_predictor = matches!(algo, Algo::Dsr | Algo::MultiresDsr).then(|| Mlp::new(od + l, RND_HIDDEN, RND_OUT, 1.0, device));
+        let prior = skills.prior().clone();
         // Every weight drawn now, in one order: the updates may first touch them on
         // several threads at once.
-        nets::materialize(&high);
+        match &high {
+            High::Single(high) => nets::materialize(high),
+            High::Multi(high) => nets::materialize(high),
+        }
         match &low {
             Low::Residual(low) => nets::materialize(low),
             Low::Direct(low) => nets::materialize(low),
@@ -169,7 +278,8 @@ impl SkillLearner {
             algo,
             aux: Aux { latent: l, act: ad },
             obs_dim: od,
-            decoder,
+            decoders,
+            horizons,
             prior,
             high: Some(high),
             high_optimizer: ppo_optimizer(),
@@ -199,7 +309,7 @@ impl SkillLearner {
     pub fn mix(&self, total_env_steps: u64) -> Mix {
         let d = &self.config.dsr;
         match self.algo {
-            Algo::Dsr => Mix::Rnd { alpha_max: d.alpha_max, k: d.rnd_k, c: d.rnd_c },
+            Algo::Dsr | Algo::MultiresDsr => Mix::Rnd { alpha_max: d.alpha_max, k: d.rnd_k, c: d.rnd_c },
             Algo::Reskill => Mix::Fixed { alpha: math::reskill_weight(total_env_steps as f64, d.reskill_k, d.reskill_c) },
             _ => Mix::Fixed { alpha: 0.0 },
         }
@@ -209,26 +319,39 @@ impl SkillLearner {
     fn blob_sections(&self, total_env_steps: u64) -> Result<Vec<(String, Vec<u8>)>, NetError> {
         let high = self.high.as_ref().expect("the high-level model should be present between updates");
         let spec = HierSpec {
-            latent: self.aux.latent,
+            latent: self.skills.meta.latent_dim,
             skill_hidden: self.skills.meta.hidden,
             low_hidden: self.config.ppo.hidden as usize,
             low: low_mode(self.algo),
             mix: self.mix(total_env_steps),
+            horizons: self.horizons.clone(),
         };
-        let mut out = vec![
-            ("hier".to_string(), serde_json::to_vec(&spec).expect("the hier spec should serialise")),
-            ("high".to_string(), nets::to_bytes(&high.policy)?),
-        ];
+        let mut out = vec![("hier".to_string(), serde_json::to_vec(&spec).expect("the hier spec should serialise"))];
+        match high {
+            High::Single(high) => out.push(("high".into(), nets::to_bytes(&high.policy)?)),
+            High::Multi(high) => {
+                out.push(("choice".into(), nets::to_bytes(&high.choice)?));
+                for (l, head) in high.heads.iter().enumerate() {
+                    out.push((spec.sections_of(l).0, nets::to_bytes(head)?));
+                }
+            }
+        }
+        let decoders = |out: &mut Vec<(String, Vec<u8>)>| -> Result<(), NetError> {
+            for (l, decoder) in self.decoders.iter().enumerate() {
+                out.push((spec.sections_of(l).1, nets::to_bytes(decoder)?));
+            }
+            Ok(())
+        };
         match &self.low {
             Low::Residual(low) => {
-                out.push(("decoder".into(), nets::to_bytes(&self.decoder)?));
+                decoders(&mut out)?;
                 out.push(("low".into(), nets::to_bytes(&low.policy)?));
             }
             Low::Direct(low) => {
                 out.push(("decoder".into(), nets::to_bytes(&low.decoder)?));
                 out.push(("low_log_std".into(), f32s_to_bytes(&to_vec(low.log_std.val()))));
             }
-            Low::None => out.push(("decoder".into(), nets::to_bytes(&self.decoder)?)),
+            Low::None => decoders(&mut out)?,
         }
         if let Some(predictor) = &self.rnd_predictor {
             out.push(("rnd_target".into(), nets::to_bytes(&self.rnd_target)?));
@@ -254,8 +377,7 @@ impl SkillLearner {
         if n == 0 {
             return Vec::new();
         }
-        let high = self.high.as_ref().expect("high-level model").valid();
-        to_vec(high.value(tensor2(obs.to_vec(), n, self.obs_dim, &self.inner())))
+        self.high.as_ref().expect("high-level model").values(tensor2(obs.to_vec(), n, self.obs_dim, &self.inner()))
     }
 
     /// V_l of low-level inputs `[n, width]`, without a graph.
@@ -318,7 +440,18 @@ impl SkillLearner {
             let started = std::time::Instant::now();
             let high_config = praxis_proto::config::PpoConfig { target_kl: config.dsr.high_target_kl, ..config.ppo.clone() };
             let options = ppo::Options { minibatches: config.dsr.high_minibatches, prior, policy_coef, threads: side_threads };
-            let (high, stats) = ppo::update_with(high, high_optimizer, &built_ref.high, &high_config, options, &mut high_rng, device);
+            let (high, stats) = match high {
+                High::Single(high) => {
+                    let (high, stats) =
+                        ppo::update_with(high, high_optimizer, &built_ref.high, &high_config, options, &mut high_rng, device);
+                    (High::Single(high), stats)
+                }
+                High::Multi(high) => {
+                    let (high, stats) =
+                        ppo::update_with(high, high_optimizer, &built_ref.high, &high_config, options, &mut high_rng, device);
+                    (High::Multi(high), stats)
+                }
+            };
             let high_s = started.elapsed().as_secs_f64();
             let started = std::time::Instant::now();
             let rnd = predictor.map(|predictor| {
@@ -382,9 +515,7 @@ impl SkillLearner {
             scalars.insert("time/rnd_update_s".into(), rnd_s);
             scalars.insert("samples/rnd".into(), (built.rnd_inputs.len() / rnd_width) as f64);
         }
-        let high = self.high.as_ref().expect("high-level model");
-        let log_std = to_vec(high.policy.log_std.val());
-        scalars.insert("high/log_std_mean".into(), log_std.iter().map(|&v| f64::from(v)).sum::<f64>() / log_std.len() as f64);
+        scalars.insert("high/log_std_mean".into(), self.high.as_ref().expect("high-level model").log_std_mean());
         HierUpdate { scalars }
     }
 
@@ -394,8 +525,15 @@ impl SkillLearner {
         let (od, l) = (self.obs_dim, aux.latent);
         let gamma_ta = self.config.ppo.gamma as f32;
         let lambda = self.config.ppo.gae_lambda as f32;
-        let horizon = self.config.segment_steps as f32;
+        // The horizon γ̃ discounts: the skill horizon H, or H_ref with several resolutions.
+        let multires = !self.horizons.is_empty();
+        let horizon = if multires { self.config.dsr.reference_horizon } else { self.config.segment_steps } as f32;
         let gamma_step = gamma_ta.powf(1.0 / horizon);
+        let resolutions = self.horizons.len();
+        let latent = self.skills.meta.latent_dim;
+        // Per resolution: decisions, env steps, and the skills that reached success.
+        let (mut chosen, mut chosen_steps, mut chosen_success) =
+            (vec![0u64; resolutions], vec![0u64; resolutions], vec![0u64; resolutions]);
         let segment_objective = self.config.dsr.skill_objective == SkillObjective::Segment;
 
         // Every state, normalised, and the first state of every segment, in one pass.
@@ -439,9 +577,21 @@ impl SkillLearner {
             let boot_obs_row = group.bootstrap_obs().map(|_| &boot_obs[(boot_at - 1) * od..boot_at * od]);
             let rewards: Vec<&[f32]> = group.segments.iter().map(|s| s.rewards.as_slice()).collect();
             let sums = math::segment_returns(&rewards);
-            let (advantages, returns) = math::gae(&sums, values, boot_high, gamma_ta, lambda);
+            let (advantages, returns) = if multires {
+                let durations: Vec<usize> = group.segments.iter().map(|s| s.steps()).collect();
+                let discounts = math::ta_discounts(&durations, gamma_ta, horizon);
+                math::gae_discounted(&sums, &discounts, values, boot_high, lambda)
+            } else {
+                math::gae(&sums, values, boot_high, gamma_ta, lambda)
+            };
             for (j, segment) in group.segments.iter().enumerate() {
                 let first = &segment.aux[..aux.dim()];
+                if multires {
+                    let c = praxis_policy::hier::choice_of(aux.z(first), latent, resolutions);
+                    chosen[c] += 1;
+                    chosen_steps[c] += segment.steps() as u64;
+                    chosen_success[c] += u64::from(segment.flags & praxis_proto::frame::SUCCESS != 0);
+                }
                 high.obs.extend_from_slice(&high_obs[(seg_at + j) * od..(seg_at + j + 1) * od]);
                 high.actions.extend_from_slice(aux.z(first));
                 high.log_probs.push(aux.log_prob_high(first));
@@ -492,8 +642,9 @@ impl SkillLearner {
                 let boot_low = match boot_obs_row {
                     Some(row) => {
                         let last_z = &z[(group_steps - 1) * l..];
-                        let row_z = concat_rows(&[(row, od), (last_z, l)], 1);
-                        let dec = to_vec(skills::decode(&self.decoder, tensor2(row_z, 1, od + l, &self.inner())));
+                        let decoder = &self.decoders[praxis_policy::hier::choice_of(last_z, latent, resolutions)];
+                        let row_z = concat_rows(&[(row, od), (&last_z[..latent], latent)], 1);
+                        let dec = to_vec(skills::decode(decoder, tensor2(row_z, 1, od + latent, &self.inner())));
                         let (xb, wb) = self.low_input(row, last_z, &dec, 1);
                         self.low_values(&xb, wb)[0]
                     }
@@ -524,6 +675,18 @@ impl SkillLearner {
             }
         }
         scalars.insert("high/transitions".into(), high.len() as f64);
+        let decisions: u64 = chosen.iter().sum();
+        let successes: u64 = chosen_success.iter().sum();
+        if decisions > 0 {
+            for (l, h) in self.horizons.iter().enumerate() {
+                scalars.insert(format!("choice/frac_h{h}"), chosen[l] as f64 / decisions as f64);
+                scalars.insert(format!("choice/steps_frac_h{h}"), chosen_steps[l] as f64 / steps as f64);
+                if successes > 0 {
+                    scalars.insert(format!("choice/success_frac_h{h}"), chosen_success[l] as f64 / successes as f64);
+                }
+            }
+            scalars.insert("choice/duration_mean".into(), steps as f64 / decisions as f64);
+        }
         Built { high, low, rnd_inputs, scalars }
     }
 
@@ -562,8 +725,12 @@ impl Algorithm for SkillLearner {
 
     fn records(&self) -> Result<Vec<Record>, NetError> {
         let high = self.high.as_ref().expect("the high-level model should be present between updates");
+        let high = match high {
+            High::Single(high) => nets::to_bytes(high)?,
+            High::Multi(high) => nets::to_bytes(high)?,
+        };
         let mut out = vec![
-            ("high.bpk".to_string(), nets::to_bytes(high)?),
+            ("high.bpk".to_string(), high),
             ("high_optimizer.bpk".to_string(), optimizer_bytes(&self.high_optimizer)?),
             ("low_optimizer.bpk".to_string(), optimizer_bytes(&self.low_optimizer)?),
             ("rnd_optimizer.bpk".to_string(), optimizer_bytes(&self.rnd_optimizer)?),
@@ -586,7 +753,11 @@ impl Algorithm for SkillLearner {
     fn restore(&mut self, dir: &Path) -> Result<(), String> {
         let state: SkillState = read_json(dir, "skill.json")?;
         let net = |name: &'static str| move |e: NetError| format!("{}: {e}", dir.join(format!("{name}.bpk")).display());
-        let high = nets::load_bytes(self.high.clone().expect("high-level model"), &read_record(dir, "high")?).map_err(net("high"))?;
+        let high_bytes = read_record(dir, "high")?;
+        let high = match self.high.clone().expect("high-level model") {
+            High::Single(high) => High::Single(nets::load_bytes(high, &high_bytes).map_err(net("high"))?),
+            High::Multi(high) => High::Multi(nets::load_bytes(high, &high_bytes).map_err(net("high"))?),
+        };
         let low = match &self.low {
             Low::Residual(low) => Low::Residual(nets::load_bytes(low.clone(), &read_record(dir, "low")?).map_err(net("low"))?),
             Low::Direct(low) => Low::Direct(nets::load_bytes(low.clone(), &read_record(dir, "low")?).map_err(net("low"))?),
@@ -907,7 +1078,10 @@ pub(crate) mod tests {
             // Every weight of the three networks (records would differ by their random
             // parameter ids).
             let mut weights = Weights(Vec::new());
-            learner.high.as_ref().unwrap().visit(&mut weights);
+            match learner.high.as_ref().unwrap() {
+                High::Single(high) => high.visit(&mut weights),
+                High::Multi(high) => high.visit(&mut weights),
+            }
             if let Low::Residual(low) = &learner.low {
                 low.visit(&mut weights);
             }
@@ -1004,5 +1178,223 @@ pub(crate) mod tests {
         let before = fresh.sections(0).unwrap();
         assert!(fresh.restore(&ckpt).unwrap_err().contains("high_optimizer.bpk"));
         assert_eq!(fresh.sections(0).unwrap(), before, "a failed restore changes nothing");
+    }
+
+    /// A small multi-resolution skills file (horizons 3 and 5) for slippery_push.
+    pub(crate) fn multires_skills_file(dir: &std::path::Path) -> std::path::PathBuf {
+        let mut rng = Rng::new(4);
+        let (mut obs, mut actions, mut ends) = (Vec::new(), Vec::new(), Vec::new());
+        for _ in 0..20 {
+            for _ in 0..12 {
+                obs.extend((0..25).map(|_| rng.normal() as f32));
+                actions.extend((0..4).map(|_| rng.range(-1.0, 1.0) as f32));
+            }
+            ends.push(obs.len() as i64 / 25);
+        }
+        let tasks = vec![0; ends.len()];
+        let demos = Demos { obs: &obs, actions: &actions, episode_ends: &ends, task_id: &tasks, obs_dim: 25, act_dim: 4 };
+        let config = PretrainConfig { steps: 5, bc_steps: 2, hidden: 16, encoder_hidden: 16, batch: 8, ..Default::default() };
+        let out = crate::skills::pretrain_multires(&demos, &["slippery_push".into()], "block", 1, &config, &[3, H], &mut |_, _, _, _| {})
+            .unwrap();
+        let path = dir.join("multires.bin");
+        std::fs::write(&path, out.file).unwrap();
+        path
+    }
+
+    fn multires_learner(algo: Algo) -> (SkillLearner, tempdir::Dir) {
+        let (single, dir) = learner(Algo::NoRefinement, SkillObjective::PerStep);
+        let config = RunConfig { algo, skills: multires_skills_file(&dir.0), ..single.config.clone() };
+        config.validate().unwrap();
+        let device = Device::flex().autodiff();
+        let _seeded = praxis_policy::nets::seed(&device, 1);
+        (SkillLearner::new(&config, &device).unwrap(), dir)
+    }
+
+    /// A multi-resolution segment: code z ⊕ one-hot(c) of 2 resolutions, `steps` steps.
+    fn multires_segment(episode: u64, index: u32, steps: usize, flags: u16, c: usize, reward_at: Option<usize>) -> Segment {
+        let aux = Aux { latent: 6, act: 4 };
+        let mut s = segment(episode, index, steps, flags, 0.0, reward_at);
+        s.aux.clear();
+        let mut code = [0.1, -0.2, 0.3, 0.0, 0.0, 0.0];
+        code[4 + c] = 1.0;
+        for _ in 0..steps {
+            aux.write(&mut s.aux, &code, &[0.1, -0.1, 0.2, 0.0], 0.5, -1.0 - c as f32, 0.01);
+        }
+        s
+    }
+
+    #[test]
+    fn the_factorised_log_prob_matches_its_reference_and_gates_the_unchosen_heads() {
+        let (learner, _dir) = multires_learner(Algo::Multires);
+        let Some(High::Multi(high)) = learner.high.clone() else { panic!("a multires learner should have a multi-resolution π_h") };
+        let device = learner.device.clone();
+        let (n, l, r) = (6, 4, 2);
+        let obs: Vec<f32> = (0..n * 25).map(|i| ((i * 13) % 17) as f32 * 0.1 - 0.8).collect();
+        // Every row chose resolution 0.
+        let mut actions = Vec::new();
+        for row in 0..n {
+            actions.extend((0..l).map(|d| (row * l + d) as f32 * 0.05 - 0.3));
+            actions.extend([1.0, 0.0]);
+        }
+        let terms =
+            nets::PolicyValue::policy_terms(&high, tensor2(obs.clone(), n, 25, &device), tensor2(actions.clone(), n, l + r, &device));
+        // Reference: log softmax of the logits at c, plus the chosen head's Gaussian log-density.
+        let inner = device.clone().inner();
+        let valid = high.valid();
+        let logits = to_vec(valid.choice.forward(tensor2(obs.clone(), n, 25, &inner)));
+        let means = to_vec(valid.heads[0].mean.forward(tensor2(obs.clone(), n, 25, &inner)));
+        let log_std = to_vec(valid.heads[0].log_std.val());
+        let got = to_vec(terms.log_prob.clone());
+        for row in 0..n {
+            let log_c = praxis_policy::hippo::log_softmax_rows(&logits[row * r..(row + 1) * r], r)[0];
+            let log_z = praxis_policy::math::gaussian_log_prob(
+                &actions[row * (l + r)..row * (l + r) + l],
+                &means[row * l..(row + 1) * l],
+                &log_std,
+            );
+            assert!((f64::from(got[row]) - (log_c + log_z)).abs() < 1e-4, "row {row}: {} vs {}", got[row], log_c + log_z);
+        }
+        // The entropy is every head's (state-independent), none of the choice.
+        let entropy: f64 = valid.heads.iter().map(|h| praxis_policy::math::gaussian_entropy(&to_vec(h.log_std.val()))).sum();
+        assert!((f64::from(to_vec(terms.entropy.clone())[0]) - entropy).abs() < 1e-4);
+        // The gradient of the summed log-density: the chosen head and the choice learn, the
+        // other head gets none.
+        let grads = GradientsParams::from_grads(terms.log_prob.sum().backward(), &high);
+        struct Norm<'a>(&'a GradientsParams, f64);
+        impl burn::module::ModuleVisitor for Norm<'_> {
+            fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+                if let Some(g) = self.0.get::<D>(param.id) {
+                    self.1 += f64::from(g.square().sum().into_scalar::<f32>());
+                }
+            }
+        }
+        let norm = |module: &dyn Fn(&mut Norm<'_>)| {
+            let mut visitor = Norm(&grads, 0.0);
+            module(&mut visitor);
+            visitor.1
+        };
+        assert!(norm(&|v| high.heads[0].visit(v)) > 0.0, "the chosen head learns");
+        assert!(norm(&|v| high.choice.visit(v)) > 0.0, "the choice learns");
+        assert_eq!(norm(&|v| high.heads[1].visit(v)), 0.0, "the unchosen head gets no policy gradient");
+    }
+
+    #[test]
+    fn multires_transitions_of_mixed_durations_discount_by_their_length() {
+        let (learner, _dir) = multires_learner(Algo::MultiresDsr);
+        // Episode 0: a 3-step skill, a 5-step one, a 2-step one cut by success. Episode 1:
+        // a 5-step skill, then a 3-step one cut by the epoch (bootstrap from next_obs).
+        let groups = vec![
+            SegmentGroup {
+                segments: vec![
+                    multires_segment(0, 0, 3, 0, 0, None),
+                    multires_segment(0, 1, H, 0, 1, Some(3)),
+                    multires_segment(0, 2, 2, TERMINATED | SUCCESS, 1, Some(1)),
+                ],
+            },
+            SegmentGroup { segments: vec![multires_segment(1, 0, H, 0, 1, None), multires_segment(1, 1, 3, EPOCH_CUT, 0, None)] },
+        ];
+        let built = learner.build(&groups);
+        assert_eq!((built.high.len(), built.high.act_dim), (5, 6), "one transition per chosen skill; its action is the code");
+        let (gamma, lambda) = (learner.config.ppo.gamma as f32, learner.config.ppo.gae_lambda as f32);
+        let h_ref = learner.config.dsr.reference_horizon as f32;
+        let firsts: Vec<f32> = groups.iter().flat_map(|g| g.segments.iter().flat_map(|s| s.obs[..25].to_vec())).collect();
+        let values = learner.high_values(&learner.normalised(&firsts));
+        let boot = learner.high_values(&learner.normalised(&[0.3; 25]))[0];
+        let reference: Vec<f64> = [
+            math::gae_discounted_reference(
+                &[0.0, 1.0, 1.0],
+                &math::ta_discounts(&[3, 5, 2], gamma, h_ref),
+                &values[..3],
+                0.0,
+                f64::from(lambda),
+            ),
+            math::gae_discounted_reference(&[0.0, 0.0], &math::ta_discounts(&[5, 3], gamma, h_ref), &values[3..], boot, f64::from(lambda)),
+        ]
+        .concat();
+        for (a, b) in built.high.advantages.iter().zip(&reference) {
+            assert!((f64::from(*a) - b).abs() < 1e-5, "{:?} vs {reference:?}", built.high.advantages);
+        }
+        assert_ne!(math::ta_discounts(&[3], gamma, h_ref)[0], gamma, "a 3-step skill is discounted less than γ̃");
+        // The residual and RND read (s, code, a_dec) and (s, code).
+        assert_eq!((built.low.obs_dim, built.low.len()), (25 + 6 + 4, 3 + 5 + 2 + 5 + 3));
+        assert_eq!(built.rnd_inputs.len(), 18 * (25 + 6));
+        // The choice histogram: decisions, env steps and successes per resolution.
+        let s = &built.scalars;
+        assert_eq!((s["choice/frac_h3"], s["choice/frac_h5"]), (0.4, 0.6));
+        assert_eq!((s["choice/steps_frac_h3"], s["choice/steps_frac_h5"]), (6.0 / 18.0, 12.0 / 18.0));
+        assert_eq!((s["choice/success_frac_h5"], s["choice/duration_mean"]), (1.0, 18.0 / 5.0));
+    }
+
+    #[test]
+    fn multires_algos_publish_weights_whose_skills_run_their_own_horizon() {
+        for (algo, low) in [(Algo::Multires, LowMode::Fixed), (Algo::MultiresDsr, LowMode::Residual)] {
+            let (mut learner, _dir) = multires_learner(algo);
+            let groups = vec![SegmentGroup {
+                segments: vec![multires_segment(0, 0, 3, 0, 0, Some(1)), multires_segment(0, 1, H, EPOCH_CUT, 1, None)],
+            }];
+            let update = learner.update_groups(&groups, &mut Rng::new(1));
+            assert!(update.scalars.contains_key("high/policy_loss") && update.scalars.contains_key("choice/frac_h3"), "{algo}");
+            assert_eq!(update.scalars.contains_key("rnd/error_after"), algo == Algo::MultiresDsr, "{algo}");
+            let sections = learner.sections(0).unwrap();
+            let refs: Vec<(&str, &[u8])> = sections.iter().map(|(n, b)| (n.as_str(), b.as_slice())).collect();
+            let blob = encode_blob(&refs);
+            let mut actor = HierActor::from_blob(&Blob::parse(&blob).unwrap(), 25, 4).unwrap();
+            assert_eq!((actor.spec.low, actor.spec.horizons.clone(), actor.spec.code_dim()), (low, vec![3, H], 6), "{algo}");
+            let obs: Vec<f32> = (0..64 * 25).map(|i| ((i * 7) % 11) as f32 * 0.1 - 0.5).collect();
+            let (codes, log_probs) = actor.sample_skills(&obs, &mut Rng::new(5));
+            let mut counts = [0; 2];
+            for code in codes.chunks(6) {
+                assert_eq!(code[4] + code[5], 1.0, "one resolution chosen: {code:?}");
+                counts[actor.spec.choice_of(code)] += 1;
+                assert_eq!(actor.spec.horizon_of(code), Some([3, H][actor.spec.choice_of(code)]));
+            }
+            assert!(counts[0] > 10 && counts[1] > 10, "a near-uniform initial choice: {counts:?}");
+            assert!(log_probs.iter().all(|lp| lp.is_finite()));
+            let step = actor.step(&obs, &codes, &mut Rng::new(6));
+            assert_eq!(step.env_actions.len(), 64 * 4);
+            if low == LowMode::Fixed {
+                assert_eq!(step.env_actions, step.a_dec, "{algo} executes the chosen skills unchanged");
+            }
+            // Each row ran its chosen resolution's decoder.
+            let skills = crate::skills::load(&SkillsFile::read(&learner.config.skills).unwrap(), &Device::flex()).unwrap();
+            for row in [0, 1, 2, 3] {
+                let code = &codes[row * 6..(row + 1) * 6];
+                let x = concat_rows(&[(&obs[row * 25..(row + 1) * 25], 25), (&code[..4], 4)], 1);
+                let decoded = to_vec(skills::decode(&skills.decoders[actor.spec.choice_of(code)], tensor2(x, 1, 29, &Device::flex())));
+                assert_eq!(&step.a_dec[row * 4..(row + 1) * 4], &decoded[..], "row {row}");
+            }
+            actor.deterministic = true;
+            let (a, _) = actor.sample_skills(&obs[..25], &mut Rng::new(1));
+            let (b, _) = actor.sample_skills(&obs[..25], &mut Rng::new(2));
+            assert_eq!(a, b, "deterministic: the most probable resolution and its head's mean");
+        }
+        // One-resolution skills are refused by the multi-resolution algos, and the converse.
+        let (single, _dir) = learner(Algo::Dsr, SkillObjective::PerStep);
+        let config = RunConfig { algo: Algo::Multires, ..single.config.clone() };
+        let device = Device::flex().autodiff();
+        assert!(SkillLearner::new(&config, &device).err().unwrap().contains("--horizons"));
+    }
+
+    #[test]
+    fn a_multires_checkpoint_restores_the_choice_and_every_head() {
+        let (mut learner, dir) = multires_learner(Algo::MultiresDsr);
+        let groups =
+            vec![SegmentGroup { segments: vec![multires_segment(0, 0, 3, 0, 0, Some(2)), multires_segment(0, 1, H, EPOCH_CUT, 1, None)] }];
+        for _ in 0..3 {
+            learner.update_groups(&groups, &mut Rng::new(1));
+        }
+        let ckpt = dir.0.join("ckpt");
+        std::fs::create_dir_all(&ckpt).unwrap();
+        for (name, bytes) in learner.records().unwrap() {
+            std::fs::write(ckpt.join(name), bytes).unwrap();
+        }
+        let device = Device::flex().autodiff();
+        let _seeded = praxis_policy::nets::seed(&device, 78);
+        let mut fresh = SkillLearner::new(&learner.config, &device).unwrap();
+        fresh.restore(&ckpt).unwrap();
+        assert_eq!(fresh.sections(0).unwrap(), learner.sections(0).unwrap());
+        let a = learner.update_groups(&groups, &mut Rng::new(2));
+        let b = fresh.update_groups(&groups, &mut Rng::new(2));
+        assert_eq!(a.scalars["high/policy_loss"], b.scalars["high/policy_loss"]);
     }
 }
