@@ -289,6 +289,35 @@ pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
             .collect();
         series.push(Series { label: algo.to_string(), points, band });
     }
+    // The multi-resolution arms: which resolution their decisions choose, epoch by epoch
+    // (the multi-resolution paper's Fig. 7), as the mean over seeds.
+    let mut choices = Vec::new();
+    let mut choice_rows = String::new();
+    for arm in &algos {
+        let runs = &results[&arm.label];
+        let length = runs.iter().map(Vec::len).min().unwrap_or(0);
+        let Some(first) = runs.first().and_then(|r| r.first()) else { continue };
+        let mut horizons: Vec<u32> =
+            first.scalars.keys().filter_map(|k| k.strip_prefix("choice/frac_h").and_then(|h| h.parse().ok())).collect();
+        horizons.sort_unstable();
+        for h in &horizons {
+            let key = format!("choice/frac_h{h}");
+            let at = |i: usize| runs.iter().map(|r| r[i].scalars.get(&key).copied().unwrap_or(0.0)).sum::<f64>() / runs.len() as f64;
+            let points: Vec<(f64, f64)> = (0..length).map(|i| (runs[0][i].total_env_steps as f64, at(i))).collect();
+            if length > 0 {
+                choice_rows.push_str(&format!("| {} | H = {h} | {:.1} | {:.1} |\n", arm.label, 100.0 * at(0), 100.0 * at(length - 1)));
+            }
+            choices.push(Series { label: format!("{} h{h}", arm.label), points, band: Vec::new() });
+        }
+    }
+    if !choice_rows.is_empty() {
+        table.push_str(&format!(
+            "\nchoice of resolution (share of decisions, mean over seeds):\n\n| algo | resolution | first epoch | last epoch |\n|---|---|---|---|\n{choice_rows}"
+        ));
+        let plot = args.out.join(format!("{}-{}-choice.png", args.task, args.variant));
+        std::fs::write(&plot, learning_curves(&format!("{} {}: choice of resolution", args.task, args.variant), &choices))?;
+        println!("choice plot: {}", plot.display());
+    }
     table.push_str(&format!("\nmachine: {}; total wall time {:.0} s\n", crate::machine::machine(), started.elapsed().as_secs_f64()));
     let plot = args.out.join(format!("{}-{}.png", args.task, args.variant));
     std::fs::write(&plot, learning_curves(&format!("{} {}", args.task, args.variant), &series))?;
@@ -732,5 +761,18 @@ mod tests {
         assert!("sac".parse::<Arm>().unwrap_err().contains("hippo_fixed_p"));
         assert!("hippo+latents".parse::<Arm>().unwrap_err().contains("key=value"));
         assert_eq!(run_name("hippo+hippo.latents=0"), "hippo-hippo-latents-0");
+        // <algo>_h<N>: one-resolution skills of horizon N; the multi-resolution algos take
+        // their own default horizons.
+        let arm: Arm = "dsr_h5+dsr.rnd_c=0.03".parse().unwrap();
+        assert_eq!(
+            (arm.algo, arm.horizons.clone(), arm.sets.as_slice()),
+            (Algo::Dsr, Some(vec![5]), ["dsr.rnd_c=0.03".to_string()].as_slice())
+        );
+        assert_eq!("multires".parse::<Arm>().unwrap().horizons, None);
+        assert_eq!(crate::pretrain::default_horizons(Algo::MultiresDsr), [5, 10, 20]);
+        assert_eq!(crate::pretrain::default_horizons(Algo::Dsr), [10]);
+        for bad in ["multires_h5", "ppo_h5", "dsr_h0"] {
+            assert!(bad.parse::<Arm>().unwrap_err().contains("_h<N>"), "{bad}");
+        }
     }
 }

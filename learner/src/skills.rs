@@ -319,6 +319,9 @@ pub struct Pretrained {
     pub file: Vec<u8>,
 }
 
+/// (first step, episode) of each window.
+type Windows = Vec<(usize, usize)>;
+
 /// The demonstrations split and normalised for pretraining.
 struct Prepared {
     train_eps: Vec<usize>,
@@ -353,7 +356,7 @@ impl Prepared {
     }
 
     /// The training and the validation windows of `horizon` steps.
-    fn windows(&self, demos: &Demos<'_>, horizon: usize) -> Result<(Vec<(usize, usize)>, Vec<(usize, usize)>), String> {
+    fn windows(&self, demos: &Demos<'_>, horizon: usize) -> Result<(Windows, Windows), String> {
         let train = windows(demos, horizon, &self.train_eps);
         let val = windows(demos, horizon, &self.val_eps);
         if train.is_empty() || val.is_empty() {

@@ -648,6 +648,23 @@ mod tests {
     }
 
     #[test]
+    fn multires_algos_need_a_reference_horizon_and_the_per_step_objective() {
+        let base =
+            RunConfig { algo: Algo::MultiresDsr, task: Task::SlipperyPush, skills: "skills.bin".into(), segment_steps: 20, ..valid() };
+        base.validate().unwrap();
+        let mut config = base.clone();
+        config.dsr.reference_horizon = 0;
+        config.dsr.skill_objective = SkillObjective::Segment;
+        let text = config.validate().unwrap_err().to_string();
+        assert!(text.contains("dsr.reference_horizon = 0"), "{text}");
+        assert!(text.contains("dsr.skill_objective = \"segment\": algo multires_dsr chooses skills of several horizons"), "{text}");
+        // One-resolution DSR keeps its segment objective.
+        RunConfig { algo: Algo::Dsr, dsr: DsrConfig { skill_objective: SkillObjective::Segment, ..DsrConfig::default() }, ..base }
+            .validate()
+            .unwrap();
+    }
+
+    #[test]
     fn skill_based_algos_need_skills_and_valid_dsr_settings() {
         let mut config = RunConfig { algo: Algo::Dsr, task: Task::SlipperyPush, ..valid() };
         config.dsr.alpha_max = 2.0;

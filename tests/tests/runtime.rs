@@ -351,6 +351,22 @@ async fn a_killed_and_resumed_hippo_run_computes_what_the_uninterrupted_run_does
         .await;
 }
 
+/// The same for a multi-resolution run: the resumed actors draw the next choices over the
+/// resolutions, the skills and the residual's noise from the restored streams, and the
+/// chosen skills' variable lengths line up with the uninterrupted run's.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_killed_and_resumed_multires_dsr_run_computes_what_the_uninterrupted_run_does_bit_for_bit() {
+    let skills = tokio::task::spawn_blocking(|| block_multires_skills().clone()).await.unwrap();
+    assert_exact_resume("exact-resume-multires", |id| praxis_proto::grpc::RunSpec {
+        task: "table_cleanup".into(),
+        variant: "source".into(),
+        algo: "multires_dsr".into(),
+        skills: skills.display().to_string(),
+        ..reach_spec(id, 2, 6, 4096)
+    })
+    .await;
+}
+
 /// Runs `spec("uninterrupted")` to its end, then `spec("killed")` SIGKILLed at epoch 3 and
 /// resumed, and compares every data column of every epoch.
 async fn assert_exact_resume(tag: &str, spec: impl Fn(&str) -> praxis_proto::grpc::RunSpec) {

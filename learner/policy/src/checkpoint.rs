@@ -93,7 +93,7 @@ impl CheckpointPolicy {
         debug_assert_eq!(obs.len(), self.obs_dim);
         let mut normalised = obs.to_vec();
         self.normaliser.apply(&mut normalised);
-        let action = match &self.policy {
+        match &self.policy {
             Policy::Flat(policy) => policy.mean(&normalised),
             Policy::Hier(actor) => {
                 // A new skill when the current one has run its horizon (the chosen
@@ -116,7 +116,6 @@ impl CheckpointPolicy {
                 self.count += 1;
                 actor.step(&normalised, &self.z, &[t_rem], &mut self.rng).0
             }
-        };
-        action
+        }
     }
 }

@@ -261,13 +261,28 @@ pub const PRETRAIN: &[&str] = &["pretrain", "--dataset", "block"];
 /// The skills file, made once per test binary (and cached under the target folder).
 pub fn block_skills() -> &'static PathBuf {
     static SKILLS: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
-    SKILLS.get_or_init(|| {
-        let cache = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("praxis-cache");
-        let output = std::process::Command::new(PRAXIS).args(PRETRAIN).arg("--cache-dir").arg(&cache).output_within(COMMAND_TIMEOUT);
-        let stdout = String::from_utf8_lossy(&output.stdout);
-        assert!(output.status.success(), "pretrain failed: {stdout}\n{}", String::from_utf8_lossy(&output.stderr));
-        let line = stdout.lines().find(|l| l.starts_with("skills: ") || l.starts_with("cached skills: ")).expect("pretrain names its file");
-        let path = line.split_once("skills: ").unwrap().1.split(" (").next().unwrap();
-        PathBuf::from(path)
-    })
+    SKILLS.get_or_init(|| pretrain_skills(&[]))
+}
+
+/// The multi-resolution skills file of the block dataset (`--horizons 5,10,20`), made once
+/// per test binary (and cached under the target folder). 1000 VAE steps rather than the
+/// default 3000: the three resolutions cost 3.3× a one-resolution pretraining per step
+/// (measured: 32 s against 9.7 s for 100 steps on 2 cores), and 3000 would add ~16 min
+/// to CI.
+#[allow(dead_code)]
+pub fn block_multires_skills() -> &'static PathBuf {
+    static SKILLS: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    SKILLS.get_or_init(|| pretrain_skills(&["--horizons", "5,10,20", "--steps", "1000"]))
+}
+
+/// Runs `praxis pretrain` on the block dataset with `extra` arguments; the skills file's path.
+fn pretrain_skills(extra: &[&str]) -> PathBuf {
+    let cache = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("praxis-cache");
+    let output =
+        std::process::Command::new(PRAXIS).args(PRETRAIN).args(extra).arg("--cache-dir").arg(&cache).output_within(COMMAND_TIMEOUT);
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(output.status.success(), "pretrain failed: {stdout}\n{}", String::from_utf8_lossy(&output.stderr));
+    let line = stdout.lines().find(|l| l.starts_with("skills: ") || l.starts_with("cached skills: ")).expect("pretrain names its file");
+    let path = line.split_once("skills: ").unwrap().1.split(" (").next().unwrap();
+    PathBuf::from(path)
 }

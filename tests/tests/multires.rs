@@ -1,0 +1,95 @@
+//! Multi-resolution skills end to end: `praxis pretrain --horizons 5,10,20`, then a
+//! coordinator on 127.0.0.1:0, a learner and actor processes over iceoryx2 running
+//! `multires` on a source block task; its checkpoint evaluates deterministically, and a
+//! one-resolution algo is refused the multi-resolution file by name.
+
+mod common;
+
+use common::*;
+use praxis_proto::grpc::{EpochMetrics, EvaluateRequest, RunSpec, RunState, StartRunRequest};
+
+const HORIZONS: [u32; 3] = [5, 10, 20];
+
+fn spec(run_id: &str, algo: &str, epochs: u32, seed: u64, skills: &std::path::Path) -> RunSpec {
+    RunSpec {
+        run_id: format!("{run_id}-{}", std::process::id()),
+        task: "table_cleanup".into(),
+        variant: "source".into(),
+        algo: algo.into(),
+        actors: 2,
+        epochs,
+        steps_per_epoch: 4096,
+        seed,
+        skills: skills.display().to_string(),
+        ..Default::default()
+    }
+}
+
+fn mean(values: &[f64]) -> f64 {
+    values.iter().sum::<f64>() / values.len() as f64
+}
+
+/// Every epoch: one version, every step accounted for, a choice histogram over the three
+/// resolutions that sums to one and segments no longer than the chosen horizons allow.
+fn check_epochs(epochs: &[EpochMetrics]) {
+    for (index, epoch) in epochs.iter().enumerate() {
+        assert_eq!(epoch.policy_version, index as u64 + 1);
+        assert_eq!(epoch.env_steps, epoch.actor_reported_steps);
+        assert_eq!((epoch.rejected_stale, epoch.rejected_malformed), (0, 0));
+        let s = &epoch.scalars;
+        let fracs: Vec<f64> = HORIZONS.iter().map(|h| s[&format!("choice/frac_h{h}")]).collect();
+        let steps: Vec<f64> = HORIZONS.iter().map(|h| s[&format!("choice/steps_frac_h{h}")]).collect();
+        assert!((fracs.iter().sum::<f64>() - 1.0).abs() < 1e-9, "epoch {}: {fracs:?}", epoch.epoch);
+        assert!((steps.iter().sum::<f64>() - 1.0).abs() < 1e-9, "epoch {}: {steps:?}", epoch.epoch);
+        // A chosen skill runs at most its horizon: the mean duration is at most the
+        // decision-weighted mean horizon (less where episodes and the epoch cut skills).
+        let bound: f64 = fracs.iter().zip(HORIZONS).map(|(f, h)| f * f64::from(h)).sum();
+        let duration = s["choice/duration_mean"];
+        assert!(duration <= bound + 1e-9 && duration > 0.5 * bound, "epoch {}: duration {duration}, bound {bound}", epoch.epoch);
+        assert_eq!(s["high/transitions"], epoch.segments_accepted as f64, "one decision per segment");
+        for key in ["high/policy_loss", "high/value_loss", "high/approx_kl"] {
+            assert!(s.get(key).is_some_and(|v| v.is_finite()), "epoch {}: {key} = {:?}", epoch.epoch, s.get(key));
+        }
+    }
+    // The first epoch chooses near-uniformly: the choice starts with zeroed logits.
+    for h in HORIZONS {
+        let frac = epochs[0].scalars[&format!("choice/frac_h{h}")];
+        assert!((0.2..0.47).contains(&frac), "epoch 1 chose H = {h} in {frac} of its decisions");
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn multires_improves_on_a_source_block_task_and_evaluates_deterministically() {
+    let skills = tokio::task::spawn_blocking(|| block_multires_skills().clone()).await.unwrap();
+    let server = TestServer::start("multires").await;
+    let mut client = server.client().await;
+
+    // A one-resolution algo is refused the multi-resolution file, naming the field.
+    let refused = client.start_run(StartRunRequest { spec: Some(spec("mrdsr", "dsr", 1, 1, &skills)) }).await.unwrap_err();
+    assert_eq!(refused.code(), tonic::Code::InvalidArgument);
+    assert!(refused.message().contains("skills") && refused.message().contains("--horizons 10"), "{}", refused.message());
+
+    let status = start(&mut client, spec("multires", "multires", EPOCHS, 1, &skills)).await;
+    assert_eq!(status.processes.len(), 3, "{status:?}");
+    let (epochs, status) = watch_to_end(&mut client, &status.run_id, |_| {}).await;
+    assert_eq!(status.state, RunState::Completed as i32, "{status:?}");
+    assert_eq!(epochs.len(), EPOCHS as usize);
+    check_epochs(&epochs);
+    let rates: Vec<f64> = epochs.iter().map(|e| e.success_rate).collect();
+    println!("success per epoch: {rates:?}");
+    let (first, last) = (mean(&rates[..3]), mean(&rates[rates.len() - 3..]));
+    assert!(last > first + MARGIN, "success {first:.3} (first 3 epochs) -> {last:.3} (last 3): {rates:?}");
+
+    let request = EvaluateRequest { run_id: status.run_id.clone(), episodes: 20, seed: 3, ..Default::default() };
+    let evaluation = client.evaluate(request.clone()).await.unwrap().into_inner();
+    let again = client.evaluate(request).await.unwrap().into_inner();
+    assert_eq!((evaluation.episodes, evaluation.epoch), (20, EPOCHS), "{evaluation:?}");
+    assert_eq!(again.success_rate.to_bits(), evaluation.success_rate.to_bits());
+    assert_eq!(again.mean_length.to_bits(), evaluation.mean_length.to_bits());
+    assert_nothing_left(&status);
+    server.shutdown().await;
+}
+
+/// The run's length and the gain it must show (measured: see the test's note).
+const EPOCHS: u32 = 12;
+const MARGIN: f64 = 0.05;
