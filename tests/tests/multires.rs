@@ -58,6 +58,11 @@ fn check_epochs(epochs: &[EpochMetrics]) {
     }
 }
 
+/// `multires` on source table_cleanup with the test's skills (`--horizons 5,10,20 --steps
+/// 1000`). Measured on seeds 1–3 (`praxis train --task table_cleanup --variant source --algo
+/// multires --epochs 20 --actors 2 --seed N --skills …`): success of the first five epochs
+/// 7.2 / 8.3 / 7.7 % → last five 17.8 / 19.7 / 18.4 %, gains of 10.6 to 11.4 points. The
+/// test (seed 1) asserts +8.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn multires_improves_on_a_source_block_task_and_evaluates_deterministically() {
     let skills = tokio::task::spawn_blocking(|| block_multires_skills().clone()).await.unwrap();
@@ -77,8 +82,8 @@ async fn multires_improves_on_a_source_block_task_and_evaluates_deterministicall
     check_epochs(&epochs);
     let rates: Vec<f64> = epochs.iter().map(|e| e.success_rate).collect();
     println!("success per epoch: {rates:?}");
-    let (first, last) = (mean(&rates[..3]), mean(&rates[rates.len() - 3..]));
-    assert!(last > first + MARGIN, "success {first:.3} (first 3 epochs) -> {last:.3} (last 3): {rates:?}");
+    let (first, last) = (mean(&rates[..5]), mean(&rates[rates.len() - 5..]));
+    assert!(last > first + MARGIN, "success {first:.3} (first 5 epochs) -> {last:.3} (last 5): {rates:?}");
 
     let request = EvaluateRequest { run_id: status.run_id.clone(), episodes: 20, seed: 3, ..Default::default() };
     let evaluation = client.evaluate(request.clone()).await.unwrap().into_inner();
@@ -90,6 +95,7 @@ async fn multires_improves_on_a_source_block_task_and_evaluates_deterministicall
     server.shutdown().await;
 }
 
-/// The run's length and the gain it must show (measured: see the test's note).
-const EPOCHS: u32 = 12;
-const MARGIN: f64 = 0.05;
+/// The run's length and the gain it must show over its first five epochs (measured: see
+/// the test's note).
+const EPOCHS: u32 = 20;
+const MARGIN: f64 = 0.08;
