@@ -19,6 +19,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .type_attribute("praxis.v1.PpoOverrides", "#[derive(serde::Deserialize)]")
         .type_attribute("praxis.v1.DsrOverrides", "#[derive(serde::Deserialize)]")
         .type_attribute("praxis.v1.HippoOverrides", "#[derive(serde::Deserialize)]")
+        .type_attribute("praxis.v1.EnvOverrides", "#[derive(serde::Deserialize)]")
+        .type_attribute("praxis.v1.EnvRandomize", "#[derive(serde::Deserialize)] #[serde(default)]")
         .file_descriptor_set_path(out.join("praxis_descriptor.bin"))
         .compile_with_config(config, &["praxis/v1/control.proto", "praxis/v1/bench.proto"], &["."])?;
     // TensorBoard's event records: messages only, no service.

@@ -572,6 +572,7 @@ fn dsr_actor_policy(
         skills: skills.into(),
         dsr: praxis_proto::config::DsrConfig::for_task(kind.task()),
         hippo: Default::default(),
+        env: Default::default(),
         max_actors: 0,
         instance: String::new(),
         learner_threads: 1,

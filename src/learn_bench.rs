@@ -537,6 +537,7 @@ pub fn learner_bench(args: LearnerBenchArgs) -> anyhow::Result<()> {
         skills: PathBuf::from(&skills),
         dsr: praxis_proto::config::DsrConfig::for_task(task.task),
         hippo: Default::default(),
+        env: Default::default(),
         max_actors: 0,
         instance: String::new(),
         learner_threads: threads as u32,

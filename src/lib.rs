@@ -74,6 +74,8 @@ pub enum Command {
     Evaluate(EvaluateArgs),
     /// Draw an episode (top and side views) into a PNG strip.
     Render(render::RenderArgs),
+    /// The tasks, their variants and every `[env]` parameter with its value per variant.
+    Tasks,
     /// Measure the system (BENCHMARKS.md).
     Bench(bench::BenchArgs),
     /// One worker of `praxis demos` (launched by it).
@@ -363,6 +365,10 @@ pub fn main() -> ExitCode {
         Command::Render(args) => {
             init_tracing(cli.log_format, "warn");
             render::run(args)
+        }
+        Command::Tasks => {
+            print!("{}", render::tasks_table());
+            Ok(())
         }
         Command::Bench(args) => {
             init_tracing(cli.log_format, "warn");

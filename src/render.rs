@@ -29,6 +29,10 @@ pub struct RenderArgs {
     pub frames: usize,
     #[arg(long, default_value = "render.png")]
     pub out: PathBuf,
+    /// Task constants, as in a run spec's `[env]` (`--set env.table_friction=0.5`); with a
+    /// checkpoint, on top of its run's.
+    #[arg(long = "set", value_name = "env.KEY=VALUE")]
+    pub sets: Vec<String>,
 }
 
 enum Actor {
@@ -42,6 +46,12 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
     if args.frames == 0 {
         bail!("--frames 0: at least one frame");
     }
+    if let Some(set) = args.sets.iter().find(|s| !s.trim_start().starts_with("env.")) {
+        bail!("--set {set}: render takes only env.* keys");
+    }
+    let sets = crate::spec_file::load(None, &args.sets)?;
+    let overrides = praxis_coordinator::spec::env_config(sets.env.as_ref(), args.task).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let mut run_env = praxis_proto::config::EnvConfig::default();
     let mut actor = if args.policy == "scripted" {
         Actor::Scripted(Scripted::new(kind, args.seed ^ 0x5eed))
     } else {
@@ -50,13 +60,14 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
         if config.task != args.task {
             bail!("--policy {}: trained on task {}, not {}", args.policy, config.task, args.task);
         }
+        run_env = config.env.clone();
         // Flat or skill-based alike: the checkpoint's policy.blob is what its actors ran.
         let policy = CheckpointPolicy::load(&dir, kind.obs_dim(), 4, config.ppo.hidden as usize, config.segment_steps as usize)
             .map_err(anyhow::Error::msg)
             .with_context(|| format!("loading {}", dir.display()))?;
         Actor::Checkpoint(Box::new(policy))
     };
-    let mut env = ManipulationEnv::new(kind, variant, args.seed);
+    let mut env = ManipulationEnv::with_env(kind, variant, &run_env.overridden_by(&overrides), args.seed);
     let mut obs = vec![0.0; kind.obs_dim()];
     env.reset(&mut obs);
     let mut frames = vec![frame(&env)];
@@ -87,4 +98,48 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
     std::fs::write(&args.out, strip(&frames).to_png()).with_context(|| format!("writing {}", args.out.display()))?;
     println!("wrote {} ({} frames, {} steps, {outcome_text})", args.out.display(), frames.len(), snapshots.len());
     Ok(())
+}
+
+/// `praxis tasks`: every task and variant with the value of each `[env]` parameter (what a
+/// run overrides with `--set env.KEY=VALUE`, or draws per episode from `[env.randomize]`).
+pub fn tasks_table() -> String {
+    use praxis_actor::tasks::Params;
+    let mut out = String::from(
+        "| task | variant | obs | max_steps | step_s | substeps | max_speed | table_friction | object_friction | object_density | fingers_locked | obs_noise |\n\
+         |---|---|---|---|---|---|---|---|---|---|---|---|\n",
+    );
+    for &task in Task::ALL {
+        let info = task.info();
+        for &variant in task.variants() {
+            match TaskKind::of(task) {
+                Some(kind) => {
+                    let p = Params::of(kind, variant);
+                    out.push_str(&format!(
+                        "| {task} | {variant} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
+                        info.obs_dim,
+                        p.max_steps,
+                        p.step_s,
+                        p.substeps,
+                        p.max_speed,
+                        p.table_friction,
+                        p.object_friction,
+                        p.object_density,
+                        p.fingers_locked,
+                        p.obs_noise
+                    ));
+                }
+                None => out.push_str(&format!(
+                    "| {task} | {variant} | {} | {} | kinematic: no `[env]` parameters | | | | | | | |\n",
+                    info.obs_dim, info.max_episode_steps
+                )),
+            }
+        }
+    }
+    out.push_str(
+        "\n`[env]` (or `--set env.KEY=VALUE`) overrides any of them for a run; `[env.randomize]` \
+         `KEY = [low, high]` draws table_friction, object_friction, object_density, max_speed or \
+         obs_noise per episode from the episode's seed. Scene geometry (tray, ceiling, obstacles, \
+         object shapes) is the variant's.\n",
+    );
+    out
 }

@@ -4,8 +4,8 @@
 //! directory): `task`, `variant`, `algo`, `actors` (a number or "auto"),
 //! `envs_per_actor`, `epochs`, `steps_per_epoch`, `segment_steps`, `seed`, `run_dir`,
 //! `run_id`, `skills` (a file of `praxis pretrain`), `learner_threads` (a number or
-//! "auto"), `actor_patience_s`, `keep_checkpoints`, and the `[ppo]`, `[dsr]` and `[hippo]` tables,
-//! whose keys are the fields of the gRPC `PpoOverrides` / `DsrOverrides` / `HippoOverrides` messages
+//! "auto"), `actor_patience_s`, `keep_checkpoints`, and the `[ppo]`, `[dsr]`, `[hippo]` and `[env]` tables,
+//! whose keys are the fields of the gRPC `PpoOverrides` / `DsrOverrides` / `HippoOverrides` / `EnvOverrides` messages
 //! (`proto/praxis/v1/control.proto`, ALGORITHMS.md §2–3) — one list of them, not a copy.
 //! `--set key=value` overrides one (dotted for tables), flags override both, and the
 //! built-in defaults fill the rest. Every unknown field, every value of a wrong type and
@@ -18,7 +18,7 @@ use std::path::Path;
 
 use anyhow::{Context, bail};
 use praxis_proto::config::{Algo, Task, Variant};
-use praxis_proto::grpc::{DsrOverrides, HippoOverrides, PpoOverrides, RunSpec};
+use praxis_proto::grpc::{DsrOverrides, EnvOverrides, HippoOverrides, PpoOverrides, RunSpec};
 use serde::Deserialize;
 
 /// A spec file: every field optional (the built-in defaults fill the rest).
@@ -46,6 +46,8 @@ struct SpecFile {
     ppo: Option<PpoOverrides>,
     dsr: Option<DsrOverrides>,
     hippo: Option<HippoOverrides>,
+    /// `[env]`: the task variant's constants and `[env.randomize]` ranges.
+    env: Option<EnvOverrides>,
 }
 
 /// `actors` and `learner_threads`: a positive count or `"auto"` (the cores available).
@@ -154,6 +156,7 @@ impl SpecFile {
             ppo: self.ppo,
             dsr: self.dsr,
             hippo: self.hippo,
+            env: self.env,
         }
     }
 }

@@ -10,7 +10,7 @@ use praxis_policy::rng::Rng;
 use praxis_proto::config::{RunConfig, Variant};
 pub use praxis_proto::report::Evaluation;
 
-use crate::tasks::make_env;
+use crate::tasks::make_env_with;
 
 /// Random-stream role of evaluation episodes.
 const EVAL_STREAM: u64 = 0x4556_414c;
@@ -37,7 +37,7 @@ pub fn evaluate(
     let (mut successes, mut return_sum, mut length_sum) = (0u32, 0.0f64, 0.0f64);
     for episode in 0..episodes {
         let env_seed = Rng::stream(seed, EVAL_STREAM, u64::from(episode) + 1).next_u64();
-        let mut env = make_env(config.task, variant, env_seed);
+        let mut env = make_env_with(config.task, variant, &config.env, env_seed);
         let mut obs = vec![0.0; task.obs_dim];
         env.reset(&mut obs);
         policy.reset();

@@ -31,7 +31,7 @@ use thiserror::Error;
 use tracing::{info, warn};
 
 use crate::env::Env;
-use crate::tasks::make_env;
+use crate::tasks::make_env_with;
 
 /// Random-stream roles of the actor.
 const ENV_STREAM: u64 = 0x454e_5653;
@@ -247,7 +247,7 @@ pub fn run(config: &RunConfig, actor_id: u32, incarnation: u32, resume: bool) ->
     let mut slots: Vec<Slot> = (0..envs)
         .map(|env_id| {
             let seed = Rng::stream(config.seed, ENV_STREAM, episode::id(incarnation, u64::from(actor_id) << 20 | env_id as u64)).next_u64();
-            let env = make_env(config.task, config.variant, seed);
+            let env = make_env_with(config.task, config.variant, &config.env, seed);
             let segment = Segment {
                 policy_version: 0,
                 actor_id,

@@ -2,8 +2,8 @@
 
 use std::path::{Path, PathBuf};
 
-use praxis_proto::config::{Algo, ConfigErrors, DsrConfig, Family, FieldError, HippoConfig, PpoConfig, RunConfig, defaults};
-use praxis_proto::grpc::{DsrOverrides, HippoOverrides, PpoOverrides, RunSpec};
+use praxis_proto::config::{Algo, ConfigErrors, DsrConfig, EnvConfig, Family, FieldError, HippoConfig, PpoConfig, RunConfig, defaults};
+use praxis_proto::grpc::{DsrOverrides, EnvOverrides, EnvRandomize, HippoOverrides, PpoOverrides, RunSpec};
 use praxis_proto::skills::SkillsFile;
 
 /// Cores this process may use: the default actor count ("auto").
@@ -61,6 +61,7 @@ pub fn resolve(spec: &RunSpec, runs_root: &Path) -> Result<RunConfig, ConfigErro
         skills,
         dsr: DsrConfig::default(),
         hippo,
+        env: apply_env_overrides(spec.env.as_ref(), &mut skill_errors),
         max_actors: 0,
         instance: String::new(),
         run_id,
@@ -288,6 +289,81 @@ pub fn to_spec(config: &RunConfig) -> RunSpec {
             baseline_hidden: Some(config.hippo.baseline_hidden),
             skill_init_log_std: Some(config.hippo.skill_init_log_std),
         }),
+        env: (!config.env.is_default()).then(|| env_overrides(&config.env)),
+    }
+}
+
+/// `[env]` as the gRPC message.
+fn env_overrides(env: &EnvConfig) -> EnvOverrides {
+    let range = |r: Option<[f64; 2]>| r.map_or_else(Vec::new, |r| r.to_vec());
+    let r = &env.randomize;
+    EnvOverrides {
+        table_friction: env.table_friction,
+        object_friction: env.object_friction,
+        object_density: env.object_density,
+        step_s: env.step_s,
+        substeps: env.substeps,
+        max_steps: env.max_steps,
+        max_speed: env.max_speed,
+        fingers_locked: env.fingers_locked,
+        obs_noise: env.obs_noise,
+        randomize: (!r.is_empty()).then(|| EnvRandomize {
+            table_friction: range(r.table_friction),
+            object_friction: range(r.object_friction),
+            object_density: range(r.object_density),
+            max_speed: range(r.max_speed),
+            obs_noise: range(r.obs_noise),
+        }),
+    }
+}
+
+/// The gRPC `[env]` as the config's, validated for `task` (for tools that simulate a task
+/// outside a run: `praxis render --set env.x=…`).
+pub fn env_config(overrides: Option<&EnvOverrides>, task: praxis_proto::config::Task) -> Result<EnvConfig, ConfigErrors> {
+    let mut errors = Vec::new();
+    let env = apply_env_overrides(overrides, &mut errors);
+    if !errors.is_empty() {
+        return Err(ConfigErrors(errors));
+    }
+    env.check(task)?;
+    Ok(env)
+}
+
+/// The gRPC `[env]` as the config's; a range that is not empty or [low, high] is named.
+fn apply_env_overrides(overrides: Option<&EnvOverrides>, errors: &mut Vec<FieldError>) -> EnvConfig {
+    let Some(o) = overrides else { return EnvConfig::default() };
+    let mut range = |name: &str, values: &[f64]| -> Option<[f64; 2]> {
+        match values {
+            [] => None,
+            [low, high] => Some([*low, *high]),
+            _ => {
+                errors.push(FieldError {
+                    field: format!("env.randomize.{name}"),
+                    value: format!("{values:?}"),
+                    reason: "must be empty or [low, high]".into(),
+                });
+                None
+            }
+        }
+    };
+    let randomize = o.randomize.clone().unwrap_or_default();
+    EnvConfig {
+        table_friction: o.table_friction,
+        object_friction: o.object_friction,
+        object_density: o.object_density,
+        step_s: o.step_s,
+        substeps: o.substeps,
+        max_steps: o.max_steps,
+        max_speed: o.max_speed,
+        fingers_locked: o.fingers_locked,
+        obs_noise: o.obs_noise,
+        randomize: praxis_proto::config::EnvRandomize {
+            table_friction: range("table_friction", &randomize.table_friction),
+            object_friction: range("object_friction", &randomize.object_friction),
+            object_density: range("object_density", &randomize.object_density),
+            max_speed: range("max_speed", &randomize.max_speed),
+            obs_noise: range("obs_noise", &randomize.obs_noise),
+        },
     }
 }
 

@@ -106,6 +106,140 @@ impl Default for DsrConfig {
     }
 }
 
+/// A task variant's physical and task constants, overridden (`[env]` of a run spec and of
+/// `config.toml`; `--set env.table_friction=0.5`), and per-episode uniform ranges
+/// (`[env.randomize]`). Unset fields keep the variant's values (`praxis tasks` lists them);
+/// the actors, `praxis evaluate` and `praxis render` of the run simulate with them. The
+/// section is `[env]` because `task` is already the task's name in every spec.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EnvConfig {
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub table_friction: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub object_friction: Option<f64>,
+    /// kg/m³ of the task's object (the cubes' 1000): its mass.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub object_density: Option<f64>,
+    /// Simulated seconds per env step (the control rate).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub step_s: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub substeps: Option<u32>,
+    /// Steps after which an episode is truncated.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_steps: Option<u32>,
+    /// Gripper speed at |action| = 1, m/s.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_speed: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub fingers_locked: Option<bool>,
+    /// Standard deviation of Gaussian noise added to every observation value.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub obs_noise: Option<f64>,
+    #[serde(skip_serializing_if = "EnvRandomize::is_empty")]
+    pub randomize: EnvRandomize,
+}
+
+/// Per-episode uniform ranges `[low, high]` (`[env.randomize]`), drawn at each reset from
+/// the env's own random stream, in field order, so episodes are reproducible per seed.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EnvRandomize {
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub table_friction: Option<[f64; 2]>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub object_friction: Option<[f64; 2]>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub object_density: Option<[f64; 2]>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_speed: Option<[f64; 2]>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub obs_noise: Option<[f64; 2]>,
+}
+
+impl EnvRandomize {
+    pub fn is_empty(&self) -> bool {
+        *self == Self::default()
+    }
+}
+
+impl EnvConfig {
+    pub fn is_default(&self) -> bool {
+        *self == Self::default()
+    }
+
+    /// The allowed interval of each float parameter: (field, value, ranged, min, max, open_low).
+    #[allow(clippy::type_complexity)]
+    fn floats(&self) -> [(&'static str, Option<f64>, Option<[f64; 2]>, f64, f64, bool); 6] {
+        let r = &self.randomize;
+        [
+            ("table_friction", self.table_friction, r.table_friction, 0.0, 10.0, false),
+            ("object_friction", self.object_friction, r.object_friction, 0.0, 10.0, false),
+            ("object_density", self.object_density, r.object_density, 0.0, 100_000.0, true),
+            ("step_s", self.step_s, None, 0.0, 1.0, true),
+            ("max_speed", self.max_speed, r.max_speed, 0.0, 10.0, true),
+            ("obs_noise", self.obs_noise, r.obs_noise, 0.0, 1.0, false),
+        ]
+    }
+
+    /// Checks the overrides for `task` alone (what `RunConfig::validate` checks of them).
+    pub fn check(&self, task: Task) -> Result<(), ConfigErrors> {
+        let mut c = Checker(Vec::new());
+        self.validate(task, &mut c);
+        if c.0.is_empty() { Ok(()) } else { Err(ConfigErrors(c.0)) }
+    }
+
+    /// Each field set in `other` replaces this one's.
+    pub fn overridden_by(&self, other: &EnvConfig) -> EnvConfig {
+        let (r, o) = (&self.randomize, &other.randomize);
+        EnvConfig {
+            table_friction: other.table_friction.or(self.table_friction),
+            object_friction: other.object_friction.or(self.object_friction),
+            object_density: other.object_density.or(self.object_density),
+            step_s: other.step_s.or(self.step_s),
+            substeps: other.substeps.or(self.substeps),
+            max_steps: other.max_steps.or(self.max_steps),
+            max_speed: other.max_speed.or(self.max_speed),
+            fingers_locked: other.fingers_locked.or(self.fingers_locked),
+            obs_noise: other.obs_noise.or(self.obs_noise),
+            randomize: EnvRandomize {
+                table_friction: o.table_friction.or(r.table_friction),
+                object_friction: o.object_friction.or(r.object_friction),
+                object_density: o.object_density.or(r.object_density),
+                max_speed: o.max_speed.or(r.max_speed),
+                obs_noise: o.obs_noise.or(r.obs_noise),
+            },
+        }
+    }
+
+    fn validate(&self, task: Task, c: &mut Checker) {
+        if task == Task::Reach && !self.is_default() {
+            c.fail("env", "{…}", "task reach is kinematic: it has no physical constants to override");
+            return;
+        }
+        for (name, value, range, min, max, open_low) in self.floats() {
+            if let Some(v) = value {
+                c.range_f64(&format!("env.{name}"), v, min, max, open_low);
+            }
+            if let Some([low, high]) = range {
+                let field = format!("env.randomize.{name}");
+                c.range_f64(&field, low, min, max, open_low);
+                c.range_f64(&field, high, min, max, open_low);
+                if low > high {
+                    c.fail(&field, format!("[{low}, {high}]"), "low must not exceed high");
+                }
+            }
+        }
+        if let Some(v) = self.substeps {
+            c.range_u64("env.substeps", u64::from(v), 1, 64);
+        }
+        if let Some(v) = self.max_steps {
+            c.range_u64("env.max_steps", u64::from(v), 1, 2000);
+        }
+    }
+}
+
 /// Settings of HiPPO (ALGORITHMS.md §4; the paper's appendix F unless noted).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -294,6 +428,9 @@ pub struct RunConfig {
     pub dsr: DsrConfig,
     #[serde(default)]
     pub hippo: HippoConfig,
+    /// The task variant's constants, overridden, and per-episode ranges.
+    #[serde(default, skip_serializing_if = "EnvConfig::is_default")]
+    pub env: EnvConfig,
     /// Threads of the learner's update (data-parallel minibatches); the coordinator
     /// resolves a spec's 0 to the available cores, so config.toml records the count
     /// (a result depends on it through float summation order). 0 here = 1.
@@ -399,8 +536,13 @@ impl RunConfig {
             envs: self.envs_per_actor as usize,
             obs_dim: task.obs_dim,
             act_dim: task.act_dim,
-            max_episode_steps: task.max_episode_steps as usize,
+            max_episode_steps: self.max_episode_steps() as usize,
         }
+    }
+
+    /// Steps after which an episode is truncated: `env.max_steps`, or the task's.
+    pub fn max_episode_steps(&self) -> u32 {
+        self.env.max_steps.unwrap_or(self.task_info().max_episode_steps)
     }
 
     /// The most actors the run's services admit ([`RunConfig::max_actors`], at least `actors`).
@@ -526,6 +668,7 @@ impl RunConfig {
                 format!("algo {} chooses skills of several horizons; it learns with the per_step objective", self.algo),
             );
         }
+        self.env.validate(self.task, &mut c);
         let h = &self.hippo;
         c.range_u64("hippo.latents", u64::from(h.latents), 0, 64);
         c.range_u64("hippo.max_period", u64::from(h.max_period), 1, 1024);
@@ -597,6 +740,7 @@ mod tests {
             skills: PathBuf::new(),
             dsr: DsrConfig::default(),
             hippo: HippoConfig::default(),
+            env: EnvConfig::default(),
             max_actors: 0,
             instance: String::new(),
             learner_threads: 1,

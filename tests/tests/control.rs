@@ -9,8 +9,8 @@ use std::time::Duration;
 
 use common::*;
 use praxis_proto::grpc::{
-    DsrOverrides, GetRunRequest, HippoOverrides, ListRunsRequest, PpoOverrides, ResumeRunRequest, RunSpec, RunState, StartRunRequest,
-    StopRunRequest, WatchRunRequest,
+    DsrOverrides, EnvOverrides, EnvRandomize, GetRunRequest, HippoOverrides, ListRunsRequest, PpoOverrides, ResumeRunRequest, RunSpec,
+    RunState, StartRunRequest, StopRunRequest, WatchRunRequest,
 };
 use tonic::Code;
 
@@ -24,6 +24,15 @@ fn dsr(overrides: DsrOverrides) -> RunSpec {
 
 fn hippo(overrides: HippoOverrides) -> RunSpec {
     RunSpec { algo: "hippo".into(), hippo: Some(overrides), ..good_spec() }
+}
+
+/// slippery_push with `[env]` overrides.
+fn env(overrides: EnvOverrides) -> RunSpec {
+    RunSpec { task: "slippery_push".into(), env: Some(overrides), ..good_spec() }
+}
+
+fn range(table_friction: Vec<f64>) -> EnvRandomize {
+    EnvRandomize { table_friction, ..Default::default() }
 }
 
 fn good_spec() -> RunSpec {
@@ -92,6 +101,18 @@ async fn every_bad_spec_field_is_named_in_invalid_argument_and_the_server_keeps_
         // Adapting extracted skills needs a skills file, and demonstrations for the task.
         ("algo", hippo(HippoOverrides { latents: Some(0), ..Default::default() })),
         ("skills", RunSpec { task: "slippery_push".into(), ..hippo(HippoOverrides { latents: Some(0), ..Default::default() }) }),
+        // [env]: every constant in its range, ranges [low, high], and none for reach.
+        ("env.table_friction", env(EnvOverrides { table_friction: Some(-1.0), ..Default::default() })),
+        ("env.object_density", env(EnvOverrides { object_density: Some(0.0), ..Default::default() })),
+        ("env.step_s", env(EnvOverrides { step_s: Some(f64::INFINITY), ..Default::default() })),
+        ("env.max_steps", env(EnvOverrides { max_steps: Some(0), ..Default::default() })),
+        ("env.obs_noise", env(EnvOverrides { obs_noise: Some(2.0), ..Default::default() })),
+        ("env.randomize.table_friction", env(EnvOverrides { randomize: Some(range(vec![0.5])), ..Default::default() })),
+        (
+            "env.randomize.max_speed",
+            env(EnvOverrides { randomize: Some(EnvRandomize { max_speed: vec![2.0, 1.0], ..Default::default() }), ..Default::default() }),
+        ),
+        ("env", RunSpec { env: Some(EnvOverrides { table_friction: Some(0.5), ..Default::default() }), ..good_spec() }),
     ];
     for (field, spec) in cases {
         let error = client.start_run(StartRunRequest { spec: Some(spec) }).await.unwrap_err();
@@ -290,6 +311,50 @@ fn train_reads_a_toml_spec_with_overrides_and_writes_the_resolved_one() {
     let output = Command::new(PRAXIS).args(["train", "--config"]).arg(&spec).args(["--set", "ppo.clip=5"]).output_within(COMMAND_TIMEOUT);
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(!output.status.success() && stderr.contains("ppo.clip = 5"), "{stderr}");
+    let _ = std::fs::remove_dir_all(root);
+}
+
+/// `[env]` of a spec reaches config.toml, the actors and `praxis evaluate`: episodes cut at
+/// `env.max_steps` = 20 (slippery_push's own limit is 100), with the table's friction drawn
+/// per episode; a bad value is named.
+#[test]
+fn env_overrides_reach_the_actors_and_evaluation() {
+    let root = std::env::temp_dir().join(format!("praxis-env-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    std::fs::create_dir_all(&root).unwrap();
+    let spec = root.join("run.toml");
+    std::fs::write(
+        &spec,
+        "task = \"slippery_push\"\nalgo = \"ppo\"\nactors = 1\nepochs = 2\nsteps_per_epoch = 1024\n[env]\nmax_steps = 20\n",
+    )
+    .unwrap();
+    let run_dir = root.join("run");
+    let output = Command::new(PRAXIS)
+        .args(["train", "--config"])
+        .arg(&spec)
+        .args(["--set", "env.randomize.table_friction=[0.2, 0.6]", "--run-dir"])
+        .arg(&run_dir)
+        .output_within(COMMAND_TIMEOUT);
+    assert!(output.status.success(), "{}", String::from_utf8_lossy(&output.stderr));
+    let resolved = praxis_proto::config::RunConfig::load(&run_dir).unwrap();
+    assert_eq!((resolved.env.max_steps, resolved.env.randomize.table_friction), (Some(20), Some([0.2, 0.6])));
+    assert!(std::fs::read_to_string(run_dir.join("config.toml")).unwrap().contains("[env]"));
+    let metrics = std::fs::read_to_string(run_dir.join("metrics.csv")).unwrap();
+    let header: Vec<&str> = metrics.lines().next().unwrap().split(',').collect();
+    let column = header.iter().position(|h| *h == "episode_length").unwrap();
+    for line in metrics.lines().skip(1) {
+        let length: f64 = line.split(',').nth(column).unwrap().parse().unwrap();
+        assert!(length > 0.0 && length <= 20.0, "episodes end by step 20: {line}");
+    }
+    let output = Command::new(PRAXIS).args(["evaluate"]).arg(&run_dir).args(["--episodes", "4"]).output_within(COMMAND_TIMEOUT);
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    let json: serde_json::Value = serde_json::from_str(stdout.lines().last().unwrap()).unwrap();
+    assert!(json["mean_length"].as_f64().unwrap() <= 20.0, "{stdout}");
+
+    let output =
+        Command::new(PRAXIS).args(["train", "--config"]).arg(&spec).args(["--set", "env.table_friction=-1"]).output_within(COMMAND_TIMEOUT);
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(!output.status.success() && stderr.contains("env.table_friction = -1"), "{stderr}");
     let _ = std::fs::remove_dir_all(root);
 }
 

@@ -3,7 +3,7 @@
 
 use rapier3d::prelude::*;
 
-use super::{CUBE_DENSITY, CUBE_HALF, ManipulationEnv, Params, Scene, Variant};
+use super::{CUBE_HALF, ManipulationEnv, Params, Scene, Variant};
 use crate::robot::{GraspRegion, Graspable};
 
 /// The hook: a handle along x and a tip bar at its +x end reaching toward +y.
@@ -30,7 +30,7 @@ fn build(env: &mut ManipulationEnv, world: &mut PhysicsWorld, graspables: &mut V
     let goal = Vector::new(env.uniform(0.12, 0.18), object.y + env.uniform(-0.015, 0.015), 0.0);
     let hook_at = Vector::new(env.uniform(-0.05, 0.02), env.uniform(-0.2, -0.15), HOOK_HANDLE_HALF.z);
     let body = RigidBodyBuilder::dynamic().translation(object + Vector::Z * shape.rest_z()).rotation(shape.rotation()).can_sleep(false);
-    env.object = world.insert(body, shape.collider().friction(p.object_friction).density(CUBE_DENSITY)).0;
+    env.object = world.insert(body, shape.collider().friction(p.object_friction).density(p.object_density)).0;
     env.goal = goal + Vector::Z * shape.rest_z();
     let hook = world.insert(
         RigidBodyBuilder::dynamic().translation(hook_at).can_sleep(false),

@@ -35,7 +35,7 @@ mod slippery_push;
 mod table_cleanup;
 
 pub use complex_hook::{HOOK_HANDLE_HALF, HOOK_TIP_CENTRE, HOOK_TIP_HALF, ObjectShape};
-pub use praxis_proto::config::{Task, Variant};
+pub use praxis_proto::config::{EnvConfig, EnvRandomize, Task, Variant};
 pub use pyramid_stack::BIG_CUBE_HALF;
 pub use slippery_push::PUSH_REST_SPEED;
 pub use table_cleanup::{TRAY_INNER_HALF, TRAY_WALL_HEIGHT};
@@ -52,8 +52,14 @@ pub(crate) struct Scene {
 /// Builds the env of `task` in `variant` for the episode seed `seed`: the one place a
 /// task's name becomes a scene.
 pub fn make_env(task: Task, variant: Variant, seed: u64) -> Box<dyn Env> {
+    make_env_with(task, variant, &EnvConfig::default(), seed)
+}
+
+/// [`make_env`] with a run's `[env]` overrides and per-episode ranges (validated by
+/// `RunConfig::validate`; reach, kinematic, takes none).
+pub fn make_env_with(task: Task, variant: Variant, env: &EnvConfig, seed: u64) -> Box<dyn Env> {
     match TaskKind::of(task) {
-        Some(kind) => Box::new(ManipulationEnv::new(kind, variant, seed)),
+        Some(kind) => Box::new(ManipulationEnv::with_env(kind, variant, env, seed)),
         None => Box::new(crate::reach::ReachEnv::new(seed)),
     }
 }
@@ -135,7 +141,11 @@ pub struct Params {
     pub max_steps: u32,
     pub table_friction: f32,
     pub object_friction: f32,
+    /// kg/m³ of the task's objects (the cubes, the hook task's target).
+    pub object_density: f32,
     pub fingers_locked: bool,
+    /// Standard deviation of the Gaussian noise on every observation value.
+    pub obs_noise: f32,
 }
 
 /// Half-size of the cubes of slippery_push and table_cleanup, and of pyramid_stack's small cube.
@@ -155,9 +165,43 @@ impl Params {
             max_steps: 50,
             table_friction: 1.0,
             object_friction: 1.0,
+            object_density: CUBE_DENSITY,
             fingers_locked: false,
+            obs_noise: 0.0,
         };
         (kind.scene().params)(base, variant)
+    }
+
+    /// These parameters with a run's `[env]` overrides (its ranges are drawn per episode:
+    /// [`Params::drawn`]).
+    pub fn with(self, env: &EnvConfig) -> Self {
+        let f = |v: Option<f64>, default: f32| v.map_or(default, |v| v as f32);
+        Self {
+            table_friction: f(env.table_friction, self.table_friction),
+            object_friction: f(env.object_friction, self.object_friction),
+            object_density: f(env.object_density, self.object_density),
+            step_s: f(env.step_s, self.step_s),
+            substeps: env.substeps.map_or(self.substeps, |v| v as usize),
+            max_steps: env.max_steps.unwrap_or(self.max_steps),
+            max_speed: f(env.max_speed, self.max_speed),
+            fingers_locked: env.fingers_locked.unwrap_or(self.fingers_locked),
+            obs_noise: f(env.obs_noise, self.obs_noise),
+            ..self
+        }
+    }
+
+    /// One episode's parameters: every range of `randomize` drawn, in field order, from
+    /// `rng` (nothing drawn when it is empty, so runs without ranges are unchanged).
+    pub fn drawn(self, randomize: &EnvRandomize, rng: &mut Rng) -> Self {
+        let mut draw = |range: Option<[f64; 2]>, value: f32| range.map_or(value, |[low, high]| rng.range(low, high) as f32);
+        Self {
+            table_friction: draw(randomize.table_friction, self.table_friction),
+            object_friction: draw(randomize.object_friction, self.object_friction),
+            object_density: draw(randomize.object_density, self.object_density),
+            max_speed: draw(randomize.max_speed, self.max_speed),
+            obs_noise: draw(randomize.obs_noise, self.obs_noise),
+            ..self
+        }
     }
 
     /// Metres the gripper moves per unit action per env step.
@@ -184,7 +228,11 @@ pub struct State {
 pub struct ManipulationEnv {
     pub kind: TaskKind,
     pub variant: Variant,
+    /// This episode's parameters: `base` with the ranges drawn.
     pub params: Params,
+    /// The variant's parameters with the run's overrides, and the per-episode ranges.
+    base: Params,
+    randomize: EnvRandomize,
     world: PhysicsWorld,
     gripper: Gripper,
     graspables: Vec<Graspable>,
@@ -199,11 +247,11 @@ pub struct ManipulationEnv {
     rng: Rng,
 }
 
-fn dynamic_box(world: &mut PhysicsWorld, at: Vector, half: f32, friction: f32) -> RigidBodyHandle {
+fn dynamic_box(world: &mut PhysicsWorld, at: Vector, half: f32, friction: f32, density: f32) -> RigidBodyHandle {
     world
         .insert(
             RigidBodyBuilder::dynamic().translation(at).can_sleep(false),
-            ColliderBuilder::cuboid(half, half, half).friction(friction).density(CUBE_DENSITY),
+            ColliderBuilder::cuboid(half, half, half).friction(friction).density(density),
         )
         .0
 }
@@ -218,7 +266,12 @@ fn cube_graspable(body: RigidBodyHandle, half: f32) -> Graspable {
 
 impl ManipulationEnv {
     pub fn new(kind: TaskKind, variant: Variant, seed: u64) -> Self {
-        let params = Params::of(kind, variant);
+        Self::with_env(kind, variant, &EnvConfig::default(), seed)
+    }
+
+    /// [`ManipulationEnv::new`] with a run's `[env]` overrides and per-episode ranges.
+    pub fn with_env(kind: TaskKind, variant: Variant, overrides: &EnvConfig, seed: u64) -> Self {
+        let params = Params::of(kind, variant).with(overrides);
         let mut world = table_world(params.step_s, params.substeps, TABLE_HALF, params.table_friction);
         let gripper = Gripper::new(&mut world, Vector::new(0.0, 0.0, 0.15), MAX_OPENING);
         let object = world.insert_body(RigidBodyBuilder::fixed());
@@ -226,6 +279,8 @@ impl ManipulationEnv {
             kind,
             variant,
             params,
+            base: params,
+            randomize: overrides.randomize,
             world,
             gripper,
             graspables: Vec::new(),
@@ -246,7 +301,7 @@ impl ManipulationEnv {
     /// Puts the task's cube (its object) on the table at `at` (xy), graspable: the block
     /// scenes' common first body.
     fn place_cube(&mut self, world: &mut PhysicsWorld, graspables: &mut Vec<Graspable>, at: Vector) {
-        self.object = dynamic_box(world, at + Vector::Z * CUBE_HALF, CUBE_HALF, self.params.object_friction);
+        self.object = dynamic_box(world, at + Vector::Z * CUBE_HALF, CUBE_HALF, self.params.object_friction, self.params.object_density);
         graspables.push(cube_graspable(self.object, CUBE_HALF));
     }
 
@@ -266,6 +321,9 @@ impl ManipulationEnv {
 
     /// Builds a fresh world for a new episode from the next random draws.
     fn build(&mut self) {
+        if !self.randomize.is_empty() {
+            self.params = self.base.drawn(&self.randomize, &mut self.rng);
+        }
         let p = self.params;
         let mut world = table_world(p.step_s, p.substeps, TABLE_HALF, p.table_friction);
         let home = Vector::new(self.uniform(-0.05, 0.05), self.uniform(-0.05, 0.05), 0.12);
@@ -398,16 +456,29 @@ impl Env for ManipulationEnv {
     fn reset(&mut self, obs: &mut [f32]) {
         self.build();
         self.write_obs(obs);
+        self.add_obs_noise(obs);
     }
 
     fn step(&mut self, action: &[f32], obs: &mut [f32]) -> Result<StepOutcome, ActionError> {
         let outcome = self.step_physics(action)?;
         self.write_obs(obs);
+        self.add_obs_noise(obs);
         Ok(outcome)
     }
 }
 
 impl ManipulationEnv {
+    /// Adds N(0, obs_noise²) to every value the agent observes, from the env's stream
+    /// (nothing drawn without noise). [`ManipulationEnv::observe`] stays noiseless.
+    fn add_obs_noise(&mut self, obs: &mut [f32]) {
+        let sigma = self.params.obs_noise;
+        if sigma > 0.0 {
+            for v in obs.iter_mut() {
+                *v += sigma * self.rng.normal() as f32;
+            }
+        }
+    }
+
     /// One env step without writing the observation (what `praxis bench sim` calls
     /// "physics only"); [`Env::step`] is this plus the observation.
     pub fn step_physics(&mut self, action: &[f32]) -> Result<StepOutcome, ActionError> {
@@ -525,7 +596,7 @@ mod tests {
     #[test]
     fn a_released_cube_falls_and_comes_to_rest_on_the_table() {
         let mut world = table_world(0.04, 4, TABLE_HALF, 1.0);
-        let cube = dynamic_box(&mut world, Vector::new(0.0, 0.0, 0.2), CUBE_HALF, 1.0);
+        let cube = dynamic_box(&mut world, Vector::new(0.0, 0.0, 0.2), CUBE_HALF, 1.0, CUBE_DENSITY);
         for _ in 0..200 {
             world.step();
         }
@@ -559,7 +630,11 @@ mod tests {
 
     /// How far a cube slides after a push of the given variant.
     fn slide_after_push(variant: Variant) -> f32 {
-        let mut env = ManipulationEnv::new(TaskKind::SlipperyPush, variant, 4);
+        slide_after_push_with(variant, &EnvConfig::default())
+    }
+
+    fn slide_after_push_with(variant: Variant, overrides: &EnvConfig) -> f32 {
+        let mut env = ManipulationEnv::with_env(TaskKind::SlipperyPush, variant, overrides, 4);
         let mut obs = vec![0.0; 25];
         env.reset(&mut obs);
         let cube = env.state().object;
@@ -580,6 +655,69 @@ mod tests {
         let downstream = slide_after_push(Variant::Downstream);
         assert!(source > 0.02, "the push should move the cube: {source}");
         assert!(downstream > source + 0.02, "low friction should let it slide farther: {downstream} vs {source}");
+    }
+
+    /// `[env]` changes the simulated physics: the source table with the downstream
+    /// friction slides the cube as far as the downstream variant does (the fingers are
+    /// locked there, closed here: the push is the same), and more friction than the
+    /// source's slides it less.
+    #[test]
+    fn a_friction_override_changes_how_far_a_pushed_cube_slides() {
+        let source = slide_after_push(Variant::Source);
+        let slippery = EnvConfig { table_friction: Some(0.25), object_friction: Some(0.25), ..Default::default() };
+        let overridden = slide_after_push_with(Variant::Source, &slippery);
+        assert!(overridden > source + 0.02, "friction 0.25 should let it slide farther: {overridden} vs {source}");
+        let downstream = slide_after_push(Variant::Downstream);
+        assert!((overridden - downstream).abs() < 0.01, "as far as downstream: {overridden} vs {downstream}");
+        let sticky = EnvConfig { table_friction: Some(2.0), object_friction: Some(2.0), ..Default::default() };
+        assert!(slide_after_push_with(Variant::Source, &sticky) < source, "more friction, less slide");
+        // The parameters the env runs are the overridden ones.
+        let env = ManipulationEnv::with_env(TaskKind::SlipperyPush, Variant::Source, &EnvConfig { max_steps: Some(7), ..slippery }, 1);
+        assert_eq!((env.params.table_friction, env.params.max_steps, env.params.fingers_locked), (0.25, 7, false));
+    }
+
+    /// `[env.randomize]`: every episode draws its own parameters from the env's stream, so
+    /// the same seed gives the same episodes and another seed others; observation noise
+    /// is drawn the same way.
+    #[test]
+    fn randomised_episodes_are_reproducible_per_seed() {
+        let overrides = EnvConfig {
+            obs_noise: Some(0.01),
+            randomize: EnvRandomize { table_friction: Some([0.2, 1.0]), object_density: Some([500.0, 2000.0]), ..Default::default() },
+            ..Default::default()
+        };
+        let episodes = |seed: u64| {
+            let mut env = ManipulationEnv::with_env(TaskKind::SlipperyPush, Variant::Source, &overrides, seed);
+            let mut obs = vec![0.0; 25];
+            let mut out = Vec::new();
+            for _ in 0..4 {
+                env.reset(&mut obs);
+                env.step(&[0.3, 0.0, 0.0, -1.0], &mut obs).unwrap();
+                out.push((env.params.table_friction.to_bits(), env.params.object_density.to_bits(), obs[0].to_bits()));
+            }
+            out
+        };
+        let (a, b, other) = (episodes(5), episodes(5), episodes(6));
+        assert_eq!(a, b, "the same seed, the same episodes");
+        assert_ne!(a, other, "another seed, other episodes");
+        let frictions: Vec<f32> = a.iter().map(|e| f32::from_bits(e.0)).collect();
+        assert!(frictions.iter().all(|f| (0.2..=1.0).contains(f)), "{frictions:?}");
+        assert!(frictions.windows(2).any(|w| w[0] != w[1]), "drawn per episode: {frictions:?}");
+        // Noise: the observation differs from the noiseless one the env reports.
+        let mut env = ManipulationEnv::with_env(TaskKind::SlipperyPush, Variant::Source, &overrides, 5);
+        let (mut noisy, mut clean) = (vec![0.0; 25], vec![0.0; 25]);
+        env.reset(&mut noisy);
+        env.observe(&mut clean);
+        let spread = noisy.iter().zip(&clean).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+        assert!(spread > 0.0 && spread < 0.06, "noise of σ 0.01: max deviation {spread}");
+        // Without ranges or noise nothing extra is drawn: the default env is unchanged.
+        let plain = |overrides: &EnvConfig| {
+            let mut env = ManipulationEnv::with_env(TaskKind::SlipperyPush, Variant::Source, overrides, 9);
+            let mut obs = vec![0.0; 25];
+            env.reset(&mut obs);
+            obs.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+        };
+        assert_eq!(plain(&EnvConfig::default()), plain(&EnvConfig { table_friction: Some(1.0), ..Default::default() }));
     }
 
     #[test]

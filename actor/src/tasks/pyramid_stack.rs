@@ -23,7 +23,7 @@ fn build(env: &mut ManipulationEnv, world: &mut PhysicsWorld, graspables: &mut V
     let small = env.table_point(0.15, 0.15, &[home], 0.05);
     let big = env.table_point(0.15, 0.15, &[small], 0.13);
     env.place_cube(world, graspables, small);
-    let big_body = dynamic_box(world, big + Vector::Z * BIG_CUBE_HALF, BIG_CUBE_HALF, p.object_friction);
+    let big_body = dynamic_box(world, big + Vector::Z * BIG_CUBE_HALF, BIG_CUBE_HALF, p.object_friction, p.object_density);
     env.big_cube = Some(big_body);
     env.goal = big + Vector::Z * (2.0 * BIG_CUBE_HALF + CUBE_HALF);
 }

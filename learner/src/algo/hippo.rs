@@ -735,6 +735,7 @@ mod tests {
             skills,
             dsr: Default::default(),
             hippo,
+            env: Default::default(),
             max_actors: 0,
             instance: String::new(),
             learner_threads: 1,

@@ -898,6 +898,7 @@ pub(crate) mod tests {
             skills,
             dsr: DsrConfig { skill_objective: objective, ..DsrConfig::for_task(praxis_proto::config::Task::SlipperyPush) },
             hippo: Default::default(),
+            env: Default::default(),
             max_actors: 0,
             instance: String::new(),
             learner_threads: 1,
