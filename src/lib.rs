@@ -244,6 +244,9 @@ pub struct EvaluateArgs {
     /// transfer (a policy trained on `source` evaluated on `downstream`).
     #[arg(long)]
     pub variant: Option<praxis_proto::config::Variant>,
+    /// Write every episode as an animated GIF (`episode-NNN.gif`, one frame per step) here.
+    #[arg(long, value_name = "DIR")]
+    pub video: Option<PathBuf>,
 }
 
 #[derive(Debug, Args)]
@@ -285,8 +288,18 @@ fn evaluate(args: EvaluateArgs) -> anyhow::Result<()> {
         anyhow::bail!("--episodes {}: must be in 1..=100000", args.episodes);
     }
     let config = praxis_proto::config::RunConfig::load(&args.run_dir).map_err(anyhow::Error::msg)?;
-    let result = praxis_actor::evaluate::evaluate(&config, args.checkpoint.as_deref(), args.episodes, args.seed, args.variant)
-        .map_err(anyhow::Error::msg)?;
+    let result = praxis_actor::evaluate::evaluate_with_video(
+        &config,
+        args.checkpoint.as_deref(),
+        args.episodes,
+        args.seed,
+        args.variant,
+        args.video.as_deref(),
+    )
+    .map_err(anyhow::Error::msg)?;
+    if let Some(dir) = &args.video {
+        println!("videos: {} (episode-000.gif …)", dir.display());
+    }
     println!(
         "{} epoch {} on {} {}: {} episodes, success {:.1}%, return {:.3}, length {:.1}",
         result.checkpoint,

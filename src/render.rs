@@ -33,6 +33,10 @@ pub struct RenderArgs {
     /// checkpoint, on top of its run's.
     #[arg(long = "set", value_name = "env.KEY=VALUE")]
     pub sets: Vec<String>,
+    /// Also write the episode as an animated GIF: one frame per step, at the task's
+    /// control rate.
+    #[arg(long, value_name = "FILE")]
+    pub gif: Option<PathBuf>,
 }
 
 enum Actor {
@@ -96,6 +100,12 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
         }
     }
     std::fs::write(&args.out, strip(&frames).to_png()).with_context(|| format!("writing {}", args.out.display()))?;
+    if let Some(path) = &args.gif {
+        let delay = (env.params.step_s * 100.0).round().max(1.0) as u16;
+        let bytes = praxis_actor::render::gif(&snapshots, delay).map_err(anyhow::Error::msg)?;
+        std::fs::write(path, bytes).with_context(|| format!("writing {}", path.display()))?;
+        println!("wrote {} ({} frames, one per step)", path.display(), snapshots.len());
+    }
     println!("wrote {} ({} frames, {} steps, {outcome_text})", args.out.display(), frames.len(), snapshots.len());
     Ok(())
 }

@@ -10,7 +10,31 @@ use praxis_policy::rng::Rng;
 use praxis_proto::config::{RunConfig, Variant};
 pub use praxis_proto::report::Evaluation;
 
-use crate::tasks::make_env_with;
+use crate::env::Env;
+use crate::tasks::{ManipulationEnv, make_env_with};
+
+/// One deterministic episode from its reset: (return, steps, success); `after_step` sees
+/// the env after every step.
+fn run_episode<E: Env + ?Sized>(
+    env: &mut E,
+    policy: &mut CheckpointPolicy,
+    obs_dim: usize,
+    mut after_step: impl FnMut(&E),
+) -> Result<(f64, usize, bool), String> {
+    let mut obs = vec![0.0; obs_dim];
+    env.reset(&mut obs);
+    let (mut reward, mut t) = (0.0f64, 0usize);
+    loop {
+        let action = policy.act(&obs);
+        let outcome = env.step(&action, &mut obs).map_err(|e| e.to_string())?;
+        after_step(env);
+        reward += f64::from(outcome.reward);
+        t += 1;
+        if outcome.terminated || outcome.truncated {
+            return Ok((reward, t, outcome.terminated));
+        }
+    }
+}
 
 /// Random-stream role of evaluation episodes.
 const EVAL_STREAM: u64 = 0x4556_414c;
@@ -24,6 +48,20 @@ pub fn evaluate(
     seed: u64,
     variant: Option<Variant>,
 ) -> Result<Evaluation, String> {
+    evaluate_with_video(config, checkpoint_dir, episodes, seed, variant, None)
+}
+
+/// [`evaluate`], writing each episode as an animated GIF `episode-NNN.gif` into `video`
+/// (one frame per step, at the task's control rate) when given; the episodes are the
+/// same with or without it.
+pub fn evaluate_with_video(
+    config: &RunConfig,
+    checkpoint_dir: Option<&Path>,
+    episodes: u32,
+    seed: u64,
+    variant: Option<Variant>,
+    video: Option<&Path>,
+) -> Result<Evaluation, String> {
     let task = config.task_info();
     let variant = variant.unwrap_or(config.variant);
     if !config.task.variants().contains(&variant) {
@@ -35,23 +73,33 @@ pub fn evaluate(
     };
     let mut policy = CheckpointPolicy::load(&dir, task.obs_dim, task.act_dim, config.ppo.hidden as usize, config.segment_steps as usize)?;
     let (mut successes, mut return_sum, mut length_sum) = (0u32, 0.0f64, 0.0f64);
+    let kind = crate::tasks::TaskKind::of(config.task);
+    if let Some(dir) = video {
+        if kind.is_none() {
+            return Err(format!("video: task {} is kinematic and not rendered", config.task));
+        }
+        std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    }
     for episode in 0..episodes {
         let env_seed = Rng::stream(seed, EVAL_STREAM, u64::from(episode) + 1).next_u64();
-        let mut env = make_env_with(config.task, variant, &config.env, env_seed);
-        let mut obs = vec![0.0; task.obs_dim];
-        env.reset(&mut obs);
         policy.reset();
-        let mut t = 0usize;
-        loop {
-            let action = policy.act(&obs);
-            let outcome = env.step(&action, &mut obs).map_err(|e| e.to_string())?;
-            return_sum += f64::from(outcome.reward);
-            t += 1;
-            if outcome.terminated || outcome.truncated {
-                successes += u32::from(outcome.terminated);
-                break;
+        let (reward, t, success) = match (video, kind) {
+            (Some(dir), Some(kind)) => {
+                let mut env = ManipulationEnv::with_env(kind, variant, &config.env, env_seed);
+                let mut frames = Vec::new();
+                let result = run_episode(&mut env, &mut policy, task.obs_dim, |env| frames.push(crate::render::frame(env)))?;
+                let path = dir.join(format!("episode-{episode:03}.gif"));
+                let delay = (env.params.step_s * 100.0).round().max(1.0) as u16;
+                std::fs::write(&path, crate::render::gif(&frames, delay)?).map_err(|e| format!("{}: {e}", path.display()))?;
+                result
             }
-        }
+            _ => {
+                let mut env = make_env_with(config.task, variant, &config.env, env_seed);
+                run_episode(env.as_mut(), &mut policy, task.obs_dim, |_| {})?
+            }
+        };
+        return_sum += reward;
+        successes += u32::from(success);
         length_sum += t as f64;
     }
     let n = f64::from(episodes.max(1));

@@ -209,6 +209,57 @@ pub fn frame(env: &ManipulationEnv) -> Image {
     image
 }
 
+/// Frames as an animated GIF (looping, `delay_cs` hundredths of a second per frame). The
+/// renderer paints with a handful of flat colours, so one exact global palette holds them
+/// all; frames of another size than the first are refused.
+pub fn gif(frames: &[Image], delay_cs: u16) -> Result<Vec<u8>, String> {
+    let first = frames.first().ok_or("no frames to animate")?;
+    let (width, height) = (first.width, first.height);
+    if width > usize::from(u16::MAX) || height > usize::from(u16::MAX) {
+        return Err(format!("{width}×{height}: larger than a GIF frame can be"));
+    }
+    let mut palette: Vec<[u8; 3]> = Vec::new();
+    let mut index = std::collections::HashMap::new();
+    let mut indexed = Vec::with_capacity(frames.len());
+    for (n, frame) in frames.iter().enumerate() {
+        if (frame.width, frame.height) != (width, height) {
+            return Err(format!("frame {n} is {}×{}, the first {width}×{height}", frame.width, frame.height));
+        }
+        let mut pixels = Vec::with_capacity(width * height);
+        for rgb in frame.pixels.chunks_exact(3) {
+            let colour = [rgb[0], rgb[1], rgb[2]];
+            let i = match index.get(&colour) {
+                Some(&i) => i,
+                None => {
+                    if palette.len() == 256 {
+                        return Err("more than 256 colours: not a frame of this renderer".into());
+                    }
+                    palette.push(colour);
+                    index.insert(colour, (palette.len() - 1) as u8);
+                    (palette.len() - 1) as u8
+                }
+            };
+            pixels.push(i);
+        }
+        indexed.push(pixels);
+    }
+    // A GIF palette has a power-of-two size of at least 2.
+    let size = palette.len().next_power_of_two().max(2);
+    palette.resize(size, [0, 0, 0]);
+    let flat: Vec<u8> = palette.iter().flatten().copied().collect();
+    let mut out = Vec::new();
+    {
+        let mut encoder = gif::Encoder::new(&mut out, width as u16, height as u16, &flat).map_err(|e| e.to_string())?;
+        encoder.set_repeat(gif::Repeat::Infinite).map_err(|e| e.to_string())?;
+        for pixels in indexed {
+            let frame =
+                gif::Frame { width: width as u16, height: height as u16, delay: delay_cs, buffer: pixels.into(), ..Default::default() };
+            encoder.write_frame(&frame).map_err(|e| e.to_string())?;
+        }
+    }
+    Ok(out)
+}
+
 /// Frames side by side, separated by a thin dark line.
 pub fn strip(frames: &[Image]) -> Image {
     let (w, h) = frames.first().map_or((1, 1), |f| (f.width, f.height));

@@ -101,5 +101,51 @@ fn episodes_render_from_the_scripted_controller_and_from_a_checkpoint() {
         Command::new(PRAXIS).args(["render", "--task", "complex_hook", "--policy"]).arg(&checkpoint).output_within(COMMAND_TIMEOUT);
     assert!(!output.status.success());
     assert!(String::from_utf8_lossy(&output.stderr).contains("trained on task slippery_push, not complex_hook"));
+
+    // Animations: `render --gif` and `evaluate --video` write GIFs a real decoder reads,
+    // one frame per step, every frame the scene, at the task's 25 Hz (4 cs per frame).
+    let animated = root.join("learned.gif");
+    let output = Command::new(PRAXIS)
+        .args(["render", "--task", "slippery_push", "--policy"])
+        .arg(&checkpoint)
+        .args(["--out"])
+        .arg(root.join("again.png"))
+        .arg("--gif")
+        .arg(&animated)
+        .output_within(COMMAND_TIMEOUT);
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(output.status.success(), "{}", String::from_utf8_lossy(&output.stderr));
+    let steps: usize = stdout.split(" frames, ").next().unwrap().rsplit('(').next().unwrap().parse().unwrap();
+    let strip_steps: usize = stdout.lines().nth(1).unwrap().split(" steps").next().unwrap().rsplit(", ").next().unwrap().parse().unwrap();
+    assert_eq!(steps, strip_steps, "one frame per step: {stdout}");
+    assert_eq!(gif_frames(&animated).len(), steps);
+    let video = root.join("video");
+    let output =
+        Command::new(PRAXIS).arg("evaluate").arg(&run_dir).args(["--episodes", "2", "--video"]).arg(&video).output_within(COMMAND_TIMEOUT);
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(output.status.success(), "{}", String::from_utf8_lossy(&output.stderr));
+    let json: serde_json::Value = serde_json::from_str(stdout.lines().last().unwrap()).unwrap();
+    let lengths: usize = (0..2).map(|e| gif_frames(&video.join(format!("episode-{e:03}.gif"))).len()).sum();
+    assert_eq!(lengths as f64, 2.0 * json["mean_length"].as_f64().unwrap(), "one frame per step of each episode: {stdout}");
     let _ = std::fs::remove_dir_all(&root);
+}
+
+/// Decodes an animated GIF with the `gif` crate's decoder: each frame's RGB pixels, after
+/// checking every frame shows the scene and lasts 4 cs.
+fn gif_frames(path: &std::path::Path) -> Vec<Vec<[u8; 3]>> {
+    let file = std::fs::File::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let mut options = gif::DecodeOptions::new();
+    options.set_color_output(gif::ColorOutput::RGBA);
+    let mut decoder = options.read_info(file).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let mut frames = Vec::new();
+    while let Some(frame) = decoder.read_next_frame().unwrap() {
+        assert_eq!((frame.width, frame.height, frame.delay), (200, 302, 4), "{}", path.display());
+        let pixels: Vec<[u8; 3]> = frame.buffer.chunks_exact(4).map(|p| [p[0], p[1], p[2]]).collect();
+        for (what, colour) in [("table", TABLE), ("gripper", GRIPPER), ("object", OBJECT), ("goal", GOAL)] {
+            assert!(pixels.contains(&colour), "frame {} of {}: no {what}", frames.len(), path.display());
+        }
+        frames.push(pixels);
+    }
+    assert!(!frames.is_empty(), "{}", path.display());
+    frames
 }
