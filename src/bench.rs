@@ -573,6 +573,7 @@ fn dsr_actor_policy(
         dsr: praxis_proto::config::DsrConfig::for_task(kind.task()),
         hippo: Default::default(),
         env: Default::default(),
+        tensorboard_images: 0,
         max_actors: 0,
         instance: String::new(),
         learner_threads: 1,

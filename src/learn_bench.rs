@@ -538,6 +538,7 @@ pub fn learner_bench(args: LearnerBenchArgs) -> anyhow::Result<()> {
         dsr: praxis_proto::config::DsrConfig::for_task(task.task),
         hippo: Default::default(),
         env: Default::default(),
+        tensorboard_images: 0,
         max_actors: 0,
         instance: String::new(),
         learner_threads: threads as u32,

@@ -68,6 +68,7 @@ pub fn resolve(spec: &RunSpec, runs_root: &Path) -> Result<RunConfig, ConfigErro
         learner_threads: nonzero(spec.learner_threads, available_cores()),
         actor_patience_s: spec.actor_patience_s,
         keep_checkpoints: nonzero(spec.keep_checkpoints, defaults::KEEP_CHECKPOINTS),
+        tensorboard_images: spec.tensorboard_images,
     };
     config.dsr = apply_dsr_overrides(DsrConfig::for_task(config.task), spec.dsr.as_ref());
     if let Some(objective) = skill_objective {
@@ -242,6 +243,7 @@ pub fn to_spec(config: &RunConfig) -> RunSpec {
         learner_threads: config.learner_threads,
         actor_patience_s: config.actor_patience_s,
         keep_checkpoints: config.keep_checkpoints,
+        tensorboard_images: config.tensorboard_images,
         ppo: Some(PpoOverrides {
             learning_rate: Some(p.learning_rate),
             clip: Some(p.clip),

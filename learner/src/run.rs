@@ -315,7 +315,8 @@ impl Learner {
             let wrong_version = collected.segments.iter().filter(|s| s.policy_version != policy_version).count();
             let update_started = Instant::now();
             let env_steps = collected.env_steps;
-            let algo::EpochUpdate { mut scalars, episodes } = self.algo.update(collected.segments, &mut self.tracker, &mut self.rng);
+            let algo::EpochUpdate { mut scalars, episodes, histograms } =
+                self.algo.update(collected.segments, &mut self.tracker, &mut self.rng);
             let update_s = update_started.elapsed().as_secs_f64();
             self.total_env_steps += env_steps;
 
@@ -376,6 +377,7 @@ impl Learner {
                 let step = epoch_report.total_env_steps as i64;
                 events
                     .scalars(step, epoch_report.scalars.iter().map(|(tag, value)| (tag.as_str(), *value)))
+                    .and_then(|()| events.histograms(step, histograms.iter().map(|(tag, values)| (tag.as_str(), values.as_slice()))))
                     .map_err(|source| LearnerError::Io { path: events.path.clone(), source })?;
             }
             let checkpoint_started = Instant::now();
@@ -396,6 +398,23 @@ impl Learner {
             checkpoint::prune(&self.config.run_dir, self.config.keep_checkpoints)
                 .map_err(|source| LearnerError::Io { path: self.config.run_dir.join("checkpoints"), source })?;
             self.last_checkpoint_s = checkpoint_started.elapsed().as_secs_f64();
+            let every = self.config.tensorboard_images;
+            if every > 0
+                && epoch % every == 0
+                && let Some(events) = self.events.as_mut()
+            {
+                // The episode the checkpoint just written acts, as TensorBoard's image.
+                let dir = checkpoint::dir(&self.config.run_dir, epoch);
+                match praxis_actor::render::checkpoint_strip(&self.config, &dir, self.config.seed, 8) {
+                    Ok(image) => {
+                        let (width, height) = (image.width, image.height);
+                        events
+                            .image(self.total_env_steps as i64, "render/episode", image.to_png(), width, height)
+                            .map_err(|source| LearnerError::Io { path: events.path.clone(), source })?;
+                    }
+                    Err(e) => warn!(epoch, error = %e, "cannot render the checkpoint's episode for TensorBoard"),
+                }
+            }
             info!(epoch, success_rate = epoch_report.success_rate, env_steps, "epoch finished");
             report(&LearnerReport::Epoch(epoch_report));
             finished = epoch;

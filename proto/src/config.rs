@@ -446,6 +446,10 @@ pub struct RunConfig {
     /// every one.
     #[serde(default)]
     pub keep_checkpoints: u32,
+    /// Every N-th epoch one deterministic episode of the epoch's checkpoint is rendered
+    /// into TensorBoard as the image `render/episode` (manipulation tasks); 0 = off.
+    #[serde(default)]
+    pub tensorboard_images: u32,
 }
 
 /// Built-in defaults of the fields a spec may leave at 0.
@@ -669,6 +673,10 @@ impl RunConfig {
             );
         }
         self.env.validate(self.task, &mut c);
+        c.range_u64("tensorboard_images", u64::from(self.tensorboard_images), 0, 1_000_000);
+        if self.tensorboard_images > 0 && self.task == Task::Reach {
+            c.fail("tensorboard_images", self.tensorboard_images, "task reach is kinematic and not rendered");
+        }
         let h = &self.hippo;
         c.range_u64("hippo.latents", u64::from(h.latents), 0, 64);
         c.range_u64("hippo.max_period", u64::from(h.max_period), 1, 1024);
@@ -746,6 +754,7 @@ mod tests {
             learner_threads: 1,
             actor_patience_s: 0.0,
             keep_checkpoints: 0,
+            tensorboard_images: 0,
         }
     }
 

@@ -156,7 +156,7 @@ impl Algorithm for Flat {
         stats.scalars(&mut scalars);
         let log_std = to_vec(self.model().policy.log_std.val());
         scalars.insert("policy/log_std_mean".into(), log_std.iter().map(|&v| f64::from(v)).sum::<f64>() / log_std.len() as f64);
-        EpochUpdate { scalars, episodes }
+        EpochUpdate { scalars, episodes, histograms: BTreeMap::new() }
     }
 
     fn records(&self) -> Result<Vec<Record>, NetError> {

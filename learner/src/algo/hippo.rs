@@ -681,7 +681,7 @@ impl Algorithm for Hippo {
             self.normaliser.update(&raw_obs);
         }
         self.epochs_done += 1;
-        EpochUpdate { scalars, episodes }
+        EpochUpdate { scalars, episodes, histograms: BTreeMap::new() }
     }
 
     fn records(&self) -> Result<Vec<Record>, NetError> {
@@ -736,6 +736,7 @@ mod tests {
             dsr: Default::default(),
             hippo,
             env: Default::default(),
+            tensorboard_images: 0,
             max_actors: 0,
             instance: String::new(),
             learner_threads: 1,

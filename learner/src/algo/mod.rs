@@ -34,6 +34,8 @@ pub struct EpochUpdate {
     pub scalars: BTreeMap<String, f64>,
     /// The episodes that ended in the epoch.
     pub episodes: EpisodeStats,
+    /// Per-sample values for TensorBoard histograms (`alpha`, `rnd/error`, …).
+    pub histograms: BTreeMap<String, Vec<f64>>,
 }
 
 /// One learning algorithm on the runtime.

@@ -206,6 +206,8 @@ pub struct SkillLearner {
 /// Everything an epoch's update reports.
 pub struct HierUpdate {
     pub scalars: BTreeMap<String, f64>,
+    /// Per-step α and RND error of the epoch's data (TensorBoard histograms).
+    pub histograms: BTreeMap<String, Vec<f64>>,
 }
 
 impl SkillLearner {
@@ -516,7 +518,7 @@ impl SkillLearner {
             scalars.insert("samples/rnd".into(), (built.rnd_inputs.len() / rnd_width) as f64);
         }
         scalars.insert("high/log_std_mean".into(), self.high.as_ref().expect("high-level model").log_std_mean());
-        HierUpdate { scalars }
+        HierUpdate { scalars, histograms: std::mem::take(&mut built.histograms) }
     }
 
     /// The batches of one epoch (see [`HierLearner::update`]).
@@ -561,6 +563,7 @@ impl SkillLearner {
         let mut rnd_inputs = Vec::new();
         let (mut alpha_sum, mut error_sum, mut steps) = (0.0f64, 0.0f64, 0usize);
         let mut errors = Vec::new();
+        let mut alphas = Vec::new();
         let mut alpha_hist = [0u64; 10];
         let (mut seg_at, mut boot_at) = (0usize, 0usize);
         let learn_low = !matches!(self.low, Low::None);
@@ -615,6 +618,7 @@ impl SkillLearner {
                     alpha_sum += f64::from(alpha);
                     error_sum += f64::from(aux.rnd_error(row));
                     errors.push(aux.rnd_error(row));
+                    alphas.push(f64::from(alpha));
                     alpha_hist[((alpha.clamp(0.0, 1.0) * 10.0) as usize).min(9)] += 1;
                     steps += 1;
                 }
@@ -675,6 +679,13 @@ impl SkillLearner {
             }
         }
         scalars.insert("high/transitions".into(), high.len() as f64);
+        let mut histograms = BTreeMap::new();
+        if steps > 0 {
+            histograms.insert("alpha".to_string(), alphas);
+            if self.rnd_predictor.is_some() {
+                histograms.insert("rnd/error".to_string(), errors.iter().map(|&e| f64::from(e)).collect());
+            }
+        }
         let decisions: u64 = chosen.iter().sum();
         let successes: u64 = chosen_success.iter().sum();
         if decisions > 0 {
@@ -687,7 +698,7 @@ impl SkillLearner {
             }
             scalars.insert("choice/duration_mean".into(), steps as f64 / decisions as f64);
         }
-        Built { high, low, rnd_inputs, scalars }
+        Built { histograms, high, low, rnd_inputs, scalars }
     }
 
     /// Trains the predictor on normalised (s, z) rows for the configured rounds (as an epoch would).
@@ -720,7 +731,8 @@ impl Algorithm for SkillLearner {
     fn update(&mut self, segments: Vec<Segment>, tracker: &mut EpisodeTracker, rng: &mut Rng) -> EpochUpdate {
         let (groups, ends) = trajectory::group(segments);
         let episodes = tracker.add_groups(&groups, &ends);
-        EpochUpdate { scalars: self.update_groups(&groups, rng).scalars, episodes }
+        let update = self.update_groups(&groups, rng);
+        EpochUpdate { scalars: update.scalars, episodes, histograms: update.histograms }
     }
 
     fn records(&self) -> Result<Vec<Record>, NetError> {
@@ -842,6 +854,7 @@ fn train_predictor(
 }
 
 struct Built {
+    histograms: BTreeMap<String, Vec<f64>>,
     high: Batch,
     low: Batch,
     rnd_inputs: Vec<f32>,
@@ -899,6 +912,7 @@ pub(crate) mod tests {
             dsr: DsrConfig { skill_objective: objective, ..DsrConfig::for_task(praxis_proto::config::Task::SlipperyPush) },
             hippo: Default::default(),
             env: Default::default(),
+            tensorboard_images: 0,
             max_actors: 0,
             instance: String::new(),
             learner_threads: 1,
