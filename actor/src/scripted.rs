@@ -121,7 +121,7 @@ impl Scripted {
         let to_goal = (s.goal - s.object).truncate();
         let direction = if to_goal.length() > 1e-6 { to_goal.normalize() } else { rapier3d::prelude::Vec2::X };
         let direction = Vector::new(direction.x, direction.y, 0.0);
-        let behind = s.object - direction * (crate::tasks::CUBE_HALF + 0.025);
+        let behind = s.object - direction * (s.object_half_x + 0.025);
         let safe_z = 0.12;
         let push_z = 0.025;
         match self.phase {
@@ -150,7 +150,7 @@ impl Scripted {
                     self.enter(Phase::Retreat);
                 }
                 let advance = to_goal.length().min(0.06);
-                let target = s.object + direction * (advance - crate::tasks::CUBE_HALF - 0.012);
+                let target = s.object + direction * (advance - s.object_half_x - 0.012);
                 (Vector::new(target.x, target.y, push_z), CLOSE, 0.6)
             }
             _ => {

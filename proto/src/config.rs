@@ -121,6 +121,9 @@ pub struct EnvConfig {
     /// kg/m³ of the task's object (the cubes' 1000): its mass.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub object_density: Option<f64>,
+    /// Half-size of the block tasks' cube, m (0.025).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub object_half: Option<f64>,
     /// Simulated seconds per env step (the control rate).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub step_s: Option<f64>,
@@ -153,6 +156,8 @@ pub struct EnvRandomize {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub object_density: Option<[f64; 2]>,
     #[serde(skip_serializing_if = "Option::is_none")]
+    pub object_half: Option<[f64; 2]>,
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub max_speed: Option<[f64; 2]>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub obs_noise: Option<[f64; 2]>,
@@ -171,12 +176,13 @@ impl EnvConfig {
 
     /// The allowed interval of each float parameter: (field, value, ranged, min, max, open_low).
     #[allow(clippy::type_complexity)]
-    fn floats(&self) -> [(&'static str, Option<f64>, Option<[f64; 2]>, f64, f64, bool); 6] {
+    fn floats(&self) -> [(&'static str, Option<f64>, Option<[f64; 2]>, f64, f64, bool); 7] {
         let r = &self.randomize;
         [
             ("table_friction", self.table_friction, r.table_friction, 0.0, 10.0, false),
             ("object_friction", self.object_friction, r.object_friction, 0.0, 10.0, false),
             ("object_density", self.object_density, r.object_density, 0.0, 100_000.0, true),
+            ("object_half", self.object_half, r.object_half, 0.01, 0.06, false),
             ("step_s", self.step_s, None, 0.0, 1.0, true),
             ("max_speed", self.max_speed, r.max_speed, 0.0, 10.0, true),
             ("obs_noise", self.obs_noise, r.obs_noise, 0.0, 1.0, false),
@@ -197,6 +203,7 @@ impl EnvConfig {
             table_friction: other.table_friction.or(self.table_friction),
             object_friction: other.object_friction.or(self.object_friction),
             object_density: other.object_density.or(self.object_density),
+            object_half: other.object_half.or(self.object_half),
             step_s: other.step_s.or(self.step_s),
             substeps: other.substeps.or(self.substeps),
             max_steps: other.max_steps.or(self.max_steps),
@@ -207,6 +214,7 @@ impl EnvConfig {
                 table_friction: o.table_friction.or(r.table_friction),
                 object_friction: o.object_friction.or(r.object_friction),
                 object_density: o.object_density.or(r.object_density),
+                object_half: o.object_half.or(r.object_half),
                 max_speed: o.max_speed.or(r.max_speed),
                 obs_noise: o.obs_noise.or(r.obs_noise),
             },
@@ -230,6 +238,9 @@ impl EnvConfig {
                     c.fail(&field, format!("[{low}, {high}]"), "low must not exceed high");
                 }
             }
+        }
+        if task == Task::ComplexHook && (self.object_half.is_some() || self.randomize.object_half.is_some()) {
+            c.fail("env.object_half", "…", "complex_hook's objects are its own shapes: object_half sizes the block tasks' cube");
         }
         if let Some(v) = self.substeps {
             c.range_u64("env.substeps", u64::from(v), 1, 64);

@@ -143,6 +143,9 @@ pub struct Params {
     pub object_friction: f32,
     /// kg/m³ of the task's objects (the cubes, the hook task's target).
     pub object_density: f32,
+    /// Half-size of the block tasks' cube (m); the hook task's shapes and pyramid_stack's
+    /// big cube keep theirs.
+    pub object_half: f32,
     pub fingers_locked: bool,
     /// Standard deviation of the Gaussian noise on every observation value.
     pub obs_noise: f32,
@@ -166,6 +169,7 @@ impl Params {
             table_friction: 1.0,
             object_friction: 1.0,
             object_density: CUBE_DENSITY,
+            object_half: CUBE_HALF,
             fingers_locked: false,
             obs_noise: 0.0,
         };
@@ -180,6 +184,7 @@ impl Params {
             table_friction: f(env.table_friction, self.table_friction),
             object_friction: f(env.object_friction, self.object_friction),
             object_density: f(env.object_density, self.object_density),
+            object_half: f(env.object_half, self.object_half),
             step_s: f(env.step_s, self.step_s),
             substeps: env.substeps.map_or(self.substeps, |v| v as usize),
             max_steps: env.max_steps.unwrap_or(self.max_steps),
@@ -198,6 +203,7 @@ impl Params {
             table_friction: draw(randomize.table_friction, self.table_friction),
             object_friction: draw(randomize.object_friction, self.object_friction),
             object_density: draw(randomize.object_density, self.object_density),
+            object_half: draw(randomize.object_half, self.object_half),
             max_speed: draw(randomize.max_speed, self.max_speed),
             obs_noise: draw(randomize.obs_noise, self.obs_noise),
             ..self
@@ -301,8 +307,9 @@ impl ManipulationEnv {
     /// Puts the task's cube (its object) on the table at `at` (xy), graspable: the block
     /// scenes' common first body.
     fn place_cube(&mut self, world: &mut PhysicsWorld, graspables: &mut Vec<Graspable>, at: Vector) {
-        self.object = dynamic_box(world, at + Vector::Z * CUBE_HALF, CUBE_HALF, self.params.object_friction, self.params.object_density);
-        graspables.push(cube_graspable(self.object, CUBE_HALF));
+        let half = self.params.object_half;
+        self.object = dynamic_box(world, at + Vector::Z * half, half, self.params.object_friction, self.params.object_density);
+        graspables.push(cube_graspable(self.object, half));
     }
 
     fn uniform(&mut self, low: f32, high: f32) -> f32 {
@@ -357,7 +364,7 @@ impl ManipulationEnv {
                     ObjectShape::TallBox | ObjectShape::WideBox => 0.02,
                 },
             ),
-            None => (Vector::ZERO, CUBE_HALF),
+            None => (Vector::ZERO, self.params.object_half),
         };
         State {
             gripper: self.gripper.position,
@@ -671,6 +678,15 @@ mod tests {
         assert!((overridden - downstream).abs() < 0.01, "as far as downstream: {overridden} vs {downstream}");
         let sticky = EnvConfig { table_friction: Some(2.0), object_friction: Some(2.0), ..Default::default() };
         assert!(slide_after_push_with(Variant::Source, &sticky) < source, "more friction, less slide");
+        // A bigger cube rests higher, and is what the observation's goal height follows.
+        let big = EnvConfig { object_half: Some(0.04), ..Default::default() };
+        let mut env = ManipulationEnv::with_env(TaskKind::SlipperyPush, Variant::Source, &big, 4);
+        let mut obs = vec![0.0; 25];
+        env.reset(&mut obs);
+        for _ in 0..10 {
+            env.step(&[0.0, 0.0, 0.0, 1.0], &mut obs).unwrap();
+        }
+        assert!((env.state().object.z - 0.04).abs() < 0.003 && (env.state().goal.z - 0.04).abs() < 1e-6, "{:?}", env.state());
         // The parameters the env runs are the overridden ones.
         let env = ManipulationEnv::with_env(TaskKind::SlipperyPush, Variant::Source, &EnvConfig { max_steps: Some(7), ..slippery }, 1);
         assert_eq!((env.params.table_friction, env.params.max_steps, env.params.fingers_locked), (0.25, 7, false));

@@ -3,7 +3,7 @@
 
 use rapier3d::prelude::*;
 
-use super::{CUBE_HALF, ManipulationEnv, Params, Scene, Variant, dynamic_box};
+use super::{ManipulationEnv, Params, Scene, Variant, dynamic_box};
 use crate::robot::Graspable;
 
 /// Half-size of pyramid_stack's big cube.
@@ -25,13 +25,14 @@ fn build(env: &mut ManipulationEnv, world: &mut PhysicsWorld, graspables: &mut V
     env.place_cube(world, graspables, small);
     let big_body = dynamic_box(world, big + Vector::Z * BIG_CUBE_HALF, BIG_CUBE_HALF, p.object_friction, p.object_density);
     env.big_cube = Some(big_body);
-    env.goal = big + Vector::Z * (2.0 * BIG_CUBE_HALF + CUBE_HALF);
+    env.goal = big + Vector::Z * (2.0 * BIG_CUBE_HALF + p.object_half);
 }
 
 /// The small cube rests on the big one's top, released.
 fn success(env: &ManipulationEnv) -> bool {
     let object = env.object_position();
     let big = env.world.bodies[env.big_cube.expect("pyramid_stack has a big cube")].translation();
-    let on_top = (object.truncate() - big.truncate()).length() < 0.02 && (object.z - (big.z + BIG_CUBE_HALF + CUBE_HALF)).abs() < 0.01;
+    let on_top =
+        (object.truncate() - big.truncate()).length() < 0.02 && (object.z - (big.z + BIG_CUBE_HALF + env.params.object_half)).abs() < 0.01;
     on_top && env.gripper.held().is_none()
 }

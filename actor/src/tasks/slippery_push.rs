@@ -4,7 +4,7 @@
 
 use rapier3d::prelude::*;
 
-use super::{CUBE_HALF, ManipulationEnv, Params, Scene, Variant};
+use super::{ManipulationEnv, Params, Scene, Variant};
 use crate::robot::Graspable;
 
 /// slippery_push counts a cube as at the target only below this speed (m/s).
@@ -23,7 +23,7 @@ fn build(env: &mut ManipulationEnv, world: &mut PhysicsWorld, graspables: &mut V
     let cube = env.table_point(0.12, 0.12, &[home], 0.06);
     let goal = env.table_point(0.18, 0.18, &[cube], 0.12);
     env.place_cube(world, graspables, cube);
-    env.goal = goal + Vector::Z * CUBE_HALF;
+    env.goal = goal + Vector::Z * env.params.object_half;
 }
 
 /// At the target means resting there, not sliding across it.

@@ -3,7 +3,7 @@
 
 use rapier3d::prelude::*;
 
-use super::{CUBE_HALF, ManipulationEnv, Params, Scene, Variant};
+use super::{ManipulationEnv, Params, Scene, Variant};
 use crate::robot::Graspable;
 
 /// Tray of downstream table_cleanup: inner half-size, wall height, thickness, outward tilt.
@@ -22,7 +22,7 @@ fn build(env: &mut ManipulationEnv, world: &mut PhysicsWorld, graspables: &mut V
     let cube = env.table_point(0.15, 0.15, &[home], 0.05);
     let goal = env.table_point(0.15, 0.15, &[cube], 0.15);
     env.place_cube(world, graspables, cube);
-    env.goal = goal + Vector::Z * CUBE_HALF;
+    env.goal = goal + Vector::Z * env.params.object_half;
     if env.variant == Variant::Downstream {
         add_tray(world, goal);
     }
@@ -31,11 +31,12 @@ fn build(env: &mut ManipulationEnv, world: &mut PhysicsWorld, graspables: &mut V
 fn success(env: &ManipulationEnv) -> bool {
     let object = env.object_position();
     let released = env.gripper.held().is_none();
+    let half = env.params.object_half;
     match env.variant {
-        Variant::Source => (object.truncate() - env.goal.truncate()).length() < 0.03 && object.z < CUBE_HALF + 0.01 && released,
+        Variant::Source => (object.truncate() - env.goal.truncate()).length() < 0.03 && object.z < half + 0.01 && released,
         Variant::Downstream => {
             let inside = (object.x - env.goal.x).abs() < TRAY_INNER_HALF - 0.01 && (object.y - env.goal.y).abs() < TRAY_INNER_HALF - 0.01;
-            inside && object.z < CUBE_HALF + 0.015 && released
+            inside && object.z < half + 0.015 && released
         }
     }
 }
