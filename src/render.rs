@@ -115,8 +115,8 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
 pub fn tasks_table() -> String {
     use praxis_actor::tasks::Params;
     let mut out = String::from(
-        "| task | variant | obs | max_steps | step_s | substeps | max_speed | table_friction | object_friction | object_density | object_half | fingers_locked | obs_noise |\n\
-         |---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+        "| task | variant | obs | max_steps | step_s | substeps | max_speed | table_friction | object_friction | object_density | object_half | ceiling | fingers_locked | obs_noise |\n\
+         |---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for &task in Task::ALL {
         let info = task.info();
@@ -125,7 +125,7 @@ pub fn tasks_table() -> String {
                 Some(kind) => {
                     let p = Params::of(kind, variant);
                     out.push_str(&format!(
-                        "| {task} | {variant} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
+                        "| {task} | {variant} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
                         info.obs_dim,
                         p.max_steps,
                         p.step_s,
@@ -135,12 +135,13 @@ pub fn tasks_table() -> String {
                         p.object_friction,
                         p.object_density,
                         p.object_half,
+                        p.workspace_max.z,
                         p.fingers_locked,
                         p.obs_noise
                     ));
                 }
                 None => out.push_str(&format!(
-                    "| {task} | {variant} | {} | {} | kinematic: no `[env]` parameters | | | | | | | | |\n",
+                    "| {task} | {variant} | {} | {} | kinematic: no `[env]` parameters | | | | | | | | | |\n",
                     info.obs_dim, info.max_episode_steps
                 )),
             }
@@ -149,7 +150,7 @@ pub fn tasks_table() -> String {
     out.push_str(
         "\n`[env]` (or `--set env.KEY=VALUE`) overrides any of them for a run; `[env.randomize]` \
          `KEY = [low, high]` draws table_friction, object_friction, object_density, object_half, \
-         max_speed or obs_noise per episode from the episode's seed. Scene geometry (tray, ceiling, obstacles, \
+         max_speed or obs_noise per episode from the episode's seed. The scene's structure (tilted tray, obstacles, \
          object shapes) is the variant's.\n",
     );
     out

@@ -124,6 +124,9 @@ pub struct EnvConfig {
     /// Half-size of the block tasks' cube, m (0.025).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub object_half: Option<f64>,
+    /// Highest the gripper may go, m above the table (0.30; pyramid_stack downstream 0.45).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub ceiling: Option<f64>,
     /// Simulated seconds per env step (the control rate).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub step_s: Option<f64>,
@@ -176,13 +179,14 @@ impl EnvConfig {
 
     /// The allowed interval of each float parameter: (field, value, ranged, min, max, open_low).
     #[allow(clippy::type_complexity)]
-    fn floats(&self) -> [(&'static str, Option<f64>, Option<[f64; 2]>, f64, f64, bool); 7] {
+    fn floats(&self) -> [(&'static str, Option<f64>, Option<[f64; 2]>, f64, f64, bool); 8] {
         let r = &self.randomize;
         [
             ("table_friction", self.table_friction, r.table_friction, 0.0, 10.0, false),
             ("object_friction", self.object_friction, r.object_friction, 0.0, 10.0, false),
             ("object_density", self.object_density, r.object_density, 0.0, 100_000.0, true),
             ("object_half", self.object_half, r.object_half, 0.01, 0.06, false),
+            ("ceiling", self.ceiling, None, 0.1, 1.0, false),
             ("step_s", self.step_s, None, 0.0, 1.0, true),
             ("max_speed", self.max_speed, r.max_speed, 0.0, 10.0, true),
             ("obs_noise", self.obs_noise, r.obs_noise, 0.0, 1.0, false),
@@ -204,6 +208,7 @@ impl EnvConfig {
             object_friction: other.object_friction.or(self.object_friction),
             object_density: other.object_density.or(self.object_density),
             object_half: other.object_half.or(self.object_half),
+            ceiling: other.ceiling.or(self.ceiling),
             step_s: other.step_s.or(self.step_s),
             substeps: other.substeps.or(self.substeps),
             max_steps: other.max_steps.or(self.max_steps),

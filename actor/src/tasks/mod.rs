@@ -185,6 +185,7 @@ impl Params {
             object_friction: f(env.object_friction, self.object_friction),
             object_density: f(env.object_density, self.object_density),
             object_half: f(env.object_half, self.object_half),
+            workspace_max: Vector::new(self.workspace_max.x, self.workspace_max.y, f(env.ceiling, self.workspace_max.z)),
             step_s: f(env.step_s, self.step_s),
             substeps: env.substeps.map_or(self.substeps, |v| v as usize),
             max_steps: env.max_steps.unwrap_or(self.max_steps),
@@ -687,6 +688,14 @@ mod tests {
             env.step(&[0.0, 0.0, 0.0, 1.0], &mut obs).unwrap();
         }
         assert!((env.state().object.z - 0.04).abs() < 0.003 && (env.state().goal.z - 0.04).abs() < 1e-6, "{:?}", env.state());
+        // A lower ceiling stops the gripper lower.
+        let low = EnvConfig { ceiling: Some(0.15), ..Default::default() };
+        let mut env = ManipulationEnv::with_env(TaskKind::PyramidStack, Variant::Downstream, &low, 1);
+        env.reset(&mut obs);
+        for _ in 0..20 {
+            env.step(&[0.0, 0.0, 1.0, 1.0], &mut obs).unwrap();
+        }
+        assert!((env.state().gripper.z - 0.15).abs() < 0.01, "{:?}", env.state().gripper);
         // The parameters the env runs are the overridden ones.
         let env = ManipulationEnv::with_env(TaskKind::SlipperyPush, Variant::Source, &EnvConfig { max_steps: Some(7), ..slippery }, 1);
         assert_eq!((env.params.table_friction, env.params.max_steps, env.params.fingers_locked), (0.25, 7, false));
