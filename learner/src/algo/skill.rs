@@ -872,9 +872,9 @@ pub(crate) mod tests {
 
     const H: usize = 5;
 
-    /// A small skills file for slippery_push's 25-dimensional observations.
-    pub(crate) fn skills_file(dir: &std::path::Path) -> std::path::PathBuf {
-        let mut rng = Rng::new(3);
+    /// 20 random 12-step episodes of slippery_push's shapes (obs 25, act 4), from `seed`.
+    fn random_demos(seed: u64) -> (Vec<f32>, Vec<f32>, Vec<i64>, Vec<i32>) {
+        let mut rng = Rng::new(seed);
         let (mut obs, mut actions, mut ends) = (Vec::new(), Vec::new(), Vec::new());
         for _ in 0..20 {
             for _ in 0..12 {
@@ -884,6 +884,12 @@ pub(crate) mod tests {
             ends.push(obs.len() as i64 / 25);
         }
         let tasks = vec![0; ends.len()];
+        (obs, actions, ends, tasks)
+    }
+
+    /// A small skills file for slippery_push's 25-dimensional observations.
+    pub(crate) fn skills_file(dir: &std::path::Path) -> std::path::PathBuf {
+        let (obs, actions, ends, tasks) = random_demos(3);
         let demos = Demos { obs: &obs, actions: &actions, episode_ends: &ends, task_id: &tasks, obs_dim: 25, act_dim: 4 };
         let config = PretrainConfig { horizon: H, steps: 5, bc_steps: 2, hidden: 16, encoder_hidden: 16, batch: 8, ..Default::default() };
         let out = pretrain(&demos, &["slippery_push".into()], "block", 1, &config, &mut |_, _, _, _| {}).unwrap();
@@ -1197,16 +1203,7 @@ pub(crate) mod tests {
 
     /// A small multi-resolution skills file (horizons 3 and 5) for slippery_push.
     pub(crate) fn multires_skills_file(dir: &std::path::Path) -> std::path::PathBuf {
-        let mut rng = Rng::new(4);
-        let (mut obs, mut actions, mut ends) = (Vec::new(), Vec::new(), Vec::new());
-        for _ in 0..20 {
-            for _ in 0..12 {
-                obs.extend((0..25).map(|_| rng.normal() as f32));
-                actions.extend((0..4).map(|_| rng.range(-1.0, 1.0) as f32));
-            }
-            ends.push(obs.len() as i64 / 25);
-        }
-        let tasks = vec![0; ends.len()];
+        let (obs, actions, ends, tasks) = random_demos(4);
         let demos = Demos { obs: &obs, actions: &actions, episode_ends: &ends, task_id: &tasks, obs_dim: 25, act_dim: 4 };
         let config = PretrainConfig { steps: 5, bc_steps: 2, hidden: 16, encoder_hidden: 16, batch: 8, ..Default::default() };
         let out = crate::skills::pretrain_multires(&demos, &["slippery_push".into()], "block", 1, &config, &[3, H], &mut |_, _, _, _| {})
