@@ -367,13 +367,15 @@ async fn a_killed_and_resumed_multires_dsr_run_computes_what_the_uninterrupted_r
     .await;
 }
 
-/// Runs `spec("uninterrupted")` to its end, then `spec("killed")` SIGKILLed at epoch 3 and
-/// resumed, and compares every data column of every epoch.
+/// Runs `spec("<tag>-u")` (uninterrupted) to its end, then `spec("<tag>-k")` SIGKILLed at
+/// epoch 3 and resumed, and compares every data column of every epoch.
 async fn assert_exact_resume(tag: &str, spec: impl Fn(&str) -> praxis_proto::grpc::RunSpec) {
     use praxis_proto::grpc::ResumeRunRequest;
     let server = TestServer::start(tag).await;
     let mut client = server.client().await;
-    let uninterrupted_spec = spec("uninterrupted");
+    // Run ids of their own: the exact-resume tests of this binary run in parallel, and one
+    // run's cleanup of its iceoryx2 services must not reach another's.
+    let uninterrupted_spec = spec(&format!("{tag}-u"));
     const EPOCHS: u32 = 6;
     assert_eq!(uninterrupted_spec.epochs, EPOCHS);
     let status = start(&mut client, uninterrupted_spec).await;
@@ -384,7 +386,7 @@ async fn assert_exact_resume(tag: &str, spec: impl Fn(&str) -> praxis_proto::grp
     // would change the lengths of the episodes that end after it.
     assert!(uninterrupted.iter().skip(1).all(|e| e.episodes > 0));
 
-    let (before, status) = start_and_kill_learner_after_epoch_3(&mut client, spec("killed")).await;
+    let (before, status) = start_and_kill_learner_after_epoch_3(&mut client, spec(&format!("{tag}-k"))).await;
     let checkpoint = std::path::Path::new(&status.run_dir).join("checkpoints");
     let latest = checkpoint.join(std::fs::read_to_string(checkpoint.join("latest")).unwrap().trim());
     for file in ["actor-0.state", "actor-1.state", "episodes.json"] {
