@@ -162,6 +162,9 @@ fn apply_dsr_overrides(mut dsr: DsrConfig, overrides: Option<&DsrOverrides>) -> 
     if let Some(v) = o.reference_horizon {
         dsr.reference_horizon = v;
     }
+    if let Some(v) = o.reskill_workers {
+        dsr.reskill_workers = v;
+    }
     dsr
 }
 
@@ -273,6 +276,7 @@ pub fn to_spec(config: &RunConfig) -> RunSpec {
             high_target_kl: Some(config.dsr.high_target_kl),
             critic_warmup_epochs: Some(config.dsr.critic_warmup_epochs),
             reference_horizon: Some(config.dsr.reference_horizon),
+            reskill_workers: Some(config.dsr.reskill_workers),
         }),
         hippo: Some(HippoOverrides {
             latents: Some(config.hippo.latents),

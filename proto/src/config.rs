@@ -30,8 +30,14 @@ pub struct DsrConfig {
     pub rnd_learning_rate: f64,
     /// ReSkill's weight schedule w = 1 / (1 + exp(−k_s (step − C))): k_s.
     pub reskill_k: f64,
-    /// ReSkill's C, in global env steps.
+    /// ReSkill's C, in env steps of one of its workers (see `reskill_workers`).
     pub reskill_c: f64,
+    /// ReSkill's schedule clock: the public ReSkill code evaluates the schedule at
+    /// `env_step_cnt`, the env steps of *one* of its 15 MPI workers, so its weight reaches
+    /// 0.5 after C × 15 steps of the whole run. Praxis evaluates the schedule at
+    /// (global env steps) / `reskill_workers`, which keeps the published (k_s, C) and their
+    /// clock. 1 = the schedule on the global count.
+    pub reskill_workers: u32,
     /// SPiRL: target KL(π_h ‖ prior) per decision; the penalty coefficient adapts to it.
     pub spirl_target_kl: f64,
     /// SPiRL: initial coefficient of the KL penalty.
@@ -90,6 +96,7 @@ impl Default for DsrConfig {
             rnd_learning_rate: 3e-4,
             reskill_k: 0.001,
             reskill_c: 18_000.0,
+            reskill_workers: 15,
             spirl_target_kl: 1.0,
             spirl_kl_coef: 0.1,
             high_minibatches: 4,
@@ -674,6 +681,7 @@ impl RunConfig {
         c.range_f64("dsr.rnd_learning_rate", d.rnd_learning_rate, 0.0, 1.0, true);
         c.range_f64("dsr.reskill_k", d.reskill_k, 0.0, 1e3, false);
         c.range_f64("dsr.reskill_c", d.reskill_c, -1e12, 1e12, false);
+        c.range_u64("dsr.reskill_workers", u64::from(d.reskill_workers), 1, 1 << 20);
         c.range_f64("dsr.spirl_target_kl", d.spirl_target_kl, 0.0, 1e3, true);
         c.range_f64("dsr.spirl_kl_coef", d.spirl_kl_coef, 0.0, 1e3, false);
         c.range_u64("dsr.high_minibatches", u64::from(d.high_minibatches), 1, 4096);

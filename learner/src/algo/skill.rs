@@ -11,7 +11,7 @@
 //! | algo | low level | α |
 //! |---|---|---|
 //! | `dsr` | residual PPO on â, a = a_dec + α â | S(RND error) |
-//! | `reskill` | residual PPO | ReSkill's schedule of the global step |
+//! | `reskill` | residual PPO | ReSkill's schedule of the per-worker step (global / `reskill_workers`) |
 //! | `direct_refinement` | PPO on N(tanh(decoder(s, z)), σ²) itself | — |
 //! | `no_refinement` | fixed decoder | 0 |
 //! | `spirl` | fixed decoder; π_h penalised by KL to the prior | 0 |
@@ -312,7 +312,10 @@ impl SkillLearner {
         let d = &self.config.dsr;
         match self.algo {
             Algo::Dsr | Algo::MultiresDsr => Mix::Rnd { alpha_max: d.alpha_max, k: d.rnd_k, c: d.rnd_c },
-            Algo::Reskill => Mix::Fixed { alpha: math::reskill_weight(total_env_steps as f64, d.reskill_k, d.reskill_c) },
+            Algo::Reskill => {
+                let clock = total_env_steps as f64 / f64::from(d.reskill_workers.max(1));
+                Mix::Fixed { alpha: math::reskill_weight(clock, d.reskill_k, d.reskill_c) }
+            }
             _ => Mix::Fixed { alpha: 0.0 },
         }
     }
@@ -429,7 +432,8 @@ impl SkillLearner {
         let prior = (algo == Algo::Spirl).then_some(PriorPenalty { prior: &self.prior, coef: self.spirl_coef });
         // Critic warm-up: the prior-initialised π_h is already a policy; its first updates
         // would follow the advantages of an untrained V_h.
-        let policy_coef = if self.epochs_done < config.dsr.critic_warmup_epochs { 0.0 } else { 1.0 };
+        let warmup = self.epochs_done < config.dsr.critic_warmup_epochs;
+        let policy_coef = if warmup { 0.0 } else { 1.0 };
         let high = self.high.take().expect("high-level model");
         let low = std::mem::replace(&mut self.low, Low::None);
         let predictor = self.rnd_predictor.take();
@@ -497,11 +501,13 @@ impl SkillLearner {
         scalars.insert("time/high_update_s".into(), high_s);
         scalars.insert("samples/high".into(), built.high.len() as f64);
         if self.algo == Algo::Spirl {
-            // PPO's adaptive KL coefficient, aimed at the target divergence.
+            // PPO's adaptive KL coefficient, aimed at the target divergence. Not during the
+            // critic warm-up: π_h is not trained then, so it stays the prior and its KL ≈ 0,
+            // which would halve the coefficient every warm-up epoch before learning starts.
             let target = self.config.dsr.spirl_target_kl;
-            if high_stats.prior_kl > 1.5 * target {
+            if !warmup && high_stats.prior_kl > 1.5 * target {
                 self.spirl_coef = (self.spirl_coef * 2.0).min(100.0);
-            } else if high_stats.prior_kl < target / 1.5 {
+            } else if !warmup && high_stats.prior_kl < target / 1.5 {
                 self.spirl_coef = (self.spirl_coef / 2.0).max(1e-4);
             }
             scalars.insert("high/prior_kl_coef".into(), self.spirl_coef);
@@ -1147,14 +1153,57 @@ pub(crate) mod tests {
             let step = actor.step(&[0.1; 50], &[0.0; 8], &mut Rng::new(2));
             assert_eq!((step.env_actions.len(), step.log_probs.len()), (8, 2), "{algo}");
             if algo == Algo::Reskill {
-                // ReSkill's weight at 30 000 steps with C = 18 000, k_s = 0.001.
-                let expected = math::reskill_weight(30_000.0, 0.001, 18_000.0) as f32;
+                // ReSkill's weight at 30 000 global steps: 2 000 steps of each of its 15
+                // workers, with C = 18 000, k_s = 0.001, so still ≈ 0 (1.1e-7).
+                let expected = math::reskill_weight(2_000.0, 0.001, 18_000.0) as f32;
+                assert!(expected < 1e-6 && expected > 0.0);
                 assert!((step.alpha[0] - expected).abs() < 1e-6);
             }
             if low == LowMode::Fixed {
                 assert_eq!(step.env_actions, step.a_dec, "{algo} executes the skills unchanged");
             }
         }
+    }
+
+    /// ReSkill's schedule runs on the per-worker clock of its public code: with 15 workers
+    /// the weight is ½ at 15 × C global steps, not at C.
+    #[test]
+    fn reskill_weight_follows_the_per_worker_clock() {
+        let (mut learner, _dir) = learner(Algo::Reskill, SkillObjective::PerStep);
+        let alpha = |learner: &SkillLearner, steps: u64| match learner.mix(steps) {
+            Mix::Fixed { alpha } => alpha,
+            other => panic!("reskill mixes by a fixed weight, got {other:?}"),
+        };
+        assert_eq!(learner.config.dsr.reskill_workers, 15);
+        assert!((alpha(&learner, 15 * 18_000) - 0.5).abs() < 1e-12);
+        assert!(alpha(&learner, 18_000) < 1e-5, "{}", alpha(&learner, 18_000));
+        learner.config.dsr.reskill_workers = 1;
+        assert!((alpha(&learner, 18_000) - 0.5).abs() < 1e-12);
+    }
+
+    /// SPiRL's KL coefficient does not adapt while π_h is not trained (critic warm-up),
+    /// and adapts by the ×2 / ÷2 rule from the first update that trains it.
+    #[test]
+    fn spirl_coefficient_adapts_only_after_the_critic_warm_up() {
+        let (mut learner, _dir) = learner(Algo::Spirl, SkillObjective::PerStep);
+        let initial = learner.config.dsr.spirl_kl_coef;
+        let target = learner.config.dsr.spirl_target_kl;
+        let groups = vec![SegmentGroup { segments: vec![segment(0, 0, H, 0, 0.1, Some(2)), segment(0, 1, H, EPOCH_CUT, 0.2, None)] }];
+        let mut rng = Rng::new(3);
+        for epoch in 0..learner.config.dsr.critic_warmup_epochs {
+            let update = learner.update_groups(&groups, &mut rng);
+            assert_eq!(update.scalars["high/prior_kl_coef"], initial, "warm-up epoch {epoch}");
+        }
+        let update = learner.update_groups(&groups, &mut rng);
+        let kl = update.scalars.get("high/prior_kl").copied().unwrap_or(0.0);
+        let want = if kl > 1.5 * target {
+            initial * 2.0
+        } else if kl < target / 1.5 {
+            initial / 2.0
+        } else {
+            initial
+        };
+        assert_eq!(update.scalars["high/prior_kl_coef"], want, "after the warm-up (KL {kl})");
     }
 
     #[test]
