@@ -305,6 +305,26 @@ impl HippoTerms<'_> {
 
 #[cfg(test)]
 mod tests {
+    /// Every task's default S(e) separates the RND errors of pairs seen once from those of
+    /// refined pairs, as measured by `praxis probe-rnd --task T --variant downstream
+    /// --epochs 10` (epoch 2's and epoch 10's median error; see `DsrConfig::for_task`):
+    /// below a quarter of α_max for the first, above three quarters of it for the second.
+    #[test]
+    fn every_tasks_rnd_gate_separates_novel_from_refined_pairs() {
+        use praxis_proto::config::{DsrConfig, Task};
+        for (task, seen_once, refined) in [
+            (Task::SlipperyPush, 0.05845, 0.01566),
+            (Task::TableCleanup, 0.07038, 0.02002),
+            (Task::PyramidStack, 0.06054, 0.01237),
+            (Task::ComplexHook, 0.12689, 0.02848),
+        ] {
+            let d = DsrConfig::for_task(task);
+            let s = |e: f64| rnd_weight(e, d.alpha_max, d.rnd_k, d.rnd_c) / d.alpha_max;
+            assert!(s(seen_once) < 0.25, "{task}: S(seen once {seen_once}) = {:.3} of α_max", s(seen_once));
+            assert!(s(refined) > 0.75, "{task}: S(refined {refined}) = {:.3} of α_max", s(refined));
+        }
+    }
+
     #[test]
     fn ta_discounts_are_the_per_step_discount_to_the_duration() {
         let (gamma, h_ref) = (0.99f32, 10.0f32);

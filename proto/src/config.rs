@@ -59,26 +59,39 @@ pub struct DsrConfig {
 }
 
 impl DsrConfig {
-    /// The defaults for `task`: (α_max, k, c) of DSR Table 1 and ReSkill's schedule
-    /// constants.
+    /// The defaults for `task`: α_max of DSR Table 1, (k, c) of S(e) on Praxis's RND error
+    /// (the per-output mean squared difference, `praxis_policy::hier::rnd_errors`), and
+    /// ReSkill's schedule constants.
     ///
-    /// (k, c) were re-derived the way DSR appendix D.4 describes (`praxis probe-rnd`, 10
-    /// epochs, downstream variants): slippery_push (−138, 0.036), table_cleanup (−125,
-    /// 0.044), pyramid_stack (−144, 0.032), complex_hook (−64, 0.075). Measured with
-    /// `praxis bench learn` (3 seeds, 327 680 steps): slippery_push 58.7 ± 3.2 % with the
-    /// probe's values against 57.1 ± 7.4 % with Table 1's; table_cleanup 10.9 ± 4.4 %
-    /// against 28.6 ± 15.4 %: no better on one, worse on the other, so Table 1 stays the
-    /// default; the probe is there to re-derive them for a changed task or network.
+    /// (k, c) re-derived the way DSR appendix D.4 describes (`praxis probe-rnd --task T
+    /// --variant downstream --epochs 10`: "seen once" = epoch 2's median error, "refined" =
+    /// epoch 10's; S goes from 5 % to 95 % of α_max between them):
+    ///
+    /// | task | seen once | refined | probe (k, c) | default (k, c) | S(seen once) / S(refined) |
+    /// |---|---|---|---|---|---|
+    /// | slippery_push | 0.0584 | 0.0157 | (−138, 0.037) | Table 1 (−300, 0.025) | 0.00 / 0.94 |
+    /// | table_cleanup | 0.0704 | 0.0200 | (−117, 0.045) | Table 1 (−300, 0.025) | 0.00 / 0.82 |
+    /// | pyramid_stack | 0.0605 | 0.0124 | (−122, 0.036) | probe | 0.03 / 0.57 (of α_max 0.6) |
+    /// | complex_hook | 0.1269 | 0.0285 | (−60, 0.078) | probe | 0.05 / 0.95 |
+    ///
+    /// Table 1's (k, c) separate the two on slippery_push and table_cleanup, and measured
+    /// with `praxis bench learn` (3 seeds, 327 680 steps) they are as good there as the
+    /// probe's (slippery_push 57.1 ± 7.4 % against 58.7 ± 3.2 %) or better (table_cleanup
+    /// 28.6 ± 15.4 % against 10.9 ± 4.4 %), so they stay. On pyramid_stack Table 1's
+    /// (−10, 0.01) give S 0.23 / 0.30 and on complex_hook (−20, 0.04) 0.15 / 0.56: the gate
+    /// hardly tells novel from refined pairs, the mechanism that keeps the skill space from
+    /// collapsing, so those two tasks take the probe's values. The learner's tests check
+    /// every task's defaults against these measured errors.
     pub fn for_task(task: Task) -> Self {
         let mut config = Self::default();
         match task {
             Task::PyramidStack => {
-                (config.alpha_max, config.rnd_k, config.rnd_c) = (0.6, -10.0, 0.01);
+                (config.alpha_max, config.rnd_k, config.rnd_c) = (0.6, -122.0, 0.036);
                 config.reskill_k = 0.000125;
                 config.reskill_c = 45_000.0;
             }
-            Task::ComplexHook => (config.alpha_max, config.rnd_k, config.rnd_c) = (1.0, -20.0, 0.04),
-            // (1, −300, 0.025).
+            Task::ComplexHook => (config.alpha_max, config.rnd_k, config.rnd_c) = (1.0, -60.0, 0.078),
+            // Table 1: (1, −300, 0.025).
             Task::TableCleanup | Task::SlipperyPush | Task::Reach => {}
         }
         config

@@ -114,6 +114,14 @@ pub fn concat_rows(parts: &[(&[f32], usize)], rows: usize) -> Vec<f32> {
 }
 
 /// RND error per row: mean over outputs of (f̂(x) − f(x))².
+///
+/// The DSR paper is not consistent about the error: §5.2 trains the predictor on the MSE
+/// ‖f̂ − f‖², Algorithm 1 (lines 11, 21) writes the L2 norm. Praxis gates α by the mean
+/// squared difference, the very quantity the predictor is trained to minimise (so "refined"
+/// means "the predictor's loss is low there"), and one that does not grow with the number of
+/// outputs. Table 1's (k, c) were read off the paper's histogram of its own error for its own
+/// networks, so they do not carry over: each task's (k, c) were re-derived on this error with
+/// D.4's procedure (`praxis probe-rnd`, `DsrConfig::for_task`).
 pub fn rnd_errors(target: &Mlp, predictor: &Mlp, x: Tensor<2>) -> Vec<f32> {
     to_vec((predictor.forward(x.clone()) - target.forward(x)).square().mean_dim(1).squeeze_dim::<1>(1))
 }
