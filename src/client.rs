@@ -198,8 +198,13 @@ pub async fn train(args: TrainArgs) -> anyhow::Result<()> {
     result
 }
 
-/// Epochs of the main job (`praxis train` with no task, algo or epochs).
-pub const MAIN_JOB_EPOCHS: u32 = 80;
+/// Epochs of the main job (`praxis train` with no task, algo or epochs): 2 048 000 env
+/// steps. Measured (`praxis train --task slippery_push --variant downstream --algo dsr
+/// --actors 2 --epochs 600|400 --seed N`, mean success of 3 epochs): seed 1 passes 80 % at
+/// epoch 171 and holds 88–93 % from epoch 250 (97.7 % at 600); seed 2 88.5 % at 200, 95.1 %
+/// at 400; seed 3, the slowest, 80.7 % at 250 and 84 % (mean of 10) at 400. 500 epochs
+/// leave every seed room above 80 % and train in about 4.5 minutes on 2 cores.
+pub const MAIN_JOB_EPOCHS: u32 = 500;
 
 /// Fills what `praxis train` decides beyond the coordinator's defaults: with no task and
 /// no algo it runs the main job (DSR on downstream slippery_push), and a skill-based algo
@@ -208,9 +213,7 @@ pub const MAIN_JOB_EPOCHS: u32 = 80;
 /// skills file is named, demonstrations and skills made here first (cached).
 pub fn prepare_main_job(spec: &mut RunSpec, remote: bool) -> anyhow::Result<()> {
     if spec.task.is_empty() && spec.algo.is_empty() && spec.epochs == 0 {
-        // The main job runs long enough to show refinement paying off: `bench learn` on
-        // downstream slippery_push moves from ~33 % (first 5 epochs) to 52–64 % (last 5)
-        // over 80 epochs on 3 seeds, while 20 epochs stay within the noise.
+        // The main job runs until the curve has flattened (see MAIN_JOB_EPOCHS).
         spec.epochs = MAIN_JOB_EPOCHS;
     }
     // The names are the spec's own strings (from --config and --set too); an unknown one is

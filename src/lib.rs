@@ -156,7 +156,7 @@ pub struct TrainArgs {
     /// Environments each actor steps in lockstep [default: 8].
     #[arg(long)]
     pub envs_per_actor: Option<u32>,
-    /// Epochs to train [default: 20; 80 for the main job, with no task and no algo].
+    /// Epochs to train [default: 20; 500 for the main job, with no task and no algo].
     #[arg(long)]
     pub epochs: Option<u32>,
     /// Environment steps per epoch, over all actors [default: 4096].
