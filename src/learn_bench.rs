@@ -19,21 +19,28 @@ use crate::plot::{Series, learning_curves};
 
 #[derive(Debug, Args)]
 pub struct LearnArgs {
-    #[arg(long, default_value = "slippery_push")]
-    pub task: Task,
+    /// Comma-separated tasks, or `all`: every task with demonstrations and the variant.
+    #[arg(long, default_value = "slippery_push", value_delimiter = ',')]
+    pub task: Vec<String>,
     #[arg(long, default_value = "downstream")]
     pub variant: Variant,
     /// Comma-separated arms: an algo, or an arm with overrides of its own
     /// (`hippo+hippo.latents=0`), or an alias (`hippo_fixed_p` = hippo with a fixed period
-    /// of 10; `hippo_adapt` = hippo adapting the skills file's skills). See [`Arm`].
+    /// of 10; `hippo_adapt` = hippo adapting the skills file's skills), or `all`: every
+    /// algorithm. See [`Arm`].
     #[arg(long, default_value = "dsr,no_refinement,ppo", value_delimiter = ',')]
-    pub algos: Vec<Arm>,
+    pub algos: Vec<String>,
     /// Seeds per algo (1 … N).
     #[arg(long, default_value_t = 3)]
     pub seeds: u64,
-    /// Env steps per run.
-    #[arg(long, default_value_t = 200_000)]
+    /// Env steps per run. The default is the main job's budget (500 epochs of 4096 steps),
+    /// where dsr's curve on downstream slippery_push has flattened.
+    #[arg(long, default_value_t = 2_048_000)]
     pub budget: u64,
+    /// Run every run again, also those `--out` already holds completed with the same spec
+    /// (by default those are reused, so an interrupted benchmark continues where it was).
+    #[arg(long)]
+    pub fresh: bool,
     #[arg(long, default_value_t = 4096)]
     pub steps_per_epoch: u64,
     /// Actor processes per run (default: available cores).
@@ -190,66 +197,208 @@ fn smoothed(epochs: &[EpochMetrics], at: usize, window: usize) -> f64 {
     slice.iter().map(|e| e.success_rate).sum::<f64>() / slice.len() as f64
 }
 
+/// The tasks of `--task`: names, or `all` (every task with demonstrations and `variant`).
+fn resolve_tasks(names: &[String], variant: Variant) -> anyhow::Result<Vec<Task>> {
+    let mut tasks = Vec::new();
+    for name in names {
+        let more: Vec<Task> = if name == "all" {
+            Task::ALL.iter().copied().filter(|t| t.info().dataset.is_some() && t.variants().contains(&variant)).collect()
+        } else {
+            vec![name.parse::<Task>().map_err(|e| anyhow::anyhow!("--task: {e}; or all"))?]
+        };
+        for task in more {
+            if !tasks.contains(&task) {
+                tasks.push(task);
+            }
+        }
+    }
+    if tasks.is_empty() {
+        bail!("--task: no task given");
+    }
+    Ok(tasks)
+}
+
+/// The arms of `--algos`: arms (see [`Arm`]), or `all` (every algorithm).
+fn resolve_arms(names: &[String]) -> anyhow::Result<Vec<Arm>> {
+    let mut arms: Vec<Arm> = Vec::new();
+    for name in names {
+        let more: Vec<Arm> = if name == "all" {
+            Algo::ALL.iter().map(|a| a.name().parse::<Arm>().map_err(anyhow::Error::msg)).collect::<anyhow::Result<_>>()?
+        } else {
+            vec![name.parse::<Arm>().map_err(|e| anyhow::anyhow!("--algos: {e}; or all"))?]
+        };
+        for arm in more {
+            if !arms.iter().any(|a| a.label == arm.label) {
+                arms.push(arm);
+            }
+        }
+    }
+    Ok(arms)
+}
+
+/// What `bench.json` of a completed benchmark run records: the spec it ran (its `Debug`
+/// text, exact for every field), its epochs and its wall time.
+#[derive(serde::Serialize, serde::Deserialize)]
+struct Completed {
+    spec: String,
+    epochs: u32,
+    wall_s: f64,
+}
+
+/// The epochs of a completed run in `run_dir` that ran exactly `spec`, if there is one:
+/// `bench.json` names the same spec and metrics.csv holds every epoch.
+fn completed_run(run_dir: &Path, spec: &RunSpec) -> Option<(Vec<EpochMetrics>, f64)> {
+    let text = std::fs::read_to_string(run_dir.join("bench.json")).ok()?;
+    let completed: Completed = serde_json::from_str(&text).ok()?;
+    if completed.spec != format!("{spec:?}") || completed.epochs != spec.epochs {
+        return None;
+    }
+    let rows = praxis_proto::metrics::read(&run_dir.join("metrics.csv")).ok()?;
+    let epochs: Vec<EpochMetrics> = rows.into_iter().map(praxis_coordinator::supervisor::epoch_metrics).collect();
+    (epochs.len() == spec.epochs as usize && epochs.iter().zip(1..).all(|(e, n)| e.epoch == n)).then_some((epochs, completed.wall_s))
+}
+
+/// `h:mm:ss` of `seconds`.
+fn clock(seconds: f64) -> String {
+    let s = seconds.max(0.0).round() as u64;
+    format!("{}:{:02}:{:02}", s / 3600, s / 60 % 60, s % 60)
+}
+
+/// One line of progress: a bar, the run about to start, elapsed time and the ETA from the
+/// mean wall time of the runs this invocation ran (reused ones cost nothing).
+fn progress_line(done: usize, total: usize, what: &str, elapsed: f64, ran: &[f64]) -> String {
+    const WIDTH: usize = 30;
+    let filled = WIDTH * done / total.max(1);
+    let eta = if ran.is_empty() {
+        "ETA after the first run".to_string()
+    } else {
+        format!("ETA {}", clock(ran.iter().sum::<f64>() / ran.len() as f64 * (total - done) as f64))
+    };
+    format!("[{}{}] {done}/{total} {what}  elapsed {}  {eta}", "#".repeat(filled), "-".repeat(WIDTH - filled), clock(elapsed))
+}
+
+/// One run of the benchmark.
+struct Job {
+    task: Task,
+    arm: usize,
+    seed: u64,
+    run_dir: PathBuf,
+    spec: RunSpec,
+}
+
 /// `praxis bench learn`.
 pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
-    let algos = args.algos.clone();
+    let tasks = resolve_tasks(&args.task, args.variant)?;
+    let algos = resolve_arms(&args.algos)?;
     if algos.is_empty() || args.seeds == 0 || args.budget < args.steps_per_epoch {
         bail!("need at least one algo, one seed and a budget of at least one epoch ({} steps)", args.steps_per_epoch);
     }
-    // Every arm's skills first, so a bad horizon or dataset fails before any run.
-    let mut made = BTreeMap::new();
-    let mut skills = BTreeMap::new();
-    for arm in &algos {
-        if arm.needs_skills(&args.sets)? {
-            skills.insert(arm.label.clone(), arm.skills(args.task, args.skills.as_deref(), &mut made)?);
-        }
+    if args.skills.is_some() && tasks.len() > 1 {
+        bail!("--skills names one task's skills file; give one --task with it");
     }
     let epochs = args.budget.div_ceil(args.steps_per_epoch) as u32;
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
+    // Every run's spec first, with its skills, so a bad arm, horizon or dataset fails before
+    // any run; skills are made once per (task, horizons).
+    let mut jobs = Vec::new();
+    for &task in &tasks {
+        let mut made = BTreeMap::new();
+        for (index, arm) in algos.iter().enumerate() {
+            let base = arm.spec(&args.sets)?;
+            let skills = if arm.needs_skills(&args.sets)? { arm.skills(task, args.skills.as_deref(), &mut made)? } else { String::new() };
+            for seed in 1..=args.seeds {
+                let run_dir = std::path::absolute(args.out.join(format!("{task}-{}-s{seed}", run_name(&arm.label))))?;
+                let spec = RunSpec {
+                    task: task.to_string(),
+                    variant: args.variant.to_string(),
+                    algo: arm.algo.to_string(),
+                    actors: args.actors.unwrap_or(0),
+                    epochs,
+                    steps_per_epoch: args.steps_per_epoch,
+                    seed,
+                    run_dir: run_dir.display().to_string(),
+                    skills: skills.clone(),
+                    ..base.clone()
+                };
+                jobs.push(Job { task, arm: index, seed, run_dir, spec });
+            }
+        }
+    }
     let exe = std::env::current_exe()?;
     let runtime = rt();
     let started = Instant::now();
-    let mut results: BTreeMap<String, Vec<Vec<EpochMetrics>>> = BTreeMap::new();
-    let mut walls: BTreeMap<String, Vec<f64>> = BTreeMap::new();
-    for arm in &algos {
-        let base = arm.spec(&args.sets)?;
-        let (algo, label) = (arm.algo, arm.label.clone());
-        for seed in 1..=args.seeds {
-            let run_dir = std::path::absolute(args.out.join(format!("{}-{}-s{seed}", args.task, run_name(&label))))?;
-            if run_dir.exists() {
-                std::fs::remove_dir_all(&run_dir)?;
+    let mut results: BTreeMap<(Task, String), Vec<Vec<EpochMetrics>>> = BTreeMap::new();
+    let mut walls: BTreeMap<(Task, String), Vec<f64>> = BTreeMap::new();
+    let (mut ran, mut reused) = (Vec::new(), 0usize);
+    for (done, job) in jobs.iter().enumerate() {
+        let label = algos[job.arm].label.clone();
+        let what = format!("{} {label} seed {}", job.task, job.seed);
+        let (run, wall) = match completed_run(&job.run_dir, &job.spec).filter(|_| !args.fresh) {
+            Some((run, wall)) => {
+                reused += 1;
+                eprintln!("{what}: reused the completed run in {}", job.run_dir.display());
+                (run, wall)
             }
-            let spec = RunSpec {
-                task: args.task.to_string(),
-                variant: args.variant.to_string(),
-                algo: algo.to_string(),
-                actors: args.actors.unwrap_or(0),
-                epochs,
-                steps_per_epoch: args.steps_per_epoch,
-                seed,
-                run_dir: run_dir.display().to_string(),
-                skills: skills.get(&label).cloned().unwrap_or_default(),
-                ..base.clone()
-            };
-            let run_started = Instant::now();
-            let run = runtime.block_on(crate::client::run_to_end(exe.clone(), args.out.clone(), spec))?;
-            let last = run.last().map_or(0.0, |e| e.success_rate);
-            eprintln!(
-                "{label} seed {seed}: {} epochs, final success {:.1}% ({:.0} s)",
-                run.len(),
-                100.0 * last,
-                run_started.elapsed().as_secs_f64()
-            );
-            results.entry(label.clone()).or_default().push(run);
-            walls.entry(label.clone()).or_default().push(run_started.elapsed().as_secs_f64());
-        }
+            None => {
+                eprintln!("{}", progress_line(done, jobs.len(), &what, started.elapsed().as_secs_f64(), &ran));
+                if job.run_dir.exists() {
+                    std::fs::remove_dir_all(&job.run_dir)?;
+                }
+                let run_started = Instant::now();
+                let run = runtime.block_on(crate::client::run_to_end(exe.clone(), args.out.clone(), job.spec.clone()))?;
+                let wall = run_started.elapsed().as_secs_f64();
+                ran.push(wall);
+                let completed = Completed { spec: format!("{:?}", job.spec), epochs: job.spec.epochs, wall_s: wall };
+                std::fs::write(job.run_dir.join("bench.json"), serde_json::to_string_pretty(&completed)?)?;
+                eprintln!(
+                    "{what}: {} epochs, final success {:.1}% ({wall:.0} s)",
+                    run.len(),
+                    100.0 * run.last().map_or(0.0, |e| e.success_rate)
+                );
+                (run, wall)
+            }
+        };
+        results.entry((job.task, label.clone())).or_default().push(run);
+        walls.entry((job.task, label)).or_default().push(wall);
     }
+    eprintln!("{}", progress_line(jobs.len(), jobs.len(), &format!("done ({reused} reused)"), started.elapsed().as_secs_f64(), &ran));
 
+    let mut summary = format!(
+        "# bench learn: {} variants, {} seeds, {} env steps per run\n\nfinal success (mean ± half-range over seeds, mean of the last 3 epochs) and env steps to 50 % (mean over the seeds that reach it; how many do):\n\n| task | algo | final success | steps to 50 % |\n|---|---|---|---|\n",
+        args.variant, args.seeds, args.budget
+    );
+    for &task in &tasks {
+        let rows = task_report(&args, task, &algos, &results, &walls, epochs, started)?;
+        summary.push_str(&rows);
+    }
+    summary.push_str(&format!("\nmachine: {}; total wall time {:.0} s\n", crate::machine::machine(), started.elapsed().as_secs_f64()));
+    let path = args.out.join(format!("summary-{}.md", args.variant));
+    std::fs::write(&path, &summary)?;
+    println!("{summary}\nsummary: {}", path.display());
+    Ok(())
+}
+
+/// Env steps at the end of the first epoch whose success reaches 50 %.
+fn steps_to_half(run: &[EpochMetrics]) -> Option<u64> {
+    run.iter().find(|e| e.success_rate >= 0.5).map(|e| e.total_env_steps)
+}
+
+/// A task's table and plot (and the choice-of-resolution plot of multi-resolution arms) in
+/// `--out`; returns the task's rows of the summary table.
+fn task_report(
+    args: &LearnArgs,
+    task: Task,
+    algos: &[Arm],
+    results: &BTreeMap<(Task, String), Vec<Vec<EpochMetrics>>>,
+    walls: &BTreeMap<(Task, String), Vec<f64>>,
+    epochs: u32,
+    started: Instant,
+) -> anyhow::Result<String> {
     // The table: success at equal env steps (quarters of the budget), smoothed over 3 epochs.
     let checkpoints: Vec<usize> = [0.25, 0.5, 0.75, 1.0].iter().map(|f| ((epochs as f64 * f).ceil() as usize).max(1) - 1).collect();
     let mut table = format!(
         "# bench learn: {} ({}), {} seeds, {} env steps per run\n\nsuccess rate (mean ± half-range over seeds, mean of 3 epochs) at env steps:\n\n| algo |",
-        args.task, args.variant, args.seeds, args.budget
+        task, args.variant, args.seeds, args.budget
     );
     for &c in &checkpoints {
         table.push_str(&format!(" {} |", (c as u64 + 1) * args.steps_per_epoch));
@@ -258,9 +407,11 @@ pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
     table.push_str(&"---|".repeat(checkpoints.len() + 2));
     table.push('\n');
     let mut series = Vec::new();
-    for arm in &algos {
+    let mut summary = String::new();
+    for arm in algos {
         let algo = &arm.label;
-        let runs = &results[algo];
+        let key = (task, algo.clone());
+        let runs = &results[&key];
         table.push_str(&format!("| {algo} |"));
         for &c in &checkpoints {
             let values: Vec<f64> = runs.iter().filter(|r| r.len() > c).map(|r| smoothed(r, c, 3)).collect();
@@ -268,14 +419,23 @@ pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
             table.push_str(&format!(" {:.1} ± {:.1} |", 100.0 * mean, 100.0 * spread));
             println!(
                 "{}",
-                json!({"bench": "learn", "task": args.task, "variant": args.variant, "algo": algo, "env_steps": (c as u64 + 1) * args.steps_per_epoch,
+                json!({"bench": "learn", "task": task, "variant": args.variant, "algo": algo, "env_steps": (c as u64 + 1) * args.steps_per_epoch,
                        "success_mean": mean, "success_spread": spread, "seeds": values.len(), "machine": crate::machine::machine()})
             );
         }
-        let to_half: Vec<String> =
-            runs.iter().map(|r| r.iter().find(|e| e.success_rate >= 0.5).map_or("—".into(), |e| e.total_env_steps.to_string())).collect();
-        table.push_str(&format!(" {} |", to_half.join(" / ")));
-        table.push_str(&format!(" {:.0} |\n", mean_spread(&walls[algo]).0));
+        let to_half: Vec<Option<u64>> = runs.iter().map(|r| steps_to_half(r)).collect();
+        let shown: Vec<String> = to_half.iter().map(|s| s.map_or("—".into(), |s| s.to_string())).collect();
+        table.push_str(&format!(" {} |", shown.join(" / ")));
+        table.push_str(&format!(" {:.0} |\n", mean_spread(&walls[&key]).0));
+        let finals: Vec<f64> = runs.iter().filter(|r| !r.is_empty()).map(|r| smoothed(r, r.len() - 1, 3)).collect();
+        let (mean, spread) = mean_spread(&finals);
+        let reached: Vec<f64> = to_half.iter().flatten().map(|&s| s as f64).collect();
+        let half = if reached.is_empty() {
+            format!("— (0 of {})", runs.len())
+        } else {
+            format!("{:.0} ({} of {})", reached.iter().sum::<f64>() / reached.len() as f64, reached.len(), runs.len())
+        };
+        summary.push_str(&format!("| {task} | {algo} | {:.1} ± {:.1} % | {half} |\n", 100.0 * mean, 100.0 * spread));
         let length = runs.iter().map(Vec::len).min().unwrap_or(0);
         let points: Vec<(f64, f64)> = (0..length)
             .map(|i| (runs[0][i].total_env_steps as f64, runs.iter().map(|r| smoothed(r, i, 3)).sum::<f64>() / runs.len() as f64))
@@ -293,8 +453,8 @@ pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
     // (the multi-resolution paper's Fig. 7), as the mean over seeds.
     let mut choices = Vec::new();
     let mut choice_rows = String::new();
-    for arm in &algos {
-        let runs = &results[&arm.label];
+    for arm in algos {
+        let runs = &results[&(task, arm.label.clone())];
         let length = runs.iter().map(Vec::len).min().unwrap_or(0);
         let Some(first) = runs.first().and_then(|r| r.first()) else { continue };
         let mut horizons: Vec<u32> =
@@ -314,17 +474,17 @@ pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
         table.push_str(&format!(
             "\nchoice of resolution (share of decisions, mean over seeds):\n\n| algo | resolution | first epoch | last epoch |\n|---|---|---|---|\n{choice_rows}"
         ));
-        let plot = args.out.join(format!("{}-{}-choice.png", args.task, args.variant));
-        std::fs::write(&plot, learning_curves(&format!("{} {}: choice of resolution", args.task, args.variant), &choices))?;
+        let plot = args.out.join(format!("{task}-{}-choice.png", args.variant));
+        std::fs::write(&plot, learning_curves(&format!("{task} {}: choice of resolution", args.variant), &choices))?;
         println!("choice plot: {}", plot.display());
     }
     table.push_str(&format!("\nmachine: {}; total wall time {:.0} s\n", crate::machine::machine(), started.elapsed().as_secs_f64()));
-    let plot = args.out.join(format!("{}-{}.png", args.task, args.variant));
-    std::fs::write(&plot, learning_curves(&format!("{} {}", args.task, args.variant), &series))?;
-    let table_path = args.out.join(format!("{}-{}.md", args.task, args.variant));
+    let plot = args.out.join(format!("{task}-{}.png", args.variant));
+    std::fs::write(&plot, learning_curves(&format!("{task} {}", args.variant), &series))?;
+    let table_path = args.out.join(format!("{task}-{}.md", args.variant));
     std::fs::write(&table_path, &table)?;
     println!("{table}\ntable: {}\nplot: {}", table_path.display(), plot.display());
-    Ok(())
+    Ok(summary)
 }
 
 /// A run folder's name for an arm's label (`+`, `=` and `.` become `-`).
@@ -748,6 +908,63 @@ fn torch_reference(shapes: &TorchShapes<'_>, threads: usize, repeats: usize) -> 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn all_names_every_task_with_demonstrations_and_every_algo() {
+        let tasks = resolve_tasks(&["all".into()], Variant::Downstream).unwrap();
+        assert_eq!(tasks, [Task::SlipperyPush, Task::TableCleanup, Task::PyramidStack, Task::ComplexHook]);
+        let tasks = resolve_tasks(&["table_cleanup".into(), "all".into()], Variant::Downstream).unwrap();
+        assert_eq!(tasks.len(), 4, "no task twice: {tasks:?}");
+        assert!(resolve_tasks(&["kitchen".into()], Variant::Downstream).unwrap_err().to_string().contains("or all"));
+        let arms = resolve_arms(&["all".into(), "dsr".into(), "dsr_h5".into()]).unwrap();
+        let labels: Vec<&str> = arms.iter().map(|a| a.label.as_str()).collect();
+        let mut want: Vec<&str> = Algo::ALL.iter().map(|a| a.name()).collect();
+        want.push("dsr_h5");
+        assert_eq!(labels, want);
+    }
+
+    /// A run is reused only when bench.json names exactly its spec and metrics.csv holds
+    /// every epoch; anything else runs again.
+    #[test]
+    fn completed_runs_are_reused_only_for_the_same_spec_and_every_epoch() {
+        let dir = std::env::temp_dir().join(format!("praxis-bench-reuse-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let spec = RunSpec { task: "slippery_push".into(), algo: "dsr".into(), epochs: 2, seed: 1, ..Default::default() };
+        assert!(completed_run(&dir, &spec).is_none(), "no bench.json");
+        let mut csv = praxis_proto::metrics::MetricsCsv::new(dir.join("metrics.csv"));
+        for epoch in 1..=2u32 {
+            let report = praxis_proto::report::EpochReport {
+                epoch,
+                total_env_steps: 4096 * u64::from(epoch),
+                success_rate: 0.25 * f64::from(epoch),
+                scalars: [("charts/sps".to_string(), 1.5)].into(),
+                ..Default::default()
+            };
+            csv.append(&report).unwrap();
+            if epoch == 1 {
+                let completed = Completed { spec: format!("{spec:?}"), epochs: 2, wall_s: 12.0 };
+                std::fs::write(dir.join("bench.json"), serde_json::to_string(&completed).unwrap()).unwrap();
+                assert!(completed_run(&dir, &spec).is_none(), "one epoch of two");
+            }
+        }
+        let (epochs, wall) = completed_run(&dir, &spec).expect("the completed run");
+        assert_eq!((epochs.len(), epochs[1].success_rate, epochs[1].total_env_steps, wall), (2, 0.5, 8192, 12.0));
+        assert_eq!(steps_to_half(&epochs), Some(8192));
+        let other = RunSpec { seed: 2, ..spec.clone() };
+        assert!(completed_run(&dir, &other).is_none(), "another seed");
+        let other = RunSpec { dsr: Some(DsrOverrides { rnd_c: Some(0.03), ..Default::default() }), ..spec };
+        assert!(completed_run(&dir, &other).is_none(), "another override");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn progress_shows_a_bar_and_an_eta_from_the_runs_that_ran() {
+        let line = progress_line(3, 12, "pyramid_stack dsr seed 1", 125.0, &[40.0, 60.0]);
+        assert!(line.starts_with("[#######-----------------------] 3/12 pyramid_stack dsr seed 1"), "{line}");
+        assert!(line.contains("elapsed 0:02:05") && line.contains("ETA 0:07:30"), "{line}");
+        assert!(progress_line(0, 4, "x", 0.0, &[]).contains("ETA after the first run"));
+    }
 
     #[test]
     fn arms_parse_algos_aliases_and_their_own_overrides() {

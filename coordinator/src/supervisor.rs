@@ -94,7 +94,8 @@ pub fn describe_exit(status: &std::io::Result<ExitStatus>) -> String {
     }
 }
 
-fn epoch_metrics(report: EpochReport) -> EpochMetrics {
+/// An epoch row of metrics.csv as the control plane reports it.
+pub fn epoch_metrics(report: EpochReport) -> EpochMetrics {
     EpochMetrics {
         epoch: report.epoch,
         policy_version: report.policy_version,
