@@ -196,6 +196,23 @@ pub fn run(args: &PretrainArgs) -> anyhow::Result<PathBuf> {
         v.kl,
         v.prior_nll
     );
+    let resolutions: Vec<(String, &praxis_proto::skills::SkillsValidation)> = if out.meta.horizons.is_empty() {
+        vec![(String::new(), v)]
+    } else {
+        out.meta.horizons.iter().map(|h| format!(" H = {h}")).zip(&out.meta.resolutions).collect()
+    };
+    for (label, r) in &resolutions {
+        for (task, t) in &r.per_task {
+            println!(
+                "  {task}{label}: reconstruction MSE {:.4} (mean-action baseline {:.4}, {:.0} % of it), prior NLL {:.3}, {} segments",
+                t.reconstruction_mse,
+                t.mean_action_mse,
+                100.0 * t.reconstruction_mse / t.mean_action_mse.max(f64::MIN_POSITIVE),
+                t.prior_nll,
+                t.segments
+            );
+        }
+    }
     for (h, r) in out.meta.horizons.iter().zip(&out.meta.resolutions) {
         println!(
             "  H = {h:>3}: reconstruction MSE {:.4} (mean-action baseline {:.4}, {:.0} % of it), KL {:.3}, prior NLL {:.3}, {} segments",

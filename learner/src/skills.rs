@@ -14,7 +14,7 @@ use burn::optim::{AdamConfig, GradientsParams};
 use std::collections::BTreeMap;
 
 use burn::tensor::{Device, Tensor};
-use praxis_proto::skills::{SKILLS_FORMAT, SkillsFile, SkillsMeta, SkillsValidation};
+use praxis_proto::skills::{SKILLS_FORMAT, SkillsFile, SkillsMeta, SkillsValidation, TaskValidation};
 
 use crate::math::HALF_LN_2PI;
 use crate::nets::{self, GaussianPolicy, Mlp, NetError, gaussian_log_prob_entropy, tensor2, to_vec};
@@ -430,6 +430,37 @@ fn validate(
     validation
 }
 
+/// [`validate`] on each task's held-out segments (`per_task` of the result), with the
+/// measures of all of them as the rest.
+#[allow(clippy::too_many_arguments)]
+fn validate_per_task(
+    vae: &VaeView<'_>,
+    prepared: &Prepared,
+    demos: &Demos<'_>,
+    task_names: &[String],
+    val: &[(usize, usize)],
+    horizon: usize,
+    mean_action: &[f64],
+    device: &Device,
+) -> SkillsValidation {
+    let mut validation = validate(vae, prepared, demos, val, horizon, mean_action, device);
+    for (index, task) in task_names.iter().enumerate() {
+        let of_task: Vec<(usize, usize)> = val.iter().copied().filter(|&(_, e)| demos.task_id[e] as usize == index).collect();
+        if of_task.is_empty() {
+            continue;
+        }
+        let v = validate(vae, prepared, demos, &of_task, horizon, mean_action, device);
+        let task_validation = TaskValidation {
+            reconstruction_mse: v.reconstruction_mse,
+            mean_action_mse: v.mean_action_mse,
+            prior_nll: v.prior_nll,
+            segments: v.segments,
+        };
+        validation.per_task.insert(task.clone(), task_validation);
+    }
+    validation
+}
+
 /// Behaviour cloning per task (maximum likelihood of a Gaussian policy), for `ppo_bc`:
 /// the `bc/<task>` sections and each one's held-out action MSE.
 #[allow(clippy::type_complexity)]
@@ -541,7 +572,7 @@ pub fn pretrain(
     // Validation on the held-out episodes, with the posterior mean.
     let inner = device.clone().inner();
     let valid = vae.valid();
-    let mut validation = validate(&valid.view(), &prepared, demos, &val, h, &prepared.mean_action(demos), &inner);
+    let mut validation = validate_per_task(&valid.view(), &prepared, demos, task_names, &val, h, &prepared.mean_action(demos), &inner);
     let (bc_sections, bc_mse) = behaviour_cloning(demos, task_names, &prepared, config, &mut rng, &device, progress)?;
     validation.bc_mse = bc_mse;
 
@@ -613,7 +644,7 @@ pub fn pretrain_multires(
         .iter()
         .zip(&windows)
         .enumerate()
-        .map(|(l, (&h, (_, val)))| validate(&valid.view(l), &prepared, demos, val, h, &mean_action, &inner))
+        .map(|(l, (&h, (_, val)))| validate_per_task(&valid.view(l), &prepared, demos, task_names, val, h, &mean_action, &inner))
         .collect();
     let (bc_sections, bc_mse) = behaviour_cloning(demos, task_names, &prepared, config, &mut rng, &device, progress)?;
     // The summary: the mean over resolutions, and every held-out segment.
@@ -625,6 +656,7 @@ pub fn pretrain_multires(
         prior_nll: mean(|v| v.prior_nll),
         bc_mse,
         segments: resolutions.iter().map(|v| v.segments).sum(),
+        per_task: BTreeMap::new(),
     };
     let longest = *horizons.last().expect("at least two resolutions");
     let meta = SkillsMeta {
@@ -747,6 +779,38 @@ mod tests {
         assert_eq!(loaded.meta.horizon, 5);
         load_bc(&file, praxis_proto::config::Task::Reach, &Device::flex()).unwrap();
         assert!(load_bc(&file, praxis_proto::config::Task::SlipperyPush, &Device::flex()).unwrap_err().contains("bc/slippery_push"));
+    }
+
+    /// Per-task validation: a dataset of a learnable task and one whose actions are noise
+    /// reports each task's own error, and the tasks' segments add up to all of them.
+    #[test]
+    fn validation_reports_each_tasks_own_reconstruction() {
+        let (obs, mut actions, ends, mut tasks) = toy();
+        let mut rng = Rng::new(4);
+        for episode in 0..ends.len() {
+            if episode % 4 >= 2 {
+                tasks[episode] = 1;
+                let start = if episode == 0 { 0 } else { ends[episode - 1] as usize };
+                for a in &mut actions[start * 2..ends[episode] as usize * 2] {
+                    *a = 0.5 * rng.normal() as f32;
+                }
+            }
+        }
+        let demos = Demos { obs: &obs, actions: &actions, episode_ends: &ends, task_id: &tasks, obs_dim: 3, act_dim: 2 };
+        let config =
+            PretrainConfig { steps: 300, bc_steps: 20, hidden: 32, encoder_hidden: 32, batch: 32, horizon: 5, ..Default::default() };
+        let names = ["reach".to_string(), "slippery_push".to_string()];
+        let out = pretrain(&demos, &names, "toy", 0, &config, &mut |_, _, _, _| {}).unwrap();
+        let v = &out.meta.validation;
+        let (learnable, noise) = (&v.per_task["reach"], &v.per_task["slippery_push"]);
+        assert_eq!(learnable.segments + noise.segments, v.segments);
+        assert!(learnable.reconstruction_mse < 0.25 * learnable.mean_action_mse, "{learnable:?}");
+        assert!(noise.reconstruction_mse > 3.0 * learnable.reconstruction_mse, "{noise:?} vs {learnable:?}");
+        let weighted = (learnable.reconstruction_mse * learnable.segments as f64 + noise.reconstruction_mse * noise.segments as f64)
+            / v.segments as f64;
+        assert!((weighted - v.reconstruction_mse).abs() < 1e-4 * v.reconstruction_mse.max(1e-6), "{weighted} vs {v:?}");
+        let again = SkillsFile::parse(out.file).unwrap();
+        assert_eq!(again.meta.validation.per_task, v.per_task, "the skills file keeps them");
     }
 
     #[test]

@@ -43,6 +43,20 @@ pub struct SkillsValidation {
     /// Behaviour-cloning action MSE per task.
     pub bc_mse: BTreeMap<String, f64>,
     pub segments: u64,
+    /// The same measures on each task's held-out segments (a dataset mixes tasks; one task's
+    /// skills can be far worse than the mean says).
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub per_task: BTreeMap<String, TaskValidation>,
+}
+
+/// Held-out measures of the skills on one task's segments.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct TaskValidation {
+    pub reconstruction_mse: f64,
+    pub mean_action_mse: f64,
+    pub prior_nll: f64,
+    pub segments: u64,
 }
 
 /// The `meta` section.
