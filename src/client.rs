@@ -404,6 +404,9 @@ pub async fn run_to_end(exe: PathBuf, runs_root: PathBuf, spec: RunSpec) -> anyh
     result
 }
 
+/// How the placeholder token of deploy/k8s/kustomization.yaml begins; a server refuses it.
+pub const PLACEHOLDER_TOKEN_PREFIX: &str = "change-me";
+
 /// The server's bearer token: `--token-file`, else `PRAXIS_TOKEN`.
 fn server_token(args: &ServeArgs) -> anyhow::Result<Option<String>> {
     let token = match &args.token_file {
@@ -414,6 +417,11 @@ fn server_token(args: &ServeArgs) -> anyhow::Result<Option<String>> {
         && (token.len() < 16 || !token.bytes().all(|b| b.is_ascii_graphic()))
     {
         bail!("the bearer token must be at least 16 printable ASCII characters without spaces");
+    }
+    if let Some(token) = &token
+        && token.starts_with(PLACEHOLDER_TOKEN_PREFIX)
+    {
+        bail!("the bearer token {token:?} is deploy/k8s's placeholder, known to everyone: set a secret of your own");
     }
     Ok(token)
 }

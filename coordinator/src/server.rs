@@ -6,6 +6,7 @@ use praxis_proto::grpc::FILE_DESCRIPTOR_SET;
 use praxis_proto::grpc::control_server::ControlServer;
 use tokio::net::TcpListener;
 use tokio_stream::wrappers::TcpListenerStream;
+use tonic::service::interceptor::InterceptedService;
 
 use crate::service::Coordinator;
 
@@ -51,7 +52,9 @@ pub async fn serve(listener: TcpListener, coordinator: Coordinator, shutdown: im
     serve_with_auth(listener, coordinator, None, shutdown).await
 }
 
-/// [`serve`] with every RPC (control, health, reflection) requiring `token` when one is given.
+/// [`serve`] with every RPC of control and reflection requiring `token` when one is given.
+/// The health service answers without it: it tells only whether the coordinator serves,
+/// and probes that cannot send headers (Kubernetes' `grpc` probes) must reach it.
 pub async fn serve_with_auth(
     listener: TcpListener,
     coordinator: Coordinator,
@@ -74,12 +77,15 @@ pub async fn serve_with_auth(
     // calls: a WatchRun stream ends only when its run does, so stopping the runs afterwards
     // would wait forever on any connected watcher.
     let stopping = coordinator.clone();
+    let auth = BearerAuth::new(token);
     let result = tonic::transport::Server::builder()
-        .layer(tonic::service::InterceptorLayer::new(BearerAuth::new(token)))
         .add_service(health_service)
-        .add_service(reflection)
-        .add_service(reflection_v1alpha)
-        .add_service(ControlServer::new(coordinator.clone()).max_decoding_message_size(coordinator.limits().max_message_bytes))
+        .add_service(InterceptedService::new(reflection, auth.clone()))
+        .add_service(InterceptedService::new(reflection_v1alpha, auth.clone()))
+        .add_service(InterceptedService::new(
+            ControlServer::new(coordinator.clone()).max_decoding_message_size(coordinator.limits().max_message_bytes),
+            auth.clone(),
+        ))
         .serve_with_incoming_shutdown(TcpListenerStream::new(listener), async move {
             shutdown.await;
             stopping.stop_all().await;

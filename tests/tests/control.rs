@@ -426,7 +426,7 @@ async fn codes_of_every_rpc(channel: &tonic::transport::Channel, header: Option<
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_non_loopback_bind_needs_a_bearer_token_checked_on_every_rpc() {
+async fn a_non_loopback_bind_needs_a_bearer_token_checked_on_every_rpc_but_health() {
     let runs = std::env::temp_dir().join(format!("praxis-auth-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&runs);
     std::fs::create_dir_all(&runs).unwrap();
@@ -436,6 +436,13 @@ async fn a_non_loopback_bind_needs_a_bearer_token_checked_on_every_rpc() {
     assert!(String::from_utf8_lossy(&refused.stderr).contains("needs a bearer token"), "{}", String::from_utf8_lossy(&refused.stderr));
     let short = Command::new(PRAXIS).args(["serve", "--bind", "0.0.0.0:0"]).env("PRAXIS_TOKEN", "short").output_within(COMMAND_TIMEOUT);
     assert!(!short.status.success(), "a short token is refused");
+    // deploy/k8s's placeholder secret is known to everyone: refused too.
+    let placeholder = Command::new(PRAXIS)
+        .args(["serve", "--bind", "0.0.0.0:0"])
+        .env("PRAXIS_TOKEN", "change-me-before-deploying-praxis")
+        .output_within(COMMAND_TIMEOUT);
+    assert!(!placeholder.status.success());
+    assert!(String::from_utf8_lossy(&placeholder.stderr).contains("placeholder"), "{}", String::from_utf8_lossy(&placeholder.stderr));
 
     // The token comes from --token-file here (PRAXIS_TOKEN is the other way, used by the CLI below).
     let token = "praxis-test-token-0123456789";
@@ -457,7 +464,9 @@ async fn a_non_loopback_bind_needs_a_bearer_token_checked_on_every_rpc() {
 
     for header in [None, Some("Bearer wrong-token-0123456789"), Some(token)] {
         for (rpc, code) in codes_of_every_rpc(&channel, header).await {
-            assert_eq!(code, Code::Unauthenticated, "{rpc} with {header:?}");
+            // Health tells only SERVING, to probes that cannot send headers (Kubernetes').
+            let expected = if rpc == "Health" { Code::Ok } else { Code::Unauthenticated };
+            assert_eq!(code, expected, "{rpc} with {header:?}");
         }
     }
     let expected = [

@@ -17,3 +17,112 @@ fn the_systemd_unit_starts_the_coordinator_on_loopback() {
     let exec = unit.lines().find(|l| l.starts_with("ExecStart=")).expect("an ExecStart line");
     assert!(exec.contains(" serve ") && exec.contains("--bind 127.0.0.1:"), "{exec}");
 }
+
+/// Runs `program args` and returns its stdout, failing with a clear message when it is
+/// not installed (`.ci/run` installs kubernetes-validate; kubectl carries kustomize).
+fn run_tool(program: &str, args: &[&str], install: &str) -> std::process::Output {
+    match std::process::Command::new(program).args(args).output() {
+        Ok(output) => output,
+        Err(e) => panic!("{program} {args:?}: {e} ({install})"),
+    }
+}
+
+/// Every object of `kubectl kustomize deploy/k8s`, as JSON (PyYAML reads the stream).
+fn kustomized() -> (String, Vec<serde_json::Value>) {
+    let base = concat!(env!("CARGO_MANIFEST_DIR"), "/../deploy/k8s");
+    let built = run_tool("kubectl", &["kustomize", base], "install kubectl >= 1.14, which has kustomize built in");
+    assert!(built.status.success(), "kubectl kustomize deploy/k8s: {}", String::from_utf8_lossy(&built.stderr));
+    let yaml = String::from_utf8(built.stdout).unwrap();
+    let mut python = std::process::Command::new("python3")
+        .args(["-c", "import json, sys, yaml; print(json.dumps(list(yaml.safe_load_all(sys.stdin))))"])
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .expect("python3 (with PyYAML, a dependency of kubernetes-validate)");
+    use std::io::Write;
+    python.stdin.take().unwrap().write_all(yaml.as_bytes()).unwrap();
+    let json = python.wait_with_output().unwrap();
+    assert!(json.status.success(), "PyYAML could not read the kustomize output");
+    (yaml, serde_json::from_slice(&json.stdout).unwrap())
+}
+
+fn object<'a>(objects: &'a [serde_json::Value], kind: &str, name_prefix: &str) -> &'a serde_json::Value {
+    objects
+        .iter()
+        .find(|o| o["kind"] == kind && o["metadata"]["name"].as_str().is_some_and(|n| n.starts_with(name_prefix)))
+        .unwrap_or_else(|| panic!("deploy/k8s has no {kind} {name_prefix}*"))
+}
+
+#[test]
+fn the_kustomize_base_builds_and_validates_against_the_kubernetes_schemas() {
+    let (yaml, objects) = kustomized();
+    let file = std::env::temp_dir().join(format!("praxis-k8s-{}.yaml", std::process::id()));
+    std::fs::write(&file, &yaml).unwrap();
+    // Offline: kubernetes-validate carries the schemas of every Kubernetes release.
+    let validated = run_tool(
+        "kubernetes-validate",
+        &["--strict", "--kubernetes-version", "1.32.0", "--quiet", file.to_str().unwrap()],
+        "pip install kubernetes-validate",
+    );
+    let _ = std::fs::remove_file(&file);
+    assert!(
+        validated.status.success(),
+        "kubernetes-validate refused deploy/k8s: {}{}",
+        String::from_utf8_lossy(&validated.stdout),
+        String::from_utf8_lossy(&validated.stderr)
+    );
+    let kinds: Vec<&str> = objects.iter().filter_map(|o| o["kind"].as_str()).collect();
+    for kind in ["Namespace", "StatefulSet", "Service", "Deployment", "ConfigMap", "Secret"] {
+        assert!(kinds.contains(&kind), "deploy/k8s lacks a {kind}: {kinds:?}");
+    }
+}
+
+#[test]
+fn the_kubernetes_base_runs_one_coordinator_behind_a_headless_service_with_hosts_on_memory_shm() {
+    let (_, objects) = kustomized();
+    let service = object(&objects, "Service", "praxis-coordinator");
+    assert_eq!(service["spec"]["clusterIP"], "None", "the coordinator's Service is headless");
+    let coordinator = object(&objects, "StatefulSet", "praxis-coordinator");
+    assert_eq!(coordinator["spec"]["replicas"], 1);
+    assert_eq!(coordinator["spec"]["serviceName"], service["metadata"]["name"]);
+    assert!(coordinator["spec"]["volumeClaimTemplates"][0]["spec"]["resources"]["requests"]["storage"].is_string(), "a volume for runs");
+    let hosts = object(&objects, "Deployment", "praxis-actor-host");
+    let secret = object(&objects, "Secret", "praxis-token")["metadata"]["name"].as_str().unwrap();
+    let spec = object(&objects, "ConfigMap", "praxis-spec")["metadata"]["name"].as_str().unwrap();
+    for (what, pod) in [("coordinator", &coordinator["spec"]["template"]["spec"]), ("actor host", &hosts["spec"]["template"]["spec"])] {
+        assert_eq!(pod["securityContext"]["runAsNonRoot"], true, "{what} runs as non-root");
+        let container = &pod["containers"][0];
+        let shm = container["volumeMounts"].as_array().unwrap().iter().find(|m| m["mountPath"] == "/dev/shm").expect("/dev/shm mounted");
+        let volume = pod["volumes"].as_array().unwrap().iter().find(|v| v["name"] == shm["name"]).unwrap();
+        assert_eq!(volume["emptyDir"]["medium"], "Memory", "{what}'s /dev/shm is in memory (iceoryx2)");
+        // The token comes from the generated Secret (kustomize renamed every reference).
+        let token_env = container["env"].as_array().unwrap().iter().find(|e| e["name"] == "PRAXIS_TOKEN").expect("PRAXIS_TOKEN");
+        assert_eq!(token_env["valueFrom"]["secretKeyRef"]["name"], secret, "{what}'s token");
+    }
+    let container = &coordinator["spec"]["template"]["spec"]["containers"][0];
+    let port = container["ports"][0]["containerPort"].clone();
+    for probe in ["startupProbe", "readinessProbe", "livenessProbe"] {
+        assert_eq!(container[probe]["grpc"]["port"], port, "the coordinator's {probe} asks the gRPC health service");
+    }
+    let args: Vec<&str> = container["args"].as_array().unwrap().iter().filter_map(|a| a.as_str()).collect();
+    assert!(args.starts_with(&["serve"]) && args.contains(&"--token-file"), "{args:?}");
+    let volumes = coordinator["spec"]["template"]["spec"]["volumes"].as_array().unwrap();
+    assert!(volumes.iter().any(|v| v["configMap"]["name"] == spec), "the spec is mounted from its ConfigMap");
+    let host_args: Vec<&str> =
+        hosts["spec"]["template"]["spec"]["containers"][0]["args"].as_array().unwrap().iter().filter_map(|a| a.as_str()).collect();
+    let dial = host_args[host_args.iter().position(|a| *a == "--coordinator").unwrap() + 1];
+    let service_name = service["metadata"]["name"].as_str().unwrap();
+    assert!(dial.contains(&format!("praxis-coordinator-0.{service_name}:{port}")), "hosts dial the StatefulSet's pod: {dial}");
+}
+
+#[test]
+fn the_container_image_is_multi_stage_and_runs_the_binary_as_non_root() {
+    let dockerfile = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../deploy/container/Dockerfile")).unwrap();
+    let stages: Vec<&str> = dockerfile.lines().filter(|l| l.starts_with("FROM ")).collect();
+    assert_eq!(stages.len(), 2, "a build stage and a runtime stage: {stages:?}");
+    let runtime = dockerfile.split(stages[1]).nth(1).unwrap();
+    let copies: Vec<&str> = runtime.lines().filter(|l| l.starts_with("COPY")).collect();
+    assert_eq!(copies, ["COPY --from=build /out/praxis /usr/local/bin/praxis"], "the runtime stage gets the binary only");
+    let user = runtime.lines().find(|l| l.starts_with("USER ")).expect("a USER line");
+    assert!(!user.contains("root") && !user.contains(" 0"), "{user}");
+}

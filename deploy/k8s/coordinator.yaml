@@ -1,0 +1,133 @@
+# The coordinator and the learner it spawns (and its own local actors): one replica, one
+# volume for the runs and the demonstration/skill cache, /dev/shm in memory for iceoryx2.
+apiVersion: v1
+kind: Service
+metadata:
+  name: praxis-coordinator
+spec:
+  # Headless: the StatefulSet's pod gets the stable name
+  # praxis-coordinator-0.praxis-coordinator.<namespace>.svc, which the actor hosts dial.
+  clusterIP: None
+  selector:
+    app.kubernetes.io/name: praxis-coordinator
+  ports:
+    - name: grpc
+      port: 50051
+      targetPort: grpc
+      appProtocol: grpc
+---
+apiVersion: apps/v1
+kind: StatefulSet
+metadata:
+  name: praxis-coordinator
+spec:
+  serviceName: praxis-coordinator
+  replicas: 1
+  selector:
+    matchLabels:
+      app.kubernetes.io/name: praxis-coordinator
+  template:
+    metadata:
+      labels:
+        app.kubernetes.io/name: praxis-coordinator
+    spec:
+      securityContext:
+        runAsNonRoot: true
+        runAsUser: 10001
+        runAsGroup: 10001
+        fsGroup: 10001
+        seccompProfile:
+          type: RuntimeDefault
+      # SIGTERM stops every run cleanly (learner, actors, shared memory) first.
+      terminationGracePeriodSeconds: 30
+      containers:
+        - name: coordinator
+          image: praxis
+          imagePullPolicy: IfNotPresent
+          args:
+            - serve
+            - --bind
+            - 0.0.0.0:50051
+            - --runs-root
+            - /var/lib/praxis/runs
+            - --token-file
+            - /etc/praxis/token/token
+          workingDir: /var/lib/praxis
+          env:
+            - name: RUST_LOG
+              value: info
+            # For `kubectl exec ... praxis train --server http://127.0.0.1:50051`.
+            - name: PRAXIS_TOKEN
+              valueFrom:
+                secretKeyRef:
+                  name: praxis-token
+                  key: token
+          ports:
+            - name: grpc
+              containerPort: 50051
+              protocol: TCP
+          # grpc.health.v1.Health answers without the bearer token (it tells only SERVING).
+          startupProbe:
+            grpc:
+              port: 50051
+              service: praxis.v1.Control
+            periodSeconds: 2
+            failureThreshold: 30
+          readinessProbe:
+            grpc:
+              port: 50051
+              service: praxis.v1.Control
+            periodSeconds: 5
+          livenessProbe:
+            grpc:
+              port: 50051
+            periodSeconds: 10
+            failureThreshold: 3
+          resources:
+            requests:
+              cpu: "2"
+              memory: 4Gi
+            limits:
+              memory: 16Gi
+          securityContext:
+            allowPrivilegeEscalation: false
+            readOnlyRootFilesystem: true
+            capabilities:
+              drop: ["ALL"]
+          volumeMounts:
+            - name: runs
+              mountPath: /var/lib/praxis
+            - name: dshm
+              mountPath: /dev/shm
+            - name: tmp
+              mountPath: /tmp
+            - name: token
+              mountPath: /etc/praxis/token
+              readOnly: true
+            - name: spec
+              mountPath: /etc/praxis/spec
+              readOnly: true
+      volumes:
+        # iceoryx2's data segments (the learner and its local actors share them).
+        - name: dshm
+          emptyDir:
+            medium: Memory
+            sizeLimit: 2Gi
+        # iceoryx2's node and service files (/tmp/iceoryx2).
+        - name: tmp
+          emptyDir: {}
+        - name: token
+          secret:
+            secretName: praxis-token
+            defaultMode: 0440
+        - name: spec
+          configMap:
+            name: praxis-spec
+  volumeClaimTemplates:
+    - metadata:
+        name: runs
+      spec:
+        accessModes: ["ReadWriteOnce"]
+        resources:
+          requests:
+            storage: 50Gi
