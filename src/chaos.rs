@@ -322,7 +322,7 @@ async fn run(args: ChaosArgs, algo: Algo, skills: String) -> anyhow::Result<()> 
                     }
                 };
                 client
-                    .scale_actors(ScaleActorsRequest { run_id: run_id.clone(), actors: to })
+                    .scale_actors(ScaleActorsRequest { run_id: run_id.clone(), actors: to, host: String::new() })
                     .await
                     .map_err(|s| anyhow::anyhow!("ScaleActors {to}: {}", s.message()))?;
                 actors = to;

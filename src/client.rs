@@ -23,7 +23,7 @@ pub fn endpoint(server: &str) -> String {
 
 /// Adds `authorization: Bearer $PRAXIS_TOKEN` to every request when the variable is set.
 #[derive(Clone)]
-pub struct TokenFromEnv(Option<tonic::metadata::MetadataValue<tonic::metadata::Ascii>>);
+pub struct TokenFromEnv(pub Option<tonic::metadata::MetadataValue<tonic::metadata::Ascii>>);
 
 impl tonic::service::Interceptor for TokenFromEnv {
     fn call(&mut self, mut request: tonic::Request<()>) -> Result<tonic::Request<()>, tonic::Status> {
@@ -106,6 +106,9 @@ fn print_status(status: &RunStatus) {
         let what = if process.role == "actor" { format!("actor {}", process.actor_id) } else { process.role.clone() };
         let state = if process.alive { "alive".to_string() } else { process.exit.clone() };
         println!("  {what:<10} pid {:<8} {state}", process.pid);
+    }
+    for host in &status.hosts {
+        println!("  {}", host_line(host));
     }
     for event in &status.events {
         println!("  - {event}");
@@ -483,6 +486,36 @@ pub async fn status(run: RunRef) -> anyhow::Result<()> {
                 println!("{:<40} {:<10} epoch {}/{}", status.run_id, state_name(status.state), status.epoch, status.epochs_total);
             }
         }
+    }
+    Ok(())
+}
+
+/// One actor host, as `praxis hosts` and `praxis status RUN` print it.
+fn host_line(host: &praxis_proto::grpc::HostStatus) -> String {
+    format!(
+        "host {} {} from {}  run {}  offered {}  actor ids {:?}  frames {}  weights {}  connections {}",
+        host.name,
+        if host.connected { "connected" } else { "lost" },
+        host.address,
+        if host.run_id.is_empty() { "-" } else { &host.run_id },
+        host.actors_offered,
+        host.actor_ids,
+        host.frames_relayed,
+        host.weights_sent,
+        host.connections
+    )
+}
+
+/// `praxis hosts`: every actor host of the coordinator.
+pub async fn hosts(server: &str) -> anyhow::Result<()> {
+    let mut client = connect(server).await?;
+    let hosts = client.list_hosts(praxis_proto::grpc::ListHostsRequest {}).await.map_err(|s| anyhow::anyhow!("{}", s.message()))?;
+    let hosts = hosts.into_inner().hosts;
+    if hosts.is_empty() {
+        println!("no hosts");
+    }
+    for host in hosts {
+        println!("{}", host_line(&host));
     }
     Ok(())
 }

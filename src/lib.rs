@@ -14,6 +14,7 @@ pub mod bench;
 pub mod chaos;
 pub mod client;
 pub mod demos;
+pub mod host;
 pub mod learn_bench;
 pub mod machine;
 pub mod plot;
@@ -54,6 +55,15 @@ pub enum Command {
     Resume(ResumeArgs),
     /// Serve the coordinator's gRPC API.
     Serve(ServeArgs),
+    /// An actor host on another machine: joins a coordinator, runs actors for its runs,
+    /// relays their segments and the weights over gRPC.
+    Host(host::HostArgs),
+    /// List the actor hosts of a coordinator (connected first).
+    Hosts {
+        /// The coordinator's address.
+        #[arg(long, default_value = DEFAULT_SERVER)]
+        server: String,
+    },
     /// Show one run, or list every run.
     Status(RunRef),
     /// Follow a run's epochs live.
@@ -338,6 +348,14 @@ pub fn main() -> ExitCode {
         Command::Serve(args) => {
             init_tracing(cli.log_format, "info");
             runtime().block_on(client::serve(args))
+        }
+        Command::Hosts { server } => {
+            init_tracing(cli.log_format, "warn");
+            runtime().block_on(client::hosts(&server))
+        }
+        Command::Host(args) => {
+            init_tracing(cli.log_format, "info");
+            runtime().block_on(host::run(args))
         }
         Command::Status(run) => {
             init_tracing(cli.log_format, "warn");

@@ -3,6 +3,7 @@
 //! clients, and cleans up after them. It never touches tensors.
 
 pub mod cleanup;
+pub mod hosts;
 pub mod server;
 pub mod service;
 pub mod spec;

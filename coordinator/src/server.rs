@@ -8,7 +8,9 @@ use tokio::net::TcpListener;
 use tokio_stream::wrappers::TcpListenerStream;
 use tonic::service::interceptor::InterceptedService;
 
+use crate::hosts::{HostService, MAX_HOST_MESSAGE_BYTES};
 use crate::service::Coordinator;
+use praxis_proto::grpc::hosts_server::HostsServer;
 
 #[derive(Debug, thiserror::Error)]
 pub enum ServeError {
@@ -78,8 +80,18 @@ pub async fn serve_with_auth(
     // would wait forever on any connected watcher.
     let stopping = coordinator.clone();
     let auth = BearerAuth::new(token);
+    let hosts = HostsServer::new(HostService::new(coordinator.clone()))
+        .max_decoding_message_size(MAX_HOST_MESSAGE_BYTES)
+        .max_encoding_message_size(MAX_HOST_MESSAGE_BYTES);
     let result = tonic::transport::Server::builder()
+        // Host streams carry segments: windows for a few epochs' frames in flight, and
+        // keepalives so a dead connection is noticed even when nothing is sent.
+        .initial_stream_window_size(Some(4 << 20))
+        .initial_connection_window_size(Some(16 << 20))
+        .http2_keepalive_interval(Some(std::time::Duration::from_secs(1)))
+        .http2_keepalive_timeout(Some(crate::hosts::HOST_TIMEOUT))
         .add_service(health_service)
+        .add_service(InterceptedService::new(hosts, auth.clone()))
         .add_service(InterceptedService::new(reflection, auth.clone()))
         .add_service(InterceptedService::new(reflection_v1alpha, auth.clone()))
         .add_service(InterceptedService::new(

@@ -6,8 +6,9 @@ use std::sync::Arc;
 
 use praxis_proto::grpc::control_server::Control;
 use praxis_proto::grpc::{
-    CheckpointRequest, CheckpointResponse, EvaluateRequest, EvaluateResponse, GetRunRequest, ListRunsRequest, ListRunsResponse,
-    ResumeRunRequest, RunEvent, RunState, RunStatus, ScaleActorsRequest, StartRunRequest, StopRunRequest, WatchRunRequest, run_event,
+    CheckpointRequest, CheckpointResponse, EvaluateRequest, EvaluateResponse, GetRunRequest, ListHostsRequest, ListHostsResponse,
+    ListRunsRequest, ListRunsResponse, ResumeRunRequest, RunEvent, RunState, RunStatus, ScaleActorsRequest, StartRunRequest,
+    StopRunRequest, WatchRunRequest, run_event,
 };
 use tokio::sync::{broadcast, mpsc};
 use tokio_stream::Stream;
@@ -89,6 +90,10 @@ impl Coordinator {
     /// [`Coordinator::new`] with other [`Limits`].
     pub fn with_limits(exe: PathBuf, runs_root: PathBuf, limits: Limits) -> Self {
         Self { runs: Arc::new(Runs::default()), launch: LaunchConfig { exe }, runs_root, limits }
+    }
+
+    pub(crate) fn runs(&self) -> &Runs {
+        &self.runs
     }
 
     pub fn limits(&self) -> Limits {
@@ -453,8 +458,18 @@ impl Control for Coordinator {
         if run.is_finished() || run.status().state != RunState::Running as i32 {
             return Err(Status::failed_precondition(format!("run {}: not running", request.run_id)));
         }
-        run.request_scale(request.actors).await;
+        if request.host.is_empty() {
+            run.request_scale(request.actors).await.map_err(Status::invalid_argument)?;
+        } else {
+            run.scale_host(&request.host, request.actors).await?;
+        }
         Ok(Response::new(run.status()))
+    }
+
+    async fn list_hosts(&self, _request: Request<ListHostsRequest>) -> Result<Response<ListHostsResponse>, Status> {
+        let mut hosts: Vec<_> = self.runs.all().iter().flat_map(|run| run.status().hosts).collect();
+        hosts.sort_by(|a, b| (!a.connected, &a.name, &a.run_id).cmp(&(!b.connected, &b.name, &b.run_id)));
+        Ok(Response::new(ListHostsResponse { hosts }))
     }
 
     async fn stop_run(&self, request: Request<StopRunRequest>) -> Result<Response<RunStatus>, Status> {

@@ -47,28 +47,58 @@ pub enum SuperviseError {
 
 /// What the coordinator knows of one run; guarded by the run's mutex.
 #[derive(Debug)]
-struct Record {
-    state: RunState,
+pub(crate) struct Record {
+    pub(crate) state: RunState,
     epochs: Vec<EpochMetrics>,
     processes: Vec<ProcessStatus>,
     events: Vec<String>,
     error: String,
-    stopping: bool,
-    learner_finished: bool,
-    /// The current fleet: actors `0..fleet`.
-    fleet: u32,
+    pub(crate) stopping: bool,
+    pub(crate) learner_finished: bool,
+    /// The learner's fleet: actors `0..fleet` (the coordinator's own first, then the hosts').
+    pub(crate) fleet: u32,
+    /// The coordinator's own actors: how many are wanted, and how many run now (ids
+    /// `0..local_running`; a change waits for the next epoch boundary, as every scale).
+    pub(crate) local: u32,
+    local_running: u32,
+    /// Actor hosts that joined the run, in join order; a lost one stays, not connected.
+    pub(crate) hosts: Vec<crate::hosts::HostSlot>,
     /// Processes started so far per actor id (a restart or a scale-up starts a new one).
     incarnations: Vec<u32>,
+}
+
+impl Record {
+    /// The incarnation number of the next process of `actor_id` (and counts it), whether
+    /// the coordinator or a host runs it.
+    pub(crate) fn next_incarnation(&mut self, actor_id: u32) -> u32 {
+        let index = actor_id as usize;
+        if self.incarnations.len() <= index {
+            self.incarnations.resize(index + 1, 0);
+        }
+        self.incarnations[index] += 1;
+        self.incarnations[index] - 1
+    }
+
+    /// The fleet the learner should have: the own actors and every connected host's.
+    pub(crate) fn wanted_fleet(&self) -> u32 {
+        self.local + self.hosts.iter().filter(|h| h.connected).map(|h| h.target).sum::<u32>()
+    }
 }
 
 /// One run.
 pub struct RunHandle {
     pub config: RunConfig,
     launch: LaunchConfig,
-    record: Mutex<Record>,
+    pub(crate) record: Mutex<Record>,
     events: broadcast::Sender<RunEvent>,
     learner_stdin: tokio::sync::Mutex<Option<ChildStdin>>,
     done: watch::Sender<bool>,
+    /// When this coordinator started (or found) the run: hosts join the newest one.
+    pub(crate) started_at: std::time::Instant,
+    /// The learner side of the host relay, made when the first host joins.
+    pub(crate) relay: Mutex<Option<Arc<crate::hosts::Relay>>>,
+    /// Set when the learner is gone: the hosts are told the run ended.
+    pub(crate) ending: watch::Sender<bool>,
     /// Open WatchRun streams.
     watchers: Arc<std::sync::atomic::AtomicUsize>,
 }
@@ -151,6 +181,7 @@ impl RunHandle {
             last_epoch: record.epochs.last().cloned(),
             error: record.error.clone(),
             spec: Some(crate::spec::to_spec(&self.config)),
+            hosts: record.hosts.iter().map(|h| h.status(&self.config.run_id)).collect(),
         }
     }
 
@@ -172,16 +203,16 @@ impl RunHandle {
         let _ = done.wait_for(|d| *d).await;
     }
 
-    fn event(&self, text: String) {
+    pub(crate) fn event(&self, text: String) {
         info!(run_id = self.config.run_id, "{text}");
         self.record.lock().expect("run record lock").events.push(text);
     }
 
-    fn broadcast_state(&self) {
+    pub(crate) fn broadcast_state(&self) {
         let _ = self.events.send(RunEvent { event: Some(run_event::Event::State(self.status())) });
     }
 
-    async fn tell_learner(&self, command: &LearnerCommand) {
+    pub(crate) async fn tell_learner(&self, command: &LearnerCommand) {
         let mut stdin = self.learner_stdin.lock().await;
         if let Some(pipe) = stdin.as_mut() {
             let line = format!("{}\n", serde_json::to_string(command).expect("a command should serialise"));
@@ -233,34 +264,61 @@ impl RunHandle {
 
     /// The incarnation number of the next process of `actor_id` (and counts it).
     fn next_incarnation(&self, actor_id: u32) -> u32 {
-        let mut record = self.record.lock().expect("run record lock");
-        let index = actor_id as usize;
-        if record.incarnations.len() <= index {
-            record.incarnations.resize(index + 1, 0);
-        }
-        record.incarnations[index] += 1;
-        record.incarnations[index] - 1
+        self.record.lock().expect("run record lock").next_incarnation(actor_id)
     }
 
-    /// Asks the learner for a fleet of `actors` from the next epoch boundary.
-    pub async fn request_scale(&self, actors: u32) {
-        self.event(format!("scale to {actors} actors requested (at the next epoch boundary)"));
-        self.tell_learner(&LearnerCommand::Scale { actors }).await;
-    }
-
-    /// The learner applied a scale: start the new actors, stop the ones beyond the fleet.
-    async fn apply_scale(self: &Arc<Self>, actors: u32, from_version: u64) {
-        let (old, running) = {
+    /// Asks for `actors` of the coordinator's own actors from the next epoch boundary (the
+    /// learner's fleet is those and every connected host's).
+    pub async fn request_scale(&self, actors: u32) -> Result<(), String> {
+        let fleet = {
             let mut record = self.record.lock().expect("run record lock");
-            let old = record.fleet;
-            record.fleet = actors;
-            (old, !(record.stopping || is_terminal(record.state)))
+            let hosts = record.wanted_fleet() - record.local;
+            if actors + hosts > self.config.fleet_limit() {
+                return Err(format!(
+                    "actors = {actors}: with the hosts' {hosts} the fleet would pass the run's max_actors = {}",
+                    self.config.fleet_limit()
+                ));
+            }
+            record.local = actors;
+            record.wanted_fleet()
         };
-        self.event(format!("fleet is {actors} actors from version {from_version} (was {old})"));
+        self.event(format!("scale to {actors} actors requested (at the next epoch boundary)"));
+        self.tell_learner(&LearnerCommand::Scale { actors: fleet }).await;
+        Ok(())
+    }
+
+    /// Asks the learner for the fleet the own actors and the connected hosts make, from
+    /// the next epoch boundary (a host joined, was lost or was scaled).
+    pub(crate) async fn request_fleet(&self, why: String) {
+        let fleet = self.record.lock().expect("run record lock").wanted_fleet();
+        self.event(format!("{why}: fleet of {fleet} actors requested (at the next epoch boundary)"));
+        if fleet > 0 {
+            self.tell_learner(&LearnerCommand::Scale { actors: fleet }).await;
+        }
+    }
+
+    /// The learner applied a scale: start the new own actors, stop the ones beyond their
+    /// count, and give every connected host its actor ids (the own ones first, then the
+    /// hosts in join order; a host whose ids change restarts its actors as new incarnations).
+    async fn apply_scale(self: &Arc<Self>, actors: u32, from_version: u64) {
+        let (old, new_local, old_fleet, started_on_hosts, running) = {
+            let mut record = self.record.lock().expect("run record lock");
+            let old_fleet = record.fleet;
+            let old = record.local_running;
+            let new_local = record.local.min(actors);
+            record.fleet = actors;
+            record.local_running = new_local;
+            let started = crate::hosts::assign_hosts(&mut record, new_local, actors);
+            (old, new_local, old_fleet, started, !(record.stopping || is_terminal(record.state)))
+        };
+        self.event(format!("fleet is {actors} actors from version {from_version} (was {old_fleet})"));
         if !running {
             return;
         }
-        for actor_id in old..actors {
+        for &actor_id in &started_on_hosts {
+            self.tell_learner(&LearnerCommand::ActorStarted { actor_id }).await;
+        }
+        for actor_id in old..new_local {
             let incarnation = self.next_incarnation(actor_id);
             match spawn_actor(&self.launch.exe, &self.config.run_dir, actor_id, incarnation, false) {
                 Ok(child) => {
@@ -287,7 +345,7 @@ impl RunHandle {
             }
         }
         let record = self.record.lock().expect("run record lock");
-        for actor_id in actors..old {
+        for actor_id in new_local..old {
             signal_if_alive(&record, actor_id as usize + 1, libc::SIGTERM);
         }
         drop(record);
@@ -340,6 +398,9 @@ pub fn discovered(config: RunConfig, launch: &LaunchConfig) -> Arc<RunHandle> {
             stopping: false,
             learner_finished: state == RunState::Completed,
             fleet: 0,
+            local: 0,
+            local_running: 0,
+            hosts: Vec::new(),
             incarnations: Vec::new(),
         }),
         events,
@@ -347,6 +408,9 @@ pub fn discovered(config: RunConfig, launch: &LaunchConfig) -> Arc<RunHandle> {
         config,
         launch: launch.clone(),
         watchers: Arc::default(),
+        started_at: std::time::Instant::now(),
+        relay: Mutex::new(None),
+        ending: watch::channel(true).0,
     })
 }
 
@@ -480,6 +544,9 @@ async fn start(mut config: RunConfig, launch: &LaunchConfig, resume: bool) -> Re
             stopping: false,
             learner_finished: false,
             fleet: config.actors,
+            local: config.actors,
+            local_running: config.actors,
+            hosts: Vec::new(),
             incarnations: vec![1; config.actors as usize],
         }),
         events,
@@ -487,6 +554,9 @@ async fn start(mut config: RunConfig, launch: &LaunchConfig, resume: bool) -> Re
         config,
         launch: launch.clone(),
         watchers: Arc::default(),
+        started_at: std::time::Instant::now(),
+        relay: Mutex::new(None),
+        ending: watch::channel(false).0,
     });
     let stdout = learner.stdout.take().expect("the learner's stdout should be piped");
     let reports = tokio::spawn(read_reports(handle.clone(), BufReader::new(stdout)));
@@ -518,6 +588,11 @@ async fn read_reports(handle: Arc<RunHandle>, stdout: BufReader<tokio::process::
                 handle.event(format!("learner finished after {epochs} epochs"));
             }
             Some(Ok(LearnerReport::Scaled { actors, from_version })) => handle.apply_scale(actors, from_version).await,
+            Some(Ok(LearnerReport::Stalled { actor_id, policy_version, waited_s })) if handle.host_of(actor_id).is_some() => {
+                // A host's actor: the host replaces it with a new incarnation.
+                handle.event(format!("waiting on actor {actor_id} for {waited_s:.0} s at version {policy_version}: stalled, replacing it"));
+                handle.restart_host_actor(actor_id, false).await;
+            }
             Some(Ok(LearnerReport::Stalled { actor_id, policy_version, waited_s })) => {
                 // Alive but stuck (stopped, a step that never returns, a deadlock): kill it;
                 // its watcher reports the exit and restarts it as a new incarnation.
@@ -557,7 +632,7 @@ async fn watch_actor(handle: Arc<RunHandle>, index: usize, mut child: Child) {
                 || record.learner_finished
                 || is_terminal(record.state)
                 || !record.processes[0].alive
-                || actor_id >= record.fleet)
+                || actor_id >= record.local_running)
         };
         let clean = status.as_ref().is_ok_and(ExitStatus::success);
         if clean || !running(&handle) {
@@ -638,6 +713,17 @@ async fn watch_learner(
     }
     for task in actor_tasks {
         let _ = task.await;
+    }
+    // The hosts end their actors and services first (on one machine the sweep below
+    // would take their files from under them), then the relay's node goes.
+    handle.ending.send_replace(true);
+    let deadline = tokio::time::Instant::now() + TERMINATE_GRACE;
+    while handle.record.lock().expect("run record lock").hosts.iter().any(|h| h.connected) && tokio::time::Instant::now() < deadline {
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    let relay = handle.relay.lock().expect("relay lock").take();
+    if let Some(relay) = relay {
+        tokio::task::spawn_blocking(move || relay.stop()).await.ok();
     }
     let run_id = handle.config.run_id.clone();
     let swept = tokio::task::spawn_blocking(move || cleanup::remove_run_resources(&run_id)).await.unwrap_or_default();

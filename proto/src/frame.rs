@@ -62,7 +62,68 @@ pub struct SegmentHeader {
 
 const _: () = assert!(std::mem::size_of::<SegmentHeader>() == 56);
 
+/// Bytes of [`SegmentHeader::to_le_bytes`].
+pub const HEADER_BYTES: usize = 56;
+
 impl SegmentHeader {
+    /// The header as it crosses a network (a host relay): every field little-endian, in
+    /// declaration order, [`HEADER_BYTES`] long.
+    pub fn to_le_bytes(&self) -> [u8; HEADER_BYTES] {
+        let mut out = [0u8; HEADER_BYTES];
+        let mut at = 0;
+        let mut put = |bytes: &[u8]| {
+            out[at..at + bytes.len()].copy_from_slice(bytes);
+            at += bytes.len();
+        };
+        put(&self.magic.to_le_bytes());
+        put(&self.wire_version.to_le_bytes());
+        put(&self.flags.to_le_bytes());
+        put(&self.run_tag.to_le_bytes());
+        put(&self.policy_version.to_le_bytes());
+        put(&self.episode_id.to_le_bytes());
+        put(&self.actor_id.to_le_bytes());
+        put(&self.env_id.to_le_bytes());
+        put(&self.segment_index.to_le_bytes());
+        put(&self.steps.to_le_bytes());
+        put(&self.obs_dim.to_le_bytes());
+        put(&self.act_dim.to_le_bytes());
+        put(&self.aux_dim.to_le_bytes());
+        put(&self.reserved.to_le_bytes());
+        out
+    }
+
+    /// The inverse of [`Self::to_le_bytes`]; any other length is refused. The fields are
+    /// not checked here: the learner's [`decode`] validates every frame it receives.
+    pub fn from_le_bytes(bytes: &[u8]) -> Result<Self, String> {
+        let bytes: &[u8; HEADER_BYTES] =
+            bytes.try_into().map_err(|_| format!("segment header: {} bytes, expected {HEADER_BYTES}", bytes.len()))?;
+        let mut at = 0;
+        let mut take = |n: usize| {
+            let field = &bytes[at..at + n];
+            at += n;
+            field
+        };
+        let u16_ = |b: &[u8]| u16::from_le_bytes(b.try_into().expect("2 bytes"));
+        let u32_ = |b: &[u8]| u32::from_le_bytes(b.try_into().expect("4 bytes"));
+        let u64_ = |b: &[u8]| u64::from_le_bytes(b.try_into().expect("8 bytes"));
+        Ok(Self {
+            magic: u32_(take(4)),
+            wire_version: u16_(take(2)),
+            flags: u16_(take(2)),
+            run_tag: u64_(take(8)),
+            policy_version: u64_(take(8)),
+            episode_id: u64_(take(8)),
+            actor_id: u32_(take(4)),
+            env_id: u32_(take(4)),
+            segment_index: u32_(take(4)),
+            steps: u32_(take(4)),
+            obs_dim: u16_(take(2)),
+            act_dim: u16_(take(2)),
+            aux_dim: u16_(take(2)),
+            reserved: u16_(take(2)),
+        })
+    }
+
     /// A header with magic and wire version set and everything else zero.
     pub fn new(run_tag: u64) -> Self {
         Self {
@@ -446,6 +507,32 @@ mod tests {
 
     const LAYOUT: SegmentLayout = SegmentLayout { obs_dim: 3, act_dim: 2, aux_dim: 1 };
     const EXPECT: Expect = Expect { run_tag: 42, layout: LAYOUT, max_steps: 8, max_actors: 4, max_state_bytes: 8 };
+
+    #[test]
+    fn the_relay_bytes_of_a_header_round_trip_field_by_field() {
+        // Every field a distinct value, so a swapped or shifted field cannot round-trip.
+        let header = SegmentHeader {
+            magic: 0x0102_0304,
+            wire_version: 0x0506,
+            flags: 0x0708,
+            run_tag: 0x1112_1314_1516_1718,
+            policy_version: 0x2122_2324_2526_2728,
+            episode_id: 0x3132_3334_3536_3738,
+            actor_id: 0x4142_4344,
+            env_id: 0x5152_5354,
+            segment_index: 0x6162_6364,
+            steps: 0x7172_7374,
+            obs_dim: 0x8182,
+            act_dim: 0x9192,
+            aux_dim: 0xa1a2,
+            reserved: 0xb1b2,
+        };
+        let bytes = header.to_le_bytes();
+        assert_eq!(&bytes[..4], &0x0102_0304u32.to_le_bytes());
+        assert_eq!(&bytes[54..], &0xb1b2u16.to_le_bytes());
+        assert_eq!(SegmentHeader::from_le_bytes(&bytes), Ok(header));
+        assert!(SegmentHeader::from_le_bytes(&bytes[..55]).unwrap_err().contains("55 bytes, expected 56"));
+    }
 
     fn segment(steps: usize) -> Segment {
         Segment {

@@ -42,6 +42,49 @@ pub struct WeightsHeader {
 
 const _: () = assert!(std::mem::size_of::<WeightsHeader>() == 48);
 
+/// Bytes of [`WeightsHeader::to_le_bytes`].
+pub const HEADER_BYTES: usize = 48;
+
+impl WeightsHeader {
+    /// The header as it crosses a network (a host relay): every field little-endian, in
+    /// declaration order, [`HEADER_BYTES`] long.
+    pub fn to_le_bytes(&self) -> [u8; HEADER_BYTES] {
+        let mut out = [0u8; HEADER_BYTES];
+        out[0..4].copy_from_slice(&self.magic.to_le_bytes());
+        out[4..6].copy_from_slice(&self.wire_version.to_le_bytes());
+        out[6..8].copy_from_slice(&self.flags.to_le_bytes());
+        out[8..16].copy_from_slice(&self.run_tag.to_le_bytes());
+        out[16..24].copy_from_slice(&self.policy_version.to_le_bytes());
+        out[24..32].copy_from_slice(&self.quota_env_steps.to_le_bytes());
+        out[32..40].copy_from_slice(&self.blob_len.to_le_bytes());
+        out[40..44].copy_from_slice(&self.checksum.to_le_bytes());
+        out[44..48].copy_from_slice(&self.reserved.to_le_bytes());
+        out
+    }
+
+    /// The inverse of [`Self::to_le_bytes`]; any other length is refused. The fields are
+    /// checked by [`validate`] where the blob is used (every actor).
+    pub fn from_le_bytes(bytes: &[u8]) -> Result<Self, String> {
+        if bytes.len() != HEADER_BYTES {
+            return Err(format!("weights header: {} bytes, expected {HEADER_BYTES}", bytes.len()));
+        }
+        let u16_ = |at: usize| u16::from_le_bytes([bytes[at], bytes[at + 1]]);
+        let u32_ = |at: usize| u32::from_le_bytes(bytes[at..at + 4].try_into().expect("4 bytes"));
+        let u64_ = |at: usize| u64::from_le_bytes(bytes[at..at + 8].try_into().expect("8 bytes"));
+        Ok(Self {
+            magic: u32_(0),
+            wire_version: u16_(4),
+            flags: u16_(6),
+            run_tag: u64_(8),
+            policy_version: u64_(16),
+            quota_env_steps: u64_(24),
+            blob_len: u64_(32),
+            checksum: u32_(40),
+            reserved: u32_(44),
+        })
+    }
+}
+
 #[derive(Debug, Error, PartialEq)]
 pub enum WeightsError {
     #[error("bad magic {0:#010x}")]
@@ -177,6 +220,17 @@ pub fn f32s_from_bytes(bytes: &[u8]) -> Result<Vec<f32>, WeightsError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_relay_bytes_of_a_weights_header_round_trip() {
+        let blob = encode_blob(&[("policy", b"burnpack bytes")]);
+        let mut header = weights_header(7, 3, 1000, FINAL, &blob);
+        header.reserved = 0xdead_beef;
+        let bytes = header.to_le_bytes();
+        assert_eq!(WeightsHeader::from_le_bytes(&bytes), Ok(header));
+        assert_eq!(validate(&WeightsHeader::from_le_bytes(&bytes).unwrap(), &blob, 7), Ok(()));
+        assert!(WeightsHeader::from_le_bytes(&bytes[1..]).unwrap_err().contains("47 bytes"));
+    }
 
     #[test]
     fn blob_round_trips_and_header_validates() {

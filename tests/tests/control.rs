@@ -416,7 +416,7 @@ async fn codes_of_every_rpc(channel: &tonic::transport::Channel, header: Option<
         ("WatchRun", code(watched)),
         ("StopRun", code(control.stop_run(StopRunRequest { run_id: unknown() }).await)),
         ("ResumeRun", code(control.resume_run(ResumeRunRequest { run_dir: "/nonexistent".into(), actors: 0 }).await)),
-        ("ScaleActors", code(control.scale_actors(ScaleActorsRequest { run_id: unknown(), actors: 1 }).await)),
+        ("ScaleActors", code(control.scale_actors(ScaleActorsRequest { run_id: unknown(), actors: 1, ..Default::default() }).await)),
         ("Evaluate", code(control.evaluate(EvaluateRequest { run_id: unknown(), ..Default::default() }).await)),
         ("Checkpoint", code(control.checkpoint(CheckpointRequest { run_id: unknown(), name: "best".into() }).await)),
         ("Health", code(health.check(HealthCheckRequest { service: String::new() }).await)),

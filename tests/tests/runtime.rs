@@ -616,10 +616,10 @@ async fn assert_scales_one_two_one(tag: &str, spec: praxis_proto::grpc::RunSpec)
     let mut client = server.client().await;
     let status = start(&mut client, spec).await;
     let run_id = status.run_id.clone();
-    let bad = client.scale_actors(ScaleActorsRequest { run_id: run_id.clone(), actors: 0 }).await.unwrap_err();
+    let bad = client.scale_actors(ScaleActorsRequest { run_id: run_id.clone(), actors: 0, ..Default::default() }).await.unwrap_err();
     assert_eq!(bad.code(), tonic::Code::InvalidArgument);
     assert!(bad.message().contains("actors = 0"), "{}", bad.message());
-    let too_many = client.scale_actors(ScaleActorsRequest { run_id: run_id.clone(), actors: 257 }).await.unwrap_err();
+    let too_many = client.scale_actors(ScaleActorsRequest { run_id: run_id.clone(), actors: 257, ..Default::default() }).await.unwrap_err();
     assert_eq!(too_many.code(), tonic::Code::InvalidArgument);
 
     let mut stream = client.watch_run(WatchRunRequest { run_id: run_id.clone() }).await.unwrap().into_inner();
@@ -643,11 +643,11 @@ async fn assert_scales_one_two_one(tag: &str, spec: praxis_proto::grpc::RunSpec)
                     }
                 }
                 if epoch.epoch == 2 && !scaled_up {
-                    client.scale_actors(ScaleActorsRequest { run_id: run_id.clone(), actors: 2 }).await.unwrap();
+                    client.scale_actors(ScaleActorsRequest { run_id: run_id.clone(), actors: 2, ..Default::default() }).await.unwrap();
                     scaled_up = true;
                 }
                 if epoch.contributing_actors == vec![0, 1] && !scaled_down && epoch.epoch >= 5 {
-                    client.scale_actors(ScaleActorsRequest { run_id: run_id.clone(), actors: 1 }).await.unwrap();
+                    client.scale_actors(ScaleActorsRequest { run_id: run_id.clone(), actors: 1, ..Default::default() }).await.unwrap();
                     scaled_down = true;
                 }
                 epochs.push(epoch);

@@ -1,0 +1,652 @@
+//! Actor hosts on other machines (ARCHITECTURE.md §6, "Actor hosts as built").
+//!
+//! A host (`praxis host`) runs actor processes over iceoryx2 services of its own and keeps
+//! one bidirectional gRPC stream (`praxis.v1.Hosts/Join`) to this coordinator. Here, on the
+//! learner's machine, the run's [`Relay`] republishes the hosts' frames into the run's
+//! rollout service — the learner's collection cannot tell them from its own actors' — and
+//! hands every weight version the learner publishes to each host's stream once.
+//!
+//! The fleet the learner counts is `0..fleet`: the coordinator's own actors first, then
+//! each connected host's, in join order ([`layout`]). A host that joins, is lost or is
+//! scaled changes that fleet at the next epoch boundary (a `Scale` to the learner, which
+//! re-splits the quota); a lost host's actors are reported gone at once, so the epoch in
+//! progress completes without them. Version tags keep every epoch one weight version
+//! whatever the path a frame took.
+
+use std::collections::BTreeSet;
+use std::ops::Range;
+use std::pin::Pin;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use iceoryx2::prelude::*;
+use praxis_proto::config::RunConfig;
+use praxis_proto::frame::SegmentHeader;
+use praxis_proto::grpc::hosts_server::Hosts;
+use praxis_proto::grpc::{
+    HostActor, HostAssign, HostCommand, HostHeartbeat, HostHello, HostMessage, HostRunEnded, HostStatus, HostWelcome, RelayedWeights,
+    RunState, host_command, host_message,
+};
+use praxis_proto::report::LearnerCommand;
+use praxis_proto::services;
+use praxis_proto::weights::WeightsHeader;
+use tokio::sync::{mpsc, watch};
+use tokio_stream::Stream;
+use tokio_stream::wrappers::ReceiverStream;
+use tonic::{Request, Response, Status, Streaming};
+use tracing::{info, warn};
+
+use crate::supervisor::{Record, RunHandle};
+
+/// A host silent this long is lost (and a host treats a silent coordinator the same);
+/// both sides send a heartbeat at a quarter of it.
+pub const HOST_TIMEOUT: Duration = Duration::from_secs(3);
+/// How long a new stream may take to say hello.
+const HELLO_TIMEOUT: Duration = Duration::from_secs(10);
+/// The most actors one host may offer.
+pub const MAX_HOST_ACTORS: u32 = 1024;
+/// The most frames one batch may carry.
+pub const MAX_BATCH_FRAMES: usize = 4096;
+/// The largest message of a host stream either way (a Welcome carries the skills file).
+pub const MAX_HOST_MESSAGE_BYTES: usize = 64 << 20;
+/// Frame batches in flight from the host streams to the relay thread: the bound that
+/// pushes back on the hosts (through their streams' HTTP/2 windows) when it is full.
+const RELAY_QUEUE: usize = 64;
+/// The build every host must run: the same praxis as the coordinator.
+pub const BUILD: &str = env!("CARGO_PKG_VERSION");
+/// The iceoryx2 node of a run's relay.
+pub const RELAY_NODE: &str = "praxis-relay";
+
+/// One host of a run, as the coordinator keeps it.
+#[derive(Debug)]
+pub struct HostSlot {
+    pub name: String,
+    pub address: String,
+    pub offered: u32,
+    /// Actors of it the fleet should count (`ScaleActors` with `host`; at most `offered`).
+    pub target: u32,
+    pub connected: bool,
+    /// Which connection of the host this is (a stale connection's end changes nothing).
+    pub session: u64,
+    pub connections: u32,
+    /// What the host runs now: (actor id, incarnation).
+    pub actors: Vec<(u32, u32)>,
+    assign: watch::Sender<Vec<(u32, u32)>>,
+    counters: Arc<Counters>,
+}
+
+#[derive(Debug, Default)]
+struct Counters {
+    frames: AtomicU64,
+    weights: AtomicU64,
+}
+
+impl HostSlot {
+    pub fn status(&self, run_id: &str) -> HostStatus {
+        HostStatus {
+            name: self.name.clone(),
+            address: self.address.clone(),
+            run_id: run_id.to_string(),
+            actors_offered: self.offered,
+            actor_ids: self.actors.iter().map(|a| a.0).collect(),
+            connected: self.connected,
+            frames_relayed: self.counters.frames.load(Ordering::Relaxed),
+            weights_sent: self.counters.weights.load(Ordering::Relaxed),
+            connections: self.connections,
+        }
+    }
+}
+
+/// The actor ids of each host in a fleet of `fleet` whose own actors are `0..first`: the
+/// connected hosts' `targets` in order, packed without gaps; a host that is not connected,
+/// or does not fit whole, gets none.
+pub fn layout(first: u32, fleet: u32, hosts: &[(bool, u32)]) -> Vec<Option<Range<u32>>> {
+    let mut next = first;
+    hosts
+        .iter()
+        .map(|&(connected, target)| {
+            if !connected || target == 0 || next + target > fleet {
+                return None;
+            }
+            let range = next..next + target;
+            next += target;
+            Some(range)
+        })
+        .collect()
+}
+
+/// At an epoch boundary with the learner's fleet `fleet` and own actors `0..first`: gives
+/// every connected host its ids ([`layout`]); a host whose ids changed gets new
+/// incarnations for all of them (its old processes are replaced). Returns the ids started.
+pub(crate) fn assign_hosts(record: &mut Record, first: u32, fleet: u32) -> Vec<u32> {
+    let wanted = layout(first, fleet, &record.hosts.iter().map(|h| (h.connected, h.target)).collect::<Vec<_>>());
+    let mut started = Vec::new();
+    for (index, range) in wanted.into_iter().enumerate() {
+        let ids: Vec<u32> = range.map(|r| r.collect()).unwrap_or_default();
+        if record.hosts[index].actors.iter().map(|a| a.0).eq(ids.iter().copied()) {
+            continue;
+        }
+        let actors: Vec<(u32, u32)> = ids.iter().map(|&id| (id, record.next_incarnation(id))).collect();
+        let host = &mut record.hosts[index];
+        host.actors = actors.clone();
+        host.assign.send_replace(actors);
+        started.extend(ids);
+    }
+    started
+}
+
+/// A host's own connection to its run.
+struct Session {
+    id: u64,
+    assign: watch::Receiver<Vec<(u32, u32)>>,
+    counters: Arc<Counters>,
+    relay: Arc<Relay>,
+}
+
+static SESSIONS: AtomicU64 = AtomicU64::new(1);
+
+impl RunHandle {
+    fn running(&self) -> bool {
+        let record = self.record.lock().expect("run record lock");
+        record.state == RunState::Running && !record.stopping && !record.learner_finished
+    }
+
+    /// The host that runs `actor_id` now, if any.
+    pub(crate) fn host_of(&self, actor_id: u32) -> Option<String> {
+        let record = self.record.lock().expect("run record lock");
+        record.hosts.iter().find(|h| h.actors.iter().any(|a| a.0 == actor_id)).map(|h| h.name.clone())
+    }
+
+    /// Admits `hello`'s host to the run (or readmits it under its name), and starts the
+    /// relay with the first one.
+    fn attach_host(&self, hello: &HostHello, address: String) -> Result<Session, Status> {
+        if !self.running() {
+            return Err(Status::failed_precondition(format!("run {}: not running", self.config.run_id)));
+        }
+        let relay = {
+            let mut relay = self.relay.lock().expect("relay lock");
+            match relay.as_ref() {
+                Some(relay) => relay.clone(),
+                None => {
+                    let started = Relay::start(&self.config).map_err(|e| Status::internal(format!("the host relay: {e}")))?;
+                    *relay = Some(started.clone());
+                    started
+                }
+            }
+        };
+        let mut record = self.record.lock().expect("run record lock");
+        let limit = self.config.fleet_limit();
+        let id = SESSIONS.fetch_add(1, Ordering::Relaxed);
+        let index = match record.hosts.iter().position(|h| h.name == hello.name) {
+            Some(index) if record.hosts[index].connected => {
+                return Err(Status::already_exists(format!(
+                    "name = {:?}: a host of that name is connected to run {} (from {})",
+                    hello.name, self.config.run_id, record.hosts[index].address
+                )));
+            }
+            Some(index) => index,
+            None => {
+                let (assign, _) = watch::channel(Vec::new());
+                record.hosts.push(HostSlot {
+                    name: hello.name.clone(),
+                    address: String::new(),
+                    offered: 0,
+                    target: 0,
+                    connected: false,
+                    session: 0,
+                    connections: 0,
+                    actors: Vec::new(),
+                    assign,
+                    counters: Arc::default(),
+                });
+                record.hosts.len() - 1
+            }
+        };
+        let others = record.wanted_fleet();
+        if others + hello.actors > limit {
+            return Err(Status::resource_exhausted(format!(
+                "actors = {}: the run's fleet has {others} and max_actors = {limit} (a spec field) bounds it",
+                hello.actors
+            )));
+        }
+        let host = &mut record.hosts[index];
+        host.address = address;
+        host.offered = hello.actors;
+        host.target = hello.actors;
+        host.connected = true;
+        host.session = id;
+        host.connections += 1;
+        host.actors.clear();
+        host.assign.send_replace(Vec::new());
+        Ok(Session { id, assign: host.assign.subscribe(), counters: host.counters.clone(), relay })
+    }
+
+    /// The host's connection `session` ended: its actors are gone for the epoch (the
+    /// learner stops waiting for them), and its share goes to the others from the next
+    /// epoch boundary.
+    async fn detach_host(&self, name: &str, session: u64, reason: &str) {
+        let ids: Vec<u32> = {
+            let mut record = self.record.lock().expect("run record lock");
+            let Some(host) = record.hosts.iter_mut().find(|h| h.name == name && h.session == session && h.connected) else { return };
+            host.connected = false;
+            host.assign.send_replace(Vec::new());
+            std::mem::take(&mut host.actors).into_iter().map(|a| a.0).collect()
+        };
+        if self.running() {
+            self.event(format!("host {name} lost ({reason}); its actors {ids:?} are gone for this epoch"));
+        } else {
+            self.event(format!("host {name} left: {reason}"));
+        }
+        for &actor_id in &ids {
+            self.tell_learner(&LearnerCommand::ActorExited { actor_id, reason: format!("host {name} lost: {reason}") }).await;
+            self.tell_learner(&LearnerCommand::ActorAbandoned { actor_id }).await;
+        }
+        if self.running() {
+            self.request_fleet(format!("host {name} lost")).await;
+        }
+        self.broadcast_state();
+    }
+
+    /// Gives `actor_id` of its host a new incarnation (the host replaces the process) and
+    /// tells the learner to wait for it again.
+    pub(crate) async fn restart_host_actor(&self, actor_id: u32, exited: bool) {
+        let restarted = {
+            let mut record = self.record.lock().expect("run record lock");
+            let incarnation = record.next_incarnation(actor_id);
+            match record.hosts.iter_mut().find(|h| h.actors.iter().any(|a| a.0 == actor_id)) {
+                Some(host) => {
+                    for actor in host.actors.iter_mut().filter(|a| a.0 == actor_id) {
+                        actor.1 = incarnation;
+                    }
+                    host.assign.send_replace(host.actors.clone());
+                    Some((host.name.clone(), incarnation))
+                }
+                None => None,
+            }
+        };
+        let Some((name, incarnation)) = restarted else { return };
+        let how = if exited { "exited" } else { "stalled" };
+        self.event(format!("actor {actor_id} of host {name} {how}: restarted there as incarnation {incarnation}"));
+        self.tell_learner(&LearnerCommand::ActorStarted { actor_id }).await;
+    }
+
+    /// A host reports that its process of `actor_id` (`incarnation`) ended.
+    async fn host_actor_exited(&self, name: &str, actor_id: u32, incarnation: u32, exit: &str) {
+        let current = {
+            let record = self.record.lock().expect("run record lock");
+            record.hosts.iter().any(|h| h.name == name && h.connected && h.actors.contains(&(actor_id, incarnation)))
+        };
+        if !current || !self.running() {
+            return;
+        }
+        self.tell_learner(&LearnerCommand::ActorExited { actor_id, reason: format!("on host {name}: {exit}") }).await;
+        // As for an own actor: a short backoff before the new incarnation.
+        tokio::time::sleep(crate::supervisor::restart_backoff(0)).await;
+        if self.running() {
+            self.restart_host_actor(actor_id, true).await;
+        }
+    }
+
+    /// `ScaleActors` with `host`: that host's actor count from the next epoch boundary.
+    pub async fn scale_host(&self, name: &str, actors: u32) -> Result<(), Status> {
+        {
+            let mut record = self.record.lock().expect("run record lock");
+            let limit = self.config.fleet_limit();
+            let before = record.wanted_fleet();
+            let Some(host) = record.hosts.iter_mut().find(|h| h.name == name && h.connected) else {
+                return Err(Status::not_found(format!("host = {name:?}: no host of that name is connected to run {}", self.config.run_id)));
+            };
+            if actors == 0 || actors > host.offered {
+                return Err(Status::invalid_argument(format!("actors = {actors}: host {name} offered 1..={}", host.offered)));
+            }
+            let fleet = before - host.target + actors;
+            if fleet > limit {
+                return Err(Status::invalid_argument(format!("actors = {actors}: the fleet would be {fleet}, past max_actors = {limit}")));
+            }
+            host.target = actors;
+        }
+        self.request_fleet(format!("host {name} scaled to {actors} actors")).await;
+        Ok(())
+    }
+}
+
+/// The learner side of a run's host relay: a thread that owns an iceoryx2 publisher on
+/// the run's rollout service (one more publisher, as an actor is) and a subscriber of its
+/// weights service.
+pub struct Relay {
+    frames: mpsc::Sender<Vec<(SegmentHeader, Vec<u8>)>>,
+    weights: watch::Receiver<Option<Arc<RelayedWeights>>>,
+    stop: Arc<AtomicBool>,
+    thread: Mutex<Option<std::thread::JoinHandle<()>>>,
+}
+
+impl Relay {
+    fn start(config: &RunConfig) -> Result<Arc<Self>, String> {
+        let (frames, frames_rx) = mpsc::channel(RELAY_QUEUE);
+        let (weights_tx, weights) = watch::channel(None);
+        let stop = Arc::new(AtomicBool::new(false));
+        let (config, flag) = (config.clone(), stop.clone());
+        let thread = std::thread::Builder::new()
+            .name("host-relay".into())
+            .spawn(move || {
+                if let Err(e) = relay_loop(&config, frames_rx, &weights_tx, &flag) {
+                    warn!(run_id = config.run_id, error = %e, "the host relay stopped");
+                }
+            })
+            .map_err(|e| format!("spawning the relay thread: {e}"))?;
+        Ok(Arc::new(Self { frames, weights, stop, thread: Mutex::new(Some(thread)) }))
+    }
+
+    /// Stops the thread and waits for it (its iceoryx2 node goes with it).
+    pub fn stop(&self) {
+        self.stop.store(true, Ordering::SeqCst);
+        if let Some(thread) = self.thread.lock().expect("relay thread lock").take() {
+            let _ = thread.join();
+        }
+    }
+}
+
+fn relay_loop(
+    config: &RunConfig,
+    mut frames: mpsc::Receiver<Vec<(SegmentHeader, Vec<u8>)>>,
+    weights_out: &watch::Sender<Option<Arc<RelayedWeights>>>,
+    stop: &AtomicBool,
+) -> Result<(), String> {
+    let node = services::create_node(&config.run_id, Some(RELAY_NODE))?;
+    let rollout_name = ServiceName::new(&services::rollouts_service(&config.run_id, &config.instance)).map_err(|e| format!("{e:?}"))?;
+    let weights_name = ServiceName::new(&services::weights_service(&config.run_id, &config.instance)).map_err(|e| format!("{e:?}"))?;
+    let started = Instant::now();
+    // The learner creates the services; a host can join a moment after the run started.
+    let (rollouts, weights) = loop {
+        let rollouts = node.service_builder(&rollout_name).publish_subscribe::<[u8]>().user_header::<SegmentHeader>().open();
+        let weights = node.service_builder(&weights_name).publish_subscribe::<[u8]>().user_header::<WeightsHeader>().open();
+        match (rollouts, weights) {
+            (Ok(r), Ok(w)) => break (r, w),
+            (r, w) if started.elapsed() > Duration::from_secs(20) || stop.load(Ordering::SeqCst) => {
+                return Err(format!("the run's services did not appear: {:?} {:?}", r.err(), w.err()));
+            }
+            _ => std::thread::sleep(Duration::from_millis(20)),
+        }
+    };
+    let publisher = rollouts
+        .publisher_builder()
+        .initial_max_slice_len(64 << 10)
+        .allocation_strategy(AllocationStrategy::PowerOfTwo)
+        .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
+        .create()
+        .map_err(|e| format!("create the relay's rollout publisher: {e:?}"))?;
+    let subscriber =
+        weights.subscriber_builder().buffer_size(2).create().map_err(|e| format!("create the relay's weights subscriber: {e:?}"))?;
+    info!(run_id = config.run_id, "host relay ready");
+    let mut version = 0u64;
+    while !stop.load(Ordering::SeqCst) {
+        let mut busy = false;
+        while let Ok(batch) = frames.try_recv() {
+            busy = true;
+            for (header, payload) in batch {
+                let mut sample = publisher.loan_slice_uninit(payload.len()).map_err(|e| format!("loan a relayed frame: {e:?}"))?;
+                *sample.user_header_mut() = header;
+                sample.write_from_slice(&payload).send().map_err(|e| format!("send a relayed frame: {e:?}"))?;
+            }
+        }
+        let mut newest = None;
+        while let Some(sample) = subscriber.receive().map_err(|e| format!("receive weights: {e:?}"))? {
+            let header = *sample.user_header();
+            if header.policy_version > version {
+                version = header.policy_version;
+                newest = Some(RelayedWeights { header: header.to_le_bytes().to_vec(), blob: sample.payload().to_vec() });
+            }
+        }
+        if let Some(weights) = newest {
+            busy = true;
+            weights_out.send_replace(Some(Arc::new(weights)));
+        }
+        if !busy {
+            std::thread::sleep(Duration::from_micros(200));
+        }
+    }
+    Ok(())
+}
+
+/// Why a host's hello is refused, naming the field and the value.
+pub fn validate_hello(hello: &HostHello) -> Result<(), Status> {
+    let name_ok = (1..=63).contains(&hello.name.len())
+        && hello.name.bytes().all(|b| b.is_ascii_lowercase() || b.is_ascii_digit() || b == b'-')
+        && !hello.name.starts_with('-');
+    if !name_ok {
+        return Err(Status::invalid_argument(format!("name = {:?}: [a-z0-9-], 1 to 63 characters, not starting with '-'", hello.name)));
+    }
+    if !(1..=MAX_HOST_ACTORS).contains(&hello.actors) {
+        return Err(Status::invalid_argument(format!("actors = {}: must be in 1..={MAX_HOST_ACTORS}", hello.actors)));
+    }
+    if hello.build != BUILD {
+        return Err(Status::failed_precondition(format!(
+            "build = {:?}: this coordinator is praxis {BUILD:?}; run the same build on every host",
+            hello.build
+        )));
+    }
+    if hello.wire_version != u32::from(praxis_proto::WIRE_VERSION) {
+        return Err(Status::failed_precondition(format!(
+            "wire_version = {}: this coordinator's frames are version {}",
+            hello.wire_version,
+            praxis_proto::WIRE_VERSION
+        )));
+    }
+    Ok(())
+}
+
+/// The `praxis.v1.Hosts` service of a coordinator.
+#[derive(Clone)]
+pub struct HostService {
+    coordinator: crate::Coordinator,
+}
+
+impl HostService {
+    pub fn new(coordinator: crate::Coordinator) -> Self {
+        Self { coordinator }
+    }
+
+    /// The run `run_id`, or the newest running one.
+    fn pick_run(&self, run_id: &str) -> Result<Arc<RunHandle>, Status> {
+        let runs = self.coordinator.runs();
+        if !run_id.is_empty() {
+            return runs.get(run_id).ok_or_else(|| Status::not_found(format!("run_id = {run_id:?}: no such run")));
+        }
+        runs.all()
+            .into_iter()
+            .filter(|run| run.running())
+            .max_by_key(|run| run.started_at)
+            .ok_or_else(|| Status::unavailable("no run is running: a host joins the newest running run (it retries)"))
+    }
+}
+
+type CommandStream = Pin<Box<dyn Stream<Item = Result<HostCommand, Status>> + Send>>;
+
+fn command(command: host_command::Command) -> HostCommand {
+    HostCommand { command: Some(command) }
+}
+
+#[tonic::async_trait]
+impl Hosts for HostService {
+    type JoinStream = CommandStream;
+
+    async fn join(&self, request: Request<Streaming<HostMessage>>) -> Result<Response<CommandStream>, Status> {
+        let address = request.remote_addr().map_or_else(|| "unknown".to_string(), |a| a.to_string());
+        let mut inbound = request.into_inner();
+        let hello = match tokio::time::timeout(HELLO_TIMEOUT, inbound.message()).await {
+            Ok(Ok(Some(HostMessage { message: Some(host_message::Message::Hello(hello)) }))) => hello,
+            Ok(Ok(_)) => return Err(Status::invalid_argument("message: a host's first message must be its hello")),
+            Ok(Err(status)) => return Err(status),
+            Err(_) => return Err(Status::deadline_exceeded(format!("no hello within {} s", HELLO_TIMEOUT.as_secs()))),
+        };
+        validate_hello(&hello)?;
+        let run = self.pick_run(&hello.run_id)?;
+        let skills = if run.config.skills.as_os_str().is_empty() {
+            Vec::new()
+        } else {
+            let path = run.config.skills.clone();
+            tokio::task::spawn_blocking(move || std::fs::read(&path).map_err(|e| format!("{}: {e}", path.display())))
+                .await
+                .map_err(|e| Status::internal(e.to_string()))?
+                .map_err(|e| Status::internal(format!("the run's skills file: {e}")))?
+        };
+        let session = run.attach_host(&hello, address.clone())?;
+        run.event(format!("host {} joined from {address} with {} actors", hello.name, hello.actors));
+        let welcome = HostWelcome {
+            run_id: run.config.run_id.clone(),
+            config_toml: run.config.to_toml(),
+            skills,
+            host_timeout_ms: HOST_TIMEOUT.as_millis() as u32,
+        };
+        let (tx, rx) = mpsc::channel(16);
+        tx.send(Ok(command(host_command::Command::Welcome(welcome)))).await.map_err(|_| Status::cancelled("the host went away"))?;
+        run.request_fleet(format!("host {} joined", hello.name)).await;
+        run.broadcast_state();
+        tokio::spawn(async move {
+            let reason = serve_host(&run, &session, inbound, &tx).await;
+            run.detach_host(&hello.name, session.id, &reason).await;
+        });
+        Ok(Response::new(Box::pin(ReceiverStream::new(rx))))
+    }
+}
+
+/// Serves one host's stream until it ends; returns why.
+async fn serve_host(
+    run: &RunHandle,
+    session: &Session,
+    mut inbound: Streaming<HostMessage>,
+    tx: &mpsc::Sender<Result<HostCommand, Status>>,
+) -> String {
+    let send =
+        |c: host_command::Command| async move { matches!(tokio::time::timeout(HOST_TIMEOUT, tx.send(Ok(command(c)))).await, Ok(Ok(()))) };
+    let mut assign = session.assign.clone();
+    let mut weights = session.relay.weights.clone();
+    weights.mark_changed();
+    let mut ids: BTreeSet<u32> = BTreeSet::new();
+    let mut heartbeat = tokio::time::interval(HOST_TIMEOUT / 4);
+    let mut last_heard = tokio::time::Instant::now();
+    let mut ending = run.ending.subscribe();
+    let done = async move {
+        let _ = ending.wait_for(|ended| *ended).await.is_ok();
+    };
+    tokio::pin!(done);
+    let mut foreign = 0u64;
+    loop {
+        tokio::select! {
+            message = tokio::time::timeout_at(last_heard + HOST_TIMEOUT, inbound.message()) => {
+                let message = match message {
+                    Err(_) => return format!("no message for {} ms", HOST_TIMEOUT.as_millis()),
+                    Ok(Err(status)) => return format!("its stream failed: {}", status.message()),
+                    Ok(Ok(None)) => return "it closed its stream".to_string(),
+                    Ok(Ok(Some(message))) => message,
+                };
+                last_heard = tokio::time::Instant::now();
+                match message.message {
+                    Some(host_message::Message::Frames(batch)) => {
+                        if batch.frames.len() > MAX_BATCH_FRAMES {
+                            return format!("frames: a batch of {} frames, more than {MAX_BATCH_FRAMES}", batch.frames.len());
+                        }
+                        let mut relayed = Vec::with_capacity(batch.frames.len());
+                        for frame in batch.frames {
+                            let header = match SegmentHeader::from_le_bytes(&frame.header) {
+                                Ok(header) => header,
+                                Err(e) => return format!("frames: {e}"),
+                            };
+                            // Only the host's own actors: a frame under another id is dropped.
+                            if ids.contains(&header.actor_id) {
+                                relayed.push((header, frame.payload));
+                            } else {
+                                foreign += 1;
+                            }
+                        }
+                        session.counters.frames.fetch_add(relayed.len() as u64, Ordering::Relaxed);
+                        if !relayed.is_empty() && session.relay.frames.send(relayed).await.is_err() {
+                            return "the relay stopped".to_string();
+                        }
+                    }
+                    Some(host_message::Message::ActorExited(exited)) => {
+                        run.host_actor_exited(&run_host_name(run, session.id), exited.actor_id, exited.incarnation, &exited.exit).await;
+                    }
+                    Some(host_message::Message::Hello(_)) => return "message: a second hello".to_string(),
+                    Some(host_message::Message::Heartbeat(_)) | None => {}
+                }
+            }
+            Ok(()) = assign.changed() => {
+                let actors = assign.borrow_and_update().clone();
+                ids = actors.iter().map(|a| a.0).collect();
+                let actors = actors.into_iter().map(|(actor_id, incarnation)| HostActor { actor_id, incarnation }).collect();
+                if !send(host_command::Command::Assign(HostAssign { actors })).await {
+                    return "it did not take the assignment".to_string();
+                }
+            }
+            Ok(()) = weights.changed() => {
+                let latest = weights.borrow_and_update().clone();
+                if let Some(latest) = latest {
+                    if !send(host_command::Command::Weights((*latest).clone())).await {
+                        return "it did not take the weights".to_string();
+                    }
+                    session.counters.weights.fetch_add(1, Ordering::Relaxed);
+                }
+            }
+            _ = heartbeat.tick() => {
+                if !send(host_command::Command::Heartbeat(HostHeartbeat {})).await {
+                    return "it did not take a heartbeat".to_string();
+                }
+            }
+            () = &mut done => {
+                let _ = send(host_command::Command::RunEnded(HostRunEnded { reason: "the run ended".into() })).await;
+                if foreign > 0 {
+                    warn!(run_id = run.config.run_id, foreign, "dropped frames of actors the host was not assigned");
+                }
+                // The host closes its stream once its actors and services are gone.
+                let _ = tokio::time::timeout(HOST_TIMEOUT, async { while let Ok(Some(_)) = inbound.message().await {} }).await;
+                return "the run ended".to_string();
+            }
+        }
+    }
+}
+
+/// The name of the host whose connection is `session`.
+fn run_host_name(run: &RunHandle, session: u64) -> String {
+    let record = run.record.lock().expect("run record lock");
+    record.hosts.iter().find(|h| h.session == session).map_or_else(String::new, |h| h.name.clone())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn hosts_get_consecutive_ids_after_the_own_actors_in_join_order() {
+        let hosts = [(true, 2), (false, 3), (true, 1)];
+        assert_eq!(layout(1, 4, &hosts), vec![Some(1..3), None, Some(3..4)]);
+        // A fleet that is not yet grown (the scale is pending) leaves a later host out.
+        assert_eq!(layout(1, 3, &hosts), vec![Some(1..3), None, None]);
+        // A lost host's ids go to the next one.
+        assert_eq!(layout(1, 2, &[(false, 2), (true, 1)]), vec![None, Some(1..2)]);
+        assert_eq!(layout(0, 0, &[]), Vec::<Option<Range<u32>>>::new());
+    }
+
+    #[test]
+    fn a_hello_is_refused_naming_the_field_and_the_value() {
+        let good = HostHello {
+            name: "host-a".into(),
+            actors: 2,
+            build: BUILD.into(),
+            wire_version: u32::from(praxis_proto::WIRE_VERSION),
+            run_id: String::new(),
+        };
+        assert!(validate_hello(&good).is_ok());
+        let refused = |hello: HostHello| validate_hello(&hello).unwrap_err();
+        let status = refused(HostHello { name: "Host_A".into(), ..good.clone() });
+        assert!(status.message().contains("name = \"Host_A\""), "{status:?}");
+        let status = refused(HostHello { actors: 0, ..good.clone() });
+        assert!(status.message().contains("actors = 0"), "{status:?}");
+        let status = refused(HostHello { build: "0.0.0-other".into(), ..good.clone() });
+        assert_eq!(status.code(), tonic::Code::FailedPrecondition);
+        assert!(status.message().contains("0.0.0-other") && status.message().contains(BUILD), "{status:?}");
+        let status = refused(HostHello { wire_version: 999, ..good });
+        assert!(status.message().contains("wire_version = 999"), "{status:?}");
+    }
+}
