@@ -159,6 +159,46 @@ async fn every_bad_spec_field_is_named_in_invalid_argument_and_the_server_keeps_
     server.shutdown().await;
 }
 
+/// A host's first message, as `praxis host` sends it, with `build`.
+fn host_hello(build: &str) -> praxis_proto::grpc::HostMessage {
+    use praxis_proto::grpc::{HostHello, HostMessage, host_message};
+    HostMessage {
+        message: Some(host_message::Message::Hello(HostHello {
+            name: "host-a".into(),
+            actors: 1,
+            build: build.into(),
+            wire_version: u32::from(praxis_proto::WIRE_VERSION),
+            run_id: String::new(),
+        })),
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_host_of_another_build_is_refused_naming_both_builds() {
+    let server = TestServer::start("host-build").await;
+    let channel = tonic::transport::Channel::from_shared(format!("http://{}", server.addr)).unwrap().connect().await.unwrap();
+    let mut hosts = praxis_proto::grpc::hosts_client::HostsClient::new(channel);
+    let refused = match hosts.join(tokio_stream::iter([host_hello("0.0.0-elsewhere")])).await {
+        Ok(response) => response.into_inner().message().await.unwrap_err(),
+        Err(status) => status,
+    };
+    assert_eq!(refused.code(), Code::FailedPrecondition);
+    assert!(
+        refused.message().contains("\"0.0.0-elsewhere\"") && refused.message().contains(praxis_coordinator::hosts::BUILD),
+        "{}",
+        refused.message()
+    );
+    // A stream that does not start with a hello is refused too.
+    let heartbeat = praxis_proto::grpc::HostMessage {
+        message: Some(praxis_proto::grpc::host_message::Message::Heartbeat(praxis_proto::grpc::HostHeartbeat {})),
+    };
+    let refused = match hosts.join(tokio_stream::iter([heartbeat])).await {
+        Ok(response) => response.into_inner().message().await.unwrap_err(),
+        Err(status) => status,
+    };
+    assert_eq!(refused.code(), Code::InvalidArgument, "{}", refused.message());
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn health_and_reflection_are_served() {
     use tonic_health::pb::health_check_response::ServingStatus;
@@ -387,6 +427,7 @@ async fn codes_of_every_rpc(channel: &tonic::transport::Channel, header: Option<
         control.stop_run(StopRunRequest { run_id: status.get_ref().run_id.clone() }).await.unwrap();
     }
     let mut health = HealthClient::with_interceptor(channel.clone(), with.clone());
+    let mut hosts = praxis_proto::grpc::hosts_client::HostsClient::with_interceptor(channel.clone(), with.clone());
     let mut reflection = ServerReflectionClient::with_interceptor(channel.clone(), with.clone());
     let mut reflection_v1alpha =
         tonic_reflection::pb::v1alpha::server_reflection_client::ServerReflectionClient::with_interceptor(channel.clone(), with);
@@ -405,6 +446,10 @@ async fn codes_of_every_rpc(channel: &tonic::transport::Channel, header: Option<
             Ok(response) => response.into_inner().message().await,
             Err(status) => Err(status),
         };
+    let joined = match hosts.join(tokio_stream::iter([host_hello(praxis_coordinator::hosts::BUILD)])).await {
+        Ok(response) => response.into_inner().message().await.map(|_| ()),
+        Err(status) => Err(status),
+    };
     let watched = match control.watch_run(WatchRunRequest { run_id: unknown() }).await {
         Ok(response) => response.into_inner().message().await.map(|_| ()),
         Err(status) => Err(status),
@@ -419,6 +464,8 @@ async fn codes_of_every_rpc(channel: &tonic::transport::Channel, header: Option<
         ("ScaleActors", code(control.scale_actors(ScaleActorsRequest { run_id: unknown(), actors: 1, ..Default::default() }).await)),
         ("Evaluate", code(control.evaluate(EvaluateRequest { run_id: unknown(), ..Default::default() }).await)),
         ("Checkpoint", code(control.checkpoint(CheckpointRequest { run_id: unknown(), name: "best".into() }).await)),
+        ("ListHosts", code(control.list_hosts(praxis_proto::grpc::ListHostsRequest {}).await)),
+        ("Hosts/Join", code(joined)),
         ("Health", code(health.check(HealthCheckRequest { service: String::new() }).await)),
         ("Reflection", code(reflected)),
         ("Reflection v1alpha", code(reflected_v1alpha)),
@@ -479,6 +526,9 @@ async fn a_non_loopback_bind_needs_a_bearer_token_checked_on_every_rpc_but_healt
         ("ScaleActors", Code::NotFound),
         ("Evaluate", Code::NotFound),
         ("Checkpoint", Code::NotFound),
+        ("ListHosts", Code::Ok),
+        // No run is running: a host waits for one.
+        ("Hosts/Join", Code::Unavailable),
         ("Health", Code::Ok),
         ("Reflection", Code::Ok),
         ("Reflection v1alpha", Code::Ok),
