@@ -51,6 +51,25 @@ pub enum BenchWhat {
         #[arg(long, default_value_t = 3)]
         epochs: u32,
     },
+    /// Actors local against actors behind the host relay (`praxis host` on loopback): the
+    /// same run twice on an in-process coordinator, once with every actor its own, once
+    /// with `--relayed` of them on a host; collection and training steps/s and the
+    /// collection seconds per epoch, over the epochs the whole fleet contributes to.
+    Hosts {
+        #[arg(long, default_value = "reach")]
+        task: praxis_proto::config::Task,
+        /// Algorithm [default: dsr for tasks with demonstrations, ppo for reach].
+        #[arg(long)]
+        algo: Option<praxis_proto::config::Algo>,
+        /// Actors behind the relay (the run keeps one of its own besides).
+        #[arg(long, default_value_t = 1)]
+        relayed: u32,
+        /// Env steps each actor collects per epoch.
+        #[arg(long, default_value_t = 8192)]
+        steps_per_actor: u64,
+        #[arg(long, default_value_t = 12)]
+        epochs: u32,
+    },
     /// Env steps/s on one core: physics only, physics + observation, and with batched
     /// inference of the policy a `dsr` actor runs (built from a real skills file) at K
     /// envs; µs breakdown per step.
@@ -98,6 +117,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         BenchWhat::Transport { latency_samples, throughput_mb } => transport(latency_samples, throughput_mb),
         BenchWhat::Scaling { task, algo, max_actors, steps_per_actor, epochs } => scaling(task, algo, max_actors, steps_per_actor, epochs),
         BenchWhat::TransportPeer { instance } => transport_peer(&instance),
+        BenchWhat::Hosts { task, algo, relayed, steps_per_actor, epochs } => hosts(task, algo, relayed, steps_per_actor, epochs),
         BenchWhat::Sim { task, variant, steps } => sim(task, variant, steps),
         BenchWhat::Learn(args) => crate::learn_bench::learn(args),
         BenchWhat::Transfer(args) => crate::learn_bench::transfer(args),
@@ -448,6 +468,100 @@ fn scaling(
         );
     }
     let _ = std::fs::remove_dir_all(runs_root);
+    Ok(())
+}
+
+/// Means over the epochs of `seen` in which `fleet` actors were live, the first of them
+/// left out (warm-up): collection steps/s, training steps/s, collection seconds.
+fn fleet_means(seen: &[praxis_proto::grpc::EpochMetrics], fleet: u32) -> Option<(f64, f64, f64, usize)> {
+    let full: Vec<_> = seen.iter().filter(|e| e.scalars.get("actors/live").copied() == Some(f64::from(fleet))).skip(1).collect();
+    if full.is_empty() {
+        return None;
+    }
+    let mean = |key: &str| full.iter().filter_map(|e| e.scalars.get(key).copied()).sum::<f64>() / full.len() as f64;
+    Some((mean("charts/sps"), mean("charts/sps_train"), mean("time/collect_s"), full.len()))
+}
+
+fn hosts(
+    task: praxis_proto::config::Task,
+    algo: Option<praxis_proto::config::Algo>,
+    relayed: u32,
+    steps_per_actor: u64,
+    epochs: u32,
+) -> anyhow::Result<()> {
+    use praxis_proto::config::Algo;
+    if relayed == 0 || epochs < 4 {
+        bail!("--relayed {relayed} --epochs {epochs}: at least one relayed actor and 4 epochs");
+    }
+    let algo = algo.unwrap_or(if task.info().dataset.is_some() { Algo::Dsr } else { Algo::Ppo });
+    let skills = if algo.needs_skills() { crate::pretrain::skills_for(task, None, algo)? } else { String::new() };
+    let variant = if algo.is_hierarchical() { "downstream" } else { "" };
+    let machine = crate::machine::machine();
+    let fleet = relayed + 1;
+    println!(
+        "praxis bench hosts --task {task} --algo {algo}: {fleet} actors, {relayed} of them local or behind the relay on loopback; {} cores, {}",
+        machine["cores"],
+        machine["cpu"].as_str().unwrap_or("")
+    );
+    let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
+    let exe = std::env::current_exe()?;
+    let root = std::env::temp_dir().join(format!("praxis-bench-hosts-{}", std::process::id()));
+    let spec = |actors: u32, name: &str| praxis_proto::grpc::RunSpec {
+        task: task.to_string(),
+        algo: algo.to_string(),
+        variant: variant.into(),
+        skills: skills.clone(),
+        actors,
+        epochs,
+        steps_per_epoch: steps_per_actor * u64::from(fleet),
+        run_id: format!("bench-hosts-{}-{name}", std::process::id()),
+        ..Default::default()
+    };
+    let result: anyhow::Result<_> = runtime.block_on(async {
+        let server = crate::client::InProcessServer::start(exe.clone(), root.join("runs")).await?;
+        let address = server.addr.to_string();
+        let measured = async {
+            let local = crate::client::watch_to_end(&address, spec(fleet, "local")).await?;
+            let relayed_spec = spec(1, "relayed");
+            let mut host = tokio::process::Command::new(&exe)
+                .args(["host", "--coordinator", &address, "--name", "bench-host", "--runs", "1", "--run", &relayed_spec.run_id])
+                .args(["--actors", &relayed.to_string()])
+                .arg("--work-dir")
+                .arg(root.join("host"))
+                .stdout(std::process::Stdio::null())
+                .stderr(std::fs::File::create(std::env::temp_dir().join(format!("praxis-bench-host-{}.log", std::process::id())))?)
+                .kill_on_drop(true)
+                .spawn()?;
+            let through = crate::client::watch_to_end(&address, relayed_spec).await?;
+            let _ = tokio::time::timeout(std::time::Duration::from_secs(10), host.wait()).await;
+            anyhow::Ok((local, through))
+        }
+        .await;
+        server.shutdown().await;
+        measured
+    });
+    let _ = std::fs::remove_dir_all(&root);
+    let (local, through) = result?;
+    let local = fleet_means(&local, fleet).context("the local run had no epoch with its whole fleet after the first")?;
+    let through =
+        fleet_means(&through, fleet).context("the relayed run had no epoch with the host's actors after the first (did the host join?)")?;
+    println!("{:<22} {:>14} {:>15} {:>11} {:>7}", "actors", "collect st/s", "train steps/s", "collect_s", "epochs");
+    for (what, (sps, train, collect, n)) in [("all local", local), (&*format!("{relayed} behind the relay"), through)] {
+        println!("{what:<22} {sps:>14.0} {train:>15.0} {collect:>11.3} {n:>7}");
+    }
+    println!(
+        "relay/local: collection {:.2}x, training {:.2}x, {:+.1} ms collection per epoch",
+        through.0 / local.0,
+        through.1 / local.1,
+        (through.2 - local.2) * 1000.0
+    );
+    println!(
+        "{}",
+        json!({"bench": "hosts", "task": task.to_string(), "algo": algo.to_string(), "fleet": fleet, "relayed": relayed,
+               "local_steps_per_s": local.0, "relayed_steps_per_s": through.0, "local_train_steps_per_s": local.1,
+               "relayed_train_steps_per_s": through.1, "collect_ratio": through.0 / local.0, "train_ratio": through.1 / local.1,
+               "collect_overhead_s": through.2 - local.2, "machine": machine})
+    );
     Ok(())
 }
 

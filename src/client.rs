@@ -387,24 +387,25 @@ async fn follow(mut client: Client, status: RunStatus) -> anyhow::Result<()> {
 /// Runs `spec` on an in-process coordinator and returns its epochs (for benchmarks).
 pub async fn run_to_end(exe: PathBuf, runs_root: PathBuf, spec: RunSpec) -> anyhow::Result<Vec<EpochMetrics>> {
     let server = InProcessServer::start(exe, runs_root).await?;
-    let result = async {
-        let mut client = connect(&server.addr.to_string()).await?;
-        let status =
-            client.start_run(StartRunRequest { spec: Some(spec) }).await.map_err(|s| anyhow::anyhow!("{}", s.message()))?.into_inner();
-        let mut stream = client.watch_run(WatchRunRequest { run_id: status.run_id.clone() }).await?.into_inner();
-        let mut epochs = Vec::new();
-        while let Some(event) = stream.message().await? {
-            match event.event {
-                Some(run_event::Event::Epoch(epoch)) => epochs.push(epoch),
-                Some(run_event::Event::State(state)) if state.state == RunState::Failed as i32 => bail!("run failed: {}", state.error),
-                _ => {}
-            }
-        }
-        Ok(epochs)
-    }
-    .await;
+    let result = watch_to_end(&server.addr.to_string(), spec).await;
     server.shutdown().await;
     result
+}
+
+/// Starts `spec` on the coordinator at `server` and returns its epochs once it ended.
+pub async fn watch_to_end(server: &str, spec: RunSpec) -> anyhow::Result<Vec<EpochMetrics>> {
+    let mut client = connect(server).await?;
+    let status = client.start_run(StartRunRequest { spec: Some(spec) }).await.map_err(|s| anyhow::anyhow!("{}", s.message()))?.into_inner();
+    let mut stream = client.watch_run(WatchRunRequest { run_id: status.run_id.clone() }).await?.into_inner();
+    let mut epochs = Vec::new();
+    while let Some(event) = stream.message().await? {
+        match event.event {
+            Some(run_event::Event::Epoch(epoch)) => epochs.push(epoch),
+            Some(run_event::Event::State(state)) if state.state == RunState::Failed as i32 => bail!("run failed: {}", state.error),
+            _ => {}
+        }
+    }
+    Ok(epochs)
 }
 
 /// How the placeholder token of deploy/k8s/kustomization.yaml begins; a server refuses it.
