@@ -79,6 +79,15 @@ pub async fn serve_with_auth(
     // calls: a WatchRun stream ends only when its run does, so stopping the runs afterwards
     // would wait forever on any connected watcher.
     let stopping = coordinator.clone();
+    // Connections we accept ourselves get no TCP_NODELAY from tonic: without it, a small
+    // message after a large one (a host's last frames, a marker) waits on the peer's
+    // delayed ACK, ~40 ms (measured with `praxis bench hosts`).
+    let incoming = tokio_stream::StreamExt::map(TcpListenerStream::new(listener), |stream| {
+        if let Ok(stream) = &stream {
+            let _ = stream.set_nodelay(true);
+        }
+        stream
+    });
     let auth = BearerAuth::new(token);
     let hosts = HostsServer::new(HostService::new(coordinator.clone()))
         .max_decoding_message_size(MAX_HOST_MESSAGE_BYTES)
@@ -98,7 +107,7 @@ pub async fn serve_with_auth(
             ControlServer::new(coordinator.clone()).max_decoding_message_size(coordinator.limits().max_message_bytes),
             auth.clone(),
         ))
-        .serve_with_incoming_shutdown(TcpListenerStream::new(listener), async move {
+        .serve_with_incoming_shutdown(incoming, async move {
             shutdown.await;
             stopping.stop_all().await;
         })
