@@ -207,3 +207,58 @@ fn a_run_trains_through_two_hosts_survives_a_cut_link_and_takes_the_host_back() 
     drop(serve);
     let _ = std::fs::remove_dir_all(&root);
 }
+
+/// The live actors of an epoch (the learner's `actors/live`).
+fn live(epoch: &praxis_proto::grpc::EpochMetrics) -> f64 {
+    epoch.scalars.get("actors/live").copied().unwrap_or(0.0)
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_host_is_listed_in_getrun_and_listhosts_and_scaled_on_its_own() {
+    use praxis_proto::grpc::{ListHostsRequest, ScaleActorsRequest, StopRunRequest, WatchRunRequest};
+    let server = TestServer::start("host-scale").await;
+    let mut client = server.client().await;
+    let spec = reach_spec("host-scale", 1, 400, 2048);
+    let run_id = spec.run_id.clone();
+    start(&mut client, spec).await;
+    let work = server.runs_root.join("host");
+    let host = tokio::process::Command::new(PRAXIS)
+        .args(["host", "--coordinator", &server.addr.to_string(), "--actors", "2", "--name", "loop-host", "--run", &run_id])
+        .arg("--work-dir")
+        .arg(&work)
+        .stdout(Stdio::null())
+        .kill_on_drop(true)
+        .spawn()
+        .unwrap();
+    let mut stream = client.watch_run(WatchRunRequest { run_id: run_id.clone() }).await.unwrap().into_inner();
+    // The host's two actors join at a boundary: the fleet is 3 and both ids are the host's.
+    watch_until(&mut stream, "an epoch with the host's two actors", Duration::from_secs(120), |e| live(e) == 3.0).await;
+    let status = wait_for_status(&mut client, &run_id, "GetRun listing the host", Duration::from_secs(30), |s| {
+        s.hosts.first().is_some_and(|h| h.actor_ids == [1, 2] && h.frames_relayed > 0)
+    })
+    .await;
+    assert_eq!((status.hosts.len(), status.hosts[0].name.as_str(), status.hosts[0].actors_offered), (1, "loop-host", 2));
+    let listed = client.list_hosts(ListHostsRequest {}).await.unwrap().into_inner().hosts;
+    assert_eq!(
+        listed.iter().map(|h| (h.name.as_str(), h.connected, h.run_id.as_str())).collect::<Vec<_>>(),
+        [("loop-host", true, &*run_id)]
+    );
+
+    // Scaling one host: past what it offered, or a host that is not there, is refused.
+    let scale = |actors: u32, host: &str| ScaleActorsRequest { run_id: run_id.clone(), actors, host: host.into() };
+    let refused = client.scale_actors(scale(3, "loop-host")).await.unwrap_err();
+    assert!(refused.code() == tonic::Code::InvalidArgument && refused.message().contains("offered 1..=2"), "{refused:?}");
+    let refused = client.scale_actors(scale(1, "no-such-host")).await.unwrap_err();
+    assert_eq!(refused.code(), tonic::Code::NotFound, "{refused:?}");
+    client.scale_actors(scale(1, "loop-host")).await.unwrap();
+    watch_until(&mut stream, "an epoch with one of the host's actors", Duration::from_secs(60), |e| live(e) == 2.0).await;
+    wait_for_status(&mut client, &run_id, "the host running one actor", Duration::from_secs(30), |s| s.hosts[0].actor_ids == [1]).await;
+    // The own actors scale as before, and the hosts' ids move up behind them.
+    client.scale_actors(scale(2, "")).await.unwrap();
+    watch_until(&mut stream, "an epoch with two own actors and the host's", Duration::from_secs(60), |e| live(e) == 3.0).await;
+    wait_for_status(&mut client, &run_id, "the host's actor behind the own two", Duration::from_secs(30), |s| s.hosts[0].actor_ids == [2])
+        .await;
+    client.stop_run(StopRunRequest { run_id: run_id.clone() }).await.unwrap();
+    drop(host);
+    server.shutdown().await;
+}
