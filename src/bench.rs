@@ -420,13 +420,11 @@ fn scaling(
     steps_per_actor: u64,
     epochs: u32,
 ) -> anyhow::Result<()> {
-    use praxis_proto::config::Algo;
     if epochs < 2 {
         bail!("--epochs {epochs}: at least 2 (the first is warm-up)");
     }
-    let algo = algo.unwrap_or(if task.info().dataset.is_some() { Algo::Dsr } else { Algo::Ppo });
-    let skills = if algo.needs_skills() { crate::pretrain::skills_for(task, None, algo)? } else { String::new() };
-    let variant = if algo.is_hierarchical() { "downstream" } else { "" };
+    let bench = BenchRun::resolve(task, algo)?;
+    let algo = bench.algo;
     let machine = crate::machine::machine();
     let max_actors = max_actors.unwrap_or_else(praxis_coordinator::spec::available_cores).max(1);
     println!("praxis bench scaling --task {task} --algo {algo} on {} cores, {}", machine["cores"], machine["cpu"].as_str().unwrap_or(""));
@@ -436,17 +434,8 @@ fn scaling(
     let runs_root = std::env::temp_dir().join(format!("praxis-bench-scaling-{}", std::process::id()));
     let mut single = None;
     for actors in 1..=max_actors {
-        let spec = praxis_proto::grpc::RunSpec {
-            task: task.to_string(),
-            algo: algo.to_string(),
-            variant: variant.into(),
-            skills: skills.clone(),
-            actors,
-            epochs,
-            steps_per_epoch: steps_per_actor * u64::from(actors),
-            run_id: format!("bench-scaling-{}-{actors}", std::process::id()),
-            ..Default::default()
-        };
+        let spec =
+            bench.spec(actors, epochs, steps_per_actor * u64::from(actors), format!("bench-scaling-{}-{actors}", std::process::id()));
         let epochs_seen = runtime.block_on(crate::client::run_to_end(exe.clone(), runs_root.clone(), spec))?;
         let measured: Vec<f64> = epochs_seen.iter().skip(1).filter_map(|e| e.scalars.get("charts/sps").copied()).collect();
         if measured.is_empty() {
@@ -471,6 +460,38 @@ fn scaling(
     Ok(())
 }
 
+/// The task and algorithm of a runtime benchmark, with the skills file the algorithm needs
+/// (made or reused from the task's dataset) and the variant it trains on.
+struct BenchRun {
+    task: praxis_proto::config::Task,
+    algo: praxis_proto::config::Algo,
+    skills: String,
+}
+
+impl BenchRun {
+    /// `algo`, or dsr for tasks with demonstrations and ppo for reach.
+    fn resolve(task: praxis_proto::config::Task, algo: Option<praxis_proto::config::Algo>) -> anyhow::Result<Self> {
+        use praxis_proto::config::Algo;
+        let algo = algo.unwrap_or(if task.info().dataset.is_some() { Algo::Dsr } else { Algo::Ppo });
+        let skills = if algo.needs_skills() { crate::pretrain::skills_for(task, None, algo)? } else { String::new() };
+        Ok(Self { task, algo, skills })
+    }
+
+    fn spec(&self, actors: u32, epochs: u32, steps_per_epoch: u64, run_id: String) -> praxis_proto::grpc::RunSpec {
+        praxis_proto::grpc::RunSpec {
+            task: self.task.to_string(),
+            algo: self.algo.to_string(),
+            variant: if self.algo.is_hierarchical() { "downstream" } else { "" }.into(),
+            skills: self.skills.clone(),
+            actors,
+            epochs,
+            steps_per_epoch,
+            run_id,
+            ..Default::default()
+        }
+    }
+}
+
 /// Means over the epochs of `seen` in which `fleet` actors were live, the first of them
 /// left out (warm-up): collection steps/s, training steps/s, collection seconds.
 fn fleet_means(seen: &[praxis_proto::grpc::EpochMetrics], fleet: u32) -> Option<(f64, f64, f64, usize)> {
@@ -489,13 +510,11 @@ fn hosts(
     steps_per_actor: u64,
     epochs: u32,
 ) -> anyhow::Result<()> {
-    use praxis_proto::config::Algo;
     if relayed == 0 || epochs < 4 {
         bail!("--relayed {relayed} --epochs {epochs}: at least one relayed actor and 4 epochs");
     }
-    let algo = algo.unwrap_or(if task.info().dataset.is_some() { Algo::Dsr } else { Algo::Ppo });
-    let skills = if algo.needs_skills() { crate::pretrain::skills_for(task, None, algo)? } else { String::new() };
-    let variant = if algo.is_hierarchical() { "downstream" } else { "" };
+    let bench = BenchRun::resolve(task, algo)?;
+    let algo = bench.algo;
     let machine = crate::machine::machine();
     let fleet = relayed + 1;
     println!(
@@ -506,16 +525,8 @@ fn hosts(
     let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
     let exe = std::env::current_exe()?;
     let root = std::env::temp_dir().join(format!("praxis-bench-hosts-{}", std::process::id()));
-    let spec = |actors: u32, name: &str| praxis_proto::grpc::RunSpec {
-        task: task.to_string(),
-        algo: algo.to_string(),
-        variant: variant.into(),
-        skills: skills.clone(),
-        actors,
-        epochs,
-        steps_per_epoch: steps_per_actor * u64::from(fleet),
-        run_id: format!("bench-hosts-{}-{name}", std::process::id()),
-        ..Default::default()
+    let spec = |actors: u32, name: &str| {
+        bench.spec(actors, epochs, steps_per_actor * u64::from(fleet), format!("bench-hosts-{}-{name}", std::process::id()))
     };
     let result: anyhow::Result<_> = runtime.block_on(async {
         let server = crate::client::InProcessServer::start(exe.clone(), root.join("runs")).await?;
