@@ -13,7 +13,7 @@
 //! progress completes without them. Version tags keep every epoch one weight version
 //! whatever the path a frame took.
 
-use std::collections::BTreeSet;
+use std::collections::{BTreeMap, BTreeSet};
 use std::ops::Range;
 use std::pin::Pin;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -74,6 +74,8 @@ pub struct HostSlot {
     pub actors: Vec<(u32, u32)>,
     assign: watch::Sender<Vec<(u32, u32)>>,
     counters: Arc<Counters>,
+    /// Per actor id: restarts after an exit in a row, and when the last one started.
+    restarts: BTreeMap<u32, (u32, Instant)>,
 }
 
 #[derive(Debug, Default)]
@@ -177,6 +179,14 @@ impl RunHandle {
         };
         let mut record = self.record.lock().expect("run record lock");
         let limit = self.config.fleet_limit();
+        // A host of this name not connected now is not in the wanted fleet.
+        let others = record.wanted_fleet();
+        if others + hello.actors > limit {
+            return Err(Status::resource_exhausted(format!(
+                "actors = {}: the run's fleet has {others} and max_actors = {limit} (a spec field) bounds it",
+                hello.actors
+            )));
+        }
         let id = SESSIONS.fetch_add(1, Ordering::Relaxed);
         let index = match record.hosts.iter().position(|h| h.name == hello.name) {
             Some(index) if record.hosts[index].connected => {
@@ -199,17 +209,11 @@ impl RunHandle {
                     actors: Vec::new(),
                     assign,
                     counters: Arc::default(),
+                    restarts: BTreeMap::new(),
                 });
                 record.hosts.len() - 1
             }
         };
-        let others = record.wanted_fleet();
-        if others + hello.actors > limit {
-            return Err(Status::resource_exhausted(format!(
-                "actors = {}: the run's fleet has {others} and max_actors = {limit} (a spec field) bounds it",
-                hello.actors
-            )));
-        }
         let host = &mut record.hosts[index];
         host.address = address;
         host.offered = hello.actors;
@@ -281,9 +285,34 @@ impl RunHandle {
             return;
         }
         self.tell_learner(&LearnerCommand::ActorExited { actor_id, reason: format!("on host {name}: {exit}") }).await;
-        // As for an own actor: a short backoff before the new incarnation.
-        tokio::time::sleep(crate::supervisor::restart_backoff(0)).await;
-        if self.running() {
+        // As for an own actor: a doubling backoff, and a cap on restarts in a row (a
+        // process that lived RESTART_COUNT_RESET starts the count afresh).
+        let restarts = {
+            let mut record = self.record.lock().expect("run record lock");
+            let Some(host) = record.hosts.iter_mut().find(|h| h.name == name) else { return };
+            let entry = host.restarts.entry(actor_id).or_insert((0, Instant::now()));
+            if entry.1.elapsed() >= crate::supervisor::RESTART_COUNT_RESET {
+                entry.0 = 0;
+            }
+            entry.0
+        };
+        if restarts >= crate::supervisor::MAX_ACTOR_RESTARTS {
+            self.event(format!("actor {actor_id} of host {name} not restarted: it crashed {} times", restarts + 1));
+            self.tell_learner(&LearnerCommand::ActorAbandoned { actor_id }).await;
+            return;
+        }
+        tokio::time::sleep(crate::supervisor::restart_backoff(restarts)).await;
+        let still = {
+            let mut record = self.record.lock().expect("run record lock");
+            match record.hosts.iter_mut().find(|h| h.name == name && h.connected && h.actors.contains(&(actor_id, incarnation))) {
+                Some(host) => {
+                    host.restarts.insert(actor_id, (restarts + 1, Instant::now()));
+                    true
+                }
+                None => false,
+            }
+        };
+        if still && self.running() {
             self.restart_host_actor(actor_id, true).await;
         }
     }
@@ -491,7 +520,15 @@ impl Hosts for HostService {
                 .map_err(|e| Status::internal(e.to_string()))?
                 .map_err(|e| Status::internal(format!("the run's skills file: {e}")))?
         };
-        let session = run.attach_host(&hello, address.clone())?;
+        let session = run.attach_host(&hello, address.clone()).map_err(|status| {
+            // The newest run ended between the pick and the attach: the host waits for the
+            // next one. A host that named its run is told it is over.
+            if status.code() == tonic::Code::FailedPrecondition && hello.run_id.is_empty() {
+                Status::unavailable(status.message().to_string())
+            } else {
+                status
+            }
+        })?;
         run.event(format!("host {} joined from {address} with {} actors", hello.name, hello.actors));
         let welcome = HostWelcome {
             run_id: run.config.run_id.clone(),

@@ -258,6 +258,22 @@ async fn a_host_is_listed_in_getrun_and_listhosts_and_scaled_on_its_own() {
     watch_until(&mut stream, "an epoch with two own actors and the host's", Duration::from_secs(60), |e| live(e) == 3.0).await;
     wait_for_status(&mut client, &run_id, "the host's actor behind the own two", Duration::from_secs(30), |s| s.hosts[0].actor_ids == [2])
         .await;
+    // The host's actor killed: the host reports it, the coordinator gives it a new
+    // incarnation there, and the fleet is whole again.
+    let host_pid = host.id().unwrap().to_string();
+    let children = std::process::Command::new("pgrep").args(["-P", &host_pid]).output().unwrap();
+    let actor: i32 = String::from_utf8_lossy(&children.stdout).trim().parse().expect("the host runs one actor process");
+    // SAFETY: kill(2) of the host's child, alive as pgrep just listed it.
+    unsafe {
+        libc::kill(actor, libc::SIGKILL);
+    }
+    let restarted = wait_for_status(&mut client, &run_id, "the host's actor restarted there", Duration::from_secs(30), |s| {
+        s.events.iter().any(|e| e.starts_with("actor 2 of host loop-host exited: restarted there as incarnation"))
+    })
+    .await;
+    // An epoch that ended after the restart (the one it died in lacks its marker).
+    let after = restarted.epoch + 1;
+    watch_until(&mut stream, "an epoch with the restarted actor", Duration::from_secs(60), |e| e.epoch > after && live(e) == 3.0).await;
     client.stop_run(StopRunRequest { run_id: run_id.clone() }).await.unwrap();
     drop(host);
     server.shutdown().await;
