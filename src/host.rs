@@ -226,7 +226,7 @@ async fn serve(
             .map_err(|e| Refused::Retry(format!("spawning the relay thread: {e}")))?
     };
     let mut actors = Actors::new(exe, &local.config.run_dir, &work_dir.join("logs"), &local.config.instance);
-    let end = session_loop(&mut inbound, &out, &mut batches, &weights_tx, &mut actors, timeout).await;
+    let end = session_loop(&mut inbound, &out, &mut batches, &weights_tx, &mut actors, hello.actors, timeout).await;
     actors.stop_all().await;
     relay_stop.store(true, Ordering::SeqCst);
     if let Ok(Ok(Err(e))) = tokio::task::spawn_blocking(move || relay.join()).await {
@@ -246,6 +246,7 @@ async fn session_loop(
     batches: &mut mpsc::Receiver<Vec<RelayedFrame>>,
     weights: &std::sync::mpsc::Sender<(WeightsHeader, Vec<u8>)>,
     actors: &mut Actors,
+    offered: u32,
     timeout: Duration,
 ) -> End {
     let send = |message: host_message::Message| async move {
@@ -265,7 +266,13 @@ async fn session_loop(
                 last_heard = tokio::time::Instant::now();
                 match command.command {
                     Some(host_command::Command::Assign(assign)) => {
-                        actors.reconcile(&assign.actors.iter().map(|a| (a.actor_id, a.incarnation)).collect::<Vec<_>>()).await;
+                        let wanted: Vec<(u32, u32)> = assign.actors.iter().map(|a| (a.actor_id, a.incarnation)).collect();
+                        // Never more processes than offered, nor one id twice.
+                        let ids: std::collections::BTreeSet<u32> = wanted.iter().map(|a| a.0).collect();
+                        if wanted.len() > offered as usize || ids.len() != wanted.len() {
+                            return End::Lost(format!("an assignment of {} actors ({} ids) for the {offered} offered", wanted.len(), ids.len()));
+                        }
+                        actors.reconcile(&wanted).await;
                     }
                     Some(host_command::Command::Weights(relayed)) => {
                         let header = match WeightsHeader::from_le_bytes(&relayed.header) {

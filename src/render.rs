@@ -101,7 +101,7 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
     }
     std::fs::write(&args.out, strip(&frames).to_png()).with_context(|| format!("writing {}", args.out.display()))?;
     if let Some(path) = &args.gif {
-        let delay = (env.params.step_s * 100.0).round().max(1.0) as u16;
+        let delay = env.params.gif_delay_cs();
         let bytes = praxis_actor::render::gif(&snapshots, delay).map_err(anyhow::Error::msg)?;
         std::fs::write(path, bytes).with_context(|| format!("writing {}", path.display()))?;
         println!("wrote {} ({} frames, one per step)", path.display(), snapshots.len());

@@ -89,7 +89,7 @@ pub fn evaluate_with_video(
                 let mut frames = Vec::new();
                 let result = run_episode(&mut env, &mut policy, task.obs_dim, |env| frames.push(crate::render::frame(env)))?;
                 let path = dir.join(format!("episode-{episode:03}.gif"));
-                let delay = (env.params.step_s * 100.0).round().max(1.0) as u16;
+                let delay = env.params.gif_delay_cs();
                 std::fs::write(&path, crate::render::gif(&frames, delay)?).map_err(|e| format!("{}: {e}", path.display()))?;
                 result
             }

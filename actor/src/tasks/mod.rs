@@ -158,6 +158,12 @@ const TABLE_HALF: Vector = Vector::new(0.7, 0.6, 0.02);
 const CUBE_DENSITY: f32 = 1000.0;
 
 impl Params {
+    /// A GIF frame's delay for one env step: the control period in hundredths of a second
+    /// (GIF's unit), at least 1.
+    pub fn gif_delay_cs(&self) -> u16 {
+        (self.step_s * 100.0).round().max(1.0) as u16
+    }
+
     pub fn of(kind: TaskKind, variant: Variant) -> Self {
         let base = Params {
             step_s: 0.04,
@@ -515,6 +521,16 @@ impl ManipulationEnv {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_gif_frame_lasts_one_control_period_in_hundredths() {
+        let mut params = Params::of(TaskKind::SlipperyPush, Variant::Source);
+        assert_eq!(params.gif_delay_cs(), 4, "0.04 s per step");
+        params.step_s = 0.025;
+        assert_eq!(params.gif_delay_cs(), 3, "40 Hz rounds to 3 cs");
+        params.step_s = 0.001;
+        assert_eq!(params.gif_delay_cs(), 1, "never 0 (a GIF viewer's 'as fast as possible')");
+    }
 
     fn trace(kind: TaskKind, variant: Variant, seed: u64) -> Vec<u32> {
         let mut env = ManipulationEnv::new(kind, variant, seed);
