@@ -512,7 +512,7 @@ pub fn run(config: &RunConfig, actor_id: u32, incarnation: u32, resume: bool) ->
                 })
                 .collect(),
         };
-        let header = frame::marker_header(tag, actor_id, version);
+        let header = frame::marker_header(tag, actor_id, incarnation, version);
         let bytes = [marker.encode().as_slice(), &state.encode()].concat();
         let mut sample = publisher.loan_slice_uninit(bytes.len()).map_err(ipc("loan marker"))?;
         *sample.user_header_mut() = header;

@@ -120,8 +120,9 @@ pub fn layout(first: u32, fleet: u32, hosts: &[(bool, u32)]) -> Vec<Option<Range
 
 /// At an epoch boundary with the learner's fleet `fleet` and own actors `0..first`: gives
 /// every connected host its ids ([`layout`]); a host whose ids changed gets new
-/// incarnations for all of them (its old processes are replaced). Returns the ids started.
-pub(crate) fn assign_hosts(record: &mut Record, first: u32, fleet: u32) -> Vec<u32> {
+/// incarnations for all of them (its old processes are replaced). Returns the (id,
+/// incarnation) started.
+pub(crate) fn assign_hosts(record: &mut Record, first: u32, fleet: u32) -> Vec<(u32, u32)> {
     let wanted = layout(first, fleet, &record.hosts.iter().map(|h| (h.connected, h.target)).collect::<Vec<_>>());
     let mut started = Vec::new();
     for (index, range) in wanted.into_iter().enumerate() {
@@ -132,8 +133,8 @@ pub(crate) fn assign_hosts(record: &mut Record, first: u32, fleet: u32) -> Vec<u
         let actors: Vec<(u32, u32)> = ids.iter().map(|&id| (id, record.next_incarnation(id))).collect();
         let host = &mut record.hosts[index];
         host.actors = actors.clone();
-        host.assign.send_replace(actors);
-        started.extend(ids);
+        host.assign.send_replace(actors.clone());
+        started.extend(actors);
     }
     started
 }
@@ -272,7 +273,7 @@ impl RunHandle {
         let Some((name, incarnation)) = restarted else { return };
         let how = if exited { "exited" } else { "stalled" };
         self.event(format!("actor {actor_id} of host {name} {how}: restarted there as incarnation {incarnation}"));
-        self.tell_learner(&LearnerCommand::ActorStarted { actor_id }).await;
+        self.tell_learner(&LearnerCommand::ActorStarted { actor_id, incarnation }).await;
     }
 
     /// A host reports that its process of `actor_id` (`incarnation`) ended.

@@ -315,8 +315,8 @@ impl RunHandle {
         if !running {
             return;
         }
-        for &actor_id in &started_on_hosts {
-            self.tell_learner(&LearnerCommand::ActorStarted { actor_id }).await;
+        for &(actor_id, incarnation) in &started_on_hosts {
+            self.tell_learner(&LearnerCommand::ActorStarted { actor_id, incarnation }).await;
         }
         for actor_id in old..new_local {
             let incarnation = self.next_incarnation(actor_id);
@@ -340,6 +340,9 @@ impl RunHandle {
                         }
                     }
                     tokio::spawn(watch_actor(self.clone(), index, child));
+                    // The id may have been a host's, or an earlier process's: only this
+                    // incarnation counts from now on.
+                    self.tell_learner(&LearnerCommand::ActorStarted { actor_id, incarnation }).await;
                 }
                 Err(e) => self.event(format!("actor {actor_id} not started: {e}")),
             }
@@ -668,7 +671,7 @@ async fn watch_actor(handle: Arc<RunHandle>, index: usize, mut child: Child) {
                 child = new_child;
                 started = tokio::time::Instant::now();
                 handle.event(format!("actor {actor_id} restarted (incarnation {incarnation}) after {} ms", backoff.as_millis()));
-                handle.tell_learner(&LearnerCommand::ActorStarted { actor_id }).await;
+                handle.tell_learner(&LearnerCommand::ActorStarted { actor_id, incarnation }).await;
                 handle.broadcast_state();
             }
             Err(e) => {

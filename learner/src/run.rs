@@ -85,6 +85,8 @@ struct Fleet {
     abandoned: BTreeSet<u32>,
     /// A fleet size to apply at the next epoch boundary.
     pending_scale: Option<u32>,
+    /// (actor id, incarnation) of processes that took an id over, for the transport.
+    floors: Vec<(u32, u64)>,
     stop_requested: bool,
 }
 
@@ -105,13 +107,14 @@ impl Fleet {
                     self.dead.insert(actor_id);
                     tracker.forget_actor(actor_id);
                 }
-                LearnerCommand::ActorStarted { actor_id } if actor_id < actors => {
-                    info!(actor_id, "actor restarted; waiting for its marker again");
+                LearnerCommand::ActorStarted { actor_id, incarnation } if actor_id < actors => {
+                    info!(actor_id, incarnation, "actor restarted; waiting for its marker again");
                     self.dead.remove(&actor_id);
                     self.abandoned.remove(&actor_id);
                     self.live.insert(actor_id);
+                    self.floors.push((actor_id, u64::from(incarnation)));
                 }
-                LearnerCommand::ActorStarted { actor_id } => warn!(actor_id, "ignoring a restart of an actor id beyond the run's"),
+                LearnerCommand::ActorStarted { actor_id, .. } => warn!(actor_id, "ignoring a restart of an actor id beyond the run's"),
                 LearnerCommand::ActorAbandoned { actor_id } => {
                     warn!(actor_id, "actor abandoned by the coordinator");
                     self.abandoned.insert(actor_id);
@@ -171,6 +174,7 @@ impl Learner {
                 dead: BTreeSet::new(),
                 abandoned: BTreeSet::new(),
                 pending_scale: None,
+                floors: Vec::new(),
                 stop_requested: false,
             },
             tracker: Default::default(),
@@ -258,6 +262,10 @@ impl Learner {
         let tracker = std::cell::RefCell::new(&mut self.tracker);
         let (actors, limit) = (self.config.actors, self.config.fleet_limit());
         let live = fleet.borrow().live.clone();
+        // Processes that took an id over between two epochs: nothing older counts.
+        for (actor, incarnation) in std::mem::take(&mut fleet.borrow_mut().floors) {
+            self.transport.raise_floor(actor, incarnation, None);
+        }
         let collected = self.transport.collect(
             &expect,
             policy_version,
@@ -269,7 +277,11 @@ impl Learner {
                 if fleet.stop_requested || signals::terminate_requested() {
                     Poll::Stop
                 } else {
-                    Poll::Continue { live: fleet.live.clone(), restarting: fleet.restarting(actors) }
+                    Poll::Continue {
+                        live: fleet.live.clone(),
+                        restarting: fleet.restarting(actors),
+                        floors: std::mem::take(&mut fleet.floors),
+                    }
                 }
             },
             &mut |actor_id, waited| {

@@ -32,9 +32,37 @@ pub struct Collected {
     pub rejected_stale: u64,
     pub rejected_malformed: u64,
     pub contributing: BTreeSet<u32>,
+    /// The incarnation each marker came from.
+    pub marker_incarnation: BTreeMap<u32, u64>,
     /// Actors reported stalled during the collection.
     pub stalled: BTreeSet<u32>,
     pub seconds: f64,
+}
+
+impl Collected {
+    /// Takes out what incarnations of `actor` older than `floor` sent (segments and the
+    /// marker with its state), counting each frame stale; the counts stay consistent.
+    pub fn drop_older(&mut self, actor: u32, floor: u64) {
+        let old = |s: &Segment| s.actor_id == actor && praxis_proto::ids::episode::incarnation(s.episode_id) < floor;
+        let (gone_steps, gone) =
+            self.segments.iter().filter(|s| old(s)).fold((0u64, 0u64), |(steps, n), s| (steps + s.steps() as u64, n + 1));
+        if gone > 0 {
+            self.segments.retain(|s| !old(s));
+            self.env_steps -= gone_steps;
+            self.segments_accepted -= gone;
+            self.rejected_stale += gone;
+            if !self.segments.iter().any(|s| s.actor_id == actor) {
+                self.contributing.remove(&actor);
+            }
+        }
+        if self.marker_incarnation.get(&actor).is_some_and(|&i| i < floor) {
+            self.markers.remove(&actor);
+            self.states.remove(&actor);
+            self.marker_s.remove(&actor);
+            self.marker_incarnation.remove(&actor);
+            self.rejected_stale += 1;
+        }
+    }
 }
 
 /// How long an epoch with no live actor waits for one being restarted (the coordinator's
@@ -53,8 +81,9 @@ pub struct Patience {
 /// Between two drains of the subscriber: what the epoch loop says.
 pub enum Poll {
     /// Go on, counting frames of `live` (the live fleet); `restarting`: a dead actor of the
-    /// fleet is being restarted (a fleet with no live actor waits for it).
-    Continue { live: BTreeSet<u32>, restarting: bool },
+    /// fleet is being restarted (a fleet with no live actor waits for it); `floors`: (actor
+    /// id, incarnation) of processes that now run those ids ([`Transport::raise_floor`]).
+    Continue { live: BTreeSet<u32>, restarting: bool, floors: Vec<(u32, u64)> },
     /// Stop collecting: the run was asked to stop.
     Stop,
 }
@@ -103,6 +132,17 @@ impl Transport {
             _weights: weights_service,
             _node: node,
         })
+    }
+
+    /// From now on only incarnation `incarnation` or newer of `actor` counts (a new process
+    /// runs the id); what `collected` already holds of older ones is taken out again and
+    /// counted stale, so an epoch never mixes two processes of one id.
+    pub fn raise_floor(&mut self, actor: u32, incarnation: u64, collected: Option<&mut Collected>) {
+        let floor = self.incarnation_floor.entry(actor).or_insert(0);
+        *floor = (*floor).max(incarnation);
+        if let Some(collected) = collected {
+            collected.drop_older(actor, *floor);
+        }
     }
 
     /// Publishes `blob` as version `policy_version` with `quota` steps per actor
@@ -164,9 +204,12 @@ impl Transport {
                         collected.contributing.insert(segment.actor_id);
                         collected.segments.push(segment);
                     }
-                    Ok(Frame::EndOfEpoch { actor_id, policy_version: v, marker, state })
-                        if v == policy_version && live.contains(&actor_id) =>
+                    Ok(Frame::EndOfEpoch { actor_id, incarnation, policy_version: v, marker, state })
+                        if v == policy_version
+                            && live.contains(&actor_id)
+                            && incarnation >= self.incarnation_floor.get(&actor_id).copied().unwrap_or(0) =>
                     {
+                        collected.marker_incarnation.insert(actor_id, incarnation);
                         collected.markers.insert(actor_id, marker);
                         collected.states.insert(actor_id, state);
                         collected.marker_s.entry(actor_id).or_insert_with(|| started.elapsed().as_secs_f64());
@@ -176,7 +219,10 @@ impl Transport {
             }
             let restart_pending = match poll() {
                 Poll::Stop => return Ok(None),
-                Poll::Continue { live: fleet, restarting } => {
+                Poll::Continue { live: fleet, restarting, floors } => {
+                    for (actor, incarnation) in floors {
+                        self.raise_floor(actor, incarnation, Some(&mut collected));
+                    }
                     live = fleet;
                     restarting
                 }
@@ -242,5 +288,56 @@ impl Transport {
             let _ = self.publisher.update_connections();
             std::thread::sleep(Duration::from_millis(10));
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use praxis_proto::ids::episode;
+
+    fn segment(actor_id: u32, incarnation: u32, steps: usize) -> Segment {
+        Segment {
+            policy_version: 4,
+            actor_id,
+            env_id: 0,
+            episode_id: episode::id(incarnation, 7),
+            segment_index: 0,
+            flags: 0,
+            obs: vec![0.0; steps],
+            actions: vec![0.0; steps],
+            log_probs: vec![0.0; steps],
+            rewards: vec![0.0; steps],
+            aux: Vec::new(),
+            next_obs: vec![0.0],
+        }
+    }
+
+    #[test]
+    fn an_id_taken_over_keeps_only_the_new_process_frames_and_consistent_counts() {
+        let mut collected = Collected::default();
+        // Actor 1: two segments and the marker of incarnation 0, one segment of 3; actor 2: one.
+        for s in [segment(1, 0, 4), segment(1, 0, 2), segment(1, 3, 5), segment(2, 0, 6)] {
+            collected.env_steps += s.steps() as u64;
+            collected.segments_accepted += 1;
+            collected.contributing.insert(s.actor_id);
+            collected.segments.push(s);
+        }
+        collected.markers.insert(1, MarkerPayload { env_steps: 6, segments: 2 });
+        collected.states.insert(1, vec![1]);
+        collected.marker_s.insert(1, 0.5);
+        collected.marker_incarnation.insert(1, 0);
+        collected.drop_older(1, 3);
+        let kept: Vec<(u32, u64)> = collected.segments.iter().map(|s| (s.actor_id, episode::incarnation(s.episode_id))).collect();
+        assert_eq!(kept, [(1, 3), (2, 0)]);
+        assert_eq!((collected.env_steps, collected.segments_accepted, collected.rejected_stale), (11, 2, 3));
+        assert!(collected.markers.is_empty() && collected.states.is_empty() && collected.marker_s.is_empty());
+        assert_eq!(collected.contributing, BTreeSet::from([1, 2]));
+        // The new process's own frames stay; an id with nothing left stops contributing.
+        collected.drop_older(1, 3);
+        assert_eq!(collected.segments.len(), 2);
+        collected.drop_older(2, 1);
+        assert_eq!(collected.contributing, BTreeSet::from([1]));
+        assert_eq!(collected.env_steps, 5);
     }
 }

@@ -239,7 +239,7 @@ impl Segment {
 #[derive(Debug, Clone, PartialEq)]
 pub enum Frame {
     Segment(Segment),
-    EndOfEpoch { actor_id: u32, policy_version: u64, marker: MarkerPayload, state: Vec<u8> },
+    EndOfEpoch { actor_id: u32, incarnation: u64, policy_version: u64, marker: MarkerPayload, state: Vec<u8> },
 }
 
 /// What the receiver expects of every frame of the run.
@@ -400,6 +400,7 @@ pub fn decode(header: &SegmentHeader, payload: &[u8], expect: &Expect) -> Result
         segments.copy_from_slice(&payload[8..MARKER_BYTES]);
         return Ok(Frame::EndOfEpoch {
             actor_id: header.actor_id,
+            incarnation: crate::ids::episode::incarnation(header.episode_id),
             policy_version: header.policy_version,
             marker: MarkerPayload { env_steps: u64::from_le_bytes(env_steps), segments: u64::from_le_bytes(segments) },
             state: payload[MARKER_BYTES..].to_vec(),
@@ -493,10 +494,14 @@ pub fn encode_segment(segment: &Segment, run_tag: u64, layout: SegmentLayout, ou
 
 /// The header of an end-of-epoch marker; its payload is `marker.encode()` and then the
 /// actor's state, if any.
-pub fn marker_header(run_tag: u64, actor_id: u32, policy_version: u64) -> SegmentHeader {
+/// The header of actor `actor_id`'s end-of-epoch marker for `policy_version`; its
+/// episode id is the first of `incarnation` (`ids::episode::id(incarnation, 0)`), so the
+/// marker tells which process sent it as its segments do.
+pub fn marker_header(run_tag: u64, actor_id: u32, incarnation: u32, policy_version: u64) -> SegmentHeader {
     let mut header = SegmentHeader::new(run_tag);
     header.flags = END_OF_EPOCH;
     header.actor_id = actor_id;
+    header.episode_id = crate::ids::episode::id(incarnation, 0);
     header.policy_version = policy_version;
     header
 }
@@ -569,16 +574,16 @@ mod tests {
     #[test]
     fn marker_round_trips() {
         let marker = MarkerPayload { env_steps: 1234, segments: 77 };
-        let header = marker_header(42, 3, 11);
+        let header = marker_header(42, 3, 2, 11);
         assert_eq!(
             decode(&header, &marker.encode(), &EXPECT),
-            Ok(Frame::EndOfEpoch { actor_id: 3, policy_version: 11, marker, state: vec![] })
+            Ok(Frame::EndOfEpoch { actor_id: 3, incarnation: 2, policy_version: 11, marker, state: vec![] })
         );
         // The actor's state rides after the marker's 16 bytes, unread by the frame layer.
         let with_state = [marker.encode().as_slice(), b"PXAS-abc"].concat();
         assert_eq!(
             decode(&header, &with_state, &EXPECT),
-            Ok(Frame::EndOfEpoch { actor_id: 3, policy_version: 11, marker, state: b"PXAS-abc".to_vec() })
+            Ok(Frame::EndOfEpoch { actor_id: 3, incarnation: 2, policy_version: 11, marker, state: b"PXAS-abc".to_vec() })
         );
     }
 

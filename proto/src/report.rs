@@ -77,8 +77,14 @@ pub struct Evaluation {
 pub enum LearnerCommand {
     /// Actor `actor_id` is gone; do not wait for its marker.
     ActorExited { actor_id: u32, reason: String },
-    /// Actor `actor_id` was restarted; wait for its marker again.
-    ActorStarted { actor_id: u32 },
+    /// Actor `actor_id` was restarted, or handed to another process, as `incarnation`;
+    /// wait for its marker again. Nothing of an older incarnation of the id counts from
+    /// now on, not even what the epoch in progress already took from it.
+    ActorStarted {
+        actor_id: u32,
+        #[serde(default)]
+        incarnation: u32,
+    },
     /// Actor `actor_id` will not be restarted (it crashed too often in a row, or could not
     /// be started): a fleet without a live actor has nothing to wait for.
     ActorAbandoned { actor_id: u32 },

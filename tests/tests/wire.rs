@@ -54,7 +54,7 @@ fn inject(run_id: &str, run_dir: &str, release: std::sync::mpsc::Receiver<()>) -
         let header = frame::encode_segment(&segment(version), tag, LAYOUT, &mut payload);
         frames.push((header, payload.clone()));
     }
-    frames.push((frame::marker_header(tag, 1, 999), MarkerPayload { env_steps: 5, segments: 1 }.encode().to_vec()));
+    frames.push((frame::marker_header(tag, 1, 0, 999), MarkerPayload { env_steps: 5, segments: 1 }.encode().to_vec()));
     let stale = frames.len() as u64;
 
     // Malformed: each breaks one rule of the decoder.
