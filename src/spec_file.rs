@@ -4,7 +4,7 @@
 //! directory): `task`, `variant`, `algo`, `actors` (a number or "auto"),
 //! `envs_per_actor`, `epochs`, `steps_per_epoch`, `segment_steps`, `seed`, `run_dir`,
 //! `run_id`, `skills` (a file of `praxis pretrain`), `learner_threads` (a number or
-//! "auto"), `actor_patience_s`, `keep_checkpoints`, `tensorboard_images`, and the `[ppo]`, `[dsr]`, `[hippo]` and `[env]` tables,
+//! "auto"), `actor_patience_s`, `keep_checkpoints`, `tensorboard_images`, `max_actors`, and the `[ppo]`, `[dsr]`, `[hippo]` and `[env]` tables,
 //! whose keys are the fields of the gRPC `PpoOverrides` / `DsrOverrides` / `HippoOverrides` / `EnvOverrides` messages
 //! (`proto/praxis/v1/control.proto`, ALGORITHMS.md §2–3) — one list of them, not a copy.
 //! `--set key=value` overrides one (dotted for tables), flags override both, and the
@@ -44,6 +44,8 @@ struct SpecFile {
     keep_checkpoints: Option<u32>,
     /// Every N-th epoch a rendered episode into TensorBoard (see RunSpec).
     tensorboard_images: Option<u32>,
+    /// The most actors of the fleet, actor hosts included (see RunSpec).
+    max_actors: Option<u32>,
     /// The gRPC override messages themselves: their fields are the `[ppo]` / `[dsr]` keys.
     ppo: Option<PpoOverrides>,
     dsr: Option<DsrOverrides>,
@@ -156,6 +158,7 @@ impl SpecFile {
             actor_patience_s: self.actor_patience_s.unwrap_or(0.0),
             keep_checkpoints: self.keep_checkpoints.unwrap_or(0),
             tensorboard_images: self.tensorboard_images.unwrap_or(0),
+            max_actors: self.max_actors.unwrap_or(0),
             ppo: self.ppo,
             dsr: self.dsr,
             hippo: self.hippo,

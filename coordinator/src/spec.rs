@@ -74,8 +74,9 @@ pub fn resolve(spec: &RunSpec, runs_root: &Path) -> Result<RunConfig, ConfigErro
     if let Some(objective) = skill_objective {
         config.dsr.skill_objective = objective;
     }
-    // Room for ScaleActors: twice the cores, at least 4, at most 256.
-    config.max_actors = (2 * available_cores()).clamp(4, 256).max(config.actors);
+    // Room for ScaleActors and actor hosts: as asked (validated below), else twice the
+    // cores, at least 4, at most 256.
+    config.max_actors = if spec.max_actors > 0 { spec.max_actors } else { (2 * available_cores()).clamp(4, 256).max(config.actors) };
     if let Some(meta) = &skills_meta {
         let task = config.task_info();
         if meta.obs_dim != task.obs_dim {
@@ -247,6 +248,7 @@ pub fn to_spec(config: &RunConfig) -> RunSpec {
         actor_patience_s: config.actor_patience_s,
         keep_checkpoints: config.keep_checkpoints,
         tensorboard_images: config.tensorboard_images,
+        max_actors: config.max_actors,
         ppo: Some(PpoOverrides {
             learning_rate: Some(p.learning_rate),
             clip: Some(p.clip),

@@ -47,6 +47,8 @@ async fn every_bad_spec_field_is_named_in_invalid_argument_and_the_server_keeps_
         ("task", RunSpec { task: "fly".into(), ..good_spec() }),
         ("algo", RunSpec { algo: "sac".into(), ..good_spec() }),
         ("actors", RunSpec { actors: 257, ..good_spec() }),
+        ("max_actors", RunSpec { max_actors: 300, ..good_spec() }),
+        ("max_actors", RunSpec { actors: 4, max_actors: 2, ..good_spec() }),
         ("envs_per_actor", RunSpec { envs_per_actor: 5000, ..good_spec() }),
         ("epochs", RunSpec { epochs: 2_000_000, ..good_spec() }),
         ("steps_per_epoch", RunSpec { steps_per_epoch: 3, ..good_spec() }),

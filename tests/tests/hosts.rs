@@ -218,7 +218,7 @@ async fn a_host_is_listed_in_getrun_and_listhosts_and_scaled_on_its_own() {
     use praxis_proto::grpc::{ListHostsRequest, ScaleActorsRequest, StopRunRequest, WatchRunRequest};
     let server = TestServer::start("host-scale").await;
     let mut client = server.client().await;
-    let spec = reach_spec("host-scale", 1, 400, 2048);
+    let spec = praxis_proto::grpc::RunSpec { max_actors: 6, ..reach_spec("host-scale", 1, 400, 2048) };
     let run_id = spec.run_id.clone();
     start(&mut client, spec).await;
     let work = server.runs_root.join("host");
@@ -238,6 +238,23 @@ async fn a_host_is_listed_in_getrun_and_listhosts_and_scaled_on_its_own() {
     })
     .await;
     assert_eq!((status.hosts.len(), status.hosts[0].name.as_str(), status.hosts[0].actors_offered), (1, "loop-host", 2));
+    assert_eq!(status.spec.as_ref().unwrap().max_actors, 6);
+    // A host that would take the fleet past the run's max_actors is refused, naming it.
+    let channel = tonic::transport::Channel::from_shared(format!("http://{}", server.addr)).unwrap().connect().await.unwrap();
+    let hello = praxis_proto::grpc::HostMessage {
+        message: Some(praxis_proto::grpc::host_message::Message::Hello(praxis_proto::grpc::HostHello {
+            name: "big-host".into(),
+            actors: 4,
+            build: praxis_coordinator::hosts::BUILD.into(),
+            wire_version: u32::from(praxis_proto::WIRE_VERSION),
+            run_id: run_id.clone(),
+        })),
+    };
+    let refused = match praxis_proto::grpc::hosts_client::HostsClient::new(channel).join(tokio_stream::iter([hello])).await {
+        Ok(response) => response.into_inner().message().await.unwrap_err(),
+        Err(status) => status,
+    };
+    assert!(refused.code() == tonic::Code::ResourceExhausted && refused.message().contains("max_actors = 6"), "{refused:?}");
     let listed = client.list_hosts(ListHostsRequest {}).await.unwrap().into_inner().hosts;
     assert_eq!(
         listed.iter().map(|h| (h.name.as_str(), h.connected, h.run_id.as_str())).collect::<Vec<_>>(),
