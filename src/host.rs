@@ -89,11 +89,8 @@ fn host_name(args: &HostArgs) -> anyhow::Result<String> {
         Some(name) => name.clone(),
         None => std::fs::read_to_string("/proc/sys/kernel/hostname").unwrap_or_else(|_| "host".into()).trim().to_lowercase(),
     };
-    let ok = (1..=63).contains(&name.len())
-        && name.bytes().all(|b| b.is_ascii_lowercase() || b.is_ascii_digit() || b == b'-')
-        && !name.starts_with('-');
-    if !ok {
-        bail!("--name {name:?}: [a-z0-9-], 1 to 63 characters, not starting with '-'");
+    if let Err(rule) = praxis_coordinator::hosts::validate_host_name(&name) {
+        bail!("--name {name:?}: {rule}");
     }
     Ok(name)
 }
@@ -174,10 +171,6 @@ fn refused(status: tonic::Status) -> Refused {
     if fatal(&status) { Refused::Fatal(status) } else { Refused::Retry(status.message().to_string()) }
 }
 
-fn endpoint(server: &str) -> String {
-    if server.starts_with("http://") || server.starts_with("https://") { server.to_string() } else { format!("http://{server}") }
-}
-
 /// One connection: join, serve the run's actors, until the run ends or the link is lost.
 async fn serve(
     coordinator: &str,
@@ -188,7 +181,7 @@ async fn serve(
     connection: u32,
     stop: &Arc<AtomicBool>,
 ) -> Result<End, Refused> {
-    let channel = tonic::transport::Endpoint::from_shared(endpoint(coordinator))
+    let channel = tonic::transport::Endpoint::from_shared(crate::client::endpoint(coordinator))
         .map_err(|e| Refused::Fatal(tonic::Status::invalid_argument(format!("--coordinator {coordinator:?}: {e}"))))?
         .connect_timeout(Duration::from_secs(3))
         .tcp_nodelay(true)

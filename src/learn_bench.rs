@@ -327,8 +327,7 @@ pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
     let exe = std::env::current_exe()?;
     let runtime = rt();
     let started = Instant::now();
-    let mut results: BTreeMap<(Task, String), Vec<Vec<EpochMetrics>>> = BTreeMap::new();
-    let mut walls: BTreeMap<(Task, String), Vec<f64>> = BTreeMap::new();
+    let mut outcome = Outcome { runs: BTreeMap::new(), walls: BTreeMap::new(), epochs, started };
     let (mut ran, mut reused) = (Vec::new(), 0usize);
     for (done, job) in jobs.iter().enumerate() {
         let label = algos[job.arm].label.clone();
@@ -358,8 +357,8 @@ pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
                 (run, wall)
             }
         };
-        results.entry((job.task, label.clone())).or_default().push(run);
-        walls.entry((job.task, label)).or_default().push(wall);
+        outcome.runs.entry((job.task, label.clone())).or_default().push(run);
+        outcome.walls.entry((job.task, label)).or_default().push(wall);
     }
     eprintln!("{}", progress_line(jobs.len(), jobs.len(), &format!("done ({reused} reused)"), started.elapsed().as_secs_f64(), &ran));
 
@@ -368,7 +367,7 @@ pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
         args.variant, args.seeds, args.budget
     );
     for &task in &tasks {
-        let rows = task_report(&args, task, &algos, &results, &walls, epochs, started)?;
+        let rows = task_report(&args, task, &algos, &outcome)?;
         summary.push_str(&rows);
     }
     summary.push_str(&format!("\nmachine: {}; total wall time {:.0} s\n", crate::machine::machine(), started.elapsed().as_secs_f64()));
@@ -383,17 +382,20 @@ fn steps_to_half(run: &[EpochMetrics]) -> Option<u64> {
     run.iter().find(|e| e.success_rate >= 0.5).map(|e| e.total_env_steps)
 }
 
-/// A task's table and plot (and the choice-of-resolution plot of multi-resolution arms) in
-/// `--out`; returns the task's rows of the summary table.
-fn task_report(
-    args: &LearnArgs,
-    task: Task,
-    algos: &[Arm],
-    results: &BTreeMap<(Task, String), Vec<Vec<EpochMetrics>>>,
-    walls: &BTreeMap<(Task, String), Vec<f64>>,
+/// What the benchmark's runs gave: each (task, arm label)'s runs (epoch metrics, in seed
+/// order) and their wall times, the runs' epochs and when the benchmark started.
+struct Outcome {
+    runs: BTreeMap<(Task, String), Vec<Vec<EpochMetrics>>>,
+    walls: BTreeMap<(Task, String), Vec<f64>>,
     epochs: u32,
     started: Instant,
-) -> anyhow::Result<String> {
+}
+
+/// A task's table and plot (and the choice-of-resolution plot of multi-resolution arms) in
+/// `--out`; returns the task's rows of the summary table.
+fn task_report(args: &LearnArgs, task: Task, algos: &[Arm], outcome: &Outcome) -> anyhow::Result<String> {
+    let Outcome { runs: results, walls, epochs, started } = outcome;
+    let (epochs, started) = (*epochs, *started);
     // The table: success at equal env steps (quarters of the budget), smoothed over 3 epochs.
     let checkpoints: Vec<usize> = [0.25, 0.5, 0.75, 1.0].iter().map(|f| ((epochs as f64 * f).ceil() as usize).max(1) - 1).collect();
     let mut table = format!(

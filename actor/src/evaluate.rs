@@ -13,23 +13,25 @@ pub use praxis_proto::report::Evaluation;
 use crate::env::Env;
 use crate::tasks::{ManipulationEnv, make_env_with};
 
-/// One deterministic episode from its reset: (return, steps, success); `after_step` sees
-/// the env after every step.
-fn run_episode<E: Env + ?Sized>(
+/// One deterministic episode from its reset, acting with the policy's means: (return,
+/// steps, success). `observe(env, t)` sees the env after the reset (t = 0) and after
+/// every step (t = steps taken so far).
+pub fn run_episode<E: Env + ?Sized>(
     env: &mut E,
     policy: &mut CheckpointPolicy,
     obs_dim: usize,
-    mut after_step: impl FnMut(&E),
+    mut observe: impl FnMut(&E, usize),
 ) -> Result<(f64, usize, bool), String> {
     let mut obs = vec![0.0; obs_dim];
     env.reset(&mut obs);
+    observe(env, 0);
     let (mut reward, mut t) = (0.0f64, 0usize);
     loop {
         let action = policy.act(&obs);
         let outcome = env.step(&action, &mut obs).map_err(|e| e.to_string())?;
-        after_step(env);
         reward += f64::from(outcome.reward);
         t += 1;
+        observe(env, t);
         if outcome.terminated || outcome.truncated {
             return Ok((reward, t, outcome.terminated));
         }
@@ -87,7 +89,12 @@ pub fn evaluate_with_video(
             (Some(dir), Some(kind)) => {
                 let mut env = ManipulationEnv::with_env(kind, variant, &config.env, env_seed);
                 let mut frames = Vec::new();
-                let result = run_episode(&mut env, &mut policy, task.obs_dim, |env| frames.push(crate::render::frame(env)))?;
+                let result = run_episode(&mut env, &mut policy, task.obs_dim, |env, t| {
+                    // One frame per step, as the episode's length counts them.
+                    if t > 0 {
+                        frames.push(crate::render::frame(env));
+                    }
+                })?;
                 let path = dir.join(format!("episode-{episode:03}.gif"));
                 let delay = env.params.gif_delay_cs();
                 std::fs::write(&path, crate::render::gif(&frames, delay)?).map_err(|e| format!("{}: {e}", path.display()))?;
@@ -95,7 +102,7 @@ pub fn evaluate_with_video(
             }
             _ => {
                 let mut env = make_env_with(config.task, variant, &config.env, env_seed);
-                run_episode(env.as_mut(), &mut policy, task.obs_dim, |_| {})?
+                run_episode(env.as_mut(), &mut policy, task.obs_dim, |_, _| {})?
             }
         };
         return_sum += reward;

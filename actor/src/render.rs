@@ -228,17 +228,8 @@ pub fn checkpoint_strip(
         config.segment_steps as usize,
     )?;
     let mut env = ManipulationEnv::with_env(kind, config.variant, &config.env, seed);
-    let mut obs = vec![0.0; task.obs_dim];
-    crate::env::Env::reset(&mut env, &mut obs);
-    let mut shots = vec![frame(&env)];
-    loop {
-        let action = policy.act(&obs);
-        let outcome = crate::env::Env::step(&mut env, &action, &mut obs).map_err(|e| e.to_string())?;
-        shots.push(frame(&env));
-        if outcome.terminated || outcome.truncated {
-            break;
-        }
-    }
+    let mut shots = Vec::new();
+    crate::evaluate::run_episode(&mut env, &mut policy, task.obs_dim, |env, _| shots.push(frame(env)))?;
     let wanted = frames.max(2);
     let picked: Vec<Image> = (0..wanted).map(|i| shots[i * (shots.len() - 1) / (wanted - 1)].clone()).collect();
     Ok(strip(&picked))

@@ -21,7 +21,7 @@ use praxis_policy::rng::Rng;
 use praxis_proto::actor_state::{self, ActorState, EnvState};
 use praxis_proto::config::{Family, RunConfig};
 use praxis_proto::frame::{
-    self, Aux, EPOCH_CUT, HippoAux, MARKER_BYTES, MarkerPayload, SUCCESS, Segment, SegmentHeader, SegmentLayout, TERMINATED, TRUNCATED,
+    self, Aux, EPOCH_CUT, HippoAux, MARKER_BYTES, MarkerPayload, SUCCESS, Segment, SegmentLayout, TERMINATED, TRUNCATED,
 };
 use praxis_proto::ids::{episode, run_tag};
 use praxis_proto::services;
@@ -214,25 +214,12 @@ pub fn run(config: &RunConfig, actor_id: u32, incarnation: u32, resume: bool) ->
     let tag = run_tag(&config.run_id);
     let ice_config = services::iceoryx2_config(&config.run_id).map_err(ActorError::Config)?;
     let node = services::create_node(&config.run_id, Some(&services::actor_node(actor_id))).map_err(ActorError::Ipc)?;
-    let rollout_name = ServiceName::new(&services::rollouts_service(&config.run_id, &config.instance)).map_err(ipc("service name"))?;
-    let weights_name = ServiceName::new(&services::weights_service(&config.run_id, &config.instance)).map_err(ipc("service name"))?;
-    let started = Instant::now();
-    let (rollouts, weights_service) = loop {
-        let rollouts = node.service_builder(&rollout_name).publish_subscribe::<[u8]>().user_header::<SegmentHeader>().open();
-        let weights_service = node.service_builder(&weights_name).publish_subscribe::<[u8]>().user_header::<WeightsHeader>().open();
-        match (rollouts, weights_service) {
-            (Ok(r), Ok(w)) => break (r, w),
-            (r, w) => {
-                if started.elapsed() > OPEN_TIMEOUT {
-                    return Err(ActorError::Ipc(format!("services of run {} did not appear: {:?} {:?}", config.run_id, r.err(), w.err())));
-                }
-                if signals::terminate_requested() {
-                    return Ok(ActorExit::Terminated);
-                }
-                std::thread::sleep(Duration::from_millis(20));
-            }
-        }
-    };
+    let (rollouts, weights_service) =
+        match services::open_run_services(&node, &config.run_id, &config.instance, OPEN_TIMEOUT, signals::terminate_requested) {
+            Ok(opened) => opened,
+            Err(services::OpenError::Missing(why)) => return Err(ActorError::Ipc(why)),
+            Err(services::OpenError::Stopped) => return Ok(ActorExit::Terminated),
+        };
     let state_shape = config.actor_state_shape();
     let publisher = rollouts
         .publisher_builder()
@@ -403,7 +390,7 @@ pub fn run(config: &RunConfig, actor_id: u32, incarnation: u32, resume: bool) ->
                     // segment_steps steps, or for the chosen resolution's H_c.
                     let starting: Vec<usize> = (0..envs).filter(|&i| slots[i].segment.rewards.is_empty()).collect();
                     if !starting.is_empty() {
-                        let rows: Vec<f32> = starting.iter().flat_map(|&i| batch_obs[i * od..(i + 1) * od].iter().copied()).collect();
+                        let rows: Vec<f32> = praxis_policy::math::gather_rows(&batch_obs, od, &starting);
                         let (z, log_probs) = actor.sample_skills(&rows, &mut noise);
                         for (n, &i) in starting.iter().enumerate() {
                             slots[i].z = z[n * l..(n + 1) * l].to_vec();
@@ -438,7 +425,7 @@ pub fn run(config: &RunConfig, actor_id: u32, incarnation: u32, resume: bool) ->
                     let starting: Vec<usize> = (0..envs).filter(|&i| slots[i].segment.rewards.is_empty()).collect();
                     if !starting.is_empty() {
                         let periods: Vec<u32> = starting.iter().map(|_| actor.spec.draw_period(&mut noise)).collect();
-                        let rows: Vec<f32> = starting.iter().flat_map(|&i| batch_obs[i * od..(i + 1) * od].iter().copied()).collect();
+                        let rows: Vec<f32> = praxis_policy::math::gather_rows(&batch_obs, od, &starting);
                         let decisions = actor.decide(&rows, &periods, &mut noise);
                         for (n, &i) in starting.iter().enumerate() {
                             slots[i].z = decisions.z[n * l..(n + 1) * l].to_vec();

@@ -30,7 +30,6 @@ use praxis_proto::grpc::{
 };
 use praxis_proto::report::LearnerCommand;
 use praxis_proto::services;
-use praxis_proto::weights::WeightsHeader;
 use tokio::sync::{mpsc, watch};
 use tokio_stream::Stream;
 use tokio_stream::wrappers::ReceiverStream;
@@ -142,6 +141,8 @@ pub(crate) fn assign_hosts(record: &mut Record, first: u32, fleet: u32) -> Vec<(
 /// A host's own connection to its run.
 struct Session {
     id: u64,
+    /// The host's name (its hello's).
+    name: String,
     assign: watch::Receiver<Vec<(u32, u32)>>,
     counters: Arc<Counters>,
     relay: Arc<Relay>,
@@ -224,7 +225,7 @@ impl RunHandle {
         host.connections += 1;
         host.actors.clear();
         host.assign.send_replace(Vec::new());
-        Ok(Session { id, assign: host.assign.subscribe(), counters: host.counters.clone(), relay })
+        Ok(Session { id, name: host.name.clone(), assign: host.assign.subscribe(), counters: host.counters.clone(), relay })
     }
 
     /// The host's connection `session` ended: its actors are gone for the epoch (the
@@ -384,21 +385,13 @@ fn relay_loop(
     stop: &AtomicBool,
 ) -> Result<(), String> {
     let node = services::create_node(&config.run_id, Some(RELAY_NODE))?;
-    let rollout_name = ServiceName::new(&services::rollouts_service(&config.run_id, &config.instance)).map_err(|e| format!("{e:?}"))?;
-    let weights_name = ServiceName::new(&services::weights_service(&config.run_id, &config.instance)).map_err(|e| format!("{e:?}"))?;
-    let started = Instant::now();
     // The learner creates the services; a host can join a moment after the run started.
-    let (rollouts, weights) = loop {
-        let rollouts = node.service_builder(&rollout_name).publish_subscribe::<[u8]>().user_header::<SegmentHeader>().open();
-        let weights = node.service_builder(&weights_name).publish_subscribe::<[u8]>().user_header::<WeightsHeader>().open();
-        match (rollouts, weights) {
-            (Ok(r), Ok(w)) => break (r, w),
-            (r, w) if started.elapsed() > Duration::from_secs(20) || stop.load(Ordering::SeqCst) => {
-                return Err(format!("the run's services did not appear: {:?} {:?}", r.err(), w.err()));
-            }
-            _ => std::thread::sleep(Duration::from_millis(20)),
-        }
-    };
+    let (rollouts, weights) =
+        services::open_run_services(&node, &config.run_id, &config.instance, Duration::from_secs(20), || stop.load(Ordering::SeqCst))
+            .map_err(|e| match e {
+                services::OpenError::Missing(why) => why,
+                services::OpenError::Stopped => "stopped before the run's services appeared".to_string(),
+            })?;
     let publisher = rollouts
         .publisher_builder()
         .initial_max_slice_len(64 << 10)
@@ -439,13 +432,19 @@ fn relay_loop(
     Ok(())
 }
 
+/// A host's name: `[a-z0-9-]`, 1 to 63 characters, not starting with '-' (a DNS label,
+/// so a pod's name serves). `Err` says what the rule is.
+pub fn validate_host_name(name: &str) -> Result<(), &'static str> {
+    let ok = (1..=63).contains(&name.len())
+        && name.bytes().all(|b| b.is_ascii_lowercase() || b.is_ascii_digit() || b == b'-')
+        && !name.starts_with('-');
+    if ok { Ok(()) } else { Err("[a-z0-9-], 1 to 63 characters, not starting with '-'") }
+}
+
 /// Why a host's hello is refused, naming the field and the value.
 pub fn validate_hello(hello: &HostHello) -> Result<(), Status> {
-    let name_ok = (1..=63).contains(&hello.name.len())
-        && hello.name.bytes().all(|b| b.is_ascii_lowercase() || b.is_ascii_digit() || b == b'-')
-        && !hello.name.starts_with('-');
-    if !name_ok {
-        return Err(Status::invalid_argument(format!("name = {:?}: [a-z0-9-], 1 to 63 characters, not starting with '-'", hello.name)));
+    if let Err(rule) = validate_host_name(&hello.name) {
+        return Err(Status::invalid_argument(format!("name = {:?}: {rule}", hello.name)));
     }
     if !(1..=MAX_HOST_ACTORS).contains(&hello.actors) {
         return Err(Status::invalid_argument(format!("actors = {}: must be in 1..={MAX_HOST_ACTORS}", hello.actors)));
@@ -604,7 +603,7 @@ async fn serve_host(
                         }
                     }
                     Some(host_message::Message::ActorExited(exited)) => {
-                        run.host_actor_exited(&run_host_name(run, session.id), exited.actor_id, exited.incarnation, &exited.exit).await;
+                        run.host_actor_exited(&session.name, exited.actor_id, exited.incarnation, &exited.exit).await;
                     }
                     Some(host_message::Message::Hello(_)) => return "message: a second hello".to_string(),
                     Some(host_message::Message::Heartbeat(_)) | None => {}
@@ -643,12 +642,6 @@ async fn serve_host(
             }
         }
     }
-}
-
-/// The name of the host whose connection is `session`.
-fn run_host_name(run: &RunHandle, session: u64) -> String {
-    let record = run.record.lock().expect("run record lock");
-    record.hosts.iter().find(|h| h.session == session).map_or_else(String::new, |h| h.name.clone())
 }
 
 #[cfg(test)]

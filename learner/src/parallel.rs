@@ -2,8 +2,9 @@
 //!
 //! burn 0.22 has no data-parallel trainer for a CPU device, but its autodiff graphs are
 //! thread-safe (a global locator behind a mutex, one mutex per graph; graphs that share a
-//! node are merged). So each shard gets a copy of the model whose parameters sit on fresh
-//! autodiff leaves — its graph shares no node with another thread's — computes its part of
+//! node are merged). So each shard but the first (which runs on the model itself) gets a
+//! copy of the model whose parameters sit on fresh autodiff leaves — its graph shares no
+//! node with another thread's — computes its part of
 //! the loss and its gradients, and the gradients are summed in shard order on the calling
 //! thread: the minibatch's gradient, whatever the timing, for one optimizer step.
 
@@ -85,13 +86,14 @@ where
         let (grads, out) = shard(model, 0..rows);
         return (grads, vec![out]);
     }
-    let mut copies: Vec<M> = ranges.iter().map(|_| model.clone().map(&mut FreshLeaves)).collect();
-    let first_copy = copies.remove(0);
+    // The first shard runs on `model` itself, the others on copies on fresh leaves: no two
+    // shards' graphs share a node.
+    let copies: Vec<M> = ranges[1..].iter().map(|_| model.clone().map(&mut FreshLeaves)).collect();
     let shard = &shard;
     let results: Vec<(GradientsParams, T)> = std::thread::scope(|scope| {
         let handles: Vec<_> =
             ranges[1..].iter().cloned().zip(copies).map(|(range, copy)| scope.spawn(move || shard(&copy, range))).collect();
-        let first = shard(&first_copy, ranges[0].clone());
+        let first = shard(model, ranges[0].clone());
         std::iter::once(first).chain(handles.into_iter().map(|h| h.join().expect("a data-parallel shard thread panicked"))).collect()
     });
     let (mut grads, outs): (Vec<GradientsParams>, Vec<T>) = results.into_iter().unzip();

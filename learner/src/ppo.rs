@@ -264,9 +264,7 @@ pub fn update_with<M: PolicyValue>(
         let mut pass_kl = 0.0;
         let mut pass_minibatches = 0.0;
         for chunk in order.chunks(minibatch) {
-            let gather = |source: &[f32], width: usize| -> Vec<f32> {
-                chunk.iter().flat_map(|&i| source[i * width..(i + 1) * width].iter().copied()).collect()
-            };
+            let gather = |source: &[f32], width: usize| praxis_policy::math::gather_rows(source, width, chunk);
             let mut advantages = gather(&batch.advantages, 1);
             math::normalise(&mut advantages);
             let mb = Minibatch {

@@ -182,6 +182,46 @@ pub fn create_run_services(node: &Node<ipc::Service>, config: &RunConfig) -> Res
     Ok((rollouts, weights, limits))
 }
 
+/// Why [`open_run_services`] returned without the services.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum OpenError {
+    /// They did not appear within the timeout (or a name is invalid): what iceoryx2 said.
+    Missing(String),
+    /// `stop()` became true while waiting.
+    Stopped,
+}
+
+/// Opens a run's two services on `node`, as a process that did not create them does (an
+/// actor, a host's relay): the learner creates them, and such a process can start a moment
+/// before it. Retries every 20 ms until both open, `timeout` passes or `stop()` is true.
+pub fn open_run_services(
+    node: &Node<ipc::Service>,
+    run_id: &str,
+    instance: &str,
+    timeout: std::time::Duration,
+    stop: impl Fn() -> bool,
+) -> Result<(Rollouts, Weights), OpenError> {
+    let name = |name: String| ServiceName::new(&name).map_err(|e| OpenError::Missing(format!("service name {name:?}: {e:?}")));
+    let (rollout_name, weights_name) = (name(rollouts_service(run_id, instance))?, name(weights_service(run_id, instance))?);
+    let started = std::time::Instant::now();
+    loop {
+        let rollouts = node.service_builder(&rollout_name).publish_subscribe::<[u8]>().user_header::<SegmentHeader>().open();
+        let weights = node.service_builder(&weights_name).publish_subscribe::<[u8]>().user_header::<WeightsHeader>().open();
+        match (rollouts, weights) {
+            (Ok(r), Ok(w)) => return Ok((r, w)),
+            (r, w) => {
+                if started.elapsed() > timeout {
+                    return Err(OpenError::Missing(format!("services of run {run_id} did not appear: {:?} {:?}", r.err(), w.err())));
+                }
+                if stop() {
+                    return Err(OpenError::Stopped);
+                }
+                std::thread::sleep(std::time::Duration::from_millis(20));
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

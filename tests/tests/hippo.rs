@@ -9,22 +9,7 @@ use praxis_proto::grpc::{EpochMetrics, EvaluateRequest, EvaluateResponse, HippoO
 
 /// A hippo run of `epochs` × 4096 env steps on two actors.
 fn hippo_spec(run_id: &str, task: &str, variant: &str, epochs: u32, seed: u64, hippo: HippoOverrides) -> RunSpec {
-    RunSpec {
-        run_id: format!("{run_id}-{}", std::process::id()),
-        task: task.into(),
-        variant: variant.into(),
-        algo: "hippo".into(),
-        actors: 2,
-        epochs,
-        steps_per_epoch: 4096,
-        seed,
-        hippo: Some(hippo),
-        ..Default::default()
-    }
-}
-
-fn mean(values: &[f64]) -> f64 {
-    values.iter().sum::<f64>() / values.len() as f64
+    RunSpec { hippo: Some(hippo), ..learning_spec(run_id, task, variant, "hippo", epochs, seed) }
 }
 
 /// What every epoch of a hippo run must show: one version, every step accounted for,

@@ -11,22 +11,7 @@ use praxis_proto::grpc::{EpochMetrics, EvaluateRequest, RunSpec, RunState, Start
 const HORIZONS: [u32; 3] = [5, 10, 20];
 
 fn spec(run_id: &str, algo: &str, epochs: u32, seed: u64, skills: &std::path::Path) -> RunSpec {
-    RunSpec {
-        run_id: format!("{run_id}-{}", std::process::id()),
-        task: "table_cleanup".into(),
-        variant: "source".into(),
-        algo: algo.into(),
-        actors: 2,
-        epochs,
-        steps_per_epoch: 4096,
-        seed,
-        skills: skills.display().to_string(),
-        ..Default::default()
-    }
-}
-
-fn mean(values: &[f64]) -> f64 {
-    values.iter().sum::<f64>() / values.len() as f64
+    RunSpec { skills: skills.display().to_string(), ..learning_spec(run_id, "table_cleanup", "source", algo, epochs, seed) }
 }
 
 /// Every epoch: one version, every step accounted for, a choice histogram over the three

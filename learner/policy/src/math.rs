@@ -55,6 +55,16 @@ pub fn reskill_weight(step: f64, k_s: f64, c: f64) -> f64 {
     rnd_weight(step, 1.0, k_s, c)
 }
 
+/// The rows `rows` of a row-major table of `width` columns, in that order (a minibatch's
+/// rows of an epoch's batch): `out[k·width + j] = source[rows[k]·width + j]`.
+pub fn gather_rows(source: &[f32], width: usize, rows: &[usize]) -> Vec<f32> {
+    let mut out = Vec::with_capacity(rows.len() * width);
+    for &row in rows {
+        out.extend_from_slice(&source[row * width..(row + 1) * width]);
+    }
+    out
+}
+
 /// tanh of every value in place, by Eigen's rational approximation (`generic_fast_tanh_float`,
 /// a degree 13/6 minimax fit), evaluated in f64 — where it stays within 3e-8 of tanh up to
 /// |x| = 9, beyond which tanh rounds to ±1 in f32 — and rounded once: within 1e-7 of tanh
@@ -104,6 +114,18 @@ fn tanh_loop(values: &mut [f32]) {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn gathered_rows_are_the_source_rows_in_the_given_order() {
+        let source: Vec<f32> = (0..12).map(|v| v as f32).collect(); // 4 rows of 3
+        let rows = [2, 0, 2, 3];
+        let gathered = gather_rows(&source, 3, &rows);
+        let source_ref = &source;
+        let plain: Vec<f32> = rows.iter().flat_map(|&r| (0..3).map(move |j| source_ref[r * 3 + j])).collect();
+        assert_eq!(gathered, plain);
+        assert_eq!(gathered, [6.0, 7.0, 8.0, 0.0, 1.0, 2.0, 6.0, 7.0, 8.0, 9.0, 10.0, 11.0]);
+        assert!(gather_rows(&source, 3, &[]).is_empty());
+    }
+
     use super::*;
 
     fn close(a: f64, b: f64, tol: f64) -> bool {

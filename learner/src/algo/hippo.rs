@@ -603,9 +603,7 @@ impl Hippo {
 
 /// The rows `ks` of the decisions and `ts` of the steps, advantages normalised per level.
 fn minibatch(batch: &HippoBatch, ks: &[usize], ts: &[usize], w: Widths) -> Minibatch {
-    let gather = |source: &[f32], width: usize, rows: &[usize]| -> Vec<f32> {
-        rows.iter().flat_map(|&i| source[i * width..(i + 1) * width].iter().copied()).collect()
-    };
+    let gather = praxis_policy::math::gather_rows;
     let (d, s) = (&batch.decisions, &batch.steps);
     let mut decisions = Decisions {
         input: gather(&d.input, w.obs + 1, ks),

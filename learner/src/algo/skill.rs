@@ -840,8 +840,7 @@ fn train_predictor(
     for _ in 0..training.dsr.rnd_rounds {
         rng.shuffle(&mut order);
         for chunk in order.chunks(RND_MINIBATCH) {
-            let rows =
-                |source: &[f32], w: usize| -> Vec<f32> { chunk.iter().flat_map(|&i| source[i * w..(i + 1) * w].iter().copied()).collect() };
+            let rows = |source: &[f32], w: usize| praxis_policy::math::gather_rows(source, w, chunk);
             let (x, goal) = (rows(inputs, width), rows(&goals, RND_OUT));
             let scale = 1.0 / (chunk.len() * RND_OUT) as f64;
             // The MSE over the minibatch, as the sum of its shards' parts.

@@ -193,6 +193,29 @@ pub fn reach_spec(run_id: &str, actors: u32, epochs: u32, steps_per_epoch: u64) 
     }
 }
 
+/// A learning test's spec: 2 actors, 4096 env steps per epoch, a unique run id; the
+/// algo's own fields (skills, overrides) are the caller's.
+#[allow(dead_code)]
+pub fn learning_spec(run_id: &str, task: &str, variant: &str, algo: &str, epochs: u32, seed: u64) -> RunSpec {
+    RunSpec {
+        run_id: format!("{run_id}-{}", std::process::id()),
+        task: task.into(),
+        variant: variant.into(),
+        algo: algo.into(),
+        actors: 2,
+        epochs,
+        steps_per_epoch: 4096,
+        seed,
+        ..Default::default()
+    }
+}
+
+/// The mean of `values` (NaN for none).
+#[allow(dead_code)]
+pub fn mean(values: &[f64]) -> f64 {
+    values.iter().sum::<f64>() / values.len() as f64
+}
+
 pub async fn start(client: &mut ControlClient<Channel>, spec: RunSpec) -> RunStatus {
     client.start_run(StartRunRequest { spec: Some(spec) }).await.expect("StartRun should accept the spec").into_inner()
 }
