@@ -492,11 +492,10 @@ pub fn encode_segment(segment: &Segment, run_tag: u64, layout: SegmentLayout, ou
     header
 }
 
-/// The header of an end-of-epoch marker; its payload is `marker.encode()` and then the
-/// actor's state, if any.
-/// The header of actor `actor_id`'s end-of-epoch marker for `policy_version`; its
-/// episode id is the first of `incarnation` (`ids::episode::id(incarnation, 0)`), so the
-/// marker tells which process sent it as its segments do.
+/// The header of actor `actor_id`'s end-of-epoch marker for `policy_version`; its payload
+/// is `marker.encode()` and then the actor's state, if any. Its episode id is the first of
+/// `incarnation` (`ids::episode::id(incarnation, 0)`), so the marker tells which process
+/// sent it as its segments do.
 pub fn marker_header(run_tag: u64, actor_id: u32, incarnation: u32, policy_version: u64) -> SegmentHeader {
     let mut header = SegmentHeader::new(run_tag);
     header.flags = END_OF_EPOCH;
