@@ -8,7 +8,7 @@ use anyhow::{Context, bail};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use praxis_actor::safetensors::Tensors;
-use praxis_learner::skills::{Demos, PretrainConfig, pretrain, pretrain_multires};
+use praxis_learner::skills::{Demos, PretrainConfig, ScriptedExpert, pretrain, pretrain_multires};
 use praxis_proto::config::{Algo, Dataset, Task};
 use praxis_proto::skills::{SKILLS_FORMAT, SkillsFile};
 
@@ -24,6 +24,11 @@ pub struct PretrainArgs {
     /// Gradient steps of each task's behaviour cloning (for ppo_bc).
     #[arg(long, default_value_t = 1500)]
     pub bc_steps: u64,
+    /// DAgger rounds after the behaviour cloning (0: clone the demonstrations only). Each
+    /// runs 100 source episodes with the policy cloned so far, labels the states it visits
+    /// with the scripted controller's action and trains 1000 more steps on everything.
+    #[arg(long, default_value_t = 4)]
+    pub dagger_rounds: u32,
     /// Skill horizon H.
     #[arg(long, default_value_t = 10)]
     pub horizon: usize,
@@ -47,6 +52,7 @@ impl PretrainArgs {
             demos: crate::demos::DemosArgs { dataset, episodes: 600, seed: 1, workers: None, cache_dir: PathBuf::from(".praxis-cache") },
             steps: 3000,
             bc_steps: 1500,
+            dagger_rounds: 4,
             horizon: 10,
             horizons: None,
             latent: 4,
@@ -78,6 +84,7 @@ impl PretrainArgs {
             beta: self.beta,
             steps: self.steps,
             bc_steps: self.bc_steps,
+            dagger_rounds: self.dagger_rounds,
             seed: self.demos.seed,
             ..PretrainConfig::default()
         }
@@ -135,6 +142,9 @@ pub fn run(args: &PretrainArgs) -> anyhow::Result<PathBuf> {
     if args.latent == 0 || args.latent > 256 {
         bail!("--latent {}: must be in 1..=256", args.latent);
     }
+    if args.dagger_rounds > 64 {
+        bail!("--dagger-rounds {}: must be in 0..=64", args.dagger_rounds);
+    }
     if !(args.beta.is_finite() && args.beta >= 0.0) {
         bail!("--beta {}: must be a finite number ≥ 0", args.beta);
     }
@@ -176,8 +186,10 @@ pub fn run(args: &PretrainArgs) -> anyhow::Result<PathBuf> {
         bar.set_message(format!("{name} loss {loss:.4}"));
     };
     let out = match args.multires() {
-        Some(horizons) => pretrain_multires(&demos, &task_names, kind.name(), dataset_crc32, &config, horizons, &mut progress),
-        None => pretrain(&demos, &task_names, kind.name(), dataset_crc32, &config, &mut progress),
+        Some(horizons) => {
+            pretrain_multires(&demos, &task_names, kind.name(), dataset_crc32, &config, horizons, Some(&mut ScriptedExpert), &mut progress)
+        }
+        None => pretrain(&demos, &task_names, kind.name(), dataset_crc32, &config, Some(&mut ScriptedExpert), &mut progress),
     }
     .map_err(|e| anyhow::anyhow!("{}: {e}", data_path.display()))?;
     bar.finish_and_clear();
@@ -225,7 +237,8 @@ pub fn run(args: &PretrainArgs) -> anyhow::Result<PathBuf> {
         );
     }
     for (task, mse) in &v.bc_mse {
-        println!("  behaviour cloning {task}: action MSE {mse:.4}");
+        let success = v.bc_success.get(task).map_or(String::new(), |s| format!(", success {:.0} % of source episodes", 100.0 * s));
+        println!("  behaviour cloning {task}: action MSE {mse:.4}{success}");
     }
     Ok(std::path::absolute(&path)?)
 }

@@ -88,6 +88,14 @@ impl Scripted {
 
     /// The action for the env's current state.
     pub fn act(&mut self, env: &ManipulationEnv) -> [f32; 4] {
+        self.act_labelled(env).0
+    }
+
+    /// The action for the env's current state (noise included, as [`Scripted::act`]) and
+    /// the expert's label for the state: the same command without the noise. One call
+    /// advances the phase machine once. DAgger labels the states a learner's policy visits
+    /// with the second.
+    pub fn act_labelled(&mut self, env: &ManipulationEnv) -> ([f32; 4], [f32; 4]) {
         let state = env.state();
         self.phase_steps += 1;
         let (target, grip, max_speed) = match self.kind {
@@ -106,15 +114,17 @@ impl Scripted {
             1.0
         };
         let noise = self.noise.sample().map(|n| n * noise_scale);
-        let mut action = [0.0; 4];
+        let (mut action, mut label) = ([0.0; 4], [0.0; 4]);
         // The same gain in every variant: a controller tuned on the source task.
         let command = (target - state.gripper) * GAIN;
         let command = if command.length() > max_speed { command * (max_speed / command.length()) } else { command };
         for axis in 0..3 {
             action[axis] = (command[axis] + noise[axis]).clamp(-1.0, 1.0);
+            label[axis] = command[axis].clamp(-1.0, 1.0);
         }
         action[3] = grip;
-        action
+        label[3] = grip;
+        (action, label)
     }
 
     fn push(&mut self, s: &State) -> (Vector, f32, f32) {
@@ -282,6 +292,99 @@ impl Scripted {
     }
 }
 
+/// States a learner's policy visits, labelled by the scripted expert: DAgger's data
+/// (Ross, Gordon & Bagnell 2011, "A reduction of imitation learning and structured
+/// prediction to no-regret online learning"). A policy cloned from demonstrations alone
+/// drifts off them and never saw how the expert recovers; here it drives, and the expert,
+/// run alongside on the same states (its phase machine follows the visited trajectory),
+/// says what it would have done.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Labelled {
+    /// `[steps, obs_dim]`, the raw observation before each executed action.
+    pub obs: Vec<f32>,
+    /// `[steps, 4]`, the expert's noise-free action for each of them.
+    pub labels: Vec<f32>,
+    pub episodes: usize,
+    /// Episodes that reached the goal.
+    pub successes: usize,
+}
+
+/// Episodes of `kind`/`variant` run at once by [`expert_rollouts`], so the policy is
+/// asked for a batch of actions per step.
+const LANES: usize = 32;
+const ROLLOUT_STREAM: u64 = 0x4441_4747;
+
+/// Runs `episodes` episodes of `kind`/`variant` (episode i's env and noise from
+/// `seed` and i alone) in which each step executes, with probability `beta`, the expert's
+/// own action (with its demonstration noise) and otherwise `policy`'s: `policy` maps the
+/// raw observations of the episodes still running, `[n, obs_dim]`, to their actions,
+/// `[n, 4]`. Returns every visited state with the expert's label. A policy that returns
+/// the wrong count or non-finite values is an error naming it.
+pub fn expert_rollouts(
+    kind: TaskKind,
+    variant: crate::tasks::Variant,
+    episodes: usize,
+    beta: f64,
+    seed: u64,
+    policy: &mut dyn FnMut(&[f32]) -> Vec<f32>,
+) -> Result<Labelled, String> {
+    use crate::env::Env;
+    struct Lane {
+        env: ManipulationEnv,
+        expert: Scripted,
+        rng: Rng,
+        obs: Vec<f32>,
+    }
+    let od = kind.obs_dim();
+    let start = |index: usize| {
+        let mut stream = Rng::stream(seed, ROLLOUT_STREAM, index as u64);
+        let env_seed = stream.next_u64();
+        let mut env = ManipulationEnv::new(kind, variant, env_seed);
+        let mut obs = vec![0.0; od];
+        env.reset(&mut obs);
+        Lane { env, expert: Scripted::new(kind, env_seed ^ 0x5eed), rng: stream, obs }
+    };
+    let mut out = Labelled { episodes, ..Labelled::default() };
+    let mut lanes: Vec<Lane> = (0..episodes.min(LANES)).map(start).collect();
+    let mut started = lanes.len();
+    let mut batch = Vec::with_capacity(LANES * od);
+    while !lanes.is_empty() {
+        batch.clear();
+        for lane in &lanes {
+            batch.extend_from_slice(&lane.obs);
+        }
+        let actions = policy(&batch);
+        if actions.len() != lanes.len() * 4 {
+            return Err(format!("policy: {} action values for {} observations (4 each)", actions.len(), lanes.len()));
+        }
+        let mut finished = vec![false; lanes.len()];
+        for (k, lane) in lanes.iter_mut().enumerate() {
+            let (expert_action, label) = lane.expert.act_labelled(&lane.env);
+            let action: &[f32] = if lane.rng.uniform() < beta { &expert_action } else { &actions[k * 4..(k + 1) * 4] };
+            out.obs.extend_from_slice(&lane.obs);
+            out.labels.extend_from_slice(&label);
+            let outcome = lane.env.step(action, &mut lane.obs).map_err(|e| format!("policy action {action:?}: {e}"))?;
+            if outcome.terminated {
+                out.successes += 1;
+            }
+            if outcome.terminated || outcome.truncated {
+                if started < episodes {
+                    *lane = start(started);
+                    started += 1;
+                } else {
+                    finished[k] = true;
+                }
+            }
+        }
+        let mut k = 0;
+        lanes.retain(|_| {
+            k += 1;
+            !finished[k - 1]
+        });
+    }
+    Ok(out)
+}
+
 /// Runs `episodes` scripted episodes and returns the success rate.
 pub fn success_rate(kind: TaskKind, variant: crate::tasks::Variant, seed: u64, episodes: usize) -> f64 {
     use crate::env::Env;
@@ -320,6 +423,44 @@ mod tests {
             assert!(source >= 0.9, "{}: the scripted controller should succeed in ≥ 90 % of source episodes, got {source}", kind.name());
             assert!(downstream < source - 0.1, "{}: downstream should be measurably harder: {downstream} vs {source}", kind.name());
         }
+    }
+
+    #[test]
+    fn expert_rollouts_follow_the_expert_at_beta_one_and_the_policy_at_zero() {
+        let kind = TaskKind::TableCleanup;
+        // β = 1: the expert drives, as when it records demonstrations.
+        let mut calls = 0;
+        let mut idle = |obs: &[f32]| {
+            calls += 1;
+            vec![0.0; obs.len() / kind.obs_dim() * 4]
+        };
+        let driven = expert_rollouts(kind, Variant::Source, 40, 1.0, 7, &mut idle).unwrap();
+        assert_eq!(driven.episodes, 40);
+        assert!(driven.successes >= 34, "the scripted controller should solve ≥ 85 % here: {} of 40", driven.successes);
+        let steps = driven.obs.len() / kind.obs_dim();
+        assert_eq!(driven.labels.len(), steps * 4);
+        assert!(calls > 0 && calls < steps, "one policy call per lockstep step, {calls} for {steps} states");
+        // The labels are the noise-free commands: within [-1, 1], and the fingers open or closed.
+        assert!(driven.labels.chunks(4).all(|a| a[..3].iter().all(|v| v.abs() <= 1.0) && a[3].abs() == 1.0));
+        // β = 0: a policy that does nothing never succeeds, and every episode runs to its limit.
+        let idle_run =
+            expert_rollouts(kind, Variant::Source, 5, 0.0, 7, &mut |obs: &[f32]| vec![0.0; obs.len() / kind.obs_dim() * 4]).unwrap();
+        assert_eq!(idle_run.successes, 0);
+        assert_eq!(idle_run.obs.len() / kind.obs_dim(), 5 * 50, "5 episodes of table_cleanup's 50 steps");
+        // The same seed gives the same data.
+        let again =
+            expert_rollouts(kind, Variant::Source, 40, 1.0, 7, &mut |obs: &[f32]| vec![0.0; obs.len() / kind.obs_dim() * 4]).unwrap();
+        assert_eq!(again, driven);
+    }
+
+    #[test]
+    fn expert_rollouts_reject_a_policy_of_the_wrong_shape_or_non_finite_actions() {
+        let kind = TaskKind::SlipperyPush;
+        let err = expert_rollouts(kind, Variant::Source, 3, 0.0, 1, &mut |_: &[f32]| vec![0.0; 5]).unwrap_err();
+        assert!(err.contains("5 action values for 3 observations"), "{err}");
+        let err = expert_rollouts(kind, Variant::Source, 3, 0.0, 1, &mut |obs: &[f32]| vec![f32::NAN; obs.len() / kind.obs_dim() * 4])
+            .unwrap_err();
+        assert!(err.contains("NaN"), "{err}");
     }
 
     #[test]

@@ -20,6 +20,7 @@ use crate::math::HALF_LN_2PI;
 use crate::nets::{self, GaussianPolicy, Mlp, NetError, gaussian_log_prob_entropy, tensor2, to_vec};
 use crate::norm::ObsNormaliser;
 use crate::rng::Rng;
+use praxis_policy::math;
 
 /// Hidden width of the behaviour-cloned policies: the flat PPO policy's default width,
 /// so `ppo_bc` continues from them unchanged.
@@ -51,8 +52,19 @@ pub struct PretrainConfig {
     pub steps: u64,
     pub batch: usize,
     pub learning_rate: f64,
-    /// Steps of behaviour cloning per task.
+    /// Steps of behaviour cloning per task on the demonstrations.
     pub bc_steps: u64,
+    /// DAgger rounds after them, where an expert is given: each runs `dagger_episodes`
+    /// episodes with the policy cloned so far, adds the visited states with the
+    /// expert's labels to the data and trains `dagger_steps` more steps on all of it.
+    pub dagger_rounds: u32,
+    pub dagger_episodes: usize,
+    pub dagger_steps: u64,
+    /// Round r executes the expert's own action with probability `dagger_beta`^r (DAgger's
+    /// β_i), the policy's otherwise.
+    pub dagger_beta: f64,
+    /// Fresh source episodes the final BC policy is evaluated on, where an expert is given.
+    pub bc_eval_episodes: usize,
     /// Every n-th episode is held out for validation.
     pub holdout_every: usize,
     pub seed: u64,
@@ -70,6 +82,11 @@ impl Default for PretrainConfig {
             batch: 128,
             learning_rate: 1e-3,
             bc_steps: 1500,
+            dagger_rounds: 4,
+            dagger_episodes: 100,
+            dagger_steps: 1000,
+            dagger_beta: 0.5,
+            bc_eval_episodes: 100,
             holdout_every: 10,
             seed: 1,
         }
@@ -461,9 +478,69 @@ fn validate_per_task(
     validation
 }
 
+/// An expert that can run a task's source episodes and label the states a policy visits
+/// there, for DAgger (`praxis pretrain`'s is the scripted demonstration controller; see
+/// `praxis_actor::scripted::expert_rollouts`).
+pub trait BcExpert {
+    /// Runs `episodes` source episodes of task `task` (an index into the dataset's task
+    /// table), seeded by `seed`, in which each step executes, with probability `beta`, the
+    /// expert's own action and otherwise `policy`'s (raw observations `[n, obs_dim]` →
+    /// actions `[n, act_dim]`). Returns the visited raw observations with the expert's
+    /// labels, and how many episodes succeeded.
+    fn rollouts(
+        &mut self,
+        task: usize,
+        episodes: usize,
+        beta: f64,
+        seed: u64,
+        policy: &mut dyn FnMut(&[f32]) -> Vec<f32>,
+    ) -> Result<ExpertRollouts, String>;
+}
+
+/// What [`BcExpert::rollouts`] returns: the visited raw observations `[steps, obs_dim]`,
+/// the expert's labels `[steps, act_dim]`, the episodes and the successes.
+pub use praxis_actor::scripted::Labelled as ExpertRollouts;
+
+/// The scripted demonstration controllers as the expert, on each task's source variant.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct ScriptedExpert;
+
+impl BcExpert for ScriptedExpert {
+    fn rollouts(
+        &mut self,
+        task: usize,
+        episodes: usize,
+        beta: f64,
+        seed: u64,
+        policy: &mut dyn FnMut(&[f32]) -> Vec<f32>,
+    ) -> Result<ExpertRollouts, String> {
+        use praxis_actor::tasks::{TaskKind, Variant};
+        let kind = praxis_proto::config::Task::ALL
+            .get(task)
+            .and_then(|&t| TaskKind::of(t))
+            .ok_or_else(|| format!("task index {task}: no scripted controller"))?;
+        praxis_actor::scripted::expert_rollouts(kind, Variant::Source, episodes, beta, seed, policy)
+    }
+}
+
+/// The random stream of DAgger's episode seeds.
+const DAGGER_STREAM: u64 = 0x4441_4747;
+
+/// What [`behaviour_cloning`] makes: the `bc/<task>` sections, each one's held-out action
+/// MSE and, where an expert ran, its success rate on fresh source episodes.
+struct Cloned {
+    sections: Vec<(String, Vec<u8>)>,
+    mse: BTreeMap<String, f64>,
+    success: BTreeMap<String, f64>,
+}
+
 /// Behaviour cloning per task (maximum likelihood of a Gaussian policy), for `ppo_bc`:
-/// the `bc/<task>` sections and each one's held-out action MSE.
-#[allow(clippy::type_complexity)]
+/// `config.bc_steps` steps on the demonstrations, then, with an `expert`,
+/// `config.dagger_rounds` rounds of DAgger (Ross, Gordon & Bagnell 2011) and an evaluation.
+/// The demonstrations' controllers are phase machines whose phase the observation does not
+/// show, so a policy cloned from them alone drifts into states they never visited and
+/// succeeds in 0–6 % of episodes; DAgger adds exactly those states, labelled.
+#[allow(clippy::too_many_arguments)]
 fn behaviour_cloning(
     demos: &Demos<'_>,
     task_names: &[String],
@@ -471,13 +548,14 @@ fn behaviour_cloning(
     config: &PretrainConfig,
     rng: &mut Rng,
     device: &Device,
+    mut expert: Option<&mut dyn BcExpert>,
     progress: &mut dyn FnMut(&str, u64, u64, f64),
-) -> Result<(Vec<(String, Vec<u8>)>, BTreeMap<String, f64>), String> {
+) -> Result<Cloned, String> {
     let (od, ad) = (demos.obs_dim, demos.act_dim);
     let inner = device.clone().inner();
     let norm_obs = &prepared.norm_obs;
-    let mut bc_sections: Vec<(String, Vec<u8>)> = Vec::new();
-    let mut bc_mse = BTreeMap::new();
+    let mut cloned = Cloned { sections: Vec::new(), mse: BTreeMap::new(), success: BTreeMap::new() };
+    let rounds = if expert.is_some() { config.dagger_rounds } else { 0 };
     for (task_index, task) in task_names.iter().enumerate() {
         let of_task = |e: &usize| demos.task_id[*e] as usize == task_index;
         let episode_steps = |eps: Vec<usize>| -> Vec<usize> { eps.into_iter().flat_map(|e| episode_range(demos, e)).collect() };
@@ -486,35 +564,88 @@ fn behaviour_cloning(
         if train_t.is_empty() {
             continue;
         }
+        // The training rows (normalised observations, actions), which DAgger extends.
+        let mut obs_rows = math::gather_rows(norm_obs, od, &train_t);
+        let mut act_rows = math::gather_rows(demos.actions, ad, &train_t);
         let mut policy = GaussianPolicy::new(od, ad, BC_HIDDEN, device);
         let mut optimizer = AdamConfig::new().init();
-        let gather = |rows: &[usize], device: &Device| {
-            let obs: Vec<f32> = rows.iter().flat_map(|&t| norm_obs[t * od..(t + 1) * od].iter().copied()).collect();
-            let act: Vec<f32> = rows.iter().flat_map(|&t| demos.actions[t * ad..(t + 1) * ad].iter().copied()).collect();
-            (tensor2(obs, rows.len(), od, device), tensor2(act, rows.len(), ad, device))
-        };
+        let total = config.bc_steps + u64::from(rounds) * config.dagger_steps;
+        let mut done = 0;
         let mut rows = Vec::with_capacity(256);
-        for step in 0..config.bc_steps {
-            rows.clear();
-            for _ in 0..256 {
-                rows.push(train_t[(rng.next_u64() % train_t.len() as u64) as usize]);
+        let mut fit = |policy: GaussianPolicy, obs_rows: &[f32], act_rows: &[f32], steps: u64, rng: &mut Rng| {
+            let mut policy = policy;
+            let n = (obs_rows.len() / od) as u64;
+            for _ in 0..steps {
+                rows.clear();
+                for _ in 0..256 {
+                    rows.push((rng.next_u64() % n) as usize);
+                }
+                let obs = tensor2(math::gather_rows(obs_rows, od, &rows), rows.len(), od, device);
+                let act = tensor2(math::gather_rows(act_rows, ad, &rows), rows.len(), ad, device);
+                let (log_prob, _) = policy.log_prob_and_entropy(obs, act);
+                let loss = log_prob.mean().neg();
+                let grads = GradientsParams::from_grads(loss.backward(), &policy);
+                policy = optimizer.step(config.learning_rate, policy, grads);
+                if done % 50 == 0 || done + 1 == total {
+                    progress(&format!("bc {task}"), done + 1, total, f64::from(loss.into_scalar::<f32>()));
+                }
+                done += 1;
             }
-            let (obs, act) = gather(&rows, device);
-            let (log_prob, _) = policy.log_prob_and_entropy(obs, act);
-            let loss = log_prob.mean().neg();
-            let grads = GradientsParams::from_grads(loss.backward(), &policy);
-            policy = optimizer.step(config.learning_rate, policy, grads);
-            if step % 50 == 0 || step + 1 == config.bc_steps {
-                progress(&format!("bc {task}"), step + 1, config.bc_steps, f64::from(loss.into_scalar::<f32>()));
+            policy
+        };
+        policy = fit(policy, &obs_rows, &act_rows, config.bc_steps, rng);
+        // The policy's mean action for raw observations, as the actors would compute it.
+        let inner = &inner;
+        let mean_action = |policy: &GaussianPolicy| {
+            let valid = policy.valid();
+            move |raw: &[f32]| -> Vec<f32> {
+                let mut obs = raw.to_vec();
+                prepared.normaliser.apply(&mut obs);
+                to_vec(valid.mean.forward(tensor2(obs, raw.len() / od, od, inner)))
+            }
+        };
+        if let Some(expert) = expert.as_deref_mut() {
+            for round in 1..=rounds {
+                let seed = Rng::stream(config.seed, DAGGER_STREAM, (task_index as u64) << 32 | u64::from(round)).next_u64();
+                let beta = config.dagger_beta.powi(round as i32);
+                let visited = expert.rollouts(task_index, config.dagger_episodes, beta, seed, &mut mean_action(&policy))?;
+                check_rollouts(&visited, od, ad).map_err(|e| format!("bc {task}, DAgger round {round}: {e}"))?;
+                let mut obs = visited.obs;
+                prepared.normaliser.apply(&mut obs);
+                obs_rows.extend_from_slice(&obs);
+                act_rows.extend_from_slice(&visited.labels);
+                policy = fit(policy, &obs_rows, &act_rows, config.dagger_steps, rng);
+            }
+            if config.bc_eval_episodes > 0 {
+                let seed = Rng::stream(config.seed, DAGGER_STREAM, (task_index as u64) << 32 | 0xffff_ffff).next_u64();
+                let eval = expert.rollouts(task_index, config.bc_eval_episodes, 0.0, seed, &mut mean_action(&policy))?;
+                check_rollouts(&eval, od, ad).map_err(|e| format!("bc {task}, evaluation: {e}"))?;
+                cloned.success.insert(task.clone(), eval.successes as f64 / eval.episodes.max(1) as f64);
             }
         }
         let eval_rows = if val_t.is_empty() { &train_t } else { &val_t };
-        let (obs, act) = gather(eval_rows, &inner);
+        let obs = tensor2(math::gather_rows(norm_obs, od, eval_rows), eval_rows.len(), od, inner);
+        let act = tensor2(math::gather_rows(demos.actions, ad, eval_rows), eval_rows.len(), ad, inner);
         let mse = f64::from((policy.valid().mean.forward(obs) - act).square().mean().into_scalar::<f32>());
-        bc_mse.insert(task.clone(), mse);
-        bc_sections.push((format!("bc/{task}"), nets::to_bytes(&policy).map_err(|e| e.to_string())?));
+        cloned.mse.insert(task.clone(), mse);
+        cloned.sections.push((format!("bc/{task}"), nets::to_bytes(&policy).map_err(|e| e.to_string())?));
     }
-    Ok((bc_sections, bc_mse))
+    Ok(cloned)
+}
+
+/// An expert's rollouts are whole rows of finite numbers.
+fn check_rollouts(visited: &ExpertRollouts, od: usize, ad: usize) -> Result<(), String> {
+    let steps = visited.obs.len() / od;
+    if !visited.obs.len().is_multiple_of(od) || visited.labels.len() != steps * ad {
+        return Err(format!("{} observation and {} label values are not rows of {od} and {ad}", visited.obs.len(), visited.labels.len()));
+    }
+    if let Some(v) = visited.obs.iter().chain(&visited.labels).find(|v| !v.is_finite()) {
+        return Err(format!("a non-finite value {v} among the visited states and labels"));
+    }
+    if visited.successes > visited.episodes {
+        return Err(format!("{} successes of {} episodes", visited.successes, visited.episodes));
+    }
+    Ok(())
 }
 
 /// The meta of a skills file of these settings (one resolution: `horizons` empty).
@@ -546,6 +677,7 @@ pub fn pretrain(
     dataset: &str,
     dataset_crc32: u32,
     config: &PretrainConfig,
+    expert: Option<&mut dyn BcExpert>,
     progress: &mut dyn FnMut(&str, u64, u64, f64),
 ) -> Result<Pretrained, String> {
     let h = config.horizon;
@@ -573,8 +705,9 @@ pub fn pretrain(
     let inner = device.clone().inner();
     let valid = vae.valid();
     let mut validation = validate_per_task(&valid.view(), &prepared, demos, task_names, &val, h, &prepared.mean_action(demos), &inner);
-    let (bc_sections, bc_mse) = behaviour_cloning(demos, task_names, &prepared, config, &mut rng, &device, progress)?;
-    validation.bc_mse = bc_mse;
+    let cloned = behaviour_cloning(demos, task_names, &prepared, config, &mut rng, &device, expert, progress)?;
+    validation.bc_mse = cloned.mse;
+    validation.bc_success = cloned.success;
 
     let meta = SkillsMeta { validation, ..skills_meta(demos, task_names, dataset, dataset_crc32, config) };
     let net = |e: NetError| e.to_string();
@@ -583,7 +716,7 @@ pub fn pretrain(
     let prior = nets::to_bytes(&vae.prior).map_err(net)?;
     let norm = prepared.normaliser.to_bytes();
     let mut sections: Vec<(&str, &[u8])> = vec![("encoder", &encoder), ("decoder", &decoder), ("prior", &prior), ("obs_norm", &norm)];
-    for (name, bytes) in &bc_sections {
+    for (name, bytes) in &cloned.sections {
         sections.push((name, bytes));
     }
     let file = SkillsFile::encode(&meta, &sections);
@@ -596,6 +729,7 @@ pub fn pretrain(
 /// the BC policies. `horizons` ascending, at least two; `config.horizon` is ignored (the
 /// file's `horizon` is the longest). The validation is reported per resolution against
 /// the mean-action baseline (the paper's Fig. 9 compares reconstruction across resolutions).
+#[allow(clippy::too_many_arguments)]
 pub fn pretrain_multires(
     demos: &Demos<'_>,
     task_names: &[String],
@@ -603,6 +737,7 @@ pub fn pretrain_multires(
     dataset_crc32: u32,
     config: &PretrainConfig,
     horizons: &[usize],
+    expert: Option<&mut dyn BcExpert>,
     progress: &mut dyn FnMut(&str, u64, u64, f64),
 ) -> Result<Pretrained, String> {
     if horizons.len() < 2 || horizons.len() > 8 || !horizons.windows(2).all(|w| w[0] < w[1]) {
@@ -646,7 +781,7 @@ pub fn pretrain_multires(
         .enumerate()
         .map(|(l, (&h, (_, val)))| validate_per_task(&valid.view(l), &prepared, demos, task_names, val, h, &mean_action, &inner))
         .collect();
-    let (bc_sections, bc_mse) = behaviour_cloning(demos, task_names, &prepared, config, &mut rng, &device, progress)?;
+    let cloned = behaviour_cloning(demos, task_names, &prepared, config, &mut rng, &device, expert, progress)?;
     // The summary: the mean over resolutions, and every held-out segment.
     let mean = |f: fn(&SkillsValidation) -> f64| resolutions.iter().map(f).sum::<f64>() / resolutions.len() as f64;
     let validation = SkillsValidation {
@@ -654,7 +789,8 @@ pub fn pretrain_multires(
         mean_action_mse: mean(|v| v.mean_action_mse),
         kl: mean(|v| v.kl),
         prior_nll: mean(|v| v.prior_nll),
-        bc_mse,
+        bc_mse: cloned.mse,
+        bc_success: cloned.success,
         segments: resolutions.iter().map(|v| v.segments).sum(),
         per_task: BTreeMap::new(),
     };
@@ -676,7 +812,7 @@ pub fn pretrain_multires(
         owned.push((prior, nets::to_bytes(&vae.priors[l]).map_err(net)?));
     }
     owned.push(("obs_norm".into(), prepared.normaliser.to_bytes()));
-    owned.extend(bc_sections);
+    owned.extend(cloned.sections);
     let sections: Vec<(&str, &[u8])> = owned.iter().map(|(n, b)| (n.as_str(), b.as_slice())).collect();
     let file = SkillsFile::encode(&meta, &sections);
     Ok(Pretrained { meta, file })
@@ -769,7 +905,7 @@ mod tests {
         let config =
             PretrainConfig { steps: 300, bc_steps: 20, hidden: 32, encoder_hidden: 32, batch: 32, horizon: 5, ..Default::default() };
         // The toy's one task is named reach (any task the BC policies are looked up by).
-        let out = pretrain(&demos, &["reach".into()], "toy", 0, &config, &mut |_, _, _, _| {}).unwrap();
+        let out = pretrain(&demos, &["reach".into()], "toy", 0, &config, None, &mut |_, _, _, _| {}).unwrap();
         let v = &out.meta.validation;
         // The mean action is ≈ 0, so its error is ≈ 0.25; the skills must do much better.
         assert!(v.mean_action_mse > 0.2, "{v:?}");
@@ -779,6 +915,96 @@ mod tests {
         assert_eq!(loaded.meta.horizon, 5);
         load_bc(&file, praxis_proto::config::Task::Reach, &Device::flex()).unwrap();
         assert!(load_bc(&file, praxis_proto::config::Task::SlipperyPush, &Device::flex()).unwrap_err().contains("bc/slippery_push"));
+    }
+
+    /// A toy expert for DAgger: every rollout visits one state the demonstrations never
+    /// hold, (3, 3, 3), where it would act (0.9, 0.9); an episode succeeds when the
+    /// policy's first action there is above 0.6. It records what it was asked.
+    #[derive(Default)]
+    struct ToyExpert {
+        asked: Vec<(usize, usize, f64, u64)>,
+        rows: usize,
+    }
+
+    impl BcExpert for ToyExpert {
+        fn rollouts(
+            &mut self,
+            task: usize,
+            episodes: usize,
+            beta: f64,
+            seed: u64,
+            policy: &mut dyn FnMut(&[f32]) -> Vec<f32>,
+        ) -> Result<ExpertRollouts, String> {
+            self.asked.push((task, episodes, beta, seed));
+            let obs = vec![3.0; self.rows * 3];
+            let actions = policy(&obs);
+            let successes = actions.chunks(2).take(episodes).filter(|a| a[0] > 0.6).count();
+            Ok(ExpertRollouts { obs, labels: vec![0.9; self.rows * 2], episodes, successes })
+        }
+    }
+
+    #[test]
+    fn dagger_adds_the_experts_labels_of_the_visited_states_and_measures_the_clone() {
+        let (obs, actions, ends, tasks) = toy();
+        let demos = Demos { obs: &obs, actions: &actions, episode_ends: &ends, task_id: &tasks, obs_dim: 3, act_dim: 2 };
+        let config = PretrainConfig {
+            steps: 5,
+            bc_steps: 100,
+            dagger_steps: 150,
+            dagger_episodes: 10,
+            bc_eval_episodes: 10,
+            hidden: 16,
+            encoder_hidden: 16,
+            batch: 16,
+            horizon: 5,
+            ..Default::default()
+        };
+        let names = ["reach".to_string()];
+        // Cloning the demonstrations alone: the state was never shown, the clone acts ≈ 0 there.
+        let mut expert = ToyExpert { rows: 200, ..Default::default() };
+        let cloned = pretrain(
+            &demos,
+            &names,
+            "toy",
+            0,
+            &PretrainConfig { dagger_rounds: 0, ..config.clone() },
+            Some(&mut expert),
+            &mut |_, _, _, _| {},
+        )
+        .unwrap();
+        assert_eq!(cloned.meta.validation.bc_success["reach"], 0.0);
+        assert_eq!(expert.asked.len(), 1, "only the evaluation: {:?}", expert.asked);
+        // Four rounds: β halves each round, each round has its own seed, then the evaluation at β = 0.
+        let mut expert = ToyExpert { rows: 200, ..Default::default() };
+        let out = pretrain(&demos, &names, "toy", 0, &config, Some(&mut expert), &mut |_, _, _, _| {}).unwrap();
+        let betas: Vec<f64> = expert.asked.iter().map(|a| a.2).collect();
+        assert_eq!(betas, [0.5, 0.25, 0.125, 0.0625, 0.0]);
+        let mut seeds: Vec<u64> = expert.asked.iter().map(|a| a.3).collect();
+        seeds.dedup();
+        assert_eq!(seeds.len(), 5, "{:?}", expert.asked);
+        assert!(expert.asked.iter().all(|a| a.0 == 0 && a.1 == 10));
+        assert_eq!(out.meta.validation.bc_success["reach"], 1.0, "the clone acts as the expert there now");
+        let again = SkillsFile::parse(out.file).unwrap();
+        assert_eq!(again.meta.validation.bc_success, out.meta.validation.bc_success, "the skills file keeps it");
+        // Without an expert nothing is measured, and nothing is recorded.
+        let plain = pretrain(&demos, &names, "toy", 0, &config, None, &mut |_, _, _, _| {}).unwrap();
+        assert!(plain.meta.validation.bc_success.is_empty());
+        // An expert whose rows do not fit is refused, naming the round.
+        struct Torn;
+        impl BcExpert for Torn {
+            fn rollouts(
+                &mut self,
+                _: usize,
+                episodes: usize,
+                _: f64,
+                _: u64,
+                _: &mut dyn FnMut(&[f32]) -> Vec<f32>,
+            ) -> Result<ExpertRollouts, String> {
+                Ok(ExpertRollouts { obs: vec![0.0; 6], labels: vec![0.0; 3], episodes, successes: 0 })
+            }
+        }
+        let err = pretrain(&demos, &names, "toy", 0, &config, Some(&mut Torn), &mut |_, _, _, _| {}).err().unwrap();
+        assert!(err.contains("bc reach, DAgger round 1") && err.contains("6 observation and 3 label values"), "{err}");
     }
 
     /// Per-task validation: a dataset of a learnable task and one whose actions are noise
@@ -800,7 +1026,7 @@ mod tests {
         let config =
             PretrainConfig { steps: 300, bc_steps: 20, hidden: 32, encoder_hidden: 32, batch: 32, horizon: 5, ..Default::default() };
         let names = ["reach".to_string(), "slippery_push".to_string()];
-        let out = pretrain(&demos, &names, "toy", 0, &config, &mut |_, _, _, _| {}).unwrap();
+        let out = pretrain(&demos, &names, "toy", 0, &config, None, &mut |_, _, _, _| {}).unwrap();
         let v = &out.meta.validation;
         let (learnable, noise) = (&v.per_task["reach"], &v.per_task["slippery_push"]);
         assert_eq!(learnable.segments + noise.segments, v.segments);
@@ -825,8 +1051,9 @@ mod tests {
             (Demos { episode_ends: &bad_ends, task_id: &bad_tasks[..2], ..base }, "episode_ends[1]"),
             (Demos { task_id: &bad_tasks, episode_ends: &ends[..2], ..base }, "task_id[1]"),
         ] {
-            let err =
-                pretrain(&demos, &names, "toy", 0, &PretrainConfig { steps: 1, ..Default::default() }, &mut |_, _, _, _| {}).err().unwrap();
+            let err = pretrain(&demos, &names, "toy", 0, &PretrainConfig { steps: 1, ..Default::default() }, None, &mut |_, _, _, _| {})
+                .err()
+                .unwrap();
             assert!(err.contains(needle), "{needle}: {err}");
         }
     }
@@ -880,7 +1107,7 @@ mod tests {
         let (obs, actions, ends, tasks) = toy();
         let demos = Demos { obs: &obs, actions: &actions, episode_ends: &ends, task_id: &tasks, obs_dim: 3, act_dim: 2 };
         let config = PretrainConfig { steps: 300, bc_steps: 20, hidden: 32, encoder_hidden: 32, batch: 32, ..Default::default() };
-        let out = pretrain_multires(&demos, &["reach".into()], "toy", 0, &config, &[3, 6], &mut |_, _, _, _| {}).unwrap();
+        let out = pretrain_multires(&demos, &["reach".into()], "toy", 0, &config, &[3, 6], None, &mut |_, _, _, _| {}).unwrap();
         let m = &out.meta;
         assert_eq!((m.horizon, m.horizons.clone(), m.resolutions.len()), (6, vec![3, 6], 2));
         for (h, v) in m.horizons.iter().zip(&m.resolutions) {
@@ -890,9 +1117,9 @@ mod tests {
         let loaded = load(&file, &Device::flex()).unwrap();
         assert_eq!((loaded.decoders.len(), loaded.priors.len()), (2, 2));
         load_bc(&file, praxis_proto::config::Task::Reach, &Device::flex()).unwrap();
-        let err = pretrain_multires(&demos, &["reach".into()], "toy", 0, &config, &[6, 3], &mut |_, _, _, _| {}).err().unwrap();
+        let err = pretrain_multires(&demos, &["reach".into()], "toy", 0, &config, &[6, 3], None, &mut |_, _, _, _| {}).err().unwrap();
         assert!(err.contains("ascending"), "{err}");
-        let err = pretrain_multires(&demos, &["reach".into()], "toy", 0, &config, &[3, 40], &mut |_, _, _, _| {}).err().unwrap();
+        let err = pretrain_multires(&demos, &["reach".into()], "toy", 0, &config, &[3, 40], None, &mut |_, _, _, _| {}).err().unwrap();
         assert!(err.contains("40-step windows"), "{err}");
     }
 

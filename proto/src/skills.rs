@@ -42,6 +42,10 @@ pub struct SkillsValidation {
     pub prior_nll: f64,
     /// Behaviour-cloning action MSE per task.
     pub bc_mse: BTreeMap<String, f64>,
+    /// Success rate of each task's behaviour-cloned policy (its mean action) on fresh
+    /// source episodes, where an expert could run them (`praxis pretrain`).
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub bc_success: BTreeMap<String, f64>,
     pub segments: u64,
     /// The same measures on each task's held-out segments (a dataset mixes tasks; one task's
     /// skills can be far worse than the mean says).

@@ -31,6 +31,33 @@ fn pretrained_skills_reproduce_held_out_demonstrations_and_are_reused_by_content
     assert!(String::from_utf8_lossy(&output.stdout).contains("cached skills"), "{}", String::from_utf8_lossy(&output.stdout));
 }
 
+/// `ppo_bc`'s starting point: each block task's behaviour-cloned policy, acting on its
+/// mean action with the skills file's observation statistics (as `ppo_bc` continues it),
+/// solves at least half of 40 fresh source episodes of its task (seeds the pretraining
+/// never ran), and the file records what `praxis pretrain` measured the same way.
+#[test]
+fn behaviour_cloned_policies_solve_half_of_their_source_tasks() {
+    use praxis_actor::tasks::{TaskKind, Variant};
+    use praxis_learner::nets::{tensor2, to_vec};
+    let file = SkillsFile::read(block_skills()).unwrap();
+    let od = file.meta.obs_dim;
+    let device = burn::tensor::Device::flex();
+    let normaliser = praxis_learner::norm::ObsNormaliser::from_bytes(file.section("obs_norm").unwrap(), od).unwrap();
+    for kind in [TaskKind::SlipperyPush, TaskKind::TableCleanup, TaskKind::PyramidStack] {
+        let policy = praxis_learner::skills::load_bc(&file, kind.task(), &device).unwrap();
+        let mut mean_action = |raw: &[f32]| {
+            let mut obs = raw.to_vec();
+            normaliser.apply(&mut obs);
+            to_vec(policy.mean.forward(tensor2(obs, raw.len() / od, od, &device)))
+        };
+        let run = praxis_actor::scripted::expert_rollouts(kind, Variant::Source, 40, 0.0, 0x7e57, &mut mean_action).unwrap();
+        let recorded = file.meta.validation.bc_success[kind.name()];
+        println!("{}: {} of 40 episodes (pretrain measured {:.0} %)", kind.name(), run.successes, 100.0 * recorded);
+        assert!(run.successes >= 20, "{}: the BC policy solved {} of 40 source episodes", kind.name(), run.successes);
+        assert!(recorded >= 0.5, "{}: pretrain measured {recorded}", kind.name());
+    }
+}
+
 #[test]
 fn bad_skills_files_are_refused_naming_the_field() {
     let dir = std::env::temp_dir().join(format!("praxis-badskills-{}", std::process::id()));

@@ -897,7 +897,7 @@ pub(crate) mod tests {
         let (obs, actions, ends, tasks) = random_demos(3);
         let demos = Demos { obs: &obs, actions: &actions, episode_ends: &ends, task_id: &tasks, obs_dim: 25, act_dim: 4 };
         let config = PretrainConfig { horizon: H, steps: 5, bc_steps: 2, hidden: 16, encoder_hidden: 16, batch: 8, ..Default::default() };
-        let out = pretrain(&demos, &["slippery_push".into()], "block", 1, &config, &mut |_, _, _, _| {}).unwrap();
+        let out = pretrain(&demos, &["slippery_push".into()], "block", 1, &config, None, &mut |_, _, _, _| {}).unwrap();
         let path = dir.join("skills.bin");
         std::fs::write(&path, out.file).unwrap();
         path
@@ -1254,8 +1254,9 @@ pub(crate) mod tests {
         let (obs, actions, ends, tasks) = random_demos(4);
         let demos = Demos { obs: &obs, actions: &actions, episode_ends: &ends, task_id: &tasks, obs_dim: 25, act_dim: 4 };
         let config = PretrainConfig { steps: 5, bc_steps: 2, hidden: 16, encoder_hidden: 16, batch: 8, ..Default::default() };
-        let out = crate::skills::pretrain_multires(&demos, &["slippery_push".into()], "block", 1, &config, &[3, H], &mut |_, _, _, _| {})
-            .unwrap();
+        let out =
+            crate::skills::pretrain_multires(&demos, &["slippery_push".into()], "block", 1, &config, &[3, H], None, &mut |_, _, _, _| {})
+                .unwrap();
         let path = dir.join("multires.bin");
         std::fs::write(&path, out.file).unwrap();
         path
