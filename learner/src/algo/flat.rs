@@ -81,8 +81,9 @@ pub fn flat_batch(
 }
 
 impl Flat {
-    /// A fresh actor–critic (`ppo`), or the skills file's behaviour-cloned policy of the
-    /// task with the dataset's observation statistics it was trained on (`ppo_bc`).
+    /// A fresh actor–critic (`ppo`) with running observation statistics, or the skills
+    /// file's behaviour-cloned policy of the task with the dataset's observation statistics
+    /// it was trained on, frozen (`ppo_bc`).
     pub fn new(config: &RunConfig, device: &Device) -> Result<Self, String> {
         let task = config.task_info();
         let mut model = ActorCritic::new(task.obs_dim, task.act_dim, config.ppo.hidden as usize, device);
@@ -151,7 +152,13 @@ impl Algorithm for Flat {
             &self.device,
         );
         self.model = Some(model);
-        self.normaliser.update(&raw_obs);
+        // `ppo_bc`'s policy was cloned on the dataset's statistics: they stay frozen, as
+        // for every skill-based run. Tracking the run's own observations moved the cloned
+        // policy's inputs under it (downstream slippery_push: 50–69 % success in the
+        // first epoch, 2–40 % by epoch 20 and 47 ± 32 % at the end; frozen, 96–99 %).
+        if self.config.algo != Algo::PpoBc {
+            self.normaliser.update(&raw_obs);
+        }
         let mut scalars = BTreeMap::new();
         stats.scalars(&mut scalars);
         let log_std = to_vec(self.model().policy.log_std.val());
@@ -216,6 +223,69 @@ mod tests {
             advantages[t] = next;
         }
         advantages
+    }
+
+    /// `ppo_bc` keeps the statistics its policy was cloned on; `ppo` tracks its own.
+    #[test]
+    fn ppo_bc_keeps_the_datasets_observation_statistics_and_ppo_tracks_its_own() {
+        use crate::algo::skill::tests::{skills_file, tempdir};
+        let dir = tempdir::Dir::new("flat-bc");
+        let skills = skills_file(&dir.0);
+        let file = praxis_proto::skills::SkillsFile::read(&skills).unwrap();
+        let dataset = ObsNormaliser::from_bytes(file.section("obs_norm").unwrap(), 25).unwrap();
+        // One 8-step episode that succeeds, its observations far from the dataset's.
+        let steps = 8;
+        let segment = Segment {
+            policy_version: 1,
+            actor_id: 0,
+            env_id: 0,
+            episode_id: 1,
+            segment_index: 0,
+            flags: TERMINATED | SUCCESS,
+            obs: (0..steps * 25).map(|i| 4.0 + (i % 7) as f32).collect(),
+            actions: vec![0.1; steps * 4],
+            log_probs: vec![-3.0; steps],
+            rewards: (0..steps).map(|t| if t + 1 == steps { 1.0 } else { 0.0 }).collect(),
+            aux: Vec::new(),
+            next_obs: vec![4.0; 25],
+        };
+        for algo in [Algo::PpoBc, Algo::Ppo] {
+            let config = RunConfig {
+                run_id: "flat-test".into(),
+                task: Task::SlipperyPush,
+                variant: praxis_proto::config::Variant::Downstream,
+                algo,
+                actors: 1,
+                envs_per_actor: 1,
+                epochs: 1,
+                steps_per_epoch: 64,
+                seed: 1,
+                segment_steps: 16,
+                run_dir: dir.0.join("run"),
+                ppo: Default::default(),
+                skills: skills.clone(),
+                dsr: Default::default(),
+                hippo: Default::default(),
+                env: Default::default(),
+                tensorboard_images: 0,
+                max_actors: 0,
+                instance: String::new(),
+                learner_threads: 1,
+                actor_patience_s: 0.0,
+                keep_checkpoints: 0,
+            };
+            config.validate().unwrap();
+            let device = Device::flex().autodiff();
+            let mut flat = Flat::new(&config, &device).unwrap();
+            let before = flat.normaliser.clone();
+            flat.update(vec![segment.clone()], &mut EpisodeTracker::default(), &mut Rng::new(1));
+            if algo == Algo::PpoBc {
+                assert_eq!(before, dataset, "ppo_bc starts from the dataset's statistics");
+                assert_eq!(flat.normaliser, dataset, "and keeps them");
+            } else {
+                assert!(flat.normaliser.count > before.count + 7.0 && flat.normaliser.mean[0] > 1.0, "{:?}", flat.normaliser);
+            }
+        }
     }
 
     #[test]
