@@ -228,7 +228,7 @@ mod tests {
     /// `ppo_bc` keeps the statistics its policy was cloned on; `ppo` tracks its own.
     #[test]
     fn ppo_bc_keeps_the_datasets_observation_statistics_and_ppo_tracks_its_own() {
-        use crate::algo::skill::tests::{skills_file, tempdir};
+        use crate::algo::skill::tests::{run_config, skills_file, tempdir};
         let dir = tempdir::Dir::new("flat-bc");
         let skills = skills_file(&dir.0);
         let file = praxis_proto::skills::SkillsFile::read(&skills).unwrap();
@@ -250,30 +250,7 @@ mod tests {
             next_obs: vec![4.0; 25],
         };
         for algo in [Algo::PpoBc, Algo::Ppo] {
-            let config = RunConfig {
-                run_id: "flat-test".into(),
-                task: Task::SlipperyPush,
-                variant: praxis_proto::config::Variant::Downstream,
-                algo,
-                actors: 1,
-                envs_per_actor: 1,
-                epochs: 1,
-                steps_per_epoch: 64,
-                seed: 1,
-                segment_steps: 16,
-                run_dir: dir.0.join("run"),
-                ppo: Default::default(),
-                skills: skills.clone(),
-                dsr: Default::default(),
-                hippo: Default::default(),
-                env: Default::default(),
-                tensorboard_images: 0,
-                max_actors: 0,
-                instance: String::new(),
-                learner_threads: 1,
-                actor_patience_s: 0.0,
-                keep_checkpoints: 0,
-            };
+            let config = run_config(algo, skills.clone(), &dir.0);
             config.validate().unwrap();
             let device = Device::flex().autodiff();
             let mut flat = Flat::new(&config, &device).unwrap();

@@ -903,10 +903,10 @@ pub(crate) mod tests {
         path
     }
 
-    fn learner(algo: Algo, objective: SkillObjective) -> (SkillLearner, tempdir::Dir) {
-        let dir = tempdir::Dir::new(algo.name());
-        let skills = skills_file(&dir.0);
-        let config = RunConfig {
+    /// A one-actor, one-epoch run of `algo` on downstream slippery_push with `skills`
+    /// (64 steps, segments of H), its folder under `dir`.
+    pub(crate) fn run_config(algo: Algo, skills: std::path::PathBuf, dir: &std::path::Path) -> RunConfig {
+        RunConfig {
             run_id: "hier-test".into(),
             task: praxis_proto::config::Task::SlipperyPush,
             variant: praxis_proto::config::Variant::Downstream,
@@ -917,10 +917,10 @@ pub(crate) mod tests {
             steps_per_epoch: 64,
             seed: 1,
             segment_steps: H as u32,
-            run_dir: dir.0.join("run"),
+            run_dir: dir.join("run"),
             ppo: Default::default(),
             skills,
-            dsr: DsrConfig { skill_objective: objective, ..DsrConfig::for_task(praxis_proto::config::Task::SlipperyPush) },
+            dsr: DsrConfig::for_task(praxis_proto::config::Task::SlipperyPush),
             hippo: Default::default(),
             env: Default::default(),
             tensorboard_images: 0,
@@ -929,7 +929,14 @@ pub(crate) mod tests {
             learner_threads: 1,
             actor_patience_s: 0.0,
             keep_checkpoints: 0,
-        };
+        }
+    }
+
+    fn learner(algo: Algo, objective: SkillObjective) -> (SkillLearner, tempdir::Dir) {
+        let dir = tempdir::Dir::new(algo.name());
+        let skills = skills_file(&dir.0);
+        let mut config = run_config(algo, skills, &dir.0);
+        config.dsr.skill_objective = objective;
         config.validate().unwrap();
         let device = Device::flex().autodiff();
         let _seeded = praxis_policy::nets::seed(&device, 1);
