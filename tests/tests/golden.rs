@@ -9,6 +9,13 @@
 //! ```
 //!
 //! and says why in its commit message.
+//!
+//! Bit for bit holds on one kind of machine: the matrix products' kernels and blocking
+//! (the `gemm` crate under burn-flex) follow the CPU's instruction set and cache sizes, so
+//! an AVX2 machine and an AVX-512 one round differently from the first product on. Each
+//! CPU model therefore has its own fixtures, `fixtures/golden/<model>/` (the model name of
+//! /proc/cpuinfo as a slug); on a model without them the tests fail and say how to record
+//! them. Re-bless on every model that has fixtures when a change moves the numbers.
 
 mod common;
 
@@ -48,8 +55,54 @@ fn comparable_metrics(run_dir: &Path) -> String {
     rows.iter().map(|row| keep.iter().map(|&i| row[i]).collect::<Vec<_>>().join(",") + "\n").collect()
 }
 
+/// The fixtures of every CPU model.
+fn fixtures() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("fixtures/golden")
+}
+
+/// This machine's CPU model as a folder name: /proc/cpuinfo's first `model name`,
+/// lowercased, every run of other characters than letters and digits one `-` (the
+/// architecture's name where there is none).
+fn cpu_model() -> String {
+    let info = std::fs::read_to_string("/proc/cpuinfo").unwrap_or_default();
+    let model = info
+        .lines()
+        .find_map(|line| line.strip_prefix("model name").and_then(|rest| rest.split_once(':')).map(|(_, name)| name.to_string()))
+        .unwrap_or_else(|| std::env::consts::ARCH.to_string());
+    slug(&model)
+}
+
+fn slug(text: &str) -> String {
+    let lowered: String = text.chars().map(|c| if c.is_ascii_alphanumeric() { c.to_ascii_lowercase() } else { ' ' }).collect();
+    lowered.split_whitespace().collect::<Vec<_>>().join("-")
+}
+
 fn fixture(name: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("fixtures/golden").join(format!("{name}.csv"))
+    fixtures().join(cpu_model()).join(format!("{name}.csv"))
+}
+
+/// The recorded metrics `name` of this CPU model.
+fn recorded(name: &str) -> String {
+    let path = fixture(name);
+    std::fs::read_to_string(&path).unwrap_or_else(|e| {
+        let models: Vec<String> = std::fs::read_dir(fixtures())
+            .map(|dir| dir.filter_map(|e| e.ok()).map(|e| e.file_name().to_string_lossy().into_owned()).collect())
+            .unwrap_or_default();
+        panic!(
+            "{}: {e}. The fixtures are bit-exact per CPU model and this one ({}) has none (recorded: {models:?}); \
+             record them here with PRAXIS_BLESS=1 cargo test -p praxis-tests --test golden, from a commit whose \
+             numbers are known good",
+            path.display(),
+            cpu_model()
+        )
+    })
+}
+
+#[test]
+fn cpu_models_become_folder_names() {
+    assert_eq!(slug("Intel(R) Xeon(R) Processor"), "intel-r-xeon-r-processor");
+    assert_eq!(slug(" AMD EPYC 7B13 64-Core Processor"), "amd-epyc-7b13-64-core-processor");
+    assert!(!cpu_model().is_empty());
 }
 
 /// Trains `args` into a fresh folder and compares its metrics with the fixture `name`
@@ -73,8 +126,7 @@ fn golden(name: &str, args: &[&str]) {
         std::fs::write(&path, &got).unwrap();
         println!("blessed {}", path.display());
     } else {
-        let want = std::fs::read_to_string(&path)
-            .unwrap_or_else(|e| panic!("{}: {e} (record it with PRAXIS_BLESS=1 cargo test -p praxis-tests --test golden)", path.display()));
+        let want = recorded(name);
         if got != want {
             let header: Vec<&str> = want.lines().next().unwrap_or_default().split(',').collect();
             let first_difference = want
@@ -149,7 +201,7 @@ fn downstream_slippery_push_dsr_killed_and_resumed_reproduces_its_recorded_metri
     let logs: String =
         ["actor-0", "actor-1"].iter().map(|a| std::fs::read_to_string(run_dir.join(format!("logs/{a}.log"))).unwrap()).collect();
     assert_eq!(logs.matches("restored the envs of the checkpoint").count(), 2, "both actors restored their envs:\n{logs}");
-    let want = std::fs::read_to_string(fixture("slippery_push-downstream-dsr")).unwrap();
+    let want = recorded("slippery_push-downstream-dsr");
     assert_eq!(comparable_metrics(&run_dir), want, "the resumed run's metrics differ from the uninterrupted run's fixture");
     let _ = std::fs::remove_dir_all(&run_dir);
 }
