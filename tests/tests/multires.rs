@@ -46,8 +46,9 @@ fn check_epochs(epochs: &[EpochMetrics]) {
 /// `multires` on source table_cleanup with the test's skills (`--horizons 5,10,20 --steps
 /// 1000`). Measured on seeds 1–3 (`praxis train --task table_cleanup --variant source --algo
 /// multires --epochs 20 --actors 2 --seed N --skills …`): success of the first five epochs
-/// 7.2 / 8.3 / 7.7 % → last five 17.8 / 19.7 / 18.4 %, gains of 10.6 to 11.4 points. The
-/// test (seed 1) asserts +8.
+/// 7.2 / 8.3 / 7.7 % → last five 17.8 / 19.7 / 18.4 %, gains of 10.6 to 11.4 points, on an
+/// Intel Xeon; on an AMD EPYC (AVX2, other rounding, so other runs) 6.3 / 11.5 / 9.8 % →
+/// 12.8 / 18.1 / 16.1 %, gains of 6.3 to 6.6. The test (seed 1) asserts +4.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn multires_improves_on_a_source_block_task_and_evaluates_deterministically() {
     let skills = tokio::task::spawn_blocking(|| block_multires_skills().clone()).await.unwrap();
@@ -83,4 +84,4 @@ async fn multires_improves_on_a_source_block_task_and_evaluates_deterministicall
 /// The run's length and the gain it must show over its first five epochs (measured: see
 /// the test's note).
 const EPOCHS: u32 = 20;
-const MARGIN: f64 = 0.08;
+const MARGIN: f64 = 0.04;
