@@ -29,6 +29,14 @@ pub struct PretrainArgs {
     /// with the scripted controller's action and trains 1000 more steps on everything.
     #[arg(long, default_value_t = 4)]
     pub dagger_rounds: u32,
+    /// DAgger rounds for the skills after their training on the demonstrations (0: the
+    /// demonstrations only, as in the DSR paper). Each runs 100 source episodes per task
+    /// with the skills as the policy (z from the prior every H steps), labels the visited
+    /// states with the scripted controller's action and trains the VAE and the prior 750
+    /// more steps on the demonstrations' and all visited windows. One resolution only.
+    /// Default: the dataset's ([`default_skill_dagger_rounds`]): 4 for hook, 0 for block.
+    #[arg(long)]
+    pub skill_dagger_rounds: Option<u32>,
     /// Skill horizon H.
     #[arg(long, default_value_t = 10)]
     pub horizon: usize,
@@ -53,6 +61,7 @@ impl PretrainArgs {
             steps: 3000,
             bc_steps: 1500,
             dagger_rounds: 4,
+            skill_dagger_rounds: None,
             horizon: 10,
             horizons: None,
             latent: 4,
@@ -85,9 +94,30 @@ impl PretrainArgs {
             steps: self.steps,
             bc_steps: self.bc_steps,
             dagger_rounds: self.dagger_rounds,
+            // Multi-resolution skills train on the demonstrations only (`run` refuses the flag).
+            skill_dagger_rounds: if self.multires().is_some() {
+                0
+            } else {
+                self.skill_dagger_rounds.unwrap_or(default_skill_dagger_rounds(self.demos.dataset))
+            },
             seed: self.demos.seed,
             ..PretrainConfig::default()
         }
+    }
+}
+
+/// The skills' DAgger rounds `praxis pretrain` runs on `dataset` unless told otherwise
+/// (`praxis_learner::skills::skill_dagger`; measured in ARCHITECTURE.md, "The skills'
+/// DAgger"). On hook it is what makes the skills a usable start: with z drawn from the
+/// prior they succeed in 47 % of source episodes after 4 rounds, and dsr and no_refinement
+/// reach 10.0 % and 11.0 % of downstream episodes at 327 680 steps, against 2.4 % and
+/// 1.9 % with the demonstrations alone. On block it is mixed (pyramid_stack 2 → 7 %,
+/// table_cleanup 9 → 17 %, slippery_push 22 → 17 % of source episodes) and doubles the
+/// main job's pretraining, so block keeps the paper's protocol.
+pub fn default_skill_dagger_rounds(dataset: Dataset) -> u32 {
+    match dataset {
+        Dataset::Hook => 4,
+        Dataset::Block => 0,
     }
 }
 
@@ -144,6 +174,14 @@ pub fn run(args: &PretrainArgs) -> anyhow::Result<PathBuf> {
     }
     if args.dagger_rounds > 64 {
         bail!("--dagger-rounds {}: must be in 0..=64", args.dagger_rounds);
+    }
+    if let Some(rounds) = args.skill_dagger_rounds {
+        if rounds > 64 {
+            bail!("--skill-dagger-rounds {rounds}: must be in 0..=64");
+        }
+        if rounds > 0 && args.multires().is_some() {
+            bail!("--skill-dagger-rounds {rounds}: the skills' DAgger is built for one resolution, not --horizons {:?}", args.horizons);
+        }
     }
     if !(args.beta.is_finite() && args.beta >= 0.0) {
         bail!("--beta {}: must be a finite number ≥ 0", args.beta);
@@ -239,6 +277,9 @@ pub fn run(args: &PretrainArgs) -> anyhow::Result<PathBuf> {
     for (task, mse) in &v.bc_mse {
         let success = v.bc_success.get(task).map_or(String::new(), |s| format!(", success {:.0} % of source episodes", 100.0 * s));
         println!("  behaviour cloning {task}: action MSE {mse:.4}{success}");
+    }
+    for (task, success) in &v.skill_success {
+        println!("  skills as the policy (z from the prior) {task}: success {:.0} % of source episodes", 100.0 * success);
     }
     Ok(std::path::absolute(&path)?)
 }

@@ -304,6 +304,10 @@ pub struct Labelled {
     pub obs: Vec<f32>,
     /// `[steps, 4]`, the expert's noise-free action for each of them.
     pub labels: Vec<f32>,
+    /// `[steps]`: which episode (0-based, in start order) each row belongs to. The
+    /// episodes run side by side, so their rows interleave; one episode's rows are in step
+    /// order.
+    pub episode_of_row: Vec<u32>,
     pub episodes: usize,
     /// Episodes that reached the goal.
     pub successes: usize,
@@ -314,11 +318,25 @@ pub struct Labelled {
 const LANES: usize = 32;
 const ROLLOUT_STREAM: u64 = 0x4441_4747;
 
+/// Where a row of the observations [`expert_rollouts`] hands its policy comes from: the
+/// episode (0-based, in start order) and the step within it, so a policy with a state per
+/// episode (a skill policy choosing z every H steps) can keep it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RowOf {
+    pub episode: usize,
+    pub step: usize,
+}
+
+/// The policy [`expert_rollouts`] runs: raw observations `[n, obs_dim]` and where each row
+/// comes from → actions `[n, 4]`.
+pub type RolloutPolicy<'a> = dyn FnMut(&[f32], &[RowOf]) -> Vec<f32> + 'a;
+
 /// Runs `episodes` episodes of `kind`/`variant` (episode i's env and noise from
 /// `seed` and i alone) in which each step executes, with probability `beta`, the expert's
 /// own action (with its demonstration noise) and otherwise `policy`'s: `policy` maps the
-/// raw observations of the episodes still running, `[n, obs_dim]`, to their actions,
-/// `[n, 4]`. Returns every visited state with the expert's label. A policy that returns
+/// raw observations of the episodes still running, `[n, obs_dim]`, with each row's
+/// [`RowOf`], to their actions, `[n, 4]`. Returns every visited state with the expert's
+/// label. A policy that returns
 /// the wrong count or non-finite values is an error naming it.
 pub fn expert_rollouts(
     kind: TaskKind,
@@ -326,7 +344,7 @@ pub fn expert_rollouts(
     episodes: usize,
     beta: f64,
     seed: u64,
-    policy: &mut dyn FnMut(&[f32]) -> Vec<f32>,
+    policy: &mut RolloutPolicy<'_>,
 ) -> Result<Labelled, String> {
     use crate::env::Env;
     struct Lane {
@@ -334,6 +352,7 @@ pub fn expert_rollouts(
         expert: Scripted,
         rng: Rng,
         obs: Vec<f32>,
+        at: RowOf,
     }
     let od = kind.obs_dim();
     let start = |index: usize| {
@@ -342,18 +361,21 @@ pub fn expert_rollouts(
         let mut env = ManipulationEnv::new(kind, variant, env_seed);
         let mut obs = vec![0.0; od];
         env.reset(&mut obs);
-        Lane { env, expert: Scripted::new(kind, env_seed ^ 0x5eed), rng: stream, obs }
+        Lane { env, expert: Scripted::new(kind, env_seed ^ 0x5eed), rng: stream, obs, at: RowOf { episode: index, step: 0 } }
     };
     let mut out = Labelled { episodes, ..Labelled::default() };
     let mut lanes: Vec<Lane> = (0..episodes.min(LANES)).map(start).collect();
     let mut started = lanes.len();
     let mut batch = Vec::with_capacity(LANES * od);
+    let mut rows = Vec::with_capacity(LANES);
     while !lanes.is_empty() {
         batch.clear();
+        rows.clear();
         for lane in &lanes {
             batch.extend_from_slice(&lane.obs);
+            rows.push(lane.at);
         }
-        let actions = policy(&batch);
+        let actions = policy(&batch, &rows);
         if actions.len() != lanes.len() * 4 {
             return Err(format!("policy: {} action values for {} observations (4 each)", actions.len(), lanes.len()));
         }
@@ -363,6 +385,8 @@ pub fn expert_rollouts(
             let action: &[f32] = if lane.rng.uniform() < beta { &expert_action } else { &actions[k * 4..(k + 1) * 4] };
             out.obs.extend_from_slice(&lane.obs);
             out.labels.extend_from_slice(&label);
+            out.episode_of_row.push(lane.at.episode as u32);
+            lane.at.step += 1;
             let outcome = lane.env.step(action, &mut lane.obs).map_err(|e| format!("policy action {action:?}: {e}"))?;
             if outcome.terminated {
                 out.successes += 1;
@@ -430,7 +454,7 @@ mod tests {
         let kind = TaskKind::TableCleanup;
         // β = 1: the expert drives, as when it records demonstrations.
         let mut calls = 0;
-        let mut idle = |obs: &[f32]| {
+        let mut idle = |obs: &[f32], _: &[RowOf]| {
             calls += 1;
             vec![0.0; obs.len() / kind.obs_dim() * 4]
         };
@@ -443,23 +467,38 @@ mod tests {
         // The labels are the noise-free commands: within [-1, 1], and the fingers open or closed.
         assert!(driven.labels.chunks(4).all(|a| a[..3].iter().all(|v| v.abs() <= 1.0) && a[3].abs() == 1.0));
         // β = 0: a policy that does nothing never succeeds, and every episode runs to its limit.
-        let idle_run =
-            expert_rollouts(kind, Variant::Source, 5, 0.0, 7, &mut |obs: &[f32]| vec![0.0; obs.len() / kind.obs_dim() * 4]).unwrap();
+        // The policy is told each row's episode and step, and the rows say their episode.
+        let mut seen = Vec::new();
+        let idle_run = expert_rollouts(kind, Variant::Source, 5, 0.0, 7, &mut |obs: &[f32], rows: &[RowOf]| {
+            seen.extend_from_slice(rows);
+            vec![0.0; obs.len() / kind.obs_dim() * 4]
+        })
+        .unwrap();
         assert_eq!(idle_run.successes, 0);
         assert_eq!(idle_run.obs.len() / kind.obs_dim(), 5 * 50, "5 episodes of table_cleanup's 50 steps");
+        for episode in 0..5 {
+            let steps: Vec<usize> = seen.iter().filter(|r| r.episode == episode).map(|r| r.step).collect();
+            assert_eq!(steps, (0..50).collect::<Vec<_>>(), "episode {episode}");
+        }
+        let rows_of = |e: u32| idle_run.episode_of_row.iter().filter(|&&x| x == e).count();
+        assert_eq!((0..5).map(rows_of).collect::<Vec<_>>(), [50; 5]);
+        assert_eq!(idle_run.episode_of_row, seen.iter().map(|r| r.episode as u32).collect::<Vec<_>>());
         // The same seed gives the same data.
         let again =
-            expert_rollouts(kind, Variant::Source, 40, 1.0, 7, &mut |obs: &[f32]| vec![0.0; obs.len() / kind.obs_dim() * 4]).unwrap();
+            expert_rollouts(kind, Variant::Source, 40, 1.0, 7, &mut |obs: &[f32], _: &[RowOf]| vec![0.0; obs.len() / kind.obs_dim() * 4])
+                .unwrap();
         assert_eq!(again, driven);
     }
 
     #[test]
     fn expert_rollouts_reject_a_policy_of_the_wrong_shape_or_non_finite_actions() {
         let kind = TaskKind::SlipperyPush;
-        let err = expert_rollouts(kind, Variant::Source, 3, 0.0, 1, &mut |_: &[f32]| vec![0.0; 5]).unwrap_err();
+        let err = expert_rollouts(kind, Variant::Source, 3, 0.0, 1, &mut |_: &[f32], _: &[RowOf]| vec![0.0; 5]).unwrap_err();
         assert!(err.contains("5 action values for 3 observations"), "{err}");
-        let err = expert_rollouts(kind, Variant::Source, 3, 0.0, 1, &mut |obs: &[f32]| vec![f32::NAN; obs.len() / kind.obs_dim() * 4])
-            .unwrap_err();
+        let err = expert_rollouts(kind, Variant::Source, 3, 0.0, 1, &mut |obs: &[f32], _: &[RowOf]| {
+            vec![f32::NAN; obs.len() / kind.obs_dim() * 4]
+        })
+        .unwrap_err();
         assert!(err.contains("NaN"), "{err}");
     }
 

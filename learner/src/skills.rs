@@ -10,7 +10,7 @@
 
 use burn::module::Module;
 use burn::nn::{Linear, LinearConfig, Lstm, LstmConfig};
-use burn::optim::{AdamConfig, GradientsParams};
+use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use std::collections::BTreeMap;
 
 use burn::tensor::{Device, Tensor};
@@ -63,8 +63,17 @@ pub struct PretrainConfig {
     /// Round r executes the expert's own action with probability `dagger_beta`^r (DAgger's
     /// β_i), the policy's otherwise.
     pub dagger_beta: f64,
-    /// Fresh source episodes the final BC policy is evaluated on, where an expert is given.
+    /// Fresh source episodes the final BC policy is evaluated on, where an expert is given
+    /// (and the skills, as a policy).
     pub bc_eval_episodes: usize,
+    /// DAgger rounds for the skills, where an expert is given (see [`skill_dagger`]): each
+    /// runs `skill_dagger_episodes` source episodes per task with the skills as the policy
+    /// (z drawn from the prior every H steps, the decoder's action), labels the visited
+    /// states with the expert's action, adds their H-step windows to the training windows
+    /// and trains the VAE and the prior `skill_dagger_steps` more steps on all of them.
+    pub skill_dagger_rounds: u32,
+    pub skill_dagger_episodes: usize,
+    pub skill_dagger_steps: u64,
     /// Every n-th episode is held out for validation.
     pub holdout_every: usize,
     pub seed: u64,
@@ -87,6 +96,9 @@ impl Default for PretrainConfig {
             dagger_steps: 1000,
             dagger_beta: 0.5,
             bc_eval_episodes: 100,
+            skill_dagger_rounds: 0,
+            skill_dagger_episodes: 100,
+            skill_dagger_steps: 750,
             holdout_every: 10,
             seed: 1,
         }
@@ -274,8 +286,24 @@ struct WindowBatch {
     rows: usize,
 }
 
-fn window_batch(norm_obs: &[f32], demos: &Demos<'_>, picks: &[(usize, usize)], horizon: usize, device: &Device) -> WindowBatch {
-    let (od, ad) = (demos.obs_dim, demos.act_dim);
+/// Step rows windows are cut from: normalised observations `[steps, od]` and actions
+/// `[steps, ad]` (the demonstrations', and the skills' DAgger data after them).
+#[derive(Debug, Clone, Copy)]
+struct Rows<'a> {
+    obs: &'a [f32],
+    actions: &'a [f32],
+    od: usize,
+    ad: usize,
+}
+
+impl<'a> Rows<'a> {
+    fn of_demos(prepared: &'a Prepared, demos: &Demos<'a>) -> Self {
+        Self { obs: &prepared.norm_obs, actions: demos.actions, od: demos.obs_dim, ad: demos.act_dim }
+    }
+}
+
+fn window_batch(rows: Rows<'_>, picks: &[(usize, usize)], horizon: usize, device: &Device) -> WindowBatch {
+    let (od, ad, norm_obs) = (rows.od, rows.ad, rows.obs);
     let b = picks.len();
     let mut segments = Vec::with_capacity(b * horizon * (od + ad));
     let mut obs = Vec::with_capacity(b * horizon * od);
@@ -285,7 +313,7 @@ fn window_batch(norm_obs: &[f32], demos: &Demos<'_>, picks: &[(usize, usize)], h
         first_obs.extend_from_slice(&norm_obs[first * od..(first + 1) * od]);
         for t in first..first + horizon {
             let o = &norm_obs[t * od..(t + 1) * od];
-            let a = &demos.actions[t * ad..(t + 1) * ad];
+            let a = &rows.actions[t * ad..(t + 1) * ad];
             segments.extend_from_slice(o);
             segments.extend_from_slice(a);
             obs.extend_from_slice(o);
@@ -401,8 +429,7 @@ fn episode_range(demos: &Demos<'_>, episode: usize) -> std::ops::Range<usize> {
 
 /// `config.batch` training windows drawn with `rng`, as tensors, and the posterior noise.
 fn training_batch(
-    prepared: &Prepared,
-    demos: &Demos<'_>,
+    rows: Rows<'_>,
     train: &[(usize, usize)],
     horizon: usize,
     config: &PretrainConfig,
@@ -410,7 +437,7 @@ fn training_batch(
     device: &Device,
 ) -> (WindowBatch, Tensor<2>) {
     let picks: Vec<(usize, usize)> = (0..config.batch).map(|_| train[(rng.next_u64() % train.len() as u64) as usize]).collect();
-    let batch = window_batch(&prepared.norm_obs, demos, &picks, horizon, device);
+    let batch = window_batch(rows, &picks, horizon, device);
     let eps: Vec<f32> = (0..batch.rows * config.latent_dim).map(|_| rng.normal() as f32).collect();
     let noise = tensor2(eps, batch.rows, config.latent_dim, device);
     (batch, noise)
@@ -430,7 +457,7 @@ fn validate(
     let mut validation = SkillsValidation { segments: val.len() as u64, ..Default::default() };
     let mut val_rows = 0usize;
     for chunk in val.chunks(512) {
-        let batch = window_batch(&prepared.norm_obs, demos, chunk, horizon, device);
+        let batch = window_batch(Rows::of_demos(prepared, demos), chunk, horizon, device);
         let (mse, kl, nll, _) = losses(vae, &batch, horizon, None);
         let rows = chunk.len();
         validation.reconstruction_mse += f64::from(mse.into_scalar::<f32>()) * rows as f64;
@@ -484,18 +511,22 @@ fn validate_per_task(
 pub trait BcExpert {
     /// Runs `episodes` source episodes of task `task` (an index into the dataset's task
     /// table), seeded by `seed`, in which each step executes, with probability `beta`, the
-    /// expert's own action and otherwise `policy`'s (raw observations `[n, obs_dim]` →
-    /// actions `[n, act_dim]`). Returns the visited raw observations with the expert's
-    /// labels, and how many episodes succeeded.
+    /// expert's own action and otherwise `policy`'s (raw observations `[n, obs_dim]` and
+    /// where each row comes from → actions `[n, act_dim]`). Returns the visited raw
+    /// observations with the expert's labels and their episodes, and how many episodes
+    /// succeeded.
     fn rollouts(
         &mut self,
         task: usize,
         episodes: usize,
         beta: f64,
         seed: u64,
-        policy: &mut dyn FnMut(&[f32]) -> Vec<f32>,
+        policy: &mut RolloutPolicy<'_>,
     ) -> Result<ExpertRollouts, String>;
 }
+
+/// Where each row of a batch [`BcExpert::rollouts`] hands its policy comes from.
+pub use praxis_actor::scripted::{RolloutPolicy, RowOf};
 
 /// What [`BcExpert::rollouts`] returns: the visited raw observations `[steps, obs_dim]`,
 /// the expert's labels `[steps, act_dim]`, the episodes and the successes.
@@ -512,7 +543,7 @@ impl BcExpert for ScriptedExpert {
         episodes: usize,
         beta: f64,
         seed: u64,
-        policy: &mut dyn FnMut(&[f32]) -> Vec<f32>,
+        policy: &mut RolloutPolicy<'_>,
     ) -> Result<ExpertRollouts, String> {
         use praxis_actor::tasks::{TaskKind, Variant};
         let kind = praxis_proto::config::Task::ALL
@@ -598,7 +629,7 @@ fn behaviour_cloning(
         let inner = &inner;
         let mean_action = |policy: &GaussianPolicy| {
             let valid = policy.valid();
-            move |raw: &[f32]| -> Vec<f32> {
+            move |raw: &[f32], _: &[RowOf]| -> Vec<f32> {
                 let mut obs = raw.to_vec();
                 prepared.normaliser.apply(&mut obs);
                 to_vec(valid.mean.forward(tensor2(obs, raw.len() / od, od, inner)))
@@ -642,10 +673,165 @@ fn check_rollouts(visited: &ExpertRollouts, od: usize, ad: usize) -> Result<(), 
     if let Some(v) = visited.obs.iter().chain(&visited.labels).find(|v| !v.is_finite()) {
         return Err(format!("a non-finite value {v} among the visited states and labels"));
     }
+    if visited.episode_of_row.len() != steps {
+        return Err(format!("{} episode indices for {steps} visited states", visited.episode_of_row.len()));
+    }
+    if let Some(e) = visited.episode_of_row.iter().find(|&&e| e as usize >= visited.episodes) {
+        return Err(format!("episode index {e} of {} episodes", visited.episodes));
+    }
     if visited.successes > visited.episodes {
         return Err(format!("{} successes of {} episodes", visited.successes, visited.episodes));
     }
     Ok(())
+}
+
+/// The random stream of the skills' DAgger: its episode seeds, its z draws and its
+/// training batches. It is not the main stream, so the BC sections trained after it are
+/// the same with or without it.
+const SKILL_DAGGER_STREAM: u64 = 0x534b_4447;
+
+/// The skills as a policy for [`BcExpert::rollouts`], as a skill-based run starts with
+/// them: every H steps of an episode z ~ p(z | s) (the prior, which π_h starts as), and
+/// each step the decoder's action a = π_off(s, z). Observations are normalised with the
+/// dataset's statistics; `rng` draws z.
+fn skill_policy<'a>(
+    vae: &'a SkillVae,
+    normaliser: &'a ObsNormaliser,
+    horizon: usize,
+    rng: &'a mut Rng,
+    device: &'a Device,
+) -> impl FnMut(&[f32], &[RowOf]) -> Vec<f32> + 'a {
+    let od = normaliser.dim();
+    let latent = vae.prior.log_std.val().dims()[0];
+    let log_std = to_vec(vae.prior.log_std.val());
+    let mut z_of: BTreeMap<usize, Vec<f32>> = BTreeMap::new();
+    move |raw: &[f32], rows: &[RowOf]| {
+        let n = rows.len();
+        let mut obs = raw.to_vec();
+        normaliser.apply(&mut obs);
+        let choose: Vec<usize> = (0..n).filter(|&k| rows[k].step.is_multiple_of(horizon) || !z_of.contains_key(&rows[k].episode)).collect();
+        if !choose.is_empty() {
+            let mean = to_vec(vae.prior.mean.forward(tensor2(math::gather_rows(&obs, od, &choose), choose.len(), od, device)));
+            for (i, &k) in choose.iter().enumerate() {
+                let z = (0..latent).map(|d| mean[i * latent + d] + log_std[d].exp() * rng.normal() as f32).collect();
+                z_of.insert(rows[k].episode, z);
+            }
+        }
+        let mut obs_z = Vec::with_capacity(n * (od + latent));
+        for (k, row) in rows.iter().enumerate() {
+            obs_z.extend_from_slice(&obs[k * od..(k + 1) * od]);
+            obs_z.extend_from_slice(&z_of[&row.episode]);
+        }
+        to_vec(decode(&vae.decoder, tensor2(obs_z, n, od + latent, device)))
+    }
+}
+
+/// Appends the visited states of `visited` (raw, normalised here) with the expert's labels
+/// to `rows`, one episode after another, and the first step of each of their H-step windows
+/// to `windows` (episode `usize::MAX`: not a demonstration).
+fn append_windows(
+    visited: &ExpertRollouts,
+    normaliser: &ObsNormaliser,
+    horizon: usize,
+    obs_rows: &mut Vec<f32>,
+    act_rows: &mut Vec<f32>,
+    windows: &mut Windows,
+) {
+    let (od, ad) = (normaliser.dim(), visited.labels.len() / visited.episode_of_row.len().max(1));
+    let mut order: Vec<usize> = (0..visited.episode_of_row.len()).collect();
+    // Stable: each episode's rows stay in step order.
+    order.sort_by_key(|&r| visited.episode_of_row[r]);
+    for episode in order.chunk_by(|&a, &b| visited.episode_of_row[a] == visited.episode_of_row[b]) {
+        let base = obs_rows.len() / od;
+        let mut obs = math::gather_rows(&visited.obs, od, episode);
+        normaliser.apply(&mut obs);
+        obs_rows.extend_from_slice(&obs);
+        act_rows.extend_from_slice(&math::gather_rows(&visited.labels, ad, episode));
+        if episode.len() >= horizon {
+            windows.extend((base..=base + episode.len() - horizon).map(|first| (first, usize::MAX)));
+        }
+    }
+}
+
+/// DAgger for the skills (issue 15; the DSR paper's skills see the demonstrations only).
+/// The decoder is closed-loop and the prior is what π_h starts as, so a skill-based run
+/// begins by driving them into states no demonstration holds, where neither has data —
+/// the failure DAgger fixes for the BC policies. `config.skill_dagger_rounds` rounds: the
+/// skills drive `config.skill_dagger_episodes` source episodes per task (round r executes
+/// the expert's own action with probability `dagger_beta`^r), the expert labels every
+/// visited state, the episodes' H-step windows (visited states, the expert's labels) join
+/// the training windows, and the VAE and the prior train `config.skill_dagger_steps` more
+/// steps on all of them. The encoder then reads what the expert meant to do from there,
+/// the decoder learns to do it, and the prior learns which skill the expert would pick.
+/// Returns the trained VAE.
+#[allow(clippy::too_many_arguments)]
+fn skill_dagger(
+    mut vae: SkillVae,
+    optimizer: &mut ModuleOptimizer,
+    prepared: &Prepared,
+    demos: &Demos<'_>,
+    tasks: &[(usize, &str)],
+    train: &[(usize, usize)],
+    config: &PretrainConfig,
+    expert: &mut dyn BcExpert,
+    device: &Device,
+    progress: &mut dyn FnMut(&str, u64, u64, f64),
+) -> Result<SkillVae, String> {
+    let (od, ad, h) = (demos.obs_dim, demos.act_dim, config.horizon);
+    let inner = device.clone().inner();
+    let mut obs_rows = prepared.norm_obs.clone();
+    let mut act_rows = demos.actions.to_vec();
+    let mut windows: Windows = train.to_vec();
+    let mut rng = Rng::stream(config.seed, SKILL_DAGGER_STREAM, 0);
+    let total = u64::from(config.skill_dagger_rounds) * config.skill_dagger_steps;
+    let mut done = 0;
+    for round in 1..=config.skill_dagger_rounds {
+        let beta = config.dagger_beta.powi(round as i32);
+        let valid = vae.valid();
+        for &(task, name) in tasks {
+            let seed = Rng::stream(config.seed, SKILL_DAGGER_STREAM, (task as u64) << 32 | u64::from(round)).next_u64();
+            let mut policy = skill_policy(&valid, &prepared.normaliser, h, &mut rng, &inner);
+            let visited = expert.rollouts(task, config.skill_dagger_episodes, beta, seed, &mut policy)?;
+            check_rollouts(&visited, od, ad).map_err(|e| format!("skills {name}, DAgger round {round}: {e}"))?;
+            append_windows(&visited, &prepared.normaliser, h, &mut obs_rows, &mut act_rows, &mut windows);
+        }
+        let rows = Rows { obs: &obs_rows, actions: &act_rows, od, ad };
+        for _ in 0..config.skill_dagger_steps {
+            let (batch, noise) = training_batch(rows, &windows, h, config, &mut rng, device);
+            let (mse, kl, nll, _) = losses(&vae.view(), &batch, h, Some(noise));
+            let loss = mse.clone() + kl * config.beta + nll;
+            let grads = GradientsParams::from_grads(loss.backward(), &vae);
+            vae = optimizer.step(config.learning_rate, vae, grads);
+            if done % 25 == 0 || done + 1 == total {
+                progress("skills DAgger", done + 1, total, f64::from(mse.into_scalar::<f32>()));
+            }
+            done += 1;
+        }
+    }
+    Ok(vae)
+}
+
+/// Each of `tasks`' success rate with the skills as the policy ([`skill_policy`]) on
+/// `config.bc_eval_episodes` fresh source episodes: where a skill-based run starts.
+fn skill_success(
+    vae: &SkillVae,
+    prepared: &Prepared,
+    tasks: &[(usize, &str)],
+    config: &PretrainConfig,
+    expert: &mut dyn BcExpert,
+    device: &Device,
+) -> Result<BTreeMap<String, f64>, String> {
+    let mut rng = Rng::stream(config.seed, SKILL_DAGGER_STREAM, 1);
+    let mut success = BTreeMap::new();
+    for &(task, name) in tasks {
+        let seed = Rng::stream(config.seed, SKILL_DAGGER_STREAM, (task as u64) << 32 | 0xffff_ffff).next_u64();
+        let mut policy = skill_policy(vae, &prepared.normaliser, config.horizon, &mut rng, device);
+        let eval = expert.rollouts(task, config.bc_eval_episodes, 0.0, seed, &mut policy)?;
+        let (od, ad) = (prepared.normaliser.dim(), eval.labels.len() / eval.episode_of_row.len().max(1));
+        check_rollouts(&eval, od, ad).map_err(|e| format!("skills {name}, evaluation: {e}"))?;
+        success.insert(name.to_string(), eval.successes as f64 / eval.episodes.max(1) as f64);
+    }
+    Ok(success)
 }
 
 /// The meta of a skills file of these settings (one resolution: `horizons` empty).
@@ -677,7 +863,7 @@ pub fn pretrain(
     dataset: &str,
     dataset_crc32: u32,
     config: &PretrainConfig,
-    expert: Option<&mut dyn BcExpert>,
+    mut expert: Option<&mut dyn BcExpert>,
     progress: &mut dyn FnMut(&str, u64, u64, f64),
 ) -> Result<Pretrained, String> {
     let h = config.horizon;
@@ -689,9 +875,9 @@ pub fn pretrain(
     let _seeded = praxis_policy::nets::seed(&device, config.seed);
     let mut rng = Rng::new(config.seed);
     let mut vae = SkillVae::new(od, ad, config, &device);
-    let mut optimizer = AdamConfig::new().init();
+    let mut optimizer: ModuleOptimizer = AdamConfig::new().init();
     for step in 0..config.steps {
-        let (batch, noise) = training_batch(&prepared, demos, &train, h, config, &mut rng, &device);
+        let (batch, noise) = training_batch(Rows::of_demos(&prepared, demos), &train, h, config, &mut rng, &device);
         let (mse, kl, nll, _) = losses(&vae.view(), &batch, h, Some(noise));
         let loss = mse.clone() + kl * config.beta + nll;
         let grads = GradientsParams::from_grads(loss.backward(), &vae);
@@ -701,10 +887,26 @@ pub fn pretrain(
         }
     }
 
+    // The tasks with training episodes, which the expert runs.
+    let tasks: Vec<(usize, &str)> = task_names
+        .iter()
+        .enumerate()
+        .filter(|&(t, _)| prepared.train_eps.iter().any(|&e| demos.task_id[e] as usize == t))
+        .map(|(t, name)| (t, name.as_str()))
+        .collect();
+    if let Some(expert) = expert.as_deref_mut() {
+        vae = skill_dagger(vae, &mut optimizer, &prepared, demos, &tasks, &train, config, expert, &device, progress)?;
+    }
+
     // Validation on the held-out episodes, with the posterior mean.
     let inner = device.clone().inner();
     let valid = vae.valid();
     let mut validation = validate_per_task(&valid.view(), &prepared, demos, task_names, &val, h, &prepared.mean_action(demos), &inner);
+    if let Some(expert) = expert.as_deref_mut()
+        && config.bc_eval_episodes > 0
+    {
+        validation.skill_success = skill_success(&valid, &prepared, &tasks, config, expert, &inner)?;
+    }
     let cloned = behaviour_cloning(demos, task_names, &prepared, config, &mut rng, &device, expert, progress)?;
     validation.bc_mse = cloned.mse;
     validation.bc_success = cloned.success;
@@ -756,7 +958,7 @@ pub fn pretrain_multires(
         let mut total: Option<Tensor<1>> = None;
         let mut mse_sum = 0.0;
         for (l, (&h, (train, _))) in horizons.iter().zip(&windows).enumerate() {
-            let (batch, noise) = training_batch(&prepared, demos, train, h, config, &mut rng, &device);
+            let (batch, noise) = training_batch(Rows::of_demos(&prepared, demos), train, h, config, &mut rng, &device);
             let (mse, kl, nll, _) = losses(&vae.view(l), &batch, h, Some(noise));
             mse_sum += f64::from(mse.clone().into_scalar::<f32>());
             let elbo = mse + kl * config.beta + nll;
@@ -791,6 +993,7 @@ pub fn pretrain_multires(
         prior_nll: mean(|v| v.prior_nll),
         bc_mse: cloned.mse,
         bc_success: cloned.success,
+        skill_success: BTreeMap::new(),
         segments: resolutions.iter().map(|v| v.segments).sum(),
         per_task: BTreeMap::new(),
     };
@@ -919,7 +1122,8 @@ mod tests {
 
     /// A toy expert for DAgger: every rollout visits one state the demonstrations never
     /// hold, (3, 3, 3), where it would act (0.9, 0.9); an episode succeeds when the
-    /// policy's first action there is above 0.6. It records what it was asked.
+    /// policy's first action there is above 0.6. Row r is step r / episodes of episode
+    /// r % episodes. It records what it was asked.
     #[derive(Default)]
     struct ToyExpert {
         asked: Vec<(usize, usize, f64, u64)>,
@@ -933,13 +1137,15 @@ mod tests {
             episodes: usize,
             beta: f64,
             seed: u64,
-            policy: &mut dyn FnMut(&[f32]) -> Vec<f32>,
+            policy: &mut RolloutPolicy<'_>,
         ) -> Result<ExpertRollouts, String> {
             self.asked.push((task, episodes, beta, seed));
             let obs = vec![3.0; self.rows * 3];
-            let actions = policy(&obs);
+            let rows: Vec<RowOf> = (0..self.rows).map(|r| RowOf { episode: r % episodes, step: r / episodes }).collect();
+            let actions = policy(&obs, &rows);
             let successes = actions.chunks(2).take(episodes).filter(|a| a[0] > 0.6).count();
-            Ok(ExpertRollouts { obs, labels: vec![0.9; self.rows * 2], episodes, successes })
+            let episode_of_row = rows.iter().map(|r| r.episode as u32).collect();
+            Ok(ExpertRollouts { obs, labels: vec![0.9; self.rows * 2], episode_of_row, episodes, successes })
         }
     }
 
@@ -957,6 +1163,7 @@ mod tests {
             encoder_hidden: 16,
             batch: 16,
             horizon: 5,
+            skill_dagger_rounds: 0,
             ..Default::default()
         };
         let names = ["reach".to_string()];
@@ -973,10 +1180,13 @@ mod tests {
         )
         .unwrap();
         assert_eq!(cloned.meta.validation.bc_success["reach"], 0.0);
-        assert_eq!(expert.asked.len(), 1, "only the evaluation: {:?}", expert.asked);
-        // Four rounds: β halves each round, each round has its own seed, then the evaluation at β = 0.
+        assert_eq!(expert.asked.len(), 2, "only the skills' and the clone's evaluations: {:?}", expert.asked);
+        // Four rounds: β halves each round, each round has its own seed, then the evaluation
+        // at β = 0 (after the skills' evaluation, the first question).
         let mut expert = ToyExpert { rows: 200, ..Default::default() };
         let out = pretrain(&demos, &names, "toy", 0, &config, Some(&mut expert), &mut |_, _, _, _| {}).unwrap();
+        assert_eq!(expert.asked[0].2, 0.0);
+        expert.asked.remove(0);
         let betas: Vec<f64> = expert.asked.iter().map(|a| a.2).collect();
         assert_eq!(betas, [0.5, 0.25, 0.125, 0.0625, 0.0]);
         let mut seeds: Vec<u64> = expert.asked.iter().map(|a| a.3).collect();
@@ -992,19 +1202,82 @@ mod tests {
         // An expert whose rows do not fit is refused, naming the round.
         struct Torn;
         impl BcExpert for Torn {
-            fn rollouts(
-                &mut self,
-                _: usize,
-                episodes: usize,
-                _: f64,
-                _: u64,
-                _: &mut dyn FnMut(&[f32]) -> Vec<f32>,
-            ) -> Result<ExpertRollouts, String> {
-                Ok(ExpertRollouts { obs: vec![0.0; 6], labels: vec![0.0; 3], episodes, successes: 0 })
+            fn rollouts(&mut self, _: usize, episodes: usize, _: f64, _: u64, _: &mut RolloutPolicy<'_>) -> Result<ExpertRollouts, String> {
+                Ok(ExpertRollouts { obs: vec![0.0; 6], labels: vec![0.0; 3], episode_of_row: vec![0; 2], episodes, successes: 0 })
             }
         }
-        let err = pretrain(&demos, &names, "toy", 0, &config, Some(&mut Torn), &mut |_, _, _, _| {}).err().unwrap();
+        let no_eval = PretrainConfig { bc_eval_episodes: 0, ..config.clone() };
+        let err = pretrain(&demos, &names, "toy", 0, &no_eval, Some(&mut Torn), &mut |_, _, _, _| {}).err().unwrap();
         assert!(err.contains("bc reach, DAgger round 1") && err.contains("6 observation and 3 label values"), "{err}");
+        let skill_rounds = PretrainConfig { skill_dagger_rounds: 1, ..config.clone() };
+        let err = pretrain(&demos, &names, "toy", 0, &skill_rounds, Some(&mut Torn), &mut |_, _, _, _| {}).err().unwrap();
+        assert!(err.contains("skills reach, DAgger round 1") && err.contains("6 observation and 3 label values"), "{err}");
+    }
+
+    /// The skills' DAgger: the skills drive (z from the prior every H steps), the expert's
+    /// labels of the states they visit join the windows, and the decoder then acts as the
+    /// expert there; the skills' success is measured before and after, and only the skills
+    /// change (the BC policies train on their own stream).
+    #[test]
+    fn skill_dagger_trains_the_skills_on_the_states_they_visit_with_the_experts_labels() {
+        let (obs, actions, ends, tasks) = toy();
+        let demos = Demos { obs: &obs, actions: &actions, episode_ends: &ends, task_id: &tasks, obs_dim: 3, act_dim: 2 };
+        let config = PretrainConfig {
+            steps: 200,
+            bc_steps: 20,
+            dagger_rounds: 0,
+            skill_dagger_rounds: 0,
+            skill_dagger_episodes: 10,
+            skill_dagger_steps: 200,
+            bc_eval_episodes: 10,
+            hidden: 32,
+            encoder_hidden: 32,
+            batch: 32,
+            horizon: 5,
+            ..Default::default()
+        };
+        let names = ["reach".to_string()];
+        let mut expert = ToyExpert { rows: 200, ..Default::default() };
+        let before = pretrain(&demos, &names, "toy", 0, &config, Some(&mut expert), &mut |_, _, _, _| {}).unwrap();
+        let mut expert = ToyExpert { rows: 200, ..Default::default() };
+        let rounds = PretrainConfig { skill_dagger_rounds: 2, ..config.clone() };
+        let after = pretrain(&demos, &names, "toy", 0, &rounds, Some(&mut expert), &mut |_, _, _, _| {}).unwrap();
+        // Two rounds (β 0.5, 0.25), the skills' evaluation, the clone's evaluation.
+        let betas: Vec<f64> = expert.asked.iter().map(|a| a.2).collect();
+        assert_eq!(betas, [0.5, 0.25, 0.0, 0.0]);
+        assert!(expert.asked.iter().all(|a| a.1 == 10));
+        let (b, a) = (&before.meta.validation, &after.meta.validation);
+        println!("skills' success before {:?}, after {:?}", b.skill_success, a.skill_success);
+        assert!(a.skill_success["reach"] >= 0.8, "the decoder acts as the expert at (3, 3, 3) now: {a:?}");
+        assert!(b.skill_success["reach"] <= 0.5, "{b:?}");
+        // The decoder's own action there, for z from the prior.
+        let loaded = load(&SkillsFile::parse(after.file.clone()).unwrap(), &Device::flex()).unwrap();
+        let normaliser = ObsNormaliser::from_bytes(SkillsFile::parse(after.file.clone()).unwrap().section("obs_norm").unwrap(), 3).unwrap();
+        let mut state = vec![3.0f32; 3];
+        normaliser.apply(&mut state);
+        let z = to_vec(loaded.prior().mean.forward(tensor2(state.clone(), 1, 3, &Device::flex())));
+        let action = to_vec(decode(loaded.decoder(), tensor2([state, z].concat(), 1, 7, &Device::flex())));
+        assert!(action.iter().all(|v| (v - 0.9).abs() < 0.1), "{action:?}");
+        // The demonstrations' segments are still reproduced.
+        assert!(a.reconstruction_mse < 0.25 * a.mean_action_mse, "{a:?}");
+        // The same seed gives the same skills.
+        let again =
+            pretrain(&demos, &names, "toy", 0, &rounds, Some(&mut ToyExpert { rows: 200, ..Default::default() }), &mut |_, _, _, _| {})
+                .unwrap();
+        let decoded = |file: Vec<u8>| {
+            let loaded = load(&SkillsFile::parse(file).unwrap(), &Device::flex()).unwrap();
+            let obs_z: Vec<f32> = obs[..300].chunks(3).flat_map(|o| o.iter().copied().chain([0.3, -0.2, 0.1, 0.0])).collect();
+            to_vec(decode(loaded.decoder(), tensor2(obs_z, 100, 7, &Device::flex())))
+        };
+        assert_eq!(decoded(after.file.clone()), decoded(again.file));
+        assert_eq!(again.meta.validation, after.meta.validation);
+        // The BC policies are the same numbers.
+        let (fb, fa) = (SkillsFile::parse(before.file).unwrap(), SkillsFile::parse(after.file).unwrap());
+        let bc_actions = |file: &SkillsFile| {
+            let policy = load_bc(file, praxis_proto::config::Task::Reach, &Device::flex()).unwrap();
+            to_vec(policy.mean.forward(tensor2(obs[..300].to_vec(), 100, 3, &Device::flex())))
+        };
+        assert_eq!(bc_actions(&fb), bc_actions(&fa));
     }
 
     /// Per-task validation: a dataset of a learnable task and one whose actions are noise
@@ -1083,7 +1356,7 @@ mod tests {
         let mut reference_total = 0.0f64;
         for (l, h) in [2usize, 4].into_iter().enumerate() {
             let (train, _) = prepared.windows(&demos, h).unwrap();
-            let batch = window_batch(&prepared.norm_obs, &demos, &train[..4], h, &device);
+            let batch = window_batch(Rows::of_demos(&prepared, &demos), &train[..4], h, &device);
             let (mean, log_std) = posterior(&vae.encoder, &vae.encoder_heads[l], batch.segments.clone());
             assert_eq!((mean.dims(), log_std.dims()), ([4, 2], [4, 2]));
             let (mse, kl, nll, decoded) = losses(&vae.view(l), &batch, h, None);

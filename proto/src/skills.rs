@@ -46,6 +46,11 @@ pub struct SkillsValidation {
     /// source episodes, where an expert could run them (`praxis pretrain`).
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub bc_success: BTreeMap<String, f64>,
+    /// Success rate of the skills as a policy (z drawn from the prior every H steps, the
+    /// decoder's action), where a skill-based run starts, on fresh source episodes of each
+    /// task, where an expert could run them (`praxis pretrain`).
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub skill_success: BTreeMap<String, f64>,
     pub segments: u64,
     /// The same measures on each task's held-out segments (a dataset mixes tasks; one task's
     /// skills can be far worse than the mean says).

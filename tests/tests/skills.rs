@@ -25,6 +25,11 @@ fn pretrained_skills_reproduce_held_out_demonstrations_and_are_reused_by_content
     for task in ["slippery_push", "table_cleanup", "pyramid_stack"] {
         assert!(file.section(&format!("bc/{task}")).is_ok(), "a BC policy for {task}");
     }
+    // The block dataset keeps the paper's protocol (skills from the demonstrations only),
+    // and the file records where the skills start as a policy on each task's source episodes.
+    for task in ["slippery_push", "table_cleanup", "pyramid_stack"] {
+        assert!((0.0..=1.0).contains(&v.skill_success[task]), "{task}: {v:?}");
+    }
     // A second call with the same inputs is answered from the cache.
     let cache = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("praxis-cache");
     let output = Command::new(PRAXIS).args(PRETRAIN).arg("--cache-dir").arg(&cache).output_within(COMMAND_TIMEOUT);
@@ -45,7 +50,7 @@ fn behaviour_cloned_policies_solve_half_of_their_source_tasks() {
     let normaliser = praxis_learner::norm::ObsNormaliser::from_bytes(file.section("obs_norm").unwrap(), od).unwrap();
     for kind in [TaskKind::SlipperyPush, TaskKind::TableCleanup, TaskKind::PyramidStack] {
         let policy = praxis_learner::skills::load_bc(&file, kind.task(), &device).unwrap();
-        let mut mean_action = |raw: &[f32]| {
+        let mut mean_action = |raw: &[f32], _: &[praxis_actor::scripted::RowOf]| {
             let mut obs = raw.to_vec();
             normaliser.apply(&mut obs);
             to_vec(policy.mean.forward(tensor2(obs, raw.len() / od, od, &device)))
@@ -56,6 +61,26 @@ fn behaviour_cloned_policies_solve_half_of_their_source_tasks() {
         assert!(run.successes >= 20, "{}: the BC policy solved {} of 40 source episodes", kind.name(), run.successes);
         assert!(recorded >= 0.5, "{}: pretrain measured {recorded}", kind.name());
     }
+}
+
+/// `praxis pretrain` refuses settings out of range before it records or trains anything,
+/// naming the flag and the value.
+#[test]
+fn pretrain_refuses_bad_skill_dagger_settings_naming_the_flag() {
+    let cache = std::env::temp_dir().join(format!("praxis-badpretrain-{}", std::process::id()));
+    for (extra, needle) in [
+        (&["--skill-dagger-rounds", "65"][..], "--skill-dagger-rounds 65: must be in 0..=64"),
+        (
+            &["--horizons", "5,10", "--skill-dagger-rounds", "2"][..],
+            "--skill-dagger-rounds 2: the skills' DAgger is built for one resolution",
+        ),
+        (&["--dagger-rounds", "99"][..], "--dagger-rounds 99: must be in 0..=64"),
+    ] {
+        let output = Command::new(PRAXIS).args(PRETRAIN).args(extra).arg("--cache-dir").arg(&cache).output_within(COMMAND_TIMEOUT);
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert!(!output.status.success() && stderr.contains(needle), "{extra:?}: {stderr}");
+    }
+    assert!(!cache.exists(), "nothing was recorded");
 }
 
 #[test]
