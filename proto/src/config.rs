@@ -81,7 +81,8 @@ impl DsrConfig {
     /// (−10, 0.01) give S 0.23 / 0.30 and on complex_hook (−20, 0.04) 0.15 / 0.56: the gate
     /// hardly tells novel from refined pairs, the mechanism that keeps the skill space from
     /// collapsing, so those two tasks take the probe's values. The learner's tests check
-    /// every task's defaults against these measured errors.
+    /// every task's defaults against these measured errors. complex_hook's residual also
+    /// starts wider (`low_init_log_std` −2; the reason is at its line).
     pub fn for_task(task: Task) -> Self {
         let mut config = Self::default();
         match task {
@@ -90,7 +91,17 @@ impl DsrConfig {
                 config.reskill_k = 0.000125;
                 config.reskill_c = 45_000.0;
             }
-            Task::ComplexHook => (config.alpha_max, config.rnd_k, config.rnd_c) = (1.0, -60.0, 0.078),
+            Task::ComplexHook => {
+                (config.alpha_max, config.rnd_k, config.rnd_c) = (1.0, -60.0, 0.078);
+                // The residual starts at σ = e^-2 ≈ 0.135, not 0.05: on complex_hook the gate
+                // opens within a few epochs and PPO then shrinks σ, so the residual's first
+                // σ is all the exploration refinement adds where success is the only
+                // reward. Measured (`praxis bench learn --task complex_hook --algos dsr
+                // --seeds 3 --budget 2048000`, the hook skills with the skills' DAgger):
+                // 42.5 ± 6.9 % with −2 against 16.4 ± 3.6 % with −3; the fixed skills
+                // (no_refinement) 21.7 ± 9.0 %.
+                config.low_init_log_std = -2.0;
+            }
             // Table 1: (1, −300, 0.025).
             Task::TableCleanup | Task::SlipperyPush | Task::Reach => {}
         }
