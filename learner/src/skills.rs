@@ -443,6 +443,27 @@ fn training_batch(
     (batch, noise)
 }
 
+/// One gradient step of the skill VAE and its prior on a batch of `windows` of `rows`
+/// (the ELBO's reconstruction and β-weighted KL, plus the prior's NLL); returns the
+/// stepped VAE and the batch's reconstruction MSE.
+#[allow(clippy::too_many_arguments)]
+fn vae_step(
+    vae: SkillVae,
+    optimizer: &mut ModuleOptimizer,
+    rows: Rows<'_>,
+    windows: &[(usize, usize)],
+    config: &PretrainConfig,
+    rng: &mut Rng,
+    device: &Device,
+) -> (SkillVae, Tensor<1>) {
+    let h = config.horizon;
+    let (batch, noise) = training_batch(rows, windows, h, config, rng, device);
+    let (mse, kl, nll, _) = losses(&vae.view(), &batch, h, Some(noise));
+    let loss = mse.clone() + kl * config.beta + nll;
+    let grads = GradientsParams::from_grads(loss.backward(), &vae);
+    (optimizer.step(config.learning_rate, vae, grads), mse)
+}
+
 /// One resolution's held-out errors, with the posterior mean (`bc_mse` left empty).
 fn validate(
     vae: &VaeView<'_>,
@@ -557,6 +578,15 @@ impl BcExpert for ScriptedExpert {
 /// The random stream of DAgger's episode seeds.
 const DAGGER_STREAM: u64 = 0x4441_4747;
 
+/// The seed of the expert's episodes for `task` in DAgger round `round` of `stream`
+/// ([`EVALUATION`]: the evaluation after the rounds).
+fn episodes_seed(config: &PretrainConfig, stream: u64, task: usize, round: u32) -> u64 {
+    Rng::stream(config.seed, stream, (task as u64) << 32 | u64::from(round)).next_u64()
+}
+
+/// The "round" of the evaluation episodes in [`episodes_seed`].
+const EVALUATION: u32 = u32::MAX;
+
 /// What [`behaviour_cloning`] makes: the `bc/<task>` sections, each one's held-out action
 /// MSE and, where an expert ran, its success rate on fresh source episodes.
 struct Cloned {
@@ -637,7 +667,7 @@ fn behaviour_cloning(
         };
         if let Some(expert) = expert.as_deref_mut() {
             for round in 1..=rounds {
-                let seed = Rng::stream(config.seed, DAGGER_STREAM, (task_index as u64) << 32 | u64::from(round)).next_u64();
+                let seed = episodes_seed(config, DAGGER_STREAM, task_index, round);
                 let beta = config.dagger_beta.powi(round as i32);
                 let visited = expert.rollouts(task_index, config.dagger_episodes, beta, seed, &mut mean_action(&policy))?;
                 check_rollouts(&visited, od, ad).map_err(|e| format!("bc {task}, DAgger round {round}: {e}"))?;
@@ -648,7 +678,7 @@ fn behaviour_cloning(
                 policy = fit(policy, &obs_rows, &act_rows, config.dagger_steps, rng);
             }
             if config.bc_eval_episodes > 0 {
-                let seed = Rng::stream(config.seed, DAGGER_STREAM, (task_index as u64) << 32 | 0xffff_ffff).next_u64();
+                let seed = episodes_seed(config, DAGGER_STREAM, task_index, EVALUATION);
                 let eval = expert.rollouts(task_index, config.bc_eval_episodes, 0.0, seed, &mut mean_action(&policy))?;
                 check_rollouts(&eval, od, ad).map_err(|e| format!("bc {task}, evaluation: {e}"))?;
                 cloned.success.insert(task.clone(), eval.successes as f64 / eval.episodes.max(1) as f64);
@@ -737,6 +767,7 @@ fn append_windows(
     act_rows: &mut Vec<f32>,
     windows: &mut Windows,
 ) {
+    // `check_rollouts` has checked that the labels are whole rows of the action size.
     let (od, ad) = (normaliser.dim(), visited.labels.len() / visited.episode_of_row.len().max(1));
     let mut order: Vec<usize> = (0..visited.episode_of_row.len()).collect();
     // Stable: each episode's rows stay in step order.
@@ -789,7 +820,7 @@ fn skill_dagger(
         let beta = config.dagger_beta.powi(round as i32);
         let valid = vae.valid();
         for &(task, name) in tasks {
-            let seed = Rng::stream(config.seed, SKILL_DAGGER_STREAM, (task as u64) << 32 | u64::from(round)).next_u64();
+            let seed = episodes_seed(config, SKILL_DAGGER_STREAM, task, round);
             let mut policy = skill_policy(&valid, &prepared.normaliser, h, &mut rng, &inner);
             let visited = expert.rollouts(task, config.skill_dagger_episodes, beta, seed, &mut policy)?;
             check_rollouts(&visited, od, ad).map_err(|e| format!("skills {name}, DAgger round {round}: {e}"))?;
@@ -797,11 +828,8 @@ fn skill_dagger(
         }
         let rows = Rows { obs: &obs_rows, actions: &act_rows, od, ad };
         for _ in 0..config.skill_dagger_steps {
-            let (batch, noise) = training_batch(rows, &windows, h, config, &mut rng, device);
-            let (mse, kl, nll, _) = losses(&vae.view(), &batch, h, Some(noise));
-            let loss = mse.clone() + kl * config.beta + nll;
-            let grads = GradientsParams::from_grads(loss.backward(), &vae);
-            vae = optimizer.step(config.learning_rate, vae, grads);
+            let mse;
+            (vae, mse) = vae_step(vae, optimizer, rows, &windows, config, &mut rng, device);
             if done % 25 == 0 || done + 1 == total {
                 progress("skills DAgger", done + 1, total, f64::from(mse.into_scalar::<f32>()));
             }
@@ -816,6 +844,7 @@ fn skill_dagger(
 fn skill_success(
     vae: &SkillVae,
     prepared: &Prepared,
+    demos: &Demos<'_>,
     tasks: &[(usize, &str)],
     config: &PretrainConfig,
     expert: &mut dyn BcExpert,
@@ -824,11 +853,10 @@ fn skill_success(
     let mut rng = Rng::stream(config.seed, SKILL_DAGGER_STREAM, 1);
     let mut success = BTreeMap::new();
     for &(task, name) in tasks {
-        let seed = Rng::stream(config.seed, SKILL_DAGGER_STREAM, (task as u64) << 32 | 0xffff_ffff).next_u64();
+        let seed = episodes_seed(config, SKILL_DAGGER_STREAM, task, EVALUATION);
         let mut policy = skill_policy(vae, &prepared.normaliser, config.horizon, &mut rng, device);
         let eval = expert.rollouts(task, config.bc_eval_episodes, 0.0, seed, &mut policy)?;
-        let (od, ad) = (prepared.normaliser.dim(), eval.labels.len() / eval.episode_of_row.len().max(1));
-        check_rollouts(&eval, od, ad).map_err(|e| format!("skills {name}, evaluation: {e}"))?;
+        check_rollouts(&eval, demos.obs_dim, demos.act_dim).map_err(|e| format!("skills {name}, evaluation: {e}"))?;
         success.insert(name.to_string(), eval.successes as f64 / eval.episodes.max(1) as f64);
     }
     Ok(success)
@@ -877,11 +905,8 @@ pub fn pretrain(
     let mut vae = SkillVae::new(od, ad, config, &device);
     let mut optimizer: ModuleOptimizer = AdamConfig::new().init();
     for step in 0..config.steps {
-        let (batch, noise) = training_batch(Rows::of_demos(&prepared, demos), &train, h, config, &mut rng, &device);
-        let (mse, kl, nll, _) = losses(&vae.view(), &batch, h, Some(noise));
-        let loss = mse.clone() + kl * config.beta + nll;
-        let grads = GradientsParams::from_grads(loss.backward(), &vae);
-        vae = optimizer.step(config.learning_rate, vae, grads);
+        let mse;
+        (vae, mse) = vae_step(vae, &mut optimizer, Rows::of_demos(&prepared, demos), &train, config, &mut rng, &device);
         if step % 25 == 0 || step + 1 == config.steps {
             progress("skills", step + 1, config.steps, f64::from(mse.into_scalar::<f32>()));
         }
@@ -905,7 +930,7 @@ pub fn pretrain(
     if let Some(expert) = expert.as_deref_mut()
         && config.bc_eval_episodes > 0
     {
-        validation.skill_success = skill_success(&valid, &prepared, &tasks, config, expert, &inner)?;
+        validation.skill_success = skill_success(&valid, &prepared, demos, &tasks, config, expert, &inner)?;
     }
     let cloned = behaviour_cloning(demos, task_names, &prepared, config, &mut rng, &device, expert, progress)?;
     validation.bc_mse = cloned.mse;
