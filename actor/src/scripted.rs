@@ -316,6 +316,10 @@ pub struct Labelled {
 /// Episodes of `kind`/`variant` run at once by [`expert_rollouts`], so the policy is
 /// asked for a batch of actions per step.
 const LANES: usize = 32;
+/// The lanes' episode streams, keyed by the caller's seed. The learner's DAgger uses the
+/// same tag to derive that seed from its own (`praxis_learner::skills`): the two streams
+/// are keyed by different seeds. Changing either tag would change every pretrained
+/// BC policy and its recorded results.
 const ROLLOUT_STREAM: u64 = 0x4441_4747;
 
 /// Where a row of the observations [`expert_rollouts`] hands its policy comes from: the

@@ -970,6 +970,14 @@ pub fn pretrain_multires(
     if horizons.len() < 2 || horizons.len() > 8 || !horizons.windows(2).all(|w| w[0] < w[1]) {
         return Err(format!("horizons {horizons:?}: must be 2 to 8 ascending horizons"));
     }
+    if config.skill_dagger_rounds != 0 {
+        // The skills' DAgger relabels one decoder's rollouts; a multi-resolution file has
+        // one per horizon, and which one should drive the expert's states is not defined.
+        return Err(format!(
+            "skill_dagger_rounds {}: the skills' DAgger is for single-horizon skills; use 0 with multiple horizons",
+            config.skill_dagger_rounds
+        ));
+    }
     let prepared = Prepared::new(demos, task_names, config, horizons)?;
     let windows = horizons.iter().map(|&h| prepared.windows(demos, h)).collect::<Result<Vec<_>, _>>()?;
     let (od, ad) = (demos.obs_dim, demos.act_dim);
@@ -1419,6 +1427,9 @@ mod tests {
         assert!(err.contains("ascending"), "{err}");
         let err = pretrain_multires(&demos, &["reach".into()], "toy", 0, &config, &[3, 40], None, &mut |_, _, _, _| {}).err().unwrap();
         assert!(err.contains("40-step windows"), "{err}");
+        let dagger = PretrainConfig { skill_dagger_rounds: 2, ..config };
+        let err = pretrain_multires(&demos, &["reach".into()], "toy", 0, &dagger, &[3, 6], None, &mut |_, _, _, _| {}).err().unwrap();
+        assert!(err.contains("skill_dagger_rounds 2"), "{err}");
     }
 
     #[test]
