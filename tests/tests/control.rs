@@ -3,7 +3,6 @@
 
 mod common;
 
-use std::io::{BufRead, BufReader};
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
@@ -255,19 +254,10 @@ async fn a_sigkilled_learner_fails_the_run_and_no_actor_outlives_it() {
     server.shutdown().await;
 }
 
-/// Reads `praxis serve`'s first stdout line, "serving on ADDR".
-fn served_address(child: &mut std::process::Child) -> String {
-    let mut line = String::new();
-    BufReader::new(child.stdout.as_mut().unwrap()).read_line(&mut line).unwrap();
-    line.trim().strip_prefix("serving on ").unwrap_or_else(|| panic!("unexpected first line {line:?}")).to_string()
-}
-
 #[test]
 fn the_cli_trains_inspects_and_stops_runs_on_a_real_server() {
     let runs = std::env::temp_dir().join(format!("praxis-cli-{}", std::process::id()));
-    let mut server =
-        Command::new(PRAXIS).args(["serve", "--bind", "127.0.0.1:0", "--runs-root"]).arg(&runs).stdout(Stdio::piped()).spawn().unwrap();
-    let address = served_address(&mut server);
+    let (mut server, address) = serve_locally(&runs);
     let run_id = format!("cli-{}", std::process::id());
     let train = Command::new(PRAXIS)
         .args([
@@ -552,10 +542,7 @@ async fn a_non_loopback_bind_needs_a_bearer_token_checked_on_every_rpc_but_healt
 async fn a_restarted_coordinator_rediscovers_runs_and_cleans_what_dead_processes_left() {
     use praxis_proto::grpc::ResumeRunRequest;
     let runs = std::env::temp_dir().join(format!("praxis-rediscover-{}", std::process::id()));
-    let serve =
-        || Command::new(PRAXIS).args(["serve", "--bind", "127.0.0.1:0", "--runs-root"]).arg(&runs).stdout(Stdio::piped()).spawn().unwrap();
-    let mut first = serve();
-    let address = served_address(&mut first);
+    let (mut first, address) = serve_locally(&runs);
     let mut client = praxis_proto::grpc::control_client::ControlClient::connect(format!("http://{address}")).await.unwrap();
     let spec = RunSpec {
         task: "reach".into(),
@@ -583,8 +570,7 @@ async fn a_restarted_coordinator_rediscovers_runs_and_cleans_what_dead_processes
     }
     assert!(!files_mentioning(&status.run_id).is_empty(), "the killed processes leave shared memory behind");
 
-    let mut second = serve();
-    let address = served_address(&mut second);
+    let (mut second, address) = serve_locally(&runs);
     let mut client = praxis_proto::grpc::control_client::ControlClient::connect(format!("http://{address}")).await.unwrap();
     let listed = client.list_runs(ListRunsRequest {}).await.unwrap().into_inner().runs;
     let found = listed.iter().find(|r| r.run_id == status.run_id).expect("the run is rediscovered");
@@ -669,9 +655,7 @@ async fn evaluate_and_checkpoint_snapshots_of_a_trained_run() {
 async fn sigterm_or_sigint_of_praxis_serve_ends_every_run_process_and_leaves_no_shared_memory() {
     for (signal, name) in [(libc::SIGTERM, "term"), (libc::SIGINT, "int")] {
         let runs = std::env::temp_dir().join(format!("praxis-signal-{name}-{}", std::process::id()));
-        let mut server =
-            Command::new(PRAXIS).args(["serve", "--bind", "127.0.0.1:0", "--runs-root"]).arg(&runs).stdout(Stdio::piped()).spawn().unwrap();
-        let address = served_address(&mut server);
+        let (mut server, address) = serve_locally(&runs);
         let mut client = praxis_proto::grpc::control_client::ControlClient::connect(format!("http://{address}")).await.unwrap();
         let spec = RunSpec { run_id: format!("sig{name}-{}", std::process::id()), ..reach_spec("unused", 2, 1000, 4096) };
         let status = client.start_run(StartRunRequest { spec: Some(spec) }).await.unwrap().into_inner();

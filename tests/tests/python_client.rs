@@ -5,11 +5,10 @@
 
 mod common;
 
-use std::io::{BufRead, BufReader};
 use std::path::PathBuf;
-use std::process::{Command, Stdio};
+use std::process::Command;
 
-use common::{COMMAND_TIMEOUT, OutputWithin, PRAXIS, wait_child};
+use common::{COMMAND_TIMEOUT, OutputWithin, serve_locally, wait_child};
 
 const CLIENT: &str = r#"
 import sys
@@ -63,15 +62,7 @@ fn a_python_grpcio_client_starts_watches_and_stops_runs() {
         .output_within(COMMAND_TIMEOUT);
     assert!(generated.status.success(), "stub generation failed: {}", String::from_utf8_lossy(&generated.stderr));
 
-    let mut server = Command::new(PRAXIS)
-        .args(["serve", "--bind", "127.0.0.1:0", "--runs-root"])
-        .arg(root.join("runs"))
-        .stdout(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut line = String::new();
-    BufReader::new(server.stdout.as_mut().unwrap()).read_line(&mut line).unwrap();
-    let address = line.trim().strip_prefix("serving on ").unwrap().to_string();
+    let (mut server, address) = serve_locally(&root.join("runs"));
     let output = Command::new("python3")
         .args(["-c", CLIENT])
         .arg(&stubs)
@@ -108,15 +99,7 @@ print("reflection v1alpha ok:", sorted(services))
 #[test]
 fn pythons_grpcio_reflection_client_discovers_the_api_over_v1alpha() {
     let root = std::env::temp_dir().join(format!("praxis-py-reflection-{}", std::process::id()));
-    let mut server = Command::new(PRAXIS)
-        .args(["serve", "--bind", "127.0.0.1:0", "--runs-root"])
-        .arg(root.join("runs"))
-        .stdout(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut line = String::new();
-    BufReader::new(server.stdout.as_mut().unwrap()).read_line(&mut line).unwrap();
-    let address = line.trim().strip_prefix("serving on ").unwrap().to_string();
+    let (mut server, address) = serve_locally(&root.join("runs"));
     let output = Command::new("python3").args(["-c", REFLECTION_CLIENT]).arg(&address).output_within(COMMAND_TIMEOUT);
     let text = format!("{}{}", String::from_utf8_lossy(&output.stdout), String::from_utf8_lossy(&output.stderr));
     // SAFETY: SIGINT to the server child: it stops and exits.

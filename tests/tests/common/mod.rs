@@ -70,6 +70,28 @@ impl TestServer {
     }
 }
 
+/// Reads `praxis serve`'s first stdout line ("serving on ADDR") and returns ADDR; fails
+/// the test with what it printed instead when the server exits first.
+pub fn served_address(child: &mut std::process::Child) -> String {
+    use std::io::{BufRead, BufReader};
+    let mut line = String::new();
+    BufReader::new(child.stdout.as_mut().expect("praxis serve started with a piped stdout")).read_line(&mut line).unwrap();
+    line.trim().strip_prefix("serving on ").unwrap_or_else(|| panic!("praxis serve's first line is {line:?}")).to_string()
+}
+
+/// Starts the real `praxis serve` process on 127.0.0.1:0 with `runs` as its runs folder;
+/// returns the child and the address it serves on.
+pub fn serve_locally(runs: &Path) -> (std::process::Child, String) {
+    let mut child = std::process::Command::new(PRAXIS)
+        .args(["serve", "--bind", "127.0.0.1:0", "--runs-root"])
+        .arg(runs)
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .expect("praxis serve starts");
+    let address = served_address(&mut child);
+    (child, address)
+}
+
 /// Polls `condition` every 20 ms until it holds; fails the test, naming `what`, once
 /// `timeout` has passed without it. The one way a test here waits for something.
 pub fn wait_until(what: &str, timeout: Duration, mut condition: impl FnMut() -> bool) {
