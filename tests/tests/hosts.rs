@@ -4,7 +4,6 @@
 
 mod common;
 
-use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::Duration;
@@ -131,10 +130,9 @@ fn a_run_trains_through_two_hosts_survives_a_cut_link_and_takes_the_host_back() 
         .stdout(Stdio::piped())
         .spawn()
         .unwrap();
-    let mut line = String::new();
-    BufReader::new(serve.stdout.as_mut().unwrap()).read_line(&mut line).unwrap();
+    let bound = served_address(&mut serve);
     let serve = Killed(serve);
-    let port = line.trim().rsplit(':').next().unwrap().to_string();
+    let port = bound.rsplit(':').next().unwrap().to_string();
     let local = format!("127.0.0.1:{port}");
 
     // A run with one actor of its own; the hosts join it and the fleet grows to three.
