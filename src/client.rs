@@ -226,7 +226,8 @@ pub fn prepare_main_job(spec: &mut RunSpec, remote: bool) -> anyhow::Result<()> 
     if spec.task.is_empty() && algo.is_none_or(Algo::needs_skills) {
         spec.task = Task::SlipperyPush.to_string();
     }
-    let dataset = spec.task.parse::<Task>().ok().or(task).and_then(|t| t.info().dataset);
+    let task = spec.task.parse::<Task>().ok().or(task);
+    let dataset = task.and_then(|t| t.info().dataset);
     if spec.algo.is_empty() {
         spec.algo = if dataset.is_some() { Algo::Dsr } else { Algo::Ppo }.to_string();
     }
@@ -238,13 +239,15 @@ pub fn prepare_main_job(spec: &mut RunSpec, remote: bool) -> anyhow::Result<()> 
     // hippo adapts extracted skills only with hippo.latents = 0.
     let needs_skills = algo.needs_skills() || (algo == Algo::Hippo && spec.hippo.as_ref().and_then(|h| h.latents) == Some(0));
     if needs_skills && spec.skills.is_empty() {
-        let Some(dataset) = dataset else { bail!("algo {} needs demonstrations, and task {:?} has none", spec.algo, spec.task) };
+        let (Some(task), Some(dataset)) = (task, dataset) else {
+            bail!("algo {} needs demonstrations, and task {:?} has none", spec.algo, spec.task)
+        };
         if remote {
             eprintln!("making skills here; the server must be able to read .praxis-cache/");
         }
         eprintln!("algo {} on {}: demonstrations and skills from the {dataset} dataset", spec.algo, spec.task);
         let horizons = crate::pretrain::default_horizons(algo);
-        let path = crate::pretrain::run(&crate::pretrain::PretrainArgs::with_horizons(dataset, &horizons))?;
+        let path = crate::pretrain::run(&crate::pretrain::PretrainArgs::for_task(task, &horizons)?)?;
         spec.skills = path.display().to_string();
     }
     Ok(())

@@ -34,7 +34,9 @@ pub struct PretrainArgs {
     /// with the skills as the policy (z from the prior every H steps), labels the visited
     /// states with the scripted controller's action and trains the VAE and the prior 750
     /// more steps on the demonstrations' and all visited windows. One resolution only.
-    /// Default: the dataset's ([`default_skill_dagger_rounds`]): 4 for hook, 0 for block.
+    /// Default: the dataset's ([`default_skill_dagger_rounds`]): 4 for hook, 0 for block
+    /// (`praxis train` and `praxis bench` make pyramid_stack's skills with 4,
+    /// [`task_skill_dagger_rounds`]).
     #[arg(long)]
     pub skill_dagger_rounds: Option<u32>,
     /// Skill horizon H.
@@ -78,6 +80,16 @@ impl PretrainArgs {
         }
     }
 
+    /// The defaults for the skills of `task` (of its dataset, with the task's skills' DAgger
+    /// rounds, [`task_skill_dagger_rounds`]) at `horizons`.
+    pub fn for_task(task: Task, horizons: &[usize]) -> anyhow::Result<Self> {
+        let dataset = task.info().dataset.with_context(|| format!("task {task} has no demonstrations"))?;
+        let base = Self::with_horizons(dataset, horizons);
+        // Multi-resolution skills train on the demonstrations only (`run` refuses the rounds).
+        let skill_dagger_rounds = if base.multires().is_some() { None } else { task_skill_dagger_rounds(task) };
+        Ok(Self { skill_dagger_rounds, ..base })
+    }
+
     /// The horizons of a multi-resolution pretraining, if it is one.
     fn multires(&self) -> Option<&[usize]> {
         self.horizons.as_deref().filter(|h| h.len() > 1)
@@ -113,12 +125,31 @@ impl PretrainArgs {
 /// reach 10.0 % and 11.0 % of downstream episodes at 327 680 steps, against 2.4 % and
 /// 1.9 % with the demonstrations alone. On block it is mixed (pyramid_stack 2 → 7 %,
 /// table_cleanup 9 → 17 %, slippery_push 22 → 17 % of source episodes) and doubles the
-/// main job's pretraining, so block keeps the paper's protocol.
+/// main job's pretraining, so block keeps the paper's protocol — except for the skills
+/// made for pyramid_stack ([`task_skill_dagger_rounds`]).
 pub fn default_skill_dagger_rounds(dataset: Dataset) -> u32 {
     match dataset {
         Dataset::Hook => 4,
         Dataset::Block => 0,
     }
+}
+
+/// The skills' DAgger rounds of the skills made for `task` (by `praxis train`, `praxis
+/// bench` and every other command that makes a task's skills itself): its dataset's
+/// [`default_skill_dagger_rounds`], but 4 for pyramid_stack. The block skills trained on
+/// the demonstrations alone drop the small cube beside the big one (the skills with π_h =
+/// prior succeed in 0.1–0.3 % of downstream episodes), so at 2 048 000 steps one dsr seed
+/// of three learns (17.8 ± 26.7 %); with 4 rounds the skills succeed in 7 % of source
+/// episodes and 3–5 % of downstream ones from the first epoch, and every seed learns
+/// (measured: `praxis bench learn --task pyramid_stack --algos dsr --seeds 3 --budget
+/// 2048000`, ARCHITECTURE.md). The other block tasks keep the offline skills: the main
+/// job's pretraining stays as fast, and their results as measured.
+pub fn task_skill_dagger_rounds(task: Task) -> Option<u32> {
+    let dataset = task.info().dataset?;
+    Some(match task {
+        Task::PyramidStack => 4,
+        _ => default_skill_dagger_rounds(dataset),
+    })
 }
 
 /// The horizons of the multi-resolution skills `praxis pretrain` makes for the
@@ -142,8 +173,7 @@ pub fn skills_with_horizons(task: Task, given: Option<&Path>, horizons: &[usize]
     if let Some(path) = given {
         return Ok(std::path::absolute(path)?.display().to_string());
     }
-    let dataset = task.info().dataset.with_context(|| format!("task {task} has no demonstrations"))?;
-    Ok(run(&PretrainArgs::with_horizons(dataset, horizons))?.display().to_string())
+    Ok(run(&PretrainArgs::for_task(task, horizons)?)?.display().to_string())
 }
 
 /// Part of the cache key: bumped whenever pretraining computes other numbers from the same
@@ -282,4 +312,33 @@ pub fn run(args: &PretrainArgs) -> anyhow::Result<PathBuf> {
         println!("  skills as the policy (z from the prior) {task}: success {:.0} % of source episodes", 100.0 * success);
     }
     Ok(std::path::absolute(&path)?)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_skills_made_for_pyramid_stack_run_the_skills_dagger_and_the_other_block_tasks_keep_the_datasets_skills() {
+        let rounds = |task: Task, horizons: &[usize]| PretrainArgs::for_task(task, horizons).unwrap().config().skill_dagger_rounds;
+        assert_eq!(rounds(Task::PyramidStack, &[10]), 4);
+        assert_eq!(rounds(Task::ComplexHook, &[10]), 4);
+        assert_eq!(rounds(Task::SlipperyPush, &[10]), 0);
+        assert_eq!(rounds(Task::TableCleanup, &[10]), 0);
+        // Multi-resolution skills train on the demonstrations only, for every task.
+        assert_eq!(rounds(Task::PyramidStack, &MULTIRES_HORIZONS), 0);
+        // The same settings as `praxis pretrain --dataset D`, so the same cache entry: the main
+        // job's skills are not made again, and the hook skills are the ones measured.
+        for (task, dataset) in
+            [(Task::SlipperyPush, Dataset::Block), (Task::TableCleanup, Dataset::Block), (Task::ComplexHook, Dataset::Hook)]
+        {
+            let made = PretrainArgs::for_task(task, &[10]).unwrap().config();
+            assert_eq!(format!("{made:?}"), format!("{:?}", PretrainArgs::defaults(dataset).config()), "{task}");
+        }
+        // As `praxis pretrain --dataset block --skill-dagger-rounds 4`.
+        let by_hand = PretrainArgs { skill_dagger_rounds: Some(4), ..PretrainArgs::defaults(Dataset::Block) };
+        assert_eq!(format!("{:?}", PretrainArgs::for_task(Task::PyramidStack, &[10]).unwrap().config()), format!("{:?}", by_hand.config()));
+        let reach = PretrainArgs::for_task(Task::Reach, &[10]).unwrap_err().to_string();
+        assert!(reach.contains("reach has no demonstrations"), "{reach}");
+    }
 }
