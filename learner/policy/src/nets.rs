@@ -49,27 +49,113 @@ impl Mlp {
     }
 }
 
-/// tanh(x), element-wise, with its gradient 1 − tanh².
+/// tanh(x), element-wise, with its gradient 1 − tanh², as one node of the graph.
 ///
 /// burn-flex maps `Tensor::tanh` to libm's scalar `tanhf` (≈ 13 ns an element here, and
 /// its autodiff backward computes it a second time): it was two thirds of every PPO
 /// update's time (`perf record` of `praxis bench learner`). Here the values come from
-/// [`math::tanh_in_place`] (within 1e-7 of tanh, vectorised) and, on an autodiff device,
-/// the graph gets `t + (x − detach(x))·(1 − t²)`: the value is `t` exactly (the bracket is
-/// 0) and the gradient with respect to `x` is `1 − t²`, one multiply in the backward pass.
-/// Every network of the learner and the actors uses it, so both compute one function.
+/// [`math::tanh_in_place`] (within 1e-7 of tanh, vectorised), computed in place on the
+/// input's buffer where it is the only owner, and on an autodiff device the graph gets one
+/// node ([`TanhBackend`]) that keeps `t` and whose backward is `grad · (1 − t·t)` in one
+/// pass. Every network of the learner and the actors uses it, so both compute one function.
 pub fn tanh<const D: usize>(x: Tensor<D>) -> Tensor<D> {
-    let device = x.device();
-    let dims = x.dims();
-    let mut values = to_vec(x.clone().detach());
-    math::tanh_in_place(&mut values);
-    if !device.is_autodiff() {
-        return Tensor::from_data(TensorData::new(values, dims), &device);
+    if x.dtype() != burn::tensor::DType::F32 {
+        return x.tanh();
     }
-    let slopes: Vec<f32> = values.iter().map(|&t| 1.0 - t * t).collect();
-    let t = Tensor::from_data(TensorData::new(values, dims), &device);
-    let slope = Tensor::from_data(TensorData::new(slopes, dims), &device);
-    t + (x.clone() - x.detach()) * slope
+    Tensor::from_dispatch(<burn::backend::Dispatch as TanhBackend>::praxis_tanh(x.into_dispatch()))
+}
+
+/// tanh as a backend extension: the forward on the plain CPU device (and, recorded as one
+/// node, on its autodiff decorator), with its backward `grad · (1 − t·t)` written out.
+/// Both are the same element-wise f32 arithmetic the graph `t + (x − detach(x))·(1 − t·t)`
+/// did before, so gradients are the same bits with a sixth of the tensor operations.
+#[burn::backend::backend_extension(Flex, Autodiff)]
+pub trait TanhBackend: burn::backend::Backend {
+    /// tanh of every element ([`math::tanh_in_place`]).
+    fn praxis_tanh(x: burn::backend::tensor::FloatTensor<Self>) -> burn::backend::tensor::FloatTensor<Self>;
+    /// `grad · (1 − t·t)` element-wise, for `t` = [`TanhBackend::praxis_tanh`]'s output.
+    fn praxis_tanh_backward(
+        t: burn::backend::tensor::FloatTensor<Self>,
+        grad: burn::backend::tensor::FloatTensor<Self>,
+    ) -> burn::backend::tensor::FloatTensor<Self>;
+}
+
+/// `tensor` with its elements in row-major order over the whole of its buffer: itself when
+/// it already is (`storage_mut` then copies the buffer only if it is shared), a copy
+/// otherwise (a view, or a slice of a larger buffer).
+fn whole_buffer(tensor: burn::backend::flex::FlexTensor) -> burn::backend::flex::FlexTensor {
+    let whole = tensor.is_contiguous()
+        && tensor.layout().start_offset() == 0
+        && tensor.bytes().len() == tensor.layout().num_elements() * std::mem::size_of::<f32>();
+    if whole { tensor } else { tensor.to_contiguous() }
+}
+
+impl TanhBackend for burn::backend::Flex {
+    fn praxis_tanh(x: burn::backend::tensor::FloatTensor<Self>) -> burn::backend::tensor::FloatTensor<Self> {
+        let mut x = whole_buffer(x);
+        math::tanh_in_place(x.storage_mut::<f32>());
+        x
+    }
+
+    fn praxis_tanh_backward(
+        t: burn::backend::tensor::FloatTensor<Self>,
+        grad: burn::backend::tensor::FloatTensor<Self>,
+    ) -> burn::backend::tensor::FloatTensor<Self> {
+        let t = t.to_contiguous();
+        let mut grad = whole_buffer(grad);
+        let slopes = t.as_slice::<f32>().expect("a contiguous f32 tensor");
+        for (g, &t) in grad.storage_mut::<f32>().iter_mut().zip(slopes) {
+            *g *= 1.0 - t * t;
+        }
+        grad
+    }
+}
+
+/// The node autodiff records for [`TanhBackend::praxis_tanh`]: it keeps the output `t`.
+#[derive(Debug)]
+struct TanhNode;
+
+impl<B: burn::backend::Backend + TanhBackend> burn::backend::autodiff::ops::Backward<B, 1> for TanhNode {
+    type State = burn::backend::tensor::FloatTensor<B>;
+
+    fn backward(
+        self,
+        ops: burn::backend::autodiff::ops::Ops<Self::State, 1>,
+        grads: &mut burn::backend::autodiff::grads::Gradients,
+        _: &mut burn::backend::autodiff::checkpoint::base::Checkpointer,
+    ) {
+        let [parent] = ops.parents;
+        let grad = grads.consume::<B>(&ops.node);
+        if let Some(node) = parent {
+            grads.register::<B>(node.id, B::praxis_tanh_backward(ops.state, grad));
+        }
+    }
+}
+
+impl<B, C> TanhBackend for burn::backend::Autodiff<B, C>
+where
+    B: burn::backend::Backend + TanhBackend,
+    C: burn::backend::autodiff::checkpoint::strategy::CheckpointStrategy,
+{
+    fn praxis_tanh(x: burn::backend::tensor::FloatTensor<Self>) -> burn::backend::tensor::FloatTensor<Self> {
+        use burn::backend::autodiff::ops::{Backward, OpsKind};
+        let node = x.node();
+        let x = x.into_primitive();
+        match TanhNode.prepare::<C>([node]).compute_bound().stateful() {
+            OpsKind::Tracked(prep) => {
+                let t = B::praxis_tanh(x);
+                prep.finish(t.clone(), t)
+            }
+            OpsKind::UnTracked(prep) => prep.finish(B::praxis_tanh(x)),
+        }
+    }
+
+    fn praxis_tanh_backward(
+        t: burn::backend::tensor::FloatTensor<Self>,
+        grad: burn::backend::tensor::FloatTensor<Self>,
+    ) -> burn::backend::tensor::FloatTensor<Self> {
+        <Self as burn::backend::AutodiffBackend>::from_inner(B::praxis_tanh_backward(t.into_primitive(), grad.into_primitive()))
+    }
 }
 
 /// A diagonal Gaussian policy with a state-independent log standard deviation.
