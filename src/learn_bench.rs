@@ -246,11 +246,16 @@ struct Completed {
 }
 
 /// The epochs of a completed run in `run_dir` that ran exactly `spec`, if there is one:
-/// `bench.json` names the same spec and metrics.csv holds every epoch.
+/// `bench.json` names the same spec, the run's `config.toml` is the configuration that
+/// spec resolves to today ([`ran_as_resolved_today`]), and metrics.csv holds every epoch.
 fn completed_run(run_dir: &Path, spec: &RunSpec) -> Option<(Vec<EpochMetrics>, f64)> {
     let text = std::fs::read_to_string(run_dir.join("bench.json")).ok()?;
     let completed: Completed = serde_json::from_str(&text).ok()?;
     if completed.spec != format!("{spec:?}") || completed.epochs != spec.epochs {
+        return None;
+    }
+    if !ran_as_resolved_today(run_dir, spec) {
+        tracing::warn!(run = %run_dir.display(), "a completed run of this spec ran with another configuration (a built-in default changed since): running it again");
         return None;
     }
     let rows = praxis_proto::metrics::read(&run_dir.join("metrics.csv")).ok()?;
@@ -259,6 +264,20 @@ fn completed_run(run_dir: &Path, spec: &RunSpec) -> Option<(Vec<EpochMetrics>, f
 }
 
 /// `h:mm:ss` of `seconds`.
+/// Whether the run in `run_dir` ran with the configuration `spec` resolves to now. A spec
+/// leaves most fields at 0 / unset, which take the built-in defaults when the run starts
+/// (a task's DSR constants, the residual's first log σ, …): the spec alone would pass a
+/// run made before a default changed for the same run. The run's `config.toml` records
+/// every resolved field; only its run id and instance tag are its own.
+fn ran_as_resolved_today(run_dir: &Path, spec: &RunSpec) -> bool {
+    let Ok(recorded) = praxis_proto::config::RunConfig::load(run_dir) else { return false };
+    let Ok(mut expected) = praxis_coordinator::spec::resolve(spec, Path::new("runs")) else { return false };
+    expected.run_id.clone_from(&recorded.run_id);
+    expected.instance.clone_from(&recorded.instance);
+    expected.run_dir.clone_from(&recorded.run_dir);
+    recorded == expected
+}
+
 fn clock(seconds: f64) -> String {
     let s = seconds.max(0.0).round() as u64;
     format!("{}:{:02}:{:02}", s / 3600, s / 60 % 60, s % 60)
@@ -925,15 +944,18 @@ mod tests {
         assert_eq!(labels, want);
     }
 
-    /// A run is reused only when bench.json names exactly its spec and metrics.csv holds
-    /// every epoch; anything else runs again.
+    /// A run is reused only when bench.json names exactly its spec, its config.toml is what
+    /// that spec resolves to today and metrics.csv holds every epoch; anything else runs
+    /// again.
     #[test]
-    fn completed_runs_are_reused_only_for_the_same_spec_and_every_epoch() {
+    fn completed_runs_are_reused_only_for_the_same_spec_and_resolved_configuration_and_every_epoch() {
         let dir = std::env::temp_dir().join(format!("praxis-bench-reuse-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).unwrap();
-        let spec = RunSpec { task: "slippery_push".into(), algo: "dsr".into(), epochs: 2, seed: 1, ..Default::default() };
+        let spec = RunSpec { task: "slippery_push".into(), algo: "ppo".into(), epochs: 2, seed: 1, ..Default::default() };
         assert!(completed_run(&dir, &spec).is_none(), "no bench.json");
+        let config = praxis_coordinator::spec::resolve(&spec, Path::new("runs")).unwrap();
+        std::fs::write(dir.join("config.toml"), config.to_toml()).unwrap();
         let mut csv = praxis_proto::metrics::MetricsCsv::new(dir.join("metrics.csv"));
         for epoch in 1..=2u32 {
             let report = praxis_proto::report::EpochReport {
@@ -953,6 +975,13 @@ mod tests {
         let (epochs, wall) = completed_run(&dir, &spec).expect("the completed run");
         assert_eq!((epochs.len(), epochs[1].success_rate, epochs[1].total_env_steps, wall), (2, 0.5, 8192, 12.0));
         assert_eq!(steps_to_half(&epochs), Some(8192));
+        // The same spec, run when a built-in default was another: run again.
+        let mut then = config.clone();
+        then.ppo.learning_rate *= 2.0;
+        std::fs::write(dir.join("config.toml"), then.to_toml()).unwrap();
+        assert!(completed_run(&dir, &spec).is_none(), "another resolved configuration");
+        std::fs::write(dir.join("config.toml"), config.to_toml()).unwrap();
+        assert!(completed_run(&dir, &spec).is_some(), "the configuration of today again");
         let other = RunSpec { seed: 2, ..spec.clone() };
         assert!(completed_run(&dir, &other).is_none(), "another seed");
         let other = RunSpec { dsr: Some(DsrOverrides { rnd_c: Some(0.03), ..Default::default() }), ..spec };
