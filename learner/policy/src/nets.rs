@@ -442,6 +442,47 @@ mod tests {
         }
     }
 
+    /// tanh writes into its input's buffer only when nothing else holds it: a tensor used
+    /// again after tanh keeps its values, and a strided view (a transpose) gives the same
+    /// values as its contiguous copy, on the plain and the autodiff device.
+    #[test]
+    fn tanh_leaves_shared_and_strided_inputs_intact() {
+        for device in [Device::flex(), Device::flex().autodiff()] {
+            let values: Vec<f32> = (0..12).map(|i| i as f32 * 0.3 - 1.7).collect();
+            let x = tensor2(values.clone(), 3, 4, &device);
+            let y = tanh(x.clone());
+            assert_eq!(to_vec(x.clone()), values, "the input is still the input");
+            let reference: Vec<f32> = values
+                .iter()
+                .map(|&v| {
+                    let mut t = [v];
+                    math::tanh_in_place(&mut t);
+                    t[0]
+                })
+                .collect();
+            assert_eq!(to_vec(y), reference);
+            let transposed = tanh(x.clone().transpose());
+            let contiguous = tanh(tensor2(to_vec(x.transpose()), 4, 3, &device));
+            assert_eq!(to_vec(transposed), to_vec(contiguous));
+        }
+        // The gradient reaching tanh's node can be a strided view (here the backward of a
+        // transpose): it is paired with t element by element in logical order.
+        let device = Device::flex().autodiff();
+        let values: Vec<f32> = (0..12).map(|i| i as f32 * 0.3 - 1.7).collect();
+        let weights: Vec<f32> = (0..12).map(|i| 1.0 + i as f32).collect();
+        let x = tensor2(values.clone(), 3, 4, &device).require_grad();
+        let t = tanh(x.clone());
+        let grads = (t.clone().transpose() * tensor2(weights.clone(), 4, 3, &device)).sum().backward();
+        let got = to_vec(x.grad(&grads).expect("a gradient"));
+        let t = to_vec(t);
+        for row in 0..3 {
+            for col in 0..4 {
+                let (i, w) = (row * 4 + col, weights[col * 3 + row]);
+                assert_eq!(got[i], w * (1.0 - t[i] * t[i]), "row {row} col {col}");
+            }
+        }
+    }
+
     #[test]
     fn tensor_kl_matches_the_reference() {
         let device = Device::flex();
