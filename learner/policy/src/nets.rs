@@ -69,6 +69,9 @@ pub fn tanh<const D: usize>(x: Tensor<D>) -> Tensor<D> {
 /// node, on its autodiff decorator), with its backward `grad · (1 − t·t)` written out.
 /// Both are the same element-wise f32 arithmetic the graph `t + (x − detach(x))·(1 − t·t)`
 /// did before, so gradients are the same bits with a sixth of the tensor operations.
+/// The workspace compiles burn with the flex backend only; a build that adds another (an
+/// opt-in GPU device) must implement this trait for it and list it here, or the dispatch
+/// panics on its tensors.
 #[burn::backend::backend_extension(Flex, Autodiff)]
 pub trait TanhBackend: burn::backend::Backend {
     /// tanh of every element ([`math::tanh_in_place`]).
