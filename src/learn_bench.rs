@@ -263,12 +263,11 @@ fn completed_run(run_dir: &Path, spec: &RunSpec) -> Option<(Vec<EpochMetrics>, f
     (epochs.len() == spec.epochs as usize && epochs.iter().zip(1..).all(|(e, n)| e.epoch == n)).then_some((epochs, completed.wall_s))
 }
 
-/// `h:mm:ss` of `seconds`.
 /// Whether the run in `run_dir` ran with the configuration `spec` resolves to now. A spec
 /// leaves most fields at 0 / unset, which take the built-in defaults when the run starts
 /// (a task's DSR constants, the residual's first log σ, …): the spec alone would pass a
 /// run made before a default changed for the same run. The run's `config.toml` records
-/// every resolved field; only its run id and instance tag are its own.
+/// every resolved field; only its run id, instance tag and folder are its own.
 fn ran_as_resolved_today(run_dir: &Path, spec: &RunSpec) -> bool {
     let Ok(recorded) = praxis_proto::config::RunConfig::load(run_dir) else { return false };
     let Ok(mut expected) = praxis_coordinator::spec::resolve(spec, Path::new("runs")) else { return false };
@@ -278,6 +277,7 @@ fn ran_as_resolved_today(run_dir: &Path, spec: &RunSpec) -> bool {
     recorded == expected
 }
 
+/// `h:mm:ss` of `seconds`.
 fn clock(seconds: f64) -> String {
     let s = seconds.max(0.0).round() as u64;
     format!("{}:{:02}:{:02}", s / 3600, s / 60 % 60, s % 60)
