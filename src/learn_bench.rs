@@ -236,22 +236,55 @@ fn resolve_arms(names: &[String]) -> anyhow::Result<Vec<Arm>> {
     Ok(arms)
 }
 
-/// What `bench.json` of a completed benchmark run records: the spec it ran (its `Debug`
-/// text, exact for every field), its epochs and its wall time.
+/// What `bench.json` of a completed benchmark run records: the spec it ran (the `Debug`
+/// text of its [`portable`] form, exact for every field), its epochs, its wall time and the
+/// CRC-32 of its skills file's bytes (`None` for an algo without skills).
+///
+/// Where the run folder and the skills file lie is not part of it, so a benchmark folder
+/// can be moved, committed (docs/results/long-all/runs) or copied to another machine and
+/// still continue: the skills are matched by content, the run by its folder's name.
 #[derive(serde::Serialize, serde::Deserialize)]
 struct Completed {
     spec: String,
     epochs: u32,
     wall_s: f64,
+    #[serde(default)]
+    skills_crc32: Option<u32>,
+}
+
+impl Completed {
+    fn of(spec: &RunSpec, wall_s: f64) -> anyhow::Result<Self> {
+        Ok(Self { spec: format!("{:?}", portable(spec)), epochs: spec.epochs, wall_s, skills_crc32: skills_crc32(spec)? })
+    }
+}
+
+/// `spec` without where it runs and where its skills file lies: `run_dir` and `skills`
+/// emptied (the skills are compared by content, [`skills_crc32`]).
+fn portable(spec: &RunSpec) -> RunSpec {
+    RunSpec { run_dir: String::new(), skills: String::new(), ..spec.clone() }
+}
+
+/// The CRC-32 of the bytes of `spec`'s skills file; `None` when it names none.
+fn skills_crc32(spec: &RunSpec) -> anyhow::Result<Option<u32>> {
+    if spec.skills.is_empty() {
+        return Ok(None);
+    }
+    let bytes = std::fs::read(&spec.skills).with_context(|| format!("reading the skills file {}", spec.skills))?;
+    Ok(Some(crc32fast::hash(&bytes)))
 }
 
 /// The epochs of a completed run in `run_dir` that ran exactly `spec`, if there is one:
-/// `bench.json` names the same spec, the run's `config.toml` is the configuration that
-/// spec resolves to today ([`ran_as_resolved_today`]), and metrics.csv holds every epoch.
+/// `bench.json` names the same spec (but for where it ran) and skills of the same bytes,
+/// the run's `config.toml` is the configuration that spec resolves to today
+/// ([`ran_as_resolved_today`]), and metrics.csv holds every epoch.
 fn completed_run(run_dir: &Path, spec: &RunSpec) -> Option<(Vec<EpochMetrics>, f64)> {
     let text = std::fs::read_to_string(run_dir.join("bench.json")).ok()?;
     let completed: Completed = serde_json::from_str(&text).ok()?;
-    if completed.spec != format!("{spec:?}") || completed.epochs != spec.epochs {
+    if completed.spec != format!("{:?}", portable(spec)) || completed.epochs != spec.epochs {
+        return None;
+    }
+    if completed.skills_crc32 != skills_crc32(spec).ok()? {
+        tracing::warn!(run = %run_dir.display(), "a completed run of this spec ran on other skills: running it again");
         return None;
     }
     if !ran_as_resolved_today(run_dir, spec) {
@@ -267,13 +300,16 @@ fn completed_run(run_dir: &Path, spec: &RunSpec) -> Option<(Vec<EpochMetrics>, f
 /// leaves most fields at 0 / unset, which take the built-in defaults when the run starts
 /// (a task's DSR constants, the residual's first log σ, …): the spec alone would pass a
 /// run made before a default changed for the same run. The run's `config.toml` records
-/// every resolved field; only its run id, instance tag and folder are its own.
+/// every resolved field; only its run id, instance tag, folder and the skills file's path
+/// are its own.
 fn ran_as_resolved_today(run_dir: &Path, spec: &RunSpec) -> bool {
     let Ok(recorded) = praxis_proto::config::RunConfig::load(run_dir) else { return false };
     let Ok(mut expected) = praxis_coordinator::spec::resolve(spec, Path::new("runs")) else { return false };
     expected.run_id.clone_from(&recorded.run_id);
     expected.instance.clone_from(&recorded.instance);
     expected.run_dir.clone_from(&recorded.run_dir);
+    // Where the skills file lay when it ran; its bytes are checked by `completed_run`.
+    expected.skills.clone_from(&recorded.skills);
     recorded == expected
 }
 
@@ -366,7 +402,7 @@ pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
                 let run = runtime.block_on(crate::client::run_to_end(exe.clone(), args.out.clone(), job.spec.clone()))?;
                 let wall = run_started.elapsed().as_secs_f64();
                 ran.push(wall);
-                let completed = Completed { spec: format!("{:?}", job.spec), epochs: job.spec.epochs, wall_s: wall };
+                let completed = Completed::of(&job.spec, wall)?;
                 std::fs::write(job.run_dir.join("bench.json"), serde_json::to_string_pretty(&completed)?)?;
                 eprintln!(
                     "{what}: {} epochs, final success {:.1}% ({wall:.0} s)",
@@ -944,11 +980,12 @@ mod tests {
         assert_eq!(labels, want);
     }
 
-    /// A run is reused only when bench.json names exactly its spec, its config.toml is what
-    /// that spec resolves to today and metrics.csv holds every epoch; anything else runs
-    /// again.
+    /// A run is reused only when bench.json names exactly its spec (but for where it ran)
+    /// and skills of the same bytes, its config.toml is what that spec resolves to today
+    /// and metrics.csv holds every epoch; anything else runs again. Where the folder and the
+    /// skills file lie does not matter.
     #[test]
-    fn completed_runs_are_reused_only_for_the_same_spec_and_resolved_configuration_and_every_epoch() {
+    fn completed_runs_are_reused_only_for_the_same_spec_skills_and_resolved_configuration_and_every_epoch_wherever_they_lie() {
         let dir = std::env::temp_dir().join(format!("praxis-bench-reuse-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).unwrap();
@@ -967,7 +1004,7 @@ mod tests {
             };
             csv.append(&report).unwrap();
             if epoch == 1 {
-                let completed = Completed { spec: format!("{spec:?}"), epochs: 2, wall_s: 12.0 };
+                let completed = Completed::of(&spec, 12.0).unwrap();
                 std::fs::write(dir.join("bench.json"), serde_json::to_string(&completed).unwrap()).unwrap();
                 assert!(completed_run(&dir, &spec).is_none(), "one epoch of two");
             }
@@ -984,8 +1021,32 @@ mod tests {
         assert!(completed_run(&dir, &spec).is_some(), "the configuration of today again");
         let other = RunSpec { seed: 2, ..spec.clone() };
         assert!(completed_run(&dir, &other).is_none(), "another seed");
-        let other = RunSpec { dsr: Some(DsrOverrides { rnd_c: Some(0.03), ..Default::default() }), ..spec };
+        let other = RunSpec { dsr: Some(DsrOverrides { rnd_c: Some(0.03), ..Default::default() }), ..spec.clone() };
         assert!(completed_run(&dir, &other).is_none(), "another override");
+
+        // Moved to another folder (committed, or copied to another machine): reused there.
+        let moved = dir.join("moved");
+        std::fs::create_dir_all(&moved).unwrap();
+        for file in ["bench.json", "config.toml", "metrics.csv"] {
+            std::fs::copy(dir.join(file), moved.join(file)).unwrap();
+        }
+        let there = RunSpec { run_dir: moved.display().to_string(), ..spec.clone() };
+        assert!(completed_run(&moved, &there).is_some(), "the same run in another folder");
+
+        // Skills are matched by their bytes, not by where the file lies.
+        let (here, elsewhere, other_bytes) = (dir.join("a.bin"), moved.join("b.bin"), moved.join("c.bin"));
+        std::fs::write(&here, b"the skills").unwrap();
+        std::fs::write(&elsewhere, b"the skills").unwrap();
+        std::fs::write(&other_bytes, b"other skills").unwrap();
+        let with = |path: &Path| RunSpec { skills: path.display().to_string(), ..spec.clone() };
+        let completed = Completed::of(&with(&here), 12.0).unwrap();
+        std::fs::write(dir.join("bench.json"), serde_json::to_string(&completed).unwrap()).unwrap();
+        assert!(completed_run(&dir, &with(&here)).is_some(), "the same skills file");
+        assert!(completed_run(&dir, &with(&elsewhere)).is_some(), "the same skills, cached elsewhere");
+        assert!(completed_run(&dir, &with(&other_bytes)).is_none(), "other skills under another name");
+        std::fs::write(&here, b"retrained skills").unwrap();
+        assert!(completed_run(&dir, &with(&here)).is_none(), "other skills under the same name");
+        assert!(completed_run(&dir, &spec).is_none(), "no skills where the run had some");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
