@@ -425,7 +425,13 @@ pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
         let rows = task_report(&args, task, &algos, &outcome)?;
         summary.push_str(&rows);
     }
-    summary.push_str(&format!("\nmachine: {}; total wall time {:.0} s\n", crate::machine::machine(), started.elapsed().as_secs_f64()));
+    let runs_wall: f64 = outcome.walls.values().flatten().sum();
+    summary.push_str(&format!(
+        "\nmachine: {}; wall time of the runs {runs_wall:.0} s ({reused} of {} reused), of this invocation {:.0} s\n",
+        crate::machine::machine(),
+        jobs.len(),
+        started.elapsed().as_secs_f64()
+    ));
     let path = args.out.join(format!("summary-{}.md", args.variant));
     std::fs::write(&path, &summary)?;
     println!("{summary}\nsummary: {}", path.display());
@@ -535,7 +541,12 @@ fn task_report(args: &LearnArgs, task: Task, algos: &[Arm], outcome: &Outcome) -
         std::fs::write(&plot, learning_curves(&format!("{task} {}: choice of resolution", args.variant), &choices))?;
         println!("choice plot: {}", plot.display());
     }
-    table.push_str(&format!("\nmachine: {}; total wall time {:.0} s\n", crate::machine::machine(), started.elapsed().as_secs_f64()));
+    let runs_wall: f64 = algos.iter().flat_map(|arm| &walls[&(task, arm.label.clone())]).sum();
+    table.push_str(&format!(
+        "\nmachine: {}; wall time of the runs {runs_wall:.0} s, of this invocation {:.0} s\n",
+        crate::machine::machine(),
+        started.elapsed().as_secs_f64()
+    ));
     let plot = args.out.join(format!("{task}-{}.png", args.variant));
     std::fs::write(&plot, learning_curves(&format!("{task} {}", args.variant), &series))?;
     let table_path = args.out.join(format!("{task}-{}.md", args.variant));
