@@ -241,7 +241,7 @@ fn resolve_arms(names: &[String]) -> anyhow::Result<Vec<Arm>> {
 /// CRC-32 of its skills file's bytes (`None` for an algo without skills).
 ///
 /// Where the run folder and the skills file lie is not part of it, so a benchmark folder
-/// can be moved, committed (docs/results/long-all/runs) or copied to another machine and
+/// can be moved, committed (docs/results/long-all) or copied to another machine and
 /// still continue: the skills are matched by content, the run by its folder's name.
 #[derive(serde::Serialize, serde::Deserialize)]
 struct Completed {
