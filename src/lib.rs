@@ -86,6 +86,9 @@ pub enum Command {
     Render(render::RenderArgs),
     /// The tasks, their variants and every `[env]` parameter with its value per variant.
     Tasks,
+    /// This machine's numeric identity: what decides the bits of a fixed-seed run (the
+    /// key of the golden fixtures, `tests/fixtures/golden/<identity>/`).
+    Machine,
     /// Measure the system (BENCHMARKS.md).
     Bench(bench::BenchArgs),
     /// One worker of `praxis demos` (launched by it).
@@ -399,6 +402,10 @@ pub fn main() -> ExitCode {
         }
         Command::Tasks => {
             print!("{}", render::tasks_table());
+            Ok(())
+        }
+        Command::Machine => {
+            println!("{}", machine::numeric_identity());
             Ok(())
         }
         Command::Bench(args) => {

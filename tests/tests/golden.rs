@@ -10,12 +10,16 @@
 //!
 //! and says why in its commit message.
 //!
-//! Bit for bit holds on one kind of machine: the matrix products' kernels and blocking
-//! (the `gemm` crate under burn-flex) follow the CPU's instruction set and cache sizes, so
-//! an AVX2 machine and an AVX-512 one round differently from the first product on. Each
-//! CPU model therefore has its own fixtures, `fixtures/golden/<model>/` (the model name of
-//! /proc/cpuinfo as a slug); on a model without them the tests fail and say how to record
-//! them. Re-bless on every model that has fixtures when a change moves the numbers.
+//! Bit for bit holds between machines that run the same instructions in the same order:
+//! the element-wise kernels follow the SIMD level (AVX2 or AVX-512 lanes sum in another
+//! order) and the matrix products' blocking follows the cache sizes gemm reads from sysfs.
+//! The fixtures are therefore keyed by the machine's numeric identity (`praxis machine`,
+//! [`praxis::machine::numeric_identity`]), `fixtures/golden/<identity>/`, not by the CPU's
+//! model name. On a machine without fixtures the comparisons are skipped, visibly (stderr
+//! and `$PRAXIS_SKIP_LOG`), and what needs no fixture still runs: each run is trained twice
+//! and must be identical, and the killed-and-resumed run must equal the uninterrupted one.
+//! `PRAXIS_GOLDEN=strict` (set by `.ci/run` where fixtures exist) makes a missing fixture a
+//! failure. Re-bless on every identity that has fixtures when a change moves the numbers.
 
 mod common;
 
@@ -55,60 +59,78 @@ fn comparable_metrics(run_dir: &Path) -> String {
     rows.iter().map(|row| keep.iter().map(|&i| row[i]).collect::<Vec<_>>().join(",") + "\n").collect()
 }
 
-/// The fixtures of every CPU model.
+/// The fixtures of every numeric identity.
 fn fixtures() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("fixtures/golden")
 }
 
-/// This machine's CPU model as a folder name: /proc/cpuinfo's first `model name`,
-/// lowercased, every run of other characters than letters and digits one `-` (the
-/// architecture's name where there is none).
-fn cpu_model() -> String {
-    let info = std::fs::read_to_string("/proc/cpuinfo").unwrap_or_default();
-    let model = info
-        .lines()
-        .find_map(|line| line.strip_prefix("model name").and_then(|rest| rest.split_once(':')).map(|(_, name)| name.to_string()))
-        .unwrap_or_else(|| std::env::consts::ARCH.to_string());
-    slug(&model)
-}
-
-fn slug(text: &str) -> String {
-    let lowered: String = text.chars().map(|c| if c.is_ascii_alphanumeric() { c.to_ascii_lowercase() } else { ' ' }).collect();
-    lowered.split_whitespace().collect::<Vec<_>>().join("-")
-}
-
 fn fixture(name: &str) -> PathBuf {
-    fixtures().join(cpu_model()).join(format!("{name}.csv"))
+    fixtures().join(numeric_identity()).join(format!("{name}.csv"))
 }
 
-/// The recorded metrics `name` of this CPU model.
-fn recorded(name: &str) -> String {
+/// The identities that have fixtures.
+fn recorded_identities() -> Vec<String> {
+    let mut ids: Vec<String> = std::fs::read_dir(fixtures())
+        .map(|dir| dir.filter_map(|e| e.ok()).map(|e| e.file_name().to_string_lossy().into_owned()).collect())
+        .unwrap_or_default();
+    ids.sort();
+    ids
+}
+
+/// The recorded metrics `name` of this machine's identity; `None` where it has none
+/// (reported as a skip of `test`), a failure under `PRAXIS_GOLDEN=strict`.
+fn recorded(test: &str, name: &str) -> Option<String> {
     let path = fixture(name);
-    std::fs::read_to_string(&path).unwrap_or_else(|e| {
-        let models: Vec<String> = std::fs::read_dir(fixtures())
-            .map(|dir| dir.filter_map(|e| e.ok()).map(|e| e.file_name().to_string_lossy().into_owned()).collect())
-            .unwrap_or_default();
-        panic!(
-            "{}: {e}. The fixtures are bit-exact per CPU model and this one ({}) has none (recorded: {models:?}); \
-             record them here with PRAXIS_BLESS=1 cargo test -p praxis-tests --test golden, from a commit whose \
-             numbers are known good",
-            path.display(),
-            cpu_model()
-        )
-    })
+    match std::fs::read_to_string(&path) {
+        Ok(text) => Some(text),
+        Err(e) => {
+            let why = format!(
+                "no golden fixture for numeric identity {} ({}: {e}; recorded: {:?}); record them with \
+                 PRAXIS_BLESS=1 cargo test -p praxis-tests --test golden, from a commit whose numbers are known good",
+                numeric_identity(),
+                path.display(),
+                recorded_identities()
+            );
+            assert!(std::env::var("PRAXIS_GOLDEN").as_deref() != Ok("strict"), "PRAXIS_GOLDEN=strict: {why}");
+            common::skipped(&format!("golden::{test} (the comparison with the fixture)"), &why);
+            None
+        }
+    }
 }
 
 #[test]
-fn cpu_models_become_folder_names() {
-    assert_eq!(slug("Intel(R) Xeon(R) Processor"), "intel-r-xeon-r-processor");
-    assert_eq!(slug(" AMD EPYC 7B13 64-Core Processor"), "amd-epyc-7b13-64-core-processor");
-    assert!(!cpu_model().is_empty());
+fn every_recorded_identity_has_every_fixture_and_praxis_machine_prints_the_identity() {
+    let names = ["reach-ppo", "slippery_push-downstream-dsr", "table_cleanup-source-reskill"];
+    for id in recorded_identities() {
+        assert!(["x86_64-", "aarch64-"].iter().any(|arch| id.starts_with(arch)) && id.contains("-simd_") && id.contains("-gemm_"), "{id}");
+        for name in names {
+            let file = fixtures().join(&id).join(format!("{name}.csv"));
+            assert!(file.is_file(), "{} is missing", file.display());
+        }
+    }
+    // The variable that stands in for another machine reaches `praxis machine` too.
+    let output =
+        Command::new(PRAXIS).arg("machine").env(praxis::machine::NUMERIC_IDENTITY_VAR, "x86_64-simd_test").output_within(COMMAND_TIMEOUT);
+    assert_eq!(String::from_utf8_lossy(&output.stdout).trim(), "x86_64-simd_test");
+    let output = Command::new(PRAXIS).arg("machine").env_remove(praxis::machine::NUMERIC_IDENTITY_VAR).output_within(COMMAND_TIMEOUT);
+    assert_eq!(
+        String::from_utf8_lossy(&output.stdout).trim(),
+        praxis::machine::identity_of_this_machine(),
+        "praxis machine prints the identity this test binary computes"
+    );
 }
 
-/// Trains `args` into a fresh folder and compares its metrics with the fixture `name`
-/// (or writes the fixture, with PRAXIS_BLESS=1).
-fn golden(name: &str, args: &[&str]) {
-    let run_dir = std::env::temp_dir().join(format!("praxis-golden-{name}-{}", std::process::id()));
+/// This machine's numeric identity, or the override's.
+fn numeric_identity() -> String {
+    praxis::machine::numeric_identity()
+}
+
+/// `praxis train ARGS` into a fresh folder (two actors, two update threads, seed 1): its
+/// metrics without the timing columns.
+fn train(name: &str, args: &[&str]) -> String {
+    static RUNS: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
+    let n = RUNS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let run_dir = std::env::temp_dir().join(format!("praxis-golden-{name}-{}-{n}", std::process::id()));
     let _ = std::fs::remove_dir_all(&run_dir);
     let output = Command::new(PRAXIS)
         .arg("train")
@@ -120,48 +142,82 @@ fn golden(name: &str, args: &[&str]) {
         .output_within(COMMAND_TIMEOUT);
     assert!(output.status.success(), "{name}: {}", String::from_utf8_lossy(&output.stderr));
     let got = comparable_metrics(&run_dir);
+    let _ = std::fs::remove_dir_all(&run_dir);
+    got
+}
+
+/// The first cell where `got` differs from `want`, for the failure message.
+fn first_difference(want: &str, got: &str) -> String {
+    let header: Vec<&str> = want.lines().next().unwrap_or_default().split(',').collect();
+    want.lines()
+        .zip(got.lines())
+        .enumerate()
+        .find_map(|(row, (w, g))| {
+            w.split(',')
+                .zip(g.split(','))
+                .enumerate()
+                .find(|(_, (a, b))| a != b)
+                .map(|(col, (a, b))| format!("row {row}, column {}: {a} against {b}", header.get(col).unwrap_or(&"?")))
+        })
+        .unwrap_or_else(|| "a different number of rows or columns".into())
+}
+
+/// Trains `args` and compares its metrics with the fixture `name` (or writes the
+/// fixture, with PRAXIS_BLESS=1). Where this machine has no fixture, trains a second time
+/// and compares the two runs instead.
+fn golden(test: &str, name: &str, args: &[&str]) {
+    let got = train(name, args);
     let path = fixture(name);
     if std::env::var_os("PRAXIS_BLESS").is_some() {
         std::fs::create_dir_all(path.parent().unwrap()).unwrap();
         std::fs::write(&path, &got).unwrap();
         println!("blessed {}", path.display());
+    } else if let Some(want) = recorded(test, name) {
+        assert!(
+            got == want,
+            "{name}: metrics differ from {} ({})\nrecorded:\n{want}\nnow:\n{got}",
+            path.display(),
+            first_difference(&want, &got)
+        );
     } else {
-        let want = recorded(name);
-        if got != want {
-            let header: Vec<&str> = want.lines().next().unwrap_or_default().split(',').collect();
-            let first_difference = want
-                .lines()
-                .zip(got.lines())
-                .enumerate()
-                .find_map(|(row, (w, g))| {
-                    w.split(',')
-                        .zip(g.split(','))
-                        .enumerate()
-                        .find(|(_, (a, b))| a != b)
-                        .map(|(col, (a, b))| format!("row {row}, column {}: recorded {a}, now {b}", header.get(col).unwrap_or(&"?")))
-                })
-                .unwrap_or_else(|| "a different number of rows or columns".into());
-            panic!("{name}: metrics differ from {} ({first_difference})\nrecorded:\n{want}\nnow:\n{got}", path.display());
-        }
+        let again = train(name, args);
+        assert!(again == got, "{name}: two runs of one seed differ ({})\nfirst:\n{got}\nsecond:\n{again}", first_difference(&got, &again));
     }
-    let _ = std::fs::remove_dir_all(&run_dir);
 }
 
 #[test]
 fn reach_ppo_reproduces_its_recorded_metrics() {
-    golden("reach-ppo", &["--task", "reach", "--algo", "ppo", "--epochs", "3", "--steps-per-epoch", "2048"]);
+    golden(
+        "reach_ppo_reproduces_its_recorded_metrics",
+        "reach-ppo",
+        &["--task", "reach", "--algo", "ppo", "--epochs", "3", "--steps-per-epoch", "2048"],
+    );
 }
 
 /// A 3-epoch skill-based run of `algo` on `task`/`variant` with the main job's skills.
-fn golden_skill_run(name: &str, task: &str, variant: &str, algo: &str) {
+fn golden_skill_run(test: &str, name: &str, task: &str, variant: &str, algo: &str) {
+    let args = skill_run_args(task, variant, algo);
+    golden(test, name, &args.iter().map(String::as_str).collect::<Vec<_>>());
+}
+
+fn skill_run_args(task: &str, variant: &str, algo: &str) -> Vec<String> {
     let skills = skills();
-    let args = ["--task", task, "--variant", variant, "--algo", algo, "--epochs", "3", "--steps-per-epoch", "4096", "--skills"];
-    golden(name, &[&args[..], &[skills.to_str().unwrap()]].concat());
+    ["--task", task, "--variant", variant, "--algo", algo, "--epochs", "3", "--steps-per-epoch", "4096", "--skills"]
+        .into_iter()
+        .map(String::from)
+        .chain([skills.display().to_string()])
+        .collect()
 }
 
 #[test]
 fn downstream_slippery_push_dsr_reproduces_its_recorded_metrics() {
-    golden_skill_run("slippery_push-downstream-dsr", "slippery_push", "downstream", "dsr");
+    golden_skill_run(
+        "downstream_slippery_push_dsr_reproduces_its_recorded_metrics",
+        "slippery_push-downstream-dsr",
+        "slippery_push",
+        "downstream",
+        "dsr",
+    );
 }
 
 /// The dsr golden run killed after its first checkpoint (SIGKILL of `praxis train`: its
@@ -201,12 +257,28 @@ fn downstream_slippery_push_dsr_killed_and_resumed_reproduces_its_recorded_metri
     let logs: String =
         ["actor-0", "actor-1"].iter().map(|a| std::fs::read_to_string(run_dir.join(format!("logs/{a}.log"))).unwrap()).collect();
     assert_eq!(logs.matches("restored the envs of the checkpoint").count(), 2, "both actors restored their envs:\n{logs}");
-    let want = recorded("slippery_push-downstream-dsr");
-    assert_eq!(comparable_metrics(&run_dir), want, "the resumed run's metrics differ from the uninterrupted run's fixture");
+    let test = "downstream_slippery_push_dsr_killed_and_resumed_reproduces_its_recorded_metrics";
+    let name = "slippery_push-downstream-dsr";
+    // Without a fixture, the same run uninterrupted is the reference.
+    let (want, reference) = match recorded(test, name) {
+        Some(want) => (want, "the uninterrupted run's fixture"),
+        None => {
+            let args = skill_run_args("slippery_push", "downstream", "dsr");
+            (self::train(name, &args.iter().map(String::as_str).collect::<Vec<_>>()), "the same run uninterrupted")
+        }
+    };
+    let got = comparable_metrics(&run_dir);
+    assert!(got == want, "the resumed run's metrics differ from {reference} ({})", first_difference(&want, &got));
     let _ = std::fs::remove_dir_all(&run_dir);
 }
 
 #[test]
 fn table_cleanup_reskill_reproduces_its_recorded_metrics() {
-    golden_skill_run("table_cleanup-source-reskill", "table_cleanup", "source", "reskill");
+    golden_skill_run(
+        "table_cleanup_reskill_reproduces_its_recorded_metrics",
+        "table_cleanup-source-reskill",
+        "table_cleanup",
+        "source",
+        "reskill",
+    );
 }

@@ -71,11 +71,24 @@ impl TestServer {
 }
 
 /// Reads `praxis serve`'s first stdout line ("serving on ADDR") and returns ADDR; fails
-/// the test with what it printed instead when the server exits first.
+/// the test with what it printed instead when the server exits first, and kills it when
+/// no line comes within a minute.
 pub fn served_address(child: &mut std::process::Child) -> String {
     use std::io::{BufRead, BufReader};
-    let mut line = String::new();
-    BufReader::new(child.stdout.as_mut().expect("praxis serve started with a piped stdout")).read_line(&mut line).unwrap();
+    let mut stdout = child.stdout.take().expect("praxis serve started with a piped stdout");
+    let (sender, receiver) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let mut line = String::new();
+        let read = BufReader::new(&mut stdout).read_line(&mut line).map(|_| line);
+        let _ = sender.send((read, stdout));
+    });
+    let Ok((read, stdout)) = receiver.recv_timeout(Duration::from_secs(60)) else {
+        let _ = child.kill();
+        let _ = child.wait();
+        panic!("praxis serve printed no line within 60 s");
+    };
+    child.stdout = Some(stdout);
+    let line = read.expect("reading praxis serve's stdout");
     line.trim().strip_prefix("serving on ").unwrap_or_else(|| panic!("praxis serve's first line is {line:?}")).to_string()
 }
 
@@ -211,9 +224,15 @@ pub fn reach_spec(run_id: &str, actors: u32, epochs: u32, steps_per_epoch: u64) 
         steps_per_epoch,
         seed: 7,
         run_id: format!("{run_id}-{}", std::process::id()),
+        // Pinned: the update's threads change its rounding, and so the run.
+        learner_threads: LEARNER_THREADS,
         ..Default::default()
     }
 }
+
+/// The update threads of every test run: the runs a test's thresholds were measured on do
+/// not depend on the machine's core count.
+pub const LEARNER_THREADS: u32 = 2;
 
 /// A learning test's spec: 2 actors, 4096 env steps per epoch, a unique run id; the
 /// algo's own fields (skills, overrides) are the caller's.
@@ -228,8 +247,43 @@ pub fn learning_spec(run_id: &str, task: &str, variant: &str, algo: &str, epochs
         epochs,
         steps_per_epoch: 4096,
         seed,
+        learner_threads: LEARNER_THREADS,
         ..Default::default()
     }
+}
+
+/// Starts every spec at once on the coordinator of `client` and follows each run to its
+/// end; the epochs and final status of each, in the order given.
+pub async fn run_all(client: &ControlClient<Channel>, specs: Vec<RunSpec>) -> Vec<(Vec<EpochMetrics>, RunStatus)> {
+    let mut runs = Vec::new();
+    for spec in specs {
+        let mut client = client.clone();
+        let status = start(&mut client, spec).await;
+        runs.push(tokio::spawn(async move { watch_to_end(&mut client, &status.run_id, |_| {}).await }));
+    }
+    let mut ended = Vec::new();
+    for run in runs {
+        ended.push(run.await.expect("a watched run"));
+    }
+    ended
+}
+
+/// Mean success of the last `n` epochs minus that of the first `n`.
+pub fn success_gain(epochs: &[EpochMetrics], n: usize) -> f64 {
+    let rates: Vec<f64> = epochs.iter().map(|e| e.success_rate).collect();
+    mean(&rates[rates.len() - n..]) - mean(&rates[..n])
+}
+
+/// The gains of several seeds' runs: each seed's gain is printed, their mean must exceed
+/// `margin`.
+pub fn assert_mean_gain(what: &str, runs: &[(Vec<EpochMetrics>, RunStatus)], n: usize, margin: f64) {
+    let gains: Vec<f64> = runs.iter().map(|(epochs, _)| success_gain(epochs, n)).collect();
+    for (epochs, status) in runs {
+        let rates: Vec<f64> = epochs.iter().map(|e| e.success_rate).collect();
+        println!("{what}, {}: success per epoch {rates:?}", status.run_id);
+    }
+    println!("{what}: gains per seed {gains:?}, mean {:.4}", mean(&gains));
+    assert!(mean(&gains) > margin, "{what}: mean gain {:.4} over the seeds (each: {gains:?}) is not above {margin}", mean(&gains));
 }
 
 /// The mean of `values` (NaN for none).
@@ -330,4 +384,30 @@ fn pretrain_skills(extra: &[&str]) -> PathBuf {
     let line = stdout.lines().find(|l| l.starts_with("skills: ") || l.starts_with("cached skills: ")).expect("pretrain names its file");
     let path = line.split_once("skills: ").unwrap().1.split(" (").next().unwrap();
     PathBuf::from(path)
+}
+
+/// Reports that `what` was skipped because `why`: on stderr, written past the test
+/// harness's capture so a passing test shows it, and as a line `what: why` of the file
+/// `$PRAXIS_SKIP_LOG` where it is set (`.ci/run` sets it and lists the skips at its end).
+pub fn skipped(what: &str, why: &str) {
+    use std::io::Write;
+    let line = format!("SKIPPED {what}: {why}\n");
+    let _ = std::io::stderr().write_all(line.as_bytes());
+    if let Some(log) = std::env::var_os("PRAXIS_SKIP_LOG") {
+        let file = std::fs::OpenOptions::new().create(true).append(true).open(&log);
+        if let Ok(mut file) = file {
+            let _ = file.write_all(format!("{what}: {why}\n").as_bytes());
+        }
+    }
+}
+
+/// For a test that cannot run on this machine: a failure saying why, unless the variable
+/// `skip_var` is set, when it is reported as skipped ([`skipped`]) instead. Returns when
+/// the test is to be skipped.
+pub fn cannot_run(skip_var: &str, what: &str, why: &str) {
+    if std::env::var_os(skip_var).is_some() {
+        skipped(what, &format!("{why} ({skip_var} is set)"));
+    } else {
+        panic!("{what} cannot run here: {why}. Set {skip_var}=1 to skip it (it is then reported as skipped)");
+    }
 }
