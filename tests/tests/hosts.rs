@@ -1,6 +1,7 @@
 //! Actor hosts over gRPC with real hosts: the learner's host and two actor hosts, each a
 //! network namespace with its own address, joined by veth pairs that the test makes and
-//! removes itself. Skipped, saying why, only where namespaces cannot be created.
+//! removes itself. Where namespaces cannot be made (not root, no iproute2) the test fails,
+//! unless PRAXIS_SKIP_NETNS=1 says to skip it; the skip is reported.
 
 mod common;
 
@@ -37,11 +38,16 @@ impl Drop for Hosts {
 }
 
 impl Hosts {
-    /// Sets the namespaces up; `None` (after saying why) where they cannot be made.
+    /// Sets the namespaces up; `None` where they cannot be made and PRAXIS_SKIP_NETNS says
+    /// to skip (a failure otherwise).
     fn create(tag: &str) -> Option<Self> {
         let names = [format!("pxl{tag}"), format!("pxa{tag}"), format!("pxb{tag}")];
         if !ip(&["netns", "add", &names[0]]) {
-            eprintln!("SKIPPED: cannot create network namespaces here (`ip netns add` needs root or CAP_SYS_ADMIN, and iproute2)");
+            cannot_run(
+                "PRAXIS_SKIP_NETNS",
+                "hosts::a_run_trains_through_two_hosts_survives_a_cut_link_and_takes_the_host_back",
+                "network namespaces cannot be created (`ip netns add` needs root or CAP_SYS_ADMIN, and iproute2)",
+            );
             return None;
         }
         let mut hosts = Self { namespaces: vec![names[0].clone()], link_a: format!("vla{tag}") };
@@ -276,9 +282,14 @@ async fn a_host_is_listed_in_getrun_and_listhosts_and_scaled_on_its_own() {
     // The host's actor killed: the host reports it, the coordinator gives it a new
     // incarnation there, and the fleet is whole again.
     let host_pid = host.id().unwrap().to_string();
-    let children = std::process::Command::new("pgrep").args(["-P", &host_pid]).output().unwrap();
-    let actor: i32 = String::from_utf8_lossy(&children.stdout).trim().parse().expect("the host runs one actor process");
-    // SAFETY: kill(2) of the host's child, alive as pgrep just listed it.
+    // The host's children, as the kernel lists them (no procps needed).
+    let children = std::fs::read_dir(format!("/proc/{host_pid}/task"))
+        .unwrap()
+        .flatten()
+        .map(|task| std::fs::read_to_string(task.path().join("children")).unwrap_or_default())
+        .collect::<String>();
+    let actor: i32 = children.trim().parse().unwrap_or_else(|_| panic!("the host runs one actor process: children {children:?}"));
+    // SAFETY: kill(2) of the host's child, alive as /proc just listed it.
     unsafe {
         libc::kill(actor, libc::SIGKILL);
     }

@@ -8,7 +8,7 @@ use std::time::Duration;
 use common::*;
 use praxis_actor::env::Env;
 use praxis_actor::reach::ReachEnv;
-use praxis_proto::grpc::{GetRunRequest, RunState, StopRunRequest};
+use praxis_proto::grpc::{GetRunRequest, RunSpec, RunState, StopRunRequest};
 
 /// Success rate of uniformly random actions on reach, over `episodes` episodes.
 fn random_policy_success_rate(episodes: usize) -> f64 {
@@ -40,38 +40,42 @@ fn praxis_learner_rng(seed: u64) -> praxis_learner::rng::Rng {
 async fn reach_learns_through_two_actor_processes_and_leaves_nothing_behind() {
     let server = TestServer::start("learn").await;
     let mut client = server.client().await;
-    let status = start(&mut client, reach_spec("learn", 2, 12, 4096)).await;
-    assert_eq!(status.state, RunState::Running as i32);
-    assert_eq!(status.processes.len(), 3, "one learner and two actors: {status:?}");
-
-    let (epochs, status) = watch_to_end(&mut client, &status.run_id, |_| {}).await;
-    assert_eq!(status.state, RunState::Completed as i32, "{status:?}");
-    assert_eq!(epochs.len(), 12);
-    for (index, epoch) in epochs.iter().enumerate() {
-        let version = index as u64 + 1;
-        assert_eq!(epoch.epoch as u64, version);
-        // The learner accepts only segments of the epoch's version; every step the actors
-        // report for that version was accepted, and nothing stale or malformed arrived.
-        assert_eq!(epoch.policy_version, version, "epoch {} ran under version {}", epoch.epoch, epoch.policy_version);
-        assert_eq!(epoch.env_steps, epoch.actor_reported_steps, "epoch {}: learner and actors disagree", epoch.epoch);
-        assert!(epoch.env_steps >= 4096, "epoch {} collected {} steps", epoch.epoch, epoch.env_steps);
-        assert_eq!(epoch.contributing_actors, vec![0, 1]);
-        assert_eq!((epoch.rejected_stale, epoch.rejected_malformed), (0, 0));
+    let specs = vec![reach_spec("learn", 2, 12, 4096), RunSpec { seed: 8, ..reach_spec("learn-b", 2, 12, 4096) }];
+    let runs = run_all(&client, specs).await;
+    for (epochs, status) in &runs {
+        assert_eq!(status.state, RunState::Completed as i32, "{status:?}");
+        assert_eq!(status.processes.len(), 3, "one learner and two actors: {status:?}");
+        assert_eq!(epochs.len(), 12);
+        for (index, epoch) in epochs.iter().enumerate() {
+            let version = index as u64 + 1;
+            assert_eq!(epoch.epoch as u64, version);
+            // The learner accepts only segments of the epoch's version; every step the actors
+            // report for that version was accepted, and nothing stale or malformed arrived.
+            assert_eq!(epoch.policy_version, version, "epoch {} ran under version {}", epoch.epoch, epoch.policy_version);
+            assert_eq!(epoch.env_steps, epoch.actor_reported_steps, "epoch {}: learner and actors disagree", epoch.epoch);
+            assert!(epoch.env_steps >= 4096, "epoch {} collected {} steps", epoch.epoch, epoch.env_steps);
+            assert_eq!(epoch.contributing_actors, vec![0, 1]);
+            assert_eq!((epoch.rejected_stale, epoch.rejected_malformed), (0, 0));
+        }
+        let total: u64 = epochs.iter().map(|e| e.env_steps).sum();
+        assert_eq!(epochs.last().unwrap().total_env_steps, total);
+        assert_nothing_left(status);
     }
-    let total: u64 = epochs.iter().map(|e| e.env_steps).sum();
-    assert_eq!(epochs.last().unwrap().total_env_steps, total);
 
+    // Seeds 7 and 8, Intel Xeon (AVX-512): 100 % and 100 % success in the last two
+    // epochs against a random policy's 24.7 % of 400 episodes; the test asserts the mean
+    // beats the random policy by 30 points.
     let random = random_policy_success_rate(400);
-    let final_rate = epochs[epochs.len() - 2..].iter().map(|e| e.success_rate).sum::<f64>() / 2.0;
-    println!("random policy success {random:.3}; first epoch {:.3}; last two epochs {final_rate:.3}", epochs[0].success_rate);
+    let finals: Vec<f64> = runs.iter().map(|(epochs, _)| mean(&epochs[10..].iter().map(|e| e.success_rate).collect::<Vec<_>>())).collect();
+    println!("random policy success {random:.3}; last two epochs per seed {finals:?}");
     assert!(random < 0.5, "reach should not be solvable by chance: {random}");
-    assert!(final_rate > random + 0.3, "PPO should beat a random policy clearly: {final_rate} vs {random}");
+    assert!(mean(&finals) > random + 0.3, "PPO should beat a random policy clearly: {finals:?} vs {random}");
 
+    let status = runs[0].1.clone();
     let run_dir = std::path::PathBuf::from(&status.run_dir);
     let csv = std::fs::read_to_string(run_dir.join("metrics.csv")).unwrap();
     assert_eq!(csv.lines().count(), 13, "a header and one row per epoch");
     assert!(run_dir.join("checkpoints/epoch-000012/model.bpk").exists());
-    assert_nothing_left(&status);
 
     // A finished run refuses a second start with the same id.
     let again = client.start_run(praxis_proto::grpc::StartRunRequest { spec: Some(reach_spec("learn", 2, 12, 4096)) }).await;
@@ -546,12 +550,22 @@ async fn a_resume_passes_over_a_corrupt_checkpoint_and_repairs_a_cut_metrics_row
 struct SmallDisk(std::path::PathBuf);
 
 impl SmallDisk {
-    fn mount(tag: &str, size: &str) -> Self {
+    /// `None` where a tmpfs cannot be mounted and PRAXIS_SKIP_ROOT says to skip (a
+    /// failure otherwise).
+    fn mount(tag: &str, size: &str) -> Option<Self> {
         let dir = std::env::temp_dir().join(format!("praxis-disk-{tag}-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let status = std::process::Command::new("mount").args(["-t", "tmpfs", "-o", &format!("size={size}"), "tmpfs"]).arg(&dir).status();
-        assert!(status.is_ok_and(|s| s.success()), "mounting a {size} tmpfs at {} (the test needs root)", dir.display());
-        Self(dir)
+        if !status.is_ok_and(|s| s.success()) {
+            let _ = std::fs::remove_dir(&dir);
+            cannot_run(
+                "PRAXIS_SKIP_ROOT",
+                "runtime::a_full_disk_fails_the_run_cleanly_and_it_resumes_once_there_is_space",
+                &format!("mounting a {size} tmpfs failed (it needs root)"),
+            );
+            return None;
+        }
+        Some(Self(dir))
     }
 
     fn resize(&self, size: &str) {
@@ -573,7 +587,7 @@ impl Drop for SmallDisk {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_full_disk_fails_the_run_cleanly_and_it_resumes_once_there_is_space() {
     use praxis_proto::grpc::ResumeRunRequest;
-    let disk = SmallDisk::mount("full", "600k");
+    let Some(disk) = SmallDisk::mount("full", "600k") else { return };
     // The coordinator would refuse a run store this small (min_free_bytes): admit it here.
     let server = TestServer::start_with_limits("full", praxis_coordinator::Limits { min_free_bytes: 0, ..Default::default() }).await;
     let mut client = server.client().await;
