@@ -3,9 +3,10 @@
 apiVersion: kustomize.config.k8s.io/v1beta1
 kind: Kustomization
 namespace: praxis
-labels:
-  - pairs:
-      app.kubernetes.io/part-of: praxis
+# commonLabels, not labels: Debian's kubectl (kubernetes-client, kustomize 2) reads only
+# this form; newer kubectl reads both (with a deprecation note).
+commonLabels:
+  app.kubernetes.io/part-of: praxis
 resources:
   - namespace.yaml
   - coordinator.yaml

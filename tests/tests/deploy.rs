@@ -1,5 +1,7 @@
 //! The files in deploy/ are valid for the programs that read them.
 
+mod common;
+
 use iceoryx2::prelude::*;
 
 #[test]
@@ -33,16 +35,20 @@ fn kustomized() -> (String, Vec<serde_json::Value>) {
     let built = run_tool("kubectl", &["kustomize", base], "install kubectl >= 1.14, which has kustomize built in");
     assert!(built.status.success(), "kubectl kustomize deploy/k8s: {}", String::from_utf8_lossy(&built.stderr));
     let yaml = String::from_utf8(built.stdout).unwrap();
-    let mut python = std::process::Command::new("python3")
-        .args(["-c", "import json, sys, yaml; print(json.dumps(list(yaml.safe_load_all(sys.stdin))))"])
-        .stdin(std::process::Stdio::piped())
-        .stdout(std::process::Stdio::piped())
-        .spawn()
-        .expect("python3 (with PyYAML, a dependency of kubernetes-validate)");
-    use std::io::Write;
-    python.stdin.take().unwrap().write_all(yaml.as_bytes()).unwrap();
-    let json = python.wait_with_output().unwrap();
-    assert!(json.status.success(), "PyYAML could not read the kustomize output");
+    let file = std::env::temp_dir().join(format!("praxis-kustomized-{}.yaml", std::process::id()));
+    std::fs::write(&file, &yaml).unwrap();
+    let json = common::OutputWithin::output_within(
+        std::process::Command::new("python3")
+            .args(["-c", "import json, sys, yaml; print(json.dumps(list(yaml.safe_load_all(open(sys.argv[1])))))"])
+            .arg(&file),
+        common::COMMAND_TIMEOUT,
+    );
+    let _ = std::fs::remove_file(&file);
+    assert!(
+        json.status.success(),
+        "PyYAML (a dependency of kubernetes-validate) could not read the kustomize output: {}",
+        String::from_utf8_lossy(&json.stderr)
+    );
     (yaml, serde_json::from_slice(&json.stdout).unwrap())
 }
 
