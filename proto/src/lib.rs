@@ -20,6 +20,7 @@ pub mod actor_state;
 pub mod checkpoint;
 pub mod config;
 pub mod frame;
+pub mod fuzzing;
 pub mod ids;
 pub mod metrics;
 pub mod registry;

@@ -1,0 +1,13 @@
+//! The body of the `policy_blob` fuzz target in `fuzz/`, public so that an ordinary test
+//! replays `fuzz/regressions/policy_blob/` without libFuzzer.
+
+use praxis_proto::weights::Blob;
+
+use crate::checkpoint::Policy;
+
+/// The policy an actor, `praxis evaluate` or `praxis render` builds from a weight blob
+/// (flat or skill-based, burnpack records inside): any blob gives a policy or an error.
+pub fn policy_blob(data: &[u8]) {
+    let Ok(blob) = Blob::parse(data) else { return };
+    let _ = Policy::from_blob(&blob, 25, 4, 64);
+}
