@@ -3,7 +3,8 @@
 //! coordinator itself can be killed and restarted), with the actors' patience at 2 s.
 //!
 //! Faults, one at a time, 2–5 s apart (the first five are one of each kind, in an order
-//! drawn from the seed; then drawn with weights 3:2:2:1:1):
+//! drawn from the seed; then drawn with weights 3:2:2:1:1), `--faults N` of them with
+//! `--minutes` as a cap that fails the bench, or as many as `--minutes` allows:
 //!
 //! - `kill_actor`: SIGKILL of a random live actor (the coordinator restarts it);
 //! - `stall_actor`: SIGSTOP of a random live actor until the learner reports it stalled and
@@ -49,9 +50,13 @@ pub struct ChaosArgs {
     /// demonstrations, ppo for reach].
     #[arg(long)]
     pub algo: Option<Algo>,
-    /// How long faults are injected.
+    /// How long faults are injected; with --faults, the most the faults may take (the
+    /// bench fails past it).
     #[arg(long, default_value_t = 10.0)]
     pub minutes: f64,
+    /// Inject exactly this many faults (at least 5: one of each kind first).
+    #[arg(long)]
+    pub faults: Option<u64>,
     /// Seed of the fault schedule and of the run.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
@@ -224,6 +229,9 @@ pub fn chaos(args: ChaosArgs) -> anyhow::Result<()> {
     if !(args.minutes > 0.0 && args.minutes.is_finite()) {
         bail!("--minutes {}: must be positive", args.minutes);
     }
+    if let Some(n) = args.faults.filter(|&n| n < KINDS.len() as u64) {
+        bail!("--faults {n}: must be at least {}, one of each kind", KINDS.len());
+    }
     let skills = if algo.needs_skills() { crate::pretrain::skills_for(args.task, args.skills.as_deref(), algo)? } else { String::new() };
     let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
     runtime.block_on(run(args, algo, skills))
@@ -261,32 +269,41 @@ async fn run(args: ChaosArgs, algo: Algo, skills: String) -> anyhow::Result<()> 
     let mut rng = Rng::stream(args.seed, 0x4348_414f, 0);
     let mut first_round: Vec<usize> = (0..KINDS.len()).collect();
     rng.shuffle(&mut first_round);
+    // One of each kind first; a kind that cannot be injected right now (no live actor)
+    // stays at the front until it is.
+    let mut first_round = std::collections::VecDeque::from(first_round);
     let mut faults: BTreeMap<&str, u64> = KINDS.iter().map(|k| (*k, 0)).collect();
     let mut lost: BTreeMap<&str, Vec<f64>> = BTreeMap::new();
     let mut orphans = 0u64;
     let mut actors = args.actors;
     let started = Instant::now();
     let deadline = started + Duration::from_secs_f64(args.minutes * 60.0);
-    let mut n = 0usize;
-    while Instant::now() < deadline {
+    let mut n = 0u64;
+    while args.faults.is_none_or(|wanted| n < wanted) {
+        if Instant::now() >= deadline {
+            if let Some(wanted) = args.faults {
+                bail!("--minutes {} passed after {n} of --faults {wanted} ({faults:?})", args.minutes);
+            }
+            break;
+        }
         tokio::time::sleep(Duration::from_secs_f64(rng.range(2.0, 5.0))).await;
-        let kind = if n < first_round.len() {
-            first_round[n]
-        } else {
-            let mut pick = rng.next_u64() % WEIGHTS.iter().sum::<u64>();
-            WEIGHTS
-                .iter()
-                .position(|&w| {
-                    if pick < w {
-                        true
-                    } else {
-                        pick -= w;
-                        false
-                    }
-                })
-                .expect("a weight is picked")
+        let kind = match first_round.front() {
+            Some(&kind) => kind,
+            None => {
+                let mut pick = rng.next_u64() % WEIGHTS.iter().sum::<u64>();
+                WEIGHTS
+                    .iter()
+                    .position(|&w| {
+                        if pick < w {
+                            true
+                        } else {
+                            pick -= w;
+                            false
+                        }
+                    })
+                    .expect("a weight is picked")
+            }
         };
-        n += 1;
         let status = get(&mut client, &run_id).await?;
         if status.state != RunState::Running as i32 {
             let events = status.events.iter().rev().take(8).rev().cloned().collect::<Vec<_>>().join("\n  ");
@@ -347,6 +364,10 @@ async fn run(args: ChaosArgs, algo: Algo, skills: String) -> anyhow::Result<()> 
             }
             _ => unreachable!("every kind is handled"),
         }
+        if first_round.front() == Some(&kind) {
+            first_round.pop_front();
+        }
+        n += 1;
         *faults.get_mut(KINDS[kind]).expect("a known kind") += 1;
         epoch = next_epoch(&mut client, &run_id, epoch).await.with_context(|| format!("after {} at epoch {epoch}", KINDS[kind]))?;
         lost.entry(KINDS[kind]).or_default().push(at.elapsed().as_secs_f64());
