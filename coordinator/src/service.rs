@@ -525,7 +525,12 @@ mod tests {
         let forwarder = tokio::spawn(forward_events(run.clone(), sender));
         // The client reads nothing while 50 epochs pass: far more than the broadcast
         // and the stream's buffer hold.
-        let first = receiver.recv().await.unwrap().unwrap();
+        // Every wait here has a deadline: a forwarder that stops sending fails the test.
+        let deadline = tokio::time::Instant::now() + std::time::Duration::from_secs(30);
+        async fn next<T>(receiver: &mut mpsc::Receiver<T>, deadline: tokio::time::Instant) -> Option<T> {
+            tokio::time::timeout_at(deadline, receiver.recv()).await.expect("the forwarder sends within 30 s")
+        }
+        let first = next(&mut receiver, deadline).await.unwrap().unwrap();
         assert!(matches!(first.event, Some(run_event::Event::Epoch(ref e)) if e.epoch == 1), "{first:?}");
         for epoch in 2..=50 {
             run.finish_epoch(epoch);
@@ -533,7 +538,7 @@ mod tests {
         run.end();
         let mut seen = vec![1];
         let mut last = None;
-        while let Some(event) = receiver.recv().await {
+        while let Some(event) = next(&mut receiver, deadline).await {
             match event.unwrap().event {
                 Some(run_event::Event::Epoch(e)) => seen.push(e.epoch),
                 Some(run_event::Event::State(s)) => last = Some(s.state),
@@ -542,6 +547,6 @@ mod tests {
         }
         assert_eq!(seen, (1..=50).collect::<Vec<_>>(), "every epoch once, in order");
         assert_eq!(last, Some(RunState::Completed as i32), "the stream ends with the run's end");
-        forwarder.await.unwrap();
+        tokio::time::timeout_at(deadline, forwarder).await.expect("the forwarder ends with the run").unwrap();
     }
 }
