@@ -41,26 +41,27 @@ async fn evaluate(client: &mut ControlClient, run_id: &str, variant: &str) -> Re
 
 type ControlClient = praxis_proto::grpc::control_client::ControlClient<tonic::transport::Channel>;
 
-/// From scratch: six discrete latents, random periods, on reach. Measured on seeds 1–3
-/// (`praxis train --task reach --algo hippo --epochs 12 --actors 2 --seed N`): success
-/// rises from 24–28 % in the first three epochs to 80–89 % in the last three (flat `ppo`:
-/// 36–44 % → 100 %; reach is short and dense enough that the hierarchy buys nothing). The
-/// test asserts +30 points.
+/// From scratch: six discrete latents, random periods, on reach, seeds 1 and 2. Measured
+/// (last three epochs' success minus the first three's, Intel Xeon, AVX-512):
+/// +55.9 (seed 1) and +61.5 (seed 2) points, mean +58.7 (flat `ppo`: 36–44 % → 100 %; reach is short and dense enough that
+/// the hierarchy buys nothing). The test asserts a mean gain above +30 points; the rest on
+/// seed 1.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn hippo_from_scratch_learns_reach_and_evaluates_deterministically() {
     let server = TestServer::start("hippo-reach").await;
-    let mut client = server.client().await;
-    let spec = hippo_spec("hipporeach", "reach", "", 12, 1, HippoOverrides::default());
-    let status = start(&mut client, spec).await;
-    assert_eq!(status.processes.len(), 3, "{status:?}");
-    let (epochs, status) = watch_to_end(&mut client, &status.run_id, |_| {}).await;
-    assert_eq!(status.state, RunState::Completed as i32, "{status:?}");
-    assert_eq!(epochs.len(), 12);
-    check_epochs(&epochs);
-    let rates: Vec<f64> = epochs.iter().map(|e| e.success_rate).collect();
-    println!("success per epoch: {rates:?}");
-    let (first, last) = (mean(&rates[..3]), mean(&rates[9..]));
-    assert!(last > first + 0.30, "success {first:.3} (first 3 epochs) -> {last:.3} (last 3): {rates:?}");
+    let client = server.client().await;
+    let specs = (1..=2).map(|seed| hippo_spec(&format!("hipporeach{seed}"), "reach", "", 12, seed, HippoOverrides::default())).collect();
+    let runs = run_all(&client, specs).await;
+    for (epochs, status) in &runs {
+        assert_eq!(status.state, RunState::Completed as i32, "{status:?}");
+        assert_eq!(status.processes.len(), 3, "{status:?}");
+        assert_eq!(epochs.len(), 12);
+        check_epochs(epochs);
+        assert_nothing_left(status);
+    }
+    assert_mean_gain("hippo from scratch on reach", &runs, 3, 0.30);
+    let (epochs, status) = runs[0].clone();
+    let mut client = client;
     for j in 0..6 {
         assert!(epochs[0].scalars[&format!("hippo/latent_frac_{j}")] > 0.05, "every latent is drawn at first: {:?}", epochs[0].scalars);
     }
@@ -77,42 +78,54 @@ async fn hippo_from_scratch_learns_reach_and_evaluates_deterministically() {
     assert!(refused.message().contains("variant = \"downstream\""), "{}", refused.message());
     let refused = evaluate(&mut client, &status.run_id, "upstream").await.unwrap_err();
     assert!(refused.message().contains("known: source, downstream"), "{}", refused.message());
-    assert_nothing_left(&status);
     server.shutdown().await;
 }
 
 /// Adapting extracted skills (the paper's adaptation experiment in DSR's setting): the
 /// manager starts as the skills file's prior, the skill policy as its decoder, both
-/// trained jointly on source table_cleanup; then the policy is evaluated zero-shot on the
-/// downstream variant. Measured on seeds 1–3 (the adapting defaults, `HippoConfig::for_latents`):
-/// success of the first five epochs 9.0 / 9.4 / 10.1 % → last five 22.6 / 12.8 / 14.1 %.
-/// The test (seed 1) asserts +3 points, the smallest gain of the three seeds.
+/// trained jointly on source table_cleanup, seeds 1 and 2; then the policy is evaluated
+/// zero-shot on the downstream variant. Measured (last five epochs' success minus the
+/// first five's, the adapting defaults `HippoConfig::for_latents`, Intel Xeon, AVX-512):
+/// +13.6 (seed 1) and +3.4 (seed 2) points, mean +8.5. The test asserts a mean gain
+/// above `ADAPT_MARGIN`, +5 points.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn hippo_adapting_extracted_skills_improves_on_a_source_block_task_and_transfers() {
+async fn hippo_adapting_extracted_skills_improves_on_a_source_block_task_and_evaluates_on_the_downstream_dynamics() {
     let skills = tokio::task::spawn_blocking(|| block_skills().clone()).await.unwrap();
     let server = TestServer::start("hippo-adapt").await;
     let mut client = server.client().await;
-    let spec = RunSpec {
-        skills: skills.display().to_string(),
-        ..hippo_spec("hippoadapt", "table_cleanup", "source", ADAPT_EPOCHS, 1, HippoOverrides { latents: Some(0), ..Default::default() })
-    };
-    let status = start(&mut client, spec).await;
-    let (epochs, status) = watch_to_end(&mut client, &status.run_id, |_| {}).await;
-    assert_eq!(status.state, RunState::Completed as i32, "{status:?}");
-    check_epochs(&epochs);
-    let rates: Vec<f64> = epochs.iter().map(|e| e.success_rate).collect();
-    println!("success per epoch: {rates:?}");
-    let (first, last) = (mean(&rates[..5]), mean(&rates[rates.len() - 5..]));
-    assert!(last > first + ADAPT_MARGIN, "success {first:.3} (first 5 epochs) -> {last:.3} (last 5): {rates:?}");
+    let specs = (1..=2)
+        .map(|seed| RunSpec {
+            skills: skills.display().to_string(),
+            ..hippo_spec(
+                &format!("hippoadapt{seed}"),
+                "table_cleanup",
+                "source",
+                ADAPT_EPOCHS,
+                seed,
+                HippoOverrides { latents: Some(0), ..Default::default() },
+            )
+        })
+        .collect();
+    let runs = run_all(&client, specs).await;
+    for (epochs, status) in &runs {
+        assert_eq!(status.state, RunState::Completed as i32, "{status:?}");
+        check_epochs(epochs);
+        assert_nothing_left(status);
+    }
+    assert_mean_gain("hippo adapting skills on source table_cleanup", &runs, 5, ADAPT_MARGIN);
+    let status = &runs[0].1;
     let transfer = evaluate(&mut client, &status.run_id, "downstream").await.unwrap();
-    assert_eq!(transfer.variant, "downstream");
     let source = evaluate(&mut client, &status.run_id, "").await.unwrap();
-    assert_eq!(source.variant, "source");
     println!("zero-shot: source {source:?}, downstream {transfer:?}");
-    assert_nothing_left(&status);
+    assert_eq!((transfer.variant.as_str(), source.variant.as_str()), ("downstream", "source"));
+    assert_eq!((transfer.episodes, transfer.epoch), (20, ADAPT_EPOCHS), "{transfer:?}");
+    // One policy, one seed, other dynamics: the episodes differ only if the evaluation
+    // really ran the downstream variant's tilted tray.
+    let figures = |e: &EvaluateResponse| (e.success_rate.to_bits(), e.mean_return.to_bits(), e.mean_length.to_bits());
+    assert_ne!(figures(&transfer), figures(&source), "the downstream evaluation ran the source dynamics: {transfer:?}");
     server.shutdown().await;
 }
 
 /// The adapting run's length and the gain it must show over its first five epochs.
 const ADAPT_EPOCHS: u32 = 30;
-const ADAPT_MARGIN: f64 = 0.03;
+const ADAPT_MARGIN: f64 = 0.05;

@@ -44,11 +44,10 @@ fn check_epochs(epochs: &[EpochMetrics]) {
 }
 
 /// `multires` on source table_cleanup with the test's skills (`--horizons 5,10,20 --steps
-/// 1000`). Measured on seeds 1–3 (`praxis train --task table_cleanup --variant source --algo
-/// multires --epochs 20 --actors 2 --seed N --skills …`): success of the first five epochs
-/// 7.2 / 8.3 / 7.7 % → last five 17.8 / 19.7 / 18.4 %, gains of 10.6 to 11.4 points, on an
-/// Intel Xeon; on an AMD EPYC (AVX2, other rounding, so other runs) 6.3 / 11.5 / 9.8 % →
-/// 12.8 / 18.1 / 16.1 %, gains of 6.3 to 6.6. The test (seed 1) asserts +4.
+/// 1000`), seeds 1 and 2. Measured (last five epochs' success minus the first five's,
+/// Intel Xeon, AVX-512): +10.6 (seed 1) and +11.4 (seed 2) points, mean +11.0 (on an
+/// AVX2 AMD EPYC, other rounding and so other runs, +6.3 to +6.6 per seed). The test
+/// asserts a mean gain above +5 points; the evaluation on seed 1.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn multires_improves_on_a_source_block_task_and_evaluates_deterministically() {
     let skills = tokio::task::spawn_blocking(|| block_multires_skills().clone()).await.unwrap();
@@ -60,16 +59,16 @@ async fn multires_improves_on_a_source_block_task_and_evaluates_deterministicall
     assert_eq!(refused.code(), tonic::Code::InvalidArgument);
     assert!(refused.message().contains("skills") && refused.message().contains("--horizons 10"), "{}", refused.message());
 
-    let status = start(&mut client, spec("multires", "multires", EPOCHS, 1, &skills)).await;
-    assert_eq!(status.processes.len(), 3, "{status:?}");
-    let (epochs, status) = watch_to_end(&mut client, &status.run_id, |_| {}).await;
-    assert_eq!(status.state, RunState::Completed as i32, "{status:?}");
-    assert_eq!(epochs.len(), EPOCHS as usize);
-    check_epochs(&epochs);
-    let rates: Vec<f64> = epochs.iter().map(|e| e.success_rate).collect();
-    println!("success per epoch: {rates:?}");
-    let (first, last) = (mean(&rates[..5]), mean(&rates[rates.len() - 5..]));
-    assert!(last > first + MARGIN, "success {first:.3} (first 5 epochs) -> {last:.3} (last 5): {rates:?}");
+    let runs = run_all(&client, (1..=2).map(|seed| spec(&format!("multires{seed}"), "multires", EPOCHS, seed, &skills)).collect()).await;
+    for (epochs, status) in &runs {
+        assert_eq!(status.state, RunState::Completed as i32, "{status:?}");
+        assert_eq!(status.processes.len(), 3, "{status:?}");
+        assert_eq!(epochs.len(), EPOCHS as usize);
+        check_epochs(epochs);
+        assert_nothing_left(status);
+    }
+    assert_mean_gain("multires on source table_cleanup", &runs, 5, MARGIN);
+    let status = &runs[0].1;
 
     let request = EvaluateRequest { run_id: status.run_id.clone(), episodes: 20, seed: 3, ..Default::default() };
     let evaluation = client.evaluate(request.clone()).await.unwrap().into_inner();
@@ -77,11 +76,10 @@ async fn multires_improves_on_a_source_block_task_and_evaluates_deterministicall
     assert_eq!((evaluation.episodes, evaluation.epoch), (20, EPOCHS), "{evaluation:?}");
     assert_eq!(again.success_rate.to_bits(), evaluation.success_rate.to_bits());
     assert_eq!(again.mean_length.to_bits(), evaluation.mean_length.to_bits());
-    assert_nothing_left(&status);
     server.shutdown().await;
 }
 
 /// The run's length and the gain it must show over its first five epochs (measured: see
 /// the test's note).
 const EPOCHS: u32 = 20;
-const MARGIN: f64 = 0.04;
+const MARGIN: f64 = 0.05;

@@ -19,6 +19,7 @@ fn pretrained_skills_reproduce_held_out_demonstrations_and_are_reused_by_content
     println!("validation: {v:?}");
     // The decoder, given the posterior of a held-out segment, reproduces its actions far
     // better than the mean action does: the VAE learned something.
+    // Measured (Intel Xeon, AVX-512): 0.018 against 0.252.
     assert!(v.reconstruction_mse < 0.5 * v.mean_action_mse, "{v:?}");
     assert!(v.segments > 100, "{v:?}");
     assert_eq!((file.meta.horizon, file.meta.obs_dim, file.meta.latent_dim), (10, 25, 4));
@@ -26,10 +27,14 @@ fn pretrained_skills_reproduce_held_out_demonstrations_and_are_reused_by_content
         assert!(file.section(&format!("bc/{task}")).is_ok(), "a BC policy for {task}");
     }
     // The block dataset keeps the paper's protocol (skills from the demonstrations only),
-    // and the file records where the skills start as a policy on each task's source episodes.
-    for task in ["slippery_push", "table_cleanup", "pyramid_stack"] {
-        assert!((0.0..=1.0).contains(&v.skill_success[task]), "{task}: {v:?}");
-    }
+    // and the file records where the skills start as a policy on each task's source
+    // episodes: above chance where the learning tests start from them. Measured (100
+    // episodes each, Intel Xeon, AVX-512): slippery_push 21 %, table_cleanup 5 %,
+    // pyramid_stack 1 %.
+    let started = |task: &str| *v.skill_success.get(task).unwrap_or_else(|| panic!("no starting success for {task}: {v:?}"));
+    assert!(started("slippery_push") >= 0.10, "the skills as a policy on slippery_push: {v:?}");
+    assert!(started("table_cleanup") > 0.0, "the skills as a policy on table_cleanup: {v:?}");
+    assert!(started("pyramid_stack") < started("slippery_push"), "the tower is the hardest start: {v:?}");
     // A second call with the same inputs is answered from the cache.
     let cache = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("praxis-cache");
     let output = Command::new(PRAXIS).args(PRETRAIN).arg("--cache-dir").arg(&cache).output_within(COMMAND_TIMEOUT);
@@ -40,6 +45,8 @@ fn pretrained_skills_reproduce_held_out_demonstrations_and_are_reused_by_content
 /// mean action with the skills file's observation statistics (as `ppo_bc` continues it),
 /// solves at least half of 40 fresh source episodes of its task (seeds the pretraining
 /// never ran), and the file records what `praxis pretrain` measured the same way.
+/// Measured (Intel Xeon, AVX-512): slippery_push 28, table_cleanup 34, pyramid_stack 40 of
+/// 40 (pretrain: 74 / 98 / 97 % of 100); the test asserts 20 of 40 and 50 %.
 #[test]
 fn behaviour_cloned_policies_solve_half_of_their_source_tasks() {
     use praxis_actor::tasks::{TaskKind, Variant};
@@ -118,63 +125,53 @@ fn bad_skills_files_are_refused_naming_the_field() {
     std::fs::remove_dir_all(dir).unwrap();
 }
 
-/// A DSR run of `epochs` × 4096 env steps on two actors, seed 1, with the test's skills.
-async fn dsr_spec(run_id: &str, task: &str, variant: &str, epochs: u32) -> RunSpec {
+/// A DSR run of `epochs` × 4096 env steps on two actors with the test's skills.
+async fn dsr_spec(run_id: &str, task: &str, variant: &str, epochs: u32, seed: u64) -> RunSpec {
     let skills = tokio::task::spawn_blocking(|| block_skills().clone()).await.unwrap();
-    RunSpec {
-        run_id: run_id.into(),
-        task: task.into(),
-        variant: variant.into(),
-        algo: "dsr".into(),
-        actors: 2,
-        epochs,
-        steps_per_epoch: 4096,
-        seed: 1,
-        skills: skills.display().to_string(),
-        ..Default::default()
-    }
-}
-
-/// The mean success of the last five epochs beats the first five's by more than `margin`.
-fn assert_success_gain(rates: &[f64], margin: f64) {
-    let mean = |r: &[f64]| r.iter().sum::<f64>() / r.len() as f64;
-    let (first, last) = (mean(&rates[..5]), mean(&rates[rates.len() - 5..]));
-    assert!(last > first + margin, "success {first:.3} (first 5 epochs) -> {last:.3} (last 5): {rates:?}");
+    RunSpec { skills: skills.display().to_string(), ..learning_spec(&format!("{run_id}{seed}"), task, variant, "dsr", epochs, seed) }
 }
 
 /// DSR learns on the real runtime: 50 epochs (204 800 env steps, about a minute) on
 /// downstream slippery_push, the paper's setting (skills extracted on the unmodified task
-/// meet a slipperier table). Measured with `praxis bench learn` (3 seeds) at this budget:
-/// +15 to +24 points of success over the first five epochs. The test asserts +8.
+/// meet a slipperier table), seeds 1 and 2. Measured (last five epochs' success minus the
+/// first five's, Intel Xeon, AVX-512): +17.2 (seed 1) and +25.9 (seed 2)
+/// points, mean +21.5. The test asserts a mean gain above +10 points.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn dsr_improves_on_downstream_slippery_push_where_the_skills_fall_short() {
-    let spec = dsr_spec("dsrimprove", "slippery_push", "downstream", 50).await;
+    let specs = vec![
+        dsr_spec("dsrimprove", "slippery_push", "downstream", 50, 1).await,
+        dsr_spec("dsrimprove", "slippery_push", "downstream", 50, 2).await,
+    ];
     let server = TestServer::start("dsrimprove").await;
-    let mut client = server.client().await;
-    let status = start(&mut client, spec).await;
-    let (epochs, status) = watch_to_end(&mut client, &status.run_id, |_| {}).await;
-    assert_eq!(status.state, RunState::Completed as i32, "{status:?}");
-    let rates: Vec<f64> = epochs.iter().map(|e| e.success_rate).collect();
-    println!("success per epoch: {rates:?}");
-    assert_success_gain(&rates, 0.08);
-    assert_nothing_left(&status);
+    let client = server.client().await;
+    let runs = run_all(&client, specs).await;
+    for (_, status) in &runs {
+        assert_eq!(status.state, RunState::Completed as i32, "{status:?}");
+        assert_nothing_left(status);
+    }
+    assert_mean_gain("dsr on downstream slippery_push", &runs, 5, 0.10);
 }
 
 /// DSR on a source task, end to end: 30 epochs (122 880 env steps) of table_cleanup with
-/// skills extracted from its own demonstrations. Measured on seeds 1–3: success rises from
-/// 8–9 % (first five epochs) to 27–41 % (last five). Along the way: every epoch is one
+/// skills extracted from its own demonstrations, seeds 1 and 2. Measured (last five
+/// epochs' success minus the first five's, Intel Xeon, AVX-512): +10.6 (seed 1) and +13.7
+/// (seed 2) points, mean +12.2. The test asserts a mean gain above +8 points. Along the way (seed 1): every epoch is one
 /// weight version with every step accounted for, α starts at ≈ 0 (every (s, z) is novel to
 /// the untrained predictor) and rises as the predictor learns the visited pairs, both PPO
 /// levels update, and the final checkpoint evaluates deterministically.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn dsr_improves_success_on_a_source_task_over_its_starting_policy() {
-    let spec = dsr_spec("dsrlearn", "table_cleanup", "source", 30).await;
+    let specs =
+        vec![dsr_spec("dsrlearn", "table_cleanup", "source", 30, 1).await, dsr_spec("dsrlearn", "table_cleanup", "source", 30, 2).await];
     let server = TestServer::start("dsrlearn").await;
-    let mut client = server.client().await;
-    let status = start(&mut client, spec).await;
-    assert_eq!(status.processes.len(), 3, "{status:?}");
-    let (epochs, status) = watch_to_end(&mut client, &status.run_id, |_| {}).await;
-    assert_eq!(status.state, RunState::Completed as i32, "{status:?}");
+    let client = server.client().await;
+    let runs = run_all(&client, specs).await;
+    for (_, status) in &runs {
+        assert_eq!(status.state, RunState::Completed as i32, "{status:?}");
+        assert_eq!(status.processes.len(), 3, "one learner, two actors: {status:?}");
+        assert_nothing_left(status);
+    }
+    let (epochs, status) = runs[0].clone();
     assert_eq!(epochs.len(), 30);
     let rates: Vec<f64> = epochs.iter().map(|e| e.success_rate).collect();
     let alphas: Vec<f64> = epochs.iter().map(|e| e.scalars["alpha/mean"]).collect();
@@ -216,6 +213,5 @@ async fn dsr_improves_success_on_a_source_task_over_its_starting_policy() {
     let limit = f64::from(praxis_proto::config::Task::TableCleanup.info().max_episode_steps);
     assert!(evaluation.mean_length > 0.0 && evaluation.mean_length <= limit, "{evaluation:?}");
     println!("deterministic evaluation: {evaluation:?}");
-    assert_success_gain(&rates, 0.08);
-    assert_nothing_left(&status);
+    assert_mean_gain("dsr on source table_cleanup", &runs, 5, 0.08);
 }
