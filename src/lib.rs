@@ -28,6 +28,17 @@ use std::process::ExitCode;
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
 
+/// The learner's TensorBoard images: the actor crate's drawing of a checkpoint's episode.
+fn render_checkpoint(
+    config: &praxis_proto::config::RunConfig,
+    checkpoint: &std::path::Path,
+    seed: u64,
+    frames: usize,
+) -> Result<(Vec<u8>, usize, usize), String> {
+    let image = praxis_actor::evaluate::checkpoint_strip(config, checkpoint, seed, frames)?;
+    Ok((image.to_png(), image.width, image.height))
+}
+
 /// Default address of `praxis serve` and of the client commands.
 pub const DEFAULT_SERVER: &str = "127.0.0.1:50051";
 
@@ -334,7 +345,7 @@ pub fn main() -> ExitCode {
     let result: anyhow::Result<()> = match cli.command {
         Command::Learner { run_dir, resume } => {
             init_tracing(cli.log_format, "info");
-            praxis_learner::run::main(&run_dir, resume).map_err(Into::into)
+            praxis_learner::run::main(&run_dir, resume, Some(render_checkpoint)).map_err(Into::into)
         }
         Command::Actor { run_dir, actor_id, incarnation, resume } => {
             init_tracing(cli.log_format, "info");

@@ -8,7 +8,7 @@ use anyhow::{Context, bail};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use praxis_actor::safetensors::Tensors;
-use praxis_learner::skills::{Demos, PretrainConfig, ScriptedExpert, pretrain, pretrain_multires};
+use praxis_learner::skills::{BcExpert, Demos, ExpertRollouts, PretrainConfig, RolloutPolicy, pretrain, pretrain_multires};
 use praxis_proto::config::{Algo, Dataset, Task};
 use praxis_proto::skills::{SKILLS_FORMAT, SkillsFile};
 
@@ -340,5 +340,28 @@ mod tests {
         assert_eq!(format!("{:?}", PretrainArgs::for_task(Task::PyramidStack, &[10]).unwrap().config()), format!("{:?}", by_hand.config()));
         let reach = PretrainArgs::for_task(Task::Reach, &[10]).unwrap_err().to_string();
         assert!(reach.contains("reach has no demonstrations"), "{reach}");
+    }
+}
+
+/// The scripted demonstration controllers as DAgger's expert, on each task's source
+/// variant: here, where the learner's pretraining and the actor's controllers meet.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct ScriptedExpert;
+
+impl BcExpert for ScriptedExpert {
+    fn rollouts(
+        &mut self,
+        task: usize,
+        episodes: usize,
+        beta: f64,
+        seed: u64,
+        policy: &mut RolloutPolicy<'_>,
+    ) -> Result<ExpertRollouts, String> {
+        use praxis_actor::tasks::{TaskKind, Variant};
+        let kind = praxis_proto::config::Task::ALL
+            .get(task)
+            .and_then(|&t| TaskKind::of(t))
+            .ok_or_else(|| format!("task index {task}: no scripted controller"))?;
+        praxis_actor::scripted::expert_rollouts(kind, Variant::Source, episodes, beta, seed, policy)
     }
 }

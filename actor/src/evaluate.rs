@@ -120,3 +120,28 @@ pub fn evaluate_with_video(
         mean_length: length_sum / n,
     })
 }
+/// One deterministic episode of a run's checkpoint on the run's task, variant and `[env]`,
+/// as a strip of `frames` frames (the first state, then evenly spaced steps up to the end):
+/// what the learner logs to TensorBoard every `tensorboard_images` epochs.
+pub fn checkpoint_strip(
+    config: &praxis_proto::config::RunConfig,
+    checkpoint_dir: &std::path::Path,
+    seed: u64,
+    frames: usize,
+) -> Result<crate::render::Image, String> {
+    let kind = crate::tasks::TaskKind::of(config.task).ok_or_else(|| format!("task {} is kinematic and not rendered", config.task))?;
+    let task = config.task_info();
+    let mut policy = praxis_policy::checkpoint::CheckpointPolicy::load(
+        checkpoint_dir,
+        task.obs_dim,
+        task.act_dim,
+        config.ppo.hidden as usize,
+        config.segment_steps as usize,
+    )?;
+    let mut env = ManipulationEnv::with_env(kind, config.variant, &config.env, seed);
+    let mut shots = Vec::new();
+    run_episode(&mut env, &mut policy, task.obs_dim, |env, _| shots.push(crate::render::frame(env)))?;
+    let wanted = frames.max(2);
+    let picked: Vec<crate::render::Image> = (0..wanted).map(|i| shots[i * (shots.len() - 1) / (wanted - 1)].clone()).collect();
+    Ok(crate::render::strip(&picked))
+}

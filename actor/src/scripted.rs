@@ -292,26 +292,11 @@ impl Scripted {
     }
 }
 
-/// States a learner's policy visits, labelled by the scripted expert: DAgger's data
-/// (Ross, Gordon & Bagnell 2011, "A reduction of imitation learning and structured
-/// prediction to no-regret online learning"). A policy cloned from demonstrations alone
-/// drifts off them and never saw how the expert recovers; here it drives, and the expert,
-/// run alongside on the same states (its phase machine follows the visited trajectory),
-/// says what it would have done.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct Labelled {
-    /// `[steps, obs_dim]`, the raw observation before each executed action.
-    pub obs: Vec<f32>,
-    /// `[steps, 4]`, the expert's noise-free action for each of them.
-    pub labels: Vec<f32>,
-    /// `[steps]`: which episode (0-based, in start order) each row belongs to. The
-    /// episodes run side by side, so their rows interleave; one episode's rows are in step
-    /// order.
-    pub episode_of_row: Vec<u32>,
-    pub episodes: usize,
-    /// Episodes that reached the goal.
-    pub successes: usize,
-}
+/// States a learner's policy visits, labelled by the scripted expert (DAgger's data: a
+/// policy cloned from demonstrations alone drifts off them and never saw how the expert
+/// recovers; here it drives, and the expert, run alongside on the same states, says what it
+/// would have done), where each row of a batch comes from, and the policy's signature.
+pub use praxis_policy::expert::{Labelled, RolloutPolicy, RowOf};
 
 /// Episodes of `kind`/`variant` run at once by [`expert_rollouts`], so the policy is
 /// asked for a batch of actions per step.
@@ -321,19 +306,6 @@ const LANES: usize = 32;
 /// are keyed by different seeds. Changing either tag would change every pretrained
 /// BC policy and its recorded results.
 const ROLLOUT_STREAM: u64 = 0x4441_4747;
-
-/// Where a row of the observations [`expert_rollouts`] hands its policy comes from: the
-/// episode (0-based, in start order) and the step within it, so a policy with a state per
-/// episode (a skill policy choosing z every H steps) can keep it.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct RowOf {
-    pub episode: usize,
-    pub step: usize,
-}
-
-/// The policy [`expert_rollouts`] runs: raw observations `[n, obs_dim]` and where each row
-/// comes from → actions `[n, 4]`.
-pub type RolloutPolicy<'a> = dyn FnMut(&[f32], &[RowOf]) -> Vec<f32> + 'a;
 
 /// Runs `episodes` episodes of `kind`/`variant` (episode i's env and noise from
 /// `seed` and i alone) in which each step executes, with probability `beta`, the expert's

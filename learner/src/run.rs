@@ -130,6 +130,12 @@ impl Fleet {
     }
 }
 
+/// Draws the deterministic episode of the checkpoint in a folder (the run's config, the
+/// folder, a seed, the frame count) as a PNG: `(bytes, width, height)`. The learner writes
+/// it to TensorBoard; the drawing is the actor crate's, passed in by the CLI, so the
+/// learner does not depend on the actor.
+pub type CheckpointRenderer = fn(&RunConfig, &Path, u64, usize) -> Result<(Vec<u8>, usize, usize), String>;
+
 /// The learner's state across epochs.
 pub struct Learner {
     config: RunConfig,
@@ -149,6 +155,8 @@ pub struct Learner {
     resume_notes: Vec<String>,
     metrics: MetricsCsv,
     events: Option<crate::tensorboard::EventWriter>,
+    /// Draws a checkpoint's episode for TensorBoard's images, where one is given.
+    renderer: Option<CheckpointRenderer>,
     transport: Transport,
 }
 
@@ -185,9 +193,16 @@ impl Learner {
             resume_notes: Vec::new(),
             metrics,
             events: None,
+            renderer: None,
             transport,
             config,
         })
+    }
+
+    /// Draws each `tensorboard_images`-th checkpoint's episode with `renderer`.
+    pub fn with_renderer(mut self, renderer: CheckpointRenderer) -> Self {
+        self.renderer = Some(renderer);
+        self
     }
 
     /// Continues from the run directory's latest checkpoint: networks, optimizers,
@@ -417,11 +432,14 @@ impl Learner {
             {
                 // The episode the checkpoint just written acts, as TensorBoard's image.
                 let dir = checkpoint::dir(&self.config.run_dir, epoch);
-                match praxis_actor::render::checkpoint_strip(&self.config, &dir, self.config.seed, 8) {
-                    Ok(image) => {
-                        let (width, height) = (image.width, image.height);
+                let drawn = match self.renderer {
+                    Some(render) => render(&self.config, &dir, self.config.seed, 8),
+                    None => Err("this learner was started without a renderer".into()),
+                };
+                match drawn {
+                    Ok((png, width, height)) => {
                         events
-                            .image(self.total_env_steps as i64, "render/episode", image.to_png(), width, height)
+                            .image(self.total_env_steps as i64, "render/episode", png, width, height)
                             .map_err(|source| LearnerError::Io { path: events.path.clone(), source })?;
                     }
                     Err(e) => warn!(epoch, error = %e, "cannot render the checkpoint's episode for TensorBoard"),
@@ -456,11 +474,15 @@ impl Learner {
 }
 
 /// Entry point of `praxis learner --run-dir DIR [--resume]`.
-pub fn main(run_dir: &Path, resume: bool) -> Result<(), LearnerError> {
+pub fn main(run_dir: &Path, resume: bool, renderer: Option<CheckpointRenderer>) -> Result<(), LearnerError> {
     signals::install();
     praxis_policy::flush_denormals();
     let config = RunConfig::load(run_dir).map_err(LearnerError::Config)?;
-    let result = Learner::new(config).and_then(|mut learner| {
+    let result = Learner::new(config).map(|learner| match renderer {
+        Some(renderer) => learner.with_renderer(renderer),
+        None => learner,
+    });
+    let result = result.and_then(|mut learner| {
         if resume {
             learner.restore()?;
         }

@@ -527,8 +527,8 @@ fn validate_per_task(
 }
 
 /// An expert that can run a task's source episodes and label the states a policy visits
-/// there, for DAgger (`praxis pretrain`'s is the scripted demonstration controller; see
-/// `praxis_actor::scripted::expert_rollouts`).
+/// there, for DAgger (`praxis pretrain`'s is the scripted demonstration controller, joined
+/// in the CLI: the learner does not depend on the actor).
 pub trait BcExpert {
     /// Runs `episodes` source episodes of task `task` (an index into the dataset's task
     /// table), seeded by `seed`, in which each step executes, with probability `beta`, the
@@ -547,33 +547,11 @@ pub trait BcExpert {
 }
 
 /// Where each row of a batch [`BcExpert::rollouts`] hands its policy comes from.
-pub use praxis_actor::scripted::{RolloutPolicy, RowOf};
+pub use praxis_policy::expert::{RolloutPolicy, RowOf};
 
 /// What [`BcExpert::rollouts`] returns: the visited raw observations `[steps, obs_dim]`,
 /// the expert's labels `[steps, act_dim]`, the episodes and the successes.
-pub use praxis_actor::scripted::Labelled as ExpertRollouts;
-
-/// The scripted demonstration controllers as the expert, on each task's source variant.
-#[derive(Debug, Clone, Copy, Default)]
-pub struct ScriptedExpert;
-
-impl BcExpert for ScriptedExpert {
-    fn rollouts(
-        &mut self,
-        task: usize,
-        episodes: usize,
-        beta: f64,
-        seed: u64,
-        policy: &mut RolloutPolicy<'_>,
-    ) -> Result<ExpertRollouts, String> {
-        use praxis_actor::tasks::{TaskKind, Variant};
-        let kind = praxis_proto::config::Task::ALL
-            .get(task)
-            .and_then(|&t| TaskKind::of(t))
-            .ok_or_else(|| format!("task index {task}: no scripted controller"))?;
-        praxis_actor::scripted::expert_rollouts(kind, Variant::Source, episodes, beta, seed, policy)
-    }
-}
+pub use praxis_policy::expert::Labelled as ExpertRollouts;
 
 /// The random stream of DAgger's episode seeds.
 const DAGGER_STREAM: u64 = 0x4441_4747;

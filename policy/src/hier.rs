@@ -16,6 +16,7 @@ use burn::tensor::{Device, Tensor};
 use praxis_proto::weights::{Blob, f32s_from_bytes};
 use serde::{Deserialize, Serialize};
 
+pub use crate::math::concat_rows;
 use crate::math::{gaussian_log_prob, rnd_weight};
 use crate::nets::{self, GaussianPolicy, Mlp, tensor2, to_vec};
 use crate::rng::Rng;
@@ -99,18 +100,6 @@ pub fn choice_of(code: &[f32], latent: usize, resolutions: usize) -> usize {
         return 0;
     }
     code[latent..latent + resolutions].iter().position(|&v| v > 0.5).unwrap_or(0)
-}
-
-/// `[rows, a]` and `[rows, b]` row-major → `[rows, a + b]`.
-pub fn concat_rows(parts: &[(&[f32], usize)], rows: usize) -> Vec<f32> {
-    let width: usize = parts.iter().map(|(_, w)| w).sum();
-    let mut out = Vec::with_capacity(rows * width);
-    for r in 0..rows {
-        for (data, w) in parts {
-            out.extend_from_slice(&data[r * w..(r + 1) * w]);
-        }
-    }
-    out
 }
 
 /// RND error per row: mean over outputs of (f̂(x) − f(x))².
@@ -245,7 +234,7 @@ impl HierActor {
         let x = || tensor2(obs.to_vec(), n, self.obs_dim, &self.device);
         let means: Vec<Vec<f32>> = self.highs.iter().map(|(head, _)| to_vec(head.mean.forward(x()))).collect();
         let resolutions = self.spec.horizons.len();
-        let choice_log_probs = self.choice.as_ref().map(|choice| crate::hippo::log_softmax_rows(&to_vec(choice.forward(x())), resolutions));
+        let choice_log_probs = self.choice.as_ref().map(|choice| crate::math::log_softmax_rows(&to_vec(choice.forward(x())), resolutions));
         let (l, code_dim) = (self.spec.latent, self.spec.code_dim());
         let mut codes = vec![0.0f32; n * code_dim];
         let mut log_probs = Vec::with_capacity(n);
@@ -256,7 +245,7 @@ impl HierActor {
                     let c = if self.deterministic {
                         (0..resolutions).max_by(|&a, &b| row_log_probs[a].total_cmp(&row_log_probs[b])).unwrap_or(0)
                     } else {
-                        crate::hippo::sample_categorical(row_log_probs, rng.uniform())
+                        crate::math::sample_categorical(row_log_probs, rng.uniform())
                     };
                     (c, row_log_probs[c])
                 }

@@ -17,8 +17,8 @@ use burn::tensor::{Device, Tensor};
 use praxis_proto::weights::Blob;
 use serde::{Deserialize, Serialize};
 
-use crate::hier::concat_rows;
-use crate::math::gaussian_log_prob;
+use crate::math::{concat_rows, gaussian_log_prob};
+pub use crate::math::{log_softmax_rows, sample_categorical};
 use crate::nets::{self, GaussianPolicy, tensor2, to_vec};
 use crate::rng::Rng;
 
@@ -62,30 +62,6 @@ pub fn draw_period(min: u32, max: u32, rng: &mut Rng) -> u32 {
 /// (p − count) / p_max, so p / p_max at the decision and 1 / p_max at its last step.
 pub fn time_remaining(period: u32, count: usize, longest: u32) -> f32 {
     (period as f32 - count as f32) / longest.max(1) as f32
-}
-
-/// Log-softmax of each row of `logits` `[rows, n]`, in f64 (max-shifted).
-pub fn log_softmax_rows(logits: &[f32], n: usize) -> Vec<f64> {
-    let mut out = Vec::with_capacity(logits.len());
-    for row in logits.chunks_exact(n) {
-        let max = row.iter().copied().fold(f32::NEG_INFINITY, f32::max) as f64;
-        let log_sum = row.iter().map(|&v| (f64::from(v) - max).exp()).sum::<f64>().ln() + max;
-        out.extend(row.iter().map(|&v| f64::from(v) - log_sum));
-    }
-    out
-}
-
-/// The category of a uniform draw `u` ∈ [0, 1) under log-probabilities `log_probs`
-/// (inverse CDF; the last category takes any rounding remainder).
-pub fn sample_categorical(log_probs: &[f64], u: f64) -> usize {
-    let mut cumulative = 0.0;
-    for (i, lp) in log_probs.iter().enumerate() {
-        cumulative += lp.exp();
-        if u < cumulative {
-            return i;
-        }
-    }
-    log_probs.len() - 1
 }
 
 /// The input rows of the manager: concat(s, p / p_max).

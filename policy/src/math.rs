@@ -112,6 +112,42 @@ fn tanh_loop(values: &mut [f32]) {
     }
 }
 
+/// `[rows, a]` and `[rows, b]` row-major → `[rows, a + b]`.
+pub fn concat_rows(parts: &[(&[f32], usize)], rows: usize) -> Vec<f32> {
+    let width: usize = parts.iter().map(|(_, w)| w).sum();
+    let mut out = Vec::with_capacity(rows * width);
+    for r in 0..rows {
+        for (data, w) in parts {
+            out.extend_from_slice(&data[r * w..(r + 1) * w]);
+        }
+    }
+    out
+}
+
+/// Log-softmax of each row of `logits` `[rows, n]`, in f64 (max-shifted).
+pub fn log_softmax_rows(logits: &[f32], n: usize) -> Vec<f64> {
+    let mut out = Vec::with_capacity(logits.len());
+    for row in logits.chunks_exact(n) {
+        let max = row.iter().copied().fold(f32::NEG_INFINITY, f32::max) as f64;
+        let log_sum = row.iter().map(|&v| (f64::from(v) - max).exp()).sum::<f64>().ln() + max;
+        out.extend(row.iter().map(|&v| f64::from(v) - log_sum));
+    }
+    out
+}
+
+/// The category of a uniform draw `u` ∈ [0, 1) under log-probabilities `log_probs`
+/// (inverse CDF; the last category takes any rounding remainder).
+pub fn sample_categorical(log_probs: &[f64], u: f64) -> usize {
+    let mut cumulative = 0.0;
+    for (i, lp) in log_probs.iter().enumerate() {
+        cumulative += lp.exp();
+        if u < cumulative {
+            return i;
+        }
+    }
+    log_probs.len() - 1
+}
+
 #[cfg(test)]
 mod tests {
     #[test]

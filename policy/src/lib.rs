@@ -8,6 +8,7 @@
 //! optimizer or autodiff code of its own (burn's autodiff device is the learner's choice).
 
 pub mod checkpoint;
+pub mod expert;
 pub mod fuzzing;
 pub mod hier;
 pub mod hippo;
