@@ -473,7 +473,11 @@ impl BenchRun {
     fn resolve(task: praxis_proto::config::Task, algo: Option<praxis_proto::config::Algo>) -> anyhow::Result<Self> {
         use praxis_proto::config::Algo;
         let algo = algo.unwrap_or(if task.info().dataset.is_some() { Algo::Dsr } else { Algo::Ppo });
-        let skills = if algo.needs_skills() { crate::pretrain::skills_for(task, None, algo)? } else { String::new() };
+        let skills = if algo.needs_skills(praxis_proto::config::HippoConfig::default().latents) {
+            crate::pretrain::skills_for(task, None, algo)?
+        } else {
+            String::new()
+        };
         Ok(Self { task, algo, skills })
     }
 

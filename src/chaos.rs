@@ -232,7 +232,11 @@ pub fn chaos(args: ChaosArgs) -> anyhow::Result<()> {
     if let Some(n) = args.faults.filter(|&n| n < KINDS.len() as u64) {
         bail!("--faults {n}: must be at least {}, one of each kind", KINDS.len());
     }
-    let skills = if algo.needs_skills() { crate::pretrain::skills_for(args.task, args.skills.as_deref(), algo)? } else { String::new() };
+    let skills = if algo.needs_skills(praxis_proto::config::HippoConfig::default().latents) {
+        crate::pretrain::skills_for(args.task, args.skills.as_deref(), algo)?
+    } else {
+        String::new()
+    };
     let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
     runtime.block_on(run(args, algo, skills))
 }

@@ -223,7 +223,9 @@ pub fn prepare_main_job(spec: &mut RunSpec, remote: bool) -> anyhow::Result<()> 
     // left for the coordinator, which answers it with every known name.
     let algo = spec.algo.parse::<Algo>().ok();
     let task = spec.task.parse::<Task>().ok();
-    if spec.task.is_empty() && algo.is_none_or(Algo::needs_skills) {
+    // hippo adapts extracted skills only with hippo.latents = 0 (as the coordinator resolves it).
+    let latents = spec.hippo.as_ref().and_then(|h| h.latents).unwrap_or(praxis_proto::config::HippoConfig::default().latents);
+    if spec.task.is_empty() && algo.is_none_or(|algo| algo.needs_skills(latents)) {
         spec.task = Task::SlipperyPush.to_string();
     }
     let task = spec.task.parse::<Task>().ok().or(task);
@@ -236,8 +238,7 @@ pub fn prepare_main_job(spec: &mut RunSpec, remote: bool) -> anyhow::Result<()> 
     if algo.is_hierarchical() && spec.variant.is_empty() && has_downstream {
         spec.variant = Variant::Downstream.to_string();
     }
-    // hippo adapts extracted skills only with hippo.latents = 0.
-    let needs_skills = algo.needs_skills() || (algo == Algo::Hippo && spec.hippo.as_ref().and_then(|h| h.latents) == Some(0));
+    let needs_skills = algo.needs_skills(latents);
     if needs_skills && spec.skills.is_empty() {
         let (Some(task), Some(dataset)) = (task, dataset) else {
             bail!("algo {} needs demonstrations, and task {:?} has none", spec.algo, spec.task)

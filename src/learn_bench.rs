@@ -174,7 +174,8 @@ impl Arm {
     /// Whether its runs need a skills file.
     fn needs_skills(&self, global_sets: &[String]) -> anyhow::Result<bool> {
         let spec = self.spec(global_sets)?;
-        Ok(self.algo.needs_skills() || (self.algo == Algo::Hippo && spec.hippo.and_then(|h| h.latents) == Some(0)))
+        let latents = spec.hippo.and_then(|h| h.latents).unwrap_or(praxis_proto::config::HippoConfig::default().latents);
+        Ok(self.algo.needs_skills(latents))
     }
 }
 

@@ -2,7 +2,7 @@
 
 use std::path::{Path, PathBuf};
 
-use praxis_proto::config::{Algo, ConfigErrors, DsrConfig, EnvConfig, Family, FieldError, HippoConfig, PpoConfig, RunConfig, defaults};
+use praxis_proto::config::{ConfigErrors, DsrConfig, EnvConfig, Family, FieldError, HippoConfig, PpoConfig, RunConfig, defaults};
 use praxis_proto::grpc::{DsrOverrides, EnvOverrides, EnvRandomize, HippoOverrides, PpoOverrides, RunSpec};
 use praxis_proto::skills::SkillsFile;
 
@@ -28,7 +28,7 @@ pub fn resolve(spec: &RunSpec, runs_root: &Path) -> Result<RunConfig, ConfigErro
     let run_dir = if spec.run_dir.is_empty() { runs_root.join(&run_id) } else { PathBuf::from(&spec.run_dir) };
     let mut skill_errors = Vec::new();
     let hippo = apply_hippo_overrides(spec.hippo.as_ref());
-    let needs_skills = if algo == Algo::Hippo { hippo.latents == 0 } else { algo.needs_skills() };
+    let needs_skills = algo.needs_skills(hippo.latents);
     let skills_meta = if spec.skills.is_empty() || !needs_skills {
         None
     } else {

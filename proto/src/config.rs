@@ -615,10 +615,7 @@ impl RunConfig {
     /// Whether the run needs a skills file: every skill-based algo and `ppo_bc`, and
     /// `hippo` adapting extracted skills (`hippo.latents = 0`).
     pub fn needs_skills(&self) -> bool {
-        match self.algo {
-            Algo::Hippo => self.hippo.latents == 0,
-            algo => algo.needs_skills(),
-        }
+        self.algo.needs_skills(self.hippo.latents)
     }
 
     /// Threads of the learner's update: [`RunConfig::learner_threads`], at least 1.

@@ -238,22 +238,60 @@ impl Dataset {
     }
 }
 
+/// When an algorithm needs a skills file of `praxis pretrain`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum NeedsSkills {
+    Never,
+    /// Every run (`ppo_bc` takes its behaviour-cloned policy from the file).
+    Always,
+    /// Only to adapt extracted skills, `hippo.latents = 0`; from scratch it draws its own.
+    WhenAdapting,
+}
+
+/// What every process knows of an algorithm, in the style of [`TASKS`]: how it acts, which
+/// skills file it takes and which section of the run config holds its own settings.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct AlgoInfo {
+    pub algo: Algo,
+    pub family: Family,
+    /// Whether it chooses among skills of several temporal resolutions: it takes a
+    /// multi-resolution skills file (`praxis pretrain --horizons`), every other
+    /// skill-based algo a one-resolution one.
+    pub multires: bool,
+    pub skills: NeedsSkills,
+    /// The config section of its own settings beside `[ppo]`, which every algo reads
+    /// (`[dsr]` for the skill family, `[hippo]`), if any.
+    pub section: Option<&'static str>,
+}
+
+/// The algorithm table, in [`Algo::ALL`] order.
+pub const ALGOS: &[AlgoInfo] = &[
+    AlgoInfo { algo: Algo::Dsr, family: Family::Skill, multires: false, skills: NeedsSkills::Always, section: Some("dsr") },
+    AlgoInfo { algo: Algo::NoRefinement, family: Family::Skill, multires: false, skills: NeedsSkills::Always, section: Some("dsr") },
+    AlgoInfo { algo: Algo::DirectRefinement, family: Family::Skill, multires: false, skills: NeedsSkills::Always, section: Some("dsr") },
+    AlgoInfo { algo: Algo::Reskill, family: Family::Skill, multires: false, skills: NeedsSkills::Always, section: Some("dsr") },
+    AlgoInfo { algo: Algo::Spirl, family: Family::Skill, multires: false, skills: NeedsSkills::Always, section: Some("dsr") },
+    AlgoInfo { algo: Algo::Ppo, family: Family::Flat, multires: false, skills: NeedsSkills::Never, section: None },
+    AlgoInfo { algo: Algo::PpoBc, family: Family::Flat, multires: false, skills: NeedsSkills::Always, section: None },
+    AlgoInfo { algo: Algo::Hippo, family: Family::Hippo, multires: false, skills: NeedsSkills::WhenAdapting, section: Some("hippo") },
+    AlgoInfo { algo: Algo::Multires, family: Family::Skill, multires: true, skills: NeedsSkills::Always, section: Some("dsr") },
+    AlgoInfo { algo: Algo::MultiresDsr, family: Family::Skill, multires: true, skills: NeedsSkills::Always, section: Some("dsr") },
+];
+
 impl Algo {
-    /// How it acts (see [`Family`]).
-    pub fn family(self) -> Family {
-        match self {
-            Algo::Ppo | Algo::PpoBc => Family::Flat,
-            Algo::Dsr | Algo::NoRefinement | Algo::DirectRefinement | Algo::Reskill | Algo::Spirl => Family::Skill,
-            Algo::Multires | Algo::MultiresDsr => Family::Skill,
-            Algo::Hippo => Family::Hippo,
-        }
+    /// Its row of [`ALGOS`].
+    pub fn info(self) -> AlgoInfo {
+        ALGOS[Self::ALL.iter().position(|&a| a == self).expect("every algo is in ALL")]
     }
 
-    /// Whether it chooses among the skills of several temporal resolutions (ALGORITHMS.md
-    /// §5): it needs a multi-resolution skills file (`praxis pretrain --horizons`), and
-    /// every other skill-based algo a one-resolution one.
+    /// How it acts (see [`Family`]).
+    pub fn family(self) -> Family {
+        self.info().family
+    }
+
+    /// See [`AlgoInfo::multires`].
     pub fn is_multires(self) -> bool {
-        matches!(self, Algo::Multires | Algo::MultiresDsr)
+        self.info().multires
     }
 
     /// Whether it acts through a hierarchy (a high level choosing latents that a low level
@@ -262,11 +300,14 @@ impl Algo {
         self.family() != Family::Flat
     }
 
-    /// Whether it always needs a skills file of `praxis pretrain` (`ppo_bc` takes its
-    /// behaviour-cloned policy from it). `hippo` needs one only to adapt extracted skills
-    /// (`hippo.latents = 0`): see `RunConfig::needs_skills`.
-    pub fn needs_skills(self) -> bool {
-        !matches!(self, Algo::Ppo | Algo::Hippo)
+    /// Whether a run of it with `hippo_latents` (the resolved `hippo.latents`, which only
+    /// `hippo` reads) needs a skills file: the one place this rule is written.
+    pub fn needs_skills(self, hippo_latents: u32) -> bool {
+        match self.info().skills {
+            NeedsSkills::Never => false,
+            NeedsSkills::Always => true,
+            NeedsSkills::WhenAdapting => hippo_latents == 0,
+        }
     }
 }
 
@@ -300,10 +341,13 @@ mod tests {
         assert_eq!((Dataset::Block.obs_dim(), Dataset::Hook.obs_dim()), (25, 43));
         assert_eq!(Task::Reach.info().dataset, None);
         assert!(Algo::Dsr.is_hierarchical() && !Algo::PpoBc.is_hierarchical());
-        assert!(Algo::PpoBc.needs_skills() && !Algo::Ppo.needs_skills() && !Algo::Hippo.needs_skills());
+        assert!(Algo::PpoBc.needs_skills(6) && !Algo::Ppo.needs_skills(0) && !Algo::Hippo.needs_skills(6) && Algo::Hippo.needs_skills(0));
+        for (info, &algo) in ALGOS.iter().zip(Algo::ALL) {
+            assert_eq!(info.algo, algo, "ALGOS is in Algo::ALL order");
+        }
         assert_eq!([Algo::Ppo.family(), Algo::Spirl.family(), Algo::Hippo.family()], [Family::Flat, Family::Skill, Family::Hippo]);
         assert!(Algo::Hippo.is_hierarchical());
-        assert!(Algo::MultiresDsr.needs_skills() && Algo::Multires.family() == Family::Skill);
+        assert!(Algo::MultiresDsr.needs_skills(6) && Algo::Multires.family() == Family::Skill);
         assert!(Algo::Multires.is_multires() && !Algo::Dsr.is_multires());
         assert_eq!(Task::Reach.variants(), [Variant::Source]);
     }
