@@ -685,30 +685,23 @@ fn dsr_actor_policy(
     use praxis_policy::checkpoint::Policy;
     let skills = crate::pretrain::skills_for(kind.task(), None, praxis_proto::config::Algo::Dsr)?;
     let file = praxis_proto::skills::SkillsFile::read(std::path::Path::new(&skills)).map_err(anyhow::Error::msg)?;
-    let config = praxis_proto::config::RunConfig {
+    // Resolved from a spec, as a run's configuration is.
+    let spec = praxis_proto::grpc::RunSpec {
         run_id: "bench-sim".into(),
-        task: kind.task(),
-        variant,
-        algo: praxis_proto::config::Algo::Dsr,
+        task: kind.task().to_string(),
+        variant: variant.to_string(),
+        algo: praxis_proto::config::Algo::Dsr.to_string(),
         actors: 1,
         envs_per_actor: 1,
         epochs: 1,
         steps_per_epoch: 4096,
         seed: 1,
-        segment_steps: file.meta.horizon as u32,
-        run_dir: std::env::temp_dir().join("praxis-bench-sim"),
-        ppo: Default::default(),
-        skills: skills.into(),
-        dsr: praxis_proto::config::DsrConfig::for_task(kind.task()),
-        hippo: Default::default(),
-        env: Default::default(),
-        tensorboard_images: 0,
-        max_actors: 0,
-        instance: String::new(),
+        skills,
         learner_threads: 1,
-        actor_patience_s: 0.0,
-        keep_checkpoints: 0,
+        ..Default::default()
     };
+    let config =
+        praxis_coordinator::spec::resolve(&spec, &std::env::temp_dir().join("praxis-bench-sim")).map_err(|e| anyhow::anyhow!("{e}"))?;
     let learner =
         praxis_learner::algo::skill::SkillLearner::new(&config, &burn::tensor::Device::flex().autodiff()).map_err(anyhow::Error::msg)?;
     let sections = learner.sections(0)?;

@@ -750,30 +750,23 @@ pub fn learner_bench(args: LearnerBenchArgs) -> anyhow::Result<()> {
     let threads = args.threads.unwrap_or_else(|| praxis_coordinator::spec::available_cores() as usize).clamp(1, 256);
     let file = praxis_proto::skills::SkillsFile::read(Path::new(&skills)).map_err(anyhow::Error::msg)?;
     let task = Task::SlipperyPush.info();
-    let config = praxis_proto::config::RunConfig {
+    // Resolved from a spec, as a run's configuration is.
+    let spec = praxis_proto::grpc::RunSpec {
         run_id: "bench-learner".into(),
-        task: task.task,
-        variant: Variant::Downstream,
-        algo: Algo::Dsr,
+        task: task.task.to_string(),
+        variant: Variant::Downstream.to_string(),
+        algo: Algo::Dsr.to_string(),
         actors: 1,
         envs_per_actor: 8,
         epochs: 1,
         steps_per_epoch: args.steps as u64,
         seed: 1,
-        segment_steps: file.meta.horizon as u32,
-        run_dir: std::env::temp_dir().join("praxis-bench-learner"),
-        ppo: Default::default(),
-        skills: PathBuf::from(&skills),
-        dsr: praxis_proto::config::DsrConfig::for_task(task.task),
-        hippo: Default::default(),
-        env: Default::default(),
-        tensorboard_images: 0,
-        max_actors: 0,
-        instance: String::new(),
+        skills: skills.clone(),
         learner_threads: threads as u32,
-        actor_patience_s: 0.0,
-        keep_checkpoints: 0,
+        ..Default::default()
     };
+    let config =
+        praxis_coordinator::spec::resolve(&spec, &std::env::temp_dir().join("praxis-bench-learner")).map_err(|e| anyhow::anyhow!("{e}"))?;
     let device = burn::tensor::Device::flex().autodiff();
     let mut learner = praxis_learner::algo::skill::SkillLearner::new(&config, &device).map_err(anyhow::Error::msg)?;
     let aux = learner.aux();
