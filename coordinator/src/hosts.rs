@@ -14,29 +14,28 @@
 //! whatever the path a frame took.
 
 use std::collections::{BTreeMap, BTreeSet};
-use std::ops::Range;
 use std::pin::Pin;
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::{Arc, Mutex};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
-use iceoryx2::prelude::*;
-use praxis_proto::config::RunConfig;
 use praxis_proto::frame::SegmentHeader;
 use praxis_proto::grpc::hosts_server::Hosts;
 use praxis_proto::grpc::{
-    HostActor, HostAssign, HostCommand, HostHeartbeat, HostHello, HostMessage, HostRunEnded, HostStatus, HostWelcome, RelayedWeights,
-    RunState, host_command, host_message,
+    HostActor, HostAssign, HostCommand, HostHeartbeat, HostHello, HostMessage, HostRunEnded, HostWelcome, RunState, host_command,
+    host_message,
 };
 use praxis_proto::report::LearnerCommand;
-use praxis_proto::services;
 use tokio::sync::{mpsc, watch};
 use tokio_stream::Stream;
 use tokio_stream::wrappers::ReceiverStream;
 use tonic::{Request, Response, Status, Streaming};
-use tracing::{info, warn};
+use tracing::warn;
 
-use crate::supervisor::{Record, RunHandle};
+use crate::host_slot::Counters;
+pub use crate::host_slot::{HostSlot, layout};
+use crate::relay::Relay;
+use crate::supervisor::RunHandle;
 
 /// A host silent this long is lost (and a host treats a silent coordinator the same);
 /// both sides send a heartbeat at a quarter of it.
@@ -49,95 +48,8 @@ pub const MAX_HOST_ACTORS: u32 = 1024;
 pub const MAX_BATCH_FRAMES: usize = 4096;
 /// The largest message of a host stream either way (a Welcome carries the skills file).
 pub const MAX_HOST_MESSAGE_BYTES: usize = 64 << 20;
-/// Frame batches in flight from the host streams to the relay thread: the bound that
-/// pushes back on the hosts (through their streams' HTTP/2 windows) when it is full.
-const RELAY_QUEUE: usize = 64;
 /// The build every host must run: the same praxis as the coordinator.
 pub const BUILD: &str = env!("CARGO_PKG_VERSION");
-/// The iceoryx2 node of a run's relay.
-pub const RELAY_NODE: &str = "praxis-relay";
-
-/// One host of a run, as the coordinator keeps it.
-#[derive(Debug)]
-pub struct HostSlot {
-    pub name: String,
-    pub address: String,
-    pub offered: u32,
-    /// Actors of it the fleet should count (`ScaleActors` with `host`; at most `offered`).
-    pub target: u32,
-    pub connected: bool,
-    /// Which connection of the host this is (a stale connection's end changes nothing).
-    pub session: u64,
-    pub connections: u32,
-    /// What the host runs now: (actor id, incarnation).
-    pub actors: Vec<(u32, u32)>,
-    assign: watch::Sender<Vec<(u32, u32)>>,
-    counters: Arc<Counters>,
-    /// Per actor id: restarts after an exit in a row, and when the last one started.
-    restarts: BTreeMap<u32, (u32, Instant)>,
-}
-
-#[derive(Debug, Default)]
-struct Counters {
-    frames: AtomicU64,
-    weights: AtomicU64,
-}
-
-impl HostSlot {
-    pub fn status(&self, run_id: &str) -> HostStatus {
-        HostStatus {
-            name: self.name.clone(),
-            address: self.address.clone(),
-            run_id: run_id.to_string(),
-            actors_offered: self.offered,
-            actor_ids: self.actors.iter().map(|a| a.0).collect(),
-            connected: self.connected,
-            frames_relayed: self.counters.frames.load(Ordering::Relaxed),
-            weights_sent: self.counters.weights.load(Ordering::Relaxed),
-            connections: self.connections,
-        }
-    }
-}
-
-/// The actor ids of each host in a fleet of `fleet` whose own actors are `0..first`: the
-/// connected hosts' `targets` in order, packed without gaps; a host that is not connected,
-/// or does not fit whole, gets none.
-pub fn layout(first: u32, fleet: u32, hosts: &[(bool, u32)]) -> Vec<Option<Range<u32>>> {
-    let mut next = first;
-    hosts
-        .iter()
-        .map(|&(connected, target)| {
-            if !connected || target == 0 || next + target > fleet {
-                return None;
-            }
-            let range = next..next + target;
-            next += target;
-            Some(range)
-        })
-        .collect()
-}
-
-/// At an epoch boundary with the learner's fleet `fleet` and own actors `0..first`: gives
-/// every connected host its ids ([`layout`]); a host whose ids changed gets new
-/// incarnations for all of them (its old processes are replaced). Returns the (id,
-/// incarnation) started.
-pub(crate) fn assign_hosts(record: &mut Record, first: u32, fleet: u32) -> Vec<(u32, u32)> {
-    let wanted = layout(first, fleet, &record.hosts.iter().map(|h| (h.connected, h.target)).collect::<Vec<_>>());
-    let mut started = Vec::new();
-    for (index, range) in wanted.into_iter().enumerate() {
-        let ids: Vec<u32> = range.map(|r| r.collect()).unwrap_or_default();
-        if record.hosts[index].actors.iter().map(|a| a.0).eq(ids.iter().copied()) {
-            continue;
-        }
-        let actors: Vec<(u32, u32)> = ids.iter().map(|&id| (id, record.next_incarnation(id))).collect();
-        let host = &mut record.hosts[index];
-        host.actors = actors.clone();
-        host.assign.send_replace(actors.clone());
-        started.extend(actors);
-    }
-    started
-}
-
 /// A host's own connection to its run.
 struct Session {
     id: u64,
@@ -340,96 +252,6 @@ impl RunHandle {
         self.request_fleet(format!("host {name} scaled to {actors} actors")).await;
         Ok(())
     }
-}
-
-/// The learner side of a run's host relay: a thread that owns an iceoryx2 publisher on
-/// the run's rollout service (one more publisher, as an actor is) and a subscriber of its
-/// weights service.
-pub struct Relay {
-    frames: mpsc::Sender<Vec<(SegmentHeader, Vec<u8>)>>,
-    weights: watch::Receiver<Option<Arc<RelayedWeights>>>,
-    stop: Arc<AtomicBool>,
-    thread: Mutex<Option<std::thread::JoinHandle<()>>>,
-}
-
-impl Relay {
-    fn start(config: &RunConfig) -> Result<Arc<Self>, String> {
-        let (frames, frames_rx) = mpsc::channel(RELAY_QUEUE);
-        let (weights_tx, weights) = watch::channel(None);
-        let stop = Arc::new(AtomicBool::new(false));
-        let (config, flag) = (config.clone(), stop.clone());
-        let thread = std::thread::Builder::new()
-            .name("host-relay".into())
-            .spawn(move || {
-                if let Err(e) = relay_loop(&config, frames_rx, &weights_tx, &flag) {
-                    warn!(run_id = config.run_id, error = %e, "the host relay stopped");
-                }
-            })
-            .map_err(|e| format!("spawning the relay thread: {e}"))?;
-        Ok(Arc::new(Self { frames, weights, stop, thread: Mutex::new(Some(thread)) }))
-    }
-
-    /// Stops the thread and waits for it (its iceoryx2 node goes with it).
-    pub fn stop(&self) {
-        self.stop.store(true, Ordering::SeqCst);
-        if let Some(thread) = self.thread.lock().expect("relay thread lock").take() {
-            let _ = thread.join();
-        }
-    }
-}
-
-fn relay_loop(
-    config: &RunConfig,
-    mut frames: mpsc::Receiver<Vec<(SegmentHeader, Vec<u8>)>>,
-    weights_out: &watch::Sender<Option<Arc<RelayedWeights>>>,
-    stop: &AtomicBool,
-) -> Result<(), String> {
-    let node = services::create_node(&config.run_id, Some(RELAY_NODE))?;
-    // The learner creates the services; a host can join a moment after the run started.
-    let (rollouts, weights) =
-        services::open_run_services(&node, &config.run_id, &config.instance, Duration::from_secs(20), || stop.load(Ordering::SeqCst))
-            .map_err(|e| match e {
-                services::OpenError::Missing(why) => why,
-                services::OpenError::Stopped => "stopped before the run's services appeared".to_string(),
-            })?;
-    let publisher = rollouts
-        .publisher_builder()
-        .initial_max_slice_len(64 << 10)
-        .allocation_strategy(AllocationStrategy::PowerOfTwo)
-        .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
-        .create()
-        .map_err(|e| format!("create the relay's rollout publisher: {e:?}"))?;
-    let subscriber =
-        weights.subscriber_builder().buffer_size(2).create().map_err(|e| format!("create the relay's weights subscriber: {e:?}"))?;
-    info!(run_id = config.run_id, "host relay ready");
-    let mut version = 0u64;
-    while !stop.load(Ordering::SeqCst) {
-        let mut busy = false;
-        while let Ok(batch) = frames.try_recv() {
-            busy = true;
-            for (header, payload) in batch {
-                let mut sample = publisher.loan_slice_uninit(payload.len()).map_err(|e| format!("loan a relayed frame: {e:?}"))?;
-                *sample.user_header_mut() = header;
-                sample.write_from_slice(&payload).send().map_err(|e| format!("send a relayed frame: {e:?}"))?;
-            }
-        }
-        let mut newest = None;
-        while let Some(sample) = subscriber.receive().map_err(|e| format!("receive weights: {e:?}"))? {
-            let header = *sample.user_header();
-            if header.policy_version > version {
-                version = header.policy_version;
-                newest = Some(RelayedWeights { header: header.to_le_bytes().to_vec(), blob: sample.payload().to_vec() });
-            }
-        }
-        if let Some(weights) = newest {
-            busy = true;
-            weights_out.send_replace(Some(Arc::new(weights)));
-        }
-        if !busy {
-            std::thread::sleep(Duration::from_micros(200));
-        }
-    }
-    Ok(())
 }
 
 /// A host's name: `[a-z0-9-]`, 1 to 63 characters, not starting with '-' (a DNS label,
@@ -647,17 +469,6 @@ async fn serve_host(
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn hosts_get_consecutive_ids_after_the_own_actors_in_join_order() {
-        let hosts = [(true, 2), (false, 3), (true, 1)];
-        assert_eq!(layout(1, 4, &hosts), vec![Some(1..3), None, Some(3..4)]);
-        // A fleet that is not yet grown (the scale is pending) leaves a later host out.
-        assert_eq!(layout(1, 3, &hosts), vec![Some(1..3), None, None]);
-        // A lost host's ids go to the next one.
-        assert_eq!(layout(1, 2, &[(false, 2), (true, 1)]), vec![None, Some(1..2)]);
-        assert_eq!(layout(0, 0, &[]), Vec::<Option<Range<u32>>>::new());
-    }
 
     #[test]
     fn a_hello_is_refused_naming_the_field_and_the_value() {

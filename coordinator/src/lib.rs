@@ -3,7 +3,9 @@
 //! clients, and cleans up after them. It never touches tensors.
 
 pub mod cleanup;
+pub mod host_slot;
 pub mod hosts;
+pub mod relay;
 pub mod server;
 pub mod service;
 pub mod spec;

@@ -62,7 +62,7 @@ pub(crate) struct Record {
     pub(crate) local: u32,
     local_running: u32,
     /// Actor hosts that joined the run, in join order; a lost one stays, not connected.
-    pub(crate) hosts: Vec<crate::hosts::HostSlot>,
+    pub(crate) hosts: Vec<crate::host_slot::HostSlot>,
     /// Processes started so far per actor id (a restart or a scale-up starts a new one).
     incarnations: Vec<u32>,
 }
@@ -96,7 +96,7 @@ pub struct RunHandle {
     /// When this coordinator started (or found) the run: hosts join the newest one.
     pub(crate) started_at: std::time::Instant,
     /// The learner side of the host relay, made when the first host joins.
-    pub(crate) relay: Mutex<Option<Arc<crate::hosts::Relay>>>,
+    pub(crate) relay: Mutex<Option<Arc<crate::relay::Relay>>>,
     /// Set when the learner is gone: the hosts are told the run ended.
     pub(crate) ending: watch::Sender<bool>,
     /// Open WatchRun streams.
@@ -308,7 +308,7 @@ impl RunHandle {
             let new_local = record.local.min(actors);
             record.fleet = actors;
             record.local_running = new_local;
-            let started = crate::hosts::assign_hosts(&mut record, new_local, actors);
+            let started = assign_hosts(&mut record, new_local, actors);
             (old, new_local, old_fleet, started, !(record.stopping || is_terminal(record.state)))
         };
         self.event(format!("fleet is {actors} actors from version {from_version} (was {old_fleet})"));
@@ -800,4 +800,24 @@ impl Runs {
             runs.remove(run_id);
         }
     }
+}
+/// At an epoch boundary with the learner's fleet `fleet` and own actors `0..first`: gives
+/// every connected host its ids ([`crate::host_slot::layout`]); a host whose ids changed gets new
+/// incarnations for all of them (its old processes are replaced). Returns the (id,
+/// incarnation) started.
+fn assign_hosts(record: &mut Record, first: u32, fleet: u32) -> Vec<(u32, u32)> {
+    let wanted = crate::host_slot::layout(first, fleet, &record.hosts.iter().map(|h| (h.connected, h.target)).collect::<Vec<_>>());
+    let mut started = Vec::new();
+    for (index, range) in wanted.into_iter().enumerate() {
+        let ids: Vec<u32> = range.map(|r| r.collect()).unwrap_or_default();
+        if record.hosts[index].actors.iter().map(|a| a.0).eq(ids.iter().copied()) {
+            continue;
+        }
+        let actors: Vec<(u32, u32)> = ids.iter().map(|&id| (id, record.next_incarnation(id))).collect();
+        let host = &mut record.hosts[index];
+        host.actors = actors.clone();
+        host.assign.send_replace(actors.clone());
+        started.extend(actors);
+    }
+    started
 }

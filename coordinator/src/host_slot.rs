@@ -1,0 +1,89 @@
+//! The hosts of a run as the coordinator keeps them ([`HostSlot`]) and which actor ids each
+//! connected host runs ([`layout`]): data that the supervisor's run record holds and the
+//! host service updates.
+
+use std::collections::BTreeMap;
+use std::ops::Range;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::Instant;
+
+use praxis_proto::grpc::HostStatus;
+use tokio::sync::watch;
+
+/// One host of a run, as the coordinator keeps it.
+#[derive(Debug)]
+pub struct HostSlot {
+    pub name: String,
+    pub address: String,
+    pub offered: u32,
+    /// Actors of it the fleet should count (`ScaleActors` with `host`; at most `offered`).
+    pub target: u32,
+    pub connected: bool,
+    /// Which connection of the host this is (a stale connection's end changes nothing).
+    pub session: u64,
+    pub connections: u32,
+    /// What the host runs now: (actor id, incarnation).
+    pub actors: Vec<(u32, u32)>,
+    pub(crate) assign: watch::Sender<Vec<(u32, u32)>>,
+    pub(crate) counters: Arc<Counters>,
+    /// Per actor id: restarts after an exit in a row, and when the last one started.
+    pub(crate) restarts: BTreeMap<u32, (u32, Instant)>,
+}
+
+/// What a host's streams carried, counted by its sessions.
+#[derive(Debug, Default)]
+pub(crate) struct Counters {
+    pub(crate) frames: AtomicU64,
+    pub(crate) weights: AtomicU64,
+}
+
+impl HostSlot {
+    pub fn status(&self, run_id: &str) -> HostStatus {
+        HostStatus {
+            name: self.name.clone(),
+            address: self.address.clone(),
+            run_id: run_id.to_string(),
+            actors_offered: self.offered,
+            actor_ids: self.actors.iter().map(|a| a.0).collect(),
+            connected: self.connected,
+            frames_relayed: self.counters.frames.load(Ordering::Relaxed),
+            weights_sent: self.counters.weights.load(Ordering::Relaxed),
+            connections: self.connections,
+        }
+    }
+}
+
+/// The actor ids of each host in a fleet of `fleet` whose own actors are `0..first`: the
+/// connected hosts' `targets` in order, packed without gaps; a host that is not connected,
+/// or does not fit whole, gets none.
+pub fn layout(first: u32, fleet: u32, hosts: &[(bool, u32)]) -> Vec<Option<Range<u32>>> {
+    let mut next = first;
+    hosts
+        .iter()
+        .map(|&(connected, target)| {
+            if !connected || target == 0 || next + target > fleet {
+                return None;
+            }
+            let range = next..next + target;
+            next += target;
+            Some(range)
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn hosts_get_consecutive_ids_after_the_own_actors_in_join_order() {
+        let hosts = [(true, 2), (false, 3), (true, 1)];
+        assert_eq!(layout(1, 4, &hosts), vec![Some(1..3), None, Some(3..4)]);
+        // A fleet that is not yet grown (the scale is pending) leaves a later host out.
+        assert_eq!(layout(1, 3, &hosts), vec![Some(1..3), None, None]);
+        // A lost host's ids go to the next one.
+        assert_eq!(layout(1, 2, &[(false, 2), (true, 1)]), vec![None, Some(1..2)]);
+        assert_eq!(layout(0, 0, &[]), Vec::<Option<Range<u32>>>::new());
+    }
+}
