@@ -1,0 +1,252 @@
+//! `praxis bench learner`: samples/s of each update phase on a synthetic epoch of the
+//! real shapes, optionally beside PyTorch running the same updates.
+
+use super::*;
+
+#[derive(Debug, Args)]
+pub struct LearnerBenchArgs {
+    /// Env steps in the synthetic epoch.
+    #[arg(long, default_value_t = 4096)]
+    pub steps: usize,
+    /// Updates measured (after one warm-up).
+    #[arg(long, default_value_t = 3)]
+    pub repeats: usize,
+    #[arg(long)]
+    pub skills: Option<PathBuf>,
+    /// Threads of the update (the spec's `learner_threads`) [default: available cores].
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Also run the same updates in PyTorch (`bench/torch_reference.py`, same shapes,
+    /// batch, minibatches, passes and threads) and print the ratio per phase. PyTorch is
+    /// installed on first use into a virtual environment (`$PRAXIS_BENCH_VENV`, default
+    /// `~/.cache/praxis/bench-venv`), never by the tests.
+    #[arg(long)]
+    pub against_torch: bool,
+}
+
+/// `praxis bench learner`: samples/s of each update phase on a synthetic epoch of the
+/// real shapes (slippery_push, DSR), on the CPU device; the flat PPO update as reference.
+pub fn learner_bench(args: LearnerBenchArgs) -> anyhow::Result<()> {
+    use praxis_learner::rng::Rng;
+    let skills = crate::pretrain::skills_for(Task::SlipperyPush, args.skills.as_deref(), Algo::Dsr)?;
+    // As the learner process does (and the PyTorch reference, with torch.set_flush_denormal).
+    praxis_policy::flush_denormals();
+    let threads = args.threads.unwrap_or_else(|| praxis_coordinator::spec::available_cores() as usize).clamp(1, 256);
+    let file = praxis_proto::skills::SkillsFile::read(Path::new(&skills)).map_err(anyhow::Error::msg)?;
+    let task = Task::SlipperyPush.info();
+    // Resolved from a spec, as a run's configuration is.
+    let spec = praxis_proto::grpc::RunSpec {
+        run_id: "bench-learner".into(),
+        task: task.task.to_string(),
+        variant: Variant::Downstream.to_string(),
+        algo: Algo::Dsr.to_string(),
+        actors: 1,
+        envs_per_actor: 8,
+        epochs: 1,
+        steps_per_epoch: args.steps as u64,
+        seed: 1,
+        skills: skills.clone(),
+        learner_threads: threads as u32,
+        ..Default::default()
+    };
+    let config =
+        praxis_coordinator::spec::resolve(&spec, &std::env::temp_dir().join("praxis-bench-learner")).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let device = burn::tensor::Device::flex().autodiff();
+    let mut learner = praxis_learner::algo::skill::SkillLearner::new(&config, &device).map_err(anyhow::Error::msg)?;
+    let aux = learner.aux();
+    let mut rng = Rng::new(7);
+    // Synthetic episodes of 100 steps cut into H-step segments, rewards at the end of some.
+    let h = file.meta.horizon;
+    let mut segments = Vec::new();
+    for (episode, start) in (0..args.steps).step_by(100).enumerate() {
+        let length = 100.min(args.steps - start);
+        for (index, first) in (0..length).step_by(h).enumerate() {
+            let steps = h.min(length - first);
+            let last = first + steps == length;
+            let mut segment = praxis_proto::frame::Segment {
+                policy_version: 1,
+                actor_id: 0,
+                env_id: 0,
+                episode_id: episode as u64,
+                segment_index: index as u32,
+                flags: if last { praxis_proto::frame::TRUNCATED } else { 0 },
+                obs: (0..steps * task.obs_dim).map(|_| rng.normal() as f32).collect(),
+                actions: (0..steps * 4).map(|_| 0.2 * rng.normal() as f32).collect(),
+                log_probs: vec![-2.0; steps],
+                rewards: (0..steps).map(|_| if rng.uniform() < 0.01 { 1.0 } else { 0.0 }).collect(),
+                aux: Vec::new(),
+                next_obs: (0..task.obs_dim).map(|_| rng.normal() as f32).collect(),
+            };
+            let z: Vec<f32> = (0..aux.latent).map(|_| rng.normal() as f32).collect();
+            for _ in 0..steps {
+                let a_dec: Vec<f32> = (0..4).map(|_| rng.range(-1.0, 1.0) as f32).collect();
+                aux.write(&mut segment.aux, &z, &a_dec, 0.5, -3.0, 0.02);
+            }
+            segments.push(segment);
+        }
+    }
+    let (groups, _) = praxis_learner::trajectory::group(segments);
+    // A-B-A: PyTorch before and after the Praxis phases, so a drift of the machine's speed
+    // during the window shows as the spread of the two references, not as a ratio.
+    let shapes = TorchShapes { steps: args.steps, obs_dim: task.obs_dim, act_dim: 4, latent_dim: aux.latent, config: &config };
+    let torch_before = if args.against_torch { Some(torch_reference(&shapes, threads, args.repeats)?) } else { None };
+    let mut phases: BTreeMap<&str, Vec<f64>> = BTreeMap::new();
+    for repeat in 0..=args.repeats {
+        let update = learner.update_groups(&groups, &mut rng);
+        if repeat == 0 {
+            continue;
+        }
+        for (phase, time, samples) in [
+            ("high-level PPO", "time/high_update_s", "samples/high"),
+            ("residual PPO", "time/low_update_s", "samples/low"),
+            ("RND", "time/rnd_update_s", "samples/rnd"),
+            ("batch building", "time/build_s", "samples/low"),
+        ] {
+            let (t, n) = (update.scalars[time], update.scalars[samples]);
+            phases.entry(phase).or_default().push(n / t);
+        }
+    }
+    // Reference: the flat PPO update on the same number of samples.
+    let mut flat_rates = Vec::new();
+    let mut model = praxis_learner::nets::ActorCritic::new(task.obs_dim, 4, 64, &device);
+    let mut optimizer: burn::optim::ModuleOptimizer = burn::optim::AdamConfig::new().init();
+    let batch = praxis_learner::ppo::Batch {
+        obs_dim: task.obs_dim,
+        act_dim: 4,
+        obs: (0..args.steps * task.obs_dim).map(|_| rng.normal() as f32).collect(),
+        actions: (0..args.steps * 4).map(|_| rng.normal() as f32).collect(),
+        log_probs: vec![-4.0; args.steps],
+        advantages: (0..args.steps).map(|_| rng.normal() as f32).collect(),
+        returns: (0..args.steps).map(|_| rng.normal() as f32).collect(),
+        values: vec![0.0; args.steps],
+    };
+    for repeat in 0..=args.repeats {
+        let started = Instant::now();
+        let options = praxis_learner::ppo::Options::of(&config.ppo, threads);
+        let (next, _) = praxis_learner::ppo::update_with(model, &mut optimizer, &batch, &config.ppo, options, &mut rng, &device);
+        model = next;
+        if repeat > 0 {
+            flat_rates.push(args.steps as f64 / started.elapsed().as_secs_f64());
+        }
+    }
+    phases.insert("flat PPO (reference)", flat_rates);
+    let machine = crate::machine::machine();
+    println!(
+        "learner update phases, CPU device (burn flex), {} env steps per epoch, {threads} threads, {} repeats",
+        args.steps, args.repeats
+    );
+    println!("machine: {machine}");
+    let torch = match torch_before {
+        Some(before) => {
+            let after = torch_reference(&shapes, threads, args.repeats)?;
+            let both: BTreeMap<String, (f64, f64)> =
+                before.iter().filter_map(|(k, a)| after.get(k).map(|b| (k.clone(), (*a, *b)))).collect();
+            for (phase, (a, b)) in &both {
+                println!("PyTorch {phase}: {a:.0} samples/s before, {b:.0} after the Praxis phases");
+            }
+            Some(both.into_iter().map(|(k, (a, b))| (k, 0.5 * (a + b))).collect::<BTreeMap<String, f64>>())
+        }
+        None => None,
+    };
+    let torch_phase = |phase: &str| match phase {
+        "flat PPO (reference)" => Some("flat"),
+        "residual PPO" => Some("residual"),
+        "RND" => Some("rnd"),
+        _ => None,
+    };
+    println!("{:<24} {:>14}{}", "phase", "samples/s", if torch.is_some() { "    PyTorch samples/s   ratio" } else { "" });
+    for (phase, rates) in &phases {
+        let (mean, spread) = mean_spread(rates);
+        let reference = torch.as_ref().zip(torch_phase(phase)).and_then(|(t, p)| t.get(p).copied());
+        match reference {
+            Some(reference) => println!("{phase:<24} {mean:>14.0} ± {spread:<6.0} {reference:>14.0}   {:>5.2}x", mean / reference),
+            None => println!("{phase:<24} {mean:>14.0} ± {spread:.0}"),
+        }
+        println!(
+            "{}",
+            json!({"bench": "learner", "device": "cpu-flex", "phase": phase, "threads": threads, "samples_per_s": mean,
+                   "torch_samples_per_s": reference, "ratio_to_torch": reference.map(|r| mean / r), "machine": machine})
+        );
+    }
+    println!("(GPU: burn is built without the cuda/wgpu features; enable one to measure a GPU device)");
+    Ok(())
+}
+
+/// What the PyTorch reference must match of the Praxis phases.
+struct TorchShapes<'a> {
+    steps: usize,
+    obs_dim: usize,
+    act_dim: usize,
+    latent_dim: usize,
+    config: &'a praxis_proto::config::RunConfig,
+}
+
+/// A Python with torch and numpy: the benchmark's own virtual environment, made and filled
+/// on first use (`$PRAXIS_BENCH_VENV`, default `~/.cache/praxis/bench-venv`).
+fn torch_python() -> anyhow::Result<PathBuf> {
+    let venv = match std::env::var_os("PRAXIS_BENCH_VENV") {
+        Some(dir) => PathBuf::from(dir),
+        None => PathBuf::from(std::env::var_os("HOME").context("HOME is not set; set PRAXIS_BENCH_VENV")?).join(".cache/praxis/bench-venv"),
+    };
+    let python = venv.join("bin/python");
+    let has_torch = |python: &Path| {
+        std::process::Command::new(python).args(["-c", "import torch, numpy"]).output().is_ok_and(|out| out.status.success())
+    };
+    if python.exists() && has_torch(&python) {
+        return Ok(python);
+    }
+    eprintln!("installing PyTorch into {} (once; a few GB)", venv.display());
+    let status = std::process::Command::new("python3").arg("-m").arg("venv").arg(&venv).status().context("python3 -m venv")?;
+    if !status.success() {
+        bail!("python3 -m venv {} failed ({status})", venv.display());
+    }
+    let status = std::process::Command::new(&python)
+        .args(["-m", "pip", "install", "--quiet", "--disable-pip-version-check", "torch", "numpy"])
+        .status()
+        .context("pip install torch numpy")?;
+    if !status.success() || !has_torch(&python) {
+        bail!("pip install torch numpy into {} failed ({status})", venv.display());
+    }
+    Ok(python)
+}
+
+/// Runs `bench/torch_reference.py` on the shapes of the Praxis phases; samples/s by its
+/// phase name (`flat`, `residual`, `rnd`).
+fn torch_reference(shapes: &TorchShapes<'_>, threads: usize, repeats: usize) -> anyhow::Result<BTreeMap<String, f64>> {
+    let python = torch_python()?;
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("bench/torch_reference.py");
+    let (ppo, dsr) = (&shapes.config.ppo, &shapes.config.dsr);
+    let args: Vec<String> = [
+        ("--steps", shapes.steps.to_string()),
+        ("--obs-dim", shapes.obs_dim.to_string()),
+        ("--act-dim", shapes.act_dim.to_string()),
+        ("--latent-dim", shapes.latent_dim.to_string()),
+        ("--hidden", ppo.hidden.to_string()),
+        ("--minibatches", ppo.minibatches.to_string()),
+        ("--update-epochs", ppo.update_epochs.to_string()),
+        ("--clip", ppo.clip.to_string()),
+        ("--residual-log-std", dsr.low_init_log_std.to_string()),
+        ("--rnd-rounds", dsr.rnd_rounds.to_string()),
+        ("--rnd-minibatch", praxis_learner::algo::skill::RND_MINIBATCH.to_string()),
+        ("--rnd-hidden", praxis_learner::algo::skill::RND_HIDDEN.to_string()),
+        ("--rnd-out", praxis_learner::algo::skill::RND_OUT.to_string()),
+        ("--threads", threads.to_string()),
+        ("--repeats", repeats.to_string()),
+    ]
+    .into_iter()
+    .flat_map(|(flag, value)| [flag.to_string(), value])
+    .collect();
+    let out = std::process::Command::new(&python).arg(&script).args(&args).output().with_context(|| format!("{}", script.display()))?;
+    if !out.status.success() {
+        bail!("{} failed ({}): {}", script.display(), out.status, String::from_utf8_lossy(&out.stderr));
+    }
+    let mut rates = BTreeMap::new();
+    for line in String::from_utf8_lossy(&out.stdout).lines() {
+        let row: serde_json::Value = serde_json::from_str(line).with_context(|| format!("torch reference printed {line:?}"))?;
+        if let (Some(phase), Some(rate)) = (row["phase"].as_str(), row["samples_per_s"].as_f64()) {
+            rates.insert(phase.to_string(), rate);
+        }
+    }
+    println!("PyTorch {} ({} threads) on the same work: {}", python.display(), threads, script.display());
+    Ok(rates)
+}
