@@ -1,0 +1,146 @@
+//! `praxis bench sim`: env steps/s per core of each manipulation task, physics alone and
+//! with the batched inference of a real first-version DSR policy.
+
+use super::*;
+
+/// The policy an actor of a `dsr` run of `kind` runs at its first version: the real
+/// learner builds it from a real skills file (made or reused by `praxis pretrain`'s cache)
+/// and it is loaded from the weight blob exactly as an actor loads it.
+fn dsr_actor_policy(
+    kind: praxis_actor::tasks::TaskKind,
+    variant: praxis_proto::config::Variant,
+) -> anyhow::Result<(praxis_policy::hier::HierActor, praxis_policy::norm::ObsNormaliser, usize)> {
+    use praxis_learner::algo::Algorithm;
+    use praxis_policy::checkpoint::Policy;
+    let skills = crate::pretrain::skills_for(kind.task(), None, praxis_proto::config::Algo::Dsr)?;
+    let file = praxis_proto::skills::SkillsFile::read(std::path::Path::new(&skills)).map_err(anyhow::Error::msg)?;
+    // Resolved from a spec, as a run's configuration is.
+    let spec = praxis_proto::grpc::RunSpec {
+        run_id: "bench-sim".into(),
+        task: kind.task().to_string(),
+        variant: variant.to_string(),
+        algo: praxis_proto::config::Algo::Dsr.to_string(),
+        actors: 1,
+        envs_per_actor: 1,
+        epochs: 1,
+        steps_per_epoch: 4096,
+        seed: 1,
+        skills,
+        learner_threads: 1,
+        ..Default::default()
+    };
+    let config =
+        praxis_coordinator::spec::resolve(&spec, &std::env::temp_dir().join("praxis-bench-sim")).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let learner =
+        praxis_learner::algo::skill::SkillLearner::new(&config, &burn::tensor::Device::flex().autodiff()).map_err(anyhow::Error::msg)?;
+    let sections = learner.sections(0)?;
+    let refs: Vec<(&str, &[u8])> = sections.iter().map(|(n, b)| (n.as_str(), b.as_slice())).collect();
+    let blob = praxis_proto::weights::encode_blob(&refs);
+    let blob = praxis_proto::weights::Blob::parse(&blob).map_err(|e| anyhow::anyhow!("{e}"))?;
+    match Policy::from_blob(&blob, kind.obs_dim(), 4, config.ppo.hidden as usize).map_err(anyhow::Error::msg)? {
+        (Policy::Hier(actor), normaliser) => Ok((*actor, normaliser, file.meta.horizon)),
+        (Policy::Flat(_) | Policy::Hippo(_), _) => anyhow::bail!("a dsr blob should hold a skill-based policy"),
+    }
+}
+
+/// µs per env step of `steps` random-action steps of `env`, physics only.
+fn step_us(env: &mut praxis_actor::tasks::ManipulationEnv, steps: usize) -> anyhow::Result<f64> {
+    use praxis_actor::env::Env;
+    let mut rng = praxis_policy::rng::Rng::new(7);
+    let mut obs = vec![0.0; env.kind.obs_dim()];
+    env.reset(&mut obs);
+    let started = Instant::now();
+    for _ in 0..steps {
+        let action: [f32; 4] = std::array::from_fn(|_| rng.range(-1.0, 1.0) as f32);
+        let outcome = env.step_physics(&action)?;
+        if outcome.terminated || outcome.truncated {
+            env.reset(&mut obs);
+        }
+    }
+    Ok(started.elapsed().as_secs_f64() * 1e6 / steps as f64)
+}
+
+pub(super) fn sim(task: Option<praxis_proto::config::Task>, variant: praxis_proto::config::Variant, steps: usize) -> anyhow::Result<()> {
+    use praxis_actor::env::Env;
+    use praxis_actor::tasks::{ManipulationEnv, TaskKind};
+    let kinds: Vec<TaskKind> = match task {
+        Some(task) => vec![TaskKind::of(task).with_context(|| format!("--task {task}: not a manipulation task"))?],
+        None => TaskKind::ALL.to_vec(),
+    };
+    let machine = crate::machine::machine();
+    println!("praxis bench sim ({}) on one core of {}, {} steps per figure", variant.name(), machine["cpu"].as_str().unwrap_or(""), steps);
+    println!("{:<14} {:<14} {:>12} {:>11} {:>9} {:>12}", "task", "mode", "steps/s", "physics µs", "obs µs", "inference µs");
+    for kind in kinds {
+        // Physics alone (random actions, fastest of 3), and the observation on its own
+        // (fastest of 3 runs of the same count): the observation costs well under the noise
+        // of a physics measurement, so "physics + obs" is their sum, never a noisy
+        // difference of two runs (which once made it faster than physics alone).
+        let mut env = ManipulationEnv::new(kind, variant, 1);
+        let (mut physics_us, mut obs_us) = (f64::INFINITY, f64::INFINITY);
+        let mut obs = vec![0.0; kind.obs_dim()];
+        for _ in 0..3 {
+            physics_us = physics_us.min(step_us(&mut env, steps / 3)?);
+            let started = Instant::now();
+            for _ in 0..steps / 3 {
+                env.observe(std::hint::black_box(&mut obs));
+            }
+            obs_us = obs_us.min(started.elapsed().as_secs_f64() * 1e6 / (steps / 3) as f64);
+        }
+        let report = |mode: String, per_step_us: f64, physics: f64, obs_us: f64, inference: f64| {
+            println!("{:<14} {:<14} {:>12.0} {:>11.1} {:>9.2} {:>12.1}", kind.name(), mode, 1e6 / per_step_us, physics, obs_us, inference);
+            println!(
+                "{}",
+                json!({"bench": "sim", "task": kind.name(), "variant": variant.name(), "mode": mode, "steps_per_s": 1e6 / per_step_us,
+                       "physics_us": physics, "obs_us": obs_us, "inference_us": inference, "machine": machine})
+            );
+        };
+        report("physics".into(), physics_us, physics_us, 0.0, 0.0);
+        report("physics_obs".into(), physics_us + obs_us, physics_us, obs_us, 0.0);
+        let (policy, normaliser, horizon) = dsr_actor_policy(kind, variant)?;
+        let (od, ad, latent) = (kind.obs_dim(), 4, policy.spec.latent);
+        for k in [1usize, 8, 16, 64] {
+            let mut envs: Vec<ManipulationEnv> = (0..k).map(|i| ManipulationEnv::new(kind, variant, 100 + i as u64)).collect();
+            let mut raw = vec![0.0f32; k * od];
+            for (i, env) in envs.iter_mut().enumerate() {
+                env.reset(&mut raw[i * od..(i + 1) * od]);
+            }
+            let mut noise = praxis_policy::rng::Rng::new(11);
+            let mut z = vec![0.0f32; k * latent];
+            let rounds = (steps / k).max(20);
+            let (mut inference, mut stepping) = (Duration::ZERO, Duration::ZERO);
+            let started = Instant::now();
+            for round in 0..rounds {
+                // What an actor does per lockstep step: normalise, a new skill for every env
+                // at the start of its segment (here all at once, every H steps), one batched
+                // forward of each network, then step every env.
+                let t = Instant::now();
+                let mut batch = raw.clone();
+                normaliser.apply(&mut batch);
+                if round % horizon == 0 {
+                    z = policy.sample_skills(&batch, &mut noise).0;
+                }
+                let actions = policy.step(&batch, &z, &mut noise).env_actions;
+                inference += t.elapsed();
+                let t = Instant::now();
+                for (i, env) in envs.iter_mut().enumerate() {
+                    let obs = &mut raw[i * od..(i + 1) * od];
+                    let outcome = env.step(&actions[i * ad..(i + 1) * ad], obs)?;
+                    if outcome.terminated || outcome.truncated {
+                        env.reset(obs);
+                    }
+                }
+                stepping += t.elapsed();
+            }
+            // Per env step, measured in this loop: the envs' steps under the policy's actions
+            // (its contacts cost more physics than random actions do), split into physics and
+            // the observation measured above, and the inference; the row's steps/s is the
+            // loop's whole wall time.
+            let total = (rounds * k) as f64;
+            let per_step = started.elapsed().as_secs_f64() * 1e6 / total;
+            let inference_us = inference.as_secs_f64() * 1e6 / total;
+            let env_us = stepping.as_secs_f64() * 1e6 / total;
+            report(format!("inference_k{k}"), per_step, (env_us - obs_us).max(0.0), obs_us, inference_us);
+        }
+    }
+    Ok(())
+}
