@@ -224,7 +224,7 @@ pub fn prepare_main_job(spec: &mut RunSpec, remote: bool) -> anyhow::Result<()> 
     let algo = spec.algo.parse::<Algo>().ok();
     let task = spec.task.parse::<Task>().ok();
     // hippo adapts extracted skills only with hippo.latents = 0 (as the coordinator resolves it).
-    let latents = spec.hippo.as_ref().and_then(|h| h.latents).unwrap_or(praxis_proto::config::HippoConfig::default().latents);
+    let latents = praxis_coordinator::spec::apply_hippo_overrides(spec.hippo.as_ref()).latents;
     if spec.task.is_empty() && algo.is_none_or(|algo| algo.needs_skills(latents)) {
         spec.task = Task::SlipperyPush.to_string();
     }

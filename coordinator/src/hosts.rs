@@ -7,7 +7,7 @@
 //! hands every weight version the learner publishes to each host's stream once.
 //!
 //! The fleet the learner counts is `0..fleet`: the coordinator's own actors first, then
-//! each connected host's, in join order ([`layout`]). A host that joins, is lost or is
+//! each connected host's, in join order ([`crate::host_slot::layout`]). A host that joins, is lost or is
 //! scaled changes that fleet at the next epoch boundary (a `Scale` to the learner, which
 //! re-splits the quota); a lost host's actors are reported gone at once, so the epoch in
 //! progress completes without them. Version tags keep every epoch one weight version
@@ -32,8 +32,7 @@ use tokio_stream::wrappers::ReceiverStream;
 use tonic::{Request, Response, Status, Streaming};
 use tracing::warn;
 
-use crate::host_slot::Counters;
-pub use crate::host_slot::{HostSlot, layout};
+use crate::host_slot::{Counters, HostSlot};
 use crate::relay::Relay;
 use crate::supervisor::RunHandle;
 

@@ -170,7 +170,7 @@ fn apply_dsr_overrides(mut dsr: DsrConfig, overrides: Option<&DsrOverrides>) -> 
 }
 
 /// HiPPO's settings: the defaults of the mode `latents` picks, then the overrides.
-fn apply_hippo_overrides(overrides: Option<&HippoOverrides>) -> HippoConfig {
+pub fn apply_hippo_overrides(overrides: Option<&HippoOverrides>) -> HippoConfig {
     let Some(o) = overrides else { return HippoConfig::default() };
     let mut hippo = HippoConfig::for_latents(o.latents.unwrap_or(HippoConfig::default().latents));
     for (target, value) in [

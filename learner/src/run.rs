@@ -199,12 +199,6 @@ impl Learner {
         })
     }
 
-    /// Draws each `tensorboard_images`-th checkpoint's episode with `renderer`.
-    pub fn with_renderer(mut self, renderer: CheckpointRenderer) -> Self {
-        self.renderer = Some(renderer);
-        self
-    }
-
     /// Continues from the run directory's latest checkpoint: networks, optimizers,
     /// normalisation statistics, RNG state, step and epoch counters; metrics.csv keeps
     /// its rows up to the checkpoint's epoch.
@@ -478,11 +472,8 @@ pub fn main(run_dir: &Path, resume: bool, renderer: Option<CheckpointRenderer>) 
     signals::install();
     praxis_policy::flush_denormals();
     let config = RunConfig::load(run_dir).map_err(LearnerError::Config)?;
-    let result = Learner::new(config).map(|learner| match renderer {
-        Some(renderer) => learner.with_renderer(renderer),
-        None => learner,
-    });
-    let result = result.and_then(|mut learner| {
+    let result = Learner::new(config).and_then(|mut learner| {
+        learner.renderer = renderer;
         if resume {
             learner.restore()?;
         }

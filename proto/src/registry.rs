@@ -279,9 +279,9 @@ pub const ALGOS: &[AlgoInfo] = &[
 ];
 
 impl Algo {
-    /// Its row of [`ALGOS`].
+    /// Its row of [`ALGOS`] (in declaration order, as [`Task::info`] reads [`TASKS`]).
     pub fn info(self) -> AlgoInfo {
-        ALGOS[Self::ALL.iter().position(|&a| a == self).expect("every algo is in ALL")]
+        ALGOS[self as usize]
     }
 
     /// How it acts (see [`Family`]).

@@ -142,8 +142,7 @@ impl Arm {
     /// Whether its runs need a skills file.
     fn needs_skills(&self, global_sets: &[String]) -> anyhow::Result<bool> {
         let spec = self.spec(global_sets)?;
-        let latents = spec.hippo.and_then(|h| h.latents).unwrap_or(praxis_proto::config::HippoConfig::default().latents);
-        Ok(self.algo.needs_skills(latents))
+        Ok(self.algo.needs_skills(praxis_coordinator::spec::apply_hippo_overrides(spec.hippo.as_ref()).latents))
     }
 }
 
