@@ -29,22 +29,6 @@ use std::process::Command;
 use common::{COMMAND_TIMEOUT, OutputWithin, PRAXIS};
 use praxis_coordinator::cleanup::processes_naming;
 
-/// The skills of the main job (`praxis pretrain`'s defaults), made once and cached by
-/// content under the target folder, shared with the skills tests; once per test binary.
-fn skills() -> PathBuf {
-    static SKILLS: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
-    SKILLS.get_or_init(make_skills).clone()
-}
-
-fn make_skills() -> PathBuf {
-    let cache = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("praxis-cache");
-    let output = Command::new(PRAXIS).args(["pretrain", "--dataset", "block", "--cache-dir"]).arg(&cache).output_within(COMMAND_TIMEOUT);
-    let stdout = String::from_utf8_lossy(&output.stdout);
-    assert!(output.status.success(), "pretrain failed: {stdout}\n{}", String::from_utf8_lossy(&output.stderr));
-    let line = stdout.lines().find(|l| l.starts_with("skills: ") || l.starts_with("cached skills: ")).expect("pretrain names its file");
-    PathBuf::from(line.split_once("skills: ").unwrap().1.split(" (").next().unwrap())
-}
-
 /// Columns that measure time, not data.
 fn is_timing(column: &str) -> bool {
     column.starts_with("time/") || column.starts_with("charts/sps")
@@ -65,7 +49,7 @@ fn fixtures() -> PathBuf {
 }
 
 fn fixture(name: &str) -> PathBuf {
-    fixtures().join(numeric_identity()).join(format!("{name}.csv"))
+    fixtures().join(praxis::machine::numeric_identity()).join(format!("{name}.csv"))
 }
 
 /// The identities that have fixtures.
@@ -87,7 +71,7 @@ fn recorded(test: &str, name: &str) -> Option<String> {
             let why = format!(
                 "no golden fixture for numeric identity {} ({}: {e}; recorded: {:?}); record them with \
                  PRAXIS_BLESS=1 cargo test -p praxis-tests --test golden, from a commit whose numbers are known good",
-                numeric_identity(),
+                praxis::machine::numeric_identity(),
                 path.display(),
                 recorded_identities()
             );
@@ -118,11 +102,6 @@ fn every_recorded_identity_has_every_fixture_and_praxis_machine_prints_the_ident
         praxis::machine::identity_of_this_machine(),
         "praxis machine prints the identity this test binary computes"
     );
-}
-
-/// This machine's numeric identity, or the override's.
-fn numeric_identity() -> String {
-    praxis::machine::numeric_identity()
 }
 
 /// `praxis train ARGS` into a fresh folder (two actors, two update threads, seed 1): its
@@ -201,7 +180,7 @@ fn golden_skill_run(test: &str, name: &str, task: &str, variant: &str, algo: &st
 }
 
 fn skill_run_args(task: &str, variant: &str, algo: &str) -> Vec<String> {
-    let skills = skills();
+    let skills = common::block_skills();
     ["--task", task, "--variant", variant, "--algo", algo, "--epochs", "3", "--steps-per-epoch", "4096", "--skills"]
         .into_iter()
         .map(String::from)
@@ -230,7 +209,7 @@ fn downstream_slippery_push_dsr_killed_and_resumed_reproduces_its_recorded_metri
     if std::env::var_os("PRAXIS_BLESS").is_some() {
         return; // the uninterrupted run blesses the fixture; this one only compares with it
     }
-    let skills = skills();
+    let skills = common::block_skills();
     let run_dir = std::env::temp_dir().join(format!("praxis-golden-resumed-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&run_dir);
     let mut train = Command::new(PRAXIS)
