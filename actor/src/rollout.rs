@@ -15,14 +15,11 @@ use std::time::{Duration, Instant};
 
 use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
-use praxis_policy::checkpoint::Policy;
-use praxis_policy::math::gaussian_log_prob;
+use praxis_policy::acting::{self, RunShape};
 use praxis_policy::rng::Rng;
 use praxis_proto::actor_state::{self, ActorState, EnvState};
-use praxis_proto::config::{Family, RunConfig};
-use praxis_proto::frame::{
-    self, Aux, EPOCH_CUT, HippoAux, MARKER_BYTES, MarkerPayload, SUCCESS, Segment, SegmentLayout, TERMINATED, TRUNCATED,
-};
+use praxis_proto::config::RunConfig;
+use praxis_proto::frame::{self, EPOCH_CUT, MARKER_BYTES, MarkerPayload, SUCCESS, Segment, SegmentLayout, TERMINATED, TRUNCATED};
 use praxis_proto::ids::{episode, run_tag};
 use praxis_proto::services;
 use praxis_proto::signals;
@@ -74,12 +71,6 @@ struct Slot {
     episode_id: u64,
     segment_index: u32,
     segment: Segment,
-    /// The skill of the open segment and log π_h(z | s_0) (skill-based algos and hippo).
-    z: Vec<f32>,
-    log_prob_high: f32,
-    /// The length of the open segment's skill (H, or the chosen resolution's H_c) or,
-    /// HiPPO, of its commitment.
-    period: u32,
     /// The env's random state just before the episode's reset, and every action the env
     /// was given since: what a resume replays.
     reset_state: u64,
@@ -189,27 +180,10 @@ fn learner_alive(config: &iceoryx2::config::Config) -> bool {
 /// a resumed learner starts from (fresh, with a warning, where that state cannot be read).
 pub fn run(config: &RunConfig, actor_id: u32, incarnation: u32, resume: bool) -> Result<ActorExit, ActorError> {
     let task = config.task_info();
-    let family = config.algo.family();
-    // The latent size comes with the weights; the segment layout is fixed per run, so read
-    // it from the skills file (or hippo's discrete latents) here.
-    let skills_meta = || -> Result<praxis_proto::skills::SkillsMeta, ActorError> {
-        Ok(praxis_proto::skills::SkillsFile::read(&config.skills).map_err(ActorError::Config)?.meta)
-    };
-    let skills_latent = || -> Result<usize, ActorError> { Ok(skills_meta()?.latent_dim) };
-    // Skill-based: the skill code is z, or z ⊕ one-hot(c) over several resolutions.
-    let (aux, horizons) = match family {
-        Family::Skill => {
-            let meta = skills_meta()?;
-            (Some(Aux { latent: meta.latent_dim + meta.horizons.len(), act: task.act_dim }), meta.horizons)
-        }
-        _ => (None, Vec::new()),
-    };
-    let hippo_aux = match family {
-        Family::Hippo if config.hippo.latents > 0 => Some(HippoAux { latent: config.hippo.latents as usize }),
-        Family::Hippo => Some(HippoAux { latent: skills_latent()? }),
-        _ => None,
-    };
-    let aux_dim = aux.map_or(0, |a| a.dim()) + hippo_aux.map_or(0, |a| a.dim());
+    // The segment layout is fixed per run (by the skills file where there is one); every
+    // weight version must fit it.
+    let shape = RunShape::of(config).map_err(ActorError::Config)?;
+    let aux_dim = shape.aux_dim();
     let layout = SegmentLayout { obs_dim: task.obs_dim, act_dim: task.act_dim, aux_dim };
     let tag = run_tag(&config.run_id);
     let ice_config = services::iceoryx2_config(&config.run_id).map_err(ActorError::Config)?;
@@ -251,18 +225,7 @@ pub fn run(config: &RunConfig, actor_id: u32, incarnation: u32, resume: bool) ->
             };
             let episode_id = episode::id(incarnation, 0);
             let obs = vec![0.0; task.obs_dim];
-            let mut slot = Slot {
-                env,
-                obs,
-                episode_id,
-                segment_index: 0,
-                segment,
-                z: Vec::new(),
-                log_prob_high: 0.0,
-                period: 0,
-                reset_state: 0,
-                episode_actions: Vec::new(),
-            };
+            let mut slot = Slot { env, obs, episode_id, segment_index: 0, segment, reset_state: 0, episode_actions: Vec::new() };
             slot.reset();
             Ok(slot)
         })
@@ -279,7 +242,6 @@ pub fn run(config: &RunConfig, actor_id: u32, incarnation: u32, resume: bool) ->
     }
     let mut payload = Vec::new();
     let mut current_version = 0u64;
-    let segment_steps = config.segment_steps as usize;
 
     let publish = |segment: &Segment, payload: &mut Vec<u8>| -> Result<(), ActorError> {
         let header = frame::encode_segment(segment, tag, layout, payload);
@@ -296,7 +258,7 @@ pub fn run(config: &RunConfig, actor_id: u32, incarnation: u32, resume: bool) ->
         // The learner's update uses every core while the actors wait: poll often at first
         // (the weights follow the marker by the update's time), then back off to 2 ms.
         let mut pause = Duration::from_micros(100);
-        let (version, quota, normaliser, brain) = loop {
+        let (version, quota, normaliser, mut brain) = loop {
             if signals::terminate_requested() {
                 return Ok(ActorExit::Terminated);
             }
@@ -315,32 +277,18 @@ pub fn run(config: &RunConfig, actor_id: u32, incarnation: u32, resume: bool) ->
                     return Ok(ActorExit::Finished);
                 }
                 let blob = Blob::parse(&blob).map_err(|e| fail(e.to_string()))?;
-                let (policy, normaliser) =
-                    Policy::from_blob(&blob, task.obs_dim, task.act_dim, config.ppo.hidden as usize).map_err(fail)?;
-                let weights_family = match &policy {
-                    Policy::Flat(_) => Family::Flat,
-                    Policy::Hier(_) => Family::Skill,
-                    Policy::Hippo(_) => Family::Hippo,
-                };
-                if weights_family != family {
-                    return Err(fail(format!("{weights_family:?} weights for a {family:?} run ({})", config.algo)));
-                }
-                match &policy {
-                    Policy::Hier(actor) if Some(Aux { latent: actor.spec.code_dim(), act: task.act_dim }) != aux => {
-                        return Err(fail(format!("skill code width {} differs from the skills file's", actor.spec.code_dim())));
-                    }
-                    Policy::Hier(actor) if actor.spec.horizons != horizons => {
-                        return Err(fail(format!("skill horizons {:?} differ from the skills file's {horizons:?}", actor.spec.horizons)));
-                    }
-                    Policy::Hippo(actor) if Some(HippoAux { latent: actor.spec.latent }) != hippo_aux => {
-                        return Err(fail(format!("latent size {} differs from the run's", actor.spec.latent)));
-                    }
-                    Policy::Hippo(actor) if actor.spec.longest_period() as usize != config.segment_steps as usize => {
-                        return Err(fail(format!("longest period {} is not segment_steps", actor.spec.longest_period())));
-                    }
-                    _ => {}
-                }
-                break (header.policy_version, header.quota_env_steps, normaliser, policy);
+                let (brain, normaliser) = acting::from_blob(
+                    &blob,
+                    task.obs_dim,
+                    task.act_dim,
+                    config.ppo.hidden as usize,
+                    config.segment_steps as usize,
+                    envs,
+                    false,
+                )
+                .map_err(fail)?;
+                brain.fits(&shape).map_err(|e| fail(format!("{e} ({} run)", config.algo)))?;
+                break (header.policy_version, header.quota_env_steps, normaliser, brain);
             }
             if last_liveness_check.elapsed() > Duration::from_millis(500) {
                 if !learner_alive(&ice_config) {
@@ -356,107 +304,34 @@ pub fn run(config: &RunConfig, actor_id: u32, incarnation: u32, resume: bool) ->
 
         let mut marker = MarkerPayload::default();
         let mut batch_obs = vec![0.0f32; envs * task.obs_dim];
-        let mut action = vec![0.0f32; task.act_dim];
+        let (od, ad, aux_dim) = (task.obs_dim, task.act_dim, brain.aux_dim());
         while marker.env_steps < quota {
             if signals::terminate_requested() {
                 return Ok(ActorExit::Terminated);
             }
             for (i, slot) in slots.iter().enumerate() {
-                batch_obs[i * task.obs_dim..(i + 1) * task.obs_dim].copy_from_slice(&slot.obs);
+                batch_obs[i * od..(i + 1) * od].copy_from_slice(&slot.obs);
             }
             normaliser.apply(&mut batch_obs);
-            let mut outcomes = Vec::with_capacity(envs);
-            match &brain {
-                Policy::Flat(policy) => {
-                    let means = policy.mean(&batch_obs);
-                    let log_std = policy.log_std();
-                    for (i, slot) in slots.iter_mut().enumerate() {
-                        let mean = &means[i * task.act_dim..(i + 1) * task.act_dim];
-                        for d in 0..task.act_dim {
-                            action[d] = mean[d] + log_std[d].exp() * noise.normal() as f32;
-                        }
-                        let log_prob = gaussian_log_prob(&action, mean, log_std) as f32;
-                        slot.segment.obs.extend_from_slice(&slot.obs);
-                        outcomes.push(slot.env.step(&action, &mut slot.obs)?);
-                        slot.episode_actions.extend_from_slice(&action);
-                        slot.segment.actions.extend_from_slice(&action);
-                        slot.segment.log_probs.push(log_prob);
-                    }
-                }
-                Policy::Hier(actor) => {
-                    let aux = aux.expect("a skill-based run should have an aux layout");
-                    let (od, l) = (task.obs_dim, aux.latent);
-                    // A new skill at the first step of every segment: it runs for H =
-                    // segment_steps steps, or for the chosen resolution's H_c.
-                    let starting: Vec<usize> = (0..envs).filter(|&i| slots[i].segment.rewards.is_empty()).collect();
-                    if !starting.is_empty() {
-                        let rows: Vec<f32> = praxis_policy::math::gather_rows(&batch_obs, od, &starting);
-                        let (z, log_probs) = actor.sample_skills(&rows, &mut noise);
-                        for (n, &i) in starting.iter().enumerate() {
-                            slots[i].z = z[n * l..(n + 1) * l].to_vec();
-                            slots[i].log_prob_high = log_probs[n];
-                            slots[i].period = actor.spec.horizon_of(&slots[i].z).unwrap_or(segment_steps) as u32;
-                        }
-                    }
-                    let z: Vec<f32> = slots.iter().flat_map(|s| s.z.iter().copied()).collect();
-                    let step = actor.step(&batch_obs, &z, &mut noise);
-                    let ad = task.act_dim;
-                    for (i, slot) in slots.iter_mut().enumerate() {
-                        slot.segment.obs.extend_from_slice(&slot.obs);
-                        let env_action = &step.env_actions[i * ad..(i + 1) * ad];
-                        outcomes.push(slot.env.step(env_action, &mut slot.obs)?);
-                        slot.episode_actions.extend_from_slice(env_action);
-                        slot.segment.actions.extend_from_slice(&step.recorded[i * ad..(i + 1) * ad]);
-                        slot.segment.log_probs.push(step.log_probs[i]);
-                        aux.write(
-                            &mut slot.segment.aux,
-                            &slot.z,
-                            &step.a_dec[i * ad..(i + 1) * ad],
-                            step.alpha[i],
-                            slot.log_prob_high,
-                            step.rnd_error[i],
-                        );
-                    }
-                }
-                Policy::Hippo(actor) => {
-                    let aux = hippo_aux.expect("a hippo run should have a hippo aux layout");
-                    let (od, l, longest) = (task.obs_dim, aux.latent, actor.spec.longest_period());
-                    // A new commitment at the first step of every segment: p first, then z.
-                    let starting: Vec<usize> = (0..envs).filter(|&i| slots[i].segment.rewards.is_empty()).collect();
-                    if !starting.is_empty() {
-                        let periods: Vec<u32> = starting.iter().map(|_| actor.spec.draw_period(&mut noise)).collect();
-                        let rows: Vec<f32> = praxis_policy::math::gather_rows(&batch_obs, od, &starting);
-                        let decisions = actor.decide(&rows, &periods, &mut noise);
-                        for (n, &i) in starting.iter().enumerate() {
-                            slots[i].z = decisions.z[n * l..(n + 1) * l].to_vec();
-                            slots[i].log_prob_high = decisions.log_probs[n];
-                            slots[i].period = periods[n];
-                        }
-                    }
-                    let z: Vec<f32> = slots.iter().flat_map(|s| s.z.iter().copied()).collect();
-                    let t_rem: Vec<f32> =
-                        slots.iter().map(|s| praxis_policy::hippo::time_remaining(s.period, s.segment.rewards.len(), longest)).collect();
-                    let (actions, log_probs) = actor.step(&batch_obs, &z, &t_rem, &mut noise);
-                    let ad = task.act_dim;
-                    for (i, slot) in slots.iter_mut().enumerate() {
-                        slot.segment.obs.extend_from_slice(&slot.obs);
-                        let action = &actions[i * ad..(i + 1) * ad];
-                        outcomes.push(slot.env.step(action, &mut slot.obs)?);
-                        slot.episode_actions.extend_from_slice(action);
-                        slot.segment.actions.extend_from_slice(action);
-                        slot.segment.log_probs.push(log_probs[i]);
-                        aux.write(&mut slot.segment.aux, &slot.z, slot.log_prob_high, slot.period);
-                    }
-                }
+            // A new decision (skill, resolution, commitment) at the first step of every segment.
+            let starting: Vec<usize> = (0..envs).filter(|&i| slots[i].segment.rewards.is_empty()).collect();
+            if !starting.is_empty() {
+                brain.start(&praxis_policy::math::gather_rows(&batch_obs, od, &starting), &starting, &mut noise);
             }
-            for (slot, outcome) in slots.iter_mut().zip(outcomes) {
+            let steps: Vec<usize> = slots.iter().map(|s| s.segment.rewards.len()).collect();
+            let step = brain.act(&batch_obs, &steps, &mut noise);
+            for (i, slot) in slots.iter_mut().enumerate() {
+                slot.segment.obs.extend_from_slice(&slot.obs);
+                let env_action = &step.env_actions[i * ad..(i + 1) * ad];
+                let outcome = slot.env.step(env_action, &mut slot.obs)?;
+                slot.episode_actions.extend_from_slice(env_action);
+                slot.segment.actions.extend_from_slice(&step.recorded[i * ad..(i + 1) * ad]);
+                slot.segment.log_probs.push(step.log_probs[i]);
+                slot.segment.aux.extend_from_slice(&step.aux[i * aux_dim..(i + 1) * aux_dim]);
                 slot.segment.rewards.push(outcome.reward);
                 marker.env_steps += 1;
                 let ends = outcome.terminated || outcome.truncated;
-                // A segment is one skill (H or H_c steps), one commitment (hippo), or
-                // segment_steps (flat).
-                let length = if family == Family::Flat { segment_steps } else { slot.period as usize };
-                if ends || slot.segment.rewards.len() == length {
+                if ends || slot.segment.rewards.len() == brain.segment_len(i) {
                     let flags = if outcome.terminated {
                         TERMINATED | SUCCESS
                     } else if outcome.truncated {

@@ -3,11 +3,9 @@
 
 use praxis_proto::weights::Blob;
 
-use crate::checkpoint::Policy;
-
 /// The policy an actor, `praxis evaluate` or `praxis render` builds from a weight blob
-/// (flat or skill-based, burnpack records inside): any blob gives a policy or an error.
+/// (flat, skill-based or HiPPO's, burnpack records inside): any blob gives a policy or an error.
 pub fn policy_blob(data: &[u8]) {
     let Ok(blob) = Blob::parse(data) else { return };
-    let _ = Policy::from_blob(&blob, 25, 4, 64);
+    let _ = crate::acting::from_blob(&blob, 25, 4, 64, 10, 2, false);
 }

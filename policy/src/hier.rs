@@ -13,9 +13,11 @@
 //! log π_h = log π(c | s) + log π_c(z | s).
 
 use burn::tensor::{Device, Tensor};
+use praxis_proto::frame::Aux;
 use praxis_proto::weights::{Blob, f32s_from_bytes};
 use serde::{Deserialize, Serialize};
 
+use crate::acting::{ActStep, Acting, RunShape};
 pub use crate::math::concat_rows;
 use crate::math::{gaussian_log_prob, rnd_weight};
 use crate::nets::{self, GaussianPolicy, Mlp, tensor2, to_vec};
@@ -365,5 +367,69 @@ impl HierActor {
             }
         }
         out
+    }
+}
+
+/// The skill-based acting shape: a skill (code) per segment, chosen at its first step,
+/// held for H = `segment_steps` steps or, among several resolutions, the chosen one's H_c.
+pub struct HierActing {
+    actor: HierActor,
+    aux: Aux,
+    segment_steps: usize,
+    /// Per env: the open segment's skill code, log π_h of it, and its horizon.
+    codes: Vec<f32>,
+    log_prob_high: Vec<f32>,
+    period: Vec<usize>,
+}
+
+impl HierActing {
+    pub fn new(actor: HierActor, envs: usize, segment_steps: usize) -> Self {
+        let aux = Aux { latent: actor.spec.code_dim(), act: actor.act_dim };
+        Self { codes: vec![0.0; envs * aux.latent], log_prob_high: vec![0.0; envs], period: vec![0; envs], actor, aux, segment_steps }
+    }
+}
+
+impl Acting for HierActing {
+    fn aux_dim(&self) -> usize {
+        self.aux.dim()
+    }
+
+    fn start(&mut self, obs: &[f32], starting: &[usize], rng: &mut Rng) {
+        let l = self.aux.latent;
+        let (codes, log_probs) = self.actor.sample_skills(obs, rng);
+        for (n, &i) in starting.iter().enumerate() {
+            let code = &codes[n * l..(n + 1) * l];
+            self.codes[i * l..(i + 1) * l].copy_from_slice(code);
+            self.log_prob_high[i] = log_probs[n];
+            self.period[i] = self.actor.spec.horizon_of(code).unwrap_or(self.segment_steps);
+        }
+    }
+
+    fn act(&mut self, obs: &[f32], steps: &[usize], rng: &mut Rng) -> ActStep {
+        let step = self.actor.step(obs, &self.codes, rng);
+        let (l, ad) = (self.aux.latent, self.aux.act);
+        let mut aux = Vec::with_capacity(steps.len() * self.aux.dim());
+        for i in 0..steps.len() {
+            let a_dec = &step.a_dec[i * ad..(i + 1) * ad];
+            self.aux.write(&mut aux, &self.codes[i * l..(i + 1) * l], a_dec, step.alpha[i], self.log_prob_high[i], step.rnd_error[i]);
+        }
+        ActStep { env_actions: step.env_actions, recorded: step.recorded, log_probs: step.log_probs, aux }
+    }
+
+    fn segment_len(&self, env: usize) -> usize {
+        self.period[env]
+    }
+
+    fn fits(&self, run: &RunShape) -> Result<(), String> {
+        match run {
+            RunShape::Skill { aux, .. } if *aux != self.aux => {
+                Err(format!("skill code width {} differs from the skills file's {}", self.aux.latent, aux.latent))
+            }
+            RunShape::Skill { horizons, .. } if *horizons != self.actor.spec.horizons => {
+                Err(format!("skill horizons {:?} differ from the skills file's {horizons:?}", self.actor.spec.horizons))
+            }
+            RunShape::Skill { .. } => Ok(()),
+            other => Err(format!("skill-based weights for a run whose segments are {other:?}")),
+        }
     }
 }

@@ -14,9 +14,11 @@
 //! device; training lives in `praxis_learner::algo::hippo`.
 
 use burn::tensor::{Device, Tensor};
+use praxis_proto::frame::HippoAux;
 use praxis_proto::weights::Blob;
 use serde::{Deserialize, Serialize};
 
+use crate::acting::{ActStep, Acting, RunShape};
 use crate::math::{concat_rows, gaussian_log_prob};
 pub use crate::math::{log_softmax_rows, sample_categorical};
 use crate::nets::{self, GaussianPolicy, tensor2, to_vec};
@@ -194,6 +196,70 @@ impl HippoActor {
             log_probs.push(gaussian_log_prob(&actions[start..], mean, &self.skill_log_std) as f32);
         }
         (actions, log_probs)
+    }
+}
+
+/// HiPPO's acting shape: a commitment per segment — a period drawn, then the manager's
+/// latent — held for its period, the skill policy reading the time remaining.
+pub struct HippoActing {
+    actor: HippoActor,
+    aux: HippoAux,
+    /// Per env: the open commitment's latent, log π_h of it, and its period.
+    z: Vec<f32>,
+    log_prob_high: Vec<f32>,
+    period: Vec<u32>,
+}
+
+impl HippoActing {
+    pub fn new(actor: HippoActor, envs: usize) -> Self {
+        let aux = HippoAux { latent: actor.spec.latent };
+        Self { z: vec![0.0; envs * aux.latent], log_prob_high: vec![0.0; envs], period: vec![0; envs], actor, aux }
+    }
+}
+
+impl Acting for HippoActing {
+    fn aux_dim(&self) -> usize {
+        self.aux.dim()
+    }
+
+    /// The periods first (one draw each, in row order), then the manager's latents.
+    fn start(&mut self, obs: &[f32], starting: &[usize], rng: &mut Rng) {
+        let l = self.aux.latent;
+        let periods: Vec<u32> = starting.iter().map(|_| self.actor.spec.draw_period(rng)).collect();
+        let decisions = self.actor.decide(obs, &periods, rng);
+        for (n, &i) in starting.iter().enumerate() {
+            self.z[i * l..(i + 1) * l].copy_from_slice(&decisions.z[n * l..(n + 1) * l]);
+            self.log_prob_high[i] = decisions.log_probs[n];
+            self.period[i] = periods[n];
+        }
+    }
+
+    fn act(&mut self, obs: &[f32], steps: &[usize], rng: &mut Rng) -> ActStep {
+        let (l, longest) = (self.aux.latent, self.actor.spec.longest_period());
+        let t_rem: Vec<f32> = steps.iter().zip(&self.period).map(|(&count, &p)| time_remaining(p, count, longest)).collect();
+        let (actions, log_probs) = self.actor.step(obs, &self.z, &t_rem, rng);
+        let mut aux = Vec::with_capacity(steps.len() * self.aux.dim());
+        for i in 0..steps.len() {
+            self.aux.write(&mut aux, &self.z[i * l..(i + 1) * l], self.log_prob_high[i], self.period[i]);
+        }
+        ActStep { recorded: actions.clone(), env_actions: actions, log_probs, aux }
+    }
+
+    fn segment_len(&self, env: usize) -> usize {
+        self.period[env] as usize
+    }
+
+    fn fits(&self, run: &RunShape) -> Result<(), String> {
+        match run {
+            RunShape::Hippo { aux, .. } if *aux != self.aux => {
+                Err(format!("latent size {} differs from the run's {}", self.aux.latent, aux.latent))
+            }
+            RunShape::Hippo { segment_steps, .. } if self.actor.spec.longest_period() as usize != *segment_steps => {
+                Err(format!("longest period {} is not segment_steps = {segment_steps}", self.actor.spec.longest_period()))
+            }
+            RunShape::Hippo { .. } => Ok(()),
+            other => Err(format!("hippo weights for a run whose segments are {other:?}")),
+        }
     }
 }
 

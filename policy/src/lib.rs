@@ -1,12 +1,14 @@
 //! What a Praxis actor runs, apart from how it is trained: the network definitions and
-//! their inference on a plain CPU device ([`nets`]), the frozen hierarchical policy of a
-//! weight version ([`hier`], HiPPO's in [`hippo`]), observation normalisation ([`norm`]), the portable random
+//! their inference on a plain CPU device ([`nets`]), the acting seam every frozen policy
+//! implements ([`acting`]), the frozen hierarchical policy of a weight version ([`hier`],
+//! HiPPO's in [`hippo`]), observation normalisation ([`norm`]), the portable random
 //! streams ([`rng`]), the densities and weights the actors compute ([`math`]), and a
 //! checkpoint's policy built from the weight blob it holds ([`checkpoint`]).
 //!
 //! Both the actor and the learner depend on this crate; it depends on neither, and on no
 //! optimizer or autodiff code of its own (burn's autodiff device is the learner's choice).
 
+pub mod acting;
 pub mod checkpoint;
 pub mod expert;
 pub mod fuzzing;

@@ -11,7 +11,6 @@ fn dsr_actor_policy(
     variant: praxis_proto::config::Variant,
 ) -> anyhow::Result<(praxis_policy::hier::HierActor, praxis_policy::norm::ObsNormaliser, usize)> {
     use praxis_learner::algo::Algorithm;
-    use praxis_policy::checkpoint::Policy;
     let skills = crate::pretrain::skills_for(kind.task(), None, praxis_proto::config::Algo::Dsr)?;
     let file = praxis_proto::skills::SkillsFile::read(std::path::Path::new(&skills)).map_err(anyhow::Error::msg)?;
     // Resolved from a spec, as a run's configuration is.
@@ -37,10 +36,10 @@ fn dsr_actor_policy(
     let refs: Vec<(&str, &[u8])> = sections.iter().map(|(n, b)| (n.as_str(), b.as_slice())).collect();
     let blob = praxis_proto::weights::encode_blob(&refs);
     let blob = praxis_proto::weights::Blob::parse(&blob).map_err(|e| anyhow::anyhow!("{e}"))?;
-    match Policy::from_blob(&blob, kind.obs_dim(), 4, config.ppo.hidden as usize).map_err(anyhow::Error::msg)? {
-        (Policy::Hier(actor), normaliser) => Ok((*actor, normaliser, file.meta.horizon)),
-        (Policy::Flat(_) | Policy::Hippo(_), _) => anyhow::bail!("a dsr blob should hold a skill-based policy"),
-    }
+    let normaliser =
+        praxis_policy::norm::ObsNormaliser::from_bytes(blob.section("obs_norm")?, kind.obs_dim()).map_err(anyhow::Error::msg)?;
+    let actor = praxis_policy::hier::HierActor::from_blob(&blob, kind.obs_dim(), 4).map_err(anyhow::Error::msg)?;
+    Ok((actor, normaliser, file.meta.horizon))
 }
 
 /// µs per env step of `steps` random-action steps of `env`, physics only.

@@ -1,4 +1,5 @@
-//! Golden determinism: three short fixed-seed runs through the real runtime (`praxis
+//! Golden determinism: short fixed-seed runs of every acting shape (flat, skill-based with
+//! one and with several resolutions, HiPPO's) through the real runtime (`praxis
 //! train`: an in-process coordinator, a learner and two actor processes over iceoryx2)
 //! reproduce their recorded metrics bit for bit — every column of metrics.csv except the
 //! wall-clock ones. A change that should not change numbers keeps these files as they
@@ -84,7 +85,13 @@ fn recorded(test: &str, name: &str) -> Option<String> {
 
 #[test]
 fn every_recorded_identity_has_every_fixture_and_praxis_machine_prints_the_identity() {
-    let names = ["reach-ppo", "slippery_push-downstream-dsr", "table_cleanup-source-reskill"];
+    let names = [
+        "reach-ppo",
+        "slippery_push-downstream-dsr",
+        "table_cleanup-source-reskill",
+        "table_cleanup-source-multires_dsr",
+        "pyramid_stack-source-hippo",
+    ];
     for id in recorded_identities() {
         assert!(["x86_64-", "aarch64-"].iter().any(|arch| id.starts_with(arch)) && id.contains("-simd_") && id.contains("-gemm_"), "{id}");
         for name in names {
@@ -259,5 +266,36 @@ fn table_cleanup_reskill_reproduces_its_recorded_metrics() {
         "table_cleanup",
         "source",
         "reskill",
+    );
+}
+
+/// Several skill resolutions: the actors choose a resolution and its skill per segment.
+#[test]
+fn table_cleanup_multires_dsr_reproduces_its_recorded_metrics() {
+    let skills = common::block_multires_skills();
+    let args = [
+        "--task",
+        "table_cleanup",
+        "--variant",
+        "source",
+        "--algo",
+        "multires_dsr",
+        "--epochs",
+        "3",
+        "--steps-per-epoch",
+        "4096",
+        "--skills",
+    ];
+    let args: Vec<&str> = args.into_iter().chain([skills.to_str().unwrap()]).collect();
+    golden("table_cleanup_multires_dsr_reproduces_its_recorded_metrics", "table_cleanup-source-multires_dsr", &args);
+}
+
+/// HiPPO from scratch: random periods, a categorical manager, the time-remaining input.
+#[test]
+fn pyramid_stack_hippo_reproduces_its_recorded_metrics() {
+    golden(
+        "pyramid_stack_hippo_reproduces_its_recorded_metrics",
+        "pyramid_stack-source-hippo",
+        &["--task", "pyramid_stack", "--variant", "source", "--algo", "hippo", "--epochs", "3", "--steps-per-epoch", "4096"],
     );
 }
