@@ -4,9 +4,10 @@
 //! directory): `task`, `variant`, `algo`, `actors` (a number or "auto"),
 //! `envs_per_actor`, `epochs`, `steps_per_epoch`, `segment_steps`, `seed`, `run_dir`,
 //! `run_id`, `skills` (a file of `praxis pretrain`), `learner_threads` (a number or
-//! "auto"), `actor_patience_s`, `keep_checkpoints`, `tensorboard_images`, `max_actors`, and the `[ppo]`, `[dsr]`, `[hippo]` and `[env]` tables,
-//! whose keys are the fields of the gRPC `PpoOverrides` / `DsrOverrides` / `HippoOverrides` / `EnvOverrides` messages
-//! (`proto/praxis/v1/control.proto`, ALGORITHMS.md §2–3) — one list of them, not a copy.
+//! "auto"), `actor_patience_s`, `keep_checkpoints`, `tensorboard_images`, `max_actors`, and
+//! one table per section of the run config (`[ppo]`, `[dsr]`, `[hippo]`, …, and `[env]`),
+//! which deserialises into the gRPC RunSpec's message of that name
+//! (`proto/praxis/v1/control.proto`): one list of the sections and their keys, not a copy.
 //! `--set key=value` overrides one (dotted for tables), flags override both, and the
 //! built-in defaults fill the rest. Every unknown field, every value of a wrong type and
 //! every malformed override is reported together; the values are validated by the
@@ -18,8 +19,9 @@ use std::path::Path;
 
 use anyhow::{Context, bail};
 use praxis_proto::config::{Algo, Task, Variant};
-use praxis_proto::grpc::{DsrOverrides, EnvOverrides, HippoOverrides, PpoOverrides, RunSpec};
+use praxis_proto::grpc::RunSpec;
 use serde::Deserialize;
+use serde::de::DeserializeOwned;
 
 /// A spec file: every field optional (the built-in defaults fill the rest).
 #[derive(Debug, Default, Deserialize)]
@@ -46,12 +48,12 @@ struct SpecFile {
     tensorboard_images: Option<u32>,
     /// The most actors of the fleet, actor hosts included (see RunSpec).
     max_actors: Option<u32>,
-    /// The gRPC override messages themselves: their fields are the `[ppo]` / `[dsr]` keys.
-    ppo: Option<PpoOverrides>,
-    dsr: Option<DsrOverrides>,
-    hippo: Option<HippoOverrides>,
-    /// `[env]`: the task variant's constants and `[env.randomize]` ranges.
-    env: Option<EnvOverrides>,
+}
+
+/// Whether a top-level key is a section table: one of the run config's sections, or
+/// `[env]`. Those deserialise into the RunSpec's messages themselves.
+fn is_section(key: &str) -> bool {
+    key == "env" || praxis_proto::config::SECTIONS.contains(&key)
 }
 
 /// `actors` and `learner_threads`: a positive count or `"auto"` (the cores available).
@@ -99,17 +101,29 @@ pub fn load(path: Option<&Path>, sets: &[String]) -> anyhow::Result<RunSpec> {
             problems.push(format!("--set {key}: {problem}"));
         }
     }
-    // Every unknown field (serde_ignored) and every mistyped value at once: a value the
-    // typed parse refuses is reported, taken out, and the parse runs again.
+    // The sections go to the RunSpec's messages, the rest to the spec file's own fields.
+    let (sections, scalars): (toml::Table, toml::Table) = table.into_iter().partition(|(key, _)| is_section(key));
+    let file: SpecFile = parse_reporting(scalars, &source, &mut problems)?.unwrap_or_default();
+    let sections: RunSpec = parse_reporting(sections, &source, &mut problems)?.unwrap_or_default();
+    if !problems.is_empty() {
+        bail!("invalid run spec:\n  {}", problems.join("\n  "));
+    }
+    Ok(file.into_spec(sections))
+}
+
+/// `table` as a `T`, with every unknown field (serde_ignored) and every mistyped value
+/// added to `problems` at once: a value the typed parse refuses is reported, taken out,
+/// and the parse runs again.
+fn parse_reporting<T: DeserializeOwned>(mut table: toml::Table, source: &str, problems: &mut Vec<String>) -> anyhow::Result<Option<T>> {
     let mut unknown = std::collections::BTreeSet::new();
-    let mut file = None;
+    let mut parsed_value = None;
     for _ in 0..=64 {
         let text = toml::to_string(&table).context("the merged spec as TOML")?;
         let parsed = toml::de::Deserializer::parse(&text)
             .and_then(|deserializer| serde_ignored::deserialize(deserializer, |path| _ = unknown.insert(dotted(&path))));
         match parsed {
             Ok(parsed) => {
-                file = Some(parsed);
+                parsed_value = Some(parsed);
                 break;
             }
             Err(e) => {
@@ -125,15 +139,12 @@ pub fn load(path: Option<&Path>, sets: &[String]) -> anyhow::Result<RunSpec> {
     for field in &unknown {
         problems.push(format!("{source}: unknown field `{field}`"));
     }
-    let file: SpecFile = file.unwrap_or_default();
-    if !problems.is_empty() {
-        bail!("invalid run spec:\n  {}", problems.join("\n  "));
-    }
-    Ok(file.into_spec())
+    Ok(parsed_value)
 }
 
 impl SpecFile {
-    fn into_spec(self) -> RunSpec {
+    /// The spec: this file's fields over `sections`, the RunSpec of its section tables.
+    fn into_spec(self, sections: RunSpec) -> RunSpec {
         let name = |n: Option<String>| n.unwrap_or_default();
         RunSpec {
             task: self.task.map(|t| t.to_string()).unwrap_or_default(),
@@ -159,10 +170,7 @@ impl SpecFile {
             keep_checkpoints: self.keep_checkpoints.unwrap_or(0),
             tensorboard_images: self.tensorboard_images.unwrap_or(0),
             max_actors: self.max_actors.unwrap_or(0),
-            ppo: self.ppo,
-            dsr: self.dsr,
-            hippo: self.hippo,
-            env: self.env,
+            ..sections
         }
     }
 }
@@ -252,7 +260,7 @@ mod tests {
             ("algo=ppo2", &["ppo2", "ppo_bc"]),
             ("actors=0", &["actors = 0", "\"auto\""]),
             ("learner_threads=-2", &["learner_threads = -2", "\"auto\""]),
-            ("ppo.hidden=32", &["unknown field `ppo.hidden`"]),
+            ("ppo.width=32", &["unknown field `ppo.width`"]),
             ("dsr.rnd_rounds=-1", &["dsr.rnd_rounds = -1"]),
         ] {
             let error = load(None, &[set.into()]).unwrap_err().to_string();

@@ -2,8 +2,8 @@
 
 use std::path::{Path, PathBuf};
 
-use praxis_proto::config::{ConfigErrors, DsrConfig, EnvConfig, Family, FieldError, HippoConfig, PpoConfig, RunConfig, defaults};
-use praxis_proto::grpc::{DsrOverrides, EnvOverrides, EnvRandomize, HippoOverrides, PpoOverrides, RunSpec};
+use praxis_proto::config::{ConfigErrors, DsrConfig, EnvConfig, Family, FieldError, HippoConfig, RunConfig, defaults};
+use praxis_proto::grpc::{EnvOverrides, EnvRandomize, HippoOverrides, RunSpec};
 use praxis_proto::skills::SkillsFile;
 
 /// Cores this process may use: the default actor count ("auto").
@@ -21,14 +21,13 @@ pub fn resolve(spec: &RunSpec, runs_root: &Path) -> Result<RunConfig, ConfigErro
     let task = parse_name("task", &spec.task, defaults::TASK, &mut name_errors);
     let variant = parse_name("variant", &spec.variant, defaults::VARIANT, &mut name_errors);
     let algo = parse_name("algo", &spec.algo, defaults::ALGO, &mut name_errors);
-    let skill_objective = spec.dsr.as_ref().and_then(|d| d.skill_objective.as_deref());
-    let skill_objective = skill_objective.map(|name| parse_name("dsr.skill_objective", name, Default::default(), &mut name_errors));
     let run_id = if spec.run_id.is_empty() { generate_run_id(task.name()) } else { spec.run_id.clone() };
     let nonzero = |value: u32, default: u32| if value == 0 { default } else { value };
     let run_dir = if spec.run_dir.is_empty() { runs_root.join(&run_id) } else { PathBuf::from(&spec.run_dir) };
     let mut skill_errors = Vec::new();
     let hippo = apply_hippo_overrides(spec.hippo.as_ref());
-    let needs_skills = algo.needs_skills(hippo.latents);
+    let hippo_latents = hippo.latents;
+    let needs_skills = algo.needs_skills(hippo_latents);
     let skills_meta = if spec.skills.is_empty() || !needs_skills {
         None
     } else {
@@ -57,23 +56,19 @@ pub fn resolve(spec: &RunSpec, runs_root: &Path) -> Result<RunConfig, ConfigErro
         seed: spec.seed,
         segment_steps: nonzero(spec.segment_steps, default_segment),
         run_dir,
-        ppo: apply_overrides(spec.ppo.as_ref()),
         skills,
-        dsr: DsrConfig::default(),
-        hippo,
         env: apply_env_overrides(spec.env.as_ref(), &mut skill_errors),
-        max_actors: 0,
-        instance: String::new(),
         run_id,
         learner_threads: nonzero(spec.learner_threads, available_cores()),
         actor_patience_s: spec.actor_patience_s,
         keep_checkpoints: nonzero(spec.keep_checkpoints, defaults::KEEP_CHECKPOINTS),
         tensorboard_images: spec.tensorboard_images,
+        // The sections whose defaults depend on the run, then every section's overrides.
+        dsr: DsrConfig::for_task(task),
+        hippo: HippoConfig::for_latents(hippo_latents),
+        ..RunConfig::default()
     };
-    config.dsr = apply_dsr_overrides(DsrConfig::for_task(config.task), spec.dsr.as_ref());
-    if let Some(objective) = skill_objective {
-        config.dsr.skill_objective = objective;
-    }
+    config.apply_sections(spec, &mut name_errors);
     // Room for ScaleActors and actor hosts: as asked (validated below), else twice the
     // cores, at least 4, at most 256.
     config.max_actors = if spec.max_actors > 0 { spec.max_actors } else { (2 * available_cores()).clamp(4, 256).max(config.actors) };
@@ -133,106 +128,19 @@ fn parse_name<T: std::str::FromStr<Err = praxis_proto::config::UnknownName>>(
     })
 }
 
-fn apply_dsr_overrides(mut dsr: DsrConfig, overrides: Option<&DsrOverrides>) -> DsrConfig {
-    let Some(o) = overrides else { return dsr };
-    for (target, value) in [
-        (&mut dsr.alpha_max, o.alpha_max),
-        (&mut dsr.rnd_k, o.rnd_k),
-        (&mut dsr.rnd_c, o.rnd_c),
-        (&mut dsr.rnd_learning_rate, o.rnd_learning_rate),
-        (&mut dsr.reskill_k, o.reskill_k),
-        (&mut dsr.reskill_c, o.reskill_c),
-        (&mut dsr.spirl_target_kl, o.spirl_target_kl),
-        (&mut dsr.spirl_kl_coef, o.spirl_kl_coef),
-        (&mut dsr.low_init_log_std, o.low_init_log_std),
-        (&mut dsr.high_target_kl, o.high_target_kl),
-    ] {
-        if let Some(v) = value {
-            *target = v;
-        }
-    }
-    if let Some(v) = o.rnd_rounds {
-        dsr.rnd_rounds = v;
-    }
-    if let Some(v) = o.high_minibatches {
-        dsr.high_minibatches = v;
-    }
-    if let Some(v) = o.critic_warmup_epochs {
-        dsr.critic_warmup_epochs = v;
-    }
-    if let Some(v) = o.reference_horizon {
-        dsr.reference_horizon = v;
-    }
-    if let Some(v) = o.reskill_workers {
-        dsr.reskill_workers = v;
-    }
-    dsr
-}
-
 /// HiPPO's settings: the defaults of the mode `latents` picks, then the overrides.
 pub fn apply_hippo_overrides(overrides: Option<&HippoOverrides>) -> HippoConfig {
-    let Some(o) = overrides else { return HippoConfig::default() };
-    let mut hippo = HippoConfig::for_latents(o.latents.unwrap_or(HippoConfig::default().latents));
-    for (target, value) in [
-        (&mut hippo.clip, o.clip),
-        (&mut hippo.learning_rate, o.learning_rate),
-        (&mut hippo.skill_learning_rate, o.skill_learning_rate),
-        (&mut hippo.gamma, o.gamma),
-        (&mut hippo.skill_init_log_std, o.skill_init_log_std),
-    ] {
-        if let Some(v) = value {
-            *target = v;
-        }
+    let latents = overrides.and_then(|o| o.latents).unwrap_or(HippoConfig::default().latents);
+    let base = HippoConfig::for_latents(latents);
+    match overrides {
+        Some(o) => base.overridden_by(o, "hippo", &mut Vec::new()),
+        None => base,
     }
-    for (target, value) in [
-        (&mut hippo.min_period, o.min_period),
-        (&mut hippo.max_period, o.max_period),
-        (&mut hippo.period, o.period),
-        (&mut hippo.update_epochs, o.update_epochs),
-        (&mut hippo.minibatches, o.minibatches),
-        (&mut hippo.manager_hidden, o.manager_hidden),
-        (&mut hippo.skill_hidden, o.skill_hidden),
-        (&mut hippo.baseline_hidden, o.baseline_hidden),
-    ] {
-        if let Some(v) = value {
-            *target = v;
-        }
-    }
-    if let Some(v) = o.random_period {
-        hippo.random_period = v;
-    }
-    hippo
-}
-
-fn apply_overrides(overrides: Option<&PpoOverrides>) -> PpoConfig {
-    let mut ppo = PpoConfig::default();
-    let Some(o) = overrides else { return ppo };
-    let set = |target: &mut f64, value: Option<f64>| {
-        if let Some(v) = value {
-            *target = v;
-        }
-    };
-    set(&mut ppo.learning_rate, o.learning_rate);
-    set(&mut ppo.clip, o.clip);
-    set(&mut ppo.gamma, o.gamma);
-    set(&mut ppo.gae_lambda, o.gae_lambda);
-    set(&mut ppo.entropy_coef, o.entropy_coef);
-    set(&mut ppo.value_coef, o.value_coef);
-    set(&mut ppo.max_grad_norm, o.max_grad_norm);
-    set(&mut ppo.target_kl, o.target_kl);
-    if let Some(v) = o.update_epochs {
-        ppo.update_epochs = v;
-    }
-    if let Some(v) = o.minibatches {
-        ppo.minibatches = v;
-    }
-    ppo
 }
 
 /// The resolved config as a spec again, for `RunStatus.spec`.
 pub fn to_spec(config: &RunConfig) -> RunSpec {
-    let p = &config.ppo;
-    RunSpec {
+    let mut spec = RunSpec {
         task: config.task.to_string(),
         variant: config.variant.to_string(),
         algo: config.algo.to_string(),
@@ -249,56 +157,12 @@ pub fn to_spec(config: &RunConfig) -> RunSpec {
         keep_checkpoints: config.keep_checkpoints,
         tensorboard_images: config.tensorboard_images,
         max_actors: config.max_actors,
-        ppo: Some(PpoOverrides {
-            learning_rate: Some(p.learning_rate),
-            clip: Some(p.clip),
-            gamma: Some(p.gamma),
-            gae_lambda: Some(p.gae_lambda),
-            entropy_coef: Some(p.entropy_coef),
-            value_coef: Some(p.value_coef),
-            update_epochs: Some(p.update_epochs),
-            minibatches: Some(p.minibatches),
-            max_grad_norm: Some(p.max_grad_norm),
-            target_kl: Some(p.target_kl),
-        }),
         skills: config.skills.display().to_string(),
-        dsr: Some(DsrOverrides {
-            skill_objective: Some(config.dsr.skill_objective.to_string()),
-            alpha_max: Some(config.dsr.alpha_max),
-            rnd_k: Some(config.dsr.rnd_k),
-            rnd_c: Some(config.dsr.rnd_c),
-            rnd_rounds: Some(config.dsr.rnd_rounds),
-            rnd_learning_rate: Some(config.dsr.rnd_learning_rate),
-            reskill_k: Some(config.dsr.reskill_k),
-            reskill_c: Some(config.dsr.reskill_c),
-            spirl_target_kl: Some(config.dsr.spirl_target_kl),
-            spirl_kl_coef: Some(config.dsr.spirl_kl_coef),
-            high_minibatches: Some(config.dsr.high_minibatches),
-            low_init_log_std: Some(config.dsr.low_init_log_std),
-            high_target_kl: Some(config.dsr.high_target_kl),
-            critic_warmup_epochs: Some(config.dsr.critic_warmup_epochs),
-            reference_horizon: Some(config.dsr.reference_horizon),
-            reskill_workers: Some(config.dsr.reskill_workers),
-        }),
-        hippo: Some(HippoOverrides {
-            latents: Some(config.hippo.latents),
-            random_period: Some(config.hippo.random_period),
-            min_period: Some(config.hippo.min_period),
-            max_period: Some(config.hippo.max_period),
-            period: Some(config.hippo.period),
-            clip: Some(config.hippo.clip),
-            learning_rate: Some(config.hippo.learning_rate),
-            skill_learning_rate: Some(config.hippo.skill_learning_rate),
-            update_epochs: Some(config.hippo.update_epochs),
-            minibatches: Some(config.hippo.minibatches),
-            gamma: Some(config.hippo.gamma),
-            manager_hidden: Some(config.hippo.manager_hidden),
-            skill_hidden: Some(config.hippo.skill_hidden),
-            baseline_hidden: Some(config.hippo.baseline_hidden),
-            skill_init_log_std: Some(config.hippo.skill_init_log_std),
-        }),
         env: (!config.env.is_default()).then(|| env_overrides(&config.env)),
-    }
+        ..Default::default()
+    };
+    config.write_sections(&mut spec);
+    spec
 }
 
 /// `[env]` as the gRPC message.
@@ -412,6 +276,7 @@ fn civil_from_days(days: i64) -> (i64, u32, u32) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use praxis_proto::grpc::{DsrOverrides, PpoOverrides};
 
     #[test]
     fn civil_dates_by_hand() {

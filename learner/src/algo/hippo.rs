@@ -729,9 +729,7 @@ mod tests {
             seed: 1,
             segment_steps: hippo.longest_period(),
             run_dir: "unused".into(),
-            ppo: Default::default(),
             skills,
-            dsr: Default::default(),
             hippo,
             env: Default::default(),
             tensorboard_images: 0,
@@ -740,6 +738,7 @@ mod tests {
             learner_threads: 1,
             actor_patience_s: 0.0,
             keep_checkpoints: 0,
+            ..RunConfig::default()
         };
         config.validate().unwrap();
         config

@@ -918,10 +918,8 @@ pub(crate) mod tests {
             seed: 1,
             segment_steps: H as u32,
             run_dir: dir.join("run"),
-            ppo: Default::default(),
             skills,
             dsr: DsrConfig::for_task(praxis_proto::config::Task::SlipperyPush),
-            hippo: Default::default(),
             env: Default::default(),
             tensorboard_images: 0,
             max_actors: 0,
@@ -929,6 +927,7 @@ pub(crate) mod tests {
             learner_threads: 1,
             actor_patience_s: 0.0,
             keep_checkpoints: 0,
+            ..RunConfig::default()
         }
     }
 
