@@ -12,6 +12,7 @@
 //! | `prior` | burnpack of the skill prior p(z \| s_0) (a Gaussian policy over z) |
 //! | `obs_norm` | the dataset's observation statistics (mean, var, count) |
 //! | `bc/<task>` | burnpack of a behaviour-cloned flat Gaussian policy per task (for `ppo_bc`) |
+//! | `demos/<task>/obs`, `demos/<task>/actions` | the raw demonstration steps it was cloned on (f32, `[n, obs]` and `[n, act]`) |
 //!
 //! A multi-resolution file (`praxis pretrain --horizons 5,10,20`, ALGORITHMS.md §5) lists
 //! its horizons in `meta.horizons` and holds, instead of `decoder` and `prior`, one
@@ -27,7 +28,7 @@ use serde::{Deserialize, Serialize};
 use crate::weights::{Blob, encode_blob};
 
 /// Bumped whenever the networks or the training change what a skills file holds.
-pub const SKILLS_FORMAT: &str = "praxis-skills-1";
+pub const SKILLS_FORMAT: &str = "praxis-skills-2";
 
 /// What `praxis pretrain` measured on the held-out episodes.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]

@@ -53,6 +53,22 @@ pub fn load_bc(file: &SkillsFile, task: praxis_proto::config::Task, device: &Dev
         .map_err(|e| format!("bc/{task}: {e}"))
 }
 
+/// The demonstrations of `task` its BC policy was cloned on: raw observations `[n, obs]`
+/// and actions `[n, act]`.
+pub fn load_demos(file: &SkillsFile, task: praxis_proto::config::Task) -> Result<(Vec<f32>, Vec<f32>), String> {
+    let m = &file.meta;
+    let read = |what: &str| -> Result<Vec<f32>, String> {
+        let name = format!("demos/{task}/{what}");
+        praxis_proto::weights::f32s_from_bytes(file.section(&name)?).map_err(|e| format!("{name}: {e}"))
+    };
+    let (obs, actions) = (read("obs")?, read("actions")?);
+    let n = obs.len() / m.obs_dim.max(1);
+    if n == 0 || obs.len() != n * m.obs_dim || actions.len() != n * m.act_dim {
+        return Err(format!("demos/{task}: {} observation and {} action values do not make whole steps", obs.len(), actions.len()));
+    }
+    Ok((obs, actions))
+}
+
 /// −log N(z; μ, σ) summed over dimensions (reference for the prior's NLL).
 pub fn gaussian_nll(z: &[f32], mean: &[f32], log_std: &[f32]) -> f64 {
     z.iter()

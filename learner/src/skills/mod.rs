@@ -183,6 +183,26 @@ fn episode_range(demos: &Demos<'_>, episode: usize) -> std::ops::Range<usize> {
     (if episode == 0 { 0 } else { demos.episode_ends[episode - 1] as usize })..demos.episode_ends[episode] as usize
 }
 
+/// The demonstrations each task's BC policy was cloned on (its training episodes), raw,
+/// as the sections `demos/<task>/obs` `[n, obs]` and `demos/<task>/actions` `[n, act]`:
+/// what demonstration-guided RL keeps learning from after the cloning (`dapg`).
+fn demo_sections(demos: &Demos<'_>, task_names: &[String], prepared: &Prepared) -> Vec<(String, Vec<u8>)> {
+    let (od, ad) = (demos.obs_dim, demos.act_dim);
+    let mut sections = Vec::new();
+    for (t, name) in task_names.iter().enumerate() {
+        let steps: Vec<usize> =
+            prepared.train_eps.iter().filter(|&&e| demos.task_id[e] as usize == t).flat_map(|&e| episode_range(demos, e)).collect();
+        if steps.is_empty() {
+            continue;
+        }
+        let obs: Vec<f32> = steps.iter().flat_map(|&i| demos.obs[i * od..(i + 1) * od].iter().copied()).collect();
+        let actions: Vec<f32> = steps.iter().flat_map(|&i| demos.actions[i * ad..(i + 1) * ad].iter().copied()).collect();
+        sections.push((format!("demos/{name}/obs"), praxis_proto::weights::f32s_to_bytes(&obs)));
+        sections.push((format!("demos/{name}/actions"), praxis_proto::weights::f32s_to_bytes(&actions)));
+    }
+    sections
+}
+
 /// `config.batch` training windows drawn with `rng`, as tensors, and the posterior noise.
 fn training_batch(
     rows: Rows<'_>,
@@ -363,7 +383,8 @@ pub fn pretrain(
     let prior = nets::to_bytes(&vae.prior).map_err(net)?;
     let norm = prepared.normaliser.to_bytes();
     let mut sections: Vec<(&str, &[u8])> = vec![("encoder", &encoder), ("decoder", &decoder), ("prior", &prior), ("obs_norm", &norm)];
-    for (name, bytes) in &cloned.sections {
+    let demo = demo_sections(demos, task_names, &prepared);
+    for (name, bytes) in cloned.sections.iter().chain(&demo) {
         sections.push((name, bytes));
     }
     let file = SkillsFile::encode(&meta, &sections);
@@ -469,6 +490,7 @@ pub fn pretrain_multires(
     }
     owned.push(("obs_norm".into(), prepared.normaliser.to_bytes()));
     owned.extend(cloned.sections);
+    owned.extend(demo_sections(demos, task_names, &prepared));
     let sections: Vec<(&str, &[u8])> = owned.iter().map(|(n, b)| (n.as_str(), b.as_slice())).collect();
     let file = SkillsFile::encode(&meta, &sections);
     Ok(Pretrained { meta, file })

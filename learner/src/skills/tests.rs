@@ -35,6 +35,14 @@ fn the_decoder_reproduces_held_out_segments_better_than_the_mean_action() {
     assert_eq!(loaded.meta.horizon, 5);
     load_bc(&file, praxis_proto::config::Task::Reach, &Device::flex()).unwrap();
     assert!(load_bc(&file, praxis_proto::config::Task::SlipperyPush, &Device::flex()).unwrap_err().contains("bc/slippery_push"));
+    // The demonstrations the clone was made of travel with it: the training episodes' steps, raw.
+    let (demo_obs, demo_actions) = load_demos(&file, praxis_proto::config::Task::Reach).unwrap();
+    let prepared = Prepared::new(&demos, &["reach".into()], &config, &[5]).unwrap();
+    let steps: Vec<usize> = prepared.train_eps.iter().flat_map(|&e| episode_range(&demos, e)).collect();
+    assert!(!steps.is_empty() && steps.len() < ends.len() * 20, "the held-out episodes stay out");
+    assert_eq!(demo_obs, steps.iter().flat_map(|&i| obs[i * 3..(i + 1) * 3].to_vec()).collect::<Vec<f32>>());
+    assert_eq!(demo_actions, steps.iter().flat_map(|&i| actions[i * 2..(i + 1) * 2].to_vec()).collect::<Vec<f32>>());
+    assert!(load_demos(&file, praxis_proto::config::Task::SlipperyPush).unwrap_err().contains("demos/slippery_push/obs"));
 }
 
 /// A toy expert for DAgger: every rollout visits one state the demonstrations never
