@@ -189,6 +189,14 @@ impl Algorithm for Flat {
     }
 }
 
+/// The algos this module serves.
+pub const ALGOS: &[Algo] = &[Algo::Ppo, Algo::PpoBc];
+
+/// The learner of a run of one of [`ALGOS`].
+pub fn build(config: &RunConfig, device: &Device) -> Result<Box<dyn super::Algorithm>, String> {
+    Ok(Box::new(Flat::new(config, device)?))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -40,7 +40,7 @@ use burn::module::{Module, Param};
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::tensor::activation::log_softmax;
 use burn::tensor::{Device, Tensor};
-use praxis_proto::config::{RunConfig, TaskInfo};
+use praxis_proto::config::{Algo, RunConfig, TaskInfo};
 use praxis_proto::frame::{HippoAux, Segment};
 use praxis_proto::skills::SkillsFile;
 use serde::{Deserialize, Serialize};
@@ -705,6 +705,14 @@ impl Algorithm for Hippo {
         self.epochs_done = state.epochs_done;
         Ok(())
     }
+}
+
+/// The algos this module serves.
+pub const ALGOS: &[Algo] = &[Algo::Hippo];
+
+/// The learner of a run of one of [`ALGOS`].
+pub fn build(config: &RunConfig, device: &Device) -> Result<Box<dyn super::Algorithm>, String> {
+    Ok(Box::new(Hippo::new(config, device)?))
 }
 
 #[cfg(test)]

@@ -1,14 +1,10 @@
 //! The algorithm seam: the epoch loop (`run.rs`: publish → collect → update → metrics →
-//! checkpoint) knows no algorithm by name. Each algorithm is one module implementing
-//! [`Algorithm`] — its segment layout, its update, the weight sections its actors run, its
-//! checkpoint records and their restore — and reads its own config section; [`build`] is
-//! the registry that maps every [`Algo`] to its constructor.
-//!
-//! | module | algos | config sections |
-//! |---|---|---|
-//! | [`flat`] | `ppo`, `ppo_bc` | `[ppo]` |
-//! | [`skill`] | `dsr`, `no_refinement`, `direct_refinement`, `reskill`, `spirl`, `multires`, `multires_dsr` | `[ppo]`, `[dsr]` |
-//! | [`hippo`] | `hippo` | `[hippo]`, `[ppo]` (`gae_lambda`, `value_coef`, `max_grad_norm`) |
+//! checkpoint) knows no algorithm by name. Each algorithm is one module of this folder
+//! implementing [`Algorithm`] — its segment layout, its update, the weight sections its
+//! actors run, its checkpoint records and their restore — reading its own config section.
+//! A module says which [`Algo`]s it serves (`pub const ALGOS`) and how it is built
+//! (`pub fn build`); the build script finds every module of the folder, so a new
+//! algorithm's learner is one new file, and [`build`] picks the module serving a run's algo.
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -21,9 +17,17 @@ use crate::nets::NetError;
 use crate::rng::Rng;
 use crate::trajectory::{EpisodeStats, EpisodeTracker};
 
-pub mod flat;
-pub mod hippo;
-pub mod skill;
+include!(concat!(env!("OUT_DIR"), "/algorithms.rs"));
+
+/// An algorithm module's constructor.
+pub type Builder = fn(&RunConfig, &Device) -> Result<Box<dyn Algorithm>, String>;
+
+/// One algorithm module: the algos it serves and its constructor.
+pub struct Module {
+    pub name: &'static str,
+    pub algos: &'static [Algo],
+    pub build: Builder,
+}
 
 /// A named file of a checkpoint folder (`model.bpk`, `skill.json`, …).
 pub type Record = (String, Vec<u8>);
@@ -59,16 +63,14 @@ pub trait Algorithm {
     fn restore(&mut self, dir: &Path) -> Result<(), String>;
 }
 
-/// The registry: the algorithm of `config.algo`, its networks initialised from `device`'s
-/// seeded stream.
+/// The algorithm of `config.algo`, built by the module that serves it, its networks
+/// initialised from `device`'s seeded stream.
 pub fn build(config: &RunConfig, device: &Device) -> Result<Box<dyn Algorithm>, String> {
-    Ok(match config.algo {
-        Algo::Ppo | Algo::PpoBc => Box::new(flat::Flat::new(config, device)?),
-        Algo::Dsr | Algo::NoRefinement | Algo::DirectRefinement | Algo::Reskill | Algo::Spirl | Algo::Multires | Algo::MultiresDsr => {
-            Box::new(skill::SkillLearner::new(config, device)?)
-        }
-        Algo::Hippo => Box::new(hippo::Hippo::new(config, device)?),
-    })
+    let module = MODULES
+        .iter()
+        .find(|m| m.algos.contains(&config.algo))
+        .ok_or_else(|| format!("algo = {:?}: no learner module serves it", config.algo.name()))?;
+    (module.build)(config, device)
 }
 
 /// A running observation normaliser as an algorithm's JSON record holds it (`flat.json`,
@@ -111,4 +113,18 @@ pub(crate) fn read_json<T: serde::de::DeserializeOwned>(dir: &Path, name: &str) 
 pub(crate) fn read_record(dir: &Path, name: &str) -> Result<Vec<u8>, String> {
     let path = dir.join(format!("{name}.bpk"));
     std::fs::read(&path).map_err(|e| format!("{}: {e}", path.display()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_algo_is_served_by_exactly_one_module() {
+        for &algo in Algo::ALL {
+            let serving: Vec<&str> = MODULES.iter().filter(|m| m.algos.contains(&algo)).map(|m| m.name).collect();
+            assert_eq!(serving.len(), 1, "{algo}: served by {serving:?}");
+        }
+        assert!(MODULES.iter().all(|m| !m.algos.is_empty()), "a module serves some algo");
+    }
 }

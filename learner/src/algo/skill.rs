@@ -866,6 +866,15 @@ struct Built {
     scalars: BTreeMap<String, f64>,
 }
 
+/// The algos this module serves.
+pub const ALGOS: &[Algo] =
+    &[Algo::Dsr, Algo::NoRefinement, Algo::DirectRefinement, Algo::Reskill, Algo::Spirl, Algo::Multires, Algo::MultiresDsr];
+
+/// The learner of a run of one of [`ALGOS`].
+pub fn build(config: &RunConfig, device: &Device) -> Result<Box<dyn super::Algorithm>, String> {
+    Ok(Box::new(SkillLearner::new(config, device)?))
+}
+
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
