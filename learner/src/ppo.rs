@@ -94,6 +94,8 @@ pub struct UpdateStats {
     pub passes: u32,
     /// Mean KL(π ‖ prior) when the update is regularised towards a prior (SPiRL).
     pub prior_kl: f64,
+    /// Mean −log π(a | s) of the demonstration minibatches, with a [`BcTerm`].
+    pub bc_loss: f64,
 }
 
 impl UpdateStats {
@@ -129,6 +131,17 @@ pub struct PriorPenalty<'a> {
     pub coef: f64,
 }
 
+/// A behaviour-cloning term on demonstrations (DAPG's): each minibatch's loss gains
+/// `coef · mean −log π(a | s)` over as many demonstration rows as the minibatch has,
+/// taken in turn from an order shuffled once per update.
+pub struct BcTerm<'a> {
+    /// `[n, obs]`, normalised as the policy reads them.
+    pub obs: &'a [f32],
+    /// `[n, act]`.
+    pub actions: &'a [f32],
+    pub coef: f64,
+}
+
 /// How one PPO update runs, beyond its hyperparameters.
 pub struct Options<'a> {
     /// Minibatches per pass.
@@ -137,6 +150,8 @@ pub struct Options<'a> {
     pub prior: Option<PriorPenalty<'a>>,
     /// Weight of the policy terms: 0 trains the value alone (a critic warm-up).
     pub policy_coef: f64,
+    /// A behaviour-cloning term on demonstrations, or none.
+    pub bc: Option<BcTerm<'a>>,
     /// Threads of the data-parallel minibatch (see [`parallel::shard_rows`]); 1 runs each minibatch
     /// on the calling thread.
     pub threads: usize,
@@ -145,7 +160,7 @@ pub struct Options<'a> {
 impl Options<'_> {
     /// The update `config` describes, on `threads` threads.
     pub fn of(config: &PpoConfig, threads: usize) -> Self {
-        Self { minibatches: config.minibatches, prior: None, policy_coef: 1.0, threads }
+        Self { minibatches: config.minibatches, prior: None, policy_coef: 1.0, bc: None, threads }
     }
 }
 
@@ -158,6 +173,8 @@ struct Minibatch {
     old_log_probs: Vec<f32>,
     advantages: Vec<f32>,
     returns: Vec<f32>,
+    /// The demonstration rows of a [`BcTerm`] (obs, actions) and its coefficient.
+    demos: Option<(Vec<f32>, Vec<f32>, f64)>,
 }
 
 /// What a shard's loss terms contribute to the minibatch's: each is a sum over the
@@ -168,9 +185,11 @@ struct ShardOut {
     value_loss: f64,
     entropy: f64,
     prior_kl: f64,
+    bc_loss: f64,
 }
 
-/// The loss of rows `range` of `mb` and its gradients, on `model`'s own graph.
+/// The loss of rows `range` of `mb` and its gradients, on `model`'s own graph. The
+/// demonstration term, a mean over its own rows, goes with the first shard.
 #[allow(clippy::too_many_arguments)]
 fn shard_loss<M: PolicyValue>(
     model: &M,
@@ -182,7 +201,7 @@ fn shard_loss<M: PolicyValue>(
     policy_coef: f64,
     device: &Device,
 ) -> (GradientsParams, ShardOut) {
-    let m = range.len();
+    let (m, first_shard) = (range.len(), range.start == 0);
     let scale = 1.0 / mb.rows as f64;
     let (od, ad) = (batch.obs_dim, batch.act_dim);
     let obs = tensor2(mb.obs[range.start * od..range.end * od].to_vec(), m, od, device);
@@ -208,12 +227,21 @@ fn shard_loss<M: PolicyValue>(
         prior_kl = f64::from(kl.clone().detach().into_scalar::<f32>());
         loss = loss + kl * (penalty.coef * policy_coef);
     }
+    let mut bc_loss = 0.0;
+    if let Some((demo_obs, demo_actions, coef)) = mb.demos.as_ref().filter(|_| first_shard) {
+        let rows = demo_obs.len() / od;
+        let terms = model.policy_terms(tensor2(demo_obs.clone(), rows, od, device), tensor2(demo_actions.clone(), rows, ad, device));
+        let nll = terms.log_prob.mean().neg();
+        bc_loss = f64::from(nll.clone().detach().into_scalar::<f32>());
+        loss = loss + nll * (coef * policy_coef);
+    }
     let out = ShardOut {
         new_log_probs: to_vec(log_probs.detach()),
         policy_loss: f64::from(policy_loss.into_scalar::<f32>()),
         value_loss: f64::from(value_loss.into_scalar::<f32>()),
         entropy: f64::from(entropy_sum.into_scalar::<f32>()),
         prior_kl,
+        bc_loss,
     };
     (GradientsParams::from_grads(loss.backward(), model), out)
 }
@@ -258,6 +286,13 @@ pub fn update_with<M: PolicyValue>(
     let mut stats = UpdateStats { explained_variance: math::explained_variance(&batch.values, &batch.returns), ..Default::default() };
     let mut count = 0.0;
     let prior = options.prior.as_ref();
+    // The demonstrations in an order of their own; nothing is drawn without them.
+    let mut demo_order: Vec<usize> = Vec::new();
+    let mut demo_cursor = 0;
+    if let Some(bc) = &options.bc {
+        demo_order = (0..bc.obs.len() / batch.obs_dim).collect();
+        rng.shuffle(&mut demo_order);
+    }
     'passes: for _ in 0..config.update_epochs {
         stats.passes += 1;
         rng.shuffle(&mut order);
@@ -274,6 +309,12 @@ pub fn update_with<M: PolicyValue>(
                 old_log_probs: gather(&batch.log_probs, 1),
                 advantages,
                 returns: gather(&batch.returns, 1),
+                demos: options.bc.as_ref().filter(|_| !demo_order.is_empty()).map(|bc| {
+                    let rows: Vec<usize> = (0..chunk.len()).map(|i| demo_order[(demo_cursor + i) % demo_order.len()]).collect();
+                    demo_cursor = (demo_cursor + chunk.len()) % demo_order.len();
+                    let (od, ad) = (batch.obs_dim, batch.act_dim);
+                    (praxis_policy::math::gather_rows(bc.obs, od, &rows), praxis_policy::math::gather_rows(bc.actions, ad, &rows), bc.coef)
+                }),
             };
             let (mut grads, outs) = parallel::gradients(&model, mb.rows, options.threads, |model, range| {
                 shard_loss(model, &mb, range, batch, config, prior, options.policy_coef, device)
@@ -287,6 +328,7 @@ pub fn update_with<M: PolicyValue>(
                 stats.value_loss += out.value_loss;
                 stats.entropy += out.entropy;
                 stats.prior_kl += out.prior_kl;
+                stats.bc_loss += out.bc_loss;
             }
             pass_kl += kl;
             pass_minibatches += 1.0;
@@ -308,6 +350,7 @@ pub fn update_with<M: PolicyValue>(
             &mut stats.clip_fraction,
             &mut stats.grad_norm,
             &mut stats.prior_kl,
+            &mut stats.bc_loss,
         ] {
             *value /= count;
         }
@@ -363,5 +406,44 @@ mod tests {
         let mean_after = to_vec(model.policy.mean.forward(tensor2(vec![0.5, 0.5], 1, 2, &device)))[0];
         assert!(mean_after > mean_before + 0.05, "mean {mean_before} → {mean_after}");
         assert!(stats.approx_kl > 0.0 && stats.passes == 20);
+    }
+
+    /// The BC term's loss is the plain mean −log N(a; μ(s), σ) over the demonstrations,
+    /// and its gradient pulls the policy towards them where the surrogate is silent.
+    #[test]
+    fn the_bc_term_is_the_mean_negative_log_likelihood_of_the_demonstrations_and_pulls_towards_them() {
+        let device = Device::flex().autodiff();
+        let _seeded = praxis_policy::nets::seed(&device, 4);
+        let model = ActorCritic::new(2, 1, 16, &device);
+        // No advantage anywhere: only the BC term moves the policy.
+        let batch = Batch {
+            obs_dim: 2,
+            act_dim: 1,
+            obs: vec![0.5, -0.5, 0.5, -0.5],
+            actions: vec![0.0, 0.0],
+            log_probs: vec![-0.9189, -0.9189],
+            advantages: vec![0.0, 0.0],
+            returns: vec![0.0, 0.0],
+            values: vec![0.0, 0.0],
+        };
+        let (demo_obs, demo_actions) = (vec![0.5, -0.5, 1.0, 2.0], vec![0.8, 0.8]);
+        // The plain reference, on the model before its first step.
+        let means = to_vec(model.policy.mean.forward(tensor2(demo_obs.clone(), 2, 2, &device)));
+        let log_std = to_vec(model.policy.log_std.val());
+        let reference: f64 =
+            (0..2).map(|i| -praxis_policy::math::gaussian_log_prob(&demo_actions[i..i + 1], &means[i..i + 1], &log_std)).sum::<f64>() / 2.0;
+        let config = PpoConfig { minibatches: 1, update_epochs: 1, learning_rate: 1e-2, ..PpoConfig::default() };
+        let bc = BcTerm { obs: &demo_obs, actions: &demo_actions, coef: 1.0 };
+        let options = Options { bc: Some(bc), ..Options::of(&config, 1) };
+        let mut optimizer = AdamConfig::new().init();
+        let (model, stats) = update_with(model, &mut optimizer, &batch, &config, options, &mut Rng::new(0), &device);
+        assert!((stats.bc_loss - reference).abs() < 1e-5, "{} against {reference}", stats.bc_loss);
+        let config = PpoConfig { update_epochs: 30, ..config };
+        let bc = BcTerm { obs: &demo_obs, actions: &demo_actions, coef: 1.0 };
+        let options = Options { bc: Some(bc), ..Options::of(&config, 1) };
+        let (model, later) = update_with(model, &mut optimizer, &batch, &config, options, &mut Rng::new(0), &device);
+        let after = to_vec(model.policy.mean.forward(tensor2(demo_obs, 2, 2, &device)));
+        assert!(later.bc_loss < stats.bc_loss, "the demonstrations grow likelier: {} → {}", stats.bc_loss, later.bc_loss);
+        assert!(after.iter().zip(&means).all(|(a, m)| (a - 0.8).abs() < (m - 0.8).abs()), "{means:?} → {after:?}");
     }
 }

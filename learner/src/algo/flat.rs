@@ -1,6 +1,7 @@
 //! Flat PPO on the env's own MDP (`ppo`), and PPO continuing a behaviour-cloned policy
-//! (`ppo_bc`, ALGORITHMS.md §3): one Gaussian actor–critic over the task's actions,
-//! observations normalised with running statistics frozen within an epoch.
+//! (`ppo_bc`, and every flat algo that takes a skills file): one Gaussian actor–critic over
+//! the task's actions, observations normalised with running statistics frozen within an
+//! epoch (a cloned policy keeps the statistics it was cloned on).
 //!
 //! Checkpoint records: `model.bpk`, `optimizer.bpk` and `flat.json` (the normaliser).
 
@@ -29,6 +30,8 @@ pub struct Flat {
     model: Option<ActorCritic>,
     optimizer: ModuleOptimizer,
     normaliser: ObsNormaliser,
+    /// Whether the policy started as the skills file's clone, whose statistics stay frozen.
+    cloned: bool,
 }
 
 /// The flat PPO batch of an epoch's pieces: observations normalised with the epoch's
@@ -81,18 +84,20 @@ pub fn flat_batch(
 }
 
 impl Flat {
-    /// A fresh actor–critic (`ppo`) with running observation statistics, or the skills
-    /// file's behaviour-cloned policy of the task with the dataset's observation statistics
-    /// it was trained on, frozen (`ppo_bc`).
+    /// A fresh actor–critic (`ppo`) with running observation statistics, or, for an algo
+    /// that takes a skills file, the file's behaviour-cloned policy of the task with the
+    /// dataset's observation statistics it was trained on, frozen (`ppo_bc`).
     pub fn new(config: &RunConfig, device: &Device) -> Result<Self, String> {
         let task = config.task_info();
         let mut model = ActorCritic::new(task.obs_dim, task.act_dim, config.ppo.hidden as usize, device);
         let mut normaliser = ObsNormaliser::new(task.obs_dim);
-        if config.algo == Algo::PpoBc {
+        let cloned = config.needs_skills();
+        if cloned {
             let file = praxis_proto::skills::SkillsFile::read(&config.skills)?;
             let bc = crate::skills::load_bc(&file, config.task, device)?;
             if config.ppo.hidden as usize != crate::skills::BC_HIDDEN {
-                return Err(format!("ppo.hidden = {}: ppo_bc continues a {}-wide BC policy", config.ppo.hidden, crate::skills::BC_HIDDEN));
+                let (hidden, algo) = (config.ppo.hidden, config.algo);
+                return Err(format!("ppo.hidden = {hidden}: {algo} continues a {}-wide BC policy", crate::skills::BC_HIDDEN));
             }
             model.policy = bc;
             let stats = file.section("obs_norm")?;
@@ -107,7 +112,49 @@ impl Flat {
             model: Some(model),
             optimizer: AdamConfig::new().with_epsilon(1e-5).init(),
             normaliser,
+            cloned,
         })
+    }
+
+    /// The observation statistics the policy reads its inputs with.
+    pub fn normaliser(&self) -> &ObsNormaliser {
+        &self.normaliser
+    }
+
+    /// One epoch's update, with a behaviour-cloning term on demonstrations when given
+    /// (its mean −log π is reported as `losses/bc_loss`).
+    pub fn update_with(
+        &mut self,
+        segments: Vec<Segment>,
+        tracker: &mut EpisodeTracker,
+        rng: &mut Rng,
+        bc: Option<ppo::BcTerm<'_>>,
+    ) -> EpochUpdate {
+        // Rebuild trajectories, normalise with the epoch's frozen statistics, GAE per piece
+        // (bootstrapping truncations and epoch cuts).
+        let (pieces, ends) = trajectory::rebuild(segments);
+        let episodes = tracker.add_epoch(&pieces, &ends);
+        let (gamma, lambda) = (self.config.ppo.gamma as f32, self.config.ppo.gae_lambda as f32);
+        let (batch, raw_obs) = flat_batch(pieces, self.task, &self.normaliser, |obs| self.values(obs), gamma, lambda);
+        let model = self.model.take().expect("the model should be present before the update");
+        let with_bc = bc.is_some();
+        let options = ppo::Options { bc, ..ppo::Options::of(&self.config.ppo, self.config.update_threads()) };
+        let (model, stats) = ppo::update_with(model, &mut self.optimizer, &batch, &self.config.ppo, options, rng, &self.device);
+        self.model = Some(model);
+        // A cloned policy was cloned on the dataset's statistics: they stay frozen, as for
+        // every skill-based run (tracking the run's own moved its inputs under it;
+        // docs/defaults.md).
+        if !self.cloned {
+            self.normaliser.update(&raw_obs);
+        }
+        let mut scalars = BTreeMap::new();
+        stats.scalars(&mut scalars);
+        if with_bc {
+            scalars.insert("losses/bc_loss".into(), stats.bc_loss);
+        }
+        let log_std = to_vec(self.model().policy.log_std.val());
+        scalars.insert("policy/log_std_mean".into(), log_std.iter().map(|&v| f64::from(v)).sum::<f64>() / log_std.len() as f64);
+        EpochUpdate { scalars, episodes, histograms: BTreeMap::new() }
     }
 
     fn model(&self) -> &ActorCritic {
@@ -135,35 +182,7 @@ impl Algorithm for Flat {
     }
 
     fn update(&mut self, segments: Vec<Segment>, tracker: &mut EpisodeTracker, rng: &mut Rng) -> EpochUpdate {
-        // Rebuild trajectories, normalise with the epoch's frozen statistics, GAE per piece
-        // (bootstrapping truncations and epoch cuts).
-        let (pieces, ends) = trajectory::rebuild(segments);
-        let episodes = tracker.add_epoch(&pieces, &ends);
-        let (gamma, lambda) = (self.config.ppo.gamma as f32, self.config.ppo.gae_lambda as f32);
-        let (batch, raw_obs) = flat_batch(pieces, self.task, &self.normaliser, |obs| self.values(obs), gamma, lambda);
-        let model = self.model.take().expect("the model should be present before the update");
-        let (model, stats) = ppo::update_with(
-            model,
-            &mut self.optimizer,
-            &batch,
-            &self.config.ppo,
-            ppo::Options::of(&self.config.ppo, self.config.update_threads()),
-            rng,
-            &self.device,
-        );
-        self.model = Some(model);
-        // `ppo_bc`'s policy was cloned on the dataset's statistics: they stay frozen, as
-        // for every skill-based run. Tracking the run's own observations moved the cloned
-        // policy's inputs under it (downstream slippery_push: 50–69 % success in the
-        // first epoch, 2–40 % by epoch 20 and 47 ± 32 % at the end; frozen, 96–99 %).
-        if self.config.algo != Algo::PpoBc {
-            self.normaliser.update(&raw_obs);
-        }
-        let mut scalars = BTreeMap::new();
-        stats.scalars(&mut scalars);
-        let log_std = to_vec(self.model().policy.log_std.val());
-        scalars.insert("policy/log_std_mean".into(), log_std.iter().map(|&v| f64::from(v)).sum::<f64>() / log_std.len() as f64);
-        EpochUpdate { scalars, episodes, histograms: BTreeMap::new() }
+        self.update_with(segments, tracker, rng, None)
     }
 
     fn records(&self) -> Result<Vec<Record>, NetError> {

@@ -60,12 +60,13 @@ pub use praxis_proto::frame::Aux;
 /// Minibatch of the RND predictor's passes.
 pub const RND_MINIBATCH: usize = 256;
 
-/// How an algo's low level acts: residual, direct, or the fixed decoder.
+/// How an algo's low level acts: residual, direct, or the fixed decoder (every other
+/// skill-based algo; the others have no low level over skills).
 pub fn low_mode(algo: Algo) -> LowMode {
     match algo {
         Algo::Dsr | Algo::Reskill | Algo::MultiresDsr => LowMode::Residual,
         Algo::DirectRefinement => LowMode::Direct,
-        Algo::NoRefinement | Algo::Spirl | Algo::Multires | Algo::Ppo | Algo::PpoBc | Algo::Hippo => LowMode::Fixed,
+        _ => LowMode::Fixed,
     }
 }
 
@@ -445,7 +446,7 @@ impl SkillLearner {
         let side = move || {
             let started = std::time::Instant::now();
             let high_config = praxis_proto::config::PpoConfig { target_kl: config.dsr.high_target_kl, ..config.ppo.clone() };
-            let options = ppo::Options { minibatches: config.dsr.high_minibatches, prior, policy_coef, threads: side_threads };
+            let options = ppo::Options { minibatches: config.dsr.high_minibatches, prior, policy_coef, bc: None, threads: side_threads };
             let (high, stats) = match high {
                 High::Single(high) => {
                     let (high, stats) =
