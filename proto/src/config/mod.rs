@@ -483,7 +483,11 @@ mod tests {
         );
         let hippo = HippoConfig::default();
         assert_eq!((hippo.latents, hippo.min_period, hippo.max_period, hippo.period), (6, 5, 15, 10));
-        assert_eq!(SECTIONS, ["ppo", "dsr", "hippo"]);
+        // Every registry row's own section is a section of the run config.
+        assert!(["ppo", "dsr", "hippo"].iter().all(|s| SECTIONS.contains(s)), "{SECTIONS:?}");
+        for info in crate::registry::ALGOS {
+            assert!(info.section.is_none_or(|s| SECTIONS.contains(&s)), "{}: section {:?} of {SECTIONS:?}", info.algo, info.section);
+        }
     }
 
     #[test]
