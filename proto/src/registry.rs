@@ -120,6 +120,7 @@ names! {
         Hippo = "hippo",
         Multires = "multires",
         MultiresDsr = "multires_dsr",
+        Dapg = "dapg",
     }
 }
 
@@ -276,6 +277,7 @@ pub const ALGOS: &[AlgoInfo] = &[
     AlgoInfo { algo: Algo::Hippo, family: Family::Hippo, multires: false, skills: NeedsSkills::WhenAdapting, section: Some("hippo") },
     AlgoInfo { algo: Algo::Multires, family: Family::Skill, multires: true, skills: NeedsSkills::Always, section: Some("dsr") },
     AlgoInfo { algo: Algo::MultiresDsr, family: Family::Skill, multires: true, skills: NeedsSkills::Always, section: Some("dsr") },
+    AlgoInfo { algo: Algo::Dapg, family: Family::Flat, multires: false, skills: NeedsSkills::Always, section: Some("dapg") },
 ];
 
 impl Algo {

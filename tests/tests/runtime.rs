@@ -371,6 +371,21 @@ async fn a_killed_and_resumed_multires_dsr_run_computes_what_the_uninterrupted_r
     .await;
 }
 
+/// The same for `dapg`: the resumed learner continues the BC term's decay from the
+/// checkpoint's epoch count, on the same demonstration minibatches.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_killed_and_resumed_dapg_run_computes_what_the_uninterrupted_run_does_bit_for_bit() {
+    let skills = tokio::task::spawn_blocking(|| block_skills().clone()).await.unwrap();
+    assert_exact_resume("exact-resume-dapg", |id| praxis_proto::grpc::RunSpec {
+        task: "table_cleanup".into(),
+        variant: "source".into(),
+        algo: "dapg".into(),
+        skills: skills.display().to_string(),
+        ..reach_spec(id, 2, 6, 4096)
+    })
+    .await;
+}
+
 /// Runs `spec("<tag>-u")` (uninterrupted) to its end, then `spec("<tag>-k")` SIGKILLed at
 /// epoch 3 and resumed, and compares every data column of every epoch.
 async fn assert_exact_resume(tag: &str, spec: impl Fn(&str) -> praxis_proto::grpc::RunSpec) {

@@ -1,0 +1,171 @@
+//! DAPG, demo-augmented policy gradient (Rajeswaran et al., 2018), in its PPO form: flat
+//! PPO from the task's behaviour-cloned policy, its loss augmented in every minibatch by
+//! a behaviour-cloning term on the demonstrations the clone was made of,
+//!
+//!   L_k = L_PPO + λ_k · mean over demonstrations of −log π(a | s),  λ_k = λ0 · λ1^k,
+//!
+//! k the epochs already trained, so the demonstrations guide the first epochs and the
+//! task's reward the later ones. The paper weights its demonstration term by the batch's
+//! largest advantage as well; with advantages normalised per minibatch that factor is a
+//! constant of order one, left to λ0. Observations keep the dataset's statistics, as for
+//! every run that starts from a clone.
+//!
+//! Settings: `[dapg]` (`bc_weight` = λ0, `bc_decay` = λ1) and `[ppo]`. Checkpoint records:
+//! the flat learner's, and `dapg.json` (the epochs trained, which set λ_k).
+
+use std::path::Path;
+
+use burn::tensor::Device;
+use praxis_proto::config::{Algo, RunConfig};
+use praxis_proto::frame::Segment;
+
+use super::flat::Flat;
+use super::{Algorithm, EpochUpdate, Record, read_json};
+use crate::nets::NetError;
+use crate::ppo::BcTerm;
+use crate::rng::Rng;
+use crate::trajectory::EpisodeTracker;
+
+/// The algos this module serves.
+pub const ALGOS: &[Algo] = &[Algo::Dapg];
+
+/// The learner of a `dapg` run.
+pub fn build(config: &RunConfig, device: &Device) -> Result<Box<dyn Algorithm>, String> {
+    Ok(Box::new(Dapg::new(config, device)?))
+}
+
+/// λ_k = λ0 · λ1^k: the behaviour-cloning term's weight in epoch `k` (0-based).
+pub fn bc_weight(lambda0: f64, lambda1: f64, k: u32) -> f64 {
+    lambda0 * lambda1.powf(f64::from(k))
+}
+
+/// What a checkpoint keeps of DAPG beyond the flat learner's records.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+struct DapgRecord {
+    epochs_trained: u32,
+}
+
+pub struct Dapg {
+    flat: Flat,
+    lambda0: f64,
+    lambda1: f64,
+    /// The demonstrations, normalised with the frozen statistics: `[n, obs]`, `[n, act]`.
+    demo_obs: Vec<f32>,
+    demo_actions: Vec<f32>,
+    epochs_trained: u32,
+}
+
+impl Dapg {
+    /// The task's behaviour-cloned policy and its demonstrations, both from the skills file.
+    pub fn new(config: &RunConfig, device: &Device) -> Result<Self, String> {
+        let flat = Flat::new(config, device)?;
+        let file = praxis_proto::skills::SkillsFile::read(&config.skills)?;
+        let (mut demo_obs, demo_actions) = crate::skills::load_demos(&file, config.task)?;
+        let task = config.task_info();
+        if demo_obs.len() % task.obs_dim != 0 || demo_actions.len() / task.act_dim != demo_obs.len() / task.obs_dim {
+            return Err(format!("skills {}: demonstrations of another task's shape", config.skills.display()));
+        }
+        flat.normaliser().apply(&mut demo_obs);
+        Ok(Self { flat, lambda0: config.dapg.bc_weight, lambda1: config.dapg.bc_decay, demo_obs, demo_actions, epochs_trained: 0 })
+    }
+}
+
+impl Algorithm for Dapg {
+    fn aux_dim(&self) -> usize {
+        self.flat.aux_dim()
+    }
+
+    fn sections(&self, total_env_steps: u64) -> Result<Vec<(String, Vec<u8>)>, NetError> {
+        self.flat.sections(total_env_steps)
+    }
+
+    fn update(&mut self, segments: Vec<Segment>, tracker: &mut EpisodeTracker, rng: &mut Rng) -> EpochUpdate {
+        let weight = bc_weight(self.lambda0, self.lambda1, self.epochs_trained);
+        let bc = (weight > 0.0).then_some(BcTerm { obs: &self.demo_obs, actions: &self.demo_actions, coef: weight });
+        let mut update = self.flat.update_with(segments, tracker, rng, bc);
+        update.scalars.insert("dapg/bc_weight".into(), weight);
+        self.epochs_trained += 1;
+        update
+    }
+
+    fn records(&self) -> Result<Vec<Record>, NetError> {
+        let mut records = self.flat.records()?;
+        let state = DapgRecord { epochs_trained: self.epochs_trained };
+        records.push(("dapg.json".into(), serde_json::to_vec_pretty(&state).expect("the dapg state should serialise")));
+        Ok(records)
+    }
+
+    fn restore(&mut self, dir: &Path) -> Result<(), String> {
+        self.flat.restore(dir)?;
+        let state: DapgRecord = read_json(dir, "dapg.json")?;
+        self.epochs_trained = state.epochs_trained;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::algo::skill::tests::{run_config, skills_file, tempdir};
+    use praxis_proto::frame::{SUCCESS, TERMINATED};
+
+    #[test]
+    fn the_bc_weight_decays_geometrically_from_lambda0() {
+        let by_hand = [0.1, 0.1 * 0.95, 0.1 * 0.95 * 0.95, 0.1 * 0.95 * 0.95 * 0.95];
+        for (k, want) in by_hand.iter().enumerate() {
+            assert!((bc_weight(0.1, 0.95, k as u32) - want).abs() < 1e-15, "epoch {k}");
+        }
+        assert_eq!(bc_weight(0.5, 0.0, 0), 0.5, "λ1 = 0: the first epoch only");
+        assert_eq!(bc_weight(0.5, 0.0, 1), 0.0);
+        assert_eq!(bc_weight(0.5, 1.0, 1000), 0.5, "λ1 = 1: a constant term");
+    }
+
+    /// The epoch's loss gains λ_k times the demonstrations' mean −log π, λ_k decaying per
+    /// epoch, and a restored learner continues the decay where the checkpoint left it.
+    #[test]
+    fn each_epoch_adds_the_decayed_bc_term_and_a_restore_keeps_the_epoch_count() {
+        let dir = tempdir::Dir::new("dapg");
+        let skills = skills_file(&dir.0);
+        let mut config = run_config(Algo::Dapg, skills, &dir.0);
+        (config.dapg.bc_weight, config.dapg.bc_decay) = (0.4, 0.5);
+        config.validate().unwrap();
+        let device = Device::flex().autodiff();
+        let mut dapg = Dapg::new(&config, &device).unwrap();
+        // The demonstrations are the file's, normalised as the policy reads them.
+        let file = praxis_proto::skills::SkillsFile::read(&config.skills).unwrap();
+        let (mut raw, actions) = crate::skills::load_demos(&file, config.task).unwrap();
+        dapg.flat.normaliser().apply(&mut raw);
+        assert_eq!((dapg.demo_obs.clone(), dapg.demo_actions.clone()), (raw, actions));
+        let segment = Segment {
+            policy_version: 1,
+            actor_id: 0,
+            env_id: 0,
+            episode_id: 1,
+            segment_index: 0,
+            flags: TERMINATED | SUCCESS,
+            obs: vec![0.1; 8 * 25],
+            actions: vec![0.1; 8 * 4],
+            log_probs: vec![-3.0; 8],
+            rewards: (0..8).map(|t| if t == 7 { 1.0 } else { 0.0 }).collect(),
+            aux: Vec::new(),
+            next_obs: vec![0.1; 25],
+        };
+        let mut tracker = EpisodeTracker::default();
+        let mut weights = Vec::new();
+        for _ in 0..2 {
+            let update = dapg.update(vec![segment.clone()], &mut tracker, &mut Rng::new(1));
+            weights.push(update.scalars["dapg/bc_weight"]);
+            assert!(update.scalars["losses/bc_loss"].is_finite());
+        }
+        assert_eq!(weights, [0.4, 0.2]);
+        let checkpoint = dir.0.join("checkpoint");
+        std::fs::create_dir_all(&checkpoint).unwrap();
+        for (name, bytes) in dapg.records().unwrap() {
+            std::fs::write(checkpoint.join(name), bytes).unwrap();
+        }
+        let mut restored = Dapg::new(&config, &device).unwrap();
+        restored.restore(&checkpoint).unwrap();
+        let update = restored.update(vec![segment], &mut tracker, &mut Rng::new(1));
+        assert_eq!(update.scalars["dapg/bc_weight"], 0.1, "the third epoch's weight after a restore");
+    }
+}
