@@ -166,7 +166,7 @@ pub fn run(args: DemosArgs) -> anyhow::Result<PathBuf> {
     let successes = episodes.iter().filter(|e| e.success).count();
     let mut per_task = serde_json::Map::new();
     for task in dataset.tasks() {
-        let of_task: Vec<&Episode> = episodes.iter().filter(|e| e.task.task() == task).collect();
+        let of_task: Vec<&Episode> = episodes.iter().filter(|e| e.task == task).collect();
         let rate = of_task.iter().filter(|e| e.success).count() as f64 / of_task.len().max(1) as f64;
         per_task.insert(task.name().into(), json!({"episodes": of_task.len(), "success_rate": rate}));
     }
@@ -207,7 +207,7 @@ pub fn worker(args: WorkerArgs) -> anyhow::Result<()> {
     let mut stdout = std::io::stdout().lock();
     let mut index = args.first;
     while index < args.episodes {
-        let episode = record_episode(scene_of(dataset, index), episode_seed(args.seed, index));
+        let episode = record_episode(scene_of(dataset, index), episode_seed(args.seed, index)).map_err(anyhow::Error::msg)?;
         writeln!(stdout, "episode {index} {}", u8::from(episode.success))?;
         stdout.flush()?;
         episodes.push(episode);

@@ -357,11 +357,7 @@ impl BcExpert for ScriptedExpert {
         seed: u64,
         policy: &mut RolloutPolicy<'_>,
     ) -> Result<ExpertRollouts, String> {
-        use praxis_actor::tasks::{TaskKind, Variant};
-        let kind = praxis_proto::config::Task::ALL
-            .get(task)
-            .and_then(|&t| TaskKind::of(t))
-            .ok_or_else(|| format!("task index {task}: no scripted controller"))?;
-        praxis_actor::scripted::expert_rollouts(kind, Variant::Source, episodes, beta, seed, policy)
+        let task = *praxis_proto::config::Task::ALL.get(task).ok_or_else(|| format!("task index {task}: no such task"))?;
+        praxis_actor::scripted::expert_rollouts(task, praxis_actor::tasks::Variant::Source, episodes, beta, seed, policy)
     }
 }

@@ -8,7 +8,7 @@ use clap::Args;
 use praxis_actor::env::Env;
 use praxis_actor::render::{frame, strip};
 use praxis_actor::scripted::Scripted;
-use praxis_actor::tasks::{ManipulationEnv, TaskKind};
+use praxis_actor::tasks::ManipulationEnv;
 use praxis_policy::checkpoint::CheckpointPolicy;
 use praxis_proto::config::{RunConfig, Task, Variant};
 
@@ -45,7 +45,10 @@ enum Actor {
 }
 
 pub fn run(args: RenderArgs) -> anyhow::Result<()> {
-    let kind = TaskKind::of(args.task).with_context(|| format!("--task {}: not a manipulation task (reach is not rendered)", args.task))?;
+    let kind = args.task;
+    if !praxis_actor::tasks::is_manipulation(kind) {
+        bail!("--task {kind}: not a manipulation task (reach is not rendered)");
+    }
     let variant = args.variant;
     if args.frames == 0 {
         bail!("--frames 0: at least one frame");
@@ -57,7 +60,7 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
     let overrides = praxis_coordinator::spec::env_config(sets.env.as_ref(), args.task).map_err(|e| anyhow::anyhow!("{e}"))?;
     let mut run_env = praxis_proto::config::EnvConfig::default();
     let mut actor = if args.policy == "scripted" {
-        Actor::Scripted(Scripted::new(kind, args.seed ^ 0x5eed))
+        Actor::Scripted(Scripted::new(kind, args.seed ^ 0x5eed).map_err(anyhow::Error::msg)?)
     } else {
         let dir = PathBuf::from(&args.policy);
         let config = RunConfig::load(&dir.join("../..")).map_err(anyhow::Error::msg)?;
@@ -66,13 +69,13 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
         }
         run_env = config.env.clone();
         // Flat or skill-based alike: the checkpoint's policy.blob is what its actors ran.
-        let policy = CheckpointPolicy::load(&dir, kind.obs_dim(), 4, config.ppo.hidden as usize, config.segment_steps as usize)
+        let policy = CheckpointPolicy::load(&dir, kind.info().obs_dim, 4, config.ppo.hidden as usize, config.segment_steps as usize)
             .map_err(anyhow::Error::msg)
             .with_context(|| format!("loading {}", dir.display()))?;
         Actor::Checkpoint(Box::new(policy))
     };
-    let mut env = ManipulationEnv::with_env(kind, variant, &run_env.overridden_by(&overrides), args.seed);
-    let mut obs = vec![0.0; kind.obs_dim()];
+    let mut env = ManipulationEnv::with_env(kind, variant, &run_env.overridden_by(&overrides), args.seed).map_err(anyhow::Error::msg)?;
+    let mut obs = vec![0.0; kind.info().obs_dim];
     env.reset(&mut obs);
     let mut frames = vec![frame(&env)];
     let mut snapshots = Vec::new();
@@ -121,9 +124,8 @@ pub fn tasks_table() -> String {
     for &task in Task::ALL {
         let info = task.info();
         for &variant in task.variants() {
-            match TaskKind::of(task) {
-                Some(kind) => {
-                    let p = Params::of(kind, variant);
+            match Params::of_task(task, variant) {
+                Some(p) => {
                     out.push_str(&format!(
                         "| {task} | {variant} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
                         info.obs_dim,

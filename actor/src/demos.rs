@@ -23,7 +23,7 @@ use thiserror::Error;
 use crate::env::Env;
 use crate::safetensors::{SafetensorsError, TensorBytes, Tensors, write};
 use crate::scripted::Scripted;
-use crate::tasks::{ManipulationEnv, TaskKind, Variant};
+use crate::tasks::{ManipulationEnv, Task, Variant};
 use praxis_policy::rng::Rng;
 
 /// Bumped whenever tasks or controllers change what a dataset holds (it is part of the cache key).
@@ -32,15 +32,15 @@ const DEMO_STREAM: u64 = 0x4445_4d4f;
 
 pub use praxis_proto::config::Dataset;
 
-/// The scene of episode `index` of `dataset`.
-pub fn scene_of(dataset: Dataset, index: u64) -> TaskKind {
-    TaskKind::of(dataset.task_of(index)).expect("datasets hold manipulation tasks only")
+/// The task of episode `index` of `dataset`.
+pub fn scene_of(dataset: Dataset, index: u64) -> Task {
+    dataset.task_of(index)
 }
 
 /// One recorded episode.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Episode {
-    pub task: TaskKind,
+    pub task: Task,
     pub seed: u64,
     pub success: bool,
     pub obs: Vec<f32>,
@@ -52,11 +52,12 @@ pub fn episode_seed(seed: u64, index: u64) -> u64 {
     Rng::stream(seed, DEMO_STREAM, index).next_u64()
 }
 
-/// Runs the scripted controller for one source episode.
-pub fn record_episode(task: TaskKind, seed: u64) -> Episode {
-    let mut env = ManipulationEnv::new(task, Variant::Source, seed);
-    let mut controller = Scripted::new(task, seed ^ 0x5eed);
-    let mut obs = vec![0.0; task.obs_dim()];
+/// Runs the scripted controller for one source episode; a task without a scene or a
+/// controller is an error naming it.
+pub fn record_episode(task: Task, seed: u64) -> Result<Episode, String> {
+    let mut env = ManipulationEnv::new(task, Variant::Source, seed)?;
+    let mut controller = Scripted::new(task, seed ^ 0x5eed)?;
+    let mut obs = vec![0.0; task.info().obs_dim];
     env.reset(&mut obs);
     let mut episode = Episode { task, seed, success: false, obs: Vec::new(), actions: Vec::new() };
     loop {
@@ -66,13 +67,13 @@ pub fn record_episode(task: TaskKind, seed: u64) -> Episode {
         let outcome = env.step(&action, &mut obs).expect("scripted actions are finite and of length 4");
         if outcome.terminated || outcome.truncated {
             episode.success = outcome.terminated;
-            return episode;
+            return Ok(episode);
         }
     }
 }
 
-fn task_id(task: TaskKind) -> i32 {
-    task.task().index() as i32
+fn task_id(task: Task) -> i32 {
+    task.index() as i32
 }
 
 /// Episodes as a safetensors file.
@@ -186,7 +187,7 @@ mod tests {
 
     #[test]
     fn episodes_round_trip_through_a_dataset_file() {
-        let episodes: Vec<Episode> = (0..4).map(|i| record_episode(scene_of(Dataset::Block, i), episode_seed(9, i))).collect();
+        let episodes: Vec<Episode> = (0..4).map(|i| record_episode(scene_of(Dataset::Block, i), episode_seed(9, i)).unwrap()).collect();
         let bytes = to_safetensors(Dataset::Block, &episodes);
         let dataset = DemoFile::from_bytes(&bytes, "memory").unwrap();
         assert_eq!(dataset.episodes(), 4);
@@ -195,12 +196,16 @@ mod tests {
         assert_eq!(dataset.task_id, vec![1, 2, 3, 1]);
         let first_end = dataset.episode_ends[0] as usize;
         assert_eq!(&dataset.obs[..first_end * 25], &episodes[0].obs[..]);
-        assert_eq!(record_episode(TaskKind::TableCleanup, 77), record_episode(TaskKind::TableCleanup, 77), "episodes are deterministic");
+        assert_eq!(
+            record_episode(Task::TableCleanup, 77).unwrap(),
+            record_episode(Task::TableCleanup, 77).unwrap(),
+            "episodes are deterministic"
+        );
     }
 
     #[test]
     fn corrupt_and_truncated_datasets_are_refused_with_a_reason() {
-        let episodes = vec![record_episode(TaskKind::SlipperyPush, 1)];
+        let episodes = vec![record_episode(Task::SlipperyPush, 1).unwrap()];
         let bytes = to_safetensors(Dataset::Block, &episodes);
         let truncated = DemoFile::from_bytes(&bytes[..bytes.len() - 10], "demos.safetensors").unwrap_err().to_string();
         assert!(truncated.contains("demos.safetensors") && truncated.contains("truncated"), "{truncated}");

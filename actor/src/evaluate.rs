@@ -75,9 +75,9 @@ pub fn evaluate_with_video(
     };
     let mut policy = CheckpointPolicy::load(&dir, task.obs_dim, task.act_dim, config.ppo.hidden as usize, config.segment_steps as usize)?;
     let (mut successes, mut return_sum, mut length_sum) = (0u32, 0.0f64, 0.0f64);
-    let kind = crate::tasks::TaskKind::of(config.task);
+    let rendered = crate::tasks::is_manipulation(config.task);
     if let Some(dir) = video {
-        if kind.is_none() {
+        if !rendered {
             return Err(format!("video: task {} is kinematic and not rendered", config.task));
         }
         std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
@@ -85,9 +85,9 @@ pub fn evaluate_with_video(
     for episode in 0..episodes {
         let env_seed = Rng::stream(seed, EVAL_STREAM, u64::from(episode) + 1).next_u64();
         policy.reset();
-        let (reward, t, success) = match (video, kind) {
-            (Some(dir), Some(kind)) => {
-                let mut env = ManipulationEnv::with_env(kind, variant, &config.env, env_seed);
+        let (reward, t, success) = match video.filter(|_| rendered) {
+            Some(dir) => {
+                let mut env = ManipulationEnv::with_env(config.task, variant, &config.env, env_seed)?;
                 let mut frames = Vec::new();
                 let result = run_episode(&mut env, &mut policy, task.obs_dim, |env, t| {
                     // One frame per step, as the episode's length counts them.
@@ -100,7 +100,7 @@ pub fn evaluate_with_video(
                 std::fs::write(&path, crate::render::gif(&frames, delay)?).map_err(|e| format!("{}: {e}", path.display()))?;
                 result
             }
-            _ => {
+            None => {
                 let mut env = make_env_with(config.task, variant, &config.env, env_seed);
                 run_episode(env.as_mut(), &mut policy, task.obs_dim, |_, _| {})?
             }
@@ -129,7 +129,6 @@ pub fn checkpoint_strip(
     seed: u64,
     frames: usize,
 ) -> Result<crate::render::Image, String> {
-    let kind = crate::tasks::TaskKind::of(config.task).ok_or_else(|| format!("task {} is kinematic and not rendered", config.task))?;
     let task = config.task_info();
     let mut policy = praxis_policy::checkpoint::CheckpointPolicy::load(
         checkpoint_dir,
@@ -138,7 +137,8 @@ pub fn checkpoint_strip(
         config.ppo.hidden as usize,
         config.segment_steps as usize,
     )?;
-    let mut env = ManipulationEnv::with_env(kind, config.variant, &config.env, seed);
+    let mut env = ManipulationEnv::with_env(config.task, config.variant, &config.env, seed)
+        .map_err(|_| format!("task {} is kinematic and not rendered", config.task))?;
     let mut shots = Vec::new();
     run_episode(&mut env, &mut policy, task.obs_dim, |env, _| shots.push(crate::render::frame(env)))?;
     let wanted = frames.max(2);

@@ -273,7 +273,7 @@ pub fn strip(frames: &[Image]) -> Image {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::tasks::{TaskKind, Variant};
+    use crate::tasks::{Task, Variant};
 
     #[test]
     fn an_image_round_trips_through_a_png_decoder_and_compresses() {
@@ -290,7 +290,7 @@ mod tests {
 
     #[test]
     fn a_frame_shows_the_object_and_the_gripper() {
-        let env = ManipulationEnv::new(TaskKind::PyramidStack, Variant::Source, 1);
+        let env = ManipulationEnv::new(Task::PyramidStack, Variant::Source, 1).unwrap();
         let image = frame(&env);
         let count = |colour: [u8; 3]| image.pixels.chunks(3).filter(|p| *p == colour).count();
         assert!(count(Role::Object.colour()) > 20, "the small cube is drawn");

@@ -5,7 +5,7 @@
 
 use rapier3d::prelude::Vector;
 
-use crate::tasks::{HOOK_TIP_CENTRE, HOOK_TIP_HALF, ManipulationEnv, State, TaskKind};
+use crate::tasks::{HOOK_TIP_CENTRE, HOOK_TIP_HALF, ManipulationEnv, State, Task};
 use praxis_policy::rng::Rng;
 
 /// Proportional gain: action units per metre of position error.
@@ -59,18 +59,44 @@ enum Phase {
     Pull,
 }
 
+/// What a task's scripted controller does: the one place a task gets its controller.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Controller {
+    Push,
+    /// Pick the cube and place it at the goal, released from `height` above the table
+    /// (or, `on_goal`, 3.5 cm above the goal's height: onto the big cube).
+    PickAndPlace {
+        height: f32,
+        on_goal: bool,
+    },
+    Hook,
+}
+
+impl Controller {
+    fn of(task: Task) -> Result<Self, String> {
+        Ok(match task {
+            Task::SlipperyPush => Self::Push,
+            Task::TableCleanup => Self::PickAndPlace { height: 0.07, on_goal: false },
+            Task::PyramidStack => Self::PickAndPlace { height: 0.035, on_goal: true },
+            Task::ComplexHook => Self::Hook,
+            other => return Err(format!("task {other} has no scripted controller")),
+        })
+    }
+}
+
 /// A scripted controller for one task.
 #[derive(Debug, Clone)]
 pub struct Scripted {
-    kind: TaskKind,
+    controller: Controller,
     phase: Phase,
     phase_steps: u32,
     noise: ColouredNoise,
 }
 
 impl Scripted {
-    pub fn new(kind: TaskKind, seed: u64) -> Self {
-        Self { kind, phase: Phase::Approach, phase_steps: 0, noise: ColouredNoise::new(seed, NOISE_STD) }
+    /// The controller of `task`; a task without one is an error naming it.
+    pub fn new(task: Task, seed: u64) -> Result<Self, String> {
+        Ok(Self { controller: Controller::of(task)?, phase: Phase::Approach, phase_steps: 0, noise: ColouredNoise::new(seed, NOISE_STD) })
     }
 
     /// Call at every episode start.
@@ -98,11 +124,12 @@ impl Scripted {
     pub fn act_labelled(&mut self, env: &ManipulationEnv) -> ([f32; 4], [f32; 4]) {
         let state = env.state();
         self.phase_steps += 1;
-        let (target, grip, max_speed) = match self.kind {
-            TaskKind::SlipperyPush => self.push(&state),
-            TaskKind::TableCleanup => self.pick_and_place(&state, 0.07),
-            TaskKind::PyramidStack => self.pick_and_place(&state, state.goal.z + 0.035),
-            TaskKind::ComplexHook => self.hook(&state),
+        let (target, grip, max_speed) = match self.controller {
+            Controller::Push => self.push(&state),
+            Controller::PickAndPlace { height, on_goal } => {
+                self.pick_and_place(&state, if on_goal { state.goal.z + height } else { height })
+            }
+            Controller::Hook => self.hook(&state),
         };
         // Full noise on the gross motions, a tenth of it where millimetres matter.
         let fine = matches!(self.phase, Phase::Descend | Phase::Grasp | Phase::Lower | Phase::Release | Phase::Retreat);
@@ -315,7 +342,7 @@ const ROLLOUT_STREAM: u64 = 0x4441_4747;
 /// label. A policy that returns
 /// the wrong count or non-finite values is an error naming it.
 pub fn expert_rollouts(
-    kind: TaskKind,
+    task: Task,
     variant: crate::tasks::Variant,
     episodes: usize,
     beta: f64,
@@ -330,17 +357,17 @@ pub fn expert_rollouts(
         obs: Vec<f32>,
         at: RowOf,
     }
-    let od = kind.obs_dim();
-    let start = |index: usize| {
+    let od = task.info().obs_dim;
+    let start = |index: usize| -> Result<Lane, String> {
         let mut stream = Rng::stream(seed, ROLLOUT_STREAM, index as u64);
         let env_seed = stream.next_u64();
-        let mut env = ManipulationEnv::new(kind, variant, env_seed);
+        let mut env = ManipulationEnv::new(task, variant, env_seed)?;
         let mut obs = vec![0.0; od];
         env.reset(&mut obs);
-        Lane { env, expert: Scripted::new(kind, env_seed ^ 0x5eed), rng: stream, obs, at: RowOf { episode: index, step: 0 } }
+        Ok(Lane { env, expert: Scripted::new(task, env_seed ^ 0x5eed)?, rng: stream, obs, at: RowOf { episode: index, step: 0 } })
     };
     let mut out = Labelled { episodes, ..Labelled::default() };
-    let mut lanes: Vec<Lane> = (0..episodes.min(LANES)).map(start).collect();
+    let mut lanes: Vec<Lane> = (0..episodes.min(LANES)).map(start).collect::<Result<_, _>>()?;
     let mut started = lanes.len();
     let mut batch = Vec::with_capacity(LANES * od);
     let mut rows = Vec::with_capacity(LANES);
@@ -369,7 +396,7 @@ pub fn expert_rollouts(
             }
             if outcome.terminated || outcome.truncated {
                 if started < episodes {
-                    *lane = start(started);
+                    *lane = start(started)?;
                     started += 1;
                 } else {
                     finished[k] = true;
@@ -386,11 +413,11 @@ pub fn expert_rollouts(
 }
 
 /// Runs `episodes` scripted episodes and returns the success rate.
-pub fn success_rate(kind: TaskKind, variant: crate::tasks::Variant, seed: u64, episodes: usize) -> f64 {
+pub fn success_rate(task: Task, variant: crate::tasks::Variant, seed: u64, episodes: usize) -> Result<f64, String> {
     use crate::env::Env;
-    let mut env = ManipulationEnv::new(kind, variant, seed);
-    let mut controller = Scripted::new(kind, seed ^ 0x5eed);
-    let mut obs = vec![0.0; kind.obs_dim()];
+    let mut env = ManipulationEnv::new(task, variant, seed)?;
+    let mut controller = Scripted::new(task, seed ^ 0x5eed)?;
+    let mut obs = vec![0.0; task.info().obs_dim];
     let mut successes = 0;
     for _ in 0..episodes {
         env.reset(&mut obs);
@@ -406,7 +433,7 @@ pub fn success_rate(kind: TaskKind, variant: crate::tasks::Variant, seed: u64, e
             }
         }
     }
-    f64::from(successes) / episodes as f64
+    Ok(f64::from(successes) / episodes as f64)
 }
 
 #[cfg(test)]
@@ -416,9 +443,9 @@ mod tests {
 
     #[test]
     fn scripted_controllers_solve_the_source_tasks_and_do_worse_downstream() {
-        for kind in TaskKind::ALL {
-            let source = success_rate(kind, Variant::Source, 1, 100);
-            let downstream = success_rate(kind, Variant::Downstream, 1, 100);
+        for kind in crate::tasks::manipulation_tasks() {
+            let source = success_rate(kind, Variant::Source, 1, 100).unwrap();
+            let downstream = success_rate(kind, Variant::Downstream, 1, 100).unwrap();
             println!("{}: source {source:.2}, downstream {downstream:.2}", kind.name());
             assert!(source >= 0.9, "{}: the scripted controller should succeed in ≥ 90 % of source episodes, got {source}", kind.name());
             assert!(downstream < source - 0.1, "{}: downstream should be measurably harder: {downstream} vs {source}", kind.name());
@@ -427,17 +454,17 @@ mod tests {
 
     #[test]
     fn expert_rollouts_follow_the_expert_at_beta_one_and_the_policy_at_zero() {
-        let kind = TaskKind::TableCleanup;
+        let kind = Task::TableCleanup;
         // β = 1: the expert drives, as when it records demonstrations.
         let mut calls = 0;
         let mut idle = |obs: &[f32], _: &[RowOf]| {
             calls += 1;
-            vec![0.0; obs.len() / kind.obs_dim() * 4]
+            vec![0.0; obs.len() / kind.info().obs_dim * 4]
         };
         let driven = expert_rollouts(kind, Variant::Source, 40, 1.0, 7, &mut idle).unwrap();
         assert_eq!(driven.episodes, 40);
         assert!(driven.successes >= 34, "the scripted controller should solve ≥ 85 % here: {} of 40", driven.successes);
-        let steps = driven.obs.len() / kind.obs_dim();
+        let steps = driven.obs.len() / kind.info().obs_dim;
         assert_eq!(driven.labels.len(), steps * 4);
         assert!(calls > 0 && calls < steps, "one policy call per lockstep step, {calls} for {steps} states");
         // The labels are the noise-free commands: within [-1, 1], and the fingers open or closed.
@@ -447,11 +474,11 @@ mod tests {
         let mut seen = Vec::new();
         let idle_run = expert_rollouts(kind, Variant::Source, 5, 0.0, 7, &mut |obs: &[f32], rows: &[RowOf]| {
             seen.extend_from_slice(rows);
-            vec![0.0; obs.len() / kind.obs_dim() * 4]
+            vec![0.0; obs.len() / kind.info().obs_dim * 4]
         })
         .unwrap();
         assert_eq!(idle_run.successes, 0);
-        assert_eq!(idle_run.obs.len() / kind.obs_dim(), 5 * 50, "5 episodes of table_cleanup's 50 steps");
+        assert_eq!(idle_run.obs.len() / kind.info().obs_dim, 5 * 50, "5 episodes of table_cleanup's 50 steps");
         for episode in 0..5 {
             let steps: Vec<usize> = seen.iter().filter(|r| r.episode == episode).map(|r| r.step).collect();
             assert_eq!(steps, (0..50).collect::<Vec<_>>(), "episode {episode}");
@@ -460,19 +487,20 @@ mod tests {
         assert_eq!((0..5).map(rows_of).collect::<Vec<_>>(), [50; 5]);
         assert_eq!(idle_run.episode_of_row, seen.iter().map(|r| r.episode as u32).collect::<Vec<_>>());
         // The same seed gives the same data.
-        let again =
-            expert_rollouts(kind, Variant::Source, 40, 1.0, 7, &mut |obs: &[f32], _: &[RowOf]| vec![0.0; obs.len() / kind.obs_dim() * 4])
-                .unwrap();
+        let again = expert_rollouts(kind, Variant::Source, 40, 1.0, 7, &mut |obs: &[f32], _: &[RowOf]| {
+            vec![0.0; obs.len() / kind.info().obs_dim * 4]
+        })
+        .unwrap();
         assert_eq!(again, driven);
     }
 
     #[test]
     fn expert_rollouts_reject_a_policy_of_the_wrong_shape_or_non_finite_actions() {
-        let kind = TaskKind::SlipperyPush;
+        let kind = Task::SlipperyPush;
         let err = expert_rollouts(kind, Variant::Source, 3, 0.0, 1, &mut |_: &[f32], _: &[RowOf]| vec![0.0; 5]).unwrap_err();
         assert!(err.contains("5 action values for 3 observations"), "{err}");
         let err = expert_rollouts(kind, Variant::Source, 3, 0.0, 1, &mut |obs: &[f32], _: &[RowOf]| {
-            vec![f32::NAN; obs.len() / kind.obs_dim() * 4]
+            vec![f32::NAN; obs.len() / kind.info().obs_dim * 4]
         })
         .unwrap_err();
         assert!(err.contains("NaN"), "{err}");

@@ -7,16 +7,16 @@ use super::*;
 /// learner builds it from a real skills file (made or reused by `praxis pretrain`'s cache)
 /// and it is loaded from the weight blob exactly as an actor loads it.
 fn dsr_actor_policy(
-    kind: praxis_actor::tasks::TaskKind,
+    kind: praxis_proto::config::Task,
     variant: praxis_proto::config::Variant,
 ) -> anyhow::Result<(praxis_policy::hier::HierActor, praxis_policy::norm::ObsNormaliser, usize)> {
     use praxis_learner::algo::Algorithm;
-    let skills = crate::pretrain::skills_for(kind.task(), None, praxis_proto::config::Algo::Dsr)?;
+    let skills = crate::pretrain::skills_for(kind, None, praxis_proto::config::Algo::Dsr)?;
     let file = praxis_proto::skills::SkillsFile::read(std::path::Path::new(&skills)).map_err(anyhow::Error::msg)?;
     // Resolved from a spec, as a run's configuration is.
     let spec = praxis_proto::grpc::RunSpec {
         run_id: "bench-sim".into(),
-        task: kind.task().to_string(),
+        task: kind.to_string(),
         variant: variant.to_string(),
         algo: praxis_proto::config::Algo::Dsr.to_string(),
         actors: 1,
@@ -37,8 +37,8 @@ fn dsr_actor_policy(
     let blob = praxis_proto::weights::encode_blob(&refs);
     let blob = praxis_proto::weights::Blob::parse(&blob).map_err(|e| anyhow::anyhow!("{e}"))?;
     let normaliser =
-        praxis_policy::norm::ObsNormaliser::from_bytes(blob.section("obs_norm")?, kind.obs_dim()).map_err(anyhow::Error::msg)?;
-    let actor = praxis_policy::hier::HierActor::from_blob(&blob, kind.obs_dim(), 4).map_err(anyhow::Error::msg)?;
+        praxis_policy::norm::ObsNormaliser::from_bytes(blob.section("obs_norm")?, kind.info().obs_dim).map_err(anyhow::Error::msg)?;
+    let actor = praxis_policy::hier::HierActor::from_blob(&blob, kind.info().obs_dim, 4).map_err(anyhow::Error::msg)?;
     Ok((actor, normaliser, file.meta.horizon))
 }
 
@@ -46,7 +46,7 @@ fn dsr_actor_policy(
 fn step_us(env: &mut praxis_actor::tasks::ManipulationEnv, steps: usize) -> anyhow::Result<f64> {
     use praxis_actor::env::Env;
     let mut rng = praxis_policy::rng::Rng::new(7);
-    let mut obs = vec![0.0; env.kind.obs_dim()];
+    let mut obs = vec![0.0; env.task.info().obs_dim];
     env.reset(&mut obs);
     let started = Instant::now();
     for _ in 0..steps {
@@ -61,10 +61,11 @@ fn step_us(env: &mut praxis_actor::tasks::ManipulationEnv, steps: usize) -> anyh
 
 pub(super) fn sim(task: Option<praxis_proto::config::Task>, variant: praxis_proto::config::Variant, steps: usize) -> anyhow::Result<()> {
     use praxis_actor::env::Env;
-    use praxis_actor::tasks::{ManipulationEnv, TaskKind};
-    let kinds: Vec<TaskKind> = match task {
-        Some(task) => vec![TaskKind::of(task).with_context(|| format!("--task {task}: not a manipulation task"))?],
-        None => TaskKind::ALL.to_vec(),
+    use praxis_actor::tasks::ManipulationEnv;
+    let kinds: Vec<praxis_proto::config::Task> = match task {
+        Some(task) if !praxis_actor::tasks::is_manipulation(task) => anyhow::bail!("--task {task}: not a manipulation task"),
+        Some(task) => vec![task],
+        None => praxis_actor::tasks::manipulation_tasks(),
     };
     let machine = crate::machine::machine();
     println!("praxis bench sim ({}) on one core of {}, {} steps per figure", variant.name(), machine["cpu"].as_str().unwrap_or(""), steps);
@@ -74,9 +75,9 @@ pub(super) fn sim(task: Option<praxis_proto::config::Task>, variant: praxis_prot
         // (fastest of 3 runs of the same count): the observation costs well under the noise
         // of a physics measurement, so "physics + obs" is their sum, never a noisy
         // difference of two runs (which once made it faster than physics alone).
-        let mut env = ManipulationEnv::new(kind, variant, 1);
+        let mut env = ManipulationEnv::new(kind, variant, 1).map_err(anyhow::Error::msg)?;
         let (mut physics_us, mut obs_us) = (f64::INFINITY, f64::INFINITY);
-        let mut obs = vec![0.0; kind.obs_dim()];
+        let mut obs = vec![0.0; kind.info().obs_dim];
         for _ in 0..3 {
             physics_us = physics_us.min(step_us(&mut env, steps / 3)?);
             let started = Instant::now();
@@ -96,9 +97,12 @@ pub(super) fn sim(task: Option<praxis_proto::config::Task>, variant: praxis_prot
         report("physics".into(), physics_us, physics_us, 0.0, 0.0);
         report("physics_obs".into(), physics_us + obs_us, physics_us, obs_us, 0.0);
         let (policy, normaliser, horizon) = dsr_actor_policy(kind, variant)?;
-        let (od, ad, latent) = (kind.obs_dim(), 4, policy.spec.latent);
+        let (od, ad, latent) = (kind.info().obs_dim, 4, policy.spec.latent);
         for k in [1usize, 8, 16, 64] {
-            let mut envs: Vec<ManipulationEnv> = (0..k).map(|i| ManipulationEnv::new(kind, variant, 100 + i as u64)).collect();
+            let mut envs: Vec<ManipulationEnv> = (0..k)
+                .map(|i| ManipulationEnv::new(kind, variant, 100 + i as u64))
+                .collect::<Result<_, _>>()
+                .map_err(anyhow::Error::msg)?;
             let mut raw = vec![0.0f32; k * od];
             for (i, env) in envs.iter_mut().enumerate() {
                 env.reset(&mut raw[i * od..(i + 1) * od]);

@@ -49,14 +49,14 @@ fn pretrained_skills_reproduce_held_out_demonstrations_and_are_reused_by_content
 /// 40 (pretrain: 74 / 98 / 97 % of 100); the test asserts 20 of 40 and 50 %.
 #[test]
 fn behaviour_cloned_policies_solve_half_of_their_source_tasks() {
-    use praxis_actor::tasks::{TaskKind, Variant};
+    use praxis_actor::tasks::{Task, Variant};
     use praxis_learner::nets::{tensor2, to_vec};
     let file = SkillsFile::read(block_skills()).unwrap();
     let od = file.meta.obs_dim;
     let device = burn::tensor::Device::flex();
     let normaliser = praxis_learner::norm::ObsNormaliser::from_bytes(file.section("obs_norm").unwrap(), od).unwrap();
-    for kind in [TaskKind::SlipperyPush, TaskKind::TableCleanup, TaskKind::PyramidStack] {
-        let policy = praxis_learner::skills::load_bc(&file, kind.task(), &device).unwrap();
+    for kind in [Task::SlipperyPush, Task::TableCleanup, Task::PyramidStack] {
+        let policy = praxis_learner::skills::load_bc(&file, kind, &device).unwrap();
         let mut mean_action = |raw: &[f32], _: &[praxis_actor::scripted::RowOf]| {
             let mut obs = raw.to_vec();
             normaliser.apply(&mut obs);

@@ -3,7 +3,7 @@
 
 use rapier3d::prelude::*;
 
-use super::{CUBE_HALF, ManipulationEnv, Params, Scene, Variant};
+use super::{CUBE_HALF, ManipulationEnv, Params, Scene, Variant, Task};
 use crate::robot::{GraspRegion, Graspable};
 
 /// The hook: a handle along x and a tip bar at its +x end reaching toward +y.
@@ -12,7 +12,7 @@ pub const HOOK_TIP_HALF: Vector = Vector::new(0.01, 0.05, 0.02);
 /// Centre of the tip bar in the hook's frame.
 pub const HOOK_TIP_CENTRE: Vector = Vector::new(0.16, 0.04, 0.0);
 
-pub(super) const SCENE: Scene = Scene { params, build, success };
+pub(super) const SCENE: Scene = Scene { task: Task::ComplexHook, params, build, success };
 
 /// The hook's long lever needs finer contact resolution for a clean sweep.
 fn params(base: Params, _variant: Variant) -> Params {

@@ -29,10 +29,7 @@ use crate::env::{ActionError, Env, StepOutcome, validate_action};
 use crate::robot::{GraspRegion, Graspable, Gripper, MAX_OPENING, table_world};
 use praxis_policy::rng::Rng;
 
-mod complex_hook;
-mod pyramid_stack;
-mod slippery_push;
-mod table_cleanup;
+include!(concat!(env!("OUT_DIR"), "/scenes.rs"));
 
 pub use complex_hook::{HOOK_HANDLE_HALF, HOOK_TIP_CENTRE, HOOK_TIP_HALF, ObjectShape};
 pub use praxis_proto::config::{EnvConfig, EnvRandomize, Task, Variant};
@@ -40,10 +37,11 @@ pub use pyramid_stack::BIG_CUBE_HALF;
 pub use slippery_push::PUSH_REST_SPEED;
 pub use table_cleanup::{TRAY_INNER_HALF, TRAY_WALL_HEIGHT};
 
-/// One manipulation task, in its own file: its physics and control parameters per
-/// variant, its scene (built from the episode's random draws into a fresh world) and its
-/// success test. [`TaskKind::scene`] is the registry.
+/// One manipulation task, in its own file of this folder (the build finds it): the
+/// registry's task it is, its physics and control parameters per variant, its scene
+/// (built from the episode's random draws into a fresh world) and its success test.
 pub(crate) struct Scene {
+    task: Task,
     params: fn(Params, Variant) -> Params,
     build: fn(&mut ManipulationEnv, &mut PhysicsWorld, &mut Vec<Graspable>, Vector),
     success: fn(&ManipulationEnv) -> bool,
@@ -58,10 +56,25 @@ pub fn make_env(task: Task, variant: Variant, seed: u64) -> Box<dyn Env> {
 /// [`make_env`] with a run's `[env]` overrides and per-episode ranges (validated by
 /// `RunConfig::validate`; reach, kinematic, takes none).
 pub fn make_env_with(task: Task, variant: Variant, env: &EnvConfig, seed: u64) -> Box<dyn Env> {
-    match TaskKind::of(task) {
-        Some(kind) => Box::new(ManipulationEnv::with_env(kind, variant, env, seed)),
-        None => Box::new(crate::reach::ReachEnv::new(seed)),
+    match ManipulationEnv::with_env(task, variant, env, seed) {
+        Ok(env) => Box::new(env),
+        Err(_) => Box::new(crate::reach::ReachEnv::new(seed)),
     }
+}
+
+/// The scene of `task`; `None` for a task without one (`reach`, which is kinematic).
+pub(crate) fn scene(task: Task) -> Option<&'static Scene> {
+    SCENES.iter().copied().find(|s| s.task == task)
+}
+
+/// Whether `task` is simulated with rapier3d (it has a scene file).
+pub fn is_manipulation(task: Task) -> bool {
+    scene(task).is_some()
+}
+
+/// The manipulation tasks, in the registry's order.
+pub fn manipulation_tasks() -> Vec<Task> {
+    Task::ALL.iter().copied().filter(|&t| is_manipulation(t)).collect()
 }
 
 /// What a body of a scene is: the table, the robot, the task's object, a second object
@@ -73,57 +86,6 @@ pub enum Role {
     Object,
     Other,
     Fixture,
-}
-
-/// The four manipulation tasks (every [`Task`] but `reach`, which is kinematic).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum TaskKind {
-    SlipperyPush,
-    TableCleanup,
-    PyramidStack,
-    ComplexHook,
-}
-
-impl TaskKind {
-    pub const ALL: [TaskKind; 4] = [Self::SlipperyPush, Self::TableCleanup, Self::PyramidStack, Self::ComplexHook];
-
-    /// The manipulation scene of `task`; `None` for `reach`.
-    pub fn of(task: Task) -> Option<Self> {
-        Some(match task {
-            Task::Reach => return None,
-            Task::SlipperyPush => Self::SlipperyPush,
-            Task::TableCleanup => Self::TableCleanup,
-            Task::PyramidStack => Self::PyramidStack,
-            Task::ComplexHook => Self::ComplexHook,
-        })
-    }
-
-    pub fn task(self) -> Task {
-        match self {
-            Self::SlipperyPush => Task::SlipperyPush,
-            Self::TableCleanup => Task::TableCleanup,
-            Self::PyramidStack => Task::PyramidStack,
-            Self::ComplexHook => Task::ComplexHook,
-        }
-    }
-
-    pub fn name(self) -> &'static str {
-        self.task().name()
-    }
-
-    /// The task's scene: the one line per task of the registry.
-    pub(crate) fn scene(self) -> &'static Scene {
-        match self {
-            Self::SlipperyPush => &slippery_push::SCENE,
-            Self::TableCleanup => &table_cleanup::SCENE,
-            Self::PyramidStack => &pyramid_stack::SCENE,
-            Self::ComplexHook => &complex_hook::SCENE,
-        }
-    }
-
-    pub fn obs_dim(self) -> usize {
-        self.task().info().obs_dim
-    }
 }
 
 /// The physical and control parameters of a task variant.
@@ -164,7 +126,13 @@ impl Params {
         (self.step_s * 100.0).round().max(1.0) as u16
     }
 
-    pub fn of(kind: TaskKind, variant: Variant) -> Self {
+    /// The parameters of `task`'s variant; `None` for a task without a scene.
+    pub fn of_task(task: Task, variant: Variant) -> Option<Self> {
+        scene(task).map(|scene| Self::of(scene, variant))
+    }
+
+    /// The parameters of a manipulation task's variant.
+    pub(crate) fn of(scene: &Scene, variant: Variant) -> Self {
         let base = Params {
             step_s: 0.04,
             substeps: 2,
@@ -179,7 +147,7 @@ impl Params {
             fingers_locked: false,
             obs_noise: 0.0,
         };
-        (kind.scene().params)(base, variant)
+        (scene.params)(base, variant)
     }
 
     /// These parameters with a run's `[env]` overrides (its ranges are drawn per episode:
@@ -239,7 +207,8 @@ pub struct State {
 
 /// One instance of a manipulation task.
 pub struct ManipulationEnv {
-    pub kind: TaskKind,
+    pub task: Task,
+    scene: &'static Scene,
     pub variant: Variant,
     /// This episode's parameters: `base` with the ranges drawn.
     pub params: Params,
@@ -278,18 +247,22 @@ fn cube_graspable(body: RigidBodyHandle, half: f32) -> Graspable {
 }
 
 impl ManipulationEnv {
-    pub fn new(kind: TaskKind, variant: Variant, seed: u64) -> Self {
-        Self::with_env(kind, variant, &EnvConfig::default(), seed)
+    /// The env of a manipulation task ([`is_manipulation`]); another task is an error
+    /// naming it.
+    pub fn new(task: Task, variant: Variant, seed: u64) -> Result<Self, String> {
+        Self::with_env(task, variant, &EnvConfig::default(), seed)
     }
 
     /// [`ManipulationEnv::new`] with a run's `[env]` overrides and per-episode ranges.
-    pub fn with_env(kind: TaskKind, variant: Variant, overrides: &EnvConfig, seed: u64) -> Self {
-        let params = Params::of(kind, variant).with(overrides);
+    pub fn with_env(task: Task, variant: Variant, overrides: &EnvConfig, seed: u64) -> Result<Self, String> {
+        let scene = scene(task).ok_or_else(|| format!("task {task} has no scene: it is not a manipulation task"))?;
+        let params = Params::of(scene, variant).with(overrides);
         let mut world = table_world(params.step_s, params.substeps, TABLE_HALF, params.table_friction);
         let gripper = Gripper::new(&mut world, Vector::new(0.0, 0.0, 0.15), MAX_OPENING);
         let object = world.insert_body(RigidBodyBuilder::fixed());
         let mut env = Self {
-            kind,
+            task,
+            scene,
             variant,
             params,
             base: params,
@@ -308,7 +281,7 @@ impl ManipulationEnv {
             rng: Rng::new(seed),
         };
         env.build();
-        env
+        Ok(env)
     }
 
     /// Puts the task's cube (its object) on the table at `at` (xy), graspable: the block
@@ -347,7 +320,7 @@ impl ManipulationEnv {
         self.big_cube = None;
         self.hook = None;
         self.object_shape = ObjectShape::Cube;
-        (self.kind.scene().build)(self, &mut world, &mut graspables, home);
+        (self.scene.build)(self, &mut world, &mut graspables, home);
         self.world = world;
         self.gripper = gripper;
         self.graspables = graspables;
@@ -408,7 +381,7 @@ impl ManipulationEnv {
 
     /// The task's success condition holds (the episode terminates).
     pub fn success(&self) -> bool {
-        (self.kind.scene().success)(self)
+        (self.scene.success)(self)
     }
 
     /// Writes the current observation (`[obs_dim]`), as a step does after its physics.
@@ -460,7 +433,7 @@ impl Env for ManipulationEnv {
     }
 
     fn obs_dim(&self) -> usize {
-        self.kind.obs_dim()
+        self.task.info().obs_dim
     }
 
     fn act_dim(&self) -> usize {
@@ -524,7 +497,7 @@ mod tests {
 
     #[test]
     fn a_gif_frame_lasts_one_control_period_in_hundredths() {
-        let mut params = Params::of(TaskKind::SlipperyPush, Variant::Source);
+        let mut params = Params::of(scene(Task::SlipperyPush).unwrap(), Variant::Source);
         assert_eq!(params.gif_delay_cs(), 4, "0.04 s per step");
         params.step_s = 0.025;
         assert_eq!(params.gif_delay_cs(), 3, "40 Hz rounds to 3 cs");
@@ -532,9 +505,9 @@ mod tests {
         assert_eq!(params.gif_delay_cs(), 1, "never 0 (a GIF viewer's 'as fast as possible')");
     }
 
-    fn trace(kind: TaskKind, variant: Variant, seed: u64) -> Vec<u32> {
-        let mut env = ManipulationEnv::new(kind, variant, seed);
-        let mut obs = vec![0.0; kind.obs_dim()];
+    fn trace(task: Task, variant: Variant, seed: u64) -> Vec<u32> {
+        let mut env = ManipulationEnv::new(task, variant, seed).unwrap();
+        let mut obs = vec![0.0; task.info().obs_dim];
         let mut actions = Rng::new(seed + 100);
         let mut bits = Vec::new();
         env.reset(&mut obs);
@@ -609,7 +582,7 @@ mod tests {
 
     #[test]
     fn same_seed_and_actions_give_bit_identical_observations_and_rewards() {
-        for kind in TaskKind::ALL {
+        for kind in manipulation_tasks() {
             for variant in [Variant::Source, Variant::Downstream] {
                 assert_eq!(trace(kind, variant, 5), trace(kind, variant, 5), "{} {}", kind.name(), variant.name());
                 assert_ne!(trace(kind, variant, 5), trace(kind, variant, 6), "{} {}: seeds should matter", kind.name(), variant.name());
@@ -631,7 +604,7 @@ mod tests {
 
     #[test]
     fn a_closed_gripper_lifts_the_cube_on_source_table_cleanup() {
-        let mut env = ManipulationEnv::new(TaskKind::TableCleanup, Variant::Source, 2);
+        let mut env = ManipulationEnv::new(Task::TableCleanup, Variant::Source, 2).unwrap();
         let mut obs = vec![0.0; 25];
         env.reset(&mut obs);
         let cube = env.state().object;
@@ -658,7 +631,7 @@ mod tests {
     }
 
     fn slide_after_push_with(variant: Variant, overrides: &EnvConfig) -> f32 {
-        let mut env = ManipulationEnv::with_env(TaskKind::SlipperyPush, variant, overrides, 4);
+        let mut env = ManipulationEnv::with_env(Task::SlipperyPush, variant, overrides, 4).unwrap();
         let mut obs = vec![0.0; 25];
         env.reset(&mut obs);
         let cube = env.state().object;
@@ -697,7 +670,7 @@ mod tests {
         assert!(slide_after_push_with(Variant::Source, &sticky) < source, "more friction, less slide");
         // A bigger cube rests higher, and is what the observation's goal height follows.
         let big = EnvConfig { object_half: Some(0.04), ..Default::default() };
-        let mut env = ManipulationEnv::with_env(TaskKind::SlipperyPush, Variant::Source, &big, 4);
+        let mut env = ManipulationEnv::with_env(Task::SlipperyPush, Variant::Source, &big, 4).unwrap();
         let mut obs = vec![0.0; 25];
         env.reset(&mut obs);
         for _ in 0..10 {
@@ -706,14 +679,14 @@ mod tests {
         assert!((env.state().object.z - 0.04).abs() < 0.003 && (env.state().goal.z - 0.04).abs() < 1e-6, "{:?}", env.state());
         // A lower ceiling stops the gripper lower.
         let low = EnvConfig { ceiling: Some(0.15), ..Default::default() };
-        let mut env = ManipulationEnv::with_env(TaskKind::PyramidStack, Variant::Downstream, &low, 1);
+        let mut env = ManipulationEnv::with_env(Task::PyramidStack, Variant::Downstream, &low, 1).unwrap();
         env.reset(&mut obs);
         for _ in 0..20 {
             env.step(&[0.0, 0.0, 1.0, 1.0], &mut obs).unwrap();
         }
         assert!((env.state().gripper.z - 0.15).abs() < 0.01, "{:?}", env.state().gripper);
         // The parameters the env runs are the overridden ones.
-        let env = ManipulationEnv::with_env(TaskKind::SlipperyPush, Variant::Source, &EnvConfig { max_steps: Some(7), ..slippery }, 1);
+        let env = ManipulationEnv::with_env(Task::SlipperyPush, Variant::Source, &EnvConfig { max_steps: Some(7), ..slippery }, 1).unwrap();
         assert_eq!((env.params.table_friction, env.params.max_steps, env.params.fingers_locked), (0.25, 7, false));
     }
 
@@ -728,7 +701,7 @@ mod tests {
             ..Default::default()
         };
         let episodes = |seed: u64| {
-            let mut env = ManipulationEnv::with_env(TaskKind::SlipperyPush, Variant::Source, &overrides, seed);
+            let mut env = ManipulationEnv::with_env(Task::SlipperyPush, Variant::Source, &overrides, seed).unwrap();
             let mut obs = vec![0.0; 25];
             let mut out = Vec::new();
             for _ in 0..4 {
@@ -745,7 +718,7 @@ mod tests {
         assert!(frictions.iter().all(|f| (0.2..=1.0).contains(f)), "{frictions:?}");
         assert!(frictions.windows(2).any(|w| w[0] != w[1]), "drawn per episode: {frictions:?}");
         // Noise: the observation differs from the noiseless one the env reports.
-        let mut env = ManipulationEnv::with_env(TaskKind::SlipperyPush, Variant::Source, &overrides, 5);
+        let mut env = ManipulationEnv::with_env(Task::SlipperyPush, Variant::Source, &overrides, 5).unwrap();
         let (mut noisy, mut clean) = (vec![0.0; 25], vec![0.0; 25]);
         env.reset(&mut noisy);
         env.observe(&mut clean);
@@ -753,7 +726,7 @@ mod tests {
         assert!(spread > 0.0 && spread < 0.06, "noise of σ 0.01: max deviation {spread}");
         // Without ranges or noise nothing extra is drawn: the default env is unchanged.
         let plain = |overrides: &EnvConfig| {
-            let mut env = ManipulationEnv::with_env(TaskKind::SlipperyPush, Variant::Source, overrides, 9);
+            let mut env = ManipulationEnv::with_env(Task::SlipperyPush, Variant::Source, overrides, 9).unwrap();
             let mut obs = vec![0.0; 25];
             env.reset(&mut obs);
             obs.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
@@ -765,7 +738,7 @@ mod tests {
     fn a_gripper_passing_over_a_cube_leaves_it_alone() {
         // Regression: with rapier's contact recycling, stale finger–cube contacts from a
         // push dragged and lifted the cube while the fingers passed 3.5 cm above it.
-        let mut env = ManipulationEnv::new(TaskKind::SlipperyPush, Variant::Source, 1);
+        let mut env = ManipulationEnv::new(Task::SlipperyPush, Variant::Source, 1).unwrap();
         let mut obs = vec![0.0; 25];
         env.reset(&mut obs);
         let cube = env.state().object;
@@ -783,7 +756,7 @@ mod tests {
 
     #[test]
     fn invalid_actions_are_rejected_before_the_physics() {
-        let mut env = ManipulationEnv::new(TaskKind::PyramidStack, Variant::Source, 1);
+        let mut env = ManipulationEnv::new(Task::PyramidStack, Variant::Source, 1).unwrap();
         let mut obs = vec![0.0; 25];
         env.reset(&mut obs);
         let before = env.state();
@@ -794,7 +767,7 @@ mod tests {
 
     #[test]
     fn observations_follow_the_documented_layout() {
-        let mut env = ManipulationEnv::new(TaskKind::ComplexHook, Variant::Source, 3);
+        let mut env = ManipulationEnv::new(Task::ComplexHook, Variant::Source, 3).unwrap();
         let mut obs = vec![f32::NAN; 43];
         env.reset(&mut obs);
         env.step(&[0.5, 0.0, 0.0, 1.0], &mut obs).unwrap();
@@ -815,6 +788,23 @@ mod wire_tests {
     use super::*;
 
     #[test]
+    fn every_task_with_demonstrations_has_one_scene_and_a_controller_and_reach_has_none() {
+        for &task in Task::ALL {
+            let scenes = SCENES.iter().filter(|s| s.task == task).count();
+            assert!(scenes <= 1, "{task}: {scenes} scene files");
+            if task.info().dataset.is_some() {
+                assert_eq!(scenes, 1, "{task} has demonstrations, so a scene");
+                crate::scripted::Scripted::new(task, 1).unwrap();
+            }
+        }
+        assert!(!is_manipulation(Task::Reach));
+        let err = ManipulationEnv::new(Task::Reach, Variant::Source, 1).err().unwrap();
+        assert_eq!(err, "task reach has no scene: it is not a manipulation task");
+        assert_eq!(crate::scripted::Scripted::new(Task::Reach, 1).err().unwrap(), "task reach has no scripted controller");
+        assert_eq!(manipulation_tasks(), [Task::SlipperyPush, Task::TableCleanup, Task::PyramidStack, Task::ComplexHook]);
+    }
+
+    #[test]
     fn the_wire_task_table_matches_the_simulated_tasks() {
         for &task in Task::ALL {
             let info = task.info();
@@ -825,9 +815,9 @@ mod wire_tests {
                 let mut obs = vec![f32::NAN; info.obs_dim];
                 env.reset(&mut obs);
                 assert!(obs.iter().all(|v| v.is_finite()), "{task} {variant}: {obs:?}");
-                if let Some(kind) = TaskKind::of(task) {
-                    assert_eq!(kind.task(), task);
-                    assert_eq!(info.max_episode_steps, Params::of(kind, variant).max_steps, "{task} {variant}");
+                if let Some(scene) = scene(task) {
+                    assert_eq!(scene.task, task);
+                    assert_eq!(info.max_episode_steps, Params::of(scene, variant).max_steps, "{task} {variant}");
                 }
             }
         }

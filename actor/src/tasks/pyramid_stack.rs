@@ -3,13 +3,13 @@
 
 use rapier3d::prelude::*;
 
-use super::{ManipulationEnv, Params, Scene, Variant, dynamic_box};
+use super::{ManipulationEnv, Params, Scene, Variant, dynamic_box, Task};
 use crate::robot::Graspable;
 
 /// Half-size of pyramid_stack's big cube.
 pub const BIG_CUBE_HALF: f32 = 0.035;
 
-pub(super) const SCENE: Scene = Scene { params, build, success };
+pub(super) const SCENE: Scene = Scene { task: Task::PyramidStack, params, build, success };
 
 fn params(base: Params, variant: Variant) -> Params {
     match variant {

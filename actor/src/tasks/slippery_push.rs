@@ -4,13 +4,13 @@
 
 use rapier3d::prelude::*;
 
-use super::{ManipulationEnv, Params, Scene, Variant};
+use super::{ManipulationEnv, Params, Scene, Variant, Task};
 use crate::robot::Graspable;
 
 /// slippery_push counts a cube as at the target only below this speed (m/s).
 pub const PUSH_REST_SPEED: f32 = 0.05;
 
-pub(super) const SCENE: Scene = Scene { params, build, success };
+pub(super) const SCENE: Scene = Scene { task: Task::SlipperyPush, params, build, success };
 
 fn params(base: Params, variant: Variant) -> Params {
     match variant {

@@ -3,7 +3,7 @@
 
 use rapier3d::prelude::*;
 
-use super::{ManipulationEnv, Params, Scene, Variant};
+use super::{ManipulationEnv, Params, Scene, Variant, Task};
 use crate::robot::Graspable;
 
 /// Tray of downstream table_cleanup: inner half-size, wall height, thickness, outward tilt.
@@ -12,7 +12,7 @@ pub const TRAY_WALL_HEIGHT: f32 = 0.07;
 const TRAY_WALL_HALF_THICKNESS: f32 = 0.005;
 const TRAY_TILT_RAD: f32 = 0.26;
 
-pub(super) const SCENE: Scene = Scene { params, build, success };
+pub(super) const SCENE: Scene = Scene { task: Task::TableCleanup, params, build, success };
 
 fn params(base: Params, _variant: Variant) -> Params {
     base
