@@ -1,5 +1,5 @@
-//! Finds the manipulation tasks' scene files: every `src/tasks/<name>.rs` but `mod.rs` is
-//! one task's scene, its `SCENE` naming the registry's task it builds. The generated
+//! Finds the manipulation tasks' scene files: every `src/tasks/<name>.rs` that declares a
+//! `SCENE: Scene` is one task's scene, its `SCENE` naming the registry's task it builds. The generated
 //! `scenes.rs` declares the files as modules and lists their scenes, so adding a task's
 //! scene is adding its file (see `tasks::scene`).
 
@@ -12,7 +12,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     for entry in std::fs::read_dir(&dir)? {
         let path = entry?.path();
         let name = path.file_stem().and_then(|s| s.to_str()).unwrap_or_default().to_string();
-        if path.extension().is_some_and(|e| e == "rs") && name != "mod" {
+        let is_scene =
+            path.extension().is_some_and(|e| e == "rs") && name != "mod" && std::fs::read_to_string(&path)?.contains("const SCENE: Scene");
+        if is_scene {
             if !name.chars().all(|c| c.is_ascii_lowercase() || c.is_ascii_digit() || c == '_') {
                 return Err(format!("{}: a scene file's name is a Rust identifier", path.display()).into());
             }

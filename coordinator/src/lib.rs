@@ -6,6 +6,7 @@ pub mod cleanup;
 pub mod host_slot;
 pub mod hosts;
 pub mod relay;
+pub mod runs;
 pub mod server;
 pub mod service;
 pub mod spec;

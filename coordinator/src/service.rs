@@ -15,8 +15,9 @@ use tokio_stream::Stream;
 use tokio_stream::wrappers::ReceiverStream;
 use tonic::{Request, Response, Status};
 
+use crate::runs::Runs;
 use crate::spec;
-use crate::supervisor::{self, LaunchConfig, Runs, SuperviseError};
+use crate::supervisor::{self, LaunchConfig, SuperviseError};
 
 /// What one coordinator admits; past a limit a request is refused with RESOURCE_EXHAUSTED
 /// naming it (`praxis serve --max-runs …`).

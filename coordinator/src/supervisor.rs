@@ -1,7 +1,6 @@
 //! Runs and their processes: launching the learner and the actors, watching them, telling
 //! the learner when an actor is gone, stopping a run cleanly.
 
-use std::collections::BTreeMap;
 use std::os::unix::fs::DirBuilderExt;
 use std::os::unix::process::ExitStatusExt;
 use std::path::{Path, PathBuf};
@@ -753,54 +752,6 @@ async fn watch_learner(
     handle.done.send_replace(true);
 }
 
-/// Every run of this coordinator, by id; `None` marks an id reserved by a start in progress.
-#[derive(Default)]
-pub struct Runs {
-    runs: Mutex<BTreeMap<String, Option<Arc<RunHandle>>>>,
-}
-
-impl Runs {
-    pub fn get(&self, run_id: &str) -> Option<Arc<RunHandle>> {
-        self.runs.lock().expect("runs lock").get(run_id).cloned().flatten()
-    }
-
-    pub fn all(&self) -> Vec<Arc<RunHandle>> {
-        self.runs.lock().expect("runs lock").values().flatten().cloned().collect()
-    }
-
-    /// Reserves `run_id` for a start; false if the id is taken.
-    pub fn reserve(&self, run_id: &str) -> bool {
-        let mut runs = self.runs.lock().expect("runs lock");
-        if runs.contains_key(run_id) {
-            return false;
-        }
-        runs.insert(run_id.to_string(), None);
-        true
-    }
-
-    /// Fills a reservation with the launched run.
-    pub fn fill(&self, handle: Arc<RunHandle>) {
-        self.runs.lock().expect("runs lock").insert(handle.config.run_id.clone(), Some(handle));
-    }
-
-    /// Forgets a finished run (before it is resumed under the same id).
-    pub fn remove(&self, run_id: &str) {
-        self.runs.lock().expect("runs lock").remove(run_id);
-    }
-
-    /// Runs running or being started (a reservation not yet filled counts).
-    pub fn active(&self) -> usize {
-        self.runs.lock().expect("runs lock").values().filter(|run| run.as_ref().is_none_or(|run| !run.is_finished())).count()
-    }
-
-    /// Drops a reservation whose launch failed.
-    pub fn release(&self, run_id: &str) {
-        let mut runs = self.runs.lock().expect("runs lock");
-        if matches!(runs.get(run_id), Some(None)) {
-            runs.remove(run_id);
-        }
-    }
-}
 /// At an epoch boundary with the learner's fleet `fleet` and own actors `0..first`: gives
 /// every connected host its ids ([`crate::host_slot::layout`]); a host whose ids changed gets new
 /// incarnations for all of them (its old processes are replaced). Returns the (id,
