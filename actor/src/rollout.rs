@@ -15,7 +15,8 @@ use std::time::{Duration, Instant};
 
 use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
-use praxis_policy::acting::{self, RunShape};
+use praxis_policy::acting::RunShape;
+use praxis_policy::frozen;
 use praxis_policy::rng::Rng;
 use praxis_proto::actor_state::{self, ActorState, EnvState};
 use praxis_proto::config::RunConfig;
@@ -277,7 +278,7 @@ pub fn run(config: &RunConfig, actor_id: u32, incarnation: u32, resume: bool) ->
                     return Ok(ActorExit::Finished);
                 }
                 let blob = Blob::parse(&blob).map_err(|e| fail(e.to_string()))?;
-                let (brain, normaliser) = acting::from_blob(
+                let (brain, normaliser) = frozen::from_blob(
                     &blob,
                     task.obs_dim,
                     task.act_dim,

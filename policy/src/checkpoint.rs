@@ -8,7 +8,8 @@ use std::path::Path;
 
 use praxis_proto::weights::Blob;
 
-use crate::acting::{Acting, from_blob};
+use crate::acting::Acting;
+use crate::frozen::from_blob;
 use crate::norm::ObsNormaliser;
 use crate::rng::Rng;
 

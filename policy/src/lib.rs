@@ -11,6 +11,7 @@
 pub mod acting;
 pub mod checkpoint;
 pub mod expert;
+pub mod frozen;
 pub mod fuzzing;
 pub mod hier;
 pub mod hippo;
