@@ -202,11 +202,7 @@ pub async fn train(args: TrainArgs) -> anyhow::Result<()> {
 }
 
 /// Epochs of the main job (`praxis train` with no task, algo or epochs): 2 048 000 env
-/// steps. Measured (`praxis train --task slippery_push --variant downstream --algo dsr
-/// --actors 2 --epochs 600|400 --seed N`, mean success of 3 epochs): seed 1 passes 80 % at
-/// epoch 171 and holds 88–93 % from epoch 250 (97.7 % at 600); seed 2 88.5 % at 200, 95.1 %
-/// at 400; seed 3, the slowest, 80.7 % at 250 and 84 % (mean of 10) at 400. 500 epochs
-/// leave every seed room above 80 % and train in about 4.5 minutes on 2 cores.
+/// steps, which leave every seed measured room above 80 % (docs/defaults.md).
 pub const MAIN_JOB_EPOCHS: u32 = 500;
 
 /// Fills what `praxis train` decides beyond the coordinator's defaults: with no task and

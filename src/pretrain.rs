@@ -119,14 +119,9 @@ impl PretrainArgs {
 }
 
 /// The skills' DAgger rounds `praxis pretrain` runs on `dataset` unless told otherwise
-/// (`praxis_learner::skills::skill_dagger`; measured in ARCHITECTURE.md, "The skills'
-/// DAgger"). On hook it is what makes the skills a usable start: with z drawn from the
-/// prior they succeed in 47 % of source episodes after 4 rounds, and dsr and no_refinement
-/// reach 10.0 % and 11.0 % of downstream episodes at 327 680 steps, against 2.4 % and
-/// 1.9 % with the demonstrations alone. On block it is mixed (pyramid_stack 2 → 7 %,
-/// table_cleanup 9 → 17 %, slippery_push 22 → 17 % of source episodes) and doubles the
-/// main job's pretraining, so block keeps the paper's protocol — except for the skills
-/// made for pyramid_stack ([`task_skill_dagger_rounds`]).
+/// (`praxis_learner::skills::skill_dagger`): 4 on hook, where they make the skills a usable
+/// start; none on block, where they are mixed and double the main job's pretraining
+/// (docs/defaults.md has the measurements).
 pub fn default_skill_dagger_rounds(dataset: Dataset) -> u32 {
     match dataset {
         Dataset::Hook => 4,
@@ -136,14 +131,8 @@ pub fn default_skill_dagger_rounds(dataset: Dataset) -> u32 {
 
 /// The skills' DAgger rounds of the skills made for `task` (by `praxis train`, `praxis
 /// bench` and every other command that makes a task's skills itself): its dataset's
-/// [`default_skill_dagger_rounds`], but 4 for pyramid_stack. The block skills trained on
-/// the demonstrations alone drop the small cube beside the big one (the skills with π_h =
-/// prior succeed in 0.1–0.3 % of downstream episodes), so at 2 048 000 steps one dsr seed
-/// of three learns (17.8 ± 26.7 %); with 4 rounds the skills succeed in 7 % of source
-/// episodes and 3–5 % of downstream ones from the first epoch, and every seed learns
-/// (measured: `praxis bench learn --task pyramid_stack --algos dsr --seeds 3 --budget
-/// 2048000`, ARCHITECTURE.md). The other block tasks keep the offline skills: the main
-/// job's pretraining stays as fast, and their results as measured.
+/// [`default_skill_dagger_rounds`], but 4 for pyramid_stack, whose skills trained on the
+/// demonstrations alone drop the small cube beside the big one (docs/defaults.md).
 pub fn task_skill_dagger_rounds(task: Task) -> Option<u32> {
     let dataset = task.info().dataset?;
     Some(match task {

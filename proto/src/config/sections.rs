@@ -29,8 +29,9 @@ impl DsrConfig {
                 // is the only reward: it starts wider (docs/defaults.md).
                 config.low_init_log_std = -2.0;
             }
-            // Table 1: (1, −300, 0.025).
-            Task::TableCleanup | Task::SlipperyPush | Task::Reach => {}
+            // Table 1's (1, −300, 0.025): slippery_push, table_cleanup, and a task without
+            // measurements of its own.
+            _ => {}
         }
         config
     }
