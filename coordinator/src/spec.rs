@@ -44,6 +44,18 @@ pub fn resolve(spec: &RunSpec, runs_root: &Path) -> Result<RunConfig, ConfigErro
         (Some(meta), Family::Skill) => meta.horizon as u32,
         _ => defaults::SEGMENT_STEPS,
     };
+    if !needs_skills && !spec.skills.is_empty() {
+        let what = if algo.info().skills == praxis_proto::registry::NeedsSkills::WhenAdapting {
+            format!("{algo} from scratch (hippo.latents = {hippo_latents})")
+        } else {
+            format!("algo {algo}")
+        };
+        skill_errors.push(FieldError {
+            field: "skills".into(),
+            value: format!("{:?}", spec.skills),
+            reason: format!("{what} takes no skills file"),
+        });
+    }
     let skills = if needs_skills { PathBuf::from(&spec.skills) } else { PathBuf::new() };
     let mut config = RunConfig {
         task,

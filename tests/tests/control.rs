@@ -74,6 +74,12 @@ async fn every_bad_spec_field_is_named_in_invalid_argument_and_the_server_keeps_
             "skills",
             RunSpec { algo: "ppo_bc".into(), task: "table_cleanup".into(), skills: "/nonexistent/skills.bin".into(), ..good_spec() },
         ),
+        // A skills file for an algorithm that takes none is refused, not silently dropped.
+        ("skills", RunSpec { algo: "ppo".into(), skills: "/etc/passwd".into(), ..good_spec() }),
+        ("skills", RunSpec { skills: "skills.bin".into(), ..hippo(HippoOverrides::default()) }),
+        ("actors × envs_per_actor", RunSpec { actors: 256, envs_per_actor: 1024, ..good_spec() }),
+        ("steps_per_epoch × obs_dim", RunSpec { steps_per_epoch: 100_000_000, ..good_spec() }),
+        ("keep_checkpoints", RunSpec { keep_checkpoints: 5000, ..good_spec() }),
         ("dsr.skill_objective", dsr(DsrOverrides { skill_objective: Some("episode".into()), ..Default::default() })),
         ("dsr.alpha_max", dsr(DsrOverrides { alpha_max: Some(1.5), ..Default::default() })),
         ("dsr.rnd_k", dsr(DsrOverrides { rnd_k: Some(f64::NAN), ..Default::default() })),

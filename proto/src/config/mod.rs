@@ -96,6 +96,12 @@ pub mod defaults {
     pub const ACTOR_PATIENCE_S: f64 = 10.0;
     /// Checkpoints a run keeps (a resume can pass over a corrupt newest one).
     pub const KEEP_CHECKPOINTS: u32 = 5;
+    /// The most checkpoints a run may keep.
+    pub const MAX_KEEP_CHECKPOINTS: u32 = 1000;
+    /// The most envs a run may step at once (actors × envs_per_actor).
+    pub const MAX_ENVS: u64 = 16_384;
+    /// The most observation floats an epoch may hold (steps_per_epoch × obs_dim: 1 GiB).
+    pub const MAX_EPOCH_OBS_FLOATS: u64 = 1 << 28;
     /// The skill horizon H of `praxis pretrain`.
     pub const SKILL_HORIZON: u32 = 10;
     /// k and c of the RND weight: DSR Table 1's for table_cleanup and slippery_push (see
@@ -247,6 +253,21 @@ impl RunConfig {
         if self.run_dir.as_os_str().is_empty() {
             c.fail("run_dir", "\"\"", "must not be empty");
         }
+        // What one epoch may ask of the machine: every env stepped at once, and the
+        // observations the learner holds for the epoch's update.
+        let envs = u64::from(self.actors) * u64::from(self.envs_per_actor);
+        if envs > defaults::MAX_ENVS {
+            c.fail("actors × envs_per_actor", envs, format!("at most {} envs per run", defaults::MAX_ENVS));
+        }
+        let floats = self.steps_per_epoch.saturating_mul(self.task_info().obs_dim as u64);
+        if floats > defaults::MAX_EPOCH_OBS_FLOATS {
+            c.fail(
+                "steps_per_epoch × obs_dim",
+                floats,
+                format!("an epoch's observations must fit in {} floats (1 GiB)", defaults::MAX_EPOCH_OBS_FLOATS),
+            );
+        }
+        c.range_u64("keep_checkpoints", u64::from(self.keep_checkpoints), 0, u64::from(defaults::MAX_KEEP_CHECKPOINTS));
         // Each section's declared ranges, then what combines fields.
         self.check_section_ranges(&mut c);
         if u64::from(self.ppo.minibatches) > self.steps_per_epoch {
@@ -498,6 +519,16 @@ mod tests {
         assert!(text.contains("ppo.hidden = 0: must be in 1..=4096"), "{text}");
         assert!(text.contains("dsr.rnd_learning_rate = 0: must be a finite number in (0, 1]"), "{text}");
         assert!(text.contains("hippo.gamma = NaN: must be a finite number in (0, 1]"), "{text}");
+    }
+
+    #[test]
+    fn what_one_run_may_ask_for_is_bounded_and_the_error_names_the_product() {
+        let huge = RunConfig { actors: 256, envs_per_actor: 1024, steps_per_epoch: 100_000_000, keep_checkpoints: 5000, ..valid() };
+        let text = huge.validate().unwrap_err().to_string();
+        assert!(text.contains("actors × envs_per_actor = 262144: at most 16384 envs per run"), "{text}");
+        assert!(text.contains("steps_per_epoch × obs_dim = 1200000000: an epoch's observations must fit"), "{text}");
+        assert!(text.contains("keep_checkpoints = 5000: must be in 0..=1000"), "{text}");
+        RunConfig { actors: 16, envs_per_actor: 1024, steps_per_epoch: 1 << 24, ..valid() }.validate().unwrap();
     }
 
     #[test]
