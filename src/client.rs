@@ -270,11 +270,16 @@ async fn train_on(address: &str, spec: RunSpec) -> anyhow::Result<()> {
 /// The coordinator a client command talks to: `--server`, or one started in this process
 /// (serving runs under `runs/`), which the caller shuts down when done.
 async fn coordinator_for(server: Option<&str>) -> anyhow::Result<(Option<InProcessServer>, String)> {
+    coordinator_in(server, PathBuf::from("runs")).await
+}
+
+/// [`coordinator_for`], a coordinator started here serving the runs under `runs_root`.
+async fn coordinator_in(server: Option<&str>, runs_root: PathBuf) -> anyhow::Result<(Option<InProcessServer>, String)> {
     match server {
         Some(address) => Ok((None, address.to_string())),
         None => {
             let exe = std::env::current_exe().context("finding the praxis executable")?;
-            let server = InProcessServer::start(exe, PathBuf::from("runs")).await?;
+            let server = InProcessServer::start(exe, runs_root).await?;
             let address = server.addr.to_string();
             Ok((Some(server), address))
         }
@@ -283,8 +288,11 @@ async fn coordinator_for(server: Option<&str>) -> anyhow::Result<(Option<InProce
 
 /// `praxis resume`.
 pub async fn resume(args: crate::ResumeArgs) -> anyhow::Result<()> {
-    let run_dir = std::path::absolute(&args.run_dir)?.display().to_string();
-    let (server, address) = coordinator_for(args.server.as_deref()).await?;
+    let run_dir = std::path::absolute(&args.run_dir)?;
+    // A coordinator started here serves the folder the run lies in; a server only its own.
+    let root = run_dir.parent().map_or_else(|| PathBuf::from("/"), PathBuf::from);
+    let run_dir = run_dir.display().to_string();
+    let (server, address) = coordinator_in(args.server.as_deref(), root).await?;
     let result = async {
         let mut client = connect(&address).await?;
         let request = praxis_proto::grpc::ResumeRunRequest { run_dir, actors: args.actors.unwrap_or(0) };

@@ -336,7 +336,8 @@ impl Hosts for HostService {
             Vec::new()
         } else {
             let path = run.config.skills.clone();
-            tokio::task::spawn_blocking(move || std::fs::read(&path).map_err(|e| format!("{}: {e}", path.display())))
+            // Bounded and checked as the coordinator read it at the run's start.
+            tokio::task::spawn_blocking(move || praxis_proto::skills::SkillsFile::read(&path).map(|f| f.into_bytes()))
                 .await
                 .map_err(|e| Status::internal(e.to_string()))?
                 .map_err(|e| Status::internal(format!("the run's skills file: {e}")))?

@@ -206,6 +206,20 @@ fn supervise_status(error: SuperviseError) -> Status {
     }
 }
 
+/// `value` — a name or a relative folder under `root`, or an absolute folder — as the
+/// existing folder it names, which must lie inside `root` once every symlink is resolved
+/// (so neither `..` nor a link leads out of it).
+pub fn inside(root: &std::path::Path, value: &str) -> Result<PathBuf, String> {
+    let path = std::path::Path::new(value);
+    let candidate = if path.is_absolute() { path.to_path_buf() } else { root.join(path) };
+    let root = root.canonicalize().map_err(|e| format!("{}: {e}", root.display()))?;
+    let found = candidate.canonicalize().map_err(|e| format!("{}: {e}", candidate.display()))?;
+    if !found.starts_with(&root) {
+        return Err(format!("not inside {}", root.display()));
+    }
+    Ok(found)
+}
+
 /// Why a run's newest checkpoint could not be read.
 enum LatestError {
     /// `checkpoints/latest` is missing, unreadable or names no checkpoint.
@@ -289,7 +303,12 @@ type EventStream = Pin<Box<dyn Stream<Item = Result<RunEvent, Status>> + Send>>;
 impl Control for Coordinator {
     async fn start_run(&self, request: Request<StartRunRequest>) -> Result<Response<RunStatus>, Status> {
         let spec = request.into_inner().spec.unwrap_or_default();
-        let config = spec::resolve(&spec, &self.runs_root).map_err(|e| Status::invalid_argument(e.to_string()))?;
+        // Resolving reads the skills file: off the async runtime.
+        let runs_root = self.runs_root.clone();
+        let config = tokio::task::spawn_blocking(move || spec::resolve(&spec, &runs_root))
+            .await
+            .map_err(|e| Status::internal(format!("resolving the spec: {e}")))?
+            .map_err(|e| Status::invalid_argument(e.to_string()))?;
         self.admit(&config.run_dir)?;
         if !self.runs.reserve(&config.run_id) {
             return Err(Status::already_exists(format!("run_id = {:?}: a run with this id exists", config.run_id)));
@@ -328,8 +347,9 @@ impl Control for Coordinator {
         if request.run_dir.is_empty() {
             return Err(Status::invalid_argument("run_dir = \"\": must name a run directory"));
         }
-        let run_dir = PathBuf::from(&request.run_dir);
         let bad = |reason: String| Status::invalid_argument(format!("run_dir = {:?}: {reason}", request.run_dir));
+        // A run id or a folder, which must lie inside the runs root once symlinks are resolved.
+        let run_dir = inside(&self.runs_root, &request.run_dir).map_err(bad)?;
         // The run lives where its folder is now, also when the folder moved.
         let mut config = praxis_proto::config::RunConfig::load(&run_dir).map_err(bad)?;
         if request.actors > 0 {
@@ -381,9 +401,11 @@ impl Control for Coordinator {
             command.args(["--variant", variant.name()]);
         }
         if !request.checkpoint.is_empty() {
-            let path = PathBuf::from(&request.checkpoint);
+            // A checkpoint of this run: its name, or a folder inside the run's checkpoints.
+            let bad = |reason: String| Status::invalid_argument(format!("checkpoint = {:?}: {reason}", request.checkpoint));
+            let path = inside(&run.config.run_dir.join("checkpoints"), &request.checkpoint).map_err(bad)?;
             if !path.join("state.json").is_file() {
-                return Err(Status::invalid_argument(format!("checkpoint = {:?}: not a checkpoint folder", request.checkpoint)));
+                return Err(bad("not a checkpoint folder".into()));
             }
             command.arg("--checkpoint").arg(path);
         }

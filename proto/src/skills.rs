@@ -141,6 +141,9 @@ impl SkillsMeta {
     }
 }
 
+/// The largest skills file read (the block dataset's is about 3 MiB).
+pub const MAX_SKILLS_BYTES: u64 = 256 << 20;
+
 /// A skills file held in memory, checked.
 pub struct SkillsFile {
     pub meta: SkillsMeta,
@@ -204,9 +207,34 @@ impl SkillsFile {
     }
 
     /// Reads and checks the file at `path`.
+    ///
+    /// Only a regular file of at most [`MAX_SKILLS_BYTES`] is read: a special file
+    /// (`/dev/zero`, a FIFO) or a huge one is refused before anything is read, and no more
+    /// than the cap is ever read should the file grow meanwhile.
     pub fn read(path: &Path) -> Result<Self, String> {
-        let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
-        Self::parse(bytes).map_err(|e| format!("{}: {e}", path.display()))
+        use std::io::Read;
+        use std::os::unix::fs::OpenOptionsExt;
+        let fail = |e: String| format!("{}: {e}", path.display());
+        // Non-blocking, so a FIFO is refused rather than waited on (regular files ignore it).
+        let file = std::fs::OpenOptions::new().read(true).custom_flags(libc::O_NONBLOCK).open(path).map_err(|e| fail(e.to_string()))?;
+        let meta = file.metadata().map_err(|e| fail(e.to_string()))?;
+        if !meta.is_file() {
+            return Err(fail("not a regular file".into()));
+        }
+        if meta.len() > MAX_SKILLS_BYTES {
+            return Err(fail(format!("{} bytes: a skills file is at most {MAX_SKILLS_BYTES}", meta.len())));
+        }
+        let mut bytes = Vec::with_capacity(meta.len() as usize);
+        file.take(MAX_SKILLS_BYTES + 1).read_to_end(&mut bytes).map_err(|e| fail(e.to_string()))?;
+        if bytes.len() as u64 > MAX_SKILLS_BYTES {
+            return Err(fail(format!("grew past {MAX_SKILLS_BYTES} bytes while read")));
+        }
+        Self::parse(bytes).map_err(fail)
+    }
+
+    /// The file's bytes, as read and checked.
+    pub fn into_bytes(self) -> Vec<u8> {
+        self.bytes
     }
 
     /// Section `name`'s bytes.
@@ -280,5 +308,19 @@ mod tests {
         ] {
             assert!(SkillsFile::parse(SkillsFile::encode(&bad, &[])).unwrap_err().contains("horizons"), "{:?}", bad.horizons);
         }
+    }
+
+    #[test]
+    fn only_a_regular_file_under_the_cap_is_read() {
+        let err = SkillsFile::read(Path::new("/dev/zero")).unwrap_err();
+        assert_eq!(err, "/dev/zero: not a regular file");
+        let dir = std::env::temp_dir().join(format!("praxis-skills-cap-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let big = dir.join("big.bin");
+        std::fs::File::create(&big).unwrap().set_len(MAX_SKILLS_BYTES + 1).unwrap();
+        let err = SkillsFile::read(&big).unwrap_err();
+        assert!(err.ends_with(&format!("{} bytes: a skills file is at most {MAX_SKILLS_BYTES}", MAX_SKILLS_BYTES + 1)), "{err}");
+        assert!(SkillsFile::read(&dir).unwrap_err().contains("not a regular file"));
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -654,6 +654,42 @@ async fn evaluate_and_checkpoint_snapshots_of_a_trained_run() {
     assert!(error.code() == Code::InvalidArgument && error.message().contains("\"epoch-\""), "{error:?}");
     let error = client.evaluate(EvaluateRequest { run_id: "no-such-run".into(), ..Default::default() }).await.unwrap_err();
     assert_eq!(error.code(), Code::NotFound);
+
+    // Confinement: a checkpoint is one of the run's own, by name or inside its folder; a
+    // run to resume is one inside the runs root, also through `..` or a symlink.
+    let by_name = client
+        .evaluate(EvaluateRequest { run_id: run_id.clone(), checkpoint: "best".into(), episodes: 20, ..Default::default() })
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(by_name.success_rate, evaluation.success_rate, "the snapshot by its name");
+    let outside = std::env::temp_dir().join(format!("praxis-outside-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&outside);
+    // A folder that looks like a checkpoint and a run, but lies outside.
+    let copy = |from: &std::path::Path, to: &std::path::Path| {
+        std::fs::create_dir_all(to).unwrap();
+        for entry in std::fs::read_dir(from).unwrap().flatten().filter(|e| e.path().is_file()) {
+            std::fs::copy(entry.path(), to.join(entry.file_name())).unwrap();
+        }
+    };
+    copy(std::path::Path::new(&snapshot.path), &outside.join("checkpoint"));
+    copy(std::path::Path::new(&status.run_dir), &outside.join("run"));
+    let checkpoints = std::path::Path::new(&status.run_dir).join("checkpoints");
+    std::os::unix::fs::symlink(outside.join("checkpoint"), checkpoints.join("linked")).unwrap();
+    std::os::unix::fs::symlink(outside.join("run"), server.runs_root.join("linked-run")).unwrap();
+    for value in [outside.join("checkpoint").display().to_string(), "../../../outside".into(), "linked".into()] {
+        let error = client.evaluate(EvaluateRequest { run_id: run_id.clone(), checkpoint: value.clone(), ..Default::default() }).await;
+        let error = error.unwrap_err();
+        assert_eq!(error.code(), Code::InvalidArgument, "{value}: {error:?}");
+        assert!(error.message().starts_with("checkpoint = "), "{value}: {}", error.message());
+    }
+    for value in [outside.join("run").display().to_string(), "linked-run".into(), format!("{}/../../etc", status.run_dir)] {
+        let error = client.resume_run(ResumeRunRequest { run_dir: value.clone(), actors: 0 }).await.unwrap_err();
+        assert_eq!(error.code(), Code::InvalidArgument, "{value}: {error:?}");
+        assert!(error.message().starts_with("run_dir = "), "{value}: {}", error.message());
+    }
+    assert!(!outside.join("run/logs").exists(), "nothing was started in the folder outside");
+    let _ = std::fs::remove_dir_all(&outside);
     server.shutdown().await;
 }
 
@@ -768,5 +804,33 @@ async fn each_resource_limit_is_refused_with_resource_exhausted_naming_it() {
     let next = client.start_run(StartRunRequest { spec: Some(reach_spec("storecap-3", 1, 1, 2048)) }).await.expect("room again");
     let (_, done) = watch_to_end(&mut client, &next.into_inner().run_id, |_| {}).await;
     assert_eq!(done.state, RunState::Completed as i32);
+    server.shutdown().await;
+}
+
+/// The resident memory of this process (the in-process coordinator's), in KiB.
+fn rss_kib() -> u64 {
+    let status = std::fs::read_to_string("/proc/self/status").unwrap();
+    status.lines().find_map(|l| l.strip_prefix("VmRSS:")).and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok()).unwrap()
+}
+
+/// A skills path that is a special file or larger than a skills file may be is refused
+/// before it is read — promptly, and without the server's memory growing — where reading
+/// `/dev/zero` used to grow it until it was killed.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_special_or_oversized_skills_file_is_refused_before_it_is_read() {
+    let server = TestServer::start("skills-files").await;
+    let mut client = server.client().await;
+    let big = server.runs_root.join("big-skills.bin");
+    std::fs::File::create(&big).unwrap().set_len(praxis_proto::skills::MAX_SKILLS_BYTES + 1).unwrap();
+    let before = rss_kib();
+    for (path, needle) in [("/dev/zero".to_string(), "not a regular file"), (big.display().to_string(), "a skills file is at most")] {
+        let spec = RunSpec { algo: "ppo_bc".into(), task: "table_cleanup".into(), skills: path.clone(), ..good_spec() };
+        let answer = tokio::time::timeout(Duration::from_secs(10), client.start_run(StartRunRequest { spec: Some(spec) })).await;
+        let error = answer.expect("answered promptly").unwrap_err();
+        assert_eq!(error.code(), Code::InvalidArgument, "{path}");
+        assert!(error.message().contains(&format!("skills = {path:?}")) && error.message().contains(needle), "{path}: {}", error.message());
+    }
+    let grown = rss_kib().saturating_sub(before);
+    assert!(grown < 64 * 1024, "the server's memory grew by {grown} KiB");
     server.shutdown().await;
 }

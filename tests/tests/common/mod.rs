@@ -34,6 +34,12 @@ impl TestServer {
         let runs_root = std::env::temp_dir().join(format!("praxis-e2e-{name}-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&runs_root);
         std::fs::create_dir_all(&runs_root).unwrap();
+        Self::start_in(runs_root, limits).await
+    }
+
+    /// A coordinator serving the runs under `runs_root` (an existing folder).
+    #[allow(dead_code)]
+    pub async fn start_in(runs_root: PathBuf, limits: praxis_coordinator::Limits) -> Self {
         let listener = TcpListener::bind("127.0.0.1:0").await.unwrap();
         let addr = listener.local_addr().unwrap();
         let coordinator = Coordinator::with_limits(PathBuf::from(PRAXIS), runs_root.clone(), limits);
