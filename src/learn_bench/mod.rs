@@ -611,21 +611,46 @@ mod tests {
         let there = RunSpec { run_dir: moved.display().to_string(), ..spec.clone() };
         assert!(completed_run(&moved, &there).is_some(), "the same run in another folder");
 
-        // Skills are matched by their bytes, not by where the file lies.
+        // Skills are matched by their bytes, not by where the file lies (a run of an algo
+        // that takes a skills file: ppo_bc).
         let (here, elsewhere, other_bytes) = (dir.join("a.bin"), moved.join("b.bin"), moved.join("c.bin"));
-        std::fs::write(&here, b"the skills").unwrap();
-        std::fs::write(&elsewhere, b"the skills").unwrap();
-        std::fs::write(&other_bytes, b"other skills").unwrap();
-        let with = |path: &Path| RunSpec { skills: path.display().to_string(), ..spec.clone() };
+        let (skills, other) = (tiny_skills(1), tiny_skills(2));
+        assert_ne!(skills, other);
+        std::fs::write(&here, &skills).unwrap();
+        std::fs::write(&elsewhere, &skills).unwrap();
+        std::fs::write(&other_bytes, &other).unwrap();
+        let bc = RunSpec { algo: "ppo_bc".into(), ..spec.clone() };
+        let with = |path: &Path| RunSpec { skills: path.display().to_string(), ..bc.clone() };
         let completed = Completed::of(&with(&here), 12.0).unwrap();
         std::fs::write(dir.join("bench.json"), serde_json::to_string(&completed).unwrap()).unwrap();
+        let resolved = praxis_coordinator::spec::resolve(&with(&here), Path::new("runs")).unwrap();
+        std::fs::write(dir.join("config.toml"), resolved.to_toml()).unwrap();
         assert!(completed_run(&dir, &with(&here)).is_some(), "the same skills file");
         assert!(completed_run(&dir, &with(&elsewhere)).is_some(), "the same skills, cached elsewhere");
         assert!(completed_run(&dir, &with(&other_bytes)).is_none(), "other skills under another name");
-        std::fs::write(&here, b"retrained skills").unwrap();
+        std::fs::write(&here, &other).unwrap();
         assert!(completed_run(&dir, &with(&here)).is_none(), "other skills under the same name");
-        assert!(completed_run(&dir, &spec).is_none(), "no skills where the run had some");
+        assert!(completed_run(&dir, &bc).is_none(), "no skills where the run had some");
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// A skills file of a few random 25-dimensional demonstrations of slippery_push, drawn
+    /// from `seed`.
+    fn tiny_skills(seed: u64) -> Vec<u8> {
+        use praxis_learner::skills::{Demos, PretrainConfig, pretrain};
+        let mut rng = praxis_policy::rng::Rng::new(seed);
+        let (mut obs, mut actions, mut ends) = (Vec::new(), Vec::new(), Vec::new());
+        for _ in 0..20 {
+            for _ in 0..12 {
+                obs.extend((0..25).map(|_| rng.normal() as f32));
+                actions.extend((0..4).map(|_| rng.range(-1.0, 1.0) as f32));
+            }
+            ends.push(obs.len() as i64 / 25);
+        }
+        let tasks = vec![0; ends.len()];
+        let demos = Demos { obs: &obs, actions: &actions, episode_ends: &ends, task_id: &tasks, obs_dim: 25, act_dim: 4 };
+        let config = PretrainConfig { steps: 2, bc_steps: 1, hidden: 8, encoder_hidden: 8, batch: 4, seed, ..Default::default() };
+        pretrain(&demos, &["slippery_push".into()], "block", 1, &config, None, &mut |_, _, _, _| {}).unwrap().file
     }
 
     #[test]
