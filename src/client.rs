@@ -186,6 +186,16 @@ pub async fn train(args: TrainArgs) -> anyhow::Result<()> {
     if let Some(run_dir) = args.run_dir {
         spec.run_dir = run_dir.display().to_string();
     }
+    // A coordinator started here serves the folder a named run folder lies in (where the
+    // command was run from), and the run gets the folder's own name; a server takes the
+    // name as one inside its runs root.
+    let mut runs_root = PathBuf::from("runs");
+    if args.server.is_none() && !spec.run_dir.is_empty() {
+        let dir = std::path::absolute(&spec.run_dir)?;
+        let name = dir.file_name().with_context(|| format!("--run-dir {}: names no folder", dir.display()))?;
+        spec.run_dir = name.to_string_lossy().into_owned();
+        runs_root = dir.parent().map_or_else(|| PathBuf::from("/"), PathBuf::from);
+    }
     if let Some(run_id) = args.run_id {
         spec.run_id = run_id;
     }
@@ -193,7 +203,7 @@ pub async fn train(args: TrainArgs) -> anyhow::Result<()> {
         spec.skills = std::path::absolute(&skills)?.display().to_string();
     }
     prepare_main_job(&mut spec, args.server.is_some())?;
-    let (server, address) = coordinator_for(args.server.as_deref()).await?;
+    let (server, address) = coordinator_in(args.server.as_deref(), runs_root).await?;
     let result = train_on(&address, spec).await;
     if let Some(server) = server {
         server.shutdown().await;
@@ -268,12 +278,7 @@ async fn train_on(address: &str, spec: RunSpec) -> anyhow::Result<()> {
 }
 
 /// The coordinator a client command talks to: `--server`, or one started in this process
-/// (serving runs under `runs/`), which the caller shuts down when done.
-async fn coordinator_for(server: Option<&str>) -> anyhow::Result<(Option<InProcessServer>, String)> {
-    coordinator_in(server, PathBuf::from("runs")).await
-}
-
-/// [`coordinator_for`], a coordinator started here serving the runs under `runs_root`.
+/// serving the runs under `runs_root`, which the caller shuts down when done.
 async fn coordinator_in(server: Option<&str>, runs_root: PathBuf) -> anyhow::Result<(Option<InProcessServer>, String)> {
     match server {
         Some(address) => Ok((None, address.to_string())),

@@ -23,8 +23,18 @@ pub fn resolve(spec: &RunSpec, runs_root: &Path) -> Result<RunConfig, ConfigErro
     let algo = parse_name("algo", &spec.algo, defaults::ALGO, &mut name_errors);
     let run_id = if spec.run_id.is_empty() { generate_run_id(task.name()) } else { spec.run_id.clone() };
     let nonzero = |value: u32, default: u32| if value == 0 { default } else { value };
-    let run_dir = if spec.run_dir.is_empty() { runs_root.join(&run_id) } else { PathBuf::from(&spec.run_dir) };
     let mut skill_errors = Vec::new();
+    let run_dir = if spec.run_dir.is_empty() {
+        runs_root.join(&run_id)
+    } else {
+        match run_folder(runs_root, &spec.run_dir) {
+            Ok(dir) => dir,
+            Err(reason) => {
+                name_errors.push(FieldError { field: "run_dir".into(), value: format!("{:?}", spec.run_dir), reason });
+                runs_root.join(&run_id)
+            }
+        }
+    };
     let hippo = apply_hippo_overrides(spec.hippo.as_ref());
     let hippo_latents = hippo.latents;
     let needs_skills = algo.needs_skills(hippo_latents);
@@ -119,6 +129,26 @@ pub fn resolve(spec: &RunSpec, runs_root: &Path) -> Result<RunConfig, ConfigErro
         errors.extend(checked.into_iter().filter(|e| !COMBINED.contains(&e.field.as_str())));
     }
     if errors.is_empty() { Ok(config) } else { Err(ConfigErrors(errors)) }
+}
+
+/// A run folder a client names: relative to the runs root, with plain names only (no
+/// absolute path, no `..`), and no symlink on the way that leads out of the root.
+pub fn run_folder(runs_root: &Path, value: &str) -> Result<PathBuf, String> {
+    use std::path::Component;
+    let relative = Path::new(value);
+    if !relative.components().all(|c| matches!(c, Component::Normal(_))) {
+        return Err("must be a folder inside the runs root, relative to it (no absolute path, no ..)".into());
+    }
+    let dir = runs_root.join(relative);
+    // The deepest part that exists already must resolve inside the root.
+    if let Ok(root) = runs_root.canonicalize() {
+        let existing = dir.ancestors().find(|a| a.exists()).unwrap_or(runs_root);
+        let resolved = existing.canonicalize().map_err(|e| format!("{}: {e}", existing.display()))?;
+        if !resolved.starts_with(&root) {
+            return Err(format!("{} leads out of the runs root {}", existing.display(), root.display()));
+        }
+    }
+    Ok(dir)
 }
 
 /// Fields whose checks combine the task, the variant and the algo.
@@ -338,7 +368,16 @@ mod tests {
         let spec = RunSpec { ppo: Some(PpoOverrides { clip: Some(0.1), ..Default::default() }), ..Default::default() };
         let config = resolve(&spec, Path::new("runs")).unwrap();
         assert_eq!(config.ppo.clip, 0.1);
-        assert_eq!(resolve(&to_spec(&config), Path::new("elsewhere")).unwrap(), config);
+        // The resolved spec resolves to the same run, in the folder a runs root gives it.
+        let again = resolve(&RunSpec { run_dir: String::new(), ..to_spec(&config) }, Path::new("elsewhere")).unwrap();
+        assert_eq!(again.run_dir, Path::new("elsewhere").join(&config.run_id));
+        assert_eq!(RunConfig { run_dir: config.run_dir.clone(), ..again }, config);
+        // A folder a client names lies inside the root.
+        for bad in ["/abs/run", "../up", "a/../../b", "./x"] {
+            let errors = resolve(&RunSpec { run_dir: bad.into(), ..Default::default() }, Path::new("runs")).unwrap_err();
+            assert_eq!(errors.0[0].field, "run_dir", "{bad}: {errors}");
+        }
+        assert_eq!(run_folder(Path::new("runs"), "a/b").unwrap(), Path::new("runs/a/b"));
     }
 
     #[test]

@@ -330,7 +330,8 @@ pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
             let base = arm.spec(&args.sets)?;
             let skills = if arm.needs_skills(&args.sets)? { arm.skills(task, args.skills.as_deref(), &mut made)? } else { String::new() };
             for seed in 1..=args.seeds {
-                let run_dir = std::path::absolute(args.out.join(format!("{task}-{}-s{seed}", run_name(&arm.label))))?;
+                let name = format!("{task}-{}-s{seed}", run_name(&arm.label));
+                let run_dir = std::path::absolute(args.out.join(&name))?;
                 let spec = RunSpec {
                     task: task.to_string(),
                     variant: args.variant.to_string(),
@@ -339,7 +340,8 @@ pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
                     epochs,
                     steps_per_epoch: args.steps_per_epoch,
                     seed,
-                    run_dir: run_dir.display().to_string(),
+                    // A folder inside the runs root this bench serves (`--out`).
+                    run_dir: name,
                     skills: skills.clone(),
                     ..base.clone()
                 };
@@ -367,7 +369,7 @@ pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
                     std::fs::remove_dir_all(&job.run_dir)?;
                 }
                 let run_started = Instant::now();
-                let run = runtime.block_on(crate::client::run_to_end(exe.clone(), args.out.clone(), job.spec.clone()))?;
+                let run = runtime.block_on(crate::client::run_to_end(exe.clone(), std::path::absolute(&args.out)?, job.spec.clone()))?;
                 let wall = run_started.elapsed().as_secs_f64();
                 ran.push(wall);
                 let completed = Completed::of(&job.spec, wall)?;
@@ -608,7 +610,7 @@ mod tests {
         for file in ["bench.json", "config.toml", "metrics.csv"] {
             std::fs::copy(dir.join(file), moved.join(file)).unwrap();
         }
-        let there = RunSpec { run_dir: moved.display().to_string(), ..spec.clone() };
+        let there = RunSpec { run_dir: "moved".into(), ..spec.clone() };
         assert!(completed_run(&moved, &there).is_some(), "the same run in another folder");
 
         // Skills are matched by their bytes, not by where the file lies (a run of an algo

@@ -60,7 +60,8 @@ pub fn transfer(args: TransferArgs) -> anyhow::Result<()> {
             let base = arm.spec(&args.sets)?;
             let (mut source, mut downstream) = (Vec::new(), Vec::new());
             for seed in 1..=args.seeds {
-                let run_dir = std::path::absolute(args.out.join(format!("{task}-{}-s{seed}", run_name(&arm.label))))?;
+                let name = format!("{task}-{}-s{seed}", run_name(&arm.label));
+                let run_dir = std::path::absolute(args.out.join(&name))?;
                 if run_dir.exists() {
                     std::fs::remove_dir_all(&run_dir)?;
                 }
@@ -72,12 +73,12 @@ pub fn transfer(args: TransferArgs) -> anyhow::Result<()> {
                     epochs: args.epochs,
                     steps_per_epoch: args.steps_per_epoch,
                     seed,
-                    run_dir: run_dir.display().to_string(),
+                    run_dir: name,
                     skills: skills_file,
                     ..base.clone()
                 };
                 let run_started = Instant::now();
-                runtime.block_on(crate::client::run_to_end(exe.clone(), args.out.clone(), spec))?;
+                runtime.block_on(crate::client::run_to_end(exe.clone(), std::path::absolute(&args.out)?, spec))?;
                 let config = praxis_proto::config::RunConfig::load(&run_dir).map_err(anyhow::Error::msg)?;
                 let eval = |variant| praxis_actor::evaluate::evaluate(&config, None, args.episodes, 1000 + seed, Some(variant));
                 let (s, d) = (eval(Variant::Source).map_err(anyhow::Error::msg)?, eval(Variant::Downstream).map_err(anyhow::Error::msg)?);

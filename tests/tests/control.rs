@@ -74,6 +74,9 @@ async fn every_bad_spec_field_is_named_in_invalid_argument_and_the_server_keeps_
             "skills",
             RunSpec { algo: "ppo_bc".into(), task: "table_cleanup".into(), skills: "/nonexistent/skills.bin".into(), ..good_spec() },
         ),
+        // A run folder is one inside the runs root, named relative to it.
+        ("run_dir", RunSpec { run_dir: "/tmp/praxis-outside".into(), ..good_spec() }),
+        ("run_dir", RunSpec { run_dir: "runs/../../outside".into(), ..good_spec() }),
         // A skills file for an algorithm that takes none is refused, not silently dropped.
         ("skills", RunSpec { algo: "ppo".into(), skills: "/etc/passwd".into(), ..good_spec() }),
         ("skills", RunSpec { skills: "skills.bin".into(), ..hippo(HippoOverrides::default()) }),
@@ -804,6 +807,34 @@ async fn each_resource_limit_is_refused_with_resource_exhausted_naming_it() {
     let next = client.start_run(StartRunRequest { spec: Some(reach_spec("storecap-3", 1, 1, 2048)) }).await.expect("room again");
     let (_, done) = watch_to_end(&mut client, &next.into_inner().run_id, |_| {}).await;
     assert_eq!(done.state, RunState::Completed as i32);
+    server.shutdown().await;
+}
+
+/// A run folder reached through a symlink out of the runs root is refused and nothing is
+/// written where the link points; a relative folder inside the root is where the run lands.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_run_folder_through_a_symlink_out_of_the_root_is_refused_and_nothing_is_written_there() {
+    let server = TestServer::start("symlinked-root").await;
+    let mut client = server.client().await;
+    let outside = std::env::temp_dir().join(format!("praxis-outside-root-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&outside);
+    std::fs::create_dir_all(&outside).unwrap();
+    std::os::unix::fs::symlink(&outside, server.runs_root.join("link")).unwrap();
+    let spec = RunSpec { run_dir: "link/run".into(), ..good_spec() };
+    let error = client.start_run(StartRunRequest { spec: Some(spec) }).await.unwrap_err();
+    assert_eq!(error.code(), Code::InvalidArgument);
+    assert!(
+        error.message().contains("run_dir = \"link/run\"") && error.message().contains("leads out of the runs root"),
+        "{}",
+        error.message()
+    );
+    assert_eq!(std::fs::read_dir(&outside).unwrap().count(), 0, "nothing written outside the root");
+    let inside = RunSpec { run_dir: "nested/run".into(), ..reach_spec("inside-root", 1, 1, 2048) };
+    let status = start(&mut client, inside).await;
+    let (_, status) = watch_to_end(&mut client, &status.run_id, |_| {}).await;
+    assert_eq!(status.state, RunState::Completed as i32, "{status:?}");
+    assert_eq!(std::path::Path::new(&status.run_dir), server.runs_root.join("nested/run"));
+    let _ = std::fs::remove_dir_all(&outside);
     server.shutdown().await;
 }
 

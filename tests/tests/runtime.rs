@@ -606,7 +606,7 @@ async fn a_full_disk_fails_the_run_cleanly_and_it_resumes_once_there_is_space() 
     // The coordinator would refuse a run store this small (min_free_bytes): admit it here.
     let server = TestServer::start_in(disk.0.clone(), praxis_coordinator::Limits { min_free_bytes: 0, ..Default::default() }).await;
     let mut client = server.client().await;
-    let spec = praxis_proto::grpc::RunSpec { run_dir: disk.0.join("run").display().to_string(), ..reach_spec("full", 1, 8, 2048) };
+    let spec = praxis_proto::grpc::RunSpec { run_dir: "run".into(), ..reach_spec("full", 1, 8, 2048) };
     let status = start(&mut client, spec).await;
     let (first, status) = watch_to_end(&mut client, &status.run_id, |_| {}).await;
     assert_eq!(status.state, RunState::Failed as i32, "{status:?}");
