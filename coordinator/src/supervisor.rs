@@ -423,8 +423,15 @@ pub struct LaunchConfig {
     pub exe: PathBuf,
 }
 
+/// Creates (or truncates) `path` for writing, owner-only, refusing to follow a symlink
+/// planted where the file goes.
+fn create_nofollow(path: &Path) -> std::io::Result<std::fs::File> {
+    use std::os::unix::fs::OpenOptionsExt;
+    std::fs::OpenOptions::new().write(true).create(true).truncate(true).mode(0o600).custom_flags(libc::O_NOFOLLOW).open(path)
+}
+
 fn command(exe: &Path, args: &[String], log: &Path) -> Result<Command, SuperviseError> {
-    let log_file = std::fs::File::create(log).map_err(|source| SuperviseError::Io { path: log.to_path_buf(), source })?;
+    let log_file = create_nofollow(log).map_err(|source| SuperviseError::Io { path: log.to_path_buf(), source })?;
     let mut command = Command::new(exe);
     command.args(args).stderr(Stdio::from(log_file)).kill_on_drop(true);
     // SAFETY: prctl and umask are async-signal-safe; the child gets SIGTERM if the
@@ -505,7 +512,14 @@ async fn start(mut config: RunConfig, launch: &LaunchConfig, resume: bool) -> Re
         return Err(SuperviseError::RunDirInUse(run_dir));
     }
     std::fs::DirBuilder::new().recursive(true).mode(0o700).create(run_dir.join("logs")).map_err(io(&run_dir))?;
-    std::fs::write(run_dir.join("config.toml"), config.to_toml()).map_err(io(&run_dir.join("config.toml")))?;
+    // Nothing the run writes follows a link planted in its folder.
+    let logs = run_dir.join("logs");
+    if std::fs::symlink_metadata(&logs).map_err(io(&logs))?.file_type().is_symlink() {
+        return Err(SuperviseError::Io { path: logs, source: std::io::Error::other("a symlink, not the run's own folder") });
+    }
+    let config_path = run_dir.join("config.toml");
+    std::io::Write::write_all(&mut create_nofollow(&config_path).map_err(io(&config_path))?, config.to_toml().as_bytes())
+        .map_err(io(&config_path))?;
     let run_id = config.run_id.clone();
     tokio::task::spawn_blocking(move || cleanup::remove_run_resources(&run_id)).await.ok();
 

@@ -72,7 +72,7 @@ fn an_actor_steps_only_under_the_newest_weights_and_never_between_versions() {
         steps_per_epoch: 120,
         seed: 3,
         run_id: format!("actor-{}", std::process::id()),
-        run_dir: root.join("run").display().to_string(),
+        run_dir: "run".into(),
         ..Default::default()
     };
     let mut config = praxis_coordinator::spec::resolve(&spec, &root).unwrap();

@@ -829,6 +829,17 @@ async fn a_run_folder_through_a_symlink_out_of_the_root_is_refused_and_nothing_i
         error.message()
     );
     assert_eq!(std::fs::read_dir(&outside).unwrap().count(), 0, "nothing written outside the root");
+    // Links planted inside a run folder are not followed either: a logs folder and a
+    // config.toml pointing out.
+    std::fs::create_dir_all(server.runs_root.join("planted")).unwrap();
+    std::os::unix::fs::symlink(&outside, server.runs_root.join("planted/logs")).unwrap();
+    std::fs::create_dir_all(server.runs_root.join("planted2")).unwrap();
+    std::os::unix::fs::symlink(outside.join("config.toml"), server.runs_root.join("planted2/config.toml")).unwrap();
+    for name in ["planted", "planted2"] {
+        let spec = RunSpec { run_dir: name.into(), ..good_spec() };
+        assert!(client.start_run(StartRunRequest { spec: Some(spec) }).await.is_err(), "{name}");
+        assert_eq!(std::fs::read_dir(&outside).unwrap().count(), 0, "{name}: nothing written through the link");
+    }
     let inside = RunSpec { run_dir: "nested/run".into(), ..reach_spec("inside-root", 1, 1, 2048) };
     let status = start(&mut client, inside).await;
     let (_, status) = watch_to_end(&mut client, &status.run_id, |_| {}).await;
