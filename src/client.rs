@@ -460,6 +460,7 @@ pub async fn serve(args: ServeArgs) -> anyhow::Result<()> {
         min_free_bytes: args.min_free_mb << 20,
         max_message_bytes: (args.max_message_kb << 10).max(4096),
         max_store_bytes: args.max_store_mb << 20,
+        max_evaluations: args.max_evaluations.max(1),
     };
     let coordinator = Coordinator::with_limits(exe, args.runs_root.clone(), limits);
     let found = tokio::task::spawn_blocking({

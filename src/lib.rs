@@ -239,6 +239,9 @@ pub struct ServeArgs {
     /// MiB the runs root may hold for a run to start or resume there; 0 = no cap.
     #[arg(long, default_value_t = praxis_coordinator::Limits::default().max_store_bytes >> 20)]
     pub max_store_mb: u64,
+    /// Evaluate calls running at once; past it Evaluate is refused (RESOURCE_EXHAUSTED).
+    #[arg(long, default_value_t = praxis_coordinator::Limits::default().max_evaluations)]
+    pub max_evaluations: usize,
 }
 
 #[derive(Debug, Args)]

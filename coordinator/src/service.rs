@@ -34,11 +34,20 @@ pub struct Limits {
     /// Bytes the runs root may hold for a run to start or resume there (its runs'
     /// checkpoints, metrics, logs); 0 = no cap.
     pub max_store_bytes: u64,
+    /// `Evaluate` calls running at once (each runs an evaluation process).
+    pub max_evaluations: usize,
 }
 
 impl Default for Limits {
     fn default() -> Self {
-        Self { max_runs: 16, max_watchers_per_run: 256, min_free_bytes: 64 << 20, max_message_bytes: 1 << 20, max_store_bytes: 50 << 30 }
+        Self {
+            max_runs: 16,
+            max_watchers_per_run: 256,
+            min_free_bytes: 64 << 20,
+            max_message_bytes: 1 << 20,
+            max_store_bytes: 50 << 30,
+            max_evaluations: 4,
+        }
     }
 }
 
@@ -62,6 +71,8 @@ pub struct Coordinator {
     launch: LaunchConfig,
     runs_root: PathBuf,
     pub(crate) limits: Limits,
+    /// One permit per Evaluate call that may run now ([`Limits::max_evaluations`]).
+    evaluations: Arc<tokio::sync::Semaphore>,
 }
 
 /// Free bytes of the file system holding `path` (its nearest existing ancestor).
@@ -90,7 +101,8 @@ impl Coordinator {
 
     /// [`Coordinator::new`] with other [`Limits`].
     pub fn with_limits(exe: PathBuf, runs_root: PathBuf, limits: Limits) -> Self {
-        Self { runs: Arc::new(Runs::default()), launch: LaunchConfig { exe }, runs_root, limits }
+        let evaluations = Arc::new(tokio::sync::Semaphore::new(limits.max_evaluations.max(1)));
+        Self { runs: Arc::new(Runs::default()), launch: LaunchConfig { exe }, runs_root, limits, evaluations }
     }
 
     pub(crate) fn runs(&self) -> &Runs {
@@ -382,6 +394,13 @@ impl Control for Coordinator {
     async fn evaluate(&self, request: Request<EvaluateRequest>) -> Result<Response<EvaluateResponse>, Status> {
         let request = request.into_inner();
         let run = self.run(&request.run_id)?;
+        // Held until the evaluation's process has ended.
+        let _slot = self.evaluations.clone().try_acquire_owned().map_err(|_| {
+            Status::resource_exhausted(format!(
+                "max_evaluations = {}: that many Evaluate calls are running; try again when one ends",
+                self.limits.max_evaluations
+            ))
+        })?;
         let episodes = if request.episodes == 0 { 20 } else { request.episodes };
         if episodes > 10_000 {
             return Err(Status::invalid_argument(format!("episodes = {}: must be in 1..=10000", request.episodes)));

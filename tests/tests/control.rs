@@ -658,6 +658,32 @@ async fn evaluate_and_checkpoint_snapshots_of_a_trained_run() {
     let error = client.evaluate(EvaluateRequest { run_id: "no-such-run".into(), ..Default::default() }).await.unwrap_err();
     assert_eq!(error.code(), Code::NotFound);
 
+    // 100 Evaluate calls at once: past max_evaluations (4) they are refused naming the
+    // limit, and the server answers other calls meanwhile.
+    let calls: Vec<_> = (0..100)
+        .map(|seed| {
+            let mut client = client.clone();
+            let request = EvaluateRequest { run_id: run_id.clone(), episodes: 20, seed, ..Default::default() };
+            tokio::spawn(async move { client.evaluate(request).await })
+        })
+        .collect();
+    let status_meanwhile =
+        tokio::time::timeout(Duration::from_secs(5), client.get_run(praxis_proto::grpc::GetRunRequest { run_id: run_id.clone() })).await;
+    assert!(status_meanwhile.expect("GetRun answered while the evaluations run").is_ok());
+    let (mut answered, mut refused) = (0, 0);
+    for call in calls {
+        match call.await.unwrap() {
+            Ok(_) => answered += 1,
+            Err(error) => {
+                assert_eq!(error.code(), Code::ResourceExhausted, "{error:?}");
+                assert!(error.message().starts_with("max_evaluations = 4: "), "{}", error.message());
+                refused += 1;
+            }
+        }
+    }
+    println!("100 concurrent Evaluate calls: {answered} answered, {refused} refused");
+    assert!(answered >= 4 && refused > 0, "{answered} answered, {refused} refused");
+
     // Confinement: a checkpoint is one of the run's own, by name or inside its folder; a
     // run to resume is one inside the runs root, also through `..` or a symlink.
     let by_name = client
