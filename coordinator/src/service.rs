@@ -218,20 +218,6 @@ fn supervise_status(error: SuperviseError) -> Status {
     }
 }
 
-/// `value` — a name or a relative folder under `root`, or an absolute folder — as the
-/// existing folder it names, which must lie inside `root` once every symlink is resolved
-/// (so neither `..` nor a link leads out of it).
-pub fn inside(root: &std::path::Path, value: &str) -> Result<PathBuf, String> {
-    let path = std::path::Path::new(value);
-    let candidate = if path.is_absolute() { path.to_path_buf() } else { root.join(path) };
-    let root = root.canonicalize().map_err(|e| format!("{}: {e}", root.display()))?;
-    let found = candidate.canonicalize().map_err(|e| format!("{}: {e}", candidate.display()))?;
-    if !found.starts_with(&root) {
-        return Err(format!("not inside {}", root.display()));
-    }
-    Ok(found)
-}
-
 /// Why a run's newest checkpoint could not be read.
 enum LatestError {
     /// `checkpoints/latest` is missing, unreadable or names no checkpoint.
@@ -361,7 +347,7 @@ impl Control for Coordinator {
         }
         let bad = |reason: String| Status::invalid_argument(format!("run_dir = {:?}: {reason}", request.run_dir));
         // A run id or a folder, which must lie inside the runs root once symlinks are resolved.
-        let run_dir = inside(&self.runs_root, &request.run_dir).map_err(bad)?;
+        let run_dir = spec::inside(&self.runs_root, &request.run_dir).map_err(bad)?;
         // The run lives where its folder is now, also when the folder moved.
         let mut config = praxis_proto::config::RunConfig::load(&run_dir).map_err(bad)?;
         if request.actors > 0 {
@@ -422,7 +408,7 @@ impl Control for Coordinator {
         if !request.checkpoint.is_empty() {
             // A checkpoint of this run: its name, or a folder inside the run's checkpoints.
             let bad = |reason: String| Status::invalid_argument(format!("checkpoint = {:?}: {reason}", request.checkpoint));
-            let path = inside(&run.config.run_dir.join("checkpoints"), &request.checkpoint).map_err(bad)?;
+            let path = spec::inside(&run.config.run_dir.join("checkpoints"), &request.checkpoint).map_err(bad)?;
             if !path.join("state.json").is_file() {
                 return Err(bad("not a checkpoint folder".into()));
             }

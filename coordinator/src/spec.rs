@@ -143,12 +143,27 @@ pub fn run_folder(runs_root: &Path, value: &str) -> Result<PathBuf, String> {
     // The deepest part that exists already must resolve inside the root.
     if let Ok(root) = runs_root.canonicalize() {
         let existing = dir.ancestors().find(|a| a.exists()).unwrap_or(runs_root);
-        let resolved = existing.canonicalize().map_err(|e| format!("{}: {e}", existing.display()))?;
-        if !resolved.starts_with(&root) {
+        if resolved_within(&root, existing)?.is_none() {
             return Err(format!("{} leads out of the runs root {}", existing.display(), root.display()));
         }
     }
     Ok(dir)
+}
+
+/// `value` — a name or a relative folder under `root`, or an absolute folder — as the
+/// existing folder it names, which must lie inside `root` once every symlink is resolved
+/// (so neither `..` nor a link leads out of it).
+pub fn inside(root: &Path, value: &str) -> Result<PathBuf, String> {
+    let path = Path::new(value);
+    let candidate = if path.is_absolute() { path.to_path_buf() } else { root.join(path) };
+    let root = root.canonicalize().map_err(|e| format!("{}: {e}", root.display()))?;
+    resolved_within(&root, &candidate)?.ok_or_else(|| format!("not inside {}", root.display()))
+}
+
+/// `path` with every symlink resolved, if that lies inside the canonical `root`.
+fn resolved_within(root: &Path, path: &Path) -> Result<Option<PathBuf>, String> {
+    let resolved = path.canonicalize().map_err(|e| format!("{}: {e}", path.display()))?;
+    Ok(resolved.starts_with(root).then_some(resolved))
 }
 
 /// Fields whose checks combine the task, the variant and the algo.

@@ -58,8 +58,8 @@ pub struct Dapg {
 impl Dapg {
     /// The task's behaviour-cloned policy and its demonstrations, both from the skills file.
     pub fn new(config: &RunConfig, device: &Device) -> Result<Self, String> {
-        let flat = Flat::new(config, device)?;
         let file = praxis_proto::skills::SkillsFile::read(&config.skills)?;
+        let flat = Flat::with_skills(config, device, Some(&file))?;
         let (mut demo_obs, demo_actions) = crate::skills::load_demos(&file, config.task)?;
         let task = config.task_info();
         if demo_obs.len() % task.obs_dim != 0 || demo_actions.len() / task.act_dim != demo_obs.len() / task.obs_dim {

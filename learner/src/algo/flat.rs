@@ -88,13 +88,19 @@ impl Flat {
     /// that takes a skills file, the file's behaviour-cloned policy of the task with the
     /// dataset's observation statistics it was trained on, frozen (`ppo_bc`).
     pub fn new(config: &RunConfig, device: &Device) -> Result<Self, String> {
+        let file = if config.needs_skills() { Some(praxis_proto::skills::SkillsFile::read(&config.skills)?) } else { None };
+        Self::with_skills(config, device, file.as_ref())
+    }
+
+    /// [`Flat::new`] from the run's skills file, read already (`None` for an algo that
+    /// takes none).
+    pub fn with_skills(config: &RunConfig, device: &Device, file: Option<&praxis_proto::skills::SkillsFile>) -> Result<Self, String> {
         let task = config.task_info();
         let mut model = ActorCritic::new(task.obs_dim, task.act_dim, config.ppo.hidden as usize, device);
         let mut normaliser = ObsNormaliser::new(task.obs_dim);
-        let cloned = config.needs_skills();
-        if cloned {
-            let file = praxis_proto::skills::SkillsFile::read(&config.skills)?;
-            let bc = crate::skills::load_bc(&file, config.task, device)?;
+        let cloned = file.is_some();
+        if let Some(file) = file {
+            let bc = crate::skills::load_bc(file, config.task, device)?;
             if config.ppo.hidden as usize != crate::skills::BC_HIDDEN {
                 let (hidden, algo) = (config.ppo.hidden, config.algo);
                 return Err(format!("ppo.hidden = {hidden}: {algo} continues a {}-wide BC policy", crate::skills::BC_HIDDEN));
