@@ -85,11 +85,13 @@ struct Server {
 }
 
 impl Server {
-    fn start(runs_root: &Path) -> anyhow::Result<Self> {
+    fn start(runs_root: &Path, skills_root: &Path) -> anyhow::Result<Self> {
         let exe = std::env::current_exe()?;
         let mut child = Command::new(exe)
             .args(["serve", "--bind", "127.0.0.1:0", "--runs-root"])
             .arg(runs_root)
+            .arg("--skills-root")
+            .arg(skills_root)
             .stdout(Stdio::piped())
             .stderr(Stdio::null())
             .spawn()
@@ -245,7 +247,10 @@ async fn run(args: ChaosArgs, algo: Algo, skills: String) -> anyhow::Result<()> 
     let runs_root = std::env::temp_dir().join(format!("praxis-chaos-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&runs_root);
     std::fs::create_dir_all(&runs_root)?;
-    let mut server = Server::start(&runs_root)?;
+    let mut spec = RunSpec { skills, ..Default::default() };
+    let skills_root = crate::client::skills_root_of(&mut spec)?;
+    let skills = spec.skills;
+    let mut server = Server::start(&runs_root, &skills_root)?;
     let mut client = connect(&server.address).await?;
     let run_id = format!("chaos-{}-{}", args.seed, std::process::id());
     let spec = RunSpec {
@@ -361,7 +366,7 @@ async fn run(args: ChaosArgs, algo: Algo, skills: String) -> anyhow::Result<()> 
                 signal(server.child.id(), libc::SIGKILL);
                 let _ = server.child.wait();
                 wait_for_no_processes(&run_dir, &mut orphans).await?;
-                let killed = std::mem::replace(&mut server, Server::start(&runs_root)?);
+                let killed = std::mem::replace(&mut server, Server::start(&runs_root, &skills_root)?);
                 drop(killed);
                 client = connect(&server.address).await?;
                 resume(&mut client, &status.run_dir).await?;

@@ -37,17 +37,52 @@ impl tonic::service::Interceptor for TokenFromEnv {
 /// A client of the coordinator (sends the bearer token of `PRAXIS_TOKEN`, if any).
 pub type Client = ControlClient<tonic::service::interceptor::InterceptedService<Channel, TokenFromEnv>>;
 
+/// The channel endpoint of `server`: TLS when `ca` (a CA's PEM file) is given, verifying the
+/// server's certificate against it; `server` is then `https://HOST:PORT` or `HOST:PORT`.
+pub fn channel_endpoint(server: &str, ca: Option<&std::path::Path>) -> anyhow::Result<tonic::transport::Endpoint> {
+    let Some(ca) = ca else {
+        return Ok(tonic::transport::Endpoint::from_shared(endpoint(server))?);
+    };
+    let url = if server.contains("://") { server.replacen("http://", "https://", 1) } else { format!("https://{server}") };
+    let pem = std::fs::read(ca).with_context(|| format!("the TLS CA {}", ca.display()))?;
+    let tls = tonic::transport::ClientTlsConfig::new().ca_certificate(tonic::transport::Certificate::from_pem(pem));
+    Ok(tonic::transport::Endpoint::from_shared(url)?.tls_config(tls)?)
+}
+
+/// The CA of a TLS coordinator, from `PRAXIS_TLS_CA`.
+pub fn tls_ca_from_env() -> Option<PathBuf> {
+    std::env::var_os("PRAXIS_TLS_CA").filter(|v| !v.is_empty()).map(PathBuf::from)
+}
+
+/// Connects to `server`, with the token of `PRAXIS_TOKEN` and TLS when `PRAXIS_TLS_CA`
+/// names the CA of the server's certificate.
 pub async fn connect(server: &str) -> anyhow::Result<Client> {
     let url = endpoint(server);
     let token = match std::env::var("PRAXIS_TOKEN") {
         Ok(token) if !token.is_empty() => Some(format!("Bearer {token}").parse().context("PRAXIS_TOKEN: not a valid header value")?),
         _ => None,
     };
-    let channel = tonic::transport::Endpoint::from_shared(url.clone())?
+    let channel = channel_endpoint(server, tls_ca_from_env().as_deref())?
         .connect()
         .await
         .with_context(|| format!("connecting to the coordinator at {url}"))?;
     Ok(ControlClient::with_interceptor(channel, TokenFromEnv(token)))
+}
+
+/// The cache of demonstrations and skills `praxis pretrain` fills, and `praxis serve`'s
+/// default skills root.
+pub const CACHE_DIR: &str = ".praxis-cache";
+
+/// The skills root of a coordinator started here for `spec`: the folder of its skills
+/// file (which this makes absolute), else the cache. The one user's own files, and no
+/// other folder, are what such a coordinator reads.
+pub fn skills_root_of(spec: &mut RunSpec) -> anyhow::Result<PathBuf> {
+    if spec.skills.is_empty() {
+        return Ok(PathBuf::from(CACHE_DIR));
+    }
+    let path = std::path::absolute(&spec.skills)?;
+    spec.skills = path.display().to_string();
+    Ok(path.parent().map_or_else(|| PathBuf::from("/"), PathBuf::from))
 }
 
 /// A coordinator serving on 127.0.0.1:0 inside this process, for `praxis train`.
@@ -58,11 +93,13 @@ pub struct InProcessServer {
 }
 
 impl InProcessServer {
-    pub async fn start(exe: PathBuf, runs_root: PathBuf) -> anyhow::Result<Self> {
+    /// Serves the runs under `runs_root`, reading skills files only inside `skills_root`
+    /// (see [`skills_root_of`]).
+    pub async fn start(exe: PathBuf, runs_root: PathBuf, skills_root: PathBuf) -> anyhow::Result<Self> {
         let listener = TcpListener::bind("127.0.0.1:0").await.context("binding 127.0.0.1:0")?;
         let addr = listener.local_addr()?;
         let (shutdown, signal) = tokio::sync::oneshot::channel::<()>();
-        let coordinator = Coordinator::new(exe, runs_root);
+        let coordinator = Coordinator::new(exe, runs_root).with_skills_root(skills_root);
         let task = tokio::spawn(async move {
             if let Err(e) = praxis_coordinator::serve(listener, coordinator, async {
                 let _ = signal.await;
@@ -203,7 +240,8 @@ pub async fn train(args: TrainArgs) -> anyhow::Result<()> {
         spec.skills = std::path::absolute(&skills)?.display().to_string();
     }
     prepare_main_job(&mut spec, args.server.is_some())?;
-    let (server, address) = coordinator_in(args.server.as_deref(), runs_root).await?;
+    let skills_root = if args.server.is_none() { skills_root_of(&mut spec)? } else { PathBuf::new() };
+    let (server, address) = coordinator_in(args.server.as_deref(), runs_root, skills_root).await?;
     let result = train_on(&address, spec).await;
     if let Some(server) = server {
         server.shutdown().await;
@@ -250,11 +288,15 @@ pub fn prepare_main_job(spec: &mut RunSpec, remote: bool) -> anyhow::Result<()> 
             bail!("algo {} needs demonstrations, and task {:?} has none", spec.algo, spec.task)
         };
         if remote {
-            eprintln!("making skills here; the server must be able to read .praxis-cache/");
+            eprintln!(
+                "making skills here; the server reads them from its skills root, which must be this {CACHE_DIR}/ (praxis serve's default)"
+            );
         }
         eprintln!("algo {} on {}: demonstrations and skills from the {dataset} dataset", spec.algo, spec.task);
         let horizons = crate::pretrain::default_horizons(algo);
         let path = crate::pretrain::run(&crate::pretrain::PretrainArgs::for_task(task, &horizons)?)?;
+        // A server names skills files relative to its skills root, the cache by default.
+        let path = if remote { path.strip_prefix(CACHE_DIR).map(PathBuf::from).unwrap_or(path) } else { path };
         spec.skills = path.display().to_string();
     }
     Ok(())
@@ -279,12 +321,16 @@ async fn train_on(address: &str, spec: RunSpec) -> anyhow::Result<()> {
 
 /// The coordinator a client command talks to: `--server`, or one started in this process
 /// serving the runs under `runs_root`, which the caller shuts down when done.
-async fn coordinator_in(server: Option<&str>, runs_root: PathBuf) -> anyhow::Result<(Option<InProcessServer>, String)> {
+async fn coordinator_in(
+    server: Option<&str>,
+    runs_root: PathBuf,
+    skills_root: PathBuf,
+) -> anyhow::Result<(Option<InProcessServer>, String)> {
     match server {
         Some(address) => Ok((None, address.to_string())),
         None => {
             let exe = std::env::current_exe().context("finding the praxis executable")?;
-            let server = InProcessServer::start(exe, runs_root).await?;
+            let server = InProcessServer::start(exe, runs_root, skills_root).await?;
             let address = server.addr.to_string();
             Ok((Some(server), address))
         }
@@ -296,8 +342,13 @@ pub async fn resume(args: crate::ResumeArgs) -> anyhow::Result<()> {
     let run_dir = std::path::absolute(&args.run_dir)?;
     // A coordinator started here serves the folder the run lies in; a server only its own.
     let root = run_dir.parent().map_or_else(|| PathBuf::from("/"), PathBuf::from);
+    // ... and the folder of the run's own skills file.
+    let skills_root = match praxis_proto::config::RunConfig::load(&run_dir) {
+        Ok(config) if !config.skills.as_os_str().is_empty() => config.skills.parent().map_or_else(|| PathBuf::from("/"), PathBuf::from),
+        _ => PathBuf::from(CACHE_DIR),
+    };
     let run_dir = run_dir.display().to_string();
-    let (server, address) = coordinator_in(args.server.as_deref(), root).await?;
+    let (server, address) = coordinator_in(args.server.as_deref(), root, skills_root).await?;
     let result = async {
         let mut client = connect(&address).await?;
         let request = praxis_proto::grpc::ResumeRunRequest { run_dir, actors: args.actors.unwrap_or(0) };
@@ -398,8 +449,9 @@ async fn follow(mut client: Client, status: RunStatus) -> anyhow::Result<()> {
 }
 
 /// Runs `spec` on an in-process coordinator and returns its epochs (for benchmarks).
-pub async fn run_to_end(exe: PathBuf, runs_root: PathBuf, spec: RunSpec) -> anyhow::Result<Vec<EpochMetrics>> {
-    let server = InProcessServer::start(exe, runs_root).await?;
+pub async fn run_to_end(exe: PathBuf, runs_root: PathBuf, mut spec: RunSpec) -> anyhow::Result<Vec<EpochMetrics>> {
+    let skills_root = skills_root_of(&mut spec)?;
+    let server = InProcessServer::start(exe, runs_root, skills_root).await?;
     let result = watch_to_end(&server.addr.to_string(), spec).await;
     server.shutdown().await;
     result
@@ -430,10 +482,8 @@ fn server_token(args: &ServeArgs) -> anyhow::Result<Option<String>> {
         Some(path) => Some(std::fs::read_to_string(path).with_context(|| format!("--token-file {}", path.display()))?.trim().to_string()),
         None => std::env::var("PRAXIS_TOKEN").ok().filter(|t| !t.is_empty()),
     };
-    if let Some(token) = &token
-        && (token.len() < 16 || !token.bytes().all(|b| b.is_ascii_graphic()))
-    {
-        bail!("the bearer token must be at least 16 printable ASCII characters without spaces");
+    if let Some(token) = &token {
+        check_token("the admin token", token)?;
     }
     if let Some(token) = &token
         && token.starts_with(PLACEHOLDER_TOKEN_PREFIX)
@@ -443,12 +493,86 @@ fn server_token(args: &ServeArgs) -> anyhow::Result<Option<String>> {
     Ok(token)
 }
 
-/// `praxis serve`.
-pub async fn serve(args: ServeArgs) -> anyhow::Result<()> {
-    let token = server_token(&args)?;
+/// A bearer token's rules: printable ASCII, no spaces, at least 16 characters.
+fn check_token(what: &str, token: &str) -> anyhow::Result<()> {
+    if token.len() < 16 || !token.bytes().all(|b| b.is_ascii_graphic()) {
+        bail!("{what}: a bearer token must be at least 16 printable ASCII characters without spaces");
+    }
+    Ok(())
+}
+
+/// The most host credentials a server reads.
+pub const MAX_HOST_CREDENTIALS: usize = 4096;
+
+/// `--host-credentials FILE`: `NAME TOKEN` lines; names valid host names, each once, and
+/// no token the admin's.
+fn host_credentials(path: &std::path::Path, admin: &str) -> anyhow::Result<Vec<(String, String)>> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("--host-credentials {}", path.display()))?;
+    let mut credentials: Vec<(String, String)> = Vec::new();
+    for (number, line) in text.lines().enumerate() {
+        let line = line.split('#').next().unwrap_or("").trim();
+        if line.is_empty() {
+            continue;
+        }
+        let at = format!("--host-credentials {}:{}", path.display(), number + 1);
+        let mut words = line.split_whitespace();
+        let (Some(name), Some(token), None) = (words.next(), words.next(), words.next()) else {
+            bail!("{at}: a line is `NAME TOKEN`");
+        };
+        if name != "*"
+            && let Err(rule) = praxis_coordinator::hosts::validate_host_name(name)
+        {
+            bail!("{at}: name {name:?}: {rule} (or * for a fleet credential)");
+        }
+        check_token(&at, token)?;
+        if token.starts_with(PLACEHOLDER_TOKEN_PREFIX) {
+            bail!("{at}: host {name}'s token is deploy/k8s's placeholder, known to everyone: set a secret of your own");
+        }
+        if token == admin {
+            bail!("{at}: host {name}'s token is the admin token; a host credential must be its own");
+        }
+        if credentials.iter().any(|(n, t)| t == token || (n == name && name != "*")) {
+            bail!("{at}: host {name} or this token has a credential already");
+        }
+        credentials.push((name.to_string(), token.to_string()));
+    }
+    if credentials.len() > MAX_HOST_CREDENTIALS {
+        bail!("--host-credentials {}: {} credentials, at most {MAX_HOST_CREDENTIALS}", path.display(), credentials.len());
+    }
+    Ok(credentials)
+}
+
+/// What `praxis serve` lets in: its tokens and TLS.
+fn server_access(args: &ServeArgs) -> anyhow::Result<praxis_coordinator::server::Access> {
+    let token = server_token(args)?;
+    if token.is_none() && args.require_token {
+        bail!("--require-token: no token (--token-file FILE or PRAXIS_TOKEN)");
+    }
     if !args.bind.ip().is_loopback() && token.is_none() {
         bail!("--bind {}: a non-loopback address needs a bearer token (--token-file FILE or PRAXIS_TOKEN)", args.bind);
     }
+    let hosts = match (&args.host_credentials, &token) {
+        (None, _) => Vec::new(),
+        (Some(_), None) => {
+            bail!("--host-credentials needs an admin token too (--token-file FILE or PRAXIS_TOKEN): without one nothing is checked")
+        }
+        (Some(path), Some(admin)) => host_credentials(path, admin)?,
+    };
+    let read = |flag: &str, path: &std::path::Path| std::fs::read(path).with_context(|| format!("{flag} {}", path.display()));
+    let tls = match (&args.tls_cert, &args.tls_key) {
+        (Some(cert), Some(key)) => Some(praxis_coordinator::server::Tls {
+            cert: read("--tls-cert", cert)?,
+            key: read("--tls-key", key)?,
+            client_ca: args.tls_client_ca.as_deref().map(|ca| read("--tls-client-ca", ca)).transpose()?,
+        }),
+        _ => None,
+    };
+    Ok(praxis_coordinator::server::Access { token, hosts, tls })
+}
+
+/// `praxis serve`.
+pub async fn serve(args: ServeArgs) -> anyhow::Result<()> {
+    let access = server_access(&args)?;
     let listener = TcpListener::bind(args.bind).await.with_context(|| format!("binding {}", args.bind))?;
     let exe = std::env::current_exe().context("finding the praxis executable")?;
     // The first stdout line says where it serves (useful with --bind 127.0.0.1:0).
@@ -462,7 +586,7 @@ pub async fn serve(args: ServeArgs) -> anyhow::Result<()> {
         max_store_bytes: args.max_store_mb << 20,
         max_evaluations: args.max_evaluations.max(1),
     };
-    let coordinator = Coordinator::with_limits(exe, args.runs_root.clone(), limits);
+    let coordinator = Coordinator::with_limits(exe, args.runs_root.clone(), limits).with_skills_root(args.skills_root.clone());
     let found = tokio::task::spawn_blocking({
         let coordinator = coordinator.clone();
         move || coordinator.rediscover()
@@ -475,7 +599,7 @@ pub async fn serve(args: ServeArgs) -> anyhow::Result<()> {
     // SIGTERM's default action would end the server and orphan its runs' processes.
     let mut terminate =
         tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()).context("installing a SIGTERM handler")?;
-    praxis_coordinator::server::serve_with_auth(listener, coordinator, token.as_deref(), async move {
+    praxis_coordinator::server::serve_with_access(listener, coordinator, access, async move {
         tokio::select! {
             _ = tokio::signal::ctrl_c() => {}
             _ = terminate.recv() => {}

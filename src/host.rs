@@ -53,9 +53,14 @@ pub struct HostArgs {
     /// [default: /tmp/praxis-host-<name>].
     #[arg(long)]
     pub work_dir: Option<PathBuf>,
-    /// File holding the bearer token [default: the `PRAXIS_TOKEN` variable].
+    /// File holding the bearer token — the host's own credential, or the admin token
+    /// [default: the `PRAXIS_TOKEN` variable].
     #[arg(long)]
     pub token_file: Option<PathBuf>,
+    /// The CA (PEM) of a TLS coordinator's certificate [default: the `PRAXIS_TLS_CA`
+    /// variable; neither: plaintext].
+    #[arg(long, value_name = "FILE")]
+    pub tls_ca: Option<PathBuf>,
     /// The run to join [default: the newest running run].
     #[arg(long)]
     pub run: Option<String>,
@@ -103,6 +108,12 @@ fn bearer(args: &HostArgs) -> anyhow::Result<Option<tonic::metadata::MetadataVal
     token.map(|t| format!("Bearer {t}").parse().context("the bearer token is not a valid header value")).transpose()
 }
 
+/// What a host authenticates with: its bearer token, and the CA of a TLS coordinator.
+struct Auth {
+    token: Option<tonic::metadata::MetadataValue<tonic::metadata::Ascii>>,
+    tls_ca: Option<PathBuf>,
+}
+
 /// Whether a refusal will not change by trying again (a wrong token, build or request).
 fn fatal(status: &tonic::Status) -> bool {
     matches!(
@@ -118,7 +129,7 @@ pub async fn run(args: HostArgs) -> anyhow::Result<()> {
         ActorCount::Count(n) => n,
         ActorCount::Auto => std::thread::available_parallelism().map_or(1, |n| n.get() as u32),
     };
-    let token = bearer(&args)?;
+    let auth = Auth { token: bearer(&args)?, tls_ca: args.tls_ca.clone().or_else(crate::client::tls_ca_from_env) };
     let work_dir = args.work_dir.clone().unwrap_or_else(|| PathBuf::from(format!("/tmp/praxis-host-{name}")));
     std::fs::create_dir_all(&work_dir).with_context(|| format!("--work-dir {}", work_dir.display()))?;
     let exe = std::env::current_exe().context("locating the praxis executable")?;
@@ -138,7 +149,7 @@ pub async fn run(args: HostArgs) -> anyhow::Result<()> {
     info!(name, actors, coordinator = args.coordinator, "actor host starting");
     loop {
         connection += 1;
-        let session = serve(&args.coordinator, &hello, token.clone(), &work_dir, &exe, connection, &stop);
+        let session = serve(&args.coordinator, &hello, &auth, &work_dir, &exe, connection, &stop);
         let end = tokio::select! {
             end = session => end,
             _ = tokio::signal::ctrl_c() => { stop.store(true, Ordering::SeqCst); return Ok(()) }
@@ -175,14 +186,14 @@ fn refused(status: tonic::Status) -> Refused {
 async fn serve(
     coordinator: &str,
     hello: &HostHello,
-    token: Option<tonic::metadata::MetadataValue<tonic::metadata::Ascii>>,
+    auth: &Auth,
     work_dir: &Path,
     exe: &Path,
     connection: u32,
     stop: &Arc<AtomicBool>,
 ) -> Result<End, Refused> {
-    let channel = tonic::transport::Endpoint::from_shared(crate::client::endpoint(coordinator))
-        .map_err(|e| Refused::Fatal(tonic::Status::invalid_argument(format!("--coordinator {coordinator:?}: {e}"))))?
+    let channel = crate::client::channel_endpoint(coordinator, auth.tls_ca.as_deref())
+        .map_err(|e| Refused::Fatal(tonic::Status::invalid_argument(format!("--coordinator {coordinator:?}: {e:#}"))))?
         .connect_timeout(Duration::from_secs(3))
         .tcp_nodelay(true)
         .http2_keep_alive_interval(Duration::from_secs(1))
@@ -193,7 +204,7 @@ async fn serve(
         .connect()
         .await
         .map_err(|e| Refused::Retry(format!("connecting to {coordinator}: {e}")))?;
-    let mut client = HostsClient::with_interceptor(channel, TokenFromEnv(token))
+    let mut client = HostsClient::with_interceptor(channel, TokenFromEnv(auth.token.clone()))
         .max_decoding_message_size(MAX_MESSAGE_BYTES)
         .max_encoding_message_size(MAX_MESSAGE_BYTES);
     let (out, out_rx) = mpsc::channel::<HostMessage>(32);

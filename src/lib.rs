@@ -220,9 +220,32 @@ pub struct ServeArgs {
     /// default: the `PRAXIS_TOKEN` variable. Clients send `PRAXIS_TOKEN`.
     #[arg(long)]
     pub token_file: Option<PathBuf>,
+    /// Refuse to start without a token, also on loopback (where no token is the default,
+    /// for one user's own machine).
+    #[arg(long)]
+    pub require_token: bool,
+    /// File of host credentials, one `NAME TOKEN` a line (`#` starts a comment): a host
+    /// sending TOKEN may only join runs (praxis.v1.Hosts), and only as host NAME; NAME `*`
+    /// is a fleet credential, any name. A host's slot in a run takes back only the
+    /// credential it joined with. Needs an admin token.
+    #[arg(long, value_name = "FILE")]
+    pub host_credentials: Option<PathBuf>,
+    /// The server's TLS certificate chain (PEM); with --tls-key, every connection is TLS.
+    #[arg(long, value_name = "FILE", requires = "tls_key")]
+    pub tls_cert: Option<PathBuf>,
+    /// The private key of --tls-cert (PEM).
+    #[arg(long, value_name = "FILE", requires = "tls_cert")]
+    pub tls_key: Option<PathBuf>,
+    /// A CA (PEM) whose certificate every client must present (mutual TLS).
+    #[arg(long, value_name = "FILE", requires = "tls_cert")]
+    pub tls_client_ca: Option<PathBuf>,
     /// Folder of runs that do not name a run_dir.
     #[arg(long, default_value = "runs")]
     pub runs_root: PathBuf,
+    /// Folder every skills file a run names must lie in (a path relative to it, or an
+    /// absolute one inside it): where `praxis pretrain` caches them by default.
+    #[arg(long, default_value = crate::client::CACHE_DIR)]
+    pub skills_root: PathBuf,
     /// Runs running or starting at once; past it StartRun and ResumeRun are refused
     /// (RESOURCE_EXHAUSTED).
     #[arg(long, default_value_t = praxis_coordinator::Limits::default().max_runs)]

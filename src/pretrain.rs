@@ -59,7 +59,13 @@ impl PretrainArgs {
     /// The defaults of the command line, for `dataset`.
     pub fn defaults(dataset: Dataset) -> Self {
         Self {
-            demos: crate::demos::DemosArgs { dataset, episodes: 600, seed: 1, workers: None, cache_dir: PathBuf::from(".praxis-cache") },
+            demos: crate::demos::DemosArgs {
+                dataset,
+                episodes: 600,
+                seed: 1,
+                workers: None,
+                cache_dir: PathBuf::from(crate::client::CACHE_DIR),
+            },
             steps: 3000,
             bc_steps: 1500,
             dagger_rounds: 4,

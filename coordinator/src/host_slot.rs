@@ -15,6 +15,8 @@ use tokio::sync::watch;
 #[derive(Debug)]
 pub struct HostSlot {
     pub name: String,
+    /// The credential the host first joined with: only it (or the admin) rejoins the slot.
+    pub credential: crate::server::HostIdentity,
     pub address: String,
     pub offered: u32,
     /// Actors of it the fleet should count (`ScaleActors` with `host`; at most `offered`).

@@ -75,7 +75,7 @@ impl RunHandle {
 
     /// Admits `hello`'s host to the run (or readmits it under its name), and starts the
     /// relay with the first one.
-    fn attach_host(&self, hello: &HostHello, address: String) -> Result<Session, Status> {
+    fn attach_host(&self, hello: &HostHello, address: String, who: &crate::server::HostIdentity) -> Result<Session, Status> {
         if !self.running() {
             return Err(Status::failed_precondition(format!("run {}: not running", self.config.run_id)));
         }
@@ -108,11 +108,19 @@ impl RunHandle {
                     hello.name, self.config.run_id, record.hosts[index].address
                 )));
             }
+            // A lost host's slot goes back to the credential it joined with (or the admin).
+            Some(index) if *who != crate::server::HostIdentity::Admin && record.hosts[index].credential != *who => {
+                return Err(Status::permission_denied(format!(
+                    "name = {:?}: host {} of run {} joined with another credential",
+                    hello.name, hello.name, self.config.run_id
+                )));
+            }
             Some(index) => index,
             None => {
                 let (assign, _) = watch::channel(Vec::new());
                 record.hosts.push(HostSlot {
                     name: hello.name.clone(),
+                    credential: who.clone(),
                     address: String::new(),
                     offered: 0,
                     target: 0,
@@ -323,6 +331,7 @@ impl Hosts for HostService {
 
     async fn join(&self, request: Request<Streaming<HostMessage>>) -> Result<Response<CommandStream>, Status> {
         let address = request.remote_addr().map_or_else(|| "unknown".to_string(), |a| a.to_string());
+        let who = request.extensions().get::<crate::server::HostIdentity>().cloned().unwrap_or(crate::server::HostIdentity::Admin);
         let mut inbound = request.into_inner();
         let hello = match tokio::time::timeout(HELLO_TIMEOUT, inbound.message()).await {
             Ok(Ok(Some(HostMessage { message: Some(host_message::Message::Hello(hello)) }))) => hello,
@@ -331,6 +340,14 @@ impl Hosts for HostService {
             Err(_) => return Err(Status::deadline_exceeded(format!("no hello within {} s", HELLO_TIMEOUT.as_secs()))),
         };
         validate_hello(&hello)?;
+        // A host credential joins under its own name only, so no host takes another's slot.
+        if !who.may_join_as(&hello.name) {
+            let crate::server::HostIdentity::Named(bound) = &who else { unreachable!("only a named credential is bound") };
+            return Err(Status::permission_denied(format!(
+                "name = {:?}: this host's credential is bound to the name {bound:?}",
+                hello.name
+            )));
+        }
         let run = self.pick_run(&hello.run_id)?;
         let skills = if run.config.skills.as_os_str().is_empty() {
             Vec::new()
@@ -342,7 +359,7 @@ impl Hosts for HostService {
                 .map_err(|e| Status::internal(e.to_string()))?
                 .map_err(|e| Status::internal(format!("the run's skills file: {e}")))?
         };
-        let session = run.attach_host(&hello, address.clone()).map_err(|status| {
+        let session = run.attach_host(&hello, address.clone(), &who).map_err(|status| {
             // The newest run ended between the pick and the attach: the host waits for the
             // next one. A host that named its run is told it is over.
             if status.code() == tonic::Code::FailedPrecondition && hello.run_id.is_empty() {

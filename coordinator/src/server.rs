@@ -20,15 +20,77 @@ pub enum ServeError {
     Transport(#[from] tonic::transport::Error),
 }
 
-/// Checks `authorization: Bearer <token>` on every request when a token is set.
+/// Who may call what: the admin token opens every service; a host credential opens only
+/// `praxis.v1.Hosts`, and a host joins only under the name its credential is bound to.
+/// With no admin token (the one-user default on loopback) nothing is checked.
+#[derive(Clone, Default)]
+pub struct Access {
+    /// The admin token (`authorization: Bearer <token>`).
+    pub token: Option<String>,
+    /// Host credentials: (host name, token); the name `*` makes a fleet credential, which
+    /// joins under any name not yet joined with another credential.
+    pub hosts: Vec<(String, String)>,
+    /// TLS for every connection: the server's certificate chain and key (PEM), and a CA
+    /// whose certificate a client must present, if any.
+    pub tls: Option<Tls>,
+}
+
+/// The PEM files of a TLS server.
+#[derive(Clone)]
+pub struct Tls {
+    pub cert: Vec<u8>,
+    pub key: Vec<u8>,
+    pub client_ca: Option<Vec<u8>>,
+}
+
+/// The credential a host's request came with. A host's slot in a run keeps the
+/// credential it first joined with, and only that one (or the admin) may rejoin it.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum HostIdentity {
+    /// The admin token, or no token set: any name.
+    Admin,
+    /// The credential of one host name.
+    Named(String),
+    /// A fleet credential (its line in the credentials, counted from 0): any name.
+    Fleet(usize),
+}
+
+impl HostIdentity {
+    /// Whether a host with this credential may join as `name`.
+    pub fn may_join_as(&self, name: &str) -> bool {
+        match self {
+            Self::Named(bound) => bound == name,
+            Self::Admin | Self::Fleet(_) => true,
+        }
+    }
+}
+
+/// Checks `authorization: Bearer <token>` against the admin token, and on the hosts
+/// service also against the host credentials.
 #[derive(Clone)]
 pub struct BearerAuth {
     expected: Option<Vec<u8>>,
+    /// Host credentials as expected headers, with who each is; empty on the services only
+    /// the admin may call.
+    hosts: Vec<(HostIdentity, Vec<u8>)>,
 }
 
 impl BearerAuth {
     pub fn new(token: Option<&str>) -> Self {
-        Self { expected: token.map(|t| format!("Bearer {t}").into_bytes()) }
+        Self { expected: token.map(|t| format!("Bearer {t}").into_bytes()), hosts: Vec::new() }
+    }
+
+    /// For the hosts service: the admin token, or a host credential.
+    fn for_hosts(token: Option<&str>, hosts: &[(String, String)]) -> Self {
+        let hosts = hosts
+            .iter()
+            .enumerate()
+            .map(|(i, (name, t))| {
+                let who = if name == "*" { HostIdentity::Fleet(i) } else { HostIdentity::Named(name.clone()) };
+                (who, format!("Bearer {t}").into_bytes())
+            })
+            .collect();
+        Self { hosts, ..Self::new(token) }
     }
 }
 
@@ -38,12 +100,27 @@ fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {
 }
 
 impl tonic::service::Interceptor for BearerAuth {
-    fn call(&mut self, request: tonic::Request<()>) -> Result<tonic::Request<()>, tonic::Status> {
-        let Some(expected) = &self.expected else { return Ok(request) };
-        match request.metadata().get("authorization") {
-            Some(value) if constant_time_eq(value.as_bytes(), expected) => Ok(request),
-            Some(_) => Err(tonic::Status::unauthenticated("authorization: the bearer token does not match")),
-            None => Err(tonic::Status::unauthenticated("authorization: missing (send `authorization: Bearer <token>`)")),
+    fn call(&mut self, mut request: tonic::Request<()>) -> Result<tonic::Request<()>, tonic::Status> {
+        let Some(expected) = &self.expected else {
+            request.extensions_mut().insert(HostIdentity::Admin);
+            return Ok(request);
+        };
+        let Some(value) = request.metadata().get("authorization") else {
+            return Err(tonic::Status::unauthenticated("authorization: missing (send `authorization: Bearer <token>`)"));
+        };
+        let value = value.as_bytes();
+        if constant_time_eq(value, expected) {
+            request.extensions_mut().insert(HostIdentity::Admin);
+            return Ok(request);
+        }
+        // Every credential is compared, so the time taken does not tell which matched.
+        let host = self.hosts.iter().fold(None, |found, (who, t)| if constant_time_eq(value, t) { Some(who.clone()) } else { found });
+        match host {
+            Some(who) => {
+                request.extensions_mut().insert(who);
+                Ok(request)
+            }
+            None => Err(tonic::Status::unauthenticated("authorization: the bearer token does not match")),
         }
     }
 }
@@ -51,16 +128,17 @@ impl tonic::service::Interceptor for BearerAuth {
 /// Serves `coordinator` on `listener` until `shutdown` resolves, then stops every run.
 /// The caller binds the listener, so a test can serve on 127.0.0.1:0.
 pub async fn serve(listener: TcpListener, coordinator: Coordinator, shutdown: impl Future<Output = ()> + Send) -> Result<(), ServeError> {
-    serve_with_auth(listener, coordinator, None, shutdown).await
+    serve_with_access(listener, coordinator, Access::default(), shutdown).await
 }
 
-/// [`serve`] with every RPC of control and reflection requiring `token` when one is given.
-/// The health service answers without it: it tells only whether the coordinator serves,
-/// and probes that cannot send headers (Kubernetes' `grpc` probes) must reach it.
-pub async fn serve_with_auth(
+/// [`serve`] with every RPC of control and reflection requiring the admin token when one
+/// is given, the hosts service taking host credentials too, and TLS when configured.
+/// The health service answers without a token: it tells only whether the coordinator
+/// serves, and probes that cannot send headers (Kubernetes' `grpc` probes) must reach it.
+pub async fn serve_with_access(
     listener: TcpListener,
     coordinator: Coordinator,
-    token: Option<&str>,
+    access: Access,
     shutdown: impl Future<Output = ()> + Send,
 ) -> Result<(), ServeError> {
     let (health_reporter, health_service) = tonic_health::server::health_reporter();
@@ -88,11 +166,20 @@ pub async fn serve_with_auth(
         }
         stream
     });
-    let auth = BearerAuth::new(token);
+    let auth = BearerAuth::new(access.token.as_deref());
+    let host_auth = BearerAuth::for_hosts(access.token.as_deref(), &access.hosts);
     let hosts = HostsServer::new(HostService::new(coordinator.clone()))
         .max_decoding_message_size(MAX_HOST_MESSAGE_BYTES)
         .max_encoding_message_size(MAX_HOST_MESSAGE_BYTES);
-    let result = tonic::transport::Server::builder()
+    let mut builder = tonic::transport::Server::builder();
+    if let Some(tls) = &access.tls {
+        let mut config = tonic::transport::ServerTlsConfig::new().identity(tonic::transport::Identity::from_pem(&tls.cert, &tls.key));
+        if let Some(ca) = &tls.client_ca {
+            config = config.client_ca_root(tonic::transport::Certificate::from_pem(ca));
+        }
+        builder = builder.tls_config(config)?;
+    }
+    let result = builder
         // Host streams carry segments: windows for a few epochs' frames in flight, and
         // keepalives so a dead connection is noticed even when nothing is sent.
         .initial_stream_window_size(Some(4 << 20))
@@ -100,7 +187,7 @@ pub async fn serve_with_auth(
         .http2_keepalive_interval(Some(std::time::Duration::from_secs(1)))
         .http2_keepalive_timeout(Some(crate::hosts::HOST_TIMEOUT))
         .add_service(health_service)
-        .add_service(InterceptedService::new(hosts, auth.clone()))
+        .add_service(InterceptedService::new(hosts, host_auth))
         .add_service(InterceptedService::new(reflection, auth.clone()))
         .add_service(InterceptedService::new(reflection_v1alpha, auth.clone()))
         .add_service(InterceptedService::new(

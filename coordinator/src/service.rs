@@ -70,6 +70,8 @@ pub struct Coordinator {
     runs: Arc<Runs>,
     launch: LaunchConfig,
     runs_root: PathBuf,
+    /// The folder every skills file a client names must lie in.
+    skills_root: PathBuf,
     pub(crate) limits: Limits,
     /// One permit per Evaluate call that may run now ([`Limits::max_evaluations`]).
     evaluations: Arc<tokio::sync::Semaphore>,
@@ -102,7 +104,15 @@ impl Coordinator {
     /// [`Coordinator::new`] with other [`Limits`].
     pub fn with_limits(exe: PathBuf, runs_root: PathBuf, limits: Limits) -> Self {
         let evaluations = Arc::new(tokio::sync::Semaphore::new(limits.max_evaluations.max(1)));
-        Self { runs: Arc::new(Runs::default()), launch: LaunchConfig { exe }, runs_root, limits, evaluations }
+        let skills_root = runs_root.clone();
+        Self { runs: Arc::new(Runs::default()), launch: LaunchConfig { exe }, runs_root, skills_root, limits, evaluations }
+    }
+
+    /// Skills files come from `dir` (default: the runs root): a spec's `skills` is a path
+    /// relative to it, or an absolute one that resolves inside it.
+    pub fn with_skills_root(mut self, dir: PathBuf) -> Self {
+        self.skills_root = dir;
+        self
     }
 
     pub(crate) fn runs(&self) -> &Runs {
@@ -302,8 +312,8 @@ impl Control for Coordinator {
     async fn start_run(&self, request: Request<StartRunRequest>) -> Result<Response<RunStatus>, Status> {
         let spec = request.into_inner().spec.unwrap_or_default();
         // Resolving reads the skills file: off the async runtime.
-        let runs_root = self.runs_root.clone();
-        let config = tokio::task::spawn_blocking(move || spec::resolve(&spec, &runs_root))
+        let (runs_root, skills_root) = (self.runs_root.clone(), self.skills_root.clone());
+        let config = tokio::task::spawn_blocking(move || spec::resolve_served(&spec, &runs_root, &skills_root))
             .await
             .map_err(|e| Status::internal(format!("resolving the spec: {e}")))?
             .map_err(|e| Status::invalid_argument(e.to_string()))?;
@@ -354,6 +364,15 @@ impl Control for Coordinator {
             config.actors = request.actors;
         }
         config.validate().map_err(|e| Status::invalid_argument(e.to_string().replace("invalid run spec", "actors")))?;
+        // A config.toml planted in the root names no file outside the skills root either.
+        if !config.skills.as_os_str().is_empty() {
+            config.skills = spec::inside(&self.skills_root, &config.skills.to_string_lossy()).map_err(|e| {
+                Status::invalid_argument(format!(
+                    "skills = {:?} (in the run's config.toml): not inside the skills root ({e})",
+                    config.skills
+                ))
+            })?;
+        }
         // The checkpoint the learner will resume from: the newest that verifies (a corrupt
         // newest one is passed over, and the learner says so in the run's events).
         let (dir, _) = praxis_proto::checkpoint::resumable(&run_dir)

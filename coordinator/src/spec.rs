@@ -14,8 +14,19 @@ pub fn available_cores() -> u32 {
 /// Applies the built-in defaults to every field left at 0 / "" and validates the result,
 /// including the skills file of a skill-based algo (readable, intact, made for the task's
 /// observations, and a horizon equal to `segment_steps`). Every invalid field is named,
-/// with its value, in the error.
+/// with its value, in the error. The skills file is read where the spec names it: for
+/// tools of the user's own; a server confines it with [`resolve_served`].
 pub fn resolve(spec: &RunSpec, runs_root: &Path) -> Result<RunConfig, ConfigErrors> {
+    resolve_with(spec, runs_root, None)
+}
+
+/// [`resolve`] for a spec a client sent: its skills file must lie inside `skills_root`
+/// (a path relative to it, or an absolute one that resolves inside it).
+pub fn resolve_served(spec: &RunSpec, runs_root: &Path, skills_root: &Path) -> Result<RunConfig, ConfigErrors> {
+    resolve_with(spec, runs_root, Some(skills_root))
+}
+
+fn resolve_with(spec: &RunSpec, runs_root: &Path, skills_root: Option<&Path>) -> Result<RunConfig, ConfigErrors> {
     // The names first: a field that names nothing known is answered with the known names.
     let mut name_errors = Vec::new();
     let task = parse_name("task", &spec.task, defaults::TASK, &mut name_errors);
@@ -38,11 +49,20 @@ pub fn resolve(spec: &RunSpec, runs_root: &Path) -> Result<RunConfig, ConfigErro
     let hippo = apply_hippo_overrides(spec.hippo.as_ref());
     let hippo_latents = hippo.latents;
     let needs_skills = algo.needs_skills(hippo_latents);
+    // A file that cannot be read keeps its name, for the checks that need one named.
+    let mut skills = if needs_skills { PathBuf::from(&spec.skills) } else { PathBuf::new() };
     let skills_meta = if spec.skills.is_empty() || !needs_skills {
         None
     } else {
-        match SkillsFile::read(Path::new(&spec.skills)) {
-            Ok(file) => Some(file.meta),
+        let path = match skills_root {
+            None => Ok(PathBuf::from(&spec.skills)),
+            Some(root) => inside(root, &spec.skills).map_err(|e| format!("must be a file inside the skills root ({e})")),
+        };
+        match path.and_then(|path| SkillsFile::read(&path).map(|file| (path, file))) {
+            Ok((path, file)) => {
+                skills = path;
+                Some(file.meta)
+            }
             Err(e) => {
                 skill_errors.push(FieldError { field: "skills".into(), value: format!("{:?}", spec.skills), reason: e });
                 None
@@ -66,7 +86,6 @@ pub fn resolve(spec: &RunSpec, runs_root: &Path) -> Result<RunConfig, ConfigErro
             reason: format!("{what} takes no skills file"),
         });
     }
-    let skills = if needs_skills { PathBuf::from(&spec.skills) } else { PathBuf::new() };
     let mut config = RunConfig {
         task,
         variant,

@@ -15,6 +15,7 @@ spec:
       labels:
         app.kubernetes.io/name: praxis-actor-host
     spec:
+      automountServiceAccountToken: false
       securityContext:
         runAsNonRoot: true
         runAsUser: 10001
@@ -53,17 +54,21 @@ spec:
               valueFrom:
                 fieldRef:
                   fieldPath: metadata.name
+            # The fleet's host credential: it can join runs and nothing else.
             - name: PRAXIS_TOKEN
               valueFrom:
                 secretKeyRef:
                   name: praxis-token
-                  key: token
+                  key: host-token
           resources:
             requests:
               cpu: "4"
               memory: 2Gi
+              ephemeral-storage: 1Gi
             limits:
+              cpu: "64"
               memory: 8Gi
+              ephemeral-storage: 4Gi
           securityContext:
             allowPrivilegeEscalation: false
             readOnlyRootFilesystem: true

@@ -31,6 +31,8 @@ spec:
       labels:
         app.kubernetes.io/name: praxis-coordinator
     spec:
+      # The coordinator calls no Kubernetes API: no service-account token in the pod.
+      automountServiceAccountToken: false
       securityContext:
         runAsNonRoot: true
         runAsUser: 10001
@@ -52,6 +54,9 @@ spec:
             - /var/lib/praxis/runs
             - --token-file
             - /etc/praxis/token/token
+            - --require-token
+            - --host-credentials
+            - /etc/praxis/token/hosts
           workingDir: /var/lib/praxis
           env:
             - name: RUST_LOG
@@ -87,8 +92,11 @@ spec:
             requests:
               cpu: "2"
               memory: 4Gi
+              ephemeral-storage: 1Gi
             limits:
+              cpu: "16"
               memory: 16Gi
+              ephemeral-storage: 4Gi
           securityContext:
             allowPrivilegeEscalation: false
             readOnlyRootFilesystem: true

@@ -11,6 +11,7 @@ resources:
   - namespace.yaml
   - coordinator.yaml
   - actor-hosts.yaml
+  - network-policy.yaml
 images:
   - name: praxis
     newName: praxis
@@ -19,9 +20,13 @@ configMapGenerator:
   - name: praxis-spec
     files:
       - spec.toml
-# The coordinator refuses this placeholder at start: an overlay must replace it, e.g.
-#   secretGenerator: [{name: praxis-token, behavior: replace, files: [token=token.txt]}]
+# The coordinator refuses these placeholders at start: an overlay replaces them (see
+# deploy/k8s-overlay-example). `token` is the admin token (the whole control API); `host-token` is
+# the actor hosts' fleet credential, which can only join runs, and `hosts` the
+# coordinator's list of host credentials (`* <host-token>`).
 secretGenerator:
   - name: praxis-token
     literals:
       - token=change-me-before-deploying-praxis
+      - host-token=change-me-host-credential-praxis
+      - hosts=* change-me-host-credential-praxis

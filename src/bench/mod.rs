@@ -189,7 +189,8 @@ impl BenchRun {
         use praxis_proto::config::Algo;
         let algo = algo.unwrap_or(if task.info().dataset.is_some() { Algo::Dsr } else { Algo::Ppo });
         let skills = if algo.needs_skills(praxis_proto::config::HippoConfig::default().latents) {
-            crate::pretrain::skills_for(task, None, algo)?
+            // Absolute: the in-process coordinator's skills root is the file's folder.
+            std::path::absolute(crate::pretrain::skills_for(task, None, algo)?)?.display().to_string()
         } else {
             String::new()
         };
@@ -248,7 +249,8 @@ fn hosts(
         bench.spec(actors, epochs, steps_per_actor * u64::from(fleet), format!("bench-hosts-{}-{name}", std::process::id()))
     };
     let result: anyhow::Result<_> = runtime.block_on(async {
-        let server = crate::client::InProcessServer::start(exe.clone(), root.join("runs")).await?;
+        let skills_root = crate::client::skills_root_of(&mut spec(1, "probe"))?;
+        let server = crate::client::InProcessServer::start(exe.clone(), root.join("runs"), skills_root).await?;
         let address = server.addr.to_string();
         let measured = async {
             let local = crate::client::watch_to_end(&address, spec(fleet, "local")).await?;
@@ -306,7 +308,7 @@ async fn watched_run(
     tag: &str,
 ) -> anyhow::Result<f64> {
     use praxis_proto::grpc::{RunSpec, StartRunRequest, WatchRunRequest, run_event};
-    let server = crate::client::InProcessServer::start(exe, runs_root).await?;
+    let server = crate::client::InProcessServer::start(exe, runs_root, crate::client::CACHE_DIR.into()).await?;
     let result = async {
         let address = server.addr.to_string();
         let mut client = crate::client::connect(&address).await?;

@@ -881,23 +881,55 @@ fn rss_kib() -> u64 {
     status.lines().find_map(|l| l.strip_prefix("VmRSS:")).and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok()).unwrap()
 }
 
-/// A skills path that is a special file or larger than a skills file may be is refused
-/// before it is read — promptly, and without the server's memory growing — where reading
-/// `/dev/zero` used to grow it until it was killed.
+/// A skills path outside the server's skills root (absolute, through `..` or through a
+/// symlink), a special file or one larger than a skills file may be is refused before it is
+/// read — promptly, and without the server's memory growing — where reading `/dev/zero`
+/// used to grow it until it was killed.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_special_or_oversized_skills_file_is_refused_before_it_is_read() {
+async fn a_skills_file_outside_the_skills_root_special_or_oversized_is_refused_before_it_is_read() {
     let server = TestServer::start("skills-files").await;
     let mut client = server.client().await;
-    let big = server.runs_root.join("big-skills.bin");
+    let dir = skills_root().join(format!("refused-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let big = dir.join("big-skills.bin");
     std::fs::File::create(&big).unwrap().set_len(praxis_proto::skills::MAX_SKILLS_BYTES + 1).unwrap();
+    let fifo = dir.join("fifo.bin");
+    let c_fifo = std::ffi::CString::new(fifo.as_os_str().as_encoded_bytes()).unwrap();
+    // SAFETY: mkfifo(3) with a NUL-terminated path.
+    assert_eq!(unsafe { libc::mkfifo(c_fifo.as_ptr(), 0o600) }, 0, "mkfifo {}", fifo.display());
+    // A file outside the root, reached by a link planted inside it and by `..`.
+    let outside = server.runs_root.join("outside-skills.bin");
+    std::fs::copy(block_skills(), &outside).unwrap();
+    std::os::unix::fs::symlink(&outside, dir.join("link.bin")).unwrap();
+    let beside = skills_root().parent().unwrap().join(format!("beside-{}.bin", std::process::id()));
+    std::fs::copy(block_skills(), &beside).unwrap();
+    let up = format!("../{}", beside.file_name().unwrap().to_str().unwrap());
     let before = rss_kib();
-    for (path, needle) in [("/dev/zero".to_string(), "not a regular file"), (big.display().to_string(), "a skills file is at most")] {
+    for (path, needle) in [
+        ("/dev/zero".to_string(), "inside the skills root"),
+        (outside.display().to_string(), "inside the skills root"),
+        (dir.join("link.bin").display().to_string(), "inside the skills root"),
+        (up, "inside the skills root"),
+        (fifo.display().to_string(), "not a regular file"),
+        (big.display().to_string(), "a skills file is at most"),
+    ] {
         let spec = RunSpec { algo: "ppo_bc".into(), task: "table_cleanup".into(), skills: path.clone(), ..good_spec() };
         let answer = tokio::time::timeout(Duration::from_secs(10), client.start_run(StartRunRequest { spec: Some(spec) })).await;
         let error = answer.expect("answered promptly").unwrap_err();
         assert_eq!(error.code(), Code::InvalidArgument, "{path}");
         assert!(error.message().contains(&format!("skills = {path:?}")) && error.message().contains(needle), "{path}: {}", error.message());
     }
+    // The same file inside the root, named relative to it, is taken.
+    let inside = dir.join("skills.bin");
+    std::fs::copy(block_skills(), &inside).unwrap();
+    let relative = inside.strip_prefix(skills_root()).unwrap().display().to_string();
+    let spec = RunSpec { algo: "dsr".into(), task: "slippery_push".into(), skills: relative, actors: 1, epochs: 1, ..Default::default() };
+    let status = client.start_run(StartRunRequest { spec: Some(spec) }).await.expect("a skills file inside the root is taken").into_inner();
+    assert_eq!(status.spec.as_ref().map(|s| s.skills.as_str()), Some(inside.canonicalize().unwrap().to_str().unwrap()));
+    client.stop_run(StopRunRequest { run_id: status.run_id.clone() }).await.unwrap();
+    std::fs::remove_dir_all(&dir).unwrap();
+    std::fs::remove_file(&beside).unwrap();
     let grown = rss_kib().saturating_sub(before);
     assert!(grown < 64 * 1024, "the server's memory grew by {grown} KiB");
     server.shutdown().await;

@@ -18,6 +18,9 @@ fn the_systemd_unit_starts_the_coordinator_on_loopback() {
     let unit = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../deploy/systemd/praxis-coordinator.service")).unwrap();
     let exec = unit.lines().find(|l| l.starts_with("ExecStart=")).expect("an ExecStart line");
     assert!(exec.contains(" serve ") && exec.contains("--bind 127.0.0.1:"), "{exec}");
+    // A token on loopback too: other users of the machine reach loopback.
+    assert!(exec.contains("--require-token") && exec.contains("--token-file"), "{exec}");
+    assert!(unit.lines().any(|l| l.starts_with("LoadCredential=token:")), "the token comes in as a systemd credential");
 }
 
 /// Runs `program args` and returns its stdout, failing with a clear message when it is
@@ -31,11 +34,18 @@ fn run_tool(program: &str, args: &[&str], install: &str) -> std::process::Output
 
 /// Every object of `kubectl kustomize deploy/k8s`, as JSON (PyYAML reads the stream).
 fn kustomized() -> (String, Vec<serde_json::Value>) {
-    let base = concat!(env!("CARGO_MANIFEST_DIR"), "/../deploy/k8s");
+    kustomized_at(std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../deploy/k8s")))
+}
+
+/// Every object of `kubectl kustomize DIR`, as JSON.
+fn kustomized_at(dir: &std::path::Path) -> (String, Vec<serde_json::Value>) {
+    let base = dir.to_str().unwrap();
     let built = run_tool("kubectl", &["kustomize", base], "install kubectl >= 1.14, which has kustomize built in");
-    assert!(built.status.success(), "kubectl kustomize deploy/k8s: {}", String::from_utf8_lossy(&built.stderr));
+    assert!(built.status.success(), "kubectl kustomize {base}: {}", String::from_utf8_lossy(&built.stderr));
     let yaml = String::from_utf8(built.stdout).unwrap();
-    let file = std::env::temp_dir().join(format!("praxis-kustomized-{}.yaml", std::process::id()));
+    static CALLS: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
+    let call = CALLS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let file = std::env::temp_dir().join(format!("praxis-kustomized-{}-{call}.yaml", std::process::id()));
     std::fs::write(&file, &yaml).unwrap();
     let json = common::OutputWithin::output_within(
         std::process::Command::new("python3")
@@ -104,7 +114,23 @@ fn the_kubernetes_base_runs_one_coordinator_behind_a_headless_service_with_hosts
         // The token comes from the generated Secret (kustomize renamed every reference).
         let token_env = container["env"].as_array().unwrap().iter().find(|e| e["name"] == "PRAXIS_TOKEN").expect("PRAXIS_TOKEN");
         assert_eq!(token_env["valueFrom"]["secretKeyRef"]["name"], secret, "{what}'s token");
+        assert_eq!(pod["automountServiceAccountToken"], false, "{what} mounts no service-account token");
+        for (kind, resource) in [("requests", "cpu"), ("limits", "cpu"), ("requests", "ephemeral-storage"), ("limits", "ephemeral-storage")]
+        {
+            assert!(container["resources"][kind][resource].is_string(), "{what} has {kind}.{resource}");
+        }
     }
+    // Hosts hold the fleet's host credential, never the admin token.
+    let host_env = hosts["spec"]["template"]["spec"]["containers"][0]["env"].as_array().unwrap();
+    let host_token = host_env.iter().find(|e| e["name"] == "PRAXIS_TOKEN").unwrap();
+    assert_eq!(host_token["valueFrom"]["secretKeyRef"]["key"], "host-token");
+    // Only the hosts and labelled clients reach the coordinator's port; nothing reaches a host.
+    let policy = object(&objects, "NetworkPolicy", "praxis-coordinator");
+    assert_eq!(policy["spec"]["podSelector"]["matchLabels"]["app.kubernetes.io/name"], "praxis-coordinator");
+    let from = &policy["spec"]["ingress"][0]["from"];
+    assert_eq!(from[0]["podSelector"]["matchLabels"]["app.kubernetes.io/name"], "praxis-actor-host");
+    let host_policy = object(&objects, "NetworkPolicy", "praxis-actor-host");
+    assert_eq!(host_policy["spec"]["ingress"], serde_json::json!([]));
     let container = &coordinator["spec"]["template"]["spec"]["containers"][0];
     let port = container["ports"][0]["containerPort"].clone();
     for probe in ["startupProbe", "readinessProbe", "livenessProbe"] {
@@ -112,6 +138,7 @@ fn the_kubernetes_base_runs_one_coordinator_behind_a_headless_service_with_hosts
     }
     let args: Vec<&str> = container["args"].as_array().unwrap().iter().filter_map(|a| a.as_str()).collect();
     assert!(args.starts_with(&["serve"]) && args.contains(&"--token-file"), "{args:?}");
+    assert!(args.contains(&"--require-token") && args.contains(&"--host-credentials"), "{args:?}");
     let volumes = coordinator["spec"]["template"]["spec"]["volumes"].as_array().unwrap();
     assert!(volumes.iter().any(|v| v["configMap"]["name"] == spec), "the spec is mounted from its ConfigMap");
     let host_args: Vec<&str> =
@@ -131,4 +158,32 @@ fn the_container_image_is_multi_stage_and_runs_the_binary_as_non_root() {
     assert_eq!(copies, ["COPY --from=build /out/praxis /usr/local/bin/praxis"], "the runtime stage gets the binary only");
     let user = runtime.lines().find(|l| l.starts_with("USER ")).expect("a USER line");
     assert!(!user.contains("root") && !user.contains(" 0"), "{user}");
+}
+
+/// The example overlay builds on the base once its secret files exist, pins the image by
+/// digest and replaces the placeholder secret.
+#[test]
+fn the_example_overlay_pins_the_image_by_digest_and_replaces_the_secret() {
+    let copy = std::env::temp_dir().join(format!("praxis-overlay-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&copy);
+    let deploy = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../deploy"));
+    for folder in ["k8s", "k8s-overlay-example"] {
+        std::fs::create_dir_all(copy.join(folder)).unwrap();
+        for entry in std::fs::read_dir(deploy.join(folder)).unwrap().flatten() {
+            std::fs::copy(entry.path(), copy.join(folder).join(entry.file_name())).unwrap();
+        }
+    }
+    for (file, text) in [
+        ("token.txt", "admin-token-of-my-own-0123"),
+        ("host-token.txt", "host-token-of-my-own-0123"),
+        ("hosts.txt", "* host-token-of-my-own-0123"),
+    ] {
+        std::fs::write(copy.join("k8s-overlay-example").join(file), text).unwrap();
+    }
+    let (yaml, objects) = kustomized_at(&copy.join("k8s-overlay-example"));
+    std::fs::remove_dir_all(&copy).unwrap();
+    assert!(!yaml.contains("change-me"), "the placeholders are replaced");
+    let coordinator = object(&objects, "StatefulSet", "praxis-coordinator");
+    let image = coordinator["spec"]["template"]["spec"]["containers"][0]["image"].as_str().unwrap();
+    assert!(image.contains("@sha256:"), "pinned by digest: {image}");
 }

@@ -92,7 +92,7 @@ fn pretrain_refuses_bad_skill_dagger_settings_naming_the_flag() {
 
 #[test]
 fn bad_skills_files_are_refused_naming_the_field() {
-    let dir = std::env::temp_dir().join(format!("praxis-badskills-{}", std::process::id()));
+    let dir = skills_root().join(format!("badskills-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let torn = dir.join("torn.bin");
     let bytes = std::fs::read(block_skills()).unwrap();

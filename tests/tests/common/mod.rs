@@ -42,7 +42,7 @@ impl TestServer {
     pub async fn start_in(runs_root: PathBuf, limits: praxis_coordinator::Limits) -> Self {
         let listener = TcpListener::bind("127.0.0.1:0").await.unwrap();
         let addr = listener.local_addr().unwrap();
-        let coordinator = Coordinator::with_limits(PathBuf::from(PRAXIS), runs_root.clone(), limits);
+        let coordinator = Coordinator::with_limits(PathBuf::from(PRAXIS), runs_root.clone(), limits).with_skills_root(skills_root());
         let (shutdown, signal) = tokio::sync::oneshot::channel::<()>();
         let task = tokio::spawn(async move {
             praxis_coordinator::serve(listener, coordinator, async {
@@ -380,9 +380,16 @@ pub fn block_multires_skills() -> &'static PathBuf {
     SKILLS.get_or_init(|| pretrain_skills(&["--horizons", "5,10,20", "--steps", "1000"]))
 }
 
+/// The cache the tests' skills are made in, and the skills root of a [`TestServer`].
+pub fn skills_root() -> PathBuf {
+    let cache = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("praxis-cache");
+    std::fs::create_dir_all(&cache).unwrap();
+    cache
+}
+
 /// Runs `praxis pretrain` on the block dataset with `extra` arguments; the skills file's path.
 fn pretrain_skills(extra: &[&str]) -> PathBuf {
-    let cache = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("praxis-cache");
+    let cache = skills_root();
     let output =
         std::process::Command::new(PRAXIS).args(PRETRAIN).args(extra).arg("--cache-dir").arg(&cache).output_within(COMMAND_TIMEOUT);
     let stdout = String::from_utf8_lossy(&output.stdout);

@@ -1,0 +1,212 @@
+//! Who may call what on a real `praxis serve`: a TLS server refuses plaintext, a host
+//! credential joins only under its own name and calls nothing of the control API, and
+//! `--require-token` refuses to start without a token.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+use common::*;
+use praxis_proto::grpc::control_client::ControlClient;
+use praxis_proto::grpc::hosts_client::HostsClient;
+use praxis_proto::grpc::{HostHello, HostMessage, ListRunsRequest, host_message};
+use tonic::Code;
+use tonic::metadata::MetadataValue;
+
+const ADMIN: &str = "praxis-access-admin-0123456789";
+const HOST: &str = "praxis-access-host-a-0123456789";
+const FLEET_1: &str = "praxis-access-fleet-1-0123456789";
+const FLEET_2: &str = "praxis-access-fleet-2-0123456789";
+
+fn tls_file(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/tls").join(name)
+}
+
+/// A `praxis serve` on 127.0.0.1:0 with the admin token, host a's credential and `extra`
+/// flags; stopped when dropped.
+struct Served {
+    child: std::process::Child,
+    address: String,
+    root: PathBuf,
+}
+
+impl Served {
+    fn start(tag: &str, extra: &[&str]) -> Self {
+        let root = std::env::temp_dir().join(format!("praxis-access-{tag}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        std::fs::create_dir_all(&root).unwrap();
+        let credentials = root.join("hosts");
+        std::fs::write(&credentials, format!("# name token\nhost-a {HOST}\n* {FLEET_1}\n* {FLEET_2} # a second fleet\n")).unwrap();
+        let mut child = Command::new(PRAXIS)
+            .args(["serve", "--bind", "127.0.0.1:0", "--runs-root"])
+            .arg(root.join("runs"))
+            .arg("--host-credentials")
+            .arg(&credentials)
+            .args(extra)
+            .env("PRAXIS_TOKEN", ADMIN)
+            .stdout(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let address = served_address(&mut child);
+        Self { child, address, root }
+    }
+}
+
+impl Drop for Served {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+        let _ = std::fs::remove_dir_all(&self.root);
+    }
+}
+
+fn bearer(token: &str) -> impl FnMut(tonic::Request<()>) -> Result<tonic::Request<()>, tonic::Status> + Clone {
+    let value: MetadataValue<_> = format!("Bearer {token}").parse().unwrap();
+    move |mut request: tonic::Request<()>| {
+        request.metadata_mut().insert("authorization", value.clone());
+        Ok(request)
+    }
+}
+
+async fn channel(address: &str, tls: bool) -> Result<tonic::transport::Channel, tonic::transport::Error> {
+    let endpoint = if tls {
+        let ca = tonic::transport::Certificate::from_pem(std::fs::read(tls_file("ca.pem")).unwrap());
+        tonic::transport::Endpoint::from_shared(format!("https://{address}"))
+            .unwrap()
+            .tls_config(tonic::transport::ClientTlsConfig::new().ca_certificate(ca))?
+    } else {
+        tonic::transport::Endpoint::from_shared(format!("http://{address}")).unwrap()
+    };
+    endpoint.connect_timeout(Duration::from_secs(5)).timeout(Duration::from_secs(10)).connect().await
+}
+
+/// Opens a Join stream with `token` whose hello names `name`; the server's answer (the
+/// stream is closed when it returns).
+async fn join(address: &str, token: &str, name: &str) -> Result<(), tonic::Status> {
+    let mut hosts = HostsClient::with_interceptor(channel(address, false).await.unwrap(), bearer(token));
+    let hello = HostHello {
+        name: name.into(),
+        actors: 1,
+        build: env!("CARGO_PKG_VERSION").into(),
+        wire_version: u32::from(praxis_proto::WIRE_VERSION),
+        run_id: String::new(),
+    };
+    let first = HostMessage { message: Some(host_message::Message::Hello(hello)) };
+    // The stream stays open after the hello, as a host's does, until the answer came.
+    let (sender, receiver) = tokio::sync::mpsc::channel(1);
+    sender.send(first).await.unwrap();
+    let answer = hosts.join(tokio_stream::wrappers::ReceiverStream::new(receiver)).await;
+    drop(sender);
+    answer.map(|_| ())
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_tls_server_refuses_a_plaintext_client_and_serves_one_that_verifies_it() {
+    let cert = tls_file("server.pem").display().to_string();
+    let key = tls_file("server.key").display().to_string();
+    let server = Served::start("tls", &["--tls-cert", &cert, "--tls-key", &key]);
+    // Plaintext HTTP/2 to a TLS port: the connection or its first call fails.
+    let plaintext = match channel(&server.address, false).await {
+        Ok(channel) => ControlClient::with_interceptor(channel, bearer(ADMIN)).list_runs(ListRunsRequest {}).await.map(|_| ()),
+        Err(e) => Err(tonic::Status::unavailable(e.to_string())),
+    };
+    assert!(plaintext.is_err(), "a plaintext client was served by a TLS server");
+    let mut client = ControlClient::with_interceptor(channel(&server.address, true).await.expect("TLS connects"), bearer(ADMIN));
+    assert!(client.list_runs(ListRunsRequest {}).await.expect("TLS with the admin token is served").into_inner().runs.is_empty());
+    // The CLI's client the same way: PRAXIS_TLS_CA names the CA.
+    let output = Command::new(PRAXIS)
+        .args(["status", "--server", &server.address])
+        .env("PRAXIS_TOKEN", ADMIN)
+        .env("PRAXIS_TLS_CA", tls_file("ca.pem"))
+        .output_within(COMMAND_TIMEOUT);
+    assert!(output.status.success(), "praxis status over TLS: {}", String::from_utf8_lossy(&output.stderr));
+    assert_eq!(String::from_utf8_lossy(&output.stdout).trim(), "no runs");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_host_credential_joins_only_as_its_own_host_and_cannot_call_the_control_api() {
+    let server = Served::start("hosts", &[]);
+    let address = &server.address;
+    // The control API: the admin token only.
+    let mut as_host = ControlClient::with_interceptor(channel(address, false).await.unwrap(), bearer(HOST));
+    let refused = as_host.list_runs(ListRunsRequest {}).await.unwrap_err();
+    assert_eq!(refused.code(), Code::Unauthenticated, "{refused:?}");
+    let start = as_host.start_run(praxis_proto::grpc::StartRunRequest::default()).await.unwrap_err();
+    assert_eq!(start.code(), Code::Unauthenticated, "a host credential started a run: {start:?}");
+    let mut as_admin = ControlClient::with_interceptor(channel(address, false).await.unwrap(), bearer(ADMIN));
+    as_admin.list_runs(ListRunsRequest {}).await.expect("the admin token is served");
+    // Hosts/Join: under another host's name refused; under its own it passes the check and
+    // meets the run state (no run is running: UNAVAILABLE, which a host retries).
+    let other = join(address, HOST, "host-b").await.unwrap_err();
+    assert_eq!(other.code(), Code::PermissionDenied, "{other:?}");
+    assert!(other.message().contains("bound to the name \"host-a\""), "{}", other.message());
+    let own = join(address, HOST, "host-a").await.unwrap_err();
+    assert_eq!(own.code(), Code::Unavailable, "{own:?}");
+    let unknown = join(address, "praxis-access-nobody-0123456789", "host-a").await.unwrap_err();
+    assert_eq!(unknown.code(), Code::Unauthenticated, "{unknown:?}");
+}
+
+#[test]
+fn require_token_refuses_to_serve_without_one_and_host_credentials_need_an_admin_token() {
+    let output = Command::new(PRAXIS)
+        .args(["serve", "--bind", "127.0.0.1:0", "--require-token"])
+        .env_remove("PRAXIS_TOKEN")
+        .output_within(COMMAND_TIMEOUT);
+    assert!(!output.status.success());
+    assert!(String::from_utf8_lossy(&output.stderr).contains("--require-token: no token"), "{}", String::from_utf8_lossy(&output.stderr));
+    let root = std::env::temp_dir().join(format!("praxis-access-creds-{}", std::process::id()));
+    std::fs::create_dir_all(&root).unwrap();
+    let credentials = root.join("hosts");
+    for (text, needle) in [
+        (format!("host-a {HOST}\n"), "needs an admin token"),
+        (format!("Host_A {HOST}\n"), "name \"Host_A\""),
+        ("host-a short\n".to_string(), ":1: a bearer token must be at least 16"),
+        (format!("host-a {ADMIN}\n"), "is the admin token"),
+    ] {
+        std::fs::write(&credentials, text).unwrap();
+        let mut command = Command::new(PRAXIS);
+        command.args(["serve", "--bind", "127.0.0.1:0", "--host-credentials"]).arg(&credentials);
+        if needle == "needs an admin token" {
+            command.env_remove("PRAXIS_TOKEN");
+        } else {
+            command.env("PRAXIS_TOKEN", ADMIN);
+        }
+        let output = command.output_within(COMMAND_TIMEOUT);
+        assert!(!output.status.success(), "{needle}");
+        assert!(String::from_utf8_lossy(&output.stderr).contains(needle), "{needle}: {}", String::from_utf8_lossy(&output.stderr));
+    }
+    std::fs::remove_dir_all(root).unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_lost_hosts_slot_is_taken_back_only_with_the_credential_it_joined_with() {
+    let server = Served::start("slots", &[]);
+    let address = server.address.clone();
+    let mut admin = ControlClient::with_interceptor(channel(&address, false).await.unwrap(), bearer(ADMIN));
+    let spec = praxis_proto::grpc::RunSpec { task: "reach".into(), actors: 1, epochs: 100_000, ..Default::default() };
+    let run = admin.start_run(praxis_proto::grpc::StartRunRequest { spec: Some(spec) }).await.unwrap().into_inner();
+    // Fleet credential 1 joins as host-x; the stream closes and the slot is lost.
+    let mut joined = join(&address, FLEET_1, "host-x").await;
+    let deadline = std::time::Instant::now() + Duration::from_secs(60);
+    while joined.as_ref().is_err_and(|e| e.code() == Code::Unavailable) && std::time::Instant::now() < deadline {
+        joined = join(&address, FLEET_1, "host-x").await;
+    }
+    joined.expect("a fleet credential joins a running run");
+    // Fleet credential 2 may not take host-x's slot: refused once the slot is lost (until
+    // then it is still connected: ALREADY_EXISTS).
+    let deadline = std::time::Instant::now() + Duration::from_secs(30);
+    let taken = loop {
+        let answer = join(&address, FLEET_2, "host-x").await.unwrap_err();
+        if answer.code() != Code::AlreadyExists || std::time::Instant::now() > deadline {
+            break answer;
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    };
+    assert_eq!(taken.code(), Code::PermissionDenied, "{taken:?}");
+    assert!(taken.message().contains("joined with another credential"), "{}", taken.message());
+    // Its own credential takes it back.
+    join(&address, FLEET_1, "host-x").await.expect("the credential host-x joined with rejoins it");
+    admin.stop_run(praxis_proto::grpc::StopRunRequest { run_id: run.run_id }).await.unwrap();
+}
