@@ -632,7 +632,7 @@ pub async fn status(run: RunRef) -> anyhow::Result<()> {
 /// One actor host, as `praxis hosts` and `praxis status RUN` print it.
 fn host_line(host: &praxis_proto::grpc::HostStatus) -> String {
     format!(
-        "host {} {} from {}  run {}  offered {}  actor ids {:?}  frames {}  weights {}  connections {}",
+        "host {} {} from {}  run {}  offered {}  actor ids {:?}  frames {}  weights {}  connections {}  dropped {}{}",
         host.name,
         if host.connected { "connected" } else { "lost" },
         host.address,
@@ -641,7 +641,9 @@ fn host_line(host: &praxis_proto::grpc::HostStatus) -> String {
         host.actor_ids,
         host.frames_relayed,
         host.weights_sent,
-        host.connections
+        host.connections,
+        host.frames_dropped,
+        if host.last_drop.is_empty() { String::new() } else { format!(" (last: {})", host.last_drop) }
     )
 }
 

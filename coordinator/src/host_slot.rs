@@ -38,6 +38,8 @@ pub struct HostSlot {
 pub(crate) struct Counters {
     pub(crate) frames: AtomicU64,
     pub(crate) weights: AtomicU64,
+    pub(crate) dropped: AtomicU64,
+    pub(crate) last_drop: std::sync::Mutex<String>,
 }
 
 impl HostSlot {
@@ -52,6 +54,8 @@ impl HostSlot {
             frames_relayed: self.counters.frames.load(Ordering::Relaxed),
             weights_sent: self.counters.weights.load(Ordering::Relaxed),
             connections: self.connections,
+            frames_dropped: self.counters.dropped.load(Ordering::Relaxed),
+            last_drop: self.counters.last_drop.lock().map(|s| s.clone()).unwrap_or_default(),
         }
     }
 }

@@ -82,8 +82,12 @@ impl RunHandle {
         let relay = {
             let mut relay = self.relay.lock().expect("relay lock");
             match relay.as_ref() {
-                Some(relay) => relay.clone(),
-                None => {
+                Some(relay) if relay.alive() => relay.clone(),
+                _ => {
+                    if let Some(dead) = relay.take() {
+                        warn!(run_id = self.config.run_id, "the host relay had stopped: starting it again");
+                        dead.stop();
+                    }
                     let started = Relay::start(&self.config).map_err(|e| Status::internal(format!("the host relay: {e}")))?;
                     *relay = Some(started.clone());
                     started
@@ -294,6 +298,48 @@ pub fn validate_hello(hello: &HostHello) -> Result<(), Status> {
     Ok(())
 }
 
+/// What the learner of `config`'s run takes as a frame ([`praxis_proto::frame::decode`]).
+fn expected_frames(config: &praxis_proto::config::RunConfig) -> Result<praxis_proto::frame::Expect, String> {
+    let shape = praxis_policy::acting::RunShape::of(config)?;
+    let task = config.task_info();
+    Ok(praxis_proto::frame::Expect {
+        run_tag: praxis_proto::ids::run_tag(&config.run_id),
+        layout: praxis_proto::frame::SegmentLayout { obs_dim: task.obs_dim, act_dim: task.act_dim, aux_dim: shape.aux_dim() },
+        max_steps: shape.segment_steps(),
+        max_actors: config.fleet_limit(),
+        max_state_bytes: config.actor_state_shape().max_bytes(),
+    })
+}
+
+/// The env steps one actor's segments may carry under one weight version: the whole
+/// epoch's (an actor's quota is a share of it), plus one segment per env in flight.
+pub fn max_actor_steps(config: &praxis_proto::config::RunConfig) -> u64 {
+    config.steps_per_epoch + u64::from(config.envs_per_actor) * u64::from(config.segment_steps)
+}
+
+/// Why a host's frame is not relayed: it does not decode as the learner would take it,
+/// names an actor the host was not assigned, or goes past its actor's env steps for the
+/// weight version (`steps`: per (actor, version), what was relayed so far).
+fn judge_frame(
+    header: &SegmentHeader,
+    payload: &[u8],
+    expect: &praxis_proto::frame::Expect,
+    assigned: &BTreeSet<u32>,
+    steps: &mut BTreeMap<(u32, u64), u64>,
+    max_steps: u64,
+) -> Result<(), String> {
+    praxis_proto::frame::decode(header, payload, expect).map_err(|e| format!("malformed: {e}"))?;
+    if !assigned.contains(&header.actor_id) {
+        return Err(format!("actor {} is not one of the host's", header.actor_id));
+    }
+    let sent = steps.entry((header.actor_id, header.policy_version)).or_insert(0);
+    if *sent + u64::from(header.steps) > max_steps {
+        return Err(format!("actor {} sent more than {max_steps} env steps under version {}", header.actor_id, header.policy_version));
+    }
+    *sent += u64::from(header.steps);
+    Ok(())
+}
+
 /// The `praxis.v1.Hosts` service of a coordinator.
 #[derive(Clone)]
 pub struct HostService {
@@ -349,16 +395,22 @@ impl Hosts for HostService {
             )));
         }
         let run = self.pick_run(&hello.run_id)?;
-        let skills = if run.config.skills.as_os_str().is_empty() {
-            Vec::new()
-        } else {
-            let path = run.config.skills.clone();
-            // Bounded and checked as the coordinator read it at the run's start.
-            tokio::task::spawn_blocking(move || praxis_proto::skills::SkillsFile::read(&path).map(|f| f.into_bytes()))
-                .await
-                .map_err(|e| Status::internal(e.to_string()))?
-                .map_err(|e| Status::internal(format!("the run's skills file: {e}")))?
-        };
+        // The frames the learner will take, as it judges them (the shape may read the
+        // skills file), and the skills file for the Welcome: off the async runtime.
+        let config = run.config.clone();
+        let (expect, skills) = tokio::task::spawn_blocking(move || {
+            let expect = expected_frames(&config)?;
+            let skills = if config.skills.as_os_str().is_empty() {
+                Vec::new()
+            } else {
+                // Bounded and checked as the coordinator read it at the run's start.
+                praxis_proto::skills::SkillsFile::read(&config.skills).map_err(|e| format!("the run's skills file: {e}"))?.into_bytes()
+            };
+            Ok::<_, String>((expect, skills))
+        })
+        .await
+        .map_err(|e| Status::internal(e.to_string()))?
+        .map_err(Status::internal)?;
         let session = run.attach_host(&hello, address.clone(), &who).map_err(|status| {
             // The newest run ended between the pick and the attach: the host waits for the
             // next one. A host that named its run is told it is over.
@@ -380,7 +432,7 @@ impl Hosts for HostService {
         run.request_fleet(format!("host {} joined", hello.name)).await;
         run.broadcast_state();
         tokio::spawn(async move {
-            let reason = serve_host(&run, &session, inbound, &tx).await;
+            let reason = serve_host(&run, &session, &expect, inbound, &tx).await;
             run.detach_host(&hello.name, session.id, &reason).await;
         });
         Ok(Response::new(Box::pin(ReceiverStream::new(rx))))
@@ -391,6 +443,7 @@ impl Hosts for HostService {
 async fn serve_host(
     run: &RunHandle,
     session: &Session,
+    expect: &praxis_proto::frame::Expect,
     mut inbound: Streaming<HostMessage>,
     tx: &mpsc::Sender<Result<HostCommand, Status>>,
 ) -> String {
@@ -407,7 +460,8 @@ async fn serve_host(
         let _ = ending.wait_for(|ended| *ended).await.is_ok();
     };
     tokio::pin!(done);
-    let mut foreign = 0u64;
+    let mut steps: BTreeMap<(u32, u64), u64> = BTreeMap::new();
+    let max_steps = max_actor_steps(&run.config);
     loop {
         tokio::select! {
             message = tokio::time::timeout_at(last_heard + HOST_TIMEOUT, inbound.message()) => {
@@ -425,16 +479,27 @@ async fn serve_host(
                         }
                         let mut relayed = Vec::with_capacity(batch.frames.len());
                         for frame in batch.frames {
-                            let header = match SegmentHeader::from_le_bytes(&frame.header) {
-                                Ok(header) => header,
-                                Err(e) => return format!("frames: {e}"),
-                            };
-                            // Only the host's own actors: a frame under another id is dropped.
-                            if ids.contains(&header.actor_id) {
-                                relayed.push((header, frame.payload));
-                            } else {
-                                foreign += 1;
+                            // A frame the learner would not take is dropped and counted here,
+                            // before it reaches the relay's shared memory: no host can stop the
+                            // relay, or make the learner hold more than an epoch's steps of it.
+                            let judged = SegmentHeader::from_le_bytes(&frame.header)
+                                .map_err(|e| format!("malformed header: {e}"))
+                                .and_then(|header| {
+                                    judge_frame(&header, &frame.payload, expect, &ids, &mut steps, max_steps).map(|()| header)
+                                });
+                            match judged {
+                                Ok(header) => relayed.push((header, frame.payload)),
+                                Err(why) => {
+                                    if session.counters.dropped.fetch_add(1, Ordering::Relaxed) == 0 {
+                                        warn!(run_id = run.config.run_id, host = session.name, why, "dropped a frame of the host (counted in its frames_dropped)");
+                                    }
+                                    *session.counters.last_drop.lock().expect("drop reason lock") = why;
+                                }
                             }
+                        }
+                        // Versions long past hold no more steps to count.
+                        if let Some(&(_, newest)) = steps.keys().max_by_key(|k| k.1) {
+                            steps.retain(|k, _| k.1 + 2 >= newest);
                         }
                         session.counters.frames.fetch_add(relayed.len() as u64, Ordering::Relaxed);
                         if !relayed.is_empty() && session.relay.frames.send(relayed).await.is_err() {
@@ -472,9 +537,6 @@ async fn serve_host(
             }
             () = &mut done => {
                 let _ = send(host_command::Command::RunEnded(HostRunEnded { reason: "the run ended".into() })).await;
-                if foreign > 0 {
-                    warn!(run_id = run.config.run_id, foreign, "dropped frames of actors the host was not assigned");
-                }
                 // The host closes its stream once its actors and services are gone.
                 let _ = tokio::time::timeout(HOST_TIMEOUT, async { while let Ok(Some(_)) = inbound.message().await {} }).await;
                 return "the run ended".to_string();

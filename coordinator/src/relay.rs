@@ -47,6 +47,12 @@ impl Relay {
         Ok(Arc::new(Self { frames, weights, stop, thread: Mutex::new(Some(thread)) }))
     }
 
+    /// Whether the thread still relays (a relay that stopped on an error is started anew by
+    /// the next host that joins).
+    pub fn alive(&self) -> bool {
+        self.thread.lock().expect("relay thread lock").as_ref().is_some_and(|t| !t.is_finished())
+    }
+
     /// Stops the thread and waits for it (its iceoryx2 node goes with it).
     pub fn stop(&self) {
         self.stop.store(true, Ordering::SeqCst);
@@ -86,9 +92,15 @@ fn relay_loop(
         while let Ok(batch) = frames.try_recv() {
             busy = true;
             for (header, payload) in batch {
-                let mut sample = publisher.loan_slice_uninit(payload.len()).map_err(|e| format!("loan a relayed frame: {e:?}"))?;
-                *sample.user_header_mut() = header;
-                sample.write_from_slice(&payload).send().map_err(|e| format!("send a relayed frame: {e:?}"))?;
+                // The host service validated the frame; should shared memory still refuse
+                // it, that frame is lost (the learner sees a short epoch), not the relay.
+                let sent = publisher.loan_slice_uninit(payload.len()).map_err(|e| format!("loan: {e:?}")).and_then(|mut sample| {
+                    *sample.user_header_mut() = header;
+                    sample.write_from_slice(&payload).send().map(|_| ()).map_err(|e| format!("send: {e:?}"))
+                });
+                if let Err(e) = sent {
+                    warn!(run_id = config.run_id, actor_id = header.actor_id, error = e, "a relayed frame could not be published");
+                }
             }
         }
         let mut newest = None;

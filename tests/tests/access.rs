@@ -1,6 +1,7 @@
 //! Who may call what on a real `praxis serve`: a TLS server refuses plaintext, a host
-//! credential joins only under its own name and calls nothing of the control API, and
-//! `--require-token` refuses to start without a token.
+//! credential joins only under its own name and calls nothing of the control API,
+//! `--require-token` refuses to start without a token, and a host that sends frames the
+//! learner would not take cannot break the run.
 
 mod common;
 
@@ -62,13 +63,22 @@ impl Drop for Served {
     }
 }
 
-fn bearer(token: &str) -> impl FnMut(tonic::Request<()>) -> Result<tonic::Request<()>, tonic::Status> + Clone {
-    let value: MetadataValue<_> = format!("Bearer {token}").parse().unwrap();
-    move |mut request: tonic::Request<()>| {
-        request.metadata_mut().insert("authorization", value.clone());
+/// Sends `authorization: Bearer <token>`.
+#[derive(Clone)]
+struct Bearer(MetadataValue<tonic::metadata::Ascii>);
+
+impl tonic::service::Interceptor for Bearer {
+    fn call(&mut self, mut request: tonic::Request<()>) -> Result<tonic::Request<()>, tonic::Status> {
+        request.metadata_mut().insert("authorization", self.0.clone());
         Ok(request)
     }
 }
+
+fn bearer(token: &str) -> Bearer {
+    Bearer(format!("Bearer {token}").parse().unwrap())
+}
+
+type Client = ControlClient<tonic::service::interceptor::InterceptedService<tonic::transport::Channel, Bearer>>;
 
 async fn channel(address: &str, tls: bool) -> Result<tonic::transport::Channel, tonic::transport::Error> {
     let endpoint = if tls {
@@ -209,4 +219,121 @@ async fn a_lost_hosts_slot_is_taken_back_only_with_the_credential_it_joined_with
     // Its own credential takes it back.
     join(&address, FLEET_1, "host-x").await.expect("the credential host-x joined with rejoins it");
     admin.stop_run(praxis_proto::grpc::StopRunRequest { run_id: run.run_id }).await.unwrap();
+}
+
+/// A header of run `run_id`'s frame from `actor_id`, `steps` long, dimensions as given.
+fn header(run_id: &str, actor_id: u32, steps: u32, obs_dim: u16) -> Vec<u8> {
+    praxis_proto::frame::SegmentHeader {
+        magic: praxis_proto::frame::SEGMENT_MAGIC,
+        wire_version: praxis_proto::WIRE_VERSION,
+        flags: 0,
+        run_tag: praxis_proto::ids::run_tag(run_id),
+        policy_version: 1,
+        episode_id: 0,
+        actor_id,
+        env_id: 0,
+        segment_index: 0,
+        steps,
+        obs_dim,
+        act_dim: 4,
+        aux_dim: 0,
+        reserved: 0,
+    }
+    .to_le_bytes()
+    .to_vec()
+}
+
+fn host_named<'a>(status: &'a praxis_proto::grpc::RunStatus, name: &str) -> Option<&'a praxis_proto::grpc::HostStatus> {
+    status.hosts.iter().find(|h| h.name == name)
+}
+
+/// A host that sends a malformed header, an oversized frame and a frame of another run is
+/// counted (frames_dropped) and the run goes on: a real host that joins afterwards has its
+/// frames relayed and its actor counted in the epochs, where an oversized frame used to
+/// end the relay for every later host.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_host_sending_malformed_or_oversized_frames_is_counted_and_the_run_goes_on() {
+    use praxis_proto::grpc::{FrameBatch, HostHeartbeat, RelayedFrame, host_command};
+    let server = Served::start("frames", &[]);
+    let address = server.address.clone();
+    let mut admin: Client = ControlClient::with_interceptor(channel(&address, false).await.unwrap(), bearer(ADMIN));
+    let spec = praxis_proto::grpc::RunSpec { task: "reach".into(), actors: 1, epochs: 100_000, ..Default::default() };
+    let run = admin.start_run(praxis_proto::grpc::StartRunRequest { spec: Some(spec) }).await.unwrap().into_inner();
+    let run_id = run.run_id.clone();
+
+    // The bad host: joins, keeps its stream alive, and waits for its actor id.
+    let mut hosts = HostsClient::with_interceptor(channel(&address, false).await.unwrap(), bearer(ADMIN));
+    let (sender, receiver) = tokio::sync::mpsc::channel(16);
+    let hello = HostHello {
+        name: "bad".into(),
+        actors: 1,
+        build: env!("CARGO_PKG_VERSION").into(),
+        wire_version: u32::from(praxis_proto::WIRE_VERSION),
+        run_id: run_id.clone(),
+    };
+    sender.send(HostMessage { message: Some(host_message::Message::Hello(hello)) }).await.unwrap();
+    let mut commands = loop {
+        match hosts.join(tokio_stream::wrappers::ReceiverStream::new(receiver)).await {
+            Ok(commands) => break commands.into_inner(),
+            Err(e) => panic!("the bad host could not join: {e:?}"),
+        }
+    };
+    let beat = sender.clone();
+    let heartbeats = tokio::spawn(async move {
+        while beat.send(HostMessage { message: Some(host_message::Message::Heartbeat(HostHeartbeat {})) }).await.is_ok() {
+            tokio::time::sleep(Duration::from_millis(300)).await;
+        }
+    });
+    let actor_id = tokio::time::timeout(Duration::from_secs(60), async {
+        loop {
+            match commands.message().await.unwrap().and_then(|c| c.command) {
+                Some(host_command::Command::Assign(assign)) if !assign.actors.is_empty() => return assign.actors[0].actor_id,
+                _ => {}
+            }
+        }
+    })
+    .await
+    .expect("the bad host got an actor id");
+    let frames = vec![
+        RelayedFrame { header: vec![1, 2, 3], payload: Vec::new() },
+        RelayedFrame { header: header(&run_id, actor_id, 5, 9), payload: vec![0; 8 << 20] },
+        RelayedFrame { header: header("another-run", actor_id, 1, 9), payload: vec![0; 64] },
+    ];
+    sender.send(HostMessage { message: Some(host_message::Message::Frames(FrameBatch { frames })) }).await.unwrap();
+    let mut dropped = None;
+    wait_until_async("the bad host's three frames counted as dropped", Duration::from_secs(30), async || {
+        let status = admin.get_run(praxis_proto::grpc::GetRunRequest { run_id: run_id.clone() }).await.unwrap().into_inner();
+        dropped = host_named(&status, "bad").map(|h| (h.frames_dropped, h.last_drop.clone()));
+        dropped.as_ref().is_some_and(|d| d.0 == 3)
+    })
+    .await;
+    let (_, last) = dropped.unwrap();
+    assert!(last.contains("malformed: run tag"), "{last}");
+    heartbeats.abort();
+    drop(sender);
+    drop(commands);
+
+    // A real host joins the same run; its frames reach the learner through the relay.
+    let work = server.root.join("host-work");
+    let mut real = Command::new(PRAXIS)
+        .args(["host", "--coordinator", &address, "--actors", "1", "--name", "real", "--run", &run_id])
+        .arg("--work-dir")
+        .arg(&work)
+        .env("PRAXIS_TOKEN", ADMIN)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut contributing = Vec::new();
+    wait_until_async("an epoch the real host's actor contributed to", Duration::from_secs(120), async || {
+        let status = admin.get_run(praxis_proto::grpc::GetRunRequest { run_id: run_id.clone() }).await.unwrap().into_inner();
+        let ids = host_named(&status, "real").map(|h| h.actor_ids.clone()).unwrap_or_default();
+        contributing = status.last_epoch.map(|e| e.contributing_actors).unwrap_or_default();
+        !ids.is_empty() && ids.iter().all(|id| contributing.contains(id))
+    })
+    .await;
+    assert!(contributing.len() >= 2, "the run's own actor and the real host's: {contributing:?}");
+    admin.stop_run(praxis_proto::grpc::StopRunRequest { run_id }).await.unwrap();
+    let _ = real.kill();
+    let _ = real.wait();
 }

@@ -111,6 +111,15 @@ pub fn serve_locally(runs: &Path) -> (std::process::Child, String) {
     (child, address)
 }
 
+/// [`wait_until`] for a condition that awaits (a gRPC call): polls it every 20 ms.
+pub async fn wait_until_async(what: &str, timeout: Duration, mut condition: impl AsyncFnMut() -> bool) {
+    let deadline = Instant::now() + timeout;
+    while !condition().await {
+        assert!(Instant::now() < deadline, "timed out after {timeout:?} waiting for {what}");
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+}
+
 /// Polls `condition` every 20 ms until it holds; fails the test, naming `what`, once
 /// `timeout` has passed without it. The one way a test here waits for something.
 pub fn wait_until(what: &str, timeout: Duration, mut condition: impl FnMut() -> bool) {
