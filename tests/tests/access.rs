@@ -272,12 +272,8 @@ async fn a_host_sending_malformed_or_oversized_frames_is_counted_and_the_run_goe
         run_id: run_id.clone(),
     };
     sender.send(HostMessage { message: Some(host_message::Message::Hello(hello)) }).await.unwrap();
-    let mut commands = loop {
-        match hosts.join(tokio_stream::wrappers::ReceiverStream::new(receiver)).await {
-            Ok(commands) => break commands.into_inner(),
-            Err(e) => panic!("the bad host could not join: {e:?}"),
-        }
-    };
+    let mut commands =
+        hosts.join(tokio_stream::wrappers::ReceiverStream::new(receiver)).await.expect("the bad host joins the running run").into_inner();
     let beat = sender.clone();
     let heartbeats = tokio::spawn(async move {
         while beat.send(HostMessage { message: Some(host_message::Message::Heartbeat(HostHeartbeat {})) }).await.is_ok() {
