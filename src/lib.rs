@@ -265,6 +265,9 @@ pub struct ServeArgs {
     /// Evaluate calls running at once; past it Evaluate is refused (RESOURCE_EXHAUSTED).
     #[arg(long, default_value_t = praxis_coordinator::Limits::default().max_evaluations)]
     pub max_evaluations: usize,
+    /// Named snapshots (Checkpoint calls) one run may hold; past it Checkpoint is refused.
+    #[arg(long, default_value_t = praxis_coordinator::Limits::default().max_snapshots_per_run)]
+    pub max_snapshots_per_run: usize,
 }
 
 #[derive(Debug, Args)]

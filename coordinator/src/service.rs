@@ -36,6 +36,8 @@ pub struct Limits {
     pub max_store_bytes: u64,
     /// `Evaluate` calls running at once (each runs an evaluation process).
     pub max_evaluations: usize,
+    /// Named snapshots (`Checkpoint` calls) one run may hold.
+    pub max_snapshots_per_run: usize,
 }
 
 impl Default for Limits {
@@ -47,8 +49,47 @@ impl Default for Limits {
             max_message_bytes: 1 << 20,
             max_store_bytes: 50 << 30,
             max_evaluations: 4,
+            max_snapshots_per_run: 64,
         }
     }
+}
+
+/// Named snapshots in a run's `checkpoints` folder: every folder but the learner's own
+/// `epoch-*` and unfinished `.tmp` ones.
+fn snapshot_count(checkpoints: &std::path::Path) -> usize {
+    let Ok(entries) = std::fs::read_dir(checkpoints) else { return 0 };
+    entries
+        .flatten()
+        .filter(|e| e.file_type().is_ok_and(|t| t.is_dir()))
+        .filter(|e| e.file_name().to_str().is_some_and(|n| !n.starts_with("epoch-") && !n.ends_with(".tmp") && !n.starts_with('.')))
+        .count()
+}
+
+/// Copies checkpoint `source` to `target` through a temporary folder of its own (no
+/// earlier call's leftovers), synced and checked against the manifest before the rename
+/// that commits it; a copy that does not verify is removed and reported.
+fn copy_snapshot(source: &std::path::Path, target: &std::path::Path, checkpoints: &std::path::Path, name: &str) -> std::io::Result<()> {
+    use praxis_proto::checkpoint::{sync_dir, verify, write_synced};
+    static COPIES: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let n = COPIES.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let tmp = checkpoints.join(format!(".{name}.{}-{n}.tmp", std::process::id()));
+    std::fs::create_dir(&tmp)?;
+    let result = (|| {
+        for entry in std::fs::read_dir(source)? {
+            let entry = entry?;
+            if entry.file_type()?.is_file() {
+                write_synced(&tmp.join(entry.file_name()), &std::fs::read(entry.path())?)?;
+            }
+        }
+        sync_dir(&tmp)?;
+        verify(&tmp).map_err(|e| std::io::Error::other(format!("the copy does not verify: {e}")))?;
+        std::fs::rename(&tmp, target)?;
+        sync_dir(checkpoints)
+    })();
+    if result.is_err() {
+        let _ = std::fs::remove_dir_all(&tmp);
+    }
+    result
 }
 
 /// Bytes of the files under `path` (0 when it does not exist; unreadable entries skipped).
@@ -134,6 +175,19 @@ impl Coordinator {
                 self.limits.max_runs
             )));
         }
+        self.check_store()?;
+        match free_bytes(run_dir) {
+            Ok(free) if free < self.limits.min_free_bytes => Err(Status::resource_exhausted(format!(
+                "min_free_bytes = {}: the run store {} has {free} bytes free",
+                self.limits.min_free_bytes,
+                run_dir.display()
+            ))),
+            _ => Ok(()),
+        }
+    }
+
+    /// Refuses to write more into a runs root past [`Limits::max_store_bytes`].
+    fn check_store(&self) -> Result<(), Status> {
         if self.limits.max_store_bytes > 0 {
             let held = tree_bytes(&self.runs_root);
             if held >= self.limits.max_store_bytes {
@@ -144,14 +198,7 @@ impl Coordinator {
                 )));
             }
         }
-        match free_bytes(run_dir) {
-            Ok(free) if free < self.limits.min_free_bytes => Err(Status::resource_exhausted(format!(
-                "min_free_bytes = {}: the run store {} has {free} bytes free",
-                self.limits.min_free_bytes,
-                run_dir.display()
-            ))),
-            _ => Ok(()),
-        }
+        Ok(())
     }
 
     /// Finds the runs of an earlier coordinator in `runs_root` (every folder with a
@@ -471,6 +518,18 @@ impl Control for Coordinator {
             return Err(Status::invalid_argument(format!("name = {:?}: \"epoch-\" names are the learner's own checkpoints", request.name)));
         }
         let checkpoints = run.config.run_dir.join("checkpoints");
+        // One snapshot of a run at a time: two calls of one name cannot both copy.
+        let _one = run.snapshotting.lock().await;
+        let held = snapshot_count(&checkpoints);
+        if held >= self.limits.max_snapshots_per_run {
+            return Err(Status::resource_exhausted(format!(
+                "max_snapshots_per_run = {}: run {} has {held} snapshots; delete one from {}",
+                self.limits.max_snapshots_per_run,
+                request.run_id,
+                checkpoints.display()
+            )));
+        }
+        self.check_store()?;
         let (source, epoch) = latest_checkpoint(&run.config.run_dir).map_err(|e| match e {
             LatestError::NoPointer => {
                 Status::failed_precondition(format!("run {}: no checkpoint yet (one is written after every epoch)", request.run_id))
@@ -482,16 +541,13 @@ impl Control for Coordinator {
         if target.exists() {
             return Err(Status::already_exists(format!("name = {name:?}: a snapshot of that name exists")));
         }
-        let copy = || -> std::io::Result<()> {
-            let tmp = checkpoints.join(format!("{name}.tmp"));
-            std::fs::create_dir_all(&tmp)?;
-            for entry in std::fs::read_dir(&source)? {
-                let entry = entry?;
-                std::fs::copy(entry.path(), tmp.join(entry.file_name()))?;
-            }
-            std::fs::rename(&tmp, &target)
-        };
-        copy().map_err(|e| Status::internal(format!("copying {}: {e}", source.display())))?;
+        let copied = tokio::task::spawn_blocking({
+            let (source, target, checkpoints) = (source.clone(), target.clone(), checkpoints.clone());
+            move || copy_snapshot(&source, &target, &checkpoints, &name)
+        })
+        .await
+        .map_err(|e| Status::internal(e.to_string()))?;
+        copied.map_err(|e| Status::internal(format!("copying {}: {e}", source.display())))?;
         Ok(Response::new(CheckpointResponse { path: target.display().to_string(), epoch }))
     }
 

@@ -100,6 +100,8 @@ pub struct RunHandle {
     pub(crate) ending: watch::Sender<bool>,
     /// Open WatchRun streams.
     watchers: Arc<std::sync::atomic::AtomicUsize>,
+    /// Held while a Checkpoint call copies a snapshot: one at a time per run.
+    pub(crate) snapshotting: tokio::sync::Mutex<()>,
 }
 
 /// One open WatchRun stream of a run; dropping it frees its place.
@@ -390,6 +392,7 @@ pub fn discovered(config: RunConfig, launch: &LaunchConfig) -> Arc<RunHandle> {
     let (events, _) = broadcast::channel(16);
     let (done, _) = watch::channel(true);
     Arc::new(RunHandle {
+        snapshotting: tokio::sync::Mutex::new(()),
         learner_stdin: tokio::sync::Mutex::new(None),
         record: Mutex::new(Record {
             state,
@@ -546,6 +549,7 @@ async fn start(mut config: RunConfig, launch: &LaunchConfig, resume: bool) -> Re
     let (events, _) = broadcast::channel(1024);
     let (done, _) = watch::channel(false);
     let handle = Arc::new(RunHandle {
+        snapshotting: tokio::sync::Mutex::new(()),
         learner_stdin: tokio::sync::Mutex::new(learner.stdin.take()),
         record: Mutex::new(Record {
             state: RunState::Running,

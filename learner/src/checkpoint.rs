@@ -11,6 +11,7 @@ use burn::optim::ModuleOptimizer;
 
 pub use praxis_policy::checkpoint::{POLICY_FILE, State, latest, read_state};
 pub use praxis_proto::checkpoint::{MANIFEST_FILE, Manifest, resumable, verify};
+use praxis_proto::checkpoint::{sync_dir, write_synced};
 
 fn other(e: impl std::fmt::Display) -> std::io::Error {
     std::io::Error::other(e.to_string())
@@ -35,27 +36,44 @@ pub fn write(run_dir: &Path, records: &[(String, Vec<u8>)], state: &State, polic
         if name.is_empty() || name.contains('/') || name == "state.json" || name == POLICY_FILE || name == MANIFEST_FILE {
             return Err(other(format!("record name {name:?} is not a file of its own")));
         }
-        std::fs::write(tmp_dir.join(name), bytes)?;
+        write_synced(&tmp_dir.join(name), bytes)?;
     }
     let state_json = serde_json::to_vec_pretty(state).map_err(other)?;
-    std::fs::write(tmp_dir.join("state.json"), &state_json)?;
-    std::fs::write(tmp_dir.join(POLICY_FILE), policy_blob)?;
+    write_synced(&tmp_dir.join("state.json"), &state_json)?;
+    write_synced(&tmp_dir.join(POLICY_FILE), policy_blob)?;
     // Last: the sums of everything above, checked by a resume (`resumable`).
     let files = records
         .iter()
         .map(|(name, bytes)| (name.as_str(), bytes.as_slice()))
         .chain([("state.json", state_json.as_slice()), (POLICY_FILE, policy_blob)]);
-    std::fs::write(tmp_dir.join(MANIFEST_FILE), serde_json::to_vec_pretty(&Manifest::of(files)).map_err(other)?)?;
+    write_synced(&tmp_dir.join(MANIFEST_FILE), &serde_json::to_vec_pretty(&Manifest::of(files)).map_err(other)?)?;
+    // Every byte and the folder's entries on disk before the rename commits them.
+    sync_dir(&tmp_dir)?;
     if final_dir.exists() {
         std::fs::remove_dir_all(&final_dir)?;
     }
+    let checkpoints = run_dir.join("checkpoints");
     std::fs::rename(&tmp_dir, &final_dir)?;
+    sync_dir(&checkpoints)?;
+    fault_point(state.epoch);
     // The pointer by rename too: a full disk or a crash leaves the old one whole.
-    let latest = run_dir.join("checkpoints").join("latest");
+    let latest = checkpoints.join("latest");
     let latest_tmp = latest.with_extension("tmp");
-    std::fs::write(&latest_tmp, format!("epoch-{:06}\n", state.epoch))?;
+    write_synced(&latest_tmp, format!("epoch-{:06}\n", state.epoch).as_bytes())?;
     std::fs::rename(&latest_tmp, &latest)?;
+    sync_dir(&checkpoints)?;
     Ok(final_dir)
+}
+
+/// The durability test's fault: with `PRAXIS_FAULT_KILL_AFTER_CHECKPOINT_RENAME=N` the
+/// learner SIGKILLs itself right after epoch N's checkpoint is renamed into place, before
+/// `latest` names it — the moment a crash is most likely to find a half-committed state.
+fn fault_point(epoch: u32) {
+    let wanted = std::env::var("PRAXIS_FAULT_KILL_AFTER_CHECKPOINT_RENAME").ok().and_then(|v| v.parse::<u32>().ok());
+    if wanted == Some(epoch) {
+        // SAFETY: kill(2) of this process; it does not return.
+        unsafe { libc::kill(libc::getpid(), libc::SIGKILL) };
+    }
 }
 
 /// Deletes the `epoch-*` checkpoints of `run_dir` older than the newest `keep` (0: none),

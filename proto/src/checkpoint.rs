@@ -41,6 +41,20 @@ impl Manifest {
     }
 }
 
+/// Writes `bytes` to a new file at `path` and syncs them to disk before returning, so a
+/// rename that commits the file after this never names bytes a power cut loses.
+pub fn write_synced(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    use std::io::Write;
+    let mut file = std::fs::File::create(path)?;
+    file.write_all(bytes)?;
+    file.sync_all()
+}
+
+/// Syncs folder `dir`'s entries (a file created or renamed in it) to disk.
+pub fn sync_dir(dir: &Path) -> std::io::Result<()> {
+    std::fs::File::open(dir)?.sync_all()
+}
+
 /// Checks a checkpoint folder against its manifest: every listed file present with its
 /// size and CRC-32, and `state.json` among them. A folder without a manifest (written
 /// before checksums) passes unverified.

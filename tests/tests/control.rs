@@ -627,6 +627,38 @@ async fn evaluate_and_checkpoint_snapshots_of_a_trained_run() {
     assert!(std::path::Path::new(&snapshot.path).join("state.json").is_file());
     let again = client.checkpoint(CheckpointRequest { run_id: run_id.clone(), name: "best".into() }).await.unwrap_err();
     assert_eq!(again.code(), Code::AlreadyExists);
+    // A stale temporary folder of an earlier copy is not reused: the copy is fresh, and it
+    // verifies against the manifest.
+    let checkpoints = std::path::Path::new(&status.run_dir).join("checkpoints");
+    std::fs::create_dir_all(checkpoints.join("second.tmp")).unwrap();
+    std::fs::write(checkpoints.join("second.tmp/model.bpk"), b"stale").unwrap();
+    let second = client.checkpoint(CheckpointRequest { run_id: run_id.clone(), name: "second".into() }).await.unwrap().into_inner();
+    praxis_proto::checkpoint::verify(std::path::Path::new(&second.path)).expect("the snapshot verifies");
+    // Eight calls of one name at once: one copies, the others find it there.
+    let same: Vec<_> = (0..8)
+        .map(|_| {
+            let mut client = client.clone();
+            let run_id = run_id.clone();
+            tokio::spawn(async move { client.checkpoint(CheckpointRequest { run_id, name: "raced".into() }).await.map(|_| ()) })
+        })
+        .collect();
+    let mut codes = Vec::new();
+    for call in same {
+        codes.push(call.await.unwrap().map_or_else(|e| e.code(), |()| Code::Ok));
+    }
+    assert_eq!(codes.iter().filter(|c| **c == Code::Ok).count(), 1, "{codes:?}");
+    assert!(codes.iter().all(|c| matches!(c, Code::Ok | Code::AlreadyExists)), "{codes:?}");
+    // Snapshots per run are bounded (max_snapshots_per_run, 64 by default).
+    let mut refused = None;
+    for n in 0..70 {
+        if let Err(e) = client.checkpoint(CheckpointRequest { run_id: run_id.clone(), name: format!("s{n}") }).await {
+            refused = Some((n, e));
+            break;
+        }
+    }
+    let (n, refused) = refused.expect("snapshots are bounded");
+    assert_eq!((n, refused.code()), (61, Code::ResourceExhausted), "{refused:?}");
+    assert!(refused.message().contains("max_snapshots_per_run = 64"), "{}", refused.message());
     let from_snapshot = client
         .evaluate(EvaluateRequest {
             run_id: run_id.clone(),
