@@ -493,6 +493,7 @@ impl Actors {
         let log = std::fs::File::create(self.logs.join(format!("{}-actor-{actor_id}.{incarnation}.log", self.instance)))?;
         let mut command = tokio::process::Command::new(&self.exe);
         command
+            .env_remove("PRAXIS_TOKEN")
             .arg("actor")
             .arg("--run-dir")
             .arg(&self.run_dir)

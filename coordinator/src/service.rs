@@ -458,7 +458,12 @@ impl Control for Coordinator {
             return Err(Status::invalid_argument(format!("episodes = {}: must be in 1..=10000", request.episodes)));
         }
         let mut command = tokio::process::Command::new(&self.launch.exe);
-        command.arg("evaluate").arg(&run.config.run_dir).args(["--episodes", &episodes.to_string(), "--seed", &request.seed.to_string()]);
+        command.env_remove("PRAXIS_TOKEN").arg("evaluate").arg(&run.config.run_dir).args([
+            "--episodes",
+            &episodes.to_string(),
+            "--seed",
+            &request.seed.to_string(),
+        ]);
         if !request.variant.is_empty() {
             let variant: praxis_proto::config::Variant = request.variant.parse().map_err(|e: praxis_proto::config::UnknownName| {
                 Status::invalid_argument(format!("variant = {:?}: unknown; known: {}", request.variant, e.known))

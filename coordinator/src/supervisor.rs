@@ -50,6 +50,9 @@ pub(crate) struct Record {
     pub(crate) state: RunState,
     epochs: Vec<EpochMetrics>,
     processes: Vec<ProcessStatus>,
+    /// A pidfd of every live child by pid, opened while it was unreaped: a signal goes to
+    /// the process itself, never to another that reused its pid after it exited.
+    pidfds: std::collections::BTreeMap<u32, std::os::fd::OwnedFd>,
     events: Vec<String>,
     error: String,
     pub(crate) stopping: bool,
@@ -149,13 +152,39 @@ fn is_terminal(state: RunState) -> bool {
     matches!(state, RunState::Completed | RunState::Stopped | RunState::Failed)
 }
 
-/// Sends `signal` to `pid` if the record still lists it alive.
+/// A pidfd of child `pid` (not yet reaped), or `None` where the kernel has none (< 5.3).
+fn open_pidfd(pid: u32) -> Option<std::os::fd::OwnedFd> {
+    use std::os::fd::FromRawFd;
+    // SAFETY: pidfd_open(2) returns a new descriptor we own, or -1.
+    let fd = unsafe { libc::syscall(libc::SYS_pidfd_open, pid as libc::pid_t, 0) };
+    // SAFETY: a descriptor pidfd_open just returned, owned by nothing else.
+    (fd >= 0).then(|| unsafe { std::os::fd::OwnedFd::from_raw_fd(fd as i32) })
+}
+
+impl Record {
+    /// Keeps a pidfd of the child `pid` just spawned.
+    fn track(&mut self, pid: u32) {
+        if let Some(fd) = open_pidfd(pid) {
+            self.pidfds.insert(pid, fd);
+        }
+    }
+}
+
+/// Sends `signal` to the process if the record still lists it alive: through its pidfd
+/// (a process that exited meanwhile gets nothing, whoever has its pid now), else kill(2).
 fn signal_if_alive(record: &Record, index: usize, signal: libc::c_int) {
+    use std::os::fd::AsRawFd;
     let process = &record.processes[index];
     if process.alive && process.pid > 0 {
-        // SAFETY: kill(2) with a pid of a child we have not reaped yet.
-        unsafe {
-            libc::kill(process.pid as libc::pid_t, signal);
+        match record.pidfds.get(&process.pid) {
+            // SAFETY: pidfd_send_signal(2) on a descriptor we own; no siginfo.
+            Some(fd) => unsafe {
+                libc::syscall(libc::SYS_pidfd_send_signal, fd.as_raw_fd(), signal, std::ptr::null::<libc::siginfo_t>(), 0);
+            },
+            // SAFETY: kill(2) with a pid of a child we have not reaped yet.
+            None => unsafe {
+                libc::kill(process.pid as libc::pid_t, signal);
+            },
         }
     }
 }
@@ -258,6 +287,8 @@ impl RunHandle {
 
     fn mark_exited(&self, index: usize, exit: String) {
         let mut record = self.record.lock().expect("run record lock");
+        let pid = record.processes[index].pid;
+        record.pidfds.remove(&pid);
         let process = &mut record.processes[index];
         process.alive = false;
         process.exit = exit;
@@ -333,6 +364,7 @@ impl RunHandle {
                             alive: true,
                             exit: String::new(),
                         };
+                        record.track(process.pid);
                         if record.processes.len() <= index {
                             record.processes.resize(index, ProcessStatus::default());
                             record.processes.push(process);
@@ -398,6 +430,7 @@ pub fn discovered(config: RunConfig, launch: &LaunchConfig) -> Arc<RunHandle> {
             state,
             epochs,
             processes: Vec::new(),
+            pidfds: std::collections::BTreeMap::new(),
             events: vec!["discovered in the run store".into()],
             error,
             stopping: false,
@@ -436,7 +469,8 @@ fn create_nofollow(path: &Path) -> std::io::Result<std::fs::File> {
 fn command(exe: &Path, args: &[String], log: &Path) -> Result<Command, SuperviseError> {
     let log_file = create_nofollow(log).map_err(|source| SuperviseError::Io { path: log.to_path_buf(), source })?;
     let mut command = Command::new(exe);
-    command.args(args).stderr(Stdio::from(log_file)).kill_on_drop(true);
+    // A run's processes need no credential of the coordinator's.
+    command.args(args).stderr(Stdio::from(log_file)).kill_on_drop(true).env_remove("PRAXIS_TOKEN");
     // SAFETY: prctl and umask are async-signal-safe; the child gets SIGTERM if the
     // coordinator thread that spawned it dies, so a killed coordinator leaves no orphans.
     unsafe {
@@ -554,6 +588,7 @@ async fn start(mut config: RunConfig, launch: &LaunchConfig, resume: bool) -> Re
         record: Mutex::new(Record {
             state: RunState::Running,
             epochs: Vec::new(),
+            pidfds: processes.iter().filter_map(|p| Some((p.pid, open_pidfd(p.pid)?))).collect(),
             processes,
             events: vec![if resume {
                 format!("resumed with {} actors", config.actors)
@@ -680,6 +715,7 @@ async fn watch_actor(handle: Arc<RunHandle>, index: usize, mut child: Child) {
             Ok(new_child) => {
                 {
                     let mut record = handle.record.lock().expect("run record lock");
+                    record.track(new_child.id().unwrap_or(0));
                     let process = &mut record.processes[index];
                     process.pid = new_child.id().unwrap_or(0);
                     process.alive = true;

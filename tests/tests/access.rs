@@ -333,3 +333,22 @@ async fn a_host_sending_malformed_or_oversized_frames_is_counted_and_the_run_goe
     let _ = real.kill();
     let _ = real.wait();
 }
+
+/// The learner and actors a server launches do not inherit its admin token: a process of
+/// a run (which runs code paths fed by hosts and files) holds no credential of the API.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_runs_processes_do_not_inherit_the_admin_token() {
+    let server = Served::start("environ", &[]);
+    let mut admin: Client = ControlClient::with_interceptor(channel(&server.address, false).await.unwrap(), bearer(ADMIN));
+    let spec = praxis_proto::grpc::RunSpec { task: "reach".into(), actors: 1, epochs: 100_000, ..Default::default() };
+    let run = admin.start_run(praxis_proto::grpc::StartRunRequest { spec: Some(spec) }).await.unwrap().into_inner();
+    assert_eq!(run.processes.len(), 2, "a learner and an actor: {:?}", run.processes);
+    // The server itself has it (the test gave it), so the check can tell.
+    let own = std::fs::read(format!("/proc/{}/environ", server.child.id())).unwrap();
+    assert!(own.split(|b| *b == 0).any(|v| v.starts_with(b"PRAXIS_TOKEN=")));
+    for process in &run.processes {
+        let environ = std::fs::read(format!("/proc/{}/environ", process.pid)).unwrap();
+        assert!(!environ.split(|b| *b == 0).any(|v| v.starts_with(b"PRAXIS_TOKEN=")), "{} {} has PRAXIS_TOKEN", process.role, process.pid);
+    }
+    admin.stop_run(praxis_proto::grpc::StopRunRequest { run_id: run.run_id }).await.unwrap();
+}
