@@ -125,6 +125,38 @@ impl tonic::service::Interceptor for BearerAuth {
     }
 }
 
+/// How often the health watchdog probes the coordinator, and how long a probe may take
+/// before the coordinator counts as wedged.
+pub const HEALTH_PROBE_EVERY: std::time::Duration = std::time::Duration::from_secs(2);
+pub const HEALTH_PROBE_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(10);
+
+/// Keeps the health status true: every [`HEALTH_PROBE_EVERY`] it runs `probe` (the
+/// coordinator's: its run table, locked from the blocking pool its control work uses);
+/// one that fails or takes past [`HEALTH_PROBE_TIMEOUT`] turns the server and the control
+/// service NOT_SERVING — so a liveness probe sees a wedged coordinator — and the next one
+/// that succeeds turns them back.
+pub async fn watch_health<F, P>(reporter: tonic_health::server::HealthReporter, probe: P)
+where
+    P: Fn() -> F,
+    F: Future<Output = bool>,
+{
+    use tonic_health::ServingStatus;
+    let mut serving = true;
+    loop {
+        tokio::time::sleep(HEALTH_PROBE_EVERY).await;
+        let ok = matches!(tokio::time::timeout(HEALTH_PROBE_TIMEOUT, probe()).await, Ok(true));
+        if ok != serving {
+            serving = ok;
+            let status = if ok { ServingStatus::Serving } else { ServingStatus::NotServing };
+            if !ok {
+                tracing::error!(timeout_s = HEALTH_PROBE_TIMEOUT.as_secs(), "the coordinator's control work is stuck: health NOT_SERVING");
+            }
+            reporter.set_service_status("", status).await;
+            reporter.set_service_status(<ControlServer<Coordinator> as tonic::server::NamedService>::NAME, status).await;
+        }
+    }
+}
+
 /// Serves `coordinator` on `listener` until `shutdown` resolves, then stops every run.
 /// The caller binds the listener, so a test can serve on 127.0.0.1:0.
 pub async fn serve(listener: TcpListener, coordinator: Coordinator, shutdown: impl Future<Output = ()> + Send) -> Result<(), ServeError> {
@@ -143,6 +175,13 @@ pub async fn serve_with_access(
 ) -> Result<(), ServeError> {
     let (health_reporter, health_service) = tonic_health::server::health_reporter();
     health_reporter.set_serving::<ControlServer<Coordinator>>().await;
+    let watchdog = tokio::spawn(watch_health(health_reporter, {
+        let coordinator = coordinator.clone();
+        move || {
+            let coordinator = coordinator.clone();
+            async move { tokio::task::spawn_blocking(move || coordinator.runs().all().len()).await.is_ok() }
+        }
+    }));
     let reflection = tonic_reflection::server::Builder::configure()
         .register_encoded_file_descriptor_set(FILE_DESCRIPTOR_SET)
         .build_v1()
@@ -199,7 +238,49 @@ pub async fn serve_with_access(
             stopping.stop_all().await;
         })
         .await;
+    watchdog.abort();
     // Runs started while the shutdown was under way.
     coordinator.stop_all().await;
     Ok(result?)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::sync::Arc;
+    use std::sync::atomic::{AtomicBool, Ordering};
+    use tonic_health::pb::health_check_response::ServingStatus;
+    use tonic_health::pb::health_server::Health;
+
+    async fn status(service: &impl Health, name: &str) -> i32 {
+        let request = tonic::Request::new(tonic_health::pb::HealthCheckRequest { service: name.into() });
+        service.check(request).await.unwrap().into_inner().status
+    }
+
+    /// A probe that hangs turns the health NOT_SERVING; once it answers again, SERVING.
+    #[tokio::test(start_paused = true)]
+    async fn a_stuck_probe_turns_the_health_not_serving_and_a_good_one_back() {
+        let reporter = tonic_health::server::HealthReporter::new();
+        let service = tonic_health::server::HealthService::from_health_reporter(reporter.clone());
+        reporter.set_serving::<ControlServer<Coordinator>>().await;
+        let control = <ControlServer<Coordinator> as tonic::server::NamedService>::NAME;
+        let stuck = Arc::new(AtomicBool::new(true));
+        let flag = stuck.clone();
+        tokio::spawn(watch_health(reporter, move || {
+            let stuck = flag.load(Ordering::SeqCst);
+            async move {
+                if stuck {
+                    std::future::pending::<()>().await;
+                }
+                true
+            }
+        }));
+        tokio::time::sleep(HEALTH_PROBE_EVERY + HEALTH_PROBE_TIMEOUT + std::time::Duration::from_secs(1)).await;
+        assert_eq!(status(&service, "").await, ServingStatus::NotServing as i32);
+        assert_eq!(status(&service, control).await, ServingStatus::NotServing as i32);
+        stuck.store(false, Ordering::SeqCst);
+        tokio::time::sleep(HEALTH_PROBE_EVERY * 2).await;
+        assert_eq!(status(&service, "").await, ServingStatus::Serving as i32);
+        assert_eq!(status(&service, control).await, ServingStatus::Serving as i32);
+    }
 }
