@@ -586,6 +586,7 @@ pub async fn serve(args: ServeArgs) -> anyhow::Result<()> {
         max_store_bytes: args.max_store_mb << 20,
         max_evaluations: args.max_evaluations.max(1),
         max_snapshots_per_run: args.max_snapshots_per_run,
+        max_finished_runs: args.max_finished_runs,
     };
     let coordinator = Coordinator::with_limits(exe, args.runs_root.clone(), limits).with_skills_root(args.skills_root.clone());
     let found = tokio::task::spawn_blocking({

@@ -517,7 +517,7 @@ impl Actors {
             let status = child.wait().await;
             let clean = status.as_ref().is_ok_and(|s| s.success());
             if !clean {
-                let _ = exits.send((actor_id, incarnation, praxis_coordinator::supervisor::describe_exit(&status)));
+                let _ = exits.send((actor_id, incarnation, praxis_coordinator::process::describe_exit(&status)));
             }
         }));
         Ok(pid)

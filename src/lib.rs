@@ -268,6 +268,10 @@ pub struct ServeArgs {
     /// Named snapshots (Checkpoint calls) one run may hold; past it Checkpoint is refused.
     #[arg(long, default_value_t = praxis_coordinator::Limits::default().max_snapshots_per_run)]
     pub max_snapshots_per_run: usize,
+    /// Finished runs kept in memory and listed by ListRuns; older ones are still found in
+    /// their folders by GetRun and ResumeRun.
+    #[arg(long, default_value_t = praxis_coordinator::Limits::default().max_finished_runs)]
+    pub max_finished_runs: usize,
 }
 
 #[derive(Debug, Args)]

@@ -43,6 +43,9 @@ pub const HOST_TIMEOUT: Duration = Duration::from_secs(3);
 const HELLO_TIMEOUT: Duration = Duration::from_secs(10);
 /// The most actors one host may offer.
 pub const MAX_HOST_ACTORS: u32 = 1024;
+/// The most host slots a run keeps (connected and lost); a new name past it takes the
+/// slot of the earliest-joined host that is lost.
+pub const MAX_HOST_SLOTS: usize = 256;
 /// The most frames one batch may carry.
 pub const MAX_BATCH_FRAMES: usize = 4096;
 /// The largest message of a host stream either way (a Welcome carries the skills file).
@@ -121,6 +124,16 @@ impl RunHandle {
             }
             Some(index) => index,
             None => {
+                // Past MAX_HOST_SLOTS, the earliest-joined lost host's slot goes.
+                if record.hosts.len() >= MAX_HOST_SLOTS {
+                    let Some(oldest) = record.hosts.iter().position(|h| !h.connected) else {
+                        return Err(Status::resource_exhausted(format!(
+                            "run {}: {MAX_HOST_SLOTS} hosts are connected, the most a run keeps",
+                            self.config.run_id
+                        )));
+                    };
+                    record.hosts.remove(oldest);
+                }
                 let (assign, _) = watch::channel(Vec::new());
                 record.hosts.push(HostSlot {
                     name: hello.name.clone(),

@@ -5,6 +5,7 @@
 pub mod cleanup;
 pub mod host_slot;
 pub mod hosts;
+pub mod process;
 pub mod relay;
 pub mod runs;
 pub mod server;

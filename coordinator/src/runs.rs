@@ -30,9 +30,19 @@ impl Runs {
         true
     }
 
-    /// Fills a reservation with the launched run.
-    pub fn fill(&self, handle: Arc<RunHandle>) {
-        self.runs.lock().expect("runs lock").insert(handle.config.run_id.clone(), Some(handle));
+    /// Fills a reservation with the launched run, and forgets the oldest finished runs
+    /// past `keep_finished` (their folders stay; GetRun and ResumeRun find them there).
+    pub fn fill(&self, handle: Arc<RunHandle>, keep_finished: usize) {
+        let mut runs = self.runs.lock().expect("runs lock");
+        runs.insert(handle.config.run_id.clone(), Some(handle));
+        let mut finished: Vec<(std::time::Instant, String)> =
+            runs.values().flatten().filter(|run| run.is_finished()).map(|run| (run.started_at, run.config.run_id.clone())).collect();
+        if finished.len() > keep_finished {
+            finished.sort();
+            for (_, run_id) in finished.iter().take(finished.len() - keep_finished) {
+                runs.remove(run_id);
+            }
+        }
     }
 
     /// Forgets a finished run (before it is resumed under the same id).

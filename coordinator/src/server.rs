@@ -125,6 +125,11 @@ impl tonic::service::Interceptor for BearerAuth {
     }
 }
 
+/// Calls one connection may have in flight (and HTTP/2 streams open).
+pub const MAX_CALLS_PER_CONNECTION: usize = 1024;
+/// The longest a call may take to answer.
+pub const CALL_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(660);
+
 /// How often the health watchdog probes the coordinator, and how long a probe may take
 /// before the coordinator counts as wedged.
 pub const HEALTH_PROBE_EVERY: std::time::Duration = std::time::Duration::from_secs(2);
@@ -219,6 +224,12 @@ pub async fn serve_with_access(
         builder = builder.tls_config(config)?;
     }
     let result = builder
+        // Bounds on what one client can hold open: calls at once on a connection, HTTP/2
+        // streams, and how long a call may take to answer (past Evaluate's own 600 s; a
+        // stream's messages after its answer are not bounded by it).
+        .concurrency_limit_per_connection(MAX_CALLS_PER_CONNECTION)
+        .max_concurrent_streams(Some(MAX_CALLS_PER_CONNECTION as u32))
+        .timeout(CALL_TIMEOUT)
         // Host streams carry segments: windows for a few epochs' frames in flight, and
         // keepalives so a dead connection is noticed even when nothing is sent.
         .initial_stream_window_size(Some(4 << 20))

@@ -38,6 +38,9 @@ pub struct Limits {
     pub max_evaluations: usize,
     /// Named snapshots (`Checkpoint` calls) one run may hold.
     pub max_snapshots_per_run: usize,
+    /// Finished runs kept in memory (listed by ListRuns); older ones are found in their
+    /// folders by GetRun and ResumeRun.
+    pub max_finished_runs: usize,
 }
 
 impl Default for Limits {
@@ -50,6 +53,7 @@ impl Default for Limits {
             max_store_bytes: 50 << 30,
             max_evaluations: 4,
             max_snapshots_per_run: 64,
+            max_finished_runs: 256,
         }
     }
 }
@@ -225,7 +229,7 @@ impl Coordinator {
             if !removed.is_empty() {
                 tracing::info!(run_id = config.run_id, files = removed.len(), "removed shared memory left by a dead run");
             }
-            self.runs.fill(supervisor::discovered(config, &self.launch));
+            self.runs.fill(supervisor::discovered(config, &self.launch), self.limits.max_finished_runs);
             found += 1;
         }
         found
@@ -245,7 +249,7 @@ impl Coordinator {
         let launched = if resume { supervisor::resume(config, &self.launch).await } else { supervisor::launch(config, &self.launch).await };
         match launched {
             Ok(handle) => {
-                self.runs.fill(handle.clone());
+                self.runs.fill(handle.clone(), self.limits.max_finished_runs);
                 Ok(Response::new(handle.status()))
             }
             Err(e) => {
@@ -262,7 +266,15 @@ impl Coordinator {
         if let Err(e) = praxis_proto::ids::validate_run_id(run_id) {
             return Err(Status::invalid_argument(format!("run_id = {run_id:?}: {e}")));
         }
-        self.runs.get(run_id).ok_or_else(|| Status::not_found(format!("run_id = {run_id:?}: no such run")))
+        if let Some(run) = self.runs.get(run_id) {
+            return Ok(run);
+        }
+        // A finished run forgotten from memory (max_finished_runs) is still in its folder.
+        let dir = self.runs_root.join(run_id);
+        match praxis_proto::config::RunConfig::load(&dir) {
+            Ok(config) if config.run_id == run_id && dir.join("config.toml").is_file() => Ok(supervisor::discovered(config, &self.launch)),
+            _ => Err(Status::not_found(format!("run_id = {run_id:?}: no such run"))),
+        }
     }
 }
 

@@ -2,7 +2,6 @@
 //! the learner when an actor is gone, stopping a run cleanly.
 
 use std::os::unix::fs::DirBuilderExt;
-use std::os::unix::process::ExitStatusExt;
 use std::path::{Path, PathBuf};
 use std::process::{ExitStatus, Stdio};
 use std::sync::{Arc, Mutex};
@@ -12,11 +11,12 @@ use praxis_proto::config::RunConfig;
 use praxis_proto::grpc::{EpochMetrics, ProcessStatus, RunEvent, RunState, RunStatus, run_event};
 use praxis_proto::report::{EpochReport, LearnerCommand, LearnerReport};
 use tokio::io::{AsyncBufReadExt, AsyncWriteExt, BufReader};
-use tokio::process::{Child, ChildStdin, Command};
+use tokio::process::{Child, ChildStdin};
 use tokio::sync::{broadcast, watch};
 use tracing::{info, warn};
 
 use crate::cleanup;
+use crate::process::{command, create_nofollow, describe_exit, open_pidfd, rand_suffix, random_instance, spawn, spawn_actor};
 
 /// How long processes get between SIGTERM and SIGKILL.
 pub const TERMINATE_GRACE: Duration = Duration::from_secs(5);
@@ -116,18 +116,6 @@ impl Drop for Watcher {
     }
 }
 
-/// How a process ended, in words.
-pub fn describe_exit(status: &std::io::Result<ExitStatus>) -> String {
-    match status {
-        Ok(status) => match (status.code(), status.signal()) {
-            (Some(code), _) => format!("exit code {code}"),
-            (None, Some(signal)) => format!("killed by signal {signal}"),
-            _ => "ended".to_string(),
-        },
-        Err(e) => format!("wait failed: {e}"),
-    }
-}
-
 /// An epoch row of metrics.csv as the control plane reports it.
 pub fn epoch_metrics(report: EpochReport) -> EpochMetrics {
     EpochMetrics {
@@ -152,13 +140,16 @@ fn is_terminal(state: RunState) -> bool {
     matches!(state, RunState::Completed | RunState::Stopped | RunState::Failed)
 }
 
-/// A pidfd of child `pid` (not yet reaped), or `None` where the kernel has none (< 5.3).
-fn open_pidfd(pid: u32) -> Option<std::os::fd::OwnedFd> {
-    use std::os::fd::FromRawFd;
-    // SAFETY: pidfd_open(2) returns a new descriptor we own, or -1.
-    let fd = unsafe { libc::syscall(libc::SYS_pidfd_open, pid as libc::pid_t, 0) };
-    // SAFETY: a descriptor pidfd_open just returned, owned by nothing else.
-    (fd >= 0).then(|| unsafe { std::os::fd::OwnedFd::from_raw_fd(fd as i32) })
+/// Events a run keeps: its first (how it started) and the newest after it; the run's
+/// logs have them all.
+pub const MAX_EVENTS: usize = 256;
+
+/// Appends `text` to a run's events, dropping the oldest after the first past [`MAX_EVENTS`].
+fn push_event(events: &mut Vec<String>, text: String) {
+    if events.len() >= MAX_EVENTS {
+        events.remove(1);
+    }
+    events.push(text);
 }
 
 impl Record {
@@ -235,7 +226,7 @@ impl RunHandle {
 
     pub(crate) fn event(&self, text: String) {
         info!(run_id = self.config.run_id, "{text}");
-        self.record.lock().expect("run record lock").events.push(text);
+        push_event(&mut self.record.lock().expect("run record lock").events, text);
     }
 
     pub(crate) fn broadcast_state(&self) {
@@ -457,72 +448,6 @@ pub fn discovered(config: RunConfig, launch: &LaunchConfig) -> Arc<RunHandle> {
 pub struct LaunchConfig {
     /// The `praxis` executable (it has the hidden `learner` and `actor` subcommands).
     pub exe: PathBuf,
-}
-
-/// Creates (or truncates) `path` for writing, owner-only, refusing to follow a symlink
-/// planted where the file goes.
-fn create_nofollow(path: &Path) -> std::io::Result<std::fs::File> {
-    use std::os::unix::fs::OpenOptionsExt;
-    std::fs::OpenOptions::new().write(true).create(true).truncate(true).mode(0o600).custom_flags(libc::O_NOFOLLOW).open(path)
-}
-
-fn command(exe: &Path, args: &[String], log: &Path) -> Result<Command, SuperviseError> {
-    let log_file = create_nofollow(log).map_err(|source| SuperviseError::Io { path: log.to_path_buf(), source })?;
-    let mut command = Command::new(exe);
-    // A run's processes need no credential of the coordinator's.
-    command.args(args).stderr(Stdio::from(log_file)).kill_on_drop(true).env_remove("PRAXIS_TOKEN");
-    // SAFETY: prctl and umask are async-signal-safe; the child gets SIGTERM if the
-    // coordinator thread that spawned it dies, so a killed coordinator leaves no orphans.
-    unsafe {
-        command.pre_exec(|| {
-            libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
-            // Every file a run's process creates (iceoryx2's shared memory among them, some
-            // of which it creates 0666) is its owner's alone.
-            libc::umask(0o077);
-            Ok(())
-        });
-    }
-    Ok(command)
-}
-
-/// 8 random hex digits from /dev/urandom (the clock and the pid if it cannot be read).
-fn random_instance() -> String {
-    let mut bytes = [0u8; 4];
-    if std::fs::File::open("/dev/urandom").and_then(|mut f| std::io::Read::read_exact(&mut f, &mut bytes)).is_err() {
-        bytes = (rand_suffix() ^ std::process::id()).to_le_bytes();
-    }
-    bytes.iter().map(|b| format!("{b:02x}")).collect()
-}
-
-/// A few bits that differ between resumes of one run (for log names).
-fn rand_suffix() -> u32 {
-    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.subsec_nanos())
-}
-
-fn spawn(mut command: Command, what: String) -> Result<Child, SuperviseError> {
-    command.spawn().map_err(|source| SuperviseError::Spawn { what, source })
-}
-
-/// Starts incarnation `incarnation` of actor `actor_id` (its log is appended to); `resume`:
-/// the actor continues from its state in the checkpoint the resumed learner starts from.
-fn spawn_actor(exe: &Path, run_dir: &Path, actor_id: u32, incarnation: u32, resume: bool) -> Result<Child, SuperviseError> {
-    let mut args = vec![
-        "actor".into(),
-        "--run-dir".into(),
-        run_dir.display().to_string(),
-        "--actor-id".into(),
-        actor_id.to_string(),
-        "--incarnation".into(),
-        incarnation.to_string(),
-    ];
-    if resume {
-        args.push("--resume".into());
-    }
-    let log = run_dir.join(format!("logs/actor-{actor_id}.log"));
-    let log = if incarnation == 0 { log } else { run_dir.join(format!("logs/actor-{actor_id}.{incarnation}.log")) };
-    let mut cmd = command(exe, &args, &log)?;
-    cmd.stdin(Stdio::null()).stdout(Stdio::null());
-    spawn(cmd, format!("actor {actor_id}"))
 }
 
 /// Creates the run directory (owner-only), writes `config.toml`, cleans any leftovers of
@@ -800,7 +725,7 @@ async fn watch_learner(
             RunState::Failed
         };
         let text = format!("run {:?}; learner {exit}", record.state);
-        record.events.push(text);
+        push_event(&mut record.events, text);
     }
     handle.broadcast_state();
     handle.done.send_replace(true);
@@ -825,4 +750,21 @@ fn assign_hosts(record: &mut Record, first: u32, fleet: u32) -> Vec<(u32, u32)> 
         started.extend(actors);
     }
     started
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_runs_events_keep_the_first_and_the_newest() {
+        let mut events = Vec::new();
+        for n in 0..MAX_EVENTS + 10 {
+            push_event(&mut events, n.to_string());
+        }
+        assert_eq!(events.len(), MAX_EVENTS);
+        assert_eq!(events[0], "0");
+        assert_eq!(events[1], "11");
+        assert_eq!(events.last().unwrap(), &(MAX_EVENTS + 9).to_string());
+    }
 }

@@ -966,3 +966,26 @@ async fn a_skills_file_outside_the_skills_root_special_or_oversized_is_refused_b
     assert!(grown < 64 * 1024, "the server's memory grew by {grown} KiB");
     server.shutdown().await;
 }
+
+/// Finished runs past `max_finished_runs` leave the coordinator's memory (ListRuns) but
+/// not its store: GetRun still answers for them from their folders.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn finished_runs_past_the_limit_leave_memory_and_are_still_found_on_disk() {
+    let limits = praxis_coordinator::Limits { max_finished_runs: 1, ..Default::default() };
+    let server = TestServer::start_with_limits("evict", limits).await;
+    let mut client = server.client().await;
+    let mut ids = Vec::new();
+    for n in 0..3 {
+        let status = start(&mut client, reach_spec(&format!("evict-{n}-{}", std::process::id()), 1, 1, 512)).await;
+        let (_, ended) = watch_to_end(&mut client, &status.run_id, |_| {}).await;
+        assert_eq!(ended.state, RunState::Completed as i32);
+        ids.push(status.run_id);
+    }
+    let listed: Vec<String> =
+        client.list_runs(praxis_proto::grpc::ListRunsRequest {}).await.unwrap().into_inner().runs.into_iter().map(|r| r.run_id).collect();
+    assert!(!listed.contains(&ids[0]) && listed.contains(&ids[1]) && listed.contains(&ids[2]), "{listed:?} of {ids:?}");
+    let first =
+        client.get_run(praxis_proto::grpc::GetRunRequest { run_id: ids[0].clone() }).await.expect("found in its folder").into_inner();
+    assert_eq!((first.state, first.epoch), (RunState::Completed as i32, 1), "{first:?}");
+    server.shutdown().await;
+}
