@@ -69,9 +69,7 @@ pub async fn connect(server: &str) -> anyhow::Result<Client> {
     Ok(ControlClient::with_interceptor(channel, TokenFromEnv(token)))
 }
 
-/// The cache of demonstrations and skills `praxis pretrain` fills, and `praxis serve`'s
-/// default skills root.
-pub const CACHE_DIR: &str = ".praxis-cache";
+pub use crate::pretrain::CACHE_DIR;
 
 /// The skills root of a coordinator started here for `spec`: the folder of its skills
 /// file (which this makes absolute), else the cache. The one user's own files, and no

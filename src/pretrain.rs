@@ -59,13 +59,7 @@ impl PretrainArgs {
     /// The defaults of the command line, for `dataset`.
     pub fn defaults(dataset: Dataset) -> Self {
         Self {
-            demos: crate::demos::DemosArgs {
-                dataset,
-                episodes: 600,
-                seed: 1,
-                workers: None,
-                cache_dir: PathBuf::from(crate::client::CACHE_DIR),
-            },
+            demos: crate::demos::DemosArgs { dataset, episodes: 600, seed: 1, workers: None, cache_dir: PathBuf::from(CACHE_DIR) },
             steps: 3000,
             bc_steps: 1500,
             dagger_rounds: 4,
@@ -123,6 +117,10 @@ impl PretrainArgs {
         }
     }
 }
+
+/// The cache of demonstrations and skills `praxis pretrain` fills, and `praxis serve`'s
+/// default skills root.
+pub const CACHE_DIR: &str = ".praxis-cache";
 
 /// The skills' DAgger rounds `praxis pretrain` runs on `dataset` unless told otherwise
 /// (`praxis_learner::skills::skill_dagger`): 4 on hook, where they make the skills a usable

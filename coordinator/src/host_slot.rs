@@ -11,12 +11,34 @@ use std::time::Instant;
 use praxis_proto::grpc::HostStatus;
 use tokio::sync::watch;
 
+/// The credential a host's request came with. A host's slot in a run keeps the
+/// credential it first joined with, and only that one (or the admin) may rejoin it.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum HostIdentity {
+    /// The admin token, or no token set: any name.
+    Admin,
+    /// The credential of one host name.
+    Named(String),
+    /// A fleet credential (its line in the credentials, counted from 0): any name.
+    Fleet(usize),
+}
+
+impl HostIdentity {
+    /// Whether a host with this credential may join as `name`.
+    pub fn may_join_as(&self, name: &str) -> bool {
+        match self {
+            Self::Named(bound) => bound == name,
+            Self::Admin | Self::Fleet(_) => true,
+        }
+    }
+}
+
 /// One host of a run, as the coordinator keeps it.
 #[derive(Debug)]
 pub struct HostSlot {
     pub name: String,
     /// The credential the host first joined with: only it (or the admin) rejoins the slot.
-    pub credential: crate::server::HostIdentity,
+    pub credential: HostIdentity,
     pub address: String,
     pub offered: u32,
     /// Actors of it the fleet should count (`ScaleActors` with `host`; at most `offered`).

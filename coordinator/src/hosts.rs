@@ -78,7 +78,7 @@ impl RunHandle {
 
     /// Admits `hello`'s host to the run (or readmits it under its name), and starts the
     /// relay with the first one.
-    fn attach_host(&self, hello: &HostHello, address: String, who: &crate::server::HostIdentity) -> Result<Session, Status> {
+    fn attach_host(&self, hello: &HostHello, address: String, who: &crate::host_slot::HostIdentity) -> Result<Session, Status> {
         if !self.running() {
             return Err(Status::failed_precondition(format!("run {}: not running", self.config.run_id)));
         }
@@ -116,7 +116,7 @@ impl RunHandle {
                 )));
             }
             // A lost host's slot goes back to the credential it joined with (or the admin).
-            Some(index) if *who != crate::server::HostIdentity::Admin && record.hosts[index].credential != *who => {
+            Some(index) if *who != crate::host_slot::HostIdentity::Admin && record.hosts[index].credential != *who => {
                 return Err(Status::permission_denied(format!(
                     "name = {:?}: host {} of run {} joined with another credential",
                     hello.name, hello.name, self.config.run_id
@@ -390,7 +390,7 @@ impl Hosts for HostService {
 
     async fn join(&self, request: Request<Streaming<HostMessage>>) -> Result<Response<CommandStream>, Status> {
         let address = request.remote_addr().map_or_else(|| "unknown".to_string(), |a| a.to_string());
-        let who = request.extensions().get::<crate::server::HostIdentity>().cloned().unwrap_or(crate::server::HostIdentity::Admin);
+        let who = request.extensions().get::<crate::host_slot::HostIdentity>().cloned().unwrap_or(crate::host_slot::HostIdentity::Admin);
         let mut inbound = request.into_inner();
         let hello = match tokio::time::timeout(HELLO_TIMEOUT, inbound.message()).await {
             Ok(Ok(Some(HostMessage { message: Some(host_message::Message::Hello(hello)) }))) => hello,
@@ -401,7 +401,7 @@ impl Hosts for HostService {
         validate_hello(&hello)?;
         // A host credential joins under its own name only, so no host takes another's slot.
         if !who.may_join_as(&hello.name) {
-            let crate::server::HostIdentity::Named(bound) = &who else { unreachable!("only a named credential is bound") };
+            let crate::host_slot::HostIdentity::Named(bound) = &who else { unreachable!("only a named credential is bound") };
             return Err(Status::permission_denied(format!(
                 "name = {:?}: this host's credential is bound to the name {bound:?}",
                 hello.name

@@ -2,12 +2,21 @@
 //! of each, its log, a pidfd to signal it by, and how its end reads.
 
 use std::os::unix::process::ExitStatusExt;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::{ExitStatus, Stdio};
 
 use tokio::process::{Child, Command};
 
-use crate::supervisor::SuperviseError;
+/// Why a run's processes could not be started.
+#[derive(Debug, thiserror::Error)]
+pub enum SuperviseError {
+    #[error("run_dir {0} already holds a run")]
+    RunDirInUse(PathBuf),
+    #[error("io on {path}: {source}")]
+    Io { path: PathBuf, source: std::io::Error },
+    #[error("spawning {what}: {source}")]
+    Spawn { what: String, source: std::io::Error },
+}
 
 /// How a process ended, in words.
 pub fn describe_exit(status: &std::io::Result<ExitStatus>) -> String {

@@ -8,6 +8,7 @@ use tokio::net::TcpListener;
 use tokio_stream::wrappers::TcpListenerStream;
 use tonic::service::interceptor::InterceptedService;
 
+use crate::host_slot::HostIdentity;
 use crate::hosts::{HostService, MAX_HOST_MESSAGE_BYTES};
 use crate::service::Coordinator;
 use praxis_proto::grpc::hosts_server::HostsServer;
@@ -41,28 +42,6 @@ pub struct Tls {
     pub cert: Vec<u8>,
     pub key: Vec<u8>,
     pub client_ca: Option<Vec<u8>>,
-}
-
-/// The credential a host's request came with. A host's slot in a run keeps the
-/// credential it first joined with, and only that one (or the admin) may rejoin it.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub enum HostIdentity {
-    /// The admin token, or no token set: any name.
-    Admin,
-    /// The credential of one host name.
-    Named(String),
-    /// A fleet credential (its line in the credentials, counted from 0): any name.
-    Fleet(usize),
-}
-
-impl HostIdentity {
-    /// Whether a host with this credential may join as `name`.
-    pub fn may_join_as(&self, name: &str) -> bool {
-        match self {
-            Self::Named(bound) => bound == name,
-            Self::Admin | Self::Fleet(_) => true,
-        }
-    }
 }
 
 /// Checks `authorization: Bearer <token>` against the admin token, and on the hosts

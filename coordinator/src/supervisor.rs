@@ -16,6 +16,7 @@ use tokio::sync::{broadcast, watch};
 use tracing::{info, warn};
 
 use crate::cleanup;
+pub use crate::process::SuperviseError;
 use crate::process::{command, create_nofollow, describe_exit, open_pidfd, rand_suffix, random_instance, spawn, spawn_actor};
 
 /// How long processes get between SIGTERM and SIGKILL.
@@ -32,16 +33,6 @@ pub const RESTART_COUNT_RESET: Duration = Duration::from_secs(10);
 /// Wait before restart `n` (from 0): 250 ms, doubling, at most 8 s.
 pub fn restart_backoff(n: u32) -> Duration {
     Duration::from_millis(250u64.saturating_mul(1 << n.min(5))).min(Duration::from_secs(8))
-}
-
-#[derive(Debug, thiserror::Error)]
-pub enum SuperviseError {
-    #[error("run_dir {0} already holds a run")]
-    RunDirInUse(PathBuf),
-    #[error("io on {path}: {source}")]
-    Io { path: PathBuf, source: std::io::Error },
-    #[error("spawning {what}: {source}")]
-    Spawn { what: String, source: std::io::Error },
 }
 
 /// What the coordinator knows of one run; guarded by the run's mutex.
