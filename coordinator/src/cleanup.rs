@@ -14,13 +14,18 @@ use tracing::{debug, warn};
 
 pub use praxis_proto::services::{ICEORYX2_ROOT, SHM_ROOT, run_files};
 
-/// Runs the dead-node cleanup of the run's iceoryx2 instance; returns the nodes removed.
-pub fn remove_dead_nodes(run_id: &str) -> usize {
-    let Ok(config) = services::iceoryx2_config(run_id) else { return 0 };
+/// Runs the dead-node cleanup of the run's iceoryx2 instance; returns the nodes removed
+/// and how many of its nodes are alive (a process of another coordinator that runs a run
+/// of the same id on this machine, say).
+pub fn remove_dead_nodes(run_id: &str) -> (usize, usize) {
+    let Ok(config) = services::iceoryx2_config(run_id) else { return (0, 0) };
     let mut dead = Vec::new();
+    let mut alive = 0;
     let _ = Node::<ipc::Service>::list(&config, |state| {
-        if let NodeState::Dead(view) = state {
-            dead.push(view);
+        match state {
+            NodeState::Dead(view) => dead.push(view),
+            NodeState::Alive(_) => alive += 1,
+            _ => {}
         }
         CallbackProgression::Continue
     });
@@ -31,7 +36,7 @@ pub fn remove_dead_nodes(run_id: &str) -> usize {
             Err(e) => warn!(run_id, error = ?e, "dead-node cleanup failed"),
         }
     }
-    removed
+    (removed, alive)
 }
 
 /// The run's files in the default iceoryx2 and shared-memory locations.
@@ -40,9 +45,15 @@ pub fn leftover_files(run_id: &str) -> Vec<PathBuf> {
 }
 
 /// Cleans everything of a run none of whose processes is alive any more: dead-node
-/// cleanup, then a sweep of the run's remaining files. Returns the files swept.
+/// cleanup, then a sweep of the run's remaining files — only when no node of the run's
+/// files is alive, so the live segments of another run of the same id on this machine
+/// (another coordinator's) are never swept. Returns the files swept.
 pub fn remove_run_resources(run_id: &str) -> Vec<PathBuf> {
-    let nodes = remove_dead_nodes(run_id);
+    let (nodes, alive) = remove_dead_nodes(run_id);
+    if alive > 0 {
+        warn!(run_id, alive, "nodes of this run id are alive (another coordinator's run?): its files are left in place");
+        return Vec::new();
+    }
     let swept = leftover_files(run_id);
     for path in &swept {
         if let Err(e) = std::fs::remove_file(path) {

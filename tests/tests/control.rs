@@ -989,3 +989,34 @@ async fn finished_runs_past_the_limit_leave_memory_and_are_still_found_on_disk()
     assert_eq!((first.state, first.epoch), (RunState::Completed as i32, 1), "{first:?}");
     server.shutdown().await;
 }
+
+/// The sweep of a run id's shared-memory files leaves them while any node of them is alive:
+/// a second coordinator on the machine starting a run of the same id (its launch sweeps
+/// the id's leftovers) does not take the live segments of the first one's run.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_shared_memory_sweep_leaves_a_live_runs_files_in_place() {
+    let server = TestServer::start("sweep-live").await;
+    let mut client = server.client().await;
+    let status = start(&mut client, reach_spec(&format!("sweep-live-{}", std::process::id()), 1, 100_000, 512)).await;
+    let run_id = status.run_id.clone();
+    let epoch = |status: &praxis_proto::grpc::RunStatus| status.epoch;
+    let mut seen = 0;
+    wait_until_async("the run's first epoch", Duration::from_secs(60), async || {
+        seen = epoch(&client.get_run(praxis_proto::grpc::GetRunRequest { run_id: run_id.clone() }).await.unwrap().into_inner());
+        seen > 0
+    })
+    .await;
+    let files = praxis_coordinator::cleanup::leftover_files(&run_id);
+    assert!(!files.is_empty(), "a running run has shared-memory files");
+    let id = run_id.clone();
+    let swept = tokio::task::spawn_blocking(move || praxis_coordinator::cleanup::remove_run_resources(&id)).await.unwrap();
+    assert!(swept.is_empty(), "live files swept: {swept:?}");
+    assert!(files.iter().all(|f| f.exists()), "every file of the live run is still there");
+    let before = seen;
+    wait_until_async("an epoch after the sweep", Duration::from_secs(60), async || {
+        epoch(&client.get_run(praxis_proto::grpc::GetRunRequest { run_id: run_id.clone() }).await.unwrap().into_inner()) > before
+    })
+    .await;
+    client.stop_run(StopRunRequest { run_id }).await.unwrap();
+    server.shutdown().await;
+}
