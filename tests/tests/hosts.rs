@@ -205,8 +205,10 @@ fn a_run_trains_through_two_hosts_survives_a_cut_link_and_takes_the_host_back() 
     let host_line = |name: &str| listed.lines().find(|l| l.starts_with(&format!("host {name} "))).unwrap_or_else(|| panic!("{listed}"));
     let frames = |line: &str| line.split("frames ").nth(1).unwrap().split(' ').next().unwrap().parse::<u64>().unwrap();
     assert!(frames(host_line("host-a")) > 0 && frames(host_line("host-b")) > 0, "{listed}");
-    assert!(host_line("host-a").ends_with("connections 2"), "{listed}");
-    assert!(host_line("host-b").ends_with("connections 1"), "{listed}");
+    assert!(host_line("host-a").contains("connections 2 "), "{listed}");
+    assert!(host_line("host-b").contains("connections 1 "), "{listed}");
+    // Every frame the real hosts sent was one the learner takes.
+    assert!(host_line("host-a").contains("dropped 0") && host_line("host-b").contains("dropped 0"), "{listed}");
     drop(actor_hosts);
     drop(serve);
     let _ = std::fs::remove_dir_all(&root);
