@@ -391,7 +391,7 @@ async fn run(args: ChaosArgs, algo: Algo, skills: String) -> anyhow::Result<()> 
     drop(server);
     tokio::time::sleep(Duration::from_millis(200)).await;
     let orphans = orphans + processes_naming(&run_dir).len() as u64;
-    let shm_left = praxis_coordinator::cleanup::leftover_files(&run_id).len() as u64;
+    let shm_left = praxis_proto::services::all_run_files(&run_id).len() as u64;
     let (epochs_completed, epochs_missing, epochs_duplicated, wrong_version_accepted, steps_mismatch_epochs) = audit_metrics(&run_dir)?;
     let mean = |v: &Vec<f64>| v.iter().sum::<f64>() / v.len().max(1) as f64;
     let seconds_to_next_epoch: BTreeMap<&str, f64> = lost.iter().map(|(k, v)| (*k, (mean(v) * 100.0).round() / 100.0)).collect();

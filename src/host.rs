@@ -238,8 +238,8 @@ async fn serve(
     }
     // What the actors' processes left in shared memory (dead nodes) goes too, and the
     // connection's folder (the actors' logs stay in the work dir's logs/).
-    let run_id = local.config.run_id.clone();
-    tokio::task::spawn_blocking(move || praxis_coordinator::cleanup::remove_dead_nodes(&run_id)).await.ok();
+    let (run_id, instance) = (local.config.run_id.clone(), local.config.instance.clone());
+    tokio::task::spawn_blocking(move || praxis_coordinator::cleanup::remove_dead_nodes(&run_id, &instance)).await.ok();
     let _ = std::fs::remove_dir_all(&local.config.run_dir);
     Ok(end)
 }
@@ -368,7 +368,7 @@ fn local_relay(
     stop: &AtomicBool,
     global_stop: &AtomicBool,
 ) -> anyhow::Result<()> {
-    let node = services::create_node(&config.run_id, Some(services::LEARNER_NODE)).map_err(anyhow::Error::msg)?;
+    let node = services::create_node(&config.run_id, &config.instance, Some(services::LEARNER_NODE)).map_err(anyhow::Error::msg)?;
     let (rollouts, weights_service, limits) = services::create_run_services(&node, config).map_err(anyhow::Error::msg)?;
     let subscriber = rollouts
         .subscriber_builder()
@@ -433,8 +433,9 @@ struct Actors {
     /// Where each actor's log goes, and the connection's instance that names them.
     logs: PathBuf,
     instance: String,
-    /// Per actor id: the incarnation running and its pid.
-    running: BTreeMap<u32, (u32, u32)>,
+    /// Per actor id: the incarnation running, its pid and a pidfd of it (opened at spawn,
+    /// so a signal never reaches a process that took the pid over).
+    running: BTreeMap<u32, (u32, u32, Option<std::os::fd::OwnedFd>)>,
     exits_tx: mpsc::UnboundedSender<(u32, u32, String)>,
     exits: mpsc::UnboundedReceiver<(u32, u32, String)>,
     waits: Vec<tokio::task::JoinHandle<()>>,
@@ -465,10 +466,10 @@ impl Actors {
 
     /// Runs exactly `wanted` (actor id, incarnation): stops the others, starts the missing.
     async fn reconcile(&mut self, wanted: &[(u32, u32)]) {
-        let gone: Vec<u32> = self.running.iter().filter(|(id, (inc, _))| !wanted.contains(&(**id, *inc))).map(|(id, _)| *id).collect();
+        let gone: Vec<u32> = self.running.iter().filter(|(id, (inc, ..))| !wanted.contains(&(**id, *inc))).map(|(id, _)| *id).collect();
         for id in gone {
-            if let Some((_, pid)) = self.running.remove(&id) {
-                terminate(pid);
+            if let Some((_, pid, pidfd)) = self.running.remove(&id) {
+                praxis_coordinator::process::signal_child(pid, pidfd.as_ref(), libc::SIGTERM);
             }
         }
         for &(actor_id, incarnation) in wanted {
@@ -476,20 +477,21 @@ impl Actors {
                 continue;
             }
             match self.spawn(actor_id, incarnation) {
-                Ok(pid) => {
+                Ok((pid, pidfd)) => {
                     info!(actor_id, incarnation, pid, "actor started");
-                    self.running.insert(actor_id, (incarnation, pid));
+                    self.running.insert(actor_id, (incarnation, pid, pidfd));
                 }
                 Err(e) => {
                     warn!(actor_id, incarnation, error = %e, "actor not started");
                     let _ = self.exits_tx.send((actor_id, incarnation, format!("not started: {e}")));
-                    self.running.insert(actor_id, (incarnation, 0));
+                    self.running.insert(actor_id, (incarnation, 0, None));
                 }
             }
         }
     }
 
-    fn spawn(&mut self, actor_id: u32, incarnation: u32) -> std::io::Result<u32> {
+    /// Starts the actor; its pid and a pidfd opened before its wait task can reap it.
+    fn spawn(&mut self, actor_id: u32, incarnation: u32) -> std::io::Result<(u32, Option<std::os::fd::OwnedFd>)> {
         let log = std::fs::File::create(self.logs.join(format!("{}-actor-{actor_id}.{incarnation}.log", self.instance)))?;
         let mut command = tokio::process::Command::new(&self.exe);
         command
@@ -512,6 +514,7 @@ impl Actors {
         }
         let mut child = command.spawn()?;
         let pid = child.id().unwrap_or(0);
+        let pidfd = praxis_coordinator::process::open_pidfd(pid);
         let exits = self.exits_tx.clone();
         self.waits.push(tokio::spawn(async move {
             let status = child.wait().await;
@@ -520,14 +523,14 @@ impl Actors {
                 let _ = exits.send((actor_id, incarnation, praxis_coordinator::process::describe_exit(&status)));
             }
         }));
-        Ok(pid)
+        Ok((pid, pidfd))
     }
 
     /// SIGTERM to every actor; what is left after 3 s is killed (its wait task owns the
     /// child, killed on drop).
     async fn stop_all(&mut self) {
-        for (_, pid) in std::mem::take(&mut self.running).into_values() {
-            terminate(pid);
+        for (_, pid, pidfd) in std::mem::take(&mut self.running).into_values() {
+            praxis_coordinator::process::signal_child(pid, pidfd.as_ref(), libc::SIGTERM);
         }
         let deadline = tokio::time::Instant::now() + Duration::from_secs(3);
         for mut wait in self.waits.drain(..) {
@@ -535,15 +538,6 @@ impl Actors {
                 wait.abort();
                 let _ = wait.await;
             }
-        }
-    }
-}
-
-fn terminate(pid: u32) {
-    if pid > 0 {
-        // SAFETY: kill(2) with the pid of a child whose wait task still holds it.
-        unsafe {
-            libc::kill(pid as libc::pid_t, libc::SIGTERM);
         }
     }
 }

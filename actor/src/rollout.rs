@@ -187,8 +187,8 @@ pub fn run(config: &RunConfig, actor_id: u32, incarnation: u32, resume: bool) ->
     let aux_dim = shape.aux_dim();
     let layout = SegmentLayout { obs_dim: task.obs_dim, act_dim: task.act_dim, aux_dim };
     let tag = run_tag(&config.run_id);
-    let ice_config = services::iceoryx2_config(&config.run_id).map_err(ActorError::Config)?;
-    let node = services::create_node(&config.run_id, Some(&services::actor_node(actor_id))).map_err(ActorError::Ipc)?;
+    let ice_config = services::iceoryx2_config(&config.run_id, &config.instance).map_err(ActorError::Config)?;
+    let node = services::create_node(&config.run_id, &config.instance, Some(&services::actor_node(actor_id))).map_err(ActorError::Ipc)?;
     let (rollouts, weights_service) =
         match services::open_run_services(&node, &config.run_id, &config.instance, OPEN_TIMEOUT, signals::terminate_requested) {
             Ok(opened) => opened,

@@ -2,7 +2,8 @@
 //!
 //! A SIGKILLed process leaves its shared-memory segments in /dev/shm and its node and
 //! service files under the iceoryx2 root until another node's dead-node cleanup runs.
-//! Every file of a run carries the run's prefix (`services::file_prefix`), so after the
+//! Every file of a launch of a run carries its prefix (`services::file_prefix`: the run id
+//! and the launch's instance), so after the
 //! dead-node cleanup a sweep over the prefix catches anything the cleanup could not.
 //! These calls block: run them off the async worker threads.
 
@@ -17,8 +18,8 @@ pub use praxis_proto::services::{ICEORYX2_ROOT, SHM_ROOT, run_files};
 /// Runs the dead-node cleanup of the run's iceoryx2 instance; returns the nodes removed
 /// and how many of its nodes are alive (a process of another coordinator that runs a run
 /// of the same id on this machine, say).
-pub fn remove_dead_nodes(run_id: &str) -> (usize, usize) {
-    let Ok(config) = services::iceoryx2_config(run_id) else { return (0, 0) };
+pub fn remove_dead_nodes(run_id: &str, instance: &str) -> (usize, usize) {
+    let Ok(config) = services::iceoryx2_config(run_id, instance) else { return (0, 0) };
     let mut dead = Vec::new();
     let mut alive = 0;
     let _ = Node::<ipc::Service>::list(&config, |state| {
@@ -40,21 +41,33 @@ pub fn remove_dead_nodes(run_id: &str) -> (usize, usize) {
 }
 
 /// The run's files in the default iceoryx2 and shared-memory locations.
-pub fn leftover_files(run_id: &str) -> Vec<PathBuf> {
-    services::default_run_files(run_id)
+pub fn leftover_files(run_id: &str, instance: &str) -> Vec<PathBuf> {
+    services::default_run_files(run_id, instance)
 }
 
-/// Cleans everything of a run none of whose processes is alive any more: dead-node
-/// cleanup, then a sweep of the run's remaining files — only when no node of the run's
-/// files is alive, so the live segments of another run of the same id on this machine
-/// (another coordinator's) are never swept. Returns the files swept.
-pub fn remove_run_resources(run_id: &str) -> Vec<PathBuf> {
-    let (nodes, alive) = remove_dead_nodes(run_id);
+/// Cleans what a launch of a run left that nobody uses (before a start or resume, when a
+/// coordinator finds the run): dead-node cleanup, then a sweep of the launch's remaining
+/// files — only when none of its nodes is alive, so files a live process of another
+/// coordinator holds are never swept. Returns the files swept.
+pub fn remove_run_resources(run_id: &str, instance: &str) -> Vec<PathBuf> {
+    let (nodes, alive) = remove_dead_nodes(run_id, instance);
     if alive > 0 {
-        warn!(run_id, alive, "nodes of this run id are alive (another coordinator's run?): its files are left in place");
+        warn!(run_id, instance, alive, "nodes of this launch are alive (another coordinator's?): its files are left in place");
         return Vec::new();
     }
-    let swept = leftover_files(run_id);
+    sweep(run_id, instance, nodes)
+}
+
+/// Cleans everything of a launch that has ended — its learner, actors and relay are gone,
+/// so whatever still carries its prefix is left over: dead-node cleanup, then the sweep.
+pub fn remove_ended_run_resources(run_id: &str, instance: &str) -> Vec<PathBuf> {
+    let (nodes, _) = remove_dead_nodes(run_id, instance);
+    sweep(run_id, instance, nodes)
+}
+
+/// Removes the launch's remaining files (and dead nodes' emptied folders).
+fn sweep(run_id: &str, instance: &str, nodes: usize) -> Vec<PathBuf> {
+    let swept = leftover_files(run_id, instance);
     for path in &swept {
         if let Err(e) = std::fs::remove_file(path) {
             warn!(run_id, path = %path.display(), error = %e, "could not remove a leftover file");

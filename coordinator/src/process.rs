@@ -31,7 +31,7 @@ pub fn describe_exit(status: &std::io::Result<ExitStatus>) -> String {
 }
 
 /// A pidfd of child `pid` (not yet reaped), or `None` where the kernel has none (< 5.3).
-pub(crate) fn open_pidfd(pid: u32) -> Option<std::os::fd::OwnedFd> {
+pub fn open_pidfd(pid: u32) -> Option<std::os::fd::OwnedFd> {
     use std::os::fd::FromRawFd;
     // SAFETY: pidfd_open(2) returns a new descriptor we own, or -1.
     let fd = unsafe { libc::syscall(libc::SYS_pidfd_open, pid as libc::pid_t, 0) };
@@ -103,4 +103,23 @@ pub(crate) fn spawn_actor(exe: &Path, run_dir: &Path, actor_id: u32, incarnation
     let mut cmd = command(exe, &args, &log)?;
     cmd.stdin(Stdio::null()).stdout(Stdio::null());
     spawn(cmd, format!("actor {actor_id}"))
+}
+
+/// Sends `signal` to child `pid` through its pidfd, if it has one (a process that exited
+/// meanwhile gets nothing, whoever has its pid now), else with kill(2).
+pub fn signal_child(pid: u32, pidfd: Option<&std::os::fd::OwnedFd>, signal: libc::c_int) {
+    use std::os::fd::AsRawFd;
+    if pid == 0 {
+        return;
+    }
+    match pidfd {
+        // SAFETY: pidfd_send_signal(2) on a descriptor we own; no siginfo.
+        Some(fd) => unsafe {
+            libc::syscall(libc::SYS_pidfd_send_signal, fd.as_raw_fd(), signal, std::ptr::null::<libc::siginfo_t>(), 0);
+        },
+        // SAFETY: kill(2) with a pid of a child not yet reaped.
+        None => unsafe {
+            libc::kill(pid as libc::pid_t, signal);
+        },
+    }
 }

@@ -68,7 +68,7 @@ fn relay_loop(
     weights_out: &watch::Sender<Option<Arc<RelayedWeights>>>,
     stop: &AtomicBool,
 ) -> Result<(), String> {
-    let node = services::create_node(&config.run_id, Some(RELAY_NODE))?;
+    let node = services::create_node(&config.run_id, &config.instance, Some(RELAY_NODE))?;
     // The learner creates the services; a host can join a moment after the run started.
     let (rollouts, weights) =
         services::open_run_services(&node, &config.run_id, &config.instance, Duration::from_secs(20), || stop.load(Ordering::SeqCst))

@@ -225,7 +225,7 @@ impl Coordinator {
             if !self.runs.reserve(&config.run_id) {
                 continue;
             }
-            let removed = crate::cleanup::remove_run_resources(&config.run_id);
+            let removed = crate::cleanup::remove_run_resources(&config.run_id, &config.instance);
             if !removed.is_empty() {
                 tracing::info!(run_id = config.run_id, files = removed.len(), "removed shared memory left by a dead run");
             }

@@ -17,7 +17,7 @@ use tracing::{info, warn};
 
 use crate::cleanup;
 pub use crate::process::SuperviseError;
-use crate::process::{command, create_nofollow, describe_exit, open_pidfd, rand_suffix, random_instance, spawn, spawn_actor};
+use crate::process::{command, create_nofollow, describe_exit, open_pidfd, rand_suffix, random_instance, signal_child, spawn, spawn_actor};
 
 /// How long processes get between SIGTERM and SIGKILL.
 pub const TERMINATE_GRACE: Duration = Duration::from_secs(5);
@@ -155,19 +155,9 @@ impl Record {
 /// Sends `signal` to the process if the record still lists it alive: through its pidfd
 /// (a process that exited meanwhile gets nothing, whoever has its pid now), else kill(2).
 fn signal_if_alive(record: &Record, index: usize, signal: libc::c_int) {
-    use std::os::fd::AsRawFd;
     let process = &record.processes[index];
-    if process.alive && process.pid > 0 {
-        match record.pidfds.get(&process.pid) {
-            // SAFETY: pidfd_send_signal(2) on a descriptor we own; no siginfo.
-            Some(fd) => unsafe {
-                libc::syscall(libc::SYS_pidfd_send_signal, fd.as_raw_fd(), signal, std::ptr::null::<libc::siginfo_t>(), 0);
-            },
-            // SAFETY: kill(2) with a pid of a child we have not reaped yet.
-            None => unsafe {
-                libc::kill(process.pid as libc::pid_t, signal);
-            },
-        }
+    if process.alive {
+        signal_child(process.pid, record.pidfds.get(&process.pid), signal);
     }
 }
 
@@ -455,6 +445,8 @@ pub async fn resume(config: RunConfig, launch: &LaunchConfig) -> Result<Arc<RunH
 }
 
 async fn start(mut config: RunConfig, launch: &LaunchConfig, resume: bool) -> Result<Arc<RunHandle>, SuperviseError> {
+    // A resumed run's earlier launch, whose leftovers the sweep below takes too.
+    let earlier = resume.then(|| config.instance.clone());
     config.instance = random_instance();
     let run_dir = config.run_dir.clone();
     let io = |path: &Path| {
@@ -474,7 +466,10 @@ async fn start(mut config: RunConfig, launch: &LaunchConfig, resume: bool) -> Re
     std::io::Write::write_all(&mut create_nofollow(&config_path).map_err(io(&config_path))?, config.to_toml().as_bytes())
         .map_err(io(&config_path))?;
     let run_id = config.run_id.clone();
-    tokio::task::spawn_blocking(move || cleanup::remove_run_resources(&run_id)).await.ok();
+    let instances: Vec<String> = earlier.into_iter().chain([config.instance.clone()]).collect();
+    tokio::task::spawn_blocking(move || instances.iter().for_each(|instance| drop(cleanup::remove_run_resources(&run_id, instance))))
+        .await
+        .ok();
 
     let run_dir_arg = run_dir.display().to_string();
     let mut learner_args = vec!["learner".to_string(), "--run-dir".into(), run_dir_arg.clone()];
@@ -612,8 +607,8 @@ async fn watch_actor(handle: Arc<RunHandle>, index: usize, mut child: Child) {
         handle.event(format!("actor {actor_id} exited: {exit}"));
         handle.tell_learner(&LearnerCommand::ActorExited { actor_id, reason: exit }).await;
         // Free what the dead process held; live nodes are untouched.
-        let run_id = handle.config.run_id.clone();
-        tokio::task::spawn_blocking(move || cleanup::remove_dead_nodes(&run_id)).await.ok();
+        let (run_id, instance) = (handle.config.run_id.clone(), handle.config.instance.clone());
+        tokio::task::spawn_blocking(move || cleanup::remove_dead_nodes(&run_id, &instance)).await.ok();
         handle.broadcast_state();
         if restarts >= MAX_ACTOR_RESTARTS {
             handle.event(format!("actor {actor_id} not restarted: it crashed {} times", restarts + 1));
@@ -697,8 +692,8 @@ async fn watch_learner(
     if let Some(relay) = relay {
         tokio::task::spawn_blocking(move || relay.stop()).await.ok();
     }
-    let run_id = handle.config.run_id.clone();
-    let swept = tokio::task::spawn_blocking(move || cleanup::remove_run_resources(&run_id)).await.unwrap_or_default();
+    let (run_id, instance) = (handle.config.run_id.clone(), handle.config.instance.clone());
+    let swept = tokio::task::spawn_blocking(move || cleanup::remove_ended_run_resources(&run_id, &instance)).await.unwrap_or_default();
     if !swept.is_empty() {
         handle.event(format!("removed {} leftover shared-memory files", swept.len()));
     }

@@ -112,7 +112,7 @@ impl Transport {
     /// Creates the run's services (sized for its fleet limit) and the learner's ports;
     /// `blob_estimate` is the weight blob's expected size (the publisher grows past it).
     pub fn open(config: &RunConfig, blob_estimate: usize) -> Result<Self, String> {
-        let node = services::create_node(&config.run_id, Some(services::LEARNER_NODE))?;
+        let node = services::create_node(&config.run_id, &config.instance, Some(services::LEARNER_NODE))?;
         let (rollouts, weights_service, limits) = services::create_run_services(&node, config)?;
         let subscriber =
             rollouts.subscriber_builder().buffer_size(limits.subscriber_buffer).create().map_err(ipc("create rollout subscriber"))?;

@@ -33,31 +33,34 @@ pub fn actor_node(actor_id: u32) -> String {
     format!("praxis-actor-{actor_id}")
 }
 
-/// Prefix of every iceoryx2 file of the run.
-pub fn file_prefix(run_id: &str) -> String {
-    format!("px_{run_id}_")
+/// Prefix of every iceoryx2 file of one launch of a run: its id and the launch's instance
+/// (fresh at every start and resume), so two coordinators on one machine that run a run of
+/// the same id never share, or sweep, each other's files. A run id has no `_`, so the
+/// prefix of one (run, instance) is never the start of another's.
+pub fn file_prefix(run_id: &str, instance: &str) -> String {
+    format!("px_{run_id}_{instance}_")
 }
 
 /// The iceoryx2 configuration every process of the run uses: the defaults with the run's
 /// file prefix. Fails only for a run id that is not a valid file-name part, which
 /// [`crate::ids::validate_run_id`] already excludes.
-pub fn iceoryx2_config(run_id: &str) -> Result<Config, String> {
+pub fn iceoryx2_config(run_id: &str, instance: &str) -> Result<Config, String> {
     let mut config = Config::default();
-    let prefix = file_prefix(run_id);
+    let prefix = file_prefix(run_id, instance);
     config.global.prefix = FileName::try_from(prefix.as_str()).map_err(|e| format!("iceoryx2 prefix {prefix:?}: {e:?}"))?;
     Ok(config)
 }
 
 /// Creates an iceoryx2 node of the run's instance, named `name` if given. iceoryx2's
 /// signal handling is off: every Praxis process handles SIGTERM itself.
-pub fn create_node(run_id: &str, name: Option<&str>) -> Result<Node<ipc::Service>, String> {
-    let config = iceoryx2_config(run_id)?;
+pub fn create_node(run_id: &str, instance: &str, name: Option<&str>) -> Result<Node<ipc::Service>, String> {
+    let config = iceoryx2_config(run_id, instance)?;
     let mut builder = NodeBuilder::new().config(&config).signal_handling_mode(SignalHandlingMode::Disabled);
     if let Some(name) = name {
         builder = builder.name(&NodeName::new(name).map_err(|e| format!("node name {name:?}: {e:?}"))?);
     }
     let node = builder.create::<ipc::Service>().map_err(|e| format!("create node: {e:?}"))?;
-    restrict_to_owner(run_id);
+    restrict_to_owner(run_id, instance);
     Ok(node)
 }
 
@@ -67,8 +70,18 @@ pub const ICEORYX2_ROOT: &str = "/tmp/iceoryx2";
 pub const SHM_ROOT: &str = "/dev/shm";
 
 /// Every file under `roots` (recursively) whose name starts with the run's prefix, sorted.
-pub fn run_files(run_id: &str, roots: &[&Path]) -> Vec<PathBuf> {
-    let prefix = file_prefix(run_id);
+pub fn run_files(run_id: &str, instance: &str, roots: &[&Path]) -> Vec<PathBuf> {
+    files_with_prefix(&file_prefix(run_id, instance), roots)
+}
+
+/// Every launch's files of run `run_id` in the default locations, whatever its instance
+/// (`px_{run_id}_` starts each launch's names, and no other run's: a run id has no `_`).
+pub fn all_run_files(run_id: &str) -> Vec<PathBuf> {
+    files_with_prefix(&format!("px_{run_id}_"), &[Path::new(SHM_ROOT), Path::new(ICEORYX2_ROOT)])
+}
+
+/// Every file under `roots` (recursively) whose name starts with `prefix`, sorted.
+fn files_with_prefix(prefix: &str, roots: &[&Path]) -> Vec<PathBuf> {
     let mut found = Vec::new();
     let mut stack: Vec<PathBuf> = roots.iter().map(|r| r.to_path_buf()).collect();
     while let Some(dir) = stack.pop() {
@@ -77,7 +90,7 @@ pub fn run_files(run_id: &str, roots: &[&Path]) -> Vec<PathBuf> {
             let path = entry.path();
             if entry.file_type().is_ok_and(|t| t.is_dir()) {
                 stack.push(path);
-            } else if entry.file_name().to_string_lossy().starts_with(&prefix) {
+            } else if entry.file_name().to_string_lossy().starts_with(prefix) {
                 found.push(path);
             }
         }
@@ -87,18 +100,18 @@ pub fn run_files(run_id: &str, roots: &[&Path]) -> Vec<PathBuf> {
 }
 
 /// The run's files in the default iceoryx2 and shared-memory locations.
-pub fn default_run_files(run_id: &str) -> Vec<PathBuf> {
-    run_files(run_id, &[Path::new(SHM_ROOT), Path::new(ICEORYX2_ROOT)])
+pub fn default_run_files(run_id: &str, instance: &str) -> Vec<PathBuf> {
+    run_files(run_id, instance, &[Path::new(SHM_ROOT), Path::new(ICEORYX2_ROOT)])
 }
 
 /// Takes group and other access away from every shared-memory file of the run.
 /// iceoryx2 creates its node-management segment readable and writable by everyone (for
 /// monitoring across users) whatever the umask; a run's files are its owner's alone.
 /// Returns how many files it changed.
-pub fn restrict_to_owner(run_id: &str) -> usize {
+pub fn restrict_to_owner(run_id: &str, instance: &str) -> usize {
     use std::os::unix::fs::PermissionsExt;
     let mut changed = 0;
-    for path in default_run_files(run_id) {
+    for path in default_run_files(run_id, instance) {
         let Ok(meta) = std::fs::metadata(&path) else { continue };
         let mode = meta.permissions().mode();
         if mode & 0o077 != 0 && std::fs::set_permissions(&path, std::fs::Permissions::from_mode(mode & 0o700)).is_ok() {
@@ -230,8 +243,8 @@ mod tests {
     fn names_carry_the_run_id() {
         assert_eq!(rollouts_service("r1", "0a1b"), "praxis/r1/0a1b/rollouts");
         assert_eq!(weights_service("r1", "0a1b"), "praxis/r1/0a1b/weights");
-        let config = iceoryx2_config("reach-20261214-abcd").unwrap();
-        assert_eq!(config.global.prefix.to_string(), "px_reach-20261214-abcd_");
+        let config = iceoryx2_config("reach-20261214-abcd", "0a1b").unwrap();
+        assert_eq!(config.global.prefix.to_string(), "px_reach-20261214-abcd_0a1b_");
     }
 
     #[test]

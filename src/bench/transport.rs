@@ -62,7 +62,7 @@ fn bench_service_name(instance: &str) -> String {
 /// iceoryx2 publisher here, subscriber in a child process (`bench transport-peer`).
 fn iceoryx2_figure(payload_bytes: usize, latency_samples: usize, throughput_samples: usize) -> anyhow::Result<TransportFigure> {
     let instance = format!("t{}-{payload_bytes}", std::process::id());
-    let node = praxis_proto::services::create_node(&format!("bench-{instance}"), None).map_err(anyhow::Error::msg)?;
+    let node = praxis_proto::services::create_node(&format!("bench-{instance}"), "", None).map_err(anyhow::Error::msg)?;
     let service = node
         .service_builder(&ServiceName::new(&bench_service_name(&instance)).map_err(|e| anyhow::anyhow!("{e:?}"))?)
         .publish_subscribe::<[u8]>()
@@ -117,7 +117,7 @@ fn iceoryx2_figure(payload_bytes: usize, latency_samples: usize, throughput_samp
 
 /// The subscriber process of the iceoryx2 figure: busy-polls, then prints its summary.
 pub(super) fn transport_peer(instance: &str) -> anyhow::Result<()> {
-    let node = praxis_proto::services::create_node(&format!("bench-{instance}"), None).map_err(anyhow::Error::msg)?;
+    let node = praxis_proto::services::create_node(&format!("bench-{instance}"), "", None).map_err(anyhow::Error::msg)?;
     let service = node
         .service_builder(&ServiceName::new(&bench_service_name(instance)).map_err(|e| anyhow::anyhow!("{e:?}"))?)
         .publish_subscribe::<[u8]>()

@@ -82,7 +82,7 @@ fn an_actor_steps_only_under_the_newest_weights_and_never_between_versions() {
     let quota = config.quota_env_steps();
 
     // The learner's side of the run, as the learner creates it.
-    let node = services::create_node(&config.run_id, Some(services::LEARNER_NODE)).unwrap();
+    let node = services::create_node(&config.run_id, &config.instance, Some(services::LEARNER_NODE)).unwrap();
     let (rollouts, weights_service, limits) = services::create_run_services(&node, &config).unwrap();
     let subscriber = rollouts.subscriber_builder().buffer_size(limits.subscriber_buffer).create().unwrap();
     let publisher = weights_service.publisher_builder().initial_max_slice_len(1 << 16).create().unwrap();
@@ -193,8 +193,8 @@ fn an_actor_steps_only_under_the_newest_weights_and_never_between_versions() {
     drop((rollouts, weights_service, node));
     // As the coordinator does after a run: nothing of the run's prefix stays in /dev/shm
     // or /tmp/iceoryx2 (iceoryx2 keeps one `*.global_mgmt` file per prefix otherwise).
-    praxis_coordinator::cleanup::remove_run_resources(&config.run_id);
-    let left = praxis_coordinator::cleanup::leftover_files(&config.run_id);
+    praxis_coordinator::cleanup::remove_run_resources(&config.run_id, &config.instance);
+    let left = praxis_coordinator::cleanup::leftover_files(&config.run_id, &config.instance);
     assert!(left.is_empty(), "files of the run left: {left:?}");
     let _ = std::fs::remove_dir_all(&root);
 }

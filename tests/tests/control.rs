@@ -1006,10 +1006,19 @@ async fn the_shared_memory_sweep_leaves_a_live_runs_files_in_place() {
         seen > 0
     })
     .await;
-    let files = praxis_coordinator::cleanup::leftover_files(&run_id);
+    let instance = praxis_proto::config::RunConfig::load(std::path::Path::new(&status.run_dir)).unwrap().instance;
+    let files = praxis_coordinator::cleanup::leftover_files(&run_id, &instance);
     assert!(!files.is_empty(), "a running run has shared-memory files");
+    assert_eq!(files, praxis_proto::services::all_run_files(&run_id), "one launch, one instance");
+    // Another launch of the id (another instance) sweeps its own files only, and a sweep
+    // of this launch's leaves them while its nodes live.
     let id = run_id.clone();
-    let swept = tokio::task::spawn_blocking(move || praxis_coordinator::cleanup::remove_run_resources(&id)).await.unwrap();
+    let swept = tokio::task::spawn_blocking(move || {
+        let other = praxis_coordinator::cleanup::remove_run_resources(&id, "0123abcd");
+        other.into_iter().chain(praxis_coordinator::cleanup::remove_run_resources(&id, &instance)).collect::<Vec<_>>()
+    })
+    .await
+    .unwrap();
     assert!(swept.is_empty(), "live files swept: {swept:?}");
     assert!(files.iter().all(|f| f.exists()), "every file of the live run is still there");
     let before = seen;

@@ -35,7 +35,7 @@ fn segment(policy_version: u64) -> Segment {
 fn inject(run_id: &str, run_dir: &str, release: std::sync::mpsc::Receiver<()>) -> (u64, u64) {
     let run = praxis_proto::config::RunConfig::load(std::path::Path::new(run_dir)).unwrap();
     assert_eq!(run.instance.len(), 8, "the coordinator draws a random service suffix");
-    let config = services::iceoryx2_config(run_id).unwrap();
+    let config = services::iceoryx2_config(run_id, &run.instance).unwrap();
     let node = NodeBuilder::new().config(&config).signal_handling_mode(SignalHandlingMode::Disabled).create::<ipc::Service>().unwrap();
     let name = ServiceName::new(&services::rollouts_service(run_id, &run.instance)).unwrap();
     let service = node.service_builder(&name).publish_subscribe::<[u8]>().user_header::<SegmentHeader>().open().unwrap();
