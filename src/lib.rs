@@ -100,7 +100,7 @@ pub enum Command {
     /// This machine's numeric identity: what decides the bits of a fixed-seed run (the
     /// key of the golden fixtures, `tests/fixtures/golden/<identity>/`).
     Machine,
-    /// Measure the system (BENCHMARKS.md).
+    /// Measure the system (docs/benchmarks.md).
     Bench(bench::BenchArgs),
     /// One worker of `praxis demos` (launched by it).
     #[command(hide = true)]

@@ -146,7 +146,7 @@ pub fn task_skill_dagger_rounds(task: Task) -> Option<u32> {
 }
 
 /// The horizons of the multi-resolution skills `praxis pretrain` makes for the
-/// multi-resolution algos unless told otherwise (ALGORITHMS.md §5).
+/// multi-resolution algos unless told otherwise (docs/algorithms.md, multi-resolution skills).
 pub const MULTIRES_HORIZONS: [usize; 3] = [5, 10, 20];
 
 /// The default skill horizons of `algo`: [`MULTIRES_HORIZONS`] for the multi-resolution

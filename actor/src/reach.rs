@@ -1,6 +1,6 @@
 //! `reach`: move the gripper to a random target; success within 5 cm.
 //!
-//! The smoke-test task of TASKS.md: the common robot's kinematic, position-driven end
+//! The smoke-test task of docs/tasks.md: the common robot's kinematic, position-driven end
 //! effector over a fixed table, in rapier3d. The gripper moves with velocities rapier
 //! sees (`set_next_kinematic_translation` per substep), never by teleporting.
 //!

@@ -3,7 +3,7 @@
 //! The gripper is a kinematic, position-driven palm with two kinematic fingers, moved
 //! with `set_next_kinematic_*` once per physics substep so rapier sees their velocities
 //! (objects are pushed, never teleported). Grasping is the contact-gated constraint of
-//! TASKS.md: closing fingers stop where they touch an object held between them (they
+//! docs/tasks.md: closing fingers stop where they touch an object held between them (they
 //! never squeeze into it), and while both touch it a fixed joint ties the object to the
 //! palm; opening the fingers past the object removes the joint. This makes a grasp
 //! independent of penetration depth and substep count, which position-driven fingers

@@ -1,11 +1,11 @@
-//! The frozen hierarchical policy an actor runs for one weight version (ALGORITHMS.md
+//! The frozen hierarchical policy an actor runs for one weight version (docs/algorithms.md
 //! §2–3): π_h picks a skill z at the first step of every segment, the decoder maps (s, z)
 //! to a_dec, and the low level refines it per algo — a = a_dec + α·â with α = S(RND error)
 //! or a scheduled α (residual), a Gaussian around the decoder itself (direct), or a_dec
 //! (fixed). Built from the sections of a weight blob, on a plain CPU device; training
 //! lives in `praxis_learner::algo::skill`.
 //!
-//! With several skill resolutions (`multires`, `multires_dsr`, ALGORITHMS.md §5) π_h is
+//! With several skill resolutions (`multires`, `multires_dsr`, docs/algorithms.md, multi-resolution skills) π_h is
 //! factorised: a categorical choice c over the resolutions and one Gaussian head per
 //! resolution; a decision samples c, then z from head c, and the chosen decoder runs for
 //! its own horizon H_c. The high level's action is then the *skill code* z ⊕ one-hot(c),

@@ -1,4 +1,4 @@
-//! HiPPO's frozen policy (ALGORITHMS.md §4, the HiPPO paper's Algorithm 1): before every
+//! HiPPO's frozen policy (docs/algorithms.md, HiPPO, the HiPPO paper's Algorithm 1): before every
 //! manager decision a period p is drawn — p ~ Uniform{p_min … p_max}, or the fixed p — then
 //! the manager picks a latent z ~ π_h(· | s, p / p_max), and for the next p steps the skill
 //! policy acts, a ~ N(tanh(f(s, z, t_rem)), σ²), with the time remaining

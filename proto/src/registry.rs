@@ -75,7 +75,7 @@ macro_rules! names {
 }
 
 names! {
-    /// The tasks the actors simulate (TASKS.md). Their scenes, success tests and scripted
+    /// The tasks the actors simulate (docs/tasks.md). Their scenes, success tests and scripted
     /// controllers are the actor's (`praxis_actor::tasks`); what crosses process
     /// boundaries is [`Task::info`].
     pub enum Task("task") {
@@ -107,7 +107,7 @@ names! {
 }
 
 names! {
-    /// The learning algorithms (ALGORITHMS.md §2–3). The learner's `algo` module maps each
+    /// The learning algorithms (docs/algorithms.md, DSR and the table). The learner's `algo` module maps each
     /// to its implementation.
     pub enum Algo("algo") {
         Dsr = "dsr",
@@ -140,7 +140,7 @@ pub enum Family {
 }
 
 names! {
-    /// Objectives of the residual PPO (ALGORITHMS.md §2.2).
+    /// Objectives of the residual PPO (docs/algorithms.md, DSR).
     #[derive(Default)]
     pub enum SkillObjective("skill objective") {
         /// Per-step rewards with γ = γ̃^(1/H) (DSR appendix D.1).

@@ -14,7 +14,7 @@
 //! | `bc/<task>` | burnpack of a behaviour-cloned flat Gaussian policy per task (for `ppo_bc`) |
 //! | `demos/<task>/obs`, `demos/<task>/actions` | the raw demonstration steps it was cloned on (f32, `[n, obs]` and `[n, act]`) |
 //!
-//! A multi-resolution file (`praxis pretrain --horizons 5,10,20`, ALGORITHMS.md §5) lists
+//! A multi-resolution file (`praxis pretrain --horizons 5,10,20`, docs/algorithms.md, multi-resolution skills) lists
 //! its horizons in `meta.horizons` and holds, instead of `decoder` and `prior`, one
 //! `decoder/h<H>` and one `prior/h<H>` per horizon. Its VAEs were trained with shared
 //! trunks (the LSTM encoder and the decoder's deeper layers); each `decoder/h<H>` is a

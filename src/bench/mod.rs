@@ -1,4 +1,4 @@
-//! `praxis bench`: the system benchmarks of BENCHMARKS.md. Each prints a table and one
+//! `praxis bench`: the system benchmarks of docs/benchmarks.md. Each prints a table and one
 //! JSON line per figure, with the machine it ran on. Figures that matter are ratios
 //! measured in one run; absolute numbers are reported beside them.
 

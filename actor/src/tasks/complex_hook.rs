@@ -1,4 +1,4 @@
-//! complex_hook (TASKS.md): pull an object out of reach to a goal with a hook. Downstream:
+//! complex_hook (docs/tasks.md): pull an object out of reach to a goal with a hook. Downstream:
 //! objects of unseen shapes and rigid obstacles scattered over the sweep area.
 
 use rapier3d::prelude::*;

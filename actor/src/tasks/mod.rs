@@ -1,5 +1,5 @@
 //! The four manipulation tasks of ReSkill/DSR on the common robot, each in a source and a
-//! downstream variant (TASKS.md). A scene is a plain function of the episode's random
+//! downstream variant (docs/tasks.md). A scene is a plain function of the episode's random
 //! draws that builds a fresh world; the same seed gives a bit-identical episode.
 //!
 //! Observation of the block tasks (25, the ReSkill layout):

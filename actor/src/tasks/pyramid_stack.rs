@@ -1,4 +1,4 @@
-//! pyramid_stack (TASKS.md): stack the small cube on the big one. Downstream: a raised
+//! pyramid_stack (docs/tasks.md): stack the small cube on the big one. Downstream: a raised
 //! ceiling and a 40 Hz control rate, so the same command moves the gripper 5/8 as far.
 
 use rapier3d::prelude::*;

@@ -1,4 +1,4 @@
-//! slippery_push (TASKS.md): push a cube to a target on the table. Downstream: table and
+//! slippery_push (docs/tasks.md): push a cube to a target on the table. Downstream: table and
 //! cube at friction 0.25 and the fingers locked closed, so the cube slides past a
 //! target a push tuned on normal friction stops at.
 

@@ -1,4 +1,4 @@
-//! table_cleanup (TASKS.md): pick a cube up and put it down at a goal on the table.
+//! table_cleanup (docs/tasks.md): pick a cube up and put it down at a goal on the table.
 //! Downstream: the goal is inside a tray of four outward-tilted walls.
 
 use rapier3d::prelude::*;

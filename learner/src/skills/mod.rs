@@ -1,4 +1,4 @@
-//! Skill extraction (ALGORITHMS.md §1): a skill VAE over H-step demonstration segments
+//! Skill extraction (docs/algorithms.md, skill extraction): a skill VAE over H-step demonstration segments
 //! with an LSTM posterior q(z | s_{0:H-1}, a_{0:H-1}), a closed-loop decoder π_off(a | s, z)
 //! (the base low-level policy), KL to N(0, I) weighted by β, and a skill prior p(z | s_0)
 //! trained on the gradient-stopped posterior sample. Also behaviour-cloned flat policies

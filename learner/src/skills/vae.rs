@@ -48,7 +48,7 @@ pub(super) fn posterior(encoder: &Lstm, head: &Linear, segments: Tensor<3>) -> (
     (mean, log_std)
 }
 
-/// L skill VAEs, one per horizon, trained in one pass (ALGORITHMS.md §5; the
+/// L skill VAEs, one per horizon, trained in one pass (docs/algorithms.md, multi-resolution skills; the
 /// multi-resolution paper §3.2): every layer is shared but the last encoder layer and the
 /// first decoder layer, so resolution l's VAE is the LSTM `encoder` with `encoder_heads[l]`
 /// and the decoder `decoder_out ∘ tanh ∘ decoder_mid ∘ tanh ∘ decoder_firsts[l]` — the

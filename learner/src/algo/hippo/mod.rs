@@ -1,4 +1,4 @@
-//! HiPPO, hierarchical PPO with random time-commitment (ALGORITHMS.md §4, the HiPPO paper),
+//! HiPPO, hierarchical PPO with random time-commitment (docs/algorithms.md, HiPPO, the HiPPO paper),
 //! on the synchronous runtime: the manager and the skills act frozen for an epoch and are
 //! updated together after it, on one joint objective.
 //!

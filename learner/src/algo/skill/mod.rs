@@ -1,4 +1,4 @@
-//! The skill-based algorithms (ALGORITHMS.md §2–3): DSR and its ablations and baselines,
+//! The skill-based algorithms (docs/algorithms.md, DSR and the table): DSR and its ablations and baselines,
 //! on the actor/learner runtime.
 //!
 //! One rollout segment is one skill execution: the actor samples z ~ π_h(· | s) at the
@@ -18,7 +18,7 @@
 //! | `multires` | fixed decoders of several horizons, π_h chooses one per decision | 0 |
 //! | `multires_dsr` | as `multires`, with DSR's residual PPO on whichever decoder runs | S(RND error) |
 //!
-//! The multi-resolution algos (ALGORITHMS.md §5) take a skills file of several horizons
+//! The multi-resolution algos (docs/algorithms.md, multi-resolution skills) take a skills file of several horizons
 //! (`praxis pretrain --horizons`). π_h is then [`MultiHigh`]: a choice c over the
 //! resolutions and a Gaussian head per resolution, each head initialised from its
 //! resolution's prior. Its action is the skill code z ⊕ one-hot(c) (which the residual and

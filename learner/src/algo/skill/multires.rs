@@ -6,7 +6,7 @@ use burn::tensor::Tensor;
 
 use crate::nets::{self, GaussianPolicy, Mlp};
 
-/// π_h of a multi-resolution run (ALGORITHMS.md §5): a categorical choice π(c | s) over
+/// π_h of a multi-resolution run (docs/algorithms.md, multi-resolution skills): a categorical choice π(c | s) over
 /// L resolutions (logits from `choice`, its output layer scaled by 0.01 so the choice
 /// starts uniform), one Gaussian head π_l(z | s) per resolution, and V_h(s).
 ///
