@@ -3,12 +3,15 @@
 //!
 //! The modules read as a tree, each using only those below it:
 //!
-//! - commands: [`bench`] (`praxis bench …`) → [`learn_bench`] (`bench learn`, `bench
+//! - commands: [`bench`](mod@bench) (`praxis bench …`) → [`learn_bench`] (`bench learn`, `bench
 //!   learner`, `probe-rnd`, `plot`) → [`client`] (`train`, `serve`, the control
 //!   commands, and the in-process coordinator the others start) → [`pretrain`] →
 //!   [`demos`]; [`render`] on its own;
 //! - shared helpers: [`spec_file`] (run specs in TOML), [`plot`] (learning curves),
 //!   [`machine`] (what a figure was measured on).
+
+// The flags' doc comments are clap's help text, whose <PLACEHOLDERS> read as HTML to rustdoc.
+#![allow(rustdoc::invalid_html_tags)]
 
 pub mod bench;
 pub mod chaos;

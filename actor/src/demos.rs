@@ -8,12 +8,12 @@
 //!
 //! | name | dtype | shape | meaning |
 //! |---|---|---|---|
-//! | `obs` | F32 | [steps, obs_dim] | observation before each action |
-//! | `actions` | F32 | [steps, 4] | the scripted action |
-//! | `episode_ends` | I64 | [episodes] | exclusive end of each episode in the step arrays |
-//! | `task_id` | I32 | [episodes] | index into the wire task table (`praxis_proto::config::TASKS`) |
-//! | `seed` | U64 | [episodes] | the episode's env seed |
-//! | `success` | U8 | [episodes] | 1 if the episode reached the goal |
+//! | `obs` | F32 | `[steps, obs_dim]` | observation before each action |
+//! | `actions` | F32 | `[steps, 4]` | the scripted action |
+//! | `episode_ends` | I64 | `[episodes]` | exclusive end of each episode in the step arrays |
+//! | `task_id` | I32 | `[episodes]` | index into the wire task table (`praxis_proto::config::TASKS`) |
+//! | `seed` | U64 | `[episodes]` | the episode's env seed |
+//! | `success` | U8 | `[episodes]` | 1 if the episode reached the goal |
 
 use std::collections::BTreeMap;
 use std::path::Path;

@@ -74,7 +74,7 @@ pub struct PretrainConfig {
     /// Fresh source episodes the final BC policy is evaluated on, where an expert is given
     /// (and the skills, as a policy).
     pub bc_eval_episodes: usize,
-    /// DAgger rounds for the skills, where an expert is given (see [`skill_dagger`]): each
+    /// DAgger rounds for the skills, where an expert is given (see `skill_dagger`): each
     /// runs `skill_dagger_episodes` source episodes per task with the skills as the policy
     /// (z drawn from the prior every H steps, the decoder's action), labels the visited
     /// states with the expert's action, adds their H-step windows to the training windows

@@ -22,7 +22,7 @@ pub use crate::registry::{Algo, Dataset, Family, SkillObjective, TASKS, Task, Ta
 run_config! {
     /// The fully resolved configuration of one run: its own fields, then one field per
     /// section of `RunSpec` (`[ppo]`, `[dsr]`, `[hippo]`, …, generated from
-    /// `control.proto`; see [`sections`]).
+    /// `control.proto`; see the `sections` module).
     #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
     #[serde(deny_unknown_fields)]
     pub struct RunConfig {

@@ -67,7 +67,7 @@ impl HippoConfig {
         if self.skill_learning_rate > 0.0 { self.skill_learning_rate } else { self.learning_rate }
     }
 
-    /// The mean period E[p] of the distribution.
+    /// The mean period E\[p\] of the distribution.
     pub fn mean_period(&self) -> f64 {
         if self.random_period { f64::from(self.min_period + self.max_period) / 2.0 } else { f64::from(self.period) }
     }

@@ -12,7 +12,7 @@ use crate::nets::{self, GaussianPolicy, Mlp};
 ///
 /// Its action is the code z ⊕ one-hot(c), its log-density factorised, log π(c | s) +
 /// Σ_l c_l log π_l(z | s): the multi-resolution paper's Eq. 4–5, so a decision's policy
-/// gradient reaches the choice and the chosen head only. Its entropy is Σ_l H[π_l], every
+/// gradient reaches the choice and the chosen head only. Its entropy is Σ_l H\[π_l\], every
 /// head's (Eq. 5's η H[π_z^l] is not gated), and none of the choice (Eq. 4 has no entropy
 /// term: "we removed the entropic loss for the choice").
 #[derive(Module, Debug)]
