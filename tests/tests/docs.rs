@@ -1,0 +1,92 @@
+//! The documentation stands alone and reads as a guide: README.md and ARCHITECTURE.md
+//! within their lengths, no commit hash, issue number or date in their prose or docs/'s,
+//! no reference to a document outside the repository, and every file of docs/results
+//! reachable from its index.
+
+use std::path::{Path, PathBuf};
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+fn read(path: &Path) -> String {
+    std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+/// README.md, ARCHITECTURE.md, docs/*.md and docs/results/README.md (the run records'
+/// tables under docs/results are measurements, not prose).
+fn prose() -> Vec<PathBuf> {
+    let mut files = vec![root().join("README.md"), root().join("ARCHITECTURE.md"), root().join("docs/results/README.md")];
+    let mut docs: Vec<PathBuf> = std::fs::read_dir(root().join("docs"))
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.extension().is_some_and(|e| e == "md"))
+        .collect();
+    docs.sort();
+    files.extend(docs);
+    files
+}
+
+/// Words of `text` that look like a commit hash: 7 to 40 hex digits with a letter among
+/// them (so 2048000 is a number) and a digit (so "deadbeef"-like words are rare English).
+fn hash_like(text: &str) -> Vec<String> {
+    text.split(|c: char| !c.is_ascii_alphanumeric())
+        .filter(|w| (7..=40).contains(&w.len()) && w.bytes().all(|b| b.is_ascii_digit() || (b'a'..=b'f').contains(&b)))
+        .filter(|w| w.bytes().any(|b| b.is_ascii_alphabetic()) && w.bytes().any(|b| b.is_ascii_digit()))
+        .map(str::to_string)
+        .collect()
+}
+
+#[test]
+fn hash_like_finds_hashes_not_numbers() {
+    assert_eq!(hash_like("fixed in 4a2fc09, at 2048000 steps (9211f27)"), ["4a2fc09", "9211f27"]);
+    assert!(hash_like("a 0xdeadbeef-free 1234567 line").is_empty());
+}
+
+#[test]
+fn readme_and_architecture_keep_to_their_lengths() {
+    for (file, most) in [("README.md", 300), ("ARCHITECTURE.md", 400)] {
+        let lines = read(&root().join(file)).lines().count();
+        assert!(lines <= most, "{file} has {lines} lines, at most {most}: move detail into docs/");
+    }
+}
+
+#[test]
+fn the_docs_name_no_commit_issue_number_or_date_and_no_document_outside_the_repository() {
+    let outside = ["ALGORITHMS.md", "TASKS.md", "BENCHMARKS.md", "STYLE.md", "API-NOTES.md", "shared/design", "../papers", "../shared"];
+    let mut found = Vec::new();
+    for file in prose() {
+        let text = read(&file);
+        let name = file.strip_prefix(root()).unwrap_or(&file).display().to_string();
+        for (n, line) in text.lines().enumerate() {
+            let at = format!("{name}:{}", n + 1);
+            found.extend(hash_like(line).into_iter().map(|h| format!("{at}: commit-like {h:?}")));
+            let lower = line.to_lowercase();
+            if let Some(i) = lower.find("issue ")
+                && lower[i + 6..].starts_with(|c: char| c.is_ascii_digit())
+            {
+                found.push(format!("{at}: an issue number"));
+            }
+            if line.contains("2026-") || line.contains("2025-") {
+                found.push(format!("{at}: a date"));
+            }
+            found.extend(outside.iter().filter(|o| line.contains(*o)).map(|o| format!("{at}: names {o}, outside the repository")));
+        }
+    }
+    assert!(found.is_empty(), "{}", found.join("\n"));
+}
+
+#[test]
+fn every_file_of_the_results_folder_is_reachable_from_its_index() {
+    let results = root().join("docs/results");
+    let index = read(&results.join("README.md"));
+    let missing: Vec<String> = std::fs::read_dir(&results)
+        .unwrap()
+        .flatten()
+        .filter_map(|e| e.file_name().into_string().ok())
+        .filter(|name| name != "README.md")
+        .filter(|name| !index.contains(&format!("({name})")) && !index.contains(&format!("({name}/README.md)")))
+        .collect();
+    assert!(missing.is_empty(), "not linked from docs/results/README.md: {missing:?}");
+}
