@@ -80,7 +80,12 @@ pub fn skills_root_of(spec: &mut RunSpec) -> anyhow::Result<PathBuf> {
     }
     let path = std::path::absolute(&spec.skills)?;
     spec.skills = path.display().to_string();
-    Ok(path.parent().map_or_else(|| PathBuf::from("/"), PathBuf::from))
+    Ok(folder_of(&path))
+}
+
+/// The folder `path` lies in (`/` for the root itself).
+fn folder_of(path: &std::path::Path) -> PathBuf {
+    path.parent().map_or_else(|| PathBuf::from("/"), PathBuf::from)
 }
 
 /// A coordinator serving on 127.0.0.1:0 inside this process, for `praxis train`.
@@ -229,7 +234,7 @@ pub async fn train(args: TrainArgs) -> anyhow::Result<()> {
         let dir = std::path::absolute(&spec.run_dir)?;
         let name = dir.file_name().with_context(|| format!("--run-dir {}: names no folder", dir.display()))?;
         spec.run_dir = name.to_string_lossy().into_owned();
-        runs_root = dir.parent().map_or_else(|| PathBuf::from("/"), PathBuf::from);
+        runs_root = folder_of(&dir);
     }
     if let Some(run_id) = args.run_id {
         spec.run_id = run_id;
@@ -339,10 +344,10 @@ async fn coordinator_in(
 pub async fn resume(args: crate::ResumeArgs) -> anyhow::Result<()> {
     let run_dir = std::path::absolute(&args.run_dir)?;
     // A coordinator started here serves the folder the run lies in; a server only its own.
-    let root = run_dir.parent().map_or_else(|| PathBuf::from("/"), PathBuf::from);
+    let root = folder_of(&run_dir);
     // ... and the folder of the run's own skills file.
     let skills_root = match praxis_proto::config::RunConfig::load(&run_dir) {
-        Ok(config) if !config.skills.as_os_str().is_empty() => config.skills.parent().map_or_else(|| PathBuf::from("/"), PathBuf::from),
+        Ok(config) if !config.skills.as_os_str().is_empty() => folder_of(&config.skills),
         _ => PathBuf::from(CACHE_DIR),
     };
     let run_dir = run_dir.display().to_string();

@@ -23,16 +23,6 @@ pub enum HostIdentity {
     Fleet(usize),
 }
 
-impl HostIdentity {
-    /// Whether a host with this credential may join as `name`.
-    pub fn may_join_as(&self, name: &str) -> bool {
-        match self {
-            Self::Named(bound) => bound == name,
-            Self::Admin | Self::Fleet(_) => true,
-        }
-    }
-}
-
 /// One host of a run, as the coordinator keeps it.
 #[derive(Debug)]
 pub struct HostSlot {

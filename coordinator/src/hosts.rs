@@ -400,8 +400,9 @@ impl Hosts for HostService {
         };
         validate_hello(&hello)?;
         // A host credential joins under its own name only, so no host takes another's slot.
-        if !who.may_join_as(&hello.name) {
-            let crate::host_slot::HostIdentity::Named(bound) = &who else { unreachable!("only a named credential is bound") };
+        if let crate::host_slot::HostIdentity::Named(bound) = &who
+            && *bound != hello.name
+        {
             return Err(Status::permission_denied(format!(
                 "name = {:?}: this host's credential is bound to the name {bound:?}",
                 hello.name

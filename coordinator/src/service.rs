@@ -272,7 +272,7 @@ impl Coordinator {
         // A finished run forgotten from memory (max_finished_runs) is still in its folder.
         let dir = self.runs_root.join(run_id);
         match praxis_proto::config::RunConfig::load(&dir) {
-            Ok(config) if config.run_id == run_id && dir.join("config.toml").is_file() => Ok(supervisor::discovered(config, &self.launch)),
+            Ok(config) if config.run_id == run_id => Ok(supervisor::discovered(config, &self.launch)),
             _ => Err(Status::not_found(format!("run_id = {run_id:?}: no such run"))),
         }
     }
