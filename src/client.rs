@@ -312,7 +312,7 @@ fn write_curve(run_dir: &str, title: &str, epochs: &[EpochMetrics]) -> anyhow::R
         .unwrap_or_else(|_| epochs.iter().map(|e| (e.total_env_steps as f64, e.success_rate)).collect());
     let series = crate::plot::Series { label: title.to_string(), points, band: Vec::new() };
     let path = PathBuf::from(run_dir).join("learning_curve.png");
-    std::fs::write(&path, crate::plot::learning_curves(title, &[series])).with_context(|| format!("writing {}", path.display()))?;
+    crate::plot::write_learning_curves(&path, title, &[series])?;
     Ok(path)
 }
 

@@ -314,7 +314,7 @@ pub struct PlotArgs {
     /// Run directories (each with a metrics.csv).
     #[arg(required = true)]
     pub runs: Vec<PathBuf>,
-    /// The PNG to write.
+    /// The image to write: SVG when it ends in `.svg`, PNG otherwise.
     #[arg(long, default_value = "learning_curves.png")]
     pub out: PathBuf,
 }

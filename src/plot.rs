@@ -1,186 +1,195 @@
-//! Learning curves as PNG: success rate (y, 0–100 %) against env steps (x), one coloured
-//! line per series, with axis ticks and a legend in a small built-in pixel font.
+//! Learning curves: success rate (y, 0–100 %) against env steps (x), drawn with
+//! `plotters` as PNG (a run's `learning_curve.png`) or SVG (the docs' bench plots). Each
+//! series is drawn raw and thin with its smoothed curve over it, and with its band
+//! (min–max over seeds) shaded when it has one; the legend sits beside the plot, as wide
+//! as its longest label. One function, [`learning_curves`], draws every plot Praxis makes.
 
 use std::path::Path;
+use std::sync::Once;
 
-use praxis_actor::render::Image;
+use anyhow::{Context, anyhow};
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 /// One curve: a label and (env steps, success rate in [0, 1]) points.
 #[derive(Debug, Clone)]
 pub struct Series {
     pub label: String,
     pub points: Vec<(f64, f64)>,
-    /// Optional spread (e.g. min/max over seeds) drawn as a lighter band.
+    /// Optional spread (env steps, low, high), e.g. min and max over seeds, drawn as a band.
     pub band: Vec<(f64, f64, f64)>,
 }
 
-const COLOURS: [[u8; 3]; 8] =
-    [[31, 119, 180], [214, 39, 40], [44, 160, 44], [255, 127, 14], [148, 103, 189], [140, 86, 75], [227, 119, 194], [23, 190, 207]];
-
-/// 3×5 glyphs, rows top to bottom, 3 bits per row (MSB = left).
-fn glyph(c: char) -> Option<[u8; 5]> {
-    Some(match c.to_ascii_lowercase() {
-        '0' => [7, 5, 5, 5, 7],
-        '1' => [2, 6, 2, 2, 7],
-        '2' => [7, 1, 7, 4, 7],
-        '3' => [7, 1, 3, 1, 7],
-        '4' => [5, 5, 7, 1, 1],
-        '5' => [7, 4, 7, 1, 7],
-        '6' => [7, 4, 7, 5, 7],
-        '7' => [7, 1, 2, 2, 2],
-        '8' => [7, 5, 7, 5, 7],
-        '9' => [7, 5, 7, 1, 7],
-        'a' => [2, 5, 7, 5, 5],
-        'b' => [6, 5, 6, 5, 6],
-        'c' => [3, 4, 4, 4, 3],
-        'd' => [6, 5, 5, 5, 6],
-        'e' => [7, 4, 6, 4, 7],
-        'f' => [7, 4, 6, 4, 4],
-        'g' => [3, 4, 5, 5, 3],
-        'h' => [5, 5, 7, 5, 5],
-        'i' => [7, 2, 2, 2, 7],
-        'j' => [1, 1, 1, 5, 2],
-        'k' => [5, 5, 6, 5, 5],
-        'l' => [4, 4, 4, 4, 7],
-        'm' => [5, 7, 7, 5, 5],
-        'n' => [6, 5, 5, 5, 5],
-        'o' => [2, 5, 5, 5, 2],
-        'p' => [6, 5, 6, 4, 4],
-        'q' => [2, 5, 5, 6, 3],
-        'r' => [6, 5, 6, 5, 5],
-        's' => [3, 4, 2, 1, 6],
-        't' => [7, 2, 2, 2, 2],
-        'u' => [5, 5, 5, 5, 7],
-        'v' => [5, 5, 5, 5, 2],
-        'w' => [5, 5, 7, 7, 5],
-        'x' => [5, 5, 2, 5, 5],
-        'y' => [5, 5, 2, 2, 2],
-        'z' => [7, 1, 2, 4, 7],
-        '.' => [0, 0, 0, 0, 2],
-        '-' => [0, 0, 7, 0, 0],
-        '_' => [0, 0, 0, 0, 7],
-        '%' => [5, 1, 2, 4, 5],
-        '/' => [1, 1, 2, 4, 4],
-        ' ' => [0; 5],
-        _ => return None,
-    })
+/// The image file a plot is written as.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Format {
+    Png,
+    Svg,
 }
 
-/// Draws `text` with its top-left corner at (x, y), each font pixel `scale` pixels wide.
-pub fn text(image: &mut Image, x: i64, y: i64, text: &str, scale: i64, colour: [u8; 3]) {
-    for (i, c) in text.chars().enumerate() {
-        let Some(rows) = glyph(c) else { continue };
-        for (row, bits) in rows.iter().enumerate() {
-            for col in 0..3 {
-                if bits & (4 >> col) != 0 {
-                    for dy in 0..scale {
-                        for dx in 0..scale {
-                            put(image, x + (i as i64 * 4 + col) * scale + dx, y + row as i64 * scale + dy, colour);
-                        }
-                    }
-                }
-            }
-        }
+impl Format {
+    /// The format a path's extension names: `.svg` is SVG, anything else PNG.
+    pub fn of(path: &Path) -> Self {
+        if path.extension().is_some_and(|e| e.eq_ignore_ascii_case("svg")) { Format::Svg } else { Format::Png }
     }
 }
 
-fn put(image: &mut Image, x: i64, y: i64, colour: [u8; 3]) {
-    if x >= 0 && y >= 0 && (x as usize) < image.width && (y as usize) < image.height {
-        let i = (y as usize * image.width + x as usize) * 3;
-        image.pixels[i..i + 3].copy_from_slice(&colour);
-    }
+/// The categorical palette (matplotlib's tab10), so curves look as users expect.
+pub const COLOURS: [RGBColor; 8] = [
+    RGBColor(31, 119, 180),
+    RGBColor(214, 39, 40),
+    RGBColor(44, 160, 44),
+    RGBColor(255, 127, 14),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(23, 190, 207),
+];
+
+/// Image size in pixels (also the SVG's width and height).
+pub const SIZE: (u32, u32) = (960, 540);
+const FONT: &str = "sans-serif";
+
+/// The font bitmaps are drawn with, shipped in the `dejavu` crate: no system font needed.
+fn register_font() {
+    static ONCE: Once = Once::new();
+    ONCE.call_once(|| {
+        // The bytes are a valid TrueType font; a failure here would be a broken build.
+        let _ = plotters::style::register_font(FONT, FontStyle::Normal, dejavu::sans::regular());
+    });
 }
 
-fn line(image: &mut Image, (x0, y0): (f64, f64), (x1, y1): (f64, f64), width: i64, colour: [u8; 3]) {
-    let steps = ((x1 - x0).abs().max((y1 - y0).abs()).ceil() as i64).max(1);
-    for s in 0..=steps {
-        let t = s as f64 / steps as f64;
-        let (x, y) = ((x0 + t * (x1 - x0)).round() as i64, (y0 + t * (y1 - y0)).round() as i64);
-        for dy in -(width / 2)..=(width / 2) {
-            for dx in -(width / 2)..=(width / 2) {
-                put(image, x + dx, y + dy, colour);
-            }
-        }
-    }
+/// Centred moving average of the y values, `half` points each side (fewer at the ends).
+///
+/// Reference: `out[i] = mean(y[max(0, i - half) ..= min(n - 1, i + half)])`, x unchanged.
+pub fn smooth(points: &[(f64, f64)], half: usize) -> Vec<(f64, f64)> {
+    (0..points.len())
+        .map(|i| {
+            let window = &points[i.saturating_sub(half)..(i + half + 1).min(points.len())];
+            (points[i].0, window.iter().map(|p| p.1).sum::<f64>() / window.len() as f64)
+        })
+        .collect()
 }
 
-fn lighter(colour: [u8; 3]) -> [u8; 3] {
-    colour.map(|c| (u16::from(c) + 3 * 255).div_euclid(4) as u8)
+/// How many points each side [`learning_curves`] smooths over: about 4 % of the curve, so
+/// a 500-epoch run averages over 41 epochs and a short run is drawn as it is.
+pub fn smoothing_half_width(points: usize) -> usize {
+    points / 25
 }
 
-/// A compact tick label: 1200 → "1.2k", 250000 → "250k", 2e6 → "2m".
-fn si(value: f64) -> String {
-    let (scaled, unit) = if value >= 1e6 {
-        (value / 1e6, "m")
-    } else if value >= 1e3 {
+/// A compact tick label: 1200 → "1.2k", 250000 → "250k", 2e6 → "2M".
+pub fn si(value: f64) -> String {
+    let (scaled, unit) = if value.abs() >= 1e6 {
+        (value / 1e6, "M")
+    } else if value.abs() >= 1e3 {
         (value / 1e3, "k")
     } else {
         (value, "")
     };
-    let digits = if scaled >= 10.0 || scaled.fract() == 0.0 { 0 } else { 1 };
+    let digits = if scaled.fract().abs() < 1e-9 { 0 } else { 1 };
     format!("{scaled:.digits$}{unit}")
 }
 
-/// Success rate against env steps for every series, as a PNG; `title` is drawn above.
-pub fn learning_curves(title: &str, series: &[Series]) -> Vec<u8> {
-    learning_curves_image(title, series).to_png()
+/// Success rate against env steps for every series, as a PNG or SVG file's bytes, with
+/// `title` above the plot.
+pub fn learning_curves(title: &str, series: &[Series], format: Format) -> anyhow::Result<Vec<u8>> {
+    register_font();
+    let (width, height) = SIZE;
+    match format {
+        Format::Svg => {
+            let mut svg = String::new();
+            {
+                let root = SVGBackend::with_string(&mut svg, SIZE).into_drawing_area();
+                draw(&root, title, series)?;
+                root.present().map_err(|e| anyhow!("drawing the plot: {e}"))?;
+            }
+            Ok(svg.into_bytes())
+        }
+        Format::Png => {
+            let mut pixels = vec![0u8; width as usize * height as usize * 3];
+            {
+                let root = BitMapBackend::with_buffer(&mut pixels, SIZE).into_drawing_area();
+                draw(&root, title, series)?;
+                root.present().map_err(|e| anyhow!("drawing the plot: {e}"))?;
+            }
+            let mut png = Vec::new();
+            let mut encoder = png::Encoder::new(&mut png, width, height);
+            encoder.set_color(png::ColorType::Rgb);
+            encoder.set_depth(png::BitDepth::Eight);
+            encoder.write_header()?.write_image_data(&pixels)?;
+            Ok(png)
+        }
+    }
 }
 
-/// Plot size and margins (left, right, top, bottom), in pixels.
-const PLOT_SIZE: (usize, usize) = (900, 560);
-const MARGINS: (f64, f64, f64, f64) = (70.0, 20.0, 50.0, 60.0);
+/// [`learning_curves`] into `path`, as SVG when its extension is `.svg` and PNG otherwise.
+pub fn write_learning_curves(path: &Path, title: &str, series: &[Series]) -> anyhow::Result<()> {
+    let bytes = learning_curves(title, series, Format::of(path))?;
+    std::fs::write(path, bytes).with_context(|| format!("writing {}", path.display()))
+}
 
-/// [`learning_curves`] before encoding.
-fn learning_curves_image(title: &str, series: &[Series]) -> Image {
-    let (width, height) = PLOT_SIZE;
-    let (left, right, top, bottom) = MARGINS;
-    let mut image = Image::new(width, height, [255, 255, 255]);
-    let x_max = series.iter().flat_map(|s| s.points.iter().map(|p| p.0)).fold(1.0, f64::max);
-    let plot_w = width as f64 - left - right;
-    let plot_h = height as f64 - top - bottom;
-    let to_px = |x: f64, y: f64| (left + x / x_max * plot_w, top + (1.0 - y.clamp(0.0, 1.0)) * plot_h);
-    let grey = [210, 210, 210];
-    let ink = [40, 40, 40];
-    for tick in 0..=5 {
-        let y = tick as f64 / 5.0;
-        let (_, py) = to_px(0.0, y);
-        line(&mut image, (left, py), (left + plot_w, py), 1, grey);
-        text(&mut image, 14, py as i64 - 5, &format!("{}%", tick * 20), 2, ink);
-    }
-    for tick in 0..=5 {
-        let x = x_max * tick as f64 / 5.0;
-        let (px, _) = to_px(x, 0.0);
-        line(&mut image, (px, top), (px, top + plot_h), 1, grey);
-        text(&mut image, px as i64 - 10, (top + plot_h + 10.0) as i64, &si(x), 2, ink);
-    }
-    line(&mut image, (left, top), (left, top + plot_h), 2, ink);
-    line(&mut image, (left, top + plot_h), (left + plot_w, top + plot_h), 2, ink);
-    text(&mut image, (left + plot_w / 2.0 - 40.0) as i64, (height as f64 - 24.0) as i64, "env steps", 2, ink);
-    text(&mut image, left as i64, 14, title, 3, ink);
+fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, title: &str, series: &[Series]) -> anyhow::Result<()> {
+    let fail = |e: DrawingAreaErrorKind<DB::ErrorType>| anyhow!("drawing the plot: {e}");
+    root.fill(&WHITE).map_err(fail)?;
+    let label_style = TextStyle::from((FONT, 15).into_font());
+    // The legend's column is as wide as its longest label (at most a third of the image).
+    let widest = series.iter().map(|s| root.estimate_text_size(&s.label, &label_style).map_or(0, |(w, _)| w)).max().unwrap_or(0);
+    let legend_width = if series.is_empty() { 0 } else { (widest + 56).min(SIZE.0 / 3) };
+    let (plot_area, legend_area) = root.split_horizontally(SIZE.0 - legend_width);
+    let x_max = series.iter().flat_map(|s| s.points.iter().map(|p| p.0)).fold(0.0, f64::max).max(1.0);
+    let mut chart = ChartBuilder::on(&plot_area)
+        .caption(title, (FONT, 22))
+        .margin(14)
+        .x_label_area_size(48)
+        .y_label_area_size(64)
+        .build_cartesian_2d(0.0..x_max, 0.0..100.0)
+        .map_err(fail)?;
+    chart
+        .configure_mesh()
+        .x_labels(6)
+        .y_labels(6)
+        .x_label_formatter(&|x| si(*x))
+        .y_label_formatter(&|y| format!("{y:.0} %"))
+        .x_desc("env steps")
+        .y_desc("success rate")
+        .label_style((FONT, 14))
+        .axis_desc_style((FONT, 15))
+        .light_line_style(RGBColor(238, 238, 238))
+        .bold_line_style(RGBColor(215, 215, 215))
+        .draw()
+        .map_err(fail)?;
+    let percent = |&(x, y): &(f64, f64)| (x, 100.0 * y.clamp(0.0, 1.0));
     for (i, s) in series.iter().enumerate() {
         let colour = COLOURS[i % COLOURS.len()];
-        let band = lighter(colour);
-        for &(x, lo, hi) in &s.band {
-            let (px, py_lo) = to_px(x, lo);
-            let (_, py_hi) = to_px(x, hi);
-            line(&mut image, (px, py_hi), (px, py_lo), 3, band);
+        if s.band.len() > 1 {
+            let mut outline: Vec<(f64, f64)> = s.band.iter().map(|&(x, lo, _)| percent(&(x, lo))).collect();
+            outline.extend(s.band.iter().rev().map(|&(x, _, hi)| percent(&(x, hi))));
+            chart.draw_series(std::iter::once(Polygon::new(outline, colour.mix(0.18).filled()))).map_err(fail)?;
         }
     }
     for (i, s) in series.iter().enumerate() {
         let colour = COLOURS[i % COLOURS.len()];
-        for pair in s.points.windows(2) {
-            line(&mut image, to_px(pair[0].0, pair[0].1), to_px(pair[1].0, pair[1].1), 3, colour);
+        let raw: Vec<(f64, f64)> = s.points.iter().map(percent).collect();
+        let half = smoothing_half_width(raw.len());
+        if half > 0 {
+            chart.draw_series(LineSeries::new(raw.iter().copied(), colour.mix(0.35).stroke_width(1))).map_err(fail)?;
         }
-        if let [only] = s.points.as_slice() {
-            let (px, py) = to_px(only.0, only.1);
-            line(&mut image, (px - 3.0, py), (px + 3.0, py), 5, colour);
+        let line: Vec<(f64, f64)> = if half > 0 { smooth(&raw, half) } else { raw };
+        if let [only] = line.as_slice() {
+            chart.draw_series(std::iter::once(Circle::new(*only, 4, colour.filled()))).map_err(fail)?;
+        } else {
+            chart.draw_series(LineSeries::new(line, colour.stroke_width(3))).map_err(fail)?;
         }
-        let ly = top as i64 + 8 + i as i64 * 18;
-        let lx = (left + plot_w) as i64 - 200;
-        line(&mut image, (lx as f64, ly as f64 + 5.0), (lx as f64 + 24.0, ly as f64 + 5.0), 4, colour);
-        text(&mut image, lx + 32, ly, &s.label, 2, ink);
     }
-    image
+    let text = label_style.color(&BLACK).pos(Pos::new(HPos::Left, VPos::Center));
+    for (i, s) in series.iter().enumerate() {
+        let colour = COLOURS[i % COLOURS.len()];
+        let y = 60 + 24 * i as i32;
+        legend_area.draw(&PathElement::new(vec![(4, y), (30, y)], colour.stroke_width(3))).map_err(fail)?;
+        legend_area.draw(&Text::new(s.label.clone(), (38, y), text.clone())).map_err(fail)?;
+    }
+    Ok(())
 }
 
 /// Reads (total_env_steps, success_rate) of a run's metrics.csv.
@@ -194,35 +203,67 @@ mod tests {
     use super::*;
 
     #[test]
-    fn a_plot_is_a_png_with_the_lines_in_their_colours() {
+    fn smoothing_is_a_centred_moving_average_truncated_at_the_ends() {
+        let points: Vec<(f64, f64)> = [0.0, 1.0, 0.0, 1.0, 1.0].iter().enumerate().map(|(i, &y)| (i as f64, y)).collect();
+        let reference = [(0.0 + 1.0) / 2.0, (0.0 + 1.0 + 0.0) / 3.0, (1.0 + 0.0 + 1.0) / 3.0, (0.0 + 1.0 + 1.0) / 3.0, 1.0];
+        let smoothed = smooth(&points, 1);
+        for (i, (&(x, y), want)) in smoothed.iter().zip(reference).enumerate() {
+            assert_eq!(x, i as f64);
+            assert!((y - want).abs() < 1e-12, "point {i}: {y} against {want}");
+        }
+        assert_eq!(smooth(&points, 0), points, "no smoothing");
+        assert_eq!(smoothing_half_width(10), 0);
+        assert_eq!(smoothing_half_width(500), 20);
+        assert_eq!((si(1200.0), si(250_000.0), si(2e6), si(500.0)), ("1.2k".into(), "250k".into(), "2M".into(), "500".into()));
+    }
+
+    /// A plot of a small metrics.csv decodes as a PNG of the documented size, both curves
+    /// are drawn in their colours, and the SVG of the same plot is one with their labels.
+    #[test]
+    fn a_plot_of_a_metrics_file_decodes_at_its_size_with_each_curve_in_its_colour() {
+        let dir = std::env::temp_dir().join(format!("praxis-plot-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let mut csv = praxis_proto::metrics::MetricsCsv::new(dir.join("metrics.csv"));
+        for epoch in 1..=60u32 {
+            let report = praxis_proto::report::EpochReport {
+                epoch,
+                total_env_steps: 4096 * u64::from(epoch),
+                success_rate: f64::from(epoch) / 60.0,
+                ..Default::default()
+            };
+            csv.append(&report).unwrap();
+        }
+        let points = read_curve(&dir).unwrap();
+        assert_eq!(points.len(), 60);
         let series = vec![
-            Series { label: "dsr".into(), points: vec![(0.0, 0.1), (5000.0, 0.9)], band: vec![(5000.0, 0.8, 1.0)] },
-            Series { label: "ppo".into(), points: vec![(0.0, 0.0), (5000.0, 0.05)], band: vec![] },
+            Series { label: "dsr".into(), points: points.clone(), band: points.iter().map(|&(x, y)| (x, y * 0.8, y)).collect() },
+            Series {
+                label: "no_refinement (a longer label)".into(),
+                points: points.iter().map(|&(x, y)| (x, y / 4.0)).collect(),
+                band: vec![],
+            },
         ];
-        let image = learning_curves_image("slippery_push", &series);
-        let at = |x: f64, y: f64| {
-            // The same mapping as the plot: x over [0, 5000], y over [0, 1].
-            let (left, right, top, bottom) = MARGINS;
-            let px = left + x / 5000.0 * (PLOT_SIZE.0 as f64 - left - right);
-            let py = top + (1.0 - y) * (PLOT_SIZE.1 as f64 - top - bottom);
-            let i = (py as usize * image.width + px as usize) * 3;
-            [image.pixels[i], image.pixels[i + 1], image.pixels[i + 2]]
-        };
-        // Each line passes through its own points' midpoint in its own colour, and the
-        // other line does not cross there.
-        assert_eq!(at(2500.0, 0.5), COLOURS[0], "dsr's line at its midpoint");
-        assert_eq!(at(2500.0, 0.025), COLOURS[1], "ppo's line at its midpoint");
-        assert_eq!(at(1500.0, 0.9), [255, 255, 255], "background away from every line");
-        // dsr's spread at 5000 steps is a lighter band between 80 % and 100 %.
-        assert_eq!(at(4999.0, 0.85), lighter(COLOURS[0]));
-        let count = |colour: [u8; 3]| image.pixels.chunks(3).filter(|p| *p == colour).count();
-        assert!(count(COLOURS[0]) > 500 && count(COLOURS[1]) > 500, "{} {}", count(COLOURS[0]), count(COLOURS[1]));
+        let png_path = dir.join("curve.png");
+        write_learning_curves(&png_path, "slippery_push", &series).unwrap();
+        let decoder = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(&png_path).unwrap()));
+        let mut reader = decoder.read_info().unwrap();
+        let mut pixels = vec![0; reader.output_buffer_size().unwrap()];
+        let info = reader.next_frame(&mut pixels).unwrap();
+        assert_eq!((info.width, info.height), SIZE);
+        assert_eq!(info.color_type, png::ColorType::Rgb);
+        let count = |c: RGBColor| pixels.chunks(3).filter(|p| *p == [c.0, c.1, c.2]).count();
+        assert!(count(COLOURS[0]) > 300 && count(COLOURS[1]) > 300, "{} {}", count(COLOURS[0]), count(COLOURS[1]));
         assert_eq!(count(COLOURS[2]), 0, "two series use two colours");
-        let png = learning_curves("slippery_push", &series);
-        assert_eq!(&png[1..4], b"PNG");
-        assert_eq!(si(1200.0), "1.2k");
-        assert_eq!(si(250_000.0), "250k");
-        assert_eq!(si(2e6), "2m");
-        assert!("abcdefghijklmnopqrstuvwxyz0123456789._-%/".chars().all(|c| glyph(c).is_some()));
+        assert!(count(WHITE) > pixels.len() / 3 / 2, "mostly background");
+        let svg_path = dir.join("curve.svg");
+        write_learning_curves(&svg_path, "slippery_push", &series).unwrap();
+        let svg = std::fs::read_to_string(&svg_path).unwrap();
+        assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"), "{}", &svg[..80]);
+        assert!(svg.contains(&format!("width=\"{}\" height=\"{}\"", SIZE.0, SIZE.1)));
+        for text in ["dsr", "no_refinement (a longer label)", "env steps", "100 %", "200k"] {
+            assert!(svg.contains(&format!("\n{text}\n</text>")), "no text {text:?} in the SVG");
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -15,7 +15,7 @@ use clap::Args;
 use praxis_proto::grpc::{DsrOverrides, EpochMetrics, RunSpec};
 use serde_json::json;
 
-use crate::plot::{Series, learning_curves};
+use crate::plot::{Series, write_learning_curves};
 
 mod learner;
 mod probe;
@@ -471,8 +471,9 @@ fn task_report(args: &LearnArgs, task: Task, algos: &[Arm], outcome: &Outcome) -
         summary.push_str(&format!("| {task} | {algo} | {:.1} ± {:.1} % | {half} |\n", 100.0 * mean, 100.0 * spread));
         let length = runs.iter().map(Vec::len).min().unwrap_or(0);
         let points: Vec<(f64, f64)> = (0..length)
-            .map(|i| (runs[0][i].total_env_steps as f64, runs.iter().map(|r| smoothed(r, i, 3)).sum::<f64>() / runs.len() as f64))
+            .map(|i| (runs[0][i].total_env_steps as f64, runs.iter().map(|r| r[i].success_rate).sum::<f64>() / runs.len() as f64))
             .collect();
+        // The band is over seeds of the 3-epoch means, the tables' own figure per seed.
         let band = (0..length)
             .map(|i| {
                 let values: Vec<f64> = runs.iter().map(|r| smoothed(r, i, 3)).collect();
@@ -507,8 +508,8 @@ fn task_report(args: &LearnArgs, task: Task, algos: &[Arm], outcome: &Outcome) -
         table.push_str(&format!(
             "\nchoice of resolution (share of decisions, mean over seeds):\n\n| algo | resolution | first epoch | last epoch |\n|---|---|---|---|\n{choice_rows}"
         ));
-        let plot = args.out.join(format!("{task}-{}-choice.png", args.variant));
-        std::fs::write(&plot, learning_curves(&format!("{task} {}: choice of resolution", args.variant), &choices))?;
+        let plot = args.out.join(format!("{task}-{}-choice.svg", args.variant));
+        write_learning_curves(&plot, &format!("{task} {}: choice of resolution", args.variant), &choices)?;
         println!("choice plot: {}", plot.display());
     }
     let runs_wall: f64 = algos.iter().flat_map(|arm| &walls[&(task, arm.label.clone())]).sum();
@@ -517,8 +518,8 @@ fn task_report(args: &LearnArgs, task: Task, algos: &[Arm], outcome: &Outcome) -
         crate::machine::machine(),
         started.elapsed().as_secs_f64()
     ));
-    let plot = args.out.join(format!("{task}-{}.png", args.variant));
-    std::fs::write(&plot, learning_curves(&format!("{task} {}", args.variant), &series))?;
+    let plot = args.out.join(format!("{task}-{}.svg", args.variant));
+    write_learning_curves(&plot, &format!("{task} {}", args.variant), &series)?;
     let table_path = args.out.join(format!("{task}-{}.md", args.variant));
     std::fs::write(&table_path, &table)?;
     println!("{table}\ntable: {}\nplot: {}", table_path.display(), plot.display());
@@ -537,7 +538,7 @@ pub fn plot_runs(runs: &[PathBuf], out: &Path) -> anyhow::Result<()> {
         let label = run.file_name().map_or_else(|| run.display().to_string(), |n| n.to_string_lossy().into_owned());
         series.push(Series { label, points: crate::plot::read_curve(run)?, band: Vec::new() });
     }
-    std::fs::write(out, learning_curves("success rate", &series)).with_context(|| format!("writing {}", out.display()))?;
+    write_learning_curves(out, "success rate", &series)?;
     println!("plot: {}", out.display());
     Ok(())
 }
