@@ -100,6 +100,9 @@ pub enum BenchWhat {
     /// Arms trained on each task's source variant, evaluated there and zero-shot on the
     /// downstream variant (the HiPPO paper's Table 1).
     Transfer(crate::learn_bench::TransferArgs),
+    /// The tables, plots and summary of a `bench learn` folder, recomputed from its run
+    /// records alone (nothing runs).
+    Table(crate::learn_bench::TableArgs),
     /// Samples/s of each phase of the epoch update (high-level PPO, residual PPO, RND).
     Learner(crate::learn_bench::LearnerBenchArgs),
     /// One run under a seeded fault schedule (actors killed and stopped, the learner and
@@ -122,6 +125,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         BenchWhat::Sim { task, variant, steps } => sim(task, variant, steps),
         BenchWhat::Learn(args) => crate::learn_bench::learn(args),
         BenchWhat::Transfer(args) => crate::learn_bench::transfer(args),
+        BenchWhat::Table(args) => crate::learn_bench::table(args),
         BenchWhat::Watchers { watchers: n, epochs, steps_per_epoch } => watchers(n, epochs, steps_per_epoch),
         BenchWhat::Learner(args) => crate::learn_bench::learner_bench(args),
         BenchWhat::Chaos(args) => crate::chaos::chaos(args),

@@ -6,7 +6,7 @@
 //! `praxis plot` (learning curves of finished runs).
 
 use praxis_proto::config::{Algo, Task, Variant};
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -209,7 +209,7 @@ fn resolve_arms(names: &[String]) -> anyhow::Result<Vec<Arm>> {
 /// CRC-32 of its skills file's bytes (`None` for an algo without skills).
 ///
 /// Where the run folder and the skills file lie is not part of it, so a benchmark folder
-/// can be moved, committed (docs/results/long-all) or copied to another machine and
+/// can be moved, committed (docs/results/benchmark) or copied to another machine and
 /// still continue: the skills are matched by content, the run by its folder's name.
 #[derive(serde::Serialize, serde::Deserialize)]
 struct Completed {
@@ -218,11 +218,21 @@ struct Completed {
     wall_s: f64,
     #[serde(default)]
     skills_crc32: Option<u32>,
+    /// The machine it ran on ([`crate::machine::machine`]); records made before it was
+    /// recorded have none.
+    #[serde(default)]
+    machine: Option<serde_json::Value>,
 }
 
 impl Completed {
     fn of(spec: &RunSpec, wall_s: f64) -> anyhow::Result<Self> {
-        Ok(Self { spec: format!("{:?}", portable(spec)), epochs: spec.epochs, wall_s, skills_crc32: skills_crc32(spec)? })
+        Ok(Self {
+            spec: format!("{:?}", portable(spec)),
+            epochs: spec.epochs,
+            wall_s,
+            skills_crc32: skills_crc32(spec)?,
+            machine: Some(crate::machine::machine()),
+        })
     }
 }
 
@@ -279,6 +289,12 @@ fn ran_as_resolved_today(run_dir: &Path, spec: &RunSpec) -> bool {
     // Where the skills file lay when it ran; its bytes are checked by `completed_run`.
     expected.skills.clone_from(&recorded.skills);
     recorded == expected
+}
+
+/// The machine bench.json in `run_dir` says the run ran on, as the tables print it.
+fn recorded_machine(run_dir: &Path) -> String {
+    let completed = std::fs::read_to_string(run_dir.join("bench.json")).ok().and_then(|t| serde_json::from_str::<Completed>(&t).ok());
+    completed.and_then(|c| c.machine).map_or_else(|| "not recorded".to_string(), |m| m.to_string())
 }
 
 /// `h:mm:ss` of `seconds`.
@@ -352,7 +368,7 @@ pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
     let exe = std::env::current_exe()?;
     let runtime = rt();
     let started = Instant::now();
-    let mut outcome = Outcome { runs: BTreeMap::new(), walls: BTreeMap::new(), epochs, started };
+    let mut outcome = Outcome { runs: BTreeMap::new(), walls: BTreeMap::new(), machines: BTreeSet::new(), epochs, started };
     let (mut ran, mut reused) = (Vec::new(), 0usize);
     for (done, job) in jobs.iter().enumerate() {
         let label = algos[job.arm].label.clone();
@@ -384,28 +400,142 @@ pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
         };
         outcome.runs.entry((job.task, label.clone())).or_default().push(run);
         outcome.walls.entry((job.task, label)).or_default().push(wall);
+        outcome.machines.insert(recorded_machine(&job.run_dir));
     }
     eprintln!("{}", progress_line(jobs.len(), jobs.len(), &format!("done ({reused} reused)"), started.elapsed().as_secs_f64(), &ran));
 
+    write_summary(&args, &tasks, &algos, &outcome, &format!("{reused} of {} reused", jobs.len()))
+}
+
+/// Every task's table and plot, and the summary of all of them (`summary-<variant>.md`), in
+/// `args.out`; `provenance` says where the runs came from.
+fn write_summary(args: &LearnArgs, tasks: &[Task], algos: &[Arm], outcome: &Outcome, provenance: &str) -> anyhow::Result<()> {
     let mut summary = format!(
         "# bench learn: {} variants, {} seeds, {} env steps per run\n\nfinal success (mean ± half-range over seeds, mean of the last 3 epochs) and env steps to 50 % (mean over the seeds that reach it; how many do):\n\n| task | algo | final success | steps to 50 % |\n|---|---|---|---|\n",
         args.variant, args.seeds, args.budget
     );
-    for &task in &tasks {
-        let rows = task_report(&args, task, &algos, &outcome)?;
-        summary.push_str(&rows);
+    for &task in tasks {
+        let arms: Vec<Arm> = algos.iter().filter(|arm| outcome.runs.contains_key(&(task, arm.label.clone()))).cloned().collect();
+        summary.push_str(&task_report(args, task, &arms, outcome)?);
     }
     let runs_wall: f64 = outcome.walls.values().flatten().sum();
     summary.push_str(&format!(
-        "\nmachine: {}; wall time of the runs {runs_wall:.0} s ({reused} of {} reused), of this invocation {:.0} s\n",
-        crate::machine::machine(),
-        jobs.len(),
-        started.elapsed().as_secs_f64()
+        "\nmachine: {}; wall time of the runs {runs_wall:.0} s ({provenance}), of this invocation {:.0} s\n",
+        outcome.machines.iter().cloned().collect::<Vec<_>>().join("; "),
+        outcome.started.elapsed().as_secs_f64()
     ));
     let path = args.out.join(format!("summary-{}.md", args.variant));
     std::fs::write(&path, &summary)?;
     println!("{summary}\nsummary: {}", path.display());
     Ok(())
+}
+
+#[derive(Debug, Args)]
+pub struct TableArgs {
+    /// A `praxis bench learn --out` folder: the run records in it (`<task>-<arm>-s<seed>/`
+    /// with bench.json, config.toml and metrics.csv) are read; nothing is run.
+    pub folder: PathBuf,
+    /// Where to write the tables, plots and summary (default: the folder itself).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+/// One run record of a benchmark folder.
+struct Record {
+    task: Task,
+    label: String,
+    config: praxis_proto::config::RunConfig,
+    epochs: Vec<EpochMetrics>,
+    wall_s: f64,
+    machine: String,
+}
+
+/// Reads the record in `run_dir`, if it is a completed benchmark run: bench.json, its
+/// config.toml and a metrics.csv with every epoch. The arm's label is the folder's name
+/// between `<task>-` and `-s<seed>`.
+fn read_record(run_dir: &Path) -> anyhow::Result<Option<Record>> {
+    let Ok(text) = std::fs::read_to_string(run_dir.join("bench.json")) else { return Ok(None) };
+    let completed: Completed = serde_json::from_str(&text).with_context(|| format!("{}/bench.json", run_dir.display()))?;
+    let config = praxis_proto::config::RunConfig::load(run_dir).map_err(|e| anyhow::anyhow!("{}: {e}", run_dir.display()))?;
+    let name = run_dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let label = name
+        .strip_prefix(&format!("{}-", config.task))
+        .and_then(|rest| rest.strip_suffix(&format!("-s{}", config.seed)))
+        .ok_or_else(|| anyhow::anyhow!("{}: not named <task>-<arm>-s<seed> after its config.toml", run_dir.display()))?
+        .to_string();
+    let rows = praxis_proto::metrics::read(&run_dir.join("metrics.csv")).map_err(|e| anyhow::anyhow!("{}: {e}", run_dir.display()))?;
+    let epochs: Vec<EpochMetrics> = rows.into_iter().map(praxis_coordinator::supervisor::epoch_metrics).collect();
+    if epochs.len() != completed.epochs as usize || !epochs.iter().zip(1..).all(|(e, n)| e.epoch == n) {
+        bail!("{}: metrics.csv holds {} epochs, bench.json says {}", run_dir.display(), epochs.len(), completed.epochs);
+    }
+    Ok(Some(Record { task: config.task, label, config, epochs, wall_s: completed.wall_s, machine: recorded_machine(run_dir) }))
+}
+
+/// `praxis bench table`: the tables, plots and summary of a benchmark folder, recomputed
+/// from its run records alone (no skills, no runs), as `bench learn` writes them.
+pub fn table(args: TableArgs) -> anyhow::Result<()> {
+    let mut dirs: Vec<PathBuf> = std::fs::read_dir(&args.folder)
+        .with_context(|| format!("reading {}", args.folder.display()))?
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.is_dir())
+        .collect();
+    dirs.sort();
+    let mut records = Vec::new();
+    for dir in &dirs {
+        records.extend(read_record(dir)?);
+    }
+    let Some(first) = records.first() else { bail!("{} holds no run records (<task>-<arm>-s<seed>/bench.json)", args.folder.display()) };
+    let (variant, epochs, steps_per_epoch) = (first.config.variant, first.config.epochs, first.config.steps_per_epoch);
+    if let Some(other) =
+        records.iter().find(|r| (r.config.variant, r.config.epochs, r.config.steps_per_epoch) != (variant, epochs, steps_per_epoch))
+    {
+        bail!(
+            "{}: runs of another variant or budget ({} × {} steps of {}) than {} ({} × {} of {})",
+            args.folder.display(),
+            other.config.epochs,
+            other.config.steps_per_epoch,
+            other.config.variant,
+            first.label,
+            epochs,
+            steps_per_epoch,
+            variant
+        );
+    }
+    // Arms in the order of Algo::ALL, then by label; seeds in order.
+    records.sort_by_key(|r| (r.task as usize, Algo::ALL.iter().position(|a| *a == r.config.algo), r.label.clone(), r.config.seed));
+    let mut tasks: Vec<Task> = records.iter().map(|r| r.task).collect();
+    tasks.dedup();
+    let mut algos: Vec<Arm> = Vec::new();
+    let mut outcome = Outcome { runs: BTreeMap::new(), walls: BTreeMap::new(), machines: BTreeSet::new(), epochs, started: Instant::now() };
+    let mut seeds = 0;
+    for record in records {
+        if !algos.iter().any(|a| a.label == record.label) {
+            algos.push(Arm { label: record.label.clone(), algo: record.config.algo, sets: Vec::new(), horizons: None });
+        }
+        let runs = outcome.runs.entry((record.task, record.label.clone())).or_default();
+        runs.push(record.epochs);
+        seeds = seeds.max(runs.len() as u64);
+        outcome.walls.entry((record.task, record.label)).or_default().push(record.wall_s);
+        outcome.machines.insert(record.machine);
+    }
+    let out = args.out.unwrap_or_else(|| args.folder.clone());
+    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+    let learn_args = LearnArgs {
+        task: Vec::new(),
+        variant,
+        algos: Vec::new(),
+        seeds,
+        budget: u64::from(epochs) * steps_per_epoch,
+        fresh: false,
+        steps_per_epoch,
+        actors: None,
+        skills: None,
+        out,
+        sets: Vec::new(),
+    };
+    let count = outcome.runs.values().map(Vec::len).sum::<usize>();
+    write_summary(&learn_args, &tasks, &algos, &outcome, &format!("{count} run records of {}", args.folder.display()))
 }
 
 /// Env steps at the end of the first epoch whose success reaches 50 %.
@@ -414,10 +544,12 @@ fn steps_to_half(run: &[EpochMetrics]) -> Option<u64> {
 }
 
 /// What the benchmark's runs gave: each (task, arm label)'s runs (epoch metrics, in seed
-/// order) and their wall times, the runs' epochs and when the benchmark started.
+/// order), their wall times and machines, the runs' epochs and when the benchmark started.
 struct Outcome {
     runs: BTreeMap<(Task, String), Vec<Vec<EpochMetrics>>>,
     walls: BTreeMap<(Task, String), Vec<f64>>,
+    /// The machines the runs ran on, as their bench.json records them.
+    machines: BTreeSet<String>,
     epochs: u32,
     started: Instant,
 }
@@ -425,7 +557,8 @@ struct Outcome {
 /// A task's table and plot (and the choice-of-resolution plot of multi-resolution arms) in
 /// `--out`; returns the task's rows of the summary table.
 fn task_report(args: &LearnArgs, task: Task, algos: &[Arm], outcome: &Outcome) -> anyhow::Result<String> {
-    let Outcome { runs: results, walls, epochs, started } = outcome;
+    let Outcome { runs: results, walls, machines, epochs, started } = outcome;
+    let machine = machines.iter().cloned().collect::<Vec<_>>().join("; ");
     let (epochs, started) = (*epochs, *started);
     // The table: success at equal env steps (quarters of the budget), smoothed over 3 epochs.
     let checkpoints: Vec<usize> = [0.25, 0.5, 0.75, 1.0].iter().map(|f| ((epochs as f64 * f).ceil() as usize).max(1) - 1).collect();
@@ -453,7 +586,7 @@ fn task_report(args: &LearnArgs, task: Task, algos: &[Arm], outcome: &Outcome) -
             println!(
                 "{}",
                 json!({"bench": "learn", "task": task, "variant": args.variant, "algo": algo, "env_steps": (c as u64 + 1) * args.steps_per_epoch,
-                       "success_mean": mean, "success_spread": spread, "seeds": values.len(), "machine": crate::machine::machine()})
+                       "success_mean": mean, "success_spread": spread, "seeds": values.len(), "machine": machine})
             );
         }
         let to_half: Vec<Option<u64>> = runs.iter().map(|r| steps_to_half(r)).collect();
@@ -515,7 +648,7 @@ fn task_report(args: &LearnArgs, task: Task, algos: &[Arm], outcome: &Outcome) -
     let runs_wall: f64 = algos.iter().flat_map(|arm| &walls[&(task, arm.label.clone())]).sum();
     table.push_str(&format!(
         "\nmachine: {}; wall time of the runs {runs_wall:.0} s, of this invocation {:.0} s\n",
-        crate::machine::machine(),
+        machine,
         started.elapsed().as_secs_f64()
     ));
     let plot = args.out.join(format!("{task}-{}.svg", args.variant));
@@ -559,6 +692,51 @@ mod tests {
         let mut want: Vec<&str> = Algo::ALL.iter().map(|a| a.name()).collect();
         want.push("dsr_h5");
         assert_eq!(labels, want);
+    }
+
+    /// `bench table` recomputes the summary from run records alone: two seeds of ppo at
+    /// 25 % and 75 % give 50.0 ± 25.0 % with one seed reaching 50 %, and a folder whose
+    /// records disagree on the budget is refused naming both.
+    #[test]
+    fn the_table_of_a_folder_is_recomputed_from_its_run_records_alone() {
+        let dir = std::env::temp_dir().join(format!("praxis-bench-table-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let write_run = |seed: u64, success: f64, epochs: u32| {
+            let spec = RunSpec {
+                task: "slippery_push".into(),
+                variant: "downstream".into(),
+                algo: "ppo".into(),
+                epochs,
+                seed,
+                ..Default::default()
+            };
+            let run = dir.join(format!("slippery_push-ppo-s{seed}"));
+            std::fs::create_dir_all(&run).unwrap();
+            let config = praxis_coordinator::spec::resolve(&spec, Path::new("runs")).unwrap();
+            std::fs::write(run.join("config.toml"), config.to_toml()).unwrap();
+            let mut csv = praxis_proto::metrics::MetricsCsv::new(run.join("metrics.csv"));
+            for epoch in 1..=epochs {
+                let report = praxis_proto::report::EpochReport {
+                    epoch,
+                    total_env_steps: 4096 * u64::from(epoch),
+                    success_rate: success,
+                    ..Default::default()
+                };
+                csv.append(&report).unwrap();
+            }
+            std::fs::write(run.join("bench.json"), serde_json::to_string(&Completed::of(&spec, 1.5).unwrap()).unwrap()).unwrap();
+        };
+        write_run(1, 0.25, 2);
+        write_run(2, 0.75, 2);
+        table(TableArgs { folder: dir.clone(), out: None }).unwrap();
+        let summary = std::fs::read_to_string(dir.join("summary-downstream.md")).unwrap();
+        assert!(summary.contains("| slippery_push | ppo | 50.0 ± 25.0 % | 4096 (1 of 2) |"), "{summary}");
+        assert!(summary.contains("2 seeds, 8192 env steps per run"), "{summary}");
+        assert!(dir.join("slippery_push-downstream.svg").is_file() && dir.join("slippery_push-downstream.md").is_file());
+        write_run(3, 0.5, 3);
+        let error = table(TableArgs { folder: dir.clone(), out: None }).unwrap_err().to_string();
+        assert!(error.contains("3 × 4096") && error.contains("2 × 4096"), "{error}");
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     /// A run is reused only when bench.json names exactly its spec (but for where it ran)

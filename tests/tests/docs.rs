@@ -77,16 +77,83 @@ fn the_docs_name_no_commit_issue_number_or_date_and_no_document_outside_the_repo
     assert!(found.is_empty(), "{}", found.join("\n"));
 }
 
+/// The targets of a markdown text's links `](target)` that are paths inside the repository.
+fn links(text: &str) -> Vec<String> {
+    text.split("](")
+        .skip(1)
+        .filter_map(|rest| rest.split(')').next())
+        .filter(|target| !target.contains("://") && !target.starts_with('#'))
+        .map(|target| target.split('#').next().unwrap_or(target).to_string())
+        .collect()
+}
+
+/// Every file under `dir`, but for the contents of run records (folders with a bench.json)
+/// and dotfiles (`.gitignore`).
+fn files_outside_run_records(dir: &Path, out: &mut Vec<PathBuf>) {
+    if dir.join("bench.json").is_file() {
+        return;
+    }
+    for entry in std::fs::read_dir(dir).unwrap().flatten() {
+        let path = entry.path();
+        if entry.file_name().to_string_lossy().starts_with('.') {
+            continue;
+        }
+        if path.is_dir() { files_outside_run_records(&path, out) } else { out.push(path) }
+    }
+}
+
 #[test]
 fn every_file_of_the_results_folder_is_reachable_from_its_index() {
     let results = root().join("docs/results");
-    let index = read(&results.join("README.md"));
-    let missing: Vec<String> = std::fs::read_dir(&results)
-        .unwrap()
-        .flatten()
-        .filter_map(|e| e.file_name().into_string().ok())
-        .filter(|name| name != "README.md")
-        .filter(|name| !index.contains(&format!("({name})")) && !index.contains(&format!("({name}/README.md)")))
+    // Follow links from the index through every linked markdown file of the folder.
+    let mut reached = std::collections::BTreeSet::new();
+    let mut queue = vec![results.join("README.md")];
+    let mut broken = Vec::new();
+    while let Some(page) = queue.pop() {
+        if !reached.insert(page.clone()) {
+            continue;
+        }
+        let folder = page.parent().unwrap().to_path_buf();
+        for target in links(&read(&page)) {
+            let path = folder.join(&target);
+            let Ok(path) = path.canonicalize() else {
+                broken.push(format!("{} links to {target}, which does not exist", page.display()));
+                continue;
+            };
+            if path.starts_with(results.canonicalize().unwrap()) && path.extension().is_some_and(|e| e == "md") {
+                queue.push(path);
+            } else {
+                reached.insert(path);
+            }
+        }
+    }
+    let reached: std::collections::BTreeSet<PathBuf> = reached.iter().filter_map(|p| p.canonicalize().ok()).collect();
+    let mut files = Vec::new();
+    files_outside_run_records(&results, &mut files);
+    let missing: Vec<String> = files
+        .iter()
+        .filter(|f| !reached.contains(&f.canonicalize().unwrap()))
+        .map(|f| f.strip_prefix(&results).unwrap().display().to_string())
         .collect();
-    assert!(missing.is_empty(), "not linked from docs/results/README.md: {missing:?}");
+    assert!(broken.is_empty(), "{}", broken.join("\n"));
+    assert!(missing.is_empty(), "not reachable by links from docs/results/README.md: {missing:?}");
+}
+
+#[test]
+fn link_targets_are_read_from_markdown() {
+    let text = "see [a](x/a.md) and [b](b.png#top), not [c](https://example.org/c) or [d](#here)";
+    assert_eq!(links(text), ["x/a.md", "b.png"]);
+}
+
+#[test]
+fn every_link_of_the_docs_resolves_inside_the_repository() {
+    let mut broken = Vec::new();
+    for page in prose() {
+        for target in links(&read(&page)) {
+            if !page.parent().unwrap().join(&target).exists() {
+                broken.push(format!("{}: {target}", page.strip_prefix(root()).unwrap_or(&page).display()));
+            }
+        }
+    }
+    assert!(broken.is_empty(), "links to nothing: {broken:?}");
 }
