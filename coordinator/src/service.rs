@@ -6,9 +6,9 @@ use std::sync::Arc;
 
 use praxis_proto::grpc::control_server::Control;
 use praxis_proto::grpc::{
-    CheckpointRequest, CheckpointResponse, EvaluateRequest, EvaluateResponse, GetRunRequest, ListHostsRequest, ListHostsResponse,
-    ListRunsRequest, ListRunsResponse, ResumeRunRequest, RunEvent, RunState, RunStatus, ScaleActorsRequest, StartRunRequest,
-    StopRunRequest, WatchRunRequest, run_event,
+    CheckpointRequest, CheckpointResponse, EvaluateRequest, EvaluateResponse, GetMetricsRequest, GetMetricsResponse, GetRunRequest,
+    ListHostsRequest, ListHostsResponse, ListRunsRequest, ListRunsResponse, MetricsRow, ResumeRunRequest, RunEvent, RunState, RunStatus,
+    ScaleActorsRequest, StartRunRequest, StopRunRequest, WatchRunRequest, run_event,
 };
 use tokio::sync::{broadcast, mpsc};
 use tokio_stream::Stream;
@@ -584,6 +584,28 @@ impl Control for Coordinator {
             run.scale_host(&request.host, request.actors).await?;
         }
         Ok(Response::new(run.status()))
+    }
+
+    async fn get_metrics(&self, request: Request<GetMetricsRequest>) -> Result<Response<GetMetricsResponse>, Status> {
+        let request = request.into_inner();
+        let max = praxis_proto::metrics::MAX_PAGE_ROWS;
+        let rows = match request.max_rows {
+            0 => 500,
+            n if n as usize <= max => n as usize,
+            n => return Err(Status::invalid_argument(format!("max_rows = {n}: at most {max}"))),
+        };
+        let run = self.run(&request.run_id)?;
+        let path = run.config.run_dir.join("metrics.csv");
+        if !path.exists() {
+            return Ok(Response::new(GetMetricsResponse::default()));
+        }
+        let after = request.after_epoch;
+        let page = tokio::task::spawn_blocking(move || praxis_proto::metrics::page(&path, after, rows))
+            .await
+            .map_err(|e| Status::internal(e.to_string()))?
+            .map_err(Status::internal)?;
+        let rows = page.rows.into_iter().map(|values| MetricsRow { values }).collect();
+        Ok(Response::new(GetMetricsResponse { columns: page.columns, rows, more: page.more }))
     }
 
     async fn list_hosts(&self, _request: Request<ListHostsRequest>) -> Result<Response<ListHostsResponse>, Status> {

@@ -146,6 +146,48 @@ pub fn read(path: &Path) -> Result<Vec<EpochReport>, String> {
     Ok(rows)
 }
 
+/// The most rows one [`page`] returns (GetMetrics' `max_rows`), so a response stays well
+/// under a gRPC client's default 4 MiB limit with a few hundred columns.
+pub const MAX_PAGE_ROWS: usize = 2000;
+
+/// One page of a metrics.csv: the header's columns, each row's values in their order, and
+/// whether more rows follow.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Page {
+    pub columns: Vec<String>,
+    pub rows: Vec<Vec<f64>>,
+    pub more: bool,
+}
+
+/// One page of a metrics.csv as numbers (GetMetrics): the rows of the epochs after
+/// `after_epoch`, at most `max_rows`. A value is NaN where the row has no such scalar.
+pub fn page(path: &Path, after_epoch: u32, max_rows: usize) -> Result<Page, String> {
+    let rows = read(path)?;
+    let first = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let columns: Vec<String> = first.lines().next().unwrap_or_default().split(',').map(str::to_string).collect();
+    let mut later = rows.iter().filter(|row| row.epoch > after_epoch);
+    let values = |row: &EpochReport| -> Vec<f64> {
+        let fixed = [
+            f64::from(row.epoch),
+            row.policy_version as f64,
+            row.total_env_steps as f64,
+            row.env_steps as f64,
+            row.actor_reported_steps as f64,
+            row.segments_accepted as f64,
+            row.rejected_stale as f64,
+            row.rejected_malformed as f64,
+            f64::from(row.episodes),
+            row.success_rate,
+            row.episodic_return,
+            row.episode_length,
+        ];
+        let scalars = columns[FIXED.len().min(columns.len())..].iter().map(|c| row.scalars.get(c).copied().unwrap_or(f64::NAN));
+        fixed.into_iter().chain(scalars).collect()
+    };
+    let rows: Vec<Vec<f64>> = later.by_ref().take(max_rows).map(values).collect();
+    Ok(Page { more: later.next().is_some(), columns, rows })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -230,5 +272,31 @@ mod tests {
             assert!(error.contains(needle) && error.contains(&path.display().to_string()), "{needle}: {error}");
         }
         std::fs::remove_file(&path).unwrap();
+    }
+
+    #[test]
+    fn a_page_holds_the_rows_after_an_epoch_by_the_headers_columns_and_says_whether_more_follow() {
+        let dir = std::env::temp_dir().join(format!("praxis-metrics-page-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("metrics.csv");
+        let _ = std::fs::remove_file(&path);
+        let mut csv = MetricsCsv::new(path.clone());
+        for epoch in 1..=5u32 {
+            let mut report =
+                EpochReport { epoch, total_env_steps: 100 * u64::from(epoch), success_rate: 0.1 * f64::from(epoch), ..Default::default() };
+            report.scalars.insert("charts/sps".into(), 10.0 * f64::from(epoch));
+            csv.append(&report).unwrap();
+        }
+        let Page { columns, rows, more } = page(&path, 1, 2).unwrap();
+        assert_eq!(&columns[..FIXED.len()], FIXED);
+        assert_eq!(columns.last().map(String::as_str), Some("charts/sps"));
+        assert_eq!(rows.len(), 2);
+        assert!(more, "epochs 4 and 5 follow");
+        assert_eq!((rows[0][0], rows[0][2], rows[0][9], rows[0][columns.len() - 1]), (2.0, 200.0, 0.2, 20.0));
+        assert_eq!(rows[1][0], 3.0);
+        let rest = page(&path, 3, 10).unwrap();
+        assert_eq!((rest.rows.len(), rest.more), (2, false));
+        assert!(page(&path, 5, 10).unwrap().rows.is_empty());
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }
