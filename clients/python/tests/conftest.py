@@ -67,3 +67,13 @@ def token_server(tmp_path_factory):
     served.token_file = root / "token"
     yield served
     served.close()
+
+
+@pytest.fixture(scope="session")
+def tls_server(tmp_path_factory):
+    """`praxis serve` with the repository's test certificate (tests/fixtures/tls)."""
+    tls = REPO / "tests" / "fixtures" / "tls"
+    served = Server(tmp_path_factory.mktemp("serve-tls"), "--tls-cert", str(tls / "server.pem"), "--tls-key", str(tls / "server.key"))
+    served.ca = tls / "ca.pem"
+    yield served
+    served.close()

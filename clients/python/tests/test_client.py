@@ -116,3 +116,14 @@ def test_a_wrong_token_is_refused_and_the_right_one_served(token_server):
     with praxis.Client(token_server.address, token_file=token_server.token_file) as right:
         assert right.runs() == []
         assert right.hosts() == []
+
+
+def test_tls_is_used_exactly_when_the_server_speaks_it(server, tls_server):
+    with praxis.Client(server.address) as plaintext:
+        assert plaintext.tls is False
+    with praxis.Client(tls_server.address, ca_file=tls_server.ca) as verified:
+        assert verified.tls is True and verified.runs() == []
+    with praxis.Client(tls_server.address, tls=False, timeout=10) as forced:
+        with pytest.raises(praxis.PraxisError) as refused:
+            forced.runs()
+    assert refused.value.code in ("UNAVAILABLE", "INTERNAL"), refused.value
