@@ -38,9 +38,13 @@ pub struct LearnArgs {
     /// algorithm. See [`Arm`].
     #[arg(long, default_value = "dsr,no_refinement,ppo", value_delimiter = ',')]
     pub algos: Vec<String>,
-    /// Seeds per algo (1 … N).
+    /// Seeds per algo: `--first-seed` … `--first-seed` + N − 1.
     #[arg(long, default_value_t = 3)]
     pub seeds: u64,
+    /// The first seed. Seeds on which defaults were tuned (1–3) are kept apart from
+    /// those a reported table uses (from 101): see docs/results/README.md.
+    #[arg(long, default_value_t = 1)]
+    pub first_seed: u64,
     /// Env steps per run. The default is the main job's budget (500 epochs of 4096 steps),
     /// where dsr's curve on downstream slippery_push has flattened.
     #[arg(long, default_value_t = 2_048_000)]
@@ -63,6 +67,21 @@ pub struct LearnArgs {
     /// Override a spec field of every run: `--set dsr.rnd_c=0.02` (repeatable).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub sets: Vec<String>,
+}
+
+impl LearnArgs {
+    /// The seeds of every arm, in order.
+    fn seed_range(&self) -> std::ops::Range<u64> {
+        self.first_seed..self.first_seed + self.seeds
+    }
+
+    /// "3 seeds (101–103)", as the tables name them.
+    fn seeds_text(&self) -> String {
+        match self.seeds {
+            1 => format!("1 seed ({})", self.first_seed),
+            n => format!("{n} seeds ({}–{})", self.first_seed, self.first_seed + n - 1),
+        }
+    }
 }
 
 /// One arm of a benchmark: an algo and spec overrides of its own, named by how it was
@@ -329,6 +348,9 @@ struct Job {
 pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
     let tasks = resolve_tasks(&args.task, args.variant)?;
     let algos = resolve_arms(&args.algos)?;
+    if args.first_seed.checked_add(args.seeds).is_none() {
+        bail!("--first-seed {} with --seeds {}: past the largest seed", args.first_seed, args.seeds);
+    }
     if algos.is_empty() || args.seeds == 0 || args.budget < args.steps_per_epoch {
         bail!("need at least one algo, one seed and a budget of at least one epoch ({} steps)", args.steps_per_epoch);
     }
@@ -345,7 +367,7 @@ pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
         for (index, arm) in algos.iter().enumerate() {
             let base = arm.spec(&args.sets)?;
             let skills = if arm.needs_skills(&args.sets)? { arm.skills(task, args.skills.as_deref(), &mut made)? } else { String::new() };
-            for seed in 1..=args.seeds {
+            for seed in args.seed_range() {
                 let name = format!("{task}-{}-s{seed}", run_name(&arm.label));
                 let run_dir = std::path::absolute(args.out.join(&name))?;
                 let spec = RunSpec {
@@ -411,8 +433,10 @@ pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
 /// `args.out`; `provenance` says where the runs came from.
 fn write_summary(args: &LearnArgs, tasks: &[Task], algos: &[Arm], outcome: &Outcome, provenance: &str) -> anyhow::Result<()> {
     let mut summary = format!(
-        "# bench learn: {} variants, {} seeds, {} env steps per run\n\nfinal success (mean ± half-range over seeds, mean of the last 3 epochs) and env steps to 50 % (mean over the seeds that reach it; how many do):\n\n| task | algo | final success | steps to 50 % |\n|---|---|---|---|\n",
-        args.variant, args.seeds, args.budget
+        "# bench learn: {} variants, {}, {} env steps per run\n\nfinal success (mean ± half-range over seeds, mean of the last 3 epochs) and env steps to 50 % (mean over the seeds that reach it; how many do):\n\n| task | algo | final success | steps to 50 % |\n|---|---|---|---|\n",
+        args.variant,
+        args.seeds_text(),
+        args.budget
     );
     for &task in tasks {
         let arms: Vec<Arm> = algos.iter().filter(|arm| outcome.runs.contains_key(&(task, arm.label.clone()))).cloned().collect();
@@ -509,6 +533,7 @@ pub fn table(args: TableArgs) -> anyhow::Result<()> {
     let mut algos: Vec<Arm> = Vec::new();
     let mut outcome = Outcome { runs: BTreeMap::new(), walls: BTreeMap::new(), machines: BTreeSet::new(), epochs, started: Instant::now() };
     let mut seeds = 0;
+    let first_seed = records.iter().map(|r| r.config.seed).min().unwrap_or(1);
     for record in records {
         if !algos.iter().any(|a| a.label == record.label) {
             algos.push(Arm { label: record.label.clone(), algo: record.config.algo, sets: Vec::new(), horizons: None });
@@ -526,6 +551,7 @@ pub fn table(args: TableArgs) -> anyhow::Result<()> {
         variant,
         algos: Vec::new(),
         seeds,
+        first_seed,
         budget: u64::from(epochs) * steps_per_epoch,
         fresh: false,
         steps_per_epoch,
@@ -563,8 +589,11 @@ fn task_report(args: &LearnArgs, task: Task, algos: &[Arm], outcome: &Outcome) -
     // The table: success at equal env steps (quarters of the budget), smoothed over 3 epochs.
     let checkpoints: Vec<usize> = [0.25, 0.5, 0.75, 1.0].iter().map(|f| ((epochs as f64 * f).ceil() as usize).max(1) - 1).collect();
     let mut table = format!(
-        "# bench learn: {} ({}), {} seeds, {} env steps per run\n\nsuccess rate (mean ± half-range over seeds, mean of 3 epochs) at env steps:\n\n| algo |",
-        task, args.variant, args.seeds, args.budget
+        "# bench learn: {} ({}), {}, {} env steps per run\n\nsuccess rate (mean ± half-range over seeds, mean of 3 epochs) at env steps:\n\n| algo |",
+        task,
+        args.variant,
+        args.seeds_text(),
+        args.budget
     );
     for &c in &checkpoints {
         table.push_str(&format!(" {} |", (c as u64 + 1) * args.steps_per_epoch));
@@ -731,7 +760,7 @@ mod tests {
         table(TableArgs { folder: dir.clone(), out: None }).unwrap();
         let summary = std::fs::read_to_string(dir.join("summary-downstream.md")).unwrap();
         assert!(summary.contains("| slippery_push | ppo | 50.0 ± 25.0 % | 4096 (1 of 2) |"), "{summary}");
-        assert!(summary.contains("2 seeds, 8192 env steps per run"), "{summary}");
+        assert!(summary.contains("2 seeds (1–2), 8192 env steps per run"), "{summary}");
         assert!(dir.join("slippery_push-downstream.svg").is_file() && dir.join("slippery_push-downstream.md").is_file());
         write_run(3, 0.5, 3);
         let error = table(TableArgs { folder: dir.clone(), out: None }).unwrap_err().to_string();

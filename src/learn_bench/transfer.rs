@@ -11,9 +11,12 @@ pub struct TransferArgs {
     /// Comma-separated arms (see `bench learn --algos`), trained on the source variant.
     #[arg(long, default_value = "ppo,hippo_fixed_p,hippo", value_delimiter = ',')]
     pub algos: Vec<Arm>,
-    /// Seeds per arm (1 … N).
+    /// Seeds per arm: `--first-seed` … `--first-seed` + N − 1.
     #[arg(long, default_value_t = 1)]
     pub seeds: u64,
+    /// The first seed (see `bench learn --first-seed`).
+    #[arg(long, default_value_t = 1)]
+    pub first_seed: u64,
     /// Epochs of training on the source variant.
     #[arg(long, default_value_t = 30)]
     pub epochs: u32,
@@ -50,16 +53,16 @@ pub fn transfer(args: TransferArgs) -> anyhow::Result<()> {
     let runtime = rt();
     let started = Instant::now();
     let mut table = format!(
-        "# bench transfer: trained {} epochs × {} env steps on the source variant, evaluated on both ({} episodes each, deterministic), {} seed(s)\n\n\
+        "# bench transfer: trained {} epochs × {} env steps on the source variant, evaluated on both ({} episodes each, deterministic), {} seed(s) from {}\n\n\
          | task | arm | source success | downstream success | change | source return | downstream return |\n|---|---|---|---|---|---|---|\n",
-        args.epochs, args.steps_per_epoch, args.episodes, args.seeds
+        args.epochs, args.steps_per_epoch, args.episodes, args.seeds, args.first_seed
     );
     for &task in &args.tasks {
         let mut made = BTreeMap::new();
         for arm in &args.algos {
             let base = arm.spec(&args.sets)?;
             let (mut source, mut downstream) = (Vec::new(), Vec::new());
-            for seed in 1..=args.seeds {
+            for seed in args.first_seed..args.first_seed.saturating_add(args.seeds) {
                 let name = format!("{task}-{}-s{seed}", run_name(&arm.label));
                 let run_dir = std::path::absolute(args.out.join(&name))?;
                 if run_dir.exists() {

@@ -19,10 +19,18 @@ impl SkillLearner {
         let (od, l) = (self.obs_dim, aux.latent);
         let gamma_ta = self.config.ppo.gamma as f32;
         let lambda = self.config.ppo.gae_lambda as f32;
-        // The horizon γ̃ discounts: the skill horizon H, or H_ref with several resolutions.
+        // One discount rule per env step for every horizon: γ̃ is the discount of H_ref env
+        // steps, so a transition of d steps is discounted by γ̃^(d / H_ref) and an env step by
+        // γ̃^(1 / H_ref). A one-resolution transition counts its full horizon H (also when the
+        // episode or epoch cut it short), so H = H_ref runs are exactly as they were.
         let multires = !self.horizons.is_empty();
-        let horizon = if multires { self.config.dsr.reference_horizon } else { self.config.segment_steps } as f32;
-        let gamma_step = gamma_ta.powf(1.0 / horizon);
+        let reference = match self.config.dsr.reference_horizon {
+            0 => self.config.segment_steps,
+            h => h,
+        } as f32;
+        let horizon = if multires { reference } else { self.config.segment_steps as f32 };
+        let gamma_step = gamma_ta.powf(1.0 / reference);
+        let gamma_high = gamma_ta.powf(horizon / reference);
         let resolutions = self.horizons.len();
         let latent = self.skills.meta.latent_dim;
         // Per resolution: decisions, env steps, and the skills that reached success.
@@ -74,10 +82,10 @@ impl SkillLearner {
             let sums = math::segment_returns(&rewards);
             let (advantages, returns) = if multires {
                 let durations: Vec<usize> = group.segments.iter().map(|s| s.steps()).collect();
-                let discounts = math::ta_discounts(&durations, gamma_ta, horizon);
+                let discounts = math::ta_discounts(&durations, gamma_ta, reference);
                 math::gae_discounted(&sums, &discounts, values, boot_high, lambda)
             } else {
-                math::gae(&sums, values, boot_high, gamma_ta, lambda)
+                math::gae(&sums, values, boot_high, gamma_high, lambda)
             };
             for (j, segment) in group.segments.iter().enumerate() {
                 let first = &segment.aux[..aux.dim()];
@@ -125,7 +133,7 @@ impl SkillLearner {
             let (x, width) = self.low_input(&obs, &z, &a_dec, group_steps);
             let low_values = self.low_values(&x, width);
             if segment_objective {
-                let shaped = math::segment_shaped_rewards(&rewards, boot_high, gamma_ta);
+                let shaped = math::segment_shaped_rewards(&rewards, boot_high, gamma_high);
                 let mut at = 0;
                 for (segment, shaped) in group.segments.iter().zip(shaped) {
                     let n = segment.steps();

@@ -133,9 +133,12 @@ fn ta_mdp_transitions_are_built_from_segments_with_truncation_bootstraps() {
     assert_eq!(built.high.len(), 5, "one TA-MDP transition per segment");
     assert_eq!(&built.high.actions[..4], &[0.1; 4], "the action of the TA-MDP is z");
     assert_eq!(built.high.log_probs, vec![-1.1, -1.2, -1.3, -1.4, -1.5]);
-    // Reference: GAE over the segments' reward sums with γ̃, V_h of each first state,
-    // 0 after the termination and V_h(next_obs) after the epoch cut.
-    let gamma = learner.config.ppo.gamma as f32;
+    // Reference: GAE over the segments' reward sums with γ̃^(H / H_ref) (γ̃ discounts H_ref
+    // env steps, so a 5-step skill is discounted less), V_h of each first state, 0 after the
+    // termination and V_h(next_obs) after the epoch cut.
+    let h_ref = learner.config.dsr.reference_horizon as f32;
+    assert_eq!(h_ref, 10.0, "the test's skills are shorter than H_ref");
+    let gamma = (learner.config.ppo.gamma as f32).powf(H as f32 / h_ref);
     let lambda = learner.config.ppo.gae_lambda as f32;
     let firsts: Vec<f32> = groups.iter().flat_map(|g| g.segments.iter().flat_map(|s| s.obs[..25].to_vec())).collect();
     let values = learner.high_values(&learner.normalised(&firsts));
@@ -159,8 +162,9 @@ fn the_segment_objective_shapes_each_skills_last_reward() {
     let groups =
         vec![SegmentGroup { segments: vec![segment(0, 0, H, 0, 0.1, None), segment(0, 1, 3, TERMINATED | SUCCESS, 0.2, Some(2))] }];
     let built = learner.build(&groups);
-    // Segment 0's last reward gains γ̃ · R̃_1 = γ̃ · 1; each segment is its own rollout.
-    let gamma = learner.config.ppo.gamma as f32;
+    // Segment 0's last reward gains γ · R̃_1 = γ · 1 with γ = γ̃^(H / H_ref), the discount of
+    // one H-step transition; each segment is its own rollout.
+    let gamma = (learner.config.ppo.gamma as f32).powf(H as f32 / learner.config.dsr.reference_horizon as f32);
     let lambda = learner.config.ppo.gae_lambda as f32;
     let shaped = math::segment_shaped_rewards(&[&[0.0; 5], &[0.0, 0.0, 1.0]], 0.0, gamma);
     assert!((shaped[0][4] - gamma).abs() < 1e-6);
