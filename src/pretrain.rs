@@ -297,9 +297,12 @@ pub fn run(args: &PretrainArgs) -> anyhow::Result<PathBuf> {
             r.segments
         );
     }
+    let success = |s: Option<&f64>| s.map_or(String::new(), |s| format!(", success {:.0} % of source episodes", 100.0 * s));
     for (task, mse) in &v.bc_mse {
-        let success = v.bc_success.get(task).map_or(String::new(), |s| format!(", success {:.0} % of source episodes", 100.0 * s));
-        println!("  behaviour cloning {task}: action MSE {mse:.4}{success}");
+        println!("  behaviour cloning {task} (ppo_bc): action MSE {mse:.4}{}", success(v.bc_success.get(task)));
+    }
+    for (task, mse) in &v.bc_dagger_mse {
+        println!("  the same after DAgger {task} (ppo_bc_dagger): action MSE {mse:.4}{}", success(v.bc_dagger_success.get(task)));
     }
     for (task, success) in &v.skill_success {
         println!("  skills as the policy (z from the prior) {task}: success {:.0} % of source episodes", 100.0 * success);

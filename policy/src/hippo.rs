@@ -38,9 +38,19 @@ pub struct HippoSpec {
     pub max_period: u32,
     /// The period when `random_period` is false.
     pub period: u32,
+    /// How many of the observation's first entries the skill policy reads: its
+    /// proprioception under HiPPO's bottleneck; 0 = the whole observation (also what a
+    /// blob that predates it means).
+    #[serde(default)]
+    pub skill_obs: usize,
 }
 
 impl HippoSpec {
+    /// The observation entries the skill policy reads, of `obs_dim`.
+    pub fn skill_obs_dim(&self, obs_dim: usize) -> usize {
+        if self.skill_obs == 0 { obs_dim } else { self.skill_obs.min(obs_dim) }
+    }
+
     /// The longest commitment (the p_max that scales the time inputs).
     pub fn longest_period(&self) -> u32 {
         if self.random_period { self.max_period } else { self.period }
@@ -72,9 +82,19 @@ pub fn manager_input(obs: &[f32], periods: &[u32], obs_dim: usize, longest: u32)
     concat_rows(&[(obs, obs_dim), (&times, 1)], periods.len())
 }
 
-/// The input rows of the skill policy: concat(s, z, t_rem).
-pub fn skill_input(obs: &[f32], z: &[f32], t_rem: &[f32], obs_dim: usize, latent: usize) -> Vec<f32> {
-    concat_rows(&[(obs, obs_dim), (z, latent), (t_rem, 1)], t_rem.len())
+/// The input rows of the skill policy: concat(s[..skill_obs], z, t_rem), the first
+/// `skill_obs` of each observation's `obs_dim` entries (all of them without the bottleneck).
+pub fn skill_input(obs: &[f32], z: &[f32], t_rem: &[f32], obs_dim: usize, skill_obs: usize, latent: usize) -> Vec<f32> {
+    if skill_obs == obs_dim {
+        return concat_rows(&[(obs, obs_dim), (z, latent), (t_rem, 1)], t_rem.len());
+    }
+    let mut out = Vec::with_capacity(t_rem.len() * (skill_obs + latent + 1));
+    for (i, t) in t_rem.iter().enumerate() {
+        out.extend_from_slice(&obs[i * obs_dim..i * obs_dim + skill_obs]);
+        out.extend_from_slice(&z[i * latent..(i + 1) * latent]);
+        out.push(*t);
+    }
+    out
 }
 
 /// The skill policy's mean: tanh of its MLP, so the mean action lies in (−1, 1) (an
@@ -115,7 +135,7 @@ impl HippoActor {
     /// is used by continuous ones only) and the skill policy.
     pub fn networks(spec: &HippoSpec, obs_dim: usize, act_dim: usize, device: &Device) -> (GaussianPolicy, GaussianPolicy) {
         let manager = GaussianPolicy::new(obs_dim + 1, spec.latent, spec.manager_hidden, device);
-        let skill = GaussianPolicy::new(obs_dim + spec.latent + 1, act_dim, spec.skill_hidden, device);
+        let skill = GaussianPolicy::new(spec.skill_obs_dim(obs_dim) + spec.latent + 1, act_dim, spec.skill_hidden, device);
         (manager, skill)
     }
 
@@ -131,7 +151,8 @@ impl HippoActor {
             && spec.min_period >= 1
             && spec.min_period <= spec.max_period
             && spec.max_period <= 1024
-            && (1..=1024).contains(&spec.period);
+            && (1..=1024).contains(&spec.period)
+            && spec.skill_obs <= obs_dim;
         if !sizes_ok {
             return Err(format!("hippo: sizes out of range: {spec:?}"));
         }
@@ -183,8 +204,9 @@ impl HippoActor {
     pub fn step(&self, obs: &[f32], z: &[f32], t_rem: &[f32], rng: &mut Rng) -> (Vec<f32>, Vec<f32>) {
         let k = t_rem.len();
         let (od, ad, l) = (self.obs_dim, self.act_dim, self.spec.latent);
-        let x = skill_input(obs, z, t_rem, od, l);
-        let means = to_vec(skill_mean(&self.skill, tensor2(x, k, od + l + 1, &self.device)));
+        let so = self.spec.skill_obs_dim(od);
+        let x = skill_input(obs, z, t_rem, od, so, l);
+        let means = to_vec(skill_mean(&self.skill, tensor2(x, k, so + l + 1, &self.device)));
         let mut actions = Vec::with_capacity(k * ad);
         let mut log_probs = Vec::with_capacity(k);
         for row in 0..k {
@@ -291,6 +313,7 @@ mod tests {
             min_period: 5,
             max_period: 15,
             period: 10,
+            skill_obs: 0,
         };
         let state = rng.state();
         assert_eq!(spec.draw_period(&mut rng), 10);
@@ -303,7 +326,9 @@ mod tests {
         let steps: Vec<f32> = (0..7).map(|count| time_remaining(7, count, 14)).collect();
         assert_eq!(steps, [7.0 / 14.0, 6.0 / 14.0, 5.0 / 14.0, 4.0 / 14.0, 3.0 / 14.0, 2.0 / 14.0, 1.0 / 14.0]);
         assert_eq!(manager_input(&[1.0, 2.0, 3.0, 4.0], &[5, 10], 2, 10), [1.0, 2.0, 0.5, 3.0, 4.0, 1.0]);
-        assert_eq!(skill_input(&[1.0, 2.0], &[0.0, 1.0], &[0.25], 2, 2), [1.0, 2.0, 0.0, 1.0, 0.25]);
+        assert_eq!(skill_input(&[1.0, 2.0], &[0.0, 1.0], &[0.25], 2, 2, 2), [1.0, 2.0, 0.0, 1.0, 0.25]);
+        // Under the bottleneck each row keeps its observation's first entries only.
+        assert_eq!(skill_input(&[1.0, 2.0, 3.0, 4.0], &[0.5, 0.6], &[0.25, 0.75], 2, 1, 1), [1.0, 0.5, 0.25, 3.0, 0.6, 0.75]);
     }
 
     #[test]

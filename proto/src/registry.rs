@@ -117,6 +117,7 @@ names! {
         Spirl = "spirl",
         Ppo = "ppo",
         PpoBc = "ppo_bc",
+        PpoBcDagger = "ppo_bc_dagger",
         Hippo = "hippo",
         Multires = "multires",
         MultiresDsr = "multires_dsr",
@@ -158,6 +159,10 @@ pub struct TaskInfo {
     pub task: Task,
     pub name: &'static str,
     pub obs_dim: usize,
+    /// The observation's first `proprio_dim` entries are the robot's own state (gripper
+    /// position and velocity, and the fingers' opening and velocity where it has fingers);
+    /// the rest is the task's (objects, goal). HiPPO's bottleneck shows its skills only these.
+    pub proprio_dim: usize,
     pub act_dim: usize,
     /// Steps after which an episode is truncated.
     pub max_episode_steps: u32,
@@ -167,11 +172,12 @@ pub struct TaskInfo {
 
 /// The task table, in [`Task::ALL`] order (a demonstration's `task_id` indexes it).
 pub const TASKS: &[TaskInfo] = &[
-    TaskInfo { task: Task::Reach, name: "reach", obs_dim: 12, act_dim: 4, max_episode_steps: 50, dataset: None },
+    TaskInfo { task: Task::Reach, name: "reach", obs_dim: 12, proprio_dim: 6, act_dim: 4, max_episode_steps: 50, dataset: None },
     TaskInfo {
         task: Task::SlipperyPush,
         name: "slippery_push",
         obs_dim: 25,
+        proprio_dim: 10,
         act_dim: 4,
         max_episode_steps: 100,
         dataset: Some(Dataset::Block),
@@ -180,6 +186,7 @@ pub const TASKS: &[TaskInfo] = &[
         task: Task::TableCleanup,
         name: "table_cleanup",
         obs_dim: 25,
+        proprio_dim: 10,
         act_dim: 4,
         max_episode_steps: 50,
         dataset: Some(Dataset::Block),
@@ -188,6 +195,7 @@ pub const TASKS: &[TaskInfo] = &[
         task: Task::PyramidStack,
         name: "pyramid_stack",
         obs_dim: 25,
+        proprio_dim: 10,
         act_dim: 4,
         max_episode_steps: 50,
         dataset: Some(Dataset::Block),
@@ -196,6 +204,7 @@ pub const TASKS: &[TaskInfo] = &[
         task: Task::ComplexHook,
         name: "complex_hook",
         obs_dim: 43,
+        proprio_dim: 10,
         act_dim: 4,
         max_episode_steps: 100,
         dataset: Some(Dataset::Hook),
@@ -274,6 +283,7 @@ pub const ALGOS: &[AlgoInfo] = &[
     AlgoInfo { algo: Algo::Spirl, family: Family::Skill, multires: false, skills: NeedsSkills::Always, section: Some("dsr") },
     AlgoInfo { algo: Algo::Ppo, family: Family::Flat, multires: false, skills: NeedsSkills::Never, section: None },
     AlgoInfo { algo: Algo::PpoBc, family: Family::Flat, multires: false, skills: NeedsSkills::Always, section: None },
+    AlgoInfo { algo: Algo::PpoBcDagger, family: Family::Flat, multires: false, skills: NeedsSkills::Always, section: None },
     AlgoInfo { algo: Algo::Hippo, family: Family::Hippo, multires: false, skills: NeedsSkills::WhenAdapting, section: Some("hippo") },
     AlgoInfo { algo: Algo::Multires, family: Family::Skill, multires: true, skills: NeedsSkills::Always, section: Some("dsr") },
     AlgoInfo { algo: Algo::MultiresDsr, family: Family::Skill, multires: true, skills: NeedsSkills::Always, section: Some("dsr") },

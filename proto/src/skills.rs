@@ -11,7 +11,8 @@
 //! | `decoder` | burnpack of the closed-loop decoder π_off(a \| s, z) |
 //! | `prior` | burnpack of the skill prior p(z \| s_0) (a Gaussian policy over z) |
 //! | `obs_norm` | the dataset's observation statistics (mean, var, count) |
-//! | `bc/<task>` | burnpack of a behaviour-cloned flat Gaussian policy per task (for `ppo_bc`) |
+//! | `bc/<task>` | burnpack of a flat Gaussian policy per task cloned from the demonstrations alone (for `ppo_bc`) |
+//! | `bc_dagger/<task>` | the same after DAgger rounds with the scripted controller as the expert (for `ppo_bc_dagger`), where they ran |
 //! | `demos/<task>/obs`, `demos/<task>/actions` | the raw demonstration steps it was cloned on (f32, `[n, obs]` and `[n, act]`) |
 //!
 //! A multi-resolution file (`praxis pretrain --horizons 5,10,20`, docs/algorithms.md, multi-resolution skills) lists
@@ -28,7 +29,7 @@ use serde::{Deserialize, Serialize};
 use crate::weights::{Blob, encode_blob};
 
 /// Bumped whenever the networks or the training change what a skills file holds.
-pub const SKILLS_FORMAT: &str = "praxis-skills-2";
+pub const SKILLS_FORMAT: &str = "praxis-skills-3";
 
 /// What `praxis pretrain` measured on the held-out episodes.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
@@ -41,12 +42,18 @@ pub struct SkillsValidation {
     pub kl: f64,
     /// −log p(z | s_0) of the posterior mean, per segment.
     pub prior_nll: f64,
-    /// Behaviour-cloning action MSE per task.
+    /// Held-out action MSE per task of the clone of the demonstrations (`bc/<task>`).
     pub bc_mse: BTreeMap<String, f64>,
     /// Success rate of each task's behaviour-cloned policy (its mean action) on fresh
     /// source episodes, where an expert could run them (`praxis pretrain`).
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub bc_success: BTreeMap<String, f64>,
+    /// The same of the DAgger clone (`bc_dagger/<task>`, `ppo_bc_dagger`'s start), where
+    /// DAgger ran.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub bc_dagger_mse: BTreeMap<String, f64>,
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub bc_dagger_success: BTreeMap<String, f64>,
     /// Success rate of the skills as a policy (z drawn from the prior every H steps, the
     /// decoder's action), where a skill-based run starts, on fresh source episodes of each
     /// task, where an expert could run them (`praxis pretrain`).

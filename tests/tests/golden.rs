@@ -290,12 +290,28 @@ fn table_cleanup_multires_dsr_reproduces_its_recorded_metrics() {
     golden("table_cleanup_multires_dsr_reproduces_its_recorded_metrics", "table_cleanup-source-multires_dsr", &args);
 }
 
-/// HiPPO from scratch: random periods, a categorical manager, the time-remaining input.
+/// HiPPO from scratch: random periods, a categorical manager, the time-remaining input;
+/// the skill policy on the whole observation (`hippo.bottleneck = false`, as the fixtures
+/// were recorded; the bottleneck, on by default, is the skill input's first entries of the
+/// same network, unit-tested in the learner).
 #[test]
 fn pyramid_stack_hippo_reproduces_its_recorded_metrics() {
     golden(
         "pyramid_stack_hippo_reproduces_its_recorded_metrics",
         "pyramid_stack-source-hippo",
-        &["--task", "pyramid_stack", "--variant", "source", "--algo", "hippo", "--epochs", "3", "--steps-per-epoch", "4096"],
+        &[
+            "--task",
+            "pyramid_stack",
+            "--variant",
+            "source",
+            "--algo",
+            "hippo",
+            "--epochs",
+            "3",
+            "--steps-per-epoch",
+            "4096",
+            "--set",
+            "hippo.bottleneck=false",
+        ],
     );
 }

@@ -41,14 +41,16 @@ fn pretrained_skills_reproduce_held_out_demonstrations_and_are_reused_by_content
     assert!(String::from_utf8_lossy(&output.stdout).contains("cached skills"), "{}", String::from_utf8_lossy(&output.stdout));
 }
 
-/// `ppo_bc`'s starting point: each block task's behaviour-cloned policy, acting on its
-/// mean action with the skills file's observation statistics (as `ppo_bc` continues it),
+/// `ppo_bc_dagger`'s starting point: each block task's DAgger clone, acting on its mean
+/// action with the skills file's observation statistics (as `ppo_bc_dagger` continues it),
 /// solves at least half of 40 fresh source episodes of its task (seeds the pretraining
-/// never ran), and the file records what `praxis pretrain` measured the same way.
+/// never ran), and the file records what `praxis pretrain` measured the same way, above
+/// what it measured of the clone of the demonstrations alone (`ppo_bc`'s start).
 /// Measured (Intel Xeon, AVX-512): slippery_push 28, table_cleanup 34, pyramid_stack 40 of
-/// 40 (pretrain: 74 / 98 / 97 % of 100); the test asserts 20 of 40 and 50 %.
+/// 40 (pretrain: 74 / 98 / 97 % of 100, the offline clone 25 / 6 / 0 %); the test asserts
+/// 20 of 40 and 50 %.
 #[test]
-fn behaviour_cloned_policies_solve_half_of_their_source_tasks() {
+fn dagger_cloned_policies_solve_half_of_their_source_tasks_and_more_than_the_offline_clone() {
     use praxis_actor::tasks::{Task, Variant};
     use praxis_learner::nets::{tensor2, to_vec};
     let file = SkillsFile::read(block_skills()).unwrap();
@@ -56,17 +58,25 @@ fn behaviour_cloned_policies_solve_half_of_their_source_tasks() {
     let device = burn::tensor::Device::flex();
     let normaliser = praxis_learner::norm::ObsNormaliser::from_bytes(file.section("obs_norm").unwrap(), od).unwrap();
     for kind in [Task::SlipperyPush, Task::TableCleanup, Task::PyramidStack] {
-        let policy = praxis_learner::skills::load_bc(&file, kind, &device).unwrap();
+        let policy = praxis_learner::skills::load_bc_dagger(&file, kind, &device).unwrap();
         let mut mean_action = |raw: &[f32], _: &[praxis_actor::scripted::RowOf]| {
             let mut obs = raw.to_vec();
             normaliser.apply(&mut obs);
             to_vec(policy.mean.forward(tensor2(obs, raw.len() / od, od, &device)))
         };
         let run = praxis_actor::scripted::expert_rollouts(kind, Variant::Source, 40, 0.0, 0x7e57, &mut mean_action).unwrap();
-        let recorded = file.meta.validation.bc_success[kind.name()];
-        println!("{}: {} of 40 episodes (pretrain measured {:.0} %)", kind.name(), run.successes, 100.0 * recorded);
-        assert!(run.successes >= 20, "{}: the BC policy solved {} of 40 source episodes", kind.name(), run.successes);
+        let recorded = file.meta.validation.bc_dagger_success[kind.name()];
+        let offline = file.meta.validation.bc_success[kind.name()];
+        println!(
+            "{}: {} of 40 episodes (pretrain measured {:.0} %, offline clone {:.0} %)",
+            kind.name(),
+            run.successes,
+            100.0 * recorded,
+            100.0 * offline
+        );
+        assert!(run.successes >= 20, "{}: the DAgger clone solved {} of 40 source episodes", kind.name(), run.successes);
         assert!(recorded >= 0.5, "{}: pretrain measured {recorded}", kind.name());
+        assert!(offline < recorded, "{}: the offline clone {offline} against the DAgger clone {recorded}", kind.name());
     }
 }
 

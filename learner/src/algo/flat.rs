@@ -100,7 +100,11 @@ impl Flat {
         let mut normaliser = ObsNormaliser::new(task.obs_dim);
         let cloned = file.is_some();
         if let Some(file) = file {
-            let bc = crate::skills::load_bc(file, config.task, device)?;
+            let bc = if config.algo == Algo::PpoBcDagger {
+                crate::skills::load_bc_dagger(file, config.task, device)?
+            } else {
+                crate::skills::load_bc(file, config.task, device)?
+            };
             if config.ppo.hidden as usize != crate::skills::BC_HIDDEN {
                 let (hidden, algo) = (config.ppo.hidden, config.algo);
                 return Err(format!("ppo.hidden = {hidden}: {algo} continues a {}-wide BC policy", crate::skills::BC_HIDDEN));
@@ -215,7 +219,7 @@ impl Algorithm for Flat {
 }
 
 /// The algos this module serves.
-pub const ALGOS: &[Algo] = &[Algo::Ppo, Algo::PpoBc];
+pub const ALGOS: &[Algo] = &[Algo::Ppo, Algo::PpoBc, Algo::PpoBcDagger];
 
 /// The learner of a run of one of [`ALGOS`].
 pub fn build(config: &RunConfig, device: &Device) -> Result<Box<dyn super::Algorithm>, String> {

@@ -42,12 +42,16 @@ pub(super) fn episodes_seed(config: &PretrainConfig, stream: u64, task: usize, r
 /// The "round" of the evaluation episodes in [`episodes_seed`].
 pub(super) const EVALUATION: u32 = u32::MAX;
 
-/// What [`behaviour_cloning`] makes: the `bc/<task>` sections, each one's held-out action
-/// MSE and, where an expert ran, its success rate on fresh source episodes.
+/// What [`behaviour_cloning`] makes: the `bc/<task>` sections (the clone of the
+/// demonstrations alone, `ppo_bc`'s start) and, where DAgger ran, `bc_dagger/<task>`
+/// (`ppo_bc_dagger`'s), with each one's held-out action MSE and, where an expert ran, its
+/// success rate on fresh source episodes.
 pub(super) struct Cloned {
     pub(super) sections: Vec<(String, Vec<u8>)>,
     pub(super) mse: BTreeMap<String, f64>,
     pub(super) success: BTreeMap<String, f64>,
+    pub(super) dagger_mse: BTreeMap<String, f64>,
+    pub(super) dagger_success: BTreeMap<String, f64>,
 }
 
 /// Behaviour cloning per task (maximum likelihood of a Gaussian policy), for `ppo_bc`:
@@ -70,7 +74,13 @@ pub(super) fn behaviour_cloning(
     let (od, ad) = (demos.obs_dim, demos.act_dim);
     let inner = device.clone().inner();
     let norm_obs = &prepared.norm_obs;
-    let mut cloned = Cloned { sections: Vec::new(), mse: BTreeMap::new(), success: BTreeMap::new() };
+    let mut cloned = Cloned {
+        sections: Vec::new(),
+        mse: BTreeMap::new(),
+        success: BTreeMap::new(),
+        dagger_mse: BTreeMap::new(),
+        dagger_success: BTreeMap::new(),
+    };
     let rounds = if expert.is_some() { config.dagger_rounds } else { 0 };
     for (task_index, task) in task_names.iter().enumerate() {
         let of_task = |e: &usize| demos.task_id[*e] as usize == task_index;
@@ -120,31 +130,44 @@ pub(super) fn behaviour_cloning(
                 to_vec(valid.mean.forward(tensor2(obs, raw.len() / od, od, inner)))
             }
         };
-        if let Some(expert) = expert.as_deref_mut() {
-            for round in 1..=rounds {
-                let seed = episodes_seed(config, DAGGER_STREAM, task_index, round);
-                let beta = config.dagger_beta.powi(round as i32);
-                let visited = expert.rollouts(task_index, config.dagger_episodes, beta, seed, &mut mean_action(&policy))?;
-                check_rollouts(&visited, od, ad).map_err(|e| format!("bc {task}, DAgger round {round}: {e}"))?;
-                let mut obs = visited.obs;
-                prepared.normaliser.apply(&mut obs);
-                obs_rows.extend_from_slice(&obs);
-                act_rows.extend_from_slice(&visited.labels);
-                policy = fit(policy, &obs_rows, &act_rows, config.dagger_steps, rng);
-            }
-            if config.bc_eval_episodes > 0 {
-                let seed = episodes_seed(config, DAGGER_STREAM, task_index, EVALUATION);
-                let eval = expert.rollouts(task_index, config.bc_eval_episodes, 0.0, seed, &mut mean_action(&policy))?;
-                check_rollouts(&eval, od, ad).map_err(|e| format!("bc {task}, evaluation: {e}"))?;
-                cloned.success.insert(task.clone(), eval.successes as f64 / eval.episodes.max(1) as f64);
-            }
-        }
         let eval_rows = if val_t.is_empty() { &train_t } else { &val_t };
-        let obs = tensor2(math::gather_rows(norm_obs, od, eval_rows), eval_rows.len(), od, inner);
-        let act = tensor2(math::gather_rows(demos.actions, ad, eval_rows), eval_rows.len(), ad, inner);
-        let mse = f64::from((policy.valid().mean.forward(obs) - act).square().mean().into_scalar::<f32>());
-        cloned.mse.insert(task.clone(), mse);
+        let held_out_mse = |policy: &GaussianPolicy| {
+            let obs = tensor2(math::gather_rows(norm_obs, od, eval_rows), eval_rows.len(), od, inner);
+            let act = tensor2(math::gather_rows(demos.actions, ad, eval_rows), eval_rows.len(), ad, inner);
+            f64::from((policy.valid().mean.forward(obs) - act).square().mean().into_scalar::<f32>())
+        };
+        // The clone of the demonstrations alone: `ppo_bc` starts from it, as the paper's PPO+BC.
+        cloned.mse.insert(task.clone(), held_out_mse(&policy));
         cloned.sections.push((format!("bc/{task}"), nets::to_bytes(&policy).map_err(|e| e.to_string())?));
+        let Some(expert) = expert.as_deref_mut() else { continue };
+        let seed = episodes_seed(config, DAGGER_STREAM, task_index, EVALUATION);
+        if config.bc_eval_episodes > 0 {
+            let eval = expert.rollouts(task_index, config.bc_eval_episodes, 0.0, seed, &mut mean_action(&policy))?;
+            check_rollouts(&eval, od, ad).map_err(|e| format!("bc {task}, evaluation: {e}"))?;
+            cloned.success.insert(task.clone(), eval.successes as f64 / eval.episodes.max(1) as f64);
+        }
+        if rounds == 0 {
+            continue;
+        }
+        // DAgger on top (`ppo_bc_dagger`): the expert labels the states the clone visits.
+        for round in 1..=rounds {
+            let seed = episodes_seed(config, DAGGER_STREAM, task_index, round);
+            let beta = config.dagger_beta.powi(round as i32);
+            let visited = expert.rollouts(task_index, config.dagger_episodes, beta, seed, &mut mean_action(&policy))?;
+            check_rollouts(&visited, od, ad).map_err(|e| format!("bc {task}, DAgger round {round}: {e}"))?;
+            let mut obs = visited.obs;
+            prepared.normaliser.apply(&mut obs);
+            obs_rows.extend_from_slice(&obs);
+            act_rows.extend_from_slice(&visited.labels);
+            policy = fit(policy, &obs_rows, &act_rows, config.dagger_steps, rng);
+        }
+        if config.bc_eval_episodes > 0 {
+            let eval = expert.rollouts(task_index, config.bc_eval_episodes, 0.0, seed, &mut mean_action(&policy))?;
+            check_rollouts(&eval, od, ad).map_err(|e| format!("bc {task}, DAgger evaluation: {e}"))?;
+            cloned.dagger_success.insert(task.clone(), eval.successes as f64 / eval.episodes.max(1) as f64);
+        }
+        cloned.dagger_mse.insert(task.clone(), held_out_mse(&policy));
+        cloned.sections.push((format!("bc_dagger/{task}"), nets::to_bytes(&policy).map_err(|e| e.to_string())?));
     }
     Ok(cloned)
 }

@@ -46,11 +46,22 @@ pub fn load(file: &SkillsFile, device: &Device) -> Result<LoadedSkills, String> 
     Ok(LoadedSkills { meta: m.clone(), decoders, priors, normaliser })
 }
 
-/// Loads the behaviour-cloned policy of `task` (for `ppo_bc`).
+/// Loads the policy of `task` cloned from the demonstrations alone (for `ppo_bc`).
 pub fn load_bc(file: &SkillsFile, task: praxis_proto::config::Task, device: &Device) -> Result<GaussianPolicy, String> {
+    load_bc_section(file, &format!("bc/{task}"), device)
+}
+
+/// Loads the DAgger clone of `task` (for `ppo_bc_dagger`); a file made without DAgger
+/// rounds has none, which the error says.
+pub fn load_bc_dagger(file: &SkillsFile, task: praxis_proto::config::Task, device: &Device) -> Result<GaussianPolicy, String> {
+    load_bc_section(file, &format!("bc_dagger/{task}"), device)
+        .map_err(|e| format!("{e} (the skills file was made without DAgger rounds: `praxis pretrain --dagger-rounds 4`)"))
+}
+
+fn load_bc_section(file: &SkillsFile, section: &str, device: &Device) -> Result<GaussianPolicy, String> {
     let m = &file.meta;
-    nets::load_bytes(GaussianPolicy::new(m.obs_dim, m.act_dim, BC_HIDDEN, device), file.section(&format!("bc/{task}"))?)
-        .map_err(|e| format!("bc/{task}: {e}"))
+    nets::load_bytes(GaussianPolicy::new(m.obs_dim, m.act_dim, BC_HIDDEN, device), file.section(section)?)
+        .map_err(|e| format!("{section}: {e}"))
 }
 
 /// The demonstrations of `task` its BC policy was cloned on: raw observations `[n, obs]`

@@ -375,6 +375,8 @@ pub fn pretrain(
     let cloned = behaviour_cloning(demos, task_names, &prepared, config, &mut rng, &device, expert, progress)?;
     validation.bc_mse = cloned.mse;
     validation.bc_success = cloned.success;
+    validation.bc_dagger_mse = cloned.dagger_mse;
+    validation.bc_dagger_success = cloned.dagger_success;
 
     let meta = SkillsMeta { validation, ..skills_meta(demos, task_names, dataset, dataset_crc32, config) };
     let net = |e: NetError| e.to_string();
@@ -467,6 +469,8 @@ pub fn pretrain_multires(
         prior_nll: mean(|v| v.prior_nll),
         bc_mse: cloned.mse,
         bc_success: cloned.success,
+        bc_dagger_mse: cloned.dagger_mse,
+        bc_dagger_success: cloned.dagger_success,
         skill_success: BTreeMap::new(),
         segments: resolutions.iter().map(|v| v.segments).sum(),
         per_task: BTreeMap::new(),

@@ -99,21 +99,38 @@ fn dagger_adds_the_experts_labels_of_the_visited_states_and_measures_the_clone()
             .unwrap();
     assert_eq!(cloned.meta.validation.bc_success["reach"], 0.0);
     assert_eq!(expert.asked.len(), 2, "only the skills' and the clone's evaluations: {:?}", expert.asked);
-    // Four rounds: β halves each round, each round has its own seed, then the evaluation
-    // at β = 0 (after the skills' evaluation, the first question).
+    assert!(
+        cloned.meta.validation.bc_dagger_success.is_empty() && !cloned.file.windows(10).any(|w| w == b"bc_dagger/"),
+        "no DAgger, no DAgger clone"
+    );
+    // Four rounds: the offline clone's evaluation, then β halves each round, each round has
+    // its own seed, then the DAgger clone's evaluation at β = 0 on the offline clone's
+    // episodes (after the skills' evaluation, the first question).
     let mut expert = ToyExpert { rows: 200, ..Default::default() };
     let out = pretrain(&demos, &names, "toy", 0, &config, Some(&mut expert), &mut |_, _, _, _| {}).unwrap();
     assert_eq!(expert.asked[0].2, 0.0);
     expert.asked.remove(0);
     let betas: Vec<f64> = expert.asked.iter().map(|a| a.2).collect();
-    assert_eq!(betas, [0.5, 0.25, 0.125, 0.0625, 0.0]);
-    let mut seeds: Vec<u64> = expert.asked.iter().map(|a| a.3).collect();
-    seeds.dedup();
+    assert_eq!(betas, [0.0, 0.5, 0.25, 0.125, 0.0625, 0.0]);
+    let seeds: std::collections::BTreeSet<u64> = expert.asked.iter().map(|a| a.3).collect();
     assert_eq!(seeds.len(), 5, "{:?}", expert.asked);
+    assert_eq!(expert.asked[0].3, expert.asked[5].3, "both clones are evaluated on the same episodes");
     assert!(expert.asked.iter().all(|a| a.0 == 0 && a.1 == 10));
-    assert_eq!(out.meta.validation.bc_success["reach"], 1.0, "the clone acts as the expert there now");
+    let v = &out.meta.validation;
+    assert_eq!((v.bc_success["reach"], v.bc_dagger_success["reach"]), (0.0, 1.0), "the DAgger clone acts as the expert there now");
     let again = SkillsFile::parse(out.file).unwrap();
-    assert_eq!(again.meta.validation.bc_success, out.meta.validation.bc_success, "the skills file keeps it");
+    assert_eq!(again.meta.validation.bc_dagger_success, v.bc_dagger_success, "the skills file keeps it");
+    let device = Device::flex();
+    let (offline, dagger) = (
+        load_bc(&again, praxis_proto::config::Task::Reach, &device).unwrap(),
+        load_bc_dagger(&again, praxis_proto::config::Task::Reach, &device).unwrap(),
+    );
+    assert_ne!(nets::to_bytes(&offline).unwrap(), nets::to_bytes(&dagger).unwrap(), "two clones, two sections");
+    assert!(
+        load_bc_dagger(&SkillsFile::parse(cloned.file).unwrap(), praxis_proto::config::Task::Reach, &device)
+            .unwrap_err()
+            .contains("--dagger-rounds")
+    );
     // Without an expert nothing is measured, and nothing is recorded.
     let plain = pretrain(&demos, &names, "toy", 0, &config, None, &mut |_, _, _, _| {}).unwrap();
     assert!(plain.meta.validation.bc_success.is_empty());

@@ -302,6 +302,9 @@ impl RunConfig {
         }
         let h = &self.hippo;
         c.range_u64("hippo.min_period", u64::from(h.min_period), 1, u64::from(h.max_period.max(1)));
+        if h.bottleneck && h.latents == 0 {
+            c.fail("hippo.bottleneck", true, "the adapted decoder (hippo.latents = 0) reads the whole observation it was trained on");
+        }
         if self.algo == Algo::Hippo && self.segment_steps != h.longest_period() {
             let which = if h.random_period { "hippo.max_period" } else { "hippo.period" };
             c.fail(
@@ -406,6 +409,16 @@ mod tests {
         let text = errors.to_string();
         assert!(text.contains("variant = \"downstream\": task reach has only source"), "{text}");
         assert!(text.contains("ppo.gamma = 1.5"), "{text}");
+    }
+
+    #[test]
+    fn hippos_bottleneck_is_on_from_scratch_and_refused_when_adapting_the_decoder() {
+        assert!(HippoConfig::for_latents(6).bottleneck && !HippoConfig::for_latents(0).bottleneck);
+        assert!(!HippoConfig::default().bottleneck, "a config that predates the field ran without it");
+        let adapting = HippoConfig { bottleneck: true, ..HippoConfig::for_latents(0) };
+        let config = RunConfig { algo: Algo::Hippo, skills: "skills.bin".into(), segment_steps: 15, hippo: adapting, ..valid() };
+        let text = config.validate().unwrap_err().to_string();
+        assert!(text.contains("hippo.bottleneck = true: the adapted decoder"), "{text}");
     }
 
     #[test]

@@ -44,7 +44,7 @@ impl HippoConfig {
     /// decoder, which otherwise loses its skills (docs/defaults.md has the measurements).
     pub fn for_latents(latents: u32) -> Self {
         if latents > 0 {
-            return Self { latents, ..Self::default() };
+            return Self { latents, bottleneck: true, ..Self::default() };
         }
         Self {
             latents,

@@ -33,7 +33,7 @@ pub struct Decisions {
 /// The skill policy's rows of an epoch: one per env step.
 #[derive(Debug, Clone, Default)]
 pub struct Steps {
-    /// `[T, obs + latent + 1]`: concat(s, z, t_rem).
+    /// `[T, skill_obs + latent + 1]`: concat(s[..skill_obs], z, t_rem).
     pub input: Vec<f32>,
     /// `[T, baseline width]`.
     pub features: Vec<f32>,
@@ -56,6 +56,8 @@ pub struct HippoBatch {
 #[derive(Debug, Clone, Copy)]
 pub struct Widths {
     pub obs: usize,
+    /// The observation entries the skill policy reads (`HippoSpec::skill_obs_dim`).
+    pub skill_obs: usize,
     pub act: usize,
     pub latent: usize,
     pub features: usize,
@@ -154,7 +156,7 @@ pub fn joint_loss(
         let (m, s) = (steps.len(), &mb.steps);
         let scale = 1.0 / counts.1 as f64;
         let rows = |v: &[f32], w: usize| v[steps.start * w..steps.end * w].to_vec();
-        let in_width = widths.obs + widths.latent + 1;
+        let in_width = widths.skill_obs + widths.latent + 1;
         let input = tensor2(rows(&s.input, in_width), m, in_width, device);
         let actions = tensor2(rows(&s.actions, widths.act), m, widths.act, device);
         let (log_probs, entropy) =
@@ -189,7 +191,7 @@ pub(super) fn minibatch(batch: &HippoBatch, ks: &[usize], ts: &[usize], w: Width
         ..Default::default()
     };
     let mut steps = Steps {
-        input: gather(&s.input, w.obs + w.latent + 1, ts),
+        input: gather(&s.input, w.skill_obs + w.latent + 1, ts),
         features: gather(&s.features, w.features, ts),
         actions: gather(&s.actions, w.act, ts),
         old_log_probs: gather(&s.old_log_probs, 1, ts),

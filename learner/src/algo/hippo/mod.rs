@@ -158,6 +158,7 @@ impl Hippo {
             min_period: h.min_period,
             max_period: h.max_period,
             period: h.period,
+            skill_obs: if h.bottleneck { task.proprio_dim } else { 0 },
         };
         let skill_log_std = |skill: &mut GaussianPolicy| {
             skill.log_std = Param::from_tensor(Tensor::<1>::ones([ad], device) * h.skill_init_log_std);
@@ -194,7 +195,7 @@ impl Hippo {
             config: config.clone(),
             task,
             aux: HippoAux { latent: spec.latent },
-            widths: Widths { obs: od, act: ad, latent: spec.latent, features, discrete },
+            widths: Widths { obs: od, skill_obs: spec.skill_obs_dim(od), act: ad, latent: spec.latent, features, discrete },
             spec,
             model: Some(model),
             manager_optimizer: adam(),
@@ -267,7 +268,7 @@ impl Hippo {
         let decision_obs: Vec<f32> = first_steps.iter().flat_map(|&t| step_obs[t * od..(t + 1) * od].iter().copied()).collect();
         let boot_obs = self.normalised(&boot_raw);
         batch.decisions.input = manager_input(&decision_obs, &batch.decisions.periods, od, longest);
-        batch.steps.input = skill_input(&step_obs, &step_z, &t_rem, od, l);
+        batch.steps.input = skill_input(&step_obs, &step_z, &t_rem, od, self.widths.skill_obs, l);
         batch.steps.features = math::baseline_features(&step_obs, &step_z, &t_rem, od, l, self.widths.discrete);
         let model = self.model();
         let decision_values = self.values(&model.manager.value, &decision_obs, od);
@@ -307,8 +308,8 @@ impl Hippo {
     /// max_{z' ≠ z} π_l(a_t | s_t, z') / π_l(a_t | s_t, z). Discrete latents try every other
     /// one; continuous ones the latents of up to 6 decisions spread over the epoch.
     pub fn other_latent_prob_max(&self, batch: &HippoBatch) -> f64 {
-        let (od, l, ad) = (self.widths.obs, self.widths.latent, self.widths.act);
-        let width = od + l + 1;
+        let (so, l, ad) = (self.widths.skill_obs, self.widths.latent, self.widths.act);
+        let width = so + l + 1;
         let s = &batch.steps;
         let n = s.old_log_probs.len();
         if n == 0 {
@@ -333,11 +334,11 @@ impl Hippo {
         for alternative in &alternatives {
             let mut input = s.input.clone();
             for r in 0..n {
-                input[r * width + od..r * width + od + l].copy_from_slice(alternative);
+                input[r * width + so..r * width + so + l].copy_from_slice(alternative);
             }
             let other = log_probs(&input);
             for r in 0..n {
-                let own = &s.input[r * width + od..r * width + od + l];
+                let own = &s.input[r * width + so..r * width + so + l];
                 if own != alternative.as_slice() {
                     best[r] = best[r].max((other[r] - taken[r]).exp());
                 }

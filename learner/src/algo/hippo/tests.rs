@@ -103,8 +103,10 @@ fn the_actor_and_the_learner_give_a_decision_and_an_action_one_log_probability()
         }
         let t_rem = [1.0, 0.4, 1.0 / 15.0];
         let (actions, action_log_probs) = actor.step(&obs, &decisions.z, &t_rem, &mut rng);
-        let x = skill_input(&obs, &decisions.z, &t_rem, 25, l);
-        let mean = skill_mean(&model.skill.policy, tensor2(x, 3, 25 + l + 1, &inner));
+        let so = learner.widths.skill_obs;
+        assert_eq!(so, if latents > 0 { 10 } else { 25 }, "the bottleneck from scratch, the whole state when adapting");
+        let x = skill_input(&obs, &decisions.z, &t_rem, 25, so, l);
+        let mean = skill_mean(&model.skill.policy, tensor2(x, 3, so + l + 1, &inner));
         let (log_probs, _) = gaussian_log_prob_entropy(mean, model.skill.policy.log_std.val(), tensor2(actions, 3, 4, &inner));
         for (a, b) in to_vec(log_probs).iter().zip(&action_log_probs) {
             assert!((a - b).abs() < 1e-3, "{latents}: skill {a} vs actor {b}");
@@ -125,7 +127,7 @@ fn adapted_skills_start_as_extracted_whatever_the_time_inputs() {
     let decoded = to_vec(crate::skills::decode(skills.decoder(), tensor2(concat(&obs, &z, l), 2, 25 + l, &inner)));
     let prior = to_vec(skills.prior().mean.forward(tensor2(obs.clone(), 2, 25, &inner)));
     for t in [1.0f32, 0.2] {
-        let x = skill_input(&obs, &z, &[t, t], 25, l);
+        let x = skill_input(&obs, &z, &[t, t], 25, 25, l);
         assert_eq!(to_vec(skill_mean(&model.skill.policy, tensor2(x, 2, 25 + l + 1, &inner))), decoded, "t_rem {t}");
         let input = manager_input(&obs, &[15, 3], 25, 15);
         assert_eq!(to_vec(model.manager.policy.mean.forward(tensor2(input, 2, 26, &inner))), prior);
@@ -158,8 +160,9 @@ fn the_batch_holds_one_decision_per_commitment_with_semi_mdp_advantages() {
     assert_eq!((d.periods.clone(), d.durations.clone()), (vec![7, 9, 15, 12], vec![7, 4, 3, 5]));
     assert_eq!(batch.steps.old_log_probs.len(), 19);
     assert_eq!(raw.len(), 19 * 25);
-    // Time remaining at every step: (p − i) / 15.
-    let width = 25 + 6 + 1;
+    // Time remaining at every step: (p − i) / 15; the skill policy's row is the
+    // proprioception (10 of 25 entries, the bottleneck), z and t_rem.
+    let width = 10 + 6 + 1;
     let t_rem: Vec<f32> = batch.steps.input.chunks_exact(width).map(|row| row[width - 1]).collect();
     let expected: Vec<f32> =
         [(7, 7), (9, 4), (15, 3), (12, 5)].iter().flat_map(|&(p, n)| (0..n).map(move |i| time_remaining(p, i, 15))).collect();
@@ -318,3 +321,37 @@ fn an_update_raises_the_probability_of_advantaged_commitments_and_round_trips_a_
 }
 
 const TRUNCATED_FLAG: u16 = praxis_proto::frame::TRUNCATED;
+
+/// HiPPO's bottleneck: the skill policy of a from-scratch run reads the robot's own state
+/// only, so its actions do not change when the task's part of the observation (objects,
+/// goal) does, and do when the gripper's does; without the bottleneck they change.
+#[test]
+fn under_the_bottleneck_the_skill_policy_ignores_the_task_part_of_its_input() {
+    let skill_means = |bottleneck: bool| {
+        let dir = tempdir::Dir::new(&format!("hippo-bottleneck-{bottleneck}"));
+        let mut config = config(6, std::path::PathBuf::new());
+        config.hippo.bottleneck = bottleneck;
+        config.validate().unwrap();
+        let device = Device::flex().autodiff();
+        let _seeded = praxis_policy::nets::seed(&device, 5);
+        let learner = Hippo::new(&config, &device).unwrap();
+        let mut actor = actor_of(&learner);
+        actor.deterministic = true;
+        let base: Vec<f32> = (0..25).map(|i| (i % 7) as f32 * 0.1 - 0.3).collect();
+        let mut task_changed = base.clone();
+        for v in &mut task_changed[10..] {
+            *v += 0.7;
+        }
+        let mut gripper_changed = base.clone();
+        gripper_changed[0] += 0.7;
+        let z = one_hot(2);
+        let act = |obs: &[f32]| actor.step(obs, &z, &[0.5], &mut Rng::new(1)).0;
+        drop(dir);
+        (act(&base), act(&task_changed), act(&gripper_changed))
+    };
+    let (base, task_changed, gripper_changed) = skill_means(true);
+    assert_eq!(base, task_changed, "the task part reaches the skill policy");
+    assert_ne!(base, gripper_changed, "the proprioceptive part must reach it");
+    let (base, task_changed, _) = skill_means(false);
+    assert_ne!(base, task_changed, "without the bottleneck the skill policy reads the task part");
+}
