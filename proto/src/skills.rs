@@ -104,9 +104,37 @@ pub struct SkillsMeta {
     /// (`validation` then holds the behaviour cloning's and the sums' segment count).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub resolutions: Vec<SkillsValidation>,
+    /// Source episodes per task the scripted controller labelled for the skills' DAgger
+    /// (rounds × episodes; 0: the skills learned from the demonstrations alone).
+    #[serde(default)]
+    pub skill_dagger_episodes: u64,
+    /// Source episodes per task the scripted controller labelled for the DAgger clone
+    /// (`bc_dagger/<task>`, `ppo_bc_dagger`); 0 where there is none.
+    #[serde(default)]
+    pub bc_dagger_episodes: u64,
 }
 
 impl SkillsMeta {
+    /// What a run of `algo` on these skills learned from beyond its own env steps, as the
+    /// benchmark tables name it: the demonstrations, and any source episodes an expert
+    /// labelled (privileged, interactive supervision).
+    pub fn provenance(&self, algo: crate::config::Algo) -> String {
+        use crate::config::Algo;
+        let dataset = &self.dataset;
+        match algo {
+            Algo::PpoBc => format!("BC on the {dataset} demonstrations"),
+            Algo::PpoBcDagger => format!(
+                "BC on the {dataset} demonstrations + DAgger: {} source episodes labelled by the scripted controller",
+                self.bc_dagger_episodes
+            ),
+            Algo::Dapg => format!("BC on the {dataset} demonstrations, and a BC term on them"),
+            _ if self.skill_dagger_episodes > 0 => format!(
+                "skills from the {dataset} demonstrations + the skills' DAgger: {} source episodes per task labelled by the scripted controller",
+                self.skill_dagger_episodes
+            ),
+            _ => format!("skills from the {dataset} demonstrations"),
+        }
+    }
     /// Whether the file holds skills of several horizons.
     pub fn is_multires(&self) -> bool {
         !self.horizons.is_empty()
@@ -272,7 +300,24 @@ mod tests {
             validation: SkillsValidation::default(),
             horizons: Vec::new(),
             resolutions: Vec::new(),
+            skill_dagger_episodes: 0,
+            bc_dagger_episodes: 0,
         }
+    }
+
+    #[test]
+    fn provenance_names_the_demonstrations_and_every_labelled_episode() {
+        use crate::config::Algo;
+        let offline = meta();
+        assert_eq!(offline.provenance(Algo::Dsr), "skills from the block demonstrations");
+        assert_eq!(offline.provenance(Algo::PpoBc), "BC on the block demonstrations");
+        let labelled = SkillsMeta { skill_dagger_episodes: 400, bc_dagger_episodes: 400, ..meta() };
+        assert!(
+            labelled
+                .provenance(Algo::NoRefinement)
+                .ends_with("the skills' DAgger: 400 source episodes per task labelled by the scripted controller")
+        );
+        assert!(labelled.provenance(Algo::PpoBcDagger).contains("DAgger: 400 source episodes"));
     }
 
     #[test]

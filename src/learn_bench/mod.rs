@@ -241,6 +241,12 @@ struct Completed {
     /// recorded have none.
     #[serde(default)]
     machine: Option<serde_json::Value>,
+    /// What it learned from beyond its own env steps (`SkillsMeta::provenance`).
+    #[serde(default)]
+    provenance: Option<String>,
+    /// The commit of the working tree it ran from (`git describe`), where git knew it.
+    #[serde(default)]
+    commit: Option<String>,
 }
 
 impl Completed {
@@ -251,8 +257,27 @@ impl Completed {
             wall_s,
             skills_crc32: skills_crc32(spec)?,
             machine: Some(crate::machine::machine()),
+            provenance: Some(provenance(spec)?),
+            commit: commit(),
         })
     }
+}
+
+/// What a run of `spec` learns from beyond its own env steps, as the tables name it.
+fn provenance(spec: &RunSpec) -> anyhow::Result<String> {
+    if spec.skills.is_empty() {
+        return Ok("its own env steps only".into());
+    }
+    let algo: Algo = spec.algo.parse().map_err(|e| anyhow::anyhow!("{e}"))?;
+    let file = praxis_proto::skills::SkillsFile::read(Path::new(&spec.skills)).map_err(anyhow::Error::msg)?;
+    Ok(file.meta.provenance(algo))
+}
+
+/// The commit the benchmark runs from, `+dirty` with uncommitted changes; `None` outside a
+/// git checkout.
+fn commit() -> Option<String> {
+    let output = std::process::Command::new("git").args(["describe", "--always", "--dirty=+dirty", "--abbrev=12"]).output().ok()?;
+    output.status.success().then(|| String::from_utf8_lossy(&output.stdout).trim().to_string())
 }
 
 /// `spec` without where it runs and where its skills file lies: `run_dir` and `skills`
@@ -310,10 +335,33 @@ fn ran_as_resolved_today(run_dir: &Path, spec: &RunSpec) -> bool {
     recorded == expected
 }
 
-/// The machine bench.json in `run_dir` says the run ran on, as the tables print it.
-fn recorded_machine(run_dir: &Path) -> String {
+/// What bench.json in `run_dir` says of where the run came from, as the tables print it.
+struct Recorded {
+    machine: String,
+    provenance: String,
+    commit: String,
+}
+
+fn recorded(run_dir: &Path) -> Recorded {
     let completed = std::fs::read_to_string(run_dir.join("bench.json")).ok().and_then(|t| serde_json::from_str::<Completed>(&t).ok());
-    completed.and_then(|c| c.machine).map_or_else(|| "not recorded".to_string(), |m| m.to_string())
+    let unknown = || "not recorded".to_string();
+    let (machine, provenance, commit) = completed.map_or((None, None, None), |c| (c.machine, c.provenance, c.commit));
+    Recorded {
+        machine: machine.map_or_else(unknown, |m| m.to_string()),
+        provenance: provenance.unwrap_or_else(unknown),
+        commit: commit.unwrap_or_else(unknown),
+    }
+}
+
+impl Outcome {
+    /// Adds a run's epochs, wall time and record.
+    fn add(&mut self, task: Task, label: &str, epochs: Vec<EpochMetrics>, wall: f64, record: Recorded) {
+        self.runs.entry((task, label.to_string())).or_default().push(epochs);
+        self.walls.entry((task, label.to_string())).or_default().push(wall);
+        self.machines.insert(record.machine);
+        self.commits.insert(record.commit);
+        self.provenance.entry((task, label.to_string())).or_default().insert(record.provenance);
+    }
 }
 
 /// `h:mm:ss` of `seconds`.
@@ -390,7 +438,15 @@ pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
     let exe = std::env::current_exe()?;
     let runtime = rt();
     let started = Instant::now();
-    let mut outcome = Outcome { runs: BTreeMap::new(), walls: BTreeMap::new(), machines: BTreeSet::new(), epochs, started };
+    let mut outcome = Outcome {
+        runs: BTreeMap::new(),
+        walls: BTreeMap::new(),
+        machines: BTreeSet::new(),
+        commits: BTreeSet::new(),
+        provenance: BTreeMap::new(),
+        epochs,
+        started,
+    };
     let (mut ran, mut reused) = (Vec::new(), 0usize);
     for (done, job) in jobs.iter().enumerate() {
         let label = algos[job.arm].label.clone();
@@ -420,9 +476,7 @@ pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
                 (run, wall)
             }
         };
-        outcome.runs.entry((job.task, label.clone())).or_default().push(run);
-        outcome.walls.entry((job.task, label)).or_default().push(wall);
-        outcome.machines.insert(recorded_machine(&job.run_dir));
+        outcome.add(job.task, &label, run, wall, recorded(&job.run_dir));
     }
     eprintln!("{}", progress_line(jobs.len(), jobs.len(), &format!("done ({reused} reused)"), started.elapsed().as_secs_f64(), &ran));
 
@@ -444,8 +498,9 @@ fn write_summary(args: &LearnArgs, tasks: &[Task], algos: &[Arm], outcome: &Outc
     }
     let runs_wall: f64 = outcome.walls.values().flatten().sum();
     summary.push_str(&format!(
-        "\nmachine: {}; wall time of the runs {runs_wall:.0} s ({provenance}), of this invocation {:.0} s\n",
+        "\nmachine: {}; commit: {}; wall time of the runs {runs_wall:.0} s ({provenance}), of this invocation {:.0} s\n",
         outcome.machines.iter().cloned().collect::<Vec<_>>().join("; "),
+        outcome.commits.iter().cloned().collect::<Vec<_>>().join(", "),
         outcome.started.elapsed().as_secs_f64()
     ));
     let path = args.out.join(format!("summary-{}.md", args.variant));
@@ -471,7 +526,7 @@ struct Record {
     config: praxis_proto::config::RunConfig,
     epochs: Vec<EpochMetrics>,
     wall_s: f64,
-    machine: String,
+    recorded: Recorded,
 }
 
 /// Reads the record in `run_dir`, if it is a completed benchmark run: bench.json, its
@@ -492,7 +547,7 @@ fn read_record(run_dir: &Path) -> anyhow::Result<Option<Record>> {
     if epochs.len() != completed.epochs as usize || !epochs.iter().zip(1..).all(|(e, n)| e.epoch == n) {
         bail!("{}: metrics.csv holds {} epochs, bench.json says {}", run_dir.display(), epochs.len(), completed.epochs);
     }
-    Ok(Some(Record { task: config.task, label, config, epochs, wall_s: completed.wall_s, machine: recorded_machine(run_dir) }))
+    Ok(Some(Record { task: config.task, label, config, epochs, wall_s: completed.wall_s, recorded: recorded(run_dir) }))
 }
 
 /// `praxis bench table`: the tables, plots and summary of a benchmark folder, recomputed
@@ -531,18 +586,23 @@ pub fn table(args: TableArgs) -> anyhow::Result<()> {
     let mut tasks: Vec<Task> = records.iter().map(|r| r.task).collect();
     tasks.dedup();
     let mut algos: Vec<Arm> = Vec::new();
-    let mut outcome = Outcome { runs: BTreeMap::new(), walls: BTreeMap::new(), machines: BTreeSet::new(), epochs, started: Instant::now() };
+    let mut outcome = Outcome {
+        runs: BTreeMap::new(),
+        walls: BTreeMap::new(),
+        machines: BTreeSet::new(),
+        commits: BTreeSet::new(),
+        provenance: BTreeMap::new(),
+        epochs,
+        started: Instant::now(),
+    };
     let mut seeds = 0;
     let first_seed = records.iter().map(|r| r.config.seed).min().unwrap_or(1);
     for record in records {
         if !algos.iter().any(|a| a.label == record.label) {
             algos.push(Arm { label: record.label.clone(), algo: record.config.algo, sets: Vec::new(), horizons: None });
         }
-        let runs = outcome.runs.entry((record.task, record.label.clone())).or_default();
-        runs.push(record.epochs);
-        seeds = seeds.max(runs.len() as u64);
-        outcome.walls.entry((record.task, record.label)).or_default().push(record.wall_s);
-        outcome.machines.insert(record.machine);
+        outcome.add(record.task, &record.label, record.epochs, record.wall_s, record.recorded);
+        seeds = seeds.max(outcome.runs[&(record.task, record.label)].len() as u64);
     }
     let out = args.out.unwrap_or_else(|| args.folder.clone());
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
@@ -574,8 +634,11 @@ fn steps_to_half(run: &[EpochMetrics]) -> Option<u64> {
 struct Outcome {
     runs: BTreeMap<(Task, String), Vec<Vec<EpochMetrics>>>,
     walls: BTreeMap<(Task, String), Vec<f64>>,
-    /// The machines the runs ran on, as their bench.json records them.
+    /// The machines and commits the runs ran on, as their bench.json records them.
     machines: BTreeSet<String>,
+    commits: BTreeSet<String>,
+    /// What each (task, arm label)'s runs learned from beyond their env steps.
+    provenance: BTreeMap<(Task, String), BTreeSet<String>>,
     epochs: u32,
     started: Instant,
 }
@@ -583,7 +646,7 @@ struct Outcome {
 /// A task's table and plot (and the choice-of-resolution plot of multi-resolution arms) in
 /// `--out`; returns the task's rows of the summary table.
 fn task_report(args: &LearnArgs, task: Task, algos: &[Arm], outcome: &Outcome) -> anyhow::Result<String> {
-    let Outcome { runs: results, walls, machines, epochs, started } = outcome;
+    let Outcome { runs: results, walls, machines, commits, provenance, epochs, started } = outcome;
     let machine = machines.iter().cloned().collect::<Vec<_>>().join("; ");
     let (epochs, started) = (*epochs, *started);
     // The table: success at equal env steps (quarters of the budget), smoothed over 3 epochs.
@@ -598,8 +661,8 @@ fn task_report(args: &LearnArgs, task: Task, algos: &[Arm], outcome: &Outcome) -
     for &c in &checkpoints {
         table.push_str(&format!(" {} |", (c as u64 + 1) * args.steps_per_epoch));
     }
-    table.push_str(" steps to 50 % | wall s/run |\n|---|");
-    table.push_str(&"---|".repeat(checkpoints.len() + 2));
+    table.push_str(" final, per seed | steps to 50 % | wall s/run | learned from |\n|---|");
+    table.push_str(&"---|".repeat(checkpoints.len() + 4));
     table.push('\n');
     let mut series = Vec::new();
     let mut summary = String::new();
@@ -618,11 +681,14 @@ fn task_report(args: &LearnArgs, task: Task, algos: &[Arm], outcome: &Outcome) -
                        "success_mean": mean, "success_spread": spread, "seeds": values.len(), "machine": machine})
             );
         }
+        let finals: Vec<f64> = runs.iter().filter(|r| !r.is_empty()).map(|r| smoothed(r, r.len() - 1, 3)).collect();
+        let per_seed: Vec<String> = finals.iter().map(|f| format!("{:.1}", 100.0 * f)).collect();
+        table.push_str(&format!(" {} |", per_seed.join(" / ")));
         let to_half: Vec<Option<u64>> = runs.iter().map(|r| steps_to_half(r)).collect();
         let shown: Vec<String> = to_half.iter().map(|s| s.map_or("—".into(), |s| s.to_string())).collect();
         table.push_str(&format!(" {} |", shown.join(" / ")));
-        table.push_str(&format!(" {:.0} |\n", mean_spread(&walls[&key]).0));
-        let finals: Vec<f64> = runs.iter().filter(|r| !r.is_empty()).map(|r| smoothed(r, r.len() - 1, 3)).collect();
+        let learned_from = provenance.get(&key).map(|p| p.iter().cloned().collect::<Vec<_>>().join("; ")).unwrap_or_default();
+        table.push_str(&format!(" {:.0} | {learned_from} |\n", mean_spread(&walls[&key]).0));
         let (mean, spread) = mean_spread(&finals);
         let reached: Vec<f64> = to_half.iter().flatten().map(|&s| s as f64).collect();
         let half = if reached.is_empty() {
@@ -676,8 +742,9 @@ fn task_report(args: &LearnArgs, task: Task, algos: &[Arm], outcome: &Outcome) -
     }
     let runs_wall: f64 = algos.iter().flat_map(|arm| &walls[&(task, arm.label.clone())]).sum();
     table.push_str(&format!(
-        "\nmachine: {}; wall time of the runs {runs_wall:.0} s, of this invocation {:.0} s\n",
+        "\nmachine: {}; commit: {}; wall time of the runs {runs_wall:.0} s, of this invocation {:.0} s\n",
         machine,
+        commits.iter().cloned().collect::<Vec<_>>().join(", "),
         started.elapsed().as_secs_f64()
     ));
     let plot = args.out.join(format!("{task}-{}.svg", args.variant));

@@ -15,13 +15,14 @@ fn spec(seed: u64, skills: &std::path::Path) -> RunSpec {
     RunSpec {
         skills: skills.display().to_string(),
         dapg: Some(DapgOverrides { bc_weight: Some(0.1), bc_decay: Some(0.9) }),
-        ..learning_spec(&format!("dapg{seed}"), "table_cleanup", "source", "dapg", EPOCHS, seed)
+        ..learning_spec(&format!("dapg{seed}"), "slippery_push", "source", "dapg", EPOCHS, seed)
     }
 }
 
-/// `dapg` on source table_cleanup, seeds 1 and 2, λ0 = 0.1, λ1 = 0.9. Measured (last five
-/// epochs' success minus the first five's, Intel Xeon, AVX-512): +18.1 (seed 1) and +15.6
-/// (seed 2) points, mean +16.9. The test asserts a mean gain above +8 points.
+/// `dapg` on source slippery_push, seeds 1 and 2, λ0 = 0.1, λ1 = 0.9, from the clone of the
+/// demonstrations alone (as the DAPG paper's). Measured (last five epochs' success minus
+/// the first five's, AMD EPYC, AVX2): +15.8 (seed 1) and +23.1 (seed 2) points, mean +19.4.
+/// The test asserts a mean gain above +8 points.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn dapg_improves_on_its_cloned_start_on_a_source_block_task_and_evaluates_deterministically() {
     let skills = tokio::task::spawn_blocking(|| block_skills().clone()).await.unwrap();
@@ -39,7 +40,7 @@ async fn dapg_improves_on_its_cloned_start_on_a_source_block_task_and_evaluates_
         }
         assert_nothing_left(status);
     }
-    assert_mean_gain("dapg on source table_cleanup", &runs, 5, 0.08);
+    assert_mean_gain("dapg on source slippery_push", &runs, 5, 0.08);
 
     let request = EvaluateRequest { run_id: runs[0].1.run_id.clone(), episodes: 20, seed: 3, ..Default::default() };
     let evaluation = client.evaluate(request.clone()).await.unwrap().into_inner();

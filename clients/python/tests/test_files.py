@@ -49,8 +49,7 @@ def test_the_checked_in_stubs_are_those_proto_generates(tmp_path):
         text=True,
         timeout=120,
     ).stdout.strip()
-    assert fresh == control_pb2.DESCRIPTOR.serialized_pb.hex(), (
-        "clients/python/src/praxis/v1 is stale: run clients/python/generate.sh"
-    )
+    same = fresh == control_pb2.DESCRIPTOR.serialized_pb.hex()
+    assert same, "clients/python/src/praxis/v1 is stale: run clients/python/generate.sh"
     for name in control_pb2.DESCRIPTOR.services_by_name["Control"].methods_by_name:
         assert hasattr(control_pb2_grpc.ControlStub, "__init__") and name in open(control_pb2_grpc.__file__).read(), name

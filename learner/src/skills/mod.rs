@@ -320,6 +320,8 @@ fn skills_meta(demos: &Demos<'_>, task_names: &[String], dataset: &str, dataset_
         validation: SkillsValidation::default(),
         horizons: Vec::new(),
         resolutions: Vec::new(),
+        skill_dagger_episodes: 0,
+        bc_dagger_episodes: 0,
     }
 }
 
@@ -359,6 +361,7 @@ pub fn pretrain(
         .filter(|&(t, _)| prepared.train_eps.iter().any(|&e| demos.task_id[e] as usize == t))
         .map(|(t, name)| (t, name.as_str()))
         .collect();
+    let ran_expert = expert.is_some();
     if let Some(expert) = expert.as_deref_mut() {
         vae = skill_dagger(vae, &mut optimizer, &prepared, demos, &tasks, &train, config, expert, &device, progress)?;
     }
@@ -378,7 +381,14 @@ pub fn pretrain(
     validation.bc_dagger_mse = cloned.dagger_mse;
     validation.bc_dagger_success = cloned.dagger_success;
 
-    let meta = SkillsMeta { validation, ..skills_meta(demos, task_names, dataset, dataset_crc32, config) };
+    let mut meta = SkillsMeta { validation, ..skills_meta(demos, task_names, dataset, dataset_crc32, config) };
+    // What the expert labelled, where one ran.
+    if ran_expert {
+        meta.skill_dagger_episodes = u64::from(config.skill_dagger_rounds) * config.skill_dagger_episodes as u64;
+    }
+    if !meta.validation.bc_dagger_mse.is_empty() {
+        meta.bc_dagger_episodes = u64::from(config.dagger_rounds) * config.dagger_episodes as u64;
+    }
     let net = |e: NetError| e.to_string();
     let encoder = nets::to_bytes(&SkillEncoder { encoder: vae.encoder.clone(), encoder_head: vae.encoder_head.clone() }).map_err(net)?;
     let decoder = nets::to_bytes(&vae.decoder).map_err(net)?;
@@ -476,10 +486,13 @@ pub fn pretrain_multires(
         per_task: BTreeMap::new(),
     };
     let longest = *horizons.last().expect("at least two resolutions");
+    let bc_dagger_episodes =
+        if validation.bc_dagger_mse.is_empty() { 0 } else { u64::from(config.dagger_rounds) * config.dagger_episodes as u64 };
     let meta = SkillsMeta {
         validation,
         horizons: horizons.to_vec(),
         resolutions,
+        bc_dagger_episodes,
         ..skills_meta(demos, task_names, dataset, dataset_crc32, &PretrainConfig { horizon: longest, ..config.clone() })
     };
     let net = |e: NetError| e.to_string();

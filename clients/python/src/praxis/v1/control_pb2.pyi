@@ -257,7 +257,7 @@ class EnvRandomize(_message.Message):
     def __init__(self, table_friction: _Optional[_Iterable[float]] = ..., object_friction: _Optional[_Iterable[float]] = ..., object_density: _Optional[_Iterable[float]] = ..., max_speed: _Optional[_Iterable[float]] = ..., obs_noise: _Optional[_Iterable[float]] = ..., object_half: _Optional[_Iterable[float]] = ...) -> None: ...
 
 class HippoOverrides(_message.Message):
-    __slots__ = ("latents", "random_period", "min_period", "max_period", "period", "clip", "learning_rate", "skill_learning_rate", "update_epochs", "minibatches", "gamma", "manager_hidden", "skill_hidden", "baseline_hidden", "skill_init_log_std")
+    __slots__ = ("latents", "random_period", "min_period", "max_period", "period", "clip", "learning_rate", "skill_learning_rate", "update_epochs", "minibatches", "gamma", "manager_hidden", "skill_hidden", "baseline_hidden", "skill_init_log_std", "bottleneck")
     LATENTS_FIELD_NUMBER: _ClassVar[int]
     RANDOM_PERIOD_FIELD_NUMBER: _ClassVar[int]
     MIN_PERIOD_FIELD_NUMBER: _ClassVar[int]
@@ -273,6 +273,7 @@ class HippoOverrides(_message.Message):
     SKILL_HIDDEN_FIELD_NUMBER: _ClassVar[int]
     BASELINE_HIDDEN_FIELD_NUMBER: _ClassVar[int]
     SKILL_INIT_LOG_STD_FIELD_NUMBER: _ClassVar[int]
+    BOTTLENECK_FIELD_NUMBER: _ClassVar[int]
     latents: int
     random_period: bool
     min_period: int
@@ -288,7 +289,8 @@ class HippoOverrides(_message.Message):
     skill_hidden: int
     baseline_hidden: int
     skill_init_log_std: float
-    def __init__(self, latents: _Optional[int] = ..., random_period: _Optional[bool] = ..., min_period: _Optional[int] = ..., max_period: _Optional[int] = ..., period: _Optional[int] = ..., clip: _Optional[float] = ..., learning_rate: _Optional[float] = ..., skill_learning_rate: _Optional[float] = ..., update_epochs: _Optional[int] = ..., minibatches: _Optional[int] = ..., gamma: _Optional[float] = ..., manager_hidden: _Optional[int] = ..., skill_hidden: _Optional[int] = ..., baseline_hidden: _Optional[int] = ..., skill_init_log_std: _Optional[float] = ...) -> None: ...
+    bottleneck: bool
+    def __init__(self, latents: _Optional[int] = ..., random_period: _Optional[bool] = ..., min_period: _Optional[int] = ..., max_period: _Optional[int] = ..., period: _Optional[int] = ..., clip: _Optional[float] = ..., learning_rate: _Optional[float] = ..., skill_learning_rate: _Optional[float] = ..., update_epochs: _Optional[int] = ..., minibatches: _Optional[int] = ..., gamma: _Optional[float] = ..., manager_hidden: _Optional[int] = ..., skill_hidden: _Optional[int] = ..., baseline_hidden: _Optional[int] = ..., skill_init_log_std: _Optional[float] = ..., bottleneck: _Optional[bool] = ...) -> None: ...
 
 class DsrOverrides(_message.Message):
     __slots__ = ("skill_objective", "alpha_max", "rnd_k", "rnd_c", "rnd_rounds", "rnd_learning_rate", "reskill_k", "reskill_c", "reskill_workers", "spirl_target_kl", "spirl_kl_coef", "high_minibatches", "high_target_kl", "critic_warmup_epochs", "low_init_log_std", "reference_horizon")
