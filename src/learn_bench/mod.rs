@@ -354,6 +354,18 @@ fn recorded(run_dir: &Path) -> Recorded {
 }
 
 impl Outcome {
+    fn new(epochs: u32, started: Instant) -> Self {
+        Self {
+            runs: BTreeMap::new(),
+            walls: BTreeMap::new(),
+            machines: BTreeSet::new(),
+            commits: BTreeSet::new(),
+            provenance: BTreeMap::new(),
+            epochs,
+            started,
+        }
+    }
+
     /// Adds a run's epochs, wall time and record.
     fn add(&mut self, task: Task, label: &str, epochs: Vec<EpochMetrics>, wall: f64, record: Recorded) {
         self.runs.entry((task, label.to_string())).or_default().push(epochs);
@@ -438,15 +450,7 @@ pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
     let exe = std::env::current_exe()?;
     let runtime = rt();
     let started = Instant::now();
-    let mut outcome = Outcome {
-        runs: BTreeMap::new(),
-        walls: BTreeMap::new(),
-        machines: BTreeSet::new(),
-        commits: BTreeSet::new(),
-        provenance: BTreeMap::new(),
-        epochs,
-        started,
-    };
+    let mut outcome = Outcome::new(epochs, started);
     let (mut ran, mut reused) = (Vec::new(), 0usize);
     for (done, job) in jobs.iter().enumerate() {
         let label = algos[job.arm].label.clone();
@@ -586,15 +590,7 @@ pub fn table(args: TableArgs) -> anyhow::Result<()> {
     let mut tasks: Vec<Task> = records.iter().map(|r| r.task).collect();
     tasks.dedup();
     let mut algos: Vec<Arm> = Vec::new();
-    let mut outcome = Outcome {
-        runs: BTreeMap::new(),
-        walls: BTreeMap::new(),
-        machines: BTreeSet::new(),
-        commits: BTreeSet::new(),
-        provenance: BTreeMap::new(),
-        epochs,
-        started: Instant::now(),
-    };
+    let mut outcome = Outcome::new(epochs, Instant::now());
     let mut seeds = 0;
     let first_seed = records.iter().map(|r| r.config.seed).min().unwrap_or(1);
     for record in records {

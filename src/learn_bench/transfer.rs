@@ -68,7 +68,7 @@ fn with_change(value: f64, reference: f64) -> String {
 
 /// `praxis bench transfer`: every arm trained on each task's source variant, its final
 /// checkpoint evaluated deterministically on the source variant, zero-shot on the
-/// downstream one, and on the source with each of [`PERTURBATIONS`] — the HiPPO paper's
+/// downstream one, and on the source with each of its `PERTURBATIONS` — the HiPPO paper's
 /// Table 1 on Praxis's tasks. Every setting runs the same episodes (seeds) of each run.
 pub fn transfer(args: TransferArgs) -> anyhow::Result<()> {
     if args.tasks.is_empty() || args.algos.is_empty() || args.seeds == 0 || args.episodes == 0 {
