@@ -54,7 +54,7 @@ async fn hippo_from_scratch_learns_reach_and_evaluates_deterministically() {
     let server = TestServer::start("hippo-reach").await;
     let client = server.client().await;
     let whole = HippoOverrides { bottleneck: Some(false), ..Default::default() };
-    let specs = (1..=2).map(|seed| hippo_spec(&format!("hipporeach{seed}"), "reach", "", 12, seed, whole.clone())).collect();
+    let specs = (1..=2).map(|seed| hippo_spec(&format!("hipporeach{seed}"), "reach", "", 12, seed, whole)).collect();
     let runs = run_all(&client, specs).await;
     for (epochs, status) in &runs {
         assert_eq!(status.state, RunState::Completed as i32, "{status:?}");

@@ -1,0 +1,188 @@
+//! Tests of the learning benchmark: arms, reuse of completed runs, tables from records.
+
+use super::*;
+
+#[test]
+fn all_names_every_task_with_demonstrations_and_every_algo() {
+    let tasks = resolve_tasks(&["all".into()], Variant::Downstream).unwrap();
+    assert_eq!(tasks, [Task::SlipperyPush, Task::TableCleanup, Task::PyramidStack, Task::ComplexHook]);
+    let tasks = resolve_tasks(&["table_cleanup".into(), "all".into()], Variant::Downstream).unwrap();
+    assert_eq!(tasks.len(), 4, "no task twice: {tasks:?}");
+    assert!(resolve_tasks(&["kitchen".into()], Variant::Downstream).unwrap_err().to_string().contains("or all"));
+    let arms = resolve_arms(&["all".into(), "dsr".into(), "dsr_h5".into()]).unwrap();
+    let labels: Vec<&str> = arms.iter().map(|a| a.label.as_str()).collect();
+    let mut want: Vec<&str> = Algo::ALL.iter().map(|a| a.name()).collect();
+    want.push("dsr_h5");
+    assert_eq!(labels, want);
+}
+
+/// `bench table` recomputes the summary from run records alone: two seeds of ppo at
+/// 25 % and 75 % give 50.0 ± 25.0 % with one seed reaching 50 %, and a folder whose
+/// records disagree on the budget is refused naming both.
+#[test]
+fn the_table_of_a_folder_is_recomputed_from_its_run_records_alone() {
+    let dir = std::env::temp_dir().join(format!("praxis-bench-table-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let write_run = |seed: u64, success: f64, epochs: u32| {
+        let spec =
+            RunSpec { task: "slippery_push".into(), variant: "downstream".into(), algo: "ppo".into(), epochs, seed, ..Default::default() };
+        let run = dir.join(format!("slippery_push-ppo-s{seed}"));
+        std::fs::create_dir_all(&run).unwrap();
+        let config = praxis_coordinator::spec::resolve(&spec, Path::new("runs")).unwrap();
+        std::fs::write(run.join("config.toml"), config.to_toml()).unwrap();
+        let mut csv = praxis_proto::metrics::MetricsCsv::new(run.join("metrics.csv"));
+        for epoch in 1..=epochs {
+            let report = praxis_proto::report::EpochReport {
+                epoch,
+                total_env_steps: 4096 * u64::from(epoch),
+                success_rate: success,
+                ..Default::default()
+            };
+            csv.append(&report).unwrap();
+        }
+        std::fs::write(run.join("bench.json"), serde_json::to_string(&Completed::of(&spec, 1.5).unwrap()).unwrap()).unwrap();
+    };
+    write_run(1, 0.25, 2);
+    write_run(2, 0.75, 2);
+    table(TableArgs { folder: dir.clone(), out: None }).unwrap();
+    let summary = std::fs::read_to_string(dir.join("summary-downstream.md")).unwrap();
+    assert!(summary.contains("| slippery_push | ppo | 50.0 ± 25.0 % | 4096 (1 of 2) |"), "{summary}");
+    assert!(summary.contains("2 seeds (1–2), 8192 env steps per run"), "{summary}");
+    assert!(dir.join("slippery_push-downstream.svg").is_file() && dir.join("slippery_push-downstream.md").is_file());
+    write_run(3, 0.5, 3);
+    let error = table(TableArgs { folder: dir.clone(), out: None }).unwrap_err().to_string();
+    assert!(error.contains("3 × 4096") && error.contains("2 × 4096"), "{error}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// A run is reused only when bench.json names exactly its spec (but for where it ran)
+/// and skills of the same bytes, its config.toml is what that spec resolves to today
+/// and metrics.csv holds every epoch; anything else runs again. Where the folder and the
+/// skills file lie does not matter.
+#[test]
+fn completed_runs_are_reused_only_for_the_same_spec_skills_and_resolved_configuration_and_every_epoch_wherever_they_lie() {
+    let dir = std::env::temp_dir().join(format!("praxis-bench-reuse-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let spec = RunSpec { task: "slippery_push".into(), algo: "ppo".into(), epochs: 2, seed: 1, ..Default::default() };
+    assert!(completed_run(&dir, &spec).is_none(), "no bench.json");
+    let config = praxis_coordinator::spec::resolve(&spec, Path::new("runs")).unwrap();
+    std::fs::write(dir.join("config.toml"), config.to_toml()).unwrap();
+    let mut csv = praxis_proto::metrics::MetricsCsv::new(dir.join("metrics.csv"));
+    for epoch in 1..=2u32 {
+        let report = praxis_proto::report::EpochReport {
+            epoch,
+            total_env_steps: 4096 * u64::from(epoch),
+            success_rate: 0.25 * f64::from(epoch),
+            scalars: [("charts/sps".to_string(), 1.5)].into(),
+            ..Default::default()
+        };
+        csv.append(&report).unwrap();
+        if epoch == 1 {
+            let completed = Completed::of(&spec, 12.0).unwrap();
+            std::fs::write(dir.join("bench.json"), serde_json::to_string(&completed).unwrap()).unwrap();
+            assert!(completed_run(&dir, &spec).is_none(), "one epoch of two");
+        }
+    }
+    let (epochs, wall) = completed_run(&dir, &spec).expect("the completed run");
+    assert_eq!((epochs.len(), epochs[1].success_rate, epochs[1].total_env_steps, wall), (2, 0.5, 8192, 12.0));
+    assert_eq!(steps_to_half(&epochs), Some(8192));
+    // The same spec, run when a built-in default was another: run again.
+    let mut then = config.clone();
+    then.ppo.learning_rate *= 2.0;
+    std::fs::write(dir.join("config.toml"), then.to_toml()).unwrap();
+    assert!(completed_run(&dir, &spec).is_none(), "another resolved configuration");
+    std::fs::write(dir.join("config.toml"), config.to_toml()).unwrap();
+    assert!(completed_run(&dir, &spec).is_some(), "the configuration of today again");
+    let other = RunSpec { seed: 2, ..spec.clone() };
+    assert!(completed_run(&dir, &other).is_none(), "another seed");
+    let other = RunSpec { dsr: Some(DsrOverrides { rnd_c: Some(0.03), ..Default::default() }), ..spec.clone() };
+    assert!(completed_run(&dir, &other).is_none(), "another override");
+
+    // Moved to another folder (committed, or copied to another machine): reused there.
+    let moved = dir.join("moved");
+    std::fs::create_dir_all(&moved).unwrap();
+    for file in ["bench.json", "config.toml", "metrics.csv"] {
+        std::fs::copy(dir.join(file), moved.join(file)).unwrap();
+    }
+    let there = RunSpec { run_dir: "moved".into(), ..spec.clone() };
+    assert!(completed_run(&moved, &there).is_some(), "the same run in another folder");
+
+    // Skills are matched by their bytes, not by where the file lies (a run of an algo
+    // that takes a skills file: ppo_bc).
+    let (here, elsewhere, other_bytes) = (dir.join("a.bin"), moved.join("b.bin"), moved.join("c.bin"));
+    let (skills, other) = (tiny_skills(1), tiny_skills(2));
+    assert_ne!(skills, other);
+    std::fs::write(&here, &skills).unwrap();
+    std::fs::write(&elsewhere, &skills).unwrap();
+    std::fs::write(&other_bytes, &other).unwrap();
+    let bc = RunSpec { algo: "ppo_bc".into(), ..spec.clone() };
+    let with = |path: &Path| RunSpec { skills: path.display().to_string(), ..bc.clone() };
+    let completed = Completed::of(&with(&here), 12.0).unwrap();
+    std::fs::write(dir.join("bench.json"), serde_json::to_string(&completed).unwrap()).unwrap();
+    let resolved = praxis_coordinator::spec::resolve(&with(&here), Path::new("runs")).unwrap();
+    std::fs::write(dir.join("config.toml"), resolved.to_toml()).unwrap();
+    assert!(completed_run(&dir, &with(&here)).is_some(), "the same skills file");
+    assert!(completed_run(&dir, &with(&elsewhere)).is_some(), "the same skills, cached elsewhere");
+    assert!(completed_run(&dir, &with(&other_bytes)).is_none(), "other skills under another name");
+    std::fs::write(&here, &other).unwrap();
+    assert!(completed_run(&dir, &with(&here)).is_none(), "other skills under the same name");
+    assert!(completed_run(&dir, &bc).is_none(), "no skills where the run had some");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// A skills file of a few random 25-dimensional demonstrations of slippery_push, drawn
+/// from `seed`.
+fn tiny_skills(seed: u64) -> Vec<u8> {
+    use praxis_learner::skills::{Demos, PretrainConfig, pretrain};
+    let mut rng = praxis_policy::rng::Rng::new(seed);
+    let (mut obs, mut actions, mut ends) = (Vec::new(), Vec::new(), Vec::new());
+    for _ in 0..20 {
+        for _ in 0..12 {
+            obs.extend((0..25).map(|_| rng.normal() as f32));
+            actions.extend((0..4).map(|_| rng.range(-1.0, 1.0) as f32));
+        }
+        ends.push(obs.len() as i64 / 25);
+    }
+    let tasks = vec![0; ends.len()];
+    let demos = Demos { obs: &obs, actions: &actions, episode_ends: &ends, task_id: &tasks, obs_dim: 25, act_dim: 4 };
+    let config = PretrainConfig { steps: 2, bc_steps: 1, hidden: 8, encoder_hidden: 8, batch: 4, seed, ..Default::default() };
+    pretrain(&demos, &["slippery_push".into()], "block", 1, &config, None, &mut |_, _, _, _| {}).unwrap().file
+}
+
+#[test]
+fn progress_shows_a_bar_and_an_eta_from_the_runs_that_ran() {
+    let line = progress_line(3, 12, "pyramid_stack dsr seed 1", 125.0, &[40.0, 60.0]);
+    assert!(line.starts_with("[#######-----------------------] 3/12 pyramid_stack dsr seed 1"), "{line}");
+    assert!(line.contains("elapsed 0:02:05") && line.contains("ETA 0:07:30"), "{line}");
+    assert!(progress_line(0, 4, "x", 0.0, &[]).contains("ETA after the first run"));
+}
+
+#[test]
+fn arms_parse_algos_aliases_and_their_own_overrides() {
+    let arm: Arm = "hippo_fixed_p".parse().unwrap();
+    assert_eq!((arm.algo, arm.sets.as_slice()), (Algo::Hippo, ["hippo.random_period=false".to_string()].as_slice()));
+    let arm: Arm = "hippo+hippo.latents=0+hippo.clip=0.2".parse().unwrap();
+    assert_eq!(arm.sets, ["hippo.latents=0", "hippo.clip=0.2"]);
+    assert!(arm.needs_skills(&[]).unwrap());
+    assert!(!"hippo".parse::<Arm>().unwrap().needs_skills(&[]).unwrap());
+    assert!("dsr".parse::<Arm>().unwrap().needs_skills(&[]).unwrap());
+    let spec = arm.spec(&["epochs=3".into()]).unwrap();
+    assert_eq!((spec.algo.as_str(), spec.epochs, spec.hippo.unwrap().clip), ("hippo", 3, Some(0.2)));
+    assert!("sac".parse::<Arm>().unwrap_err().contains("hippo_fixed_p"));
+    assert!("hippo+latents".parse::<Arm>().unwrap_err().contains("key=value"));
+    assert_eq!(run_name("hippo+hippo.latents=0"), "hippo-hippo-latents-0");
+    // <algo>_h<N>: one-resolution skills of horizon N; the multi-resolution algos take
+    // their own default horizons.
+    let arm: Arm = "dsr_h5+dsr.rnd_c=0.03".parse().unwrap();
+    assert_eq!(
+        (arm.algo, arm.horizons.clone(), arm.sets.as_slice()),
+        (Algo::Dsr, Some(vec![5]), ["dsr.rnd_c=0.03".to_string()].as_slice())
+    );
+    assert_eq!("multires".parse::<Arm>().unwrap().horizons, None);
+    assert_eq!(crate::pretrain::default_horizons(Algo::MultiresDsr), [5, 10, 20]);
+    assert_eq!(crate::pretrain::default_horizons(Algo::Dsr), [10]);
+    for bad in ["multires_h5", "ppo_h5", "dsr_h0"] {
+        assert!(bad.parse::<Arm>().unwrap_err().contains("_h<N>"), "{bad}");
+    }
+}
