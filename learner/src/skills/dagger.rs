@@ -59,7 +59,7 @@ pub(super) struct Cloned {
 /// `config.dagger_rounds` rounds of DAgger (Ross, Gordon & Bagnell 2011) and an evaluation.
 /// The demonstrations' controllers are phase machines whose phase the observation does not
 /// show, so a policy cloned from them alone drifts into states they never visited and
-/// succeeds in 0–25 % of episodes; DAgger adds exactly those states, labelled.
+/// succeeds in 5–25 % of block episodes; DAgger adds exactly those states, labelled.
 #[allow(clippy::too_many_arguments)]
 pub(super) fn behaviour_cloning(
     demos: &Demos<'_>,
