@@ -100,6 +100,11 @@ impl MetricsCsv {
 /// line without its newline is a row whose write was cut short (a killed learner) and is
 /// not read. `contributing_actors` is not a column, so it comes back empty.
 pub fn read(path: &Path) -> Result<Vec<EpochReport>, String> {
+    read_with_header(path).map(|(_, rows)| rows)
+}
+
+/// [`read`], with the file's header (its column names) from the same read.
+fn read_with_header(path: &Path) -> Result<(Vec<String>, Vec<EpochReport>), String> {
     let mut text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
     if !text.ends_with('\n') {
         text.truncate(text.rfind('\n').map_or(0, |i| i + 1));
@@ -143,7 +148,7 @@ pub fn read(path: &Path) -> Result<Vec<EpochReport>, String> {
             scalars,
         });
     }
-    Ok(rows)
+    Ok((header.iter().map(|c| c.to_string()).collect(), rows))
 }
 
 /// The most rows one [`page`] returns (GetMetrics' `max_rows`), so a response stays well
@@ -162,9 +167,7 @@ pub struct Page {
 /// One page of a metrics.csv as numbers (GetMetrics): the rows of the epochs after
 /// `after_epoch`, at most `max_rows`. A value is NaN where the row has no such scalar.
 pub fn page(path: &Path, after_epoch: u32, max_rows: usize) -> Result<Page, String> {
-    let rows = read(path)?;
-    let first = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
-    let columns: Vec<String> = first.lines().next().unwrap_or_default().split(',').map(str::to_string).collect();
+    let (columns, rows) = read_with_header(path)?;
     let mut later = rows.iter().filter(|row| row.epoch > after_epoch);
     let values = |row: &EpochReport| -> Vec<f64> {
         let fixed = [
