@@ -142,9 +142,15 @@ pub fn tasks_table() -> String {
                         p.obs_noise
                     ));
                 }
+                // Kinematic: of `[env]` only the action's speed and the observation noise.
                 None => out.push_str(&format!(
-                    "| {task} | {variant} | {} | {} | kinematic: no `[env]` parameters | | | | | | | | | |\n",
-                    info.obs_dim, info.max_episode_steps
+                    "| {task} | {variant} | {} | {} | {} | {} | {} | — | — | — | — | {} | — | 0 |\n",
+                    info.obs_dim,
+                    info.max_episode_steps,
+                    praxis_actor::reach::STEP_S,
+                    praxis_actor::reach::SUBSTEPS,
+                    praxis_actor::reach::MAX_SPEED,
+                    praxis_actor::reach::WORKSPACE_MAX.z
                 )),
             }
         }
@@ -153,7 +159,7 @@ pub fn tasks_table() -> String {
         "\n`[env]` (or `--set env.KEY=VALUE`) overrides any of them for a run; `[env.randomize]` \
          `KEY = [low, high]` draws table_friction, object_friction, object_density, object_half, \
          max_speed or obs_noise per episode from the episode's seed. The scene's structure (tilted tray, obstacles, \
-         object shapes) is the variant's.\n",
+         object shapes) is the variant's. reach, kinematic, takes only max_speed and obs_noise, without ranges.\n",
     );
     out
 }

@@ -13,19 +13,27 @@
 //! | 6–8 | target position (m) |
 //! | 9–11 | target − gripper (m) |
 //!
-//! Action (4): dx, dy, dz ∈ [−1, 1] scaled by 0.05 m per env step; grip (unused here).
+//! Action (4): dx, dy, dz ∈ [−1, 1] scaled by 0.05 m per env step (1.25 m/s); grip
+//! (unused here).
+//!
+//! Of a run's `[env]` it takes the two fields that are not physical constants: `max_speed`
+//! (m/s, the action's scale) and `obs_noise` (N(0, σ²) on every observed value), so that a
+//! policy trained here can be evaluated under them (`praxis bench transfer`).
 
 use rapier3d::prelude::*;
 
 use crate::env::{ActionError, Env, StepOutcome, validate_action};
 use praxis_policy::rng::Rng;
+use praxis_proto::config::EnvConfig;
 
 /// Simulated seconds per env step (25 Hz).
 pub const STEP_S: f32 = 0.04;
 /// Physics substeps per env step: nothing here collides, two keep kinematics smooth.
 pub const SUBSTEPS: usize = 2;
-/// Metres per unit action per env step.
+/// Metres per unit action per env step: [`MAX_SPEED`] × [`STEP_S`].
 pub const ACTION_SCALE: f32 = 0.05;
+/// The gripper's speed at a unit action (m/s), what `[env] max_speed` overrides.
+pub const MAX_SPEED: f32 = 1.25;
 /// Success radius.
 pub const SUCCESS_DISTANCE: f32 = 0.05;
 /// Time limit in env steps.
@@ -39,6 +47,9 @@ const HOME: Vector = Vector::new(0.0, 0.0, 0.15);
 
 pub struct ReachEnv {
     world: PhysicsWorld,
+    /// Metres per unit action per env step.
+    action_scale: f32,
+    obs_noise: f32,
     gripper: RigidBodyHandle,
     target: Vector,
     previous: Vector,
@@ -48,6 +59,15 @@ pub struct ReachEnv {
 
 impl ReachEnv {
     pub fn new(seed: u64) -> Self {
+        Self::with_env(&EnvConfig::default(), seed)
+    }
+
+    /// The env with `env`'s `max_speed` and `obs_noise` (validated by `EnvConfig::check`,
+    /// which refuses reach every other field).
+    pub fn with_env(env: &EnvConfig, seed: u64) -> Self {
+        // Unset, the scale is the constant itself (not 1.25 × 0.04 rounded anew).
+        let action_scale = env.max_speed.map_or(ACTION_SCALE, |speed| (speed * f64::from(STEP_S)) as f32);
+        let obs_noise = env.obs_noise.unwrap_or(0.0) as f32;
         let mut world = PhysicsWorld { gravity: Vector::Z * -9.81, ..Default::default() };
         world.integration_parameters.dt = STEP_S / SUBSTEPS as f32;
         world.insert(
@@ -56,7 +76,7 @@ impl ReachEnv {
         );
         let (gripper, _) = world
             .insert(RigidBodyBuilder::kinematic_position_based().translation(HOME), ColliderBuilder::cuboid(0.02, 0.02, 0.02).sensor(true));
-        Self { world, gripper, target: Vector::ZERO, previous: HOME, steps: 0, rng: Rng::new(seed) }
+        Self { world, action_scale, obs_noise, gripper, target: Vector::ZERO, previous: HOME, steps: 0, rng: Rng::new(seed) }
     }
 
     pub fn gripper_position(&self) -> Vector {
@@ -67,12 +87,18 @@ impl ReachEnv {
         self.target
     }
 
-    fn write_obs(&self, obs: &mut [f32]) {
+    fn write_obs(&mut self, obs: &mut [f32]) {
         let position = self.gripper_position();
         let velocity_dt = position - self.previous;
         let to_target = self.target - position;
         for (chunk, v) in obs.chunks_exact_mut(3).zip([position, velocity_dt, self.target, to_target]) {
             chunk.copy_from_slice(&v.to_array());
+        }
+        // Drawn from the episode's stream only with noise, so noiseless runs are unchanged.
+        if self.obs_noise > 0.0 {
+            for v in obs.iter_mut() {
+                *v += self.obs_noise * self.rng.normal() as f32;
+            }
         }
     }
 }
@@ -113,7 +139,7 @@ impl Env for ReachEnv {
 
     fn step(&mut self, action: &[f32], obs: &mut [f32]) -> Result<StepOutcome, ActionError> {
         validate_action(action, 4)?;
-        let delta = Vector::new(action[0], action[1], action[2]).clamp(Vector::splat(-1.0), Vector::splat(1.0)) * ACTION_SCALE;
+        let delta = Vector::new(action[0], action[1], action[2]).clamp(Vector::splat(-1.0), Vector::splat(1.0)) * self.action_scale;
         let start = self.gripper_position();
         let goal = (start + delta).clamp(WORKSPACE_MIN, WORKSPACE_MAX);
         for substep in 1..=SUBSTEPS {
@@ -187,6 +213,32 @@ mod tests {
             env.step(&[0.0, 0.0, -5.0, 0.0], &mut obs).unwrap();
         }
         assert!((env.gripper_position().z - WORKSPACE_MIN.z).abs() < 1e-5);
+    }
+
+    /// `max_speed` scales the step and `obs_noise` perturbs what is observed, not the
+    /// state: the same seed's targets and gripper path, the observations off by the noise.
+    #[test]
+    fn max_speed_scales_the_step_and_obs_noise_perturbs_only_the_observation() {
+        assert!((ACTION_SCALE - MAX_SPEED * STEP_S).abs() < 1e-7);
+        let slow = EnvConfig { max_speed: Some(0.625), ..Default::default() };
+        let mut env = ReachEnv::with_env(&slow, 3);
+        let mut obs = vec![0.0; 12];
+        env.reset(&mut obs);
+        let before = env.gripper_position();
+        env.step(&[1.0, 0.0, 0.0, 0.0], &mut obs).unwrap();
+        assert!(((env.gripper_position() - before).x - 0.025).abs() < 1e-6, "half of 0.05 m per step");
+
+        let noisy = EnvConfig { obs_noise: Some(0.01), ..Default::default() };
+        let (mut clean, mut noised) = (ReachEnv::new(3), ReachEnv::with_env(&noisy, 3));
+        let (mut a, mut b) = (vec![0.0; 12], vec![0.0; 12]);
+        clean.reset(&mut a);
+        noised.reset(&mut b);
+        assert_eq!(clean.target(), noised.target(), "the target is drawn before any noise");
+        let offsets: Vec<f32> = a.iter().zip(&b).map(|(x, y)| y - x).collect();
+        assert!(offsets.iter().all(|d| d.abs() < 0.06) && offsets.iter().any(|d| d.abs() > 1e-4), "{offsets:?}");
+        clean.step(&[0.5, 0.5, 0.0, 0.0], &mut a).unwrap();
+        noised.step(&[0.5, 0.5, 0.0, 0.0], &mut b).unwrap();
+        assert_eq!(clean.gripper_position(), noised.gripper_position(), "the noise never reaches the state");
     }
 
     #[test]

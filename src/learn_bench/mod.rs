@@ -186,6 +186,11 @@ fn smoothed(epochs: &[EpochMetrics], at: usize, window: usize) -> f64 {
     slice.iter().map(|e| e.success_rate).sum::<f64>() / slice.len() as f64
 }
 
+/// Each run's final success: the mean of its last 3 epochs (the tables' "final" figure).
+fn finals(runs: &[Vec<EpochMetrics>]) -> Vec<f64> {
+    runs.iter().filter(|r| !r.is_empty()).map(|r| smoothed(r, r.len() - 1, 3)).collect()
+}
+
 /// The tasks of `--task`: names, or `all` (every task with demonstrations and `variant`).
 fn resolve_tasks(names: &[String], variant: Variant) -> anyhow::Result<Vec<Task>> {
     let mut tasks = Vec::new();
@@ -502,6 +507,7 @@ fn write_summary(args: &LearnArgs, tasks: &[Task], algos: &[Arm], outcome: &Outc
         let arms: Vec<Arm> = algos.iter().filter(|arm| outcome.runs.contains_key(&(task, arm.label.clone()))).cloned().collect();
         summary.push_str(&task_report(args, task, &arms, outcome)?);
     }
+    summary.push_str(&table::grid(tasks, algos, outcome));
     let runs_wall: f64 = outcome.walls.values().flatten().sum();
     summary.push_str(&format!(
         "\nmachine: {}; commit: {}; wall time of the runs {runs_wall:.0} s ({provenance}), of this invocation {:.0} s\n",
@@ -572,7 +578,7 @@ fn task_report(args: &LearnArgs, task: Task, algos: &[Arm], outcome: &Outcome) -
                        "success_mean": mean, "success_spread": spread, "seeds": values.len(), "machine": machine})
             );
         }
-        let finals: Vec<f64> = runs.iter().filter(|r| !r.is_empty()).map(|r| smoothed(r, r.len() - 1, 3)).collect();
+        let finals = finals(runs);
         let per_seed: Vec<String> = finals.iter().map(|f| format!("{:.1}", 100.0 * f)).collect();
         table.push_str(&format!(" {} |", per_seed.join(" / ")));
         let to_half: Vec<Option<u64>> = runs.iter().map(|r| steps_to_half(r)).collect();

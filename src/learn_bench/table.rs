@@ -109,3 +109,37 @@ pub fn table(args: TableArgs) -> anyhow::Result<()> {
     let count = outcome.runs.values().map(Vec::len).sum::<usize>();
     write_summary(&learn_args, &tasks, &algos, &outcome, &format!("{count} run records of {}", args.folder.display()))
 }
+
+/// The heading above [`grid`]'s table in a summary file.
+pub const GRID_HEADING: &str = "final success by arm and task (the README's summary):";
+
+/// The summary's grid: a row per arm, a column per task, each cell the final success
+/// (mean ± half-range over seeds; — where the arm has no runs on the task). README.md
+/// shows the reporting folder's grid as it is.
+pub(super) fn grid(tasks: &[Task], algos: &[Arm], outcome: &Outcome) -> String {
+    let names: Vec<String> = tasks.iter().map(ToString::to_string).collect();
+    let mut grid = format!("\n{GRID_HEADING}\n\n| algo | {} |\n|---|{}\n", names.join(" | "), "---|".repeat(tasks.len()));
+    for arm in algos {
+        let cells: Vec<String> = tasks
+            .iter()
+            .map(|&task| match outcome.runs.get(&(task, arm.label.clone())) {
+                Some(runs) => {
+                    let (mean, spread) = mean_spread(&finals(runs));
+                    format!("{:.1} ± {:.1} %", 100.0 * mean, 100.0 * spread)
+                }
+                None => "—".to_string(),
+            })
+            .collect();
+        grid.push_str(&format!("| {} | {} |\n", arm.label, cells.join(" | ")));
+    }
+    grid
+}
+
+/// The lines of the table that follows the line `heading` in `text` (empty if none does):
+/// [`grid`]'s in a summary file under [`GRID_HEADING`].
+pub fn table_after<'a>(text: &'a str, heading: &str) -> Vec<&'a str> {
+    text.lines().skip_while(|l| *l != heading).skip(1).skip_while(|l| l.is_empty()).take_while(|l| l.starts_with('|')).collect()
+}
+
+/// The line of README.md above the summary table it shows from the reporting folder.
+pub const README_MARK: &str = "<!-- praxis bench table docs/results/fresh: the grid of its summary-downstream.md -->";

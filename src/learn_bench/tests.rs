@@ -186,3 +186,24 @@ fn arms_parse_algos_aliases_and_their_own_overrides() {
         assert!(bad.parse::<Arm>().unwrap_err().contains("_h<N>"), "{bad}");
     }
 }
+
+/// Every cell of README.md's summary table is recomputed from the committed run records of
+/// the reporting folder by `praxis bench table` (into a scratch folder) and matches.
+#[test]
+fn the_readme_summary_is_the_grid_bench_table_recomputes_from_the_committed_records() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let out = std::env::temp_dir().join(format!("praxis-readme-grid-{}", std::process::id()));
+    table::table(table::TableArgs { folder: root.join("docs/results/fresh"), out: Some(out.clone()) }).unwrap();
+    let summary = std::fs::read_to_string(out.join("summary-downstream.md")).unwrap();
+    let readme = std::fs::read_to_string(root.join("README.md")).unwrap();
+    let recomputed = table::table_after(&summary, table::GRID_HEADING);
+    assert!(recomputed.len() > 2, "{summary}");
+    assert_eq!(
+        table::table_after(&readme, table::README_MARK),
+        recomputed,
+        "README.md's summary against `praxis bench table docs/results/fresh`"
+    );
+    let committed = std::fs::read_to_string(root.join("docs/results/fresh/summary-downstream.md")).unwrap();
+    assert_eq!(table::table_after(&committed, table::GRID_HEADING), recomputed, "the committed summary-downstream.md is stale");
+    std::fs::remove_dir_all(&out).unwrap();
+}

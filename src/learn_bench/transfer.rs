@@ -5,11 +5,14 @@ use super::*;
 
 #[derive(Debug, Args)]
 pub struct TransferArgs {
-    /// Comma-separated tasks with a downstream variant.
-    #[arg(long, default_value = "slippery_push,table_cleanup", value_delimiter = ',')]
+    /// Comma-separated tasks (a task without a downstream variant, reach, is evaluated on
+    /// its changed dynamics only).
+    #[arg(long, default_value = "reach,slippery_push,table_cleanup", value_delimiter = ',')]
     pub tasks: Vec<Task>,
-    /// Comma-separated arms (see `bench learn --algos`), trained on the source variant.
-    #[arg(long, default_value = "ppo,hippo_fixed_p,hippo", value_delimiter = ',')]
+    /// Comma-separated arms (see `bench learn --algos`), trained on the source variant: by
+    /// default flat PPO and HiPPO from scratch with random and fixed periods, each with its
+    /// information bottleneck (the default) and without it.
+    #[arg(long, default_value = TRANSFER_ARMS, value_delimiter = ',')]
     pub algos: Vec<Arm>,
     /// Seeds per arm: `--first-seed` … `--first-seed` + N − 1.
     #[arg(long, default_value_t = 1)]
@@ -36,24 +39,38 @@ pub struct TransferArgs {
     pub sets: Vec<String>,
 }
 
+/// `bench transfer`'s default arms.
+pub const TRANSFER_ARMS: &str = "ppo,hippo,hippo_fixed_p,hippo+hippo.bottleneck=false,hippo_fixed_p+hippo.bottleneck=false";
+
 /// The dynamics a transfer table changes, one at a time, from the source variant's: the
 /// HiPPO paper's Table 1 form (its mass, friction and gravity) on Praxis's `[env]`.
 pub const PERTURBATIONS: &[&str] = &["mass ×2", "table friction ×0.5", "object friction ×0.5", "gripper speed ×0.5", "obs noise 0.01"];
 
 /// The `[env]` of each of [`PERTURBATIONS`] on `task`'s source variant, in order: `base`
-/// (the run's own `[env]`) with one field changed from the value the run trained with.
-pub fn perturbed(task: Task, base: &praxis_proto::config::EnvConfig) -> anyhow::Result<Vec<praxis_proto::config::EnvConfig>> {
-    let Some(p) = praxis_actor::tasks::Params::of_task(task, Variant::Source) else {
-        bail!("task {task} is kinematic: no dynamics to perturb");
-    };
+/// (the run's own `[env]`) with one field changed from the value the run trained with;
+/// `None` where the task has no such constant (reach, kinematic, has neither mass nor
+/// friction).
+pub fn perturbed(task: Task, base: &praxis_proto::config::EnvConfig) -> Vec<Option<praxis_proto::config::EnvConfig>> {
+    use praxis_proto::config::EnvConfig;
     let trained = |set: Option<f64>, variant: f32| set.unwrap_or(f64::from(variant));
-    Ok(vec![
-        praxis_proto::config::EnvConfig { object_density: Some(2.0 * trained(base.object_density, p.object_density)), ..base.clone() },
-        praxis_proto::config::EnvConfig { table_friction: Some(0.5 * trained(base.table_friction, p.table_friction)), ..base.clone() },
-        praxis_proto::config::EnvConfig { object_friction: Some(0.5 * trained(base.object_friction, p.object_friction)), ..base.clone() },
-        praxis_proto::config::EnvConfig { max_speed: Some(0.5 * trained(base.max_speed, p.max_speed)), ..base.clone() },
-        praxis_proto::config::EnvConfig { obs_noise: Some(trained(base.obs_noise, p.obs_noise) + 0.01), ..base.clone() },
-    ])
+    let (max_speed, obs_noise) = match praxis_actor::tasks::Params::of_task(task, Variant::Source) {
+        Some(p) => (p.max_speed, p.obs_noise),
+        None => (praxis_actor::reach::MAX_SPEED, 0.0),
+    };
+    let physical = praxis_actor::tasks::Params::of_task(task, Variant::Source).map(|p| {
+        [
+            EnvConfig { object_density: Some(2.0 * trained(base.object_density, p.object_density)), ..base.clone() },
+            EnvConfig { table_friction: Some(0.5 * trained(base.table_friction, p.table_friction)), ..base.clone() },
+            EnvConfig { object_friction: Some(0.5 * trained(base.object_friction, p.object_friction)), ..base.clone() },
+        ]
+    });
+    let mut changed: Vec<Option<EnvConfig>> = match physical {
+        Some(envs) => envs.into_iter().map(Some).collect(),
+        None => vec![None; 3],
+    };
+    changed.push(Some(EnvConfig { max_speed: Some(0.5 * trained(base.max_speed, max_speed)), ..base.clone() }));
+    changed.push(Some(EnvConfig { obs_noise: Some(trained(base.obs_noise, obs_noise) + 0.01), ..base.clone() }));
+    changed
 }
 
 /// "12.0 %" and its change against `reference` ("12.0 % (−40 %)"; no change when the
@@ -68,39 +85,40 @@ fn with_change(value: f64, reference: f64) -> String {
 
 /// `praxis bench transfer`: every arm trained on each task's source variant, its final
 /// checkpoint evaluated deterministically on the source variant, zero-shot on the
-/// downstream one, and on the source with each of its `PERTURBATIONS` — the HiPPO paper's
-/// Table 1 on Praxis's tasks. Every setting runs the same episodes (seeds) of each run.
+/// downstream one (where the task has one), and on the source with each of its
+/// `PERTURBATIONS` — the HiPPO paper's Table 1 on Praxis's tasks. Every setting runs the
+/// same episodes (seeds) of each run. Writes `transfer.md` (the table, then every seed's
+/// values) and `transfer.jsonl` (one record per run) into `--out`.
 pub fn transfer(args: TransferArgs) -> anyhow::Result<()> {
     if args.tasks.is_empty() || args.algos.is_empty() || args.seeds == 0 || args.episodes == 0 {
         bail!("need at least one task, one arm, one seed and one evaluation episode");
-    }
-    for task in &args.tasks {
-        if !task.variants().contains(&Variant::Downstream) {
-            bail!("task {task} has no downstream variant to transfer to");
-        }
     }
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     let exe = std::env::current_exe()?;
     let runtime = rt();
     let started = Instant::now();
+    let columns: Vec<&str> = ["downstream"].into_iter().chain(PERTURBATIONS.iter().copied()).collect();
     let mut table = format!(
-        "# bench transfer: trained {} epochs × {} env steps on the source variant, evaluated on both ({} episodes each, deterministic), {} seed(s) from {}\n\n\
-         success on the training setting, then on each changed one (its change against the training setting's):\n\n\
-         | task | arm | source (trained) | downstream | {} |\n|---|---|---|---|{}\n",
+        "# bench transfer: trained {} epochs × {} env steps on the source variant, {} evaluation episodes per setting (deterministic), seeds {}–{}\n\n\
+         Success on the training setting, then on each changed one (its change against the training setting's; — where the \
+         task has no such setting):\n\n| task | arm | source (trained) | {} |\n|---|---|---|{}\n",
         args.epochs,
         args.steps_per_epoch,
         args.episodes,
-        args.seeds,
         args.first_seed,
-        PERTURBATIONS.join(" | "),
-        "---|".repeat(PERTURBATIONS.len())
+        args.first_seed.saturating_add(args.seeds - 1),
+        columns.join(" | "),
+        "---|".repeat(columns.len())
     );
+    let mut per_seed = format!("\n## Per seed\n\nsource (trained), {}:\n\n", columns.join(", "));
+    let mut records = String::new();
+    let percent = |v: Option<f64>| v.map_or_else(|| "—".to_string(), |v| format!("{:.0} %", 100.0 * v));
     for &task in &args.tasks {
         let mut made = BTreeMap::new();
         for arm in &args.algos {
             let base = arm.spec(&args.sets)?;
-            let (mut source, mut downstream) = (Vec::new(), Vec::new());
-            let mut changed: Vec<Vec<f64>> = vec![Vec::new(); PERTURBATIONS.len()];
+            // Per seed: the source's success, then each column's (`None`: no such setting).
+            let mut rows: Vec<(f64, Vec<Option<f64>>)> = Vec::new();
             for seed in args.first_seed..args.first_seed.saturating_add(args.seeds) {
                 let name = format!("{task}-{}-s{seed}", run_name(&arm.label));
                 let run_dir = std::path::absolute(args.out.join(&name))?;
@@ -122,51 +140,52 @@ pub fn transfer(args: TransferArgs) -> anyhow::Result<()> {
                 let run_started = Instant::now();
                 runtime.block_on(crate::client::run_to_end(exe.clone(), std::path::absolute(&args.out)?, spec))?;
                 let config = praxis_proto::config::RunConfig::load(&run_dir).map_err(anyhow::Error::msg)?;
-                let eval = |variant| praxis_actor::evaluate::evaluate(&config, None, args.episodes, 1000 + seed, Some(variant));
-                let (s, d) = (eval(Variant::Source).map_err(anyhow::Error::msg)?, eval(Variant::Downstream).map_err(anyhow::Error::msg)?);
-                let mut perturbed_success = Vec::new();
-                for (i, env) in perturbed(task, &config.env)?.into_iter().enumerate() {
-                    let config = praxis_proto::config::RunConfig { env, ..config.clone() };
-                    let e = praxis_actor::evaluate::evaluate(&config, None, args.episodes, 1000 + seed, Some(Variant::Source))
-                        .map_err(anyhow::Error::msg)?;
-                    changed[i].push(e.success_rate);
-                    perturbed_success.push(e.success_rate);
+                let success = |config: &praxis_proto::config::RunConfig, variant| {
+                    praxis_actor::evaluate::evaluate(config, None, args.episodes, 1000 + seed, Some(variant))
+                        .map(|e| e.success_rate)
+                        .map_err(anyhow::Error::msg)
+                };
+                let source = success(&config, Variant::Source)?;
+                let mut changed =
+                    vec![if task.variants().contains(&Variant::Downstream) { Some(success(&config, Variant::Downstream)?) } else { None }];
+                for env in perturbed(task, &config.env) {
+                    changed.push(match env {
+                        Some(env) => Some(success(&praxis_proto::config::RunConfig { env, ..config.clone() }, Variant::Source)?),
+                        None => None,
+                    });
                 }
-                eprintln!(
-                    "{task} {} seed {seed}: source {:.1}%, downstream {:.1}% ({:.0} s)",
-                    arm.label,
-                    100.0 * s.success_rate,
-                    100.0 * d.success_rate,
-                    run_started.elapsed().as_secs_f64()
-                );
-                println!(
-                    "{}",
-                    json!({"bench": "transfer", "task": task, "arm": arm.label, "seed": seed, "epochs": args.epochs,
-                           "source_success": s.success_rate, "downstream_success": d.success_rate,
-                           "source_return": s.mean_return, "downstream_return": d.mean_return,
-                           "perturbed_success": PERTURBATIONS.iter().zip(&perturbed_success).map(|(n, v)| (n.to_string(), *v)).collect::<BTreeMap<String, f64>>(),
-                           "machine": crate::machine::machine()})
-                );
-                source.push(s);
-                downstream.push(d);
+                eprintln!("{task} {} seed {seed}: source {:.1}% ({:.0} s)", arm.label, 100.0 * source, run_started.elapsed().as_secs_f64());
+                let record = json!({"bench": "transfer", "task": task, "arm": arm.label, "seed": seed, "epochs": args.epochs,
+                       "steps_per_epoch": args.steps_per_epoch, "episodes": args.episodes, "source_success": source,
+                       "changed_success": columns.iter().zip(&changed).map(|(n, v)| (n.to_string(), *v)).collect::<BTreeMap<String, Option<f64>>>(),
+                       "machine": crate::machine::machine(), "commit": commit()});
+                println!("{record}");
+                records.push_str(&format!("{record}\n"));
+                let cells: Vec<String> = changed.iter().map(|v| percent(*v)).collect();
+                per_seed.push_str(&format!("- {task} {} seed {seed}: {}, {}\n", arm.label, percent(Some(source)), cells.join(", ")));
+                rows.push((source, changed));
             }
-            let mean = |v: &[praxis_actor::evaluate::Evaluation], f: fn(&praxis_actor::evaluate::Evaluation) -> f64| {
-                v.iter().map(f).sum::<f64>() / v.len() as f64
-            };
-            let (ss, ds) = (mean(&source, |e| e.success_rate), mean(&downstream, |e| e.success_rate));
-            let cells: Vec<String> = changed.iter().map(|v| with_change(v.iter().sum::<f64>() / v.len() as f64, ss)).collect();
-            table.push_str(&format!(
-                "| {task} | {} | {:.1} % | {} | {} |\n",
-                arm.label,
-                100.0 * ss,
-                with_change(ds, ss),
-                cells.join(" | ")
-            ));
+            let n = rows.len() as f64;
+            let source = rows.iter().map(|(s, _)| s).sum::<f64>() / n;
+            let cells: Vec<String> = (0..columns.len())
+                .map(|i| {
+                    let values: Option<Vec<f64>> = rows.iter().map(|(_, c)| c[i]).collect();
+                    values.map_or_else(|| "—".to_string(), |v| with_change(v.iter().sum::<f64>() / n, source))
+                })
+                .collect();
+            table.push_str(&format!("| {task} | {} | {:.1} % | {} |\n", arm.label, 100.0 * source, cells.join(" | ")));
         }
     }
-    table.push_str(&format!("\nmachine: {}; total wall time {:.0} s\n", crate::machine::machine(), started.elapsed().as_secs_f64()));
+    table.push_str(&per_seed);
+    table.push_str(&format!(
+        "\nmachine: {}; commit {}; total wall time {:.0} s\n",
+        crate::machine::machine(),
+        commit().unwrap_or_else(|| "unknown".into()),
+        started.elapsed().as_secs_f64()
+    ));
     let path = args.out.join("transfer.md");
     std::fs::write(&path, &table)?;
+    std::fs::write(args.out.join("transfer.jsonl"), &records)?;
     println!("{table}\ntable: {}", path.display());
     Ok(())
 }
@@ -180,7 +199,7 @@ mod tests {
     #[test]
     fn each_perturbation_changes_one_dynamics_field_from_its_trained_value() {
         let base = praxis_proto::config::EnvConfig { table_friction: Some(0.8), ..Default::default() };
-        let changed = perturbed(Task::SlipperyPush, &base).unwrap();
+        let changed: Vec<_> = perturbed(Task::SlipperyPush, &base).into_iter().map(Option::unwrap).collect();
         assert_eq!(changed.len(), PERTURBATIONS.len());
         let p = praxis_actor::tasks::Params::of_task(Task::SlipperyPush, Variant::Source).unwrap();
         assert_eq!(changed[0], praxis_proto::config::EnvConfig { object_density: Some(2.0 * f64::from(p.object_density)), ..base.clone() });
@@ -194,7 +213,15 @@ mod tests {
         for env in &changed {
             env.check(Task::SlipperyPush).unwrap();
         }
-        assert!(perturbed(Task::Reach, &base).is_err());
+        // reach, kinematic, has neither mass nor friction; its speed and noise change.
+        let reach = perturbed(Task::Reach, &praxis_proto::config::EnvConfig::default());
+        assert!(reach[..3].iter().all(Option::is_none), "{reach:?}");
+        assert_eq!(reach[3].as_ref().unwrap().max_speed, Some(0.625), "{reach:?}");
+        assert_eq!(reach[4].as_ref().unwrap().obs_noise, Some(0.01), "{reach:?}");
+        for env in reach.iter().flatten() {
+            env.check(Task::Reach).unwrap();
+        }
+        assert!(praxis_proto::config::EnvConfig { table_friction: Some(0.5), ..Default::default() }.check(Task::Reach).is_err());
         assert_eq!(with_change(0.3, 0.6), "30.0 % (-50 %)");
         assert_eq!(with_change(0.3, 0.0), "30.0 %");
     }

@@ -54,11 +54,11 @@ pub fn make_env(task: Task, variant: Variant, seed: u64) -> Box<dyn Env> {
 }
 
 /// [`make_env`] with a run's `[env]` overrides and per-episode ranges (validated by
-/// `RunConfig::validate`; reach, kinematic, takes none).
+/// `RunConfig::validate`; reach, kinematic, takes only `max_speed` and `obs_noise`).
 pub fn make_env_with(task: Task, variant: Variant, env: &EnvConfig, seed: u64) -> Box<dyn Env> {
     match ManipulationEnv::with_env(task, variant, env, seed) {
         Ok(env) => Box::new(env),
-        Err(_) => Box::new(crate::reach::ReachEnv::new(seed)),
+        Err(_) => Box::new(crate::reach::ReachEnv::with_env(env, seed)),
     }
 }
 

@@ -125,8 +125,8 @@ impl EnvConfig {
     }
 
     pub(super) fn validate(&self, task: Task, c: &mut Checker) {
-        if task == Task::Reach && !self.is_default() {
-            c.fail("env", "{…}", "task reach is kinematic: it has no physical constants to override");
+        if task == Task::Reach && !(EnvConfig { max_speed: None, obs_noise: None, ..self.clone() }).is_default() {
+            c.fail("env", "{…}", "task reach is kinematic: of [env] it takes only max_speed and obs_noise, no physical constant or range");
             return;
         }
         for (name, value, range, min, max, open_low) in self.floats() {
