@@ -140,6 +140,3 @@ pub(super) fn grid(tasks: &[Task], algos: &[Arm], outcome: &Outcome) -> String {
 pub fn table_after<'a>(text: &'a str, heading: &str) -> Vec<&'a str> {
     text.lines().skip_while(|l| *l != heading).skip(1).skip_while(|l| l.is_empty()).take_while(|l| l.starts_with('|')).collect()
 }
-
-/// The line of README.md above the summary table it shows from the reporting folder.
-pub const README_MARK: &str = "<!-- praxis bench table docs/results/fresh: the grid of its summary-downstream.md -->";

@@ -196,13 +196,11 @@ fn the_readme_summary_is_the_grid_bench_table_recomputes_from_the_committed_reco
     table::table(table::TableArgs { folder: root.join("docs/results/fresh"), out: Some(out.clone()) }).unwrap();
     let summary = std::fs::read_to_string(out.join("summary-downstream.md")).unwrap();
     let readme = std::fs::read_to_string(root.join("README.md")).unwrap();
+    // The line of README.md above the summary table it shows.
+    let mark = "<!-- praxis bench table docs/results/fresh: the grid of its summary-downstream.md -->";
     let recomputed = table::table_after(&summary, table::GRID_HEADING);
     assert!(recomputed.len() > 2, "{summary}");
-    assert_eq!(
-        table::table_after(&readme, table::README_MARK),
-        recomputed,
-        "README.md's summary against `praxis bench table docs/results/fresh`"
-    );
+    assert_eq!(table::table_after(&readme, mark), recomputed, "README.md's summary against `praxis bench table docs/results/fresh`");
     let committed = std::fs::read_to_string(root.join("docs/results/fresh/summary-downstream.md")).unwrap();
     assert_eq!(table::table_after(&committed, table::GRID_HEADING), recomputed, "the committed summary-downstream.md is stale");
     std::fs::remove_dir_all(&out).unwrap();

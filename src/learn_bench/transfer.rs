@@ -10,8 +10,10 @@ pub struct TransferArgs {
     #[arg(long, default_value = "reach,slippery_push,table_cleanup", value_delimiter = ',')]
     pub tasks: Vec<Task>,
     /// Comma-separated arms (see `bench learn --algos`), trained on the source variant: by
-    /// default flat PPO and HiPPO from scratch with random and fixed periods, each with its
-    /// information bottleneck (the default) and without it.
+    /// default flat PPO, HiPPO from scratch with random and fixed periods, each with its
+    /// information bottleneck (the default) and without it, and HiPPO adapting the
+    /// extracted skills with both periods (on tasks with demonstrations; the adapted
+    /// decoder reads the whole state, so without the bottleneck).
     #[arg(long, default_value = TRANSFER_ARMS, value_delimiter = ',')]
     pub algos: Vec<Arm>,
     /// Seeds per arm: `--first-seed` … `--first-seed` + N − 1.
@@ -40,7 +42,8 @@ pub struct TransferArgs {
 }
 
 /// `bench transfer`'s default arms.
-pub const TRANSFER_ARMS: &str = "ppo,hippo,hippo_fixed_p,hippo+hippo.bottleneck=false,hippo_fixed_p+hippo.bottleneck=false";
+pub const TRANSFER_ARMS: &str =
+    "ppo,hippo,hippo_fixed_p,hippo+hippo.bottleneck=false,hippo_fixed_p+hippo.bottleneck=false,hippo_adapt,hippo_adapt_fixed_p";
 
 /// The dynamics a transfer table changes, one at a time, from the source variant's: the
 /// HiPPO paper's Table 1 form (its mass, friction and gravity) on Praxis's `[env]`.
@@ -112,11 +115,16 @@ pub fn transfer(args: TransferArgs) -> anyhow::Result<()> {
     );
     let mut per_seed = format!("\n## Per seed\n\nsource (trained), {}:\n\n", columns.join(", "));
     let mut records = String::new();
+    let mut skipped = Vec::new();
     let percent = |v: Option<f64>| v.map_or_else(|| "—".to_string(), |v| format!("{:.0} %", 100.0 * v));
     for &task in &args.tasks {
         let mut made = BTreeMap::new();
         for arm in &args.algos {
             let base = arm.spec(&args.sets)?;
+            if arm.needs_skills(&args.sets)? && task.info().dataset.is_none() {
+                skipped.push(format!("{} on {task} (no demonstrations to extract skills from)", arm.label));
+                continue;
+            }
             // Per seed: the source's success, then each column's (`None`: no such setting).
             let mut rows: Vec<(f64, Vec<Option<f64>>)> = Vec::new();
             for seed in args.first_seed..args.first_seed.saturating_add(args.seeds) {
@@ -175,6 +183,9 @@ pub fn transfer(args: TransferArgs) -> anyhow::Result<()> {
                 .collect();
             table.push_str(&format!("| {task} | {} | {:.1} % | {} |\n", arm.label, 100.0 * source, cells.join(" | ")));
         }
+    }
+    if !skipped.is_empty() {
+        table.push_str(&format!("\nnot run: {}\n", skipped.join("; ")));
     }
     table.push_str(&per_seed);
     table.push_str(&format!(
