@@ -136,7 +136,8 @@ pub(super) fn grid(tasks: &[Task], algos: &[Arm], outcome: &Outcome) -> String {
 }
 
 /// The lines of the table that follows the line `heading` in `text` (empty if none does):
-/// [`grid`]'s in a summary file under [`GRID_HEADING`].
+/// [`grid`]'s in a summary file under [`GRID_HEADING`] (the README test's reader).
+#[cfg(test)]
 pub fn table_after<'a>(text: &'a str, heading: &str) -> Vec<&'a str> {
     text.lines().skip_while(|l| *l != heading).skip(1).skip_while(|l| l.is_empty()).take_while(|l| l.starts_with('|')).collect()
 }
