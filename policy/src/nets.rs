@@ -3,10 +3,10 @@
 //! definition serves both; records match by field path, so field names are part of the
 //! weight format.
 
-use burn::module::{Initializer, Module, Param};
+use burn::module::{Initializer, Module, ModuleMapper, Param, ParamId};
 use burn::nn::{Linear, LinearConfig};
 use burn::store::ModuleRecord;
-use burn::tensor::{Bytes, Device, Tensor, TensorData};
+use burn::tensor::{Bool, Bytes, Device, Int, Tensor, TensorData};
 use thiserror::Error;
 
 use crate::math::{self, HALF_LN_2PI};
@@ -329,6 +329,57 @@ pub fn to_bytes<M: Module>(module: &M) -> Result<Vec<u8>, NetError> {
     Ok(bytes.to_vec())
 }
 
+/// Parameter ids for reproducible bytes: burn draws each id at random and a loaded
+/// parameter takes the file's, so equal weights would give other bytes every time. Each
+/// distinct id met (in the order the modules are written) becomes the next of a sequence
+/// drawn from `salt`: bytes are a function of the weights, and parameters that shared an
+/// id (layers shared between modules) still do. One per file; another salt per file
+/// written beside it keeps the ids of modules loaded side by side apart.
+pub struct ParamIds {
+    salt: u64,
+    seen: std::collections::HashMap<u64, u64>,
+}
+
+impl ParamIds {
+    pub fn new(salt: &str) -> Self {
+        // FNV-1a of the salt.
+        let salt = salt.bytes().fold(0xCBF2_9CE4_8422_2325_u64, |h, b| (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01B3));
+        Self { salt, seen: std::collections::HashMap::new() }
+    }
+
+    /// [`to_bytes`] of `module` with its ids renumbered.
+    pub fn to_bytes<M: Module>(&mut self, module: &M) -> Result<Vec<u8>, NetError> {
+        to_bytes(&module.clone().map(self))
+    }
+
+    fn renumber(&mut self, id: ParamId) -> ParamId {
+        let next = self.seen.len() as u64 + 1;
+        let salt = self.salt;
+        // splitmix64 of the salt's sequence.
+        ParamId::from(*self.seen.entry(id.val()).or_insert_with(|| {
+            let mut z = salt.wrapping_add(next.wrapping_mul(0x9E37_79B9_7F4A_7C15));
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            z ^ (z >> 31)
+        }))
+    }
+}
+
+impl ModuleMapper for ParamIds {
+    fn map_float<const D: usize>(&mut self, param: Param<Tensor<D>>) -> Param<Tensor<D>> {
+        let (id, value, mapper) = param.consume();
+        Param::from_mapped_value(self.renumber(id), value, mapper)
+    }
+    fn map_int<const D: usize>(&mut self, param: Param<Tensor<D, Int>>) -> Param<Tensor<D, Int>> {
+        let (id, value, mapper) = param.consume();
+        Param::from_mapped_value(self.renumber(id), value, mapper)
+    }
+    fn map_bool<const D: usize>(&mut self, param: Param<Tensor<D, Bool>>) -> Param<Tensor<D, Bool>> {
+        let (id, value, mapper) = param.consume();
+        Param::from_mapped_value(self.renumber(id), value, mapper)
+    }
+}
+
 /// Loads burnpack bytes into `module` (built on any device); fails on a record of
 /// another shape or a corrupt one.
 pub fn load_bytes<M: Module>(module: M, bytes: &[u8]) -> Result<M, NetError> {
@@ -388,6 +439,31 @@ impl InferencePolicy {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Renumbered ids: the same weights give the same bytes whatever ids burn drew, the
+    /// values load back, a parameter shared by two modules keeps one id, and two salts
+    /// give ids apart.
+    #[test]
+    fn renumbered_parameter_ids_make_the_bytes_a_function_of_the_weights() {
+        let device = Device::default();
+        let a = LinearConfig::new(3, 2).init(&device);
+        let b = Linear {
+            weight: Param::initialized(ParamId::new(), a.weight.val()),
+            bias: a.bias.clone().map(|p| Param::initialized(ParamId::new(), p.val())),
+        };
+        assert_ne!(to_bytes(&a).unwrap(), to_bytes(&b).unwrap(), "burn's own ids are random");
+        assert_eq!(ParamIds::new("x").to_bytes(&a).unwrap(), ParamIds::new("x").to_bytes(&b).unwrap());
+        let loaded = load_bytes(LinearConfig::new(3, 2).init(&device), &ParamIds::new("x").to_bytes(&a).unwrap()).unwrap();
+        assert_eq!(to_vec(loaded.weight.val()), to_vec(a.weight.val()));
+        let ids = |m: &Linear| [m.weight.id.val(), m.bias.as_ref().unwrap().id.val()];
+        let mut shared = ParamIds::new("x");
+        let (first, second) = (shared.to_bytes(&a).unwrap(), shared.to_bytes(&a).unwrap());
+        let load = |bytes: &[u8]| load_bytes(LinearConfig::new(3, 2).init(&device), bytes).unwrap();
+        assert_eq!(ids(&load(&first)), ids(&load(&second)), "one parameter, one id");
+        assert_ne!(ids(&load(&first))[0], ids(&load(&first))[1]);
+        let other = load(&ParamIds::new("y").to_bytes(&a).unwrap());
+        assert!(ids(&other).iter().all(|id| !ids(&load(&first)).contains(id)), "salts keep ids apart");
+    }
     use crate::math::{gaussian_entropy, gaussian_log_prob};
 
     #[test]

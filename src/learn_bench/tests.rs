@@ -131,6 +131,15 @@ fn completed_runs_are_reused_only_for_the_same_spec_skills_and_resolved_configur
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
+/// Pretraining is a function of its demonstrations and seed down to the byte (parameter
+/// ids included), so the skills CRC-32 a run record keeps names their content and a
+/// benchmark folder's runs are reused on another machine of the same numeric identity.
+#[test]
+fn the_same_demonstrations_and_seed_give_the_same_skills_file_bytes() {
+    assert!(tiny_skills(5) == tiny_skills(5), "two pretrainings of one seed differ");
+    assert!(tiny_skills(5) != tiny_skills(6));
+}
+
 /// A skills file of a few random 25-dimensional demonstrations of slippery_push, drawn
 /// from `seed`.
 fn tiny_skills(seed: u64) -> Vec<u8> {

@@ -56,19 +56,14 @@ pub const PERTURBATIONS: &[&str] = &["mass ×2", "table friction ×0.5", "object
 pub fn perturbed(task: Task, base: &praxis_proto::config::EnvConfig) -> Vec<Option<praxis_proto::config::EnvConfig>> {
     use praxis_proto::config::EnvConfig;
     let trained = |set: Option<f64>, variant: f32| set.unwrap_or(f64::from(variant));
-    let (max_speed, obs_noise) = match praxis_actor::tasks::Params::of_task(task, Variant::Source) {
-        Some(p) => (p.max_speed, p.obs_noise),
-        None => (praxis_actor::reach::MAX_SPEED, 0.0),
-    };
-    let physical = praxis_actor::tasks::Params::of_task(task, Variant::Source).map(|p| {
-        [
-            EnvConfig { object_density: Some(2.0 * trained(base.object_density, p.object_density)), ..base.clone() },
-            EnvConfig { table_friction: Some(0.5 * trained(base.table_friction, p.table_friction)), ..base.clone() },
-            EnvConfig { object_friction: Some(0.5 * trained(base.object_friction, p.object_friction)), ..base.clone() },
-        ]
-    });
-    let mut changed: Vec<Option<EnvConfig>> = match physical {
-        Some(envs) => envs.into_iter().map(Some).collect(),
+    let source = praxis_actor::tasks::Params::of_task(task, Variant::Source);
+    let (max_speed, obs_noise) = source.as_ref().map_or((praxis_actor::reach::MAX_SPEED, 0.0), |p| (p.max_speed, p.obs_noise));
+    let mut changed: Vec<Option<EnvConfig>> = match source {
+        Some(p) => vec![
+            Some(EnvConfig { object_density: Some(2.0 * trained(base.object_density, p.object_density)), ..base.clone() }),
+            Some(EnvConfig { table_friction: Some(0.5 * trained(base.table_friction, p.table_friction)), ..base.clone() }),
+            Some(EnvConfig { object_friction: Some(0.5 * trained(base.object_friction, p.object_friction)), ..base.clone() }),
+        ],
         None => vec![None; 3],
     };
     changed.push(Some(EnvConfig { max_speed: Some(0.5 * trained(base.max_speed, max_speed)), ..base.clone() }));

@@ -74,6 +74,8 @@ pub(super) fn behaviour_cloning(
     let (od, ad) = (demos.obs_dim, demos.act_dim);
     let inner = device.clone().inner();
     let norm_obs = &prepared.norm_obs;
+    // One numbering for every clone of the file, drawn apart from the skills' ("vae").
+    let mut ids = nets::ParamIds::new("bc");
     let mut cloned = Cloned {
         sections: Vec::new(),
         mse: BTreeMap::new(),
@@ -138,7 +140,7 @@ pub(super) fn behaviour_cloning(
         };
         // The clone of the demonstrations alone: `ppo_bc` starts from it, as the paper's PPO+BC.
         cloned.mse.insert(task.clone(), held_out_mse(&policy));
-        cloned.sections.push((format!("bc/{task}"), nets::to_bytes(&policy).map_err(|e| e.to_string())?));
+        cloned.sections.push((format!("bc/{task}"), ids.to_bytes(&policy).map_err(|e| e.to_string())?));
         let Some(expert) = expert.as_deref_mut() else { continue };
         let seed = episodes_seed(config, DAGGER_STREAM, task_index, EVALUATION);
         if config.bc_eval_episodes > 0 {
@@ -167,7 +169,7 @@ pub(super) fn behaviour_cloning(
             cloned.dagger_success.insert(task.clone(), eval.successes as f64 / eval.episodes.max(1) as f64);
         }
         cloned.dagger_mse.insert(task.clone(), held_out_mse(&policy));
-        cloned.sections.push((format!("bc_dagger/{task}"), nets::to_bytes(&policy).map_err(|e| e.to_string())?));
+        cloned.sections.push((format!("bc_dagger/{task}"), ids.to_bytes(&policy).map_err(|e| e.to_string())?));
     }
     Ok(cloned)
 }

@@ -390,9 +390,10 @@ pub fn pretrain(
         meta.bc_dagger_episodes = u64::from(config.dagger_rounds) * config.dagger_episodes as u64;
     }
     let net = |e: NetError| e.to_string();
-    let encoder = nets::to_bytes(&SkillEncoder { encoder: vae.encoder.clone(), encoder_head: vae.encoder_head.clone() }).map_err(net)?;
-    let decoder = nets::to_bytes(&vae.decoder).map_err(net)?;
-    let prior = nets::to_bytes(&vae.prior).map_err(net)?;
+    let mut ids = nets::ParamIds::new("vae");
+    let encoder = ids.to_bytes(&SkillEncoder { encoder: vae.encoder.clone(), encoder_head: vae.encoder_head.clone() }).map_err(net)?;
+    let decoder = ids.to_bytes(&vae.decoder).map_err(net)?;
+    let prior = ids.to_bytes(&vae.prior).map_err(net)?;
     let norm = prepared.normaliser.to_bytes();
     let mut sections: Vec<(&str, &[u8])> = vec![("encoder", &encoder), ("decoder", &decoder), ("prior", &prior), ("obs_norm", &norm)];
     let demo = demo_sections(demos, task_names, &prepared);
@@ -496,14 +497,15 @@ pub fn pretrain_multires(
         ..skills_meta(demos, task_names, dataset, dataset_crc32, &PretrainConfig { horizon: longest, ..config.clone() })
     };
     let net = |e: NetError| e.to_string();
+    let mut ids = nets::ParamIds::new("vae");
     let mut owned: Vec<(String, Vec<u8>)> = vec![(
         "encoder".into(),
-        nets::to_bytes(&MultiSkillEncoder { encoder: vae.encoder.clone(), encoder_heads: vae.encoder_heads.clone() }).map_err(net)?,
+        ids.to_bytes(&MultiSkillEncoder { encoder: vae.encoder.clone(), encoder_heads: vae.encoder_heads.clone() }).map_err(net)?,
     )];
     for (l, _) in horizons.iter().enumerate() {
         let (decoder, prior) = meta.sections_of(l);
-        owned.push((decoder, nets::to_bytes(&vae.decoder(l)).map_err(net)?));
-        owned.push((prior, nets::to_bytes(&vae.priors[l]).map_err(net)?));
+        owned.push((decoder, ids.to_bytes(&vae.decoder(l)).map_err(net)?));
+        owned.push((prior, ids.to_bytes(&vae.priors[l]).map_err(net)?));
     }
     owned.push(("obs_norm".into(), prepared.normaliser.to_bytes()));
     owned.extend(cloned.sections);
