@@ -257,7 +257,8 @@ struct Completed {
 }
 
 impl Completed {
-    fn of(spec: &RunSpec, wall_s: f64) -> anyhow::Result<Self> {
+    /// The record of a run of `spec` in the benchmark folder `out`.
+    fn of(spec: &RunSpec, wall_s: f64, out: &Path) -> anyhow::Result<Self> {
         Ok(Self {
             spec: format!("{:?}", portable(spec)),
             epochs: spec.epochs,
@@ -265,7 +266,7 @@ impl Completed {
             skills_crc32: skills_crc32(spec)?,
             machine: Some(crate::machine::machine()),
             provenance: Some(provenance(spec)?),
-            commit: commit(),
+            commit: commit(out),
         })
     }
 }
@@ -280,11 +281,25 @@ fn provenance(spec: &RunSpec) -> anyhow::Result<String> {
     Ok(file.meta.provenance(algo))
 }
 
-/// The commit the benchmark runs from, `+dirty` with uncommitted changes; `None` outside a
-/// git checkout.
-fn commit() -> Option<String> {
-    let output = std::process::Command::new("git").args(["describe", "--always", "--dirty=+dirty", "--abbrev=12"]).output().ok()?;
-    output.status.success().then(|| String::from_utf8_lossy(&output.stdout).trim().to_string())
+/// The commit the benchmark runs from (`git describe`), `+dirty` where tracked files
+/// outside `out` differ from it (the benchmark rewrites its own records there, which says
+/// nothing of the code); `None` outside a git checkout.
+fn commit(out: &Path) -> Option<String> {
+    commit_in(Path::new("."), out)
+}
+
+/// [`commit`] of the checkout that holds `dir`.
+fn commit_in(dir: &Path, out: &Path) -> Option<String> {
+    let git = |args: &[&str]| {
+        let output = std::process::Command::new("git").current_dir(dir).args(args).output().ok()?;
+        output.status.success().then(|| String::from_utf8_lossy(&output.stdout).trim().to_string())
+    };
+    let head = git(&["describe", "--always", "--abbrev=12"])?;
+    let exclude = format!(":(exclude){}", std::path::absolute(out).ok()?.display());
+    let status = ["status", "--porcelain", "--untracked-files=no", "--", ":/"];
+    // Git refuses a pathspec outside the repository: then nothing of `out` is tracked.
+    let changed = git(&[&status[..], &[exclude.as_str()]].concat()).or_else(|| git(&status))?;
+    Some(if changed.is_empty() { head } else { format!("{head}+dirty") })
 }
 
 /// `spec` without where it runs and where its skills file lies: `run_dir` and `skills`
@@ -477,7 +492,7 @@ pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
                 let run = runtime.block_on(crate::client::run_to_end(exe.clone(), std::path::absolute(&args.out)?, job.spec.clone()))?;
                 let wall = run_started.elapsed().as_secs_f64();
                 ran.push(wall);
-                let completed = Completed::of(&job.spec, wall)?;
+                let completed = Completed::of(&job.spec, wall, &args.out)?;
                 std::fs::write(job.run_dir.join("bench.json"), serde_json::to_string_pretty(&completed)?)?;
                 eprintln!(
                     "{what}: {} epochs, final success {:.1}% ({wall:.0} s)",

@@ -40,7 +40,7 @@ fn the_table_of_a_folder_is_recomputed_from_its_run_records_alone() {
             };
             csv.append(&report).unwrap();
         }
-        std::fs::write(run.join("bench.json"), serde_json::to_string(&Completed::of(&spec, 1.5).unwrap()).unwrap()).unwrap();
+        std::fs::write(run.join("bench.json"), serde_json::to_string(&Completed::of(&spec, 1.5, &dir).unwrap()).unwrap()).unwrap();
     };
     write_run(1, 0.25, 2);
     write_run(2, 0.75, 2);
@@ -79,7 +79,7 @@ fn completed_runs_are_reused_only_for_the_same_spec_skills_and_resolved_configur
         };
         csv.append(&report).unwrap();
         if epoch == 1 {
-            let completed = Completed::of(&spec, 12.0).unwrap();
+            let completed = Completed::of(&spec, 12.0, &dir).unwrap();
             std::fs::write(dir.join("bench.json"), serde_json::to_string(&completed).unwrap()).unwrap();
             assert!(completed_run(&dir, &spec).is_none(), "one epoch of two");
         }
@@ -118,7 +118,7 @@ fn completed_runs_are_reused_only_for_the_same_spec_skills_and_resolved_configur
     std::fs::write(&other_bytes, &other).unwrap();
     let bc = RunSpec { algo: "ppo_bc".into(), ..spec.clone() };
     let with = |path: &Path| RunSpec { skills: path.display().to_string(), ..bc.clone() };
-    let completed = Completed::of(&with(&here), 12.0).unwrap();
+    let completed = Completed::of(&with(&here), 12.0, &dir).unwrap();
     std::fs::write(dir.join("bench.json"), serde_json::to_string(&completed).unwrap()).unwrap();
     let resolved = praxis_coordinator::spec::resolve(&with(&here), Path::new("runs")).unwrap();
     std::fs::write(dir.join("config.toml"), resolved.to_toml()).unwrap();
@@ -213,4 +213,29 @@ fn the_readme_summary_is_the_grid_bench_table_recomputes_from_the_committed_reco
     let committed = std::fs::read_to_string(root.join("docs/results/fresh/summary-downstream.md")).unwrap();
     assert_eq!(table::table_after(&committed, table::GRID_HEADING), recomputed, "the committed summary-downstream.md is stale");
     std::fs::remove_dir_all(&out).unwrap();
+}
+
+/// A record's commit is `+dirty` for a changed tracked file outside the benchmark's folder
+/// only: the benchmark rewriting its own records there says nothing of the code.
+#[test]
+fn the_commit_is_dirty_only_for_changes_outside_the_benchmark_folder() {
+    let repo = std::env::temp_dir().join(format!("praxis-bench-commit-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&repo);
+    std::fs::create_dir_all(repo.join("out/run")).unwrap();
+    let git = |args: &[&str]| {
+        assert!(std::process::Command::new("git").current_dir(&repo).args(args).output().unwrap().status.success(), "git {args:?}")
+    };
+    git(&["init", "-q"]);
+    std::fs::write(repo.join("code.rs"), "a").unwrap();
+    std::fs::write(repo.join("out/run/bench.json"), "a").unwrap();
+    git(&["add", "."]);
+    git(&["-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "m"]);
+    let head = commit_in(&repo, &repo.join("out")).unwrap();
+    assert!(!head.ends_with("+dirty") && head.len() == 12, "{head}");
+    std::fs::write(repo.join("out/run/bench.json"), "b").unwrap();
+    assert_eq!(commit_in(&repo, &repo.join("out")).unwrap(), head, "a record rewritten in the folder");
+    assert_eq!(commit_in(&repo, Path::new("/nonexistent-elsewhere")).unwrap(), format!("{head}+dirty"), "a folder outside the checkout");
+    std::fs::write(repo.join("code.rs"), "b").unwrap();
+    assert_eq!(commit_in(&repo, &repo.join("out")).unwrap(), format!("{head}+dirty"));
+    std::fs::remove_dir_all(&repo).unwrap();
 }

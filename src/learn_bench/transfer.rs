@@ -161,7 +161,7 @@ pub fn transfer(args: TransferArgs) -> anyhow::Result<()> {
                 let record = json!({"bench": "transfer", "task": task, "arm": arm.label, "seed": seed, "epochs": args.epochs,
                        "steps_per_epoch": args.steps_per_epoch, "episodes": args.episodes, "source_success": source,
                        "changed_success": columns.iter().zip(&changed).map(|(n, v)| (n.to_string(), *v)).collect::<BTreeMap<String, Option<f64>>>(),
-                       "machine": crate::machine::machine(), "commit": commit()});
+                       "machine": crate::machine::machine(), "commit": commit(&args.out)});
                 println!("{record}");
                 records.push_str(&format!("{record}\n"));
                 let cells: Vec<String> = changed.iter().map(|v| percent(*v)).collect();
@@ -186,7 +186,7 @@ pub fn transfer(args: TransferArgs) -> anyhow::Result<()> {
     table.push_str(&format!(
         "\nmachine: {}; commit {}; total wall time {:.0} s\n",
         crate::machine::machine(),
-        commit().unwrap_or_else(|| "unknown".into()),
+        commit(&args.out).unwrap_or_else(|| "unknown".into()),
         started.elapsed().as_secs_f64()
     ));
     let path = args.out.join("transfer.md");
