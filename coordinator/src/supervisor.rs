@@ -215,13 +215,7 @@ impl RunHandle {
     }
 
     pub(crate) async fn tell_learner(&self, command: &LearnerCommand) {
-        let mut stdin = self.learner_stdin.lock().await;
-        if let Some(pipe) = stdin.as_mut() {
-            let line = format!("{}\n", serde_json::to_string(command).expect("a command should serialise"));
-            if pipe.write_all(line.as_bytes()).await.is_err() || pipe.flush().await.is_err() {
-                *stdin = None;
-            }
-        }
+        write_command(&mut *self.learner_stdin.lock().await, command).await;
     }
 
     /// Asks every process to stop, and waits for the run to end (SIGKILL after the grace).
@@ -274,6 +268,10 @@ impl RunHandle {
     /// Asks for `actors` of the coordinator's own actors from the next epoch boundary (the
     /// learner's fleet is those and every connected host's).
     pub async fn request_scale(&self, actors: u32) -> Result<(), String> {
+        // The fleet is computed and sent under the pipe's lock: two requests at once (two
+        // hosts joining) would otherwise reach the learner in the other order, and it keeps
+        // the last.
+        let mut stdin = self.learner_stdin.lock().await;
         let fleet = {
             let mut record = self.record.lock().expect("run record lock");
             let hosts = record.wanted_fleet() - record.local;
@@ -287,17 +285,19 @@ impl RunHandle {
             record.wanted_fleet()
         };
         self.event(format!("scale to {actors} actors requested (at the next epoch boundary)"));
-        self.tell_learner(&LearnerCommand::Scale { actors: fleet }).await;
+        write_command(&mut stdin, &LearnerCommand::Scale { actors: fleet }).await;
         Ok(())
     }
 
     /// Asks the learner for the fleet the own actors and the connected hosts make, from
     /// the next epoch boundary (a host joined, was lost or was scaled).
     pub(crate) async fn request_fleet(&self, why: String) {
+        // Under the pipe's lock, as in `request_scale`: the last size sent is the newest.
+        let mut stdin = self.learner_stdin.lock().await;
         let fleet = self.record.lock().expect("run record lock").wanted_fleet();
         self.event(format!("{why}: fleet of {fleet} actors requested (at the next epoch boundary)"));
         if fleet > 0 {
-            self.tell_learner(&LearnerCommand::Scale { actors: fleet }).await;
+            write_command(&mut stdin, &LearnerCommand::Scale { actors: fleet }).await;
         }
     }
 
@@ -736,6 +736,16 @@ fn assign_hosts(record: &mut Record, first: u32, fleet: u32) -> Vec<(u32, u32)> 
         started.extend(actors);
     }
     started
+}
+
+/// Writes `command` as one line to the learner's stdin; a broken pipe closes it for good.
+async fn write_command(stdin: &mut Option<ChildStdin>, command: &LearnerCommand) {
+    if let Some(pipe) = stdin.as_mut() {
+        let line = format!("{}\n", serde_json::to_string(command).expect("a command should serialise"));
+        if pipe.write_all(line.as_bytes()).await.is_err() || pipe.flush().await.is_err() {
+            *stdin = None;
+        }
+    }
 }
 
 #[cfg(test)]
