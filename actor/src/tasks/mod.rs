@@ -31,6 +31,16 @@ use praxis_policy::rng::Rng;
 
 include!(concat!(env!("OUT_DIR"), "/scenes.rs"));
 
+/// Declares every scene file as a module and lists their scenes in `SCENES`.
+macro_rules! declare {
+    ($($name:ident),*) => {
+        $(mod $name;)*
+        /// Every scene file's scene.
+        const SCENES: &[&Scene] = &[$(&$name::SCENE),*];
+    };
+}
+scenes!(declare);
+
 pub use complex_hook::{HOOK_HANDLE_HALF, HOOK_TIP_CENTRE, HOOK_TIP_HALF, ObjectShape};
 pub use praxis_proto::config::{EnvConfig, EnvRandomize, Task, Variant};
 pub use pyramid_stack::BIG_CUBE_HALF;

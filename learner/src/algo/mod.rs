@@ -19,6 +19,16 @@ use crate::trajectory::{EpisodeStats, EpisodeTracker};
 
 include!(concat!(env!("OUT_DIR"), "/algorithms.rs"));
 
+/// Declares every algorithm module and lists them in `MODULES`.
+macro_rules! declare {
+    ($($name:ident),*) => {
+        $(pub mod $name;)*
+        /// Every algorithm module: its name, the algos it serves and its constructor.
+        pub const MODULES: &[Module] = &[$(Module { name: stringify!($name), algos: $name::ALGOS, build: $name::build }),*];
+    };
+}
+algorithms!(declare);
+
 /// An algorithm module's constructor.
 pub type Builder = fn(&RunConfig, &Device) -> Result<Box<dyn Algorithm>, String>;
 
