@@ -380,8 +380,8 @@ impl Outcome {
         Self {
             runs: BTreeMap::new(),
             walls: BTreeMap::new(),
-            machines: BTreeSet::new(),
-            commits: BTreeSet::new(),
+            machines: BTreeMap::new(),
+            commits: BTreeMap::new(),
             provenance: BTreeMap::new(),
             epochs,
             started,
@@ -392,8 +392,8 @@ impl Outcome {
     fn add(&mut self, task: Task, label: &str, epochs: Vec<EpochMetrics>, wall: f64, record: Recorded) {
         self.runs.entry((task, label.to_string())).or_default().push(epochs);
         self.walls.entry((task, label.to_string())).or_default().push(wall);
-        self.machines.insert(record.machine);
-        self.commits.insert(record.commit);
+        self.machines.entry(task).or_default().insert(record.machine);
+        self.commits.entry(task).or_default().insert(record.commit);
         self.provenance.entry((task, label.to_string())).or_default().insert(record.provenance);
     }
 }
@@ -495,8 +495,9 @@ pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
                 let completed = Completed::of(&job.spec, wall, &args.out)?;
                 std::fs::write(job.run_dir.join("bench.json"), serde_json::to_string_pretty(&completed)?)?;
                 eprintln!(
-                    "{what}: {} epochs, final success {:.1}% ({wall:.0} s)",
+                    "{what}: {} epochs, final success {:.1}% (mean of the last 3 epochs; last epoch {:.1}%, {wall:.0} s)",
                     run.len(),
+                    100.0 * finals(std::slice::from_ref(&run)).first().copied().unwrap_or(0.0),
                     100.0 * run.last().map_or(0.0, |e| e.success_rate)
                 );
                 (run, wall)
@@ -526,14 +527,21 @@ fn write_summary(args: &LearnArgs, tasks: &[Task], algos: &[Arm], outcome: &Outc
     let runs_wall: f64 = outcome.walls.values().flatten().sum();
     summary.push_str(&format!(
         "\nmachine: {}; commit: {}; wall time of the runs {runs_wall:.0} s ({provenance}), of this invocation {:.0} s\n",
-        outcome.machines.iter().cloned().collect::<Vec<_>>().join("; "),
-        outcome.commits.iter().cloned().collect::<Vec<_>>().join(", "),
+        joined(&outcome.machines, None, "; "),
+        joined(&outcome.commits, None, ", "),
         outcome.started.elapsed().as_secs_f64()
     ));
     let path = args.out.join(format!("summary-{}.md", args.variant));
     std::fs::write(&path, &summary)?;
     println!("{summary}\nsummary: {}", path.display());
     Ok(())
+}
+
+/// The distinct values of one task's runs (`Some(task)`) or of every task's, joined by `sep`:
+/// a task's table names only the machines and commits its own runs ran on.
+fn joined(by_task: &BTreeMap<Task, BTreeSet<String>>, task: Option<Task>, sep: &str) -> String {
+    let values: BTreeSet<&String> = by_task.iter().filter(|(t, _)| task.is_none_or(|task| **t == task)).flat_map(|(_, v)| v).collect();
+    values.into_iter().cloned().collect::<Vec<_>>().join(sep)
 }
 
 /// Env steps at the end of the first epoch whose success reaches 50 %.
@@ -546,9 +554,9 @@ fn steps_to_half(run: &[EpochMetrics]) -> Option<u64> {
 struct Outcome {
     runs: BTreeMap<(Task, String), Vec<Vec<EpochMetrics>>>,
     walls: BTreeMap<(Task, String), Vec<f64>>,
-    /// The machines and commits the runs ran on, as their bench.json records them.
-    machines: BTreeSet<String>,
-    commits: BTreeSet<String>,
+    /// The machines and commits each task's runs ran on, as their bench.json records them.
+    machines: BTreeMap<Task, BTreeSet<String>>,
+    commits: BTreeMap<Task, BTreeSet<String>>,
     /// What each (task, arm label)'s runs learned from beyond their env steps.
     provenance: BTreeMap<(Task, String), BTreeSet<String>>,
     epochs: u32,
@@ -559,7 +567,7 @@ struct Outcome {
 /// `--out`; returns the task's rows of the summary table.
 fn task_report(args: &LearnArgs, task: Task, algos: &[Arm], outcome: &Outcome) -> anyhow::Result<String> {
     let Outcome { runs: results, walls, machines, commits, provenance, epochs, started } = outcome;
-    let machine = machines.iter().cloned().collect::<Vec<_>>().join("; ");
+    let machine = joined(machines, Some(task), "; ");
     let (epochs, started) = (*epochs, *started);
     // The table: success at equal env steps (quarters of the budget), smoothed over 3 epochs.
     let checkpoints: Vec<usize> = [0.25, 0.5, 0.75, 1.0].iter().map(|f| ((epochs as f64 * f).ceil() as usize).max(1) - 1).collect();
@@ -656,7 +664,7 @@ fn task_report(args: &LearnArgs, task: Task, algos: &[Arm], outcome: &Outcome) -
     table.push_str(&format!(
         "\nmachine: {}; commit: {}; wall time of the runs {runs_wall:.0} s, of this invocation {:.0} s\n",
         machine,
-        commits.iter().cloned().collect::<Vec<_>>().join(", "),
+        joined(commits, Some(task), ", "),
         started.elapsed().as_secs_f64()
     ));
     let plot = args.out.join(format!("{task}-{}.svg", args.variant));

@@ -239,3 +239,17 @@ fn the_commit_is_dirty_only_for_changes_outside_the_benchmark_folder() {
     assert_eq!(commit_in(&repo, &repo.join("out")).unwrap(), format!("{head}+dirty"));
     std::fs::remove_dir_all(&repo).unwrap();
 }
+
+/// A task's table names the commits of its own runs; the summary names every task's.
+#[test]
+fn a_tasks_table_names_only_the_commits_its_runs_ran_at() {
+    let mut outcome = Outcome::new(1, Instant::now());
+    let record = |commit: &str| Recorded { machine: "m".into(), provenance: "p".into(), commit: commit.into() };
+    outcome.add(Task::SlipperyPush, "dsr", Vec::new(), 1.0, record("aaa"));
+    outcome.add(Task::SlipperyPush, "ppo", Vec::new(), 1.0, record("bbb"));
+    outcome.add(Task::TableCleanup, "dsr", Vec::new(), 1.0, record("ccc"));
+    assert_eq!(joined(&outcome.commits, Some(Task::SlipperyPush), ", "), "aaa, bbb");
+    assert_eq!(joined(&outcome.commits, Some(Task::TableCleanup), ", "), "ccc");
+    assert_eq!(joined(&outcome.commits, None, ", "), "aaa, bbb, ccc");
+    assert_eq!(joined(&outcome.machines, None, "; "), "m");
+}
