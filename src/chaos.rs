@@ -224,7 +224,7 @@ fn audit_metrics(run_dir: &Path) -> anyhow::Result<(u32, u64, u64, u64, u64)> {
 }
 
 pub fn chaos(args: ChaosArgs) -> anyhow::Result<()> {
-    let algo = args.algo.unwrap_or(if args.task.info().dataset.is_some() { Algo::Dsr } else { Algo::Ppo });
+    let algo = args.algo.unwrap_or(Algo::default_for(args.task));
     if args.actors == 0 || args.max_actors < args.actors.max(2) {
         bail!("--actors {} --max-actors {}: need 1 <= actors <= max_actors and max_actors >= 2", args.actors, args.max_actors);
     }
@@ -234,7 +234,8 @@ pub fn chaos(args: ChaosArgs) -> anyhow::Result<()> {
     if let Some(n) = args.faults.filter(|&n| n < KINDS.len() as u64) {
         bail!("--faults {n}: must be at least {}, one of each kind", KINDS.len());
     }
-    let skills = if algo.needs_skills(praxis_proto::config::HippoConfig::default().latents) {
+    let spec = RunSpec { task: args.task.to_string(), algo: algo.to_string(), ..Default::default() };
+    let skills = if praxis_coordinator::spec::needs_skills(&spec) {
         crate::pretrain::skills_for(args.task, args.skills.as_deref(), algo)?
     } else {
         String::new()
@@ -243,158 +244,39 @@ pub fn chaos(args: ChaosArgs) -> anyhow::Result<()> {
     runtime.block_on(run(args, algo, skills))
 }
 
-async fn run(args: ChaosArgs, algo: Algo, skills: String) -> anyhow::Result<()> {
-    let runs_root = std::env::temp_dir().join(format!("praxis-chaos-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&runs_root);
-    std::fs::create_dir_all(&runs_root)?;
-    let mut spec = RunSpec { skills, ..Default::default() };
-    let skills_root = crate::client::skills_root_of(&mut spec)?;
-    let skills = spec.skills;
-    let mut server = Server::start(&runs_root, &skills_root)?;
-    let mut client = connect(&server.address).await?;
-    let run_id = format!("chaos-{}-{}", args.seed, std::process::id());
-    let spec = RunSpec {
-        task: args.task.to_string(),
-        algo: algo.to_string(),
-        variant: if algo.is_hierarchical() { "downstream".into() } else { String::new() },
-        skills,
-        actors: args.actors,
-        epochs: 1_000_000,
-        steps_per_epoch: args.steps_per_epoch,
-        seed: args.seed,
-        actor_patience_s: 2.0,
-        run_id: run_id.clone(),
-        ..Default::default()
-    };
-    let status = client
-        .start_run(StartRunRequest { spec: Some(spec) })
-        .await
-        .map_err(|s| anyhow::anyhow!("StartRun: {}", s.message()))?
-        .into_inner();
-    let run_dir = PathBuf::from(&status.run_dir);
-    println!("praxis bench chaos: {} / {algo}, {} min, seed {}, run {}", args.task, args.minutes, args.seed, status.run_dir);
-    let mut epoch = next_epoch(&mut client, &run_id, 0).await?;
+/// A chaos run in progress: its coordinator (restarted when a fault kills it), a client of
+/// it, the run, and what recovering from the faults left behind.
+struct Chaos {
+    runs_root: PathBuf,
+    skills_root: PathBuf,
+    server: Server,
+    client: Client,
+    run_id: String,
+    run_dir: PathBuf,
+    actors: u32,
+    orphans: u64,
+}
 
-    let mut rng = Rng::stream(args.seed, 0x4348_414f, 0);
-    let mut first_round: Vec<usize> = (0..KINDS.len()).collect();
-    rng.shuffle(&mut first_round);
-    // One of each kind first; a kind that cannot be injected right now (no live actor)
-    // stays at the front until it is.
-    let mut first_round = std::collections::VecDeque::from(first_round);
-    let mut faults: BTreeMap<&str, u64> = KINDS.iter().map(|k| (*k, 0)).collect();
-    let mut lost: BTreeMap<&str, Vec<f64>> = BTreeMap::new();
-    let mut orphans = 0u64;
-    let mut actors = args.actors;
-    let started = Instant::now();
-    let deadline = started + Duration::from_secs_f64(args.minutes * 60.0);
-    let mut n = 0u64;
-    while args.faults.is_none_or(|wanted| n < wanted) {
-        if Instant::now() >= deadline {
-            if let Some(wanted) = args.faults {
-                bail!("--minutes {} passed after {n} of --faults {wanted} ({faults:?})", args.minutes);
-            }
-            break;
-        }
-        tokio::time::sleep(Duration::from_secs_f64(rng.range(2.0, 5.0))).await;
-        let kind = match first_round.front() {
-            Some(&kind) => kind,
-            None => {
-                let mut pick = rng.next_u64() % WEIGHTS.iter().sum::<u64>();
-                WEIGHTS
-                    .iter()
-                    .position(|&w| {
-                        if pick < w {
-                            true
-                        } else {
-                            pick -= w;
-                            false
-                        }
-                    })
-                    .expect("a weight is picked")
-            }
-        };
-        let status = get(&mut client, &run_id).await?;
-        if status.state != RunState::Running as i32 {
-            let events = status.events.iter().rev().take(8).rev().cloned().collect::<Vec<_>>().join("\n  ");
-            bail!("the run is {:?} after {n} faults ({faults:?}): {}\nlast events:\n  {events}", status.state(), status.error);
-        }
-        epoch = epoch.max(status.epoch);
-        let live: Vec<(u32, u32)> = status.processes.iter().filter(|p| p.role == "actor" && p.alive).map(|p| (p.actor_id, p.pid)).collect();
-        let learner = status.processes.iter().find(|p| p.role == "learner").map(|p| p.pid);
-        let at = Instant::now();
-        match KINDS[kind] {
-            "kill_actor" | "stall_actor" if live.is_empty() => continue,
-            "kill_actor" => signal(live[(rng.next_u64() % live.len() as u64) as usize].1, libc::SIGKILL),
-            "stall_actor" => {
-                let (actor_id, pid) = live[(rng.next_u64() % live.len() as u64) as usize];
-                signal(pid, libc::SIGSTOP);
-                let events = status.events.len();
-                let stalled = poll(&format!("actor {actor_id} reported stalled and killed"), RECOVERY_TIMEOUT, async || {
-                    let s = get(&mut client, &run_id).await.ok()?;
-                    let reported = s.events.iter().skip(events).any(|e| e.contains(&format!("waiting on actor {actor_id} ")));
-                    let gone = !Path::new(&format!("/proc/{pid}")).exists()
-                        || std::fs::read_to_string(format!("/proc/{pid}/stat")).is_ok_and(|st| st.contains(") Z "));
-                    (reported && gone).then_some(())
-                })
-                .await;
-                signal(pid, libc::SIGCONT);
-                stalled?;
-            }
-            "scale" => {
-                let to = loop {
-                    let to = 1 + (rng.next_u64() % u64::from(args.max_actors)) as u32;
-                    if to != actors {
-                        break to;
-                    }
-                };
-                client
-                    .scale_actors(ScaleActorsRequest { run_id: run_id.clone(), actors: to, host: String::new() })
-                    .await
-                    .map_err(|s| anyhow::anyhow!("ScaleActors {to}: {}", s.message()))?;
-                actors = to;
-            }
-            "kill_learner" => {
-                signal(learner.context("the run has no learner")?, libc::SIGKILL);
-                poll("the run to fail", RECOVERY_TIMEOUT, async || {
-                    get(&mut client, &run_id).await.ok().filter(|s| s.state != RunState::Running as i32).map(|_| ())
-                })
-                .await?;
-                wait_for_no_processes(&run_dir, &mut orphans).await?;
-                resume(&mut client, &status.run_dir).await?;
-            }
-            "kill_coordinator" => {
-                signal(server.child.id(), libc::SIGKILL);
-                let _ = server.child.wait();
-                wait_for_no_processes(&run_dir, &mut orphans).await?;
-                let killed = std::mem::replace(&mut server, Server::start(&runs_root, &skills_root)?);
-                drop(killed);
-                client = connect(&server.address).await?;
-                resume(&mut client, &status.run_dir).await?;
-            }
-            _ => unreachable!("every kind is handled"),
-        }
-        if first_round.front() == Some(&kind) {
-            first_round.pop_front();
-        }
-        n += 1;
-        *faults.get_mut(KINDS[kind]).expect("a known kind") += 1;
-        epoch = next_epoch(&mut client, &run_id, epoch).await.with_context(|| format!("after {} at epoch {epoch}", KINDS[kind]))?;
-        lost.entry(KINDS[kind]).or_default().push(at.elapsed().as_secs_f64());
-    }
-    let stopped =
-        client.stop_run(StopRunRequest { run_id: run_id.clone() }).await.map_err(|s| anyhow::anyhow!("StopRun: {}", s.message()))?;
-    drop(stopped);
-    poll("the run to stop", RECOVERY_TIMEOUT, async || {
-        get(&mut client, &run_id).await.ok().filter(|s| s.state != RunState::Running as i32).map(|_| ())
-    })
-    .await?;
+/// What the faults of a chaos run were and cost: each kind's count and the seconds from
+/// each one to the next finished epoch.
+#[derive(Default)]
+struct Tally {
+    faults: BTreeMap<&'static str, u64>,
+    lost: BTreeMap<&'static str, Vec<f64>>,
+}
+
+async fn run(args: ChaosArgs, algo: Algo, skills: String) -> anyhow::Result<()> {
+    let mut chaos = Chaos::start(&args, algo, skills).await?;
+    let tally = chaos.inject_faults(&args).await?;
+    chaos.stop().await?;
+    let Chaos { runs_root, run_id, run_dir, orphans, server, .. } = chaos;
     drop(server);
     tokio::time::sleep(Duration::from_millis(200)).await;
     let orphans = orphans + processes_naming(&run_dir).len() as u64;
     let shm_left = praxis_proto::services::all_run_files(&run_id).len() as u64;
     let (epochs_completed, epochs_missing, epochs_duplicated, wrong_version_accepted, steps_mismatch_epochs) = audit_metrics(&run_dir)?;
     let mean = |v: &Vec<f64>| v.iter().sum::<f64>() / v.len().max(1) as f64;
-    let seconds_to_next_epoch: BTreeMap<&str, f64> = lost.iter().map(|(k, v)| (*k, (mean(v) * 100.0).round() / 100.0)).collect();
+    let seconds_to_next_epoch: BTreeMap<&str, f64> = tally.lost.iter().map(|(k, v)| (*k, (mean(v) * 100.0).round() / 100.0)).collect();
     let ok = [epochs_missing, epochs_duplicated, wrong_version_accepted, steps_mismatch_epochs, shm_left, orphans].iter().all(|&v| v == 0);
     println!(
         "{}",
@@ -404,7 +286,7 @@ async fn run(args: ChaosArgs, algo: Algo, skills: String) -> anyhow::Result<()> 
             "algo": algo.to_string(),
             "minutes": args.minutes,
             "seed": args.seed,
-            "faults": faults,
+            "faults": tally.faults,
             "epochs_completed": epochs_completed,
             "epochs_missing": epochs_missing,
             "epochs_duplicated": epochs_duplicated,
@@ -422,4 +304,181 @@ async fn run(args: ChaosArgs, algo: Algo, skills: String) -> anyhow::Result<()> 
     }
     let _ = std::fs::remove_dir_all(&runs_root);
     Ok(())
+}
+
+impl Chaos {
+    /// Starts a coordinator on a fresh runs root and the run on it, with the skills file
+    /// (if any) served from its own folder.
+    async fn start(args: &ChaosArgs, algo: Algo, skills: String) -> anyhow::Result<Self> {
+        let runs_root = std::env::temp_dir().join(format!("praxis-chaos-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&runs_root);
+        std::fs::create_dir_all(&runs_root)?;
+        let mut spec = RunSpec { skills, ..Default::default() };
+        let skills_root = crate::client::skills_root_of(&mut spec)?;
+        let skills = spec.skills;
+        let server = Server::start(&runs_root, &skills_root)?;
+        let mut client = connect(&server.address).await?;
+        let run_id = format!("chaos-{}-{}", args.seed, std::process::id());
+        let spec = RunSpec {
+            task: args.task.to_string(),
+            algo: algo.to_string(),
+            variant: if algo.is_hierarchical() { "downstream".into() } else { String::new() },
+            skills,
+            actors: args.actors,
+            epochs: 1_000_000,
+            steps_per_epoch: args.steps_per_epoch,
+            seed: Some(args.seed),
+            actor_patience_s: 2.0,
+            run_id: run_id.clone(),
+            ..Default::default()
+        };
+        let status = client
+            .start_run(StartRunRequest { spec: Some(spec) })
+            .await
+            .map_err(|s| anyhow::anyhow!("StartRun: {}", s.message()))?
+            .into_inner();
+        println!("praxis bench chaos: {} / {algo}, {} min, seed {}, run {}", args.task, args.minutes, args.seed, status.run_dir);
+        let run_dir = PathBuf::from(&status.run_dir);
+        Ok(Self { runs_root, skills_root, server, client, run_id, run_dir, actors: args.actors, orphans: 0 })
+    }
+
+    /// Injects faults until `--faults` of them (one of each kind first) or `--minutes`
+    /// pass, each followed by the next finished epoch.
+    async fn inject_faults(&mut self, args: &ChaosArgs) -> anyhow::Result<Tally> {
+        let mut epoch = next_epoch(&mut self.client, &self.run_id, 0).await?;
+        let mut rng = Rng::stream(args.seed, 0x4348_414f, 0);
+        let mut first_round: Vec<usize> = (0..KINDS.len()).collect();
+        rng.shuffle(&mut first_round);
+        // One of each kind first; a kind that cannot be injected right now (no live actor)
+        // stays at the front until it is.
+        let mut first_round = std::collections::VecDeque::from(first_round);
+        let mut tally = Tally { faults: KINDS.iter().map(|k| (*k, 0)).collect(), ..Tally::default() };
+        let deadline = Instant::now() + Duration::from_secs_f64(args.minutes * 60.0);
+        let mut n = 0u64;
+        while args.faults.is_none_or(|wanted| n < wanted) {
+            if Instant::now() >= deadline {
+                if let Some(wanted) = args.faults {
+                    bail!("--minutes {} passed after {n} of --faults {wanted} ({:?})", args.minutes, tally.faults);
+                }
+                break;
+            }
+            tokio::time::sleep(Duration::from_secs_f64(rng.range(2.0, 5.0))).await;
+            let kind = first_round.front().copied().unwrap_or_else(|| weighted_kind(&mut rng));
+            let status = get(&mut self.client, &self.run_id).await?;
+            if status.state != RunState::Running as i32 {
+                let events = status.events.iter().rev().take(8).rev().cloned().collect::<Vec<_>>().join("\n  ");
+                bail!("the run is {:?} after {n} faults ({:?}): {}\nlast events:\n  {events}", status.state(), tally.faults, status.error);
+            }
+            epoch = epoch.max(status.epoch);
+            let at = Instant::now();
+            if !self.inject(KINDS[kind], &status, &mut rng, args.max_actors).await? {
+                continue;
+            }
+            if first_round.front() == Some(&kind) {
+                first_round.pop_front();
+            }
+            n += 1;
+            *tally.faults.get_mut(KINDS[kind]).expect("a known kind") += 1;
+            epoch = next_epoch(&mut self.client, &self.run_id, epoch)
+                .await
+                .with_context(|| format!("after {} at epoch {epoch}", KINDS[kind]))?;
+            tally.lost.entry(KINDS[kind]).or_default().push(at.elapsed().as_secs_f64());
+        }
+        Ok(tally)
+    }
+
+    /// Injects one fault of `kind` into the run as `status` shows it, and waits for what
+    /// recovering from it needs; `false` when it cannot be injected now (no live actor).
+    async fn inject(&mut self, kind: &str, status: &RunStatus, rng: &mut Rng, max_actors: u32) -> anyhow::Result<bool> {
+        let live: Vec<(u32, u32)> = status.processes.iter().filter(|p| p.role == "actor" && p.alive).map(|p| (p.actor_id, p.pid)).collect();
+        let learner = status.processes.iter().find(|p| p.role == "learner").map(|p| p.pid);
+        let run_id = self.run_id.clone();
+        match kind {
+            "kill_actor" | "stall_actor" if live.is_empty() => return Ok(false),
+            "kill_actor" => signal(live[(rng.next_u64() % live.len() as u64) as usize].1, libc::SIGKILL),
+            "stall_actor" => {
+                let (actor_id, pid) = live[(rng.next_u64() % live.len() as u64) as usize];
+                signal(pid, libc::SIGSTOP);
+                let events = status.events.len();
+                let client = &mut self.client;
+                let stalled = poll(&format!("actor {actor_id} reported stalled and killed"), RECOVERY_TIMEOUT, async || {
+                    let s = get(client, &run_id).await.ok()?;
+                    let reported = s.events.iter().skip(events).any(|e| e.contains(&format!("waiting on actor {actor_id} ")));
+                    let gone = !Path::new(&format!("/proc/{pid}")).exists()
+                        || std::fs::read_to_string(format!("/proc/{pid}/stat")).is_ok_and(|st| st.contains(") Z "));
+                    (reported && gone).then_some(())
+                })
+                .await;
+                signal(pid, libc::SIGCONT);
+                stalled?;
+            }
+            "scale" => {
+                let to = loop {
+                    let to = 1 + (rng.next_u64() % u64::from(max_actors)) as u32;
+                    if to != self.actors {
+                        break to;
+                    }
+                };
+                self.client
+                    .scale_actors(ScaleActorsRequest { run_id: run_id.clone(), actors: to, host: String::new() })
+                    .await
+                    .map_err(|s| anyhow::anyhow!("ScaleActors {to}: {}", s.message()))?;
+                self.actors = to;
+            }
+            "kill_learner" => {
+                signal(learner.context("the run has no learner")?, libc::SIGKILL);
+                let client = &mut self.client;
+                poll("the run to fail", RECOVERY_TIMEOUT, async || {
+                    get(client, &run_id).await.ok().filter(|s| s.state != RunState::Running as i32).map(|_| ())
+                })
+                .await?;
+                wait_for_no_processes(&self.run_dir, &mut self.orphans).await?;
+                resume(&mut self.client, &status.run_dir).await?;
+            }
+            "kill_coordinator" => {
+                signal(self.server.child.id(), libc::SIGKILL);
+                let _ = self.server.child.wait();
+                wait_for_no_processes(&self.run_dir, &mut self.orphans).await?;
+                let killed = std::mem::replace(&mut self.server, Server::start(&self.runs_root, &self.skills_root)?);
+                drop(killed);
+                self.client = connect(&self.server.address).await?;
+                resume(&mut self.client, &status.run_dir).await?;
+            }
+            _ => unreachable!("every kind is handled"),
+        }
+        Ok(true)
+    }
+
+    /// Stops the run and waits for it to end.
+    async fn stop(&mut self) -> anyhow::Result<()> {
+        let run_id = self.run_id.clone();
+        let stopped = self
+            .client
+            .stop_run(StopRunRequest { run_id: run_id.clone() })
+            .await
+            .map_err(|s| anyhow::anyhow!("StopRun: {}", s.message()))?;
+        drop(stopped);
+        let client = &mut self.client;
+        poll("the run to stop", RECOVERY_TIMEOUT, async || {
+            get(client, &run_id).await.ok().filter(|s| s.state != RunState::Running as i32).map(|_| ())
+        })
+        .await?;
+        Ok(())
+    }
+}
+
+/// A kind drawn by its weight (after the first round).
+fn weighted_kind(rng: &mut Rng) -> usize {
+    let mut pick = rng.next_u64() % WEIGHTS.iter().sum::<u64>();
+    WEIGHTS
+        .iter()
+        .position(|&w| {
+            if pick < w {
+                true
+            } else {
+                pick -= w;
+                false
+            }
+        })
+        .expect("a weight is picked")
 }

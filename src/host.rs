@@ -34,8 +34,7 @@ use tokio::sync::mpsc;
 use tokio_stream::wrappers::ReceiverStream;
 use tracing::{info, warn};
 
-use crate::ActorCount;
-use crate::client::TokenFromEnv;
+use crate::client::{ActorCount, TokenFromEnv};
 
 /// Flags of `praxis host`.
 #[derive(Debug, Args)]

@@ -25,7 +25,6 @@ pub mod pretrain;
 pub mod render;
 pub mod spec_file;
 
-use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -42,8 +41,7 @@ fn render_checkpoint(
     Ok((image.to_png(), image.width, image.height))
 }
 
-/// Default address of `praxis serve` and of the client commands.
-pub const DEFAULT_SERVER: &str = "127.0.0.1:50051";
+pub use client::DEFAULT_SERVER;
 
 #[derive(Debug, Parser)]
 #[command(name = "praxis", version, about = "Train hierarchical skill-based robot policies on an actor-learner runtime")]
@@ -64,11 +62,11 @@ pub enum LogFormat {
 #[derive(Debug, Subcommand)]
 pub enum Command {
     /// Train a policy: starts an in-process coordinator unless --server is given.
-    Train(TrainArgs),
+    Train(client::TrainArgs),
     /// Continue a failed or stopped run from its latest checkpoint.
-    Resume(ResumeArgs),
+    Resume(client::ResumeArgs),
     /// Serve the coordinator's gRPC API.
-    Serve(ServeArgs),
+    Serve(client::ServeArgs),
     /// An actor host on another machine: joins a coordinator, runs actors for its runs,
     /// relays their segments and the weights over gRPC.
     Host(host::HostArgs),
@@ -79,11 +77,11 @@ pub enum Command {
         server: String,
     },
     /// Show one run, or list every run.
-    Status(RunRef),
+    Status(client::RunRef),
     /// Follow a run's epochs live.
-    Watch(RunRef),
+    Watch(client::RunRef),
     /// Stop a run and clean up its processes and shared memory.
-    Stop(RunRef),
+    Stop(client::RunRef),
     /// Record scripted demonstrations into a cached safetensors dataset.
     Demos(demos::DemosArgs),
     /// Extract skills (VAE + prior) and BC policies from demonstrations, cached by content.
@@ -133,162 +131,6 @@ pub enum Command {
     },
 }
 
-/// The actor count: a number or `auto` (one per available core).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum ActorCount {
-    Auto,
-    Count(u32),
-}
-
-impl std::str::FromStr for ActorCount {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "auto" => Ok(Self::Auto),
-            n => match n.parse::<u32>() {
-                Ok(0) | Err(_) => Err(format!("--actors {n:?}: expected a positive number or \"auto\"")),
-                Ok(n) => Ok(Self::Count(n)),
-            },
-        }
-    }
-}
-
-/// Flags of `praxis train`; every one left out comes from `--config`, then `--set`, then
-/// the built-in defaults.
-#[derive(Debug, Args)]
-pub struct TrainArgs {
-    /// A run spec in TOML (see `praxis_proto`'s `RunConfig` for the fields).
-    #[arg(long)]
-    pub config: Option<PathBuf>,
-    /// Override one field of the spec: `--set ppo.clip=0.1` (repeatable).
-    #[arg(long = "set", value_name = "KEY=VALUE")]
-    pub sets: Vec<String>,
-    /// Task the actors simulate: reach, slippery_push, table_cleanup, pyramid_stack,
-    /// complex_hook [default: slippery_push].
-    #[arg(long)]
-    pub task: Option<praxis_proto::config::Task>,
-    /// Task variant: source or downstream [default: downstream for skill-based algos, else source].
-    #[arg(long)]
-    pub variant: Option<praxis_proto::config::Variant>,
-    /// Learning algorithm: dsr, no_refinement, direct_refinement, reskill, spirl, ppo,
-    /// ppo_bc, hippo [default: dsr for tasks with demonstrations, ppo for reach].
-    #[arg(long)]
-    pub algo: Option<praxis_proto::config::Algo>,
-    /// Skills file of `praxis pretrain` [default: made (or reused) from the task's dataset].
-    #[arg(long)]
-    pub skills: Option<PathBuf>,
-    /// Actor processes: a number, or "auto" for one per available core [default: auto].
-    #[arg(long)]
-    pub actors: Option<ActorCount>,
-    /// Environments each actor steps in lockstep [default: 8].
-    #[arg(long)]
-    pub envs_per_actor: Option<u32>,
-    /// Epochs to train [default: 20; 500 for the main job, with no task and no algo].
-    #[arg(long)]
-    pub epochs: Option<u32>,
-    /// Environment steps per epoch, over all actors [default: 4096].
-    #[arg(long)]
-    pub steps_per_epoch: Option<u64>,
-    /// Environment steps per rollout segment [default: 16; the skill horizon H for skill-based algos; hippo's longest period for hippo].
-    #[arg(long)]
-    pub segment_steps: Option<u32>,
-    /// Seed of every random stream of the run [default: 1].
-    #[arg(long)]
-    pub seed: Option<u64>,
-    /// Threads of the learner's update: a number, or "auto" for one per available core
-    /// [default: auto].
-    #[arg(long)]
-    pub learner_threads: Option<ActorCount>,
-    /// The newest checkpoints the run keeps (older `epoch-*` folders are deleted)
-    /// [default: 5].
-    #[arg(long)]
-    pub keep_checkpoints: Option<u32>,
-    /// The run's folder [default: runs/<run-id>/].
-    #[arg(long)]
-    pub run_dir: Option<PathBuf>,
-    /// The run's id [default: <task>-<date>-<time>-<random>].
-    #[arg(long)]
-    pub run_id: Option<String>,
-    /// A running `praxis serve` to start the run on, instead of an in-process coordinator.
-    #[arg(long)]
-    pub server: Option<String>,
-}
-
-#[derive(Debug, Args)]
-pub struct ServeArgs {
-    /// Address to bind; a non-loopback address needs a bearer token.
-    #[arg(long, default_value = DEFAULT_SERVER)]
-    pub bind: SocketAddr,
-    /// File holding the bearer token every RPC must carry (`authorization: Bearer <token>`);
-    /// default: the `PRAXIS_TOKEN` variable. Clients send `PRAXIS_TOKEN`.
-    #[arg(long)]
-    pub token_file: Option<PathBuf>,
-    /// Refuse to start without a token, also on loopback (where no token is the default,
-    /// for one user's own machine).
-    #[arg(long)]
-    pub require_token: bool,
-    /// File of host credentials, one `NAME TOKEN` a line (`#` starts a comment): a host
-    /// sending TOKEN may only join runs (praxis.v1.Hosts), and only as host NAME; NAME `*`
-    /// is a fleet credential, any name. A host's slot in a run takes back only the
-    /// credential it joined with. Needs an admin token.
-    #[arg(long, value_name = "FILE")]
-    pub host_credentials: Option<PathBuf>,
-    /// The server's TLS certificate chain (PEM); with --tls-key, every connection is TLS.
-    #[arg(long, value_name = "FILE", requires = "tls_key")]
-    pub tls_cert: Option<PathBuf>,
-    /// The private key of --tls-cert (PEM).
-    #[arg(long, value_name = "FILE", requires = "tls_cert")]
-    pub tls_key: Option<PathBuf>,
-    /// A CA (PEM) whose certificate every client must present (mutual TLS).
-    #[arg(long, value_name = "FILE", requires = "tls_cert")]
-    pub tls_client_ca: Option<PathBuf>,
-    /// Folder of runs that do not name a run_dir.
-    #[arg(long, default_value = "runs")]
-    pub runs_root: PathBuf,
-    /// Folder every skills file a run names must lie in (a path relative to it, or an
-    /// absolute one inside it): where `praxis pretrain` caches them by default.
-    #[arg(long, default_value = crate::client::CACHE_DIR)]
-    pub skills_root: PathBuf,
-    /// Runs running or starting at once; past it StartRun and ResumeRun are refused
-    /// (RESOURCE_EXHAUSTED).
-    #[arg(long, default_value_t = praxis_coordinator::Limits::default().max_runs)]
-    pub max_runs: usize,
-    /// Open WatchRun streams per run.
-    #[arg(long, default_value_t = praxis_coordinator::Limits::default().max_watchers_per_run)]
-    pub max_watchers_per_run: usize,
-    /// MiB the run store must have free for a run to start or resume.
-    #[arg(long, default_value_t = praxis_coordinator::Limits::default().min_free_bytes >> 20)]
-    pub min_free_mb: u64,
-    /// The largest request the control service decodes, in KiB.
-    #[arg(long, default_value_t = praxis_coordinator::Limits::default().max_message_bytes >> 10)]
-    pub max_message_kb: usize,
-    /// MiB the runs root may hold for a run to start or resume there; 0 = no cap.
-    #[arg(long, default_value_t = praxis_coordinator::Limits::default().max_store_bytes >> 20)]
-    pub max_store_mb: u64,
-    /// Evaluate calls running at once; past it Evaluate is refused (RESOURCE_EXHAUSTED).
-    #[arg(long, default_value_t = praxis_coordinator::Limits::default().max_evaluations)]
-    pub max_evaluations: usize,
-    /// Named snapshots (Checkpoint calls) one run may hold; past it Checkpoint is refused.
-    #[arg(long, default_value_t = praxis_coordinator::Limits::default().max_snapshots_per_run)]
-    pub max_snapshots_per_run: usize,
-    /// Finished runs kept in memory and listed by ListRuns; older ones are still found in
-    /// their folders by GetRun and ResumeRun.
-    #[arg(long, default_value_t = praxis_coordinator::Limits::default().max_finished_runs)]
-    pub max_finished_runs: usize,
-}
-
-#[derive(Debug, Args)]
-pub struct ResumeArgs {
-    /// The run's folder.
-    pub run_dir: PathBuf,
-    /// Actor processes of the resumed run [default: as before].
-    #[arg(long)]
-    pub actors: Option<u32>,
-    /// A running `praxis serve` to resume the run on, instead of an in-process coordinator.
-    #[arg(long)]
-    pub server: Option<String>,
-}
-
 #[derive(Debug, Args)]
 pub struct EvaluateArgs {
     /// The run's folder.
@@ -317,15 +159,6 @@ pub struct PlotArgs {
     /// The image to write: SVG when it ends in `.svg`, PNG otherwise.
     #[arg(long, default_value = "learning_curves.png")]
     pub out: PathBuf,
-}
-
-#[derive(Debug, Args)]
-pub struct RunRef {
-    /// The run (for `status`: omit to list every run).
-    pub run_id: Option<String>,
-    /// The coordinator's address.
-    #[arg(long, default_value = DEFAULT_SERVER)]
-    pub server: String,
 }
 
 fn init_tracing(format: LogFormat, default_level: &str) {

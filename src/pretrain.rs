@@ -172,7 +172,7 @@ pub fn skills_with_horizons(task: Task, given: Option<&Path>, horizons: &[usize]
 /// Part of the cache key: bumped whenever pretraining computes other numbers from the same
 /// dataset and settings, so skills cached by an older build are made again rather than
 /// reused (a fresh clone and a warm cache would train on different skills). 2: the
-/// networks' own tanh (`praxis_policy::nets::tanh`, issue 10).
+/// networks' own tanh (`praxis_policy::nets::tanh`).
 const NUMERICS: u32 = 2;
 
 fn cached(path: &Path, dataset_crc32: u32) -> Option<SkillsFile> {
@@ -183,32 +183,7 @@ fn cached(path: &Path, dataset_crc32: u32) -> Option<SkillsFile> {
 /// Runs `praxis pretrain`; returns the skills file's path.
 pub fn run(args: &PretrainArgs) -> anyhow::Result<PathBuf> {
     let kind = args.demos.dataset;
-    if args.horizon == 0 || args.horizon > 1024 {
-        bail!("--horizon {}: must be in 1..=1024", args.horizon);
-    }
-    if let Some(horizons) = &args.horizons {
-        let ascending = horizons.windows(2).all(|w| w[0] < w[1]);
-        if horizons.is_empty() || horizons.len() > 8 || !ascending || horizons.iter().any(|&h| h == 0 || h > 1024) {
-            bail!("--horizons {horizons:?}: must be 1 to 8 ascending horizons in 1..=1024");
-        }
-    }
-    if args.latent == 0 || args.latent > 256 {
-        bail!("--latent {}: must be in 1..=256", args.latent);
-    }
-    if args.dagger_rounds > 64 {
-        bail!("--dagger-rounds {}: must be in 0..=64", args.dagger_rounds);
-    }
-    if let Some(rounds) = args.skill_dagger_rounds {
-        if rounds > 64 {
-            bail!("--skill-dagger-rounds {rounds}: must be in 0..=64");
-        }
-        if rounds > 0 && args.multires().is_some() {
-            bail!("--skill-dagger-rounds {rounds}: the skills' DAgger is built for one resolution, not --horizons {:?}", args.horizons);
-        }
-    }
-    if !(args.beta.is_finite() && args.beta >= 0.0) {
-        bail!("--beta {}: must be a finite number ≥ 0", args.beta);
-    }
+    check(args)?;
     let data_path = crate::demos::run(args.demos.clone())?;
     let bytes = std::fs::read(&data_path).with_context(|| format!("reading {}", data_path.display()))?;
     let dataset_crc32 = crc32fast::hash(&bytes);
@@ -258,21 +233,58 @@ pub fn run(args: &PretrainArgs) -> anyhow::Result<PathBuf> {
     let tmp = dir.join("skills.bin.tmp");
     std::fs::write(&tmp, &out.file).with_context(|| format!("writing {}", tmp.display()))?;
     std::fs::rename(&tmp, &path).with_context(|| format!("writing {}", path.display()))?;
-    let v = &out.meta.validation;
+    print_validation(&path, &out.meta, started.elapsed().as_secs_f64());
+    Ok(std::path::absolute(&path)?)
+}
+
+/// The arguments' ranges, each failure naming its flag and value.
+fn check(args: &PretrainArgs) -> anyhow::Result<()> {
+    if args.horizon == 0 || args.horizon > 1024 {
+        bail!("--horizon {}: must be in 1..=1024", args.horizon);
+    }
+    if let Some(horizons) = &args.horizons {
+        let ascending = horizons.windows(2).all(|w| w[0] < w[1]);
+        if horizons.is_empty() || horizons.len() > 8 || !ascending || horizons.iter().any(|&h| h == 0 || h > 1024) {
+            bail!("--horizons {horizons:?}: must be 1 to 8 ascending horizons in 1..=1024");
+        }
+    }
+    if args.latent == 0 || args.latent > 256 {
+        bail!("--latent {}: must be in 1..=256", args.latent);
+    }
+    if args.dagger_rounds > 64 {
+        bail!("--dagger-rounds {}: must be in 0..=64", args.dagger_rounds);
+    }
+    if let Some(rounds) = args.skill_dagger_rounds {
+        if rounds > 64 {
+            bail!("--skill-dagger-rounds {rounds}: must be in 0..=64");
+        }
+        if rounds > 0 && args.multires().is_some() {
+            bail!("--skill-dagger-rounds {rounds}: the skills' DAgger is built for one resolution, not --horizons {:?}", args.horizons);
+        }
+    }
+    if !(args.beta.is_finite() && args.beta >= 0.0) {
+        bail!("--beta {}: must be a finite number ≥ 0", args.beta);
+    }
+    Ok(())
+}
+
+/// What the held-out validation measured of a new skills file at `path`, made in `seconds`.
+fn print_validation(path: &Path, meta: &praxis_proto::skills::SkillsMeta, seconds: f64) {
+    let v = &meta.validation;
     println!(
         "skills: {} ({} segments held out, {:.0} s)\n  reconstruction MSE {:.4} (mean-action baseline {:.4}), KL {:.3}, prior NLL {:.3}",
         path.display(),
         v.segments,
-        started.elapsed().as_secs_f64(),
+        seconds,
         v.reconstruction_mse,
         v.mean_action_mse,
         v.kl,
         v.prior_nll
     );
-    let resolutions: Vec<(String, &praxis_proto::skills::SkillsValidation)> = if out.meta.horizons.is_empty() {
+    let resolutions: Vec<(String, &praxis_proto::skills::SkillsValidation)> = if meta.horizons.is_empty() {
         vec![(String::new(), v)]
     } else {
-        out.meta.horizons.iter().map(|h| format!(" H = {h}")).zip(&out.meta.resolutions).collect()
+        meta.horizons.iter().map(|h| format!(" H = {h}")).zip(&meta.resolutions).collect()
     };
     for (label, r) in &resolutions {
         for (task, t) in &r.per_task {
@@ -286,7 +298,7 @@ pub fn run(args: &PretrainArgs) -> anyhow::Result<PathBuf> {
             );
         }
     }
-    for (h, r) in out.meta.horizons.iter().zip(&out.meta.resolutions) {
+    for (h, r) in meta.horizons.iter().zip(&meta.resolutions) {
         println!(
             "  H = {h:>3}: reconstruction MSE {:.4} (mean-action baseline {:.4}, {:.0} % of it), KL {:.3}, prior NLL {:.3}, {} segments",
             r.reconstruction_mse,
@@ -307,7 +319,6 @@ pub fn run(args: &PretrainArgs) -> anyhow::Result<PathBuf> {
     for (task, success) in &v.skill_success {
         println!("  skills as the policy (z from the prior) {task}: success {:.0} % of source episodes", 100.0 * success);
     }
-    Ok(std::path::absolute(&path)?)
 }
 
 #[cfg(test)]

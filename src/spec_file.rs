@@ -1,7 +1,7 @@
 //! Run specs as TOML files: `praxis train --config run.toml --set ppo.clip=0.1`.
 //!
 //! A file holds any subset of the run spec's fields (the names of `config.toml` in a run
-//! directory): `task`, `variant`, `algo`, `actors` (a number or "auto"),
+//! directory): `preset`, `task`, `variant`, `algo`, `actors` (a number or "auto"),
 //! `envs_per_actor`, `epochs`, `steps_per_epoch`, `segment_steps`, `seed`, `run_dir`,
 //! `run_id`, `skills` (a file of `praxis pretrain`), `learner_threads` (a number or
 //! "auto"), `actor_patience_s`, `keep_checkpoints`, `tensorboard_images`, `max_actors`, and
@@ -26,6 +26,8 @@ use serde::de::DeserializeOwned;
 /// A spec file: every field optional (the built-in defaults fill the rest).
 #[derive(Debug, Default, Deserialize)]
 struct SpecFile {
+    /// A named spec of the registry (`main_job`), which fills the names and epochs left out.
+    preset: Option<String>,
     task: Option<Task>,
     variant: Option<Variant>,
     algo: Option<Algo>,
@@ -147,6 +149,7 @@ impl SpecFile {
     fn into_spec(self, sections: RunSpec) -> RunSpec {
         let name = |n: Option<String>| n.unwrap_or_default();
         RunSpec {
+            preset: name(self.preset),
             task: self.task.map(|t| t.to_string()).unwrap_or_default(),
             variant: self.variant.map(|v| v.to_string()).unwrap_or_default(),
             algo: self.algo.map(|a| a.to_string()).unwrap_or_default(),
@@ -158,7 +161,7 @@ impl SpecFile {
             epochs: self.epochs.map_or(0, NonZeroU32::get),
             steps_per_epoch: self.steps_per_epoch.map_or(0, NonZeroU64::get),
             segment_steps: self.segment_steps.map_or(0, NonZeroU32::get),
-            seed: self.seed.unwrap_or(1),
+            seed: self.seed,
             run_dir: name(self.run_dir),
             run_id: name(self.run_id),
             skills: name(self.skills),

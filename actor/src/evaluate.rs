@@ -101,7 +101,7 @@ pub fn evaluate_with_video(
                 result
             }
             None => {
-                let mut env = make_env_with(config.task, variant, &config.env, env_seed);
+                let mut env = make_env_with(config.task, variant, &config.env, env_seed)?;
                 run_episode(env.as_mut(), &mut policy, task.obs_dim, |_, _| {})?
             }
         };

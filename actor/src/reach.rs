@@ -24,7 +24,7 @@ use rapier3d::prelude::*;
 
 use crate::env::{ActionError, Env, StepOutcome, validate_action};
 use praxis_policy::rng::Rng;
-use praxis_proto::config::EnvConfig;
+use praxis_proto::config::{EnvConfig, Task};
 
 /// Simulated seconds per env step (25 Hz).
 pub const STEP_S: f32 = 0.04;
@@ -113,11 +113,11 @@ impl Env for ReachEnv {
     }
 
     fn obs_dim(&self) -> usize {
-        12
+        Task::Reach.info().obs_dim
     }
 
     fn act_dim(&self) -> usize {
-        4
+        Task::Reach.info().act_dim
     }
 
     fn reset(&mut self, obs: &mut [f32]) {

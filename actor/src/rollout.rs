@@ -20,7 +20,9 @@ use praxis_policy::frozen;
 use praxis_policy::rng::Rng;
 use praxis_proto::actor_state::{self, ActorState, EnvState};
 use praxis_proto::config::RunConfig;
-use praxis_proto::frame::{self, EPOCH_CUT, MARKER_BYTES, MarkerPayload, SUCCESS, Segment, SegmentLayout, TERMINATED, TRUNCATED};
+use praxis_proto::frame::{
+    self, EPOCH_CUT, MARKER_BYTES, MarkerPayload, SUCCESS, Segment, SegmentHeader, SegmentLayout, TERMINATED, TRUNCATED,
+};
 use praxis_proto::ids::{episode, run_tag};
 use praxis_proto::services;
 use praxis_proto::signals;
@@ -174,154 +176,207 @@ fn learner_alive(config: &iceoryx2::config::Config) -> bool {
     alive
 }
 
+/// The actor's ports of its run's services, with what it frames segments with.
+struct Ports {
+    publisher: iceoryx2::port::publisher::Publisher<ipc::Service, [u8], SegmentHeader>,
+    subscriber: iceoryx2::port::subscriber::Subscriber<ipc::Service, [u8], WeightsHeader>,
+    // The services and the node outlive the ports (fields drop in order).
+    _services: (services::Rollouts, services::Weights),
+    _node: Node<ipc::Service>,
+    ice_config: iceoryx2::config::Config,
+    tag: u64,
+    layout: SegmentLayout,
+}
+
+impl Ports {
+    /// Opens the run's services (the learner creates them) and this actor's ports; `None`
+    /// when a stop is asked for first.
+    fn open(config: &RunConfig, actor_id: u32, layout: SegmentLayout) -> Result<Option<Self>, ActorError> {
+        let ice_config = services::iceoryx2_config(&config.run_id, &config.instance).map_err(ActorError::Config)?;
+        let node =
+            services::create_node(&config.run_id, &config.instance, Some(&services::actor_node(actor_id))).map_err(ActorError::Ipc)?;
+        let (rollouts, weights_service) =
+            match services::open_run_services(&node, &config.run_id, &config.instance, OPEN_TIMEOUT, signals::terminate_requested) {
+                Ok(opened) => opened,
+                Err(services::OpenError::Missing(why)) => return Err(ActorError::Ipc(why)),
+                Err(services::OpenError::Stopped) => return Ok(None),
+            };
+        let state_shape = config.actor_state_shape();
+        let publisher = rollouts
+            .publisher_builder()
+            .initial_max_slice_len(layout.payload_bytes(config.segment_steps as usize).max(MARKER_BYTES + state_shape.max_bytes()))
+            .allocation_strategy(AllocationStrategy::PowerOfTwo)
+            .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
+            .create()
+            .map_err(ipc("create rollout publisher"))?;
+        let subscriber = weights_service.subscriber_builder().buffer_size(2).create().map_err(ipc("create weights subscriber"))?;
+        let tag = run_tag(&config.run_id);
+        Ok(Some(Self { publisher, subscriber, _services: (rollouts, weights_service), _node: node, ice_config, tag, layout }))
+    }
+
+    /// Publishes one sealed segment, framed into `payload`.
+    fn publish(&self, segment: &Segment, payload: &mut Vec<u8>) -> Result<(), ActorError> {
+        let header = frame::encode_segment(segment, self.tag, self.layout, payload);
+        let mut sample = self.publisher.loan_slice_uninit(payload.len()).map_err(ipc("loan segment"))?;
+        *sample.user_header_mut() = header;
+        sample.write_from_slice(payload).send().map_err(ipc("send segment"))?;
+        Ok(())
+    }
+
+    /// Publishes the end-of-epoch marker of `version` with the actor's state.
+    fn publish_marker(&self, marker: &MarkerPayload, state: &ActorState, id: (u32, u32), version: u64) -> Result<(), ActorError> {
+        let header = frame::marker_header(self.tag, id.0, id.1, version);
+        let bytes = [marker.encode().as_slice(), &state.encode()].concat();
+        let mut sample = self.publisher.loan_slice_uninit(bytes.len()).map_err(ipc("loan marker"))?;
+        *sample.user_header_mut() = header;
+        sample.write_from_slice(&bytes).send().map_err(ipc("send marker"))?;
+        Ok(())
+    }
+}
+
+/// One weight version as the actor runs it.
+struct Version {
+    version: u64,
+    quota: u64,
+    normaliser: praxis_policy::norm::ObsNormaliser,
+    brain: Box<dyn praxis_policy::acting::Acting>,
+}
+
+/// What waiting for the next weights ended with.
+enum Next {
+    Run(Version),
+    Exit(ActorExit),
+}
+
+/// The actor: its ports, its envs and its action noise, under its id and incarnation.
+struct Actor<'a> {
+    config: &'a RunConfig,
+    actor_id: u32,
+    incarnation: u32,
+    shape: RunShape,
+    ports: Ports,
+    slots: Vec<Slot>,
+    noise: Rng,
+    payload: Vec<u8>,
+}
+
 /// Runs actor `actor_id` of the run in `run_dir` until the run ends. `incarnation` counts
 /// restarts by the coordinator: a restarted actor numbers its episodes from
 /// `incarnation << 40` (so no episode id of an earlier incarnation recurs) and seeds its
 /// envs afresh. With `resume`, the actor continues from the state it had at the checkpoint
 /// a resumed learner starts from (fresh, with a warning, where that state cannot be read).
 pub fn run(config: &RunConfig, actor_id: u32, incarnation: u32, resume: bool) -> Result<ActorExit, ActorError> {
-    let task = config.task_info();
-    // The segment layout is fixed per run (by the skills file where there is one); every
-    // weight version must fit it.
-    let shape = RunShape::of(config).map_err(ActorError::Config)?;
-    let aux_dim = shape.aux_dim();
-    let layout = SegmentLayout { obs_dim: task.obs_dim, act_dim: task.act_dim, aux_dim };
-    let tag = run_tag(&config.run_id);
-    let ice_config = services::iceoryx2_config(&config.run_id, &config.instance).map_err(ActorError::Config)?;
-    let node = services::create_node(&config.run_id, &config.instance, Some(&services::actor_node(actor_id))).map_err(ActorError::Ipc)?;
-    let (rollouts, weights_service) =
-        match services::open_run_services(&node, &config.run_id, &config.instance, OPEN_TIMEOUT, signals::terminate_requested) {
-            Ok(opened) => opened,
-            Err(services::OpenError::Missing(why)) => return Err(ActorError::Ipc(why)),
-            Err(services::OpenError::Stopped) => return Ok(ActorExit::Terminated),
-        };
-    let state_shape = config.actor_state_shape();
-    let publisher = rollouts
-        .publisher_builder()
-        .initial_max_slice_len(layout.payload_bytes(config.segment_steps as usize).max(MARKER_BYTES + state_shape.max_bytes()))
-        .allocation_strategy(AllocationStrategy::PowerOfTwo)
-        .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
-        .create()
-        .map_err(ipc("create rollout publisher"))?;
-    let subscriber = weights_service.subscriber_builder().buffer_size(2).create().map_err(ipc("create weights subscriber"))?;
-
-    let envs = config.envs_per_actor as usize;
-    let mut slots: Vec<Slot> = (0..envs)
-        .map(|env_id| {
-            let seed = Rng::stream(config.seed, ENV_STREAM, episode::id(incarnation, u64::from(actor_id) << 20 | env_id as u64)).next_u64();
-            let env = make_env_with(config.task, config.variant, &config.env, seed);
-            let segment = Segment {
-                policy_version: 0,
-                actor_id,
-                env_id: env_id as u32,
-                episode_id: 0,
-                segment_index: 0,
-                flags: 0,
-                obs: Vec::new(),
-                actions: Vec::new(),
-                log_probs: Vec::new(),
-                rewards: Vec::new(),
-                aux: Vec::new(),
-                next_obs: Vec::new(),
-            };
-            let episode_id = episode::id(incarnation, 0);
-            let obs = vec![0.0; task.obs_dim];
-            let mut slot = Slot { env, obs, episode_id, segment_index: 0, segment, reset_state: 0, episode_actions: Vec::new() };
-            slot.reset();
-            Ok(slot)
-        })
-        .collect::<Result<_, ActorError>>()?;
-    let mut noise = Rng::stream(config.seed, ACTION_STREAM, episode::id(incarnation, u64::from(actor_id)));
-    if resume {
-        match load_state(config, actor_id) {
-            Ok((state, version)) => {
-                restore(&mut slots, &mut noise, &state, actor_id, incarnation);
-                info!(actor_id, version, "restored the envs of the checkpoint of version {version}");
-            }
-            Err(e) => warn!(actor_id, error = %e, "resuming with fresh envs: the checkpoint's actor state cannot be read"),
-        }
-    }
-    let mut payload = Vec::new();
+    let Some(mut actor) = Actor::open(config, actor_id, incarnation, resume)? else { return Ok(ActorExit::Terminated) };
+    info!(actor_id, envs = actor.slots.len(), "actor ready");
     let mut current_version = 0u64;
-
-    let publish = |segment: &Segment, payload: &mut Vec<u8>| -> Result<(), ActorError> {
-        let header = frame::encode_segment(segment, tag, layout, payload);
-        let mut sample = publisher.loan_slice_uninit(payload.len()).map_err(ipc("loan segment"))?;
-        *sample.user_header_mut() = header;
-        sample.write_from_slice(payload).send().map_err(ipc("send segment"))?;
-        Ok(())
-    };
-
-    info!(actor_id, envs, "actor ready");
     loop {
-        // Wait for a newer version; never step with stale weights.
+        let mut version = match actor.wait_for_weights(current_version)? {
+            Next::Run(version) => version,
+            Next::Exit(exit) => return Ok(exit),
+        };
+        current_version = version.version;
+        let Some(marker) = actor.step_to_quota(&mut version)? else { return Ok(ActorExit::Terminated) };
+        actor.close_epoch(marker, version.version)?;
+    }
+}
+
+impl<'a> Actor<'a> {
+    /// Opens the ports and makes the envs (restored from the checkpoint with `resume`);
+    /// `None` when a stop is asked for while the services open.
+    fn open(config: &'a RunConfig, actor_id: u32, incarnation: u32, resume: bool) -> Result<Option<Self>, ActorError> {
+        let task = config.task_info();
+        // The segment layout is fixed per run (by the skills file where there is one); every
+        // weight version must fit it.
+        let shape = RunShape::of(config).map_err(ActorError::Config)?;
+        let layout = SegmentLayout { obs_dim: task.obs_dim, act_dim: task.act_dim, aux_dim: shape.aux_dim() };
+        let Some(ports) = Ports::open(config, actor_id, layout)? else { return Ok(None) };
+        let mut slots = (0..config.envs_per_actor as usize)
+            .map(|env_id| new_slot(config, actor_id, incarnation, env_id))
+            .collect::<Result<Vec<_>, _>>()?;
+        let mut noise = Rng::stream(config.seed, ACTION_STREAM, episode::id(incarnation, u64::from(actor_id)));
+        if resume {
+            match load_state(config, actor_id) {
+                Ok((state, version)) => {
+                    restore(&mut slots, &mut noise, &state, actor_id, incarnation);
+                    info!(actor_id, version, "restored the envs of the checkpoint of version {version}");
+                }
+                Err(e) => warn!(actor_id, error = %e, "resuming with fresh envs: the checkpoint's actor state cannot be read"),
+            }
+        }
+        Ok(Some(Self { config, actor_id, incarnation, shape, ports, slots, noise, payload: Vec::new() }))
+    }
+
+    /// Waits for a version newer than `current` and loads it; never steps with stale weights.
+    fn wait_for_weights(&mut self, current: u64) -> Result<Next, ActorError> {
         let mut last_liveness_check = Instant::now();
         // The learner's update uses every core while the actors wait: poll often at first
         // (the weights follow the marker by the update's time), then back off to 2 ms.
         let mut pause = Duration::from_micros(100);
-        let (version, quota, normaliser, mut brain) = loop {
+        loop {
             if signals::terminate_requested() {
-                return Ok(ActorExit::Terminated);
+                return Ok(Next::Exit(ActorExit::Terminated));
             }
             let mut newest: Option<(WeightsHeader, Vec<u8>)> = None;
-            while let Some(sample) = subscriber.receive().map_err(ipc("receive weights"))? {
+            while let Some(sample) = self.ports.subscriber.receive().map_err(ipc("receive weights"))? {
                 let header = *sample.user_header();
-                if header.policy_version > current_version {
+                if header.policy_version > current {
                     newest = Some((header, sample.payload().to_vec()));
                 }
             }
             if let Some((header, blob)) = newest {
-                let fail = |reason: String| ActorError::Weights { version: header.policy_version, reason };
-                weights::validate(&header, &blob, tag).map_err(|e| fail(e.to_string()))?;
-                if header.flags & weights::FINAL != 0 {
-                    info!(actor_id, "final weights received");
-                    return Ok(ActorExit::Finished);
-                }
-                let blob = Blob::parse(&blob).map_err(|e| fail(e.to_string()))?;
-                let (brain, normaliser) = frozen::from_blob(
-                    &blob,
-                    task.obs_dim,
-                    task.act_dim,
-                    config.ppo.hidden as usize,
-                    config.segment_steps as usize,
-                    envs,
-                    false,
-                )
-                .map_err(fail)?;
-                brain.fits(&shape).map_err(|e| fail(format!("{e} ({} run)", config.algo)))?;
-                break (header.policy_version, header.quota_env_steps, normaliser, brain);
+                return self.load(&header, &blob);
             }
             if last_liveness_check.elapsed() > Duration::from_millis(500) {
-                if !learner_alive(&ice_config) {
-                    warn!(actor_id, "learner node is gone");
+                if !learner_alive(&self.ports.ice_config) {
+                    warn!(actor_id = self.actor_id, "learner node is gone");
                     return Err(ActorError::LearnerGone);
                 }
                 last_liveness_check = Instant::now();
             }
             std::thread::sleep(pause);
             pause = (pause * 2).min(Duration::from_millis(2));
-        };
-        current_version = version;
+        }
+    }
 
+    /// The version `header` announces, built from its `blob`; the final frame ends the run.
+    fn load(&self, header: &WeightsHeader, blob: &[u8]) -> Result<Next, ActorError> {
+        let fail = |reason: String| ActorError::Weights { version: header.policy_version, reason };
+        weights::validate(header, blob, self.ports.tag).map_err(|e| fail(e.to_string()))?;
+        if header.flags & weights::FINAL != 0 {
+            info!(actor_id = self.actor_id, "final weights received");
+            return Ok(Next::Exit(ActorExit::Finished));
+        }
+        let blob = Blob::parse(blob).map_err(|e| fail(e.to_string()))?;
+        let spec = frozen::ActingSpec::of_run(self.config, self.slots.len());
+        let (brain, normaliser) = frozen::from_blob(&blob, &spec).map_err(fail)?;
+        brain.fits(&self.shape).map_err(|e| fail(format!("{e} ({} run)", self.config.algo)))?;
+        Ok(Next::Run(Version { version: header.policy_version, quota: header.quota_env_steps, normaliser, brain }))
+    }
+
+    /// Steps every env under `version` until its quota of env steps is produced, publishing
+    /// each finished segment; `None` when a stop is asked for.
+    fn step_to_quota(&mut self, version: &mut Version) -> Result<Option<MarkerPayload>, ActorError> {
+        let task = self.config.task_info();
+        let envs = self.slots.len();
+        let (od, ad, aux_dim) = (task.obs_dim, task.act_dim, version.brain.aux_dim());
         let mut marker = MarkerPayload::default();
-        let mut batch_obs = vec![0.0f32; envs * task.obs_dim];
-        let (od, ad, aux_dim) = (task.obs_dim, task.act_dim, brain.aux_dim());
-        while marker.env_steps < quota {
+        let mut batch_obs = vec![0.0f32; envs * od];
+        while marker.env_steps < version.quota {
             if signals::terminate_requested() {
-                return Ok(ActorExit::Terminated);
+                return Ok(None);
             }
-            for (i, slot) in slots.iter().enumerate() {
+            for (i, slot) in self.slots.iter().enumerate() {
                 batch_obs[i * od..(i + 1) * od].copy_from_slice(&slot.obs);
             }
-            normaliser.apply(&mut batch_obs);
+            version.normaliser.apply(&mut batch_obs);
             // A new decision (skill, resolution, commitment) at the first step of every segment.
-            let starting: Vec<usize> = (0..envs).filter(|&i| slots[i].segment.rewards.is_empty()).collect();
+            let starting: Vec<usize> = (0..envs).filter(|&i| self.slots[i].segment.rewards.is_empty()).collect();
             if !starting.is_empty() {
-                brain.start(&praxis_policy::math::gather_rows(&batch_obs, od, &starting), &starting, &mut noise);
+                version.brain.start(&praxis_policy::math::gather_rows(&batch_obs, od, &starting), &starting, &mut self.noise);
             }
-            let steps: Vec<usize> = slots.iter().map(|s| s.segment.rewards.len()).collect();
-            let step = brain.act(&batch_obs, &steps, &mut noise);
-            for (i, slot) in slots.iter_mut().enumerate() {
+            let steps: Vec<usize> = self.slots.iter().map(|s| s.segment.rewards.len()).collect();
+            let step = version.brain.act(&batch_obs, &steps, &mut self.noise);
+            for (i, slot) in self.slots.iter_mut().enumerate() {
                 slot.segment.obs.extend_from_slice(&slot.obs);
                 let env_action = &step.env_actions[i * ad..(i + 1) * ad];
                 let outcome = slot.env.step(env_action, &mut slot.obs)?;
@@ -332,7 +387,7 @@ pub fn run(config: &RunConfig, actor_id: u32, incarnation: u32, resume: bool) ->
                 slot.segment.rewards.push(outcome.reward);
                 marker.env_steps += 1;
                 let ends = outcome.terminated || outcome.truncated;
-                if ends || slot.segment.rewards.len() == brain.segment_len(i) {
+                if ends || slot.segment.rewards.len() == version.brain.segment_len(i) {
                     let flags = if outcome.terminated {
                         TERMINATED | SUCCESS
                     } else if outcome.truncated {
@@ -340,8 +395,8 @@ pub fn run(config: &RunConfig, actor_id: u32, incarnation: u32, resume: bool) ->
                     } else {
                         0
                     };
-                    slot.seal(flags, version);
-                    publish(&slot.segment, &mut payload)?;
+                    slot.seal(flags, version.version);
+                    self.ports.publish(&slot.segment, &mut self.payload)?;
                     marker.segments += 1;
                     slot.advance();
                     if ends {
@@ -352,19 +407,25 @@ pub fn run(config: &RunConfig, actor_id: u32, incarnation: u32, resume: bool) ->
                 }
             }
         }
-        // Cut the open segments: the episodes go on under the next version.
-        for slot in slots.iter_mut().filter(|s| !s.segment.rewards.is_empty()) {
+        Ok(Some(marker))
+    }
+
+    /// Cuts the open segments (the episodes go on under the next version) and publishes the
+    /// end-of-epoch marker, which carries what a resume from this epoch's checkpoint needs.
+    fn close_epoch(&mut self, mut marker: MarkerPayload, version: u64) -> Result<(), ActorError> {
+        for slot in self.slots.iter_mut().filter(|s| !s.segment.rewards.is_empty()) {
             slot.seal(EPOCH_CUT, version);
-            publish(&slot.segment, &mut payload)?;
+            self.ports.publish(&slot.segment, &mut self.payload)?;
             marker.segments += 1;
             slot.advance();
         }
-        // The marker carries what a resume from this epoch's checkpoint needs.
+        let task = self.config.task_info();
         let state = ActorState {
-            noise_state: noise.state(),
+            noise_state: self.noise.state(),
             obs_dim: task.obs_dim,
             act_dim: task.act_dim,
-            envs: slots
+            envs: self
+                .slots
                 .iter()
                 .map(|s| EnvState {
                     reset_state: s.reset_state,
@@ -375,12 +436,34 @@ pub fn run(config: &RunConfig, actor_id: u32, incarnation: u32, resume: bool) ->
                 })
                 .collect(),
         };
-        let header = frame::marker_header(tag, actor_id, incarnation, version);
-        let bytes = [marker.encode().as_slice(), &state.encode()].concat();
-        let mut sample = publisher.loan_slice_uninit(bytes.len()).map_err(ipc("loan marker"))?;
-        *sample.user_header_mut() = header;
-        sample.write_from_slice(&bytes).send().map_err(ipc("send marker"))?;
+        self.ports.publish_marker(&marker, &state, (self.actor_id, self.incarnation), version)
     }
+}
+
+/// Env `env_id` of actor `actor_id`, seeded for its incarnation, at its first episode's start.
+fn new_slot(config: &RunConfig, actor_id: u32, incarnation: u32, env_id: usize) -> Result<Slot, ActorError> {
+    let obs_dim = config.task_info().obs_dim;
+    let seed = Rng::stream(config.seed, ENV_STREAM, episode::id(incarnation, u64::from(actor_id) << 20 | env_id as u64)).next_u64();
+    let env = make_env_with(config.task, config.variant, &config.env, seed).map_err(ActorError::Config)?;
+    let segment = Segment {
+        policy_version: 0,
+        actor_id,
+        env_id: env_id as u32,
+        episode_id: 0,
+        segment_index: 0,
+        flags: 0,
+        obs: Vec::new(),
+        actions: Vec::new(),
+        log_probs: Vec::new(),
+        rewards: Vec::new(),
+        aux: Vec::new(),
+        next_obs: Vec::new(),
+    };
+    let episode_id = episode::id(incarnation, 0);
+    let mut slot =
+        Slot { env, obs: vec![0.0; obs_dim], episode_id, segment_index: 0, segment, reset_state: 0, episode_actions: Vec::new() };
+    slot.reset();
+    Ok(slot)
 }
 
 /// Entry point of `praxis actor --run-dir DIR --actor-id N [--incarnation K] [--resume]`.

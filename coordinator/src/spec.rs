@@ -2,9 +2,10 @@
 
 use std::path::{Path, PathBuf};
 
-use praxis_proto::config::{ConfigErrors, DsrConfig, EnvConfig, Family, FieldError, HippoConfig, RunConfig, defaults};
-use praxis_proto::grpc::{EnvOverrides, EnvRandomize, HippoOverrides, RunSpec};
-use praxis_proto::skills::SkillsFile;
+use praxis_proto::config::{Algo, ConfigErrors, EnvConfig, FieldError, RunConfig, Variant, defaults};
+use praxis_proto::grpc::{EnvOverrides, EnvRandomize, RunSpec};
+use praxis_proto::registry::MAIN_JOB;
+use praxis_proto::skills::{SkillsFile, SkillsMeta};
 
 /// Cores this process may use: the default actor count ("auto").
 pub fn available_cores() -> u32 {
@@ -27,115 +28,15 @@ pub fn resolve_served(spec: &RunSpec, runs_root: &Path, skills_root: &Path) -> R
 }
 
 fn resolve_with(spec: &RunSpec, runs_root: &Path, skills_root: Option<&Path>) -> Result<RunConfig, ConfigErrors> {
-    // The names first: a field that names nothing known is answered with the known names.
     let mut name_errors = Vec::new();
-    let task = parse_name("task", &spec.task, defaults::TASK, &mut name_errors);
-    let variant = parse_name("variant", &spec.variant, defaults::VARIANT, &mut name_errors);
-    let algo = parse_name("algo", &spec.algo, defaults::ALGO, &mut name_errors);
-    let run_id = if spec.run_id.is_empty() { generate_run_id(task.name()) } else { spec.run_id.clone() };
-    let nonzero = |value: u32, default: u32| if value == 0 { default } else { value };
-    let mut skill_errors = Vec::new();
-    let run_dir = if spec.run_dir.is_empty() {
-        runs_root.join(&run_id)
-    } else {
-        match run_folder(runs_root, &spec.run_dir) {
-            Ok(dir) => dir,
-            Err(reason) => {
-                name_errors.push(FieldError { field: "run_dir".into(), value: format!("{:?}", spec.run_dir), reason });
-                runs_root.join(&run_id)
-            }
-        }
-    };
-    let hippo = apply_hippo_overrides(spec.hippo.as_ref());
-    let hippo_latents = hippo.latents;
-    let needs_skills = algo.needs_skills(hippo_latents);
-    // A file that cannot be read keeps its name, for the checks that need one named.
-    let mut skills = if needs_skills { PathBuf::from(&spec.skills) } else { PathBuf::new() };
-    let skills_meta = if spec.skills.is_empty() || !needs_skills {
-        None
-    } else {
-        let path = match skills_root {
-            None => Ok(PathBuf::from(&spec.skills)),
-            Some(root) => inside(root, &spec.skills).map_err(|e| format!("must be a file inside the skills root ({e})")),
-        };
-        match path.and_then(|path| SkillsFile::read(&path).map(|file| (path, file))) {
-            Ok((path, file)) => {
-                skills = path;
-                Some(file.meta)
-            }
-            Err(e) => {
-                skill_errors.push(FieldError { field: "skills".into(), value: format!("{:?}", spec.skills), reason: e });
-                None
-            }
-        }
-    };
-    let default_segment = match (&skills_meta, algo.family()) {
-        (_, Family::Hippo) => hippo.longest_period(),
-        (Some(meta), Family::Skill) => meta.horizon as u32,
-        _ => defaults::SEGMENT_STEPS,
-    };
-    if !needs_skills && !spec.skills.is_empty() {
-        let what = if algo.info().skills == praxis_proto::registry::NeedsSkills::WhenAdapting {
-            format!("{algo} from scratch (hippo.latents = {hippo_latents})")
-        } else {
-            format!("algo {algo}")
-        };
-        skill_errors.push(FieldError {
-            field: "skills".into(),
-            value: format!("{:?}", spec.skills),
-            reason: format!("{what} takes no skills file"),
-        });
+    let mut config = settings(spec, runs_root, &mut name_errors);
+    let mut skill_errors = config.unread_overrides(spec);
+    let skills_meta = read_skills(spec, &mut config, skills_root, &mut skill_errors);
+    if spec.segment_steps == 0 {
+        config.segment_steps = config.default_segment_steps(skills_meta.as_ref());
     }
-    let mut config = RunConfig {
-        task,
-        variant,
-        algo,
-        actors: nonzero(spec.actors, available_cores()),
-        envs_per_actor: nonzero(spec.envs_per_actor, defaults::ENVS_PER_ACTOR),
-        epochs: nonzero(spec.epochs, defaults::EPOCHS),
-        steps_per_epoch: if spec.steps_per_epoch == 0 { defaults::STEPS_PER_EPOCH } else { spec.steps_per_epoch },
-        seed: spec.seed,
-        segment_steps: nonzero(spec.segment_steps, default_segment),
-        run_dir,
-        skills,
-        env: apply_env_overrides(spec.env.as_ref(), &mut skill_errors),
-        run_id,
-        learner_threads: nonzero(spec.learner_threads, available_cores()),
-        actor_patience_s: spec.actor_patience_s,
-        keep_checkpoints: nonzero(spec.keep_checkpoints, defaults::KEEP_CHECKPOINTS),
-        tensorboard_images: spec.tensorboard_images,
-        // The sections whose defaults depend on the run, then every section's overrides.
-        dsr: DsrConfig::for_task(task),
-        hippo: HippoConfig::for_latents(hippo_latents),
-        ..RunConfig::default()
-    };
-    config.apply_sections(spec, &mut name_errors);
-    // Room for ScaleActors and actor hosts: as asked (validated below), else twice the
-    // cores, at least 4, at most 256.
-    config.max_actors = if spec.max_actors > 0 { spec.max_actors } else { (2 * available_cores()).clamp(4, 256).max(config.actors) };
     if let Some(meta) = &skills_meta {
-        let task = config.task_info();
-        if meta.obs_dim != task.obs_dim {
-            skill_errors.push(FieldError {
-                field: "skills".into(),
-                value: format!("{:?}", spec.skills),
-                reason: format!(
-                    "made for {}-dimensional observations ({} dataset), task {} has {}",
-                    meta.obs_dim, meta.dataset, task.name, task.obs_dim
-                ),
-            });
-        }
-        if config.algo.family() == Family::Skill && config.segment_steps as usize != meta.horizon {
-            let what = if meta.is_multires() { "the longest horizon" } else { "the skill horizon H" };
-            skill_errors.push(FieldError {
-                field: "segment_steps".into(),
-                value: config.segment_steps.to_string(),
-                reason: format!("must equal {what} = {} of the skills file", meta.horizon),
-            });
-        }
-        if let Err(reason) = meta.serves(config.algo) {
-            skill_errors.push(FieldError { field: "skills".into(), value: format!("{:?}", spec.skills), reason });
-        }
+        skill_errors.extend(config.check_skills(meta, &spec.skills));
     }
     let mut errors = name_errors;
     let checked = config.validate().err().map(|e| e.0).unwrap_or_default();
@@ -148,6 +49,119 @@ fn resolve_with(spec: &RunSpec, runs_root: &Path, skills_root: Option<&Path>) ->
         errors.extend(checked.into_iter().filter(|e| !COMBINED.contains(&e.field.as_str())));
     }
     if errors.is_empty() { Ok(config) } else { Err(ConfigErrors(errors)) }
+}
+
+/// The run `spec` names, before its skills file is read: its names (a preset's where it
+/// leaves them empty), every plain field with the built-in default of a 0, and its
+/// sections with the defaults its algorithm declares for the run, then the spec's
+/// overrides. An unknown name or a folder outside the runs root is an error in `errors`.
+pub fn settings(spec: &RunSpec, runs_root: &Path, errors: &mut Vec<FieldError>) -> RunConfig {
+    let preset = if spec.preset.is_empty() {
+        None
+    } else {
+        praxis_proto::registry::Preset::named(&spec.preset)
+            .map_err(|e| {
+                errors.push(FieldError {
+                    field: "preset".into(),
+                    value: format!("{:?}", spec.preset),
+                    reason: format!("unknown; known: {}", e.known),
+                })
+            })
+            .ok()
+    };
+    // The names first: a field that names nothing known is answered with the known names.
+    let task = parse_name("task", &spec.task, errors).or(preset.map(|p| p.task));
+    let algo = parse_name("algo", &spec.algo, errors).or(preset.map(|p| p.algo));
+    let variant = parse_name("variant", &spec.variant, errors).or(preset.map(|p| p.variant));
+    // A name left empty defaults by the others: a task's algo is the main job's where it
+    // has demonstrations, an algo that needs skills runs on the main job's task, and a
+    // hierarchical algo on the downstream variant where the task has one.
+    let (task, algo) = match (task, algo) {
+        (Some(task), algo) => (task, algo.unwrap_or_else(|| Algo::default_for(task))),
+        (None, Some(algo)) if needs_skills_of(algo, spec) => (MAIN_JOB.task, algo),
+        (None, algo) => (defaults::TASK, algo.unwrap_or(defaults::ALGO)),
+    };
+    let variant = variant.unwrap_or(if algo.is_hierarchical() && task.variants().contains(&Variant::Downstream) {
+        Variant::Downstream
+    } else {
+        defaults::VARIANT
+    });
+    let run_id = if spec.run_id.is_empty() { generate_run_id(task.name()) } else { spec.run_id.clone() };
+    let nonzero = |value: u32, default: u32| if value == 0 { default } else { value };
+    let run_dir = if spec.run_dir.is_empty() {
+        runs_root.join(&run_id)
+    } else {
+        run_folder(runs_root, &spec.run_dir).unwrap_or_else(|reason| {
+            errors.push(FieldError { field: "run_dir".into(), value: format!("{:?}", spec.run_dir), reason });
+            runs_root.join(&run_id)
+        })
+    };
+    let mut env_errors = Vec::new();
+    let mut config = RunConfig {
+        task,
+        variant,
+        algo,
+        actors: nonzero(spec.actors, available_cores()),
+        envs_per_actor: nonzero(spec.envs_per_actor, defaults::ENVS_PER_ACTOR),
+        epochs: nonzero(spec.epochs, preset.map_or(defaults::EPOCHS, |p| p.epochs)),
+        steps_per_epoch: if spec.steps_per_epoch == 0 { defaults::STEPS_PER_EPOCH } else { spec.steps_per_epoch },
+        seed: spec.seed.unwrap_or(defaults::SEED),
+        segment_steps: spec.segment_steps,
+        run_dir,
+        env: apply_env_overrides(spec.env.as_ref(), &mut env_errors),
+        run_id,
+        learner_threads: nonzero(spec.learner_threads, available_cores()),
+        actor_patience_s: spec.actor_patience_s,
+        keep_checkpoints: nonzero(spec.keep_checkpoints, defaults::KEEP_CHECKPOINTS),
+        tensorboard_images: spec.tensorboard_images,
+        ..RunConfig::default()
+    };
+    errors.extend(env_errors);
+    // The sections whose defaults depend on the run, then every section's overrides.
+    config.set_run_defaults(spec);
+    config.apply_sections(spec, errors);
+    // Room for ScaleActors and actor hosts: as asked (validated later), else twice the
+    // cores, at least 4, at most 256.
+    config.max_actors = if spec.max_actors > 0 { spec.max_actors } else { (2 * available_cores()).clamp(4, 256).max(config.actors) };
+    config
+}
+
+/// Whether the run `spec` names needs a skills file (with the defaults its fields left at
+/// 0 resolve to), as [`resolve`] decides it.
+pub fn needs_skills(spec: &RunSpec) -> bool {
+    settings(spec, Path::new("runs"), &mut Vec::new()).needs_skills()
+}
+
+/// Reads the skills file `spec` names where the run needs one (confined to `skills_root`
+/// when given) into `config.skills`, and returns its meta; a file that cannot be read, or
+/// one named for a run that takes none, is an error in `errors`.
+fn read_skills(spec: &RunSpec, config: &mut RunConfig, skills_root: Option<&Path>, errors: &mut Vec<FieldError>) -> Option<SkillsMeta> {
+    let field = |reason: String| FieldError { field: "skills".into(), value: format!("{:?}", spec.skills), reason };
+    if !config.needs_skills() {
+        if !spec.skills.is_empty() {
+            errors.push(field(format!("{} takes no skills file", config.describe())));
+        }
+        return None;
+    }
+    // A file that cannot be read keeps its name, for the checks that need one named.
+    config.skills = PathBuf::from(&spec.skills);
+    if spec.skills.is_empty() {
+        return None;
+    }
+    let path = match skills_root {
+        None => Ok(PathBuf::from(&spec.skills)),
+        Some(root) => inside(root, &spec.skills).map_err(|e| format!("must be a file inside the skills root ({e})")),
+    };
+    match path.and_then(|path| SkillsFile::read(&path).map(|file| (path, file))) {
+        Ok((path, file)) => {
+            config.skills = path;
+            Some(file.meta)
+        }
+        Err(e) => {
+            errors.push(field(e));
+            None
+        }
+    }
 }
 
 /// A run folder a client names: relative to the runs root, with plain names only (no
@@ -188,30 +202,29 @@ fn resolved_within(root: &Path, path: &Path) -> Result<Option<PathBuf>, String> 
 /// Fields whose checks combine the task, the variant and the algo.
 const COMBINED: &[&str] = &["variant", "algo", "skills", "segment_steps"];
 
-/// `value` as a `T` (`default` when empty); an unknown name is a field error listing the known ones.
+/// `value` as a `T` (`None` when empty); an unknown name is a field error listing the known ones.
 fn parse_name<T: std::str::FromStr<Err = praxis_proto::config::UnknownName>>(
     field: &str,
     value: &str,
-    default: T,
     errors: &mut Vec<FieldError>,
-) -> T {
+) -> Option<T> {
     if value.is_empty() {
-        return default;
+        return None;
     }
-    value.parse().unwrap_or_else(|e: praxis_proto::config::UnknownName| {
-        errors.push(FieldError { field: field.into(), value: format!("{value:?}"), reason: format!("unknown; known: {}", e.known) });
-        default
-    })
+    value
+        .parse()
+        .map_err(|e: praxis_proto::config::UnknownName| {
+            errors.push(FieldError { field: field.into(), value: format!("{value:?}"), reason: format!("unknown; known: {}", e.known) })
+        })
+        .ok()
 }
 
-/// HiPPO's settings: the defaults of the mode `latents` picks, then the overrides.
-pub fn apply_hippo_overrides(overrides: Option<&HippoOverrides>) -> HippoConfig {
-    let latents = overrides.and_then(|o| o.latents).unwrap_or(HippoConfig::default().latents);
-    let base = HippoConfig::for_latents(latents);
-    match overrides {
-        Some(o) => base.overridden_by(o, "hippo", &mut Vec::new()),
-        None => base,
-    }
+/// Whether a run of `algo` with `spec`'s sections needs a skills file.
+fn needs_skills_of(algo: Algo, spec: &RunSpec) -> bool {
+    let mut config = RunConfig { algo, ..RunConfig::default() };
+    config.set_run_defaults(spec);
+    config.apply_sections(spec, &mut Vec::new());
+    config.needs_skills()
 }
 
 /// The resolved config as a spec again, for `RunStatus.spec`.
@@ -224,7 +237,7 @@ pub fn to_spec(config: &RunConfig) -> RunSpec {
         envs_per_actor: config.envs_per_actor,
         epochs: config.epochs,
         steps_per_epoch: config.steps_per_epoch,
-        seed: config.seed,
+        seed: Some(config.seed),
         run_dir: config.run_dir.display().to_string(),
         run_id: config.run_id.clone(),
         segment_steps: config.segment_steps,
@@ -238,6 +251,8 @@ pub fn to_spec(config: &RunConfig) -> RunSpec {
         ..Default::default()
     };
     config.write_sections(&mut spec);
+    // Only what its algo reads: the resolved spec resolves again.
+    praxis_proto::config::retain_overrides(&mut spec, |section, field| config.algo.reads(section, field));
     spec
 }
 
@@ -352,7 +367,51 @@ fn civil_from_days(days: i64) -> (i64, u32, u32) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use praxis_proto::grpc::{DsrOverrides, PpoOverrides};
+    use praxis_proto::config::{HippoConfig, Task};
+    use praxis_proto::grpc::{DsrOverrides, HippoOverrides, PpoOverrides};
+
+    #[test]
+    fn a_setting_the_algo_does_not_read_is_refused_naming_both() {
+        let clip = Some(PpoOverrides { clip: Some(0.15), ..Default::default() });
+        let errors = resolve(&RunSpec { algo: "hippo".into(), ppo: clip.clone(), ..Default::default() }, Path::new("runs")).unwrap_err();
+        assert_eq!(errors.0.len(), 1, "{errors}");
+        let text = errors.to_string();
+        assert!(text.contains("ppo.clip = 0.15: algo hippo does not read it (it reads [hippo]"), "{text}");
+        // Read where the algo reads it: hippo's own clip, every other algo's [ppo].
+        let own = Some(HippoOverrides { clip: Some(0.15), ..Default::default() });
+        assert_eq!(
+            resolve(&RunSpec { algo: "hippo".into(), hippo: own, ..Default::default() }, Path::new("runs")).unwrap().hippo.clip,
+            0.15
+        );
+        assert_eq!(resolve(&RunSpec { ppo: clip, ..Default::default() }, Path::new("runs")).unwrap().ppo.clip, 0.15);
+        // Of the shared [dsr], only the fields of the algo's variant.
+        let rnd = Some(DsrOverrides { rnd_k: Some(-100.0), ..Default::default() });
+        let spec = RunSpec { task: "slippery_push".into(), algo: "reskill".into(), dsr: rnd, ..Default::default() };
+        let fields: Vec<String> = resolve(&spec, Path::new("runs")).unwrap_err().0.into_iter().map(|e| e.field).collect();
+        assert!(fields.contains(&"dsr.rnd_k".to_string()), "{fields:?}");
+    }
+
+    #[test]
+    fn names_left_empty_default_by_the_others_and_a_preset_fills_them() {
+        let settings = |spec: RunSpec| {
+            let mut errors = Vec::new();
+            let config = settings(&spec, Path::new("runs"), &mut errors);
+            assert!(errors.is_empty(), "{errors:?}");
+            (config.task, config.variant, config.algo, config.epochs)
+        };
+        let main = (Task::SlipperyPush, Variant::Downstream, Algo::Dsr, MAIN_JOB.epochs);
+        assert_eq!(settings(RunSpec { preset: "main_job".into(), ..Default::default() }), main);
+        assert_eq!(settings(RunSpec { algo: "dsr".into(), ..Default::default() }), (main.0, main.1, main.2, defaults::EPOCHS));
+        assert_eq!(settings(RunSpec { task: "table_cleanup".into(), ..Default::default() }).2, Algo::Dsr);
+        assert_eq!(settings(RunSpec { task: "table_cleanup".into(), algo: "ppo".into(), ..Default::default() }).1, Variant::Source);
+        assert_eq!(settings(RunSpec::default()), (defaults::TASK, defaults::VARIANT, defaults::ALGO, defaults::EPOCHS));
+        // HiPPO from scratch takes no skills, so no task of the main job's.
+        assert_eq!(settings(RunSpec { algo: "hippo".into(), ..Default::default() }).0, defaults::TASK);
+        let spec = RunSpec { preset: "main_job".into(), variant: "source".into(), epochs: 3, ..Default::default() };
+        assert_eq!(settings(spec), (Task::SlipperyPush, Variant::Source, Algo::Dsr, 3));
+        let errors = resolve(&RunSpec { preset: "nightly".into(), ..Default::default() }, Path::new("runs")).unwrap_err();
+        assert!(errors.to_string().contains("preset = \"nightly\": unknown; known: main_job"), "{errors}");
+    }
 
     #[test]
     fn civil_dates_by_hand() {

@@ -1,7 +1,7 @@
 //! The learner process: creates the run's services, then for every epoch publishes the
 //! frozen weights, collects the epoch's segments, updates, checkpoints and reports.
 
-use std::collections::BTreeSet;
+use std::collections::{BTreeMap, BTreeSet};
 use std::io::{BufRead, Write};
 use std::path::{Path, PathBuf};
 use std::sync::mpsc;
@@ -310,13 +310,10 @@ impl Learner {
         Ok(collected)
     }
 
-    /// Runs every epoch; returns the number finished.
+    /// Runs every epoch; returns the number finished. An epoch: collect, update, the
+    /// metrics row, the checkpoint (with its TensorBoard image), a pending scale, publish.
     pub fn run(&mut self) -> Result<u32, LearnerError> {
-        std::fs::create_dir_all(&self.config.run_dir).map_err(|source| LearnerError::Io { path: self.config.run_dir.clone(), source })?;
-        self.events = Some(
-            crate::tensorboard::EventWriter::create(&self.config.run_dir)
-                .map_err(|source| LearnerError::Io { path: self.config.run_dir.clone(), source })?,
-        );
+        self.open_events()?;
         let mut last_row_at = Instant::now();
         let mut policy_version = u64::from(self.start_epoch);
         let blob = self.blob()?;
@@ -326,134 +323,21 @@ impl Learner {
         let mut finished = self.start_epoch - 1;
         for epoch in self.start_epoch..=self.config.epochs {
             let epoch_started = Instant::now();
-            let collected = match self.collect(epoch, policy_version) {
+            let mut collected = match self.collect(epoch, policy_version) {
                 Ok(collected) => collected,
                 Err(LearnerError::Stopped) => break,
                 Err(e) => return Err(e),
             };
-            // What the batch holds of another version than the epoch's: none, by the
-            // transport's filter; counted here, on what the update gets, as a check.
-            let wrong_version = collected.segments.iter().filter(|s| s.policy_version != policy_version).count();
-            let update_started = Instant::now();
-            let env_steps = collected.env_steps;
-            let algo::EpochUpdate { mut scalars, episodes, histograms } =
-                self.algo.update(collected.segments, &mut self.tracker, &mut self.rng);
-            let update_s = update_started.elapsed().as_secs_f64();
-            self.total_env_steps += env_steps;
-
-            scalars.insert("charts/success_rate".into(), episodes.success_rate());
-            scalars.insert("charts/episodic_return".into(), episodes.mean_return());
-            scalars.insert("charts/episode_length".into(), episodes.mean_length());
-            scalars.insert("charts/sps".into(), env_steps as f64 / collected.seconds.max(1e-9));
-            scalars.insert("charts/total_env_steps".into(), self.total_env_steps as f64);
-            scalars.insert("wire/segments_accepted".into(), collected.segments_accepted as f64);
-            scalars.insert("wire/rejected_stale".into(), collected.rejected_stale as f64);
-            scalars.insert("wire/rejected_malformed".into(), collected.rejected_malformed as f64);
-            scalars.insert("wire/wrong_version_accepted".into(), wrong_version as f64);
-            scalars.insert("actors/live".into(), self.fleet.live.len() as f64);
-            scalars.insert("actors/stalled".into(), collected.stalled.len() as f64);
-            self.last_collect_s = collected.seconds;
-            scalars.insert("time/collect_s".into(), collected.seconds);
-            scalars.insert("time/update_s".into(), update_s);
-            // The share of the epoch the actors wait: from each live actor's marker to this
-            // row (the update; the checkpoint after the row is `time/prev_checkpoint_s`).
-            let epoch_s = epoch_started.elapsed().as_secs_f64().max(1e-9);
-            let waits: Vec<f64> = self
-                .fleet
-                .live
-                .iter()
-                .filter_map(|a| collected.marker_s.get(a))
-                .map(|&at| ((epoch_s - at) / epoch_s).clamp(0.0, 1.0))
-                .collect();
-            if !waits.is_empty() {
-                scalars.insert("time/actor_idle_frac".into(), waits.iter().sum::<f64>() / waits.len() as f64);
-            }
-            // End to end: env steps over the whole cycle since the previous row (collection,
-            // update, the previous checkpoint and publish), not collection alone.
-            scalars.insert("charts/sps_train".into(), env_steps as f64 / last_row_at.elapsed().as_secs_f64().max(1e-9));
-            last_row_at = Instant::now();
-            // The checkpoint is written after the metrics row (it is the commit point a resume
-            // starts from), so this is the previous epoch's checkpoint time.
-            scalars.insert("time/prev_checkpoint_s".into(), self.last_checkpoint_s);
-            let epoch_report = EpochReport {
-                epoch,
-                policy_version,
-                env_steps,
-                actor_reported_steps: collected.markers.iter().filter(|(a, _)| self.fleet.live.contains(a)).map(|(_, m)| m.env_steps).sum(),
-                total_env_steps: self.total_env_steps,
-                segments_accepted: collected.segments_accepted,
-                rejected_stale: collected.rejected_stale,
-                rejected_malformed: collected.rejected_malformed,
-                episodes: episodes.episodes,
-                success_rate: episodes.success_rate(),
-                episodic_return: episodes.mean_return(),
-                episode_length: episodes.mean_length(),
-                contributing_actors: collected.contributing.iter().copied().collect(),
-                scalars,
-            };
-            self.metrics
-                .append(&epoch_report)
-                .map_err(|source| LearnerError::Io { path: self.config.run_dir.join("metrics.csv"), source })?;
-            if let Some(events) = self.events.as_mut() {
-                let step = epoch_report.total_env_steps as i64;
-                events
-                    .scalars(step, epoch_report.scalars.iter().map(|(tag, value)| (tag.as_str(), *value)))
-                    .and_then(|()| events.histograms(step, histograms.iter().map(|(tag, values)| (tag.as_str(), values.as_slice()))))
-                    .map_err(|source| LearnerError::Io { path: events.path.clone(), source })?;
-            }
-            let checkpoint_started = Instant::now();
-            let state = checkpoint::State { epoch, policy_version, total_env_steps: self.total_env_steps, rng_state: self.rng.state() };
-            let blob = self.blob()?;
-            // The algorithm's records, the episodes in progress and the state of every live
-            // actor: what a resume needs to go on as this run would.
-            let mut records = self.algo.records()?;
-            records.push((EPISODES_FILE.into(), self.tracker.to_json()));
-            for (&actor_id, state) in &collected.states {
-                if self.fleet.live.contains(&actor_id) && !state.is_empty() {
-                    records.push((praxis_proto::actor_state::file_name(actor_id), state.clone()));
-                }
-            }
-            checkpoint::write(&self.config.run_dir, &records, &state, &blob)
-                .map_err(|source| LearnerError::Io { path: self.config.run_dir.join("checkpoints"), source })?;
-            // Only after the new one is whole: older checkpoints beyond the run's keep.
-            checkpoint::prune(&self.config.run_dir, self.config.keep_checkpoints)
-                .map_err(|source| LearnerError::Io { path: self.config.run_dir.join("checkpoints"), source })?;
-            self.last_checkpoint_s = checkpoint_started.elapsed().as_secs_f64();
-            let every = self.config.tensorboard_images;
-            if every > 0
-                && epoch % every == 0
-                && let Some(events) = self.events.as_mut()
-            {
-                // The episode the checkpoint just written acts, as TensorBoard's image.
-                let dir = checkpoint::dir(&self.config.run_dir, epoch);
-                let drawn = match self.renderer {
-                    Some(render) => render(&self.config, &dir, self.config.seed, 8),
-                    None => Err("this learner was started without a renderer".into()),
-                };
-                match drawn {
-                    Ok((png, width, height)) => {
-                        events
-                            .image(self.total_env_steps as i64, "render/episode", png, width, height)
-                            .map_err(|source| LearnerError::Io { path: events.path.clone(), source })?;
-                    }
-                    Err(e) => warn!(epoch, error = %e, "cannot render the checkpoint's episode for TensorBoard"),
-                }
-            }
-            info!(epoch, success_rate = epoch_report.success_rate, env_steps, "epoch finished");
+            let (epoch_report, histograms) = self.update(epoch, policy_version, &mut collected, epoch_started, &mut last_row_at);
+            self.write_row(&epoch_report, &histograms)?;
+            let blob = self.checkpoint(epoch, policy_version, &collected)?;
+            self.draw_checkpoint(epoch)?;
+            info!(epoch, success_rate = epoch_report.success_rate, env_steps = epoch_report.env_steps, "epoch finished");
             report(&LearnerReport::Epoch(epoch_report));
             finished = epoch;
             policy_version += 1;
             self.handle_commands();
-            if let Some(actors) = self.fleet.pending_scale.take() {
-                // The boundary: the next version's quota is split over the new fleet, and
-                // only its actors' segments and markers count from that version on.
-                for gone in actors..self.config.actors {
-                    self.tracker.forget_actor(gone);
-                }
-                self.config.actors = actors;
-                self.fleet.live = (0..actors).filter(|a| !self.fleet.dead.contains(a)).collect();
-                report(&LearnerReport::Scaled { actors, from_version: policy_version });
-            }
+            self.apply_pending_scale(policy_version);
             let flags = if epoch == self.config.epochs { weights::FINAL } else { 0 };
             self.publish(policy_version, flags, &blob)?;
         }
@@ -464,6 +348,160 @@ impl Learner {
         // Give late actors a moment to read the final frame before the service goes.
         self.transport.linger(Duration::from_millis(200));
         Ok(finished)
+    }
+
+    /// Creates the run folder and its TensorBoard event file.
+    fn open_events(&mut self) -> Result<(), LearnerError> {
+        let io = |source| LearnerError::Io { path: self.config.run_dir.clone(), source };
+        std::fs::create_dir_all(&self.config.run_dir).map_err(io)?;
+        self.events = Some(crate::tensorboard::EventWriter::create(&self.config.run_dir).map_err(io)?);
+        Ok(())
+    }
+
+    /// The algorithm's update on the epoch's segments (taken from `collected`), and the
+    /// epoch's report with every scalar of its metrics row and its histograms.
+    fn update(
+        &mut self,
+        epoch: u32,
+        policy_version: u64,
+        collected: &mut crate::transport::Collected,
+        epoch_started: Instant,
+        last_row_at: &mut Instant,
+    ) -> (EpochReport, BTreeMap<String, Vec<f64>>) {
+        // What the batch holds of another version than the epoch's: none, by the
+        // transport's filter; counted here, on what the update gets, as a check.
+        let wrong_version = collected.segments.iter().filter(|s| s.policy_version != policy_version).count();
+        let update_started = Instant::now();
+        let env_steps = collected.env_steps;
+        let algo::EpochUpdate { mut scalars, episodes, histograms } =
+            self.algo.update(std::mem::take(&mut collected.segments), &mut self.tracker, &mut self.rng);
+        let update_s = update_started.elapsed().as_secs_f64();
+        self.total_env_steps += env_steps;
+
+        scalars.insert("charts/success_rate".into(), episodes.success_rate());
+        scalars.insert("charts/episodic_return".into(), episodes.mean_return());
+        scalars.insert("charts/episode_length".into(), episodes.mean_length());
+        scalars.insert("charts/sps".into(), env_steps as f64 / collected.seconds.max(1e-9));
+        scalars.insert("charts/total_env_steps".into(), self.total_env_steps as f64);
+        scalars.insert("wire/segments_accepted".into(), collected.segments_accepted as f64);
+        scalars.insert("wire/rejected_stale".into(), collected.rejected_stale as f64);
+        scalars.insert("wire/rejected_malformed".into(), collected.rejected_malformed as f64);
+        scalars.insert("wire/wrong_version_accepted".into(), wrong_version as f64);
+        scalars.insert("actors/live".into(), self.fleet.live.len() as f64);
+        scalars.insert("actors/stalled".into(), collected.stalled.len() as f64);
+        self.last_collect_s = collected.seconds;
+        scalars.insert("time/collect_s".into(), collected.seconds);
+        scalars.insert("time/update_s".into(), update_s);
+        // The share of the epoch the actors wait: from each live actor's marker to this
+        // row (the update; the checkpoint after the row is `time/prev_checkpoint_s`).
+        let epoch_s = epoch_started.elapsed().as_secs_f64().max(1e-9);
+        let waits: Vec<f64> = self
+            .fleet
+            .live
+            .iter()
+            .filter_map(|a| collected.marker_s.get(a))
+            .map(|&at| ((epoch_s - at) / epoch_s).clamp(0.0, 1.0))
+            .collect();
+        if !waits.is_empty() {
+            scalars.insert("time/actor_idle_frac".into(), waits.iter().sum::<f64>() / waits.len() as f64);
+        }
+        // End to end: env steps over the whole cycle since the previous row (collection,
+        // update, the previous checkpoint and publish), not collection alone.
+        scalars.insert("charts/sps_train".into(), env_steps as f64 / last_row_at.elapsed().as_secs_f64().max(1e-9));
+        *last_row_at = Instant::now();
+        // The checkpoint is written after the metrics row (it is the commit point a resume
+        // starts from), so this is the previous epoch's checkpoint time.
+        scalars.insert("time/prev_checkpoint_s".into(), self.last_checkpoint_s);
+        let epoch_report = EpochReport {
+            epoch,
+            policy_version,
+            env_steps,
+            actor_reported_steps: collected.markers.iter().filter(|(a, _)| self.fleet.live.contains(a)).map(|(_, m)| m.env_steps).sum(),
+            total_env_steps: self.total_env_steps,
+            segments_accepted: collected.segments_accepted,
+            rejected_stale: collected.rejected_stale,
+            rejected_malformed: collected.rejected_malformed,
+            episodes: episodes.episodes,
+            success_rate: episodes.success_rate(),
+            episodic_return: episodes.mean_return(),
+            episode_length: episodes.mean_length(),
+            contributing_actors: collected.contributing.iter().copied().collect(),
+            scalars,
+        };
+        (epoch_report, histograms)
+    }
+
+    /// The epoch's row of metrics.csv and its TensorBoard scalars and histograms.
+    fn write_row(&mut self, epoch_report: &EpochReport, histograms: &BTreeMap<String, Vec<f64>>) -> Result<(), LearnerError> {
+        self.metrics.append(epoch_report).map_err(|source| LearnerError::Io { path: self.config.run_dir.join("metrics.csv"), source })?;
+        if let Some(events) = self.events.as_mut() {
+            let step = epoch_report.total_env_steps as i64;
+            events
+                .scalars(step, epoch_report.scalars.iter().map(|(tag, value)| (tag.as_str(), *value)))
+                .and_then(|()| events.histograms(step, histograms.iter().map(|(tag, values)| (tag.as_str(), values.as_slice()))))
+                .map_err(|source| LearnerError::Io { path: events.path.clone(), source })?;
+        }
+        Ok(())
+    }
+
+    /// Writes the epoch's checkpoint, then prunes the old ones; returns the weight blob it
+    /// holds, which the actors run next.
+    fn checkpoint(&mut self, epoch: u32, policy_version: u64, collected: &crate::transport::Collected) -> Result<Vec<u8>, LearnerError> {
+        let checkpoint_started = Instant::now();
+        let state = checkpoint::State { epoch, policy_version, total_env_steps: self.total_env_steps, rng_state: self.rng.state() };
+        let blob = self.blob()?;
+        // The algorithm's records, the episodes in progress and the state of every live
+        // actor: what a resume needs to go on as this run would.
+        let mut records = self.algo.records()?;
+        records.push((EPISODES_FILE.into(), self.tracker.to_json()));
+        for (&actor_id, state) in &collected.states {
+            if self.fleet.live.contains(&actor_id) && !state.is_empty() {
+                records.push((praxis_proto::actor_state::file_name(actor_id), state.clone()));
+            }
+        }
+        let io = |source| LearnerError::Io { path: self.config.run_dir.join("checkpoints"), source };
+        checkpoint::write(&self.config.run_dir, &records, &state, &blob).map_err(io)?;
+        // Only after the new one is whole: older checkpoints beyond the run's keep.
+        checkpoint::prune(&self.config.run_dir, self.config.keep_checkpoints).map_err(io)?;
+        self.last_checkpoint_s = checkpoint_started.elapsed().as_secs_f64();
+        Ok(blob)
+    }
+
+    /// Every `tensorboard_images` epochs: the episode the checkpoint just written acts, as
+    /// TensorBoard's image (a failure to draw it is logged, not fatal).
+    fn draw_checkpoint(&mut self, epoch: u32) -> Result<(), LearnerError> {
+        let every = self.config.tensorboard_images;
+        if every == 0 || epoch % every != 0 {
+            return Ok(());
+        }
+        let Some(events) = self.events.as_mut() else { return Ok(()) };
+        let dir = checkpoint::dir(&self.config.run_dir, epoch);
+        let drawn = match self.renderer {
+            Some(render) => render(&self.config, &dir, self.config.seed, 8),
+            None => Err("this learner was started without a renderer".into()),
+        };
+        match drawn {
+            Ok((png, width, height)) => events
+                .image(self.total_env_steps as i64, "render/episode", png, width, height)
+                .map_err(|source| LearnerError::Io { path: events.path.clone(), source }),
+            Err(e) => {
+                warn!(epoch, error = %e, "cannot render the checkpoint's episode for TensorBoard");
+                Ok(())
+            }
+        }
+    }
+
+    /// At the boundary before `policy_version`: a scale asked for during the epoch. The
+    /// next version's quota is split over the new fleet, and only its actors' segments and
+    /// markers count from that version on.
+    fn apply_pending_scale(&mut self, policy_version: u64) {
+        let Some(actors) = self.fleet.pending_scale.take() else { return };
+        for gone in actors..self.config.actors {
+            self.tracker.forget_actor(gone);
+        }
+        self.config.actors = actors;
+        self.fleet.live = (0..actors).filter(|a| !self.fleet.dead.contains(a)).collect();
+        report(&LearnerReport::Scaled { actors, from_version: policy_version });
     }
 }
 

@@ -9,7 +9,7 @@ use std::path::Path;
 use praxis_proto::weights::Blob;
 
 use crate::acting::Acting;
-use crate::frozen::from_blob;
+use crate::frozen::{ActingSpec, from_blob};
 use crate::norm::ObsNormaliser;
 use crate::rng::Rng;
 
@@ -40,8 +40,8 @@ impl CheckpointPolicy {
         let path = checkpoint_dir.join(POLICY_FILE);
         let bytes = std::fs::read(&path).map_err(|e| format!("{}: {e}", path.display()))?;
         let blob = Blob::parse(&bytes).map_err(|e| format!("{}: {e}", path.display()))?;
-        let (acting, normaliser) =
-            from_blob(&blob, obs_dim, act_dim, hidden, segment_steps, 1, true).map_err(|e| format!("{}: {e}", path.display()))?;
+        let spec = ActingSpec { obs_dim, act_dim, hidden, segment_steps, envs: 1, deterministic: true };
+        let (acting, normaliser) = from_blob(&blob, &spec).map_err(|e| format!("{}: {e}", path.display()))?;
         Ok(Self { acting, normaliser, state, obs_dim, count: 0, rng: Rng::new(0) })
     }
 

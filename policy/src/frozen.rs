@@ -12,20 +12,40 @@ use crate::nets::InferencePolicy;
 use crate::norm::ObsNormaliser;
 use crate::rng::Rng;
 
-/// The acting policy of a weight blob for `envs` envs, with the observation statistics it
+/// What a weight blob is acted with: the task's dimensions, `hidden` a flat policy's width
+/// (`ppo.hidden`), `segment_steps` the run's (a flat segment's length, a one-resolution
+/// skill's H), the envs it acts on at once, and whether it acts with the means and modes
+/// (`deterministic`, evaluation) instead of sampling.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ActingSpec {
+    pub obs_dim: usize,
+    pub act_dim: usize,
+    pub hidden: usize,
+    pub segment_steps: usize,
+    pub envs: usize,
+    pub deterministic: bool,
+}
+
+impl ActingSpec {
+    /// How the actors of the run `config` act on `envs` envs: sampling.
+    pub fn of_run(config: &praxis_proto::config::RunConfig, envs: usize) -> Self {
+        let task = config.task_info();
+        Self {
+            obs_dim: task.obs_dim,
+            act_dim: task.act_dim,
+            hidden: config.ppo.hidden as usize,
+            segment_steps: config.segment_steps as usize,
+            envs,
+            deterministic: false,
+        }
+    }
+}
+
+/// The acting policy of a weight blob as `spec` says, with the observation statistics it
 /// was published with: skill-based when the blob has a `hier` section, HiPPO's with a
-/// `hippo` section, flat otherwise. `hidden` is a flat policy's width (`ppo.hidden`),
-/// `segment_steps` the run's (a flat segment's length, a one-resolution skill's H);
-/// `deterministic` acts with the means and modes (evaluation).
-pub fn from_blob(
-    blob: &Blob<'_>,
-    obs_dim: usize,
-    act_dim: usize,
-    hidden: usize,
-    segment_steps: usize,
-    envs: usize,
-    deterministic: bool,
-) -> Result<(Box<dyn Acting>, ObsNormaliser), String> {
+/// `hippo` section, flat otherwise.
+pub fn from_blob(blob: &Blob<'_>, spec: &ActingSpec) -> Result<(Box<dyn Acting>, ObsNormaliser), String> {
+    let &ActingSpec { obs_dim, act_dim, hidden, segment_steps, envs, deterministic } = spec;
     let normaliser =
         ObsNormaliser::from_bytes(blob.section("obs_norm").map_err(|e| e.to_string())?, obs_dim).map_err(|e| format!("obs_norm: {e}"))?;
     let segment_steps = segment_steps.max(1);

@@ -35,16 +35,8 @@ pub fn decode(decoder: &Mlp, obs_z: Tensor<2>) -> Tensor<2> {
     crate::nets::tanh(decoder.forward(obs_z))
 }
 
-/// What the low level does, per algo.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-pub enum LowMode {
-    /// a = a_dec + α â, â ~ π_res(· | s, z, a_dec).
-    Residual,
-    /// a ~ N(tanh(decoder(s, z)), σ²), the decoder trained.
-    Direct,
-    /// a = a_dec.
-    Fixed,
-}
+/// What the low level does (a skill algo's registry row says which).
+pub use praxis_proto::registry::LowMode;
 
 /// How α is chosen (for [`LowMode::Residual`]).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

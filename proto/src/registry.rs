@@ -128,7 +128,7 @@ names! {
 /// How an algorithm acts, which decides the actor's loop and the segment layout.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Family {
-    /// A flat Gaussian policy on primitive actions (`ppo`, `ppo_bc`).
+    /// A flat Gaussian policy on primitive actions (`ppo`, `ppo_bc`, `ppo_bc_dagger`, `dapg`).
     Flat,
     /// A high-level policy over the skills file's latents, its decoder and a refinement
     /// per algo; one segment is one skill of H = `segment_steps` steps (DSR and its
@@ -248,47 +248,189 @@ impl Dataset {
     }
 }
 
-/// When an algorithm needs a skills file of `praxis pretrain`.
+/// How a skill-based algorithm's low level acts on the decoder's action a_dec (the
+/// `low` of a skill-based weight blob's `hier` section).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub enum LowMode {
+    /// a = a_dec + α â, â ~ π_res(· | s, z, a_dec).
+    Residual,
+    /// a ~ N(tanh(decoder(s, z)), σ²), the decoder trained.
+    Direct,
+    /// a = a_dec.
+    Fixed,
+}
+
+/// What the refinement's weight α follows in a residual algo.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum NeedsSkills {
-    Never,
-    /// Every run (`ppo_bc` takes its behaviour-cloned policy from the file).
-    Always,
-    /// Only to adapt extracted skills, `hippo.latents = 0`; from scratch it draws its own.
-    WhenAdapting,
+pub enum Weight {
+    /// α = S(RND error) of the (s, z) pair, with an RND predictor trained on the epoch's
+    /// pairs (DSR).
+    Novelty,
+    /// ReSkill's schedule over the run's env steps.
+    Schedule,
+    /// α = 0: no residual, or none weighed in.
+    Zero,
+}
+
+/// A skill-based algorithm as data: DSR, its ablations and baselines differ only in these.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SkillVariant {
+    pub low: LowMode,
+    pub weight: Weight,
+    /// SPiRL's penalty of π_h's divergence from the skill prior, its coefficient adapted
+    /// to a target KL.
+    pub prior_penalty: bool,
+}
+
+impl SkillVariant {
+    /// Whether a run of this variant reads field `field` of `[dsr]`, the section the skill
+    /// algos share; `multires` whether it chooses among several resolutions.
+    pub fn reads_dsr(self, field: &str, multires: bool) -> bool {
+        match field {
+            "alpha_max" | "rnd_k" | "rnd_c" | "rnd_rounds" | "rnd_learning_rate" => self.weight == Weight::Novelty,
+            "reskill_k" | "reskill_c" | "reskill_workers" => self.weight == Weight::Schedule,
+            "spirl_target_kl" | "spirl_kl_coef" => self.prior_penalty,
+            "skill_objective" | "low_init_log_std" => self.low != LowMode::Fixed,
+            "reference_horizon" => multires,
+            _ => true,
+        }
+    }
+}
+
+/// What a run of an algorithm learns from beyond its own env steps, and so which part of
+/// a skills file it takes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LearnsFrom {
+    /// Nothing: `ppo`, HiPPO from scratch (adapting, HiPPO takes the skills).
+    EnvSteps,
+    /// The skills extracted from the demonstrations.
+    Skills,
+    /// The task's behaviour-cloned policy (`bc/<task>`).
+    Clone,
+    /// The clone after DAgger rounds labelled by the scripted controller (`bc_dagger/<task>`).
+    DaggerClone,
+    /// The clone, and a behaviour-cloning term on its demonstrations in every update.
+    CloneAndDemos,
 }
 
 /// What every process knows of an algorithm, in the style of [`TASKS`]: how it acts, which
-/// skills file it takes and which section of the run config holds its own settings.
+/// skills file it takes, what it learns from and which sections of the run config it
+/// reads. What a run of it needs beyond this (its sections' run-dependent defaults, its
+/// segment length, its checks) is its family's setup (`config::setup`), and its update
+/// is its learner module's.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct AlgoInfo {
     pub algo: Algo,
+    /// Its acting shape.
     pub family: Family,
     /// Whether it chooses among skills of several temporal resolutions: it takes a
     /// multi-resolution skills file (`praxis pretrain --horizons`), every other
     /// skill-based algo a one-resolution one.
     pub multires: bool,
-    pub skills: NeedsSkills,
-    /// The config section of its own settings beside `[ppo]`, which every algo reads
-    /// (`[dsr]` for the skill family, `[hippo]`), if any.
-    pub section: Option<&'static str>,
+    pub learns_from: LearnsFrom,
+    /// The config sections it reads (beyond `[env]`, which every task's actors read). A
+    /// spec that sets a field of another section is refused, naming both.
+    pub sections: &'static [&'static str],
+    /// How a skill-based algo refines its skills (`None` outside [`Family::Skill`]).
+    pub skill: Option<SkillVariant>,
 }
+
+/// The skill variants of the table below, by what they refine with.
+const RESIDUAL_RND: SkillVariant = SkillVariant { low: LowMode::Residual, weight: Weight::Novelty, prior_penalty: false };
+const FIXED: SkillVariant = SkillVariant { low: LowMode::Fixed, weight: Weight::Zero, prior_penalty: false };
+/// `[ppo]` and `[dsr]`: the skill algos' sections. `[dsr]` is shared by all seven; which
+/// of its fields each reads follows from its variant ([`SkillVariant::reads_dsr`]).
+const SKILL_SECTIONS: &[&str] = &["ppo", "dsr"];
 
 /// The algorithm table, in [`Algo::ALL`] order.
 pub const ALGOS: &[AlgoInfo] = &[
-    AlgoInfo { algo: Algo::Dsr, family: Family::Skill, multires: false, skills: NeedsSkills::Always, section: Some("dsr") },
-    AlgoInfo { algo: Algo::NoRefinement, family: Family::Skill, multires: false, skills: NeedsSkills::Always, section: Some("dsr") },
-    AlgoInfo { algo: Algo::DirectRefinement, family: Family::Skill, multires: false, skills: NeedsSkills::Always, section: Some("dsr") },
-    AlgoInfo { algo: Algo::Reskill, family: Family::Skill, multires: false, skills: NeedsSkills::Always, section: Some("dsr") },
-    AlgoInfo { algo: Algo::Spirl, family: Family::Skill, multires: false, skills: NeedsSkills::Always, section: Some("dsr") },
-    AlgoInfo { algo: Algo::Ppo, family: Family::Flat, multires: false, skills: NeedsSkills::Never, section: None },
-    AlgoInfo { algo: Algo::PpoBc, family: Family::Flat, multires: false, skills: NeedsSkills::Always, section: None },
-    AlgoInfo { algo: Algo::PpoBcDagger, family: Family::Flat, multires: false, skills: NeedsSkills::Always, section: None },
-    AlgoInfo { algo: Algo::Hippo, family: Family::Hippo, multires: false, skills: NeedsSkills::WhenAdapting, section: Some("hippo") },
-    AlgoInfo { algo: Algo::Multires, family: Family::Skill, multires: true, skills: NeedsSkills::Always, section: Some("dsr") },
-    AlgoInfo { algo: Algo::MultiresDsr, family: Family::Skill, multires: true, skills: NeedsSkills::Always, section: Some("dsr") },
-    AlgoInfo { algo: Algo::Dapg, family: Family::Flat, multires: false, skills: NeedsSkills::Always, section: Some("dapg") },
+    AlgoInfo {
+        algo: Algo::Dsr,
+        family: Family::Skill,
+        multires: false,
+        learns_from: LearnsFrom::Skills,
+        sections: SKILL_SECTIONS,
+        skill: Some(RESIDUAL_RND),
+    },
+    AlgoInfo {
+        algo: Algo::NoRefinement,
+        family: Family::Skill,
+        multires: false,
+        learns_from: LearnsFrom::Skills,
+        sections: SKILL_SECTIONS,
+        skill: Some(FIXED),
+    },
+    AlgoInfo {
+        algo: Algo::DirectRefinement,
+        family: Family::Skill,
+        multires: false,
+        learns_from: LearnsFrom::Skills,
+        sections: SKILL_SECTIONS,
+        skill: Some(SkillVariant { low: LowMode::Direct, weight: Weight::Zero, prior_penalty: false }),
+    },
+    AlgoInfo {
+        algo: Algo::Reskill,
+        family: Family::Skill,
+        multires: false,
+        learns_from: LearnsFrom::Skills,
+        sections: SKILL_SECTIONS,
+        skill: Some(SkillVariant { low: LowMode::Residual, weight: Weight::Schedule, prior_penalty: false }),
+    },
+    AlgoInfo {
+        algo: Algo::Spirl,
+        family: Family::Skill,
+        multires: false,
+        learns_from: LearnsFrom::Skills,
+        sections: SKILL_SECTIONS,
+        skill: Some(SkillVariant { prior_penalty: true, ..FIXED }),
+    },
+    AlgoInfo { algo: Algo::Ppo, family: Family::Flat, multires: false, learns_from: LearnsFrom::EnvSteps, sections: &["ppo"], skill: None },
+    AlgoInfo { algo: Algo::PpoBc, family: Family::Flat, multires: false, learns_from: LearnsFrom::Clone, sections: &["ppo"], skill: None },
+    AlgoInfo {
+        algo: Algo::PpoBcDagger,
+        family: Family::Flat,
+        multires: false,
+        learns_from: LearnsFrom::DaggerClone,
+        sections: &["ppo"],
+        skill: None,
+    },
+    AlgoInfo {
+        algo: Algo::Hippo,
+        family: Family::Hippo,
+        multires: false,
+        learns_from: LearnsFrom::EnvSteps,
+        sections: &["hippo"],
+        skill: None,
+    },
+    AlgoInfo {
+        algo: Algo::Multires,
+        family: Family::Skill,
+        multires: true,
+        learns_from: LearnsFrom::Skills,
+        sections: SKILL_SECTIONS,
+        skill: Some(FIXED),
+    },
+    AlgoInfo {
+        algo: Algo::MultiresDsr,
+        family: Family::Skill,
+        multires: true,
+        learns_from: LearnsFrom::Skills,
+        sections: SKILL_SECTIONS,
+        skill: Some(RESIDUAL_RND),
+    },
+    AlgoInfo {
+        algo: Algo::Dapg,
+        family: Family::Flat,
+        multires: false,
+        learns_from: LearnsFrom::CloneAndDemos,
+        sections: &["ppo", "dapg"],
+        skill: None,
+    },
 ];
+
+/// The algo of a spec that names none, and of a task without demonstrations where a
+/// default is chosen by the task ([`Algo::default_for`]).
+pub const DEFAULT_ALGO: Algo = Algo::Ppo;
 
 impl Algo {
     /// Its row of [`ALGOS`] (in declaration order, as [`Task::info`] reads [`TASKS`]).
@@ -307,21 +449,88 @@ impl Algo {
     }
 
     /// Whether it acts through a hierarchy (a high level choosing latents that a low level
-    /// executes): every algo but the flat `ppo` and `ppo_bc`.
+    /// executes): every algo but those of [`Family::Flat`].
     pub fn is_hierarchical(self) -> bool {
         self.family() != Family::Flat
     }
 
-    /// Whether a run of it with `hippo_latents` (the resolved `hippo.latents`, which only
-    /// `hippo` reads) needs a skills file: the one place this rule is written.
-    pub fn needs_skills(self, hippo_latents: u32) -> bool {
-        match self.info().skills {
-            NeedsSkills::Never => false,
-            NeedsSkills::Always => true,
-            NeedsSkills::WhenAdapting => hippo_latents == 0,
-        }
+    /// Whether a run of it reads `field` of config section `section`.
+    pub fn reads(self, section: &str, field: &str) -> bool {
+        let info = self.info();
+        info.sections.contains(&section)
+            && match (section, info.skill) {
+                ("dsr", Some(variant)) => variant.reads_dsr(field, info.multires),
+                _ => true,
+            }
+    }
+
+    /// The algo a tool runs on `task` when none is named: the main job's where the task has
+    /// demonstrations, [`DEFAULT_ALGO`] where it has none.
+    pub fn default_for(task: Task) -> Algo {
+        if task.info().dataset.is_some() { MAIN_JOB.algo } else { DEFAULT_ALGO }
     }
 }
+
+/// A named spec every client can ask for (`RunSpec.preset`): the task, variant, algo and
+/// epochs it fills where a spec leaves them empty.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Preset {
+    pub name: &'static str,
+    pub task: Task,
+    pub variant: Variant,
+    pub algo: Algo,
+    pub epochs: u32,
+    pub doc: &'static str,
+}
+
+/// The main job: DSR refining the block skills on the downstream slippery_push for
+/// 2 048 000 env steps (500 epochs of 4096), which leave every seed measured room above
+/// 80 % (docs/defaults.md).
+pub const MAIN_JOB: Preset = Preset {
+    name: "main_job",
+    task: Task::SlipperyPush,
+    variant: Variant::Downstream,
+    algo: Algo::Dsr,
+    epochs: 500,
+    doc: "DSR on the downstream slippery_push, 500 epochs: what `praxis train` runs with no task, algo or preset",
+};
+
+/// Every preset.
+pub const PRESETS: &[Preset] = &[MAIN_JOB];
+
+impl Preset {
+    /// The preset of `name`; an unknown one is answered with every known name.
+    pub fn named(name: &str) -> Result<Preset, UnknownName> {
+        PRESETS.iter().copied().find(|p| p.name == name).ok_or_else(|| UnknownName {
+            what: "preset",
+            value: name.to_string(),
+            known: PRESETS.iter().map(|p| p.name).collect::<Vec<_>>().join(", "),
+        })
+    }
+}
+
+/// A named variant of an algorithm: the algo with overrides of its settings, under a name
+/// of its own (a paper's ablation or mode), as a benchmark arm names it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct NamedVariant {
+    pub name: &'static str,
+    pub algo: Algo,
+    /// `section.field=value` overrides, as `--set` takes them.
+    pub sets: &'static [&'static str],
+    pub doc: &'static str,
+}
+
+/// Every named variant.
+pub const NAMED_VARIANTS: &[NamedVariant] = &[
+    NamedVariant {
+        name: "hippo_fixed_p",
+        algo: Algo::Hippo,
+        sets: &["hippo.random_period=false"],
+        doc: "the HiPPO paper's fixed period p = 10",
+    },
+    NamedVariant { name: "hippo_adapt", algo: Algo::Hippo, sets: &["hippo.latents=0"], doc: "HiPPO adapting the extracted skills" },
+    NamedVariant { name: "hippo_adapt_fixed_p", algo: Algo::Hippo, sets: &["hippo.latents=0", "hippo.random_period=false"], doc: "both" },
+];
 
 #[cfg(test)]
 mod tests {
@@ -353,13 +562,27 @@ mod tests {
         assert_eq!((Dataset::Block.obs_dim(), Dataset::Hook.obs_dim()), (25, 43));
         assert_eq!(Task::Reach.info().dataset, None);
         assert!(Algo::Dsr.is_hierarchical() && !Algo::PpoBc.is_hierarchical());
-        assert!(Algo::PpoBc.needs_skills(6) && !Algo::Ppo.needs_skills(0) && !Algo::Hippo.needs_skills(6) && Algo::Hippo.needs_skills(0));
+        assert!(Algo::Hippo.reads("hippo", "clip") && !Algo::Hippo.reads("ppo", "clip") && Algo::Dapg.reads("dapg", "bc_weight"));
+        assert!(Algo::Dsr.reads("dsr", "rnd_k") && !Algo::Reskill.reads("dsr", "rnd_k") && Algo::Reskill.reads("dsr", "reskill_c"));
+        assert!(!Algo::NoRefinement.reads("dsr", "low_init_log_std") && Algo::Spirl.reads("dsr", "spirl_target_kl"));
+        assert!(Algo::Multires.reads("dsr", "reference_horizon") && !Algo::Dsr.reads("dsr", "reference_horizon"));
+        assert_eq!((Algo::default_for(Task::Reach), Algo::default_for(Task::TableCleanup)), (DEFAULT_ALGO, MAIN_JOB.algo));
+        assert_eq!(Preset::named("main_job"), Ok(MAIN_JOB));
+        assert!(Preset::named("nightly").unwrap_err().to_string().contains("known: main_job"));
+        for variant in NAMED_VARIANTS {
+            assert!(
+                variant.sets.iter().all(|s| variant.algo.reads(s.split(['.', '=']).next().unwrap(), s.split(['.', '=']).nth(1).unwrap()))
+            );
+        }
         for (info, &algo) in ALGOS.iter().zip(Algo::ALL) {
             assert_eq!(info.algo, algo, "ALGOS is in Algo::ALL order");
         }
         assert_eq!([Algo::Ppo.family(), Algo::Spirl.family(), Algo::Hippo.family()], [Family::Flat, Family::Skill, Family::Hippo]);
         assert!(Algo::Hippo.is_hierarchical());
-        assert!(Algo::MultiresDsr.needs_skills(6) && Algo::Multires.family() == Family::Skill);
+        assert!(Algo::Multires.family() == Family::Skill);
+        for info in ALGOS {
+            assert_eq!(info.skill.is_some(), info.family == Family::Skill, "{}: a skill variant exactly for the skill family", info.algo);
+        }
         assert!(Algo::Multires.is_multires() && !Algo::Dsr.is_multires());
         assert_eq!(Task::Reach.variants(), [Variant::Source]);
     }

@@ -118,23 +118,24 @@ impl SkillsMeta {
     /// What a run of `algo` on these skills learned from beyond its own env steps, as the
     /// benchmark tables name it: the demonstrations, and any source episodes an expert
     /// labelled (privileged, interactive supervision).
-    pub fn provenance(&self, algo: crate::config::Algo) -> String {
-        use crate::config::Algo;
+    pub fn provenance(&self, algo: crate::registry::Algo) -> String {
+        use crate::registry::LearnsFrom;
         let dataset = &self.dataset;
-        match algo {
-            Algo::PpoBc => format!("BC on the {dataset} demonstrations"),
-            Algo::PpoBcDagger => format!(
+        match algo.info().learns_from {
+            LearnsFrom::Clone => format!("BC on the {dataset} demonstrations"),
+            LearnsFrom::DaggerClone => format!(
                 "BC on the {dataset} demonstrations + DAgger: {} source episodes labelled by the scripted controller",
                 self.bc_dagger_episodes
             ),
-            Algo::Dapg => format!("BC on the {dataset} demonstrations, and a BC term on them"),
-            _ if self.skill_dagger_episodes > 0 => format!(
+            LearnsFrom::CloneAndDemos => format!("BC on the {dataset} demonstrations, and a BC term on them"),
+            LearnsFrom::Skills | LearnsFrom::EnvSteps if self.skill_dagger_episodes > 0 => format!(
                 "skills from the {dataset} demonstrations + the skills' DAgger: {} source episodes per task labelled by the scripted controller",
                 self.skill_dagger_episodes
             ),
-            _ => format!("skills from the {dataset} demonstrations"),
+            LearnsFrom::Skills | LearnsFrom::EnvSteps => format!("skills from the {dataset} demonstrations"),
         }
     }
+
     /// Whether the file holds skills of several horizons.
     pub fn is_multires(&self) -> bool {
         !self.horizons.is_empty()
@@ -158,8 +159,8 @@ impl SkillsMeta {
     /// Whether a run of `algo` can use these skills: the multi-resolution algos need
     /// several horizons, every other skill-based algo one.
     /// (`ppo_bc` reads only its behaviour-cloned policy, which every file holds.)
-    pub fn serves(&self, algo: crate::config::Algo) -> Result<(), String> {
-        if algo.family() == crate::config::Family::Flat {
+    pub fn serves(&self, algo: crate::registry::Algo) -> Result<(), String> {
+        if algo.family() == crate::registry::Family::Flat {
             return Ok(());
         }
         match (algo.is_multires(), self.is_multires()) {
@@ -307,7 +308,7 @@ mod tests {
 
     #[test]
     fn provenance_names_the_demonstrations_and_every_labelled_episode() {
-        use crate::config::Algo;
+        use crate::registry::Algo;
         let offline = meta();
         assert_eq!(offline.provenance(Algo::Dsr), "skills from the block demonstrations");
         assert_eq!(offline.provenance(Algo::PpoBc), "BC on the block demonstrations");
@@ -339,7 +340,7 @@ mod tests {
 
     #[test]
     fn multi_resolution_meta_is_checked_and_serves_only_the_multires_algos() {
-        use crate::config::Algo;
+        use crate::registry::Algo;
         let one = meta();
         assert!(!serde_json::to_string(&one).unwrap().contains("horizons"), "one-resolution meta is written as before");
         let multi = SkillsMeta { horizon: 20, horizons: vec![5, 10, 20], resolutions: vec![SkillsValidation::default(); 3], ..meta() };

@@ -188,11 +188,11 @@ struct BenchRun {
 }
 
 impl BenchRun {
-    /// `algo`, or dsr for tasks with demonstrations and ppo for reach.
+    /// `algo`, or the task's default (the main job's for tasks with demonstrations).
     fn resolve(task: praxis_proto::config::Task, algo: Option<praxis_proto::config::Algo>) -> anyhow::Result<Self> {
-        use praxis_proto::config::Algo;
-        let algo = algo.unwrap_or(if task.info().dataset.is_some() { Algo::Dsr } else { Algo::Ppo });
-        let skills = if algo.needs_skills(praxis_proto::config::HippoConfig::default().latents) {
+        let algo = algo.unwrap_or(praxis_proto::config::Algo::default_for(task));
+        let spec = praxis_proto::grpc::RunSpec { task: task.to_string(), algo: algo.to_string(), ..Default::default() };
+        let skills = if praxis_coordinator::spec::needs_skills(&spec) {
             // Absolute: the in-process coordinator's skills root is the file's folder.
             std::path::absolute(crate::pretrain::skills_for(task, None, algo)?)?.display().to_string()
         } else {

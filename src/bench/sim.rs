@@ -11,19 +11,19 @@ fn dsr_actor_policy(
     variant: praxis_proto::config::Variant,
 ) -> anyhow::Result<(praxis_policy::hier::HierActor, praxis_policy::norm::ObsNormaliser, usize)> {
     use praxis_learner::algo::Algorithm;
-    let skills = crate::pretrain::skills_for(kind, None, praxis_proto::config::Algo::Dsr)?;
+    let skills = crate::pretrain::skills_for(kind, None, praxis_proto::registry::MAIN_JOB.algo)?;
     let file = praxis_proto::skills::SkillsFile::read(std::path::Path::new(&skills)).map_err(anyhow::Error::msg)?;
     // Resolved from a spec, as a run's configuration is.
     let spec = praxis_proto::grpc::RunSpec {
         run_id: "bench-sim".into(),
         task: kind.to_string(),
         variant: variant.to_string(),
-        algo: praxis_proto::config::Algo::Dsr.to_string(),
+        algo: praxis_proto::registry::MAIN_JOB.algo.to_string(),
         actors: 1,
         envs_per_actor: 1,
         epochs: 1,
         steps_per_epoch: 4096,
-        seed: 1,
+        seed: Some(1),
         skills,
         learner_threads: 1,
         ..Default::default()

@@ -28,7 +28,7 @@ pub struct LearnerBenchArgs {
 /// real shapes (slippery_push, DSR), on the CPU device; the flat PPO update as reference.
 pub fn learner_bench(args: LearnerBenchArgs) -> anyhow::Result<()> {
     use praxis_learner::rng::Rng;
-    let skills = crate::pretrain::skills_for(Task::SlipperyPush, args.skills.as_deref(), Algo::Dsr)?;
+    let skills = crate::pretrain::skills_for(Task::SlipperyPush, args.skills.as_deref(), MAIN_JOB.algo)?;
     // As the learner process does (and the PyTorch reference, with torch.set_flush_denormal).
     praxis_policy::flush_denormals();
     let threads = args.threads.unwrap_or_else(|| praxis_coordinator::spec::available_cores() as usize).clamp(1, 256);
@@ -39,12 +39,12 @@ pub fn learner_bench(args: LearnerBenchArgs) -> anyhow::Result<()> {
         run_id: "bench-learner".into(),
         task: task.task.to_string(),
         variant: Variant::Downstream.to_string(),
-        algo: Algo::Dsr.to_string(),
+        algo: MAIN_JOB.algo.to_string(),
         actors: 1,
         envs_per_actor: 8,
         epochs: 1,
         steps_per_epoch: args.steps as u64,
-        seed: 1,
+        seed: Some(1),
         skills: skills.clone(),
         learner_threads: threads as u32,
         ..Default::default()
@@ -55,80 +55,14 @@ pub fn learner_bench(args: LearnerBenchArgs) -> anyhow::Result<()> {
     let mut learner = praxis_learner::algo::skill::SkillLearner::new(&config, &device).map_err(anyhow::Error::msg)?;
     let aux = learner.aux();
     let mut rng = Rng::new(7);
-    // Synthetic episodes of 100 steps cut into H-step segments, rewards at the end of some.
-    let h = file.meta.horizon;
-    let mut segments = Vec::new();
-    for (episode, start) in (0..args.steps).step_by(100).enumerate() {
-        let length = 100.min(args.steps - start);
-        for (index, first) in (0..length).step_by(h).enumerate() {
-            let steps = h.min(length - first);
-            let last = first + steps == length;
-            let mut segment = praxis_proto::frame::Segment {
-                policy_version: 1,
-                actor_id: 0,
-                env_id: 0,
-                episode_id: episode as u64,
-                segment_index: index as u32,
-                flags: if last { praxis_proto::frame::TRUNCATED } else { 0 },
-                obs: (0..steps * task.obs_dim).map(|_| rng.normal() as f32).collect(),
-                actions: (0..steps * 4).map(|_| 0.2 * rng.normal() as f32).collect(),
-                log_probs: vec![-2.0; steps],
-                rewards: (0..steps).map(|_| if rng.uniform() < 0.01 { 1.0 } else { 0.0 }).collect(),
-                aux: Vec::new(),
-                next_obs: (0..task.obs_dim).map(|_| rng.normal() as f32).collect(),
-            };
-            let z: Vec<f32> = (0..aux.latent).map(|_| rng.normal() as f32).collect();
-            for _ in 0..steps {
-                let a_dec: Vec<f32> = (0..4).map(|_| rng.range(-1.0, 1.0) as f32).collect();
-                aux.write(&mut segment.aux, &z, &a_dec, 0.5, -3.0, 0.02);
-            }
-            segments.push(segment);
-        }
-    }
+    let segments = synthetic_segments(args.steps, file.meta.horizon, task.obs_dim, aux, &mut rng);
     let (groups, _) = praxis_learner::trajectory::group(segments);
     // A-B-A: PyTorch before and after the Praxis phases, so a drift of the machine's speed
     // during the window shows as the spread of the two references, not as a ratio.
     let shapes = TorchShapes { steps: args.steps, obs_dim: task.obs_dim, act_dim: 4, latent_dim: aux.latent, config: &config };
     let torch_before = if args.against_torch { Some(torch_reference(&shapes, threads, args.repeats)?) } else { None };
-    let mut phases: BTreeMap<&str, Vec<f64>> = BTreeMap::new();
-    for repeat in 0..=args.repeats {
-        let update = learner.update_groups(&groups, &mut rng);
-        if repeat == 0 {
-            continue;
-        }
-        for (phase, time, samples) in [
-            ("high-level PPO", "time/high_update_s", "samples/high"),
-            ("residual PPO", "time/low_update_s", "samples/low"),
-            ("RND", "time/rnd_update_s", "samples/rnd"),
-            ("batch building", "time/build_s", "samples/low"),
-        ] {
-            let (t, n) = (update.scalars[time], update.scalars[samples]);
-            phases.entry(phase).or_default().push(n / t);
-        }
-    }
-    // Reference: the flat PPO update on the same number of samples.
-    let mut flat_rates = Vec::new();
-    let mut model = praxis_learner::nets::ActorCritic::new(task.obs_dim, 4, 64, &device);
-    let mut optimizer: burn::optim::ModuleOptimizer = burn::optim::AdamConfig::new().init();
-    let batch = praxis_learner::ppo::Batch {
-        obs_dim: task.obs_dim,
-        act_dim: 4,
-        obs: (0..args.steps * task.obs_dim).map(|_| rng.normal() as f32).collect(),
-        actions: (0..args.steps * 4).map(|_| rng.normal() as f32).collect(),
-        log_probs: vec![-4.0; args.steps],
-        advantages: (0..args.steps).map(|_| rng.normal() as f32).collect(),
-        returns: (0..args.steps).map(|_| rng.normal() as f32).collect(),
-        values: vec![0.0; args.steps],
-    };
-    for repeat in 0..=args.repeats {
-        let started = Instant::now();
-        let options = praxis_learner::ppo::Options::of(&config.ppo, threads);
-        let (next, _) = praxis_learner::ppo::update_with(model, &mut optimizer, &batch, &config.ppo, options, &mut rng, &device);
-        model = next;
-        if repeat > 0 {
-            flat_rates.push(args.steps as f64 / started.elapsed().as_secs_f64());
-        }
-    }
+    let mut phases = skill_phases(&mut learner, &groups, args.repeats, &mut rng);
+    let flat_rates = flat_rates(args.steps, args.repeats, threads, &config, &device, &mut rng);
     phases.insert("flat PPO (reference)", flat_rates);
     let machine = crate::machine::machine();
     println!(
@@ -148,6 +82,116 @@ pub fn learner_bench(args: LearnerBenchArgs) -> anyhow::Result<()> {
         }
         None => None,
     };
+    print_phases(&phases, torch.as_ref(), threads, &machine);
+    println!("(GPU: burn is built without the cuda/wgpu features; enable one to measure a GPU device)");
+    Ok(())
+}
+
+/// Synthetic episodes of 100 steps cut into `h`-step segments, with random states,
+/// actions and latents and a reward at the end of some: an epoch of the real shapes.
+fn synthetic_segments(
+    steps_total: usize,
+    h: usize,
+    obs_dim: usize,
+    aux: praxis_proto::frame::Aux,
+    rng: &mut praxis_learner::rng::Rng,
+) -> Vec<praxis_proto::frame::Segment> {
+    let mut segments = Vec::new();
+    for (episode, start) in (0..steps_total).step_by(100).enumerate() {
+        let length = 100.min(steps_total - start);
+        for (index, first) in (0..length).step_by(h).enumerate() {
+            let steps = h.min(length - first);
+            let last = first + steps == length;
+            let mut segment = praxis_proto::frame::Segment {
+                policy_version: 1,
+                actor_id: 0,
+                env_id: 0,
+                episode_id: episode as u64,
+                segment_index: index as u32,
+                flags: if last { praxis_proto::frame::TRUNCATED } else { 0 },
+                obs: (0..steps * obs_dim).map(|_| rng.normal() as f32).collect(),
+                actions: (0..steps * 4).map(|_| 0.2 * rng.normal() as f32).collect(),
+                log_probs: vec![-2.0; steps],
+                rewards: (0..steps).map(|_| if rng.uniform() < 0.01 { 1.0 } else { 0.0 }).collect(),
+                aux: Vec::new(),
+                next_obs: (0..obs_dim).map(|_| rng.normal() as f32).collect(),
+            };
+            let z: Vec<f32> = (0..aux.latent).map(|_| rng.normal() as f32).collect();
+            for _ in 0..steps {
+                let a_dec: Vec<f32> = (0..4).map(|_| rng.range(-1.0, 1.0) as f32).collect();
+                aux.write(&mut segment.aux, &z, &a_dec, 0.5, -3.0, 0.02);
+            }
+            segments.push(segment);
+        }
+    }
+    segments
+}
+
+/// Samples/s of each phase of the skill update over `repeats` updates (after one warm-up).
+fn skill_phases(
+    learner: &mut praxis_learner::algo::skill::SkillLearner,
+    groups: &[praxis_learner::trajectory::SegmentGroup],
+    repeats: usize,
+    rng: &mut praxis_learner::rng::Rng,
+) -> BTreeMap<&'static str, Vec<f64>> {
+    let mut phases: BTreeMap<&str, Vec<f64>> = BTreeMap::new();
+    for repeat in 0..=repeats {
+        let update = learner.update_groups(groups, rng);
+        if repeat == 0 {
+            continue;
+        }
+        for (phase, time, samples) in [
+            ("high-level PPO", "time/high_update_s", "samples/high"),
+            ("residual PPO", "time/low_update_s", "samples/low"),
+            ("RND", "time/rnd_update_s", "samples/rnd"),
+            ("batch building", "time/build_s", "samples/low"),
+        ] {
+            let (t, n) = (update.scalars[time], update.scalars[samples]);
+            phases.entry(phase).or_default().push(n / t);
+        }
+    }
+    phases
+}
+
+/// Samples/s of the flat PPO update on `steps` random samples over `repeats` updates
+/// (after one warm-up): the reference the skill phases are read against.
+fn flat_rates(
+    steps: usize,
+    repeats: usize,
+    threads: usize,
+    config: &praxis_proto::config::RunConfig,
+    device: &burn::tensor::Device,
+    rng: &mut praxis_learner::rng::Rng,
+) -> Vec<f64> {
+    let task = Task::SlipperyPush.info();
+    let mut flat_rates = Vec::new();
+    let mut model = praxis_learner::nets::ActorCritic::new(task.obs_dim, 4, 64, device);
+    let mut optimizer: burn::optim::ModuleOptimizer = burn::optim::AdamConfig::new().init();
+    let batch = praxis_learner::ppo::Batch {
+        obs_dim: task.obs_dim,
+        act_dim: 4,
+        obs: (0..steps * task.obs_dim).map(|_| rng.normal() as f32).collect(),
+        actions: (0..steps * 4).map(|_| rng.normal() as f32).collect(),
+        log_probs: vec![-4.0; steps],
+        advantages: (0..steps).map(|_| rng.normal() as f32).collect(),
+        returns: (0..steps).map(|_| rng.normal() as f32).collect(),
+        values: vec![0.0; steps],
+    };
+    for repeat in 0..=repeats {
+        let started = Instant::now();
+        let options = praxis_learner::ppo::Options::of(&config.ppo, threads);
+        let (next, _) = praxis_learner::ppo::update_with(model, &mut optimizer, &batch, &config.ppo, options, rng, device);
+        model = next;
+        if repeat > 0 {
+            flat_rates.push(steps as f64 / started.elapsed().as_secs_f64());
+        }
+    }
+    flat_rates
+}
+
+/// The table of phases, with PyTorch's rate and the ratio where one was measured, and a
+/// JSON line per phase.
+fn print_phases(phases: &BTreeMap<&str, Vec<f64>>, torch: Option<&BTreeMap<String, f64>>, threads: usize, machine: &serde_json::Value) {
     let torch_phase = |phase: &str| match phase {
         "flat PPO (reference)" => Some("flat"),
         "residual PPO" => Some("residual"),
@@ -155,9 +199,9 @@ pub fn learner_bench(args: LearnerBenchArgs) -> anyhow::Result<()> {
         _ => None,
     };
     println!("{:<24} {:>14}{}", "phase", "samples/s", if torch.is_some() { "    PyTorch samples/s   ratio" } else { "" });
-    for (phase, rates) in &phases {
+    for (phase, rates) in phases {
         let (mean, spread) = mean_spread(rates);
-        let reference = torch.as_ref().zip(torch_phase(phase)).and_then(|(t, p)| t.get(p).copied());
+        let reference = torch.zip(torch_phase(phase)).and_then(|(t, p)| t.get(p).copied());
         match reference {
             Some(reference) => println!("{phase:<24} {mean:>14.0} ± {spread:<6.0} {reference:>14.0}   {:>5.2}x", mean / reference),
             None => println!("{phase:<24} {mean:>14.0} ± {spread:.0}"),
@@ -168,8 +212,6 @@ pub fn learner_bench(args: LearnerBenchArgs) -> anyhow::Result<()> {
                    "torch_samples_per_s": reference, "ratio_to_torch": reference.map(|r| mean / r), "machine": machine})
         );
     }
-    println!("(GPU: burn is built without the cuda/wgpu features; enable one to measure a GPU device)");
-    Ok(())
 }
 
 /// What the PyTorch reference must match of the Praxis phases.

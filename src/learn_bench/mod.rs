@@ -6,6 +6,7 @@
 //! `praxis plot` (learning curves of finished runs).
 
 use praxis_proto::config::{Algo, Task, Variant};
+use praxis_proto::registry::{MAIN_JOB, NAMED_VARIANTS};
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -87,9 +88,9 @@ impl LearnArgs {
 }
 
 /// One arm of a benchmark: an algo and spec overrides of its own, named by how it was
-/// written. `algo[+key=value…]`, or an alias: `hippo_fixed_p` (hippo, `random_period =
-/// false`: the paper's p = 10 ablation), `hippo_adapt` (hippo, `latents = 0`),
-/// `hippo_adapt_fixed_p` (both).
+/// written. `algo[+key=value…]`, or a named variant of the registry
+/// (`praxis_proto::registry::NAMED_VARIANTS`: `hippo_fixed_p`, the HiPPO paper's p = 10
+/// ablation; `hippo_adapt`; `hippo_adapt_fixed_p`).
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Arm {
     pub label: String,
@@ -108,10 +109,9 @@ impl std::str::FromStr for Arm {
         // `<algo>_h<N>`: the algo on one-resolution skills of horizon N (e.g. dsr_h5).
         let with_horizon = head.rsplit_once("_h").and_then(|(algo, h)| Some((algo.parse::<Algo>().ok()?, h.parse::<usize>().ok()?)));
         let mut horizons = None;
+        let named = NAMED_VARIANTS.iter().find(|v| v.name == head);
         let (algo, mut sets) = match head {
-            "hippo_fixed_p" => (Algo::Hippo, vec!["hippo.random_period=false".to_string()]),
-            "hippo_adapt" => (Algo::Hippo, vec!["hippo.latents=0".to_string()]),
-            "hippo_adapt_fixed_p" => (Algo::Hippo, vec!["hippo.latents=0".to_string(), "hippo.random_period=false".to_string()]),
+            _ if let Some(named) = named => (named.algo, named.sets.iter().map(|s| s.to_string()).collect()),
             _ if with_horizon.is_some() => {
                 let (algo, h) = with_horizon.expect("checked");
                 if algo.family() != praxis_proto::config::Family::Skill || algo.is_multires() || !(1..=1024).contains(&h) {
@@ -121,8 +121,10 @@ impl std::str::FromStr for Arm {
                 (algo, Vec::new())
             }
             name => (
-                name.parse::<Algo>()
-                    .map_err(|e| format!("{e}; or an alias: hippo_fixed_p, hippo_adapt, hippo_adapt_fixed_p, <algo>_h<N> (e.g. dsr_h5)"))?,
+                name.parse::<Algo>().map_err(|e| {
+                    let aliases: Vec<&str> = NAMED_VARIANTS.iter().map(|v| v.name).collect();
+                    format!("{e}; or a named variant: {}, or <algo>_h<N> (e.g. dsr_h5)", aliases.join(", "))
+                })?,
                 Vec::new(),
             ),
         };
@@ -163,7 +165,7 @@ impl Arm {
     /// Whether its runs need a skills file.
     fn needs_skills(&self, global_sets: &[String]) -> anyhow::Result<bool> {
         let spec = self.spec(global_sets)?;
-        Ok(self.algo.needs_skills(praxis_coordinator::spec::apply_hippo_overrides(spec.hippo.as_ref()).latents))
+        Ok(praxis_coordinator::spec::needs_skills(&spec))
     }
 }
 
@@ -318,13 +320,15 @@ fn skills_crc32(spec: &RunSpec) -> anyhow::Result<Option<u32>> {
 }
 
 /// The epochs of a completed run in `run_dir` that ran exactly `spec`, if there is one:
-/// `bench.json` names the same spec (but for where it ran) and skills of the same bytes,
-/// the run's `config.toml` is the configuration that spec resolves to today
-/// ([`ran_as_resolved_today`]), and metrics.csv holds every epoch.
+/// `bench.json` records its epochs and skills of the same bytes, the run's `config.toml`
+/// is the configuration that spec resolves to today ([`ran_as_resolved_today`]), and
+/// metrics.csv holds every epoch. The spec's text in bench.json is not compared: the
+/// resolved configuration is what decides a run, and the text changes with the wire
+/// format (a field added to RunSpec).
 fn completed_run(run_dir: &Path, spec: &RunSpec) -> Option<(Vec<EpochMetrics>, f64)> {
     let text = std::fs::read_to_string(run_dir.join("bench.json")).ok()?;
     let completed: Completed = serde_json::from_str(&text).ok()?;
-    if completed.spec != format!("{:?}", portable(spec)) || completed.epochs != spec.epochs {
+    if completed.epochs != spec.epochs {
         return None;
     }
     if completed.skills_crc32 != skills_crc32(spec).ok()? {
@@ -345,7 +349,7 @@ fn completed_run(run_dir: &Path, spec: &RunSpec) -> Option<(Vec<EpochMetrics>, f
 /// (a task's DSR constants, the residual's first log σ, …): the spec alone would pass a
 /// run made before a default changed for the same run. The run's `config.toml` records
 /// every resolved field; only its run id, instance tag, folder and the skills file's path
-/// are its own.
+/// are its own, and the fields its algo does not read are not compared.
 fn ran_as_resolved_today(run_dir: &Path, spec: &RunSpec) -> bool {
     let Ok(recorded) = praxis_proto::config::RunConfig::load(run_dir) else { return false };
     let Ok(mut expected) = praxis_coordinator::spec::resolve(spec, Path::new("runs")) else { return false };
@@ -354,7 +358,8 @@ fn ran_as_resolved_today(run_dir: &Path, spec: &RunSpec) -> bool {
     expected.run_dir.clone_from(&recorded.run_dir);
     // Where the skills file lay when it ran; its bytes are checked by `completed_run`.
     expected.skills.clone_from(&recorded.skills);
-    recorded == expected
+    // As the algo reads them: a section it does not read ran at whatever default it had.
+    recorded.as_read() == expected.as_read()
 }
 
 /// What bench.json in `run_dir` says of where the run came from, as the tables print it.
@@ -459,7 +464,7 @@ pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
                     actors: args.actors.unwrap_or(0),
                     epochs,
                     steps_per_epoch: args.steps_per_epoch,
-                    seed,
+                    seed: Some(seed),
                     // A folder inside the runs root this bench serves (`--out`).
                     run_dir: name,
                     skills: skills.clone(),

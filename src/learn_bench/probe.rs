@@ -24,14 +24,14 @@ pub struct ProbeArgs {
 
 /// `praxis probe-rnd`: a short DSR run; the RND errors of its epochs; suggested (k, c).
 pub fn probe_rnd(args: ProbeArgs) -> anyhow::Result<()> {
-    let skills = crate::pretrain::skills_for(args.task, args.skills.as_deref(), Algo::Dsr)?;
+    let skills = crate::pretrain::skills_for(args.task, args.skills.as_deref(), MAIN_JOB.algo)?;
     let spec = RunSpec {
         task: args.task.to_string(),
         variant: args.variant.to_string(),
-        algo: Algo::Dsr.to_string(),
+        algo: MAIN_JOB.algo.to_string(),
         epochs: args.epochs,
         steps_per_epoch: args.steps_per_epoch,
-        seed: args.seed,
+        seed: Some(args.seed),
         skills,
         dsr: Some(DsrOverrides::default()),
         ..Default::default()

@@ -24,8 +24,14 @@ fn the_table_of_a_folder_is_recomputed_from_its_run_records_alone() {
     let dir = std::env::temp_dir().join(format!("praxis-bench-table-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let write_run = |seed: u64, success: f64, epochs: u32| {
-        let spec =
-            RunSpec { task: "slippery_push".into(), variant: "downstream".into(), algo: "ppo".into(), epochs, seed, ..Default::default() };
+        let spec = RunSpec {
+            task: "slippery_push".into(),
+            variant: "downstream".into(),
+            algo: "ppo".into(),
+            epochs,
+            seed: Some(seed),
+            ..Default::default()
+        };
         let run = dir.join(format!("slippery_push-ppo-s{seed}"));
         std::fs::create_dir_all(&run).unwrap();
         let config = praxis_coordinator::spec::resolve(&spec, Path::new("runs")).unwrap();
@@ -64,7 +70,7 @@ fn completed_runs_are_reused_only_for_the_same_spec_skills_and_resolved_configur
     let dir = std::env::temp_dir().join(format!("praxis-bench-reuse-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
-    let spec = RunSpec { task: "slippery_push".into(), algo: "ppo".into(), epochs: 2, seed: 1, ..Default::default() };
+    let spec = RunSpec { task: "slippery_push".into(), algo: "ppo".into(), epochs: 2, seed: Some(1), ..Default::default() };
     assert!(completed_run(&dir, &spec).is_none(), "no bench.json");
     let config = praxis_coordinator::spec::resolve(&spec, Path::new("runs")).unwrap();
     std::fs::write(dir.join("config.toml"), config.to_toml()).unwrap();
@@ -94,7 +100,7 @@ fn completed_runs_are_reused_only_for_the_same_spec_skills_and_resolved_configur
     assert!(completed_run(&dir, &spec).is_none(), "another resolved configuration");
     std::fs::write(dir.join("config.toml"), config.to_toml()).unwrap();
     assert!(completed_run(&dir, &spec).is_some(), "the configuration of today again");
-    let other = RunSpec { seed: 2, ..spec.clone() };
+    let other = RunSpec { seed: Some(2), ..spec.clone() };
     assert!(completed_run(&dir, &other).is_none(), "another seed");
     let other = RunSpec { dsr: Some(DsrOverrides { rnd_c: Some(0.03), ..Default::default() }), ..spec.clone() };
     assert!(completed_run(&dir, &other).is_none(), "another override");

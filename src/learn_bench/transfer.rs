@@ -135,7 +135,7 @@ pub fn transfer(args: TransferArgs) -> anyhow::Result<()> {
                     actors: args.actors.unwrap_or(0),
                     epochs: args.epochs,
                     steps_per_epoch: args.steps_per_epoch,
-                    seed,
+                    seed: Some(seed),
                     run_dir: name,
                     skills: skills_file,
                     ..base.clone()

@@ -70,7 +70,7 @@ fn an_actor_steps_only_under_the_newest_weights_and_never_between_versions() {
         // 30 steps per env: shorter than a reach episode (50), so every env is mid-episode
         // at the end of the epoch.
         steps_per_epoch: 120,
-        seed: 3,
+        seed: Some(3),
         run_id: format!("actor-{}", std::process::id()),
         run_dir: "run".into(),
         ..Default::default()

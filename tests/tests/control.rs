@@ -18,7 +18,7 @@ fn ppo(overrides: PpoOverrides) -> RunSpec {
 }
 
 fn dsr(overrides: DsrOverrides) -> RunSpec {
-    RunSpec { dsr: Some(overrides), ..good_spec() }
+    RunSpec { algo: "dsr".into(), dsr: Some(overrides), ..good_spec() }
 }
 
 fn hippo(overrides: HippoOverrides) -> RunSpec {
@@ -109,7 +109,10 @@ async fn every_bad_spec_field_is_named_in_invalid_argument_and_the_server_keeps_
         ("segment_steps", RunSpec { segment_steps: 10, ..hippo(HippoOverrides::default()) }),
         ("segment_steps", RunSpec { segment_steps: 15, ..hippo(HippoOverrides { random_period: Some(false), ..Default::default() }) }),
         // Adapting extracted skills needs a skills file, and demonstrations for the task.
-        ("algo", hippo(HippoOverrides { latents: Some(0), ..Default::default() })),
+        ("algo", RunSpec { task: "reach".into(), ..hippo(HippoOverrides { latents: Some(0), ..Default::default() }) }),
+        // A setting the algo does not read is refused, naming both.
+        ("ppo.clip", RunSpec { ppo: Some(PpoOverrides { clip: Some(0.15), ..Default::default() }), ..hippo(HippoOverrides::default()) }),
+        ("dsr.rnd_k", RunSpec { algo: "ppo".into(), ..dsr(DsrOverrides { rnd_k: Some(-100.0), ..Default::default() }) }),
         ("skills", RunSpec { task: "slippery_push".into(), ..hippo(HippoOverrides { latents: Some(0), ..Default::default() }) }),
         // [env]: every constant in its range, ranges [low, high], and none for reach.
         ("env.table_friction", env(EnvOverrides { table_friction: Some(-1.0), ..Default::default() })),

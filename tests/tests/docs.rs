@@ -157,3 +157,38 @@ fn every_link_of_the_docs_resolves_inside_the_repository() {
     }
     assert!(broken.is_empty(), "links to nothing: {broken:?}");
 }
+
+/// Every run folder under `dir` (one with a config.toml), recursively.
+fn run_records(dir: &Path, out: &mut Vec<PathBuf>) {
+    for entry in std::fs::read_dir(dir).unwrap().flatten() {
+        let path = entry.path();
+        if path.join("config.toml").is_file() {
+            out.push(path);
+        } else if path.is_dir() {
+            run_records(&path, out);
+        }
+    }
+}
+
+#[test]
+fn every_committed_run_record_loads_and_is_what_its_spec_resolves_to_today() {
+    use praxis_proto::config::RunConfig;
+    let mut records = Vec::new();
+    run_records(&root().join("docs/results"), &mut records);
+    assert!(records.len() >= 100, "the benchmarks' run records: {}", records.len());
+    for dir in records {
+        let config = RunConfig::load(&dir).unwrap_or_else(|e| panic!("{}: {e}", dir.display()));
+        // Its complete sections as a spec again: what the algo reads, accepted as overrides.
+        let spec = praxis_coordinator::spec::to_spec(&config);
+        let unread = config.unread_overrides(&spec);
+        assert!(unread.is_empty(), "{}: {unread:?}", dir.display());
+        let mut errors = Vec::new();
+        let spec = praxis_proto::grpc::RunSpec { run_dir: String::new(), ..spec };
+        let mut again = praxis_coordinator::spec::settings(&spec, Path::new("runs"), &mut errors);
+        assert!(errors.is_empty(), "{}: {errors:?}", dir.display());
+        again.run_dir.clone_from(&config.run_dir);
+        again.skills.clone_from(&config.skills);
+        again.instance.clone_from(&config.instance);
+        assert_eq!(again.as_read(), config.as_read(), "{}: resolves to another run today", dir.display());
+    }
+}

@@ -235,3 +235,139 @@ fn no_source_file_outside_tests_is_over_800_lines() {
     }
     assert!(long.is_empty(), "files over 800 lines: {long:?}");
 }
+
+/// The workspace's build scripts: the root package's and each crate's `build.rs`.
+fn build_scripts() -> Vec<PathBuf> {
+    CRATES.iter().map(|&(_, dir)| root().join(dir).join("build.rs")).filter(|p| p.is_file()).collect()
+}
+
+#[test]
+fn no_build_script_scans_a_folder_or_reads_rust_sources() {
+    let scripts = build_scripts();
+    assert!(!scripts.is_empty(), "proto/build.rs generates the gRPC code and the config sections");
+    for script in scripts {
+        let code = code(&script);
+        // Listing a folder, or naming the crate's sources (its `src/`).
+        for banned in ["read_dir", "walkdir", "glob(", "\"src", "/src/"] {
+            assert!(!code.contains(banned), "{}: names {banned:?}; modules are declared with `mod`, not discovered", script.display());
+        }
+    }
+}
+
+/// A function's first line: `fn name`, after visibility and qualifiers.
+fn function_name(line: &str) -> Option<&str> {
+    let mut rest = line.trim_start();
+    for prefix in ["pub(crate) ", "pub(super) ", "pub ", "const ", "async ", "unsafe ", "extern \"C\" "] {
+        rest = rest.strip_prefix(prefix).unwrap_or(rest);
+    }
+    let name = rest.strip_prefix("fn ")?;
+    Some(name.split(|c: char| !(c.is_alphanumeric() || c == '_')).next().unwrap_or_default())
+}
+
+/// Every function with a body in `text` that is longer than `limit` lines, as
+/// `(line, name, lines)`: the body ends at the first line that closes it at the indent
+/// of its `fn` (the sources are rustfmt-formatted). A file's inline test module is left out.
+fn long_functions(text: &str, limit: usize) -> Vec<(usize, String, usize)> {
+    let lines: Vec<&str> = text.lines().collect();
+    let end = lines.windows(2).position(|w| w[0].starts_with("#[cfg(test)]") && w[1].contains("mod tests")).unwrap_or(lines.len());
+    let lines = &lines[..end];
+    let mut long = Vec::new();
+    for (i, line) in lines.iter().enumerate() {
+        let Some(name) = function_name(line) else { continue };
+        let indent = &line[..line.len() - line.trim_start().len()];
+        // The signature runs to its body's `{`, or ends with `;` (a declaration).
+        let Some(open) = (i..lines.len()).find(|&j| lines[j].contains('{') || lines[j].trim_end().ends_with(';')) else { continue };
+        if !lines[open].contains('{') || (open == i && lines[i].trim_end().ends_with('}')) {
+            continue;
+        }
+        let close = (open + 1..lines.len()).find(|&k| lines[k].trim_end() == format!("{indent}}}")).unwrap_or(lines.len() - 1);
+        let length = close - i + 1;
+        if length > limit {
+            long.push((i + 1, name.to_string(), length));
+        }
+    }
+    long
+}
+
+#[test]
+fn no_function_outside_tests_is_over_120_lines() {
+    let mut long = Vec::new();
+    for &(_, dir) in CRATES {
+        let files = sources(&root().join(dir).join("src"))
+            .into_iter()
+            .chain(build_scripts().into_iter().filter(|p| p.starts_with(root().join(dir))));
+        for file in files.filter(|f| f.file_name().is_some_and(|n| n != "tests.rs")) {
+            for (line, name, length) in long_functions(&std::fs::read_to_string(&file).unwrap(), 120) {
+                long.push(format!("{}:{line} {name} ({length} lines)", file.display()));
+            }
+        }
+    }
+    assert!(long.is_empty(), "functions over 120 lines; split them into named phases: {long:#?}");
+}
+
+#[test]
+fn the_length_checker_measures_a_function_to_its_closing_brace() {
+    let body = "    let x = 1;\n".repeat(5);
+    let text = format!(
+        "pub fn short() {{\n{body}}}\n\nimpl A {{\n    pub(crate) fn inner(\n        a: u32,\n    ) -> u32 {{\n{body}    }}\n    fn declared(&self);\n}}\n"
+    );
+    assert_eq!(long_functions(&text, 6), [(1, "short".to_string(), 7), (10, "inner".to_string(), 9)]);
+    assert!(long_functions(&text, 10).is_empty());
+    let tests = format!("#[cfg(test)]\nmod tests {{\n    fn long() {{\n{}    }}\n}}\n", body.repeat(40));
+    assert!(long_functions(&tests, 10).is_empty(), "a test module is left out");
+}
+
+/// Each learner module's folder or file (`learner/src/algo/<name>`) and the algos it serves,
+/// read from its `pub const ALGOS: &[Algo] = &[Algo::X, …];`.
+fn algo_modules() -> Vec<(PathBuf, Vec<String>)> {
+    let dir = root().join("learner/src/algo");
+    let mut modules = Vec::new();
+    for entry in std::fs::read_dir(&dir).unwrap().flatten() {
+        let path = entry.path();
+        let main = if path.is_dir() { path.join("mod.rs") } else { path.clone() };
+        if main.file_name().is_some_and(|n| n == "mod.rs") && !path.is_dir() {
+            continue;
+        }
+        let code = code(&main);
+        let Some(list) = code.split("pub const ALGOS: &[Algo] =").nth(1) else { continue };
+        let list = list.split(';').next().unwrap_or_default();
+        let algos = list.split("Algo::").skip(1).map(|v| v.split(|c: char| !c.is_alphanumeric()).next().unwrap().to_string()).collect();
+        modules.push((path.with_extension(""), algos));
+    }
+    modules
+}
+
+/// The registry's algo variants: `Algo::X` of the `names!` enum `Algo`.
+fn registry_algos() -> Vec<String> {
+    let code = code(&root().join("proto/src/registry.rs"));
+    let body = code.split("pub enum Algo(\"algo\") {").nth(1).unwrap().split('}').next().unwrap();
+    body.lines().filter_map(|l| l.trim().split(" = ").next().filter(|v| !v.is_empty()).map(str::to_string)).collect()
+}
+
+#[test]
+fn an_algo_is_named_in_code_only_by_its_own_modules_and_the_registry() {
+    let algos = registry_algos();
+    assert!(algos.len() >= 12 && algos.contains(&"Hippo".to_string()), "{algos:?}");
+    let modules = algo_modules();
+    let mut strays = Vec::new();
+    for &(_, dir) in CRATES {
+        for file in sources(&root().join(dir).join("src")) {
+            let relative = file.strip_prefix(root()).unwrap_or(&file);
+            let in_tests = relative.components().any(|c| c.as_os_str() == "tests" || c.as_os_str() == "tests.rs");
+            if in_tests || relative.ends_with("proto/src/registry.rs") {
+                continue;
+            }
+            for path in paths(&code(&file)) {
+                let Some(i) = path.iter().position(|s| s == "Algo") else { continue };
+                let Some(variant) = path.get(i + 1).filter(|v| algos.contains(v)) else { continue };
+                let own = modules.iter().any(|(module, served)| served.contains(variant) && file.with_extension("").starts_with(module));
+                if !own {
+                    strays.push(format!("{}: Algo::{variant}", relative.display()));
+                }
+            }
+        }
+    }
+    strays.sort();
+    strays.dedup();
+    assert!(strays.is_empty(), "an algo named outside its own learner module and the registry (ask its registry row instead): {strays:#?}");
+}

@@ -40,7 +40,7 @@ fn praxis_learner_rng(seed: u64) -> praxis_learner::rng::Rng {
 async fn reach_learns_through_two_actor_processes_and_leaves_nothing_behind() {
     let server = TestServer::start("learn").await;
     let mut client = server.client().await;
-    let specs = vec![reach_spec("learn", 2, 12, 4096), RunSpec { seed: 8, ..reach_spec("learn-b", 2, 12, 4096) }];
+    let specs = vec![reach_spec("learn", 2, 12, 4096), RunSpec { seed: Some(8), ..reach_spec("learn-b", 2, 12, 4096) }];
     let runs = run_all(&client, specs).await;
     for (epochs, status) in &runs {
         assert_eq!(status.state, RunState::Completed as i32, "{status:?}");

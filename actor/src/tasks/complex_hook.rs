@@ -3,7 +3,7 @@
 
 use rapier3d::prelude::*;
 
-use super::{CUBE_HALF, ManipulationEnv, Params, Scene, Variant, Task};
+use super::{CUBE_HALF, ManipulationEnv, Params, Scene, Task, Variant};
 use crate::robot::{GraspRegion, Graspable};
 
 /// The hook: a handle along x and a tip bar at its +x end reaching toward +y.

@@ -29,17 +29,15 @@ use crate::env::{ActionError, Env, StepOutcome, validate_action};
 use crate::robot::{GraspRegion, Graspable, Gripper, MAX_OPENING, table_world};
 use praxis_policy::rng::Rng;
 
-include!(concat!(env!("OUT_DIR"), "/scenes.rs"));
+// One module a scene file, and its scene in `SCENES`: declared here, not found by a build
+// script, so a new task's scene is its file and these two lines.
+mod complex_hook;
+mod pyramid_stack;
+mod slippery_push;
+mod table_cleanup;
 
-/// Declares every scene file as a module and lists their scenes in `SCENES`.
-macro_rules! declare {
-    ($($name:ident),*) => {
-        $(mod $name;)*
-        /// Every scene file's scene.
-        const SCENES: &[&Scene] = &[$(&$name::SCENE),*];
-    };
-}
-scenes!(declare);
+/// Every scene file's scene.
+const SCENES: &[&Scene] = &[&slippery_push::SCENE, &table_cleanup::SCENE, &pyramid_stack::SCENE, &complex_hook::SCENE];
 
 pub use complex_hook::{HOOK_HANDLE_HALF, HOOK_TIP_CENTRE, HOOK_TIP_HALF, ObjectShape};
 pub use praxis_proto::config::{EnvConfig, EnvRandomize, Task, Variant};
@@ -47,7 +45,7 @@ pub use pyramid_stack::BIG_CUBE_HALF;
 pub use slippery_push::PUSH_REST_SPEED;
 pub use table_cleanup::{TRAY_INNER_HALF, TRAY_WALL_HEIGHT};
 
-/// One manipulation task, in its own file of this folder (the build finds it): the
+/// One manipulation task, in its own file of this folder (listed in `SCENES`): the
 /// registry's task it is, its physics and control parameters per variant, its scene
 /// (built from the episode's random draws into a fresh world) and its success test.
 pub(crate) struct Scene {
@@ -58,18 +56,19 @@ pub(crate) struct Scene {
 }
 
 /// Builds the env of `task` in `variant` for the episode seed `seed`: the one place a
-/// task's name becomes a scene.
-pub fn make_env(task: Task, variant: Variant, seed: u64) -> Box<dyn Env> {
+/// task's name becomes a scene. A task that is neither kinematic (`reach`) nor has a scene
+/// is an error naming it.
+pub fn make_env(task: Task, variant: Variant, seed: u64) -> Result<Box<dyn Env>, String> {
     make_env_with(task, variant, &EnvConfig::default(), seed)
 }
 
 /// [`make_env`] with a run's `[env]` overrides and per-episode ranges (validated by
 /// `RunConfig::validate`; reach, kinematic, takes only `max_speed` and `obs_noise`).
-pub fn make_env_with(task: Task, variant: Variant, env: &EnvConfig, seed: u64) -> Box<dyn Env> {
-    match ManipulationEnv::with_env(task, variant, env, seed) {
-        Ok(env) => Box::new(env),
-        Err(_) => Box::new(crate::reach::ReachEnv::with_env(env, seed)),
+pub fn make_env_with(task: Task, variant: Variant, env: &EnvConfig, seed: u64) -> Result<Box<dyn Env>, String> {
+    if task == Task::Reach {
+        return Ok(Box::new(crate::reach::ReachEnv::with_env(env, seed)));
     }
+    Ok(Box::new(ManipulationEnv::with_env(task, variant, env, seed)?))
 }
 
 /// The scene of `task`; `None` for a task without one (`reach`, which is kinematic).

@@ -3,7 +3,7 @@
 
 use rapier3d::prelude::*;
 
-use super::{ManipulationEnv, Params, Scene, Variant, dynamic_box, Task};
+use super::{ManipulationEnv, Params, Scene, Task, Variant, dynamic_box};
 use crate::robot::Graspable;
 
 /// Half-size of pyramid_stack's big cube.

@@ -4,7 +4,7 @@
 
 use rapier3d::prelude::*;
 
-use super::{ManipulationEnv, Params, Scene, Variant, Task};
+use super::{ManipulationEnv, Params, Scene, Task, Variant};
 use crate::robot::Graspable;
 
 /// slippery_push counts a cube as at the target only below this speed (m/s).

@@ -3,7 +3,7 @@
 
 use rapier3d::prelude::*;
 
-use super::{ManipulationEnv, Params, Scene, Variant, Task};
+use super::{ManipulationEnv, Params, Scene, Task, Variant};
 use crate::robot::Graspable;
 
 /// Tray of downstream table_cleanup: inner half-size, wall height, thickness, outward tilt.

@@ -40,7 +40,7 @@ fn an_episode_replayed_from_its_reset_state_on_a_fresh_env_goes_on_bit_identical
     for &task in Task::ALL {
         for variant in [Variant::Source, Variant::Downstream] {
             let info = task.info();
-            let mut env = make_env(task, variant, 11);
+            let mut env = make_env(task, variant, 11).unwrap();
             let mut obs = vec![0.0; info.obs_dim];
             let mut actions = Rng::new(3);
             let mut reset_state = env.random_state();
@@ -64,7 +64,7 @@ fn an_episode_replayed_from_its_reset_state_on_a_fresh_env_goes_on_bit_identical
             }
             let what = format!("{} {}", info.name, variant.name());
             assert!(resets >= 2 && !since_reset.is_empty(), "{what}: {resets} resets, {} actions", since_reset.len());
-            let mut replayed = make_env(task, variant, 999);
+            let mut replayed = make_env(task, variant, 999).unwrap();
             let mut replayed_obs = vec![0.0; info.obs_dim];
             replayed.set_random_state(reset_state);
             replayed.reset(&mut replayed_obs);
@@ -311,7 +311,7 @@ fn the_wire_task_table_matches_the_simulated_tasks() {
     for &task in Task::ALL {
         let info = task.info();
         for &variant in task.variants() {
-            let mut env = make_env(task, variant, 1);
+            let mut env = make_env(task, variant, 1).unwrap();
             assert_eq!((env.obs_dim(), env.act_dim()), (info.obs_dim, info.act_dim), "{task} {variant}");
             // The scene writes every observation entry of the table's width.
             let mut obs = vec![f32::NAN; info.obs_dim];

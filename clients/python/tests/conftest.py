@@ -27,10 +27,11 @@ def praxis_bin() -> str:
 class Server:
     """A `praxis serve` child and the address it serves on."""
 
-    def __init__(self, root: Path, *args: str, env=None):
+    def __init__(self, root: Path, *args: str, env=None, skills_root: Path | None = None):
         self.root = root
         self.runs = root / "runs"
-        command = [praxis_bin(), "serve", "--bind", "127.0.0.1:0", "--runs-root", str(self.runs), "--skills-root", str(root), *args]
+        skills = str(skills_root or root)
+        command = [praxis_bin(), "serve", "--bind", "127.0.0.1:0", "--runs-root", str(self.runs), "--skills-root", skills, *args]
         self.process = subprocess.Popen(command, stdout=subprocess.PIPE, text=True, env=env, cwd=root)
         line = []
         reader = threading.Thread(target=lambda: line.append(self.process.stdout.readline()), daemon=True)

@@ -100,7 +100,7 @@ impl Flat {
         let mut normaliser = ObsNormaliser::new(task.obs_dim);
         let cloned = file.is_some();
         if let Some(file) = file {
-            let bc = if config.algo == Algo::PpoBcDagger {
+            let bc = if config.algo.info().learns_from == praxis_proto::registry::LearnsFrom::DaggerClone {
                 crate::skills::load_bc_dagger(file, config.task, device)?
             } else {
                 crate::skills::load_bc(file, config.task, device)?

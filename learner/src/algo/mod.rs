@@ -3,8 +3,8 @@
 //! implementing [`Algorithm`] — its segment layout, its update, the weight sections its
 //! actors run, its checkpoint records and their restore — reading its own config section.
 //! A module says which [`Algo`]s it serves (`pub const ALGOS`) and how it is built
-//! (`pub fn build`); the build script finds every module of the folder, so a new
-//! algorithm's learner is one new file, and [`build`] picks the module serving a run's algo.
+//! (`pub fn build`); [`MODULES`] lists every module, and [`build`] picks the one serving a
+//! run's algo.
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -17,17 +17,19 @@ use crate::nets::NetError;
 use crate::rng::Rng;
 use crate::trajectory::{EpisodeStats, EpisodeTracker};
 
-include!(concat!(env!("OUT_DIR"), "/algorithms.rs"));
+pub mod dapg;
+pub mod flat;
+pub mod hippo;
+pub mod skill;
 
-/// Declares every algorithm module and lists them in `MODULES`.
-macro_rules! declare {
-    ($($name:ident),*) => {
-        $(pub mod $name;)*
-        /// Every algorithm module: its name, the algos it serves and its constructor.
-        pub const MODULES: &[Module] = &[$(Module { name: stringify!($name), algos: $name::ALGOS, build: $name::build }),*];
-    };
-}
-algorithms!(declare);
+/// Every algorithm module: its name, the algos it serves and its constructor. Declared
+/// here, not found by a build script: a new algorithm's learner is its file and a row.
+pub const MODULES: &[Module] = &[
+    Module { name: "flat", algos: flat::ALGOS, build: flat::build },
+    Module { name: "dapg", algos: dapg::ALGOS, build: dapg::build },
+    Module { name: "skill", algos: skill::ALGOS, build: skill::build },
+    Module { name: "hippo", algos: hippo::ALGOS, build: hippo::build },
+];
 
 /// An algorithm module's constructor.
 pub type Builder = fn(&RunConfig, &Device) -> Result<Box<dyn Algorithm>, String>;

@@ -264,7 +264,7 @@ pub(super) fn append_windows(
     }
 }
 
-/// DAgger for the skills (issue 15; the DSR paper's skills see the demonstrations only).
+/// DAgger for the skills (a Praxis addition: the DSR paper's skills see the demonstrations only).
 /// The decoder is closed-loop and the prior is what π_h starts as, so a skill-based run
 /// begins by driving them into states no demonstration holds, where neither has data —
 /// the failure DAgger fixes for the BC policies. `config.skill_dagger_rounds` rounds: the

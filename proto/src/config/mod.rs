@@ -13,6 +13,7 @@ use crate::ids::validate_run_id;
 mod env;
 #[macro_use]
 mod sections;
+mod setup;
 
 pub use env::{EnvConfig, EnvRandomize};
 pub use sections::*;
@@ -87,11 +88,13 @@ pub mod defaults {
     use super::{Algo, Task, Variant};
     pub const TASK: Task = Task::Reach;
     pub const VARIANT: Variant = Variant::Source;
-    pub const ALGO: Algo = Algo::Ppo;
+    pub const ALGO: Algo = crate::registry::DEFAULT_ALGO;
     pub const ENVS_PER_ACTOR: u32 = 8;
     pub const EPOCHS: u32 = 20;
     pub const STEPS_PER_EPOCH: u64 = 4096;
     pub const SEGMENT_STEPS: u32 = 16;
+    /// The seed of a spec that sets none.
+    pub const SEED: u64 = 1;
     /// The floor of the learner's patience with an actor that makes no progress.
     pub const ACTOR_PATIENCE_S: f64 = 10.0;
     /// Checkpoints a run keeps (a resume can pass over a corrupt newest one).
@@ -201,10 +204,85 @@ impl RunConfig {
         (std::time::Duration::from_secs_f64(steady), std::time::Duration::from_secs_f64(3.0 * steady))
     }
 
-    /// Whether the run needs a skills file: every skill-based algo and `ppo_bc`, and
-    /// `hippo` adapting extracted skills (`hippo.latents = 0`).
+    /// The run-setup rules of its algo's acting shape.
+    fn setup(&self) -> &'static dyn setup::RunSetup {
+        setup::of(self.algo.family())
+    }
+
+    /// Whether the run needs a skills file: every skill-based algo and every flat one that
+    /// starts from the behaviour-cloned policy, and `hippo` adapting extracted skills
+    /// (`hippo.latents = 0`).
     pub fn needs_skills(&self) -> bool {
-        self.algo.needs_skills(self.hippo.latents)
+        self.setup().needs_skills(self)
+    }
+
+    /// Sets the sections' defaults that depend on the run (its task, the overrides of
+    /// `spec` that pick a mode), as its algorithm declares them: the resolution of a spec
+    /// calls it before applying the spec's overrides.
+    pub fn set_run_defaults(&mut self, spec: &crate::grpc::RunSpec) {
+        self.setup().defaults(self, spec);
+    }
+
+    /// The segment length a spec that leaves it at 0 gets, with the run's skills file.
+    pub fn default_segment_steps(&self, skills: Option<&crate::skills::SkillsMeta>) -> u32 {
+        self.setup().segment_steps(self, skills)
+    }
+
+    /// The run, as an error about its skills file names it (`algo dsr`, `hippo from
+    /// scratch (hippo.latents = 6)`).
+    pub fn describe(&self) -> String {
+        self.setup().describe(self)
+    }
+
+    /// Every problem of the run with the skills file `meta` (named `skills` as written):
+    /// the observations it was made for, its resolutions, and what the algo checks of it.
+    pub fn check_skills(&self, meta: &crate::skills::SkillsMeta, skills: &str) -> Vec<FieldError> {
+        let mut errors = Vec::new();
+        let task = self.task_info();
+        if meta.obs_dim != task.obs_dim {
+            errors.push(FieldError {
+                field: "skills".into(),
+                value: format!("{skills:?}"),
+                reason: format!(
+                    "made for {}-dimensional observations ({} dataset), task {} has {}",
+                    meta.obs_dim, meta.dataset, task.name, task.obs_dim
+                ),
+            });
+        }
+        self.setup().check_skills(self, meta, &mut errors);
+        if let Err(reason) = meta.serves(self.algo) {
+            errors.push(FieldError { field: "skills".into(), value: format!("{skills:?}"), reason });
+        }
+        errors
+    }
+
+    /// Every section field `spec` sets that the run's algo does not read, as an error
+    /// naming the setting and the algo.
+    pub fn unread_overrides(&self, spec: &crate::grpc::RunSpec) -> Vec<FieldError> {
+        spec_overrides(spec)
+            .into_iter()
+            .filter(|(section, field, _)| !self.algo.reads(section, field))
+            .map(|(section, field, value)| {
+                let reads = self.algo.info().sections.iter().map(|s| format!("[{s}]")).collect::<Vec<_>>().join(", ");
+                FieldError {
+                    field: format!("{section}.{field}"),
+                    value,
+                    reason: format!("algo {} does not read it (it reads {reads}, and of a shared section only its own fields)", self.algo),
+                }
+            })
+            .collect()
+    }
+
+    /// The config as its algo reads it: every section field it does not read at its
+    /// default, so two runs that differ only there compare equal.
+    pub fn as_read(&self) -> RunConfig {
+        let mut spec = crate::grpc::RunSpec::default();
+        self.write_sections(&mut spec);
+        retain_overrides(&mut spec, |section, field| self.algo.reads(section, field));
+        let mut read = self.clone();
+        read.reset_sections();
+        read.apply_sections(&spec, &mut Vec::new());
+        read
     }
 
     /// Threads of the learner's update: [`RunConfig::learner_threads`], at least 1.
@@ -281,38 +359,14 @@ impl RunConfig {
             );
         }
         if self.needs_skills() && self.skills.as_os_str().is_empty() {
-            let what = if self.algo == Algo::Hippo {
-                "hippo adapting extracted skills (hippo.latents = 0)".to_string()
-            } else {
-                format!("algo {}", self.algo)
-            };
-            c.fail("skills", "\"\"", format!("{what} needs a skills file of `praxis pretrain`"));
-        }
-        if self.algo.is_multires() && self.dsr.skill_objective == SkillObjective::Segment {
-            c.fail(
-                "dsr.skill_objective",
-                "\"segment\"",
-                format!("algo {} chooses skills of several horizons; it learns with the per_step objective", self.algo),
-            );
+            c.fail("skills", "\"\"", format!("{} needs a skills file of `praxis pretrain`", self.describe()));
         }
         self.env.validate(self.task, &mut c);
         c.range_u64("tensorboard_images", u64::from(self.tensorboard_images), 0, 1_000_000);
         if self.tensorboard_images > 0 && self.task == Task::Reach {
             c.fail("tensorboard_images", self.tensorboard_images, "task reach is kinematic and not rendered");
         }
-        let h = &self.hippo;
-        c.range_u64("hippo.min_period", u64::from(h.min_period), 1, u64::from(h.max_period.max(1)));
-        if h.bottleneck && h.latents == 0 {
-            c.fail("hippo.bottleneck", true, "the adapted decoder (hippo.latents = 0) reads the whole observation it was trained on");
-        }
-        if self.algo == Algo::Hippo && self.segment_steps != h.longest_period() {
-            let which = if h.random_period { "hippo.max_period" } else { "hippo.period" };
-            c.fail(
-                "segment_steps",
-                self.segment_steps,
-                format!("a hippo segment is one commitment of at most {which} = {} steps: segment_steps must equal it", h.longest_period()),
-            );
-        }
+        self.setup().check(self, &mut c);
         if c.0.is_empty() { Ok(()) } else { Err(ConfigErrors(c.0)) }
     }
 
@@ -517,10 +571,13 @@ mod tests {
         );
         let hippo = HippoConfig::default();
         assert_eq!((hippo.latents, hippo.min_period, hippo.max_period, hippo.period), (6, 5, 15, 10));
-        // Every registry row's own section is a section of the run config.
-        assert!(["ppo", "dsr", "hippo"].iter().all(|s| SECTIONS.contains(s)), "{SECTIONS:?}");
+        // Every section a registry row reads is a section of the run config, and every
+        // section is read by some algo.
         for info in crate::registry::ALGOS {
-            assert!(info.section.is_none_or(|s| SECTIONS.contains(&s)), "{}: section {:?} of {SECTIONS:?}", info.algo, info.section);
+            assert!(info.sections.iter().all(|s| SECTIONS.contains(s)), "{}: sections {:?} of {SECTIONS:?}", info.algo, info.sections);
+        }
+        for section in SECTIONS {
+            assert!(crate::registry::ALGOS.iter().any(|info| info.sections.contains(section)), "no algo reads [{section}]");
         }
     }
 

@@ -237,7 +237,7 @@ pub fn reach_spec(run_id: &str, actors: u32, epochs: u32, steps_per_epoch: u64) 
         envs_per_actor: 8,
         epochs,
         steps_per_epoch,
-        seed: 7,
+        seed: Some(7),
         run_id: format!("{run_id}-{}", std::process::id()),
         // Pinned: the update's threads change its rounding, and so the run.
         learner_threads: LEARNER_THREADS,
@@ -261,7 +261,7 @@ pub fn learning_spec(run_id: &str, task: &str, variant: &str, algo: &str, epochs
         actors: 2,
         epochs,
         steps_per_epoch: 4096,
-        seed,
+        seed: Some(seed),
         learner_threads: LEARNER_THREADS,
         ..Default::default()
     }

@@ -166,9 +166,11 @@ class Client:
         except grpc.RpcError as error:
             raise PraxisError.from_rpc(error) from None
 
-    def start_run(self, task: str, algo: str = "ppo", **settings: Any) -> "Run":
+    def start_run(self, task: str = "", algo: str = "", **settings: Any) -> "Run":
         """Starts a run of ``algo`` on ``task``; every other setting by its spec-file name
-        (``epochs=50``, ``variant="downstream"``, ``ppo={"clip": 0.1}``, ``**{"dsr.rnd_c": 0.05}``)."""
+        (``epochs=50``, ``variant="downstream"``, ``ppo={"clip": 0.1}``, ``**{"dsr.rnd_c": 0.05}``,
+        ``preset="main_job"``). What is left out takes the server's defaults, the same for
+        every client: the spec is resolved by the coordinator alone."""
         spec = run_spec(task=task, algo=algo, **settings)
         status = self._call("StartRun", pb.StartRunRequest(spec=spec))
         return Run(self, status.run_id)

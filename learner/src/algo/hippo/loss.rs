@@ -150,7 +150,7 @@ pub fn joint_loss(
         out.manager_policy_loss = scalar(&policy);
         out.manager_value_loss = scalar(&value);
         out.manager_entropy = scalar(&(entropy.sum() * scale));
-        add(policy / mean_period + value * config.ppo.value_coef);
+        add(policy / mean_period + value * config.hippo.value_coef);
     }
     if !steps.is_empty() {
         let (m, s) = (steps.len(), &mb.steps);
@@ -171,7 +171,7 @@ pub fn joint_loss(
         out.skill_policy_loss = scalar(&policy);
         out.skill_value_loss = scalar(&value);
         out.skill_entropy = scalar(&(entropy.sum() * scale));
-        add(policy + value * config.ppo.value_coef);
+        add(policy + value * config.hippo.value_coef);
     }
     let loss = loss.expect("a shard should hold decisions or steps");
     (GradientsParams::from_grads(loss.backward(), model), out)

@@ -86,8 +86,8 @@ mod loss;
 #[cfg(test)]
 mod tests;
 
-pub use loss::{Decisions, HippoBatch, LossOut, Minibatch, Steps, Widths, joint_loss, manager_log_prob_entropy};
 use loss::minibatch;
+pub use loss::{Decisions, HippoBatch, LossOut, Minibatch, Steps, Widths, joint_loss, manager_log_prob_entropy};
 
 /// Adam of either level (CleanRL's ε = 1e-5).
 fn adam() -> ModuleOptimizer {
@@ -235,7 +235,7 @@ impl Hippo {
     pub fn build(&self, groups: &[SegmentGroup]) -> (HippoBatch, Vec<f32>) {
         let (od, l, aux) = (self.widths.obs, self.widths.latent, self.aux);
         let longest = self.spec.longest_period();
-        let (gamma, lambda) = (self.config.hippo.gamma, self.config.ppo.gae_lambda as f32);
+        let (gamma, lambda) = (self.config.hippo.gamma, self.config.hippo.gae_lambda as f32);
         let mut batch = HippoBatch::default();
         let mut raw_obs = Vec::new();
         let mut boot_raw = Vec::new();
@@ -405,8 +405,8 @@ impl Hippo {
                     if ts.is_empty() { 0.0 } else { math::clip_fraction(&skill_new, &mb.steps.old_log_probs, h.clip) },
                     // Each level's gradient clipped on its own: the skills' (far larger, from
                     // a narrow Gaussian over every step) would otherwise shrink the manager's.
-                    clip_global_grad_norm(&model.manager, &mut grads, self.config.ppo.max_grad_norm),
-                    clip_global_grad_norm(&model.skill, &mut grads, self.config.ppo.max_grad_norm),
+                    clip_global_grad_norm(&model.manager, &mut grads, self.config.hippo.max_grad_norm),
+                    clip_global_grad_norm(&model.skill, &mut grads, self.config.hippo.max_grad_norm),
                 ];
                 for (sum, term) in sums.iter_mut().zip(terms) {
                     *sum += term;

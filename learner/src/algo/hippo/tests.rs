@@ -1,8 +1,8 @@
 //! Tests of the HiPPO learner against plain references and small updates.
 
 use super::*;
-use crate::nets::gaussian_log_prob_entropy;
 use crate::algo::skill::tests::{skills_file, tempdir};
+use crate::nets::gaussian_log_prob_entropy;
 use praxis_proto::config::{Algo, HippoConfig, Task, Variant};
 use praxis_proto::frame::{EPOCH_CUT, SUCCESS, TERMINATED};
 use praxis_proto::weights::{Blob, encode_blob};
@@ -176,7 +176,7 @@ fn the_batch_holds_one_decision_per_commitment_with_semi_mdp_advantages() {
     let (returns, discounts) = math::commitment_returns(&rewards, &[7, 4, 3], gamma);
     let values = v_h(&d.obs[..3 * 25]);
     let boot = v_h(&learner.normalised(&[0.3; 25]))[0];
-    let reference = math::gae_discounted_reference(&returns, &discounts, &values, boot, learner.config.ppo.gae_lambda);
+    let reference = math::gae_discounted_reference(&returns, &discounts, &values, boot, learner.config.hippo.gae_lambda);
     for (got, want) in d.advantages[..3].iter().zip(&reference) {
         assert!((f64::from(*got) - want).abs() < 1e-5, "{:?} vs {reference:?}", &d.advantages[..3]);
     }
@@ -230,10 +230,8 @@ fn the_joint_loss_is_the_plain_objective_and_its_gradient_trains_both_levels() {
         let decisions = if range.start == 0 { 0..2 } else { 0..0 };
         joint_loss(model, &mb, decisions, range, (2, 10), learner.widths, &learner.config, 7.0, &learner.device)
     });
-    let (a, b) = (
-        grads.get::<2>(model.skill.policy.mean.l1.weight.id).unwrap(),
-        sharded.get::<2>(model.skill.policy.mean.l1.weight.id).unwrap(),
-    );
+    let (a, b) =
+        (grads.get::<2>(model.skill.policy.mean.l1.weight.id).unwrap(), sharded.get::<2>(model.skill.policy.mean.l1.weight.id).unwrap());
     assert!(f64::from((a - b).abs().max().into_scalar::<f32>()) < 1e-6);
 }
 

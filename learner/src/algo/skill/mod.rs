@@ -40,6 +40,7 @@ use burn::optim::{AdamConfig, ModuleOptimizer};
 use burn::tensor::{Device, Tensor};
 use praxis_proto::config::{Algo, RunConfig, SkillObjective};
 use praxis_proto::frame::Segment;
+use praxis_proto::registry::{SkillVariant, Weight};
 use praxis_proto::skills::SkillsFile;
 use praxis_proto::weights::f32s_to_bytes;
 use serde::{Deserialize, Serialize};
@@ -56,15 +57,10 @@ use crate::trajectory::{self, EpisodeTracker, SegmentGroup};
 pub use praxis_policy::hier::{HierActor, HierSpec, HierStep, LowMode, Mix, RND_HIDDEN, RND_OUT, concat_rows, rnd_errors};
 pub use praxis_proto::frame::Aux;
 
-
-/// How an algo's low level acts: residual, direct, or the fixed decoder (every other
-/// skill-based algo; the others have no low level over skills).
-pub fn low_mode(algo: Algo) -> LowMode {
-    match algo {
-        Algo::Dsr | Algo::Reskill | Algo::MultiresDsr => LowMode::Residual,
-        Algo::DirectRefinement => LowMode::Direct,
-        _ => LowMode::Fixed,
-    }
+/// The skill variant of `algo` (its registry row): how its low level acts, what weighs
+/// the residual in, and whether π_h is penalised towards the prior.
+pub fn variant(algo: Algo) -> SkillVariant {
+    algo.info().skill.unwrap_or(SkillVariant { low: LowMode::Fixed, weight: Weight::Zero, prior_penalty: false })
 }
 
 /// Adam of the two PPO levels (CleanRL's ε = 1e-5).
@@ -199,7 +195,7 @@ impl SkillLearner {
                 value: Mlp::new(od, hidden, 1, 1.0, device),
             })
         };
-        let low = match low_mode(algo) {
+        let low = match variant(algo).low {
             LowMode::Residual => {
                 let policy = GaussianPolicy::with_log_std(od + l + ad, ad, hidden, config.dsr.low_init_log_std, device);
                 Low::Residual(ActorCritic { policy, value: Mlp::new(od + l + ad, hidden, 1, 1.0, device) })
@@ -212,7 +208,7 @@ impl SkillLearner {
             LowMode::Fixed => Low::None,
         };
         let rnd_target = Mlp::new(od + l, RND_HIDDEN, RND_OUT, 1.0, &inner);
-        let rnd_predictor = matches!(algo, Algo::Dsr | Algo::MultiresDsr).then(|| Mlp::new(od + l, RND_HIDDEN, RND_OUT, 1.0, device));
+        let rnd_predictor = (variant(algo).weight == Weight::Novelty).then(|| Mlp::new(od + l, RND_HIDDEN, RND_OUT, 1.0, device));
         let prior = skills.prior().clone();
         // Every weight drawn now, in one order: the updates may first touch them on
         // several threads at once.
@@ -263,13 +259,13 @@ impl SkillLearner {
     /// α mixing of the version about to be published, at `total_env_steps`.
     pub fn mix(&self, total_env_steps: u64) -> Mix {
         let d = &self.config.dsr;
-        match self.algo {
-            Algo::Dsr | Algo::MultiresDsr => Mix::Rnd { alpha_max: d.alpha_max, k: d.rnd_k, c: d.rnd_c },
-            Algo::Reskill => {
+        match variant(self.algo).weight {
+            Weight::Novelty => Mix::Rnd { alpha_max: d.alpha_max, k: d.rnd_k, c: d.rnd_c },
+            Weight::Schedule => {
                 let clock = total_env_steps as f64 / f64::from(d.reskill_workers.max(1));
                 Mix::Fixed { alpha: math::reskill_weight(clock, d.reskill_k, d.reskill_c) }
             }
-            _ => Mix::Fixed { alpha: 0.0 },
+            Weight::Zero => Mix::Fixed { alpha: 0.0 },
         }
     }
 
@@ -280,7 +276,7 @@ impl SkillLearner {
             latent: self.skills.meta.latent_dim,
             skill_hidden: self.skills.meta.hidden,
             low_hidden: self.config.ppo.hidden as usize,
-            low: low_mode(self.algo),
+            low: variant(self.algo).low,
             mix: self.mix(total_env_steps),
             horizons: self.horizons.clone(),
         };
@@ -382,7 +378,7 @@ impl SkillLearner {
         let side_threads = (threads / 3).max(1);
         let low_threads = threads.saturating_sub(side_threads).max(1);
         let (config, device, algo) = (&self.config, &self.device, self.algo);
-        let prior = (algo == Algo::Spirl).then_some(PriorPenalty { prior: &self.prior, coef: self.spirl_coef });
+        let prior = variant(algo).prior_penalty.then_some(PriorPenalty { prior: &self.prior, coef: self.spirl_coef });
         // Critic warm-up: the prior-initialised π_h is already a policy; its first updates
         // would follow the advantages of an untrained V_h.
         let warmup = self.epochs_done < config.dsr.critic_warmup_epochs;
@@ -453,7 +449,7 @@ impl SkillLearner {
         high_stats.scalars_as("high", &mut scalars);
         scalars.insert("time/high_update_s".into(), high_s);
         scalars.insert("samples/high".into(), built.high.len() as f64);
-        if self.algo == Algo::Spirl {
+        if variant(self.algo).prior_penalty {
             // PPO's adaptive KL coefficient, aimed at the target divergence. Not during the
             // critic warm-up: π_h is not trained then, so it stays the prior and its KL ≈ 0,
             // which would halve the coefficient every warm-up epoch before learning starts.

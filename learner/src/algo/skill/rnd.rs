@@ -4,11 +4,11 @@ use burn::module::Module;
 use burn::optim::{GradientsParams, ModuleOptimizer};
 use burn::tensor::Device;
 
-use praxis_policy::hier::RND_OUT;
 use crate::math;
 use crate::nets::{Mlp, tensor2, to_vec};
 use crate::parallel;
 use crate::rng::Rng;
+use praxis_policy::hier::RND_OUT;
 
 /// Minibatch of the RND predictor's passes.
 pub const RND_MINIBATCH: usize = 256;

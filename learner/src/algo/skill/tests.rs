@@ -1,8 +1,8 @@
 //! Tests of the skill-based learner against plain references and small runs.
 
 use super::*;
-use burn::optim::GradientsParams;
 use crate::skills::{Demos, PretrainConfig, pretrain};
+use burn::optim::GradientsParams;
 use praxis_proto::config::DsrConfig;
 use praxis_proto::frame::{EPOCH_CUT, SUCCESS, Segment, TERMINATED};
 use praxis_proto::weights::Blob;
@@ -397,9 +397,8 @@ pub(crate) fn multires_skills_file(dir: &std::path::Path) -> std::path::PathBuf 
     let (obs, actions, ends, tasks) = random_demos(4);
     let demos = Demos { obs: &obs, actions: &actions, episode_ends: &ends, task_id: &tasks, obs_dim: 25, act_dim: 4 };
     let config = PretrainConfig { steps: 5, bc_steps: 2, hidden: 16, encoder_hidden: 16, batch: 8, ..Default::default() };
-    let out =
-        crate::skills::pretrain_multires(&demos, &["slippery_push".into()], "block", 1, &config, &[3, H], None, &mut |_, _, _, _| {})
-            .unwrap();
+    let out = crate::skills::pretrain_multires(&demos, &["slippery_push".into()], "block", 1, &config, &[3, H], None, &mut |_, _, _, _| {})
+        .unwrap();
     let path = dir.join("multires.bin");
     std::fs::write(&path, out.file).unwrap();
     path
@@ -440,8 +439,7 @@ fn the_factorised_log_prob_matches_its_reference_and_gates_the_unchosen_heads() 
         actions.extend((0..l).map(|d| (row * l + d) as f32 * 0.05 - 0.3));
         actions.extend([1.0, 0.0]);
     }
-    let terms =
-        nets::PolicyValue::policy_terms(&high, tensor2(obs.clone(), n, 25, &device), tensor2(actions.clone(), n, l + r, &device));
+    let terms = nets::PolicyValue::policy_terms(&high, tensor2(obs.clone(), n, 25, &device), tensor2(actions.clone(), n, l + r, &device));
     // Reference: log softmax of the logits at c, plus the chosen head's Gaussian log-density.
     let inner = device.clone().inner();
     let valid = high.valid();
@@ -451,11 +449,8 @@ fn the_factorised_log_prob_matches_its_reference_and_gates_the_unchosen_heads() 
     let got = to_vec(terms.log_prob.clone());
     for row in 0..n {
         let log_c = praxis_policy::hippo::log_softmax_rows(&logits[row * r..(row + 1) * r], r)[0];
-        let log_z = praxis_policy::math::gaussian_log_prob(
-            &actions[row * (l + r)..row * (l + r) + l],
-            &means[row * l..(row + 1) * l],
-            &log_std,
-        );
+        let log_z =
+            praxis_policy::math::gaussian_log_prob(&actions[row * (l + r)..row * (l + r) + l], &means[row * l..(row + 1) * l], &log_std);
         assert!((f64::from(got[row]) - (log_c + log_z)).abs() < 1e-4, "row {row}: {} vs {}", got[row], log_c + log_z);
     }
     // The entropy is every head's (state-independent), none of the choice.
@@ -533,9 +528,8 @@ fn multires_transitions_of_mixed_durations_discount_by_their_length() {
 fn multires_algos_publish_weights_whose_skills_run_their_own_horizon() {
     for (algo, low) in [(Algo::Multires, LowMode::Fixed), (Algo::MultiresDsr, LowMode::Residual)] {
         let (mut learner, _dir) = multires_learner(algo);
-        let groups = vec![SegmentGroup {
-            segments: vec![multires_segment(0, 0, 3, 0, 0, Some(1)), multires_segment(0, 1, H, EPOCH_CUT, 1, None)],
-        }];
+        let groups =
+            vec![SegmentGroup { segments: vec![multires_segment(0, 0, 3, 0, 0, Some(1)), multires_segment(0, 1, H, EPOCH_CUT, 1, None)] }];
         let update = learner.update_groups(&groups, &mut Rng::new(1));
         assert!(update.scalars.contains_key("high/policy_loss") && update.scalars.contains_key("choice/frac_h3"), "{algo}");
         assert_eq!(update.scalars.contains_key("rnd/error_after"), algo == Algo::MultiresDsr, "{algo}");

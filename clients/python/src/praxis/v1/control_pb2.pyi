@@ -165,7 +165,7 @@ class HostStatus(_message.Message):
     def __init__(self, name: _Optional[str] = ..., address: _Optional[str] = ..., run_id: _Optional[str] = ..., actors_offered: _Optional[int] = ..., actor_ids: _Optional[_Iterable[int]] = ..., connected: _Optional[bool] = ..., frames_relayed: _Optional[int] = ..., weights_sent: _Optional[int] = ..., connections: _Optional[int] = ..., frames_dropped: _Optional[int] = ..., last_drop: _Optional[str] = ...) -> None: ...
 
 class RunSpec(_message.Message):
-    __slots__ = ("task", "algo", "actors", "envs_per_actor", "epochs", "steps_per_epoch", "seed", "run_dir", "run_id", "segment_steps", "ppo", "variant", "skills", "dsr", "learner_threads", "actor_patience_s", "keep_checkpoints", "hippo", "env", "tensorboard_images", "max_actors", "dapg")
+    __slots__ = ("task", "algo", "actors", "envs_per_actor", "epochs", "steps_per_epoch", "seed", "run_dir", "run_id", "segment_steps", "ppo", "variant", "skills", "dsr", "learner_threads", "actor_patience_s", "keep_checkpoints", "hippo", "env", "tensorboard_images", "max_actors", "dapg", "preset")
     TASK_FIELD_NUMBER: _ClassVar[int]
     ALGO_FIELD_NUMBER: _ClassVar[int]
     ACTORS_FIELD_NUMBER: _ClassVar[int]
@@ -188,6 +188,7 @@ class RunSpec(_message.Message):
     TENSORBOARD_IMAGES_FIELD_NUMBER: _ClassVar[int]
     MAX_ACTORS_FIELD_NUMBER: _ClassVar[int]
     DAPG_FIELD_NUMBER: _ClassVar[int]
+    PRESET_FIELD_NUMBER: _ClassVar[int]
     task: str
     algo: str
     actors: int
@@ -210,7 +211,8 @@ class RunSpec(_message.Message):
     tensorboard_images: int
     max_actors: int
     dapg: DapgOverrides
-    def __init__(self, task: _Optional[str] = ..., algo: _Optional[str] = ..., actors: _Optional[int] = ..., envs_per_actor: _Optional[int] = ..., epochs: _Optional[int] = ..., steps_per_epoch: _Optional[int] = ..., seed: _Optional[int] = ..., run_dir: _Optional[str] = ..., run_id: _Optional[str] = ..., segment_steps: _Optional[int] = ..., ppo: _Optional[_Union[PpoOverrides, _Mapping]] = ..., variant: _Optional[str] = ..., skills: _Optional[str] = ..., dsr: _Optional[_Union[DsrOverrides, _Mapping]] = ..., learner_threads: _Optional[int] = ..., actor_patience_s: _Optional[float] = ..., keep_checkpoints: _Optional[int] = ..., hippo: _Optional[_Union[HippoOverrides, _Mapping]] = ..., env: _Optional[_Union[EnvOverrides, _Mapping]] = ..., tensorboard_images: _Optional[int] = ..., max_actors: _Optional[int] = ..., dapg: _Optional[_Union[DapgOverrides, _Mapping]] = ...) -> None: ...
+    preset: str
+    def __init__(self, task: _Optional[str] = ..., algo: _Optional[str] = ..., actors: _Optional[int] = ..., envs_per_actor: _Optional[int] = ..., epochs: _Optional[int] = ..., steps_per_epoch: _Optional[int] = ..., seed: _Optional[int] = ..., run_dir: _Optional[str] = ..., run_id: _Optional[str] = ..., segment_steps: _Optional[int] = ..., ppo: _Optional[_Union[PpoOverrides, _Mapping]] = ..., variant: _Optional[str] = ..., skills: _Optional[str] = ..., dsr: _Optional[_Union[DsrOverrides, _Mapping]] = ..., learner_threads: _Optional[int] = ..., actor_patience_s: _Optional[float] = ..., keep_checkpoints: _Optional[int] = ..., hippo: _Optional[_Union[HippoOverrides, _Mapping]] = ..., env: _Optional[_Union[EnvOverrides, _Mapping]] = ..., tensorboard_images: _Optional[int] = ..., max_actors: _Optional[int] = ..., dapg: _Optional[_Union[DapgOverrides, _Mapping]] = ..., preset: _Optional[str] = ...) -> None: ...
 
 class EnvOverrides(_message.Message):
     __slots__ = ("table_friction", "object_friction", "object_density", "step_s", "substeps", "max_steps", "max_speed", "fingers_locked", "obs_noise", "randomize", "object_half", "ceiling")
@@ -257,7 +259,7 @@ class EnvRandomize(_message.Message):
     def __init__(self, table_friction: _Optional[_Iterable[float]] = ..., object_friction: _Optional[_Iterable[float]] = ..., object_density: _Optional[_Iterable[float]] = ..., max_speed: _Optional[_Iterable[float]] = ..., obs_noise: _Optional[_Iterable[float]] = ..., object_half: _Optional[_Iterable[float]] = ...) -> None: ...
 
 class HippoOverrides(_message.Message):
-    __slots__ = ("latents", "random_period", "min_period", "max_period", "period", "clip", "learning_rate", "skill_learning_rate", "update_epochs", "minibatches", "gamma", "manager_hidden", "skill_hidden", "baseline_hidden", "skill_init_log_std", "bottleneck")
+    __slots__ = ("latents", "random_period", "min_period", "max_period", "period", "clip", "learning_rate", "skill_learning_rate", "update_epochs", "minibatches", "gamma", "manager_hidden", "skill_hidden", "baseline_hidden", "skill_init_log_std", "bottleneck", "gae_lambda", "value_coef", "max_grad_norm")
     LATENTS_FIELD_NUMBER: _ClassVar[int]
     RANDOM_PERIOD_FIELD_NUMBER: _ClassVar[int]
     MIN_PERIOD_FIELD_NUMBER: _ClassVar[int]
@@ -274,6 +276,9 @@ class HippoOverrides(_message.Message):
     BASELINE_HIDDEN_FIELD_NUMBER: _ClassVar[int]
     SKILL_INIT_LOG_STD_FIELD_NUMBER: _ClassVar[int]
     BOTTLENECK_FIELD_NUMBER: _ClassVar[int]
+    GAE_LAMBDA_FIELD_NUMBER: _ClassVar[int]
+    VALUE_COEF_FIELD_NUMBER: _ClassVar[int]
+    MAX_GRAD_NORM_FIELD_NUMBER: _ClassVar[int]
     latents: int
     random_period: bool
     min_period: int
@@ -290,7 +295,10 @@ class HippoOverrides(_message.Message):
     baseline_hidden: int
     skill_init_log_std: float
     bottleneck: bool
-    def __init__(self, latents: _Optional[int] = ..., random_period: _Optional[bool] = ..., min_period: _Optional[int] = ..., max_period: _Optional[int] = ..., period: _Optional[int] = ..., clip: _Optional[float] = ..., learning_rate: _Optional[float] = ..., skill_learning_rate: _Optional[float] = ..., update_epochs: _Optional[int] = ..., minibatches: _Optional[int] = ..., gamma: _Optional[float] = ..., manager_hidden: _Optional[int] = ..., skill_hidden: _Optional[int] = ..., baseline_hidden: _Optional[int] = ..., skill_init_log_std: _Optional[float] = ..., bottleneck: _Optional[bool] = ...) -> None: ...
+    gae_lambda: float
+    value_coef: float
+    max_grad_norm: float
+    def __init__(self, latents: _Optional[int] = ..., random_period: _Optional[bool] = ..., min_period: _Optional[int] = ..., max_period: _Optional[int] = ..., period: _Optional[int] = ..., clip: _Optional[float] = ..., learning_rate: _Optional[float] = ..., skill_learning_rate: _Optional[float] = ..., update_epochs: _Optional[int] = ..., minibatches: _Optional[int] = ..., gamma: _Optional[float] = ..., manager_hidden: _Optional[int] = ..., skill_hidden: _Optional[int] = ..., baseline_hidden: _Optional[int] = ..., skill_init_log_std: _Optional[float] = ..., bottleneck: _Optional[bool] = ..., gae_lambda: _Optional[float] = ..., value_coef: _Optional[float] = ..., max_grad_norm: _Optional[float] = ...) -> None: ...
 
 class DsrOverrides(_message.Message):
     __slots__ = ("skill_objective", "alpha_max", "rnd_k", "rnd_c", "rnd_rounds", "rnd_learning_rate", "reskill_k", "reskill_c", "reskill_workers", "spirl_target_kl", "spirl_kl_coef", "high_minibatches", "high_target_kl", "critic_warmup_epochs", "low_init_log_std", "reference_horizon")

@@ -1,6 +1,5 @@
 //! The client side of the CLI: `train`, `serve`, `status`, `watch`, `stop`.
 
-use praxis_proto::config::{Algo, Task, Variant};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
@@ -11,10 +10,13 @@ use praxis_proto::grpc::control_client::ControlClient;
 use praxis_proto::grpc::{
     EpochMetrics, GetRunRequest, ListRunsRequest, RunSpec, RunState, RunStatus, StartRunRequest, StopRunRequest, WatchRunRequest, run_event,
 };
+use praxis_proto::registry::MAIN_JOB;
 use tokio::net::TcpListener;
 use tonic::transport::Channel;
 
-use crate::{ActorCount, RunRef, ServeArgs, TrainArgs};
+mod args;
+
+pub use args::{ActorCount, DEFAULT_SERVER, ResumeArgs, RunRef, ServeArgs, TrainArgs};
 
 /// `host:port` or a URL, as a URL tonic connects to.
 pub fn endpoint(server: &str) -> String {
@@ -205,6 +207,9 @@ pub async fn train(args: TrainArgs) -> anyhow::Result<()> {
     if let Some(algo) = args.algo {
         spec.algo = algo.to_string();
     }
+    if let Some(preset) = args.preset {
+        spec.preset = preset;
+    }
     if let Some(actors) = args.actors {
         spec.actors = match actors {
             ActorCount::Auto => 0,
@@ -215,7 +220,7 @@ pub async fn train(args: TrainArgs) -> anyhow::Result<()> {
     spec.epochs = args.epochs.unwrap_or(spec.epochs);
     spec.steps_per_epoch = args.steps_per_epoch.unwrap_or(spec.steps_per_epoch);
     spec.segment_steps = args.segment_steps.unwrap_or(spec.segment_steps);
-    spec.seed = args.seed.unwrap_or(spec.seed);
+    spec.seed = args.seed.or(spec.seed);
     if let Some(threads) = args.learner_threads {
         spec.learner_threads = match threads {
             ActorCount::Auto => 0,
@@ -252,56 +257,33 @@ pub async fn train(args: TrainArgs) -> anyhow::Result<()> {
     result
 }
 
-/// Epochs of the main job (`praxis train` with no task, algo or epochs): 2 048 000 env
-/// steps, which leave every seed measured room above 80 % (docs/defaults.md).
-pub const MAIN_JOB_EPOCHS: u32 = 500;
-
-/// Fills what `praxis train` decides beyond the coordinator's defaults: with no task and
-/// no algo it runs the main job (DSR on downstream slippery_push), and a skill-based algo
-/// without a task runs on slippery_push too; with no algo a task with
-/// demonstrations gets `dsr`; a skill-based algo gets the downstream variant and, when no
-/// skills file is named, demonstrations and skills made here first (cached).
+/// Fills what `praxis train` decides beyond the spec's resolution: with no task, algo or
+/// preset it asks for the main job ([`MAIN_JOB`]), and a run that needs a skills file
+/// and names none gets demonstrations and skills made here first (cached). Every other
+/// default is the resolution's, the same for every client.
 pub fn prepare_main_job(spec: &mut RunSpec, remote: bool) -> anyhow::Result<()> {
-    if spec.task.is_empty() && spec.algo.is_empty() && spec.epochs == 0 {
-        // The main job runs until the curve has flattened (see MAIN_JOB_EPOCHS).
-        spec.epochs = MAIN_JOB_EPOCHS;
+    if spec.task.is_empty() && spec.algo.is_empty() && spec.preset.is_empty() {
+        spec.preset = MAIN_JOB.name.to_string();
     }
-    // The names are the spec's own strings (from --config and --set too); an unknown one is
-    // left for the coordinator, which answers it with every known name.
-    let algo = spec.algo.parse::<Algo>().ok();
-    let task = spec.task.parse::<Task>().ok();
-    // hippo adapts extracted skills only with hippo.latents = 0 (as the coordinator resolves it).
-    let latents = praxis_coordinator::spec::apply_hippo_overrides(spec.hippo.as_ref()).latents;
-    if spec.task.is_empty() && algo.is_none_or(|algo| algo.needs_skills(latents)) {
-        spec.task = Task::SlipperyPush.to_string();
+    // An unknown name is left for the coordinator, which answers it with every known name.
+    let mut errors = Vec::new();
+    let config = praxis_coordinator::spec::settings(spec, std::path::Path::new("runs"), &mut errors);
+    if !errors.is_empty() || !config.needs_skills() || !spec.skills.is_empty() {
+        return Ok(());
     }
-    let task = spec.task.parse::<Task>().ok().or(task);
-    let dataset = task.and_then(|t| t.info().dataset);
-    if spec.algo.is_empty() {
-        spec.algo = if dataset.is_some() { Algo::Dsr } else { Algo::Ppo }.to_string();
+    let (task, algo) = (config.task, config.algo);
+    let Some(dataset) = task.info().dataset else { bail!("algo {algo} needs demonstrations, and task {task} has none") };
+    if remote {
+        eprintln!(
+            "making skills here; the server reads them from its skills root, which must be this {CACHE_DIR}/ (praxis serve's default)"
+        );
     }
-    let Ok(algo) = spec.algo.parse::<Algo>() else { return Ok(()) };
-    let has_downstream = spec.task.parse::<Task>().is_ok_and(|t| t.variants().contains(&Variant::Downstream));
-    if algo.is_hierarchical() && spec.variant.is_empty() && has_downstream {
-        spec.variant = Variant::Downstream.to_string();
-    }
-    let needs_skills = algo.needs_skills(latents);
-    if needs_skills && spec.skills.is_empty() {
-        let (Some(task), Some(dataset)) = (task, dataset) else {
-            bail!("algo {} needs demonstrations, and task {:?} has none", spec.algo, spec.task)
-        };
-        if remote {
-            eprintln!(
-                "making skills here; the server reads them from its skills root, which must be this {CACHE_DIR}/ (praxis serve's default)"
-            );
-        }
-        eprintln!("algo {} on {}: demonstrations and skills from the {dataset} dataset", spec.algo, spec.task);
-        let horizons = crate::pretrain::default_horizons(algo);
-        let path = crate::pretrain::run(&crate::pretrain::PretrainArgs::for_task(task, &horizons)?)?;
-        // A server names skills files relative to its skills root, the cache by default.
-        let path = if remote { path.strip_prefix(CACHE_DIR).map(PathBuf::from).unwrap_or(path) } else { path };
-        spec.skills = path.display().to_string();
-    }
+    eprintln!("algo {algo} on {task}: demonstrations and skills from the {dataset} dataset");
+    let horizons = crate::pretrain::default_horizons(algo);
+    let path = crate::pretrain::run(&crate::pretrain::PretrainArgs::for_task(task, &horizons)?)?;
+    // A server names skills files relative to its skills root, the cache by default.
+    let path = if remote { path.strip_prefix(CACHE_DIR).map(PathBuf::from).unwrap_or(path) } else { path };
+    spec.skills = path.display().to_string();
     Ok(())
 }
 
@@ -341,7 +323,7 @@ async fn coordinator_in(
 }
 
 /// `praxis resume`.
-pub async fn resume(args: crate::ResumeArgs) -> anyhow::Result<()> {
+pub async fn resume(args: ResumeArgs) -> anyhow::Result<()> {
     let run_dir = std::path::absolute(&args.run_dir)?;
     // A coordinator started here serves the folder the run lies in; a server only its own.
     let root = folder_of(&run_dir);
