@@ -8,6 +8,7 @@ use anyhow::{Context, bail};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use praxis_actor::safetensors::Tensors;
+use praxis_learner::error::PretrainError;
 use praxis_learner::skills::{BcExpert, Demos, ExpertRollouts, PretrainConfig, RolloutPolicy, pretrain, pretrain_multires};
 use praxis_proto::config::{Algo, Dataset, Task};
 use praxis_proto::skills::{SKILLS_FORMAT, SkillsFile};
@@ -363,8 +364,10 @@ impl BcExpert for ScriptedExpert {
         beta: f64,
         seed: u64,
         policy: &mut RolloutPolicy<'_>,
-    ) -> Result<ExpertRollouts, String> {
-        let task = *praxis_proto::config::Task::ALL.get(task).ok_or_else(|| format!("task index {task}: no such task"))?;
+    ) -> Result<ExpertRollouts, PretrainError> {
+        let task =
+            *praxis_proto::config::Task::ALL.get(task).ok_or_else(|| PretrainError::Expert(format!("task index {task}: no such task")))?;
         praxis_actor::scripted::expert_rollouts(task, praxis_actor::tasks::Variant::Source, episodes, beta, seed, policy)
+            .map_err(PretrainError::Expert)
     }
 }

@@ -110,10 +110,11 @@ pub fn prune(run_dir: &Path, keep: u32) -> std::io::Result<Vec<PathBuf>> {
 
 /// Loads the optimizer state a checkpoint holds as `<name>.bpk` into `optimizer` (one of
 /// the same kind, freshly initialised).
-pub fn read_optimizer(checkpoint_dir: &Path, name: &str, optimizer: ModuleOptimizer) -> std::io::Result<ModuleOptimizer> {
+pub fn read_optimizer(checkpoint_dir: &Path, name: &str, optimizer: ModuleOptimizer) -> Result<ModuleOptimizer, crate::error::AlgoError> {
+    use crate::error::AlgoError;
     let path = checkpoint_dir.join(format!("{name}.bpk"));
-    let bytes = std::fs::read(&path).map_err(|e| std::io::Error::new(e.kind(), format!("{}: {e}", path.display())))?;
-    optimizer.from_bytes(burn::tensor::Bytes::from_bytes_vec(bytes)).map_err(|e| other(format!("{}: {e:?}", path.display())))
+    let bytes = std::fs::read(&path).map_err(|e| AlgoError::checkpoint(&path, e))?;
+    optimizer.from_bytes(burn::tensor::Bytes::from_bytes_vec(bytes)).map_err(|e| AlgoError::checkpoint(&path, format!("{e:?}")))
 }
 
 #[cfg(test)]

@@ -8,6 +8,7 @@
 
 pub mod algo;
 pub mod checkpoint;
+pub mod error;
 pub mod math;
 pub mod parallel;
 pub mod ppo;

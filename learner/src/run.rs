@@ -34,7 +34,9 @@ pub enum LearnerError {
     #[error("config: {0}")]
     Config(String),
     #[error("iceoryx2: {0}")]
-    Ipc(String),
+    Ipc(#[from] crate::error::TransportError),
+    #[error(transparent)]
+    Algo(#[from] crate::error::AlgoError),
     #[error("network: {0}")]
     Net(#[from] nets::NetError),
     #[error("io on {path}: {source}")]
@@ -167,10 +169,10 @@ impl Learner {
         let task = config.task_info();
         let device = Device::flex().autodiff();
         let seeded = praxis_policy::nets::seed(&device, config.seed);
-        let algo = algo::build(&config, &device).map_err(LearnerError::Config)?;
+        let algo = algo::build(&config, &device)?;
         drop(seeded);
         let blob_estimate = algo.sections(0)?.iter().map(|(_, b)| b.len() + 64).sum::<usize>() + 4096;
-        let transport = Transport::open(&config, blob_estimate).map_err(LearnerError::Ipc)?;
+        let transport = Transport::open(&config, blob_estimate)?;
         let metrics = MetricsCsv::new(config.run_dir.join("metrics.csv"));
         Ok(Self {
             task,
@@ -219,14 +221,12 @@ impl Learner {
                 state.epoch, self.config.epochs
             )));
         }
-        self.algo.restore(&dir).map_err(LearnerError::Config)?;
+        self.algo.restore(&dir)?;
         // The episodes in progress at the checkpoint, which the resumed actors continue (a
         // checkpoint without them, from before they were kept: episodes start afresh).
         let episodes = dir.join(EPISODES_FILE);
         match std::fs::read(&episodes) {
-            Ok(bytes) => {
-                self.tracker = crate::trajectory::EpisodeTracker::from_json(&bytes, self.config.actors).map_err(LearnerError::Config)?
-            }
+            Ok(bytes) => self.tracker = crate::trajectory::EpisodeTracker::from_json(&bytes, self.config.actors, &episodes)?,
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
             Err(source) => return Err(LearnerError::Io { path: episodes, source }),
         }
@@ -248,7 +248,7 @@ impl Learner {
 
     /// Publishes `blob` as version `policy_version` (FINAL: the run is over).
     fn publish(&mut self, policy_version: u64, flags: u16, blob: &[u8]) -> Result<(), LearnerError> {
-        self.transport.publish(policy_version, self.config.quota_env_steps(), flags, blob).map_err(LearnerError::Ipc)
+        Ok(self.transport.publish(policy_version, self.config.quota_env_steps(), flags, blob)?)
     }
 
     fn handle_commands(&mut self) {
@@ -303,7 +303,7 @@ impl Learner {
                 report(&LearnerReport::Stalled { actor_id, policy_version, waited_s: waited.as_secs_f64() });
             },
         );
-        let Some(collected) = collected.map_err(LearnerError::Ipc)? else { return Err(LearnerError::Stopped) };
+        let Some(collected) = collected? else { return Err(LearnerError::Stopped) };
         if collected.segments.is_empty() && self.fleet.live.is_empty() {
             return Err(LearnerError::NoActors(epoch));
         }

@@ -210,12 +210,12 @@ impl EpisodeTracker {
     /// the counter and lose the incarnation (resumed actors start at incarnation 0 and
     /// number their restored episodes the same way), episodes of actors beyond the fleet
     /// are dropped. Every value is checked; an error names the entry and the field.
-    pub fn from_json(bytes: &[u8], actors: u32) -> Result<Self, String> {
-        let open: Vec<OpenEpisode> = serde_json::from_slice(bytes).map_err(|e| format!("episodes.json: {e}"))?;
+    pub fn from_json(bytes: &[u8], actors: u32, path: &std::path::Path) -> Result<Self, crate::error::AlgoError> {
+        let open: Vec<OpenEpisode> = serde_json::from_slice(bytes).map_err(|e| crate::error::AlgoError::checkpoint(path, e))?;
         let mut tracker = Self::default();
         for (i, e) in open.into_iter().enumerate() {
             if !e.return_sum.is_finite() {
-                return Err(format!("episodes.json[{i}].return_sum = {} is not finite", e.return_sum));
+                return Err(crate::error::AlgoError::checkpoint(path, format!("[{i}].return_sum = {} is not finite", e.return_sum)));
             }
             if e.actor_id < actors {
                 tracker.open.insert((e.actor_id, e.env_id, praxis_proto::ids::episode::counter(e.episode_id)), (e.return_sum, e.length));
@@ -240,6 +240,7 @@ struct OpenEpisode {
 mod tests {
     use super::*;
     use praxis_proto::frame::{EPOCH_CUT, TERMINATED, TRUNCATED};
+    use std::path::Path;
 
     fn segment(env_id: u32, episode_id: u64, segment_index: u32, steps: usize, flags: u16) -> Segment {
         let base = (episode_id * 100 + u64::from(segment_index) * 10) as f32;
@@ -265,14 +266,14 @@ mod tests {
         tracker.open.insert((0, 1, 5), (0.0, 17));
         tracker.open.insert((1, 0, 2 << 40 | 9), (1.5, 3));
         tracker.open.insert((3, 0, 4), (0.0, 8));
-        let back = EpisodeTracker::from_json(&tracker.to_json(), 2).unwrap();
+        let back = EpisodeTracker::from_json(&tracker.to_json(), 2, Path::new("episodes.json")).unwrap();
         let expected: BTreeMap<_, _> = [((0, 1, 5), (0.0, 17)), ((1, 0, 9), (1.5, 3))].into_iter().collect();
         assert_eq!(back.open, expected, "ids lose their incarnation; actor 3 is beyond a fleet of 2");
         let bad = br#"[{"actor_id":0,"env_id":0,"episode_id":1,"return_sum":1e999,"length":2}]"#;
-        assert!(EpisodeTracker::from_json(bad, 2).is_err());
+        assert!(EpisodeTracker::from_json(bad, 2, Path::new("episodes.json")).is_err());
         let negative = br#"[{"actor_id":0,"env_id":0,"episode_id":1,"return_sum":0,"length":-2}]"#;
-        let error = EpisodeTracker::from_json(negative, 2).unwrap_err();
-        assert!(error.contains("episodes.json") && error.contains("-2"), "{error}");
+        let error = EpisodeTracker::from_json(negative, 2, Path::new("ckpt/episodes.json")).unwrap_err().to_string();
+        assert!(error.contains("ckpt/episodes.json") && error.contains("-2"), "{error}");
     }
 
     #[test]

@@ -16,6 +16,8 @@ use praxis_proto::services;
 use praxis_proto::weights::{self, WeightsHeader};
 use tracing::warn;
 
+use crate::error::TransportError;
+
 /// What one epoch's collection produced.
 #[derive(Default)]
 pub struct Collected {
@@ -104,16 +106,16 @@ pub struct Transport {
     _node: Node<ipc::Service>,
 }
 
-fn ipc<E: std::fmt::Debug>(what: &'static str) -> impl Fn(E) -> String {
-    move |e| format!("{what}: {e:?}")
+fn ipc<E: std::fmt::Debug>(what: &'static str) -> impl Fn(E) -> TransportError {
+    move |e| TransportError(format!("{what}: {e:?}"))
 }
 
 impl Transport {
     /// Creates the run's services (sized for its fleet limit) and the learner's ports;
     /// `blob_estimate` is the weight blob's expected size (the publisher grows past it).
-    pub fn open(config: &RunConfig, blob_estimate: usize) -> Result<Self, String> {
-        let node = services::create_node(&config.run_id, &config.instance, Some(services::LEARNER_NODE))?;
-        let (rollouts, weights_service, limits) = services::create_run_services(&node, config)?;
+    pub fn open(config: &RunConfig, blob_estimate: usize) -> Result<Self, TransportError> {
+        let node = services::create_node(&config.run_id, &config.instance, Some(services::LEARNER_NODE)).map_err(TransportError)?;
+        let (rollouts, weights_service, limits) = services::create_run_services(&node, config).map_err(TransportError)?;
         let subscriber =
             rollouts.subscriber_builder().buffer_size(limits.subscriber_buffer).create().map_err(ipc("create rollout subscriber"))?;
         let publisher = weights_service
@@ -147,7 +149,7 @@ impl Transport {
 
     /// Publishes `blob` as version `policy_version` with `quota` steps per actor
     /// (`flags`: [`weights::FINAL`] when the run is over).
-    pub fn publish(&mut self, policy_version: u64, quota: u64, flags: u16, blob: &[u8]) -> Result<(), String> {
+    pub fn publish(&mut self, policy_version: u64, quota: u64, flags: u16, blob: &[u8]) -> Result<(), TransportError> {
         let header = weights::weights_header(self.run_tag, policy_version, quota, flags, blob);
         let mut sample = self.publisher.loan_slice_uninit(blob.len()).map_err(ipc("loan weights sample"))?;
         *sample.user_header_mut() = header;
@@ -172,7 +174,7 @@ impl Transport {
         patience: Patience,
         poll: &mut dyn FnMut() -> Poll,
         on_stall: &mut dyn FnMut(u32, Duration),
-    ) -> Result<Option<Collected>, String> {
+    ) -> Result<Option<Collected>, TransportError> {
         let started = Instant::now();
         let mut collected = Collected::default();
         let mut last_connection_update = Instant::now();

@@ -21,6 +21,7 @@ use praxis_proto::frame::Segment;
 
 use super::flat::Flat;
 use super::{Algorithm, EpochUpdate, Record, read_json};
+use crate::error::{AlgoError, SkillsError};
 use crate::nets::NetError;
 use crate::ppo::BcTerm;
 use crate::rng::Rng;
@@ -30,7 +31,7 @@ use crate::trajectory::EpisodeTracker;
 pub const ALGOS: &[Algo] = &[Algo::Dapg];
 
 /// The learner of a `dapg` run.
-pub fn build(config: &RunConfig, device: &Device) -> Result<Box<dyn Algorithm>, String> {
+pub fn build(config: &RunConfig, device: &Device) -> Result<Box<dyn Algorithm>, AlgoError> {
     Ok(Box::new(Dapg::new(config, device)?))
 }
 
@@ -57,13 +58,13 @@ pub struct Dapg {
 
 impl Dapg {
     /// The task's behaviour-cloned policy and its demonstrations, both from the skills file.
-    pub fn new(config: &RunConfig, device: &Device) -> Result<Self, String> {
-        let file = praxis_proto::skills::SkillsFile::read(&config.skills)?;
+    pub fn new(config: &RunConfig, device: &Device) -> Result<Self, AlgoError> {
+        let file = praxis_proto::skills::SkillsFile::read(&config.skills).map_err(SkillsError::File)?;
         let flat = Flat::with_skills(config, device, Some(&file))?;
         let (mut demo_obs, demo_actions) = crate::skills::load_demos(&file, config.task)?;
         let task = config.task_info();
         if demo_obs.len() % task.obs_dim != 0 || demo_actions.len() / task.act_dim != demo_obs.len() / task.obs_dim {
-            return Err(format!("skills {}: demonstrations of another task's shape", config.skills.display()));
+            return Err(SkillsError::File(format!("{}: demonstrations of another task's shape", config.skills.display())).into());
         }
         flat.normaliser().apply(&mut demo_obs);
         Ok(Self { flat, lambda0: config.dapg.bc_weight, lambda1: config.dapg.bc_decay, demo_obs, demo_actions, epochs_trained: 0 })
@@ -95,7 +96,7 @@ impl Algorithm for Dapg {
         Ok(records)
     }
 
-    fn restore(&mut self, dir: &Path) -> Result<(), String> {
+    fn restore(&mut self, dir: &Path) -> Result<(), AlgoError> {
         self.flat.restore(dir)?;
         let state: DapgRecord = read_json(dir, "dapg.json")?;
         self.epochs_trained = state.epochs_trained;

@@ -14,7 +14,8 @@ use burn::tensor::Device;
 use praxis_proto::config::{Algo, RunConfig, TaskInfo};
 use praxis_proto::frame::Segment;
 
-use super::{Algorithm, EpochUpdate, NormaliserRecord, Record, optimizer_bytes, read_json, read_record};
+use super::{Algorithm, EpochUpdate, NormaliserRecord, Record, load_record, optimizer_bytes, read_json};
+use crate::error::{AlgoError, SkillsError};
 use crate::math;
 use crate::nets::{self, ActorCritic, NetError, tensor2, to_vec};
 use crate::norm::ObsNormaliser;
@@ -87,14 +88,18 @@ impl Flat {
     /// A fresh actor–critic (`ppo`) with running observation statistics, or, for an algo
     /// that takes a skills file, the file's behaviour-cloned policy of the task with the
     /// dataset's observation statistics it was trained on, frozen (`ppo_bc`).
-    pub fn new(config: &RunConfig, device: &Device) -> Result<Self, String> {
-        let file = if config.needs_skills() { Some(praxis_proto::skills::SkillsFile::read(&config.skills)?) } else { None };
+    pub fn new(config: &RunConfig, device: &Device) -> Result<Self, AlgoError> {
+        let file = if config.needs_skills() {
+            Some(praxis_proto::skills::SkillsFile::read(&config.skills).map_err(SkillsError::File)?)
+        } else {
+            None
+        };
         Self::with_skills(config, device, file.as_ref())
     }
 
     /// [`Flat::new`] from the run's skills file, read already (`None` for an algo that
     /// takes none).
-    pub fn with_skills(config: &RunConfig, device: &Device, file: Option<&praxis_proto::skills::SkillsFile>) -> Result<Self, String> {
+    pub fn with_skills(config: &RunConfig, device: &Device, file: Option<&praxis_proto::skills::SkillsFile>) -> Result<Self, AlgoError> {
         let task = config.task_info();
         let mut model = ActorCritic::new(task.obs_dim, task.act_dim, config.ppo.hidden as usize, device);
         let mut normaliser = ObsNormaliser::new(task.obs_dim);
@@ -107,11 +112,15 @@ impl Flat {
             };
             if config.ppo.hidden as usize != crate::skills::BC_HIDDEN {
                 let (hidden, algo) = (config.ppo.hidden, config.algo);
-                return Err(format!("ppo.hidden = {hidden}: {algo} continues a {}-wide BC policy", crate::skills::BC_HIDDEN));
+                return Err(AlgoError::Config(format!(
+                    "ppo.hidden = {hidden}: {algo} continues a {}-wide BC policy",
+                    crate::skills::BC_HIDDEN
+                )));
             }
             model.policy = bc;
-            let stats = file.section("obs_norm")?;
-            normaliser = ObsNormaliser::from_bytes(stats, task.obs_dim).map_err(|e| format!("skills obs_norm: {e}"))?;
+            let section = |reason: String| SkillsError::Section { section: "obs_norm".into(), reason };
+            let stats = file.section("obs_norm").map_err(section)?;
+            normaliser = ObsNormaliser::from_bytes(stats, task.obs_dim).map_err(|e| section(e.to_string()))?;
         }
         // Every weight drawn now, in one order (the data-parallel update copies the model).
         nets::materialize(&model);
@@ -205,14 +214,14 @@ impl Algorithm for Flat {
         ])
     }
 
-    fn restore(&mut self, dir: &Path) -> Result<(), String> {
+    fn restore(&mut self, dir: &Path) -> Result<(), AlgoError> {
         let state: NormaliserRecord = read_json(dir, "flat.json")?;
         let normaliser = state.restore(dir, "flat.json", self.task.obs_dim)?;
         let model = self.model.take().expect("the model should be present between updates");
-        let model = nets::load_bytes(model, &read_record(dir, "model")?).map_err(|e| format!("model.bpk: {e}"))?;
+        let model = load_record(model, dir, "model")?;
         self.model = Some(model);
         let optimizer = std::mem::replace(&mut self.optimizer, AdamConfig::new().init());
-        self.optimizer = crate::checkpoint::read_optimizer(dir, "optimizer", optimizer).map_err(|e| e.to_string())?;
+        self.optimizer = crate::checkpoint::read_optimizer(dir, "optimizer", optimizer)?;
         self.normaliser = normaliser;
         Ok(())
     }
@@ -222,7 +231,7 @@ impl Algorithm for Flat {
 pub const ALGOS: &[Algo] = &[Algo::Ppo, Algo::PpoBc, Algo::PpoBcDagger];
 
 /// The learner of a run of one of [`ALGOS`].
-pub fn build(config: &RunConfig, device: &Device) -> Result<Box<dyn super::Algorithm>, String> {
+pub fn build(config: &RunConfig, device: &Device) -> Result<Box<dyn super::Algorithm>, AlgoError> {
     Ok(Box::new(Flat::new(config, device)?))
 }
 

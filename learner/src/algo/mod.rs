@@ -13,6 +13,7 @@ use burn::tensor::Device;
 use praxis_proto::config::{Algo, RunConfig};
 use praxis_proto::frame::Segment;
 
+use crate::error::AlgoError;
 use crate::nets::NetError;
 use crate::rng::Rng;
 use crate::trajectory::{EpisodeStats, EpisodeTracker};
@@ -32,7 +33,7 @@ pub const MODULES: &[Module] = &[
 ];
 
 /// An algorithm module's constructor.
-pub type Builder = fn(&RunConfig, &Device) -> Result<Box<dyn Algorithm>, String>;
+pub type Builder = fn(&RunConfig, &Device) -> Result<Box<dyn Algorithm>, AlgoError>;
 
 /// One algorithm module: the algos it serves and its constructor.
 pub struct Module {
@@ -72,16 +73,16 @@ pub trait Algorithm {
     fn records(&self) -> Result<Vec<Record>, NetError>;
 
     /// Restores what [`Algorithm::records`] wrote to `dir`; errors name the file.
-    fn restore(&mut self, dir: &Path) -> Result<(), String>;
+    fn restore(&mut self, dir: &Path) -> Result<(), AlgoError>;
 }
 
 /// The algorithm of `config.algo`, built by the module that serves it, its networks
 /// initialised from `device`'s seeded stream.
-pub fn build(config: &RunConfig, device: &Device) -> Result<Box<dyn Algorithm>, String> {
+pub fn build(config: &RunConfig, device: &Device) -> Result<Box<dyn Algorithm>, AlgoError> {
     let module = MODULES
         .iter()
         .find(|m| m.algos.contains(&config.algo))
-        .ok_or_else(|| format!("algo = {:?}: no learner module serves it", config.algo.name()))?;
+        .ok_or_else(|| AlgoError::Config(format!("algo = {:?}: no learner module serves it", config.algo.name())))?;
     (module.build)(config, device)
 }
 
@@ -101,9 +102,10 @@ impl NormaliserRecord {
     }
 
     /// The normaliser, if it has the task's `obs_dim` values; the error names `file` of `dir`.
-    pub(crate) fn restore(self, dir: &Path, file: &str, obs_dim: usize) -> Result<crate::norm::ObsNormaliser, String> {
+    pub(crate) fn restore(self, dir: &Path, file: &str, obs_dim: usize) -> Result<crate::norm::ObsNormaliser, AlgoError> {
         if self.obs_norm_mean.len() != obs_dim || self.obs_norm_var.len() != obs_dim {
-            return Err(format!("{}: {} normaliser values, the task has {obs_dim}", dir.join(file).display(), self.obs_norm_mean.len()));
+            let reason = format!("{} normaliser values, the task has {obs_dim}", self.obs_norm_mean.len());
+            return Err(AlgoError::checkpoint(dir.join(file), reason));
         }
         Ok(crate::norm::ObsNormaliser { mean: self.obs_norm_mean, var: self.obs_norm_var, count: self.obs_norm_count })
     }
@@ -115,16 +117,22 @@ pub(crate) fn optimizer_bytes(optimizer: &burn::optim::ModuleOptimizer) -> Resul
 }
 
 /// Reads the JSON record `name` of a checkpoint folder.
-pub(crate) fn read_json<T: serde::de::DeserializeOwned>(dir: &Path, name: &str) -> Result<T, String> {
+pub(crate) fn read_json<T: serde::de::DeserializeOwned>(dir: &Path, name: &str) -> Result<T, AlgoError> {
     let path = dir.join(name);
-    let bytes = std::fs::read(&path).map_err(|e| format!("{}: {e}", path.display()))?;
-    serde_json::from_slice(&bytes).map_err(|e| format!("{}: {e}", path.display()))
+    let bytes = std::fs::read(&path).map_err(|e| AlgoError::checkpoint(&path, e))?;
+    serde_json::from_slice(&bytes).map_err(|e| AlgoError::checkpoint(&path, e))
 }
 
 /// Reads the burnpack record `name` (`<name>.bpk`) of a checkpoint folder.
-pub(crate) fn read_record(dir: &Path, name: &str) -> Result<Vec<u8>, String> {
+pub(crate) fn read_record(dir: &Path, name: &str) -> Result<Vec<u8>, AlgoError> {
     let path = dir.join(format!("{name}.bpk"));
-    std::fs::read(&path).map_err(|e| format!("{}: {e}", path.display()))
+    std::fs::read(&path).map_err(|e| AlgoError::checkpoint(&path, e))
+}
+
+/// Loads the record `name` of `dir` into `module`; a record that does not fit names its file.
+pub(crate) fn load_record<M: burn::module::Module>(module: M, dir: &Path, name: &str) -> Result<M, AlgoError> {
+    let bytes = read_record(dir, name)?;
+    crate::nets::load_bytes(module, &bytes).map_err(|e| AlgoError::checkpoint(dir.join(format!("{name}.bpk")), e))
 }
 
 #[cfg(test)]

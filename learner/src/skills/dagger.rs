@@ -20,7 +20,7 @@ pub trait BcExpert {
         beta: f64,
         seed: u64,
         policy: &mut RolloutPolicy<'_>,
-    ) -> Result<ExpertRollouts, String>;
+    ) -> Result<ExpertRollouts, PretrainError>;
 }
 
 /// Where each row of a batch [`BcExpert::rollouts`] hands its policy comes from.
@@ -70,7 +70,7 @@ pub(super) fn behaviour_cloning(
     device: &Device,
     mut expert: Option<&mut dyn BcExpert>,
     progress: &mut dyn FnMut(&str, u64, u64, f64),
-) -> Result<Cloned, String> {
+) -> Result<Cloned, PretrainError> {
     let (od, ad) = (demos.obs_dim, demos.act_dim);
     let inner = device.clone().inner();
     let norm_obs = &prepared.norm_obs;
@@ -140,12 +140,12 @@ pub(super) fn behaviour_cloning(
         };
         // The clone of the demonstrations alone: `ppo_bc` starts from it, as the paper's PPO+BC.
         cloned.mse.insert(task.clone(), held_out_mse(&policy));
-        cloned.sections.push((format!("bc/{task}"), ids.to_bytes(&policy).map_err(|e| e.to_string())?));
+        cloned.sections.push((format!("bc/{task}"), ids.to_bytes(&policy)?));
         let Some(expert) = expert.as_deref_mut() else { continue };
         let seed = episodes_seed(config, DAGGER_STREAM, task_index, EVALUATION);
         if config.bc_eval_episodes > 0 {
             let eval = expert.rollouts(task_index, config.bc_eval_episodes, 0.0, seed, &mut mean_action(&policy))?;
-            check_rollouts(&eval, od, ad).map_err(|e| format!("bc {task}, evaluation: {e}"))?;
+            check_rollouts(&eval, od, ad).map_err(|e| PretrainError::Expert(format!("bc {task}, evaluation: {e}")))?;
             cloned.success.insert(task.clone(), eval.successes as f64 / eval.episodes.max(1) as f64);
         }
         if rounds == 0 {
@@ -156,7 +156,7 @@ pub(super) fn behaviour_cloning(
             let seed = episodes_seed(config, DAGGER_STREAM, task_index, round);
             let beta = config.dagger_beta.powi(round as i32);
             let visited = expert.rollouts(task_index, config.dagger_episodes, beta, seed, &mut mean_action(&policy))?;
-            check_rollouts(&visited, od, ad).map_err(|e| format!("bc {task}, DAgger round {round}: {e}"))?;
+            check_rollouts(&visited, od, ad).map_err(|e| PretrainError::Expert(format!("bc {task}, DAgger round {round}: {e}")))?;
             let mut obs = visited.obs;
             prepared.normaliser.apply(&mut obs);
             obs_rows.extend_from_slice(&obs);
@@ -165,11 +165,11 @@ pub(super) fn behaviour_cloning(
         }
         if config.bc_eval_episodes > 0 {
             let eval = expert.rollouts(task_index, config.bc_eval_episodes, 0.0, seed, &mut mean_action(&policy))?;
-            check_rollouts(&eval, od, ad).map_err(|e| format!("bc {task}, DAgger evaluation: {e}"))?;
+            check_rollouts(&eval, od, ad).map_err(|e| PretrainError::Expert(format!("bc {task}, DAgger evaluation: {e}")))?;
             cloned.dagger_success.insert(task.clone(), eval.successes as f64 / eval.episodes.max(1) as f64);
         }
         cloned.dagger_mse.insert(task.clone(), held_out_mse(&policy));
-        cloned.sections.push((format!("bc_dagger/{task}"), ids.to_bytes(&policy).map_err(|e| e.to_string())?));
+        cloned.sections.push((format!("bc_dagger/{task}"), ids.to_bytes(&policy)?));
     }
     Ok(cloned)
 }
@@ -287,7 +287,7 @@ pub(super) fn skill_dagger(
     expert: &mut dyn BcExpert,
     device: &Device,
     progress: &mut dyn FnMut(&str, u64, u64, f64),
-) -> Result<SkillVae, String> {
+) -> Result<SkillVae, PretrainError> {
     let (od, ad, h) = (demos.obs_dim, demos.act_dim, config.horizon);
     let inner = device.clone().inner();
     let mut obs_rows = prepared.norm_obs.clone();
@@ -303,7 +303,7 @@ pub(super) fn skill_dagger(
             let seed = episodes_seed(config, SKILL_DAGGER_STREAM, task, round);
             let mut policy = skill_policy(&valid, &prepared.normaliser, h, &mut rng, &inner);
             let visited = expert.rollouts(task, config.skill_dagger_episodes, beta, seed, &mut policy)?;
-            check_rollouts(&visited, od, ad).map_err(|e| format!("skills {name}, DAgger round {round}: {e}"))?;
+            check_rollouts(&visited, od, ad).map_err(|e| PretrainError::Expert(format!("skills {name}, DAgger round {round}: {e}")))?;
             append_windows(&visited, &prepared.normaliser, h, &mut obs_rows, &mut act_rows, &mut windows);
         }
         let rows = Rows { obs: &obs_rows, actions: &act_rows, od, ad };
@@ -329,14 +329,15 @@ pub(super) fn skill_success(
     config: &PretrainConfig,
     expert: &mut dyn BcExpert,
     device: &Device,
-) -> Result<BTreeMap<String, f64>, String> {
+) -> Result<BTreeMap<String, f64>, PretrainError> {
     let mut rng = Rng::stream(config.seed, SKILL_DAGGER_STREAM, 1);
     let mut success = BTreeMap::new();
     for &(task, name) in tasks {
         let seed = episodes_seed(config, SKILL_DAGGER_STREAM, task, EVALUATION);
         let mut policy = skill_policy(vae, &prepared.normaliser, config.horizon, &mut rng, device);
         let eval = expert.rollouts(task, config.bc_eval_episodes, 0.0, seed, &mut policy)?;
-        check_rollouts(&eval, demos.obs_dim, demos.act_dim).map_err(|e| format!("skills {name}, evaluation: {e}"))?;
+        check_rollouts(&eval, demos.obs_dim, demos.act_dim)
+            .map_err(|e| PretrainError::Expert(format!("skills {name}, evaluation: {e}")))?;
         success.insert(name.to_string(), eval.successes as f64 / eval.episodes.max(1) as f64);
     }
     Ok(success)

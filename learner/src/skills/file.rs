@@ -31,51 +31,59 @@ impl LoadedSkills {
     }
 }
 
+/// A section of `file` loaded by `load`; a missing or ill-fitting one is named.
+fn section<T, E: std::fmt::Display>(file: &SkillsFile, name: &str, load: impl FnOnce(&[u8]) -> Result<T, E>) -> Result<T, SkillsError> {
+    let fail = |reason: String| SkillsError::Section { section: name.to_string(), reason };
+    load(file.section(name).map_err(fail)?).map_err(|e| fail(e.to_string()))
+}
+
 /// Loads the decoders, the priors and the dataset statistics of a skills file.
-pub fn load(file: &SkillsFile, device: &Device) -> Result<LoadedSkills, String> {
+pub fn load(file: &SkillsFile, device: &Device) -> Result<LoadedSkills, SkillsError> {
     let m = &file.meta;
     let (mut decoders, mut priors) = (Vec::new(), Vec::new());
     for l in 0..m.skill_horizons().len() {
         let (decoder, prior) = m.sections_of(l);
         let blank = Mlp::new(m.obs_dim + m.latent_dim, m.hidden, m.act_dim, 1.0, device);
-        decoders.push(nets::load_bytes(blank, file.section(&decoder)?).map_err(|e| format!("{decoder}: {e}"))?);
+        decoders.push(section(file, &decoder, |bytes| nets::load_bytes(blank, bytes))?);
         let blank = GaussianPolicy::new(m.obs_dim, m.latent_dim, m.hidden, device);
-        priors.push(nets::load_bytes(blank, file.section(&prior)?).map_err(|e| format!("{prior}: {e}"))?);
+        priors.push(section(file, &prior, |bytes| nets::load_bytes(blank, bytes))?);
     }
-    let normaliser = ObsNormaliser::from_bytes(file.section("obs_norm")?, m.obs_dim).map_err(|e| format!("obs_norm: {e}"))?;
+    let normaliser = section(file, "obs_norm", |bytes| ObsNormaliser::from_bytes(bytes, m.obs_dim))?;
     Ok(LoadedSkills { meta: m.clone(), decoders, priors, normaliser })
 }
 
 /// Loads the policy of `task` cloned from the demonstrations alone (for `ppo_bc`).
-pub fn load_bc(file: &SkillsFile, task: praxis_proto::config::Task, device: &Device) -> Result<GaussianPolicy, String> {
+pub fn load_bc(file: &SkillsFile, task: praxis_proto::config::Task, device: &Device) -> Result<GaussianPolicy, SkillsError> {
     load_bc_section(file, &format!("bc/{task}"), device)
 }
 
 /// Loads the DAgger clone of `task` (for `ppo_bc_dagger`); a file made without DAgger
 /// rounds has none, which the error says.
-pub fn load_bc_dagger(file: &SkillsFile, task: praxis_proto::config::Task, device: &Device) -> Result<GaussianPolicy, String> {
-    load_bc_section(file, &format!("bc_dagger/{task}"), device)
-        .map_err(|e| format!("{e} (the skills file was made without DAgger rounds: `praxis pretrain --dagger-rounds 4`)"))
+pub fn load_bc_dagger(file: &SkillsFile, task: praxis_proto::config::Task, device: &Device) -> Result<GaussianPolicy, SkillsError> {
+    load_bc_section(file, &format!("bc_dagger/{task}"), device).map_err(|e| match e {
+        SkillsError::Section { section, reason } => SkillsError::Section {
+            section,
+            reason: format!("{reason} (the skills file was made without DAgger rounds: `praxis pretrain --dagger-rounds 4`)"),
+        },
+        other => other,
+    })
 }
 
-fn load_bc_section(file: &SkillsFile, section: &str, device: &Device) -> Result<GaussianPolicy, String> {
+fn load_bc_section(file: &SkillsFile, name: &str, device: &Device) -> Result<GaussianPolicy, SkillsError> {
     let m = &file.meta;
-    nets::load_bytes(GaussianPolicy::new(m.obs_dim, m.act_dim, BC_HIDDEN, device), file.section(section)?)
-        .map_err(|e| format!("{section}: {e}"))
+    section(file, name, |bytes| nets::load_bytes(GaussianPolicy::new(m.obs_dim, m.act_dim, BC_HIDDEN, device), bytes))
 }
 
 /// The demonstrations of `task` its BC policy was cloned on: raw observations `[n, obs]`
 /// and actions `[n, act]`.
-pub fn load_demos(file: &SkillsFile, task: praxis_proto::config::Task) -> Result<(Vec<f32>, Vec<f32>), String> {
+pub fn load_demos(file: &SkillsFile, task: praxis_proto::config::Task) -> Result<(Vec<f32>, Vec<f32>), SkillsError> {
     let m = &file.meta;
-    let read = |what: &str| -> Result<Vec<f32>, String> {
-        let name = format!("demos/{task}/{what}");
-        praxis_proto::weights::f32s_from_bytes(file.section(&name)?).map_err(|e| format!("{name}: {e}"))
-    };
+    let read = |what: &str| section(file, &format!("demos/{task}/{what}"), praxis_proto::weights::f32s_from_bytes);
     let (obs, actions) = (read("obs")?, read("actions")?);
     let n = obs.len() / m.obs_dim.max(1);
     if n == 0 || obs.len() != n * m.obs_dim || actions.len() != n * m.act_dim {
-        return Err(format!("demos/{task}: {} observation and {} action values do not make whole steps", obs.len(), actions.len()));
+        let reason = format!("{} observation and {} action values do not make whole steps", obs.len(), actions.len());
+        return Err(SkillsError::Section { section: format!("demos/{task}"), reason });
     }
     Ok((obs, actions))
 }

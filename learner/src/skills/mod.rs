@@ -16,8 +16,9 @@ use std::collections::BTreeMap;
 use burn::tensor::{Device, Tensor};
 use praxis_proto::skills::{SKILLS_FORMAT, SkillsFile, SkillsMeta, SkillsValidation, TaskValidation};
 
+use crate::error::{PretrainError, SkillsError};
 use crate::math::HALF_LN_2PI;
-use crate::nets::{self, GaussianPolicy, Mlp, NetError, gaussian_log_prob_entropy, tensor2, to_vec};
+use crate::nets::{self, GaussianPolicy, Mlp, gaussian_log_prob_entropy, tensor2, to_vec};
 use crate::norm::ObsNormaliser;
 use crate::rng::Rng;
 use praxis_policy::math;
@@ -137,11 +138,11 @@ struct Prepared {
 impl Prepared {
     /// Checks the demonstrations and the settings for `horizons`, holds out every
     /// `holdout_every`-th episode and normalises with the rest's statistics.
-    fn new(demos: &Demos<'_>, task_names: &[String], config: &PretrainConfig, horizons: &[usize]) -> Result<Self, String> {
+    fn new(demos: &Demos<'_>, task_names: &[String], config: &PretrainConfig, horizons: &[usize]) -> Result<Self, PretrainError> {
         let steps = check(demos, task_names)?;
         let od = demos.obs_dim;
         if horizons.contains(&0) || config.latent_dim == 0 || config.batch == 0 || config.holdout_every < 2 {
-            return Err(format!("pretrain settings out of range: {config:?}"));
+            return Err(PretrainError::Settings(format!("pretrain settings out of range: {config:?}")));
         }
         let episodes = demos.episode_ends.len();
         let (train_eps, val_eps): (Vec<usize>, Vec<usize>) =
@@ -157,14 +158,14 @@ impl Prepared {
     }
 
     /// The training and the validation windows of `horizon` steps.
-    fn windows(&self, demos: &Demos<'_>, horizon: usize) -> Result<(Windows, Windows), String> {
+    fn windows(&self, demos: &Demos<'_>, horizon: usize) -> Result<(Windows, Windows), PretrainError> {
         let train = windows(demos, horizon, &self.train_eps);
         let val = windows(demos, horizon, &self.val_eps);
         if train.is_empty() || val.is_empty() {
-            return Err(format!(
+            return Err(PretrainError::Demos(format!(
                 "{} episodes give no {horizon}-step windows for training and validation; record more episodes",
                 demos.episode_ends.len()
-            ));
+            )));
         }
         Ok((train, val))
     }
@@ -335,7 +336,7 @@ pub fn pretrain(
     config: &PretrainConfig,
     mut expert: Option<&mut dyn BcExpert>,
     progress: &mut dyn FnMut(&str, u64, u64, f64),
-) -> Result<Pretrained, String> {
+) -> Result<Pretrained, PretrainError> {
     let h = config.horizon;
     let prepared = Prepared::new(demos, task_names, config, &[h])?;
     let (train, val) = prepared.windows(demos, h)?;
@@ -389,11 +390,10 @@ pub fn pretrain(
     if !meta.validation.bc_dagger_mse.is_empty() {
         meta.bc_dagger_episodes = u64::from(config.dagger_rounds) * config.dagger_episodes as u64;
     }
-    let net = |e: NetError| e.to_string();
     let mut ids = nets::ParamIds::new("vae");
-    let encoder = ids.to_bytes(&SkillEncoder { encoder: vae.encoder.clone(), encoder_head: vae.encoder_head.clone() }).map_err(net)?;
-    let decoder = ids.to_bytes(&vae.decoder).map_err(net)?;
-    let prior = ids.to_bytes(&vae.prior).map_err(net)?;
+    let encoder = ids.to_bytes(&SkillEncoder { encoder: vae.encoder.clone(), encoder_head: vae.encoder_head.clone() })?;
+    let decoder = ids.to_bytes(&vae.decoder)?;
+    let prior = ids.to_bytes(&vae.prior)?;
     let norm = prepared.normaliser.to_bytes();
     let mut sections: Vec<(&str, &[u8])> = vec![("encoder", &encoder), ("decoder", &decoder), ("prior", &prior), ("obs_norm", &norm)];
     let demo = demo_sections(demos, task_names, &prepared);
@@ -420,17 +420,17 @@ pub fn pretrain_multires(
     horizons: &[usize],
     expert: Option<&mut dyn BcExpert>,
     progress: &mut dyn FnMut(&str, u64, u64, f64),
-) -> Result<Pretrained, String> {
+) -> Result<Pretrained, PretrainError> {
     if horizons.len() < 2 || horizons.len() > 8 || !horizons.windows(2).all(|w| w[0] < w[1]) {
-        return Err(format!("horizons {horizons:?}: must be 2 to 8 ascending horizons"));
+        return Err(PretrainError::Settings(format!("horizons {horizons:?}: must be 2 to 8 ascending horizons")));
     }
     if config.skill_dagger_rounds != 0 {
         // The skills' DAgger relabels one decoder's rollouts; a multi-resolution file has
         // one per horizon, and which one should drive the expert's states is not defined.
-        return Err(format!(
+        return Err(PretrainError::Settings(format!(
             "skill_dagger_rounds {}: the skills' DAgger is for single-horizon skills; use 0 with multiple horizons",
             config.skill_dagger_rounds
-        ));
+        )));
     }
     let prepared = Prepared::new(demos, task_names, config, horizons)?;
     let windows = horizons.iter().map(|&h| prepared.windows(demos, h)).collect::<Result<Vec<_>, _>>()?;
@@ -496,16 +496,15 @@ pub fn pretrain_multires(
         bc_dagger_episodes,
         ..skills_meta(demos, task_names, dataset, dataset_crc32, &PretrainConfig { horizon: longest, ..config.clone() })
     };
-    let net = |e: NetError| e.to_string();
     let mut ids = nets::ParamIds::new("vae");
     let mut owned: Vec<(String, Vec<u8>)> = vec![(
         "encoder".into(),
-        ids.to_bytes(&MultiSkillEncoder { encoder: vae.encoder.clone(), encoder_heads: vae.encoder_heads.clone() }).map_err(net)?,
+        ids.to_bytes(&MultiSkillEncoder { encoder: vae.encoder.clone(), encoder_heads: vae.encoder_heads.clone() })?,
     )];
     for (l, _) in horizons.iter().enumerate() {
         let (decoder, prior) = meta.sections_of(l);
-        owned.push((decoder, ids.to_bytes(&vae.decoder(l)).map_err(net)?));
-        owned.push((prior, ids.to_bytes(&vae.priors[l]).map_err(net)?));
+        owned.push((decoder, ids.to_bytes(&vae.decoder(l))?));
+        owned.push((prior, ids.to_bytes(&vae.priors[l])?));
     }
     owned.push(("obs_norm".into(), prepared.normaliser.to_bytes()));
     owned.extend(cloned.sections);

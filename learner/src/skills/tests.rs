@@ -34,7 +34,9 @@ fn the_decoder_reproduces_held_out_segments_better_than_the_mean_action() {
     let loaded = load(&file, &Device::flex()).unwrap();
     assert_eq!(loaded.meta.horizon, 5);
     load_bc(&file, praxis_proto::config::Task::Reach, &Device::flex()).unwrap();
-    assert!(load_bc(&file, praxis_proto::config::Task::SlipperyPush, &Device::flex()).unwrap_err().contains("bc/slippery_push"));
+    assert!(
+        load_bc(&file, praxis_proto::config::Task::SlipperyPush, &Device::flex()).unwrap_err().to_string().contains("bc/slippery_push")
+    );
     // The demonstrations the clone was made of travel with it: the training episodes' steps, raw.
     let (demo_obs, demo_actions) = load_demos(&file, praxis_proto::config::Task::Reach).unwrap();
     let prepared = Prepared::new(&demos, &["reach".into()], &config, &[5]).unwrap();
@@ -42,7 +44,7 @@ fn the_decoder_reproduces_held_out_segments_better_than_the_mean_action() {
     assert!(!steps.is_empty() && steps.len() < ends.len() * 20, "the held-out episodes stay out");
     assert_eq!(demo_obs, steps.iter().flat_map(|&i| obs[i * 3..(i + 1) * 3].to_vec()).collect::<Vec<f32>>());
     assert_eq!(demo_actions, steps.iter().flat_map(|&i| actions[i * 2..(i + 1) * 2].to_vec()).collect::<Vec<f32>>());
-    assert!(load_demos(&file, praxis_proto::config::Task::SlipperyPush).unwrap_err().contains("demos/slippery_push/obs"));
+    assert!(load_demos(&file, praxis_proto::config::Task::SlipperyPush).unwrap_err().to_string().contains("demos/slippery_push/obs"));
 }
 
 /// A toy expert for DAgger: every rollout visits one state the demonstrations never
@@ -63,7 +65,7 @@ impl BcExpert for ToyExpert {
         beta: f64,
         seed: u64,
         policy: &mut RolloutPolicy<'_>,
-    ) -> Result<ExpertRollouts, String> {
+    ) -> Result<ExpertRollouts, PretrainError> {
         self.asked.push((task, episodes, beta, seed));
         let obs = vec![3.0; self.rows * 3];
         let rows: Vec<RowOf> = (0..self.rows).map(|r| RowOf { episode: r % episodes, step: r / episodes }).collect();
@@ -129,6 +131,7 @@ fn dagger_adds_the_experts_labels_of_the_visited_states_and_measures_the_clone()
     assert!(
         load_bc_dagger(&SkillsFile::parse(cloned.file).unwrap(), praxis_proto::config::Task::Reach, &device)
             .unwrap_err()
+            .to_string()
             .contains("--dagger-rounds")
     );
     // Without an expert nothing is measured, and nothing is recorded.
@@ -137,15 +140,22 @@ fn dagger_adds_the_experts_labels_of_the_visited_states_and_measures_the_clone()
     // An expert whose rows do not fit is refused, naming the round.
     struct Torn;
     impl BcExpert for Torn {
-        fn rollouts(&mut self, _: usize, episodes: usize, _: f64, _: u64, _: &mut RolloutPolicy<'_>) -> Result<ExpertRollouts, String> {
+        fn rollouts(
+            &mut self,
+            _: usize,
+            episodes: usize,
+            _: f64,
+            _: u64,
+            _: &mut RolloutPolicy<'_>,
+        ) -> Result<ExpertRollouts, PretrainError> {
             Ok(ExpertRollouts { obs: vec![0.0; 6], labels: vec![0.0; 3], episode_of_row: vec![0; 2], episodes, successes: 0 })
         }
     }
     let no_eval = PretrainConfig { bc_eval_episodes: 0, ..config.clone() };
-    let err = pretrain(&demos, &names, "toy", 0, &no_eval, Some(&mut Torn), &mut |_, _, _, _| {}).err().unwrap();
+    let err = pretrain(&demos, &names, "toy", 0, &no_eval, Some(&mut Torn), &mut |_, _, _, _| {}).err().unwrap().to_string();
     assert!(err.contains("bc reach, DAgger round 1") && err.contains("6 observation and 3 label values"), "{err}");
     let skill_rounds = PretrainConfig { skill_dagger_rounds: 1, ..config.clone() };
-    let err = pretrain(&demos, &names, "toy", 0, &skill_rounds, Some(&mut Torn), &mut |_, _, _, _| {}).err().unwrap();
+    let err = pretrain(&demos, &names, "toy", 0, &skill_rounds, Some(&mut Torn), &mut |_, _, _, _| {}).err().unwrap().to_string();
     assert!(err.contains("skills reach, DAgger round 1") && err.contains("6 observation and 3 label values"), "{err}");
 }
 
@@ -259,7 +269,8 @@ fn malformed_demonstrations_are_refused_with_the_array_named() {
     ] {
         let err = pretrain(&demos, &names, "toy", 0, &PretrainConfig { steps: 1, ..Default::default() }, None, &mut |_, _, _, _| {})
             .err()
-            .unwrap();
+            .unwrap()
+            .to_string();
         assert!(err.contains(needle), "{needle}: {err}");
     }
 }
@@ -319,12 +330,15 @@ fn multi_resolution_pretraining_reports_each_horizon_and_loads_every_decoder() {
     let loaded = load(&file, &Device::flex()).unwrap();
     assert_eq!((loaded.decoders.len(), loaded.priors.len()), (2, 2));
     load_bc(&file, praxis_proto::config::Task::Reach, &Device::flex()).unwrap();
-    let err = pretrain_multires(&demos, &["reach".into()], "toy", 0, &config, &[6, 3], None, &mut |_, _, _, _| {}).err().unwrap();
+    let err =
+        pretrain_multires(&demos, &["reach".into()], "toy", 0, &config, &[6, 3], None, &mut |_, _, _, _| {}).err().unwrap().to_string();
     assert!(err.contains("ascending"), "{err}");
-    let err = pretrain_multires(&demos, &["reach".into()], "toy", 0, &config, &[3, 40], None, &mut |_, _, _, _| {}).err().unwrap();
+    let err =
+        pretrain_multires(&demos, &["reach".into()], "toy", 0, &config, &[3, 40], None, &mut |_, _, _, _| {}).err().unwrap().to_string();
     assert!(err.contains("40-step windows"), "{err}");
     let dagger = PretrainConfig { skill_dagger_rounds: 2, ..config };
-    let err = pretrain_multires(&demos, &["reach".into()], "toy", 0, &dagger, &[3, 6], None, &mut |_, _, _, _| {}).err().unwrap();
+    let err =
+        pretrain_multires(&demos, &["reach".into()], "toy", 0, &dagger, &[3, 6], None, &mut |_, _, _, _| {}).err().unwrap().to_string();
     assert!(err.contains("skill_dagger_rounds 2"), "{err}");
 }
 

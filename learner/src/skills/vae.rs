@@ -140,7 +140,12 @@ pub(super) fn windows(demos: &Demos<'_>, horizon: usize, episodes: &[usize]) -> 
 }
 
 /// Checks the arrays' shapes; every problem names the array.
-pub(super) fn check(demos: &Demos<'_>, task_names: &[String]) -> Result<usize, String> {
+pub(super) fn check(demos: &Demos<'_>, task_names: &[String]) -> Result<usize, PretrainError> {
+    check_demos(demos, task_names).map_err(PretrainError::Demos)
+}
+
+/// [`check`]'s tests, each failure a sentence naming the value.
+fn check_demos(demos: &Demos<'_>, task_names: &[String]) -> Result<usize, String> {
     if demos.obs_dim == 0 || demos.act_dim == 0 {
         return Err("obs_dim and act_dim must be positive".into());
     }

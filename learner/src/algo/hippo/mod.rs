@@ -44,7 +44,8 @@ use praxis_proto::frame::{HippoAux, Segment};
 use praxis_proto::skills::SkillsFile;
 use serde::{Deserialize, Serialize};
 
-use super::{Algorithm, EpochUpdate, NormaliserRecord, Record, optimizer_bytes, read_json, read_record};
+use super::{Algorithm, EpochUpdate, NormaliserRecord, Record, load_record, optimizer_bytes, read_json};
+use crate::error::{AlgoError, SkillsError};
 use crate::math;
 use crate::nets::{self, GaussianPolicy, Mlp, NetError, tensor2, to_vec};
 use crate::norm::ObsNormaliser;
@@ -145,7 +146,7 @@ pub struct Hippo {
 
 impl Hippo {
     /// The networks of the run's mode (see the module's documentation).
-    pub fn new(config: &RunConfig, device: &Device) -> Result<Self, String> {
+    pub fn new(config: &RunConfig, device: &Device) -> Result<Self, AlgoError> {
         let task = config.task_info();
         let h = &config.hippo;
         let (od, ad) = (task.obs_dim, task.act_dim);
@@ -168,12 +169,13 @@ impl Hippo {
             skill_log_std(&mut skill);
             (base, manager, skill, ObsNormaliser::new(od), true)
         } else {
-            let file = SkillsFile::read(&config.skills)?;
+            let file = SkillsFile::read(&config.skills).map_err(SkillsError::File)?;
             let m = &file.meta;
             if m.obs_dim != od || m.act_dim != ad {
-                return Err(format!("skills: made for obs {} act {}, task {} has obs {od} act {ad}", m.obs_dim, m.act_dim, task.name));
+                let reason = format!("made for obs {} act {}, task {} has obs {od} act {ad}", m.obs_dim, m.act_dim, task.name);
+                return Err(SkillsError::File(reason).into());
             }
-            m.serves(config.algo)?;
+            m.serves(config.algo).map_err(SkillsError::File)?;
             let mut skills = crate::skills::load(&file, device)?;
             let (prior, decoder) = (skills.priors.remove(0), skills.decoders.remove(0));
             let spec = HippoSpec { latents: 0, latent: m.latent_dim, manager_hidden: m.hidden, skill_hidden: m.hidden, ..base };
@@ -510,11 +512,11 @@ impl Algorithm for Hippo {
     }
 
     /// Networks, optimizer and state; nothing changes unless every record reads.
-    fn restore(&mut self, dir: &Path) -> Result<(), String> {
+    fn restore(&mut self, dir: &Path) -> Result<(), AlgoError> {
         let state: HippoState = read_json(dir, "hippo.json")?;
         let normaliser = state.normaliser.restore(dir, "hippo.json", self.task.obs_dim)?;
-        let model = nets::load_bytes(self.model().clone(), &read_record(dir, "model")?).map_err(|e| format!("model.bpk: {e}"))?;
-        let optimizer = |name: &str| crate::checkpoint::read_optimizer(dir, name, adam()).map_err(|e| e.to_string());
+        let model = load_record(self.model().clone(), dir, "model")?;
+        let optimizer = |name: &str| crate::checkpoint::read_optimizer(dir, name, adam());
         let (manager_optimizer, skill_optimizer) = (optimizer("manager_optimizer")?, optimizer("skill_optimizer")?);
         self.model = Some(model);
         (self.manager_optimizer, self.skill_optimizer) = (manager_optimizer, skill_optimizer);
@@ -528,6 +530,6 @@ impl Algorithm for Hippo {
 pub const ALGOS: &[Algo] = &[Algo::Hippo];
 
 /// The learner of a run of one of [`ALGOS`].
-pub fn build(config: &RunConfig, device: &Device) -> Result<Box<dyn super::Algorithm>, String> {
+pub fn build(config: &RunConfig, device: &Device) -> Result<Box<dyn super::Algorithm>, AlgoError> {
     Ok(Box::new(Hippo::new(config, device)?))
 }

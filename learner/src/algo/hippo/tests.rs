@@ -315,7 +315,7 @@ fn an_update_raises_the_probability_of_advantaged_commitments_and_round_trips_a_
     assert_eq!(fresh.sections(0).unwrap(), learner.sections(0).unwrap());
     assert_eq!(fresh.epochs_done, 1);
     std::fs::write(ckpt.join("hippo.json"), b"{").unwrap();
-    assert!(fresh.restore(&ckpt).unwrap_err().contains("hippo.json"));
+    assert!(fresh.restore(&ckpt).unwrap_err().to_string().contains("hippo.json"));
 }
 
 const TRUNCATED_FLAG: u16 = praxis_proto::frame::TRUNCATED;

@@ -45,7 +45,8 @@ use praxis_proto::skills::SkillsFile;
 use praxis_proto::weights::f32s_to_bytes;
 use serde::{Deserialize, Serialize};
 
-use super::{Algorithm, EpochUpdate, Record, optimizer_bytes, read_json, read_record};
+use super::{Algorithm, EpochUpdate, Record, load_record, optimizer_bytes, read_json};
+use crate::error::{AlgoError, SkillsError};
 use crate::math;
 use crate::nets::{self, ActorCritic, DecoderActorCritic, GaussianPolicy, Mlp, NetError, tensor2, to_vec};
 use crate::norm::ObsNormaliser;
@@ -161,24 +162,28 @@ pub struct HierUpdate {
 
 impl SkillLearner {
     /// Loads the skills of the run and builds every network.
-    pub fn new(config: &RunConfig, device: &Device) -> Result<Self, String> {
+    pub fn new(config: &RunConfig, device: &Device) -> Result<Self, AlgoError> {
         let algo = config.algo;
         if algo.family() != praxis_proto::config::Family::Skill {
-            return Err(format!("algo {algo} is not skill-based"));
+            return Err(AlgoError::Config(format!("algo {algo} is not skill-based")));
         }
-        let file = SkillsFile::read(&config.skills)?;
+        let file = SkillsFile::read(&config.skills).map_err(SkillsError::File)?;
         let task = config.task_info();
         let m = &file.meta;
         if m.obs_dim != task.obs_dim || m.act_dim != task.act_dim {
-            return Err(format!(
-                "skills: made for obs {} act {}, task {} has obs {} act {}",
+            return Err(SkillsError::File(format!(
+                "made for obs {} act {}, task {} has obs {} act {}",
                 m.obs_dim, m.act_dim, task.name, task.obs_dim, task.act_dim
-            ));
+            ))
+            .into());
         }
         if m.horizon != config.segment_steps as usize {
-            return Err(format!("segment_steps = {}: must equal the skill horizon H = {}", config.segment_steps, m.horizon));
+            return Err(AlgoError::Config(format!(
+                "segment_steps = {}: must equal the skill horizon H = {}",
+                config.segment_steps, m.horizon
+            )));
         }
-        m.serves(algo).map_err(|e| format!("skills: {e}"))?;
+        m.serves(algo).map_err(SkillsError::File)?;
         let inner = device.clone().inner();
         let skills = skills::load(&file, device)?;
         let decoders: Vec<Mlp> = skills.decoders.iter().map(|d| d.valid()).collect();
@@ -537,29 +542,24 @@ impl Algorithm for SkillLearner {
     }
 
     /// Networks, optimizers and progress; nothing changes unless every record reads.
-    fn restore(&mut self, dir: &Path) -> Result<(), String> {
+    fn restore(&mut self, dir: &Path) -> Result<(), AlgoError> {
         let state: SkillState = read_json(dir, "skill.json")?;
-        let net = |name: &'static str| move |e: NetError| format!("{}: {e}", dir.join(format!("{name}.bpk")).display());
-        let high_bytes = read_record(dir, "high")?;
         let high = match self.high.clone().expect("high-level model") {
-            High::Single(high) => High::Single(nets::load_bytes(high, &high_bytes).map_err(net("high"))?),
-            High::Multi(high) => High::Multi(nets::load_bytes(high, &high_bytes).map_err(net("high"))?),
+            High::Single(high) => High::Single(load_record(high, dir, "high")?),
+            High::Multi(high) => High::Multi(load_record(high, dir, "high")?),
         };
         let low = match &self.low {
-            Low::Residual(low) => Low::Residual(nets::load_bytes(low.clone(), &read_record(dir, "low")?).map_err(net("low"))?),
-            Low::Direct(low) => Low::Direct(nets::load_bytes(low.clone(), &read_record(dir, "low")?).map_err(net("low"))?),
+            Low::Residual(low) => Low::Residual(load_record(low.clone(), dir, "low")?),
+            Low::Direct(low) => Low::Direct(load_record(low.clone(), dir, "low")?),
             Low::None => Low::None,
         };
         let rnd = match &self.rnd_predictor {
-            Some(predictor) => Some((
-                nets::load_bytes(predictor.clone(), &read_record(dir, "rnd_predictor")?).map_err(net("rnd_predictor"))?,
-                nets::load_bytes(self.rnd_target.clone(), &read_record(dir, "rnd_target")?).map_err(net("rnd_target"))?,
-            )),
+            Some(predictor) => {
+                Some((load_record(predictor.clone(), dir, "rnd_predictor")?, load_record(self.rnd_target.clone(), dir, "rnd_target")?))
+            }
             None => None,
         };
-        let optimizer = |name: &str, fresh: ModuleOptimizer| -> Result<ModuleOptimizer, String> {
-            crate::checkpoint::read_optimizer(dir, name, fresh).map_err(|e| e.to_string())
-        };
+        let optimizer = |name: &str, fresh: ModuleOptimizer| crate::checkpoint::read_optimizer(dir, name, fresh);
         let (high_optimizer, low_optimizer, rnd_optimizer) = (
             optimizer("high_optimizer", ppo_optimizer())?,
             optimizer("low_optimizer", ppo_optimizer())?,
@@ -582,6 +582,6 @@ pub const ALGOS: &[Algo] =
     &[Algo::Dsr, Algo::NoRefinement, Algo::DirectRefinement, Algo::Reskill, Algo::Spirl, Algo::Multires, Algo::MultiresDsr];
 
 /// The learner of a run of one of [`ALGOS`].
-pub fn build(config: &RunConfig, device: &Device) -> Result<Box<dyn super::Algorithm>, String> {
+pub fn build(config: &RunConfig, device: &Device) -> Result<Box<dyn super::Algorithm>, AlgoError> {
     Ok(Box::new(SkillLearner::new(config, device)?))
 }

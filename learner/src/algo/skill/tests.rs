@@ -388,7 +388,7 @@ fn a_checkpoint_restores_every_network_and_optimizer() {
     assert_eq!(differing(&fresh, &learner), Vec::<String>::new());
     std::fs::remove_file(ckpt.join("high_optimizer.bpk")).unwrap();
     let before = fresh.sections(0).unwrap();
-    assert!(fresh.restore(&ckpt).unwrap_err().contains("high_optimizer.bpk"));
+    assert!(fresh.restore(&ckpt).unwrap_err().to_string().contains("high_optimizer.bpk"));
     assert_eq!(fresh.sections(0).unwrap(), before, "a failed restore changes nothing");
 }
 
@@ -570,7 +570,7 @@ fn multires_algos_publish_weights_whose_skills_run_their_own_horizon() {
     let (single, _dir) = learner(Algo::Dsr, SkillObjective::PerStep);
     let config = RunConfig { algo: Algo::Multires, ..single.config.clone() };
     let device = Device::flex().autodiff();
-    assert!(SkillLearner::new(&config, &device).err().unwrap().contains("--horizons"));
+    assert!(SkillLearner::new(&config, &device).err().unwrap().to_string().contains("--horizons"));
 }
 
 #[test]
