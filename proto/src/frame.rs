@@ -69,58 +69,43 @@ impl SegmentHeader {
     /// The header as it crosses a network (a host relay): every field little-endian, in
     /// declaration order, [`HEADER_BYTES`] long.
     pub fn to_le_bytes(&self) -> [u8; HEADER_BYTES] {
-        let mut out = [0u8; HEADER_BYTES];
-        let mut at = 0;
-        let mut put = |bytes: &[u8]| {
-            out[at..at + bytes.len()].copy_from_slice(bytes);
-            at += bytes.len();
-        };
-        put(&self.magic.to_le_bytes());
-        put(&self.wire_version.to_le_bytes());
-        put(&self.flags.to_le_bytes());
-        put(&self.run_tag.to_le_bytes());
-        put(&self.policy_version.to_le_bytes());
-        put(&self.episode_id.to_le_bytes());
-        put(&self.actor_id.to_le_bytes());
-        put(&self.env_id.to_le_bytes());
-        put(&self.segment_index.to_le_bytes());
-        put(&self.steps.to_le_bytes());
-        put(&self.obs_dim.to_le_bytes());
-        put(&self.act_dim.to_le_bytes());
-        put(&self.aux_dim.to_le_bytes());
-        put(&self.reserved.to_le_bytes());
-        out
+        crate::le::Writer::default()
+            .put(&self.magic.to_le_bytes())
+            .put(&self.wire_version.to_le_bytes())
+            .put(&self.flags.to_le_bytes())
+            .put(&self.run_tag.to_le_bytes())
+            .put(&self.policy_version.to_le_bytes())
+            .put(&self.episode_id.to_le_bytes())
+            .put(&self.actor_id.to_le_bytes())
+            .put(&self.env_id.to_le_bytes())
+            .put(&self.segment_index.to_le_bytes())
+            .put(&self.steps.to_le_bytes())
+            .put(&self.obs_dim.to_le_bytes())
+            .put(&self.act_dim.to_le_bytes())
+            .put(&self.aux_dim.to_le_bytes())
+            .put(&self.reserved.to_le_bytes())
+            .finish()
     }
 
     /// The inverse of [`Self::to_le_bytes`]; any other length is refused. The fields are
     /// not checked here: the learner's [`decode`] validates every frame it receives.
     pub fn from_le_bytes(bytes: &[u8]) -> Result<Self, String> {
-        let bytes: &[u8; HEADER_BYTES] =
-            bytes.try_into().map_err(|_| format!("segment header: {} bytes, expected {HEADER_BYTES}", bytes.len()))?;
-        let mut at = 0;
-        let mut take = |n: usize| {
-            let field = &bytes[at..at + n];
-            at += n;
-            field
-        };
-        let u16_ = |b: &[u8]| u16::from_le_bytes(b.try_into().expect("2 bytes"));
-        let u32_ = |b: &[u8]| u32::from_le_bytes(b.try_into().expect("4 bytes"));
-        let u64_ = |b: &[u8]| u64::from_le_bytes(b.try_into().expect("8 bytes"));
+        let mut r = crate::le::Reader::<HEADER_BYTES>::new(bytes, "segment header")?;
         Ok(Self {
-            magic: u32_(take(4)),
-            wire_version: u16_(take(2)),
-            flags: u16_(take(2)),
-            run_tag: u64_(take(8)),
-            policy_version: u64_(take(8)),
-            episode_id: u64_(take(8)),
-            actor_id: u32_(take(4)),
-            env_id: u32_(take(4)),
-            segment_index: u32_(take(4)),
-            steps: u32_(take(4)),
-            obs_dim: u16_(take(2)),
-            act_dim: u16_(take(2)),
-            aux_dim: u16_(take(2)),
-            reserved: u16_(take(2)),
+            magic: r.u32(),
+            wire_version: r.u16(),
+            flags: r.u16(),
+            run_tag: r.u64(),
+            policy_version: r.u64(),
+            episode_id: r.u64(),
+            actor_id: r.u32(),
+            env_id: r.u32(),
+            segment_index: r.u32(),
+            steps: r.u32(),
+            obs_dim: r.u16(),
+            act_dim: r.u16(),
+            aux_dim: r.u16(),
+            reserved: r.u16(),
         })
     }
 

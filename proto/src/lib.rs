@@ -22,6 +22,7 @@ pub mod config;
 pub mod frame;
 pub mod fuzzing;
 pub mod ids;
+pub mod le;
 pub mod metrics;
 pub mod registry;
 pub mod report;

@@ -49,38 +49,33 @@ impl WeightsHeader {
     /// The header as it crosses a network (a host relay): every field little-endian, in
     /// declaration order, [`HEADER_BYTES`] long.
     pub fn to_le_bytes(&self) -> [u8; HEADER_BYTES] {
-        let mut out = [0u8; HEADER_BYTES];
-        out[0..4].copy_from_slice(&self.magic.to_le_bytes());
-        out[4..6].copy_from_slice(&self.wire_version.to_le_bytes());
-        out[6..8].copy_from_slice(&self.flags.to_le_bytes());
-        out[8..16].copy_from_slice(&self.run_tag.to_le_bytes());
-        out[16..24].copy_from_slice(&self.policy_version.to_le_bytes());
-        out[24..32].copy_from_slice(&self.quota_env_steps.to_le_bytes());
-        out[32..40].copy_from_slice(&self.blob_len.to_le_bytes());
-        out[40..44].copy_from_slice(&self.checksum.to_le_bytes());
-        out[44..48].copy_from_slice(&self.reserved.to_le_bytes());
-        out
+        crate::le::Writer::default()
+            .put(&self.magic.to_le_bytes())
+            .put(&self.wire_version.to_le_bytes())
+            .put(&self.flags.to_le_bytes())
+            .put(&self.run_tag.to_le_bytes())
+            .put(&self.policy_version.to_le_bytes())
+            .put(&self.quota_env_steps.to_le_bytes())
+            .put(&self.blob_len.to_le_bytes())
+            .put(&self.checksum.to_le_bytes())
+            .put(&self.reserved.to_le_bytes())
+            .finish()
     }
 
     /// The inverse of [`Self::to_le_bytes`]; any other length is refused. The fields are
     /// checked by [`validate`] where the blob is used (every actor).
     pub fn from_le_bytes(bytes: &[u8]) -> Result<Self, String> {
-        if bytes.len() != HEADER_BYTES {
-            return Err(format!("weights header: {} bytes, expected {HEADER_BYTES}", bytes.len()));
-        }
-        let u16_ = |at: usize| u16::from_le_bytes([bytes[at], bytes[at + 1]]);
-        let u32_ = |at: usize| u32::from_le_bytes(bytes[at..at + 4].try_into().expect("4 bytes"));
-        let u64_ = |at: usize| u64::from_le_bytes(bytes[at..at + 8].try_into().expect("8 bytes"));
+        let mut r = crate::le::Reader::<HEADER_BYTES>::new(bytes, "weights header")?;
         Ok(Self {
-            magic: u32_(0),
-            wire_version: u16_(4),
-            flags: u16_(6),
-            run_tag: u64_(8),
-            policy_version: u64_(16),
-            quota_env_steps: u64_(24),
-            blob_len: u64_(32),
-            checksum: u32_(40),
-            reserved: u32_(44),
+            magic: r.u32(),
+            wire_version: r.u16(),
+            flags: r.u16(),
+            run_tag: r.u64(),
+            policy_version: r.u64(),
+            quota_env_steps: r.u64(),
+            blob_len: r.u64(),
+            checksum: r.u32(),
+            reserved: r.u32(),
         })
     }
 }
