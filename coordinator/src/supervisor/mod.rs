@@ -16,6 +16,8 @@ use tokio::sync::{broadcast, watch};
 use tracing::{info, warn};
 
 use crate::cleanup;
+
+mod hosts;
 pub use crate::process::SuperviseError;
 use crate::process::{command, create_nofollow, describe_exit, open_pidfd, rand_suffix, random_instance, signal_child, spawn, spawn_actor};
 
@@ -37,8 +39,8 @@ pub fn restart_backoff(n: u32) -> Duration {
 
 /// What the coordinator knows of one run; guarded by the run's mutex.
 #[derive(Debug)]
-pub(crate) struct Record {
-    pub(crate) state: RunState,
+struct Record {
+    state: RunState,
     epochs: Vec<EpochMetrics>,
     processes: Vec<ProcessStatus>,
     /// A pidfd of every live child by pid, opened while it was unreaped: a signal goes to
@@ -46,16 +48,16 @@ pub(crate) struct Record {
     pidfds: std::collections::BTreeMap<u32, std::os::fd::OwnedFd>,
     events: Vec<String>,
     error: String,
-    pub(crate) stopping: bool,
-    pub(crate) learner_finished: bool,
+    stopping: bool,
+    learner_finished: bool,
     /// The learner's fleet: actors `0..fleet` (the coordinator's own first, then the hosts').
-    pub(crate) fleet: u32,
+    fleet: u32,
     /// The coordinator's own actors: how many are wanted, and how many run now (ids
     /// `0..local_running`; a change waits for the next epoch boundary, as every scale).
-    pub(crate) local: u32,
+    local: u32,
     local_running: u32,
     /// Actor hosts that joined the run, in join order; a lost one stays, not connected.
-    pub(crate) hosts: Vec<crate::host_slot::HostSlot>,
+    hosts: Vec<crate::host_slot::HostSlot>,
     /// Processes started so far per actor id (a restart or a scale-up starts a new one).
     incarnations: Vec<u32>,
 }
@@ -63,7 +65,7 @@ pub(crate) struct Record {
 impl Record {
     /// The incarnation number of the next process of `actor_id` (and counts it), whether
     /// the coordinator or a host runs it.
-    pub(crate) fn next_incarnation(&mut self, actor_id: u32) -> u32 {
+    fn next_incarnation(&mut self, actor_id: u32) -> u32 {
         let index = actor_id as usize;
         if self.incarnations.len() <= index {
             self.incarnations.resize(index + 1, 0);
@@ -73,7 +75,7 @@ impl Record {
     }
 
     /// The fleet the learner should have: the own actors and every connected host's.
-    pub(crate) fn wanted_fleet(&self) -> u32 {
+    fn wanted_fleet(&self) -> u32 {
         self.local + self.hosts.iter().filter(|h| h.connected).map(|h| h.target).sum::<u32>()
     }
 }
@@ -82,7 +84,7 @@ impl Record {
 pub struct RunHandle {
     pub config: RunConfig,
     launch: LaunchConfig,
-    pub(crate) record: Mutex<Record>,
+    record: Mutex<Record>,
     events: broadcast::Sender<RunEvent>,
     learner_stdin: tokio::sync::Mutex<Option<ChildStdin>>,
     done: watch::Sender<bool>,
@@ -144,6 +146,26 @@ fn push_event(events: &mut Vec<String>, text: String) {
 }
 
 impl Record {
+    /// The record of a run in `state`: its epochs so far, its processes alive now (a pidfd
+    /// kept of each), its first event and error, and `actors` of the coordinator's own.
+    fn new(state: RunState, epochs: Vec<EpochMetrics>, processes: Vec<ProcessStatus>, event: String, error: String, actors: u32) -> Self {
+        Self {
+            state,
+            epochs,
+            pidfds: processes.iter().filter_map(|p| Some((p.pid, open_pidfd(p.pid)?))).collect(),
+            processes,
+            events: vec![event],
+            error,
+            stopping: false,
+            learner_finished: state == RunState::Completed,
+            fleet: actors,
+            local: actors,
+            local_running: actors,
+            hosts: Vec::new(),
+            incarnations: vec![1; actors as usize],
+        }
+    }
+
     /// Keeps a pidfd of the child `pid` just spawned.
     fn track(&mut self, pid: u32) {
         if let Some(fd) = open_pidfd(pid) {
@@ -162,6 +184,25 @@ fn signal_if_alive(record: &Record, index: usize, signal: libc::c_int) {
 }
 
 impl RunHandle {
+    /// The one constructor: a run of `config` with `record`, its learner's stdin if it has
+    /// a learner, and whether it has ended already (a run found in the store).
+    fn new(config: RunConfig, launch: &LaunchConfig, record: Record, learner_stdin: Option<ChildStdin>, ended: bool) -> Arc<Self> {
+        let (events, _) = broadcast::channel(if ended { 16 } else { 1024 });
+        Arc::new(RunHandle {
+            snapshotting: tokio::sync::Mutex::new(()),
+            learner_stdin: tokio::sync::Mutex::new(learner_stdin),
+            record: Mutex::new(record),
+            events,
+            done: watch::channel(ended).0,
+            config,
+            launch: launch.clone(),
+            watchers: Arc::default(),
+            started_at: std::time::Instant::now(),
+            relay: Mutex::new(None),
+            ending: watch::channel(ended).0,
+        })
+    }
+
     /// A place for one more WatchRun stream, if fewer than `limit` are open.
     pub fn add_watcher(&self, limit: usize) -> Option<Watcher> {
         use std::sync::atomic::Ordering;
@@ -393,35 +434,8 @@ pub fn discovered(config: RunConfig, launch: &LaunchConfig) -> Arc<RunHandle> {
             format!("interrupted after epoch {last} of {}: the coordinator that ran it is gone (ResumeRun continues it)", config.epochs),
         )
     };
-    let (events, _) = broadcast::channel(16);
-    let (done, _) = watch::channel(true);
-    Arc::new(RunHandle {
-        snapshotting: tokio::sync::Mutex::new(()),
-        learner_stdin: tokio::sync::Mutex::new(None),
-        record: Mutex::new(Record {
-            state,
-            epochs,
-            processes: Vec::new(),
-            pidfds: std::collections::BTreeMap::new(),
-            events: vec!["discovered in the run store".into()],
-            error,
-            stopping: false,
-            learner_finished: state == RunState::Completed,
-            fleet: 0,
-            local: 0,
-            local_running: 0,
-            hosts: Vec::new(),
-            incarnations: Vec::new(),
-        }),
-        events,
-        done,
-        config,
-        launch: launch.clone(),
-        watchers: Arc::default(),
-        started_at: std::time::Instant::now(),
-        relay: Mutex::new(None),
-        ending: watch::channel(true).0,
-    })
+    let record = Record::new(state, epochs, Vec::new(), "discovered in the run store".into(), error, 0);
+    RunHandle::new(config, launch, record, None, true)
 }
 
 /// How the coordinator launches processes.
@@ -491,39 +505,10 @@ async fn start(mut config: RunConfig, launch: &LaunchConfig, resume: bool) -> Re
         processes.push(ProcessStatus { role: "actor".into(), actor_id, pid: child.id().unwrap_or(0), alive: true, exit: String::new() });
         actors.push(child);
     }
-    let (events, _) = broadcast::channel(1024);
-    let (done, _) = watch::channel(false);
-    let handle = Arc::new(RunHandle {
-        snapshotting: tokio::sync::Mutex::new(()),
-        learner_stdin: tokio::sync::Mutex::new(learner.stdin.take()),
-        record: Mutex::new(Record {
-            state: RunState::Running,
-            epochs: Vec::new(),
-            pidfds: processes.iter().filter_map(|p| Some((p.pid, open_pidfd(p.pid)?))).collect(),
-            processes,
-            events: vec![if resume {
-                format!("resumed with {} actors", config.actors)
-            } else {
-                format!("started with {} actors", config.actors)
-            }],
-            error: String::new(),
-            stopping: false,
-            learner_finished: false,
-            fleet: config.actors,
-            local: config.actors,
-            local_running: config.actors,
-            hosts: Vec::new(),
-            incarnations: vec![1; config.actors as usize],
-        }),
-        events,
-        done,
-        config,
-        launch: launch.clone(),
-        watchers: Arc::default(),
-        started_at: std::time::Instant::now(),
-        relay: Mutex::new(None),
-        ending: watch::channel(false).0,
-    });
+    let event = if resume { format!("resumed with {} actors", config.actors) } else { format!("started with {} actors", config.actors) };
+    let record = Record::new(RunState::Running, Vec::new(), processes, event, String::new(), config.actors);
+    let stdin = learner.stdin.take();
+    let handle = RunHandle::new(config, launch, record, stdin, false);
     let stdout = learner.stdout.take().expect("the learner's stdout should be piped");
     let reports = tokio::spawn(read_reports(handle.clone(), BufReader::new(stdout)));
     let actor_tasks: Vec<_> =
