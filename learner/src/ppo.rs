@@ -9,7 +9,7 @@ use burn::tensor::{Device, Tensor};
 use praxis_proto::config::PpoConfig;
 
 use crate::math;
-use crate::nets::{GaussianPolicy, PolicyValue, gaussian_kl_tensor, tensor2, to_vec};
+use crate::nets::{PolicyValue, tensor2, to_vec};
 use crate::parallel;
 use crate::rng::Rng;
 
@@ -92,10 +92,9 @@ pub struct UpdateStats {
     pub grad_norm: f64,
     pub explained_variance: f64,
     pub passes: u32,
-    /// Mean KL(π ‖ prior) when the update is regularised towards a prior (SPiRL).
-    pub prior_kl: f64,
-    /// Mean −log π(a | s) of the demonstration minibatches, with a [`BcTerm`].
-    pub bc_loss: f64,
+    /// The extra loss term's name and its mean value, when the update has one
+    /// ([`Options::extra`]: SPiRL's `prior_kl`, DAPG's `bc_loss`).
+    pub extra: Option<(&'static str, f64)>,
 }
 
 impl UpdateStats {
@@ -118,40 +117,61 @@ impl UpdateStats {
         for (key, value) in own {
             out.insert(format!("{prefix}/{}", key.trim_start_matches("losses/")), value);
         }
-        if self.prior_kl != 0.0 {
-            out.insert(format!("{prefix}/prior_kl"), self.prior_kl);
+        if let Some((name, value)) = self.extra.filter(|&(_, value)| value != 0.0) {
+            out.insert(format!("{prefix}/{name}"), value);
         }
+    }
+
+    /// The extra term's mean value (0 without one).
+    pub fn extra_value(&self) -> f64 {
+        self.extra.map_or(0.0, |(_, value)| value)
     }
 }
 
-/// A KL penalty towards a fixed prior policy (SPiRL's regularisation): the loss gains
-/// `coef · mean KL(π(·|s) ‖ prior(·|s))`.
-pub struct PriorPenalty<'a> {
-    pub prior: &'a GaussianPolicy,
-    pub coef: f64,
+/// An extra term of the PPO loss beside the clipped surrogate, the value loss and the
+/// entropy bonus: an algorithm's own (SPiRL's prior penalty, DAPG's behaviour cloning),
+/// set on an update's [`Options`]. It prepares each minibatch, adds its part to each
+/// shard's loss, and reports its mean under its name.
+pub trait LossTerm: Send + Sync {
+    /// The name its mean value is reported under (`prior_kl`, `bc_loss`).
+    fn name(&self) -> &'static str;
+
+    /// Before the passes, with the update's random stream (a term with rows of its own
+    /// draws their order here) and the batch's observation width.
+    fn begin(&mut self, _obs_dim: usize, _rng: &mut Rng) {}
+
+    /// Before each minibatch of `rows` rows.
+    fn minibatch(&mut self, _rows: usize) {}
+
+    /// Its loss on `shard` and the coefficient it enters with (times the policy terms'
+    /// weight), and the value it reports; `None` adds nothing to this shard.
+    fn shard(&self, shard: &Shard<'_>) -> Option<(Tensor<1>, f64, f64)>;
 }
 
-/// A behaviour-cloning term on demonstrations (DAPG's): each minibatch's loss gains
-/// `coef · mean −log π(a | s)` over as many demonstration rows as the minibatch has,
-/// taken in turn from an order shuffled once per update.
-pub struct BcTerm<'a> {
-    /// `[n, obs]`, normalised as the policy reads them.
-    pub obs: &'a [f32],
-    /// `[n, act]`.
-    pub actions: &'a [f32],
-    pub coef: f64,
+/// What a [`LossTerm`] sees of one shard of a minibatch, on the shard's own graph.
+pub struct Shard<'s> {
+    /// The shard's observations `[m, obs]`, as the policy reads them.
+    pub obs: Tensor<2>,
+    /// The policy's Gaussian on them, (mean `[m, act]`, log σ `[act]`), where it is one.
+    pub gaussian: Option<(Tensor<2>, Tensor<1>)>,
+    /// The policy's log-probabilities of actions `[n, act]` in states `[n, obs]`: the
+    /// shard's model on rows of the term's own.
+    pub log_prob: &'s dyn Fn(Tensor<2>, Tensor<2>) -> Tensor<1>,
+    /// Whether this is the minibatch's first shard (a term over rows of its own goes there).
+    pub first: bool,
+    /// 1 / the minibatch's rows: a sum over the shard's rows times this adds up to the
+    /// minibatch's mean.
+    pub scale: f64,
 }
 
 /// How one PPO update runs, beyond its hyperparameters.
 pub struct Options<'a> {
     /// Minibatches per pass.
     pub minibatches: u32,
-    /// A KL penalty towards a prior (SPiRL), or none.
-    pub prior: Option<PriorPenalty<'a>>,
     /// Weight of the policy terms: 0 trains the value alone (a critic warm-up).
     pub policy_coef: f64,
-    /// A behaviour-cloning term on demonstrations, or none.
-    pub bc: Option<BcTerm<'a>>,
+    /// An algorithm's extra loss term, or none.
+    pub extra: Option<&'a mut dyn LossTerm>,
     /// Threads of the data-parallel minibatch (see [`parallel::shard_rows`]); 1 runs each minibatch
     /// on the calling thread.
     pub threads: usize,
@@ -160,7 +180,7 @@ pub struct Options<'a> {
 impl Options<'_> {
     /// The update `config` describes, on `threads` threads.
     pub fn of(config: &PpoConfig, threads: usize) -> Self {
-        Self { minibatches: config.minibatches, prior: None, policy_coef: 1.0, bc: None, threads }
+        Self { minibatches: config.minibatches, policy_coef: 1.0, extra: None, threads }
     }
 }
 
@@ -173,8 +193,6 @@ struct Minibatch {
     old_log_probs: Vec<f32>,
     advantages: Vec<f32>,
     returns: Vec<f32>,
-    /// The demonstration rows of a [`BcTerm`] (obs, actions) and its coefficient.
-    demos: Option<(Vec<f32>, Vec<f32>, f64)>,
 }
 
 /// What a shard's loss terms contribute to the minibatch's: each is a sum over the
@@ -184,12 +202,11 @@ struct ShardOut {
     policy_loss: f64,
     value_loss: f64,
     entropy: f64,
-    prior_kl: f64,
-    bc_loss: f64,
+    extra: f64,
 }
 
-/// The loss of rows `range` of `mb` and its gradients, on `model`'s own graph. The
-/// demonstration term, a mean over its own rows, goes with the first shard.
+/// The loss of rows `range` of `mb` and its gradients, on `model`'s own graph, with the
+/// extra term's part.
 #[allow(clippy::too_many_arguments)]
 fn shard_loss<M: PolicyValue>(
     model: &M,
@@ -197,7 +214,7 @@ fn shard_loss<M: PolicyValue>(
     range: std::ops::Range<usize>,
     batch: &Batch,
     config: &PpoConfig,
-    prior: Option<&PriorPenalty<'_>>,
+    extra: Option<&dyn LossTerm>,
     policy_coef: f64,
     device: &Device,
 ) -> (GradientsParams, ShardOut) {
@@ -219,29 +236,21 @@ fn shard_loss<M: PolicyValue>(
     let value_loss = (model.state_value(obs.clone()) - returns).square().sum() * (0.5 * scale);
     let entropy_sum = entropy.sum() * scale;
     let mut loss = (policy_loss.clone() - entropy_sum.clone() * config.entropy_coef) * policy_coef + value_loss.clone() * config.value_coef;
-    let mut prior_kl = 0.0;
-    if let Some(penalty) = prior {
-        let (mean, log_std) = terms.gaussian.expect("a prior penalty needs a Gaussian policy");
-        let prior_mean = penalty.prior.mean.forward(obs).detach();
-        let kl = gaussian_kl_tensor(mean, log_std, prior_mean, penalty.prior.log_std.val().detach()).sum() * scale;
-        prior_kl = f64::from(kl.clone().detach().into_scalar::<f32>());
-        loss = loss + kl * (penalty.coef * policy_coef);
-    }
-    let mut bc_loss = 0.0;
-    if let Some((demo_obs, demo_actions, coef)) = mb.demos.as_ref().filter(|_| first_shard) {
-        let rows = demo_obs.len() / od;
-        let terms = model.policy_terms(tensor2(demo_obs.clone(), rows, od, device), tensor2(demo_actions.clone(), rows, ad, device));
-        let nll = terms.log_prob.mean().neg();
-        bc_loss = f64::from(nll.clone().detach().into_scalar::<f32>());
-        loss = loss + nll * (coef * policy_coef);
+    let mut extra_value = 0.0;
+    if let Some(term) = extra {
+        let log_prob = |obs: Tensor<2>, actions: Tensor<2>| model.policy_terms(obs, actions).log_prob;
+        let shard = Shard { obs, gaussian: terms.gaussian, log_prob: &log_prob, first: first_shard, scale };
+        if let Some((term_loss, coef, value)) = term.shard(&shard) {
+            extra_value = value;
+            loss = loss + term_loss * (coef * policy_coef);
+        }
     }
     let out = ShardOut {
         new_log_probs: to_vec(log_probs.detach()),
         policy_loss: f64::from(policy_loss.into_scalar::<f32>()),
         value_loss: f64::from(value_loss.into_scalar::<f32>()),
         entropy: f64::from(entropy_sum.into_scalar::<f32>()),
-        prior_kl,
-        bc_loss,
+        extra: extra_value,
     };
     (GradientsParams::from_grads(loss.backward(), model), out)
 }
@@ -285,14 +294,11 @@ pub fn update_with<M: PolicyValue>(
     let mut order: Vec<usize> = (0..n).collect();
     let mut stats = UpdateStats { explained_variance: math::explained_variance(&batch.values, &batch.returns), ..Default::default() };
     let mut count = 0.0;
-    let prior = options.prior.as_ref();
-    // The demonstrations in an order of their own; nothing is drawn without them.
-    let mut demo_order: Vec<usize> = Vec::new();
-    let mut demo_cursor = 0;
-    if let Some(bc) = &options.bc {
-        demo_order = (0..bc.obs.len() / batch.obs_dim).collect();
-        rng.shuffle(&mut demo_order);
+    let mut extra = options.extra;
+    if let Some(term) = extra.as_deref_mut() {
+        term.begin(batch.obs_dim, rng);
     }
+    let mut extra_sum = 0.0;
     'passes: for _ in 0..config.update_epochs {
         stats.passes += 1;
         rng.shuffle(&mut order);
@@ -309,15 +315,13 @@ pub fn update_with<M: PolicyValue>(
                 old_log_probs: gather(&batch.log_probs, 1),
                 advantages,
                 returns: gather(&batch.returns, 1),
-                demos: options.bc.as_ref().filter(|_| !demo_order.is_empty()).map(|bc| {
-                    let rows: Vec<usize> = (0..chunk.len()).map(|i| demo_order[(demo_cursor + i) % demo_order.len()]).collect();
-                    demo_cursor = (demo_cursor + chunk.len()) % demo_order.len();
-                    let (od, ad) = (batch.obs_dim, batch.act_dim);
-                    (praxis_policy::math::gather_rows(bc.obs, od, &rows), praxis_policy::math::gather_rows(bc.actions, ad, &rows), bc.coef)
-                }),
             };
+            if let Some(term) = extra.as_deref_mut() {
+                term.minibatch(mb.rows);
+            }
+            let term = extra.as_deref();
             let (mut grads, outs) = parallel::gradients(&model, mb.rows, options.threads, |model, range| {
-                shard_loss(model, &mb, range, batch, config, prior, options.policy_coef, device)
+                shard_loss(model, &mb, range, batch, config, term, options.policy_coef, device)
             });
             let new_log_probs: Vec<f32> = outs.iter().flat_map(|out| out.new_log_probs.iter().copied()).collect();
             let kl = math::approx_kl(&new_log_probs, &mb.old_log_probs);
@@ -327,8 +331,7 @@ pub fn update_with<M: PolicyValue>(
                 stats.policy_loss += out.policy_loss;
                 stats.value_loss += out.value_loss;
                 stats.entropy += out.entropy;
-                stats.prior_kl += out.prior_kl;
-                stats.bc_loss += out.bc_loss;
+                extra_sum += out.extra;
             }
             pass_kl += kl;
             pass_minibatches += 1.0;
@@ -349,12 +352,12 @@ pub fn update_with<M: PolicyValue>(
             &mut stats.approx_kl,
             &mut stats.clip_fraction,
             &mut stats.grad_norm,
-            &mut stats.prior_kl,
-            &mut stats.bc_loss,
+            &mut extra_sum,
         ] {
             *value /= count;
         }
     }
+    stats.extra = extra.map(|term| (term.name(), extra_sum));
     (model, stats)
 }
 
@@ -406,44 +409,5 @@ mod tests {
         let mean_after = to_vec(model.policy.mean.forward(tensor2(vec![0.5, 0.5], 1, 2, &device)))[0];
         assert!(mean_after > mean_before + 0.05, "mean {mean_before} → {mean_after}");
         assert!(stats.approx_kl > 0.0 && stats.passes == 20);
-    }
-
-    /// The BC term's loss is the plain mean −log N(a; μ(s), σ) over the demonstrations,
-    /// and its gradient pulls the policy towards them where the surrogate is silent.
-    #[test]
-    fn the_bc_term_is_the_mean_negative_log_likelihood_of_the_demonstrations_and_pulls_towards_them() {
-        let device = Device::flex().autodiff();
-        let _seeded = praxis_policy::nets::seed(&device, 4);
-        let model = ActorCritic::new(2, 1, 16, &device);
-        // No advantage anywhere: only the BC term moves the policy.
-        let batch = Batch {
-            obs_dim: 2,
-            act_dim: 1,
-            obs: vec![0.5, -0.5, 0.5, -0.5],
-            actions: vec![0.0, 0.0],
-            log_probs: vec![-0.9189, -0.9189],
-            advantages: vec![0.0, 0.0],
-            returns: vec![0.0, 0.0],
-            values: vec![0.0, 0.0],
-        };
-        let (demo_obs, demo_actions) = (vec![0.5, -0.5, 1.0, 2.0], vec![0.8, 0.8]);
-        // The plain reference, on the model before its first step.
-        let means = to_vec(model.policy.mean.forward(tensor2(demo_obs.clone(), 2, 2, &device)));
-        let log_std = to_vec(model.policy.log_std.val());
-        let reference: f64 =
-            (0..2).map(|i| -praxis_policy::math::gaussian_log_prob(&demo_actions[i..i + 1], &means[i..i + 1], &log_std)).sum::<f64>() / 2.0;
-        let config = PpoConfig { minibatches: 1, update_epochs: 1, learning_rate: 1e-2, ..PpoConfig::default() };
-        let bc = BcTerm { obs: &demo_obs, actions: &demo_actions, coef: 1.0 };
-        let options = Options { bc: Some(bc), ..Options::of(&config, 1) };
-        let mut optimizer = AdamConfig::new().init();
-        let (model, stats) = update_with(model, &mut optimizer, &batch, &config, options, &mut Rng::new(0), &device);
-        assert!((stats.bc_loss - reference).abs() < 1e-5, "{} against {reference}", stats.bc_loss);
-        let config = PpoConfig { update_epochs: 30, ..config };
-        let bc = BcTerm { obs: &demo_obs, actions: &demo_actions, coef: 1.0 };
-        let options = Options { bc: Some(bc), ..Options::of(&config, 1) };
-        let (model, later) = update_with(model, &mut optimizer, &batch, &config, options, &mut Rng::new(0), &device);
-        let after = to_vec(model.policy.mean.forward(tensor2(demo_obs, 2, 2, &device)));
-        assert!(later.bc_loss < stats.bc_loss, "the demonstrations grow likelier: {} → {}", stats.bc_loss, later.bc_loss);
-        assert!(after.iter().zip(&means).all(|(a, m)| (a - 0.8).abs() < (m - 0.8).abs()), "{means:?} → {after:?}");
     }
 }

@@ -23,7 +23,7 @@ use super::flat::Flat;
 use super::{Algorithm, EpochUpdate, Record, read_json};
 use crate::error::{AlgoError, SkillsError};
 use crate::nets::NetError;
-use crate::ppo::BcTerm;
+use crate::ppo::{LossTerm, Shard};
 use crate::rng::Rng;
 use crate::trajectory::EpisodeTracker;
 
@@ -40,6 +40,63 @@ pub fn bc_weight(lambda0: f64, lambda1: f64, k: u32) -> f64 {
     lambda0 * lambda1.powf(f64::from(k))
 }
 
+/// DAPG's behaviour-cloning term: each minibatch's loss gains `coef · mean −log π(a | s)`
+/// over as many demonstration rows as the minibatch has, taken in turn from an order
+/// shuffled once per update.
+struct BcTerm<'a> {
+    /// `[n, obs]`, normalised as the policy reads them.
+    obs: &'a [f32],
+    /// `[n, act]`.
+    actions: &'a [f32],
+    act_dim: usize,
+    coef: f64,
+    obs_dim: usize,
+    order: Vec<usize>,
+    cursor: usize,
+    /// The minibatch's demonstration rows: (obs, actions).
+    rows: Option<(Vec<f32>, Vec<f32>)>,
+}
+
+impl<'a> BcTerm<'a> {
+    fn new(obs: &'a [f32], actions: &'a [f32], act_dim: usize, coef: f64) -> Self {
+        Self { obs, actions, act_dim, coef, obs_dim: 0, order: Vec::new(), cursor: 0, rows: None }
+    }
+}
+
+impl LossTerm for BcTerm<'_> {
+    fn name(&self) -> &'static str {
+        "bc_loss"
+    }
+
+    fn begin(&mut self, obs_dim: usize, rng: &mut Rng) {
+        self.obs_dim = obs_dim;
+        self.order = (0..self.obs.len() / obs_dim).collect();
+        rng.shuffle(&mut self.order);
+    }
+
+    fn minibatch(&mut self, rows: usize) {
+        if self.order.is_empty() {
+            return;
+        }
+        let picked: Vec<usize> = (0..rows).map(|i| self.order[(self.cursor + i) % self.order.len()]).collect();
+        self.cursor = (self.cursor + rows) % self.order.len();
+        let gather = praxis_policy::math::gather_rows;
+        self.rows = Some((gather(self.obs, self.obs_dim, &picked), gather(self.actions, self.act_dim, &picked)));
+    }
+
+    fn shard(&self, shard: &Shard<'_>) -> Option<(burn::tensor::Tensor<1>, f64, f64)> {
+        let (obs, actions) = self.rows.as_ref().filter(|_| shard.first)?;
+        let (od, ad) = (self.obs_dim, self.act_dim);
+        let n = obs.len() / od;
+        let device = shard.obs.device();
+        let log_prob =
+            (shard.log_prob)(crate::nets::tensor2(obs.clone(), n, od, &device), crate::nets::tensor2(actions.clone(), n, ad, &device));
+        let nll = log_prob.mean().neg();
+        let value = f64::from(nll.clone().detach().into_scalar::<f32>());
+        Some((nll, self.coef, value))
+    }
+}
+
 /// What a checkpoint keeps of DAPG beyond the flat learner's records.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 struct DapgRecord {
@@ -53,6 +110,7 @@ pub struct Dapg {
     /// The demonstrations, normalised with the frozen statistics: `[n, obs]`, `[n, act]`.
     demo_obs: Vec<f32>,
     demo_actions: Vec<f32>,
+    act_dim: usize,
     epochs_trained: u32,
 }
 
@@ -67,7 +125,8 @@ impl Dapg {
             return Err(SkillsError::File(format!("{}: demonstrations of another task's shape", config.skills.display())).into());
         }
         flat.normaliser().apply(&mut demo_obs);
-        Ok(Self { flat, lambda0: config.dapg.bc_weight, lambda1: config.dapg.bc_decay, demo_obs, demo_actions, epochs_trained: 0 })
+        let (lambda0, lambda1) = (config.dapg.bc_weight, config.dapg.bc_decay);
+        Ok(Self { flat, lambda0, lambda1, demo_obs, demo_actions, act_dim: task.act_dim, epochs_trained: 0 })
     }
 }
 
@@ -82,8 +141,8 @@ impl Algorithm for Dapg {
 
     fn update(&mut self, segments: Vec<Segment>, tracker: &mut EpisodeTracker, rng: &mut Rng) -> EpochUpdate {
         let weight = bc_weight(self.lambda0, self.lambda1, self.epochs_trained);
-        let bc = (weight > 0.0).then_some(BcTerm { obs: &self.demo_obs, actions: &self.demo_actions, coef: weight });
-        let mut update = self.flat.update_with(segments, tracker, rng, bc);
+        let mut bc = (weight > 0.0).then(|| BcTerm::new(&self.demo_obs, &self.demo_actions, self.act_dim, weight));
+        let mut update = self.flat.update_with(segments, tracker, rng, bc.as_mut().map(|b| b as &mut dyn LossTerm));
         update.scalars.insert("dapg/bc_weight".into(), weight);
         self.epochs_trained += 1;
         update
@@ -108,6 +167,10 @@ impl Algorithm for Dapg {
 mod tests {
     use super::*;
     use crate::algo::skill::tests::{run_config, skills_file, tempdir};
+    use crate::nets::{ActorCritic, tensor2, to_vec};
+    use crate::ppo::{Batch, Options, update_with};
+    use burn::optim::AdamConfig;
+    use praxis_proto::config::PpoConfig;
     use praxis_proto::frame::{SUCCESS, TERMINATED};
 
     #[test]
@@ -168,5 +231,49 @@ mod tests {
         restored.restore(&checkpoint).unwrap();
         let update = restored.update(vec![segment], &mut tracker, &mut Rng::new(1));
         assert_eq!(update.scalars["dapg/bc_weight"], 0.1, "the third epoch's weight after a restore");
+    }
+
+    /// The BC term's loss is the plain mean −log N(a; μ(s), σ) over the demonstrations,
+    /// and its gradient pulls the policy towards them where the surrogate is silent.
+    #[test]
+    fn the_bc_term_is_the_mean_negative_log_likelihood_of_the_demonstrations_and_pulls_towards_them() {
+        let device = burn::tensor::Device::flex().autodiff();
+        let _seeded = praxis_policy::nets::seed(&device, 4);
+        let model = ActorCritic::new(2, 1, 16, &device);
+        // No advantage anywhere: only the BC term moves the policy.
+        let batch = Batch {
+            obs_dim: 2,
+            act_dim: 1,
+            obs: vec![0.5, -0.5, 0.5, -0.5],
+            actions: vec![0.0, 0.0],
+            log_probs: vec![-0.9189, -0.9189],
+            advantages: vec![0.0, 0.0],
+            returns: vec![0.0, 0.0],
+            values: vec![0.0, 0.0],
+        };
+        let (demo_obs, demo_actions) = (vec![0.5, -0.5, 1.0, 2.0], vec![0.8, 0.8]);
+        // The plain reference, on the model before its first step.
+        let means = to_vec(model.policy.mean.forward(tensor2(demo_obs.clone(), 2, 2, &device)));
+        let log_std = to_vec(model.policy.log_std.val());
+        let reference: f64 =
+            (0..2).map(|i| -praxis_policy::math::gaussian_log_prob(&demo_actions[i..i + 1], &means[i..i + 1], &log_std)).sum::<f64>() / 2.0;
+        let config = PpoConfig { minibatches: 1, update_epochs: 1, learning_rate: 1e-2, ..PpoConfig::default() };
+        let mut bc = BcTerm::new(&demo_obs, &demo_actions, 1, 1.0);
+        let options = Options { extra: Some(&mut bc), ..Options::of(&config, 1) };
+        let mut optimizer = AdamConfig::new().init();
+        let (model, stats) = update_with(model, &mut optimizer, &batch, &config, options, &mut Rng::new(0), &device);
+        assert!((stats.extra_value() - reference).abs() < 1e-5, "{} against {reference}", stats.extra_value());
+        let config = PpoConfig { update_epochs: 30, ..config };
+        let mut bc = BcTerm::new(&demo_obs, &demo_actions, 1, 1.0);
+        let options = Options { extra: Some(&mut bc), ..Options::of(&config, 1) };
+        let (model, later) = update_with(model, &mut optimizer, &batch, &config, options, &mut Rng::new(0), &device);
+        let after = to_vec(model.policy.mean.forward(tensor2(demo_obs, 2, 2, &device)));
+        assert!(
+            later.extra_value() < stats.extra_value(),
+            "the demonstrations grow likelier: {} → {}",
+            stats.extra_value(),
+            later.extra_value()
+        );
+        assert!(after.iter().zip(&means).all(|(a, m)| (a - 0.8).abs() < (m - 0.8).abs()), "{means:?} → {after:?}");
     }
 }

@@ -140,14 +140,14 @@ impl Flat {
         &self.normaliser
     }
 
-    /// One epoch's update, with a behaviour-cloning term on demonstrations when given
-    /// (its mean −log π is reported as `losses/bc_loss`).
+    /// One epoch's update, with an algorithm's extra loss term when given (its mean is
+    /// reported as `losses/<its name>`: DAPG's `bc_loss`).
     pub fn update_with(
         &mut self,
         segments: Vec<Segment>,
         tracker: &mut EpisodeTracker,
         rng: &mut Rng,
-        bc: Option<ppo::BcTerm<'_>>,
+        extra: Option<&mut dyn ppo::LossTerm>,
     ) -> EpochUpdate {
         // Rebuild trajectories, normalise with the epoch's frozen statistics, GAE per piece
         // (bootstrapping truncations and epoch cuts).
@@ -156,8 +156,7 @@ impl Flat {
         let (gamma, lambda) = (self.config.ppo.gamma as f32, self.config.ppo.gae_lambda as f32);
         let (batch, raw_obs) = flat_batch(pieces, self.task, &self.normaliser, |obs| self.values(obs), gamma, lambda);
         let model = self.model.take().expect("the model should be present before the update");
-        let with_bc = bc.is_some();
-        let options = ppo::Options { bc, ..ppo::Options::of(&self.config.ppo, self.config.update_threads()) };
+        let options = ppo::Options { extra, ..ppo::Options::of(&self.config.ppo, self.config.update_threads()) };
         let (model, stats) = ppo::update_with(model, &mut self.optimizer, &batch, &self.config.ppo, options, rng, &self.device);
         self.model = Some(model);
         // A cloned policy was cloned on the dataset's statistics: they stay frozen, as for
@@ -168,8 +167,8 @@ impl Flat {
         }
         let mut scalars = BTreeMap::new();
         stats.scalars(&mut scalars);
-        if with_bc {
-            scalars.insert("losses/bc_loss".into(), stats.bc_loss);
+        if let Some((name, value)) = stats.extra {
+            scalars.insert(format!("losses/{name}"), value);
         }
         let log_std = to_vec(self.model().policy.log_std.val());
         scalars.insert("policy/log_std_mean".into(), log_std.iter().map(|&v| f64::from(v)).sum::<f64>() / log_std.len() as f64);

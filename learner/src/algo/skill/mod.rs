@@ -50,7 +50,7 @@ use crate::error::{AlgoError, SkillsError};
 use crate::math;
 use crate::nets::{self, ActorCritic, DecoderActorCritic, GaussianPolicy, Mlp, NetError, tensor2, to_vec};
 use crate::norm::ObsNormaliser;
-use crate::ppo::{self, Batch, PriorPenalty};
+use crate::ppo::{self, Batch, LossTerm, Shard};
 use crate::rng::Rng;
 use crate::skills::{self, LoadedSkills};
 use crate::trajectory::{self, EpisodeTracker, SegmentGroup};
@@ -62,6 +62,27 @@ pub use praxis_proto::frame::Aux;
 /// the residual in, and whether π_h is penalised towards the prior.
 pub fn variant(algo: Algo) -> SkillVariant {
     algo.info().skill.unwrap_or(SkillVariant { low: LowMode::Fixed, weight: Weight::Zero, prior_penalty: false })
+}
+
+/// SPiRL's regularisation of π_h, the skill variant's prior penalty: the high-level loss
+/// gains `coef · mean KL(π(·|s) ‖ prior(·|s))`.
+struct PriorPenalty<'a> {
+    prior: &'a GaussianPolicy,
+    coef: f64,
+}
+
+impl LossTerm for PriorPenalty<'_> {
+    fn name(&self) -> &'static str {
+        "prior_kl"
+    }
+
+    fn shard(&self, shard: &Shard<'_>) -> Option<(Tensor<1>, f64, f64)> {
+        let (mean, log_std) = shard.gaussian.clone().expect("a prior penalty needs a Gaussian policy");
+        let prior_mean = self.prior.mean.forward(shard.obs.clone()).detach();
+        let kl = nets::gaussian_kl_tensor(mean, log_std, prior_mean, self.prior.log_std.val().detach()).sum() * shard.scale;
+        let value = f64::from(kl.clone().detach().into_scalar::<f32>());
+        Some((kl, self.coef, value))
+    }
 }
 
 /// Adam of the two PPO levels (CleanRL's ε = 1e-5).
@@ -383,7 +404,7 @@ impl SkillLearner {
         let side_threads = (threads / 3).max(1);
         let low_threads = threads.saturating_sub(side_threads).max(1);
         let (config, device, algo) = (&self.config, &self.device, self.algo);
-        let prior = variant(algo).prior_penalty.then_some(PriorPenalty { prior: &self.prior, coef: self.spirl_coef });
+        let mut prior = variant(algo).prior_penalty.then_some(PriorPenalty { prior: &self.prior, coef: self.spirl_coef });
         // Critic warm-up: the prior-initialised π_h is already a policy; its first updates
         // would follow the advantages of an untrained V_h.
         let warmup = self.epochs_done < config.dsr.critic_warmup_epochs;
@@ -399,7 +420,8 @@ impl SkillLearner {
         let side = move || {
             let started = std::time::Instant::now();
             let high_config = praxis_proto::config::PpoConfig { target_kl: config.dsr.high_target_kl, ..config.ppo.clone() };
-            let options = ppo::Options { minibatches: config.dsr.high_minibatches, prior, policy_coef, bc: None, threads: side_threads };
+            let extra = prior.as_mut().map(|p| p as &mut dyn LossTerm);
+            let options = ppo::Options { minibatches: config.dsr.high_minibatches, policy_coef, extra, threads: side_threads };
             let (high, stats) = match high {
                 High::Single(high) => {
                     let (high, stats) =
@@ -459,9 +481,9 @@ impl SkillLearner {
             // critic warm-up: π_h is not trained then, so it stays the prior and its KL ≈ 0,
             // which would halve the coefficient every warm-up epoch before learning starts.
             let target = self.config.dsr.spirl_target_kl;
-            if !warmup && high_stats.prior_kl > 1.5 * target {
+            if !warmup && high_stats.extra_value() > 1.5 * target {
                 self.spirl_coef = (self.spirl_coef * 2.0).min(100.0);
-            } else if !warmup && high_stats.prior_kl < target / 1.5 {
+            } else if !warmup && high_stats.extra_value() < target / 1.5 {
                 self.spirl_coef = (self.spirl_coef / 2.0).max(1e-4);
             }
             scalars.insert("high/prior_kl_coef".into(), self.spirl_coef);
