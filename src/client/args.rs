@@ -206,3 +206,24 @@ mod help {
         )
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use clap::CommandFactory;
+
+    #[test]
+    fn train_help_lists_every_task_algo_and_preset_of_the_registry() {
+        let mut command = crate::Cli::command();
+        let train = command.find_subcommand_mut("train").expect("a train command");
+        let help = train.render_long_help().to_string();
+        for algo in praxis_proto::config::Algo::ALL {
+            assert!(help.contains(algo.name()), "--algo's help leaves out {algo}:\n{help}");
+        }
+        for task in praxis_proto::config::Task::ALL {
+            assert!(help.contains(task.name()), "--task's help leaves out {task}");
+        }
+        for preset in praxis_proto::registry::PRESETS {
+            assert!(help.contains(preset.name), "--preset's help leaves out {}", preset.name);
+        }
+    }
+}
