@@ -373,7 +373,7 @@ mod tests {
     #[test]
     fn a_setting_the_algo_does_not_read_is_refused_naming_both() {
         let clip = Some(PpoOverrides { clip: Some(0.15), ..Default::default() });
-        let errors = resolve(&RunSpec { algo: "hippo".into(), ppo: clip.clone(), ..Default::default() }, Path::new("runs")).unwrap_err();
+        let errors = resolve(&RunSpec { algo: "hippo".into(), ppo: clip, ..Default::default() }, Path::new("runs")).unwrap_err();
         assert_eq!(errors.0.len(), 1, "{errors}");
         let text = errors.to_string();
         assert!(text.contains("ppo.clip = 0.15: algo hippo does not read it (it reads [hippo]"), "{text}");

@@ -471,7 +471,7 @@ impl Learner {
     /// TensorBoard's image (a failure to draw it is logged, not fatal).
     fn draw_checkpoint(&mut self, epoch: u32) -> Result<(), LearnerError> {
         let every = self.config.tensorboard_images;
-        if every == 0 || epoch % every != 0 {
+        if every == 0 || !epoch.is_multiple_of(every) {
             return Ok(());
         }
         let Some(events) = self.events.as_mut() else { return Ok(()) };
