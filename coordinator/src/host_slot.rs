@@ -90,6 +90,20 @@ pub fn layout(first: u32, fleet: u32, hosts: &[(bool, u32)]) -> Vec<Option<Range
         .collect()
 }
 
+/// The most host slots a run keeps (connected and lost); a new name past it takes the
+/// slot of the earliest-joined host that is lost.
+pub const MAX_HOST_SLOTS: usize = 256;
+
+/// A host's own connection to its run: what the Hosts stream of one joined host holds.
+pub(crate) struct Session {
+    pub(crate) id: u64,
+    /// The host's name (its hello's).
+    pub(crate) name: String,
+    pub(crate) assign: watch::Receiver<Vec<(u32, u32)>>,
+    pub(crate) counters: Arc<Counters>,
+    pub(crate) relay: Arc<crate::relay::Relay>,
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -24,14 +24,13 @@ use praxis_proto::grpc::hosts_server::Hosts;
 use praxis_proto::grpc::{
     HostActor, HostAssign, HostCommand, HostHeartbeat, HostHello, HostMessage, HostRunEnded, HostWelcome, host_command, host_message,
 };
-use tokio::sync::{mpsc, watch};
+use tokio::sync::mpsc;
 use tokio_stream::Stream;
 use tokio_stream::wrappers::ReceiverStream;
 use tonic::{Request, Response, Status, Streaming};
 use tracing::warn;
 
-use crate::host_slot::Counters;
-use crate::relay::Relay;
+use crate::host_slot::Session;
 use crate::supervisor::RunHandle;
 
 /// A host silent this long is lost (and a host treats a silent coordinator the same);
@@ -41,24 +40,12 @@ pub const HOST_TIMEOUT: Duration = Duration::from_secs(3);
 const HELLO_TIMEOUT: Duration = Duration::from_secs(10);
 /// The most actors one host may offer.
 pub const MAX_HOST_ACTORS: u32 = 1024;
-/// The most host slots a run keeps (connected and lost); a new name past it takes the
-/// slot of the earliest-joined host that is lost.
-pub const MAX_HOST_SLOTS: usize = 256;
 /// The most frames one batch may carry.
 pub const MAX_BATCH_FRAMES: usize = 4096;
 /// The largest message of a host stream either way (a Welcome carries the skills file).
 pub const MAX_HOST_MESSAGE_BYTES: usize = 64 << 20;
 /// The build every host must run: the same praxis as the coordinator.
 pub const BUILD: &str = env!("CARGO_PKG_VERSION");
-/// A host's own connection to its run.
-pub(crate) struct Session {
-    pub(crate) id: u64,
-    /// The host's name (its hello's).
-    pub(crate) name: String,
-    pub(crate) assign: watch::Receiver<Vec<(u32, u32)>>,
-    pub(crate) counters: Arc<Counters>,
-    pub(crate) relay: Arc<Relay>,
-}
 
 /// A host's name: `[a-z0-9-]`, 1 to 63 characters, not starting with '-' (a DNS label,
 /// so a pod's name serves). `Err` says what the rule is.

@@ -14,8 +14,7 @@ use tonic::Status;
 use tracing::warn;
 
 use super::RunHandle;
-use crate::host_slot::HostSlot;
-use crate::hosts::{MAX_HOST_SLOTS, Session};
+use crate::host_slot::{HostSlot, MAX_HOST_SLOTS, Session};
 use crate::relay::Relay;
 
 /// Host connections so far, numbering each one's session.
