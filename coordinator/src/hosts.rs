@@ -2,7 +2,7 @@
 //!
 //! A host (`praxis host`) runs actor processes over iceoryx2 services of its own and keeps
 //! one bidirectional gRPC stream (`praxis.v1.Hosts/Join`) to this coordinator. Here, on the
-//! learner's machine, the run's [`Relay`] republishes the hosts' frames into the run's
+//! learner's machine, the run's [`Relay`](crate::relay::Relay) republishes the hosts' frames into the run's
 //! rollout service — the learner's collection cannot tell them from its own actors' — and
 //! hands every weight version the learner publishes to each host's stream once.
 //!
