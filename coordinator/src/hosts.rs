@@ -236,6 +236,9 @@ async fn serve_host(
     let mut weights = session.relay.weights.clone();
     weights.mark_changed();
     let mut ids: BTreeSet<u32> = BTreeSet::new();
+    // The ids the host held until its last assignment: its frames of them that were on the
+    // stream when the assignment changed are not relayed, and are no fault of the host's.
+    let mut retired: BTreeSet<u32> = BTreeSet::new();
     let mut heartbeat = tokio::time::interval(HOST_TIMEOUT / 4);
     let mut last_heard = tokio::time::Instant::now();
     let mut ending = run.ending.subscribe();
@@ -268,10 +271,14 @@ async fn serve_host(
                             let judged = SegmentHeader::from_le_bytes(&frame.header)
                                 .map_err(|e| format!("malformed header: {e}"))
                                 .and_then(|header| {
-                                    judge_frame(&header, &frame.payload, expect, &ids, &mut steps, max_steps).map(|()| header)
+                                    if retired.contains(&header.actor_id) && !ids.contains(&header.actor_id) {
+                                        return Ok(None);
+                                    }
+                                    judge_frame(&header, &frame.payload, expect, &ids, &mut steps, max_steps).map(|()| Some(header))
                                 });
                             match judged {
-                                Ok(header) => relayed.push((header, frame.payload)),
+                                Ok(Some(header)) => relayed.push((header, frame.payload)),
+                                Ok(None) => {}
                                 Err(why) => {
                                     if session.counters.dropped.fetch_add(1, Ordering::Relaxed) == 0 {
                                         warn!(run_id = run.config.run_id, host = session.name, why, "dropped a frame of the host (counted in its frames_dropped)");
@@ -298,7 +305,9 @@ async fn serve_host(
             }
             Ok(()) = assign.changed() => {
                 let actors = assign.borrow_and_update().clone();
-                ids = actors.iter().map(|a| a.0).collect();
+                let assigned: BTreeSet<u32> = actors.iter().map(|a| a.0).collect();
+                retired = ids.difference(&assigned).copied().collect();
+                ids = assigned;
                 let actors = actors.into_iter().map(|(actor_id, incarnation)| HostActor { actor_id, incarnation }).collect();
                 if !send(host_command::Command::Assign(HostAssign { actors })).await {
                     return "it did not take the assignment".to_string();
