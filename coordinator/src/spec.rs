@@ -56,20 +56,8 @@ fn resolve_with(spec: &RunSpec, runs_root: &Path, skills_root: Option<&Path>) ->
 /// sections with the defaults its algorithm declares for the run, then the spec's
 /// overrides. An unknown name or a folder outside the runs root is an error in `errors`.
 pub fn settings(spec: &RunSpec, runs_root: &Path, errors: &mut Vec<FieldError>) -> RunConfig {
-    let preset = if spec.preset.is_empty() {
-        None
-    } else {
-        praxis_proto::registry::Preset::named(&spec.preset)
-            .map_err(|e| {
-                errors.push(FieldError {
-                    field: "preset".into(),
-                    value: format!("{:?}", spec.preset),
-                    reason: format!("unknown; known: {}", e.known),
-                })
-            })
-            .ok()
-    };
     // The names first: a field that names nothing known is answered with the known names.
+    let preset: Option<praxis_proto::registry::Preset> = parse_name("preset", &spec.preset, errors);
     let task = parse_name("task", &spec.task, errors).or(preset.map(|p| p.task));
     let algo = parse_name("algo", &spec.algo, errors).or(preset.map(|p| p.algo));
     let variant = parse_name("variant", &spec.variant, errors).or(preset.map(|p| p.variant));

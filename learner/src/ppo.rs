@@ -137,8 +137,8 @@ pub trait LossTerm: Send + Sync {
     fn name(&self) -> &'static str;
 
     /// Before the passes, with the update's random stream (a term with rows of its own
-    /// draws their order here) and the batch's observation width.
-    fn begin(&mut self, _obs_dim: usize, _rng: &mut Rng) {}
+    /// draws their order here).
+    fn begin(&mut self, _rng: &mut Rng) {}
 
     /// Before each minibatch of `rows` rows.
     fn minibatch(&mut self, _rows: usize) {}
@@ -296,7 +296,7 @@ pub fn update_with<M: PolicyValue>(
     let mut count = 0.0;
     let mut extra = options.extra;
     if let Some(term) = extra.as_deref_mut() {
-        term.begin(batch.obs_dim, rng);
+        term.begin(rng);
     }
     let mut extra_sum = 0.0;
     'passes: for _ in 0..config.update_epochs {

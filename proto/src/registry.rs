@@ -498,9 +498,11 @@ pub const MAIN_JOB: Preset = Preset {
 /// Every preset.
 pub const PRESETS: &[Preset] = &[MAIN_JOB];
 
-impl Preset {
+impl std::str::FromStr for Preset {
+    type Err = UnknownName;
+
     /// The preset of `name`; an unknown one is answered with every known name.
-    pub fn named(name: &str) -> Result<Preset, UnknownName> {
+    fn from_str(name: &str) -> Result<Preset, UnknownName> {
         PRESETS.iter().copied().find(|p| p.name == name).ok_or_else(|| UnknownName {
             what: "preset",
             value: name.to_string(),
@@ -567,8 +569,8 @@ mod tests {
         assert!(!Algo::NoRefinement.reads("dsr", "low_init_log_std") && Algo::Spirl.reads("dsr", "spirl_target_kl"));
         assert!(Algo::Multires.reads("dsr", "reference_horizon") && !Algo::Dsr.reads("dsr", "reference_horizon"));
         assert_eq!((Algo::default_for(Task::Reach), Algo::default_for(Task::TableCleanup)), (DEFAULT_ALGO, MAIN_JOB.algo));
-        assert_eq!(Preset::named("main_job"), Ok(MAIN_JOB));
-        assert!(Preset::named("nightly").unwrap_err().to_string().contains("known: main_job"));
+        assert_eq!("main_job".parse::<Preset>(), Ok(MAIN_JOB));
+        assert!("nightly".parse::<Preset>().unwrap_err().to_string().contains("known: main_job"));
         for variant in NAMED_VARIANTS {
             assert!(
                 variant.sets.iter().all(|s| variant.algo.reads(s.split(['.', '=']).next().unwrap(), s.split(['.', '=']).nth(1).unwrap()))

@@ -48,9 +48,9 @@ struct BcTerm<'a> {
     obs: &'a [f32],
     /// `[n, act]`.
     actions: &'a [f32],
+    obs_dim: usize,
     act_dim: usize,
     coef: f64,
-    obs_dim: usize,
     order: Vec<usize>,
     cursor: usize,
     /// The minibatch's demonstration rows: (obs, actions).
@@ -58,8 +58,8 @@ struct BcTerm<'a> {
 }
 
 impl<'a> BcTerm<'a> {
-    fn new(obs: &'a [f32], actions: &'a [f32], act_dim: usize, coef: f64) -> Self {
-        Self { obs, actions, act_dim, coef, obs_dim: 0, order: Vec::new(), cursor: 0, rows: None }
+    fn new(obs: &'a [f32], actions: &'a [f32], (obs_dim, act_dim): (usize, usize), coef: f64) -> Self {
+        Self { obs, actions, obs_dim, act_dim, coef, order: Vec::new(), cursor: 0, rows: None }
     }
 }
 
@@ -68,9 +68,8 @@ impl LossTerm for BcTerm<'_> {
         "bc_loss"
     }
 
-    fn begin(&mut self, obs_dim: usize, rng: &mut Rng) {
-        self.obs_dim = obs_dim;
-        self.order = (0..self.obs.len() / obs_dim).collect();
+    fn begin(&mut self, rng: &mut Rng) {
+        self.order = (0..self.obs.len() / self.obs_dim).collect();
         rng.shuffle(&mut self.order);
     }
 
@@ -110,7 +109,8 @@ pub struct Dapg {
     /// The demonstrations, normalised with the frozen statistics: `[n, obs]`, `[n, act]`.
     demo_obs: Vec<f32>,
     demo_actions: Vec<f32>,
-    act_dim: usize,
+    /// The task's (obs, act) widths, the demonstrations' rows.
+    dims: (usize, usize),
     epochs_trained: u32,
 }
 
@@ -126,7 +126,7 @@ impl Dapg {
         }
         flat.normaliser().apply(&mut demo_obs);
         let (lambda0, lambda1) = (config.dapg.bc_weight, config.dapg.bc_decay);
-        Ok(Self { flat, lambda0, lambda1, demo_obs, demo_actions, act_dim: task.act_dim, epochs_trained: 0 })
+        Ok(Self { flat, lambda0, lambda1, demo_obs, demo_actions, dims: (task.obs_dim, task.act_dim), epochs_trained: 0 })
     }
 }
 
@@ -141,7 +141,7 @@ impl Algorithm for Dapg {
 
     fn update(&mut self, segments: Vec<Segment>, tracker: &mut EpisodeTracker, rng: &mut Rng) -> EpochUpdate {
         let weight = bc_weight(self.lambda0, self.lambda1, self.epochs_trained);
-        let mut bc = (weight > 0.0).then(|| BcTerm::new(&self.demo_obs, &self.demo_actions, self.act_dim, weight));
+        let mut bc = (weight > 0.0).then(|| BcTerm::new(&self.demo_obs, &self.demo_actions, self.dims, weight));
         let mut update = self.flat.update_with(segments, tracker, rng, bc.as_mut().map(|b| b as &mut dyn LossTerm));
         update.scalars.insert("dapg/bc_weight".into(), weight);
         self.epochs_trained += 1;
@@ -258,13 +258,13 @@ mod tests {
         let reference: f64 =
             (0..2).map(|i| -praxis_policy::math::gaussian_log_prob(&demo_actions[i..i + 1], &means[i..i + 1], &log_std)).sum::<f64>() / 2.0;
         let config = PpoConfig { minibatches: 1, update_epochs: 1, learning_rate: 1e-2, ..PpoConfig::default() };
-        let mut bc = BcTerm::new(&demo_obs, &demo_actions, 1, 1.0);
+        let mut bc = BcTerm::new(&demo_obs, &demo_actions, (2, 1), 1.0);
         let options = Options { extra: Some(&mut bc), ..Options::of(&config, 1) };
         let mut optimizer = AdamConfig::new().init();
         let (model, stats) = update_with(model, &mut optimizer, &batch, &config, options, &mut Rng::new(0), &device);
         assert!((stats.extra_value() - reference).abs() < 1e-5, "{} against {reference}", stats.extra_value());
         let config = PpoConfig { update_epochs: 30, ..config };
-        let mut bc = BcTerm::new(&demo_obs, &demo_actions, 1, 1.0);
+        let mut bc = BcTerm::new(&demo_obs, &demo_actions, (2, 1), 1.0);
         let options = Options { extra: Some(&mut bc), ..Options::of(&config, 1) };
         let (model, later) = update_with(model, &mut optimizer, &batch, &config, options, &mut Rng::new(0), &device);
         let after = to_vec(model.policy.mean.forward(tensor2(demo_obs, 2, 2, &device)));
