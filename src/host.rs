@@ -232,13 +232,17 @@ async fn serve(
     let end = session_loop(&mut inbound, &out, &mut batches, &weights_tx, &mut actors, hello.actors, timeout).await;
     actors.stop_all().await;
     relay_stop.store(true, Ordering::SeqCst);
-    if let Ok(Ok(Err(e))) = tokio::task::spawn_blocking(move || relay.join()).await {
+    let relay_end = praxis_coordinator::cleanup::bounded("the local relay's end", praxis_coordinator::cleanup::CLEANUP_WAIT, move || relay.join());
+    if let Some(Ok(Err(e))) = relay_end.await {
         warn!(error = %e, "the local relay failed");
     }
     // What the actors' processes left in shared memory (dead nodes) goes too, and the
     // connection's folder (the actors' logs stay in the work dir's logs/).
     let (run_id, instance) = (local.config.run_id.clone(), local.config.instance.clone());
-    tokio::task::spawn_blocking(move || praxis_coordinator::cleanup::remove_dead_nodes(&run_id, &instance)).await.ok();
+    praxis_coordinator::cleanup::bounded("the actors' dead-node cleanup", praxis_coordinator::cleanup::CLEANUP_WAIT, move || {
+        praxis_coordinator::cleanup::remove_dead_nodes(&run_id, &instance)
+    })
+    .await;
     let _ = std::fs::remove_dir_all(&local.config.run_dir);
     Ok(end)
 }

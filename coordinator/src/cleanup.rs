@@ -8,12 +8,43 @@
 //! These calls block: run them off the async worker threads.
 
 use std::path::{Path, PathBuf};
+use std::time::Duration;
 
 use iceoryx2::prelude::*;
 use praxis_proto::services;
 use tracing::{debug, warn};
 
 pub use praxis_proto::services::{ICEORYX2_ROOT, SHM_ROOT, run_files};
+
+/// How long a run's supervision waits for one blocking cleanup (iceoryx2's dead-node
+/// cleanup, a sweep, a relay thread's end) before it goes on without it.
+pub const CLEANUP_WAIT: Duration = Duration::from_secs(30);
+
+/// Runs the blocking `work` on a thread of its own and waits at most `limit` for it; None,
+/// logged with `what`, when it takes longer (the thread finishes, or not, on its own). Not
+/// tokio's blocking pool: a runtime's shutdown waits for every task of that pool without
+/// end, so one cleanup stuck in shared memory would hang whatever shuts the runtime down.
+pub async fn bounded<T: Send + 'static>(what: &str, limit: Duration, work: impl FnOnce() -> T + Send + 'static) -> Option<T> {
+    let (sender, receiver) = tokio::sync::oneshot::channel();
+    let spawned = std::thread::Builder::new().name("praxis-cleanup".into()).spawn(move || {
+        let _ = sender.send(work());
+    });
+    if let Err(error) = spawned {
+        warn!(what, %error, "could not start a thread for it; skipped");
+        return None;
+    }
+    match tokio::time::timeout(limit, receiver).await {
+        Ok(Ok(value)) => Some(value),
+        Ok(Err(_)) => {
+            warn!(what, "its thread ended without an answer (a panic); skipped");
+            None
+        }
+        Err(_) => {
+            warn!(what, ?limit, "took longer than its limit; going on without it");
+            None
+        }
+    }
+}
 
 /// Runs the dead-node cleanup of the run's iceoryx2 instance; returns the nodes removed
 /// and how many of its nodes are alive (a process of another coordinator that runs a run

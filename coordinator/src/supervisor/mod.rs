@@ -481,9 +481,10 @@ async fn start(mut config: RunConfig, launch: &LaunchConfig, resume: bool) -> Re
         .map_err(io(&config_path))?;
     let run_id = config.run_id.clone();
     let instances: Vec<String> = earlier.into_iter().chain([config.instance.clone()]).collect();
-    tokio::task::spawn_blocking(move || instances.iter().for_each(|instance| drop(cleanup::remove_run_resources(&run_id, instance))))
-        .await
-        .ok();
+    cleanup::bounded("the leftovers of the run's earlier launch", cleanup::CLEANUP_WAIT, move || {
+        instances.iter().for_each(|instance| drop(cleanup::remove_run_resources(&run_id, instance)))
+    })
+    .await;
 
     let run_dir_arg = run_dir.display().to_string();
     let mut learner_args = vec!["learner".to_string(), "--run-dir".into(), run_dir_arg.clone()];
@@ -593,7 +594,7 @@ async fn watch_actor(handle: Arc<RunHandle>, index: usize, mut child: Child) {
         handle.tell_learner(&LearnerCommand::ActorExited { actor_id, reason: exit }).await;
         // Free what the dead process held; live nodes are untouched.
         let (run_id, instance) = (handle.config.run_id.clone(), handle.config.instance.clone());
-        tokio::task::spawn_blocking(move || cleanup::remove_dead_nodes(&run_id, &instance)).await.ok();
+        cleanup::bounded("a dead actor's dead-node cleanup", cleanup::CLEANUP_WAIT, move || cleanup::remove_dead_nodes(&run_id, &instance)).await;
         handle.broadcast_state();
         if restarts >= MAX_ACTOR_RESTARTS {
             handle.event(format!("actor {actor_id} not restarted: it crashed {} times", restarts + 1));
@@ -675,10 +676,12 @@ async fn watch_learner(
     }
     let relay = handle.relay.lock().expect("relay lock").take();
     if let Some(relay) = relay {
-        tokio::task::spawn_blocking(move || relay.stop()).await.ok();
+        cleanup::bounded("the host relay's end", cleanup::CLEANUP_WAIT, move || relay.stop()).await;
     }
     let (run_id, instance) = (handle.config.run_id.clone(), handle.config.instance.clone());
-    let swept = tokio::task::spawn_blocking(move || cleanup::remove_ended_run_resources(&run_id, &instance)).await.unwrap_or_default();
+    let swept = cleanup::bounded("the ended run's sweep", cleanup::CLEANUP_WAIT, move || cleanup::remove_ended_run_resources(&run_id, &instance))
+        .await
+        .unwrap_or_default();
     if !swept.is_empty() {
         handle.event(format!("removed {} leftover shared-memory files", swept.len()));
     }

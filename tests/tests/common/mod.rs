@@ -16,6 +16,10 @@ use tonic::transport::Channel;
 /// The praxis CLI built by this package.
 pub const PRAXIS: &str = env!("CARGO_BIN_EXE_praxis-node");
 
+/// How long a test's gRPC call may take before it fails (the slowest, an Evaluate of a few
+/// dozen episodes, takes seconds); for a stream, until its first answer.
+pub const CALL_DEADLINE: Duration = Duration::from_secs(300);
+
 pub struct TestServer {
     pub addr: SocketAddr,
     pub runs_root: PathBuf,
@@ -54,10 +58,12 @@ impl TestServer {
         Self { addr, runs_root, shutdown: Some(shutdown), task: Some(task) }
     }
 
+    /// A client whose every call fails after [`CALL_DEADLINE`] instead of hanging the test.
     pub async fn client(&self) -> ControlClient<Channel> {
         let deadline = Instant::now() + Duration::from_secs(10);
+        let endpoint = tonic::transport::Endpoint::from_shared(format!("http://{}", self.addr)).unwrap().timeout(CALL_DEADLINE);
         loop {
-            match ControlClient::connect(format!("http://{}", self.addr)).await {
+            match endpoint.connect().await.map(ControlClient::new) {
                 Ok(client) => return client,
                 Err(e) if Instant::now() > deadline => panic!("the coordinator at {} did not accept connections: {e}", self.addr),
                 Err(_) => tokio::time::sleep(Duration::from_millis(20)).await,
@@ -65,12 +71,16 @@ impl TestServer {
         }
     }
 
+    /// Stops the coordinator (its runs first); fails the test when that takes over a minute.
     pub async fn shutdown(mut self) {
         if let Some(shutdown) = self.shutdown.take() {
             let _ = shutdown.send(());
         }
         if let Some(task) = self.task.take() {
-            task.await.unwrap();
+            tokio::time::timeout(Duration::from_secs(60), task)
+                .await
+                .expect("the coordinator should shut down within 60 s (its runs stopped, its calls ended)")
+                .unwrap();
         }
         let _ = std::fs::remove_dir_all(&self.runs_root);
     }
