@@ -232,7 +232,8 @@ async fn serve(
     let end = session_loop(&mut inbound, &out, &mut batches, &weights_tx, &mut actors, hello.actors, timeout).await;
     actors.stop_all().await;
     relay_stop.store(true, Ordering::SeqCst);
-    let relay_end = praxis_coordinator::cleanup::bounded("the local relay's end", praxis_coordinator::cleanup::CLEANUP_WAIT, move || relay.join());
+    let relay_end =
+        praxis_coordinator::cleanup::bounded("the local relay's end", praxis_coordinator::cleanup::CLEANUP_WAIT, move || relay.join());
     if let Some(Ok(Err(e))) = relay_end.await {
         warn!(error = %e, "the local relay failed");
     }

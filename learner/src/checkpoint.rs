@@ -65,6 +65,44 @@ pub fn write(run_dir: &Path, records: &[(String, Vec<u8>)], state: &State, polic
     Ok(final_dir)
 }
 
+/// A checkpoint written on a thread of its own, [`write`] then [`prune`], while the next
+/// epoch collects: the learner's state is taken in memory first, so what is written is
+/// the epoch boundary's, and [`Pending::wait`] is called before the next one is started,
+/// so one is whole and verified on disk before the next begins.
+pub struct Pending {
+    thread: std::thread::JoinHandle<std::io::Result<f64>>,
+}
+
+impl Pending {
+    /// Starts writing `records`, `state` and `policy_blob` as [`write`] does, then prunes
+    /// to the newest `keep`, then calls `written` (not after a failure).
+    pub fn start(
+        run_dir: &Path,
+        records: Vec<(String, Vec<u8>)>,
+        state: State,
+        policy_blob: Vec<u8>,
+        keep: u32,
+        written: impl FnOnce() + Send + 'static,
+    ) -> std::io::Result<Self> {
+        let run_dir = run_dir.to_path_buf();
+        let thread = std::thread::Builder::new().name("learner-checkpoint".into()).spawn(move || {
+            let started = std::time::Instant::now();
+            write(&run_dir, &records, &state, &policy_blob)?;
+            // Only after the new one is whole: older checkpoints beyond the run's keep.
+            prune(&run_dir, keep)?;
+            let seconds = started.elapsed().as_secs_f64();
+            written();
+            Ok(seconds)
+        })?;
+        Ok(Self { thread })
+    }
+
+    /// Waits until the checkpoint is on disk; the seconds its writing took.
+    pub fn wait(self) -> std::io::Result<f64> {
+        self.thread.join().unwrap_or_else(|_| Err(other("the checkpoint's writing thread panicked")))
+    }
+}
+
 /// The durability test's fault: with `PRAXIS_FAULT_KILL_AFTER_CHECKPOINT_RENAME=N` the
 /// learner SIGKILLs itself right after epoch N's checkpoint is renamed into place, before
 /// `latest` names it — the moment a crash is most likely to find a half-committed state.

@@ -150,7 +150,13 @@ pub struct Learner {
     total_env_steps: u64,
     /// The first epoch this process runs (after a resume: the checkpoint's + 1).
     start_epoch: u32,
+    /// What the epoch loop spent on the previous checkpoint: its state taken in memory,
+    /// and any wait for the one before it to be on disk.
     last_checkpoint_s: f64,
+    /// How long the previous checkpoint's writing took, beside the next collection.
+    last_checkpoint_write_s: f64,
+    /// The checkpoint being written while the actors collect.
+    writing: Option<checkpoint::Pending>,
     /// The last epoch's collection time (the learner's patience with a stalled actor grows with it).
     last_collect_s: f64,
     /// What a resume passed over, for the Ready report.
@@ -191,6 +197,8 @@ impl Learner {
             total_env_steps: 0,
             start_epoch: 1,
             last_checkpoint_s: 0.0,
+            last_checkpoint_write_s: 0.0,
+            writing: None,
             last_collect_s: 0.0,
             resume_notes: Vec::new(),
             metrics,
@@ -311,7 +319,8 @@ impl Learner {
     }
 
     /// Runs every epoch; returns the number finished. An epoch: collect, update, the
-    /// metrics row, the checkpoint (with its TensorBoard image), a pending scale, publish.
+    /// metrics row, the checkpoint taken (written beside the next collection, the epoch's
+    /// report after it), its TensorBoard image, a pending scale, publish.
     pub fn run(&mut self) -> Result<u32, LearnerError> {
         self.open_events()?;
         let mut last_row_at = Instant::now();
@@ -330,10 +339,9 @@ impl Learner {
             };
             let (epoch_report, histograms) = self.update(epoch, policy_version, &mut collected, epoch_started, &mut last_row_at);
             self.write_row(&epoch_report, &histograms)?;
-            let blob = self.checkpoint(epoch, policy_version, &collected)?;
-            self.draw_checkpoint(epoch)?;
             info!(epoch, success_rate = epoch_report.success_rate, env_steps = epoch_report.env_steps, "epoch finished");
-            report(&LearnerReport::Epoch(epoch_report));
+            let blob = self.checkpoint(epoch, policy_version, &collected, epoch_report)?;
+            self.draw_checkpoint(epoch)?;
             finished = epoch;
             policy_version += 1;
             self.handle_commands();
@@ -341,6 +349,8 @@ impl Learner {
             let flags = if epoch == self.config.epochs { weights::FINAL } else { 0 };
             self.publish(policy_version, flags, &blob)?;
         }
+        // The last checkpoint is on disk before the learner reports the run finished.
+        self.settle_checkpoint()?;
         if finished < self.config.epochs {
             let blob = self.blob()?;
             self.publish(policy_version + 1, weights::FINAL, &blob)?;
@@ -409,9 +419,11 @@ impl Learner {
         // update, the previous checkpoint and publish), not collection alone.
         scalars.insert("charts/sps_train".into(), env_steps as f64 / last_row_at.elapsed().as_secs_f64().max(1e-9));
         *last_row_at = Instant::now();
-        // The checkpoint is written after the metrics row (it is the commit point a resume
-        // starts from), so this is the previous epoch's checkpoint time.
+        // The checkpoint is taken after the metrics row (it is the commit point a resume
+        // starts from), so these are the previous epoch's: what it held the epoch loop,
+        // and its writing, which ran beside this epoch's collection.
         scalars.insert("time/prev_checkpoint_s".into(), self.last_checkpoint_s);
+        scalars.insert("time/prev_checkpoint_write_s".into(), self.last_checkpoint_write_s);
         let epoch_report = EpochReport {
             epoch,
             policy_version,
@@ -444,10 +456,29 @@ impl Learner {
         Ok(())
     }
 
-    /// Writes the epoch's checkpoint, then prunes the old ones; returns the weight blob it
-    /// holds, which the actors run next.
-    fn checkpoint(&mut self, epoch: u32, policy_version: u64, collected: &crate::transport::Collected) -> Result<Vec<u8>, LearnerError> {
+    /// Waits until the checkpoint being written, if any, is on disk (its error is the run's).
+    fn settle_checkpoint(&mut self) -> Result<(), LearnerError> {
+        if let Some(pending) = self.writing.take() {
+            let io = |source| LearnerError::Io { path: self.config.run_dir.join("checkpoints"), source };
+            self.last_checkpoint_write_s = pending.wait().map_err(io)?;
+        }
+        Ok(())
+    }
+
+    /// Takes the epoch's checkpoint in memory and starts writing it (then pruning the old
+    /// ones) beside the next epoch's collection, once the previous one is on disk; returns
+    /// the weight blob it holds, which the actors run next. The epoch's report goes to the
+    /// coordinator once the checkpoint is on disk: a reported epoch is one a resume starts
+    /// from, as when the writing held the epoch loop.
+    fn checkpoint(
+        &mut self,
+        epoch: u32,
+        policy_version: u64,
+        collected: &crate::transport::Collected,
+        epoch_report: EpochReport,
+    ) -> Result<Vec<u8>, LearnerError> {
         let checkpoint_started = Instant::now();
+        self.settle_checkpoint()?;
         let state = checkpoint::State { epoch, policy_version, total_env_steps: self.total_env_steps, rng_state: self.rng.state() };
         let blob = self.blob()?;
         // The algorithm's records, the episodes in progress and the state of every live
@@ -460,9 +491,10 @@ impl Learner {
             }
         }
         let io = |source| LearnerError::Io { path: self.config.run_dir.join("checkpoints"), source };
-        checkpoint::write(&self.config.run_dir, &records, &state, &blob).map_err(io)?;
-        // Only after the new one is whole: older checkpoints beyond the run's keep.
-        checkpoint::prune(&self.config.run_dir, self.config.keep_checkpoints).map_err(io)?;
+        let written = move || report(&LearnerReport::Epoch(epoch_report));
+        let pending =
+            checkpoint::Pending::start(&self.config.run_dir, records, state, blob.clone(), self.config.keep_checkpoints, written).map_err(io)?;
+        self.writing = Some(pending);
         self.last_checkpoint_s = checkpoint_started.elapsed().as_secs_f64();
         Ok(blob)
     }
@@ -474,6 +506,11 @@ impl Learner {
         if every == 0 || !epoch.is_multiple_of(every) {
             return Ok(());
         }
+        if self.events.is_none() {
+            return Ok(());
+        }
+        // The episode is drawn from the checkpoint on disk.
+        self.settle_checkpoint()?;
         let Some(events) = self.events.as_mut() else { return Ok(()) };
         let dir = checkpoint::dir(&self.config.run_dir, epoch);
         let drawn = match self.renderer {

@@ -594,7 +594,8 @@ async fn watch_actor(handle: Arc<RunHandle>, index: usize, mut child: Child) {
         handle.tell_learner(&LearnerCommand::ActorExited { actor_id, reason: exit }).await;
         // Free what the dead process held; live nodes are untouched.
         let (run_id, instance) = (handle.config.run_id.clone(), handle.config.instance.clone());
-        cleanup::bounded("a dead actor's dead-node cleanup", cleanup::CLEANUP_WAIT, move || cleanup::remove_dead_nodes(&run_id, &instance)).await;
+        cleanup::bounded("a dead actor's dead-node cleanup", cleanup::CLEANUP_WAIT, move || cleanup::remove_dead_nodes(&run_id, &instance))
+            .await;
         handle.broadcast_state();
         if restarts >= MAX_ACTOR_RESTARTS {
             handle.event(format!("actor {actor_id} not restarted: it crashed {} times", restarts + 1));
@@ -679,9 +680,10 @@ async fn watch_learner(
         cleanup::bounded("the host relay's end", cleanup::CLEANUP_WAIT, move || relay.stop()).await;
     }
     let (run_id, instance) = (handle.config.run_id.clone(), handle.config.instance.clone());
-    let swept = cleanup::bounded("the ended run's sweep", cleanup::CLEANUP_WAIT, move || cleanup::remove_ended_run_resources(&run_id, &instance))
-        .await
-        .unwrap_or_default();
+    let swept =
+        cleanup::bounded("the ended run's sweep", cleanup::CLEANUP_WAIT, move || cleanup::remove_ended_run_resources(&run_id, &instance))
+            .await
+            .unwrap_or_default();
     if !swept.is_empty() {
         handle.event(format!("removed {} leftover shared-memory files", swept.len()));
     }
