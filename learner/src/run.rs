@@ -492,8 +492,8 @@ impl Learner {
         }
         let io = |source| LearnerError::Io { path: self.config.run_dir.join("checkpoints"), source };
         let written = move || report(&LearnerReport::Epoch(epoch_report));
-        let pending =
-            checkpoint::Pending::start(&self.config.run_dir, records, state, blob.clone(), self.config.keep_checkpoints, written).map_err(io)?;
+        let pending = checkpoint::Pending::start(&self.config.run_dir, records, state, blob.clone(), self.config.keep_checkpoints, written)
+            .map_err(io)?;
         self.writing = Some(pending);
         self.last_checkpoint_s = checkpoint_started.elapsed().as_secs_f64();
         Ok(blob)
