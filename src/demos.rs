@@ -12,7 +12,6 @@ use std::process::{Command, Stdio};
 
 use anyhow::{Context, bail};
 use clap::Args;
-use indicatif::{ProgressBar, ProgressStyle};
 use praxis_actor::demos::{DEMO_FORMAT, DemoFile, Episode, episode_seed, record_episode, scene_of, to_safetensors};
 use praxis_proto::config::Dataset;
 use serde_json::json;
@@ -100,10 +99,8 @@ pub fn run(args: DemosArgs) -> anyhow::Result<PathBuf> {
     let workers = u64::from(args.workers.unwrap_or_else(praxis_coordinator::spec::available_cores).max(1)).min(args.episodes);
     std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
     let exe = std::env::current_exe()?;
-    let bar = ProgressBar::new(args.episodes);
-    bar.set_style(
-        ProgressStyle::with_template("demos {pos}/{len} [{bar:30}] {elapsed_precise} eta {eta}").expect("template").progress_chars("=> "),
-    );
+    let bar = std::sync::Arc::new(crate::progress::Progress::new("demos"));
+    bar.update(&format!("{} episodes on {workers} workers", dataset.name()), 0, args.episodes, None);
     let mut children = Vec::new();
     for worker in 0..workers {
         let part = dir.join(format!("part-{worker}.safetensors"));
@@ -125,7 +122,7 @@ pub fn run(args: DemosArgs) -> anyhow::Result<PathBuf> {
             std::thread::spawn(move || {
                 for line in BufReader::new(stdout).lines().map_while(Result::ok) {
                     if line.starts_with("episode") {
-                        bar.inc(1);
+                        bar.inc();
                     }
                 }
             })
@@ -142,7 +139,7 @@ pub fn run(args: DemosArgs) -> anyhow::Result<PathBuf> {
         }
         parts.push(DemoFile::load(&part)?);
     }
-    bar.finish_and_clear();
+    bar.finish();
     // Interleave the workers' shares back into episode order: worker w holds w, w + W, ...
     let mut episodes = Vec::with_capacity(args.episodes as usize);
     for index in 0..args.episodes {

@@ -22,6 +22,7 @@ pub mod learn_bench;
 pub mod machine;
 pub mod plot;
 pub mod pretrain;
+pub mod progress;
 pub mod render;
 pub mod spec_file;
 

@@ -6,7 +6,6 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, bail};
 use clap::Args;
-use indicatif::{ProgressBar, ProgressStyle};
 use praxis_actor::safetensors::Tensors;
 use praxis_learner::error::PretrainError;
 use praxis_learner::skills::{BcExpert, Demos, ExpertRollouts, PretrainConfig, RolloutPolicy, pretrain, pretrain_multires};
@@ -206,22 +205,10 @@ pub fn run(args: &PretrainArgs) -> anyhow::Result<PathBuf> {
     let task_names: Vec<String> = Task::ALL.iter().map(|t| t.to_string()).collect();
     let demos = Demos { obs: &obs, actions: &actions, episode_ends: &episode_ends, task_id: &task_id, obs_dim: kind.obs_dim(), act_dim: 4 };
 
-    let bar = ProgressBar::new(config.steps);
-    bar.set_style(
-        ProgressStyle::with_template("{msg:>22} {pos}/{len} [{bar:30}] {elapsed_precise} eta {eta}")
-            .expect("template")
-            .progress_chars("=> "),
-    );
+    let bar = crate::progress::Progress::new("pretrain");
     let started = std::time::Instant::now();
-    let mut phase = String::new();
-    let mut progress = |name: &str, step, total, loss| {
-        if name != phase {
-            phase = name.to_string();
-            bar.set_length(total);
-        }
-        bar.set_position(step);
-        bar.set_message(format!("{name} loss {loss:.4}"));
-    };
+    // A phase without a loss (the expert's episodes, validation) passes NaN.
+    let mut progress = |name: &str, step, total, loss: f64| bar.update(name, step, total, (!loss.is_nan()).then_some(loss));
     let out = match args.multires() {
         Some(horizons) => {
             pretrain_multires(&demos, &task_names, kind.name(), dataset_crc32, &config, horizons, Some(&mut ScriptedExpert), &mut progress)
@@ -229,7 +216,7 @@ pub fn run(args: &PretrainArgs) -> anyhow::Result<PathBuf> {
         None => pretrain(&demos, &task_names, kind.name(), dataset_crc32, &config, Some(&mut ScriptedExpert), &mut progress),
     }
     .map_err(|e| anyhow::anyhow!("{}: {e}", data_path.display()))?;
-    bar.finish_and_clear();
+    bar.finish();
     std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
     let tmp = dir.join("skills.bin.tmp");
     std::fs::write(&tmp, &out.file).with_context(|| format!("writing {}", tmp.display()))?;

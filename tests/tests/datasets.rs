@@ -99,3 +99,33 @@ fn block_and_hook_datasets_are_generated_cached_and_read_by_python() {
     python_check(&dataset_file(&hook), 43, 6, "[4]");
     let _ = std::fs::remove_dir_all(&root);
 }
+
+/// Where no bar is drawn (output to a pipe, as in a log or CI), the demonstrations and
+/// every phase of pretraining print a line each: nothing runs for minutes unannounced.
+#[test]
+fn demonstrations_and_pretraining_print_a_line_per_phase_without_a_terminal() {
+    let cache = std::env::temp_dir().join(format!("praxis-progress-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&cache);
+    let output = Command::new(PRAXIS)
+        .args(["pretrain", "--dataset", "block", "--episodes", "30", "--workers", "2", "--steps", "30", "--bc-steps", "30"])
+        .args(["--dagger-rounds", "1", "--skill-dagger-rounds", "1", "--cache-dir"])
+        .arg(&cache)
+        .output_within(COMMAND_TIMEOUT);
+    let text = format!("{}{}", String::from_utf8_lossy(&output.stdout), String::from_utf8_lossy(&output.stderr));
+    assert!(output.status.success(), "praxis pretrain failed: {text}");
+    let lines: Vec<&str> = text.lines().collect();
+    for phase in [
+        "demos [",
+        "block episodes on 2 workers: 0/30",
+        "pretrain [",
+        "] skills: 1/30",
+        "] skills DAgger round 1: the expert labels slippery_push",
+        "] skills DAgger: ",
+        "] skills as the policy: evaluation episodes",
+        "] bc slippery_push: 1/",
+        "] bc slippery_push: DAgger round 1, the expert labels",
+    ] {
+        assert!(lines.iter().any(|l| l.contains(phase)), "no line with {phase:?}:\n{text}");
+    }
+    let _ = std::fs::remove_dir_all(&cache);
+}

@@ -100,28 +100,30 @@ pub(super) fn behaviour_cloning(
         let total = config.bc_steps + u64::from(rounds) * config.dagger_steps;
         let mut done = 0;
         let mut rows = Vec::with_capacity(256);
-        let mut fit = |policy: GaussianPolicy, obs_rows: &[f32], act_rows: &[f32], steps: u64, rng: &mut Rng| {
-            let mut policy = policy;
-            let n = (obs_rows.len() / od) as u64;
-            for _ in 0..steps {
-                rows.clear();
-                for _ in 0..256 {
-                    rows.push((rng.next_u64() % n) as usize);
+        type Progress<'p> = &'p mut dyn FnMut(&str, u64, u64, f64);
+        let mut fit =
+            |policy: GaussianPolicy, obs_rows: &[f32], act_rows: &[f32], steps: u64, rng: &mut Rng, done: &mut u64, progress: Progress| {
+                let mut policy = policy;
+                let n = (obs_rows.len() / od) as u64;
+                for _ in 0..steps {
+                    rows.clear();
+                    for _ in 0..256 {
+                        rows.push((rng.next_u64() % n) as usize);
+                    }
+                    let obs = tensor2(math::gather_rows(obs_rows, od, &rows), rows.len(), od, device);
+                    let act = tensor2(math::gather_rows(act_rows, ad, &rows), rows.len(), ad, device);
+                    let (log_prob, _) = policy.log_prob_and_entropy(obs, act);
+                    let loss = log_prob.mean().neg();
+                    let grads = GradientsParams::from_grads(loss.backward(), &policy);
+                    policy = optimizer.step(config.learning_rate, policy, grads);
+                    if done.is_multiple_of(50) || *done + 1 == total {
+                        progress(&format!("bc {task}"), *done + 1, total, f64::from(loss.into_scalar::<f32>()));
+                    }
+                    *done += 1;
                 }
-                let obs = tensor2(math::gather_rows(obs_rows, od, &rows), rows.len(), od, device);
-                let act = tensor2(math::gather_rows(act_rows, ad, &rows), rows.len(), ad, device);
-                let (log_prob, _) = policy.log_prob_and_entropy(obs, act);
-                let loss = log_prob.mean().neg();
-                let grads = GradientsParams::from_grads(loss.backward(), &policy);
-                policy = optimizer.step(config.learning_rate, policy, grads);
-                if done % 50 == 0 || done + 1 == total {
-                    progress(&format!("bc {task}"), done + 1, total, f64::from(loss.into_scalar::<f32>()));
-                }
-                done += 1;
-            }
-            policy
-        };
-        policy = fit(policy, &obs_rows, &act_rows, config.bc_steps, rng);
+                policy
+            };
+        policy = fit(policy, &obs_rows, &act_rows, config.bc_steps, rng, &mut done, progress);
         // The policy's mean action for raw observations, as the actors would compute it.
         let inner = &inner;
         let mean_action = |policy: &GaussianPolicy| {
@@ -144,6 +146,7 @@ pub(super) fn behaviour_cloning(
         let Some(expert) = expert.as_deref_mut() else { continue };
         let seed = episodes_seed(config, DAGGER_STREAM, task_index, EVALUATION);
         if config.bc_eval_episodes > 0 {
+            progress(&format!("bc {task}: evaluation episodes"), 0, 0, f64::NAN);
             let eval = expert.rollouts(task_index, config.bc_eval_episodes, 0.0, seed, &mut mean_action(&policy))?;
             check_rollouts(&eval, od, ad).map_err(|e| PretrainError::Expert(format!("bc {task}, evaluation: {e}")))?;
             cloned.success.insert(task.clone(), eval.successes as f64 / eval.episodes.max(1) as f64);
@@ -155,15 +158,17 @@ pub(super) fn behaviour_cloning(
         for round in 1..=rounds {
             let seed = episodes_seed(config, DAGGER_STREAM, task_index, round);
             let beta = config.dagger_beta.powi(round as i32);
+            progress(&format!("bc {task}: DAgger round {round}, the expert labels"), 0, 0, f64::NAN);
             let visited = expert.rollouts(task_index, config.dagger_episodes, beta, seed, &mut mean_action(&policy))?;
             check_rollouts(&visited, od, ad).map_err(|e| PretrainError::Expert(format!("bc {task}, DAgger round {round}: {e}")))?;
             let mut obs = visited.obs;
             prepared.normaliser.apply(&mut obs);
             obs_rows.extend_from_slice(&obs);
             act_rows.extend_from_slice(&visited.labels);
-            policy = fit(policy, &obs_rows, &act_rows, config.dagger_steps, rng);
+            policy = fit(policy, &obs_rows, &act_rows, config.dagger_steps, rng, &mut done, progress);
         }
         if config.bc_eval_episodes > 0 {
+            progress(&format!("bc {task}: DAgger evaluation episodes"), 0, 0, f64::NAN);
             let eval = expert.rollouts(task_index, config.bc_eval_episodes, 0.0, seed, &mut mean_action(&policy))?;
             check_rollouts(&eval, od, ad).map_err(|e| PretrainError::Expert(format!("bc {task}, DAgger evaluation: {e}")))?;
             cloned.dagger_success.insert(task.clone(), eval.successes as f64 / eval.episodes.max(1) as f64);
@@ -300,6 +305,7 @@ pub(super) fn skill_dagger(
         let beta = config.dagger_beta.powi(round as i32);
         let valid = vae.valid();
         for &(task, name) in tasks {
+            progress(&format!("skills DAgger round {round}: the expert labels {name}"), 0, 0, f64::NAN);
             let seed = episodes_seed(config, SKILL_DAGGER_STREAM, task, round);
             let mut policy = skill_policy(&valid, &prepared.normaliser, h, &mut rng, &inner);
             let visited = expert.rollouts(task, config.skill_dagger_episodes, beta, seed, &mut policy)?;

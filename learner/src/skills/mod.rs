@@ -327,7 +327,8 @@ fn skills_meta(demos: &Demos<'_>, task_names: &[String], dataset: &str, dataset_
 }
 
 /// Trains the skill VAE, the prior and one BC policy per task on `demos`; `progress` is
-/// called with (phase, step, total, loss).
+/// called with (phase, step, total, loss); a phase without steps of its own (the
+/// expert's episodes) passes a total of 0 and a NaN loss.
 pub fn pretrain(
     demos: &Demos<'_>,
     task_names: &[String],
@@ -374,6 +375,7 @@ pub fn pretrain(
     if let Some(expert) = expert.as_deref_mut()
         && config.bc_eval_episodes > 0
     {
+        progress("skills as the policy: evaluation episodes", 0, 0, f64::NAN);
         validation.skill_success = skill_success(&valid, &prepared, demos, &tasks, config, expert, &inner)?;
     }
     let cloned = behaviour_cloning(demos, task_names, &prepared, config, &mut rng, &device, expert, progress)?;
