@@ -73,6 +73,12 @@ pub fn gather_rows(source: &[f32], width: usize, rows: &[usize]) -> Vec<f32> {
 /// costs ≈ 13 ns an element here. NaN stays NaN.
 pub fn tanh_in_place(values: &mut [f32]) {
     #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx512f") {
+        // SAFETY: the CPU has AVX-512F (checked just above); the same code and bits, as below.
+        unsafe { tanh_avx512(values) };
+        return;
+    }
+    #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the CPU has AVX2 (checked just above). The loop is the same code, and
         // Rust neither contracts nor reassociates float operations, so both paths return
@@ -87,6 +93,13 @@ pub fn tanh_in_place(values: &mut [f32]) {
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 fn tanh_avx2(values: &mut [f32]) {
+    tanh_loop(values);
+}
+
+/// [`tanh_loop`] compiled for AVX-512 (eight f64 lanes).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+fn tanh_avx512(values: &mut [f32]) {
     tanh_loop(values);
 }
 
@@ -237,6 +250,20 @@ mod tests {
         let mut portable = xs.clone();
         tanh_loop(&mut portable);
         assert!(portable.iter().zip(&values).all(|(a, b)| a.to_bits() == b.to_bits()));
+        // And so does every path this CPU can take.
+        #[cfg(target_arch = "x86_64")]
+        {
+            let paths = [
+                ("avx2", std::arch::is_x86_feature_detected!("avx2"), tanh_avx2 as unsafe fn(&mut [f32])),
+                ("avx512f", std::arch::is_x86_feature_detected!("avx512f"), tanh_avx512),
+            ];
+            for (feature, _, path) in paths.into_iter().filter(|&(_, available, _)| available) {
+                let mut lanes = xs.clone();
+                // SAFETY: the CPU has the feature (filtered just above).
+                unsafe { path(&mut lanes) };
+                assert!(lanes.iter().zip(&portable).all(|(a, b)| a.to_bits() == b.to_bits()), "{feature}");
+            }
+        }
         let mut nan = [f32::NAN];
         tanh_in_place(&mut nan);
         assert!(nan[0].is_nan());
