@@ -9,6 +9,7 @@ use clap::{Args, Subcommand};
 use serde_json::json;
 
 mod sim;
+mod speed;
 mod transport;
 
 use sim::sim;
@@ -105,6 +106,9 @@ pub enum BenchWhat {
     Table(crate::learn_bench::TableArgs),
     /// Samples/s of each phase of the epoch update (high-level PPO, residual PPO, RND).
     Learner(crate::learn_bench::LearnerBenchArgs),
+    /// The main job's epoch loop of every family with this build and a baseline binary in
+    /// turns: the median ratio of end-to-end training rates and each epoch's time by phase.
+    Speed(speed::SpeedArgs),
     /// One run under a seeded fault schedule (actors killed and stopped, the learner and
     /// the coordinator killed and the run resumed, scaling), then what it lost: one JSON line.
     Chaos(crate::chaos::ChaosArgs),
@@ -129,6 +133,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         BenchWhat::Watchers { watchers: n, epochs, steps_per_epoch } => watchers(n, epochs, steps_per_epoch),
         BenchWhat::Learner(args) => crate::learn_bench::learner_bench(args),
         BenchWhat::Chaos(args) => crate::chaos::chaos(args),
+        BenchWhat::Speed(args) => speed::speed(args),
     }
 }
 
