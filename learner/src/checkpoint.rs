@@ -65,7 +65,7 @@ pub fn write(run_dir: &Path, records: &[(String, Vec<u8>)], state: &State, polic
     Ok(final_dir)
 }
 
-/// A checkpoint written on a thread of its own, [`write`] then [`prune`], while the next
+/// A checkpoint written on a thread of its own, [`write()`] then [`prune()`], while the next
 /// epoch collects: the learner's state is taken in memory first, so what is written is
 /// the epoch boundary's, and [`Pending::wait`] is called before the next one is started,
 /// so one is whole and verified on disk before the next begins.
@@ -74,7 +74,7 @@ pub struct Pending {
 }
 
 impl Pending {
-    /// Starts writing `records`, `state` and `policy_blob` as [`write`] does, then prunes
+    /// Starts writing `records`, `state` and `policy_blob` as [`write()`] does, then prunes
     /// to the newest `keep`, then calls `written` (not after a failure).
     pub fn start(
         run_dir: &Path,
