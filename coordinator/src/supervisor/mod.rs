@@ -274,8 +274,20 @@ impl RunHandle {
         if tokio::time::timeout(TERMINATE_GRACE * 3, self.wait_done()).await.is_err() {
             warn!(run_id = self.config.run_id, "run did not end in time; killing its processes");
             self.signal_all(libc::SIGKILL);
-            self.wait_done().await;
+            // Killed processes end at once; a supervision that still does not end is a bug,
+            // and a StopRun (or a server's shutdown) does not wait on it without end.
+            if tokio::time::timeout(TERMINATE_GRACE * 2, self.wait_done()).await.is_err() {
+                tracing::error!(run_id = self.config.run_id, "the run's supervision did not end after SIGKILL; no longer waiting for it");
+                self.event("the run's supervision did not end after SIGKILL; no longer waiting for it".into());
+            }
         }
+    }
+
+    /// Whether the run still wants its own actors' processes (a new one started after the
+    /// run began to end, which the end's signals may have missed, is killed by its caller).
+    fn wants_actors(&self) -> bool {
+        let record = self.record.lock().expect("run record lock");
+        !(record.stopping || record.learner_finished || is_terminal(record.state) || !record.processes[0].alive)
     }
 
     fn signal_all(&self, signal: libc::c_int) {
@@ -384,6 +396,10 @@ impl RunHandle {
                         } else {
                             record.processes[index] = process;
                         }
+                    }
+                    let mut child = child;
+                    if !self.wants_actors() {
+                        let _ = child.start_kill();
                     }
                     tokio::spawn(watch_actor(self.clone(), index, child));
                     // The id may have been a host's, or an earlier process's: only this
@@ -620,6 +636,11 @@ async fn watch_actor(handle: Arc<RunHandle>, index: usize, mut child: Child) {
                     process.exit = String::new();
                 }
                 child = new_child;
+                // Recorded only now: the end of the run may have signalled every process
+                // it knew between the spawn and here, so this one goes if the run is ending.
+                if !running(&handle) {
+                    let _ = child.start_kill();
+                }
                 started = tokio::time::Instant::now();
                 handle.event(format!("actor {actor_id} restarted (incarnation {incarnation}) after {} ms", backoff.as_millis()));
                 handle.tell_learner(&LearnerCommand::ActorStarted { actor_id, incarnation }).await;
