@@ -46,8 +46,22 @@ impl Progress {
     /// its line, and without a bar the phase's line repeats every [`LINE_EVERY`]. A `total`
     /// of 0 is a phase without steps of its own (the expert's episodes): its name only.
     pub fn update(&self, phase: &str, step: u64, total: u64, loss: Option<f64>) {
-        let now = Instant::now();
         let mut current = self.phase.lock().expect("progress lock");
+        self.step(&mut current, phase, step, total, loss);
+    }
+
+    /// One more step of the current phase (a worker's episode done), counted under the
+    /// lock, so workers' threads finishing at once each count.
+    pub fn inc(&self) {
+        let mut current = self.phase.lock().expect("progress lock");
+        let phase = current.as_ref().map(|p| p.name.clone()).unwrap_or_default();
+        let (step, total) = (self.bar.position() + 1, self.bar.length().unwrap_or(0));
+        self.step(&mut current, &phase, step, total, None);
+    }
+
+    /// [`Progress::update`] under its lock.
+    fn step(&self, current: &mut Option<Phase>, phase: &str, step: u64, total: u64, loss: Option<f64>) {
+        let now = Instant::now();
         let new_phase = current.as_ref().is_none_or(|p| p.name != phase);
         if new_phase {
             *current = Some(Phase { name: phase.to_string(), started: now, last_line: now });
@@ -76,15 +90,6 @@ impl Progress {
         }
     }
 
-    /// One more step of the current phase (a worker's episode done).
-    pub fn inc(&self) {
-        let (phase, total) = {
-            let current = self.phase.lock().expect("progress lock");
-            (current.as_ref().map(|p| p.name.clone()).unwrap_or_default(), self.bar.length().unwrap_or(0))
-        };
-        self.update(&phase, self.bar.position() + 1, total, None);
-    }
-
     /// A line of its own, with the seconds since the start, above the bar where one shows.
     pub fn line(&self, text: &str) {
         let line = format!("{} [{:>5.0} s] {text}", self.what, self.started.elapsed().as_secs_f64());
@@ -105,5 +110,17 @@ mod tests {
         assert_eq!(eta(0, 100, Duration::from_secs(5)), None);
         assert_eq!(eta(25, 100, Duration::from_secs(10)), Some(Duration::from_secs(30)));
         assert_eq!(eta(100, 100, Duration::from_secs(10)), Some(Duration::ZERO));
+    }
+
+    #[test]
+    fn steps_counted_by_several_threads_at_once_are_each_counted() {
+        let progress = Progress::new("test");
+        progress.update("episodes", 0, 8000, None);
+        std::thread::scope(|scope| {
+            for _ in 0..8 {
+                scope.spawn(|| (0..1000).for_each(|_| progress.inc()));
+            }
+        });
+        assert_eq!(progress.bar.position(), 8000);
     }
 }
