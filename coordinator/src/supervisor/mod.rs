@@ -166,6 +166,11 @@ impl Record {
         }
     }
 
+    /// Whether the run is ending: stopped, finished, or its learner gone.
+    fn ending(&self) -> bool {
+        self.stopping || self.learner_finished || is_terminal(self.state) || !self.processes[0].alive
+    }
+
     /// Keeps a pidfd of the child `pid` just spawned.
     fn track(&mut self, pid: u32) {
         if let Some(fd) = open_pidfd(pid) {
@@ -286,8 +291,7 @@ impl RunHandle {
     /// Whether the run still wants its own actors' processes (a new one started after the
     /// run began to end, which the end's signals may have missed, is killed by its caller).
     fn wants_actors(&self) -> bool {
-        let record = self.record.lock().expect("run record lock");
-        !(record.stopping || record.learner_finished || is_terminal(record.state) || !record.processes[0].alive)
+        !self.record.lock().expect("run record lock").ending()
     }
 
     fn signal_all(&self, signal: libc::c_int) {
@@ -596,11 +600,7 @@ async fn watch_actor(handle: Arc<RunHandle>, index: usize, mut child: Child) {
         handle.mark_exited(index, exit.clone());
         let running = |handle: &RunHandle| {
             let record = handle.record.lock().expect("run record lock");
-            !(record.stopping
-                || record.learner_finished
-                || is_terminal(record.state)
-                || !record.processes[0].alive
-                || actor_id >= record.local_running)
+            !record.ending() && actor_id < record.local_running
         };
         let clean = status.as_ref().is_ok_and(ExitStatus::success);
         if clean || !running(&handle) {
