@@ -35,7 +35,7 @@ pub struct SpeedArgs {
 const FAMILIES: [&str; 5] = ["ppo", "dsr", "reskill", "hippo", "multires"];
 
 /// The medians of one run's epochs after the first.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct RunFigures {
     /// End to end (`charts/sps_train`): collection, update, checkpoint and publish.
     pub sps_train: f64,
@@ -147,14 +147,15 @@ pub fn speed(args: SpeedArgs) -> anyhow::Result<()> {
                 let (name, exe) = if side == 0 { ("baseline", &baseline) } else { ("this", &this) };
                 let rows = train(exe, algo, args.epochs, &out.join(format!("{algo}-{name}-{pair}")))?;
                 let figures = figures(&rows)?;
-                writeln!(
-                    records,
-                    "{}",
-                    json!({"algo": algo, "binary": name, "pair": pair, "epochs": args.epochs, "sps_train": figures.sps_train,
-                           "collect_s": figures.collect_s, "update_s": figures.update_s, "build_s": figures.build_s,
-                           "checkpoint_s": figures.checkpoint_s, "update_per_collect": figures.update_per_collect,
-                           "learner_per_collect": figures.learner_per_collect, "machine": machine})
-                )?;
+                let mut record = serde_json::to_value(figures)?;
+                record.as_object_mut().expect("a struct is an object").extend([
+                    ("algo".to_string(), json!(algo)),
+                    ("binary".to_string(), json!(name)),
+                    ("pair".to_string(), json!(pair)),
+                    ("epochs".to_string(), json!(args.epochs)),
+                    ("machine".to_string(), json!(machine)),
+                ]);
+                writeln!(records, "{record}")?;
                 figures_of[side] = Some(figures);
             }
             let [Some(base), Some(new)] = figures_of else { unreachable!("both sides ran") };
