@@ -22,21 +22,79 @@ pub fn dir(run_dir: &Path, epoch: u32) -> PathBuf {
     run_dir.join("checkpoints").join(format!("epoch-{epoch:06}"))
 }
 
+/// A checkpoint file that does not change between checkpoints once written (a block of a
+/// replay buffer): held in memory once, written by the first checkpoint that has it and
+/// hard-linked by the next ones from the one before, so it costs its bytes on disk once
+/// however many checkpoints hold it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SharedFile {
+    pub name: String,
+    /// Its contents, written as little-endian f32.
+    pub rows: std::sync::Arc<[f32]>,
+    /// CRC-32 of those bytes.
+    pub crc32: u32,
+}
+
+impl SharedFile {
+    fn sum(&self) -> praxis_proto::checkpoint::FileSum {
+        praxis_proto::checkpoint::FileSum { bytes: self.rows.len() as u64 * 4, crc32: self.crc32 }
+    }
+}
+
+/// Puts `file` into `tmp_dir`: a hard link to the previous checkpoint's copy where that
+/// one's manifest lists the same size and CRC-32 and the file has that size, else the
+/// bytes written and synced.
+fn put_shared(tmp_dir: &Path, previous: Option<(&Path, &Manifest)>, file: &SharedFile) -> std::io::Result<()> {
+    let target = tmp_dir.join(&file.name);
+    if let Some((dir, manifest)) = previous
+        && manifest.files.get(&file.name) == Some(&file.sum())
+        && std::fs::metadata(dir.join(&file.name)).is_ok_and(|m| m.len() == file.sum().bytes)
+        && std::fs::hard_link(dir.join(&file.name), &target).is_ok()
+    {
+        return Ok(());
+    }
+    write_synced(&target, &praxis_proto::weights::f32s_to_bytes(&file.rows))
+}
+
 /// Writes the records of the run's algorithm (named files: networks, optimizers, its
 /// state), the learner's `state.json` and the actors' weight blob as the checkpoint of
 /// `state.epoch`, then points `checkpoints/latest` at it.
 pub fn write(run_dir: &Path, records: &[(String, Vec<u8>)], state: &State, policy_blob: &[u8]) -> std::io::Result<PathBuf> {
+    write_with_shared(run_dir, records, &[], None, state, policy_blob)
+}
+
+/// [`write()`] with files shared between checkpoints ([`SharedFile`]), linked from
+/// `previous` (the checkpoint this learner wrote or resumed from last) where it has them.
+pub fn write_with_shared(
+    run_dir: &Path,
+    records: &[(String, Vec<u8>)],
+    shared: &[SharedFile],
+    previous: Option<&Path>,
+    state: &State,
+    policy_blob: &[u8],
+) -> std::io::Result<PathBuf> {
     let final_dir = dir(run_dir, state.epoch);
     let tmp_dir = final_dir.with_extension("tmp");
     if tmp_dir.exists() {
         std::fs::remove_dir_all(&tmp_dir)?;
     }
     std::fs::create_dir_all(&tmp_dir)?;
-    for (name, bytes) in records {
-        if name.is_empty() || name.contains('/') || name == "state.json" || name == POLICY_FILE || name == MANIFEST_FILE {
+    let names = records.iter().map(|(name, _)| name).chain(shared.iter().map(|f| &f.name));
+    for (i, name) in names.enumerate() {
+        let taken = records.iter().map(|(n, _)| n).chain(shared.iter().map(|f| &f.name)).take(i).any(|n| n == name);
+        if name.is_empty() || name.contains('/') || name == "state.json" || name == POLICY_FILE || name == MANIFEST_FILE || taken {
             return Err(other(format!("record name {name:?} is not a file of its own")));
         }
+    }
+    for (name, bytes) in records {
         write_synced(&tmp_dir.join(name), bytes)?;
+    }
+    let previous_manifest = previous
+        .filter(|_| !shared.is_empty())
+        .and_then(|dir| std::fs::read(dir.join(MANIFEST_FILE)).ok())
+        .and_then(|bytes| serde_json::from_slice::<Manifest>(&bytes).ok());
+    for file in shared {
+        put_shared(&tmp_dir, previous.zip(previous_manifest.as_ref()), file)?;
     }
     let state_json = serde_json::to_vec_pretty(state).map_err(other)?;
     write_synced(&tmp_dir.join("state.json"), &state_json)?;
@@ -46,7 +104,9 @@ pub fn write(run_dir: &Path, records: &[(String, Vec<u8>)], state: &State, polic
         .iter()
         .map(|(name, bytes)| (name.as_str(), bytes.as_slice()))
         .chain([("state.json", state_json.as_slice()), (POLICY_FILE, policy_blob)]);
-    write_synced(&tmp_dir.join(MANIFEST_FILE), &serde_json::to_vec_pretty(&Manifest::of(files)).map_err(other)?)?;
+    let mut manifest = Manifest::of(files);
+    manifest.files.extend(shared.iter().map(|f| (f.name.clone(), f.sum())));
+    write_synced(&tmp_dir.join(MANIFEST_FILE), &serde_json::to_vec_pretty(&manifest).map_err(other)?)?;
     // Every byte and the folder's entries on disk before the rename commits them.
     sync_dir(&tmp_dir)?;
     if final_dir.exists() {
@@ -73,21 +133,32 @@ pub struct Pending {
     thread: std::thread::JoinHandle<std::io::Result<f64>>,
 }
 
+/// What one checkpoint holds, taken in memory at the epoch's boundary.
+pub struct Contents {
+    /// The algorithm's records and the learner's own (episodes, actor states).
+    pub records: Vec<(String, Vec<u8>)>,
+    /// Files shared with the previous checkpoint ([`SharedFile`]).
+    pub shared: Vec<SharedFile>,
+    pub state: State,
+    pub policy_blob: Vec<u8>,
+}
+
 impl Pending {
-    /// Starts writing `records`, `state` and `policy_blob` as [`write()`] does, then prunes
-    /// to the newest `keep`, then calls `written` (not after a failure).
+    /// Starts writing `contents` as [`write_with_shared`] does, linking shared files from
+    /// `previous`, then prunes to the newest `keep`, then calls `written` (not after a
+    /// failure).
     pub fn start(
         run_dir: &Path,
-        records: Vec<(String, Vec<u8>)>,
-        state: State,
-        policy_blob: Vec<u8>,
+        contents: Contents,
+        previous: Option<PathBuf>,
         keep: u32,
         written: impl FnOnce() + Send + 'static,
     ) -> std::io::Result<Self> {
         let run_dir = run_dir.to_path_buf();
         let thread = std::thread::Builder::new().name("learner-checkpoint".into()).spawn(move || {
             let started = std::time::Instant::now();
-            write(&run_dir, &records, &state, &policy_blob)?;
+            let Contents { records, shared, state, policy_blob } = contents;
+            write_with_shared(&run_dir, &records, &shared, previous.as_deref(), &state, &policy_blob)?;
             // Only after the new one is whole: older checkpoints beyond the run's keep.
             prune(&run_dir, keep)?;
             let seconds = started.elapsed().as_secs_f64();
@@ -200,6 +271,38 @@ mod tests {
         assert_eq!(std::fs::read_to_string(run_dir.join("checkpoints/latest")).unwrap(), "epoch-000002\n");
         let clash = vec![("state.json".to_string(), b"{}".to_vec())];
         assert!(write(&run_dir, &clash, &State { epoch: 3, ..state }, b"blob").is_err(), "a record may not replace state.json");
+        std::fs::remove_dir_all(&run_dir).unwrap();
+    }
+
+    /// A shared file is written once and linked after: pruning the checkpoint that wrote it
+    /// leaves the later ones whole, and each verifies.
+    #[test]
+    fn shared_files_are_written_once_and_linked_by_the_next_checkpoints() {
+        use std::os::unix::fs::MetadataExt;
+        let run_dir = std::env::temp_dir().join(format!("praxis-shared-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&run_dir);
+        let block = |name: &str, first: f32| {
+            let rows: Vec<f32> = (0..64).map(|i| first + i as f32).collect();
+            let crc32 = crc32fast::hash(&praxis_proto::weights::f32s_to_bytes(&rows));
+            SharedFile { name: name.into(), rows: rows.into(), crc32 }
+        };
+        let (a, b) = (block("replay-000001.f32", 0.0), block("replay-000002.f32", 100.0));
+        let state = |epoch| State { epoch, policy_version: u64::from(epoch), total_env_steps: 0, rng_state: 0 };
+        let first = write_with_shared(&run_dir, &[], std::slice::from_ref(&a), None, &state(1), b"blob").unwrap();
+        let second = write_with_shared(&run_dir, &[], &[a.clone(), b.clone()], Some(&first), &state(2), b"blob").unwrap();
+        let inode = |dir: &Path, name: &str| std::fs::metadata(dir.join(name)).unwrap().ino();
+        assert_eq!(inode(&first, &a.name), inode(&second, &a.name), "linked, not copied");
+        assert_eq!(std::fs::metadata(second.join(&a.name)).unwrap().nlink(), 2);
+        verify(&second).unwrap();
+        prune(&run_dir, 1).unwrap();
+        assert!(!first.exists());
+        verify(&second).unwrap();
+        assert_eq!(std::fs::read(second.join(&a.name)).unwrap(), praxis_proto::weights::f32s_to_bytes(&a.rows));
+        // A corrupted shared file fails the manifest like any other.
+        std::fs::write(second.join(&b.name), vec![0u8; 256]).unwrap();
+        assert!(verify(&second).unwrap_err().contains("replay-000002.f32"), "a corrupt block is found");
+        let twice = write_with_shared(&run_dir, &[("replay-000001.f32".into(), vec![])], &[a], None, &state(3), b"blob");
+        assert!(twice.is_err(), "a record and a shared file may not share a name");
         std::fs::remove_dir_all(&run_dir).unwrap();
     }
 

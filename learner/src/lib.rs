@@ -12,6 +12,7 @@ pub mod error;
 pub mod math;
 pub mod parallel;
 pub mod ppo;
+pub mod replay;
 pub mod run;
 pub mod skills;
 pub mod tensorboard;

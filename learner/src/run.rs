@@ -157,6 +157,8 @@ pub struct Learner {
     last_checkpoint_write_s: f64,
     /// The checkpoint being written while the actors collect.
     writing: Option<checkpoint::Pending>,
+    /// The checkpoint written or resumed from last, whose shared files the next one links.
+    previous_checkpoint: Option<std::path::PathBuf>,
     /// The last epoch's collection time (the learner's patience with a stalled actor grows with it).
     last_collect_s: f64,
     /// What a resume passed over, for the Ready report.
@@ -199,6 +201,7 @@ impl Learner {
             last_checkpoint_s: 0.0,
             last_checkpoint_write_s: 0.0,
             writing: None,
+            previous_checkpoint: None,
             last_collect_s: 0.0,
             resume_notes: Vec::new(),
             metrics,
@@ -230,6 +233,7 @@ impl Learner {
             )));
         }
         self.algo.restore(&dir)?;
+        self.previous_checkpoint = Some(dir.clone());
         // The episodes in progress at the checkpoint, which the resumed actors continue (a
         // checkpoint without them, from before they were kept: episodes start afresh).
         let episodes = dir.join(EPISODES_FILE);
@@ -492,8 +496,11 @@ impl Learner {
         }
         let io = |source| LearnerError::Io { path: self.config.run_dir.join("checkpoints"), source };
         let written = move || report(&LearnerReport::Epoch(epoch_report));
-        let pending = checkpoint::Pending::start(&self.config.run_dir, records, state, blob.clone(), self.config.keep_checkpoints, written)
-            .map_err(io)?;
+        let shared = self.algo.shared_records();
+        let previous = self.previous_checkpoint.replace(checkpoint::dir(&self.config.run_dir, epoch));
+        let contents = checkpoint::Contents { records, shared, state, policy_blob: blob.clone() };
+        let pending =
+            checkpoint::Pending::start(&self.config.run_dir, contents, previous, self.config.keep_checkpoints, written).map_err(io)?;
         self.writing = Some(pending);
         self.last_checkpoint_s = checkpoint_started.elapsed().as_secs_f64();
         Ok(blob)

@@ -72,6 +72,12 @@ pub trait Algorithm {
     /// The files of a checkpoint: networks, optimizers and the algorithm's own state.
     fn records(&self) -> Result<Vec<Record>, NetError>;
 
+    /// Checkpoint files that do not change once written (a replay buffer's blocks), which
+    /// consecutive checkpoints share on disk; restored by [`Algorithm::restore`] with the rest.
+    fn shared_records(&self) -> Vec<crate::checkpoint::SharedFile> {
+        Vec::new()
+    }
+
     /// Restores what [`Algorithm::records`] wrote to `dir`; errors name the file.
     fn restore(&mut self, dir: &Path) -> Result<(), AlgoError>;
 }
