@@ -351,6 +351,7 @@ mod sections {
                     "        c.range_f64(&format!(\"{{section}}.{0}\"), self.{0}, {low}_f64, {high}_f64, {open_low});",
                     f.name
                 ),
+                "u64" => writeln!(out, "        c.range_u64(&format!(\"{{section}}.{0}\"), self.{0}, {low}, {high});", f.name),
                 _ => writeln!(out, "        c.range_u64(&format!(\"{{section}}.{0}\"), u64::from(self.{0}), {low}, {high});", f.name),
             };
         }

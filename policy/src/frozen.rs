@@ -7,13 +7,13 @@ use praxis_proto::weights::Blob;
 use crate::acting::{ActStep, Acting, RunShape};
 use crate::hier::{HierActing, HierActor};
 use crate::hippo::{HippoActing, HippoActor};
-use crate::math::gaussian_log_prob;
-use crate::nets::InferencePolicy;
+use crate::math::{gaussian_log_prob, squashed_log_prob};
+use crate::nets::{InferencePolicy, InferenceSquashed};
 use crate::norm::ObsNormaliser;
 use crate::rng::Rng;
 
 /// What a weight blob is acted with: the task's dimensions, `hidden` a flat policy's width
-/// (`ppo.hidden`), `segment_steps` the run's (a flat segment's length, a one-resolution
+/// (`ppo.hidden`, `sac.hidden`), `segment_steps` the run's (a flat segment's length, a one-resolution
 /// skill's H), the envs it acts on at once, and whether it acts with the means and modes
 /// (`deterministic`, evaluation) instead of sampling.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -33,7 +33,7 @@ impl ActingSpec {
         Self {
             obs_dim: task.obs_dim,
             act_dim: task.act_dim,
-            hidden: config.ppo.hidden as usize,
+            hidden: config.policy_hidden(),
             segment_steps: config.segment_steps as usize,
             envs,
             deterministic: false,
@@ -43,7 +43,8 @@ impl ActingSpec {
 
 /// The acting policy of a weight blob as `spec` says, with the observation statistics it
 /// was published with: skill-based when the blob has a `hier` section, HiPPO's with a
-/// `hippo` section, flat otherwise.
+/// `hippo` section, a flat squashed Gaussian with a `squashed` section (SAC's), a flat
+/// Gaussian otherwise.
 pub fn from_blob(blob: &Blob<'_>, spec: &ActingSpec) -> Result<(Box<dyn Acting>, ObsNormaliser), String> {
     let &ActingSpec { obs_dim, act_dim, hidden, segment_steps, envs, deterministic } = spec;
     let normaliser =
@@ -57,6 +58,10 @@ pub fn from_blob(blob: &Blob<'_>, spec: &ActingSpec) -> Result<(Box<dyn Acting>,
         let mut actor = HippoActor::from_blob(blob, obs_dim, act_dim)?;
         actor.deterministic = deterministic;
         Box::new(HippoActing::new(actor, envs))
+    } else if let Ok(section) = blob.section("squashed") {
+        let mut policy = InferenceSquashed::new(obs_dim, act_dim, hidden);
+        policy.load(section).map_err(|e| format!("squashed: {e}"))?;
+        Box::new(SquashedActing { policy, act_dim, segment_steps, deterministic })
     } else {
         let mut policy = InferencePolicy::new(obs_dim, act_dim, hidden);
         policy.load(blob.section("policy").map_err(|e| e.to_string())?).map_err(|e| format!("policy: {e}"))?;
@@ -113,6 +118,57 @@ impl Acting for FlatActing {
     }
 }
 
+/// A flat tanh-squashed Gaussian on primitive actions (SAC's actor): a = tanh(u),
+/// u ~ N(μ(s), σ(s)²), which the env executes and the replay buffer records; the
+/// deterministic policy acts with tanh(μ).
+pub struct SquashedActing {
+    policy: InferenceSquashed,
+    act_dim: usize,
+    segment_steps: usize,
+    deterministic: bool,
+}
+
+impl Acting for SquashedActing {
+    fn aux_dim(&self) -> usize {
+        0
+    }
+
+    fn start(&mut self, _obs: &[f32], _starting: &[usize], _rng: &mut Rng) {}
+
+    fn act(&mut self, obs: &[f32], steps: &[usize], rng: &mut Rng) -> ActStep {
+        let ad = self.act_dim;
+        let (mut means, log_stds) = self.policy.forward(obs);
+        if self.deterministic {
+            crate::math::tanh_in_place(&mut means);
+            return ActStep { env_actions: means.clone(), recorded: means, log_probs: vec![0.0; steps.len()], aux: Vec::new() };
+        }
+        let mut out = ActStep { log_probs: Vec::with_capacity(steps.len()), ..Default::default() };
+        let mut u = Vec::with_capacity(means.len());
+        for (mean, log_std) in means.chunks_exact(ad).zip(log_stds.chunks_exact(ad)) {
+            let start = u.len();
+            for d in 0..ad {
+                u.push(mean[d] + log_std[d].exp() * rng.normal() as f32);
+            }
+            out.log_probs.push(squashed_log_prob(&u[start..], mean, log_std) as f32);
+        }
+        crate::math::tanh_in_place(&mut u);
+        out.env_actions = u;
+        out.recorded.clone_from(&out.env_actions);
+        out
+    }
+
+    fn segment_len(&self, _env: usize) -> usize {
+        self.segment_steps
+    }
+
+    fn fits(&self, run: &RunShape) -> Result<(), String> {
+        match run {
+            RunShape::Flat { .. } => Ok(()),
+            other => Err(format!("squashed flat weights for a run whose segments are {other:?}")),
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -145,6 +201,32 @@ mod tests {
         let step = acting.act(&obs, &[0, 0], &mut rng);
         assert_eq!(step.env_actions, means);
         assert_eq!(rng.state(), reference.state(), "the deterministic policy draws nothing");
+    }
+
+    #[test]
+    fn squashed_acting_executes_and_records_tanh_of_its_gaussian_sample() {
+        let mut acting = SquashedActing { policy: InferenceSquashed::new(3, 2, 8), act_dim: 2, segment_steps: 4, deterministic: false };
+        let obs = [0.1, -0.2, 0.3, 1.0, 0.5, -1.0];
+        let (means, log_stds) = acting.policy.forward(&obs);
+        let (mut rng, mut reference) = (Rng::new(5), Rng::new(5));
+        let step = acting.act(&obs, &[0, 0], &mut rng);
+        for env in 0..2 {
+            let (m, s) = (&means[env * 2..env * 2 + 2], &log_stds[env * 2..env * 2 + 2]);
+            let u: Vec<f32> = (0..2).map(|d| m[d] + s[d].exp() * reference.normal() as f32).collect();
+            for (&a, &u) in step.env_actions[env * 2..env * 2 + 2].iter().zip(&u) {
+                assert!((f64::from(a) - f64::from(u).tanh()).abs() < 1e-6 && a.abs() < 1.0, "{step:?}");
+            }
+            assert_eq!(step.log_probs[env], squashed_log_prob(&u, m, s) as f32);
+        }
+        assert_eq!(step.recorded, step.env_actions);
+        assert_eq!(rng.state(), reference.state());
+        acting.deterministic = true;
+        let step = acting.act(&obs, &[0, 0], &mut rng);
+        let mut want = means.clone();
+        crate::math::tanh_in_place(&mut want);
+        assert_eq!(step.env_actions, want);
+        assert_eq!(rng.state(), reference.state(), "the deterministic policy draws nothing");
+        acting.fits(&RunShape::Flat { segment_steps: 4 }).unwrap();
     }
 
     #[test]

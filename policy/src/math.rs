@@ -21,6 +21,24 @@ pub fn gaussian_log_prob(action: &[f32], mean: &[f32], log_std: &[f32]) -> f64 {
         .sum()
 }
 
+/// ln(1 − tanh²u) = 2 (ln 2 − u − softplus(−2u)): the log-Jacobian of a = tanh(u), exact
+/// where 1 − tanh²u rounds to 0 (|u| > 9 in f32).
+pub fn log_one_minus_tanh_sq(u: f64) -> f64 {
+    let y = -2.0 * u;
+    let softplus = y.max(0.0) + (-y.abs()).exp().ln_1p();
+    2.0 * (std::f64::consts::LN_2 - u - softplus)
+}
+
+/// Log-density of a tanh-squashed Gaussian's sample a = tanh(u), u ~ N(μ, σ²) (SAC's
+/// actor, Haarnoja et al. 2018 appendix C): `log N(u; μ, σ) − Σ_i ln(1 − tanh²u_i)`,
+/// given the pre-squash `u`.
+///
+/// # Shapes
+/// `u`, `mean`, `log_std`: `[act_dim]`.
+pub fn squashed_log_prob(u: &[f32], mean: &[f32], log_std: &[f32]) -> f64 {
+    gaussian_log_prob(u, mean, log_std) - u.iter().map(|&u| log_one_minus_tanh_sq(f64::from(u))).sum::<f64>()
+}
+
 /// Entropy of a diagonal Gaussian: `Σ_i ½ + ½ln 2π + log σ_i`.
 pub fn gaussian_entropy(log_std: &[f32]) -> f64 {
     log_std.iter().map(|&ls| 0.5 + HALF_LN_2PI + f64::from(ls)).sum()

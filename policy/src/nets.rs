@@ -192,6 +192,55 @@ impl GaussianPolicy {
     }
 }
 
+/// Bounds of a squashed policy's log σ: the SAC paper's code clips it to [−20, 2].
+pub const SQUASHED_LOG_STD: (f32, f32) = (-20.0, 2.0);
+
+/// SAC's actor: a tanh-squashed Gaussian with a state-dependent σ. One MLP maps s to
+/// (μ(s), log σ(s)) (log σ clipped to [`SQUASHED_LOG_STD`]); a = tanh(u), u ~ N(μ, σ²).
+/// Output gain 0.01, so it starts near μ = 0, σ = 1: a ≈ tanh(N(0, 1)) in every state.
+#[derive(Module, Debug)]
+pub struct SquashedPolicy {
+    /// `[batch, obs]` → `[batch, 2 act]`: μ, then log σ before the clip.
+    pub net: Mlp,
+}
+
+impl SquashedPolicy {
+    pub fn new(obs_dim: usize, act_dim: usize, hidden: usize, device: &Device) -> Self {
+        Self { net: Mlp::new(obs_dim, hidden, 2 * act_dim, 0.01, device) }
+    }
+
+    /// (μ, log σ), each `[batch, act]`.
+    pub fn forward(&self, obs: Tensor<2>) -> (Tensor<2>, Tensor<2>) {
+        let out = self.net.forward(obs);
+        let [batch, width] = out.dims();
+        let act = width / 2;
+        let mean = out.clone().slice([0..batch, 0..act]);
+        let log_std = out.slice([0..batch, act..width]).clamp(SQUASHED_LOG_STD.0, SQUASHED_LOG_STD.1);
+        (mean, log_std)
+    }
+
+    /// The reparameterised sample a = tanh(μ + σ ε) for standard normal `noise` ε and its
+    /// log-density ([`crate::math::squashed_log_prob`]), per row: gradients reach the
+    /// network through both.
+    ///
+    /// # Shapes
+    /// `obs`: `[batch, obs]`, `noise`: `[batch, act]` → (`[batch, act]`, `[batch]`)
+    pub fn sample(&self, obs: Tensor<2>, noise: Tensor<2>) -> (Tensor<2>, Tensor<1>) {
+        let (mean, log_std) = self.forward(obs);
+        let u = mean + log_std.clone().exp() * noise.clone();
+        let log_prob = (noise.square() * -0.5 - log_std - HALF_LN_2PI - log_one_minus_tanh_sq(u.clone())).sum_dim(1).squeeze_dim::<1>(1);
+        (tanh(u), log_prob)
+    }
+}
+
+/// ln(1 − tanh²u) = 2 (ln 2 − u − softplus(−2u)), element-wise (the tensor form of
+/// [`crate::math::log_one_minus_tanh_sq`]).
+pub fn log_one_minus_tanh_sq(u: Tensor<2>) -> Tensor<2> {
+    let y = u.clone() * -2.0;
+    let softplus = y.clone().clamp_min(0.0) + y.abs().neg().exp().log1p();
+    (u.neg() - softplus + std::f64::consts::LN_2) * 2.0
+}
+
 /// Log-density of `actions` under N(mean, diag(exp(log_std))²) and the entropy, per row.
 ///
 /// # Shapes
@@ -436,6 +485,37 @@ impl InferencePolicy {
     }
 }
 
+/// A squashed policy ([`SquashedPolicy`]) as the actors run it: inference only, on a
+/// plain CPU device.
+pub struct InferenceSquashed {
+    policy: SquashedPolicy,
+    device: Device,
+    obs_dim: usize,
+    act_dim: usize,
+    hidden: usize,
+}
+
+impl InferenceSquashed {
+    pub fn new(obs_dim: usize, act_dim: usize, hidden: usize) -> Self {
+        let device = Device::flex();
+        Self { policy: SquashedPolicy::new(obs_dim, act_dim, hidden, &device), device, obs_dim, act_dim, hidden }
+    }
+
+    /// Loads a new version's policy record.
+    pub fn load(&mut self, bytes: &[u8]) -> Result<(), NetError> {
+        let fresh = SquashedPolicy::new(self.obs_dim, self.act_dim, self.hidden, &self.device);
+        self.policy = load_bytes(fresh, bytes)?;
+        Ok(())
+    }
+
+    /// (μ, log σ) of a batch of (normalised) observations, each `[batch, act]` row-major.
+    pub fn forward(&self, obs: &[f32]) -> (Vec<f32>, Vec<f32>) {
+        let batch = obs.len() / self.obs_dim;
+        let (mean, log_std) = self.policy.forward(tensor2(obs.to_vec(), batch, self.obs_dim, &self.device));
+        (to_vec(mean), to_vec(log_std))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -560,6 +640,39 @@ mod tests {
                 assert_eq!(got[i], w * (1.0 - t[i] * t[i]), "row {row} col {col}");
             }
         }
+    }
+
+    #[test]
+    fn the_squashed_sample_and_its_log_density_match_the_reference() {
+        let device = Device::flex();
+        let _seeded = crate::nets::seed(&device, 4);
+        let policy = SquashedPolicy::new(3, 2, 8, &device);
+        // Weights large enough that μ and log σ are far from 0, and one log σ clipped.
+        let policy = SquashedPolicy { net: Mlp { out: orthogonal_linear(8, 4, 30.0, &device), ..policy.net } };
+        let obs = vec![0.4, -0.9, 1.3, -1.0, 0.5, 2.0];
+        let noise = vec![0.3, -1.1, 2.0, 0.25];
+        let raw = to_vec(policy.net.forward(tensor2(obs.clone(), 2, 3, &device)));
+        let (actions, log_probs) = policy.sample(tensor2(obs.clone(), 2, 3, &device), tensor2(noise.clone(), 2, 2, &device));
+        let (actions, log_probs) = (to_vec(actions), to_vec(log_probs));
+        let mut clipped = false;
+        for row in 0..2 {
+            let mean = &raw[row * 4..row * 4 + 2];
+            let log_std: Vec<f32> = raw[row * 4 + 2..row * 4 + 4].iter().map(|v| v.clamp(SQUASHED_LOG_STD.0, SQUASHED_LOG_STD.1)).collect();
+            clipped |= raw[row * 4 + 2..row * 4 + 4].iter().any(|&v| v > SQUASHED_LOG_STD.1 || v < SQUASHED_LOG_STD.0);
+            let u: Vec<f32> = (0..2).map(|d| mean[d] + log_std[d].exp() * noise[row * 2 + d]).collect();
+            for d in 0..2 {
+                let want = f64::from(u[d]).tanh();
+                assert!((f64::from(actions[row * 2 + d]) - want).abs() < 1e-6, "row {row}: {actions:?}");
+            }
+            let want = crate::math::squashed_log_prob(&u, mean, &log_std);
+            assert!((f64::from(log_probs[row]) - want).abs() < 1e-3 * (1.0 + want.abs()), "row {row}: {} vs {want}", log_probs[row]);
+        }
+        assert!(clipped, "the test covers a clipped log σ: {raw:?}");
+        let mut inference = InferenceSquashed::new(3, 2, 8);
+        inference.load(&to_bytes(&policy).unwrap()).unwrap();
+        let (mean, log_std) = inference.forward(&obs);
+        let (want_mean, want_log_std) = policy.forward(tensor2(obs, 2, 3, &device));
+        assert_eq!((mean, log_std), (to_vec(want_mean), to_vec(want_log_std)));
     }
 
     #[test]

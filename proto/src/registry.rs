@@ -122,13 +122,17 @@ names! {
         Multires = "multires",
         MultiresDsr = "multires_dsr",
         Dapg = "dapg",
+        Sac = "sac",
+        SpirlSac = "spirl_sac",
+        SkillCritic = "skill_critic",
     }
 }
 
 /// How an algorithm acts, which decides the actor's loop and the segment layout.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Family {
-    /// A flat Gaussian policy on primitive actions (`ppo`, `ppo_bc`, `ppo_bc_dagger`, `dapg`).
+    /// A flat policy on primitive actions: a Gaussian (`ppo`, `ppo_bc`, `ppo_bc_dagger`,
+    /// `dapg`) or a tanh-squashed Gaussian (`sac`); its weight blob says which.
     Flat,
     /// A high-level policy over the skills file's latents, its decoder and a refinement
     /// per algo; one segment is one skill of H = `segment_steps` steps (DSR and its
@@ -426,6 +430,25 @@ pub const ALGOS: &[AlgoInfo] = &[
         sections: &["ppo", "dapg"],
         skill: None,
     },
+    AlgoInfo { algo: Algo::Sac, family: Family::Flat, multires: false, learns_from: LearnsFrom::EnvSteps, sections: &["sac"], skill: None },
+    // SAC over the skills' latent, the decoder fixed: the fixed skills' acting shape.
+    AlgoInfo {
+        algo: Algo::SpirlSac,
+        family: Family::Skill,
+        multires: false,
+        learns_from: LearnsFrom::Skills,
+        sections: &["sac"],
+        skill: Some(FIXED),
+    },
+    // SAC on both levels, the decoder refined: direct refinement's acting shape.
+    AlgoInfo {
+        algo: Algo::SkillCritic,
+        family: Family::Skill,
+        multires: false,
+        learns_from: LearnsFrom::Skills,
+        sections: &["sac"],
+        skill: Some(SkillVariant { low: LowMode::Direct, weight: Weight::Zero, prior_penalty: false }),
+    },
 ];
 
 /// The algo of a spec that names none, and of a task without demonstrations where a
@@ -460,6 +483,14 @@ impl Algo {
         info.sections.contains(&section)
             && match (section, info.skill) {
                 ("dsr", Some(variant)) => variant.reads_dsr(field, info.multires),
+                // `[sac]` is shared: the flat SAC tunes α to an entropy, the skill SACs to a
+                // divergence from the prior.
+                ("sac", skill) => match field {
+                    "target_entropy_per_dim" => skill.is_none(),
+                    "target_divergence" => skill.is_some(),
+                    "low_target_divergence" | "low_log_std" | "warm_start_epochs" => skill.is_some_and(|v| v.low == LowMode::Direct),
+                    _ => true,
+                },
                 _ => true,
             }
     }
@@ -568,6 +599,10 @@ mod tests {
         assert!(Algo::Dsr.reads("dsr", "rnd_k") && !Algo::Reskill.reads("dsr", "rnd_k") && Algo::Reskill.reads("dsr", "reskill_c"));
         assert!(!Algo::NoRefinement.reads("dsr", "low_init_log_std") && Algo::Spirl.reads("dsr", "spirl_target_kl"));
         assert!(Algo::Multires.reads("dsr", "reference_horizon") && !Algo::Dsr.reads("dsr", "reference_horizon"));
+        assert!(Algo::Sac.reads("sac", "target_entropy_per_dim") && !Algo::Sac.reads("sac", "target_divergence"));
+        assert!(Algo::SpirlSac.reads("sac", "target_divergence") && !Algo::SpirlSac.reads("sac", "target_entropy_per_dim"));
+        assert!(!Algo::SpirlSac.reads("dsr", "alpha_max") && !Algo::SpirlSac.reads("ppo", "clip"));
+        assert!(Algo::SkillCritic.reads("sac", "warm_start_epochs") && !Algo::SpirlSac.reads("sac", "low_log_std"));
         assert_eq!((Algo::default_for(Task::Reach), Algo::default_for(Task::TableCleanup)), (DEFAULT_ALGO, MAIN_JOB.algo));
         assert_eq!("main_job".parse::<Preset>(), Ok(MAIN_JOB));
         assert!("nightly".parse::<Preset>().unwrap_err().to_string().contains("known: main_job"));

@@ -14,6 +14,9 @@ fn all_names_every_task_with_demonstrations_and_every_algo() {
     let mut want: Vec<&str> = Algo::ALL.iter().map(|a| a.name()).collect();
     want.push("dsr_h5");
     assert_eq!(labels, want);
+    for off_policy in ["sac", "spirl_sac", "skill_critic"] {
+        assert!(labels.contains(&off_policy), "{off_policy} is an arm of --algos all");
+    }
 }
 
 /// `bench table` recomputes the summary from run records alone: two seeds of ppo at
@@ -184,7 +187,7 @@ fn arms_parse_algos_aliases_and_their_own_overrides() {
     assert!("dsr".parse::<Arm>().unwrap().needs_skills(&[]).unwrap());
     let spec = arm.spec(&["epochs=3".into()]).unwrap();
     assert_eq!((spec.algo.as_str(), spec.epochs, spec.hippo.unwrap().clip), ("hippo", 3, Some(0.2)));
-    assert!("sac".parse::<Arm>().unwrap_err().contains("hippo_fixed_p"));
+    assert!("td3".parse::<Arm>().unwrap_err().contains("hippo_fixed_p"));
     assert!("hippo+latents".parse::<Arm>().unwrap_err().contains("key=value"));
     assert_eq!(run_name("hippo+hippo.latents=0"), "hippo-hippo-latents-0");
     // <algo>_h<N>: one-resolution skills of horizon N; the multi-resolution algos take

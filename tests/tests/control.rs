@@ -44,7 +44,7 @@ async fn every_bad_spec_field_is_named_in_invalid_argument_and_the_server_keeps_
     let mut client = server.client().await;
     let cases: Vec<(&str, RunSpec)> = vec![
         ("task", RunSpec { task: "fly".into(), ..good_spec() }),
-        ("algo", RunSpec { algo: "sac".into(), ..good_spec() }),
+        ("algo", RunSpec { algo: "td3".into(), ..good_spec() }),
         ("actors", RunSpec { actors: 257, ..good_spec() }),
         ("max_actors", RunSpec { max_actors: 300, ..good_spec() }),
         ("max_actors", RunSpec { actors: 4, max_actors: 2, ..good_spec() }),

@@ -386,6 +386,72 @@ async fn a_killed_and_resumed_dapg_run_computes_what_the_uninterrupted_run_does_
     .await;
 }
 
+/// The same for `sac`, whose learner's state includes its replay buffer: 6 epochs of 4096
+/// transitions through a buffer of 10,000, so the resumed buffer has dropped whole epochs
+/// and part of one, and its blocks were linked across the checkpoints pruning left.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_killed_and_resumed_sac_run_computes_what_the_uninterrupted_run_does_bit_for_bit() {
+    assert_exact_resume("exact-resume-sac", |id| praxis_proto::grpc::RunSpec {
+        algo: "sac".into(),
+        keep_checkpoints: 2,
+        sac: Some(small_sac()),
+        ..reach_spec(id, 2, 6, 4096)
+    })
+    .await;
+}
+
+/// The same for `spirl_sac`, whose buffer holds skill transitions: the resumed actors go
+/// on with the skills in progress, the learner with its buffer of the epochs before.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_killed_and_resumed_spirl_sac_run_computes_what_the_uninterrupted_run_does_bit_for_bit() {
+    let skills = tokio::task::spawn_blocking(|| block_skills().clone()).await.unwrap();
+    assert_exact_resume("exact-resume-spirl-sac", |id| praxis_proto::grpc::RunSpec {
+        task: "table_cleanup".into(),
+        variant: "source".into(),
+        algo: "spirl_sac".into(),
+        skills: skills.display().to_string(),
+        sac: Some(praxis_proto::grpc::SacOverrides { buffer_size: Some(1000), learning_starts: Some(100), ..small_sac() }),
+        ..reach_spec(id, 2, 6, 4096)
+    })
+    .await;
+}
+
+/// The same for `skill_critic`, with its two buffers (skills and steps) and both levels'
+/// networks; a warm start of 2 epochs, so the resume falls after the low level began.
+/// (Checked to fail when the step buffer is not restored.)
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_killed_and_resumed_skill_critic_run_computes_what_the_uninterrupted_run_does_bit_for_bit() {
+    let skills = tokio::task::spawn_blocking(|| block_skills().clone()).await.unwrap();
+    assert_exact_resume("exact-resume-skill-critic", |id| praxis_proto::grpc::RunSpec {
+        task: "table_cleanup".into(),
+        variant: "source".into(),
+        algo: "skill_critic".into(),
+        skills: skills.display().to_string(),
+        sac: Some(praxis_proto::grpc::SacOverrides {
+            // The step buffer holds 4.9 epochs: what a resume restores is sampled again.
+            buffer_size: Some(20_000),
+            learning_starts: Some(100),
+            warm_start_epochs: Some(2),
+            ..small_sac()
+        }),
+        ..reach_spec(id, 2, 6, 4096)
+    })
+    .await;
+}
+
+/// A `sac` small enough for a test's time: 32 wide, a step per 8 env steps on batches of
+/// 64 from a buffer of 10,000.
+fn small_sac() -> praxis_proto::grpc::SacOverrides {
+    praxis_proto::grpc::SacOverrides {
+        hidden: Some(32),
+        batch_size: Some(64),
+        buffer_size: Some(10_000),
+        learning_starts: Some(1000),
+        updates_per_step: Some(0.125),
+        ..Default::default()
+    }
+}
+
 /// Runs `spec("<tag>-u")` (uninterrupted) to its end, then `spec("<tag>-k")` SIGKILLed at
 /// epoch 3 and resumed, and compares every data column of every epoch.
 async fn assert_exact_resume(tag: &str, spec: impl Fn(&str) -> praxis_proto::grpc::RunSpec) {

@@ -21,7 +21,10 @@ use crate::trajectory::{EpisodeStats, EpisodeTracker};
 pub mod dapg;
 pub mod flat;
 pub mod hippo;
+pub mod sac;
 pub mod skill;
+pub mod skill_critic;
+pub mod spirl_sac;
 
 /// Every algorithm module: its name, the algos it serves and its constructor. Declared
 /// here, not found by a build script: a new algorithm's learner is its file and a row.
@@ -30,6 +33,9 @@ pub const MODULES: &[Module] = &[
     Module { name: "dapg", algos: dapg::ALGOS, build: dapg::build },
     Module { name: "skill", algos: skill::ALGOS, build: skill::build },
     Module { name: "hippo", algos: hippo::ALGOS, build: hippo::build },
+    Module { name: "sac", algos: sac::ALGOS, build: sac::build },
+    Module { name: "spirl_sac", algos: spirl_sac::ALGOS, build: spirl_sac::build },
+    Module { name: "skill_critic", algos: skill_critic::ALGOS, build: skill_critic::build },
 ];
 
 /// An algorithm module's constructor.

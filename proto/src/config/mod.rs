@@ -285,6 +285,12 @@ impl RunConfig {
         read
     }
 
+    /// The hidden width of a flat run's acting policy: `sac.hidden` for `sac`, `ppo.hidden`
+    /// otherwise (what a weight blob's flat policy is loaded with).
+    pub fn policy_hidden(&self) -> usize {
+        if self.algo.info().sections.contains(&"sac") { self.sac.hidden as usize } else { self.ppo.hidden as usize }
+    }
+
     /// Threads of the learner's update: [`RunConfig::learner_threads`], at least 1.
     pub fn update_threads(&self) -> usize {
         self.learner_threads.max(1) as usize

@@ -39,6 +39,29 @@ pub(super) trait RunSetup: Sync {
     fn check_skills(&self, _config: &RunConfig, _meta: &SkillsMeta, _errors: &mut Vec<FieldError>) {}
 }
 
+/// The problems of an off-policy run's replay buffer (`[sac]`), whose transitions carry
+/// `action_width` floats of action (the task's, or the skills' latent): it must hold a
+/// batch and the warm-up, in at most [`MAX_REPLAY_BYTES`].
+pub(super) fn replay_errors(config: &RunConfig, action_width: usize) -> Vec<FieldError> {
+    let (sac, task) = (&config.sac, config.task_info());
+    let mut c = Checker::default();
+    if u64::from(sac.batch_size) > sac.buffer_size {
+        c.fail("sac.batch_size", sac.batch_size, format!("must be at most sac.buffer_size ({})", sac.buffer_size));
+    }
+    if sac.learning_starts > sac.buffer_size {
+        c.fail("sac.learning_starts", sac.learning_starts, format!("must be at most sac.buffer_size ({})", sac.buffer_size));
+    }
+    let bytes = sac.buffer_size.saturating_mul(4 * (2 * task.obs_dim + action_width + 2) as u64);
+    if bytes > MAX_REPLAY_BYTES {
+        let reason = format!("{bytes} bytes of replay (task {}), at most {MAX_REPLAY_BYTES} (4 GiB)", task.name);
+        c.fail("sac.buffer_size", sac.buffer_size, reason);
+    }
+    c.0
+}
+
+/// The most memory a run's replay buffer may take.
+pub const MAX_REPLAY_BYTES: u64 = 4 << 30;
+
 /// The rules of `family`.
 pub(super) fn of(family: Family) -> &'static dyn RunSetup {
     match family {

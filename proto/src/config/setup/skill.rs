@@ -12,6 +12,15 @@ pub(super) struct Skill;
 impl RunSetup for Skill {
     fn defaults(&self, config: &mut RunConfig, _spec: &RunSpec) {
         config.dsr = DsrConfig::for_task(config.task);
+        if config.algo.reads("sac", "target_divergence") {
+            // SPiRL's warm-up: 5000 transitions of its skill MDP (the SPiRL and Skill-Critic
+            // codes' n_warmup_steps).
+            config.sac.learning_starts = 5000;
+        }
+        if config.algo.reads("sac", "low_target_divergence") {
+            // Skill-Critic's high-level δ: its Fetch configs keep the code's default of 1.
+            config.sac.target_divergence = 1.0;
+        }
     }
 
     fn needs_skills(&self, _config: &RunConfig) -> bool {
@@ -33,6 +42,9 @@ impl RunSetup for Skill {
     }
 
     fn check_skills(&self, config: &RunConfig, meta: &SkillsMeta, errors: &mut Vec<FieldError>) {
+        if config.algo.reads("sac", "buffer_size") {
+            errors.extend(super::replay_errors(config, meta.latent_dim));
+        }
         if config.segment_steps as usize != meta.horizon {
             let what = if meta.is_multires() { "the longest horizon" } else { "the skill horizon H" };
             errors.push(FieldError {

@@ -165,7 +165,7 @@ class HostStatus(_message.Message):
     def __init__(self, name: _Optional[str] = ..., address: _Optional[str] = ..., run_id: _Optional[str] = ..., actors_offered: _Optional[int] = ..., actor_ids: _Optional[_Iterable[int]] = ..., connected: _Optional[bool] = ..., frames_relayed: _Optional[int] = ..., weights_sent: _Optional[int] = ..., connections: _Optional[int] = ..., frames_dropped: _Optional[int] = ..., last_drop: _Optional[str] = ...) -> None: ...
 
 class RunSpec(_message.Message):
-    __slots__ = ("task", "algo", "actors", "envs_per_actor", "epochs", "steps_per_epoch", "seed", "run_dir", "run_id", "segment_steps", "ppo", "variant", "skills", "dsr", "learner_threads", "actor_patience_s", "keep_checkpoints", "hippo", "env", "tensorboard_images", "max_actors", "dapg", "preset")
+    __slots__ = ("task", "algo", "actors", "envs_per_actor", "epochs", "steps_per_epoch", "seed", "run_dir", "run_id", "segment_steps", "ppo", "variant", "skills", "dsr", "learner_threads", "actor_patience_s", "keep_checkpoints", "hippo", "env", "tensorboard_images", "max_actors", "dapg", "preset", "sac")
     TASK_FIELD_NUMBER: _ClassVar[int]
     ALGO_FIELD_NUMBER: _ClassVar[int]
     ACTORS_FIELD_NUMBER: _ClassVar[int]
@@ -189,6 +189,7 @@ class RunSpec(_message.Message):
     MAX_ACTORS_FIELD_NUMBER: _ClassVar[int]
     DAPG_FIELD_NUMBER: _ClassVar[int]
     PRESET_FIELD_NUMBER: _ClassVar[int]
+    SAC_FIELD_NUMBER: _ClassVar[int]
     task: str
     algo: str
     actors: int
@@ -212,7 +213,8 @@ class RunSpec(_message.Message):
     max_actors: int
     dapg: DapgOverrides
     preset: str
-    def __init__(self, task: _Optional[str] = ..., algo: _Optional[str] = ..., actors: _Optional[int] = ..., envs_per_actor: _Optional[int] = ..., epochs: _Optional[int] = ..., steps_per_epoch: _Optional[int] = ..., seed: _Optional[int] = ..., run_dir: _Optional[str] = ..., run_id: _Optional[str] = ..., segment_steps: _Optional[int] = ..., ppo: _Optional[_Union[PpoOverrides, _Mapping]] = ..., variant: _Optional[str] = ..., skills: _Optional[str] = ..., dsr: _Optional[_Union[DsrOverrides, _Mapping]] = ..., learner_threads: _Optional[int] = ..., actor_patience_s: _Optional[float] = ..., keep_checkpoints: _Optional[int] = ..., hippo: _Optional[_Union[HippoOverrides, _Mapping]] = ..., env: _Optional[_Union[EnvOverrides, _Mapping]] = ..., tensorboard_images: _Optional[int] = ..., max_actors: _Optional[int] = ..., dapg: _Optional[_Union[DapgOverrides, _Mapping]] = ..., preset: _Optional[str] = ...) -> None: ...
+    sac: SacOverrides
+    def __init__(self, task: _Optional[str] = ..., algo: _Optional[str] = ..., actors: _Optional[int] = ..., envs_per_actor: _Optional[int] = ..., epochs: _Optional[int] = ..., steps_per_epoch: _Optional[int] = ..., seed: _Optional[int] = ..., run_dir: _Optional[str] = ..., run_id: _Optional[str] = ..., segment_steps: _Optional[int] = ..., ppo: _Optional[_Union[PpoOverrides, _Mapping]] = ..., variant: _Optional[str] = ..., skills: _Optional[str] = ..., dsr: _Optional[_Union[DsrOverrides, _Mapping]] = ..., learner_threads: _Optional[int] = ..., actor_patience_s: _Optional[float] = ..., keep_checkpoints: _Optional[int] = ..., hippo: _Optional[_Union[HippoOverrides, _Mapping]] = ..., env: _Optional[_Union[EnvOverrides, _Mapping]] = ..., tensorboard_images: _Optional[int] = ..., max_actors: _Optional[int] = ..., dapg: _Optional[_Union[DapgOverrides, _Mapping]] = ..., preset: _Optional[str] = ..., sac: _Optional[_Union[SacOverrides, _Mapping]] = ...) -> None: ...
 
 class EnvOverrides(_message.Message):
     __slots__ = ("table_friction", "object_friction", "object_density", "step_s", "substeps", "max_steps", "max_speed", "fingers_locked", "obs_noise", "randomize", "object_half", "ceiling")
@@ -369,6 +371,40 @@ class DapgOverrides(_message.Message):
     bc_weight: float
     bc_decay: float
     def __init__(self, bc_weight: _Optional[float] = ..., bc_decay: _Optional[float] = ...) -> None: ...
+
+class SacOverrides(_message.Message):
+    __slots__ = ("learning_rate", "gamma", "tau", "batch_size", "buffer_size", "learning_starts", "updates_per_step", "hidden", "target_entropy_per_dim", "init_alpha", "autotune", "target_divergence", "low_target_divergence", "low_log_std", "warm_start_epochs")
+    LEARNING_RATE_FIELD_NUMBER: _ClassVar[int]
+    GAMMA_FIELD_NUMBER: _ClassVar[int]
+    TAU_FIELD_NUMBER: _ClassVar[int]
+    BATCH_SIZE_FIELD_NUMBER: _ClassVar[int]
+    BUFFER_SIZE_FIELD_NUMBER: _ClassVar[int]
+    LEARNING_STARTS_FIELD_NUMBER: _ClassVar[int]
+    UPDATES_PER_STEP_FIELD_NUMBER: _ClassVar[int]
+    HIDDEN_FIELD_NUMBER: _ClassVar[int]
+    TARGET_ENTROPY_PER_DIM_FIELD_NUMBER: _ClassVar[int]
+    INIT_ALPHA_FIELD_NUMBER: _ClassVar[int]
+    AUTOTUNE_FIELD_NUMBER: _ClassVar[int]
+    TARGET_DIVERGENCE_FIELD_NUMBER: _ClassVar[int]
+    LOW_TARGET_DIVERGENCE_FIELD_NUMBER: _ClassVar[int]
+    LOW_LOG_STD_FIELD_NUMBER: _ClassVar[int]
+    WARM_START_EPOCHS_FIELD_NUMBER: _ClassVar[int]
+    learning_rate: float
+    gamma: float
+    tau: float
+    batch_size: int
+    buffer_size: int
+    learning_starts: int
+    updates_per_step: float
+    hidden: int
+    target_entropy_per_dim: float
+    init_alpha: float
+    autotune: bool
+    target_divergence: float
+    low_target_divergence: float
+    low_log_std: float
+    warm_start_epochs: int
+    def __init__(self, learning_rate: _Optional[float] = ..., gamma: _Optional[float] = ..., tau: _Optional[float] = ..., batch_size: _Optional[int] = ..., buffer_size: _Optional[int] = ..., learning_starts: _Optional[int] = ..., updates_per_step: _Optional[float] = ..., hidden: _Optional[int] = ..., target_entropy_per_dim: _Optional[float] = ..., init_alpha: _Optional[float] = ..., autotune: _Optional[bool] = ..., target_divergence: _Optional[float] = ..., low_target_divergence: _Optional[float] = ..., low_log_std: _Optional[float] = ..., warm_start_epochs: _Optional[int] = ...) -> None: ...
 
 class StartRunRequest(_message.Message):
     __slots__ = ("spec",)
