@@ -5,6 +5,15 @@ use std::sync::{Arc, Mutex};
 
 use crate::supervisor::RunHandle;
 
+/// Why [`Runs::reserve`] refused.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Refused {
+    /// The id is a run's, or a start's in progress.
+    Taken,
+    /// This many runs are running or starting: the limit.
+    Full(usize),
+}
+
 /// Every run of this coordinator, by id; `None` marks an id reserved by a start in progress.
 #[derive(Default)]
 pub struct Runs {
@@ -20,14 +29,20 @@ impl Runs {
         self.runs.lock().expect("runs lock").values().flatten().cloned().collect()
     }
 
-    /// Reserves `run_id` for a start; false if the id is taken.
-    pub fn reserve(&self, run_id: &str) -> bool {
+    /// Reserves `run_id` for a start if the id is free and fewer than `max_active` runs are
+    /// running or starting: one step under the table's lock, so starts at once can neither
+    /// take one id twice nor pass the limit together.
+    pub fn reserve(&self, run_id: &str, max_active: usize) -> Result<(), Refused> {
         let mut runs = self.runs.lock().expect("runs lock");
         if runs.contains_key(run_id) {
-            return false;
+            return Err(Refused::Taken);
+        }
+        let active = runs.values().filter(|run| run.as_ref().is_none_or(|run| !run.is_finished())).count();
+        if active >= max_active {
+            return Err(Refused::Full(active));
         }
         runs.insert(run_id.to_string(), None);
-        true
+        Ok(())
     }
 
     /// Fills a reservation with the launched run, and forgets the oldest finished runs
@@ -48,11 +63,6 @@ impl Runs {
     /// Forgets a finished run (before it is resumed under the same id).
     pub fn remove(&self, run_id: &str) {
         self.runs.lock().expect("runs lock").remove(run_id);
-    }
-
-    /// Runs running or being started (a reservation not yet filled counts).
-    pub fn active(&self) -> usize {
-        self.runs.lock().expect("runs lock").values().filter(|run| run.as_ref().is_none_or(|run| !run.is_finished())).count()
     }
 
     /// Drops a reservation whose launch failed.

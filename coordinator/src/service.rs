@@ -171,14 +171,28 @@ impl Coordinator {
     /// Refuses a start or resume past [`Limits::max_runs`], without
     /// [`Limits::min_free_bytes`] free under `run_dir`, or with a runs root past
     /// [`Limits::max_store_bytes`].
-    fn admit(&self, run_dir: &std::path::Path) -> Result<(), Status> {
-        let active = self.runs.active();
-        if active >= self.limits.max_runs {
-            return Err(Status::resource_exhausted(format!(
-                "max_runs = {}: {active} runs are running or starting; stop one or wait for one to end",
-                self.limits.max_runs
-            )));
+    /// Reserves `run_id` within `max_runs` (one atomic step, [`crate::runs::Runs::reserve`]),
+    /// then checks the run store for `run_dir`; a refusal leaves nothing reserved.
+    fn admit(&self, run_id: &str, run_dir: &std::path::Path, taken: &str) -> Result<(), Status> {
+        match self.runs.reserve(run_id, self.limits.max_runs) {
+            Ok(()) => {}
+            Err(crate::runs::Refused::Taken) => return Err(Status::already_exists(format!("run_id = {run_id:?}: {taken}"))),
+            Err(crate::runs::Refused::Full(active)) => {
+                return Err(Status::resource_exhausted(format!(
+                    "max_runs = {}: {active} runs are running or starting; stop one or wait for one to end",
+                    self.limits.max_runs
+                )));
+            }
         }
+        let store = self.check_store_for(run_dir);
+        if store.is_err() {
+            self.runs.release(run_id);
+        }
+        store
+    }
+
+    /// The store cap and the free space for a run in `run_dir`.
+    fn check_store_for(&self, run_dir: &std::path::Path) -> Result<(), Status> {
         self.check_store()?;
         match free_bytes(run_dir) {
             Ok(free) if free < self.limits.min_free_bytes => Err(Status::resource_exhausted(format!(
@@ -222,7 +236,8 @@ impl Coordinator {
                     continue;
                 }
             };
-            if !self.runs.reserve(&config.run_id) {
+            // Rediscovered runs are finished ones: no limit of running runs applies.
+            if self.runs.reserve(&config.run_id, usize::MAX).is_err() {
                 continue;
             }
             let removed = crate::cleanup::remove_run_resources(&config.run_id, &config.instance);
@@ -376,10 +391,7 @@ impl Control for Coordinator {
             .await
             .map_err(|e| Status::internal(format!("resolving the spec: {e}")))?
             .map_err(|e| Status::invalid_argument(e.to_string()))?;
-        self.admit(&config.run_dir)?;
-        if !self.runs.reserve(&config.run_id) {
-            return Err(Status::already_exists(format!("run_id = {:?}: a run with this id exists", config.run_id)));
-        }
+        self.admit(&config.run_id, &config.run_dir, "a run with this id exists")?;
         self.launch_reserved(config, false).await
     }
 
@@ -442,16 +454,13 @@ impl Control for Coordinator {
         if epoch >= config.epochs {
             return Err(Status::failed_precondition(format!("run {}: every one of its {} epochs is done", config.run_id, config.epochs)));
         }
-        self.admit(&run_dir)?;
         if let Some(existing) = self.runs.get(&config.run_id) {
             if !existing.is_finished() {
                 return Err(Status::already_exists(format!("run_id = {:?}: the run is still running", config.run_id)));
             }
             self.runs.remove(&config.run_id);
         }
-        if !self.runs.reserve(&config.run_id) {
-            return Err(Status::already_exists(format!("run_id = {:?}: the run is being started", config.run_id)));
-        }
+        self.admit(&config.run_id, &run_dir, "the run is being started")?;
         self.launch_reserved(config, true).await
     }
 

@@ -57,10 +57,14 @@ impl MetricsCsv {
             out.push_str(line);
             out.push('\n');
         }
-        // Rewritten by rename, so a failure here leaves the old file whole.
+        // Rewritten by rename, so a failure here leaves the old file whole; synced first,
+        // so a power cut after the rename does not leave it empty.
         let tmp = path.with_extension("csv.tmp");
-        std::fs::write(&tmp, out)?;
+        crate::checkpoint::write_synced(&tmp, out.as_bytes())?;
         std::fs::rename(&tmp, &path)?;
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            crate::checkpoint::sync_dir(dir)?;
+        }
         Ok(Self { path, columns: Some(columns) })
     }
 
@@ -89,7 +93,9 @@ impl MetricsCsv {
         let columns = self.columns.as_ref().expect("columns should be set with the header");
         let scalars = columns.iter().map(|c| report.scalars.get(c).map_or_else(String::new, |v| v.to_string()));
         let row: Vec<String> = fixed.into_iter().chain(scalars).collect();
-        writeln!(file, "{}", row.join(","))
+        writeln!(file, "{}", row.join(","))?;
+        // On disk before the epoch's checkpoint is taken: a resume from it finds its row.
+        file.sync_data()
     }
 }
 

@@ -787,6 +787,39 @@ async fn sigterm_or_sigint_of_praxis_serve_ends_every_run_process_and_leaves_no_
     }
 }
 
+/// 32 StartRun calls at once against `max_runs` = 1: exactly one run starts and the rest
+/// are refused naming the limit, since counting the runs and reserving the id are one step;
+/// the one started runs to its end.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn concurrent_starts_never_pass_max_runs() {
+    let limits = praxis_coordinator::Limits { max_runs: 1, ..Default::default() };
+    let server = TestServer::start_with_limits("max-runs-race", limits).await;
+    let client = server.client().await;
+    let calls: Vec<_> = (0..32)
+        .map(|i| {
+            let mut client = client.clone();
+            tokio::spawn(
+                async move { client.start_run(StartRunRequest { spec: Some(reach_spec(&format!("race-{i}"), 1, 1, 2048)) }).await },
+            )
+        })
+        .collect();
+    let mut started = Vec::new();
+    for call in calls {
+        match call.await.unwrap() {
+            Ok(status) => started.push(status.into_inner()),
+            Err(error) => {
+                assert_eq!(error.code(), Code::ResourceExhausted, "{error:?}");
+                assert!(error.message().starts_with("max_runs = 1: 1 runs are running or starting"), "{}", error.message());
+            }
+        }
+    }
+    assert_eq!(started.len(), 1, "exactly one of 32 starts: {:?}", started.iter().map(|s| &s.run_id).collect::<Vec<_>>());
+    let (_, status) = watch_to_end(&mut client.clone(), &started[0].run_id, |_| {}).await;
+    assert_eq!(status.state, RunState::Completed as i32, "{status:?}");
+    assert_nothing_left(&status);
+    server.shutdown().await;
+}
+
 /// Every stated bound of one coordinator is enforced, refused with RESOURCE_EXHAUSTED
 /// naming the limit, and frees its place again: concurrent runs, WatchRun streams per run,
 /// free space of the run store; an oversized request is refused by the decoder's limit.

@@ -1,11 +1,13 @@
 //! A learner killed right after a checkpoint's rename — the new folder in place, `latest`
-//! not yet naming it — leaves checkpoints that verify, and the run resumes from one.
-//! Its own test binary: the fault is set in the environment every learner here inherits.
+//! not yet naming it — leaves checkpoints that verify, and the run resumes from one; a
+//! coordinator killed while a resume rewrites `config.toml` leaves a run that is found
+//! again and resumes. Its own test binary: the learner's fault is set in the environment
+//! every in-process learner here inherits (the `praxis serve` processes drop it).
 
 mod common;
 
 use common::*;
-use praxis_proto::grpc::{ResumeRunRequest, RunState};
+use praxis_proto::grpc::{GetRunRequest, ResumeRunRequest, RunState, StopRunRequest};
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_learner_killed_right_after_a_checkpoint_rename_leaves_checkpoints_that_verify_and_resume() {
@@ -34,4 +36,63 @@ async fn a_learner_killed_right_after_a_checkpoint_rename_leaves_checkpoints_tha
     let (_, done) = watch_to_end(&mut client, &resumed.run_id, |_| {}).await;
     assert_eq!((done.state, done.epoch), (RunState::Completed as i32, 6), "{done:?}");
     server.shutdown().await;
+}
+
+/// A real `praxis serve` starts a run and stops it after 2 epochs; a second one, with the
+/// fault point set, is SIGKILLed by it while ResumeRun rewrites the run's `config.toml`
+/// (the new text synced, not yet renamed over the old); a third finds the run in its
+/// folder, resumes it, and it completes its epochs.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_coordinator_killed_during_a_resumes_config_rewrite_leaves_a_run_found_again_and_resumable() {
+    let runs = std::env::temp_dir().join(format!("praxis-config-rewrite-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&runs);
+    std::fs::create_dir_all(&runs).unwrap();
+    let (first, address) = serve_locally(&runs);
+    let mut first = KillOnDrop(first);
+    let mut client = connect(&address).await;
+    let status = start(&mut client, reach_spec("config-rewrite", 1, 8, 2048)).await;
+    let run_id = status.run_id.clone();
+    wait_for_status(&mut client, &run_id, "epoch 2", std::time::Duration::from_secs(300), |s| s.epoch >= 2).await;
+    client.stop_run(StopRunRequest { run_id: run_id.clone() }).await.unwrap();
+    wait_for_status(&mut client, &run_id, "the stop", std::time::Duration::from_secs(120), |s| s.state == RunState::Stopped as i32).await;
+    first.0.kill().unwrap();
+    first.0.wait().unwrap();
+    let config_path = runs.join(&run_id).join("config.toml");
+    let before = std::fs::read_to_string(&config_path).unwrap();
+
+    let (faulty, address) = serve_locally_with(&runs, &[("PRAXIS_FAULT_KILL_IN_CONFIG_REWRITE", "1")]);
+    let mut faulty = KillOnDrop(faulty);
+    let mut client = connect(&address).await;
+    let refused = client.resume_run(ResumeRunRequest { run_dir: run_id.clone(), actors: 0 }).await;
+    assert!(refused.is_err(), "the coordinator died in the rewrite: {refused:?}");
+    let exit = faulty.0.wait().unwrap();
+    assert_eq!(std::os::unix::process::ExitStatusExt::signal(&exit), Some(libc::SIGKILL), "{exit:?}");
+    assert_eq!(std::fs::read_to_string(&config_path).unwrap(), before, "the old config.toml is whole");
+    let leftovers: Vec<_> = std::fs::read_dir(runs.join(&run_id)).unwrap().flatten().map(|e| e.file_name()).collect();
+    assert!(
+        leftovers.iter().any(|n| n.to_string_lossy().starts_with("config.toml.tmp-")),
+        "the fault struck after the new text was written: {leftovers:?}"
+    );
+
+    let (third, address) = serve_locally(&runs);
+    let _third = KillOnDrop(third);
+    let mut client = connect(&address).await;
+    let found = client.get_run(GetRunRequest { run_id: run_id.clone() }).await.expect("the run is found again").into_inner();
+    assert!(found.state != RunState::Running as i32 && (2..8).contains(&found.epoch), "{found:?}");
+    let resumed = client.resume_run(ResumeRunRequest { run_dir: run_id.clone(), actors: 0 }).await.expect("the run resumes").into_inner();
+    let (_, done) = watch_to_end(&mut client, &resumed.run_id, |_| {}).await;
+    assert_eq!((done.state, done.epoch), (RunState::Completed as i32, 8), "{done:?}");
+    let leftovers: Vec<_> = std::fs::read_dir(runs.join(&run_id)).unwrap().flatten().map(|e| e.file_name()).collect();
+    assert!(!leftovers.iter().any(|n| n.to_string_lossy().starts_with("config.toml.tmp-")), "{leftovers:?}");
+    let _ = std::fs::remove_dir_all(&runs);
+}
+
+/// A `praxis serve` child killed and reaped when the test ends, also by a failed assertion.
+struct KillOnDrop(std::process::Child);
+
+impl Drop for KillOnDrop {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
 }

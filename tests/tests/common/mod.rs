@@ -60,15 +60,7 @@ impl TestServer {
 
     /// A client whose every call fails after [`CALL_DEADLINE`] instead of hanging the test.
     pub async fn client(&self) -> ControlClient<Channel> {
-        let deadline = Instant::now() + Duration::from_secs(10);
-        let endpoint = tonic::transport::Endpoint::from_shared(format!("http://{}", self.addr)).unwrap().timeout(CALL_DEADLINE);
-        loop {
-            match endpoint.connect().await.map(ControlClient::new) {
-                Ok(client) => return client,
-                Err(e) if Instant::now() > deadline => panic!("the coordinator at {} did not accept connections: {e}", self.addr),
-                Err(_) => tokio::time::sleep(Duration::from_millis(20)).await,
-            }
-        }
+        connect(&self.addr.to_string()).await
     }
 
     /// Stops the coordinator (its runs first); fails the test when that takes over a minute.
@@ -111,14 +103,32 @@ pub fn served_address(child: &mut std::process::Child) -> String {
 /// Starts the real `praxis serve` process on 127.0.0.1:0 with `runs` as its runs folder;
 /// returns the child and the address it serves on.
 pub fn serve_locally(runs: &Path) -> (std::process::Child, String) {
-    let mut child = std::process::Command::new(PRAXIS)
-        .args(["serve", "--bind", "127.0.0.1:0", "--runs-root"])
-        .arg(runs)
-        .stdout(std::process::Stdio::piped())
-        .spawn()
-        .expect("praxis serve starts");
+    serve_locally_with(runs, &[])
+}
+
+/// [`serve_locally`] with `env` set in the server's environment (a fault point's), and
+/// the test binary's own fault points removed from it.
+pub fn serve_locally_with(runs: &Path, env: &[(&str, &str)]) -> (std::process::Child, String) {
+    let mut command = std::process::Command::new(PRAXIS);
+    command.args(["serve", "--bind", "127.0.0.1:0", "--runs-root"]).arg(runs).stdout(std::process::Stdio::piped());
+    command.env_remove("PRAXIS_FAULT_KILL_AFTER_CHECKPOINT_RENAME").envs(env.iter().copied());
+    let mut child = command.spawn().expect("praxis serve starts");
     let address = served_address(&mut child);
     (child, address)
+}
+
+/// A client of the coordinator at `address` (host:port) whose every call fails after
+/// [`CALL_DEADLINE`]; retried for 10 s while the server comes up.
+pub async fn connect(address: &str) -> ControlClient<Channel> {
+    let deadline = Instant::now() + Duration::from_secs(10);
+    let endpoint = tonic::transport::Endpoint::from_shared(format!("http://{address}")).unwrap().timeout(CALL_DEADLINE);
+    loop {
+        match endpoint.connect().await.map(ControlClient::new) {
+            Ok(client) => return client,
+            Err(e) if Instant::now() > deadline => panic!("the coordinator at {address} did not accept connections: {e}"),
+            Err(_) => tokio::time::sleep(Duration::from_millis(20)).await,
+        }
+    }
 }
 
 /// [`wait_until`] for a condition that awaits (a gRPC call): polls it every 20 ms.
