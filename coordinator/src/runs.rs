@@ -60,6 +60,23 @@ impl Runs {
         }
     }
 
+    /// The table's handle of `handle`'s run if it has one, else `handle`, kept from now on
+    /// (a run found in its folder: every later call shares its handle, and so its
+    /// snapshot lock and its status read once), with finished runs past `keep_finished`
+    /// forgotten as [`Runs::fill`] does. A start in progress keeps its reservation.
+    pub fn adopt(&self, handle: Arc<RunHandle>, keep_finished: usize) -> Arc<RunHandle> {
+        {
+            let runs = self.runs.lock().expect("runs lock");
+            match runs.get(&handle.config.run_id) {
+                Some(Some(existing)) => return existing.clone(),
+                Some(None) => return handle,
+                None => {}
+            }
+        }
+        self.fill(handle.clone(), keep_finished);
+        handle
+    }
+
     /// Forgets a finished run (before it is resumed under the same id).
     pub fn remove(&self, run_id: &str) {
         self.runs.lock().expect("runs lock").remove(run_id);

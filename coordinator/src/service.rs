@@ -287,7 +287,9 @@ impl Coordinator {
         // A finished run forgotten from memory (max_finished_runs) is still in its folder.
         let dir = self.runs_root.join(run_id);
         match praxis_proto::config::RunConfig::load(&dir) {
-            Ok(config) if config.run_id == run_id => Ok(supervisor::discovered(config, &self.launch)),
+            Ok(config) if config.run_id == run_id => {
+                Ok(self.runs.adopt(supervisor::discovered(config, &self.launch), self.limits.max_finished_runs))
+            }
             _ => Err(Status::not_found(format!("run_id = {run_id:?}: no such run"))),
         }
     }

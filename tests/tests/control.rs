@@ -1026,6 +1026,46 @@ async fn finished_runs_past_the_limit_leave_memory_and_are_still_found_on_disk()
     server.shutdown().await;
 }
 
+/// 8 Checkpoint calls at once on a run found in its folder (forgotten from memory past
+/// `max_finished_runs`) against `max_snapshots_per_run` = 1: exactly one snapshot is made,
+/// since every call shares the one handle of the run, and so its snapshot lock.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn concurrent_checkpoints_of_a_run_found_on_disk_keep_to_max_snapshots_per_run() {
+    let limits = praxis_coordinator::Limits { max_finished_runs: 1, max_snapshots_per_run: 1, ..Default::default() };
+    let server = TestServer::start_with_limits("snapshot-race", limits).await;
+    let mut client = server.client().await;
+    let mut ids = Vec::new();
+    // A finished run leaves memory when a later start finds more than 1 finished.
+    for n in 0..3 {
+        let status = start(&mut client, reach_spec(&format!("snapshot-race-{n}"), 1, 1, 512)).await;
+        let (_, ended) = watch_to_end(&mut client, &status.run_id, |_| {}).await;
+        assert_eq!(ended.state, RunState::Completed as i32);
+        ids.push(status.run_id);
+    }
+    let listed: Vec<String> =
+        client.list_runs(praxis_proto::grpc::ListRunsRequest {}).await.unwrap().into_inner().runs.into_iter().map(|r| r.run_id).collect();
+    assert!(!listed.contains(&ids[0]), "the first run is only on disk: {listed:?}");
+    let calls: Vec<_> = (0..8)
+        .map(|i| {
+            let mut client = client.clone();
+            let request = praxis_proto::grpc::CheckpointRequest { run_id: ids[0].clone(), name: format!("snap-{i}") };
+            tokio::spawn(async move { client.checkpoint(request).await })
+        })
+        .collect();
+    let mut made = 0;
+    for call in calls {
+        match call.await.unwrap() {
+            Ok(_) => made += 1,
+            Err(error) => {
+                assert_eq!(error.code(), Code::ResourceExhausted, "{error:?}");
+                assert!(error.message().starts_with("max_snapshots_per_run = 1: "), "{}", error.message());
+            }
+        }
+    }
+    assert_eq!(made, 1, "one snapshot of 8 concurrent calls");
+    server.shutdown().await;
+}
+
 /// The sweep of a run id's shared-memory files leaves them while any node of them is alive:
 /// a second coordinator on the machine starting a run of the same id (its launch sweeps
 /// the id's leftovers) does not take the live segments of the first one's run.

@@ -17,6 +17,7 @@ use tracing::{info, warn};
 
 use crate::cleanup;
 
+mod config_file;
 mod hosts;
 pub use crate::process::SuperviseError;
 use crate::process::{command, describe_exit, open_pidfd, rand_suffix, random_instance, signal_child, spawn, spawn_actor};
@@ -497,7 +498,7 @@ async fn start(mut config: RunConfig, launch: &LaunchConfig, resume: bool) -> Re
         return Err(SuperviseError::Io { path: logs, source: std::io::Error::other("a symlink, not the run's own folder") });
     }
     let config_path = run_dir.join("config.toml");
-    match write_config(&run_dir, &config.to_toml(), resume) {
+    match config_file::write_config(&run_dir, &config.to_toml(), resume) {
         Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists && !resume => return Err(SuperviseError::RunDirInUse(run_dir)),
         other => other.map_err(io(&config_path))?,
     }
@@ -538,59 +539,6 @@ async fn start(mut config: RunConfig, launch: &LaunchConfig, resume: bool) -> Re
         actors.into_iter().enumerate().map(|(i, child)| tokio::spawn(watch_actor(handle.clone(), i + 1, child))).collect();
     tokio::spawn(watch_learner(handle.clone(), learner, reports, actor_tasks));
     Ok(handle)
-}
-
-/// Writes `config.toml` of `run_dir` durably: the text goes to a temporary file of its own
-/// (created exclusively, owner-only, no link followed), is synced, and then replaces the
-/// old one by rename (a resume) or is linked into place only if there is none (a fresh
-/// run: two starts on one folder never both succeed, the loser gets `AlreadyExists`);
-/// the folder is synced last. A crash at any point leaves the old file or the new one
-/// whole, never a cut one.
-fn write_config(run_dir: &Path, text: &str, resume: bool) -> std::io::Result<()> {
-    use std::io::Write;
-    use std::os::unix::fs::OpenOptionsExt;
-    let path = run_dir.join("config.toml");
-    if resume {
-        // What a rewrite killed before its rename left (a run resumes one launch at a time).
-        for entry in std::fs::read_dir(run_dir)?.flatten() {
-            if entry.file_name().to_str().is_some_and(|n| n.starts_with("config.toml.tmp-")) {
-                let _ = std::fs::remove_file(entry.path());
-            }
-        }
-    }
-    let tmp = run_dir.join(format!("config.toml.tmp-{}-{:x}", std::process::id(), rand_suffix()));
-    let written = (|| {
-        let mut file = std::fs::OpenOptions::new().write(true).create_new(true).mode(0o600).custom_flags(libc::O_NOFOLLOW).open(&tmp)?;
-        file.write_all(text.as_bytes())?;
-        file.sync_all()?;
-        config_fault_point(resume);
-        if resume {
-            return std::fs::rename(&tmp, &path);
-        }
-        match std::fs::hard_link(&tmp, &path) {
-            // A file system without hard links: created in place, still exclusively.
-            Err(e) if e.kind() != std::io::ErrorKind::AlreadyExists => {
-                let mut file =
-                    std::fs::OpenOptions::new().write(true).create_new(true).mode(0o600).custom_flags(libc::O_NOFOLLOW).open(&path)?;
-                file.write_all(text.as_bytes())?;
-                file.sync_all()
-            }
-            linked => linked,
-        }
-    })();
-    let _ = std::fs::remove_file(&tmp);
-    written?;
-    praxis_proto::checkpoint::sync_dir(run_dir)
-}
-
-/// The durability test's fault: with `PRAXIS_FAULT_KILL_IN_CONFIG_REWRITE=1` the
-/// coordinator SIGKILLs itself while a resume rewrites `config.toml`, after the new text
-/// is on disk and before it replaces the old.
-fn config_fault_point(resume: bool) {
-    if resume && std::env::var("PRAXIS_FAULT_KILL_IN_CONFIG_REWRITE").is_ok_and(|v| v == "1") {
-        // SAFETY: kill(2) of this process; it does not return.
-        unsafe { libc::kill(libc::getpid(), libc::SIGKILL) };
-    }
 }
 
 async fn read_reports(handle: Arc<RunHandle>, stdout: BufReader<tokio::process::ChildStdout>) {
