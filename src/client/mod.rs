@@ -555,9 +555,17 @@ fn server_access(args: &ServeArgs) -> anyhow::Result<praxis_coordinator::server:
     Ok(praxis_coordinator::server::Access { token, hosts, tls })
 }
 
+/// What `praxis serve` prints on stderr when it serves without a token.
+pub const TOKENLESS_WARNING: &str = "warning: serving without a token: every user of this machine can start, stop and read every run \
+     (--token-file FILE or PRAXIS_TOKEN sets one; --require-token refuses to start without)";
+
 /// `praxis serve`.
 pub async fn serve(args: ServeArgs) -> anyhow::Result<()> {
     let access = server_access(&args)?;
+    if access.token.is_none() {
+        // Loopback is every local user's: say so before serving (no token, no check).
+        eprintln!("{TOKENLESS_WARNING}");
+    }
     let listener = TcpListener::bind(args.bind).await.with_context(|| format!("binding {}", args.bind))?;
     let exe = std::env::current_exe().context("finding the praxis executable")?;
     // The first stdout line says where it serves (useful with --bind 127.0.0.1:0).

@@ -352,3 +352,31 @@ async fn a_runs_processes_do_not_inherit_the_admin_token() {
     }
     admin.stop_run(praxis_proto::grpc::StopRunRequest { run_id: run.run_id }).await.unwrap();
 }
+
+/// `praxis serve` on loopback without a token says on stderr, before it serves, that every
+/// user of the machine can control its runs; with a token it does not.
+#[test]
+fn a_tokenless_loopback_server_warns_that_every_local_user_can_control_it() {
+    for (token, warns) in [(None, true), (Some(ADMIN), false)] {
+        let root = std::env::temp_dir().join(format!("praxis-access-tokenless-{warns}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        let mut command = Command::new(PRAXIS);
+        command.args(["serve", "--bind", "127.0.0.1:0", "--runs-root"]).arg(&root).stdout(Stdio::piped()).stderr(Stdio::piped());
+        command.env_remove("PRAXIS_TOKEN");
+        if let Some(token) = token {
+            command.env("PRAXIS_TOKEN", token);
+        }
+        let mut child = command.spawn().unwrap();
+        // Its first stdout line comes after the warning.
+        let _address = served_address(&mut child);
+        child.kill().unwrap();
+        let output = child.wait_with_output().unwrap();
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert_eq!(
+            stderr.contains("serving without a token: every user of this machine can start, stop and read every run"),
+            warns,
+            "{stderr}"
+        );
+        let _ = std::fs::remove_dir_all(&root);
+    }
+}
