@@ -21,7 +21,7 @@
 //! segments of another version than the epoch's, `wire/wrong_version_accepted`),
 //! `steps_mismatch_epochs` (epochs whose accepted steps are fewer than the actors' markers
 //! report, or whose total does not continue the previous epoch's), `shm_left` (the run's
-//! iceoryx2 files in /dev/shm and /tmp/iceoryx2) and `orphans` (processes naming the run's
+//! iceoryx2 files in /dev/shm and the iceoryx2 root) and `orphans` (processes naming the run's
 //! folder).
 
 use std::collections::BTreeMap;

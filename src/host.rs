@@ -48,8 +48,9 @@ pub struct HostArgs {
     /// This host's name ([a-z0-9-], at most 63) [default: the machine's host name].
     #[arg(long)]
     pub name: Option<String>,
-    /// Where the host keeps each run's config, skills file and actor logs
-    /// [default: /tmp/praxis-host-<name>].
+    /// Where the host keeps each run's config, skills file and actor logs: a folder of
+    /// this user's alone (made owner-only if missing) [default: a fresh one,
+    /// /tmp/praxis-host-<name>-<8 hex>].
     #[arg(long)]
     pub work_dir: Option<PathBuf>,
     /// File holding the bearer token — the host's own credential, or the admin token
@@ -129,8 +130,8 @@ pub async fn run(args: HostArgs) -> anyhow::Result<()> {
         ActorCount::Auto => std::thread::available_parallelism().map_or(1, |n| n.get() as u32),
     };
     let auth = Auth { token: bearer(&args)?, tls_ca: args.tls_ca.clone().or_else(crate::client::tls_ca_from_env) };
-    let work_dir = args.work_dir.clone().unwrap_or_else(|| PathBuf::from(format!("/tmp/praxis-host-{name}")));
-    std::fs::create_dir_all(&work_dir).with_context(|| format!("--work-dir {}", work_dir.display()))?;
+    let work_dir = work_folder(args.work_dir.as_deref(), &name)?;
+    private_subfolder(&work_dir.join("logs"))?;
     let exe = std::env::current_exe().context("locating the praxis executable")?;
     let hello = HostHello {
         name: name.clone(),
@@ -145,7 +146,7 @@ pub async fn run(args: HostArgs) -> anyhow::Result<()> {
     let mut served = 0u32;
     let mut backoff = BACKOFF_MIN;
     let mut connection = 0u32;
-    info!(name, actors, coordinator = args.coordinator, "actor host starting");
+    info!(name, actors, coordinator = args.coordinator, work_dir = %work_dir.display(), "actor host starting");
     loop {
         connection += 1;
         let session = serve(&args.coordinator, &hello, &auth, &work_dir, &exe, connection, &stop);
@@ -327,6 +328,52 @@ struct LocalRun {
     config: RunConfig,
 }
 
+/// The host's work folder. `--work-dir` is made owner-only if it is missing, and must be a
+/// folder only this user can change (no link planted in its place); the default is a fresh
+/// folder in the temporary directory, created exclusively, so nothing another user planted
+/// there beforehand is ever written through.
+fn work_folder(given: Option<&Path>, name: &str) -> anyhow::Result<PathBuf> {
+    use std::os::unix::fs::DirBuilderExt;
+    // SAFETY: geteuid has no preconditions and cannot fail.
+    let uid = unsafe { libc::geteuid() };
+    if let Some(dir) = given {
+        match std::fs::DirBuilder::new().mode(0o700).create(dir) {
+            Err(e) if e.kind() != std::io::ErrorKind::AlreadyExists => bail!("--work-dir {}: {e}", dir.display()),
+            _ => {}
+        }
+        services::check_private_folder(dir, uid).map_err(|why| anyhow::anyhow!("--work-dir {}: {why}", dir.display()))?;
+        return Ok(dir.to_path_buf());
+    }
+    for _ in 0..16 {
+        let dir = std::env::temp_dir().join(format!("praxis-host-{name}-{}", praxis_coordinator::process::random_instance()));
+        match std::fs::DirBuilder::new().mode(0o700).create(&dir) {
+            Ok(()) => return Ok(dir),
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
+            Err(e) => bail!("creating the work folder {}: {e}", dir.display()),
+        }
+    }
+    bail!("no fresh work folder in {} after 16 tries: pass --work-dir", std::env::temp_dir().display())
+}
+
+/// `dir` inside the private work folder: created owner-only if missing, and refused if
+/// it is anything but a folder of this user's (a link planted in its place among them).
+fn private_subfolder(dir: &Path) -> anyhow::Result<()> {
+    use std::os::unix::fs::DirBuilderExt;
+    match std::fs::DirBuilder::new().mode(0o700).create(dir) {
+        Err(e) if e.kind() != std::io::ErrorKind::AlreadyExists => bail!("creating {}: {e}", dir.display()),
+        _ => {}
+    }
+    // SAFETY: geteuid has no preconditions and cannot fail.
+    services::check_private_folder(dir, unsafe { libc::geteuid() }).map_err(|why| anyhow::anyhow!("{}: {why}", dir.display()))
+}
+
+/// Writes `bytes` to `path`, owner-only, never through a link planted there.
+fn write_private(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
+    use std::io::Write;
+    let mut file = praxis_coordinator::process::create_nofollow(path).with_context(|| format!("writing {}", path.display()))?;
+    file.write_all(bytes).with_context(|| format!("writing {}", path.display()))
+}
+
 /// 8 hex digits of a hash of `text` (FNV-1a).
 fn hex8(text: &str) -> String {
     let hash = text.bytes().fold(0x811c_9dc5u32, |h, b| (h ^ u32::from(b)).wrapping_mul(0x0100_0193));
@@ -348,16 +395,16 @@ impl LocalRun {
         let suffix = hex8(&format!("{name}/{connection}/{}", std::process::id()));
         config.instance = format!("{}{}", &config.instance[..config.instance.len().min(8)], suffix);
         let dir = work_dir.join(format!("{}-{}", config.run_id, config.instance));
-        std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
-        std::fs::create_dir_all(work_dir.join("logs")).with_context(|| format!("creating {}/logs", work_dir.display()))?;
+        private_subfolder(&dir)?;
+        private_subfolder(&work_dir.join("logs"))?;
         if !welcome.skills.is_empty() {
             let skills = dir.join("skills.bin");
-            std::fs::write(&skills, &welcome.skills).with_context(|| format!("writing {}", skills.display()))?;
+            write_private(&skills, &welcome.skills)?;
             config.skills = skills;
         }
         config.run_dir = dir.clone();
         config.validate().map_err(|e| anyhow::anyhow!("the run's config on this host: {e}"))?;
-        std::fs::write(dir.join("config.toml"), config.to_toml()).with_context(|| format!("writing {}", dir.display()))?;
+        write_private(&dir.join("config.toml"), config.to_toml().as_bytes())?;
         Ok(Self { config })
     }
 }
@@ -496,7 +543,8 @@ impl Actors {
 
     /// Starts the actor; its pid and a pidfd opened before its wait task can reap it.
     fn spawn(&mut self, actor_id: u32, incarnation: u32) -> std::io::Result<(u32, Option<std::os::fd::OwnedFd>)> {
-        let log = std::fs::File::create(self.logs.join(format!("{}-actor-{actor_id}.{incarnation}.log", self.instance)))?;
+        let log =
+            praxis_coordinator::process::create_nofollow(&self.logs.join(format!("{}-actor-{actor_id}.{incarnation}.log", self.instance)))?;
         let mut command = tokio::process::Command::new(&self.exe);
         command
             .env_remove("PRAXIS_TOKEN")

@@ -14,7 +14,7 @@ use iceoryx2::prelude::*;
 use praxis_proto::services;
 use tracing::{debug, warn};
 
-pub use praxis_proto::services::{ICEORYX2_ROOT, SHM_ROOT, run_files};
+pub use praxis_proto::services::{SHM_ROOT, iceoryx2_root, run_files};
 
 /// How long a run's supervision waits for one blocking cleanup (iceoryx2's dead-node
 /// cleanup, a sweep, a relay thread's end) before it goes on without it.
@@ -99,12 +99,13 @@ pub fn remove_ended_run_resources(run_id: &str, instance: &str) -> Vec<PathBuf> 
 /// Removes the launch's remaining files (and dead nodes' emptied folders).
 fn sweep(run_id: &str, instance: &str, nodes: usize) -> Vec<PathBuf> {
     let swept = leftover_files(run_id, instance);
+    let nodes_dir = iceoryx2_root().join("nodes");
     for path in &swept {
         if let Err(e) = std::fs::remove_file(path) {
             warn!(run_id, path = %path.display(), error = %e, "could not remove a leftover file");
         }
         // A dead node's folder (named by node id) goes once empty; remove_dir refuses otherwise.
-        if let Some(parent) = path.parent().filter(|p| p.parent() == Some(&Path::new(ICEORYX2_ROOT).join("nodes"))) {
+        if let Some(parent) = path.parent().filter(|p| p.parent() == Some(nodes_dir.as_path())) {
             let _ = std::fs::remove_dir(parent);
         }
     }

@@ -23,6 +23,11 @@ pub enum HostIdentity {
     Fleet(usize),
 }
 
+/// The host names that have a credential of their own (`NAME TOKEN` lines): a fleet
+/// credential may not join under one, so it never takes a named host's slot.
+#[derive(Clone, Debug, Default)]
+pub struct NamedHosts(pub Arc<std::collections::BTreeSet<String>>);
+
 /// One host of a run, as the coordinator keeps it.
 #[derive(Debug)]
 pub struct HostSlot {
@@ -102,6 +107,42 @@ pub(crate) struct Session {
     pub(crate) assign: watch::Receiver<Vec<(u32, u32)>>,
     pub(crate) counters: Arc<Counters>,
     pub(crate) relay: Arc<crate::relay::Relay>,
+}
+
+/// What the learner of `config`'s run takes as a frame ([`praxis_proto::frame::decode`]).
+fn expected_frames(config: &praxis_proto::config::RunConfig) -> Result<praxis_proto::frame::Expect, String> {
+    let shape = praxis_policy::acting::RunShape::of(config)?;
+    let task = config.task_info();
+    let layout = praxis_proto::frame::SegmentLayout { obs_dim: task.obs_dim, act_dim: task.act_dim, aux_dim: shape.aux_dim() };
+    Ok(praxis_proto::frame::Expect {
+        run_tag: praxis_proto::ids::run_tag(&config.run_id),
+        layout,
+        bounds: config.frame_bounds(layout),
+        max_steps: shape.segment_steps(),
+        max_actors: config.fleet_limit(),
+        max_state_bytes: config.actor_state_shape().max_bytes(),
+    })
+}
+
+/// What every Join of a run sends and checks by: read once per run.
+pub struct JoinKit {
+    /// The frames the learner takes.
+    pub expect: praxis_proto::frame::Expect,
+    /// The run's skills file (empty for a run without one), for the Welcome.
+    pub skills: Vec<u8>,
+}
+
+impl JoinKit {
+    pub(crate) fn of(config: &praxis_proto::config::RunConfig) -> Result<Self, String> {
+        let expect = expected_frames(config)?;
+        let skills = if config.skills.as_os_str().is_empty() {
+            Vec::new()
+        } else {
+            // Bounded and checked as the coordinator read it at the run's start.
+            praxis_proto::skills::SkillsFile::read(&config.skills).map_err(|e| format!("the run's skills file: {e}"))?.into_bytes()
+        };
+        Ok(Self { expect, skills })
+    }
 }
 
 #[cfg(test)]

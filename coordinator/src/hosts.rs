@@ -80,57 +80,153 @@ pub fn validate_hello(hello: &HostHello) -> Result<(), Status> {
     Ok(())
 }
 
-/// What the learner of `config`'s run takes as a frame ([`praxis_proto::frame::decode`]).
-fn expected_frames(config: &praxis_proto::config::RunConfig) -> Result<praxis_proto::frame::Expect, String> {
-    let shape = praxis_policy::acting::RunShape::of(config)?;
-    let task = config.task_info();
-    Ok(praxis_proto::frame::Expect {
-        run_tag: praxis_proto::ids::run_tag(&config.run_id),
-        layout: praxis_proto::frame::SegmentLayout { obs_dim: task.obs_dim, act_dim: task.act_dim, aux_dim: shape.aux_dim() },
-        max_steps: shape.segment_steps(),
-        max_actors: config.fleet_limit(),
-        max_state_bytes: config.actor_state_shape().max_bytes(),
-    })
+/// The run's config as a host gets it: the server's folders are not the host's business,
+/// so the run folder and the skills file are named by placeholders (the host puts both in
+/// its own work folder).
+pub fn welcome_config(config: &praxis_proto::config::RunConfig) -> praxis_proto::config::RunConfig {
+    let mut shared = config.clone();
+    shared.run_dir = std::path::PathBuf::from(&config.run_id);
+    if !shared.skills.as_os_str().is_empty() {
+        shared.skills = std::path::PathBuf::from("skills.bin");
+    }
+    shared
 }
 
-/// The env steps one actor's segments may carry under one weight version: the whole
-/// epoch's (an actor's quota is a share of it), plus one segment per env in flight.
-pub fn max_actor_steps(config: &praxis_proto::config::RunConfig) -> u64 {
-    config.steps_per_epoch + u64::from(config.envs_per_actor) * u64::from(config.segment_steps)
+/// The env steps one actor process may send under one weight version past its quota (the
+/// weights' `quota_env_steps`): one segment per env, as a segment that began before the
+/// quota was reached ends after it.
+pub fn quota_slack(config: &praxis_proto::config::RunConfig) -> u64 {
+    u64::from(config.envs_per_actor) * u64::from(config.segment_steps)
 }
 
-/// Why a host's frame is not relayed: it does not decode as the learner would take it,
-/// names an actor the host was not assigned, or goes past its actor's env steps for the
-/// weight version (`steps`: per (actor, version), what was relayed so far).
+/// The weight version the run's hosts act in now (the newest the relay handed out) and
+/// its per-actor quota; `None` before the first.
+fn current_version(relay: &crate::relay::Relay) -> Option<(u64, u64)> {
+    let latest = relay.weights.borrow().clone()?;
+    let header = praxis_proto::weights::WeightsHeader::from_le_bytes(&latest.header).ok()?;
+    Some((header.policy_version, header.quota_env_steps))
+}
+
+/// What a host's frames may still carry under the current weight version: per (actor,
+/// incarnation), the env steps and markers relayed so far.
+struct Budget {
+    version: u64,
+    sent: BTreeMap<(u32, u64), (u64, u32)>,
+    /// [`quota_slack`] of the run.
+    slack: u64,
+}
+
+/// Whether a host's frame is relayed (`Ok(true)`), passed over as no fault of the host's
+/// (`Ok(false)`: of an earlier version, an earlier incarnation, or an actor taken from it
+/// since), or dropped and counted (`Err`, why): it does not decode as the learner would
+/// take it; names an actor, an incarnation or a version the run did not give the host;
+/// or goes past its actor's quota for the version (one marker, and the quota's env steps
+/// plus [`quota_slack`]).
 fn judge_frame(
     header: &SegmentHeader,
     payload: &[u8],
     expect: &praxis_proto::frame::Expect,
-    assigned: &BTreeSet<u32>,
-    steps: &mut BTreeMap<(u32, u64), u64>,
-    max_steps: u64,
-) -> Result<(), String> {
-    praxis_proto::frame::decode(header, payload, expect).map_err(|e| format!("malformed: {e}"))?;
-    if !assigned.contains(&header.actor_id) {
+    assigned: &BTreeMap<u32, u32>,
+    retired: &BTreeSet<u32>,
+    current: Option<(u64, u64)>,
+    budget: &mut Budget,
+) -> Result<bool, String> {
+    use praxis_proto::frame::Frame;
+    let frame = praxis_proto::frame::decode(header, payload, expect).map_err(|e| format!("malformed: {e}"))?;
+    let Some(&incarnation) = assigned.get(&header.actor_id) else {
+        if retired.contains(&header.actor_id) {
+            return Ok(false);
+        }
         return Err(format!("actor {} is not one of the host's", header.actor_id));
+    };
+    let (claimed, steps, marker) = match &frame {
+        Frame::Segment(segment) => (praxis_proto::ids::episode::incarnation(segment.episode_id), u64::from(header.steps), 0),
+        Frame::EndOfEpoch { incarnation, .. } => (*incarnation, 0, 1),
+    };
+    if claimed < u64::from(incarnation) {
+        return Ok(false);
     }
-    let sent = steps.entry((header.actor_id, header.policy_version)).or_insert(0);
-    if *sent + u64::from(header.steps) > max_steps {
-        return Err(format!("actor {} sent more than {max_steps} env steps under version {}", header.actor_id, header.policy_version));
+    if claimed > u64::from(incarnation) {
+        return Err(format!("actor {} claims incarnation {claimed}; the run assigned {incarnation}", header.actor_id));
     }
-    *sent += u64::from(header.steps);
-    Ok(())
+    let Some((version, quota)) = current else {
+        return Err(format!("version {}: the run has handed out no weights yet", header.policy_version));
+    };
+    if header.policy_version < version {
+        return Ok(false);
+    }
+    if header.policy_version > version {
+        return Err(format!("version {}: the run's current version is {version}", header.policy_version));
+    }
+    if budget.version != version {
+        (budget.version, budget.sent) = (version, BTreeMap::new());
+    }
+    let max_steps = quota + budget.slack;
+    let sent = budget.sent.entry((header.actor_id, claimed)).or_insert((0, 0));
+    if sent.0 + steps > max_steps || sent.1 + marker > 1 {
+        return Err(format!(
+            "actor {} went past its quota of {max_steps} env steps and one marker under version {version}",
+            header.actor_id
+        ));
+    }
+    *sent = (sent.0 + steps, sent.1 + marker);
+    Ok(true)
+}
+
+/// Joins of a running run a coordinator takes in one second, over all hosts: past it a
+/// Join is answered RESOURCE_EXHAUSTED, which a host retries after its backoff.
+pub const MAX_JOINS_PER_SECOND: u32 = 32;
+
+/// A host's batch judged frame by frame ([`judge_frame`]): the frames to relay, and why
+/// each dropped one was (in order). A frame the learner would not take is dropped here,
+/// before it reaches the relay's shared memory: no host can stop the relay, or make the
+/// learner hold more than its actors' quota.
+fn judge_batch(
+    frames: Vec<praxis_proto::grpc::RelayedFrame>,
+    expect: &praxis_proto::frame::Expect,
+    assigned: &BTreeMap<u32, u32>,
+    retired: &BTreeSet<u32>,
+    current: Option<(u64, u64)>,
+    budget: &mut Budget,
+) -> (Vec<(SegmentHeader, Vec<u8>)>, Vec<String>) {
+    let (mut relayed, mut drops) = (Vec::with_capacity(frames.len()), Vec::new());
+    for frame in frames {
+        let judged = SegmentHeader::from_le_bytes(&frame.header).map_err(|e| format!("malformed header: {e}")).and_then(|header| {
+            judge_frame(&header, &frame.payload, expect, assigned, retired, current, budget).map(|relay| relay.then_some(header))
+        });
+        match judged {
+            Ok(Some(header)) => relayed.push((header, frame.payload)),
+            Ok(None) => {}
+            Err(why) => drops.push(why),
+        }
+    }
+    (relayed, drops)
 }
 
 /// The `praxis.v1.Hosts` service of a coordinator.
 #[derive(Clone)]
 pub struct HostService {
     coordinator: crate::Coordinator,
+    /// The current second's start and the Joins taken in it.
+    joins: Arc<std::sync::Mutex<(std::time::Instant, u32)>>,
 }
 
 impl HostService {
     pub fn new(coordinator: crate::Coordinator) -> Self {
-        Self { coordinator }
+        Self { coordinator, joins: Arc::new(std::sync::Mutex::new((std::time::Instant::now(), 0))) }
+    }
+
+    /// Takes one of the second's [`MAX_JOINS_PER_SECOND`] Joins.
+    fn admit_join(&self) -> Result<(), Status> {
+        let mut joins = self.joins.lock().expect("join counter lock");
+        if joins.0.elapsed() >= Duration::from_secs(1) {
+            *joins = (std::time::Instant::now(), 0);
+        }
+        if joins.1 >= MAX_JOINS_PER_SECOND {
+            return Err(Status::resource_exhausted(format!("joins: {MAX_JOINS_PER_SECOND} a second at most; the host retries")));
+        }
+        joins.1 += 1;
+        Ok(())
     }
 
     /// The run `run_id`, or the newest running one.
@@ -160,6 +256,7 @@ impl Hosts for HostService {
     async fn join(&self, request: Request<Streaming<HostMessage>>) -> Result<Response<CommandStream>, Status> {
         let address = request.remote_addr().map_or_else(|| "unknown".to_string(), |a| a.to_string());
         let who = request.extensions().get::<crate::host_slot::HostIdentity>().cloned().unwrap_or(crate::host_slot::HostIdentity::Admin);
+        let request_named = request.extensions().get::<crate::host_slot::NamedHosts>().cloned().unwrap_or_default();
         let mut inbound = request.into_inner();
         let hello = match tokio::time::timeout(HELLO_TIMEOUT, inbound.message()).await {
             Ok(Ok(Some(HostMessage { message: Some(host_message::Message::Hello(hello)) }))) => hello,
@@ -177,23 +274,33 @@ impl Hosts for HostService {
                 hello.name
             )));
         }
+        if let crate::host_slot::HostIdentity::Fleet(_) = &who
+            && request_named.0.contains(&hello.name)
+        {
+            return Err(Status::permission_denied(format!(
+                "name = {:?}: that host has a credential of its own; a fleet credential joins under another name",
+                hello.name
+            )));
+        }
         let run = self.pick_run(&hello.run_id)?;
+        self.admit_join()?;
         // The frames the learner will take, as it judges them (the shape may read the
-        // skills file), and the skills file for the Welcome: off the async runtime.
-        let config = run.config.clone();
-        let (expect, skills) = tokio::task::spawn_blocking(move || {
-            let expect = expected_frames(&config)?;
-            let skills = if config.skills.as_os_str().is_empty() {
-                Vec::new()
-            } else {
-                // Bounded and checked as the coordinator read it at the run's start.
-                praxis_proto::skills::SkillsFile::read(&config.skills).map_err(|e| format!("the run's skills file: {e}"))?.into_bytes()
-            };
-            Ok::<_, String>((expect, skills))
-        })
-        .await
-        .map_err(|e| Status::internal(e.to_string()))?
-        .map_err(Status::internal)?;
+        // skills file), and the skills file for the Welcome: once per run, off the runtime.
+        let kit = run
+            .joining
+            .get_or_try_init(|| {
+                let config = run.config.clone();
+                async move {
+                    tokio::task::spawn_blocking(move || crate::host_slot::JoinKit::of(&config))
+                        .await
+                        .map_err(|e| Status::internal(e.to_string()))?
+                        .map(Arc::new)
+                        .map_err(Status::internal)
+                }
+            })
+            .await?
+            .clone();
+        let expect = kit.expect;
         let session = run.attach_host(&hello, address.clone(), &who).map_err(|status| {
             // The newest run ended between the pick and the attach: the host waits for the
             // next one. A host that named its run is told it is over.
@@ -206,8 +313,8 @@ impl Hosts for HostService {
         run.event(format!("host {} joined from {address} with {} actors", hello.name, hello.actors));
         let welcome = HostWelcome {
             run_id: run.config.run_id.clone(),
-            config_toml: run.config.to_toml(),
-            skills,
+            config_toml: welcome_config(&run.config).to_toml(),
+            skills: kit.skills.clone(),
             host_timeout_ms: HOST_TIMEOUT.as_millis() as u32,
         };
         let (tx, rx) = mpsc::channel(16);
@@ -235,7 +342,7 @@ async fn serve_host(
     let mut assign = session.assign.clone();
     let mut weights = session.relay.weights.clone();
     weights.mark_changed();
-    let mut ids: BTreeSet<u32> = BTreeSet::new();
+    let mut ids: BTreeMap<u32, u32> = BTreeMap::new();
     // The ids the host held until its last assignment: its frames of them that were on the
     // stream when the assignment changed are not relayed, and are no fault of the host's.
     let mut retired: BTreeSet<u32> = BTreeSet::new();
@@ -246,8 +353,7 @@ async fn serve_host(
         let _ = ending.wait_for(|ended| *ended).await.is_ok();
     };
     tokio::pin!(done);
-    let mut steps: BTreeMap<(u32, u64), u64> = BTreeMap::new();
-    let max_steps = max_actor_steps(&run.config);
+    let mut budget = Budget { version: 0, sent: BTreeMap::new(), slack: quota_slack(&run.config) };
     loop {
         tokio::select! {
             message = tokio::time::timeout_at(last_heard + HOST_TIMEOUT, inbound.message()) => {
@@ -263,37 +369,32 @@ async fn serve_host(
                         if batch.frames.len() > MAX_BATCH_FRAMES {
                             return format!("frames: a batch of {} frames, more than {MAX_BATCH_FRAMES}", batch.frames.len());
                         }
-                        let mut relayed = Vec::with_capacity(batch.frames.len());
-                        for frame in batch.frames {
-                            // A frame the learner would not take is dropped and counted here,
-                            // before it reaches the relay's shared memory: no host can stop the
-                            // relay, or make the learner hold more than an epoch's steps of it.
-                            let judged = SegmentHeader::from_le_bytes(&frame.header)
-                                .map_err(|e| format!("malformed header: {e}"))
-                                .and_then(|header| {
-                                    if retired.contains(&header.actor_id) && !ids.contains(&header.actor_id) {
-                                        return Ok(None);
-                                    }
-                                    judge_frame(&header, &frame.payload, expect, &ids, &mut steps, max_steps).map(|()| Some(header))
-                                });
-                            match judged {
-                                Ok(Some(header)) => relayed.push((header, frame.payload)),
-                                Ok(None) => {}
-                                Err(why) => {
-                                    if session.counters.dropped.fetch_add(1, Ordering::Relaxed) == 0 {
-                                        warn!(run_id = run.config.run_id, host = session.name, why, "dropped a frame of the host (counted in its frames_dropped)");
-                                    }
-                                    *session.counters.last_drop.lock().expect("drop reason lock") = why;
-                                }
+                        // Judged on the blocking pool: a batch is up to 64 MiB of floats.
+                        let current = current_version(&session.relay);
+                        let (expect, ids_now, retired_now) = (*expect, ids.clone(), retired.clone());
+                        let mut held = std::mem::replace(&mut budget, Budget { version: 0, sent: BTreeMap::new(), slack: 0 });
+                        let judged = tokio::task::spawn_blocking(move || {
+                            let judged = judge_batch(batch.frames, &expect, &ids_now, &retired_now, current, &mut held);
+                            (judged, held)
+                        })
+                        .await;
+                        let Ok(((relayed, drops), held)) = judged else { return "judging its frames failed".to_string() };
+                        budget = held;
+                        if let Some(why) = drops.last() {
+                            if session.counters.dropped.fetch_add(drops.len() as u64, Ordering::Relaxed) == 0 {
+                                warn!(run_id = run.config.run_id, host = session.name, why, "dropped a frame of the host (counted in its frames_dropped)");
                             }
-                        }
-                        // Versions long past hold no more steps to count.
-                        if let Some(&(_, newest)) = steps.keys().max_by_key(|k| k.1) {
-                            steps.retain(|k, _| k.1 + 2 >= newest);
+                            *session.counters.last_drop.lock().expect("drop reason lock") = why.clone();
                         }
                         session.counters.frames.fetch_add(relayed.len() as u64, Ordering::Relaxed);
-                        if !relayed.is_empty() && session.relay.frames.send(relayed).await.is_err() {
-                            return "the relay stopped".to_string();
+                        if !relayed.is_empty() {
+                            let bytes = relayed.iter().map(|(_, p)| p.len()).sum::<usize>().clamp(1, crate::relay::RELAY_QUEUE_BYTES);
+                            let Ok(room) = session.relay.room.clone().acquire_many_owned(bytes as u32).await else {
+                                return "the relay stopped".to_string();
+                            };
+                            if session.relay.frames.send((room, relayed)).await.is_err() {
+                                return "the relay stopped".to_string();
+                            }
                         }
                     }
                     Some(host_message::Message::ActorExited(exited)) => {
@@ -305,8 +406,8 @@ async fn serve_host(
             }
             Ok(()) = assign.changed() => {
                 let actors = assign.borrow_and_update().clone();
-                let assigned: BTreeSet<u32> = actors.iter().map(|a| a.0).collect();
-                retired = ids.difference(&assigned).copied().collect();
+                let assigned: BTreeMap<u32, u32> = actors.iter().copied().collect();
+                retired = ids.keys().filter(|id| !assigned.contains_key(id)).copied().collect();
                 ids = assigned;
                 let actors = actors.into_iter().map(|(actor_id, incarnation)| HostActor { actor_id, incarnation }).collect();
                 if !send(host_command::Command::Assign(HostAssign { actors })).await {
@@ -361,5 +462,20 @@ mod tests {
         assert!(status.message().contains("0.0.0-other") && status.message().contains(BUILD), "{status:?}");
         let status = refused(HostHello { wire_version: 999, ..good });
         assert!(status.message().contains("wire_version = 999"), "{status:?}");
+    }
+
+    #[test]
+    fn a_welcome_names_none_of_the_servers_paths() {
+        let config = praxis_proto::config::RunConfig {
+            run_id: "reach-welcome".into(),
+            run_dir: "/srv/praxis/runs/team/reach-welcome".into(),
+            skills: "/srv/praxis/.praxis-cache/skills-0123.bin".into(),
+            ..Default::default()
+        };
+        let text = welcome_config(&config).to_toml();
+        assert!(!text.contains("/srv/praxis"), "{text}");
+        assert!(text.contains("run_dir = \"reach-welcome\"") && text.contains("skills = \"skills.bin\""), "{text}");
+        let without = welcome_config(&praxis_proto::config::RunConfig { skills: Default::default(), ..config });
+        assert!(without.skills.as_os_str().is_empty());
     }
 }

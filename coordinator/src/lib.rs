@@ -11,6 +11,7 @@ pub mod runs;
 pub mod server;
 pub mod service;
 pub mod spec;
+pub mod store;
 pub mod supervisor;
 
 pub use server::serve;

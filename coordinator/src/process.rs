@@ -41,7 +41,7 @@ pub fn open_pidfd(pid: u32) -> Option<std::os::fd::OwnedFd> {
 
 /// Creates (or truncates) `path` for writing, owner-only, refusing to follow a symlink
 /// planted where the file goes.
-pub(crate) fn create_nofollow(path: &Path) -> std::io::Result<std::fs::File> {
+pub fn create_nofollow(path: &Path) -> std::io::Result<std::fs::File> {
     use std::os::unix::fs::OpenOptionsExt;
     std::fs::OpenOptions::new().write(true).create(true).truncate(true).mode(0o600).custom_flags(libc::O_NOFOLLOW).open(path)
 }
@@ -66,7 +66,7 @@ pub(crate) fn command(exe: &Path, args: &[String], log: &Path) -> Result<Command
 }
 
 /// 8 random hex digits from /dev/urandom (the clock and the pid if it cannot be read).
-pub(crate) fn random_instance() -> String {
+pub fn random_instance() -> String {
     let mut bytes = [0u8; 4];
     if std::fs::File::open("/dev/urandom").and_then(|mut f| std::io::Read::read_exact(&mut f, &mut bytes)).is_err() {
         bytes = (rand_suffix() ^ std::process::id()).to_le_bytes();

@@ -17,6 +17,12 @@ use tracing::{info, warn};
 /// Frame batches in flight from the host streams to the relay thread: the bound that
 /// pushes back on the hosts (through their streams' HTTP/2 windows) when it is full.
 const RELAY_QUEUE: usize = 64;
+/// Payload bytes in flight to the relay thread, over all of a run's hosts: what the queue
+/// may hold however large its batches are.
+pub const RELAY_QUEUE_BYTES: usize = 256 << 20;
+
+/// A batch on its way to the relay thread, holding its bytes' room in the queue.
+pub(crate) type Batch = (tokio::sync::OwnedSemaphorePermit, Vec<(SegmentHeader, Vec<u8>)>);
 /// The iceoryx2 node of a run's relay.
 pub const RELAY_NODE: &str = "praxis-relay";
 
@@ -24,7 +30,9 @@ pub const RELAY_NODE: &str = "praxis-relay";
 /// the run's rollout service (one more publisher, as an actor is) and a subscriber of its
 /// weights service.
 pub struct Relay {
-    pub(crate) frames: mpsc::Sender<Vec<(SegmentHeader, Vec<u8>)>>,
+    pub(crate) frames: mpsc::Sender<Batch>,
+    /// Room for [`RELAY_QUEUE_BYTES`] of payload in the queue.
+    pub(crate) room: Arc<tokio::sync::Semaphore>,
     pub(crate) weights: watch::Receiver<Option<Arc<RelayedWeights>>>,
     stop: Arc<AtomicBool>,
     thread: Mutex<Option<std::thread::JoinHandle<()>>>,
@@ -44,7 +52,8 @@ impl Relay {
                 }
             })
             .map_err(|e| format!("spawning the relay thread: {e}"))?;
-        Ok(Arc::new(Self { frames, weights, stop, thread: Mutex::new(Some(thread)) }))
+        let room = Arc::new(tokio::sync::Semaphore::new(RELAY_QUEUE_BYTES));
+        Ok(Arc::new(Self { frames, room, weights, stop, thread: Mutex::new(Some(thread)) }))
     }
 
     /// Whether the thread still relays (a relay that stopped on an error is started anew by
@@ -64,7 +73,7 @@ impl Relay {
 
 fn relay_loop(
     config: &RunConfig,
-    mut frames: mpsc::Receiver<Vec<(SegmentHeader, Vec<u8>)>>,
+    mut frames: mpsc::Receiver<Batch>,
     weights_out: &watch::Sender<Option<Arc<RelayedWeights>>>,
     stop: &AtomicBool,
 ) -> Result<(), String> {
@@ -89,8 +98,10 @@ fn relay_loop(
     let mut version = 0u64;
     while !stop.load(Ordering::SeqCst) {
         let mut busy = false;
-        while let Ok(batch) = frames.try_recv() {
+        while let Ok((room, batch)) = frames.try_recv() {
             busy = true;
+            // Its bytes' room goes back once the batch is published.
+            let _room = room;
             for (header, payload) in batch {
                 // The host service validated the frame; should shared memory still refuse
                 // it, that frame is lost (the learner sees a short epoch), not the relay.

@@ -3,6 +3,8 @@
 use std::collections::BTreeMap;
 use std::sync::{Arc, Mutex};
 
+use praxis_proto::footprint::Footprint;
+
 use crate::supervisor::RunHandle;
 
 /// Why [`Runs::reserve`] refused.
@@ -12,12 +14,32 @@ pub enum Refused {
     Taken,
     /// This many runs are running or starting: the limit.
     Full(usize),
+    /// The runs running or starting already hold this much of the budget.
+    Budget(Footprint),
 }
 
-/// Every run of this coordinator, by id; `None` marks an id reserved by a start in progress.
+/// What the runs running or starting at once may hold together ([`Footprint`]'s memory
+/// and shared memory; 0 = no cap).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Budget {
+    pub memory: u64,
+    pub shm: u64,
+}
+
+impl Budget {
+    /// Whether `need` fits beside `held`.
+    pub fn fits(&self, held: Footprint, need: Footprint) -> bool {
+        let within = |cap: u64, held: u64, need: u64| cap == 0 || held.saturating_add(need) <= cap;
+        within(self.memory, held.memory, need.memory) && within(self.shm, held.shm, need.shm)
+    }
+}
+
+/// Every run of this coordinator, by id; `None` marks an id reserved by a start in progress,
+/// whose footprint `starting` holds.
 #[derive(Default)]
 pub struct Runs {
     runs: Mutex<BTreeMap<String, Option<Arc<RunHandle>>>>,
+    starting: Mutex<BTreeMap<String, Footprint>>,
 }
 
 impl Runs {
@@ -29,11 +51,13 @@ impl Runs {
         self.runs.lock().expect("runs lock").values().flatten().cloned().collect()
     }
 
-    /// Reserves `run_id` for a start if the id is free and fewer than `max_active` runs are
-    /// running or starting: one step under the table's lock, so starts at once can neither
-    /// take one id twice nor pass the limit together.
-    pub fn reserve(&self, run_id: &str, max_active: usize) -> Result<(), Refused> {
+    /// Reserves `run_id` for a start if the id is free, fewer than `max_active` runs are
+    /// running or starting, and `need` fits `budget` beside their footprints: one step under
+    /// the table's lock, so starts at once can neither take one id twice nor pass a limit
+    /// together.
+    pub fn reserve(&self, run_id: &str, max_active: usize, need: Footprint, budget: Budget) -> Result<(), Refused> {
         let mut runs = self.runs.lock().expect("runs lock");
+        let mut starting = self.starting.lock().expect("starting lock");
         if runs.contains_key(run_id) {
             return Err(Refused::Taken);
         }
@@ -41,7 +65,13 @@ impl Runs {
         if active >= max_active {
             return Err(Refused::Full(active));
         }
+        let running = runs.values().flatten().filter(|run| !run.is_finished()).map(|run| run.config.footprint());
+        let held = running.chain(starting.values().copied()).fold(Footprint::default(), Footprint::plus);
+        if !budget.fits(held, need) {
+            return Err(Refused::Budget(held));
+        }
         runs.insert(run_id.to_string(), None);
+        starting.insert(run_id.to_string(), need);
         Ok(())
     }
 
@@ -49,6 +79,7 @@ impl Runs {
     /// past `keep_finished` (their folders stay; GetRun and ResumeRun find them there).
     pub fn fill(&self, handle: Arc<RunHandle>, keep_finished: usize) {
         let mut runs = self.runs.lock().expect("runs lock");
+        self.starting.lock().expect("starting lock").remove(&handle.config.run_id);
         runs.insert(handle.config.run_id.clone(), Some(handle));
         let mut finished: Vec<(std::time::Instant, String)> =
             runs.values().flatten().filter(|run| run.is_finished()).map(|run| (run.started_at, run.config.run_id.clone())).collect();
@@ -87,6 +118,29 @@ impl Runs {
         let mut runs = self.runs.lock().expect("runs lock");
         if matches!(runs.get(run_id), Some(None)) {
             runs.remove(run_id);
+            self.starting.lock().expect("starting lock").remove(run_id);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Starts in progress count against the budget with their footprints, so starts at
+    /// once cannot pass it together; a released reservation gives its share back.
+    #[test]
+    fn reservations_never_pass_the_memory_or_shared_memory_budget() {
+        let runs = Runs::default();
+        let need = Footprint { memory: 600, shm: 10, disk: 0 };
+        let budget = Budget { memory: 1000, shm: 0 };
+        assert_eq!(runs.reserve("a", 16, need, budget), Ok(()));
+        assert_eq!(runs.reserve("b", 16, need, budget), Err(Refused::Budget(need)));
+        assert_eq!(runs.reserve("c", 16, Footprint { memory: 400, ..need }, budget), Ok(()), "what fits beside it");
+        runs.release("a");
+        assert_eq!(runs.reserve("b", 16, need, budget), Ok(()));
+        let shm = Budget { memory: 0, shm: 25 };
+        assert_eq!(Runs::default().reserve("d", 16, Footprint { shm: 26, ..need }, shm), Err(Refused::Budget(Footprint::default())));
+        assert!(Budget::default().fits(Footprint { memory: u64::MAX, shm: u64::MAX, disk: 0 }, need), "0 is no cap");
     }
 }

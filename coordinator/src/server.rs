@@ -1,6 +1,7 @@
 //! Serving the coordinator over gRPC, with health and reflection.
 
 use std::future::Future;
+use std::sync::Arc;
 
 use praxis_proto::grpc::FILE_DESCRIPTOR_SET;
 use praxis_proto::grpc::control_server::ControlServer;
@@ -19,6 +20,8 @@ pub enum ServeError {
     Reflection(String),
     #[error("transport: {0}")]
     Transport(#[from] tonic::transport::Error),
+    #[error("the health listener: {0}")]
+    Health(std::io::Error),
 }
 
 /// Who may call what: the admin token opens every service; a host credential opens only
@@ -34,6 +37,10 @@ pub struct Access {
     /// TLS for every connection: the server's certificate chain and key (PEM), and a CA
     /// whose certificate a client must present, if any.
     pub tls: Option<Tls>,
+    /// A listener that serves `grpc.health.v1.Health` alone, in plaintext, beside a TLS
+    /// server: for probes that speak no TLS (Kubernetes' `grpc` probes). It tells only
+    /// SERVING or NOT_SERVING.
+    pub health: Option<Arc<std::net::TcpListener>>,
 }
 
 /// The PEM files of a TLS server.
@@ -52,15 +59,20 @@ pub struct BearerAuth {
     /// Host credentials as expected headers, with who each is; empty on the services only
     /// the admin may call.
     hosts: Vec<(HostIdentity, Vec<u8>)>,
+    /// The names that have a credential of their own: a fleet credential joins under none.
+    named: crate::host_slot::NamedHosts,
 }
 
 impl BearerAuth {
     pub fn new(token: Option<&str>) -> Self {
-        Self { expected: token.map(|t| format!("Bearer {t}").into_bytes()), hosts: Vec::new() }
+        Self { expected: token.map(|t| format!("Bearer {t}").into_bytes()), hosts: Vec::new(), named: Default::default() }
     }
 
     /// For the hosts service: the admin token, or a host credential.
     fn for_hosts(token: Option<&str>, hosts: &[(String, String)]) -> Self {
+        let named = crate::host_slot::NamedHosts(std::sync::Arc::new(
+            hosts.iter().filter(|(name, _)| name != "*").map(|(name, _)| name.clone()).collect(),
+        ));
         let hosts = hosts
             .iter()
             .enumerate()
@@ -69,7 +81,7 @@ impl BearerAuth {
                 (who, format!("Bearer {t}").into_bytes())
             })
             .collect();
-        Self { hosts, ..Self::new(token) }
+        Self { hosts, named, ..Self::new(token) }
     }
 }
 
@@ -97,6 +109,7 @@ impl tonic::service::Interceptor for BearerAuth {
         match host {
             Some(who) => {
                 request.extensions_mut().insert(who);
+                request.extensions_mut().insert(self.named.clone());
                 Ok(request)
             }
             None => Err(tonic::Status::unauthenticated("authorization: the bearer token does not match")),
@@ -166,6 +179,17 @@ pub async fn serve_with_access(
             async move { tokio::task::spawn_blocking(move || coordinator.runs().all().len()).await.is_ok() }
         }
     }));
+    let health_only = match &access.health {
+        Some(listener) => {
+            let listener = listener.try_clone().and_then(|l| l.set_nonblocking(true).map(|()| l)).map_err(ServeError::Health)?;
+            let listener = TcpListener::from_std(listener).map_err(ServeError::Health)?;
+            let service = health_service.clone();
+            Some(tokio::spawn(
+                tonic::transport::Server::builder().add_service(service).serve_with_incoming(TcpListenerStream::new(listener)),
+            ))
+        }
+        None => None,
+    };
     let reflection = tonic_reflection::server::Builder::configure()
         .register_encoded_file_descriptor_set(FILE_DESCRIPTOR_SET)
         .build_v1()
@@ -229,6 +253,9 @@ pub async fn serve_with_access(
         })
         .await;
     watchdog.abort();
+    if let Some(health_only) = health_only {
+        health_only.abort();
+    }
     // Runs started while the shutdown was under way.
     coordinator.stop_all().await;
     Ok(result?)

@@ -41,6 +41,11 @@ pub struct Limits {
     /// Finished runs kept in memory (listed by ListRuns); older ones are found in their
     /// folders by GetRun and ResumeRun.
     pub max_finished_runs: usize,
+    /// The learner memory the runs running at once may take together, by their estimated
+    /// footprints ([`praxis_proto::footprint::Footprint`]); 0 = no cap.
+    pub max_memory_bytes: u64,
+    /// The shared memory the runs running at once may take together, estimated; 0 = no cap.
+    pub max_shm_bytes: u64,
 }
 
 impl Default for Limits {
@@ -54,6 +59,8 @@ impl Default for Limits {
             max_evaluations: 4,
             max_snapshots_per_run: 64,
             max_finished_runs: 256,
+            max_memory_bytes: 0,
+            max_shm_bytes: 0,
         }
     }
 }
@@ -96,17 +103,72 @@ fn copy_snapshot(source: &std::path::Path, target: &std::path::Path, checkpoints
     result
 }
 
-/// Bytes of the files under `path` (0 when it does not exist; unreadable entries skipped).
-fn tree_bytes(path: &std::path::Path) -> u64 {
-    let Ok(entries) = std::fs::read_dir(path) else { return 0 };
-    entries
-        .flatten()
-        .map(|e| match e.file_type() {
-            Ok(t) if t.is_dir() => tree_bytes(&e.path()),
-            Ok(t) if t.is_file() => e.metadata().map_or(0, |m| m.len()),
-            _ => 0,
-        })
-        .sum()
+/// `, sac.buffer_size = N` where the run keeps a replay buffer.
+fn replay_field(config: &praxis_proto::config::RunConfig) -> String {
+    if config.replay_bytes() > 0 { format!(", sac.buffer_size = {}", config.sac.buffer_size) } else { String::new() }
+}
+
+/// The refusal of a run whose footprint does not fit beside the running runs', naming the
+/// limit, the estimate and the spec fields it grows with.
+fn over_budget(
+    config: &praxis_proto::config::RunConfig,
+    need: praxis_proto::footprint::Footprint,
+    held: praxis_proto::footprint::Footprint,
+    budget: crate::runs::Budget,
+) -> Status {
+    let mib = |bytes: u64| bytes >> 20;
+    if budget.memory > 0 && held.memory.saturating_add(need.memory) > budget.memory {
+        return Status::resource_exhausted(format!(
+            "max_memory_bytes = {}: the run's learner would take about {} MiB (steps_per_epoch = {}{}) beside the {} MiB of the runs running",
+            budget.memory,
+            mib(need.memory),
+            config.steps_per_epoch,
+            replay_field(config),
+            mib(held.memory)
+        ));
+    }
+    Status::resource_exhausted(format!(
+        "max_shm_bytes = {}: the run's shared memory would take about {} MiB (max_actors = {}, steps_per_epoch = {}, segment_steps = {}) beside the {} MiB of the runs running",
+        budget.shm,
+        mib(need.shm),
+        config.fleet_limit(),
+        config.steps_per_epoch,
+        config.segment_steps,
+        mib(held.shm)
+    ))
+}
+
+/// What a ResumeRun of `request` resumes: the run's folder (inside the runs root once
+/// links are resolved), its config (skills inside the skills root, the actor count
+/// `request` asks for) and the epoch of its newest checkpoint that verifies.
+fn resume_target(
+    request: &ResumeRunRequest,
+    runs_root: &std::path::Path,
+    skills_root: &std::path::Path,
+) -> Result<(PathBuf, praxis_proto::config::RunConfig, u32), Status> {
+    let bad = |reason: String| Status::invalid_argument(format!("run_dir = {:?}: {reason}", request.run_dir));
+    // A run id or a folder, which must lie inside the runs root once symlinks are resolved.
+    let run_dir = spec::inside(runs_root, &request.run_dir).map_err(bad)?;
+    // The run lives where its folder is now, also when the folder moved.
+    let mut config = praxis_proto::config::RunConfig::load(&run_dir).map_err(bad)?;
+    if request.actors > 0 {
+        config.actors = request.actors;
+    }
+    config.validate().map_err(|e| Status::invalid_argument(e.to_string().replace("invalid run spec", "actors")))?;
+    // A config.toml planted in the root names no file outside the skills root either.
+    if !config.skills.as_os_str().is_empty() {
+        config.skills = spec::inside(skills_root, &config.skills.to_string_lossy()).map_err(|e| {
+            Status::invalid_argument(format!("skills = {:?} (in the run's config.toml): not inside the skills root ({e})", config.skills))
+        })?;
+    }
+    // The checkpoint the learner will resume from: the newest that verifies (a corrupt
+    // newest one is passed over, and the learner says so in the run's events).
+    let (dir, _) = praxis_proto::checkpoint::resumable(&run_dir)
+        .map_err(|e| Status::failed_precondition(format!("run_dir = {:?}: no checkpoint to resume from ({e})", request.run_dir)))?;
+    let epoch = praxis_proto::checkpoint::read_state(&dir)
+        .map_err(|e| Status::failed_precondition(format!("{}: unreadable checkpoint state ({e})", dir.join("state.json").display())))?
+        .epoch;
+    Ok((run_dir, config, epoch))
 }
 
 /// The coordinator: owns the runs of this machine.
@@ -120,6 +182,8 @@ pub struct Coordinator {
     pub(crate) limits: Limits,
     /// One permit per Evaluate call that may run now ([`Limits::max_evaluations`]).
     evaluations: Arc<tokio::sync::Semaphore>,
+    /// The runs root's size for [`Limits::max_store_bytes`].
+    store: Arc<crate::store::StoreMeter>,
 }
 
 /// Free bytes of the file system holding `path` (its nearest existing ancestor).
@@ -150,7 +214,8 @@ impl Coordinator {
     pub fn with_limits(exe: PathBuf, runs_root: PathBuf, limits: Limits) -> Self {
         let evaluations = Arc::new(tokio::sync::Semaphore::new(limits.max_evaluations.max(1)));
         let skills_root = runs_root.clone();
-        Self { runs: Arc::new(Runs::default()), launch: LaunchConfig { exe }, runs_root, skills_root, limits, evaluations }
+        let store = Arc::new(crate::store::StoreMeter::new(runs_root.clone()));
+        Self { runs: Arc::new(Runs::default()), launch: LaunchConfig { exe }, runs_root, skills_root, limits, evaluations, store }
     }
 
     /// Skills files come from `dir` (default: the runs root): a spec's `skills` is a path
@@ -171,10 +236,24 @@ impl Coordinator {
     /// Refuses a start or resume past [`Limits::max_runs`], without
     /// [`Limits::min_free_bytes`] free under `run_dir`, or with a runs root past
     /// [`Limits::max_store_bytes`].
-    /// Reserves `run_id` within `max_runs` (one atomic step, [`crate::runs::Runs::reserve`]),
-    /// then checks the run store for `run_dir`; a refusal leaves nothing reserved.
-    fn admit(&self, run_id: &str, run_dir: &std::path::Path, taken: &str) -> Result<(), Status> {
-        match self.runs.reserve(run_id, self.limits.max_runs) {
+    /// Reserves the run's id within `max_runs` and its footprint within the memory and
+    /// shared-memory budgets (one atomic step, [`crate::runs::Runs::reserve`]), then checks
+    /// the run store for `run_dir`; a refusal leaves nothing reserved.
+    async fn admit(&self, config: &praxis_proto::config::RunConfig, run_dir: &std::path::Path, taken: &str) -> Result<(), Status> {
+        let run_id = config.run_id.as_str();
+        let need = config.footprint();
+        if self.limits.max_store_bytes > 0 && need.disk > self.limits.max_store_bytes {
+            return Err(Status::resource_exhausted(format!(
+                "max_store_bytes = {}: the run would write about {} MiB (keep_checkpoints = {}, epochs = {}{})",
+                self.limits.max_store_bytes,
+                need.disk >> 20,
+                config.keep_checkpoints,
+                config.epochs,
+                replay_field(config)
+            )));
+        }
+        let budget = crate::runs::Budget { memory: self.limits.max_memory_bytes, shm: self.limits.max_shm_bytes };
+        match self.runs.reserve(run_id, self.limits.max_runs, need, budget) {
             Ok(()) => {}
             Err(crate::runs::Refused::Taken) => return Err(Status::already_exists(format!("run_id = {run_id:?}: {taken}"))),
             Err(crate::runs::Refused::Full(active)) => {
@@ -183,8 +262,9 @@ impl Coordinator {
                     self.limits.max_runs
                 )));
             }
+            Err(crate::runs::Refused::Budget(held)) => return Err(over_budget(config, need, held, budget)),
         }
-        let store = self.check_store_for(run_dir);
+        let store = self.check_store_for(run_dir).await;
         if store.is_err() {
             self.runs.release(run_id);
         }
@@ -192,8 +272,8 @@ impl Coordinator {
     }
 
     /// The store cap and the free space for a run in `run_dir`.
-    fn check_store_for(&self, run_dir: &std::path::Path) -> Result<(), Status> {
-        self.check_store()?;
+    async fn check_store_for(&self, run_dir: &std::path::Path) -> Result<(), Status> {
+        self.check_store().await?;
         match free_bytes(run_dir) {
             Ok(free) if free < self.limits.min_free_bytes => Err(Status::resource_exhausted(format!(
                 "min_free_bytes = {}: the run store {} has {free} bytes free",
@@ -204,10 +284,11 @@ impl Coordinator {
         }
     }
 
-    /// Refuses to write more into a runs root past [`Limits::max_store_bytes`].
-    fn check_store(&self) -> Result<(), Status> {
+    /// Refuses to write more into a runs root past [`Limits::max_store_bytes`] (its size
+    /// measured off the runtime, [`crate::store`]).
+    async fn check_store(&self) -> Result<(), Status> {
         if self.limits.max_store_bytes > 0 {
-            let held = tree_bytes(&self.runs_root);
+            let held = self.store.bytes().await;
             if held >= self.limits.max_store_bytes {
                 return Err(Status::resource_exhausted(format!(
                     "max_store_bytes = {}: the runs root {} holds {held} bytes; delete finished runs or raise --max-store-mb",
@@ -237,7 +318,7 @@ impl Coordinator {
                 }
             };
             // Rediscovered runs are finished ones: no limit of running runs applies.
-            if self.runs.reserve(&config.run_id, usize::MAX).is_err() {
+            if self.runs.reserve(&config.run_id, usize::MAX, Default::default(), Default::default()).is_err() {
                 continue;
             }
             let removed = crate::cleanup::remove_run_resources(&config.run_id, &config.instance);
@@ -393,7 +474,7 @@ impl Control for Coordinator {
             .await
             .map_err(|e| Status::internal(format!("resolving the spec: {e}")))?
             .map_err(|e| Status::invalid_argument(e.to_string()))?;
-        self.admit(&config.run_id, &config.run_dir, "a run with this id exists")?;
+        self.admit(&config, &config.run_dir, "a run with this id exists").await?;
         self.launch_reserved(config, false).await
     }
 
@@ -428,31 +509,12 @@ impl Control for Coordinator {
         if request.run_dir.is_empty() {
             return Err(Status::invalid_argument("run_dir = \"\": must name a run directory"));
         }
-        let bad = |reason: String| Status::invalid_argument(format!("run_dir = {:?}: {reason}", request.run_dir));
-        // A run id or a folder, which must lie inside the runs root once symlinks are resolved.
-        let run_dir = spec::inside(&self.runs_root, &request.run_dir).map_err(bad)?;
-        // The run lives where its folder is now, also when the folder moved.
-        let mut config = praxis_proto::config::RunConfig::load(&run_dir).map_err(bad)?;
-        if request.actors > 0 {
-            config.actors = request.actors;
-        }
-        config.validate().map_err(|e| Status::invalid_argument(e.to_string().replace("invalid run spec", "actors")))?;
-        // A config.toml planted in the root names no file outside the skills root either.
-        if !config.skills.as_os_str().is_empty() {
-            config.skills = spec::inside(&self.skills_root, &config.skills.to_string_lossy()).map_err(|e| {
-                Status::invalid_argument(format!(
-                    "skills = {:?} (in the run's config.toml): not inside the skills root ({e})",
-                    config.skills
-                ))
-            })?;
-        }
-        // The checkpoint the learner will resume from: the newest that verifies (a corrupt
-        // newest one is passed over, and the learner says so in the run's events).
-        let (dir, _) = praxis_proto::checkpoint::resumable(&run_dir)
-            .map_err(|e| Status::failed_precondition(format!("run_dir = {:?}: no checkpoint to resume from ({e})", request.run_dir)))?;
-        let epoch = praxis_proto::checkpoint::read_state(&dir)
-            .map_err(|e| Status::failed_precondition(format!("{}: unreadable checkpoint state ({e})", dir.join("state.json").display())))?
-            .epoch;
+        // The run's folder, config and newest good checkpoint: disk work (a checkpoint's CRC
+        // check reads every file of it), so on the blocking pool.
+        let (runs_root, skills_root) = (self.runs_root.clone(), self.skills_root.clone());
+        let (run_dir, config, epoch) = tokio::task::spawn_blocking(move || resume_target(&request, &runs_root, &skills_root))
+            .await
+            .map_err(|e| Status::internal(e.to_string()))??;
         if epoch >= config.epochs {
             return Err(Status::failed_precondition(format!("run {}: every one of its {} epochs is done", config.run_id, config.epochs)));
         }
@@ -462,7 +524,7 @@ impl Control for Coordinator {
             }
             self.runs.remove(&config.run_id);
         }
-        self.admit(&config.run_id, &run_dir, "the run is being started")?;
+        self.admit(&config, &run_dir, "the run is being started").await?;
         self.launch_reserved(config, true).await
     }
 
@@ -557,7 +619,7 @@ impl Control for Coordinator {
                 checkpoints.display()
             )));
         }
-        self.check_store()?;
+        self.check_store().await?;
         let (source, epoch) = latest_checkpoint(&run.config.run_dir).map_err(|e| match e {
             LatestError::NoPointer => {
                 Status::failed_precondition(format!("run {}: no checkpoint yet (one is written after every epoch)", request.run_id))

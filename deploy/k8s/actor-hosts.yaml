@@ -40,7 +40,10 @@ spec:
           args:
             - host
             - --coordinator
-            - http://praxis-coordinator-0.praxis-coordinator:50051
+            - https://praxis-coordinator-0.praxis-coordinator:50051
+            # The CA the coordinator's certificate is verified against.
+            - --tls-ca
+            - /etc/praxis/tls/ca.crt
             - --actors
             - auto
             - --name
@@ -79,6 +82,9 @@ spec:
               mountPath: /dev/shm
             - name: tmp
               mountPath: /tmp
+            - name: tls-ca
+              mountPath: /etc/praxis/tls
+              readOnly: true
       volumes:
         - name: dshm
           emptyDir:
@@ -86,3 +92,11 @@ spec:
             sizeLimit: 1Gi
         - name: tmp
           emptyDir: {}
+        # Only the CA of the coordinator's TLS Secret: a host never holds its key.
+        - name: tls-ca
+          secret:
+            secretName: praxis-tls
+            defaultMode: 0440
+            items:
+              - key: ca.crt
+                path: ca.crt

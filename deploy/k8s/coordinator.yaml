@@ -57,11 +57,27 @@ spec:
             - --require-token
             - --host-credentials
             - /etc/praxis/token/hosts
+            # TLS on the gRPC port (tokens and frames never cross the network in clear);
+            # the kubelet's grpc probes speak no TLS, so health alone is also served in
+            # plaintext on its own port (it tells only SERVING or NOT_SERVING).
+            - --tls-cert
+            - /etc/praxis/tls/tls.crt
+            - --tls-key
+            - /etc/praxis/tls/tls.key
+            - --health-bind
+            - 0.0.0.0:50052
+            # Runs are admitted by their estimated footprints: shared memory within three
+            # quarters of the 2Gi /dev/shm below (memory: of the pod's limit, by default).
+            - --max-shm-mb
+            - "1536"
           workingDir: /var/lib/praxis
           env:
             - name: RUST_LOG
               value: info
-            # For `kubectl exec ... praxis train --server http://127.0.0.1:50051`.
+            # For `kubectl exec ... praxis train --server https://127.0.0.1:50051` (the
+            # certificate names 127.0.0.1; see deploy/k8s-overlay-example).
+            - name: PRAXIS_TLS_CA
+              value: /etc/praxis/tls/ca.crt
             - name: PRAXIS_TOKEN
               valueFrom:
                 secretKeyRef:
@@ -71,21 +87,24 @@ spec:
             - name: grpc
               containerPort: 50051
               protocol: TCP
+            - name: health
+              containerPort: 50052
+              protocol: TCP
           # grpc.health.v1.Health answers without the bearer token (it tells only SERVING).
           startupProbe:
             grpc:
-              port: 50051
+              port: 50052
               service: praxis.v1.Control
             periodSeconds: 2
             failureThreshold: 30
           readinessProbe:
             grpc:
-              port: 50051
+              port: 50052
               service: praxis.v1.Control
             periodSeconds: 5
           livenessProbe:
             grpc:
-              port: 50051
+              port: 50052
             periodSeconds: 10
             failureThreshold: 3
           resources:
@@ -112,6 +131,9 @@ spec:
             - name: token
               mountPath: /etc/praxis/token
               readOnly: true
+            - name: tls
+              mountPath: /etc/praxis/tls
+              readOnly: true
             - name: spec
               mountPath: /etc/praxis/spec
               readOnly: true
@@ -121,12 +143,16 @@ spec:
           emptyDir:
             medium: Memory
             sizeLimit: 2Gi
-        # iceoryx2's node and service files (/tmp/iceoryx2).
+        # iceoryx2's node and service files (/tmp/praxis-iceoryx2-<uid>).
         - name: tmp
           emptyDir: {}
         - name: token
           secret:
             secretName: praxis-token
+            defaultMode: 0440
+        - name: tls
+          secret:
+            secretName: praxis-tls
             defaultMode: 0440
         - name: spec
           configMap:

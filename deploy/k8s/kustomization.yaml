@@ -30,3 +30,12 @@ secretGenerator:
       - token=change-me-before-deploying-praxis
       - host-token=change-me-host-credential-praxis
       - hosts=* change-me-host-credential-praxis
+  # The coordinator's TLS certificate and key, and the CA hosts and clients verify it with.
+  # These placeholders are no PEM, so a coordinator of the base alone does not start: an
+  # overlay supplies the files (deploy/k8s-overlay-example shows the openssl lines; a
+  # cert-manager Certificate writes the same three keys).
+  - name: praxis-tls
+    literals:
+      - tls.crt=change-me-tls-certificate
+      - tls.key=change-me-tls-key
+      - ca.crt=change-me-tls-ca

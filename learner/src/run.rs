@@ -45,6 +45,26 @@ pub enum LearnerError {
     NoActors(u32),
     #[error("stopped by request")]
     Stopped,
+    /// The epoch's update made a loss or a weight NaN or infinite: it is discarded, nothing
+    /// of it is published or checkpointed, and the last checkpoint stays the run's.
+    #[error(
+        "epoch {epoch}'s update made {quantity} non-finite ({value}): the update is discarded and the run stops at the last checkpoint"
+    )]
+    NonFinite { epoch: u32, quantity: String, value: f64 },
+}
+
+/// The non-finite-update test's fault: with `PRAXIS_FAULT_POISON_REWARDS_AT_EPOCH=N` every
+/// reward of epoch N is made 3e38 after collection (past what the frame checks let in), so
+/// the update itself turns non-finite.
+fn poison_rewards_fault(epoch: u32, segments: &mut [praxis_proto::frame::Segment]) {
+    if std::env::var("PRAXIS_FAULT_POISON_REWARDS_AT_EPOCH").ok().and_then(|v| v.parse::<u32>().ok()) == Some(epoch) {
+        segments.iter_mut().flat_map(|s| s.rewards.iter_mut()).for_each(|r| *r = 3e38);
+    }
+}
+
+/// The first of an epoch's losses (a scalar named `…_loss`) that is not finite.
+pub fn non_finite_loss(scalars: &BTreeMap<String, f64>) -> Option<(&str, f64)> {
+    scalars.iter().find(|(name, value)| name.ends_with("_loss") && !value.is_finite()).map(|(name, &value)| (name.as_str(), value))
 }
 
 /// Writes a report line to stdout, where the coordinator reads it.
@@ -270,12 +290,14 @@ impl Learner {
     /// Receives the epoch's frames until every live actor has sent its marker for
     /// `policy_version`, handling the coordinator's commands meanwhile.
     fn collect(&mut self, epoch: u32, policy_version: u64) -> Result<crate::transport::Collected, LearnerError> {
+        let layout = SegmentLayout { obs_dim: self.task.obs_dim, act_dim: self.task.act_dim, aux_dim: self.algo.aux_dim() };
         let expect = Expect {
             run_tag: praxis_proto::ids::run_tag(&self.config.run_id),
-            layout: SegmentLayout { obs_dim: self.task.obs_dim, act_dim: self.task.act_dim, aux_dim: self.algo.aux_dim() },
+            layout,
             max_steps: self.config.segment_steps as usize,
             max_actors: self.config.fleet_limit(),
             max_state_bytes: self.config.actor_state_shape().max_bytes(),
+            bounds: self.config.frame_bounds(layout),
         };
         let (steady, first_frame) = self.config.patience(self.last_collect_s);
         let patience = Patience { steady, first_frame };
@@ -287,6 +309,8 @@ impl Learner {
         for (actor, incarnation) in std::mem::take(&mut fleet.borrow_mut().floors) {
             self.transport.raise_floor(actor, incarnation, None);
         }
+        let slack = u64::from(self.config.envs_per_actor) * u64::from(self.config.segment_steps);
+        self.transport.set_actor_step_cap(self.config.quota_env_steps() + slack);
         let collected = self.transport.collect(
             &expect,
             policy_version,
@@ -342,9 +366,20 @@ impl Learner {
                 Err(e) => return Err(e),
             };
             let (epoch_report, histograms) = self.update(epoch, policy_version, &mut collected, epoch_started, &mut last_row_at);
+            // A non-finite loss or weight ends the run before the epoch leaves a trace: no
+            // row, no checkpoint, no published weights.
+            if let Some((quantity, value)) = non_finite_loss(&epoch_report.scalars) {
+                return Err(LearnerError::NonFinite { epoch, quantity: quantity.to_string(), value });
+            }
+            let blob = self.blob().map_err(|e| match e {
+                LearnerError::Net(nets::NetError::NonFinite { param, value }) => {
+                    LearnerError::NonFinite { epoch, quantity: format!("the weight {param}"), value: f64::from(value) }
+                }
+                e => e,
+            })?;
             self.write_row(&epoch_report, &histograms)?;
             info!(epoch, success_rate = epoch_report.success_rate, env_steps = epoch_report.env_steps, "epoch finished");
-            let blob = self.checkpoint(epoch, policy_version, &collected, epoch_report)?;
+            self.checkpoint(epoch, policy_version, &collected, epoch_report, &blob)?;
             self.draw_checkpoint(epoch)?;
             finished = epoch;
             policy_version += 1;
@@ -385,6 +420,7 @@ impl Learner {
         // What the batch holds of another version than the epoch's: none, by the
         // transport's filter; counted here, on what the update gets, as a check.
         let wrong_version = collected.segments.iter().filter(|s| s.policy_version != policy_version).count();
+        poison_rewards_fault(epoch, &mut collected.segments);
         let update_started = Instant::now();
         let env_steps = collected.env_steps;
         let algo::EpochUpdate { mut scalars, episodes, histograms } =
@@ -470,8 +506,8 @@ impl Learner {
     }
 
     /// Takes the epoch's checkpoint in memory and starts writing it (then pruning the old
-    /// ones) beside the next epoch's collection, once the previous one is on disk; returns
-    /// the weight blob it holds, which the actors run next. The epoch's report goes to the
+    /// ones) beside the next epoch's collection, once the previous one is on disk; `blob` is
+    /// the weights it holds, which the actors run next. The epoch's report goes to the
     /// coordinator once the checkpoint is on disk: a reported epoch is one a resume starts
     /// from, as when the writing held the epoch loop.
     fn checkpoint(
@@ -480,11 +516,11 @@ impl Learner {
         policy_version: u64,
         collected: &crate::transport::Collected,
         epoch_report: EpochReport,
-    ) -> Result<Vec<u8>, LearnerError> {
+        blob: &[u8],
+    ) -> Result<(), LearnerError> {
         let checkpoint_started = Instant::now();
         self.settle_checkpoint()?;
         let state = checkpoint::State { epoch, policy_version, total_env_steps: self.total_env_steps, rng_state: self.rng.state() };
-        let blob = self.blob()?;
         // The algorithm's records, the episodes in progress and the state of every live
         // actor: what a resume needs to go on as this run would.
         let mut records = self.algo.records()?;
@@ -498,12 +534,12 @@ impl Learner {
         let written = move || report(&LearnerReport::Epoch(epoch_report));
         let shared = self.algo.shared_records();
         let previous = self.previous_checkpoint.replace(checkpoint::dir(&self.config.run_dir, epoch));
-        let contents = checkpoint::Contents { records, shared, state, policy_blob: blob.clone() };
+        let contents = checkpoint::Contents { records, shared, state, policy_blob: blob.to_vec() };
         let pending =
             checkpoint::Pending::start(&self.config.run_dir, contents, previous, self.config.keep_checkpoints, written).map_err(io)?;
         self.writing = Some(pending);
         self.last_checkpoint_s = checkpoint_started.elapsed().as_secs_f64();
-        Ok(blob)
+        Ok(())
     }
 
     /// Every `tensorboard_images` epochs: the episode the checkpoint just written acts, as

@@ -41,7 +41,27 @@ pub struct Collected {
     pub seconds: f64,
 }
 
+/// Whether `segment` fits its actor process's `cap` of env steps for the epoch (`taken`:
+/// per (actor, incarnation), the steps taken so far), counting it if it does.
+fn within_cap(taken: &mut BTreeMap<(u32, u64), u64>, segment: &Segment, cap: u64) -> bool {
+    let incarnation = praxis_proto::ids::episode::incarnation(segment.episode_id);
+    let steps = taken.entry((segment.actor_id, incarnation)).or_insert(0);
+    if *steps + segment.steps() as u64 > cap {
+        return false;
+    }
+    *steps += segment.steps() as u64;
+    true
+}
+
 impl Collected {
+    /// Takes `segment` into the epoch's batch, counting it.
+    fn accept(&mut self, segment: Segment) {
+        self.env_steps += segment.steps() as u64;
+        self.segments_accepted += 1;
+        self.contributing.insert(segment.actor_id);
+        self.segments.push(segment);
+    }
+
     /// Takes out what incarnations of `actor` older than `floor` sent (segments and the
     /// marker with its state), counting each frame stale; the counts stay consistent.
     pub fn drop_older(&mut self, actor: u32, floor: u64) {
@@ -98,6 +118,9 @@ pub struct Transport {
     /// Per actor id, the oldest incarnation whose segments still count: an actor reported
     /// stalled is killed, and nothing its process sent (had it resumed) may count.
     incarnation_floor: BTreeMap<u32, u64>,
+    /// The env steps one actor process's segments may carry in an epoch: its quota and one
+    /// segment per env ([`Transport::set_actor_step_cap`]); past it a segment is refused.
+    actor_step_cap: u64,
     // Ports before services before the node: drop order is declaration order.
     subscriber: iceoryx2::port::subscriber::Subscriber<ipc::Service, [u8], SegmentHeader>,
     publisher: iceoryx2::port::publisher::Publisher<ipc::Service, [u8], WeightsHeader>,
@@ -128,6 +151,7 @@ impl Transport {
             run_tag: praxis_proto::ids::run_tag(&config.run_id),
             incarnation_seen: BTreeMap::new(),
             incarnation_floor: BTreeMap::new(),
+            actor_step_cap: u64::MAX,
             subscriber,
             publisher,
             _rollouts: rollouts,
@@ -157,6 +181,13 @@ impl Transport {
         Ok(())
     }
 
+    /// The env steps one actor process may send in an epoch from now on: a segment past
+    /// them is refused (counted as malformed), so no actor, own or a host's, makes the
+    /// learner hold more than its share of an epoch.
+    pub fn set_actor_step_cap(&mut self, cap: u64) {
+        self.actor_step_cap = cap;
+    }
+
     /// Receives frames until every actor of the live fleet has sent its marker for
     /// `policy_version`. `poll` runs after every drain of the subscriber (commands,
     /// stop requests) and gives the live fleet; `live` is the fleet at the start.
@@ -181,6 +212,8 @@ impl Transport {
         // Per live actor: since when it is waited on, and whether it sent a frame yet.
         let mut progress: BTreeMap<u32, (Instant, bool)> = live.iter().map(|&a| (a, (started, false))).collect();
         let mut no_fleet_since: Option<Instant> = None;
+        // Per (actor, incarnation): the env steps of its segments taken this epoch.
+        let mut taken: BTreeMap<(u32, u64), u64> = BTreeMap::new();
         loop {
             let mut received = false;
             while let Some(sample) = self.subscriber.receive().map_err(ipc("receive segment"))? {
@@ -198,13 +231,15 @@ impl Transport {
                             && praxis_proto::ids::episode::incarnation(segment.episode_id)
                                 >= self.incarnation_floor.get(&segment.actor_id).copied().unwrap_or(0) =>
                     {
+                        if !within_cap(&mut taken, &segment, self.actor_step_cap) {
+                            collected.rejected_malformed += 1;
+                            warn!(actor = segment.actor_id, cap = self.actor_step_cap, "dropping a segment past its actor's steps");
+                            continue;
+                        }
                         let seen = self.incarnation_seen.entry(segment.actor_id).or_insert(0);
                         *seen = (*seen).max(praxis_proto::ids::episode::incarnation(segment.episode_id));
                         progress.insert(segment.actor_id, (Instant::now(), true));
-                        collected.env_steps += segment.steps() as u64;
-                        collected.segments_accepted += 1;
-                        collected.contributing.insert(segment.actor_id);
-                        collected.segments.push(segment);
+                        collected.accept(segment);
                     }
                     Ok(Frame::EndOfEpoch { actor_id, incarnation, policy_version: v, marker, state })
                         if v == policy_version

@@ -15,6 +15,9 @@ use crate::math::{self, HALF_LN_2PI};
 pub enum NetError {
     #[error("network record: {0}")]
     Record(String),
+    /// A parameter holds a NaN or an infinity: such weights are never written or sent.
+    #[error("parameter {param} holds {value}")]
+    NonFinite { param: String, value: f32 },
 }
 
 /// A two-hidden-layer tanh MLP with orthogonal initialisation (CleanRL's `layer_init`):
@@ -358,6 +361,35 @@ pub fn materialize<M: Module>(module: &M) {
     module.visit(&mut Touch);
 }
 
+/// The path (`l1.weight`) of `module`'s first parameter that holds a NaN or an infinity,
+/// with that value; `None` where every value is finite.
+pub fn first_non_finite<M: Module>(module: &M) -> Option<(String, f32)> {
+    struct Finder {
+        path: Vec<String>,
+        found: Option<(String, f32)>,
+    }
+    impl burn::module::ModuleVisitor for Finder {
+        fn enter_module(&mut self, name: &str, _container_type: &str) {
+            self.path.push(name.to_string());
+        }
+        fn exit_module(&mut self, _name: &str, _container_type: &str) {
+            self.path.pop();
+        }
+        fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+            if self.found.is_some() {
+                return;
+            }
+            let values = param.val().into_data().try_to_vec::<f32>().unwrap_or_default();
+            if let Some(value) = values.into_iter().find(|v| !v.is_finite()) {
+                self.found = Some((self.path.join("."), value));
+            }
+        }
+    }
+    let mut finder = Finder { path: Vec::new(), found: None };
+    module.visit(&mut finder);
+    finder.found
+}
+
 /// burn's parameter initialisation draws from one random stream per backend, shared by
 /// every thread of the process.
 static DEVICE_STREAM: std::sync::Mutex<()> = std::sync::Mutex::new(());
@@ -372,8 +404,12 @@ pub fn seed(device: &Device, seed: u64) -> std::sync::MutexGuard<'static, ()> {
     guard
 }
 
-/// A module's parameters as burnpack bytes.
+/// A module's parameters as burnpack bytes; refused where one holds a NaN or an infinity,
+/// so no such weights are published or checkpointed.
 pub fn to_bytes<M: Module>(module: &M) -> Result<Vec<u8>, NetError> {
+    if let Some((param, value)) = first_non_finite(module) {
+        return Err(NetError::NonFinite { param, value });
+    }
     let bytes = module.clone().into_record().into_bytes().map_err(|e| NetError::Record(format!("{e:?}")))?;
     Ok(bytes.to_vec())
 }
@@ -544,6 +580,29 @@ mod tests {
         let other = load(&ParamIds::new("y").to_bytes(&a).unwrap());
         assert!(ids(&other).iter().all(|id| !ids(&load(&first)).contains(id)), "salts keep ids apart");
     }
+
+    #[test]
+    fn weights_holding_a_nan_or_an_infinity_are_named_and_never_serialised() {
+        let device = Device::default();
+        let mlp = Mlp {
+            l1: LinearConfig::new(3, 4).init(&device),
+            l2: LinearConfig::new(4, 4).init(&device),
+            out: LinearConfig::new(4, 2).init(&device),
+        };
+        assert_eq!(first_non_finite(&mlp), None);
+        assert!(to_bytes(&mlp).is_ok());
+        let mut values = to_vec(mlp.l2.weight.val());
+        values[5] = f32::NAN;
+        let poisoned = Mlp {
+            l2: Linear { weight: Param::from_tensor(Tensor::from_data(TensorData::new(values, [4, 4]), &device)), ..mlp.l2.clone() },
+            ..mlp.clone()
+        };
+        let (param, value) = first_non_finite(&poisoned).expect("the NaN is found");
+        assert!(param.starts_with("l2") && value.is_nan(), "{param} {value}");
+        let refused = to_bytes(&poisoned).unwrap_err().to_string();
+        assert!(refused.starts_with("parameter l2") && refused.ends_with("holds NaN"), "{refused}");
+    }
+
     use crate::math::{gaussian_entropy, gaussian_log_prob};
 
     #[test]

@@ -237,6 +237,58 @@ pub struct Expect {
     pub max_actors: u32,
     /// The longest actor state a marker may carry ([`crate::actor_state::Shape::max_bytes`]).
     pub max_state_bytes: usize,
+    /// What a segment's values may be.
+    pub bounds: Bounds,
+}
+
+/// What a segment's values may be, past finiteness: a frame outside them is malformed,
+/// dropped and counted like one that does not decode. Training data from an actor, own or
+/// a host's, stays within what the task and the policies can produce.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Bounds {
+    /// Every reward lies in `[lo, hi]`: the task's reward range.
+    pub reward: (f32, f32),
+    /// Every observation entry's magnitude is at most this.
+    pub obs_abs: f32,
+    /// Every log-probability lies in `[lo, hi]`.
+    pub log_prob: (f32, f32),
+    /// Every auxiliary float's magnitude is at most this.
+    pub aux_abs: f32,
+    /// Env ids are below this (the actor's envs).
+    pub envs: u32,
+}
+
+/// Observations past this are no env's: the workspaces are a few metres wide and bodies
+/// are bounded in speed, so only garbage (or an attack) comes near it.
+pub const OBS_LIMIT: f32 = 1e6;
+/// The per-dimension range of a log-density the policies can give their own samples:
+/// every Gaussian here has log σ within ±36 and a sample lies within 140 σ of its mean
+/// (log N ≥ −36 − ½ln2π − ½·140² > −1e4); a tanh-squashed one adds at most ln(1/1e-6)
+/// per dimension (< 14), and a categorical choice is in (−∞, 0] with probabilities
+/// floored far above e^−1e4.
+pub const LOG_PROB_PER_DIM: (f32, f32) = (-1e4, 50.0);
+
+impl Bounds {
+    /// Finite values only: for tools and tests that make up frames of no task.
+    pub const FINITE: Self =
+        Self { reward: (f32::MIN, f32::MAX), obs_abs: f32::MAX, log_prob: (f32::MIN, f32::MAX), aux_abs: f32::MAX, envs: u32::MAX };
+
+    /// The first value of `segment` outside the bounds.
+    fn check(&self, segment: &Segment) -> Result<(), FrameError> {
+        let out = |array: &'static str, index: usize, value: f32, lo: f32, hi: f32| FrameError::OutOfBounds { array, index, value, lo, hi };
+        if segment.env_id >= self.envs {
+            return Err(FrameError::EnvId { env_id: segment.env_id, envs: self.envs });
+        }
+        let within = |array: &'static str, values: &[f32], lo: f32, hi: f32| match values.iter().position(|v| !(lo..=hi).contains(v)) {
+            Some(index) => Err(out(array, index, values[index], lo, hi)),
+            None => Ok(()),
+        };
+        within("reward", &segment.rewards, self.reward.0, self.reward.1)?;
+        within("log_prob", &segment.log_probs, self.log_prob.0, self.log_prob.1)?;
+        within("obs", &segment.obs, -self.obs_abs, self.obs_abs)?;
+        within("next_obs", &segment.next_obs, -self.obs_abs, self.obs_abs)?;
+        within("aux", &segment.aux, -self.aux_abs, self.aux_abs)
+    }
 }
 
 /// Why a frame was rejected as malformed.
@@ -266,6 +318,10 @@ pub enum FrameError {
     MarkerState { got: usize, max: usize },
     #[error("conflicting flags {0:#06x}")]
     ConflictingFlags(u16),
+    #[error("{array} at index {index} is {value}, outside [{lo}, {hi}]")]
+    OutOfBounds { array: &'static str, index: usize, value: f32, lo: f32, hi: f32 },
+    #[error("env id {env_id}, the actor has {envs} envs")]
+    EnvId { env_id: u32, envs: u32 },
 }
 
 /// Reads `n` little-endian f32 values starting at byte `offset`, failing on any
@@ -429,7 +485,7 @@ pub fn decode(header: &SegmentHeader, payload: &[u8], expect: &Expect) -> Result
     let rewards = take(steps, "reward")?;
     let aux = take(steps * layout.aux_dim, "aux")?;
     let next_obs = take(layout.obs_dim, "next_obs")?;
-    Ok(Frame::Segment(Segment {
+    let segment = Segment {
         policy_version: header.policy_version,
         actor_id: header.actor_id,
         env_id: header.env_id,
@@ -442,7 +498,9 @@ pub fn decode(header: &SegmentHeader, payload: &[u8], expect: &Expect) -> Result
         rewards,
         aux,
         next_obs,
-    }))
+    };
+    expect.bounds.check(&segment)?;
+    Ok(Frame::Segment(segment))
 }
 
 /// Encodes a segment's payload into `out` (cleared first); returns its header.
@@ -495,7 +553,7 @@ mod tests {
     use super::*;
 
     const LAYOUT: SegmentLayout = SegmentLayout { obs_dim: 3, act_dim: 2, aux_dim: 1 };
-    const EXPECT: Expect = Expect { run_tag: 42, layout: LAYOUT, max_steps: 8, max_actors: 4, max_state_bytes: 8 };
+    const EXPECT: Expect = Expect { run_tag: 42, layout: LAYOUT, max_steps: 8, max_actors: 4, max_state_bytes: 8, bounds: Bounds::FINITE };
 
     #[test]
     fn the_relay_bytes_of_a_header_round_trip_field_by_field() {
@@ -628,6 +686,34 @@ mod tests {
             poisoned[at..at + 4].copy_from_slice(&value.to_le_bytes());
             assert!(matches!(decode(&good, &poisoned, &EXPECT), Err(FrameError::NonFinite { .. })));
         }
+    }
+
+    /// A segment whose values no task or policy produces is refused naming the array,
+    /// the index and the bound: a reward of 3e38, an absurd log-probability, a made-up env.
+    #[test]
+    fn values_outside_the_runs_bounds_are_refused_naming_them() {
+        let bounds = Bounds { reward: (0.0, 1.0), obs_abs: OBS_LIMIT, log_prob: (-3e4, 150.0), aux_abs: OBS_LIMIT, envs: 8 };
+        let expect = Expect { bounds, ..EXPECT };
+        let good = segment(4);
+        let decoded = |segment: &Segment| {
+            let mut bytes = Vec::new();
+            let header = encode_segment(segment, 42, LAYOUT, &mut bytes);
+            decode(&header, &bytes, &expect)
+        };
+        assert_eq!(decoded(&good), Ok(Frame::Segment(good.clone())));
+        let mut reward = good.clone();
+        reward.rewards[2] = 3e38;
+        let refused = decoded(&reward).unwrap_err();
+        assert_eq!(refused, FrameError::OutOfBounds { array: "reward", index: 2, value: 3e38, lo: 0.0, hi: 1.0 });
+        assert_eq!(refused.to_string(), "reward at index 2 is 300000000000000000000000000000000000000, outside [0, 1]");
+        let mut log_prob = good.clone();
+        log_prob.log_probs[0] = -3e38;
+        assert!(matches!(decoded(&log_prob), Err(FrameError::OutOfBounds { array: "log_prob", index: 0, .. })));
+        let mut obs = good.clone();
+        obs.next_obs[1] = 2e6;
+        assert!(matches!(decoded(&obs), Err(FrameError::OutOfBounds { array: "next_obs", index: 1, .. })));
+        let env = Segment { env_id: 8, ..good.clone() };
+        assert_eq!(decoded(&env), Err(FrameError::EnvId { env_id: 8, envs: 8 }));
     }
 
     #[test]

@@ -97,7 +97,7 @@ pub fn segment_frame(data: &[u8]) {
         reserved: 0,
     };
     let layout = SegmentLayout { obs_dim: 3, act_dim: 2, aux_dim: (head[38] % 3) as usize };
-    let expect = Expect { run_tag: TAG, layout, max_steps: 16, max_actors: 4, max_state_bytes: 64 };
+    let expect = Expect { run_tag: TAG, layout, max_steps: 16, max_actors: 4, max_state_bytes: 64, bounds: frame::Bounds::FINITE };
     if let Ok(Frame::Segment(segment)) = frame::decode(&header, payload, &expect) {
         let mut out = Vec::new();
         let again = frame::encode_segment(&segment, TAG, layout, &mut out);

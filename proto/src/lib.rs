@@ -19,6 +19,7 @@
 pub mod actor_state;
 pub mod checkpoint;
 pub mod config;
+pub mod footprint;
 pub mod frame;
 pub mod fuzzing;
 pub mod ids;

@@ -174,6 +174,14 @@ pub struct TaskInfo {
     pub dataset: Option<Dataset>,
 }
 
+impl TaskInfo {
+    /// The range of one step's reward: every task here rewards success alone, 1 on the
+    /// step it happens and 0 on every other (sparse, in {0, 1}).
+    pub const fn reward_range(&self) -> (f32, f32) {
+        (0.0, 1.0)
+    }
+}
+
 /// The task table, in [`Task::ALL`] order (a demonstration's `task_id` indexes it).
 pub const TASKS: &[TaskInfo] = &[
     TaskInfo { task: Task::Reach, name: "reach", obs_dim: 12, proprio_dim: 6, act_dim: 4, max_episode_steps: 50, dataset: None },

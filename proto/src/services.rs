@@ -1,13 +1,13 @@
 //! iceoryx2 service names and the per-run iceoryx2 configuration.
 //!
 //! Every file iceoryx2 creates for a run (shared-memory segments in /dev/shm, node and
-//! service files under /tmp/iceoryx2) starts with [`file_prefix`] of the run, so runs
+//! service files under [`iceoryx2_root`]) starts with [`file_prefix`] of the run, so runs
 //! never collide and "no leftovers of the run" is a check over file names.
 
 use std::path::{Path, PathBuf};
 
 use iceoryx2::config::Config;
-use iceoryx2::prelude::{FileName, Node, NodeBuilder, NodeName, ServiceName, SignalHandlingMode, ipc};
+use iceoryx2::prelude::{FileName, Node, NodeBuilder, NodeName, SemanticString, ServiceName, SignalHandlingMode, ipc};
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory;
 
 use crate::config::RunConfig;
@@ -42,13 +42,72 @@ pub fn file_prefix(run_id: &str, instance: &str) -> String {
 }
 
 /// The iceoryx2 configuration every process of the run uses: the defaults with the run's
-/// file prefix. Fails only for a run id that is not a valid file-name part, which
-/// [`crate::ids::validate_run_id`] already excludes.
+/// file prefix and this user's own root folder ([`ensure_iceoryx2_root`]). Fails for a
+/// root that is not this user's alone, or a run id that is not a valid file-name part
+/// (which [`crate::ids::validate_run_id`] already excludes).
 pub fn iceoryx2_config(run_id: &str, instance: &str) -> Result<Config, String> {
     let mut config = Config::default();
     let prefix = file_prefix(run_id, instance);
     config.global.prefix = FileName::try_from(prefix.as_str()).map_err(|e| format!("iceoryx2 prefix {prefix:?}: {e:?}"))?;
+    let root = ensure_iceoryx2_root()?;
+    let bytes = root.as_os_str().as_encoded_bytes();
+    let path = iceoryx2::prelude::Path::new(bytes).map_err(|e| format!("iceoryx2 root {}: {e:?}", root.display()))?;
+    config.global.set_root_path(&path);
     Ok(config)
+}
+
+/// Names the iceoryx2 root folder instead of the default [`iceoryx2_root`]. Every process
+/// of a run must see the same value (children inherit it).
+pub const ICEORYX2_ROOT_ENV: &str = "PRAXIS_ICEORYX2_ROOT";
+
+/// Where iceoryx2 keeps node and service files: `PRAXIS_ICEORYX2_ROOT` if set, else
+/// `/tmp/praxis-iceoryx2-<uid>`, one folder per user (iceoryx2's own `/tmp/iceoryx2` is
+/// shared, so whoever creates it first decides who may use it).
+pub fn iceoryx2_root() -> PathBuf {
+    match std::env::var_os(ICEORYX2_ROOT_ENV) {
+        Some(root) if !root.is_empty() => PathBuf::from(root),
+        // SAFETY: geteuid has no preconditions and cannot fail.
+        _ => PathBuf::from(format!("/tmp/praxis-iceoryx2-{}", unsafe { libc::geteuid() })),
+    }
+}
+
+/// [`iceoryx2_root`], created (mode 0700) if missing, and checked to be this user's alone.
+pub fn ensure_iceoryx2_root() -> Result<PathBuf, String> {
+    use std::os::unix::fs::DirBuilderExt;
+    let root = iceoryx2_root();
+    if !root.is_absolute() {
+        return Err(format!("{ICEORYX2_ROOT_ENV} = {}: must be an absolute path", root.display()));
+    }
+    match std::fs::DirBuilder::new().mode(0o700).create(&root) {
+        Ok(()) => {}
+        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {}
+        Err(e) => return Err(format!("creating the iceoryx2 root {}: {e}", root.display())),
+    }
+    // SAFETY: geteuid has no preconditions and cannot fail.
+    check_private_folder(&root, unsafe { libc::geteuid() })
+        .map_err(|why| format!("the iceoryx2 root {}: {why} (set {ICEORYX2_ROOT_ENV} to a folder of your own)", root.display()))?;
+    Ok(root)
+}
+
+/// Why `path` is not a folder that only user `uid` can change: a symbolic link, not a
+/// folder, another user's, or writable by group or others.
+pub fn check_private_folder(path: &Path, uid: u32) -> Result<(), String> {
+    use std::os::unix::fs::{MetadataExt, PermissionsExt};
+    let meta = std::fs::symlink_metadata(path).map_err(|e| format!("cannot be read: {e}"))?;
+    if meta.file_type().is_symlink() {
+        return Err("is a symbolic link".to_string());
+    }
+    if !meta.is_dir() {
+        return Err("is not a folder".to_string());
+    }
+    if meta.uid() != uid {
+        return Err(format!("belongs to uid {}, not to uid {uid}", meta.uid()));
+    }
+    let mode = meta.permissions().mode() & 0o7777;
+    if mode & 0o022 != 0 {
+        return Err(format!("has mode {mode:o}: group or others may write to it"));
+    }
+    Ok(())
 }
 
 /// Creates an iceoryx2 node of the run's instance, named `name` if given. iceoryx2's
@@ -64,8 +123,6 @@ pub fn create_node(run_id: &str, instance: &str, name: Option<&str>) -> Result<N
     Ok(node)
 }
 
-/// Where iceoryx2 keeps node and service files (the default root path).
-pub const ICEORYX2_ROOT: &str = "/tmp/iceoryx2";
 /// Where POSIX shared memory lives on Linux.
 pub const SHM_ROOT: &str = "/dev/shm";
 
@@ -77,7 +134,7 @@ pub fn run_files(run_id: &str, instance: &str, roots: &[&Path]) -> Vec<PathBuf> 
 /// Every launch's files of run `run_id` in the default locations, whatever its instance
 /// (`px_{run_id}_` starts each launch's names, and no other run's: a run id has no `_`).
 pub fn all_run_files(run_id: &str) -> Vec<PathBuf> {
-    files_with_prefix(&format!("px_{run_id}_"), &[Path::new(SHM_ROOT), Path::new(ICEORYX2_ROOT)])
+    files_with_prefix(&format!("px_{run_id}_"), &[Path::new(SHM_ROOT), &iceoryx2_root()])
 }
 
 /// Every file under `roots` (recursively) whose name starts with `prefix`, sorted.
@@ -101,7 +158,7 @@ fn files_with_prefix(prefix: &str, roots: &[&Path]) -> Vec<PathBuf> {
 
 /// The run's files in the default iceoryx2 and shared-memory locations.
 pub fn default_run_files(run_id: &str, instance: &str) -> Vec<PathBuf> {
-    run_files(run_id, instance, &[Path::new(SHM_ROOT), Path::new(ICEORYX2_ROOT)])
+    run_files(run_id, instance, &[Path::new(SHM_ROOT), &iceoryx2_root()])
 }
 
 /// Takes group and other access away from every shared-memory file of the run.
@@ -245,6 +302,33 @@ mod tests {
         assert_eq!(weights_service("r1", "0a1b"), "praxis/r1/0a1b/weights");
         let config = iceoryx2_config("reach-20261214-abcd", "0a1b").unwrap();
         assert_eq!(config.global.prefix.to_string(), "px_reach-20261214-abcd_0a1b_");
+        assert_eq!(config.global.root_path().to_string(), iceoryx2_root().display().to_string());
+    }
+
+    #[test]
+    fn a_root_that_is_not_the_users_alone_is_refused_naming_why() {
+        use std::os::unix::fs::PermissionsExt;
+        let base = std::env::temp_dir().join(format!("praxis-root-check-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&base);
+        std::fs::create_dir_all(&base).unwrap();
+        std::fs::set_permissions(&base, std::fs::Permissions::from_mode(0o700)).unwrap();
+        // SAFETY: geteuid has no preconditions.
+        let uid = unsafe { libc::geteuid() };
+        assert_eq!(check_private_folder(&base, uid), Ok(()));
+        let other = check_private_folder(&base, uid + 1).unwrap_err();
+        assert!(other.contains(&format!("belongs to uid {uid}")), "{other}");
+        let link = base.with_extension("link");
+        let _ = std::fs::remove_file(&link);
+        std::os::unix::fs::symlink(&base, &link).unwrap();
+        assert_eq!(check_private_folder(&link, uid), Err("is a symbolic link".to_string()));
+        std::fs::set_permissions(&base, std::fs::Permissions::from_mode(0o777)).unwrap();
+        let open = check_private_folder(&base, uid).unwrap_err();
+        assert!(open.contains("mode 777"), "{open}");
+        let file = base.join("file");
+        std::fs::write(&file, b"").unwrap();
+        assert_eq!(check_private_folder(&file, uid), Err("is not a folder".to_string()));
+        std::fs::remove_file(&link).unwrap();
+        std::fs::remove_dir_all(&base).unwrap();
     }
 
     #[test]

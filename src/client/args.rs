@@ -117,6 +117,10 @@ pub struct ServeArgs {
     /// A CA (PEM) whose certificate every client must present (mutual TLS).
     #[arg(long, value_name = "FILE", requires = "tls_cert")]
     pub tls_client_ca: Option<PathBuf>,
+    /// Also serve grpc.health.v1 alone, in plaintext, on this address (it tells only
+    /// SERVING or NOT_SERVING): for probes that speak no TLS, as Kubernetes' grpc probes.
+    #[arg(long, value_name = "ADDR")]
+    pub health_bind: Option<SocketAddr>,
     /// Folder of runs that do not name a run_dir.
     #[arg(long, default_value = "runs")]
     pub runs_root: PathBuf,
@@ -150,6 +154,15 @@ pub struct ServeArgs {
     /// their folders by GetRun and ResumeRun.
     #[arg(long, default_value_t = praxis_coordinator::Limits::default().max_finished_runs)]
     pub max_finished_runs: usize,
+    /// MiB of learner memory the runs running at once may take together, by their
+    /// estimated footprints (docs/usage.md); 0 = no cap [default: three quarters of the
+    /// memory this server may use: its cgroup's limit, else the machine's].
+    #[arg(long, value_name = "MIB")]
+    pub max_memory_mb: Option<u64>,
+    /// MiB of shared memory (/dev/shm) the runs running at once may take together, by
+    /// their estimated footprints (an upper bound: a run touches less); 0 = no cap.
+    #[arg(long, value_name = "MIB", default_value_t = 0)]
+    pub max_shm_mb: u64,
 }
 
 #[derive(Debug, Args)]

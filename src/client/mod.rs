@@ -41,14 +41,40 @@ pub type Client = ControlClient<tonic::service::interceptor::InterceptedService<
 
 /// The channel endpoint of `server`: TLS when `ca` (a CA's PEM file) is given, verifying the
 /// server's certificate against it; `server` is then `https://HOST:PORT` or `HOST:PORT`.
+/// Without a CA to a server off loopback, it says once on stderr that the token and the
+/// frames cross the network in clear, naming the flag that turns TLS on.
 pub fn channel_endpoint(server: &str, ca: Option<&std::path::Path>) -> anyhow::Result<tonic::transport::Endpoint> {
     let Some(ca) = ca else {
-        return Ok(tonic::transport::Endpoint::from_shared(endpoint(server))?);
+        let url = endpoint(server);
+        if !is_loopback(&url) {
+            static WARNED: std::sync::Once = std::sync::Once::new();
+            WARNED.call_once(|| eprintln!("{}", plaintext_warning(&url)));
+        }
+        return Ok(tonic::transport::Endpoint::from_shared(url)?);
     };
     let url = if server.contains("://") { server.replacen("http://", "https://", 1) } else { format!("https://{server}") };
     let pem = std::fs::read(ca).with_context(|| format!("the TLS CA {}", ca.display()))?;
     let tls = tonic::transport::ClientTlsConfig::new().ca_certificate(tonic::transport::Certificate::from_pem(pem));
     Ok(tonic::transport::Endpoint::from_shared(url)?.tls_config(tls)?)
+}
+
+/// What a client without a CA says about a server off loopback.
+pub fn plaintext_warning(url: &str) -> String {
+    format!(
+        "warning: connecting to {url} in plaintext: the bearer token and every frame cross the network in clear; \
+         name the server's CA in PRAXIS_TLS_CA (praxis host: --tls-ca) to use TLS"
+    )
+}
+
+/// Whether the URL's host is this machine's loopback (`localhost`, 127.0.0.0/8, `::1`).
+pub fn is_loopback(url: &str) -> bool {
+    let rest = url.split_once("://").map_or(url, |(_, rest)| rest);
+    let authority = rest.split('/').next().unwrap_or_default();
+    let host = match authority.strip_prefix('[') {
+        Some(v6) => v6.split(']').next().unwrap_or_default(),
+        None => authority.rsplit_once(':').map_or(authority, |(host, _)| host),
+    };
+    host == "localhost" || host.parse::<std::net::IpAddr>().is_ok_and(|ip| ip.is_loopback())
 }
 
 /// The CA of a TLS coordinator, from `PRAXIS_TLS_CA`.
@@ -552,7 +578,25 @@ fn server_access(args: &ServeArgs) -> anyhow::Result<praxis_coordinator::server:
         }),
         _ => None,
     };
-    Ok(praxis_coordinator::server::Access { token, hosts, tls })
+    Ok(praxis_coordinator::server::Access { token, hosts, tls, health: None })
+}
+
+/// The memory this process may use: its cgroup's limit (v2 `memory.max`), else the
+/// machine's (`MemTotal`); 0 where neither can be read.
+fn usable_memory() -> u64 {
+    let cgroup = std::fs::read_to_string("/proc/self/cgroup").unwrap_or_default();
+    let limit = cgroup
+        .lines()
+        .find_map(|l| l.strip_prefix("0::"))
+        .and_then(|path| std::fs::read_to_string(format!("/sys/fs/cgroup{}/memory.max", path.trim_end_matches('/'))).ok())
+        .and_then(|v| v.trim().parse::<u64>().ok());
+    let total = std::fs::read_to_string("/proc/meminfo")
+        .ok()
+        .and_then(|m| {
+            m.lines().find_map(|l| l.strip_prefix("MemTotal:")).and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<u64>().ok())
+        })
+        .map_or(0, |kb| kb << 10);
+    limit.map_or(total, |limit| if total > 0 { limit.min(total) } else { limit })
 }
 
 /// What `praxis serve` prints on stderr when it serves without a token.
@@ -561,7 +605,11 @@ pub const TOKENLESS_WARNING: &str = "warning: serving without a token: every use
 
 /// `praxis serve`.
 pub async fn serve(args: ServeArgs) -> anyhow::Result<()> {
-    let access = server_access(&args)?;
+    let mut access = server_access(&args)?;
+    if let Some(addr) = args.health_bind {
+        let health = std::net::TcpListener::bind(addr).with_context(|| format!("--health-bind {addr}"))?;
+        access.health = Some(std::sync::Arc::new(health));
+    }
     if access.token.is_none() {
         // Loopback is every local user's: say so before serving (no token, no check).
         eprintln!("{TOKENLESS_WARNING}");
@@ -570,6 +618,10 @@ pub async fn serve(args: ServeArgs) -> anyhow::Result<()> {
     let exe = std::env::current_exe().context("finding the praxis executable")?;
     // The first stdout line says where it serves (useful with --bind 127.0.0.1:0).
     println!("serving on {}", listener.local_addr()?);
+    if let Some(health) = &access.health {
+        // The second line, where a health port is asked for.
+        println!("health on {}", health.local_addr()?);
+    }
     tracing::info!(addr = %listener.local_addr()?, "coordinator serving");
     let limits = praxis_coordinator::Limits {
         max_runs: args.max_runs.max(1),
@@ -580,6 +632,8 @@ pub async fn serve(args: ServeArgs) -> anyhow::Result<()> {
         max_evaluations: args.max_evaluations.max(1),
         max_snapshots_per_run: args.max_snapshots_per_run,
         max_finished_runs: args.max_finished_runs,
+        max_memory_bytes: args.max_memory_mb.map_or_else(|| usable_memory() / 4 * 3, |mb| mb << 20),
+        max_shm_bytes: args.max_shm_mb << 20,
     };
     let coordinator = Coordinator::with_limits(exe, args.runs_root.clone(), limits).with_skills_root(args.skills_root.clone());
     let found = tokio::task::spawn_blocking({
@@ -685,4 +739,20 @@ pub async fn stop(run: RunRef) -> anyhow::Result<()> {
     let mut client = connect(&run.server).await?;
     print_status(&client.stop_run(StopRunRequest { run_id }).await.map_err(|s| anyhow::anyhow!("{}", s.message()))?.into_inner());
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn only_loopback_servers_are_spared_the_plaintext_warning() {
+        for url in ["http://127.0.0.1:50051", "http://localhost:1", "http://[::1]:50051", "127.0.0.2:9"] {
+            assert!(is_loopback(url), "{url}");
+        }
+        for url in ["http://10.0.0.5:50051", "http://praxis-coordinator-0.praxis-coordinator:50051", "https://[2001:db8::1]:443"] {
+            assert!(!is_loopback(url), "{url}");
+        }
+        assert!(plaintext_warning("http://10.0.0.5:50051").contains("PRAXIS_TLS_CA (praxis host: --tls-ca)"));
+    }
 }

@@ -99,6 +99,7 @@ fn an_actor_steps_only_under_the_newest_weights_and_never_between_versions() {
         layout: SegmentLayout { obs_dim: OBS, act_dim: ACT, aux_dim: 0 },
         max_steps: config.segment_steps as usize,
         max_state_bytes: config.actor_state_shape().max_bytes(),
+        bounds: config.frame_bounds(SegmentLayout { obs_dim: OBS, act_dim: ACT, aux_dim: 0 }),
     };
     // Frames until the marker of `version`, failing the test if it does not come in time.
     let until_marker = |version: u64| -> (Vec<Segment>, MarkerPayload, Vec<u8>) {
@@ -192,7 +193,7 @@ fn an_actor_steps_only_under_the_newest_weights_and_never_between_versions() {
     drop((subscriber, publisher));
     drop((rollouts, weights_service, node));
     // As the coordinator does after a run: nothing of the run's prefix stays in /dev/shm
-    // or /tmp/iceoryx2 (iceoryx2 keeps one `*.global_mgmt` file per prefix otherwise).
+    // or the iceoryx2 root (iceoryx2 keeps one `*.global_mgmt` file per prefix otherwise).
     praxis_coordinator::cleanup::remove_run_resources(&config.run_id, &config.instance);
     let left = praxis_coordinator::cleanup::leftover_files(&config.run_id, &config.instance);
     assert!(left.is_empty(), "files of the run left: {left:?}");

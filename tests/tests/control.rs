@@ -883,8 +883,10 @@ async fn each_resource_limit_is_refused_with_resource_exhausted_naming_it() {
     assert!(client.list_runs(ListRunsRequest {}).await.unwrap().into_inner().runs.is_empty(), "nothing was started");
     server.shutdown().await;
 
-    // A run store past its size cap: one run fits, the next is refused until it is freed.
-    let limits = praxis_coordinator::Limits { max_store_bytes: 64 << 10, ..Default::default() };
+    // A run store past its size cap: one run fits (its estimated writing among them), and
+    // once the root holds more than the cap the next is refused until room is made.
+    let cap = 32u64 << 20;
+    let limits = praxis_coordinator::Limits { max_store_bytes: cap, ..Default::default() };
     let server = TestServer::start_with_limits("storecap", limits).await;
     let mut client = server.client().await;
     let first = client.start_run(StartRunRequest { spec: Some(reach_spec("storecap-1", 1, 1000, 2048)) }).await.unwrap().into_inner();
@@ -892,12 +894,15 @@ async fn each_resource_limit_is_refused_with_resource_exhausted_naming_it() {
     watch_until(&mut stream, "epoch 2", Duration::from_secs(300), |e| e.epoch >= 2).await;
     let done = client.stop_run(StopRunRequest { run_id: first.run_id.clone() }).await.unwrap().into_inner();
     assert_eq!(done.state, RunState::Stopped as i32, "stopped, so resumable");
+    // Other data in the root takes it past the cap.
+    let filler = server.runs_root.join("filler.bin");
+    std::fs::write(&filler, vec![0u8; cap as usize]).unwrap();
     let refused = client.start_run(StartRunRequest { spec: Some(reach_spec("storecap-2", 1, 1, 2048)) }).await.unwrap_err();
     assert_eq!(refused.code(), Code::ResourceExhausted);
-    assert!(refused.message().starts_with(&format!("max_store_bytes = {}: the runs root ", 64 << 10)), "{}", refused.message());
+    assert!(refused.message().starts_with(&format!("max_store_bytes = {cap}: the runs root ")), "{}", refused.message());
     let resumed = client.resume_run(ResumeRunRequest { run_dir: done.run_dir.clone(), actors: 0 }).await.unwrap_err();
     assert_eq!(resumed.code(), Code::ResourceExhausted, "ResumeRun is admitted the same way: {resumed:?}");
-    std::fs::remove_dir_all(&done.run_dir).unwrap();
+    std::fs::remove_file(&filler).unwrap();
     let next = client.start_run(StartRunRequest { spec: Some(reach_spec("storecap-3", 1, 1, 2048)) }).await.expect("room again");
     let (_, done) = watch_to_end(&mut client, &next.into_inner().run_id, |_| {}).await;
     assert_eq!(done.state, RunState::Completed as i32);
@@ -1103,5 +1108,38 @@ async fn the_shared_memory_sweep_leaves_a_live_runs_files_in_place() {
     })
     .await;
     client.stop_run(StopRunRequest { run_id }).await.unwrap();
+    server.shutdown().await;
+}
+
+/// A run whose estimated footprint does not fit the server's budgets is refused before it
+/// starts, naming the limit and the spec fields the estimate grows with: the learner's
+/// memory (steps_per_epoch), the shared memory (max_actors) and the disk it would write
+/// (keep_checkpoints, epochs). A run that fits beside them runs.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_run_past_the_servers_memory_shared_memory_or_store_budget_is_refused_naming_the_limit() {
+    let limits =
+        praxis_coordinator::Limits { max_memory_bytes: 512 << 20, max_shm_bytes: 1 << 30, max_store_bytes: 1 << 30, ..Default::default() };
+    let server = TestServer::start_with_limits("budget", limits).await;
+    let mut client = server.client().await;
+    let refused = async |client: &mut praxis_proto::grpc::control_client::ControlClient<tonic::transport::Channel>, spec| {
+        let status = client.start_run(StartRunRequest { spec: Some(spec) }).await.unwrap_err();
+        assert_eq!(status.code(), Code::ResourceExhausted, "{status:?}");
+        status.message().to_string()
+    };
+    let memory =
+        refused(&mut client, praxis_proto::grpc::RunSpec { steps_per_epoch: 1 << 20, ..reach_spec("budget-mem", 1, 1, 2048) }).await;
+    assert!(memory.starts_with(&format!("max_memory_bytes = {}: the run's learner would take about", 512 << 20)), "{memory}");
+    assert!(memory.contains("steps_per_epoch = 1048576"), "{memory}");
+    let shm = refused(&mut client, praxis_proto::grpc::RunSpec { max_actors: 64, ..reach_spec("budget-shm", 1, 1, 2048) }).await;
+    assert!(shm.starts_with(&format!("max_shm_bytes = {}: the run's shared memory would take about", 1 << 30)), "{shm}");
+    assert!(shm.contains("max_actors = 64"), "{shm}");
+    let disk =
+        refused(&mut client, praxis_proto::grpc::RunSpec { keep_checkpoints: 1000, ..reach_spec("budget-disk", 1, 100_000, 2048) }).await;
+    assert!(disk.starts_with(&format!("max_store_bytes = {}: the run would write about", 1 << 30)), "{disk}");
+    assert!(disk.contains("keep_checkpoints = 1000, epochs = 100000"), "{disk}");
+    assert!(client.list_runs(ListRunsRequest {}).await.unwrap().into_inner().runs.is_empty(), "nothing was started");
+    let fits = client.start_run(StartRunRequest { spec: Some(reach_spec("budget-ok", 1, 2, 2048)) }).await.expect("a run that fits");
+    let (_, done) = watch_to_end(&mut client, &fits.into_inner().run_id, |_| {}).await;
+    assert_eq!(done.state, RunState::Completed as i32);
     server.shutdown().await;
 }

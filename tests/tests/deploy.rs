@@ -133,9 +133,6 @@ fn the_kubernetes_base_runs_one_coordinator_behind_a_headless_service_with_hosts
     assert_eq!(host_policy["spec"]["ingress"], serde_json::json!([]));
     let container = &coordinator["spec"]["template"]["spec"]["containers"][0];
     let port = container["ports"][0]["containerPort"].clone();
-    for probe in ["startupProbe", "readinessProbe", "livenessProbe"] {
-        assert_eq!(container[probe]["grpc"]["port"], port, "the coordinator's {probe} asks the gRPC health service");
-    }
     let args: Vec<&str> = container["args"].as_array().unwrap().iter().filter_map(|a| a.as_str()).collect();
     assert!(args.starts_with(&["serve"]) && args.contains(&"--token-file"), "{args:?}");
     assert!(args.contains(&"--require-token") && args.contains(&"--host-credentials"), "{args:?}");
@@ -146,6 +143,53 @@ fn the_kubernetes_base_runs_one_coordinator_behind_a_headless_service_with_hosts
     let dial = host_args[host_args.iter().position(|a| *a == "--coordinator").unwrap() + 1];
     let service_name = service["metadata"]["name"].as_str().unwrap();
     assert!(dial.contains(&format!("praxis-coordinator-0.{service_name}:{port}")), "hosts dial the StatefulSet's pod: {dial}");
+}
+
+/// TLS end to end: the coordinator serves its gRPC port with the certificate of the TLS
+/// Secret, the hosts dial https and verify it with the Secret's CA (and hold nothing else
+/// of it), and the probes, which speak no TLS, ask the plaintext health-only port.
+#[test]
+fn the_kubernetes_base_speaks_tls_end_to_end() {
+    let (_, objects) = kustomized();
+    let tls = object(&objects, "Secret", "praxis-tls");
+    let tls_name = tls["metadata"]["name"].as_str().unwrap();
+    for key in ["tls.crt", "tls.key", "ca.crt"] {
+        assert!(tls["data"][key].is_string(), "the TLS Secret has {key}");
+    }
+    let strings = |value: &serde_json::Value| -> Vec<String> {
+        value.as_array().unwrap().iter().filter_map(|a| a.as_str().map(String::from)).collect()
+    };
+    let after =
+        |args: &[String], flag: &str| args[args.iter().position(|a| a == flag).unwrap_or_else(|| panic!("{flag} in {args:?}")) + 1].clone();
+    let coordinator = &object(&objects, "StatefulSet", "praxis-coordinator")["spec"]["template"]["spec"];
+    let container = &coordinator["containers"][0];
+    let args = strings(&container["args"]);
+    let mount = |pod: &serde_json::Value, path: &str| {
+        let mount = pod["containers"][0]["volumeMounts"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|m| path.starts_with(m["mountPath"].as_str().unwrap()))
+            .cloned();
+        let mount = mount.unwrap_or_else(|| panic!("{path} is mounted"));
+        pod["volumes"].as_array().unwrap().iter().find(|v| v["name"] == mount["name"]).unwrap().clone()
+    };
+    for flag in ["--tls-cert", "--tls-key"] {
+        assert_eq!(mount(coordinator, &after(&args, flag))["secret"]["secretName"], tls_name, "{flag} is of the TLS Secret");
+    }
+    let health = after(&args, "--health-bind");
+    let health_port: u64 = health.rsplit(':').next().unwrap().parse().unwrap();
+    let grpc_port = container["ports"][0]["containerPort"].as_u64().unwrap();
+    assert_ne!(health_port, grpc_port, "health alone is on a port of its own");
+    for probe in ["startupProbe", "readinessProbe", "livenessProbe"] {
+        assert_eq!(container[probe]["grpc"]["port"].as_u64(), Some(health_port), "the coordinator's {probe} asks the health-only port");
+    }
+    let hosts = &object(&objects, "Deployment", "praxis-actor-host")["spec"]["template"]["spec"];
+    let host_args = strings(&hosts["containers"][0]["args"]);
+    assert!(after(&host_args, "--coordinator").starts_with("https://"), "{host_args:?}");
+    let ca = mount(hosts, &after(&host_args, "--tls-ca"));
+    assert_eq!(ca["secret"]["secretName"], tls_name);
+    assert_eq!(ca["secret"]["items"], serde_json::json!([{ "key": "ca.crt", "path": "ca.crt" }]), "a host holds the CA alone");
 }
 
 #[test]
@@ -161,7 +205,7 @@ fn the_container_image_is_multi_stage_and_runs_the_binary_as_non_root() {
 }
 
 /// The example overlay builds on the base once its secret files exist, pins the image by
-/// digest and replaces the placeholder secret.
+/// digest and replaces the placeholder secrets (the tokens and the TLS files).
 #[test]
 fn the_example_overlay_pins_the_image_by_digest_and_replaces_the_secret() {
     let copy = std::env::temp_dir().join(format!("praxis-overlay-{}", std::process::id()));
@@ -177,6 +221,9 @@ fn the_example_overlay_pins_the_image_by_digest_and_replaces_the_secret() {
         ("token.txt", "admin-token-of-my-own-0123"),
         ("host-token.txt", "host-token-of-my-own-0123"),
         ("hosts.txt", "* host-token-of-my-own-0123"),
+        ("tls.crt", "-----BEGIN CERTIFICATE-----"),
+        ("tls.key", "-----BEGIN PRIVATE KEY-----"),
+        ("ca.crt", "-----BEGIN CERTIFICATE-----"),
     ] {
         std::fs::write(copy.join("k8s-overlay-example").join(file), text).unwrap();
     }

@@ -1,7 +1,8 @@
 //! A learner killed right after a checkpoint's rename — the new folder in place, `latest`
 //! not yet naming it — leaves checkpoints that verify, and the run resumes from one; a
 //! coordinator killed while a resume rewrites `config.toml` leaves a run that is found
-//! again and resumes. Its own test binary: the learner's fault is set in the environment
+//! again and resumes; an update that turns non-finite fails its run naming the epoch and
+//! the quantity, and leaves the last checkpoint the run's. Its own test binary: the learner's fault is set in the environment
 //! every in-process learner here inherits (the `praxis serve` processes drop it).
 
 mod common;
@@ -95,4 +96,32 @@ impl Drop for KillOnDrop {
         let _ = self.0.kill();
         let _ = self.0.wait();
     }
+}
+
+/// A real `praxis serve` whose learners have the fault point that makes every reward of
+/// epoch 3 3e38 after collection: the update turns non-finite, so the run fails naming the
+/// epoch and the quantity, epoch 3 leaves no row and no checkpoint, and epoch 2's
+/// checkpoint is still the one `latest` names, verifying.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_non_finite_update_fails_the_run_naming_it_and_leaves_the_last_checkpoint_good() {
+    let runs = std::env::temp_dir().join(format!("praxis-nonfinite-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&runs);
+    std::fs::create_dir_all(&runs).unwrap();
+    let (served, address) = serve_locally_with(&runs, &[("PRAXIS_FAULT_POISON_REWARDS_AT_EPOCH", "3")]);
+    let _served = KillOnDrop(served);
+    let mut client = connect(&address).await;
+    let status = start(&mut client, reach_spec("nonfinite", 1, 6, 2048)).await;
+    let run_id = status.run_id.clone();
+    let failed = std::time::Duration::from_secs(300);
+    wait_for_status(&mut client, &run_id, "the failure", failed, |s| s.state == RunState::Failed as i32).await;
+    let status = client.get_run(GetRunRequest { run_id: run_id.clone() }).await.unwrap().into_inner();
+    assert!(status.error.contains("epoch 3's update made") && status.error.contains("non-finite"), "{}", status.error);
+    let run_dir = std::path::PathBuf::from(&status.run_dir);
+    let checkpoints = run_dir.join("checkpoints");
+    assert_eq!(std::fs::read_to_string(checkpoints.join("latest")).unwrap().trim(), "epoch-000002");
+    assert!(!checkpoints.join("epoch-000003").exists(), "the discarded update was checkpointed");
+    praxis_proto::checkpoint::verify(&checkpoints.join("epoch-000002")).unwrap();
+    let metrics = std::fs::read_to_string(run_dir.join("metrics.csv")).unwrap();
+    assert_eq!(metrics.lines().count(), 1 + 2, "a header and epochs 1 and 2: {metrics}");
+    let _ = std::fs::remove_dir_all(&runs);
 }

@@ -19,8 +19,10 @@ use crate::cleanup;
 
 mod config_file;
 mod hosts;
+mod window;
 pub use crate::process::SuperviseError;
 use crate::process::{command, describe_exit, open_pidfd, rand_suffix, random_instance, signal_child, spawn, spawn_actor};
+pub use window::EPOCH_WINDOW;
 
 /// How long processes get between SIGTERM and SIGKILL.
 pub const TERMINATE_GRACE: Duration = Duration::from_secs(5);
@@ -99,6 +101,9 @@ pub struct RunHandle {
     watchers: Arc<std::sync::atomic::AtomicUsize>,
     /// Held while a Checkpoint call copies a snapshot: one at a time per run.
     pub(crate) snapshotting: tokio::sync::Mutex<()>,
+    /// What every host's Join gets: the frames the learner takes and the skills file's
+    /// bytes, read once for the run (`crate::hosts`).
+    pub(crate) joining: tokio::sync::OnceCell<Arc<crate::host_slot::JoinKit>>,
 }
 
 /// One open WatchRun stream of a run; dropping it frees its place.
@@ -196,6 +201,7 @@ impl RunHandle {
         let (events, _) = broadcast::channel(if ended { 16 } else { 1024 });
         Arc::new(RunHandle {
             snapshotting: tokio::sync::Mutex::new(()),
+            joining: tokio::sync::OnceCell::new(),
             learner_stdin: tokio::sync::Mutex::new(learner_stdin),
             record: Mutex::new(record),
             events,
@@ -434,7 +440,7 @@ fn read_metrics(run_dir: &Path) -> Vec<EpochMetrics> {
         return Vec::new();
     }
     match praxis_proto::metrics::read(&path) {
-        Ok(rows) => rows.into_iter().map(epoch_metrics).collect(),
+        Ok(rows) => window::newest(rows).map(epoch_metrics).collect(),
         Err(error) => {
             warn!(%error, "a rediscovered run's metrics are unreadable; listing it without epochs");
             Vec::new()
@@ -555,7 +561,7 @@ async fn read_reports(handle: Arc<RunHandle>, stdout: BufReader<tokio::process::
             }
             Some(Ok(LearnerReport::Epoch(report))) => {
                 let metrics = epoch_metrics(report);
-                handle.record.lock().expect("run record lock").epochs.push(metrics.clone());
+                window::push_epoch(&mut handle.record.lock().expect("run record lock").epochs, metrics.clone());
                 let _ = handle.events.send(RunEvent { event: Some(run_event::Event::Epoch(metrics)) });
             }
             Some(Ok(LearnerReport::Finished { epochs })) => {

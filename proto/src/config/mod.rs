@@ -296,6 +296,22 @@ impl RunConfig {
         self.learner_threads.max(1) as usize
     }
 
+    /// What a frame of the run may carry ([`crate::frame::Bounds`]): the task's reward
+    /// range, [`crate::frame::OBS_LIMIT`], log-probabilities of densities over at most
+    /// `act_dim + aux_dim` dimensions ([`crate::frame::LOG_PROB_PER_DIM`]), and the run's
+    /// envs per actor.
+    pub fn frame_bounds(&self, layout: crate::frame::SegmentLayout) -> crate::frame::Bounds {
+        use crate::frame::{LOG_PROB_PER_DIM, OBS_LIMIT};
+        let dims = (layout.act_dim + layout.aux_dim).max(1) as f32;
+        crate::frame::Bounds {
+            reward: self.task.info().reward_range(),
+            obs_abs: OBS_LIMIT,
+            log_prob: (LOG_PROB_PER_DIM.0 * dims, LOG_PROB_PER_DIM.1 * dims),
+            aux_abs: OBS_LIMIT,
+            envs: self.envs_per_actor,
+        }
+    }
+
     /// Environment steps each actor collects per epoch (the quota): the epoch's steps
     /// split evenly over the actors, rounded up so the epoch never falls short.
     pub fn quota_env_steps(&self) -> u64 {
@@ -403,6 +419,15 @@ impl RunConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_runs_frame_bounds_are_its_tasks_rewards_and_densities_over_its_dimensions() {
+        use crate::frame::{LOG_PROB_PER_DIM, SegmentLayout};
+        let config = RunConfig { envs_per_actor: 3, ..valid() };
+        let bounds = config.frame_bounds(SegmentLayout { obs_dim: 3, act_dim: 2, aux_dim: 1 });
+        assert_eq!((bounds.reward, bounds.envs), ((0.0, 1.0), 3));
+        assert_eq!(bounds.log_prob, (LOG_PROB_PER_DIM.0 * 3.0, LOG_PROB_PER_DIM.1 * 3.0));
+    }
 
     pub fn valid() -> RunConfig {
         RunConfig {

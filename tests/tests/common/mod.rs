@@ -357,7 +357,7 @@ pub async fn watch_to_end(
 /// Every file under the iceoryx2 root and /dev/shm whose name mentions `run_id`.
 pub fn files_mentioning(run_id: &str) -> Vec<PathBuf> {
     let mut found = Vec::new();
-    let mut stack = vec![PathBuf::from("/dev/shm"), PathBuf::from("/tmp/iceoryx2")];
+    let mut stack = vec![PathBuf::from("/dev/shm"), praxis_proto::services::iceoryx2_root()];
     while let Some(dir) = stack.pop() {
         let Ok(entries) = std::fs::read_dir(&dir) else { continue };
         for entry in entries.flatten() {
