@@ -107,6 +107,8 @@ pub(crate) struct Session {
     pub(crate) assign: watch::Receiver<Vec<(u32, u32)>>,
     pub(crate) counters: Arc<Counters>,
     pub(crate) relay: Arc<crate::relay::Relay>,
+    /// This connection's share of the relay's queue ([`crate::relay::HOST_QUEUE_BYTES`]).
+    pub(crate) room: Arc<tokio::sync::Semaphore>,
 }
 
 /// What the learner of `config`'s run takes as a frame ([`praxis_proto::frame::decode`]).

@@ -386,14 +386,24 @@ async fn serve_host(
                             }
                             *session.counters.last_drop.lock().expect("drop reason lock") = why.clone();
                         }
-                        session.counters.frames.fetch_add(relayed.len() as u64, Ordering::Relaxed);
                         if !relayed.is_empty() {
-                            let bytes = relayed.iter().map(|(_, p)| p.len()).sum::<usize>().clamp(1, crate::relay::RELAY_QUEUE_BYTES);
-                            let Ok(room) = session.relay.room.clone().acquire_many_owned(bytes as u32).await else {
-                                return "the relay stopped".to_string();
-                            };
-                            if session.relay.frames.send((room, relayed)).await.is_err() {
-                                return "the relay stopped".to_string();
+                            // Room within this host's share, waited for no longer than a
+                            // heartbeat: a relay that is behind slows this host's frames,
+                            // never its stream or the other hosts'.
+                            let bytes = relayed.iter().map(|(_, p)| p.len()).sum::<usize>();
+                            match crate::relay::room_for(&session.relay.room, &session.room, bytes, HOST_TIMEOUT / 4).await {
+                                Some(room) => {
+                                    let frames = relayed.len() as u64;
+                                    if session.relay.frames.send((room, relayed)).is_err() {
+                                        return "the relay stopped".to_string();
+                                    }
+                                    session.counters.frames.fetch_add(frames, Ordering::Relaxed);
+                                }
+                                None => {
+                                    let why = format!("the relay's queue is full (the learner is behind): a batch of {} frames dropped", relayed.len());
+                                    session.counters.dropped.fetch_add(relayed.len() as u64, Ordering::Relaxed);
+                                    *session.counters.last_drop.lock().expect("drop reason lock") = why;
+                                }
                             }
                         }
                     }

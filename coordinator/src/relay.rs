@@ -14,15 +14,40 @@ use praxis_proto::services;
 use tokio::sync::{mpsc, watch};
 use tracing::{info, warn};
 
-/// Frame batches in flight from the host streams to the relay thread: the bound that
-/// pushes back on the hosts (through their streams' HTTP/2 windows) when it is full.
-const RELAY_QUEUE: usize = 64;
 /// Payload bytes in flight to the relay thread, over all of a run's hosts: what the queue
 /// may hold however large its batches are.
 pub const RELAY_QUEUE_BYTES: usize = 256 << 20;
+/// One host's share of [`RELAY_QUEUE_BYTES`]: a host whose batches wait for the relay
+/// waits within its share, and the others' batches still find room.
+pub const HOST_QUEUE_BYTES: usize = 64 << 20;
+/// The least room a batch takes, so the queue's count of batches is bounded too (at most
+/// 4096 in all, 1024 of one host).
+pub const MIN_BATCH_ROOM: usize = 64 << 10;
 
-/// A batch on its way to the relay thread, holding its bytes' room in the queue.
-pub(crate) type Batch = (tokio::sync::OwnedSemaphorePermit, Vec<(SegmentHeader, Vec<u8>)>);
+/// A batch's room in the queue: within the run's bytes and within its host's share.
+pub(crate) type Room = (tokio::sync::OwnedSemaphorePermit, tokio::sync::OwnedSemaphorePermit);
+/// A batch on its way to the relay thread, holding its room in the queue.
+pub(crate) type Batch = (Room, Vec<(SegmentHeader, Vec<u8>)>);
+
+/// Room for a batch of `bytes` of payload from the host whose share is `own`: first
+/// within that share, then within the run's `run` room; `None` where either is not free
+/// within `wait` (the host's stream goes on; the batch is dropped and counted).
+pub(crate) async fn room_for(
+    run: &Arc<tokio::sync::Semaphore>,
+    own: &Arc<tokio::sync::Semaphore>,
+    bytes: usize,
+    wait: Duration,
+) -> Option<Room> {
+    let permits = bytes.clamp(MIN_BATCH_ROOM, HOST_QUEUE_BYTES) as u32;
+    tokio::time::timeout(wait, async {
+        let own = own.clone().acquire_many_owned(permits).await.ok()?;
+        let run = run.clone().acquire_many_owned(permits).await.ok()?;
+        Some((run, own))
+    })
+    .await
+    .ok()
+    .flatten()
+}
 /// The iceoryx2 node of a run's relay.
 pub const RELAY_NODE: &str = "praxis-relay";
 
@@ -30,7 +55,7 @@ pub const RELAY_NODE: &str = "praxis-relay";
 /// the run's rollout service (one more publisher, as an actor is) and a subscriber of its
 /// weights service.
 pub struct Relay {
-    pub(crate) frames: mpsc::Sender<Batch>,
+    pub(crate) frames: mpsc::UnboundedSender<Batch>,
     /// Room for [`RELAY_QUEUE_BYTES`] of payload in the queue.
     pub(crate) room: Arc<tokio::sync::Semaphore>,
     pub(crate) weights: watch::Receiver<Option<Arc<RelayedWeights>>>,
@@ -40,7 +65,8 @@ pub struct Relay {
 
 impl Relay {
     pub(crate) fn start(config: &RunConfig) -> Result<Arc<Self>, String> {
-        let (frames, frames_rx) = mpsc::channel(RELAY_QUEUE);
+        // Unbounded in count: the room each batch holds bounds it.
+        let (frames, frames_rx) = mpsc::unbounded_channel();
         let (weights_tx, weights) = watch::channel(None);
         let stop = Arc::new(AtomicBool::new(false));
         let (config, flag) = (config.clone(), stop.clone());
@@ -73,7 +99,7 @@ impl Relay {
 
 fn relay_loop(
     config: &RunConfig,
-    mut frames: mpsc::Receiver<Batch>,
+    mut frames: mpsc::UnboundedReceiver<Batch>,
     weights_out: &watch::Sender<Option<Arc<RelayedWeights>>>,
     stop: &AtomicBool,
 ) -> Result<(), String> {
@@ -131,4 +157,37 @@ fn relay_loop(
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A host that fills its share of the queue waits alone: another host's batch still
+    /// finds room at once, and the run's room bounds every host together.
+    #[tokio::test]
+    async fn a_host_that_fills_its_share_of_the_queue_waits_alone() {
+        let run = Arc::new(tokio::sync::Semaphore::new(RELAY_QUEUE_BYTES));
+        let shares: Vec<_> = (0..5).map(|_| Arc::new(tokio::sync::Semaphore::new(HOST_QUEUE_BYTES))).collect();
+        let short = Duration::from_millis(20);
+        let held = room_for(&run, &shares[0], HOST_QUEUE_BYTES, short).await.expect("a whole share");
+        assert!(room_for(&run, &shares[0], 1, short).await.is_none(), "host 0 waits within its share");
+        let other = room_for(&run, &shares[1], 1 << 20, short).await.expect("host 1 is not held up");
+        drop(held);
+        assert!(room_for(&run, &shares[0], 1, short).await.is_some(), "its room came back");
+        drop(other);
+        // Four whole shares take the run's room: a fifth host waits for it.
+        let full: Vec<_> = whole_shares(&run, &shares[..4]).await;
+        assert!(room_for(&run, &shares[4], 1, short).await.is_none(), "the run's room bounds all hosts");
+        drop(full);
+        assert_eq!(run.available_permits(), RELAY_QUEUE_BYTES);
+    }
+
+    async fn whole_shares(run: &Arc<tokio::sync::Semaphore>, shares: &[Arc<tokio::sync::Semaphore>]) -> Vec<Room> {
+        let mut rooms = Vec::new();
+        for share in shares {
+            rooms.push(room_for(run, share, HOST_QUEUE_BYTES, Duration::from_millis(20)).await.expect("a share"));
+        }
+        rooms
+    }
 }

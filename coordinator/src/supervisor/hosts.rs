@@ -117,7 +117,8 @@ impl RunHandle {
         host.connections += 1;
         host.actors.clear();
         host.assign.send_replace(Vec::new());
-        Ok(Session { id, name: host.name.clone(), assign: host.assign.subscribe(), counters: host.counters.clone(), relay })
+        let room = Arc::new(tokio::sync::Semaphore::new(crate::relay::HOST_QUEUE_BYTES));
+        Ok(Session { id, name: host.name.clone(), assign: host.assign.subscribe(), counters: host.counters.clone(), relay, room })
     }
 
     /// The host's connection `session` ended: its actors are gone for the epoch (the
