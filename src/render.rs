@@ -91,7 +91,7 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
         run_env = config.env.clone();
         // Flat or skill-based alike: the checkpoint's policy.blob is what its actors ran.
         let policy =
-            CheckpointPolicy::load(&dir, kind.info().obs_dim, kind.info().act_dim, config.policy_hidden(), config.segment_steps as usize)
+            CheckpointPolicy::load(&dir, kind.info().obs_dim, kind.info().act_dim, config.policy_widths(), config.segment_steps as usize)
                 .map_err(anyhow::Error::msg)
                 .with_context(|| format!("loading {}", dir.display()))?;
         Actor::Checkpoint(Box::new(policy))

@@ -299,7 +299,8 @@ mod tests {
         let ppo = resolve("ppo.toml");
         let p = &ppo.ppo;
         assert_eq!((p.learning_rate, p.clip, p.gamma, p.gae_lambda, p.update_epochs, p.minibatches), (0.003, 0.1, 0.999, 1.0, 10, 1));
-        assert_eq!((p.hidden, p.entropy_coef, ppo.steps_per_epoch, ppo.epochs), (256, 0.0, 100_000, 200));
+        assert_eq!((p.entropy_coef, ppo.steps_per_epoch, ppo.epochs), (0.0, 100_000, 200));
+        assert_eq!(ppo.flat_widths(), ([256, 64], 32), "the paper's (256, 64) policy and 2×32 value function");
         let repeat = resolve("ppo_action_repeat.toml");
         assert_eq!((repeat.ppo.clone(), repeat.env.repeat()), (ppo.ppo.clone(), 10));
         assert_eq!(repeat.steps_per_epoch * u64::from(repeat.env.repeat()), ppo.steps_per_epoch);

@@ -73,7 +73,7 @@ pub fn evaluate_with_video(
         Some(dir) => dir.to_path_buf(),
         None => checkpoint::latest(&config.run_dir).map_err(|e| format!("run {}: no checkpoint ({e})", config.run_id))?,
     };
-    let mut policy = CheckpointPolicy::load(&dir, task.obs_dim, task.act_dim, config.policy_hidden(), config.segment_steps as usize)?;
+    let mut policy = CheckpointPolicy::load(&dir, task.obs_dim, task.act_dim, config.policy_widths(), config.segment_steps as usize)?;
     let (mut successes, mut return_sum, mut length_sum) = (0u32, 0.0f64, 0.0f64);
     let rendered = crate::tasks::is_manipulation(config.task);
     if let Some(dir) = video {
@@ -143,7 +143,7 @@ pub fn checkpoint_strip(
         checkpoint_dir,
         task.obs_dim,
         task.act_dim,
-        config.policy_hidden(),
+        config.policy_widths(),
         config.segment_steps as usize,
     )?;
     let mut env = ManipulationEnv::with_env(config.task, config.variant, &config.env, seed)

@@ -397,6 +397,13 @@ mod tests {
         let spec = RunSpec { task: "slippery_push".into(), algo: "reskill".into(), dsr: rnd, ..Default::default() };
         let fields: Vec<String> = resolve(&spec, Path::new("runs")).unwrap_err().0.into_iter().map(|e| e.field).collect();
         assert!(fields.contains(&"dsr.rnd_k".to_string()), "{fields:?}");
+        // Of [ppo], the per-layer widths only where the policy is flat.
+        let widths = Some(PpoOverrides { second_hidden: Some(32), ..Default::default() });
+        let spec = RunSpec { task: "slippery_push".into(), algo: "dsr".into(), ppo: widths, ..Default::default() };
+        let text = resolve(&spec, Path::new("runs")).unwrap_err().to_string();
+        assert!(text.contains("ppo.second_hidden = 32: algo dsr does not read it"), "{text}");
+        let flat = RunSpec { algo: "ppo".into(), ppo: widths, ..Default::default() };
+        assert_eq!(resolve(&flat, Path::new("runs")).unwrap().flat_widths(), ([64, 32], 64));
     }
 
     #[test]

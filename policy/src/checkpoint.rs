@@ -34,8 +34,8 @@ pub struct CheckpointPolicy {
 
 impl CheckpointPolicy {
     /// Loads `checkpoint_dir` for a task of these dimensions; `hidden` is the run's
-    /// `ppo.hidden`, `segment_steps` its `segment_steps` (the skill horizon of skill-based runs).
-    pub fn load(checkpoint_dir: &Path, obs_dim: usize, act_dim: usize, hidden: usize, segment_steps: usize) -> Result<Self, String> {
+    /// [`praxis_proto::config::RunConfig::policy_widths`], `segment_steps` its `segment_steps` (the skill horizon of skill-based runs).
+    pub fn load(checkpoint_dir: &Path, obs_dim: usize, act_dim: usize, hidden: [usize; 2], segment_steps: usize) -> Result<Self, String> {
         let state = read_state(checkpoint_dir).map_err(|e| format!("{}: {e}", checkpoint_dir.join("state.json").display()))?;
         let path = checkpoint_dir.join(POLICY_FILE);
         let bytes = std::fs::read(&path).map_err(|e| format!("{}: {e}", path.display()))?;

@@ -12,15 +12,15 @@ use crate::nets::{InferencePolicy, InferenceSquashed};
 use crate::norm::ObsNormaliser;
 use crate::rng::Rng;
 
-/// What a weight blob is acted with: the task's dimensions, `hidden` a flat policy's width
-/// (`ppo.hidden`, `sac.hidden`), `segment_steps` the run's (a flat segment's length, a one-resolution
+/// What a weight blob is acted with: the task's dimensions, `hidden` a flat policy's two
+/// widths ([`praxis_proto::config::RunConfig::policy_widths`]), `segment_steps` the run's (a flat segment's length, a one-resolution
 /// skill's H), the envs it acts on at once, and whether it acts with the means and modes
 /// (`deterministic`, evaluation) instead of sampling.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct ActingSpec {
     pub obs_dim: usize,
     pub act_dim: usize,
-    pub hidden: usize,
+    pub hidden: [usize; 2],
     pub segment_steps: usize,
     pub envs: usize,
     pub deterministic: bool,
@@ -33,7 +33,7 @@ impl ActingSpec {
         Self {
             obs_dim: task.obs_dim,
             act_dim: task.act_dim,
-            hidden: config.policy_hidden(),
+            hidden: config.policy_widths(),
             segment_steps: config.segment_steps as usize,
             envs,
             deterministic: false,
@@ -59,11 +59,11 @@ pub fn from_blob(blob: &Blob<'_>, spec: &ActingSpec) -> Result<(Box<dyn Acting>,
         actor.deterministic = deterministic;
         Box::new(HippoActing::new(actor, envs))
     } else if let Ok(section) = blob.section("squashed") {
-        let mut policy = InferenceSquashed::new(obs_dim, act_dim, hidden);
+        let mut policy = InferenceSquashed::with_widths(obs_dim, act_dim, hidden);
         policy.load(section).map_err(|e| format!("squashed: {e}"))?;
         Box::new(SquashedActing { policy, act_dim, segment_steps, deterministic })
     } else {
-        let mut policy = InferencePolicy::new(obs_dim, act_dim, hidden);
+        let mut policy = InferencePolicy::with_widths(obs_dim, act_dim, hidden);
         policy.load(blob.section("policy").map_err(|e| e.to_string())?).map_err(|e| format!("policy: {e}"))?;
         Box::new(FlatActing { policy, act_dim, segment_steps, deterministic })
     };

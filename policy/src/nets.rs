@@ -37,11 +37,16 @@ fn orthogonal_linear(input: usize, output: usize, gain: f64, device: &Device) ->
 
 impl Mlp {
     pub fn new(input: usize, hidden: usize, output: usize, out_gain: f64, device: &Device) -> Self {
+        Self::with_widths(input, [hidden, hidden], output, out_gain, device)
+    }
+
+    /// As [`Mlp::new`] with hidden layers of widths `[first, second]`.
+    pub fn with_widths(input: usize, [first, second]: [usize; 2], output: usize, out_gain: f64, device: &Device) -> Self {
         let hidden_gain = std::f64::consts::SQRT_2;
         Self {
-            l1: orthogonal_linear(input, hidden, hidden_gain, device),
-            l2: orthogonal_linear(hidden, hidden, hidden_gain, device),
-            out: orthogonal_linear(hidden, output, out_gain, device),
+            l1: orthogonal_linear(input, first, hidden_gain, device),
+            l2: orthogonal_linear(first, second, hidden_gain, device),
+            out: orthogonal_linear(second, output, out_gain, device),
         }
     }
 
@@ -180,8 +185,13 @@ impl GaussianPolicy {
 
     /// As [`GaussianPolicy::new`] with log σ starting at `log_std`.
     pub fn with_log_std(obs_dim: usize, act_dim: usize, hidden: usize, log_std: f64, device: &Device) -> Self {
+        Self::with_widths(obs_dim, act_dim, [hidden, hidden], log_std, device)
+    }
+
+    /// As [`GaussianPolicy::with_log_std`] with the mean's hidden layers `widths` wide.
+    pub fn with_widths(obs_dim: usize, act_dim: usize, widths: [usize; 2], log_std: f64, device: &Device) -> Self {
         Self {
-            mean: Mlp::new(obs_dim, hidden, act_dim, 0.01, device),
+            mean: Mlp::with_widths(obs_dim, widths, act_dim, 0.01, device),
             log_std: Param::from_tensor(Tensor::<1>::ones([act_dim], device) * log_std),
         }
     }
@@ -209,7 +219,12 @@ pub struct SquashedPolicy {
 
 impl SquashedPolicy {
     pub fn new(obs_dim: usize, act_dim: usize, hidden: usize, device: &Device) -> Self {
-        Self { net: Mlp::new(obs_dim, hidden, 2 * act_dim, 0.01, device) }
+        Self::with_widths(obs_dim, act_dim, [hidden, hidden], device)
+    }
+
+    /// As [`SquashedPolicy::new`] with hidden layers `widths` wide.
+    pub fn with_widths(obs_dim: usize, act_dim: usize, widths: [usize; 2], device: &Device) -> Self {
+        Self { net: Mlp::with_widths(obs_dim, widths, 2 * act_dim, 0.01, device) }
     }
 
     /// (μ, log σ), each `[batch, act]`.
@@ -335,7 +350,16 @@ pub struct ActorCritic {
 
 impl ActorCritic {
     pub fn new(obs_dim: usize, act_dim: usize, hidden: usize, device: &Device) -> Self {
-        Self { policy: GaussianPolicy::new(obs_dim, act_dim, hidden, device), value: Mlp::new(obs_dim, hidden, 1, 1.0, device) }
+        Self::with_widths(obs_dim, act_dim, [hidden, hidden], hidden, device)
+    }
+
+    /// As [`ActorCritic::new`] with the policy's hidden layers `policy` wide and both of the
+    /// value MLP's `value` wide.
+    pub fn with_widths(obs_dim: usize, act_dim: usize, policy: [usize; 2], value: usize, device: &Device) -> Self {
+        Self {
+            policy: GaussianPolicy::with_widths(obs_dim, act_dim, policy, 0.0, device),
+            value: Mlp::with_widths(obs_dim, [value, value], 1, 1.0, device),
+        }
     }
 
     /// # Shapes
@@ -493,8 +517,13 @@ pub struct InferencePolicy {
 
 impl InferencePolicy {
     pub fn new(obs_dim: usize, act_dim: usize, hidden: usize) -> Self {
+        Self::with_widths(obs_dim, act_dim, [hidden, hidden])
+    }
+
+    /// As [`InferencePolicy::new`] with the mean's hidden layers `widths` wide.
+    pub fn with_widths(obs_dim: usize, act_dim: usize, widths: [usize; 2]) -> Self {
         let device = Device::flex();
-        let policy = GaussianPolicy::new(obs_dim, act_dim, hidden, &device);
+        let policy = GaussianPolicy::with_widths(obs_dim, act_dim, widths, 0.0, &device);
         let log_std = to_vec(policy.log_std.val());
         Self { policy, device, obs_dim, log_std }
     }
@@ -528,18 +557,23 @@ pub struct InferenceSquashed {
     device: Device,
     obs_dim: usize,
     act_dim: usize,
-    hidden: usize,
+    widths: [usize; 2],
 }
 
 impl InferenceSquashed {
     pub fn new(obs_dim: usize, act_dim: usize, hidden: usize) -> Self {
+        Self::with_widths(obs_dim, act_dim, [hidden, hidden])
+    }
+
+    /// As [`InferenceSquashed::new`] with hidden layers `widths` wide.
+    pub fn with_widths(obs_dim: usize, act_dim: usize, widths: [usize; 2]) -> Self {
         let device = Device::flex();
-        Self { policy: SquashedPolicy::new(obs_dim, act_dim, hidden, &device), device, obs_dim, act_dim, hidden }
+        Self { policy: SquashedPolicy::with_widths(obs_dim, act_dim, widths, &device), device, obs_dim, act_dim, widths }
     }
 
     /// Loads a new version's policy record.
     pub fn load(&mut self, bytes: &[u8]) -> Result<(), NetError> {
-        let fresh = SquashedPolicy::new(self.obs_dim, self.act_dim, self.hidden, &self.device);
+        let fresh = SquashedPolicy::with_widths(self.obs_dim, self.act_dim, self.widths, &self.device);
         self.policy = load_bytes(fresh, bytes)?;
         Ok(())
     }

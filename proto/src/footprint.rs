@@ -53,12 +53,12 @@ impl RunConfig {
     }
 
     /// The bytes of a checkpoint beside its replay buffer: [`CHECKPOINT_BASE_BYTES`], every
-    /// actor's state at its longest, and [`NETWORKS`] two-hidden-layer MLPs of the run's
-    /// width from the observation and [`AUX_FLOATS`] to the action and [`AUX_FLOATS`], each
-    /// with its weights and Adam's two moments in f32.
+    /// actor's state at its longest, and [`NETWORKS`] two-hidden-layer MLPs as wide as the
+    /// run's widest hidden layer from the observation and [`AUX_FLOATS`] to the action and
+    /// [`AUX_FLOATS`], each with its weights and Adam's two moments in f32.
     pub fn checkpoint_bytes(&self) -> u64 {
         let task = self.task_info();
-        let hidden = self.policy_hidden().max(1) as u64;
+        let hidden = self.widest_hidden().max(1) as u64;
         let (inputs, outputs) = (task.obs_dim as u64 + AUX_FLOATS, task.act_dim as u64 + AUX_FLOATS);
         let params = inputs * hidden + hidden * hidden + hidden * outputs;
         let states = u64::from(self.fleet_limit()).saturating_mul(self.actor_state_shape().max_bytes() as u64);

@@ -553,6 +553,8 @@ impl Algo {
         info.sections.contains(&section)
             && match (section, info.skill) {
                 ("dsr", Some(variant)) => variant.reads_dsr(field, info.multires),
+                // The skill algos' `[ppo]` is their high level's, whose MLPs keep one width.
+                ("ppo", _) if matches!(field, "second_hidden" | "value_hidden") => info.family == Family::Flat,
                 // `[sac]` is shared: the flat SAC tunes α to an entropy, the skill SACs to a
                 // divergence from the prior.
                 ("sac", skill) => match field {
@@ -675,6 +677,9 @@ mod tests {
         assert_eq!(Task::Reach.info().dataset, None);
         assert!(Algo::Dsr.is_hierarchical() && !Algo::PpoBc.is_hierarchical());
         assert!(Algo::Hippo.reads("hippo", "clip") && !Algo::Hippo.reads("ppo", "clip") && Algo::Dapg.reads("dapg", "bc_weight"));
+        assert!(
+            Algo::Ppo.reads("ppo", "second_hidden") && Algo::Dapg.reads("ppo", "value_hidden") && !Algo::Dsr.reads("ppo", "second_hidden")
+        );
         assert!(Algo::Dsr.reads("dsr", "rnd_k") && !Algo::Reskill.reads("dsr", "rnd_k") && Algo::Reskill.reads("dsr", "reskill_c"));
         assert!(!Algo::NoRefinement.reads("dsr", "low_init_log_std") && Algo::Spirl.reads("dsr", "spirl_target_kl"));
         assert!(Algo::Multires.reads("dsr", "reference_horizon") && !Algo::Dsr.reads("dsr", "reference_horizon"));

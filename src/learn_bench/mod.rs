@@ -475,7 +475,8 @@ pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
         for (index, arm) in algos.iter().enumerate() {
             let base = arm.spec(&args.sets)?;
             // An arm that repeats its actions makes as many simulator steps in fewer decisions.
-            let repeat = u64::from(base.env.as_ref().and_then(|e| e.action_repeat).unwrap_or(1).max(1));
+            let env = praxis_coordinator::spec::env_config(base.env.as_ref(), task).with_context(|| format!("arm {}", arm.label))?;
+            let repeat = u64::from(env.repeat());
             if !args.steps_per_epoch.is_multiple_of(repeat) {
                 bail!("arm {}: env.action_repeat = {repeat} must divide --steps-per-epoch {}", arm.label, args.steps_per_epoch);
             }

@@ -101,7 +101,8 @@ impl Flat {
     /// takes none).
     pub fn with_skills(config: &RunConfig, device: &Device, file: Option<&praxis_proto::skills::SkillsFile>) -> Result<Self, AlgoError> {
         let task = config.task_info();
-        let mut model = ActorCritic::new(task.obs_dim, task.act_dim, config.ppo.hidden as usize, device);
+        let (policy_widths, value_width) = config.flat_widths();
+        let mut model = ActorCritic::with_widths(task.obs_dim, task.act_dim, policy_widths, value_width, device);
         let mut normaliser = ObsNormaliser::new(task.obs_dim);
         let cloned = file.is_some();
         if let Some(file) = file {
@@ -110,12 +111,11 @@ impl Flat {
             } else {
                 crate::skills::load_bc(file, config.task, device)?
             };
-            if config.ppo.hidden as usize != crate::skills::BC_HIDDEN {
-                let (hidden, algo) = (config.ppo.hidden, config.algo);
-                return Err(AlgoError::Config(format!(
-                    "ppo.hidden = {hidden}: {algo} continues a {}-wide BC policy",
-                    crate::skills::BC_HIDDEN
-                )));
+            let bc_width = crate::skills::BC_HIDDEN;
+            if let Some((field, width)) =
+                [("ppo.hidden", policy_widths[0]), ("ppo.second_hidden", policy_widths[1])].into_iter().find(|&(_, w)| w != bc_width)
+            {
+                return Err(AlgoError::Config(format!("{field} = {width}: {} continues a {bc_width}-wide BC policy", config.algo)));
             }
             model.policy = bc;
             let section = |reason: String| SkillsError::Section { section: "obs_norm".into(), reason };
@@ -349,5 +349,31 @@ mod tests {
         assert_eq!(raw_obs, [done.obs.clone(), cut.obs.clone()].concat(), "raw observations, for the statistics");
         assert_eq!(batch.obs, normalised(&raw_obs));
         assert_eq!((batch.obs_dim, batch.act_dim), (2, 1));
+    }
+
+    /// Per-layer widths: the learner builds the policy (first, second) and the value MLP
+    /// as set, and the actors act the published policy with the run's widths, not others.
+    #[test]
+    fn a_flat_policy_of_two_widths_is_built_and_acted_with_them() {
+        use crate::algo::skill::tests::{run_config, tempdir};
+        use praxis_policy::frozen::{ActingSpec, from_blob};
+        use praxis_proto::weights::{Blob, encode_blob};
+        let dir = tempdir::Dir::new("flat-widths");
+        let mut config = run_config(Algo::Ppo, std::path::PathBuf::new(), &dir.0);
+        (config.ppo.hidden, config.ppo.second_hidden, config.ppo.value_hidden) = (24, 8, 4);
+        config.validate().unwrap();
+        assert_eq!(config.policy_widths(), [24, 8]);
+        let flat = Flat::new(&config, &Device::flex().autodiff()).unwrap();
+        let (policy, value) = (&flat.model().policy.mean, &flat.model().value);
+        let dims = |l: &burn::nn::Linear| l.weight.val().dims();
+        assert_eq!([dims(&policy.l1), dims(&policy.l2), dims(&policy.out)], [[25, 24], [24, 8], [8, 4]]);
+        assert_eq!([dims(&value.l1), dims(&value.l2), dims(&value.out)], [[25, 4], [4, 4], [4, 1]]);
+        let sections = flat.sections(0).unwrap();
+        let refs: Vec<(&str, &[u8])> = sections.iter().map(|(n, b)| (n.as_str(), b.as_slice())).collect();
+        let blob = encode_blob(&refs);
+        let spec = ActingSpec::of_run(&config, 1);
+        assert!(from_blob(&Blob::parse(&blob).unwrap(), &spec).is_ok());
+        let one_width = ActingSpec { hidden: [24, 24], ..spec };
+        assert!(from_blob(&Blob::parse(&blob).unwrap(), &one_width).is_err(), "a policy of other widths is refused");
     }
 }

@@ -285,10 +285,24 @@ impl RunConfig {
         read
     }
 
-    /// The hidden width of a flat run's acting policy: `sac.hidden` for `sac`, `ppo.hidden`
-    /// otherwise (what a weight blob's flat policy is loaded with).
-    pub fn policy_hidden(&self) -> usize {
-        if self.algo.info().sections.contains(&"sac") { self.sac.hidden as usize } else { self.ppo.hidden as usize }
+    /// The hidden widths of a flat run's acting policy: `sac.hidden` twice for `sac`,
+    /// [`RunConfig::flat_widths`]' policy otherwise (what a weight blob's flat policy is
+    /// loaded with).
+    pub fn policy_widths(&self) -> [usize; 2] {
+        if self.algo.info().sections.contains(&"sac") { [self.sac.hidden as usize; 2] } else { self.flat_widths().0 }
+    }
+
+    /// A flat `[ppo]` run's hidden widths: the policy's two layers, then the value MLP's
+    /// (each layer `ppo.hidden` where `ppo.second_hidden` or `ppo.value_hidden` is 0).
+    pub fn flat_widths(&self) -> ([usize; 2], usize) {
+        let or_hidden = |width: u32| if width == 0 { self.ppo.hidden } else { width } as usize;
+        ([self.ppo.hidden as usize, or_hidden(self.ppo.second_hidden)], or_hidden(self.ppo.value_hidden))
+    }
+
+    /// The widest hidden layer of the run's flat networks (what the footprint sizes them by).
+    pub fn widest_hidden(&self) -> usize {
+        let ([first, second], value) = self.flat_widths();
+        if self.algo.reads("ppo", "second_hidden") { first.max(second).max(value) } else { self.policy_widths()[0] }
     }
 
     /// Threads of the learner's update: [`RunConfig::learner_threads`], at least 1.

@@ -361,7 +361,7 @@ class DsrOverrides(_message.Message):
     def __init__(self, skill_objective: _Optional[str] = ..., alpha_max: _Optional[float] = ..., rnd_k: _Optional[float] = ..., rnd_c: _Optional[float] = ..., rnd_rounds: _Optional[int] = ..., rnd_learning_rate: _Optional[float] = ..., reskill_k: _Optional[float] = ..., reskill_c: _Optional[float] = ..., reskill_workers: _Optional[int] = ..., spirl_target_kl: _Optional[float] = ..., spirl_kl_coef: _Optional[float] = ..., high_minibatches: _Optional[int] = ..., high_target_kl: _Optional[float] = ..., critic_warmup_epochs: _Optional[int] = ..., low_init_log_std: _Optional[float] = ..., reference_horizon: _Optional[int] = ...) -> None: ...
 
 class PpoOverrides(_message.Message):
-    __slots__ = ("learning_rate", "clip", "gamma", "gae_lambda", "entropy_coef", "value_coef", "update_epochs", "minibatches", "max_grad_norm", "target_kl", "hidden")
+    __slots__ = ("learning_rate", "clip", "gamma", "gae_lambda", "entropy_coef", "value_coef", "update_epochs", "minibatches", "max_grad_norm", "target_kl", "hidden", "second_hidden", "value_hidden")
     LEARNING_RATE_FIELD_NUMBER: _ClassVar[int]
     CLIP_FIELD_NUMBER: _ClassVar[int]
     GAMMA_FIELD_NUMBER: _ClassVar[int]
@@ -373,6 +373,8 @@ class PpoOverrides(_message.Message):
     MAX_GRAD_NORM_FIELD_NUMBER: _ClassVar[int]
     TARGET_KL_FIELD_NUMBER: _ClassVar[int]
     HIDDEN_FIELD_NUMBER: _ClassVar[int]
+    SECOND_HIDDEN_FIELD_NUMBER: _ClassVar[int]
+    VALUE_HIDDEN_FIELD_NUMBER: _ClassVar[int]
     learning_rate: float
     clip: float
     gamma: float
@@ -384,7 +386,9 @@ class PpoOverrides(_message.Message):
     max_grad_norm: float
     target_kl: float
     hidden: int
-    def __init__(self, learning_rate: _Optional[float] = ..., clip: _Optional[float] = ..., gamma: _Optional[float] = ..., gae_lambda: _Optional[float] = ..., entropy_coef: _Optional[float] = ..., value_coef: _Optional[float] = ..., update_epochs: _Optional[int] = ..., minibatches: _Optional[int] = ..., max_grad_norm: _Optional[float] = ..., target_kl: _Optional[float] = ..., hidden: _Optional[int] = ...) -> None: ...
+    second_hidden: int
+    value_hidden: int
+    def __init__(self, learning_rate: _Optional[float] = ..., clip: _Optional[float] = ..., gamma: _Optional[float] = ..., gae_lambda: _Optional[float] = ..., entropy_coef: _Optional[float] = ..., value_coef: _Optional[float] = ..., update_epochs: _Optional[int] = ..., minibatches: _Optional[int] = ..., max_grad_norm: _Optional[float] = ..., target_kl: _Optional[float] = ..., hidden: _Optional[int] = ..., second_hidden: _Optional[int] = ..., value_hidden: _Optional[int] = ...) -> None: ...
 
 class DapgOverrides(_message.Message):
     __slots__ = ("bc_weight", "bc_decay")
