@@ -15,12 +15,12 @@ use praxis_proto::config::{EnvConfig, RunConfig, Task, Variant};
 #[derive(Debug, Args)]
 pub struct RenderArgs {
     /// A manipulation task (slippery_push, table_cleanup, pyramid_stack, complex_hook), or
-    /// snake_gather (a top-down view of the arena).
+    /// a Gather task, snake_gather or ant_gather (a top-down view of the arena).
     #[arg(long, default_value = "slippery_push")]
     pub task: Task,
     #[arg(long, default_value = "source")]
     pub variant: Variant,
-    /// `scripted` (snake_gather: an open-loop serpentine gait), or a checkpoint folder
+    /// `scripted` (Gather: the snake's open-loop serpentine, the ant's trot), or a checkpoint folder
     /// (runs/<id>/checkpoints/epoch-NNNNNN).
     #[arg(long, default_value = "scripted")]
     pub policy: String,
@@ -43,8 +43,8 @@ pub struct RenderArgs {
 
 enum Actor {
     Scripted(Scripted),
-    /// snake_gather's open-loop serpentine: a sine travelling from the head to the tail.
-    Serpentine,
+    /// A Gather robot's open-loop gait: the snake's serpentine, the ant's trot.
+    Gait(fn(u32) -> Vec<f32>),
     Checkpoint(Box<CheckpointPolicy>),
 }
 
@@ -53,7 +53,8 @@ impl Actor {
         match (self, env) {
             (Actor::Scripted(controller), Some(env)) => controller.act(env).to_vec(),
             (Actor::Checkpoint(policy), _) => policy.act(obs),
-            _ => praxis_actor::locomotion::snake::serpentine(t).to_vec(),
+            (Actor::Gait(gait), _) => gait(t),
+            (Actor::Scripted(_), None) => unreachable!("a scripted controller acts on a manipulation env"),
         }
     }
 }
@@ -64,9 +65,9 @@ const GATHER_FRAME_EVERY: usize = 10;
 
 pub fn run(args: RenderArgs) -> anyhow::Result<()> {
     let kind = args.task;
-    let gather = kind == Task::SnakeGather;
+    let gather = kind.info().reward == praxis_proto::registry::Reward::Gather;
     if !praxis_actor::tasks::is_manipulation(kind) && !gather {
-        bail!("--task {kind}: neither a manipulation task nor snake_gather (reach is not rendered)");
+        bail!("--task {kind}: neither a manipulation task nor a Gather task (reach is not rendered)");
     }
     let variant = args.variant;
     if args.frames == 0 {
@@ -78,8 +79,10 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
     let sets = crate::spec_file::load(None, &args.sets)?;
     let overrides = praxis_coordinator::spec::env_config(sets.env.as_ref(), args.task).map_err(|e| anyhow::anyhow!("{e}"))?;
     let mut run_env = praxis_proto::config::EnvConfig::default();
-    let mut actor = if args.policy == "scripted" && gather {
-        Actor::Serpentine
+    let mut actor = if args.policy == "scripted" && kind == Task::SnakeGather {
+        Actor::Gait(|t| praxis_actor::locomotion::snake::serpentine(t).to_vec())
+    } else if args.policy == "scripted" && gather {
+        Actor::Gait(|t| praxis_actor::locomotion::ant::trot(t).to_vec())
     } else if args.policy == "scripted" {
         Actor::Scripted(Scripted::new(kind, args.seed ^ 0x5eed).map_err(anyhow::Error::msg)?)
     } else {
@@ -100,8 +103,11 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
     if env_config.repeat() > 1 {
         bail!("env.action_repeat = {}: render draws a frame per simulator step, of runs without action repeat", env_config.repeat());
     }
-    let (first, snapshots, outcome_text, delay, per) = if gather {
-        render_gather(&mut actor, &env_config, args.seed)?
+    use praxis_actor::locomotion::{ant::Ant, snake::Snake};
+    let (first, snapshots, outcome_text, delay, per) = if kind == Task::SnakeGather {
+        render_gather::<Snake>(&mut actor, &env_config, args.seed)?
+    } else if gather {
+        render_gather::<Ant>(&mut actor, &env_config, args.seed)?
     } else {
         render_manipulation(&mut actor, kind, variant, &env_config, args.seed)?
     };
@@ -152,8 +158,8 @@ fn render_manipulation(actor: &mut Actor, kind: Task, variant: Variant, env: &En
 }
 
 /// One Gather episode, a frame every [`GATHER_FRAME_EVERY`] steps, to its end.
-fn render_gather(actor: &mut Actor, env: &EnvConfig, seed: u64) -> anyhow::Result<Rendered> {
-    let mut env = praxis_actor::locomotion::gather_env(Task::SnakeGather, env, seed).context("snake_gather is Gather")?;
+fn render_gather<R: praxis_actor::locomotion::Robot>(actor: &mut Actor, env: &EnvConfig, seed: u64) -> anyhow::Result<Rendered> {
+    let mut env = praxis_actor::locomotion::gather_env::<R>(R::TASK, env, seed).context("a Gather task")?;
     let mut obs = vec![0.0; env.obs_dim()];
     env.reset(&mut obs);
     let first = gather_frame(&env);
@@ -182,7 +188,7 @@ pub fn tasks_table() -> String {
         "| task | variant | obs | max_steps | step_s | substeps | max_speed | table_friction | object_friction | object_density | object_half | ceiling | fingers_locked | obs_noise |\n\
          |---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
-    for &task in Task::ALL.iter().filter(|&&t| t != Task::SnakeGather) {
+    for &task in Task::ALL.iter().filter(|&&t| t.info().reward != praxis_proto::registry::Reward::Gather) {
         let info = task.info();
         for &variant in task.variants() {
             match Params::of_task(task, variant) {
@@ -226,28 +232,37 @@ pub fn tasks_table() -> String {
     out
 }
 
-/// snake_gather's row of `praxis tasks`: its robot's and arena's `[env]` values.
+/// The Gather tasks' rows of `praxis tasks`: their robots' and arenas' `[env]` values.
 fn gather_table() -> String {
-    use praxis_actor::locomotion::{gather_env, snake};
-    let env = gather_env(Task::SnakeGather, &EnvConfig::default(), 0).expect("snake_gather is Gather");
-    let (p, g) = (env.physics(), env.params());
+    use praxis_actor::locomotion::{Robot, ant, gather_env, snake};
+    fn row<R: Robot>() -> String {
+        let env = gather_env::<R>(R::TASK, &EnvConfig::default(), 0).expect("a Gather task");
+        let (p, g) = (env.physics(), env.params());
+        let values = [
+            R::TASK.info().obs_dim.to_string(),
+            g.max_steps.to_string(),
+            p.step_s.to_string(),
+            p.substeps.to_string(),
+            p.mass_scale.to_string(),
+            p.inertia_scale.to_string(),
+            p.joint_damping.to_string(),
+            g.apples.to_string(),
+            g.bombs.to_string(),
+            g.activity_range.to_string(),
+            g.obs_noise.to_string(),
+        ];
+        format!("| {} | source | {} |\n", R::TASK, values.join(" | "))
+    }
     format!(
         "\n| task | variant | obs | max_steps | step_s | substeps | mass_scale | inertia_scale | joint_damping | apples | bombs | activity_range | obs_noise |\n\
-         |---|---|---|---|---|---|---|---|---|---|---|---|---|\n\
-         | snake_gather | source | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n\
-         \nsnake_gather takes only these; `[env.randomize]` draws mass_scale, inertia_scale, joint_damping or \
-         obs_noise per episode. Its snake swims ({} links) and touches nothing, so it has no friction.\n",
-        Task::SnakeGather.info().obs_dim,
-        g.max_steps,
-        p.step_s,
-        p.substeps,
-        p.mass_scale,
-        p.inertia_scale,
-        p.joint_damping,
-        g.apples,
-        g.bombs,
-        g.activity_range,
-        g.obs_noise,
+         |---|---|---|---|---|---|---|---|---|---|---|---|---|\n{}{}\
+         \nThe Gather tasks take only these; `[env.randomize]` draws mass_scale, inertia_scale, joint_damping or \
+         obs_noise per episode. The snake swims ({} links) and touches nothing, so it has no friction; the ant \
+         ({} legs) walks on the floor with friction {}.\n",
+        row::<snake::Snake>(),
+        row::<ant::Ant>(),
         snake::LINKS,
+        ant::LEGS,
+        ant::FRICTION,
     )
 }

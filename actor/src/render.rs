@@ -6,7 +6,6 @@ use rapier3d::parry::shape::Shape;
 use rapier3d::prelude::*;
 
 use crate::locomotion::gather::GatherEnv;
-use crate::locomotion::snake::Snake;
 use crate::tasks::ManipulationEnv;
 pub use crate::tasks::Role;
 
@@ -215,8 +214,9 @@ pub fn frame(env: &ManipulationEnv) -> Image {
 const GATHER_PX: usize = 240;
 
 /// One top-down frame of Gather: the arena's grid, apples (green) and bombs (red) as discs
-/// of the catch radius's outline, and the snake's links as capsules, its head darker.
-pub fn gather_frame(env: &GatherEnv<Snake>) -> Image {
+/// of the catch radius's outline, and the robot's bodies as capsules from above, its head or
+/// torso darker.
+pub fn gather_frame<R: crate::locomotion::Robot>(env: &GatherEnv<R>) -> Image {
     let params = env.params();
     // The grid spans [−A, A − 2]; a margin of 2 either side.
     let (low, high) = (-params.activity_range - 2.0, params.activity_range + 2.0);
@@ -240,16 +240,13 @@ pub fn gather_frame(env: &GatherEnv<Snake>) -> Image {
     for o in env.objects() {
         disc(&mut image, o.x, o.y, 0.3, if o.apple { [40, 170, 60] } else { [200, 50, 40] });
     }
-    for (k, (centre, yaw)) in env.robot().link_poses().into_iter().enumerate() {
-        let (c, s) = (f64::from(yaw).cos(), f64::from(yaw).sin());
-        let (half, r) = (f64::from(crate::locomotion::snake::LINK_LENGTH) / 2.0, f64::from(crate::locomotion::snake::RADIUS));
+    for (k, (a, b, r)) in env.robot().top_view().into_iter().enumerate() {
         let colour = if k == 0 { [30, 30, 40] } else { [90, 90, 110] };
         let mut outline = Vec::new();
-        for end in [-half, half] {
-            for a in 0..8 {
-                let t = a as f64 * std::f64::consts::TAU / 8.0;
-                let (lx, ly) = (end + r * t.cos(), r * t.sin());
-                let (u, v) = px(f64::from(centre.x) + c * lx - s * ly, f64::from(centre.y) + s * lx + c * ly);
+        for end in [a, b] {
+            for step in 0..8 {
+                let t = step as f64 * std::f64::consts::TAU / 8.0;
+                let (u, v) = px(end[0] + r * t.cos(), end[1] + r * t.sin());
                 outline.push((u as f32, v as f32));
             }
         }

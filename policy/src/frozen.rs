@@ -205,7 +205,8 @@ mod tests {
 
     #[test]
     fn squashed_acting_executes_and_records_tanh_of_its_gaussian_sample() {
-        let mut acting = SquashedActing { policy: InferenceSquashed::new(3, 2, 8), act_dim: 2, segment_steps: 4, deterministic: false };
+        let mut acting =
+            SquashedActing { policy: InferenceSquashed::with_widths(3, 2, [8, 8]), act_dim: 2, segment_steps: 4, deterministic: false };
         let obs = [0.1, -0.2, 0.3, 1.0, 0.5, -1.0];
         let (means, log_stds) = acting.policy.forward(&obs);
         let (mut rng, mut reference) = (Rng::new(5), Rng::new(5));

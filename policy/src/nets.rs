@@ -561,11 +561,7 @@ pub struct InferenceSquashed {
 }
 
 impl InferenceSquashed {
-    pub fn new(obs_dim: usize, act_dim: usize, hidden: usize) -> Self {
-        Self::with_widths(obs_dim, act_dim, [hidden, hidden])
-    }
-
-    /// As [`InferenceSquashed::new`] with hidden layers `widths` wide.
+    /// With hidden layers `widths` wide.
     pub fn with_widths(obs_dim: usize, act_dim: usize, widths: [usize; 2]) -> Self {
         let device = Device::flex();
         Self { policy: SquashedPolicy::with_widths(obs_dim, act_dim, widths, &device), device, obs_dim, act_dim, widths }
@@ -761,7 +757,7 @@ mod tests {
             assert!((f64::from(log_probs[row]) - want).abs() < 1e-3 * (1.0 + want.abs()), "row {row}: {} vs {want}", log_probs[row]);
         }
         assert!(clipped, "the test covers a clipped log σ: {raw:?}");
-        let mut inference = InferenceSquashed::new(3, 2, 8);
+        let mut inference = InferenceSquashed::with_widths(3, 2, [8, 8]);
         inference.load(&to_bytes(&policy).unwrap()).unwrap();
         let (mean, log_std) = inference.forward(&obs);
         let (want_mean, want_log_std) = policy.forward(tensor2(obs, 2, 3, &device));

@@ -85,6 +85,7 @@ names! {
         PyramidStack = "pyramid_stack",
         ComplexHook = "complex_hook",
         SnakeGather = "snake_gather",
+        AntGather = "ant_gather",
     }
 }
 
@@ -282,6 +283,18 @@ pub const TASKS: &[TaskInfo] = &[
         dataset: None,
         reward: Reward::Gather,
     },
+    // rllab's ant (gear 30) in HiPPO's Gather: 27 of proprioception (qpos[2:] and qvel),
+    // then the sensor bins; HiPPO's horizon of 5000 steps.
+    TaskInfo {
+        task: Task::AntGather,
+        name: "ant_gather",
+        obs_dim: 47,
+        proprio_dim: 27,
+        act_dim: 8,
+        max_episode_steps: 5000,
+        dataset: None,
+        reward: Reward::Gather,
+    },
 ];
 
 impl Task {
@@ -298,7 +311,7 @@ impl Task {
     pub fn variants(self) -> &'static [Variant] {
         match self {
             // Reach has no physics to change; Gather's changes are `[env]` overrides (Table 1).
-            Task::Reach | Task::SnakeGather => &[Variant::Source],
+            Task::Reach | Task::SnakeGather | Task::AntGather => &[Variant::Source],
             _ => Variant::ALL,
         }
     }
@@ -660,7 +673,7 @@ mod tests {
         let err = "fly".parse::<Task>().unwrap_err();
         assert_eq!(
             err.to_string(),
-            "unknown task \"fly\"; known: reach, slippery_push, table_cleanup, pyramid_stack, complex_hook, snake_gather"
+            "unknown task \"fly\"; known: reach, slippery_push, table_cleanup, pyramid_stack, complex_hook, snake_gather, ant_gather"
         );
         assert_eq!(serde_json::to_string(&SkillObjective::PerStep).unwrap(), "\"per_step\"");
         assert_eq!(serde_json::from_str::<Algo>("\"ppo_bc\"").unwrap(), Algo::PpoBc);

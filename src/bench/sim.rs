@@ -1,5 +1,5 @@
 //! `praxis bench sim`: env steps/s per core of each manipulation task, physics alone and
-//! with the batched inference of a real first-version DSR policy, and of snake_gather's
+//! with the batched inference of a real first-version DSR policy, and of the Gather robots'
 //! physics and sensing.
 
 use super::*;
@@ -63,11 +63,16 @@ fn step_us(env: &mut praxis_actor::tasks::ManipulationEnv, steps: usize) -> anyh
 pub(super) fn sim(task: Option<praxis_proto::config::Task>, variant: praxis_proto::config::Variant, steps: usize) -> anyhow::Result<()> {
     use praxis_actor::env::Env;
     use praxis_actor::tasks::ManipulationEnv;
-    let gather = matches!(task, None | Some(praxis_proto::config::Task::SnakeGather));
+    use praxis_proto::config::Task::{AntGather, SnakeGather};
+    let gathers: Vec<praxis_proto::config::Task> = match task {
+        None => vec![SnakeGather, AntGather],
+        Some(task) if task.info().reward == praxis_proto::registry::Reward::Gather => vec![task],
+        Some(_) => Vec::new(),
+    };
     let kinds: Vec<praxis_proto::config::Task> = match task {
-        Some(praxis_proto::config::Task::SnakeGather) => Vec::new(),
+        Some(task) if gathers.contains(&task) => Vec::new(),
         Some(task) if !praxis_actor::tasks::is_manipulation(task) => {
-            anyhow::bail!("--task {task}: neither a manipulation task nor snake_gather")
+            anyhow::bail!("--task {task}: neither a manipulation task nor a Gather task")
         }
         Some(task) => vec![task],
         None => praxis_actor::tasks::manipulation_tasks(),
@@ -150,27 +155,37 @@ pub(super) fn sim(task: Option<praxis_proto::config::Task>, variant: praxis_prot
             report(format!("inference_k{k}"), per_step, (env_us - obs_us).max(0.0), obs_us, inference_us);
         }
     }
-    if gather {
-        gather_sim(steps, &machine)?;
+    use praxis_actor::locomotion::{ant, snake};
+    for task in gathers {
+        if task == SnakeGather {
+            gather_sim::<snake::Snake>(steps, &machine, |t| snake::serpentine(t).to_vec())?;
+        } else {
+            gather_sim::<ant::Ant>(steps, &machine, |t| ant::trot(t).to_vec())?;
+        }
     }
     Ok(())
 }
 
-/// snake_gather's µs per env step on one core, fastest of 3: the robot's physics under an
-/// open-loop serpentine, and the sensing (the 20 bins' readings of 16 objects) on its own.
-fn gather_sim(steps: usize, machine: &serde_json::Value) -> anyhow::Result<()> {
+/// A Gather robot's µs per env step on one core, fastest of 3: its physics under an
+/// open-loop `gait` (the snake's serpentine, the ant's trot), and the sensing (the 20 bins'
+/// readings of 16 objects) on its own.
+fn gather_sim<R: praxis_actor::locomotion::Robot>(
+    steps: usize,
+    machine: &serde_json::Value,
+    gait: fn(u32) -> Vec<f32>,
+) -> anyhow::Result<()> {
     use praxis_actor::env::Env;
-    use praxis_actor::locomotion::{Robot, gather_env};
-    let task = praxis_proto::config::Task::SnakeGather;
-    let mut env = gather_env(task, &praxis_proto::config::EnvConfig::default(), 1).context("snake_gather is Gather")?;
+    use praxis_actor::locomotion::gather_env;
+    let task = R::TASK;
+    let mut env = gather_env::<R>(task, &praxis_proto::config::EnvConfig::default(), 1).context("a Gather task")?;
     let mut obs = vec![0.0; task.info().obs_dim];
     env.reset(&mut obs);
-    let mut robot = praxis_actor::locomotion::snake::Snake::build(env.physics(), &mut praxis_policy::rng::Rng::new(1));
+    let mut robot = R::build(env.physics(), &mut praxis_policy::rng::Rng::new(1));
     let (mut physics_us, mut obs_us) = (f64::INFINITY, f64::INFINITY);
     for _ in 0..3 {
         let started = Instant::now();
         for t in 0..steps / 3 {
-            robot.step(&praxis_actor::locomotion::snake::serpentine(t as u32))?;
+            robot.step(&gait(t as u32))?;
         }
         physics_us = physics_us.min(started.elapsed().as_secs_f64() * 1e6 / (steps / 3) as f64);
         let started = Instant::now();

@@ -150,43 +150,46 @@ fn gif_frames(path: &std::path::Path) -> Vec<Vec<[u8; 3]>> {
     frames
 }
 
-/// snake_gather renders from above: apples, bombs and the snake in every GIF frame, a
-/// frame every 10 steps lasting their 0.5 s, and the strip as a PNG.
+/// The Gather tasks render from above: apples, bombs and the robot in every GIF frame, a
+/// frame every 10 steps lasting their time (0.5 s for the snake, 0.1 s for the ant), and
+/// the strip as a PNG.
 #[test]
-fn snake_gather_renders_its_arena_from_above() {
+fn the_gather_tasks_render_their_arena_from_above() {
     const APPLE: [u8; 3] = [40, 170, 60];
     const BOMB: [u8; 3] = [200, 50, 40];
     const HEAD: [u8; 3] = [30, 30, 40];
     let root = std::env::temp_dir().join(format!("praxis-render-gather-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&root);
     std::fs::create_dir_all(&root).unwrap();
-    let (strip, animated) = (root.join("gather.png"), root.join("gather.gif"));
-    let output = Command::new(PRAXIS)
-        .args(["render", "--task", "snake_gather", "--set", "env.max_steps=40", "--out"])
-        .arg(&strip)
-        .arg("--gif")
-        .arg(&animated)
-        .output_within(COMMAND_TIMEOUT);
-    let stdout = String::from_utf8_lossy(&output.stdout);
-    assert!(output.status.success(), "{}", String::from_utf8_lossy(&output.stderr));
-    assert!(stdout.contains("(4 frames, one every 10 steps)") && stdout.contains("40 steps"), "{stdout}");
-    let file = std::fs::File::open(&animated).unwrap();
-    let mut options = gif::DecodeOptions::new();
-    options.set_color_output(gif::ColorOutput::RGBA);
-    let mut decoder = options.read_info(file).unwrap();
-    let mut frames = 0;
-    while let Some(frame) = decoder.read_next_frame().unwrap() {
-        assert_eq!((frame.width, frame.height, frame.delay), (240, 240, 50));
-        let pixels: Vec<[u8; 3]> = frame.buffer.chunks_exact(4).map(|p| [p[0], p[1], p[2]]).collect();
-        for (what, colour) in [("apple", APPLE), ("bomb", BOMB), ("snake's head", HEAD)] {
-            assert!(pixels.contains(&colour), "frame {frames}: no {what}");
+    for (task, delay) in [("snake_gather", 50), ("ant_gather", 10)] {
+        let (strip, animated) = (root.join(format!("{task}.png")), root.join(format!("{task}.gif")));
+        let output = Command::new(PRAXIS)
+            .args(["render", "--task", task, "--set", "env.max_steps=40", "--out"])
+            .arg(&strip)
+            .arg("--gif")
+            .arg(&animated)
+            .output_within(COMMAND_TIMEOUT);
+        let stdout = String::from_utf8_lossy(&output.stdout);
+        assert!(output.status.success(), "{task}: {}", String::from_utf8_lossy(&output.stderr));
+        assert!(stdout.contains("(4 frames, one every 10 steps)") && stdout.contains("40 steps"), "{task}: {stdout}");
+        let file = std::fs::File::open(&animated).unwrap();
+        let mut options = gif::DecodeOptions::new();
+        options.set_color_output(gif::ColorOutput::RGBA);
+        let mut decoder = options.read_info(file).unwrap();
+        let mut frames = 0;
+        while let Some(frame) = decoder.read_next_frame().unwrap() {
+            assert_eq!((frame.width, frame.height, frame.delay), (240, 240, delay), "{task}");
+            let pixels: Vec<[u8; 3]> = frame.buffer.chunks_exact(4).map(|p| [p[0], p[1], p[2]]).collect();
+            for (what, colour) in [("apple", APPLE), ("bomb", BOMB), ("robot's head or torso", HEAD)] {
+                assert!(pixels.contains(&colour), "{task} frame {frames}: no {what}");
+            }
+            frames += 1;
         }
-        frames += 1;
+        assert_eq!(frames, 4, "{task}");
+        let bytes = std::fs::read(&strip).unwrap();
+        let reader = png::Decoder::new(std::io::Cursor::new(bytes)).read_info().unwrap();
+        assert_eq!(reader.info().height, 240, "{task}: one row of top-down frames");
     }
-    assert_eq!(frames, 4);
-    let bytes = std::fs::read(&strip).unwrap();
-    let reader = png::Decoder::new(std::io::Cursor::new(bytes)).read_info().unwrap();
-    assert_eq!(reader.info().height, 240, "one row of top-down frames");
     // Gather's keys are refused for a manipulation task, naming the key.
     let output = Command::new(PRAXIS).args(["render", "--task", "slippery_push", "--set", "env.apples=3"]).output_within(COMMAND_TIMEOUT);
     assert!(!output.status.success());

@@ -195,6 +195,11 @@ impl<R: Robot> GatherEnv<R> {
         &self.params
     }
 
+    /// Places `robot` in place of the episode's (for tests and hand-built scenes).
+    pub fn set_robot(&mut self, robot: R) {
+        self.robot = robot;
+    }
+
     /// Places `objects` in place of the episode's (for tests and hand-built scenes).
     pub fn set_objects(&mut self, objects: Vec<Object>) {
         self.objects = objects;

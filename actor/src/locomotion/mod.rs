@@ -4,8 +4,10 @@
 //!
 //! - [`snake`]: rllab's 5-link snake, which moves through a viscous medium (MuJoCo's
 //!   inertia-box fluid model, [`fluid_force`]) and touches nothing.
+//! - [`ant`]: rllab's four-legged ant, a multibody on a floor, which can fall.
 //! - [`gather`]: the arena, its objects, the sensors and the env.
 
+pub mod ant;
 pub mod gather;
 pub mod snake;
 
@@ -14,19 +16,20 @@ use praxis_policy::rng::Rng;
 use praxis_proto::config::EnvConfig;
 use praxis_proto::registry::Task;
 
-/// The env of the Gather task `task` with a run's `[env]` overrides and ranges (validated
-/// by `EnvConfig::check`) for the episode seed `seed`; `None` for a task that is not Gather.
-pub fn gather_env(task: Task, env: &EnvConfig, seed: u64) -> Option<gather::GatherEnv<snake::Snake>> {
-    if task != Task::SnakeGather {
+/// The env of the Gather task `task` with robot `R` and a run's `[env]` overrides and ranges
+/// (validated by `EnvConfig::check`) for the episode seed `seed`; `None` for a task that is
+/// not `R`'s Gather.
+pub fn gather_env<R: Robot>(task: Task, env: &EnvConfig, seed: u64) -> Option<gather::GatherEnv<R>> {
+    if task != R::TASK {
         return None;
     }
     let f = |v: Option<f64>, default: f32| v.map_or(default, |v| v as f32);
     let physics = RobotPhysics {
-        step_s: f(env.step_s, snake::STEP_S),
-        substeps: env.substeps.map_or(snake::SUBSTEPS, |v| v as usize),
+        step_s: f(env.step_s, R::STEP_S),
+        substeps: env.substeps.map_or(R::SUBSTEPS, |v| v as usize),
         mass_scale: f(env.mass_scale, 1.0),
         inertia_scale: f(env.inertia_scale, 1.0),
-        joint_damping: f(env.joint_damping, snake::JOINT_DAMPING),
+        joint_damping: f(env.joint_damping, R::JOINT_DAMPING),
     };
     let base = gather::GatherParams::hippo(env.max_steps.unwrap_or(task.info().max_episode_steps));
     let params = gather::GatherParams {
@@ -42,11 +45,25 @@ pub fn gather_env(task: Task, env: &EnvConfig, seed: u64) -> Option<gather::Gath
     Some(gather::GatherEnv::with_ranges(physics, params, ranges, seed))
 }
 
+/// The env of a Gather task, whichever its robot; `None` for a task that is not Gather.
+pub fn any_gather_env(task: Task, env: &EnvConfig, seed: u64) -> Option<Box<dyn crate::env::Env>> {
+    if let Some(snake) = gather_env::<snake::Snake>(task, env, seed) {
+        return Some(Box::new(snake));
+    }
+    gather_env::<ant::Ant>(task, env, seed).map(|ant| Box::new(ant) as Box<dyn crate::env::Env>)
+}
+
 /// A robot of the Gather task: what the arena needs of it.
 pub trait Robot: Sized {
+    /// The Gather task it is the robot of.
+    const TASK: Task;
     /// Length of [`Robot::write_proprio`]'s output: the robot's own joint and body state.
     const PROPRIO_DIM: usize;
     const ACT_DIM: usize;
+    /// Its defaults of `[env]` `step_s`, `substeps` and `joint_damping`.
+    const STEP_S: f32;
+    const SUBSTEPS: usize;
+    const JOINT_DAMPING: f32;
     /// Builds the robot at its initial pose with rllab's reset noise drawn from `rng`.
     fn build(physics: &RobotPhysics, rng: &mut Rng) -> Self;
     /// Applies `action` (each in [−1, 1], clipped) for one env step.
@@ -56,6 +73,9 @@ pub trait Robot: Sized {
     /// The yaw of the head's forward axis, radians, unwrapped (rllab's `get_ori`).
     fn heading(&self) -> f64;
     fn write_proprio(&self, out: &mut [f32]);
+    /// Its bodies seen from above, for rendering: capsules as (end, end, radius) in the
+    /// plane, the head or torso first.
+    fn top_view(&self) -> Vec<([f64; 2], [f64; 2], f64)>;
     /// The robot fell irrecoverably (the episode ends as a failure).
     fn fallen(&self) -> bool {
         false
@@ -105,5 +125,7 @@ pub fn fluid_force(b: [f64; 3], density: f64, viscosity: f64, v: [f64; 3], w: [f
     (force, torque)
 }
 
+#[cfg(test)]
+mod ant_tests;
 #[cfg(test)]
 mod tests;

@@ -247,8 +247,12 @@ impl Snake {
 }
 
 impl Robot for Snake {
+    const TASK: praxis_proto::registry::Task = praxis_proto::registry::Task::SnakeGather;
     const PROPRIO_DIM: usize = 12;
     const ACT_DIM: usize = JOINTS;
+    const STEP_S: f32 = STEP_S;
+    const SUBSTEPS: usize = SUBSTEPS;
+    const JOINT_DAMPING: f32 = JOINT_DAMPING;
 
     fn build(physics: &RobotPhysics, rng: &mut Rng) -> Self {
         let qpos: [f32; 7] = std::array::from_fn(|_| (QPOS_NOISE * rng.normal()) as f32);
@@ -277,6 +281,12 @@ impl Robot for Snake {
 
     fn heading(&self) -> f64 {
         f64::from(self.yaw)
+    }
+
+    fn top_view(&self) -> Vec<([f64; 2], [f64; 2], f64)> {
+        let half = f64::from(LINK_LENGTH) / 2.0;
+        let at = |c: Vector, yaw: f32, d: f64| [f64::from(c.x) + d * f64::from(yaw).cos(), f64::from(c.y) + d * f64::from(yaw).sin()];
+        self.link_poses().iter().map(|&(c, yaw)| (at(c, yaw, -half), at(c, yaw, half), f64::from(RADIUS))).collect()
     }
 
     fn write_proprio(&self, out: &mut [f32]) {

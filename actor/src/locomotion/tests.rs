@@ -265,7 +265,7 @@ fn the_grid_has_as_many_cells_as_the_config_checks_for() {
 
 /// The snake's qpos after 20 serpentine steps of a fresh `snake_gather` env with `env`.
 fn qpos_after_gait(env: &EnvConfig) -> [f32; 7] {
-    let mut gather = gather_env(Task::SnakeGather, env, 5).unwrap();
+    let mut gather = gather_env::<snake::Snake>(Task::SnakeGather, env, 5).unwrap();
     let mut obs = vec![0.0; gather.obs_dim()];
     gather.reset(&mut obs);
     for t in 0..20 {
@@ -289,10 +289,10 @@ fn every_gather_env_override_is_applied() {
         ..Default::default()
     };
     set.check(Task::SnakeGather).unwrap();
-    let default = gather_env(Task::SnakeGather, &EnvConfig::default(), 1).unwrap();
+    let default = gather_env::<snake::Snake>(Task::SnakeGather, &EnvConfig::default(), 1).unwrap();
     assert_eq!(*default.physics(), physics(SNAKE_SUBSTEPS));
     assert_eq!(*default.params(), GatherParams::hippo(8000));
-    let mut env = gather_env(Task::SnakeGather, &set, 1).unwrap();
+    let mut env = gather_env::<snake::Snake>(Task::SnakeGather, &set, 1).unwrap();
     assert_eq!(*env.physics(), RobotPhysics { step_s: 0.02, substeps: 5, mass_scale: 2.0, inertia_scale: 3.0, joint_damping: 1.5 });
     let mut obs = vec![0.0; env.obs_dim()];
     env.reset(&mut obs);
@@ -319,8 +319,10 @@ fn every_gather_env_override_is_applied() {
     }
     // Observation noise: the same episode, observed with noise.
     let noisy = EnvConfig { obs_noise: Some(0.1), ..Default::default() };
-    let (mut clean, mut noised) =
-        (gather_env(Task::SnakeGather, &EnvConfig::default(), 3).unwrap(), gather_env(Task::SnakeGather, &noisy, 3).unwrap());
+    let (mut clean, mut noised) = (
+        gather_env::<snake::Snake>(Task::SnakeGather, &EnvConfig::default(), 3).unwrap(),
+        gather_env::<snake::Snake>(Task::SnakeGather, &noisy, 3).unwrap(),
+    );
     let (mut a, mut b) = (vec![0.0; 32], vec![0.0; 32]);
     clean.reset(&mut a);
     noised.reset(&mut b);
@@ -342,7 +344,7 @@ fn gather_ranges_are_drawn_per_episode_reproducibly() {
     };
     env.check(Task::SnakeGather).unwrap();
     let episodes = |seed| {
-        let mut gather = gather_env(Task::SnakeGather, &env, seed).unwrap();
+        let mut gather = gather_env::<snake::Snake>(Task::SnakeGather, &env, seed).unwrap();
         let mut obs = vec![0.0; 32];
         (0..4)
             .map(|_| {

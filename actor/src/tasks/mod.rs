@@ -57,7 +57,7 @@ pub(crate) struct Scene {
 
 /// Builds the env of `task` in `variant` for the episode seed `seed`: the one place a
 /// task's name becomes a scene. A task that is neither kinematic (`reach`), nor Gather
-/// (`snake_gather`, [`crate::locomotion`]), nor has a scene is an error naming it.
+/// (`snake_gather`, `ant_gather`, [`crate::locomotion`]), nor has a scene is an error naming it.
 pub fn make_env(task: Task, variant: Variant, seed: u64) -> Result<Box<dyn Env>, String> {
     make_env_with(task, variant, &EnvConfig::default(), seed)
 }
@@ -68,8 +68,8 @@ pub fn make_env(task: Task, variant: Variant, seed: u64) -> Result<Box<dyn Env>,
 pub fn make_env_with(task: Task, variant: Variant, env: &EnvConfig, seed: u64) -> Result<Box<dyn Env>, String> {
     let inner: Box<dyn Env> = if task == Task::Reach {
         Box::new(crate::reach::ReachEnv::with_env(env, seed))
-    } else if let Some(gather) = crate::locomotion::gather_env(task, env, seed) {
-        Box::new(gather)
+    } else if let Some(gather) = crate::locomotion::any_gather_env(task, env, seed) {
+        gather
     } else {
         Box::new(ManipulationEnv::with_env(task, variant, env, seed)?)
     };

@@ -36,7 +36,7 @@ fn trace(task: Task, variant: Variant, seed: u64) -> Vec<u32> {
 #[test]
 fn an_episode_replayed_from_its_reset_state_on_a_fresh_env_goes_on_bit_identically() {
     let bits = |obs: &[f32]| obs.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
-    let draw = |rng: &mut Rng| (0..4).map(|_| rng.range(-1.0, 1.0) as f32).collect::<Vec<f32>>();
+    let draw = |rng: &mut Rng, dim: usize| (0..dim).map(|_| rng.range(-1.0, 1.0) as f32).collect::<Vec<f32>>();
     for &task in Task::ALL {
         for &variant in task.variants() {
             let mut info = task.info();
@@ -53,10 +53,10 @@ fn an_episode_replayed_from_its_reset_state_on_a_fresh_env_goes_on_bit_identical
             let mut resets = 0;
             // Into the third episode or later: the env has a history the replay lacks.
             for _ in 0..20 * info.max_episode_steps {
-                if resets >= 2 && since_reset.len() >= 5 * 4 {
+                if resets >= 2 && since_reset.len() >= 5 * info.act_dim {
                     break;
                 }
-                let action = draw(&mut actions);
+                let action = draw(&mut actions, info.act_dim);
                 let outcome = env.step(&action, &mut obs).unwrap();
                 since_reset.extend_from_slice(&action);
                 if outcome.ended() {
@@ -72,12 +72,12 @@ fn an_episode_replayed_from_its_reset_state_on_a_fresh_env_goes_on_bit_identical
             let mut replayed_obs = vec![0.0; info.obs_dim];
             replayed.set_random_state(reset_state);
             replayed.reset(&mut replayed_obs);
-            for action in since_reset.chunks_exact(4) {
+            for action in since_reset.chunks_exact(info.act_dim) {
                 replayed.step(action, &mut replayed_obs).unwrap();
             }
             assert_eq!(bits(&replayed_obs), bits(&obs), "{what}: the replay arrives at the observation");
             for t in 0..info.max_episode_steps as usize + 5 {
-                let action = draw(&mut actions);
+                let action = draw(&mut actions, info.act_dim);
                 let outcome = env.step(&action, &mut obs).unwrap();
                 assert_eq!(replayed.step(&action, &mut replayed_obs).unwrap(), outcome, "{what}: step {t} after the replay");
                 assert_eq!(bits(&replayed_obs), bits(&obs), "{what}: step {t} after the replay");

@@ -220,12 +220,16 @@ impl EnvConfig {
             return;
         }
         let (manipulation, gather) = self.set_fields();
-        let is_gather = task == Task::SnakeGather;
+        let is_gather = task.info().reward == crate::registry::Reward::Gather;
         for field in if is_gather { manipulation } else { gather } {
-            let reason = if is_gather {
-                "snake_gather's snake swims and touches nothing: the table, objects, gripper and their friction are the manipulation tasks'"
-            } else {
-                "the robot's masses, joints and the arena's objects are Gather's (snake_gather)"
+            let reason = match task {
+                Task::SnakeGather => {
+                    "snake_gather's snake swims and touches nothing: the table, objects, gripper and their friction are the manipulation tasks'"
+                }
+                Task::AntGather => {
+                    "ant_gather's ant walks on a bare floor: the table, objects, gripper and their friction are the manipulation tasks'"
+                }
+                _ => "the robot's masses, joints and the arena's objects are Gather's (snake_gather, ant_gather)",
             };
             c.fail(&format!("env.{field}"), format!("(set for task {task})"), reason);
         }

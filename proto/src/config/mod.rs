@@ -401,7 +401,7 @@ impl RunConfig {
         c.range_u64("tensorboard_images", u64::from(self.tensorboard_images), 0, 1_000_000);
         if self.tensorboard_images > 0 && self.task == Task::Reach {
             c.fail("tensorboard_images", self.tensorboard_images, "task reach is kinematic and not rendered");
-        } else if self.tensorboard_images > 0 && self.task == Task::SnakeGather {
+        } else if self.tensorboard_images > 0 && self.task.info().reward == crate::registry::Reward::Gather {
             c.fail("tensorboard_images", self.tensorboard_images, "only the manipulation tasks' episodes are rendered into TensorBoard");
         } else if self.tensorboard_images > 0 && self.env.repeat() > 1 {
             let reason = "the rendered episode acts once per simulator step: not with env.action_repeat";

@@ -1,0 +1,135 @@
+//! The ant: at rest, under a trot, falling, and under `[env]` changes.
+
+use super::ant::{self, Ant, trot};
+use super::*;
+use crate::env::Env;
+
+fn physics() -> RobotPhysics {
+    RobotPhysics { step_s: ant::STEP_S, substeps: ant::SUBSTEPS, mass_scale: 1.0, inertia_scale: 1.0, joint_damping: ant::JOINT_DAMPING }
+}
+
+/// The XML's initial pose without noise, at rest.
+fn init_qpos() -> [f32; 15] {
+    let mut q = [0.0; 15];
+    (q[2], q[3]) = (ant::INIT_Z, 1.0);
+    (q[8], q[10], q[12], q[14]) = (1.0, -1.0, -1.0, 1.0);
+    q
+}
+
+/// Torso displacement in the plane between two points.
+fn planar_distance(a: [f64; 2], b: [f64; 2]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
+}
+
+/// With zero action the ant sags onto its joint limits (its hinges hold nothing but
+/// damping 1, so the sag is slow: about 80 s), then stands still: no fall, no explosion,
+/// no creep.
+#[test]
+fn the_ant_at_rest_settles_and_stays_standing_for_10000_steps() {
+    let mut ant = Ant::build(&physics(), &mut praxis_policy::rng::Rng::new(7));
+    let start = ant.com_xy();
+    let mut settled = start;
+    for t in 0..10_000 {
+        ant.step(&[0.0; ant::JOINTS]).unwrap();
+        assert!(!ant.fallen(), "step {t}: the torso at {:?}", ant.torso_position());
+        if t == 7_999 {
+            settled = ant.com_xy();
+        }
+    }
+    let (end, qvel) = (ant.com_xy(), ant.qvel());
+    // Measured: 0.107 m of sag, then 0.4 mm over the last 2000 steps (seed 7).
+    assert!(planar_distance(start, settled) < 0.2, "the sag moves it {:.3} m", planar_distance(start, settled));
+    assert!(planar_distance(settled, end) < 0.002, "then it creeps {:.4} m in 20 s", planar_distance(settled, end));
+    assert!(qvel.iter().all(|v| v.abs() < 0.01), "at rest: {qvel:?}");
+}
+
+#[test]
+fn a_trot_carries_the_ant_forward() {
+    let mut ant = Ant::at(&physics(), &init_qpos(), &[0.0; 14]);
+    let start = ant.com_xy();
+    for t in 0..1_000 {
+        ant.step(&trot(t)).unwrap();
+        assert!(!ant.fallen(), "step {t}");
+    }
+    let end = ant.com_xy();
+    let (dx, dy) = (end[0] - start[0], end[1] - start[1]);
+    println!("trot: {dx:.3} m forward, {dy:.3} m sideways in 10 s");
+    assert!(dx > 3.0 && dy.abs() < 1.0, "10 s of trot: ({dx:.3}, {dy:.3}) m");
+}
+
+/// Upside down, the torso drops to the floor: the episode ends as a failure with rllab's
+/// dying cost.
+#[test]
+fn a_flipped_ant_falls_and_its_episode_ends_with_the_dying_cost() {
+    let mut env = gather::GatherEnv::<Ant>::new(physics(), gather::GatherParams::hippo(5_000), 3);
+    let mut obs = vec![0.0f32; env.obs_dim()];
+    env.reset(&mut obs);
+    let mut flipped = init_qpos();
+    (flipped[3], flipped[4]) = (0.0, 1.0);
+    env.set_robot(Ant::at(&physics(), &flipped, &[0.0; 14]));
+    env.set_objects(vec![gather::Object { x: 4.0, y: 4.0, apple: true }]);
+    let mut steps = 0;
+    let outcome = loop {
+        steps += 1;
+        let outcome = env.step(&[0.0; ant::JOINTS], &mut obs).unwrap();
+        if outcome.end.is_some() || steps == 500 {
+            break outcome;
+        }
+        assert_eq!((outcome.reward, outcome.end), (0.0, None), "step {steps}");
+    };
+    assert_eq!(outcome.end, Some(crate::env::EpisodeEnd::Failure), "after {steps} steps");
+    assert_eq!(outcome.reward, praxis_proto::registry::GATHER_DYING_COST);
+    assert!(env.robot().torso_position().z < ant::ALIVE_Z.0, "{steps} steps");
+}
+
+/// The same seed gives the same episode to the bit; another seed another.
+#[test]
+fn ant_gather_is_bit_identical_per_seed() {
+    let run = |seed: u64| {
+        let mut env = gather::GatherEnv::<Ant>::new(physics(), gather::GatherParams::hippo(5_000), seed);
+        let mut obs = vec![0.0f32; env.obs_dim()];
+        env.reset(&mut obs);
+        let mut trace: Vec<u32> = obs.iter().map(|v| v.to_bits()).collect();
+        for t in 0..200 {
+            let outcome = env.step(&trot(t), &mut obs).unwrap();
+            trace.extend(obs.iter().map(|v| v.to_bits()));
+            trace.push(outcome.reward.to_bits());
+        }
+        trace
+    };
+    assert_eq!(run(11), run(11));
+    assert_ne!(run(11), run(12));
+}
+
+/// Proprioception is MuJoCo's qpos[2..] then qvel, 27 values; the heading is the torso's x
+/// axis in the plane.
+#[test]
+fn the_ants_proprioception_and_heading_follow_mujocos_layout() {
+    let yaw = 0.7f32;
+    let mut qpos = init_qpos();
+    (qpos[3], qpos[6]) = ((yaw / 2.0).cos(), (yaw / 2.0).sin());
+    let mut qvel = [0.0; 14];
+    qvel[0] = 0.3;
+    let ant = Ant::at(&physics(), &qpos, &qvel);
+    assert!((ant.heading() - f64::from(yaw)).abs() < 1e-5, "{}", ant.heading());
+    let mut proprio = [0.0; 27];
+    ant.write_proprio(&mut proprio);
+    let close = |a: &[f32], b: &[f32]| a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-4);
+    assert!(close(&proprio[..13], &qpos[2..]), "{:?}", &proprio[..13]);
+    assert!(close(&proprio[13..], &qvel), "{:?}", &proprio[13..]);
+}
+
+/// `[env]`'s mass, inertia and damping reach the physics.
+#[test]
+fn the_ants_mass_inertia_and_damping_follow_the_config() {
+    let base = Ant::at(&physics(), &init_qpos(), &[0.0; 14]);
+    assert!((base.mass() - 0.9109).abs() < 1e-3, "density 5: {} kg", base.mass());
+    assert_eq!(base.damping(), [ant::JOINT_DAMPING; ant::JOINTS]);
+    let heavy = Ant::at(&RobotPhysics { mass_scale: 1.5, ..physics() }, &init_qpos(), &[0.0; 14]);
+    assert!((heavy.mass() - 1.5 * base.mass()).abs() < 1e-4);
+    let inert = Ant::at(&RobotPhysics { inertia_scale: 1.5, joint_damping: 2.0, ..physics() }, &init_qpos(), &[0.0; 14]);
+    assert!((inert.mass() - base.mass()).abs() < 1e-6);
+    let ratio = inert.torso_inertia() / base.torso_inertia();
+    assert!((ratio - rapier3d::prelude::Vector::splat(1.5)).abs().max_element() < 1e-4, "{ratio:?}");
+    assert_eq!(inert.damping(), [2.0; ant::JOINTS]);
+}
