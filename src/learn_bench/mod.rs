@@ -37,8 +37,9 @@ pub struct LearnArgs {
     pub variant: Variant,
     /// Comma-separated arms: an algo, or an arm with overrides of its own
     /// (`hippo+hippo.latents=0`), or an alias (`hippo_fixed_p` = hippo with a fixed period
-    /// of 10; `hippo_adapt` = hippo adapting the skills file's skills), or `all`: every
-    /// algorithm. See [`Arm`].
+    /// of 10; `hippo_adapt` = hippo adapting the skills file's skills), or a spec file
+    /// (`@deploy/specs/hippo_gather/ppo.toml`, named by its stem; the bench's task, seeds,
+    /// budget and steps per epoch replace the file's), or `all`: every algorithm. See [`Arm`].
     #[arg(long, default_value = "dsr,no_refinement,ppo", value_delimiter = ',')]
     pub algos: Vec<String>,
     /// Seeds per algo: `--first-seed` … `--first-seed` + N − 1.
@@ -90,7 +91,8 @@ impl LearnArgs {
 /// One arm of a benchmark: an algo and spec overrides of its own, named by how it was
 /// written. `algo[+key=value…]`, or a named variant of the registry
 /// (`praxis_proto::registry::NAMED_VARIANTS`: `hippo_fixed_p`, the HiPPO paper's p = 10
-/// ablation; `hippo_adapt`; `hippo_adapt_fixed_p`).
+/// ablation; `hippo_adapt`; `hippo_adapt_fixed_p`), or `@<spec file>[+key=value…]`: the
+/// file's spec (its algo and settings), named by the file's stem.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Arm {
     pub label: String,
@@ -99,6 +101,22 @@ pub struct Arm {
     /// The horizons of its skills (`<algo>_h<N>`: one of N steps); `None` = the algo's
     /// defaults ([`crate::pretrain::default_horizons`]).
     pub horizons: Option<Vec<usize>>,
+    /// The spec file it starts from; `None` = the built-in defaults.
+    pub file: Option<PathBuf>,
+}
+
+impl Arm {
+    /// The arm of spec file `path` with overrides `sets`, named by the file's stem (and
+    /// the overrides, as other arms are).
+    fn of_file(path: &str, sets: &[&str]) -> Result<Self, String> {
+        let file = PathBuf::from(path);
+        let spec = crate::spec_file::load(Some(&file), &[]).map_err(|e| format!("arm @{path}: {e:#}"))?;
+        let algo = if spec.algo.is_empty() { MAIN_JOB.algo } else { spec.algo.parse::<Algo>().map_err(|e| format!("arm @{path}: {e}"))? };
+        let stem = file.file_stem().map(|s| s.to_string_lossy().into_owned()).filter(|s| !s.is_empty());
+        let stem = stem.ok_or_else(|| format!("arm @{path}: a spec file's path names the arm"))?;
+        let label = std::iter::once(stem.as_str()).chain(sets.iter().copied()).collect::<Vec<_>>().join("+");
+        Ok(Self { label, algo, sets: sets.iter().map(|s| s.to_string()).collect(), horizons: None, file: Some(file) })
+    }
 }
 
 impl std::str::FromStr for Arm {
@@ -106,6 +124,13 @@ impl std::str::FromStr for Arm {
     fn from_str(text: &str) -> Result<Self, String> {
         let mut parts = text.split('+');
         let head = parts.next().unwrap_or_default();
+        if let Some(path) = head.strip_prefix('@') {
+            let sets: Vec<&str> = parts.collect();
+            if let Some(bad) = sets.iter().find(|s| !s.contains('=')) {
+                return Err(format!("arm {text:?}: {bad:?} is not key=value"));
+            }
+            return Self::of_file(path, &sets);
+        }
         // `<algo>_h<N>`: the algo on one-resolution skills of horizon N (e.g. dsr_h5).
         let with_horizon = head.rsplit_once("_h").and_then(|(algo, h)| Some((algo.parse::<Algo>().ok()?, h.parse::<usize>().ok()?)));
         let mut horizons = None;
@@ -134,15 +159,16 @@ impl std::str::FromStr for Arm {
             }
             sets.push(set.to_string());
         }
-        Ok(Self { label: text.to_string(), algo, sets, horizons })
+        Ok(Self { label: text.to_string(), algo, sets, horizons, file: None })
     }
 }
 
 impl Arm {
-    /// The arm's spec: `base` with the algo, the overrides of `--set`, then the arm's own.
+    /// The arm's spec: its file's (or the defaults) with the algo, the overrides of `--set`,
+    /// then the arm's own.
     fn spec(&self, global_sets: &[String]) -> anyhow::Result<RunSpec> {
         let sets: Vec<String> = global_sets.iter().chain(&self.sets).cloned().collect();
-        let mut spec = crate::spec_file::load(None, &sets)?;
+        let mut spec = crate::spec_file::load(self.file.as_deref(), &sets)?;
         spec.algo = self.algo.to_string();
         Ok(spec)
     }

@@ -205,6 +205,25 @@ fn arms_parse_algos_aliases_and_their_own_overrides() {
     }
 }
 
+/// `@<spec file>`: the file's algo and settings, named by its stem, under `--set` and the
+/// arm's own overrides; a missing file or a bad override is refused, naming it.
+#[test]
+fn an_arm_of_a_spec_file_runs_the_files_settings_named_by_its_stem() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("deploy/specs/hippo_gather");
+    let file = root.join("ppo_action_repeat.toml");
+    let arm: Arm = format!("@{}+ppo.clip=0.2", file.display()).parse().unwrap();
+    assert_eq!((arm.label.as_str(), arm.algo, arm.file.as_deref()), ("ppo_action_repeat+ppo.clip=0.2", Algo::Ppo, Some(file.as_path())));
+    let spec = arm.spec(&["epochs=3".into()]).unwrap();
+    let ppo = spec.ppo.unwrap();
+    assert_eq!((spec.task.as_str(), spec.epochs, ppo.learning_rate, ppo.clip), ("snake_gather", 3, Some(0.003), Some(0.2)));
+    assert_eq!(spec.env.and_then(|e| e.action_repeat), Some(10), "the file's [env]");
+    let hippo: Arm = format!("@{}", root.join("hippo_fixed_p.toml").display()).parse().unwrap();
+    assert_eq!((hippo.label.as_str(), hippo.algo), ("hippo_fixed_p", Algo::Hippo));
+    assert!(!hippo.needs_skills(&[]).unwrap(), "HiPPO from scratch");
+    assert!("@no/such/spec.toml".parse::<Arm>().unwrap_err().contains("no/such/spec.toml"));
+    assert!(format!("@{}+clip", file.display()).parse::<Arm>().unwrap_err().contains("key=value"));
+}
+
 /// Every cell of README.md's summary table is recomputed from the committed run records of
 /// the reporting folder by `praxis bench table` (into a scratch folder) and matches.
 #[test]
