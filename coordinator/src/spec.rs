@@ -263,6 +263,7 @@ fn env_overrides(env: &EnvConfig) -> EnvOverrides {
         mass_scale: env.mass_scale,
         inertia_scale: env.inertia_scale,
         joint_damping: env.joint_damping,
+        floor_friction: env.floor_friction,
         apples: env.apples,
         bombs: env.bombs,
         activity_range: env.activity_range,
@@ -277,6 +278,7 @@ fn env_overrides(env: &EnvConfig) -> EnvOverrides {
             mass_scale: range(r.mass_scale),
             inertia_scale: range(r.inertia_scale),
             joint_damping: range(r.joint_damping),
+            floor_friction: range(r.floor_friction),
         }),
     }
 }
@@ -326,6 +328,7 @@ fn apply_env_overrides(overrides: Option<&EnvOverrides>, errors: &mut Vec<FieldE
         mass_scale: o.mass_scale,
         inertia_scale: o.inertia_scale,
         joint_damping: o.joint_damping,
+        floor_friction: o.floor_friction,
         apples: o.apples,
         bombs: o.bombs,
         activity_range: o.activity_range,
@@ -340,6 +343,7 @@ fn apply_env_overrides(overrides: Option<&EnvOverrides>, errors: &mut Vec<FieldE
             mass_scale: range("mass_scale", &randomize.mass_scale),
             inertia_scale: range("inertia_scale", &randomize.inertia_scale),
             joint_damping: range("joint_damping", &randomize.joint_damping),
+            floor_friction: range("floor_friction", &randomize.floor_friction),
         },
     }
 }

@@ -47,10 +47,10 @@ pub const TRANSFER_ARMS: &str =
 
 /// The dynamics a transfer table changes, one at a time, from the source variant's: the
 /// HiPPO paper's Table 1 form on Praxis's `[env]`. The manipulation tasks' first five;
-/// Gather's the paper's own changes of the robot (mass, joint damping, inertia; its
-/// snake has no friction to change), by the edges of rllab-finetuning's `RandomEnv`
-/// ranges (`meta_env.py`: 1.5^±1 for mass and inertia, 1.3^±1 for damping), as the paper
-/// gives no magnitudes. The observation noise applies to both.
+/// Gather's the paper's own changes of the robot (mass, joint damping, inertia, friction;
+/// the snake has no friction to change), by the upper edges of rllab-finetuning's
+/// `RandomEnv` ranges (`meta_env.py`: 1.5^±1 for mass, inertia and friction, 1.3^±1 for
+/// damping), as the paper gives no magnitudes. The observation noise applies to both.
 pub const PERTURBATIONS: &[&str] = &[
     "mass ×2",
     "table friction ×0.5",
@@ -60,6 +60,7 @@ pub const PERTURBATIONS: &[&str] = &[
     "robot mass ×1.5",
     "joint damping ×1.3",
     "robot inertia ×1.5",
+    "floor friction ×1.5",
 ];
 
 /// The `[env]` of each of [`PERTURBATIONS`] on `task`'s source variant, in order: `base`
@@ -69,8 +70,11 @@ pub const PERTURBATIONS: &[&str] = &[
 pub fn perturbed(task: Task, base: &praxis_proto::config::EnvConfig) -> Vec<Option<praxis_proto::config::EnvConfig>> {
     use praxis_proto::config::EnvConfig;
     let trained = |set: Option<f64>, variant: f32| set.unwrap_or(f64::from(variant));
-    if task == Task::SnakeGather {
-        let damping = praxis_actor::locomotion::snake::JOINT_DAMPING;
+    if task.info().reward == praxis_proto::registry::Reward::Gather {
+        use praxis_actor::locomotion::{Robot, ant::Ant, snake::Snake};
+        let (damping, friction) =
+            if task == Task::SnakeGather { (Snake::JOINT_DAMPING, None) } else { (Ant::JOINT_DAMPING, Some(Ant::FRICTION)) };
+        let floor = friction.map(|f| EnvConfig { floor_friction: Some(1.5 * trained(base.floor_friction, f)), ..base.clone() });
         return vec![
             None,
             None,
@@ -80,6 +84,7 @@ pub fn perturbed(task: Task, base: &praxis_proto::config::EnvConfig) -> Vec<Opti
             Some(EnvConfig { mass_scale: Some(1.5 * trained(base.mass_scale, 1.0)), ..base.clone() }),
             Some(EnvConfig { joint_damping: Some(1.3 * trained(base.joint_damping, damping)), ..base.clone() }),
             Some(EnvConfig { inertia_scale: Some(1.5 * trained(base.inertia_scale, 1.0)), ..base.clone() }),
+            floor,
         ];
     }
     let source = praxis_actor::tasks::Params::of_task(task, Variant::Source);
@@ -94,7 +99,7 @@ pub fn perturbed(task: Task, base: &praxis_proto::config::EnvConfig) -> Vec<Opti
     };
     changed.push(Some(EnvConfig { max_speed: Some(0.5 * trained(base.max_speed, max_speed)), ..base.clone() }));
     changed.push(Some(EnvConfig { obs_noise: Some(trained(base.obs_noise, obs_noise) + 0.01), ..base.clone() }));
-    changed.extend([None, None, None]);
+    changed.extend([None, None, None, None]);
     changed
 }
 
@@ -265,14 +270,21 @@ mod tests {
         // Gather: the robot's mass, damping and inertia, and the noise; no gripper, no friction.
         let base = praxis_proto::config::EnvConfig { mass_scale: Some(2.0), ..Default::default() };
         let gather = perturbed(Task::SnakeGather, &base);
-        assert!(gather[..4].iter().all(Option::is_none), "{gather:?}");
-        let gather: Vec<_> = gather[4..].iter().map(|e| e.clone().unwrap()).collect();
+        assert!(gather[..4].iter().all(Option::is_none) && gather[8].is_none(), "{gather:?}");
+        let gather: Vec<_> = gather[4..8].iter().map(|e| e.clone().unwrap()).collect();
         assert_eq!(gather[0], praxis_proto::config::EnvConfig { obs_noise: Some(0.01), ..base.clone() });
         assert_eq!(gather[1].mass_scale, Some(3.0), "1.5 × the run's own 2");
         assert_eq!(gather[2], praxis_proto::config::EnvConfig { joint_damping: Some(0.0), ..base.clone() }, "the snake's 0, scaled");
         assert_eq!(gather[3], praxis_proto::config::EnvConfig { inertia_scale: Some(1.5), ..base.clone() });
         for env in &gather {
             env.check(Task::SnakeGather).unwrap();
+        }
+        // The ant: damping from its own 1, and the floor's friction.
+        let ant = perturbed(Task::AntGather, &praxis_proto::config::EnvConfig::default());
+        assert_eq!(ant[6].as_ref().unwrap().joint_damping, Some(1.3));
+        assert_eq!(ant[8].as_ref().unwrap().floor_friction, Some(1.5));
+        for env in ant.iter().flatten() {
+            env.check(Task::AntGather).unwrap();
         }
         assert_eq!(with_change(0.3, 0.6, Axis::SuccessRate), "30.0 % (-50 %)");
         assert_eq!(with_change(0.3, 0.0, Axis::SuccessRate), "30.0 %");

@@ -146,6 +146,19 @@ async fn every_bad_spec_field_is_named_in_invalid_argument_and_the_server_keeps_
         ),
         ("env.max_steps", gather(EnvOverrides { max_steps: Some(20_001), ..Default::default() })),
         ("env.action_repeat", gather(EnvOverrides { action_repeat: Some(101), ..Default::default() })),
+        // The ant's floor friction: not the snake's, and in range for the ant.
+        ("env.floor_friction", gather(EnvOverrides { floor_friction: Some(0.5), ..Default::default() })),
+        (
+            "env.randomize.floor_friction",
+            RunSpec {
+                task: "ant_gather".into(),
+                env: Some(EnvOverrides {
+                    randomize: Some(EnvRandomize { floor_friction: vec![0.5, 20.0], ..Default::default() }),
+                    ..Default::default()
+                }),
+                ..gather(EnvOverrides::default())
+            },
+        ),
     ];
     for (field, spec) in cases {
         let error = client.start_run(StartRunRequest { spec: Some(spec) }).await.unwrap_err();

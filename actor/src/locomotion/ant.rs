@@ -16,7 +16,8 @@
 //! `ego_obs` HiPPO runs with): qpos[2..] then qvel. The actions drive the XML's actuators in
 //! their order: leg 4, leg 1, leg 2, leg 3, hip before ankle.
 //!
-//! One env step is 0.01 s (the XML's timestep, frame skip 1). The episode fails when the
+//! One env step is 0.01 s (the XML's timestep, frame skip 1), one rapier step of two solver
+//! iterations (docs/tasks.md has the measurement). The episode fails when the
 //! torso's height leaves [0.3, 1.0] (`ant_env.py`: a fall, or a jump off the floor).
 
 use rapier3d::prelude::*;
@@ -38,8 +39,12 @@ pub const JOINT_DAMPING: f32 = 1.0;
 pub const FRICTION: f32 = 1.0;
 /// Simulated seconds per env step (the XML's 10 ms timestep, frame skip 1).
 pub const STEP_S: f32 = 0.01;
-/// Physics substeps per env step (docs/tasks.md).
-pub const SUBSTEPS: usize = 2;
+/// Physics substeps per env step, each of [`SOLVER_ITERATIONS`] (docs/tasks.md: a trot's
+/// 10 s displacement at 1 × 2 lies within the spread of the finer settings', at a quarter
+/// of the cost of 2 × 4).
+pub const SUBSTEPS: usize = 1;
+/// rapier's solver iterations per substep (its default is 4).
+pub const SOLVER_ITERATIONS: usize = 2;
 /// The torso's initial height and the ankles' initial angles (the XML's `init_qpos`).
 pub const INIT_Z: f32 = 0.55;
 const INIT_ANKLE: [f32; LEGS] = [1.0, -1.0, -1.0, 1.0];
@@ -66,8 +71,8 @@ const FLOOR_GROUP: Group = Group::GROUP_2;
 /// An open-loop trot at env step `t` (actions, in actuator order): diagonal legs (1 and 3,
 /// 2 and 4) in phase, the pairs in antiphase, at 0.5 Hz; each hip's torque swings its foot
 /// backwards while its ankle's presses it down, and forwards while lifting it. The fastest
-/// straight gait of a grid of frequencies (0.5–3 Hz), ankle phases and hip signs (5.4 m in
-/// 10 s); what the tests and `praxis bench sim` drive the ant by.
+/// straight gait of a grid of frequencies (0.5–3 Hz), ankle phases and hip signs (about
+/// 5 m in 10 s); what the tests, `praxis render` and `praxis bench sim` drive the ant by.
 pub fn trot(t: u32) -> [f32; JOINTS] {
     let phase = 2.0 * std::f32::consts::PI * t as f32 * STEP_S * 0.5;
     let mut joints = [0.0f32; JOINTS];
@@ -120,9 +125,10 @@ impl Ant {
     pub fn at(physics: &RobotPhysics, qpos: &[f32; 15], qvel: &[f32; 14]) -> Self {
         let mut world = PhysicsWorld { gravity: Vector::Z * -9.81, ..Default::default() };
         world.integration_parameters.dt = physics.step_s / physics.substeps as f32;
+        world.integration_parameters.num_solver_iterations = SOLVER_ITERATIONS;
         let density = DENSITY * physics.mass_scale;
         let floor = world.insert_body(RigidBodyBuilder::fixed().translation(Vector::new(0.0, 0.0, -1.0)));
-        let ground = ColliderBuilder::cuboid(100.0, 100.0, 1.0).friction(FRICTION).collision_groups(InteractionGroups::new(
+        let ground = ColliderBuilder::cuboid(100.0, 100.0, 1.0).friction(physics.friction).collision_groups(InteractionGroups::new(
             FLOOR_GROUP,
             ANT_GROUP,
             InteractionTestMode::And,
@@ -134,7 +140,7 @@ impl Ant {
             world.bodies[body].set_additional_mass_properties(mass, false);
             for (shape, pose) in shapes {
                 world.insert_collider(
-                    ColliderBuilder::new(shape).position(pose).density(0.0).friction(FRICTION).collision_groups(groups),
+                    ColliderBuilder::new(shape).position(pose).density(0.0).friction(physics.friction).collision_groups(groups),
                     Some(body),
                 );
             }
@@ -272,6 +278,11 @@ impl Ant {
         q
     }
 
+    /// Solver iterations per substep from now on (for the substep measurement).
+    pub fn set_solver_iterations(&mut self, iterations: usize) {
+        self.world.integration_parameters.num_solver_iterations = iterations;
+    }
+
     /// The whole ant's mass (kg), as the physics sees it.
     pub fn mass(&self) -> f64 {
         std::iter::once(self.torso).chain(self.limbs.iter().flatten().copied()).map(|h| f64::from(self.world.bodies[h].mass())).sum()
@@ -316,6 +327,7 @@ impl Robot for Ant {
     const STEP_S: f32 = STEP_S;
     const SUBSTEPS: usize = SUBSTEPS;
     const JOINT_DAMPING: f32 = JOINT_DAMPING;
+    const FRICTION: f32 = FRICTION;
 
     fn build(physics: &RobotPhysics, rng: &mut Rng) -> Self {
         let mut qpos = [0.0f32; 15];

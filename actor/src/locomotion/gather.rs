@@ -151,6 +151,7 @@ pub struct Ranges {
     pub mass_scale: Option<[f64; 2]>,
     pub inertia_scale: Option<[f64; 2]>,
     pub joint_damping: Option<[f64; 2]>,
+    pub friction: Option<[f64; 2]>,
     pub obs_noise: Option<[f64; 2]>,
 }
 
@@ -239,6 +240,7 @@ impl<R: Robot> Env for GatherEnv<R> {
             mass_scale: draw(r.mass_scale, base.mass_scale),
             inertia_scale: draw(r.inertia_scale, base.inertia_scale),
             joint_damping: draw(r.joint_damping, base.joint_damping),
+            friction: draw(r.friction, base.friction),
             ..base
         };
         self.params.obs_noise = draw(r.obs_noise, noise);

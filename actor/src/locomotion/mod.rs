@@ -30,6 +30,7 @@ pub fn gather_env<R: Robot>(task: Task, env: &EnvConfig, seed: u64) -> Option<ga
         mass_scale: f(env.mass_scale, 1.0),
         inertia_scale: f(env.inertia_scale, 1.0),
         joint_damping: f(env.joint_damping, R::JOINT_DAMPING),
+        friction: f(env.floor_friction, R::FRICTION),
     };
     let base = gather::GatherParams::hippo(env.max_steps.unwrap_or(task.info().max_episode_steps));
     let params = gather::GatherParams {
@@ -40,8 +41,13 @@ pub fn gather_env<R: Robot>(task: Task, env: &EnvConfig, seed: u64) -> Option<ga
         ..base
     };
     let r = &env.randomize;
-    let ranges =
-        gather::Ranges { mass_scale: r.mass_scale, inertia_scale: r.inertia_scale, joint_damping: r.joint_damping, obs_noise: r.obs_noise };
+    let ranges = gather::Ranges {
+        mass_scale: r.mass_scale,
+        inertia_scale: r.inertia_scale,
+        joint_damping: r.joint_damping,
+        friction: r.floor_friction,
+        obs_noise: r.obs_noise,
+    };
     Some(gather::GatherEnv::with_ranges(physics, params, ranges, seed))
 }
 
@@ -60,10 +66,11 @@ pub trait Robot: Sized {
     /// Length of [`Robot::write_proprio`]'s output: the robot's own joint and body state.
     const PROPRIO_DIM: usize;
     const ACT_DIM: usize;
-    /// Its defaults of `[env]` `step_s`, `substeps` and `joint_damping`.
+    /// Its defaults of `[env]` `step_s`, `substeps`, `joint_damping` and `floor_friction`.
     const STEP_S: f32;
     const SUBSTEPS: usize;
     const JOINT_DAMPING: f32;
+    const FRICTION: f32;
     /// Builds the robot at its initial pose with rllab's reset noise drawn from `rng`.
     fn build(physics: &RobotPhysics, rng: &mut Rng) -> Self;
     /// Applies `action` (each in [−1, 1], clipped) for one env step.
@@ -95,6 +102,8 @@ pub struct RobotPhysics {
     pub inertia_scale: f32,
     /// Viscous damping of every actuated joint, N·m·s/rad.
     pub joint_damping: f32,
+    /// Friction of the floor and the robot's contacts (the ant's; the snake touches nothing).
+    pub friction: f32,
 }
 
 /// MuJoCo's equivalent inertia box of a body: the sides of the uniform box with the

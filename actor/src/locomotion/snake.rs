@@ -253,6 +253,7 @@ impl Robot for Snake {
     const STEP_S: f32 = STEP_S;
     const SUBSTEPS: usize = SUBSTEPS;
     const JOINT_DAMPING: f32 = JOINT_DAMPING;
+    const FRICTION: f32 = 0.0;
 
     fn build(physics: &RobotPhysics, rng: &mut Rng) -> Self {
         let qpos: [f32; 7] = std::array::from_fn(|_| (QPOS_NOISE * rng.normal()) as f32);

@@ -6,7 +6,7 @@ use crate::env::{Env, EpisodeEnd};
 use rapier3d::prelude::Vector;
 
 fn physics(substeps: usize) -> RobotPhysics {
-    RobotPhysics { step_s: 0.05, substeps, mass_scale: 1.0, inertia_scale: 1.0, joint_damping: 0.0 }
+    RobotPhysics { step_s: 0.05, substeps, mass_scale: 1.0, inertia_scale: 1.0, joint_damping: 0.0, friction: 0.0 }
 }
 
 #[test]
@@ -293,7 +293,10 @@ fn every_gather_env_override_is_applied() {
     assert_eq!(*default.physics(), physics(SNAKE_SUBSTEPS));
     assert_eq!(*default.params(), GatherParams::hippo(8000));
     let mut env = gather_env::<snake::Snake>(Task::SnakeGather, &set, 1).unwrap();
-    assert_eq!(*env.physics(), RobotPhysics { step_s: 0.02, substeps: 5, mass_scale: 2.0, inertia_scale: 3.0, joint_damping: 1.5 });
+    assert_eq!(
+        *env.physics(),
+        RobotPhysics { step_s: 0.02, substeps: 5, mass_scale: 2.0, inertia_scale: 3.0, joint_damping: 1.5, friction: 0.0 }
+    );
     let mut obs = vec![0.0; env.obs_dim()];
     env.reset(&mut obs);
     assert!((env.robot().mass() - 2.0 * default.robot().mass()).abs() < 1e-3, "mass_scale scales the links' mass");
@@ -376,6 +379,18 @@ fn out_of_range_gather_overrides_are_refused_naming_them() {
     refused(EnvConfig { max_steps: Some(20_001), ..Default::default() }, "env.max_steps");
     refused(EnvConfig { object_friction: Some(0.5), ..Default::default() }, "env.object_friction");
     refused(EnvConfig { max_speed: Some(0.5), ..Default::default() }, "env.max_speed");
+    refused(EnvConfig { floor_friction: Some(0.5), ..Default::default() }, "env.floor_friction");
+    // The ant takes floor friction, in range; a manipulation task does not.
+    let friction = EnvConfig { floor_friction: Some(0.5), ..Default::default() };
+    friction.check(Task::AntGather).unwrap();
+    assert!(
+        EnvConfig { floor_friction: Some(-1.0), ..Default::default() }
+            .check(Task::AntGather)
+            .unwrap_err()
+            .to_string()
+            .contains("env.floor_friction = ")
+    );
+    assert!(friction.check(Task::SlipperyPush).unwrap_err().to_string().contains("env.floor_friction = "));
     // And Gather's constants are refused for the manipulation tasks and reach.
     let apples = EnvConfig { apples: Some(3), ..Default::default() };
     assert!(apples.check(Task::SlipperyPush).unwrap_err().to_string().contains("env.apples = "));

@@ -51,6 +51,10 @@ pub struct EnvConfig {
     /// Gather's robot: viscous damping of every actuated joint, N·m·s/rad (the snake's 0).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub joint_damping: Option<f64>,
+    /// ant_gather: the friction of the floor and of the ant's limbs, 1 (the snake touches
+    /// nothing and takes none).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub floor_friction: Option<f64>,
     /// Gather's apples (8) and bombs (8) per episode.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub apples: Option<u32>,
@@ -92,6 +96,8 @@ pub struct EnvRandomize {
     pub inertia_scale: Option<[f64; 2]>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub joint_damping: Option<[f64; 2]>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub floor_friction: Option<[f64; 2]>,
 }
 
 impl EnvRandomize {
@@ -107,7 +113,7 @@ impl EnvConfig {
 
     /// The allowed interval of each float parameter: (field, value, ranged, min, max, open_low).
     #[allow(clippy::type_complexity)]
-    fn floats(&self) -> [(&'static str, Option<f64>, Option<[f64; 2]>, f64, f64, bool); 12] {
+    fn floats(&self) -> [(&'static str, Option<f64>, Option<[f64; 2]>, f64, f64, bool); 13] {
         let r = &self.randomize;
         [
             ("table_friction", self.table_friction, r.table_friction, 0.0, 10.0, false),
@@ -121,6 +127,7 @@ impl EnvConfig {
             ("mass_scale", self.mass_scale, r.mass_scale, 0.0, 10.0, true),
             ("inertia_scale", self.inertia_scale, r.inertia_scale, 0.0, 10.0, true),
             ("joint_damping", self.joint_damping, r.joint_damping, 0.0, 100.0, false),
+            ("floor_friction", self.floor_friction, r.floor_friction, 0.0, 10.0, false),
             ("activity_range", self.activity_range, None, 2.0, 40.0, false),
         ]
     }
@@ -142,6 +149,7 @@ impl EnvConfig {
             ("mass_scale", self.mass_scale.is_some() || r.mass_scale.is_some()),
             ("inertia_scale", self.inertia_scale.is_some() || r.inertia_scale.is_some()),
             ("joint_damping", self.joint_damping.is_some() || r.joint_damping.is_some()),
+            ("floor_friction", self.floor_friction.is_some() || r.floor_friction.is_some()),
             ("apples", self.apples.is_some()),
             ("bombs", self.bombs.is_some()),
             ("activity_range", self.activity_range.is_some()),
@@ -192,6 +200,7 @@ impl EnvConfig {
             mass_scale: other.mass_scale.or(self.mass_scale),
             inertia_scale: other.inertia_scale.or(self.inertia_scale),
             joint_damping: other.joint_damping.or(self.joint_damping),
+            floor_friction: other.floor_friction.or(self.floor_friction),
             apples: other.apples.or(self.apples),
             bombs: other.bombs.or(self.bombs),
             activity_range: other.activity_range.or(self.activity_range),
@@ -206,6 +215,7 @@ impl EnvConfig {
                 mass_scale: o.mass_scale.or(r.mass_scale),
                 inertia_scale: o.inertia_scale.or(r.inertia_scale),
                 joint_damping: o.joint_damping.or(r.joint_damping),
+                floor_friction: o.floor_friction.or(r.floor_friction),
             },
         }
     }
@@ -221,6 +231,7 @@ impl EnvConfig {
         }
         let (manipulation, gather) = self.set_fields();
         let is_gather = task.info().reward == crate::registry::Reward::Gather;
+        let floor_friction = gather.contains(&"floor_friction");
         for field in if is_gather { manipulation } else { gather } {
             let reason = match task {
                 Task::SnakeGather => {
@@ -232,6 +243,9 @@ impl EnvConfig {
                 _ => "the robot's masses, joints and the arena's objects are Gather's (snake_gather, ant_gather)",
             };
             c.fail(&format!("env.{field}"), format!("(set for task {task})"), reason);
+        }
+        if task == Task::SnakeGather && floor_friction {
+            c.fail("env.floor_friction", "(set for task snake_gather)", "the snake swims and touches nothing: no floor, no friction");
         }
         for (name, value, range, min, max, open_low) in self.floats() {
             if let Some(v) = value {

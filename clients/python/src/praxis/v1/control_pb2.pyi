@@ -217,7 +217,7 @@ class RunSpec(_message.Message):
     def __init__(self, task: _Optional[str] = ..., algo: _Optional[str] = ..., actors: _Optional[int] = ..., envs_per_actor: _Optional[int] = ..., epochs: _Optional[int] = ..., steps_per_epoch: _Optional[int] = ..., seed: _Optional[int] = ..., run_dir: _Optional[str] = ..., run_id: _Optional[str] = ..., segment_steps: _Optional[int] = ..., ppo: _Optional[_Union[PpoOverrides, _Mapping]] = ..., variant: _Optional[str] = ..., skills: _Optional[str] = ..., dsr: _Optional[_Union[DsrOverrides, _Mapping]] = ..., learner_threads: _Optional[int] = ..., actor_patience_s: _Optional[float] = ..., keep_checkpoints: _Optional[int] = ..., hippo: _Optional[_Union[HippoOverrides, _Mapping]] = ..., env: _Optional[_Union[EnvOverrides, _Mapping]] = ..., tensorboard_images: _Optional[int] = ..., max_actors: _Optional[int] = ..., dapg: _Optional[_Union[DapgOverrides, _Mapping]] = ..., preset: _Optional[str] = ..., sac: _Optional[_Union[SacOverrides, _Mapping]] = ...) -> None: ...
 
 class EnvOverrides(_message.Message):
-    __slots__ = ("table_friction", "object_friction", "object_density", "step_s", "substeps", "max_steps", "max_speed", "fingers_locked", "obs_noise", "randomize", "object_half", "ceiling", "mass_scale", "inertia_scale", "joint_damping", "apples", "bombs", "activity_range", "action_repeat")
+    __slots__ = ("table_friction", "object_friction", "object_density", "step_s", "substeps", "max_steps", "max_speed", "fingers_locked", "obs_noise", "randomize", "object_half", "ceiling", "mass_scale", "inertia_scale", "joint_damping", "apples", "bombs", "activity_range", "action_repeat", "floor_friction")
     TABLE_FRICTION_FIELD_NUMBER: _ClassVar[int]
     OBJECT_FRICTION_FIELD_NUMBER: _ClassVar[int]
     OBJECT_DENSITY_FIELD_NUMBER: _ClassVar[int]
@@ -237,6 +237,7 @@ class EnvOverrides(_message.Message):
     BOMBS_FIELD_NUMBER: _ClassVar[int]
     ACTIVITY_RANGE_FIELD_NUMBER: _ClassVar[int]
     ACTION_REPEAT_FIELD_NUMBER: _ClassVar[int]
+    FLOOR_FRICTION_FIELD_NUMBER: _ClassVar[int]
     table_friction: float
     object_friction: float
     object_density: float
@@ -256,10 +257,11 @@ class EnvOverrides(_message.Message):
     bombs: int
     activity_range: float
     action_repeat: int
-    def __init__(self, table_friction: _Optional[float] = ..., object_friction: _Optional[float] = ..., object_density: _Optional[float] = ..., step_s: _Optional[float] = ..., substeps: _Optional[int] = ..., max_steps: _Optional[int] = ..., max_speed: _Optional[float] = ..., fingers_locked: _Optional[bool] = ..., obs_noise: _Optional[float] = ..., randomize: _Optional[_Union[EnvRandomize, _Mapping]] = ..., object_half: _Optional[float] = ..., ceiling: _Optional[float] = ..., mass_scale: _Optional[float] = ..., inertia_scale: _Optional[float] = ..., joint_damping: _Optional[float] = ..., apples: _Optional[int] = ..., bombs: _Optional[int] = ..., activity_range: _Optional[float] = ..., action_repeat: _Optional[int] = ...) -> None: ...
+    floor_friction: float
+    def __init__(self, table_friction: _Optional[float] = ..., object_friction: _Optional[float] = ..., object_density: _Optional[float] = ..., step_s: _Optional[float] = ..., substeps: _Optional[int] = ..., max_steps: _Optional[int] = ..., max_speed: _Optional[float] = ..., fingers_locked: _Optional[bool] = ..., obs_noise: _Optional[float] = ..., randomize: _Optional[_Union[EnvRandomize, _Mapping]] = ..., object_half: _Optional[float] = ..., ceiling: _Optional[float] = ..., mass_scale: _Optional[float] = ..., inertia_scale: _Optional[float] = ..., joint_damping: _Optional[float] = ..., apples: _Optional[int] = ..., bombs: _Optional[int] = ..., activity_range: _Optional[float] = ..., action_repeat: _Optional[int] = ..., floor_friction: _Optional[float] = ...) -> None: ...
 
 class EnvRandomize(_message.Message):
-    __slots__ = ("table_friction", "object_friction", "object_density", "max_speed", "obs_noise", "object_half", "mass_scale", "inertia_scale", "joint_damping")
+    __slots__ = ("table_friction", "object_friction", "object_density", "max_speed", "obs_noise", "object_half", "mass_scale", "inertia_scale", "joint_damping", "floor_friction")
     TABLE_FRICTION_FIELD_NUMBER: _ClassVar[int]
     OBJECT_FRICTION_FIELD_NUMBER: _ClassVar[int]
     OBJECT_DENSITY_FIELD_NUMBER: _ClassVar[int]
@@ -269,6 +271,7 @@ class EnvRandomize(_message.Message):
     MASS_SCALE_FIELD_NUMBER: _ClassVar[int]
     INERTIA_SCALE_FIELD_NUMBER: _ClassVar[int]
     JOINT_DAMPING_FIELD_NUMBER: _ClassVar[int]
+    FLOOR_FRICTION_FIELD_NUMBER: _ClassVar[int]
     table_friction: _containers.RepeatedScalarFieldContainer[float]
     object_friction: _containers.RepeatedScalarFieldContainer[float]
     object_density: _containers.RepeatedScalarFieldContainer[float]
@@ -278,7 +281,8 @@ class EnvRandomize(_message.Message):
     mass_scale: _containers.RepeatedScalarFieldContainer[float]
     inertia_scale: _containers.RepeatedScalarFieldContainer[float]
     joint_damping: _containers.RepeatedScalarFieldContainer[float]
-    def __init__(self, table_friction: _Optional[_Iterable[float]] = ..., object_friction: _Optional[_Iterable[float]] = ..., object_density: _Optional[_Iterable[float]] = ..., max_speed: _Optional[_Iterable[float]] = ..., obs_noise: _Optional[_Iterable[float]] = ..., object_half: _Optional[_Iterable[float]] = ..., mass_scale: _Optional[_Iterable[float]] = ..., inertia_scale: _Optional[_Iterable[float]] = ..., joint_damping: _Optional[_Iterable[float]] = ...) -> None: ...
+    floor_friction: _containers.RepeatedScalarFieldContainer[float]
+    def __init__(self, table_friction: _Optional[_Iterable[float]] = ..., object_friction: _Optional[_Iterable[float]] = ..., object_density: _Optional[_Iterable[float]] = ..., max_speed: _Optional[_Iterable[float]] = ..., obs_noise: _Optional[_Iterable[float]] = ..., object_half: _Optional[_Iterable[float]] = ..., mass_scale: _Optional[_Iterable[float]] = ..., inertia_scale: _Optional[_Iterable[float]] = ..., joint_damping: _Optional[_Iterable[float]] = ..., floor_friction: _Optional[_Iterable[float]] = ...) -> None: ...
 
 class HippoOverrides(_message.Message):
     __slots__ = ("latents", "random_period", "min_period", "max_period", "period", "clip", "learning_rate", "skill_learning_rate", "update_epochs", "minibatches", "gamma", "manager_hidden", "skill_hidden", "baseline_hidden", "skill_init_log_std", "bottleneck", "gae_lambda", "value_coef", "max_grad_norm", "skill_baseline")
