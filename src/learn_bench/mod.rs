@@ -18,6 +18,7 @@ use serde_json::json;
 
 use crate::plot::{Axis, Series, write_curves, write_learning_curves};
 
+mod claims;
 mod learner;
 mod probe;
 mod table;
@@ -582,6 +583,9 @@ fn write_summary(args: &LearnArgs, tasks: &[Task], algos: &[Arm], outcome: &Outc
     for &task in tasks {
         let arms: Vec<Arm> = algos.iter().filter(|arm| outcome.runs.contains_key(&(task, arm.label.clone()))).cloned().collect();
         summary.push_str(&task_report(args, task, &arms, outcome)?);
+        if task.info().reward == praxis_proto::registry::Reward::Gather {
+            claims::write(&args.out, task, outcome)?;
+        }
     }
     summary.push_str(&table::grid(tasks, algos, outcome));
     let runs_wall: f64 = outcome.walls.values().flatten().sum();
