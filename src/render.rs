@@ -250,19 +250,19 @@ fn gather_table() -> String {
             g.bombs.to_string(),
             g.activity_range.to_string(),
             g.obs_noise.to_string(),
+            if R::FRICTION > 0.0 { p.friction.to_string() } else { "—".to_string() },
         ];
         format!("| {} | source | {} |\n", R::TASK, values.join(" | "))
     }
     format!(
-        "\n| task | variant | obs | max_steps | step_s | substeps | mass_scale | inertia_scale | joint_damping | apples | bombs | activity_range | obs_noise |\n\
-         |---|---|---|---|---|---|---|---|---|---|---|---|---|\n{}{}\
-         \nThe Gather tasks take only these; `[env.randomize]` draws mass_scale, inertia_scale, joint_damping or \
-         obs_noise per episode. The snake swims ({} links) and touches nothing, so it has no friction; the ant \
-         ({} legs) walks on the floor with friction {}.\n",
+        "\n| task | variant | obs | max_steps | step_s | substeps | mass_scale | inertia_scale | joint_damping | apples | bombs | activity_range | obs_noise | floor_friction |\n\
+         |---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n{}{}\
+         \nThe Gather tasks take only these; `[env.randomize]` draws mass_scale, inertia_scale, joint_damping, \
+         floor_friction or obs_noise per episode. The snake swims ({} links) and touches nothing, so it has no \
+         friction; the ant ({} legs) walks on the floor.\n",
         row::<snake::Snake>(),
         row::<ant::Ant>(),
         snake::LINKS,
         ant::LEGS,
-        ant::FRICTION,
     )
 }

@@ -10,10 +10,13 @@
 //! when at least one is above or apart, and **does not hold** otherwise. It is
 //! **pending** while one of its arms has fewer seeds than the folder's most.
 //!
-//! The measures: `final`, each run's mean return over its last 3 epochs (the tables'
-//! final figure); `area`, each run's mean return over all its epochs, the area under its
-//! learning curve at equal env steps (what "learns faster" compares). Epochs in which no
-//! episode ended (a Gather episode is thousands of steps) have no return and are left out.
+//! The measures: `final`, each run's mean return over its last 3 epochs with a return;
+//! `area`, its mean return over all epochs with one, the area under its learning curve at
+//! equal env steps (what "learns faster" compares). An epoch in which no episode ended (a
+//! Gather episode is thousands of steps) has no return; a run with none is left out.
+//!
+//! Only the paper's arms are judged: a run whose config lacks one of the settings that
+//! make its arm the paper's ([`paper_arm`]) is left out, named, and its claims stay pending.
 
 use super::*;
 
@@ -24,6 +27,7 @@ pub const NO_SKILL_BASELINE: &str = "hippo_no_skill_baseline";
 pub const PPO: &str = "ppo";
 pub const ACTION_REPEAT: &str = "ppo_action_repeat";
 
+/// What a comparison compares of each run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Measure {
     Final,
@@ -73,6 +77,7 @@ pub fn standing(a: &[f64], b: &[f64]) -> Standing {
     }
 }
 
+/// A claim's verdict by the rule of this module.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum Verdict {
     Holds,
@@ -107,9 +112,49 @@ impl Verdict {
 /// One of the paper's claims: its words, where it says them, and the comparisons (a above
 /// b on a measure) it makes.
 pub struct Claim {
+    /// The paper's words, quoted.
     pub words: &'static str,
+    /// Where the paper says them.
     pub source: &'static str,
+    /// (a, b, measure): a's runs above b's on the measure.
     pub comparisons: &'static [(&'static str, &'static str, Measure)],
+}
+
+/// Whether a run's config is the paper's arm `label` (`deploy/specs/hippo_gather/`'s
+/// settings of the paper's appendix); `Err` names what differs.
+pub fn paper_arm(label: &str, c: &praxis_proto::config::RunConfig) -> Result<(), String> {
+    let mut wrong = Vec::new();
+    let mut want = |what: &str, ok: bool| {
+        if !ok {
+            wrong.push(what.to_string());
+        }
+    };
+    match label {
+        RANDOM_P | FIXED_P | NO_SKILL_BASELINE => {
+            let h = &c.hippo;
+            want("algo hippo", c.algo == Algo::Hippo);
+            want("6 latents from scratch", h.latents == 6);
+            want("lr 3e-3, clip 0.1, γ 0.999", (h.learning_rate, h.clip, h.gamma) == (0.003, 0.1, 0.999));
+            want("10 full-batch steps", (h.update_epochs, h.minibatches) == (10, 1));
+            want("2×32 manager, 2×64 skills, 2×32 baselines", (h.manager_hidden, h.skill_hidden, h.baseline_hidden) == (32, 64, 32));
+            if label == FIXED_P {
+                want("p = 10", !h.random_period && h.period == 10);
+            } else {
+                want("p ~ Uniform{5..15}", h.random_period && (h.min_period, h.max_period) == (5, 15));
+            }
+            want("the skill baseline as the arm has it", h.skill_baseline == (label != NO_SKILL_BASELINE));
+        }
+        PPO | ACTION_REPEAT => {
+            let p = &c.ppo;
+            want("algo ppo", c.algo == Algo::Ppo);
+            want("lr 3e-3, clip 0.1, γ 0.999", (p.learning_rate, p.clip, p.gamma) == (0.003, 0.1, 0.999));
+            want("10 full-batch steps", (p.update_epochs, p.minibatches) == (10, 1));
+            want("a (256, 64) policy and a 2×32 value MLP", c.flat_widths() == ([256, 64], 32));
+            want("action repeat as the arm has it", c.env.repeat() == if label == ACTION_REPEAT { 10 } else { 1 });
+        }
+        _ => want("an arm of this page", false),
+    }
+    if wrong.is_empty() { Ok(()) } else { Err(wrong.join(", ")) }
 }
 
 /// The claims this page judges, in the paper's order.
@@ -141,9 +186,10 @@ pub const CLAIMS: &[Claim] = &[
     },
 ];
 
-/// The claims page of `task` from each arm's runs (per seed, the epochs' mean returns);
-/// `seeds` is the most seeds any arm of the folder has.
-pub fn page(task: Task, runs: &BTreeMap<String, Vec<Vec<f64>>>, seeds: usize) -> String {
+/// The claims page of `task` from each arm's runs (per seed, the returns of its epochs
+/// with one); `seeds` is the most runs any of the claims' arms recorded, and `left_out`
+/// names the runs not judged and why.
+pub fn page(task: Task, runs: &BTreeMap<String, Vec<Vec<f64>>>, seeds: usize, left_out: &[String]) -> String {
     let mut page = format!(
         "# The HiPPO paper's claims on {task}\n\nEach claim's comparisons, arm against arm: per-seed values, mean ± half-range over seeds. \
          `final` is a run's mean return over its last 3 epochs, `area` over all its epochs (the area under its learning curve at equal \
@@ -185,6 +231,9 @@ pub fn page(task: Task, runs: &BTreeMap<String, Vec<Vec<f64>>>, seeds: usize) ->
         let verdict = if missing.is_empty() { Verdict::of(&standings) } else { Verdict::Pending(missing.join("; ")) };
         page.push_str(&format!("| {} | {} | {} | {} |\n", claim.words, claim.source, lines.join("<br>"), verdict.text()));
     }
+    if !left_out.is_empty() {
+        page.push_str(&format!("\nLeft out: {}.\n", left_out.join("; ")));
+    }
     page
 }
 
@@ -192,20 +241,41 @@ pub fn page(task: Task, runs: &BTreeMap<String, Vec<Vec<f64>>>, seeds: usize) ->
 /// claims' arms ran.
 pub fn write(out: &Path, task: Task, outcome: &Outcome) -> anyhow::Result<()> {
     let arms = [RANDOM_P, FIXED_P, NO_SKILL_BASELINE, PPO, ACTION_REPEAT];
-    let mut runs = BTreeMap::new();
+    let (mut runs, mut left_out, mut seeds) = (BTreeMap::new(), Vec::new(), 0);
     for arm in arms {
-        if let Some(arm_runs) = outcome.runs.get(&(task, arm.to_string())) {
+        let key = (task, arm.to_string());
+        let Some(arm_runs) = outcome.runs.get(&key) else { continue };
+        seeds = seeds.max(arm_runs.len());
+        let configs = outcome.configs.get(&key).map_or(&[][..], Vec::as_slice);
+        let mut kept: Vec<Vec<f64>> = Vec::new();
+        for (n, run) in arm_runs.iter().enumerate() {
+            let seed = configs.get(n).and_then(Option::as_ref).map_or_else(|| "?".to_string(), |c| c.seed.to_string());
+            match configs.get(n).and_then(Option::as_ref).map(|c| paper_arm(arm, c)) {
+                Some(Ok(())) => {}
+                Some(Err(differs)) => {
+                    left_out.push(format!("{arm} seed {seed}, not the paper's arm ({differs})"));
+                    continue;
+                }
+                None => {
+                    left_out.push(format!("{arm} run {n}, its config.toml does not load"));
+                    continue;
+                }
+            }
             // An epoch in which no episode ended has no return (Gather's episodes are long).
-            let returns = |run: &Vec<EpochMetrics>| run.iter().filter(|e| e.episodes > 0).map(|e| e.episodic_return).collect();
-            runs.insert(arm.to_string(), arm_runs.iter().map(returns).collect());
+            let returns: Vec<f64> = run.iter().filter(|e| e.episodes > 0).map(|e| e.episodic_return).collect();
+            if returns.is_empty() {
+                left_out.push(format!("{arm} seed {seed}, no episode ended"));
+            } else {
+                kept.push(returns);
+            }
         }
+        runs.insert(arm.to_string(), kept);
     }
-    if runs.is_empty() {
+    if seeds == 0 {
         return Ok(());
     }
-    let seeds = outcome.runs.iter().filter(|((t, _), _)| *t == task).map(|(_, r)| r.len()).max().unwrap_or(0);
     let path = out.join(format!("claims-{task}.md"));
-    std::fs::write(&path, page(task, &runs, seeds)).with_context(|| format!("writing {}", path.display()))?;
+    std::fs::write(&path, page(task, &runs, seeds, &left_out)).with_context(|| format!("writing {}", path.display()))?;
     println!("claims: {}", path.display());
     Ok(())
 }
@@ -241,7 +311,7 @@ mod tests {
         .into_iter()
         .map(|(arm, runs)| (arm.to_string(), runs))
         .collect();
-        let page = page(Task::SnakeGather, &runs, 3);
+        let page = page(Task::SnakeGather, &runs, 3, &[]);
         let verdict = |words: &str| {
             let row = page.lines().find(|l| l.starts_with(&format!("| {words}"))).unwrap_or_else(|| panic!("{page}"));
             row.rsplit('|').nth(1).unwrap().trim().to_string()
@@ -258,7 +328,31 @@ mod tests {
             .into_iter()
             .map(|(arm, runs)| (arm.to_string(), runs))
             .collect();
-        let page = super::page(Task::SnakeGather, &flat, 1);
+        let page = super::page(Task::SnakeGather, &flat, 1, &["ppo seed 9, not the paper's arm (algo ppo)".into()]);
+        assert!(page.contains("Left out: ppo seed 9, not the paper's arm (algo ppo)."), "{page}");
         assert!(page.lines().any(|l| l.starts_with("| training from scratch") && l.ends_with("| does not hold |")), "{page}");
+    }
+
+    /// The committed spec files are the paper's arms by [`paper_arm`]; the built-in `ppo`
+    /// and a spec file with another width are not, and say what differs.
+    #[test]
+    fn the_spec_files_are_the_papers_arms_and_the_built_in_ppo_is_not() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("deploy/specs/hippo_gather");
+        let resolve = |file: &str, sets: &[String]| {
+            let spec = crate::spec_file::load(Some(&root.join(format!("{file}.toml"))), sets).unwrap();
+            praxis_coordinator::spec::resolve(&spec, Path::new("runs")).unwrap()
+        };
+        for arm in [RANDOM_P, FIXED_P, NO_SKILL_BASELINE, PPO, ACTION_REPEAT] {
+            assert_eq!(paper_arm(arm, &resolve(arm, &[])), Ok(()), "{arm}");
+        }
+        assert!(paper_arm(FIXED_P, &resolve(RANDOM_P, &[])).unwrap_err().contains("p = 10"));
+        let narrow = resolve(PPO, &["ppo.second_hidden=256".into()]);
+        assert_eq!(paper_arm(PPO, &narrow), Err("a (256, 64) policy and a 2×32 value MLP".into()));
+        let built_in = praxis_coordinator::spec::resolve(
+            &praxis_proto::grpc::RunSpec { task: "snake_gather".into(), algo: "ppo".into(), ..Default::default() },
+            Path::new("runs"),
+        )
+        .unwrap();
+        assert!(paper_arm(PPO, &built_in).unwrap_err().contains("lr 3e-3"));
     }
 }

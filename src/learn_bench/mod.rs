@@ -112,7 +112,10 @@ impl Arm {
     fn of_file(path: &str, sets: &[&str]) -> Result<Self, String> {
         let file = PathBuf::from(path);
         let spec = crate::spec_file::load(Some(&file), &[]).map_err(|e| format!("arm @{path}: {e:#}"))?;
-        let algo = if spec.algo.is_empty() { MAIN_JOB.algo } else { spec.algo.parse::<Algo>().map_err(|e| format!("arm @{path}: {e}"))? };
+        if spec.algo.is_empty() {
+            return Err(format!("arm @{path}: the spec file names no algo"));
+        }
+        let algo = spec.algo.parse::<Algo>().map_err(|e| format!("arm @{path}: {e}"))?;
         let stem = file.file_stem().map(|s| s.to_string_lossy().into_owned()).filter(|s| !s.is_empty());
         let stem = stem.ok_or_else(|| format!("arm @{path}: a spec file's path names the arm"))?;
         let label = std::iter::once(stem.as_str()).chain(sets.iter().copied()).collect::<Vec<_>>().join("+");
@@ -259,8 +262,13 @@ fn resolve_arms(names: &[String]) -> anyhow::Result<Vec<Arm>> {
             vec![name.parse::<Arm>().map_err(|e| anyhow::anyhow!("--algos: {e}; or all"))?]
         };
         for arm in more {
-            if !arms.iter().any(|a| a.label == arm.label) {
-                arms.push(arm);
+            match arms.iter().find(|a| a.label == arm.label) {
+                None => arms.push(arm),
+                // Runs and tables are named by label: one name, one arm.
+                Some(same) if *same != arm => {
+                    bail!("--algos: two arms named {:?} (a spec file's stem names its arm; rename one)", arm.label)
+                }
+                Some(_) => {}
             }
         }
     }
@@ -402,6 +410,8 @@ struct Recorded {
     machine: String,
     provenance: String,
     commit: String,
+    /// Its config.toml (`None` where it does not load).
+    config: Option<praxis_proto::config::RunConfig>,
 }
 
 fn recorded(run_dir: &Path) -> Recorded {
@@ -412,6 +422,7 @@ fn recorded(run_dir: &Path) -> Recorded {
         machine: machine.map_or_else(unknown, |m| m.to_string()),
         provenance: provenance.unwrap_or_else(unknown),
         commit: commit.unwrap_or_else(unknown),
+        config: praxis_proto::config::RunConfig::load(run_dir).ok(),
     }
 }
 
@@ -423,6 +434,7 @@ impl Outcome {
             machines: BTreeMap::new(),
             commits: BTreeMap::new(),
             provenance: BTreeMap::new(),
+            configs: BTreeMap::new(),
             epochs,
             started,
         }
@@ -435,6 +447,7 @@ impl Outcome {
         self.machines.entry(task).or_default().insert(record.machine);
         self.commits.entry(task).or_default().insert(record.commit);
         self.provenance.entry((task, label.to_string())).or_default().insert(record.provenance);
+        self.configs.entry((task, label.to_string())).or_default().push(record.config);
     }
 }
 
@@ -624,6 +637,8 @@ struct Outcome {
     commits: BTreeMap<Task, BTreeSet<String>>,
     /// What each (task, arm label)'s runs learned from beyond their env steps.
     provenance: BTreeMap<(Task, String), BTreeSet<String>>,
+    /// Each run's config, in the order of `runs`.
+    configs: BTreeMap<(Task, String), Vec<Option<praxis_proto::config::RunConfig>>>,
     epochs: u32,
     started: Instant,
 }
@@ -631,7 +646,7 @@ struct Outcome {
 /// A task's table and plot (and the choice-of-resolution plot of multi-resolution arms) in
 /// `--out`; returns the task's rows of the summary table.
 fn task_report(args: &LearnArgs, task: Task, algos: &[Arm], outcome: &Outcome) -> anyhow::Result<String> {
-    let Outcome { runs: results, walls, machines, commits, provenance, epochs, started } = outcome;
+    let Outcome { runs: results, walls, machines, commits, provenance, epochs, started, .. } = outcome;
     let machine = joined(machines, Some(task), "; ");
     let (epochs, started) = (*epochs, *started);
     let axis = Axis::of(task);

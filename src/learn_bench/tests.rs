@@ -221,6 +221,10 @@ fn an_arm_of_a_spec_file_runs_the_files_settings_named_by_its_stem() {
     assert_eq!((hippo.label.as_str(), hippo.algo), ("hippo_fixed_p", Algo::Hippo));
     assert!(!hippo.needs_skills(&[]).unwrap(), "HiPPO from scratch");
     assert!("@no/such/spec.toml".parse::<Arm>().unwrap_err().contains("no/such/spec.toml"));
+    // Runs are named by label: the built-in ppo and the file's ppo cannot share one.
+    let both = resolve_arms(&["ppo".into(), format!("@{}", root.join("ppo.toml").display())]).unwrap_err().to_string();
+    assert!(both.contains("two arms named \"ppo\""), "{both}");
+    assert_eq!(resolve_arms(&["ppo".into(), "ppo".into()]).unwrap().len(), 1, "the same arm twice is one arm");
     assert!(format!("@{}+clip", file.display()).parse::<Arm>().unwrap_err().contains("key=value"));
 }
 
@@ -272,7 +276,7 @@ fn the_commit_is_dirty_only_for_changes_outside_the_benchmark_folder() {
 #[test]
 fn a_tasks_table_names_only_the_commits_its_runs_ran_at() {
     let mut outcome = Outcome::new(1, Instant::now());
-    let record = |commit: &str| Recorded { machine: "m".into(), provenance: "p".into(), commit: commit.into() };
+    let record = |commit: &str| Recorded { machine: "m".into(), provenance: "p".into(), commit: commit.into(), config: None };
     outcome.add(Task::SlipperyPush, "dsr", Vec::new(), 1.0, record("aaa"));
     outcome.add(Task::SlipperyPush, "ppo", Vec::new(), 1.0, record("bbb"));
     outcome.add(Task::TableCleanup, "dsr", Vec::new(), 1.0, record("ccc"));

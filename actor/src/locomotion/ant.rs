@@ -16,7 +16,7 @@
 //! `ego_obs` HiPPO runs with): qpos[2..] then qvel. The actions drive the XML's actuators in
 //! their order: leg 4, leg 1, leg 2, leg 3, hip before ankle.
 //!
-//! One env step is 0.01 s (the XML's timestep, frame skip 1), one rapier step of two solver
+//! One env step is 0.01 s (the XML's timestep, frame skip 1), one rapier step of four solver
 //! iterations (docs/tasks.md has the measurement). The episode fails when the
 //! torso's height leaves [0.3, 1.0] (`ant_env.py`: a fall, or a jump off the floor).
 
@@ -33,18 +33,20 @@ pub const LIMB_RADIUS: f32 = 0.08;
 const DENSITY: f32 = 5.0;
 /// Motor torque at |action| = 1 (gear 30, ctrlrange ±1).
 pub const GEAR: f32 = 30.0;
+/// Every leg joint's armature, kg·m² (the XML's default joint).
 pub const ARMATURE: f32 = 1.0;
 /// Every leg joint's damping, N·m·s/rad (the XML's default joint).
 pub const JOINT_DAMPING: f32 = 1.0;
+/// The floor's and the limbs' sliding friction (the XML's geoms; `[env]` floor_friction).
 pub const FRICTION: f32 = 1.0;
 /// Simulated seconds per env step (the XML's 10 ms timestep, frame skip 1).
 pub const STEP_S: f32 = 0.01;
 /// Physics substeps per env step, each of [`SOLVER_ITERATIONS`] (docs/tasks.md: a trot's
-/// 10 s displacement at 1 × 2 lies within the spread of the finer settings', at a quarter
-/// of the cost of 2 × 4).
+/// 10 s displacement at 1 × 4 lies within the spread of the finer settings', at half the
+/// cost of 2 × 4).
 pub const SUBSTEPS: usize = 1;
-/// rapier's solver iterations per substep (its default is 4).
-pub const SOLVER_ITERATIONS: usize = 2;
+/// rapier's solver iterations per substep (its default).
+pub const SOLVER_ITERATIONS: usize = 4;
 /// The torso's initial height and the ankles' initial angles (the XML's `init_qpos`).
 pub const INIT_Z: f32 = 0.55;
 const INIT_ANKLE: [f32; LEGS] = [1.0, -1.0, -1.0, 1.0];
@@ -69,21 +71,23 @@ const ANT_GROUP: Group = Group::GROUP_1;
 const FLOOR_GROUP: Group = Group::GROUP_2;
 
 /// An open-loop trot at env step `t` (actions, in actuator order): diagonal legs (1 and 3,
-/// 2 and 4) in phase, the pairs in antiphase, at 0.5 Hz; each hip's torque swings its foot
-/// backwards while its ankle's presses it down, and forwards while lifting it. The fastest
-/// straight gait of a grid of frequencies (0.5–3 Hz), ankle phases and hip signs (about
-/// 5 m in 10 s); what the tests, `praxis render` and `praxis bench sim` drive the ant by.
+/// 2 and 4) in phase, the pairs in antiphase, at 0.5 Hz and 0.8 of full torque; each hip
+/// swings its foot backwards and forwards, its ankle a quarter period ahead, so the foot
+/// presses down as it pushes back. The straightest gait of a grid (0.5 and 1 Hz,
+/// amplitudes 0.4–1, ankle phases 0, π/2 and 3π/2) that never fell in 30 s: about 4.7 m
+/// in 10 s. What the tests, `praxis render` and `praxis bench sim` drive the ant by.
 pub fn trot(t: u32) -> [f32; JOINTS] {
-    let phase = 2.0 * std::f32::consts::PI * t as f32 * STEP_S * 0.5;
+    use std::f32::consts::{FRAC_PI_2, PI};
+    let phase = 2.0 * PI * t as f32 * STEP_S * 0.5;
     let mut joints = [0.0f32; JOINTS];
     for leg in 0..LEGS {
-        let pair = if leg % 2 == 0 { 0.0 } else { std::f32::consts::PI };
+        let pair = if leg % 2 == 0 { 0.0 } else { PI };
         // A positive hip angle turns legs 1 and 2 backwards (−x), legs 3 and 4 forwards.
         let backwards = DIRECTIONS[leg].1;
         // A positive ankle angle folds legs 1 and 4 down, legs 2 and 3 up.
         let down = ANKLE_RANGE[leg].0.signum();
-        let wave = (phase + pair).sin();
-        (joints[2 * leg], joints[2 * leg + 1]) = (backwards * wave, down * wave);
+        joints[2 * leg] = 0.8 * backwards * (phase + pair).sin();
+        joints[2 * leg + 1] = 0.8 * down * (phase + pair + FRAC_PI_2).sin();
     }
     std::array::from_fn(|a| joints[ACTUATED[a]])
 }
@@ -108,6 +112,7 @@ fn limb(to: Vector) -> (SharedShape, Pose) {
     (SharedShape::capsule(Vector::ZERO, to, LIMB_RADIUS), Pose::IDENTITY)
 }
 
+/// The ant: its own physics world (the floor and the multibody), stepped by [`Robot::step`].
 pub struct Ant {
     world: PhysicsWorld,
     torso: RigidBodyHandle,
@@ -198,6 +203,9 @@ impl Ant {
         let (multibody, _) = world.multibody_joints.get_mut(self.joints[0]).expect("the ant's multibody");
         let ndofs = multibody.ndofs();
         let mut disp = vec![0.0; ndofs];
+        // rapier damps every free rotation by 0.1 by default; the XML's free torso has none.
+        multibody.damping_mut().fill(0.0);
+        multibody.armature_mut().fill(0.0);
         for (j, &id) in ids.iter().enumerate() {
             disp[id] = qpos[7 + j];
             multibody.armature_mut()[id] = ARMATURE;
@@ -292,6 +300,18 @@ impl Ant {
     pub fn damping(&self) -> [f32; JOINTS] {
         let damping = self.multibody().damping();
         self.assembly_ids().map(|id| damping[id])
+    }
+
+    /// The damping of the free torso's six coordinates (none, as the XML's root).
+    pub fn torso_damping(&self) -> [f32; 6] {
+        let damping = self.multibody().damping();
+        std::array::from_fn(|k| damping[k])
+    }
+
+    /// The torso's linear and angular velocity in the world frame.
+    pub fn torso_velocity(&self) -> (Vector, Vector) {
+        let torso = &self.world.bodies[self.torso];
+        (torso.linvel(), torso.angvel())
     }
 
     /// The torso's rotational inertia about its centre of mass (principal values).

@@ -51,8 +51,7 @@ fn the_ant_at_rest_settles_and_stays_standing_for_10000_steps() {
         planar_distance(settled, end),
         ant.torso_position().z
     );
-    // Measured: 0.142 m of sag, then 2.2 mm over the last 2000 steps (seeds 7–9: 1.7 to
-    // 2.3 mm; at 2 substeps of 4 iterations 1 to 4 mm).
+    // Measured (seed 7): 0.146 m of sag, then 2.0 mm over the last 2000 steps.
     assert!(planar_distance(start, settled) < 0.2, "the sag moves it {:.3} m", planar_distance(start, settled));
     assert!(planar_distance(settled, end) < 0.005, "then it creeps {:.4} m in 20 s", planar_distance(settled, end));
     assert!(qvel.iter().all(|v| v.abs() < 0.01), "at rest: {qvel:?}");
@@ -123,10 +122,19 @@ fn the_ants_proprioception_and_heading_follow_mujocos_layout() {
     let yaw = 0.7f32;
     let mut qpos = init_qpos();
     (qpos[3], qpos[6]) = ((yaw / 2.0).cos(), (yaw / 2.0).sin());
+    // Body-frame angular velocity and joint rates of their own, so a frame mix-up shows.
     let mut qvel = [0.0; 14];
-    qvel[0] = 0.3;
+    qvel[..6].copy_from_slice(&[0.3, -0.2, 0.1, 0.4, -0.1, 0.25]);
+    for (j, rate) in qvel[6..].iter_mut().enumerate() {
+        *rate = 0.05 * (j as f32 + 1.0);
+    }
     let ant = Ant::at(&physics(), &qpos, &qvel);
     assert!((ant.heading() - f64::from(yaw)).abs() < 1e-5, "{}", ant.heading());
+    // MuJoCo's free joint: linear velocity in the world, angular in the torso's frame.
+    let (linvel, angvel) = ant.torso_velocity();
+    let turned = rapier3d::prelude::Rotation::from_rotation_z(yaw) * rapier3d::prelude::Vector::new(0.4, -0.1, 0.25);
+    assert!((linvel - rapier3d::prelude::Vector::new(0.3, -0.2, 0.1)).abs().max_element() < 1e-5, "{linvel:?}");
+    assert!((angvel - turned).abs().max_element() < 1e-5, "world ω = R ω_body: {angvel:?} against {turned:?}");
     let mut proprio = [0.0; 27];
     ant.write_proprio(&mut proprio);
     let close = |a: &[f32], b: &[f32]| a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-4);
@@ -140,6 +148,7 @@ fn the_ants_mass_inertia_and_damping_follow_the_config() {
     let base = Ant::at(&physics(), &init_qpos(), &[0.0; 14]);
     assert!((base.mass() - 0.9109).abs() < 1e-3, "density 5: {} kg", base.mass());
     assert_eq!(base.damping(), [ant::JOINT_DAMPING; ant::JOINTS]);
+    assert_eq!(base.torso_damping(), [0.0; 6], "the free torso is undamped, as the XML's root");
     let heavy = Ant::at(&RobotPhysics { mass_scale: 1.5, ..physics() }, &init_qpos(), &[0.0; 14]);
     assert!((heavy.mass() - 1.5 * base.mass()).abs() < 1e-4);
     let inert = Ant::at(&RobotPhysics { inertia_scale: 1.5, joint_damping: 2.0, ..physics() }, &init_qpos(), &[0.0; 14]);
