@@ -8,7 +8,8 @@
 //! half-range over seeds exceeds b's mean plus b's, **above** when only a's mean exceeds
 //! b's. A claim **holds** when every one of its comparisons is apart, **holds in part**
 //! when at least one is above or apart, and **does not hold** otherwise. It is
-//! **pending** while one of its arms has fewer seeds than the folder's most.
+//! **pending** while one of its arms has fewer seeds than [`PAPER_SEEDS`] (or than the
+//! folder's most, if more).
 //!
 //! The measures: `final`, each run's mean return over its last 3 epochs with a return;
 //! `area`, its mean return over all epochs with one, the area under its learning curve at
@@ -26,6 +27,8 @@ pub const FIXED_P: &str = "hippo_fixed_p";
 pub const NO_SKILL_BASELINE: &str = "hippo_no_skill_baseline";
 pub const PPO: &str = "ppo";
 pub const ACTION_REPEAT: &str = "ppo_action_repeat";
+/// Seeds per arm before a claim is judged: the paper's "All runs used three random seeds".
+pub const PAPER_SEEDS: usize = 3;
 
 /// What a comparison compares of each run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -132,7 +135,7 @@ pub fn paper_arm(label: &str, c: &praxis_proto::config::RunConfig) -> Result<(),
     match label {
         RANDOM_P | FIXED_P | NO_SKILL_BASELINE => {
             let h = &c.hippo;
-            want("algo hippo", c.algo == Algo::Hippo);
+            want("algo hippo", c.algo.info().family == praxis_proto::registry::Family::Hippo);
             want("6 latents from scratch", h.latents == 6);
             want("lr 3e-3, clip 0.1, γ 0.999", (h.learning_rate, h.clip, h.gamma) == (0.003, 0.1, 0.999));
             want("10 full-batch steps", (h.update_epochs, h.minibatches) == (10, 1));
@@ -146,7 +149,12 @@ pub fn paper_arm(label: &str, c: &praxis_proto::config::RunConfig) -> Result<(),
         }
         PPO | ACTION_REPEAT => {
             let p = &c.ppo;
-            want("algo ppo", c.algo == Algo::Ppo);
+            // Flat PPO: the flat algo that learns from its own env steps by `[ppo]`.
+            let info = c.algo.info();
+            let flat_ppo = info.family == praxis_proto::registry::Family::Flat
+                && info.learns_from == praxis_proto::registry::LearnsFrom::EnvSteps
+                && info.sections == ["ppo"];
+            want("algo ppo", flat_ppo);
             want("lr 3e-3, clip 0.1, γ 0.999", (p.learning_rate, p.clip, p.gamma) == (0.003, 0.1, 0.999));
             want("10 full-batch steps", (p.update_epochs, p.minibatches) == (10, 1));
             want("a (256, 64) policy and a 2×32 value MLP", c.flat_widths() == ([256, 64], 32));
@@ -274,6 +282,7 @@ pub fn write(out: &Path, task: Task, outcome: &Outcome) -> anyhow::Result<()> {
     if seeds == 0 {
         return Ok(());
     }
+    let seeds = seeds.max(PAPER_SEEDS);
     let path = out.join(format!("claims-{task}.md"));
     std::fs::write(&path, page(task, &runs, seeds, &left_out)).with_context(|| format!("writing {}", path.display()))?;
     println!("claims: {}", path.display());
