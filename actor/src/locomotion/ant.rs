@@ -22,7 +22,7 @@
 
 use rapier3d::prelude::*;
 
-use super::{Robot, RobotPhysics};
+use super::{QPOS_NOISE, QVEL_NOISE, Robot, RobotPhysics};
 use crate::env::{ActionError, validate_action};
 use praxis_policy::rng::Rng;
 
@@ -62,9 +62,6 @@ const DIRECTIONS: [(f32, f32); LEGS] = [(1.0, 1.0), (-1.0, 1.0), (-1.0, -1.0), (
 const ANKLE_AXES: [(f32, f32); LEGS] = [(-1.0, 1.0), (1.0, 1.0), (-1.0, 1.0), (1.0, 1.0)];
 /// Which joint (leg · 2 + ankle) each action drives: the XML's actuator order.
 pub const ACTUATED: [usize; JOINTS] = [6, 7, 0, 1, 2, 3, 4, 5];
-/// rllab's reset noise: qpos + N(0, 0.01²), qvel + N(0, 0.1²).
-const QPOS_NOISE: f64 = 0.01;
-const QVEL_NOISE: f64 = 0.1;
 
 /// The collision groups: the ant's limbs collide with the floor only.
 const ANT_GROUP: Group = Group::GROUP_1;
@@ -372,10 +369,7 @@ impl Robot for Ant {
         for _ in 0..self.substeps {
             self.substep(&torques);
         }
-        if !self.world.quarantine().is_empty() {
-            return Err(ActionError::Physics(format!("{} bodies went non-finite", self.world.quarantine().bodies().len())));
-        }
-        Ok(())
+        super::check_finite(&self.world)
     }
 
     fn com_xy(&self) -> [f64; 2] {

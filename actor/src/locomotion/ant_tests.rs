@@ -100,16 +100,8 @@ fn a_flipped_ant_falls_and_its_episode_ends_with_the_dying_cost() {
 #[test]
 fn ant_gather_is_bit_identical_per_seed() {
     let run = |seed: u64| {
-        let mut env = gather::GatherEnv::<Ant>::new(physics(), gather::GatherParams::hippo(5_000), seed);
-        let mut obs = vec![0.0f32; env.obs_dim()];
-        env.reset(&mut obs);
-        let mut trace: Vec<u32> = obs.iter().map(|v| v.to_bits()).collect();
-        for t in 0..200 {
-            let outcome = env.step(&trot(t), &mut obs).unwrap();
-            trace.extend(obs.iter().map(|v| v.to_bits()));
-            trace.push(outcome.reward.to_bits());
-        }
-        trace
+        let env = gather::GatherEnv::<Ant>::new(physics(), gather::GatherParams::hippo(5_000), seed);
+        super::tests::episode_bits(env, |t| trot(t).to_vec())
     };
     assert_eq!(run(11), run(11));
     assert_ne!(run(11), run(12));

@@ -59,6 +59,16 @@ pub fn any_gather_env(task: Task, env: &EnvConfig, seed: u64) -> Option<Box<dyn 
     gather_env::<ant::Ant>(task, env, seed).map(|ant| Box::new(ant) as Box<dyn crate::env::Env>)
 }
 
+/// rllab's reset noise, every robot's: qpos + N(0, 0.01²), qvel + N(0, 0.1²).
+pub(super) const QPOS_NOISE: f64 = 0.01;
+pub(super) const QVEL_NOISE: f64 = 0.1;
+
+/// An error naming the bodies of `world` that went non-finite, if any (after a step).
+pub(super) fn check_finite(world: &rapier3d::prelude::PhysicsWorld) -> Result<(), ActionError> {
+    let quarantine = world.quarantine();
+    if quarantine.is_empty() { Ok(()) } else { Err(ActionError::Physics(format!("{} bodies went non-finite", quarantine.bodies().len()))) }
+}
+
 /// A robot of the Gather task: what the arena needs of it.
 pub trait Robot: Sized {
     /// The Gather task it is the robot of.

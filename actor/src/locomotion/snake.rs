@@ -18,7 +18,7 @@
 
 use rapier3d::prelude::*;
 
-use super::{Robot, RobotPhysics, fluid_force, inertia_box};
+use super::{QPOS_NOISE, QVEL_NOISE, Robot, RobotPhysics, fluid_force, inertia_box};
 use crate::env::{ActionError, validate_action};
 use praxis_policy::rng::Rng;
 
@@ -51,10 +51,6 @@ pub const JOINT_DAMPING: f32 = 0.0;
 pub fn serpentine(t: u32) -> [f32; JOINTS] {
     std::array::from_fn(|k| (0.1 * t as f32 - 1.5 * k as f32).sin())
 }
-
-/// rllab's reset noise: qpos + N(0, 0.01²), qvel + N(0, 0.1²).
-const QPOS_NOISE: f64 = 0.01;
-const QVEL_NOISE: f64 = 0.1;
 
 /// The principal inertia of a capsule along x of cylinder length `h` and radius `r`
 /// (axial first): a cylinder plus two hemispheres offset by the parallel-axis theorem.
@@ -267,10 +263,7 @@ impl Robot for Snake {
         for _ in 0..self.substeps {
             self.substep(&torques);
         }
-        if !self.world.quarantine().is_empty() {
-            return Err(ActionError::Physics(format!("{} bodies went non-finite", self.world.quarantine().bodies().len())));
-        }
-        Ok(())
+        super::check_finite(&self.world)
     }
 
     fn com_xy(&self) -> [f64; 2] {

@@ -222,20 +222,23 @@ fn an_apple_gives_one_once_and_a_bomb_takes_one() {
     assert_eq!((outcome.reward, outcome.end), (-1.0, Some(EpisodeEnd::Finished)));
 }
 
+/// The bits of 200 steps of `env` under `gait` from its reset: every observation and reward.
+pub(super) fn episode_bits<R: Robot>(mut env: GatherEnv<R>, gait: impl Fn(u32) -> Vec<f32>) -> Vec<u32> {
+    let mut obs = vec![0.0; env.obs_dim()];
+    env.reset(&mut obs);
+    let mut trace: Vec<u32> = obs.iter().map(|v| v.to_bits()).collect();
+    for t in 0..200 {
+        let outcome = env.step(&gait(t), &mut obs).unwrap();
+        trace.extend(obs.iter().map(|v| v.to_bits()));
+        trace.push(outcome.reward.to_bits());
+    }
+    trace
+}
+
 #[test]
 fn the_same_seed_gives_the_same_gather_episode_bit_for_bit() {
-    let run = |seed| {
-        let mut env = GatherEnv::<Snake>::new(physics(SNAKE_SUBSTEPS), GatherParams::hippo(8000), seed);
-        let mut obs = vec![0.0; env.obs_dim()];
-        env.reset(&mut obs);
-        let mut trace: Vec<u32> = obs.iter().map(|v| v.to_bits()).collect();
-        for t in 0..200 {
-            let outcome = env.step(&serpentine(t), &mut obs).unwrap();
-            trace.extend(obs.iter().map(|v| v.to_bits()));
-            trace.push(outcome.reward.to_bits());
-        }
-        trace
-    };
+    let run =
+        |seed| episode_bits(GatherEnv::<Snake>::new(physics(SNAKE_SUBSTEPS), GatherParams::hippo(8000), seed), |t| serpentine(t).to_vec());
     assert_eq!(run(7), run(7));
     assert_ne!(run(7), run(8));
 }
