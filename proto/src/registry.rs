@@ -195,6 +195,18 @@ pub const GATHER_BOMBS: u32 = 8;
 pub const GATHER_ACTIVITY_RANGE: f64 = 6.0;
 pub const GATHER_DYING_COST: f32 = -10.0;
 
+/// A Gather task's robot's bodies and actuated joints, as its model file counts them (the
+/// snake's 5 links and 4 hinges; the ant's torso, four fixed leg capsules, four thighs and
+/// four shins, and 8 leg joints); `None` for a task that is not Gather. What
+/// `env.scaled_bodies` and `env.damped_joints` count.
+pub fn gather_robot_parts(task: Task) -> Option<(u64, u64)> {
+    match task {
+        Task::SnakeGather => Some((5, 4)),
+        Task::AntGather => Some((13, 8)),
+        _ => None,
+    }
+}
+
 /// The cells of Gather's grid of extent `activity_range` A an object may take: the even
 /// points {2k : k ∈ [−⌊A/2⌋, ⌊A/2⌋)}² but the origin (the actor's `GatherParams::cells`
 /// lists them).

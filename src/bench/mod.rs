@@ -76,7 +76,7 @@ pub enum BenchWhat {
     /// inference of the policy a `dsr` actor runs (built from a real skills file) at K
     /// envs; µs breakdown per step.
     Sim {
-        /// One manipulation task, or all four when omitted.
+        /// One task (a manipulation or a Gather task), or every one when omitted.
         #[arg(long)]
         task: Option<praxis_proto::config::Task>,
         #[arg(long, default_value = "source")]
@@ -84,6 +84,11 @@ pub enum BenchWhat {
         /// Env steps per figure.
         #[arg(long, default_value_t = 20_000)]
         steps: usize,
+        /// Also drive each Gather robot (its open-loop gait, random actions, rest) here and
+        /// in MuJoCo on rllab's model (`bench/mujoco_robots.py`, MuJoCo installed on first
+        /// use into the benchmarks' virtual environment), in the same window.
+        #[arg(long)]
+        against_mujoco: bool,
     },
     /// Epoch wall time of one run with N concurrent WatchRun streams against none
     /// (A–B–A: baseline, watched, baseline again, one process each on the same machine).
@@ -126,7 +131,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         BenchWhat::Scaling { task, algo, max_actors, steps_per_actor, epochs } => scaling(task, algo, max_actors, steps_per_actor, epochs),
         BenchWhat::TransportPeer { instance } => transport_peer(&instance),
         BenchWhat::Hosts { task, algo, relayed, steps_per_actor, epochs } => hosts(task, algo, relayed, steps_per_actor, epochs),
-        BenchWhat::Sim { task, variant, steps } => sim(task, variant, steps),
+        BenchWhat::Sim { task, variant, steps, against_mujoco } => sim(task, variant, steps, against_mujoco),
         BenchWhat::Learn(args) => crate::learn_bench::learn(args),
         BenchWhat::Transfer(args) => crate::learn_bench::transfer(args),
         BenchWhat::Table(args) => crate::learn_bench::table(args),

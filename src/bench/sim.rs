@@ -60,7 +60,12 @@ fn step_us(env: &mut praxis_actor::tasks::ManipulationEnv, steps: usize) -> anyh
     Ok(started.elapsed().as_secs_f64() * 1e6 / steps as f64)
 }
 
-pub(super) fn sim(task: Option<praxis_proto::config::Task>, variant: praxis_proto::config::Variant, steps: usize) -> anyhow::Result<()> {
+pub(super) fn sim(
+    task: Option<praxis_proto::config::Task>,
+    variant: praxis_proto::config::Variant,
+    steps: usize,
+    against_mujoco: bool,
+) -> anyhow::Result<()> {
     use praxis_actor::env::Env;
     use praxis_actor::tasks::ManipulationEnv;
     use praxis_proto::config::Task::{AntGather, SnakeGather};
@@ -155,15 +160,145 @@ pub(super) fn sim(task: Option<praxis_proto::config::Task>, variant: praxis_prot
             report(format!("inference_k{k}"), per_step, (env_us - obs_us).max(0.0), obs_us, inference_us);
         }
     }
+    gather_sims(&gathers, steps, &machine, against_mujoco)
+}
+
+/// The Gather robots' part of `sim`: each robot's step cost, and with `against_mujoco` its
+/// drives here and in MuJoCo side by side.
+fn gather_sims(
+    gathers: &[praxis_proto::config::Task],
+    steps: usize,
+    machine: &serde_json::Value,
+    against_mujoco: bool,
+) -> anyhow::Result<()> {
     use praxis_actor::locomotion::{ant, snake};
-    for task in gathers {
-        if task == SnakeGather {
-            gather_sim::<snake::Snake>(steps, &machine, |t| snake::serpentine(t).to_vec())?;
+    let mut drives = Vec::new();
+    for &task in gathers {
+        if task == praxis_proto::config::Task::SnakeGather {
+            gather_sim::<snake::Snake>(steps, machine, |t| snake::serpentine(t).to_vec())?;
+            if against_mujoco {
+                drives.extend(robot_drives::<snake::Snake>(|t| snake::serpentine(t).to_vec(), 400)?);
+            }
         } else {
-            gather_sim::<ant::Ant>(steps, &machine, |t| ant::trot(t).to_vec())?;
+            gather_sim::<ant::Ant>(steps, machine, |t| ant::trot(t).to_vec())?;
+            if against_mujoco {
+                drives.extend(robot_drives::<ant::Ant>(|t| ant::trot(t).to_vec(), 1000)?);
+            }
         }
     }
+    if against_mujoco && !gathers.is_empty() {
+        let robots: Vec<&str> = gathers.iter().map(|t| t.name()).collect();
+        drives.extend(mujoco_drives(&robots)?);
+        print_drives(&drives);
+    }
     Ok(())
+}
+
+/// Random-action episodes per robot and their length, here and in MuJoCo.
+const RANDOM_EPISODES: u64 = 8;
+const RANDOM_STEPS: usize = 2000;
+
+/// A Gather robot driven from its model's initial pose without noise, as
+/// `bench/mujoco_robots.py` drives MuJoCo's: its open-loop `gait` for `gait_steps`, random
+/// actions, and rest. One JSON object per drive, in the script's fields.
+fn robot_drives<R: praxis_actor::locomotion::Robot>(gait: fn(u32) -> Vec<f32>, gait_steps: u32) -> anyhow::Result<Vec<serde_json::Value>> {
+    use praxis_actor::locomotion::gather_env;
+    let env = gather_env::<R>(R::TASK, &praxis_proto::config::EnvConfig::default(), 1).context("a Gather task")?;
+    let physics = *env.physics();
+    // (displacement, final torso height, fell, µs per env step); a fall ends the drive.
+    let drive = |actions: &mut dyn FnMut(u32) -> Vec<f32>, steps: u32| -> anyhow::Result<([f64; 2], f64, bool, f64)> {
+        let mut robot = R::initial(&physics);
+        let start = robot.com_xy();
+        let began = Instant::now();
+        let (mut taken, mut fell) = (0u32, false);
+        for t in 0..steps {
+            robot.step(&actions(t))?;
+            taken += 1;
+            if robot.fallen() {
+                fell = true;
+                break;
+            }
+        }
+        let us = began.elapsed().as_secs_f64() * 1e6 / f64::from(taken.max(1));
+        let end = robot.com_xy();
+        Ok(([end[0] - start[0], end[1] - start[1]], robot.torso_height(), fell, us))
+    };
+    let task = R::TASK.name();
+    let mut rows = Vec::new();
+    let (d, height, fell, us) = drive(&mut |t| gait(t), gait_steps)?;
+    rows.push(json!({"simulator": "praxis", "task": task, "drive": "gait", "steps": gait_steps, "dx": d[0], "dy": d[1],
+                     "height": height, "fell": fell, "us_per_step": us}));
+    let (mut nets, mut falls, mut times) = (Vec::new(), 0u32, Vec::new());
+    for seed in 0..RANDOM_EPISODES {
+        let mut rng = praxis_policy::rng::Rng::new(seed);
+        let (d, _, fell, us) = drive(&mut |_| (0..R::ACT_DIM).map(|_| rng.range(-1.0, 1.0) as f32).collect(), RANDOM_STEPS as u32)?;
+        nets.push((d[0] * d[0] + d[1] * d[1]).sqrt());
+        falls += u32::from(fell);
+        times.push(us);
+    }
+    times.sort_by(f64::total_cmp);
+    let mean = nets.iter().sum::<f64>() / nets.len() as f64;
+    let (min, max) = nets.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| (lo.min(v), hi.max(v)));
+    rows.push(json!({"simulator": "praxis", "task": task, "drive": "random", "steps": RANDOM_STEPS, "episodes": RANDOM_EPISODES,
+                     "net_m_mean": mean, "net_m_min": min, "net_m_max": max, "fell": falls, "us_per_step": times[times.len() / 2]}));
+    let (d, height, fell, us) = drive(&mut |_| vec![0.0; R::ACT_DIM], 10_000)?;
+    rows.push(json!({"simulator": "praxis", "task": task, "drive": "rest", "steps": 10_000, "dx": d[0], "dy": d[1],
+                     "height": height, "fell": fell, "us_per_step": us}));
+    Ok(rows)
+}
+
+/// `bench/mujoco_robots.py`'s drives of `robots` (task names) in MuJoCo.
+fn mujoco_drives(robots: &[&str]) -> anyhow::Result<Vec<serde_json::Value>> {
+    let python = crate::learn_bench::bench_python(&["mujoco", "numpy"])?;
+    let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("bench/mujoco_robots.py");
+    let out = std::process::Command::new(&python)
+        .arg(&script)
+        .args(["--robots", &robots.join(","), "--random-steps", &RANDOM_STEPS.to_string(), "--seeds", &RANDOM_EPISODES.to_string()])
+        .output()
+        .with_context(|| format!("{}", script.display()))?;
+    if !out.status.success() {
+        bail!("{} failed ({}): {}", script.display(), out.status, String::from_utf8_lossy(&out.stderr));
+    }
+    String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .map(|line| serde_json::from_str(line).with_context(|| format!("{} printed {line:?}", script.display())))
+        .collect()
+}
+
+/// The drives side by side: one row per robot, drive and simulator, then the JSON lines.
+fn print_drives(rows: &[serde_json::Value]) {
+    println!(
+        "\n{:<13} {:<7} {:<10} {:>30} {:>8} {:>6} {:>9}",
+        "task", "drive", "simulator", "displacement (m)", "height", "fell", "µs/step"
+    );
+    let mut sorted: Vec<&serde_json::Value> = rows.iter().collect();
+    sorted.sort_by_key(|r| (r["task"].as_str().unwrap_or("").to_string(), r["drive"].as_str().unwrap_or("").to_string()));
+    for r in sorted {
+        let moved = if r["drive"] == "random" {
+            format!(
+                "net {:.2} ({:.2}–{:.2})",
+                r["net_m_mean"].as_f64().unwrap_or(f64::NAN),
+                r["net_m_min"].as_f64().unwrap_or(f64::NAN),
+                r["net_m_max"].as_f64().unwrap_or(f64::NAN)
+            )
+        } else {
+            format!("({:.3}, {:.3})", r["dx"].as_f64().unwrap_or(f64::NAN), r["dy"].as_f64().unwrap_or(f64::NAN))
+        };
+        let height = r["height"].as_f64().map_or("—".to_string(), |h| format!("{h:.3}"));
+        println!(
+            "{:<13} {:<7} {:<10} {:>30} {:>8} {:>6} {:>9.1}",
+            r["task"].as_str().unwrap_or(""),
+            r["drive"].as_str().unwrap_or(""),
+            r["simulator"].as_str().unwrap_or(""),
+            moved,
+            height,
+            r["fell"].to_string(),
+            r["us_per_step"].as_f64().unwrap_or(f64::NAN)
+        );
+    }
+    for r in rows {
+        println!("{}", json!({"bench": "sim_drives", "row": r}));
+    }
 }
 
 /// A Gather robot's µs per env step on one core, fastest of 3: its physics under an

@@ -223,31 +223,34 @@ struct TorchShapes<'a> {
     config: &'a praxis_proto::config::RunConfig,
 }
 
-/// A Python with torch and numpy: the benchmark's own virtual environment, made and filled
-/// on first use (`$PRAXIS_BENCH_VENV`, default `~/.cache/praxis/bench-venv`).
-fn torch_python() -> anyhow::Result<PathBuf> {
+/// A Python with `packages` (each importable by its name): the benchmarks' own virtual
+/// environment, made on first use and filled with what a peer comparison asks for
+/// (`$PRAXIS_BENCH_VENV`, default `~/.cache/praxis/bench-venv`). Never used by tests.
+pub(crate) fn bench_python(packages: &[&str]) -> anyhow::Result<PathBuf> {
     let venv = match std::env::var_os("PRAXIS_BENCH_VENV") {
         Some(dir) => PathBuf::from(dir),
         None => PathBuf::from(std::env::var_os("HOME").context("HOME is not set; set PRAXIS_BENCH_VENV")?).join(".cache/praxis/bench-venv"),
     };
     let python = venv.join("bin/python");
-    let has_torch = |python: &Path| {
-        std::process::Command::new(python).args(["-c", "import torch, numpy"]).output().is_ok_and(|out| out.status.success())
-    };
-    if python.exists() && has_torch(&python) {
+    let import = format!("import {}", packages.join(", "));
+    let has_all = |python: &Path| std::process::Command::new(python).args(["-c", &import]).output().is_ok_and(|out| out.status.success());
+    if python.exists() && has_all(&python) {
         return Ok(python);
     }
-    eprintln!("installing PyTorch into {} (once; a few GB)", venv.display());
-    let status = std::process::Command::new("python3").arg("-m").arg("venv").arg(&venv).status().context("python3 -m venv")?;
-    if !status.success() {
-        bail!("python3 -m venv {} failed ({status})", venv.display());
+    eprintln!("installing {} into {} (once)", packages.join(", "), venv.display());
+    if !python.exists() {
+        let status = std::process::Command::new("python3").arg("-m").arg("venv").arg(&venv).status().context("python3 -m venv")?;
+        if !status.success() {
+            bail!("python3 -m venv {} failed ({status})", venv.display());
+        }
     }
     let status = std::process::Command::new(&python)
-        .args(["-m", "pip", "install", "--quiet", "--disable-pip-version-check", "torch", "numpy"])
+        .args(["-m", "pip", "install", "--quiet", "--disable-pip-version-check"])
+        .args(packages)
         .status()
-        .context("pip install torch numpy")?;
-    if !status.success() || !has_torch(&python) {
-        bail!("pip install torch numpy into {} failed ({status})", venv.display());
+        .with_context(|| format!("pip install {}", packages.join(" ")))?;
+    if !status.success() || !has_all(&python) {
+        bail!("pip install {} into {} failed ({status})", packages.join(" "), venv.display());
     }
     Ok(python)
 }
@@ -255,7 +258,7 @@ fn torch_python() -> anyhow::Result<PathBuf> {
 /// Runs `bench/torch_reference.py` on the shapes of the Praxis phases; samples/s by its
 /// phase name (`flat`, `residual`, `rnd`).
 fn torch_reference(shapes: &TorchShapes<'_>, threads: usize, repeats: usize) -> anyhow::Result<BTreeMap<String, f64>> {
-    let python = torch_python()?;
+    let python = bench_python(&["torch", "numpy"])?;
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("bench/torch_reference.py");
     let (ppo, dsr) = (&shapes.config.ppo, &shapes.config.dsr);
     let args: Vec<String> = [

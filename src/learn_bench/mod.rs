@@ -24,6 +24,7 @@ mod probe;
 mod table;
 mod transfer;
 
+pub(crate) use learner::bench_python;
 pub use learner::{LearnerBenchArgs, learner_bench};
 pub use probe::{ProbeArgs, probe_rnd};
 pub use table::{TableArgs, table};

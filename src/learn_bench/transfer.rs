@@ -47,10 +47,10 @@ pub const TRANSFER_ARMS: &str =
 
 /// The dynamics a transfer table changes, one at a time, from the source variant's: the
 /// HiPPO paper's Table 1 form on Praxis's `[env]`. The manipulation tasks' first five;
-/// Gather's the paper's own changes of the robot (mass, joint damping, inertia, friction;
-/// the snake has no friction to change), by the upper edges of rllab-finetuning's
-/// `RandomEnv` ranges (`meta_env.py`: 1.5^±1 for mass, inertia and friction, 1.3^±1 for
-/// damping), as the paper gives no magnitudes. The observation noise applies to both.
+/// Gather's the paper's own four changes of the robot, as the paper's launch script makes
+/// them (rllab-finetuning's `sandbox/finetuning/runs/pg_test.py`, `--param_name`): the first
+/// half of the MuJoCo model's bodies, degrees of freedom or geoms, world first, times 1.5
+/// (the ant's inertia 1.3); [`gather_table1`] maps them. The observation noise applies to both.
 pub const PERTURBATIONS: &[&str] = &[
     "mass ×2",
     "table friction ×0.5",
@@ -58,34 +58,54 @@ pub const PERTURBATIONS: &[&str] = &[
     "gripper speed ×0.5",
     "obs noise 0.01",
     "robot mass ×1.5",
-    "joint damping ×1.3",
-    "robot inertia ×1.5",
-    "floor friction ×1.5",
+    "joint damping ×1.5",
+    "robot inertia ×1.5 (ant ×1.3)",
+    "friction ×1.5",
 ];
+
+/// Table 1's changes on a Gather robot with the `[env]` it trained with (`trained`: its
+/// own mass and inertia scales, damping, and the ant's floor friction), as `pg_test.py`
+/// makes them. Its multipliers scale the first half of each MuJoCo array, the world body
+/// and the root's unactuated dofs included:
+///
+/// - mass and inertia: bodies 0–2 of 6 for the snake (the world, the head and the second
+///   link: `scaled_bodies` 2), 0–6 of 14 for the ant (the world, the torso, the front left
+///   leg's three bodies and the front right leg's first two: `scaled_bodies` 6); the
+///   snake's inertia ×1.5, the ant's ×1.3;
+/// - damping: dofs 0–3 of 7 for the snake (its root's three, undamped, and the first
+///   hinge), 0–6 of 14 for the ant (the free joint's six, undamped, and the first hip):
+///   `damped_joints` 1, at 1.5 × the joint's own damping (the snake's 0 stays 0);
+/// - friction: geoms 4–6 of the snake's 10 (it touches nothing, so nothing changes) and
+///   0–8 of the ant's 18, the floor among them; MuJoCo takes the larger of two geoms'
+///   frictions, so every contact of the ant's is 1.5 × as rough: `floor_friction` ×1.5.
+fn gather_table1(task: Task, base: &praxis_proto::config::EnvConfig) -> [Option<praxis_proto::config::EnvConfig>; 4] {
+    use praxis_actor::locomotion::{Robot, ant::Ant, snake::Snake};
+    use praxis_proto::config::EnvConfig;
+    let trained = |set: Option<f64>, variant: f32| set.unwrap_or(f64::from(variant));
+    let snake = task == Task::SnakeGather;
+    let (bodies, inertia, damping) = if snake { (2, 1.5, Snake::JOINT_DAMPING) } else { (6, 1.3, Ant::JOINT_DAMPING) };
+    let scaled = |env: EnvConfig| EnvConfig { scaled_bodies: Some(bodies), ..env };
+    [
+        Some(scaled(EnvConfig { mass_scale: Some(1.5 * trained(base.mass_scale, 1.0)), ..base.clone() })),
+        Some(EnvConfig { joint_damping: Some(1.5 * trained(base.joint_damping, damping)), damped_joints: Some(1), ..base.clone() }),
+        Some(scaled(EnvConfig { inertia_scale: Some(inertia * trained(base.inertia_scale, 1.0)), ..base.clone() })),
+        (!snake).then(|| EnvConfig { floor_friction: Some(1.5 * trained(base.floor_friction, Ant::FRICTION)), ..base.clone() }),
+    ]
+}
 
 /// The `[env]` of each of [`PERTURBATIONS`] on `task`'s source variant, in order: `base`
 /// (the run's own `[env]`) with one field changed from the value the run trained with;
 /// `None` where the task has no such constant (reach, kinematic, has neither mass nor
-/// friction; Gather has no gripper, the manipulation tasks no robot joints).
+/// friction; Gather has no gripper, the snake no contacts, the manipulation tasks no robot
+/// joints).
 pub fn perturbed(task: Task, base: &praxis_proto::config::EnvConfig) -> Vec<Option<praxis_proto::config::EnvConfig>> {
     use praxis_proto::config::EnvConfig;
     let trained = |set: Option<f64>, variant: f32| set.unwrap_or(f64::from(variant));
     if task.info().reward == praxis_proto::registry::Reward::Gather {
-        use praxis_actor::locomotion::{Robot, ant::Ant, snake::Snake};
-        let (damping, friction) =
-            if task == Task::SnakeGather { (Snake::JOINT_DAMPING, None) } else { (Ant::JOINT_DAMPING, Some(Ant::FRICTION)) };
-        let floor = friction.map(|f| EnvConfig { floor_friction: Some(1.5 * trained(base.floor_friction, f)), ..base.clone() });
-        return vec![
-            None,
-            None,
-            None,
-            None,
-            Some(EnvConfig { obs_noise: Some(trained(base.obs_noise, 0.0) + 0.01), ..base.clone() }),
-            Some(EnvConfig { mass_scale: Some(1.5 * trained(base.mass_scale, 1.0)), ..base.clone() }),
-            Some(EnvConfig { joint_damping: Some(1.3 * trained(base.joint_damping, damping)), ..base.clone() }),
-            Some(EnvConfig { inertia_scale: Some(1.5 * trained(base.inertia_scale, 1.0)), ..base.clone() }),
-            floor,
-        ];
+        let mut changed = vec![None, None, None, None];
+        changed.push(Some(EnvConfig { obs_noise: Some(trained(base.obs_noise, 0.0) + 0.01), ..base.clone() }));
+        changed.extend(gather_table1(task, base));
+        return changed;
     }
     let source = praxis_actor::tasks::Params::of_task(task, Variant::Source);
     let (max_speed, obs_noise) = source.as_ref().map_or((praxis_actor::reach::MAX_SPEED, 0.0), |p| (p.max_speed, p.obs_noise));
@@ -273,16 +293,24 @@ mod tests {
         assert!(gather[..4].iter().all(Option::is_none) && gather[8].is_none(), "{gather:?}");
         let gather: Vec<_> = gather[4..8].iter().map(|e| e.clone().unwrap()).collect();
         assert_eq!(gather[0], praxis_proto::config::EnvConfig { obs_noise: Some(0.01), ..base.clone() });
-        assert_eq!(gather[1].mass_scale, Some(3.0), "1.5 × the run's own 2");
-        assert_eq!(gather[2], praxis_proto::config::EnvConfig { joint_damping: Some(0.0), ..base.clone() }, "the snake's 0, scaled");
-        assert_eq!(gather[3], praxis_proto::config::EnvConfig { inertia_scale: Some(1.5), ..base.clone() });
+        assert_eq!(gather[1], praxis_proto::config::EnvConfig { mass_scale: Some(3.0), scaled_bodies: Some(2), ..Default::default() });
+        assert_eq!(
+            gather[2],
+            praxis_proto::config::EnvConfig { joint_damping: Some(0.0), damped_joints: Some(1), ..base.clone() },
+            "the snake's 0, scaled"
+        );
+        assert_eq!(gather[3], praxis_proto::config::EnvConfig { inertia_scale: Some(1.5), scaled_bodies: Some(2), ..base.clone() });
         for env in &gather {
             env.check(Task::SnakeGather).unwrap();
         }
-        // The ant: damping from its own 1, and the floor's friction.
+        // The ant: six of its 13 bodies, its first hip's damping from its own 1, inertia
+        // ×1.3, and the floor's friction.
         let ant = perturbed(Task::AntGather, &praxis_proto::config::EnvConfig::default());
-        assert_eq!(ant[6].as_ref().unwrap().joint_damping, Some(1.3));
-        assert_eq!(ant[8].as_ref().unwrap().floor_friction, Some(1.5));
+        let ant_env = |i: usize| ant[i].clone().unwrap();
+        assert_eq!((ant_env(5).mass_scale, ant_env(5).scaled_bodies), (Some(1.5), Some(6)));
+        assert_eq!((ant_env(6).joint_damping, ant_env(6).damped_joints), (Some(1.5), Some(1)));
+        assert_eq!((ant_env(7).inertia_scale, ant_env(7).scaled_bodies), (Some(1.3), Some(6)));
+        assert_eq!(ant_env(8).floor_friction, Some(1.5));
         for env in ant.iter().flatten() {
             env.check(Task::AntGather).unwrap();
         }

@@ -146,6 +146,10 @@ async fn every_bad_spec_field_is_named_in_invalid_argument_and_the_server_keeps_
         ),
         ("env.max_steps", gather(EnvOverrides { max_steps: Some(20_001), ..Default::default() })),
         ("env.action_repeat", gather(EnvOverrides { action_repeat: Some(101), ..Default::default() })),
+        // The snake has 5 bodies and 4 actuated joints; the block tasks none.
+        ("env.scaled_bodies", gather(EnvOverrides { scaled_bodies: Some(6), ..Default::default() })),
+        ("env.damped_joints", gather(EnvOverrides { damped_joints: Some(0), ..Default::default() })),
+        ("env.scaled_bodies", env(EnvOverrides { scaled_bodies: Some(1), ..Default::default() })),
         // The ant's floor friction: not the snake's, and in range for the ant.
         ("env.floor_friction", gather(EnvOverrides { floor_friction: Some(0.5), ..Default::default() })),
         (

@@ -89,24 +89,51 @@ pub fn trot(t: u32) -> [f32; JOINTS] {
     std::array::from_fn(|a| joints[ACTUATED[a]])
 }
 
+/// The XML's `init_qpos`: the torso at [`INIT_Z`], upright, the ankles folded down.
+pub fn init_qpos() -> [f32; 15] {
+    let mut qpos = [0.0f32; 15];
+    qpos[2] = INIT_Z;
+    qpos[3] = 1.0;
+    for leg in 0..LEGS {
+        qpos[7 + 2 * leg + 1] = INIT_ANKLE[leg];
+    }
+    qpos
+}
+
 /// A unit vector in the plane.
 fn planar(x: f32, y: f32) -> Vector {
     Vector::new(x, y, 0.0).normalize()
 }
 
-/// The mass properties of `shapes` (each at its pose in the body), with `density` and the
-/// rotational inertia about their centre of mass times `inertia_scale`.
-fn body_mass(shapes: &[(SharedShape, Pose)], density: f32, inertia_scale: f32) -> MassProperties {
-    let total: MassProperties = shapes.iter().map(|(s, p)| s.mass_properties(density).transform_by(p)).sum();
-    if inertia_scale == 1.0 {
-        return total;
-    }
-    MassProperties::with_inertia_matrix(total.local_com, total.mass(), total.reconstruct_inertia_matrix() * inertia_scale)
+/// The mass properties of `shapes`, each at its pose in the body and part of the model
+/// file's body of the given index: its mass times that body's `mass_scale` and its
+/// rotational inertia about its own centre times that body's `inertia_scale` (MuJoCo's
+/// `body_mass` and `body_inertia`; the torso carries the four fixed leg bodies' capsules).
+fn body_mass(shapes: &[(SharedShape, Pose, usize)], physics: &RobotPhysics) -> MassProperties {
+    shapes
+        .iter()
+        .map(|(shape, pose, index)| {
+            let own = shape.mass_properties(DENSITY);
+            let (mass, inertia) = physics.body_scales(*index);
+            let scaled = if (mass, inertia) == (1.0, 1.0) {
+                own
+            } else {
+                MassProperties::with_inertia_matrix(own.local_com, own.mass() * mass, own.reconstruct_inertia_matrix() * inertia)
+            };
+            scaled.transform_by(pose)
+        })
+        .sum()
 }
 
-/// A capsule from the body's origin to `to`.
-fn limb(to: Vector) -> (SharedShape, Pose) {
-    (SharedShape::capsule(Vector::ZERO, to, LIMB_RADIUS), Pose::IDENTITY)
+/// A capsule from the body's origin to `to`, of the model file's body `index`.
+fn limb(to: Vector, index: usize) -> (SharedShape, Pose, usize) {
+    (SharedShape::capsule(Vector::ZERO, to, LIMB_RADIUS), Pose::IDENTITY, index)
+}
+
+/// The model file's index of leg `leg`'s body `part` (0: the fixed capsule from the torso,
+/// 1: the thigh, 2: the shin), the torso being 0.
+fn model_body(leg: usize, part: usize) -> usize {
+    1 + 3 * leg + part
 }
 
 /// The ant: its own physics world (the floor and the multibody), stepped by [`Robot::step`].
@@ -128,7 +155,6 @@ impl Ant {
         let mut world = PhysicsWorld { gravity: Vector::Z * -9.81, ..Default::default() };
         world.integration_parameters.dt = physics.step_s / physics.substeps as f32;
         world.integration_parameters.num_solver_iterations = SOLVER_ITERATIONS;
-        let density = DENSITY * physics.mass_scale;
         let floor = world.insert_body(RigidBodyBuilder::fixed().translation(Vector::new(0.0, 0.0, -1.0)));
         let ground = ColliderBuilder::cuboid(100.0, 100.0, 1.0).friction(physics.friction).collision_groups(InteractionGroups::new(
             FLOOR_GROUP,
@@ -137,10 +163,10 @@ impl Ant {
         ));
         world.insert_collider(ground, Some(floor));
         let groups = InteractionGroups::new(ANT_GROUP, FLOOR_GROUP, InteractionTestMode::And);
-        let attach = |world: &mut PhysicsWorld, body: RigidBodyHandle, shapes: Vec<(SharedShape, Pose)>| {
-            let mass = body_mass(&shapes, density, physics.inertia_scale);
+        let attach = |world: &mut PhysicsWorld, body: RigidBodyHandle, shapes: Vec<(SharedShape, Pose, usize)>| {
+            let mass = body_mass(&shapes, physics);
             world.bodies[body].set_additional_mass_properties(mass, false);
-            for (shape, pose) in shapes {
+            for (shape, pose, _) in shapes {
                 world.insert_collider(
                     ColliderBuilder::new(shape).position(pose).density(0.0).friction(physics.friction).collision_groups(groups),
                     Some(body),
@@ -154,8 +180,9 @@ impl Ant {
         let origin = Vector::new(qpos[0], qpos[1], qpos[2]);
         let body = |at: Vector| RigidBodyBuilder::dynamic().translation(at).rotation(rotation.to_scaled_axis()).can_sleep(false);
         let torso = world.insert_body(body(origin));
-        let mut torso_shapes = vec![(SharedShape::ball(TORSO_RADIUS), Pose::IDENTITY)];
-        torso_shapes.extend(DIRECTIONS.iter().map(|&(x, y)| limb(Vector::new(0.2 * x, 0.2 * y, 0.0))));
+        let mut torso_shapes = vec![(SharedShape::ball(TORSO_RADIUS), Pose::IDENTITY, 0)];
+        torso_shapes
+            .extend(DIRECTIONS.iter().enumerate().map(|(leg, &(x, y))| limb(Vector::new(0.2 * x, 0.2 * y, 0.0), model_body(leg, 0))));
         attach(&mut world, torso, torso_shapes);
         let mut limbs = [[torso; 2]; LEGS];
         let mut joints = Vec::with_capacity(JOINTS);
@@ -163,9 +190,9 @@ impl Ant {
         for leg in 0..LEGS {
             let (x, y) = DIRECTIONS[leg];
             let thigh = world.insert_body(body(origin + rotation * Vector::new(0.2 * x, 0.2 * y, 0.0)));
-            attach(&mut world, thigh, vec![limb(Vector::new(0.2 * x, 0.2 * y, 0.0))]);
+            attach(&mut world, thigh, vec![limb(Vector::new(0.2 * x, 0.2 * y, 0.0), model_body(leg, 1))]);
             let shin = world.insert_body(body(origin + rotation * Vector::new(0.4 * x, 0.4 * y, 0.0)));
-            attach(&mut world, shin, vec![limb(Vector::new(0.4 * x, 0.4 * y, 0.0))]);
+            attach(&mut world, shin, vec![limb(Vector::new(0.4 * x, 0.4 * y, 0.0), model_body(leg, 2))]);
             let hip = RevoluteJointBuilder::new(Vector::Z)
                 .local_anchor1(Vector::new(0.2 * x, 0.2 * y, 0.0))
                 .limits([-HIP_LIMIT, HIP_LIMIT])
@@ -206,7 +233,8 @@ impl Ant {
         for (j, &id) in ids.iter().enumerate() {
             disp[id] = qpos[7 + j];
             multibody.armature_mut()[id] = ARMATURE;
-            multibody.damping_mut()[id] = physics.joint_damping;
+            // The model file orders the joints hip then ankle per leg, as `ids` does.
+            multibody.damping_mut()[id] = physics.damping_of(j, JOINT_DAMPING);
         }
         multibody.apply_displacements(&disp);
         let rotation = *world.bodies[self.torso].rotation();
@@ -290,7 +318,22 @@ impl Ant {
 
     /// The whole ant's mass (kg), as the physics sees it.
     pub fn mass(&self) -> f64 {
-        std::iter::once(self.torso).chain(self.limbs.iter().flatten().copied()).map(|h| f64::from(self.world.bodies[h].mass())).sum()
+        self.body_masses().iter().sum()
+    }
+
+    /// Each rigid body's mass (kg) and principal inertia: the torso (with the four fixed
+    /// leg capsules), then thigh and shin per leg.
+    pub fn body_masses(&self) -> [f64; 1 + JOINTS] {
+        self.bodies().map(|h| f64::from(self.world.bodies[h].mass()))
+    }
+
+    /// Each rigid body's principal rotational inertia, in [`Ant::body_masses`]'s order.
+    pub fn body_inertias(&self) -> [Vector; 1 + JOINTS] {
+        self.bodies().map(|h| self.world.bodies[h].mass_properties().local_mprops.principal_inertia())
+    }
+
+    fn bodies(&self) -> [RigidBodyHandle; 1 + JOINTS] {
+        std::array::from_fn(|i| if i == 0 { self.torso } else { self.limbs[(i - 1) / 2][(i - 1) % 2] })
     }
 
     /// Every joint's damping, as the multibody holds it.
@@ -347,17 +390,20 @@ impl Robot for Ant {
     const FRICTION: f32 = FRICTION;
 
     fn build(physics: &RobotPhysics, rng: &mut Rng) -> Self {
-        let mut qpos = [0.0f32; 15];
-        qpos[2] = INIT_Z;
-        qpos[3] = 1.0;
-        for leg in 0..LEGS {
-            qpos[7 + 2 * leg + 1] = INIT_ANKLE[leg];
-        }
+        let mut qpos = init_qpos();
         for q in &mut qpos {
             *q += (QPOS_NOISE * rng.normal()) as f32;
         }
         let qvel: [f32; 14] = std::array::from_fn(|_| (QVEL_NOISE * rng.normal()) as f32);
         Self::at(physics, &qpos, &qvel)
+    }
+
+    fn initial(physics: &RobotPhysics) -> Self {
+        Self::at(physics, &init_qpos(), &[0.0; 14])
+    }
+
+    fn torso_height(&self) -> f64 {
+        f64::from(self.torso_position().z)
     }
 
     fn step(&mut self, action: &[f32]) -> Result<(), ActionError> {

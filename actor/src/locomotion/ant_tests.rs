@@ -6,21 +6,15 @@ use crate::env::Env;
 use praxis_proto::registry::Task;
 
 fn physics() -> RobotPhysics {
-    RobotPhysics {
-        step_s: ant::STEP_S,
-        substeps: ant::SUBSTEPS,
-        mass_scale: 1.0,
-        inertia_scale: 1.0,
-        joint_damping: ant::JOINT_DAMPING,
-        friction: ant::FRICTION,
-    }
+    RobotPhysics::new(ant::STEP_S, ant::SUBSTEPS, ant::JOINT_DAMPING, ant::FRICTION)
 }
 
-/// The XML's initial pose without noise, at rest.
+/// The XML's initial pose without noise, at rest, written out.
 fn init_qpos() -> [f32; 15] {
     let mut q = [0.0; 15];
     (q[2], q[3]) = (ant::INIT_Z, 1.0);
     (q[8], q[10], q[12], q[14]) = (1.0, -1.0, -1.0, 1.0);
+    assert_eq!(q, ant::init_qpos());
     q
 }
 
@@ -145,9 +139,44 @@ fn the_ants_mass_inertia_and_damping_follow_the_config() {
     assert!((heavy.mass() - 1.5 * base.mass()).abs() < 1e-4);
     let inert = Ant::at(&RobotPhysics { inertia_scale: 1.5, joint_damping: 2.0, ..physics() }, &init_qpos(), &[0.0; 14]);
     assert!((inert.mass() - base.mass()).abs() < 1e-6);
-    let ratio = inert.torso_inertia() / base.torso_inertia();
+    // Each body's own inertia ×1.5; the torso's fixed leg capsules add their offset terms
+    // (mass × distance²), which a mass change scales and an inertia change does not.
+    let ratio = inert.body_inertias()[1] / base.body_inertias()[1];
     assert!((ratio - rapier3d::prelude::Vector::splat(1.5)).abs().max_element() < 1e-4, "{ratio:?}");
+    let torso = inert.torso_inertia() / base.torso_inertia();
+    assert!(torso.min_element() > 1.2 && torso.max_element() < 1.5, "{torso:?}");
     assert_eq!(inert.damping(), [2.0; ant::JOINTS]);
+}
+
+/// `scaled_bodies` and `damped_joints` count the model file's bodies and joints: six
+/// bodies are the torso, the front left leg's three and the front right leg's first two
+/// (its fixed capsule, part of the torso's rigid body here, and its thigh); one joint is
+/// the first hip.
+/// A mass change leaves the inertia, and an inertia change the mass, as MuJoCo's do.
+#[test]
+fn ant_changes_only_the_bodies_and_joints_it_counts() {
+    let base = Ant::at(&physics(), &init_qpos(), &[0.0; 14]);
+    let (m0, i0) = (base.body_masses(), base.body_inertias());
+    let heavy = Ant::at(&RobotPhysics { mass_scale: 1.5, scaled_bodies: 6, ..physics() }, &init_qpos(), &[0.0; 14]);
+    let m = heavy.body_masses();
+    // Rigid bodies: torso, then (thigh, shin) of legs 1–4.
+    for (i, want) in [(1, 1.5), (2, 1.5), (3, 1.5), (4, 1.0), (5, 1.0), (6, 1.0), (7, 1.0), (8, 1.0)] {
+        assert!((m[i] / m0[i] - want).abs() < 1e-5, "body {i}: {} against {}", m[i], m0[i]);
+    }
+    // The torso: its sphere and the front legs' capsules ×1.5, the back two as they were; a
+    // capsule from the centre to the hip weighs as much as a thigh.
+    let capsule = m0[1];
+    assert!((m[0] - (1.5 * m0[0] - capsule)).abs() < 1e-5, "torso {} against {}", m[0], m0[0]);
+    assert!((heavy.body_inertias()[4] - i0[4]).abs().max_element() < 1e-6, "a mass change leaves an unscaled body alone");
+    let stiff = Ant::at(&RobotPhysics { inertia_scale: 1.3, scaled_bodies: 6, ..physics() }, &init_qpos(), &[0.0; 14]);
+    assert_eq!(stiff.body_masses(), m0, "an inertia change leaves the masses");
+    let i = stiff.body_inertias();
+    assert!((i[1] / i0[1] - rapier3d::prelude::Vector::splat(1.3)).abs().max_element() < 1e-4, "the first thigh ×1.3");
+    assert!((i[4] - i0[4]).abs().max_element() < 1e-7, "the second shin as it was");
+    let damped = Ant::at(&RobotPhysics { joint_damping: 1.5, damped_joints: 1, ..physics() }, &init_qpos(), &[0.0; 14]);
+    let mut want = [ant::JOINT_DAMPING; ant::JOINTS];
+    want[0] = 1.5;
+    assert_eq!(damped.damping(), want, "the first hip alone");
 }
 
 /// Every `[env]` key of the ant reaches its env, and each range is drawn per episode; on a

@@ -31,6 +31,8 @@ pub fn gather_env<R: Robot>(task: Task, env: &EnvConfig, seed: u64) -> Option<ga
         inertia_scale: f(env.inertia_scale, 1.0),
         joint_damping: f(env.joint_damping, R::JOINT_DAMPING),
         friction: f(env.floor_friction, R::FRICTION),
+        scaled_bodies: env.scaled_bodies.map_or(usize::MAX, |n| n as usize),
+        damped_joints: env.damped_joints.map_or(usize::MAX, |n| n as usize),
     };
     let base = gather::GatherParams::hippo(env.max_steps.unwrap_or(task.info().max_episode_steps));
     let params = gather::GatherParams {
@@ -83,6 +85,8 @@ pub trait Robot: Sized {
     const FRICTION: f32;
     /// Builds the robot at its initial pose with rllab's reset noise drawn from `rng`.
     fn build(physics: &RobotPhysics, rng: &mut Rng) -> Self;
+    /// The robot at its model file's initial pose, at rest and without noise.
+    fn initial(physics: &RobotPhysics) -> Self;
     /// Applies `action` (each in [−1, 1], clipped) for one env step.
     fn step(&mut self, action: &[f32]) -> Result<(), ActionError>;
     /// The whole robot's centre of mass in the plane (rllab's torso subtree CoM).
@@ -97,6 +101,10 @@ pub trait Robot: Sized {
     fn fallen(&self) -> bool {
         false
     }
+    /// The height of its torso's centre, m (0 for a robot in the plane).
+    fn torso_height(&self) -> f64 {
+        0.0
+    }
 }
 
 /// The physical constants of a robot a run may override (`[env]`).
@@ -106,14 +114,47 @@ pub struct RobotPhysics {
     pub step_s: f32,
     /// Physics substeps per env step.
     pub substeps: usize,
-    /// Every link's mass times this (its inertia scales with it, as a denser body's does).
+    /// A scaled body's mass times this, its rotational inertia unchanged (MuJoCo's
+    /// `body_mass`, which rllab-finetuning's dynamics changes scale).
     pub mass_scale: f32,
-    /// Every link's rotational inertia times this, on top of `mass_scale`.
+    /// A scaled body's rotational inertia times this (MuJoCo's `body_inertia`).
     pub inertia_scale: f32,
-    /// Viscous damping of every actuated joint, N·m·s/rad.
+    /// Viscous damping of a damped joint, N·m·s/rad; the others keep the robot's own.
     pub joint_damping: f32,
     /// Friction of the floor and the robot's contacts (the ant's; the snake touches nothing).
     pub friction: f32,
+    /// How many of the robot's bodies, in its model file's order (the torso or head
+    /// first), `mass_scale` and `inertia_scale` change; `usize::MAX` for all.
+    pub scaled_bodies: usize,
+    /// How many of its actuated joints, in the model file's order, take `joint_damping`;
+    /// `usize::MAX` for all.
+    pub damped_joints: usize,
+}
+
+impl RobotPhysics {
+    /// A robot's defaults: every body scaled by 1, every joint at `joint_damping`.
+    pub fn new(step_s: f32, substeps: usize, joint_damping: f32, friction: f32) -> Self {
+        Self {
+            step_s,
+            substeps,
+            mass_scale: 1.0,
+            inertia_scale: 1.0,
+            joint_damping,
+            friction,
+            scaled_bodies: usize::MAX,
+            damped_joints: usize::MAX,
+        }
+    }
+
+    /// The (mass, inertia) factors of the model file's body `index`.
+    pub fn body_scales(&self, index: usize) -> (f32, f32) {
+        if index < self.scaled_bodies { (self.mass_scale, self.inertia_scale) } else { (1.0, 1.0) }
+    }
+
+    /// The damping of the model file's actuated joint `index`, given the robot's own.
+    pub fn damping_of(&self, index: usize, own: f32) -> f32 {
+        if index < self.damped_joints { self.joint_damping } else { own }
+    }
 }
 
 /// MuJoCo's equivalent inertia box of a body: the sides of the uniform box with the

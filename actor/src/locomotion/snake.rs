@@ -87,7 +87,8 @@ pub struct Snake {
     /// Head first.
     links: [RigidBodyHandle; LINKS],
     /// Every link's equivalent inertia box (they are alike).
-    boxes: [f64; 3],
+    /// Each link's equivalent inertia box (its fluid forces' shape).
+    boxes: [[f64; 3]; LINKS],
     substeps: usize,
     /// The head's yaw, unwrapped (MuJoCo's unlimited root hinge accumulates).
     yaw: f32,
@@ -99,9 +100,13 @@ impl Snake {
         let mut world = PhysicsWorld { gravity: Vector::ZERO, ..Default::default() };
         world.integration_parameters.dt = physics.step_s / physics.substeps as f32;
         world.integration_parameters.num_solver_iterations = SOLVER_ITERATIONS;
-        let (mass, inertia) = capsule_inertia(f64::from(DENSITY * physics.mass_scale), f64::from(LINK_LENGTH), f64::from(RADIUS));
-        let inertia = inertia.map(|i| i * f64::from(physics.inertia_scale));
-        let mprops = MassProperties::new(Vector::ZERO, mass as f32, Vector::new(inertia[0] as f32, inertia[1] as f32, inertia[2] as f32));
+        let (mass, inertia) = capsule_inertia(f64::from(DENSITY), f64::from(LINK_LENGTH), f64::from(RADIUS));
+        // Link k is the model file's body k (the head first): MuJoCo's body_mass and
+        // body_inertia, each scaled on its own.
+        let link_mass: [(f64, [f64; 3]); LINKS] = std::array::from_fn(|k| {
+            let (m, i) = physics.body_scales(k);
+            (mass * f64::from(m), inertia.map(|v| v * f64::from(i)))
+        });
         // Forward kinematics: the root at (x, y) with the head's yaw; each joint 1 apart.
         let (origin, mut yaw) = (Vector::new(qpos[0], qpos[1], 0.0), qpos[2]);
         let (v_origin, mut omega) = (Vector::new(qvel[0], qvel[1], 0.0), qvel[2]);
@@ -121,7 +126,10 @@ impl Snake {
         }
         let links: Vec<RigidBodyHandle> = poses
             .iter()
-            .map(|&(centre, yaw, v, w)| {
+            .zip(&link_mass)
+            .map(|(&(centre, yaw, v, w), &(mass, inertia))| {
+                let mprops =
+                    MassProperties::new(Vector::ZERO, mass as f32, Vector::new(inertia[0] as f32, inertia[1] as f32, inertia[2] as f32));
                 // Not locked to the plane: rapier's locked axes upset its impulse joints (a
                 // turning chain gains energy), and nothing here pushes out of the plane.
                 world.insert_body(
@@ -146,15 +154,16 @@ impl Snake {
                 .local_anchor2(Vector::new(half, 0.0, 0.0))
                 .limits([-JOINT_LIMIT, JOINT_LIMIT])
                 .contacts_enabled(false);
-            if physics.joint_damping > 0.0 {
-                hinge = hinge.motor_model(MotorModel::ForceBased).motor_velocity(0.0, physics.joint_damping);
+            let damping = physics.damping_of(k, JOINT_DAMPING);
+            if damping > 0.0 {
+                hinge = hinge.motor_model(MotorModel::ForceBased).motor_velocity(0.0, damping);
             }
             world.insert_impulse_joint(links[k], links[k + 1], hinge);
         }
         Self {
             world,
             links: links.try_into().expect("five links"),
-            boxes: inertia_box(mass, inertia),
+            boxes: link_mass.map(|(mass, inertia)| inertia_box(mass, inertia)),
             substeps: physics.substeps,
             yaw: qpos[2],
         }
@@ -213,7 +222,7 @@ impl Snake {
             let v = rotation.inverse() * body.linvel();
             let w = rotation.inverse() * body.angvel();
             let as64 = |v: Vector| [f64::from(v.x), f64::from(v.y), f64::from(v.z)];
-            let (f, t) = fluid_force(self.boxes, MEDIUM_DENSITY, MEDIUM_VISCOSITY, as64(v), as64(w));
+            let (f, t) = fluid_force(self.boxes[i], MEDIUM_DENSITY, MEDIUM_VISCOSITY, as64(v), as64(w));
             let as32 = |a: [f64; 3]| Vector::new(a[0] as f32, a[1] as f32, a[2] as f32);
             let mut torque = rotation * as32(t);
             // Joint k's motor turns link k + 1 against link k.
@@ -238,7 +247,17 @@ impl Snake {
 
     /// The links' total mass (kg), as the physics sees it.
     pub fn mass(&self) -> f64 {
-        self.links.iter().map(|&h| f64::from(self.world.bodies[h].mass())).sum()
+        self.link_masses().iter().sum()
+    }
+
+    /// Each link's mass (kg), the head first, as the physics sees it.
+    pub fn link_masses(&self) -> [f64; LINKS] {
+        self.links.map(|h| f64::from(self.world.bodies[h].mass()))
+    }
+
+    /// Each link's equivalent inertia box (its fluid forces' shape), the head first.
+    pub fn inertia_boxes(&self) -> [[f64; 3]; LINKS] {
+        self.boxes
     }
 }
 
@@ -257,6 +276,10 @@ impl Robot for Snake {
         Self::at(physics, qpos, qvel)
     }
 
+    fn initial(physics: &RobotPhysics) -> Self {
+        Self::at(physics, [0.0; 7], [0.0; 7])
+    }
+
     fn step(&mut self, action: &[f32]) -> Result<(), ActionError> {
         validate_action(action, JOINTS)?;
         let torques: [f32; JOINTS] = std::array::from_fn(|k| action[k].clamp(-1.0, 1.0) * MAX_TORQUE);
@@ -267,10 +290,21 @@ impl Robot for Snake {
     }
 
     fn com_xy(&self) -> [f64; 2] {
-        // Every link has the same mass: the CoM is the mean of the links' centres.
-        let sum = self.links.iter().fold(Vector::ZERO, |acc, &h| acc + self.world.bodies[h].translation());
-        let com = sum / LINKS as f32;
-        [f64::from(com.x), f64::from(com.y)]
+        let masses = self.link_masses();
+        if masses.iter().all(|&m| m == masses[0]) {
+            // Links of one mass: the mean of their centres (the bits every run before
+            // per-link masses had).
+            let sum = self.links.iter().fold(Vector::ZERO, |acc, &h| acc + self.world.bodies[h].translation());
+            let com = sum / LINKS as f32;
+            return [f64::from(com.x), f64::from(com.y)];
+        }
+        let (mut sum, total) = ([0.0f64; 2], masses.iter().sum::<f64>());
+        for (&h, m) in self.links.iter().zip(masses) {
+            let c = self.world.bodies[h].translation();
+            sum[0] += m * f64::from(c.x);
+            sum[1] += m * f64::from(c.y);
+        }
+        [sum[0] / total, sum[1] / total]
     }
 
     fn heading(&self) -> f64 {

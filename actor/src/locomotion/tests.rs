@@ -6,7 +6,7 @@ use crate::env::{Env, EpisodeEnd};
 use rapier3d::prelude::Vector;
 
 fn physics(substeps: usize) -> RobotPhysics {
-    RobotPhysics { step_s: 0.05, substeps, mass_scale: 1.0, inertia_scale: 1.0, joint_damping: 0.0, friction: 0.0 }
+    RobotPhysics::new(0.05, substeps, 0.0, 0.0)
 }
 
 #[test]
@@ -296,10 +296,7 @@ fn every_gather_env_override_is_applied() {
     assert_eq!(*default.physics(), physics(SNAKE_SUBSTEPS));
     assert_eq!(*default.params(), GatherParams::hippo(8000));
     let mut env = gather_env::<snake::Snake>(Task::SnakeGather, &set, 1).unwrap();
-    assert_eq!(
-        *env.physics(),
-        RobotPhysics { step_s: 0.02, substeps: 5, mass_scale: 2.0, inertia_scale: 3.0, joint_damping: 1.5, friction: 0.0 }
-    );
+    assert_eq!(*env.physics(), RobotPhysics { step_s: 0.02, mass_scale: 2.0, inertia_scale: 3.0, joint_damping: 1.5, ..physics(5) });
     let mut obs = vec![0.0; env.obs_dim()];
     env.reset(&mut obs);
     assert!((env.robot().mass() - 2.0 * default.robot().mass()).abs() < 1e-3, "mass_scale scales the links' mass");
@@ -318,6 +315,8 @@ fn every_gather_env_override_is_applied() {
         ("mass_scale", EnvConfig { mass_scale: Some(2.0), ..Default::default() }),
         ("inertia_scale", EnvConfig { inertia_scale: Some(3.0), ..Default::default() }),
         ("joint_damping", EnvConfig { joint_damping: Some(5.0), ..Default::default() }),
+        ("scaled_bodies", EnvConfig { mass_scale: Some(2.0), scaled_bodies: Some(2), ..Default::default() }),
+        ("damped_joints", EnvConfig { joint_damping: Some(5.0), damped_joints: Some(1), ..Default::default() }),
     ] {
         let moved = qpos_after_gait(&env);
         let change = moved.iter().zip(&base).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
@@ -367,6 +366,28 @@ fn gather_ranges_are_drawn_per_episode_reproducibly() {
     }
 }
 
+/// `scaled_bodies` counts the snake's links from the head, MuJoCo's body order; a mass
+/// change leaves the inertia (so the fluid's inertia box shrinks), as MuJoCo's `body_mass`.
+#[test]
+fn the_snake_changes_only_the_links_it_counts() {
+    let base = Snake::at(&physics(SNAKE_SUBSTEPS), [0.0; 7], [0.0; 7]);
+    let heavy = Snake::at(&RobotPhysics { mass_scale: 1.5, scaled_bodies: 2, ..physics(SNAKE_SUBSTEPS) }, [0.0; 7], [0.0; 7]);
+    let (m0, m) = (base.link_masses(), heavy.link_masses());
+    for k in 0..snake::LINKS {
+        let want = if k < 2 { 1.5 } else { 1.0 };
+        assert!((m[k] / m0[k] - want).abs() < 1e-5, "link {k}: {} against {}", m[k], m0[k]);
+    }
+    let (b0, b) = (base.inertia_boxes(), heavy.inertia_boxes());
+    assert!(b[0].iter().zip(&b0[0]).all(|(x, y)| (x / y - 1.5f64.powf(-0.5)).abs() < 1e-9), "{:?} against {:?}", b[0], b0[0]);
+    assert_eq!(b[2], b0[2], "an unscaled link's box");
+    // Centres at x = 1, 0, −1, −2, −3: the mean −1, weighted by 1.5 for the first two −0.75.
+    assert!((base.com_xy()[0] + 1.0).abs() < 1e-5 && (heavy.com_xy()[0] + 0.75).abs() < 1e-5, "{:?}", heavy.com_xy());
+    let stiff = Snake::at(&RobotPhysics { inertia_scale: 1.5, scaled_bodies: 2, ..physics(SNAKE_SUBSTEPS) }, [0.0; 7], [0.0; 7]);
+    assert_eq!(stiff.link_masses(), m0, "an inertia change leaves the masses");
+    assert!(stiff.inertia_boxes()[1].iter().zip(&b0[1]).all(|(x, y)| (x / y - 1.5f64.sqrt()).abs() < 1e-9));
+    assert_eq!(stiff.inertia_boxes()[4], b0[4]);
+}
+
 #[test]
 fn out_of_range_gather_overrides_are_refused_naming_them() {
     let refused = |env: EnvConfig, field: &str| {
@@ -383,6 +404,11 @@ fn out_of_range_gather_overrides_are_refused_naming_them() {
     refused(EnvConfig { object_friction: Some(0.5), ..Default::default() }, "env.object_friction");
     refused(EnvConfig { max_speed: Some(0.5), ..Default::default() }, "env.max_speed");
     refused(EnvConfig { floor_friction: Some(0.5), ..Default::default() }, "env.floor_friction");
+    refused(EnvConfig { scaled_bodies: Some(6), ..Default::default() }, "env.scaled_bodies");
+    refused(EnvConfig { damped_joints: Some(5), ..Default::default() }, "env.damped_joints");
+    refused(EnvConfig { scaled_bodies: Some(0), ..Default::default() }, "env.scaled_bodies");
+    EnvConfig { scaled_bodies: Some(13), damped_joints: Some(8), ..Default::default() }.check(Task::AntGather).unwrap();
+    assert!(EnvConfig { scaled_bodies: Some(14), ..Default::default() }.check(Task::AntGather).is_err());
     // The ant takes floor friction, in range; a manipulation task does not.
     let friction = EnvConfig { floor_friction: Some(0.5), ..Default::default() };
     friction.check(Task::AntGather).unwrap();

@@ -42,15 +42,26 @@ pub struct EnvConfig {
     /// Standard deviation of Gaussian noise added to every observation value.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub obs_noise: Option<f64>,
-    /// Gather's robot: every link's mass times this (its inertia with it), 1.
+    /// Gather's robot: each scaled body's mass times this, its rotational inertia unchanged
+    /// (MuJoCo's `body_mass`), 1.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub mass_scale: Option<f64>,
-    /// Gather's robot: every link's rotational inertia times this, on top of the mass's, 1.
+    /// Gather's robot: each scaled body's rotational inertia times this (`body_inertia`), 1.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub inertia_scale: Option<f64>,
-    /// Gather's robot: viscous damping of every actuated joint, N·m·s/rad (the snake's 0).
+    /// Gather's robot: viscous damping of each damped actuated joint, N·m·s/rad (the
+    /// snake's 0, the ant's 1).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub joint_damping: Option<f64>,
+    /// Gather's robot: how many of its bodies, in its model file's order (the head or torso
+    /// first), `mass_scale` and `inertia_scale` change (all: the snake's 5, the ant's 13).
+    /// The HiPPO paper's Table 1 changes the first half of the model's bodies.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub scaled_bodies: Option<u32>,
+    /// Gather's robot: how many of its actuated joints, in the model file's order, take
+    /// `joint_damping`; the rest keep the robot's own (all: the snake's 4, the ant's 8).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub damped_joints: Option<u32>,
     /// ant_gather: the friction of the floor and of the ant's limbs, 1 (the snake touches
     /// nothing and takes none).
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -150,6 +161,8 @@ impl EnvConfig {
             ("inertia_scale", self.inertia_scale.is_some() || r.inertia_scale.is_some()),
             ("joint_damping", self.joint_damping.is_some() || r.joint_damping.is_some()),
             ("floor_friction", self.floor_friction.is_some() || r.floor_friction.is_some()),
+            ("scaled_bodies", self.scaled_bodies.is_some()),
+            ("damped_joints", self.damped_joints.is_some()),
             ("apples", self.apples.is_some()),
             ("bombs", self.bombs.is_some()),
             ("activity_range", self.activity_range.is_some()),
@@ -201,6 +214,8 @@ impl EnvConfig {
             inertia_scale: other.inertia_scale.or(self.inertia_scale),
             joint_damping: other.joint_damping.or(self.joint_damping),
             floor_friction: other.floor_friction.or(self.floor_friction),
+            scaled_bodies: other.scaled_bodies.or(self.scaled_bodies),
+            damped_joints: other.damped_joints.or(self.damped_joints),
             apples: other.apples.or(self.apples),
             bombs: other.bombs.or(self.bombs),
             activity_range: other.activity_range.or(self.activity_range),
@@ -272,6 +287,14 @@ impl EnvConfig {
         }
         if let Some(v) = self.action_repeat {
             c.range_u64("env.action_repeat", u64::from(v), 1, 100);
+        }
+        if let Some((bodies, joints)) = crate::registry::gather_robot_parts(task) {
+            if let Some(v) = self.scaled_bodies {
+                c.range_u64("env.scaled_bodies", u64::from(v), 1, bodies);
+            }
+            if let Some(v) = self.damped_joints {
+                c.range_u64("env.damped_joints", u64::from(v), 1, joints);
+            }
         }
         for (field, value) in [("env.apples", self.apples), ("env.bombs", self.bombs)] {
             if let Some(v) = value {

@@ -217,7 +217,7 @@ class RunSpec(_message.Message):
     def __init__(self, task: _Optional[str] = ..., algo: _Optional[str] = ..., actors: _Optional[int] = ..., envs_per_actor: _Optional[int] = ..., epochs: _Optional[int] = ..., steps_per_epoch: _Optional[int] = ..., seed: _Optional[int] = ..., run_dir: _Optional[str] = ..., run_id: _Optional[str] = ..., segment_steps: _Optional[int] = ..., ppo: _Optional[_Union[PpoOverrides, _Mapping]] = ..., variant: _Optional[str] = ..., skills: _Optional[str] = ..., dsr: _Optional[_Union[DsrOverrides, _Mapping]] = ..., learner_threads: _Optional[int] = ..., actor_patience_s: _Optional[float] = ..., keep_checkpoints: _Optional[int] = ..., hippo: _Optional[_Union[HippoOverrides, _Mapping]] = ..., env: _Optional[_Union[EnvOverrides, _Mapping]] = ..., tensorboard_images: _Optional[int] = ..., max_actors: _Optional[int] = ..., dapg: _Optional[_Union[DapgOverrides, _Mapping]] = ..., preset: _Optional[str] = ..., sac: _Optional[_Union[SacOverrides, _Mapping]] = ...) -> None: ...
 
 class EnvOverrides(_message.Message):
-    __slots__ = ("table_friction", "object_friction", "object_density", "step_s", "substeps", "max_steps", "max_speed", "fingers_locked", "obs_noise", "randomize", "object_half", "ceiling", "mass_scale", "inertia_scale", "joint_damping", "apples", "bombs", "activity_range", "action_repeat", "floor_friction")
+    __slots__ = ("table_friction", "object_friction", "object_density", "step_s", "substeps", "max_steps", "max_speed", "fingers_locked", "obs_noise", "randomize", "object_half", "ceiling", "mass_scale", "inertia_scale", "joint_damping", "apples", "bombs", "activity_range", "action_repeat", "floor_friction", "scaled_bodies", "damped_joints")
     TABLE_FRICTION_FIELD_NUMBER: _ClassVar[int]
     OBJECT_FRICTION_FIELD_NUMBER: _ClassVar[int]
     OBJECT_DENSITY_FIELD_NUMBER: _ClassVar[int]
@@ -238,6 +238,8 @@ class EnvOverrides(_message.Message):
     ACTIVITY_RANGE_FIELD_NUMBER: _ClassVar[int]
     ACTION_REPEAT_FIELD_NUMBER: _ClassVar[int]
     FLOOR_FRICTION_FIELD_NUMBER: _ClassVar[int]
+    SCALED_BODIES_FIELD_NUMBER: _ClassVar[int]
+    DAMPED_JOINTS_FIELD_NUMBER: _ClassVar[int]
     table_friction: float
     object_friction: float
     object_density: float
@@ -258,7 +260,9 @@ class EnvOverrides(_message.Message):
     activity_range: float
     action_repeat: int
     floor_friction: float
-    def __init__(self, table_friction: _Optional[float] = ..., object_friction: _Optional[float] = ..., object_density: _Optional[float] = ..., step_s: _Optional[float] = ..., substeps: _Optional[int] = ..., max_steps: _Optional[int] = ..., max_speed: _Optional[float] = ..., fingers_locked: _Optional[bool] = ..., obs_noise: _Optional[float] = ..., randomize: _Optional[_Union[EnvRandomize, _Mapping]] = ..., object_half: _Optional[float] = ..., ceiling: _Optional[float] = ..., mass_scale: _Optional[float] = ..., inertia_scale: _Optional[float] = ..., joint_damping: _Optional[float] = ..., apples: _Optional[int] = ..., bombs: _Optional[int] = ..., activity_range: _Optional[float] = ..., action_repeat: _Optional[int] = ..., floor_friction: _Optional[float] = ...) -> None: ...
+    scaled_bodies: int
+    damped_joints: int
+    def __init__(self, table_friction: _Optional[float] = ..., object_friction: _Optional[float] = ..., object_density: _Optional[float] = ..., step_s: _Optional[float] = ..., substeps: _Optional[int] = ..., max_steps: _Optional[int] = ..., max_speed: _Optional[float] = ..., fingers_locked: _Optional[bool] = ..., obs_noise: _Optional[float] = ..., randomize: _Optional[_Union[EnvRandomize, _Mapping]] = ..., object_half: _Optional[float] = ..., ceiling: _Optional[float] = ..., mass_scale: _Optional[float] = ..., inertia_scale: _Optional[float] = ..., joint_damping: _Optional[float] = ..., apples: _Optional[int] = ..., bombs: _Optional[int] = ..., activity_range: _Optional[float] = ..., action_repeat: _Optional[int] = ..., floor_friction: _Optional[float] = ..., scaled_bodies: _Optional[int] = ..., damped_joints: _Optional[int] = ...) -> None: ...
 
 class EnvRandomize(_message.Message):
     __slots__ = ("table_friction", "object_friction", "object_density", "max_speed", "obs_noise", "object_half", "mass_scale", "inertia_scale", "joint_damping", "floor_friction")
