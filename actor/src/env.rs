@@ -93,8 +93,9 @@ impl StepOutcome {
     }
 }
 
-/// A task instance the actor steps.
-pub trait Env {
+/// A task instance the actor steps. Send, so a batch of envs steps on several threads
+/// (the Python vector env's).
+pub trait Env: Send {
     fn obs_dim(&self) -> usize;
     fn act_dim(&self) -> usize;
     /// Starts a new episode; the observation is written to `obs` (`[obs_dim]`).

@@ -72,7 +72,7 @@ pub(super) fn check_finite(world: &rapier3d::prelude::PhysicsWorld) -> Result<()
 }
 
 /// A robot of the Gather task: what the arena needs of it.
-pub trait Robot: Sized {
+pub trait Robot: Sized + Send {
     /// The Gather task it is the robot of.
     const TASK: Task;
     /// Length of [`Robot::write_proprio`]'s output: the robot's own joint and body state.

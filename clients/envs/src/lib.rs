@@ -1,0 +1,420 @@
+//! Praxis's tasks as a Python extension module, `praxis_envs._native`: the same Rust envs
+//! the actors step (`praxis_actor::tasks::make_env_with`), with no second implementation.
+//! The Gymnasium classes around it are the package's Python (`python/praxis_envs`).
+//!
+//! Arrays cross without a copy: Python allocates them (numpy, float32 and uint8, C order)
+//! and hands their buffers in; the envs read actions from and write observations, rewards
+//! and flags into that memory, with the GIL released while they step. Every buffer's type,
+//! layout and length is checked first, and a bad one is a `ValueError` naming it.
+
+use praxis_actor::env::EpisodeEnd;
+use praxis_actor::locomotion::{Robot, ant::Ant, gather::GatherEnv, snake::Snake};
+use praxis_actor::tasks::{ManipulationEnv, is_manipulation, make_env_with};
+use praxis_proto::config::{EnvConfig, Task, Variant};
+use pyo3::buffer::PyBuffer;
+use pyo3::exceptions::{PyRuntimeError, PyValueError};
+use pyo3::prelude::*;
+use std::sync::Mutex;
+
+/// The end code of a vector env's step that reset its env (next-step autoreset).
+const AUTORESET: u8 = 5;
+
+/// The most envs one vector env holds (a documented bound on what a caller can grow).
+const MAX_ENVS: usize = 4096;
+
+/// Why an episode ended, as the Python side reads it: 0 not ended, 1 success, 2 failure
+/// (a fall), 3 finished (Gather's last object), 4 the time limit; a vector env's step that
+/// reset the env instead is [`AUTORESET`].
+fn end_code(end: Option<EpisodeEnd>) -> u8 {
+    match end {
+        None => 0,
+        Some(EpisodeEnd::Success) => 1,
+        Some(EpisodeEnd::Failure) => 2,
+        Some(EpisodeEnd::Finished) => 3,
+        Some(EpisodeEnd::TimeLimit) => 4,
+    }
+}
+
+/// One env of a task: the concrete env where it can be drawn, the boxed one otherwise.
+enum Inner {
+    Manipulation(Box<ManipulationEnv>),
+    Snake(Box<GatherEnv<Snake>>),
+    Ant(Box<GatherEnv<Ant>>),
+    Other(Box<dyn praxis_actor::env::Env>),
+}
+
+impl Inner {
+    /// The env of `task` in `variant` with `[env]` overrides for the episode seed `seed`,
+    /// built as the actors build it.
+    fn new(spec: &Spec, seed: u64) -> Result<Self, String> {
+        use praxis_actor::locomotion::gather_env;
+        let (task, env) = (spec.task, &spec.env);
+        // Repeated actions wrap the env: only the plain ones are drawn.
+        if env.repeat() == 1 {
+            if is_manipulation(task) {
+                return Ok(Self::Manipulation(Box::new(ManipulationEnv::with_env(task, spec.variant, env, seed)?)));
+            }
+            if let Some(snake) = gather_env::<Snake>(task, env, seed) {
+                return Ok(Self::Snake(Box::new(snake)));
+            }
+            if let Some(ant) = gather_env::<Ant>(task, env, seed) {
+                return Ok(Self::Ant(Box::new(ant)));
+            }
+        }
+        make_env_with(task, spec.variant, env, seed).map(Self::Other)
+    }
+
+    fn env(&mut self) -> &mut dyn praxis_actor::env::Env {
+        match self {
+            Self::Manipulation(e) => e.as_mut(),
+            Self::Snake(e) => e.as_mut(),
+            Self::Ant(e) => e.as_mut(),
+            Self::Other(e) => e.as_mut(),
+        }
+    }
+
+    /// Simulated seconds per env step, where the env says (a drawn one does).
+    fn step_s(&self) -> Option<f32> {
+        match self {
+            Self::Manipulation(e) => Some(e.params.step_s),
+            Self::Snake(e) => Some(e.physics().step_s),
+            Self::Ant(e) => Some(e.physics().step_s),
+            Self::Other(_) => None,
+        }
+    }
+
+    /// A frame of the env as Praxis's renderer draws it; `None` for a task it does not.
+    fn frame(&self) -> Option<praxis_actor::render::Image> {
+        match self {
+            Self::Manipulation(e) => Some(praxis_actor::render::frame(e)),
+            Self::Snake(e) => Some(gather_frame(e)),
+            Self::Ant(e) => Some(gather_frame(e)),
+            Self::Other(_) => None,
+        }
+    }
+}
+
+fn gather_frame<R: Robot>(env: &GatherEnv<R>) -> praxis_actor::render::Image {
+    praxis_actor::render::gather_frame(env)
+}
+
+/// A task, its variant and its `[env]` overrides, validated as a run's are.
+#[derive(Clone)]
+struct Spec {
+    task: Task,
+    variant: Variant,
+    env: EnvConfig,
+    obs_dim: usize,
+    act_dim: usize,
+}
+
+impl Spec {
+    fn parse(task: &str, variant: &str, env_json: &str) -> PyResult<Self> {
+        let task: Task =
+            task.parse().map_err(|_| PyValueError::new_err(format!("task = {task:?}: not a task; one of {}", Task::names())))?;
+        let variant: Variant =
+            variant.parse().map_err(|_| PyValueError::new_err(format!("variant = {variant:?}: one of {}", Variant::names())))?;
+        if !task.variants().contains(&variant) {
+            let names: Vec<&str> = task.variants().iter().map(|v| v.name()).collect();
+            return Err(PyValueError::new_err(format!("variant = {variant}: task {task} has {}", names.join(", "))));
+        }
+        let env: EnvConfig = serde_json::from_str(env_json).map_err(|e| PyValueError::new_err(format!("env: {e}")))?;
+        env.check(task).map_err(|e| PyValueError::new_err(e.to_string()))?;
+        let info = task.info();
+        Ok(Self { task, variant, env, obs_dim: info.obs_dim, act_dim: info.act_dim })
+    }
+}
+
+/// A checked view of a Python buffer of `T`: C-contiguous, of `len` items, writable when
+/// `write`. The memory stays the caller's; the pointer is valid while `buffer` lives.
+struct View<T: pyo3::buffer::Element> {
+    buffer: PyBuffer<T>,
+    len: usize,
+}
+
+impl<T: pyo3::buffer::Element> View<T> {
+    fn get(name: &str, object: &Bound<'_, PyAny>, len: usize, write: bool) -> PyResult<Self> {
+        let buffer = PyBuffer::<T>::get(object).map_err(|e| PyValueError::new_err(format!("{name}: {e}")))?;
+        if !buffer.is_c_contiguous() {
+            return Err(PyValueError::new_err(format!("{name}: not C-contiguous")));
+        }
+        if write && buffer.readonly() {
+            return Err(PyValueError::new_err(format!("{name}: read-only")));
+        }
+        if buffer.item_count() != len {
+            return Err(PyValueError::new_err(format!("{name}: {} values, the envs take {len}", buffer.item_count())));
+        }
+        Ok(Self { buffer, len })
+    }
+
+    /// The memory as a slice.
+    ///
+    /// # Safety
+    /// Nothing else may write the buffer while the slice lives (the caller holds the
+    /// buffer's export and Python does not run on it meanwhile).
+    #[allow(clippy::mut_from_ref)]
+    unsafe fn slice(&self) -> &mut [T] {
+        // SAFETY: the buffer was checked C-contiguous, of `len` items of `T`.
+        unsafe { std::slice::from_raw_parts_mut(self.buffer.buf_ptr().cast::<T>(), self.len) }
+    }
+}
+
+/// One env of a Praxis task (`praxis_envs.PraxisEnv` drives it). The env sits behind a
+/// lock, as a Python object may be reached from any thread.
+#[pyclass(module = "praxis_envs._native")]
+struct Env {
+    spec: Spec,
+    inner: Mutex<Inner>,
+}
+
+/// The lock's content: a poisoned lock (a panic mid-step) leaves an env no one can trust.
+fn locked<T>(lock: &Mutex<T>) -> PyResult<std::sync::MutexGuard<'_, T>> {
+    lock.lock().map_err(|_| PyRuntimeError::new_err("the env panicked in an earlier call; make a new one"))
+}
+
+#[pymethods]
+impl Env {
+    /// `env_json` is the run spec's `[env]` as JSON (`{}` for the variant's values).
+    #[new]
+    fn new(task: &str, variant: &str, env_json: &str) -> PyResult<Self> {
+        let spec = Spec::parse(task, variant, env_json)?;
+        let inner = Mutex::new(Inner::new(&spec, 0).map_err(PyValueError::new_err)?);
+        Ok(Self { spec, inner })
+    }
+
+    #[getter]
+    fn obs_dim(&self) -> usize {
+        self.spec.obs_dim
+    }
+
+    #[getter]
+    fn act_dim(&self) -> usize {
+        self.spec.act_dim
+    }
+
+    /// Simulated seconds per env step of a drawn env (its frame rate), else `None`.
+    #[getter]
+    fn step_s(&self) -> PyResult<Option<f32>> {
+        Ok(locked(&self.inner)?.step_s())
+    }
+
+    /// A new episode. With `seed`, the env is rebuilt for that episode seed (Praxis's own
+    /// episode of that seed, bit for bit); without, the next episode of its random stream.
+    #[pyo3(signature = (obs, seed=None))]
+    fn reset(&mut self, obs: &Bound<'_, PyAny>, seed: Option<u64>) -> PyResult<()> {
+        let out = View::<f32>::get("obs", obs, self.spec.obs_dim, true)?;
+        let mut inner = locked(&self.inner)?;
+        if let Some(seed) = seed {
+            *inner = Inner::new(&self.spec, seed).map_err(PyValueError::new_err)?;
+        }
+        // SAFETY: the GIL is held and the buffers are only read or written here.
+        inner.env().reset(unsafe { out.slice() });
+        Ok(())
+    }
+
+    /// One env step: reads `action`, writes the next observation into `obs`; returns
+    /// (reward, end code).
+    fn step(&mut self, action: &Bound<'_, PyAny>, obs: &Bound<'_, PyAny>) -> PyResult<(f32, u8)> {
+        let action = View::<f32>::get("action", action, self.spec.act_dim, false)?;
+        let out = View::<f32>::get("obs", obs, self.spec.obs_dim, true)?;
+        // SAFETY: the GIL is held and the buffers are only read or written here.
+        let outcome = locked(&self.inner)?.env().step(unsafe { action.slice() }, unsafe { out.slice() });
+        let outcome = outcome.map_err(|e| PyValueError::new_err(format!("action: {e}")))?;
+        Ok((outcome.reward, end_code(outcome.end)))
+    }
+
+    /// The env as Praxis's renderer draws it: (height, width, RGB bytes), or `None` for a
+    /// task it does not draw (reach, and any env with repeated actions).
+    fn render(&self) -> PyResult<Option<(usize, usize, Vec<u8>)>> {
+        Ok(locked(&self.inner)?.frame().map(|image| (image.height, image.width, image.pixels)))
+    }
+}
+
+/// N envs of one task stepped together on threads, with Gymnasium's next-step autoreset
+/// (`praxis_envs.PraxisVectorEnv` drives it).
+#[pyclass(module = "praxis_envs._native")]
+struct VecEnv {
+    spec: Spec,
+    state: Mutex<VecState>,
+    num_envs: usize,
+    threads: usize,
+}
+
+struct VecState {
+    envs: Vec<Inner>,
+    /// Each env's last step ended its episode: its next step resets it instead.
+    pending_reset: Vec<bool>,
+}
+
+/// Raw pointers into the caller's arrays, shared by the stepping threads, each of which
+/// touches only its own envs' rows.
+#[derive(Clone, Copy)]
+struct Rows {
+    actions: *const f32,
+    obs: *mut f32,
+    rewards: *mut f32,
+    ends: *mut u8,
+}
+
+// SAFETY: the rows the threads touch are disjoint, and the arrays outlive the scope.
+unsafe impl Send for Rows {}
+unsafe impl Sync for Rows {}
+
+#[pymethods]
+impl VecEnv {
+    #[new]
+    #[pyo3(signature = (task, variant, env_json, num_envs, threads=None))]
+    fn new(task: &str, variant: &str, env_json: &str, num_envs: usize, threads: Option<usize>) -> PyResult<Self> {
+        if num_envs == 0 || num_envs > MAX_ENVS {
+            return Err(PyValueError::new_err(format!("num_envs = {num_envs}: from 1 to {MAX_ENVS}")));
+        }
+        let spec = Spec::parse(task, variant, env_json)?;
+        let envs = (0..num_envs).map(|_| Inner::new(&spec, 0)).collect::<Result<Vec<_>, _>>().map_err(PyValueError::new_err)?;
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let threads = threads.unwrap_or(cores).clamp(1, num_envs);
+        Ok(Self { spec, state: Mutex::new(VecState { envs, pending_reset: vec![false; num_envs] }), num_envs, threads })
+    }
+
+    #[getter]
+    fn num_envs(&self) -> usize {
+        self.num_envs
+    }
+
+    #[getter]
+    fn threads(&self) -> usize {
+        self.threads
+    }
+
+    /// Resets every env, env i rebuilt for episode seed `seeds[i]` where given (`None`:
+    /// its stream's next episode), into `obs` (`[N, obs_dim]`).
+    fn reset(&mut self, py: Python<'_>, seeds: Vec<Option<u64>>, obs: &Bound<'_, PyAny>) -> PyResult<()> {
+        let n = self.num_envs;
+        if seeds.len() != n {
+            return Err(PyValueError::new_err(format!("seeds: {} seeds for {n} envs", seeds.len())));
+        }
+        let out = View::<f32>::get("obs", obs, n * self.spec.obs_dim, true)?;
+        let mut state = locked(&self.state)?;
+        for (i, seed) in seeds.iter().enumerate() {
+            if let Some(seed) = seed {
+                state.envs[i] = Inner::new(&self.spec, *seed).map_err(PyValueError::new_err)?;
+            }
+        }
+        let od = self.spec.obs_dim;
+        // SAFETY: each env writes its own row; the buffer lives through the call.
+        let rows = unsafe { out.slice() };
+        let state = &mut *state;
+        py.detach(|| {
+            for (env, row) in state.envs.iter_mut().zip(rows.chunks_mut(od)) {
+                env.env().reset(row);
+            }
+        });
+        state.pending_reset.fill(false);
+        Ok(())
+    }
+
+    /// One step of every env: reads `actions` (`[N, act_dim]`), writes `obs`
+    /// (`[N, obs_dim]`), `rewards` (`[N]`, float32) and `ends` (`[N]`, uint8 end codes).
+    /// An env whose previous step ended its episode is reset instead, its action ignored,
+    /// its reward 0 and its end code [`AUTORESET`] (Gymnasium's next-step autoreset).
+    fn step(
+        &mut self,
+        py: Python<'_>,
+        actions: &Bound<'_, PyAny>,
+        obs: &Bound<'_, PyAny>,
+        rewards: &Bound<'_, PyAny>,
+        ends: &Bound<'_, PyAny>,
+    ) -> PyResult<()> {
+        let n = self.num_envs;
+        let (od, ad) = (self.spec.obs_dim, self.spec.act_dim);
+        let a = View::<f32>::get("actions", actions, n * ad, false)?;
+        let o = View::<f32>::get("obs", obs, n * od, true)?;
+        let r = View::<f32>::get("rewards", rewards, n, true)?;
+        let e = View::<u8>::get("ends", ends, n, true)?;
+        // SAFETY: the views were checked for length; each thread touches its envs' rows.
+        let rows = unsafe {
+            Rows { actions: a.slice().as_ptr(), obs: o.slice().as_mut_ptr(), rewards: r.slice().as_mut_ptr(), ends: e.slice().as_mut_ptr() }
+        };
+        let per_thread = n.div_ceil(self.threads);
+        let mut state = locked(&self.state)?;
+        let VecState { envs, pending_reset: pending } = &mut *state;
+        let failure: Option<String> = py.detach(|| {
+            std::thread::scope(|scope| {
+                let handles: Vec<_> = envs
+                    .chunks_mut(per_thread)
+                    .zip(pending.chunks_mut(per_thread))
+                    .enumerate()
+                    .map(|(chunk, (envs, pending))| {
+                        let first = chunk * per_thread;
+                        scope.spawn(move || step_rows(envs, pending, first, rows, od, ad))
+                    })
+                    .collect();
+                handles.into_iter().filter_map(|h| h.join().unwrap_or_else(|_| Some("an env panicked".into()))).next()
+            })
+        });
+        match failure {
+            Some(message) => Err(PyRuntimeError::new_err(message)),
+            None => Ok(()),
+        }
+    }
+}
+
+/// Steps envs `first..first + envs.len()` of a vector env on one thread; the first error.
+fn step_rows(envs: &mut [Inner], pending: &mut [bool], first: usize, rows: Rows, od: usize, ad: usize) -> Option<String> {
+    for (k, (env, pending)) in envs.iter_mut().zip(pending.iter_mut()).enumerate() {
+        let i = first + k;
+        // SAFETY: row i of each array belongs to env i alone, and the arrays are N rows.
+        let (action, obs, reward, end) = unsafe {
+            (
+                std::slice::from_raw_parts(rows.actions.add(i * ad), ad),
+                std::slice::from_raw_parts_mut(rows.obs.add(i * od), od),
+                &mut *rows.rewards.add(i),
+                &mut *rows.ends.add(i),
+            )
+        };
+        if *pending {
+            env.env().reset(obs);
+            (*reward, *end, *pending) = (0.0, AUTORESET, false);
+            continue;
+        }
+        match env.env().step(action, obs) {
+            Ok(outcome) => {
+                (*reward, *end) = (outcome.reward, end_code(outcome.end));
+                *pending = outcome.ended();
+            }
+            Err(e) => return Some(format!("env {i}: action: {e}")),
+        }
+    }
+    None
+}
+
+/// Every task as JSON: name, variants, observation and action sizes, the time limit,
+/// whether it has success, and whether Praxis's renderer draws it.
+#[pyfunction]
+fn tasks() -> String {
+    let rows: Vec<serde_json::Value> = Task::ALL
+        .iter()
+        .map(|&task| {
+            let info = task.info();
+            serde_json::json!({
+                "name": task.name(),
+                "variants": task.variants().iter().map(|v| v.name()).collect::<Vec<_>>(),
+                "obs_dim": info.obs_dim,
+                "act_dim": info.act_dim,
+                "max_episode_steps": info.max_episode_steps,
+                "has_success": info.has_success(),
+                "drawn": task != Task::Reach,
+            })
+        })
+        .collect();
+    serde_json::Value::Array(rows).to_string()
+}
+
+#[pymodule]
+fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<Env>()?;
+    m.add_class::<VecEnv>()?;
+    m.add_function(wrap_pyfunction!(tasks, m)?)?;
+    m.add("MAX_ENVS", MAX_ENVS)?;
+    m.add("AUTORESET", AUTORESET)?;
+    Ok(())
+}
