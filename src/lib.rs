@@ -17,9 +17,11 @@ pub mod bench;
 pub mod chaos;
 pub mod client;
 pub mod demos;
+pub mod export;
 pub mod host;
 pub mod learn_bench;
 pub mod machine;
+pub mod onnx;
 pub mod plot;
 pub mod pretrain;
 pub mod progress;
@@ -95,6 +97,8 @@ pub enum Command {
     /// N deterministic episodes of a run's latest (or a given) checkpoint: success rate
     /// and return, as a table line and one JSON line.
     Evaluate(EvaluateArgs),
+    /// Write a checkpoint's policy as an ONNX model (docs/gymnasium.md, "ONNX").
+    Export(export::ExportArgs),
     /// Draw an episode (top and side views) into a PNG strip.
     Render(render::RenderArgs),
     /// The tasks, their variants and every `[env]` parameter with its value per variant.
@@ -268,6 +272,10 @@ pub fn main() -> ExitCode {
         Command::Evaluate(args) => {
             init_tracing(cli.log_format, "warn");
             evaluate(args)
+        }
+        Command::Export(args) => {
+            init_tracing(cli.log_format, "warn");
+            export::export(args)
         }
         Command::Plot(args) => {
             init_tracing(cli.log_format, "warn");

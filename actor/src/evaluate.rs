@@ -41,6 +41,12 @@ pub fn run_episode<E: Env + ?Sized>(
 /// Random-stream role of evaluation episodes.
 const EVAL_STREAM: u64 = 0x4556_414c;
 
+/// The env seed of evaluation episode `episode` (from 0) of an evaluation seeded `seed`
+/// (`praxis evaluate --seed`): so another runtime can play the same episodes.
+pub fn episode_seed(seed: u64, episode: u32) -> u64 {
+    Rng::stream(seed, EVAL_STREAM, u64::from(episode) + 1).next_u64()
+}
+
 /// Evaluates `checkpoint_dir` (default: the run's latest) for `episodes` episodes on
 /// `variant` (default: the run's).
 pub fn evaluate(
@@ -92,7 +98,7 @@ pub fn evaluate_with_video(
         std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
     }
     for episode in 0..episodes {
-        let env_seed = Rng::stream(seed, EVAL_STREAM, u64::from(episode) + 1).next_u64();
+        let env_seed = episode_seed(seed, episode);
         policy.reset();
         let (reward, t, success) = match video.filter(|_| rendered) {
             Some(dir) => {

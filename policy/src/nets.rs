@@ -508,7 +508,8 @@ pub fn to_vec<const D: usize>(tensor: Tensor<D>) -> Vec<f32> {
 
 /// The policy the actors run: inference only, on a plain CPU device.
 pub struct InferencePolicy {
-    policy: GaussianPolicy,
+    /// The network, for reading its weights (`log_std` is a copy taken by `load`).
+    pub policy: GaussianPolicy,
     device: Device,
     obs_dim: usize,
     /// `[act_dim]`, read once per weight version.

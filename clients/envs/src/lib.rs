@@ -409,11 +409,18 @@ fn tasks() -> String {
     serde_json::Value::Array(rows).to_string()
 }
 
+/// The env seed of episode `episode` of `praxis evaluate --seed seed`.
+#[pyfunction]
+fn evaluation_seed(seed: u64, episode: u32) -> u64 {
+    praxis_actor::evaluate::episode_seed(seed, episode)
+}
+
 #[pymodule]
 fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Env>()?;
     m.add_class::<VecEnv>()?;
     m.add_function(wrap_pyfunction!(tasks, m)?)?;
+    m.add_function(wrap_pyfunction!(evaluation_seed, m)?)?;
     m.add("MAX_ENVS", MAX_ENVS)?;
     m.add("AUTORESET", AUTORESET)?;
     Ok(())

@@ -152,13 +152,24 @@ def test_a_drawn_task_renders_a_frame_and_reach_has_no_render_mode():
         praxis_envs.PraxisEnv("reach", render_mode="rgb_array")
 
 
-def test_the_readmes_example_runs():
+def test_the_readmes_example_runs(tmp_path, monkeypatch):
+    # Its policy.onnx: a flat PPO policy of slippery_push, exported as the comment says.
+    cli = praxis_cli()
+    run = tmp_path / "run"
+    subprocess.run(
+        [cli, "train", "--task", "slippery_push", "--algo", "ppo", "--epochs", "1", "--steps-per-epoch", "512", "--actors", "1",
+         "--run-dir", run],
+        check=True,
+        capture_output=True,
+    )
+    subprocess.run([cli, "export", run, "--onnx", tmp_path / "policy.onnx"], check=True, capture_output=True)
+    monkeypatch.chdir(tmp_path)
     readme = (pathlib.Path(__file__).resolve().parents[3] / "README.md").read_text()
     section = readme.split("## Praxis tasks from Python", 1)[1]
     code = section.split("```python", 1)[1].split("```", 1)[0]
     scope: dict = {}
     exec(compile(code, "README.md", "exec"), scope)
-    assert scope["obs"].shape == (8, 25) and scope["envs"].num_envs == 8
+    assert scope["obs"].shape == (25,) and scope["envs"].num_envs == 8
 
 
 def test_the_docs_table_of_envs_is_the_registrys():

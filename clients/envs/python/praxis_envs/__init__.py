@@ -21,15 +21,22 @@ import gymnasium
 
 from . import _native
 from .env import PraxisEnv
+from .policy import OnnxPolicy, load_policy
 from .vector import PraxisVectorEnv
 
-__all__ = ["PraxisEnv", "PraxisVectorEnv", "env_id", "tasks"]
+__all__ = ["OnnxPolicy", "PraxisEnv", "PraxisVectorEnv", "env_id", "evaluation_seeds", "load_policy", "tasks"]
 
 
 def tasks() -> list[dict]:
     """Every Praxis task: name, variants, observation and action sizes, time limit,
     whether it has success, and whether Praxis's renderer draws it."""
     return json.loads(_native.tasks())
+
+
+def evaluation_seeds(seed: int, episodes: int) -> list[int]:
+    """The episode seeds ``praxis evaluate --seed SEED --episodes EPISODES`` plays, in
+    order: ``env.reset(seed=s)`` with each gives the same episodes."""
+    return [_native.evaluation_seed(seed, episode) for episode in range(episodes)]
 
 
 def env_id(task: str) -> str:
