@@ -8,6 +8,7 @@ use anyhow::{Context, bail};
 use clap::{Args, Subcommand};
 use serde_json::json;
 
+mod gym;
 mod sim;
 mod speed;
 mod transport;
@@ -90,6 +91,16 @@ pub enum BenchWhat {
         #[arg(long)]
         against_mujoco: bool,
     },
+    /// Env steps/s of `praxis/SlipperyPush-v0` (single, and the Rust vector env at N = 1,
+    /// 2, 8, 32) against gymnasium-robotics' FetchPush-v4 (single, and AsyncVectorEnv),
+    /// in one run (`bench/gym_envs.py`, its peers installed on first use).
+    Gym {
+        /// Env steps per Praxis figure (Fetch's take a fifth).
+        #[arg(long, default_value_t = 20_000)]
+        steps: usize,
+        #[arg(long, default_value_t = 3)]
+        repeats: usize,
+    },
     /// Epoch wall time of one run with N concurrent WatchRun streams against none
     /// (A–B–A: baseline, watched, baseline again, one process each on the same machine).
     Watchers {
@@ -132,6 +143,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         BenchWhat::TransportPeer { instance } => transport_peer(&instance),
         BenchWhat::Hosts { task, algo, relayed, steps_per_actor, epochs } => hosts(task, algo, relayed, steps_per_actor, epochs),
         BenchWhat::Sim { task, variant, steps, against_mujoco } => sim(task, variant, steps, against_mujoco),
+        BenchWhat::Gym { steps, repeats } => gym::gym(steps, repeats),
         BenchWhat::Learn(args) => crate::learn_bench::learn(args),
         BenchWhat::Transfer(args) => crate::learn_bench::transfer(args),
         BenchWhat::Table(args) => crate::learn_bench::table(args),

@@ -227,17 +227,27 @@ struct TorchShapes<'a> {
 /// environment, made on first use and filled with what a peer comparison asks for
 /// (`$PRAXIS_BENCH_VENV`, default `~/.cache/praxis/bench-venv`). Never used by tests.
 pub(crate) fn bench_python(packages: &[&str]) -> anyhow::Result<PathBuf> {
-    let venv = match std::env::var_os("PRAXIS_BENCH_VENV") {
+    let pairs: Vec<(&str, &str)> = packages.iter().map(|p| (*p, *p)).collect();
+    bench_venv_python("", &pairs)
+}
+
+/// As [`bench_python`] in the benchmarks' environment named `name` (`<venv>-<name>`; ""
+/// for the default), with `packages` as (pip requirement, module it imports).
+pub(crate) fn bench_venv_python(name: &str, packages: &[(&str, &str)]) -> anyhow::Result<PathBuf> {
+    let base = match std::env::var_os("PRAXIS_BENCH_VENV") {
         Some(dir) => PathBuf::from(dir),
         None => PathBuf::from(std::env::var_os("HOME").context("HOME is not set; set PRAXIS_BENCH_VENV")?).join(".cache/praxis/bench-venv"),
     };
+    let venv = if name.is_empty() { base } else { PathBuf::from(format!("{}-{name}", base.display())) };
     let python = venv.join("bin/python");
-    let import = format!("import {}", packages.join(", "));
+    let modules: Vec<&str> = packages.iter().map(|p| p.1).collect();
+    let requirements: Vec<&str> = packages.iter().map(|p| p.0).collect();
+    let import = format!("import {}", modules.join(", "));
     let has_all = |python: &Path| std::process::Command::new(python).args(["-c", &import]).output().is_ok_and(|out| out.status.success());
     if python.exists() && has_all(&python) {
         return Ok(python);
     }
-    eprintln!("installing {} into {} (once)", packages.join(", "), venv.display());
+    eprintln!("installing {} into {} (once)", requirements.join(", "), venv.display());
     if !python.exists() {
         let status = std::process::Command::new("python3").arg("-m").arg("venv").arg(&venv).status().context("python3 -m venv")?;
         if !status.success() {
@@ -246,11 +256,11 @@ pub(crate) fn bench_python(packages: &[&str]) -> anyhow::Result<PathBuf> {
     }
     let status = std::process::Command::new(&python)
         .args(["-m", "pip", "install", "--quiet", "--disable-pip-version-check"])
-        .args(packages)
+        .args(&requirements)
         .status()
-        .with_context(|| format!("pip install {}", packages.join(" ")))?;
+        .with_context(|| format!("pip install {}", requirements.join(" ")))?;
     if !status.success() || !has_all(&python) {
-        bail!("pip install {} into {} failed ({status})", packages.join(" "), venv.display());
+        bail!("pip install {} into {} failed ({status})", requirements.join(" "), venv.display());
     }
     Ok(python)
 }

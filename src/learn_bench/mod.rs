@@ -24,8 +24,8 @@ mod probe;
 mod table;
 mod transfer;
 
-pub(crate) use learner::bench_python;
 pub use learner::{LearnerBenchArgs, learner_bench};
+pub(crate) use learner::{bench_python, bench_venv_python};
 pub use probe::{ProbeArgs, probe_rnd};
 pub use table::{TableArgs, table};
 pub use transfer::{TransferArgs, transfer};

@@ -230,17 +230,22 @@ impl Env {
     }
 }
 
-/// N envs of one task stepped together on threads, with Gymnasium's next-step autoreset
-/// (`praxis_envs.PraxisVectorEnv` drives it).
+/// N envs of one task stepped together, with Gymnasium's next-step autoreset
+/// (`praxis_envs.PraxisVectorEnv` drives it). With one thread the calling thread steps
+/// them; with more, each of `threads` workers owns a contiguous shard of the envs for the
+/// vector env's life and steps it on each call (no thread is started per step).
 #[pyclass(module = "praxis_envs._native")]
 struct VecEnv {
     spec: Spec,
-    state: Mutex<VecState>,
+    stepper: Mutex<Stepper>,
     num_envs: usize,
     threads: usize,
 }
 
-struct VecState {
+/// Envs `first..first + envs.len()` of a vector env, stepped by one thread.
+struct Shard {
+    spec: Spec,
+    first: usize,
     envs: Vec<Inner>,
     /// Each env's last step ended its episode: its next step resets it instead.
     pending_reset: Vec<bool>,
@@ -256,9 +261,120 @@ struct Rows {
     ends: *mut u8,
 }
 
-// SAFETY: the rows the threads touch are disjoint, and the arrays outlive the scope.
+// SAFETY: the rows the threads touch are disjoint, and the caller keeps the arrays alive
+// until every thread has reported the job done.
 unsafe impl Send for Rows {}
 unsafe impl Sync for Rows {}
+
+/// What a shard is asked to do: one step, or a reset (env i rebuilt for `seeds[i]` where
+/// given) into `rows.obs`.
+#[derive(Clone)]
+enum Job {
+    Step(Rows),
+    Reset(Rows, std::sync::Arc<Vec<Option<u64>>>),
+}
+
+impl Shard {
+    /// Runs `job` on this shard's envs; the first error.
+    fn run(&mut self, job: &Job) -> Result<(), String> {
+        let (od, ad) = (self.spec.obs_dim, self.spec.act_dim);
+        for (k, (env, pending)) in self.envs.iter_mut().zip(self.pending_reset.iter_mut()).enumerate() {
+            let i = self.first + k;
+            match job {
+                Job::Reset(rows, seeds) => {
+                    if let Some(seed) = seeds[i] {
+                        *env = Inner::new(&self.spec, seed)?;
+                    }
+                    // SAFETY: row i of the observations belongs to env i alone.
+                    env.env().reset(unsafe { std::slice::from_raw_parts_mut(rows.obs.add(i * od), od) });
+                    *pending = false;
+                }
+                Job::Step(rows) => {
+                    // SAFETY: row i of each array belongs to env i alone, and the arrays are N rows.
+                    let (action, obs, reward, end) = unsafe {
+                        (
+                            std::slice::from_raw_parts(rows.actions.add(i * ad), ad),
+                            std::slice::from_raw_parts_mut(rows.obs.add(i * od), od),
+                            &mut *rows.rewards.add(i),
+                            &mut *rows.ends.add(i),
+                        )
+                    };
+                    if *pending {
+                        env.env().reset(obs);
+                        (*reward, *end, *pending) = (0.0, AUTORESET, false);
+                        continue;
+                    }
+                    let outcome = env.env().step(action, obs).map_err(|e| format!("env {i}: action: {e}"))?;
+                    (*reward, *end) = (outcome.reward, end_code(outcome.end));
+                    *pending = outcome.ended();
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A worker thread owning one shard: it runs each job it receives and reports.
+struct Worker {
+    jobs: std::sync::mpsc::Sender<Job>,
+    done: std::sync::mpsc::Receiver<Result<(), String>>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl Worker {
+    fn start(mut shard: Shard) -> Self {
+        let (jobs, inbox) = std::sync::mpsc::channel::<Job>();
+        let (report, done) = std::sync::mpsc::channel();
+        let thread = std::thread::spawn(move || {
+            // Ends when the vector env drops its sender.
+            while let Ok(job) = inbox.recv() {
+                let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| shard.run(&job)))
+                    .unwrap_or_else(|_| Err("an env panicked".into()));
+                if report.send(result).is_err() {
+                    break;
+                }
+            }
+        });
+        Self { jobs, done, thread: Some(thread) }
+    }
+}
+
+impl Drop for Worker {
+    fn drop(&mut self) {
+        // Closing the job channel ends the thread's loop.
+        let (closed, _) = std::sync::mpsc::channel();
+        drop(std::mem::replace(&mut self.jobs, closed));
+        if let Some(thread) = self.thread.take() {
+            let _ = thread.join();
+        }
+    }
+}
+
+enum Stepper {
+    Inline(Box<Shard>),
+    Pool(Vec<Worker>),
+}
+
+impl Stepper {
+    /// Runs `job` on every env and waits for all; the first error.
+    fn run(&mut self, job: Job) -> Result<(), String> {
+        match self {
+            Self::Inline(shard) => shard.run(&job),
+            Self::Pool(workers) => {
+                let stopped = || Err("a vector env worker has stopped".to_string());
+                let sent: Vec<bool> = workers.iter().map(|w| w.jobs.send(job.clone()).is_ok()).collect();
+                // Every worker that took the job is waited for, even after an error: they
+                // write the caller's arrays, which must outlive their writes.
+                let results: Vec<Result<(), String>> = workers
+                    .iter()
+                    .zip(sent)
+                    .map(|(w, sent)| if sent { w.done.recv().unwrap_or_else(|_| stopped()) } else { stopped() })
+                    .collect();
+                results.into_iter().collect()
+            }
+        }
+    }
+}
 
 #[pymethods]
 impl VecEnv {
@@ -269,10 +385,22 @@ impl VecEnv {
             return Err(PyValueError::new_err(format!("num_envs = {num_envs}: from 1 to {MAX_ENVS}")));
         }
         let spec = Spec::parse(task, variant, env_json)?;
-        let envs = (0..num_envs).map(|_| Inner::new(&spec, 0)).collect::<Result<Vec<_>, _>>().map_err(PyValueError::new_err)?;
         let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
         let threads = threads.unwrap_or(cores).clamp(1, num_envs);
-        Ok(Self { spec, state: Mutex::new(VecState { envs, pending_reset: vec![false; num_envs] }), num_envs, threads })
+        let per_shard = num_envs.div_ceil(threads);
+        let mut shards = Vec::new();
+        for first in (0..num_envs).step_by(per_shard) {
+            let count = per_shard.min(num_envs - first);
+            let envs = (0..count).map(|_| Inner::new(&spec, 0)).collect::<Result<Vec<_>, _>>().map_err(PyValueError::new_err)?;
+            shards.push(Shard { spec: spec.clone(), first, envs, pending_reset: vec![false; count] });
+        }
+        let threads = shards.len();
+        let stepper = if threads == 1 {
+            Stepper::Inline(Box::new(shards.pop().expect("one shard")))
+        } else {
+            Stepper::Pool(shards.into_iter().map(Worker::start).collect())
+        };
+        Ok(Self { spec, stepper: Mutex::new(stepper), num_envs, threads })
     }
 
     #[getter]
@@ -280,6 +408,7 @@ impl VecEnv {
         self.num_envs
     }
 
+    /// The threads that step the envs (the calling thread alone when 1).
     #[getter]
     fn threads(&self) -> usize {
         self.threads
@@ -293,23 +422,16 @@ impl VecEnv {
             return Err(PyValueError::new_err(format!("seeds: {} seeds for {n} envs", seeds.len())));
         }
         let out = View::<f32>::get("obs", obs, n * self.spec.obs_dim, true)?;
-        let mut state = locked(&self.state)?;
-        for (i, seed) in seeds.iter().enumerate() {
-            if let Some(seed) = seed {
-                state.envs[i] = Inner::new(&self.spec, *seed).map_err(PyValueError::new_err)?;
-            }
-        }
-        let od = self.spec.obs_dim;
-        // SAFETY: each env writes its own row; the buffer lives through the call.
-        let rows = unsafe { out.slice() };
-        let state = &mut *state;
-        py.detach(|| {
-            for (env, row) in state.envs.iter_mut().zip(rows.chunks_mut(od)) {
-                env.env().reset(row);
-            }
-        });
-        state.pending_reset.fill(false);
-        Ok(())
+        // SAFETY: the view was checked for length; each env writes its own row.
+        let rows = Rows {
+            actions: std::ptr::null(),
+            obs: unsafe { out.slice() }.as_mut_ptr(),
+            rewards: std::ptr::null_mut(),
+            ends: std::ptr::null_mut(),
+        };
+        let mut stepper = locked(&self.stepper)?;
+        let stepper = &mut *stepper;
+        py.detach(|| stepper.run(Job::Reset(rows, std::sync::Arc::new(seeds)))).map_err(PyValueError::new_err)
     }
 
     /// One step of every env: reads `actions` (`[N, act_dim]`), writes `obs`
@@ -334,57 +456,11 @@ impl VecEnv {
         let rows = unsafe {
             Rows { actions: a.slice().as_ptr(), obs: o.slice().as_mut_ptr(), rewards: r.slice().as_mut_ptr(), ends: e.slice().as_mut_ptr() }
         };
-        let per_thread = n.div_ceil(self.threads);
-        let mut state = locked(&self.state)?;
-        let VecState { envs, pending_reset: pending } = &mut *state;
-        let failure: Option<String> = py.detach(|| {
-            std::thread::scope(|scope| {
-                let handles: Vec<_> = envs
-                    .chunks_mut(per_thread)
-                    .zip(pending.chunks_mut(per_thread))
-                    .enumerate()
-                    .map(|(chunk, (envs, pending))| {
-                        let first = chunk * per_thread;
-                        scope.spawn(move || step_rows(envs, pending, first, rows, od, ad))
-                    })
-                    .collect();
-                handles.into_iter().filter_map(|h| h.join().unwrap_or_else(|_| Some("an env panicked".into()))).next()
-            })
-        });
-        match failure {
-            Some(message) => Err(PyRuntimeError::new_err(message)),
-            None => Ok(()),
-        }
+        let mut stepper = locked(&self.stepper)?;
+        let stepper = &mut *stepper;
+        py.detach(|| stepper.run(Job::Step(rows)))
+            .map_err(|message| if message.contains("action") { PyValueError::new_err(message) } else { PyRuntimeError::new_err(message) })
     }
-}
-
-/// Steps envs `first..first + envs.len()` of a vector env on one thread; the first error.
-fn step_rows(envs: &mut [Inner], pending: &mut [bool], first: usize, rows: Rows, od: usize, ad: usize) -> Option<String> {
-    for (k, (env, pending)) in envs.iter_mut().zip(pending.iter_mut()).enumerate() {
-        let i = first + k;
-        // SAFETY: row i of each array belongs to env i alone, and the arrays are N rows.
-        let (action, obs, reward, end) = unsafe {
-            (
-                std::slice::from_raw_parts(rows.actions.add(i * ad), ad),
-                std::slice::from_raw_parts_mut(rows.obs.add(i * od), od),
-                &mut *rows.rewards.add(i),
-                &mut *rows.ends.add(i),
-            )
-        };
-        if *pending {
-            env.env().reset(obs);
-            (*reward, *end, *pending) = (0.0, AUTORESET, false);
-            continue;
-        }
-        match env.env().step(action, obs) {
-            Ok(outcome) => {
-                (*reward, *end) = (outcome.reward, end_code(outcome.end));
-                *pending = outcome.ended();
-            }
-            Err(e) => return Some(format!("env {i}: action: {e}")),
-        }
-    }
-    None
 }
 
 /// Every task as JSON: name, variants, observation and action sizes, the time limit,
