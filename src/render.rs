@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use anyhow::{Context, bail};
 use clap::Args;
 use praxis_actor::env::Env;
-use praxis_actor::render::{frame, gather_frame, strip};
+use praxis_actor::render::{frame, strip};
 use praxis_actor::scripted::Scripted;
 use praxis_actor::tasks::ManipulationEnv;
 use praxis_policy::checkpoint::CheckpointPolicy;
@@ -79,10 +79,9 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
     let sets = crate::spec_file::load(None, &args.sets)?;
     let overrides = praxis_coordinator::spec::env_config(sets.env.as_ref(), args.task).map_err(|e| anyhow::anyhow!("{e}"))?;
     let mut run_env = praxis_proto::config::EnvConfig::default();
-    let mut actor = if args.policy == "scripted" && kind == Task::SnakeGather {
-        Actor::Gait(|t| praxis_actor::locomotion::snake::serpentine(t).to_vec())
-    } else if args.policy == "scripted" && gather {
-        Actor::Gait(|t| praxis_actor::locomotion::ant::trot(t).to_vec())
+    let gait = praxis_actor::locomotion::with_robot(kind, GaitOf);
+    let mut actor = if let (true, Some(gait)) = (args.policy == "scripted", gait) {
+        Actor::Gait(gait)
     } else if args.policy == "scripted" {
         Actor::Scripted(Scripted::new(kind, args.seed ^ 0x5eed).map_err(anyhow::Error::msg)?)
     } else {
@@ -103,11 +102,8 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
     if env_config.repeat() > 1 {
         bail!("env.action_repeat = {}: render draws a frame per simulator step, of runs without action repeat", env_config.repeat());
     }
-    use praxis_actor::locomotion::{ant::Ant, snake::Snake};
-    let (first, snapshots, outcome_text, delay, per) = if kind == Task::SnakeGather {
-        render_gather::<Snake>(&mut actor, &env_config, args.seed)?
-    } else if gather {
-        render_gather::<Ant>(&mut actor, &env_config, args.seed)?
+    let (first, snapshots, outcome_text, delay, per) = if gather {
+        render_gather(&mut actor, kind, &env_config, args.seed)?
     } else {
         render_manipulation(&mut actor, kind, variant, &env_config, args.seed)?
     };
@@ -158,11 +154,12 @@ fn render_manipulation(actor: &mut Actor, kind: Task, variant: Variant, env: &En
 }
 
 /// One Gather episode, a frame every [`GATHER_FRAME_EVERY`] steps, to its end.
-fn render_gather<R: praxis_actor::locomotion::Robot>(actor: &mut Actor, env: &EnvConfig, seed: u64) -> anyhow::Result<Rendered> {
-    let mut env = praxis_actor::locomotion::gather_env::<R>(R::TASK, env, seed).context("a Gather task")?;
+fn render_gather(actor: &mut Actor, kind: Task, env: &EnvConfig, seed: u64) -> anyhow::Result<Rendered> {
+    let mut env =
+        praxis_actor::render::drawn_env(kind, Variant::Source, env, seed).map_err(anyhow::Error::msg)?.context("a Gather task")?;
     let mut obs = vec![0.0; env.obs_dim()];
     env.reset(&mut obs);
-    let first = gather_frame(&env);
+    let first = env.frame();
     let (mut snapshots, mut total, mut steps) = (Vec::new(), 0.0f64, 0u32);
     let end = loop {
         let action = actor.act(steps, &obs, None);
@@ -170,14 +167,24 @@ fn render_gather<R: praxis_actor::locomotion::Robot>(actor: &mut Actor, env: &En
         steps += 1;
         total += f64::from(step.reward);
         if (steps as usize).is_multiple_of(GATHER_FRAME_EVERY) || step.ended() {
-            snapshots.push(gather_frame(&env));
+            snapshots.push(env.frame());
         }
         if let Some(end) = step.end {
             break end;
         }
     };
-    let delay = (env.physics().step_s * 100.0 * GATHER_FRAME_EVERY as f32).round().max(1.0) as u16;
+    let delay = (env.step_s() * 100.0 * GATHER_FRAME_EVERY as f32).round().max(1.0) as u16;
     Ok((first, snapshots, format!("{steps} steps, return {total}, {end:?}"), delay, "one every 10 steps"))
+}
+
+/// A Gather robot's open-loop gait, as a plain function.
+struct GaitOf;
+
+impl praxis_actor::locomotion::RobotVisitor for GaitOf {
+    type Out = fn(u32) -> Vec<f32>;
+    fn visit<R: praxis_actor::locomotion::Robot>(self) -> Self::Out {
+        R::gait
+    }
 }
 
 /// `praxis tasks`: every task and variant with the value of each `[env]` parameter (what a

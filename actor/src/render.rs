@@ -213,6 +213,59 @@ pub fn frame(env: &ManipulationEnv) -> Image {
 /// Pixels of a Gather frame's side.
 const GATHER_PX: usize = 240;
 
+/// An env Praxis's renderer draws: a manipulation task's or a Gather task's.
+pub trait Drawn: crate::env::Env {
+    /// The env as it is now.
+    fn frame(&self) -> Image;
+    /// Simulated seconds per env step (the frame rate of one frame a step).
+    fn step_s(&self) -> f32;
+}
+
+impl Drawn for ManipulationEnv {
+    fn frame(&self) -> Image {
+        frame(self)
+    }
+
+    fn step_s(&self) -> f32 {
+        self.params.step_s
+    }
+}
+
+impl<R: crate::locomotion::Robot> Drawn for GatherEnv<R> {
+    fn frame(&self) -> Image {
+        gather_frame(self)
+    }
+
+    fn step_s(&self) -> f32 {
+        self.physics().step_s
+    }
+}
+
+/// The env of `task` as [`crate::tasks::make_env_with`] builds it, where the renderer
+/// draws it; `Ok(None)` for reach (kinematic) and for an env with repeated actions.
+pub fn drawn_env(
+    task: praxis_proto::config::Task,
+    variant: praxis_proto::config::Variant,
+    env: &praxis_proto::config::EnvConfig,
+    seed: u64,
+) -> Result<Option<Box<dyn Drawn>>, String> {
+    use crate::locomotion::{Robot, RobotVisitor, gather_env, with_robot};
+    struct Make<'a>(praxis_proto::config::Task, &'a praxis_proto::config::EnvConfig, u64);
+    impl RobotVisitor for Make<'_> {
+        type Out = Option<Box<dyn Drawn>>;
+        fn visit<R: Robot>(self) -> Self::Out {
+            gather_env::<R>(self.0, self.1, self.2).map(|env| Box::new(env) as Box<dyn Drawn>)
+        }
+    }
+    if env.repeat() > 1 {
+        return Ok(None);
+    }
+    if crate::tasks::is_manipulation(task) {
+        return Ok(Some(Box::new(ManipulationEnv::with_env(task, variant, env, seed)?)));
+    }
+    Ok(with_robot(task, Make(task, env, seed)).flatten())
+}
+
 /// One top-down frame of Gather: the arena's grid, apples (green) and bombs (red) as discs
 /// of the catch radius's outline, and the robot's bodies as capsules from above, its head or
 /// torso darker.

@@ -171,20 +171,18 @@ fn gather_sims(
     machine: &serde_json::Value,
     against_mujoco: bool,
 ) -> anyhow::Result<()> {
-    use praxis_actor::locomotion::{ant, snake};
+    struct Robot<'a>(usize, &'a serde_json::Value, bool);
+    impl praxis_actor::locomotion::RobotVisitor for Robot<'_> {
+        type Out = anyhow::Result<Vec<serde_json::Value>>;
+        fn visit<R: praxis_actor::locomotion::Robot>(self) -> Self::Out {
+            let Robot(steps, machine, against_mujoco) = self;
+            gather_sim::<R>(steps, machine)?;
+            if against_mujoco { robot_drives::<R>() } else { Ok(Vec::new()) }
+        }
+    }
     let mut drives = Vec::new();
     for &task in gathers {
-        if task == praxis_proto::config::Task::SnakeGather {
-            gather_sim::<snake::Snake>(steps, machine, |t| snake::serpentine(t).to_vec())?;
-            if against_mujoco {
-                drives.extend(robot_drives::<snake::Snake>(|t| snake::serpentine(t).to_vec(), 400)?);
-            }
-        } else {
-            gather_sim::<ant::Ant>(steps, machine, |t| ant::trot(t).to_vec())?;
-            if against_mujoco {
-                drives.extend(robot_drives::<ant::Ant>(|t| ant::trot(t).to_vec(), 1000)?);
-            }
-        }
+        drives.extend(praxis_actor::locomotion::with_robot(task, Robot(steps, machine, against_mujoco)).context("a Gather task")??);
     }
     if against_mujoco && !gathers.is_empty() {
         let robots: Vec<&str> = gathers.iter().map(|t| t.name()).collect();
@@ -199,9 +197,10 @@ const RANDOM_EPISODES: u64 = 8;
 const RANDOM_STEPS: usize = 2000;
 
 /// A Gather robot driven from its model's initial pose without noise, as
-/// `bench/mujoco_robots.py` drives MuJoCo's: its open-loop `gait` for `gait_steps`, random
+/// `bench/mujoco_robots.py` drives MuJoCo's: its open-loop gait for `R::GAIT_STEPS`, random
 /// actions, and rest. One JSON object per drive, in the script's fields.
-fn robot_drives<R: praxis_actor::locomotion::Robot>(gait: fn(u32) -> Vec<f32>, gait_steps: u32) -> anyhow::Result<Vec<serde_json::Value>> {
+fn robot_drives<R: praxis_actor::locomotion::Robot>() -> anyhow::Result<Vec<serde_json::Value>> {
+    let gait_steps = R::GAIT_STEPS;
     use praxis_actor::locomotion::gather_env;
     let env = gather_env::<R>(R::TASK, &praxis_proto::config::EnvConfig::default(), 1).context("a Gather task")?;
     let physics = *env.physics();
@@ -225,7 +224,7 @@ fn robot_drives<R: praxis_actor::locomotion::Robot>(gait: fn(u32) -> Vec<f32>, g
     };
     let task = R::TASK.name();
     let mut rows = Vec::new();
-    let (d, height, fell, us) = drive(&mut |t| gait(t), gait_steps)?;
+    let (d, height, fell, us) = drive(&mut |t| R::gait(t), gait_steps)?;
     rows.push(json!({"simulator": "praxis", "task": task, "drive": "gait", "steps": gait_steps, "dx": d[0], "dy": d[1],
                      "height": height, "fell": fell, "us_per_step": us}));
     let (mut nets, mut falls, mut times) = (Vec::new(), 0u32, Vec::new());
@@ -302,13 +301,9 @@ fn print_drives(rows: &[serde_json::Value]) {
 }
 
 /// A Gather robot's µs per env step on one core, fastest of 3: its physics under an
-/// open-loop `gait` (the snake's serpentine, the ant's trot), and the sensing (the 20 bins'
+/// open-loop gait (the snake's serpentine, the ant's trot), and the sensing (the 20 bins'
 /// readings of 16 objects) on its own.
-fn gather_sim<R: praxis_actor::locomotion::Robot>(
-    steps: usize,
-    machine: &serde_json::Value,
-    gait: fn(u32) -> Vec<f32>,
-) -> anyhow::Result<()> {
+fn gather_sim<R: praxis_actor::locomotion::Robot>(steps: usize, machine: &serde_json::Value) -> anyhow::Result<()> {
     use praxis_actor::env::Env;
     use praxis_actor::locomotion::gather_env;
     let task = R::TASK;
@@ -320,7 +315,7 @@ fn gather_sim<R: praxis_actor::locomotion::Robot>(
     for _ in 0..3 {
         let started = Instant::now();
         for t in 0..steps / 3 {
-            robot.step(&gait(t as u32))?;
+            robot.step(&R::gait(t as u32))?;
         }
         physics_us = physics_us.min(started.elapsed().as_secs_f64() * 1e6 / (steps / 3) as f64);
         let started = Instant::now();

@@ -402,6 +402,13 @@ impl Robot for Ant {
         Self::at(physics, &init_qpos(), &[0.0; 14])
     }
 
+    fn gait(t: u32) -> Vec<f32> {
+        trot(t).to_vec()
+    }
+
+    /// 10 s of trot.
+    const GAIT_STEPS: u32 = 1000;
+
     fn torso_height(&self) -> f64 {
         f64::from(self.torso_position().z)
     }

@@ -53,12 +53,33 @@ pub fn gather_env<R: Robot>(task: Task, env: &EnvConfig, seed: u64) -> Option<ga
     Some(gather::GatherEnv::with_ranges(physics, params, ranges, seed))
 }
 
+/// Something done with the robot type of a Gather task: one generic body serves both
+/// robots, and [`with_robot`] is the one place a task names its robot.
+pub trait RobotVisitor {
+    type Out;
+    fn visit<R: Robot>(self) -> Self::Out;
+}
+
+/// `visitor` run with the robot of the Gather task `task`; `None` for a task that is not
+/// Gather.
+pub fn with_robot<V: RobotVisitor>(task: Task, visitor: V) -> Option<V::Out> {
+    match task {
+        Task::SnakeGather => Some(visitor.visit::<snake::Snake>()),
+        Task::AntGather => Some(visitor.visit::<ant::Ant>()),
+        _ => None,
+    }
+}
+
 /// The env of a Gather task, whichever its robot; `None` for a task that is not Gather.
 pub fn any_gather_env(task: Task, env: &EnvConfig, seed: u64) -> Option<Box<dyn crate::env::Env>> {
-    if let Some(snake) = gather_env::<snake::Snake>(task, env, seed) {
-        return Some(Box::new(snake));
+    struct Make<'a>(Task, &'a EnvConfig, u64);
+    impl RobotVisitor for Make<'_> {
+        type Out = Option<Box<dyn crate::env::Env>>;
+        fn visit<R: Robot>(self) -> Self::Out {
+            gather_env::<R>(self.0, self.1, self.2).map(|env| Box::new(env) as Box<dyn crate::env::Env>)
+        }
     }
-    gather_env::<ant::Ant>(task, env, seed).map(|ant| Box::new(ant) as Box<dyn crate::env::Env>)
+    with_robot(task, Make(task, env, seed)).flatten()
 }
 
 /// rllab's reset noise, every robot's: qpos + N(0, 0.01²), qvel + N(0, 0.1²).
@@ -72,7 +93,7 @@ pub(super) fn check_finite(world: &rapier3d::prelude::PhysicsWorld) -> Result<()
 }
 
 /// A robot of the Gather task: what the arena needs of it.
-pub trait Robot: Sized + Send {
+pub trait Robot: Sized + Send + 'static {
     /// The Gather task it is the robot of.
     const TASK: Task;
     /// Length of [`Robot::write_proprio`]'s output: the robot's own joint and body state.
@@ -89,6 +110,11 @@ pub trait Robot: Sized + Send {
     fn initial(physics: &RobotPhysics) -> Self;
     /// Applies `action` (each in [−1, 1], clipped) for one env step.
     fn step(&mut self, action: &[f32]) -> Result<(), ActionError>;
+    /// Its open-loop gait's action at env step `t` (the snake's serpentine, the ant's
+    /// trot): what the tests, `praxis render` and `praxis bench sim` drive it by.
+    fn gait(t: u32) -> Vec<f32>;
+    /// Env steps of the gait drive `praxis bench sim --against-mujoco` measures.
+    const GAIT_STEPS: u32;
     /// The whole robot's centre of mass in the plane (rllab's torso subtree CoM).
     fn com_xy(&self) -> [f64; 2];
     /// The yaw of the head's forward axis, radians, unwrapped (rllab's `get_ori`).

@@ -280,6 +280,13 @@ impl Robot for Snake {
         Self::at(physics, [0.0; 7], [0.0; 7])
     }
 
+    fn gait(t: u32) -> Vec<f32> {
+        serpentine(t).to_vec()
+    }
+
+    /// 20 s of serpentine.
+    const GAIT_STEPS: u32 = 400;
+
     fn step(&mut self, action: &[f32]) -> Result<(), ActionError> {
         validate_action(action, JOINTS)?;
         let torques: [f32; JOINTS] = std::array::from_fn(|k| action[k].clamp(-1.0, 1.0) * MAX_TORQUE);

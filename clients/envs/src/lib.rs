@@ -8,8 +8,8 @@
 //! layout and length is checked first, and a bad one is a `ValueError` naming it.
 
 use praxis_actor::env::EpisodeEnd;
-use praxis_actor::locomotion::{Robot, ant::Ant, gather::GatherEnv, snake::Snake};
-use praxis_actor::tasks::{ManipulationEnv, is_manipulation, make_env_with};
+use praxis_actor::render::{Drawn, drawn_env};
+use praxis_actor::tasks::make_env_with;
 use praxis_proto::config::{EnvConfig, Task, Variant};
 use pyo3::buffer::PyBuffer;
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
@@ -35,67 +35,44 @@ fn end_code(end: Option<EpisodeEnd>) -> u8 {
     }
 }
 
-/// One env of a task: the concrete env where it can be drawn, the boxed one otherwise.
+/// One env of a task: drawable where Praxis's renderer draws it, plain otherwise.
 enum Inner {
-    Manipulation(Box<ManipulationEnv>),
-    Snake(Box<GatherEnv<Snake>>),
-    Ant(Box<GatherEnv<Ant>>),
-    Other(Box<dyn praxis_actor::env::Env>),
+    Drawn(Box<dyn Drawn>),
+    Plain(Box<dyn praxis_actor::env::Env>),
 }
 
 impl Inner {
     /// The env of `task` in `variant` with `[env]` overrides for the episode seed `seed`,
     /// built as the actors build it.
     fn new(spec: &Spec, seed: u64) -> Result<Self, String> {
-        use praxis_actor::locomotion::gather_env;
-        let (task, env) = (spec.task, &spec.env);
-        // Repeated actions wrap the env: only the plain ones are drawn.
-        if env.repeat() == 1 {
-            if is_manipulation(task) {
-                return Ok(Self::Manipulation(Box::new(ManipulationEnv::with_env(task, spec.variant, env, seed)?)));
-            }
-            if let Some(snake) = gather_env::<Snake>(task, env, seed) {
-                return Ok(Self::Snake(Box::new(snake)));
-            }
-            if let Some(ant) = gather_env::<Ant>(task, env, seed) {
-                return Ok(Self::Ant(Box::new(ant)));
-            }
+        match drawn_env(spec.task, spec.variant, &spec.env, seed)? {
+            Some(env) => Ok(Self::Drawn(env)),
+            None => make_env_with(spec.task, spec.variant, &spec.env, seed).map(Self::Plain),
         }
-        make_env_with(task, spec.variant, env, seed).map(Self::Other)
     }
 
     fn env(&mut self) -> &mut dyn praxis_actor::env::Env {
         match self {
-            Self::Manipulation(e) => e.as_mut(),
-            Self::Snake(e) => e.as_mut(),
-            Self::Ant(e) => e.as_mut(),
-            Self::Other(e) => e.as_mut(),
+            Self::Drawn(e) => e.as_mut(),
+            Self::Plain(e) => e.as_mut(),
         }
     }
 
     /// Simulated seconds per env step, where the env says (a drawn one does).
     fn step_s(&self) -> Option<f32> {
         match self {
-            Self::Manipulation(e) => Some(e.params.step_s),
-            Self::Snake(e) => Some(e.physics().step_s),
-            Self::Ant(e) => Some(e.physics().step_s),
-            Self::Other(_) => None,
+            Self::Drawn(e) => Some(e.step_s()),
+            Self::Plain(_) => None,
         }
     }
 
     /// A frame of the env as Praxis's renderer draws it; `None` for a task it does not.
     fn frame(&self) -> Option<praxis_actor::render::Image> {
         match self {
-            Self::Manipulation(e) => Some(praxis_actor::render::frame(e)),
-            Self::Snake(e) => Some(gather_frame(e)),
-            Self::Ant(e) => Some(gather_frame(e)),
-            Self::Other(_) => None,
+            Self::Drawn(e) => Some(e.frame()),
+            Self::Plain(_) => None,
         }
     }
-}
-
-fn gather_frame<R: Robot>(env: &GatherEnv<R>) -> praxis_actor::render::Image {
-    praxis_actor::render::gather_frame(env)
 }
 
 /// A task, its variant and its `[env]` overrides, validated as a run's are.
