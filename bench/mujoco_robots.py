@@ -176,6 +176,8 @@ class Robot:
                 fell = True
                 break
         us = (time.perf_counter() - began) * 1e6 / max(steps, 1)
+        # mj_step leaves the derived positions one timestep behind qpos: refresh them.
+        mujoco.mj_forward(self.model, data)
         return data.subtree_com[1][:2] - start, float(data.xpos[1][2]), fell, us
 
 

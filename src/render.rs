@@ -264,8 +264,9 @@ fn gather_table() -> String {
     format!(
         "\n| task | variant | obs | max_steps | step_s | substeps | mass_scale | inertia_scale | joint_damping | apples | bombs | activity_range | obs_noise | floor_friction |\n\
          |---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n{}{}\
-         \nThe Gather tasks take only these; `[env.randomize]` draws mass_scale, inertia_scale, joint_damping, \
-         floor_friction or obs_noise per episode. The snake swims ({} links) and touches nothing, so it has no \
+         \nThe Gather tasks take only these, and scaled_bodies and damped_joints (how many of the model's first bodies \
+         and joints the scales and the damping change: all by default); `[env.randomize]` draws mass_scale, \
+         inertia_scale, joint_damping, floor_friction or obs_noise per episode. The snake swims ({} links) and touches nothing, so it has no \
          friction; the ant ({} legs) walks on the floor.\n",
         row::<snake::Snake>(),
         row::<ant::Ant>(),

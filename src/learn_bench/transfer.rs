@@ -63,9 +63,9 @@ pub const PERTURBATIONS: &[&str] = &[
     "friction ×1.5",
 ];
 
-/// Table 1's changes on a Gather robot with the `[env]` it trained with (`trained`: its
-/// own mass and inertia scales, damping, and the ant's floor friction), as `pg_test.py`
-/// makes them. Its multipliers scale the first half of each MuJoCo array, the world body
+/// Table 1's changes on a Gather robot with the `[env]` it trained with, as `pg_test.py`
+/// makes them; `None` for a change a run's own `[env]` already sets the field of (its
+/// mass, inertia or damping, fixed or ranged), which a first-half change would undo. Its multipliers scale the first half of each MuJoCo array, the world body
 /// and the root's unactuated dofs included:
 ///
 /// - mass and inertia: bodies 0–2 of 6 for the snake (the world, the head and the second
@@ -84,11 +84,17 @@ fn gather_table1(task: Task, base: &praxis_proto::config::EnvConfig) -> [Option<
     let trained = |set: Option<f64>, variant: f32| set.unwrap_or(f64::from(variant));
     let snake = task == Task::SnakeGather;
     let (bodies, inertia, damping) = if snake { (2, 1.5, Snake::JOINT_DAMPING) } else { (6, 1.3, Ant::JOINT_DAMPING) };
-    let scaled = |env: EnvConfig| EnvConfig { scaled_bodies: Some(bodies), ..env };
+    // A change of the first bodies (or joints) alone would also take the rest back to the
+    // variant's values where the run set its own: no such change is made for that run.
+    let r = &base.randomize;
+    let own_bodies = base.scaled_bodies.is_some() || base.mass_scale.is_some() || base.inertia_scale.is_some();
+    let own_bodies = own_bodies || r.mass_scale.is_some() || r.inertia_scale.is_some();
+    let own_joints = base.damped_joints.is_some() || base.joint_damping.is_some() || r.joint_damping.is_some();
+    let scaled = |env: EnvConfig| (!own_bodies).then_some(EnvConfig { scaled_bodies: Some(bodies), ..env });
     [
-        Some(scaled(EnvConfig { mass_scale: Some(1.5 * trained(base.mass_scale, 1.0)), ..base.clone() })),
-        Some(EnvConfig { joint_damping: Some(1.5 * trained(base.joint_damping, damping)), damped_joints: Some(1), ..base.clone() }),
-        Some(scaled(EnvConfig { inertia_scale: Some(inertia * trained(base.inertia_scale, 1.0)), ..base.clone() })),
+        scaled(EnvConfig { mass_scale: Some(1.5), ..base.clone() }),
+        (!own_joints).then(|| EnvConfig { joint_damping: Some(1.5 * f64::from(damping)), damped_joints: Some(1), ..base.clone() }),
+        scaled(EnvConfig { inertia_scale: Some(inertia), ..base.clone() }),
         (!snake).then(|| EnvConfig { floor_friction: Some(1.5 * trained(base.floor_friction, Ant::FRICTION)), ..base.clone() }),
     ]
 }
@@ -288,12 +294,12 @@ mod tests {
         assert!(praxis_proto::config::EnvConfig { table_friction: Some(0.5), ..Default::default() }.check(Task::Reach).is_err());
         assert!(reach[5..].iter().all(Option::is_none), "{reach:?}");
         // Gather: the robot's mass, damping and inertia, and the noise; no gripper, no friction.
-        let base = praxis_proto::config::EnvConfig { mass_scale: Some(2.0), ..Default::default() };
+        let base = praxis_proto::config::EnvConfig { activity_range: Some(8.0), ..Default::default() };
         let gather = perturbed(Task::SnakeGather, &base);
         assert!(gather[..4].iter().all(Option::is_none) && gather[8].is_none(), "{gather:?}");
         let gather: Vec<_> = gather[4..8].iter().map(|e| e.clone().unwrap()).collect();
         assert_eq!(gather[0], praxis_proto::config::EnvConfig { obs_noise: Some(0.01), ..base.clone() });
-        assert_eq!(gather[1], praxis_proto::config::EnvConfig { mass_scale: Some(3.0), scaled_bodies: Some(2), ..Default::default() });
+        assert_eq!(gather[1], praxis_proto::config::EnvConfig { mass_scale: Some(1.5), scaled_bodies: Some(2), ..base.clone() });
         assert_eq!(
             gather[2],
             praxis_proto::config::EnvConfig { joint_damping: Some(0.0), damped_joints: Some(1), ..base.clone() },
@@ -303,6 +309,9 @@ mod tests {
         for env in &gather {
             env.check(Task::SnakeGather).unwrap();
         }
+        // A run that set its own mass scale gets no first-half mass or inertia change.
+        let own = perturbed(Task::SnakeGather, &praxis_proto::config::EnvConfig { mass_scale: Some(2.0), ..Default::default() });
+        assert!(own[5].is_none() && own[7].is_none() && own[6].is_some(), "{own:?}");
         // The ant: six of its 13 bodies, its first hip's damping from its own 1, inertia
         // ×1.3, and the floor's friction.
         let ant = perturbed(Task::AntGather, &praxis_proto::config::EnvConfig::default());

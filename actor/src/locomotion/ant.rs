@@ -321,7 +321,7 @@ impl Ant {
         self.body_masses().iter().sum()
     }
 
-    /// Each rigid body's mass (kg) and principal inertia: the torso (with the four fixed
+    /// Each rigid body's mass (kg): the torso (with the four fixed
     /// leg capsules), then thigh and shin per leg.
     pub fn body_masses(&self) -> [f64; 1 + JOINTS] {
         self.bodies().map(|h| f64::from(self.world.bodies[h].mass()))

@@ -2,10 +2,11 @@
 //! the actors step (`praxis_actor::tasks::make_env_with`), with no second implementation.
 //! The Gymnasium classes around it are the package's Python (`python/praxis_envs`).
 //!
-//! Arrays cross without a copy: Python allocates them (numpy, float32 and uint8, C order)
-//! and hands their buffers in; the envs read actions from and write observations, rewards
-//! and flags into that memory, with the GIL released while they step. Every buffer's type,
-//! layout and length is checked first, and a bad one is a `ValueError` naming it.
+//! Arrays cross through the buffer protocol: Python allocates them (numpy, float32 and
+//! uint8, C order) and hands their buffers in; the envs read actions from and write
+//! observations, rewards and flags into that memory (a vector env with the GIL released
+//! while its envs step). Every buffer's type, layout, length and separation from the
+//! others is checked first, and a bad one is a `ValueError` naming it.
 
 use praxis_actor::env::EpisodeEnd;
 use praxis_actor::render::{Drawn, drawn_env};
@@ -124,15 +125,52 @@ impl<T: pyo3::buffer::Element> View<T> {
         Ok(Self { buffer, len })
     }
 
-    /// The memory as a slice.
+    /// The bytes the buffer spans.
+    fn span(&self) -> std::ops::Range<usize> {
+        let start = self.buffer.buf_ptr() as usize;
+        start..start + self.len * std::mem::size_of::<T>()
+    }
+
+    /// The memory, read-only.
     ///
     /// # Safety
-    /// Nothing else may write the buffer while the slice lives (the caller holds the
-    /// buffer's export and Python does not run on it meanwhile).
-    #[allow(clippy::mut_from_ref)]
-    unsafe fn slice(&self) -> &mut [T] {
+    /// Nothing may write the buffer while the slice lives: the views of one call were
+    /// checked apart ([`apart`]), and the Python classes call one method at a time.
+    unsafe fn read(&self) -> &[T] {
         // SAFETY: the buffer was checked C-contiguous, of `len` items of `T`.
+        unsafe { std::slice::from_raw_parts(self.buffer.buf_ptr().cast::<T>(), self.len) }
+    }
+
+    /// The memory, writable (checked not read-only).
+    ///
+    /// # Safety
+    /// As [`View::read`], and nothing else may read it meanwhile.
+    #[allow(clippy::mut_from_ref)]
+    unsafe fn write(&self) -> &mut [T] {
+        // SAFETY: the buffer was checked C-contiguous, writable, of `len` items of `T`.
         unsafe { std::slice::from_raw_parts_mut(self.buffer.buf_ptr().cast::<T>(), self.len) }
+    }
+}
+
+/// Refuses buffers of one call that share memory (a view of another array passes every
+/// other check), naming them: the envs write some while they read others.
+fn apart(spans: &[(&str, std::ops::Range<usize>)]) -> PyResult<()> {
+    for (i, (a, x)) in spans.iter().enumerate() {
+        for (b, y) in &spans[i + 1..] {
+            if x.start < y.end && y.start < x.end {
+                return Err(PyValueError::new_err(format!("{a} and {b}: the same memory; pass separate arrays")));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Checks every action of a batch is finite, before any env steps (so a bad action leaves
+/// every env as it was).
+fn finite_actions(actions: &[f32], act_dim: usize) -> PyResult<()> {
+    match actions.iter().position(|v| !v.is_finite()) {
+        Some(i) => Err(PyValueError::new_err(format!("action[{}][{}] = {}: not finite", i / act_dim, i % act_dim, actions[i]))),
+        None => Ok(()),
     }
 }
 
@@ -184,8 +222,8 @@ impl Env {
         if let Some(seed) = seed {
             *inner = Inner::new(&self.spec, seed).map_err(PyValueError::new_err)?;
         }
-        // SAFETY: the GIL is held and the buffers are only read or written here.
-        inner.env().reset(unsafe { out.slice() });
+        // SAFETY: one buffer, written here only, with the GIL held.
+        inner.env().reset(unsafe { out.write() });
         Ok(())
     }
 
@@ -194,9 +232,11 @@ impl Env {
     fn step(&mut self, action: &Bound<'_, PyAny>, obs: &Bound<'_, PyAny>) -> PyResult<(f32, u8)> {
         let action = View::<f32>::get("action", action, self.spec.act_dim, false)?;
         let out = View::<f32>::get("obs", obs, self.spec.obs_dim, true)?;
-        // SAFETY: the GIL is held and the buffers are only read or written here.
-        let outcome = locked(&self.inner)?.env().step(unsafe { action.slice() }, unsafe { out.slice() });
-        let outcome = outcome.map_err(|e| PyValueError::new_err(format!("action: {e}")))?;
+        apart(&[("action", action.span()), ("obs", out.span())])?;
+        // SAFETY: the two buffers are apart, and used here only, with the GIL held.
+        let (action, out) = unsafe { (action.read(), out.write()) };
+        finite_actions(action, self.spec.act_dim)?;
+        let outcome = locked(&self.inner)?.env().step(action, out).map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
         Ok((outcome.reward, end_code(outcome.end)))
     }
 
@@ -215,6 +255,9 @@ impl Env {
 struct VecEnv {
     spec: Spec,
     stepper: Mutex<Stepper>,
+    /// Why an earlier call failed mid-way (a physics failure or a panic in some env): the
+    /// envs are then at different steps, and the vector env refuses further calls.
+    failed: Mutex<Option<String>>,
     num_envs: usize,
     threads: usize,
 }
@@ -353,6 +396,22 @@ impl Stepper {
     }
 }
 
+impl VecEnv {
+    /// Runs `job` on every env with the GIL released; a failure marks the env failed.
+    fn run(&self, py: Python<'_>, job: Job) -> PyResult<()> {
+        let mut failed = locked(&self.failed)?;
+        if let Some(why) = failed.as_ref() {
+            return Err(PyRuntimeError::new_err(format!("the vector env failed earlier ({why}); make a new one")));
+        }
+        let mut stepper = locked(&self.stepper)?;
+        let stepper = &mut *stepper;
+        py.detach(|| stepper.run(job)).map_err(|why| {
+            *failed = Some(why.clone());
+            PyRuntimeError::new_err(why)
+        })
+    }
+}
+
 #[pymethods]
 impl VecEnv {
     #[new]
@@ -377,7 +436,7 @@ impl VecEnv {
         } else {
             Stepper::Pool(shards.into_iter().map(Worker::start).collect())
         };
-        Ok(Self { spec, stepper: Mutex::new(stepper), num_envs, threads })
+        Ok(Self { spec, stepper: Mutex::new(stepper), failed: Mutex::new(None), num_envs, threads })
     }
 
     #[getter]
@@ -402,13 +461,11 @@ impl VecEnv {
         // SAFETY: the view was checked for length; each env writes its own row.
         let rows = Rows {
             actions: std::ptr::null(),
-            obs: unsafe { out.slice() }.as_mut_ptr(),
+            obs: unsafe { out.write() }.as_mut_ptr(),
             rewards: std::ptr::null_mut(),
             ends: std::ptr::null_mut(),
         };
-        let mut stepper = locked(&self.stepper)?;
-        let stepper = &mut *stepper;
-        py.detach(|| stepper.run(Job::Reset(rows, std::sync::Arc::new(seeds)))).map_err(PyValueError::new_err)
+        self.run(py, Job::Reset(rows, std::sync::Arc::new(seeds)))
     }
 
     /// One step of every env: reads `actions` (`[N, act_dim]`), writes `obs`
@@ -429,14 +486,14 @@ impl VecEnv {
         let o = View::<f32>::get("obs", obs, n * od, true)?;
         let r = View::<f32>::get("rewards", rewards, n, true)?;
         let e = View::<u8>::get("ends", ends, n, true)?;
-        // SAFETY: the views were checked for length; each thread touches its envs' rows.
+        apart(&[("actions", a.span()), ("obs", o.span()), ("rewards", r.span()), ("ends", e.span())])?;
+        // SAFETY: the views were checked for length and apart; each thread touches its
+        // envs' rows only.
         let rows = unsafe {
-            Rows { actions: a.slice().as_ptr(), obs: o.slice().as_mut_ptr(), rewards: r.slice().as_mut_ptr(), ends: e.slice().as_mut_ptr() }
+            finite_actions(a.read(), ad)?;
+            Rows { actions: a.read().as_ptr(), obs: o.write().as_mut_ptr(), rewards: r.write().as_mut_ptr(), ends: e.write().as_mut_ptr() }
         };
-        let mut stepper = locked(&self.stepper)?;
-        let stepper = &mut *stepper;
-        py.detach(|| stepper.run(Job::Step(rows)))
-            .map_err(|message| if message.contains("action") { PyValueError::new_err(message) } else { PyRuntimeError::new_err(message) })
+        self.run(py, Job::Step(rows))
     }
 }
 

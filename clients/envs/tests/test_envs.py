@@ -127,11 +127,44 @@ def test_the_vector_env_matches_gymnasiums_own_sync_vector_env_step_for_step(tas
 
 
 def test_threads_do_not_change_a_vector_envs_transitions():
-    one = praxis_envs.PraxisVectorEnv("table_cleanup", num_envs=5, threads=1)
-    many = praxis_envs.PraxisVectorEnv("table_cleanup", num_envs=5, threads=3)
+    # Episodes of 4 steps: the 10 steps cross two autoresets in every env.
+    one = praxis_envs.PraxisVectorEnv("table_cleanup", num_envs=5, threads=1, env={"max_steps": 4})
+    many = praxis_envs.PraxisVectorEnv("table_cleanup", num_envs=5, threads=3, env={"max_steps": 4})
     assert (one.threads, many.threads) == (1, 3)
-    for x, y in zip(rollout(one, 10, seed=2), rollout(many, 10, seed=2)):
-        assert np.array_equal(x, y)
+    a, b = rollout(one, 10, seed=2), rollout(many, 10, seed=2)
+    for x, y in zip(a, b):
+        assert np.array_equal(np.asarray(x), np.asarray(y))
+    assert np.asarray(a[4::6]).sum() >= 10, "every env truncated twice"
+
+
+def test_unseeded_envs_differ_from_each_other():
+    envs = praxis_envs.PraxisVectorEnv("reach", num_envs=4)
+    obs, _ = envs.reset()
+    assert len({row.tobytes() for row in obs}) == 4, "four envs, four first episodes"
+    a, _ = praxis_envs.PraxisEnv("reach").reset()
+    b, _ = praxis_envs.PraxisEnv("reach").reset()
+    assert not np.array_equal(a, b)
+
+
+def test_a_bad_batch_is_refused_before_any_env_steps():
+    envs = praxis_envs.PraxisVectorEnv("slippery_push", num_envs=3, threads=2)
+    obs, _ = envs.reset(seed=4)
+    actions = np.zeros((3, 4), np.float32)
+    actions[2, 1] = np.inf
+    with pytest.raises(ValueError, match=r"action\[2\]\[1\]"):
+        envs.step(actions)
+    again = praxis_envs.PraxisVectorEnv("slippery_push", num_envs=3, threads=2)
+    again.reset(seed=4)
+    actions[2, 1] = 0.0
+    for x, y in zip(envs.step(actions)[:4], again.step(actions)[:4]):
+        assert np.array_equal(x, y), "the refused step moved no env"
+    # Arrays that share memory are refused by name.
+    native = _native.VecEnv("reach", "source", "{}", 2, 1)
+    buffer = np.zeros(64, np.float32)
+    with pytest.raises(ValueError, match="actions and obs"):
+        native.step(buffer[:8], buffer[:24], np.zeros(2, np.float32), np.zeros(2, np.uint8))
+    with pytest.raises(ValueError, match="options"):
+        envs.reset(options={"reset_mask": np.ones(3, bool)})
 
 
 def test_make_vec_builds_the_rust_vector_env():

@@ -75,3 +75,13 @@ def test_a_policy_export_does_not_write_is_refused_by_name(tmp_path):
     cli = praxis_cli()
     out = subprocess.run([cli, "export", tmp_path, "--onnx", tmp_path / "x.onnx"], capture_output=True, text=True)
     assert out.returncode != 0 and "config" in out.stderr.lower(), out.stderr
+    # A HiPPO checkpoint: its manager and skill graphs are not written yet, and it says so.
+    run = tmp_path / "hippo"
+    subprocess.run(
+        [cli, "train", "--task", "reach", "--algo", "hippo", "--epochs", "1", "--steps-per-epoch", "512", "--actors", "1", "--run-dir", run],
+        check=True,
+        capture_output=True,
+    )
+    out = subprocess.run([cli, "export", run, "--onnx", tmp_path / "h.onnx"], capture_output=True, text=True)
+    assert out.returncode != 0 and "a hippo policy" in out.stderr, out.stderr
+    assert not (tmp_path / "h.onnx").exists()

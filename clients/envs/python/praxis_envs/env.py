@@ -53,6 +53,7 @@ class PraxisEnv(gymnasium.Env):
             raise ValueError(f"render_mode = {render_mode!r}: Praxis's renderer does not draw task {task}")
         self.task, self.variant, self.render_mode = task, variant, render_mode
         self._env = _native.Env(task, variant, env_json(env))
+        self._seeded = False
         self._obs = np.zeros(self._row["obs_dim"], np.float32)
         self._action = np.zeros(self._row["act_dim"], np.float32)
         step_s = self._env.step_s
@@ -64,7 +65,14 @@ class PraxisEnv(gymnasium.Env):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         if seed is not None and not 0 <= seed < 2**64:
             raise ValueError(f"seed = {seed}: from 0 to 2**64 - 1")
+        if options:
+            raise ValueError(f"options = {options!r}: PraxisEnv takes none")
         super().reset(seed=seed)
+        if seed is None and not self._seeded:
+            # The first episode without a seed: one from the OS's entropy (Gymnasium's
+            # np_random), so unseeded envs differ; later ones continue the env's stream.
+            seed = int(self.np_random.integers(0, 2**63))
+        self._seeded = True
         self._env.reset(self._obs, seed)
         return self._obs.copy(), {}
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import threading
 from typing import Any
 
 import gymnasium
@@ -19,6 +20,7 @@ class PraxisVectorEnv(gymnasium.vector.VectorEnv):
     envs). Observations, rewards and flags are written straight into numpy arrays this
     object owns; what a call returns is a copy, so a caller may keep it.
 
+    Envs reset without a seed before any seeded reset take seeds from the OS's entropy.
     Autoreset is Gymnasium's default, next-step: the step after one that ended an episode
     resets that env, ignores its action and returns its first observation with reward 0,
     neither terminated nor truncated, and no ``is_success`` (its ``_is_success`` False). ``reset(seed=s)`` seeds env i with episode seed
@@ -48,6 +50,8 @@ class PraxisVectorEnv(gymnasium.vector.VectorEnv):
         self._actions = np.zeros((self.num_envs, row["act_dim"]), np.float32)
         self._rewards = np.zeros(self.num_envs, np.float32)
         self._ends = np.zeros(self.num_envs, np.uint8)
+        self._seeded = False
+        self._lock = threading.Lock()
 
     @property
     def threads(self) -> int:
@@ -55,19 +59,36 @@ class PraxisVectorEnv(gymnasium.vector.VectorEnv):
         return self._envs.threads
 
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
+        if options:
+            raise ValueError(f"options = {options!r}: PraxisVectorEnv takes none (its autoreset is next-step)")
         if seed is None:
             seeds = [None] * self.num_envs
         elif isinstance(seed, int):
             seeds = [seed + i for i in range(self.num_envs)]
         else:
             seeds = list(seed)
+        if len(seeds) != self.num_envs:
+            raise ValueError(f"seed: {len(seeds)} seeds for {self.num_envs} envs")
         for s in seeds:
             if s is not None and not 0 <= s < 2**64:
                 raise ValueError(f"seed = {s}: from 0 to 2**64 - 1")
-        self._envs.reset(seeds, self._obs)
-        return self._obs.copy(), {}
+        if not self._seeded:
+            # Envs never seeded get seeds from the OS's entropy, so they differ from each
+            # other and from run to run; later unseeded resets continue each env's stream.
+            entropy = np.random.default_rng()
+            seeds = [int(entropy.integers(0, 2**63)) if s is None else s for s in seeds]
+        self._seeded = True
+        with self._lock:
+            self._envs.reset(seeds, self._obs)
+            return self._obs.copy(), {}
 
     def step(self, actions):
+        with self._lock:
+            return self._step(actions)
+
+    def _step(self, actions):
+        # Under the lock: the Rust envs read and write this object's arrays with the GIL
+        # released, so no other Python thread may touch them meanwhile.
         np.copyto(self._actions, np.asarray(actions, dtype=np.float32).reshape(self._actions.shape))
         self._envs.step(self._actions, self._obs, self._rewards, self._ends)
         ends = self._ends
