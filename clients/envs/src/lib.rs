@@ -17,6 +17,9 @@ use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use std::sync::Mutex;
 
+/// A vector env's default envs per thread.
+const ENVS_PER_THREAD: usize = 4;
+
 /// The end code of a vector env's step that reset its env (next-step autoreset).
 const AUTORESET: u8 = 5;
 
@@ -248,9 +251,9 @@ impl Env {
 }
 
 /// N envs of one task stepped together, with Gymnasium's next-step autoreset
-/// (`praxis_envs.PraxisVectorEnv` drives it). With one thread the calling thread steps
-/// them; with more, each of `threads` workers owns a contiguous shard of the envs for the
-/// vector env's life and steps it on each call (no thread is started per step).
+/// (`praxis_envs.PraxisVectorEnv` drives it). The envs are cut into `threads` contiguous
+/// shards: the calling thread steps the first, and a worker thread owns each other one
+/// for the vector env's life (no thread is started per step).
 #[pyclass(module = "praxis_envs._native")]
 struct VecEnv {
     spec: Spec,
@@ -370,29 +373,28 @@ impl Drop for Worker {
     }
 }
 
-enum Stepper {
-    Inline(Box<Shard>),
-    Pool(Vec<Worker>),
+/// The envs' shards: the first stepped by the calling thread, the others by workers
+/// (while the caller steps its own, so it never idles waiting for them).
+struct Stepper {
+    own: Shard,
+    workers: Vec<Worker>,
 }
 
 impl Stepper {
     /// Runs `job` on every env and waits for all; the first error.
     fn run(&mut self, job: Job) -> Result<(), String> {
-        match self {
-            Self::Inline(shard) => shard.run(&job),
-            Self::Pool(workers) => {
-                let stopped = || Err("a vector env worker has stopped".to_string());
-                let sent: Vec<bool> = workers.iter().map(|w| w.jobs.send(job.clone()).is_ok()).collect();
-                // Every worker that took the job is waited for, even after an error: they
-                // write the caller's arrays, which must outlive their writes.
-                let results: Vec<Result<(), String>> = workers
-                    .iter()
-                    .zip(sent)
-                    .map(|(w, sent)| if sent { w.done.recv().unwrap_or_else(|_| stopped()) } else { stopped() })
-                    .collect();
-                results.into_iter().collect()
-            }
-        }
+        let stopped = || Err("a vector env worker has stopped".to_string());
+        let sent: Vec<bool> = self.workers.iter().map(|w| w.jobs.send(job.clone()).is_ok()).collect();
+        let own = self.own.run(&job);
+        // Every worker that took the job is waited for, even after an error: they write the
+        // caller's arrays, which must outlive their writes.
+        let results: Vec<Result<(), String>> = self
+            .workers
+            .iter()
+            .zip(sent)
+            .map(|(w, sent)| if sent { w.done.recv().unwrap_or_else(|_| stopped()) } else { stopped() })
+            .collect();
+        std::iter::once(own).chain(results).collect()
     }
 }
 
@@ -422,7 +424,10 @@ impl VecEnv {
         }
         let spec = Spec::parse(task, variant, env_json)?;
         let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-        let threads = threads.unwrap_or(cores).clamp(1, num_envs);
+        // By default a thread per 4 envs, up to the cores: handing a step to another thread
+        // costs about as much as stepping a block task's env (bench gym: 2 envs on 2
+        // threads ran slower than 1 env on 1).
+        let threads = threads.unwrap_or((num_envs / ENVS_PER_THREAD).clamp(1, cores)).clamp(1, num_envs);
         let per_shard = num_envs.div_ceil(threads);
         let mut shards = Vec::new();
         for first in (0..num_envs).step_by(per_shard) {
@@ -431,11 +436,9 @@ impl VecEnv {
             shards.push(Shard { spec: spec.clone(), first, envs, pending_reset: vec![false; count] });
         }
         let threads = shards.len();
-        let stepper = if threads == 1 {
-            Stepper::Inline(Box::new(shards.pop().expect("one shard")))
-        } else {
-            Stepper::Pool(shards.into_iter().map(Worker::start).collect())
-        };
+        let mut shards = shards.into_iter();
+        let own = shards.next().expect("at least one env");
+        let stepper = Stepper { own, workers: shards.map(Worker::start).collect() };
         Ok(Self { spec, stepper: Mutex::new(stepper), failed: Mutex::new(None), num_envs, threads })
     }
 

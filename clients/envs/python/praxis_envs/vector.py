@@ -16,8 +16,8 @@ from .env import END_FAILURE, END_FINISHED, END_SUCCESS, END_TIME_LIMIT, env_jso
 
 class PraxisVectorEnv(gymnasium.vector.VectorEnv):
     """``num_envs`` envs of ``task`` stepped together by Rust threads with the GIL released
-    (``threads``: default the cores, at most ``num_envs``; at most ``_native.MAX_ENVS``
-    envs). Observations, rewards and flags are written straight into numpy arrays this
+    (``threads``: by default one per 4 envs, up to the cores; at most
+    ``_native.MAX_ENVS`` envs). Observations, rewards and flags are written straight into numpy arrays this
     object owns; what a call returns is a copy, so a caller may keep it.
 
     Envs reset without a seed before any seeded reset take seeds from the OS's entropy.
