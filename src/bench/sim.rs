@@ -250,18 +250,15 @@ fn robot_drives<R: praxis_actor::locomotion::Robot>() -> anyhow::Result<Vec<serd
 fn mujoco_drives(robots: &[&str]) -> anyhow::Result<Vec<serde_json::Value>> {
     let python = crate::learn_bench::bench_python(&["mujoco", "numpy"])?;
     let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("bench/mujoco_robots.py");
-    let out = std::process::Command::new(&python)
-        .arg(&script)
-        .args(["--robots", &robots.join(","), "--random-steps", &RANDOM_STEPS.to_string(), "--seeds", &RANDOM_EPISODES.to_string()])
-        .output()
-        .with_context(|| format!("{}", script.display()))?;
-    if !out.status.success() {
-        bail!("{} failed ({}): {}", script.display(), out.status, String::from_utf8_lossy(&out.stderr));
-    }
-    String::from_utf8_lossy(&out.stdout)
-        .lines()
-        .map(|line| serde_json::from_str(line).with_context(|| format!("{} printed {line:?}", script.display())))
-        .collect()
+    let args = [
+        "--robots".to_string(),
+        robots.join(","),
+        "--random-steps".into(),
+        RANDOM_STEPS.to_string(),
+        "--seeds".into(),
+        RANDOM_EPISODES.to_string(),
+    ];
+    crate::learn_bench::script_json_lines(&python, &script, &args)
 }
 
 /// The drives side by side: one row per robot, drive and simulator, then the JSON lines.

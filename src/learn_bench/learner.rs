@@ -265,6 +265,19 @@ pub(crate) fn bench_venv_python(name: &str, packages: &[(&str, &str)]) -> anyhow
     Ok(python)
 }
 
+/// Runs a benchmark's peer script with `python` and `args`: the JSON object of each line it
+/// prints; its failure, with its stderr, is an error.
+pub(crate) fn script_json_lines(python: &Path, script: &Path, args: &[String]) -> anyhow::Result<Vec<serde_json::Value>> {
+    let out = std::process::Command::new(python).arg(script).args(args).output().with_context(|| script.display().to_string())?;
+    if !out.status.success() {
+        bail!("{} failed ({}): {}", script.display(), out.status, String::from_utf8_lossy(&out.stderr));
+    }
+    String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .map(|line| serde_json::from_str(line).with_context(|| format!("{} printed {line:?}", script.display())))
+        .collect()
+}
+
 /// Runs `bench/torch_reference.py` on the shapes of the Praxis phases; samples/s by its
 /// phase name (`flat`, `residual`, `rnd`).
 fn torch_reference(shapes: &TorchShapes<'_>, threads: usize, repeats: usize) -> anyhow::Result<BTreeMap<String, f64>> {
@@ -291,13 +304,8 @@ fn torch_reference(shapes: &TorchShapes<'_>, threads: usize, repeats: usize) -> 
     .into_iter()
     .flat_map(|(flag, value)| [flag.to_string(), value])
     .collect();
-    let out = std::process::Command::new(&python).arg(&script).args(&args).output().with_context(|| format!("{}", script.display()))?;
-    if !out.status.success() {
-        bail!("{} failed ({}): {}", script.display(), out.status, String::from_utf8_lossy(&out.stderr));
-    }
     let mut rates = BTreeMap::new();
-    for line in String::from_utf8_lossy(&out.stdout).lines() {
-        let row: serde_json::Value = serde_json::from_str(line).with_context(|| format!("torch reference printed {line:?}"))?;
+    for row in script_json_lines(&python, &script, &args)? {
         if let (Some(phase), Some(rate)) = (row["phase"].as_str(), row["samples_per_s"].as_f64()) {
             rates.insert(phase.to_string(), rate);
         }

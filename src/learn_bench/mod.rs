@@ -25,7 +25,7 @@ mod table;
 mod transfer;
 
 pub use learner::{LearnerBenchArgs, learner_bench};
-pub(crate) use learner::{bench_python, bench_venv_python};
+pub(crate) use learner::{bench_python, bench_venv_python, script_json_lines};
 pub use probe::{ProbeArgs, probe_rnd};
 pub use table::{TableArgs, table};
 pub use transfer::{TransferArgs, transfer};

@@ -63,6 +63,11 @@ pub const PERTURBATIONS: &[&str] = &[
     "friction ×1.5",
 ];
 
+/// The value a run trained with: its own `[env]` setting, else the variant's.
+fn trained(set: Option<f64>, variant: f32) -> f64 {
+    set.unwrap_or(f64::from(variant))
+}
+
 /// Table 1's changes on a Gather robot with the `[env]` it trained with, as `pg_test.py`
 /// makes them; `None` for a change a run's own `[env]` already sets the field of (its
 /// mass, inertia or damping, fixed or ranged), which a first-half change would undo. Its multipliers scale the first half of each MuJoCo array, the world body
@@ -81,7 +86,6 @@ pub const PERTURBATIONS: &[&str] = &[
 fn gather_table1(task: Task, base: &praxis_proto::config::EnvConfig) -> [Option<praxis_proto::config::EnvConfig>; 4] {
     use praxis_actor::locomotion::{Robot, ant::Ant, snake::Snake};
     use praxis_proto::config::EnvConfig;
-    let trained = |set: Option<f64>, variant: f32| set.unwrap_or(f64::from(variant));
     let snake = task == Task::SnakeGather;
     let (bodies, inertia, damping) = if snake { (2, 1.5, Snake::JOINT_DAMPING) } else { (6, 1.3, Ant::JOINT_DAMPING) };
     // A change of the first bodies (or joints) alone would also take the rest back to the
@@ -106,7 +110,6 @@ fn gather_table1(task: Task, base: &praxis_proto::config::EnvConfig) -> [Option<
 /// joints).
 pub fn perturbed(task: Task, base: &praxis_proto::config::EnvConfig) -> Vec<Option<praxis_proto::config::EnvConfig>> {
     use praxis_proto::config::EnvConfig;
-    let trained = |set: Option<f64>, variant: f32| set.unwrap_or(f64::from(variant));
     if task.info().reward == praxis_proto::registry::Reward::Gather {
         let mut changed = vec![None, None, None, None];
         changed.push(Some(EnvConfig { obs_noise: Some(trained(base.obs_noise, 0.0) + 0.01), ..base.clone() }));
