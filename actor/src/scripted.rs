@@ -442,13 +442,21 @@ mod tests {
     use crate::tasks::Variant;
 
     #[test]
-    fn scripted_controllers_solve_the_source_tasks_and_do_worse_downstream() {
+    fn scripted_controllers_solve_the_source_tasks_and_do_worse_on_each_shift_but_the_papers_pyramid() {
         for kind in crate::tasks::manipulation_tasks() {
             let source = success_rate(kind, Variant::Source, 1, 100).unwrap();
-            let downstream = success_rate(kind, Variant::Downstream, 1, 100).unwrap();
-            println!("{}: source {source:.2}, downstream {downstream:.2}", kind.name());
-            assert!(source >= 0.9, "{}: the scripted controller should succeed in ≥ 90 % of source episodes, got {source}", kind.name());
-            assert!(downstream < source - 0.1, "{}: downstream should be measurably harder: {downstream} vs {source}", kind.name());
+            assert!(source >= 0.9, "{kind}: the scripted controller should succeed in ≥ 90 % of source episodes, got {source}");
+            for variant in [Variant::Downstream, Variant::Paper] {
+                let shifted = success_rate(kind, variant, 1, 100).unwrap();
+                println!("{kind}: source {source:.2}, {variant} {shifted:.2}");
+                if (kind, variant) == (Task::PyramidStack, Variant::Paper) {
+                    // The paper's only change raises the ceiling, which the expert never
+                    // reaches: its episodes are the source's, step for step.
+                    assert_eq!(shifted, source, "{kind} {variant}");
+                } else {
+                    assert!(shifted < source - 0.1, "{kind} {variant} should be measurably harder: {shifted} vs {source}");
+                }
+            }
         }
     }
 

@@ -63,14 +63,14 @@ pub fn settings(spec: &RunSpec, runs_root: &Path, errors: &mut Vec<FieldError>) 
     let variant = parse_name("variant", &spec.variant, errors).or(preset.map(|p| p.variant));
     // A name left empty defaults by the others: a task's algo is the main job's where it
     // has demonstrations, an algo that needs skills runs on the main job's task, and a
-    // hierarchical algo on the downstream variant where the task has one.
+    // hierarchical algo on the paper's shifted variant where the task has one.
     let (task, algo) = match (task, algo) {
         (Some(task), algo) => (task, algo.unwrap_or_else(|| Algo::default_for(task))),
         (None, Some(algo)) if needs_skills_of(algo, spec) => (MAIN_JOB.task, algo),
         (None, algo) => (defaults::TASK, algo.unwrap_or(defaults::ALGO)),
     };
-    let variant = variant.unwrap_or(if algo.is_hierarchical() && task.variants().contains(&Variant::Downstream) {
-        Variant::Downstream
+    let variant = variant.unwrap_or(if algo.is_hierarchical() && task.variants().contains(&Variant::Paper) {
+        Variant::Paper
     } else {
         defaults::VARIANT
     });
@@ -422,7 +422,7 @@ mod tests {
             assert!(errors.is_empty(), "{errors:?}");
             (config.task, config.variant, config.algo, config.epochs)
         };
-        let main = (Task::SlipperyPush, Variant::Downstream, Algo::Dsr, MAIN_JOB.epochs);
+        let main = (Task::SlipperyPush, Variant::Paper, Algo::Dsr, MAIN_JOB.epochs);
         assert_eq!(settings(RunSpec { preset: "main_job".into(), ..Default::default() }), main);
         assert_eq!(settings(RunSpec { algo: "dsr".into(), ..Default::default() }), (main.0, main.1, main.2, defaults::EPOCHS));
         assert_eq!(settings(RunSpec { task: "table_cleanup".into(), ..Default::default() }).2, Algo::Dsr);

@@ -90,11 +90,23 @@ names! {
 }
 
 names! {
-    /// Task variants: where demonstrations come from, and the physically modified one
-    /// skills must be refined on.
+    /// Task variants: where demonstrations come from, and the physically modified ones
+    /// skills must be refined on (docs/tasks.md).
     pub enum Variant("variant") {
         Source = "source",
+        /// Praxis's shift: the DSR paper's change with Praxis's extras (pyramid_stack's
+        /// 40 Hz control, slippery_push's at-rest test); the fresh-seed records ran it.
         Downstream = "downstream",
+        /// The DSR paper's shift (its Appendix D.2, and ReSkill's code where that is more
+        /// precise), and nothing else.
+        Paper = "paper",
+    }
+}
+
+impl Variant {
+    /// Whether this is one of the physically modified variants.
+    pub fn shifted(self) -> bool {
+        self != Variant::Source
     }
 }
 
@@ -611,16 +623,16 @@ pub struct Preset {
     pub doc: &'static str,
 }
 
-/// The main job: DSR refining the block skills on the downstream slippery_push for
+/// The main job: DSR refining the block skills on the paper's slippery_push for
 /// 2 048 000 env steps (500 epochs of 4096), which leave every seed measured room above
 /// 80 % (docs/defaults.md).
 pub const MAIN_JOB: Preset = Preset {
     name: "main_job",
     task: Task::SlipperyPush,
-    variant: Variant::Downstream,
+    variant: Variant::Paper,
     algo: Algo::Dsr,
     epochs: 500,
-    doc: "DSR on the downstream slippery_push, 500 epochs: what `praxis train` runs with no task, algo or preset",
+    doc: "DSR on the paper's slippery_push, 500 epochs: what `praxis train` runs with no task, algo or preset",
 };
 
 /// Every preset.

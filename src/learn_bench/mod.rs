@@ -37,7 +37,9 @@ pub struct LearnArgs {
     /// Comma-separated tasks, or `all`: every task with demonstrations and the variant.
     #[arg(long, default_value = "slippery_push", value_delimiter = ',')]
     pub task: Vec<String>,
-    #[arg(long, default_value = "downstream")]
+    /// The variant the arms train on: the DSR paper's shift by default; `downstream` is
+    /// the shift the fresh-seed records ran, `source` where the demonstrations come from.
+    #[arg(long, default_value = "paper")]
     pub variant: Variant,
     /// Comma-separated arms: an algo, or an arm with overrides of its own
     /// (`hippo+hippo.latents=0`), or an alias (`hippo_fixed_p` = hippo with a fixed period

@@ -206,6 +206,21 @@ fn downstream_slippery_push_dsr_reproduces_its_recorded_metrics() {
     );
 }
 
+/// The paper's slippery_push changes what Praxis's downstream one changes (docs/tasks.md),
+/// so the main job, which now runs it, trains number for number as the dsr golden run.
+#[test]
+fn the_papers_slippery_push_trains_bit_for_bit_as_the_downstream_one() {
+    if std::env::var_os("PRAXIS_BLESS").is_some() {
+        return; // a comparison of two variants, not a fixture
+    }
+    let args = |variant| skill_run_args("slippery_push", variant, "dsr");
+    let paper = train("slippery_push-paper-dsr", &args("paper").iter().map(String::as_str).collect::<Vec<_>>());
+    let test = "the_papers_slippery_push_trains_bit_for_bit_as_the_downstream_one";
+    let downstream = recorded(test, "slippery_push-downstream-dsr")
+        .unwrap_or_else(|| train("slippery_push-downstream-dsr", &args("downstream").iter().map(String::as_str).collect::<Vec<_>>()));
+    assert!(paper == downstream, "paper and downstream slippery_push differ ({})", first_difference(&downstream, &paper));
+}
+
 /// The dsr golden run killed after its first checkpoint (SIGKILL of `praxis train`: its
 /// coordinator dies, the learner and the actors get SIGTERM) and continued with `praxis
 /// resume`: the resumed actors rebuild their envs' episodes in progress — the skill-based

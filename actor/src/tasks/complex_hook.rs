@@ -1,5 +1,6 @@
-//! complex_hook (docs/tasks.md): pull an object out of reach to a goal with a hook. Downstream:
-//! objects of unseen shapes and rigid obstacles scattered over the sweep area.
+//! complex_hook (docs/tasks.md): pull an object out of reach to a goal with a hook. Downstream
+//! and paper (the same change): objects of unseen shapes and rigid obstacles scattered over
+//! the sweep area.
 
 use rapier3d::prelude::*;
 
@@ -23,7 +24,7 @@ fn build(env: &mut ManipulationEnv, world: &mut PhysicsWorld, graspables: &mut V
     let p = env.params;
     let shape = match env.variant {
         Variant::Source => ObjectShape::Cube,
-        Variant::Downstream => ObjectShape::UNSEEN[(env.rng.next_u64() % 4) as usize],
+        Variant::Downstream | Variant::Paper => ObjectShape::UNSEEN[(env.rng.next_u64() % 4) as usize],
     };
     env.object_shape = shape;
     let object = Vector::new(env.uniform(0.33, 0.40), env.uniform(-0.08, 0.08), 0.0);
@@ -47,7 +48,7 @@ fn build(env: &mut ManipulationEnv, world: &mut PhysicsWorld, graspables: &mut V
         region: GraspRegion { centre: Vector::new(-0.05, 0.0, 0.0), half: Vector::new(0.09, 0.01, 0.015) },
         grip_half: HOOK_HANDLE_HALF,
     });
-    if env.variant == Variant::Downstream {
+    if env.variant.shifted() {
         // Rigid obstacles scattered over the sweep area, off the straight pull line.
         for _ in 0..3 {
             let side = if env.rng.next_u64().is_multiple_of(2) { 1.0 } else { -1.0 };

@@ -1,5 +1,6 @@
-//! pyramid_stack (docs/tasks.md): stack the small cube on the big one. Downstream: a raised
-//! ceiling and a 40 Hz control rate, so the same command moves the gripper 5/8 as far.
+//! pyramid_stack (docs/tasks.md): stack the small cube on the big one. Paper: a raised
+//! ceiling, the gripper reaching higher (the DSR paper's only change). Downstream adds a
+//! 40 Hz control rate, so the same command moves the gripper 5/8 as far.
 
 use rapier3d::prelude::*;
 
@@ -9,12 +10,16 @@ use crate::robot::Graspable;
 /// Half-size of pyramid_stack's big cube.
 pub const BIG_CUBE_HALF: f32 = 0.035;
 
+/// The raised ceiling of pyramid_stack's shifted variants, m above the table (source 0.30).
+pub const PAPER_CEILING: f32 = 0.45;
+
 pub(super) const SCENE: Scene = Scene { task: Task::PyramidStack, params, build, success };
 
 fn params(base: Params, variant: Variant) -> Params {
     match variant {
         Variant::Source => base,
-        Variant::Downstream => Params { step_s: 0.025, substeps: 2, workspace_max: Vector::new(0.25, 0.25, 0.45), ..base },
+        Variant::Downstream => Params { step_s: 0.025, substeps: 2, workspace_max: Vector::new(0.25, 0.25, PAPER_CEILING), ..base },
+        Variant::Paper => Params { workspace_max: Vector::new(0.25, 0.25, PAPER_CEILING), ..base },
     }
 }
 

@@ -1,5 +1,7 @@
 //! table_cleanup (docs/tasks.md): pick a cube up and put it down at a goal on the table.
-//! Downstream: the goal is inside a tray of four outward-tilted walls.
+//! Downstream and paper (the same change): the goal is inside a tray of four outward-tilted
+//! walls, and success is the cube resting on the tray's floor, as ReSkill's reward
+//! (`cleanup_1block` in its `fetch_stack_env.py`) counts a block on its tray.
 
 use rapier3d::prelude::*;
 
@@ -23,7 +25,7 @@ fn build(env: &mut ManipulationEnv, world: &mut PhysicsWorld, graspables: &mut V
     let goal = env.table_point(0.15, 0.15, &[cube], 0.15);
     env.place_cube(world, graspables, cube);
     env.goal = goal + Vector::Z * env.params.object_half;
-    if env.variant == Variant::Downstream {
+    if env.variant.shifted() {
         add_tray(world, goal);
     }
 }
@@ -34,7 +36,7 @@ fn success(env: &ManipulationEnv) -> bool {
     let half = env.params.object_half;
     match env.variant {
         Variant::Source => (object.truncate() - env.goal.truncate()).length() < 0.03 && object.z < half + 0.01 && released,
-        Variant::Downstream => {
+        Variant::Downstream | Variant::Paper => {
             let inside = (object.x - env.goal.x).abs() < TRAY_INNER_HALF - 0.01 && (object.y - env.goal.y).abs() < TRAY_INNER_HALF - 0.01;
             inside && object.z < half + 0.015 && released
         }

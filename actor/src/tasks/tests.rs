@@ -359,3 +359,94 @@ fn an_action_repeated_k_times_is_k_steps_of_the_plain_env() {
     assert_eq!(repeated.reward_range(Task::SnakeGather), (-100.0, 80.0));
     assert_eq!(repeated.reward_range(Task::SlipperyPush), (0.0, 1.0));
 }
+
+/// A parameter that differs: its name, and its value in each set.
+type Change = (&'static str, String, String);
+
+/// The fields in which two parameter sets differ.
+fn changed(a: &Params, b: &Params) -> Vec<Change> {
+    let fields: [Change; 12] = [
+        ("step_s", a.step_s.to_string(), b.step_s.to_string()),
+        ("substeps", a.substeps.to_string(), b.substeps.to_string()),
+        ("max_speed", a.max_speed.to_string(), b.max_speed.to_string()),
+        ("workspace_min", format!("{:?}", a.workspace_min), format!("{:?}", b.workspace_min)),
+        ("workspace_max", format!("{:?}", a.workspace_max), format!("{:?}", b.workspace_max)),
+        ("max_steps", a.max_steps.to_string(), b.max_steps.to_string()),
+        ("table_friction", a.table_friction.to_string(), b.table_friction.to_string()),
+        ("object_friction", a.object_friction.to_string(), b.object_friction.to_string()),
+        ("object_density", a.object_density.to_string(), b.object_density.to_string()),
+        ("object_half", a.object_half.to_string(), b.object_half.to_string()),
+        ("fingers_locked", a.fingers_locked.to_string(), b.fingers_locked.to_string()),
+        ("obs_noise", a.obs_noise.to_string(), b.obs_noise.to_string()),
+    ];
+    // Every field is listed: the struct literal fails to build when one is added.
+    let Params {
+        step_s: _,
+        substeps: _,
+        max_speed: _,
+        workspace_min: _,
+        workspace_max: _,
+        max_steps: _,
+        table_friction: _,
+        object_friction: _,
+        object_density: _,
+        object_half: _,
+        fingers_locked: _,
+        obs_noise: _,
+    } = a;
+    fields.into_iter().filter(|(_, x, y)| x != y).collect()
+}
+
+/// Fixed bodies of a scene besides the table: a tray's walls, the hook task's obstacles.
+fn fixtures(task: Task, variant: Variant, seed: u64) -> usize {
+    let env = ManipulationEnv::new(task, variant, seed).unwrap();
+    let roles = env.roles();
+    env.world().bodies.iter().filter(|(handle, body)| body.is_fixed() && roles(*handle) == Role::Fixture).count()
+}
+
+#[test]
+fn each_papers_variant_changes_exactly_what_the_dsr_paper_changes() {
+    let own = |v: f32| v.to_string();
+    let expected: [(Task, Vec<Change>); 4] = [
+        // Lower friction, and ReSkill's locked gripper.
+        (
+            Task::SlipperyPush,
+            vec![
+                ("table_friction", own(1.0), own(0.25)),
+                ("object_friction", own(1.0), own(0.25)),
+                ("fingers_locked", "false".into(), "true".into()),
+            ],
+        ),
+        // The tray is a fixture of the scene; no parameter changes.
+        (Task::TableCleanup, vec![]),
+        // The gripper reaches higher, and nothing else.
+        (
+            Task::PyramidStack,
+            vec![("workspace_max", format!("{:?}", Vector::new(0.25, 0.25, 0.30)), format!("{:?}", Vector::new(0.25, 0.25, 0.45)))],
+        ),
+        // Unseen objects and obstacles are the scene's; no parameter changes.
+        (Task::ComplexHook, vec![]),
+    ];
+    for (task, fields) in expected {
+        let source = Params::of_task(task, Variant::Source).unwrap();
+        let paper = Params::of_task(task, Variant::Paper).unwrap();
+        assert_eq!(changed(&source, &paper), fields, "{task}");
+    }
+    // The scene's changes: four tray walls, three obstacles and an unseen object.
+    for seed in 0..5 {
+        assert_eq!((fixtures(Task::TableCleanup, Variant::Source, seed), fixtures(Task::TableCleanup, Variant::Paper, seed)), (0, 4));
+        assert_eq!((fixtures(Task::ComplexHook, Variant::Source, seed), fixtures(Task::ComplexHook, Variant::Paper, seed)), (0, 3));
+        assert_eq!(fixtures(Task::PyramidStack, Variant::Paper, seed), 0);
+        assert_eq!(fixtures(Task::SlipperyPush, Variant::Paper, seed), 0);
+    }
+    let shape = |variant| ManipulationEnv::new(Task::ComplexHook, variant, 3).unwrap().object_shape;
+    assert_ne!(shape(Variant::Paper), super::complex_hook::ObjectShape::Cube);
+    assert_eq!(shape(Variant::Source), super::complex_hook::ObjectShape::Cube);
+    // Praxis's own shift differs from the paper's only in pyramid_stack's 40 Hz control.
+    for task in manipulation_tasks() {
+        let paper = Params::of_task(task, Variant::Paper).unwrap();
+        let downstream = Params::of_task(task, Variant::Downstream).unwrap();
+        let extra: Vec<&str> = changed(&paper, &downstream).into_iter().map(|(name, ..)| name).collect();
+        assert_eq!(extra, if task == Task::PyramidStack { vec!["step_s"] } else { vec![] }, "{task}");
+    }
+}
