@@ -34,11 +34,10 @@ pub struct PretrainArgs {
     /// with the skills as the policy (z from the prior every H steps), labels the visited
     /// states with the scripted controller's action and trains the VAE and the prior 750
     /// more steps on the demonstrations' and all visited windows. One resolution only.
-    /// Default: the dataset's ([`default_skill_dagger_rounds`]): 4 for hook, 0 for block
-    /// (`praxis train` and `praxis bench` make pyramid_stack's skills with 4,
-    /// [`task_skill_dagger_rounds`]).
-    #[arg(long)]
-    pub skill_dagger_rounds: Option<u32>,
+    /// An interactive expert the paper does not have: `praxis bench learn`'s labelled
+    /// arms `<algo>_skill_dagger` use [`LABELLED_SKILL_DAGGER_ROUNDS`].
+    #[arg(long, default_value_t = 0)]
+    pub skill_dagger_rounds: u32,
     /// Skill horizon H.
     #[arg(long, default_value_t = 10)]
     pub horizon: usize,
@@ -63,7 +62,7 @@ impl PretrainArgs {
             steps: 3000,
             bc_steps: 1500,
             dagger_rounds: 4,
-            skill_dagger_rounds: None,
+            skill_dagger_rounds: 0,
             horizon: 10,
             horizons: None,
             latent: 4,
@@ -80,14 +79,11 @@ impl PretrainArgs {
         }
     }
 
-    /// The defaults for the skills of `task` (of its dataset, with the task's skills' DAgger
-    /// rounds, [`task_skill_dagger_rounds`]) at `horizons`.
+    /// The defaults for the skills of `task` (of its dataset, from its demonstrations
+    /// alone) at `horizons`.
     pub fn for_task(task: Task, horizons: &[usize]) -> anyhow::Result<Self> {
         let dataset = task.info().dataset.with_context(|| format!("task {task} has no demonstrations"))?;
-        let base = Self::with_horizons(dataset, horizons);
-        // Multi-resolution skills train on the demonstrations only (`run` refuses the rounds).
-        let skill_dagger_rounds = if base.multires().is_some() { None } else { task_skill_dagger_rounds(task) };
-        Ok(Self { skill_dagger_rounds, ..base })
+        Ok(Self::with_horizons(dataset, horizons))
     }
 
     /// The horizons of a multi-resolution pretraining, if it is one.
@@ -106,12 +102,7 @@ impl PretrainArgs {
             steps: self.steps,
             bc_steps: self.bc_steps,
             dagger_rounds: self.dagger_rounds,
-            // Multi-resolution skills train on the demonstrations only (`run` refuses the flag).
-            skill_dagger_rounds: if self.multires().is_some() {
-                0
-            } else {
-                self.skill_dagger_rounds.unwrap_or(default_skill_dagger_rounds(self.demos.dataset))
-            },
+            skill_dagger_rounds: self.skill_dagger_rounds,
             seed: self.demos.seed,
             ..PretrainConfig::default()
         }
@@ -122,28 +113,10 @@ impl PretrainArgs {
 /// default skills root.
 pub const CACHE_DIR: &str = ".praxis-cache";
 
-/// The skills' DAgger rounds `praxis pretrain` runs on `dataset` unless told otherwise
-/// (`praxis_learner::skills::skill_dagger`): 4 on hook, where they make the skills a usable
-/// start; none on block, where they are mixed and double the main job's pretraining
-/// (docs/defaults.md has the measurements).
-pub fn default_skill_dagger_rounds(dataset: Dataset) -> u32 {
-    match dataset {
-        Dataset::Hook => 4,
-        Dataset::Block => 0,
-    }
-}
-
-/// The skills' DAgger rounds of the skills made for `task` (by `praxis train`, `praxis
-/// bench` and every other command that makes a task's skills itself): its dataset's
-/// [`default_skill_dagger_rounds`], but 4 for pyramid_stack, whose skills trained on the
-/// demonstrations alone drop the small cube beside the big one (docs/defaults.md).
-pub fn task_skill_dagger_rounds(task: Task) -> Option<u32> {
-    let dataset = task.info().dataset?;
-    Some(match task {
-        Task::PyramidStack => 4,
-        _ => default_skill_dagger_rounds(dataset),
-    })
-}
+/// The skills' DAgger rounds of the labelled arms that get the scripted controller as an
+/// interactive expert (`praxis bench learn`'s `<algo>_skill_dagger`): the rounds that make
+/// the hook and pyramid_stack skills a usable start (docs/defaults.md).
+pub const LABELLED_SKILL_DAGGER_ROUNDS: u32 = 4;
 
 /// The horizons of the multi-resolution skills `praxis pretrain` makes for the
 /// multi-resolution algos unless told otherwise (docs/algorithms.md, multi-resolution skills).
@@ -158,15 +131,16 @@ pub fn default_horizons(algo: Algo) -> Vec<usize> {
 /// The skills file for `task`: `given`, or the one `praxis pretrain` makes (or reuses) with
 /// its defaults from the task's dataset for `algo`'s horizons.
 pub fn skills_for(task: Task, given: Option<&Path>, algo: Algo) -> anyhow::Result<String> {
-    skills_with_horizons(task, given, &default_horizons(algo))
+    skills_with_horizons(task, given, &default_horizons(algo), 0)
 }
 
-/// As [`skills_for`], for skills of `horizons`.
-pub fn skills_with_horizons(task: Task, given: Option<&Path>, horizons: &[usize]) -> anyhow::Result<String> {
+/// As [`skills_for`], for skills of `horizons`, with `skill_dagger_rounds` of the skills'
+/// DAgger where they are made here.
+pub fn skills_with_horizons(task: Task, given: Option<&Path>, horizons: &[usize], skill_dagger_rounds: u32) -> anyhow::Result<String> {
     if let Some(path) = given {
         return Ok(std::path::absolute(path)?.display().to_string());
     }
-    Ok(run(&PretrainArgs::for_task(task, horizons)?)?.display().to_string())
+    Ok(run(&PretrainArgs { skill_dagger_rounds, ..PretrainArgs::for_task(task, horizons)? })?.display().to_string())
 }
 
 /// Part of the cache key: bumped whenever pretraining computes other numbers from the same
@@ -242,13 +216,12 @@ fn check(args: &PretrainArgs) -> anyhow::Result<()> {
     if args.dagger_rounds > 64 {
         bail!("--dagger-rounds {}: must be in 0..=64", args.dagger_rounds);
     }
-    if let Some(rounds) = args.skill_dagger_rounds {
-        if rounds > 64 {
-            bail!("--skill-dagger-rounds {rounds}: must be in 0..=64");
-        }
-        if rounds > 0 && args.multires().is_some() {
-            bail!("--skill-dagger-rounds {rounds}: the skills' DAgger is built for one resolution, not --horizons {:?}", args.horizons);
-        }
+    let rounds = args.skill_dagger_rounds;
+    if rounds > 64 {
+        bail!("--skill-dagger-rounds {rounds}: must be in 0..=64");
+    }
+    if rounds > 0 && args.multires().is_some() {
+        bail!("--skill-dagger-rounds {rounds}: the skills' DAgger is built for one resolution, not --horizons {:?}", args.horizons);
     }
     if !(args.beta.is_finite() && args.beta >= 0.0) {
         bail!("--beta {}: must be a finite number ≥ 0", args.beta);
@@ -314,25 +287,16 @@ mod tests {
     use super::*;
 
     #[test]
-    fn the_skills_made_for_pyramid_stack_run_the_skills_dagger_and_the_other_block_tasks_keep_the_datasets_skills() {
-        let rounds = |task: Task, horizons: &[usize]| PretrainArgs::for_task(task, horizons).unwrap().config().skill_dagger_rounds;
-        assert_eq!(rounds(Task::PyramidStack, &[10]), 4);
-        assert_eq!(rounds(Task::ComplexHook, &[10]), 4);
-        assert_eq!(rounds(Task::SlipperyPush, &[10]), 0);
-        assert_eq!(rounds(Task::TableCleanup, &[10]), 0);
-        // Multi-resolution skills train on the demonstrations only, for every task.
-        assert_eq!(rounds(Task::PyramidStack, &MULTIRES_HORIZONS), 0);
+    fn the_skills_made_for_a_task_come_from_its_datasets_demonstrations_alone() {
         // The same settings as `praxis pretrain --dataset D`, so the same cache entry: the main
-        // job's skills are not made again, and the hook skills are the ones measured.
-        for (task, dataset) in
-            [(Task::SlipperyPush, Dataset::Block), (Task::TableCleanup, Dataset::Block), (Task::ComplexHook, Dataset::Hook)]
-        {
+        // job's skills are not made again.
+        for task in [Task::SlipperyPush, Task::TableCleanup, Task::PyramidStack, Task::ComplexHook] {
             let made = PretrainArgs::for_task(task, &[10]).unwrap().config();
+            assert_eq!(made.skill_dagger_rounds, 0, "{task}");
+            let dataset = task.info().dataset.unwrap();
             assert_eq!(format!("{made:?}"), format!("{:?}", PretrainArgs::defaults(dataset).config()), "{task}");
         }
-        // As `praxis pretrain --dataset block --skill-dagger-rounds 4`.
-        let by_hand = PretrainArgs { skill_dagger_rounds: Some(4), ..PretrainArgs::defaults(Dataset::Block) };
-        assert_eq!(format!("{:?}", PretrainArgs::for_task(Task::PyramidStack, &[10]).unwrap().config()), format!("{:?}", by_hand.config()));
+        assert_eq!(PretrainArgs::for_task(Task::PyramidStack, &MULTIRES_HORIZONS).unwrap().config().skill_dagger_rounds, 0);
         let reach = PretrainArgs::for_task(Task::Reach, &[10]).unwrap_err().to_string();
         assert!(reach.contains("reach has no demonstrations"), "{reach}");
     }

@@ -158,8 +158,10 @@ impl LearnArgs {
 /// One arm of a benchmark: an algo and spec overrides of its own, named by how it was
 /// written. `algo[+key=value…]`, or a named variant of the registry
 /// (`praxis_proto::registry::NAMED_VARIANTS`: `hippo_fixed_p`, the HiPPO paper's p = 10
-/// ablation; `hippo_adapt`; `hippo_adapt_fixed_p`), or `@<spec file>[+key=value…]`: the
-/// file's spec (its algo and settings), named by the file's stem.
+/// ablation; `hippo_adapt`; `hippo_adapt_fixed_p`), or `<algo>_h<N>` (skills of horizon N),
+/// or `<algo>_skill_dagger` (skills refined by the scripted controller as an interactive
+/// expert, which the paper's arms do not have), or `@<spec file>[+key=value…]`: the file's
+/// spec (its algo and settings), named by the file's stem.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Arm {
     pub label: String,
@@ -168,6 +170,9 @@ pub struct Arm {
     /// The horizons of its skills (`<algo>_h<N>`: one of N steps); `None` = the algo's
     /// defaults ([`crate::pretrain::default_horizons`]).
     pub horizons: Option<Vec<usize>>,
+    /// The skills' DAgger rounds of the skills made for it (`<algo>_skill_dagger`:
+    /// [`crate::pretrain::LABELLED_SKILL_DAGGER_ROUNDS`]; otherwise none, as in the paper).
+    pub skill_dagger_rounds: u32,
     /// The spec file it starts from; `None` = the built-in defaults.
     pub file: Option<PathBuf>,
 }
@@ -185,7 +190,8 @@ impl Arm {
         let stem = file.file_stem().map(|s| s.to_string_lossy().into_owned()).filter(|s| !s.is_empty());
         let stem = stem.ok_or_else(|| format!("arm @{path}: a spec file's path names the arm"))?;
         let label = std::iter::once(stem.as_str()).chain(sets.iter().copied()).collect::<Vec<_>>().join("+");
-        Ok(Self { label, algo, sets: sets.iter().map(|s| s.to_string()).collect(), horizons: None, file: Some(file) })
+        let sets = sets.iter().map(|s| s.to_string()).collect();
+        Ok(Self { label, algo, sets, horizons: None, skill_dagger_rounds: 0, file: Some(file) })
     }
 }
 
@@ -203,10 +209,18 @@ impl std::str::FromStr for Arm {
         }
         // `<algo>_h<N>`: the algo on one-resolution skills of horizon N (e.g. dsr_h5).
         let with_horizon = head.rsplit_once("_h").and_then(|(algo, h)| Some((algo.parse::<Algo>().ok()?, h.parse::<usize>().ok()?)));
-        let mut horizons = None;
+        let with_expert = head.strip_suffix("_skill_dagger").and_then(|algo| algo.parse::<Algo>().ok());
+        let (mut horizons, mut skill_dagger_rounds) = (None, 0);
         let named = NAMED_VARIANTS.iter().find(|v| v.name == head);
         let (algo, mut sets) = match head {
             _ if let Some(named) = named => (named.algo, named.sets.iter().map(|s| s.to_string()).collect()),
+            _ if let Some(algo) = with_expert => {
+                if algo.family() != praxis_proto::config::Family::Skill || algo.is_multires() {
+                    return Err(format!("arm {text:?}: _skill_dagger takes a one-resolution skill algo"));
+                }
+                skill_dagger_rounds = crate::pretrain::LABELLED_SKILL_DAGGER_ROUNDS;
+                (algo, Vec::new())
+            }
             _ if with_horizon.is_some() => {
                 let (algo, h) = with_horizon.expect("checked");
                 if algo.family() != praxis_proto::config::Family::Skill || algo.is_multires() || !(1..=1024).contains(&h) {
@@ -218,7 +232,7 @@ impl std::str::FromStr for Arm {
             name => (
                 name.parse::<Algo>().map_err(|e| {
                     let aliases: Vec<&str> = NAMED_VARIANTS.iter().map(|v| v.name).collect();
-                    format!("{e}; or a named variant: {}, or <algo>_h<N> (e.g. dsr_h5)", aliases.join(", "))
+                    format!("{e}; or a named variant: {}, or <algo>_h<N> (e.g. dsr_h5), or <algo>_skill_dagger", aliases.join(", "))
                 })?,
                 Vec::new(),
             ),
@@ -229,7 +243,7 @@ impl std::str::FromStr for Arm {
             }
             sets.push(set.to_string());
         }
-        Ok(Self { label: text.to_string(), algo, sets, horizons, file: None })
+        Ok(Self { label: text.to_string(), algo, sets, horizons, skill_dagger_rounds, file: None })
     }
 }
 
@@ -243,18 +257,25 @@ impl Arm {
         Ok(spec)
     }
 
-    /// Its skills file for `task`: `given` (for arms without horizons of their own), or the
-    /// one `praxis pretrain` makes for its horizons, made once per horizons in `made`.
-    fn skills(&self, task: Task, given: Option<&std::path::Path>, made: &mut BTreeMap<Vec<usize>, String>) -> anyhow::Result<String> {
+    /// Its skills file for `task`: `given` (for arms without horizons or an expert of their
+    /// own), or the one `praxis pretrain` makes for its horizons and skills' DAgger rounds,
+    /// made once per both in `made`.
+    fn skills(
+        &self,
+        task: Task,
+        given: Option<&std::path::Path>,
+        made: &mut BTreeMap<(Vec<usize>, u32), String>,
+    ) -> anyhow::Result<String> {
         let horizons = self.horizons.clone().unwrap_or_else(|| crate::pretrain::default_horizons(self.algo));
-        if let (Some(given), None) = (given, &self.horizons) {
-            return crate::pretrain::skills_with_horizons(task, Some(given), &horizons);
+        if let (Some(given), None, 0) = (given, &self.horizons, self.skill_dagger_rounds) {
+            return crate::pretrain::skills_with_horizons(task, Some(given), &horizons, 0);
         }
-        if let Some(path) = made.get(&horizons) {
+        let key = (horizons, self.skill_dagger_rounds);
+        if let Some(path) = made.get(&key) {
             return Ok(path.clone());
         }
-        let path = crate::pretrain::skills_with_horizons(task, None, &horizons)?;
-        made.insert(horizons, path.clone());
+        let path = crate::pretrain::skills_with_horizons(task, None, &key.0, key.1)?;
+        made.insert(key, path.clone());
         Ok(path)
     }
 

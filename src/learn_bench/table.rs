@@ -87,7 +87,14 @@ pub fn table(args: TableArgs) -> anyhow::Result<()> {
     let first_seed = records.iter().map(|r| r.config.seed).min().unwrap_or(1);
     for record in records {
         if !algos.iter().any(|a| a.label == record.label) {
-            algos.push(Arm { label: record.label.clone(), algo: record.config.algo, sets: Vec::new(), horizons: None, file: None });
+            algos.push(Arm {
+                label: record.label.clone(),
+                algo: record.config.algo,
+                sets: Vec::new(),
+                horizons: None,
+                skill_dagger_rounds: 0,
+                file: None,
+            });
         }
         let repeat = u64::from(record.config.env.repeat());
         outcome.add(record.task, &record.label, in_simulator_steps(record.epochs, repeat), record.wall_s, record.recorded);

@@ -214,6 +214,17 @@ fn arms_parse_algos_aliases_and_their_own_overrides() {
     for bad in ["multires_h5", "ppo_h5", "dsr_h0"] {
         assert!(bad.parse::<Arm>().unwrap_err().contains("_h<N>"), "{bad}");
     }
+    // The paper's arms make their skills from the demonstrations alone; the skills' DAgger
+    // is an arm of its own, named by it.
+    assert_eq!("dsr".parse::<Arm>().unwrap().skill_dagger_rounds, 0);
+    let arm: Arm = "reskill_skill_dagger+dsr.reskill_c=0".parse().unwrap();
+    assert_eq!(
+        (arm.label.as_str(), arm.algo, arm.skill_dagger_rounds, arm.horizons.clone()),
+        ("reskill_skill_dagger+dsr.reskill_c=0", Algo::Reskill, crate::pretrain::LABELLED_SKILL_DAGGER_ROUNDS, None)
+    );
+    for bad in ["ppo_skill_dagger", "multires_dsr_skill_dagger", "hippo_skill_dagger"] {
+        assert!(bad.parse::<Arm>().unwrap_err().contains("_skill_dagger takes a one-resolution skill algo"), "{bad}");
+    }
 }
 
 /// `@<spec file>`: the file's algo and settings, named by its stem, under `--set` and the

@@ -152,7 +152,7 @@ fn train_source(
     task: Task,
     seed: u64,
     name: &str,
-    made: &mut BTreeMap<Vec<usize>, String>,
+    made: &mut BTreeMap<(Vec<usize>, u32), String>,
     runtime: &tokio::runtime::Runtime,
 ) -> anyhow::Result<praxis_proto::config::RunConfig> {
     let run_dir = std::path::absolute(args.out.join(name))?;
