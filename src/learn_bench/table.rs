@@ -14,19 +14,19 @@ pub struct TableArgs {
 }
 
 /// One run record of a benchmark folder.
-struct Record {
-    task: Task,
-    label: String,
-    config: praxis_proto::config::RunConfig,
-    epochs: Vec<EpochMetrics>,
-    wall_s: f64,
+pub(super) struct Record {
+    pub(super) task: Task,
+    pub(super) label: String,
+    pub(super) config: praxis_proto::config::RunConfig,
+    pub(super) epochs: Vec<EpochMetrics>,
+    pub(super) wall_s: f64,
     recorded: Recorded,
 }
 
 /// Reads the record in `run_dir`, if it is a completed benchmark run: bench.json, its
 /// config.toml and a metrics.csv with every epoch. The arm's label is the folder's name
 /// between `<task>-` and `-s<seed>`.
-fn read_record(run_dir: &Path) -> anyhow::Result<Option<Record>> {
+pub(super) fn read_record(run_dir: &Path) -> anyhow::Result<Option<Record>> {
     let Ok(text) = std::fs::read_to_string(run_dir.join("bench.json")) else { return Ok(None) };
     let completed: Completed = serde_json::from_str(&text).with_context(|| format!("{}/bench.json", run_dir.display()))?;
     let config = praxis_proto::config::RunConfig::load(run_dir).map_err(|e| anyhow::anyhow!("{}: {e}", run_dir.display()))?;
