@@ -22,7 +22,7 @@ pub struct DemosArgs {
     #[arg(long, default_value = "block")]
     pub dataset: Dataset,
     /// Episodes to record (the paper's scale is 40000).
-    #[arg(long, default_value_t = 600)]
+    #[arg(long, default_value_t = EPISODES)]
     pub episodes: u64,
     /// Seed of the episodes' envs and noise (`praxis pretrain` also trains with it).
     #[arg(long, default_value_t = 1)]
@@ -53,6 +53,21 @@ pub struct WorkerArgs {
 }
 
 /// Where a dataset of these parameters is cached.
+/// Episodes of a dataset unless told otherwise: as many as each of the DSR paper's
+/// (ReSkill's `fetch_block_40000` and `fetch_hook_40000`). The tests make their own small
+/// datasets; the fresh-seed records' skills came from 600.
+pub const EPISODES: u64 = 40_000;
+
+/// The episode count of the dataset in the cache `cache_dir` whose data file has CRC-32
+/// `data_crc32`, read from its manifest; `None` where the cache holds none.
+pub fn episodes_of(cache_dir: &Path, data_crc32: u32) -> Option<u64> {
+    std::fs::read_dir(cache_dir.join("datasets")).ok()?.filter_map(Result::ok).find_map(|entry| {
+        let text = std::fs::read_to_string(entry.path().join("manifest.json")).ok()?;
+        let manifest: serde_json::Value = serde_json::from_str(&text).ok()?;
+        (manifest["data_crc32"].as_u64() == Some(u64::from(data_crc32))).then(|| manifest["episodes"].as_u64()).flatten()
+    })
+}
+
 pub fn dataset_dir(cache_dir: &Path, dataset: Dataset, episodes: u64, seed: u64) -> PathBuf {
     let key = crc32fast::hash(format!("{DEMO_FORMAT}|{}|{episodes}|{seed}", dataset.name()).as_bytes());
     cache_dir.join("datasets").join(format!("{}-{episodes}-{seed}-{key:08x}", dataset.name()))

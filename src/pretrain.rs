@@ -58,7 +58,13 @@ impl PretrainArgs {
     /// The defaults of the command line, for `dataset`.
     pub fn defaults(dataset: Dataset) -> Self {
         Self {
-            demos: crate::demos::DemosArgs { dataset, episodes: 600, seed: 1, workers: None, cache_dir: PathBuf::from(CACHE_DIR) },
+            demos: crate::demos::DemosArgs {
+                dataset,
+                episodes: crate::demos::EPISODES,
+                seed: 1,
+                workers: None,
+                cache_dir: PathBuf::from(CACHE_DIR),
+            },
             steps: 3000,
             bc_steps: 1500,
             dagger_rounds: 4,
@@ -131,16 +137,24 @@ pub fn default_horizons(algo: Algo) -> Vec<usize> {
 /// The skills file for `task`: `given`, or the one `praxis pretrain` makes (or reuses) with
 /// its defaults from the task's dataset for `algo`'s horizons.
 pub fn skills_for(task: Task, given: Option<&Path>, algo: Algo) -> anyhow::Result<String> {
-    skills_with_horizons(task, given, &default_horizons(algo), 0)
+    skills_with_horizons(task, given, &default_horizons(algo), 0, crate::demos::EPISODES)
 }
 
-/// As [`skills_for`], for skills of `horizons`, with `skill_dagger_rounds` of the skills'
-/// DAgger where they are made here.
-pub fn skills_with_horizons(task: Task, given: Option<&Path>, horizons: &[usize], skill_dagger_rounds: u32) -> anyhow::Result<String> {
+/// As [`skills_for`], for skills of `horizons`, made where none is given from `episodes`
+/// of the task's dataset with `skill_dagger_rounds` of the skills' DAgger.
+pub fn skills_with_horizons(
+    task: Task,
+    given: Option<&Path>,
+    horizons: &[usize],
+    skill_dagger_rounds: u32,
+    episodes: u64,
+) -> anyhow::Result<String> {
     if let Some(path) = given {
         return Ok(std::path::absolute(path)?.display().to_string());
     }
-    Ok(run(&PretrainArgs { skill_dagger_rounds, ..PretrainArgs::for_task(task, horizons)? })?.display().to_string())
+    let mut args = PretrainArgs { skill_dagger_rounds, ..PretrainArgs::for_task(task, horizons)? };
+    args.demos.episodes = episodes;
+    Ok(run(&args)?.display().to_string())
 }
 
 /// Part of the cache key: bumped whenever pretraining computes other numbers from the same

@@ -71,6 +71,10 @@ pub struct LearnArgs {
     /// Skills file (default: made or reused from the task's dataset).
     #[arg(long)]
     pub skills: Option<PathBuf>,
+    /// Episodes of the dataset the arms' skills and clones are made from, where no
+    /// --skills is given: the DSR paper's 40 000 by default (the fresh-seed records used 600).
+    #[arg(long, default_value_t = crate::demos::EPISODES)]
+    pub demos: u64,
     /// Folder of the runs, the table and the plot.
     #[arg(long, default_value = "bench-learn")]
     pub out: PathBuf,
@@ -264,17 +268,18 @@ impl Arm {
         &self,
         task: Task,
         given: Option<&std::path::Path>,
+        episodes: u64,
         made: &mut BTreeMap<(Vec<usize>, u32), String>,
     ) -> anyhow::Result<String> {
         let horizons = self.horizons.clone().unwrap_or_else(|| crate::pretrain::default_horizons(self.algo));
         if let (Some(given), None, 0) = (given, &self.horizons, self.skill_dagger_rounds) {
-            return crate::pretrain::skills_with_horizons(task, Some(given), &horizons, 0);
+            return crate::pretrain::skills_with_horizons(task, Some(given), &horizons, 0, episodes);
         }
         let key = (horizons, self.skill_dagger_rounds);
         if let Some(path) = made.get(&key) {
             return Ok(path.clone());
         }
-        let path = crate::pretrain::skills_with_horizons(task, None, &key.0, key.1)?;
+        let path = crate::pretrain::skills_with_horizons(task, None, &key.0, key.1, episodes)?;
         made.insert(key, path.clone());
         Ok(path)
     }
@@ -413,8 +418,16 @@ fn provenance(spec: &RunSpec) -> anyhow::Result<String> {
         return Ok("its own env steps only".into());
     }
     let algo: Algo = spec.algo.parse().map_err(|e| anyhow::anyhow!("{e}"))?;
-    let file = praxis_proto::skills::SkillsFile::read(Path::new(&spec.skills)).map_err(anyhow::Error::msg)?;
-    Ok(file.meta.provenance(algo))
+    let path = Path::new(&spec.skills);
+    let file = praxis_proto::skills::SkillsFile::read(path).map_err(anyhow::Error::msg)?;
+    // A skills file of a cache (`<cache>/skills/<key>/skills.bin`) sits beside its dataset,
+    // whose manifest says how many episodes it holds.
+    let cache = path.parent().and_then(Path::parent).and_then(Path::parent);
+    let episodes = cache.and_then(|cache| crate::demos::episodes_of(cache, file.meta.dataset_crc32));
+    Ok(match episodes {
+        Some(n) => format!("{} ({n} episodes)", file.meta.provenance(algo)),
+        None => file.meta.provenance(algo),
+    })
 }
 
 /// The commit the benchmark runs from (`git describe`), `+dirty` where tracked files
@@ -620,7 +633,11 @@ pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
             if !args.steps_per_epoch.is_multiple_of(repeat) {
                 bail!("arm {}: env.action_repeat = {repeat} must divide --steps-per-epoch {}", arm.label, args.steps_per_epoch);
             }
-            let skills = if arm.needs_skills(&args.sets)? { arm.skills(task, args.skills.as_deref(), &mut made)? } else { String::new() };
+            let skills = if arm.needs_skills(&args.sets)? {
+                arm.skills(task, args.skills.as_deref(), args.demos, &mut made)?
+            } else {
+                String::new()
+            };
             for seed in args.seed_range() {
                 let name = format!("{task}-{}-s{seed}", run_name(&arm.label));
                 let run_dir = std::path::absolute(args.out.join(&name))?;

@@ -113,6 +113,7 @@ pub fn table(args: TableArgs) -> anyhow::Result<()> {
         steps_per_epoch,
         actors: None,
         skills: None,
+        demos: crate::demos::EPISODES,
         out,
         sets: Vec::new(),
         eval_episodes: 0,

@@ -319,3 +319,45 @@ fn an_arm_with_action_repeat_is_reported_in_simulator_steps() {
     let arm: Arm = "ppo+env.action_repeat=10".parse().unwrap();
     assert_eq!(arm.spec(&[]).unwrap().env.and_then(|e| e.action_repeat), Some(10));
 }
+
+/// A run's provenance names how many episodes its skills came from, read from the
+/// manifest of the dataset beside them in the cache; a file outside a cache names none.
+#[test]
+fn provenance_names_the_datasets_episodes_from_its_manifest() {
+    use praxis_proto::skills::{SKILLS_FORMAT, SkillsFile, SkillsMeta, SkillsValidation};
+    let cache = std::env::temp_dir().join(format!("praxis-provenance-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&cache);
+    let meta = SkillsMeta {
+        format: SKILLS_FORMAT.into(),
+        dataset: "block".into(),
+        dataset_crc32: 4242,
+        obs_dim: 25,
+        act_dim: 4,
+        horizon: 10,
+        latent_dim: 4,
+        hidden: 128,
+        encoder_hidden: 128,
+        tasks: vec!["slippery_push".into()],
+        train_steps: 1,
+        beta: 1e-4,
+        validation: SkillsValidation::default(),
+        horizons: Vec::new(),
+        resolutions: Vec::new(),
+        skill_dagger_episodes: 0,
+        bc_dagger_episodes: 0,
+    };
+    let skills = cache.join("skills/block-1/skills.bin");
+    std::fs::create_dir_all(skills.parent().unwrap()).unwrap();
+    std::fs::write(&skills, SkillsFile::encode(&meta, &[("decoder", b"weights")])).unwrap();
+    for (dir, crc, episodes) in [("block-600-1-a", 7, 600), ("block-40000-1-b", 4242, 40_000)] {
+        std::fs::create_dir_all(cache.join("datasets").join(dir)).unwrap();
+        let manifest = serde_json::json!({"data_crc32": crc, "episodes": episodes});
+        std::fs::write(cache.join("datasets").join(dir).join("manifest.json"), manifest.to_string()).unwrap();
+    }
+    let spec = |path: &Path| RunSpec { algo: "dsr".into(), skills: path.display().to_string(), ..Default::default() };
+    assert_eq!(provenance(&spec(&skills)).unwrap(), "skills from the block demonstrations (40000 episodes)");
+    let elsewhere = cache.join("skills.bin");
+    std::fs::copy(&skills, &elsewhere).unwrap();
+    assert_eq!(provenance(&spec(&elsewhere)).unwrap(), "skills from the block demonstrations");
+    std::fs::remove_dir_all(&cache).unwrap();
+}

@@ -159,7 +159,7 @@ fn train_source(
     if run_dir.exists() {
         std::fs::remove_dir_all(&run_dir)?;
     }
-    let skills_file = if arm.needs_skills(&args.sets)? { arm.skills(task, None, made)? } else { String::new() };
+    let skills_file = if arm.needs_skills(&args.sets)? { arm.skills(task, None, crate::demos::EPISODES, made)? } else { String::new() };
     let spec = RunSpec {
         task: task.to_string(),
         variant: Variant::Source.to_string(),

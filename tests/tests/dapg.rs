@@ -1,5 +1,5 @@
 //! DAPG end to end: a coordinator on 127.0.0.1:0, a learner and actor processes over
-//! iceoryx2 running `dapg` on a source block task from the main job's skills file — its
+//! iceoryx2 running `dapg` on a source block task from the tests' block skills file — its
 //! behaviour-cloned policy and the demonstrations it was cloned on. The BC term's weight
 //! decays as configured, the run improves on the policy it started from, and its
 //! checkpoint evaluates deterministically. (Its exact resume is in `runtime.rs`.)

@@ -180,7 +180,7 @@ fn reach_ppo_reproduces_its_recorded_metrics() {
     );
 }
 
-/// A 3-epoch skill-based run of `algo` on `task`/`variant` with the main job's skills.
+/// A 3-epoch skill-based run of `algo` on `task`/`variant` with the tests' block skills.
 fn golden_skill_run(test: &str, name: &str, task: &str, variant: &str, algo: &str) {
     let args = skill_run_args(task, variant, algo);
     golden(test, name, &args.iter().map(String::as_str).collect::<Vec<_>>());

@@ -25,7 +25,7 @@ fn spirl_spec(seed: u64, skills: &std::path::Path) -> RunSpec {
     }
 }
 
-/// `spirl_sac` on source table_cleanup from the main job's skills, seeds 1 and 2: the mean
+/// `spirl_sac` on source table_cleanup from the tests' block skills, seeds 1 and 2: the mean
 /// success of the last 5 epochs minus that of the first 5 (the prior's, which π starts
 /// as), averaged over the seeds, is above +10 points. Measured (AMD EPYC, AVX-512): +24.8
 /// (seed 1) and +27.9 (seed 2) points, mean +26.3, while α fell from 1 to about 0.05.

@@ -33,7 +33,7 @@ def skills_cache() -> Path:
 
 def pretrain(*extra: str) -> Path:
     out = subprocess.run(
-        [praxis_bin(), "pretrain", "--dataset", "block", *extra, "--cache-dir", str(skills_cache())],
+        [praxis_bin(), "pretrain", "--dataset", "block", "--episodes", "600", *extra, "--cache-dir", str(skills_cache())],
         capture_output=True, text=True, timeout=3600, check=True,
     ).stdout
     line = next(l for l in out.splitlines() if l.startswith(("skills: ", "cached skills: ")))

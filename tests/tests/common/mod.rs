@@ -388,11 +388,11 @@ pub fn assert_nothing_left(status: &RunStatus) {
     assert!(files.is_empty(), "files of run {} are left: {files:?}", status.run_id);
 }
 
-/// The skills of `praxis train`'s main job: `praxis pretrain`'s defaults (600 episodes,
-/// 3000 VAE steps; about 3 minutes on 2 cores, once: the file is cached under the target
-/// folder). Smaller skills (300 episodes, 1500 steps) learned nothing measurable in 40
-/// epochs of DSR on downstream slippery_push.
-pub const PRETRAIN: &[&str] = &["pretrain", "--dataset", "block"];
+/// The tests' block skills: `praxis pretrain`'s settings on 600 episodes rather than the
+/// main job's 40 000, which CI never makes (3000 VAE steps; about 3 minutes on 2 cores,
+/// once: the file is cached under the target folder). Smaller skills (300 episodes, 1500
+/// steps) learned nothing measurable in 40 epochs of DSR on downstream slippery_push.
+pub const PRETRAIN: &[&str] = &["pretrain", "--dataset", "block", "--episodes", "600"];
 
 /// The skills file, made once per test binary (and cached under the target folder).
 pub fn block_skills() -> &'static PathBuf {
