@@ -19,6 +19,7 @@ use serde_json::json;
 use crate::plot::{Axis, Series, write_curves, write_learning_curves};
 
 mod claims;
+mod dsr_claims;
 mod learner;
 mod probe;
 mod table;
@@ -725,6 +726,7 @@ fn write_summary(args: &LearnArgs, tasks: &[Task], algos: &[Arm], outcome: &Outc
             claims::write(&args.out, task, outcome)?;
         }
     }
+    dsr_claims::write(&args.out, outcome)?;
     summary.push_str(&table::grid(tasks, algos, outcome));
     let runs_wall: f64 = outcome.walls.values().flatten().sum();
     summary.push_str(&format!(
