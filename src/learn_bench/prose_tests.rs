@@ -1,7 +1,8 @@
-//! The prose of docs/results/fresh/README.md against the committed run records: every
-//! figure of its "Against the DSR paper" sections (a percentage, a difference in points,
-//! thousands of env steps, an epoch) must be one the records give for the arms its
-//! sentence names, and its totals of runs and run time are recomputed.
+//! The prose of docs/results/fresh/README.md, and of the results index's paragraph on it,
+//! against the committed run records: every figure of its "Against the DSR paper"
+//! sections (a percentage, a difference in points, thousands of env steps, an epoch) must
+//! be one the records give for the arms its sentence names (on the tasks it names, in the
+//! index), and its totals of runs and run time are recomputed.
 //!
 //! A figure is checked at the precision it is printed with, against the values of the
 //! arms its sentence names (its bullet's, where the sentence names none; the task's,
@@ -18,6 +19,9 @@ use praxis_proto::config::Task;
 use praxis_proto::grpc::EpochMetrics;
 
 use super::mean_spread;
+
+/// The tasks of the fresh-seed benchmark.
+const TASKS: [Task; 4] = [Task::SlipperyPush, Task::TableCleanup, Task::PyramidStack, Task::ComplexHook];
 
 /// The arms of the fresh-seed benchmark, by label.
 const ARMS: [&str; 12] = [
@@ -351,11 +355,17 @@ impl Figures<'_> {
 }
 
 /// The paragraphs and bullets of each "Against the DSR paper, <task>" section.
-fn sections(readme: &str) -> Vec<(Task, Vec<String>)> {
-    let mut out: Vec<(Task, Vec<String>)> = Vec::new();
-    let mut current: Option<(Task, Vec<String>)> = None;
+/// A section of prose: the task it is about (`None`: each sentence's, or every task), and
+/// its paragraphs and bullets.
+type Section = (Option<Task>, Vec<String>);
+
+/// The sections checked: docs/results/fresh/README.md's "Against the DSR paper, <task>"
+/// and docs/results/README.md's "On fresh seeds".
+fn sections(readme: &str) -> Vec<Section> {
+    let mut out: Vec<Section> = Vec::new();
+    let mut current: Option<Section> = None;
     let mut block = String::new();
-    let flush = |current: &mut Option<(Task, Vec<String>)>, block: &mut String| {
+    let flush = |current: &mut Option<Section>, block: &mut String| {
         if let Some((_, blocks)) = current.as_mut()
             && !block.trim().is_empty()
         {
@@ -367,7 +377,10 @@ fn sections(readme: &str) -> Vec<(Task, Vec<String>)> {
         if line.starts_with("## ") {
             flush(&mut current, &mut block);
             out.extend(current.take());
-            current = line.strip_prefix("## Against the DSR paper, ").map(|task| (task.trim().parse().unwrap(), Vec::new()));
+            current = match line.strip_prefix("## Against the DSR paper, ") {
+                Some(task) => Some((Some(task.trim().parse().unwrap()), Vec::new())),
+                None => (line == "## On fresh seeds").then(|| (None, Vec::new())),
+            };
         } else if line.trim().is_empty() || line.starts_with("- ") {
             flush(&mut current, &mut block);
             block.push_str(line.strip_prefix("- ").unwrap_or(""));
@@ -387,27 +400,31 @@ fn unmatched(readme: &str, records: &Figures) -> (usize, Vec<String>) {
 }
 
 /// [`unmatched`] of sections read already.
-fn unmatched_in(sections: &[(Task, Vec<String>)], records: &Figures) -> (usize, Vec<String>) {
+fn unmatched_in(sections: &[Section], records: &Figures) -> (usize, Vec<String>) {
     let (mut checked, mut failures) = (0, Vec::new());
-    for (task, blocks) in sections {
-        let task = *task;
+    let named_tasks = |text: &str| -> Vec<Task> {
+        let named: Vec<Task> = TASKS.iter().copied().filter(|t| text.contains(t.name())).collect();
+        if named.is_empty() { TASKS.to_vec() } else { named }
+    };
+    for (section_task, blocks) in sections {
         let task_arms: BTreeSet<&str> = ARMS.iter().copied().collect();
         for block in blocks {
             let block_arms = arms_in(block);
             for sentence in block.split("; ").flat_map(|s| s.split(". ")) {
                 let named = arms_in(sentence);
                 let arms = [&named, &block_arms, &task_arms].into_iter().find(|a| !a.is_empty()).unwrap();
+                let tasks = section_task.map_or_else(|| named_tasks(sentence), |t| vec![t]);
                 let found = figures(sentence);
                 let thresholds: Vec<f64> = found.iter().filter(|f| f.unit == Some(Unit::Percent)).map(|f| f.value / 100.0).collect();
                 for figure in found.iter().filter(|f| !f.bound) {
                     let Some(unit) = figure.unit else { continue };
                     checked += 1;
-                    let candidates = records.candidates(task, arms, unit, &thresholds);
+                    let candidates: Vec<f64> = tasks.iter().flat_map(|&t| records.candidates(t, arms, unit, &thresholds)).collect();
                     if !candidates.iter().any(|&c| figure.matches(c)) {
                         let mut near = candidates.clone();
                         near.sort_by(|a, b| (a - figure.value).abs().total_cmp(&(b - figure.value).abs()));
                         near.truncate(3);
-                        failures.push(format!("{task}: {} ({unit:?}) in {sentence:?}, arms {arms:?}; nearest {near:.2?}", figure.text));
+                        failures.push(format!("{tasks:?}: {} ({unit:?}) in {sentence:?}, arms {arms:?}; nearest {near:.2?}", figure.text));
                     }
                 }
             }
@@ -431,6 +448,12 @@ fn every_figure_of_the_fresh_seed_prose_is_one_its_records_give() {
     println!("{checked} figures checked");
     assert!(checked >= 150, "only {checked} figures found: the reader lost the sections");
     assert!(failures.is_empty(), "figures no record gives:\n{}", failures.join("\n"));
+    // The results index's paragraph on these records, whose sentences name their tasks.
+    let index = std::fs::read_to_string(root().join("docs/results/README.md")).unwrap();
+    let (in_index, failures) = unmatched(&index, &given);
+    println!("{in_index} figures checked in docs/results/README.md");
+    assert!(in_index >= 10, "only {in_index} figures in docs/results/README.md's \"On fresh seeds\"");
+    assert!(failures.is_empty(), "figures of docs/results/README.md no record gives:\n{}", failures.join("\n"));
     // A figure changed by a tenth, a difference by a point, an epoch by one: each is caught.
     for (from, to) in [("DSR (95.3 %)", "DSR (95.4 %)"), ("here it is 3.8", "here it is 4.8"), ("epoch 283", "epoch 284")] {
         assert!(readme.contains(from), "{from:?}");
