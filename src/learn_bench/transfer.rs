@@ -33,6 +33,10 @@ pub struct TransferArgs {
     /// Actor processes per run (default: available cores).
     #[arg(long)]
     pub actors: Option<u32>,
+    /// Episodes of the dataset the skills of the arms that adapt them are made from (see
+    /// `bench learn --demos`; the committed transfer records used 600).
+    #[arg(long, default_value_t = crate::demos::EPISODES)]
+    pub demos: u64,
     /// Folder of the runs and the table.
     #[arg(long, default_value = "bench-transfer")]
     pub out: PathBuf,
@@ -159,7 +163,7 @@ fn train_source(
     if run_dir.exists() {
         std::fs::remove_dir_all(&run_dir)?;
     }
-    let skills_file = if arm.needs_skills(&args.sets)? { arm.skills(task, None, crate::demos::EPISODES, made)? } else { String::new() };
+    let skills_file = if arm.needs_skills(&args.sets)? { arm.skills(task, None, args.demos, made)? } else { String::new() };
     let spec = RunSpec {
         task: task.to_string(),
         variant: Variant::Source.to_string(),
