@@ -94,8 +94,8 @@ names! {
     /// skills must be refined on (docs/tasks.md).
     pub enum Variant("variant") {
         Source = "source",
-        /// Praxis's shift: the DSR paper's change with Praxis's extras (pyramid_stack's
-        /// 40 Hz control, slippery_push's at-rest test); the fresh-seed records ran it.
+        /// Praxis's first shift: the DSR paper's change, with pyramid_stack also at a 40 Hz
+        /// control rate; the fresh-seed records ran it.
         Downstream = "downstream",
         /// The DSR paper's shift (its Appendix D.2, and ReSkill's code where that is more
         /// precise), and nothing else.

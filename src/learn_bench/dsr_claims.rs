@@ -313,52 +313,80 @@ fn verdict_text(verdict: &claims::Verdict) -> String {
 }
 
 /// Why a run is not the paper's setting, if it is not: its variant, its skills' dataset
-/// size, an interactive expert.
-pub fn not_the_papers(config: &praxis_proto::config::RunConfig, provenance: &BTreeSet<String>) -> Option<String> {
+/// size, an interactive expert (from its `provenance`, as its bench.json records it).
+pub fn not_the_papers(config: &praxis_proto::config::RunConfig, provenance: &str) -> Option<String> {
     let mut why = Vec::new();
     if config.variant != Variant::Paper {
         why.push(format!("variant {}", config.variant));
     }
     let demos = format!("({} episodes)", crate::demos::EPISODES);
-    if config.algo.info().learns_from != praxis_proto::registry::LearnsFrom::EnvSteps && !provenance.iter().all(|p| p.contains(&demos)) {
+    if config.algo.info().learns_from != praxis_proto::registry::LearnsFrom::EnvSteps && !provenance.contains(&demos) {
         why.push(format!("skills not from {} episodes", crate::demos::EPISODES));
     }
-    if provenance.iter().any(|p| p.contains("DAgger")) {
+    if provenance.contains("DAgger") {
         why.push("an interactive expert".into());
     }
     (!why.is_empty()).then(|| why.join(", "))
 }
 
-/// Writes `claims-dsr.md` in `out` from the benchmark's runs of the manipulation tasks,
-/// where any judged run of the paper's arms is there.
-pub fn write(out: &Path, outcome: &Outcome) -> anyhow::Result<()> {
+/// Whether `label` is one of Fig. 9's arms: DSR with one of k, c or the predictor's rounds
+/// changed, and nothing else.
+pub fn fig9_arm(label: &str) -> bool {
+    label
+        .strip_prefix("dsr+")
+        .is_some_and(|rest| !rest.contains('+') && ["dsr.rnd_k=", "dsr.rnd_c=", "dsr.rnd_rounds="].iter().any(|key| rest.starts_with(key)))
+}
+
+/// Writes `claims-dsr.md` in `out` from every run record in `folder` on the manipulation
+/// tasks (not only an invocation's runs, so a `bench learn` of some tasks or arms keeps
+/// the others' verdicts), where any run is of the paper's setting; with none, a page left
+/// from earlier records is removed.
+pub fn write(out: &Path, folder: &Path) -> anyhow::Result<()> {
     let (mut runs, mut left_out, mut fig9): (Runs, Vec<String>, Vec<String>) = (BTreeMap::new(), Vec::new(), Vec::new());
-    for ((task, label), task_runs) in &outcome.runs {
-        if !TASKS.contains(task) {
+    let mut judged_dsr = BTreeSet::new();
+    let mut dirs: Vec<PathBuf> = std::fs::read_dir(folder)
+        .with_context(|| folder.display().to_string())?
+        .filter_map(Result::ok)
+        .map(|e| e.path())
+        .filter(|p| p.is_dir())
+        .collect();
+    dirs.sort();
+    for dir in dirs {
+        let Some(record) = table::read_record(&dir)? else { continue };
+        if !TASKS.contains(&record.task) {
             continue;
         }
-        let configs = outcome.configs.get(&(*task, label.clone())).map_or(&[][..], Vec::as_slice);
-        let provenance = outcome.provenance.get(&(*task, label.clone())).cloned().unwrap_or_default();
-        for (n, run) in task_runs.iter().enumerate() {
-            let Some(Some(config)) = configs.get(n) else {
-                left_out.push(format!("{task} {label} run {n}: its config.toml does not load"));
-                continue;
-            };
-            if let Some(why) = not_the_papers(config, &provenance) {
-                left_out.push(format!("{task} {label} seed {}: {why}", config.seed));
-                continue;
-            }
-            if *task == TC && label.starts_with("dsr+") && !fig9.contains(label) {
-                fig9.push(label.clone());
-            }
-            runs.entry((*task, label.clone())).or_default().push(run.iter().map(|e| e.success_rate).collect());
+        let (task, label, seed) = (record.task, record.label.clone(), record.config.seed);
+        if let Some(why) = not_the_papers(&record.config, &record.recorded.provenance) {
+            left_out.push(format!("{task} {label} seed {seed}: {why}"));
+            continue;
         }
+        if task == TC && fig9_arm(&label) && !fig9.contains(&label) {
+            fig9.push(label.clone());
+        }
+        if label == "dsr" {
+            judged_dsr.insert((task.to_string(), seed));
+        }
+        runs.entry((task, label)).or_default().push(record.epochs.iter().map(|e| e.success_rate).collect());
     }
+    let path = out.join("claims-dsr.md");
     if runs.is_empty() {
+        if path.exists() {
+            std::fs::remove_file(&path).with_context(|| format!("removing the stale {}", path.display()))?;
+        }
         return Ok(());
     }
-    let fig8 = with_without::read_records(&outcome.folder.join(FIG8_DIR).join("with_without.jsonl"))?;
-    let path = out.join("claims-dsr.md");
+    // Fig. 8's records of the judged DSR runs only.
+    let fig8: Vec<with_without::WithWithout> = with_without::read_records(&folder.join(FIG8_DIR).join("with_without.jsonl"))?
+        .into_iter()
+        .filter(|r| {
+            let judged = judged_dsr.contains(&(r.task.clone(), r.seed));
+            if !judged && r.arm == "dsr" {
+                left_out.push(format!("Fig. 8's {} seed {} (not a judged run of this folder)", r.task, r.seed));
+            }
+            judged
+        })
+        .collect();
     std::fs::write(&path, page(&runs, &fig8, &fig9, &left_out)).with_context(|| format!("writing {}", path.display()))?;
     println!("claims: {}", path.display());
     Ok(())
@@ -411,6 +439,15 @@ mod tests {
             rows(&page2)["If skills are kept fixed, the asymptotic performance are limited"]
                 .contains("table_cleanup no_refinement (final): 3 of 4 seeds")
         );
+        // ReSkill above DSR on slippery_push is the paper's exception, judged on its own; a
+        // PPO that learns everywhere contradicts "does not improve at all".
+        runs.insert((SP, "reskill".into()), seeds(0.1, 0.95));
+        for task in TASKS {
+            runs.insert((task, "ppo".into()), seeds(0.0, 0.5));
+        }
+        let verdicts = rows(&super::page(&runs, &[], &[], &[]));
+        assert_eq!(verdicts["… slightly lower performance than ReSkill in SlippyPush"], "holds");
+        assert_eq!(verdicts["PPO doesn't even improve performance at all"], "does not hold");
         // Fixed skills above DSR on one task: holds in part.
         runs.insert((TC, "no_refinement".into()), seeds(0.1, 0.95));
         assert_eq!(
@@ -438,7 +475,7 @@ mod tests {
         let spec = RunSpec { task: "slippery_push".into(), algo: "dsr".into(), ..Default::default() };
         let mut config = praxis_coordinator::spec::settings(&spec, Path::new("runs"), &mut Vec::new());
         assert_eq!(config.variant, Variant::Paper, "the default of a skill run");
-        let from = |p: &str| BTreeSet::from([p.to_string()]);
+        let from = |p: &str| p.to_string();
         assert_eq!(not_the_papers(&config, &from("skills from the block demonstrations (40000 episodes)")), None);
         let why = not_the_papers(&config, &from("skills from the block demonstrations (600 episodes)")).unwrap();
         assert!(why.contains("skills not from 40000 episodes"), "{why}");
@@ -447,5 +484,65 @@ mod tests {
         config.variant = Variant::Downstream;
         config.algo = Algo::Ppo;
         assert_eq!(not_the_papers(&config, &from("its own env steps only")).as_deref(), Some("variant downstream"));
+        for (label, is) in [("dsr+dsr.rnd_k=-200", true), ("dsr+dsr.rnd_rounds=5", true), ("dsr+dsr.low_init_log_std=-2", false)] {
+            assert_eq!(fig9_arm(label), is, "{label}");
+        }
+        assert!(!fig9_arm("dsr+dsr.rnd_c=0.02+dsr.rnd_k=-200") && !fig9_arm("dsr") && !fig9_arm("reskill+dsr.rnd_c=0.02"));
+    }
+
+    /// `write` reads every record of the folder: the paper's runs are judged, the others
+    /// left out and named, Fig. 8's records only of judged DSR runs, and with no judged run
+    /// the page goes.
+    #[test]
+    fn the_page_is_written_from_the_folders_records_judging_only_the_papers_runs() {
+        let fresh = Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/results/fresh");
+        let dir = std::env::temp_dir().join(format!("praxis-dsr-claims-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let copy = |name: &str, paper: bool| {
+            std::fs::create_dir_all(dir.join(name)).unwrap();
+            for file in ["bench.json", "config.toml", "metrics.csv"] {
+                let mut text = std::fs::read_to_string(fresh.join(name).join(file)).unwrap();
+                if paper && file == "config.toml" {
+                    text = text.replace("variant = \"downstream\"", "variant = \"paper\"");
+                }
+                if paper && file == "bench.json" {
+                    let mut json: serde_json::Value = serde_json::from_str(&text).unwrap();
+                    json["provenance"] = "skills from the block demonstrations (40000 episodes)".into();
+                    text = json.to_string();
+                }
+                std::fs::write(dir.join(name).join(file), text).unwrap();
+            }
+        };
+        copy("slippery_push-dsr-s101", true);
+        copy("slippery_push-no_refinement-s101", true);
+        copy("slippery_push-dsr-s102", false);
+        std::fs::create_dir_all(dir.join(FIG8_DIR)).unwrap();
+        let fig8 = |seed: u64| {
+            let r = with_without::WithWithout {
+                task: "slippery_push".into(),
+                arm: "dsr".into(),
+                seed,
+                epoch: 500,
+                episodes: 100,
+                with: 0.9,
+                without: 0.8,
+            };
+            serde_json::to_string(&r).unwrap() + "\n"
+        };
+        std::fs::write(dir.join(FIG8_DIR).join("with_without.jsonl"), fig8(101) + &fig8(102)).unwrap();
+        write(&dir, &dir).unwrap();
+        let page = std::fs::read_to_string(dir.join("claims-dsr.md")).unwrap();
+        assert!(page.contains("slippery_push: dsr (final) 9"), "{page}");
+        assert!(page.contains("against no_refinement (final) 8"), "{page}");
+        assert!(page.contains("slippery_push dsr (final): 1 of 4 seeds"), "{page}");
+        assert!(page.contains("slippery_push: dsr with refinement 90.0 ± 0.0 against without 80.0 ± 0.0: apart"), "{page}");
+        assert!(page.contains("slippery_push dsr seed 102: variant downstream, skills not from 40000 episodes"), "{page}");
+        assert!(page.contains("Fig. 8's slippery_push seed 102 (not a judged run of this folder)"), "{page}");
+        // No judged run left: the page is removed, not kept stale.
+        std::fs::remove_dir_all(dir.join("slippery_push-dsr-s101")).unwrap();
+        std::fs::remove_dir_all(dir.join("slippery_push-no_refinement-s101")).unwrap();
+        write(&dir, &dir).unwrap();
+        assert!(!dir.join("claims-dsr.md").exists());
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

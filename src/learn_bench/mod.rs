@@ -726,7 +726,7 @@ fn write_summary(args: &LearnArgs, tasks: &[Task], algos: &[Arm], outcome: &Outc
             claims::write(&args.out, task, outcome)?;
         }
     }
-    dsr_claims::write(&args.out, outcome)?;
+    dsr_claims::write(&args.out, &outcome.folder)?;
     summary.push_str(&table::grid(tasks, algos, outcome));
     let runs_wall: f64 = outcome.walls.values().flatten().sum();
     summary.push_str(&format!(

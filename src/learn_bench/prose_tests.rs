@@ -166,15 +166,23 @@ fn figures(sentence: &str) -> Vec<Figure> {
         } else {
             None
         };
+        // Joined to the next number, past this one's `%` where it has one (`88 % and 80 %`).
+        let next = after.strip_prefix('%').unwrap_or(after).trim_start();
         let joined = ["–", "/", ",", "and ", "against ", "±", "to "]
             .iter()
-            .any(|sep| after.strip_prefix(sep).is_some_and(|rest| rest.trim_start().starts_with(|c: char| c.is_ascii_digit() || c == '±')));
+            .any(|sep| next.strip_prefix(sep).is_some_and(|rest| rest.trim_start().starts_with(|c: char| c.is_ascii_digit() || c == '±')));
         let bound = BOUNDS.iter().any(|b| before.ends_with(b));
         // `seeds 1–3`: the range's end is a count as its start is.
         let counted = NOT_FIGURES.iter().any(|w| before.ends_with(w))
             || found.last().is_some_and(|(end, _, _, counted)| *counted && text(*end, start).trim() == "–");
         let figure = Figure { text: written, value, decimals, unit: if counted { None } else { unit }, bound };
         found.push((i, figure, joined && !counted, counted));
+    }
+    // A bound's list is bounds: `above 88 % and 80 %`.
+    for k in 1..found.len() {
+        if found[k - 1].2 && found[k - 1].1.bound {
+            found[k].1.bound = true;
+        }
     }
     // A number without a unit of its own takes that of the list it is joined to.
     for k in (0..found.len()).rev() {
@@ -534,6 +542,7 @@ fn the_prose_reader_finds_each_figure_with_its_unit() {
         ]
     );
     assert_eq!(units("seeds 1–3 had 82.7 ± 0.5 %")[..2], [("1".into(), None, false), ("3".into(), None, false)]);
+    assert_eq!(units("all above 88 % and 80 %").iter().map(|f| f.2).collect::<Vec<_>>(), [true, true], "a bound's list");
     assert_eq!(units("82.7 ± 0.5 %").iter().map(|f| f.1).collect::<Vec<_>>(), [Some(Percent), Some(Percent)]);
     assert_eq!(arms_in("`ppo_bc_dagger` and HiPPO, not PPO+BC"), BTreeSet::from(["ppo_bc_dagger", "hippo", "ppo_bc"]));
 }

@@ -20,7 +20,7 @@ pub(super) struct Record {
     pub(super) config: praxis_proto::config::RunConfig,
     pub(super) epochs: Vec<EpochMetrics>,
     pub(super) wall_s: f64,
-    recorded: Recorded,
+    pub(super) recorded: Recorded,
 }
 
 /// Reads the record in `run_dir`, if it is a completed benchmark run: bench.json, its

@@ -250,7 +250,7 @@ fn with_without_plays_the_same_high_level_policy_with_and_without_its_refinement
         serde_json::from_str(&std::fs::read_to_string(dir.join("slippery_push-dsr-s201/bench.json")).unwrap()).unwrap();
     assert_eq!((bench["final_eval"]["episodes"].as_u64(), bench["final_eval"]["seed"].as_u64()), (Some(100), Some(1201)), "{bench}");
     // The paper's arm learned from the demonstrations and its own env steps, no expert.
-    assert_eq!(bench["provenance"].as_str(), Some("skills from the block demonstrations"), "{bench}");
+    assert_eq!(bench["provenance"].as_str(), Some("skills from the block demonstrations (600 episodes)"), "{bench}");
     let table = std::fs::read_to_string(dir.join("slippery_push-source.md")).unwrap();
     assert!(table.contains("final by evaluation (100 episodes), per seed"), "{table}");
     let fig8 = dir.join("fig8");

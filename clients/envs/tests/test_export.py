@@ -32,7 +32,7 @@ def run_and_export(cli, root, name, task, algo, *extra, epochs=1, variant=None):
 
 def pretrain(cli, cache, *extra):
     """Small block skills (seconds, not the main job's minutes); the skills file's path."""
-    out = subprocess.run([cli, "pretrain", "--dataset", "block", "--episodes", "600", "--workers", "2", "--bc-steps", "30", "--cache-dir", cache, *extra],
+    out = subprocess.run([cli, "pretrain", "--dataset", "block", "--workers", "2", "--bc-steps", "30", "--cache-dir", cache, *extra],
                          check=True, capture_output=True, text=True).stdout
     line = next(l for l in out.splitlines() if l.startswith(("skills: ", "cached skills: ")))
     return line.split("skills: ", 1)[1].split(" (")[0]
