@@ -238,11 +238,12 @@ async fn serve(
     if let Some(Ok(Err(e))) = relay_end.await {
         warn!(error = %e, "the local relay failed");
     }
-    // What the actors' processes left in shared memory (dead nodes) goes too, and the
+    // What the actors' processes left in shared memory goes too (dead nodes, then every
+    // file of the connection's own instance: its relay and actors have all ended), and the
     // connection's folder (the actors' logs stay in the work dir's logs/).
     let (run_id, instance) = (local.config.run_id.clone(), local.config.instance.clone());
-    praxis_coordinator::cleanup::bounded("the actors' dead-node cleanup", praxis_coordinator::cleanup::CLEANUP_WAIT, move || {
-        praxis_coordinator::cleanup::remove_dead_nodes(&run_id, &instance)
+    praxis_coordinator::cleanup::bounded("the actors' shared-memory cleanup", praxis_coordinator::cleanup::CLEANUP_WAIT, move || {
+        praxis_coordinator::cleanup::remove_ended_run_resources(&run_id, &instance)
     })
     .await;
     let _ = std::fs::remove_dir_all(&local.config.run_dir);

@@ -229,7 +229,7 @@ async fn a_host_is_listed_in_getrun_and_listhosts_and_scaled_on_its_own() {
     start(&mut client, spec).await;
     let work = server.runs_root.join("host");
     let host = tokio::process::Command::new(PRAXIS)
-        .args(["host", "--coordinator", &server.addr.to_string(), "--actors", "2", "--name", "loop-host", "--run", &run_id])
+        .args(["host", "--coordinator", &server.addr.to_string(), "--actors", "2", "--name", "loop-host", "--run", &run_id, "--runs", "1"])
         .arg("--work-dir")
         .arg(&work)
         .stdout(Stdio::null())
@@ -303,6 +303,20 @@ async fn a_host_is_listed_in_getrun_and_listhosts_and_scaled_on_its_own() {
     let after = restarted.epoch + 1;
     watch_until(&mut stream, "an epoch with the restarted actor", Duration::from_secs(60), |e| e.epoch > after && live(e) == 3.0).await;
     client.stop_run(StopRunRequest { run_id: run_id.clone() }).await.unwrap();
-    drop(host);
+    // Its one run ended, the host cleans up and exits: nothing of the run is left in
+    // shared memory (its own instance's files, the killed actor's among them).
+    let mut host = host;
+    let deadline = std::time::Instant::now() + Duration::from_secs(60);
+    let status = loop {
+        if let Some(status) = host.try_wait().unwrap() {
+            break status;
+        }
+        assert!(std::time::Instant::now() < deadline, "the host did not exit within 60 s of its one run's end");
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    };
+    assert!(status.success(), "the host exited with {status}");
     server.shutdown().await;
+    // Every launch's files of the run id: the coordinator's and the host's instance.
+    let left = praxis_proto::services::all_run_files(&run_id);
+    assert!(left.is_empty(), "the run's shared memory is left: {left:?}");
 }
