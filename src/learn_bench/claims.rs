@@ -78,6 +78,17 @@ pub enum Standing {
     NotAbove,
 }
 
+impl Standing {
+    /// As the claims pages print it.
+    pub fn word(self) -> &'static str {
+        match self {
+            Self::Apart => "apart",
+            Self::Above => "above",
+            Self::NotAbove => "not above",
+        }
+    }
+}
+
 /// [`Standing`] of per-seed values `a` against `b` (each non-empty).
 pub fn standing(a: &[f64], b: &[f64]) -> Standing {
     let ((ma, sa), (mb, sb)) = (mean_spread(a), mean_spread(b));
@@ -112,7 +123,8 @@ impl Verdict {
         }
     }
 
-    fn text(&self) -> String {
+    /// As the claims pages print it.
+    pub fn text(&self) -> String {
         match self {
             Self::Holds => "holds".into(),
             Self::HoldsInPart => "holds in part".into(),
@@ -192,19 +204,25 @@ pub struct TransferRecord {
     pub changed_success: BTreeMap<String, Option<f64>>,
 }
 
-/// The largest `transfer.jsonl` this page reads.
-pub const MAX_TRANSFER_BYTES: u64 = 16 << 20;
+/// The largest record file (`transfer.jsonl`, `with_without.jsonl`) the claims pages read.
+pub const MAX_RECORD_BYTES: u64 = 16 << 20;
 
-/// The records of `transfer.jsonl` (none when the file is absent); a line that does not
-/// parse is an error naming its number, as is a file past [`MAX_TRANSFER_BYTES`].
+/// The records of `transfer.jsonl` (none when the file is absent): [`read_jsonl`].
 pub fn read_transfer(path: &Path) -> anyhow::Result<Vec<TransferRecord>> {
+    read_jsonl(path)
+}
+
+/// One record per line of the JSON-lines file `path` (none when the file is absent); a
+/// line that does not parse is an error naming its number, as is a file past
+/// [`MAX_RECORD_BYTES`].
+pub fn read_jsonl<T: serde::de::DeserializeOwned>(path: &Path) -> anyhow::Result<Vec<T>> {
     let size = match std::fs::metadata(path) {
         Ok(meta) => meta.len(),
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
         Err(e) => return Err(e).with_context(|| path.display().to_string()),
     };
-    if size > MAX_TRANSFER_BYTES {
-        bail!("{}: {size} bytes, more than the {MAX_TRANSFER_BYTES} a transfer record file may hold", path.display());
+    if size > MAX_RECORD_BYTES {
+        bail!("{}: {size} bytes, more than the {MAX_RECORD_BYTES} a record file may hold", path.display());
     }
     let text = std::fs::read_to_string(path).with_context(|| path.display().to_string())?;
     text.lines()
@@ -268,14 +286,7 @@ pub fn robustness_row(task: Task, records: &[TransferRecord], judged: &BTreeSet<
         let s = standing(&a, &b);
         better += usize::from(s != Standing::NotAbove);
         let ((ma, sa), (mb, sb)) = (mean_spread(&a), mean_spread(&b));
-        let word = if s == Standing::NotAbove {
-            "not above"
-        } else if s == Standing::Apart {
-            "apart"
-        } else {
-            "above"
-        };
-        lines.push(format!("{change}: {RANDOM_P} {ma:+.0} ± {sa:.0} % against {FIXED_P} {mb:+.0} ± {sb:.0} %: {word}"));
+        lines.push(format!("{change}: {RANDOM_P} {ma:+.0} ± {sa:.0} % against {FIXED_P} {mb:+.0} ± {sb:.0} %: {}", s.word()));
     }
     let missing: Vec<String> = [(RANDOM_P, random.len()), (FIXED_P, fixed.len())]
         .into_iter()
@@ -370,12 +381,7 @@ pub fn page(task: Task, runs: &BTreeMap<String, Vec<Vec<f64>>>, seeds: usize, le
             let s = standing(&va, &vb);
             standings.push(s);
             let ((ma, sa), (mb, sb)) = (mean_spread(&va), mean_spread(&vb));
-            let word = match s {
-                Standing::Apart => "apart",
-                Standing::Above => "above",
-                Standing::NotAbove => "not above",
-            };
-            lines.push(format!("{a} {ma:.2} ± {sa:.2} against {b} {mb:.2} ± {sb:.2} ({}): {word}", measure.name()));
+            lines.push(format!("{a} {ma:.2} ± {sa:.2} against {b} {mb:.2} ± {sb:.2} ({}): {}", measure.name(), s.word()));
         }
         let verdict = if missing.is_empty() { Verdict::of(&standings) } else { Verdict::Pending(missing.join("; ")) };
         page.push_str(&format!("| {} | {} | {} | {} |\n", claim.words, claim.source, lines.join("<br>"), verdict.text()));

@@ -276,11 +276,6 @@ pub fn page(runs: &Runs, fig8: &[with_without::WithWithout], fig9: &[String], le
             }
             let s = standing_of(kind, &va, &vb);
             standings.push(s);
-            let word = match s {
-                claims::Standing::Apart => "apart",
-                claims::Standing::Above => "above",
-                claims::Standing::NotAbove => "not above",
-            };
             let relation = match kind {
                 Kind::Above => "against",
                 Kind::NotAbove => "not above",
@@ -288,28 +283,19 @@ pub fn page(runs: &Runs, fig8: &[with_without::WithWithout], fig9: &[String], le
                 Kind::LowerSpread => "spreads less than",
             };
             let ((ma, sa), (mb, sb)) = (mean_spread(&va), mean_spread(&vb));
-            lines.push(format!("{task}: {a} {ma:.1} ± {sa:.1} {relation} {b} {mb:.1} ± {sb:.1}: {word}"));
+            lines.push(format!("{task}: {a} {ma:.1} ± {sa:.1} {relation} {b} {mb:.1} ± {sb:.1}: {}", s.word()));
         }
         let verdict = if missing.is_empty() {
             claims::Verdict::of(&standings)
         } else {
             claims::Verdict::Pending(missing.into_iter().collect::<Vec<_>>().join("; "))
         };
-        page.push_str(&format!("| {} | {} | {} | {} |\n", claim.words, claim.source, lines.join("<br>"), verdict_text(&verdict)));
+        page.push_str(&format!("| {} | {} | {} | {} |\n", claim.words, claim.source, lines.join("<br>"), verdict.text()));
     }
     if !left_out.is_empty() {
         page.push_str(&format!("\nLeft out: {}.\n", left_out.join("; ")));
     }
     page
-}
-
-fn verdict_text(verdict: &claims::Verdict) -> String {
-    match verdict {
-        claims::Verdict::Holds => "holds".into(),
-        claims::Verdict::HoldsInPart => "holds in part".into(),
-        claims::Verdict::DoesNotHold => "does not hold".into(),
-        claims::Verdict::Pending(missing) => format!("pending ({missing})"),
-    }
 }
 
 /// Why a run is not the paper's setting, if it is not: its variant, its skills' dataset
@@ -344,15 +330,7 @@ pub fn fig9_arm(label: &str) -> bool {
 pub fn write(out: &Path, folder: &Path) -> anyhow::Result<()> {
     let (mut runs, mut left_out, mut fig9): (Runs, Vec<String>, Vec<String>) = (BTreeMap::new(), Vec::new(), Vec::new());
     let mut judged_dsr = BTreeSet::new();
-    let mut dirs: Vec<PathBuf> = std::fs::read_dir(folder)
-        .with_context(|| folder.display().to_string())?
-        .filter_map(Result::ok)
-        .map(|e| e.path())
-        .filter(|p| p.is_dir())
-        .collect();
-    dirs.sort();
-    for dir in dirs {
-        let Some(record) = table::read_record(&dir)? else { continue };
+    for record in table::read_records(folder)? {
         if !TASKS.contains(&record.task) {
             continue;
         }

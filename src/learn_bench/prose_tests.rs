@@ -240,12 +240,9 @@ type Runs = BTreeMap<(Task, String), Vec<Run>>;
 fn records(folder: &Path) -> (Runs, Vec<(Task, String, f64)>) {
     let mut runs: BTreeMap<(Task, String, u64), Run> = BTreeMap::new();
     let mut walls = Vec::new();
-    for entry in std::fs::read_dir(folder).unwrap() {
-        let dir = entry.unwrap().path();
-        if let Some(record) = super::table::read_record(&dir).unwrap() {
-            walls.push((record.task, record.label.clone(), record.wall_s));
-            runs.insert((record.task, record.label, record.config.seed), Run::of(&record.epochs));
-        }
+    for record in super::table::read_records(folder).unwrap() {
+        walls.push((record.task, record.label.clone(), record.wall_s));
+        runs.insert((record.task, record.label, record.config.seed), Run::of(&record.epochs));
     }
     let mut by_arm: Runs = BTreeMap::new();
     for ((task, label, _), run) in runs {

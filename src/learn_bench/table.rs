@@ -44,11 +44,11 @@ pub(super) fn read_record(run_dir: &Path) -> anyhow::Result<Option<Record>> {
     Ok(Some(Record { task: config.task, label, config, epochs, wall_s: completed.wall_s, recorded: recorded(run_dir) }))
 }
 
-/// `praxis bench table`: the tables, plots and summary of a benchmark folder, recomputed
-/// from its run records alone (no skills, no runs), as `bench learn` writes them.
-pub fn table(args: TableArgs) -> anyhow::Result<()> {
-    let mut dirs: Vec<PathBuf> = std::fs::read_dir(&args.folder)
-        .with_context(|| format!("reading {}", args.folder.display()))?
+/// Every run record of the benchmark folder `folder` ([`read_record`] of each sub-folder),
+/// in the order of the folders' names.
+pub(super) fn read_records(folder: &Path) -> anyhow::Result<Vec<Record>> {
+    let mut dirs: Vec<PathBuf> = std::fs::read_dir(folder)
+        .with_context(|| format!("reading {}", folder.display()))?
         .flatten()
         .map(|e| e.path())
         .filter(|p| p.is_dir())
@@ -58,6 +58,13 @@ pub fn table(args: TableArgs) -> anyhow::Result<()> {
     for dir in &dirs {
         records.extend(read_record(dir)?);
     }
+    Ok(records)
+}
+
+/// `praxis bench table`: the tables, plots and summary of a benchmark folder, recomputed
+/// from its run records alone (no skills, no runs), as `bench learn` writes them.
+pub fn table(args: TableArgs) -> anyhow::Result<()> {
+    let mut records = read_records(&args.folder)?;
     let Some(first) = records.first() else { bail!("{} holds no run records (<task>-<arm>-s<seed>/bench.json)", args.folder.display()) };
     // Budgets in simulator steps: an arm with action repeat counts decisions.
     let steps = |c: &praxis_proto::config::RunConfig| c.steps_per_epoch * u64::from(c.env.repeat());

@@ -49,24 +49,9 @@ pub struct WithWithout {
 
 /// The table of `records`: per task and arm, With and Without (mean over seeds), their
 /// difference and every seed's.
-/// The records of a `with_without.jsonl` (none when the file is absent); a line that does
-/// not parse is an error naming its number, as is a file past
-/// [`claims::MAX_TRANSFER_BYTES`].
+/// The records of a `with_without.jsonl` (none when the file is absent): [`claims::read_jsonl`].
 pub fn read_records(path: &Path) -> anyhow::Result<Vec<WithWithout>> {
-    let size = match std::fs::metadata(path) {
-        Ok(meta) => meta.len(),
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
-        Err(e) => return Err(e).with_context(|| path.display().to_string()),
-    };
-    if size > claims::MAX_TRANSFER_BYTES {
-        bail!("{}: {size} bytes, more than the {} a record file may hold", path.display(), claims::MAX_TRANSFER_BYTES);
-    }
-    let text = std::fs::read_to_string(path).with_context(|| path.display().to_string())?;
-    text.lines()
-        .enumerate()
-        .filter(|(_, l)| !l.trim().is_empty())
-        .map(|(n, l)| serde_json::from_str(l).with_context(|| format!("{} line {}", path.display(), n + 1)))
-        .collect()
+    claims::read_jsonl(path)
 }
 
 pub fn table_text(records: &[WithWithout], episodes: u32) -> String {
